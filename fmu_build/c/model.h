@@ -1,0 +1,86 @@
+/* The contract between the generic FMI 2.0 layer (fmi2_layer.c) and a model.
+ *
+ * A model is plain C99 with no FMI types in it. It provides:
+ *   - a struct type ModelData holding everything the model is: parameters,
+ *     inputs, outputs, states, derivatives, locals — every one a double
+ *     (Integer and Boolean variables are stored as doubles too) and no
+ *     pointers, so that an FMU state is a memcpy and serialises as bytes;
+ *   - the three functions declared below.
+ * Everything else — value references, names, start values, ranges, which
+ * fields are states and derivatives — comes from the model's variable table
+ * (a TOML file), from which fmu_build generates model_table.h/.c and
+ * modelDescription.xml. Adding a variable is one entry in that table.
+ */
+#ifndef HYDROCOSIM_MODEL_H
+#define HYDROCOSIM_MODEL_H
+
+#include <stddef.h>
+#include "model_config.h" /* generated: MODEL_IDENTIFIER, MODEL_GUID, MODEL_HEADER
+                              include, MODEL_N_VARIABLES, MODEL_N_STATES */
+
+typedef enum { MODEL_REAL = 0, MODEL_INTEGER = 1, MODEL_BOOLEAN = 2 } ModelVarType;
+
+typedef enum {
+    MODEL_PARAMETER = 0,
+    MODEL_CALCULATED_PARAMETER = 1,
+    MODEL_INPUT = 2,
+    MODEL_OUTPUT = 3,
+    MODEL_LOCAL = 4,
+    MODEL_INDEPENDENT = 5
+} ModelCausality;
+
+typedef enum {
+    MODEL_CONSTANT = 0,
+    MODEL_FIXED = 1,
+    MODEL_TUNABLE = 2,
+    MODEL_DISCRETE = 3,
+    MODEL_CONTINUOUS = 4
+} ModelVariability;
+
+/* One row of the variable table. The value reference is the row index. */
+typedef struct {
+    const char *name;
+    ModelVarType type;
+    ModelCausality causality;
+    ModelVariability variability;
+    size_t offset;   /* offsetof(ModelData, field) */
+    double start;
+    double min;      /* -HUGE_VAL when unbounded */
+    double max;      /* +HUGE_VAL when unbounded */
+} ModelVariable;
+
+/* Generated from the variable table (model_table.c). */
+extern const ModelVariable model_variables[MODEL_N_VARIABLES];
+#if MODEL_N_STATES > 0
+extern const size_t model_state_offsets[MODEL_N_STATES];      /* offsetof of each state */
+extern const size_t model_derivative_offsets[MODEL_N_STATES]; /* offsetof of its derivative */
+#endif
+
+/* Sets every variable of m to its start value (generated). */
+void model_set_start_values(ModelData *m);
+
+/* Access a variable's storage through the table. */
+static inline double *model_value_ptr(ModelData *m, unsigned int vr) {
+    return (double *)((char *)m + model_variables[vr].offset);
+}
+
+/* ---- Written by the model ------------------------------------------------
+ * Each returns 0 on success; on failure it returns non-zero and writes a
+ * one-line reason (naming the variable and the allowed range where that
+ * applies) into msg[0..msg_len).
+ */
+
+/* Called once when the importer leaves initialization mode, after start
+ * values, parameters and initial inputs are set: checks consistency, sets the
+ * initial states from the parameters and computes the outputs at t. */
+int model_initialize(ModelData *m, double t, char *msg, size_t msg_len);
+
+/* Model Exchange: from the states and inputs stored in m, compute the
+ * derivative fields and the outputs at time t. */
+int model_derivatives(ModelData *m, double t, char *msg, size_t msg_len);
+
+/* Co-Simulation: advance the states from t to t + h with the inputs held as
+ * the model documents, and leave the outputs at t + h. */
+int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len);
+
+#endif

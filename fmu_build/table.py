@@ -1,0 +1,331 @@
+"""The variable table: one TOML file per model, the single source of truth.
+
+From it come the C value-reference table (``model_table.c``), the model's
+configuration header (``model_config.h``), modelDescription.xml and the
+documentation page; the Python binding reads parameters by name from it too.
+
+Schema (see hydraulics_c/jib_hydraulics.toml for a full example)::
+
+    [model]
+    identifier  = "jib_hydraulics"   # FMI modelIdentifier = binary name, a C identifier
+    name        = "jib-hydraulics"   # name on the fmu-build command line
+    description = "..."
+    header      = "jib_model.h"      # declares the struct type ModelData
+    sources     = ["oil.c", ...]     # C files, relative to the table's folder
+    [model.default_experiment]       # optional
+    start_time = 0.0; stop_time = 10.0; step_size = 1e-3; tolerance = 1e-6
+
+    [[presets]]                      # optional named sets of start values
+    name = "oil-1.9"; description = "..."; values = { "oil.airFraction" = 0.019 }
+
+    [[variables]]
+    name = "lift.x"                  # FMI name, unique
+    field = "in.lift_x"              # member designator inside ModelData
+    type = "Real"                    # Real (default) | Integer | Boolean
+    causality = "input"              # parameter | calculatedParameter | input | output | local
+    variability = "continuous"       # optional, defaults from causality and type
+    unit = "m"                       # optional, one of UNITS
+    start = 0.1                      # required for parameters and inputs
+    min = 0.0; max = 1.0             # optional bounds, enforced by the FMU at set time
+    description = "..."
+    derivative_of = "lift.pA"        # only on derivative variables: names the state
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+import tomllib
+import uuid
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+# SI base-unit exponents (kg, m, s, A) and an optional display unit per unit.
+# Every unit a table uses must be here so modelDescription can declare it.
+UNITS: dict[str, dict] = {
+    "Pa": {"base": {"kg": 1, "m": -1, "s": -2}, "display": ("bar", 1e-5)},
+    "Pa/s": {"base": {"kg": 1, "m": -1, "s": -3}, "display": ("bar/s", 1e-5)},
+    "m": {"base": {"m": 1}, "display": ("mm", 1e3)},
+    "m/s": {"base": {"m": 1, "s": -1}},
+    "m2": {"base": {"m": 2}},
+    "m3": {"base": {"m": 3}, "display": ("l", 1e3)},
+    "m3/s": {"base": {"m": 3, "s": -1}, "display": ("l/min", 6e4)},
+    "m3/(s.Pa)": {"base": {"kg": -1, "m": 4, "s": 1}},
+    "m3/(s.Pa0.5)": {"base": {"kg": -0.5, "m": 3.5, "s": 0}},
+    "N": {"base": {"kg": 1, "m": 1, "s": -2}, "display": ("kN", 1e-3)},
+    "N/m": {"base": {"kg": 1, "s": -2}},
+    "N.s/m": {"base": {"kg": 1, "s": -1}},
+    "kg/m3": {"base": {"kg": 1, "m": -3}},
+    "s": {"base": {"s": 1}, "display": ("ms", 1e3)},
+    "1/s": {"base": {"s": -1}},
+    "V": {"base": {"kg": 1, "m": 2, "s": -3, "A": -1}},
+    "V/s": {"base": {"kg": 1, "m": 2, "s": -4, "A": -1}},
+    "1": {"base": {}},
+}
+
+CAUSALITIES = ("parameter", "calculatedParameter", "input", "output", "local", "independent")
+VARIABILITIES = ("constant", "fixed", "tunable", "discrete", "continuous")
+TYPES = ("Real", "Integer", "Boolean")
+_C_ENUM = {
+    "Real": "MODEL_REAL", "Integer": "MODEL_INTEGER", "Boolean": "MODEL_BOOLEAN",
+    "parameter": "MODEL_PARAMETER", "calculatedParameter": "MODEL_CALCULATED_PARAMETER",
+    "input": "MODEL_INPUT", "output": "MODEL_OUTPUT", "local": "MODEL_LOCAL",
+    "independent": "MODEL_INDEPENDENT",
+    "constant": "MODEL_CONSTANT", "fixed": "MODEL_FIXED", "tunable": "MODEL_TUNABLE",
+    "discrete": "MODEL_DISCRETE", "continuous": "MODEL_CONTINUOUS",
+}
+_VARIABLE_KEYS = {"name", "field", "type", "causality", "variability", "unit", "start",
+                  "min", "max", "description", "derivative_of"}
+_MODEL_KEYS = {"identifier", "name", "description", "header", "sources", "default_experiment",
+               "version", "author"}
+
+
+class TableError(ValueError):
+    """A variable table, or a value given for one of its variables, is invalid."""
+
+
+@dataclass(frozen=True)
+class Variable:
+    name: str
+    field: str
+    type: str = "Real"
+    causality: str = "local"
+    variability: str = "continuous"
+    unit: str | None = None
+    start: float | None = None
+    min: float | None = None
+    max: float | None = None
+    description: str = ""
+    derivative_of: str | None = None
+
+    def check_value(self, value: float) -> None:
+        """Raise TableError unless value is allowed for this variable."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise TableError(f"{self.name}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise TableError(f"{self.name}: {value} is not a finite number{self.range_text()}")
+        if self.type in ("Integer", "Boolean") and value != int(value):
+            raise TableError(f"{self.name}: must be a whole number{self.range_text()}, got {value}")
+        if (self.min is not None and value < self.min) or (self.max is not None and value > self.max):
+            raise TableError(f"{self.name} = {value:g} is out of range{self.range_text()}")
+
+    def range_text(self) -> str:
+        unit = f" {self.unit}" if self.unit and self.unit != "1" else ""
+        if self.type == "Boolean":
+            return " (allowed: 0 or 1)"
+        if self.min is None and self.max is None:
+            return ""
+        lo = "-inf" if self.min is None else f"{self.min:g}"
+        hi = "+inf" if self.max is None else f"{self.max:g}"
+        return f" (allowed: {lo} … {hi}{unit})"
+
+
+@dataclass(frozen=True)
+class ModelTable:
+    path: Path
+    identifier: str
+    name: str
+    description: str
+    header: str
+    sources: tuple[str, ...]
+    variables: tuple[Variable, ...]
+    default_experiment: dict = field(default_factory=dict)
+    presets: dict[str, dict] = field(default_factory=dict)
+    version: str = "0.1"
+
+    @property
+    def folder(self) -> Path:
+        return self.path.parent
+
+    def index(self, name: str) -> int:
+        """Value reference (row index) of a variable, with a helpful error."""
+        for i, v in enumerate(self.variables):
+            if v.name == name:
+                return i
+        close = [v.name for v in self.variables if v.name.split(".")[0] == name.split(".")[0]]
+        hint = f"; variables of '{name.split('.')[0]}': {', '.join(close)}" if close else ""
+        raise TableError(f"unknown variable {name!r} in model {self.name}{hint}")
+
+    def variable(self, name: str) -> Variable:
+        return self.variables[self.index(name)]
+
+    @property
+    def states(self) -> list[tuple[Variable, Variable]]:
+        """(state, derivative) pairs in table order of the derivatives."""
+        return [(self.variable(d.derivative_of), d) for d in self.variables if d.derivative_of]
+
+    def with_start_values(self, values: dict[str, float]) -> "ModelTable":
+        """A copy whose parameters (or inputs) get new start values, checked against their ranges."""
+        rows = list(self.variables)
+        for name, value in values.items():
+            i = self.index(name)
+            v = rows[i]
+            if v.causality not in ("parameter", "input"):
+                raise TableError(f"{name} is a {v.causality}; only parameters and inputs have settable start values")
+            v.check_value(value)
+            rows[i] = replace(v, start=float(value))
+        return replace(self, variables=tuple(rows))
+
+    def guid(self, source_texts: dict[str, str] | None = None) -> str:
+        """A GUID that changes whenever the interface, a start value or the C code changes."""
+        h = hashlib.sha256()
+        for v in self.variables:
+            h.update(repr(sorted(vars(v).items())).encode())
+        for name in sorted(source_texts or {}):
+            h.update(name.encode() + b"\0" + source_texts[name].encode())
+        return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=4)) + "}"
+
+
+def _default_variability(causality: str, vtype: str) -> str:
+    if causality in ("parameter", "calculatedParameter"):
+        return "fixed"
+    return "continuous" if vtype == "Real" else "discrete"
+
+
+def load_table(path: str | Path) -> ModelTable:
+    """Read and validate a variable table; every error names the file and the entry."""
+    path = Path(path).resolve()
+    where = str(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise TableError(f"{where}: no such variable table") from None
+    except tomllib.TOMLDecodeError as e:
+        raise TableError(f"{where}: not valid TOML: {e}") from None
+
+    unknown = set(data) - {"model", "variables", "presets"}
+    if unknown:
+        raise TableError(f"{where}: unknown top-level key(s) {sorted(unknown)}; allowed: model, variables, presets")
+    model = data.get("model")
+    if not isinstance(model, dict):
+        raise TableError(f"{where}: missing [model] table")
+    bad = set(model) - _MODEL_KEYS
+    if bad:
+        raise TableError(f"{where}: [model] has unknown key(s) {sorted(bad)}; allowed: {sorted(_MODEL_KEYS)}")
+    for key in ("identifier", "name", "header", "sources"):
+        if key not in model:
+            raise TableError(f"{where}: [model] needs '{key}'")
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", model["identifier"]):
+        raise TableError(f"{where}: model.identifier {model['identifier']!r} must be a C identifier")
+
+    variables: list[Variable] = []
+    seen: set[str] = set()
+    for k, row in enumerate(data.get("variables", [])):
+        label = f"{where}: variables[{k}] ({row.get('name', '?')})"
+        bad = set(row) - _VARIABLE_KEYS
+        if bad:
+            raise TableError(f"{label}: unknown key(s) {sorted(bad)}; allowed: {sorted(_VARIABLE_KEYS)}")
+        for key in ("name", "field"):
+            if key not in row:
+                raise TableError(f"{label}: needs '{key}'")
+        if row["name"] in seen:
+            raise TableError(f"{label}: duplicate name")
+        seen.add(row["name"])
+        vtype = row.get("type", "Real")
+        causality = row.get("causality", "local")
+        if vtype not in TYPES:
+            raise TableError(f"{label}: type {vtype!r} not one of {TYPES}")
+        if causality not in CAUSALITIES:
+            raise TableError(f"{label}: causality {causality!r} not one of {CAUSALITIES}")
+        variability = row.get("variability", _default_variability(causality, vtype))
+        if variability not in VARIABILITIES:
+            raise TableError(f"{label}: variability {variability!r} not one of {VARIABILITIES}")
+        if variability == "continuous" and vtype != "Real":
+            raise TableError(f"{label}: only Real variables may be continuous")
+        unit = row.get("unit")
+        if unit is not None and unit not in UNITS:
+            raise TableError(f"{label}: unit {unit!r} unknown; known: {sorted(UNITS)} (add it to fmu_build/table.py)")
+        if causality in ("parameter", "input") and "start" not in row:
+            raise TableError(f"{label}: a {causality} needs a start value")
+        v = Variable(name=row["name"], field=row["field"], type=vtype, causality=causality,
+                     variability=variability, unit=unit, start=row.get("start"),
+                     min=row.get("min"), max=row.get("max"),
+                     description=row.get("description", ""), derivative_of=row.get("derivative_of"))
+        if v.start is not None:
+            try:
+                v.check_value(v.start)
+            except TableError as e:
+                raise TableError(f"{label}: start value: {e}") from None
+        variables.append(v)
+
+    names = {v.name for v in variables}
+    for v in variables:
+        if v.derivative_of and v.derivative_of not in names:
+            raise TableError(f"{where}: {v.name} is the derivative of unknown variable {v.derivative_of!r}")
+
+    presets = {}
+    for k, p in enumerate(data.get("presets", [])):
+        if "name" not in p or not isinstance(p.get("values"), dict):
+            raise TableError(f"{where}: presets[{k}] needs 'name' and a 'values' table")
+        presets[p["name"]] = {"description": p.get("description", ""), "values": dict(p["values"])}
+
+    table = ModelTable(path=path, identifier=model["identifier"], name=model["name"],
+                       description=model.get("description", ""), header=model["header"],
+                       sources=tuple(model["sources"]), variables=tuple(variables),
+                       default_experiment=dict(model.get("default_experiment", {})),
+                       presets=presets, version=str(model.get("version", "0.1")))
+    for name, p in presets.items():
+        try:
+            table.with_start_values(p["values"])
+        except TableError as e:
+            raise TableError(f"{where}: preset {name!r}: {e}") from None
+    for src in (table.header, *table.sources):
+        if not (table.folder / src).is_file():
+            raise TableError(f"{where}: source file {src!r} not found next to the table")
+    return table
+
+
+def _c_double(x: float | None, default: str) -> str:
+    if x is None:
+        return default
+    return repr(float(x)) if math.isfinite(x) else default
+
+
+def generate_c(table: ModelTable, guid: str) -> dict[str, str]:
+    """The generated C files: model_config.h and model_table.c."""
+    n_states = len(table.states)
+    config = f"""/* Generated by fmu_build from {table.path.name}. Do not edit. */
+#ifndef MODEL_CONFIG_H
+#define MODEL_CONFIG_H
+#define MODEL_IDENTIFIER {table.identifier}
+#define MODEL_IDENTIFIER_STRING "{table.identifier}"
+#define MODEL_GUID "{guid}"
+#define MODEL_N_VARIABLES {len(table.variables)}
+#define MODEL_N_STATES {n_states}
+#include "{table.header}"
+#endif
+"""
+    rows = []
+    for i, v in enumerate(table.variables):
+        start = _c_double(v.start, "0.0")
+        rows.append(
+            f'    /* vr {i} */ {{"{v.name}", {_C_ENUM[v.type]}, {_C_ENUM[v.causality]}, '
+            f"{_C_ENUM[v.variability]}, offsetof(ModelData, {v.field}), {start}, "
+            f"{_c_double(v.min, '-HUGE_VAL')}, {_c_double(v.max, 'HUGE_VAL')}}},"
+        )
+    states = "\n".join(
+        f"    offsetof(ModelData, {s.field}), /* {s.name} */" for s, _ in table.states)
+    derivs = "\n".join(
+        f"    offsetof(ModelData, {d.field}), /* {d.name} */" for _, d in table.states)
+    state_block = ""
+    if n_states:
+        state_block = (f"const size_t model_state_offsets[MODEL_N_STATES] = {{\n{states}\n}};\n"
+                       f"const size_t model_derivative_offsets[MODEL_N_STATES] = {{\n{derivs}\n}};\n")
+    table_c = f"""/* Generated by fmu_build from {table.path.name}. Do not edit. */
+#include <math.h>
+#include <string.h>
+#include "model.h"
+
+const ModelVariable model_variables[MODEL_N_VARIABLES] = {{
+{chr(10).join(rows)}
+}};
+
+{state_block}
+void model_set_start_values(ModelData *m) {{
+    memset(m, 0, sizeof *m);
+    for (unsigned int vr = 0; vr < MODEL_N_VARIABLES; vr++) {{
+        *model_value_ptr(m, vr) = model_variables[vr].start;
+    }}
+}}
+"""
+    return {"model_config.h": config, "model_table.c": table_c}
