@@ -1,0 +1,50 @@
+/* Co-simulation integrator of the jib circuit: doStep(h) by fixed RK4 sub-steps.
+ *
+ * Inputs held over a macro step as the co-simulation master gives them at t_k:
+ * the valve commands are constant and the cylinder position moves with the
+ * given rate, x(t) = x_k + v_k (t - t_k), so the chamber volumes V(x(t)) and the
+ * dV/dt = A v_k used in eq. 11 are consistent inside the step. Sub-steps are
+ * internal_step long, the last one shortened to land exactly on t + h (sub-step
+ * ends are computed as t + k*internal_step, not accumulated). After every
+ * sub-step the pressures are clamped to the cavitation floor and the spools to
+ * [-1, 1]; a non-finite state is reported as an error, never returned.
+ *
+ * Default internal step 1e-4 s, from the stiffest eigenvalue of the default
+ * circuit (jib_stiffest_eigenvalue below): a chamber at its smallest volume
+ * (piston on the stop: V = V_dead + V_hose = 2e-5 + 1.2e-4 m3 for lift), pure oil
+ * modulus beta_l = 1.6 GPa (an upper bound of beta_e for every oil model) and the
+ * steepest valve-flow slope, on the laminar blend at dp = 0,
+ * dQ/dp = 5 C_v/(4 sqrt(dp_lam)) = 1.25 * 3.984e-8 / sqrt(2e5) = 1.11e-10 m3/(s Pa):
+ *   |lambda| = beta_l/V dQ/dp = 1.6e9 / 1.4e-4 * 1.11e-10 ~ 1.3e3 1/s.
+ * RK4 is stable for h |lambda| < 2.78, i.e. h < 2.2 ms; with h = 1e-4 s,
+ * h |lambda| = 0.13 and the RK4 error per step of that mode, (h lambda)^5/120 ~ 3e-7,
+ * is negligible, while a 1 ms macro step costs 10 sub-steps. The spools (1/tau =
+ * 10 1/s) are far slower. In singular-perturbation mode the supply node adds no
+ * eigenvalue; in lumped mode with the default 1 cm3 node it adds ~1.3e6 1/s and
+ * needs h < ~2 us, which model_do_step checks and reports.
+ */
+#ifndef HYDRAULICS_INTEGRATOR_H
+#define HYDRAULICS_INTEGRATOR_H
+
+#include "jib_circuit.h"
+
+#define RK4_STABILITY_LIMIT 2.78 /* |h lambda| on the negative real axis */
+
+typedef struct {
+    double internal_step; /* RK4 sub-step [s] */
+} SolverParams;
+
+/* Upper bound of |lambda| [1/s] over the circuit's volumes: beta_l/V_min times
+ * the steepest flow slope into each volume (lumped supply node included when
+ * supply_node.method is lumped). */
+double jib_stiffest_eigenvalue(const JibCircuitParams *par);
+
+/* Advances state from t_k to t_k + h with inputs in (x_k, v_k, u held), leaves
+ * the rates and outputs at t_k + h (with x = x_k + v_k h) in rate_end/out_end.
+ * Returns 0, 1 if the supply-node solve failed somewhere (result still finite),
+ * or -2 if a state became non-finite (state left at its last finite value). */
+int jib_integrate(const JibCircuitParams *par, const JibCircuitInputs *in,
+                  JibCircuitState *state, double h, double internal_step,
+                  JibCircuitState *rate_end, JibCircuitOutputs *out_end);
+
+#endif

@@ -1,0 +1,82 @@
+#include <math.h>
+#include "oil.h"
+
+static int oil_model_index(const OilParams *oil) {
+    int k = (int)lround(oil->model);
+    return (k < 0 || k >= OIL_N_MODELS) ? OIL_MODEL_CONSTANT : k;
+}
+
+/* Smoothed ramp max(s, 0) over [-w/2, w/2]; its slope is the cubic smoothstep,
+ * so ramp, slope and curvature are continuous (C2). */
+static double smooth_ramp(double s, double w, double *slope) {
+    if (w <= 0.0 || s >= 0.5 * w) {
+        if (slope) *slope = s > 0.0 ? 1.0 : 0.0;
+        return s > 0.0 ? s : 0.0;
+    }
+    if (s <= -0.5 * w) {
+        if (slope) *slope = 0.0;
+        return 0.0;
+    }
+    const double u = (s + 0.5 * w) / w;            /* 0..1 across the corner */
+    if (slope) *slope = u * u * (3.0 - 2.0 * u);  /* smoothstep */
+    return w * u * u * u * (1.0 - 0.5 * u);       /* integral of the slope */
+}
+
+double oil_undissolved_share(const OilParams *oil, double p, double *dtheta_dp) {
+    /* theta = 1 - [ramp(p - p_atm) - ramp(p - p_c)] / (p_c - p_atm): linear
+     * dissolution between p_atm and p_c (notes/hydraulics.md), corners smoothed. */
+    const double p_atm = OIL_ATMOSPHERIC_PRESSURE;
+    const double span = oil->critical_pressure - p_atm;
+    if (!(span > 0.0)) {
+        if (dtheta_dp) *dtheta_dp = 0.0;
+        return 1.0;
+    }
+    double slope_low, slope_high;
+    const double dissolved = smooth_ramp(p - p_atm, oil->dissolution_width, &slope_low)
+                           - smooth_ramp(p - oil->critical_pressure, oil->dissolution_width, &slope_high);
+    if (dtheta_dp) *dtheta_dp = -(slope_low - slope_high) / span;
+    double theta = 1.0 - dissolved / span;
+    return theta < 0.0 ? 0.0 : (theta > 1.0 ? 1.0 : theta);
+}
+
+double oil_bulk_modulus(const OilParams *oil, double p) {
+    const double p_atm = OIL_ATMOSPHERIC_PRESSURE;
+    const double beta_l = oil->bulk_modulus;
+    const double X0 = oil->air_fraction;
+    const double n = oil->polytropic_index;
+    if (p < oil->cavitation_pressure) p = oil->cavitation_pressure; /* before any power */
+    if (p < 1.0) p = 1.0; /* last guard should the floor itself be unset */
+
+    switch (oil_model_index(oil)) {
+    case OIL_MODEL_MERRITT: {
+        /* 1/beta = (1-X)/beta_l + X/(n p), X frozen at X0 */
+        return 1.0 / ((1.0 - X0) / beta_l + X0 / (n * p));
+    }
+    case OIL_MODEL_POLYTROPIC_AIR: {
+        /* IFP / Nykanen form */
+        const double R = X0 / (1.0 - X0);
+        const double r = pow(p_atm / p, 1.0 / n);
+        /* p_atm^(1/n) / p^((n+1)/n) = r / p */
+        return beta_l * (1.0 + R * r) / (1.0 + R * beta_l * r / (n * p));
+    }
+    case OIL_MODEL_AIR_DISSOLUTION: {
+        const double E = exp(-(p - p_atm) / beta_l);   /* liquid volume, unit mixture */
+        const double r = pow(p_atm / p, 1.0 / n);      /* free-air volume ratio */
+        double dtheta_dp;
+        const double theta = oil_undissolved_share(oil, p, &dtheta_dp);
+        const double volume = (1.0 - X0) * E + X0 * theta * r;
+        /* -dV/dp of the unit mixture */
+        const double compliance = (1.0 - X0) * E / beta_l + X0 * r * (theta / (n * p) - dtheta_dp);
+        return volume / compliance;
+    }
+    case OIL_MODEL_CONSTANT:
+    default:
+        return beta_l;
+    }
+}
+
+double oil_bulk_modulus_with_hose(const OilParams *oil, double beta_e, double hose_fraction) {
+    if (oil->hose_compliant < 0.5 || !(hose_fraction > 0.0) || !(oil->hose_bulk_modulus > 0.0))
+        return beta_e;
+    return 1.0 / (1.0 / beta_e + hose_fraction / oil->hose_bulk_modulus);
+}
