@@ -54,6 +54,7 @@ extern const ModelVariable model_variables[MODEL_N_VARIABLES];
 #if MODEL_N_STATES > 0
 extern const size_t model_state_offsets[MODEL_N_STATES];      /* offsetof of each state */
 extern const size_t model_derivative_offsets[MODEL_N_STATES]; /* offsetof of its derivative */
+extern const double model_state_nominals[MODEL_N_STATES];     /* nominal magnitude (table key 'nominal', default 1) */
 #endif
 
 /* Sets every variable of m to its start value (generated). */

@@ -1,0 +1,229 @@
+"""Build an FMI 2.0 FMU (Co-Simulation + Model Exchange) from a variable table.
+
+Public API (the co-simulation master calls it)::
+
+    build_fmu(model, output_dir, values=None, preset=None, fmu_name=None) -> Path
+
+``model`` is a registered model name (``model.name`` of a table in
+hydraulics_c/, e.g. "jib-hydraulics") or the path of a variable-table TOML
+of one's own model. The FMU is staged in a temporary directory and moved into
+``output_dir`` in one rename: on any error nothing is left there.
+"""
+from __future__ import annotations
+
+import difflib
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import tomllib
+import zipfile
+from pathlib import Path
+
+from .table import ModelTable, TableError, generate_c, load_table
+from .xml import documentation_html, model_description_xml
+
+LAYER_DIR = Path(__file__).parent / "c"
+LAYER_SOURCES = ("fmi2_layer.c",)
+LAYER_HEADERS = ("model.h",)
+FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+GENERATED_SOURCES = ("model_table.c",)
+GENERATED_HEADERS = ("model_config.h",)
+PLATFORM = "linux64"  # FMI 2.0 binary folder for x86-64 Linux
+CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-static-libgcc",
+          "-Wall", "-Wextra", "-Wl,-z,defs")
+_INCLUDE = re.compile(r'^\s*#\s*include\s*"([^"]+)"', re.MULTILINE)
+
+
+class BuildError(RuntimeError):
+    """The FMU could not be built (compiler missing or failing, bad model files)."""
+
+
+def _model_dirs() -> list[Path]:
+    import hydraulics_c
+    return [Path(hydraulics_c.__file__).parent]
+
+
+def registered_models() -> dict[str, Path]:
+    """Known model names (``[model] name`` of each table in hydraulics_c/) → table path."""
+    models = {}
+    for folder in _model_dirs():
+        for path in sorted(folder.glob("*.toml")):
+            try:
+                name = tomllib.loads(path.read_text()).get("model", {}).get("name")
+            except (OSError, tomllib.TOMLDecodeError):
+                continue  # reported when someone asks for that file by path
+            if isinstance(name, str):
+                models[name] = path
+    return models
+
+
+def find_table(model: str | os.PathLike) -> ModelTable:
+    """Load the table of a registered model name or of a TOML path."""
+    text = str(model)
+    if text.endswith(".toml") or os.sep in text or Path(text).is_file():
+        return load_table(text)
+    known = registered_models()
+    if text in known:
+        return load_table(known[text])
+    close = difflib.get_close_matches(text, list(known), n=3)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    raise TableError(f"unknown model {text!r}{hint} Known models: {', '.join(sorted(known)) or 'none'}; "
+                     "or give the path of a variable-table .toml")
+
+
+def check_parameter_name(table: ModelTable, name: str) -> None:
+    """TableError naming close matches unless name is a settable variable of table."""
+    settable = [v.name for v in table.variables if v.causality in ("parameter", "input")]
+    if name in settable:
+        return
+    if name in {v.name for v in table.variables}:
+        raise TableError(f"{name} is a {table.variable(name).causality} of model {table.name}; "
+                         "only parameters and inputs have start values to set")
+    close = difflib.get_close_matches(name, settable, n=3, cutoff=0.5)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    raise TableError(f"unknown parameter {name!r} in model {table.name}{hint} "
+                     f"(`fmu-build --list {table.name}` lists them)")
+
+
+def resolve_start_values(table: ModelTable, values: dict[str, float] | None,
+                         preset: str | None) -> dict[str, float]:
+    """The start values to apply: the preset's, then ``values`` on top; names and ranges checked."""
+    applied: dict[str, float] = {}
+    if preset is not None:
+        if preset not in table.presets:
+            known = ", ".join(table.presets) or "none"
+            raise TableError(f"unknown preset {preset!r} for model {table.name}; known presets: {known}")
+        applied.update(table.presets[preset]["values"])
+    for name, value in (values or {}).items():
+        check_parameter_name(table, name)
+        applied[name] = value
+    table.with_start_values(applied)  # checks every value against its range
+    return applied
+
+
+def find_compiler() -> str:
+    for candidate in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if candidate and shutil.which(candidate):
+            return shutil.which(candidate)
+    raise BuildError("no C compiler found (looked for $CC, cc, gcc, clang): install one, "
+                     "e.g. `apt-get install gcc`, or set CC")
+
+
+def fmi2_header_dir() -> Path:
+    import fmpy
+    folder = Path(fmpy.__file__).parent / "c-code"
+    missing = [h for h in FMI2_HEADERS if not (folder / h).is_file()]
+    if missing:
+        raise BuildError(f"fmpy's FMI 2.0 headers {missing} not found in {folder}")
+    return folder
+
+
+def _collect_model_files(table: ModelTable) -> dict[str, Path]:
+    """The model's C files and every header they include from its folder: sources/ path → file."""
+    files: dict[str, Path] = {}
+    pending = [table.folder / f for f in (table.header, *table.sources)]
+    provided = set(LAYER_HEADERS) | set(GENERATED_HEADERS) | set(FMI2_HEADERS)
+    while pending:
+        path = pending.pop().resolve()
+        try:
+            relative = path.relative_to(table.folder).as_posix()
+        except ValueError:
+            raise BuildError(f"{path} is outside the model folder {table.folder}; "
+                             "an FMU's sources/ must be self-contained") from None
+        if relative in files:
+            continue
+        if relative in provided:
+            raise BuildError(f"{path}: the model may not provide its own {relative} (fmu_build does)")
+        files[relative] = path
+        for name in _INCLUDE.findall(path.read_text()):
+            if name in provided:
+                continue
+            for base in (path.parent, table.folder):
+                if (base / name).is_file():
+                    pending.append(base / name)
+                    break
+            else:
+                raise BuildError(f'{path}: #include "{name}" not found next to it or in {table.folder}')
+    return files
+
+
+def default_fmu_name(table: ModelTable, preset: str | None) -> str:
+    """<identifier>.fmu, or <identifier>_<preset>.fmu for a preset (one file per variant)."""
+    if preset is None:
+        return f"{table.identifier}.fmu"
+    return f"{table.identifier}_{re.sub(r'[^A-Za-z0-9._-]', '_', preset)}.fmu"
+
+
+def stage_fmu(table: ModelTable, applied: dict[str, float], preset: str | None, root: Path) -> str:
+    """Write the unzipped FMU into root (an empty directory); return its GUID."""
+    configured = table.with_start_values(applied)
+    model_files = _collect_model_files(table)
+    layer = {name: LAYER_DIR / name for name in (*LAYER_SOURCES, *LAYER_HEADERS)}
+    texts = {name: path.read_text() for name, path in {**layer, **model_files}.items()}
+    guid = configured.guid(texts)  # start values, interface and every line of C
+    generated = generate_c(configured, guid)
+
+    sources = root / "sources"
+    sources.mkdir(parents=True)
+    for name, text in {**texts, **generated}.items():
+        (sources / name).parent.mkdir(parents=True, exist_ok=True)
+        (sources / name).write_text(text)
+    headers = fmi2_header_dir()
+    for name in FMI2_HEADERS:
+        shutil.copyfile(headers / name, sources / name)
+    c_files = [*LAYER_SOURCES, *GENERATED_SOURCES, *(str(Path(s).as_posix()) for s in table.sources)]
+
+    binary = root / "binaries" / PLATFORM / f"{table.identifier}.so"
+    binary.parent.mkdir(parents=True)
+    compiler = find_compiler()
+    command = [compiler, *CFLAGS, "-I", str(sources), *(str(sources / f) for f in c_files), "-o", str(binary), "-lm"]
+    result = subprocess.run(command, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise BuildError(f"compiling {table.name} failed ({' '.join(command)}):\n{result.stderr.strip()}")
+
+    (root / "modelDescription.xml").write_text(model_description_xml(configured, guid, c_files))
+    (root / "documentation").mkdir()
+    (root / "documentation" / "index.html").write_text(documentation_html(configured, guid, applied, preset))
+    return guid
+
+
+def _zip_folder(folder: Path, target: Path) -> None:
+    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as archive:
+        for path in sorted(folder.rglob("*")):
+            if path.is_file():
+                archive.write(path, path.relative_to(folder).as_posix())
+
+
+def build_fmu(model: str | os.PathLike, output_dir: str | os.PathLike, values: dict[str, float] | None = None,
+              preset: str | None = None, fmu_name: str | None = None) -> Path:
+    """Build the FMU of ``model`` into ``output_dir`` and return its path.
+
+    values: start values by variable name (parameters or inputs), applied after
+    the preset's; every name and range is checked (TableError). Different start
+    values give a different GUID. fmu_name: file name, default
+    ``<identifier>.fmu`` or ``<identifier>_<preset>.fmu``. Raises TableError for
+    bad model/parameter input and BuildError when compiling fails; in either
+    case nothing is written to output_dir.
+    """
+    table = find_table(model)
+    applied = resolve_start_values(table, values, preset)
+    name = fmu_name or default_fmu_name(table, preset)
+    if not name.endswith(".fmu") or "/" in name:
+        raise TableError(f"FMU name {name!r} must be a file name ending in .fmu")
+    find_compiler()  # fail before any work
+    output_dir = Path(output_dir)
+    with tempfile.TemporaryDirectory(prefix="fmu-build-") as tmp:
+        staged = Path(tmp) / "fmu"
+        stage_fmu(table, applied, preset, staged)
+        archive = Path(tmp) / name
+        _zip_folder(staged, archive)
+        output_dir.mkdir(parents=True, exist_ok=True)
+        partial = output_dir / f".{name}.partial-{os.getpid()}"
+        try:
+            shutil.copyfile(archive, partial)
+            os.replace(partial, output_dir / name)  # atomic within one folder
+        finally:
+            partial.unlink(missing_ok=True)
+    return output_dir / name
