@@ -1,0 +1,307 @@
+"""Simulator: the workspace (Data) of a Model plus the compiled kernel.
+
+Every buffer the kernel touches is a numpy array allocated here once; the C
+structs hold pointers into them, so ``sim.z``, ``sim.zd`` and
+``sim.actuator_forces`` are writable views of the C state, and a step is one
+cffi call with no allocation.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ._build import load_kernel
+from .model import Model
+
+_ERRORS = {
+    1: "the (penalized) mass matrix is not positive definite",
+    2: "the Newton iteration of the trapezoidal rule did not converge",
+    3: "the position projection on the cut-joint constraints did not converge",
+    4: "the state became non-finite (NaN or inf)",
+}
+
+
+class SimulationError(RuntimeError):
+    """The kernel refused a step or an evaluation."""
+
+
+class Simulator:
+    """Integrates one Model. alpha, omega, xi: penalty factor and Baumgarte
+    frequency (rad/s) and damping of the cut-joint constraints (seed 000)."""
+
+    def __init__(self, model: Model, alpha: float = 1e7, omega: float = 10.0, xi: float = 1.0, *,
+                 al_iterations: int = 5, tangent: str = "analytic", newton_tol: float = 1e-10,
+                 newton_max_iter: int = 25, projection_tol: float = 1e-12):
+        for name, value in (("alpha", alpha), ("omega", omega)):
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        if not (np.isfinite(xi) and xi >= 0):
+            raise ValueError(f"xi must be >= 0, got {xi!r}")
+        if tangent not in ("analytic", "finite_difference"):
+            raise ValueError(f"tangent must be 'analytic' or 'finite_difference', got {tangent!r}")
+        kernel = load_kernel()
+        self._ffi, self._lib = ffi, lib = kernel.ffi, kernel.lib
+        self.model = model
+        nb, nd, nm = len(model.bodies), model.n_dof, len(model.markers)
+        ns, na, nr = len(model.spring_dampers), len(model.actuators), model.n_cut_rows
+        self._keep = []  # every array a C pointer refers to
+
+        def ptr(arr, ctype="double *"):
+            self._keep.append(arr)
+            return ffi.cast(ctype, ffi.from_buffer(arr))
+
+        def buf(size):
+            return np.zeros(max(int(size), 1))
+
+        c_model = ffi.new("mbs_model *")
+        c_model.n_bodies, c_model.n_dof, c_model.n_markers = nb, nd, nm
+        c_model.n_springs, c_model.n_actuators, c_model.n_loads = ns, na, len(model.loads)
+        c_model.n_cuts, c_model.n_cut_rows = len(model.cut_joints), nr
+        for field, arr in model.arrays.items():
+            ctype = "int *" if arr.dtype == np.intc else "double *"
+            setattr(c_model, field, ptr(arr, ctype))
+        for k in range(3):
+            c_model.gravity[k] = float(model.gravity[k])
+        self._c_model = c_model
+
+        c_settings = ffi.new("mbs_settings *")
+        c_settings.alpha, c_settings.omega, c_settings.xi = alpha, omega, xi
+        c_settings.al_max_iter, c_settings.al_tol = int(al_iterations), 1e-10
+        c_settings.proj_max_iter, c_settings.proj_tol = 10, projection_tol
+        c_settings.newton_max_iter, c_settings.newton_tol = int(newton_max_iter), newton_tol
+        c_settings.tangent = lib.MBS_TANGENT_ANALYTIC if tangent == "analytic" else lib.MBS_TANGENT_FINITE_DIFFERENCE
+        c_settings.fd_step = 1e-7
+        self._c_settings = c_settings
+
+        c_data = ffi.new("mbs_data *")
+        self._t = buf(1)
+        self.z, self.zd, self.zdd = buf(nd), buf(nd), buf(nd)
+        self.actuator_forces = buf(na)
+        self._lambda = buf(nr)
+        c_data.t = ptr(self._t)
+        c_data.z, c_data.zd, c_data.zdd = ptr(self.z), ptr(self.zd), ptr(self.zdd)
+        c_data.actuator_force = ptr(self.actuator_forces)
+        c_data.__setattr__("lambda", ptr(self._lambda))
+        self._ws = {}
+        sizes = {"rot": 9 * nb, "pos": 3 * nb, "axis": 3 * nb, "jpoint": 3 * nb, "b": 6 * nb, "Z": 6 * nb,
+                 "Zd0": 6 * nb, "g": 3 * nb, "gd": 3 * nb, "Mbar": 36 * nb, "Qbar": 6 * nb, "Msum": 36 * nb,
+                 "Psum": 6 * nb, "mpos": 3 * nm, "mvel": 3 * nm, "macc0": 3 * nm, "act_length": na,
+                 "act_rate": na, "spring_length": ns, "spring_rate": ns, "M": nd * nd, "Q": nd,
+                 "Phi": nr, "Phid": nr, "Phizd_zd": nr, "Phiz": nr * nd, "A": nd * nd, "W": nd * nd,
+                 "T": nd * nd, "work": 20 * nd + 4 * nr + 6}
+        for field, size in sizes.items():
+            self._ws[field] = buf(size)
+            setattr(c_data, field, ptr(self._ws[field]))
+        self._c_data = c_data
+        # scratch for the helpers (not used by the step)
+        self._zdd_out = buf(nd)
+        self._Lz = buf(na * nd)
+        self._energy = buf(2)
+        # the hot path, bound once
+        self._rk4 = lib.mbs_step_rk4
+        self._trap = lib.mbs_step_trapezoidal
+        self.set_state(model.initial_z, model.initial_zd)
+
+    # ------------------------------------------------------------ state
+    @property
+    def t(self) -> float:
+        return float(self._t[0])
+
+    @t.setter
+    def t(self, value: float):
+        self._t[0] = value
+
+    def set_state(self, z, zd=None, t: float = 0.0):
+        """Set joint coordinates, rates (default zero) and time; invalidates stored accelerations."""
+        nd = self.model.n_dof
+        z = np.asarray(z, dtype=float).reshape(-1)
+        zd = np.zeros(nd) if zd is None else np.asarray(zd, dtype=float).reshape(-1)
+        if z.shape != (nd,) or zd.shape != (nd,):
+            raise ValueError(f"z and zd must have {nd} entries ({', '.join(self.model.coordinate_names)}), "
+                             f"got {z.shape} and {zd.shape}")
+        self.z[:] = z
+        self.zd[:] = zd
+        self._t[0] = t
+        self._lambda[:] = 0.0
+        self._c_data.zdd_valid = 0
+
+    def _check(self, code: int, what: str):
+        if code:
+            raise SimulationError(f"{what} at t = {self.t:.6g} s: {_ERRORS.get(code, f'error {code}')}")
+
+    # ------------------------------------------------------------ integration
+    def step_rk4(self, h: float) -> None:
+        """One classical RK4 step of length h (s), actuator forces held; projections included."""
+        code = self._rk4(self._c_model, self._c_settings, self._c_data, h)
+        if code:
+            self._check(code, "RK4 step")
+
+    def step_trapezoidal(self, h: float) -> None:
+        """One implicit trapezoidal step (index-3 augmented Lagrangian with projections, ALi3-P)."""
+        code = self._trap(self._c_model, self._c_settings, self._c_data, h)
+        if code:
+            self._check(code, "trapezoidal step")
+
+    @property
+    def newton_iterations(self) -> int:
+        """Newton iterations taken by the last trapezoidal step."""
+        return int(self._c_data.last_iterations)
+
+    # ------------------------------------------------------------ evaluations
+    def _pointer(self, arr):
+        return self._ffi.cast("double *", self._ffi.from_buffer(arr))
+
+    def _vector(self, x, n, name):
+        arr = np.ascontiguousarray(np.asarray(x, dtype=float).reshape(-1))
+        if arr.shape != (n,):
+            raise ValueError(f"{name} must have {n} entries, got shape {arr.shape}")
+        return arr
+
+    def accelerations(self, z, zd, forces=None) -> np.ndarray:
+        """Joint accelerations zdd for state (z, zd) and actuator forces (default: sim.actuator_forces)."""
+        nd, na = self.model.n_dof, len(self.model.actuators)
+        z, zd = self._vector(z, nd, "z"), self._vector(zd, nd, "zd")
+        f = self.actuator_forces if forces is None else self._vector(forces, na, "forces")
+        f = np.ascontiguousarray(f) if na else np.zeros(1)
+        out = np.zeros(max(nd, 1))
+        self._check(self._lib.mbs_accelerations(self._c_model, self._c_settings, self._c_data, self._pointer(z),
+                                                self._pointer(zd), self._pointer(f), self._pointer(out)),
+                    "acceleration evaluation")
+        return out[:nd].copy()
+
+    def _evaluate(self, z, zd, forces, flags):
+        nd, na = self.model.n_dof, len(self.model.actuators)
+        z, zd = self._vector(z, nd, "z"), self._vector(zd, nd, "zd")
+        f = np.zeros(max(na, 1)) if forces is None else np.ascontiguousarray(self._vector(forces, na, "forces"))
+        self._lib.mbs_evaluate(self._c_model, self._c_data, self._pointer(z), self._pointer(zd),
+                               self._pointer(f), flags)
+
+    def mass_matrix(self, z=None) -> np.ndarray:
+        """R^T M R at z (default: current)."""
+        nd = self.model.n_dof
+        z = self.z if z is None else z
+        self._evaluate(z, np.zeros(nd), None, self._lib.MBS_EVAL_MASS)
+        return self._ws["M"][: nd * nd].reshape(nd, nd).copy()
+
+    def generalized_forces(self, z=None, zd=None, forces=None) -> np.ndarray:
+        """R^T (Q - C - M Rdot zd): gravity, elements, loads, actuators and velocity terms in joint space."""
+        nd = self.model.n_dof
+        z = self.z if z is None else z
+        zd = self.zd if zd is None else zd
+        forces = self.actuator_forces if forces is None else forces
+        self._evaluate(z, zd, forces, self._lib.MBS_EVAL_FORCE)
+        return self._ws["Q"][:nd].copy()
+
+    def constraints(self, z=None, zd=None):
+        """(Phi, Phi_z, Phi_dot) of the cut joints at (z, zd) (default: current state)."""
+        nd, nr = self.model.n_dof, self.model.n_cut_rows
+        z = self.z if z is None else z
+        zd = self.zd if zd is None else zd
+        self._evaluate(z, zd, None, self._lib.MBS_EVAL_CONSTRAINTS)
+        return (self._ws["Phi"][:nr].copy(), self._ws["Phiz"][: nr * nd].reshape(nr, nd).copy(),
+                self._ws["Phid"][:nr].copy())
+
+    def constraint_violation(self) -> float:
+        """max |Phi| (m) of the cut joints at the current state; 0 for open trees."""
+        if self.model.n_cut_rows == 0:
+            return 0.0
+        return float(np.max(np.abs(self.constraints()[0])))
+
+    def actuator_lengths_rates(self):
+        """(L, Ldot): pin-to-pin lengths (m) and rates (m/s) of the actuators at the current state."""
+        na = len(self.model.actuators)
+        self._evaluate(self.z, self.zd, None, 0)
+        return self._ws["act_length"][:na].copy(), self._ws["act_rate"][:na].copy()
+
+    def actuator_jacobian(self, z=None) -> np.ndarray:
+        """dL/dz (n_actuators x n_dof): the same kinematics that maps actuator forces to joint space."""
+        nd, na = self.model.n_dof, len(self.model.actuators)
+        z = np.ascontiguousarray(self.z if z is None else self._vector(z, nd, "z"), dtype=float)
+        self._lib.mbs_actuator_jacobian(self._c_model, self._c_data, self._pointer(z), self._pointer(self._Lz))
+        return self._Lz[: na * nd].reshape(na, nd).copy()
+
+    def marker_positions(self) -> dict[str, np.ndarray]:
+        """Global positions (m) of every marker at the current state, for drawing the machine."""
+        self._evaluate(self.z, self.zd, None, 0)
+        pos = self._ws["mpos"]
+        return {m.name: pos[3 * k: 3 * k + 3].copy() for k, m in enumerate(self.model.markers)}
+
+    def body_poses(self):
+        """{body: (rotation 3x3, translation 3)} mapping reference-pose points to current ones."""
+        self._evaluate(self.z, self.zd, None, 0)
+        rot, pos = self._ws["rot"], self._ws["pos"]
+        return {b.name: (rot[9 * k: 9 * k + 9].reshape(3, 3).copy(), pos[3 * k: 3 * k + 3].copy())
+                for k, b in enumerate(self.model.bodies)}
+
+    def energy(self):
+        """(kinetic, potential) in J at the current state; potential = gravity + springs."""
+        self._lib.mbs_energy(self._c_model, self._c_data, self._pointer(self._energy))
+        return float(self._energy[0]), float(self._energy[1])
+
+    # ------------------------------------------------------------ initial conditions
+    def solve_loop_closure(self, z_guess, fixed=(), tol: float = 1e-12, max_iter: int = 50) -> np.ndarray:
+        """Newton (least-norm Gauss-Newton) on the cut-joint constraints Phi(z) = 0,
+        keeping the coordinates named in `fixed` at their guessed values."""
+        model = self.model
+        z = self._vector(z_guess, model.n_dof, "z_guess").copy()
+        if model.n_cut_rows == 0:
+            return z
+        fixed_idx = {model.coordinate_index(n) for n in fixed}
+        free = [k for k in range(model.n_dof) if k not in fixed_idx]
+        zero = np.zeros(model.n_dof)
+        for _ in range(max_iter):
+            phi, phiz, _ = self.constraints(z, zero)
+            if np.max(np.abs(phi)) < tol:
+                return z
+            step, *_ = np.linalg.lstsq(phiz[:, free], -phi, rcond=None)
+            z[free] += step
+        phi = self.constraints(z, zero)[0]
+        raise SimulationError(f"loop closure did not converge: max |Phi| = {np.max(np.abs(phi)):.3e} m after "
+                              f"{max_iter} Newton iterations (fixed: {', '.join(fixed) or 'none'}); "
+                              "start from a guess nearer an assembled pose")
+
+    def static_actuator_forces(self, z, rtol: float = 1e-8) -> np.ndarray:
+        """Actuator forces (N) that hold pose z at rest under gravity, springs and loads.
+
+        Solves L_z^T F - Phi_z^T lambda = -Q(z, 0) in least squares (minimum norm
+        if the actuators are redundant); raises if no forces can hold the pose."""
+        model = self.model
+        nd, na = model.n_dof, len(model.actuators)
+        z = self._vector(z, nd, "z")
+        Q = self.generalized_forces(z, np.zeros(nd), np.zeros(na))
+        columns = [self.actuator_jacobian(z).T] if na else []
+        if model.n_cut_rows:
+            columns.append(-self.constraints(z, np.zeros(nd))[1].T)
+        if not columns:
+            raise SimulationError("the model has no actuators to hold a pose")
+        A = np.hstack(columns)
+        x, *_ = np.linalg.lstsq(A, -Q, rcond=None)
+        residual = A @ x + Q
+        scale = max(np.max(np.abs(Q)), 1.0)
+        if np.max(np.abs(residual)) > rtol * scale:
+            worst = int(np.argmax(np.abs(residual)))
+            raise SimulationError(
+                f"the actuators cannot hold pose z = {np.round(z, 6).tolist()}: unbalanced generalized force "
+                f"{residual[worst]:.4g} on coordinate {model.coordinate_names[worst]!r}; a coordinate that no "
+                "actuator drives needs a joint force element or a different pose")
+        return x[:na].copy()
+
+    def static_equilibrium(self, z_guess, forces=None, tol: float = 1e-9, max_iter: int = 50) -> np.ndarray:
+        """Pose z at rest with the given actuator forces: Newton on Q(z, 0) = 0 (open trees)."""
+        model = self.model
+        if model.n_cut_rows:
+            raise NotImplementedError("static_equilibrium with cut joints: use static_actuator_forces")
+        nd = model.n_dof
+        z = self._vector(z_guess, nd, "z_guess").copy()
+        forces = self.actuator_forces.copy() if forces is None else np.asarray(forces, dtype=float)
+        zero = np.zeros(nd)
+        for _ in range(max_iter):
+            Q = self.generalized_forces(z, zero, forces)
+            if np.max(np.abs(Q)) < tol * max(1.0, np.max(np.abs(self.generalized_forces(z, zero, forces * 0)))):
+                return z
+            K = np.empty((nd, nd))
+            for c in range(nd):
+                dz = np.zeros(nd)
+                dz[c] = 1e-7
+                K[:, c] = (self.generalized_forces(z + dz, zero, forces) - Q) / 1e-7
+            z = z - np.linalg.solve(K, Q)
+        raise SimulationError("static equilibrium did not converge")
