@@ -1,0 +1,111 @@
+"""Signal analysis of seed 001 §IV: overshoot amplitudes D1, D2 of a step
+response (Table IV) and the amplitude at the input frequency (Figs. 5 and 7)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Overshoots:
+    """D1: first peak above the settled value, D2: the next peak in the same
+    direction, one oscillation period later (Pa). D1/D2 is the decay ratio of one
+    period; log_decrement = ln(D1/D2) and damping_ratio = δ/√(4π²+δ²) follow from
+    a linear second-order response."""
+    settled: float
+    d1: float
+    d2: float
+    t1: float
+    t2: float
+
+    @property
+    def ratio(self) -> float:
+        return self.d1 / self.d2 if self.d2 > 0 else math.inf
+
+    @property
+    def log_decrement(self) -> float:
+        return math.log(self.ratio) if self.d2 > 0 else math.inf
+
+    @property
+    def damping_ratio(self) -> float:
+        d = self.log_decrement
+        return d / math.sqrt(4 * math.pi ** 2 + d * d) if math.isfinite(d) else 1.0
+
+    @property
+    def period(self) -> float:
+        return self.t2 - self.t1
+
+
+def _local_maxima(y: np.ndarray) -> np.ndarray:
+    """Indices of strict interior local maxima (plateaus count once, at their start)."""
+    dy = np.diff(y)
+    # sign changes + to − (skip zero slopes by carrying the previous sign)
+    s = np.sign(dy)
+    for k in range(1, s.size):
+        if s[k] == 0:
+            s[k] = s[k - 1]
+    return np.nonzero((s[:-1] > 0) & (s[1:] < 0))[0] + 1
+
+
+def step_overshoots(t: np.ndarray, y: np.ndarray, t_step: float, settle_fraction: float = 0.2,
+                    direction: int | None = None) -> Overshoots:
+    """D1, D2 of the response y(t) to a step applied at t_step.
+
+    The settled value is the mean of y over the last ``settle_fraction`` of the
+    record; the direction of the first overshoot is that of the first large
+    excursion after the step, unless given (+1: peaks above, −1: troughs below).
+    Peaks smaller than 2 % of the first one are treated as noise."""
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    after = t >= t_step
+    ta, ya = t[after], y[after]
+    n_settle = max(2, int(settle_fraction * ta.size))
+    settled = float(np.mean(ya[-n_settle:]))
+    dev = ya - settled
+    if direction is None:
+        k = int(np.argmax(np.abs(dev[: max(1, ta.size - n_settle)])))
+        direction = 1 if dev[k] >= 0 else -1
+    d = direction * dev
+    peaks = _local_maxima(d)
+    peaks = peaks[d[peaks] > 0]
+    if peaks.size == 0:
+        return Overshoots(settled, 0.0, 0.0, math.nan, math.nan)
+    first = peaks[np.argmax(d[peaks] >= 0.5 * d[peaks].max())]  # the first substantial peak
+    later = peaks[(peaks > first) & (d[peaks] > 0.02 * d[first])]
+    if later.size == 0:
+        return Overshoots(settled, float(d[first]), 0.0, float(ta[first]), math.nan)
+    second = later[0]
+    return Overshoots(settled, float(d[first]), float(d[second]), float(ta[first]), float(ta[second]))
+
+
+def amplitude_at(t: np.ndarray, y: np.ndarray, frequency: float, skip_periods: float = 2.0) -> float:
+    """Amplitude of the component of y at ``frequency`` (Hz), from the discrete
+    Fourier coefficient over a whole number of periods after ``skip_periods``
+    periods of transient: for y = A sin(2πft + φ) + c it returns A exactly
+    (up to sampling), since the window holds whole periods."""
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    period = 1.0 / frequency
+    t0 = t[0] + skip_periods * period
+    n_periods = math.floor((t[-1] - t0) / period + 1e-9)
+    if n_periods < 1:
+        raise ValueError(f"record of {t[-1] - t[0]:g} s is too short for {frequency:g} Hz "
+                         f"after {skip_periods:g} transient periods")
+    window = (t >= t0) & (t < t0 + n_periods * period - 1e-12)
+    tw, yw = t[window], y[window]
+    yw = yw - yw.mean()
+    c = np.exp(-2j * math.pi * frequency * tw)
+    return float(2.0 * abs(np.sum(yw * c)) / tw.size)
+
+
+def spectrum(t: np.ndarray, y: np.ndarray, t_start: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Single-sided amplitude spectrum (Hz, same unit as y) of y after t_start (Fig. 5)."""
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    sel = t >= t_start
+    ys = y[sel] - y[sel].mean()
+    dt = float(np.median(np.diff(t[sel])))
+    amp = 2.0 * np.abs(np.fft.rfft(ys)) / ys.size
+    return np.fft.rfftfreq(ys.size, dt), amp

@@ -1,0 +1,136 @@
+"""The public entry point of a single co-simulation run: ``run_cosim``."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from .binding import Binding, binding_of
+from .errors import CosimError
+from .fmu_cache import ensure_fmu
+from .inputs import Commands, read_commands_csv, step_input
+from .master import DEFAULT_SCHEME, CoSimulation, RunResult, Scheme, format_summary, write_summary
+from .progress import Progress
+from .results import ResultsWriter
+
+
+def load_machine(model=None):
+    """(model, binding, path) from a model file path, a loaded Model, or None (the shipped jib crane)."""
+    from .multibody import ModelFileError, load_model
+
+    if model is None:
+        from hydrocosim_models import model_path
+        model = model_path("jib_crane")
+    if isinstance(model, (str, Path)):
+        path = Path(model)
+        try:
+            loaded = load_model(path)
+        except ModelFileError as e:
+            raise CosimError(str(e)) from None
+        return loaded, binding_of(loaded, path), path
+    path = Path(getattr(model, "source", "model"))
+    return model, binding_of(model, path), path
+
+
+def resolve_fmu(binding: Binding, fmu=None, preset: str | None = None, fmu_values: dict | None = None,
+                log=None) -> Path:
+    """The FMU to run: ``fmu`` if given, else the binding's model built (cached) with the preset."""
+    if fmu is not None:
+        path = Path(fmu)
+        if not path.is_file():
+            raise CosimError(f"FMU {path}: no such file")
+        return path
+    source = binding.fmu_model()
+    if source is None:
+        raise CosimError(f"{binding.source}: [cosim] names no 'fmu' to build; pass an FMU file (--fmu)")
+    preset = preset if preset is not None else binding.default_preset
+    return ensure_fmu(source, preset, fmu_values, log=log)
+
+
+def default_commands(binding: Binding) -> Commands:
+    """The binding's step input (seed 001 Fig. 4a), or all valves at 0 V if it names none."""
+    st = binding.studies
+    valve = st.valve or (binding.command_names[0] if binding.command_names else None)
+    if valve is None:
+        return Commands({})
+    return step_input(valve, st.step_amplitude, st.step_start, st.step_end)
+
+
+def as_commands(inputs, binding: Binding) -> Commands:
+    if inputs is None:
+        return default_commands(binding)
+    if isinstance(inputs, Commands):
+        return inputs
+    if isinstance(inputs, (str, Path)):
+        return read_commands_csv(inputs)
+    if isinstance(inputs, dict):
+        return Commands(inputs)
+    raise CosimError(f"inputs must be Commands, a dict valve → signal or a CSV path, got {type(inputs).__name__}")
+
+
+def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, duration: float | None = None,
+              macro_step: float | None = None, scheme: Scheme | str = DEFAULT_SCHEME,
+              parameters: dict | None = None, output_dir=None, plots: bool = True,
+              progress: bool | None = None, record_every: int = 1, z0=None,
+              equilibrium: bool = True, fmu_values: dict | None = None, log=None) -> RunResult:
+    """Co-simulate a machine with its hydraulics FMU.
+
+    model: model file path, loaded Model, or None for the shipped jib crane.
+    fmu: FMU file; default: the FMU named by the model's [cosim] table, built into
+        the cache with ``preset`` (default the binding's default_preset) and ``fmu_values``.
+    inputs: Commands, {valve: signal}, a CSV path (time,lift.u,tilt.u), or None for the
+        binding's step input. duration, macro_step in s (defaults from the binding).
+    scheme: Scheme or text 'COUPLING[/FORCES][+CORRECTIONS]'.
+    parameters: FMU parameters set at start (after the binding's).
+    output_dir: if given, results.csv (written incrementally), summary.json and PNG plots.
+    progress: progress bar on stderr (default: when stderr is a terminal).
+    Returns a RunResult (columns, data, summary; .error holds a DivergenceError if the
+    run stopped early — its rows up to then are kept)."""
+    model, binding, model_file = load_machine(model)
+    commands = as_commands(inputs, binding)
+    duration = binding.duration if duration is None else float(duration)
+    macro_step = binding.macro_step if macro_step is None else float(macro_step)
+    if not macro_step > 0:
+        raise CosimError(f"macro step {macro_step:g} s must be > 0")
+    if not duration > 0:
+        raise CosimError(f"duration {duration:g} s must be > 0")
+    if macro_step > duration:
+        raise CosimError(f"macro step {macro_step:g} s is larger than the run ({duration:g} s); "
+                         f"allowed: 0 < macro step ≤ duration")
+    scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
+    fmu_path = resolve_fmu(binding, fmu, preset, fmu_values, log=log)
+    from .slave import FmuSlave
+
+    slave = FmuSlave(fmu_path)
+    writer = None
+    try:
+        cs = CoSimulation(model, binding, slave)
+        cs.start(z0=z0, parameters=parameters, equilibrium=equilibrium)
+        out = Path(output_dir) if output_dir is not None else None
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            writer = ResultsWriter(out / "results.csv", cs.columns())
+        show = sys.stderr.isatty() if progress is None else bool(progress)
+        bar = Progress(duration, label="cosim ", enabled=show)
+        snaps = tuple(duration * f for f in (0.0, 0.25, 0.5, 0.75, 1.0)) if plots and out is not None else ()
+        try:
+            result = cs.run(commands, duration, macro_step, scheme, writer=writer, progress=bar,
+                            record_every=record_every, snapshot_times=snaps)
+        finally:
+            bar.close()
+    finally:
+        if writer is not None:
+            writer.close()
+        slave.close()
+    result.summary["model"] = str(model_file)
+    result.output_dir = out
+    if out is not None:
+        result.files["results"] = out / "results.csv"
+        write_summary(out / "summary.json", result.summary)
+        result.files["summary"] = out / "summary.json"
+        if plots and result.data.shape[0] > 1:
+            from .plots import plot_run
+            result.files.update(plot_run(result, model, binding, out))
+    return result
+
+
+__all__ = ["run_cosim", "load_machine", "resolve_fmu", "default_commands", "format_summary"]

@@ -1,0 +1,272 @@
+"""The machine ↔ FMU binding: the ``[cosim]`` table of a model file.
+
+The binding is data, by FMU variable name, so the master runs any FMI 2.0
+Co-Simulation FMU against any model file. Schema (all names are FMU variable
+names unless said otherwise; see models/jib_crane.toml for the crane)::
+
+    [cosim]
+    fmu = "jib-hydraulics"          # fmu_build model name, or a variable-table TOML path
+                                    # relative to the model file; built on demand
+    presets = ["oil-1.9", ...]      # fmu_build presets the studies sweep (optional)
+    default_preset = "oil-1.9"      # preset of a plain run (optional)
+    parameters = { "pump.p" = 80e5 }  # FMU parameters set before initialization (optional)
+    record = ["lift.pA", ...]       # FMU outputs written to the results (default: all outputs)
+    macro_step = 1e-3               # s, default macro step (optional)
+    duration = 10.0                 # s, default run length (optional)
+
+    [[cosim.actuators]]             # one per bound actuator of the mechanics
+    actuator = "lift"               # actuator name in the model file
+    stroke = "lift.x"               # input ← stroke x = L − closed_length (m)
+    rate = "lift.v"                 # input ← dx/dt = dL/dt (m/s)
+    force = "lift.F"                # output → actuator force (N, > 0 pushes the ends apart)
+    command = "lift.u"              # input ← valve command (V) (optional)
+    stroke_parameter = "lift.stroke"  # parameter ← the actuator's stroke (one source of truth; optional)
+    pressures = ["lift.pA", "lift.pB"]  # outputs checked against the pressure limits (optional)
+    [cosim.actuators.equilibrium]   # consistent start (optional): solve a parameter so that
+    push = "lift.pA0"               #   the FMU's initial force equals the static force; `push`
+    pull = "lift.pB0"               #   when that force pushes, `pull` when it pulls (optional);
+    other = "tank.p"                #   the other chamber's parameter gets `other`: Pa or a
+                                    #   parameter name (optional)
+
+    [cosim.limits]                  # divergence checks (all optional)
+    min_pressure = 1e3              # Pa abs, or a parameter name (the cavitation floor)
+    relief_pressure = "pump.p"      # Pa abs, or a parameter name
+    pressure_margin = 100e5         # Pa above relief_pressure still accepted
+    constraint_tolerance = 1e-4     # m, closed-loop constraint violation
+
+    [cosim.studies]                 # what sweep-air / freq-response excite and observe
+    valve = "lift.u"; response = "lift.pA"
+    step_amplitude = 10.0; step_start = 1.0; step_end = 4.0   # V, s, s (step_end optional)
+    sine_amplitude = 10.0; frequencies = [0.5, 1.0, ...]      # V, Hz
+"""
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import CosimError
+
+_TOP_KEYS = {"fmu", "presets", "default_preset", "parameters", "record", "macro_step", "duration",
+             "actuators", "limits", "studies"}
+_ACTUATOR_KEYS = {"actuator", "stroke", "rate", "force", "command", "stroke_parameter", "pressures",
+                  "equilibrium"}
+_EQUILIBRIUM_KEYS = {"push", "pull", "other"}
+_LIMIT_KEYS = {"min_pressure", "relief_pressure", "pressure_margin", "constraint_tolerance"}
+_STUDY_KEYS = {"valve", "response", "step_amplitude", "step_start", "step_end", "sine_amplitude",
+               "frequencies", "sine_duration", "step_duration"}
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    push: str
+    pull: str | None = None
+    other: str | float | None = None
+
+
+@dataclass(frozen=True)
+class ActuatorBinding:
+    actuator: str
+    stroke: str
+    rate: str
+    force: str
+    command: str | None = None
+    stroke_parameter: str | None = None
+    pressures: tuple[str, ...] = ()
+    equilibrium: Equilibrium | None = None
+
+
+@dataclass(frozen=True)
+class Limits:
+    min_pressure: str | float = 1e3
+    relief_pressure: str | float | None = None
+    pressure_margin: float = 100e5
+    constraint_tolerance: float = 1e-4
+
+
+@dataclass(frozen=True)
+class Studies:
+    valve: str | None = None
+    response: str | None = None
+    step_amplitude: float = 10.0
+    step_start: float = 1.0
+    step_end: float | None = None
+    step_duration: float = 10.0
+    sine_amplitude: float = 10.0
+    sine_duration: float = 10.0
+    frequencies: tuple[float, ...] = (0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0)
+
+
+@dataclass(frozen=True)
+class Binding:
+    source: str
+    fmu: str | None
+    actuators: tuple[ActuatorBinding, ...]
+    presets: tuple[str, ...] = ()
+    default_preset: str | None = None
+    parameters: dict = field(default_factory=dict)
+    record: tuple[str, ...] | None = None
+    macro_step: float = 1e-3
+    duration: float = 10.0
+    limits: Limits = Limits()
+    studies: Studies = Studies()
+    folder: Path | None = None
+
+    @property
+    def command_names(self) -> list[str]:
+        return [a.command for a in self.actuators if a.command]
+
+    def fmu_model(self) -> str | Path | None:
+        """The fmu_build model: a registered name, or a table path resolved against the model file."""
+        if self.fmu is None:
+            return None
+        if self.fmu.endswith(".toml") and self.folder is not None:
+            return (self.folder / self.fmu).resolve()
+        return self.fmu
+
+
+def _unknown_keys(where: str, given, allowed) -> None:
+    bad = sorted(set(given) - set(allowed))
+    if bad:
+        hints = []
+        for k in bad:
+            close = difflib.get_close_matches(k, sorted(allowed), n=1)
+            hints.append(f"{k!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
+        raise CosimError(f"{where}: unknown key(s) {', '.join(hints)}; allowed: {', '.join(sorted(allowed))}")
+
+
+def _name(where: str, value, key: str, required: bool = True) -> str | None:
+    if value is None:
+        if required:
+            raise CosimError(f"{where}: needs '{key}' (an FMU variable name)")
+        return None
+    if not isinstance(value, str) or not value:
+        raise CosimError(f"{where}: '{key}' must be an FMU variable name (a string), got {value!r}")
+    return value
+
+
+def _number(where: str, value, key: str, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise CosimError(f"{where}: '{key}' must be a number, got {value!r}")
+    if positive and not value > 0:
+        raise CosimError(f"{where}: '{key}' = {value!r} must be > 0")
+    return float(value)
+
+
+def _name_or_number(where: str, value, key: str):
+    if isinstance(value, str):
+        return value
+    return _number(where, value, key)
+
+
+def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = None,
+                  actuator_names: list[str] | None = None) -> Binding:
+    """Check and parse a raw ``[cosim]`` table; ``actuator_names`` are the model's actuators."""
+    where = f"{source}: [cosim]"
+    if not isinstance(table, dict):
+        raise CosimError(f"{where} must be a table")
+    _unknown_keys(where, table, _TOP_KEYS)
+    raw_actuators = table.get("actuators")
+    if not isinstance(raw_actuators, list) or not raw_actuators:
+        raise CosimError(f"{where}: needs at least one [[cosim.actuators]] entry")
+    actuators = []
+    seen = set()
+    for k, raw in enumerate(raw_actuators):
+        w = f"{where} actuators[{k}]"
+        if not isinstance(raw, dict):
+            raise CosimError(f"{w} must be a table")
+        _unknown_keys(w, raw, _ACTUATOR_KEYS)
+        name = raw.get("actuator")
+        if not isinstance(name, str):
+            raise CosimError(f"{w}: needs 'actuator' (the name of an actuator of the model)")
+        if actuator_names is not None and name not in actuator_names:
+            close = difflib.get_close_matches(name, actuator_names, n=2)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise CosimError(f"{w}: the model has no actuator {name!r}{hint}; "
+                             f"actuators: {', '.join(actuator_names)}")
+        if name in seen:
+            raise CosimError(f"{w}: actuator {name!r} is bound twice")
+        seen.add(name)
+        w = f"{where} actuator {name!r}"
+        eq = None
+        if "equilibrium" in raw:
+            e = raw["equilibrium"]
+            if not isinstance(e, dict):
+                raise CosimError(f"{w}: 'equilibrium' must be a table")
+            _unknown_keys(f"{w} equilibrium", e, _EQUILIBRIUM_KEYS)
+            eq = Equilibrium(push=_name(f"{w} equilibrium", e.get("push"), "push"),
+                             pull=_name(f"{w} equilibrium", e.get("pull"), "pull", required=False),
+                             other=(_name_or_number(f"{w} equilibrium", e["other"], "other")
+                                    if "other" in e else None))
+        pressures = raw.get("pressures", [])
+        if not isinstance(pressures, list) or not all(isinstance(p, str) for p in pressures):
+            raise CosimError(f"{w}: 'pressures' must be a list of FMU output names")
+        actuators.append(ActuatorBinding(
+            actuator=name,
+            stroke=_name(w, raw.get("stroke"), "stroke"),
+            rate=_name(w, raw.get("rate"), "rate"),
+            force=_name(w, raw.get("force"), "force"),
+            command=_name(w, raw.get("command"), "command", required=False),
+            stroke_parameter=_name(w, raw.get("stroke_parameter"), "stroke_parameter", required=False),
+            pressures=tuple(pressures), equilibrium=eq))
+
+    params = table.get("parameters", {})
+    if not isinstance(params, dict):
+        raise CosimError(f"{where}: 'parameters' must be a table of FMU parameter = value")
+    for k, v in params.items():
+        _number(f"{where} parameters", v, k)
+    record = table.get("record")
+    if record is not None and (not isinstance(record, list) or not all(isinstance(r, str) for r in record)):
+        raise CosimError(f"{where}: 'record' must be a list of FMU output names")
+    presets = table.get("presets", [])
+    if not isinstance(presets, list) or not all(isinstance(p, str) for p in presets):
+        raise CosimError(f"{where}: 'presets' must be a list of fmu_build preset names")
+
+    lim = table.get("limits", {})
+    _unknown_keys(f"{where} limits", lim, _LIMIT_KEYS)
+    limits = Limits(
+        min_pressure=_name_or_number(f"{where} limits", lim.get("min_pressure", 1e3), "min_pressure"),
+        relief_pressure=(_name_or_number(f"{where} limits", lim["relief_pressure"], "relief_pressure")
+                         if "relief_pressure" in lim else None),
+        pressure_margin=_number(f"{where} limits", lim.get("pressure_margin", 100e5), "pressure_margin"),
+        constraint_tolerance=_number(f"{where} limits", lim.get("constraint_tolerance", 1e-4),
+                                     "constraint_tolerance", positive=True))
+
+    st = table.get("studies", {})
+    _unknown_keys(f"{where} studies", st, _STUDY_KEYS)
+    defaults = Studies()
+    freqs = st.get("frequencies", list(defaults.frequencies))
+    if not isinstance(freqs, list) or not freqs:
+        raise CosimError(f"{where} studies: 'frequencies' must be a non-empty list of Hz")
+    studies = Studies(
+        valve=_name(f"{where} studies", st.get("valve"), "valve", required=False),
+        response=_name(f"{where} studies", st.get("response"), "response", required=False),
+        step_amplitude=_number(f"{where} studies", st.get("step_amplitude", defaults.step_amplitude), "step_amplitude"),
+        step_start=_number(f"{where} studies", st.get("step_start", defaults.step_start), "step_start"),
+        step_end=(_number(f"{where} studies", st["step_end"], "step_end") if "step_end" in st else None),
+        step_duration=_number(f"{where} studies", st.get("step_duration", defaults.step_duration),
+                              "step_duration", positive=True),
+        sine_amplitude=_number(f"{where} studies", st.get("sine_amplitude", defaults.sine_amplitude), "sine_amplitude"),
+        sine_duration=_number(f"{where} studies", st.get("sine_duration", defaults.sine_duration),
+                              "sine_duration", positive=True),
+        frequencies=tuple(_number(f"{where} studies", f, "frequencies", positive=True) for f in freqs))
+
+    fmu = table.get("fmu")
+    if fmu is not None and not isinstance(fmu, str):
+        raise CosimError(f"{where}: 'fmu' must be an fmu_build model name or a variable-table path")
+    return Binding(
+        source=source, fmu=fmu, actuators=tuple(actuators), presets=tuple(presets),
+        default_preset=table.get("default_preset"), parameters=dict(params),
+        record=tuple(record) if record is not None else None,
+        macro_step=_number(where, table.get("macro_step", 1e-3), "macro_step", positive=True),
+        duration=_number(where, table.get("duration", 10.0), "duration", positive=True),
+        limits=limits, studies=studies, folder=folder)
+
+
+def binding_of(model, source: str | Path = "model") -> Binding:
+    """The binding of a loaded multibody model (its ``[cosim]`` table)."""
+    extra = getattr(model, "extra", None) or {}
+    if "cosim" not in extra:
+        raise CosimError(f"{source}: the model file has no [cosim] table binding it to an FMU")
+    folder = Path(source).resolve().parent if source else None
+    return parse_binding(extra["cosim"], str(source), folder, list(model.actuator_names))

@@ -1,0 +1,73 @@
+"""FMUs built on demand and kept in a cache folder, one file per (model, preset, values).
+
+The file name carries a hash of everything the FMU is made of — the variable
+table, every file in its folder, the fmu_build package (layer, generator) and
+the start values — so a change to any source gives a new file and a rebuild,
+and an unchanged one is reused. Folder: $HYDROCOSIM_FMU_CACHE, else
+$XDG_CACHE_HOME/hydrocosim/fmus, else ~/.cache/hydrocosim/fmus.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+from .errors import CosimError
+
+
+def cache_dir() -> Path:
+    env = os.environ.get("HYDROCOSIM_FMU_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "hydrocosim" / "fmus"
+
+
+def _source_files(table_folder: Path) -> list[Path]:
+    import fmu_build
+
+    files = [p for p in table_folder.iterdir() if p.is_file() and p.suffix in (".c", ".h", ".toml")]
+    pkg = Path(fmu_build.__file__).parent
+    files += [p for p in pkg.rglob("*") if p.is_file() and p.suffix in (".py", ".c", ".h", ".xml", ".html", ".txt")
+              and "__pycache__" not in p.parts]
+    return sorted(files)
+
+
+def fmu_fingerprint(model: str | Path, preset: str | None, values: dict | None) -> tuple[str, object]:
+    """(hash, table) of an FMU to build; errors in the model name or values are CosimErrors."""
+    from fmu_build.build import find_table, resolve_start_values
+    from fmu_build.table import TableError
+
+    try:
+        table = find_table(model)
+        applied = resolve_start_values(table, values, preset)
+    except TableError as e:
+        raise CosimError(str(e)) from None
+    h = hashlib.sha256()
+    for path in _source_files(table.folder):
+        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    h.update(json.dumps({"preset": preset, "values": applied}, sort_keys=True).encode())
+    return h.hexdigest()[:12], table
+
+
+def ensure_fmu(model: str | Path, preset: str | None = None, values: dict | None = None,
+               folder: str | Path | None = None, log=None) -> Path:
+    """Path of the FMU of ``model`` (fmu_build name or table path) with ``preset``/``values``,
+    building it into the cache folder if it is missing or its sources changed."""
+    from fmu_build.build import BuildError, build_fmu
+    from fmu_build.table import TableError
+
+    digest, table = fmu_fingerprint(model, preset, values)
+    folder = Path(folder) if folder is not None else cache_dir()
+    tag = f"_{preset}" if preset else ""
+    name = f"{table.identifier}{tag}-{digest}.fmu".replace("/", "_")
+    path = folder / name
+    if path.is_file():
+        return path
+    if log:
+        log(f"building FMU {name} into {folder} …")
+    try:
+        return build_fmu(model, folder, values=values, preset=preset, fmu_name=name)
+    except (TableError, BuildError) as e:
+        raise CosimError(f"cannot build the FMU of {model}: {e}") from None

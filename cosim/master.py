@@ -1,0 +1,521 @@
+"""The co-simulation master: the multibody mechanics (RK4, seed 001) coupled with
+an FMI 2.0 Co-Simulation FMU of the hydraulics through a macro step H.
+
+Per macro step t_k → t_k+1 = t0 + (k+1)·H the FMU receives each cylinder's
+stroke x = L − L_closed and rate, and the valve commands; it returns the rod
+forces (and pressures). The schemes (``Scheme``):
+
+* coupling "jacobi": both sides start from t_k data — the FMU gets x_k and the
+  rate ẋ_k, the mechanics the forces known at t_k. Both steps are independent.
+* coupling "gauss-seidel": the mechanics step first; the FMU then gets x_k and
+  the secant rate (x_k+1 − x_k)/H, so the cylinder the FMU moves linearly over
+  the step (issue 2: x(t) = x_k + v·(t − t_k)) ends exactly where the mechanics
+  put it.
+* forces "hold": the mechanics use F_k over the step (zero-order hold).
+  forces "extrapolate": the linear extrapolant of F_k−1, F_k at the step
+  midpoint, 1.5·F_k − 0.5·F_k−1, held over the step (second order for a force
+  held constant inside one RK4 step).
+* corrections n ≥ 1: after the step, roll back both sides (FMU state
+  save/restore) and redo it with the forces (F_k + F_k+1)/2 (trapezoidal in the
+  forces) and the secant rate of the corrected motion.
+
+All loops keep Python to the batched exchange: one fmi2SetReal, one fmi2DoStep,
+one fmi2GetReal and one compiled RK4 step of the mechanics per macro step.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .binding import ActuatorBinding, Binding
+from .errors import CosimError, DivergenceError
+from .inputs import Commands
+from .progress import Progress
+from .results import ResultsWriter
+
+COUPLINGS = ("jacobi", "gauss-seidel")
+FORCE_RULES = ("hold", "extrapolate")
+
+
+@dataclass(frozen=True)
+class Scheme:
+    coupling: str = "gauss-seidel"
+    forces: str = "extrapolate"
+    corrections: int = 0
+
+    def __post_init__(self):
+        if self.coupling not in COUPLINGS:
+            raise CosimError(f"scheme coupling {self.coupling!r} unknown; allowed: {', '.join(COUPLINGS)}")
+        if self.forces not in FORCE_RULES:
+            raise CosimError(f"scheme forces {self.forces!r} unknown; allowed: {', '.join(FORCE_RULES)}")
+        if not (isinstance(self.corrections, int) and 0 <= self.corrections <= 5):
+            raise CosimError(f"scheme corrections {self.corrections!r} out of range (allowed: 0 … 5)")
+
+    @property
+    def name(self) -> str:
+        s = f"{self.coupling}/{self.forces}"
+        return s + (f"+{self.corrections} correction{'s' if self.corrections > 1 else ''}" if self.corrections else "")
+
+    @classmethod
+    def parse(cls, text: str) -> "Scheme":
+        """From 'COUPLING[/FORCES][+N]', e.g. 'jacobi', 'gauss-seidel/hold', 'gauss-seidel/extrapolate+1'."""
+        if isinstance(text, Scheme):
+            return text
+        body, _, corr = text.partition("+")
+        coupling, _, forces = body.partition("/")
+        try:
+            n = int(corr) if corr else 0
+        except ValueError:
+            raise CosimError(f"scheme {text!r}: corrections after '+' must be a whole number") from None
+        return cls(coupling.strip(), (forces or "extrapolate").strip(), n)
+
+
+DEFAULT_SCHEME = Scheme()
+
+
+@dataclass
+class RunResult:
+    """What a run computed: the recorded columns (SI), the summary and where files went."""
+    columns: list[str]
+    data: np.ndarray
+    summary: dict
+    output_dir: Path | None = None
+    files: dict[str, Path] = field(default_factory=dict)
+    error: DivergenceError | None = None
+    snapshots: list[tuple[float, dict, dict]] = field(default_factory=list)  # (t, markers, body poses)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.data[:, self.columns.index(name)]
+        except ValueError:
+            raise KeyError(f"no column {name!r}; columns: {', '.join(self.columns)}") from None
+
+    @property
+    def time(self) -> np.ndarray:
+        return self["time"]
+
+
+class CoSimulation:
+    """A multibody Simulator bound to an FmuSlave by a Binding (the [cosim] table)."""
+
+    def __init__(self, model, binding: Binding, slave, simulator=None):
+        from .multibody import Simulator
+
+        self.model = model
+        self.binding = binding
+        self.slave = slave
+        self.sim = simulator if simulator is not None else Simulator(model)
+        names = list(model.actuator_names)
+        self.actuator_index = np.array([names.index(a.actuator) for a in binding.actuators], dtype=int)
+        self.closed_length = np.array([model.actuators[i].closed_length for i in self.actuator_index], float)
+        self.n_act = len(binding.actuators)
+        self.commands = binding.command_names
+        # Every name of the binding must exist in the FMU with the right causality (clear error otherwise).
+        for a in binding.actuators:
+            for name, role, caus in ((a.stroke, "input", ("input",)), (a.rate, "input", ("input",)),
+                                     (a.force, "output", ("output",))):
+                slave.variable(name, caus, f"{role} ({a.actuator} {'stroke' if name == a.stroke else 'rate' if name == a.rate else 'force'})")
+            if a.command:
+                slave.variable(a.command, ("input",), f"input ({a.actuator} valve command)")
+            if a.stroke_parameter:
+                slave.variable(a.stroke_parameter, ("parameter",), f"parameter ({a.actuator} stroke)")
+            for p in a.pressures:
+                slave.variable(p, ("output", "local"), f"output ({a.actuator} pressure)")
+            if a.equilibrium:
+                for p in (a.equilibrium.push, a.equilibrium.pull):
+                    if p:
+                        slave.variable(p, ("parameter",), f"parameter ({a.actuator} initial pressure)")
+                if isinstance(a.equilibrium.other, str):
+                    slave.variable(a.equilibrium.other, ("parameter",), f"parameter ({a.actuator} other chamber)")
+        for name in binding.parameters:
+            slave.variable(name, ("parameter",), "parameter (binding parameters)")
+        if binding.record is not None:
+            record = list(binding.record)
+            for name in record:
+                slave.variable(name, ("output", "local"), "output (record)")
+        else:
+            record = [v.name for v in slave.model_description.modelVariables
+                      if v.causality == "output" and v.type == "Real"]
+        forces = [a.force for a in binding.actuators]
+        self.record = [r for r in record if r not in forces]
+        self.pressure_names = [p for a in binding.actuators for p in a.pressures]
+        extra = [p for p in self.pressure_names if p not in self.record]
+        # Output buffer layout: forces first (contiguous slice for the mechanics), then the rest.
+        self.output_names = forces + self.record + extra
+        self.input_names = ([a.stroke for a in binding.actuators] + [a.rate for a in binding.actuators]
+                            + self.commands)
+        slave.bind(self.input_names, self.output_names)
+        self.pressure_index = [self.output_names.index(p) for p in self.pressure_names]
+        self.initial_parameters: dict[str, float] = {}
+        self.static_forces = None
+
+    # ---- start ------------------------------------------------------------
+    def _value(self, ref, parameters: dict) -> float:
+        if isinstance(ref, str):
+            return float(parameters.get(ref, self.slave.start_value(ref)))
+        return float(ref)
+
+    def start(self, z0=None, parameters: dict | None = None, equilibrium: bool = True) -> None:
+        """Put the crane at rest at z0 (default: the model's initial pose) and initialize the
+        FMU so that its initial cylinder forces equal the static forces that hold that pose.
+
+        Equilibrium (issue 4: a consistent start, no jump): the actuator forces that
+        hold z0 at rest come from the mechanics (static_actuator_forces); for each
+        actuator the binding names the chamber-pressure parameter solved for that force
+        (push side when it pushes, pull side when it pulls) and the value given to the
+        other chamber. The FMU's force is affine in the solved pressure (F = p_A·A_A −
+        p_B·A_B at rest), so a secant iteration on the FMU's own initial force output is
+        exact after two evaluations and needs no knowledge of the FMU's formulas; a third
+        initialization verifies it and is kept."""
+        sim = self.sim
+        z0 = np.array(self.model.initial_z if z0 is None else z0, float)
+        sim.set_state(z0, np.zeros_like(z0), 0.0)
+        params = dict(self.binding.parameters)
+        for a, i in zip(self.binding.actuators, self.actuator_index):
+            if a.stroke_parameter:
+                params[a.stroke_parameter] = float(self.model.actuators[i].stroke)
+        params.update(parameters or {})
+        L, _ = sim.actuator_lengths_rates()
+        x0 = np.asarray(L)[self.actuator_index] - self.closed_length
+        for a, x, i in zip(self.binding.actuators, x0, self.actuator_index):
+            stroke = float(self.model.actuators[i].stroke)
+            if not (-1e-9 <= x <= stroke + 1e-9):
+                raise CosimError(f"{self.binding.source}: actuator {a.actuator!r} starts at stroke {x:.4g} m, "
+                                 f"outside its range 0 … {stroke:g} m (check initial_z and closed_length)")
+        self._x0 = x0
+        solve = {}
+        if equilibrium and any(a.equilibrium for a in self.binding.actuators):
+            F_static = np.asarray(sim.static_actuator_forces(z0), float)[self.actuator_index]
+            self.static_forces = F_static
+            for j, a in enumerate(self.binding.actuators):
+                eq = a.equilibrium
+                if eq is None:
+                    continue
+                if F_static[j] >= 0 or eq.pull is None:
+                    unknown, other = eq.push, eq.pull
+                else:
+                    unknown, other = eq.pull, eq.push
+                if other and eq.other is not None:
+                    params[other] = self._value(eq.other, params)
+                solve[j] = unknown
+        if not solve:
+            self._initialize(params)
+            self.initial_parameters = params
+            return
+        target = self.static_forces
+        guess = {j: self._value(name, params) for j, name in solve.items()}
+        forces_at = {}
+        p_prev, F_prev = None, None
+        for iteration in range(8):
+            trial = dict(params)
+            trial.update({solve[j]: guess[j] for j in solve})
+            F = self._initialize(trial)
+            err = {j: F[j] - target[j] for j in solve}
+            scale = max(1.0, float(np.max(np.abs(target))))
+            if all(abs(e) <= 1e-7 * scale for e in err.values()):
+                self.initial_parameters = trial
+                return
+            new = {}
+            for j in solve:
+                if p_prev is None or F_prev[j] == F[j]:
+                    # first probe: a 10 bar change of the unknown pressure
+                    new[j] = guess[j] + (10e5 if err[j] < 0 else -10e5)
+                else:
+                    slope = (F[j] - F_prev[j]) / (guess[j] - p_prev[j])
+                    new[j] = guess[j] - err[j] / slope
+            p_prev, F_prev = dict(guess), F.copy()
+            guess = new
+            self.slave.reset()
+        raise CosimError(f"{self.binding.source}: could not find initial pressures that hold the start pose "
+                         f"(static forces {target} N, FMU forces {F} N)")
+
+    def _initialize(self, params: dict) -> np.ndarray:
+        s = self.slave
+        s.set_parameters(params)
+        na = self.n_act
+        s.inputs[:na] = self._x0
+        s.inputs[na:2 * na] = 0.0
+        s.inputs[2 * na:] = 0.0
+        s.initialize(0.0)
+        return np.array(s.outputs[:na])
+
+    # ---- run --------------------------------------------------------------
+    def columns(self) -> list[str]:
+        names = list(self.model.coordinate_names)
+        acts = [a.actuator for a in self.binding.actuators]
+        return (["time"] + names + [f"{n}.rate" for n in names]
+                + [f"{a}.stroke" for a in acts] + [f"{a}.strokeRate" for a in acts]
+                + [f"{a}.force" for a in acts] + list(self.commands) + self.record)
+
+    def run(self, commands: Commands, duration: float, macro_step: float, scheme: Scheme = DEFAULT_SCHEME,
+            writer: ResultsWriter | None = None, progress: Progress | None = None,
+            block_steps: int = 200, keep_in_memory: bool = True, record_every: int = 1,
+            snapshot_times: tuple[float, ...] = ()) -> RunResult:
+        H = float(macro_step)
+        duration = float(duration)
+        if not (math.isfinite(H) and H > 0):
+            raise CosimError(f"macro step {H:g} s must be > 0")
+        if not (math.isfinite(duration) and duration > 0):
+            raise CosimError(f"duration {duration:g} s must be > 0")
+        if H > duration:
+            raise CosimError(f"macro step {H:g} s is larger than the run ({duration:g} s); "
+                             f"allowed: 0 < macro step ≤ duration")
+        if not (isinstance(record_every, int) and record_every >= 1):
+            raise CosimError(f"record_every {record_every!r} must be a whole number ≥ 1")
+        scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
+        if scheme.corrections and not self.slave.can_rollback:
+            raise CosimError(f"scheme {scheme.name} rolls the FMU back, but {self.slave.path.name} "
+                             f"cannot get and set its state (canGetAndSetFMUstate=false)")
+        n_steps = int(round(duration / H))
+        if abs(n_steps * H - duration) > 1e-9 * duration:
+            n_steps = int(math.ceil(duration / H - 1e-9))
+        t0 = float(self.sim.t)
+        times = t0 + H * np.arange(n_steps + 1)
+        cmd = commands.sample(self.commands, times) if self.commands else np.zeros((n_steps + 1, 0))
+
+        sim, slave = self.sim, self.slave
+        na = self.n_act
+        idx = self.actuator_index
+        contiguous = bool(np.all(idx == np.arange(idx[0], idx[0] + na))) if na else True
+        act = slice(int(idx[0]), int(idx[0]) + na) if contiguous else idx
+        closed = self.closed_length
+        u_in = slave.inputs
+        x_in, v_in, c_in = u_in[:na], u_in[na:2 * na], u_in[2 * na:]
+        out = slave.outputs
+        F_out = out[:na]
+        F_applied = sim.actuator_forces  # writable view into the mechanics
+        F_k = np.array(F_out)            # forces at t_k (initial: the equilibrium forces)
+        F_km1 = F_k.copy()
+        dF = np.empty(na)
+        x_k = np.empty(na)
+        z_save = np.empty_like(np.asarray(sim.z))
+        zd_save = np.empty_like(np.asarray(sim.zd))
+        n_dof = z_save.size
+        cols = self.columns()
+        nc = len(cols)
+        n_cmd = c_in.size
+        rec_slice = slice(na, na + len(self.record))
+        # column offsets of a results row
+        o_z, o_zd = 1, 1 + n_dof
+        o_x = 1 + 2 * n_dof
+        o_v, o_F, o_c = o_x + na, o_x + 2 * na, o_x + 3 * na
+        o_rec = o_c + n_cmd
+        block = np.empty((block_steps, nc))
+        kept = [] if keep_in_memory else None
+        p_idx = np.array(self.pressure_index, dtype=int)
+        lim = self.binding.limits
+        p_min = self._value(lim.min_pressure, self.initial_parameters)
+        p_max = (self._value(lim.relief_pressure, self.initial_parameters) + lim.pressure_margin
+                 if lim.relief_pressure is not None else math.inf)
+        hold = scheme.forces == "hold"
+        gauss_seidel = scheme.coupling == "gauss-seidel"
+        corrections = scheme.corrections
+        inv_H = 1.0 / H
+        step_rk4 = sim.step_rk4
+        lengths_rates = sim.actuator_lengths_rates
+        z_view, zd_view = sim.z, sim.zd
+        set_inputs, do_step, get_outputs = slave.set_inputs, slave.do_step, slave.get_outputs
+        subtract, multiply, add = np.subtract, np.multiply, np.add
+        error: DivergenceError | None = None
+        snapshots: list[tuple[float, dict, dict]] = []
+        snap_steps = sorted({min(n_steps, max(0, int(round((s - t0) / H)))) for s in snapshot_times})
+
+        def kinematics():
+            """Stroke x and rate of each bound actuator at the current mechanical state."""
+            L, Ld = lengths_rates()
+            return subtract(L[act], closed), Ld[act]
+
+        def fill_row(row, t, x, xd):
+            row[0] = t
+            row[o_z:o_zd] = z_view
+            row[o_zd:o_x] = zd_view
+            row[o_x:o_v] = x
+            row[o_v:o_F] = xd
+            row[o_F:o_c] = F_k
+            row[o_c:o_rec] = c_in
+            row[o_rec:] = out[rec_slice]
+
+        wall0 = time.perf_counter()
+        n_in_block = 0
+        k_done = 0
+        try:
+            x, xd = kinematics()          # one kinematics evaluation per macro step, reused
+            c_in[:] = cmd[0]
+            fill_row(block[0], t0, x, xd)
+            n_in_block = 1
+            if 0 in snap_steps:
+                snapshots.append((t0, sim.marker_positions(), sim.body_poses()))
+            for k in range(n_steps):
+                t = times[k]
+                x_in[:] = x
+                c_in[:] = cmd[k]
+                if corrections:
+                    x_k[:] = x
+                    z_save[:] = z_view
+                    zd_save[:] = zd_view
+                    slave.save_state()
+                # forces the mechanics use over [t_k, t_k+1]: F_k, or the linear
+                # extrapolant at the step midpoint F_k + (F_k - F_k-1)/2
+                if hold:
+                    F_applied[act] = F_k
+                else:
+                    subtract(F_k, F_km1, out=dF)
+                    dF *= 0.5
+                    F_applied[act] = add(F_k, dF, out=dF)
+                if gauss_seidel:
+                    step_rk4(H)
+                    x, xd = kinematics()
+                    subtract(x, x_in, out=v_in)      # secant rate: the FMU ends where the mechanics did
+                    v_in *= inv_H
+                    set_inputs()
+                    do_step(t, H)
+                else:
+                    v_in[:] = xd
+                    set_inputs()
+                    do_step(t, H)
+                    step_rk4(H)
+                    x, xd = kinematics()
+                get_outputs()
+                for _ in range(corrections):
+                    # roll both sides back; redo with trapezoidal forces and the corrected secant rate
+                    add(F_out, F_k, out=dF)
+                    dF *= 0.5
+                    sim.set_state(z_save, zd_save, t)
+                    F_applied[act] = dF
+                    step_rk4(H)
+                    x, xd = kinematics()
+                    subtract(x, x_k, out=v_in)
+                    v_in *= inv_H
+                    x_in[:] = x_k
+                    slave.restore_state()
+                    set_inputs()
+                    do_step(t, H)
+                    get_outputs()
+                F_km1[:] = F_k
+                F_k[:] = F_out
+                k_done = k + 1
+                if k_done % record_every == 0 or k_done == n_steps:
+                    c_in[:] = cmd[k_done]
+                    fill_row(block[n_in_block], times[k_done], x, xd)
+                    n_in_block += 1
+                    if n_in_block == block_steps:
+                        error = self._check_block(block, n_in_block, p_idx, p_min, p_max, cols)
+                        self._flush(block, n_in_block, writer, kept)
+                        n_in_block = 0
+                        if error:
+                            break
+                        if progress:
+                            wall = time.perf_counter() - wall0
+                            progress.update(times[k_done] - t0, f"{(times[k_done] - t0) / max(wall, 1e-9):.0f}× real time")
+                if snap_steps and k_done in snap_steps:
+                    snapshots.append((float(times[k_done]), sim.marker_positions(), sim.body_poses()))
+            else:
+                error = self._check_block(block, n_in_block, p_idx, p_min, p_max, cols)
+        except KeyboardInterrupt:
+            self._flush(block, n_in_block, writer, kept)
+            n_in_block = 0
+            raise
+        except CosimError as e:
+            # an FMU call failed: keep what was computed, say when
+            self._flush(block, n_in_block, writer, kept)
+            n_in_block = 0
+            t_fail = float(times[k_done])
+            error = DivergenceError(f"stopped at t = {t_fail:.6g} s: {e}", t_fail, "fmu", math.nan)
+        finally:
+            if n_in_block:
+                self._flush(block, n_in_block, writer, kept)
+        wall = time.perf_counter() - wall0
+        data = np.concatenate(kept) if kept else np.zeros((0, nc))
+        simulated = float(times[k_done] - t0)
+        summary = self._summary(cols, data, simulated, wall, k_done, H, scheme, commands, error)
+        return RunResult(cols, data, summary, error=error, snapshots=snapshots)
+
+    def _flush(self, block, n, writer, kept):
+        if n == 0:
+            return
+        part = block[:n].copy()
+        if writer is not None:
+            writer.write_block(part)
+        if kept is not None:
+            kept.append(part)
+
+    def _check_block(self, block, n, p_idx, p_min, p_max, cols) -> DivergenceError | None:
+        """Divergence checks once per block of rows: NaN/inf anywhere, pressures outside
+        [cavitation floor, relief + margin], the closed-loop constraint violation."""
+        b = block[:n]
+        bad = ~np.isfinite(b)
+        if bad.any():
+            r, c = np.argwhere(bad)[0]
+            return DivergenceError(f"diverged at t = {b[r, 0]:.6g} s: {cols[c]} is {b[r, c]}",
+                                   float(b[r, 0]), cols[c], float(b[r, c]))
+        if p_idx.size:
+            o = len(cols) - len(self.record)
+            for name in self.pressure_names:
+                if name in self.record:
+                    c = o + self.record.index(name)
+                    p = b[:, c]
+                    out_of = np.nonzero((p < p_min * (1 - 1e-9)) | (p > p_max))[0]
+                    if out_of.size:
+                        r = out_of[0]
+                        return DivergenceError(
+                            f"diverged at t = {b[r, 0]:.6g} s: {name} = {p[r] / 1e5:.5g} bar is outside "
+                            f"[{p_min / 1e5:g}, {p_max / 1e5:g}] bar (cavitation floor, relief + margin)",
+                            float(b[r, 0]), name, float(p[r]))
+            # pressures not recorded are checked at the block end from the live buffer
+            for name, j in zip(self.pressure_names, self.pressure_index):
+                if name not in self.record:
+                    p = float(self.slave.outputs[j])
+                    if not (p_min * (1 - 1e-9) <= p <= p_max):
+                        return DivergenceError(f"diverged at t = {b[-1, 0]:.6g} s: {name} = {p / 1e5:.5g} bar "
+                                               f"is outside [{p_min / 1e5:g}, {p_max / 1e5:g}] bar",
+                                               float(b[-1, 0]), name, p)
+        violation = float(self.sim.constraint_violation())
+        if violation > self.binding.limits.constraint_tolerance:
+            return DivergenceError(f"diverged at t = {b[-1, 0]:.6g} s: constraint violation {violation:.3g} m "
+                                   f"exceeds the tolerance {self.binding.limits.constraint_tolerance:g} m",
+                                   float(b[-1, 0]), "constraint violation", violation)
+        return None
+
+    def _summary(self, cols, data, simulated, wall, steps, H, scheme, commands, error) -> dict:
+        s = {"simulated_time_s": simulated, "wall_time_s": wall, "macro_steps": steps,
+             "macro_step_s": H, "scheme": scheme.name, "input": commands.description,
+             "real_time_factor": simulated / wall if wall > 0 else math.inf,
+             "us_per_macro_step": 1e6 * wall / steps if steps else math.nan,
+             "fmu": str(self.slave.path), "stopped": None if error is None else str(error)}
+        if data.shape[0]:
+            s["peak_pressures_bar"] = {n: float(np.max(data[:, cols.index(n)]) / 1e5)
+                                       for n in self.pressure_names if n in cols}
+            s["min_pressures_bar"] = {n: float(np.min(data[:, cols.index(n)]) / 1e5)
+                                      for n in self.pressure_names if n in cols}
+            last = data[-1]
+            s["final_pose"] = {n: float(last[cols.index(n)]) for n in self.model.coordinate_names}
+            s["initial_pose"] = {n: float(data[0, cols.index(n)]) for n in self.model.coordinate_names}
+            s["final_strokes_m"] = {a.actuator: float(last[cols.index(a.actuator + '.stroke')])
+                                    for a in self.binding.actuators}
+        s["initial_parameters"] = {k: float(v) for k, v in self.initial_parameters.items()}
+        if self.static_forces is not None:
+            s["static_forces_N"] = [float(f) for f in self.static_forces]
+        return s
+
+
+def format_summary(summary: dict) -> str:
+    lines = [f"simulated {summary['simulated_time_s']:.4g} s in {summary['wall_time_s']:.3g} s wall "
+             f"({summary['real_time_factor']:.0f}× real time, {summary['us_per_macro_step']:.1f} µs per macro step "
+             f"of {summary['macro_step_s'] * 1e3:g} ms, scheme {summary['scheme']})",
+             f"input: {summary['input']}"]
+    if "peak_pressures_bar" in summary:
+        lines.append("peak pressures: " + ", ".join(f"{n} {p:.2f} bar" for n, p in summary["peak_pressures_bar"].items()))
+        lines.append("final pose: " + ", ".join(f"{n} {math.degrees(v):.3f}°" for n, v in summary["final_pose"].items())
+                     + "  (strokes " + ", ".join(f"{n} {1e3 * v:.1f} mm" for n, v in summary["final_strokes_m"].items()) + ")")
+    if summary.get("stopped"):
+        lines.append(f"STOPPED: {summary['stopped']}")
+    return "\n".join(lines)
+
+
+def write_summary(path: Path, summary: dict) -> None:
+    path.write_text(json.dumps(summary, indent=2) + "\n")

@@ -1,0 +1,40 @@
+"""A one-line progress bar on stderr (no dependency), redrawn at most 5 times a second."""
+from __future__ import annotations
+
+import sys
+import time
+
+
+class Progress:
+    def __init__(self, total: float, label: str = "", unit: str = "s", enabled: bool = True, stream=None):
+        self.total = float(total)
+        self.label = label
+        self.unit = unit
+        self.stream = stream or sys.stderr
+        self.enabled = enabled
+        self.start = time.perf_counter()
+        self._last = -1.0
+        self.done = 0.0
+
+    def update(self, done: float, extra: str = "", force: bool = False) -> None:
+        self.done = done
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if not force and now - self._last < 0.2:
+            return
+        self._last = now
+        frac = min(1.0, done / self.total) if self.total > 0 else 1.0
+        width = 30
+        bar = "#" * int(frac * width) + "." * (width - int(frac * width))
+        text = f"\r{self.label}[{bar}] {100 * frac:5.1f}% {done:.4g}/{self.total:.4g} {self.unit}"
+        if extra:
+            text += f"  {extra}"
+        self.stream.write(text + "   ")
+        self.stream.flush()
+
+    def close(self, extra: str = "") -> None:
+        if self.enabled:
+            self.update(self.done, extra, force=True)
+            self.stream.write("\n")
+            self.stream.flush()

@@ -1,0 +1,249 @@
+"""An FMI 2.0 Co-Simulation slave for the master's inner loop.
+
+fmpy's FMU2Slave loads the binary and does the one-off calls (instantiate, set
+parameters by name, initialize). The per-macro-step calls go straight to the
+FMU's fmi2SetReal / fmi2DoStep / fmi2GetReal function pointers with value
+references and values in ctypes arrays allocated once (``bind``), one call per
+direction: /work/shared/notes/fmi.md measures 12–22 µs per exchange through
+fmpy's convenience methods against 6–7 µs through preallocated arrays. The
+numpy arrays ``inputs`` and ``outputs`` share memory with those ctypes arrays,
+so the master writes commands and reads results with plain numpy slicing.
+"""
+from __future__ import annotations
+
+import ctypes
+import difflib
+import shutil
+import tempfile
+from collections import deque
+from ctypes import CFUNCTYPE, POINTER, byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
+from pathlib import Path
+
+import numpy as np
+
+from .errors import CosimError
+
+FMI2_OK, FMI2_WARNING, FMI2_DISCARD, FMI2_ERROR, FMI2_FATAL = range(5)
+_STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
+
+# Prototypes without argument conversion: the master passes plain integers
+# (addresses), which ctypes hands to C as they are.
+_ARRAY_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p)
+_DO_STEP = CFUNCTYPE(c_int, c_void_p, c_double, c_double, c_int)
+_STATE_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p)
+
+
+def _raw(function, prototype):
+    return prototype(ctypes.cast(function, c_void_p).value)
+
+
+class FmuSlave:
+    """One instance of an FMI 2.0 Co-Simulation FMU.
+
+    Typical use::
+
+        s = FmuSlave("jib.fmu")
+        s.set_parameters({"lift.pA0": 40e5})
+        s.bind(inputs=["lift.x", "lift.v"], outputs=["lift.F"])
+        s.initialize(0.0)
+        s.inputs[:] = x, v; s.set_inputs(); s.do_step(t, h); s.get_outputs(); s.outputs[0]
+    """
+
+    def __init__(self, fmu_path: str | Path, instance_name: str = "hydraulics"):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+        self.path = Path(fmu_path)
+        if not self.path.is_file():
+            raise CosimError(f"FMU {self.path}: no such file")
+        try:
+            self.model_description = md = read_model_description(str(self.path), validate=False)
+        except Exception as e:  # fmpy raises plain Exceptions for invalid archives
+            raise CosimError(f"FMU {self.path}: cannot read modelDescription.xml ({e})") from None
+        if md.fmiVersion != "2.0" or md.coSimulation is None:
+            raise CosimError(f"FMU {self.path}: needs FMI 2.0 Co-Simulation "
+                             f"(found FMI {md.fmiVersion}, co-simulation: {md.coSimulation is not None})")
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.guid = md.guid
+        self.log: deque[str] = deque(maxlen=20)
+        self._tmp = tempfile.mkdtemp(prefix="hydrocosim-fmu-")
+        extract(str(self.path), self._tmp)  # validation is fmu-build --validate's job, not the master's
+
+        def logger(env, instance, status, category, message):
+            self.log.append(f"[{_STATUS.get(status, status)}] {(message or b'').decode(errors='replace')}")
+
+        self._logger = fmi2CallbackLoggerTYPE(logger)  # keep a reference for the C side
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = self._logger
+        from fmpy.fmi2 import defaultCallbacks
+        callbacks.allocateMemory = defaultCallbacks.allocateMemory  # libc calloc/free
+        callbacks.freeMemory = defaultCallbacks.freeMemory
+        self._callbacks = callbacks
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._tmp,
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
+        try:
+            self.fmu.instantiate(callbacks=callbacks, loggingOn=False)
+        except Exception as e:
+            raise CosimError(f"FMU {self.path}: instantiate failed ({e}); {self._log_text()}") from None
+        dll = self.fmu.dll
+        self._component = self.fmu.component
+        self._set_real = _raw(dll.fmi2SetReal, _ARRAY_CALL)
+        self._get_real = _raw(dll.fmi2GetReal, _ARRAY_CALL)
+        self._do_step = _raw(dll.fmi2DoStep, _DO_STEP)
+        self._state = c_void_p()
+        self.initialized = False
+        self.inputs = np.zeros(0)
+        self.outputs = np.zeros(0)
+        self.input_names: list[str] = []
+        self.output_names: list[str] = []
+
+    # ---- names ------------------------------------------------------------
+    def variable(self, name: str, causality: tuple[str, ...] | None = None, role: str = "variable"):
+        """The model variable called ``name``; a clear error with close matches otherwise."""
+        v = self.variables.get(name)
+        if v is None:
+            close = difflib.get_close_matches(name, self.variables, n=4, cutoff=0.5)
+            hint = f"; close matches: {', '.join(close)}" if close else ""
+            raise CosimError(f"FMU {self.path.name} has no variable {name!r} (wanted as {role}){hint}")
+        if causality and v.causality not in causality:
+            raise CosimError(f"FMU {self.path.name}: {name!r} is a {v.causality}, "
+                             f"but the binding uses it as {role} (needs {' or '.join(causality)})")
+        if v.type != "Real" and role in ("input", "output"):
+            raise CosimError(f"FMU {self.path.name}: {name!r} is {v.type}; exchanged variables must be Real")
+        return v
+
+    def start_value(self, name: str) -> float:
+        v = self.variable(name)
+        return float(v.start) if v.start is not None else float("nan")
+
+    def has(self, name: str) -> bool:
+        return name in self.variables
+
+    # ---- one-off calls ----------------------------------------------------
+    def set_parameters(self, values: dict[str, float]) -> None:
+        """Set parameters (or input start values) by name, before ``initialize``."""
+        for name, value in values.items():
+            v = self.variable(name, ("parameter", "input"), "parameter")
+            try:
+                if v.type == "Real":
+                    self.fmu.setReal([v.valueReference], [float(value)])
+                elif v.type == "Integer":
+                    self.fmu.setInteger([v.valueReference], [int(value)])
+                elif v.type == "Boolean":
+                    self.fmu.setBoolean([v.valueReference], [bool(value)])
+                else:
+                    raise CosimError(f"FMU {self.path.name}: cannot set {v.type} variable {name!r}")
+            except CosimError:
+                raise
+            except Exception:
+                raise CosimError(f"FMU {self.path.name} refused {name} = {value!r}; {self._log_text()}") from None
+
+    def get_real(self, names: list[str]) -> np.ndarray:
+        """Values by name (slow path: for set-up and checks, not the inner loop)."""
+        vrs = [self.variable(n).valueReference for n in names]
+        return np.array(self.fmu.getReal(vrs))
+
+    def bind(self, inputs: list[str], outputs: list[str]) -> None:
+        """Fix the exchanged variables: their value references and value buffers are
+        allocated here once; ``inputs``/``outputs`` are numpy views of them."""
+        in_vars = [self.variable(n, ("input",), "input") for n in inputs]
+        out_vars = [self.variable(n, ("output", "local"), "output") for n in outputs]
+        self.input_names, self.output_names = list(inputs), list(outputs)
+        self._in_vr = (c_uint * len(in_vars))(*[v.valueReference for v in in_vars])
+        self._out_vr = (c_uint * len(out_vars))(*[v.valueReference for v in out_vars])
+        self._in_buf = (c_double * len(in_vars))()
+        self._out_buf = (c_double * len(out_vars))()
+        self.inputs = np.ctypeslib.as_array(self._in_buf) if in_vars else np.zeros(0)
+        self.outputs = np.ctypeslib.as_array(self._out_buf) if out_vars else np.zeros(0)
+        # Everything a call needs, as plain integers: no conversion per step.
+        self._args_in = (self._component, ctypes.addressof(self._in_vr), len(in_vars), ctypes.addressof(self._in_buf))
+        self._args_out = (self._component, ctypes.addressof(self._out_vr), len(out_vars), ctypes.addressof(self._out_buf))
+        for v in in_vars:
+            if v.start is not None:
+                self.inputs[self.input_names.index(v.name)] = float(v.start)
+
+    def initialize(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
+        """setup experiment, initialization mode with the current inputs, exit: outputs valid at start_time."""
+        try:
+            self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
+            self.fmu.enterInitializationMode()
+            if self.input_names:
+                self.set_inputs()
+            self.fmu.exitInitializationMode()
+        except CosimError:
+            raise
+        except Exception as e:
+            raise CosimError(f"FMU {self.path.name}: initialization failed ({e}); {self._log_text()}") from None
+        self.initialized = True
+        if self.output_names:
+            self.get_outputs()
+
+    def reset(self) -> None:
+        """fmi2Reset: back to the instantiated state with default start values."""
+        try:
+            self.fmu.reset()
+        except Exception as e:
+            raise CosimError(f"FMU {self.path.name}: reset failed ({e}); {self._log_text()}") from None
+        self.initialized = False
+
+    # ---- the inner loop ---------------------------------------------------
+    def set_inputs(self) -> None:
+        status = self._set_real(*self._args_in)
+        if status > FMI2_WARNING:
+            self._fail("fmi2SetReal", status)
+
+    def get_outputs(self) -> None:
+        status = self._get_real(*self._args_out)
+        if status > FMI2_WARNING:
+            self._fail("fmi2GetReal", status)
+
+    def do_step(self, t: float, h: float) -> None:
+        status = self._do_step(self._component, t, h, 0)
+        if status > FMI2_WARNING:
+            self._fail(f"fmi2DoStep(t={t:.6g} s, h={h:g} s)", status)
+
+    def save_state(self) -> None:
+        """Keep the FMU state (one buffer, overwritten on each save) for a rollback."""
+        status = self.fmu.fmi2GetFMUstate(self._component, byref(self._state))
+        if status > FMI2_WARNING:
+            self._fail("fmi2GetFMUstate", status)
+
+    def restore_state(self) -> None:
+        status = self.fmu.fmi2SetFMUstate(self._component, self._state)
+        if status > FMI2_WARNING:
+            self._fail("fmi2SetFMUstate", status)
+
+    @property
+    def can_rollback(self) -> bool:
+        return bool(self.model_description.coSimulation.canGetAndSetFMUstate)
+
+    def _log_text(self) -> str:
+        return "FMU log: " + " | ".join(self.log) if self.log else "the FMU logged nothing"
+
+    def _fail(self, call: str, status: int):
+        raise CosimError(f"FMU {self.path.name}: {call} returned {_STATUS.get(status, status)}; {self._log_text()}")
+
+    def close(self) -> None:
+        fmu = getattr(self, "fmu", None)
+        if fmu is not None:
+            try:
+                if self._state:
+                    self.fmu.fmi2FreeFMUstate(self._component, byref(self._state))
+                if self.initialized:
+                    fmu.terminate()
+                fmu.freeInstance()
+            except Exception:
+                pass
+            self.fmu = None
+        if getattr(self, "_tmp", None):
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        self.close()
