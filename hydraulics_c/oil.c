@@ -31,6 +31,15 @@ double oil_undissolved_share(const OilParams *oil, double p, double *dtheta_dp) 
         if (dtheta_dp) *dtheta_dp = 0.0;
         return 1.0;
     }
+    const double half_width = 0.5 * (oil->dissolution_width > 0.0 ? oil->dissolution_width : 0.0);
+    if (p >= oil->critical_pressure + half_width) { /* exactly all dissolved */
+        if (dtheta_dp) *dtheta_dp = 0.0;
+        return 0.0;
+    }
+    if (p <= p_atm - half_width) { /* exactly none dissolved */
+        if (dtheta_dp) *dtheta_dp = 0.0;
+        return 1.0;
+    }
     double slope_low, slope_high;
     const double dissolved = smooth_ramp(p - p_atm, oil->dissolution_width, &slope_low)
                            - smooth_ramp(p - oil->critical_pressure, oil->dissolution_width, &slope_high);
@@ -64,6 +73,9 @@ double oil_bulk_modulus(const OilParams *oil, double p) {
         const double r = pow(p_atm / p, 1.0 / n);      /* free-air volume ratio */
         double dtheta_dp;
         const double theta = oil_undissolved_share(oil, p, &dtheta_dp);
+        /* all air dissolved: pure oil (also keeps E underflowing at absurd
+         * pressures from turning 0/0 into NaN) */
+        if (theta == 0.0 && dtheta_dp == 0.0) return beta_l;
         const double volume = (1.0 - X0) * E + X0 * theta * r;
         /* -dV/dp of the unit mixture */
         const double compliance = (1.0 - X0) * E / beta_l + X0 * r * (theta / (n * p) - dtheta_dp);

@@ -1,0 +1,360 @@
+"""Python binding of the C hydraulics through cffi (API mode).
+
+It compiles the SAME C files the FMU is built from (the ``sources`` of a variable
+table, plus ``model_table.c``/``model_config.h`` generated from that table by
+``fmu_build.table``) into an extension module cached per user under
+``$XDG_CACHE_HOME/hydrocosim`` (default ``~/.cache/hydrocosim``), keyed by a hash
+of every input, so an edit of any C file or of the table rebuilds it. No equation
+is written twice: Python only moves numbers in and out of the C ``ModelData``.
+
+    >>> m = JibHydraulics()
+    >>> m.set("oil.airFraction", 0.02)
+    >>> m.initialize()
+    >>> m.do_step(0.0, 1e-3)
+    >>> m.get("lift.pA")
+
+The FMI layer is not in here; the three model.h functions are
+(``initialize``, ``derivatives``, ``do_step``), together with the low-level
+functions the tests need (``bulk_modulus``, ``orifice_flow``,
+``orifice_node_pressure``, ``supply_node_root``).
+"""
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import importlib.util
+import os
+import shutil
+import sys
+import sysconfig
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from fmu_build.table import ModelTable, TableError, generate_c, load_table
+
+HERE = Path(__file__).resolve().parent
+JIB_TABLE = HERE / "jib_hydraulics.toml"
+_MODEL_H_DIR = Path(__import__("fmu_build").__file__).resolve().parent / "c"
+_DOUBLE = 8  # every ModelData field is a double (model.h contract)
+
+
+class HydraulicsError(RuntimeError):
+    """The C model refused a call; the message is the model's own reason."""
+
+
+class CompilerNotFoundError(RuntimeError):
+    """No working C compiler to build the binding."""
+
+
+# Declarations cffi needs. ModelData stays opaque ("...;"): its layout is the
+# compiler's, read through the generated offset table, never restated here.
+_CDEF = """
+typedef struct { ...; } ModelData;
+void model_set_start_values(ModelData *m);
+int model_initialize(ModelData *m, double t, char *msg, size_t msg_len);
+int model_derivatives(ModelData *m, double t, char *msg, size_t msg_len);
+int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len);
+
+size_t hc_sizeof_model(void);
+size_t hc_n_variables(void);
+size_t hc_n_states(void);
+size_t hc_variable_offset(size_t vr);
+size_t hc_state_offset(size_t i);
+size_t hc_derivative_offset(size_t i);
+int hc_derivatives(ModelData *m, double t, const double *x, size_t n_inputs,
+                   const size_t *input_offsets, const double *u, double *dx,
+                   char *msg, size_t msg_len);
+"""
+
+# Extra declarations for the jib model's own low-level functions.
+_CDEF_JIB = """
+double orifice_flow(double a, double dp, double dp_lam, double *dQ_ddp);
+double orifice_node_pressure(int n, const double *a, const double *p, double dp_lam,
+                             double p_guess, int *iterations);
+double hc_oil_bulk_modulus(const ModelData *m, double p);
+double hc_oil_bulk_modulus_with_hose(const ModelData *m, double beta_e, double hose_fraction);
+double hc_supply_node_root(ModelData *m, double p_guess, int *iterations);
+double hc_stiffest_eigenvalue(const ModelData *m);
+"""
+
+# Thin glue, generic over any table: copies vectors through the generated offset
+# tables, so one cffi call evaluates the derivatives.
+_GLUE = r"""
+#include <string.h>
+#include "model.h"
+size_t hc_sizeof_model(void) { return sizeof(ModelData); }
+size_t hc_n_variables(void) { return MODEL_N_VARIABLES; }
+size_t hc_n_states(void) { return MODEL_N_STATES; }
+size_t hc_variable_offset(size_t vr) { return model_variables[vr].offset; }
+#if MODEL_N_STATES > 0
+size_t hc_state_offset(size_t i) { return model_state_offsets[i]; }
+size_t hc_derivative_offset(size_t i) { return model_derivative_offsets[i]; }
+#else
+size_t hc_state_offset(size_t i) { (void)i; return 0; }
+size_t hc_derivative_offset(size_t i) { (void)i; return 0; }
+#endif
+int hc_derivatives(ModelData *m, double t, const double *x, size_t n_inputs,
+                   const size_t *input_offsets, const double *u, double *dx,
+                   char *msg, size_t msg_len) {
+    char *base = (char *)m;
+    for (size_t i = 0; i < n_inputs; i++) *(double *)(base + input_offsets[i]) = u[i];
+#if MODEL_N_STATES > 0
+    for (size_t i = 0; i < MODEL_N_STATES; i++) *(double *)(base + model_state_offsets[i]) = x[i];
+#endif
+    int status = model_derivatives(m, t, msg, msg_len);
+#if MODEL_N_STATES > 0
+    for (size_t i = 0; i < MODEL_N_STATES; i++) dx[i] = *(const double *)(base + model_derivative_offsets[i]);
+#endif
+    return status;
+}
+"""
+
+_GLUE_JIB = r"""
+#include "orifice.h"
+#include "small_volume.h"
+double hc_oil_bulk_modulus(const ModelData *m, double p) { return oil_bulk_modulus(&m->par.oil, p); }
+double hc_oil_bulk_modulus_with_hose(const ModelData *m, double beta_e, double hose_fraction) {
+    return oil_bulk_modulus_with_hose(&m->par.oil, beta_e, hose_fraction);
+}
+double hc_supply_node_root(ModelData *m, double p_guess, int *iterations) {
+    return jib_supply_node_root(&m->par, &m->state, p_guess, iterations);
+}
+double hc_stiffest_eigenvalue(const ModelData *m) { return jib_stiffest_eigenvalue(&m->par); }
+"""
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(root) / "hydrocosim"
+
+
+def _find_compiler() -> str:
+    cc = os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc"
+    exe = cc.split()[0]
+    if shutil.which(exe) is None:
+        for alt in ("cc", "gcc", "clang"):
+            if shutil.which(alt):
+                return alt
+        raise CompilerNotFoundError(
+            f"no C compiler found (tried {exe!r}, cc, gcc, clang): the hydraulics binding compiles "
+            "the C sources on first use; install one (Debian/Ubuntu: apt-get install gcc) or set CC")
+    return exe
+
+
+def _build(table: ModelTable, jib: bool):
+    """Compile (once per content hash) and import the extension for a table."""
+    sources = [table.folder / s for s in table.sources]
+    headers = sorted(table.folder.glob("*.h")) + [_MODEL_H_DIR / "model.h"]
+    texts = {p.name: p.read_text() for p in sources + headers}
+    generated = generate_c(table, table.guid(texts))
+    h = hashlib.sha256()
+    import cffi
+    for part in (sys.version, cffi.__version__, _CDEF, _GLUE, str(jib), _CDEF_JIB, _GLUE_JIB):
+        h.update(part.encode() + b"\0")
+    for name in sorted(texts):
+        h.update(name.encode() + b"\0" + texts[name].encode() + b"\0")
+    for name in sorted(generated):
+        h.update(name.encode() + b"\0" + generated[name].encode() + b"\0")
+    key = h.hexdigest()[:16]
+    module_name = f"_hc_{table.identifier}_{key}"
+    out_dir = cache_dir() / module_name
+    suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+    library = out_dir / (module_name + suffix)
+
+    if not library.is_file():
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        with open(out_dir.parent / (module_name + ".lock"), "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # another process may be compiling the same key
+            if not library.is_file():
+                _compile(table, generated, module_name, library, jib)
+    spec = importlib.util.spec_from_file_location(module_name, library)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _compile(table: ModelTable, generated: dict[str, str], module_name: str, library: Path, jib: bool):
+    import cffi
+    _find_compiler()
+    work = Path(tempfile.mkdtemp(prefix=module_name + "-", dir=library.parent.parent))
+    try:
+        gen = work / "generated"
+        gen.mkdir()
+        for name, text in generated.items():
+            (gen / name).write_text(text)
+        ffi = cffi.FFI()
+        ffi.cdef(_CDEF + (_CDEF_JIB if jib else ""))
+        ffi.set_source(
+            module_name,
+            _GLUE + (_GLUE_JIB if jib else ""),
+            sources=[str(table.folder / s) for s in table.sources] + [str(gen / "model_table.c")],
+            include_dirs=[str(gen), str(table.folder), str(_MODEL_H_DIR)],
+            extra_compile_args=["-std=c99", "-O2", "-Wall", "-Werror=implicit-function-declaration"],
+            libraries=["m"],
+        )
+        try:
+            built = Path(ffi.compile(tmpdir=str(work / "build"), verbose=False))
+        except Exception as e:  # distutils/setuptools wrap compiler failures differently
+            raise CompilerNotFoundError(f"compiling the hydraulics binding failed: {e}") from e
+        library.parent.mkdir(parents=True, exist_ok=True)
+        tmp = library.with_suffix(".tmp")
+        shutil.copyfile(built, tmp)
+        os.replace(tmp, library)  # atomic: a half-written library is never imported
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+class CompiledModel:
+    """A model compiled from its variable table; variables by FMI name."""
+
+    _modules: dict[tuple[str, bool], object] = {}
+
+    def __init__(self, table: str | Path | ModelTable, *, jib: bool = False):
+        self.table = table if isinstance(table, ModelTable) else load_table(table)
+        key = (str(self.table.path), jib)
+        if key not in CompiledModel._modules:
+            CompiledModel._modules[key] = _build(self.table, jib)
+        self._lib_module = CompiledModel._modules[key]
+        self.ffi, self.lib = self._lib_module.ffi, self._lib_module.lib
+        lib, ffi = self.lib, self.ffi
+        self._m = ffi.new("ModelData *")
+        size = lib.hc_sizeof_model()
+        self._values = np.frombuffer(ffi.buffer(self._m, size), dtype=np.float64)
+        self._index = {v.name: lib.hc_variable_offset(i) // _DOUBLE for i, v in enumerate(self.table.variables)}
+        self.state_names = [s.name for s, _ in self.table.states]
+        self.input_names = [v.name for v in self.table.variables if v.causality == "input"]
+        self.output_names = [v.name for v in self.table.variables if v.causality == "output"]
+        self._state_idx = np.array([lib.hc_state_offset(i) // _DOUBLE for i in range(lib.hc_n_states())], dtype=np.intp)
+        self._input_offsets = ffi.new("size_t[]", [lib.hc_variable_offset(self.table.index(n))
+                                                    for n in self.input_names])
+        self._x = np.zeros(len(self.state_names))
+        self._u = np.zeros(len(self.input_names))
+        self._dx = np.zeros(len(self.state_names))
+        self._px = ffi.from_buffer("double[]", self._x)
+        self._pu = ffi.from_buffer("double[]", self._u)
+        self._pdx = ffi.from_buffer("double[]", self._dx)
+        self._msg = ffi.new("char[512]")
+        self.reset()
+
+    # ---- variables by name
+    def reset(self) -> None:
+        """All variables back to the table's start values."""
+        self.lib.model_set_start_values(self._m)
+
+    def set(self, name: str, value: float) -> None:
+        """Set a parameter or input, checked against the table's range."""
+        v = self.table.variable(name)
+        if v.causality not in ("parameter", "input"):
+            raise TableError(f"{name} is a {v.causality}; only parameters and inputs can be set")
+        v.check_value(value)
+        self._values[self._index[name]] = float(value)
+
+    def set_many(self, values: dict[str, float]) -> None:
+        for name, value in values.items():
+            self.set(name, value)
+
+    def get(self, name: str) -> float:
+        if name not in self._index:
+            self.table.index(name)  # raises with a hint
+        return float(self._values[self._index[name]])
+
+    def preset(self, name: str) -> None:
+        """Apply one of the table's named presets (e.g. 'oil-1.9')."""
+        if name not in self.table.presets:
+            raise TableError(f"unknown preset {name!r}; known: {', '.join(self.table.presets)}")
+        self.set_many(self.table.presets[name]["values"])
+
+    @property
+    def state(self) -> np.ndarray:
+        """Copy of the state vector, in the order of state_names."""
+        return self._values[self._state_idx].copy()
+
+    @state.setter
+    def state(self, x) -> None:
+        self._values[self._state_idx] = x
+
+    # ---- model.h
+    def _check(self, status: int, what: str) -> None:
+        if status != 0:
+            raise HydraulicsError(f"{what}: {self.ffi.string(self._msg).decode(errors='replace')}")
+
+    def initialize(self, t: float = 0.0) -> None:
+        self._check(self.lib.model_initialize(self._m, t, self._msg, 512), "initialize")
+
+    def do_step(self, t: float, h: float) -> None:
+        self._check(self.lib.model_do_step(self._m, t, h, self._msg, 512), "do_step")
+
+    def evaluate(self, t: float = 0.0) -> None:
+        """model_derivatives on the stored states and inputs (outputs, der(...))."""
+        self._check(self.lib.model_derivatives(self._m, t, self._msg, 512), "derivatives")
+
+    def derivatives(self, state, inputs, t: float = 0.0, out: np.ndarray | None = None) -> np.ndarray:
+        """d(state)/dt for a state vector (state_names order) and inputs (input_names
+        order), in one C call through preallocated buffers. Also leaves the outputs
+        for that point readable by get()."""
+        self._x[:] = state
+        self._u[:] = inputs
+        status = self.lib.hc_derivatives(self._m, t, self._px, len(self._u), self._input_offsets,
+                                         self._pu, self._pdx, self._msg, 512)
+        self._check(status, "derivatives")
+        if out is None:
+            return self._dx.copy()
+        out[:] = self._dx
+        return out
+
+
+def orifice_flow(a: float, dp: float, dp_lam: float) -> tuple[float, float]:
+    """(Q, dQ/d(dp)) of the C orifice law (orifice.h) for opening a and drop dp."""
+    lib, ffi = _jib_module().lib, _jib_module().ffi
+    d = ffi.new("double *")
+    q = lib.orifice_flow(a, dp, dp_lam, d)
+    return q, d[0]
+
+
+def orifice_node_pressure(a, p, dp_lam: float, p_guess: float | None = None) -> tuple[float, int]:
+    """(pressure, iterations) of a storage-free node joined by orifices a[k] to pressures p[k]."""
+    lib, ffi = _jib_module().lib, _jib_module().ffi
+    a = [float(x) for x in a]
+    p = [float(x) for x in p]
+    if len(a) != len(p) or not a:
+        raise ValueError("orifice_node_pressure: a and p need the same, non-zero length")
+    it = ffi.new("int *")
+    guess = 0.5 * (min(p) + max(p)) if p_guess is None else p_guess
+    root = lib.orifice_node_pressure(len(a), ffi.new("double[]", a), ffi.new("double[]", p), dp_lam, guess, it)
+    return root, it[0]
+
+
+def _jib_module():
+    key = (str(JIB_TABLE.resolve()), True)
+    if key not in CompiledModel._modules:
+        CompiledModel._modules[key] = _build(load_table(JIB_TABLE), True)
+    return CompiledModel._modules[key]
+
+
+class JibHydraulics(CompiledModel):
+    """The jib-crane hydraulics of jib_hydraulics.toml."""
+
+    def __init__(self, table: str | Path | ModelTable = JIB_TABLE):
+        super().__init__(table, jib=True)
+
+    def bulk_modulus(self, p) -> np.ndarray | float:
+        """beta_e(p) [Pa] of the oil as currently parameterised (oil.* values), p absolute."""
+        f = self.lib.hc_oil_bulk_modulus
+        if np.isscalar(p):
+            return f(self._m, float(p))
+        return np.array([f(self._m, float(x)) for x in np.asarray(p, dtype=float).ravel()]).reshape(np.shape(p))
+
+    def bulk_modulus_with_hose(self, beta_e: float, hose_fraction: float) -> float:
+        return self.lib.hc_oil_bulk_modulus_with_hose(self._m, beta_e, hose_fraction)
+
+    def supply_node_root(self, p_guess: float | None = None) -> tuple[float, int]:
+        """(p_s, iterations): supply-node flow-balance root for the stored chamber pressures and spools."""
+        it = self.ffi.new("int *")
+        guess = self.get("pump.p") if p_guess is None else p_guess
+        return self.lib.hc_supply_node_root(self._m, guess, it), it[0]
+
+    def stiffest_eigenvalue(self) -> float:
+        """Upper bound of |lambda| [1/s] the RK4 sub-step must resolve (integrator.h)."""
+        return self.lib.hc_stiffest_eigenvalue(self._m)
