@@ -10,10 +10,12 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Overshoots:
-    """D1: first peak above the settled value, D2: the next peak in the same
-    direction, one oscillation period later (Pa). D1/D2 is the decay ratio of one
-    period; log_decrement = ln(D1/D2) and damping_ratio = δ/√(4π²+δ²) follow from
-    a linear second-order response."""
+    """Overshoot amplitudes of a step response about its settled value (Pa):
+    D1 the first overshoot (the first substantial excursion after the step), D2
+    the next excursion on the other side of the settled value, half an
+    oscillation period later. Seed 001 leaves the reading of D2 open; with this
+    one D1/D2 = exp(ζπ/√(1−ζ²)) for a linear second-order response, so
+    log_decrement δ = ln(D1/D2) is per half period and damping_ratio = δ/√(π²+δ²)."""
     settled: float
     d1: float
     d2: float
@@ -31,19 +33,13 @@ class Overshoots:
     @property
     def damping_ratio(self) -> float:
         d = self.log_decrement
-        return d / math.sqrt(4 * math.pi ** 2 + d * d) if math.isfinite(d) else 1.0
-
-    @property
-    def period(self) -> float:
-        return self.t2 - self.t1
+        return d / math.sqrt(math.pi ** 2 + d * d) if math.isfinite(d) else 1.0
 
 
-def _local_maxima(y: np.ndarray) -> np.ndarray:
-    """Indices of strict interior local maxima (plateaus count once, at their start)."""
-    dy = np.diff(y)
-    # sign changes + to − (skip zero slopes by carrying the previous sign)
-    s = np.sign(dy)
-    for k in range(1, s.size):
+def _extrema(y: np.ndarray, kind: int) -> np.ndarray:
+    """Indices of interior local maxima (kind=+1) or minima (kind=-1); a plateau counts once."""
+    s = np.sign(np.diff(kind * y))
+    for k in range(1, s.size):  # carry the slope sign over flat stretches
         if s[k] == 0:
             s[k] = s[k - 1]
     return np.nonzero((s[:-1] > 0) & (s[1:] < 0))[0] + 1
@@ -54,9 +50,11 @@ def step_overshoots(t: np.ndarray, y: np.ndarray, t_step: float, settle_fraction
     """D1, D2 of the response y(t) to a step applied at t_step.
 
     The settled value is the mean of y over the last ``settle_fraction`` of the
-    record; the direction of the first overshoot is that of the first large
-    excursion after the step, unless given (+1: peaks above, −1: troughs below).
-    Peaks smaller than 2 % of the first one are treated as noise."""
+    record after the step; the first overshoot's direction is that of the largest
+    excursion before that window, unless given (+1 above, −1 below). The first
+    overshoot is the first extremum on that side reaching half the largest one;
+    D2 is the first extremum after it on the other side (0 if the response does
+    not cross back: an overdamped step)."""
     t = np.asarray(t, float)
     y = np.asarray(y, float)
     after = t >= t_step
@@ -68,16 +66,17 @@ def step_overshoots(t: np.ndarray, y: np.ndarray, t_step: float, settle_fraction
         k = int(np.argmax(np.abs(dev[: max(1, ta.size - n_settle)])))
         direction = 1 if dev[k] >= 0 else -1
     d = direction * dev
-    peaks = _local_maxima(d)
+    peaks = _extrema(d, +1)
     peaks = peaks[d[peaks] > 0]
     if peaks.size == 0:
         return Overshoots(settled, 0.0, 0.0, math.nan, math.nan)
-    first = peaks[np.argmax(d[peaks] >= 0.5 * d[peaks].max())]  # the first substantial peak
-    later = peaks[(peaks > first) & (d[peaks] > 0.02 * d[first])]
-    if later.size == 0:
+    first = peaks[np.argmax(d[peaks] >= 0.5 * d[peaks].max())]
+    troughs = _extrema(d, -1)
+    troughs = troughs[(troughs > first) & (d[troughs] < 0)]
+    if troughs.size == 0:
         return Overshoots(settled, float(d[first]), 0.0, float(ta[first]), math.nan)
-    second = later[0]
-    return Overshoots(settled, float(d[first]), float(d[second]), float(ta[first]), float(ta[second]))
+    second = troughs[0]
+    return Overshoots(settled, float(d[first]), float(-d[second]), float(ta[first]), float(ta[second]))
 
 
 def amplitude_at(t: np.ndarray, y: np.ndarray, frequency: float, skip_periods: float = 2.0) -> float:

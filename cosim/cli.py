@@ -1,0 +1,143 @@
+"""The `cosim` command: a thin layer over cosim.run_cosim, cosim.sweep_air and
+cosim.frequency_response. Bad input gives one message on stderr and exit code 2."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .errors import CosimError
+
+EPILOG = """schemes: COUPLING[/FORCES][+CORRECTIONS] with COUPLING jacobi | gauss-seidel,
+FORCES hold | extrapolate, CORRECTIONS 0-5 rollback re-iterations, e.g. gauss-seidel/extrapolate
+(the default), jacobi/hold, gauss-seidel/extrapolate+1.
+inputs (--input, repeatable): VALVE=step:AMP[@START[-END]], VALVE=sine:AMP:FREQ[@START] or VALVE=0
+(V, Hz, s), or a CSV file with header time,lift.u,tilt.u."""
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", help="model file (TOML with a [cosim] table); default: the shipped jib crane")
+    p.add_argument("--macro-step", type=float, help="macro step H in s (default from the model, 1e-3)")
+    p.add_argument("--duration", type=float, help="simulated time in s")
+    p.add_argument("--scheme", default=None, help="coupling scheme (see below)")
+    p.add_argument("-o", "--output", help="output folder")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="cosim", description="Co-simulate a hydraulically driven machine "
+                                     "(multibody mechanics + hydraulics FMU).", epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command")
+    run = sub.add_parser("run", help="one co-simulation run (default: jib crane, step input, 1.9 %% air, 10 s)",
+                         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    _common(run)
+    run.add_argument("--fmu", help="FMU file to use (default: build the model's FMU into the cache)")
+    run.add_argument("--oil", "--preset", dest="preset", help="FMU preset, e.g. oil-1.9, oil-3.45, oil-4.4")
+    run.add_argument("--input", action="append", default=[], help="valve command or CSV file (see below)")
+    run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                     help="FMU parameter set at start (repeatable)")
+    run.add_argument("--record-every", type=int, default=1, help="write every N-th macro step (default 1)")
+    run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    for name, helptext in (("sweep-air", "the oils under the step input: D1, D2, D1/D2 (seed 001 Table IV, Fig. 6)"),
+                           ("freq-response", "sine inputs per oil: pressure amplitude at the input frequency (Figs. 5, 7)")):
+        s = sub.add_parser(name, help=helptext, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+        _common(s)
+        s.add_argument("--oils", "--presets", dest="presets", help="comma-separated FMU presets (default: the model's)")
+        s.add_argument("--amplitude", type=float, help="valve command amplitude in V (default from the model, 10)")
+        s.add_argument("-j", "--jobs", type=int, help="parallel processes (default: all cores)")
+        s.add_argument("--no-progress", action="store_true", help="no progress bar")
+        if name == "freq-response":
+            s.add_argument("--frequencies", help="comma-separated Hz (default from the model, 0.5 … 10)")
+        else:
+            s.add_argument("--start", type=float, help="step time in s (default from the model, 1)")
+    return parser
+
+
+def _parse_set(items: list[str]) -> dict[str, float]:
+    values = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise CosimError(f"--set {item!r}: expected NAME=VALUE")
+        try:
+            values[name.strip()] = float(value)
+        except ValueError:
+            raise CosimError(f"--set {item!r}: {value!r} is not a number") from None
+    return values
+
+
+def _inputs(items: list[str]):
+    from .inputs import Commands, parse_signal, read_commands_csv
+
+    if not items:
+        return None
+    signals, csv_files = {}, [i for i in items if "=" not in i]
+    if csv_files:
+        if len(items) > 1:
+            raise CosimError("--input: a CSV file cannot be combined with other inputs")
+        return read_commands_csv(csv_files[0])
+    for item in items:
+        valve, sig = parse_signal(item)
+        signals[valve] = sig
+    return Commands(signals)
+
+
+def _floats(text: str, what: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise CosimError(f"{what} {text!r}: expected comma-separated numbers") from None
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    command = args.command or "run"
+    if args.command is None:
+        args = parser.parse_args(["run"] + list(argv or sys.argv[1:]))
+    from .master import DEFAULT_SCHEME
+    scheme = args.scheme or DEFAULT_SCHEME
+    try:
+        if command == "run":
+            from .api import run_cosim
+            from .master import format_summary
+            out = Path(args.output or "results/run")
+            result = run_cosim(args.model, fmu=args.fmu, preset=args.preset, inputs=_inputs(args.input),
+                               duration=args.duration, macro_step=args.macro_step, scheme=scheme,
+                               parameters=_parse_set(args.set), output_dir=out, plots=not args.no_plots,
+                               progress=False if args.no_progress else None, record_every=args.record_every,
+                               log=lambda m: print(m, file=sys.stderr))
+            print(format_summary(result.summary))
+            print("files: " + ", ".join(str(p) for p in result.files.values()))
+            if result.error is not None:
+                print(f"cosim: {result.error}", file=sys.stderr)
+                return 3
+            return 0
+        from .studies import frequency_response, sweep_air
+        presets = [p.strip() for p in args.presets.split(",")] if args.presets else None
+        common = dict(presets=presets, duration=args.duration, macro_step=args.macro_step, scheme=scheme,
+                      amplitude=args.amplitude, jobs=args.jobs, progress=False if args.no_progress else None)
+        if command == "sweep-air":
+            out = Path(args.output or "results/sweep-air")
+            result = sweep_air(args.model, start=args.start, output_dir=out, **common)
+        else:
+            out = Path(args.output or "results/freq-response")
+            freqs = _floats(args.frequencies, "--frequencies") if args.frequencies else None
+            result = frequency_response(args.model, frequencies=freqs, output_dir=out, **common)
+        print(result.table)
+        print("files: " + ", ".join(str(p) for p in result.files.values()))
+        stopped = [r for r in result.rows if r.get("stopped")]
+        for r in stopped:
+            print(f"cosim: case {r['label']} stopped: {r['stopped']}", file=sys.stderr)
+        return 130 if result.interrupted else (3 if stopped else 0)
+    except CosimError as e:
+        print(f"cosim: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("cosim: interrupted; results written so far are kept", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
