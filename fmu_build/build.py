@@ -104,8 +104,14 @@ def resolve_start_values(table: ModelTable, values: dict[str, float] | None,
 
 
 def find_compiler() -> str:
-    for candidate in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if candidate and shutil.which(candidate):
+    """The C compiler: $CC if set, else the first of cc, gcc, clang on PATH."""
+    chosen = os.environ.get("CC")
+    if chosen:
+        if shutil.which(chosen):
+            return shutil.which(chosen)
+        raise BuildError(f"CC={chosen!r} is not an executable on PATH: install it or unset CC")
+    for candidate in ("cc", "gcc", "clang"):
+        if shutil.which(candidate):
             return shutil.which(candidate)
     raise BuildError("no C compiler found (looked for $CC, cc, gcc, clang): install one, "
                      "e.g. `apt-get install gcc`, or set CC")

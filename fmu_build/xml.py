@@ -95,8 +95,11 @@ def model_description_xml(table: ModelTable, guid: str, source_files: list[str],
         units = ET.SubElement(root, "UnitDefinitions")
         for name in used_units:
             unit = ET.SubElement(units, "Unit", {"name": name})
-            ET.SubElement(unit, "BaseUnit", {k: _fmt(e) if isinstance(e, float) else str(e)
-                                              for k, e in UNITS[name]["base"].items()})
+            exponents = {k: e for k, e in UNITS[name]["base"].items() if e != 0}
+            # FMI BaseUnit exponents are integers; a unit like m3/(s.Pa0.5)
+            # is then declared by name only (allowed: BaseUnit is optional).
+            if all(float(e).is_integer() for e in exponents.values()):
+                ET.SubElement(unit, "BaseUnit", {k: str(int(e)) for k, e in exponents.items()})
             if "display" in UNITS[name]:
                 display, factor = UNITS[name]["display"]
                 ET.SubElement(unit, "DisplayUnit", {"name": display, "factor": _fmt(factor)})

@@ -1,0 +1,157 @@
+"""`fmu-build`: build, list and validate FMUs (a thin layer over build_fmu and validate_fmu)."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .build import BuildError, build_fmu, find_table, registered_models
+from .table import ModelTable, TableError
+
+EPILOG = """\
+examples:
+  fmu-build jib-hydraulics -o build/
+        build build/jib_hydraulics.fmu with the table's default parameters
+  fmu-build jib-hydraulics -o build/ --oil 3.45
+        the seed's oil with 3.45 % entrained air (preset oil-3.45) -> build/jib_hydraulics_oil-3.45.fmu
+  fmu-build jib-hydraulics -o build/ --set pump.p=1.8e7 --set lift.areaA=0.0122
+        change parameter start values (SI units: Pa, m2, ...); checked against their ranges
+  fmu-build path/to/my_model.toml -o build/
+        build your own model from its variable table (see fmu_build/table.py for the schema)
+  fmu-build --list [MODEL]
+        known models, their presets and parameters with units and ranges
+  fmu-build --validate build/jib_hydraulics.fmu
+        fmpy's validation plus: GUID of binary = modelDescription, sources complete,
+        only fmi2* exported, only libc/libm needed, wrong GUID refused, CS and ME run
+
+Every FMU gets its own GUID (it changes with any start value, the interface or the C code).
+The FMU is written atomically: on any error nothing is left in the output folder.
+Exit status: 0 success, 1 build or validation failure, 2 bad input.
+"""
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="fmu-build", formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG,
+        description="Build an FMI 2.0 FMU (Co-Simulation and Model Exchange in one) from a model's "
+                    "variable table and C code, with the system C compiler.")
+    parser.add_argument("model", nargs="?",
+                        help="registered model name (e.g. jib-hydraulics) or path of a variable-table .toml")
+    parser.add_argument("-o", "--output", default=".", metavar="DIR",
+                        help="folder to write the FMU into (created if missing; default: current folder)")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="assignments",
+                        help="set a parameter's start value, SI units (repeatable); applied after --oil/--preset")
+    parser.add_argument("--oil", metavar="AIR_PERCENT",
+                        help="one of the seed's oils by entrained-air volume percent (1.9, 3.45 or 4.4): "
+                             "shorthand for --preset oil-AIR_PERCENT")
+    parser.add_argument("--preset", metavar="NAME", help="apply a named set of start values from the table")
+    parser.add_argument("--name", metavar="FILE.fmu",
+                        help="FMU file name (default: <identifier>.fmu, or <identifier>_<preset>.fmu)")
+    parser.add_argument("--list", action="store_true",
+                        help="list known models (or MODEL's presets and parameters with ranges) and exit")
+    parser.add_argument("--validate", nargs="+", metavar="FMU", help="validate FMU file(s) and exit")
+    return parser
+
+
+def parse_assignment(text: str, table: ModelTable) -> tuple[str, float]:
+    """'NAME=VALUE' → (NAME, value); the value must be a number (or true/false for a Boolean)."""
+    name, sep, value = text.partition("=")
+    name, value = name.strip(), value.strip()
+    if not sep or not name or not value:
+        raise TableError(f"--set {text!r}: expected NAME=VALUE, e.g. --set pump.p=2e7")
+    from .build import check_parameter_name
+    check_parameter_name(table, name)
+    variable = table.variable(name)
+    if variable.type == "Boolean" and value.lower() in ("true", "false"):
+        return name, float(value.lower() == "true")
+    try:
+        number = float(value)
+    except ValueError:
+        raise TableError(f"--set {name}={value}: {value!r} is not a number{variable.range_text()}") from None
+    variable.check_value(number)
+    return name, number
+
+
+def _describe(table: ModelTable) -> str:
+    lines = [f"{table.name}  (identifier {table.identifier}, table {table.path})", f"  {table.description}"]
+    if table.presets:
+        lines.append("  presets:")
+        for name, preset in table.presets.items():
+            values = ", ".join(f"{k}={v:g}" for k, v in preset["values"].items())
+            lines.append(f"    {name:<14} {preset['description']} ({values})")
+    lines.append("  parameters (set with --set NAME=VALUE, SI units):")
+    for v in table.variables:
+        if v.causality == "parameter":
+            unit = v.unit if v.unit and v.unit != "1" else ""
+            allowed = v.range_text().strip() or "(any finite value)"
+            lines.append(f"    {v.name:<28} {v.start:<12g} {unit:<12} {allowed}  {v.description}")
+    inputs = [v.name for v in table.variables if v.causality == "input"]
+    outputs = [v.name for v in table.variables if v.causality == "output"]
+    lines.append(f"  inputs:  {', '.join(inputs)}")
+    lines.append(f"  outputs: {', '.join(outputs)}")
+    return "\n".join(lines)
+
+
+def _list(model: str | None) -> int:
+    if model:
+        print(_describe(find_table(model)))
+        return 0
+    known = registered_models()
+    if not known:
+        print("no registered models (tables hydraulics_c/*.toml)")
+    for name in sorted(known):
+        print(_describe(find_table(name)))
+        print()
+    return 0
+
+
+def _validate(paths: list[str]) -> int:
+    from .validate import validate_fmu
+    failed = 0
+    for path in paths:
+        problems = validate_fmu(path)
+        if problems:
+            failed += 1
+            print(f"{path}: {len(problems)} problem(s):")
+            for problem in problems:
+                print(f"  - {problem}")
+        else:
+            print(f"{path}: valid (fmpy validation and fmu-build checks passed)")
+    return 1 if failed else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.validate:
+            return _validate(args.validate)
+        if args.list:
+            return _list(args.model)
+        if not args.model:
+            parser.error("give a MODEL to build (or --list, --validate); see --help")
+        table = find_table(args.model)
+        if args.oil and args.preset:
+            raise TableError("--oil and --preset both choose a preset: give one of them")
+        preset = args.preset
+        if args.oil:
+            preset = f"oil-{args.oil}"
+            if preset not in table.presets:
+                oils = [p[4:] for p in table.presets if p.startswith("oil-")]
+                raise TableError(f"--oil {args.oil}: model {table.name} has no preset {preset}; "
+                                 f"allowed: {', '.join(oils) or 'none'} (percent entrained air)")
+        values = dict(parse_assignment(text, table) for text in args.assignments)
+        path = build_fmu(table.path, args.output, values=values, preset=preset, fmu_name=args.name)
+    except TableError as e:
+        print(f"fmu-build: error: {e}", file=sys.stderr)
+        return 2
+    except BuildError as e:
+        print(f"fmu-build: build failed: {e}", file=sys.stderr)
+        return 1
+    from fmpy import read_model_description
+    print(f"{path}  (GUID {read_model_description(str(path), validate=False).guid})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,212 @@
+"""Check a built FMU: fmpy's validation plus what fmpy does not check.
+
+Own checks (each problem is one line naming the file or symbol):
+- every modelIdentifier has binaries/linux64/<id>.so;
+- the binary carries the GUID of modelDescription.xml (built together);
+- the binary exports only fmi2* symbols, all the FMI 2.0 functions, and needs
+  only libc/libm (read from the ELF dynamic section here, no readelf needed);
+- sources/ holds every listed SourceFile and every header they include;
+- documentation/index.html exists;
+- loading the binary: a wrong GUID is refused at fmi2Instantiate, the right
+  one instantiates, initializes and steps as Co-Simulation and Model Exchange.
+"""
+from __future__ import annotations
+
+import math
+import re
+import struct
+import tempfile
+import zipfile
+from pathlib import Path
+
+ALLOWED_LIBRARIES = {"libc.so.6", "libm.so.6"}
+FMI2_COMMON = """GetTypesPlatform GetVersion SetDebugLogging Instantiate FreeInstance SetupExperiment
+EnterInitializationMode ExitInitializationMode Terminate Reset GetReal GetInteger GetBoolean GetString
+SetReal SetInteger SetBoolean SetString GetFMUstate SetFMUstate FreeFMUstate SerializedFMUstateSize
+SerializeFMUstate DeSerializeFMUstate GetDirectionalDerivative""".split()
+FMI2_ME = """EnterEventMode NewDiscreteStates EnterContinuousTimeMode CompletedIntegratorStep SetTime
+SetContinuousStates GetDerivatives GetEventIndicators GetContinuousStates GetNominalsOfContinuousStates""".split()
+FMI2_CS = """SetRealInputDerivatives GetRealOutputDerivatives DoStep CancelStep GetStatus GetRealStatus
+GetIntegerStatus GetBooleanStatus GetStringStatus""".split()
+_INCLUDE = re.compile(rb'^\s*#\s*include\s*"([^"]+)"', re.MULTILINE)
+
+
+class ElfError(ValueError):
+    pass
+
+
+def elf_dynamic_info(data: bytes) -> tuple[list[str], list[str]]:
+    """(exported symbol names, DT_NEEDED libraries) of a 64-bit little-endian ELF shared object."""
+    if data[:4] != b"\x7fELF" or data[4] != 2 or data[5] != 1:
+        raise ElfError("not a 64-bit little-endian ELF file")
+    shoff, = struct.unpack_from("<Q", data, 0x28)
+    shentsize, shnum = struct.unpack_from("<HH", data, 0x3A)
+    sections = [struct.unpack_from("<IIQQQQIIQQ", data, shoff + k * shentsize) for k in range(shnum)]
+
+    def strings(index: int, offset: int) -> str:
+        base = sections[index][4] + offset
+        return data[base:data.index(b"\0", base)].decode()
+
+    exported, needed = [], []
+    for _name, kind, _flags, _addr, offset, size, link, _info, _align, entsize in sections:
+        if kind == 11:  # SHT_DYNSYM
+            for k in range(size // entsize):
+                st_name, st_info, st_other, st_shndx, _value, _size = struct.unpack_from(
+                    "<IBBHQQ", data, offset + k * entsize)
+                bind, visibility = st_info >> 4, st_other & 3
+                if st_shndx != 0 and bind in (1, 2) and visibility == 0 and st_name:  # defined, global/weak, default
+                    exported.append(strings(link, st_name))
+        elif kind == 6:  # SHT_DYNAMIC
+            for k in range(size // 16):
+                tag, value = struct.unpack_from("<qQ", data, offset + 16 * k)
+                if tag == 1:  # DT_NEEDED
+                    needed.append(strings(link, value))
+                elif tag == 0:
+                    break
+    return exported, needed
+
+
+def _check_binary(name: str, data: bytes, guid: str, interfaces: set[str]) -> list[str]:
+    problems = []
+    try:
+        exported, needed = elf_dynamic_info(data)
+    except (ElfError, struct.error, IndexError, ValueError) as e:
+        return [f"{name}: cannot read ELF dynamic section: {e}"]
+    foreign = sorted(s for s in exported if not s.startswith("fmi2"))
+    if foreign:
+        problems.append(f"{name} exports non-FMI symbols: {', '.join(foreign[:10])}")
+    required = FMI2_COMMON + (FMI2_ME if "ModelExchange" in interfaces else []) + \
+        (FMI2_CS if "CoSimulation" in interfaces else [])
+    missing = sorted(f"fmi2{f}" for f in required if f"fmi2{f}" not in exported)
+    if missing:
+        problems.append(f"{name} lacks FMI 2.0 functions: {', '.join(missing)}")
+    extra = sorted(set(needed) - ALLOWED_LIBRARIES)
+    if extra:
+        problems.append(f"{name} depends on {', '.join(extra)} (allowed: libc.so.6, libm.so.6 only)")
+    if guid.encode() not in data:
+        problems.append(f"{name} does not contain the GUID {guid} of modelDescription.xml: "
+                        "binary and modelDescription come from different builds")
+    return problems
+
+
+def _check_sources(files: dict[str, bytes], source_files: list[str]) -> list[str]:
+    problems = []
+    if not source_files:
+        return ["modelDescription.xml lists no SourceFiles: the FMU cannot be rebuilt from sources/"]
+    pending, seen = [f"sources/{f}" for f in source_files], set()
+    while pending:
+        path = pending.pop()
+        if path in seen:
+            continue
+        seen.add(path)
+        if path not in files:
+            problems.append(f"{path} is listed or included but missing from the FMU")
+            continue
+        for include in _INCLUDE.findall(files[path]):
+            include = include.decode()
+            near = (Path(path).parent / include).as_posix()
+            pending.append(near if near in files else f"sources/{include}")
+    return problems
+
+
+def recording_callbacks(messages: list) -> object:
+    """fmpy FMI 2.0 callbacks whose logger appends (status, category, message) to messages."""
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+    def log(_environment, _instance, status, category, message):
+        messages.append((status, category.decode(), message.decode()))
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(log)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    return callbacks
+
+
+def _smoke_test(unzipdir: Path, model_description) -> list[str]:
+    """Load the binary: wrong GUID refused; CS and ME instantiate, initialize and run one step."""
+    from fmpy.fmi2 import FMU2Model, FMU2Slave
+
+    problems, messages = [], []
+    callbacks = recording_callbacks(messages)
+    common = dict(unzipDirectory=str(unzipdir), modelIdentifier=model_description.coSimulation.modelIdentifier)
+    wrong = FMU2Slave(instanceName="validate", guid="{00000000-0000-4000-8000-000000000000}", **common)
+    try:
+        wrong.instantiate(callbacks=callbacks)
+        problems.append("fmi2Instantiate accepted a wrong GUID")
+        wrong.freeInstance()
+    except Exception:
+        wrong.freeLibrary()  # refused, as it must be
+    experiment = model_description.defaultExperiment
+    step = float(experiment.stepSize) if experiment and experiment.stepSize else 1e-3
+    outputs = [v.valueReference for v in model_description.modelVariables
+               if v.causality == "output" and v.type == "Real"]
+    for kind, cls in (("Co-Simulation", FMU2Slave), ("Model Exchange", FMU2Model)):
+        fmu = cls(instanceName="validate", guid=model_description.guid, **common)
+        try:
+            fmu.instantiate(callbacks=callbacks)
+        except Exception as e:
+            problems.append(f"{kind}: fmi2Instantiate failed: {e} {messages[-1:]}")
+            fmu.freeLibrary()
+            continue
+        try:
+            fmu.setupExperiment(startTime=0.0)
+            fmu.enterInitializationMode()
+            fmu.exitInitializationMode()
+            if cls is FMU2Slave:
+                fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=step)
+            else:
+                fmu.enterContinuousTimeMode()
+                fmu.setTime(step)
+            values = fmu.getReal(outputs)
+            if not all(map(math.isfinite, values)):
+                problems.append(f"{kind}: outputs not finite after one step: {values}")
+            fmu.terminate()
+        except Exception as e:
+            problems.append(f"{kind}: initialize/step failed: {e} {messages[-1:]}")
+        fmu.freeInstance()
+    return problems
+
+
+def validate_fmu(path: str | Path, smoke_test: bool = True) -> list[str]:
+    """All problems found in the FMU at path (empty list: valid)."""
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu as fmpy_validate
+
+    path = Path(path)
+    if not path.is_file():
+        return [f"{path}: no such file"]
+    try:
+        archive = zipfile.ZipFile(path)
+    except zipfile.BadZipFile:
+        return [f"{path}: not a ZIP archive, so not an FMU"]
+    problems = [f"fmpy: {p}" for p in fmpy_validate(str(path))]
+    if problems:
+        return problems
+    model_description = read_model_description(str(path), validate=False)
+    with archive:
+        files = {info.filename: archive.read(info) for info in archive.infolist() if not info.is_dir()}
+    interfaces = {}
+    for kind in ("coSimulation", "modelExchange"):
+        element = getattr(model_description, kind)
+        if element is not None:
+            interfaces.setdefault(element.modelIdentifier, set()).add(kind[0].upper() + kind[1:])
+    for identifier, kinds in interfaces.items():
+        name = f"binaries/linux64/{identifier}.so"
+        if name not in files:
+            problems.append(f"{name} missing")
+        else:
+            problems += _check_binary(name, files[name], model_description.guid, kinds)
+    configs = model_description.buildConfigurations
+    sources = configs[0].sourceFileSets[0].sourceFiles if configs and configs[0].sourceFileSets else []
+    problems += _check_sources(files, sources)
+    if "documentation/index.html" not in files:
+        problems.append("documentation/index.html missing")
+    if smoke_test and not problems and model_description.coSimulation and model_description.modelExchange:
+        with tempfile.TemporaryDirectory(prefix="fmu-validate-") as tmp:
+            with zipfile.ZipFile(path) as archive:
+                archive.extractall(tmp)
+            problems += _smoke_test(Path(tmp), model_description)
+    return problems
