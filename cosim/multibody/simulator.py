@@ -259,6 +259,21 @@ class Simulator:
                               f"{max_iter} Newton iterations (fixed: {', '.join(fixed) or 'none'}); "
                               "start from a guess nearer an assembled pose")
 
+    def consistent_velocities(self, z, zd_guess, fixed=()) -> np.ndarray:
+        """Joint rates satisfying Phi_z zd = 0 at z, keeping the rates named in `fixed`
+        (least-norm correction of the others)."""
+        model = self.model
+        z = self._vector(z, model.n_dof, "z")
+        zd = self._vector(zd_guess, model.n_dof, "zd_guess").copy()
+        if model.n_cut_rows == 0:
+            return zd
+        fixed_idx = {model.coordinate_index(n) for n in fixed}
+        free = [k for k in range(model.n_dof) if k not in fixed_idx]
+        phiz = self.constraints(z, zd)[1]
+        step, *_ = np.linalg.lstsq(phiz[:, free], -phiz @ zd, rcond=None)
+        zd[free] += step
+        return zd
+
     def static_actuator_forces(self, z, rtol: float = 1e-8) -> np.ndarray:
         """Actuator forces (N) that hold pose z at rest under gravity, springs and loads.
 
