@@ -9,19 +9,22 @@
  * sub-step the pressures are clamped to the cavitation floor and the spools to
  * [-1, 1]; a non-finite state is reported as an error, never returned.
  *
- * Default internal step 1e-4 s, from the stiffest eigenvalue of the default
+ * Default internal step 2.5e-4 s, from the stiffest eigenvalue of the default
  * circuit (jib_stiffest_eigenvalue below): a chamber at its smallest volume
  * (piston on the stop: V = V_dead + V_hose = 2e-5 + 1.2e-4 m3 for lift), pure oil
  * modulus beta_l = 1.6 GPa (an upper bound of beta_e for every oil model) and the
  * steepest valve-flow slope, on the laminar blend at dp = 0,
  * dQ/dp = 5 C_v/(4 sqrt(dp_lam)) = 1.25 * 3.984e-8 / sqrt(2e5) = 1.11e-10 m3/(s Pa):
  *   |lambda| = beta_l/V dQ/dp = 1.6e9 / 1.4e-4 * 1.11e-10 ~ 1.3e3 1/s.
- * RK4 is stable for h |lambda| < 2.78, i.e. h < 2.2 ms; with h = 1e-4 s,
- * h |lambda| = 0.13 and the RK4 error per step of that mode, (h lambda)^5/120 ~ 3e-7,
- * is negligible, while a 1 ms macro step costs 10 sub-steps. The spools (1/tau =
- * 10 1/s) are far slower. In singular-perturbation mode the supply node adds no
- * eigenvalue; in lumped mode with the default 1 cm3 node it adds ~1.3e6 1/s and
- * needs h < ~2 us, which model_do_step checks and reports.
+ * RK4 is stable for h |lambda| < 2.78, i.e. h < 2.2 ms; with h = 2.5e-4 s,
+ * h |lambda| = 0.32 even in that worst case, the RK4 error per step of that mode,
+ * (h lambda)^5/120 ~ 3e-5, is negligible, and a 1 ms macro step costs 4 sub-steps.
+ * Measured (tests/test_hydraulics_circuit.py): over 0.1 s of an opening valve with
+ * a moving rod the pressure error is 3e-2 Pa at h = 1 ms and 1e-4 Pa at 2.5e-4 s,
+ * shrinking 16x per halving. The spools (1/tau = 10 1/s) are far slower. In
+ * singular-perturbation mode the supply node adds no eigenvalue; in lumped mode
+ * with the default 1 cm3 node it adds ~1.3e6 1/s and needs h < ~2 us, which
+ * model_do_step checks and reports.
  */
 #ifndef HYDRAULICS_INTEGRATOR_H
 #define HYDRAULICS_INTEGRATOR_H
