@@ -1,0 +1,128 @@
+"""`fmu-build`: start values and GUIDs of built FMUs, and bad input refused cleanly."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+from fmpy import read_model_description
+
+from conftest import MSD_TABLE
+from fmu_build.cli import main
+
+
+def start_of(fmu: Path, name: str) -> str:
+    md = read_model_description(str(fmu), validate=False)
+    return next(v.start for v in md.modelVariables if v.name == name)
+
+
+def guid_of(fmu: Path) -> str:
+    return read_model_description(str(fmu), validate=False).guid
+
+
+def test_set_changes_the_start_value_and_the_guid(jib_fmu, tmp_path, capsys):
+    assert main(["jib-hydraulics", "-o", str(tmp_path), "--set", "pump.p=6e6", "--set", "lift.areaA=0.002"]) == 0
+    fmu = tmp_path / "jib_hydraulics.fmu"
+    assert str(fmu) in capsys.readouterr().out
+    assert float(start_of(fmu, "pump.p")) == 6e6 and float(start_of(fmu, "lift.areaA")) == 0.002
+    assert float(start_of(jib_fmu, "pump.p")) != 6e6
+    assert guid_of(fmu) != guid_of(jib_fmu)
+
+
+def test_oil_presets_give_one_fmu_and_one_guid_per_oil(tmp_path):
+    guids = {}
+    for oil, fraction in (("3.45", 0.0345), ("4.4", 0.044)):
+        assert main(["jib-hydraulics", "-o", str(tmp_path), "--oil", oil]) == 0
+        fmu = tmp_path / f"jib_hydraulics_oil-{oil}.fmu"
+        assert float(start_of(fmu, "oil.airFraction")) == fraction
+        guids[oil] = guid_of(fmu)
+    assert len(set(guids.values())) == 2
+
+
+def assert_refused(tmp_path, capsys, argv, *expected):
+    out = tmp_path / "out"
+    code = main([*argv, "-o", str(out)])
+    err = capsys.readouterr().err
+    assert code != 0
+    for text in expected:
+        assert text in err, err
+    assert not out.exists() or not any(out.iterdir())  # nothing half-written
+    return err
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["jib-hydraulics", "--set", "pump.pp=1e7"], ("unknown parameter 'pump.pp'", "did you mean pump.p")),
+    (["jib-hydraulics", "--set", "oil.airFraction=1.5"], ("oil.airFraction", "out of range", "0 … 0.99")),
+    (["jib-hydraulics", "--set", "lift.deadVolumeA=-1e-5"], ("lift.deadVolumeA", "out of range", "m3")),
+    (["jib-hydraulics", "--set", "pump.p=nan"], ("pump.p", "not a finite number")),
+    (["jib-hydraulics", "--set", "pump.p"], ("expected NAME=VALUE",)),
+    (["jib-hydraulics", "--set", "pump.p=high"], ("'high' is not a number", "pump.p")),
+    (["jib-hydraulics", "--set", "lift.pA=1e6"], ("lift.pA is a output",)),
+    (["jib-hydraulics", "--oil", "2.5"], ("--oil 2.5", "allowed: 1.9, 3.45, 4.4")),
+    (["jib-hydraulics", "--preset", "oil-9"], ("unknown preset 'oil-9'", "oil-1.9")),
+    (["jib-hydrolics"], ("unknown model 'jib-hydrolics'", "did you mean jib-hydraulics")),
+])
+def test_bad_input_is_one_clear_message_and_nothing_written(tmp_path, capsys, argv, expected):
+    assert_refused(tmp_path, capsys, argv, *expected)
+
+
+def test_failing_compile_leaves_nothing(tmp_path, capsys):
+    broken = tmp_path / "broken"
+    shutil.copytree(MSD_TABLE.parent, broken)
+    source = broken / "msd_model.c"
+    source.write_text(source.read_text().replace("return 0;", "return 0", 1))
+    err = assert_refused(tmp_path, capsys, [str(broken / MSD_TABLE.name)], "compiling", "msd_model.c")
+    assert "error" in err
+
+
+def test_missing_compiler_is_reported(tmp_path):
+    env = {**os.environ, "PATH": str(tmp_path / "empty")}  # no cc, gcc or clang
+    env.pop("CC", None)
+    out = tmp_path / "out"
+    result = subprocess.run([sys.executable, "-m", "fmu_build", str(MSD_TABLE), "-o", str(out)],
+                            capture_output=True, text=True, env=env, timeout=60)
+    assert result.returncode != 0
+    assert "no C compiler found" in result.stderr
+    assert not out.exists()
+
+
+def test_validate_accepts_a_good_fmu_and_catches_a_foreign_model_description(jib_fmu, tmp_path, capsys):
+    assert main(["--validate", str(jib_fmu)]) == 0
+    assert "valid" in capsys.readouterr().out
+    forged = tmp_path / "forged.fmu"
+    old, new = guid_of(jib_fmu), "{00000000-1111-4222-8333-444444444444}"
+    with zipfile.ZipFile(jib_fmu) as source, zipfile.ZipFile(forged, "w") as target:
+        for item in source.infolist():
+            data = source.read(item)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(old.encode(), new.encode())
+            if item.filename.startswith("sources/") and item.filename.endswith("valve.c"):
+                continue  # and a source file goes missing
+            target.writestr(item, data)
+    assert main(["--validate", str(forged)]) == 1
+    out = capsys.readouterr().out
+    assert "does not contain the GUID" in out and "valve.c" in out
+
+
+def test_list_and_help_document_models_parameters_and_options(capsys):
+    assert main(["--list", "jib-hydraulics"]) == 0
+    listing = capsys.readouterr().out
+    assert "oil-3.45" in listing and "oil.airFraction" in listing and "0 … 0.99" in listing
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--help"])
+    assert exit_info.value.code == 0
+    text = capsys.readouterr().out
+    for option in ("--set NAME=VALUE", "--oil", "--preset", "--list", "--validate", "-o DIR"):
+        assert option in text
+
+
+def test_console_script_and_module_entry_point():
+    script = shutil.which("fmu-build", path=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
+    assert script, "console script fmu-build not installed"
+    for command in ([script, "--help"], [sys.executable, "-m", "fmu_build", "--help"]):
+        result = subprocess.run(command, capture_output=True, text=True, timeout=60)
+        assert result.returncode == 0 and "fmu-build" in result.stdout

@@ -1,0 +1,109 @@
+"""The jib-hydraulics FMU through importers: Co-Simulation against Model Exchange
+(CVODE), libcosim (a second, independent FMI importer) against fmpy, and the
+run-time refusals of bad values."""
+from __future__ import annotations
+
+import math
+import random
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+from fmpy.fmi1 import FMICallException
+
+from fmu_support import Instance, run_cs
+
+H = 1e-3
+FIXED = {"lift.x": 0.2, "lift.v": 0.0, "tilt.x": 0.1, "tilt.v": 0.0}  # rods held still
+PRESSURES = ["lift.pA", "lift.pB", "tilt.pA", "tilt.pB", "supply.p"]
+STEP_TIME, STEP_VOLTS = 0.1, 5.0
+
+
+def test_co_simulation_and_model_exchange_agree_on_a_valve_step(jib_fmu):
+    """lift.u steps 0 -> 5 V at 0.1 s with both rods held: the A chamber fills to pump
+    pressure. CS (the FMU's RK4 with 0.1 ms sub-steps) and ME (fmpy's CVODE, rtol 1e-8,
+    the step as a time event) must agree within 1e-5 of the pump pressure (80 Pa at
+    80 bar) at every 1 ms sample, spool within 1e-6."""
+    outputs = PRESSURES + ["lift.spool"]
+    n = 600
+    inst = Instance(jib_fmu).initialize(FIXED)
+    pump_p = inst.get(["pump.p"])[0]
+    cs = np.array(run_cs(inst, 0.0, n, H, outputs,
+                         inputs=lambda t: {"lift.u": STEP_VOLTS if t >= STEP_TIME - 1e-12 else 0.0}))
+    inst.free()
+    signal = np.array([(0.0, 0.0), (STEP_TIME, 0.0), (STEP_TIME, STEP_VOLTS), (n * H, STEP_VOLTS)],
+                      dtype=[("time", float), ("lift.u", float)])
+    me = simulate_fmu(jib_fmu, fmi_type="ModelExchange", input=signal, start_values=FIXED, stop_time=n * H,
+                      output_interval=H, relative_tolerance=1e-8, output=outputs)
+    row_at = {round(t / H): i for i, t in enumerate(me["time"])}  # after-event row at the step time
+    rows = [row_at[k + 1] for k in range(n)]  # CS row k is at t = (k + 1) h
+    for j, name in enumerate(outputs):
+        tolerance = 1e-6 if name == "lift.spool" else 1e-5 * pump_p
+        assert np.max(np.abs(cs[:, j] - me[name][rows])) < tolerance, name
+    lift_pA = cs[:, 0]
+    assert lift_pA[int(STEP_TIME / H) + 3] < 0.9 * pump_p < lift_pA[-1]  # a transient was compared, not just plateaus
+
+
+def test_libcosim_steps_the_fmu_and_agrees_with_fmpy(jib_fmu):
+    """Open Simulation Platform's libcosim (C++) as a second importer: same inputs, same
+    1 ms steps, lift.pA during the filling transient equals fmpy's run to rounding."""
+    libcosim = pytest.importorskip("libcosimpy")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    assert libcosim
+    log_output_level(CosimLogLevel.WARNING)
+    inputs = {**FIXED, "lift.u": STEP_VOLTS}
+    steps = 12
+    inst = Instance(jib_fmu).initialize(inputs)
+    fmpy_pA = [row[0] for row in run_cs(inst, 0.0, steps, H, ["lift.pA"])]
+    vr = inst.vr
+    inst.free()
+
+    execution = CosimExecution.from_step_size(step_size=int(round(H * 1e9)))  # nanoseconds
+    slave = execution.add_local_slave(CosimLocalSlave(fmu_path=str(jib_fmu), instance_name="jib"))
+    for name, value in inputs.items():
+        execution.real_initial_value(slave, vr[name], value)
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    cosim_pA = []
+    for _ in range(steps):
+        assert execution.step()
+        cosim_pA.append(observer.last_real_values(slave, [vr["lift.pA"]])[0])
+    np.testing.assert_allclose(cosim_pA, fmpy_pA, rtol=1e-9)
+    assert fmpy_pA[0] < fmpy_pA[-1]  # rising: the comparison is in the transient
+
+
+def test_nan_inf_and_out_of_range_values_are_refused_naming_the_variable(jib_fmu):
+    inst = Instance(jib_fmu)
+    for name, value, expected in (("oil.airFraction", 1.5, "0 ... 0.99"),
+                                  ("oil.airFraction", math.nan, "oil.airFraction"),
+                                  ("lift.u", math.inf, "not a finite number")):
+        with pytest.raises(FMICallException):
+            inst.fmu.setReal([inst.vr[name]], [value])
+        assert name in inst.errors()[-1] and expected in inst.errors()[-1]
+    inst.initialize(FIXED)
+    with pytest.raises(FMICallException):
+        inst.fmu.setReal([inst.vr["lift.u"]], [math.nan])
+    run_cs(inst, 0.0, 5, H, PRESSURES)  # the refused value changed nothing: the instance steps on
+    inst.free()
+
+
+def test_arbitrary_inputs_give_finite_pressures_above_the_cavitation_floor(jib_fmu):
+    """Random valve commands beyond saturation and rod motions past the end stops:
+    no NaN, and no pressure below oil.cavitationPressure."""
+    rng = random.Random(2)
+    inst = Instance(jib_fmu).initialize()
+    floor = inst.get(["oil.cavitationPressure"])[0]
+    stroke = inst.get(["lift.stroke"])[0]
+    for k in range(150):
+        inst.set_values({"lift.u": rng.uniform(-12, 12), "tilt.u": rng.uniform(-12, 12),
+                         "lift.x": rng.uniform(-0.05, stroke + 0.05), "lift.v": rng.uniform(-0.5, 0.5),
+                         "tilt.v": rng.uniform(-0.5, 0.5)})
+        inst.fmu.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        values = inst.get(PRESSURES + ["lift.F", "tilt.F", "lift.spool"])
+        assert all(map(math.isfinite, values)), values
+        assert min(values[:len(PRESSURES)]) >= floor
+    inst.free()
