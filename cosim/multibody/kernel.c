@@ -596,7 +596,7 @@ int mbs_step_rk4(const mbs_model *m, const mbs_settings *s, mbs_data *d, double 
  * the trapezoidal relations zd = 2/h z + zd_hat, zdd = 4/h^2 z + zdd_hat. */
 static void trapezoidal_residual(const mbs_model *m, const mbs_settings *s, mbs_data *d, const double *z,
                                  const double *zd_hat, const double *zdd_hat, double h,
-                                 double *zd, double *zdd, double *f)
+                                 double *zd, double *zdd, double *f, int update_lambda)
 {
     int nd = m->n_dof, nr = m->n_cut_rows;
     for (int k = 0; k < nd; k++) {
@@ -610,6 +610,9 @@ static void trapezoidal_residual(const mbs_model *m, const mbs_settings *s, mbs_
         f[i] = sum;
     }
     double *mult = d->work + 20 * nd + nr; /* a Phi + lambda */
+    /* lambda_{i+1} = lambda_i + a Phi(z_{i+1}): the multiplier update of ALi3 at the new iterate */
+    if (update_lambda)
+        for (int r = 0; r < nr; r++) d->lambda[r] += s->alpha * d->Phi[r];
     for (int r = 0; r < nr; r++) mult[r] = s->alpha * d->Phi[r] + d->lambda[r];
     add_phiz_transpose(m, d, mult, 1.0, f);
     for (int i = 0; i < nd; i++) f[i] *= h * h / 4.0;
@@ -651,17 +654,17 @@ int mbs_step_trapezoidal(const mbs_model *m, const mbs_settings *s, mbs_data *d,
     }
     int converged = 0, it;
     for (it = 0; it < s->newton_max_iter; it++) {
-        trapezoidal_residual(m, s, d, d->z, zd_hat, zdd_hat, h, zd, zdd, f);
+        trapezoidal_residual(m, s, d, d->z, zd_hat, zdd_hat, h, zd, zdd, f, it > 0);
         if (s->tangent == MBS_TANGENT_FINITE_DIFFERENCE) {
             /* T = df/dz column by column; restore the evaluation at z afterwards */
             for (int c = 0; c < nd; c++) {
                 double step = s->fd_step * fmax(1.0, fabs(d->z[c]));
                 memcpy(zp, d->z, nd * sizeof(double));
                 zp[c] += step;
-                trapezoidal_residual(m, s, d, zp, zd_hat, zdd_hat, h, zdp, zddp, fp);
+                trapezoidal_residual(m, s, d, zp, zd_hat, zdd_hat, h, zdp, zddp, fp, 0);
                 for (int r = 0; r < nd; r++) d->T[nd * r + c] = (fp[r] - f[r]) / step;
             }
-            trapezoidal_residual(m, s, d, d->z, zd_hat, zdd_hat, h, zd, zdd, f);
+            trapezoidal_residual(m, s, d, d->z, zd_hat, zdd_hat, h, zd, zdd, f, 0);
             /* not symmetric in general (gyroscopic and damping terms): LU */
             memcpy(d->A, d->T, nd * nd * sizeof(double));
             for (int k = 0; k < nd; k++) dz[k] = -f[k];
@@ -678,7 +681,6 @@ int mbs_step_trapezoidal(const mbs_model *m, const mbs_settings *s, mbs_data *d,
             d->z[k] += dz[k];
             step_norm = fmax(step_norm, fabs(dz[k]));
         }
-        for (int r = 0; r < nr; r++) d->lambda[r] += s->alpha * d->Phi[r];
         if (!isfinite(step_norm)) return MBS_ERR_NOT_FINITE;
         if (step_norm < s->newton_tol) { converged = 1; break; }
     }

@@ -1,0 +1,104 @@
+"""A four-bar closed by one cut joint: constraint violation, the output angle
+against the closed-form crank-rocker kinematics, and RK4 against the implicit
+trapezoidal rule (ALi3-P).
+
+Independent reference: the rocker angle from the intersection of the circle
+about the crank pin (radius = coupler) with the circle about the rocker pivot
+(radius = rocker), for the simulated crank angle.
+"""
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.multibody import Simulator, load_model
+
+MODEL = Path(__file__).parent / "models_mbs" / "four_bar.toml"
+CRANK, COUPLER, ROCKER, GROUND_LINK = 0.1, 0.35, 0.3, 0.4
+Q_REFERENCE = np.array([0.298721895053173, 0.282387580212692])
+CRANK_REFERENCE = math.pi / 2           # the crank is vertical at the reference pose
+ROCKER_REFERENCE = math.atan2(Q_REFERENCE[1], Q_REFERENCE[0] - GROUND_LINK)
+
+
+def rocker_angle_closed_form(crank_angle):
+    """Absolute rocker angle of the open (upper) assembly for an absolute crank angle."""
+    P = CRANK * np.array([math.cos(crank_angle), math.sin(crank_angle)])
+    O_B = np.array([GROUND_LINK, 0.0])
+    D = np.linalg.norm(O_B - P)
+    ex = (O_B - P) / D
+    ey = np.array([-ex[1], ex[0]])
+    x = (COUPLER ** 2 - ROCKER ** 2 + D ** 2) / (2 * D)
+    Q = P + x * ex + math.sqrt(COUPLER ** 2 - x ** 2) * ey
+    return math.atan2(Q[1], Q[0] - GROUND_LINK)
+
+
+def wrapped(a):
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def start(sim, crank=0.3, crank_rate=20.0):
+    """Assembled initial state: loop closure with the crank held, consistent rates."""
+    z = sim.solve_loop_closure([crank, 0.0, 0.0], fixed=["crank_angle"])
+    zd = sim.consistent_velocities(z, [crank_rate, 0.0, 0.0], fixed=["crank_angle"])
+    sim.set_state(z, zd)
+    assert sim.constraint_violation() < 1e-12
+    phi, phiz, phid = sim.constraints()
+    assert np.max(np.abs(phid)) < 1e-12
+
+
+def test_reference_pose_file_is_assembled():
+    sim = Simulator(load_model(MODEL))
+    assert sim.constraint_violation() < 1e-14
+    assert abs(wrapped(rocker_angle_closed_form(CRANK_REFERENCE) - ROCKER_REFERENCE)) < 1e-12
+
+
+@pytest.mark.parametrize("method", ["step_rk4", "step_trapezoidal"])
+def test_four_bar_violation_and_output_angle_over_10_s(method):
+    sim = Simulator(load_model(MODEL))
+    start(sim)
+    step = getattr(sim, method)
+    worst_violation = worst_angle = 0.0
+    revolutions = 0.0
+    for k in range(10000):                   # 10 s at 1 ms
+        step(1e-3)
+        if k % 20 == 0:
+            worst_violation = max(worst_violation, sim.constraint_violation())
+            rocker = ROCKER_REFERENCE + sim.z[2]
+            expected = rocker_angle_closed_form(CRANK_REFERENCE + sim.z[0])
+            worst_angle = max(worst_angle, abs(wrapped(rocker - expected)))
+    revolutions = sim.z[0] / (2 * math.pi)
+    assert revolutions > 20                  # the crank turned fully, many times
+    assert worst_violation < 1e-6, worst_violation
+    # 1e-6 m at the 0.3 m rocker is 3e-6 rad
+    assert worst_angle < 3e-6, worst_angle
+
+
+def test_rk4_and_trapezoidal_agree_and_trapezoidal_converges_at_second_order():
+    def crank_after(method, h, duration=2.0):
+        sim = Simulator(load_model(MODEL))
+        start(sim)
+        for _ in range(int(round(duration / h))):
+            getattr(sim, method)(h)
+        return sim.z[0]
+
+    reference = crank_after("step_rk4", 5e-4)
+    assert abs(crank_after("step_rk4", 1e-3) - reference) < 1e-3
+    err_1ms = abs(crank_after("step_trapezoidal", 1e-3) - reference)
+    err_05ms = abs(crank_after("step_trapezoidal", 5e-4) - reference)
+    # after 2 s (about 9 crank revolutions) the two integrators agree to 0.02 rad at 1 ms ...
+    assert err_1ms < 0.02, err_1ms
+    # ... and the difference is the trapezoidal rule's O(h^2) error
+    assert 3.0 < err_1ms / err_05ms < 5.5, (err_1ms, err_05ms)
+
+
+def test_trapezoidal_finite_difference_tangent_matches_analytic():
+    results = []
+    for tangent in ("analytic", "finite_difference"):
+        sim = Simulator(load_model(MODEL), tangent=tangent)
+        start(sim)
+        for _ in range(500):
+            sim.step_trapezoidal(1e-3)
+        results.append(sim.z.copy())
+    # both converge the same Newton problem to 1e-10; they differ only by that
+    np.testing.assert_allclose(results[0], results[1], atol=1e-7)
