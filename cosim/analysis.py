@@ -50,8 +50,8 @@ def step_overshoots(t: np.ndarray, y: np.ndarray, t_step: float, settle_fraction
     """D1, D2 of the response y(t) to a step applied at t_step.
 
     The settled value is the mean of y over the last ``settle_fraction`` of the
-    record after the step; the first overshoot's direction is that of the largest
-    excursion before that window, unless given (+1 above, −1 below). The first
+    record after the step; the first overshoot's side is that of the first
+    extremum reaching half the largest one, unless given (+1 above, −1 below). The first
     overshoot is the first extremum on that side reaching half the largest one;
     D2 is the first extremum after it on the other side (0 if the response does
     not cross back: an overdamped step)."""
@@ -63,8 +63,12 @@ def step_overshoots(t: np.ndarray, y: np.ndarray, t_step: float, settle_fraction
     settled = float(np.mean(ya[-n_settle:]))
     dev = ya - settled
     if direction is None:
-        k = int(np.argmax(np.abs(dev[: max(1, ta.size - n_settle)])))
-        direction = 1 if dev[k] >= 0 else -1
+        # the side of the first substantial interior extremum (the step's start is not one)
+        ext = np.union1d(_extrema(dev, +1), _extrema(dev, -1))
+        if ext.size == 0:
+            return Overshoots(settled, 0.0, 0.0, math.nan, math.nan)
+        big = ext[np.abs(dev[ext]) >= 0.5 * np.abs(dev[ext]).max()]
+        direction = 1 if dev[big[0]] >= 0 else -1
     d = direction * dev
     peaks = _extrema(d, +1)
     peaks = peaks[d[peaks] > 0]

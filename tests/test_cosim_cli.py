@@ -1,0 +1,82 @@
+"""The `cosim` command and the sweep studies, from real short runs."""
+import math
+
+import numpy as np
+import pytest
+
+import cosim
+from cosim.cli import main
+
+PRESETS = ("oil-1.9", "oil-3.45", "oil-4.4")
+
+
+@pytest.fixture(scope="module")
+def oil_fmus(build_fmu_factory):
+    return {p: build_fmu_factory("jib-hydraulics", preset=p) for p in PRESETS}
+
+
+def test_sweep_air_table_from_real_runs(oil_fmus, tmp_path):
+    res = cosim.sweep_air(fmus=oil_fmus, duration=2.5, jobs=2, output_dir=tmp_path, progress=False)
+    assert [r["preset"] for r in res.rows] == list(PRESETS) and not res.interrupted
+    for r in res.rows:
+        assert r["d1"] > 0 and r["d2"] > 0 and r["ratio"] == pytest.approx(r["d1"] / r["d2"])
+        assert 40e5 < r["settled"] < 90e5
+        assert (tmp_path / r["preset"] / "results.csv").is_file()   # each case kept its own results
+    assert "| oil-1.9 |" in res.table and "D1/D2" in res.table
+    assert (tmp_path / "step_traces.png").is_file() and (tmp_path / "table.md").read_text().startswith("Step input")
+
+
+def test_frequency_response_table_from_real_runs(oil_fmus, tmp_path):
+    res = cosim.frequency_response(fmus={p: oil_fmus[p] for p in PRESETS[:2]}, frequencies=[1.0, 5.0],
+                                   duration=2.0, jobs=2, output_dir=tmp_path, progress=False)
+    assert len(res.rows) == 4
+    assert all(math.isfinite(r["amplitude"]) and r["amplitude"] > 0 for r in res.rows)
+    assert "| 5 |" in res.table
+    for name in ("frequency_response.png", "spectrum.png", "table.json"):
+        assert (tmp_path / name).is_file()
+
+
+def test_cosim_run_builds_its_fmu_when_missing(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("HYDROCOSIM_FMU_CACHE", str(tmp_path / "cache"))
+    code = main(["run", "--duration", "0.3", "-o", str(tmp_path / "out"), "--no-progress", "--no-plots"])
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    assert "building FMU" in out.err and list((tmp_path / "cache").glob("jib_hydraulics_oil-1.9-*.fmu"))
+    assert "real time" in out.out and (tmp_path / "out" / "results.csv").is_file()
+    # a second run reuses the cached FMU
+    assert main(["run", "--duration", "0.1", "-o", str(tmp_path / "out2"), "--no-progress", "--no-plots"]) == 0
+    assert "building FMU" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--macro-step", "0"], "macro step 0 s must be > 0"),
+    (["--macro-step", "1", "--duration", "0.5"], "larger than the run"),
+    (["--scheme", "zigzag"], "coupling 'zigzag' unknown"),
+    (["--input", "lift.u=ramp:1"], "expected VALVE=step"),
+    (["--input", "boom.u=step:1"], "not valve commands"),
+    (["--model", "/nonexistent/model.toml"], "no such file"),
+])
+def test_cli_bad_input_one_message_exit_2(oil_fmus, tmp_path, capsys, args, message):
+    code = main(["run", "--fmu", str(oil_fmus["oil-1.9"]), "--duration", "0.2", "-o", str(tmp_path),
+                 "--no-progress", "--no-plots"] + args)
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and err.count("\n") == 1
+
+
+def test_cli_bad_input_file(oil_fmus, tmp_path, capsys):
+    f = tmp_path / "in.csv"
+    f.write_text("time,lift.u\n0,0\n1,5\n0.5,5\n")
+    code = main(["run", "--fmu", str(oil_fmus["oil-1.9"]), "--input", str(f), "-o", str(tmp_path / "o"),
+                 "--no-progress"])
+    assert code == 2 and "does not increase" in capsys.readouterr().err
+
+
+def test_cli_csv_input_drives_the_run(oil_fmus, tmp_path, capsys):
+    f = tmp_path / "in.csv"
+    f.write_text("time,lift.u,tilt.u\n0,0,0\n0.1,0,0\n0.2,-10,10\n1,-10,10\n")
+    code = main(["run", "--fmu", str(oil_fmus["oil-1.9"]), "--input", str(f), "--duration", "1",
+                 "-o", str(tmp_path / "o"), "--no-progress", "--no-plots"])
+    assert code == 0, capsys.readouterr().err
+    got = cosim.results.read_results(tmp_path / "o" / "results.csv")
+    assert got["lift_joint"][-1] < got["lift_joint"][0] and got["tilt_joint"][-1] > got["tilt_joint"][0]
+    assert np.interp(0.15, got["time"], got["lift.u"]) == pytest.approx(-5.0)
