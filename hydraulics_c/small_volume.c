@@ -5,28 +5,36 @@
 #define SOLVE_MAX_ITERATIONS 100
 #define SOLVE_RELATIVE_TOLERANCE 1e-12
 
+/* The ends of the bracket are not evaluated up front (for the circuit's nodes the
+ * physics guarantees the sign change, and warm-started Newton needs ~3 balance
+ * evaluations): a root that converges onto an end is checked there afterwards. */
 int small_volume_solve(FlowBalance balance, void *context, double p_low, double p_high,
                        double p_guess, double *p_root) {
-    double d;
-    const double f_low = balance(context, p_low, &d);
-    if (!(f_low > 0.0)) { *p_root = p_low; return f_low == 0.0 ? 0 : -1; }
-    const double f_high = balance(context, p_high, &d);
-    if (!(f_high < 0.0)) { *p_root = p_high; return f_high == 0.0 ? 0 : -1; }
-
-    double p = (p_guess > p_low && p_guess < p_high) ? p_guess : 0.5 * (p_low + p_high);
+    const double low0 = p_low, high0 = p_high;
     const double tolerance = SOLVE_RELATIVE_TOLERANCE * fabs(p_high) + 1e-9;
-    for (int it = 1; it <= SOLVE_MAX_ITERATIONS; it++) {
+    double p = (p_guess > p_low && p_guess < p_high) ? p_guess : 0.5 * (p_low + p_high);
+    double d;
+    int it = 1;
+    for (; it <= SOLVE_MAX_ITERATIONS; it++) {
         const double f = balance(context, p, &d);
-        if (f == 0.0) { *p_root = p; return it; }
+        if (f == 0.0) break;
         if (f > 0.0) p_low = p; else p_high = p;  /* decreasing: root lies above where f > 0 */
-        double next = p - f / d;
-        if (!(d < 0.0) || !(next > p_low && next < p_high)) next = 0.5 * (p_low + p_high);
-        const double step = fabs(next - p);
+        const double newton_step = (d < 0.0) ? -f / d : HUGE_VAL;
+        /* converged: tested before the bracket, since a step below the rounding of p
+         * would land on the bracket end just set and be mistaken for a bad step */
+        if (fabs(newton_step) <= tolerance) { p += newton_step; break; }
+        double next = p + newton_step;
+        if (!(next > p_low && next < p_high)) next = 0.5 * (p_low + p_high); /* bisect */
         p = next;
-        if (step <= tolerance || p_high - p_low <= tolerance) { *p_root = p; return it; }
+        if (p_high - p_low <= tolerance) break;
     }
+    if (p < low0) p = low0;
+    if (p > high0) p = high0;
     *p_root = p;
-    return SOLVE_MAX_ITERATIONS;
+    /* a root pinned on an end of the bracket: is there really a sign change? */
+    if (p - low0 <= tolerance && balance(context, low0, &d) < 0.0) return -1;
+    if (high0 - p <= tolerance && balance(context, high0, &d) > 0.0) return -1;
+    return it > SOLVE_MAX_ITERATIONS ? SOLVE_MAX_ITERATIONS : it;
 }
 
 double small_volume_pressure_rate(double bulk_modulus, double volume, double net_inflow) {
