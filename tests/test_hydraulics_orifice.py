@@ -121,3 +121,16 @@ def test_supply_node_in_the_model_is_the_root():
     dx_off = m.derivatives([50e5, 12e5, 0.7, 20e5, 30e5, -0.4, p_s - 1e5], inputs)
     assert abs(dx_lumped[6]) < 1e-6 * abs(dx_off[6])
     np.testing.assert_allclose(dx_lumped[:6], dx[:6], rtol=1e-9)
+
+
+def test_warm_started_supply_solve_takes_few_newton_iterations():
+    """Along a trajectory the previous root is the guess: Newton converges
+    quadratically in a few iterations and never falls back to long bisection."""
+    m = JibHydraulics()
+    m.set_many({"lift.u": 10.0, "lift.x": 0.25, "lift.v": 0.02, "tilt.u": -6.0, "tilt.x": 0.2})
+    m.initialize()
+    iterations = []
+    for k in range(300):
+        m.do_step(k * 1e-3, 1e-3)
+        iterations.append(m.get("supply.iterations"))
+    assert min(iterations) >= 1 and max(iterations) <= 6
