@@ -236,6 +236,12 @@ class _Reader:
         return value
 
 
+def _label(section: str, n: int, data: Any) -> str:
+    """'bodies[2] (lift_boom)': the position of an entry and its name when it has one."""
+    name = data.get("name") if isinstance(data, dict) else None
+    return f"{section}[{n}] ({name})" if isinstance(name, str) and name else f"{section}[{n}]"
+
+
 def _inertia_matrix(reader: _Reader, key: str, value: Any) -> np.ndarray:
     if (not isinstance(value, list) or len(value) != 6
             or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in value)):
@@ -286,10 +292,9 @@ def load_model(path: str | Path) -> Model:
 
     bodies: dict[str, Body] = {}
     for n, data in enumerate(reader.array_of_tables(doc, "bodies")):
-        key = f"bodies[{n}]"
+        key = _label("bodies", n, data)
         reader.check_keys(data, key, ("name", "mass", "com", "inertia"), ())
         bname = reader.string(data, key, "name")
-        key = f"bodies[{n}] ({bname})"
         unique("body", f"{key}.name", bname)
         mass = reader.number(data, key, "mass", minimum=0.0, strictly=True)
         com = reader.vector(data, key, "com")
@@ -300,11 +305,10 @@ def load_model(path: str | Path) -> Model:
 
     joints_by_child: dict[str, Joint] = {}
     for n, data in enumerate(reader.array_of_tables(doc, "joints")):
-        key = f"joints[{n}]"
+        key = _label("joints", n, data)
         reader.check_keys(data, key, ("name", "type", "parent", "child"),
                           ("point", "axis", "initial", "initial_rate"))
         jname = reader.string(data, key, "name")
-        key = f"joints[{n}] ({jname})"
         unique("joint", f"{key}.name", jname)
         jtype = reader.string(data, key, "type")
         if jtype not in JOINT_TYPES:
@@ -362,10 +366,9 @@ def load_model(path: str | Path) -> Model:
 
     markers: dict[str, Marker] = {}
     for n, data in enumerate(reader.array_of_tables(doc, "markers")):
-        key = f"markers[{n}]"
+        key = _label("markers", n, data)
         reader.check_keys(data, key, ("name", "body", "point"), ())
         mname = reader.string(data, key, "name")
-        key = f"markers[{n}] ({mname})"
         unique("marker", f"{key}.name", mname)
         body = reader.string(data, key, "body")
         if body != GROUND and body not in bodies:
@@ -392,10 +395,9 @@ def load_model(path: str | Path) -> Model:
 
     springs = []
     for n, data in enumerate(reader.array_of_tables(doc, "spring_dampers")):
-        key = f"spring_dampers[{n}]"
+        key = _label("spring_dampers", n, data)
         reader.check_keys(data, key, ("name", "from", "to"), ("stiffness", "damping", "free_length"))
         sname = element_name(data, key)
-        key = f"spring_dampers[{n}] ({sname})"
         a, b = marker_ref(data, key, "from"), marker_ref(data, key, "to")
         springs.append(SpringDamper(sname, a, b,
                                     reader.number(data, key, "stiffness", default=0.0, minimum=0.0),
@@ -404,10 +406,9 @@ def load_model(path: str | Path) -> Model:
 
     actuators = []
     for n, data in enumerate(reader.array_of_tables(doc, "actuators")):
-        key = f"actuators[{n}]"
+        key = _label("actuators", n, data)
         reader.check_keys(data, key, ("name", "from", "to", "closed_length", "stroke"), ())
         aname = element_name(data, key)
-        key = f"actuators[{n}] ({aname})"
         a, b = marker_ref(data, key, "from"), marker_ref(data, key, "to")
         closed = reader.number(data, key, "closed_length", minimum=0.0, strictly=True)
         stroke = reader.number(data, key, "stroke", minimum=0.0, strictly=True)
@@ -419,20 +420,18 @@ def load_model(path: str | Path) -> Model:
 
     loads = []
     for n, data in enumerate(reader.array_of_tables(doc, "loads")):
-        key = f"loads[{n}]"
+        key = _label("loads", n, data)
         reader.check_keys(data, key, ("name", "marker"), ("force", "torque"))
         lname = element_name(data, key)
-        key = f"loads[{n}] ({lname})"
         loads.append(Load(lname, marker_ref(data, key, "marker"),
                           reader.vector(data, key, "force", default=[0.0, 0.0, 0.0]),
                           reader.vector(data, key, "torque", default=[0.0, 0.0, 0.0])))
 
     cuts = []
     for n, data in enumerate(reader.array_of_tables(doc, "cut_joints")):
-        key = f"cut_joints[{n}]"
+        key = _label("cut_joints", n, data)
         reader.check_keys(data, key, ("name", "type", "from", "to"), ("length",))
         cname = element_name(data, key)
-        key = f"cut_joints[{n}] ({cname})"
         ctype = reader.string(data, key, "type")
         if ctype not in CUT_TYPES:
             reader.fail(f"{key}.type", f"unknown cut-joint type {ctype!r}; allowed: {', '.join(CUT_TYPES)}")

@@ -1,0 +1,114 @@
+"""The model-file loader: a valid file becomes a Model; every defect is refused
+with one ModelFileError that names the file and the key."""
+from pathlib import Path
+
+import pytest
+
+from cosim.multibody import ModelFileError, load_model
+
+PENDULUM = (Path(__file__).parent / "models_mbs" / "pendulum.toml").read_text()
+
+TWO_BODIES = """
+[[bodies]]
+name = "a"
+mass = 1.0
+com = [1.0, 0.0, 0.0]
+inertia = [0.1, 0.1, 0.1, 0.0, 0.0, 0.0]
+
+[[bodies]]
+name = "b"
+mass = 1.0
+com = [2.0, 0.0, 0.0]
+inertia = [0.1, 0.1, 0.1, 0.0, 0.0, 0.0]
+
+[[joints]]
+name = "ja"
+type = "revolute"
+parent = "PARENT_A"
+child = "a"
+point = [0.0, 0.0, 0.0]
+axis = [0.0, 0.0, 1.0]
+
+[[joints]]
+name = "jb"
+type = "revolute"
+parent = "a"
+child = "b"
+point = [1.0, 0.0, 0.0]
+axis = [0.0, 0.0, 1.0]
+"""
+
+
+def write(tmp_path, text, name="machine.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def refused(tmp_path, text, key_fragment, message_fragment):
+    path = write(tmp_path, text)
+    with pytest.raises(ModelFileError) as info:
+        load_model(path)
+    message = str(info.value)
+    assert str(path) in message
+    assert key_fragment in info.value.key, (info.value.key, message)
+    assert message_fragment in message, message
+    return message
+
+
+def test_valid_file_and_optional_cosim_table_kept_raw(tmp_path):
+    text = PENDULUM + '\n[cosim]\nfmu = "x.fmu"\n[[cosim.actuators]]\nactuator = "lift"\n'
+    model = load_model(write(tmp_path, text))
+    assert model.extra == {"cosim": {"fmu": "x.fmu", "actuators": [{"actuator": "lift"}]}}
+    assert model.coordinate_names == ["swing"]
+
+
+def test_unknown_keys(tmp_path):
+    refused(tmp_path, PENDULUM + "\n[solver]\nx = 1\n", "solver", "unknown top-level key")
+    refused(tmp_path, PENDULUM.replace('mass = 1.0', 'mass = 1.0\ncolour = "red"'), "bodies[0] (bob).colour",
+            "unknown key")
+    refused(tmp_path, PENDULUM.replace('initial = 0.01', 'initial = 0.01\nlimit = 1.0'), "joints[0] (swing).limit",
+            "unknown key")
+
+
+def test_parent_that_does_not_exist(tmp_path):
+    refused(tmp_path, TWO_BODIES.replace("PARENT_A", "pillar"), "joints[0] (ja).parent", "no body named 'pillar'")
+
+
+def test_cycle_in_the_tree(tmp_path):
+    refused(tmp_path, TWO_BODIES.replace("PARENT_A", "b"), "joints", "cycle")
+
+
+def test_negative_mass(tmp_path):
+    refused(tmp_path, PENDULUM.replace("mass = 1.0", "mass = -1.0"), "bodies[0] (bob).mass", "must be > 0")
+
+
+def test_inertia_not_positive_definite(tmp_path):
+    refused(tmp_path, PENDULUM.replace("inertia = [1e-6, 1e-6, 1e-6, 0.0, 0.0, 0.0]",
+                                       "inertia = [1.0, 1.0, 1.0, 2.0, 0.0, 0.0]"),
+            "bodies[0] (bob).inertia", "positive definite")
+    refused(tmp_path, PENDULUM.replace("inertia = [1e-6, 1e-6, 1e-6, 0.0, 0.0, 0.0]",
+                                       "inertia = [0.1, 0.1, 1.0, 0.0, 0.0, 0.0]"),
+            "bodies[0] (bob).inertia", "I1 + I2 >= I3")
+
+
+def test_unknown_marker_in_a_force_element(tmp_path):
+    text = PENDULUM + '\n[[spring_dampers]]\nname = "s"\nfrom = "bob_centre"\nto = "hook"\nstiffness = 1.0\n'
+    refused(tmp_path, text, "spring_dampers[0] (s).to", "no marker named 'hook'")
+    text = PENDULUM + ('\n[[actuators]]\nname = "cyl"\nfrom = "nowhere"\nto = "bob_centre"\n'
+                       'closed_length = 0.5\nstroke = 0.5\n')
+    refused(tmp_path, text, "actuators[0] (cyl).from", "no marker named 'nowhere'")
+
+
+def test_other_defects(tmp_path):
+    refused(tmp_path, PENDULUM.replace('type = "revolute"', 'type = "ball"'), "joints[0] (swing).type",
+            "unknown joint type")
+    refused(tmp_path, PENDULUM.replace("axis = [0.0, 0.0, 1.0]", "axis = [0.0, 0.0, 0.0]"),
+            "joints[0] (swing).axis", "non-zero")
+    refused(tmp_path, PENDULUM.replace('com = [0.0, -1.0, 0.0]', 'com = [0.0, -1.0]'), "bodies[0] (bob).com",
+            "3 finite numbers")
+    refused(tmp_path, PENDULUM + '\n[[bodies]]\nname = "loose"\nmass = 1.0\ncom = [0.0, 0.0, 0.0]\n'
+            'inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0]\n', "bodies (loose)", "no inboard joint")
+    refused(tmp_path, PENDULUM + ('\n[[actuators]]\nname = "cyl"\nfrom = "bob_centre"\nto = "bob_centre"\n'
+                                  'closed_length = 0.5\nstroke = 0.5\n'), "actuators[0] (cyl)", "outside")
+    refused(tmp_path, "[model\n", "(syntax)", "not valid TOML")
