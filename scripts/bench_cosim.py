@@ -1,0 +1,205 @@
+"""Benchmark of the co-simulation master on the jib crane (issue 4).
+
+Speed: µs per 1 ms macro step and real-time factor of a 10 s crane run (no file
+output), against peers run in this same script on the same FMU:
+  * fmpy.simulate_fmu stepping the hydraulics FMU alone at the same step (no
+    mechanics at all);
+  * a naive master: the same loop through fmpy's FMU2Slave.setReal/getReal with
+    Python lists (what notes/fmi.md measured at 12–22 µs per exchange);
+and the parts of our macro step measured alone (FMU exchange + doStep, one RK4
+step of the mechanics, one kinematics evaluation).
+
+Accuracy: each coupling scheme at H = 2, 1, 0.5 ms against a tight reference
+(H = 20 µs, gauss-seidel/extrapolate+1): max |Δp_A| of the lift cylinder and
+max |Δθ| of the lift boom over a 2 s step response.
+
+Prints Markdown tables and writes JSON (default results/bench_cosim.json).
+Medians of --repeat repetitions.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import fmpy
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "numpy": np.__version__, "fmpy": fmpy.__version__}
+
+
+def median_time(fn, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def bench_speed(fmu: Path, repeat: int, duration: float = 10.0, H: float = 1e-3) -> dict:
+    import cosim
+    from cosim.inputs import step_input
+    from cosim.multibody import Simulator, load_model
+    from cosim.slave import FmuSlave
+    from hydrocosim_models import model_path
+
+    n = int(round(duration / H))
+    rows = {}
+    inputs = step_input("lift.u", 10.0, 1.0)
+
+    walls = []
+    for _ in range(repeat):
+        r = cosim.run_cosim(fmu=fmu, inputs=inputs, duration=duration, macro_step=H, progress=False)
+        walls.append(r.summary["wall_time_s"])
+    w = statistics.median(walls)
+    rows["hydrocosim master (default scheme, in memory)"] = w
+
+    walls = []
+    for _ in range(repeat):
+        r = cosim.run_cosim(fmu=fmu, inputs=inputs, duration=duration, macro_step=H, progress=False,
+                            scheme="jacobi/hold")
+        walls.append(r.summary["wall_time_s"])
+    rows["hydrocosim master (jacobi/hold)"] = statistics.median(walls)
+
+    # the parts alone
+    model = load_model(model_path("jib_crane"))
+    sim = Simulator(model)
+    s = FmuSlave(fmu)
+    s.bind(["lift.x", "tilt.x", "lift.v", "tilt.v", "lift.u", "tilt.u"],
+           ["lift.F", "tilt.F", "lift.pA", "lift.pB", "tilt.pA", "tilt.pB", "lift.spool", "tilt.spool", "supply.p"])
+    L, _ = sim.actuator_lengths_rates()
+    s.inputs[:2] = L - np.array([a.closed_length for a in model.actuators])
+    s.initialize(0.0)
+
+    def fmu_loop():
+        s.fmu.reset()
+        s.initialize(0.0)
+        for k in range(n):
+            s.set_inputs()
+            s.do_step(k * H, H)
+            s.get_outputs()
+
+    rows["part: FMU set + doStep + get (preallocated)"] = median_time(fmu_loop, repeat)
+
+    def naive_loop():
+        s.fmu.reset()
+        s.initialize(0.0)
+        vin = [v.valueReference for v in (s.variable(nm) for nm in s.input_names)]
+        vout = [v.valueReference for v in (s.variable(nm) for nm in s.output_names)]
+        forces = sim.actuator_forces
+        for k in range(n):
+            L, Ld = sim.actuator_lengths_rates()
+            s.fmu.setReal(vin, [L[0] - 0.78, L[1] - 0.75, Ld[0], Ld[1], 0.0, 0.0])
+            s.fmu.doStep(k * H, H)
+            out = s.fmu.getReal(vout)
+            forces[0], forces[1] = out[0], out[1]
+            sim.step_rk4(H)
+
+    sim.set_state(model.initial_z)
+    sim.actuator_forces[:] = sim.static_actuator_forces(model.initial_z)
+    rows["peer: naive master (fmpy setReal/getReal lists + same RK4)"] = median_time(naive_loop, repeat)
+
+    def rk4_loop():
+        sim.set_state(model.initial_z)
+        sim.actuator_forces[:] = sim.static_actuator_forces(model.initial_z)
+        for _ in range(n):
+            sim.step_rk4(H)
+
+    rows["part: mechanics RK4 step"] = median_time(rk4_loop, repeat)
+
+    def kin_loop():
+        for _ in range(n):
+            sim.actuator_lengths_rates()
+
+    rows["part: actuator kinematics (L, dL/dt)"] = median_time(kin_loop, repeat)
+    s.close()
+
+    from fmpy import simulate_fmu
+
+    def fmpy_peer():
+        simulate_fmu(str(fmu), stop_time=duration, step_size=H, output_interval=H, fmi_type="CoSimulation",
+                     validate=False, output=["lift.pA"])
+
+    rows["peer: fmpy simulate_fmu, FMU alone (no mechanics)"] = median_time(fmpy_peer, repeat)
+    return {name: {"wall_s": w, "us_per_macro_step": 1e6 * w / n, "real_time_factor": duration / w}
+            for name, w in rows.items()}
+
+
+def bench_accuracy(fmu: Path) -> dict:
+    import cosim
+    from cosim.inputs import step_input
+
+    inputs = step_input("lift.u", 10.0, 0.5)
+    D = 2.0
+    ref = cosim.run_cosim(fmu=fmu, inputs=inputs, duration=D, macro_step=2e-5,
+                          scheme="gauss-seidel/extrapolate+1", progress=False)
+    t, p_ref, a_ref = ref.time, ref["lift.pA"], ref["lift_joint"]
+    out = {}
+    for scheme in ("jacobi/hold", "jacobi/extrapolate", "gauss-seidel/hold", "gauss-seidel/extrapolate",
+                   "gauss-seidel/extrapolate+1"):
+        for H in (2e-3, 1e-3, 5e-4):
+            r = cosim.run_cosim(fmu=fmu, inputs=inputs, duration=D, macro_step=H, scheme=scheme, progress=False)
+            p = np.interp(t, r.time, r["lift.pA"])
+            a = np.interp(t, r.time, r["lift_joint"])
+            out[f"{scheme} @ {H * 1e3:g} ms"] = {
+                "scheme": scheme, "H_s": H, "max_dp_bar": float(np.max(np.abs(p - p_ref)) / 1e5),
+                "max_dangle_deg": float(np.degrees(np.max(np.abs(a - a_ref)))),
+                "us_per_macro_step": r.summary["us_per_macro_step"]}
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--fmu", help="jib hydraulics FMU (default: build/cached oil-1.9)")
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--json", default="results/bench_cosim.json")
+    ap.add_argument("--skip-accuracy", action="store_true")
+    args = ap.parse_args(argv)
+    from cosim.api import load_machine, resolve_fmu
+
+    _, binding, _ = load_machine(None)
+    fmu = Path(args.fmu) if args.fmu else resolve_fmu(binding, None, "oil-1.9")
+    info = machine()
+    print(f"machine: {info['cpu']}, {info['cores']} cores; Python {info['python']}, numpy {info['numpy']}, "
+          f"fmpy {info['fmpy']}\n")
+    speed = bench_speed(fmu, args.repeat)
+    base = speed["hydrocosim master (default scheme, in memory)"]["wall_s"]
+    print("| 10 s of jib crane at H = 1 ms | wall [s] | µs / macro step | real-time factor | ratio to ours |")
+    print("|---|---|---|---|---|")
+    for name, r in speed.items():
+        print(f"| {name} | {r['wall_s']:.3f} | {r['us_per_macro_step']:.1f} | {r['real_time_factor']:.0f}× | "
+              f"{r['wall_s'] / base:.2f} |")
+    result = {"machine": info, "speed": speed}
+    if not args.skip_accuracy:
+        acc = bench_accuracy(fmu)
+        print("\n| scheme @ H (2 s lift step) | max abs error of lift p_A [bar] | max error lift angle [deg] | µs / step |")
+        print("|---|---|---|---|")
+        for name, r in acc.items():
+            print(f"| {name} | {r['max_dp_bar']:.4f} | {r['max_dangle_deg']:.2e} | {r['us_per_macro_step']:.1f} |")
+        result["accuracy"] = acc
+    path = Path(args.json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"\nwrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
