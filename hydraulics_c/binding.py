@@ -260,6 +260,17 @@ class CompiledModel:
             self.table.index(name)  # raises with a hint
         return float(self._values[self._index[name]])
 
+    def indices(self, names) -> np.ndarray:
+        """Positions of variables in the value buffer, for repeated get_many(indices=...)."""
+        for name in names:
+            if name not in self._index:
+                self.table.index(name)  # raises with a hint
+        return np.array([self._index[n] for n in names], dtype=np.intp)
+
+    def get_many(self, names=None, *, indices: np.ndarray | None = None) -> np.ndarray:
+        """Values of several variables at once (e.g. the rod forces after derivatives())."""
+        return self._values[self.indices(names) if indices is None else indices].copy()
+
     def preset(self, name: str) -> None:
         """Apply one of the table's named presets (e.g. 'oil-1.9')."""
         if name not in self.table.presets:

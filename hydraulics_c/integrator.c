@@ -72,14 +72,14 @@ int jib_integrate(const JibCircuitParams *par, const JibCircuitInputs *in,
     jib_state_to_vector(state, y);
 
     long n_full = (long)floor(h / internal_step);
-    double rest = h - n_full * internal_step;
+    double rest = h - (double)n_full * internal_step;
     /* a remainder below 1e-9 of a sub-step is rounding: absorb it in the last step */
     if (rest < 1e-9 * internal_step && n_full > 0) { n_full--; rest += internal_step; }
     const long n_steps = n_full + (rest > 0.0 ? 1 : 0);
 
     for (long k = 0; k < n_steps; k++) {
-        const double t0 = k * internal_step;
-        const double t1 = (k + 1 == n_steps) ? h : (k + 1) * internal_step;
+        const double t0 = (double)k * internal_step;
+        const double t1 = (k + 1 == n_steps) ? h : (double)(k + 1) * internal_step;
         const double dt = t1 - t0;
         solve_failed |= stage(par, in, t0, y, k1, &out) != 0;
         for (int i = 0; i < JIB_N_STATES; i++) tmp[i] = y[i] + 0.5 * dt * k1[i];

@@ -59,6 +59,9 @@ def test_derivatives_write_into_a_given_buffer_and_names_are_ordered():
     out = np.empty(7)
     res = m.derivatives(m.state, [0.25, 0, 5.0, 0.25, 0, 0], out=out)
     assert res is out and out[2] == pytest.approx(0.5 / m.get("lift.valveTimeConstant"))
+    idx = m.indices(["lift.F", "tilt.F"])
+    forces = m.get_many(indices=idx)
+    assert list(forces) == [m.get("lift.F"), m.get("tilt.F")]
 
 
 def test_missing_compiler_is_one_clear_error(monkeypatch):
