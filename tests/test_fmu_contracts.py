@@ -114,7 +114,23 @@ def test_foreign_or_damaged_state_bytes_are_refused(model, msd_fmu):
     with pytest.raises(FMICallException):
         inst.fmu.deSerializeFMUstate(damaged)
     assert "GUID" in inst.errors()[-1]
+    flipped = blob[:-3] + bytes([blob[-3] ^ 0x10]) + blob[-2:]  # one bit of the state itself
+    with pytest.raises(FMICallException):
+        inst.fmu.deSerializeFMUstate(flipped)
+    assert "damaged" in inst.errors()[-1]
     inst.free()
+
+
+def test_a_model_exchange_state_is_refused_by_a_co_simulation_instance(model):
+    key, fmu = model
+    me = Instance(fmu, kind="me").initialize()  # now in event mode
+    blob = me.fmu.serializeFMUstate(me.fmu.getFMUstate())
+    me.free()
+    cs = Instance(fmu)
+    with pytest.raises(FMICallException):
+        cs.fmu.setFMUstate(cs.fmu.deSerializeFMUstate(blob))
+    assert "eventMode" in cs.errors()[-1]
+    cs.free()
 
 
 def test_reset_gives_a_fresh_run_identical_to_the_first(model):

@@ -107,3 +107,16 @@ def test_arbitrary_inputs_give_finite_pressures_above_the_cavitation_floor(jib_f
         assert all(map(math.isfinite, values)), values
         assert min(values[:len(PRESSURES)]) >= floor
     inst.free()
+
+
+def test_fmpy_simulate_fmu_co_simulation_equals_a_hand_driven_run(jib_fmu):
+    """fmpy's own CS driver (simulate_fmu) with constant inputs gives what stepping the
+    FMU by hand gives. fmpy computes each step as (t0 + (n+1) dt) - t, so its step sizes
+    differ from dt by rounding and so do the results: equal to 1e-12."""
+    inputs = {**FIXED, "lift.u": STEP_VOLTS}
+    result = simulate_fmu(jib_fmu, start_values=inputs, stop_time=0.05, output_interval=H, output=PRESSURES)
+    inst = Instance(jib_fmu).initialize(inputs)
+    by_hand = np.array(run_cs(inst, 0.0, 50, H, PRESSURES))
+    inst.free()
+    for j, name in enumerate(PRESSURES):
+        np.testing.assert_allclose(result[name][1:], by_hand[:, j], rtol=1e-12, err_msg=name)

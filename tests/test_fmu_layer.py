@@ -78,7 +78,8 @@ def test_time_is_t0_plus_n_h(msd_fmu):
     h, n = 0.1, 37
     for k in range(n):
         inst.fmu.doStep(currentCommunicationPoint=0.25 + k * h, communicationStepSize=h)
-    assert inst.get(["time"])[0] == 0.25 + n * h  # not the accumulated sum of h
+    from fmpy.fmi2 import fmi2LastSuccessfulTime
+    assert inst.fmu.getRealStatus(fmi2LastSuccessfulTime) == 0.25 + n * h  # not the accumulated sum of h
     inst.free()
 
 

@@ -137,7 +137,22 @@ typedef struct {
     unsigned int format;
     unsigned int state_size;     /* sizeof(SimulationState) */
     char guid[64];
+    unsigned long long checksum; /* FNV-1a of the state bytes: a damaged blob is refused */
 } SerialHeader;
+
+static unsigned long long fnv1a(const void *data, size_t size) {
+    const unsigned char *bytes = (const unsigned char *)data;
+    unsigned long long hash = 14695981039346656037ULL;
+    for (size_t i = 0; i < size; i++) {
+        hash ^= bytes[i];
+        hash *= 1099511628211ULL;
+    }
+    return hash;
+}
+
+/* FMI states an instance of each interface can be in (for states restored from elsewhere). */
+#define ST_CS_STATES (ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
+#define ST_ME_STATES (ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS_TIME | ST_TERMINATED | ST_ERROR)
 
 /* ---- Logging -------------------------------------------------------------- */
 
@@ -568,6 +583,15 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     Instance *inst = (Instance *)c;
     if (!call_allowed(inst, CALL_SET_FMU_STATE)) return fmi2Error;
     if (null_argument(inst, "fmi2SetFMUstate", "FMUstate", FMUstate)) return fmi2Error;
+    {
+        unsigned int saved = ((const SimulationState *)FMUstate)->fmi_state;
+        unsigned int possible = inst->interface_type == fmi2CoSimulation ? ST_CS_STATES : ST_ME_STATES;
+        if (!(saved & possible)) {
+            LOG_ERROR_MSG(inst, "fmi2SetFMUstate: the state was saved in FMI state %s, which a %s instance cannot be in",
+                          state_name(saved), inst->interface_type == fmi2CoSimulation ? "Co-Simulation" : "Model Exchange");
+            return fmi2Error;
+        }
+    }
     inst->sim = *(const SimulationState *)FMUstate;
     log_message(inst, fmi2OK, LOG_EVENTS, "FMU state restored: t = %.17g, state %s", inst->sim.time,
                 state_name(inst->sim.fmi_state));
@@ -609,6 +633,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
     header.format = SERIAL_FORMAT;
     header.state_size = (unsigned int)sizeof(SimulationState);
     strncpy(header.guid, MODEL_GUID, sizeof header.guid - 1);
+    header.checksum = fnv1a(FMUstate, sizeof(SimulationState));
     memcpy(serializedState, &header, sizeof header);
     memcpy(serializedState + sizeof header, FMUstate, sizeof(SimulationState));
     return fmi2OK;
@@ -638,6 +663,10 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     if (strcmp(header.guid, MODEL_GUID) != 0) {
         LOG_ERROR_MSG(inst, "fmi2DeSerializeFMUstate: state was saved by the FMU with GUID %s, this is %s",
                       header.guid, MODEL_GUID);
+        return fmi2Error;
+    }
+    if (fnv1a(serializedState + sizeof header, sizeof(SimulationState)) != header.checksum) {
+        LOG_ERROR_MSG(inst, "fmi2DeSerializeFMUstate: checksum mismatch: the serialized state is damaged");
         return fmi2Error;
     }
     copy = (SimulationState *)*FMUstate;

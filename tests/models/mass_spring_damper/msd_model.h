@@ -3,7 +3,6 @@
 #define MSD_MODEL_H
 
 typedef struct {
-    double time;                       /* s, kept current by the FMI layer */
     double m, k, d, damper_enabled;    /* parameters: kg, N/m, N·s/m, 0/1 */
     double x0, v0;                     /* initial position m, velocity m/s */
     double substeps;                   /* RK4 sub-steps per doStep (Integer) */
