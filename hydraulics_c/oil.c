@@ -53,8 +53,8 @@ double oil_bulk_modulus(const OilParams *oil, double p) {
     const double beta_l = oil->bulk_modulus;
     const double X0 = oil->air_fraction;
     const double n = oil->polytropic_index;
-    if (p < oil->cavitation_pressure) p = oil->cavitation_pressure; /* before any power */
-    if (p < 1.0) p = 1.0; /* last guard should the floor itself be unset */
+    if (!(p > oil->cavitation_pressure)) p = oil->cavitation_pressure; /* before any power; NaN too */
+    if (!(p > 1.0)) p = 1.0; /* last guard should the floor itself be unset */
 
     switch (oil_model_index(oil)) {
     case OIL_MODEL_MERRITT: {

@@ -140,7 +140,7 @@ def test_pressure_is_floored_before_any_power(model):
     configure(model, 3, 0.019)
     floor = model.get("oil.cavitationPressure")
     at_floor = model.bulk_modulus(floor)
-    for p in (floor / 2, 0.0, -1e6, -1e300):
+    for p in (floor / 2, 0.0, -1e6, -1e300, math.nan):
         beta = model.bulk_modulus(p)
         assert math.isfinite(beta) and beta == at_floor
 
