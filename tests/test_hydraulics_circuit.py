@@ -264,3 +264,38 @@ def test_initialize_rejects_inconsistent_parameters_by_name():
     m.set("tilt.pA0", 10.0)
     with pytest.raises(HydraulicsError, match=r"tilt\.pA0.*oil\.cavitationPressure"):
         m.initialize()
+
+
+def test_hydraulic_spring_frequency_of_a_mass_on_the_closed_cylinder():
+    """A mass m on the lift rod, valve closed, no friction, constant beta: small
+    oscillations about the static equilibrium have omega^2 = k_h/m with the hydraulic
+    stiffness k_h = beta (A_A^2/V_A + A_B^2/V_B) (both chambers act as springs).
+    Mechanics and hydraulics integrated together (solve_ivp) through derivatives()."""
+    m = JibHydraulics()
+    mass, g, x0, pB0 = 1000.0, 9.81, 0.25, 5e5
+    m.set_many({"oil.model": 0, "lift.coulombFriction": 0.0, "lift.staticFriction": 0.0,
+                "lift.viscousFriction": 0.0, "lift.x": x0})
+    A_A, A_B = m.get("lift.areaA"), m.get("lift.areaB")
+    pA0 = (mass * g + pB0 * A_B) / A_A
+    m.set_many({"lift.pA0": pA0, "lift.pB0": pB0})
+    m.initialize()
+    hydraulic0 = m.state
+
+    def rhs(t, y):
+        x, v = y[0], y[1]
+        dh = m.derivatives(y[2:], [x, v, 0.0, 0.25, 0.0, 0.0], t)
+        force = m.get("lift.F")
+        return np.concatenate(([v, force / mass - g], dh))
+
+    y0 = np.concatenate(([x0, 1e-3], hydraulic0))
+    sol = solve_ivp(rhs, (0, 0.3), y0, rtol=1e-10, atol=1e-12, max_step=1e-4, dense_output=True)
+    t = np.linspace(0, 0.3, 30001)
+    v = sol.sol(t)[1]
+    ups = t[1:][(v[:-1] < 0) & (v[1:] >= 0)]  # upward zero crossings of the velocity
+    period = np.diff(ups).mean()
+    beta = m.get("oil.bulkModulus")
+    V_A = x0 * A_A + m.get("lift.deadVolumeA") + m.get("lift.hoseVolumeA")
+    V_B = (m.get("lift.stroke") - x0) * A_B + m.get("lift.deadVolumeB") + m.get("lift.hoseVolumeB")
+    k_h = beta * (A_A ** 2 / V_A + A_B ** 2 / V_B)
+    assert len(ups) >= 4
+    assert 2 * np.pi / period == pytest.approx(math.sqrt(k_h / mass), rel=2e-3)
