@@ -120,3 +120,20 @@ def test_fmpy_simulate_fmu_co_simulation_equals_a_hand_driven_run(jib_fmu):
     inst.free()
     for j, name in enumerate(PRESSURES):
         np.testing.assert_allclose(result[name][1:], by_hand[:, j], rtol=1e-12, err_msg=name)
+
+
+def test_a_failing_model_step_enters_the_error_state_and_reset_recovers(jib_fmu):
+    """An internal step far beyond RK4's stability limit makes the model refuse the step:
+    fmi2Error with the model's reason, then only getters/state restore/reset are allowed."""
+    inst = Instance(jib_fmu).initialize({**FIXED, "solver.internalStep": 0.5})
+    with pytest.raises(FMICallException):  # sub-step min(0.5 s, 10 ms) with |lambda| ~ 1e3 1/s
+        inst.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)
+    assert "solver.internalStep" in inst.errors()[-1]
+    with pytest.raises(FMICallException):
+        inst.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
+    assert "not allowed in state error" in inst.errors()[-1]
+    assert all(map(math.isfinite, inst.get(PRESSURES)))  # getters still answer
+    inst.fmu.reset()  # back to the table's start values, internal step included
+    inst.initialize(FIXED)
+    assert all(map(math.isfinite, run_cs(inst, 0.0, 5, H, PRESSURES)[-1]))
+    inst.free()
