@@ -34,6 +34,7 @@ import numpy as np
 
 from .binding import ActuatorBinding, Binding
 from .errors import CosimError, DivergenceError
+from .multibody import SimulationError
 from .inputs import Commands
 from .progress import Progress
 from .results import ResultsWriter
@@ -420,12 +421,13 @@ class CoSimulation:
             self._flush(block, n_in_block, writer, kept)
             n_in_block = 0
             raise
-        except CosimError as e:
-            # an FMU call failed: keep what was computed, say when
+        except (CosimError, SimulationError) as e:
+            # an FMU call or a mechanics step failed: keep what was computed, say when
             self._flush(block, n_in_block, writer, kept)
             n_in_block = 0
             t_fail = float(times[k_done])
-            error = DivergenceError(f"stopped at t = {t_fail:.6g} s: {e}", t_fail, "fmu", math.nan)
+            error = DivergenceError(f"stopped at t = {t_fail:.6g} s: {e}", t_fail,
+                                    "fmu" if isinstance(e, CosimError) else "mechanics", math.nan)
         finally:
             if n_in_block:
                 self._flush(block, n_in_block, writer, kept)
