@@ -1,0 +1,701 @@
+"""Monolithic coupling (seed 000): the mechanics and the hydraulics as ONE system of
+equations, y = [z, ż, x_h], integrated by one integrator.
+
+The hydraulics are the cffi binding of ``hydraulics_c`` (hydraulics_c/binding.py),
+compiled from the same C sources and variable table as the FMU: no hydraulic
+equation is written in Python. The machine ↔ hydraulics binding is the same
+``[cosim]`` table of the model file the co-simulation reads (cosim/binding.py), and
+the start is the co-simulation's own static-equilibrium start (CoSimulation.start,
+run here against the binding through ``CompiledSlave``, an FmuSlave look-alike).
+
+One evaluation of the coupled right-hand side f(t, y) (``MonolithicSystem.rhs``):
+actuator lengths and rates from the mechanics (Simulator.actuator_lengths_rates) →
+cylinder strokes x = L − L_closed and rates into the hydraulics inputs, valve
+commands at t → hydraulic state derivatives and rod forces from the binding →
+the rod forces as actuator forces into the mechanics (Simulator.accelerations).
+
+Integrators (``METHODS``):
+
+* ``rk4``: classical fixed-step RK4 on y (seed 001's integrator, now on the whole system).
+* ``trapezoidal``: the implicit trapezoidal rule, for the mechanics in the index-3
+  augmented-Lagrangian form of seed 000 (ALi3: unknown z_{n+1}, ż and z̈ from the
+  Newmark relations with β = 1/4, γ = 1/2; residual h²/4 (M z̈ + Φ_zᵀ(αΦ + λ) − Q),
+  λ ← λ + αΦ per iteration) and, for the hydraulic states, x_{n+1} = x_n +
+  h/2 (g_n + g_{n+1}). The coupled residual is solved by Newton with a tangent
+  formed by finite differences on the FULL coupled residual (not the analytic
+  tangent: it would need derivatives of the C hydraulics), reused across
+  iterations and steps (modified Newton) and refreshed when convergence slows.
+  The crane is an open tree: Φ is empty and ALi3 reduces to the trapezoidal rule
+  on M z̈ = Q. Models with cut joints get the λ iteration but no velocity /
+  acceleration projections (a simplification, stated in cosim/README_monolithic.md).
+* ``reference``: ``scipy.integrate.solve_ivp`` (Radau by default, rtol 1e-9),
+  restarted at every discontinuity of the valve commands.
+
+Algebraic hydraulic states: in singular-perturbation mode the binding overwrites
+the supply-node state with its flow-balance root in every evaluation (its rate is
+0). After each accepted step the state vector adopts what the last evaluation left
+in the C model (``CompiledModel.state``), exactly as the FMU's own integrator does.
+
+Valve commands are evaluated at the stage times (RK4), at t_{n+1} (trapezoidal),
+and continuously (reference): a smooth input does not lose an order to a hold.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from .errors import CosimError, DivergenceError
+from .master import CoSimulation, RunResult, write_summary
+from .progress import Progress
+from .results import ResultsWriter
+
+METHODS = ("rk4", "trapezoidal", "reference")
+REFERENCE_RTOL = 1e-9
+
+
+# --------------------------------------------------------------------------- the hydraulics
+class CompiledSlave:
+    """The FmuSlave interface (cosim/slave.py) over the cffi binding of a variable table,
+    so the co-simulation's binding checks, equilibrium start, columns and divergence
+    checks run unchanged against the compiled C hydraulics.
+
+    ``preset`` and ``values`` play the role of the FMU's built-in start values: they are
+    re-applied after every ``reset`` (as an FMU built with them would have them)."""
+
+    def __init__(self, table_source, preset: str | None = None, values: dict | None = None):
+        from fmu_build.build import find_table, resolve_start_values
+        from fmu_build.table import TableError
+        from hydraulics_c.binding import CompiledModel, JibHydraulics, JIB_TABLE
+
+        try:
+            table = find_table(table_source)
+            self.start_values = resolve_start_values(table, values, preset)
+        except TableError as e:
+            raise CosimError(str(e)) from None
+        jib = Path(table.path).resolve() == Path(JIB_TABLE).resolve()
+        self.model = JibHydraulics(table.path) if jib else CompiledModel(table.path)
+        self.table = self.model.table
+        self.path = Path(table.path)
+        self.variables = {}
+        for vr, v in enumerate(self.table.variables):
+            self.variables[v.name] = SimpleNamespace(name=v.name, causality=v.causality, type=v.type,
+                                                     start=v.start, valueReference=vr, unit=v.unit)
+        self.model_description = SimpleNamespace(
+            modelVariables=list(self.variables.values()),
+            coSimulation=SimpleNamespace(canGetAndSetFMUstate=True))
+        self.inputs = np.zeros(0)
+        self.outputs = np.zeros(0)
+        self.input_names: list[str] = []
+        self.output_names: list[str] = []
+        self.initialized = False
+        self._saved = None
+        self.reset()
+
+    # names
+    def variable(self, name: str, causality=None, role: str = "variable"):
+        import difflib
+        v = self.variables.get(name)
+        if v is None:
+            close = difflib.get_close_matches(name, self.variables, n=4, cutoff=0.5)
+            hint = f"; close matches: {', '.join(close)}" if close else ""
+            raise CosimError(f"hydraulics {self.path.name} has no variable {name!r} (wanted as {role}){hint}")
+        if causality and v.causality not in causality:
+            raise CosimError(f"hydraulics {self.path.name}: {name!r} is a {v.causality}, "
+                             f"but the binding uses it as {role} (needs {' or '.join(causality)})")
+        return v
+
+    def start_value(self, name: str) -> float:
+        self.variable(name)
+        return float(self.model.get(name))
+
+    def has(self, name: str) -> bool:
+        return name in self.variables
+
+    # one-off calls
+    def set_parameters(self, values: dict) -> None:
+        from fmu_build.table import TableError
+        for name, value in values.items():
+            self.variable(name, ("parameter", "input"), "parameter")
+            try:
+                self.model.set(name, float(value))
+            except TableError as e:
+                raise CosimError(str(e)) from None
+
+    def get_real(self, names) -> np.ndarray:
+        return np.array([self.model.get(n) for n in names])
+
+    def bind(self, inputs: list[str], outputs: list[str]) -> None:
+        for n in inputs:
+            self.variable(n, ("input",), "input")
+        for n in outputs:
+            self.variable(n, ("output", "local"), "output")
+        self.input_names, self.output_names = list(inputs), list(outputs)
+        self.inputs = np.array([self.model.get(n) for n in inputs], float)
+        self.outputs = np.zeros(len(outputs))
+
+    def set_inputs(self) -> None:
+        for name, value in zip(self.input_names, self.inputs):
+            self.model.set(name, float(value))
+
+    def get_outputs(self) -> None:
+        for j, name in enumerate(self.output_names):
+            self.outputs[j] = self.model.get(name)
+
+    def initialize(self, start_time: float = 0.0, stop_time=None) -> None:
+        from hydraulics_c.binding import HydraulicsError
+        self.set_inputs()
+        try:
+            self.model.initialize(start_time)
+        except HydraulicsError as e:
+            raise CosimError(f"hydraulics {self.path.name}: {e}") from None
+        self.initialized = True
+        self.get_outputs()
+
+    def reset(self) -> None:
+        self.model.reset()
+        self.model.set_many(self.start_values)
+        self.initialized = False
+
+    def do_step(self, t: float, h: float) -> None:
+        from hydraulics_c.binding import HydraulicsError
+        try:
+            self.model.do_step(t, h)
+        except HydraulicsError as e:
+            raise CosimError(f"hydraulics {self.path.name}: {e}") from None
+
+    def save_state(self) -> None:
+        self._saved = self.model._values.copy()
+
+    def restore_state(self) -> None:
+        self.model._values[:] = self._saved
+
+    @property
+    def can_rollback(self) -> bool:
+        return True
+
+    def close(self) -> None:
+        pass
+
+
+# --------------------------------------------------------------------------- the coupled system
+class MonolithicSystem:
+    """y = [z, ż, x_h] of a machine bound to its hydraulics; ``rhs`` is f(t, y)."""
+
+    def __init__(self, model, binding, slave: CompiledSlave, simulator=None):
+        self.cs = CoSimulation(model, binding, slave, simulator)
+        self.model, self.binding, self.slave, self.sim = model, binding, slave, self.cs.sim
+        self.hyd = slave.model
+        names = self.hyd.input_names
+        self.nd = model.n_dof
+        self.nh = len(self.hyd.state_names)
+        self.n = 2 * self.nd + self.nh
+        acts = binding.actuators
+        self.stroke_pos = np.array([names.index(a.stroke) for a in acts], int)
+        self.rate_pos = np.array([names.index(a.rate) for a in acts], int)
+        self.command_names = list(self.cs.commands)
+        self.command_pos = np.array([names.index(c) for c in self.command_names], int)
+        self.force_names = [a.force for a in acts]
+        self.act = self.cs.actuator_index
+        self.closed = self.cs.closed_length
+        self.n_act = len(acts)
+        self.u = np.zeros(len(names))
+        self.forces = np.zeros(len(model.actuators))  # every actuator of the model; unbound ones stay 0
+        self.nominal = np.array([(s.nominal or 1.0) for s, _ in self.hyd.table.states])
+        self.evaluations = 0
+
+    # ---- start
+    def start(self, z0=None, parameters: dict | None = None, equilibrium: bool = True) -> np.ndarray:
+        """Static-equilibrium start of the co-simulation (CoSimulation.start) → y0."""
+        self.cs.start(z0=z0, parameters=parameters, equilibrium=equilibrium)
+        self.u[:] = [self.hyd.get(n) for n in self.hyd.input_names]
+        y0 = np.concatenate([np.asarray(self.sim.z, float), np.asarray(self.sim.zd, float), self.hyd.state])
+        self.t0 = float(self.sim.t)
+        return y0
+
+    # ---- one evaluation of the coupled right-hand side
+    def hydraulics(self, t: float, z, zd, xh, command) -> tuple[np.ndarray, np.ndarray]:
+        """(g, F): hydraulic state rates and rod forces at mechanical state (z, ż)."""
+        sim = self.sim
+        sim.z[:] = z
+        sim.zd[:] = zd
+        L, Ld = sim.actuator_lengths_rates()
+        u = self.u
+        u[self.stroke_pos] = L[self.act] - self.closed
+        u[self.rate_pos] = Ld[self.act]
+        if self.command_pos.size:
+            u[self.command_pos] = command
+        g = self.hyd.derivatives(xh, u, t)
+        self.evaluations += 1
+        get = self.hyd.get
+        F = np.array([get(n) for n in self.force_names])
+        return g, F
+
+    def rhs(self, t: float, y, command) -> np.ndarray:
+        nd = self.nd
+        z, zd, xh = y[:nd], y[nd:2 * nd], y[2 * nd:]
+        g, F = self.hydraulics(t, z, zd, xh, command)
+        self.forces[self.act] = F
+        zdd = self.sim.accelerations(z, zd, self.forces)
+        return np.concatenate([zd, zdd, g])
+
+    def outputs_at(self, t: float, y, command) -> None:
+        """Evaluate at y (outputs readable, algebraic states set) and leave the mechanics at y."""
+        nd = self.nd
+        self.hydraulics(t, y[:nd], y[nd:2 * nd], y[2 * nd:], command)
+
+
+# --------------------------------------------------------------------------- integrators
+class _Recorder:
+    """Rows in the co-simulation's column layout (CoSimulation.columns), flushed in blocks
+    to the same ResultsWriter and checked with the same divergence checks."""
+
+    def __init__(self, system: MonolithicSystem, writer: ResultsWriter | None, block_steps: int = 200):
+        self.s = system
+        cs = system.cs
+        self.cols = cs.columns()
+        self.writer = writer
+        self.block = np.empty((block_steps, len(self.cols)))
+        self.n = 0
+        self.kept: list[np.ndarray] = []
+        self.p_idx = np.array(cs.pressure_index, dtype=int)
+        lim = system.binding.limits
+        self.p_min = cs._value(lim.min_pressure, cs.initial_parameters)
+        self.p_max = (cs._value(lim.relief_pressure, cs.initial_parameters) + lim.pressure_margin
+                      if lim.relief_pressure is not None else math.inf)
+        self.error: DivergenceError | None = None
+
+    def add(self, t: float, y, command) -> bool:
+        """Record the row at (t, y) (the system must have been evaluated at y); False if diverged."""
+        s = self.s
+        nd, na = s.nd, s.n_act
+        sim, hyd = s.sim, s.hyd
+        row = self.block[self.n]
+        row[0] = t
+        row[1:1 + nd] = y[:nd]
+        row[1 + nd:1 + 2 * nd] = y[nd:2 * nd]
+        o = 1 + 2 * nd
+        row[o:o + na] = s.u[s.stroke_pos]
+        row[o + na:o + 2 * na] = s.u[s.rate_pos]
+        row[o + 2 * na:o + 3 * na] = [hyd.get(n) for n in s.force_names]
+        nc = len(s.command_names)
+        row[o + 3 * na:o + 3 * na + nc] = command
+        row[o + 3 * na + nc:] = [hyd.get(n) for n in s.cs.record]
+        s.slave.get_outputs()
+        self.n += 1
+        if self.n == len(self.block):
+            return self.flush()
+        return True
+
+    def flush(self) -> bool:
+        if self.n == 0:
+            return self.error is None
+        if self.error is None:
+            self.error = self.s.cs._check_block(self.block, self.n, self.p_idx, self.p_min, self.p_max, self.cols)
+        part = self.block[:self.n].copy()
+        if self.error is not None:
+            # keep the rows up to the failure
+            bad = np.nonzero(part[:, 0] > self.error.time)[0]
+            part = part[:bad[0]] if bad.size else part
+        if self.writer is not None:
+            self.writer.write_block(part)
+        self.kept.append(part)
+        self.n = 0
+        return self.error is None
+
+    def data(self) -> np.ndarray:
+        return np.concatenate(self.kept) if self.kept else np.zeros((0, len(self.cols)))
+
+
+def _command_sampler(commands, names):
+    if not names:
+        return lambda times: np.zeros((np.size(times), 0))
+    return lambda times: commands.sample(names, np.atleast_1d(np.asarray(times, float)))
+
+
+def _breakpoints(commands, t0: float, t1: float) -> list[float]:
+    """Times in (t0, t1) where a command jumps (steps switching on/off)."""
+    pts = set()
+    for sig in commands.signals.values():
+        for attr in ("start_time", "end_time"):
+            v = getattr(sig, attr, None)
+            if v is not None and t0 < v < t1 and type(sig).__name__ == "Step":
+                pts.add(float(v))
+    return sorted(pts)
+
+
+def _adopt_state(system: MonolithicSystem, y: np.ndarray) -> None:
+    """Algebraic states the last evaluation set in the C model (singular perturbation) → y."""
+    y[2 * system.nd:] = system.hyd.state
+
+
+def _left(t_end: np.ndarray, h: float) -> np.ndarray:
+    """Times just before the step ends: commands are right-continuous (a step switches at
+    t >= t_on), and a step [t_k, t_k+1] must see the command of its own interval, not
+    the value that starts at t_k+1 (otherwise a jump on the grid costs an O(h) error)."""
+    return t_end - 1e-9 * h
+
+
+def integrate_rk4(system, y, t0, h, n_steps, sample, recorder, record_every, progress, wall0):
+    rhs = system.rhs
+    times = t0 + h * np.arange(n_steps + 1)
+    c0 = sample(times)                      # at t_k (right limit), also the recorded value
+    ch = sample(times[:-1] + 0.5 * h)
+    c1 = sample(_left(times[1:], h))        # at t_k+1 (left limit)
+    done = 0
+    for k in range(n_steps):
+        t = times[k]
+        k1 = rhs(t, y, c0[k])
+        k2 = rhs(t + 0.5 * h, y + 0.5 * h * k1, ch[k])
+        k3 = rhs(t + 0.5 * h, y + 0.5 * h * k2, ch[k])
+        k4 = rhs(times[k + 1], y + h * k3, c1[k])
+        y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        if not np.all(np.isfinite(y)):
+            recorder.error = DivergenceError(f"diverged at t = {times[k + 1]:.6g} s: a state is not finite",
+                                             float(times[k + 1]), "state", math.nan)
+            break
+        system.outputs_at(times[k + 1], y, c0[k + 1])
+        _adopt_state(system, y)
+        done = k + 1
+        if done % record_every == 0 or done == n_steps:
+            if not recorder.add(times[done], y, c0[done]):
+                break
+        if progress and done % 500 == 0:
+            progress.update(times[done] - t0, f"{(times[done] - t0) / max(time.perf_counter() - wall0, 1e-9):.2f}× real time")
+    return y, done
+
+
+class _Trapezoidal:
+    """Implicit trapezoidal step of the coupled system (ALi3 for the mechanics, seed 000),
+    Newton with a finite-difference tangent of the full coupled residual."""
+
+    def __init__(self, system: MonolithicSystem, tol: float = 1e-9, max_iter: int = 12):
+        self.s = system
+        self.tol = tol
+        self.max_iter = max_iter
+        self.J_lu = None
+        self.J_h = None
+        self.iterations = 0
+        self.jacobians = 0
+        model = system.model
+        self.nr = model.n_cut_rows
+        self.lam = np.zeros(self.nr)
+        self.alpha = float(system.sim._c_settings.alpha) if self.nr else 0.0
+        self.scale = np.concatenate([np.ones(system.nd), system.nominal])
+
+    def residual(self, w, t1, h, z0, zd0, zdd0, xh0, g0, c1):
+        s = self.s
+        nd = s.nd
+        z1, xh1 = w[:nd], w[nd:] * s.nominal
+        dz = z1 - z0
+        zd1 = 2.0 / h * dz - zd0
+        zdd1 = 4.0 / (h * h) * dz - 4.0 / h * zd0 - zdd0
+        g1, F = s.hydraulics(t1, z1, zd1, xh1, c1)
+        s.forces[s.act] = F
+        sim = s.sim
+        M = sim.mass_matrix(z1)
+        Q = sim.generalized_forces(z1, zd1, s.forces)
+        r_m = M @ zdd1 - Q
+        if self.nr:
+            phi, phiz, _ = sim.constraints(z1, zd1)
+            r_m += phiz.T @ (self.alpha * phi + self.lam)
+        r_m *= h * h / 4.0
+        # mechanics residual per unit of joint coordinate: divide by the mass-matrix diagonal
+        r_m /= np.diag(M)
+        r_h = (xh1 - xh0 - 0.5 * h * (g0 + g1)) / s.nominal
+        return np.concatenate([r_m, r_h]), zd1, zdd1, g1
+
+    def jacobian(self, w, args):
+        import scipy.linalg
+        r0 = self.residual(w, *args)[0]
+        n = w.size
+        J = np.empty((n, n))
+        for c in range(n):
+            dw = 1e-7 * max(1.0, abs(w[c]))
+            wp = w.copy()
+            wp[c] += dw
+            J[:, c] = (self.residual(wp, *args)[0] - r0) / dw
+        self.jacobians += 1
+        self.J_lu = scipy.linalg.lu_factor(J)
+
+    def step(self, t0, h, z0, zd0, zdd0, xh0, g0, c1):
+        import scipy.linalg
+        s = self.s
+        nd = s.nd
+        t1 = t0 + h
+        args = (t1, h, z0, zd0, zdd0, xh0, g0, c1)
+        w_pred = np.concatenate([z0 + h * zd0 + 0.5 * h * h * zdd0, (xh0 + h * g0) / s.nominal])
+        fresh = False
+        if self.J_lu is None or self.J_h != h:
+            self.jacobian(w_pred, args)
+            self.J_h, fresh = h, True
+        for attempt in range(2):
+            w = w_pred.copy()
+            self.lam[:] = 0.0
+            prev = math.inf
+            for it in range(self.max_iter):
+                r, zd1, zdd1, g1 = self.residual(w, *args)
+                dw = scipy.linalg.lu_solve(self.J_lu, -r)
+                w += dw
+                if self.nr:
+                    phi = s.sim.constraints(w[:nd], zd1)[0]
+                    self.lam += self.alpha * phi
+                norm = float(np.max(np.abs(dw)))
+                self.iterations += 1
+                if not math.isfinite(norm):
+                    break
+                if norm < self.tol:
+                    r, zd1, zdd1, g1 = self.residual(w, *args)
+                    if it > 4:
+                        self.J_lu = None  # slow: fresh tangent next step
+                    return w[:nd].copy(), zd1, zdd1, w[nd:] * s.nominal, g1
+                if it >= 3 and norm > 0.9 * prev:
+                    break  # not contracting with this tangent
+                prev = norm
+            if fresh:
+                break
+            self.jacobian(w_pred, args)
+            fresh = True
+        raise CosimError(f"trapezoidal Newton did not converge at t = {t1:.6g} s (h = {h:g} s)")
+
+
+def integrate_trapezoidal(system, y, t0, h, n_steps, sample, recorder, record_every, progress, wall0):
+    s = system
+    nd = s.nd
+    times = t0 + h * np.arange(n_steps + 1)
+    cmd = sample(times)                    # right limits (recorded, and g_n of each step)
+    cmd_end = sample(_left(times[1:], h))  # left limits at t_n+1 (g_n+1 of each step)
+    trap = _Trapezoidal(system)
+    z, zd, xh = y[:nd].copy(), y[nd:2 * nd].copy(), y[2 * nd:].copy()
+    f = s.rhs(t0, y, cmd[0])
+    zdd, g = f[nd:2 * nd].copy(), f[2 * nd:].copy()
+    _adopt_state(s, y)
+    xh = y[2 * nd:].copy()
+    done = 0
+    for k in range(n_steps):
+        if k and not np.array_equal(cmd[k], cmd_end[k - 1]):
+            # a command jump at t_n: g_n with the new command (x_h, z, ż unchanged)
+            g = s.hydraulics(times[k], z, zd, xh, cmd[k])[0]
+        try:
+            z, zd, zdd, xh, g = trap.step(times[k], h, z, zd, zdd, xh, g, cmd_end[k])
+        except CosimError as e:
+            recorder.error = DivergenceError(str(e), float(times[k + 1]), "newton", math.nan)
+            break
+        y = np.concatenate([z, zd, xh])
+        if not np.all(np.isfinite(y)):
+            recorder.error = DivergenceError(f"diverged at t = {times[k + 1]:.6g} s: a state is not finite",
+                                             float(times[k + 1]), "state", math.nan)
+            break
+        s.outputs_at(times[k + 1], y, cmd[k + 1])
+        _adopt_state(s, y)
+        xh = y[2 * nd:].copy()
+        done = k + 1
+        if done % record_every == 0 or done == n_steps:
+            if not recorder.add(times[done], y, cmd[done]):
+                break
+        if progress and done % 200 == 0:
+            progress.update(times[done] - t0, f"{(times[done] - t0) / max(time.perf_counter() - wall0, 1e-9):.2f}× real time")
+    system.newton = {"iterations": trap.iterations, "jacobians": trap.jacobians}
+    return y, done
+
+
+def integrate_reference(system, y, t0, h, n_steps, sample, recorder, record_every, progress, wall0,
+                        commands=None, rtol: float = REFERENCE_RTOL, method: str = "Radau"):
+    """solve_ivp between the command discontinuities; rows on the grid t0 + k·h·record_every."""
+    from scipy.integrate import solve_ivp
+
+    s = system
+    nd = s.nd
+    t_end = t0 + h * n_steps
+    grid = t0 + h * np.arange(0, n_steps + 1, record_every)
+    if grid[-1] < t_end - 1e-12 * max(1.0, t_end):
+        grid = np.append(grid, t_end)
+    # absolute tolerances from each state's scale: joint coordinates ~1, rates ~1, pressures by nominal
+    atol = rtol * np.concatenate([np.ones(2 * nd), s.nominal])
+    cuts = [t0] + _breakpoints(commands, t0, t_end) + [t_end] if commands is not None else [t0, t_end]
+
+    segment = [t0, t_end]
+
+    def command(t):
+        # inside the current segment [a, b): the command of that interval, also at t = b
+        a, b = segment
+        return sample(min(max(t, a), b - 1e-9 * (b - a)))[0]
+
+    def f(t, yy):
+        return s.rhs(t, yy, command(t))
+
+    y_scale = np.concatenate([np.ones(2 * nd), s.nominal])
+
+    def jac(t, yy):
+        # forward differences with steps fixed by each state's scale: scipy's adaptive
+        # num_jac grows its step without bound on a column that is exactly zero (the
+        # singular-perturbation node, whose rate is 0 by construction)
+        c = command(t)
+        f0 = s.rhs(t, yy, c)
+        J = np.empty((yy.size, yy.size))
+        for k in range(yy.size):
+            d = 1e-7 * max(abs(yy[k]), y_scale[k])
+            yp = yy.copy()
+            yp[k] += d
+            J[:, k] = (s.rhs(t, yp, c) - f0) / d
+        return J
+
+    n_done = 0
+    stats = {"nfev": 0, "njev": 0, "nlu": 0}
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        # rows of this segment (a breakpoint row belongs to the segment that starts there);
+        # b is always evaluated, for the restart of the next segment
+        last = b == t_end
+        eps_a, eps_b = 1e-12 * max(1.0, abs(a)), 1e-12 * max(1.0, abs(b))
+        after_a = (grid > a + eps_a) if a == t0 else (grid >= a - eps_a)  # t0's row is already recorded
+        sel = after_a & ((grid < b - eps_b) | last)
+        t_eval = np.unique(np.append(grid[sel], b))
+        segment[:] = [a, b]
+        sol = solve_ivp(f, (a, b), y, method=method, rtol=rtol, atol=atol, t_eval=t_eval, jac=jac)
+        for key in stats:
+            stats[key] += int(getattr(sol, key, 0))
+        if sol.status != 0:
+            recorder.error = DivergenceError(f"reference solver failed at t = {sol.t[-1]:.6g} s: {sol.message}",
+                                             float(sol.t[-1]), "solve_ivp", math.nan)
+            break
+        keep = set(np.round(grid[sel], 12).tolist())
+        for j, t in enumerate(sol.t):
+            if round(float(t), 12) not in keep:
+                continue
+            yy = sol.y[:, j].copy()
+            c = sample(t)[0]
+            s.outputs_at(t, yy, c)
+            n_done += 1
+            if not recorder.add(float(t), yy, c):
+                break
+        y = sol.y[:, -1].copy()
+        if progress:
+            progress.update(b - t0, "reference")
+        if recorder.error is not None:
+            break
+    system.reference_stats = stats
+    return y, int(round(n_done * record_every))
+
+
+_INTEGRATORS = {"rk4": integrate_rk4, "trapezoidal": integrate_trapezoidal, "reference": integrate_reference}
+
+
+# --------------------------------------------------------------------------- public entry point
+def monolithic_system(model=None, *, preset: str | None = None, hydraulics_values: dict | None = None):
+    """(system, model file) for a model file / Model / None (the shipped crane)."""
+    from .api import load_machine
+
+    model, binding, model_file = load_machine(model)
+    source = binding.fmu_model()
+    if source is None:
+        raise CosimError(f"{binding.source}: [cosim] names no 'fmu' model; the monolithic coupling compiles "
+                         "that model's C sources through the cffi binding")
+    preset = preset if preset is not None else binding.default_preset
+    slave = CompiledSlave(source, preset, hydraulics_values)
+    return MonolithicSystem(model, binding, slave), model_file
+
+
+def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None, inputs=None,
+                   duration: float | None = None, step: float | None = None, parameters: dict | None = None,
+                   output_dir=None, plots: bool = True, progress: bool | None = None, record_every: int = 1,
+                   z0=None, equilibrium: bool = True, hydraulics_values: dict | None = None,
+                   rtol: float = REFERENCE_RTOL, reference_method: str = "Radau", log=None) -> RunResult:
+    """Simulate a machine with its hydraulics as one system of equations (seed 000).
+
+    Same arguments as ``cosim.run_cosim`` where they mean the same thing; ``step`` is the
+    integrator's fixed step (s; default the binding's macro step), and for ``method =
+    'reference'`` the spacing of the output rows. ``method``: 'rk4', 'trapezoidal' or
+    'reference' (solve_ivp with ``reference_method`` 'Radau' or 'BDF' at ``rtol`` ≤ 1e-8).
+    ``hydraulics_values``: start values of hydraulic parameters (what fmu_values are for the
+    FMU). Returns a RunResult with the co-simulation's columns and summary keys."""
+    from .api import as_commands
+
+    if method not in METHODS:
+        raise CosimError(f"monolithic method {method!r} unknown; allowed: {', '.join(METHODS)}")
+    if reference_method not in ("Radau", "BDF"):
+        raise CosimError(f"reference method {reference_method!r} unknown; allowed: Radau, BDF")
+    if not (0 < rtol <= 1e-8):
+        raise CosimError(f"reference rtol {rtol:g} out of range (allowed: 0 < rtol ≤ 1e-8)")
+    system, model_file = monolithic_system(model, preset=preset, hydraulics_values=hydraulics_values)
+    binding = system.binding
+    commands = as_commands(inputs, binding)
+    duration = binding.duration if duration is None else float(duration)
+    h = binding.macro_step if step is None else float(step)
+    if not (math.isfinite(h) and h > 0):
+        raise CosimError(f"step {h:g} s must be > 0")
+    if not (math.isfinite(duration) and duration > 0):
+        raise CosimError(f"duration {duration:g} s must be > 0")
+    if h > duration:
+        raise CosimError(f"step {h:g} s is larger than the run ({duration:g} s); allowed: 0 < step ≤ duration")
+    if not (isinstance(record_every, int) and record_every >= 1):
+        raise CosimError(f"record_every {record_every!r} must be a whole number ≥ 1")
+    n_steps = int(round(duration / h))
+    if abs(n_steps * h - duration) > 1e-9 * duration:
+        n_steps = int(math.ceil(duration / h - 1e-9))
+
+    y = system.start(z0=z0, parameters=parameters, equilibrium=equilibrium)
+    t0 = system.t0
+    sample = _command_sampler(commands, system.command_names)
+    out = Path(output_dir) if output_dir is not None else None
+    writer = None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        writer = ResultsWriter(out / "results.csv", system.cs.columns())
+    recorder = _Recorder(system, writer)
+    show = sys.stderr.isatty() if progress is None else bool(progress)
+    bar = Progress(duration, label=f"monolithic {method} ", enabled=show)
+    wall0 = time.perf_counter()
+    try:
+        c0 = sample(t0)[0]
+        system.outputs_at(t0, y, c0)
+        _adopt_state(system, y)
+        recorder.add(t0, y, c0)
+        kwargs = {}
+        if method == "reference":
+            kwargs = dict(commands=commands, rtol=rtol, method=reference_method)
+        try:
+            y, done = _INTEGRATORS[method](system, y, t0, h, n_steps, sample, recorder, record_every, bar, wall0,
+                                           **kwargs)
+        except CosimError as e:
+            done = 0
+            recorder.error = recorder.error or DivergenceError(str(e), t0, "hydraulics", math.nan)
+        recorder.flush()
+    finally:
+        bar.close()
+        if writer is not None:
+            writer.close()
+    wall = time.perf_counter() - wall0
+    data = recorder.data()
+    error = recorder.error
+    simulated = float(data[-1, 0] - t0) if data.shape[0] else 0.0
+    label = method if method != "reference" else f"reference ({reference_method}, rtol {rtol:g})"
+    from .master import Scheme
+    summary = system.cs._summary(recorder.cols, data, simulated, wall, max(done, 1), h, Scheme(), commands, error)
+    summary.pop("fmu", None)
+    summary["scheme"] = f"monolithic {label}"
+    summary["coupling"] = "monolithic"
+    summary["method"] = method
+    summary["hydraulics"] = str(system.slave.path)
+    summary["rhs_evaluations"] = system.evaluations
+    summary["model"] = str(model_file)
+    if getattr(system, "newton", None):
+        summary["newton"] = system.newton
+    if getattr(system, "reference_stats", None):
+        summary["reference_stats"] = system.reference_stats
+    result = RunResult(recorder.cols, data, summary, error=error)
+    result.output_dir = out
+    if out is not None:
+        result.files["results"] = out / "results.csv"
+        write_summary(out / "summary.json", summary)
+        result.files["summary"] = out / "summary.json"
+        if plots and data.shape[0] > 1:
+            from .plots import plot_run
+            result.files.update(plot_run(result, system.model, binding, out))
+    return result
+
+
+__all__ = ["run_monolithic", "monolithic_system", "MonolithicSystem", "CompiledSlave", "METHODS"]
