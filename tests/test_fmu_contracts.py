@@ -46,6 +46,18 @@ def test_fmpy_validation_and_own_checks_find_nothing(model):
     assert validate_fmu(fmu) == []
 
 
+def test_fmu_manipulation_toolbox_finds_it_compliant(model):
+    """A third, independent checker (fmutool -check: XSD conformity and FMI-2 semantics), if installed."""
+    tool = shutil.which("fmutool", path=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
+    if not tool:
+        pytest.skip("fmu-manipulation-toolbox not installed (pip install fmu-manipulation-toolbox)")
+    _, fmu = model
+    result = subprocess.run([tool, "-input", str(fmu), "-check"], capture_output=True, text=True, timeout=120)
+    report = result.stdout + result.stderr
+    assert result.returncode == 0, report
+    assert "compliant with FMI-2.0" in report and "No semantic error" in report, report
+
+
 def test_binary_exports_only_fmi2_and_needs_only_libc_libm(model):
     """Read with binutils, independently of fmu_build.validate's own ELF reader."""
     if not shutil.which("readelf"):
