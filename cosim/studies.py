@@ -47,9 +47,16 @@ def _run_case(case: dict) -> dict:
         inputs = step_input(case["valve"], case["amplitude"], case["start"], case.get("end"))
     else:
         inputs = sine_input(case["frequency"], case["valve"], case["amplitude"])
-    result = run_cosim(case["model"], fmu=case["fmu"], inputs=inputs, duration=case["duration"],
-                       macro_step=case["macro_step"], scheme=case["scheme"], output_dir=out,
-                       plots=False, progress=False)
+    try:
+        result = run_cosim(case["model"], fmu=case["fmu"], inputs=inputs, duration=case["duration"],
+                           macro_step=case["macro_step"], scheme=case["scheme"], output_dir=out,
+                           plots=False, progress=False)
+    except CosimError as e:  # one failed case must not take the sweep's other results with it
+        nan = math.nan
+        row = {"label": case["label"], "preset": case["preset"], "stopped": str(e), "wall_time_s": nan,
+               "settled": nan, "d1": nan, "d2": nan, "ratio": nan, "t1": nan, "t2": nan, "damping_ratio": nan,
+               "frequency": case.get("frequency", nan), "amplitude": nan}
+        return {**row, "time": np.zeros(0), "response": np.zeros(0)}
     t, y = result.time, result[case["response"]]
     row = {"label": case["label"], "preset": case["preset"], "stopped": result.summary.get("stopped"),
            "wall_time_s": result.summary["wall_time_s"]}
@@ -228,10 +235,11 @@ def frequency_response(model=None, *, presets=None, fmus: dict | None = None, fr
             plot_frequency_response(result.rows, response, out / "frequency_response.png")
             result.files["plot"] = out / "frequency_response.png"
             # Fig. 5: the spectrum of one run (the first oil, the frequency nearest 5 Hz)
-            first = [r for r in rows if r["preset"] == rows[0]["preset"]]
-            r5 = min(first, key=lambda r: abs(r["frequency"] - 5.0))
-            t, y = np.asarray(r5["time"]), np.asarray(r5["response"])
-            fr, am = spectrum(t, y, t_start=0.5 * (t[-1] + t[0]))
-            plot_spectrum(fr, am, r5["frequency"], response, out / "spectrum.png")
-            result.files["spectrum"] = out / "spectrum.png"
+            first = [r for r in rows if r["preset"] == rows[0]["preset"] and len(r["time"]) > 4]
+            if first:
+                r5 = min(first, key=lambda r: abs(r["frequency"] - 5.0))
+                t, y = np.asarray(r5["time"]), np.asarray(r5["response"])
+                fr, am = spectrum(t, y, t_start=0.5 * (t[-1] + t[0]))
+                plot_spectrum(fr, am, r5["frequency"], response, out / "spectrum.png")
+                result.files["spectrum"] = out / "spectrum.png"
     return result

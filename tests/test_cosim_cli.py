@@ -80,3 +80,14 @@ def test_cli_csv_input_drives_the_run(oil_fmus, tmp_path, capsys):
     got = cosim.results.read_results(tmp_path / "o" / "results.csv")
     assert got["lift_joint"][-1] < got["lift_joint"][0] and got["tilt_joint"][-1] > got["tilt_joint"][0]
     assert np.interp(0.15, got["time"], got["lift.u"]) == pytest.approx(-5.0)
+
+
+def test_a_failing_case_does_not_lose_the_others(oil_fmus, tmp_path):
+    """A case whose FMU is not a file (stands for any per-case failure) is reported in its
+    row; the other cases' results and the table are still produced."""
+    fmus = {"oil-1.9": oil_fmus["oil-1.9"], "oil-4.4": tmp_path / "missing.fmu"}
+    res = cosim.sweep_air(fmus=fmus, duration=2.0, jobs=1, output_dir=tmp_path / "s", progress=False)
+    good, bad = res.rows
+    assert good["stopped"] is None and good["d1"] > 0
+    assert "no such file" in bad["stopped"] and math.isnan(bad["d1"])
+    assert "| oil-1.9 |" in res.table and (tmp_path / "s" / "oil-1.9" / "results.csv").is_file()
