@@ -80,6 +80,11 @@ def test_time_is_t0_plus_n_h(msd_fmu):
         inst.fmu.doStep(currentCommunicationPoint=0.25 + k * h, communicationStepSize=h)
     from fmpy.fmi2 import fmi2LastSuccessfulTime
     assert inst.fmu.getRealStatus(fmi2LastSuccessfulTime) == 0.25 + n * h  # not the accumulated sum of h
+    # a new step size restarts the count from the current time (variable communication steps)
+    t1, h2 = 0.25 + n * h, 0.03
+    for k in range(11):
+        inst.fmu.doStep(currentCommunicationPoint=t1 + k * h2, communicationStepSize=h2)
+    assert inst.fmu.getRealStatus(fmi2LastSuccessfulTime) == t1 + 11 * h2
     inst.free()
 
 
