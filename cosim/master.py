@@ -497,6 +497,8 @@ class CoSimulation:
             last = data[-1]
             s["final_pose"] = {n: float(last[cols.index(n)]) for n in self.model.coordinate_names}
             s["initial_pose"] = {n: float(data[0, cols.index(n)]) for n in self.model.coordinate_names}
+            s["coordinate_units"] = {j.name: ("rad" if j.type == "revolute" else "m")
+                                     for j in self.model.joints if j.type != "fixed"}
             s["final_strokes_m"] = {a.actuator: float(last[cols.index(a.actuator + '.stroke')])
                                     for a in self.binding.actuators}
         s["initial_parameters"] = {k: float(v) for k, v in self.initial_parameters.items()}
@@ -512,7 +514,10 @@ def format_summary(summary: dict) -> str:
              f"input: {summary['input']}"]
     if "peak_pressures_bar" in summary:
         lines.append("peak pressures: " + ", ".join(f"{n} {p:.2f} bar" for n, p in summary["peak_pressures_bar"].items()))
-        lines.append("final pose: " + ", ".join(f"{n} {math.degrees(v):.3f}°" for n, v in summary["final_pose"].items())
+        units = summary.get("coordinate_units", {})
+        lines.append("final pose: " + ", ".join(
+            f"{n} {math.degrees(v):.3f}°" if units.get(n, "rad") == "rad" else f"{n} {1e3 * v:.1f} mm"
+            for n, v in summary["final_pose"].items())
                      + "  (strokes " + ", ".join(f"{n} {1e3 * v:.1f} mm" for n, v in summary["final_strokes_m"].items()) + ")")
     if summary.get("stopped"):
         lines.append(f"STOPPED: {summary['stopped']}")
