@@ -250,13 +250,16 @@ def simulate_rk4(sim, z0, zd0, h, times):
 
 
 # ------------------------------------------------------------ tests
+@pytest.mark.parametrize("forward_dynamics", ["mass_matrix", "articulated"])
 @pytest.mark.parametrize("builder, z0, zd0", [
     (double_pendulum, [0.6, -0.9], [0.0, 1.5]),
     (spatial_chain, [0.4, 0.05, -0.7], [1.0, -0.2, 2.0]),
 ])
-def test_trajectory_matches_lagrange_equations(tmp_path, builder, z0, zd0):
+def test_trajectory_matches_lagrange_equations(tmp_path, builder, z0, zd0, forward_dynamics):
+    """Both forward-dynamics paths of the kernel: R^T M R + Cholesky and the O(N) recursion."""
     spec = builder()
-    sim = Simulator(load_model(write_model(spec, tmp_path / f"{builder.__name__}.toml")))
+    sim = Simulator(load_model(write_model(spec, tmp_path / f"{builder.__name__}.toml")),
+                    forward_dynamics=forward_dynamics)
     reference = reference_for(builder)
     # one evaluation first: the equations themselves
     for k in range(3):
@@ -309,10 +312,11 @@ def test_mass_matrix_is_spd_and_equals_jacobian_assembly(tmp_path, builder):
         np.testing.assert_allclose(M, M_slow, rtol=1e-12, atol=1e-12)
 
 
-def test_branched_tree_conserves_energy(tmp_path):
+@pytest.mark.parametrize("forward_dynamics", ["mass_matrix", "articulated"])
+def test_branched_tree_conserves_energy(tmp_path, forward_dynamics):
     """The bias forces accumulated across branches, fixed joints and two roots:
     a conservative tree keeps T + V (a wrong velocity term would pump energy)."""
-    sim = Simulator(load_model(write_model(branched_tree(), tmp_path / "tree.toml")))
+    sim = Simulator(load_model(write_model(branched_tree(), tmp_path / "tree.toml")), forward_dynamics=forward_dynamics)
     rng = np.random.default_rng(3)
     sim.set_state(rng.normal(size=sim.model.n_dof), 2 * rng.normal(size=sim.model.n_dof))
     e0 = sum(sim.energy())
@@ -320,3 +324,16 @@ def test_branched_tree_conserves_energy(tmp_path):
     for _ in range(2000):
         sim.step_rk4(2e-4)
     assert abs(sum(sim.energy()) - e0) < 1e-9 * scale
+
+
+def test_articulated_recursion_equals_mass_matrix_solution_on_the_tree(tmp_path):
+    """The O(N) path solves the same equations as R^T M R zdd = R^T(Q - C - M Rdot zd)."""
+    model = load_model(write_model(branched_tree(), tmp_path / "tree.toml"))
+    dense = Simulator(model, forward_dynamics="mass_matrix")
+    recursive = Simulator(model, forward_dynamics="articulated")
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        z, zd = rng.normal(size=model.n_dof), 3 * rng.normal(size=model.n_dof)
+        zdd = recursive.accelerations(z, zd)
+        # residual of eq. 9 with the slow quantities
+        np.testing.assert_allclose(dense.mass_matrix(z) @ zdd, dense.generalized_forces(z, zd), atol=1e-11)

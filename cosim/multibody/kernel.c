@@ -444,6 +444,71 @@ int mbs_evaluate(const mbs_model *m, mbs_data *d, const double *z, const double 
     return MBS_OK;
 }
 
+/* Forward dynamics of an open tree in O(N): articulated inertias in composite
+ * coordinates. Because every quantity is referred to the global origin, the
+ * recursion needs no transformation between bodies. With d_k = bdot_k zd_k and
+ * the joint force f_k = IA_k Zdot_k + pA_k (leaf: IA = Mbar, pA = -Qbar):
+ *   tip to base: U = IA b, D = b^T U, u = -U^T d - b^T pA,
+ *                IA_parent += IA - U U^T / D,  pA_parent += pA + IA d + U u / D
+ *   base to tip: zdd_k = (u - U^T Zdot_parent) / D,  Zdot_k = Zdot_parent + b zdd_k + d_k
+ * It solves the same equations as R^T M R zdd = R^T (Q - C - M Rdot zd). */
+static int articulated_forward_dynamics(const mbs_model *m, mbs_data *d, const double *z, const double *zd,
+                                        const double *force, double *zdd)
+{
+    static const double zero6[6] = {0, 0, 0, 0, 0, 0};
+    int nb = m->n_bodies;
+    kinematics_base_to_tip(m, d, z, zd);
+    marker_kinematics(m, d);
+    body_mass_and_forces(m, d, force, 1);
+    double *IA = d->Msum, *pA = d->Psum;
+    memcpy(IA, d->Mbar, 36 * nb * sizeof(double));
+    for (int r = 0; r < 6 * nb; r++) pA[r] = -d->Qbar[r];
+    for (int k = nb - 1; k >= 0; k--) {
+        int i = m->parent[k], dof = m->dof_of_body[k];
+        double *I = IA + 36 * k, *p = pA + 6 * k, dk[6];
+        const double *Zd0_i = i >= 0 ? d->Zd0 + 6 * i : zero6;
+        for (int r = 0; r < 6; r++) dk[r] = d->Zd0[6 * k + r] - Zd0_i[r];
+        double Id[6];
+        mat6_vec(I, dk, Id);
+        if (dof >= 0) {
+            const double *b = d->b + 6 * k;
+            double *U = d->art_U + 6 * k;
+            mat6_vec(I, b, U);
+            double D = dot6(b, U);
+            if (!(D > 0.0)) return MBS_ERR_NOT_POSITIVE_DEFINITE;
+            double u = -dot6(U, dk) - dot6(b, p);
+            d->art_D[k] = D;
+            d->art_u[k] = u;
+            if (i < 0) continue;
+            double *Ip = IA + 36 * i, *pp = pA + 6 * i, inv = 1.0 / D;
+            for (int r = 0; r < 6; r++) {
+                for (int c = 0; c < 6; c++) Ip[6 * r + c] += I[6 * r + c] - U[r] * U[c] * inv;
+                pp[r] += p[r] + Id[r] + U[r] * u * inv;
+            }
+        } else {
+            if (i < 0) continue;
+            double *Ip = IA + 36 * i, *pp = pA + 6 * i;
+            for (int r = 0; r < 36; r++) Ip[r] += I[r];
+            for (int r = 0; r < 6; r++) pp[r] += p[r] + Id[r];
+        }
+    }
+    for (int k = 0; k < nb; k++) {
+        int i = m->parent[k], dof = m->dof_of_body[k];
+        const double *Zdd_i = i >= 0 ? d->Zdd + 6 * i : zero6;
+        const double *Zd0_i = i >= 0 ? d->Zd0 + 6 * i : zero6;
+        double *Zdd_k = d->Zdd + 6 * k, qdd = 0.0;
+        if (dof >= 0) {
+            qdd = (d->art_u[k] - dot6(d->art_U + 6 * k, Zdd_i)) / d->art_D[k];
+            zdd[dof] = qdd;
+        }
+        const double *b = d->b + 6 * k;
+        for (int r = 0; r < 6; r++) Zdd_k[r] = Zdd_i[r] + b[r] * qdd + (d->Zd0[6 * k + r] - Zd0_i[r]);
+    }
+    for (int k = 0; k < m->n_dof; k++)
+        if (!isfinite(zdd[k])) return MBS_ERR_NOT_FINITE;
+    return MBS_OK;
+}
+
 /* A = M + alpha Phi_z^T Phi_z (into d->A, or only M when there are no cuts). */
 static void penalized_mass(const mbs_model *m, const mbs_settings *s, mbs_data *d, double *A, double scale)
 {
@@ -478,6 +543,8 @@ int mbs_accelerations(const mbs_model *m, const mbs_settings *s, mbs_data *d,
                       const double *z, const double *zd, const double *force, double *zdd)
 {
     int nd = m->n_dof, nr = m->n_cut_rows;
+    if (nr == 0 && s->forward_dynamics == MBS_FORWARD_ARTICULATED)
+        return articulated_forward_dynamics(m, d, z, zd, force, zdd);
     mbs_evaluate(m, d, z, zd, force, MBS_EVAL_MASS | MBS_EVAL_FORCE | MBS_EVAL_CONSTRAINTS);
     if (nr == 0) {
         memcpy(d->A, d->M, nd * nd * sizeof(double));

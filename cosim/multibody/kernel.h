@@ -22,6 +22,9 @@
 /* tangent of the trapezoidal Newton iteration */
 #define MBS_TANGENT_ANALYTIC 0
 #define MBS_TANGENT_FINITE_DIFFERENCE 1
+/* forward dynamics of an open tree */
+#define MBS_FORWARD_MASS_MATRIX 0   /* assemble R^T M R, Cholesky (seed 001 eq. 9): O(N^2) + O(N^3) */
+#define MBS_FORWARD_ARTICULATED 1   /* articulated inertias in composite coordinates: O(N) */
 /* return codes */
 #define MBS_OK 0
 #define MBS_ERR_NOT_POSITIVE_DEFINITE 1
@@ -66,6 +69,7 @@ typedef struct {
     double newton_tol;          /* on |dz|_inf */
     int tangent;                /* MBS_TANGENT_* */
     double fd_step;             /* relative perturbation of the finite-difference tangent */
+    int forward_dynamics;       /* MBS_FORWARD_* (open trees; cut joints always use the mass matrix) */
 } mbs_settings;
 
 /* Per-evaluation workspace (Pinocchio's Data); every buffer is allocated once
@@ -96,6 +100,8 @@ typedef struct {
     double *A;                  /* [nd nd] system matrix, then its Cholesky factor */
     double *W, *T;              /* [nd nd] scratch matrices */
     double *work;               /* [20 nd + 4 nr + 6] scratch vectors */
+    /* articulated-inertia recursion (Msum, Psum hold the articulated inertia and bias) */
+    double *art_U, *art_D, *art_u, *Zdd; /* [6 nb], [nb], [nb], [6 nb] */
 } mbs_data;
 
 /* one evaluation: flags select what is computed */

@@ -20,6 +20,11 @@ _ERRORS = {
 }
 
 
+# "mass_matrix": R^T M R and Cholesky (seed 001 eq. 9); "articulated": the O(N)
+# articulated-inertia recursion in the same composite coordinates (open trees only).
+FORWARD_DYNAMICS = ("auto", "mass_matrix", "articulated")
+
+
 class SimulationError(RuntimeError):
     """The kernel refused a step or an evaluation."""
 
@@ -30,12 +35,14 @@ class Simulator:
 
     def __init__(self, model: Model, alpha: float = 1e7, omega: float = 10.0, xi: float = 1.0, *,
                  al_iterations: int = 5, tangent: str = "analytic", newton_tol: float = 1e-10,
-                 newton_max_iter: int = 25, projection_tol: float = 1e-12):
+                 newton_max_iter: int = 25, projection_tol: float = 1e-12, forward_dynamics: str = "auto"):
         for name, value in (("alpha", alpha), ("omega", omega)):
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
         if not (np.isfinite(xi) and xi >= 0):
             raise ValueError(f"xi must be >= 0, got {xi!r}")
+        if forward_dynamics not in FORWARD_DYNAMICS:
+            raise ValueError(f"forward_dynamics must be one of {', '.join(FORWARD_DYNAMICS)}, got {forward_dynamics!r}")
         if tangent not in ("analytic", "finite_difference"):
             raise ValueError(f"tangent must be 'analytic' or 'finite_difference', got {tangent!r}")
         kernel = load_kernel()
@@ -70,24 +77,37 @@ class Simulator:
         c_settings.newton_max_iter, c_settings.newton_tol = int(newton_max_iter), newton_tol
         c_settings.tangent = lib.MBS_TANGENT_ANALYTIC if tangent == "analytic" else lib.MBS_TANGENT_FINITE_DIFFERENCE
         c_settings.fd_step = 1e-7
+        if forward_dynamics == "articulated" and nr:
+            raise ValueError("forward_dynamics='articulated' is for open trees; this model has cut joints "
+                             f"({', '.join(c.name for c in model.cut_joints)}): use 'mass_matrix' or 'auto'")
+        if forward_dynamics == "auto":
+            # measured (scripts/bench_multibody.py): the O(N) recursion is faster from N = 3 links
+            # up; models with cut joints need the mass matrix for the penalty terms anyway
+            forward_dynamics = "articulated" if nr == 0 else "mass_matrix"
+        self.forward_dynamics = forward_dynamics
+        c_settings.forward_dynamics = (lib.MBS_FORWARD_ARTICULATED if forward_dynamics == "articulated"
+                                       else lib.MBS_FORWARD_MASS_MATRIX)
         self._c_settings = c_settings
 
         c_data = ffi.new("mbs_data *")
         self._t = buf(1)
-        self.z, self.zd, self.zdd = buf(nd), buf(nd), buf(nd)
-        self.actuator_forces = buf(na)
+        # the C buffers have at least one entry; the public arrays are views of the used length
+        z_buf, zd_buf, zdd_buf, force_buf = buf(nd), buf(nd), buf(nd), buf(na)
+        self.z, self.zd, self.zdd = z_buf[:nd], zd_buf[:nd], zdd_buf[:nd]
+        self.actuator_forces = force_buf[:na]
         self._lambda = buf(nr)
         c_data.t = ptr(self._t)
-        c_data.z, c_data.zd, c_data.zdd = ptr(self.z), ptr(self.zd), ptr(self.zdd)
-        c_data.actuator_force = ptr(self.actuator_forces)
-        c_data.__setattr__("lambda", ptr(self._lambda))
+        c_data.z, c_data.zd, c_data.zdd = ptr(z_buf), ptr(zd_buf), ptr(zdd_buf)
+        c_data.actuator_force = ptr(force_buf)
+        setattr(c_data, "lambda", ptr(self._lambda))
         self._ws = {}
         sizes = {"rot": 9 * nb, "pos": 3 * nb, "axis": 3 * nb, "jpoint": 3 * nb, "b": 6 * nb, "Z": 6 * nb,
                  "Zd0": 6 * nb, "g": 3 * nb, "gd": 3 * nb, "Mbar": 36 * nb, "Qbar": 6 * nb, "Msum": 36 * nb,
                  "Psum": 6 * nb, "mpos": 3 * nm, "mvel": 3 * nm, "macc0": 3 * nm, "act_length": na,
                  "act_rate": na, "spring_length": ns, "spring_rate": ns, "M": nd * nd, "Q": nd,
                  "Phi": nr, "Phid": nr, "Phizd_zd": nr, "Phiz": nr * nd, "A": nd * nd, "W": nd * nd,
-                 "T": nd * nd, "work": 20 * nd + 4 * nr + 6}
+                 "T": nd * nd, "work": 20 * nd + 4 * nr + 6, "art_U": 6 * nb, "art_D": nb, "art_u": nb,
+                 "Zdd": 6 * nb}
         for field, size in sizes.items():
             self._ws[field] = buf(size)
             setattr(c_data, field, ptr(self._ws[field]))
@@ -161,7 +181,7 @@ class Simulator:
         nd, na = self.model.n_dof, len(self.model.actuators)
         z, zd = self._vector(z, nd, "z"), self._vector(zd, nd, "zd")
         f = self.actuator_forces if forces is None else self._vector(forces, na, "forces")
-        f = np.ascontiguousarray(f) if na else np.zeros(1)
+        f = np.ascontiguousarray(f) if na else np.zeros(1)   # C wants a valid pointer
         out = np.zeros(max(nd, 1))
         self._check(self._lib.mbs_accelerations(self._c_model, self._c_settings, self._c_data, self._pointer(z),
                                                 self._pointer(zd), self._pointer(f), self._pointer(out)),
@@ -171,7 +191,7 @@ class Simulator:
     def _evaluate(self, z, zd, forces, flags):
         nd, na = self.model.n_dof, len(self.model.actuators)
         z, zd = self._vector(z, nd, "z"), self._vector(zd, nd, "zd")
-        f = np.zeros(max(na, 1)) if forces is None else np.ascontiguousarray(self._vector(forces, na, "forces"))
+        f = np.zeros(1) if forces is None or na == 0 else np.ascontiguousarray(self._vector(forces, na, "forces"))
         self._lib.mbs_evaluate(self._c_model, self._c_data, self._pointer(z), self._pointer(zd),
                                self._pointer(f), flags)
 
