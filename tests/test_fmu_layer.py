@@ -205,3 +205,21 @@ def test_model_exchange_interface(msd_fmu):
     assert "not a finite number" in call_refused(
         inst, inst.fmu.setContinuousStates, (c_double * 2)(math.nan, 0.0), 2)
     inst.free()
+
+
+def test_null_component_and_null_arguments_are_errors_not_crashes(msd_fmu):
+    from ctypes import POINTER, c_double, c_int, c_size_t, c_uint, c_void_p
+    inst = Instance(msd_fmu).initialize()
+    dll = inst.fmu.dll
+    for name, args in (("fmi2DoStep", (c_double(0.0), c_double(1e-3), 0)), ("fmi2Terminate", ()),
+                       ("fmi2Reset", ()), ("fmi2EnterInitializationMode", ())):
+        f = getattr(dll, name)
+        f.restype = c_int
+        assert f(c_void_p(None), *args) == FMI2_ERROR, name
+    get_real = dll.fmi2GetReal
+    get_real.restype = c_int
+    get_real.argtypes = [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_double)]
+    assert get_real(c_void_p(inst.fmu.component), None, 1, None) == FMI2_ERROR
+    assert "argument vr is NULL" in inst.errors()[-1]
+    assert get_real(c_void_p(inst.fmu.component), None, 0, None) == 0  # nothing asked: fmi2OK
+    inst.free()
