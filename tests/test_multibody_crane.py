@@ -152,6 +152,13 @@ def test_actuator_lengths_and_rates(crane):
         np.testing.assert_allclose(rates, (plus - minus) / (2 * eps), rtol=1e-7, atol=1e-10)
         # the force mapping uses the same kinematics: L_z zd = Ldot
         np.testing.assert_allclose(sim.actuator_jacobian(z) @ zd, rates, rtol=1e-12, atol=1e-14)
+        # the live views are refreshed by every step: after one RK4 step they equal a fresh evaluation
+        sim.set_state(z, zd)
+        sim.step_rk4(1e-3)
+        after_step = (sim.actuator_length.copy(), sim.actuator_rate.copy())
+        fresh = sim.actuator_lengths_rates()
+        np.testing.assert_array_equal(after_step[0], fresh[0])
+        np.testing.assert_array_equal(after_step[1], fresh[1])
 
 
 def test_generalized_force_of_a_cylinder_is_its_virtual_work(crane):

@@ -620,6 +620,23 @@ int mbs_project(const mbs_model *m, const mbs_settings *s, mbs_data *d)
     return converged ? MBS_OK : MBS_ERR_PROJECTION;
 }
 
+/* Lengths and rates of the force elements at the state in d (kinematics only). */
+void mbs_update_elements(const mbs_model *m, mbs_data *d)
+{
+    kinematics_base_to_tip(m, d, d->z, d->zd);
+    marker_kinematics(m, d);
+    for (int k = 0; k < m->n_actuators; k++) {
+        double e[3];
+        d->act_length[k] = element_geometry(d, m->actuator_marker[2 * k], m->actuator_marker[2 * k + 1], e,
+                                            &d->act_rate[k]);
+    }
+    for (int k = 0; k < m->n_springs; k++) {
+        double e[3];
+        d->spring_length[k] = element_geometry(d, m->spring_marker[2 * k], m->spring_marker[2 * k + 1], e,
+                                               &d->spring_rate[k]);
+    }
+}
+
 /* Classical fourth-order Runge-Kutta (seed 001) with the actuator forces held
  * over the step, then the projections when the model has cut joints. */
 int mbs_step_rk4(const mbs_model *m, const mbs_settings *s, mbs_data *d, double h)
@@ -654,7 +671,9 @@ int mbs_step_rk4(const mbs_model *m, const mbs_settings *s, mbs_data *d, double 
     }
     d->t[0] += h;
     d->zdd_valid = 0;
-    return mbs_project(m, s, d);
+    err = mbs_project(m, s, d);
+    mbs_update_elements(m, d);   /* lengths and rates at the new state, for the coupling */
+    return err;
 }
 
 /* ---------- implicit trapezoidal rule, index-3 augmented Lagrangian (ALi3-P, seed 000) ---------- */
@@ -791,6 +810,7 @@ int mbs_step_trapezoidal(const mbs_model *m, const mbs_settings *s, mbs_data *d,
     }
     d->t[0] += h;
     d->zdd_valid = 1;
+    mbs_update_elements(m, d);
     return MBS_OK;
 }
 

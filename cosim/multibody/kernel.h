@@ -118,6 +118,7 @@ int mbs_step_trapezoidal(const mbs_model *m, const mbs_settings *s, mbs_data *d,
 int mbs_project(const mbs_model *m, const mbs_settings *s, mbs_data *d);
 void mbs_point_jacobian(const mbs_model *m, const mbs_data *d, int marker, double *J);
 void mbs_actuator_jacobian(const mbs_model *m, mbs_data *d, const double *z, double *Lz);
+void mbs_update_elements(const mbs_model *m, mbs_data *d);
 void mbs_energy(const mbs_model *m, mbs_data *d, double *kinetic_potential);
 
 #endif

@@ -112,6 +112,12 @@ class Simulator:
             self._ws[field] = buf(size)
             setattr(c_data, field, ptr(self._ws[field]))
         self._c_data = c_data
+        # actuator lengths (m) and rates (m/s) at the current state: read-only views of
+        # the C buffers, refreshed by every step and by set_state (the coupling's hot path)
+        self.actuator_length = self._ws["act_length"][:na]
+        self.actuator_rate = self._ws["act_rate"][:na]
+        self.actuator_length.flags.writeable = False
+        self.actuator_rate.flags.writeable = False
         # scratch for the helpers (not used by the step)
         self._zdd_out = buf(nd)
         self._Lz = buf(na * nd)
@@ -143,6 +149,7 @@ class Simulator:
         self._t[0] = t
         self._lambda[:] = 0.0
         self._c_data.zdd_valid = 0
+        self._lib.mbs_update_elements(self._c_model, self._c_data)
 
     def _check(self, code: int, what: str):
         if code:
@@ -227,10 +234,10 @@ class Simulator:
         return float(np.max(np.abs(self.constraints()[0])))
 
     def actuator_lengths_rates(self):
-        """(L, Ldot): pin-to-pin lengths (m) and rates (m/s) of the actuators at the current state."""
-        na = len(self.model.actuators)
-        self._evaluate(self.z, self.zd, None, 0)
-        return self._ws["act_length"][:na].copy(), self._ws["act_rate"][:na].copy()
+        """(L, Ldot): pin-to-pin lengths (m) and rates (m/s) of the actuators at the current state
+        (copies; sim.actuator_length / sim.actuator_rate are the live views)."""
+        self._lib.mbs_update_elements(self._c_model, self._c_data)
+        return self.actuator_length.copy(), self.actuator_rate.copy()
 
     def actuator_jacobian(self, z=None) -> np.ndarray:
         """dL/dz (n_actuators x n_dof): the same kinematics that maps actuator forces to joint space."""
