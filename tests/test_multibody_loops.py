@@ -15,6 +15,8 @@ import pytest
 from cosim.multibody import Simulator, load_model
 
 MODEL = Path(__file__).parent / "models_mbs" / "four_bar.toml"
+# the same mechanism with a massless coupler: a distance cut joint crank pin - rocker tip
+DISTANCE_MODEL = Path(__file__).parent / "models_mbs" / "four_bar_distance.toml"
 CRANK, COUPLER, ROCKER, GROUND_LINK = 0.1, 0.35, 0.3, 0.4
 Q_REFERENCE = np.array([0.298721895053173, 0.282387580212692])
 CRANK_REFERENCE = math.pi / 2           # the crank is vertical at the reference pose
@@ -39,8 +41,10 @@ def wrapped(a):
 
 def start(sim, crank=0.3, crank_rate=20.0):
     """Assembled initial state: loop closure with the crank held, consistent rates."""
-    z = sim.solve_loop_closure([crank, 0.0, 0.0], fixed=["crank_angle"])
-    zd = sim.consistent_velocities(z, [crank_rate, 0.0, 0.0], fixed=["crank_angle"])
+    guess, rates = np.zeros(sim.model.n_dof), np.zeros(sim.model.n_dof)
+    guess[0], rates[0] = crank, crank_rate
+    z = sim.solve_loop_closure(guess, fixed=["crank_angle"])
+    zd = sim.consistent_velocities(z, rates, fixed=["crank_angle"])
     sim.set_state(z, zd)
     assert sim.constraint_violation() < 1e-12
     phi, phiz, phid = sim.constraints()
@@ -53,9 +57,11 @@ def test_reference_pose_file_is_assembled():
     assert abs(wrapped(rocker_angle_closed_form(CRANK_REFERENCE) - ROCKER_REFERENCE)) < 1e-12
 
 
+@pytest.mark.parametrize("model_file", [MODEL, DISTANCE_MODEL], ids=["point_cut", "distance_cut"])
 @pytest.mark.parametrize("method", ["step_rk4", "step_trapezoidal"])
-def test_four_bar_violation_and_output_angle_over_10_s(method):
-    sim = Simulator(load_model(MODEL))
+def test_four_bar_violation_and_output_angle_over_10_s(method, model_file):
+    sim = Simulator(load_model(model_file))
+    rocker_index = sim.model.coordinate_index("rocker_angle")
     start(sim)
     step = getattr(sim, method)
     worst_violation = worst_angle = 0.0
@@ -64,7 +70,7 @@ def test_four_bar_violation_and_output_angle_over_10_s(method):
         step(1e-3)
         if k % 20 == 0:
             worst_violation = max(worst_violation, sim.constraint_violation())
-            rocker = ROCKER_REFERENCE + sim.z[2]
+            rocker = ROCKER_REFERENCE + sim.z[rocker_index]
             expected = rocker_angle_closed_form(CRANK_REFERENCE + sim.z[0])
             worst_angle = max(worst_angle, abs(wrapped(rocker - expected)))
     revolutions = sim.z[0] / (2 * math.pi)

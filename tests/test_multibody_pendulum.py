@@ -60,3 +60,30 @@ def test_rk4_energy_drift_over_100_periods_is_below_the_rk4_bound():
     bound = 400 * n * (w * h) ** 6 / 72
     assert bound < 1.1e-9
     assert drift / (G * L * (1 - math.cos(1.0))) < bound, drift
+
+
+def test_static_equilibrium_under_external_force_and_torque(tmp_path):
+    """Loads from the model file: a horizontal force F at the bob tilts the pendulum
+    to tan(theta) = F/(m g); a torque T about the axis to sin(theta) = T/(m g L)."""
+    force, torque = 3.0, 2.0
+    text = MODEL.read_text() + f"""
+[[loads]]
+name = "push"
+marker = "bob_centre"
+force = [{force}, 0.0, 0.0]
+
+[[loads]]
+name = "twist"
+marker = "bob_centre"
+torque = [0.0, 0.0, {torque}]
+"""
+    for keep in ("push", "twist"):
+        drop = "twist" if keep == "push" else "push"
+        start = text.index(f'[[loads]]\nname = "{drop}"')
+        end = text.find("[[loads]]", start + 1)
+        path = tmp_path / f"{keep}.toml"
+        path.write_text(text[:start] + (text[end:] if end > 0 else ""))
+        sim = Simulator(load_model(path))
+        theta = sim.static_equilibrium([0.0])[0]
+        expected = math.atan2(force, G) if keep == "push" else math.asin(torque / (G * L))
+        assert abs(theta - expected) < 1e-9, (keep, theta, expected)

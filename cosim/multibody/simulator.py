@@ -336,14 +336,19 @@ class Simulator:
         z = self._vector(z_guess, nd, "z_guess").copy()
         forces = self.actuator_forces.copy() if forces is None else np.asarray(forces, dtype=float)
         zero = np.zeros(nd)
+        # unbalanced generalized force relative to the weight's: the convergence scale
+        scale = max(1.0, float(np.max(np.abs(self.generalized_forces(z, zero, np.zeros_like(forces))))))
         for _ in range(max_iter):
             Q = self.generalized_forces(z, zero, forces)
-            if np.max(np.abs(Q)) < tol * max(1.0, np.max(np.abs(self.generalized_forces(z, zero, forces * 0)))):
+            if np.max(np.abs(Q)) < tol * scale:
                 return z
+            # stiffness by central differences of the generalized forces
             K = np.empty((nd, nd))
             for c in range(nd):
                 dz = np.zeros(nd)
-                dz[c] = 1e-7
-                K[:, c] = (self.generalized_forces(z + dz, zero, forces) - Q) / 1e-7
-            z = z - np.linalg.solve(K, Q)
-        raise SimulationError("static equilibrium did not converge")
+                dz[c] = 1e-6
+                K[:, c] = (self.generalized_forces(z + dz, zero, forces)
+                           - self.generalized_forces(z - dz, zero, forces)) / 2e-6
+            z = z - np.linalg.lstsq(K, Q, rcond=None)[0]
+        raise SimulationError(f"static equilibrium did not converge in {max_iter} Newton iterations "
+                              f"(unbalanced {np.max(np.abs(Q)):.3g}); try a guess nearer the equilibrium")
