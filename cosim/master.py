@@ -251,7 +251,7 @@ class CoSimulation:
         acts = [a.actuator for a in self.binding.actuators]
         return (["time"] + names + [f"{n}.rate" for n in names]
                 + [f"{a}.stroke" for a in acts] + [f"{a}.strokeRate" for a in acts]
-                + [f"{a}.force" for a in acts] + list(self.commands) + self.record)
+                + [f"{a}.force" for a in acts] + self.record + list(self.commands))
 
     def run(self, commands: Commands, duration: float, macro_step: float, scheme: Scheme = DEFAULT_SCHEME,
             writer: ResultsWriter | None = None, progress: Progress | None = None,
@@ -290,6 +290,8 @@ class CoSimulation:
         out = slave.outputs
         F_out = out[:na]
         F_applied = sim.actuator_forces  # writable view into the mechanics
+        F_mech = F_applied[act] if contiguous else np.empty(na)  # view: writes go to the mechanics
+        scatter = not contiguous
         F_k = np.array(F_out)            # forces at t_k (initial: the equilibrium forces)
         F_km1 = F_k.copy()
         dF = np.empty(na)
@@ -304,9 +306,10 @@ class CoSimulation:
         # column offsets of a results row
         o_z, o_zd = 1, 1 + n_dof
         o_x = 1 + 2 * n_dof
-        o_v, o_F, o_c = o_x + na, o_x + 2 * na, o_x + 3 * na
-        o_rec = o_c + n_cmd
+        o_v, o_F = o_x + na, o_x + 2 * na
+        o_c = o_F + na + len(self.record)   # forces and recorded outputs: one copy of the FMU buffer
         block = np.empty((block_steps, nc))
+        block_k = np.zeros(block_steps, dtype=np.intp)  # macro-step index of each row
         kept = [] if keep_in_memory else None
         p_idx = np.array(self.pressure_index, dtype=int)
         lim = self.binding.limits
@@ -326,33 +329,45 @@ class CoSimulation:
         snapshots: list[tuple[float, dict, dict]] = []
         snap_steps = sorted({min(n_steps, max(0, int(round((s - t0) / H)))) for s in snapshot_times})
 
+        live = hasattr(sim, "actuator_length") and contiguous
+        if live:
+            # the mechanics' own buffers, refreshed in C by every step and set_state: no call
+            L_live, Ld_live = sim.actuator_length[act], sim.actuator_rate[act]
+        x_buf = np.empty(na)
+
         def kinematics():
             """Stroke x and rate of each bound actuator at the current mechanical state."""
+            if live:
+                return subtract(L_live, closed, out=x_buf), Ld_live
             L, Ld = lengths_rates()
-            return subtract(L[act], closed), Ld[act]
+            return subtract(L[act], closed, out=x_buf), Ld[act]
 
-        def fill_row(row, t, x, xd):
-            row[0] = t
+        def fill_row(row, x, xd):
+            # time and commands are filled per block from the precomputed arrays (finish)
             row[o_z:o_zd] = z_view
             row[o_zd:o_x] = zd_view
             row[o_x:o_v] = x
             row[o_v:o_F] = xd
-            row[o_F:o_c] = F_k
-            row[o_c:o_rec] = c_in
-            row[o_rec:] = out[rec_slice]
+            row[o_F:o_c] = out[:o_c - o_F]
 
+        def finish(n):
+            ks = block_k[:n]
+            block[:n, 0] = times[ks]
+            block[:n, o_c:] = cmd[ks]
+
+        t_list = times.tolist()
         wall0 = time.perf_counter()
         n_in_block = 0
         k_done = 0
         try:
             x, xd = kinematics()          # one kinematics evaluation per macro step, reused
-            c_in[:] = cmd[0]
-            fill_row(block[0], t0, x, xd)
+            fill_row(block[0], x, xd)
+            block_k[0] = 0
             n_in_block = 1
             if 0 in snap_steps:
                 snapshots.append((t0, sim.marker_positions(), sim.body_poses()))
             for k in range(n_steps):
-                t = times[k]
+                t = t_list[k]
                 x_in[:] = x
                 c_in[:] = cmd[k]
                 if corrections:
@@ -363,12 +378,14 @@ class CoSimulation:
                 # forces the mechanics use over [t_k, t_k+1]: F_k, or the linear
                 # extrapolant at the step midpoint F_k + (F_k - F_k-1)/2
                 if hold:
-                    F_applied[act] = F_k
+                    F_mech[:] = F_k
                 else:
                     subtract(F_k, F_km1, out=dF)
                     dF *= 0.5
-                    F_applied[act] = add(F_k, dF, out=dF)
+                    add(F_k, dF, out=F_mech)
                 if gauss_seidel:
+                    if scatter:
+                        F_applied[idx] = F_mech
                     step_rk4(H)
                     x, xd = kinematics()
                     subtract(x, x_in, out=v_in)      # secant rate: the FMU ends where the mechanics did
@@ -379,6 +396,8 @@ class CoSimulation:
                     v_in[:] = xd
                     set_inputs()
                     do_step(t, H)
+                    if scatter:
+                        F_applied[idx] = F_mech
                     step_rk4(H)
                     x, xd = kinematics()
                 get_outputs()
@@ -387,7 +406,9 @@ class CoSimulation:
                     add(F_out, F_k, out=dF)
                     dF *= 0.5
                     sim.set_state(z_save, zd_save, t)
-                    F_applied[act] = dF
+                    F_mech[:] = dF
+                    if scatter:
+                        F_applied[idx] = F_mech
                     step_rk4(H)
                     x, xd = kinematics()
                     subtract(x, x_k, out=v_in)
@@ -397,14 +418,15 @@ class CoSimulation:
                     set_inputs()
                     do_step(t, H)
                     get_outputs()
-                F_km1[:] = F_k
+                F_km1, F_k = F_k, F_km1   # the history moves by one step without a copy
                 F_k[:] = F_out
                 k_done = k + 1
                 if k_done % record_every == 0 or k_done == n_steps:
-                    c_in[:] = cmd[k_done]
-                    fill_row(block[n_in_block], times[k_done], x, xd)
+                    fill_row(block[n_in_block], x, xd)
+                    block_k[n_in_block] = k_done
                     n_in_block += 1
                     if n_in_block == block_steps:
+                        finish(n_in_block)
                         error = self._check_block(block, n_in_block, p_idx, p_min, p_max, cols)
                         self._flush(block, n_in_block, writer, kept)
                         n_in_block = 0
@@ -416,13 +438,16 @@ class CoSimulation:
                 if snap_steps and k_done in snap_steps:
                     snapshots.append((float(times[k_done]), sim.marker_positions(), sim.body_poses()))
             else:
+                finish(n_in_block)
                 error = self._check_block(block, n_in_block, p_idx, p_min, p_max, cols)
         except KeyboardInterrupt:
+            finish(n_in_block)
             self._flush(block, n_in_block, writer, kept)
             n_in_block = 0
             raise
         except (CosimError, SimulationError) as e:
             # an FMU call or a mechanics step failed: keep what was computed, say when
+            finish(n_in_block)
             self._flush(block, n_in_block, writer, kept)
             n_in_block = 0
             t_fail = float(times[k_done])
@@ -430,6 +455,7 @@ class CoSimulation:
                                     "fmu" if isinstance(e, CosimError) else "mechanics", math.nan)
         finally:
             if n_in_block:
+                finish(n_in_block)
                 self._flush(block, n_in_block, writer, kept)
         wall = time.perf_counter() - wall0
         data = np.concatenate(kept) if kept else np.zeros((0, nc))
@@ -456,10 +482,9 @@ class CoSimulation:
             return DivergenceError(f"diverged at t = {b[r, 0]:.6g} s: {cols[c]} is {b[r, c]}",
                                    float(b[r, 0]), cols[c], float(b[r, c]))
         if p_idx.size:
-            o = len(cols) - len(self.record)
             for name in self.pressure_names:
                 if name in self.record:
-                    c = o + self.record.index(name)
+                    c = cols.index(name)
                     p = b[:, c]
                     out_of = np.nonzero((p < p_min * (1 - 1e-9)) | (p > p_max))[0]
                     if out_of.size:

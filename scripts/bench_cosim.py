@@ -11,7 +11,8 @@ step of the mechanics, one kinematics evaluation).
 
 Accuracy: each coupling scheme at H = 2, 1, 0.5 ms against a tight reference
 (H = 20 µs, gauss-seidel/extrapolate+1): max |Δp_A| of the lift cylinder and
-max |Δθ| of the lift boom over a 2 s step response.
+max |Δθ| of the lift boom over a 2 s step response; then the same with the
+cylinders' friction zeroed, which shows the schemes' own order.
 
 Prints Markdown tables and writes JSON (default results/bench_cosim.json).
 Medians of --repeat repetitions.
@@ -142,20 +143,25 @@ def bench_speed(fmu: Path, repeat: int, duration: float = 10.0, H: float = 1e-3)
             for name, w in rows.items()}
 
 
-def bench_accuracy(fmu: Path) -> dict:
+NO_FRICTION = {f"{a}.{k}": 0.0 for a in ("lift", "tilt") for k in ("coulombFriction", "staticFriction", "viscousFriction")}
+SCHEMES = ("jacobi/hold", "jacobi/extrapolate", "gauss-seidel/hold", "gauss-seidel/extrapolate",
+           "gauss-seidel/extrapolate+1")
+
+
+def bench_accuracy(fmu: Path, parameters: dict | None = None, schemes=SCHEMES) -> dict:
     import cosim
     from cosim.inputs import step_input
 
     inputs = step_input("lift.u", 10.0, 0.5)
     D = 2.0
-    ref = cosim.run_cosim(fmu=fmu, inputs=inputs, duration=D, macro_step=2e-5,
+    ref = cosim.run_cosim(fmu=fmu, inputs=inputs, duration=D, macro_step=2e-5, parameters=parameters,
                           scheme="gauss-seidel/extrapolate+1", progress=False)
     t, p_ref, a_ref = ref.time, ref["lift.pA"], ref["lift_joint"]
     out = {}
-    for scheme in ("jacobi/hold", "jacobi/extrapolate", "gauss-seidel/hold", "gauss-seidel/extrapolate",
-                   "gauss-seidel/extrapolate+1"):
+    for scheme in schemes:
         for H in (2e-3, 1e-3, 5e-4):
-            r = cosim.run_cosim(fmu=fmu, inputs=inputs, duration=D, macro_step=H, scheme=scheme, progress=False)
+            r = cosim.run_cosim(fmu=fmu, inputs=inputs, duration=D, macro_step=H, scheme=scheme,
+                                parameters=parameters, progress=False)
             p = np.interp(t, r.time, r["lift.pA"])
             a = np.interp(t, r.time, r["lift_joint"])
             out[f"{scheme} @ {H * 1e3:g} ms"] = {
@@ -163,6 +169,13 @@ def bench_accuracy(fmu: Path) -> dict:
                 "max_dangle_deg": float(np.degrees(np.max(np.abs(a - a_ref)))),
                 "us_per_macro_step": r.summary["us_per_macro_step"]}
     return out
+
+
+def print_accuracy(title: str, acc: dict) -> None:
+    print(f"\n| {title} | max abs error of lift p_A [bar] | max error lift angle [deg] | µs / step |")
+    print("|---|---|---|---|")
+    for name, r in acc.items():
+        print(f"| {name} | {r['max_dp_bar']:.4f} | {r['max_dangle_deg']:.2e} | {r['us_per_macro_step']:.1f} |")
 
 
 def main(argv=None) -> int:
@@ -189,11 +202,12 @@ def main(argv=None) -> int:
     result = {"machine": info, "speed": speed}
     if not args.skip_accuracy:
         acc = bench_accuracy(fmu)
-        print("\n| scheme @ H (2 s lift step) | max abs error of lift p_A [bar] | max error lift angle [deg] | µs / step |")
-        print("|---|---|---|---|")
-        for name, r in acc.items():
-            print(f"| {name} | {r['max_dp_bar']:.4f} | {r['max_dangle_deg']:.2e} | {r['us_per_macro_step']:.1f} |")
+        print_accuracy("scheme @ H (2 s lift step)", acc)
         result["accuracy"] = acc
+        # the cause of first order: the friction the FMU evaluates at the held rate
+        acc0 = bench_accuracy(fmu, NO_FRICTION, ("jacobi/hold", "gauss-seidel/extrapolate"))
+        print_accuracy("same, cylinder friction zeroed", acc0)
+        result["accuracy_without_friction"] = acc0
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(result, indent=2) + "\n")

@@ -68,6 +68,26 @@ def test_halving_the_macro_step_converges_at_first_order(oil_fmus):
     assert 1.5 < d1 / d2 < 2.6               # first order: halving H halves the change
 
 
+def test_without_rate_dependent_forces_the_default_scheme_is_second_order(oil_fmus):
+    """With the cylinders' friction zeroed, nothing in the FMU depends on the held rate
+    (the secant rate keeps its volumes exact at the step ends), and the default
+    gauss-seidel/extrapolate shows its design order: halving H quarters the change."""
+    fmu = oil_fmus["oil-1.9"]
+    no_friction = {f"{a}.{k}": 0.0 for a in ("lift", "tilt")
+                   for k in ("coulombFriction", "staticFriction", "viscousFriction")}
+    inputs = step_input("lift.u", 10.0, 0.5)
+    runs = {H: run(fmu, inputs, duration=1.5, macro_step=H, parameters=no_friction) for H in (2e-3, 1e-3, 5e-4)}
+    grid = runs[2e-3].time
+
+    def p(H):
+        return np.interp(grid, runs[H].time, runs[H]["lift.pA"])
+
+    d1 = np.max(np.abs(p(2e-3) - p(1e-3)))
+    d2 = np.max(np.abs(p(1e-3) - p(5e-4)))
+    assert d2 < 0.02e5
+    assert 3.2 < d1 / d2 < 4.8
+
+
 def test_more_air_gives_a_lower_pressure_amplitude_at_the_input_frequency(oil_fmus):
     """Seed 001 Fig. 7, below the hydraulic resonance (about 3 Hz for this crane):
     same 1 Hz sine on the lift valve, amplitude of p_A falls as the air fraction rises."""
