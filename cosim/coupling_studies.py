@@ -1,0 +1,736 @@
+"""Coupling studies (seed 000): co-simulation vs monolithic, and the small volume.
+
+* ``compare_coupling``: the crane under the binding's step input, co-simulated with
+  each scheme and simulated monolithically with RK4 and the trapezoidal rule, for a
+  list of steps; max pressure error and max boom-angle error against the monolithic
+  reference (solve_ivp), whether the run stayed stable, wall time.
+* ``small_volume_study``: the supply-node volume ``supply.V`` from 1e-5 to 1e-8 m³,
+  lumped ODE (``supply.method`` = 0) vs singular perturbation (= 1); the largest stable
+  fixed RK4 step found by bisection, the pressure error at that step, the wall time.
+
+Small-volume study set-up (a decision, written down here where it lives):
+the HYDRAULICS ALONE with PRESCRIBED MOTION are integrated, not the monolithic
+crane. The strokes and stroke rates of both cylinders and the valve commands are
+taken once from the monolithic reference run of the crane (default circuit, valve
+step at ``step_time``) and prescribed as inputs, linearly interpolated. Why: (1) the
+stiffness under study, β/V·∂ΣQ/∂p of the supply node, is a property of the
+hydraulics; the mechanics only set the operating point, which the prescribed motion
+reproduces; (2) with V = 1e-8 m³ the lumped node needs RK4 steps of ~1e-8 s, so a
+0.1 s window is ~10⁷ steps — affordable in compiled code (cosim/prescribed_rk4.c, an
+integrator over the binding's model_derivatives; no hydraulic equation in it), not in
+a Python loop over the coupled system; (3) every case then sees the same motion,
+so the cases differ only in the supply node.
+
+"Stable" at step h (precise definition): the fixed-step RK4 run over the whole
+window (a) keeps every state finite, (b) keeps every pressure state within
+[0, relief pressure + the binding's pressure margin] Pa absolute, and (c) stays
+within ``divergence_bound`` (default 10 %) of the pump pressure of the reference
+solution at every recorded point. An unstable RK4 mode grows by orders of magnitude
+within a few hundred steps, so the largest stable step hardly depends on the bound
+(c) between 1 % and 100 %; (c) also catches a run that is bounded but wrong. The
+reference of each case is solve_ivp (Radau, rtol 1e-10) on the same hydraulics with
+the same prescribed inputs and the same supply-node method. The seed's claim is then
+checked as: h_SP / h_lumped ≥ 10 with the SP run's max pressure error < 1 % of pump.p.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import CosimError
+from .progress import Progress
+
+HERE = Path(__file__).resolve().parent
+COMPARE_STEPS = (1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
+COMPARE_SCHEMES = ("jacobi/hold", "jacobi/extrapolate", "gauss-seidel/hold", "gauss-seidel/extrapolate",
+                   "gauss-seidel/extrapolate+1")
+SMALL_VOLUMES = (1e-5, 1e-6, 1e-7, 1e-8)
+VOLUME_METHODS = {0: "lumped", 1: "singular perturbation"}
+
+
+@dataclass
+class StudyResult:
+    rows: list[dict]
+    table: str                      # Markdown
+    files: dict[str, Path] = field(default_factory=dict)
+    interrupted: bool = False
+    extra: dict = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------- parallel cases
+def _run_cases(function, cases: list[dict], jobs: int | None, progress: bool | None, label: str):
+    jobs = jobs or os.cpu_count() or 1
+    if jobs < 1:
+        raise CosimError(f"jobs = {jobs} must be ≥ 1")
+    show = sys.stderr.isatty() if progress is None else progress
+    bar = Progress(len(cases), label=label, unit="cases", enabled=show)
+    bar.update(0, force=True)
+    rows, interrupted = [], False
+    if jobs == 1 or len(cases) == 1:
+        try:
+            for c in cases:
+                rows.append(function(c))
+                bar.update(len(rows), rows[-1]["label"], force=True)
+        except KeyboardInterrupt:
+            interrupted = True
+        bar.close()
+        return rows, interrupted
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(cases)))
+    try:
+        futures = [pool.submit(function, c) for c in cases]
+        for fut in as_completed(futures):
+            rows.append(fut.result())
+            bar.update(len(rows), rows[-1]["label"], force=True)
+    except KeyboardInterrupt:
+        interrupted = True
+        pool.shutdown(wait=False, cancel_futures=True)
+    else:
+        pool.shutdown()
+    bar.close()
+    return rows, interrupted
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+# --------------------------------------------------------------------------- compare-coupling
+def _errors_against(result, reference, pressures, angles, ref_step):
+    """(max pressure error Pa, max angle error rad) at the run's rows, the reference
+    sampled on its grid of spacing ref_step (the runs' steps are multiples of it)."""
+    t = result.time
+    if t.size == 0:
+        return math.nan, math.nan
+    idx = np.rint((t - reference.time[0]) / ref_step).astype(int)
+    ok = (idx >= 0) & (idx < reference.time.size)
+    idx, rows = idx[ok], np.nonzero(ok)[0]
+    if np.max(np.abs(reference.time[idx] - t[rows])) > 1e-9:
+        raise CosimError("compare-coupling: a run's output times are not on the reference grid "
+                         "(steps must be multiples of the smallest step)")
+    ep = max(float(np.max(np.abs(result[p][rows] - reference[p][idx]))) for p in pressures)
+    ea = max(float(np.max(np.abs(result[a][rows] - reference[a][idx]))) for a in angles)
+    return ep, ea
+
+
+def _compare_case(case: dict) -> dict:
+    from .api import run_cosim
+    from .monolithic import run_monolithic
+
+    kind, h = case["kind"], case["step"]
+    common = dict(inputs=case["inputs"], duration=case["duration"], plots=False, progress=False)
+    t0 = time.perf_counter()
+    try:
+        if kind == "cosim":
+            r = run_cosim(case["model"], fmu=case["fmu"], macro_step=h, scheme=case["scheme"], **common)
+        else:
+            r = run_monolithic(case["model"], method=case["method"], step=h,
+                               record_every=case.get("record_every", 1), **common)
+        error = r.summary.get("stopped")
+    except CosimError as e:
+        r, error = None, str(e)
+    wall = time.perf_counter() - t0
+    row = {"label": case["label"], "kind": kind, "scheme": case.get("scheme") or case.get("method"),
+           "step_s": h, "wall_time_s": wall, "stopped": error}
+    if r is not None:
+        row["columns"] = r.columns
+        row["data"] = r.data
+        row["solver_wall_time_s"] = r.summary.get("wall_time_s")
+    return row
+
+
+def compare_coupling(model=None, *, steps=COMPARE_STEPS, schemes=COMPARE_SCHEMES, duration: float = 2.0,
+                     inputs=None, fmu=None, jobs: int | None = None, output_dir=None,
+                     progress: bool | None = None, rtol: float = 1e-9) -> StudyResult:
+    """Co-simulation (each scheme) vs monolithic RK4 vs monolithic trapezoidal vs the
+    monolithic reference (solve_ivp Radau at ``rtol``) for each macro/fixed step.
+    Rows: max pressure error [Pa] over the binding's pressures, max joint-angle error
+    [rad] over the model's coordinates, stable (the run finished and stayed inside the
+    binding's limits), wall time [s]. The default input is the binding's valve step; with
+    a 2 s run the step sits at 1 s, so the compared second holds the whole response."""
+    from .api import as_commands, load_machine, resolve_fmu
+    from .monolithic import run_monolithic
+
+    steps = sorted(float(s) for s in steps)
+    if not steps or steps[0] <= 0:
+        raise CosimError(f"steps {steps} must be > 0 s")
+    base = steps[0]
+    for s in steps:
+        if abs(s / base - round(s / base)) > 1e-6:
+            raise CosimError(f"step {s:g} s is not a multiple of the smallest step {base:g} s "
+                             "(the errors are read on the reference's grid)")
+    if not duration > steps[-1]:
+        raise CosimError(f"duration {duration:g} s must exceed the largest step {steps[-1]:g} s")
+    model_obj, binding, model_file = load_machine(model)
+    commands = as_commands(inputs, binding)
+    fmu_path = str(resolve_fmu(binding, fmu, None, log=lambda m: print(m, file=sys.stderr)))
+    pressures = [p for a in binding.actuators for p in a.pressures]
+    angles = list(model_obj.coordinate_names)
+    out = Path(output_dir) if output_dir is not None else None
+
+    # the reference, on the grid of the smallest step (in this process, before the cases)
+    t_ref = time.perf_counter()
+    reference = run_monolithic(str(model_file), method="reference", step=base, duration=duration, inputs=commands,
+                               plots=False, progress=False, rtol=rtol)
+    t_ref = time.perf_counter() - t_ref
+    if reference.error is not None:
+        raise CosimError(f"compare-coupling: the reference run failed: {reference.error}")
+
+    cases = []
+    for h in steps:
+        for sc in schemes:
+            cases.append(dict(kind="cosim", scheme=sc, label=f"cosim {sc} H={h:g}", step=h, model=str(model_file),
+                              fmu=fmu_path, inputs=commands, duration=duration))
+        for m in ("rk4", "trapezoidal"):
+            cases.append(dict(kind="monolithic", method=m, label=f"monolithic {m} h={h:g}", step=h,
+                              model=str(model_file), inputs=commands, duration=duration))
+    raw, interrupted = _run_cases(_compare_case, cases, jobs, progress, "compare-coupling ")
+    from .master import RunResult
+    rows = []
+    for r in raw:
+        row = {k: v for k, v in r.items() if k not in ("columns", "data")}
+        if "data" in r and r["data"].shape[0] > 1:
+            res = RunResult(r["columns"], r["data"], {})
+            ep, ea = _errors_against(res, reference, pressures, angles, base)
+            finished = abs(res.time[-1] - reference.time[-1]) < 1e-9
+        else:
+            ep, ea, finished = math.nan, math.nan, False
+        row.update(max_pressure_error_Pa=ep, max_angle_error_rad=ea,
+                   stable=bool(finished and not r.get("stopped") and math.isfinite(ep)))
+        rows.append(row)
+    order = {(c["kind"], c.get("scheme") or c.get("method")): i for i, c in enumerate(cases[:len(schemes) + 2])}
+    rows.sort(key=lambda r: (order.get((r["kind"], r["scheme"]), 99), r["step_s"]))
+    observed = _observed_orders(rows)
+    lines = [f"Valve input: {commands.description}; {duration:g} s; errors against the monolithic reference "
+             f"(solve_ivp Radau, rtol {rtol:g}; {t_ref:.1f} s wall) over {', '.join(pressures)} and "
+             f"{', '.join(angles)}", "",
+             "| coupling | scheme / integrator | step [ms] | max pressure error [bar] | max angle error [deg] "
+             "| stable | wall [s] |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        stable = "yes" if r["stable"] else "NO" + (f" ({r['stopped'][:70]}…)" if r.get("stopped") else "")
+        lines.append(f"| {r['kind']} | {r['scheme']} | {1e3 * r['step_s']:g} | "
+                     f"{_fmt(r['max_pressure_error_Pa'], 1e-5)} | {_fmt(r['max_angle_error_rad'], 180 / math.pi)} | "
+                     f"{stable} | {r['wall_time_s']:.2f} |")
+    lines += ["", "Observed order (slope of log error vs log step over the stable steps where the error is "
+              "above 10× the smallest-step error of RK4, i.e. above the reference's floor):", "",
+              "| coupling | scheme / integrator | pressure order | angle order |", "|---|---|---|---|"]
+    for (kind, sc), (op, oa) in observed.items():
+        lines.append(f"| {kind} | {sc} | {_fmt(op)} | {_fmt(oa)} |")
+    if interrupted:
+        lines.append(f"\n(interrupted: {len(rows)} of {len(cases)} cases finished)")
+    table = "\n".join(lines)
+    result = StudyResult(rows, table, interrupted=interrupted,
+                         extra={"observed_orders": {f"{k[0]} {k[1]}": v for k, v in observed.items()},
+                                "reference_wall_time_s": t_ref})
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "table.md").write_text(table + "\n")
+        (out / "table.json").write_text(json.dumps({"rows": rows, **result.extra}, indent=2, default=float) + "\n")
+        _write_csv(out / "table.csv", rows, ["kind", "scheme", "step_s", "max_pressure_error_Pa",
+                                             "max_angle_error_rad", "stable", "wall_time_s", "stopped"])
+        result.files.update(table=out / "table.md", json=out / "table.json", csv=out / "table.csv")
+        if rows:
+            result.files["plot"] = _plot_compare(rows, out / "error_vs_step.png")
+    return result
+
+
+def _observed_orders(rows) -> dict:
+    floor_p = min((r["max_pressure_error_Pa"] for r in rows if r["kind"] == "monolithic" and r["scheme"] == "rk4"
+                   and r["stable"]), default=0.0)
+    floor_a = min((r["max_angle_error_rad"] for r in rows if r["kind"] == "monolithic" and r["scheme"] == "rk4"
+                   and r["stable"]), default=0.0)
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["kind"], r["scheme"]), []).append(r)
+    orders = {}
+    for key, rs in groups.items():
+        def slope(col, floor):
+            pts = [(r["step_s"], r[col]) for r in rs if r["stable"] and r[col] > 10 * floor and r[col] > 0]
+            if len(pts) < 2:
+                return math.nan
+            x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+            return float(np.polyfit(x, y, 1)[0])
+        orders[key] = (slope("max_pressure_error_Pa", floor_p), slope("max_angle_error_rad", floor_a))
+    return orders
+
+
+def _fmt(x, scale=1.0) -> str:
+    return "–" if x is None or not math.isfinite(x) else f"{x * scale:.3g}"
+
+
+def _write_csv(path: Path, rows: list[dict], keys: list[str]) -> None:
+    import csv
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(keys)
+        for r in rows:
+            w.writerow([r.get(k) for k in keys])
+
+
+def _plot_compare(rows, path: Path) -> Path:
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["kind"], r["scheme"]), []).append(r)
+    for (kind, sc), rs in groups.items():
+        rs = sorted(rs, key=lambda r: r["step_s"])
+        style = "-o" if kind == "monolithic" else "--s"
+        for ax, col, scale in ((axes[0], "max_pressure_error_Pa", 1e-5), (axes[1], "max_angle_error_rad", 180 / math.pi)):
+            pts = [(1e3 * r["step_s"], r[col] * scale) for r in rs if r["stable"] and r[col] > 0]
+            if pts:
+                ax.loglog(*zip(*pts), style, label=f"{kind} {sc}", markersize=4)
+            bad = [1e3 * r["step_s"] for r in rs if not r["stable"]]
+            if bad and pts:
+                ax.plot(bad, [max(p[1] for p in pts)] * len(bad), "x", color="red")
+    axes[0].set_ylabel("max pressure error [bar]")
+    axes[1].set_ylabel("max boom-angle error [deg]")
+    for ax in axes:
+        ax.set_xlabel("macro / integrator step [ms]")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("co-simulation vs monolithic: error against the reference (x: unstable)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# --------------------------------------------------------------------------- the prescribed-input RK4 driver
+_DRIVER = None
+
+
+def _driver():
+    """ctypes handle of cosim/prescribed_rk4.c, compiled once per content hash into the cache."""
+    global _DRIVER
+    if _DRIVER is not None:
+        return _DRIVER
+    from fmu_build.build import BuildError, find_compiler
+    from .fmu_cache import cache_dir
+
+    source = HERE / "prescribed_rk4.c"
+    flags = ["-O2", "-std=c99", "-shared", "-fPIC"]
+    key = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
+    folder = cache_dir().parent
+    folder.mkdir(parents=True, exist_ok=True)
+    library = folder / f"prescribed_rk4-{key}.so"
+    if not library.is_file():
+        try:
+            cc = find_compiler()
+        except BuildError as e:
+            raise CosimError(f"the small-volume study compiles cosim/prescribed_rk4.c: {e}") from None
+        fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
+        os.close(fd)
+        proc = subprocess.run([cc, *flags, "-o", tmp, str(source), "-lm"], capture_output=True, text=True)
+        if proc.returncode != 0:
+            os.unlink(tmp)
+            raise CosimError(f"compiling {source} failed: {proc.stderr.strip()}")
+        os.replace(tmp, library)
+    lib = ctypes.CDLL(str(library))
+    f = lib.hc_rk4_prescribed
+    P, D, L = ctypes.c_void_p, ctypes.c_double, ctypes.c_long
+    f.argtypes = [P, P, ctypes.c_int, P, P, ctypes.c_int, P, P, L, D, D, D, D, L, P, L, P, P, P, P,
+                  P, ctypes.c_size_t]
+    f.restype = ctypes.c_int
+    _DRIVER = f
+    return f
+
+
+def _address(arr: np.ndarray) -> int:
+    return arr.ctypes.data
+
+
+class PrescribedHydraulics:
+    """The hydraulics of a CompiledSlave with every input prescribed by a table."""
+
+    def __init__(self, slave, times: np.ndarray, table: np.ndarray):
+        self.slave = slave
+        self.hyd = hyd = slave.model
+        self.times = np.asarray(times, float)
+        self.table = np.ascontiguousarray(table, float)  # (n_times, n_inputs) in hyd.input_names order
+        dt = np.diff(self.times)
+        if not np.allclose(dt, dt[0], rtol=1e-9, atol=0):
+            raise CosimError("prescribed inputs need a uniform time grid")
+        self.dt = float(dt[0])
+        lib, ffi = hyd.lib, hyd.ffi
+        self.n = len(hyd.state_names)
+        self.state_offsets = np.array([lib.hc_state_offset(i) for i in range(self.n)], np.uintp)
+        self.derivative_offsets = np.array([lib.hc_derivative_offset(i) for i in range(self.n)], np.uintp)
+        self.input_offsets = np.array([lib.hc_variable_offset(hyd.table.index(n)) for n in hyd.input_names],
+                                      np.uintp)
+        self._model = int(ffi.cast("uintptr_t", hyd._m))
+        self._function = int(ffi.cast("uintptr_t", ffi.addressof(lib, "model_derivatives")))
+        self._msg = ctypes.create_string_buffer(512)
+
+    def inputs_at(self, t: float) -> np.ndarray:
+        return np.array([np.interp(t, self.times, self.table[:, j]) for j in range(self.table.shape[1])])
+
+    def rk4(self, y0, t0: float, h: float, n_steps: int, record_every: int, lower, upper):
+        """(status, steps done, recorded states (rows every record_every steps), message)."""
+        f = _driver()
+        y = np.array(y0, float)
+        n_rec = n_steps // record_every + 1
+        record = np.full((n_rec, self.n), np.nan)
+        done = ctypes.c_long(0)
+        lower = np.ascontiguousarray(lower, float)
+        upper = np.ascontiguousarray(upper, float)
+        status = f(self._model, self._function, self.n, _address(self.state_offsets), _address(self.derivative_offsets),
+                   len(self.input_offsets), _address(self.input_offsets), _address(self.table), self.table.shape[0],
+                   float(self.times[0]), self.dt, float(t0), float(h), int(n_steps), _address(y), int(record_every),
+                   _address(record), _address(lower), _address(upper), ctypes.byref(done), self._msg, 512)
+        return status, int(done.value), record, self._msg.value.decode(errors="replace")
+
+    def states_at(self, sol, times) -> np.ndarray:
+        """States of a reference solution at times (rows), algebraic states (a singular-
+        perturbation node, constant in the ODE) replaced by what the model sets there."""
+        y = sol.sol(np.asarray(times, float)).T.copy()
+        for k, t in enumerate(np.atleast_1d(times)):
+            self.hyd.derivatives(y[k], self.inputs_at(float(t)), float(t))
+            y[k] = self.hyd.state
+        return y
+
+    def reference(self, y0, t0: float, t1: float, rtol: float = 1e-10):
+        """solve_ivp (Radau) of the same hydraulics with the same inputs; dense output."""
+        from scipy.integrate import solve_ivp
+        hyd = self.hyd
+        nominal = np.array([(s.nominal or 1.0) for s, _ in hyd.table.states])
+
+        def f(t, y):
+            return hyd.derivatives(y, self.inputs_at(t), t)
+
+        def jac(t, y):
+            u = self.inputs_at(t)
+            f0 = hyd.derivatives(y, u, t)
+            J = np.empty((y.size, y.size))
+            for k in range(y.size):
+                d = 1e-7 * max(abs(y[k]), nominal[k])
+                yp = y.copy()
+                yp[k] += d
+                J[:, k] = (hyd.derivatives(yp, u, t) - f0) / d
+            return J
+
+        # segments between the table's kinks would be exact; the kinks are mild (C0
+        # inputs), Radau's error control handles them at this tolerance
+        sol = solve_ivp(f, (t0, t1), np.array(y0, float), method="Radau", rtol=rtol, atol=rtol * nominal,
+                        jac=jac, dense_output=True, max_step=10 * self.dt)
+        if sol.status != 0:
+            raise CosimError(f"small-volume reference failed: {sol.message}")
+        return sol
+
+
+def _prescribed_setup(model_file: str, step_time: float, window: float, amplitude: float | None,
+                      table_step: float):
+    """Monolithic reference of the crane (default circuit) → input table and start parameters."""
+    from .api import load_machine
+    from .inputs import step_input
+    from .monolithic import run_monolithic
+
+    _, binding, _ = load_machine(model_file)
+    st = binding.studies
+    valve = st.valve or binding.command_names[0]
+    amp = st.step_amplitude if amplitude is None else amplitude
+    commands = step_input(valve, amp, step_time)
+    ref = run_monolithic(model_file, method="reference", step=table_step, duration=window, inputs=commands,
+                         plots=False, progress=False)
+    if ref.error is not None:
+        raise CosimError(f"small-volume study: the crane reference run failed: {ref.error}")
+    return ref, binding, commands
+
+
+def _small_volume_case(case: dict) -> dict:
+    from .monolithic import CompiledSlave
+
+    t_case = time.perf_counter()
+    slave = CompiledSlave(case["source"], case["preset"], None)
+    hyd = slave.model
+    params = dict(case["initial_parameters"])
+    params["supply.V"] = case["volume"]
+    params["supply.method"] = case["method"]
+    slave.set_parameters(params)
+    times, table = np.asarray(case["times"]), np.asarray(case["table"])
+    for name, value in zip(hyd.input_names, table[0]):
+        hyd.set(name, float(value))
+    hyd.initialize(float(times[0]))
+    y0 = hyd.state
+    ph = PrescribedHydraulics(slave, times, table)
+    t0, t1 = float(times[0]), float(times[-1])
+    sol = ph.reference(y0, t0, t1)
+    pressures = [i for i, (s, _) in enumerate(hyd.table.states) if s.unit == "Pa"]
+    lower = np.full(len(y0), -np.inf)
+    upper = np.full(len(y0), np.inf)
+    lower[pressures] = 0.0
+    upper[pressures] = case["p_max"]
+    p_pump = case["pump_pressure"]
+    n_record = 2000
+
+    def probe(h):
+        n_steps = int(math.floor((t1 - t0) / h + 1e-9))
+        every = max(1, n_steps // n_record)
+        w0 = time.perf_counter()
+        status, done, rec, msg = ph.rk4(y0, t0, h, n_steps, every, lower, upper)
+        wall = time.perf_counter() - w0
+        if status != 0:
+            return False, math.inf, wall, n_steps, f"status {status} after {done} steps {msg}".strip()
+        t_rec = t0 + h * every * np.arange(rec.shape[0])
+        err = float(np.max(np.abs(rec[:, pressures] - ph.states_at(sol, t_rec)[:, pressures])))
+        ok = err < case["divergence_bound"] * p_pump
+        return ok, err, wall, n_steps, "" if ok else f"error {err / 1e5:.3g} bar above the bound"
+
+    cache = {}
+
+    def largest(criterion, h_guess):
+        """Largest h with criterion(h) true: bracket by doubling/halving from h_guess, then
+        bisection in log h to a ratio of 1 + rel_tol."""
+        def test(h):
+            if h not in cache:
+                cache[h] = probe(h)
+            return criterion(cache[h])
+        h = min(h_guess, case["h_max"])
+        if test(h):
+            lo = h
+            while True:
+                hi = min(2 * lo, case["h_max"])
+                if hi <= lo:
+                    return lo, cache[lo], True   # stable up to the largest step tried
+                if not test(hi):
+                    break
+                lo = hi
+        else:
+            hi = h
+            lo = h / 2
+            while not test(lo):
+                hi, lo = lo, lo / 2
+                if lo < 1e-10:
+                    return math.nan, None, False
+        while hi / lo > 1 + case["rel_tol"]:
+            mid = math.sqrt(lo * hi)
+            if test(mid):
+                lo = mid
+            else:
+                hi = mid
+        return lo, cache[lo], False
+
+    lam = hyd.stiffest_eigenvalue() if hasattr(hyd, "stiffest_eigenvalue") else 0.0
+    guess = min(case["h_max"], 2.78 / lam) if lam > 0 else 1e-4
+    h_stable, at_stable, capped = largest(lambda r: r[0], guess)
+    h_accurate, at_accurate, capped_accurate = largest(lambda r: r[0] and r[1] < 0.01 * p_pump, h_stable)
+    row = {"label": f"V={case['volume']:g} {VOLUME_METHODS[case['method']]}", "volume_m3": case["volume"],
+           "method": case["method"], "method_name": VOLUME_METHODS[case["method"]],
+           "stiffest_eigenvalue_bound": lam, "h_bound_rk4": 2.78 / lam if lam > 0 else math.nan,
+           "largest_stable_step_s": h_stable,
+           "error_at_stable_step_Pa": at_stable[1] if at_stable else math.nan,
+           "error_at_stable_step_pct_pump": 100 * at_stable[1] / p_pump if at_stable else math.nan,
+           "wall_at_stable_step_s": at_stable[2] if at_stable else math.nan,
+           "steps_at_stable_step": at_stable[3] if at_stable else 0,
+           "largest_accurate_step_s": h_accurate,
+           "error_at_accurate_step_pct_pump": 100 * at_accurate[1] / p_pump if at_accurate else math.nan,
+           "stable_step_capped": capped, "accurate_step_capped": capped_accurate, "probes": len(cache), "case_wall_time_s": time.perf_counter() - t_case,
+           "reference_nfev": int(sol.nfev)}
+    # the reference pressure trace of this case (for the plot and the SP-vs-lumped model difference)
+    grid = np.linspace(t0, t1, 1001)
+    states = ph.states_at(sol, grid)
+    row["trace_time"] = grid
+    row["trace_supply"] = states[:, hyd.state_names.index("supply.p")] if "supply.p" in hyd.state_names else None
+    row["trace_pressures"] = states[:, pressures]
+    return row
+
+
+def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), window: float = 0.1,
+                       step_time: float = 0.01, amplitude: float | None = None, divergence_bound: float = 0.10,
+                       rel_tol: float = 0.02, h_max: float = 5e-3, table_step: float = 1e-4,
+                       jobs: int | None = None, output_dir=None, progress: bool | None = None) -> StudyResult:
+    """Largest stable fixed RK4 step of the hydraulics with the supply node lumped vs
+    singular perturbation, for each ``supply.V`` in ``volumes`` (m³); see the module text
+    for the set-up and the definition of stable. Window [0, window] s with the binding's
+    valve stepped at ``step_time``; prescribed motion from the crane's monolithic reference."""
+    from .api import load_machine
+
+    volumes = [float(v) for v in volumes]
+    methods = [int(m) for m in methods]
+    for m in methods:
+        if m not in VOLUME_METHODS:
+            raise CosimError(f"supply.method {m} unknown; allowed: 0 (lumped), 1 (singular perturbation)")
+    if not (0 < step_time < window):
+        raise CosimError(f"step time {step_time:g} s must lie inside the window (0 … {window:g} s)")
+    if not (0 < divergence_bound <= 1):
+        raise CosimError(f"divergence bound {divergence_bound:g} out of range (allowed: 0 < bound ≤ 1, "
+                         "a fraction of the pump pressure)")
+    _, binding, model_file = load_machine(model)
+    source = binding.fmu_model()
+    ref, binding, commands = _prescribed_setup(str(model_file), step_time, window, amplitude, table_step)
+    from .monolithic import monolithic_system
+    system, _ = monolithic_system(str(model_file))
+    system.start()
+    init = dict(system.cs.initial_parameters)
+    hyd = system.hyd
+    for v in volumes:
+        hyd.table.variable("supply.V").check_value(v)
+    # prescribed inputs in the hydraulics' input order: strokes/rates from the run, commands too
+    inputs = np.empty((ref.time.size, len(hyd.input_names)))
+    for j, name in enumerate(hyd.input_names):
+        col = None
+        for a in binding.actuators:
+            if name == a.stroke:
+                col = ref[f"{a.actuator}.stroke"]
+            elif name == a.rate:
+                col = ref[f"{a.actuator}.strokeRate"]
+        if col is None and name in ref.columns:
+            col = ref[name]
+        inputs[:, j] = col if col is not None else hyd.get(name)
+    lim = binding.limits
+    p_max = system.cs._value(lim.relief_pressure, init) + lim.pressure_margin if lim.relief_pressure else math.inf
+    p_pump = float(init.get("pump.p", hyd.get("pump.p")))
+    cases = [dict(source=str(source), preset=binding.default_preset, initial_parameters=init, volume=v, method=m,
+                  times=ref.time, table=inputs, p_max=p_max, pump_pressure=p_pump,
+                  divergence_bound=divergence_bound, rel_tol=rel_tol, h_max=h_max,
+                  label=f"V={v:g} {VOLUME_METHODS[m]}")
+             for v in volumes for m in methods]
+    raw, interrupted = _run_cases(_small_volume_case, cases, jobs, progress, "small-volume ")
+    raw.sort(key=lambda r: (-r["volume_m3"], r["method"]))
+    rows = [{k: v for k, v in r.items() if not k.startswith("trace")} for r in raw]
+    # the model difference: SP reference vs lumped reference at the same volume
+    by = {(r["volume_m3"], r["method"]): r for r in raw}
+    for r in rows:
+        other = by.get((r["volume_m3"], 1 - r["method"]))
+        if other is not None:
+            d = np.max(np.abs(by[(r["volume_m3"], r["method"])]["trace_pressures"] - other["trace_pressures"]))
+            r["sp_vs_lumped_reference_Pa"] = float(d)
+    claims = []
+    for v in volumes:
+        lumped, sp = by.get((v, 0)), by.get((v, 1))
+        if lumped and sp:
+            ratio = sp["largest_stable_step_s"] / lumped["largest_stable_step_s"]
+            ok = ratio >= 10 and sp["error_at_stable_step_pct_pump"] < 1.0
+            claims.append({"volume_m3": v, "step_ratio": ratio, "sp_error_pct_pump": sp["error_at_stable_step_pct_pump"],
+                           "accurate_step_ratio": sp["largest_accurate_step_s"] / lumped["largest_accurate_step_s"],
+                           "claim_holds": bool(ok)})
+    lines = [f"Hydraulics alone, prescribed crane motion (monolithic reference, {commands.description}), "
+             f"window 0 … {window:g} s, fixed-step RK4; stable = finite, pressures in [0, {p_max / 1e5:g}] bar, "
+             f"error < {100 * divergence_bound:g} % of pump.p = {p_pump / 1e5:g} bar; bisection to "
+             f"{100 * rel_tol:g} %", "",
+             "| supply.V [m³] | method | RK4 bound 2.78/λ [s] | largest stable step [s] | error there [% pump] "
+             "| wall there [s] | largest step with error < 1 % [s] | SP vs lumped model [bar] |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['volume_m3']:g} | {r['method_name']} | {r['h_bound_rk4']:.3g} | "
+                     f"{'≥ ' if r['stable_step_capped'] else ''}{r['largest_stable_step_s']:.3g} | "
+                     f"{r['error_at_stable_step_pct_pump']:.3g} | {r['wall_at_stable_step_s']:.3g} | "
+                     f"{'≥ ' if r['accurate_step_capped'] else ''}{r['largest_accurate_step_s']:.3g} | "
+                     f"{_fmt(r.get('sp_vs_lumped_reference_Pa', math.nan), 1e-5)} |")
+    lines += ["", "Seed 000's claim — SP allows ≥ 10× the lumped stable step at a pressure error < 1 % of pump pressure:",
+              "", "| supply.V [m³] | stable-step ratio SP/lumped | SP error at its stable step [% pump] "
+              "| accurate-step ratio | claim holds |", "|---|---|---|---|---|"]
+    for c in claims:
+        lines.append(f"| {c['volume_m3']:g} | {c['step_ratio']:.3g} | {c['sp_error_pct_pump']:.3g} | "
+                     f"{c['accurate_step_ratio']:.3g} | {'yes' if c['claim_holds'] else 'NO'} |")
+    if interrupted:
+        lines.append(f"\n(interrupted: {len(rows)} of {len(cases)} cases finished)")
+    table = "\n".join(lines)
+    result = StudyResult(rows, table, interrupted=interrupted, extra={"claims": claims})
+    out = Path(output_dir) if output_dir is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "table.md").write_text(table + "\n")
+        (out / "table.json").write_text(json.dumps({"rows": rows, "claims": claims}, indent=2, default=float) + "\n")
+        _write_csv(out / "table.csv", rows, ["volume_m3", "method_name", "h_bound_rk4", "largest_stable_step_s",
+                                             "error_at_stable_step_pct_pump", "wall_at_stable_step_s",
+                                             "largest_accurate_step_s", "error_at_accurate_step_pct_pump",
+                                             "sp_vs_lumped_reference_Pa"])
+        result.files.update(table=out / "table.md", json=out / "table.json", csv=out / "table.csv")
+        if rows:
+            result.files["plot"] = _plot_small_volume(raw, out / "small_volume.png")
+    return result
+
+
+def _plot_small_volume(raw, path: Path) -> Path:
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
+    for m, style in ((0, "-o"), (1, "-s")):
+        rs = sorted([r for r in raw if r["method"] == m], key=lambda r: r["volume_m3"])
+        if rs:
+            axes[0].loglog([r["volume_m3"] for r in rs], [r["largest_stable_step_s"] for r in rs], style,
+                           label=f"{VOLUME_METHODS[m]}: largest stable step")
+            axes[0].loglog([r["volume_m3"] for r in rs], [r["largest_accurate_step_s"] for r in rs], style,
+                           alpha=0.4, label=f"{VOLUME_METHODS[m]}: largest step with error < 1 %")
+    axes[0].set_xlabel("supply.V [m³]")
+    axes[0].set_ylabel("RK4 step [s]")
+    axes[0].grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7)
+    for r in raw:
+        if r.get("trace_supply") is not None:
+            axes[1].plot(r["trace_time"], np.asarray(r["trace_supply"]) / 1e5,
+                         label=f"V={r['volume_m3']:g} {r['method_name']}", lw=1)
+    axes[1].set_xlabel("time [s]")
+    axes[1].set_ylabel("supply.p reference [bar abs]")
+    axes[1].grid(True, alpha=0.3)
+    axes[1].legend(fontsize=6)
+    fig.suptitle("small volume: lumped ODE vs singular perturbation (RK4, hydraulics with prescribed motion)",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# --------------------------------------------------------------------------- CLI
+def add_commands(sub) -> None:
+    """Register ``compare-coupling`` and ``small-volume`` on the cosim sub-parser set."""
+    c = sub.add_parser("compare-coupling", help="co-simulation schemes vs monolithic RK4 / trapezoidal vs the "
+                       "reference: error vs step (seed 000)")
+    c.add_argument("--model", help="model file (default: the shipped jib crane)")
+    c.add_argument("--steps", help="comma-separated steps in s (default 1e-4,2e-4,5e-4,1e-3,2e-3,5e-3)")
+    c.add_argument("--schemes", help="comma-separated co-simulation schemes (default: all five)")
+    c.add_argument("--duration", type=float, default=2.0, help="simulated time in s (default 2)")
+    c.add_argument("--fmu", help="FMU file for the co-simulation (default: built into the cache)")
+    c.add_argument("-j", "--jobs", type=int, help="parallel processes (default: all cores)")
+    c.add_argument("-o", "--output", help="output folder (default results/compare-coupling)")
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s = sub.add_parser("small-volume", help="supply.V 1e-5 … 1e-8 m³, lumped vs singular perturbation: largest "
+                       "stable RK4 step and its error (seed 000)")
+    s.add_argument("--model", help="model file (default: the shipped jib crane)")
+    s.add_argument("--volumes", help="comma-separated m³ (default 1e-5,1e-6,1e-7,1e-8)")
+    s.add_argument("--window", type=float, default=0.1, help="simulated window in s (default 0.1)")
+    s.add_argument("--step-time", type=float, default=0.01, help="valve step time in s (default 0.01)")
+    s.add_argument("-j", "--jobs", type=int, help="parallel processes (default: all cores)")
+    s.add_argument("-o", "--output", help="output folder (default results/small-volume)")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _floats(text, what):
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise CosimError(f"{what} {text!r}: expected comma-separated numbers") from None
+
+
+def run_command(args) -> int:
+    """Run a command registered by add_commands; returns the exit code (errors raise CosimError)."""
+    progress = False if args.no_progress else None
+    if args.command == "compare-coupling":
+        steps = _floats(args.steps, "--steps") if args.steps else COMPARE_STEPS
+        schemes = [x.strip() for x in args.schemes.split(",")] if args.schemes else COMPARE_SCHEMES
+        result = compare_coupling(args.model, steps=steps, schemes=schemes, duration=args.duration, fmu=args.fmu,
+                                  jobs=args.jobs, output_dir=Path(args.output or "results/compare-coupling"),
+                                  progress=progress)
+    else:
+        volumes = _floats(args.volumes, "--volumes") if args.volumes else SMALL_VOLUMES
+        result = small_volume_study(args.model, volumes=volumes, window=args.window, step_time=args.step_time,
+                                    jobs=args.jobs, output_dir=Path(args.output or "results/small-volume"),
+                                    progress=progress)
+    print(result.table)
+    print("files: " + ", ".join(str(p) for p in result.files.values()))
+    return 130 if result.interrupted else 0
