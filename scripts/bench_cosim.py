@@ -6,8 +6,9 @@ output), against peers run in this same script on the same FMU:
     mechanics at all);
   * a naive master: the same loop through fmpy's FMU2Slave.setReal/getReal with
     Python lists (what notes/fmi.md measured at 12–22 µs per exchange);
-and the parts of our macro step measured alone (FMU exchange + doStep, one RK4
-step of the mechanics, one kinematics evaluation).
+the parts of our macro step measured alone (FMU exchange + doStep at rest, one
+RK4 step of the mechanics), and the master's own overhead: the same loop on a
+one-boom machine with a trivial FMU (tests/models_cosim/, an air spring).
 
 Accuracy: each coupling scheme at H = 2, 1, 0.5 ms against a tight reference
 (H = 20 µs, gauss-seidel/extrapolate+1): max |Δp_A| of the lift cylinder and
@@ -125,11 +126,17 @@ def bench_speed(fmu: Path, repeat: int, duration: float = 10.0, H: float = 1e-3)
 
     rows["part: mechanics RK4 step"] = median_time(rk4_loop, repeat)
 
-    def kin_loop():
-        for _ in range(n):
-            sim.actuator_lengths_rates()
-
-    rows["part: actuator kinematics (L, dL/dt)"] = median_time(kin_loop, repeat)
+    # the master's own cost: the same loop on a boom with a trivial FMU (an air spring, ~1 µs per doStep)
+    from cosim.fmu_cache import ensure_fmu
+    root = Path(__file__).resolve().parent.parent / "tests" / "models_cosim"
+    air = ensure_fmu(root / "air_spring" / "air_spring.toml")
+    for scheme in ("gauss-seidel/extrapolate", "jacobi/hold"):
+        walls = []
+        for _ in range(repeat):
+            r = cosim.run_cosim(root / "boom_air_spring.toml", fmu=air, duration=duration, macro_step=H,
+                                scheme=scheme, progress=False)
+            walls.append(r.summary["wall_time_s"])
+        rows[f"master overhead: 1-DOF boom + trivial FMU ({scheme})"] = statistics.median(walls)
     s.close()
 
     from fmpy import simulate_fmu
