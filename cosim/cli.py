@@ -39,6 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--record-every", type=int, default=1, help="write every N-th macro step (default 1)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from .coupling_studies import add_commands, add_run_options  # issue 5 (monolithic coupling, studies)
+    add_run_options(run)
     for name, helptext in (("sweep-air", "the oils under the step input: D1, D2, D1/D2 (seed 001 Table IV, Fig. 6)"),
                            ("freq-response", "sine inputs per oil: pressure amplitude at the input frequency (Figs. 5, 7)")):
         s = sub.add_parser(name, help=helptext, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -51,6 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
             s.add_argument("--frequencies", help="comma-separated Hz (default from the model, 0.5 … 10)")
         else:
             s.add_argument("--start", type=float, help="step time in s (default from the model, 1)")
+    add_commands(sub)
     return parser
 
 
@@ -99,6 +102,9 @@ def main(argv: list[str] | None = None) -> int:
     from .master import DEFAULT_SCHEME
     scheme = args.scheme or DEFAULT_SCHEME
     try:
+        if command in ("compare-coupling", "small-volume") or getattr(args, "coupling", "cosim") == "monolithic":
+            from .coupling_studies import run_command
+            return run_command(args)
         if command == "run":
             from .api import run_cosim
             from .master import format_summary

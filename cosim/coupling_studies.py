@@ -687,6 +687,17 @@ def _plot_small_volume(raw, path: Path) -> Path:
 
 
 # --------------------------------------------------------------------------- CLI
+def add_run_options(run) -> None:
+    """``cosim run --coupling monolithic|cosim`` and the monolithic integrator choice."""
+    run.add_argument("--coupling", choices=("cosim", "monolithic"), default="cosim",
+                     help="cosim: the hydraulics FMU co-simulated (default); monolithic: mechanics and the "
+                     "compiled hydraulics as one system of equations (seed 000); --macro-step is then the "
+                     "integrator step")
+    run.add_argument("--method", choices=("rk4", "trapezoidal", "reference"), default="rk4",
+                     help="monolithic integrator: fixed-step RK4 (default), implicit trapezoidal (ALi3), or "
+                     "the solve_ivp Radau reference")
+
+
 def add_commands(sub) -> None:
     """Register ``compare-coupling`` and ``small-volume`` on the cosim sub-parser set."""
     c = sub.add_parser("compare-coupling", help="co-simulation schemes vs monolithic RK4 / trapezoidal vs the "
@@ -720,6 +731,8 @@ def _floats(text, what):
 def run_command(args) -> int:
     """Run a command registered by add_commands; returns the exit code (errors raise CosimError)."""
     progress = False if args.no_progress else None
+    if getattr(args, "coupling", None) == "monolithic" and args.command in (None, "run"):
+        return _run_monolithic_command(args, progress)
     if args.command == "compare-coupling":
         steps = _floats(args.steps, "--steps") if args.steps else COMPARE_STEPS
         schemes = [x.strip() for x in args.schemes.split(",")] if args.schemes else COMPARE_SCHEMES
@@ -734,3 +747,26 @@ def run_command(args) -> int:
     print(result.table)
     print("files: " + ", ".join(str(p) for p in result.files.values()))
     return 130 if result.interrupted else 0
+
+
+def _run_monolithic_command(args, progress) -> int:
+    from .cli import _inputs, _parse_set
+    from .master import format_summary
+    from .monolithic import run_monolithic
+
+    if args.fmu:
+        raise CosimError("--fmu: the monolithic coupling compiles the model's C sources through the cffi binding "
+                         "and uses no FMU; drop --fmu or use --coupling cosim")
+    if args.scheme:
+        raise CosimError("--scheme is a co-simulation option; with --coupling monolithic choose --method")
+    out = Path(args.output or "results/run-monolithic")
+    result = run_monolithic(args.model, method=args.method, preset=args.preset, inputs=_inputs(args.input),
+                            duration=args.duration, step=args.macro_step, parameters=_parse_set(args.set),
+                            output_dir=out, plots=not args.no_plots, progress=progress,
+                            record_every=args.record_every)
+    print(format_summary(result.summary))
+    print("files: " + ", ".join(str(p) for p in result.files.values()))
+    if result.error is not None:
+        print(f"cosim: {result.error}", file=sys.stderr)
+        return 3
+    return 0

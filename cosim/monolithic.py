@@ -268,23 +268,29 @@ class _Recorder:
         self.p_max = (cs._value(lim.relief_pressure, cs.initial_parameters) + lim.pressure_margin
                       if lim.relief_pressure is not None else math.inf)
         self.error: DivergenceError | None = None
+        # column positions by name (the co-simulation's layout, whatever its order)
+        col = {c: i for i, c in enumerate(self.cols)}
+        names = list(system.model.coordinate_names)
+        acts = [a.actuator for a in system.binding.actuators]
+        self.c_z = np.array([col[n] for n in names] + [col[f"{n}.rate"] for n in names], int)
+        self.c_x = np.array([col[f"{a}.stroke"] for a in acts], int)
+        self.c_v = np.array([col[f"{a}.strokeRate"] for a in acts], int)
+        self.c_F = np.array([col[f"{a}.force"] for a in acts], int)
+        self.c_cmd = np.array([col[c] for c in system.command_names], int)
+        self.c_rec = np.array([col[r] for r in cs.record], int)
 
     def add(self, t: float, y, command) -> bool:
         """Record the row at (t, y) (the system must have been evaluated at y); False if diverged."""
         s = self.s
-        nd, na = s.nd, s.n_act
-        sim, hyd = s.sim, s.hyd
+        hyd = s.hyd
         row = self.block[self.n]
         row[0] = t
-        row[1:1 + nd] = y[:nd]
-        row[1 + nd:1 + 2 * nd] = y[nd:2 * nd]
-        o = 1 + 2 * nd
-        row[o:o + na] = s.u[s.stroke_pos]
-        row[o + na:o + 2 * na] = s.u[s.rate_pos]
-        row[o + 2 * na:o + 3 * na] = [hyd.get(n) for n in s.force_names]
-        nc = len(s.command_names)
-        row[o + 3 * na:o + 3 * na + nc] = command
-        row[o + 3 * na + nc:] = [hyd.get(n) for n in s.cs.record]
+        row[self.c_z] = y[:2 * s.nd]
+        row[self.c_x] = s.u[s.stroke_pos]
+        row[self.c_v] = s.u[s.rate_pos]
+        row[self.c_F] = [hyd.get(n) for n in s.force_names]
+        row[self.c_cmd] = command
+        row[self.c_rec] = [hyd.get(n) for n in s.cs.record]
         s.slave.get_outputs()
         self.n += 1
         if self.n == len(self.block):
