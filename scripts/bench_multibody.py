@@ -167,6 +167,25 @@ def main(argv=None):
     rk4_us = median_time(crane_rk4, repeats) / steps * 1e6
     trap_us = median_time(crane_trap, repeats) / steps * 1e6
     acc_us = median_time(crane_acc, repeats) / steps * 1e6
+    # a closed loop: the four-bar of the tests (penalty + AL + projections)
+    four_bar = Simulator(load_model(ROOT / "tests" / "models_mbs" / "four_bar.toml"))
+    z_fb = four_bar.solve_loop_closure([0.3, 0.0, 0.0], fixed=["crank_angle"])
+    zd_fb = four_bar.consistent_velocities(z_fb, [20.0, 0.0, 0.0], fixed=["crank_angle"])
+
+    def loop_rk4():
+        four_bar.set_state(z_fb, zd_fb)
+        step = four_bar.step_rk4
+        for _ in range(steps):
+            step(h)
+
+    def loop_trap():
+        four_bar.set_state(z_fb, zd_fb)
+        step = four_bar.step_trapezoidal
+        for _ in range(steps):
+            step(h)
+
+    results["four_bar"] = {"rk4_step_us": median_time(loop_rk4, repeats) / steps * 1e6,
+                           "trapezoidal_step_us": median_time(loop_trap, repeats) / steps * 1e6}
     results["crane"] = {"rk4_step_us": rk4_us, "trapezoidal_step_us": trap_us, "accelerations_call_us": acc_us,
                         "wall_per_simulated_s_rk4_1ms": rk4_us * 1e-6 * 1000, "target_rk4_step_us": 10.0}
 
@@ -216,6 +235,9 @@ def main(argv=None):
     print(f"| crane: one trapezoidal step (ALi3-P, Newton) | {c['trapezoidal_step_us']:.2f} µs |")
     print(f"| crane: one `accelerations()` call | {c['accelerations_call_us']:.2f} µs |")
     print(f"| crane: wall time per simulated second, RK4 at 1 ms | {c['wall_per_simulated_s_rk4_1ms'] * 1e3:.1f} ms |")
+    fb = results["four_bar"]
+    print(f"| four-bar, one cut joint: one RK4 step incl. projections | {fb['rk4_step_us']:.2f} µs |")
+    print(f"| four-bar: one trapezoidal step (ALi3-P) | {fb['trapezoidal_step_us']:.2f} µs |")
     print()
     print("| chain links N | RK4 step, R^T M R + Cholesky (µs) | per evaluation per link (µs) "
           "| RK4 step, O(N) recursion (µs) | per evaluation per link (µs) | `auto` uses |")
