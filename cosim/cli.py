@@ -95,10 +95,11 @@ def _floats(text: str, what: str) -> list[float]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     command = args.command or "run"
     if args.command is None:
-        args = parser.parse_args(["run"] + list(argv or sys.argv[1:]))
+        args = parser.parse_args(["run"] + argv)
     from .master import DEFAULT_SCHEME
     scheme = args.scheme or DEFAULT_SCHEME
     try:

@@ -43,9 +43,13 @@ def test_cosim_run_builds_its_fmu_when_missing(tmp_path, monkeypatch, capsys):
     assert code == 0, out.err
     assert "building FMU" in out.err and list((tmp_path / "cache").glob("jib_hydraulics_oil-1.9-*.fmu"))
     assert "real time" in out.out and (tmp_path / "out" / "results.csv").is_file()
-    # a second run reuses the cached FMU
-    assert main(["run", "--duration", "0.1", "-o", str(tmp_path / "out2"), "--no-progress", "--no-plots"]) == 0
-    assert "building FMU" not in capsys.readouterr().err
+    # `cosim` with no arguments is the full default run (10 s, plots) and reuses the cached FMU
+    monkeypatch.chdir(tmp_path)
+    assert main([]) == 0
+    out = capsys.readouterr()
+    assert "building FMU" not in out.err and "simulated 10 s" in out.out
+    for name in ("results.csv", "summary.json", "time_series.png", "machine.png"):
+        assert (tmp_path / "results" / "run" / name).stat().st_size > 0
 
 
 @pytest.mark.parametrize("args, message", [
@@ -91,3 +95,36 @@ def test_a_failing_case_does_not_lose_the_others(oil_fmus, tmp_path):
     assert good["stopped"] is None and good["d1"] > 0
     assert "no such file" in bad["stopped"] and math.isnan(bad["d1"])
     assert "| oil-1.9 |" in res.table and (tmp_path / "s" / "oil-1.9" / "results.csv").is_file()
+
+
+def test_an_interrupted_sweep_keeps_the_finished_cases(oil_fmus, tmp_path, monkeypatch):
+    import cosim.studies as studies
+
+    real = studies._run_case
+    calls = []
+
+    def interrupt_second(case):
+        calls.append(case["preset"])
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(case)
+
+    monkeypatch.setattr(studies, "_run_case", interrupt_second)
+    res = cosim.sweep_air(fmus=oil_fmus, duration=2.0, jobs=1, output_dir=tmp_path, progress=False)
+    assert res.interrupted and [r["preset"] for r in res.rows] == ["oil-1.9"]
+    assert "interrupted: 1 of 3 cases finished" in (tmp_path / "table.md").read_text()
+    assert (tmp_path / "oil-1.9" / "case.json").is_file()
+
+
+def test_progress_bar_reaches_the_end():
+    import io
+
+    from cosim.progress import Progress
+
+    buf = io.StringIO()
+    bar = Progress(2.0, label="cosim ", stream=buf)
+    bar.update(1.0, force=True)
+    bar.update(2.0, "50× real time", force=True)
+    bar.close()
+    text = buf.getvalue()
+    assert " 50.0% " in text and "100.0% 2/2 s  50× real time" in text and text.endswith("\n")
