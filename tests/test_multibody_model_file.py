@@ -112,3 +112,19 @@ def test_other_defects(tmp_path):
     refused(tmp_path, PENDULUM + ('\n[[actuators]]\nname = "cyl"\nfrom = "bob_centre"\nto = "bob_centre"\n'
                                   'closed_length = 0.5\nstroke = 0.5\n'), "actuators[0] (cyl)", "outside")
     refused(tmp_path, "[model\n", "(syntax)", "not valid TOML")
+
+
+def test_kernel_build_without_a_compiler_says_what_to_install(tmp_path):
+    """First use with no C compiler: one clear KernelBuildError (run in a fresh process with an
+    empty cache, so the build is really attempted)."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, HYDROCOSIM_CACHE=str(tmp_path / "cache"), CC=str(tmp_path / "no-such-cc"))
+    code = ("from cosim.multibody import KernelBuildError\n"
+            "from cosim.multibody._build import load_kernel\n"
+            "try:\n    load_kernel()\nexcept KernelBuildError as e:\n    print('REFUSED', e)\n")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert "REFUSED" in out.stdout, out.stdout + out.stderr
+    assert "C compiler" in out.stdout

@@ -87,3 +87,7 @@ torque = [0.0, 0.0, {torque}]
         theta = sim.static_equilibrium([0.0])[0]
         expected = math.atan2(force, G) if keep == "push" else math.asin(torque / (G * L))
         assert abs(theta - expected) < 1e-9, (keep, theta, expected)
+    # loads can be changed at run time: doubling the push
+    sim = Simulator(load_model(tmp_path / "push.toml"))
+    sim.loads[0, 0] = 2 * force
+    assert abs(sim.static_equilibrium([0.0])[0] - math.atan2(2 * force, G)) < 1e-9

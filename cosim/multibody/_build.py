@@ -85,7 +85,16 @@ def load_kernel():
         ffi.cdef(_cdef_text())
         ffi.set_source(name, '#include "kernel.h"\n' + (HERE / "kernel.c").read_text().replace('#include "kernel.h"', ""),
                        include_dirs=[str(HERE)], extra_compile_args=EXTRA_COMPILE_ARGS, libraries=["m"])
-        target_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            target_dir.mkdir(parents=True, exist_ok=True)
+            probe = target_dir / f".write-test-{os.getpid()}"
+            probe.touch()
+            probe.unlink()
+        except OSError:
+            # a read-only home: build into the temporary folder instead
+            target_dir = Path(tempfile.gettempdir()) / f"hydrocosim-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
+            target_dir.mkdir(parents=True, exist_ok=True)
+            target = target_dir / (name + suffix)
         with tempfile.TemporaryDirectory(prefix="hydrocosim-build-") as tmp:
             try:
                 built = ffi.compile(tmpdir=tmp, verbose=False)

@@ -64,8 +64,13 @@ class Simulator:
         c_model.n_springs, c_model.n_actuators, c_model.n_loads = ns, na, len(model.loads)
         c_model.n_cuts, c_model.n_cut_rows = len(model.cut_joints), nr
         for field, arr in model.arrays.items():
+            if field == "load_value":
+                arr = arr.copy()   # per simulator: sim.loads may be changed while running
+                self._load_value = arr
             ctype = "int *" if arr.dtype == np.intc else "double *"
             setattr(c_model, field, ptr(arr, ctype))
+        # external loads [force (N), torque (N m)] per [[loads]] entry, global, writable
+        self.loads = self._load_value[: 6 * len(model.loads)].reshape(len(model.loads), 6)
         for k in range(3):
             c_model.gravity[k] = float(model.gravity[k])
         self._c_model = c_model
