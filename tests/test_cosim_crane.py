@@ -112,6 +112,8 @@ def test_results_csv_is_complete_and_summary_reports(oil_fmus, tmp_path):
         assert col in got
     assert np.allclose(got["lift.pA"], r["lift.pA"], rtol=1e-9)
     assert (tmp_path / "time_series.png").stat().st_size > 0 and (tmp_path / "machine.png").stat().st_size > 0
+    sparse = run(oil_fmus["oil-1.9"], step_input("lift.u", 10.0, 0.2), duration=0.6, record_every=50)
+    assert np.allclose(sparse.time, np.arange(0, 0.61, 0.05)) and np.allclose(sparse["lift.pA"], r["lift.pA"][::50])
     s = r.summary
     assert s["peak_pressures_bar"]["lift.pA"] == pytest.approx(np.max(got["lift.pA"]) / 1e5)
     assert s["real_time_factor"] > 0 and "final_pose" in s
