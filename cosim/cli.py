@@ -9,7 +9,7 @@ from pathlib import Path
 from .errors import CosimError
 
 EPILOG = """schemes: COUPLING[/FORCES][+CORRECTIONS] with COUPLING jacobi | gauss-seidel,
-FORCES hold | extrapolate, CORRECTIONS 0-5 rollback re-iterations, e.g. gauss-seidel/extrapolate
+FORCES hold | extrapolate (default extrapolate), CORRECTIONS 0-5 rollback re-iterations, e.g. gauss-seidel/extrapolate
 (the default), jacobi/hold, gauss-seidel/extrapolate+1.
 inputs (--input, repeatable): VALVE=step:AMP[@START[-END]], VALVE=sine:AMP:FREQ[@START] or VALVE=0
 (V, Hz, s), or a CSV file with header time,lift.u,tilt.u."""
