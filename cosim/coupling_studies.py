@@ -225,8 +225,8 @@ def compare_coupling(model=None, *, steps=COMPARE_STEPS, schemes=COMPARE_SCHEMES
         lines.append(f"| {r['kind']} | {r['scheme']} | {1e3 * r['step_s']:g} | "
                      f"{_fmt(r['max_pressure_error_Pa'], 1e-5)} | {_fmt(r['max_angle_error_rad'], 180 / math.pi)} | "
                      f"{stable} | {r['wall_time_s']:.2f} |")
-    lines += ["", "Observed order (slope of log error vs log step over the stable steps where the error is "
-              "above 10× the smallest-step error of RK4, i.e. above the reference's floor):", "",
+    lines += ["", "Observed order: slope of log error vs log step between the two smallest stable steps whose "
+              "error is above 10× the smallest monolithic-RK4 error (the reference's floor):", "",
               "| coupling | scheme / integrator | pressure order | angle order |", "|---|---|---|---|"]
     for (kind, sc), (op, oa) in observed.items():
         lines.append(f"| {kind} | {sc} | {_fmt(op)} | {_fmt(oa)} |")
@@ -259,11 +259,13 @@ def _observed_orders(rows) -> dict:
     orders = {}
     for key, rs in groups.items():
         def slope(col, floor):
-            pts = [(r["step_s"], r[col]) for r in rs if r["stable"] and r[col] > 10 * floor and r[col] > 0]
+            # asymptotic order: the slope between the two smallest stable steps whose error
+            # is above 10x the reference's floor (larger steps may sit near a stability limit)
+            pts = sorted((r["step_s"], r[col]) for r in rs if r["stable"] and r[col] > 10 * floor and r[col] > 0)
             if len(pts) < 2:
                 return math.nan
-            x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
-            return float(np.polyfit(x, y, 1)[0])
+            (h1, e1), (h2, e2) = pts[0], pts[1]
+            return float(math.log(e2 / e1) / math.log(h2 / h1))
         orders[key] = (slope("max_pressure_error_Pa", floor_p), slope("max_angle_error_rad", floor_a))
     return orders
 
@@ -710,6 +712,7 @@ def add_commands(sub) -> None:
     c.add_argument("-j", "--jobs", type=int, help="parallel processes (default: all cores)")
     c.add_argument("-o", "--output", help="output folder (default results/compare-coupling)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    c.set_defaults(scheme=None)  # cli.main reads args.scheme for every command
     s = sub.add_parser("small-volume", help="supply.V 1e-5 … 1e-8 m³, lumped vs singular perturbation: largest "
                        "stable RK4 step and its error (seed 000)")
     s.add_argument("--model", help="model file (default: the shipped jib crane)")
@@ -719,6 +722,7 @@ def add_commands(sub) -> None:
     s.add_argument("-j", "--jobs", type=int, help="parallel processes (default: all cores)")
     s.add_argument("-o", "--output", help="output folder (default results/small-volume)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.set_defaults(scheme=None)
 
 
 def _floats(text, what):

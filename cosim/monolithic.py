@@ -207,12 +207,33 @@ class MonolithicSystem:
         self.forces = np.zeros(len(model.actuators))  # every actuator of the model; unbound ones stay 0
         self.nominal = np.array([(s.nominal or 1.0) for s, _ in self.hyd.table.states])
         self.evaluations = 0
+        # pressure states (unit Pa): every one must stay in [0, relief + margin] Pa abs. The
+        # binding's divergence checks cover the chambers it lists; this also covers internal
+        # nodes such as a lumped supply node, which an unstable explicit step drives negative
+        self.pressure_states = np.array([2 * self.nd + i for i, (s, _) in enumerate(self.hyd.table.states)
+                                         if s.unit == "Pa"], int)
+        self.pressure_state_names = [s.name for s, _ in self.hyd.table.states if s.unit == "Pa"]
+        self.p_state_max = math.inf
+
+    def check_pressures(self, t: float, y) -> DivergenceError | None:
+        p = y[self.pressure_states]
+        bad = np.nonzero(~((p >= 0.0) & (p <= self.p_state_max)))[0]
+        if bad.size:
+            j = int(bad[0])
+            name = self.pressure_state_names[j]
+            return DivergenceError(f"diverged at t = {t:.6g} s: {name} = {p[j] / 1e5:.5g} bar is outside "
+                                   f"[0, {self.p_state_max / 1e5:g}] bar (absolute, relief + margin)",
+                                   float(t), name, float(p[j]))
+        return None
 
     # ---- start
     def start(self, z0=None, parameters: dict | None = None, equilibrium: bool = True) -> np.ndarray:
         """Static-equilibrium start of the co-simulation (CoSimulation.start) → y0."""
         self.cs.start(z0=z0, parameters=parameters, equilibrium=equilibrium)
         self.u[:] = [self.hyd.get(n) for n in self.hyd.input_names]
+        lim = self.binding.limits
+        if lim.relief_pressure is not None:
+            self.p_state_max = self.cs._value(lim.relief_pressure, self.cs.initial_parameters) + lim.pressure_margin
         y0 = np.concatenate([np.asarray(self.sim.z, float), np.asarray(self.sim.zd, float), self.hyd.state])
         self.t0 = float(self.sim.t)
         return y0
@@ -366,6 +387,10 @@ def integrate_rk4(system, y, t0, h, n_steps, sample, recorder, record_every, pro
             break
         system.outputs_at(times[k + 1], y, c0[k + 1])
         _adopt_state(system, y)
+        bad = system.check_pressures(times[k + 1], y)
+        if bad is not None:
+            recorder.error = bad
+            break
         done = k + 1
         if done % record_every == 0 or done == n_steps:
             if not recorder.add(times[done], y, c0[done]):
@@ -498,6 +523,10 @@ def integrate_trapezoidal(system, y, t0, h, n_steps, sample, recorder, record_ev
             break
         s.outputs_at(times[k + 1], y, cmd[k + 1])
         _adopt_state(s, y)
+        bad = s.check_pressures(times[k + 1], y)
+        if bad is not None:
+            recorder.error = bad
+            break
         xh = y[2 * nd:].copy()
         done = k + 1
         if done % record_every == 0 or done == n_steps:

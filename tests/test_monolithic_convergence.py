@@ -1,0 +1,81 @@
+"""Monolithic RK4 / trapezoidal and the co-simulation converge to the same reference
+(the monolithic solve_ivp Radau solution at rtol 1e-9) as the step shrinks, at the
+order each integrator should have.
+
+Observed on the crane, 0.4 s with the lift valve stepped to 10 V at 0.05 s (pressure
+error, max over both cylinders' chambers): monolithic RK4 order ≈ 4, monolithic
+trapezoidal ≈ 2, co-simulation (default scheme, friction evaluated by the FMU at the
+held rate) ≈ 1."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cosim.inputs import step_input
+from cosim.monolithic import run_monolithic
+
+DURATION = 0.4
+STEP_INPUT = step_input("lift.u", 10.0, 0.05)
+PRESSURES = ("lift.pA", "lift.pB", "tilt.pA", "tilt.pB")
+ANGLES = ("lift_joint", "tilt_joint")
+GRID = 2.5e-4  # reference rows; every step below is a multiple of it
+
+
+@pytest.fixture(scope="module")
+def reference():
+    r = run_monolithic(method="reference", step=GRID, duration=DURATION, inputs=STEP_INPUT,
+                       plots=False, progress=False, rtol=1e-10)
+    assert r.error is None
+    return r
+
+
+def errors(result, reference):
+    idx = np.rint(result.time / GRID).astype(int)
+    assert np.allclose(reference.time[idx], result.time, atol=1e-12)
+    ep = max(np.max(np.abs(result[p] - reference[p][idx])) for p in PRESSURES)
+    ea = max(np.max(np.abs(result[a] - reference[a][idx])) for a in ANGLES)
+    return ep, ea
+
+
+def order(steps, errs):
+    return float(np.polyfit(np.log(steps), np.log(errs), 1)[0])
+
+
+def test_reference_moves_the_crane(reference):
+    # the case is not trivial: the step raises the lift boom and the lift pressure moves
+    assert reference["lift_joint"][-1] - reference["lift_joint"][0] > 1e-3
+    assert np.ptp(reference["lift.pA"]) > 1e5
+
+
+@pytest.mark.parametrize("method, steps, expected, tol", [
+    ("rk4", (2e-3, 1e-3, 5e-4), 4.0, 0.4),
+    ("trapezoidal", (2e-3, 1e-3, 5e-4), 2.0, 0.3),
+])
+def test_monolithic_order(reference, method, steps, expected, tol):
+    ep, ea = zip(*(errors(run_monolithic(method=method, step=h, duration=DURATION, inputs=STEP_INPUT,
+                                         plots=False, progress=False), reference) for h in steps))
+    assert all(np.diff(ep) < 0) and all(np.diff(ea) < 0)
+    assert abs(order(steps, ep) - expected) < tol, (method, ep)
+    assert abs(order(steps, ea) - expected) < tol, (method, ea)
+    assert ep[-1] < 1e-3 * 80e5  # below 0.1 % of pump pressure at the finest step
+
+
+def test_cosimulation_converges_to_the_monolithic_reference(reference, build_fmu_factory):
+    from cosim.api import run_cosim
+
+    fmu = build_fmu_factory("jib-hydraulics", preset="oil-1.9")
+    steps = (2e-3, 1e-3, 5e-4, 2.5e-4)
+    ep, ea = [], []
+    for h in steps:
+        r = run_cosim(fmu=fmu, macro_step=h, duration=DURATION, inputs=STEP_INPUT, plots=False, progress=False)
+        assert r.error is None
+        e = errors(r, reference)
+        ep.append(e[0])
+        ea.append(e[1])
+    assert all(np.diff(ep) < 0) and all(np.diff(ea) < 0)
+    # the co-simulation's coupling error is first order in the macro step
+    assert order(steps, ep) > 0.8 and order(steps, ea) > 0.8, (ep, ea)
+    assert ep[-1] < 0.005 * 80e5, ep
+    assert math.isfinite(ea[-1]) and ea[-1] < 1e-4
