@@ -178,3 +178,19 @@ def test_static_forces_refuse_a_pose_that_no_actuator_can_hold(tmp_path):
     sim = Simulator(load_model(broken))
     with pytest.raises(SimulationError, match="tilt_joint"):
         sim.static_actuator_forces([0.0, 0.0])
+
+
+def test_solve_pose_puts_the_tip_where_planar_inverse_kinematics_says(crane):
+    """Tip target -> joint angles against the closed-form inverse kinematics of a 2R arm
+    (l1 = 2.32 m from the lift joint to the tilt joint, l2 = 2 m to the tip)."""
+    model, sim = crane
+    l1, l2 = 2.32, 2.0
+    target = np.array([3.5, 2.5, 0.0])
+    dx, dy = target[0] - J1[0], target[1] - J1[1]
+    for branch, guess in ((-1, [0.4, -0.3]), (+1, [-0.1, 0.5])):
+        tilt = branch * math.acos((dx * dx + dy * dy - l1 * l1 - l2 * l2) / (2 * l1 * l2))
+        lift = math.atan2(dy, dx) - math.atan2(l2 * math.sin(tilt), l1 + l2 * math.cos(tilt))
+        z = sim.solve_pose({"tip": target}, z_guess=guess)
+        np.testing.assert_allclose(z, [lift, tilt], atol=1e-10)
+    with pytest.raises(SimulationError, match="out of reach"):
+        sim.solve_pose({"tip": [6.0, 1.52, 0.0]}, z_guess=[0.0, 0.0])

@@ -108,3 +108,32 @@ def test_trapezoidal_finite_difference_tangent_matches_analytic():
         results.append(sim.z.copy())
     # both converge the same Newton problem to 1e-10; they differ only by that
     np.testing.assert_allclose(results[0], results[1], atol=1e-7)
+
+
+def test_static_equilibrium_with_a_cut_joint_minimizes_the_closed_form_potential():
+    """Under gravity alone the four-bar rests where the potential of its three links,
+    written with the closed-form kinematics, is least."""
+    from scipy.optimize import minimize_scalar
+
+    masses = (0.5, 1.0, 0.8)   # crank, coupler, rocker (four_bar.toml), centres at mid-length
+
+    def potential(crank_angle):
+        P = CRANK * np.array([math.cos(crank_angle), math.sin(crank_angle)])
+        rocker = rocker_angle_closed_form(crank_angle)
+        Q = np.array([GROUND_LINK, 0.0]) + ROCKER * np.array([math.cos(rocker), math.sin(rocker)])
+        heights = (P[1] / 2, (P[1] + Q[1]) / 2, Q[1] / 2)
+        return 9.81 * sum(m * y for m, y in zip(masses, heights))
+
+    best = minimize_scalar(potential, bounds=(-math.pi, math.pi), method="bounded",
+                           options={"xatol": 1e-12})
+    sim = Simulator(load_model(MODEL))
+    # an assembled guess 0.2 rad off the minimum, reached by continuation from the reference pose
+    guess = np.zeros(3)
+    for crank in np.linspace(0.0, wrapped(best.x - CRANK_REFERENCE) + 0.2, 20):
+        guess[0] = crank
+        guess = sim.solve_loop_closure(guess, fixed=["crank_angle"])
+    z = sim.static_equilibrium(guess)
+    assert sim.constraint_violation() < 1e-12
+    assert abs(wrapped(CRANK_REFERENCE + z[0] - best.x)) < 1e-6
+    # and it is at rest there: accelerations vanish
+    assert np.max(np.abs(sim.accelerations(z, np.zeros(3)))) < 1e-6

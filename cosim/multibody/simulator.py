@@ -333,27 +333,86 @@ class Simulator:
         return x[:na].copy()
 
     def static_equilibrium(self, z_guess, forces=None, tol: float = 1e-9, max_iter: int = 50) -> np.ndarray:
-        """Pose z at rest with the given actuator forces: Newton on Q(z, 0) = 0 (open trees)."""
+        """Pose z at rest with the given actuator forces (default: sim.actuator_forces).
+
+        Newton on Q(z, 0) - Phi_z^T lambda = 0 and Phi(z) = 0 in (z, lambda), with the
+        Jacobian by central differences and least squares (redundant cut-joint rows allowed)."""
         model = self.model
-        if model.n_cut_rows:
-            raise NotImplementedError("static_equilibrium with cut joints: use static_actuator_forces")
-        nd = model.n_dof
+        nd, nr = model.n_dof, model.n_cut_rows
         z = self._vector(z_guess, nd, "z_guess").copy()
         forces = self.actuator_forces.copy() if forces is None else np.asarray(forces, dtype=float)
         zero = np.zeros(nd)
+        if nr:
+            z = self.solve_loop_closure(z)
+
+        def residual(x):
+            zz, lam = x[:nd], x[nd:]
+            Q = self.generalized_forces(zz, zero, forces)
+            if not nr:
+                return Q
+            phi, phiz, _ = self.constraints(zz, zero)
+            return np.concatenate([Q - phiz.T @ lam, phi])
+
         # unbalanced generalized force relative to the weight's: the convergence scale
         scale = max(1.0, float(np.max(np.abs(self.generalized_forces(z, zero, np.zeros_like(forces))))))
+        x = np.concatenate([z, np.zeros(nr)])
+        if nr:  # multipliers that balance the start pose best
+            Q0 = self.generalized_forces(z, zero, forces)
+            x[nd:] = np.linalg.lstsq(self.constraints(z, zero)[1].T, Q0, rcond=None)[0]
         for _ in range(max_iter):
-            Q = self.generalized_forces(z, zero, forces)
-            if np.max(np.abs(Q)) < tol * scale:
-                return z
-            # stiffness by central differences of the generalized forces
-            K = np.empty((nd, nd))
-            for c in range(nd):
-                dz = np.zeros(nd)
-                dz[c] = 1e-6
-                K[:, c] = (self.generalized_forces(z + dz, zero, forces)
-                           - self.generalized_forces(z - dz, zero, forces)) / 2e-6
-            z = z - np.linalg.lstsq(K, Q, rcond=None)[0]
+            r = residual(x)
+            if np.max(np.abs(r[:nd])) < tol * scale and (not nr or np.max(np.abs(r[nd:])) < 1e-12):
+                return x[:nd].copy()
+            J = np.empty((r.size, x.size))
+            for c in range(x.size):
+                dx = np.zeros(x.size)
+                dx[c] = 1e-6 if c < nd else 1e-6 * max(1.0, abs(x[c]))
+                J[:, c] = (residual(x + dx) - residual(x - dx)) / (2 * dx[c])
+            x = x - np.linalg.lstsq(J, r, rcond=None)[0]
         raise SimulationError(f"static equilibrium did not converge in {max_iter} Newton iterations "
-                              f"(unbalanced {np.max(np.abs(Q)):.3g}); try a guess nearer the equilibrium")
+                              f"(unbalanced {np.max(np.abs(r)):.3g}); try a guess nearer the equilibrium")
+
+    def marker_jacobian(self, marker: str, z=None) -> np.ndarray:
+        """d(position of a marker)/dz, 3 x n_dof, at z (default: current)."""
+        model = self.model
+        try:
+            index = model.marker_names.index(marker)
+        except ValueError:
+            raise KeyError(f"no marker {marker!r}; markers: {', '.join(model.marker_names)}") from None
+        nd = model.n_dof
+        z = self.z if z is None else z
+        self._evaluate(z, np.zeros(nd), None, 0)
+        J = np.zeros(max(3 * nd, 1))
+        self._lib.mbs_point_jacobian(self._c_model, self._c_data, index, self._pointer(J))
+        return J[: 3 * nd].reshape(3, nd).copy()
+
+    def solve_pose(self, targets: dict, z_guess=None, fixed=(), tol: float = 1e-12, max_iter: int = 50):
+        """Joint coordinates that put markers at target positions (m, global) while closing the
+        loops: least-squares Gauss-Newton on [r_marker - target; Phi] = 0 from z_guess."""
+        model = self.model
+        nd = model.n_dof
+        z = (model.initial_z if z_guess is None else self._vector(z_guess, nd, "z_guess")).copy()
+        fixed_idx = {model.coordinate_index(n) for n in fixed}
+        free = [k for k in range(nd) if k not in fixed_idx]
+        names = list(targets)
+        goal = [np.asarray(targets[n], dtype=float).reshape(3) for n in names]
+        zero = np.zeros(nd)
+        for _ in range(max_iter):
+            self._evaluate(z, zero, None, 0)
+            pos = self._ws["mpos"]
+            rows = [pos[3 * model.marker_names.index(n): 3 * model.marker_names.index(n) + 3] - g
+                    for n, g in zip(names, goal)]
+            jacs = [self.marker_jacobian(n, z) for n in names]
+            if model.n_cut_rows:
+                phi, phiz, _ = self.constraints(z, zero)
+                rows.append(phi)
+                jacs.append(phiz)
+            r, J = np.concatenate(rows), np.vstack(jacs)
+            if np.max(np.abs(r)) < tol:
+                return z
+            step = np.linalg.lstsq(J[:, free], -r, rcond=None)[0]
+            z[free] += step
+            if np.max(np.abs(step)) < tol:
+                break
+        raise SimulationError(f"no pose puts {', '.join(names)} at the targets (residual {np.max(np.abs(r)):.3g} m): "
+                              "out of reach, or a guess on the wrong branch")
