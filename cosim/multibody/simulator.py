@@ -31,7 +31,14 @@ class SimulationError(RuntimeError):
 
 class Simulator:
     """Integrates one Model. alpha, omega, xi: penalty factor and Baumgarte
-    frequency (rad/s) and damping of the cut-joint constraints (seed 000)."""
+    frequency (rad/s) and damping of the cut-joint constraints (seed 000).
+
+    State (writable views of the C buffers): t (s), z, zd (joint coordinates and
+    rates in model.coordinate_names order), actuator_forces (N, positive pushes
+    the two points apart), loads (n_loads x 6). Read-only views refreshed by every
+    step and set_state: actuator_length (m), actuator_rate (m/s). zdd holds the
+    accelerations at the start of the last RK4 step, or at the end of the last
+    trapezoidal step."""
 
     def __init__(self, model: Model, alpha: float = 1e7, omega: float = 10.0, xi: float = 1.0, *,
                  al_iterations: int = 5, tangent: str = "analytic", newton_tol: float = 1e-10,
