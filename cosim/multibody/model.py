@@ -281,14 +281,14 @@ def load_model(path: str | Path) -> Model:
         reader.fail("model.description", "must be a string")
     gravity = reader.vector(head, "model", "gravity", default=[0.0, 0.0, -9.81])
 
-    names_seen: dict[str, str] = {}
+    names_seen: dict[str, set[str]] = {}
 
     def unique(kind: str, key: str, value: str):
         if value == GROUND:
             reader.fail(key, f"the name {GROUND!r} is reserved for the fixed frame")
-        if value in names_seen.get(kind, ()):  # type: ignore[operator]
+        if value in names_seen.get(kind, set()):
             reader.fail(key, f"duplicate {kind} name {value!r}")
-        names_seen.setdefault(kind, set()).add(value)  # type: ignore[union-attr]
+        names_seen.setdefault(kind, set()).add(value)
 
     bodies: dict[str, Body] = {}
     for n, data in enumerate(reader.array_of_tables(doc, "bodies")):
