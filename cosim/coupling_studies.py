@@ -453,10 +453,11 @@ def _prescribed_setup(model_file: str, step_time: float, window: float, amplitud
     return ref, binding, commands
 
 
-def _small_volume_case(case: dict) -> dict:
+def _hydraulics_prober(case: dict):
+    """probe(h) → (stable, max pressure error Pa, wall s, steps, reason) for the hydraulics
+    alone with the prescribed inputs; plus the eigenvalue bound and the reference traces."""
     from .monolithic import CompiledSlave
 
-    t_case = time.perf_counter()
     slave = CompiledSlave(case["source"], case["preset"], None)
     hyd = slave.model
     params = dict(case["initial_parameters"])
@@ -492,6 +493,58 @@ def _small_volume_case(case: dict) -> dict:
         ok = err < case["divergence_bound"] * p_pump
         return ok, err, wall, n_steps, "" if ok else f"error {err / 1e5:.3g} bar above the bound"
 
+    grid = np.linspace(t0, t1, 1001)
+    states = ph.states_at(sol, grid)
+    traces = {"trace_time": grid,
+              "trace_supply": states[:, hyd.state_names.index("supply.p")] if "supply.p" in hyd.state_names else None,
+              "trace_pressures": states[:, pressures], "reference_nfev": int(sol.nfev)}
+    return probe, hyd.stiffest_eigenvalue() if hasattr(hyd, "stiffest_eigenvalue") else 0.0, traces
+
+
+def _monolithic_prober(case: dict):
+    """The same probe for the monolithic crane (run_monolithic RK4 against its own Radau
+    reference with the same supply node), rows compared by linear interpolation of the
+    reference on a 1e-5 s grid."""
+    from hydraulics_c.binding import JibHydraulics
+    from .monolithic import run_monolithic
+
+    values = {"supply.V": case["volume"], "supply.method": case["method"]}
+    common = dict(duration=case["window"], inputs=case["commands"], plots=False, progress=False,
+                  hydraulics_values=values)
+    ref = run_monolithic(case["model"], method="reference", step=case["reference_grid"], **common)
+    if ref.error is not None:
+        raise CosimError(f"small-volume monolithic reference (V = {case['volume']:g}) failed: {ref.error}")
+    names = [n for n in case["pressure_names"] if n in ref.columns]
+    p_pump = case["pump_pressure"]
+
+    def probe(h):
+        n_steps = int(round(case["window"] / h))
+        every = max(1, n_steps // 2000)
+        w0 = time.perf_counter()
+        r = run_monolithic(case["model"], method="rk4", step=h, record_every=every, **common)
+        wall = time.perf_counter() - w0
+        if r.error is not None or abs(r.time[-1] - case["window"]) > h:
+            return False, math.inf, wall, n_steps, str(r.error)
+        err = max(float(np.max(np.abs(r[n] - np.interp(r.time, ref.time, ref[n])))) for n in names)
+        ok = err < case["divergence_bound"] * p_pump
+        return ok, err, wall, n_steps, "" if ok else f"error {err / 1e5:.3g} bar above the bound"
+
+    probe_model = JibHydraulics()
+    probe_model.set_many(values)
+    sel = np.linspace(0, ref.time.size - 1, 1001).astype(int)
+    traces = {"trace_time": ref.time[sel], "trace_supply": ref["supply.p"][sel] if "supply.p" in ref.columns else None,
+              "trace_pressures": np.column_stack([ref[n][sel] for n in names])}
+    return probe, probe_model.stiffest_eigenvalue(), traces
+
+
+def _small_volume_case(case: dict) -> dict:
+    t_case = time.perf_counter()
+    if case["system"] == "monolithic":
+        probe, lam, traces = _monolithic_prober(case)
+    else:
+        probe, lam, traces = _hydraulics_prober(case)
+    p_pump = case["pump_pressure"]
+
     cache = {}
 
     def largest(criterion, h_guess):
@@ -526,7 +579,6 @@ def _small_volume_case(case: dict) -> dict:
                 hi = mid
         return lo, cache[lo], False
 
-    lam = hyd.stiffest_eigenvalue() if hasattr(hyd, "stiffest_eigenvalue") else 0.0
     guess = min(case["h_max"], 2.78 / lam) if lam > 0 else 1e-4
     h_stable, at_stable, capped = largest(lambda r: r[0], guess)
     h_accurate, at_accurate, capped_accurate = largest(lambda r: r[0] and r[1] < 0.01 * p_pump, h_stable)
@@ -541,26 +593,28 @@ def _small_volume_case(case: dict) -> dict:
            "largest_accurate_step_s": h_accurate,
            "error_at_accurate_step_pct_pump": 100 * at_accurate[1] / p_pump if at_accurate else math.nan,
            "stable_step_capped": capped, "accurate_step_capped": capped_accurate, "probes": len(cache), "case_wall_time_s": time.perf_counter() - t_case,
-           "reference_nfev": int(sol.nfev)}
-    # the reference pressure trace of this case (for the plot and the SP-vs-lumped model difference)
-    grid = np.linspace(t0, t1, 1001)
-    states = ph.states_at(sol, grid)
-    row["trace_time"] = grid
-    row["trace_supply"] = states[:, hyd.state_names.index("supply.p")] if "supply.p" in hyd.state_names else None
-    row["trace_pressures"] = states[:, pressures]
+           "system": case["system"]}
+    row.update(traces)
     return row
 
 
 def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), window: float = 0.1,
                        step_time: float = 0.01, amplitude: float | None = None, divergence_bound: float = 0.10,
                        rel_tol: float = 0.02, h_max: float = 5e-3, table_step: float = 1e-4,
-                       jobs: int | None = None, output_dir=None, progress: bool | None = None) -> StudyResult:
+                       system: str = "hydraulics", jobs: int | None = None, output_dir=None,
+                       progress: bool | None = None) -> StudyResult:
     """Largest stable fixed RK4 step of the hydraulics with the supply node lumped vs
     singular perturbation, for each ``supply.V`` in ``volumes`` (m³); see the module text
     for the set-up and the definition of stable. Window [0, window] s with the binding's
-    valve stepped at ``step_time``; prescribed motion from the crane's monolithic reference."""
+    valve stepped at ``step_time``; prescribed motion from the crane's monolithic reference.
+    ``system``: 'hydraulics' (default: the hydraulics alone with the prescribed motion, RK4 in
+    compiled code) or 'monolithic' (the whole crane, run_monolithic RK4: a Python loop, so
+    practical down to V ≈ 1e-6 m³ only; a cross-check that the prescribed-motion result
+    carries over to the coupled machine)."""
     from .api import load_machine
 
+    if system not in ("hydraulics", "monolithic"):
+        raise CosimError(f"small-volume system {system!r} unknown; allowed: hydraulics, monolithic")
     volumes = [float(v) for v in volumes]
     methods = [int(m) for m in methods]
     for m in methods:
@@ -575,10 +629,10 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
     source = binding.fmu_model()
     ref, binding, commands = _prescribed_setup(str(model_file), step_time, window, amplitude, table_step)
     from .monolithic import monolithic_system
-    system, _ = monolithic_system(str(model_file))
-    system.start()
-    init = dict(system.cs.initial_parameters)
-    hyd = system.hyd
+    crane, _ = monolithic_system(str(model_file))
+    crane.start()
+    init = dict(crane.cs.initial_parameters)
+    hyd = crane.hyd
     for v in volumes:
         hyd.table.variable("supply.V").check_value(v)
     # prescribed inputs in the hydraulics' input order: strokes/rates from the run, commands too
@@ -594,11 +648,13 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
             col = ref[name]
         inputs[:, j] = col if col is not None else hyd.get(name)
     lim = binding.limits
-    p_max = system.cs._value(lim.relief_pressure, init) + lim.pressure_margin if lim.relief_pressure else math.inf
+    p_max = crane.cs._value(lim.relief_pressure, init) + lim.pressure_margin if lim.relief_pressure else math.inf
     p_pump = float(init.get("pump.p", hyd.get("pump.p")))
     cases = [dict(source=str(source), preset=binding.default_preset, initial_parameters=init, volume=v, method=m,
                   times=ref.time, table=inputs, p_max=p_max, pump_pressure=p_pump,
                   divergence_bound=divergence_bound, rel_tol=rel_tol, h_max=h_max,
+                  system=system, model=str(model_file), window=window, commands=commands, reference_grid=1e-5,
+                  pressure_names=[n for (sv, _), n in zip(hyd.table.states, hyd.state_names) if sv.unit == "Pa"],
                   label=f"V={v:g} {VOLUME_METHODS[m]}")
              for v in volumes for m in methods]
     raw, interrupted = _run_cases(_small_volume_case, cases, jobs, progress, "small-volume ")
@@ -620,7 +676,9 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
             claims.append({"volume_m3": v, "step_ratio": ratio, "sp_error_pct_pump": sp["error_at_stable_step_pct_pump"],
                            "accurate_step_ratio": sp["largest_accurate_step_s"] / lumped["largest_accurate_step_s"],
                            "claim_holds": bool(ok)})
-    lines = [f"Hydraulics alone, prescribed crane motion (monolithic reference, {commands.description}), "
+    what = ("Hydraulics alone, prescribed crane motion (monolithic reference" if system == "hydraulics"
+            else "Monolithic crane (mechanics + hydraulics, one RK4; reference solve_ivp Radau of the same system")
+    lines = [f"{what}, {commands.description}), "
              f"window 0 … {window:g} s, fixed-step RK4; stable = finite, pressures in [0, {p_max / 1e5:g}] bar, "
              f"error < {100 * divergence_bound:g} % of pump.p = {p_pump / 1e5:g} bar; bisection to "
              f"{100 * rel_tol:g} %", "",
@@ -719,6 +777,9 @@ def add_commands(sub) -> None:
     s.add_argument("--volumes", help="comma-separated m³ (default 1e-5,1e-6,1e-7,1e-8)")
     s.add_argument("--window", type=float, default=0.1, help="simulated window in s (default 0.1)")
     s.add_argument("--step-time", type=float, default=0.01, help="valve step time in s (default 0.01)")
+    s.add_argument("--system", choices=("hydraulics", "monolithic"), default="hydraulics",
+                   help="hydraulics alone with the crane's motion prescribed (default, compiled RK4), or the "
+                   "monolithic crane (Python RK4: use --volumes 1e-5,1e-6)")
     s.add_argument("-j", "--jobs", type=int, help="parallel processes (default: all cores)")
     s.add_argument("-o", "--output", help="output folder (default results/small-volume)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -746,6 +807,7 @@ def run_command(args) -> int:
     else:
         volumes = _floats(args.volumes, "--volumes") if args.volumes else SMALL_VOLUMES
         result = small_volume_study(args.model, volumes=volumes, window=args.window, step_time=args.step_time,
+                                    system=args.system,
                                     jobs=args.jobs, output_dir=Path(args.output or "results/small-volume"),
                                     progress=progress)
     print(result.table)
