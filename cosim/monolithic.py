@@ -275,8 +275,11 @@ class _Recorder:
     """Rows in the co-simulation's column layout (CoSimulation.columns), flushed in blocks
     to the same ResultsWriter and checked with the same divergence checks."""
 
-    def __init__(self, system: MonolithicSystem, writer: ResultsWriter | None, block_steps: int = 200):
+    def __init__(self, system: MonolithicSystem, writer: ResultsWriter | None, block_steps: int = 200,
+                 snapshot_times=()):
         self.s = system
+        self.snapshot_times = sorted(snapshot_times)
+        self.snapshots: list = []
         cs = system.cs
         self.cols = cs.columns()
         self.writer = writer
@@ -313,6 +316,10 @@ class _Recorder:
         row[self.c_cmd] = command
         row[self.c_rec] = [hyd.get(n) for n in s.cs.record]
         s.slave.get_outputs()
+        if self.snapshot_times and t >= self.snapshot_times[0] - 1e-12:
+            # the mechanics sit at y (the evaluation at y set them): draw the machine there
+            self.snapshot_times.pop(0)
+            self.snapshots.append((float(t), s.sim.marker_positions(), s.sim.body_poses()))
         self.n += 1
         if self.n == len(self.block):
             return self.flush()
@@ -680,7 +687,8 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         writer = ResultsWriter(out / "results.csv", system.cs.columns())
-    recorder = _Recorder(system, writer)
+    snaps = tuple(t0 + duration * f for f in (0.0, 0.25, 0.5, 0.75, 1.0)) if plots and out is not None else ()
+    recorder = _Recorder(system, writer, snapshot_times=snaps)
     show = sys.stderr.isatty() if progress is None else bool(progress)
     bar = Progress(duration, label=f"monolithic {method} ", enabled=show)
     wall0 = time.perf_counter()
@@ -721,7 +729,7 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
         summary["newton"] = system.newton
     if getattr(system, "reference_stats", None):
         summary["reference_stats"] = system.reference_stats
-    result = RunResult(recorder.cols, data, summary, error=error)
+    result = RunResult(recorder.cols, data, summary, error=error, snapshots=recorder.snapshots)
     result.output_dir = out
     if out is not None:
         result.files["results"] = out / "results.csv"
