@@ -633,8 +633,12 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
     crane.start()
     init = dict(crane.cs.initial_parameters)
     hyd = crane.hyd
+    from fmu_build.table import TableError
     for v in volumes:
-        hyd.table.variable("supply.V").check_value(v)
+        try:
+            hyd.table.variable("supply.V").check_value(v)
+        except TableError as e:
+            raise CosimError(f"small-volume: {e}") from None
     # prescribed inputs in the hydraulics' input order: strokes/rates from the run, commands too
     inputs = np.empty((ref.time.size, len(hyd.input_names)))
     for j, name in enumerate(hyd.input_names):
