@@ -35,13 +35,10 @@ checked as: h_SP / h_lumped ≥ 10 with the SP run's max pressure error < 1 % of
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import json
 import math
 import os
-import subprocess
 import sys
-import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -313,42 +310,15 @@ def _plot_compare(rows, path: Path) -> Path:
 
 
 # --------------------------------------------------------------------------- the prescribed-input RK4 driver
-_DRIVER = None
-
-
 def _driver():
-    """ctypes handle of cosim/prescribed_rk4.c, compiled once per content hash into the cache."""
-    global _DRIVER
-    if _DRIVER is not None:
-        return _DRIVER
-    from fmu_build.build import BuildError, find_compiler
-    from .fmu_cache import cache_dir
+    """ctypes function hc_rk4_prescribed of cosim/prescribed_rk4.c (compiled on first use)."""
+    from .monolithic import compiled_library
 
-    source = HERE / "prescribed_rk4.c"
-    flags = ["-O2", "-std=c99", "-shared", "-fPIC"]
-    key = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
-    folder = cache_dir().parent
-    folder.mkdir(parents=True, exist_ok=True)
-    library = folder / f"prescribed_rk4-{key}.so"
-    if not library.is_file():
-        try:
-            cc = find_compiler()
-        except BuildError as e:
-            raise CosimError(f"the small-volume study compiles cosim/prescribed_rk4.c: {e}") from None
-        fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
-        os.close(fd)
-        proc = subprocess.run([cc, *flags, "-o", tmp, str(source), "-lm"], capture_output=True, text=True)
-        if proc.returncode != 0:
-            os.unlink(tmp)
-            raise CosimError(f"compiling {source} failed: {proc.stderr.strip()}")
-        os.replace(tmp, library)
-    lib = ctypes.CDLL(str(library))
-    f = lib.hc_rk4_prescribed
+    f = compiled_library(HERE / "prescribed_rk4.c").hc_rk4_prescribed
     P, D, L = ctypes.c_void_p, ctypes.c_double, ctypes.c_long
     f.argtypes = [P, P, ctypes.c_int, P, P, ctypes.c_int, P, P, L, D, D, D, D, L, P, L, P, P, P, P,
                   P, ctypes.c_size_t]
     f.restype = ctypes.c_int
-    _DRIVER = f
     return f
 
 
@@ -608,9 +578,8 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
     for the set-up and the definition of stable. Window [0, window] s with the binding's
     valve stepped at ``step_time``; prescribed motion from the crane's monolithic reference.
     ``system``: 'hydraulics' (default: the hydraulics alone with the prescribed motion, RK4 in
-    compiled code) or 'monolithic' (the whole crane, run_monolithic RK4: a Python loop, so
-    practical down to V ≈ 1e-6 m³ only; a cross-check that the prescribed-motion result
-    carries over to the coupled machine)."""
+    compiled code) or 'monolithic' (the whole crane, run_monolithic RK4, its compiled loop;
+    a cross-check that the prescribed-motion result carries over to the coupled machine)."""
     from .api import load_machine
 
     if system not in ("hydraulics", "monolithic"):
@@ -782,8 +751,8 @@ def add_commands(sub) -> None:
     s.add_argument("--window", type=float, default=0.1, help="simulated window in s (default 0.1)")
     s.add_argument("--step-time", type=float, default=0.01, help="valve step time in s (default 0.01)")
     s.add_argument("--system", choices=("hydraulics", "monolithic"), default="hydraulics",
-                   help="hydraulics alone with the crane's motion prescribed (default, compiled RK4), or the "
-                   "monolithic crane (Python RK4: use --volumes 1e-5,1e-6)")
+                   help="hydraulics alone with the crane's motion prescribed (default), or the whole "
+                   "monolithic crane (both RK4 in compiled loops)")
     s.add_argument("-j", "--jobs", type=int, help="parallel processes (default: all cores)")
     s.add_argument("-o", "--output", help="output folder (default results/small-volume)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")

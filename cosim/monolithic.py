@@ -54,7 +54,7 @@ from .master import CoSimulation, RunResult, write_summary
 from .progress import Progress
 from .results import ResultsWriter
 
-METHODS = ("rk4", "trapezoidal", "reference")
+METHODS = ("rk4", "trapezoidal", "reference", "rk4-python")
 REFERENCE_RTOL = 1e-9
 
 
@@ -270,6 +270,106 @@ class MonolithicSystem:
         self.hydraulics(t, y[:nd], y[nd:2 * nd], y[2 * nd:], command)
 
 
+# --------------------------------------------------------------------------- compiled loops
+_LIBRARIES: dict = {}
+
+
+def compiled_library(source: Path):
+    """ctypes handle of a plain C file of this package (an integrator loop, no physics),
+    compiled once per content hash into the cache folder with the system compiler."""
+    import ctypes
+    import hashlib
+    import os
+    import subprocess
+    import tempfile
+    from fmu_build.build import BuildError, find_compiler
+    from .fmu_cache import cache_dir
+
+    source = Path(source)
+    if source in _LIBRARIES:
+        return _LIBRARIES[source]
+    flags = ["-O2", "-std=c99", "-shared", "-fPIC"]
+    key = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
+    folder = cache_dir().parent
+    folder.mkdir(parents=True, exist_ok=True)
+    library = folder / f"{source.stem}-{key}.so"
+    if not library.is_file():
+        try:
+            cc = find_compiler()
+        except BuildError as e:
+            raise CosimError(f"compiling {source.name}: {e}") from None
+        fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
+        os.close(fd)
+        proc = subprocess.run([cc, *flags, "-o", tmp, str(source), "-lm"], capture_output=True, text=True)
+        if proc.returncode != 0:
+            os.unlink(tmp)
+            raise CosimError(f"compiling {source} failed: {proc.stderr.strip()}")
+        os.replace(tmp, library)  # atomic: a half-written library is never loaded
+    _LIBRARIES[source] = ctypes.CDLL(str(library))
+    return _LIBRARIES[source]
+
+
+class CompiledRK4:
+    """cosim/monolithic_rk4.c bound to one MonolithicSystem: the RK4 loop in C over the
+    multibody kernel's and the hydraulics' own compiled functions."""
+
+    def __init__(self, system: "MonolithicSystem"):
+        import ctypes
+        lib = compiled_library(Path(__file__).resolve().parent / "monolithic_rk4.c")
+        f = lib.hc_monolithic_rk4
+        P, I, D, L = ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_long
+        f.argtypes = [P, P, P, P, P, P, P, P, P, I, I, P, P, I, P, P, I, P, P, P, P, P, I, P, P, P, P,
+                      D, D, L, P, I, P, D, D, L, P, P, P, ctypes.c_size_t]
+        f.restype = I
+        self.f = f
+        self.s = system
+        sim, hyd = system.sim, system.hyd
+        mffi, mlib = sim._ffi, sim._lib
+        addr = lambda ffi, x: int(ffi.cast("uintptr_t", x))  # noqa: E731
+        self.mb = (addr(mffi, sim._c_model), addr(mffi, sim._c_settings), addr(mffi, sim._c_data),
+                   addr(mffi, mffi.addressof(mlib, "mbs_update_elements")),
+                   addr(mffi, mffi.addressof(mlib, "mbs_accelerations")))
+        self.z_buf, self.zd_buf = sim.z, sim.zd
+        self.act_length, self.act_rate = sim.actuator_length, sim.actuator_rate
+        hffi, hlib = hyd.ffi, hyd.lib
+        self.hyd = (addr(hffi, hyd._m), addr(hffi, hffi.addressof(hlib, "model_derivatives")))
+        nh = len(hyd.state_names)
+        self.state_offsets = np.array([hlib.hc_state_offset(i) for i in range(nh)], np.uintp)
+        self.derivative_offsets = np.array([hlib.hc_derivative_offset(i) for i in range(nh)], np.uintp)
+        off = lambda name: hlib.hc_variable_offset(hyd.table.index(name))  # noqa: E731
+        acts = system.binding.actuators
+        self.act_index = np.array(system.act, np.int64)
+        self.closed = np.ascontiguousarray(system.closed, float)
+        self.stroke_offsets = np.array([off(a.stroke) for a in acts], np.uintp)
+        self.rate_offsets = np.array([off(a.rate) for a in acts], np.uintp)
+        self.force_offsets = np.array([off(a.force) for a in acts], np.uintp)
+        self.command_offsets = np.array([off(c) for c in system.command_names] or [0], np.uintp)
+        self.pressure_index = np.array(system.pressure_states.tolist() or [0], np.int64)
+        self.msg = ctypes.create_string_buffer(512)
+
+    def run(self, y, t0, h, n_steps, c0, ch, c1, record_every):
+        """(status, steps done, recorded states, message); y is updated in place."""
+        import ctypes
+        s = self.s
+        ptr = lambda a: a.ctypes.data  # noqa: E731
+        nc = len(s.command_names)
+        c0, ch, c1 = (np.ascontiguousarray(c if nc else np.zeros((len(c), 1)), float) for c in (c0, ch, c1))
+        n_rec = n_steps // record_every + 1
+        record = np.full((n_rec, y.size), np.nan)
+        done = ctypes.c_long(0)
+        z_save, zd_save = self.z_buf.copy(), self.zd_buf.copy()
+        p_high = s.p_state_max if math.isfinite(s.p_state_max) else 1e300
+        status = self.f(*self.mb, ptr(self.z_buf), ptr(self.zd_buf), ptr(self.act_length), ptr(self.act_rate),
+                        s.nd, len(s.model.actuators), *self.hyd, s.nh, ptr(self.state_offsets),
+                        ptr(self.derivative_offsets), s.n_act, ptr(self.act_index), ptr(self.closed),
+                        ptr(self.stroke_offsets), ptr(self.rate_offsets), ptr(self.force_offsets), nc,
+                        ptr(self.command_offsets), ptr(c0), ptr(ch), ptr(c1), float(t0), float(h), int(n_steps),
+                        ptr(y), len(s.pressure_states), ptr(self.pressure_index), 0.0, p_high, int(record_every),
+                        ptr(record), ctypes.byref(done), self.msg, 512)
+        self.z_buf[:], self.zd_buf[:] = z_save, zd_save
+        return status, int(done.value), record, self.msg.value.decode(errors="replace")
+
+
 # --------------------------------------------------------------------------- integrators
 class _Recorder:
     """Rows in the co-simulation's column layout (CoSimulation.columns), flushed in blocks
@@ -375,6 +475,50 @@ def _left(t_end: np.ndarray, h: float) -> np.ndarray:
 
 
 def integrate_rk4(system, y, t0, h, n_steps, sample, recorder, record_every, progress, wall0):
+    """RK4 in compiled code (cosim/monolithic_rk4.c), in chunks so the progress bar moves
+    and the rows are flushed as the run goes; the same arithmetic as integrate_rk4_python."""
+    compiled = CompiledRK4(system)
+    chunk = max(record_every, (20000 // record_every) * record_every)
+    done = 0
+    y = np.array(y, float)
+    while done < n_steps:
+        n = min(chunk, n_steps - done)
+        t_start = t0 + h * done
+        times = t_start + h * np.arange(n + 1)
+        status, k, rec, msg = compiled.run(y, t_start, h, n, sample(times), sample(times[:-1] + 0.5 * h),
+                                           sample(_left(times[1:], h)), record_every)
+        rows = k // record_every
+        for j in range(1, rows + 1):
+            t = t_start + h * record_every * j
+            yy = rec[j].copy()
+            c = sample(t)[0]
+            system.outputs_at(t, yy, c)
+            if not recorder.add(t, yy, c):
+                return yy, done + j * record_every
+        if status != 0:
+            t_fail = t_start + h * (k + 1)
+            text = {1: "a state left its range (non-finite, or a pressure outside "
+                       f"[0, {system.p_state_max / 1e5:g}] bar abs)", 2: f"the hydraulics refused: {msg}",
+                    3: "the mechanics failed (mass matrix or non-finite accelerations)"}.get(status, msg)
+            recorder.error = DivergenceError(f"diverged at t = {t_fail:.6g} s: {text}", float(t_fail),
+                                             "state", math.nan)
+            if k % record_every and k:
+                pass  # the last rows between records are not kept (as with record_every in the co-simulation)
+            return y, done + k
+        if n % record_every and done + n == n_steps:
+            # the final state when the run does not end on a record
+            t = t0 + h * n_steps
+            c = sample(t)[0]
+            system.outputs_at(t, y, c)
+            recorder.add(t, y.copy(), c)
+        done += n
+        if progress:
+            progress.update(h * done, f"{h * done / max(time.perf_counter() - wall0, 1e-9):.1f}× real time")
+    return y, done
+
+
+def integrate_rk4_python(system, y, t0, h, n_steps, sample, recorder, record_every, progress, wall0):
+    """The RK4 loop in Python: the readable form of monolithic_rk4.c (and its test)."""
     rhs = system.rhs
     times = t0 + h * np.arange(n_steps + 1)
     c0 = sample(times)                      # at t_k (right limit), also the recorded value
@@ -623,7 +767,8 @@ def integrate_reference(system, y, t0, h, n_steps, sample, recorder, record_ever
     return y, int(round(n_done * record_every))
 
 
-_INTEGRATORS = {"rk4": integrate_rk4, "trapezoidal": integrate_trapezoidal, "reference": integrate_reference}
+_INTEGRATORS = {"rk4": integrate_rk4, "rk4-python": integrate_rk4_python, "trapezoidal": integrate_trapezoidal,
+                "reference": integrate_reference}
 
 
 # --------------------------------------------------------------------------- public entry point
@@ -654,7 +799,9 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
     'reference' (solve_ivp with ``reference_method`` 'Radau' or 'BDF' at ``rtol`` ≤ 1e-8).
     ``hydraulics_values``: start values of hydraulic parameters (what fmu_values are for the
     FMU). Returns a RunResult with the co-simulation's columns and summary keys."""
+    from hydraulics_c.binding import HydraulicsError
     from .api import as_commands
+    from .multibody import SimulationError
 
     if method not in METHODS:
         raise CosimError(f"monolithic method {method!r} unknown; allowed: {', '.join(METHODS)}")
@@ -703,9 +850,13 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
         try:
             y, done = _INTEGRATORS[method](system, y, t0, h, n_steps, sample, recorder, record_every, bar, wall0,
                                            **kwargs)
-        except CosimError as e:
+        except (CosimError, HydraulicsError, SimulationError) as e:
+            # an evaluation refused mid-step (a stage state the C models reject): the run
+            # diverged there; the rows recorded so far are kept
             done = 0
-            recorder.error = recorder.error or DivergenceError(str(e), t0, "hydraulics", math.nan)
+            t_last = float(recorder.block[recorder.n - 1, 0]) if recorder.n else t0
+            recorder.error = recorder.error or DivergenceError(f"stopped after t = {t_last:.6g} s: {e}", t_last,
+                                                               "evaluation", math.nan)
         recorder.flush()
     finally:
         bar.close()

@@ -79,3 +79,16 @@ def test_cosimulation_converges_to_the_monolithic_reference(reference, build_fmu
     assert order(steps, ep) > 0.8 and order(steps, ea) > 0.8, (ep, ea)
     assert ep[-1] < 0.005 * 80e5, ep
     assert math.isfinite(ea[-1]) and ea[-1] < 1e-4
+
+
+def test_compiled_rk4_loop_equals_the_python_loop():
+    # monolithic_rk4.c is the same RK4 over the same compiled evaluations as the readable
+    # Python loop: the trajectories agree to rounding, also when recording every 7th step
+    for every in (1, 7):
+        fast = run_monolithic(method="rk4", step=1e-3, duration=DURATION, inputs=STEP_INPUT, plots=False,
+                              progress=False, record_every=every)
+        slow = run_monolithic(method="rk4-python", step=1e-3, duration=DURATION, inputs=STEP_INPUT,
+                              plots=False, progress=False, record_every=every)
+        assert fast.columns == slow.columns and fast.data.shape == slow.data.shape
+        scale = np.maximum(np.max(np.abs(slow.data), axis=0), 1e-3)
+        assert np.max(np.abs(fast.data - slow.data) / scale) < 1e-12
