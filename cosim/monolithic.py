@@ -415,7 +415,6 @@ class _Recorder:
         row[self.c_F] = [hyd.get(n) for n in s.force_names]
         row[self.c_cmd] = command
         row[self.c_rec] = [hyd.get(n) for n in s.cs.record]
-        s.slave.get_outputs()
         if self.snapshot_times and t >= self.snapshot_times[0] - 1e-12:
             # the mechanics sit at y (the evaluation at y set them): draw the machine there
             self.snapshot_times.pop(0)
@@ -429,6 +428,7 @@ class _Recorder:
         if self.n == 0:
             return self.error is None
         if self.error is None:
+            self.s.slave.get_outputs()  # the live outputs of the last row, for the block-end checks
             self.error = self.s.cs._check_block(self.block, self.n, self.p_idx, self.p_min, self.p_max, self.cols)
         part = self.block[:self.n].copy()
         if self.error is not None:
