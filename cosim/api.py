@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 
 from .binding import Binding, binding_of
-from .errors import CosimError
+from .errors import CosimError, RunInterrupted
 from .fmu_cache import ensure_fmu
 from .inputs import Commands, read_commands_csv, step_input
 from .master import DEFAULT_SCHEME, CoSimulation, RunResult, Scheme, format_summary, write_summary
@@ -84,7 +84,9 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
     output_dir: if given, results.csv (written incrementally), summary.json and PNG plots.
     progress: progress bar on stderr (default: when stderr is a terminal).
     Returns a RunResult (columns, data, summary; .error holds a DivergenceError if the
-    run stopped early — its rows up to then are kept)."""
+    run stopped early — its rows up to then are kept). Ctrl-C raises RunInterrupted (a
+    KeyboardInterrupt) after results.csv, summary.json and the plots of the rows so far
+    are written; its ``result`` holds them."""
     model, binding, model_file = load_machine(model)
     commands = as_commands(inputs, binding)
     duration = binding.duration if duration is None else float(duration)
@@ -102,6 +104,7 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
 
     slave = FmuSlave(fmu_path)
     writer = None
+    interrupted = None
     try:
         cs = CoSimulation(model, binding, slave)
         cs.start(z0=z0, parameters=parameters, equilibrium=equilibrium)
@@ -115,6 +118,8 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
         try:
             result = cs.run(commands, duration, macro_step, scheme, writer=writer, progress=bar,
                             record_every=record_every, snapshot_times=snaps)
+        except RunInterrupted as stop:   # Ctrl-C: write what was computed, then stop the caller
+            result, interrupted = stop.result, stop
         finally:
             bar.close()
     finally:
@@ -130,6 +135,8 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
         if plots and result.data.shape[0] > 1:
             from .plots import plot_run
             result.files.update(plot_run(result, model, binding, out))
+    if interrupted is not None:
+        raise interrupted
     return result
 
 

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .errors import CosimError
+from .errors import CosimError, RunInterrupted
 
 EPILOG = """schemes: COUPLING[/FORCES][+CORRECTIONS] with COUPLING jacobi | gauss-seidel,
 FORCES hold | extrapolate (default extrapolate), CORRECTIONS 0-5 rollback re-iterations, e.g. gauss-seidel/extrapolate
@@ -141,6 +141,12 @@ def main(argv: list[str] | None = None) -> int:
     except CosimError as e:
         print(f"cosim: error: {e}", file=sys.stderr)
         return 2
+    except RunInterrupted as stop:
+        from .master import format_summary
+        print(format_summary(stop.result.summary))
+        print("files: " + ", ".join(str(p) for p in stop.result.files.values()))
+        print("cosim: interrupted; the results computed so far are written", file=sys.stderr)
+        return 130
     except KeyboardInterrupt:
         print("cosim: interrupted; results written so far are kept", file=sys.stderr)
         return 130

@@ -344,8 +344,9 @@ class PrescribedHydraulics:
         self.derivative_offsets = np.array([lib.hc_derivative_offset(i) for i in range(self.n)], np.uintp)
         self.input_offsets = np.array([lib.hc_variable_offset(hyd.table.index(n)) for n in hyd.input_names],
                                       np.uintp)
-        self._model = int(ffi.cast("uintptr_t", hyd._m))
-        self._function = int(ffi.cast("uintptr_t", ffi.addressof(lib, "model_derivatives")))
+        from .monolithic import _hydraulics_handles
+        handles = _hydraulics_handles(hyd)
+        self._model, self._function = handles["model"], handles["derivatives"]
         self._msg = ctypes.create_string_buffer(512)
 
     def inputs_at(self, t: float) -> np.ndarray:
@@ -620,8 +621,7 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
         if col is None and name in ref.columns:
             col = ref[name]
         inputs[:, j] = col if col is not None else hyd.get(name)
-    lim = binding.limits
-    p_max = crane.cs._value(lim.relief_pressure, init) + lim.pressure_margin if lim.relief_pressure else math.inf
+    p_max = crane.cs.pressure_limits()[1]
     p_pump = float(init.get("pump.p", hyd.get("pump.p")))
     cases = [dict(source=str(source), preset=binding.default_preset, initial_parameters=init, volume=v, method=m,
                   times=ref.time, table=inputs, p_max=p_max, pump_pressure=p_pump,

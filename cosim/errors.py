@@ -14,3 +14,13 @@ class DivergenceError(CosimError):
         self.time = time
         self.variable = variable
         self.value = value
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a run: the rows computed so far are written and flushed, and
+    ``result`` holds them with the summary ("stopped": "interrupted at t = …"). A
+    KeyboardInterrupt, so a loop or sweep over runs stops as the user asked."""
+
+    def __init__(self, result: "RunResult"):
+        super().__init__(result.summary.get("stopped", "interrupted"))
+        self.result = result

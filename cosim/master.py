@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from .binding import ActuatorBinding, Binding
-from .errors import CosimError, DivergenceError
+from .errors import CosimError, DivergenceError, RunInterrupted
 from .multibody import SimulationError
 from .inputs import Commands
 from .progress import Progress
@@ -156,7 +156,9 @@ class CoSimulation:
         self.static_forces = None
 
     # ---- start ------------------------------------------------------------
-    def _value(self, ref, parameters: dict) -> float:
+    def parameter_value(self, ref, parameters: dict) -> float:
+        """A binding value that is a number or the name of an FMU parameter: the value set
+        in ``parameters`` if there, else the FMU's start value."""
         if isinstance(ref, str):
             return float(parameters.get(ref, self.slave.start_value(ref)))
         return float(ref)
@@ -202,14 +204,14 @@ class CoSimulation:
                 else:
                     unknown, other = eq.pull, eq.push
                 if other and eq.other is not None:
-                    params[other] = self._value(eq.other, params)
+                    params[other] = self.parameter_value(eq.other, params)
                 solve[j] = unknown
         if not solve:
             self._initialize(params)
             self.initial_parameters = params
             return
         target = self.static_forces
-        guess = {j: self._value(name, params) for j, name in solve.items()}
+        guess = {j: self.parameter_value(name, params) for j, name in solve.items()}
         forces_at = {}
         p_prev, F_prev = None, None
         for iteration in range(8):
@@ -234,6 +236,15 @@ class CoSimulation:
             self.slave.reset()
         raise CosimError(f"{self.binding.source}: could not find initial pressures that hold the start pose "
                          f"(static forces {target} N, FMU forces {F} N)")
+
+    def pressure_limits(self) -> tuple[float, float]:
+        """(cavitation floor, relief + margin) in Pa from the binding's [cosim.limits] and the
+        start parameters; the divergence checks of every run of this machine use them."""
+        lim = self.binding.limits
+        p_min = self.parameter_value(lim.min_pressure, self.initial_parameters)
+        p_max = (self.parameter_value(lim.relief_pressure, self.initial_parameters) + lim.pressure_margin
+                 if lim.relief_pressure is not None else math.inf)
+        return p_min, p_max
 
     def _initialize(self, params: dict) -> np.ndarray:
         s = self.slave
@@ -308,14 +319,13 @@ class CoSimulation:
         o_x = 1 + 2 * n_dof
         o_v, o_F = o_x + na, o_x + 2 * na
         o_c = o_F + na + len(self.record)   # forces and recorded outputs: one copy of the FMU buffer
+        # rows are checked and flushed per block: at most every 0.2 s simulated, so a large
+        # macro step still stops soon after a pressure leaves its range
+        block_steps = max(1, min(block_steps, int(0.2 / (H * record_every))))
         block = np.empty((block_steps, nc))
         block_k = np.zeros(block_steps, dtype=np.intp)  # macro-step index of each row
         kept = [] if keep_in_memory else None
-        p_idx = np.array(self.pressure_index, dtype=int)
-        lim = self.binding.limits
-        p_min = self._value(lim.min_pressure, self.initial_parameters)
-        p_max = (self._value(lim.relief_pressure, self.initial_parameters) + lim.pressure_margin
-                 if lim.relief_pressure is not None else math.inf)
+        p_min, p_max = self.pressure_limits()
         hold = scheme.forces == "hold"
         gauss_seidel = scheme.coupling == "gauss-seidel"
         corrections = scheme.corrections
@@ -356,6 +366,7 @@ class CoSimulation:
             block[:n, o_c:] = cmd[ks]
 
         t_list = times.tolist()
+        interrupted = False
         wall0 = time.perf_counter()
         n_in_block = 0
         k_done = 0
@@ -427,7 +438,7 @@ class CoSimulation:
                     n_in_block += 1
                     if n_in_block == block_steps:
                         finish(n_in_block)
-                        error = self._check_block(block, n_in_block, p_idx, p_min, p_max, cols)
+                        error = self.check_rows(block[:n_in_block], cols, p_min, p_max)
                         self._flush(block, n_in_block, writer, kept)
                         n_in_block = 0
                         if error:
@@ -439,20 +450,23 @@ class CoSimulation:
                     snapshots.append((float(times[k_done]), sim.marker_positions(), sim.body_poses()))
             else:
                 finish(n_in_block)
-                error = self._check_block(block, n_in_block, p_idx, p_min, p_max, cols)
+                error = self.check_rows(block[:n_in_block], cols, p_min, p_max)
         except KeyboardInterrupt:
             finish(n_in_block)
             self._flush(block, n_in_block, writer, kept)
             n_in_block = 0
-            raise
+            interrupted = True
         except (CosimError, SimulationError) as e:
-            # an FMU call or a mechanics step failed: keep what was computed, say when
+            # an FMU call or a mechanics step failed: keep what was computed, say when. The
+            # rows since the last check usually show the cause first (a pressure that left
+            # its range before the state became non-finite): name that if so.
             finish(n_in_block)
+            t_fail = float(times[k_done])
+            error = self.check_rows(block[:n_in_block], cols, p_min, p_max) or DivergenceError(
+                f"stopped at t = {t_fail:.6g} s: {e}", t_fail,
+                "fmu" if isinstance(e, CosimError) else "mechanics", math.nan)
             self._flush(block, n_in_block, writer, kept)
             n_in_block = 0
-            t_fail = float(times[k_done])
-            error = DivergenceError(f"stopped at t = {t_fail:.6g} s: {e}", t_fail,
-                                    "fmu" if isinstance(e, CosimError) else "mechanics", math.nan)
         finally:
             if n_in_block:
                 finish(n_in_block)
@@ -460,8 +474,12 @@ class CoSimulation:
         wall = time.perf_counter() - wall0
         data = np.concatenate(kept) if kept else np.zeros((0, nc))
         simulated = float(times[k_done] - t0)
-        summary = self._summary(cols, data, simulated, wall, k_done, H, scheme, commands, error)
-        return RunResult(cols, data, summary, error=error, snapshots=snapshots)
+        summary = self.summarize(cols, data, simulated, wall, k_done, H, scheme.name, commands, error)
+        result = RunResult(cols, data, summary, error=error, snapshots=snapshots)
+        if interrupted:
+            summary["stopped"] = f"interrupted at t = {t0 + simulated:.6g} s"
+            raise RunInterrupted(result)
+        return result
 
     def _flush(self, block, n, writer, kept):
         if n == 0:
@@ -472,27 +490,33 @@ class CoSimulation:
         if kept is not None:
             kept.append(part)
 
-    def _check_block(self, block, n, p_idx, p_min, p_max, cols) -> DivergenceError | None:
-        """Divergence checks once per block of rows: NaN/inf anywhere, pressures outside
-        [cavitation floor, relief + margin], the closed-loop constraint violation."""
-        b = block[:n]
+    def check_rows(self, b: np.ndarray, cols: list[str], p_min: float, p_max: float) -> DivergenceError | None:
+        """Divergence checks of a block of result rows b (columns ``cols``; the FMU outputs and
+        the mechanics at the block's last row): NaN/inf anywhere, pressures outside
+        [p_min, p_max] = [cavitation floor, relief + margin] (``pressure_limits``), the
+        closed-loop constraint violation. The first offending row names time and variable."""
+        if b.shape[0] == 0:
+            return None
         bad = ~np.isfinite(b)
         if bad.any():
             r, c = np.argwhere(bad)[0]
             return DivergenceError(f"diverged at t = {b[r, 0]:.6g} s: {cols[c]} is {b[r, c]}",
                                    float(b[r, 0]), cols[c], float(b[r, c]))
-        if p_idx.size:
+        if self.pressure_names:
+            first = None  # (row, name): the earliest row where any recorded pressure is out of range
             for name in self.pressure_names:
                 if name in self.record:
-                    c = cols.index(name)
-                    p = b[:, c]
+                    p = b[:, cols.index(name)]
                     out_of = np.nonzero((p < p_min * (1 - 1e-9)) | (p > p_max))[0]
-                    if out_of.size:
-                        r = out_of[0]
-                        return DivergenceError(
-                            f"diverged at t = {b[r, 0]:.6g} s: {name} = {p[r] / 1e5:.5g} bar is outside "
-                            f"[{p_min / 1e5:g}, {p_max / 1e5:g}] bar (cavitation floor, relief + margin)",
-                            float(b[r, 0]), name, float(p[r]))
+                    if out_of.size and (first is None or out_of[0] < first[0]):
+                        first = (int(out_of[0]), name)
+            if first is not None:
+                r, name = first
+                p = float(b[r, cols.index(name)])
+                return DivergenceError(
+                    f"diverged at t = {b[r, 0]:.6g} s: {name} = {p / 1e5:.5g} bar is outside "
+                    f"[{p_min / 1e5:g}, {p_max / 1e5:g}] bar (cavitation floor, relief + margin)",
+                    float(b[r, 0]), name, p)
             # pressures not recorded are checked at the block end from the live buffer
             for name, j in zip(self.pressure_names, self.pressure_index):
                 if name not in self.record:
@@ -508,9 +532,10 @@ class CoSimulation:
                                    float(b[-1, 0]), "constraint violation", violation)
         return None
 
-    def _summary(self, cols, data, simulated, wall, steps, H, scheme, commands, error) -> dict:
+    def summarize(self, cols, data, simulated, wall, steps, H, scheme: str, commands, error) -> dict:
+        """The run summary (summary.json, format_summary): timing, peak and final values."""
         s = {"simulated_time_s": simulated, "wall_time_s": wall, "macro_steps": steps,
-             "macro_step_s": H, "scheme": scheme.name, "input": commands.description,
+             "macro_step_s": H, "scheme": scheme, "input": commands.description,
              "real_time_factor": simulated / wall if wall > 0 else math.inf,
              "us_per_macro_step": 1e6 * wall / steps if steps else math.nan,
              "fmu": str(self.slave.path), "stopped": None if error is None else str(error)}

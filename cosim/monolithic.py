@@ -49,7 +49,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .errors import CosimError, DivergenceError
+from .errors import CosimError, DivergenceError, RunInterrupted
 from .master import CoSimulation, RunResult, write_summary
 from .progress import Progress
 from .results import ResultsWriter
@@ -169,10 +169,10 @@ class CompiledSlave:
             raise CosimError(f"hydraulics {self.path.name}: {e}") from None
 
     def save_state(self) -> None:
-        self._saved = self.model._values.copy()
+        self._saved = _hydraulics_values(self.model).copy()
 
     def restore_state(self) -> None:
-        self.model._values[:] = self._saved
+        _hydraulics_values(self.model)[:] = self._saved
 
     @property
     def can_rollback(self) -> bool:
@@ -231,9 +231,7 @@ class MonolithicSystem:
         """Static-equilibrium start of the co-simulation (CoSimulation.start) → y0."""
         self.cs.start(z0=z0, parameters=parameters, equilibrium=equilibrium)
         self.u[:] = [self.hyd.get(n) for n in self.hyd.input_names]
-        lim = self.binding.limits
-        if lim.relief_pressure is not None:
-            self.p_state_max = self.cs._value(lim.relief_pressure, self.cs.initial_parameters) + lim.pressure_margin
+        self.p_state_max = self.cs.pressure_limits()[1]
         y0 = np.concatenate([np.asarray(self.sim.z, float), np.asarray(self.sim.zd, float), self.hyd.state])
         self.t0 = float(self.sim.t)
         return y0
@@ -309,6 +307,34 @@ def compiled_library(source: Path):
     return _LIBRARIES[source]
 
 
+# --------------------------------------------------------------------------- private handles
+# The compiled loops need the raw C pointers of the multibody Simulator and of the
+# hydraulics binding, which neither exposes publicly (cosim/multibody and hydraulics_c
+# are other components; their owners keep these names stable). Every use of those
+# private attributes is in the three functions below, nowhere else in this package.
+def _multibody_handles(sim) -> dict:
+    """Addresses of the Simulator's C model, settings and data, its kernel functions
+    mbs_update_elements / mbs_accelerations, and its augmented-Lagrangian penalty alpha."""
+    ffi, lib = sim._ffi, sim._lib
+    addr = lambda x: int(ffi.cast("uintptr_t", x))  # noqa: E731
+    return {"model": addr(sim._c_model), "settings": addr(sim._c_settings), "data": addr(sim._c_data),
+            "update_elements": addr(ffi.addressof(lib, "mbs_update_elements")),
+            "accelerations": addr(ffi.addressof(lib, "mbs_accelerations")),
+            "alpha": float(sim._c_settings.alpha)}
+
+
+def _hydraulics_handles(hyd) -> dict:
+    """Address of the binding's ModelData and of its model_derivatives function."""
+    ffi, lib = hyd.ffi, hyd.lib
+    return {"model": int(ffi.cast("uintptr_t", hyd._m)),
+            "derivatives": int(ffi.cast("uintptr_t", ffi.addressof(lib, "model_derivatives")))}
+
+
+def _hydraulics_values(hyd) -> np.ndarray:
+    """The binding's whole ModelData as a writable float64 view (state save/restore)."""
+    return hyd._values
+
+
 class CompiledRK4:
     """cosim/monolithic_rk4.c bound to one MonolithicSystem: the RK4 loop in C over the
     multibody kernel's and the hydraulics' own compiled functions."""
@@ -324,15 +350,13 @@ class CompiledRK4:
         self.f = f
         self.s = system
         sim, hyd = system.sim, system.hyd
-        mffi, mlib = sim._ffi, sim._lib
-        addr = lambda ffi, x: int(ffi.cast("uintptr_t", x))  # noqa: E731
-        self.mb = (addr(mffi, sim._c_model), addr(mffi, sim._c_settings), addr(mffi, sim._c_data),
-                   addr(mffi, mffi.addressof(mlib, "mbs_update_elements")),
-                   addr(mffi, mffi.addressof(mlib, "mbs_accelerations")))
+        mb = _multibody_handles(sim)
+        self.mb = (mb["model"], mb["settings"], mb["data"], mb["update_elements"], mb["accelerations"])
         self.z_buf, self.zd_buf = sim.z, sim.zd
         self.act_length, self.act_rate = sim.actuator_length, sim.actuator_rate
-        hffi, hlib = hyd.ffi, hyd.lib
-        self.hyd = (addr(hffi, hyd._m), addr(hffi, hffi.addressof(hlib, "model_derivatives")))
+        hlib = hyd.lib
+        hh = _hydraulics_handles(hyd)
+        self.hyd = (hh["model"], hh["derivatives"])
         nh = len(hyd.state_names)
         self.state_offsets = np.array([hlib.hc_state_offset(i) for i in range(nh)], np.uintp)
         self.derivative_offsets = np.array([hlib.hc_derivative_offset(i) for i in range(nh)], np.uintp)
@@ -386,11 +410,7 @@ class _Recorder:
         self.block = np.empty((block_steps, len(self.cols)))
         self.n = 0
         self.kept: list[np.ndarray] = []
-        self.p_idx = np.array(cs.pressure_index, dtype=int)
-        lim = system.binding.limits
-        self.p_min = cs._value(lim.min_pressure, cs.initial_parameters)
-        self.p_max = (cs._value(lim.relief_pressure, cs.initial_parameters) + lim.pressure_margin
-                      if lim.relief_pressure is not None else math.inf)
+        self.p_min, self.p_max = cs.pressure_limits()
         self.error: DivergenceError | None = None
         # column positions by name (the co-simulation's layout, whatever its order)
         col = {c: i for i, c in enumerate(self.cols)}
@@ -429,7 +449,7 @@ class _Recorder:
             return self.error is None
         if self.error is None:
             self.s.slave.get_outputs()  # the live outputs of the last row, for the block-end checks
-            self.error = self.s.cs._check_block(self.block, self.n, self.p_idx, self.p_min, self.p_max, self.cols)
+            self.error = self.s.cs.check_rows(self.block[:self.n], self.cols, self.p_min, self.p_max)
         part = self.block[:self.n].copy()
         if self.error is not None:
             # keep the rows up to the failure
@@ -566,7 +586,7 @@ class _Trapezoidal:
         model = system.model
         self.nr = model.n_cut_rows
         self.lam = np.zeros(self.nr)
-        self.alpha = float(system.sim._c_settings.alpha) if self.nr else 0.0
+        self.alpha = _multibody_handles(system.sim)["alpha"] if self.nr else 0.0
         self.scale = np.concatenate([np.ones(system.nd), system.nominal])
 
     def residual(self, w, t1, h, z0, zd0, zdd0, xh0, g0, c1):
@@ -839,6 +859,7 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
     show = sys.stderr.isatty() if progress is None else bool(progress)
     bar = Progress(duration, label=f"monolithic {method} ", enabled=show)
     wall0 = time.perf_counter()
+    interrupted = False
     try:
         c0 = sample(t0)[0]
         system.outputs_at(t0, y, c0)
@@ -857,6 +878,9 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
             t_last = float(recorder.block[recorder.n - 1, 0]) if recorder.n else t0
             recorder.error = recorder.error or DivergenceError(f"stopped after t = {t_last:.6g} s: {e}", t_last,
                                                                "evaluation", math.nan)
+        except KeyboardInterrupt:  # Ctrl-C: keep the rows so far, write the files, then stop the caller
+            interrupted = True
+            done = 0  # counted from the rows kept, below
         recorder.flush()
     finally:
         bar.close()
@@ -866,11 +890,14 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
     data = recorder.data()
     error = recorder.error
     simulated = float(data[-1, 0] - t0) if data.shape[0] else 0.0
+    if interrupted:
+        done = int(round(simulated / h))
     label = method if method != "reference" else f"reference ({reference_method}, rtol {rtol:g})"
-    from .master import Scheme
-    summary = system.cs._summary(recorder.cols, data, simulated, wall, max(done, 1), h, Scheme(), commands, error)
+    summary = system.cs.summarize(recorder.cols, data, simulated, wall, max(done, 1), h, f"monolithic {label}",
+                                  commands, error)
     summary.pop("fmu", None)
-    summary["scheme"] = f"monolithic {label}"
+    if interrupted:
+        summary["stopped"] = f"interrupted at t = {t0 + simulated:.6g} s"
     summary["coupling"] = "monolithic"
     summary["method"] = method
     summary["hydraulics"] = str(system.slave.path)
@@ -889,6 +916,8 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
         if plots and data.shape[0] > 1:
             from .plots import plot_run
             result.files.update(plot_run(result, system.model, binding, out))
+    if interrupted:
+        raise RunInterrupted(result)
     return result
 
 

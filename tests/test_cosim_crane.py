@@ -153,3 +153,49 @@ def test_unknown_fmu_variable_in_the_binding_is_named(oil_fmus):
     model.extra["cosim"]["actuators"][0]["force"] = "lift.Force"
     with pytest.raises(cosim.CosimError, match="no variable 'lift.Force'.*close matches: lift.F"):
         cosim.run_cosim(model, fmu=oil_fmus["oil-1.9"], duration=0.1, progress=False)
+
+
+def test_a_run_that_blows_up_names_the_pressure_that_left_its_range_first(oil_fmus, tmp_path):
+    """jacobi/hold at a 70 ms macro step is violently unstable: the pressures leave
+    [cavitation floor, relief + margin] before the mechanics' state becomes non-finite.
+    The stop must name that first offending pressure and its time, and keep the rows."""
+    r = cosim.run_cosim(fmu=oil_fmus["oil-1.9"], macro_step=0.07, duration=2.0, scheme="jacobi/hold",
+                        progress=False, output_dir=tmp_path, plots=False)
+    assert isinstance(r.error, cosim.DivergenceError)
+    kept = read_results(tmp_path / "results.csv")
+    assert r.error.variable in ("lift.pA", "lift.pB", "tilt.pA", "tilt.pB")
+    row = int(np.argmin(np.abs(kept["time"] - r.error.time)))
+    assert kept[r.error.variable][row] == pytest.approx(r.error.value, rel=1e-9)
+    assert not (CAVITATION_FLOOR <= r.error.value <= RELIEF + 100e5)
+    # the first row where any pressure is out of range is the one named
+    p = np.column_stack([kept[n] for n in ("lift.pA", "lift.pB", "tilt.pA", "tilt.pB")])
+    first = np.nonzero(np.any((p < CAVITATION_FLOOR * (1 - 1e-9)) | (p > RELIEF + 100e5), axis=1))[0][0]
+    assert kept["time"][first] == pytest.approx(r.error.time)
+
+
+def test_ctrl_c_keeps_the_rows_and_writes_the_summary(oil_fmus, tmp_path, monkeypatch):
+    """A KeyboardInterrupt mid-run (here raised by the progress bar's 3rd update, i.e.
+    after 3 blocks of 200 rows, t = 0 … 0.599 s) stops the run as RunInterrupted: results.csv holds
+    every row up to then, summary.json says where it stopped."""
+    import json
+
+    import cosim.api
+    from cosim.progress import Progress
+
+    class Interrupting(Progress):
+        calls = 0
+
+        def update(self, *a, **k):
+            type(self).calls += 1
+            if type(self).calls == 3:
+                raise KeyboardInterrupt
+            return super().update(*a, **k)
+
+    monkeypatch.setattr(cosim.api, "Progress", Interrupting)
+    with pytest.raises(cosim.RunInterrupted) as stop:
+        cosim.run_cosim(fmu=oil_fmus["oil-1.9"], duration=5.0, output_dir=tmp_path, plots=False, progress=True)
+    kept = read_results(tmp_path / "results.csv")
+    assert np.allclose(kept["time"], 1e-3 * np.arange(600))
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["stopped"] == "interrupted at t = 0.599 s" and summary["simulated_time_s"] == pytest.approx(0.599)
+    assert stop.value.result.data.shape[0] == 600
