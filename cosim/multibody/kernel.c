@@ -537,6 +537,41 @@ static void add_phiz_transpose(const mbs_model *m, const mbs_data *d, const doub
     }
 }
 
+/* The W-orthogonal projection onto Phi_z x + offset = 0 with the factor L of the
+ * penalized matrix T = W + kappa Phi_z^T Phi_z: solve T x = rhs0 - Phi_z^T s, starting
+ * from s = kappa offset (the single projection of seed 000 / notes/multibody.md), then
+ * s <- s + kappa (Phi_z x + offset) until the constraint holds to proj_tol. The single
+ * solve leaves a residual of about W / (kappa |Phi_z|^2) of the unprojected one: small
+ * with kappa = alpha in the RK4 projection, but with alpha h^2/4 in the trapezoidal rule
+ * (2.5 at alpha = 1e7, h = 1 ms) a light mechanism keeps ~1e-4 of its velocity
+ * violation. The iterations (an augmented Lagrangian on the projection, one
+ * back-substitution each) remove it; their fixed point is the exact projection. */
+static void iterated_projection(const mbs_model *m, const mbs_settings *s, mbs_data *d, const double *L,
+                                const double *rhs0, const double *offset, double kappa, double *x)
+{
+    int nd = m->n_dof, nr = m->n_cut_rows;
+    double *sigma = d->work + 20 * nd + 2 * nr, *residual = sigma + nr;
+    for (int r = 0; r < nr; r++) sigma[r] = offset ? kappa * offset[r] : 0.0;
+    double previous = INFINITY;
+    for (int it = 0;; it++) {
+        memcpy(x, rhs0, nd * sizeof(double));
+        add_phiz_transpose(m, d, sigma, -1.0, x);
+        cholesky_solve(L, nd, x);
+        double worst = 0.0;
+        for (int r = 0; r < nr; r++) {
+            const double *row = d->Phiz + nd * r;
+            double value = offset ? offset[r] : 0.0;
+            for (int k = 0; k < nd; k++) value += row[k] * x[k];
+            residual[r] = value;
+            worst = fmax(worst, fabs(value));
+        }
+        /* stop when met, after proj_max_iter refinements, or when rounding stalls it */
+        if (worst <= s->proj_tol || it >= s->proj_max_iter || !(worst < previous)) break;
+        previous = worst;
+        for (int r = 0; r < nr; r++) sigma[r] += kappa * residual[r];
+    }
+}
+
 /* Accelerations: (M + a Phi_z^T Phi_z) zdd = Q - a Phi_z^T (dot(Phi_z) zd + 2 xi w Phi_dot + w^2 Phi) - Phi_z^T lambda,
  * lambda <- lambda + a (Phi_ddot + 2 xi w Phi_dot + w^2 Phi) (augmented Lagrangian, notes/multibody.md). */
 int mbs_accelerations(const mbs_model *m, const mbs_settings *s, mbs_data *d,
@@ -587,7 +622,7 @@ int mbs_accelerations(const mbs_model *m, const mbs_settings *s, mbs_data *d,
 
 /* Mass-orthogonal projections after a step (notes/multibody.md):
  * positions (M + a Phi_z^T Phi_z) dz = -a Phi_z^T Phi, iterated; then velocities
- * (M + a Phi_z^T Phi_z) zd = M zd*. */
+ * (M + a Phi_z^T Phi_z) zd = M zd*, iterated to Phi_z zd = 0 (iterated_projection). */
 int mbs_project(const mbs_model *m, const mbs_settings *s, mbs_data *d)
 {
     int nd = m->n_dof, nr = m->n_cut_rows;
@@ -609,14 +644,13 @@ int mbs_project(const mbs_model *m, const mbs_settings *s, mbs_data *d)
     }
     penalized_mass(m, s, d, d->A, 1.0);
     if (cholesky(d->A, nd)) return MBS_ERR_NOT_POSITIVE_DEFINITE;
-    double *rhs = d->work;
+    double *rhs = d->work + nd;   /* M zd*; the RK4 stage vectors there are spent */
     for (int i = 0; i < nd; i++) {
         double sum = 0.0;
         for (int j = 0; j < nd; j++) sum += d->M[nd * i + j] * d->zd[j];
         rhs[i] = sum;
     }
-    cholesky_solve(d->A, nd, rhs);
-    memcpy(d->zd, rhs, nd * sizeof(double));
+    iterated_projection(m, s, d, d->A, rhs, NULL, s->alpha, d->zd);
     return converged ? MBS_OK : MBS_ERR_PROJECTION;
 }
 
@@ -779,7 +813,8 @@ int mbs_step_trapezoidal(const mbs_model *m, const mbs_settings *s, mbs_data *d,
     if (nr > 0) {
         /* velocity and acceleration projections with the tangent T and
          * W = T - h^2/4 a Phi_z^T Phi_z (= M + h/2 C + h^2/4 K):
-         * T zd = W zd*,  T zdd = W zdd* - h^2/4 a Phi_z^T dot(Phi_z) zd */
+         * T zd = W zd*,  T zdd = W zdd* - h^2/4 a Phi_z^T dot(Phi_z) zd, each iterated to the
+         * exact projection (iterated_projection) */
         mbs_evaluate(m, d, d->z, d->zd, d->actuator_force, MBS_EVAL_MASS | MBS_EVAL_FORCE | MBS_EVAL_CONSTRAINTS);
         analytic_tangent(m, s, d, h, d->T);
         memcpy(d->W, d->T, nd * nd * sizeof(double));
@@ -796,17 +831,14 @@ int mbs_step_trapezoidal(const mbs_model *m, const mbs_settings *s, mbs_data *d,
             for (int j = 0; j < nd; j++) sum += d->W[nd * i + j] * d->zd[j];
             fp[i] = sum;
         }
-        cholesky_solve(d->A, nd, fp);
-        memcpy(d->zd, fp, nd * sizeof(double));
+        iterated_projection(m, s, d, d->A, fp, NULL, a, d->zd);
         mbs_evaluate(m, d, d->z, d->zd, d->actuator_force, MBS_EVAL_CONSTRAINTS);
         for (int i = 0; i < nd; i++) {
             double sum = 0.0;
             for (int j = 0; j < nd; j++) sum += d->W[nd * i + j] * d->zdd[j];
             fp[i] = sum;
         }
-        add_phiz_transpose(m, d, d->Phizd_zd, -a, fp);
-        cholesky_solve(d->A, nd, fp);
-        memcpy(d->zdd, fp, nd * sizeof(double));
+        iterated_projection(m, s, d, d->A, fp, d->Phizd_zd, a, d->zdd);
     }
     d->t[0] += h;
     d->zdd_valid = 1;
