@@ -69,7 +69,7 @@ def find_table(model: str | os.PathLike) -> ModelTable:
         return load_table(known[text])
     close = difflib.get_close_matches(text, list(known), n=3)
     hint = f"; did you mean {', '.join(close)}?" if close else ""
-    raise TableError(f"unknown model {text!r}{hint} Known models: {', '.join(sorted(known)) or 'none'}; "
+    raise TableError(f"unknown model {text!r}{hint}; known models: {', '.join(sorted(known)) or 'none'}, "
                      "or give the path of a variable-table .toml")
 
 
@@ -195,6 +195,50 @@ def stage_fmu(table: ModelTable, applied: dict[str, float], preset: str | None, 
     return guid
 
 
+def check_initialization(root: Path, identifier: str, guid: str) -> None:
+    """Instantiate the staged binary and initialize it with its start values.
+
+    The per-variable ranges are checked from the table before compiling; the
+    cross-checks (lift.x within lift.stroke, pump.reliefPressure >= pump.p, ...)
+    live once, in the model's C model_initialize. Running it here turns an FMU
+    that could never initialize into a TableError with the model's own reason.
+    """
+    from fmpy.fmi2 import FMU2Slave
+
+    from .validate import recording_callbacks
+
+    messages: list = []
+    fmu = FMU2Slave(guid=guid, unzipDirectory=str(root), modelIdentifier=identifier,
+                    instanceName="fmu-build-check")
+    try:
+        fmu.instantiate(callbacks=recording_callbacks(messages))
+    except Exception as e:
+        fmu.freeLibrary()
+        raise BuildError(f"the built binary does not instantiate: {e} {messages[-1:]}") from None
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+    except Exception:
+        reasons = [m for _, category, m in messages if category == "logStatusError"]
+        reason = reasons[-1].split(": ", 1)[-1] if reasons else "model_initialize failed"
+        raise TableError(f"the start values are inconsistent, the FMU could not initialize: {reason}") from None
+    finally:
+        fmu.freeInstance()
+
+
+def _output_folder(output_dir: Path) -> Path:
+    """The output folder, refused early if it is a file or cannot be written."""
+    existing = output_dir
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise BuildError(f"output folder {output_dir}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise BuildError(f"output folder {output_dir}: {existing} is not writable")
+    return existing
+
+
 def _zip_folder(folder: Path, target: Path) -> None:
     with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as archive:
         for path in sorted(folder.rglob("*")):
@@ -220,16 +264,31 @@ def build_fmu(model: str | os.PathLike, output_dir: str | os.PathLike, values: d
         raise TableError(f"FMU name {name!r} must be a file name ending in .fmu")
     find_compiler()  # fail before any work
     output_dir = Path(output_dir)
+    existing = _output_folder(output_dir)
     with tempfile.TemporaryDirectory(prefix="fmu-build-") as tmp:
         staged = Path(tmp) / "fmu"
-        stage_fmu(table, applied, preset, staged)
+        guid = stage_fmu(table, applied, preset, staged)
+        check_initialization(staged, table.identifier, guid)
         archive = Path(tmp) / name
         _zip_folder(staged, archive)
-        output_dir.mkdir(parents=True, exist_ok=True)
         partial = output_dir / f".{name}.partial-{os.getpid()}"
         try:
+            output_dir.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(archive, partial)
             os.replace(partial, output_dir / name)  # atomic within one folder
+        except OSError as e:
+            _remove_created_folders(output_dir, existing)
+            raise BuildError(f"cannot write {output_dir / name}: {e.strerror or e}") from None
         finally:
             partial.unlink(missing_ok=True)
     return output_dir / name
+
+
+def _remove_created_folders(folder: Path, existing: Path) -> None:
+    """Remove the (empty) folders between existing and folder that this build created."""
+    while folder != existing and folder.is_dir():
+        try:
+            folder.rmdir()
+        except OSError:
+            return
+        folder = folder.parent

@@ -110,6 +110,8 @@ class Variable:
             raise TableError(f"{self.name}: {value} is not a finite number{self.range_text()}")
         if self.type in ("Integer", "Boolean") and value != int(value):
             raise TableError(f"{self.name}: must be a whole number{self.range_text()}, got {value}")
+        if self.type == "Boolean" and value not in (0, 1):
+            raise TableError(f"{self.name} = {value:g} is not a Boolean{self.range_text()}")
         if (self.min is not None and value < self.min) or (self.max is not None and value > self.max):
             raise TableError(f"{self.name} = {value:g} is out of range{self.range_text()}")
 

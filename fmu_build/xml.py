@@ -216,8 +216,8 @@ GUID <code>{e(guid)}</code>. All values are in SI units, pressures absolute; dis
 <p>Preset: {e(preset) if preset else "none"}. Start values changed from the table:</p><ul>{built}</ul>
 <p>Presets the table defines:</p><ul>{presets}</ul>
 <p>Continuous states (Model Exchange state vector order): {states}. Default experiment: {experiment}.</p>
-<p>Co-Simulation: each <code>fmi2DoStep</code> advances the model's own fixed-step integrator; inputs are held
-constant over the step. Model Exchange: no event indicators. FMU state get/set and serialization are supported;
+<p>Co-Simulation: each <code>fmi2DoStep</code> advances the model's own fixed-step integrator with the inputs
+given at the start of the step, held over it as each input's description says. Model Exchange: no event indicators. FMU state get/set and serialization are supported;
 directional derivatives are not.</p>
 <h2>Variables</h2>
 <table>

@@ -19,9 +19,10 @@
  * RK4 is stable for h |lambda| < 2.78, i.e. h < 2.2 ms; with h = 2.5e-4 s,
  * h |lambda| = 0.32 even in that worst case, the RK4 error per step of that mode,
  * (h lambda)^5/120 ~ 3e-5, is negligible, and a 1 ms macro step costs 4 sub-steps.
- * Measured (tests/test_hydraulics_circuit.py): over 0.1 s of an opening valve with
- * a moving rod the pressure error is 3e-2 Pa at h = 1 ms and 1e-4 Pa at 2.5e-4 s,
- * shrinking 16x per halving. The spools (1/tau = 10 1/s) are far slower. In
+ * Measured (the scene of tests/test_hydraulics_circuit.py, rk4_scene): 0.1 s of an
+ * opening valve with a moving rod, against a 3.125e-5 s reference, the chamber-pressure
+ * error at 0.1 s is 3e-2 Pa at h = 1 ms and 1e-4 Pa at 2.5e-4 s (largest along the run:
+ * 0.45 Pa and 1.7e-3 Pa), shrinking 16x per halving. The spools (1/tau = 10 1/s) are far slower. In
  * singular-perturbation mode the supply node adds no eigenvalue; in lumped mode
  * with the default 1 cm3 node it adds ~1.3e6 1/s and needs h < ~2 us, which
  * model_do_step checks and reports.

@@ -67,13 +67,27 @@ static int check_inputs(const ModelData *m, char *msg, size_t msg_len) {
     return 0;
 }
 
+/* State names in jib_state_to_vector order, for messages. */
+static const char *const state_names[JIB_N_STATES] = { "lift.pA", "lift.pB", "lift.spool", "tilt.pA",
+                                                       "tilt.pB", "tilt.spool", "supply.p" };
+
 static int check_states(const ModelData *m, char *msg, size_t msg_len) {
     double y[JIB_N_STATES];
-    static const char *names[JIB_N_STATES] = { "lift.pA", "lift.pB", "lift.spool", "tilt.pA",
-                                               "tilt.pB", "tilt.spool", "supply.p" };
     jib_state_to_vector(&m->state, y);
     for (int i = 0; i < JIB_N_STATES; i++)
-        if (!isfinite(y[i])) FAIL("state %s = %g is not a finite number", names[i], y[i]);
+        if (!isfinite(y[i])) FAIL("state %s = %g is not a finite number", state_names[i], y[i]);
+    return 0;
+}
+
+/* Finite states can still give non-finite rates (e.g. a spool state of 1e308
+ * divided by tau_v): report it instead of handing inf or NaN to the solver. */
+static int check_rates(const ModelData *m, char *msg, size_t msg_len) {
+    double y[JIB_N_STATES];
+    jib_state_to_vector(&m->der, y);
+    for (int i = 0; i < JIB_N_STATES; i++)
+        if (!isfinite(y[i])) FAIL("der(%s) = %g is not finite for the given states", state_names[i], y[i]);
+    if (!isfinite(m->out.lift.F) || !isfinite(m->out.tilt.F))
+        FAIL("rod force lift.F = %g N / tilt.F = %g N is not finite", m->out.lift.F, m->out.tilt.F);
     return 0;
 }
 
@@ -99,7 +113,7 @@ int model_derivatives(ModelData *m, double t, char *msg, size_t msg_len) {
     if (jib_circuit_evaluate(&m->par, &m->in, &m->state, &m->der, &m->out) != 0)
         FAIL("supply-node flow balance has no root in [oil.cavitationPressure, max pressure] (supply.p = %g Pa)",
              m->state.supply_p);
-    return 0;
+    return check_rates(m, msg, msg_len);
 }
 
 int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
@@ -108,12 +122,19 @@ int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
     if (check_inputs(m, msg, msg_len) || check_states(m, msg, msg_len)) return 1;
     const double lambda = jib_stiffest_eigenvalue(&m->par);
     const double step = m->solver.internal_step < h ? m->solver.internal_step : h;
-    if (step * lambda > RK4_STABILITY_LIMIT)
-        FAIL("solver.internalStep = %g s exceeds the RK4 stability limit %.3g s of the stiffest volume "
-             "(|lambda| = %.3g 1/s%s); use a smaller step", m->solver.internal_step,
-             RK4_STABILITY_LIMIT / lambda, lambda,
-             lround(m->par.supply_node.method) == SMALL_VOLUME_LUMPED
-                 ? ", lumped supply node: supply.V small, consider supply.method = 1" : "");
+    if (step * lambda > RK4_STABILITY_LIMIT) {
+        /* Name the volume that sets the limit: the lumped supply node, or a chamber. */
+        JibCircuitParams chambers_only = m->par;
+        chambers_only.supply_node.method = SMALL_VOLUME_SINGULAR_PERTURBATION;
+        const int node_limits = jib_stiffest_eigenvalue(&chambers_only) < lambda;
+        FAIL("solver.internalStep = %g s is beyond the RK4 stability limit of this circuit; allowed: "
+             "solver.internalStep <= %.3g s (= %.2f/|lambda|, |lambda| <= %.3g 1/s of %s)%s",
+             m->solver.internal_step, RK4_STABILITY_LIMIT / lambda, RK4_STABILITY_LIMIT, lambda,
+             node_limits ? "the lumped supply node (supply.method = 0)" : "the stiffest chamber",
+             node_limits ? "; or use supply.method = 1 (singular perturbation) or a larger supply.V"
+                         : "; the chamber bound grows with oil.bulkModulus and valve coefficients and "
+                           "shrinks with orifice.laminarPressureDrop and the dead and hose volumes");
+    }
     int status = jib_integrate(&m->par, &m->in, &m->state, h, m->solver.internal_step, &m->der, &m->out);
     if (status == -2)
         FAIL("a state became non-finite in the step from t = %g s (h = %g s)", t, h);

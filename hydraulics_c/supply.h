@@ -7,7 +7,10 @@
  * Q_relief = G_relief (p_s - p_relief) above the cracking pressure, its corner
  * smoothed over SUPPLY_RELIEF_CORNER (C1) so Newton on the node balance is smooth.
  * The node can exceed p_pump when a loaded cylinder drives oil back through an
- * open valve (the seed's circuit has no load-check valve); then the relief caps it.
+ * open valve (the seed's circuit has no load-check valve). The throttle then
+ * passes that flow back into the source (no pump check valve: the idealisation
+ * of Hopsan's pressure source + orifice), so the node rises above p_pump only
+ * by the throttle's drop, and the relief caps whatever exceeds its cracking pressure.
  * Tank: constant pressure p_T.
  */
 #ifndef HYDRAULICS_SUPPLY_H

@@ -102,3 +102,130 @@ DRIVES = {
     "msd": (["mass.x", "mass.v", "support.F"], _msd_inputs),
     "jib": (["lift.pA", "lift.pB", "lift.F", "lift.spool", "tilt.pA", "tilt.pB", "supply.p"], _jib_inputs),
 }
+
+
+def random_call_sequence(fmu: Path, kind: str, seed: int, n: int) -> dict:
+    """n random FMI calls on one instance, allowed by the state machine or not.
+
+    Values are drawn inside and outside every range (NaN and inf included),
+    doStep with right and wrong times and step sizes, FMU states saved,
+    restored and serialized at random, reset and terminate at any time; for
+    Model Exchange an explicit Euler integrator that sometimes sets wild
+    states. Returns counts of accepted calls per kind and every anomaly: a
+    non-finite value returned by an accepted getter, or a Python-level
+    exception other than the FMI error status. A crash ends the process, so
+    run this in a subprocess.
+    """
+    import ctypes
+    import math
+    import random
+    from fmpy.fmi1 import FMICallException
+
+    rng = random.Random(seed)
+    inst = Instance(fmu, kind=kind)
+    f, md = inst.fmu, inst.md
+    reals = [v for v in md.modelVariables if v.type == "Real"]
+    real_refs = [v.valueReference for v in reals]
+    inputs = [v for v in md.modelVariables if v.causality == "input"]
+    parameters = [v for v in md.modelVariables if v.causality == "parameter" and v.type == "Real"]
+    integers = [v for v in md.modelVariables if v.type == "Integer"]
+    nx = md.numberOfContinuousStates
+    clock = {"t": 0.0}
+    saved, anomalies, accepted = [], [], {}
+
+    def value(v):
+        r = rng.random()
+        if r < 0.05:
+            return rng.choice([math.nan, math.inf, -math.inf])
+        lo = float(v.min) if v.min is not None else -1e3
+        hi = float(v.max) if v.max is not None else 1e3
+        start = float(v.start) if v.start is not None else 1.0
+        if r < 0.15:
+            return rng.uniform(lo - abs(lo) - 1, hi + abs(hi) + 1)
+        if r < 0.6:
+            return start * rng.uniform(0.5, 1.5)
+        return rng.uniform(lo, min(hi, lo + 10 * (abs(start) + 1)))
+
+    def finite(name, values):
+        bad = [x for x in values if not math.isfinite(x)]
+        if bad:
+            anomalies.append(f"{name} returned {bad[:3]}")
+
+    def step():
+        if kind == "cs":
+            t = rng.choice([clock["t"]] * 4 + [clock["t"] + 1.0])
+            h = rng.choice([1e-3, 1e-3, 5e-3, 1e-4, 0.02, -1e-3, 0.0, math.nan])
+            f.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            clock["t"] = t + h
+            return "doStep"
+        clock["t"] += rng.choice([1e-3, 1e-4])
+        f.setTime(clock["t"])
+        x, dx = (ctypes.c_double * nx)(), (ctypes.c_double * nx)()
+        f.getContinuousStates(x, nx)
+        f.getDerivatives(dx, nx)
+        finite("fmi2GetDerivatives", dx)
+        h = rng.choice([1e-6, 1e-5, 1e-3])
+        y = [x[i] + h * dx[i] for i in range(nx)]
+        if rng.random() < 0.1:
+            y = [rng.uniform(-1e7, 1e8) for _ in range(nx)]
+        f.setContinuousStates((ctypes.c_double * nx)(*y), nx)
+        return "getDerivatives"
+
+    def get_reals():
+        finite("fmi2GetReal", f.getReal(real_refs))
+        return "getReal"
+
+    def restore():
+        if saved:
+            f.setFMUstate(rng.choice(saved))
+        return "setFMUstate"
+
+    def serialize():
+        if saved:
+            saved.append(f.deSerializeFMUstate(f.serializeFMUstate(rng.choice(saved))))
+        return "deSerializeFMUstate"
+
+    def initialize():  # the whole sequence, so that runs restart often after a reset
+        f.setupExperiment(startTime=0.0, stopTime=rng.choice([None, 1.0]))
+        clock["t"] = 0.0
+        f.enterInitializationMode()
+        f.exitInitializationMode()
+        return "exitInitializationMode"
+
+    def integer(v):
+        return int(v.start) if rng.random() < 0.7 else rng.randint(-1, 4)
+
+    actions = [
+        initialize, initialize,
+        lambda: (f.enterInitializationMode(), "enterInitializationMode")[1],
+        lambda: (f.exitInitializationMode(), "exitInitializationMode")[1],
+        *[lambda: (lambda v: (f.setReal([v.valueReference], [value(v)]), "setReal input")[1])(rng.choice(inputs))] * 2,
+        lambda: (lambda v: (f.setReal([v.valueReference], [value(v)]), "setReal parameter")[1])(rng.choice(parameters)),
+        *([lambda: (lambda v: (f.setInteger([v.valueReference], [integer(v)]), "setInteger")[1])(
+            rng.choice(integers))] if integers else []),
+        *[step] * 8, get_reals,
+        lambda: (saved.append(f.getFMUstate()), "getFMUstate")[1],
+        restore, serialize,
+        lambda: (f.reset(), clock.update(t=0.0), "reset")[2],
+        lambda: (f.terminate(), "terminate")[1],
+        lambda: (f.setDebugLogging(rng.random() < 0.5, rng.choice([[], ["logAll"], ["logEvents"]])),
+                 "setDebugLogging")[1],
+    ]
+    if kind == "me":
+        actions += [lambda: (f.enterContinuousTimeMode(), "enterContinuousTimeMode")[1],
+                    lambda: (f.enterEventMode(), "enterEventMode")[1],
+                    lambda: (f.newDiscreteStates(), "newDiscreteStates")[1],
+                    lambda: (f.completedIntegratorStep(), "completedIntegratorStep")[1]]
+    refused = 0
+    for _ in range(n):
+        try:
+            name = rng.choice(actions)()
+            accepted[name] = accepted.get(name, 0) + 1
+        except FMICallException:
+            refused += 1
+        except Exception as e:  # anything but an FMI status is a defect
+            anomalies.append(f"{type(e).__name__}: {e}")
+    for state in saved:
+        f.freeFMUstate(state)
+    inst.free()
+    return {"accepted": accepted, "refused": refused, "anomalies": anomalies}

@@ -65,9 +65,42 @@ def assert_refused(tmp_path, capsys, argv, *expected):
     (["jib-hydraulics", "--oil", "2.5"], ("--oil 2.5", "allowed: 1.9, 3.45, 4.4")),
     (["jib-hydraulics", "--preset", "oil-9"], ("unknown preset 'oil-9'", "oil-1.9")),
     (["jib-hydrolics"], ("unknown model 'jib-hydrolics'", "did you mean jib-hydraulics")),
+    (["jib-hydraulics", "--set", "hose.compliant=2"], ("hose.compliant = 2 is not a Boolean", "0 or 1")),
+    (["jib-hydraulics", "--set", "oil.model=2.5"], ("oil.model", "whole number", "0 … 3")),
+    # in range one by one, inconsistent together: the model's own initialization check, run at build time
+    (["jib-hydraulics", "--set", "lift.x=0.7"], ("could not initialize", "lift.x = 0.7", "[0, 0.5] m (lift.stroke)")),
+    (["jib-hydraulics", "--set", "pump.reliefPressure=5e6"], ("could not initialize", "pump.reliefPressure",
+                                                              "must be >= pump.p")),
 ])
 def test_bad_input_is_one_clear_message_and_nothing_written(tmp_path, capsys, argv, expected):
     assert_refused(tmp_path, capsys, argv, *expected)
+
+
+def test_output_folder_that_is_a_file_is_one_clear_error(tmp_path, capsys):
+    blocker = tmp_path / "blocker"
+    blocker.write_text("not a folder")
+    for target in (blocker, blocker / "sub"):
+        assert main(["jib-hydraulics", "-o", str(target)]) == 1
+        assert f"{blocker} is a file, not a folder" in capsys.readouterr().err
+    assert blocker.read_text() == "not a folder"
+
+
+def test_write_failure_removes_the_folders_it_created(tmp_path, capsys, monkeypatch):
+    """A write error after the build (disk full, permissions) leaves no new empty folders."""
+    import fmu_build.build as build
+
+    real_copy = build.shutil.copyfile
+
+    def failing_copy(source, target, **kwargs):
+        if ".partial-" in str(target):  # the copy into the output folder
+            raise OSError(28, "No space left on device")
+        return real_copy(source, target, **kwargs)
+
+    monkeypatch.setattr(build.shutil, "copyfile", failing_copy)
+    target = tmp_path / "new" / "deeper"
+    assert main(["jib-hydraulics", "-o", str(target)]) == 1
+    assert "No space left on device" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_failing_compile_leaves_nothing(tmp_path, capsys):

@@ -137,3 +137,29 @@ def test_a_failing_model_step_enters_the_error_state_and_reset_recovers(jib_fmu)
     inst.initialize(FIXED)
     assert all(map(math.isfinite, run_cs(inst, 0.0, 5, H, PRESSURES)[-1]))
     inst.free()
+
+
+def test_lumped_supply_node_beyond_the_rk4_limit_is_refused_naming_the_parameter_and_the_limit(build_fmu_factory):
+    """supply.method = 0 with the default 1 cm3 node: |lambda| <= beta_l/V * (dQ/dp of every
+    edge into the node at its steepest: the laminar-blend slope 5a/(4 sqrt(dp_lam)) of the
+    pump throttle and both valves fully open, plus the relief conductance), written here
+    from the component laws. The refusal names solver.internalStep, its allowed bound
+    2.78/|lambda| and the way out; a step just inside that bound runs."""
+    fmu = build_fmu_factory("jib-hydraulics", values={"supply.method": 0})
+    inst = Instance(fmu).initialize(FIXED)
+    beta, volume, dp_lam = inst.get(["oil.bulkModulus", "supply.V", "orifice.laminarPressureDrop"])
+    a_thr, c_lift, c_tilt, g_relief = inst.get(["supply.throttleCoefficient", "lift.valveCoefficient",
+                                                "tilt.valveCoefficient", "pump.reliefConductance"])
+    bound = 2.78 / (beta / volume * (1.25 / math.sqrt(dp_lam) * (a_thr + c_lift + c_tilt) + g_relief))
+    with pytest.raises(FMICallException):
+        inst.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
+    message = inst.errors()[-1]
+    assert "solver.internalStep = 0.00025 s" in message and "supply.method = 1" in message, message
+    allowed = float(message.split("solver.internalStep <= ")[1].split(" s")[0])
+    assert allowed == pytest.approx(bound, rel=2e-3)  # printed to 3 digits
+    inst.free()
+    inst = Instance(fmu).initialize({**FIXED, "solver.internalStep": 0.99 * bound, "lift.u": STEP_VOLTS})
+    rows = run_cs(inst, 0.0, 20, H, PRESSURES)
+    assert all(math.isfinite(x) for row in rows for x in row)
+    assert rows[-1][0] > rows[0][0]  # lift.pA rises as the valve opens: the run is live, not frozen
+    inst.free()

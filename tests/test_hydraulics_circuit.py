@@ -299,3 +299,70 @@ def test_hydraulic_spring_frequency_of_a_mass_on_the_closed_cylinder():
     k_h = beta * (A_A ** 2 / V_A + A_B ** 2 / V_B)
     assert len(ups) >= 4
     assert 2 * np.pi / period == pytest.approx(math.sqrt(k_h / mass), rel=2e-3)
+
+
+def test_friction_is_the_stribeck_law_and_the_end_stop_damps_closing_only():
+    """F_fr = [F_C + (F_S - F_C) exp(-(v/v_s)^2)] tanh(v/v_t) + sigma v (notes/hydraulics.md),
+    evaluated here from the table's parameters; F = p_A A_A - p_B A_B - F_fr (eq. 16).
+    In the bottom end zone the stop adds k pen + c (pen/zone) (-v) while closing, never pulls."""
+    m = JibHydraulics()
+    m.set_many({"lift.pA0": 30e5, "lift.pB0": 5e5})
+    m.initialize()
+    F_C, F_S = m.get("lift.coulombFriction"), m.get("lift.staticFriction")
+    v_s, v_t, sigma = m.get("lift.stribeckVelocity"), m.get("lift.frictionTanhVelocity"), m.get("lift.viscousFriction")
+    m.set("lift.x", 0.25)
+    for v in (-0.3, -0.02, -0.004, -5e-4, 0.0, 2e-4, 0.001, 0.005, 0.05, 0.5):
+        m.set("lift.v", v)
+        m.evaluate()
+        expected = (F_C + (F_S - F_C) * math.exp(-(v / v_s) ** 2)) * math.tanh(v / v_t) + sigma * v
+        assert m.get("lift.friction") == pytest.approx(expected, rel=1e-12, abs=1e-12)
+        assert m.get("lift.F") == pytest.approx(30e5 * m.get("lift.areaA") - 5e5 * m.get("lift.areaB") - expected,
+                                                rel=1e-12)
+    # breakaway: just above v_t (<< v_s) the Stribeck term lifts friction over F_C towards F_S
+    m.set("lift.v", 3 * v_t)
+    m.evaluate()
+    assert F_C < m.get("lift.friction") < F_S + sigma * 3 * v_t
+    zone, k, c = m.get("lift.endstopZone"), m.get("lift.endstopStiffness"), m.get("lift.endstopDamping")
+    pen = 0.003
+    m.set("lift.x", zone - pen)
+    for v, expected in ((-0.05, k * pen + c * pen / zone * 0.05), (0.0, k * pen),
+                        (0.05, max(k * pen - c * pen / zone * 0.05, 0.0)), (50.0, 0.0)):
+        m.set("lift.v", v)
+        m.evaluate()
+        assert m.get("lift.endstopForce") == pytest.approx(expected, rel=1e-12, abs=1e-9), v
+
+
+def test_relief_valve_caps_the_supply_node_when_a_load_drives_oil_back():
+    """Lift chamber A at 150 bar with its valve open P->A pushes oil back into the supply
+    node. The node balance, written here from the component laws (throttle and valve on the
+    root law, laminar band 1 kPa; relief linear above cracking + half its 1 bar corner),
+    Q_thr(p_pump - p) + C_v U sqrt(p_A - p) = G (p - p_crack), has its root above p_pump;
+    with the relief cracking at p_pump it lies lower than with the relief shut. (With the
+    default throttle, 5x the valve, the reverse flow into the source keeps the node within
+    a fraction of a bar of p_pump: supply.h.)"""
+    from scipy.optimize import brentq
+
+    def node(relief_pressure, conductance):
+        m = JibHydraulics()
+        m.set_many({"orifice.laminarPressureDrop": 1e3, "pump.reliefPressure": relief_pressure,
+                    "pump.reliefConductance": conductance, "lift.x": 0.25,
+                    "supply.throttleCoefficient": 1e-8})  # a throttle that passes little back
+        m.initialize()
+        m.state = [150e5, 1e5, 1.0, 40e5, 1e5, 0.0, 80e5]
+        return m, m.supply_node_root()[0]
+
+    m, p_open = node(80e5, 3.3e-10)
+    a_thr, c_v, p_pump = m.get("supply.throttleCoefficient"), m.get("lift.valveCoefficient"), m.get("pump.p")
+
+    def balance(p, p_crack, g):
+        throttle = a_thr * math.copysign(math.sqrt(abs(p_pump - p)), p_pump - p)
+        return throttle + c_v * math.sqrt(150e5 - p) - g * max(p - p_crack, 0.0)
+
+    expected_open = brentq(lambda p: balance(p, 80e5, 3.3e-10), p_pump, 150e5, xtol=1e-6)
+    assert expected_open - 80e5 > 0.5e5  # beyond the relief's smoothed corner: the linear law holds
+    assert p_open == pytest.approx(expected_open, rel=1e-9)
+    _, p_shut = node(100e5, 0.0)
+    assert p_shut == pytest.approx(brentq(lambda p: balance(p, 100e5, 0.0), p_pump, 150e5, xtol=1e-6), rel=1e-9)
+    assert p_pump < p_open < p_shut < 150e5
+    m.evaluate()
+    assert m.get("relief.Q") == pytest.approx(3.3e-10 * (p_open - 80e5), rel=1e-9)
