@@ -99,6 +99,16 @@ def test_static_forces_match_hand_statics_and_hold_the_crane(crane):
         assert np.max(np.abs(sim.z - [lift, tilt])) < 1e-9
 
 
+def test_static_equilibrium_under_given_cylinder_forces_is_the_hand_statics_pose(crane):
+    """The inverse problem: given cylinder forces, the pose where the crane rests. The forces
+    come from the hand statics at a pose; Newton from a guess 0.1 rad off must find that pose."""
+    model, sim = crane
+    for lift, tilt in ((0.25, -0.3), (-0.15, 0.4)):
+        forces = hand_statics(lift, tilt)
+        z = sim.static_equilibrium([lift + 0.1, tilt - 0.1], forces=forces)
+        np.testing.assert_allclose(z, [lift, tilt], atol=1e-8)
+
+
 def test_static_pressures_at_the_reference_pose_are_as_designed(crane):
     model, sim = crane
     forces = sim.static_actuator_forces(model.initial_z)

@@ -181,6 +181,8 @@ class LagrangeReference:
             length = sp.sqrt(((ends[1] - ends[0]).T * (ends[1] - ends[0]))[0])
             V += sp.Rational(1, 2) * s["stiffness"] * (length - free) ** 2
         self.n, self._symbols, self._T, self._V = n, (q, qd), T, V
+        self._gravity = np.asarray(spec["gravity"], float)
+        self._has_springs = bool(spec.get("spring_dampers"))
         self._equations = None
 
     def _derive_equations(self):
@@ -216,6 +218,23 @@ class LagrangeReference:
                         t_eval=times, rtol=1e-12, atol=1e-12)
         assert sol.success
         return sol.y[:n].T, sol.y[n:].T
+
+    def numeric_accelerations(self, z, zd, step=1e-5):
+        """Lagrange's equations evaluated numerically from J^T M J (no symbolic derivation):
+        M qdd = 1/2 [qd^T dM/dq_k qd]_k - (sum_k dM/dq_k qd_k) qd + sum_b m_b Jv_b^T g,
+        dM/dq_k by central differences of slow_mass_matrix (gravity only, no springs)."""
+        if self._has_springs:
+            raise NotImplementedError("numeric_accelerations covers gravity only")
+        z, zd = np.asarray(z, float), np.asarray(zd, float)
+        dM = []
+        for k in range(self.n):
+            e = np.zeros(self.n)
+            e[k] = step
+            dM.append((self.slow_mass_matrix(z + e) - self.slow_mass_matrix(z - e)) / (2 * step))
+        rhs = np.array([0.5 * zd @ dMk @ zd for dMk in dM]) - sum(dMk * zd[k] for k, dMk in enumerate(dM)) @ zd
+        for mass, Jv, _, _ in self.jacobians:
+            rhs += mass * np.asarray(Jv(z), float).reshape(3, self.n).T @ self._gravity
+        return np.linalg.solve(self.slow_mass_matrix(z), rhs)
 
     def slow_mass_matrix(self, z):
         """J^T M J assembled body by body from the absolute Jacobians."""
@@ -326,14 +345,43 @@ def test_branched_tree_conserves_energy(tmp_path, forward_dynamics):
     assert abs(sum(sim.energy()) - e0) < 1e-9 * scale
 
 
-def test_articulated_recursion_equals_mass_matrix_solution_on_the_tree(tmp_path):
-    """The O(N) path solves the same equations as R^T M R zdd = R^T(Q - C - M Rdot zd)."""
-    model = load_model(write_model(branched_tree(), tmp_path / "tree.toml"))
-    dense = Simulator(model, forward_dynamics="mass_matrix")
-    recursive = Simulator(model, forward_dynamics="articulated")
+@pytest.mark.parametrize("forward_dynamics", ["mass_matrix", "articulated"])
+def test_branched_tree_accelerations_match_lagrange_from_the_slow_mass_matrix(tmp_path, forward_dynamics):
+    """Both paths on the tree with branches, a fixed joint and two roots, against Lagrange's
+    equations evaluated numerically from J^T M J of the absolute body Jacobians."""
+    spec = branched_tree()
+    sim = Simulator(load_model(write_model(spec, tmp_path / "tree.toml")), forward_dynamics=forward_dynamics)
+    reference = reference_for(branched_tree)
+    dof_names = [j["name"] for j in spec["joints"] if j["type"] != "fixed"]
+    perm = [dof_names.index(n) for n in sim.model.coordinate_names]
     rng = np.random.default_rng(5)
-    for _ in range(5):
-        z, zd = rng.normal(size=model.n_dof), 3 * rng.normal(size=model.n_dof)
-        zdd = recursive.accelerations(z, zd)
-        # residual of eq. 9 with the slow quantities
-        np.testing.assert_allclose(dense.mass_matrix(z) @ zdd, dense.generalized_forces(z, zd), atol=1e-11)
+    for _ in range(4):
+        z_ref, zd_ref = rng.normal(size=len(dof_names)), 3 * rng.normal(size=len(dof_names))
+        expected = reference.numeric_accelerations(z_ref, zd_ref)[perm]
+        # central differences of M at 1e-5 leave ~1e-9 of the velocity terms (|zd| ~ 3)
+        np.testing.assert_allclose(sim.accelerations(z_ref[perm], zd_ref[perm]), expected, rtol=1e-7, atol=1e-7)
+
+
+@pytest.mark.parametrize("tangent", ["analytic", "finite_difference"])
+@pytest.mark.parametrize("builder, z0, zd0", [
+    (double_pendulum, [0.6, -0.9], [0.0, 1.5]),
+    (spatial_chain, [0.4, 0.05, -0.7], [1.0, -0.2, 2.0]),
+])
+def test_trapezoidal_rule_converges_to_lagrange_at_second_order(tmp_path, builder, z0, zd0, tangent):
+    """The implicit trapezoidal rule on nonlinear trees, both Newton tangents. The analytic one
+    leaves out the stiffness of gravity and the velocity (Coriolis, gyroscopic) terms, so its
+    Newton iteration contracts by about h/2 |C| / |M| per iteration instead of quadratically:
+    at 1-2 ms that still converges to 1e-10 in at most 3 iterations (finite differences: 2)."""
+    sim = Simulator(load_model(write_model(builder(), tmp_path / f"{builder.__name__}.toml")), tangent=tangent)
+    z_ref = reference_for(builder).trajectory(np.array(z0), np.array(zd0), np.array([0.0, 1.0]))[0][-1]
+    errors = []
+    for h in (2e-3, 1e-3):
+        sim.set_state(z0, zd0)
+        most = 0
+        for _ in range(int(round(1.0 / h))):
+            sim.step_trapezoidal(h)
+            most = max(most, sim.newton_iterations)
+        assert most <= (3 if tangent == "analytic" else 2), most
+        errors.append(np.max(np.abs(sim.z - z_ref)))
+    assert errors[1] < 1e-4, errors
+    assert 3.6 < errors[0] / errors[1] < 4.4, errors

@@ -64,20 +64,26 @@ def test_four_bar_violation_and_output_angle_over_10_s(method, model_file):
     rocker_index = sim.model.coordinate_index("rocker_angle")
     start(sim)
     step = getattr(sim, method)
-    worst_violation = worst_angle = 0.0
-    revolutions = 0.0
+    worst_violation = worst_rate_violation = worst_angle = 0.0
     for k in range(10000):                   # 10 s at 1 ms
         step(1e-3)
         if k % 20 == 0:
-            worst_violation = max(worst_violation, sim.constraint_violation())
+            phi, _, phi_dot = sim.constraints()
+            worst_violation = max(worst_violation, np.max(np.abs(phi)))
+            worst_rate_violation = max(worst_rate_violation, np.max(np.abs(phi_dot)))
             rocker = ROCKER_REFERENCE + sim.z[rocker_index]
             expected = rocker_angle_closed_form(CRANK_REFERENCE + sim.z[0])
             worst_angle = max(worst_angle, abs(wrapped(rocker - expected)))
     revolutions = sim.z[0] / (2 * math.pi)
     assert revolutions > 20                  # the crank turned fully, many times
-    assert worst_violation < 1e-6, worst_violation
-    # 1e-6 m at the 0.3 m rocker is 3e-6 rad
-    assert worst_angle < 3e-6, worst_angle
+    # the issue asks for 1e-6 m; the position projection (RK4, to 1e-12 m) and the converged
+    # ALi3 multipliers (trapezoidal) hold it below 1e-10 m (measured: <= 8e-12 m)
+    assert worst_violation < 1e-10, worst_violation
+    # the velocity projections hold Phi_z zd = 0 (measured <= 5e-11 m/s at a crank-pin speed of ~2 m/s;
+    # a single ALi3-P projection with alpha h^2/4 = 2.5 would leave 2e-4 m/s on this light mechanism)
+    assert worst_rate_violation < 1e-9, worst_rate_violation
+    # the rocker angle is the closed-form one to the same order (measured <= 3e-11 rad)
+    assert worst_angle < 1e-9, worst_angle
 
 
 def test_rk4_and_trapezoidal_agree_and_trapezoidal_converges_at_second_order():
@@ -137,3 +143,19 @@ def test_static_equilibrium_with_a_cut_joint_minimizes_the_closed_form_potential
     assert abs(wrapped(CRANK_REFERENCE + z[0] - best.x)) < 1e-6
     # and it is at rest there: accelerations vanish
     assert np.max(np.abs(sim.accelerations(z, np.zeros(3)))) < 1e-6
+
+
+def test_target_pose_with_a_closed_loop_matches_the_closed_form_rocker(tmp_path):
+    """solve_pose: put the crank pin at a target point; the loop is closed by the same Newton
+    iteration, and the rocker lands where the circle intersection says."""
+    path = tmp_path / "four_bar_pin.toml"   # the four-bar plus a marker at the crank pin (0, 0.1)
+    path.write_text(MODEL.read_text() + '\n[[markers]]\nname = "crank_pin"\nbody = "crank"\npoint = [0.0, 0.1, 0.0]\n')
+    sim = Simulator(load_model(path))
+    crank = 2.0                                          # absolute crank angle, rad
+    target = [CRANK * math.cos(crank), CRANK * math.sin(crank), 0.0]
+    z = sim.solve_pose({"crank_pin": target}, z_guess=np.zeros(sim.model.n_dof))
+    sim.set_state(z)
+    assert sim.constraint_violation() < 1e-12
+    assert abs(wrapped(CRANK_REFERENCE + z[0] - crank)) < 1e-10
+    rocker = ROCKER_REFERENCE + z[sim.model.coordinate_index("rocker_angle")]
+    assert abs(wrapped(rocker - rocker_angle_closed_form(crank))) < 1e-10
