@@ -93,6 +93,18 @@ def _floats(text: str, what: str) -> list[float]:
         raise CosimError(f"{what} {text!r}: expected comma-separated numbers") from None
 
 
+def report_run(result) -> int:
+    """Print a run's summary and files (stdout), its stop reason (stderr); the exit code:
+    0, or 3 if it diverged."""
+    from .master import format_summary
+    print(format_summary(result.summary))
+    print("files: " + ", ".join(str(p) for p in result.files.values()))
+    if result.error is not None:
+        print(f"cosim: {result.error}", file=sys.stderr)
+        return 3
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -108,19 +120,13 @@ def main(argv: list[str] | None = None) -> int:
             return run_command(args)
         if command == "run":
             from .api import run_cosim
-            from .master import format_summary
             out = Path(args.output or "results/run")
             result = run_cosim(args.model, fmu=args.fmu, preset=args.preset, inputs=_inputs(args.input),
                                duration=args.duration, macro_step=args.macro_step, scheme=scheme,
                                parameters=_parse_set(args.set), output_dir=out, plots=not args.no_plots,
                                progress=False if args.no_progress else None, record_every=args.record_every,
                                log=lambda m: print(m, file=sys.stderr))
-            print(format_summary(result.summary))
-            print("files: " + ", ".join(str(p) for p in result.files.values()))
-            if result.error is not None:
-                print(f"cosim: {result.error}", file=sys.stderr)
-                return 3
-            return 0
+            return report_run(result)
         from .studies import frequency_response, sweep_air
         presets = [p.strip() for p in args.presets.split(",")] if args.presets else None
         common = dict(presets=presets, duration=args.duration, macro_step=args.macro_step, scheme=scheme,
@@ -142,9 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"cosim: error: {e}", file=sys.stderr)
         return 2
     except RunInterrupted as stop:
-        from .master import format_summary
-        print(format_summary(stop.result.summary))
-        print("files: " + ", ".join(str(p) for p in stop.result.files.values()))
+        report_run(stop.result)
         print("cosim: interrupted; the results computed so far are written", file=sys.stderr)
         return 130
     except KeyboardInterrupt:

@@ -35,19 +35,15 @@ checked as: h_SP / h_lumped ≥ 10 with the SP run's max pressure error < 1 % of
 from __future__ import annotations
 
 import ctypes
-import json
 import math
-import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .errors import CosimError
-from .progress import Progress
+from .studies import StudyResult, run_cases, write_tables
 
 HERE = Path(__file__).resolve().parent
 COMPARE_STEPS = (1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
@@ -55,48 +51,6 @@ COMPARE_SCHEMES = ("jacobi/hold", "jacobi/extrapolate", "gauss-seidel/hold", "ga
                    "gauss-seidel/extrapolate+1")
 SMALL_VOLUMES = (1e-5, 1e-6, 1e-7, 1e-8)
 VOLUME_METHODS = {0: "lumped", 1: "singular perturbation"}
-
-
-@dataclass
-class StudyResult:
-    rows: list[dict]
-    table: str                      # Markdown
-    files: dict[str, Path] = field(default_factory=dict)
-    interrupted: bool = False
-    extra: dict = field(default_factory=dict)
-
-
-# --------------------------------------------------------------------------- parallel cases
-def _run_cases(function, cases: list[dict], jobs: int | None, progress: bool | None, label: str):
-    jobs = jobs or os.cpu_count() or 1
-    if jobs < 1:
-        raise CosimError(f"jobs = {jobs} must be ≥ 1")
-    show = sys.stderr.isatty() if progress is None else progress
-    bar = Progress(len(cases), label=label, unit="cases", enabled=show)
-    bar.update(0, force=True)
-    rows, interrupted = [], False
-    if jobs == 1 or len(cases) == 1:
-        try:
-            for c in cases:
-                rows.append(function(c))
-                bar.update(len(rows), rows[-1]["label"], force=True)
-        except KeyboardInterrupt:
-            interrupted = True
-        bar.close()
-        return rows, interrupted
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(cases)))
-    try:
-        futures = [pool.submit(function, c) for c in cases]
-        for fut in as_completed(futures):
-            rows.append(fut.result())
-            bar.update(len(rows), rows[-1]["label"], force=True)
-    except KeyboardInterrupt:
-        interrupted = True
-        pool.shutdown(wait=False, cancel_futures=True)
-    else:
-        pool.shutdown()
-    bar.close()
-    return rows, interrupted
 
 
 def _pyplot():
@@ -195,7 +149,7 @@ def compare_coupling(model=None, *, steps=COMPARE_STEPS, schemes=COMPARE_SCHEMES
         for m in ("rk4", "trapezoidal"):
             cases.append(dict(kind="monolithic", method=m, label=f"monolithic {m} h={h:g}", step=h,
                               model=str(model_file), inputs=commands, duration=duration))
-    raw, interrupted = _run_cases(_compare_case, cases, jobs, progress, "compare-coupling ")
+    raw, interrupted = run_cases(_compare_case, cases, jobs, progress, "compare-coupling ")
     from .master import RunResult
     rows = []
     for r in raw:
@@ -234,12 +188,10 @@ def compare_coupling(model=None, *, steps=COMPARE_STEPS, schemes=COMPARE_SCHEMES
                          extra={"observed_orders": {f"{k[0]} {k[1]}": v for k, v in observed.items()},
                                 "reference_wall_time_s": t_ref})
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "table.md").write_text(table + "\n")
-        (out / "table.json").write_text(json.dumps({"rows": rows, **result.extra}, indent=2, default=float) + "\n")
+        write_tables(result, out, {"rows": rows, **result.extra})
         _write_csv(out / "table.csv", rows, ["kind", "scheme", "step_s", "max_pressure_error_Pa",
                                              "max_angle_error_rad", "stable", "wall_time_s", "stopped"])
-        result.files.update(table=out / "table.md", json=out / "table.json", csv=out / "table.csv")
+        result.files["csv"] = out / "table.csv"
         if rows:
             result.files["plot"] = _plot_compare(rows, out / "error_vs_step.png")
     return result
@@ -338,14 +290,11 @@ class PrescribedHydraulics:
         if not np.allclose(dt, dt[0], rtol=1e-9, atol=0):
             raise CosimError("prescribed inputs need a uniform time grid")
         self.dt = float(dt[0])
-        lib, ffi = hyd.lib, hyd.ffi
-        self.n = len(hyd.state_names)
-        self.state_offsets = np.array([lib.hc_state_offset(i) for i in range(self.n)], np.uintp)
-        self.derivative_offsets = np.array([lib.hc_derivative_offset(i) for i in range(self.n)], np.uintp)
-        self.input_offsets = np.array([lib.hc_variable_offset(hyd.table.index(n)) for n in hyd.input_names],
-                                      np.uintp)
         from .monolithic import _hydraulics_handles
         handles = _hydraulics_handles(hyd)
+        self.n = len(hyd.state_names)
+        self.state_offsets, self.derivative_offsets = handles["state_offsets"], handles["derivative_offsets"]
+        self.input_offsets = np.array([handles["offset"](n) for n in hyd.input_names], np.uintp)
         self._model, self._function = handles["model"], handles["derivatives"]
         self._msg = ctypes.create_string_buffer(512)
 
@@ -379,6 +328,7 @@ class PrescribedHydraulics:
     def reference(self, y0, t0: float, t1: float, rtol: float = 1e-10):
         """solve_ivp (Radau) of the same hydraulics with the same inputs; dense output."""
         from scipy.integrate import solve_ivp
+        from .monolithic import fixed_scale_jacobian
         hyd = self.hyd
         nominal = np.array([(s.nominal or 1.0) for s, _ in hyd.table.states])
 
@@ -386,15 +336,8 @@ class PrescribedHydraulics:
             return hyd.derivatives(y, self.inputs_at(t), t)
 
         def jac(t, y):
-            u = self.inputs_at(t)
-            f0 = hyd.derivatives(y, u, t)
-            J = np.empty((y.size, y.size))
-            for k in range(y.size):
-                d = 1e-7 * max(abs(y[k]), nominal[k])
-                yp = y.copy()
-                yp[k] += d
-                J[:, k] = (hyd.derivatives(yp, u, t) - f0) / d
-            return J
+            u = self.inputs_at(t)  # the inputs held over the differences
+            return fixed_scale_jacobian(lambda tt, v: hyd.derivatives(v, u, tt), t, y, nominal)
 
         # segments between the table's kinks would be exact; the kinks are mild (C0
         # inputs), Radau's error control handles them at this tolerance
@@ -630,7 +573,7 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
                   pressure_names=[n for (sv, _), n in zip(hyd.table.states, hyd.state_names) if sv.unit == "Pa"],
                   label=f"V={v:g} {VOLUME_METHODS[m]}")
              for v in volumes for m in methods]
-    raw, interrupted = _run_cases(_small_volume_case, cases, jobs, progress, "small-volume ")
+    raw, interrupted = run_cases(_small_volume_case, cases, jobs, progress, "small-volume ")
     raw.sort(key=lambda r: (-r["volume_m3"], r["method"]))
     rows = [{k: v for k, v in r.items() if not k.startswith("trace")} for r in raw]
     # the model difference: SP reference vs lumped reference at the same volume
@@ -676,14 +619,12 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
     result = StudyResult(rows, table, interrupted=interrupted, extra={"claims": claims})
     out = Path(output_dir) if output_dir is not None else None
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "table.md").write_text(table + "\n")
-        (out / "table.json").write_text(json.dumps({"rows": rows, "claims": claims}, indent=2, default=float) + "\n")
+        write_tables(result, out, {"rows": rows, "claims": claims})
         _write_csv(out / "table.csv", rows, ["volume_m3", "method_name", "h_bound_rk4", "largest_stable_step_s",
                                              "error_at_stable_step_pct_pump", "wall_at_stable_step_s",
                                              "largest_accurate_step_s", "error_at_accurate_step_pct_pump",
                                              "sp_vs_lumped_reference_Pa"])
-        result.files.update(table=out / "table.md", json=out / "table.json", csv=out / "table.csv")
+        result.files["csv"] = out / "table.csv"
         if rows:
             result.files["plot"] = _plot_small_volume(raw, out / "small_volume.png")
     return result
@@ -759,15 +700,9 @@ def add_commands(sub) -> None:
     s.set_defaults(scheme=None)
 
 
-def _floats(text, what):
-    try:
-        return [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise CosimError(f"{what} {text!r}: expected comma-separated numbers") from None
-
-
 def run_command(args) -> int:
     """Run a command registered by add_commands; returns the exit code (errors raise CosimError)."""
+    from .cli import _floats
     progress = False if args.no_progress else None
     if getattr(args, "coupling", None) == "monolithic" and args.command in (None, "run"):
         return _run_monolithic_command(args, progress)
@@ -789,8 +724,7 @@ def run_command(args) -> int:
 
 
 def _run_monolithic_command(args, progress) -> int:
-    from .cli import _inputs, _parse_set
-    from .master import format_summary
+    from .cli import _inputs, _parse_set, report_run
     from .monolithic import run_monolithic
 
     if args.fmu:
@@ -803,9 +737,4 @@ def _run_monolithic_command(args, progress) -> int:
                             duration=args.duration, step=args.macro_step, parameters=_parse_set(args.set),
                             output_dir=out, plots=not args.no_plots, progress=progress,
                             record_every=args.record_every)
-    print(format_summary(result.summary))
-    print("files: " + ", ".join(str(p) for p in result.files.values()))
-    if result.error is not None:
-        print(f"cosim: {result.error}", file=sys.stderr)
-        return 3
-    return 0
+    return report_run(result)

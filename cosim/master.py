@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .binding import ActuatorBinding, Binding
+from .binding import Binding
 from .errors import CosimError, DivergenceError, RunInterrupted
 from .multibody import SimulationError
 from .inputs import Commands
@@ -212,7 +212,6 @@ class CoSimulation:
             return
         target = self.static_forces
         guess = {j: self.parameter_value(name, params) for j, name in solve.items()}
-        forces_at = {}
         p_prev, F_prev = None, None
         for iteration in range(8):
             trial = dict(params)
@@ -312,8 +311,6 @@ class CoSimulation:
         n_dof = z_save.size
         cols = self.columns()
         nc = len(cols)
-        n_cmd = c_in.size
-        rec_slice = slice(na, na + len(self.record))
         # column offsets of a results row
         o_z, o_zd = 1, 1 + n_dof
         o_x = 1 + 2 * n_dof
@@ -334,7 +331,7 @@ class CoSimulation:
         lengths_rates = sim.actuator_lengths_rates
         z_view, zd_view = sim.z, sim.zd
         set_inputs, do_step, get_outputs = slave.set_inputs, slave.do_step, slave.get_outputs
-        subtract, multiply, add = np.subtract, np.multiply, np.add
+        subtract, add = np.subtract, np.add
         error: DivergenceError | None = None
         snapshots: list[tuple[float, dict, dict]] = []
         snap_steps = sorted({min(n_steps, max(0, int(round((s - t0) / H)))) for s in snapshot_times})

@@ -98,16 +98,8 @@ class CompiledSlave:
 
     # names
     def variable(self, name: str, causality=None, role: str = "variable"):
-        import difflib
-        v = self.variables.get(name)
-        if v is None:
-            close = difflib.get_close_matches(name, self.variables, n=4, cutoff=0.5)
-            hint = f"; close matches: {', '.join(close)}" if close else ""
-            raise CosimError(f"hydraulics {self.path.name} has no variable {name!r} (wanted as {role}){hint}")
-        if causality and v.causality not in causality:
-            raise CosimError(f"hydraulics {self.path.name}: {name!r} is a {v.causality}, "
-                             f"but the binding uses it as {role} (needs {' or '.join(causality)})")
-        return v
+        from .slave import lookup_variable
+        return lookup_variable(self.variables, f"hydraulics {self.path.name}", name, causality, role)
 
     def start_value(self, name: str) -> float:
         self.variable(name)
@@ -324,10 +316,15 @@ def _multibody_handles(sim) -> dict:
 
 
 def _hydraulics_handles(hyd) -> dict:
-    """Address of the binding's ModelData and of its model_derivatives function."""
+    """Address of the binding's ModelData and of its model_derivatives function, and the
+    byte offsets in ModelData of the states, their derivatives and the named variables."""
     ffi, lib = hyd.ffi, hyd.lib
+    n = len(hyd.state_names)
     return {"model": int(ffi.cast("uintptr_t", hyd._m)),
-            "derivatives": int(ffi.cast("uintptr_t", ffi.addressof(lib, "model_derivatives")))}
+            "derivatives": int(ffi.cast("uintptr_t", ffi.addressof(lib, "model_derivatives"))),
+            "state_offsets": np.array([lib.hc_state_offset(i) for i in range(n)], np.uintp),
+            "derivative_offsets": np.array([lib.hc_derivative_offset(i) for i in range(n)], np.uintp),
+            "offset": lambda name: lib.hc_variable_offset(hyd.table.index(name))}
 
 
 def _hydraulics_values(hyd) -> np.ndarray:
@@ -354,13 +351,9 @@ class CompiledRK4:
         self.mb = (mb["model"], mb["settings"], mb["data"], mb["update_elements"], mb["accelerations"])
         self.z_buf, self.zd_buf = sim.z, sim.zd
         self.act_length, self.act_rate = sim.actuator_length, sim.actuator_rate
-        hlib = hyd.lib
         hh = _hydraulics_handles(hyd)
         self.hyd = (hh["model"], hh["derivatives"])
-        nh = len(hyd.state_names)
-        self.state_offsets = np.array([hlib.hc_state_offset(i) for i in range(nh)], np.uintp)
-        self.derivative_offsets = np.array([hlib.hc_derivative_offset(i) for i in range(nh)], np.uintp)
-        off = lambda name: hlib.hc_variable_offset(hyd.table.index(name))  # noqa: E731
+        self.state_offsets, self.derivative_offsets, off = hh["state_offsets"], hh["derivative_offsets"], hh["offset"]
         acts = system.binding.actuators
         self.act_index = np.array(system.act, np.int64)
         self.closed = np.ascontiguousarray(system.closed, float)
@@ -487,6 +480,31 @@ def _adopt_state(system: MonolithicSystem, y: np.ndarray) -> None:
     y[2 * system.nd:] = system.hyd.state
 
 
+def _accept(system: MonolithicSystem, t: float, y: np.ndarray, command) -> DivergenceError | None:
+    """After a step to (t, y): None if every state is finite and every pressure state in
+    range, with the outputs evaluated at y and its algebraic states adopted; else why not."""
+    if not np.all(np.isfinite(y)):
+        return DivergenceError(f"diverged at t = {t:.6g} s: a state is not finite", float(t), "state", math.nan)
+    system.outputs_at(t, y, command)
+    _adopt_state(system, y)
+    return system.check_pressures(t, y)
+
+
+def fixed_scale_jacobian(f, t: float, y: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """Forward-difference Jacobian of f(t, y) with the step of state k fixed at
+    1e-7·max(|y_k|, scale_k). scipy's adaptive num_jac grows its step without bound on a
+    column that is exactly zero (a singular-perturbation node, whose rate is 0 by
+    construction); a step tied to each state's scale does not."""
+    f0 = f(t, y)
+    J = np.empty((y.size, y.size))
+    for k in range(y.size):
+        d = 1e-7 * max(abs(y[k]), scale[k])
+        yp = y.copy()
+        yp[k] += d
+        J[:, k] = (f(t, yp) - f0) / d
+    return J
+
+
 def _left(t_end: np.ndarray, h: float) -> np.ndarray:
     """Times just before the step ends: commands are right-continuous (a step switches at
     t >= t_on), and a step [t_k, t_k+1] must see the command of its own interval, not
@@ -552,15 +570,8 @@ def integrate_rk4_python(system, y, t0, h, n_steps, sample, recorder, record_eve
         k3 = rhs(t + 0.5 * h, y + 0.5 * h * k2, ch[k])
         k4 = rhs(times[k + 1], y + h * k3, c1[k])
         y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        if not np.all(np.isfinite(y)):
-            recorder.error = DivergenceError(f"diverged at t = {times[k + 1]:.6g} s: a state is not finite",
-                                             float(times[k + 1]), "state", math.nan)
-            break
-        system.outputs_at(times[k + 1], y, c0[k + 1])
-        _adopt_state(system, y)
-        bad = system.check_pressures(times[k + 1], y)
-        if bad is not None:
-            recorder.error = bad
+        recorder.error = _accept(system, times[k + 1], y, c0[k + 1])
+        if recorder.error is not None:
             break
         done = k + 1
         if done % record_every == 0 or done == n_steps:
@@ -688,15 +699,8 @@ def integrate_trapezoidal(system, y, t0, h, n_steps, sample, recorder, record_ev
             recorder.error = DivergenceError(str(e), float(times[k + 1]), "newton", math.nan)
             break
         y = np.concatenate([z, zd, xh])
-        if not np.all(np.isfinite(y)):
-            recorder.error = DivergenceError(f"diverged at t = {times[k + 1]:.6g} s: a state is not finite",
-                                             float(times[k + 1]), "state", math.nan)
-            break
-        s.outputs_at(times[k + 1], y, cmd[k + 1])
-        _adopt_state(s, y)
-        bad = s.check_pressures(times[k + 1], y)
-        if bad is not None:
-            recorder.error = bad
+        recorder.error = _accept(s, times[k + 1], y, cmd[k + 1])
+        if recorder.error is not None:
             break
         xh = y[2 * nd:].copy()
         done = k + 1
@@ -737,18 +741,8 @@ def integrate_reference(system, y, t0, h, n_steps, sample, recorder, record_ever
     y_scale = np.concatenate([np.ones(2 * nd), s.nominal])
 
     def jac(t, yy):
-        # forward differences with steps fixed by each state's scale: scipy's adaptive
-        # num_jac grows its step without bound on a column that is exactly zero (the
-        # singular-perturbation node, whose rate is 0 by construction)
-        c = command(t)
-        f0 = s.rhs(t, yy, c)
-        J = np.empty((yy.size, yy.size))
-        for k in range(yy.size):
-            d = 1e-7 * max(abs(yy[k]), y_scale[k])
-            yp = yy.copy()
-            yp[k] += d
-            J[:, k] = (s.rhs(t, yp, c) - f0) / d
-        return J
+        c = command(t)  # the command held over the differences
+        return fixed_scale_jacobian(lambda tt, v: s.rhs(tt, v, c), t, yy, y_scale)
 
     n_done = 0
     stats = {"nfev": 0, "njev": 0, "nlu": 0}

@@ -16,7 +16,7 @@ import difflib
 import shutil
 import tempfile
 from collections import deque
-from ctypes import CFUNCTYPE, POINTER, byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import CFUNCTYPE, byref, c_double, c_int, c_size_t, c_uint, c_void_p
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +35,24 @@ _STATE_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p)
 
 def _raw(function, prototype):
     return prototype(ctypes.cast(function, c_void_p).value)
+
+
+def lookup_variable(variables: dict, owner: str, name: str, causality: tuple[str, ...] | None = None,
+                    role: str = "variable"):
+    """variables[name], checked: one CosimError naming ``owner`` (e.g. "FMU jib.fmu"), the
+    variable and its wanted role, with close matches if it does not exist or the causality
+    it would need if it has another; exchanged inputs/outputs must be Real."""
+    v = variables.get(name)
+    if v is None:
+        close = difflib.get_close_matches(name, variables, n=4, cutoff=0.5)
+        hint = f"; close matches: {', '.join(close)}" if close else ""
+        raise CosimError(f"{owner} has no variable {name!r} (wanted as {role}){hint}")
+    if causality and v.causality not in causality:
+        raise CosimError(f"{owner}: {name!r} is a {v.causality}, "
+                         f"but the binding uses it as {role} (needs {' or '.join(causality)})")
+    if v.type != "Real" and role in ("input", "output"):
+        raise CosimError(f"{owner}: {name!r} is {v.type}; exchanged variables must be Real")
+    return v
 
 
 class FmuSlave:
@@ -100,17 +118,7 @@ class FmuSlave:
     # ---- names ------------------------------------------------------------
     def variable(self, name: str, causality: tuple[str, ...] | None = None, role: str = "variable"):
         """The model variable called ``name``; a clear error with close matches otherwise."""
-        v = self.variables.get(name)
-        if v is None:
-            close = difflib.get_close_matches(name, self.variables, n=4, cutoff=0.5)
-            hint = f"; close matches: {', '.join(close)}" if close else ""
-            raise CosimError(f"FMU {self.path.name} has no variable {name!r} (wanted as {role}){hint}")
-        if causality and v.causality not in causality:
-            raise CosimError(f"FMU {self.path.name}: {name!r} is a {v.causality}, "
-                             f"but the binding uses it as {role} (needs {' or '.join(causality)})")
-        if v.type != "Real" and role in ("input", "output"):
-            raise CosimError(f"FMU {self.path.name}: {name!r} is {v.type}; exchanged variables must be Real")
-        return v
+        return lookup_variable(self.variables, f"FMU {self.path.name}", name, causality, role)
 
     def start_value(self, name: str) -> float:
         v = self.variable(name)

@@ -31,11 +31,15 @@ from .progress import Progress
 
 @dataclass
 class StudyResult:
+    """What a study command computed: ``rows`` (one dict per case), the Markdown ``table``,
+    the ``files`` written, whether it was ``interrupted``; ``cases`` the rows with their
+    traces (sweeps), ``extra`` study-wide results (observed orders, the claim check)."""
     rows: list[dict]
     table: str                      # Markdown
     files: dict[str, Path] = field(default_factory=dict)
     interrupted: bool = False
     cases: list[dict] = field(default_factory=list)
+    extra: dict = field(default_factory=dict)
 
 
 def _run_case(case: dict) -> dict:
@@ -80,6 +84,26 @@ def _run_case(case: dict) -> dict:
     return row
 
 
+def write_tables(result: StudyResult, out: Path, data) -> None:
+    """table.md (the Markdown table) and table.json (``data``) of a study into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table.md").write_text(result.table + "\n")
+    (out / "table.json").write_text(json.dumps(data, indent=2, default=float) + "\n")
+    result.files.update(table=out / "table.md", json=out / "table.json")
+
+
+def _sweep_result(lines: list[str], rows: list[dict], n_cases: int, interrupted: bool, out) -> StudyResult:
+    """The StudyResult of a sweep from its table lines and case rows (traces kept in
+    ``cases``, dropped from ``rows``); tables written to ``out`` if given."""
+    if interrupted:
+        lines.append(f"\n(interrupted: {len(rows)} of {n_cases} cases finished)")
+    result = StudyResult([{k: v for k, v in r.items() if k not in ("time", "response")} for r in rows],
+                         "\n".join(lines), interrupted=interrupted, cases=rows)
+    if out is not None:
+        write_tables(result, out, result.rows)
+    return result
+
+
 def _resolve(model, presets, fmus):
     model_obj, binding, model_file = load_machine(model)
     presets = list(presets) if presets is not None else list(binding.presets)
@@ -104,18 +128,21 @@ def _label(preset: str) -> str:
     return preset
 
 
-def _run_cases(cases: list[dict], jobs: int | None, progress: bool | None, label: str):
-    jobs = jobs or os.cpu_count() or 1
-    if jobs < 1:
+def run_cases(function, cases: list[dict], jobs: int | None, progress: bool | None, label: str):
+    """(rows, interrupted): ``function(case)`` for every case, in ``jobs`` worker processes
+    (default all cores; in this process if 1), with a progress bar over the cases. Ctrl-C
+    stops the sweep and returns the rows of the cases finished so far."""
+    if jobs is not None and jobs < 1:
         raise CosimError(f"jobs = {jobs} must be ≥ 1")
+    jobs = jobs or os.cpu_count() or 1
     show = sys.stderr.isatty() if progress is None else progress
     bar = Progress(len(cases), label=label, unit="cases", enabled=show)
     bar.update(0, force=True)
     rows, interrupted = [], False
-    if jobs == 1:
+    if jobs == 1 or len(cases) == 1:
         try:
             for c in cases:
-                rows.append(_run_case(c))
+                rows.append(function(c))
                 bar.update(len(rows), rows[-1]["label"], force=True)
         except KeyboardInterrupt:
             interrupted = True
@@ -123,7 +150,7 @@ def _run_cases(cases: list[dict], jobs: int | None, progress: bool | None, label
         return rows, interrupted
     pool = ProcessPoolExecutor(max_workers=min(jobs, len(cases)))
     try:
-        futures = [pool.submit(_run_case, c) for c in cases]
+        futures = [pool.submit(function, c) for c in cases]
         for fut in as_completed(futures):
             rows.append(fut.result())
             bar.update(len(rows), rows[-1]["label"], force=True)
@@ -154,7 +181,7 @@ def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: f
                   amplitude=st.step_amplitude if amplitude is None else amplitude, start=start, end=st.step_end,
                   duration=duration, macro_step=macro_step or binding.macro_step, scheme=scheme,
                   response=response, output_dir=str(out / p) if out else None) for p in presets]
-    rows, interrupted = _run_cases(cases, jobs, progress, "sweep-air ")
+    rows, interrupted = run_cases(_run_case, cases, jobs, progress, "sweep-air ")
     order = {p: i for i, p in enumerate(presets)}
     rows.sort(key=lambda r: order[r["preset"]])
     lines = [f"Step input {cases[0]['amplitude']:g} V on {valve} at {start:g} s; {response} "
@@ -164,16 +191,8 @@ def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: f
     for r in rows:
         lines.append(f"| {r['label']} | {r['settled'] / 1e5:.3f} | {r['d1'] / 1e5:.3f} | {r['d2'] / 1e5:.3f} | "
                      f"{r['ratio']:.4f} | {r['damping_ratio']:.3f} |")
-    if interrupted:
-        lines.append(f"\n(interrupted: {len(rows)} of {len(cases)} cases finished)")
-    table = "\n".join(lines)
-    result = StudyResult([{k: v for k, v in r.items() if k not in ("time", "response")} for r in rows],
-                         table, interrupted=interrupted, cases=rows)
+    result = _sweep_result(lines, rows, len(cases), interrupted, out)
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "table.md").write_text(table + "\n")
-        (out / "table.json").write_text(json.dumps(result.rows, indent=2, default=float) + "\n")
-        result.files["table"] = out / "table.md"
         if rows:
             from .plots import plot_step_traces
             plot_step_traces(rows, response, out / "step_traces.png", start)
@@ -208,7 +227,7 @@ def frequency_response(model=None, *, presets=None, fmus: dict | None = None, fr
                   amplitude=amp, frequency=float(f), duration=duration, macro_step=H, scheme=scheme,
                   response=response, output_dir=str(out / f"{p}_{f:g}Hz") if out else None)
              for p in presets for f in frequencies]
-    rows, interrupted = _run_cases(cases, jobs, progress, "freq-response ")
+    rows, interrupted = run_cases(_run_case, cases, jobs, progress, "freq-response ")
     order = {p: i for i, p in enumerate(presets)}
     rows.sort(key=lambda r: (order[r["preset"]], r["frequency"]))
     done = {(r["preset"], r["frequency"]): r for r in rows}
@@ -220,16 +239,8 @@ def frequency_response(model=None, *, presets=None, fmus: dict | None = None, fr
             r = done.get((p, float(f)))
             cells.append(f"{r['amplitude'] / 1e5:.4f}" if r and math.isfinite(r["amplitude"]) else "–")
         lines.append(f"| {f:g} | " + " | ".join(cells) + " |")
-    if interrupted:
-        lines.append(f"\n(interrupted: {len(rows)} of {len(cases)} cases finished)")
-    table = "\n".join(lines)
-    result = StudyResult([{k: v for k, v in r.items() if k not in ("time", "response")} for r in rows],
-                         table, interrupted=interrupted, cases=rows)
+    result = _sweep_result(lines, rows, len(cases), interrupted, out)
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "table.md").write_text(table + "\n")
-        (out / "table.json").write_text(json.dumps(result.rows, indent=2, default=float) + "\n")
-        result.files["table"] = out / "table.md"
         if rows:
             from .plots import plot_frequency_response, plot_spectrum
             plot_frequency_response(result.rows, response, out / "frequency_response.png")
