@@ -56,3 +56,16 @@ def test_trapezoidal_converges_at_second_order():
             sim.step_trapezoidal(h)
         errors.append(abs(sim.z[0] - analytic(1.0, 0.1, 0.0)))
     assert 3.5 < errors[0] / errors[1] < 4.5, errors
+
+
+def test_bad_step_and_settings_are_refused_by_name():
+    sim = Simulator(load_model(MODEL))
+    for h in (0.0, -1e-3, math.nan):
+        for step in (sim.step_rk4, sim.step_trapezoidal):
+            with pytest.raises(ValueError, match="step h must be a positive finite number"):
+                step(h)
+    assert sim.t == 0.0                       # nothing was integrated
+    for kwargs, name in (({"alpha": 0.0}, "alpha"), ({"newton_max_iter": 0}, "newton_max_iter"),
+                         ({"tangent": "secant"}, "tangent"), ({"forward_dynamics": "sparse"}, "forward_dynamics")):
+        with pytest.raises(ValueError, match=name):
+            Simulator(sim.model, **kwargs)

@@ -676,6 +676,7 @@ void mbs_update_elements(const mbs_model *m, mbs_data *d)
 int mbs_step_rk4(const mbs_model *m, const mbs_settings *s, mbs_data *d, double h)
 {
     int nd = m->n_dof, err;
+    if (!(h > 0.0 && isfinite(h))) return MBS_ERR_STEP;
     double *z0 = d->work + nd, *zd0 = z0 + nd, *zs = zd0 + nd, *zds = zs + nd;
     double *sum_zd = zds + nd, *sum_zdd = sum_zd + nd, *acc = sum_zdd + nd;
     memcpy(z0, d->z, nd * sizeof(double));
@@ -761,6 +762,7 @@ static void analytic_tangent(const mbs_model *m, const mbs_settings *s, mbs_data
 int mbs_step_trapezoidal(const mbs_model *m, const mbs_settings *s, mbs_data *d, double h)
 {
     int nd = m->n_dof, nr = m->n_cut_rows, err;
+    if (!(h > 0.0 && isfinite(h))) return MBS_ERR_STEP;
     double *zd_hat = d->work + nd, *zdd_hat = zd_hat + nd, *zd = zdd_hat + nd, *zdd = zd + nd;
     double *f = zdd + nd, *dz = f + nd, *fp = dz + nd, *zp = fp + nd, *zdp = zp + nd, *zddp = zdp + nd;
     if (!d->zdd_valid) {

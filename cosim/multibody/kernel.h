@@ -31,6 +31,7 @@
 #define MBS_ERR_NEWTON 2
 #define MBS_ERR_PROJECTION 3
 #define MBS_ERR_NOT_FINITE 4
+#define MBS_ERR_STEP 5              /* the step h is not a positive finite number */
 
 /* Constant model data (Pinocchio's Model): flat arrays, bodies in topological
  * order (parent index < own index, -1 = ground). */

@@ -14,7 +14,9 @@ from .model import Model
 
 _ERRORS = {
     1: "the (penalized) mass matrix is not positive definite",
-    2: "the Newton iteration of the trapezoidal rule did not converge",
+    2: "the Newton iteration of the trapezoidal rule did not converge (with cut joints the ALi3 multipliers "
+       "converge fast only while alpha h^2/4 |Phi_z|^2 is large against the joint-space mass: raise alpha, "
+       "the step, or newton_max_iter)",
     3: "the position projection on the cut-joint constraints did not converge",
     4: "the state became non-finite (NaN or inf)",
 }
@@ -38,7 +40,8 @@ class Simulator:
     the two points apart), loads (n_loads x 6). Read-only views refreshed by every
     step and set_state: actuator_length (m), actuator_rate (m/s). zdd holds the
     accelerations at the start of the last RK4 step, or at the end of the last
-    trapezoidal step."""
+    trapezoidal step. After a SimulationError the state is that of the failed step:
+    set_state before stepping on."""
 
     def __init__(self, model: Model, alpha: float = 1e7, omega: float = 10.0, xi: float = 1.0, *,
                  al_iterations: int = 5, tangent: str = "analytic", newton_tol: float = 1e-10,
@@ -48,6 +51,12 @@ class Simulator:
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
         if not (np.isfinite(xi) and xi >= 0):
             raise ValueError(f"xi must be >= 0, got {xi!r}")
+        for name, value, least in (("al_iterations", al_iterations, 0), ("newton_max_iter", newton_max_iter, 1)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+                raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
+        for name, value in (("newton_tol", newton_tol), ("projection_tol", projection_tol)):
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
         if forward_dynamics not in FORWARD_DYNAMICS:
             raise ValueError(f"forward_dynamics must be one of {', '.join(FORWARD_DYNAMICS)}, got {forward_dynamics!r}")
         if tangent not in ("analytic", "finite_difference"):
@@ -163,7 +172,9 @@ class Simulator:
         self._c_data.zdd_valid = 0
         self._lib.mbs_update_elements(self._c_model, self._c_data)
 
-    def _check(self, code: int, what: str):
+    def _check(self, code: int, what: str, h: float | None = None):
+        if code == 5:
+            raise ValueError(f"{what}: the step h must be a positive finite number of seconds, got {h!r}")
         if code:
             raise SimulationError(f"{what} at t = {self.t:.6g} s: {_ERRORS.get(code, f'error {code}')}")
 
@@ -172,13 +183,13 @@ class Simulator:
         """One classical RK4 step of length h (s), actuator forces held; projections included."""
         code = self._rk4(self._c_model, self._c_settings, self._c_data, h)
         if code:
-            self._check(code, "RK4 step")
+            self._check(code, "RK4 step", h)
 
     def step_trapezoidal(self, h: float) -> None:
         """One implicit trapezoidal step (index-3 augmented Lagrangian with projections, ALi3-P)."""
         code = self._trap(self._c_model, self._c_settings, self._c_data, h)
         if code:
-            self._check(code, "trapezoidal step")
+            self._check(code, "trapezoidal step", h)
 
     @property
     def newton_iterations(self) -> int:
