@@ -82,6 +82,15 @@ def test_model_data(crane):
     assert model.actuator_names == ["lift", "tilt"]
     assert [b.mass for b in model.bodies] == [135.0, 270.0, 114.0]   # seed 001 Table I
     np.testing.assert_array_equal(model.initial_z, [0.0, 0.0])
+    # the inertias are the slender-beam values the file states: m l^2/12 + m a^2/12 transverse,
+    # m a^2/6 about the long axis (x for the booms, y for the pillar), section sides a
+    for body, length, side, long_axis in (("pillar", 1.52, 0.20, 1), ("lift_boom", 2.32, 0.15, 0),
+                                          ("tilt_boom", 2.00, 0.12, 0)):
+        b = model.bodies[model.body_names.index(body)]
+        expected = np.full(3, b.mass * (length ** 2 + side ** 2) / 12)
+        expected[long_axis] = b.mass * side ** 2 / 6
+        np.testing.assert_allclose(np.diag(b.inertia), expected, rtol=1e-4)
+        assert np.count_nonzero(b.inertia - np.diag(np.diag(b.inertia))) == 0
     assert set(model.extra) <= {"cosim"}           # kept raw for the co-simulation master
 
 

@@ -22,7 +22,7 @@ G = 9.81
 
 # ------------------------------------------------------------ test machines
 def rod_inertia(mass, length, axis, thickness=0.05):
-    """Thin-walled square tube along a unit axis: long-axis m a^2/6, transverse m l^2/12 + m a^2/12."""
+    """Uniform rod of square section along a unit axis: long-axis m a^2/6, transverse m l^2/12 + m a^2/12."""
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
     long_axis = mass * thickness ** 2 / 6
     transverse = mass * length ** 2 / 12 + mass * thickness ** 2 / 12
