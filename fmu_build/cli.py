@@ -25,7 +25,11 @@ examples:
         only fmi2* exported, only libc/libm needed, wrong GUID refused, CS and ME run
 
 Every FMU gets its own GUID (it changes with any start value, the interface or the C code).
-The FMU is written atomically: on any error nothing is left in the output folder.
+Start values are checked against their ranges before compiling and, after compiling, by
+initializing the FMU once, so values that are in range one by one but inconsistent together
+(lift.x beyond lift.stroke, pump.reliefPressure below pump.p, ...) are refused with the
+model's own reason. The FMU is written atomically: on any error nothing is left in the
+output folder.
 Exit status: 0 success, 1 build or validation failure, 2 bad input.
 """
 
@@ -40,7 +44,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("-o", "--output", default=".", metavar="DIR",
                         help="folder to write the FMU into (created if missing; default: current folder)")
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="assignments",
-                        help="set a parameter's start value, SI units (repeatable); applied after --oil/--preset")
+                        help="set a parameter's (or an input's) start value, SI units (repeatable); "
+                             "applied after --oil/--preset")
     parser.add_argument("--oil", metavar="AIR_PERCENT",
                         help="one of the seed's oils by entrained-air volume percent (1.9, 3.45 or 4.4): "
                              "shorthand for --preset oil-AIR_PERCENT")

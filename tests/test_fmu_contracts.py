@@ -146,12 +146,21 @@ def test_a_model_exchange_state_is_refused_by_a_co_simulation_instance(model):
 
 
 def test_reset_gives_a_fresh_run_identical_to_the_first(model):
+    """After a run with a changed parameter, fmi2Reset is a fresh instantiate: the table's
+    start values are back, and the run equals that of a never-touched instance."""
     key, fmu = model
-    inst = Instance(fmu).initialize()
-    first = trajectory(fmu, key, 0.0, 80, inst=inst)
+    parameter, value = {"jib": ("pump.p", 5e6), "msd": ("spring.k", 400.0)}[key]
+    fresh = trajectory(fmu, key, 0.0, 80)
+    inst = Instance(fmu).initialize({parameter: value})
+    changed = trajectory(fmu, key, 0.0, 80, inst=inst)
+    assert changed != fresh
     inst.fmu.reset()
     inst.initialize()
-    assert trajectory(fmu, key, 0.0, 80, inst=inst) == first
+    assert inst.get([parameter]) != [value]
+    assert trajectory(fmu, key, 0.0, 80, inst=inst) == fresh
+    inst.fmu.reset()
+    inst.initialize({parameter: value})
+    assert trajectory(fmu, key, 0.0, 80, inst=inst) == changed
     inst.free()
 
 
