@@ -19,6 +19,7 @@ import json
 import os
 import platform
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -46,10 +47,15 @@ def machine() -> dict:
     except OSError:
         pass
     info = {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__}
+    for module in ("cffi", "exudyn"):
+        try:
+            info[module] = __import__(module).__version__
+        except (ImportError, AttributeError):
+            pass
     try:
-        import cffi
-        info["cffi"] = cffi.__version__
-    except ImportError:
+        info["hydrocosim_commit"] = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
+                                                   capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
         pass
     return info
 
@@ -142,51 +148,40 @@ def main(argv=None):
 
     # ---- the crane
     crane = load_model(model_path("jib_crane"))
-    sim = Simulator(crane)
-    forces = sim.static_actuator_forces(crane.initial_z)
-    sim.actuator_forces[:] = forces
     z_moving, zd_moving = np.array([0.05, -0.1]), np.array([0.2, -0.3])
 
-    def crane_rk4():
-        sim.set_state(z_moving, zd_moving)
-        step = sim.step_rk4
-        for _ in range(steps):
-            step(h)
+    def step_us(sim, method, z, zd):
+        """Median wall per step (µs) of `steps` steps of sim.<method> from (z, zd)."""
+        def run():
+            sim.set_state(z, zd)
+            step = getattr(sim, method)
+            for _ in range(steps):
+                step(h)
+        return median_time(run, repeats) / steps * 1e6
 
-    def crane_trap():
-        sim.set_state(z_moving, zd_moving)
-        step = sim.step_trapezoidal
-        for _ in range(steps):
-            step(h)
+    paths = {}
+    for path in ("articulated", "mass_matrix"):    # Simulator(crane) runs "articulated" (open tree)
+        sim = Simulator(crane, forward_dynamics=path)
+        sim.actuator_forces[:] = sim.static_actuator_forces(crane.initial_z)
+        paths[path] = {"rk4_step_us": step_us(sim, "step_rk4", z_moving, zd_moving),
+                       "trapezoidal_step_us": step_us(sim, "step_trapezoidal", z_moving, zd_moving)}
+    sim = Simulator(crane)
 
     def crane_acc():
         acc = sim.accelerations
         for _ in range(steps):
             acc(z_moving, zd_moving)
 
-    rk4_us = median_time(crane_rk4, repeats) / steps * 1e6
-    trap_us = median_time(crane_trap, repeats) / steps * 1e6
     acc_us = median_time(crane_acc, repeats) / steps * 1e6
+    rk4_us, trap_us = paths[sim.forward_dynamics]["rk4_step_us"], paths[sim.forward_dynamics]["trapezoidal_step_us"]
     # a closed loop: the four-bar of the tests (penalty + AL + projections)
     four_bar = Simulator(load_model(ROOT / "tests" / "models_mbs" / "four_bar.toml"))
     z_fb = four_bar.solve_loop_closure([0.3, 0.0, 0.0], fixed=["crank_angle"])
     zd_fb = four_bar.consistent_velocities(z_fb, [20.0, 0.0, 0.0], fixed=["crank_angle"])
-
-    def loop_rk4():
-        four_bar.set_state(z_fb, zd_fb)
-        step = four_bar.step_rk4
-        for _ in range(steps):
-            step(h)
-
-    def loop_trap():
-        four_bar.set_state(z_fb, zd_fb)
-        step = four_bar.step_trapezoidal
-        for _ in range(steps):
-            step(h)
-
-    results["four_bar"] = {"rk4_step_us": median_time(loop_rk4, repeats) / steps * 1e6,
-                           "trapezoidal_step_us": median_time(loop_trap, repeats) / steps * 1e6}
-    results["crane"] = {"rk4_step_us": rk4_us, "trapezoidal_step_us": trap_us, "accelerations_call_us": acc_us,
+    results["four_bar"] = {"rk4_step_us": step_us(four_bar, "step_rk4", z_fb, zd_fb),
+                           "trapezoidal_step_us": step_us(four_bar, "step_trapezoidal", z_fb, zd_fb)}
+    results["crane"] = {"default_path": sim.forward_dynamics, "rk4_step_us": rk4_us, "trapezoidal_step_us": trap_us,
+                        "accelerations_call_us": acc_us, "by_path": paths,
                         "wall_per_simulated_s_rk4_1ms": rk4_us * 1e-6 * 1000, "target_rk4_step_us": 10.0}
 
     # ---- chains
@@ -227,13 +222,19 @@ def main(argv=None):
 
     # ---- report
     c = results["crane"]
-    print(f"Machine: {results['machine']['cpu']}, {results['machine']['cores']} cores, "
-          f"Python {results['machine']['python']}\n")
+    mach = results["machine"]
+    print(f"Machine: {mach['cpu']}, {mach['cores']} cores, Python {mach['python']}, numpy {mach['numpy']}, "
+          f"cffi {mach.get('cffi', '?')}, exudyn {mach.get('exudyn', 'not installed')}, "
+          f"commit {mach.get('hydrocosim_commit', '?')}; medians of {repeats} repetitions\n")
     print("| quantity | value |")
     print("|---|---|")
-    print(f"| crane: one RK4 step from Python (4 evaluations) | {c['rk4_step_us']:.2f} µs (target ≤ 10 µs) |")
+    print(f"| crane: one RK4 step from Python (4 evaluations, default `{c['default_path']}`) | "
+          f"{c['rk4_step_us']:.2f} µs (target ≤ 10 µs) |")
     print(f"| crane: one trapezoidal step (ALi3-P, Newton) | {c['trapezoidal_step_us']:.2f} µs |")
-    print(f"| crane: one `accelerations()` call | {c['accelerations_call_us']:.2f} µs |")
+    print(f"| crane: one RK4 step with eq. 9 (`forward_dynamics=\"mass_matrix\"`) | "
+          f"{c['by_path']['mass_matrix']['rk4_step_us']:.2f} µs |")
+    print(f"| crane: one `accelerations()` call (a helper: argument checks, a new array) | "
+          f"{c['accelerations_call_us']:.2f} µs |")
     print(f"| crane: wall time per simulated second, RK4 at 1 ms | {c['wall_per_simulated_s_rk4_1ms'] * 1e3:.1f} ms |")
     fb = results["four_bar"]
     print(f"| four-bar, one cut joint: one RK4 step incl. projections | {fb['rk4_step_us']:.2f} µs |")
