@@ -153,6 +153,9 @@ def main(argv: list[str] | None = None) -> int:
     except BuildError as e:
         print(f"fmu-build: build failed: {e}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:  # the FMU is staged in a temporary folder: nothing was written
+        print("fmu-build: interrupted; nothing written", file=sys.stderr)
+        return 130
     from fmpy import read_model_description
     print(f"{path}  (GUID {read_model_description(str(path), validate=False).guid})")
     return 0

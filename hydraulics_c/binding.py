@@ -131,16 +131,12 @@ def cache_dir() -> Path:
 
 
 def _find_compiler() -> str:
-    cc = os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc"
-    exe = cc.split()[0]
-    if shutil.which(exe) is None:
-        for alt in ("cc", "gcc", "clang"):
-            if shutil.which(alt):
-                return alt
-        raise CompilerNotFoundError(
-            f"no C compiler found (tried {exe!r}, cc, gcc, clang): the hydraulics binding compiles "
-            "the C sources on first use; install one (Debian/Ubuntu: apt-get install gcc) or set CC")
-    return exe
+    """The C compiler fmu_build would use ($CC, else cc, gcc, clang), as a binding error."""
+    from fmu_build.build import BuildError, find_compiler
+    try:
+        return find_compiler()
+    except BuildError as e:
+        raise CompilerNotFoundError(f"{e} (the hydraulics binding compiles the C sources on first use)") from None
 
 
 def _build(table: ModelTable, jib: bool):

@@ -9,7 +9,7 @@ Rows (all on the default jib circuit, lift valve opening, rod moving):
   - derivatives(state, inputs): one ME evaluation, as a monolithic integrator calls it;
   - fmpy FMU2Slave doStep(1 ms) of the built FMU (if fmu_build can build it), the peer
     path a co-simulation master uses.
-Prints a Markdown table, writes JSON (default build/bench_hydraulics.json).
+Prints a Markdown table, writes JSON (default results/bench_hydraulics.json, next to the other benchmarks).
 
     python scripts/bench_hydraulics.py [--out FILE] [--repeat N]
 """
@@ -87,7 +87,7 @@ def fmu_step_cost(number, repeat):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="build/bench_hydraulics.json")
+    ap.add_argument("--out", default="results/bench_hydraulics.json")
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args(argv)
     n = 2000

@@ -21,7 +21,7 @@ STEP_TIME, STEP_VOLTS = 0.1, 5.0
 
 def test_co_simulation_and_model_exchange_agree_on_a_valve_step(jib_fmu):
     """lift.u steps 0 -> 5 V at 0.1 s with both rods held: the A chamber fills to pump
-    pressure. CS (the FMU's RK4 with 0.1 ms sub-steps) and ME (fmpy's CVODE, rtol 1e-8,
+    pressure. CS (the FMU's RK4 with its default 0.25 ms sub-steps) and ME (fmpy's CVODE, rtol 1e-8,
     the step as a time event) must agree within 1e-5 of the pump pressure (80 Pa at
     80 bar) at every 1 ms sample, spool within 1e-6."""
     outputs = PRESSURES + ["lift.spool"]

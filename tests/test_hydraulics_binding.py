@@ -66,8 +66,11 @@ def test_derivatives_write_into_a_given_buffer_and_names_are_ordered():
 
 def test_missing_compiler_is_one_clear_error(monkeypatch):
     monkeypatch.setenv("CC", "no-such-cc")
+    with pytest.raises(binding.CompilerNotFoundError, match="CC='no-such-cc' is not an executable"):
+        binding._find_compiler()
+    monkeypatch.delenv("CC")
     monkeypatch.setattr(binding.shutil, "which", lambda name: None)
-    with pytest.raises(binding.CompilerNotFoundError, match="no C compiler found"):
+    with pytest.raises(binding.CompilerNotFoundError, match="no C compiler found.*binding"):
         binding._find_compiler()
 
 
