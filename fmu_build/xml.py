@@ -25,9 +25,10 @@ from .table import UNITS, ModelTable, Variable
 
 LOG_CATEGORIES = (
     ("logEvents", "Mode changes: initialization, termination, reset, FMU state restore"),
-    ("logStatusWarning", "Warnings (on from instantiation)"),
+    ("logStatusWarning", "Warnings (on from instantiation; the layer issues none at present, "
+                         "declared so importers may switch the standard category)"),
     ("logStatusError", "Every refused call and model failure with its reason (on from instantiation)"),
-    ("logStatusFatal", "Fatal errors (on from instantiation)"),
+    ("logStatusFatal", "Out of memory in the importer's allocateMemory (on from instantiation)"),
     ("logAll", "Every FMI function call with the instance's state"),
 )
 

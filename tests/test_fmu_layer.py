@@ -223,3 +223,43 @@ def test_null_component_and_null_arguments_are_errors_not_crashes(msd_fmu):
     assert "argument vr is NULL" in inst.errors()[-1]
     assert get_real(c_void_p(inst.fmu.component), None, 0, None) == 0  # nothing asked: fmi2OK
     inst.free()
+
+
+def test_out_of_memory_is_a_logged_fatal_message_not_a_crash(msd_fmu):
+    """The importer's allocateMemory failing: fmi2Instantiate returns NULL, and
+    fmi2GetFMUstate fails with fmi2Error; both say why in category logStatusFatal."""
+    from fmpy import calloc
+    from fmpy.fmi2 import FMU2Slave, fmi2CallbackAllocateMemoryTYPE
+
+    from fmu_build.validate import recording_callbacks
+    from fmu_support import extract
+
+    budget = {"left": 0}
+
+    def allocate(count, size):
+        if budget["left"] <= 0:
+            return None
+        budget["left"] -= 1
+        return calloc(count, size)
+
+    messages = []
+    callbacks = recording_callbacks(messages)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(allocate)
+    probe = Instance(msd_fmu)  # for the model description
+    probe.free()
+    fmu = FMU2Slave(guid=probe.md.guid, unzipDirectory=str(extract(msd_fmu)),
+                    modelIdentifier=probe.md.coSimulation.modelIdentifier, instanceName="oom")
+    with pytest.raises(Exception):
+        fmu.instantiate(callbacks=callbacks)
+    assert messages[-1][1] == "logStatusFatal" and "out of memory" in messages[-1][2]
+    budget["left"] = 2  # the instance and its name, nothing more
+    fmu.instantiate(callbacks=callbacks)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    with pytest.raises(FMICallException):
+        fmu.getFMUstate()
+    assert messages[-1][1] == "logStatusFatal" and "fmi2GetFMUstate: out of memory" in messages[-1][2]
+    fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)  # the instance is unharmed
+    fmu.terminate()
+    fmu.freeInstance()

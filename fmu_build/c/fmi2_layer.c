@@ -176,6 +176,7 @@ static void log_message(const Instance *inst, fmi2Status status, LogCategory cat
 }
 
 #define LOG_ERROR_MSG(inst, ...) log_message((inst), fmi2Error, LOG_ERROR, __VA_ARGS__)
+#define LOG_FATAL_MSG(inst, ...) log_message((inst), fmi2Fatal, LOG_FATAL, __VA_ARGS__)
 
 static const char *state_name(unsigned int state) {
     for (int k = 0; k < N_STATES_FMI; k++)
@@ -284,11 +285,17 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     inst = (Instance *)functions->allocateMemory(1, sizeof *inst);
-    if (!inst) return NULL;
+    if (!inst) {
+        probe.log_enabled[LOG_FATAL] = 1;
+        LOG_FATAL_MSG(&probe, "fmi2Instantiate: out of memory (allocateMemory returned NULL)");
+        return NULL;
+    }
     memset(inst, 0, sizeof *inst);
     inst->instance_name = (char *)functions->allocateMemory(strlen(instanceName) + 1, 1);
     if (!inst->instance_name) {
         functions->freeMemory(inst);
+        probe.log_enabled[LOG_FATAL] = 1;
+        LOG_FATAL_MSG(&probe, "fmi2Instantiate: out of memory (allocateMemory returned NULL)");
         return NULL;
     }
     strcpy(inst->instance_name, instanceName);
@@ -571,7 +578,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     copy = (SimulationState *)*FMUstate; /* reuse a state handed back in (FMI 2.0.4 2.1.8) */
     if (!copy) copy = (SimulationState *)inst->callbacks.allocateMemory(1, sizeof *copy);
     if (!copy) {
-        LOG_ERROR_MSG(inst, "fmi2GetFMUstate: out of memory");
+        LOG_FATAL_MSG(inst, "fmi2GetFMUstate: out of memory (allocateMemory returned NULL)");
         return fmi2Error;
     }
     *copy = inst->sim;
@@ -672,7 +679,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     copy = (SimulationState *)*FMUstate;
     if (!copy) copy = (SimulationState *)inst->callbacks.allocateMemory(1, sizeof *copy);
     if (!copy) {
-        LOG_ERROR_MSG(inst, "fmi2DeSerializeFMUstate: out of memory");
+        LOG_FATAL_MSG(inst, "fmi2DeSerializeFMUstate: out of memory (allocateMemory returned NULL)");
         return fmi2Error;
     }
     memcpy(copy, serializedState + sizeof header, sizeof *copy);
