@@ -18,6 +18,19 @@ forces (and pressures). The schemes (``Scheme``):
 * corrections n ≥ 1: after the step, roll back both sides (FMU state
   save/restore) and redo it with the forces (F_k + F_k+1)/2 (trapezoidal in the
   forces) and the secant rate of the corrected motion.
+* friction named by the binding (``friction``: the part of the force the FMU
+  evaluates at its rate input, F = P − R): the FMU holds the rate over the step,
+  so in F_k = P(t_k) − R(v_k−1/2) the friction lags the pressure part by H/2, and
+  one extrapolant of F cannot put both at the step midpoint: an O(H) force error,
+  first-order coupling. Gauss–Seidel/extrapolate therefore extrapolates the two
+  parts separately: P to t_k+1/2 (1.5 P_k − 0.5 P_k−1) and R from t_k−1/2,
+  t_k−3/2 to t_k+1/2 (2 R_k − R_k−1), i.e. F_mech = 1.5 F_k − 0.5 F_k−1 −
+  0.5 (R_k − R_k−1), except across a sign change of R (a velocity reversal:
+  there R jumps through its tanh band and is not smooth); a correction uses R_k+1
+  (at t_k+1/2) for the friction of the trapezoidal force. Measured on the crane:
+  second order instead of first for a step response (cosim/README_section.md). Jacobi is not changed: its held rate ẋ_k also
+  shifts the chamber volumes, an O(H) error the friction placement cannot remove
+  (tried: it made Jacobi/extrapolate less accurate).
 
 All loops keep Python to the batched exchange: one fmi2SetReal, one fmi2DoStep,
 one fmi2GetReal and one compiled RK4 step of the mechanics per macro step.
@@ -127,6 +140,8 @@ class CoSimulation:
                 slave.variable(a.stroke_parameter, ("parameter",), f"parameter ({a.actuator} stroke)")
             for p in a.pressures:
                 slave.variable(p, ("output", "local"), f"output ({a.actuator} pressure)")
+            if a.friction:
+                slave.variable(a.friction, ("output", "local"), f"output ({a.actuator} friction)")
             if a.equilibrium:
                 for p in (a.equilibrium.push, a.equilibrium.pull):
                     if p:
@@ -146,12 +161,17 @@ class CoSimulation:
         self.record = [r for r in record if r not in forces]
         self.pressure_names = [p for a in binding.actuators for p in a.pressures]
         extra = [p for p in self.pressure_names if p not in self.record]
+        extra += [a.friction for a in binding.actuators
+                  if a.friction and a.friction not in self.record and a.friction not in extra]
         # Output buffer layout: forces first (contiguous slice for the mechanics), then the rest.
         self.output_names = forces + self.record + extra
         self.input_names = ([a.stroke for a in binding.actuators] + [a.rate for a in binding.actuators]
                             + self.commands)
         slave.bind(self.input_names, self.output_names)
         self.pressure_index = [self.output_names.index(p) for p in self.pressure_names]
+        # (actuator position, output position) of each friction output the binding names
+        self.friction_index = [(j, self.output_names.index(a.friction))
+                               for j, a in enumerate(binding.actuators) if a.friction]
         self.initial_parameters: dict[str, float] = {}
         self.static_forces = None
 
@@ -304,6 +324,14 @@ class CoSimulation:
         scatter = not contiguous
         F_k = np.array(F_out)            # forces at t_k (initial: the equilibrium forces)
         F_km1 = F_k.copy()
+        # friction outputs named by the binding (zero for actuators without one)
+        friction = bool(self.friction_index)
+        fr_act = np.array([j for j, _ in self.friction_index], dtype=int)
+        fr_out = np.array([o for _, o in self.friction_index], dtype=int)
+        fr_k = np.zeros(na)
+        fr_k[fr_act] = out[fr_out]
+        fr_km1 = fr_k.copy()
+        fr_new = np.zeros(na)
         dF = np.empty(na)
         x_k = np.empty(na)
         z_save = np.empty_like(np.asarray(sim.z))
@@ -391,6 +419,16 @@ class CoSimulation:
                     subtract(F_k, F_km1, out=dF)
                     dF *= 0.5
                     add(F_k, dF, out=F_mech)
+                    if friction and gauss_seidel:
+                        # the friction part of F_k was evaluated at the secant rate of the
+                        # previous step, i.e. at t_k-1/2: extrapolate it to t_k+1/2 on its
+                        # own, F_mech = 1.5 F_k - 0.5 F_k-1 - 0.5 (fr_k - fr_k-1) (module text)
+                        subtract(fr_k, fr_km1, out=dF)
+                        dF *= 0.5
+                        # not across a velocity reversal: there the friction jumps through
+                        # its tanh band and a linear extrapolant overshoots (measured)
+                        dF[fr_k * fr_km1 <= 0.0] = 0.0
+                        F_mech -= dF
                 if gauss_seidel:
                     if scatter:
                         F_applied[idx] = F_mech
@@ -413,6 +451,10 @@ class CoSimulation:
                     # roll both sides back; redo with trapezoidal forces and the corrected secant rate
                     add(F_out, F_k, out=dF)
                     dF *= 0.5
+                    if friction:
+                        # the new friction already sits at t_k+1/2 (secant rate): use it there
+                        fr_new[fr_act] = out[fr_out]
+                        dF -= 0.5 * (fr_new - fr_k)
                     sim.set_state(z_save, zd_save, t)
                     F_mech[:] = dF
                     if scatter:
@@ -428,6 +470,9 @@ class CoSimulation:
                     get_outputs()
                 F_km1, F_k = F_k, F_km1   # the history moves by one step without a copy
                 F_k[:] = F_out
+                if friction:
+                    fr_km1, fr_k = fr_k, fr_km1
+                    fr_k[fr_act] = out[fr_out]
                 k_done = k + 1
                 if k_done % record_every == 0 or k_done == n_steps:
                     fill_row(block[n_in_block], x, xd)

@@ -50,10 +50,11 @@ def test_lift_command_moves_the_lift_boom_its_way_with_bounded_pressures(oil_fmu
     assert np.max(np.abs(r["tilt_joint"] - r["tilt_joint"][0])) < math.radians(0.5)
 
 
-def test_halving_the_macro_step_converges_at_first_order(oil_fmus):
-    """The FMU holds the cylinder rate over a macro step (x moves linearly), so its
-    velocity-dependent forces lag by O(H): the coupling is first order in H for every
-    scheme (README table), and the default's error is small in absolute terms."""
+def test_halving_the_macro_step_converges_at_second_order(oil_fmus):
+    """Default scheme, the crane's binding naming the cylinders' friction outputs (the
+    master places the friction, which the FMU evaluates at the held rate, at the step
+    midpoint): halving H quarters the change of p_A (README table), and the change
+    from 1 to 0.5 ms is below the stated tolerance."""
     fmu = oil_fmus["oil-1.9"]
     inputs = step_input("lift.u", 10.0, 0.5)
     runs = {H: run(fmu, inputs, duration=1.5, macro_step=H) for H in (2e-3, 1e-3, 5e-4)}
@@ -64,8 +65,8 @@ def test_halving_the_macro_step_converges_at_first_order(oil_fmus):
 
     d1 = np.max(np.abs(p(2e-3) - p(1e-3)))
     d2 = np.max(np.abs(p(1e-3) - p(5e-4)))
-    assert d2 < 0.05e5                       # stated tolerance: 0.05 bar between 1 and 0.5 ms
-    assert 1.5 < d1 / d2 < 2.6               # first order: halving H halves the change
+    assert d2 < 0.01e5                       # stated tolerance: 0.01 bar between 1 and 0.5 ms
+    assert 3.2 < d1 / d2 < 4.8               # second order: halving H quarters the change
 
 
 def test_without_rate_dependent_forces_the_default_scheme_is_second_order(oil_fmus):

@@ -4,8 +4,8 @@ order each integrator should have.
 
 Observed on the crane, 0.4 s with the lift valve stepped to 10 V at 0.05 s (pressure
 error, max over both cylinders' chambers): monolithic RK4 order ≈ 4, monolithic
-trapezoidal ≈ 2, co-simulation (default scheme, friction evaluated by the FMU at the
-held rate) ≈ 1."""
+trapezoidal ≈ 2, co-simulation (default scheme) ≈ 2 with the friction placed at the
+step midpoint by the master, ≈ 1 without (the FMU evaluates it at the held rate)."""
 from __future__ import annotations
 
 import math
@@ -62,21 +62,33 @@ def test_monolithic_order(reference, method, steps, expected, tol):
     assert ep[-1] < 1e-3 * 80e5  # below 0.1 % of pump pressure at the finest step
 
 
-def test_cosimulation_converges_to_the_monolithic_reference(reference, build_fmu_factory):
+@pytest.mark.parametrize("place_friction, expected", [(True, 2.0), (False, 1.0)])
+def test_cosimulation_converges_to_the_monolithic_reference(reference, build_fmu_factory, place_friction,
+                                                            expected):
+    """Default scheme (gauss-seidel/extrapolate). The FMU evaluates the cylinder friction
+    at the rate held over the macro step; with the binding's ``friction`` outputs the
+    master places that part at the step midpoint and the coupling is second order;
+    without them (a binding that does not name them) it is first order."""
     from cosim.api import run_cosim
+    from cosim.multibody import load_model
+    from hydrocosim_models import model_path
 
+    model = load_model(model_path("jib_crane"))
+    if not place_friction:
+        for a in model.extra["cosim"]["actuators"]:
+            del a["friction"]
     fmu = build_fmu_factory("jib-hydraulics", preset="oil-1.9")
     steps = (2e-3, 1e-3, 5e-4, 2.5e-4)
     ep, ea = [], []
     for h in steps:
-        r = run_cosim(fmu=fmu, macro_step=h, duration=DURATION, inputs=STEP_INPUT, plots=False, progress=False)
+        r = run_cosim(model, fmu=fmu, macro_step=h, duration=DURATION, inputs=STEP_INPUT, plots=False,
+                      progress=False)
         assert r.error is None
         e = errors(r, reference)
         ep.append(e[0])
         ea.append(e[1])
     assert all(np.diff(ep) < 0) and all(np.diff(ea) < 0)
-    # the co-simulation's coupling error is first order in the macro step
-    assert order(steps, ep) > 0.8 and order(steps, ea) > 0.8, (ep, ea)
+    assert abs(order(steps, ep) - expected) < 0.3 and abs(order(steps, ea) - expected) < 0.3, (ep, ea)
     assert ep[-1] < 0.005 * 80e5, ep
     assert math.isfinite(ea[-1]) and ea[-1] < 1e-4
 
