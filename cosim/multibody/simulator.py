@@ -34,6 +34,12 @@ class SimulationError(RuntimeError):
 class Simulator:
     """Integrates one Model. alpha, omega, xi: penalty factor and Baumgarte
     frequency (rad/s) and damping of the cut-joint constraints (seed 000).
+    al_iterations: augmented-Lagrangian iterations per evaluation (cut joints);
+    tangent: "analytic" or "finite_difference" Newton tangent of the trapezoidal
+    rule, newton_tol (on |dz|, rad or m) and newton_max_iter; projection_tol (m):
+    the position projection after an RK4 step; forward_dynamics: "auto" (the O(N)
+    recursion for open trees, eq. 9 with cut joints), "mass_matrix" (seed 001
+    eq. 9: R^T M R and Cholesky) or "articulated" (open trees only).
 
     State (writable views of the C buffers): t (s), z, zd (joint coordinates and
     rates in model.coordinate_names order), actuator_forces (N, positive pushes
