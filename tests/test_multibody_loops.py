@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.multibody import Simulator, load_model
+from cosim.multibody import SimulationError, Simulator, load_model
 
 MODEL = Path(__file__).parent / "models_mbs" / "four_bar.toml"
 # the same mechanism with a massless coupler: a distance cut joint crank pin - rocker tip
@@ -159,3 +159,29 @@ def test_target_pose_with_a_closed_loop_matches_the_closed_form_rocker(tmp_path)
     assert abs(wrapped(CRANK_REFERENCE + z[0] - crank)) < 1e-10
     rocker = ROCKER_REFERENCE + z[sim.model.coordinate_index("rocker_angle")]
     assert abs(wrapped(rocker - rocker_angle_closed_form(crank))) < 1e-10
+
+
+def test_a_heavier_loop_at_the_default_alpha_is_refused_with_the_alpha_it_needs(tmp_path):
+    """The four-bar 100 times heavier: at alpha = 1e7 and 1 ms the ALi3 multipliers cannot
+    converge (alpha h^2/4 |Phi_z|^2 is 0.07 of the mass); the error says so and names an alpha,
+    and with that alpha the step converges and keeps the loop closed."""
+    import re
+    text = MODEL.read_text()
+    text = re.sub(r"mass = ([0-9.e-]+)", lambda mo: f"mass = {100 * float(mo.group(1))!r}", text)
+    text = re.sub(r"inertia = \[([^\]]*)\]",
+                  lambda mo: "inertia = [" + ", ".join(repr(100 * float(x)) for x in mo.group(1).split(",")) + "]", text)
+    path = tmp_path / "heavy_four_bar.toml"
+    path.write_text(text)
+    sim = Simulator(load_model(path))
+    start(sim)
+    with pytest.raises(SimulationError, match="try alpha >=") as info:
+        for _ in range(100):
+            sim.step_trapezoidal(1e-3)
+    suggested = float(re.search(r"try alpha >= ([0-9.e+]+)", str(info.value)).group(1))
+    assert 1e8 < suggested < 1e10
+    sim = Simulator(load_model(path), alpha=suggested)
+    start(sim)
+    for _ in range(1000):
+        sim.step_trapezoidal(1e-3)
+        assert sim.newton_iterations <= 10
+    assert sim.constraint_violation() < 1e-10

@@ -194,8 +194,25 @@ class Simulator:
     def step_trapezoidal(self, h: float) -> None:
         """One implicit trapezoidal step (index-3 augmented Lagrangian with projections, ALi3-P)."""
         code = self._trap(self._c_model, self._c_settings, self._c_data, h)
+        if code == 2 and self.model.n_cut_rows:
+            raise SimulationError(f"trapezoidal step at t = {self.t:.6g} s: {_ERRORS[2]}; {self._ali3_advice(h)}")
         if code:
             self._check(code, "trapezoidal step", h)
+
+    def _ali3_advice(self, h: float) -> str:
+        """The ALi3 multipliers contract by about 1/(1 + r) per Newton iteration, with
+        r = alpha h^2/4 |Phi_z|^2 / M (penalty stiffness per step against the joint-space mass);
+        measured on the four-bar of the tests: r = 7.5 takes 6 iterations, r = 0.75 does not converge."""
+        z = self.z.copy()
+        M = self.mass_matrix(z)
+        phiz = self.constraints(z, np.zeros_like(z))[1]
+        rows = phiz[np.any(phiz != 0.0, axis=1)]
+        if not (rows.size and np.all(np.isfinite(M)) and np.all(np.isfinite(rows))):
+            return "the state is not finite"
+        mass, gain = float(np.max(np.diag(M))), float(np.mean(np.sum(rows ** 2, axis=1))) * h * h / 4
+        alpha = self._c_settings.alpha
+        return (f"here r = alpha h^2/4 |Phi_z|^2 / M = {alpha * gain / mass:.3g} (fast convergence needs "
+                f"r >~ 10): try alpha >= {10 * mass / gain:.1e} for h = {h:g} s")
 
     @property
     def newton_iterations(self) -> int:
