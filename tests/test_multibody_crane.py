@@ -131,9 +131,11 @@ def test_static_pressures_at_the_reference_pose_are_as_designed(crane):
     assert cap_pressure(hand_statics(-0.4, 0.0)[0]) > P_SUPPLY
     # over the working range (model file comment) the 80 bar supply still holds the load;
     # with the boom drooping below -0.35 rad it no longer can (an honest limit of the geometry)
+    # and, at rest, both cap sides stay in the tens of bar (file comment: lift 53 .. 75, tilt 11 .. 28 bar)
     for lift in np.linspace(-0.3, 0.4, 8):
         for tilt in np.linspace(-0.6, 0.6, 9):
-            assert max(cap_pressure(f) for f in hand_statics(lift, tilt)) < P_SUPPLY
+            pressures = [cap_pressure(f) for f in hand_statics(lift, tilt)]
+            assert max(pressures) < P_SUPPLY and min(pressures) > 10e5, (lift, tilt, pressures)
 
 
 def test_cylinders_stay_within_their_strokes(crane):
