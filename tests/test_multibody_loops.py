@@ -111,6 +111,9 @@ def test_trapezoidal_finite_difference_tangent_matches_analytic():
         start(sim)
         for _ in range(500):
             sim.step_trapezoidal(1e-3)
+            assert sim.newton_iterations <= 10         # measured: 6 on average, 8 at most, either tangent
+        rocker = ROCKER_REFERENCE + sim.z[sim.model.coordinate_index("rocker_angle")]
+        assert abs(wrapped(rocker - rocker_angle_closed_form(CRANK_REFERENCE + sim.z[0]))) < 1e-9
         results.append(sim.z.copy())
     # both converge the same Newton problem to 1e-10; they differ only by that
     np.testing.assert_allclose(results[0], results[1], atol=1e-7)
