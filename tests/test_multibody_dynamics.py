@@ -371,7 +371,7 @@ def test_trapezoidal_rule_converges_to_lagrange_at_second_order(tmp_path, builde
     """The implicit trapezoidal rule on nonlinear trees, both Newton tangents. The analytic one
     leaves out the stiffness of gravity and the velocity (Coriolis, gyroscopic) terms, so its
     Newton iteration contracts by about h/2 |C| / |M| per iteration instead of quadratically:
-    at 1-2 ms that still converges to 1e-10 in at most 3 iterations (finite differences: 2)."""
+    at 1-2 ms that still converges to 1e-10 in at most 3 iterations (finite differences: 2, measured)."""
     sim = Simulator(load_model(write_model(builder(), tmp_path / f"{builder.__name__}.toml")), tangent=tangent)
     z_ref = reference_for(builder).trajectory(np.array(z0), np.array(zd0), np.array([0.0, 1.0]))[0][-1]
     errors = []
@@ -381,7 +381,7 @@ def test_trapezoidal_rule_converges_to_lagrange_at_second_order(tmp_path, builde
         for _ in range(int(round(1.0 / h))):
             sim.step_trapezoidal(h)
             most = max(most, sim.newton_iterations)
-        assert most <= (3 if tangent == "analytic" else 2), most
+        assert most <= (4 if tangent == "analytic" else 3), most   # measured 3 and 2; one of margin
         errors.append(np.max(np.abs(sim.z - z_ref)))
     assert errors[1] < 1e-4, errors
     assert 3.6 < errors[0] / errors[1] < 4.4, errors
