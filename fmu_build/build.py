@@ -18,6 +18,7 @@ import shutil
 import subprocess
 import tempfile
 import tomllib
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -195,13 +196,21 @@ def stage_fmu(table: ModelTable, applied: dict[str, float], preset: str | None, 
     return guid
 
 
-def check_initialization(root: Path, identifier: str, guid: str) -> None:
-    """Instantiate the staged binary and initialize it with its start values.
+class StepWarning(UserWarning):
+    """The FMU initializes but refuses a co-simulation step of its default experiment."""
+
+
+def check_initialization(root: Path, identifier: str, guid: str, step: float = 1e-3) -> None:
+    """Instantiate the staged binary, initialize it with its start values and make one
+    co-simulation step of ``step`` (the default experiment's).
 
     The per-variable ranges are checked from the table before compiling; the
-    cross-checks (lift.x within lift.stroke, pump.reliefPressure >= pump.p, ...)
-    live once, in the model's C model_initialize. Running it here turns an FMU
-    that could never initialize into a TableError with the model's own reason.
+    cross-checks (lift.x within lift.stroke, pump.reliefPressure >= pump.p, an
+    internal step within the RK4 stability limit, ...) live once, in the model's C
+    code. Running it here turns an FMU that could never initialize into a
+    TableError with the model's own reason. One that initializes but refuses the
+    step (e.g. a lumped supply node with the default internal step) is still a
+    valid Model Exchange FMU: that gives a StepWarning with the reason.
     """
     from fmpy.fmi2 import FMU2Slave
 
@@ -215,14 +224,24 @@ def check_initialization(root: Path, identifier: str, guid: str) -> None:
     except Exception as e:
         fmu.freeLibrary()
         raise BuildError(f"the built binary does not instantiate: {e} {messages[-1:]}") from None
-    try:
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
-    except Exception:
+    def reason(default: str) -> str:
         reasons = [m for _, category, m in messages if category == "logStatusError"]
-        reason = reasons[-1].split(": ", 1)[-1] if reasons else "model_initialize failed"
-        raise TableError(f"the start values are inconsistent, the FMU could not initialize: {reason}") from None
+        return reasons[-1].split(": ", 1)[-1] if reasons else default
+
+    try:
+        try:
+            fmu.setupExperiment(startTime=0.0)
+            fmu.enterInitializationMode()
+            fmu.exitInitializationMode()
+        except Exception:
+            raise TableError("the start values are inconsistent, the FMU could not initialize: "
+                             + reason("model_initialize failed")) from None
+        try:
+            fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=step)
+        except Exception:
+            warnings.warn(StepWarning(
+                f"with these start values Co-Simulation refuses a step of {step:g} s (the default experiment's; "
+                f"Model Exchange is unaffected): " + reason("model_do_step failed")), stacklevel=3)
     finally:
         fmu.freeInstance()
 
@@ -268,7 +287,8 @@ def build_fmu(model: str | os.PathLike, output_dir: str | os.PathLike, values: d
     with tempfile.TemporaryDirectory(prefix="fmu-build-") as tmp:
         staged = Path(tmp) / "fmu"
         guid = stage_fmu(table, applied, preset, staged)
-        check_initialization(staged, table.identifier, guid)
+        check_initialization(staged, table.identifier, guid,
+                             float(table.default_experiment.get("step_size", 1e-3)))
         archive = Path(tmp) / name
         _zip_folder(staged, archive)
         partial = output_dir / f".{name}.partial-{os.getpid()}"

@@ -3,9 +3,10 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
-from .build import BuildError, build_fmu, find_table, registered_models
+from .build import BuildError, StepWarning, build_fmu, find_table, registered_models
 from .table import ModelTable, TableError
 
 EPILOG = """\
@@ -28,7 +29,9 @@ Every FMU gets its own GUID (it changes with any start value, the interface or t
 Start values are checked against their ranges before compiling and, after compiling, by
 initializing the FMU once, so values that are in range one by one but inconsistent together
 (lift.x beyond lift.stroke, pump.reliefPressure below pump.p, ...) are refused with the
-model's own reason. The FMU is written atomically: on any error nothing is left in the
+model's own reason. One co-simulation step of the default experiment is tried too: if the
+FMU refuses it (supply.method=0 without a solver.internalStep inside the lumped node's RK4
+limit), it is still built, for Model Exchange, with a warning giving the reason. The FMU is written atomically: on any error nothing is left in the
 output folder.
 Exit status: 0 success, 1 build or validation failure, 2 bad input.
 """
@@ -146,7 +149,11 @@ def main(argv: list[str] | None = None) -> int:
                 raise TableError(f"--oil {args.oil}: model {table.name} has no preset {preset}; "
                                  f"allowed: {', '.join(oils) or 'none'} (percent entrained air)")
         values = dict(parse_assignment(text, table) for text in args.assignments)
-        path = build_fmu(table.path, args.output, values=values, preset=preset, fmu_name=args.name)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", StepWarning)
+            path = build_fmu(table.path, args.output, values=values, preset=preset, fmu_name=args.name)
+        for warning in caught:
+            print(f"fmu-build: warning: {warning.message}", file=sys.stderr)
     except TableError as e:
         print(f"fmu-build: error: {e}", file=sys.stderr)
         return 2

@@ -9,6 +9,7 @@
 """
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import pytest
@@ -19,15 +20,17 @@ MSD_TABLE = MODELS / "mass_spring_damper" / "mass_spring_damper.toml"
 
 @pytest.fixture(scope="session")
 def build_fmu_factory(tmp_path_factory):
-    from fmu_build.build import build_fmu
+    from fmu_build.build import StepWarning, build_fmu
 
     cache: dict = {}
 
     def factory(model="jib-hydraulics", values=None, preset=None, fmu_name=None) -> Path:
         key = (str(model), tuple(sorted((values or {}).items())), preset, fmu_name)
         if key not in cache:
-            cache[key] = build_fmu(model, tmp_path_factory.mktemp("fmu"), values=values,
-                                   preset=preset, fmu_name=fmu_name)
+            with warnings.catch_warnings():  # e.g. a lumped-node FMU built for Model Exchange only
+                warnings.simplefilter("ignore", StepWarning)
+                cache[key] = build_fmu(model, tmp_path_factory.mktemp("fmu"), values=values,
+                                       preset=preset, fmu_name=fmu_name)
         return cache[key]
 
     return factory

@@ -76,6 +76,20 @@ def test_bad_input_is_one_clear_message_and_nothing_written(tmp_path, capsys, ar
     assert_refused(tmp_path, capsys, argv, *expected)
 
 
+def test_an_fmu_that_initializes_but_cannot_step_is_built_with_a_warning(tmp_path, capsys):
+    """The lumped 1 cm3 supply node needs an internal step below ~1.6 us: Co-Simulation with
+    the default 0.25 ms refuses to step, Model Exchange is fine, so the FMU is written and
+    the warning gives the model's reason; with a stable internal step there is no warning."""
+    assert main(["jib-hydraulics", "-o", str(tmp_path), "--set", "supply.method=0"]) == 0
+    err = capsys.readouterr().err
+    assert "warning" in err and "refuses a step of 0.001 s" in err and "Model Exchange is unaffected" in err
+    assert "allowed: solver.internalStep <= 1.56e-06 s" in err
+    assert (tmp_path / "jib_hydraulics.fmu").is_file()
+    assert main(["jib-hydraulics", "-o", str(tmp_path), "--name", "stable.fmu", "--set", "supply.method=0",
+                 "--set", "solver.internalStep=1.5e-6"]) == 0
+    assert "warning" not in capsys.readouterr().err
+
+
 def test_output_folder_that_is_a_file_is_one_clear_error(tmp_path, capsys):
     blocker = tmp_path / "blocker"
     blocker.write_text("not a folder")
