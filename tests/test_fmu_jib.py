@@ -45,35 +45,52 @@ def test_co_simulation_and_model_exchange_agree_on_a_valve_step(jib_fmu):
 
 
 def test_libcosim_steps_the_fmu_and_agrees_with_fmpy(jib_fmu):
-    """Open Simulation Platform's libcosim (C++) as a second importer: same inputs, same
-    1 ms steps, lift.pA during the filling transient equals fmpy's run to rounding."""
+    """Open Simulation Platform's libcosim (C++) as a second importer: two instances of
+    the FMU in one execution (the second with half the pump pressure), the lift valve
+    opened by an initial value and then reversed mid-run by libcosim's override
+    manipulator; lift.pA of each equals fmpy's run with the same inputs to rounding."""
     libcosim = pytest.importorskip("libcosimpy")
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimManipulator import CosimManipulator
     from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy.CosimSlave import CosimLocalSlave
 
     assert libcosim
     log_output_level(CosimLogLevel.WARNING)
-    inputs = {**FIXED, "lift.u": STEP_VOLTS}
-    steps = 12
-    inst = Instance(jib_fmu).initialize(inputs)
-    fmpy_pA = [row[0] for row in run_cs(inst, 0.0, steps, H, ["lift.pA"])]
-    vr = inst.vr
-    inst.free()
+    variants = {"full": {**FIXED, "lift.u": STEP_VOLTS}, "half": {**FIXED, "lift.u": STEP_VOLTS, "pump.p": 4e6}}
+    steps, switch = 60, 12  # the spool (tau 0.1 s) recrosses zero ~11 ms after the reversal
+    reversed_u = lambda t: {"lift.u": -STEP_VOLTS} if t >= switch * H - 1e-12 else {}  # noqa: E731
+    fmpy_pA = {}
+    for name, start in variants.items():
+        inst = Instance(jib_fmu).initialize(start)
+        fmpy_pA[name] = [row[0] for row in run_cs(inst, 0.0, steps, H, ["lift.pA"], inputs=reversed_u)]
+        vr = inst.vr
+        inst.free()
 
     execution = CosimExecution.from_step_size(step_size=int(round(H * 1e9)))  # nanoseconds
-    slave = execution.add_local_slave(CosimLocalSlave(fmu_path=str(jib_fmu), instance_name="jib"))
-    for name, value in inputs.items():
-        execution.real_initial_value(slave, vr[name], value)
+    slaves = {name: execution.add_local_slave(CosimLocalSlave(fmu_path=str(jib_fmu), instance_name=name))
+              for name in variants}
+    for name, start in variants.items():
+        for variable, value in start.items():
+            execution.real_initial_value(slaves[name], vr[variable], value)
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
-    cosim_pA = []
-    for _ in range(steps):
+    manipulator = CosimManipulator.create_override()
+    execution.add_manipulator(manipulator)
+    cosim_pA = {name: [] for name in variants}
+    for k in range(steps):
+        if k == switch:
+            for slave in slaves.values():
+                manipulator.slave_real_values(slave, [vr["lift.u"]], [-STEP_VOLTS])
         assert execution.step()
-        cosim_pA.append(observer.last_real_values(slave, [vr["lift.pA"]])[0])
-    np.testing.assert_allclose(cosim_pA, fmpy_pA, rtol=1e-9)
-    assert fmpy_pA[0] < fmpy_pA[-1]  # rising: the comparison is in the transient
+        for name, slave in slaves.items():
+            cosim_pA[name].append(observer.last_real_values(slave, [vr["lift.pA"]])[0])
+    for name in variants:
+        np.testing.assert_allclose(cosim_pA[name], fmpy_pA[name], rtol=1e-9, err_msg=name)
+    full, half = fmpy_pA["full"], fmpy_pA["half"]
+    assert full[0] < full[switch] < max(full) and full[-1] < max(full) - 1e4  # rose, then fell after the reversal
+    assert half[switch - 1] < full[switch - 1]  # the instances did not share their pump pressure
 
 
 def test_nan_inf_and_out_of_range_values_are_refused_naming_the_variable(jib_fmu):
