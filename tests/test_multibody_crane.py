@@ -182,6 +182,30 @@ def test_actuator_lengths_and_rates(crane):
         np.testing.assert_array_equal(after_step[1], fresh[1])
 
 
+def test_helpers_at_other_states_leave_the_live_actuator_views_at_the_simulator_state(crane):
+    """sim.actuator_length / actuator_rate are read by the coupling after every step; evaluating
+    the model elsewhere (accelerations, mass matrix, forces, Jacobians, statics) must not move them."""
+    model, sim = crane
+    z, zd = np.array([0.1, 0.2]), np.array([0.3, -0.1])
+    sim.set_state(z, zd)
+    p = hand_pose(*z)
+    expected = [np.linalg.norm(p["lift_boom"] - p["lift_pillar"]), np.linalg.norm(p["tilt_tilt"] - p["tilt_lift"])]
+    rates = sim.actuator_jacobian(z) @ zd
+    other, other_rate = np.array([0.5, -0.5]), np.zeros(2)
+    sim.accelerations(other, other_rate)
+    sim.mass_matrix(other)
+    sim.generalized_forces(other, other_rate, np.zeros(2))
+    sim.constraints(other, other_rate)
+    sim.actuator_jacobian(other)
+    sim.marker_jacobian("tip", other)
+    sim.static_actuator_forces(other)
+    sim.static_equilibrium(other, forces=hand_statics(*other))
+    sim.solve_pose({"tip": [3.5, 2.5, 0.0]}, z_guess=[0.4, -0.3])
+    np.testing.assert_allclose(sim.actuator_length, expected, rtol=1e-13)
+    np.testing.assert_allclose(sim.actuator_rate, rates, rtol=1e-12)
+    np.testing.assert_array_equal(sim.z, z)
+
+
 def test_generalized_force_of_a_cylinder_is_its_virtual_work(crane):
     """Q = L_z^T F: a unit push on the lift cylinder does work L_z . dz."""
     model, sim = crane

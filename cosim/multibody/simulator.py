@@ -239,7 +239,13 @@ class Simulator:
         self._check(self._lib.mbs_accelerations(self._c_model, self._c_settings, self._c_data, self._pointer(z),
                                                 self._pointer(zd), self._pointer(f), self._pointer(out)),
                     "acceleration evaluation")
+        self._refresh_live_views()
         return out[:nd].copy()
+
+    def _refresh_live_views(self):
+        """The helpers evaluate at states of their own, which overwrites the element lengths and
+        rates in the workspace: put the live views back to the simulator's state."""
+        self._lib.mbs_update_elements(self._c_model, self._c_data)
 
     def _evaluate(self, z, zd, forces, flags):
         nd, na = self.model.n_dof, len(self.model.actuators)
@@ -253,6 +259,7 @@ class Simulator:
         nd = self.model.n_dof
         z = self.z if z is None else z
         self._evaluate(z, np.zeros(nd), None, self._lib.MBS_EVAL_MASS)
+        self._refresh_live_views()
         return self._ws["M"][: nd * nd].reshape(nd, nd).copy()
 
     def generalized_forces(self, z=None, zd=None, forces=None) -> np.ndarray:
@@ -262,6 +269,7 @@ class Simulator:
         zd = self.zd if zd is None else zd
         forces = self.actuator_forces if forces is None else forces
         self._evaluate(z, zd, forces, self._lib.MBS_EVAL_FORCE)
+        self._refresh_live_views()
         return self._ws["Q"][:nd].copy()
 
     def constraints(self, z=None, zd=None):
@@ -270,6 +278,7 @@ class Simulator:
         z = self.z if z is None else z
         zd = self.zd if zd is None else zd
         self._evaluate(z, zd, None, self._lib.MBS_EVAL_CONSTRAINTS)
+        self._refresh_live_views()
         return (self._ws["Phi"][:nr].copy(), self._ws["Phiz"][: nr * nd].reshape(nr, nd).copy(),
                 self._ws["Phid"][:nr].copy())
 
@@ -290,6 +299,7 @@ class Simulator:
         nd, na = self.model.n_dof, len(self.model.actuators)
         z = np.ascontiguousarray(self.z if z is None else self._vector(z, nd, "z"), dtype=float)
         self._lib.mbs_actuator_jacobian(self._c_model, self._c_data, self._pointer(z), self._pointer(self._Lz))
+        self._refresh_live_views()
         return self._Lz[: na * nd].reshape(na, nd).copy()
 
     def marker_positions(self) -> dict[str, np.ndarray]:
@@ -425,6 +435,7 @@ class Simulator:
         self._evaluate(z, np.zeros(nd), None, 0)
         J = np.zeros(max(3 * nd, 1))
         self._lib.mbs_point_jacobian(self._c_model, self._c_data, index, self._pointer(J))
+        self._refresh_live_views()
         return J[: 3 * nd].reshape(3, nd).copy()
 
     def solve_pose(self, targets: dict, z_guess=None, fixed=(), tol: float = 1e-12, max_iter: int = 50):
@@ -450,6 +461,7 @@ class Simulator:
                 jacs.append(phiz)
             r, J = np.concatenate(rows), np.vstack(jacs)
             if np.max(np.abs(r)) < tol:
+                self._refresh_live_views()
                 return z
             step = np.linalg.lstsq(J[:, free], -r, rcond=None)[0]
             z[free] += step
