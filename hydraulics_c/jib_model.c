@@ -8,6 +8,9 @@ static int is_choice(double value, int low, int high) {
     return value == floor(value) && value >= low && value <= high;
 }
 
+/* A doStep longer than this many sub-steps is refused rather than left to run for hours. */
+#define JIB_MAX_SUBSTEPS 1e8
+
 #define FAIL(...) do { snprintf(msg, msg_len, __VA_ARGS__); return 1; } while (0)
 
 static int check_actuator(const char *name, const ActuatorParams *a, const ActuatorInputs *in,
@@ -120,6 +123,11 @@ int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
     (void)t;
     if (!(h > 0.0) || !isfinite(h)) FAIL("communication step h = %g s must be > 0 and finite", h);
     if (check_inputs(m, msg, msg_len) || check_states(m, msg, msg_len)) return 1;
+    if (h / m->solver.internal_step > JIB_MAX_SUBSTEPS)
+        FAIL("communication step h = %g s would take %.3g RK4 sub-steps of solver.internalStep = %g s "
+             "(allowed: at most %.0e per doStep, ~100 s of computing); use a shorter communication step "
+             "or a larger solver.internalStep", h, h / m->solver.internal_step, m->solver.internal_step,
+             JIB_MAX_SUBSTEPS);
     const double lambda = jib_stiffest_eigenvalue(&m->par);
     const double step = m->solver.internal_step < h ? m->solver.internal_step : h;
     if (step * lambda > RK4_STABILITY_LIMIT) {

@@ -366,3 +366,13 @@ def test_relief_valve_caps_the_supply_node_when_a_load_drives_oil_back():
     assert p_pump < p_open < p_shut < 150e5
     m.evaluate()
     assert m.get("relief.Q") == pytest.approx(3.3e-10 * (p_open - 80e5), rel=1e-9)
+
+
+def test_a_step_of_more_than_1e8_sub_steps_is_refused_not_left_running():
+    m = JibHydraulics()
+    m.set("solver.internalStep", 1e-9)
+    m.initialize()
+    with pytest.raises(HydraulicsError, match=r"1e\+09 RK4 sub-steps of solver\.internalStep = 1e-09 s.*at most 1e\+08"):
+        m.do_step(0.0, 1.0)
+    m.do_step(0.0, 1e-6)  # 1000 sub-steps: fine
+    assert np.all(np.isfinite(m.state))
