@@ -10,12 +10,12 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Overshoots:
-    """Overshoot amplitudes of a step response about its settled value (Pa):
-    D1 the first overshoot (the first substantial excursion after the step), D2
-    the next excursion on the other side of the settled value, half an
-    oscillation period later. Seed 001 leaves the reading of D2 open; with this
-    one D1/D2 = exp(ζπ/√(1−ζ²)) for a linear second-order response, so
-    log_decrement δ = ln(D1/D2) is per half period and damping_ratio = δ/√(π²+δ²)."""
+    """Overshoot amplitudes of a step response (Pa): D1 the first overshoot, D2 the
+    second, on the other side, half an oscillation period later (seed 001 Table IV;
+    the seed does not define the reference level). ``settled`` is the level they are
+    measured from, implied by the swings (see step_overshoots). For a linear second-
+    order response D1/D2 = exp(ζπ/√(1−ζ²)): log_decrement δ = ln(D1/D2) is per half
+    period and damping_ratio = δ/√(π²+δ²)."""
     settled: float
     d1: float
     d2: float
@@ -45,42 +45,72 @@ def _extrema(y: np.ndarray, kind: int) -> np.ndarray:
     return np.nonzero((s[:-1] > 0) & (s[1:] < 0))[0] + 1
 
 
-def step_overshoots(t: np.ndarray, y: np.ndarray, t_step: float, settle_fraction: float = 0.2,
-                    direction: int | None = None) -> Overshoots:
-    """D1, D2 of the response y(t) to a step applied at t_step.
+def _turning_points(d: np.ndarray, threshold: float) -> list[int]:
+    """Indices of the alternating peaks and troughs of d after its start d[0] that
+    reverse by at least ``threshold`` (a zigzag filter: smaller wiggles are passed
+    over). The last candidate counts if it is ``threshold`` away from the previous
+    turning point and the record does not end beyond it (a peak the signal has left)."""
+    points: list[int] = []
+    cand, rising = None, None
+    for i in np.union1d(_extrema(d, +1), _extrema(d, -1)):
+        i = int(i)
+        if rising is None:                      # the first swing away from the start
+            if abs(d[i] - d[0]) >= threshold:
+                cand, rising = i, bool(d[i] > d[0])
+        elif (d[i] > d[cand]) == rising:        # the swing goes on: a new extreme candidate
+            cand = i
+        elif abs(d[i] - d[cand]) >= threshold:  # reversal by the threshold: cand confirmed
+            points.append(cand)
+            cand, rising = i, not rising
+    if cand is not None and (not points or abs(d[cand] - d[points[-1]]) >= threshold) \
+            and (d[cand] >= d[-1] if rising else d[cand] <= d[-1]):
+        points.append(cand)
+    return points
 
-    The settled value is the mean of y over the last ``settle_fraction`` of the
-    record after the step; the first overshoot's side is that of the first
-    extremum reaching half the largest one, unless given (+1 above, −1 below). The first
-    overshoot is the first extremum on that side reaching half the largest one;
-    D2 is the first extremum after it on the other side (0 if the response does
-    not cross back: an overdamped step)."""
+
+def step_overshoots(t: np.ndarray, y: np.ndarray, t_step: float, direction: int | None = None,
+                    min_swing: float = 0.1) -> Overshoots:
+    """D1, D2 of the response y(t) to a step applied at t_step, from its first two swings.
+
+    The turning points of the deviation from the pre-step value are found by a zigzag
+    filter that passes over reversals smaller than ``min_swing`` of the largest
+    deviation. P1 is the first turning point on the side ``direction`` (+1 above, −1
+    below; default: the side of the first turning point), T1 the next one (the other
+    way), P2 the one after. With the swings S1 = |P1 − T1| and S2 = |P2 − T1|:
+
+        D1 = S1² / (S1 + S2),   D2 = S1·S2 / (S1 + S2),   settled = P1 − D1,
+
+    which for y = b + A·(an oscillation decaying by q per half period) are exactly
+    D1 = A, D2 = A·q and b. No final value is needed: on a machine whose pressure keeps
+    drifting after the transient (the load changes as the boom rises) a "settled" mean
+    of the record's end would make D1 and D2 depend on the run length. Without a P2
+    (the response does not come back) D2 = 0 and D1 = S1; without a T1 (overdamped)
+    D1 = D2 = 0."""
     t = np.asarray(t, float)
     y = np.asarray(y, float)
     after = t >= t_step
     ta, ya = t[after], y[after]
-    n_settle = max(2, int(settle_fraction * ta.size))
-    settled = float(np.mean(ya[-n_settle:]))
-    dev = ya - settled
-    if direction is None:
-        # the side of the first substantial interior extremum (the step's start is not one)
-        ext = np.union1d(_extrema(dev, +1), _extrema(dev, -1))
-        if ext.size == 0:
-            return Overshoots(settled, 0.0, 0.0, math.nan, math.nan)
-        big = ext[np.abs(dev[ext]) >= 0.5 * np.abs(dev[ext]).max()]
-        direction = 1 if dev[big[0]] >= 0 else -1
-    d = direction * dev
-    peaks = _extrema(d, +1)
-    peaks = peaks[d[peaks] > 0]
-    if peaks.size == 0:
-        return Overshoots(settled, 0.0, 0.0, math.nan, math.nan)
-    first = peaks[np.argmax(d[peaks] >= 0.5 * d[peaks].max())]
-    troughs = _extrema(d, -1)
-    troughs = troughs[(troughs > first) & (d[troughs] < 0)]
-    if troughs.size == 0:
-        return Overshoots(settled, float(d[first]), 0.0, float(ta[first]), math.nan)
-    second = troughs[0]
-    return Overshoots(settled, float(d[first]), float(-d[second]), float(ta[first]), float(ta[second]))
+    before = np.nonzero(~after)[0]
+    y0 = float(y[before[-1]]) if before.size else float(ya[0])
+    dev = ya - y0
+    scale = float(np.max(np.abs(dev))) if dev.size else 0.0
+    points = _turning_points(dev, min_swing * scale) if scale > 0 else []
+    while direction is not None and points and direction * dev[points[0]] <= 0:
+        points.pop(0)   # P1 must lie on the requested side
+    if not points:
+        return Overshoots(y0, 0.0, 0.0, math.nan, math.nan)
+    sign = 1.0 if dev[points[0]] > 0 else -1.0
+    d = sign * dev
+    p1 = points[0]
+    if len(points) < 2:
+        return Overshoots(float(ya[p1]), 0.0, 0.0, float(ta[p1]), math.nan)
+    t1 = points[1]
+    s1 = float(d[p1] - d[t1])
+    if len(points) < 3:
+        return Overshoots(float(ya[t1]), s1, 0.0, float(ta[p1]), math.nan)
+    s2 = float(d[points[2]] - d[t1])
+    d1, d2 = s1 * s1 / (s1 + s2), s1 * s2 / (s1 + s2)
+    return Overshoots(float(ya[p1]) - sign * d1, d1, d2, float(ta[p1]), float(ta[t1]))
 
 
 def amplitude_at(t: np.ndarray, y: np.ndarray, frequency: float, skip_periods: float = 2.0) -> float:

@@ -9,17 +9,18 @@ from pathlib import Path
 from .errors import CosimError, RunInterrupted
 
 EPILOG = """schemes: COUPLING[/FORCES][+CORRECTIONS] with COUPLING jacobi | gauss-seidel,
-FORCES hold | extrapolate (default extrapolate), CORRECTIONS 0-5 rollback re-iterations, e.g. gauss-seidel/extrapolate
-(the default), jacobi/hold, gauss-seidel/extrapolate+1.
-inputs (--input, repeatable): VALVE=step:AMP[@START[-END]], VALVE=sine:AMP:FREQ[@START] or VALVE=0
-(V, Hz, s), or a CSV file with header time,lift.u,tilt.u."""
+  FORCES hold | extrapolate (default extrapolate), CORRECTIONS 0-5 rollback re-iterations;
+  e.g. gauss-seidel/extrapolate (the default), jacobi/hold, gauss-seidel/extrapolate+1.
+inputs (--input, repeatable): VALVE=step:AMP[@START[-END]], VALVE=sine:AMP:FREQ[@START]
+  or VALVE=0 (V, Hz, s), or a CSV file with header time,lift.u,tilt.u (s, V).
+exit codes: 0 done, 2 bad input, 3 the run diverged (rows kept), 130 interrupted."""
 
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", help="model file (TOML with a [cosim] table); default: the shipped jib crane")
     p.add_argument("--macro-step", type=float, help="macro step H in s (default from the model, 1e-3)")
-    p.add_argument("--duration", type=float, help="simulated time in s")
-    p.add_argument("--scheme", default=None, help="coupling scheme (see below)")
+    p.add_argument("--duration", type=float, help="simulated time in s (default from the model: 10 s)")
+    p.add_argument("--scheme", default=None, help="coupling scheme (see below; default gauss-seidel/extrapolate)")
     p.add_argument("-o", "--output", help="output folder")
 
 

@@ -185,8 +185,9 @@ def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: f
     order = {p: i for i, p in enumerate(presets)}
     rows.sort(key=lambda r: order[r["preset"]])
     lines = [f"Step input {cases[0]['amplitude']:g} V on {valve} at {start:g} s; {response} "
-             f"(D1: first overshoot, D2: the next one on the other side, about the settled value)", "",
-             "| oil | settled [bar] | D1 [bar] | D2 [bar] | D1/D2 | damping ratio |",
+             f"(D1, D2: first and second overshoot, from the first two swings about the level they imply, "
+             f"cosim.analysis.step_overshoots; damping ratio from ln(D1/D2) as for a linear response)", "",
+             "| oil | implied level [bar] | D1 [bar] | D2 [bar] | D1/D2 | damping ratio |",
              "|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['label']} | {r['settled'] / 1e5:.3f} | {r['d1'] / 1e5:.3f} | {r['d2'] / 1e5:.3f} | "

@@ -10,10 +10,9 @@ the parts of our macro step measured alone (FMU exchange + doStep at rest, one
 RK4 step of the mechanics), and the master's own overhead: the same loop on a
 one-boom machine with a trivial FMU (tests/models_cosim/, an air spring).
 
-Accuracy: each coupling scheme at H = 2, 1, 0.5 ms against a tight reference
-(H = 20 µs, gauss-seidel/extrapolate+1): max |Δp_A| of the lift cylinder and
-max |Δθ| of the lift boom over a 2 s step response; then the same with the
-cylinders' friction zeroed, which shows the schemes' own order.
+Accuracy is not measured here: `cosim compare-coupling` measures every scheme
+against the monolithic Radau reference (an independent formulation of the same
+machine), cosim/README_section.md quotes it.
 
 Prints Markdown tables and writes JSON (default results/bench_cosim.json).
 Medians of --repeat repetitions.
@@ -150,47 +149,11 @@ def bench_speed(fmu: Path, repeat: int, duration: float = 10.0, H: float = 1e-3)
             for name, w in rows.items()}
 
 
-NO_FRICTION = {f"{a}.{k}": 0.0 for a in ("lift", "tilt") for k in ("coulombFriction", "staticFriction", "viscousFriction")}
-SCHEMES = ("jacobi/hold", "jacobi/extrapolate", "gauss-seidel/hold", "gauss-seidel/extrapolate",
-           "gauss-seidel/extrapolate+1")
-
-
-def bench_accuracy(fmu: Path, parameters: dict | None = None, schemes=SCHEMES) -> dict:
-    import cosim
-    from cosim.inputs import step_input
-
-    inputs = step_input("lift.u", 10.0, 0.5)
-    D = 2.0
-    ref = cosim.run_cosim(fmu=fmu, inputs=inputs, duration=D, macro_step=2e-5, parameters=parameters,
-                          scheme="gauss-seidel/extrapolate+1", progress=False)
-    t, p_ref, a_ref = ref.time, ref["lift.pA"], ref["lift_joint"]
-    out = {}
-    for scheme in schemes:
-        for H in (2e-3, 1e-3, 5e-4):
-            r = cosim.run_cosim(fmu=fmu, inputs=inputs, duration=D, macro_step=H, scheme=scheme,
-                                parameters=parameters, progress=False)
-            p = np.interp(t, r.time, r["lift.pA"])
-            a = np.interp(t, r.time, r["lift_joint"])
-            out[f"{scheme} @ {H * 1e3:g} ms"] = {
-                "scheme": scheme, "H_s": H, "max_dp_bar": float(np.max(np.abs(p - p_ref)) / 1e5),
-                "max_dangle_deg": float(np.degrees(np.max(np.abs(a - a_ref)))),
-                "us_per_macro_step": r.summary["us_per_macro_step"]}
-    return out
-
-
-def print_accuracy(title: str, acc: dict) -> None:
-    print(f"\n| {title} | max abs error of lift p_A [bar] | max error lift angle [deg] | µs / step |")
-    print("|---|---|---|---|")
-    for name, r in acc.items():
-        print(f"| {name} | {r['max_dp_bar']:.4f} | {r['max_dangle_deg']:.2e} | {r['us_per_macro_step']:.1f} |")
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--fmu", help="jib hydraulics FMU (default: build/cached oil-1.9)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--json", default="results/bench_cosim.json")
-    ap.add_argument("--skip-accuracy", action="store_true")
     args = ap.parse_args(argv)
     from cosim.api import load_machine, resolve_fmu
 
@@ -207,14 +170,6 @@ def main(argv=None) -> int:
         print(f"| {name} | {r['wall_s']:.3f} | {r['us_per_macro_step']:.1f} | {r['real_time_factor']:.0f}× | "
               f"{r['wall_s'] / base:.2f} |")
     result = {"machine": info, "speed": speed}
-    if not args.skip_accuracy:
-        acc = bench_accuracy(fmu)
-        print_accuracy("scheme @ H (2 s lift step)", acc)
-        result["accuracy"] = acc
-        # the cause of first order: the friction the FMU evaluates at the held rate
-        acc0 = bench_accuracy(fmu, NO_FRICTION, ("jacobi/hold", "gauss-seidel/extrapolate"))
-        print_accuracy("same, cylinder friction zeroed", acc0)
-        result["accuracy_without_friction"] = acc0
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(result, indent=2) + "\n")

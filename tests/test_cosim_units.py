@@ -102,6 +102,26 @@ def test_overshoots_of_a_second_order_step(zeta):
     assert o.t2 - t_step == pytest.approx(2 * math.pi / wd, abs=2e-4)
 
 
+def test_overshoots_do_not_depend_on_the_record_length_or_a_drift():
+    """A pressure that keeps drifting after its transient (the crane's load changes as
+    the boom rises): D1, D2 must not change with where the record ends, and must equal
+    the drift-free values to the drift's first order. A small fast wiggle on top is
+    passed over."""
+    zeta, wn, size, t_step = 0.2, 2 * math.pi * 4.0, 8e5, 1.0
+    t = np.arange(0, 20, 1e-4)
+    tt = np.maximum(t - t_step, 0)
+    clean = 63e5 + np.where(t >= t_step, second_order_step(tt, zeta, wn, size), 0.0)
+    drift = np.where(t >= t_step, -0.3e5 * tt, 0.0)              # -0.3 bar/s
+    wiggle = 0.02 * size * np.sin(2 * np.pi * 60 * t) * np.exp(-tt)
+    ref = step_overshoots(t, clean, t_step)
+    got = [step_overshoots(t[t < end], (clean + drift + wiggle)[t < end], t_step) for end in (3.0, 10.0, 20.0)]
+    for o in got:
+        assert (o.d1, o.d2) == (got[0].d1, got[0].d2)
+        # the wiggle (±0.16 bar at P1) and the drift over half a period move the extremes a little
+        assert o.d1 == pytest.approx(ref.d1, rel=0.05) and o.d2 == pytest.approx(ref.d2, rel=0.08)
+    assert got[0].ratio == pytest.approx(ref.ratio, rel=0.1)
+
+
 def test_overdamped_step_has_no_second_overshoot():
     t = np.arange(0, 5, 1e-3)
     y = np.where(t >= 1, 1 - np.exp(-(t - 1) * 5), 0.0)
