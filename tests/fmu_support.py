@@ -60,9 +60,15 @@ class Instance:
     def get(self, names):
         return self.fmu.getReal(self.refs(names))
 
-    def initialize(self, start_values: dict[str, float] | None = None, start_time=0.0, stop_time=None):
+    def initialize(self, start_values: dict[str, float] | None = None, start_time=0.0, stop_time=None,
+                   integers: dict[str, int] | None = None, booleans: dict[str, bool] | None = None):
+        """setupExperiment, the given Real/Integer/Boolean start values, enter and exit initialization."""
         self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
         self.set_values(start_values or {})
+        if integers:
+            self.fmu.setInteger(self.refs(integers), list(integers.values()))
+        if booleans:
+            self.fmu.setBoolean(self.refs(booleans), list(booleans.values()))
         self.fmu.enterInitializationMode()
         self.fmu.exitInitializationMode()
         return self

@@ -156,23 +156,13 @@ def test_a_failing_model_step_enters_the_error_state_and_reset_recovers(jib_fmu)
     inst.free()
 
 
-def lumped(inst, start_values):
-    """Initialize with the supply node switched to the lumped ODE (an Integer parameter)."""
-    inst.fmu.setupExperiment(startTime=0.0)
-    inst.fmu.setInteger([inst.vr["supply.method"]], [0])
-    inst.set_values(start_values)
-    inst.fmu.enterInitializationMode()
-    inst.fmu.exitInitializationMode()
-    return inst
-
-
 def test_lumped_supply_node_beyond_the_rk4_limit_is_refused_naming_the_parameter_and_the_limit(jib_fmu):
     """supply.method = 0 with the default 1 cm3 node: |lambda| <= beta_l/V * (dQ/dp of every
     edge into the node at its steepest: the laminar-blend slope 5a/(4 sqrt(dp_lam)) of the
     pump throttle and both valves fully open, plus the relief conductance), written here
     from the component laws. The refusal names solver.internalStep, its allowed bound
     2.78/|lambda| and the way out; a step just inside that bound runs."""
-    inst = lumped(Instance(jib_fmu), FIXED)
+    inst = Instance(jib_fmu).initialize(FIXED, integers={"supply.method": 0})  # lumped ODE
     beta, volume, dp_lam = inst.get(["oil.bulkModulus", "supply.V", "orifice.laminarPressureDrop"])
     a_thr, c_lift, c_tilt, g_relief = inst.get(["supply.throttleCoefficient", "lift.valveCoefficient",
                                                 "tilt.valveCoefficient", "pump.reliefConductance"])
@@ -184,7 +174,8 @@ def test_lumped_supply_node_beyond_the_rk4_limit_is_refused_naming_the_parameter
     allowed = float(message.split("solver.internalStep <= ")[1].split(" s")[0])
     assert allowed == pytest.approx(bound, rel=2e-3)  # printed to 3 digits
     inst.free()
-    inst = lumped(Instance(jib_fmu), {**FIXED, "solver.internalStep": 0.99 * bound, "lift.u": STEP_VOLTS})
+    inst = Instance(jib_fmu).initialize({**FIXED, "solver.internalStep": 0.99 * bound, "lift.u": STEP_VOLTS},
+                                        integers={"supply.method": 0})
     rows = run_cs(inst, 0.0, 20, H, PRESSURES)
     assert all(math.isfinite(x) for row in rows for x in row)
     assert rows[-1][0] > rows[0][0]  # lift.pA rises as the valve opens: the run is live, not frozen

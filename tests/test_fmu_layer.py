@@ -43,11 +43,7 @@ def test_me_with_cvode_matches_closed_form(msd_fmu):
 
 
 def test_boolean_parameter_switches_damper_off(msd_fmu):
-    inst = Instance(msd_fmu)
-    inst.fmu.setupExperiment(startTime=0.0)
-    inst.fmu.setBoolean([inst.vr["damper.enabled"]], [False])
-    inst.fmu.enterInitializationMode()
-    inst.fmu.exitInitializationMode()
+    inst = Instance(msd_fmu).initialize(booleans={"damper.enabled": False})
     assert inst.fmu.getBoolean([inst.vr["damper.enabled"]]) == [False]
     h, n = 1e-3, 1000
     x = np.array(run_cs(inst, 0.0, n, h, ["mass.x"]))[:, 0]
@@ -60,11 +56,7 @@ def test_integer_substeps_give_fourth_order_convergence(msd_fmu):
     """RK4's global error falls 16-fold when its sub-step halves (solver.substeps 1 -> 2)."""
     errors = []
     for substeps in (1, 2):
-        inst = Instance(msd_fmu)
-        inst.fmu.setupExperiment(startTime=0.0)
-        inst.fmu.setInteger([inst.vr["solver.substeps"]], [substeps])
-        inst.fmu.enterInitializationMode()
-        inst.fmu.exitInitializationMode()
+        inst = Instance(msd_fmu).initialize(integers={"solver.substeps": substeps})
         assert inst.fmu.getInteger([inst.vr["solver.substeps"]]) == [substeps]
         h, n = 0.02, 50
         x = np.array(run_cs(inst, 0.0, n, h, ["mass.x"]))[:, 0]
