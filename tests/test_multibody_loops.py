@@ -188,3 +188,101 @@ def test_a_heavier_loop_at_the_default_alpha_is_refused_with_the_alpha_it_needs(
         sim.step_trapezoidal(1e-3)
         assert sim.newton_iterations <= 10
     assert sim.constraint_violation() < 1e-10
+
+
+# ------------------------------------------------------------ three-dimensional loops
+def _toml_value(x):
+    if isinstance(x, str):
+        return f'"{x}"'
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(repr(float(v)) for v in x) + "]"
+    return repr(x)
+
+
+def _write_model(doc, path):
+    """A model dict (as tomllib reads it) back to a file."""
+    lines = ["[model]"] + [f"{k} = {_toml_value(v)}" for k, v in doc["model"].items()] + [""]
+    for table in ("bodies", "joints", "markers", "cut_joints"):
+        for entry in doc.get(table, []):
+            lines += [f"[[{table}]]"] + [f"{k} = {_toml_value(v)}" for k, v in entry.items()] + [""]
+    path.write_text("\n".join(lines))
+    return path
+
+
+def test_four_bar_turned_out_of_every_coordinate_plane_keeps_the_closed_form(tmp_path):
+    """The same four-bar, rigidly rotated so that its plane is skew to all axes (gravity turned
+    with it): all three rows of the point cut joint are non-zero and one is redundant. The
+    physics is unchanged, so the closed-form rocker angle and the violation bounds must hold."""
+    import tomllib
+    doc = tomllib.loads(MODEL.read_text())
+    u = np.array([1.0, 2.0, 3.0]) / math.sqrt(14.0)
+    K = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
+    R = np.eye(3) + math.sin(0.7) * K + (1 - math.cos(0.7)) * K @ K
+    doc["model"]["gravity"] = R @ np.array(doc["model"]["gravity"])
+    for b in doc["bodies"]:
+        b["com"] = R @ np.array(b["com"], float)
+        xx, yy, zz, xy, xz, yz = b["inertia"]
+        J = R @ np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]) @ R.T
+        b["inertia"] = [J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[0, 2], J[1, 2]]
+    for j in doc["joints"]:
+        j["point"], j["axis"] = R @ np.array(j["point"], float), R @ np.array(j["axis"], float)
+    for mk in doc["markers"]:
+        mk["point"] = R @ np.array(mk["point"], float)
+    sim = Simulator(load_model(_write_model(doc, tmp_path / "skew_four_bar.toml")))
+    assert np.min(np.max(np.abs(sim.constraints()[1]), axis=1)) > 0.01    # no zero row
+    start(sim)
+    rocker_index = sim.model.coordinate_index("rocker_angle")
+    worst_angle = worst_violation = 0.0
+    for k in range(2000):
+        sim.step_rk4(1e-3)
+        if k % 20 == 0:
+            phi, _, phi_dot = sim.constraints()
+            worst_violation = max(worst_violation, np.max(np.abs(phi)), np.max(np.abs(phi_dot)))
+            rocker = ROCKER_REFERENCE + sim.z[rocker_index]
+            worst_angle = max(worst_angle, abs(wrapped(rocker - rocker_angle_closed_form(CRANK_REFERENCE + sim.z[0]))))
+    assert sim.z[0] > 4 * math.pi
+    assert worst_violation < 1e-10 and worst_angle < 1e-9, (worst_violation, worst_angle)
+
+
+def test_spatial_rssr_with_a_distance_cut_conserves_energy(tmp_path):
+    """A spatial crank-rocker (RSSR): crank about z, rocker about x (skew axes), the massless
+    coupler a distance cut joint. With ideal constraints the energy T + V is conserved: RK4 keeps it
+    to its rounding floor, the trapezoidal rule to its O(h^2), and the two agree to that order."""
+    def rod(mass, a, b, side=0.03):
+        a, b = np.array(a, float), np.array(b, float)
+        length, axis = np.linalg.norm(b - a), (b - a) / np.linalg.norm(b - a)
+        transverse = mass * (length ** 2 + side ** 2) / 12
+        J = transverse * np.eye(3) + (mass * side ** 2 / 6 - transverse) * np.outer(axis, axis)
+        return {"com": (a + b) / 2, "inertia": [J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[0, 2], J[1, 2]]}
+
+    O, P, B, Q = [0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.4, 0.1, 0.0], [0.4, 0.1, 0.3]
+    doc = {"model": {"name": "rssr", "gravity": [0.0, -9.81, 0.0]},
+           "bodies": [{"name": "crank", "mass": 1.0, **rod(1.0, O, P)},
+                      {"name": "rocker", "mass": 2.0, **rod(2.0, B, Q)}],
+           "joints": [{"name": "crank_angle", "type": "revolute", "parent": "ground", "child": "crank",
+                       "point": O, "axis": [0.0, 0.0, 1.0]},
+                      {"name": "rocker_angle", "type": "revolute", "parent": "ground", "child": "rocker",
+                       "point": B, "axis": [1.0, 0.0, 0.0]}],
+           "markers": [{"name": "crank_pin", "body": "crank", "point": P},
+                       {"name": "rocker_tip", "body": "rocker", "point": Q}],
+           "cut_joints": [{"name": "coupler", "type": "distance", "from": "crank_pin", "to": "rocker_tip"}]}
+    model = load_model(_write_model(doc, tmp_path / "rssr.toml"))
+
+    def run(method, h, alpha):
+        sim = Simulator(model, alpha=alpha)
+        sim.set_state(np.zeros(2), sim.consistent_velocities(np.zeros(2), [8.0, 0.0], fixed=["crank_angle"]))
+        e0, drift = sum(sim.energy()), 0.0
+        for k in range(int(round(2.0 / h))):
+            getattr(sim, method)(h)
+            if k % 10 == 0:
+                drift = max(drift, abs(sum(sim.energy()) - e0))
+                assert sim.constraint_violation() < 1e-10
+        return sim.z.copy(), drift / e0
+
+    z_rk4, drift_rk4 = run("step_rk4", 1e-3, 1e7)
+    assert drift_rk4 < 1e-7, drift_rk4                    # measured 2e-8 (rounding of alpha = 1e7)
+    # ALi3 at 1 ms needs alpha h^2/4 |Phi_z|^2 >~ 10 M here: alpha = 1e9 (README "Choosing alpha")
+    (z_1, drift_1), (z_05, drift_05) = run("step_trapezoidal", 1e-3, 1e9), run("step_trapezoidal", 5e-4, 1e9)
+    assert drift_1 < 2e-5 and 3.5 < drift_1 / drift_05 < 4.5, (drift_1, drift_05)
+    d_1, d_05 = np.max(np.abs(z_1 - z_rk4)), np.max(np.abs(z_05 - z_rk4))
+    assert d_1 < 1e-2 and 3.5 < d_1 / d_05 < 4.5, (d_1, d_05)
