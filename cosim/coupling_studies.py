@@ -25,9 +25,10 @@ so the cases differ only in the supply node.
 window (a) keeps every state finite, (b) keeps every pressure state within
 [0, relief pressure + the binding's pressure margin] Pa absolute, and (c) stays
 within ``divergence_bound`` (default 10 %) of the pump pressure of the reference
-solution at every recorded point. An unstable RK4 mode grows by orders of magnitude
-within a few hundred steps, so the largest stable step hardly depends on the bound
-(c) between 1 % and 100 %; (c) also catches a run that is bounded but wrong. The
+solution at every recorded point. (c) matters: past its RK4 limit the lumped node
+does not blow up but limit-cycles inside the pressure range, bounded and wrong by up
+to the whole pump pressure; the largest step moves by ~2× between bounds of 1 %, 10 %
+and 100 % (measured at 1e-6 m³: 5.2e-6, 1.02e-5, 1.5e-5 s). The
 reference of each case is solve_ivp (Radau, rtol 1e-10) on the same hydraulics with
 the same prescribed inputs and the same supply-node method. The seed's claim is then
 checked as: h_SP / h_lumped ≥ 10 with the SP run's max pressure error < 1 % of pump.p.
@@ -636,8 +637,11 @@ def _plot_small_volume(raw, path: Path) -> Path:
     for m, style in ((0, "-o"), (1, "-s")):
         rs = sorted([r for r in raw if r["method"] == m], key=lambda r: r["volume_m3"])
         if rs:
-            axes[0].loglog([r["volume_m3"] for r in rs], [r["largest_stable_step_s"] for r in rs], style,
-                           label=f"{VOLUME_METHODS[m]}: largest stable step")
+            capped = any(r["stable_step_capped"] for r in rs)
+            axes[0].loglog([r["volume_m3"] for r in rs], [r["largest_stable_step_s"] for r in rs],
+                           "-^" if capped else style,
+                           label=f"{VOLUME_METHODS[m]}: largest stable step"
+                           + (" (≥: still stable at the largest step tried)" if capped else ""))
             axes[0].loglog([r["volume_m3"] for r in rs], [r["largest_accurate_step_s"] for r in rs], style,
                            alpha=0.4, label=f"{VOLUME_METHODS[m]}: largest step with error < 1 %")
     axes[0].set_xlabel("supply.V [m³]")
