@@ -1,22 +1,27 @@
 #include <math.h>
+#include <stddef.h>
 #include "integrator.h"
 
 static double volume_min(const CylinderParams *c, int side_A) {
     return side_A ? c->dead_volume_A + c->hose_volume_A : c->dead_volume_B + c->hose_volume_B;
 }
 
-double jib_stiffest_eigenvalue(const JibCircuitParams *par) {
+double jib_stiffest_mode(const JibCircuitParams *par, JibStiffestMode *mode) {
     const double beta = par->oil.bulk_modulus;
     const double laminar_slope = 1.25 / sqrt(par->laminar_pressure_drop); /* times opening a */
     double lambda = 0.0;
+    JibStiffestMode which = JIB_STIFFEST_CHAMBER;
     const ActuatorParams *acts[2] = { &par->lift, &par->tilt };
     for (int k = 0; k < 2; k++) {
         const ValveParams *v = &acts[k]->valve;
         const double slope = v->flow_coefficient * laminar_slope + 2.0 * v->leakage_conductance;
         for (int side = 0; side < 2; side++) {
             const double l = beta / volume_min(&acts[k]->cylinder, side == 0) * slope;
-            if (l > lambda) lambda = l;
+            if (l > lambda) { lambda = l; which = JIB_STIFFEST_CHAMBER; }
         }
+        /* spool, seed 001 eq. 17: dU/dt = (U_cmd - U)/tau_v has the eigenvalue -1/tau_v */
+        const double l_spool = 1.0 / v->time_constant;
+        if (l_spool > lambda) { lambda = l_spool; which = k == 0 ? JIB_STIFFEST_LIFT_SPOOL : JIB_STIFFEST_TILT_SPOOL; }
     }
     if (lround(par->supply_node.method) == SMALL_VOLUME_LUMPED) {
         const double slope = laminar_slope * (par->supply.throttle_coefficient
@@ -24,9 +29,14 @@ double jib_stiffest_eigenvalue(const JibCircuitParams *par) {
                            + par->supply.relief_conductance
                            + 2.0 * (par->lift.valve.leakage_conductance + par->tilt.valve.leakage_conductance);
         const double l = beta / par->supply_node.volume * slope;
-        if (l > lambda) lambda = l;
+        if (l > lambda) { lambda = l; which = JIB_STIFFEST_SUPPLY_NODE; }
     }
+    if (mode) *mode = which;
     return lambda;
+}
+
+double jib_stiffest_eigenvalue(const JibCircuitParams *par) {
+    return jib_stiffest_mode(par, NULL);
 }
 
 static void inputs_at(const JibCircuitInputs *in, double tau, JibCircuitInputs *out) {

@@ -22,7 +22,9 @@
  * Measured (the scene of tests/test_hydraulics_circuit.py, rk4_scene): 0.1 s of an
  * opening valve with a moving rod, against a 3.125e-5 s reference, the chamber-pressure
  * error at 0.1 s is 3e-2 Pa at h = 1 ms and 1e-4 Pa at 2.5e-4 s (largest along the run:
- * 0.45 Pa and 1.7e-3 Pa), shrinking 16x per halving. The spools (1/tau = 10 1/s) are far slower. In
+ * 0.45 Pa and 1.7e-3 Pa), shrinking 16x per halving. The spools (1/tau_v = 10 1/s by default)
+ * are far slower, but a fast valve is a mode of its own: tau_v = 1e-4 s needs h < 2.78e-4 s
+ * (before it was in the bound, h = 1 ms drove a +5 V spool to -1, clamped, silently). In
  * singular-perturbation mode the supply node adds no eigenvalue; in lumped mode
  * with the default 1 cm3 node it adds ~1.3e6 1/s and needs h < ~2 us, which
  * model_do_step checks and reports.
@@ -38,10 +40,16 @@ typedef struct {
     double internal_step; /* RK4 sub-step [s] */
 } SolverParams;
 
-/* Upper bound of |lambda| [1/s] over the circuit's volumes: beta_l/V_min times
- * the steepest flow slope into each volume (lumped supply node included when
- * supply_node.method is lumped). */
+/* Upper bound of |lambda| [1/s] over the circuit's modes: each volume's beta_l/V_min
+ * times the steepest flow slope into it (lumped supply node included when
+ * supply_node.method is lumped), and each spool's 1/tau_v. */
 double jib_stiffest_eigenvalue(const JibCircuitParams *par);
+
+/* Which mode sets that bound (for the refusal message). */
+typedef enum {
+    JIB_STIFFEST_CHAMBER, JIB_STIFFEST_LIFT_SPOOL, JIB_STIFFEST_TILT_SPOOL, JIB_STIFFEST_SUPPLY_NODE
+} JibStiffestMode;
+double jib_stiffest_mode(const JibCircuitParams *par, JibStiffestMode *mode);
 
 /* Advances state from t_k to t_k + h with inputs in (x_k, v_k, u held), leaves
  * the rates and outputs at t_k + h (with x = x_k + v_k h) in rate_end/out_end.

@@ -128,20 +128,22 @@ int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
              "(allowed: at most %.0e per doStep, ~100 s of computing); use a shorter communication step "
              "or a larger solver.internalStep", h, h / m->solver.internal_step, m->solver.internal_step,
              JIB_MAX_SUBSTEPS);
-    const double lambda = jib_stiffest_eigenvalue(&m->par);
+    JibStiffestMode mode;
+    const double lambda = jib_stiffest_mode(&m->par, &mode);
     const double step = m->solver.internal_step < h ? m->solver.internal_step : h;
     if (step * lambda > RK4_STABILITY_LIMIT) {
-        /* Name the volume that sets the limit: the lumped supply node, or a chamber. */
-        JibCircuitParams chambers_only = m->par;
-        chambers_only.supply_node.method = SMALL_VOLUME_SINGULAR_PERTURBATION;
-        const int node_limits = jib_stiffest_eigenvalue(&chambers_only) < lambda;
+        static const char *const what[] = {
+            "the stiffest chamber", "the lift valve spool, 1/lift.valveTimeConstant",
+            "the tilt valve spool, 1/tilt.valveTimeConstant", "the lumped supply node (supply.method = 0)" };
+        static const char *const remedy[] = {
+            "; the chamber bound grows with oil.bulkModulus and the valve coefficients and shrinks with "
+            "orifice.laminarPressureDrop and the dead and hose volumes",
+            "; or a larger lift.valveTimeConstant", "; or a larger tilt.valveTimeConstant",
+            "; or use supply.method = 1 (singular perturbation) or a larger supply.V" };
         FAIL("solver.internalStep = %g s is beyond the RK4 stability limit of this circuit; allowed: "
              "solver.internalStep <= %.3g s (= %.2f/|lambda|, |lambda| <= %.3g 1/s of %s)%s",
              m->solver.internal_step, RK4_STABILITY_LIMIT / lambda, RK4_STABILITY_LIMIT, lambda,
-             node_limits ? "the lumped supply node (supply.method = 0)" : "the stiffest chamber",
-             node_limits ? "; or use supply.method = 1 (singular perturbation) or a larger supply.V"
-                         : "; the chamber bound grows with oil.bulkModulus and valve coefficients and "
-                           "shrinks with orifice.laminarPressureDrop and the dead and hose volumes");
+             what[mode], remedy[mode]);
     }
     int status = jib_integrate(&m->par, &m->in, &m->state, h, m->solver.internal_step, &m->der, &m->out);
     if (status == -2)

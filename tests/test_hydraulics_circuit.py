@@ -376,3 +376,21 @@ def test_a_step_of_more_than_1e8_sub_steps_is_refused_not_left_running():
         m.do_step(0.0, 1.0)
     m.do_step(0.0, 1e-6)  # 1000 sub-steps: fine
     assert np.all(np.isfinite(m.state))
+
+
+def test_a_fast_spool_limits_the_internal_step_too():
+    """Eq. 17, dU/dt = (U_cmd - U)/tau_v, is a mode with eigenvalue -1/tau_v: with
+    tau_v = 0.1 ms a 1 ms RK4 sub-step (h/tau = 10) would be unstable, so it is refused
+    naming lift.valveTimeConstant; within 2.78 tau_v the spool follows the closed form
+    U(t) = U_cmd (1 - exp(-t/tau_v)) (RK4 per-step error ~ (h/tau)^5/120)."""
+    tau = 1e-4
+    m = JibHydraulics()
+    m.set_many({"lift.valveTimeConstant": tau, "solver.internalStep": 1e-3, "lift.u": 5.0})
+    m.initialize()
+    with pytest.raises(HydraulicsError, match=r"solver\.internalStep <= 0\.000278 s .*lift\.valveTimeConstant"):
+        m.do_step(0.0, 1e-3)
+    m.set("solver.internalStep", 1e-5)
+    m.initialize()
+    for k, t in enumerate((1e-4, 2e-4, 3e-4)):
+        m.do_step(k * 1e-4, 1e-4)
+        assert m.get("lift.spool") == pytest.approx(0.5 * (1 - math.exp(-t / tau)), rel=1e-6)
