@@ -187,12 +187,14 @@ def test_lumped_converges_to_singular_perturbation_as_the_volume_shrinks():
 
 
 def test_closed_valve_holds_a_load():
+    """Closed centre, no land leakage (the default), rods held: no edge is open, so by eq. 11
+    every chamber pressure is exactly constant; even the supply node's balance cannot leak in."""
     m = JibHydraulics()
     m.set_many({"lift.pA0": 63e5, "lift.pB0": 1e5, "tilt.pA0": 20e5, "tilt.pB0": 3e5,
                 "lift.x": 0.25, "tilt.x": 0.2})
     m.initialize()
     p = run(m, 10.0, record=("lift.pA", "lift.pB", "tilt.pA", "tilt.pB"))
-    assert np.abs(p - p[0]).max() < 1e5  # < 1 bar in 10 s
+    assert np.abs(p - p[0]).max() < 1e-6  # Pa over 10 s; a land leakage of 1e-15 m3/(s Pa) drifts ~1 bar
 
 
 def test_leakage_drift_matches_eq11():
