@@ -4,7 +4,9 @@ trapezoidal rule (ALi3-P).
 
 Independent reference: the rocker angle from the intersection of the circle
 about the crank pin (radius = coupler) with the circle about the rocker pivot
-(radius = rocker), for the simulated crank angle.
+(radius = rocker), for the simulated crank angle. Three-dimensional loops: the
+same four-bar turned skew (same closed form), and a spatial RSSR against the
+conservation of energy.
 """
 import math
 from pathlib import Path
