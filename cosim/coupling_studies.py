@@ -647,7 +647,7 @@ def _plot_small_volume(raw, path: Path) -> Path:
     axes[0].set_xlabel("supply.V [m³]")
     axes[0].set_ylabel("RK4 step [s]")
     axes[0].grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=7)
+    axes[0].legend(fontsize=7, loc="center right")
     for r in raw:
         if r.get("trace_supply") is not None:
             axes[1].plot(r["trace_time"], np.asarray(r["trace_supply"]) / 1e5,

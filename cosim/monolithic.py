@@ -279,7 +279,9 @@ def compiled_library(source: Path):
     if source in _LIBRARIES:
         return _LIBRARIES[source]
     flags = ["-O2", "-std=c99", "-shared", "-fPIC"]
-    key = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
+    # the key covers the file, the headers beside it it may include (rk4_loop.h) and the flags
+    headers = b"".join(h.read_bytes() for h in sorted(source.parent.glob("*.h")))
+    key = hashlib.sha256(source.read_bytes() + headers + " ".join(flags).encode()).hexdigest()[:16]
     folder = cache_dir().parent
     folder.mkdir(parents=True, exist_ok=True)
     library = folder / f"{source.stem}-{key}.so"
@@ -342,7 +344,7 @@ class CompiledRK4:
         f = lib.hc_monolithic_rk4
         P, I, D, L = ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_long
         f.argtypes = [P, P, P, P, P, P, P, P, P, I, I, P, P, I, P, P, I, P, P, P, P, P, I, P, P, P, P,
-                      D, D, L, P, I, P, D, D, L, P, P, P, ctypes.c_size_t]
+                      D, D, L, P, P, P, L, P, P, P, ctypes.c_size_t]
         f.restype = I
         self.f = f
         self.s = system
@@ -361,7 +363,11 @@ class CompiledRK4:
         self.rate_offsets = np.array([off(a.rate) for a in acts], np.uintp)
         self.force_offsets = np.array([off(a.force) for a in acts], np.uintp)
         self.command_offsets = np.array([off(c) for c in system.command_names] or [0], np.uintp)
-        self.pressure_index = np.array(system.pressure_states.tolist() or [0], np.int64)
+        # bounds of every entry of y: the pressure states in [0, relief + margin] Pa abs
+        self.lower = np.full(system.n, -np.inf)
+        self.upper = np.full(system.n, np.inf)
+        self.lower[system.pressure_states] = 0.0
+        self.upper[system.pressure_states] = system.p_state_max
         self.msg = ctypes.create_string_buffer(512)
 
     def run(self, y, t0, h, n_steps, c0, ch, c1, record_every):
@@ -375,13 +381,12 @@ class CompiledRK4:
         record = np.full((n_rec, y.size), np.nan)
         done = ctypes.c_long(0)
         z_save, zd_save = self.z_buf.copy(), self.zd_buf.copy()
-        p_high = s.p_state_max if math.isfinite(s.p_state_max) else 1e300
         status = self.f(*self.mb, ptr(self.z_buf), ptr(self.zd_buf), ptr(self.act_length), ptr(self.act_rate),
                         s.nd, len(s.model.actuators), *self.hyd, s.nh, ptr(self.state_offsets),
                         ptr(self.derivative_offsets), s.n_act, ptr(self.act_index), ptr(self.closed),
                         ptr(self.stroke_offsets), ptr(self.rate_offsets), ptr(self.force_offsets), nc,
                         ptr(self.command_offsets), ptr(c0), ptr(ch), ptr(c1), float(t0), float(h), int(n_steps),
-                        ptr(y), len(s.pressure_states), ptr(self.pressure_index), 0.0, p_high, int(record_every),
+                        ptr(y), ptr(self.lower), ptr(self.upper), int(record_every),
                         ptr(record), ctypes.byref(done), self.msg, 512)
         self.z_buf[:], self.zd_buf[:] = z_save, zd_save
         return status, int(done.value), record, self.msg.value.decode(errors="replace")

@@ -18,6 +18,8 @@
 #include <stddef.h>
 #include <string.h>
 
+#include "rk4_loop.h"
+
 typedef int (*model_function)(void *model, double t, char *msg, size_t msg_len);
 typedef void (*update_elements_function)(const void *mb_model, void *mb_data);
 typedef int (*accelerations_function)(const void *mb_model, const void *mb_settings, void *mb_data,
@@ -43,6 +45,7 @@ typedef struct {
     const size_t *stroke_offsets, *rate_offsets, *force_offsets;
     int nc;
     const size_t *command_offsets;
+    const double *c0, *ch, *c1;                /* commands per step at t_k, t_k + h/2, t_k+1 (left) */
     char *msg;
     size_t msg_len;
 } Coupled;
@@ -72,11 +75,17 @@ static int rhs(const Coupled *c, double t, double *y, const double *command, dou
     return 0;
 }
 
-/* n_steps RK4 steps of length h from (t0, y). Commands per step k: c0[k] at t_k,
- * ch[k] at t_k + h/2, c1[k] at t_k+1 (left limit), each nc values. After every step
- * the state is evaluated once more (the next step's first stage), which also adopts
- * algebraic hydraulic states (a singular-perturbation node), then checked: every entry
- * finite, entries listed in pressure_index within [p_low, p_high].
+/* rk4_loop's stage function: the commands of step k at the stage, then rhs. */
+static int stage(void *ctx, long k, int which, double t, double *y, double *dy, int adopt) {
+    const Coupled *c = (const Coupled *)ctx;
+    const double *command = (which == RK4_HALF ? c->ch : which == RK4_END ? c->c1 : c->c0) + k * c->nc;
+    return rhs(c, t, y, command, dy, adopt);
+}
+
+/* n_steps RK4 steps of length h from (t0, y) (the loop: rk4_loop.h). Commands per step
+ * k: c0[k] at t_k (right limit; n_steps + 1 rows), ch[k] at t_k + h/2, c1[k] at t_k+1
+ * (left limit), each nc values. lower/upper: bounds of every entry of y (the pressure
+ * states in [0, relief + margin], the others unbounded).
  * record (rows of n = 2 nd + nh): the state after every record_every steps.
  * Returns 0 (all steps), 1 (diverged: *steps_done steps kept), 2 (hydraulics refused
  * an evaluation: reason in msg), 3 (mechanics failed), 4 (bad arguments). */
@@ -90,55 +99,17 @@ int hc_monolithic_rk4(const void *mb_model, const void *mb_settings, void *mb_da
                       const size_t *stroke_offsets, const size_t *rate_offsets, const size_t *force_offsets,
                       int nc, const size_t *command_offsets,
                       const double *c0, const double *ch, const double *c1,
-                      double t0, double h, long n_steps, double *y,
-                      int n_pressures, const long *pressure_index, double p_low, double p_high,
+                      double t0, double h, long n_steps, double *y, const double *lower, const double *upper,
                       long record_every, double *record, long *steps_done, char *msg, size_t msg_len) {
     const int n = 2 * nd + nh;
     *steps_done = 0;
-    if (n > MAX_N || n_actuators > MAX_N || record_every < 1 || !(h > 0.0)) {
+    if (n > RK4_MAX || n_actuators > MAX_N || record_every < 1 || !(h > 0.0)) {
         if (msg_len) strncpy(msg, "hc_monolithic_rk4: bad arguments", msg_len - 1);
         return 4;
     }
     Coupled c = { mb_model, mb_settings, mb_data, update_elements, accelerations, z_buffer, zd_buffer,
                   act_length, act_rate, nd, n_actuators, (char *)hyd, derivatives, nh, state_offsets,
                   derivative_offsets, nb, act_index, closed_length, stroke_offsets, rate_offsets,
-                  force_offsets, nc, command_offsets, msg, msg_len };
-    double k1[MAX_N], k2[MAX_N], k3[MAX_N], k4[MAX_N], tmp[MAX_N], next[MAX_N];
-    int err;
-    if ((err = rhs(&c, t0, y, c0, k1, 1))) return err;
-    long n_rec = 0;
-    memcpy(record, y, n * sizeof(double));
-    n_rec++;
-    for (long k = 0; k < n_steps; k++) {
-        const double t = t0 + (double)k * h, t_half = t + 0.5 * h, t_end = t0 + (double)(k + 1) * h;
-        for (int i = 0; i < n; i++) tmp[i] = y[i] + 0.5 * h * k1[i];
-        if ((err = rhs(&c, t_half, tmp, ch + k * nc, k2, 0))) return err;
-        for (int i = 0; i < n; i++) tmp[i] = y[i] + 0.5 * h * k2[i];
-        if ((err = rhs(&c, t_half, tmp, ch + k * nc, k3, 0))) return err;
-        for (int i = 0; i < n; i++) tmp[i] = y[i] + h * k3[i];
-        if ((err = rhs(&c, t_end, tmp, c1 + k * nc, k4, 0))) return err;
-        int bad = 0;
-        for (int i = 0; i < n; i++) {
-            next[i] = y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-            if (!isfinite(next[i])) bad = 1;
-        }
-        if (bad) return 1;
-        /* the next step's first stage, with the command of t_k+1 (right limit) */
-        if ((err = rhs(&c, t_end, next, c0 + (k + 1) * nc, k1, 1))) {
-            if (err == 2) return 1; /* a state the hydraulics refuse (non-finite) is divergence */
-            return err;
-        }
-        for (int i = 0; i < n_pressures; i++) {
-            const double p = next[pressure_index[i]];
-            if (!(p >= p_low && p <= p_high)) bad = 1;
-        }
-        if (bad) return 1;
-        memcpy(y, next, n * sizeof(double));
-        *steps_done = k + 1;
-        if ((k + 1) % record_every == 0) {
-            memcpy(record + n_rec * n, y, n * sizeof(double));
-            n_rec++;
-        }
-    }
-    return 0;
+                  force_offsets, nc, command_offsets, c0, ch, c1, msg, msg_len };
+    return rk4_loop(&c, stage, n, t0, h, n_steps, y, lower, upper, record_every, record, steps_done);
 }
