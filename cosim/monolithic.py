@@ -629,14 +629,8 @@ class _Trapezoidal:
 
     def jacobian(self, w, args):
         import scipy.linalg
-        r0 = self.residual(w, *args)[0]
-        n = w.size
-        J = np.empty((n, n))
-        for c in range(n):
-            dw = 1e-7 * max(1.0, abs(w[c]))
-            wp = w.copy()
-            wp[c] += dw
-            J[:, c] = (self.residual(wp, *args)[0] - r0) / dw
+        # w is scaled (joint coordinates, hydraulic states / nominal): unit scale per entry
+        J = fixed_scale_jacobian(lambda _t, v: self.residual(v, *args)[0], 0.0, w, np.ones(w.size))
         self.jacobians += 1
         self.J_lu = scipy.linalg.lu_factor(J)
 
