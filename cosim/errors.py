@@ -24,3 +24,6 @@ class RunInterrupted(KeyboardInterrupt):
     def __init__(self, result):  # a cosim.master.RunResult
         super().__init__(result.summary.get("stopped", "interrupted"))
         self.result = result
+
+    def __reduce__(self):  # crosses process boundaries (sweep workers) with its result
+        return type(self), (self.result,)
