@@ -143,8 +143,9 @@ def plot_frequency_response(rows: list[dict], response: str, path: Path) -> None
     plt.close(fig)
 
 
-def plot_spectrum(freq: np.ndarray, amp: np.ndarray, f_input: float, response: str, path: Path) -> None:
-    """Seed 001 Fig. 5: the amplitude spectrum of one sine run."""
+def plot_spectrum(freq: np.ndarray, amp: np.ndarray, f_input: float, response: str, path: Path,
+                  case: str = "") -> None:
+    """Seed 001 Fig. 5: the amplitude spectrum of one sine run (second half of the run)."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 4))
     sel = freq <= max(4 * f_input, 20.0)
@@ -152,6 +153,8 @@ def plot_spectrum(freq: np.ndarray, amp: np.ndarray, f_input: float, response: s
     ax.axvline(f_input, color="r", lw=0.8, ls="--", label=f"input {f_input:g} Hz")
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel(f"amplitude of {response} [bar]")
+    ax.set_title(f"spectrum of {response}{', ' + case if case else ''}, second half of the run (cf. seed 001 Fig. 5)",
+                 fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()

@@ -252,6 +252,6 @@ def frequency_response(model=None, *, presets=None, fmus: dict | None = None, fr
                 r5 = min(first, key=lambda r: abs(r["frequency"] - 5.0))
                 t, y = np.asarray(r5["time"]), np.asarray(r5["response"])
                 fr, am = spectrum(t, y, t_start=0.5 * (t[-1] + t[0]))
-                plot_spectrum(fr, am, r5["frequency"], response, out / "spectrum.png")
+                plot_spectrum(fr, am, r5["frequency"], response, out / "spectrum.png", case=r5["preset"])
                 result.files["spectrum"] = out / "spectrum.png"
     return result
