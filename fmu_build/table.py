@@ -30,6 +30,11 @@ Schema (see hydraulics_c/jib_hydraulics.toml for a full example)::
     description = "..."
     derivative_of = "lift.pA"        # only on derivative variables: names the state
     nominal = 1e7                    # optional, on states: magnitude for solver tolerances (default 1)
+    derivative_field = "in_der.lift_v" # optional, on continuous Real inputs only: the ModelData
+                                     # field where fmi2SetRealInputDerivatives (order 1) stores the
+                                     # input's first time-derivative for the coming doStep(s); the
+                                     # field starts at 0 and is no FMI variable of its own. An FMU
+                                     # with at least one such input declares canInterpolateInputs.
 """
 from __future__ import annotations
 
@@ -78,7 +83,7 @@ _C_ENUM = {
     "discrete": "MODEL_DISCRETE", "continuous": "MODEL_CONTINUOUS",
 }
 _VARIABLE_KEYS = {"name", "field", "type", "causality", "variability", "unit", "start",
-                  "min", "max", "description", "derivative_of", "nominal"}
+                  "min", "max", "description", "derivative_of", "nominal", "derivative_field"}
 _MODEL_KEYS = {"identifier", "name", "description", "header", "sources", "default_experiment",
                "version", "author"}
 
@@ -101,6 +106,7 @@ class Variable:
     description: str = ""
     derivative_of: str | None = None
     nominal: float | None = None
+    derivative_field: str | None = None
 
     def check_value(self, value: float) -> None:
         """Raise TableError unless value is allowed for this variable."""
@@ -154,6 +160,11 @@ class ModelTable:
 
     def variable(self, name: str) -> Variable:
         return self.variables[self.index(name)]
+
+    @property
+    def interpolable_inputs(self) -> list[Variable]:
+        """Inputs whose first time-derivative the FMU accepts (table key derivative_field), table order."""
+        return [v for v in self.variables if v.derivative_field]
 
     @property
     def states(self) -> list[tuple[Variable, Variable]]:
@@ -247,7 +258,15 @@ def load_table(path: str | Path) -> ModelTable:
                      variability=variability, unit=unit, start=row.get("start"),
                      min=row.get("min"), max=row.get("max"),
                      description=row.get("description", ""), derivative_of=row.get("derivative_of"),
-                     nominal=row.get("nominal"))
+                     nominal=row.get("nominal"), derivative_field=row.get("derivative_field"))
+        if v.derivative_field is not None:
+            if not (v.causality == "input" and v.type == "Real" and v.variability == "continuous"):
+                raise TableError(f"{label}: derivative_field is only for continuous Real inputs "
+                                 f"(this is a {v.variability} {v.type} {v.causality})")
+            if not (isinstance(v.derivative_field, str)
+                    and re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*", v.derivative_field)):
+                raise TableError(f"{label}: derivative_field {v.derivative_field!r} must be a ModelData "
+                                 f"member designator such as 'in_der.lift_v'")
         if v.nominal is not None and not (isinstance(v.nominal, (int, float)) and math.isfinite(v.nominal)
                                           and v.nominal > 0):
             raise TableError(f"{label}: nominal must be a finite number > 0, got {v.nominal!r}")
@@ -262,6 +281,19 @@ def load_table(path: str | Path) -> ModelTable:
     for v in variables:
         if v.derivative_of and v.derivative_of not in names:
             raise TableError(f"{where}: {v.name} is the derivative of unknown variable {v.derivative_of!r}")
+    fields = {v.field: v.name for v in variables}
+    derivative_owner: dict[str, str] = {}
+    for v in variables:
+        if not v.derivative_field:
+            continue
+        # Its own storage: aliasing a variable or another input's derivative would corrupt both.
+        if v.derivative_field in fields:
+            raise TableError(f"{where}: {v.name}: derivative_field {v.derivative_field!r} is the field of "
+                             f"variable {fields[v.derivative_field]}; it needs a ModelData field of its own")
+        if v.derivative_field in derivative_owner:
+            raise TableError(f"{where}: {v.name}: derivative_field {v.derivative_field!r} is already the "
+                             f"derivative field of {derivative_owner[v.derivative_field]}")
+        derivative_owner[v.derivative_field] = v.name
 
     presets = {}
     for k, p in enumerate(data.get("presets", [])):
@@ -302,6 +334,7 @@ def generate_c(table: ModelTable, guid: str) -> dict[str, str]:
 #define MODEL_GUID "{guid}"
 #define MODEL_N_VARIABLES {len(table.variables)}
 #define MODEL_N_STATES {n_states}
+#define MODEL_N_INPUT_DERIVATIVES {len(table.interpolable_inputs)}
 #include "{table.header}"
 #endif
 """
@@ -320,8 +353,14 @@ def generate_c(table: ModelTable, guid: str) -> dict[str, str]:
     nominals = "\n".join(
         f"    {_c_double(s.nominal, '1.0')}, /* {s.name} */" for s, _ in table.states)
     state_block = ""
+    interpolable = table.interpolable_inputs
+    if interpolable:
+        entries = "\n".join(f"    {{{table.index(v.name)}, offsetof(ModelData, {v.derivative_field})}}, /* d({v.name})/dt */"
+                            for v in interpolable)
+        state_block += (f"const ModelInputDerivative model_input_derivatives[MODEL_N_INPUT_DERIVATIVES] = {{\n"
+                        f"{entries}\n}};\n")
     if n_states:
-        state_block = (f"const size_t model_state_offsets[MODEL_N_STATES] = {{\n{states}\n}};\n"
+        state_block += (f"const size_t model_state_offsets[MODEL_N_STATES] = {{\n{states}\n}};\n"
                        f"const size_t model_derivative_offsets[MODEL_N_STATES] = {{\n{derivs}\n}};\n"
                        f"const double model_state_nominals[MODEL_N_STATES] = {{\n{nominals}\n}};\n")
     table_c = f"""/* Generated by fmu_build from {table.path.name}. Do not edit. */

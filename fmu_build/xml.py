@@ -13,7 +13,10 @@ rules followed (FMI 2.0.4 section 2.2, and what `fmpy validate` checks):
   InitialUnknowns the outputs, calculated parameters, states and derivatives
   whose ``initial`` is approx or calculated. No ``dependencies`` attribute is
   written: the table does not record them, and "depends on all knowns" is
-  what an absent attribute means and is always true.
+  what an absent attribute means and is always true;
+- ``canInterpolateInputs`` is true exactly when some input has a
+  ``derivative_field`` (fmi2SetRealInputDerivatives, order 1, accepted for those
+  inputs); ``maxOutputDerivativeOrder`` is 0: no output derivatives are provided.
 """
 from __future__ import annotations
 
@@ -42,11 +45,16 @@ CAPABILITIES = {
 }
 CS_CAPABILITIES = {
     "canHandleVariableCommunicationStepSize": "true",
-    "canInterpolateInputs": "false",
+    "canInterpolateInputs": "false",  # true when the table has interpolable inputs (cs_capabilities)
     "maxOutputDerivativeOrder": "0",
     "canRunAsynchronuously": "false",
 }
 ME_CAPABILITIES = {"completedIntegratorStepNotNeeded": "true"}
+
+
+def cs_capabilities(table: ModelTable) -> dict[str, str]:
+    """The CoSimulation attributes of a table's FMU."""
+    return {**CS_CAPABILITIES, "canInterpolateInputs": "true" if table.interpolable_inputs else "false"}
 
 
 def initial_of(v: Variable) -> str | None:
@@ -85,7 +93,7 @@ def model_description_xml(table: ModelTable, guid: str, source_files: list[str],
         "variableNamingConvention": "structured",
         "numberOfEventIndicators": "0",
     })
-    for tag, extra in (("ModelExchange", ME_CAPABILITIES), ("CoSimulation", CS_CAPABILITIES)):
+    for tag, extra in (("ModelExchange", ME_CAPABILITIES), ("CoSimulation", cs_capabilities(table))):
         element = ET.SubElement(root, tag, {"modelIdentifier": table.identifier, **CAPABILITIES, **extra})
         files = ET.SubElement(element, "SourceFiles")
         for name in source_files:
@@ -203,6 +211,10 @@ def documentation_html(table: ModelTable, guid: str, applied: dict[str, float], 
         for name, p in table.presets.items()) or "<li>none</li>"
     states = ", ".join(f"<code>{e(s.name)}</code>" for s, _ in table.states) or "none"
     experiment = ", ".join(f"{e(k)} = {x:g}" for k, x in table.default_experiment.items()) or "none"
+    interpolable = ", ".join(f"<code>{e(v.name)}</code>" for v in table.interpolable_inputs)
+    interpolation = (f"; <code>fmi2SetRealInputDerivatives</code> (order 1) gives {interpolable} a first "
+                     f"time-derivative, kept until set again, with which it moves over the step"
+                     if interpolable else "")
     return f"""<!DOCTYPE html>
 <html lang="en">
 <head><meta charset="utf-8"><title>{e(table.name)}</title>
@@ -218,7 +230,7 @@ GUID <code>{e(guid)}</code>. All values are in SI units, pressures absolute; dis
 <p>Presets the table defines:</p><ul>{presets}</ul>
 <p>Continuous states (Model Exchange state vector order): {states}. Default experiment: {experiment}.</p>
 <p>Co-Simulation: each <code>fmi2DoStep</code> advances the model's own fixed-step integrator with the inputs
-given at the start of the step, held over it as each input's description says. Model Exchange: no event indicators. FMU state get/set and serialization are supported;
+given at the start of the step, held over it as each input's description says{interpolation}. Model Exchange: no event indicators. FMU state get/set and serialization are supported;
 directional derivatives are not.</p>
 <h2>Variables</h2>
 <table>

@@ -63,6 +63,9 @@ size_t hc_n_states(void);
 size_t hc_variable_offset(size_t vr);
 size_t hc_state_offset(size_t i);
 size_t hc_derivative_offset(size_t i);
+size_t hc_n_input_derivatives(void);
+size_t hc_input_derivative_vr(size_t k);
+size_t hc_input_derivative_offset(size_t k);
 int hc_derivatives(ModelData *m, double t, const double *x, size_t n_inputs,
                    const size_t *input_offsets, const double *u, double *dx,
                    char *msg, size_t msg_len);
@@ -94,6 +97,14 @@ size_t hc_derivative_offset(size_t i) { return model_derivative_offsets[i]; }
 #else
 size_t hc_state_offset(size_t i) { (void)i; return 0; }
 size_t hc_derivative_offset(size_t i) { (void)i; return 0; }
+#endif
+size_t hc_n_input_derivatives(void) { return MODEL_N_INPUT_DERIVATIVES; }
+#if MODEL_N_INPUT_DERIVATIVES > 0
+size_t hc_input_derivative_vr(size_t k) { return model_input_derivatives[k].vr; }
+size_t hc_input_derivative_offset(size_t k) { return model_input_derivatives[k].offset; }
+#else
+size_t hc_input_derivative_vr(size_t k) { (void)k; return 0; }
+size_t hc_input_derivative_offset(size_t k) { (void)k; return 0; }
 #endif
 int hc_derivatives(ModelData *m, double t, const double *x, size_t n_inputs,
                    const size_t *input_offsets, const double *u, double *dx,
@@ -222,6 +233,11 @@ class CompiledModel:
         self.state_names = [s.name for s, _ in self.table.states]
         self.input_names = [v.name for v in self.table.variables if v.causality == "input"]
         self.output_names = [v.name for v in self.table.variables if v.causality == "output"]
+        # Where each interpolable input's first time-derivative lives (table key derivative_field).
+        self._derivative_index = {self.table.variables[lib.hc_input_derivative_vr(k)].name:
+                                  lib.hc_input_derivative_offset(k) // _DOUBLE
+                                  for k in range(lib.hc_n_input_derivatives())}
+        self.interpolable_input_names = list(self._derivative_index)
         self._state_idx = np.array([lib.hc_state_offset(i) // _DOUBLE for i in range(lib.hc_n_states())], dtype=np.intp)
         self._input_offsets = ffi.new("size_t[]", [lib.hc_variable_offset(self.table.index(n))
                                                     for n in self.input_names])
@@ -236,7 +252,7 @@ class CompiledModel:
 
     # ---- variables by name
     def reset(self) -> None:
-        """All variables back to the table's start values."""
+        """All variables back to the table's start values, input derivatives to 0."""
         self.lib.model_set_start_values(self._m)
 
     def set(self, name: str, value: float) -> None:
@@ -250,6 +266,22 @@ class CompiledModel:
     def set_many(self, values: dict[str, float]) -> None:
         for name, value in values.items():
             self.set(name, value)
+
+    def set_input_derivative(self, name: str, value: float) -> None:
+        """The first time-derivative of an input over the coming do_step(s), as
+        fmi2SetRealInputDerivatives with order 1: kept until set again or reset()."""
+        if name not in self._derivative_index:
+            self.table.index(name)  # an unknown name raises with a hint
+            raise TableError(f"{name} takes no input derivative; interpolable inputs: "
+                             f"{', '.join(self.interpolable_input_names) or 'none'}")
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not np.isfinite(value):
+            raise TableError(f"d({name})/dt must be a finite number, got {value!r}")
+        self._values[self._derivative_index[name]] = float(value)
+
+    def get_input_derivative(self, name: str) -> float:
+        if name not in self._derivative_index:
+            self.set_input_derivative(name, 0.0)  # raises the same error
+        return float(self._values[self._derivative_index[name]])
 
     def get(self, name: str) -> float:
         if name not in self._index:
@@ -290,7 +322,11 @@ class CompiledModel:
     def initialize(self, t: float = 0.0) -> None:
         self._check(self.lib.model_initialize(self._m, t, self._msg, 512), "initialize")
 
-    def do_step(self, t: float, h: float) -> None:
+    def do_step(self, t: float, h: float, input_derivatives: dict[str, float] | None = None) -> None:
+        """model_do_step from t to t + h; input_derivatives (name -> d/dt) are set first
+        with set_input_derivative and, like it, stay for later steps."""
+        for name, value in (input_derivatives or {}).items():
+            self.set_input_derivative(name, value)
         self._check(self.lib.model_do_step(self._m, t, h, self._msg, 512), "do_step")
 
     def evaluate(self, t: float = 0.0) -> None:

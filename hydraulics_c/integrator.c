@@ -39,10 +39,15 @@ double jib_stiffest_eigenvalue(const JibCircuitParams *par) {
     return jib_stiffest_mode(par, NULL);
 }
 
-static void inputs_at(const JibCircuitInputs *in, double tau, JibCircuitInputs *out) {
+/* The inputs tau after the step start: valve commands held, strokes moving
+ * with constant acceleration a (integrator.h). */
+static void inputs_at(const JibCircuitInputs *in, const JibInputDerivatives *a, double tau,
+                      JibCircuitInputs *out) {
     *out = *in;
-    out->lift.x = in->lift.x + in->lift.v * tau;
-    out->tilt.x = in->tilt.x + in->tilt.v * tau;
+    out->lift.x = in->lift.x + (in->lift.v + 0.5 * a->lift_v * tau) * tau;
+    out->lift.v = in->lift.v + a->lift_v * tau;
+    out->tilt.x = in->tilt.x + (in->tilt.v + 0.5 * a->tilt_v * tau) * tau;
+    out->tilt.v = in->tilt.v + a->tilt_v * tau;
 }
 
 static int all_finite(const double *y) {
@@ -60,11 +65,11 @@ static void clamp_state(const JibCircuitParams *par, double *y) {
 
 /* One stage: rates at (tau, y). The supply node root found here is written
  * back into y[6] in singular-perturbation mode (warm start for the next stage). */
-static int stage(const JibCircuitParams *par, const JibCircuitInputs *in, double tau,
-                 double *y, double *dy, JibCircuitOutputs *out) {
+static int stage(const JibCircuitParams *par, const JibCircuitInputs *in, const JibInputDerivatives *a,
+                 double tau, double *y, double *dy, JibCircuitOutputs *out) {
     JibCircuitInputs at;
     JibCircuitState s, r;
-    inputs_at(in, tau, &at);
+    inputs_at(in, a, tau, &at);
     jib_state_from_vector(&s, y);
     int status = jib_circuit_evaluate(par, &at, &s, &r, out);
     y[6] = s.supply_p;
@@ -73,8 +78,10 @@ static int stage(const JibCircuitParams *par, const JibCircuitInputs *in, double
 }
 
 int jib_integrate(const JibCircuitParams *par, const JibCircuitInputs *in,
-                  JibCircuitState *state, double h, double internal_step,
+                  const JibInputDerivatives *in_der, JibCircuitState *state, double h, double internal_step,
                   JibCircuitState *rate_end, JibCircuitOutputs *out_end) {
+    static const JibInputDerivatives held = { 0.0, 0.0 };
+    const JibInputDerivatives *a = in_der ? in_der : &held;
     double y[JIB_N_STATES], k1[JIB_N_STATES], k2[JIB_N_STATES], k3[JIB_N_STATES],
            k4[JIB_N_STATES], tmp[JIB_N_STATES];
     JibCircuitOutputs out;
@@ -91,13 +98,13 @@ int jib_integrate(const JibCircuitParams *par, const JibCircuitInputs *in,
         const double t0 = (double)k * internal_step;
         const double t1 = (k + 1 == n_steps) ? h : (double)(k + 1) * internal_step;
         const double dt = t1 - t0;
-        solve_failed |= stage(par, in, t0, y, k1, &out) != 0;
+        solve_failed |= stage(par, in, a, t0, y, k1, &out) != 0;
         for (int i = 0; i < JIB_N_STATES; i++) tmp[i] = y[i] + 0.5 * dt * k1[i];
-        solve_failed |= stage(par, in, t0 + 0.5 * dt, tmp, k2, &out) != 0;
+        solve_failed |= stage(par, in, a, t0 + 0.5 * dt, tmp, k2, &out) != 0;
         for (int i = 0; i < JIB_N_STATES; i++) tmp[i] = y[i] + 0.5 * dt * k2[i];
-        solve_failed |= stage(par, in, t0 + 0.5 * dt, tmp, k3, &out) != 0;
+        solve_failed |= stage(par, in, a, t0 + 0.5 * dt, tmp, k3, &out) != 0;
         for (int i = 0; i < JIB_N_STATES; i++) tmp[i] = y[i] + dt * k3[i];
-        solve_failed |= stage(par, in, t1, tmp, k4, &out) != 0;
+        solve_failed |= stage(par, in, a, t1, tmp, k4, &out) != 0;
         for (int i = 0; i < JIB_N_STATES; i++)
             tmp[i] = y[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         tmp[6] = (lround(par->supply_node.method) == SMALL_VOLUME_SINGULAR_PERTURBATION) ? y[6] : tmp[6];
@@ -109,7 +116,7 @@ int jib_integrate(const JibCircuitParams *par, const JibCircuitInputs *in,
         for (int i = 0; i < JIB_N_STATES; i++) y[i] = tmp[i];
     }
     /* rates and outputs at the end of the step (also sets the node root) */
-    solve_failed |= stage(par, in, h, y, k1, &out) != 0;
+    solve_failed |= stage(par, in, a, h, y, k1, &out) != 0;
     jib_state_from_vector(state, y);
     jib_state_from_vector(rate_end, k1);
     *out_end = out;

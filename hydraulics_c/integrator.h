@@ -1,9 +1,14 @@
 /* Co-simulation integrator of the jib circuit: doStep(h) by fixed RK4 sub-steps.
  *
- * Inputs held over a macro step as the co-simulation master gives them at t_k:
- * the valve commands are constant and the cylinder position moves with the
- * given rate, x(t) = x_k + v_k (t - t_k), so the chamber volumes V(x(t)) and the
- * dV/dt = A v_k used in eq. 11 are consistent inside the step. Sub-steps are
+ * Inputs over a macro step as the co-simulation master gives them at t_k:
+ * the valve commands are constant and the cylinder stroke moves with the given
+ * rate and the rate's time-derivative a (fmi2SetRealInputDerivatives of lift.v /
+ * tilt.v; 0 unless the master sends one), tau = t - t_k:
+ *   x(t) = x_k + v_k tau + a tau^2 / 2,   v(t) = v_k + a tau,
+ * so the chamber volumes V(x(t)) and the dV/dt = A v(t) used in eq. 11 are
+ * consistent inside the step, and the friction is evaluated at v(t). With
+ * a = 0 the rate is held (first order in the macro step for a motion that
+ * accelerates); with a = (v_{k+1} - v_k)/H the motion is second order. Sub-steps are
  * internal_step long, the last one shortened to land exactly on t + h (sub-step
  * ends are computed as t + k*internal_step, not accumulated). After every
  * sub-step the pressures are clamped to the cavitation floor and the spools to
@@ -40,6 +45,14 @@ typedef struct {
     double internal_step; /* RK4 sub-step [s] */
 } SolverParams;
 
+/* First time-derivatives of the stroke-rate inputs over a co-simulation step:
+ * the stroke accelerations [m/s2] (the table's derivative_field of lift.v and
+ * tilt.v). 0, the start value, holds the rate over the step. */
+typedef struct {
+    double lift_v; /* d(lift.v)/dt */
+    double tilt_v; /* d(tilt.v)/dt */
+} JibInputDerivatives;
+
 /* Upper bound of |lambda| [1/s] over the circuit's modes: each volume's beta_l/V_min
  * times the steepest flow slope into it (lumped supply node included when
  * supply_node.method is lumped), and each spool's 1/tau_v. */
@@ -51,12 +64,13 @@ typedef enum {
 } JibStiffestMode;
 double jib_stiffest_mode(const JibCircuitParams *par, JibStiffestMode *mode);
 
-/* Advances state from t_k to t_k + h with inputs in (x_k, v_k, u held), leaves
- * the rates and outputs at t_k + h (with x = x_k + v_k h) in rate_end/out_end.
+/* Advances state from t_k to t_k + h with inputs in (x_k, v_k, u held) and the
+ * rate derivatives in_der (NULL: zero), leaves the rates and outputs at t_k + h
+ * (with x = x_k + v_k h + a h^2/2, v = v_k + a h) in rate_end/out_end.
  * Returns 0, 1 if the supply-node solve failed somewhere (result still finite),
  * or -2 if a state became non-finite (state left at its last finite value). */
 int jib_integrate(const JibCircuitParams *par, const JibCircuitInputs *in,
-                  JibCircuitState *state, double h, double internal_step,
+                  const JibInputDerivatives *in_der, JibCircuitState *state, double h, double internal_step,
                   JibCircuitState *rate_end, JibCircuitOutputs *out_end);
 
 #endif

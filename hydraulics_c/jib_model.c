@@ -63,9 +63,11 @@ static int check_parameters(const ModelData *m, char *msg, size_t msg_len) {
 }
 
 static int check_inputs(const ModelData *m, char *msg, size_t msg_len) {
-    const double v[6] = { m->in.lift.x, m->in.lift.v, m->in.lift.u, m->in.tilt.x, m->in.tilt.v, m->in.tilt.u };
-    static const char *names[6] = { "lift.x", "lift.v", "lift.u", "tilt.x", "tilt.v", "tilt.u" };
-    for (int i = 0; i < 6; i++)
+    const double v[8] = { m->in.lift.x, m->in.lift.v, m->in.lift.u, m->in.tilt.x, m->in.tilt.v, m->in.tilt.u,
+                          m->in_der.lift_v, m->in_der.tilt_v };
+    static const char *names[8] = { "lift.x", "lift.v", "lift.u", "tilt.x", "tilt.v", "tilt.u",
+                                    "d(lift.v)/dt", "d(tilt.v)/dt" };
+    for (int i = 0; i < 8; i++)
         if (!isfinite(v[i])) FAIL("input %s = %g is not a finite number", names[i], v[i]);
     return 0;
 }
@@ -145,7 +147,7 @@ int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
              m->solver.internal_step, RK4_STABILITY_LIMIT / lambda, RK4_STABILITY_LIMIT, lambda,
              what[mode], remedy[mode]);
     }
-    int status = jib_integrate(&m->par, &m->in, &m->state, h, m->solver.internal_step, &m->der, &m->out);
+    int status = jib_integrate(&m->par, &m->in, &m->in_der, &m->state, h, m->solver.internal_step, &m->der, &m->out);
     if (status == -2)
         FAIL("a state became non-finite in the step from t = %g s (h = %g s)", t, h);
     if (status != 0)

@@ -831,14 +831,67 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal
 
 /* ---- Co-Simulation ---------------------------------------------------------- */
 
+/* FMI 2.0.4 4.2.1: the first time-derivative of an input, with respect to the
+ * start of the coming communication step, for the inputs the table gives a
+ * derivative_field (model_input_derivatives[]). The model's doStep moves such
+ * an input as u_k + du (t - t_k); the value stays until set again, and
+ * fmi2Reset (or a restored FMU state) puts back the one it had, 0 after a
+ * reset. Only order 1 is provided; every element is checked before any is
+ * written, so a refused call changes nothing. */
+#if MODEL_N_INPUT_DERIVATIVES > 0
+static int input_derivative_index(fmi2ValueReference vr) {
+    for (int k = 0; k < MODEL_N_INPUT_DERIVATIVES; k++)
+        if (model_input_derivatives[k].vr == vr) return k;
+    return -1;
+}
+
+static void list_interpolable_inputs(char *text, size_t size) {
+    text[0] = '\0';
+    for (int k = 0; k < MODEL_N_INPUT_DERIVATIVES; k++) {
+        if (k) strncat(text, ", ", size - strlen(text) - 1);
+        strncat(text, model_variables[model_input_derivatives[k].vr].name, size - strlen(text) - 1);
+    }
+}
+#endif
+
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[]) {
+    static const char *const function = "fmi2SetRealInputDerivatives";
     Instance *inst = (Instance *)c;
-    (void)vr; (void)order; (void)value;
     if (!call_allowed(inst, CALL_SET_INPUT_DERIVATIVES)) return fmi2Error;
     if (nvr == 0) return fmi2OK;
-    LOG_ERROR_MSG(inst, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs = false)");
+#if MODEL_N_INPUT_DERIVATIVES > 0
+    if (null_argument(inst, function, "vr", vr) || null_argument(inst, function, "order", order) ||
+        null_argument(inst, function, "value", value))
+        return fmi2Error;
+    for (size_t i = 0; i < nvr; i++) {
+        char known[512];
+        if (!check_reference(inst, function, vr[i], MODEL_REAL)) return fmi2Error;
+        if (input_derivative_index(vr[i]) < 0) {
+            list_interpolable_inputs(known, sizeof known);
+            LOG_ERROR_MSG(inst, "%s: %s (value reference %u) is not an input this FMU interpolates; "
+                          "derivatives are accepted for: %s", function, model_variables[vr[i]].name, vr[i], known);
+            return fmi2Error;
+        }
+        if (order[i] != 1) {
+            LOG_ERROR_MSG(inst, "%s: order %d for %s refused: only the first derivative (order 1) is provided",
+                          function, (int)order[i], model_variables[vr[i]].name);
+            return fmi2Error;
+        }
+        if (!isfinite(value[i])) {
+            LOG_ERROR_MSG(inst, "%s: d(%s)/dt = %g refused: not a finite number", function,
+                          model_variables[vr[i]].name, value[i]);
+            return fmi2Error;
+        }
+    }
+    for (size_t i = 0; i < nvr; i++)
+        *(double *)((char *)&inst->sim.model + model_input_derivatives[input_derivative_index(vr[i])].offset) = value[i];
+    return fmi2OK;
+#else
+    (void)vr; (void)order; (void)value;
+    LOG_ERROR_MSG(inst, "%s: not supported (canInterpolateInputs = false: no input has a derivative_field)", function);
     return fmi2Error;
+#endif
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,

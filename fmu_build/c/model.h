@@ -16,7 +16,8 @@
 
 #include <stddef.h>
 #include "model_config.h" /* generated: MODEL_IDENTIFIER, MODEL_GUID, MODEL_HEADER
-                              include, MODEL_N_VARIABLES, MODEL_N_STATES */
+                              include, MODEL_N_VARIABLES, MODEL_N_STATES,
+                              MODEL_N_INPUT_DERIVATIVES */
 
 typedef enum { MODEL_REAL = 0, MODEL_INTEGER = 1, MODEL_BOOLEAN = 2 } ModelVarType;
 
@@ -57,6 +58,19 @@ extern const size_t model_derivative_offsets[MODEL_N_STATES]; /* offsetof of its
 extern const double model_state_nominals[MODEL_N_STATES];     /* nominal magnitude (table key 'nominal', default 1) */
 #endif
 
+/* Inputs that accept a first time-derivative (table key 'derivative_field'):
+ * fmi2SetRealInputDerivatives with order 1 stores it at offset, where the
+ * model's doStep reads it (FMI 2.0.4 4.2.1, canInterpolateInputs). The field
+ * starts at 0 (model_set_start_values zeroes ModelData) and keeps its value
+ * until set again or reset. */
+typedef struct {
+    unsigned int vr;  /* the input's value reference */
+    size_t offset;   /* offsetof(ModelData, derivative field) */
+} ModelInputDerivative;
+#if MODEL_N_INPUT_DERIVATIVES > 0
+extern const ModelInputDerivative model_input_derivatives[MODEL_N_INPUT_DERIVATIVES]; /* generated */
+#endif
+
 /* Sets every variable of m to its start value (generated). */
 void model_set_start_values(ModelData *m);
 
@@ -81,7 +95,8 @@ int model_initialize(ModelData *m, double t, char *msg, size_t msg_len);
 int model_derivatives(ModelData *m, double t, char *msg, size_t msg_len);
 
 /* Co-Simulation: advance the states from t to t + h with the inputs held as
- * the model documents, and leave the outputs at t + h. */
+ * the model documents (moving with their derivative fields where the table
+ * names them), and leave the outputs at t + h. */
 int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len);
 
 #endif

@@ -1,0 +1,308 @@
+"""FMI input interpolation (fmi2SetRealInputDerivatives, FMI 2.0.4 4.2.1) of the
+jib hydraulics: the first time-derivative a of a stroke-rate input makes the
+stroke move as x_k + v_k tau + a tau^2/2 with rate v_k + a tau inside fmi2DoStep.
+
+The reference is independent of the co-simulation integrator: the Model Exchange
+right-hand side (model_derivatives through the binding) with the EXACT prescribed
+motion x(t), v(t) as inputs at every evaluation, integrated by scipy's DOP853 at
+rtol 1e-11. Against it, at communication steps H = 4, 2, 1, 0.5 ms:
+- a constant-acceleration (quadratic) stroke with its acceleration given: the
+  step's motion is exact, the error is the RK4 sub-step floor (< 1 Pa), while the
+  held rate (no derivative) is first order in H (~7 kPa at 1 ms);
+- a rate that is not polynomial, v = 0.1 + 0.05 sin(2 pi 5 t) m/s, with the
+  derivative a master can form, a = (v_{k+1} - v_k)/H: second order in H in
+  the pressure and in the rod force (friction at the rate), first order without.
+Also the contract: the capability flags, fmpy validation, refusals with a logged
+reason that change nothing, the derivative kept across steps, reset by fmi2Reset,
+carried by FMU states, and the same C path through the binding.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import xml.etree.ElementTree as ET
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+from fmpy.validation import validate_fmu as fmpy_validate
+from scipy.integrate import solve_ivp
+
+from fmu_build.table import TableError, load_table
+from hydraulics_c.binding import JibHydraulics
+
+from conftest import MSD_TABLE
+from fmu_support import Instance
+
+FMI2_ERROR = 3
+
+END_TIME = 0.2       # s
+VALVE_COMMAND = 4.0  # V on lift.u: the lift valve open P->A while the rod extends
+STEPS = (4e-3, 2e-3, 1e-3, 5e-4)  # all multiples of the default 0.25 ms RK4 sub-step
+ACCELERATION = 0.5   # m/s2 of the quadratic stroke
+
+
+def quadratic_stroke(t):
+    """x = 0.25 + 0.05 t + a t^2/2: 0.25 -> 0.27 m, rate 0.05 -> 0.15 m/s (clear of the stops, never 0)."""
+    return 0.25 + 0.05 * t + 0.5 * ACCELERATION * t * t, 0.05 + ACCELERATION * t
+
+
+OMEGA = 2.0 * math.pi * 5.0
+
+
+def wavy_stroke(t):
+    """v = 0.1 + 0.05 sin(omega t) in [0.05, 0.15] m/s and its integral from x = 0.25 m."""
+    return 0.25 + 0.1 * t - 0.05 / OMEGA * (math.cos(OMEGA * t) - 1.0), 0.1 + 0.05 * math.sin(OMEGA * t)
+
+
+def reference(motion):
+    """(pA(t), F(t)) of the lift cylinder from the ME right-hand side with the exact motion."""
+    model = JibHydraulics()
+    x0, v0 = motion(0.0)
+    model.set_many({"lift.u": VALVE_COMMAND, "lift.x": x0, "lift.v": v0})
+    model.initialize()
+    inputs = np.array([model.get(n) for n in model.input_names])
+    ix, iv = model.input_names.index("lift.x"), model.input_names.index("lift.v")
+
+    def inputs_at(t):
+        u = inputs.copy()
+        u[ix], u[iv] = motion(t)
+        return u
+
+    solution = solve_ivp(lambda t, y: model.derivatives(y, inputs_at(t), t), (0.0, END_TIME), model.state,
+                         method="DOP853", rtol=1e-11, atol=1e-4, dense_output=True)
+    assert solution.success
+    ipa = model.state_names.index("lift.pA")
+
+    def at(t):
+        model.derivatives(solution.sol(t), inputs_at(t), t)
+        return solution.sol(t)[ipa], model.get("lift.F")
+
+    return at
+
+
+def cosimulate(fmu, motion, step, derivative):
+    """Max |pA - ref|, |F - ref| over the communication points of a CS run that sets
+    x(t_k), v(t_k) before every step and, unless derivative is None, d(lift.v)/dt =
+    derivative(t_k, step)."""
+    inst = Instance(fmu)
+    x0, v0 = motion(0.0)
+    inst.initialize({"lift.u": VALVE_COMMAND, "lift.x": x0, "lift.v": v0})
+    stroke_refs, rate_ref = inst.refs(["lift.x", "lift.v"]), inst.vr["lift.v"]
+    rows = []
+    for k in range(round(END_TIME / step)):
+        t = k * step
+        inst.fmu.setReal(stroke_refs, list(motion(t)))
+        if derivative is not None:
+            inst.fmu.setRealInputDerivatives([rate_ref], [1], [derivative(t, step)])
+        inst.fmu.doStep(t, step)
+        rows.append(((k + 1) * step, *inst.get(["lift.pA", "lift.F"])))
+    assert inst.errors() == []
+    inst.free()
+    return rows
+
+
+def errors(rows, at):
+    reference_values = np.array([at(t) for t, _, _ in rows])
+    values = np.array([(p, f) for _, p, f in rows])
+    return np.max(np.abs(values - reference_values), axis=0)  # (pA [Pa], F [N])
+
+
+def observed_orders(errors_by_step):
+    """Least-squares slope of log(error) over log(H)."""
+    e = np.array(errors_by_step)
+    return np.polyfit(np.log(STEPS), np.log(e), 1)[0]
+
+
+@pytest.fixture(scope="module")
+def quadratic_reference():
+    return reference(quadratic_stroke)
+
+
+@pytest.fixture(scope="module")
+def wavy_reference():
+    return reference(wavy_stroke)
+
+
+def test_quadratic_stroke_with_its_acceleration_is_exact_and_without_it_first_order(jib_fmu, quadratic_reference):
+    held = [errors(cosimulate(jib_fmu, quadratic_stroke, h, None), quadratic_reference) for h in STEPS]
+    interpolated = [errors(cosimulate(jib_fmu, quadratic_stroke, h, lambda t, h: ACCELERATION), quadratic_reference)
+                    for h in STEPS]
+    held_pa = [e[0] for e in held]
+    assert 0.9 < observed_orders(held_pa) < 1.1, held_pa
+    assert 0.9 < observed_orders([e[1] for e in held]) < 1.1, held
+    for (p_held, f_held), (p, f) in zip(held, interpolated):
+        # the in-step motion is the exact one: only the RK4 sub-step error is left
+        assert p < 1.0 and p < 1e-3 * p_held, (p, p_held)
+        assert f < 1.0 and f < 1e-3 * f_held, (f, f_held)
+
+
+def test_rate_derivative_from_the_next_rate_makes_the_step_second_order(jib_fmu, wavy_reference):
+    def finite_difference(t, h):  # what a Gauss-Seidel master knows: v_{k+1} from its own step
+        return (wavy_stroke(t + h)[1] - wavy_stroke(t)[1]) / h
+
+    held = np.array([errors(cosimulate(jib_fmu, wavy_stroke, h, None), wavy_reference) for h in STEPS])
+    interpolated = np.array([errors(cosimulate(jib_fmu, wavy_stroke, h, finite_difference), wavy_reference)
+                             for h in STEPS])
+    for column, what in ((0, "pA"), (1, "F")):
+        assert 0.9 < observed_orders(held[:, column]) < 1.1, (what, held[:, column])
+        assert 1.8 < observed_orders(interpolated[:, column]) < 2.2, (what, interpolated[:, column])
+        assert np.all(interpolated[:, column] < 0.05 * held[:, column]), what
+
+
+# ---- the contract ------------------------------------------------------------
+
+def _cs_attributes(fmu):
+    with zipfile.ZipFile(fmu) as archive:
+        root = ET.fromstring(archive.read("modelDescription.xml"))
+    return root.find("CoSimulation").attrib
+
+
+def test_capabilities_declared_and_fmpy_validates(jib_fmu, msd_fmu):
+    jib = _cs_attributes(jib_fmu)
+    assert jib["canInterpolateInputs"] == "true" and jib["maxOutputDerivativeOrder"] == "0"
+    assert _cs_attributes(msd_fmu)["canInterpolateInputs"] == "false"  # no derivative_field in its table
+    assert fmpy_validate(str(jib_fmu)) == []
+
+
+def _step_pa(inst, t, h=1e-2):
+    inst.fmu.doStep(t, h)
+    return inst.get(["lift.pA"])[0]
+
+
+def _fresh(fmu, derivative=None):
+    inst = Instance(fmu).initialize({"lift.u": VALVE_COMMAND, "lift.v": 0.1})
+    if derivative is not None:
+        inst.fmu.setRealInputDerivatives([inst.vr["lift.v"]], [1], [derivative])
+    return inst
+
+
+@pytest.mark.parametrize("case, vr_name, order, value, words", [
+    ("order 2", "lift.v", 2, 1.0, ["order 2", "lift.v", "order 1"]),
+    ("order 0", "lift.v", 0, 1.0, ["order 0", "lift.v"]),
+    ("stroke input", "lift.x", 1, 0.1, ["lift.x", "not an input this FMU interpolates", "lift.v, tilt.v"]),
+    ("valve input", "lift.u", 1, 1.0, ["lift.u", "lift.v, tilt.v"]),
+    ("output", "lift.pA", 1, 1.0, ["lift.pA", "not an input"]),
+    ("NaN", "tilt.v", 1, math.nan, ["tilt.v", "not a finite number"]),
+    ("infinity", "lift.v", 1, math.inf, ["lift.v", "not a finite number"]),
+])
+def test_refusals_return_error_with_a_reason_and_change_nothing(jib_fmu, case, vr_name, order, value, words):
+    plain = _fresh(jib_fmu)
+    expected = _step_pa(plain, 0.0)
+    plain.free()
+    inst = _fresh(jib_fmu)
+    # a valid element first: the refused vector must not write it either
+    with pytest.raises(FMICallException):
+        inst.fmu.setRealInputDerivatives([inst.vr["lift.v"], inst.vr[vr_name]], [1, order], [5.0, value])
+    message = inst.errors()[-1]
+    assert "fmi2SetRealInputDerivatives" in message and all(w in message for w in words), (case, message)
+    assert _step_pa(inst, 0.0) == expected  # the instance is usable and its rate was held
+    inst.free()
+
+
+def test_model_exchange_instance_refuses(jib_fmu):
+    from fmpy.fmi2 import fmi2Integer, fmi2Real, fmi2ValueReference
+    inst = Instance(jib_fmu, kind="me").initialize()
+    # FMU2Model has no wrapper for this Co-Simulation function: call the binary's symbol
+    function = inst.fmu.dll.fmi2SetRealInputDerivatives
+    function.argtypes = [ctypes.c_void_p, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t,
+                         ctypes.POINTER(fmi2Integer), ctypes.POINTER(fmi2Real)]
+    function.restype = ctypes.c_int
+    status = function(inst.fmu.component, (fmi2ValueReference * 1)(inst.vr["lift.v"]), 1,
+                      (fmi2Integer * 1)(1), (fmi2Real * 1)(1.0))
+    assert status == FMI2_ERROR
+    assert "is a Co-Simulation function" in inst.errors()[-1]
+    inst.free()
+
+
+def test_derivative_stays_until_set_again_and_is_reset(jib_fmu):
+    """Two steps with the derivative set once equal two steps with it set before each;
+    setting 0 holds the rate again; fmi2Reset clears it; an FMU state carries it."""
+    once = _fresh(jib_fmu, 2.0)
+    each = _fresh(jib_fmu, 2.0)
+    held = _fresh(jib_fmu)
+    assert _step_pa(once, 0.0) == _step_pa(each, 0.0) != _step_pa(held, 0.0)
+    each.fmu.setRealInputDerivatives([each.vr["lift.v"]], [1], [2.0])
+    assert _step_pa(once, 1e-2) == _step_pa(each, 1e-2)
+
+    inst = _fresh(jib_fmu, 2.0)
+    state = inst.fmu.getFMUstate()
+    inst.fmu.setRealInputDerivatives([inst.vr["lift.v"]], [1], [0.0])
+    fresh_held = _fresh(jib_fmu)
+    assert _step_pa(inst, 0.0) == _step_pa(fresh_held, 0.0)  # 0 = rate held
+    inst.fmu.setFMUstate(state)
+    fresh_accelerating = _fresh(jib_fmu, 2.0)
+    assert _step_pa(inst, 0.0) == _step_pa(fresh_accelerating, 0.0)  # restored with the state
+    inst.fmu.freeFMUstate(state)
+
+    inst.fmu.reset()
+    inst.initialize({"lift.u": VALVE_COMMAND, "lift.v": 0.1})
+    again_held = _fresh(jib_fmu)
+    assert _step_pa(inst, 0.0) == _step_pa(again_held, 0.0)  # reset: back to 0
+    for i in (once, each, held, inst, fresh_held, fresh_accelerating, again_held):
+        i.free()
+
+
+def test_fmu_without_interpolable_inputs_refuses_with_reason(msd_fmu):
+    inst = Instance(msd_fmu).initialize()
+    with pytest.raises(FMICallException):
+        inst.fmu.setRealInputDerivatives([inst.vr["load.F"]], [1], [1.0])
+    assert "canInterpolateInputs = false" in inst.errors()[-1]
+    inst.free()
+
+
+def test_binding_takes_the_same_derivative_as_the_fmu(jib_fmu):
+    fmu = _fresh(jib_fmu, 3.0)
+    fmu_pa = _step_pa(fmu, 0.0)
+    fmu.free()
+    model = JibHydraulics()
+    model.set_many({"lift.u": VALVE_COMMAND, "lift.v": 0.1})
+    model.initialize()
+    assert model.interpolable_input_names == ["lift.v", "tilt.v"]
+    model.do_step(0.0, 1e-2, input_derivatives={"lift.v": 3.0})
+    assert model.get("lift.pA") == fmu_pa and model.get_input_derivative("lift.v") == 3.0
+    with pytest.raises(TableError, match="lift.x takes no input derivative; interpolable inputs: lift.v, tilt.v"):
+        model.set_input_derivative("lift.x", 1.0)
+    with pytest.raises(TableError, match=r"d\(tilt.v\)/dt must be a finite number"):
+        model.set_input_derivative("tilt.v", math.nan)
+    model.reset()
+    assert model.get_input_derivative("lift.v") == 0.0
+
+
+def _table_with(tmp_path, row_extra: str, field="in.load"):
+    """A one-input table whose sources are the mass-spring-damper's, with extra keys on the input row."""
+    msd = load_table(MSD_TABLE)
+    sources = ", ".join(f'"{(msd.folder / s).as_posix()}"' for s in msd.sources)
+    text = f'''[model]
+identifier = "probe"
+name = "probe"
+header = "{(msd.folder / msd.header).as_posix()}"
+sources = [{sources}]
+
+[[variables]]
+name = "load.F"
+field = "{field}"
+causality = "input"
+start = 0.0
+{row_extra}
+
+[[variables]]
+name = "k"
+field = "par.k"
+causality = "parameter"
+start = 1.0
+'''
+    path = tmp_path / "probe.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("extra, message", [
+    ('derivative_field = "par.k"', "is the field of variable k"),
+    ('derivative_field = "not a field"', "must be a ModelData member designator"),
+    ('derivative_field = "der.x"\nvariability = "discrete"', "only for continuous Real inputs"),
+])
+def test_table_refuses_bad_derivative_fields(tmp_path, extra, message):
+    with pytest.raises(TableError, match=message):
+        load_table(_table_with(tmp_path, extra))
