@@ -22,10 +22,6 @@ names unless said otherwise; see models/jib_crane.toml for the crane)::
     command = "lift.u"              # input ← valve command (V) (optional)
     stroke_parameter = "lift.stroke"  # parameter ← the actuator's stroke (one source of truth; optional)
     pressures = ["lift.pA", "lift.pB"]  # outputs checked against the pressure limits (optional)
-    friction = "lift.friction"      # output/local: the part of `force` the FMU evaluates at the
-                                    #   rate input, force = … − friction (optional; with it the
-                                    #   extrapolated forces place it at the step midpoint, see
-                                    #   cosim/master.py: second order instead of first)
     [cosim.actuators.equilibrium]   # consistent start (optional): solve a parameter so that
     push = "lift.pA0"               #   the FMU's initial force equals the static force; `push`
     pull = "lift.pB0"               #   when that force pushes, `pull` when it pulls (optional);
@@ -54,7 +50,7 @@ from .errors import CosimError
 _TOP_KEYS = {"fmu", "presets", "default_preset", "parameters", "record", "macro_step", "duration",
              "actuators", "limits", "studies"}
 _ACTUATOR_KEYS = {"actuator", "stroke", "rate", "force", "command", "stroke_parameter", "pressures",
-                  "equilibrium", "friction"}
+                  "equilibrium"}
 _EQUILIBRIUM_KEYS = {"push", "pull", "other"}
 _LIMIT_KEYS = {"min_pressure", "relief_pressure", "pressure_margin", "constraint_tolerance"}
 _STUDY_KEYS = {"valve", "response", "step_amplitude", "step_start", "step_end", "sine_amplitude",
@@ -78,7 +74,6 @@ class ActuatorBinding:
     stroke_parameter: str | None = None
     pressures: tuple[str, ...] = ()
     equilibrium: Equilibrium | None = None
-    friction: str | None = None
 
 
 @dataclass(frozen=True)
@@ -213,8 +208,7 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
             force=_name(w, raw.get("force"), "force"),
             command=_name(w, raw.get("command"), "command", required=False),
             stroke_parameter=_name(w, raw.get("stroke_parameter"), "stroke_parameter", required=False),
-            pressures=tuple(pressures), equilibrium=eq,
-            friction=_name(w, raw.get("friction"), "friction", required=False)))
+            pressures=tuple(pressures), equilibrium=eq))
 
     params = table.get("parameters", {})
     if not isinstance(params, dict):

@@ -10,7 +10,15 @@ forces (and pressures). The schemes (``Scheme``):
 * coupling "gauss-seidel": the mechanics step first; the FMU then gets x_k and
   the secant rate (x_k+1 − x_k)/H, so the cylinder the FMU moves linearly over
   the step (issue 2: x(t) = x_k + v·(t − t_k)) ends exactly where the mechanics
-  put it.
+  put it. When the FMU declares canInterpolateInputs, the rate input also gets
+  its time-derivative a = (ẋ_k+1 − ẋ_k)/H (fmi2SetRealInputDerivatives, order 1,
+  one batched call), and the rate sent is the secant minus aH/2: the FMU moves the
+  cylinder as x_k + v τ + a τ²/2, still ending at x_k+1, with its rate going from
+  ≈ ẋ_k to ≈ ẋ_k+1 (O(H²)) instead of being held. Why: everything the FMU
+  evaluates at the rate (the cylinder friction in its force output, dV/dt in the
+  chamber pressures) is then at the right time; with the rate held the friction
+  in F_k is that of t_k−1/2, half a step behind the pressure part, an O(H) force
+  error that makes every scheme first order (measured: cosim/README_section.md).
 * forces "hold": the mechanics use F_k over the step (zero-order hold).
   forces "extrapolate": the linear extrapolant of F_k−1, F_k at the step
   midpoint, 1.5·F_k − 0.5·F_k−1, held over the step (second order for a force
@@ -18,22 +26,11 @@ forces (and pressures). The schemes (``Scheme``):
 * corrections n ≥ 1: after the step, roll back both sides (FMU state
   save/restore) and redo it with the forces (F_k + F_k+1)/2 (trapezoidal in the
   forces) and the secant rate of the corrected motion.
-* friction named by the binding (``friction``: the part of the force the FMU
-  evaluates at its rate input, F = P − R): the FMU holds the rate over the step,
-  so in F_k = P(t_k) − R(v_k−1/2) the friction lags the pressure part by H/2, and
-  one extrapolant of F cannot put both at the step midpoint: an O(H) force error,
-  first-order coupling. Gauss–Seidel/extrapolate therefore extrapolates the two
-  parts separately: P to t_k+1/2 (1.5 P_k − 0.5 P_k−1) and R from t_k−1/2,
-  t_k−3/2 to t_k+1/2 (2 R_k − R_k−1), i.e. F_mech = 1.5 F_k − 0.5 F_k−1 −
-  0.5 (R_k − R_k−1), except across a sign change of R (a velocity reversal:
-  there R jumps through its tanh band and is not smooth); a correction uses R_k+1
-  (at t_k+1/2) for the friction of the trapezoidal force. Measured on the crane:
-  second order instead of first for a step response (cosim/README_section.md). Jacobi is not changed: its held rate ẋ_k also
-  shifts the chamber volumes, an O(H) error the friction placement cannot remove
-  (tried: it made Jacobi/extrapolate less accurate).
+  Jacobi sends ẋ_k before the mechanics step and has no ẋ_k+1 to interpolate to.
 
-All loops keep Python to the batched exchange: one fmi2SetReal, one fmi2DoStep,
-one fmi2GetReal and one compiled RK4 step of the mechanics per macro step.
+All loops keep Python to the batched exchange: one fmi2SetReal (and, interpolating,
+one fmi2SetRealInputDerivatives), one fmi2DoStep, one fmi2GetReal and one compiled
+RK4 step of the mechanics per macro step.
 """
 from __future__ import annotations
 
@@ -140,8 +137,6 @@ class CoSimulation:
                 slave.variable(a.stroke_parameter, ("parameter",), f"parameter ({a.actuator} stroke)")
             for p in a.pressures:
                 slave.variable(p, ("output", "local"), f"output ({a.actuator} pressure)")
-            if a.friction:
-                slave.variable(a.friction, ("output", "local"), f"output ({a.actuator} friction)")
             if a.equilibrium:
                 for p in (a.equilibrium.push, a.equilibrium.pull):
                     if p:
@@ -161,17 +156,17 @@ class CoSimulation:
         self.record = [r for r in record if r not in forces]
         self.pressure_names = [p for a in binding.actuators for p in a.pressures]
         extra = [p for p in self.pressure_names if p not in self.record]
-        extra += [a.friction for a in binding.actuators
-                  if a.friction and a.friction not in self.record and a.friction not in extra]
         # Output buffer layout: forces first (contiguous slice for the mechanics), then the rest.
         self.output_names = forces + self.record + extra
         self.input_names = ([a.stroke for a in binding.actuators] + [a.rate for a in binding.actuators]
                             + self.commands)
         slave.bind(self.input_names, self.output_names)
         self.pressure_index = [self.output_names.index(p) for p in self.pressure_names]
-        # (actuator position, output position) of each friction output the binding names
-        self.friction_index = [(j, self.output_names.index(a.friction))
-                               for j, a in enumerate(binding.actuators) if a.friction]
+        # FMI input interpolation (canInterpolateInputs): gauss-seidel sends the time-derivative
+        # of each actuator's rate input with the step (module text)
+        self.interpolates = bool(getattr(slave, "can_interpolate_inputs", False))
+        if self.interpolates:
+            slave.bind_input_derivatives([a.rate for a in binding.actuators])
         self.initial_parameters: dict[str, float] = {}
         self.static_forces = None
 
@@ -324,16 +319,18 @@ class CoSimulation:
         scatter = not contiguous
         F_k = np.array(F_out)            # forces at t_k (initial: the equilibrium forces)
         F_km1 = F_k.copy()
-        # friction outputs named by the binding (zero for actuators without one)
-        friction = bool(self.friction_index)
-        fr_act = np.array([j for j, _ in self.friction_index], dtype=int)
-        fr_out = np.array([o for _, o in self.friction_index], dtype=int)
-        fr_k = np.zeros(na)
-        fr_k[fr_act] = out[fr_out]
-        fr_km1 = fr_k.copy()
-        fr_new = np.zeros(na)
+        # input interpolation of the rate inputs (module text): gauss-seidel only
+        interpolate = self.interpolates and scheme.coupling == "gauss-seidel"
         dF = np.empty(na)
         x_k = np.empty(na)
+        xd_k = np.empty(na)              # stroke rates at t_k (interpolation)
+        dv = np.empty(na)
+        if self.interpolates:
+            # zero first (the FMU keeps a derivative until it is sent again, also from an
+            # earlier run); a refusal shows here, before any step
+            a_in = slave.input_derivatives
+            a_in[:] = 0.0
+            slave.set_input_derivatives()
         z_save = np.empty_like(np.asarray(sim.z))
         zd_save = np.empty_like(np.asarray(sim.zd))
         n_dof = z_save.size
@@ -359,6 +356,7 @@ class CoSimulation:
         lengths_rates = sim.actuator_lengths_rates
         z_view, zd_view = sim.z, sim.zd
         set_inputs, do_step, get_outputs = slave.set_inputs, slave.do_step, slave.get_outputs
+        set_input_derivatives = slave.set_input_derivatives if interpolate else None
         subtract, add = np.subtract, np.add
         error: DivergenceError | None = None
         snapshots: list[tuple[float, dict, dict]] = []
@@ -376,6 +374,16 @@ class CoSimulation:
                 return subtract(L_live, closed, out=x_buf), Ld_live
             L, Ld = lengths_rates()
             return subtract(L[act], closed, out=x_buf), Ld[act]
+
+        def interpolate_rate(xd_next):
+            """Rate input and its derivative for the step: the rate changes linearly by
+            ẋ_k+1 − ẋ_k, a = (ẋ_k+1 − ẋ_k)/H, and starts at the secant rate minus half that
+            change, so that the FMU's stroke x_k + v τ + a τ²/2 still ends at x_k+1. Into the
+            input buffers; the caller sends them."""
+            subtract(xd_next, xd_k, out=dv)
+            np.multiply(dv, inv_H, out=a_in)
+            np.multiply(dv, 0.5, out=dv)
+            subtract(v_in, dv, out=v_in)
 
         def fill_row(row, x, xd):
             # time and commands are filled per block from the precomputed arrays (finish)
@@ -419,24 +427,20 @@ class CoSimulation:
                     subtract(F_k, F_km1, out=dF)
                     dF *= 0.5
                     add(F_k, dF, out=F_mech)
-                    if friction and gauss_seidel:
-                        # the friction part of F_k was evaluated at the secant rate of the
-                        # previous step, i.e. at t_k-1/2: extrapolate it to t_k+1/2 on its
-                        # own, F_mech = 1.5 F_k - 0.5 F_k-1 - 0.5 (fr_k - fr_k-1) (module text)
-                        subtract(fr_k, fr_km1, out=dF)
-                        dF *= 0.5
-                        # not across a velocity reversal: there the friction jumps through
-                        # its tanh band and a linear extrapolant overshoots (measured)
-                        dF[fr_k * fr_km1 <= 0.0] = 0.0
-                        F_mech -= dF
                 if gauss_seidel:
                     if scatter:
                         F_applied[idx] = F_mech
+                    if interpolate:
+                        xd_k[:] = xd                 # xd may be a live view of the mechanics
                     step_rk4(H)
                     x, xd = kinematics()
                     subtract(x, x_in, out=v_in)      # secant rate: the FMU ends where the mechanics did
                     v_in *= inv_H
+                    if interpolate:
+                        interpolate_rate(xd)
                     set_inputs()
+                    if interpolate:
+                        set_input_derivatives()
                     do_step(t, H)
                 else:
                     v_in[:] = xd
@@ -451,10 +455,6 @@ class CoSimulation:
                     # roll both sides back; redo with trapezoidal forces and the corrected secant rate
                     add(F_out, F_k, out=dF)
                     dF *= 0.5
-                    if friction:
-                        # the new friction already sits at t_k+1/2 (secant rate): use it there
-                        fr_new[fr_act] = out[fr_out]
-                        dF -= 0.5 * (fr_new - fr_k)
                     sim.set_state(z_save, zd_save, t)
                     F_mech[:] = dF
                     if scatter:
@@ -463,16 +463,17 @@ class CoSimulation:
                     x, xd = kinematics()
                     subtract(x, x_k, out=v_in)
                     v_in *= inv_H
+                    if interpolate:
+                        interpolate_rate(xd)
                     x_in[:] = x_k
-                    slave.restore_state()
-                    set_inputs()
+                    slave.restore_state()        # also brings back the derivative saved at t_k:
+                    set_inputs()                 # send the inputs and the new derivative after it
+                    if interpolate:
+                        set_input_derivatives()
                     do_step(t, H)
                     get_outputs()
                 F_km1, F_k = F_k, F_km1   # the history moves by one step without a copy
                 F_k[:] = F_out
-                if friction:
-                    fr_km1, fr_k = fr_k, fr_km1
-                    fr_k[fr_act] = out[fr_out]
                 k_done = k + 1
                 if k_done % record_every == 0 or k_done == n_steps:
                     fill_row(block[n_in_block], x, xd)

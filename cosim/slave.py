@@ -8,6 +8,9 @@ direction: /work/shared/notes/fmi.md measures 12–22 µs per exchange through
 fmpy's convenience methods against 6–7 µs through preallocated arrays. The
 numpy arrays ``inputs`` and ``outputs`` share memory with those ctypes arrays,
 so the master writes commands and reads results with plain numpy slicing.
+An FMU that declares canInterpolateInputs also takes the first time-derivatives
+of chosen inputs (``bind_input_derivatives``: fmi2SetRealInputDerivatives, order 1)
+in one more call per step through arrays of the same kind.
 """
 from __future__ import annotations
 
@@ -31,6 +34,7 @@ _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pend
 _ARRAY_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p)
 _DO_STEP = CFUNCTYPE(c_int, c_void_p, c_double, c_double, c_int)
 _STATE_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p)
+_DERIVATIVE_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p, c_void_p)
 
 
 def _raw(function, prototype):
@@ -108,6 +112,9 @@ class FmuSlave:
         self._set_real = _raw(dll.fmi2SetReal, _ARRAY_CALL)
         self._get_real = _raw(dll.fmi2GetReal, _ARRAY_CALL)
         self._do_step = _raw(dll.fmi2DoStep, _DO_STEP)
+        self._set_derivatives = _raw(dll.fmi2SetRealInputDerivatives, _DERIVATIVE_CALL)
+        self.input_derivatives = np.zeros(0)
+        self.input_derivative_names: list[str] = []
         self._state = c_void_p()
         self.initialized = False
         self.inputs = np.zeros(0)
@@ -170,6 +177,25 @@ class FmuSlave:
             if v.start is not None:
                 self.inputs[self.input_names.index(v.name)] = float(v.start)
 
+    @property
+    def can_interpolate_inputs(self) -> bool:
+        """The FMU takes input derivatives (canInterpolateInputs in modelDescription.xml)."""
+        return bool(self.model_description.coSimulation.canInterpolateInputs)
+
+    def bind_input_derivatives(self, names: list[str]) -> None:
+        """Fix the inputs whose first time-derivative ``set_input_derivatives`` sends;
+        ``input_derivatives`` is the numpy view of their value buffer (zeros)."""
+        if names and not self.can_interpolate_inputs:
+            raise CosimError(f"FMU {self.path.name} cannot take input derivatives (canInterpolateInputs=false)")
+        variables = [self.variable(n, ("input",), "input") for n in names]
+        self.input_derivative_names = list(names)
+        self._der_vr = (c_uint * len(variables))(*[v.valueReference for v in variables])
+        self._der_order = (c_int * len(variables))(*([1] * len(variables)))
+        self._der_buf = (c_double * len(variables))()
+        self.input_derivatives = np.ctypeslib.as_array(self._der_buf) if variables else np.zeros(0)
+        self._args_der = (self._component, ctypes.addressof(self._der_vr), len(variables),
+                          ctypes.addressof(self._der_order), ctypes.addressof(self._der_buf))
+
     def initialize(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
         """setup experiment, initialization mode with the current inputs, exit: outputs valid at start_time."""
         try:
@@ -199,6 +225,13 @@ class FmuSlave:
         status = self._set_real(*self._args_in)
         if status > FMI2_WARNING:
             self._fail("fmi2SetReal", status)
+
+    def set_input_derivatives(self) -> None:
+        """fmi2SetRealInputDerivatives (order 1) of the bound inputs: kept by the FMU for
+        the following steps until sent again."""
+        status = self._set_derivatives(*self._args_der)
+        if status > FMI2_WARNING:
+            self._fail("fmi2SetRealInputDerivatives", status)
 
     def get_outputs(self) -> None:
         status = self._get_real(*self._args_out)

@@ -51,28 +51,29 @@ def test_lift_command_moves_the_lift_boom_its_way_with_bounded_pressures(oil_fmu
 
 
 def test_halving_the_macro_step_converges_at_second_order(oil_fmus):
-    """Default scheme, the crane's binding naming the cylinders' friction outputs (the
-    master places the friction, which the FMU evaluates at the held rate, at the step
-    midpoint): halving H quarters the change of p_A (README table), and the change
-    from 1 to 0.5 ms is below the stated tolerance."""
+    """Default scheme, the FMU interpolating its rate inputs (the master sends each
+    rate's derivative, so the friction the FMU evaluates at the rate is not half a step
+    late): halving H quarters the change of p_A (README table), and the change from 1
+    to 0.5 ms is below the stated tolerance. From 1 ms down: at 2 ms the pressure spike
+    after the valve step is not yet resolved at that order (README table)."""
     fmu = oil_fmus["oil-1.9"]
     inputs = step_input("lift.u", 10.0, 0.5)
-    runs = {H: run(fmu, inputs, duration=1.5, macro_step=H) for H in (2e-3, 1e-3, 5e-4)}
-    grid = runs[2e-3].time
+    runs = {H: run(fmu, inputs, duration=1.5, macro_step=H) for H in (1e-3, 5e-4, 2.5e-4)}
+    grid = runs[1e-3].time
 
     def p(H):
         return np.interp(grid, runs[H].time, runs[H]["lift.pA"])
 
-    d1 = np.max(np.abs(p(2e-3) - p(1e-3)))
-    d2 = np.max(np.abs(p(1e-3) - p(5e-4)))
-    assert d2 < 0.01e5                       # stated tolerance: 0.01 bar between 1 and 0.5 ms
+    d1 = np.max(np.abs(p(1e-3) - p(5e-4)))
+    d2 = np.max(np.abs(p(5e-4) - p(2.5e-4)))
+    assert d1 < 0.01e5                       # stated tolerance: 0.01 bar between 1 and 0.5 ms
     assert 3.2 < d1 / d2 < 4.8               # second order: halving H quarters the change
 
 
 def test_without_rate_dependent_forces_the_default_scheme_is_second_order(oil_fmus):
-    """With the cylinders' friction zeroed, nothing in the FMU depends on the held rate
-    (the secant rate keeps its volumes exact at the step ends), and the default
-    gauss-seidel/extrapolate shows its design order: halving H quarters the change."""
+    """With the cylinders' friction zeroed the rod force depends on the rate only
+    through the chamber volumes (kept exact at the step ends by the secant-consistent
+    stroke), and the default gauss-seidel/extrapolate is second order here too."""
     fmu = oil_fmus["oil-1.9"]
     no_friction = {f"{a}.{k}": 0.0 for a in ("lift", "tilt")
                    for k in ("coulombFriction", "staticFriction", "viscousFriction")}

@@ -4,11 +4,16 @@ order each integrator should have.
 
 Observed on the crane, 0.4 s with the lift valve stepped to 10 V at 0.05 s (pressure
 error, max over both cylinders' chambers): monolithic RK4 order ≈ 4, monolithic
-trapezoidal ≈ 2, co-simulation (default scheme) ≈ 2 with the friction placed at the
-step midpoint by the master, ≈ 1 without (the FMU evaluates it at the held rate)."""
+trapezoidal ≈ 2, co-simulation (default scheme) ≈ 2 with the FMU interpolating its
+rate inputs (fmi2SetRealInputDerivatives), ≈ 1 with an FMU built without that
+capability (it holds the rate over the step and evaluates the friction there)."""
 from __future__ import annotations
 
 import math
+import re
+import shutil
+import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -62,27 +67,44 @@ def test_monolithic_order(reference, method, steps, expected, tol):
     assert ep[-1] < 1e-3 * 80e5  # below 0.1 % of pump pressure at the finest step
 
 
-@pytest.mark.parametrize("place_friction, expected", [(True, 2.0), (False, 1.0)])
-def test_cosimulation_converges_to_the_monolithic_reference(reference, build_fmu_factory, place_friction,
-                                                            expected):
+def _held_rate_fmu(folder, build_fmu_factory):
+    """The same hydraulics built from a copy of the table without derivative_field: an FMU
+    with canInterpolateInputs = false, which holds the rate over each step."""
+    import hydraulics_c
+    source = Path(hydraulics_c.__file__).parent
+    for f in list(source.glob("*.c")) + list(source.glob("*.h")):
+        shutil.copy(f, folder)
+    table = re.sub(r"^derivative_field = .*\n", "", (source / "jib_hydraulics.toml").read_text(), flags=re.M)
+    (folder / "jib_hydraulics.toml").write_text(table)
+    fmu = build_fmu_factory(folder / "jib_hydraulics.toml", preset="oil-1.9")
+    with zipfile.ZipFile(fmu) as archive:
+        assert 'canInterpolateInputs="false"' in archive.read("modelDescription.xml").decode()
+    return fmu
+
+
+@pytest.mark.parametrize("scheme, interpolating, expected", [
+    ("gauss-seidel/extrapolate", True, 2.0),       # the default
+    ("gauss-seidel/extrapolate", False, 1.0),
+    ("gauss-seidel/extrapolate+1", True, 2.0),     # the rollback restores the FMU state, derivative resent
+])
+def test_cosimulation_converges_to_the_monolithic_reference(reference, build_fmu_factory, tmp_path,
+                                                            scheme, interpolating, expected):
     """Default scheme (gauss-seidel/extrapolate). The FMU evaluates the cylinder friction
-    at the rate held over the macro step; with the binding's ``friction`` outputs the
-    master places that part at the step midpoint and the coupling is second order;
-    without them (a binding that does not name them) it is first order."""
+    (and dV/dt) at its rate input; sent the rate's derivative (a = (ẋ_k+1 − ẋ_k)/H) it
+    moves the rate with the mechanics and the coupling is second order; an FMU that
+    cannot interpolate holds the rate, its friction lags by H/2: first order."""
     from cosim.api import run_cosim
     from cosim.multibody import load_model
     from hydrocosim_models import model_path
 
     model = load_model(model_path("jib_crane"))
-    if not place_friction:
-        for a in model.extra["cosim"]["actuators"]:
-            del a["friction"]
-    fmu = build_fmu_factory("jib-hydraulics", preset="oil-1.9")
+    fmu = (build_fmu_factory("jib-hydraulics", preset="oil-1.9") if interpolating
+           else _held_rate_fmu(tmp_path, build_fmu_factory))
     steps = (2e-3, 1e-3, 5e-4, 2.5e-4)
     ep, ea = [], []
     for h in steps:
         r = run_cosim(model, fmu=fmu, macro_step=h, duration=DURATION, inputs=STEP_INPUT, plots=False,
-                      progress=False)
+                      progress=False, scheme=scheme)
         assert r.error is None
         e = errors(r, reference)
         ep.append(e[0])
@@ -90,6 +112,8 @@ def test_cosimulation_converges_to_the_monolithic_reference(reference, build_fmu
     assert all(np.diff(ep) < 0) and all(np.diff(ea) < 0)
     assert abs(order(steps, ep) - expected) < 0.3 and abs(order(steps, ea) - expected) < 0.3, (ep, ea)
     assert ep[-1] < 0.005 * 80e5, ep
+    if interpolating:
+        assert ep[1] < 0.01e5, ep  # 1 ms: within 0.01 bar of the reference (README table)
     assert math.isfinite(ea[-1]) and ea[-1] < 1e-4
 
 
