@@ -19,14 +19,20 @@ forces (and pressures). The schemes (``Scheme``):
   chamber pressures) is then at the right time; with the rate held the friction
   in F_k is that of t_k−1/2, half a step behind the pressure part, an O(H) force
   error that makes every scheme first order (measured: cosim/README_section.md).
+  Jacobi sends ẋ_k before the mechanics step and has no ẋ_k+1 to interpolate to.
 * forces "hold": the mechanics use F_k over the step (zero-order hold).
   forces "extrapolate": the linear extrapolant of F_k−1, F_k at the step
   midpoint, 1.5·F_k − 0.5·F_k−1, held over the step (second order for a force
   held constant inside one RK4 step).
 * corrections n ≥ 1: after the step, roll back both sides (FMU state
   save/restore) and redo it with the forces (F_k + F_k+1)/2 (trapezoidal in the
-  forces) and the secant rate of the corrected motion.
-  Jacobi sends ẋ_k before the mechanics step and has no ẋ_k+1 to interpolate to.
+  forces) and the secant rate (and rate derivative) of the corrected motion; the
+  FMU state restore brings back the derivative saved at t_k, so it is sent again.
+* gauss-seidel/extrapolate holds F_k instead for an actuator whose rate changed
+  sign from t_k−1 to t_k: the cylinder friction jumps through its tanh band at a
+  reversal, and a slope taken across it overshoots (measured on the crane under a
+  5 Hz valve sine: 0.448 instead of 0.513 bar at 1 ms; in the step response the
+  start from rest is such a crossing, 2 ms: 0.015 instead of 0.042 bar).
 
 All loops keep Python to the batched exchange: one fmi2SetReal (and, interpolating,
 one fmi2SetRealInputDerivatives), one fmi2DoStep, one fmi2GetReal and one compiled
@@ -323,7 +329,9 @@ class CoSimulation:
         interpolate = self.interpolates and scheme.coupling == "gauss-seidel"
         dF = np.empty(na)
         x_k = np.empty(na)
-        xd_k = np.empty(na)              # stroke rates at t_k (interpolation)
+        xd_k = np.zeros(na)              # stroke rates at t_k (a copy: xd may be a live view)
+        rate_product = np.empty(na)
+        reversed_rate = np.zeros(na, dtype=bool)
         dv = np.empty(na)
         if self.interpolates:
             # zero first (the FMU keeps a derivative until it is sent again, also from an
@@ -426,12 +434,17 @@ class CoSimulation:
                 else:
                     subtract(F_k, F_km1, out=dF)
                     dF *= 0.5
+                    # not across a rate reversal between t_k-1 (xd_k, still last step's) and
+                    # t_k: the friction jumps through its band there (module text)
+                    if gauss_seidel:  # (jacobi measured: no gain, 2 ms worse)
+                        np.multiply(xd, xd_k, out=rate_product)
+                        np.less(rate_product, 0.0, out=reversed_rate)
+                        np.copyto(dF, 0.0, where=reversed_rate)
                     add(F_k, dF, out=F_mech)
+                xd_k[:] = xd
                 if gauss_seidel:
                     if scatter:
                         F_applied[idx] = F_mech
-                    if interpolate:
-                        xd_k[:] = xd                 # xd may be a live view of the mechanics
                     step_rk4(H)
                     x, xd = kinematics()
                     subtract(x, x_in, out=v_in)      # secant rate: the FMU ends where the mechanics did
