@@ -11,6 +11,10 @@
  *   FMI state, no pointers), so an FMU state is a struct copy and serialises
  *   as bytes behind a header (magic, format, size, GUID).
  * - No global mutable state: any number of instances per process.
+ * - Input interpolation (canInterpolateInputs): fmi2SetRealInputDerivatives
+ *   with order 1 stores the first time-derivative of each input the table
+ *   gives a derivative_field (model_input_derivatives[]) in that ModelData
+ *   field, for the model's doStep; it is part of the FMU state.
  *
  * Logging: logStatusError/logStatusWarning/logStatusFatal are on from
  * instantiation even with loggingOn = false, because a refusal without its
