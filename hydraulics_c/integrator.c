@@ -39,15 +39,19 @@ double jib_stiffest_eigenvalue(const JibCircuitParams *par) {
     return jib_stiffest_mode(par, NULL);
 }
 
-/* The inputs tau after the step start: valve commands held, strokes moving
- * with constant acceleration a (integrator.h). */
+/* The inputs tau after the step start (integrator.h): strokes moving with
+ * constant acceleration a, valve commands with constant rate du (the spool's
+ * eq. 17 saturates u(t) at +-10 V downstream, in valve_spool_command). der(x)
+ * is deliberately not read: v is the stroke rate. */
 static void inputs_at(const JibCircuitInputs *in, const JibInputDerivatives *a, double tau,
                       JibCircuitInputs *out) {
     *out = *in;
     out->lift.x = in->lift.x + (in->lift.v + 0.5 * a->lift_v * tau) * tau;
     out->lift.v = in->lift.v + a->lift_v * tau;
+    out->lift.u = in->lift.u + a->lift_u * tau;
     out->tilt.x = in->tilt.x + (in->tilt.v + 0.5 * a->tilt_v * tau) * tau;
     out->tilt.v = in->tilt.v + a->tilt_v * tau;
+    out->tilt.u = in->tilt.u + a->tilt_u * tau;
 }
 
 static int all_finite(const double *y) {
@@ -80,7 +84,7 @@ static int stage(const JibCircuitParams *par, const JibCircuitInputs *in, const 
 int jib_integrate(const JibCircuitParams *par, const JibCircuitInputs *in,
                   const JibInputDerivatives *in_der, JibCircuitState *state, double h, double internal_step,
                   JibCircuitState *rate_end, JibCircuitOutputs *out_end) {
-    static const JibInputDerivatives held = { 0.0, 0.0 };
+    static const JibInputDerivatives held = { 0.0 }; /* every input held */
     const JibInputDerivatives *a = in_der ? in_der : &held;
     double y[JIB_N_STATES], k1[JIB_N_STATES], k2[JIB_N_STATES], k3[JIB_N_STATES],
            k4[JIB_N_STATES], tmp[JIB_N_STATES];

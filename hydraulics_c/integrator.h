@@ -1,9 +1,9 @@
 /* Co-simulation integrator of the jib circuit: doStep(h) by fixed RK4 sub-steps.
  *
- * Inputs over a macro step as the co-simulation master gives them at t_k:
- * the valve commands are constant and the cylinder stroke moves with the given
- * rate and the rate's time-derivative a (fmi2SetRealInputDerivatives of lift.v /
- * tilt.v; 0 unless the master sends one), tau = t - t_k:
+ * Inputs over a macro step as the co-simulation master gives them at t_k, with
+ * the first time-derivatives it may send (fmi2SetRealInputDerivatives; 0 unless
+ * sent), tau = t - t_k: the valve commands move as u(t) = u_k + du tau (du = 0:
+ * held), the cylinder stroke with the given rate and the rate's derivative a:
  *   x(t) = x_k + v_k tau + a tau^2 / 2,   v(t) = v_k + a tau,
  * so the chamber volumes V(x(t)) and the dV/dt = A v(t) used in eq. 11 are
  * consistent inside the step, and the friction is evaluated at v(t). With
@@ -45,12 +45,22 @@ typedef struct {
     double internal_step; /* RK4 sub-step [s] */
 } SolverParams;
 
-/* First time-derivatives of the stroke-rate inputs over a co-simulation step:
- * the stroke accelerations [m/s2] (the table's derivative_field of lift.v and
- * tilt.v). 0, the start value, holds the rate over the step. */
+/* First time-derivatives of the inputs over a co-simulation step (the table's
+ * derivative_field of each input; 0, the start value, holds the input):
+ * - lift_v, tilt_v: stroke accelerations [m/s2], move the rate and the stroke;
+ * - lift_u, tilt_u: valve command rates [V/s], u(t) = u_k + du tau (saturated at
+ *   +-10 V by valve_spool_command, as a held command is; seed 001 eq. 17);
+ * - lift_x, tilt_x: accepted and stored so an importer may send derivatives for
+ *   every continuous input, but NOT used: the stroke rate is the input v by
+ *   definition, and the stroke follows x_k + v_k tau + a tau^2/2 whatever der(x)
+ *   says (x and dV/dt stay consistent with one rate). */
 typedef struct {
-    double lift_v; /* d(lift.v)/dt */
-    double tilt_v; /* d(tilt.v)/dt */
+    double lift_v; /* d(lift.v)/dt [m/s2] */
+    double tilt_v; /* d(tilt.v)/dt [m/s2] */
+    double lift_u; /* d(lift.u)/dt [V/s] */
+    double tilt_u; /* d(tilt.u)/dt [V/s] */
+    double lift_x; /* d(lift.x)/dt [m/s], stored, unused */
+    double tilt_x; /* d(tilt.x)/dt [m/s], stored, unused */
 } JibInputDerivatives;
 
 /* Upper bound of |lambda| [1/s] over the circuit's modes: each volume's beta_l/V_min
@@ -64,9 +74,9 @@ typedef enum {
 } JibStiffestMode;
 double jib_stiffest_mode(const JibCircuitParams *par, JibStiffestMode *mode);
 
-/* Advances state from t_k to t_k + h with inputs in (x_k, v_k, u held) and the
- * rate derivatives in_der (NULL: zero), leaves the rates and outputs at t_k + h
- * (with x = x_k + v_k h + a h^2/2, v = v_k + a h) in rate_end/out_end.
+/* Advances state from t_k to t_k + h with inputs in (x_k, v_k, u_k) and the
+ * input derivatives in_der (NULL: zero), leaves the rates and outputs at t_k + h
+ * (with x = x_k + v_k h + a h^2/2, v = v_k + a h, u = u_k + du h) in rate_end/out_end.
  * Returns 0, 1 if the supply-node solve failed somewhere (result still finite),
  * or -2 if a state became non-finite (state left at its last finite value). */
 int jib_integrate(const JibCircuitParams *par, const JibCircuitInputs *in,

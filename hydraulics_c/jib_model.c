@@ -63,11 +63,13 @@ static int check_parameters(const ModelData *m, char *msg, size_t msg_len) {
 }
 
 static int check_inputs(const ModelData *m, char *msg, size_t msg_len) {
-    const double v[8] = { m->in.lift.x, m->in.lift.v, m->in.lift.u, m->in.tilt.x, m->in.tilt.v, m->in.tilt.u,
-                          m->in_der.lift_v, m->in_der.tilt_v };
-    static const char *names[8] = { "lift.x", "lift.v", "lift.u", "tilt.x", "tilt.v", "tilt.u",
-                                    "d(lift.v)/dt", "d(tilt.v)/dt" };
-    for (int i = 0; i < 8; i++)
+    const double v[12] = { m->in.lift.x, m->in.lift.v, m->in.lift.u, m->in.tilt.x, m->in.tilt.v, m->in.tilt.u,
+                           m->in_der.lift_x, m->in_der.lift_v, m->in_der.lift_u,
+                           m->in_der.tilt_x, m->in_der.tilt_v, m->in_der.tilt_u };
+    static const char *names[12] = { "lift.x", "lift.v", "lift.u", "tilt.x", "tilt.v", "tilt.u",
+                                     "d(lift.x)/dt", "d(lift.v)/dt", "d(lift.u)/dt",
+                                     "d(tilt.x)/dt", "d(tilt.v)/dt", "d(tilt.u)/dt" };
+    for (int i = 0; i < 12; i++)
         if (!isfinite(v[i])) FAIL("input %s = %g is not a finite number", names[i], v[i]);
     return 0;
 }

@@ -6,10 +6,11 @@
  * source of truth for names, units, start values and ranges.
  *
  * Model Exchange: model_derivatives uses the inputs lift.x, lift.v, tilt.x,
- * tilt.v directly. Co-Simulation: model_do_step holds the inputs of t_k and moves
- * the strokes as x_k + v_k (t - t_k) + a (t - t_k)^2 / 2 inside the step, a the
- * rate derivative in in_der (set by fmi2SetRealInputDerivatives, 0 by default;
- * integrator.h).
+ * tilt.v directly. Co-Simulation: model_do_step starts from the inputs of t_k,
+ * moves the strokes as x_k + v_k (t - t_k) + a (t - t_k)^2 / 2 and the valve
+ * commands as u_k + du (t - t_k) inside the step, a and du the input derivatives
+ * in in_der (set by fmi2SetRealInputDerivatives, 0 by default; der(x) is stored
+ * but unused, v being the stroke rate; integrator.h).
  * States: lift.pA, lift.pB, lift.spool, tilt.pA, tilt.pB, tilt.spool, supply.p.
  * With supply.method = 1 (singular perturbation) supply.p stays a state with a
  * zero derivative whose value each evaluation overwrites with the flow-balance
@@ -25,7 +26,7 @@ typedef struct {
     JibCircuitParams par;
     SolverParams solver;
     JibCircuitInputs in;
-    JibInputDerivatives in_der; /* d(lift.v)/dt, d(tilt.v)/dt over the CS step (table: derivative_field) */
+    JibInputDerivatives in_der; /* d(input)/dt over the CS step (table: derivative_field) */
     JibCircuitState state;
     JibCircuitState der;
     JibCircuitOutputs out;
