@@ -162,11 +162,11 @@ def test_rate_derivative_from_the_next_rate_makes_the_step_second_order(jib_fmu,
 # The rod extends at a constant rate (held rate is then the exact motion), so the
 # command's in-step path is the only thing that differs from the reference.
 
-COMMAND_RATE_OF_STROKE = 0.1  # m/s, constant
+STEADY_RATE = 0.1  # m/s, constant
 
 
 def steady_stroke(t):
-    return 0.25 + COMMAND_RATE_OF_STROKE * t, COMMAND_RATE_OF_STROKE
+    return 0.25 + STEADY_RATE * t, STEADY_RATE
 
 
 RAMP_START, RAMP_RATE = 5.0, 37.0  # V, V/s: 5 -> 12.4 V, crossing the +10 V saturation at t = 0.135 s
@@ -206,7 +206,7 @@ def command_reference(command):
 
 
 def cosimulate_command(fmu, command, step, derivative):
-    """Max |pA - ref|, |spool - ref| rows of a CS run that sets u(t_k) (and x(t_k), v)
+    """(t, pA, spool) after every step of a CS run that sets u(t_k) (and x(t_k), v)
     before every step and, unless derivative is None, d(lift.u)/dt = derivative(t_k, step)."""
     inst = Instance(fmu)
     x0, v0 = steady_stroke(0.0)
