@@ -18,7 +18,7 @@ forces (and pressures). The schemes (``Scheme``):
   evaluates at the rate (the cylinder friction in its force output, dV/dt in the
   chamber pressures) is then at the right time; with the rate held the friction
   in F_k is that of t_k−1/2, half a step behind the pressure part, an O(H) force
-  error that makes every scheme first order (measured: cosim/README_section.md).
+  error that makes every scheme first order (measured: README.md, "Coupling schemes and the default").
   Jacobi sends ẋ_k before the mechanics step and has no ẋ_k+1 to interpolate to.
 * forces "hold": the mechanics use F_k over the step (zero-order hold).
   forces "extrapolate": the linear extrapolant of F_k−1, F_k at the step

@@ -27,7 +27,7 @@ Integrators (``METHODS``):
   iterations and steps (modified Newton) and refreshed when convergence slows.
   The crane is an open tree: Φ is empty and ALi3 reduces to the trapezoidal rule
   on M z̈ = Q. Models with cut joints get the λ iteration but no velocity /
-  acceleration projections (a simplification, stated in cosim/README_monolithic.md).
+  acceleration projections (a simplification, stated in README.md, "Monolithic coupling").
 * ``reference``: ``scipy.integrate.solve_ivp`` (Radau by default, rtol 1e-9),
   restarted at every discontinuity of the valve commands.
 

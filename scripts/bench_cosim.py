@@ -12,7 +12,7 @@ one-boom machine with a trivial FMU (tests/models_cosim/, an air spring).
 
 Accuracy is not measured here: `cosim compare-coupling` measures every scheme
 against the monolithic Radau reference (an independent formulation of the same
-machine), cosim/README_section.md quotes it.
+machine), README.md quotes it.
 
 Prints Markdown tables and writes JSON (default results/bench_cosim.json).
 Medians of --repeat repetitions.
