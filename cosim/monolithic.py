@@ -26,8 +26,9 @@ Integrators (``METHODS``):
   tangent: it would need derivatives of the C hydraulics), reused across
   iterations and steps (modified Newton) and refreshed when convergence slows.
   The crane is an open tree: Φ is empty and ALi3 reduces to the trapezoidal rule
-  on M z̈ = Q. Models with cut joints get the λ iteration but no velocity /
-  acceleration projections (a simplification, stated in README.md, "Monolithic coupling").
+  on M z̈ = Q. Models with cut joints get, after each converged step, the ALi3-P
+  velocity and acceleration projections, mass-orthogonal and iterated to the exact
+  projection (``_Trapezoidal.project``; README.md, "Monolithic coupling").
 * ``reference``: ``scipy.integrate.solve_ivp`` (Radau by default, rtol 1e-9),
   restarted at every discontinuity of the valve commands.
 
@@ -305,7 +306,7 @@ def compiled_library(source: Path):
 # The compiled loops need the raw C pointers of the multibody Simulator and of the
 # hydraulics binding, which neither exposes publicly (cosim/multibody and hydraulics_c
 # are other components; their owners keep these names stable). Every use of those
-# private attributes is in the three functions below, nowhere else in this package.
+# private attributes is in the four functions below, nowhere else in this package.
 def _multibody_handles(sim) -> dict:
     """Addresses of the Simulator's C model, settings and data, its kernel functions
     mbs_update_elements / mbs_accelerations, and its augmented-Lagrangian penalty alpha."""
@@ -314,7 +315,15 @@ def _multibody_handles(sim) -> dict:
     return {"model": addr(sim._c_model), "settings": addr(sim._c_settings), "data": addr(sim._c_data),
             "update_elements": addr(ffi.addressof(lib, "mbs_update_elements")),
             "accelerations": addr(ffi.addressof(lib, "mbs_accelerations")),
-            "alpha": float(sim._c_settings.alpha)}
+            "alpha": float(sim._c_settings.alpha), "projection_tol": float(sim._c_settings.proj_tol),
+            "projection_max_iter": int(sim._c_settings.proj_max_iter)}
+
+
+def _constraint_velocity_term(sim, z, zd) -> np.ndarray:
+    """dot(Phi_z) zd of the cut joints at (z, zd): the kernel computes it with Phi, Phi_z
+    (MBS_EVAL_CONSTRAINTS) into its workspace, which Simulator.constraints does not return."""
+    sim.constraints(z, zd)
+    return sim._ws["Phizd_zd"][: sim.model.n_cut_rows].copy()
 
 
 def _hydraulics_handles(hyd) -> dict:
@@ -589,7 +598,12 @@ def integrate_rk4_python(system, y, t0, h, n_steps, sample, recorder, record_eve
 
 class _Trapezoidal:
     """Implicit trapezoidal step of the coupled system (ALi3 for the mechanics, seed 000),
-    Newton with a finite-difference tangent of the full coupled residual."""
+    Newton with a finite-difference tangent of the full coupled residual; with cut joints
+    followed by the velocity and acceleration projections of ALi3-P (``project``)."""
+
+    # ALi3-P projections after every converged step of a model with cut joints (a switch for
+    # the tests that show what they remove; open trees have none either way)
+    projections = True
 
     def __init__(self, system: MonolithicSystem, tol: float = 1e-9, max_iter: int = 12):
         self.s = system
@@ -602,8 +616,46 @@ class _Trapezoidal:
         model = system.model
         self.nr = model.n_cut_rows
         self.lam = np.zeros(self.nr)
-        self.alpha = _multibody_handles(system.sim)["alpha"] if self.nr else 0.0
+        handles = _multibody_handles(system.sim)
+        self.alpha = handles["alpha"] if self.nr else 0.0
+        self.projection_tol, self.projection_max_iter = handles["projection_tol"], handles["projection_max_iter"]
         self.scale = np.concatenate([np.ones(system.nd), system.nominal])
+
+    def project(self, z1, zd1, zdd1, h):
+        """ALi3-P velocity and acceleration projections (seed 000; README "Monolithic coupling"),
+        mass-orthogonal: (M + k Phi_z^T Phi_z) zd = M zd* - Phi_z^T s and the same for zdd with
+        the offset dot(Phi_z) zd, k = alpha h^2/4, each iterated s <- s + k (Phi_z x + offset)
+        to the exact projection onto Phi_z zd = 0 / Phi_z zdd + dot(Phi_z) zd = 0, as the
+        engine's iterated_projection (cosim/multibody/kernel.c) does. W = M, not the seed's
+        M + h/2 C + h^2/4 K: what stiffens and damps this system is the hydraulics (the cylinder
+        force follows the pressure states, not z), which has no mechanical K, C; the iterated
+        fixed point is the W-orthogonal projection whatever alpha, and M makes it the
+        correction of least kinetic energy (the engine's W is M too on a model without
+        spring-dampers)."""
+        import scipy.linalg
+        sim = self.s.sim
+        M = sim.mass_matrix(z1)
+        phiz = sim.constraints(z1, zd1)[1]
+        k = self.alpha * h * h / 4.0
+        factor = scipy.linalg.cho_factor(M + k * phiz.T @ phiz)
+
+        def iterated(rhs, offset):
+            sigma = k * offset
+            previous = math.inf
+            for it in range(self.projection_max_iter + 1):
+                x = scipy.linalg.cho_solve(factor, rhs - phiz.T @ sigma)
+                residual = phiz @ x + offset
+                worst = float(np.max(np.abs(residual)))
+                # stop when met, after the engine's refinements, or when rounding stalls it
+                if worst <= self.projection_tol or not worst < previous:
+                    break
+                previous = worst
+                sigma = sigma + k * residual
+            return x
+
+        zd = iterated(M @ zd1, np.zeros(self.nr))
+        zdd = iterated(M @ zdd1, _constraint_velocity_term(sim, z1, zd))
+        return zd, zdd
 
     def residual(self, w, t1, h, z0, zd0, zdd0, xh0, g0, c1):
         s = self.s
@@ -664,7 +716,12 @@ class _Trapezoidal:
                     r, zd1, zdd1, g1 = self.residual(w, *args)
                     if it > 4:
                         self.J_lu = None  # slow: fresh tangent next step
-                    return w[:nd].copy(), zd1, zdd1, w[nd:] * s.nominal, g1
+                    z1, xh1 = w[:nd].copy(), w[nd:] * s.nominal
+                    if self.nr and self.projections:
+                        zd1, zdd1 = self.project(z1, zd1, zdd1, h)
+                        # g_n+1 of the next step at the projected rates (the actuator rate moved)
+                        g1 = s.hydraulics(t1, z1, zd1, xh1, c1)[0]
+                    return z1, zd1, zdd1, xh1, g1
                 if it >= 3 and norm > 0.9 * prev:
                     break  # not contracting with this tangent
                 prev = norm
@@ -672,7 +729,19 @@ class _Trapezoidal:
                 break
             self.jacobian(w_pred, args)
             fresh = True
-        raise CosimError(f"trapezoidal Newton did not converge at t = {t1:.6g} s (h = {h:g} s)")
+        raise CosimError(f"trapezoidal Newton did not converge at t = {t1:.6g} s (h = {h:g} s)"
+                         + (f"; {self.penalty_advice(z0, h)}" if self.nr else ""))
+
+    def penalty_advice(self, z, h: float) -> str:
+        """With cut joints the multipliers contract by ~1/(1 + r) per iteration,
+        r = alpha h^2/4 |Phi_z|^2 / M (README "Choosing alpha"): say r and the alpha for r = 10."""
+        sim = self.s.sim
+        M = sim.mass_matrix(z)
+        rows = sim.constraints(z, np.zeros_like(z))[1]
+        rows = rows[np.any(rows != 0.0, axis=1)]
+        mass, gain = float(np.max(np.diag(M))), float(np.mean(np.sum(rows ** 2, axis=1))) * h * h / 4.0
+        return (f"r = alpha h^2/4 |Phi_z|^2 / M = {self.alpha * gain / mass:.3g} (needs r >~ 10): "
+                f"pass mechanics={{'alpha': {10 * mass / gain:.1e}}} or more")
 
 
 def integrate_trapezoidal(system, y, t0, h, n_steps, sample, recorder, record_every, progress, wall0):
@@ -785,9 +854,12 @@ _INTEGRATORS = {"rk4": integrate_rk4, "rk4-python": integrate_rk4_python, "trape
 
 
 # --------------------------------------------------------------------------- public entry point
-def monolithic_system(model=None, *, preset: str | None = None, hydraulics_values: dict | None = None):
-    """(system, model file) for a model file / Model / None (the shipped crane)."""
+def monolithic_system(model=None, *, preset: str | None = None, hydraulics_values: dict | None = None,
+                      mechanics: dict | None = None):
+    """(system, model file) for a model file / Model / None (the shipped crane). ``mechanics``:
+    settings of the multibody Simulator (e.g. {"alpha": 1e11}; default its own defaults)."""
     from .api import load_machine
+    from .multibody import Simulator
 
     model, binding, model_file = load_machine(model)
     source = binding.fmu_model()
@@ -796,14 +868,21 @@ def monolithic_system(model=None, *, preset: str | None = None, hydraulics_value
                          "that model's C sources through the cffi binding")
     preset = preset if preset is not None else binding.default_preset
     slave = CompiledSlave(source, preset, hydraulics_values)
-    return MonolithicSystem(model, binding, slave), model_file
+    simulator = None
+    if mechanics:
+        try:
+            simulator = Simulator(model, **mechanics)
+        except (TypeError, ValueError) as e:
+            raise CosimError(f"mechanics settings {mechanics!r}: {e}") from None
+    return MonolithicSystem(model, binding, slave, simulator), model_file
 
 
 def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None, inputs=None,
                    duration: float | None = None, step: float | None = None, parameters: dict | None = None,
                    output_dir=None, plots: bool = True, progress: bool | None = None, record_every: int = 1,
                    z0=None, equilibrium: bool = True, hydraulics_values: dict | None = None,
-                   rtol: float = REFERENCE_RTOL, reference_method: str = "Radau", log=None) -> RunResult:
+                   rtol: float = REFERENCE_RTOL, reference_method: str = "Radau", mechanics: dict | None = None,
+                   log=None) -> RunResult:
     """Simulate a machine with its hydraulics as one system of equations (seed 000).
 
     Same arguments as ``cosim.run_cosim`` where they mean the same thing; ``step`` is the
@@ -811,7 +890,9 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
     'reference'`` the spacing of the output rows. ``method``: 'rk4', 'trapezoidal' or
     'reference' (solve_ivp with ``reference_method`` 'Radau' or 'BDF' at ``rtol`` ≤ 1e-8).
     ``hydraulics_values``: start values of hydraulic parameters (what fmu_values are for the
-    FMU). Returns a RunResult with the co-simulation's columns and summary keys."""
+    FMU). ``mechanics``: keyword settings of the multibody Simulator, e.g. {"alpha": 1e11} for the
+    trapezoidal rule on a heavy closed loop (README "Choosing alpha"). Returns a RunResult with
+    the co-simulation's columns and summary keys."""
     from hydraulics_c.binding import HydraulicsError
     from .api import as_commands
     from .multibody import SimulationError
@@ -822,7 +903,8 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
         raise CosimError(f"reference method {reference_method!r} unknown; allowed: Radau, BDF")
     if not (0 < rtol <= 1e-8):
         raise CosimError(f"reference rtol {rtol:g} out of range (allowed: 0 < rtol ≤ 1e-8)")
-    system, model_file = monolithic_system(model, preset=preset, hydraulics_values=hydraulics_values)
+    system, model_file = monolithic_system(model, preset=preset, hydraulics_values=hydraulics_values,
+                                           mechanics=mechanics)
     binding = system.binding
     commands = as_commands(inputs, binding)
     duration = binding.duration if duration is None else float(duration)
