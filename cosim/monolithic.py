@@ -642,7 +642,7 @@ class _Trapezoidal:
         def iterated(rhs, offset):
             sigma = k * offset
             previous = math.inf
-            for it in range(self.projection_max_iter + 1):
+            for _ in range(self.projection_max_iter + 1):
                 x = scipy.linalg.cho_solve(factor, rhs - phiz.T @ sigma)
                 residual = phiz @ x + offset
                 worst = float(np.max(np.abs(residual)))

@@ -228,3 +228,11 @@ def test_open_tree_ignores_the_projections():
         finally:
             _Trapezoidal.projections = True
     assert np.array_equal(runs[0].data, runs[1].data)
+
+
+def test_bad_mechanics_settings_are_refused_by_name():
+    from cosim.errors import CosimError
+    with pytest.raises(CosimError, match="alpha"):
+        monolithic_system(MODEL, mechanics={"alpha": -1.0})
+    with pytest.raises(CosimError, match="mechanics settings"):
+        monolithic_system(MODEL, mechanics={"alhpa": 1e11})
