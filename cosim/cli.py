@@ -16,12 +16,12 @@ inputs (--input, repeatable): VALVE=step:AMP[@START[-END]], VALVE=sine:AMP:FREQ[
 exit codes: 0 done, 2 bad input, 3 the run diverged (rows kept), 130 interrupted."""
 
 
-def _common(p: argparse.ArgumentParser) -> None:
+def _common(p: argparse.ArgumentParser, default_output: str) -> None:
     p.add_argument("--model", help="model file (TOML with a [cosim] table); default: the shipped jib crane")
     p.add_argument("--macro-step", type=float, help="macro step H in s (default from the model, 1e-3)")
     p.add_argument("--duration", type=float, help="simulated time in s (default from the model: 10 s)")
     p.add_argument("--scheme", default=None, help="coupling scheme (see below; default gauss-seidel/extrapolate)")
-    p.add_argument("-o", "--output", help="output folder")
+    p.add_argument("-o", "--output", help=f"output folder (default {default_output})")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command")
     run = sub.add_parser("run", help="one co-simulation run (default: jib crane, step input, 1.9 %% air, 10 s)",
                          epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    _common(run)
+    _common(run, "results/run")
     run.add_argument("--fmu", help="FMU file to use (default: build the model's FMU into the cache)")
     run.add_argument("--oil", "--preset", dest="preset", help="FMU preset, e.g. oil-1.9, oil-3.45, oil-4.4")
     run.add_argument("--input", action="append", default=[], help="valve command or CSV file (see below)")
@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name, helptext in (("sweep-air", "the oils under the step input: D1, D2, D1/D2 (seed 001 Table IV, Fig. 6)"),
                            ("freq-response", "sine inputs per oil: pressure amplitude at the input frequency (Figs. 5, 7)")):
         s = sub.add_parser(name, help=helptext, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-        _common(s)
+        _common(s, f"results/{name}")
         s.add_argument("--oils", "--presets", dest="presets", help="comma-separated FMU presets (default: the model's)")
         s.add_argument("--amplitude", type=float, help="valve command amplitude in V (default from the model, 10)")
         s.add_argument("-j", "--jobs", type=int, help="parallel processes (default: all cores)")

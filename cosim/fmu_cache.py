@@ -16,12 +16,13 @@ from pathlib import Path
 from .errors import CosimError
 
 
-def cache_dir() -> Path:
+def fmu_cache_dir() -> Path:
+    """$HYDROCOSIM_FMU_CACHE if set, else fmus/ in hydrocosim's cache folder."""
     env = os.environ.get("HYDROCOSIM_FMU_CACHE")
     if env:
         return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "hydrocosim" / "fmus"
+    from fmu_build.build import cache_dir
+    return cache_dir() / "fmus"
 
 
 def _source_files(table_folder: Path) -> list[Path]:
@@ -59,7 +60,7 @@ def ensure_fmu(model: str | Path, preset: str | None = None, values: dict | None
     from fmu_build.table import TableError
 
     digest, table = fmu_fingerprint(model, preset, values)
-    folder = Path(folder) if folder is not None else cache_dir()
+    folder = Path(folder) if folder is not None else fmu_cache_dir()
     tag = f"_{preset}" if preset else ""
     name = f"{table.identifier}{tag}-{digest}.fmu".replace("/", "_")
     path = folder / name

@@ -274,7 +274,7 @@ def compiled_library(source: Path):
     import subprocess
     import tempfile
     from fmu_build.build import BuildError, find_compiler
-    from .fmu_cache import cache_dir
+    from fmu_build.build import cache_dir
 
     source = Path(source)
     if source in _LIBRARIES:
@@ -283,7 +283,7 @@ def compiled_library(source: Path):
     # the key covers the file, the headers beside it it may include (rk4_loop.h) and the flags
     headers = b"".join(h.read_bytes() for h in sorted(source.parent.glob("*.h")))
     key = hashlib.sha256(source.read_bytes() + headers + " ".join(flags).encode()).hexdigest()[:16]
-    folder = cache_dir().parent
+    folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     library = folder / f"{source.stem}-{key}.so"
     if not library.is_file():

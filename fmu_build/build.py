@@ -104,6 +104,17 @@ def resolve_start_values(table: ModelTable, values: dict[str, float] | None,
     return applied
 
 
+def cache_dir() -> Path:
+    """Where hydrocosim keeps what it compiles on first use (the cffi binding, the
+    multibody kernel, the compiled loops; FMUs under fmus/): $HYDROCOSIM_CACHE if set,
+    else $XDG_CACHE_HOME/hydrocosim, else ~/.cache/hydrocosim."""
+    root = os.environ.get("HYDROCOSIM_CACHE")
+    if root:
+        return Path(root)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "hydrocosim"
+
+
 def find_compiler() -> str:
     """The C compiler: $CC if set, else the first of cc, gcc, clang on PATH."""
     chosen = os.environ.get("CC")

@@ -15,7 +15,7 @@ examples:
         build build/jib_hydraulics.fmu with the table's default parameters
   fmu-build jib-hydraulics -o build/ --oil 3.45
         the seed's oil with 3.45 % entrained air (preset oil-3.45) -> build/jib_hydraulics_oil-3.45.fmu
-  fmu-build jib-hydraulics -o build/ --set pump.p=1.8e7 --set lift.areaA=0.0122
+  fmu-build jib-hydraulics -o build/ --set pump.p=1.6e7 --set pump.reliefPressure=1.8e7 --set lift.areaA=0.0122
         change parameter start values (SI units: Pa, m2, ...); checked against their ranges
   fmu-build path/to/my_model.toml -o build/
         build your own model from its variable table (see fmu_build/table.py for the schema)

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fmu_build.build import cache_dir
 from fmu_build.table import ModelTable, TableError, generate_c, load_table
 
 HERE = Path(__file__).resolve().parent
@@ -136,9 +137,6 @@ double hc_stiffest_eigenvalue(const ModelData *m) { return jib_stiffest_eigenval
 """
 
 
-def cache_dir() -> Path:
-    root = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(root) / "hydrocosim"
 
 
 def _find_compiler() -> str:

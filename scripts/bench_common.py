@@ -48,3 +48,6 @@ def median_time(fn, repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+RESULTS = ROOT / "scripts" / "results"   # every script's JSON lands here (git-ignored)

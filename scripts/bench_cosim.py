@@ -14,7 +14,7 @@ Accuracy is not measured here: `cosim compare-coupling` measures every scheme
 against the monolithic Radau reference (an independent formulation of the same
 machine), README.md quotes it.
 
-Prints Markdown tables and writes JSON (default results/bench_cosim.json).
+Prints Markdown tables and writes JSON (default scripts/results/bench_cosim.json).
 Medians of --repeat repetitions.
 """
 from __future__ import annotations
@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench_common import machine, median_time  # noqa: E402  (this folder)
+from bench_common import RESULTS, machine, median_time  # noqa: E402  (this folder)
 
 
 
@@ -133,7 +133,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--fmu", help="jib hydraulics FMU (default: build/cached oil-1.9)")
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--json", default="results/bench_cosim.json")
+    ap.add_argument("--json", default=str(RESULTS / "bench_cosim.json"))
     args = ap.parse_args(argv)
     from cosim.api import load_machine, resolve_fmu
 

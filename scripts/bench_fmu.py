@@ -8,7 +8,7 @@ mass-spring-damper test FMU (trivial physics, the same FMI layer), each
   - from C (dlopen, the floor: no Python),
   - through libcosim (one macro step of one slave).
 Prints a Markdown table (median of repetitions, µs per macro step) with the ratio
-jib/peer, and writes results/bench_fmu.json.
+jib/peer, and writes scripts/results/bench_fmu.json.
 
     python scripts/bench_fmu.py [--steps 2000] [--repeat 5]
 """
@@ -23,11 +23,12 @@ import subprocess
 import sys
 import tempfile
 import time
-import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
+
+from bench_common import RESULTS, machine  # noqa: E402  (this folder)
 
 H = 1e-3
 
@@ -200,11 +201,10 @@ def main() -> int:
     for measure in rows[names[0]]:
         a, b = rows[names[0]][measure], rows[names[1]][measure]
         print(f"| {measure} | {a:.2f} | {b:.2f} | {a / b:.1f} |")
-    out = ROOT / "results" / "bench_fmu.json"
-    out.parent.mkdir(exist_ok=True)
+    out = RESULTS / "bench_fmu.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"unit": "microseconds per macro step", "step_size": H, "steps": args.steps,
-                               "repeat": args.repeat, "machine": platform.machine(),
-                               "python": platform.python_version(), "results": rows}, indent=2))
+                               "repeat": args.repeat, "machine": machine(), "results": rows}, indent=2))
     print(f"\nwritten {out}")
     return 0
 

@@ -9,7 +9,7 @@ Rows (all on the default jib circuit, lift valve opening, rod moving):
   - derivatives(state, inputs): one ME evaluation, as a monolithic integrator calls it;
   - fmpy FMU2Slave doStep(1 ms) of the built FMU (if fmu_build can build it), the peer
     path a co-simulation master uses.
-Prints a Markdown table, writes JSON (default results/bench_hydraulics.json, next to the other benchmarks).
+Prints a Markdown table, writes JSON (default scripts/results/bench_hydraulics.json, next to the other benchmarks).
 
     python scripts/bench_hydraulics.py [--out FILE] [--repeat N]
 """
@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from bench_common import RESULTS, machine  # this folder
 from hydraulics_c.binding import JibHydraulics
 
 SCENE = {"lift.u": 10.0, "lift.x": 0.25, "lift.v": 0.02, "tilt.u": -6.0, "tilt.x": 0.2}
@@ -87,7 +87,7 @@ def fmu_step_cost(number, repeat):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="results/bench_hydraulics.json")
+    ap.add_argument("--out", default=str(RESULTS / "bench_hydraulics.json"))
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args(argv)
     n = 2000
@@ -121,7 +121,7 @@ def main(argv=None):
         print(f"| {name} | {cost * 1e6:.2f} | {cost / sp_default:.3g} |")
     if fmu_cost is None:
         print(f"\nFMU row {note}")
-    result = {"machine": platform.platform(), "python": platform.python_version(),
+    result = {"machine": machine(),
               "rows": [{"case": name, "seconds_per_call": cost, "ratio_to_default": cost / sp_default}
                        for name, cost in rows]}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -2,7 +2,7 @@
 (default scheme) on the jib crane, same input, same steps, same machine, same run:
 wall time per step, real-time factor, and the pressure error against the monolithic
 reference, so cost and accuracy are read together. Prints a Markdown table and
-writes bench_monolithic.json (or the path given as the first argument).
+writes scripts/results/bench_monolithic.json (or the path given as the first argument).
 
     python scripts/bench_monolithic.py [out.json]
 """
@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from bench_common import RESULTS, machine  # this folder
 from cosim.api import run_cosim
 from cosim.inputs import step_input
 from cosim.monolithic import run_monolithic
@@ -35,7 +36,8 @@ def best_of(fn):
 
 
 def main() -> None:
-    out = sys.argv[1] if len(sys.argv) > 1 else "bench_monolithic.json"
+    out = sys.argv[1] if len(sys.argv) > 1 else str(RESULTS / "bench_monolithic.json")
+    RESULTS.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     ref = run_monolithic(method="reference", step=STEPS[0], duration=DURATION, inputs=INPUT, plots=False,
                          progress=False)
@@ -67,7 +69,7 @@ def main() -> None:
               f"{r['real_time_factor']:.1f} | {r['wall_s'] / base[r['step_s']]:.2f} | "
               f"{r['max_pressure_error_Pa'] / 1e5:.3g} |")
     with open(out, "w") as f:
-        json.dump({"duration_s": DURATION, "input": INPUT.description, "reference_wall_s": t_ref, "rows": rows},
+        json.dump({"machine": machine(), "duration_s": DURATION, "input": INPUT.description, "reference_wall_s": t_ref, "rows": rows},
                   f, indent=2)
     print(f"\nwritten {out}")
 

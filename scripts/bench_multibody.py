@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench_common import machine, median_time  # noqa: E402  (this folder)
+from bench_common import RESULTS, machine, median_time  # noqa: E402  (this folder)
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -110,7 +110,7 @@ def exudyn_chain(n: int, z0, t_end: float, h: float):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (a smoke run)")
-    parser.add_argument("--json", default=str(ROOT / "scripts" / "results" / "bench_multibody.json"))
+    parser.add_argument("--json", default=str(RESULTS / "bench_multibody.json"))
     args = parser.parse_args(argv)
     repeats = 3 if args.quick else 7
     steps = 2000 if args.quick else 20000

@@ -26,9 +26,8 @@ VALVE_STEP = {"lift.u": Step(10.0, 0.5)}   # V at s: the crank turns ~0.5 rad in
 # The ALi3 multipliers contract by ~1/(1 + r) per Newton iteration, r = alpha h^2/4 |Phi_z|^2 / M
 # (README "Choosing alpha"); with M ~ 275 kg m^2 and |Phi_z|^2 ~ 1.5 m^2 the engine's default
 # alpha = 1e7 gives r ~ 1e-2 at 1 ms (no convergence); alpha = 1e11 gives r ~ 35 at 0.5 ms
-# (about 5 iterations per step) and ~140 at 1 ms.
-ALPHA = 1e11
-MECHANICS = {"alpha": ALPHA}
+# (about 5 iterations per step) and ~140 at 1 ms: the model file sets it in [loop_closure],
+# so every run below (no mechanics= override) uses the file's value.
 
 
 def _rotation(angle):
@@ -97,7 +96,7 @@ def trapezoidal_runs():
         _Trapezoidal.projections = projections
         try:
             runs[projections] = run_monolithic(MODEL, method="trapezoidal", step=1e-3, duration=3.0,
-                                               inputs=VALVE_STEP, plots=False, mechanics=MECHANICS)
+                                               inputs=VALVE_STEP, plots=False)
         finally:
             _Trapezoidal.projections = True
     for r in runs.values():
@@ -140,7 +139,7 @@ def test_projection_is_the_exact_mass_orthogonal_one():
     """One projection from a state off the velocity and acceleration constraints: the result
     satisfies both (independent loop equations) and differs from the input by M^-1 Phi_z^T mu,
     i.e. M (zd - zd*) is orthogonal to every admissible velocity (the null space of Phi_z)."""
-    system, _ = monolithic_system(MODEL, mechanics=MECHANICS)
+    system, _ = monolithic_system(MODEL)
     system.start()
     trap = _Trapezoidal(system)
     sim = system.sim
@@ -187,7 +186,7 @@ def _orders(errors):
 def test_trapezoidal_second_order_to_reference_and_cosimulation_agrees(reference):
     steps = (2e-3, 1e-3, 5e-4)
     trap = {h: run_monolithic(MODEL, method="trapezoidal", step=h, duration=1.5, inputs=VALVE_STEP,
-                              plots=False, mechanics=MECHANICS) for h in steps}
+                              plots=False) for h in steps}
     errors = [_errors(trap[h], reference) for h in steps]
     # measured: p_A 3632, 908, 228 Pa; crank angle 6.2e-6, 1.6e-6, 3.9e-7 rad
     for order in _orders([e[0] for e in errors]) + _orders([e[1] for e in errors]):
@@ -211,7 +210,9 @@ def test_trapezoidal_second_order_to_reference_and_cosimulation_agrees(reference
 
 
 def test_default_alpha_names_the_penalty_that_converges():
-    r = run_monolithic(MODEL, method="trapezoidal", step=1e-3, duration=0.01, inputs=VALVE_STEP, plots=False)
+    """The engine's default alpha = 1e7 (overriding the file's [loop_closure]) is far too small here."""
+    r = run_monolithic(MODEL, method="trapezoidal", step=1e-3, duration=0.01, inputs=VALVE_STEP, plots=False,
+                       mechanics={"alpha": 1e7})
     assert r.error is not None
     assert "r = alpha h^2/4" in str(r.error) and "alpha" in str(r.error)
 

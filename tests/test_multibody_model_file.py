@@ -128,3 +128,34 @@ def test_kernel_build_without_a_compiler_says_what_to_install(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert "REFUSED" in out.stdout, out.stdout + out.stderr
     assert "C compiler" in out.stdout
+
+
+def test_loop_closure_settings_belong_to_the_machine(tmp_path):
+    """[loop_closure] sets the Simulator's penalty defaults; an explicit argument wins.
+    The effect is observable: the Baumgarte frequency omega sets how fast a violated
+    distance constraint relaxes (Phi'' + 2 xi omega Phi' + omega^2 Phi = 0 in the limit
+    of a large alpha), so the run with the file's larger omega closes the gap sooner."""
+    from cosim.multibody import Simulator
+    four_bar = (Path(__file__).parent / "models_mbs" / "four_bar.toml").read_text()
+    assert load_model(write(tmp_path, four_bar, "default.toml")).loop_closure == {
+        "alpha": 1e7, "omega": 10.0, "xi": 1.0, "al_iterations": 5}
+    path = write(tmp_path, four_bar + "\n[loop_closure]\nalpha = 1e9\nomega = 40.0\nal_iterations = 3\n", "tuned.toml")
+    model = load_model(path)
+    assert model.loop_closure == {"alpha": 1e9, "omega": 40.0, "xi": 1.0, "al_iterations": 3}
+
+    def gap_after(sim, t_end=0.2, h=1e-4):
+        z = model.initial_z.copy()
+        z[0] += 0.05                      # crank moved off the closed pose: the loop is open by some mm
+        sim.set_state(z, model.initial_zd * 0.0)
+        for _ in range(int(round(t_end / h))):
+            sim.step_rk4(h)
+        return sim.constraint_violation()
+
+    fast = Simulator(model)                      # omega = 40 from the file
+    slow = Simulator(model, omega=10.0)          # the argument overrides the file
+    assert gap_after(fast) < gap_after(slow)
+
+    refused(tmp_path, PENDULUM + "\n[loop_closure]\nalpha = -1.0\n", "loop_closure.alpha", "must be > 0")
+    refused(tmp_path, PENDULUM + "\n[loop_closure]\nbeta = 1.0\n", "loop_closure", "unknown key")
+    refused(tmp_path, PENDULUM + "\n[loop_closure]\nal_iterations = 2.5\n", "loop_closure.al_iterations",
+            "whole number")

@@ -18,6 +18,8 @@ import sysconfig
 import tempfile
 from pathlib import Path
 
+from fmu_build.build import cache_dir
+
 HERE = Path(__file__).resolve().parent
 SOURCES = ("kernel.h", "kernel.c")
 EXTRA_COMPILE_ARGS = ["-O3", "-std=c99", "-fno-math-errno"]
@@ -39,12 +41,6 @@ def _cdef_text() -> str:
     return "\n".join(lines)
 
 
-def cache_dir() -> Path:
-    root = os.environ.get("HYDROCOSIM_CACHE")
-    if root:
-        return Path(root)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "hydrocosim"
 
 
 def _module_name() -> str:

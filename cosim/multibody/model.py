@@ -25,7 +25,9 @@ GROUND = "ground"
 JOINT_TYPES = {"fixed": 0, "revolute": 1, "prismatic": 2}
 CUT_TYPES = {"point": 0, "distance": 1}
 CUT_ROWS = {"point": 3, "distance": 1}
-EXTRA_TABLES = ("cosim",)  # top-level tables kept raw for other parts of hydrocosim
+EXTRA_TABLES = ("cosim",)
+# Defaults of seed 000 / the notes: alpha = 1e7, omega = 10 rad/s, xi = 1, 5 AL iterations.
+LOOP_CLOSURE_DEFAULTS = {"alpha": 1e7, "omega": 10.0, "xi": 1.0, "al_iterations": 5}  # top-level tables kept raw for other parts of hydrocosim
 
 
 class ModelFileError(ValueError):
@@ -117,6 +119,10 @@ class Model:
     cut_joints: list[CutJoint]
     extra: dict[str, Any] = field(default_factory=dict)
     arrays: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    # Penalty / augmented-Lagrangian settings of the cut joints ([loop_closure] in the
+    # file): they belong to the machine, since a workable alpha scales with its masses
+    # (r = alpha h^2/4 |Phi_z|^2 / M must be large for the trapezoidal rule).
+    loop_closure: dict[str, float] = field(default_factory=lambda: dict(LOOP_CLOSURE_DEFAULTS))
 
     @property
     def body_names(self) -> list[str]:
@@ -269,7 +275,8 @@ def load_model(path: str | Path) -> Model:
     except tomllib.TOMLDecodeError as exc:
         raise ModelFileError(path, "(syntax)", f"not valid TOML: {exc}") from None
 
-    top_keys = ("model", "bodies", "joints", "markers", "spring_dampers", "actuators", "loads", "cut_joints")
+    top_keys = ("model", "bodies", "joints", "markers", "spring_dampers", "actuators", "loads", "cut_joints",
+                "loop_closure")
     for k in doc:
         if k not in top_keys and k not in EXTRA_TABLES:
             reader.fail(k, f"unknown top-level key; allowed: {', '.join(top_keys + EXTRA_TABLES)}")
@@ -280,6 +287,18 @@ def load_model(path: str | Path) -> Model:
     if not isinstance(description, str):
         reader.fail("model.description", "must be a string")
     gravity = reader.vector(head, "model", "gravity", default=[0.0, 0.0, -9.81])
+
+    closure = reader.table(doc.get("loop_closure", {}), "loop_closure")
+    reader.check_keys(closure, "loop_closure", (), tuple(LOOP_CLOSURE_DEFAULTS))
+    loop_closure = {
+        "alpha": reader.number(closure, "loop_closure", "alpha", LOOP_CLOSURE_DEFAULTS["alpha"], 0.0, strictly=True),
+        "omega": reader.number(closure, "loop_closure", "omega", LOOP_CLOSURE_DEFAULTS["omega"], 0.0, strictly=True),
+        "xi": reader.number(closure, "loop_closure", "xi", LOOP_CLOSURE_DEFAULTS["xi"], 0.0),
+    }
+    iterations = closure.get("al_iterations", LOOP_CLOSURE_DEFAULTS["al_iterations"])
+    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 0:
+        reader.fail("loop_closure.al_iterations", f"must be a whole number >= 0, got {iterations!r}")
+    loop_closure["al_iterations"] = iterations
 
     names_seen: dict[str, set[str]] = {}
 
@@ -448,7 +467,7 @@ def load_model(path: str | Path) -> Model:
 
     extra = {k: doc[k] for k in EXTRA_TABLES if k in doc}
     model = Model(name, description, str(path), gravity, body_list, joint_list, list(markers.values()),
-                  springs, actuators, loads, cuts, extra)
+                  springs, actuators, loads, cuts, extra, loop_closure=loop_closure)
     model.arrays = _flatten(model)
     return model
 

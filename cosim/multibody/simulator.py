@@ -33,8 +33,10 @@ class SimulationError(RuntimeError):
 
 class Simulator:
     """Integrates one Model. alpha, omega, xi: penalty factor and Baumgarte
-    frequency (rad/s) and damping of the cut-joint constraints (seed 000).
-    al_iterations: augmented-Lagrangian iterations per evaluation (cut joints);
+    frequency (rad/s) and damping of the cut-joint constraints (seed 000);
+    al_iterations: augmented-Lagrangian iterations per evaluation (cut joints).
+    Those four default to the model file's [loop_closure] table (itself defaulting
+    to alpha = 1e7, omega = 10, xi = 1, 5 iterations);
     tangent: "analytic" or "finite_difference" Newton tangent of the trapezoidal
     rule, newton_tol (on |dz|, rad or m) and newton_max_iter; projection_tol (m):
     the position projection after an RK4 step; forward_dynamics: "auto" (the O(N)
@@ -49,9 +51,16 @@ class Simulator:
     trapezoidal step. After a SimulationError the state is that of the failed step:
     set_state before stepping on."""
 
-    def __init__(self, model: Model, alpha: float = 1e7, omega: float = 10.0, xi: float = 1.0, *,
-                 al_iterations: int = 5, tangent: str = "analytic", newton_tol: float = 1e-10,
-                 newton_max_iter: int = 25, projection_tol: float = 1e-12, forward_dynamics: str = "auto"):
+    def __init__(self, model: Model, alpha: float | None = None, omega: float | None = None,
+                 xi: float | None = None, *, al_iterations: int | None = None, tangent: str = "analytic",
+                 newton_tol: float = 1e-10, newton_max_iter: int = 25, projection_tol: float = 1e-12,
+                 forward_dynamics: str = "auto"):
+        # Loop-closure settings not given here come from the model file's [loop_closure].
+        closure = model.loop_closure
+        alpha = closure["alpha"] if alpha is None else alpha
+        omega = closure["omega"] if omega is None else omega
+        xi = closure["xi"] if xi is None else xi
+        al_iterations = closure["al_iterations"] if al_iterations is None else al_iterations
         for name, value in (("alpha", alpha), ("omega", omega)):
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
