@@ -588,12 +588,20 @@ def integrate_rk4_python(system, y, t0, h, n_steps, sample, recorder, record_eve
         if recorder.error is not None:
             break
         done = k + 1
-        if done % record_every == 0 or done == n_steps:
-            if not recorder.add(times[done], y, c0[done]):
-                break
-        if progress and done % 500 == 0:
-            progress.update(times[done] - t0, f"{(times[done] - t0) / max(time.perf_counter() - wall0, 1e-9):.2f}× real time")
+        if not _record_and_report(recorder, progress, times, t0, wall0, y, c0[done], done, n_steps,
+                                  record_every, every=500):
+            break
     return y, done
+
+
+def _record_and_report(recorder, progress, times, t0, wall0, y, command, done, n_steps, record_every, every):
+    """After step `done` of a Python step loop: record the row if due and update the
+    progress bar every `every` steps; False when the recorder stops the run."""
+    if (done % record_every == 0 or done == n_steps) and not recorder.add(times[done], y, command):
+        return False
+    if progress and done % every == 0:
+        progress.update(times[done] - t0, f"{(times[done] - t0) / max(time.perf_counter() - wall0, 1e-9):.2f}× real time")
+    return True
 
 
 class _Trapezoidal:
@@ -772,11 +780,9 @@ def integrate_trapezoidal(system, y, t0, h, n_steps, sample, recorder, record_ev
             break
         xh = y[2 * nd:].copy()
         done = k + 1
-        if done % record_every == 0 or done == n_steps:
-            if not recorder.add(times[done], y, cmd[done]):
-                break
-        if progress and done % 200 == 0:
-            progress.update(times[done] - t0, f"{(times[done] - t0) / max(time.perf_counter() - wall0, 1e-9):.2f}× real time")
+        if not _record_and_report(recorder, progress, times, t0, wall0, y, cmd[done], done, n_steps,
+                                  record_every, every=200):
+            break
     system.newton = {"iterations": trap.iterations, "jacobians": trap.jacobians}
     return y, done
 
