@@ -250,10 +250,43 @@ static void add_point_force(mbs_data *d, int body, const double *r, const double
     Q[3] += sign * n[0]; Q[4] += sign * n[1]; Q[5] += sign * n[2];
 }
 
+/* Joint drives (kernel.h, Drives): positions and rates are the coordinates; with forces,
+ * tau on coordinate j acts on the child as the wrench w = [0; tau u] (revolute: a torque about
+ * the axis u) or w = [tau u; rJ x tau u] (prismatic: a force along u through the joint point)
+ * and on the parent as -w. b_j^T w = tau (b = [rJ x u; u] or [u; 0]), and the pair cancels in
+ * every subtree holding both bodies: a generalized force on z_j alone. */
+static void joint_drives(const mbs_model *m, mbs_data *d, const double *z, const double *zd,
+                         const double *force, int with_force)
+{
+    int na = m->n_actuators;
+    for (int k = 0; k < m->n_bodies; k++) {
+        int dof = m->dof_of_body[k];
+        if (dof < 0) continue;
+        d->act_length[na + dof] = z[dof];
+        d->act_rate[na + dof] = zd[dof];
+        double tau = with_force && force ? force[na + dof] : 0.0;
+        if (tau == 0.0) continue;
+        const double *u = d->axis + 3 * k;
+        double w[6] = {0, 0, 0, 0, 0, 0};
+        if (m->joint_type[k] == MBS_JOINT_REVOLUTE) {
+            w[3] = tau * u[0]; w[4] = tau * u[1]; w[5] = tau * u[2];
+        } else {
+            w[0] = tau * u[0]; w[1] = tau * u[1]; w[2] = tau * u[2];
+            cross(d->jpoint + 3 * k, w, w + 3);
+        }
+        int i = m->parent[k];
+        for (int r = 0; r < 6; r++) {
+            d->Qbar[6 * k + r] += w[r];
+            if (i >= 0) d->Qbar[6 * i + r] -= w[r];
+        }
+    }
+}
+
 /* Body mass matrix Mbar = [[m I, -m g~], [m g~, J_G - m g~ g~]] and forces
  * Qbar = [f - m w x g_dot; g x (f - m w x g_dot) - w x J_G w] (notes/multibody.md),
- * then the force elements, loads and actuators. */
-static void body_mass_and_forces(const mbs_model *m, mbs_data *d, const double *force, int with_force)
+ * then the force elements, loads, actuators and joint drives. */
+static void body_mass_and_forces(const mbs_model *m, mbs_data *d, const double *z, const double *zd,
+                                 const double *force, int with_force)
 {
     for (int k = 0; k < m->n_bodies; k++) {
         const double *rot = d->rot + 9 * k, *J0 = m->inertia + 9 * k, *g = d->g + 3 * k;
@@ -312,6 +345,7 @@ static void body_mass_and_forces(const mbs_model *m, mbs_data *d, const double *
         add_point_force(d, m->marker_body[to], d->mpos + 3 * to, f, 1.0);
         add_point_force(d, m->marker_body[from], d->mpos + 3 * from, f, -1.0);
     }
+    joint_drives(m, d, z, zd, force, with_force);
     if (!with_force) return;
     for (int k = 0; k < m->n_loads; k++) {
         int mk = m->load_marker[k], body = m->marker_body[mk];
@@ -437,7 +471,7 @@ int mbs_evaluate(const mbs_model *m, mbs_data *d, const double *z, const double 
     int with_mass = (flags & MBS_EVAL_MASS) != 0, with_force = (flags & MBS_EVAL_FORCE) != 0;
     kinematics_base_to_tip(m, d, z, zd);
     marker_kinematics(m, d);
-    body_mass_and_forces(m, d, force, with_force);
+    body_mass_and_forces(m, d, z, zd, force, with_force);
     composite_tip_to_base(m, d, with_mass, with_force);
     assemble_joint_space(m, d, with_mass, with_force);
     if ((flags & MBS_EVAL_CONSTRAINTS) && m->n_cut_rows > 0) cut_constraints(m, d);
@@ -459,7 +493,7 @@ static int articulated_forward_dynamics(const mbs_model *m, mbs_data *d, const d
     int nb = m->n_bodies;
     kinematics_base_to_tip(m, d, z, zd);
     marker_kinematics(m, d);
-    body_mass_and_forces(m, d, force, 1);
+    body_mass_and_forces(m, d, z, zd, force, 1);
     double *IA = d->Msum, *pA = d->Psum;
     memcpy(IA, d->Mbar, 36 * nb * sizeof(double));
     for (int r = 0; r < 6 * nb; r++) pA[r] = -d->Qbar[r];
@@ -654,7 +688,7 @@ int mbs_project(const mbs_model *m, const mbs_settings *s, mbs_data *d)
     return converged ? MBS_OK : MBS_ERR_PROJECTION;
 }
 
-/* Lengths and rates of the force elements at the state in d (kinematics only). */
+/* Lengths and rates of the force elements and drives at the state in d (kinematics only). */
 void mbs_update_elements(const mbs_model *m, mbs_data *d)
 {
     kinematics_base_to_tip(m, d, d->z, d->zd);
@@ -664,6 +698,7 @@ void mbs_update_elements(const mbs_model *m, mbs_data *d)
         d->act_length[k] = element_geometry(d, m->actuator_marker[2 * k], m->actuator_marker[2 * k + 1], e,
                                             &d->act_rate[k]);
     }
+    joint_drives(m, d, d->z, d->zd, NULL, 0);
     for (int k = 0; k < m->n_springs; k++) {
         double e[3];
         d->spring_length[k] = element_geometry(d, m->spring_marker[2 * k], m->spring_marker[2 * k + 1], e,

@@ -73,12 +73,25 @@ typedef struct {
     int forward_dynamics;       /* MBS_FORWARD_* (open trees; cut joints always use the mass matrix) */
 } mbs_settings;
 
+/* Drives: the inputs through which the outside (the hydraulics) moves the machine, in one
+ * flat array of n_actuators + n_dof entries, the layout of actuator_force, act_length and
+ * act_rate (and of every `force` argument below):
+ *   [0, na)        linear actuators: force along the line between their two markers (N,
+ *                  positive pushes them apart); length and rate are the pin-to-pin distance
+ *                  and its rate;
+ *   [na, na + nd)  joint drives, one per joint coordinate j: a generalized force on z_j
+ *                  (N m on a revolute joint, N on a prismatic one), applied as an equal and
+ *                  opposite pair on the joint's child and parent bodies (a torque about the
+ *                  axis, or a force along it); length and rate are z_j and zd_j.
+ * A joint drive does work only on its own coordinate: the pair cancels in every subtree
+ * that holds both bodies, so b_k^T Psum_k gets it for k = j only. */
+
 /* Per-evaluation workspace (Pinocchio's Data); every buffer is allocated once
  * by the binding. */
 typedef struct {
     double *t;                  /* [1] s */
     double *z, *zd, *zdd;       /* [nd] joint coordinates, rates, accelerations */
-    double *actuator_force;     /* [na] N, positive pushes the two points apart */
+    double *actuator_force;     /* [na + nd] drive forces (see Drives): actuators, then joint drives */
     double *lambda;             /* [nr] multipliers kept between trapezoidal steps */
     int zdd_valid;              /* zdd holds the accelerations of the current state */
     int last_iterations;        /* Newton iterations of the last trapezoidal step */
@@ -92,7 +105,7 @@ typedef struct {
     double *Msum, *Psum;        /* [36 nb], [6 nb] accumulated over the subtree */
     /* markers and force elements */
     double *mpos, *mvel, *macc0;            /* [3 nm] */
-    double *act_length, *act_rate;          /* [na] */
+    double *act_length, *act_rate;          /* [na + nd] drive positions and rates (see Drives) */
     double *spring_length, *spring_rate;    /* [ns] */
     /* joint space */
     double *M, *Q;              /* [nd nd], [nd] R^T M R and R^T (Q - C - M Rdot zd) */

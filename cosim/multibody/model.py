@@ -162,6 +162,16 @@ class Model:
         except ValueError:
             raise KeyError(f"no joint coordinate {name!r}; coordinates: {', '.join(self.coordinate_names)}") from None
 
+    def drive_index(self, actuator: str | None = None, joint: str | None = None) -> int:
+        """Position of a drive in the Simulator's drive arrays (drive_forces, drive_positions,
+        drive_rates; kernel.h, Drives): an actuator's index, or n_actuators + the index of a
+        joint's coordinate."""
+        if (actuator is None) == (joint is None):
+            raise ValueError("drive_index takes one of actuator= or joint=")
+        if actuator is not None:
+            return self.actuator_index(actuator)
+        return len(self.actuators) + self.coordinate_index(joint)
+
     def actuator_index(self, name: str) -> int:
         try:
             return self.actuator_names.index(name)

@@ -45,8 +45,15 @@ class Simulator:
 
     State (writable views of the C buffers): t (s), z, zd (joint coordinates and
     rates in model.coordinate_names order), actuator_forces (N, positive pushes
-    the two points apart), loads (n_loads x 6). Read-only views refreshed by every
-    step and set_state: actuator_length (m), actuator_rate (m/s). zdd holds the
+    the two points apart), joint_forces (one generalized force per joint coordinate:
+    N m on a revolute joint, positive drives its angle positive, applied as equal and
+    opposite torques on the joint's child and parent bodies; N on a prismatic one),
+    loads (n_loads x 6). Read-only views refreshed by every
+    step and set_state: actuator_length (m), actuator_rate (m/s).
+    The coupling sees both kinds of input as one array of drives (kernel.h, Drives):
+    drive_forces = [actuator_forces, joint_forces] (writable), drive_positions and
+    drive_rates = [actuator lengths, z] and [actuator rates, zd] (read-only, live);
+    model.drive_index(actuator=... | joint=...) gives a drive's position in them. zdd holds the
     accelerations at the start of the last RK4 step, or at the end of the last
     trapezoidal step. After a SimulationError the state is that of the failed step:
     set_state before stepping on."""
@@ -128,9 +135,12 @@ class Simulator:
         c_data = ffi.new("mbs_data *")
         self._t = buf(1)
         # the C buffers have at least one entry; the public arrays are views of the used length
-        z_buf, zd_buf, zdd_buf, force_buf = buf(nd), buf(nd), buf(nd), buf(na)
+        z_buf, zd_buf, zdd_buf, force_buf = buf(nd), buf(nd), buf(nd), buf(na + nd)
         self.z, self.zd, self.zdd = z_buf[:nd], zd_buf[:nd], zdd_buf[:nd]
+        # drives (kernel.h): the actuators' forces, then one generalized force per coordinate
+        self.drive_forces = force_buf[:na + nd]
         self.actuator_forces = force_buf[:na]
+        self.joint_forces = force_buf[na:na + nd]
         self._lambda = buf(nr)
         c_data.t = ptr(self._t)
         c_data.z, c_data.zd, c_data.zdd = ptr(z_buf), ptr(zd_buf), ptr(zdd_buf)
@@ -139,8 +149,8 @@ class Simulator:
         self._ws = {}
         sizes = {"rot": 9 * nb, "pos": 3 * nb, "axis": 3 * nb, "jpoint": 3 * nb, "b": 6 * nb, "Z": 6 * nb,
                  "Zd0": 6 * nb, "g": 3 * nb, "gd": 3 * nb, "Mbar": 36 * nb, "Qbar": 6 * nb, "Msum": 36 * nb,
-                 "Psum": 6 * nb, "mpos": 3 * nm, "mvel": 3 * nm, "macc0": 3 * nm, "act_length": na,
-                 "act_rate": na, "spring_length": ns, "spring_rate": ns, "M": nd * nd, "Q": nd,
+                 "Psum": 6 * nb, "mpos": 3 * nm, "mvel": 3 * nm, "macc0": 3 * nm, "act_length": na + nd,
+                 "act_rate": na + nd, "spring_length": ns, "spring_rate": ns, "M": nd * nd, "Q": nd,
                  "Phi": nr, "Phid": nr, "Phizd_zd": nr, "Phiz": nr * nd, "A": nd * nd, "W": nd * nd,
                  "T": nd * nd, "work": 20 * nd + 4 * nr + 6, "art_U": 6 * nb, "art_D": nb, "art_u": nb,
                  "Zdd": 6 * nb}
@@ -154,6 +164,11 @@ class Simulator:
         self.actuator_rate = self._ws["act_rate"][:na]
         self.actuator_length.flags.writeable = False
         self.actuator_rate.flags.writeable = False
+        # every drive's position and rate (actuator lengths, then the joint coordinates)
+        self.drive_positions = self._ws["act_length"][:na + nd]
+        self.drive_rates = self._ws["act_rate"][:na + nd]
+        self.drive_positions.flags.writeable = False
+        self.drive_rates.flags.writeable = False
         # scratch for the helpers (not used by the step)
         self._zdd_out = buf(nd)
         self._Lz = buf(na * nd)
@@ -238,12 +253,27 @@ class Simulator:
             raise ValueError(f"{name} must have {n} entries, got shape {arr.shape}")
         return arr
 
-    def accelerations(self, z, zd, forces=None) -> np.ndarray:
-        """Joint accelerations zdd for state (z, zd) and actuator forces (default: sim.actuator_forces)."""
+    def _drive_vector(self, forces) -> np.ndarray:
+        """The kernel's drive array from `forces`: n_actuators entries (the joint drives at
+        zero) or n_actuators + n_dof (actuators, then one generalized force per coordinate)."""
         nd, na = self.model.n_dof, len(self.model.actuators)
+        f = np.asarray(forces, dtype=float).reshape(-1)
+        if f.shape == (na + nd,):
+            return np.ascontiguousarray(f) if f.size else np.zeros(1)  # C wants a valid pointer
+        if f.shape != (na,):
+            raise ValueError(f"forces must have {na} entries (actuators) or {na + nd} (actuators, then one "
+                             f"per joint coordinate), got shape {f.shape}")
+        full = np.zeros(max(na + nd, 1))
+        full[:na] = f
+        return full
+
+    def accelerations(self, z, zd, forces=None) -> np.ndarray:
+        """Joint accelerations zdd for state (z, zd) and drive forces: the simulator's own
+        (sim.drive_forces: actuator and joint forces) by default, else `forces` with
+        n_actuators entries (no joint forces) or n_actuators + n_dof (as drive_forces)."""
+        nd = self.model.n_dof
         z, zd = self._vector(z, nd, "z"), self._vector(zd, nd, "zd")
-        f = self.actuator_forces if forces is None else self._vector(forces, na, "forces")
-        f = np.ascontiguousarray(f) if na else np.zeros(1)   # C wants a valid pointer
+        f = self._drive_vector(self.drive_forces if forces is None else forces)
         out = np.zeros(max(nd, 1))
         self._check(self._lib.mbs_accelerations(self._c_model, self._c_settings, self._c_data, self._pointer(z),
                                                 self._pointer(zd), self._pointer(f), self._pointer(out)),
@@ -257,9 +287,9 @@ class Simulator:
         self._lib.mbs_update_elements(self._c_model, self._c_data)
 
     def _evaluate(self, z, zd, forces, flags):
-        nd, na = self.model.n_dof, len(self.model.actuators)
+        nd = self.model.n_dof
         z, zd = self._vector(z, nd, "z"), self._vector(zd, nd, "zd")
-        f = np.zeros(1) if forces is None or na == 0 else np.ascontiguousarray(self._vector(forces, na, "forces"))
+        f = np.zeros(1) if forces is None else self._drive_vector(forces)
         self._lib.mbs_evaluate(self._c_model, self._c_data, self._pointer(z), self._pointer(zd),
                                self._pointer(f), flags)
 
@@ -272,11 +302,12 @@ class Simulator:
         return self._ws["M"][: nd * nd].reshape(nd, nd).copy()
 
     def generalized_forces(self, z=None, zd=None, forces=None) -> np.ndarray:
-        """R^T (Q - C - M Rdot zd): gravity, elements, loads, actuators and velocity terms in joint space."""
+        """R^T (Q - C - M Rdot zd): gravity, elements, loads, drives and velocity terms in joint space.
+        forces: as in accelerations (default: sim.drive_forces)."""
         nd = self.model.n_dof
         z = self.z if z is None else z
         zd = self.zd if zd is None else zd
-        forces = self.actuator_forces if forces is None else forces
+        forces = self.drive_forces if forces is None else forces
         self._evaluate(z, zd, forces, self._lib.MBS_EVAL_FORCE)
         self._refresh_live_views()
         return self._ws["Q"][:nd].copy()
@@ -302,6 +333,12 @@ class Simulator:
         (copies; sim.actuator_length / sim.actuator_rate are the live views)."""
         self._lib.mbs_update_elements(self._c_model, self._c_data)
         return self.actuator_length.copy(), self.actuator_rate.copy()
+
+    def drive_positions_rates(self):
+        """(positions, rates) of every drive at the current state (copies of drive_positions,
+        drive_rates): actuator lengths (m) and rates, then each joint coordinate and rate."""
+        self._lib.mbs_update_elements(self._c_model, self._c_data)
+        return self.drive_positions.copy(), self.drive_rates.copy()
 
     def actuator_jacobian(self, z=None) -> np.ndarray:
         """dL/dz (n_actuators x n_dof): the same kinematics that maps actuator forces to joint space."""
@@ -366,20 +403,27 @@ class Simulator:
         zd[free] += step
         return zd
 
-    def static_actuator_forces(self, z, rtol: float = 1e-8) -> np.ndarray:
-        """Actuator forces (N) that hold pose z at rest under gravity, springs and loads.
+    def static_actuator_forces(self, z, rtol: float = 1e-8, joints=()) -> np.ndarray:
+        """Actuator forces (N) that hold pose z at rest under gravity, springs and loads,
+        followed by the generalized forces of the joint drives named in `joints` (N m on a
+        revolute joint) when some are named.
 
-        Solves L_z^T F - Phi_z^T lambda = -Q(z, 0) in least squares (minimum norm
-        if the actuators are redundant); raises if no forces can hold the pose."""
+        Solves L_z^T F + sum_j e_j tau_j - Phi_z^T lambda = -Q(z, 0) in least squares (minimum
+        norm if the drives are redundant); raises if no forces can hold the pose."""
         model = self.model
         nd, na = model.n_dof, len(model.actuators)
         z = self._vector(z, nd, "z")
         Q = self.generalized_forces(z, np.zeros(nd), np.zeros(na))
+        drive_columns = np.zeros((nd, len(joints)))
+        for c, name in enumerate(joints):
+            drive_columns[model.coordinate_index(name), c] = 1.0   # a joint drive acts on z_j alone
         columns = [self.actuator_jacobian(z).T] if na else []
+        if len(joints):
+            columns.append(drive_columns)
         if model.n_cut_rows:
             columns.append(-self.constraints(z, np.zeros(nd))[1].T)
         if not columns:
-            raise SimulationError("the model has no actuators to hold a pose")
+            raise SimulationError("the model has no actuators (and no joint drives named) to hold a pose")
         A = np.hstack(columns)
         x, *_ = np.linalg.lstsq(A, -Q, rcond=None)
         residual = A @ x + Q
@@ -390,17 +434,17 @@ class Simulator:
                 f"the actuators cannot hold pose z = {np.round(z, 6).tolist()}: unbalanced generalized force "
                 f"{residual[worst]:.4g} on coordinate {model.coordinate_names[worst]!r}; a coordinate that no "
                 "actuator drives needs a joint force element or a different pose")
-        return x[:na].copy()
+        return x[:na + len(joints)].copy()
 
     def static_equilibrium(self, z_guess, forces=None, tol: float = 1e-9, max_iter: int = 50) -> np.ndarray:
-        """Pose z at rest with the given actuator forces (default: sim.actuator_forces).
+        """Pose z at rest with the given drive forces (as in accelerations; default: sim.drive_forces).
 
         Newton on Q(z, 0) - Phi_z^T lambda = 0 and Phi(z) = 0 in (z, lambda), with the
         Jacobian by central differences and least squares (redundant cut-joint rows allowed)."""
         model = self.model
         nd, nr = model.n_dof, model.n_cut_rows
         z = self._vector(z_guess, nd, "z_guess").copy()
-        forces = self.actuator_forces.copy() if forces is None else np.asarray(forces, dtype=float)
+        forces = self.drive_forces.copy() if forces is None else np.asarray(forces, dtype=float)
         zero = np.zeros(nd)
         if nr:
             z = self.solve_loop_closure(z)
