@@ -28,6 +28,22 @@ names unless said otherwise; see models/jib_crane.toml for the crane)::
     other = "tank.p"                #   the other chamber's parameter gets `other`: Pa or a
                                     #   parameter name (optional)
 
+    [[cosim.actuators]]             # a rotary drive (a hydraulic motor) on a revolute joint
+    joint = "slew_joint"            # a revolute joint of the model file
+    angle = "slew.angle"            # input ← the joint angle (rad)
+    speed = "slew.speed"            # input ← its rate (rad/s)
+    torque = "slew.T"               # output → torque on the joint (N m, > 0 drives the angle
+                                    #   positive; equal and opposite on the parent body)
+    command = "slew_valve.u"        # as for a cylinder (optional; so are pressures, equilibrium)
+
+    A rotary entry takes no actuator/stroke/rate/force/stroke_parameter, a linear one no
+    joint/angle/speed/torque. Internally both are one ActuatorBinding: for a rotary drive
+    `actuator` is the joint's name, `stroke`/`rate`/`force` are the angle/speed/torque
+    variables and `joint` is set; the results' columns <joint>.stroke, .strokeRate, .force
+    then hold the angle (rad), its rate (rad/s) and the torque (N m). No FMU variable may
+    be bound twice (inputs, outputs, stroke parameters, pressures, solved equilibrium
+    parameters and `parameters` together; equilibrium `other` values may be shared).
+
     [cosim.limits]                  # divergence checks (all optional)
     min_pressure = 1e3              # Pa abs, or a parameter name (the cavitation floor)
     relief_pressure = "pump.p"      # Pa abs, or a parameter name
@@ -49,8 +65,11 @@ from .errors import CosimError
 
 _TOP_KEYS = {"fmu", "presets", "default_preset", "parameters", "record", "macro_step", "duration",
              "actuators", "limits", "studies"}
-_ACTUATOR_KEYS = {"actuator", "stroke", "rate", "force", "command", "stroke_parameter", "pressures",
-                  "equilibrium"}
+_LINEAR_KEYS = {"actuator", "stroke", "rate", "force", "stroke_parameter"}
+_ROTARY_KEYS = {"joint", "angle", "speed", "torque"}
+_SHARED_KEYS = {"command", "pressures", "equilibrium"}
+_ACTUATOR_KEYS = _LINEAR_KEYS | _SHARED_KEYS
+_ROTARY_ENTRY_KEYS = _ROTARY_KEYS | _SHARED_KEYS
 _EQUILIBRIUM_KEYS = {"push", "pull", "other"}
 _LIMIT_KEYS = {"min_pressure", "relief_pressure", "pressure_margin", "constraint_tolerance"}
 _STUDY_KEYS = {"valve", "response", "step_amplitude", "step_start", "step_end", "sine_amplitude",
@@ -66,6 +85,10 @@ class Equilibrium:
 
 @dataclass(frozen=True)
 class ActuatorBinding:
+    """One bound drive. Linear (a cylinder, ``joint`` None): ``actuator`` names an
+    [[actuators]] entry, stroke/rate/force its FMU variables. Rotary (a motor): ``joint``
+    names the revolute joint, ``actuator`` is that same name, and stroke/rate/force are the
+    FMU's angle/speed/torque variables."""
     actuator: str
     stroke: str
     rate: str
@@ -74,6 +97,29 @@ class ActuatorBinding:
     stroke_parameter: str | None = None
     pressures: tuple[str, ...] = ()
     equilibrium: Equilibrium | None = None
+    joint: str | None = None
+
+    @property
+    def rotary(self) -> bool:
+        return self.joint is not None
+
+    def roles(self) -> list[tuple[str, str]]:
+        """(FMU variable, role) of every name this entry binds (for the duplicate check)."""
+        kind = "joint" if self.rotary else "actuator"
+        keys = (("angle", "speed", "torque") if self.rotary else ("stroke", "rate", "force"))
+        where = f"{kind} {self.actuator!r}"
+        out = [(self.stroke, f"{where} {keys[0]}"), (self.rate, f"{where} {keys[1]}"),
+               (self.force, f"{where} {keys[2]}")]
+        if self.command:
+            out.append((self.command, f"{where} command"))
+        if self.stroke_parameter:
+            out.append((self.stroke_parameter, f"{where} stroke_parameter"))
+        out += [(p, f"{where} pressures") for p in self.pressures]
+        if self.equilibrium:
+            out.append((self.equilibrium.push, f"{where} equilibrium.push"))
+            if self.equilibrium.pull:
+                out.append((self.equilibrium.pull, f"{where} equilibrium.pull"))
+        return out
 
 
 @dataclass(frozen=True)
@@ -160,8 +206,9 @@ def _name_or_number(where: str, value, key: str):
 
 
 def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = None,
-                  actuator_names: list[str] | None = None) -> Binding:
-    """Check and parse a raw ``[cosim]`` table; ``actuator_names`` are the model's actuators."""
+                  actuator_names: list[str] | None = None, joints: dict[str, str] | None = None) -> Binding:
+    """Check and parse a raw ``[cosim]`` table; ``actuator_names`` are the model's actuators,
+    ``joints`` its joints {name: type} (rotary entries are checked against them when given)."""
     where = f"{source}: [cosim]"
     if not isinstance(table, dict):
         raise CosimError(f"{where} must be a table")
@@ -175,6 +222,25 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
         w = f"{where} actuators[{k}]"
         if not isinstance(raw, dict):
             raise CosimError(f"{w} must be a table")
+        rotary = bool(_ROTARY_KEYS & set(raw))
+        if rotary and _LINEAR_KEYS & set(raw):
+            lin, rot = sorted(_LINEAR_KEYS & set(raw)), sorted(_ROTARY_KEYS & set(raw))
+            raise CosimError(f"{w}: mixes the keys of a linear actuator ({', '.join(lin)}) and of a rotary "
+                             f"one ({', '.join(rot)}); a linear entry has actuator, stroke, rate, force "
+                             f"(stroke_parameter), a rotary one joint, angle, speed, torque")
+        if rotary:
+            name = _rotary_joint(w, raw, joints)
+            if name in seen:
+                raise CosimError(f"{w}: {name!r} is bound twice")
+            seen.add(name)
+            actuators.append(ActuatorBinding(
+                actuator=name,
+                stroke=_name(f"{w} (joint {name!r})", raw.get("angle"), "angle"),
+                rate=_name(f"{w} (joint {name!r})", raw.get("speed"), "speed"),
+                force=_name(f"{w} (joint {name!r})", raw.get("torque"), "torque"),
+                command=_name(w, raw.get("command"), "command", required=False),
+                pressures=_pressures(w, raw), equilibrium=_equilibrium(w, raw), joint=name))
+            continue
         _unknown_keys(w, raw, _ACTUATOR_KEYS)
         name = raw.get("actuator")
         if not isinstance(name, str):
@@ -188,19 +254,8 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
             raise CosimError(f"{w}: actuator {name!r} is bound twice")
         seen.add(name)
         w = f"{where} actuator {name!r}"
-        eq = None
-        if "equilibrium" in raw:
-            e = raw["equilibrium"]
-            if not isinstance(e, dict):
-                raise CosimError(f"{w}: 'equilibrium' must be a table")
-            _unknown_keys(f"{w} equilibrium", e, _EQUILIBRIUM_KEYS)
-            eq = Equilibrium(push=_name(f"{w} equilibrium", e.get("push"), "push"),
-                             pull=_name(f"{w} equilibrium", e.get("pull"), "pull", required=False),
-                             other=(_name_or_number(f"{w} equilibrium", e["other"], "other")
-                                    if "other" in e else None))
-        pressures = raw.get("pressures", [])
-        if not isinstance(pressures, list) or not all(isinstance(p, str) for p in pressures):
-            raise CosimError(f"{w}: 'pressures' must be a list of FMU output names")
+        eq = _equilibrium(w, raw)
+        pressures = _pressures(w, raw)
         actuators.append(ActuatorBinding(
             actuator=name,
             stroke=_name(w, raw.get("stroke"), "stroke"),
@@ -215,6 +270,15 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
         raise CosimError(f"{where}: 'parameters' must be a table of FMU parameter = value")
     for k, v in params.items():
         _number(f"{where} parameters", v, k)
+    # one FMU variable, one role: a name bound twice would be written (or read) by two parts
+    # of the machine at once
+    bound: dict[str, str] = {}
+    roles = [r for a in actuators for r in a.roles()] + [(k, "parameters") for k in params]
+    for variable, role in roles:
+        if variable in bound:
+            raise CosimError(f"{where}: FMU variable {variable!r} is bound twice: as {bound[variable]} "
+                             f"and as {role}")
+        bound[variable] = role
     record = table.get("record")
     if record is not None and (not isinstance(record, list) or not all(isinstance(r, str) for r in record)):
         raise CosimError(f"{where}: 'record' must be a list of FMU output names")
@@ -263,10 +327,50 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
         limits=limits, studies=studies, folder=folder)
 
 
+def _equilibrium(w: str, raw: dict) -> Equilibrium | None:
+    if "equilibrium" not in raw:
+        return None
+    e = raw["equilibrium"]
+    if not isinstance(e, dict):
+        raise CosimError(f"{w}: 'equilibrium' must be a table")
+    _unknown_keys(f"{w} equilibrium", e, _EQUILIBRIUM_KEYS)
+    return Equilibrium(push=_name(f"{w} equilibrium", e.get("push"), "push"),
+                       pull=_name(f"{w} equilibrium", e.get("pull"), "pull", required=False),
+                       other=(_name_or_number(f"{w} equilibrium", e["other"], "other")
+                              if "other" in e else None))
+
+
+def _pressures(w: str, raw: dict) -> tuple[str, ...]:
+    pressures = raw.get("pressures", [])
+    if not isinstance(pressures, list) or not all(isinstance(p, str) for p in pressures):
+        raise CosimError(f"{w}: 'pressures' must be a list of FMU output names")
+    return tuple(pressures)
+
+
+def _rotary_joint(w: str, raw: dict, joints: dict[str, str] | None) -> str:
+    """The joint of a rotary entry: present, a string, and (when the model's joints are known)
+    a revolute joint of the model."""
+    _unknown_keys(w, raw, _ROTARY_ENTRY_KEYS)
+    name = raw.get("joint")
+    if not isinstance(name, str) or not name:
+        raise CosimError(f"{w}: a rotary entry needs 'joint' (the name of a revolute joint of the model)")
+    if joints is not None:
+        if name not in joints:
+            close = difflib.get_close_matches(name, list(joints), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise CosimError(f"{w}: the model has no joint {name!r}{hint}; joints: {', '.join(joints) or 'none'}")
+        if joints[name] != "revolute":
+            revolute = [j for j, kind in joints.items() if kind == "revolute"]
+            raise CosimError(f"{w}: joint {name!r} is {joints[name]}; a rotary drive needs a revolute joint "
+                             f"(revolute joints: {', '.join(revolute) or 'none'})")
+    return name
+
+
 def binding_of(model, source: str | Path = "model") -> Binding:
     """The binding of a loaded multibody model (its ``[cosim]`` table)."""
     extra = getattr(model, "extra", None) or {}
     if "cosim" not in extra:
         raise CosimError(f"{source}: the model file has no [cosim] table binding it to an FMU")
     folder = Path(source).resolve().parent if source else None
-    return parse_binding(extra["cosim"], str(source), folder, list(model.actuator_names))
+    return parse_binding(extra["cosim"], str(source), folder, list(model.actuator_names),
+                         {j.name: j.type for j in model.joints})

@@ -127,9 +127,15 @@ class CoSimulation:
         self.binding = binding
         self.slave = slave
         self.sim = simulator if simulator is not None else Simulator(model)
-        names = list(model.actuator_names)
-        self.actuator_index = np.array([names.index(a.actuator) for a in binding.actuators], dtype=int)
-        self.closed_length = np.array([model.actuators[i].closed_length for i in self.actuator_index], float)
+        # each bound drive's position in the mechanics' drive arrays (sim.drive_forces,
+        # drive_positions, drive_rates): a cylinder's actuator index, or n_actuators + the
+        # coordinate index of a motor's revolute joint; the FMU's stroke input is
+        # position − closed length (0 for a motor: its angle)
+        self.actuator_index = np.array([model.drive_index(joint=a.joint) if a.rotary
+                                        else model.drive_index(actuator=a.actuator)
+                                        for a in binding.actuators], dtype=int)
+        self.closed_length = np.array([0.0 if a.rotary else model.actuators[i].closed_length
+                                       for a, i in zip(binding.actuators, self.actuator_index)], float)
         self.n_act = len(binding.actuators)
         self.commands = binding.command_names
         # Every name of the binding must exist in the FMU with the right causality (clear error otherwise).
@@ -204,9 +210,11 @@ class CoSimulation:
             if a.stroke_parameter:
                 params[a.stroke_parameter] = float(self.model.actuators[i].stroke)
         params.update(parameters or {})
-        L, _ = sim.actuator_lengths_rates()
+        L, _ = sim.drive_positions_rates()
         x0 = np.asarray(L)[self.actuator_index] - self.closed_length
         for a, x, i in zip(self.binding.actuators, x0, self.actuator_index):
+            if a.rotary:
+                continue   # a motor's angle has no stroke range
             stroke = float(self.model.actuators[i].stroke)
             if not (-1e-9 <= x <= stroke + 1e-9):
                 raise CosimError(f"{self.binding.source}: actuator {a.actuator!r} starts at stroke {x:.4g} m, "
@@ -214,7 +222,12 @@ class CoSimulation:
         self._x0 = x0
         solve = {}
         if equilibrium and any(a.equilibrium for a in self.binding.actuators):
-            F_static = np.asarray(sim.static_actuator_forces(z0), float)[self.actuator_index]
+            # actuators, then the motors' joints: drive_index order for the bound ones
+            motors = [a.joint for a in self.binding.actuators if a.rotary]
+            held = np.asarray(sim.static_actuator_forces(z0, joints=motors), float)
+            na_model = len(self.model.actuators)
+            F_static = np.array([held[na_model + motors.index(a.joint)] if a.rotary else held[i]
+                                 for a, i in zip(self.binding.actuators, self.actuator_index)], float)
             self.static_forces = F_static
             for j, a in enumerate(self.binding.actuators):
                 eq = a.equilibrium
@@ -320,7 +333,7 @@ class CoSimulation:
         x_in, v_in, c_in = u_in[:na], u_in[na:2 * na], u_in[2 * na:]
         out = slave.outputs
         F_out = out[:na]
-        F_applied = sim.actuator_forces  # writable view into the mechanics
+        F_applied = sim.drive_forces  # writable view into the mechanics (actuators, joint drives)
         F_mech = F_applied[act] if contiguous else np.empty(na)  # view: writes go to the mechanics
         scatter = not contiguous
         F_k = np.array(F_out)            # forces at t_k (initial: the equilibrium forces)
@@ -361,7 +374,7 @@ class CoSimulation:
         corrections = scheme.corrections
         inv_H = 1.0 / H
         step_rk4 = sim.step_rk4
-        lengths_rates = sim.actuator_lengths_rates
+        lengths_rates = sim.drive_positions_rates
         z_view, zd_view = sim.z, sim.zd
         set_inputs, do_step, get_outputs = slave.set_inputs, slave.do_step, slave.get_outputs
         set_input_derivatives = slave.set_input_derivatives if interpolate else None
@@ -370,10 +383,10 @@ class CoSimulation:
         snapshots: list[tuple[float, dict, dict]] = []
         snap_steps = sorted({min(n_steps, max(0, int(round((s - t0) / H)))) for s in snapshot_times})
 
-        live = hasattr(sim, "actuator_length") and contiguous
+        live = hasattr(sim, "drive_positions") and contiguous
         if live:
             # the mechanics' own buffers, refreshed in C by every step and set_state: no call
-            L_live, Ld_live = sim.actuator_length[act], sim.actuator_rate[act]
+            L_live, Ld_live = sim.drive_positions[act], sim.drive_rates[act]
         x_buf = np.empty(na)
 
         def kinematics():

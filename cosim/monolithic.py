@@ -193,11 +193,14 @@ class MonolithicSystem:
         self.command_names = list(self.cs.commands)
         self.command_pos = np.array([names.index(c) for c in self.command_names], int)
         self.force_names = [a.force for a in acts]
-        self.act = self.cs.actuator_index
-        self.closed = self.cs.closed_length
+        self.act = self.cs.actuator_index      # positions in the mechanics' drive arrays
+        self.closed = self.cs.closed_length    # 0 for a motor: its angle is the drive position
         self.n_act = len(acts)
         self.u = np.zeros(len(names))
-        self.forces = np.zeros(len(model.actuators))  # every actuator of the model; unbound ones stay 0
+        # every drive of the model (actuators, then one joint drive per coordinate): the
+        # cylinders' forces and the motors' torques; unbound ones stay 0
+        self.n_drives = len(model.actuators) + model.n_dof
+        self.forces = np.zeros(self.n_drives)
         self.nominal = np.array([(s.nominal or 1.0) for s, _ in self.hyd.table.states])
         self.evaluations = 0
         # pressure states (unit Pa): every one must stay in [0, relief + margin] Pa abs. The
@@ -231,11 +234,12 @@ class MonolithicSystem:
 
     # ---- one evaluation of the coupled right-hand side
     def hydraulics(self, t: float, z, zd, xh, command) -> tuple[np.ndarray, np.ndarray]:
-        """(g, F): hydraulic state rates and rod forces at mechanical state (z, ż)."""
+        """(g, F): hydraulic state rates and drive forces (rod forces, motor torques) at
+        mechanical state (z, ż)."""
         sim = self.sim
         sim.z[:] = z
         sim.zd[:] = zd
-        L, Ld = sim.actuator_lengths_rates()
+        L, Ld = sim.drive_positions_rates()
         u = self.u
         u[self.stroke_pos] = L[self.act] - self.closed
         u[self.rate_pos] = Ld[self.act]
@@ -361,7 +365,7 @@ class CompiledRK4:
         mb = _multibody_handles(sim)
         self.mb = (mb["model"], mb["settings"], mb["data"], mb["update_elements"], mb["accelerations"])
         self.z_buf, self.zd_buf = sim.z, sim.zd
-        self.act_length, self.act_rate = sim.actuator_length, sim.actuator_rate
+        self.act_length, self.act_rate = sim.drive_positions, sim.drive_rates   # actuators, then joints
         hh = _hydraulics_handles(hyd)
         self.hyd = (hh["model"], hh["derivatives"])
         self.state_offsets, self.derivative_offsets, off = hh["state_offsets"], hh["derivative_offsets"], hh["offset"]
@@ -391,7 +395,7 @@ class CompiledRK4:
         done = ctypes.c_long(0)
         z_save, zd_save = self.z_buf.copy(), self.zd_buf.copy()
         status = self.f(*self.mb, ptr(self.z_buf), ptr(self.zd_buf), ptr(self.act_length), ptr(self.act_rate),
-                        s.nd, len(s.model.actuators), *self.hyd, s.nh, ptr(self.state_offsets),
+                        s.nd, s.n_drives, *self.hyd, s.nh, ptr(self.state_offsets),
                         ptr(self.derivative_offsets), s.n_act, ptr(self.act_index), ptr(self.closed),
                         ptr(self.stroke_offsets), ptr(self.rate_offsets), ptr(self.force_offsets), nc,
                         ptr(self.command_offsets), ptr(c0), ptr(ch), ptr(c1), float(t0), float(h), int(n_steps),
