@@ -22,6 +22,8 @@ def load_machine(model=None):
         model = model_path("jib_crane")
     if isinstance(model, (str, Path)):
         path = Path(model)
+        from .limits import check_model_file
+        check_model_file(path)   # size, nesting, element counts, [cosim]: cheap, before the parse
         try:
             loaded = load_model(path)
         except ModelFileError as e:

@@ -82,12 +82,20 @@ class Zero:
         return "0 V"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Table:
-    """Piecewise-linear command from (time, value) samples; held at the end values outside."""
-    times: tuple[float, ...]
-    values: tuple[float, ...]
+    """Piecewise-linear command from (time, value) samples; held at the end values outside.
+    The samples are kept as read-only float arrays (a long table is sampled per chunk of
+    macro steps without conversion)."""
+    times: np.ndarray
+    values: np.ndarray
     source: str = "table"
+
+    def __post_init__(self):
+        for name in ("times", "values"):
+            a = np.array(getattr(self, name), dtype=float)
+            a.flags.writeable = False
+            object.__setattr__(self, name, a)
 
     def sample(self, t: np.ndarray) -> np.ndarray:
         return np.interp(t, self.times, self.values)
@@ -138,36 +146,62 @@ def zero_input() -> Commands:
 
 def read_commands_csv(path: str | Path) -> Commands:
     """Commands from a CSV file: a header ``time,<valve>,<valve>…`` (e.g. time,lift.u,tilt.u),
-    then rows of numbers with strictly increasing time in s and commands in V."""
+    then rows of numbers with strictly increasing time in s and commands in V. Read row by
+    row into float arrays (8 bytes a value); a file above cosim.limits.INPUT_CSV_MAX_BYTES
+    is refused before reading."""
+    from array import array
+
+    from .limits import check_input_file_size
+
     path = Path(path)
     try:
-        text = path.read_text()
+        size = path.stat().st_size
     except OSError as e:
         raise CosimError(f"input file {path}: cannot read it ({e.strerror})") from None
-    rows = [r for r in csv.reader(text.splitlines()) if r and any(c.strip() for c in r)]
-    if not rows:
+    if not path.is_file():
+        raise CosimError(f"input file {path}: not a regular file")
+    check_input_file_size(path, size)
+    header = None
+    columns: list = []
+    k = 0
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            reader = csv.reader(f)
+            for row in reader:
+                k = reader.line_num
+                if not row or not any(c.strip() for c in row):
+                    continue
+                if header is None:
+                    header = [c.strip().strip('"') for c in row]
+                    if not header or header[0] != "time" or len(header) < 2:
+                        raise CosimError(f"input file {path}: bad header {','.join(header)[:200]!r}; "
+                                         f"expected 'time' then one column per valve command, "
+                                         f"e.g. 'time,lift.u,tilt.u'")
+                    if len(set(header)) != len(header):
+                        raise CosimError(f"input file {path}: duplicate column in header {','.join(header)!r}")
+                    columns = [array("d") for _ in header]
+                    continue
+                if len(row) != len(header):
+                    raise CosimError(f"input file {path}, line {k}: {len(row)} values, the header has {len(header)}")
+                try:
+                    values = [float(c) for c in row]
+                except ValueError:
+                    raise CosimError(f"input file {path}, line {k}: not a number in {','.join(row)[:200]!r}") from None
+                if not all(math.isfinite(v) for v in values):
+                    raise CosimError(f"input file {path}, line {k}: values must be finite")
+                for col, v in zip(columns, values):
+                    col.append(v)
+    except UnicodeDecodeError:
+        raise CosimError(f"input file {path}, line {k + 1}: not UTF-8 text; expected a CSV of numbers") from None
+    except csv.Error as e:  # e.g. a field longer than csv.field_size_limit()
+        raise CosimError(f"input file {path}, line {k + 1}: not a readable CSV row ({e})") from None
+    except OSError as e:
+        raise CosimError(f"input file {path}: cannot read it ({e.strerror})") from None
+    if header is None:
         raise CosimError(f"input file {path}: empty; expected a header such as 'time,lift.u,tilt.u'")
-    header = [c.strip().strip('"') for c in rows[0]]
-    if not header or header[0] != "time" or len(header) < 2:
-        raise CosimError(f"input file {path}: bad header {','.join(header)!r}; "
-                         f"expected 'time' then one column per valve command, e.g. 'time,lift.u,tilt.u'")
-    if len(set(header)) != len(header):
-        raise CosimError(f"input file {path}: duplicate column in header {','.join(header)!r}")
-    data = []
-    for k, row in enumerate(rows[1:], start=2):
-        if len(row) != len(header):
-            raise CosimError(f"input file {path}, line {k}: {len(row)} values, the header has {len(header)}")
-        try:
-            values = [float(c) for c in row]
-        except ValueError:
-            raise CosimError(f"input file {path}, line {k}: not a number in {','.join(row)!r}") from None
-        if not all(math.isfinite(v) for v in values):
-            raise CosimError(f"input file {path}, line {k}: values must be finite")
-        data.append(values)
-    if len(data) < 1:
+    if len(columns[0]) < 1:
         raise CosimError(f"input file {path}: no data rows after the header")
-    arr = np.array(data)
-    t = arr[:, 0]
+    t = np.frombuffer(columns[0], dtype=float)
     bad = np.nonzero(np.diff(t) <= 0)[0]
     if bad.size:
         k = int(bad[0])
@@ -175,12 +209,12 @@ def read_commands_csv(path: str | Path) -> Commands:
                          f"(previous {t[k]:g} s); time must be strictly increasing")
     signals = {}
     for j, name in enumerate(header[1:], start=1):
-        column = arr[:, j]
+        column = np.frombuffer(columns[j], dtype=float)
         over = np.nonzero(np.abs(column) > VALVE_COMMAND_LIMIT_V)[0]
         if over.size:
             raise CosimError(f"input file {path}, line {int(over[0]) + 2}: {name} = {column[over[0]]:g} V "
                              f"is out of range (allowed: -{VALVE_COMMAND_LIMIT_V:g} … {VALVE_COMMAND_LIMIT_V:g} V)")
-        signals[name] = Table(tuple(t), tuple(column), source=path.name)
+        signals[name] = Table(t, column, source=path.name)
     return Commands(signals, description=f"CSV {path.name}")
 
 

@@ -30,11 +30,16 @@ class Progress:
         text = f"\r{self.label}[{bar}] {100 * frac:5.1f}% {done:.4g}/{self.total:.4g} {self.unit}"
         if extra:
             text += f"  {extra}"
-        self.stream.write(text + "   ")
-        self.stream.flush()
+        self._write(text + "   ")
+
+    def _write(self, text: str) -> None:
+        try:
+            self.stream.write(text)
+            self.stream.flush()
+        except (BrokenPipeError, ValueError):  # the reader went away, or the stream closed:
+            self.enabled = False               # a progress bar must not stop the run
 
     def close(self, extra: str = "") -> None:
         if self.enabled:
             self.update(self.done, extra, force=True)
-            self.stream.write("\n")
-            self.stream.flush()
+            self._write("\n")

@@ -89,7 +89,12 @@ class FmuSlave:
         self.guid = md.guid
         self.log: deque[str] = deque(maxlen=20)
         self._tmp = tempfile.mkdtemp(prefix="hydrocosim-fmu-")
-        extract(str(self.path), self._tmp)  # validation is fmu-build --validate's job, not the master's
+        try:
+            extract(str(self.path), self._tmp)  # validation is fmu-build --validate's job, not the master's
+        except Exception as e:  # a bad zip, a full disk
+            self.close()
+            raise CosimError(f"FMU {self.path}: cannot unpack it ({e})") from None
+        self._check_binary(md.coSimulation.modelIdentifier)
 
         def logger(env, instance, status, category, message):
             self.log.append(f"[{_STATUS.get(status, status)}] {(message or b'').decode(errors='replace')}")
@@ -101,8 +106,12 @@ class FmuSlave:
         callbacks.allocateMemory = defaultCallbacks.allocateMemory  # libc calloc/free
         callbacks.freeMemory = defaultCallbacks.freeMemory
         self._callbacks = callbacks
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._tmp,
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
+        try:
+            self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._tmp,
+                                 modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
+        except Exception as e:  # the binary does not load (wrong architecture, missing library)
+            self.close()
+            raise CosimError(f"FMU {self.path}: cannot load its binary for this platform ({e})") from None
         try:
             self.fmu.instantiate(callbacks=callbacks, loggingOn=False)
         except Exception as e:
@@ -121,6 +130,19 @@ class FmuSlave:
         self.outputs = np.zeros(0)
         self.input_names: list[str] = []
         self.output_names: list[str] = []
+
+    def _check_binary(self, identifier: str) -> None:
+        """One message naming the FMU and the platforms it has when it has no binary for this one."""
+        from fmpy import platform, sharedLibraryExtension
+
+        binaries = Path(self._tmp) / "binaries"
+        if (binaries / platform / (identifier + sharedLibraryExtension)).is_file():
+            return
+        have = sorted(p.name for p in binaries.iterdir() if p.is_dir()) if binaries.is_dir() else []
+        self.close()
+        raise CosimError(f"FMU {self.path}: no binary for this platform ({platform}: binaries/{platform}/"
+                         f"{identifier}{sharedLibraryExtension} is missing); it has "
+                         f"{', '.join(have) if have else 'no binaries'}")
 
     # ---- names ------------------------------------------------------------
     def variable(self, name: str, causality: tuple[str, ...] | None = None, role: str = "variable"):

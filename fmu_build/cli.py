@@ -129,6 +129,25 @@ def _validate(paths: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Output piped into a reader that stops early (``| head``) ends quietly with 141."""
+    try:
+        try:
+            return _main(argv)
+        finally:
+            sys.stdout.flush()   # a closed pipe shows here (also after --help), not at interpreter exit
+    except BrokenPipeError:
+        import os
+        try:  # stdout to /dev/null: the interpreter's final flush then raises nothing
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            for stream in (sys.stdout, sys.stderr):
+                os.dup2(devnull, stream.fileno())
+            os.close(devnull)
+        except (OSError, ValueError):
+            pass
+        return 141
+
+
+def _main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     try:
