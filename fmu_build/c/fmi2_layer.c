@@ -23,10 +23,18 @@
  *
  * Errors: a refused call (wrong state, bad argument) returns fmi2Error and
  * leaves the instance as it was. A failure inside the model (model_* returned
- * non-zero) puts the instance into the error state, from which only getters,
- * fmi2SetFMUstate, fmi2Reset and fmi2FreeInstance are accepted (FMI 2.0.4
- * section 2.1.3). */
+ * non-zero, or left a NaN or inf in any value it computes) puts the instance
+ * into the error state, from which only getters, fmi2SetFMUstate,
+ * fmi2(De)SerializeFMUstate, fmi2Reset and fmi2FreeInstance are accepted
+ * (FMI 2.0.4 section 2.1.3 and the state tables of 3.2.3 and 4.2.4).
+ *
+ * No value leaves with fmi2OK unless it is finite: the model's results are
+ * checked after every model call, getters refuse NaN/inf left by a failure,
+ * and a restored or deserialized FMU state is checked like start values (one
+ * legal FMI state, finite times, parameters and inputs within their ranges,
+ * everything finite) before it is accepted. */
 #include <float.h>
+#include <limits.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -99,7 +107,7 @@ static const struct { const char *name; unsigned states; unsigned interfaces; } 
     [CALL_GET_OUTPUT_DERIVATIVES] = {"fmi2GetRealOutputDerivatives", ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR, IF_CS},
     [CALL_DO_STEP] = {"fmi2DoStep", ST_STEP_COMPLETE, IF_CS},
     [CALL_CANCEL_STEP] = {"fmi2CancelStep", 0u, IF_CS},
-    [CALL_GET_STATUS] = {"fmi2Get*Status", ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR, IF_CS},
+    [CALL_GET_STATUS] = {"fmi2Get*Status", ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED, IF_CS},
 };
 
 /* ---- Log categories, declared in modelDescription.xml -------------------- */
@@ -154,8 +162,9 @@ static unsigned long long fnv1a(const void *data, size_t size) {
     return hash;
 }
 
-/* FMI states an instance of each interface can be in (for states restored from elsewhere). */
-#define ST_CS_STATES (ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
+/* FMI states an instance of each interface can be in, so the only ones a state
+ * restored from elsewhere may carry (stepFailed is never entered: no fmi2Discard). */
+#define ST_CS_STATES (ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR)
 #define ST_ME_STATES (ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS_TIME | ST_TERMINATED | ST_ERROR)
 
 /* ---- Logging -------------------------------------------------------------- */
@@ -232,6 +241,68 @@ static fmi2Status model_failed(Instance *inst, const char *function, const char 
     return fmi2Error;
 }
 
+/* ---- No non-finite value leaves the FMU with fmi2OK ------------------------
+ * Every value the model computes is checked after each model call that
+ * produces values (update_values, fmi2ExitInitializationMode, fmi2DoStep):
+ * every variable of model_variables[], every state and derivative, every
+ * input-derivative field. A NaN or inf there is a model failure. */
+
+static double field_value(const ModelData *m, size_t offset) {
+    return *(const double *)((const char *)m + offset);
+}
+
+/* The first non-finite value of m: writes its name and value, returns 1; 0 if all are finite. */
+static int find_non_finite(const ModelData *m, char *name, size_t size, double *value) {
+    for (unsigned int vr = 0; vr < MODEL_N_VARIABLES; vr++) {
+        double x = field_value(m, model_variables[vr].offset);
+        if (!isfinite(x)) {
+            snprintf(name, size, "%s", model_variables[vr].name);
+            *value = x;
+            return 1;
+        }
+    }
+#if MODEL_N_STATES > 0
+    for (int i = 0; i < MODEL_N_STATES; i++) {
+        double x = field_value(m, model_state_offsets[i]), dx = field_value(m, model_derivative_offsets[i]);
+        if (!isfinite(x) || !isfinite(dx)) {
+            snprintf(name, size, "%s %d", isfinite(x) ? "the derivative of continuous state" : "continuous state", i);
+            *value = isfinite(x) ? dx : x;
+            return 1;
+        }
+    }
+#endif
+#if MODEL_N_INPUT_DERIVATIVES > 0
+    for (int k = 0; k < MODEL_N_INPUT_DERIVATIVES; k++) {
+        double x = field_value(m, model_input_derivatives[k].offset);
+        if (!isfinite(x)) {
+            snprintf(name, size, "d(%s)/dt", model_variables[model_input_derivatives[k].vr].name);
+            *value = x;
+            return 1;
+        }
+    }
+#endif
+    return 0;
+}
+
+/* After a model call that succeeded: a non-finite value is a model failure. */
+static fmi2Status check_computed_values(Instance *inst, const char *function) {
+    char name[256], msg[512];
+    double value;
+    if (!find_non_finite(&inst->sim.model, name, sizeof name, &value)) return fmi2OK;
+    snprintf(msg, sizeof msg, "the model computed %s = %g, not a finite number", name, value);
+    return model_failed(inst, function, msg);
+}
+
+/* A getter about to hand out value x of `what`: never a non-finite number
+ * with fmi2OK (in the error state the model's last values may be NaN or inf). */
+static int deliverable(Instance *inst, const char *function, const char *what, double x) {
+    if (isfinite(x)) return 1;
+    LOG_ERROR_MSG(inst, "%s: %s is %g, not a finite number (instance in state %s)", function, what, x,
+                  state_name(inst->sim.fmi_state));
+    if (!(inst->sim.fmi_state & ST_ERROR)) inst->sim.fmi_state = ST_ERROR; /* cannot happen: values are checked */
+    return 0;
+}
+
 /* Bring outputs (and ME derivatives) up to date with inputs, parameters, states and time. */
 static fmi2Status update_values(Instance *inst, const char *function) {
     char msg[512] = "";
@@ -244,6 +315,7 @@ static fmi2Status update_values(Instance *inst, const char *function) {
     rc = inst->sim.fmi_state == ST_INITIALIZATION ? model_initialize(&inst->sim.model, inst->sim.time, msg, sizeof msg) : 0;
     if (!rc) rc = model_derivatives(&inst->sim.model, inst->sim.time, msg, sizeof msg);
     if (rc) return model_failed(inst, function, msg);
+    if (check_computed_values(inst, function) != fmi2OK) return fmi2Error;
     inst->sim.values_stale = 0;
     return fmi2OK;
 }
@@ -354,8 +426,8 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
         LOG_ERROR_MSG(inst, "fmi2SetupExperiment: startTime %g is not finite", startTime);
         return fmi2Error;
     }
-    if (stopTimeDefined && !(stopTime >= startTime)) {
-        LOG_ERROR_MSG(inst, "fmi2SetupExperiment: stopTime %.17g must be >= startTime %.17g", stopTime, startTime);
+    if (stopTimeDefined && !(stopTime >= startTime && isfinite(stopTime))) {
+        LOG_ERROR_MSG(inst, "fmi2SetupExperiment: stopTime %.17g must be finite and >= startTime %.17g", stopTime, startTime);
         return fmi2Error;
     }
     inst->sim.start_time = inst->sim.time = inst->sim.step_origin = startTime;
@@ -384,6 +456,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     if (model_initialize(&inst->sim.model, inst->sim.time, msg, sizeof msg) ||
         model_derivatives(&inst->sim.model, inst->sim.time, msg, sizeof msg))
         return model_failed(inst, "fmi2ExitInitializationMode", msg);
+    if (check_computed_values(inst, "fmi2ExitInitializationMode") != fmi2OK) return fmi2Error;
     inst->sim.values_stale = 0;
     inst->sim.fmi_state = inst->interface_type == fmi2CoSimulation ? ST_STEP_COMPLETE : ST_EVENT;
     log_message(inst, fmi2OK, LOG_EVENTS, "initialized at t = %.17g", inst->sim.time);
@@ -543,6 +616,8 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     fmi2Status status = prepare_get(inst, "fmi2GetReal", vr, nvr, value, MODEL_REAL);
     if (status != fmi2OK) return status;
     for (size_t i = 0; i < nvr; i++) value[i] = *model_value_ptr(&inst->sim.model, vr[i]);
+    for (size_t i = 0; i < nvr; i++)
+        if (!deliverable(inst, "fmi2GetReal", model_variables[vr[i]].name, value[i])) return fmi2Error;
     return fmi2OK;
 }
 
@@ -550,7 +625,15 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     Instance *inst = (Instance *)c;
     fmi2Status status = prepare_get(inst, "fmi2GetInteger", vr, nvr, value, MODEL_INTEGER);
     if (status != fmi2OK) return status;
-    for (size_t i = 0; i < nvr; i++) value[i] = (fmi2Integer)*model_value_ptr(&inst->sim.model, vr[i]);
+    for (size_t i = 0; i < nvr; i++) {
+        double x = *model_value_ptr(&inst->sim.model, vr[i]);
+        if (!deliverable(inst, "fmi2GetInteger", model_variables[vr[i]].name, x)) return fmi2Error;
+        if (!(x >= (double)INT_MIN && x <= (double)INT_MAX)) {
+            LOG_ERROR_MSG(inst, "fmi2GetInteger: %s = %g is outside the range of fmi2Integer", model_variables[vr[i]].name, x);
+            return fmi2Error;
+        }
+        value[i] = (fmi2Integer)x;
+    }
     return fmi2OK;
 }
 
@@ -558,7 +641,11 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     Instance *inst = (Instance *)c;
     fmi2Status status = prepare_get(inst, "fmi2GetBoolean", vr, nvr, value, MODEL_BOOLEAN);
     if (status != fmi2OK) return status;
-    for (size_t i = 0; i < nvr; i++) value[i] = *model_value_ptr(&inst->sim.model, vr[i]) != 0.0 ? fmi2True : fmi2False;
+    for (size_t i = 0; i < nvr; i++) {
+        double x = *model_value_ptr(&inst->sim.model, vr[i]);
+        if (!deliverable(inst, "fmi2GetBoolean", model_variables[vr[i]].name, x)) return fmi2Error;
+        value[i] = x != 0.0 ? fmi2True : fmi2False;
+    }
     return fmi2OK;
 }
 
@@ -573,6 +660,74 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 }
 
 /* ---- FMU state: a copy of SimulationState ---------------------------------- */
+
+/* A state handed in by the importer (fmi2SetFMUstate) or read from bytes
+ * (fmi2DeSerializeFMUstate) is checked as start values are before it becomes
+ * the instance: one FMI state this interface can be in, finite times on the
+ * t0 + n*h grid, every parameter and input finite and within its table range
+ * (Integer whole, Boolean 0 or 1), every other value finite. Returns 1 if it
+ * may be restored; otherwise logs the first problem and returns 0. */
+static int check_restored_state(Instance *inst, const char *function, const SimulationState *s) {
+    const int cs = inst->interface_type == fmi2CoSimulation;
+    const unsigned int possible = cs ? ST_CS_STATES : ST_ME_STATES;
+    const double times[5] = {s->time, s->start_time, s->stop_time, s->step_origin, s->step_size};
+    static const char *const time_names[5] = {"time", "startTime", "stopTime", "step origin", "step size"};
+    char name[256];
+    double bad;
+    if (s->fmi_state == 0 || (s->fmi_state & (s->fmi_state - 1)) || !(s->fmi_state & possible)) {
+        LOG_ERROR_MSG(inst, "%s: the state was saved in FMI state %s (0x%x), which a %s instance cannot be in",
+                      function, state_name(s->fmi_state), s->fmi_state, cs ? "Co-Simulation" : "Model Exchange");
+        return 0;
+    }
+    for (int k = 0; k < 5; k++) {
+        if (!isfinite(times[k])) {
+            LOG_ERROR_MSG(inst, "%s: the state's %s is %g, not a finite number", function, time_names[k], times[k]);
+            return 0;
+        }
+    }
+    if ((s->stop_time_defined != 0 && s->stop_time_defined != 1) || (s->values_stale != 0 && s->values_stale != 1) ||
+        (s->stop_time_defined && !(s->stop_time >= s->start_time)) || !(s->step_size >= 0.0)) {
+        LOG_ERROR_MSG(inst, "%s: the state's experiment settings are inconsistent (stopTime defined %d, stopTime %.17g, "
+                      "startTime %.17g, step size %.17g)", function, s->stop_time_defined, s->stop_time, s->start_time,
+                      s->step_size);
+        return 0;
+    }
+    if (cs) { /* Co-Simulation time only moves on the grid t0 + n*h of fmi2DoStep */
+        double grid = s->step_origin + (double)s->steps_since_origin * s->step_size;
+        if ((s->step_size == 0.0 && s->steps_since_origin != 0) ||
+            !(fabs(grid - s->time) <= 16.0 * DBL_EPSILON * (fabs(s->time) + fabs(s->step_origin)))) {
+            LOG_ERROR_MSG(inst, "%s: the state's time %.17g is not its step origin %.17g + %llu steps of %.17g s",
+                          function, s->time, s->step_origin, s->steps_since_origin, s->step_size);
+            return 0;
+        }
+    }
+    for (unsigned int vr = 0; vr < MODEL_N_VARIABLES; vr++) {
+        const ModelVariable *v = &model_variables[vr];
+        double x = field_value(&s->model, v->offset);
+        int settable = v->causality == MODEL_PARAMETER || v->causality == MODEL_INPUT;
+        if (!isfinite(x)) {
+            LOG_ERROR_MSG(inst, "%s: the state holds %s = %g, refused: not a finite number (allowed: %g ... %g)",
+                          function, v->name, x, settable ? v->min : -HUGE_VAL, settable ? v->max : HUGE_VAL);
+            return 0;
+        }
+        if (settable && (x < v->min || x > v->max)) {
+            LOG_ERROR_MSG(inst, "%s: the state holds %s = %.17g, refused: out of range (allowed: %g ... %g)",
+                          function, v->name, x, v->min, v->max);
+            return 0;
+        }
+        if ((v->type == MODEL_INTEGER && !(x == floor(x) && x >= (double)INT_MIN && x <= (double)INT_MAX)) ||
+            (v->type == MODEL_BOOLEAN && x != 0.0 && x != 1.0)) {
+            LOG_ERROR_MSG(inst, "%s: the state holds %s = %.17g, refused: not a%s value", function, v->name, x,
+                          v->type == MODEL_INTEGER ? " whole fmi2Integer" : "n fmi2Boolean (0 or 1)");
+            return 0;
+        }
+    }
+    if (find_non_finite(&s->model, name, sizeof name, &bad)) {
+        LOG_ERROR_MSG(inst, "%s: the state holds %s = %g, refused: not a finite number", function, name, bad);
+        return 0;
+    }
+    return 1;
+}
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     Instance *inst = (Instance *)c;
@@ -594,19 +749,19 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     Instance *inst = (Instance *)c;
     if (!call_allowed(inst, CALL_SET_FMU_STATE)) return fmi2Error;
     if (null_argument(inst, "fmi2SetFMUstate", "FMUstate", FMUstate)) return fmi2Error;
-    {
-        unsigned int saved = ((const SimulationState *)FMUstate)->fmi_state;
-        unsigned int possible = inst->interface_type == fmi2CoSimulation ? ST_CS_STATES : ST_ME_STATES;
-        if (!(saved & possible)) {
-            LOG_ERROR_MSG(inst, "fmi2SetFMUstate: the state was saved in FMI state %s, which a %s instance cannot be in",
-                          state_name(saved), inst->interface_type == fmi2CoSimulation ? "Co-Simulation" : "Model Exchange");
-            return fmi2Error;
-        }
-    }
+    if (!check_restored_state(inst, "fmi2SetFMUstate", (const SimulationState *)FMUstate)) return fmi2Error;
+    /* A state saved in the error state restores the error state: FMI 2.0.4
+     * 2.1.3 restarts only from a state saved "in non-erroneous state", so after
+     * it only getters, fmi2SetFMUstate of another state, fmi2Reset and
+     * fmi2FreeInstance are accepted, as after the failure itself. */
     inst->sim = *(const SimulationState *)FMUstate;
+    sync_time_variable(inst);
     log_message(inst, fmi2OK, LOG_EVENTS, "FMU state restored: t = %.17g, state %s", inst->sim.time,
                 state_name(inst->sim.fmi_state));
-    return fmi2OK;
+    if (inst->sim.fmi_state == ST_ERROR)
+        log_message(inst, fmi2Warning, LOG_WARNING, "fmi2SetFMUstate: the state was saved in the error state, so the "
+                    "instance is in the error state again (restart from a state saved before the failure, or fmi2Reset)");
+    return inst->sim.fmi_state == ST_ERROR ? fmi2Warning : fmi2OK;
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
@@ -679,6 +834,11 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     if (fnv1a(serializedState + sizeof header, sizeof(SimulationState)) != header.checksum) {
         LOG_ERROR_MSG(inst, "fmi2DeSerializeFMUstate: checksum mismatch: the serialized state is damaged");
         return fmi2Error;
+    }
+    {
+        SimulationState restored; /* aligned copy: the bytes may sit anywhere */
+        memcpy(&restored, serializedState + sizeof header, sizeof restored);
+        if (!check_restored_state(inst, "fmi2DeSerializeFMUstate", &restored)) return fmi2Error;
     }
     copy = (SimulationState *)*FMUstate;
     if (!copy) copy = (SimulationState *)inst->callbacks.allocateMemory(1, sizeof *copy);
@@ -792,8 +952,10 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
     status = update_values(inst, "fmi2GetDerivatives");
     if (status != fmi2OK) return status;
 #if MODEL_N_STATES > 0
-    for (size_t i = 0; i < nx; i++)
-        derivatives[i] = *(const double *)((const char *)&inst->sim.model + model_derivative_offsets[i]);
+    for (size_t i = 0; i < nx; i++) {
+        derivatives[i] = field_value(&inst->sim.model, model_derivative_offsets[i]);
+        if (!deliverable(inst, "fmi2GetDerivatives", "a derivative", derivatives[i])) return fmi2Error;
+    }
 #endif
     return fmi2OK;
 }
@@ -816,8 +978,10 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
     status = update_values(inst, "fmi2GetContinuousStates"); /* in initialization mode the states come from the parameters */
     if (status != fmi2OK) return status;
 #if MODEL_N_STATES > 0
-    for (size_t i = 0; i < nx; i++)
-        x[i] = *(const double *)((const char *)&inst->sim.model + model_state_offsets[i]);
+    for (size_t i = 0; i < nx; i++) {
+        x[i] = field_value(&inst->sim.model, model_state_offsets[i]);
+        if (!deliverable(inst, "fmi2GetContinuousStates", "a continuous state", x[i])) return fmi2Error;
+    }
 #endif
     return fmi2OK;
 }
@@ -913,7 +1077,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     Instance *inst = (Instance *)c;
     SimulationState *sim;
     char msg[512] = "";
-    double tolerance, t_end;
+    double tolerance, t_end, t_new;
+    int same_h;
     (void)noSetFMUStatePriorToCurrentCommunicationPoint;
     if (!call_allowed(inst, CALL_DO_STEP)) return fmi2Error;
     sim = &inst->sim;
@@ -934,18 +1099,27 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
         LOG_ERROR_MSG(inst, "fmi2DoStep: step to t = %.17g would pass stopTime %.17g", t_end, sim->stop_time);
         return fmi2Error;
     }
+    /* t = t0 + n*h, restarting the count whenever h changes, so that time
+     * does not drift by accumulated rounding; the new time must be a finite
+     * double beyond the current one (checked before the model runs). */
+    same_h = communicationStepSize == sim->step_size && sim->steps_since_origin < ULLONG_MAX;
+    t_new = same_h ? sim->step_origin + (double)(sim->steps_since_origin + 1) * sim->step_size : t_end;
+    if (!isfinite(t_end) || !isfinite(t_new) || !(t_new > sim->time)) {
+        LOG_ERROR_MSG(inst, "fmi2DoStep: a step of %.17g s from t = %.17g ends at t = %.17g: "
+                      "not a finite time after the current one", communicationStepSize, sim->time, t_new);
+        return fmi2Error;
+    }
     if (model_do_step(&sim->model, sim->time, communicationStepSize, msg, sizeof msg))
         return model_failed(inst, "fmi2DoStep", msg);
-    /* t = t0 + n*h, restarting the count whenever h changes, so that time
-     * does not drift by accumulated rounding. */
-    if (communicationStepSize == sim->step_size) {
+    if (check_computed_values(inst, "fmi2DoStep") != fmi2OK) return fmi2Error;
+    if (same_h) {
         sim->steps_since_origin++;
     } else {
         sim->step_origin = sim->time;
         sim->step_size = communicationStepSize;
         sim->steps_since_origin = 1;
     }
-    sim->time = sim->step_origin + (double)sim->steps_since_origin * sim->step_size;
+    sim->time = t_new;
     sim->values_stale = 0;
     sync_time_variable(inst);
     return fmi2OK;
@@ -961,7 +1135,7 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
     Instance *inst = (Instance *)c;
     if (!call_allowed(inst, CALL_GET_STATUS)) return fmi2Error;
     if (s == fmi2DoStepStatus && value) {
-        *value = inst->sim.fmi_state == ST_ERROR ? fmi2Error : fmi2OK; /* steps are never asynchronous */
+        *value = fmi2OK; /* steps are never asynchronous; not callable in the error state */
         return fmi2OK;
     }
     LOG_ERROR_MSG(inst, "fmi2GetStatus: status kind %d not provided", (int)s);
@@ -972,6 +1146,8 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     Instance *inst = (Instance *)c;
     if (!call_allowed(inst, CALL_GET_STATUS)) return fmi2Error;
     if (s == fmi2LastSuccessfulTime && value) {
+        /* the end of the last completed step: fmi2DoStep only moves time to a finite value */
+        if (!deliverable(inst, "fmi2GetRealStatus", "fmi2LastSuccessfulTime", inst->sim.time)) return fmi2Error;
         *value = inst->sim.time;
         return fmi2OK;
     }
