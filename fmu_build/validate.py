@@ -1,6 +1,9 @@
 """Check a built FMU: fmpy's validation plus what fmpy does not check.
 
 Own checks (each problem is one line naming the file or symbol):
+- every archive member has a relative path without ``..``: an absolute or
+  escaping name would be written outside the importer's folder (fmpy refuses
+  to extract such an FMU);
 - every modelIdentifier has binaries/linux64/<id>.so;
 - the binary carries the GUID of modelDescription.xml (built together);
 - the binary exports only fmi2* symbols, all the FMI 2.0 functions, and needs
@@ -86,6 +89,23 @@ def _check_binary(name: str, data: bytes, guid: str, interfaces: set[str]) -> li
     if guid.encode() not in data:
         problems.append(f"{name} does not contain the GUID {guid} of modelDescription.xml: "
                         "binary and modelDescription come from different builds")
+    return problems
+
+
+_DRIVE = re.compile(r"^[A-Za-z]:")
+
+
+def check_member_names(names: list[str]) -> list[str]:
+    """Problems with archive member names: absolute paths and ``..`` components (zip slip)."""
+    problems = []
+    for name in names:
+        parts = name.replace("\\", "/").split("/")
+        if name.startswith(("/", "\\")) or _DRIVE.match(name):
+            problems.append(f"archive member {name!r} has an absolute path: an FMU's members must be relative "
+                            "to its root (importers refuse to extract it or write outside their folder)")
+        elif ".." in parts:
+            problems.append(f"archive member {name!r} has a '..' component: it would be extracted outside "
+                            "the FMU's folder")
     return problems
 
 
@@ -182,6 +202,11 @@ def validate_fmu(path: str | Path, smoke_test: bool = True) -> list[str]:
         archive = zipfile.ZipFile(path)
     except zipfile.BadZipFile:
         return [f"{path}: not a ZIP archive, so not an FMU"]
+    with archive:
+        problems = check_member_names([info.filename for info in archive.infolist()])
+    if problems:  # before anything extracts it
+        return problems
+    archive = zipfile.ZipFile(path)
     problems = [f"fmpy: {p}" for p in fmpy_validate(str(path))]
     if problems:
         return problems
