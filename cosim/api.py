@@ -2,7 +2,10 @@
 from __future__ import annotations
 
 import sys
+from contextlib import nullcontext
 from pathlib import Path
+
+import numpy as np
 
 from .binding import Binding, binding_of
 from .errors import CosimError, RunInterrupted
@@ -10,7 +13,9 @@ from .fmu_cache import ensure_fmu
 from .inputs import Commands, read_commands_csv, step_input
 from .master import DEFAULT_SCHEME, CoSimulation, RunResult, Scheme, format_summary, write_summary
 from .progress import Progress
-from .results import ResultsWriter
+from .results import OutputFolder, ResultsWriter, deferred_interrupt
+
+MEMORY_ROWS = 20_000   # rows a run writing results.csv keeps in memory (decimated beyond; module text)
 
 
 def load_machine(model=None):
@@ -83,7 +88,12 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
         binding's step input. duration, macro_step in s (defaults from the binding).
     scheme: Scheme or text 'COUPLING[/FORCES][+CORRECTIONS]'.
     parameters: FMU parameters set at start (after the binding's).
-    output_dir: if given, results.csv (written incrementally), summary.json and PNG plots.
+    output_dir: if given, results.csv (written incrementally), summary.json and PNG plots,
+        written into a hidden sibling folder and moved into place when the run ends
+        (finished, diverged or interrupted), replacing a previous run's folder whole; a
+        second run into the same folder meanwhile is refused. Every row goes to the file;
+        the RunResult then keeps at most MEMORY_ROWS rows (every n-th, summary peaks exact)
+        — read the file (cosim.results.read_results) for all of them.
     progress: progress bar on stderr (default: when stderr is a terminal).
     Returns a RunResult (columns, data, summary; .error holds a DivergenceError if the
     run stopped early — its rows up to then are kept). Ctrl-C raises RunInterrupted (a
@@ -100,26 +110,43 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
     if macro_step > duration:
         raise CosimError(f"macro step {macro_step:g} s is larger than the run ({duration:g} s); "
                          f"allowed: 0 < macro step ≤ duration")
+    if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
+        raise CosimError(f"record every {record_every!r} macro steps (--record-every): must be a whole number ≥ 1")
     scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
+    # everything about the input is checked before the output folder is touched
+    commands.sample(list(binding.command_names), np.zeros(1))   # valve names (one message)
+    folder = OutputFolder(output_dir, log=log) if output_dir is not None else None
+    if folder is not None:
+        folder.check()
+    with folder if folder is not None else nullcontext():
+        return _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset,
+                    parameters, folder, plots, progress, record_every, z0, equilibrium, fmu_values, log)
+
+
+def _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset, parameters,
+         folder, plots, progress, record_every, z0, equilibrium, fmu_values, log) -> RunResult:
+    """run_cosim after its checks; ``folder`` (an open OutputFolder or None) is where the run
+    writes, moved into place at the end (also when it diverged or was interrupted)."""
     fmu_path = resolve_fmu(binding, fmu, preset, fmu_values, log=log)
     from .slave import FmuSlave
 
     slave = FmuSlave(fmu_path)
     writer = None
     interrupted = None
+    work = folder.path if folder is not None else None
     try:
         cs = CoSimulation(model, binding, slave)
         cs.start(z0=z0, parameters=parameters, equilibrium=equilibrium)
-        out = Path(output_dir) if output_dir is not None else None
-        if out is not None:
-            out.mkdir(parents=True, exist_ok=True)
-            writer = ResultsWriter(out / "results.csv", cs.columns())
+        if work is not None:
+            writer = ResultsWriter(work / "results.csv", cs.columns())
+            folder.started = True
         show = sys.stderr.isatty() if progress is None else bool(progress)
         bar = Progress(duration, label="cosim ", enabled=show)
-        snaps = tuple(duration * f for f in (0.0, 0.25, 0.5, 0.75, 1.0)) if plots and out is not None else ()
+        snaps = tuple(duration * f for f in (0.0, 0.25, 0.5, 0.75, 1.0)) if plots and work is not None else ()
         try:
             result = cs.run(commands, duration, macro_step, scheme, writer=writer, progress=bar,
-                            record_every=record_every, snapshot_times=snaps)
+                            record_every=record_every, snapshot_times=snaps,
+                            memory_rows=MEMORY_ROWS if writer is not None else None)
         except RunInterrupted as stop:   # Ctrl-C: write what was computed, then stop the caller
             result, interrupted = stop.result, stop
         finally:
@@ -129,14 +156,26 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
             writer.close()
         slave.close()
     result.summary["model"] = str(model_file)
-    result.output_dir = out
-    if out is not None:
-        result.files["results"] = out / "results.csv"
-        write_summary(out / "summary.json", result.summary)
-        result.files["summary"] = out / "summary.json"
-        if plots and result.data.shape[0] > 1:
-            from .plots import plot_run
-            result.files.update(plot_run(result, model, binding, out))
+    if work is not None:
+        # summary and plots complete the folder; a Ctrl-C now waits for them (a second one
+        # skips the plots), then the folder moves into place as one consistent run
+        with deferred_interrupt() as late:
+            write_summary(work / "summary.json", result.summary)
+            files = {"results": work / "results.csv", "summary": work / "summary.json"}
+            if plots and result.data.shape[0] > 1:
+                from .plots import plot_run
+                try:
+                    files.update(plot_run(result, model, binding, work))
+                except KeyboardInterrupt:
+                    result.summary["plots"] = "not written: interrupted"
+                    write_summary(work / "summary.json", result.summary)
+                    if interrupted is None:
+                        interrupted = RunInterrupted(result)
+            final = folder.commit()
+        if late.interrupted and interrupted is None and log:
+            log("cosim: Ctrl-C came after the run had finished; its results are complete")
+        result.output_dir = final
+        result.files = {k: final / p.relative_to(work) for k, p in files.items()}
     if interrupted is not None:
         raise interrupted
     return result

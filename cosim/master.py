@@ -53,7 +53,9 @@ from .errors import CosimError, DivergenceError, RunInterrupted
 from .multibody import SimulationError
 from .inputs import Commands
 from .progress import Progress
-from .results import ResultsWriter
+from .results import ResultsWriter, RowKeeper
+
+CHUNK_STEPS = 8192   # macro steps whose times and commands are sampled at once (run)
 
 COUPLINGS = ("jacobi", "gauss-seidel")
 FORCE_RULES = ("hold", "extrapolate")
@@ -300,7 +302,11 @@ class CoSimulation:
     def run(self, commands: Commands, duration: float, macro_step: float, scheme: Scheme = DEFAULT_SCHEME,
             writer: ResultsWriter | None = None, progress: Progress | None = None,
             block_steps: int = 200, keep_in_memory: bool = True, record_every: int = 1,
-            snapshot_times: tuple[float, ...] = ()) -> RunResult:
+            snapshot_times: tuple[float, ...] = (), memory_rows: int | None = None) -> RunResult:
+        """Run for ``duration`` s at macro step H. Every recorded row goes to ``writer``;
+        in memory (the RunResult) stay all rows, or with ``memory_rows`` at most that many
+        (every n-th: cosim.results.RowKeeper; the summary's peaks stay exact). The times
+        and commands are made per chunk of CHUNK_STEPS steps: memory is flat in the run length."""
         H = float(macro_step)
         duration = float(duration)
         if not (math.isfinite(H) and H > 0):
@@ -320,8 +326,19 @@ class CoSimulation:
         if abs(n_steps * H - duration) > 1e-9 * duration:
             n_steps = int(math.ceil(duration / H - 1e-9))
         t0 = float(self.sim.t)
-        times = t0 + H * np.arange(n_steps + 1)
-        cmd = commands.sample(self.commands, times) if self.commands else np.zeros((n_steps + 1, 0))
+        names = self.commands
+
+        def time_at(k):  # the time of macro step k, equal to (t0 + H * np.arange(...))[k]
+            return float(t0 + H * np.float64(k))
+
+        def command_chunk(k):
+            """(times, commands) of the steps k … k + CHUNK_STEPS (one more than the loop uses,
+            for the row recorded after the last step of the chunk)."""
+            t = t0 + H * np.arange(k, min(k + CHUNK_STEPS, n_steps) + 1)
+            return t, (commands.sample(names, t) if names else np.zeros((t.size, 0)))
+
+        times, cmd = command_chunk(0)
+        c0, c_next = 0, CHUNK_STEPS
 
         sim, slave = self.sim, self.slave
         na = self.n_act
@@ -367,7 +384,7 @@ class CoSimulation:
         block_steps = max(1, min(block_steps, int(0.2 / (H * record_every))))
         block = np.empty((block_steps, nc))
         block_k = np.zeros(block_steps, dtype=np.intp)  # macro-step index of each row
-        kept = [] if keep_in_memory else None
+        kept = RowKeeper(nc, memory_rows) if keep_in_memory else None
         p_min, p_max = self.pressure_limits()
         hold = scheme.forces == "hold"
         gauss_seidel = scheme.coupling == "gauss-seidel"
@@ -415,9 +432,12 @@ class CoSimulation:
             row[o_F:o_c] = out[:o_c - o_F]
 
         def finish(n):
+            # times and commands of the block's rows (a block may span command chunks)
             ks = block_k[:n]
-            block[:n, 0] = times[ks]
-            block[:n, o_c:] = cmd[ks]
+            t_rows = t0 + H * ks
+            block[:n, 0] = t_rows
+            if names:
+                block[:n, o_c:] = commands.sample(names, t_rows)
 
         t_list = times.tolist()
         interrupted = False
@@ -432,9 +452,13 @@ class CoSimulation:
             if 0 in snap_steps:
                 snapshots.append((t0, sim.marker_positions(), sim.body_poses()))
             for k in range(n_steps):
-                t = t_list[k]
+                if k >= c_next:
+                    times, cmd = command_chunk(k)
+                    t_list = times.tolist()
+                    c0, c_next = k, k + CHUNK_STEPS
+                t = t_list[k - c0]
                 x_in[:] = x
-                c_in[:] = cmd[k]
+                c_in[:] = cmd[k - c0]
                 if corrections:
                     x_k[:] = x
                     z_save[:] = z_view
@@ -514,9 +538,10 @@ class CoSimulation:
                             break
                         if progress:
                             wall = time.perf_counter() - wall0
-                            progress.update(times[k_done] - t0, f"{(times[k_done] - t0) / max(wall, 1e-9):.0f}× real time")
+                            done = time_at(k_done) - t0
+                            progress.update(done, f"{done / max(wall, 1e-9):.0f}× real time")
                 if snap_steps and k_done in snap_steps:
-                    snapshots.append((float(times[k_done]), sim.marker_positions(), sim.body_poses()))
+                    snapshots.append((time_at(k_done), sim.marker_positions(), sim.body_poses()))
             else:
                 finish(n_in_block)
                 error = self.check_rows(block[:n_in_block], cols, p_min, p_max)
@@ -530,7 +555,7 @@ class CoSimulation:
             # rows since the last check usually show the cause first (a pressure that left
             # its range before the state became non-finite): name that if so.
             finish(n_in_block)
-            t_fail = float(times[k_done])
+            t_fail = time_at(k_done)
             error = self.check_rows(block[:n_in_block], cols, p_min, p_max) or DivergenceError(
                 f"stopped at t = {t_fail:.6g} s: {e}", t_fail,
                 "fmu" if isinstance(e, CosimError) else "mechanics", math.nan)
@@ -541,9 +566,13 @@ class CoSimulation:
                 finish(n_in_block)
                 self._flush(block, n_in_block, writer, kept)
         wall = time.perf_counter() - wall0
-        data = np.concatenate(kept) if kept else np.zeros((0, nc))
-        simulated = float(times[k_done] - t0)
-        summary = self.summarize(cols, data, simulated, wall, k_done, H, scheme.name, commands, error)
+        data = kept.data() if kept is not None else np.zeros((0, nc))
+        simulated = time_at(k_done) - t0
+        summary = self.summarize(cols, data, simulated, wall, k_done, H, scheme.name, commands, error,
+                                 extremes=(kept.maxima, kept.minima) if kept is not None and kept.rows_seen else None)
+        if kept is not None:
+            summary["rows_recorded"] = kept.rows_seen
+            summary["rows_in_memory"] = int(data.shape[0])
         result = RunResult(cols, data, summary, error=error, snapshots=snapshots)
         if interrupted:
             summary["stopped"] = f"interrupted at t = {t0 + simulated:.6g} s"
@@ -557,7 +586,7 @@ class CoSimulation:
         if writer is not None:
             writer.write_block(part)
         if kept is not None:
-            kept.append(part)
+            kept.add(part)
 
     def check_rows(self, b: np.ndarray, cols: list[str], p_min: float, p_max: float) -> DivergenceError | None:
         """Divergence checks of a block of result rows b (columns ``cols``; the FMU outputs and
@@ -601,17 +630,21 @@ class CoSimulation:
                                    float(b[-1, 0]), "constraint violation", violation)
         return None
 
-    def summarize(self, cols, data, simulated, wall, steps, H, scheme: str, commands, error) -> dict:
-        """The run summary (summary.json, format_summary): timing, peak and final values."""
+    def summarize(self, cols, data, simulated, wall, steps, H, scheme: str, commands, error,
+                  extremes=None) -> dict:
+        """The run summary (summary.json, format_summary): timing, peak and final values;
+        ``extremes`` (column maxima, minima over every row) when ``data`` is decimated."""
         s = {"simulated_time_s": simulated, "wall_time_s": wall, "macro_steps": steps,
              "macro_step_s": H, "scheme": scheme, "input": commands.description,
              "real_time_factor": simulated / wall if wall > 0 else math.inf,
              "us_per_macro_step": 1e6 * wall / steps if steps else math.nan,
              "fmu": str(self.slave.path), "stopped": None if error is None else str(error)}
         if data.shape[0]:
-            s["peak_pressures_bar"] = {n: float(np.max(data[:, cols.index(n)]) / 1e5)
+            hi = extremes[0] if extremes is not None else np.max(data, axis=0)
+            lo = extremes[1] if extremes is not None else np.min(data, axis=0)
+            s["peak_pressures_bar"] = {n: float(hi[cols.index(n)] / 1e5)
                                        for n in self.pressure_names if n in cols}
-            s["min_pressures_bar"] = {n: float(np.min(data[:, cols.index(n)]) / 1e5)
+            s["min_pressures_bar"] = {n: float(lo[cols.index(n)] / 1e5)
                                       for n in self.pressure_names if n in cols}
             last = data[-1]
             s["final_pose"] = {n: float(last[cols.index(n)]) for n in self.model.coordinate_names}

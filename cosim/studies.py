@@ -15,7 +15,8 @@ import json
 import math
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import nullcontext
+from concurrent.futures import ProcessPoolExecutor, as_completed, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,6 +28,7 @@ from .errors import CosimError
 from .inputs import sine_input, step_input
 from .master import DEFAULT_SCHEME, Scheme
 from .progress import Progress
+from .results import OutputFolder, deferred_interrupt, late_interrupts, read_columns
 
 
 @dataclass
@@ -61,7 +63,13 @@ def _run_case(case: dict) -> dict:
                "settled": nan, "d1": nan, "d2": nan, "ratio": nan, "t1": nan, "t2": nan, "damping_ratio": nan,
                "frequency": case.get("frequency", nan), "amplitude": nan}
         return {**row, "time": np.zeros(0), "response": np.zeros(0)}
-    t, y = result.time, result[case["response"]]
+    _case_computed()   # from here on the case finishes: a Ctrl-C no longer cuts it (run_cases)
+    t_plot, y_plot = result.time, result[case["response"]]
+    t, y = t_plot, y_plot
+    if result.summary.get("rows_in_memory", 0) < result.summary.get("rows_recorded", 0) and out is not None:
+        # the in-memory copy is decimated (a long run): analyse every recorded row
+        full = read_columns(out / "results.csv", ["time", case["response"]])
+        t, y = full["time"], full[case["response"]]
     row = {"label": case["label"], "preset": case["preset"], "stopped": result.summary.get("stopped"),
            "wall_time_s": result.summary["wall_time_s"]}
     if case["kind"] == "step":
@@ -79,8 +87,8 @@ def _run_case(case: dict) -> dict:
         row.update(frequency=f, amplitude=amp)
     if out is not None:
         (out / "case.json").write_text(json.dumps(row, indent=2, default=float) + "\n")
-    row["time"] = t
-    row["response"] = y
+    row["time"] = t_plot      # for the plots: at most MEMORY_ROWS points
+    row["response"] = y_plot
     return row
 
 
@@ -124,43 +132,140 @@ def _resolve(model, presets, fmus):
     return model_file, binding, presets, fmus, valve, response
 
 
+def _log(message: str) -> None:
+    print(message, file=sys.stderr)
+
+
+def _committed(result: StudyResult, folder: OutputFolder) -> None:
+    """Move a study's working folder into place; its files named by their final paths."""
+    work = folder.path
+    final = folder.commit()
+    result.files = {k: final / Path(p).relative_to(work) for k, p in result.files.items()}
+
+
 def _label(preset: str) -> str:
     return preset
+
+
+# Ctrl-C in a sweep (run_cases): a case being computed stops at once (its partial run is
+# written, marked interrupted); a case whose computation is over (analysis, case.json)
+# finishes; the sweep then starts no other case. In the worker processes and, with one
+# job, in this process, SIGINT goes to _sigint, which raises only while a case computes.
+_CASE_ACTIVE = False
+_STOP_REQUESTED = False
+STOP_TIMEOUT_S = 60.0   # how long a stopping sweep waits for its workers to write their partial runs
+
+
+def _sigint(signum, frame):
+    global _CASE_ACTIVE, _STOP_REQUESTED
+    _STOP_REQUESTED = True
+    if _CASE_ACTIVE:
+        _CASE_ACTIVE = False   # once: a second Ctrl-C must not cut the writing of the partial run
+        raise KeyboardInterrupt
+
+
+def _worker_init() -> None:
+    import signal
+    signal.signal(signal.SIGINT, _sigint)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _case_computed() -> None:
+    """Called by a case function once its run is computed: a Ctrl-C from now on lets it finish."""
+    global _CASE_ACTIVE
+    _CASE_ACTIVE = False
+
+
+def _guarded(function, case):
+    global _CASE_ACTIVE
+    _CASE_ACTIVE = True
+    try:
+        return function(case)
+    finally:
+        _CASE_ACTIVE = False
 
 
 def run_cases(function, cases: list[dict], jobs: int | None, progress: bool | None, label: str):
     """(rows, interrupted): ``function(case)`` for every case, in ``jobs`` worker processes
     (default all cores; in this process if 1), with a progress bar over the cases. Ctrl-C
-    stops the sweep and returns the rows of the cases finished so far."""
+    (to this process or its whole process group) stops the running cases — each writes its
+    partial run — starts no other, and returns the rows of every case that finished;
+    ``interrupted`` is True only if some case did not finish."""
+    global _STOP_REQUESTED
+    import signal
+    import threading
+
     if jobs is not None and jobs < 1:
         raise CosimError(f"jobs = {jobs} must be ≥ 1")
     jobs = jobs or os.cpu_count() or 1
     show = sys.stderr.isatty() if progress is None else progress
     bar = Progress(len(cases), label=label, unit="cases", enabled=show)
     bar.update(0, force=True)
-    rows, interrupted = [], False
+    rows = []
     if jobs == 1 or len(cases) == 1:
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, _sigint) if main else None
+        _STOP_REQUESTED = False
         try:
             for c in cases:
-                rows.append(function(c))
+                if _STOP_REQUESTED:
+                    break
+                late = late_interrupts()
+                try:
+                    rows.append(_guarded(function, c))
+                except KeyboardInterrupt:
+                    break
                 bar.update(len(rows), rows[-1]["label"], force=True)
-        except KeyboardInterrupt:
-            interrupted = True
+                if late_interrupts() != late:   # a Ctrl-C held back while the case finished
+                    break
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
+            _STOP_REQUESTED = False
         bar.close()
-        return rows, interrupted
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(cases)))
-    try:
-        futures = [pool.submit(function, c) for c in cases]
-        for fut in as_completed(futures):
+        return rows, len(rows) < len(cases)
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(cases)), initializer=_worker_init)
+    futures = []
+    collected = set()
+
+    def collect(fut) -> None:
+        collected.add(fut)
+        exc = fut.exception()
+        if exc is None:
             rows.append(fut.result())
             bar.update(len(rows), rows[-1]["label"], force=True)
+        elif not isinstance(exc, KeyboardInterrupt):   # a case's RunInterrupted: not finished
+            raise exc
+
+    try:
+        futures = [pool.submit(_guarded, function, c) for c in cases]
+        for fut in as_completed(futures):
+            collect(fut)
     except KeyboardInterrupt:
-        interrupted = True
-        pool.shutdown(wait=False, cancel_futures=True)
-    else:
-        pool.shutdown()
+        with deferred_interrupt(force=False):   # more Ctrl-C while stopping: already stopping
+            for fut in futures:
+                fut.cancel()
+            for pid in list(getattr(pool, "_processes", None) or {}):
+                try:
+                    os.kill(pid, signal.SIGINT)   # the running cases stop and write their partial runs
+                except ProcessLookupError:
+                    pass
+            wait(futures, timeout=STOP_TIMEOUT_S)
+            for fut in futures:
+                if fut.done() and not fut.cancelled() and fut not in collected:
+                    collect(fut)
+            stuck = [f for f in futures if not f.done()]
+            if stuck:
+                for pid in list(getattr(pool, "_processes", None) or {}):
+                    try:
+                        os.kill(pid, signal.SIGKILL)
+                    except ProcessLookupError:
+                        pass
+    finally:
+        with deferred_interrupt(force=False):
+            pool.shutdown(wait=True, cancel_futures=True)
     bar.close()
-    return rows, interrupted
+    return rows, len(rows) < len(cases)
 
 
 def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: float | None = None,
@@ -175,29 +280,38 @@ def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: f
     start = st.step_start if start is None else float(start)
     if not 0 <= start < duration:
         raise CosimError(f"step start {start:g} s must lie inside the run (0 … {duration:g} s)")
-    out = Path(output_dir) if output_dir is not None else None
-    scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
-    cases = [dict(kind="step", model=str(model_file), fmu=str(fmus[p]), preset=p, label=_label(p), valve=valve,
-                  amplitude=st.step_amplitude if amplitude is None else amplitude, start=start, end=st.step_end,
-                  duration=duration, macro_step=macro_step or binding.macro_step, scheme=scheme,
-                  response=response, output_dir=str(out / p) if out else None) for p in presets]
-    rows, interrupted = run_cases(_run_case, cases, jobs, progress, "sweep-air ")
-    order = {p: i for i, p in enumerate(presets)}
-    rows.sort(key=lambda r: order[r["preset"]])
-    lines = [f"Step input {cases[0]['amplitude']:g} V on {valve} at {start:g} s; {response} "
-             f"(D1, D2: first and second overshoot, from the first two swings about the level they imply, "
-             f"cosim.analysis.step_overshoots; damping ratio from ln(D1/D2) as for a linear response)", "",
-             "| oil | implied level [bar] | D1 [bar] | D2 [bar] | D1/D2 | damping ratio |",
-             "|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['label']} | {r['settled'] / 1e5:.3f} | {r['d1'] / 1e5:.3f} | {r['d2'] / 1e5:.3f} | "
-                     f"{r['ratio']:.4f} | {r['damping_ratio']:.3f} |")
-    result = _sweep_result(lines, rows, len(cases), interrupted, out)
-    if out is not None:
-        if rows:
-            from .plots import plot_step_traces
-            plot_step_traces(rows, response, out / "step_traces.png", start)
-            result.files["plot"] = out / "step_traces.png"
+    folder = OutputFolder(output_dir, log=_log) if output_dir is not None else None
+    if folder is not None:
+        folder.check()   # before any case runs
+    with folder if folder is not None else nullcontext():
+        out = folder.path if folder is not None else None   # the working folder (OutputFolder)
+        if folder is not None:
+            folder.started = True
+        scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
+        cases = [dict(kind="step", model=str(model_file), fmu=str(fmus[p]), preset=p, label=_label(p), valve=valve,
+                      amplitude=st.step_amplitude if amplitude is None else amplitude, start=start, end=st.step_end,
+                      duration=duration, macro_step=macro_step or binding.macro_step, scheme=scheme,
+                      response=response, output_dir=str(out / p) if out else None) for p in presets]
+        rows, interrupted = run_cases(_run_case, cases, jobs, progress, "sweep-air ")
+        with deferred_interrupt(force=False):   # the cases are done: a Ctrl-C now waits for the tables
+            order = {p: i for i, p in enumerate(presets)}
+            rows.sort(key=lambda r: order[r["preset"]])
+            lines = [f"Step input {cases[0]['amplitude']:g} V on {valve} at {start:g} s; {response} "
+                     f"(D1, D2: first and second overshoot, from the first two swings about the level they imply, "
+                     f"cosim.analysis.step_overshoots; damping ratio from ln(D1/D2) as for a linear response)", "",
+                     "| oil | implied level [bar] | D1 [bar] | D2 [bar] | D1/D2 | damping ratio |",
+                     "|---|---|---|---|---|---|"]
+            for r in rows:
+                lines.append(f"| {r['label']} | {r['settled'] / 1e5:.3f} | {r['d1'] / 1e5:.3f} | {r['d2'] / 1e5:.3f} | "
+                             f"{r['ratio']:.4f} | {r['damping_ratio']:.3f} |")
+            result = _sweep_result(lines, rows, len(cases), interrupted, out)
+            if out is not None:
+                if rows:
+                    from .plots import plot_step_traces
+                    plot_step_traces(rows, response, out / "step_traces.png", start)
+                    result.files["plot"] = out / "step_traces.png"
+            if folder is not None:
+                _committed(result, folder)
     return result
 
 
@@ -221,37 +335,46 @@ def frequency_response(model=None, *, presets=None, fmus: dict | None = None, fr
         if 0.5 * duration * f < 1:
             raise CosimError(f"frequency {f:g} Hz: the analysed second half of the {duration:g} s run "
                              f"holds less than one period; use a duration ≥ {2 / f:g} s")
-    out = Path(output_dir) if output_dir is not None else None
-    scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
-    amp = st.sine_amplitude if amplitude is None else amplitude
-    cases = [dict(kind="sine", model=str(model_file), fmu=str(fmus[p]), preset=p, label=_label(p), valve=valve,
-                  amplitude=amp, frequency=float(f), duration=duration, macro_step=H, scheme=scheme,
-                  response=response, output_dir=str(out / f"{p}_{f:g}Hz") if out else None)
-             for p in presets for f in frequencies]
-    rows, interrupted = run_cases(_run_case, cases, jobs, progress, "freq-response ")
-    order = {p: i for i, p in enumerate(presets)}
-    rows.sort(key=lambda r: (order[r["preset"]], r["frequency"]))
-    done = {(r["preset"], r["frequency"]): r for r in rows}
-    lines = [f"Sine input {amp:g} V on {valve}; amplitude of {response} at the input frequency [bar]", "",
-             "| f [Hz] | " + " | ".join(presets) + " |", "|---|" + "---|" * len(presets)]
-    for f in frequencies:
-        cells = []
-        for p in presets:
-            r = done.get((p, float(f)))
-            cells.append(f"{r['amplitude'] / 1e5:.4f}" if r and math.isfinite(r["amplitude"]) else "–")
-        lines.append(f"| {f:g} | " + " | ".join(cells) + " |")
-    result = _sweep_result(lines, rows, len(cases), interrupted, out)
-    if out is not None:
-        if rows:
-            from .plots import plot_frequency_response, plot_spectrum
-            plot_frequency_response(result.rows, response, out / "frequency_response.png")
-            result.files["plot"] = out / "frequency_response.png"
-            # Fig. 5: the spectrum of one run (the first oil, the frequency nearest 5 Hz)
-            first = [r for r in rows if r["preset"] == rows[0]["preset"] and len(r["time"]) > 4]
-            if first:
-                r5 = min(first, key=lambda r: abs(r["frequency"] - 5.0))
-                t, y = np.asarray(r5["time"]), np.asarray(r5["response"])
-                fr, am = spectrum(t, y, t_start=0.5 * (t[-1] + t[0]))
-                plot_spectrum(fr, am, r5["frequency"], response, out / "spectrum.png", case=r5["preset"])
-                result.files["spectrum"] = out / "spectrum.png"
+    folder = OutputFolder(output_dir, log=_log) if output_dir is not None else None
+    if folder is not None:
+        folder.check()   # before any case runs
+    with folder if folder is not None else nullcontext():
+        out = folder.path if folder is not None else None   # the working folder (OutputFolder)
+        if folder is not None:
+            folder.started = True
+        scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
+        amp = st.sine_amplitude if amplitude is None else amplitude
+        cases = [dict(kind="sine", model=str(model_file), fmu=str(fmus[p]), preset=p, label=_label(p), valve=valve,
+                      amplitude=amp, frequency=float(f), duration=duration, macro_step=H, scheme=scheme,
+                      response=response, output_dir=str(out / f"{p}_{f:g}Hz") if out else None)
+                 for p in presets for f in frequencies]
+        rows, interrupted = run_cases(_run_case, cases, jobs, progress, "freq-response ")
+        with deferred_interrupt(force=False):   # the cases are done: a Ctrl-C now waits for the tables
+            order = {p: i for i, p in enumerate(presets)}
+            rows.sort(key=lambda r: (order[r["preset"]], r["frequency"]))
+            done = {(r["preset"], r["frequency"]): r for r in rows}
+            lines = [f"Sine input {amp:g} V on {valve}; amplitude of {response} at the input frequency [bar]", "",
+                     "| f [Hz] | " + " | ".join(presets) + " |", "|---|" + "---|" * len(presets)]
+            for f in frequencies:
+                cells = []
+                for p in presets:
+                    r = done.get((p, float(f)))
+                    cells.append(f"{r['amplitude'] / 1e5:.4f}" if r and math.isfinite(r["amplitude"]) else "–")
+                lines.append(f"| {f:g} | " + " | ".join(cells) + " |")
+            result = _sweep_result(lines, rows, len(cases), interrupted, out)
+            if out is not None:
+                if rows:
+                    from .plots import plot_frequency_response, plot_spectrum
+                    plot_frequency_response(result.rows, response, out / "frequency_response.png")
+                    result.files["plot"] = out / "frequency_response.png"
+                    # Fig. 5: the spectrum of one run (the first oil, the frequency nearest 5 Hz)
+                    first = [r for r in rows if r["preset"] == rows[0]["preset"] and len(r["time"]) > 4]
+                    if first:
+                        r5 = min(first, key=lambda r: abs(r["frequency"] - 5.0))
+                        t, y = np.asarray(r5["time"]), np.asarray(r5["response"])
+                        fr, am = spectrum(t, y, t_start=0.5 * (t[-1] + t[0]))
+                        plot_spectrum(fr, am, r5["frequency"], response, out / "spectrum.png", case=r5["preset"])
+                        result.files["spectrum"] = out / "spectrum.png"
+            if folder is not None:
+                _committed(result, folder)
     return result
