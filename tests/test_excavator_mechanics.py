@@ -171,3 +171,91 @@ def test_the_coupling_layout_of_the_excavator(model):
     assert index == [0, 1, 2, 3]   # boom, arm, bucket, then slew_joint = coordinate 0
     sim = Simulator(model)
     assert sim.drive_positions[3] == sim.z[model.coordinate_index("slew_joint")]
+
+
+class HeldPressures:
+    """A stand-in for the excavator-hydraulics FMU with its variable names (the binding's):
+    every chamber holds its initial pressure, so each cylinder pushes p_A0 A_A − p_B0 A_B
+    (areas from the assumed bores) and the slew motor gives no torque. Enough to run the
+    master's start (the equilibrium solve) and loop on the excavator before the FMU exists."""
+
+    def __init__(self):
+        from pathlib import Path
+        from types import SimpleNamespace
+        self.path = Path("held-pressures-stand-in")
+        self.start = {"tank.p": P_TANK, "oil.cavitationPressure": 1e3, "relief.crackingPressure": 210e5}
+        kinds = {}
+        for name in BORES:
+            kinds.update({f"{name}.x": "input", f"{name}.v": "input", f"{name}_valve.u": "input",
+                          f"{name}.F": "output", f"{name}_A.p": "output", f"{name}_B.p": "output",
+                          f"{name}.stroke": "parameter", f"{name}_A.p0": "parameter", f"{name}_B.p0": "parameter"})
+            self.start.update({f"{name}_A.p0": 50e5, f"{name}_B.p0": P_TANK, f"{name}.stroke": 0.5})
+        kinds.update({"slew.angle": "input", "slew.speed": "input", "slew_valve.u": "input", "slew.T": "output",
+                      "supply.p": "output", "tank.p": "parameter", "oil.cavitationPressure": "parameter",
+                      "relief.crackingPressure": "parameter"})
+        self.variables = {n: SimpleNamespace(name=n, causality=c, type="Real") for n, c in kinds.items()}
+        self.model_description = SimpleNamespace(modelVariables=list(self.variables.values()))
+        self.can_interpolate_inputs, self.can_rollback = False, True
+        self.reset()
+
+    def variable(self, name, causality=None, role="variable"):
+        from cosim.slave import lookup_variable
+        return lookup_variable(self.variables, "stand-in", name, causality, role)
+
+    def start_value(self, name):
+        return float(self.values[name])
+
+    def reset(self):
+        self.values = dict(self.start)
+
+    def set_parameters(self, values):
+        self.values.update({k: float(v) for k, v in values.items()})
+
+    def bind(self, inputs, outputs):
+        self.input_names, self.output_names = list(inputs), list(outputs)
+        self.inputs, self.outputs = np.zeros(len(inputs)), np.zeros(len(outputs))
+
+    def set_inputs(self):
+        pass
+
+    def get_outputs(self):
+        v = self.values
+        for name, (bore, rod) in BORES.items():
+            area_a = np.pi * bore ** 2 / 4
+            v[f"{name}_A.p"], v[f"{name}_B.p"] = v[f"{name}_A.p0"], v[f"{name}_B.p0"]
+            v[f"{name}.F"] = v[f"{name}_A.p0"] * area_a - v[f"{name}_B.p0"] * (area_a - np.pi * rod ** 2 / 4)
+        v["slew.T"], v["supply.p"] = 0.0, P_SUPPLY
+        self.outputs[:] = [v[n] for n in self.output_names]
+
+    def initialize(self, start_time=0.0):
+        self.get_outputs()
+
+    def do_step(self, t, h):
+        self.get_outputs()
+
+    def save_state(self):
+        pass
+
+    def restore_state(self):
+        pass
+
+
+@pytest.mark.parametrize("scheme", ["gauss-seidel/extrapolate", "jacobi/hold", "gauss-seidel/extrapolate+1"])
+def test_the_master_starts_and_holds_the_excavator_with_a_stand_in(model, scheme):
+    """The master's whole path on this machine (three cylinders and the slew motor): the
+    equilibrium start solves each piston pressure for the hand statics' force, and at rest
+    under those forces and a torque-free slew motor nothing moves."""
+    from cosim.inputs import zero_input
+    from cosim.master import CoSimulation
+    cs = CoSimulation(model, binding_of(model, PATH), HeldPressures())
+    cs.start()
+    for name, force in hand_static_forces().items():
+        bore, rod = BORES[name]
+        area_a = np.pi * bore ** 2 / 4
+        expected = (force + P_TANK * (area_a - np.pi * rod ** 2 / 4)) / area_a
+        assert cs.initial_parameters[f"{name}_A.p0"] == pytest.approx(expected, rel=1e-8)
+    r = cs.run(zero_input(), duration=0.2, macro_step=1e-3, scheme=scheme)
+    assert r.error is None
+    for name in model.coordinate_names:
+        assert np.max(np.abs(r[name])) < 1e-8
+    assert np.max(np.abs(r["slew_joint.force"])) == 0.0
