@@ -292,25 +292,38 @@ def run_sequence(data, unzipdir: Path, md, report: Report, n_calls: int, max_cal
         if ok and type_ == "Real":
             s.finite("fmi2GetReal", values)
 
+    def pick(label, *weighted):
+        """One of the strategies, drawn with the given weights: [(weight, strategy), ...]."""
+        pool = [strategy for weight, strategy in weighted for _ in range(weight)]
+        return data.draw(pool[data.draw(st.integers(0, len(pool) - 1), label=label)], label=label)
+
     def do_init():
-        start = data.draw(st.one_of(st.just(0.0), st.floats(-10, 10), any_float), label="start")
-        stop = data.draw(st.one_of(st.none(), st.just(1.0), any_float), label="stop")
+        start = pick("start", (6, st.just(0.0)), (1, st.floats(-10, 10)), (1, any_float))
+        stop = pick("stop", (4, st.none()), (3, st.just(10.0)), (1, any_float))
         s.call("setupExperiment", lambda: f.setupExperiment(startTime=start, stopTime=stop),
                describe=f"{start}, {stop}")
         s.call("enterInitializationMode", f.enterInitializationMode)
         s.call("exitInitializationMode", f.exitInitializationMode)
 
     def do_step():
-        t = data.draw(st.one_of(st.just(s.time), st.just(s.time), st.just(s.time + 1.0), any_float), label="t")
-        h = data.draw(st.one_of(st.sampled_from([1e-3, 1e-3, 1e-4, 5e-3, 0.02]),
-                                st.sampled_from([0.0, -1e-3, math.nan, math.inf, 1e300, 1e-300, 1e12])),
-                      label="h")
+        t = pick("t", (8, st.just(s.time)), (1, st.just(s.time + 1.0)), (1, any_float))
+        h = pick("h", (8, st.sampled_from([1e-3, 1e-4, 5e-3, 0.02])),
+                 (2, st.sampled_from([0.0, -1e-3, math.nan, math.inf, 1e300, 1e-300, 1e12])))
         t0 = s.time
         step = (lambda: f.doStep(currentCommunicationPoint=t, communicationStepSize=h)) if kind == "cs" else \
             (lambda: s.raw("fmi2DoStep", [ctypes.c_double, ctypes.c_double, ctypes.c_int], t, h, 0))
         ok, _ = s.call("doStep", step, describe=f"{t}, {h}")
         if ok and not (s.time > t0 and abs(s.time - (t0 + h)) <= 1e-9 * max(1.0, abs(t0) + h)):
             s.anomaly(f"doStep({t}, {h}) accepted from t = {t0}: time is now {s.time}")
+
+    def do_run():  # a few legal steps in a row, to get deep into the running states
+        for _ in range(data.draw(st.integers(1, 5), label="run length")):
+            if kind == "cs":
+                t0 = s.time
+                s.call("doStep", lambda: f.doStep(currentCommunicationPoint=t0, communicationStepSize=1e-3),
+                       describe=f"{t0}, 0.001")
+            else:
+                do_me()
 
     def do_status():
         if kind == "cs":
@@ -372,8 +385,8 @@ def run_sequence(data, unzipdir: Path, md, report: Report, n_calls: int, max_cal
                 ok, restored = s.call("deSerializeFMUstate", f.deSerializeFMUstate, blob)
                 if ok:
                     s.saved.append(restored)
-                else:
-                    s.anomaly("an unmodified serialized state was refused")
+                elif blob_state(blob)[0] != "error":  # one saved in the error state may hold the NaN that failed
+                    s.anomaly(f"an unmodified serialized state was refused: {s.messages[-1][2] if s.messages else ''}")
 
     def do_forge():
         if not s.blobs or data.draw(st.booleans(), label="forge the current state"):
@@ -420,7 +433,7 @@ def run_sequence(data, unzipdir: Path, md, report: Report, n_calls: int, max_cal
         if ok and (categories == [] or categories == ["logStatusError"]):
             s.errors_logged = on
 
-    actions = [do_init, do_init, do_set, do_set, do_set, do_get, do_get, do_step, do_step, do_step, do_step,
+    actions = [do_init, do_init, do_run, do_run, do_set, do_set, do_set, do_get, do_get, do_step, do_step, do_step, do_step,
                do_status, do_save, do_restore, do_serialize, do_forge, do_forge,
                lambda: s.call("enterInitializationMode", f.enterInitializationMode),
                lambda: s.call("exitInitializationMode", f.exitInitializationMode),
@@ -443,7 +456,7 @@ def run_sequence(data, unzipdir: Path, md, report: Report, n_calls: int, max_cal
     else:
         actions.append(do_other_interface)
     try:
-        for _ in range(data.draw(st.integers(1, n_calls), label="length")):
+        for _ in range(data.draw(st.integers(max(1, n_calls // 2), n_calls), label="length")):
             data.draw(st.sampled_from(actions), label="action")()
     finally:
         s.free()
