@@ -666,7 +666,9 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
  * the instance: one FMI state this interface can be in, finite times on the
  * t0 + n*h grid, every parameter and input finite and within its table range
  * (Integer whole, Boolean 0 or 1), every other value finite. Returns 1 if it
- * may be restored; otherwise logs the first problem and returns 0. */
+ * may be restored; otherwise logs the first problem and returns 0. A state
+ * saved in the error state is checked the same way: holding the NaN or inf
+ * that failed, it is refused; it is no restart point anyway (FMI 2.0.4 2.1.3). */
 static int check_restored_state(Instance *inst, const char *function, const SimulationState *s) {
     const int cs = inst->interface_type == fmi2CoSimulation;
     const unsigned int possible = cs ? ST_CS_STATES : ST_ME_STATES;
