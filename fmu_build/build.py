@@ -12,6 +12,7 @@ of one's own model. The FMU is staged in a temporary directory and moved into
 from __future__ import annotations
 
 import difflib
+import importlib.util
 import os
 import re
 import shutil
@@ -22,6 +23,7 @@ import warnings
 import zipfile
 from pathlib import Path
 
+from .circuit import compile_circuit
 from .table import ModelTable, TableError, generate_c, load_table
 from .xml import documentation_html, model_description_xml
 
@@ -42,32 +44,58 @@ class BuildError(RuntimeError):
 
 
 def _model_dirs() -> list[Path]:
-    import hydraulics_c
-    return [Path(hydraulics_c.__file__).parent]
+    """The shipped registry: the circuit files in models/ (installed as hydrocosim_models),
+    found without importing anything."""
+    spec = importlib.util.find_spec("hydrocosim_models")
+    if spec is None or not spec.submodule_search_locations:
+        return []
+    return [Path(p) for p in spec.submodule_search_locations]
+
+
+def _declared_name(path: Path) -> str | None:
+    """``[circuit] name`` (or a variable table's ``[model] name``) of a TOML file, or None."""
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError):
+        return None  # reported when someone asks for that file by path
+    head = data.get("circuit", data.get("model")) if ("circuit" in data or "variables" in data) else None
+    name = head.get("name") if isinstance(head, dict) else None
+    return name if isinstance(name, str) else None
 
 
 def registered_models() -> dict[str, Path]:
-    """Known model names (``[model] name`` of each table in hydraulics_c/) → table path."""
+    """Known model names (``[circuit] name`` of each circuit file in models/) → file path."""
     models = {}
     for folder in _model_dirs():
         for path in sorted(folder.glob("*.toml")):
-            try:
-                name = tomllib.loads(path.read_text()).get("model", {}).get("name")
-            except (OSError, tomllib.TOMLDecodeError):
-                continue  # reported when someone asks for that file by path
-            if isinstance(name, str):
+            name = _declared_name(path)
+            if name:
                 models[name] = path
     return models
 
 
+def load_model_file(path: str | os.PathLike) -> ModelTable:
+    """A circuit file (``[circuit]``) compiled, or a hand-written variable table (``[model]``)."""
+    path = Path(path)
+    try:
+        head = path.read_text()[:1_000_000]
+    except FileNotFoundError:
+        raise TableError(f"{path}: no such circuit file or variable table") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise TableError(f"{path}: cannot read it: {e}") from None
+    if re.search(r"^\s*\[circuit\]", head, re.MULTILINE):
+        return compile_circuit(path).table
+    return load_table(path)
+
+
 def find_table(model: str | os.PathLike) -> ModelTable:
-    """Load the table of a registered model name or of a TOML path."""
+    """The table of a registered model name, or of a circuit file / variable table by path."""
     text = str(model)
     if text.endswith(".toml") or os.sep in text or Path(text).is_file():
-        return load_table(text)
+        return load_model_file(text)
     known = registered_models()
     if text in known:
-        return load_table(known[text])
+        return load_model_file(known[text])
     close = difflib.get_close_matches(text, list(known), n=3)
     hint = f"; did you mean {', '.join(close)}?" if close else ""
     raise TableError(f"unknown model {text!r}{hint}; known models: {', '.join(sorted(known)) or 'none'}, "
@@ -141,8 +169,8 @@ def fmi2_header_dir() -> Path:
 def _collect_model_files(table: ModelTable) -> dict[str, Path]:
     """The model's C files and every header they include from its folder: sources/ path → file."""
     files: dict[str, Path] = {}
-    pending = [table.folder / f for f in (table.header, *table.sources)]
-    provided = set(LAYER_HEADERS) | set(GENERATED_HEADERS) | set(FMI2_HEADERS)
+    pending = [table.folder / f for f in (table.header, *table.sources) if f not in table.generated]
+    provided = set(LAYER_HEADERS) | set(GENERATED_HEADERS) | set(FMI2_HEADERS) | set(table.generated)
     while pending:
         path = pending.pop().resolve()
         try:

@@ -1,0 +1,779 @@
+"""The circuit compiler: a hydraulic circuit file (TOML netlist) → a variable table and
+the static C data the circuit runtime (hydraulics_c/circuit.c) walks.
+
+A circuit file is the single source of truth of a hydraulic model; the component
+library (hydraulics_c/components/<type>.toml beside each <type>.c) says which ports,
+parameters (unit, range, default, description), states, inputs and outputs each
+component type has. Nothing here writes equations: the generated C is data (node
+and component arrays with node indices and offsets), parameter structs and enums.
+
+Circuit file schema (docs/circuits.md is the reference generated from the library;
+models/jib_hydraulics.toml and models/excavator_hydraulics.toml are examples)::
+
+    [circuit]
+    name = "my-circuit"            # fmu-build name
+    identifier = "my_circuit"      # FMI modelIdentifier, a C identifier
+    description = "..."
+    version = "0.1"
+    expose = "all"                 # "all" (default): every variable under its default
+                                   # name; "listed": only [[interface]] (and the states)
+    [circuit.default_experiment]   # optional: start_time, stop_time, step_size, tolerance
+
+    [oil]                          # circuit-wide parameters (hydraulics_c/circuit_globals.toml):
+    model = "air_dissolution"      # [oil], [hose], [orifice], [tank], [solver]
+    airFraction = 0.019
+
+    [[nodes]]                      # hydraulic volumes
+    name = "supply"
+    V = 1e-6                       # line (hose, gallery) volume [m3]
+    method = "singular_perturbation"  # or "lumped" (default)
+    p0 = 80e5                      # initial pressure [Pa abs]; omitted: starts at its flow balance
+    hose = false                   # its line volume is not a hose (default true)
+
+    [[components]]
+    name = "lift_valve"
+    type = "valve43"
+    ports = { P = "supply", A = "lift_A", B = "lift_B", T = "tank" }
+    flowCoefficient = 3.984e-8     # parameters and input start values by name; a value may be
+    timeConstant = { value = 0.1, source = "seed 001 Table II" }   # given with its source
+
+    [[interface]]                  # optional renames: public name -> component.variable
+    name = "lift.valveCoefficient"
+    variable = "lift_valve.flowCoefficient"
+    description = "..."            # optional, replaces the library's
+
+    [[constraints]]                # optional checks between parameters at initialization
+    left = "relief.crackingPressure"; op = ">="; right = "pump.p"; reason = "..."
+
+    [[presets]]                    # named sets of start values, by public name
+    name = "oil-1.9"; values = { "oil.airFraction" = 0.019 }
+
+Default public names: <component>.<variable>, <node>.p (pressure, a state), <node>.V,
+<node>.p0, <node>.method, and the locals <node>.volume, <node>.beta, <node>.iterations;
+every state x gets der(x). Every key is checked; an error names the file, the node or
+component and the key (CircuitError, a TableError).
+"""
+from __future__ import annotations
+
+import difflib
+import importlib.util
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from .table import UNITS, ModelTable, TableError, Variable
+
+RUNTIME_SOURCES = ("oil.c", "orifice.c", "small_volume.c", "circuit.c", "circuit_model.c")
+GENERATED = ("circuit_config.h", "component_types.h", "component_types.c", "circuit_data.c")
+GENERATED_SOURCES = ("component_types.c", "circuit_data.c")
+NODE_METHODS = {"lumped": 0, "singular_perturbation": 1}
+NODE_KEYS = {"name", "V", "method", "p0", "hose", "description"}
+COMPONENT_KEYS = {"name", "type", "ports", "description"}
+CIRCUIT_KEYS = {"name", "identifier", "description", "version", "expose", "default_experiment"}
+GLOBAL_GROUPS = ("oil", "hose", "orifice", "tank", "solver")
+TOP_KEYS = {"circuit", "nodes", "components", "interface", "constraints", "presets", *GLOBAL_GROUPS}
+NODE_LOCALS = (("volume", "m3", "total volume: line volume plus the volumes components add (chambers)"),
+               ("beta", "Pa", "effective bulk modulus of the oil (hose compliance included when on)"),
+               ("iterations", "1", "Newton iterations of the last flow-balance solve of its algebraic group "
+                                   "(singular perturbation; 0 when lumped)"))
+MAX_NODES = 200
+MAX_COMPONENTS = 400
+
+
+class CircuitError(TableError):
+    """A circuit file (or the component library) that cannot describe a circuit."""
+
+
+def library_dir() -> Path:
+    """hydraulics_c/, located without importing it (the physics package is C and data)."""
+    spec = importlib.util.find_spec("hydraulics_c")
+    if spec is None or not spec.submodule_search_locations:
+        raise CircuitError("the component library hydraulics_c is not installed")
+    return Path(list(spec.submodule_search_locations)[0]).resolve()
+
+
+# ---------------------------------------------------------------- the library
+@dataclass(frozen=True)
+class Quantity:
+    """A parameter, state, input or output of a component type (or a circuit-wide parameter)."""
+    name: str
+    unit: str | None = None
+    default: float | None = None     # parameters; inputs' and states' start
+    min: float | None = None
+    max: float | None = None
+    description: str = ""
+    type: str = "Real"
+    causality: str = "local"         # outputs and states: output | local
+    integral_of: str | None = None   # inputs
+    rate_bound: str | None = None    # states
+    choices: tuple[str, ...] = ()    # Integer parameters given by name
+    field: str | None = None         # circuit-wide parameters: the CircuitGlobals member
+
+
+@dataclass(frozen=True)
+class ComponentType:
+    type: str
+    summary: str
+    equations: str
+    ports: tuple[str, ...]
+    pilot_ports: tuple[str, ...]
+    parameters: tuple[Quantity, ...]
+    states: tuple[Quantity, ...]
+    inputs: tuple[Quantity, ...]
+    outputs: tuple[Quantity, ...]
+    check: bool = False
+    source_pressure: bool = False
+    flow_source: bool = False
+    storage: bool = False
+    fixed_flow: bool = False
+    path: Path | None = None
+
+    @property
+    def c_name(self) -> str:
+        return "".join(part.capitalize() for part in self.type.split("_"))
+
+    def quantity(self, name: str) -> tuple[str, Quantity] | None:
+        for kind in ("parameters", "inputs", "states", "outputs"):
+            for q in getattr(self, kind):
+                if q.name == name:
+                    return kind, q
+        return None
+
+
+def _quantity(data: dict, where: str, kind: str) -> Quantity:
+    allowed = {"name", "unit", "default", "start", "min", "max", "description", "type", "causality",
+               "integral_of", "rate_bound", "choices", "field"}
+    bad = set(data) - allowed
+    if bad:
+        raise CircuitError(f"{where}: unknown key(s) {sorted(bad)}")
+    if "name" not in data:
+        raise CircuitError(f"{where}: needs 'name'")
+    unit = data.get("unit")
+    if unit is not None and unit not in UNITS:
+        raise CircuitError(f"{where}: unit {unit!r} is not one of fmu_build.table.UNITS")
+    default = data.get("default", data.get("start"))
+    if kind in ("parameters", "inputs") and default is None and kind != "outputs":
+        raise CircuitError(f"{where}: needs a default")
+    causality = data.get("causality", "output" if kind == "states" else "local")
+    return Quantity(name=data["name"], unit=unit, default=None if default is None else float(default),
+                    min=data.get("min"), max=data.get("max"), description=data.get("description", ""),
+                    type=data.get("type", "Real"), causality=causality, integral_of=data.get("integral_of"),
+                    rate_bound=data.get("rate_bound"), choices=tuple(data.get("choices", ())),
+                    field=data.get("field"))
+
+
+def _load_type(path: Path) -> ComponentType:
+    data = tomllib.loads(path.read_text())
+    head = data.get("component", {})
+    kinds = {k: tuple(_quantity(q, f"{path}: {k}[{i}]", k) for i, q in enumerate(data.get(k, [])))
+             for k in ("parameters", "states", "inputs", "outputs")}
+    t = ComponentType(type=head["type"], summary=head.get("summary", ""), equations=head.get("equations", ""),
+                      ports=tuple(head["ports"]), pilot_ports=tuple(head.get("pilot_ports", ())),
+                      check=bool(head.get("check")), source_pressure=bool(head.get("source_pressure")),
+                      flow_source=bool(head.get("flow_source")), storage=bool(head.get("storage")),
+                      fixed_flow=bool(head.get("fixed_flow")), path=path, **kinds)
+    names = [q.name for k in kinds.values() for q in k]
+    if len(names) != len(set(names)):
+        raise CircuitError(f"{path}: a name is used twice among parameters, states, inputs and outputs")
+    for q in t.inputs:
+        if q.integral_of and q.integral_of not in [i.name for i in t.inputs]:
+            raise CircuitError(f"{path}: input {q.name}: integral_of {q.integral_of!r} is not an input")
+    return t
+
+
+_LIBRARY: dict[Path, tuple[dict[str, ComponentType], tuple[Quantity, ...]]] = {}
+
+
+def load_library(folder: Path | None = None) -> tuple[dict[str, ComponentType], tuple[Quantity, ...]]:
+    """(component types by name, circuit-wide parameters) of the library."""
+    folder = (folder or library_dir()).resolve()
+    if folder not in _LIBRARY:
+        types = {}
+        for path in sorted((folder / "components").glob("*.toml")):
+            t = _load_type(path)
+            types[t.type] = t
+        data = tomllib.loads((folder / "circuit_globals.toml").read_text())
+        globals_ = tuple(_quantity(q, f"circuit_globals.toml: parameters[{i}]", "parameters")
+                         for i, q in enumerate(data["parameters"]))
+        _LIBRARY[folder] = (types, globals_)
+    return _LIBRARY[folder]
+
+
+def library_sources(folder: Path | None = None) -> tuple[str, ...]:
+    """The C files of the runtime and every component, relative to the library folder."""
+    folder = folder or library_dir()
+    types, _ = load_library(folder)
+    return RUNTIME_SOURCES + tuple(f"components/{t}.c" for t in sorted(types))
+
+
+# ---------------------------------------------------------------- the circuit
+@dataclass
+class _Slot:
+    """One variable of the compiled circuit before it is named publicly."""
+    internal: str              # <owner>.<variable>
+    field: str                 # ModelData member designator
+    causality: str
+    quantity: Quantity
+    start: float | None = None
+    derivative_of: str | None = None
+    derivative_field: str | None = None
+    source: str = ""
+
+
+@dataclass
+class Compiled:
+    table: ModelTable
+    generated: dict[str, str]
+    nodes: list[dict] = field(default_factory=list)
+    components: list[dict] = field(default_factory=list)
+
+
+def _number(value, where: str):
+    if isinstance(value, dict):
+        bad = set(value) - {"value", "source"}
+        if bad or "value" not in value:
+            raise CircuitError(f"{where}: a value given as a table needs 'value' (and optionally 'source'), "
+                               f"got keys {sorted(value)}")
+        return _number(value["value"], where)[0], str(value.get("source", ""))
+    if isinstance(value, bool):
+        return float(value), ""
+    if not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise CircuitError(f"{where}: expected a finite number, got {value!r}")
+    return float(value), ""
+
+
+def _choice(q: Quantity, value, where: str) -> tuple[float, str]:
+    if isinstance(value, str):
+        if value not in q.choices:
+            raise CircuitError(f"{where}: {value!r} is not one of {', '.join(q.choices)}")
+        return float(q.choices.index(value)), ""
+    return _number(value, where)
+
+
+def _check_range(q: Quantity, value: float, where: str) -> None:
+    probe = Variable(name=where, field="_", type=q.type, unit=q.unit, min=q.min, max=q.max)
+    try:
+        probe.check_value(value)
+    except TableError as e:
+        raise CircuitError(str(e)) from None
+
+
+def _hint(name: str, known) -> str:
+    close = difflib.get_close_matches(name, list(known), n=3)
+    return f"; did you mean {', '.join(close)}?" if close else ""
+
+
+def _c_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def compile_circuit(path: str | Path, library: Path | None = None) -> Compiled:
+    """Read and validate a circuit file; return its variable table and generated C."""
+    path = Path(path).resolve()
+    where = str(path)
+    lib_dir = (library or library_dir()).resolve()
+    types, globals_ = load_library(lib_dir)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise CircuitError(f"{where}: no such circuit file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise CircuitError(f"{where}: cannot read the circuit file: {e}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise CircuitError(f"{where}: not valid TOML: {e}") from None
+    except RecursionError:
+        raise CircuitError(f"{where}: nested too deeply to be a circuit file") from None
+    bad = set(data) - TOP_KEYS
+    if bad:
+        raise CircuitError(f"{where}: unknown top-level key(s) {sorted(bad)}; allowed: {sorted(TOP_KEYS)}")
+    head = data.get("circuit")
+    if not isinstance(head, dict):
+        raise CircuitError(f"{where}: missing [circuit] table (name, identifier)")
+    bad = set(head) - CIRCUIT_KEYS
+    if bad:
+        raise CircuitError(f"{where}: [circuit]: unknown key(s) {sorted(bad)}; allowed: {sorted(CIRCUIT_KEYS)}")
+    for key in ("name", "identifier"):
+        if not isinstance(head.get(key), str) or not head[key]:
+            raise CircuitError(f"{where}: [circuit] needs '{key}' (a string)")
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", head["identifier"]):
+        raise CircuitError(f"{where}: [circuit] identifier {head['identifier']!r} must be a C identifier")
+    expose = head.get("expose", "all")
+    if expose not in ("all", "listed"):
+        raise CircuitError(f"{where}: [circuit] expose = {expose!r}; allowed: 'all', 'listed'")
+
+    slots: list[_Slot] = []
+    hidden_defaults: list[tuple[str, float]] = []
+
+    # ---- circuit-wide parameters
+    by_group: dict[str, dict[str, Quantity]] = {}
+    for q in globals_:
+        group, name = q.name.split(".", 1)
+        by_group.setdefault(group, {})[name] = q
+    for group in GLOBAL_GROUPS:
+        given = data.get(group, {})
+        if not isinstance(given, dict):
+            raise CircuitError(f"{where}: [{group}] must be a table")
+        known = by_group.get(group, {})
+        for key in given:
+            if key not in known:
+                raise CircuitError(f"{where}: [{group}]: unknown key {key!r}{_hint(key, known)}; "
+                                   f"allowed: {', '.join(known)}")
+        for name, q in known.items():
+            value, source = (_choice(q, given[name], f"{where}: [{group}] {name}") if name in given
+                             else (q.default, ""))
+            _check_range(q, value, f"{group}.{name}")
+            slots.append(_Slot(q.name, q.field, "parameter", q, value, source=source))
+
+    # ---- nodes
+    raw_nodes = data.get("nodes", [])
+    if not isinstance(raw_nodes, list) or not raw_nodes:
+        raise CircuitError(f"{where}: needs at least one [[nodes]] entry")
+    if len(raw_nodes) > MAX_NODES:
+        raise CircuitError(f"{where}: {len(raw_nodes)} nodes; allowed: at most {MAX_NODES}")
+    nodes: list[dict] = []
+    node_index: dict[str, int] = {}
+    par_count = 0
+    for k, nd in enumerate(raw_nodes):
+        label = f"{where}: nodes[{k}]"
+        if not isinstance(nd, dict) or not isinstance(nd.get("name"), str):
+            raise CircuitError(f"{label}: needs a 'name'")
+        name = nd["name"]
+        label = f"{where}: node {name!r}"
+        bad = set(nd) - NODE_KEYS
+        if bad:
+            raise CircuitError(f"{label}: unknown key(s) {sorted(bad)}; allowed: {sorted(NODE_KEYS)}")
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name) or name == "tank":
+            raise CircuitError(f"{label}: a node name must be an identifier other than 'tank'")
+        if name in node_index:
+            raise CircuitError(f"{label}: duplicate node name")
+        node_index[name] = k
+        if "V" not in nd:
+            raise CircuitError(f"{label}: needs 'V', its line volume in m3 (0 for a chamber whose "
+                               "cylinder gives the volume)")
+        V, V_src = _number(nd["V"], f"{label}: V")
+        vq = Quantity("V", "m3", V, 0.0, 1.0, "line (hose, gallery) volume of the node")
+        _check_range(vq, V, f"{name}.V")
+        method_text = nd.get("method", "lumped")
+        if method_text not in NODE_METHODS and method_text not in (0, 1):
+            raise CircuitError(f"{label}: method {method_text!r}; allowed: lumped, singular_perturbation")
+        method = NODE_METHODS.get(method_text, method_text)
+        mq = Quantity("method", None, method, 0, 1, "node method: 0 lumped ODE (seed 001 eq. 11), 1 singular "
+                      "perturbation, the algebraic flow balance 0 = sum Q (seed 000)", type="Integer")
+        entry = {"name": name, "V": par_count, "method": par_count + 1, "p0": None,
+                 "hose": bool(nd.get("hose", True)), "description": nd.get("description", "")}
+        slots.append(_Slot(f"{name}.V", f"par[{par_count}]", "parameter", vq, V, source=V_src))
+        slots.append(_Slot(f"{name}.method", f"par[{par_count + 1}]", "parameter", mq, float(method)))
+        par_count += 2
+        if "p0" in nd:
+            p0, p0_src = _number(nd["p0"], f"{label}: p0")
+            pq = Quantity("p0", "Pa", p0, 1.0, 1e9, "initial pressure of the node (absolute)")
+            _check_range(pq, p0, f"{name}.p0")
+            entry["p0"] = par_count
+            slots.append(_Slot(f"{name}.p0", f"par[{par_count}]", "parameter", pq, p0, source=p0_src))
+            par_count += 1
+        nodes.append(entry)
+
+    # ---- components
+    raw_comps = data.get("components", [])
+    if not isinstance(raw_comps, list) or not raw_comps:
+        raise CircuitError(f"{where}: needs at least one [[components]] entry")
+    if len(raw_comps) > MAX_COMPONENTS:
+        raise CircuitError(f"{where}: {len(raw_comps)} components; allowed: at most {MAX_COMPONENTS}")
+    comps: list[dict] = []
+    seen: set[str] = set(node_index)
+    in_count = 0
+    for k, cd in enumerate(raw_comps):
+        if not isinstance(cd, dict) or not isinstance(cd.get("name"), str):
+            raise CircuitError(f"{where}: components[{k}]: needs a 'name'")
+        name = cd["name"]
+        label = f"{where}: component {name!r}"
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+            raise CircuitError(f"{label}: a component name must be an identifier")
+        if name in seen:
+            raise CircuitError(f"{label}: duplicate name (nodes and components share one namespace)")
+        seen.add(name)
+        tname = cd.get("type")
+        if tname not in types:
+            raise CircuitError(f"{label}: unknown component type {tname!r}{_hint(str(tname), types)}; "
+                               f"known: {', '.join(sorted(types))}")
+        t = types[tname]
+        ports = cd.get("ports")
+        if not isinstance(ports, dict):
+            raise CircuitError(f"{label}: needs 'ports', a table port -> node, e.g. "
+                               f"ports = {{ {', '.join(f'{p} = ...' for p in t.ports)} }}")
+        for port in ports:
+            if port not in t.ports:
+                raise CircuitError(f"{label}: {tname} has no port {port!r}; its ports: {', '.join(t.ports)}")
+        port_nodes = []
+        for port in t.ports:
+            if port not in ports:
+                raise CircuitError(f"{label}: port {port} is left unconnected; connect it to a node or 'tank'")
+            target = ports[port]
+            if target == "tank":
+                port_nodes.append(-1)
+            elif target in node_index:
+                port_nodes.append(node_index[target])
+            else:
+                raise CircuitError(f"{label}: port {port} is connected to unknown node {target!r}"
+                                   f"{_hint(str(target), node_index)}; nodes: {', '.join(node_index)}, tank")
+        given = {key: v for key, v in cd.items() if key not in COMPONENT_KEYS}
+        settable = {q.name: q for q in (*t.parameters, *t.inputs)}
+        for key in given:
+            if key not in settable:
+                other = t.quantity(key)
+                why = (f"{key} is one of its {other[0]} and has no value to set" if other
+                       else f"unknown key{_hint(key, settable)}")
+                raise CircuitError(f"{label}: {why}; {tname} takes {', '.join(settable)}")
+        entry = {"name": name, "type": t, "ports": port_nodes, "par": par_count, "u": in_count}
+        for q in t.parameters:
+            value, source = (_choice(q, given[q.name], f"{label}: {q.name}") if q.name in given
+                             else (q.default, ""))
+            _check_range(q, value, f"{name}.{q.name}")
+            slots.append(_Slot(f"{name}.{q.name}", f"par[{par_count}]", "parameter", q, value, source=source))
+            par_count += 1
+        for q in t.inputs:
+            value, source = _number(given[q.name], f"{label}: {q.name}") if q.name in given else (q.default, "")
+            _check_range(q, value, f"{name}.{q.name}")
+            slots.append(_Slot(f"{name}.{q.name}", f"in[{in_count}]", "input", q, value,
+                               derivative_field=f"in_der[{in_count}]", source=source))
+            in_count += 1
+        comps.append(entry)
+
+    _check_topology(where, nodes, comps, slots)
+
+    # ---- states, derivatives and outputs
+    x_count = len(nodes)
+    y_count = 3 * len(nodes)
+    pq = Quantity("p", "Pa", None, description="pressure of the node, absolute, a state (seed 001 eq. 11; "
+                  "the flow-balance root when singular_perturbation)", causality="output")
+    state_slots: list[_Slot] = []
+    for n, nd in enumerate(nodes):
+        s = _Slot(f"{nd['name']}.p", f"x[{n}]", "output", pq)
+        state_slots.append(s)
+        nd["y"] = 3 * n
+        for j, (local, unit, text) in enumerate(NODE_LOCALS):
+            slots.append(_Slot(f"{nd['name']}.{local}", f"y[{3 * n + j}]", "local",
+                               Quantity(local, unit, description=text)))
+    for c in comps:
+        t = c["type"]
+        c["x"], c["y"] = x_count, y_count
+        for q in t.states:
+            state_slots.append(_Slot(f"{c['name']}.{q.name}", f"x[{x_count}]", q.causality, q))
+            x_count += 1
+        for q in t.outputs:
+            slots.append(_Slot(f"{c['name']}.{q.name}", f"y[{y_count}]", q.causality, q))
+            y_count += 1
+    slots.extend(state_slots)
+
+    # ---- public names. A derivative is a variable der(<state>) that follows its state's
+    # public name; the interface may place it (variable = "der(node.p)") to fix its row.
+    for st in state_slots:
+        slots.append(_Slot(f"der({st.internal})", "d" + st.field, "local",
+                           Quantity("der", {"Pa": "Pa/s"}.get(st.quantity.unit, "1/s"),
+                                    description=f"time derivative of the state"), derivative_of=st.internal))
+    renames, descriptions = _interface(where, data.get("interface", []), {s.internal for s in slots})
+    public = {s.internal: renames.get(s.internal, s.internal) for s in slots}
+    for st in state_slots:
+        public[f"der({st.internal})"] = f"der({public[st.internal]})"
+    state_internal = {s.internal for s in state_slots}
+    derivatives = [f"der({s.internal})" for s in state_slots]
+    if expose == "listed":  # the interface in its order, then any state it left out (states are variables)
+        order = list(renames) + [s.internal for s in state_slots if s.internal not in renames]
+    else:
+        order = [s.internal for s in slots if s.internal not in derivatives]
+    # every state has its derivative row; unplaced ones go last, in the order of their states
+    placed = set(order)
+    order += [f"der({s})" for s in order if s in state_internal and f"der({s})" not in placed]
+    by_internal = {s.internal: s for s in slots}
+    names_seen: dict[str, str] = {}
+    for internal in order:
+        name = public[internal]
+        if name in names_seen:
+            raise CircuitError(f"{where}: public name {name!r} is used by both {names_seen[name]} and {internal}")
+        names_seen[name] = internal
+    variables: list[Variable] = []
+    for internal in order:
+        s = by_internal[internal]
+        q = s.quantity
+        text = descriptions.get(internal) or q.description
+        if s.derivative_of and internal not in descriptions:
+            text = f"time derivative of {public[s.derivative_of]}"
+        if s.source and internal not in descriptions:
+            text = f"{text}; {s.source}" if text else s.source
+        kwargs = dict(name=public[internal], field=s.field, type=q.type, causality=s.causality,
+                      unit=q.unit, description=text)
+        if s.causality in ("parameter", "input"):
+            lo, hi = narrowed.get(internal, {}).get("min", q.min), narrowed.get(internal, {}).get("max", q.max)
+            if (q.min is not None and lo is not None and lo < q.min) or (q.max is not None and hi is not None and hi > q.max):
+                raise CircuitError(f"{where}: interface {public[internal]}: the range [{lo}, {hi}] must lie within "
+                                   f"the library's [{q.min}, {q.max}]")
+            _check_range(replace(q, min=lo, max=hi), s.start, public[internal])
+            kwargs.update(start=s.start, min=lo, max=hi,
+                          variability="fixed" if s.causality == "parameter" else
+                          ("continuous" if q.type == "Real" else "discrete"))
+        else:
+            kwargs.update(variability="continuous" if q.type == "Real" else "discrete")
+        if s.derivative_field:
+            kwargs["derivative_field"] = s.derivative_field
+        if s.derivative_of:
+            kwargs["derivative_of"] = public[s.derivative_of]
+        if internal in state_internal and q.unit == "Pa":
+            kwargs["nominal"] = 1e6
+        variables.append(Variable(**kwargs))
+    exposed = set(order)
+    hidden_defaults = [(s.field, s.start) for s in slots if s.internal not in exposed and s.start is not None]
+
+    constraints = _constraints(where, data.get("constraints", []), by_internal, public)
+    presets = _presets(where, data.get("presets", []))
+    names = {n: public[n] for n in by_internal}
+    generated = _generate(path, head["identifier"], types, nodes, comps, par_count, in_count, x_count, y_count,
+                          constraints, names, slots)
+    table = ModelTable(path=path, identifier=head["identifier"], name=head["name"],
+                       description=head.get("description", ""), header="circuit.h",
+                       sources=library_sources(lib_dir) + GENERATED_SOURCES, variables=tuple(variables),
+                       default_experiment=dict(head.get("default_experiment", {})), presets=presets,
+                       version=str(head.get("version", "0.1")), source_dir=lib_dir,
+                       generated=generated, hidden=tuple(hidden_defaults))
+    for pname, p in presets.items():
+        try:
+            table.with_start_values(p["values"])
+        except TableError as e:
+            raise CircuitError(f"{where}: preset {pname!r}: {e}") from None
+    return Compiled(table=table, generated=generated, nodes=nodes, components=comps)
+
+
+def _check_topology(where: str, nodes: list[dict], comps: list[dict], slots: list[_Slot]) -> None:
+    """Nodes that nothing fills or drains, lumped nodes with no volume, storage on
+    algebraic nodes, algebraic groups the solver cannot bracket."""
+    value = {s.internal: s.start for s in slots}
+    flow_ports: dict[int, list[str]] = {n: [] for n in range(len(nodes))}
+    volume_adders: dict[int, list[str]] = {n: [] for n in range(len(nodes))}
+    adjacent: dict[int, list[dict]] = {n: [] for n in range(len(nodes))}
+    for c in comps:
+        t = c["type"]
+        for port, n in zip(t.ports, c["ports"]):
+            if n < 0:
+                continue
+            adjacent[n].append(c)
+            if port not in t.pilot_ports:
+                flow_ports[n].append(f"{c['name']}.{port}")
+            if t.type == "cylinder" or t.storage:
+                volume_adders[n].append(c["name"])
+    algebraic = {n for n, nd in enumerate(nodes) if value[f"{nd['name']}.method"] == 1}
+    for n, nd in enumerate(nodes):
+        label = f"{where}: node {nd['name']!r}"
+        if not flow_ports[n]:
+            sensed = [c["name"] for c in adjacent[n]]
+            raise CircuitError(f"{label}: nothing can fill or drain it (no component's flow port is connected"
+                               + (f"; only the pilot ports of {', '.join(sensed)} sense it" if sensed else "")
+                               + ")")
+        if n not in algebraic and value[f"{nd['name']}.V"] == 0.0 and not volume_adders[n]:
+            raise CircuitError(f"{label}: a lumped node needs a volume: V = 0 and no cylinder chamber or "
+                               "accumulator on it (give V > 0, or make it method = 'singular_perturbation')")
+        if n in algebraic:
+            stores = [c["name"] for c in adjacent[n] if c["type"].storage]
+            if stores:
+                raise CircuitError(f"{label}: {', '.join(stores)} stores oil, but a singular_perturbation node "
+                                   "has no storage; make the node lumped")
+    seen: set[int] = set()
+    for n in sorted(algebraic):
+        if n in seen:
+            continue
+        group, stack = {n}, [n]
+        while stack:
+            for c in adjacent[stack.pop()]:
+                for j in c["ports"]:
+                    if j >= 0 and j in algebraic and j not in group:
+                        group.add(j)
+                        stack.append(j)
+        seen |= group
+        anchored = False
+        for j in group:
+            for c in adjacent[j]:
+                t = c["type"]
+                if t.fixed_flow:
+                    continue
+                if t.source_pressure or any(m < 0 or m not in group for m in c["ports"]):
+                    anchored = True
+        if not anchored:
+            names = ", ".join(sorted(nodes[j]["name"] for j in group))
+            raise CircuitError(f"{where}: singular_perturbation node(s) {names}: no pressure-dependent path "
+                               "(orifice, valve, relief, check valve, pressure source) joins them to a lumped "
+                               "node, the tank or a source, so their flow balance cannot be bracketed; make "
+                               "one of them lumped or connect such a component")
+
+
+narrowed: dict[str, dict] = {}  # internal name -> {min, max} of the last _interface call
+
+
+def _interface(where: str, entries, known: set[str]) -> tuple[dict[str, str], dict[str, str]]:
+    if not isinstance(entries, list):
+        raise CircuitError(f"{where}: [[interface]] must be an array of tables")
+    renames: dict[str, str] = {}
+    descriptions: dict[str, str] = {}
+    narrowed.clear()
+    for k, e in enumerate(entries):
+        label = f"{where}: interface[{k}]"
+        if not isinstance(e, dict) or set(e) - {"name", "variable", "description", "min", "max"} or "variable" not in e:
+            raise CircuitError(f"{label}: needs 'variable' (component.variable) and optionally 'name', "
+                               "'description', 'min', 'max' (a narrower range)")
+        internal = e["variable"]
+        if internal not in known:
+            raise CircuitError(f"{label}: unknown variable {internal!r}{_hint(internal, known)}")
+        if internal in renames:
+            raise CircuitError(f"{label}: {internal} is listed twice")
+        renames[internal] = e.get("name", internal)
+        if e.get("description"):
+            descriptions[internal] = e["description"]
+        for bound in ("min", "max"):
+            if bound in e:
+                if not isinstance(e[bound], (int, float)) or isinstance(e[bound], bool):
+                    raise CircuitError(f"{label}: {bound} must be a number")
+                narrowed.setdefault(internal, {})[bound] = float(e[bound])
+    return renames, descriptions
+
+
+def _constraints(where: str, entries, by_internal: dict, public: dict) -> list[dict]:
+    out = []
+    for k, e in enumerate(entries if isinstance(entries, list) else [None]):
+        label = f"{where}: constraints[{k}]"
+        if not isinstance(e, dict) or set(e) - {"left", "op", "right", "reason"} or not {"left", "op", "right"} <= set(e):
+            raise CircuitError(f"{label}: needs 'left', 'op' ('>=' or '>'), 'right' (parameter names) and a 'reason'")
+        if e["op"] not in (">=", ">"):
+            raise CircuitError(f"{label}: op {e['op']!r}; allowed: '>=', '>'")
+        sides = []
+        for side in ("left", "right"):
+            s = by_internal.get(e[side])
+            if s is None or s.causality != "parameter" or not s.field.startswith("par["):
+                raise CircuitError(f"{label}: {side} {e[side]!r} is not a component or node parameter"
+                                   f"{_hint(str(e[side]), [i for i, v in by_internal.items() if v.causality == 'parameter'])}")
+            sides.append((int(s.field[4:-1]), public[e[side]]))
+        out.append({"a": sides[0], "b": sides[1], "strict": e["op"] == ">", "reason": e.get("reason", "")})
+    return out
+
+
+def _presets(where: str, entries) -> dict[str, dict]:
+    presets = {}
+    for k, p in enumerate(entries if isinstance(entries, list) else [None]):
+        if not isinstance(p, dict) or "name" not in p or not isinstance(p.get("values"), dict):
+            raise CircuitError(f"{where}: presets[{k}] needs 'name' and a 'values' table")
+        presets[p["name"]] = {"description": p.get("description", ""), "values": dict(p["values"])}
+    return presets
+
+
+# ---------------------------------------------------------------- generated C
+def _storage(n: int) -> int:
+    return max(1, n)
+
+
+def _generate(path: Path, identifier: str, types: dict[str, ComponentType], nodes, comps, n_par, n_in, n_x, n_y,
+              constraints, names: dict[str, str], slots) -> dict[str, str]:
+    n_adj = sum(1 for c in comps for n in c["ports"] if n >= 0)
+    head = f"/* Generated by fmu_build.circuit from {path.name}. Do not edit. */\n"
+    config = head + f"""#ifndef CIRCUIT_CONFIG_H
+#define CIRCUIT_CONFIG_H
+#define CIRCUIT_N_NODES {len(nodes)}
+#define CIRCUIT_N_COMPONENTS {len(comps)}
+#define CIRCUIT_N_PAR {n_par}
+#define CIRCUIT_N_IN {n_in}
+#define CIRCUIT_N_X {n_x}
+#define CIRCUIT_N_Y {n_y}
+#define CIRCUIT_N_CONSTRAINTS {len(constraints)}
+#define CIRCUIT_N_NODES_STORAGE {_storage(len(nodes))}
+#define CIRCUIT_N_COMPONENTS_STORAGE {_storage(len(comps))}
+#define CIRCUIT_N_PAR_STORAGE {_storage(n_par)}
+#define CIRCUIT_N_IN_STORAGE {_storage(n_in)}
+#define CIRCUIT_N_X_STORAGE {_storage(n_x)}
+#define CIRCUIT_N_Y_STORAGE {_storage(n_y)}
+#define CIRCUIT_N_ADJACENCY_STORAGE {_storage(n_adj)}
+#define CIRCUIT_N_CONSTRAINTS_STORAGE {_storage(len(constraints))}
+#endif
+"""
+    # component_types.h / .c: the library's types (the same for every circuit)
+    decl, defs = [], []
+    for t in (types[k] for k in sorted(types)):
+        up = t.type.upper()
+        fields = "\n".join(f"    double {q.name}; /* [{q.unit or '-'}] {q.description[:60]} */" for q in t.parameters)
+        decl.append(f"typedef struct {{\n{fields or '    double unused;'}\n}} {t.c_name}Params;")
+        for kind, items, tag in (("PORT", t.ports, None), ("PAR", t.parameters, 1), ("STATE", t.states, 1),
+                                 ("IN", t.inputs, 1), ("OUT", t.outputs, 1)):
+            labels = [(x.name if tag else x) for x in items]
+            if labels:
+                decl.append("enum { " + ", ".join(f"{up}_{kind}_{lab.upper()}" for lab in labels) + " };")
+        decl.append(f"void {t.type}_evaluate(ComponentIO *io);\n"
+                    f"void {t.type}_bounds(const ComponentIO *io, ComponentBounds *b);")
+        if t.check:
+            decl.append(f"int {t.type}_check(const ComponentIO *io, const char *const *par_names, "
+                        f"const char *const *in_names, char *msg, size_t msg_len);")
+        if t.source_pressure:
+            decl.append(f"double {t.type}_source_pressure(const void *par);")
+        decl.append(f"extern const ComponentType {t.type}_type;\n")
+
+        def arr(name, values, ctype="double"):
+            vals = ", ".join(repr(float(v)) if ctype == "double" else str(v) for v in values) or "0"
+            return f"static const {ctype} {t.type}_{name}[] = {{ {vals} }};"
+        defs.append(arr("state_min", [q.min if q.min is not None else -1e300 for q in t.states]))
+        defs.append(arr("state_max", [q.max if q.max is not None else 1e300 for q in t.states]))
+        defs.append(arr("state_start", [q.default or 0.0 for q in t.states]))
+        inputs = [q.name for q in t.inputs]
+        defs.append(arr("integral_of", [inputs.index(q.integral_of) if q.integral_of else -1 for q in t.inputs], "int"))
+        defs.append(f"const ComponentType {t.type}_type = {{ {_c_string(t.type)}, {len(t.ports)}, {len(t.states)}, "
+                    f"{len(t.inputs)}, {len(t.outputs)}, {t.type}_evaluate, {t.type}_bounds, "
+                    f"{t.type + '_check' if t.check else 'NULL'}, "
+                    f"{t.type + '_source_pressure' if t.source_pressure else 'NULL'}, {int(t.flow_source)}, "
+                    f"{int(t.storage)}, {t.type}_state_min, {t.type}_state_max, {t.type}_state_start, "
+                    f"{t.type}_integral_of }};\n")
+    types_h = head + ("#ifndef COMPONENT_TYPES_H\n#define COMPONENT_TYPES_H\n#include \"circuit.h\"\n\n"
+                      + "\n".join(decl) + "\n#endif\n")
+    types_c = head + "#include <stddef.h>\n#include \"component_types.h\"\n\n" + "\n".join(defs)
+
+    # circuit_data.c: this circuit
+    lines = [head, "#include <stddef.h>", '#include "model.h"', '#include "component_types.h"', ""]
+    adjacency: list[int] = []
+    first: list[int] = []
+    for n in range(len(nodes)):
+        first.append(len(adjacency))
+        adjacency += [c for c, comp in enumerate(comps) if n in comp["ports"]]
+    node_rows = []
+    for n, nd in enumerate(nodes):
+        count = (first[n + 1] if n + 1 < len(nodes) else len(adjacency)) - first[n]
+        node_rows.append(f"    {{ {_c_string(names[nd['name'] + '.p'])}, {nd['V']}, {nd['method']}, "
+                         f"{nd['p0'] if nd['p0'] is not None else 'CIRCUIT_NONE'}, {int(nd['hose'])}, {nd['y']}, "
+                         f"{first[n]}, {count} }},")
+    lines.append("const CircuitNode circuit_nodes[CIRCUIT_N_NODES_STORAGE] = {\n" + "\n".join(node_rows) + "\n};")
+    lines.append("const int circuit_adjacency[CIRCUIT_N_ADJACENCY_STORAGE] = { "
+                 + (", ".join(map(str, adjacency)) or "0") + " };")
+    comp_rows = []
+    for c, comp in enumerate(comps):
+        t, cn = comp["type"], comp["name"]
+        for kind, items in (("par", t.parameters), ("in", t.inputs), ("state", t.states)):
+            vals = ", ".join(_c_string(names[f"{cn}.{q.name}"]) for q in items) or "NULL"
+            lines.append(f"static const char *const c{c}_{kind}_names[] = {{ {vals} }};")
+        bounds = []
+        for q in t.states:
+            text = q.rate_bound or "its rate"
+            for p in t.parameters:
+                text = re.sub(rf"\b{re.escape(p.name)}\b", names[f"{cn}.{p.name}"], text)
+            bounds.append(_c_string(text))
+        lines.append(f"static const char *const c{c}_bound_text[] = {{ {', '.join(bounds) or 'NULL'} }};")
+        ports = ", ".join(str(n) for n in comp["ports"] + [-1] * (4 - len(comp["ports"])))
+        comp_rows.append(f"    {{ &{t.type}_type, {{ {ports} }}, {comp['par']}, {comp['x']}, {comp['u']}, "
+                         f"{comp['y']}, c{c}_par_names, c{c}_in_names, c{c}_state_names, c{c}_bound_text }}, /* {cn} */")
+    lines.append("const CircuitComponent circuit_components[CIRCUIT_N_COMPONENTS_STORAGE] = {\n"
+                 + "\n".join(comp_rows) + "\n};")
+    rows = [f"    {{ {r['a'][0]}, {r['b'][0]}, {int(r['strict'])}, {_c_string(r['a'][1])}, {_c_string(r['b'][1])}, "
+            f"{_c_string(r['reason'])} }}," for r in constraints]
+    lines.append("const CircuitConstraint circuit_constraints[CIRCUIT_N_CONSTRAINTS_STORAGE] = {\n"
+                 + ("\n".join(rows) or "    { 0, 0, 0, NULL, NULL, NULL }") + "\n};")
+    y_names = ["?"] * _storage(n_y)
+    for s in slots:
+        if s.field.startswith("y["):
+            y_names[int(s.field[2:-1])] = names[s.internal]
+    lines.append("const char *const circuit_output_names[CIRCUIT_N_Y_STORAGE] = { "
+                 + ", ".join(_c_string(n) for n in y_names) + " };")
+    return {"circuit_config.h": config, "component_types.h": types_h, "component_types.c": types_c,
+            "circuit_data.c": "\n".join(lines) + "\n"}

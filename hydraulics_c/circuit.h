@@ -1,0 +1,190 @@
+/* The circuit runtime: one C walker for every hydraulic circuit described as data.
+ *
+ * A circuit file (TOML, compiled by fmu_build.circuit) becomes static tables —
+ * nodes, components with the node of each port and the offsets of their
+ * parameters, states, inputs and outputs in ModelData — that this runtime walks.
+ * No equation is generated: each component type is one C file of the library
+ * (components/), called through the ComponentType table below.
+ *
+ * Nodes (hydraulic volumes) have a line (hose) volume V, a method and an
+ * optional initial pressure:
+ *   lumped (method 0), seed 001 eq. 11 with the volumes and compliances the
+ *     components add:  (V/beta + C) dp/dt = sum_k Q_k,
+ *     V = line volume + sum of component volumes (cylinder chambers A x + V_dead),
+ *     C = sum of component compliances dV/dp (accumulators), Q_k the flows INTO
+ *     the node (a cylinder adds -A dx/dt); beta = beta_e(p) of the oil in series
+ *     with the hose compliance of the line share (oil.h);
+ *   singular perturbation (method 1), seed 000: the volume is taken to zero and
+ *     the pressure is the root of 0 = sum_k Q_k(p). Neighbouring algebraic nodes
+ *     (joined by a component) form one group solved together by Newton with the
+ *     components' analytic dQ/dp, safeguarded by a bracket and, for groups of
+ *     more than one node, a nonlinear Gauss-Seidel fallback of bracketed scalar
+ *     solves (each node's balance is monotone decreasing in its own pressure).
+ * Every node has one slot in the state vector, so the number of states does not
+ * depend on the methods (a runtime parameter). For an algebraic node that slot
+ * holds the root, and what it means to an importer (circuit.c, circuit_evaluate):
+ *   - Co-Simulation: the FMU owns its states; every RK4 stage solves the group
+ *     (warm-started from the slot) and writes the root into the slot, so the
+ *     output `<node>.p` is the exact root at the end of each step.
+ *   - Model Exchange (and the Python binding's derivatives): the FMU never
+ *     overwrites a state the importer owns. The physics always uses the root;
+ *     the slot is only the solver's warm start, and its derivative is the root's
+ *     time derivative along the trajectory, dp_root/dt = -J^-1 dR/dt (implicit
+ *     function theorem, dR/dt from a directional difference of the residual
+ *     along the other states' rates), so the importer's integrated slot follows
+ *     the root to its own integration accuracy and its error control sees a
+ *     smooth, consistent state instead of one that jumps under it.
+ * Pressures are floored at oil.cavitationPressure before use, and a lumped
+ * pressure on the floor is not allowed to fall further.
+ */
+#ifndef HYDRAULICS_CIRCUIT_H
+#define HYDRAULICS_CIRCUIT_H
+
+#include <stddef.h>
+#include "oil.h"
+
+#define CIRCUIT_MAX_PORTS 4
+#define CIRCUIT_MAX_STATES 4    /* per component */
+#define CIRCUIT_MAX_INPUTS 4    /* per component */
+#define CIRCUIT_TANK (-1)       /* port connected to the tank (constant tank.p) */
+#define CIRCUIT_NONE (-1)
+
+/* Node methods (the Integer parameter <node>.method). */
+enum { NODE_LUMPED = 0, NODE_SINGULAR_PERTURBATION = 1 };
+
+/* Circuit-wide parameters (oil, hoses, orifice laws, tank, solver). */
+typedef struct {
+    OilParams oil;                /* hose compliance switch and modulus inside */
+    double laminar_pressure_drop; /* dp_lam [Pa] of every orifice law (orifice.h) */
+    double tank_pressure;         /* [Pa abs] */
+    double internal_step;         /* RK4 sub-step of doStep [s] */
+} CircuitGlobals;
+
+/* What the runtime hands one component and what the component writes back.
+ * The runtime zeroes q, dq_dp, volume and compliance before each call. */
+typedef struct {
+    const double *p;              /* port pressures [Pa abs], floored */
+    const void *par;              /* the component's parameter struct (component_types.h) */
+    const double *x;              /* its states */
+    const double *u;              /* its inputs at this instant */
+    const CircuitGlobals *g;
+    double *dx;                   /* its state rates */
+    double *y;                    /* its outputs */
+    double q[CIRCUIT_MAX_PORTS];  /* flow INTO each port's node [m3/s] */
+    double dq_dp[CIRCUIT_MAX_PORTS][CIRCUIT_MAX_PORTS]; /* d q[i] / d p[j] */
+    double volume[CIRCUIT_MAX_PORTS];     /* volume it adds to each port's node [m3] */
+    double compliance[CIRCUIT_MAX_PORTS]; /* dV_oil/dp it adds to each port's node [m3/Pa] */
+} ComponentIO;
+
+/* Upper bounds for the stiffness estimate: port_slope[k] >= |d q[k]/d p[k]| over
+ * the component's range, state_rate[i] >= |eigenvalue| of its state i, and
+ * volume_min[k] <= the volume it adds to port k's node. */
+typedef struct {
+    double port_slope[CIRCUIT_MAX_PORTS];
+    double state_rate[CIRCUIT_MAX_STATES];
+    double volume_min[CIRCUIT_MAX_PORTS];
+} ComponentBounds;
+
+typedef void (*ComponentEvaluate)(ComponentIO *io);
+typedef void (*ComponentBound)(const ComponentIO *io, ComponentBounds *b);
+/* Consistency of parameters and start inputs at initialization: 0, or 1 with a
+ * one-line reason in msg naming the variables by the names given (public names). */
+typedef int (*ComponentCheck)(const ComponentIO *io, const char *const *par_names,
+                              const char *const *in_names, char *msg, size_t msg_len);
+/* The highest pressure the component imposes (a pressure source's), else NULL. */
+typedef double (*ComponentSourcePressure)(const void *par);
+
+/* One component type of the library (component_types.c, generated table). */
+typedef struct {
+    const char *name;
+    int n_ports, n_states, n_inputs, n_outputs;
+    ComponentEvaluate evaluate;
+    ComponentBound bounds;
+    ComponentCheck check;                   /* may be NULL */
+    ComponentSourcePressure source_pressure; /* may be NULL */
+    int flow_source;                        /* 1: its flow does not fall with pressure (a pump): brackets grow */
+    int storage;                            /* 1: it adds compliance (an accumulator): only on lumped nodes */
+    const double *state_min, *state_max;    /* clamp after each RK4 sub-step */
+    const double *state_start;
+    /* for each input: the index of the input it is the integral of (a stroke of
+     * its rate: x = x_k + v_k tau + a tau^2/2 inside a step), or -1 (the input
+     * moves with its own first derivative: u = u_k + du tau) */
+    const int *integral_of;
+} ComponentType;
+
+/* One component of a circuit (generated circuit_data.c). */
+typedef struct {
+    const ComponentType *type;
+    int port_node[CIRCUIT_MAX_PORTS]; /* node index, or CIRCUIT_TANK */
+    int par;                          /* offset of its parameters in ModelData.par */
+    int x, u, y;                      /* offsets of its states, inputs, outputs */
+    const char *const *par_names;     /* public names, for messages */
+    const char *const *in_names;
+    const char *const *state_names;
+    const char *const *state_bound_text; /* what bounds each state's rate, e.g. "1/lift.valveTimeConstant" */
+} CircuitComponent;
+
+/* One node (generated circuit_data.c). */
+typedef struct {
+    const char *pressure_name; /* public name of its pressure, for messages */
+    int V, method, p0;         /* offsets in ModelData.par; p0 = CIRCUIT_NONE: starts at its flow balance */
+    int hose;                  /* 1: its line volume is a hose (hose.compliant applies to that share) */
+    int y;                     /* offset of its locals: total volume, beta, iterations */
+    int first_adjacent, n_adjacent; /* its components in circuit_adjacency[] */
+} CircuitNode;
+
+enum { NODE_OUT_VOLUME = 0, NODE_OUT_BETA = 1, NODE_OUT_ITERATIONS = 2, NODE_N_OUTPUTS = 3 };
+
+/* A linear constraint between two parameters checked at initialization
+ * (circuit file [[constraints]]): par[a] OP par[b], OP ">=" or ">". */
+typedef struct {
+    int a, b;
+    int strict;
+    const char *a_name, *b_name, *reason;
+} CircuitConstraint;
+
+#include "circuit_config.h" /* generated: CIRCUIT_N_* sizes */
+
+/* Everything the circuit is, as plain doubles (FMU state = memcpy). */
+typedef struct {
+    CircuitGlobals g;
+    double par[CIRCUIT_N_PAR_STORAGE];
+    double in[CIRCUIT_N_IN_STORAGE];
+    double in_der[CIRCUIT_N_IN_STORAGE]; /* first time-derivatives of the inputs (fmi2SetRealInputDerivatives) */
+    double x[CIRCUIT_N_X_STORAGE];       /* node pressures [0, CIRCUIT_N_NODES), then component states */
+    double dx[CIRCUIT_N_X_STORAGE];
+    double y[CIRCUIT_N_Y_STORAGE];       /* node locals, then component outputs */
+} ModelData;
+
+extern const CircuitNode circuit_nodes[CIRCUIT_N_NODES_STORAGE];
+extern const CircuitComponent circuit_components[CIRCUIT_N_COMPONENTS_STORAGE];
+extern const int circuit_adjacency[CIRCUIT_N_ADJACENCY_STORAGE];
+extern const CircuitConstraint circuit_constraints[CIRCUIT_N_CONSTRAINTS_STORAGE];
+
+extern const char *const circuit_output_names[CIRCUIT_N_Y_STORAGE]; /* public name of each y slot */
+
+/* RK4 is stable for h |lambda| < 2.78 on the negative real axis. */
+#define RK4_STABILITY_LIMIT 2.78
+/* A doStep needing more RK4 sub-steps than this is refused: an importer must never
+ * hang. The cost of one doStep is n_sub = ceil(h / solver.internalStep) sub-steps
+ * of four circuit evaluations each. */
+#define CIRCUIT_MAX_SUBSTEPS 100000
+
+/* Evaluation modes: a CS stage writes algebraic roots into the state slots and
+ * gives them a zero rate; an ME evaluation leaves the slots to the importer and
+ * gives them the root's time derivative. */
+enum { CIRCUIT_STAGE = 0, CIRCUIT_EXCHANGE = 1 };
+
+/* Rates dx and outputs y at states x and inputs u (arrays laid out as ModelData's).
+ * Returns 0, or -1 if an algebraic group has no root in its bracket. */
+int circuit_evaluate(const ModelData *m, const double *u, double *x, double *dx, double *y, int mode);
+
+/* Initial pressures of the nodes marked in balance[]: their flow balance with the
+ * other states as they are (roots written into m->x). 0, or -1 without a root. */
+int circuit_initial_balance(ModelData *m, const int *balance);
+
+/* Upper bound of |lambda| [1/s] over the circuit's modes (lumped nodes and
+ * component states), and a text naming the mode that sets it. */
+double circuit_stiffest_eigenvalue(const ModelData *m, char *what, size_t what_len);
+
+#endif

@@ -1,0 +1,262 @@
+/* A circuit as an FMI model (fmu_build/c/model.h contract): checks, the initial
+ * state, Model Exchange derivatives and the Co-Simulation doStep by RK4 sub-steps.
+ *
+ * doStep(h) from t_k: the inputs move inside the step as the master gives them at
+ * t_k with the first time-derivatives it may send (fmi2SetRealInputDerivatives; 0
+ * unless sent), tau = t - t_k: an input that is the integral of another (a
+ * cylinder stroke of its rate, a motor angle of its speed) moves as
+ *   x(t) = x_k + v_k tau + a tau^2 / 2   with its rate v(t) = v_k + a tau,
+ * so chamber volumes and dV/dt stay consistent inside the step and friction sees
+ * v(t); every other input (valve commands, pump speeds) moves as u_k + du tau.
+ * With a = 0 a rate is held (first order in the macro step); with a sent as
+ * (v_{k+1} - v_k)/H the motion is second order. The derivative sent for a stroke
+ * itself is stored but not used: its rate input is the stroke rate by definition.
+ * Sub-steps are solver.internalStep long, the last one shortened to land on t + h
+ * (ends computed as t + k*internal_step, not accumulated). After each sub-step
+ * the pressures are clamped to the cavitation floor and component states to their
+ * ranges; a non-finite state is an error, never returned. A step beyond RK4's
+ * stability bound (circuit_stiffest_eigenvalue) or needing more than
+ * CIRCUIT_MAX_SUBSTEPS sub-steps is refused, naming the parameter to change.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+#include "model.h"
+
+#define FAIL(...) do { snprintf(msg, msg_len, __VA_ARGS__); return 1; } while (0)
+
+static int is_choice(double value, int low, int high) {
+    return value == floor(value) && value >= low && value <= high;
+}
+
+static int check_globals(const ModelData *m, char *msg, size_t msg_len) {
+    const OilParams *oil = &m->g.oil;
+    if (!is_choice(oil->model, 0, OIL_N_MODELS - 1))
+        FAIL("oil.model = %g must be 0 (constant), 1 (Merritt), 2 (polytropic air) or 3 (air + dissolution)", oil->model);
+    if (!(oil->air_fraction >= 0.0 && oil->air_fraction < 1.0))
+        FAIL("oil.airFraction = %g must be in [0, 1)", oil->air_fraction);
+    if (lround(oil->model) == OIL_MODEL_AIR_DISSOLUTION
+        && !(oil->critical_pressure - OIL_ATMOSPHERIC_PRESSURE > 2.0 * oil->dissolution_width))
+        FAIL("oil.criticalPressure = %g Pa must exceed atmospheric %g Pa by more than twice "
+             "oil.dissolutionWidth = %g Pa", oil->critical_pressure, OIL_ATMOSPHERIC_PRESSURE,
+             oil->dissolution_width);
+    if (!(oil->cavitation_pressure < m->g.tank_pressure))
+        FAIL("oil.cavitationPressure = %g Pa must be below tank.p = %g Pa",
+             oil->cavitation_pressure, m->g.tank_pressure);
+    if (!(m->g.internal_step > 0.0))
+        FAIL("solver.internalStep = %g s must be > 0", m->g.internal_step);
+    return 0;
+}
+
+static int check_nodes_and_components(const ModelData *m, char *msg, size_t msg_len) {
+    const double fl = m->g.oil.cavitation_pressure;
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
+        const CircuitNode *node = &circuit_nodes[n];
+        if (!is_choice(m->par[node->method], 0, 1))
+            FAIL("method of the node of %s = %g must be 0 (lumped) or 1 (singular perturbation)",
+                 node->pressure_name, m->par[node->method]);
+        if (node->p0 != CIRCUIT_NONE && !(m->par[node->p0] >= fl))
+            FAIL("initial pressure of %s = %g Pa is below the cavitation floor oil.cavitationPressure = %g Pa",
+                 node->pressure_name, m->par[node->p0], fl);
+    }
+    for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
+        const CircuitComponent *cc = &circuit_components[c];
+        if (!cc->type->check) continue;
+        ComponentIO io;
+        memset(&io, 0, sizeof io);
+        io.par = m->par + cc->par;
+        io.u = m->in + cc->u;
+        io.g = &m->g;
+        if (cc->type->check(&io, cc->par_names, cc->in_names, msg, msg_len)) return 1;
+    }
+    for (int k = 0; k < CIRCUIT_N_CONSTRAINTS; k++) {
+        const CircuitConstraint *r = &circuit_constraints[k];
+        const double a = m->par[r->a], b = m->par[r->b];
+        if (r->strict ? !(a > b) : !(a >= b))
+            FAIL("%s = %g must be %s %s = %g (%s)", r->a_name, a, r->strict ? ">" : ">=", r->b_name, b, r->reason);
+    }
+    return 0;
+}
+
+static int check_inputs(const ModelData *m, char *msg, size_t msg_len) {
+    for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
+        const CircuitComponent *cc = &circuit_components[c];
+        for (int i = 0; i < cc->type->n_inputs; i++) {
+            if (!isfinite(m->in[cc->u + i]))
+                FAIL("input %s = %g is not a finite number", cc->in_names[i], m->in[cc->u + i]);
+            if (!isfinite(m->in_der[cc->u + i]))
+                FAIL("input d(%s)/dt = %g is not a finite number", cc->in_names[i], m->in_der[cc->u + i]);
+        }
+    }
+    return 0;
+}
+
+static const char *state_name(int i) {
+    if (i < CIRCUIT_N_NODES) return circuit_nodes[i].pressure_name;
+    for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
+        const CircuitComponent *cc = &circuit_components[c];
+        if (i >= cc->x && i < cc->x + cc->type->n_states) return cc->state_names[i - cc->x];
+    }
+    return "?";
+}
+
+static int check_states(const ModelData *m, char *msg, size_t msg_len) {
+    for (int i = 0; i < CIRCUIT_N_X; i++)
+        if (!isfinite(m->x[i])) FAIL("state %s = %g is not a finite number", state_name(i), m->x[i]);
+    return 0;
+}
+
+/* Finite states can still give non-finite rates or outputs (e.g. a spool state of
+ * 1e308 divided by its time constant): report it instead of handing it out. */
+static int check_results(const ModelData *m, char *msg, size_t msg_len) {
+    for (int i = 0; i < CIRCUIT_N_X; i++)
+        if (!isfinite(m->dx[i])) FAIL("der(%s) = %g is not finite for the given states", state_name(i), m->dx[i]);
+    for (int i = 0; i < CIRCUIT_N_Y; i++)
+        if (!isfinite(m->y[i])) FAIL("an output (%s) is not finite for the given states and inputs",
+                                     circuit_output_names[i]);
+    return 0;
+}
+
+static void list_algebraic_failure(const ModelData *m, char *msg, size_t msg_len) {
+    snprintf(msg, msg_len, "the flow balance of an algebraic (singular_perturbation) node has no root between "
+             "oil.cavitationPressure and the highest pressure around it (nodes:");
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
+        if (lround(m->par[circuit_nodes[n].method]) != NODE_SINGULAR_PERTURBATION) continue;
+        const size_t used = strlen(msg);
+        snprintf(msg + used, msg_len - used, " %s", circuit_nodes[n].pressure_name);
+    }
+    const size_t used = strlen(msg);
+    snprintf(msg + used, msg_len - used, ")");
+}
+
+int model_initialize(ModelData *m, double t, char *msg, size_t msg_len) {
+    if (check_globals(m, msg, msg_len) || check_nodes_and_components(m, msg, msg_len) ||
+        check_inputs(m, msg, msg_len))
+        return 1;
+    for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
+        const CircuitComponent *cc = &circuit_components[c];
+        for (int i = 0; i < cc->type->n_states; i++) m->x[cc->x + i] = cc->type->state_start[i];
+    }
+    /* Nodes with an initial pressure start at it; the others (e.g. a supply gallery)
+     * start at their flow balance with those, in either method, so a lumped node
+     * begins without an artificial fast transient. */
+    int balance[CIRCUIT_N_NODES_STORAGE], any = 0;
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
+        const CircuitNode *node = &circuit_nodes[n];
+        balance[n] = node->p0 == CIRCUIT_NONE;
+        any |= balance[n];
+        m->x[n] = balance[n] ? m->g.tank_pressure : m->par[node->p0];
+    }
+    if (any && circuit_initial_balance(m, balance) != 0) {
+        list_algebraic_failure(m, msg, msg_len);
+        return 1;
+    }
+    return model_derivatives(m, t, msg, msg_len);
+}
+
+int model_derivatives(ModelData *m, double t, char *msg, size_t msg_len) {
+    (void)t;
+    if (check_inputs(m, msg, msg_len) || check_states(m, msg, msg_len)) return 1;
+    if (circuit_evaluate(m, m->in, m->x, m->dx, m->y, CIRCUIT_EXCHANGE) != 0) {
+        list_algebraic_failure(m, msg, msg_len);
+        return 1;
+    }
+    return check_results(m, msg, msg_len);
+}
+
+/* The inputs tau after the step start (see the top of this file). */
+static void inputs_at(const ModelData *m, double tau, double *u) {
+    for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
+        const CircuitComponent *cc = &circuit_components[c];
+        for (int i = 0; i < cc->type->n_inputs; i++) {
+            const int k = cc->u + i, rate = cc->type->integral_of[i];
+            if (rate >= 0) {
+                const int v = cc->u + rate;
+                u[k] = m->in[k] + (m->in[v] + 0.5 * m->in_der[v] * tau) * tau;
+            } else {
+                u[k] = m->in[k] + m->in_der[k] * tau;
+            }
+        }
+    }
+}
+
+static void clamp_states(const ModelData *m, double *x) {
+    const double fl = m->g.oil.cavitation_pressure;
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) if (x[n] < fl) x[n] = fl;
+    for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
+        const CircuitComponent *cc = &circuit_components[c];
+        for (int i = 0; i < cc->type->n_states; i++) {
+            double *s = &x[cc->x + i];
+            if (*s > cc->type->state_max[i]) *s = cc->type->state_max[i];
+            else if (*s < cc->type->state_min[i]) *s = cc->type->state_min[i];
+        }
+    }
+}
+
+static int stage(ModelData *m, double tau, double *x, double *dx, double *y) {
+    double u[CIRCUIT_N_IN_STORAGE];
+    inputs_at(m, tau, u);
+    return circuit_evaluate(m, u, x, dx, y, CIRCUIT_STAGE);
+}
+
+int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
+    if (!(h > 0.0) || !isfinite(h)) FAIL("communication step h = %g s must be > 0 and finite", h);
+    if (check_inputs(m, msg, msg_len) || check_states(m, msg, msg_len)) return 1;
+    const double internal = m->g.internal_step;
+    if (h / internal > CIRCUIT_MAX_SUBSTEPS)
+        FAIL("communication step h = %g s would take %.3g RK4 sub-steps of solver.internalStep = %g s "
+             "(allowed: at most %d per doStep); use a shorter communication step or a larger "
+             "solver.internalStep", h, h / internal, internal, CIRCUIT_MAX_SUBSTEPS);
+    char what[400];
+    const double lambda = circuit_stiffest_eigenvalue(m, what, sizeof what);
+    const double step = internal < h ? internal : h;
+    if (step * lambda > RK4_STABILITY_LIMIT)
+        FAIL("solver.internalStep = %g s is beyond the RK4 stability limit of this circuit; allowed: "
+             "solver.internalStep <= %.3g s (= %.2f/|lambda|, |lambda| <= %.3g 1/s of %s)",
+             internal, RK4_STABILITY_LIMIT / lambda, RK4_STABILITY_LIMIT, lambda, what);
+
+    double x[CIRCUIT_N_X_STORAGE], k1[CIRCUIT_N_X_STORAGE], k2[CIRCUIT_N_X_STORAGE], k3[CIRCUIT_N_X_STORAGE],
+           k4[CIRCUIT_N_X_STORAGE], tmp[CIRCUIT_N_X_STORAGE];
+    int algebraic[CIRCUIT_N_NODES_STORAGE];
+    int failed = 0;
+    for (int n = 0; n < CIRCUIT_N_NODES; n++)
+        algebraic[n] = lround(m->par[circuit_nodes[n].method]) == NODE_SINGULAR_PERTURBATION;
+    memcpy(x, m->x, sizeof x);
+
+    long n_full = (long)floor(h / internal);
+    double rest = h - (double)n_full * internal;
+    /* a remainder below 1e-9 of a sub-step is rounding: absorb it in the last step */
+    if (rest < 1e-9 * internal && n_full > 0) { n_full--; rest += internal; }
+    const long n_steps = n_full + (rest > 0.0 ? 1 : 0);
+    for (long k = 0; k < n_steps; k++) {
+        const double t0 = (double)k * internal;
+        const double t1 = (k + 1 == n_steps) ? h : (double)(k + 1) * internal;
+        const double dt = t1 - t0;
+        failed |= stage(m, t0, x, k1, m->y) != 0;
+        for (int i = 0; i < CIRCUIT_N_X; i++) tmp[i] = x[i] + 0.5 * dt * k1[i];
+        failed |= stage(m, t0 + 0.5 * dt, tmp, k2, m->y) != 0;
+        for (int i = 0; i < CIRCUIT_N_X; i++) tmp[i] = x[i] + 0.5 * dt * k2[i];
+        failed |= stage(m, t0 + 0.5 * dt, tmp, k3, m->y) != 0;
+        for (int i = 0; i < CIRCUIT_N_X; i++) tmp[i] = x[i] + dt * k3[i];
+        failed |= stage(m, t1, tmp, k4, m->y) != 0;
+        for (int i = 0; i < CIRCUIT_N_X; i++)
+            tmp[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        for (int n = 0; n < CIRCUIT_N_NODES; n++) if (algebraic[n]) tmp[n] = x[n]; /* root of stage 1 */
+        for (int i = 0; i < CIRCUIT_N_X; i++) {
+            if (!isfinite(tmp[i])) {
+                memcpy(m->x, x, sizeof x);
+                FAIL("a state (%s) became non-finite in the step from t = %g s (h = %g s)", state_name(i), t, h);
+            }
+        }
+        clamp_states(m, tmp);
+        memcpy(x, tmp, sizeof x);
+    }
+    /* rates and outputs at the end of the step (also the algebraic roots) */
+    failed |= stage(m, h, x, m->dx, m->y) != 0;
+    memcpy(m->x, x, sizeof x);
+    if (failed) {
+        list_algebraic_failure(m, msg, msg_len);
+        return 1;
+    }
+    return check_results(m, msg, msg_len);
+}

@@ -1,0 +1,32 @@
+#include <math.h>
+#include "../orifice.h"
+#include "../smooth.h"
+#include "check_valve.h"
+
+void check_valve_evaluate(ComponentIO *io) {
+    const CheckValveParams *c = (const CheckValveParams *)io->par;
+    const double dp = io->p[CHECK_VALVE_PORT_A] - io->p[CHECK_VALVE_PORT_B];
+    double ds, df;
+    const double s = smooth_step((dp - c->crackingPressure) / c->openingPressure, &ds);
+    const double f = orifice_flow(1.0, dp, io->g->laminar_pressure_drop, &df); /* law per unit opening */
+    const double Q = c->coefficient * s * f + c->leakage * dp;
+    const double dQ = c->coefficient * (s * df + ds / c->openingPressure * f) + c->leakage;
+    io->q[CHECK_VALVE_PORT_A] = -Q;
+    io->q[CHECK_VALVE_PORT_B] = Q;
+    io->dq_dp[CHECK_VALVE_PORT_A][CHECK_VALVE_PORT_A] = -dQ;
+    io->dq_dp[CHECK_VALVE_PORT_A][CHECK_VALVE_PORT_B] = dQ;
+    io->dq_dp[CHECK_VALVE_PORT_B][CHECK_VALVE_PORT_A] = dQ;
+    io->dq_dp[CHECK_VALVE_PORT_B][CHECK_VALVE_PORT_B] = -dQ;
+    io->y[CHECK_VALVE_OUT_Q] = Q;
+    io->y[CHECK_VALVE_OUT_OPENING] = s;
+}
+
+void check_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
+    const CheckValveParams *c = (const CheckValveParams *)io->par;
+    /* the orifice's steepest slope, plus the opening's: max S' = 1.5 times f <= sqrt(dp) at full opening */
+    const double slope = c->coefficient * (1.25 / sqrt(io->g->laminar_pressure_drop)
+                         + 1.5 / c->openingPressure * sqrt(c->crackingPressure + c->openingPressure))
+                       + c->leakage;
+    b->port_slope[CHECK_VALVE_PORT_A] = slope;
+    b->port_slope[CHECK_VALVE_PORT_B] = slope;
+}

@@ -1,0 +1,45 @@
+#include <math.h>
+#include "../orifice.h"
+#include "../smooth.h"
+#include "counterbalance_valve.h"
+
+enum { L = COUNTERBALANCE_VALVE_PORT_LOAD, V = COUNTERBALANCE_VALVE_PORT_VALVE, P = COUNTERBALANCE_VALVE_PORT_PILOT };
+
+void counterbalance_valve_evaluate(ComponentIO *io) {
+    const CounterbalanceValveParams *c = (const CounterbalanceValveParams *)io->par;
+    const double p_load = io->p[L], p_valve = io->p[V], p_pilot = io->p[P];
+    const double dp = p_valve - p_load;
+    double dsc, dsm, df;
+    const double sc = smooth_step((dp - c->checkCracking) / c->checkOpening, &dsc);
+    const double drive = (p_load - p_valve) + c->pilotRatio * (p_pilot - p_valve) - c->setting;
+    const double sm = smooth_step(drive / c->openingPressure, &dsm);
+    const double a = c->checkCoefficient * sc + c->coefficient * sm;
+    const double f = orifice_flow(1.0, dp, io->g->laminar_pressure_drop, &df); /* law per unit opening */
+    const double Q = a * f + c->leakage * dp;
+    /* d(opening)/d(pressures) */
+    const double ka = c->checkCoefficient * dsc / c->checkOpening, km = c->coefficient * dsm / c->openingPressure;
+    const double da_dload = -ka + km, da_dvalve = ka - km * (1.0 + c->pilotRatio), da_dpilot = km * c->pilotRatio;
+    const double dQ_dload = -a * df + f * da_dload - c->leakage;
+    const double dQ_dvalve = a * df + f * da_dvalve + c->leakage;
+    const double dQ_dpilot = f * da_dpilot;
+    io->q[L] = Q;
+    io->q[V] = -Q;
+    io->dq_dp[L][L] = dQ_dload; io->dq_dp[L][V] = dQ_dvalve; io->dq_dp[L][P] = dQ_dpilot;
+    io->dq_dp[V][L] = -dQ_dload; io->dq_dp[V][V] = -dQ_dvalve; io->dq_dp[V][P] = -dQ_dpilot;
+    io->y[COUNTERBALANCE_VALVE_OUT_Q] = Q;
+    io->y[COUNTERBALANCE_VALVE_OUT_OPENING] = sm;
+}
+
+void counterbalance_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
+    const CounterbalanceValveParams *c = (const CounterbalanceValveParams *)io->par;
+    /* orifice slope of both paths, plus the openings' slopes (max S' = 1.5) times f, with
+     * |dp| at most the setting plus the opening range while the metering path moves */
+    const double laminar = 1.25 / sqrt(io->g->laminar_pressure_drop);
+    const double slope = (c->checkCoefficient + c->coefficient) * laminar
+                       + 1.5 * c->checkCoefficient / c->checkOpening * sqrt(c->checkCracking + c->checkOpening)
+                       + 1.5 * c->coefficient * (1.0 + c->pilotRatio) / c->openingPressure
+                             * sqrt(c->setting + c->openingPressure)
+                       + c->leakage;
+    b->port_slope[L] = slope;
+    b->port_slope[V] = slope;
+}

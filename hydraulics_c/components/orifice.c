@@ -1,0 +1,27 @@
+#include <math.h>
+#include "../orifice.h"
+#include "orifice.h"
+
+static double opening(const ComponentIO *io) {
+    const OrificeParams *o = (const OrificeParams *)io->par;
+    return orifice_turbulent_coefficient(o->dischargeCoefficient, o->area, io->g->oil.density);
+}
+
+void orifice_evaluate(ComponentIO *io) {
+    double d;
+    const double Q = orifice_flow(opening(io), io->p[ORIFICE_PORT_A] - io->p[ORIFICE_PORT_B],
+                                  io->g->laminar_pressure_drop, &d);
+    io->q[ORIFICE_PORT_A] = -Q;
+    io->q[ORIFICE_PORT_B] = Q;
+    io->dq_dp[ORIFICE_PORT_A][ORIFICE_PORT_A] = -d;
+    io->dq_dp[ORIFICE_PORT_A][ORIFICE_PORT_B] = d;
+    io->dq_dp[ORIFICE_PORT_B][ORIFICE_PORT_A] = d;
+    io->dq_dp[ORIFICE_PORT_B][ORIFICE_PORT_B] = -d;
+    io->y[ORIFICE_OUT_Q] = Q;
+}
+
+void orifice_bounds(const ComponentIO *io, ComponentBounds *b) {
+    const double slope = 1.25 * opening(io) / sqrt(io->g->laminar_pressure_drop);
+    b->port_slope[ORIFICE_PORT_A] = slope;
+    b->port_slope[ORIFICE_PORT_B] = slope;
+}

@@ -1,0 +1,33 @@
+#include <math.h>
+#include <stdio.h>
+#include "../orifice.h"
+#include "pressure_source.h"
+
+void pressure_source_evaluate(ComponentIO *io) {
+    const PressureSourceParams *s = (const PressureSourceParams *)io->par;
+    double d;
+    const double Q = orifice_flow(s->throttleCoefficient, s->p - io->p[PRESSURE_SOURCE_PORT_P],
+                                  io->g->laminar_pressure_drop, &d);
+    io->q[PRESSURE_SOURCE_PORT_P] = Q;
+    io->dq_dp[PRESSURE_SOURCE_PORT_P][PRESSURE_SOURCE_PORT_P] = -d;
+    io->y[PRESSURE_SOURCE_OUT_Q] = Q;
+}
+
+void pressure_source_bounds(const ComponentIO *io, ComponentBounds *b) {
+    const PressureSourceParams *s = (const PressureSourceParams *)io->par;
+    b->port_slope[PRESSURE_SOURCE_PORT_P] = 1.25 * s->throttleCoefficient / sqrt(io->g->laminar_pressure_drop);
+}
+
+double pressure_source_source_pressure(const void *par) {
+    return ((const PressureSourceParams *)par)->p;
+}
+
+int pressure_source_check(const ComponentIO *io, const char *const *par, const char *const *in, char *msg, size_t len) {
+    const PressureSourceParams *s = (const PressureSourceParams *)io->par;
+    (void)in;
+    if (!(s->p > io->g->tank_pressure)) {
+        snprintf(msg, len, "%s = %g Pa must exceed tank.p = %g Pa", par[PRESSURE_SOURCE_PAR_P], s->p, io->g->tank_pressure);
+        return 1;
+    }
+    return 0;
+}

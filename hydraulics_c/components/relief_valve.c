@@ -1,0 +1,33 @@
+#include "relief_valve.h"
+
+void relief_valve_evaluate(ComponentIO *io) {
+    const ReliefValveParams *r = (const ReliefValveParams *)io->par;
+    /* C1 ramp: quadratic over [-w/2, w/2] around the cracking pressure */
+    const double w = r->cornerWidth, G = r->conductance;
+    const double e = (io->p[RELIEF_VALVE_PORT_A] - io->p[RELIEF_VALVE_PORT_B]) - r->crackingPressure;
+    double Q, dQ;
+    if (e <= -0.5 * w) {
+        Q = 0.0;
+        dQ = 0.0;
+    } else if (e >= 0.5 * w) {
+        Q = G * e;
+        dQ = G;
+    } else {
+        const double s = e + 0.5 * w;
+        Q = G * s * s / (2.0 * w);
+        dQ = G * s / w;
+    }
+    io->q[RELIEF_VALVE_PORT_A] = -Q;
+    io->q[RELIEF_VALVE_PORT_B] = Q;
+    io->dq_dp[RELIEF_VALVE_PORT_A][RELIEF_VALVE_PORT_A] = -dQ;
+    io->dq_dp[RELIEF_VALVE_PORT_A][RELIEF_VALVE_PORT_B] = dQ;
+    io->dq_dp[RELIEF_VALVE_PORT_B][RELIEF_VALVE_PORT_A] = dQ;
+    io->dq_dp[RELIEF_VALVE_PORT_B][RELIEF_VALVE_PORT_B] = -dQ;
+    io->y[RELIEF_VALVE_OUT_Q] = Q;
+}
+
+void relief_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
+    const ReliefValveParams *r = (const ReliefValveParams *)io->par;
+    b->port_slope[RELIEF_VALVE_PORT_A] = r->conductance;
+    b->port_slope[RELIEF_VALVE_PORT_B] = r->conductance;
+}
