@@ -1,7 +1,7 @@
 """Monolithic coupling (seed 000): the mechanics and the hydraulics as ONE system of
 equations, y = [z, ż, x_h], integrated by one integrator.
 
-The hydraulics are the cffi binding of ``hydraulics_c`` (hydraulics_c/binding.py),
+The hydraulics are the cffi binding of the circuit's C sources (cosim/hydraulics.py),
 compiled from the same C sources and variable table as the FMU: no hydraulic
 equation is written in Python. The machine ↔ hydraulics binding is the same
 ``[cosim]`` table of the model file the co-simulation reads (cosim/binding.py), and
@@ -9,10 +9,11 @@ the start is the co-simulation's own static-equilibrium start (CoSimulation.star
 run here against the binding through ``CompiledSlave``, an FmuSlave look-alike).
 
 One evaluation of the coupled right-hand side f(t, y) (``MonolithicSystem.rhs``):
-actuator lengths and rates from the mechanics (Simulator.actuator_lengths_rates) →
-cylinder strokes x = L − L_closed and rates into the hydraulics inputs, valve
-commands at t → hydraulic state derivatives and rod forces from the binding →
-the rod forces as actuator forces into the mechanics (Simulator.accelerations).
+drive positions and rates from the mechanics (Simulator.drive_positions_rates) →
+cylinder strokes x = L − L_closed and rates, and motor angles and speeds (rotary
+entries of the binding), into the hydraulics inputs, valve commands at t → hydraulic
+state derivatives, rod forces and motor torques from the binding → those as drive
+forces into the mechanics (Simulator.accelerations: actuator forces and joint drives).
 
 Integrators (``METHODS``):
 
@@ -71,15 +72,14 @@ class CompiledSlave:
     def __init__(self, table_source, preset: str | None = None, values: dict | None = None):
         from fmu_build.build import find_table, resolve_start_values
         from fmu_build.table import TableError
-        from hydraulics_c.binding import CompiledModel, JibHydraulics, JIB_TABLE
+        from .hydraulics import CompiledModel
 
         try:
             table = find_table(table_source)
             self.start_values = resolve_start_values(table, values, preset)
         except TableError as e:
             raise CosimError(str(e)) from None
-        jib = Path(table.path).resolve() == Path(JIB_TABLE).resolve()
-        self.model = JibHydraulics(table.path) if jib else CompiledModel(table.path)
+        self.model = CompiledModel(table)
         self.table = self.model.table
         self.path = Path(table.path)
         self.variables = {}
@@ -140,7 +140,7 @@ class CompiledSlave:
             self.outputs[j] = self.model.get(name)
 
     def initialize(self, start_time: float = 0.0, stop_time=None) -> None:
-        from hydraulics_c.binding import HydraulicsError
+        from .hydraulics import HydraulicsError
         self.set_inputs()
         try:
             self.model.initialize(start_time)
@@ -155,7 +155,7 @@ class CompiledSlave:
         self.initialized = False
 
     def do_step(self, t: float, h: float) -> None:
-        from hydraulics_c.binding import HydraulicsError
+        from .hydraulics import HydraulicsError
         try:
             self.model.do_step(t, h)
         except HydraulicsError as e:
@@ -903,7 +903,7 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
     FMU). ``mechanics``: keyword settings of the multibody Simulator, e.g. {"alpha": 1e11} for the
     trapezoidal rule on a heavy closed loop (README "Choosing alpha"). Returns a RunResult with
     the co-simulation's columns and summary keys."""
-    from hydraulics_c.binding import HydraulicsError
+    from .hydraulics import HydraulicsError
     from .api import as_commands
     from .multibody import SimulationError
 
