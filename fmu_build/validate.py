@@ -16,6 +16,7 @@ Own checks (each problem is one line naming the file or symbol):
 from __future__ import annotations
 
 import math
+import posixpath
 import re
 import struct
 import tempfile
@@ -124,8 +125,8 @@ def _check_sources(files: dict[str, bytes], source_files: list[str]) -> list[str
             continue
         for include in _INCLUDE.findall(files[path]):
             include = include.decode()
-            near = (Path(path).parent / include).as_posix()
-            pending.append(near if near in files else f"sources/{include}")
+            near = posixpath.normpath(posixpath.join(posixpath.dirname(path), include))  # "../x.h" from a subfolder
+            pending.append(near if near in files else posixpath.normpath(f"sources/{include}"))
     return problems
 
 
