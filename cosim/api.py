@@ -126,7 +126,17 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
 def _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset, parameters,
          folder, plots, progress, record_every, z0, equilibrium, fmu_values, log) -> RunResult:
     """run_cosim after its checks; ``folder`` (an open OutputFolder or None) is where the run
-    writes, moved into place at the end (also when it diverged or was interrupted)."""
+    writes, moved into place at the end (also when it diverged or was interrupted). Ctrl-C
+    stops the set-up or the step loop; from the loop's last step on it waits for the files
+    (``gate``: the master holds it when its loop ends; a second Ctrl-C skips the plots)."""
+    with deferred_interrupt(live=True) as gate:
+        return _run_gated(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset,
+                          parameters, folder, plots, progress, record_every, z0, equilibrium, fmu_values,
+                          log, gate)
+
+
+def _run_gated(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset, parameters,
+               folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, gate) -> RunResult:
     fmu_path = resolve_fmu(binding, fmu, preset, fmu_values, log=log)
     from .slave import FmuSlave
 
@@ -146,7 +156,8 @@ def _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu
         try:
             result = cs.run(commands, duration, macro_step, scheme, writer=writer, progress=bar,
                             record_every=record_every, snapshot_times=snaps,
-                            memory_rows=MEMORY_ROWS if writer is not None else None)
+                            memory_rows=MEMORY_ROWS if writer is not None else None,
+                            on_loop_end=gate.hold)
         except RunInterrupted as stop:   # Ctrl-C: write what was computed, then stop the caller
             result, interrupted = stop.result, stop
         finally:
@@ -157,22 +168,21 @@ def _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu
         slave.close()
     result.summary["model"] = str(model_file)
     if work is not None:
-        # summary and plots complete the folder; a Ctrl-C now waits for them (a second one
-        # skips the plots), then the folder moves into place as one consistent run
-        with deferred_interrupt() as late:
-            write_summary(work / "summary.json", result.summary)
-            files = {"results": work / "results.csv", "summary": work / "summary.json"}
-            if plots and result.data.shape[0] > 1:
-                from .plots import plot_run
-                try:
-                    files.update(plot_run(result, model, binding, work))
-                except KeyboardInterrupt:
-                    result.summary["plots"] = "not written: interrupted"
-                    write_summary(work / "summary.json", result.summary)
-                    if interrupted is None:
-                        interrupted = RunInterrupted(result)
-            final = folder.commit()
-        if late.interrupted and interrupted is None and log:
+        # summary and plots complete the folder (a Ctrl-C now waits for them: the gate is
+        # held; a second one skips the plots), then it moves into place as one consistent run
+        write_summary(work / "summary.json", result.summary)
+        files = {"results": work / "results.csv", "summary": work / "summary.json"}
+        if plots and result.data.shape[0] > 1:
+            from .plots import plot_run
+            try:
+                files.update(plot_run(result, model, binding, work))
+            except KeyboardInterrupt:
+                result.summary["plots"] = "not written: interrupted"
+                write_summary(work / "summary.json", result.summary)
+                if interrupted is None:
+                    interrupted = RunInterrupted(result)
+        final = folder.commit()
+        if gate.interrupted and interrupted is None and log:
             log("cosim: Ctrl-C came after the run had finished; its results are complete")
         result.output_dir = final
         result.files = {k: final / p.relative_to(work) for k, p in files.items()}

@@ -302,11 +302,14 @@ class CoSimulation:
     def run(self, commands: Commands, duration: float, macro_step: float, scheme: Scheme = DEFAULT_SCHEME,
             writer: ResultsWriter | None = None, progress: Progress | None = None,
             block_steps: int = 200, keep_in_memory: bool = True, record_every: int = 1,
-            snapshot_times: tuple[float, ...] = (), memory_rows: int | None = None) -> RunResult:
+            snapshot_times: tuple[float, ...] = (), memory_rows: int | None = None,
+            on_loop_end=None) -> RunResult:
         """Run for ``duration`` s at macro step H. Every recorded row goes to ``writer``;
         in memory (the RunResult) stay all rows, or with ``memory_rows`` at most that many
         (every n-th: cosim.results.RowKeeper; the summary's peaks stay exact). The times
-        and commands are made per chunk of CHUNK_STEPS steps: memory is flat in the run length."""
+        and commands are made per chunk of CHUNK_STEPS steps: memory is flat in the run length.
+        ``on_loop_end()`` is called as soon as the step loop ends (however it ends): from then
+        on a Ctrl-C should wait for the results to be written (cosim.results.deferred_interrupt)."""
         H = float(macro_step)
         duration = float(duration)
         if not (math.isfinite(H) and H > 0):
@@ -562,6 +565,8 @@ class CoSimulation:
             self._flush(block, n_in_block, writer, kept)
             n_in_block = 0
         finally:
+            if on_loop_end is not None:
+                on_loop_end()
             if n_in_block:
                 finish(n_in_block)
                 self._flush(block, n_in_block, writer, kept)

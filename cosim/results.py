@@ -331,13 +331,20 @@ class OutputFolder:
 class deferred_interrupt:
     """Hold back Ctrl-C (SIGINT) for a short section that must finish (writing a summary,
     moving a folder into place): the signal is recorded (``interrupted``) and not raised.
-    With ``force`` a second Ctrl-C raises KeyboardInterrupt at once. Outside the main
-    thread (where no handler can be set) it does nothing."""
+    With ``force`` a second Ctrl-C raises KeyboardInterrupt at once. With ``live`` the
+    section starts with Ctrl-C raising KeyboardInterrupt (once) as usual, until ``hold()``
+    — so a run's loop can be interrupted and the writing after it, from the very end of
+    the loop, cannot. Outside the main thread (where no handler can be set) it does nothing."""
 
-    def __init__(self, force: bool = True):
+    def __init__(self, force: bool = True, live: bool = False):
         self.force = force
+        self.live = live
         self.interrupted = False
         self._previous = None
+
+    def hold(self) -> None:
+        """From now on Ctrl-C is recorded, not raised."""
+        self.live = False
 
     def __enter__(self):
         import signal
@@ -345,6 +352,9 @@ class deferred_interrupt:
 
         if threading.current_thread() is threading.main_thread():
             def handler(signum, frame):
+                if self.live:
+                    self.live = False      # once: the loop's own handling must not be cut
+                    raise KeyboardInterrupt
                 if self.interrupted and self.force:
                     raise KeyboardInterrupt
                 self.interrupted = True
