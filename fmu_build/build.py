@@ -24,6 +24,7 @@ import zipfile
 from pathlib import Path
 
 from .circuit import compile_circuit
+from .compile import BuildError, cache_dir, find_compiler  # noqa: F401 (the one compile cache)
 from .table import ModelTable, TableError, generate_c, load_table
 from .xml import documentation_html, model_description_xml
 
@@ -37,10 +38,6 @@ PLATFORM = "linux64"  # FMI 2.0 binary folder for x86-64 Linux
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-static-libgcc",
           "-Wall", "-Wextra", "-Wl,-z,defs")
 _INCLUDE = re.compile(r'^\s*#\s*include\s*"([^"]+)"', re.MULTILINE)
-
-
-class BuildError(RuntimeError):
-    """The FMU could not be built (compiler missing or failing, bad model files)."""
 
 
 def _model_dirs() -> list[Path]:
@@ -130,31 +127,6 @@ def resolve_start_values(table: ModelTable, values: dict[str, float] | None,
         applied[name] = value
     table.with_start_values(applied)  # checks every value against its range
     return applied
-
-
-def cache_dir() -> Path:
-    """Where hydrocosim keeps what it compiles on first use (the cffi binding, the
-    multibody kernel, the compiled loops; FMUs under fmus/): $HYDROCOSIM_CACHE if set,
-    else $XDG_CACHE_HOME/hydrocosim, else ~/.cache/hydrocosim."""
-    root = os.environ.get("HYDROCOSIM_CACHE")
-    if root:
-        return Path(root)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "hydrocosim"
-
-
-def find_compiler() -> str:
-    """The C compiler: $CC if set, else the first of cc, gcc, clang on PATH."""
-    chosen = os.environ.get("CC")
-    if chosen:
-        if shutil.which(chosen):
-            return shutil.which(chosen)
-        raise BuildError(f"CC={chosen!r} is not an executable on PATH: install it or unset CC")
-    for candidate in ("cc", "gcc", "clang"):
-        if shutil.which(candidate):
-            return shutil.which(candidate)
-    raise BuildError("no C compiler found (looked for $CC, cc, gcc, clang): install one, "
-                     "e.g. `apt-get install gcc`, or set CC")
 
 
 def fmi2_header_dir() -> Path:

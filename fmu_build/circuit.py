@@ -17,6 +17,7 @@ models/jib_hydraulics.toml and models/excavator_hydraulics.toml are examples)::
     version = "0.1"
     expose = "all"                 # "all" (default): every variable under its default
                                    # name; "listed": only [[interface]] (and the states)
+    interpolate_inputs = true      # inputs take fmi2SetRealInputDerivatives (canInterpolateInputs)
     [circuit.default_experiment]   # optional: start_time, stop_time, step_size, tolerance
 
     [oil]                          # circuit-wide parameters (hydraulics_c/circuit_globals.toml):
@@ -71,7 +72,8 @@ GENERATED_SOURCES = ("component_types.c", "circuit_data.c")
 NODE_METHODS = {"lumped": 0, "singular_perturbation": 1}
 NODE_KEYS = {"name", "V", "method", "p0", "hose", "description"}
 COMPONENT_KEYS = {"name", "type", "ports", "description"}
-CIRCUIT_KEYS = {"name", "identifier", "description", "version", "expose", "default_experiment"}
+CIRCUIT_KEYS = {"name", "identifier", "description", "version", "expose", "default_experiment",
+                "interpolate_inputs"}
 GLOBAL_GROUPS = ("oil", "hose", "orifice", "tank", "solver")
 TOP_KEYS = {"circuit", "nodes", "components", "interface", "constraints", "presets", *GLOBAL_GROUPS}
 NODE_LOCALS = (("volume", "m3", "total volume: line volume plus the volumes components add (chambers)"),
@@ -517,7 +519,7 @@ def compile_circuit(path: str | Path, library: Path | None = None) -> Compiled:
                           ("continuous" if q.type == "Real" else "discrete"))
         else:
             kwargs.update(variability="continuous" if q.type == "Real" else "discrete")
-        if s.derivative_field:
+        if s.derivative_field and head.get("interpolate_inputs", True) is not False:
             kwargs["derivative_field"] = s.derivative_field
         if s.derivative_of:
             kwargs["derivative_of"] = public[s.derivative_of]
@@ -741,7 +743,8 @@ def _generate(path: Path, identifier: str, types: dict[str, ComponentType], node
     node_rows = []
     for n, nd in enumerate(nodes):
         count = (first[n + 1] if n + 1 < len(nodes) else len(adjacency)) - first[n]
-        node_rows.append(f"    {{ {_c_string(names[nd['name'] + '.p'])}, {nd['V']}, {nd['method']}, "
+        p0_name = _c_string(names[nd['name'] + '.p0']) if nd['p0'] is not None else "NULL"
+        node_rows.append(f"    {{ {_c_string(names[nd['name'] + '.p'])}, {p0_name}, {nd['V']}, {nd['method']}, "
                          f"{nd['p0'] if nd['p0'] is not None else 'CIRCUIT_NONE'}, {int(nd['hose'])}, {nd['y']}, "
                          f"{first[n]}, {count} }},")
     lines.append("const CircuitNode circuit_nodes[CIRCUIT_N_NODES_STORAGE] = {\n" + "\n".join(node_rows) + "\n};")

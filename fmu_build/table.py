@@ -4,7 +4,8 @@ From it come the C value-reference table (``model_table.c``), the model's
 configuration header (``model_config.h``), modelDescription.xml and the
 documentation page; the Python binding reads parameters by name from it too.
 
-Schema (see hydraulics_c/jib_hydraulics.toml for a full example)::
+Schema (a hand-written model of its own C, e.g. tests/models/mass_spring_damper/; hydraulic
+circuits are circuit files instead, fmu_build/circuit.py)::
 
     [model]
     identifier  = "jib_hydraulics"   # FMI modelIdentifier = binary name, a C identifier

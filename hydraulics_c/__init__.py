@@ -1,20 +1,17 @@
-"""The C hydraulics of hydrocosim (physics only; the FMI layer lives in fmu_build).
+"""The C hydraulics of hydrocosim: physics only, C and data.
 
-C99 sources, one header per physical concern (oil, orifice, valve, cylinder,
-supply, small_volume, the jib circuit, its integrator, the model.h glue), and
-the jib crane's variable table jib_hydraulics.toml. ``hydraulics_c.binding``
-compiles the same sources with cffi for use from Python::
+- the circuit runtime (circuit.h/.c, circuit_model.c): walks the node and component
+  tables that fmu_build.circuit generates from a circuit file (models/*.toml);
+- the component library (components/<type>.c/.h/.toml: cylinder, valve43, pump,
+  pressure_source, relief_valve, check_valve, orifice, motor, accumulator,
+  counterbalance_valve), each with its parameter table;
+- the laws they share: oil (effective bulk modulus with entrained air), orifice
+  (turbulent with a laminar blend), small_volume (the bracketed node solve);
+- circuit_globals.toml: the circuit-wide parameters (oil, hoses, orifice, tank, solver).
 
-    from hydraulics_c import JibHydraulics
+No Python imports this package's code: fmu_build compiles it into FMUs, and
+cosim.hydraulics compiles the same files into a cffi binding.
 """
 from pathlib import Path
 
 SOURCE_DIR = Path(__file__).resolve().parent
-JIB_TABLE = SOURCE_DIR / "jib_hydraulics.toml"
-
-
-def __getattr__(name):  # lazy, so importing the package needs neither cffi nor a compiler
-    if name in ("JibHydraulics", "CompiledModel", "HydraulicsError", "CompilerNotFoundError"):
-        from . import binding
-        return getattr(binding, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -127,6 +127,7 @@ typedef struct {
 /* One node (generated circuit_data.c). */
 typedef struct {
     const char *pressure_name; /* public name of its pressure, for messages */
+    const char *p0_name;       /* public name of its initial pressure, or NULL */
     int V, method, p0;         /* offsets in ModelData.par; p0 = CIRCUIT_NONE: starts at its flow balance */
     int hose;                  /* 1: its line volume is a hose (hose.compliant applies to that share) */
     int y;                     /* offset of its locals: total volume, beta, iterations */

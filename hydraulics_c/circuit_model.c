@@ -56,8 +56,8 @@ static int check_nodes_and_components(const ModelData *m, char *msg, size_t msg_
             FAIL("method of the node of %s = %g must be 0 (lumped) or 1 (singular perturbation)",
                  node->pressure_name, m->par[node->method]);
         if (node->p0 != CIRCUIT_NONE && !(m->par[node->p0] >= fl))
-            FAIL("initial pressure of %s = %g Pa is below the cavitation floor oil.cavitationPressure = %g Pa",
-                 node->pressure_name, m->par[node->p0], fl);
+            FAIL("%s = %g Pa (initial %s) is below the cavitation floor oil.cavitationPressure = %g Pa",
+                 node->p0_name, m->par[node->p0], node->pressure_name, fl);
     }
     for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
         const CircuitComponent *cc = &circuit_components[c];

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from bench_common import RESULTS, machine  # this folder
-from hydraulics_c.binding import JibHydraulics
+from cosim.hydraulics import JibHydraulics
 
 SCENE = {"lift.u": 10.0, "lift.x": 0.25, "lift.v": 0.02, "tilt.u": -6.0, "tilt.x": 0.2}
 

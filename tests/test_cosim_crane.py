@@ -10,7 +10,7 @@ import cosim
 from cosim.inputs import sine_input, step_input, zero_input
 from cosim.results import read_results
 
-CAVITATION_FLOOR = 1e4   # Pa, oil.cavitationPressure default (hydraulics_c/jib_hydraulics.toml)
+CAVITATION_FLOOR = 1e4   # Pa, oil.cavitationPressure default (models/jib_hydraulics.toml)
 RELIEF = 90e5            # Pa, pump.reliefPressure default
 
 

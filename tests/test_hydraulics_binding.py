@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from fmu_build.table import TableError
-from hydraulics_c import binding
-from hydraulics_c.binding import JibHydraulics
+from cosim import hydraulics as binding
+from cosim.hydraulics import JibHydraulics
 
 
 def test_parameters_by_name_with_ranges_from_the_table():
@@ -48,7 +48,15 @@ def test_derivatives_agree_with_a_short_co_simulation_step():
         fd = (m.state - x0) / h
         for i in range(6):  # supply.p is algebraic here
             assert fd[i] == pytest.approx(dx[i], rel=tol, abs=1e-9 * max(1.0, abs(x0[i]))), (m.state_names[i], h)
-    assert dx[6] == 0.0
+    # The algebraic supply node's slot gets the root's own time derivative (implicit
+    # function theorem), so a Model Exchange integrator's slot follows the root: compare
+    # with the difference of two independent roots along the other states' rates.
+    m.state = x0
+    root0 = m.node_pressure("supply.p")
+    for h, tol in ((1e-5, 1e-2), (1e-6, 1e-3)):
+        m.state = x0 + h * dx
+        assert (m.node_pressure("supply.p") - root0) / h == pytest.approx(dx[6], rel=tol), h
+    assert abs(dx[6]) > 1e4  # the spools are opening: the root moves
 
 
 def test_derivatives_write_into_a_given_buffer_and_names_are_ordered():

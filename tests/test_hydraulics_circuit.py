@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from hydraulics_c.binding import HydraulicsError, JibHydraulics
+from cosim.hydraulics import HydraulicsError, JibHydraulics
 
 H = 1e-3  # co-simulation step
 
@@ -341,7 +341,7 @@ def test_relief_valve_caps_the_supply_node_when_a_load_drives_oil_back():
     Q_thr(p_pump - p) + C_v U sqrt(p_A - p) = G (p - p_crack), has its root above p_pump;
     with the relief cracking at p_pump it lies lower than with the relief shut. (With the
     default throttle, 5x the valve, the reverse flow into the source keeps the node within
-    a fraction of a bar of p_pump: supply.h.)"""
+    a fraction of a bar of p_pump: components/pressure_source.toml.)"""
     from scipy.optimize import brentq
 
     def node(relief_pressure, conductance):
@@ -358,23 +358,24 @@ def test_relief_valve_caps_the_supply_node_when_a_load_drives_oil_back():
 
     def balance(p, p_crack, g):
         throttle = a_thr * math.copysign(math.sqrt(abs(p_pump - p)), p_pump - p)
-        return throttle + c_v * math.sqrt(150e5 - p) - g * max(p - p_crack, 0.0)
+        # the relief cracks on its pressure difference, node - tank (tank.p = 1 bar)
+        return throttle + c_v * math.sqrt(150e5 - p) - g * max(p - 1e5 - p_crack, 0.0)
 
     expected_open = brentq(lambda p: balance(p, 80e5, 3.3e-10), p_pump, 150e5, xtol=1e-6)
-    assert expected_open - 80e5 > 0.5e5  # beyond the relief's smoothed corner: the linear law holds
+    assert expected_open - 81e5 > 0.5e5  # beyond the relief's smoothed corner: the linear law holds
     assert p_open == pytest.approx(expected_open, rel=1e-9)
     _, p_shut = node(100e5, 0.0)
     assert p_shut == pytest.approx(brentq(lambda p: balance(p, 100e5, 0.0), p_pump, 150e5, xtol=1e-6), rel=1e-9)
     assert p_pump < p_open < p_shut < 150e5
     m.evaluate()
-    assert m.get("relief.Q") == pytest.approx(3.3e-10 * (p_open - 80e5), rel=1e-9)
+    assert m.get("relief.Q") == pytest.approx(3.3e-10 * (p_open - 1e5 - 80e5), rel=1e-9)
 
 
-def test_a_step_of_more_than_1e8_sub_steps_is_refused_not_left_running():
+def test_a_step_of_more_than_1e5_sub_steps_is_refused_not_left_running():
     m = JibHydraulics()
     m.set("solver.internalStep", 1e-9)
     m.initialize()
-    with pytest.raises(HydraulicsError, match=r"1e\+09 RK4 sub-steps of solver\.internalStep = 1e-09 s.*at most 1e\+08"):
+    with pytest.raises(HydraulicsError, match=r"1e\+09 RK4 sub-steps of solver\.internalStep = 1e-09 s.*at most 100000"):
         m.do_step(0.0, 1.0)
     m.do_step(0.0, 1e-6)  # 1000 sub-steps: fine
     assert np.all(np.isfinite(m.state))

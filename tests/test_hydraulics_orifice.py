@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from hydraulics_c.binding import JibHydraulics, orifice_flow, orifice_node_pressure
+from cosim.hydraulics import JibHydraulics, orifice_flow, orifice_node_pressure
 
 DP_LAM = 2e5
 
@@ -106,15 +106,19 @@ def test_supply_node_root_balances_the_component_flows():
 
 
 def test_supply_node_in_the_model_is_the_root():
-    """model_derivatives in singular-perturbation mode overwrites supply.p with the root
-    and gives it a zero derivative; the lumped node's rate at that pressure is ~0 too."""
+    """model_derivatives in singular-perturbation mode computes every flow at the root
+    (the pump delivers what the valves draw) but leaves the state slot, which belongs to
+    a Model Exchange importer, as it was; a doStep (the FMU's own state) holds the root;
+    the lumped node's rate at that pressure is ~0 too."""
     m = JibHydraulics()
     set_supply_scene(m)
     p_s, _ = m.supply_node_root()
     inputs = [0.2, 0.0, 7.0, 0.3, 0.0, -4.0]
     dx = m.derivatives([50e5, 12e5, 0.7, 20e5, 30e5, -0.4, 1e6], inputs)
-    assert m.get("supply.p") == pytest.approx(p_s, rel=1e-11)  # solver tolerance 1e-12 of the bracket
-    assert dx[6] == 0.0
+    assert m.get("supply.p") == 1e6  # the importer's slot, untouched
+    q_thr = m.get("supply.throttleCoefficient") * math.sqrt(m.get("pump.p") - p_s)
+    assert m.get("pump.Q") == pytest.approx(q_thr, rel=1e-9)  # the pump flow at the root, not at 10 bar
+    assert math.isfinite(dx[6])
     m.set("supply.method", 0)
     dx_lumped = m.derivatives([50e5, 12e5, 0.7, 20e5, 30e5, -0.4, p_s], inputs)
     # rate relative to what a 1 bar offset from the root would give

@@ -9,7 +9,7 @@ import ctypes
 import numpy as np
 import pytest
 
-from hydraulics_c.binding import JibHydraulics
+from cosim.hydraulics import JibHydraulics
 
 
 def random_points(n, seed):

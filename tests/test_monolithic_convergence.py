@@ -68,15 +68,13 @@ def test_monolithic_order(reference, method, steps, expected, tol):
 
 
 def _held_rate_fmu(folder, build_fmu_factory):
-    """The same hydraulics built from a copy of the table without derivative_field: an FMU
-    with canInterpolateInputs = false, which holds the rate over each step."""
-    import hydraulics_c
-    source = Path(hydraulics_c.__file__).parent
-    for f in list(source.glob("*.c")) + list(source.glob("*.h")):
-        shutil.copy(f, folder)
-    table = re.sub(r"^derivative_field = .*\n", "", (source / "jib_hydraulics.toml").read_text(), flags=re.M)
-    (folder / "jib_hydraulics.toml").write_text(table)
-    fmu = build_fmu_factory(folder / "jib_hydraulics.toml", preset="oil-1.9")
+    """The same hydraulics built from a copy of the circuit file with interpolate_inputs =
+    false: an FMU with canInterpolateInputs = false, which holds the rate over each step."""
+    from fmu_build.build import registered_models
+    text = registered_models()["jib-hydraulics"].read_text()
+    text = text.replace('expose = "listed"', 'expose = "listed"\ninterpolate_inputs = false', 1)
+    (folder / "jib_held.toml").write_text(text)
+    fmu = build_fmu_factory(folder / "jib_held.toml", preset="oil-1.9")
     with zipfile.ZipFile(fmu) as archive:
         assert 'canInterpolateInputs="false"' in archive.read("modelDescription.xml").decode()
     return fmu

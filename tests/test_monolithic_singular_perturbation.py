@@ -14,7 +14,7 @@ import numpy as np
 
 from cosim.inputs import step_input
 from cosim.monolithic import monolithic_system, run_monolithic
-from hydraulics_c.binding import JibHydraulics
+from cosim.hydraulics import JibHydraulics
 
 
 def test_supply_pressure_is_the_flow_balance_root_at_every_output_point():

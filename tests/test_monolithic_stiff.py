@@ -2,7 +2,7 @@
 explicit RK4 on the lumped small volume is not.
 
 With the supply node lumped (supply.method = 0) and supply.V = 1e-6 m³, its
-eigenvalue is ~ -1e6 1/s (hydraulics_c/integrator.h): RK4 needs h < ~1e-5 s. At
+eigenvalue is ~ -1e6 1/s (hydraulics_c/circuit.c, circuit_stiffest_eigenvalue): RK4 needs h < ~1e-5 s. At
 h = 2e-4 s RK4 must blow up, while the A-stable trapezoidal rule runs through and
 stays close to the reference (solve_ivp Radau) of the same stiff system."""
 from __future__ import annotations

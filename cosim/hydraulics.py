@@ -1,22 +1,23 @@
-"""Python binding of the C hydraulics through cffi (API mode).
+"""Python binding of the C hydraulics through cffi (API mode), for any circuit file
+or variable table.
 
-It compiles the SAME C files the FMU is built from (the ``sources`` of a variable
-table, plus ``model_table.c``/``model_config.h`` generated from that table by
-``fmu_build.table``) into an extension module cached per user under
-``$XDG_CACHE_HOME/hydrocosim`` (default ``~/.cache/hydrocosim``), keyed by a hash
-of every input, so an edit of any C file or of the table rebuilds it. No equation
-is written twice: Python only moves numbers in and out of the C ``ModelData``.
+It compiles the SAME C files the FMU is built from (the circuit runtime and the
+component library with the C data fmu_build.circuit generates from a circuit file,
+or a variable table's own sources, plus ``model_table.c``/``model_config.h``) into
+an extension module in the one compile cache (fmu_build.compile.cache_dir), keyed
+by a hash of every input, so an edit of any C file or of the circuit rebuilds it.
+No equation is written twice: Python only moves numbers in and out of ModelData.
 
-    >>> m = JibHydraulics()
+    >>> m = CompiledModel("jib-hydraulics")    # a registered name, or a path
     >>> m.set("oil.airFraction", 0.02)
     >>> m.initialize()
     >>> m.do_step(0.0, 1e-3)
     >>> m.get("lift.pA")
 
-The FMI layer is not in here; the three model.h functions are
-(``initialize``, ``derivatives``, ``do_step``), together with the low-level
-functions the tests need (``bulk_modulus``, ``orifice_flow``,
-``orifice_node_pressure``, ``supply_node_root``).
+The FMI layer is not in here; the three model.h functions are (``initialize``,
+``derivatives``, ``do_step``), and for circuits the runtime's own helpers
+(``bulk_modulus``, ``node_pressure``, ``stiffest_eigenvalue``) and the library's
+orifice laws (``orifice_flow``, ``orifice_node_pressure``).
 """
 from __future__ import annotations
 
@@ -32,12 +33,11 @@ from pathlib import Path
 
 import numpy as np
 
-from fmu_build.build import cache_dir
-from fmu_build.table import ModelTable, TableError, generate_c, load_table
+from fmu_build.compile import cache_dir
+from fmu_build.table import ModelTable, TableError, generate_c
 
-HERE = Path(__file__).resolve().parent
-JIB_TABLE = HERE / "jib_hydraulics.toml"
 _MODEL_H_DIR = Path(__import__("fmu_build").__file__).resolve().parent / "c"
+JIB = "jib-hydraulics"
 _DOUBLE = 8  # every ModelData field is a double (model.h contract)
 
 
@@ -72,14 +72,15 @@ int hc_derivatives(ModelData *m, double t, const double *x, size_t n_inputs,
                    char *msg, size_t msg_len);
 """
 
-# Extra declarations for the jib model's own low-level functions.
-_CDEF_JIB = """
+# Extra declarations of a circuit's runtime and library functions.
+_CDEF_CIRCUIT = """
 double orifice_flow(double a, double dp, double dp_lam, double *dQ_ddp);
 double orifice_node_pressure(int n, const double *a, const double *p, double dp_lam,
                              double p_guess, int *iterations);
 double hc_oil_bulk_modulus(const ModelData *m, double p);
 double hc_oil_bulk_modulus_with_hose(const ModelData *m, double beta_e, double hose_fraction);
-double hc_supply_node_root(ModelData *m, double p_guess, int *iterations);
+double hc_node_pressure(ModelData *m, int node, int *status);
+int hc_node_index(const char *pressure_name);
 double hc_stiffest_eigenvalue(const ModelData *m);
 """
 
@@ -123,17 +124,27 @@ int hc_derivatives(ModelData *m, double t, const double *x, size_t n_inputs,
 }
 """
 
-_GLUE_JIB = r"""
+_GLUE_CIRCUIT = r"""
 #include "orifice.h"
 #include "small_volume.h"
-double hc_oil_bulk_modulus(const ModelData *m, double p) { return oil_bulk_modulus(&m->par.oil, p); }
+double hc_oil_bulk_modulus(const ModelData *m, double p) { return oil_bulk_modulus(&m->g.oil, p); }
 double hc_oil_bulk_modulus_with_hose(const ModelData *m, double beta_e, double hose_fraction) {
-    return oil_bulk_modulus_with_hose(&m->par.oil, beta_e, hose_fraction);
+    return oil_bulk_modulus_with_hose(&m->g.oil, beta_e, hose_fraction);
 }
-double hc_supply_node_root(ModelData *m, double p_guess, int *iterations) {
-    return jib_supply_node_root(&m->par, &m->state, p_guess, iterations);
+/* The pressure a node has at the stored states: its state, floored, if lumped; the
+ * flow-balance root (warm-started from its state) if singular perturbation. */
+double hc_node_pressure(ModelData *m, int node, int *status) {
+    ModelData scratch = *m;
+    *status = circuit_evaluate(&scratch, scratch.in, scratch.x, scratch.dx, scratch.y, CIRCUIT_STAGE);
+    const double fl = m->g.oil.cavitation_pressure;
+    return scratch.x[node] > fl ? scratch.x[node] : fl;
 }
-double hc_stiffest_eigenvalue(const ModelData *m) { return jib_stiffest_eigenvalue(&m->par); }
+int hc_node_index(const char *pressure_name) {
+    for (int n = 0; n < CIRCUIT_N_NODES; n++)
+        if (strcmp(circuit_nodes[n].pressure_name, pressure_name) == 0) return n;
+    return -1;
+}
+double hc_stiffest_eigenvalue(const ModelData *m) { return circuit_stiffest_eigenvalue(m, NULL, 0); }
 """
 
 
@@ -141,22 +152,31 @@ double hc_stiffest_eigenvalue(const ModelData *m) { return jib_stiffest_eigenval
 
 def _find_compiler() -> str:
     """The C compiler fmu_build would use ($CC, else cc, gcc, clang), as a binding error."""
-    from fmu_build.build import BuildError, find_compiler
+    from fmu_build.compile import BuildError, find_compiler
     try:
         return find_compiler()
     except BuildError as e:
         raise CompilerNotFoundError(f"{e} (the hydraulics binding compiles the C sources on first use)") from None
 
 
-def _build(table: ModelTable, jib: bool):
+def _is_circuit(table: ModelTable) -> bool:
+    return "circuit_config.h" in table.generated
+
+
+def _own_sources(table: ModelTable) -> list[Path]:
+    return [table.folder / s for s in table.sources if s not in table.generated]
+
+
+def _build(table: ModelTable, circuit: bool):
     """Compile (once per content hash) and import the extension for a table."""
-    sources = [table.folder / s for s in table.sources]
-    headers = sorted(table.folder.glob("*.h")) + [_MODEL_H_DIR / "model.h"]
-    texts = {p.name: p.read_text() for p in sources + headers}
+    sources = _own_sources(table)
+    headers = sorted(table.folder.rglob("*.h")) + [_MODEL_H_DIR / "model.h"]
+    texts = {str(p.relative_to(table.folder)) if p.is_relative_to(table.folder) else p.name: p.read_text()
+             for p in sources + headers}
     generated = generate_c(table, table.guid(texts))
     h = hashlib.sha256()
     import cffi
-    for part in (sys.version, cffi.__version__, _CDEF, _GLUE, str(jib), _CDEF_JIB, _GLUE_JIB):
+    for part in (sys.version, cffi.__version__, _CDEF, _GLUE, str(circuit), _CDEF_CIRCUIT, _GLUE_CIRCUIT):
         h.update(part.encode() + b"\0")
     for name in sorted(texts):
         h.update(name.encode() + b"\0" + texts[name].encode() + b"\0")
@@ -173,14 +193,14 @@ def _build(table: ModelTable, jib: bool):
         with open(out_dir.parent / (module_name + ".lock"), "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)  # another process may be compiling the same key
             if not library.is_file():
-                _compile(table, generated, module_name, library, jib)
+                _compile(table, generated, module_name, library, circuit)
     spec = importlib.util.spec_from_file_location(module_name, library)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
 
 
-def _compile(table: ModelTable, generated: dict[str, str], module_name: str, library: Path, jib: bool):
+def _compile(table: ModelTable, generated: dict[str, str], module_name: str, library: Path, circuit: bool):
     import cffi
     _find_compiler()
     work = Path(tempfile.mkdtemp(prefix=module_name + "-", dir=library.parent.parent))
@@ -190,11 +210,12 @@ def _compile(table: ModelTable, generated: dict[str, str], module_name: str, lib
         for name, text in generated.items():
             (gen / name).write_text(text)
         ffi = cffi.FFI()
-        ffi.cdef(_CDEF + (_CDEF_JIB if jib else ""))
+        ffi.cdef(_CDEF + (_CDEF_CIRCUIT if circuit else ""))
+        generated_c = ["model_table.c", *(s for s in table.sources if s in table.generated)]
         ffi.set_source(
             module_name,
-            _GLUE + (_GLUE_JIB if jib else ""),
-            sources=[str(table.folder / s) for s in table.sources] + [str(gen / "model_table.c")],
+            _GLUE + (_GLUE_CIRCUIT if circuit else ""),
+            sources=[str(p) for p in _own_sources(table)] + [str(gen / s) for s in generated_c],
             include_dirs=[str(gen), str(table.folder), str(_MODEL_H_DIR)],
             extra_compile_args=["-std=c99", "-O2", "-Wall", "-Werror=implicit-function-declaration"],
             libraries=["m"],
@@ -212,15 +233,18 @@ def _compile(table: ModelTable, generated: dict[str, str], module_name: str, lib
 
 
 class CompiledModel:
-    """A model compiled from its variable table; variables by FMI name."""
+    """A circuit file or variable table compiled from the FMU's C sources; variables by
+    FMI name. ``table``: a registered name ("jib-hydraulics"), a path, or a ModelTable."""
 
-    _modules: dict[tuple[str, bool], object] = {}
+    _modules: dict[tuple[str, str], object] = {}
 
-    def __init__(self, table: str | Path | ModelTable, *, jib: bool = False):
-        self.table = table if isinstance(table, ModelTable) else load_table(table)
-        key = (str(self.table.path), jib)
+    def __init__(self, table: str | Path | ModelTable = JIB):
+        from fmu_build.build import find_table
+        self.table = table if isinstance(table, ModelTable) else find_table(table)
+        self.is_circuit = _is_circuit(self.table)
+        key = (str(self.table.path), self.table.guid())
         if key not in CompiledModel._modules:
-            CompiledModel._modules[key] = _build(self.table, jib)
+            CompiledModel._modules[key] = _build(self.table, self.is_circuit)
         self._lib_module = CompiledModel._modules[key]
         self.ffi, self.lib = self._lib_module.ffi, self._lib_module.lib
         lib, ffi = self.lib, self.ffi
@@ -346,56 +370,76 @@ class CompiledModel:
         return out
 
 
-def orifice_flow(a: float, dp: float, dp_lam: float) -> tuple[float, float]:
-    """(Q, dQ/d(dp)) of the C orifice law (orifice.h) for opening a and drop dp."""
-    lib, ffi = _jib_module().lib, _jib_module().ffi
-    d = ffi.new("double *")
-    q = lib.orifice_flow(a, dp, dp_lam, d)
-    return q, d[0]
-
-
-def orifice_node_pressure(a, p, dp_lam: float, p_guess: float | None = None) -> tuple[float, int]:
-    """(pressure, iterations) of a storage-free node joined by orifices a[k] to pressures p[k]."""
-    lib, ffi = _jib_module().lib, _jib_module().ffi
-    a = [float(x) for x in a]
-    p = [float(x) for x in p]
-    if len(a) != len(p) or not a:
-        raise ValueError("orifice_node_pressure: a and p need the same, non-zero length")
-    it = ffi.new("int *")
-    guess = 0.5 * (min(p) + max(p)) if p_guess is None else p_guess
-    root = lib.orifice_node_pressure(len(a), ffi.new("double[]", a), ffi.new("double[]", p), dp_lam, guess, it)
-    return root, it[0]
-
-
-def _jib_module():
-    key = (str(JIB_TABLE.resolve()), True)
-    if key not in CompiledModel._modules:
-        CompiledModel._modules[key] = _build(load_table(JIB_TABLE), True)
-    return CompiledModel._modules[key]
-
-
-class JibHydraulics(CompiledModel):
-    """The jib-crane hydraulics of jib_hydraulics.toml."""
-
-    def __init__(self, table: str | Path | ModelTable = JIB_TABLE):
-        super().__init__(table, jib=True)
+    # ---- the circuit runtime's helpers (circuits only)
+    def _circuit(self, what: str):
+        if not self.is_circuit:
+            raise TableError(f"{what} needs a circuit file; {self.table.path.name} is a variable table")
+        return self.lib
 
     def bulk_modulus(self, p) -> np.ndarray | float:
         """beta_e(p) [Pa] of the oil as currently parameterised (oil.* values), p absolute."""
-        f = self.lib.hc_oil_bulk_modulus
+        f = self._circuit("bulk_modulus").hc_oil_bulk_modulus
         if np.isscalar(p):
             return f(self._m, float(p))
         return np.array([f(self._m, float(x)) for x in np.asarray(p, dtype=float).ravel()]).reshape(np.shape(p))
 
     def bulk_modulus_with_hose(self, beta_e: float, hose_fraction: float) -> float:
-        return self.lib.hc_oil_bulk_modulus_with_hose(self._m, beta_e, hose_fraction)
+        return self._circuit("bulk_modulus_with_hose").hc_oil_bulk_modulus_with_hose(self._m, beta_e, hose_fraction)
 
-    def supply_node_root(self, p_guess: float | None = None) -> tuple[float, int]:
-        """(p_s, iterations): supply-node flow-balance root for the stored chamber pressures and spools."""
-        it = self.ffi.new("int *")
-        guess = self.get("pump.p") if p_guess is None else p_guess
-        return self.lib.hc_supply_node_root(self._m, guess, it), it[0]
+    def node_pressure(self, pressure: str) -> float:
+        """The pressure [Pa] a node has at the stored states and inputs, by the public name
+        of its pressure (e.g. "supply.p"): its state if lumped, the flow-balance root if
+        singular perturbation (HydraulicsError if it has none)."""
+        lib = self._circuit("node_pressure")
+        index = lib.hc_node_index(pressure.encode())
+        if index < 0:
+            self.table.index(pressure)  # an unknown name raises with a hint
+            raise TableError(f"{pressure} is not the pressure of a node")
+        status = self.ffi.new("int *")
+        p = lib.hc_node_pressure(self._m, index, status)
+        if status[0] != 0:
+            raise HydraulicsError(f"the flow balance around {pressure} has no root")
+        return p
 
     def stiffest_eigenvalue(self) -> float:
-        """Upper bound of |lambda| [1/s] the RK4 sub-step must resolve (integrator.h)."""
-        return self.lib.hc_stiffest_eigenvalue(self._m)
+        """Upper bound of |lambda| [1/s] the RK4 sub-step must resolve (circuit.h)."""
+        return self._circuit("stiffest_eigenvalue").hc_stiffest_eigenvalue(self._m)
+
+
+def _library_module():
+    """A compiled circuit (the jib's) for the library's plain functions."""
+    return JibHydraulics()
+
+
+def orifice_flow(a: float, dp: float, dp_lam: float) -> tuple[float, float]:
+    """(Q, dQ/d(dp)) of the C orifice law (orifice.h) for opening a and drop dp."""
+    m = _library_module()
+    d = m.ffi.new("double *")
+    q = m.lib.orifice_flow(a, dp, dp_lam, d)
+    return q, d[0]
+
+
+def orifice_node_pressure(a, p, dp_lam: float, p_guess: float | None = None) -> tuple[float, int]:
+    """(pressure, iterations) of a storage-free node joined by orifices a[k] to pressures p[k]."""
+    m = _library_module()
+    a = [float(x) for x in a]
+    p = [float(x) for x in p]
+    if len(a) != len(p) or not a:
+        raise ValueError("orifice_node_pressure: a and p need the same, non-zero length")
+    it = m.ffi.new("int *")
+    guess = 0.5 * (min(p) + max(p)) if p_guess is None else p_guess
+    root = m.lib.orifice_node_pressure(len(a), m.ffi.new("double[]", a), m.ffi.new("double[]", p), dp_lam, guess, it)
+    return root, it[0]
+
+
+class JibHydraulics(CompiledModel):
+    """The jib-crane hydraulics (models/jib_hydraulics.toml)."""
+
+    def __init__(self, table: str | Path | ModelTable = JIB):
+        super().__init__(table)
+
+    def supply_node_root(self) -> tuple[float, int]:
+        """(p_s, iterations): the supply node's flow-balance root at the stored chamber
+        pressures and spools (singular perturbation)."""
+        p = self.node_pressure("supply.p")
+        return p, int(self.get("supply.iterations"))
