@@ -420,7 +420,7 @@ def _monolithic_prober(case: dict):
     """The same probe for the monolithic crane (run_monolithic RK4 against its own Radau
     reference with the same supply node), rows compared by linear interpolation of the
     reference on a 1e-5 s grid."""
-    from hydraulics_c.binding import JibHydraulics
+    from cosim.hydraulics import JibHydraulics
     from .monolithic import run_monolithic
 
     values = {"supply.V": case["volume"], "supply.method": case["method"]}
