@@ -25,10 +25,14 @@ def fmu_cache_dir() -> Path:
     return cache_dir() / "fmus"
 
 
-def _source_files(table_folder: Path) -> list[Path]:
+def _source_files(table_folder: Path, model_file: Path) -> list[Path]:
+    """Everything an FMU is built from: the model's C (for a circuit the whole component
+    library, components/ included), its circuit file or table, and fmu_build itself."""
     import fmu_build
 
-    files = [p for p in table_folder.iterdir() if p.is_file() and p.suffix in (".c", ".h", ".toml")]
+    files = [p for p in table_folder.rglob("*") if p.is_file() and p.suffix in (".c", ".h", ".toml")
+             and "__pycache__" not in p.parts]
+    files.append(model_file)
     pkg = Path(fmu_build.__file__).parent
     files += [p for p in pkg.rglob("*") if p.is_file() and p.suffix in (".py", ".c", ".h", ".xml", ".html", ".txt")
               and "__pycache__" not in p.parts]
@@ -46,7 +50,7 @@ def fmu_fingerprint(model: str | Path, preset: str | None, values: dict | None) 
     except TableError as e:
         raise CosimError(str(e)) from None
     h = hashlib.sha256()
-    for path in _source_files(table.folder):
+    for path in _source_files(table.folder, Path(table.path)):
         h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     h.update(json.dumps({"preset": preset, "values": applied}, sort_keys=True).encode())
     return h.hexdigest()[:12], table
