@@ -744,7 +744,8 @@ def _generate(path: Path, identifier: str, types: dict[str, ComponentType], node
     for n, nd in enumerate(nodes):
         count = (first[n + 1] if n + 1 < len(nodes) else len(adjacency)) - first[n]
         p0_name = _c_string(names[nd['name'] + '.p0']) if nd['p0'] is not None else "NULL"
-        node_rows.append(f"    {{ {_c_string(names[nd['name'] + '.p'])}, {p0_name}, {nd['V']}, {nd['method']}, "
+        node_rows.append(f"    {{ {_c_string(names[nd['name'] + '.p'])}, {p0_name}, "
+                         f"{_c_string(names[nd['name'] + '.method'])}, {nd['V']}, {nd['method']}, "
                          f"{nd['p0'] if nd['p0'] is not None else 'CIRCUIT_NONE'}, {int(nd['hose'])}, {nd['y']}, "
                          f"{first[n]}, {count} }},")
     lines.append("const CircuitNode circuit_nodes[CIRCUIT_N_NODES_STORAGE] = {\n" + "\n".join(node_rows) + "\n};")

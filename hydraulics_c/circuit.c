@@ -440,8 +440,8 @@ double circuit_stiffest_eigenvalue(const ModelData *m, char *what, size_t what_l
             if (what) snprintf(what, what_len, "the lumped node %s, oil.bulkModulus / its smallest volume "
                                "x the steepest flow slopes into it (it grows with the valve and orifice "
                                "coefficients and shrinks with orifice.laminarPressureDrop and the node's "
-                               "volumes; a small volume can be made singular_perturbation)",
-                               circuit_nodes[n].pressure_name);
+                               "volumes; or set %s = 1, singular perturbation, for a small volume)",
+                               circuit_nodes[n].pressure_name, circuit_nodes[n].method_name);
         }
     }
     return lambda;

@@ -128,6 +128,7 @@ typedef struct {
 typedef struct {
     const char *pressure_name; /* public name of its pressure, for messages */
     const char *p0_name;       /* public name of its initial pressure, or NULL */
+    const char *method_name;   /* public name of its method parameter */
     int V, method, p0;         /* offsets in ModelData.par; p0 = CIRCUIT_NONE: starts at its flow balance */
     int hose;                  /* 1: its line volume is a hose (hose.compliant applies to that share) */
     int y;                     /* offset of its locals: total volume, beta, iterations */

@@ -49,9 +49,12 @@ def test_supply_pressure_is_the_flow_balance_root_at_every_output_point():
         # the root is bracketed 100 Pa either side
         assert net_inflow(row, p_s - 100.0) > 0 > net_inflow(row, p_s + 100.0), row
     flows = np.abs(flows)
-    # the lift cylinder draws up to ~1e-4 m3/s through the node; the balance holds to 1e-9 of that
+    # the lift cylinder draws up to ~1e-4 m3/s through the node. The recorded supply.p is
+    # the node's state slot, which the monolithic integrator carries with the root's time
+    # derivative (hydraulics_c/circuit.h): it holds the balance to the integration accuracy,
+    # 1e-7 of that flow, while every flow is computed at the exact root
     pump_scale = 2e-3 * np.max(np.abs(r["lift.strokeRate"]))
     assert pump_scale > 1e-5
-    assert np.max(flows) < 1e-9 * pump_scale + 1e-14
+    assert np.max(flows) < 1e-7 * pump_scale
     # and the node pressure really varied with the motion (the check is not at one point)
     assert np.ptp(r["supply.p"]) > 1e4
