@@ -135,7 +135,7 @@ double hc_oil_bulk_modulus_with_hose(const ModelData *m, double beta_e, double h
  * flow-balance root (warm-started from its state) if singular perturbation. */
 double hc_node_pressure(ModelData *m, int node, int *status) {
     ModelData scratch = *m;
-    *status = circuit_evaluate(&scratch, scratch.in, scratch.x, scratch.dx, scratch.y, CIRCUIT_STAGE);
+    *status = circuit_evaluate(&scratch, NULL, scratch.in, scratch.x, scratch.dx, scratch.y, CIRCUIT_STAGE);
     const double fl = m->g.oil.cavitation_pressure;
     return scratch.x[node] > fl ? scratch.x[node] : fl;
 }

@@ -8,13 +8,14 @@
 #define SOLVE_MAX_ITERATIONS 100
 #define SOLVE_RELATIVE_TOLERANCE 1e-12 /* as small_volume_solve */
 #define GAUSS_SEIDEL_MAX_SWEEPS 200
+#define BRACKET_LIMIT 1e10 /* Pa: no hydraulic circuit holds 100 000 bar */
 
 static double floored(double p, double floor_p) {
     return (p > floor_p) ? p : floor_p; /* NaN also maps to the floor */
 }
 
-static int node_is_algebraic(const ModelData *m, int n) {
-    return lround(m->par[circuit_nodes[n].method]) == NODE_SINGULAR_PERTURBATION;
+static int method_is_algebraic(const ModelData *m, int n) {
+    return m->par[circuit_nodes[n].method] > 0.5; /* NODE_SINGULAR_PERTURBATION, a checked whole number */
 }
 
 /* Evaluate component c at node pressures pn (floored), states x, inputs u;
@@ -22,15 +23,14 @@ static int node_is_algebraic(const ModelData *m, int n) {
 static void evaluate_component(const ModelData *m, int c, const double *pn, const double *x,
                                const double *u, double *dx, double *y, ComponentIO *io) {
     const CircuitComponent *cc = &circuit_components[c];
+    const int n_ports = cc->type->n_ports;
     double p[CIRCUIT_MAX_PORTS];
-    for (int k = 0; k < cc->type->n_ports; k++) {
+    for (int k = 0; k < n_ports; k++) {
         const int n = cc->port_node[k];
         p[k] = n == CIRCUIT_TANK ? m->g.tank_pressure : pn[n];
+        io->volume[k] = 0.0;   /* q and dq_dp: every component writes its whole block */
+        io->compliance[k] = 0.0;
     }
-    memset(io->q, 0, sizeof io->q);
-    memset(io->dq_dp, 0, sizeof io->dq_dp);
-    memset(io->volume, 0, sizeof io->volume);
-    memset(io->compliance, 0, sizeof io->compliance);
     io->p = p;
     io->par = m->par + cc->par;
     io->x = x + cc->x;
@@ -42,44 +42,76 @@ static void evaluate_component(const ModelData *m, int c, const double *pn, cons
     io->p = NULL; /* p lives on this stack frame */
 }
 
-/* ---- algebraic groups ------------------------------------------------------ */
+/* ---- the plan: algebraic nodes and their groups ------------------------------ */
 
-/* The nodes of one group of neighbouring algebraic nodes and the components that
- * touch them (in circuit order, each once). */
+void circuit_plan(const ModelData *m, const int *algebraic, CircuitPlan *plan) {
+    int used[CIRCUIT_N_COMPONENTS_STORAGE];
+    plan->any = 0;
+    plan->n_groups = 0;
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
+        plan->algebraic[n] = algebraic ? (algebraic[n] != 0) : method_is_algebraic(m, n);
+        plan->group_of[n] = -1;
+        plan->slot[n] = -1;
+        plan->any |= plan->algebraic[n];
+    }
+    int n_nodes = 0, n_comps = 0;
+    plan->node_start[0] = plan->comp_start[0] = 0;
+    for (int seed = 0; seed < CIRCUIT_N_NODES; seed++) {
+        if (!plan->algebraic[seed] || plan->group_of[seed] >= 0) continue;
+        const int g = plan->n_groups++;
+        const int first = n_nodes;
+        for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) used[c] = 0;
+        plan->nodes[n_nodes++] = seed;
+        plan->group_of[seed] = g;
+        plan->slot[seed] = 0;
+        for (int head = first; head < n_nodes; head++) { /* breadth first over shared components */
+            const CircuitNode *node = &circuit_nodes[plan->nodes[head]];
+            for (int a = 0; a < node->n_adjacent; a++) {
+                const int c = circuit_adjacency[node->first_adjacent + a];
+                const CircuitComponent *cc = &circuit_components[c];
+                used[c] = 1;
+                for (int k = 0; k < cc->type->n_ports; k++) {
+                    const int j = cc->port_node[k];
+                    if (j >= 0 && plan->algebraic[j] && plan->group_of[j] < 0) {
+                        plan->group_of[j] = g;
+                        plan->slot[j] = n_nodes - first;
+                        plan->nodes[n_nodes++] = j;
+                    }
+                }
+            }
+        }
+        for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) /* circuit order, each once */
+            if (used[c]) plan->comps[n_comps++] = c;
+        plan->node_start[g + 1] = n_nodes;
+        plan->comp_start[g + 1] = n_comps;
+    }
+}
+
+/* One group of a plan, with its bracket. */
 typedef struct {
-    int n_nodes, nodes[CIRCUIT_N_NODES_STORAGE];
-    int n_comps, comps[CIRCUIT_N_COMPONENTS_STORAGE];
-    int slot[CIRCUIT_N_NODES_STORAGE]; /* node -> position in nodes[], or -1 */
+    const CircuitPlan *plan;
+    int index, n_nodes, n_comps;
+    const int *nodes, *comps;
     double p_low, p_high;
     int flow_source; /* a pump feeds it: its highest pressure is not known from around it */
 } Group;
 
-static void build_group(int seed, const int *algebraic, int *assigned, Group *g) {
-    int used[CIRCUIT_N_COMPONENTS_STORAGE] = {0};
-    g->n_nodes = 0;
-    g->n_comps = 0;
-    for (int n = 0; n < CIRCUIT_N_NODES; n++) g->slot[n] = -1;
-    g->nodes[g->n_nodes++] = seed;
-    g->slot[seed] = 0;
-    assigned[seed] = 1;
-    for (int head = 0; head < g->n_nodes; head++) {
-        const CircuitNode *node = &circuit_nodes[g->nodes[head]];
-        for (int a = 0; a < node->n_adjacent; a++) {
-            const int c = circuit_adjacency[node->first_adjacent + a];
-            const CircuitComponent *cc = &circuit_components[c];
-            used[c] = 1;
-            for (int k = 0; k < cc->type->n_ports; k++) {
-                const int j = cc->port_node[k];
-                if (j >= 0 && algebraic[j] && !assigned[j]) {
-                    assigned[j] = 1;
-                    g->slot[j] = g->n_nodes;
-                    g->nodes[g->n_nodes++] = j;
-                }
-            }
-        }
-    }
-    for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++)
-        if (used[c]) g->comps[g->n_comps++] = c;
+static Group group_of_plan(const CircuitPlan *plan, int g) {
+    Group G;
+    G.plan = plan;
+    G.index = g;
+    G.nodes = plan->nodes + plan->node_start[g];
+    G.n_nodes = plan->node_start[g + 1] - plan->node_start[g];
+    G.comps = plan->comps + plan->comp_start[g];
+    G.n_comps = plan->comp_start[g + 1] - plan->comp_start[g];
+    G.p_low = G.p_high = 0.0;
+    G.flow_source = 0;
+    return G;
+}
+
+/* Position of node j in group g, or -1 (also for the tank). */
+static int row_of(const Group *g, int j) {
+    return (j >= 0 && g->plan->group_of[j] == g->index) ? g->plan->slot[j] : -1;
 }
 
 /* Bracket of every node of the group: at the floor every flow points into it, at
@@ -89,24 +121,21 @@ static void group_bracket(const ModelData *m, const double *pn, Group *g) {
     double high = 0.0;
     for (int i = 0; i < g->n_comps; i++) {
         const CircuitComponent *cc = &circuit_components[g->comps[i]];
+        g->flow_source |= cc->type->flow_source;
         if (cc->type->source_pressure) {
             const double s = cc->type->source_pressure(m->par + cc->par);
             if (s > high) high = s;
         }
         for (int k = 0; k < cc->type->n_ports; k++) {
             const int j = cc->port_node[k];
-            if (j >= 0 && g->slot[j] >= 0) continue;
+            if (row_of(g, j) >= 0) continue;
             const double p = j == CIRCUIT_TANK ? m->g.tank_pressure : pn[j];
             if (p > high) high = p;
         }
     }
     g->p_low = m->g.oil.cavitation_pressure;
     g->p_high = high > g->p_low ? high : g->p_low;
-    g->flow_source = 0;
-    for (int i = 0; i < g->n_comps; i++) g->flow_source |= circuit_components[g->comps[i]].type->flow_source;
 }
-
-#define BRACKET_LIMIT 1e10 /* Pa: no hydraulic circuit holds 100 000 bar */
 
 typedef struct {
     const ModelData *m;
@@ -117,38 +146,52 @@ typedef struct {
     int node; /* for the scalar balance */
 } Balance;
 
-/* Net inflow of every group node (R) and its Jacobian (J, row-major n x n). */
+/* Net inflow of every group node (R) and its Jacobian (J, row-major n x n; may be NULL). */
 static void group_residual(Balance *b, double *R, double *J) {
     const Group *g = b->g;
+    const int n = g->n_nodes;
     ComponentIO io;
-    for (int i = 0; i < g->n_nodes; i++) R[i] = 0.0;
-    if (J) for (int i = 0; i < g->n_nodes * g->n_nodes; i++) J[i] = 0.0;
+    for (int i = 0; i < n; i++) R[i] = 0.0;
+    if (J) for (int i = 0; i < n * n; i++) J[i] = 0.0;
     for (int i = 0; i < g->n_comps; i++) {
         const int c = g->comps[i];
         const CircuitComponent *cc = &circuit_components[c];
         evaluate_component(b->m, c, b->pn, b->x, b->u, b->dx, b->y, &io);
         for (int k = 0; k < cc->type->n_ports; k++) {
-            const int row = cc->port_node[k] >= 0 ? g->slot[cc->port_node[k]] : -1;
+            const int row = row_of(g, cc->port_node[k]);
             if (row < 0) continue;
             R[row] += io.q[k];
             if (!J) continue;
             for (int l = 0; l < cc->type->n_ports; l++) {
-                const int col = cc->port_node[l] >= 0 ? g->slot[cc->port_node[l]] : -1;
-                if (col >= 0) J[row * g->n_nodes + col] += io.dq_dp[k][l];
+                const int col = row_of(g, cc->port_node[l]);
+                if (col >= 0) J[row * n + col] += io.dq_dp[k][l];
             }
         }
     }
 }
 
-/* The scalar balance of one group node with the others held (small_volume_solve). */
+/* The scalar balance of one group node with the others held (small_volume_solve):
+ * only that node's flows and their slope with respect to its own pressure. */
 static double scalar_balance(void *context, double p, double *dsum_dp) {
     Balance *b = (Balance *)context;
-    double R[CIRCUIT_N_NODES_STORAGE], J[CIRCUIT_N_NODES_STORAGE * CIRCUIT_N_NODES_STORAGE];
-    const int i = b->g->slot[b->node];
-    b->pn[b->node] = p;
-    group_residual(b, R, J);
-    *dsum_dp = J[i * b->g->n_nodes + i];
-    return R[i];
+    const int node = b->node;
+    ComponentIO io;
+    double sum = 0.0, slope = 0.0;
+    b->pn[node] = p;
+    const CircuitNode *nd = &circuit_nodes[node];
+    for (int a = 0; a < nd->n_adjacent; a++) {
+        const int c = circuit_adjacency[nd->first_adjacent + a];
+        const CircuitComponent *cc = &circuit_components[c];
+        evaluate_component(b->m, c, b->pn, b->x, b->u, b->dx, b->y, &io);
+        for (int k = 0; k < cc->type->n_ports; k++) {
+            if (cc->port_node[k] != node) continue;
+            sum += io.q[k];
+            for (int l = 0; l < cc->type->n_ports; l++)
+                if (cc->port_node[l] == node) slope += io.dq_dp[k][l];
+        }
+    }
+    *dsum_dp = slope;
+    return sum;
 }
 
 /* A group fed by a flow source: raise the top of the bracket until every node
@@ -231,7 +274,7 @@ static int solve_group(Balance *b) {
         double scale = 1.0;
         for (int halving = 0; halving < 20; halving++, scale *= 0.5) {
             for (int i = 0; i < n; i++) {
-                double p = p0[i] + scale * d[i];
+                const double p = p0[i] + scale * d[i];
                 b->pn[g->nodes[i]] = p < g->p_low ? g->p_low : (p > g->p_high ? g->p_high : p);
             }
             group_residual(b, Rt, NULL);
@@ -262,17 +305,14 @@ static int solve_group(Balance *b) {
     return -1;
 }
 
-/* Solve every group of the nodes marked algebraic; roots into pn, iterations per node. */
-static int solve_algebraic_nodes(const ModelData *m, const int *algebraic, double *pn, const double *x,
+/* Solve every group of the plan; roots into pn, iterations per node. */
+static int solve_algebraic_nodes(const ModelData *m, const CircuitPlan *plan, double *pn, const double *x,
                                  const double *u, double *dx, double *y, double *iterations) {
-    int assigned[CIRCUIT_N_NODES_STORAGE] = {0};
     int status = 0;
-    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
-        if (!algebraic[n] || assigned[n]) continue;
-        Group g;
-        build_group(n, algebraic, assigned, &g);
+    for (int gi = 0; gi < plan->n_groups; gi++) {
+        Group g = group_of_plan(plan, gi);
         group_bracket(m, pn, &g);
-        Balance b = { m, &g, pn, x, u, dx, y, n };
+        Balance b = { m, &g, pn, x, u, dx, y, g.nodes[0] };
         const int it = solve_group(&b);
         if (it < 0) status = -1;
         for (int i = 0; i < g.n_nodes; i++) iterations[g.nodes[i]] = it;
@@ -283,8 +323,8 @@ static int solve_algebraic_nodes(const ModelData *m, const int *algebraic, doubl
 /* ---- the rates ------------------------------------------------------------- */
 
 /* Sum the components into the nodes and write every rate and output. */
-static void assemble(const ModelData *m, const double *pn, const double *x, const double *u,
-                     double *dx, double *y, const double *iterations) {
+static void assemble(const ModelData *m, const CircuitPlan *plan, const double *pn, const double *x,
+                     const double *u, double *dx, double *y, const double *iterations, int outputs) {
     const OilParams *oil = &m->g.oil;
     const double fl = oil->cavitation_pressure;
     double Q[CIRCUIT_N_NODES_STORAGE], V[CIRCUIT_N_NODES_STORAGE], C[CIRCUIT_N_NODES_STORAGE];
@@ -307,17 +347,19 @@ static void assemble(const ModelData *m, const double *pn, const double *x, cons
     }
     for (int n = 0; n < CIRCUIT_N_NODES; n++) {
         const CircuitNode *node = &circuit_nodes[n];
-        const double line = m->par[node->V];
-        const double beta = oil_bulk_modulus_with_hose(oil, oil_bulk_modulus(oil, pn[n]),
-                                                       node->hose ? line / V[n] : 0.0);
         double *out = y + node->y;
         out[NODE_OUT_VOLUME] = V[n];
-        out[NODE_OUT_BETA] = beta;
         out[NODE_OUT_ITERATIONS] = iterations[n];
-        if (node_is_algebraic(m, n)) {
+        if (plan->algebraic[n]) {
             dx[n] = 0.0;
+            if (outputs) /* its modulus is only read by an importer */
+                out[NODE_OUT_BETA] = oil_bulk_modulus_with_hose(oil, oil_bulk_modulus(oil, pn[n]),
+                                                                node->hose ? m->par[node->V] / V[n] : 0.0);
             continue;
         }
+        const double beta = oil_bulk_modulus_with_hose(oil, oil_bulk_modulus(oil, pn[n]),
+                                                       node->hose ? m->par[node->V] / V[n] : 0.0);
+        out[NODE_OUT_BETA] = beta;
         /* seed 001 eq. 11 with component compliances: (V/beta + C) dp/dt = sum Q */
         double rate = C[n] == 0.0 ? beta / V[n] * Q[n] : Q[n] / (V[n] / beta + C[n]);
         if (x[n] <= fl && rate < 0.0) rate = 0.0; /* cavitating: the pressure stays on the floor */
@@ -325,74 +367,73 @@ static void assemble(const ModelData *m, const double *pn, const double *x, cons
     }
 }
 
-/* dp_root/dt of the algebraic nodes (circuit.h): -J^-1 dR/dt with dR/dt the directional
- * difference of the residual along the rates of every other state. */
-static void algebraic_rates(const ModelData *m, const int *algebraic, const double *pn, const double *x,
+/* dp_root/dt of the algebraic nodes (circuit.h): -J^-1 dR/dt with dR/dt the
+ * directional difference of the residual along the rates of every other state. */
+static void algebraic_rates(const ModelData *m, const CircuitPlan *plan, const double *pn, const double *x,
                             const double *u, double *dx) {
-    double xp[CIRCUIT_N_X_STORAGE], pp[CIRCUIT_N_NODES_STORAGE];
+    double xp[CIRCUIT_N_X_STORAGE], pp[CIRCUIT_N_NODES_STORAGE], pc[CIRCUIT_N_NODES_STORAGE];
     double dxs[CIRCUIT_N_X_STORAGE], ys[CIRCUIT_N_Y_STORAGE];
-    double R0[CIRCUIT_N_NODES_STORAGE], R1[CIRCUIT_N_NODES_STORAGE];
+    double R0[CIRCUIT_N_NODES_STORAGE], R1[CIRCUIT_N_NODES_STORAGE], r[CIRCUIT_N_NODES_STORAGE];
     double J[CIRCUIT_N_NODES_STORAGE * CIRCUIT_N_NODES_STORAGE];
     const double fl = m->g.oil.cavitation_pressure;
     /* eps: a time small against every state's own scale of change (pressures on 1 bar) */
     double fastest = 0.0;
     for (int i = 0; i < CIRCUIT_N_X; i++) {
-        if (i < CIRCUIT_N_NODES && algebraic[i]) continue;
+        if (i < CIRCUIT_N_NODES && plan->algebraic[i]) continue;
         const double scale = fmax(fabs(x[i]), i < CIRCUIT_N_NODES ? 1e5 : 1.0);
-        const double r = fabs(dx[i]) / scale;
-        if (r > fastest) fastest = r;
+        const double rate = fabs(dx[i]) / scale;
+        if (rate > fastest) fastest = rate;
     }
-    int assigned[CIRCUIT_N_NODES_STORAGE] = {0};
-    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
-        if (!algebraic[n] || assigned[n]) continue;
-        Group g;
-        build_group(n, algebraic, assigned, &g);
-        if (!(fastest > 0.0)) {
-            for (int i = 0; i < g.n_nodes; i++) dx[g.nodes[i]] = 0.0;
-            continue;
-        }
-        const double eps = 1e-7 / fastest;
-        for (int i = 0; i < CIRCUIT_N_X; i++) xp[i] = x[i] + eps * dx[i];
-        for (int j = 0; j < CIRCUIT_N_NODES; j++) pp[j] = algebraic[j] ? pn[j] : floored(xp[j], fl);
-        double pc[CIRCUIT_N_NODES_STORAGE];
-        memcpy(pc, pn, sizeof pc);
-        Balance b0 = { m, &g, pc, x, u, dxs, ys, n };
-        Balance b1 = { m, &g, pp, xp, u, dxs, ys, n };
+    if (!(fastest > 0.0)) {
+        for (int n = 0; n < CIRCUIT_N_NODES; n++) if (plan->algebraic[n]) dx[n] = 0.0;
+        return;
+    }
+    const double eps = 1e-7 / fastest;
+    for (int i = 0; i < CIRCUIT_N_X; i++) xp[i] = x[i] + eps * dx[i];
+    for (int j = 0; j < CIRCUIT_N_NODES; j++) pp[j] = plan->algebraic[j] ? pn[j] : floored(xp[j], fl);
+    memcpy(pc, pn, sizeof pc);
+    for (int gi = 0; gi < plan->n_groups; gi++) {
+        Group g = group_of_plan(plan, gi);
+        Balance b0 = { m, &g, pc, x, u, dxs, ys, g.nodes[0] };
+        Balance b1 = { m, &g, pp, xp, u, dxs, ys, g.nodes[0] };
         group_residual(&b0, R0, J);
         group_residual(&b1, R1, NULL);
-        double r[CIRCUIT_N_NODES_STORAGE];
         for (int i = 0; i < g.n_nodes; i++) r[i] = -(R1[i] - R0[i]) / eps;
         const int ok = solve_linear(g.n_nodes, J, r);
         for (int i = 0; i < g.n_nodes; i++) dx[g.nodes[i]] = ok && isfinite(r[i]) ? r[i] : 0.0;
     }
 }
 
-int circuit_evaluate(const ModelData *m, const double *u, double *x, double *dx, double *y, int mode) {
+int circuit_evaluate(const ModelData *m, const CircuitPlan *plan, const double *u, double *x, double *dx,
+                     double *y, int mode) {
+    CircuitPlan own;
+    if (!plan) {
+        circuit_plan(m, NULL, &own);
+        plan = &own;
+    }
     const double fl = m->g.oil.cavitation_pressure;
     double pn[CIRCUIT_N_NODES_STORAGE], iterations[CIRCUIT_N_NODES_STORAGE];
-    int algebraic[CIRCUIT_N_NODES_STORAGE];
-    int any = 0;
     for (int n = 0; n < CIRCUIT_N_NODES; n++) {
         pn[n] = floored(x[n], fl);
-        algebraic[n] = node_is_algebraic(m, n);
         iterations[n] = 0.0;
-        any |= algebraic[n];
     }
     int status = 0;
-    if (any) {
-        status = solve_algebraic_nodes(m, algebraic, pn, x, u, dx, y, iterations);
-        if (mode == CIRCUIT_STAGE)
-            for (int n = 0; n < CIRCUIT_N_NODES; n++) if (algebraic[n]) x[n] = pn[n];
+    if (plan->any) {
+        status = solve_algebraic_nodes(m, plan, pn, x, u, dx, y, iterations);
+        if (!(mode & CIRCUIT_EXCHANGE))
+            for (int n = 0; n < CIRCUIT_N_NODES; n++) if (plan->algebraic[n]) x[n] = pn[n];
     }
-    assemble(m, pn, x, u, dx, y, iterations);
-    if (any && mode == CIRCUIT_EXCHANGE) algebraic_rates(m, algebraic, pn, x, u, dx);
+    assemble(m, plan, pn, x, u, dx, y, iterations, (mode & CIRCUIT_OUTPUTS) != 0);
+    if (plan->any && (mode & CIRCUIT_EXCHANGE)) algebraic_rates(m, plan, pn, x, u, dx);
     return status;
 }
 
 int circuit_initial_balance(ModelData *m, const int *balance) {
+    CircuitPlan plan;
     double pn[CIRCUIT_N_NODES_STORAGE], iterations[CIRCUIT_N_NODES_STORAGE];
+    circuit_plan(m, balance, &plan);
     for (int n = 0; n < CIRCUIT_N_NODES; n++) pn[n] = floored(m->x[n], m->g.oil.cavitation_pressure);
-    const int status = solve_algebraic_nodes(m, balance, pn, m->x, m->in, m->dx, m->y, iterations);
+    const int status = solve_algebraic_nodes(m, &plan, pn, m->x, m->in, m->dx, m->y, iterations);
     for (int n = 0; n < CIRCUIT_N_NODES; n++) if (balance[n]) m->x[n] = pn[n];
     return status;
 }
@@ -433,7 +474,7 @@ double circuit_stiffest_eigenvalue(const ModelData *m, char *what, size_t what_l
         }
     }
     for (int n = 0; n < CIRCUIT_N_NODES; n++) {
-        if (node_is_algebraic(m, n)) continue;
+        if (method_is_algebraic(m, n)) continue;
         const double l = beta / vmin[n] * slope[n];
         if (l > lambda) {
             lambda = l;

@@ -60,8 +60,10 @@ typedef struct {
     double internal_step;         /* RK4 sub-step of doStep [s] */
 } CircuitGlobals;
 
-/* What the runtime hands one component and what the component writes back.
- * The runtime zeroes q, dq_dp, volume and compliance before each call. */
+/* What the runtime hands one component and what the component writes back. A
+ * component writes q[k] and dq_dp[k][l] for all its ports k, l (zeros included: the
+ * runtime does not clear them, they are the inner loop's cost); the runtime zeroes
+ * volume and compliance before each call. */
 typedef struct {
     const double *p;              /* port pressures [Pa abs], floored */
     const void *par;              /* the component's parameter struct (component_types.h) */
@@ -172,14 +174,37 @@ extern const char *const circuit_output_names[CIRCUIT_N_Y_STORAGE]; /* public na
  * of four circuit evaluations each. */
 #define CIRCUIT_MAX_SUBSTEPS 100000
 
-/* Evaluation modes: a CS stage writes algebraic roots into the state slots and
- * gives them a zero rate; an ME evaluation leaves the slots to the importer and
- * gives them the root's time derivative. */
-enum { CIRCUIT_STAGE = 0, CIRCUIT_EXCHANGE = 1 };
+/* Which nodes are algebraic and how they group (neighbouring algebraic nodes, joined
+ * by a component, are solved together), with each group's components. It follows
+ * from the node methods alone, so a doStep builds it once for all its stages. */
+typedef struct {
+    int any;                                          /* some node is algebraic */
+    int n_groups;
+    int algebraic[CIRCUIT_N_NODES_STORAGE];           /* 1: solved from its flow balance */
+    int group_of[CIRCUIT_N_NODES_STORAGE];            /* its group, or -1 */
+    int slot[CIRCUIT_N_NODES_STORAGE];                /* its position in its group */
+    int node_start[CIRCUIT_N_NODES_STORAGE + 1];      /* group g: nodes[node_start[g] .. node_start[g+1]) */
+    int nodes[CIRCUIT_N_NODES_STORAGE];
+    int comp_start[CIRCUIT_N_NODES_STORAGE + 1];      /* group g: comps[comp_start[g] .. comp_start[g+1]) */
+    int comps[CIRCUIT_N_ADJACENCY_STORAGE];
+} CircuitPlan;
 
-/* Rates dx and outputs y at states x and inputs u (arrays laid out as ModelData's).
- * Returns 0, or -1 if an algebraic group has no root in its bracket. */
-int circuit_evaluate(const ModelData *m, const double *u, double *x, double *dx, double *y, int mode);
+/* The plan for the nodes marked in algebraic[] (NULL: the nodes whose method is
+ * singular perturbation). */
+void circuit_plan(const ModelData *m, const int *algebraic, CircuitPlan *plan);
+
+/* Evaluation modes (bits): a CS stage (0) writes algebraic roots into the state
+ * slots and gives them a zero rate; an exchange evaluation (ME, the binding) leaves
+ * the slots to the importer and gives them the root's time derivative. With
+ * CIRCUIT_OUTPUTS the locals only an importer reads (an algebraic node's beta) are
+ * computed too; RK4's inner stages skip them. */
+enum { CIRCUIT_STAGE = 0, CIRCUIT_EXCHANGE = 1, CIRCUIT_OUTPUTS = 2 };
+
+/* Rates dx and outputs y at states x and inputs u (arrays laid out as ModelData's),
+ * for a plan of m's node methods (NULL: made here). Returns 0, or -1 if an algebraic
+ * group has no root in its bracket. */
+int circuit_evaluate(const ModelData *m, const CircuitPlan *plan, const double *u, double *x, double *dx,
+                     double *y, int mode);
 
 /* Initial pressures of the nodes marked in balance[]: their flow balance with the
  * other states as they are (roots written into m->x). 0, or -1 without a root. */

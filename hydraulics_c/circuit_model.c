@@ -157,7 +157,7 @@ int model_initialize(ModelData *m, double t, char *msg, size_t msg_len) {
 int model_derivatives(ModelData *m, double t, char *msg, size_t msg_len) {
     (void)t;
     if (check_inputs(m, msg, msg_len) || check_states(m, msg, msg_len)) return 1;
-    if (circuit_evaluate(m, m->in, m->x, m->dx, m->y, CIRCUIT_EXCHANGE) != 0) {
+    if (circuit_evaluate(m, NULL, m->in, m->x, m->dx, m->y, CIRCUIT_EXCHANGE | CIRCUIT_OUTPUTS) != 0) {
         list_algebraic_failure(m, msg, msg_len);
         return 1;
     }
@@ -193,10 +193,10 @@ static void clamp_states(const ModelData *m, double *x) {
     }
 }
 
-static int stage(ModelData *m, double tau, double *x, double *dx, double *y) {
+static int stage(ModelData *m, const CircuitPlan *plan, double tau, double *x, double *dx, double *y, int mode) {
     double u[CIRCUIT_N_IN_STORAGE];
     inputs_at(m, tau, u);
-    return circuit_evaluate(m, u, x, dx, y, CIRCUIT_STAGE);
+    return circuit_evaluate(m, plan, u, x, dx, y, mode);
 }
 
 int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
@@ -217,10 +217,9 @@ int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
 
     double x[CIRCUIT_N_X_STORAGE], k1[CIRCUIT_N_X_STORAGE], k2[CIRCUIT_N_X_STORAGE], k3[CIRCUIT_N_X_STORAGE],
            k4[CIRCUIT_N_X_STORAGE], tmp[CIRCUIT_N_X_STORAGE];
-    int algebraic[CIRCUIT_N_NODES_STORAGE];
+    CircuitPlan plan; /* the node methods do not change inside a step */
     int failed = 0;
-    for (int n = 0; n < CIRCUIT_N_NODES; n++)
-        algebraic[n] = lround(m->par[circuit_nodes[n].method]) == NODE_SINGULAR_PERTURBATION;
+    circuit_plan(m, NULL, &plan);
     memcpy(x, m->x, sizeof x);
 
     long n_full = (long)floor(h / internal);
@@ -232,16 +231,16 @@ int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
         const double t0 = (double)k * internal;
         const double t1 = (k + 1 == n_steps) ? h : (double)(k + 1) * internal;
         const double dt = t1 - t0;
-        failed |= stage(m, t0, x, k1, m->y) != 0;
+        failed |= stage(m, &plan, t0, x, k1, m->y, CIRCUIT_STAGE) != 0;
         for (int i = 0; i < CIRCUIT_N_X; i++) tmp[i] = x[i] + 0.5 * dt * k1[i];
-        failed |= stage(m, t0 + 0.5 * dt, tmp, k2, m->y) != 0;
+        failed |= stage(m, &plan, t0 + 0.5 * dt, tmp, k2, m->y, CIRCUIT_STAGE) != 0;
         for (int i = 0; i < CIRCUIT_N_X; i++) tmp[i] = x[i] + 0.5 * dt * k2[i];
-        failed |= stage(m, t0 + 0.5 * dt, tmp, k3, m->y) != 0;
+        failed |= stage(m, &plan, t0 + 0.5 * dt, tmp, k3, m->y, CIRCUIT_STAGE) != 0;
         for (int i = 0; i < CIRCUIT_N_X; i++) tmp[i] = x[i] + dt * k3[i];
-        failed |= stage(m, t1, tmp, k4, m->y) != 0;
+        failed |= stage(m, &plan, t1, tmp, k4, m->y, CIRCUIT_STAGE) != 0;
         for (int i = 0; i < CIRCUIT_N_X; i++)
             tmp[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-        for (int n = 0; n < CIRCUIT_N_NODES; n++) if (algebraic[n]) tmp[n] = x[n]; /* root of stage 1 */
+        for (int n = 0; n < CIRCUIT_N_NODES; n++) if (plan.algebraic[n]) tmp[n] = x[n]; /* root of stage 1 */
         for (int i = 0; i < CIRCUIT_N_X; i++) {
             if (!isfinite(tmp[i])) {
                 memcpy(m->x, x, sizeof x);
@@ -252,7 +251,7 @@ int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
         memcpy(x, tmp, sizeof x);
     }
     /* rates and outputs at the end of the step (also the algebraic roots) */
-    failed |= stage(m, h, x, m->dx, m->y) != 0;
+    failed |= stage(m, &plan, h, x, m->dx, m->y, CIRCUIT_STAGE | CIRCUIT_OUTPUTS) != 0;
     memcpy(m->x, x, sizeof x);
     if (failed) {
         list_algebraic_failure(m, msg, msg_len);

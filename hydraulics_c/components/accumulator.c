@@ -9,6 +9,8 @@ void accumulator_evaluate(ComponentIO *io) {
     const double above = p > p0 ? p : p0;
     const double gas = a->gasVolume * pow(p0 / above, 1.0 / n); /* p V^n = p0 V0^n */
     const double s = smooth_step((p - p0) / a->cornerWidth + 0.5, NULL);
+    io->q[ACCUMULATOR_PORT_A] = 0.0; /* its storage enters the node as compliance, not as a flow */
+    io->dq_dp[ACCUMULATOR_PORT_A][ACCUMULATOR_PORT_A] = 0.0;
     io->compliance[ACCUMULATOR_PORT_A] = s * a->gasVolume * pow(p0 / p, 1.0 / n) / (n * p);
     io->y[ACCUMULATOR_OUT_OILVOLUME] = a->gasVolume - gas;
     io->y[ACCUMULATOR_OUT_GASPRESSURE] = above;

@@ -24,6 +24,8 @@ void counterbalance_valve_evaluate(ComponentIO *io) {
     const double dQ_dpilot = f * da_dpilot;
     io->q[L] = Q;
     io->q[V] = -Q;
+    io->q[P] = 0.0; /* the pilot senses, no flow */
+    io->dq_dp[P][L] = io->dq_dp[P][V] = io->dq_dp[P][P] = 0.0;
     io->dq_dp[L][L] = dQ_dload; io->dq_dp[L][V] = dQ_dvalve; io->dq_dp[L][P] = dQ_dpilot;
     io->dq_dp[V][L] = -dQ_dload; io->dq_dp[V][V] = -dQ_dvalve; io->dq_dp[V][P] = -dQ_dpilot;
     io->y[COUNTERBALANCE_VALVE_OUT_Q] = Q;

@@ -43,6 +43,7 @@ void cylinder_evaluate(ComponentIO *io) {
     /* eqs. 13-15: the chambers' volumes and -dV/dt as flows into their nodes */
     io->volume[CYLINDER_PORT_A] = x_in * p->areaA + p->deadVolumeA;
     io->volume[CYLINDER_PORT_B] = (l - x_in) * p->areaB + p->deadVolumeB;
+    io->dq_dp[0][0] = io->dq_dp[0][1] = io->dq_dp[1][0] = io->dq_dp[1][1] = 0.0; /* flows follow the motion */
     io->q[CYLINDER_PORT_A] = -(p->areaA * v_in);
     io->q[CYLINDER_PORT_B] = -(-p->areaB * v_in);
     const double friction = cylinder_friction_force(p, v);

@@ -59,7 +59,11 @@ void valve43_evaluate(ComponentIO *io) {
     io->dq_dp[VALVE43_PORT_T][VALVE43_PORT_A] = AT.g;
     io->dq_dp[VALVE43_PORT_T][VALVE43_PORT_B] = BT.g;
     io->dq_dp[VALVE43_PORT_T][VALVE43_PORT_T] = -AT.g - BT.g;
-    const long centre = lround(v->centre);
+    io->dq_dp[VALVE43_PORT_P][VALVE43_PORT_T] = 0.0; /* no edge joins these pairs */
+    io->dq_dp[VALVE43_PORT_T][VALVE43_PORT_P] = 0.0;
+    io->dq_dp[VALVE43_PORT_A][VALVE43_PORT_B] = 0.0;
+    io->dq_dp[VALVE43_PORT_B][VALVE43_PORT_A] = 0.0;
+    const int centre = v->centre > 1.5 ? 2 : (v->centre > 0.5 ? 1 : 0); /* a checked whole number */
     if (centre != 0) {
         const double closing = 1.0 - fabs(spool) / v->centreWidth;
         const double a = closing > 0.0 ? v->flowCoefficient * v->centreOpening * closing : 0.0;
@@ -81,7 +85,7 @@ void valve43_bounds(const ComponentIO *io, ComponentBounds *b) {
      * dQ/dp = 5 a / (4 sqrt(dp_lam)) (orifice.h), plus two leaking lands per port */
     const double laminar = 1.25 / sqrt(io->g->laminar_pressure_drop);
     const double edge = v->flowCoefficient * laminar + 2.0 * v->leakage;
-    const long centre = lround(v->centre);
+    const int centre = v->centre > 1.5 ? 2 : (v->centre > 0.5 ? 1 : 0);
     const double c = centre != 0 ? v->flowCoefficient * v->centreOpening * laminar : 0.0;
     b->port_slope[VALVE43_PORT_P] = edge + (centre == 1 ? c : 0.0);
     b->port_slope[VALVE43_PORT_A] = edge + (centre == 2 ? c : 0.0);
