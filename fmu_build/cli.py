@@ -24,6 +24,8 @@ examples:
   fmu-build --validate build/jib_hydraulics.fmu
         fmpy's validation plus: GUID of binary = modelDescription, sources complete,
         only fmi2* exported, only libc/libm needed, wrong GUID refused, CS and ME run
+  fmu-build --reference -o docs/circuits.md
+        the circuit-file reference generated from the component library (stdout without -o)
 
 Every FMU gets its own GUID (it changes with any start value, the interface or the C code).
 Start values are checked against their ranges before compiling and, after compiling, by
@@ -58,6 +60,10 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--list", action="store_true",
                         help="list known models (or MODEL's presets and parameters with ranges) and exit")
     parser.add_argument("--validate", nargs="+", metavar="FMU", help="validate FMU file(s) and exit")
+    parser.add_argument("--reference", action="store_true",
+                        help="print the circuit-file reference (Markdown: schema, node methods, every "
+                             "component type with ports, parameters, units and ranges) generated from "
+                             "the component library, or write it to -o FILE, and exit")
     return parser
 
 
@@ -128,6 +134,26 @@ def _validate(paths: list[str]) -> int:
     return 1 if failed else 0
 
 
+def _reference(output: str) -> int:
+    """The circuit-file reference to stdout (-o left at its default) or to the file -o names."""
+    from .circuit_docs import reference
+    text = reference()
+    if output == ".":
+        sys.stdout.write(text)
+        return 0
+    path = Path(output)
+    if path.is_dir():
+        raise TableError(f"--reference -o {output}: is a folder; give the Markdown file to write, "
+                         "e.g. -o docs/circuits.md")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    except OSError as e:
+        raise TableError(f"--reference -o {output}: cannot write it: {e}") from None
+    print(f"{path}  (circuit-file reference)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Output piped into a reader that stops early (``| head``) ends quietly with 141."""
     try:
@@ -155,6 +181,8 @@ def _main(argv: list[str] | None = None) -> int:
             return _validate(args.validate)
         if args.list:
             return _list(args.model)
+        if args.reference:
+            return _reference(args.output)
         if not args.model:
             parser.error("give a MODEL to build (or --list, --validate); see --help")
         table = find_table(args.model)
