@@ -21,7 +21,7 @@ static int method_is_algebraic(const ModelData *m, int n) {
 /* Evaluate component c at node pressures pn (floored), states x, inputs u;
  * its rates and outputs go to dx, y (arrays laid out as ModelData's). */
 static void evaluate_component(const ModelData *m, int c, const double *pn, const double *x,
-                               const double *u, double *dx, double *y, ComponentIO *io) {
+                               const double *u, double *dx, double *y, ComponentIO *io, int jacobian) {
     const CircuitComponent *cc = &circuit_components[c];
     const int n_ports = cc->type->n_ports;
     double p[CIRCUIT_MAX_PORTS];
@@ -38,6 +38,7 @@ static void evaluate_component(const ModelData *m, int c, const double *pn, cons
     io->g = &m->g;
     io->dx = dx + cc->x;
     io->y = y + cc->y;
+    io->jacobian = jacobian;
     cc->type->evaluate(io);
     io->p = NULL; /* p lives on this stack frame */
 }
@@ -137,14 +138,38 @@ static void group_bracket(const ModelData *m, const double *pn, Group *g) {
     g->p_high = high > g->p_low ? high : g->p_low;
 }
 
+/* What a component gave the nodes at its last evaluation inside a scalar node solve,
+ * so the assembly need not evaluate it again there. In a single-node group only that
+ * node's pressure moves during the solve (the component's other ports are lumped nodes
+ * or the tank), so the memo holds while that pressure is the one it was made at. */
+typedef struct {
+    int valid, node;
+    double p_node;
+    double q[CIRCUIT_MAX_PORTS], volume[CIRCUIT_MAX_PORTS], compliance[CIRCUIT_MAX_PORTS];
+} ComponentMemo;
+
 typedef struct {
     const ModelData *m;
     Group *g;
     double *pn;
     const double *x, *u;
     double *dx, *y;
-    int node; /* for the scalar balance */
+    int node;            /* for the scalar balance */
+    ComponentMemo *memo; /* NULL: remember nothing */
 } Balance;
+
+static void remember(ComponentMemo *memo, const ComponentIO *io, const double *pn, int node) {
+    memo->valid = 1;
+    memo->node = node;
+    memo->p_node = pn[node];
+    memcpy(memo->q, io->q, sizeof memo->q);
+    memcpy(memo->volume, io->volume, sizeof memo->volume);
+    memcpy(memo->compliance, io->compliance, sizeof memo->compliance);
+}
+
+static int recalled(const ComponentMemo *memo, const double *pn) {
+    return memo->valid && pn[memo->node] == memo->p_node;
+}
 
 /* Net inflow of every group node (R) and its Jacobian (J, row-major n x n; may be NULL). */
 static void group_residual(Balance *b, double *R, double *J) {
@@ -156,7 +181,8 @@ static void group_residual(Balance *b, double *R, double *J) {
     for (int i = 0; i < g->n_comps; i++) {
         const int c = g->comps[i];
         const CircuitComponent *cc = &circuit_components[c];
-        evaluate_component(b->m, c, b->pn, b->x, b->u, b->dx, b->y, &io);
+        evaluate_component(b->m, c, b->pn, b->x, b->u, b->dx, b->y, &io, J != NULL);
+        if (b->memo) b->memo[c].valid = 0;
         for (int k = 0; k < cc->type->n_ports; k++) {
             const int row = row_of(g, cc->port_node[k]);
             if (row < 0) continue;
@@ -182,7 +208,8 @@ static double scalar_balance(void *context, double p, double *dsum_dp) {
     for (int a = 0; a < nd->n_adjacent; a++) {
         const int c = circuit_adjacency[nd->first_adjacent + a];
         const CircuitComponent *cc = &circuit_components[c];
-        evaluate_component(b->m, c, b->pn, b->x, b->u, b->dx, b->y, &io);
+        evaluate_component(b->m, c, b->pn, b->x, b->u, b->dx, b->y, &io, 1);
+        if (b->memo) remember(&b->memo[c], &io, b->pn, node);
         for (int k = 0; k < cc->type->n_ports; k++) {
             if (cc->port_node[k] != node) continue;
             sum += io.q[k];
@@ -255,7 +282,9 @@ static int solve_group(Balance *b) {
         double root;
         b->node = g->nodes[0];
         const int it = small_volume_solve(scalar_balance, b, g->p_low, g->p_high, b->pn[b->node], &root);
-        b->pn[b->node] = root;
+        /* the last balance was evaluated within the tolerance of the root: take that
+         * point, so the components evaluated there need not be evaluated again */
+        if (!(fabs(root - b->pn[b->node]) <= tolerance)) b->pn[b->node] = root;
         return it;
     }
     double R[CIRCUIT_N_NODES_STORAGE], J[CIRCUIT_N_NODES_STORAGE * CIRCUIT_N_NODES_STORAGE];
@@ -307,12 +336,12 @@ static int solve_group(Balance *b) {
 
 /* Solve every group of the plan; roots into pn, iterations per node. */
 static int solve_algebraic_nodes(const ModelData *m, const CircuitPlan *plan, double *pn, const double *x,
-                                 const double *u, double *dx, double *y, double *iterations) {
+                                 const double *u, double *dx, double *y, double *iterations, ComponentMemo *memo) {
     int status = 0;
     for (int gi = 0; gi < plan->n_groups; gi++) {
         Group g = group_of_plan(plan, gi);
         group_bracket(m, pn, &g);
-        Balance b = { m, &g, pn, x, u, dx, y, g.nodes[0] };
+        Balance b = { m, &g, pn, x, u, dx, y, g.nodes[0], memo };
         const int it = solve_group(&b);
         if (it < 0) status = -1;
         for (int i = 0; i < g.n_nodes; i++) iterations[g.nodes[i]] = it;
@@ -324,7 +353,8 @@ static int solve_algebraic_nodes(const ModelData *m, const CircuitPlan *plan, do
 
 /* Sum the components into the nodes and write every rate and output. */
 static void assemble(const ModelData *m, const CircuitPlan *plan, const double *pn, const double *x,
-                     const double *u, double *dx, double *y, const double *iterations, int outputs) {
+                     const double *u, double *dx, double *y, const double *iterations, int outputs,
+                     const ComponentMemo *memo) {
     const OilParams *oil = &m->g.oil;
     const double fl = oil->cavitation_pressure;
     double Q[CIRCUIT_N_NODES_STORAGE], V[CIRCUIT_N_NODES_STORAGE], C[CIRCUIT_N_NODES_STORAGE];
@@ -336,13 +366,20 @@ static void assemble(const ModelData *m, const CircuitPlan *plan, const double *
     }
     for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
         const CircuitComponent *cc = &circuit_components[c];
-        evaluate_component(m, c, pn, x, u, dx, y, &io);
+        const double *q = io.q, *vol = io.volume, *compl = io.compliance;
+        if (memo && recalled(&memo[c], pn)) {
+            q = memo[c].q;
+            vol = memo[c].volume;
+            compl = memo[c].compliance;
+        } else {
+            evaluate_component(m, c, pn, x, u, dx, y, &io, 0);
+        }
         for (int k = 0; k < cc->type->n_ports; k++) {
             const int n = cc->port_node[k];
             if (n < 0) continue;
-            Q[n] += io.q[k];
-            V[n] += io.volume[k];
-            C[n] += io.compliance[k];
+            Q[n] += q[k];
+            V[n] += vol[k];
+            C[n] += compl[k];
         }
     }
     for (int n = 0; n < CIRCUIT_N_NODES; n++) {
@@ -394,8 +431,8 @@ static void algebraic_rates(const ModelData *m, const CircuitPlan *plan, const d
     memcpy(pc, pn, sizeof pc);
     for (int gi = 0; gi < plan->n_groups; gi++) {
         Group g = group_of_plan(plan, gi);
-        Balance b0 = { m, &g, pc, x, u, dxs, ys, g.nodes[0] };
-        Balance b1 = { m, &g, pp, xp, u, dxs, ys, g.nodes[0] };
+        Balance b0 = { m, &g, pc, x, u, dxs, ys, g.nodes[0], NULL };
+        Balance b1 = { m, &g, pp, xp, u, dxs, ys, g.nodes[0], NULL };
         group_residual(&b0, R0, J);
         group_residual(&b1, R1, NULL);
         for (int i = 0; i < g.n_nodes; i++) r[i] = -(R1[i] - R0[i]) / eps;
@@ -418,12 +455,14 @@ int circuit_evaluate(const ModelData *m, const CircuitPlan *plan, const double *
         iterations[n] = 0.0;
     }
     int status = 0;
+    ComponentMemo memo[CIRCUIT_N_COMPONENTS_STORAGE];
     if (plan->any) {
-        status = solve_algebraic_nodes(m, plan, pn, x, u, dx, y, iterations);
+        for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) memo[c].valid = 0;
+        status = solve_algebraic_nodes(m, plan, pn, x, u, dx, y, iterations, memo);
         if (!(mode & CIRCUIT_EXCHANGE))
             for (int n = 0; n < CIRCUIT_N_NODES; n++) if (plan->algebraic[n]) x[n] = pn[n];
     }
-    assemble(m, plan, pn, x, u, dx, y, iterations, (mode & CIRCUIT_OUTPUTS) != 0);
+    assemble(m, plan, pn, x, u, dx, y, iterations, (mode & CIRCUIT_OUTPUTS) != 0, plan->any ? memo : NULL);
     if (plan->any && (mode & CIRCUIT_EXCHANGE)) algebraic_rates(m, plan, pn, x, u, dx);
     return status;
 }
@@ -433,7 +472,7 @@ int circuit_initial_balance(ModelData *m, const int *balance) {
     double pn[CIRCUIT_N_NODES_STORAGE], iterations[CIRCUIT_N_NODES_STORAGE];
     circuit_plan(m, balance, &plan);
     for (int n = 0; n < CIRCUIT_N_NODES; n++) pn[n] = floored(m->x[n], m->g.oil.cavitation_pressure);
-    const int status = solve_algebraic_nodes(m, &plan, pn, m->x, m->in, m->dx, m->y, iterations);
+    const int status = solve_algebraic_nodes(m, &plan, pn, m->x, m->in, m->dx, m->y, iterations, NULL);
     for (int n = 0; n < CIRCUIT_N_NODES; n++) if (balance[n]) m->x[n] = pn[n];
     return status;
 }

@@ -193,6 +193,11 @@ static void clamp_states(const ModelData *m, double *x) {
     }
 }
 
+/* Copies the algebraic nodes' slots from one state vector to another. */
+static void carry_roots(const CircuitPlan *plan, const double *from, double *to) {
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) if (plan->algebraic[n]) to[n] = from[n];
+}
+
 static int stage(ModelData *m, const CircuitPlan *plan, double tau, double *x, double *dx, double *y, int mode) {
     double u[CIRCUIT_N_IN_STORAGE];
     inputs_at(m, tau, u);
@@ -208,15 +213,15 @@ int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
              "(allowed: at most %d per doStep); use a shorter communication step or a larger "
              "solver.internalStep", h, h / internal, internal, CIRCUIT_MAX_SUBSTEPS);
     char what[400];
-    const double lambda = circuit_stiffest_eigenvalue(m, what, sizeof what);
+    const double lambda = circuit_stiffest_eigenvalue(m, NULL, 0);
     const double step = internal < h ? internal : h;
-    if (step * lambda > RK4_STABILITY_LIMIT)
+    if (step * lambda > RK4_STABILITY_LIMIT && circuit_stiffest_eigenvalue(m, what, sizeof what) > 0.0)
         FAIL("solver.internalStep = %g s is beyond the RK4 stability limit of this circuit; allowed: "
              "solver.internalStep <= %.3g s (= %.2f/|lambda|, |lambda| <= %.3g 1/s of %s)",
              internal, RK4_STABILITY_LIMIT / lambda, RK4_STABILITY_LIMIT, lambda, what);
 
     double x[CIRCUIT_N_X_STORAGE], k1[CIRCUIT_N_X_STORAGE], k2[CIRCUIT_N_X_STORAGE], k3[CIRCUIT_N_X_STORAGE],
-           k4[CIRCUIT_N_X_STORAGE], tmp[CIRCUIT_N_X_STORAGE];
+           k4[CIRCUIT_N_X_STORAGE], tmp[CIRCUIT_N_X_STORAGE], warm[CIRCUIT_N_X_STORAGE];
     CircuitPlan plan; /* the node methods do not change inside a step */
     int failed = 0;
     circuit_plan(m, NULL, &plan);
@@ -231,16 +236,24 @@ int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
         const double t0 = (double)k * internal;
         const double t1 = (k + 1 == n_steps) ? h : (double)(k + 1) * internal;
         const double dt = t1 - t0;
+        /* An algebraic node's slot carries the latest root into the next stage: it is only
+         * the solver's warm start (rate 0), and the root moves little from stage to stage. */
         failed |= stage(m, &plan, t0, x, k1, m->y, CIRCUIT_STAGE) != 0;
         for (int i = 0; i < CIRCUIT_N_X; i++) tmp[i] = x[i] + 0.5 * dt * k1[i];
+        carry_roots(&plan, x, tmp);
         failed |= stage(m, &plan, t0 + 0.5 * dt, tmp, k2, m->y, CIRCUIT_STAGE) != 0;
+        carry_roots(&plan, tmp, warm);
         for (int i = 0; i < CIRCUIT_N_X; i++) tmp[i] = x[i] + 0.5 * dt * k2[i];
+        carry_roots(&plan, warm, tmp);
         failed |= stage(m, &plan, t0 + 0.5 * dt, tmp, k3, m->y, CIRCUIT_STAGE) != 0;
+        carry_roots(&plan, tmp, warm);
         for (int i = 0; i < CIRCUIT_N_X; i++) tmp[i] = x[i] + dt * k3[i];
+        carry_roots(&plan, warm, tmp);
         failed |= stage(m, &plan, t1, tmp, k4, m->y, CIRCUIT_STAGE) != 0;
+        carry_roots(&plan, tmp, warm);
         for (int i = 0; i < CIRCUIT_N_X; i++)
             tmp[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-        for (int n = 0; n < CIRCUIT_N_NODES; n++) if (plan.algebraic[n]) tmp[n] = x[n]; /* root of stage 1 */
+        carry_roots(&plan, warm, tmp); /* the root at t1: the next stage 1 solves from it */
         for (int i = 0; i < CIRCUIT_N_X; i++) {
             if (!isfinite(tmp[i])) {
                 memcpy(m->x, x, sizeof x);
