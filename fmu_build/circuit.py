@@ -428,7 +428,7 @@ def compile_circuit(path: str | Path, library: Path | None = None) -> Compiled:
             if key not in settable:
                 other = t.quantity(key)
                 why = (f"{key} is one of its {other[0]} and has no value to set" if other
-                       else f"unknown key{_hint(key, settable)}")
+                       else f"unknown key {key!r}{_hint(key, settable)}")
                 raise CircuitError(f"{label}: {why}; {tname} takes {', '.join(settable)}")
         entry = {"name": name, "type": t, "ports": port_nodes, "par": par_count, "u": in_count}
         for q in t.parameters:
