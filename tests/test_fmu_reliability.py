@@ -228,7 +228,6 @@ def test_time_never_overflows_and_last_successful_time_is_finite(msd_fmu):
 
 # ---- bounded work ------------------------------------------------------------------
 
-@pytest.mark.xfail(strict=False, reason="model-side bound lands with the circuit runtime")
 def test_a_step_needing_too_many_sub_steps_is_refused_quickly(jib_fmu):
     """solver.internalStep = 1e-9 s and h = 0.01 s: 1e7 RK4 sub-steps. The model refuses any
     doStep needing more than 100000 with fmi2Error naming solver.internalStep and the bound,

@@ -72,7 +72,7 @@ def _held_rate_fmu(folder, build_fmu_factory):
     false: an FMU with canInterpolateInputs = false, which holds the rate over each step."""
     from fmu_build.build import registered_models
     text = registered_models()["jib-hydraulics"].read_text()
-    text = text.replace('expose = "listed"', 'expose = "listed"\ninterpolate_inputs = false', 1)
+    text = re.sub(r'^expose = "listed"$', 'expose = "listed"\ninterpolate_inputs = false', text, count=1, flags=re.M)
     (folder / "jib_held.toml").write_text(text)
     fmu = build_fmu_factory(folder / "jib_held.toml", preset="oil-1.9")
     with zipfile.ZipFile(fmu) as archive:
