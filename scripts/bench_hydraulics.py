@@ -8,15 +8,25 @@ Rows (all on the default jib circuit, lift valve opening, rod moving):
   - one doStep(1 s): the C cost per simulated millisecond without Python overhead;
   - derivatives(state, inputs): one ME evaluation, as a monolithic integrator calls it;
   - fmpy FMU2Slave doStep(1 ms) of the built FMU (if fmu_build can build it), the peer
-    path a co-simulation master uses.
-Prints a Markdown table, writes JSON (default scripts/results/bench_hydraulics.json, next to the other benchmarks).
+    path a co-simulation master uses;
+  - the circuit-file jib against the hand-written jib it replaced (``--previous REV``,
+    default b74240e, the last commit with hydraulics_c/jib_*.c): that commit is checked
+    out into a temporary git worktree and both run the same scene in alternating child
+    processes, each with its own compile cache; medians and min-max of the repeats;
+  - the cost per cylinder of generated circuits of 2, 5, 10 and 20 valve-cylinder pairs
+    on one algebraic supply node (every valve open, every rod moving).
+Prints Markdown tables, writes JSON (default scripts/results/bench_hydraulics.json, next to the other benchmarks).
 
-    python scripts/bench_hydraulics.py [--out FILE] [--repeat N]
+    python scripts/bench_hydraulics.py [--out FILE] [--repeat N] [--previous REV | --previous none]
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -85,10 +95,87 @@ def fmu_step_cost(number, repeat):
     return cost, "fmpy FMU2Slave.doStep, no get/set"
 
 
+REPO = Path(__file__).resolve().parents[1]
+# One child process times doStep(1 ms) of the jib scene; IMPORT picks the implementation.
+CHILD = """
+import sys, time
+sys.path.insert(0, {tree!r})
+{import_line}
+m = JibHydraulics()
+m.set_many({scene!r})
+m.initialize()
+t, n = 0.0, {number}
+for k in range(200):
+    m.do_step(t, 1e-3); t += 1e-3
+t0 = time.perf_counter()
+for k in range(n):
+    m.do_step(t, 1e-3); t += 1e-3
+print((time.perf_counter() - t0) / n)
+"""
+
+
+def _child_cost(tree: Path, import_line: str, cache: Path, number: int) -> float:
+    code = CHILD.format(tree=str(tree), import_line=import_line, scene=SCENE, number=number)
+    env = {**os.environ, "HYDROCOSIM_CACHE": str(cache)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=str(tree),
+                         check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def previous_implementation(rev: str, number: int, repeat: int):
+    """(circuit-file costs, hand-written costs) [s] of one jib doStep, alternating."""
+    with tempfile.TemporaryDirectory(prefix="bench-previous-") as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(tree), rev],
+                       check=True, capture_output=True)
+        try:
+            new, old = [], []
+            for _ in range(repeat):
+                new.append(_child_cost(REPO, "from cosim.hydraulics import JibHydraulics", Path(tmp) / "c1", number))
+                old.append(_child_cost(tree, "from hydraulics_c.binding import JibHydraulics", Path(tmp) / "c0", number))
+            return new, old
+        finally:
+            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], capture_output=True)
+
+
+def scaling_circuit(n: int) -> str:
+    """A circuit file of n valve-cylinder pairs on one algebraic supply node."""
+    parts = ['[circuit]\nname = "bench-{0}"\nidentifier = "bench_{0}"\n'.format(n),
+             '[[nodes]]\nname = "supply"\nV = 1e-6\nmethod = "singular_perturbation"\nhose = false\n',
+             '[[components]]\nname = "pump"\ntype = "pressure_source"\nports = { P = "supply" }\n'
+             f'throttleCoefficient = {2e-7 * n / 2:.6g}\n',
+             '[[components]]\nname = "relief"\ntype = "relief_valve"\nports = { A = "supply", B = "tank" }\n']
+    for k in range(n):
+        parts.append(f'[[nodes]]\nname = "c{k}_A"\nV = 1.2e-4\np0 = 40e5\n[[nodes]]\nname = "c{k}_B"\nV = 1.2e-4\n'
+                     f'p0 = 10e5\n[[components]]\nname = "v{k}"\ntype = "valve43"\n'
+                     f'ports = {{ P = "supply", A = "c{k}_A", B = "c{k}_B", T = "tank" }}\nu = 8.0\n'
+                     f'[[components]]\nname = "c{k}"\ntype = "cylinder"\nports = {{ A = "c{k}_A", B = "c{k}_B" }}\n'
+                     f'x = 0.25\nv = 0.01\n')
+    return "\n".join(parts)
+
+
+def scaling(sizes, number: int, repeat: int):
+    from cosim.hydraulics import CompiledModel
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bench-scaling-") as tmp:
+        for n in sizes:
+            path = Path(tmp) / f"bench_{n}.toml"
+            path.write_text(scaling_circuit(n))
+            m = CompiledModel(path)
+            m.initialize()
+            for _ in range(100):  # the spools open first
+                m.do_step(0.0, 1e-3)
+            cost = best_of(stepper(m), number, repeat)
+            rows.append({"cylinders": n, "seconds_per_doStep": cost, "seconds_per_cylinder": cost / n})
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(RESULTS / "bench_hydraulics.json"))
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--previous", default="b74240e",
+                    help="git revision of the hand-written jib to compare with, or 'none' (default b74240e)")
     args = ap.parse_args(argv)
     n = 2000
     rows = []
@@ -124,6 +211,24 @@ def main(argv=None):
     result = {"machine": machine(),
               "rows": [{"case": name, "seconds_per_call": cost, "ratio_to_default": cost / sp_default}
                        for name, cost in rows]}
+
+    if args.previous != "none":
+        new, old = previous_implementation(args.previous, n, args.repeat)
+        ratio = statistics.median(new) / statistics.median(old)
+        print(f"\n| jib doStep 1 ms (child processes, {args.repeat} repeats) | median µs | min-max µs |\n|---|---|---|")
+        print(f"| circuit file (models/jib_hydraulics.toml) | {statistics.median(new) * 1e6:.2f} | "
+              f"{min(new) * 1e6:.2f}-{max(new) * 1e6:.2f} |")
+        print(f"| hand-written jib at {args.previous} | {statistics.median(old) * 1e6:.2f} | "
+              f"{min(old) * 1e6:.2f}-{max(old) * 1e6:.2f} |")
+        print(f"\ncircuit file / hand-written: {ratio:.2f}x")
+        result["previous"] = {"revision": args.previous, "circuit_seconds": new, "hand_written_seconds": old,
+                              "ratio_of_medians": ratio}
+
+    sizes = scaling([2, 5, 10, 20], max(200, n // 4), args.repeat)
+    print("\n| cylinders | µs per doStep 1 ms | µs per cylinder |\n|---|---|---|")
+    for row in sizes:
+        print(f"| {row['cylinders']} | {row['seconds_per_doStep'] * 1e6:.1f} | {row['seconds_per_cylinder'] * 1e6:.2f} |")
+    result["scaling"] = sizes
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2))
     print(f"\nwritten {args.out}")
