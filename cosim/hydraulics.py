@@ -170,7 +170,7 @@ def _own_sources(table: ModelTable) -> list[Path]:
 def _build(table: ModelTable, circuit: bool):
     """Compile (once per content hash) and import the extension for a table."""
     sources = _own_sources(table)
-    headers = sorted(table.folder.rglob("*.h")) + [_MODEL_H_DIR / "model.h"]
+    headers = sorted(table.folder.rglob("*.h")) + [_MODEL_H_DIR / "model.h", _MODEL_H_DIR / "default_step.c"]
     texts = {str(p.relative_to(table.folder)) if p.is_relative_to(table.folder) else p.name: p.read_text()
              for p in sources + headers}
     generated = generate_c(table, table.guid(texts))
@@ -215,7 +215,8 @@ def _compile(table: ModelTable, generated: dict[str, str], module_name: str, lib
         ffi.set_source(
             module_name,
             _GLUE + (_GLUE_CIRCUIT if circuit else ""),
-            sources=[str(p) for p in _own_sources(table)] + [str(gen / s) for s in generated_c],
+            sources=[str(p) for p in _own_sources(table)] + [str(gen / s) for s in generated_c]
+                    + [str(_MODEL_H_DIR / "default_step.c")],  # empty unless the table asks for it
             include_dirs=[str(gen), str(table.folder), str(_MODEL_H_DIR)],
             extra_compile_args=["-std=c99", "-O2", "-Wall", "-Werror=implicit-function-declaration"],
             libraries=["m"],

@@ -29,7 +29,7 @@ from .table import ModelTable, TableError, generate_c, load_table
 from .xml import documentation_html, model_description_xml
 
 LAYER_DIR = Path(__file__).parent / "c"
-LAYER_SOURCES = ("fmi2_layer.c",)
+LAYER_SOURCES = ("fmi2_layer.c", "default_step.c")  # default_step.c is empty unless the table asks for it
 LAYER_HEADERS = ("model.h",)
 FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 GENERATED_SOURCES = ("model_table.c",)

@@ -92,7 +92,7 @@ _C_ENUM = {
 _VARIABLE_KEYS = {"name", "field", "type", "causality", "variability", "unit", "start",
                   "min", "max", "description", "derivative_of", "nominal", "derivative_field"}
 _MODEL_KEYS = {"identifier", "name", "description", "header", "sources", "default_experiment",
-               "version", "author"}
+               "version", "author", "do_step", "substeps", "internal_step"}
 
 
 class TableError(ValueError):
@@ -156,6 +156,9 @@ class ModelTable:
     source_dir: Path | None = None
     generated: dict = field(default_factory=dict)   # file name -> text
     hidden: tuple = ()                              # (ModelData field, value) set with the start values
+    # do_step = "default": fmu_build/c/default_step.c integrates the states by RK4 over
+    # model_derivatives; ("substeps" | "internal_step", parameter name) sets its sub-steps.
+    default_step: tuple | None = None
 
     @property
     def folder(self) -> Path:
@@ -317,11 +320,28 @@ def load_table(path: str | Path) -> ModelTable:
             raise TableError(f"{where}: presets[{k}] needs 'name' and a 'values' table")
         presets[p["name"]] = {"description": p.get("description", ""), "values": dict(p["values"])}
 
+    default_step = None
+    if model.get("do_step", "own") == "default":
+        keys = [k for k in ("substeps", "internal_step") if k in model]
+        if len(keys) != 1:
+            raise TableError(f"{where}: [model] do_step = \"default\" needs one of 'substeps' (an Integer "
+                             "parameter: RK4 sub-steps per doStep) or 'internal_step' (a Real parameter: their "
+                             "length in s)")
+        default_step = (keys[0], model[keys[0]])
+    elif model.get("do_step", "own") != "own":
+        raise TableError(f"{where}: [model] do_step = {model['do_step']!r}; allowed: 'own' (the model's "
+                         "model_do_step) or 'default' (RK4 over model_derivatives)")
     table = ModelTable(path=path, identifier=model["identifier"], name=model["name"],
                        description=model.get("description", ""), header=model["header"],
                        sources=tuple(model["sources"]), variables=tuple(variables),
                        default_experiment=dict(model.get("default_experiment", {})),
-                       presets=presets, version=str(model.get("version", "0.1")))
+                       presets=presets, version=str(model.get("version", "0.1")), default_step=default_step)
+    if default_step:
+        kind, name = default_step
+        want = "Integer" if kind == "substeps" else "Real"
+        v = table.variable(name) if name in {x.name for x in variables} else None
+        if v is None or v.causality != "parameter" or v.type != want:
+            raise TableError(f"{where}: [model] {kind} = {name!r} must name a {want} parameter of the table")
     for name, p in presets.items():
         try:
             table.with_start_values(p["values"])
@@ -339,6 +359,14 @@ def _c_double(x: float | None, default: str) -> str:
     return repr(float(x)) if math.isfinite(x) else default
 
 
+def _default_step_config(table: ModelTable) -> str:
+    if not table.default_step:
+        return ""
+    kind, name = table.default_step
+    macro = "MODEL_SUBSTEPS_VR" if kind == "substeps" else "MODEL_INTERNAL_STEP_VR"
+    return f"\n#define MODEL_DEFAULT_DO_STEP 1 /* fmu_build/c/default_step.c */\n#define {macro} {table.index(name)} /* {name} */"
+
+
 def generate_c(table: ModelTable, guid: str) -> dict[str, str]:
     """The generated C files: model_config.h and model_table.c."""
     n_states = len(table.states)
@@ -350,7 +378,7 @@ def generate_c(table: ModelTable, guid: str) -> dict[str, str]:
 #define MODEL_GUID "{guid}"
 #define MODEL_N_VARIABLES {len(table.variables)}
 #define MODEL_N_STATES {n_states}
-#define MODEL_N_INPUT_DERIVATIVES {len(table.interpolable_inputs)}
+#define MODEL_N_INPUT_DERIVATIVES {len(table.interpolable_inputs)}{_default_step_config(table)}
 #include "{table.header}"
 #endif
 """

@@ -72,6 +72,7 @@ typedef struct {
     const CircuitGlobals *g;
     double *dx;                   /* its state rates */
     double *y;                    /* its outputs */
+    int jacobian;                 /* 0: dq_dp is not read this call (a component may skip it) */
     double q[CIRCUIT_MAX_PORTS];  /* flow INTO each port's node [m3/s] */
     double dq_dp[CIRCUIT_MAX_PORTS][CIRCUIT_MAX_PORTS]; /* d q[i] / d p[j] */
     double volume[CIRCUIT_MAX_PORTS];     /* volume it adds to each port's node [m3] */

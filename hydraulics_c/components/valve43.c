@@ -27,6 +27,26 @@ static void add_edge(ComponentIO *io, int i, int j, Edge e) {
     io->dq_dp[j][j] -= e.g; io->dq_dp[j][i] += e.g;
 }
 
+/* The metering edges' Jacobian, d q[port] / d p[port]. */
+static void valve43_jacobian(ComponentIO *io, Edge PA, Edge BT, Edge PB, Edge AT) {
+    io->dq_dp[VALVE43_PORT_P][VALVE43_PORT_P] = -PA.g - PB.g;
+    io->dq_dp[VALVE43_PORT_P][VALVE43_PORT_A] = PA.g;
+    io->dq_dp[VALVE43_PORT_P][VALVE43_PORT_B] = PB.g;
+    io->dq_dp[VALVE43_PORT_A][VALVE43_PORT_P] = PA.g;
+    io->dq_dp[VALVE43_PORT_A][VALVE43_PORT_A] = -PA.g - AT.g;
+    io->dq_dp[VALVE43_PORT_A][VALVE43_PORT_T] = AT.g;
+    io->dq_dp[VALVE43_PORT_B][VALVE43_PORT_P] = PB.g;
+    io->dq_dp[VALVE43_PORT_B][VALVE43_PORT_B] = -PB.g - BT.g;
+    io->dq_dp[VALVE43_PORT_B][VALVE43_PORT_T] = BT.g;
+    io->dq_dp[VALVE43_PORT_T][VALVE43_PORT_A] = AT.g;
+    io->dq_dp[VALVE43_PORT_T][VALVE43_PORT_B] = BT.g;
+    io->dq_dp[VALVE43_PORT_T][VALVE43_PORT_T] = -AT.g - BT.g;
+    io->dq_dp[VALVE43_PORT_P][VALVE43_PORT_T] = 0.0; /* no edge joins these pairs */
+    io->dq_dp[VALVE43_PORT_T][VALVE43_PORT_P] = 0.0;
+    io->dq_dp[VALVE43_PORT_A][VALVE43_PORT_B] = 0.0;
+    io->dq_dp[VALVE43_PORT_B][VALVE43_PORT_A] = 0.0;
+}
+
 void valve43_evaluate(ComponentIO *io) {
     const Valve43Params *v = (const Valve43Params *)io->par;
     const double dp_lam = io->g->laminar_pressure_drop;
@@ -47,22 +67,7 @@ void valve43_evaluate(ComponentIO *io) {
     io->q[VALVE43_PORT_A] = PA.Q - AT.Q;
     io->q[VALVE43_PORT_B] = PB.Q - BT.Q;
     io->q[VALVE43_PORT_T] = BT.Q + AT.Q;
-    io->dq_dp[VALVE43_PORT_P][VALVE43_PORT_P] = -PA.g - PB.g;
-    io->dq_dp[VALVE43_PORT_P][VALVE43_PORT_A] = PA.g;
-    io->dq_dp[VALVE43_PORT_P][VALVE43_PORT_B] = PB.g;
-    io->dq_dp[VALVE43_PORT_A][VALVE43_PORT_P] = PA.g;
-    io->dq_dp[VALVE43_PORT_A][VALVE43_PORT_A] = -PA.g - AT.g;
-    io->dq_dp[VALVE43_PORT_A][VALVE43_PORT_T] = AT.g;
-    io->dq_dp[VALVE43_PORT_B][VALVE43_PORT_P] = PB.g;
-    io->dq_dp[VALVE43_PORT_B][VALVE43_PORT_B] = -PB.g - BT.g;
-    io->dq_dp[VALVE43_PORT_B][VALVE43_PORT_T] = BT.g;
-    io->dq_dp[VALVE43_PORT_T][VALVE43_PORT_A] = AT.g;
-    io->dq_dp[VALVE43_PORT_T][VALVE43_PORT_B] = BT.g;
-    io->dq_dp[VALVE43_PORT_T][VALVE43_PORT_T] = -AT.g - BT.g;
-    io->dq_dp[VALVE43_PORT_P][VALVE43_PORT_T] = 0.0; /* no edge joins these pairs */
-    io->dq_dp[VALVE43_PORT_T][VALVE43_PORT_P] = 0.0;
-    io->dq_dp[VALVE43_PORT_A][VALVE43_PORT_B] = 0.0;
-    io->dq_dp[VALVE43_PORT_B][VALVE43_PORT_A] = 0.0;
+    if (io->jacobian) valve43_jacobian(io, PA, BT, PB, AT);
     const int centre = v->centre > 1.5 ? 2 : (v->centre > 0.5 ? 1 : 0); /* a checked whole number */
     if (centre != 0) {
         const double closing = 1.0 - fabs(spool) / v->centreWidth;

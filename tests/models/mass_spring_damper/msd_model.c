@@ -34,22 +34,5 @@ int model_derivatives(ModelData *m, double t, char *msg, size_t msg_len) {
     return 0;
 }
 
-/* Classical RK4 with the force held constant over the step. */
-int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
-    int n = (int)m->substeps;
-    double dt = h / n;
-    (void)t; (void)msg; (void)msg_len;
-    for (int i = 0; i < n; i++) {
-        double x = m->x, v = m->v;
-        double k1x = v, k1v = acceleration(m, x, v);
-        double k2x = v + 0.5 * dt * k1v, k2v = acceleration(m, x + 0.5 * dt * k1x, v + 0.5 * dt * k1v);
-        double k3x = v + 0.5 * dt * k2v, k3v = acceleration(m, x + 0.5 * dt * k2x, v + 0.5 * dt * k2v);
-        double k4x = v + dt * k3v, k4v = acceleration(m, x + dt * k3x, v + dt * k3v);
-        m->x = x + dt / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
-        m->v = v + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
-    }
-    m->dx = m->v;
-    m->dv = acceleration(m, m->x, m->v);
-    compute_outputs(m);
-    return 0;
-}
+/* No model_do_step: the table asks for fmu_build's default RK4 step over
+ * model_derivatives (do_step = "default", substeps = "solver.substeps"). */
