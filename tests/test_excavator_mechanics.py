@@ -158,7 +158,8 @@ def test_the_binding_names_the_excavator_hydraulics(model):
     (slew,) = [a for a in b.actuators if a.rotary]
     assert (slew.joint, slew.stroke, slew.rate, slew.force, slew.command) == \
         ("slew_joint", "slew.angle", "slew.speed", "slew.T", "slew_valve.u")
-    assert set(b.record) == {p for a in linear.values() for p in a.pressures} | {"supply.p"}
+    assert slew.pressures == ("slew_A.p", "slew_B.p")
+    assert set(b.record) == {p for a in b.actuators for p in a.pressures} | {"supply.p"}
     assert (b.limits.min_pressure, b.limits.relief_pressure) == ("oil.cavitationPressure", "relief.crackingPressure")
 
 
@@ -191,6 +192,7 @@ class HeldPressures:
                           f"{name}.stroke": "parameter", f"{name}_A.p0": "parameter", f"{name}_B.p0": "parameter"})
             self.start.update({f"{name}_A.p0": 50e5, f"{name}_B.p0": P_TANK, f"{name}.stroke": 0.5})
         kinds.update({"slew.angle": "input", "slew.speed": "input", "slew_valve.u": "input", "slew.T": "output",
+                      "slew_A.p": "output", "slew_B.p": "output",
                       "supply.p": "output", "tank.p": "parameter", "oil.cavitationPressure": "parameter",
                       "relief.crackingPressure": "parameter"})
         self.variables = {n: SimpleNamespace(name=n, causality=c, type="Real") for n, c in kinds.items()}
@@ -225,6 +227,7 @@ class HeldPressures:
             v[f"{name}_A.p"], v[f"{name}_B.p"] = v[f"{name}_A.p0"], v[f"{name}_B.p0"]
             v[f"{name}.F"] = v[f"{name}_A.p0"] * area_a - v[f"{name}_B.p0"] * (area_a - np.pi * rod ** 2 / 4)
         v["slew.T"], v["supply.p"] = 0.0, P_SUPPLY
+        v["slew_A.p"] = v["slew_B.p"] = P_TANK
         self.outputs[:] = [v[n] for n in self.output_names]
 
     def initialize(self, start_time=0.0):
