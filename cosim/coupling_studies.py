@@ -322,7 +322,7 @@ class PrescribedHydraulics:
         perturbation node, constant in the ODE) replaced by what the model sets there."""
         y = sol.sol(np.asarray(times, float)).T.copy()
         for k, t in enumerate(np.atleast_1d(times)):
-            self.hyd.derivatives(y[k], self.inputs_at(float(t)), float(t))
+            self.hyd.derivatives(y[k], self.inputs_at(float(t)), float(t), held_roots=True)
             y[k] = self.hyd.state
         return y
 
@@ -334,11 +334,11 @@ class PrescribedHydraulics:
         nominal = np.array([(s.nominal or 1.0) for s, _ in hyd.table.states])
 
         def f(t, y):
-            return hyd.derivatives(y, self.inputs_at(t), t)
+            return hyd.derivatives(y, self.inputs_at(t), t, held_roots=True)
 
         def jac(t, y):
             u = self.inputs_at(t)  # the inputs held over the differences
-            return fixed_scale_jacobian(lambda tt, v: hyd.derivatives(v, u, tt), t, y, nominal)
+            return fixed_scale_jacobian(lambda tt, v: hyd.derivatives(v, u, tt, held_roots=True), t, y, nominal)
 
         # segments between the table's kinks would be exact; the kinks are mild (C0
         # inputs), Radau's error control handles them at this tolerance

@@ -82,6 +82,9 @@ double hc_oil_bulk_modulus_with_hose(const ModelData *m, double beta_e, double h
 double hc_node_pressure(ModelData *m, int node, int *status);
 int hc_node_index(const char *pressure_name);
 double hc_stiffest_eigenvalue(const ModelData *m);
+int circuit_integrated_derivatives(ModelData *m, double t, char *msg, size_t msg_len);
+int hc_held_derivatives(ModelData *m, double t, const double *x, size_t n_inputs,
+                        const size_t *input_offsets, const double *u, double *dx, char *msg, size_t msg_len);
 """
 
 # Thin glue, generic over any table: copies vectors through the generated offset
@@ -145,6 +148,16 @@ int hc_node_index(const char *pressure_name) {
     return -1;
 }
 double hc_stiffest_eigenvalue(const ModelData *m) { return circuit_stiffest_eigenvalue(m, NULL, 0); }
+/* hc_derivatives through circuit_integrated_derivatives (algebraic slots held). */
+int hc_held_derivatives(ModelData *m, double t, const double *x, size_t n_inputs,
+                        const size_t *input_offsets, const double *u, double *dx, char *msg, size_t msg_len) {
+    char *base = (char *)m;
+    for (size_t i = 0; i < n_inputs; i++) *(double *)(base + input_offsets[i]) = u[i];
+    for (size_t i = 0; i < MODEL_N_STATES; i++) *(double *)(base + model_state_offsets[i]) = x[i];
+    int status = circuit_integrated_derivatives(m, t, msg, msg_len);
+    for (size_t i = 0; i < MODEL_N_STATES; i++) dx[i] = *(const double *)(base + model_derivative_offsets[i]);
+    return status;
+}
 """
 
 
@@ -356,14 +369,17 @@ class CompiledModel:
         """model_derivatives on the stored states and inputs (outputs, der(...))."""
         self._check(self.lib.model_derivatives(self._m, t, self._msg, 512), "derivatives")
 
-    def derivatives(self, state, inputs, t: float = 0.0, out: np.ndarray | None = None) -> np.ndarray:
+    def derivatives(self, state, inputs, t: float = 0.0, out: np.ndarray | None = None,
+                    held_roots: bool = False) -> np.ndarray:
         """d(state)/dt for a state vector (state_names order) and inputs (input_names
         order), in one C call through preallocated buffers. Also leaves the outputs
-        for that point readable by get()."""
+        for that point readable by get(). An algebraic node's slot gets, as for a Model
+        Exchange importer, the root's time derivative; with ``held_roots`` (a circuit
+        integrated monolithically) a zero rate, its root written into the model."""
         self._x[:] = state
         self._u[:] = inputs
-        status = self.lib.hc_derivatives(self._m, t, self._px, len(self._u), self._input_offsets,
-                                         self._pu, self._pdx, self._msg, 512)
+        f = self.lib.hc_held_derivatives if held_roots and self.is_circuit else self.lib.hc_derivatives
+        status = f(self._m, t, self._px, len(self._u), self._input_offsets, self._pu, self._pdx, self._msg, 512)
         self._check(status, "derivatives")
         if out is None:
             return self._dx.copy()
@@ -407,9 +423,14 @@ class CompiledModel:
         return self._circuit("stiffest_eigenvalue").hc_stiffest_eigenvalue(self._m)
 
 
+_LIBRARY_MODEL = []
+
+
 def _library_module():
-    """A compiled circuit (the jib's) for the library's plain functions."""
-    return JibHydraulics()
+    """A compiled circuit (the jib's) for the library's plain functions, made once."""
+    if not _LIBRARY_MODEL:
+        _LIBRARY_MODEL.append(JibHydraulics())
+    return _LIBRARY_MODEL[0]
 
 
 def orifice_flow(a: float, dp: float, dp_lam: float) -> tuple[float, float]:

@@ -245,7 +245,7 @@ class MonolithicSystem:
         u[self.rate_pos] = Ld[self.act]
         if self.command_pos.size:
             u[self.command_pos] = command
-        g = self.hyd.derivatives(xh, u, t)
+        g = self.hyd.derivatives(xh, u, t, held_roots=True)
         self.evaluations += 1
         get = self.hyd.get
         F = np.array([get(n) for n in self.force_names])
@@ -336,7 +336,10 @@ def _hydraulics_handles(hyd) -> dict:
     ffi, lib = hyd.ffi, hyd.lib
     n = len(hyd.state_names)
     return {"model": int(ffi.cast("uintptr_t", hyd._m)),
-            "derivatives": int(ffi.cast("uintptr_t", ffi.addressof(lib, "model_derivatives"))),
+            # a circuit's algebraic slots are held by the model (rate 0, root in ModelData):
+            # the integrator needs no rate for what is only a solver's warm start
+            "derivatives": int(ffi.cast("uintptr_t", ffi.addressof(
+                lib, "circuit_integrated_derivatives" if hyd.is_circuit else "model_derivatives"))),
             "state_offsets": np.array([lib.hc_state_offset(i) for i in range(n)], np.uintp),
             "derivative_offsets": np.array([lib.hc_derivative_offset(i) for i in range(n)], np.uintp),
             "offset": lambda name: lib.hc_variable_offset(hyd.table.index(name))}

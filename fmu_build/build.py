@@ -49,8 +49,23 @@ def _model_dirs() -> list[Path]:
     return [Path(p) for p in spec.submodule_search_locations]
 
 
+_NAMES: dict = {}
+
+
 def _declared_name(path: Path) -> str | None:
-    """``[circuit] name`` (or a variable table's ``[model] name``) of a TOML file, or None."""
+    """``[circuit] name`` (or a variable table's ``[model] name``) of a TOML file, or None
+    (remembered per file version: the registry is asked for on every model lookup)."""
+    try:
+        stat = path.stat()
+    except OSError:
+        return None
+    key = (str(path), stat.st_mtime_ns, stat.st_size)
+    if key not in _NAMES:
+        _NAMES[key] = _read_declared_name(path)
+    return _NAMES[key]
+
+
+def _read_declared_name(path: Path) -> str | None:
     try:
         data = tomllib.loads(path.read_text())
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError):
@@ -81,8 +96,14 @@ def load_model_file(path: str | os.PathLike) -> ModelTable:
     except (OSError, UnicodeDecodeError) as e:
         raise TableError(f"{path}: cannot read it: {e}") from None
     if re.search(r"^\s*\[circuit\]", head, re.MULTILINE):
-        return compile_circuit(path).table
+        key = (str(path.resolve()), head)
+        if key not in _COMPILED:  # the same text compiles to the same (immutable) table
+            _COMPILED[key] = compile_circuit(path).table
+        return _COMPILED[key]
     return load_table(path)
+
+
+_COMPILED: dict = {}
 
 
 def find_table(model: str | os.PathLike) -> ModelTable:

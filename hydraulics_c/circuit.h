@@ -207,6 +207,10 @@ enum { CIRCUIT_STAGE = 0, CIRCUIT_EXCHANGE = 1, CIRCUIT_OUTPUTS = 2 };
 int circuit_evaluate(const ModelData *m, const CircuitPlan *plan, const double *u, double *x, double *dx,
                      double *y, int mode);
 
+/* model_derivatives with the algebraic slots held by the model (root written into
+ * m->x, rate 0): for the monolithic coupling's integrators (circuit_model.c). */
+int circuit_integrated_derivatives(ModelData *m, double t, char *msg, size_t msg_len);
+
 /* Initial pressures of the nodes marked in balance[]: their flow balance with the
  * other states as they are (roots written into m->x). 0, or -1 without a root. */
 int circuit_initial_balance(ModelData *m, const int *balance);

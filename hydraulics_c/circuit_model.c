@@ -164,6 +164,20 @@ int model_derivatives(ModelData *m, double t, char *msg, size_t msg_len) {
     return check_results(m, msg, msg_len);
 }
 
+/* model_derivatives for an integrator that keeps the algebraic nodes' slots as the
+ * solver's warm starts only (the monolithic coupling): the slots get the root written
+ * into ModelData and a zero rate, as in a Co-Simulation stage, so an implicit
+ * integrator's Newton sees no rate there at all. */
+int circuit_integrated_derivatives(ModelData *m, double t, char *msg, size_t msg_len) {
+    (void)t;
+    if (check_inputs(m, msg, msg_len) || check_states(m, msg, msg_len)) return 1;
+    if (circuit_evaluate(m, NULL, m->in, m->x, m->dx, m->y, CIRCUIT_STAGE | CIRCUIT_OUTPUTS) != 0) {
+        list_algebraic_failure(m, msg, msg_len);
+        return 1;
+    }
+    return check_results(m, msg, msg_len);
+}
+
 /* The inputs tau after the step start (see the top of this file). */
 static void inputs_at(const ModelData *m, double tau, double *u) {
     for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
