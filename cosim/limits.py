@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .errors import CosimError
 
-MODEL_FILE_MAX_BYTES = 1 << 20           # 1 MiB; the jib crane is 7.7 kB
+MODEL_FILE_MAX_BYTES = 1 << 20           # 1 MiB: a model file of thousands of bodies still fits
 MODEL_MAX_NESTING = 32                   # arrays / inline tables inside each other
 MODEL_MAX_KEY_PARTS = 32                 # a.b.c… parts of one dotted key or table header
 MODEL_MAX_ELEMENTS = 1000                # per kind: bodies, joints, markers, actuators, …

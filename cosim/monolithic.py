@@ -43,6 +43,8 @@ and continuously (reference): a smooth input does not lose an order to a hold.
 """
 from __future__ import annotations
 
+from contextlib import nullcontext
+
 import math
 import sys
 import time
@@ -54,7 +56,7 @@ import numpy as np
 from .errors import CosimError, DivergenceError, RunInterrupted
 from .master import CoSimulation, RunResult, write_summary
 from .progress import Progress
-from .results import ResultsWriter
+from .results import OutputFolder, ResultsWriter
 
 METHODS = ("rk4", "trapezoidal", "reference", "rk4-python")
 REFERENCE_RTOL = 1e-9
@@ -934,14 +936,30 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
     if abs(n_steps * h - duration) > 1e-9 * duration:
         n_steps = int(math.ceil(duration / h - 1e-9))
 
+    commands.sample(list(binding.command_names), np.zeros(1))   # valve names, before any folder is touched
+    # The run writes into a working folder beside output_dir and moves it into place at the
+    # end (cosim.results.OutputFolder, as cosim run does): a refused run changes nothing.
+    folder = OutputFolder(output_dir, log=log) if output_dir is not None else None
+    if folder is not None:
+        folder.check()
+    with folder if folder is not None else nullcontext():
+        return _run_monolithic(system, model_file, binding, commands, method, duration, h, n_steps, parameters,
+                               folder, plots, progress, record_every, z0, equilibrium, rtol, reference_method)
+
+
+def _run_monolithic(system, model_file, binding, commands, method, duration, h, n_steps, parameters, folder,
+                    plots, progress, record_every, z0, equilibrium, rtol, reference_method) -> RunResult:
+    from .hydraulics import HydraulicsError
+    from .multibody import SimulationError
+
     y = system.start(z0=z0, parameters=parameters, equilibrium=equilibrium)
     t0 = system.t0
     sample = _command_sampler(commands, system.command_names)
-    out = Path(output_dir) if output_dir is not None else None
+    out = folder.path if folder is not None else None
     writer = None
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
         writer = ResultsWriter(out / "results.csv", system.cs.columns())
+        folder.started = True
     snaps = tuple(t0 + duration * f for f in (0.0, 0.25, 0.5, 0.75, 1.0)) if plots and out is not None else ()
     recorder = _Recorder(system, writer, snapshot_times=snaps)
     show = sys.stderr.isatty() if progress is None else bool(progress)
@@ -996,14 +1014,20 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
     if getattr(system, "reference_stats", None):
         summary["reference_stats"] = system.reference_stats
     result = RunResult(recorder.cols, data, summary, error=error, snapshots=recorder.snapshots)
-    result.output_dir = out
     if out is not None:
-        result.files["results"] = out / "results.csv"
         write_summary(out / "summary.json", summary)
-        result.files["summary"] = out / "summary.json"
+        files = {"results": out / "results.csv", "summary": out / "summary.json"}
         if plots and data.shape[0] > 1:
             from .plots import plot_run
-            result.files.update(plot_run(result, system.model, binding, out))
+            try:
+                files.update(plot_run(result, system.model, binding, out))
+            except KeyboardInterrupt:
+                summary["plots"] = "not written: interrupted"
+                write_summary(out / "summary.json", summary)
+                interrupted = True
+        final = folder.commit()
+        result.output_dir = final
+        result.files = {k: final / p.relative_to(out) for k, p in files.items()}
     if interrupted:
         raise RunInterrupted(result)
     return result

@@ -55,6 +55,26 @@ def test_a_refused_run_leaves_the_previous_results(ox, jib_fmu, tmp_path, capsys
     assert sorted(p.name for p in tmp_path.iterdir()) == ["hdr.csv", "ox"]   # no partial folder, no lock left
 
 
+@pytest.mark.parametrize("bad", ["valve", "record-every"])
+def test_a_refused_monolithic_run_leaves_the_previous_results(ox, tmp_path, capsys, bad):
+    """The monolithic coupling writes through the same working folder as co-simulation."""
+    before = snapshot(ox)
+    extra = {"valve": ["--input", "bogus.u=step:10"], "record-every": ["--record-every", "0"]}[bad]
+    capsys.readouterr()
+    code = main(["run", "--coupling", "monolithic", "--duration", "0.2", "-o", str(ox), "--no-progress"] + extra)
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert snapshot(ox) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ox"]   # no partial folder, no lock left
+
+
+def test_a_monolithic_run_replaces_the_folder_whole(ox):
+    assert main(["run", "--coupling", "monolithic", "--duration", "0.2", "-o", str(ox), "--no-progress",
+                 "--no-plots"]) == 0
+    assert sorted(p.name for p in ox.iterdir()) == ["results.csv", "summary.json"]
+    assert json.loads((ox / "summary.json").read_text())["coupling"] == "monolithic"
+
+
 def test_a_run_without_plots_replaces_the_folder_whole(ox, jib_fmu):
     assert main(["run", "--fmu", str(jib_fmu), "--duration", "0.2", "-o", str(ox), "--no-progress",
                  "--no-plots"]) == 0
