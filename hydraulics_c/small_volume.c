@@ -12,7 +12,10 @@ int small_volume_solve(FlowBalance balance, void *context, double p_low, double 
                        double p_guess, double *p_root) {
     const double low0 = p_low, high0 = p_high;
     const double tolerance = SOLVE_RELATIVE_TOLERANCE * fabs(p_high) + 1e-9;
-    double p = (p_guess > p_low && p_guess < p_high) ? p_guess : 0.5 * (p_low + p_high);
+    /* The bracket is closed: a root on its end (a node whose only open path is a source
+     * it has reached: every valve around a supply gallery shut) is found at once from a
+     * warm start there, and Newton may land on it, instead of bisecting towards it. */
+    double p = (p_guess >= p_low && p_guess <= p_high) ? p_guess : 0.5 * (p_low + p_high);
     double d;
     int it = 1;
     for (; it <= SOLVE_MAX_ITERATIONS; it++) {
@@ -24,7 +27,7 @@ int small_volume_solve(FlowBalance balance, void *context, double p_low, double 
          * would land on the bracket end just set and be mistaken for a bad step */
         if (fabs(newton_step) <= tolerance) { p += newton_step; break; }
         double next = p + newton_step;
-        if (!(next > p_low && next < p_high)) next = 0.5 * (p_low + p_high); /* bisect */
+        if (!(next >= p_low && next <= p_high) || next == p) next = 0.5 * (p_low + p_high); /* bisect */
         p = next;
         if (p_high - p_low <= tolerance) break;
     }
