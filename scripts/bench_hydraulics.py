@@ -110,16 +110,40 @@ for k in range(200):
 t0 = time.perf_counter()
 for k in range(n):
     m.do_step(t, 1e-3); t += 1e-3
-print((time.perf_counter() - t0) / n)
+scene = (time.perf_counter() - t0) / n
+# the default crane run's recorded FMU inputs (tests/data/jib_regression.npz): valves shut
+# for 1 s, then the lift valve opens, the rods move as the mechanics moved them
+import numpy as np
+d = np.load({record!r})
+m = JibHydraulics()
+m.set_many({{str(k): float(v) for k, v in zip(d["default_param_names"], d["default_param_values"])}})
+names = [str(x) for x in d["default_input_names"]]
+u, du, tt, hh = d["default_inputs"], d["default_derivatives"], d["default_t"], d["default_h"]
+m.set_many(dict(zip(names, map(float, u[0]))))
+m.initialize()
+ders = [str(x) for x in d["default_derivative_names"]]
+# the inputs and their derivatives written straight into ModelData (as an FMU's set calls
+# would), so the C step dominates what is timed
+vals, iu, idu = m._values, m.indices(names), np.array([m._derivative_index[x] for x in ders])
+lib, md, msg = m.lib, m._m, m._msg
+t0 = time.perf_counter()
+for k in range(len(tt)):
+    vals[iu] = u[k]
+    vals[idu] = du[k]
+    lib.model_do_step(md, tt[k], hh[k], msg, 512)
+print(scene, (time.perf_counter() - t0) / len(tt))
 """
 
 
-def _child_cost(tree: Path, import_line: str, cache: Path, number: int) -> float:
-    code = CHILD.format(tree=str(tree), import_line=import_line, scene=SCENE, number=number)
+def _child_cost(tree: Path, import_line: str, cache: Path, number: int) -> tuple[float, float]:
+    """(s per doStep in the opening-valve scene, s per doStep replaying the default crane run)."""
+    code = CHILD.format(tree=str(tree), import_line=import_line, scene=SCENE, number=number,
+                        record=str(REPO / "tests" / "data" / "jib_regression.npz"))
     env = {**os.environ, "HYDROCOSIM_CACHE": str(cache)}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=str(tree),
                          check=True)
-    return float(out.stdout.strip().splitlines()[-1])
+    scene, replay = out.stdout.strip().splitlines()[-1].split()
+    return float(scene), float(replay)
 
 
 def previous_implementation(rev: str, number: int, repeat: int):
@@ -214,15 +238,15 @@ def main(argv=None):
 
     if args.previous != "none":
         new, old = previous_implementation(args.previous, n, args.repeat)
-        ratio = statistics.median(new) / statistics.median(old)
-        print(f"\n| jib doStep 1 ms (child processes, {args.repeat} repeats) | median µs | min-max µs |\n|---|---|---|")
-        print(f"| circuit file (models/jib_hydraulics.toml) | {statistics.median(new) * 1e6:.2f} | "
-              f"{min(new) * 1e6:.2f}-{max(new) * 1e6:.2f} |")
-        print(f"| hand-written jib at {args.previous} | {statistics.median(old) * 1e6:.2f} | "
-              f"{min(old) * 1e6:.2f}-{max(old) * 1e6:.2f} |")
-        print(f"\ncircuit file / hand-written: {ratio:.2f}x")
-        result["previous"] = {"revision": args.previous, "circuit_seconds": new, "hand_written_seconds": old,
-                              "ratio_of_medians": ratio}
+        print(f"\n| jib doStep 1 ms, binding (child processes, {args.repeat} repeats) | circuit file, median µs "
+              f"(min-max) | hand-written at {args.previous}, median µs (min-max) | ratio |\n|---|---|---|---|")
+        result["previous"] = {"revision": args.previous}
+        for j, label in enumerate(("opening lift valve, moving rod", "default crane run replayed (10 s)")):
+            a, b = [x[j] for x in new], [x[j] for x in old]
+            ratio = statistics.median(a) / statistics.median(b)
+            print(f"| {label} | {statistics.median(a) * 1e6:.2f} ({min(a) * 1e6:.2f}-{max(a) * 1e6:.2f}) | "
+                  f"{statistics.median(b) * 1e6:.2f} ({min(b) * 1e6:.2f}-{max(b) * 1e6:.2f}) | {ratio:.2f} |")
+            result["previous"][label] = {"circuit_seconds": a, "hand_written_seconds": b, "ratio_of_medians": ratio}
 
     sizes = scaling([2, 5, 10, 20], max(200, n // 4), args.repeat)
     print("\n| cylinders | µs per doStep 1 ms | µs per cylinder |\n|---|---|---|")
