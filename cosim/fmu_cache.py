@@ -21,7 +21,7 @@ def fmu_cache_dir() -> Path:
     env = os.environ.get("HYDROCOSIM_FMU_CACHE")
     if env:
         return Path(env)
-    from fmu_build.build import cache_dir
+    from fmu_build.compile import cache_dir
     return cache_dir() / "fmus"
 
 

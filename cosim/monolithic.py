@@ -279,8 +279,8 @@ def compiled_library(source: Path):
     import os
     import subprocess
     import tempfile
-    from fmu_build.build import BuildError, find_compiler
-    from fmu_build.build import cache_dir
+    from fmu_build.compile import BuildError, find_compiler
+    from fmu_build.compile import cache_dir
 
     source = Path(source)
     if source in _LIBRARIES:

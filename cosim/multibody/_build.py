@@ -18,7 +18,7 @@ import sysconfig
 import tempfile
 from pathlib import Path
 
-from fmu_build.build import cache_dir
+from fmu_build.compile import cache_dir
 
 HERE = Path(__file__).resolve().parent
 SOURCES = ("kernel.h", "kernel.c")
