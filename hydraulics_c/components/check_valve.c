@@ -2,6 +2,7 @@
 #include "../orifice.h"
 #include "../smooth.h"
 #include "check_valve.h"
+#include "two_port.h"
 
 void check_valve_evaluate(ComponentIO *io) {
     const CheckValveParams *c = (const CheckValveParams *)io->par;
@@ -11,12 +12,7 @@ void check_valve_evaluate(ComponentIO *io) {
     const double f = orifice_flow(1.0, dp, io->g->laminar_pressure_drop, &df); /* law per unit opening */
     const double Q = c->coefficient * s * f + c->leakage * dp;
     const double dQ = c->coefficient * (s * df + ds / c->openingPressure * f) + c->leakage;
-    io->q[CHECK_VALVE_PORT_A] = -Q;
-    io->q[CHECK_VALVE_PORT_B] = Q;
-    io->dq_dp[CHECK_VALVE_PORT_A][CHECK_VALVE_PORT_A] = -dQ;
-    io->dq_dp[CHECK_VALVE_PORT_A][CHECK_VALVE_PORT_B] = dQ;
-    io->dq_dp[CHECK_VALVE_PORT_B][CHECK_VALVE_PORT_A] = dQ;
-    io->dq_dp[CHECK_VALVE_PORT_B][CHECK_VALVE_PORT_B] = -dQ;
+    two_port_flow(io, CHECK_VALVE_PORT_A, CHECK_VALVE_PORT_B, Q, dQ);
     io->y[CHECK_VALVE_OUT_Q] = Q;
     io->y[CHECK_VALVE_OUT_OPENING] = s;
 }

@@ -1,5 +1,6 @@
 #include <math.h>
 #include "motor.h"
+#include "two_port.h"
 
 #define TWO_PI 6.283185307179586
 
@@ -8,12 +9,7 @@ void motor_evaluate(ComponentIO *io) {
     const double w = io->u[MOTOR_IN_SPEED];
     const double dp = io->p[MOTOR_PORT_A] - io->p[MOTOR_PORT_B];
     const double Q = m->displacement * w / TWO_PI + m->leakage * dp;
-    io->q[MOTOR_PORT_A] = -Q;
-    io->q[MOTOR_PORT_B] = Q;
-    io->dq_dp[MOTOR_PORT_A][MOTOR_PORT_A] = -m->leakage;
-    io->dq_dp[MOTOR_PORT_A][MOTOR_PORT_B] = m->leakage;
-    io->dq_dp[MOTOR_PORT_B][MOTOR_PORT_A] = m->leakage;
-    io->dq_dp[MOTOR_PORT_B][MOTOR_PORT_B] = -m->leakage;
+    two_port_flow(io, MOTOR_PORT_A, MOTOR_PORT_B, Q, m->leakage);
     io->y[MOTOR_OUT_Q] = Q;
     io->y[MOTOR_OUT_T] = m->mechanicalEfficiency * m->displacement * dp / TWO_PI
                        - m->coulombTorque * tanh(w / m->frictionTanhSpeed) - m->viscousTorque * w;

@@ -1,6 +1,7 @@
 #include <math.h>
 #include "../orifice.h"
 #include "orifice.h"
+#include "two_port.h"
 
 static double opening(const ComponentIO *io) {
     const OrificeParams *o = (const OrificeParams *)io->par;
@@ -11,12 +12,7 @@ void orifice_evaluate(ComponentIO *io) {
     double d;
     const double Q = orifice_flow(opening(io), io->p[ORIFICE_PORT_A] - io->p[ORIFICE_PORT_B],
                                   io->g->laminar_pressure_drop, &d);
-    io->q[ORIFICE_PORT_A] = -Q;
-    io->q[ORIFICE_PORT_B] = Q;
-    io->dq_dp[ORIFICE_PORT_A][ORIFICE_PORT_A] = -d;
-    io->dq_dp[ORIFICE_PORT_A][ORIFICE_PORT_B] = d;
-    io->dq_dp[ORIFICE_PORT_B][ORIFICE_PORT_A] = d;
-    io->dq_dp[ORIFICE_PORT_B][ORIFICE_PORT_B] = -d;
+    two_port_flow(io, ORIFICE_PORT_A, ORIFICE_PORT_B, Q, d);
     io->y[ORIFICE_OUT_Q] = Q;
 }
 

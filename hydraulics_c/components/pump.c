@@ -1,5 +1,6 @@
 #include <math.h>
 #include "pump.h"
+#include "two_port.h"
 
 #define TWO_PI 6.283185307179586
 
@@ -7,12 +8,7 @@ void pump_evaluate(ComponentIO *io) {
     const PumpParams *p = (const PumpParams *)io->par;
     const double dp = io->p[PUMP_PORT_P] - io->p[PUMP_PORT_S];
     const double Q = p->displacement * io->u[PUMP_IN_SPEED] / TWO_PI - p->leakage * dp;
-    io->q[PUMP_PORT_S] = -Q;
-    io->q[PUMP_PORT_P] = Q;
-    io->dq_dp[PUMP_PORT_S][PUMP_PORT_S] = -p->leakage;
-    io->dq_dp[PUMP_PORT_S][PUMP_PORT_P] = p->leakage;
-    io->dq_dp[PUMP_PORT_P][PUMP_PORT_S] = p->leakage;
-    io->dq_dp[PUMP_PORT_P][PUMP_PORT_P] = -p->leakage;
+    two_port_flow(io, PUMP_PORT_S, PUMP_PORT_P, Q, p->leakage); /* dQ/d(p_S - p_P) = leakage */
     io->y[PUMP_OUT_Q] = Q;
     io->y[PUMP_OUT_T] = p->displacement * dp / TWO_PI;
 }

@@ -1,4 +1,5 @@
 #include "relief_valve.h"
+#include "two_port.h"
 
 void relief_valve_evaluate(ComponentIO *io) {
     const ReliefValveParams *r = (const ReliefValveParams *)io->par;
@@ -17,12 +18,7 @@ void relief_valve_evaluate(ComponentIO *io) {
         Q = G * s * s / (2.0 * w);
         dQ = G * s / w;
     }
-    io->q[RELIEF_VALVE_PORT_A] = -Q;
-    io->q[RELIEF_VALVE_PORT_B] = Q;
-    io->dq_dp[RELIEF_VALVE_PORT_A][RELIEF_VALVE_PORT_A] = -dQ;
-    io->dq_dp[RELIEF_VALVE_PORT_A][RELIEF_VALVE_PORT_B] = dQ;
-    io->dq_dp[RELIEF_VALVE_PORT_B][RELIEF_VALVE_PORT_A] = dQ;
-    io->dq_dp[RELIEF_VALVE_PORT_B][RELIEF_VALVE_PORT_B] = -dQ;
+    two_port_flow(io, RELIEF_VALVE_PORT_A, RELIEF_VALVE_PORT_B, Q, dQ);
     io->y[RELIEF_VALVE_OUT_Q] = Q;
 }
 
