@@ -154,14 +154,19 @@ int model_initialize(ModelData *m, double t, char *msg, size_t msg_len) {
     return model_derivatives(m, t, msg, msg_len);
 }
 
-int model_derivatives(ModelData *m, double t, char *msg, size_t msg_len) {
-    (void)t;
+/* Rates and outputs at the stored states and inputs, checked, in a circuit_evaluate mode. */
+static int derivatives_in_mode(ModelData *m, int mode, char *msg, size_t msg_len) {
     if (check_inputs(m, msg, msg_len) || check_states(m, msg, msg_len)) return 1;
-    if (circuit_evaluate(m, NULL, m->in, m->x, m->dx, m->y, CIRCUIT_EXCHANGE | CIRCUIT_OUTPUTS) != 0) {
+    if (circuit_evaluate(m, NULL, m->in, m->x, m->dx, m->y, mode | CIRCUIT_OUTPUTS) != 0) {
         list_algebraic_failure(m, msg, msg_len);
         return 1;
     }
     return check_results(m, msg, msg_len);
+}
+
+int model_derivatives(ModelData *m, double t, char *msg, size_t msg_len) {
+    (void)t;
+    return derivatives_in_mode(m, CIRCUIT_EXCHANGE, msg, msg_len);
 }
 
 /* model_derivatives for an integrator that keeps the algebraic nodes' slots as the
@@ -170,12 +175,7 @@ int model_derivatives(ModelData *m, double t, char *msg, size_t msg_len) {
  * integrator's Newton sees no rate there at all. */
 int circuit_integrated_derivatives(ModelData *m, double t, char *msg, size_t msg_len) {
     (void)t;
-    if (check_inputs(m, msg, msg_len) || check_states(m, msg, msg_len)) return 1;
-    if (circuit_evaluate(m, NULL, m->in, m->x, m->dx, m->y, CIRCUIT_STAGE | CIRCUIT_OUTPUTS) != 0) {
-        list_algebraic_failure(m, msg, msg_len);
-        return 1;
-    }
-    return check_results(m, msg, msg_len);
+    return derivatives_in_mode(m, CIRCUIT_STAGE, msg, msg_len);
 }
 
 /* The inputs tau after the step start (see the top of this file). */
