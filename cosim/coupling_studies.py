@@ -129,10 +129,10 @@ def compare_coupling(model=None, *, steps=COMPARE_STEPS, schemes=COMPARE_SCHEMES
         raise CosimError(f"duration {duration:g} s must exceed the largest step {steps[-1]:g} s")
     model_obj, binding, model_file = load_machine(model)
     commands = as_commands(inputs, binding)
+    folder = _study_folder(output_dir)  # checked before anything is computed or written
     fmu_path = str(resolve_fmu(binding, fmu, None, log=lambda m: print(m, file=sys.stderr)))
     pressures = [p for a in binding.actuators for p in a.pressures]
     angles = list(model_obj.coordinate_names)
-    out = Path(output_dir) if output_dir is not None else None
 
     # the reference, on the grid of the smallest step (in this process, before the cases)
     t_ref = time.perf_counter()
@@ -188,14 +188,38 @@ def compare_coupling(model=None, *, steps=COMPARE_STEPS, schemes=COMPARE_SCHEMES
     result = StudyResult(rows, table, interrupted=interrupted,
                          extra={"observed_orders": {f"{k[0]} {k[1]}": v for k, v in observed.items()},
                                 "reference_wall_time_s": t_ref})
-    if out is not None:
+    def write(out: Path) -> None:
         write_tables(result, out, {"rows": rows, **result.extra})
         _write_csv(out / "table.csv", rows, ["kind", "scheme", "step_s", "max_pressure_error_Pa",
                                              "max_angle_error_rad", "stable", "wall_time_s", "stopped"])
         result.files["csv"] = out / "table.csv"
         if rows:
             result.files["plot"] = _plot_compare(rows, out / "error_vs_step.png")
+    _write_study(folder, result, write)
     return result
+
+
+def _study_folder(output_dir):
+    """The study's OutputFolder (cosim.results), its path checked now: a refused or failed
+    study leaves what the folder held untouched."""
+    from .results import OutputFolder
+    if output_dir is None:
+        return None
+    folder = OutputFolder(output_dir, log=lambda m: print(m, file=sys.stderr))
+    folder.check()
+    return folder
+
+
+def _write_study(folder, result: StudyResult, write) -> None:
+    """Write a finished study's files into a working folder and move it into place whole."""
+    if folder is None:
+        return
+    with folder:
+        work = folder.path
+        folder.started = True
+        write(work)
+        final = folder.commit()
+    result.files = {k: final / Path(p).relative_to(work) for k, p in result.files.items()}
 
 
 def _observed_orders(rows) -> dict:
@@ -540,6 +564,7 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
         raise CosimError(f"divergence bound {divergence_bound:g} out of range (allowed: 0 < bound ≤ 1, "
                          "a fraction of the pump pressure)")
     _, binding, model_file = load_machine(model)
+    folder = _study_folder(output_dir)  # checked before anything is computed or written
     source = binding.fmu_model()
     ref, binding, commands = _prescribed_setup(str(model_file), step_time, window, amplitude, table_step)
     from .monolithic import monolithic_system
@@ -618,8 +643,7 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
         lines.append(f"\n(interrupted: {len(rows)} of {len(cases)} cases finished)")
     table = "\n".join(lines)
     result = StudyResult(rows, table, interrupted=interrupted, extra={"claims": claims})
-    out = Path(output_dir) if output_dir is not None else None
-    if out is not None:
+    def write(out: Path) -> None:
         write_tables(result, out, {"rows": rows, "claims": claims})
         _write_csv(out / "table.csv", rows, ["volume_m3", "method_name", "h_bound_rk4", "largest_stable_step_s",
                                              "error_at_stable_step_pct_pump", "wall_at_stable_step_s",
@@ -628,6 +652,7 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
         result.files["csv"] = out / "table.csv"
         if rows:
             result.files["plot"] = _plot_small_volume(raw, out / "small_volume.png")
+    _write_study(folder, result, write)
     return result
 
 

@@ -75,6 +75,21 @@ def test_a_monolithic_run_replaces_the_folder_whole(ox):
     assert json.loads((ox / "summary.json").read_text())["coupling"] == "monolithic"
 
 
+@pytest.mark.parametrize("command", ["compare-coupling", "small-volume"])
+def test_a_study_into_a_folder_of_other_files_is_refused_before_it_computes(command, tmp_path, capsys):
+    """compare-coupling and small-volume write through a working folder too: their output
+    folder is checked first, and one holding files no run wrote is never replaced."""
+    target = tmp_path / "mine"
+    target.mkdir()
+    (target / "notes.txt").write_text("mine")
+    capsys.readouterr()
+    assert main([command, "-o", str(target), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "notes.txt" in err and err.count("\n") == 1, err
+    assert sorted(p.name for p in target.iterdir()) == ["notes.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine"]
+
+
 def test_a_run_without_plots_replaces_the_folder_whole(ox, jib_fmu):
     assert main(["run", "--fmu", str(jib_fmu), "--duration", "0.2", "-o", str(ox), "--no-progress",
                  "--no-plots"]) == 0
