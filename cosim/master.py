@@ -312,6 +312,7 @@ class CoSimulation:
         on a Ctrl-C should wait for the results to be written (cosim.results.deferred_interrupt)."""
         H = float(macro_step)
         duration = float(duration)
+        self._last_row_time = None  # time of the last row flushed (an interrupted run ends there)
         if not (math.isfinite(H) and H > 0):
             raise CosimError(f"macro step {H:g} s must be > 0")
         if not (math.isfinite(duration) and duration > 0):
@@ -573,6 +574,10 @@ class CoSimulation:
         wall = time.perf_counter() - wall0
         data = kept.data() if kept is not None else np.zeros((0, nc))
         simulated = time_at(k_done) - t0
+        if interrupted and getattr(self, "_last_row_time", None) is not None:
+            # Ctrl-C can land between a step and its row: the run is what its rows say
+            simulated = min(simulated, self._last_row_time - t0)
+            k_done = int(round(simulated / H))
         summary = self.summarize(cols, data, simulated, wall, k_done, H, scheme.name, commands, error,
                                  extremes=(kept.maxima, kept.minima) if kept is not None and kept.rows_seen else None)
         if kept is not None:
@@ -588,6 +593,7 @@ class CoSimulation:
         if n == 0:
             return
         part = block[:n].copy()
+        self._last_row_time = float(part[-1, 0])
         if writer is not None:
             writer.write_block(part)
         if kept is not None:
