@@ -115,9 +115,7 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
     scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
     # everything about the input is checked before the output folder is touched
     commands.sample(list(binding.command_names), np.zeros(1))   # valve names (one message)
-    folder = OutputFolder(output_dir, log=log) if output_dir is not None else None
-    if folder is not None:
-        folder.check()
+    folder = OutputFolder.checked(output_dir, log=log)
     with folder if folder is not None else nullcontext():
         return _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset,
                     parameters, folder, plots, progress, record_every, z0, equilibrium, fmu_values, log)

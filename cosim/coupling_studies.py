@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import CosimError
+from .results import OutputFolder
 from .studies import StudyResult, run_cases, write_tables
 
 HERE = Path(__file__).resolve().parent
@@ -129,7 +130,7 @@ def compare_coupling(model=None, *, steps=COMPARE_STEPS, schemes=COMPARE_SCHEMES
         raise CosimError(f"duration {duration:g} s must exceed the largest step {steps[-1]:g} s")
     model_obj, binding, model_file = load_machine(model)
     commands = as_commands(inputs, binding)
-    folder = _study_folder(output_dir)  # checked before anything is computed or written
+    folder = OutputFolder.checked(output_dir, log=lambda m: print(m, file=sys.stderr))  # before any work
     fmu_path = str(resolve_fmu(binding, fmu, None, log=lambda m: print(m, file=sys.stderr)))
     pressures = [p for a in binding.actuators for p in a.pressures]
     angles = list(model_obj.coordinate_names)
@@ -197,17 +198,6 @@ def compare_coupling(model=None, *, steps=COMPARE_STEPS, schemes=COMPARE_SCHEMES
             result.files["plot"] = _plot_compare(rows, out / "error_vs_step.png")
     _write_study(folder, result, write)
     return result
-
-
-def _study_folder(output_dir):
-    """The study's OutputFolder (cosim.results), its path checked now: a refused or failed
-    study leaves what the folder held untouched."""
-    from .results import OutputFolder
-    if output_dir is None:
-        return None
-    folder = OutputFolder(output_dir, log=lambda m: print(m, file=sys.stderr))
-    folder.check()
-    return folder
 
 
 def _write_study(folder, result: StudyResult, write) -> None:
@@ -564,7 +554,7 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
         raise CosimError(f"divergence bound {divergence_bound:g} out of range (allowed: 0 < bound ≤ 1, "
                          "a fraction of the pump pressure)")
     _, binding, model_file = load_machine(model)
-    folder = _study_folder(output_dir)  # checked before anything is computed or written
+    folder = OutputFolder.checked(output_dir, log=lambda m: print(m, file=sys.stderr))  # before any work
     source = binding.fmu_model()
     ref, binding, commands = _prescribed_setup(str(model_file), step_time, window, amplitude, table_step)
     from .monolithic import monolithic_system

@@ -939,9 +939,7 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
     commands.sample(list(binding.command_names), np.zeros(1))   # valve names, before any folder is touched
     # The run writes into a working folder beside output_dir and moves it into place at the
     # end (cosim.results.OutputFolder, as cosim run does): a refused run changes nothing.
-    folder = OutputFolder(output_dir, log=log) if output_dir is not None else None
-    if folder is not None:
-        folder.check()
+    folder = OutputFolder.checked(output_dir, log=log)
     with folder if folder is not None else nullcontext():
         return _run_monolithic(system, model_file, binding, commands, method, duration, h, n_steps, parameters,
                                folder, plots, progress, record_every, z0, equilibrium, rtol, reference_method)

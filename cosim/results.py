@@ -186,6 +186,16 @@ class OutputFolder:
     user's previous results are untouched either way. A process killed outright leaves
     its rows in the hidden partial folder (reported by the next run into that folder)."""
 
+    @classmethod
+    def checked(cls, final, log=None) -> "OutputFolder | None":
+        """The OutputFolder of ``final`` with its path checked now (before anything is
+        computed), or None when there is no output folder."""
+        if final is None:
+            return None
+        folder = cls(final, log=log)
+        folder.check()
+        return folder
+
     def __init__(self, final: str | Path, log=None):
         self.final = Path(final)
         self.log = log

@@ -280,9 +280,7 @@ def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: f
     start = st.step_start if start is None else float(start)
     if not 0 <= start < duration:
         raise CosimError(f"step start {start:g} s must lie inside the run (0 … {duration:g} s)")
-    folder = OutputFolder(output_dir, log=_log) if output_dir is not None else None
-    if folder is not None:
-        folder.check()   # before any case runs
+    folder = OutputFolder.checked(output_dir, log=_log)   # before any case runs
     with folder if folder is not None else nullcontext():
         out = folder.path if folder is not None else None   # the working folder (OutputFolder)
         if folder is not None:
@@ -335,9 +333,7 @@ def frequency_response(model=None, *, presets=None, fmus: dict | None = None, fr
         if 0.5 * duration * f < 1:
             raise CosimError(f"frequency {f:g} Hz: the analysed second half of the {duration:g} s run "
                              f"holds less than one period; use a duration ≥ {2 / f:g} s")
-    folder = OutputFolder(output_dir, log=_log) if output_dir is not None else None
-    if folder is not None:
-        folder.check()   # before any case runs
+    folder = OutputFolder.checked(output_dir, log=_log)   # before any case runs
     with folder if folder is not None else nullcontext():
         out = folder.path if folder is not None else None   # the working folder (OutputFolder)
         if folder is not None:

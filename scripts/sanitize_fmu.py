@@ -31,6 +31,14 @@ import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def fmus_to_check(fmus, models, folder: Path) -> list:
+    """The FMUs given, else the given models (or every registered circuit) built into folder."""
+    if fmus:
+        return list(fmus)
+    from fmu_build.build import build_fmu, registered_models
+    return [build_fmu(model, folder) for model in models or sorted(registered_models())]
 SANITIZE = ("-fsanitize=address,undefined", "-fno-sanitize-recover=undefined", "-fno-omit-frame-pointer")
 
 
@@ -107,11 +115,7 @@ def main(argv=None) -> int:
     sys.path.insert(0, str(ROOT))
     workdir = Path(tempfile.mkdtemp(prefix="fmu-sanitize-"))
     try:
-        fmus = list(args.fmu or [])
-        if not fmus:
-            from fmu_build.build import build_fmu, registered_models
-            for model in args.model or sorted(registered_models()):
-                fmus.append(build_fmu(model, workdir / "fmus"))
+        fmus = fmus_to_check(args.fmu, args.model, workdir / "fmus")
         failed = False
         for fmu in fmus:
             report = sanitize(Path(fmu), args.sequences, args.calls, args.seed, workdir, args.timeout)

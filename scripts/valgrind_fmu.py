@@ -28,6 +28,8 @@ import tempfile
 import zipfile
 from pathlib import Path
 
+from sanitize_fmu import fmus_to_check  # this folder
+
 ROOT = Path(__file__).resolve().parents[1]
 
 DRIVER = r"""
@@ -175,11 +177,7 @@ def main(argv=None) -> int:
     sys.path.insert(0, str(ROOT))
     workdir = Path(tempfile.mkdtemp(prefix="fmu-valgrind-"))
     try:
-        fmus = list(args.fmu or [])
-        if not fmus:
-            from fmu_build.build import build_fmu, registered_models
-            for model in args.model or sorted(registered_models()):
-                fmus.append(build_fmu(model, workdir / "fmus"))
+        fmus = fmus_to_check(args.fmu, args.model, workdir / "fmus")
         failed = False
         for fmu in fmus:
             report = check(Path(fmu), args.cycles, args.steps, workdir)
