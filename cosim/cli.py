@@ -107,28 +107,9 @@ def report_run(result) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`cosim`: the exit code (module text). Output piped into a reader that stops early
-    (``| head``) ends quietly with 141 (128 + SIGPIPE), as a C tool killed by SIGPIPE would."""
-    try:
-        try:
-            return _main(argv)
-        finally:
-            sys.stdout.flush()   # a closed pipe shows here (also after --help), not at interpreter exit
-    except BrokenPipeError:
-        _silence_stdout()
-        return 141
-
-
-def _silence_stdout() -> None:
-    """Point stdout at /dev/null so the interpreter's final flush raises nothing."""
-    import os
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        for stream in (sys.stdout, sys.stderr):
-            os.dup2(devnull, stream.fileno())
-        os.close(devnull)
-    except (OSError, ValueError):
-        pass
+    """`cosim`: the exit code (module text); into a closed pipe it ends quietly with 141."""
+    from fmu_build.cli import quiet_on_closed_pipe
+    return quiet_on_closed_pipe(lambda: _main(argv))
 
 
 def _main(argv: list[str] | None = None) -> int:

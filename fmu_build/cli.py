@@ -154,15 +154,16 @@ def _reference(output: str) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Output piped into a reader that stops early (``| head``) ends quietly with 141."""
+def quiet_on_closed_pipe(run) -> int:
+    """run()'s exit code; output piped into a reader that stops early (``| head``) ends
+    quietly with 141 (128 + SIGPIPE), as a C tool killed by SIGPIPE would. Both CLIs use it."""
+    import os
     try:
         try:
-            return _main(argv)
+            return run()
         finally:
             sys.stdout.flush()   # a closed pipe shows here (also after --help), not at interpreter exit
     except BrokenPipeError:
-        import os
         try:  # stdout to /dev/null: the interpreter's final flush then raises nothing
             devnull = os.open(os.devnull, os.O_WRONLY)
             for stream in (sys.stdout, sys.stderr):
@@ -171,6 +172,10 @@ def main(argv: list[str] | None = None) -> int:
         except (OSError, ValueError):
             pass
         return 141
+
+
+def main(argv: list[str] | None = None) -> int:
+    return quiet_on_closed_pipe(lambda: _main(argv))
 
 
 def _main(argv: list[str] | None = None) -> int:
