@@ -111,21 +111,26 @@ size_t hc_input_derivative_offset(size_t k) { return model_input_derivatives[k].
 size_t hc_input_derivative_vr(size_t k) { (void)k; return 0; }
 size_t hc_input_derivative_offset(size_t k) { (void)k; return 0; }
 #endif
-int hc_derivatives(ModelData *m, double t, const double *x, size_t n_inputs,
-                   const size_t *input_offsets, const double *u, double *dx,
-                   char *msg, size_t msg_len) {
+/* Inputs and states in, f (a model.h derivatives function) on them, rates out. */
+typedef int (*DerivativesFn)(ModelData *m, double t, char *msg, size_t msg_len);
+static int derivatives_via(DerivativesFn f, ModelData *m, double t, const double *x, size_t n_inputs,
+                           const size_t *input_offsets, const double *u, double *dx, char *msg, size_t msg_len) {
     char *base = (char *)m;
     for (size_t i = 0; i < n_inputs; i++) *(double *)(base + input_offsets[i]) = u[i];
 #if MODEL_N_STATES > 0
     for (size_t i = 0; i < MODEL_N_STATES; i++) *(double *)(base + model_state_offsets[i]) = x[i];
 #endif
-    int status = model_derivatives(m, t, msg, msg_len);
+    int status = f(m, t, msg, msg_len);
 #if MODEL_N_STATES > 0
     for (size_t i = 0; i < MODEL_N_STATES; i++) dx[i] = *(const double *)(base + model_derivative_offsets[i]);
 #endif
     return status;
 }
-"""
+int hc_derivatives(ModelData *m, double t, const double *x, size_t n_inputs,
+                   const size_t *input_offsets, const double *u, double *dx,
+                   char *msg, size_t msg_len) {
+    return derivatives_via(model_derivatives, m, t, x, n_inputs, input_offsets, u, dx, msg, msg_len);
+}"""
 
 _GLUE_CIRCUIT = r"""
 #include "orifice.h"
@@ -151,12 +156,7 @@ double hc_stiffest_eigenvalue(const ModelData *m) { return circuit_stiffest_eige
 /* hc_derivatives through circuit_integrated_derivatives (algebraic slots held). */
 int hc_held_derivatives(ModelData *m, double t, const double *x, size_t n_inputs,
                         const size_t *input_offsets, const double *u, double *dx, char *msg, size_t msg_len) {
-    char *base = (char *)m;
-    for (size_t i = 0; i < n_inputs; i++) *(double *)(base + input_offsets[i]) = u[i];
-    for (size_t i = 0; i < MODEL_N_STATES; i++) *(double *)(base + model_state_offsets[i]) = x[i];
-    int status = circuit_integrated_derivatives(m, t, msg, msg_len);
-    for (size_t i = 0; i < MODEL_N_STATES; i++) dx[i] = *(const double *)(base + model_derivative_offsets[i]);
-    return status;
+    return derivatives_via(circuit_integrated_derivatives, m, t, x, n_inputs, input_offsets, u, dx, msg, msg_len);
 }
 """
 
