@@ -227,7 +227,9 @@ def test_ctrl_c_during_a_sweep_keeps_every_finished_case(fmu_cache, tmp_path, co
     table = json.loads((out / "table.json").read_text())
     assert finished and len(table) == len(finished)            # every finished case, no other
     for case in out.iterdir():
-        if case.is_dir():        # every case folder is one consistent run
+        # every case folder is one consistent run (a hidden .partial folder is no case folder:
+        # a case stopped in its set-up, before its first row, can leave one; docs/reliability.md)
+        if case.is_dir() and not case.name.startswith("."):
             summary = json.loads((case / "summary.json").read_text())
             assert (summary["stopped"] is None) == (case.name in finished)
             assert read_results(case / "results.csv")["time"][-1] == pytest.approx(summary["simulated_time_s"])
