@@ -279,7 +279,7 @@ def _plot_compare(rows, path: Path) -> Path:
 # --------------------------------------------------------------------------- the prescribed-input RK4 driver
 def _driver():
     """ctypes function hc_rk4_prescribed of cosim/prescribed_rk4.c (compiled on first use)."""
-    from .monolithic import compiled_library
+    from .compiled import compiled_library
 
     f = compiled_library(HERE / "prescribed_rk4.c").hc_rk4_prescribed
     P, D, L = ctypes.c_void_p, ctypes.c_double, ctypes.c_long

@@ -3,40 +3,13 @@ an FMI 2.0 Co-Simulation FMU of the hydraulics through a macro step H.
 
 Per macro step t_k → t_k+1 = t0 + (k+1)·H the FMU receives each cylinder's
 stroke x = L − L_closed and rate, and the valve commands; it returns the rod
-forces (and pressures). The schemes (``Scheme``):
-
-* coupling "jacobi": both sides start from t_k data — the FMU gets x_k and the
-  rate ẋ_k, the mechanics the forces known at t_k. Both steps are independent.
-* coupling "gauss-seidel": the mechanics step first; the FMU then gets x_k and
-  the secant rate (x_k+1 − x_k)/H, so the cylinder the FMU moves linearly over
-  the step (issue 2: x(t) = x_k + v·(t − t_k)) ends exactly where the mechanics
-  put it. When the FMU declares canInterpolateInputs, the rate input also gets
-  its time-derivative a = (ẋ_k+1 − ẋ_k)/H (fmi2SetRealInputDerivatives, order 1,
-  one batched call), and the rate sent is the secant minus aH/2: the FMU moves the
-  cylinder as x_k + v τ + a τ²/2, still ending at x_k+1, with its rate going from
-  ≈ ẋ_k to ≈ ẋ_k+1 (O(H²)) instead of being held. Why: everything the FMU
-  evaluates at the rate (the cylinder friction in its force output, dV/dt in the
-  chamber pressures) is then at the right time; with the rate held the friction
-  in F_k is that of t_k−1/2, half a step behind the pressure part, an O(H) force
-  error that makes every scheme first order (measured: README.md, "Coupling schemes and the default").
-  Jacobi sends ẋ_k before the mechanics step and has no ẋ_k+1 to interpolate to.
-* forces "hold": the mechanics use F_k over the step (zero-order hold).
-  forces "extrapolate": the linear extrapolant of F_k−1, F_k at the step
-  midpoint, 1.5·F_k − 0.5·F_k−1, held over the step (second order for a force
-  held constant inside one RK4 step).
-* corrections n ≥ 1: after the step, roll back both sides (FMU state
-  save/restore) and redo it with the forces (F_k + F_k+1)/2 (trapezoidal in the
-  forces) and the secant rate (and rate derivative) of the corrected motion; the
-  FMU state restore brings back the derivative saved at t_k, so it is sent again.
-* gauss-seidel/extrapolate holds F_k instead for an actuator whose rate changed
-  sign from t_k−1 to t_k: the cylinder friction jumps through its tanh band at a
-  reversal, and a slope taken across it overshoots (measured on the crane under a
-  5 Hz valve sine: 0.448 instead of 0.513 bar at 1 ms; in the step response the
-  start from rest is such a crossing, 2 ms: 0.015 instead of 0.042 bar).
-
-All loops keep Python to the batched exchange: one fmi2SetReal (and, interpolating,
-one fmi2SetRealInputDerivatives), one fmi2DoStep, one fmi2GetReal and one compiled
-RK4 step of the mechanics per macro step.
+forces (and pressures). How the two sides step and what they exchange is the
+coupling scheme (cosim/schemes.py: the schemes, their registry and their Python
+step). ``CoSimulation.run`` owns what every scheme shares: the set-up, the record
+loop (rows in blocks, divergence checks, incremental CSV, progress, Ctrl-C,
+snapshots) and the choice of the loop that makes the steps — the compiled one
+(cosim/cosim_loop.c, for any FMI 2.0 CS FMU and the multibody kernel) wherever the
+scheme has a compiled form, else the Python steps, which stay the readable reference.
 """
 from __future__ import annotations
 
@@ -54,47 +27,12 @@ from .multibody import SimulationError
 from .inputs import Commands
 from .progress import Progress
 from .results import ResultsWriter, RowKeeper
+from .schemes import DEFAULT_SCHEME, FORCE_RULES, LoopState, Scheme  # noqa: F401  (public re-exports)
+from .schemes import COUPLINGS as _STRATEGIES
 
 CHUNK_STEPS = 8192   # macro steps whose times and commands are sampled at once (run)
-
-COUPLINGS = ("jacobi", "gauss-seidel")
-FORCE_RULES = ("hold", "extrapolate")
-
-
-@dataclass(frozen=True)
-class Scheme:
-    coupling: str = "gauss-seidel"
-    forces: str = "extrapolate"
-    corrections: int = 0
-
-    def __post_init__(self):
-        if self.coupling not in COUPLINGS:
-            raise CosimError(f"scheme coupling {self.coupling!r} unknown; allowed: {', '.join(COUPLINGS)}")
-        if self.forces not in FORCE_RULES:
-            raise CosimError(f"scheme forces {self.forces!r} unknown; allowed: {', '.join(FORCE_RULES)}")
-        if not (isinstance(self.corrections, int) and 0 <= self.corrections <= 5):
-            raise CosimError(f"scheme corrections {self.corrections!r} out of range (allowed: 0 … 5)")
-
-    @property
-    def name(self) -> str:
-        s = f"{self.coupling}/{self.forces}"
-        return s + (f"+{self.corrections} correction{'s' if self.corrections > 1 else ''}" if self.corrections else "")
-
-    @classmethod
-    def parse(cls, text: str) -> "Scheme":
-        """From 'COUPLING[/FORCES][+N]', e.g. 'jacobi', 'gauss-seidel/hold', 'gauss-seidel/extrapolate+1'."""
-        if isinstance(text, Scheme):
-            return text
-        body, _, corr = text.partition("+")
-        coupling, _, forces = body.partition("/")
-        try:
-            n = int(corr) if corr else 0
-        except ValueError:
-            raise CosimError(f"scheme {text!r}: corrections after '+' must be a whole number") from None
-        return cls(coupling.strip(), (forces or "extrapolate").strip(), n)
-
-
-DEFAULT_SCHEME = Scheme()
+COUPLINGS = tuple(_STRATEGIES)
+LOOPS = ("auto", "compiled", "python")
 
 
 @dataclass
@@ -303,13 +241,15 @@ class CoSimulation:
             writer: ResultsWriter | None = None, progress: Progress | None = None,
             block_steps: int = 200, keep_in_memory: bool = True, record_every: int = 1,
             snapshot_times: tuple[float, ...] = (), memory_rows: int | None = None,
-            on_loop_end=None) -> RunResult:
+            on_loop_end=None, loop: str = "auto") -> RunResult:
         """Run for ``duration`` s at macro step H. Every recorded row goes to ``writer``;
         in memory (the RunResult) stay all rows, or with ``memory_rows`` at most that many
         (every n-th: cosim.results.RowKeeper; the summary's peaks stay exact). The times
         and commands are made per chunk of CHUNK_STEPS steps: memory is flat in the run length.
         ``on_loop_end()`` is called as soon as the step loop ends (however it ends): from then
-        on a Ctrl-C should wait for the results to be written (cosim.results.deferred_interrupt)."""
+        on a Ctrl-C should wait for the results to be written (cosim.results.deferred_interrupt).
+        ``loop``: "auto" (the compiled loop where the scheme has one, else Python), "compiled"
+        (refused where it does not apply) or "python" (the reference steps)."""
         H = float(macro_step)
         duration = float(duration)
         self._last_row_time = None  # time of the last row flushed (an interrupted run ends there)
@@ -322,10 +262,11 @@ class CoSimulation:
                              f"allowed: 0 < macro step ≤ duration")
         if not (isinstance(record_every, int) and record_every >= 1):
             raise CosimError(f"record_every {record_every!r} must be a whole number ≥ 1")
+        if loop not in LOOPS:
+            raise CosimError(f"loop {loop!r} unknown; allowed: {', '.join(LOOPS)}")
         scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
-        if scheme.corrections and not self.slave.can_rollback:
-            raise CosimError(f"scheme {scheme.name} rolls the FMU back, but {self.slave.path.name} "
-                             f"cannot get and set its state (canGetAndSetFMUstate=false)")
+        strategy = scheme.strategy()
+        strategy.check(self)
         n_steps = int(round(duration / H))
         if abs(n_steps * H - duration) > 1e-9 * duration:
             n_steps = int(math.ceil(duration / H - 1e-9))
@@ -336,46 +277,20 @@ class CoSimulation:
             return float(t0 + H * np.float64(k))
 
         def command_chunk(k):
-            """(times, commands) of the steps k … k + CHUNK_STEPS (one more than the loop uses,
+            """The commands of the steps k … k + CHUNK_STEPS (one more than the loop uses,
             for the row recorded after the last step of the chunk)."""
             t = t0 + H * np.arange(k, min(k + CHUNK_STEPS, n_steps) + 1)
-            return t, (commands.sample(names, t) if names else np.zeros((t.size, 0)))
-
-        times, cmd = command_chunk(0)
-        c0, c_next = 0, CHUNK_STEPS
+            return commands.sample(names, t) if names else np.zeros((t.size, 0))
 
         sim, slave = self.sim, self.slave
-        na = self.n_act
-        idx = self.actuator_index
-        contiguous = bool(np.all(idx == np.arange(idx[0], idx[0] + na))) if na else True
-        act = slice(int(idx[0]), int(idx[0]) + na) if contiguous else idx
-        closed = self.closed_length
-        u_in = slave.inputs
-        x_in, v_in, c_in = u_in[:na], u_in[na:2 * na], u_in[2 * na:]
-        out = slave.outputs
-        F_out = out[:na]
-        F_applied = sim.drive_forces  # writable view into the mechanics (actuators, joint drives)
-        F_mech = F_applied[act] if contiguous else np.empty(na)  # view: writes go to the mechanics
-        scatter = not contiguous
-        F_k = np.array(F_out)            # forces at t_k (initial: the equilibrium forces)
-        F_km1 = F_k.copy()
-        # input interpolation of the rate inputs (module text): gauss-seidel only
-        interpolate = self.interpolates and scheme.coupling == "gauss-seidel"
-        dF = np.empty(na)
-        x_k = np.empty(na)
-        xd_k = np.zeros(na)              # stroke rates at t_k (a copy: xd may be a live view)
-        rate_product = np.empty(na)
-        reversed_rate = np.zeros(na, dtype=bool)
-        dv = np.empty(na)
         if self.interpolates:
             # zero first (the FMU keeps a derivative until it is sent again, also from an
             # earlier run); a refusal shows here, before any step
-            a_in = slave.input_derivatives
-            a_in[:] = 0.0
+            slave.input_derivatives[:] = 0.0
             slave.set_input_derivatives()
-        z_save = np.empty_like(np.asarray(sim.z))
-        zd_save = np.empty_like(np.asarray(sim.zd))
-        n_dof = z_save.size
+        state = LoopState(self, scheme, H)
+        n_dof = state.z_save.size
+        na = self.n_act
         cols = self.columns()
         nc = len(cols)
         # column offsets of a results row
@@ -390,50 +305,56 @@ class CoSimulation:
         block_k = np.zeros(block_steps, dtype=np.intp)  # macro-step index of each row
         kept = RowKeeper(nc, memory_rows) if keep_in_memory else None
         p_min, p_max = self.pressure_limits()
-        hold = scheme.forces == "hold"
-        gauss_seidel = scheme.coupling == "gauss-seidel"
-        corrections = scheme.corrections
-        inv_H = 1.0 / H
-        step_rk4 = sim.step_rk4
-        lengths_rates = sim.drive_positions_rates
-        z_view, zd_view = sim.z, sim.zd
-        set_inputs, do_step, get_outputs = slave.set_inputs, slave.do_step, slave.get_outputs
-        set_input_derivatives = slave.set_input_derivatives if interpolate else None
-        subtract, add = np.subtract, np.add
         error: DivergenceError | None = None
         snapshots: list[tuple[float, dict, dict]] = []
         snap_steps = sorted({min(n_steps, max(0, int(round((s - t0) / H)))) for s in snapshot_times})
+        out = slave.outputs
 
-        live = hasattr(sim, "drive_positions") and contiguous
-        if live:
-            # the mechanics' own buffers, refreshed in C by every step and set_state: no call
-            L_live, Ld_live = sim.drive_positions[act], sim.drive_rates[act]
-        x_buf = np.empty(na)
-
-        def kinematics():
-            """Stroke x and rate of each bound actuator at the current mechanical state."""
-            if live:
-                return subtract(L_live, closed, out=x_buf), Ld_live
-            L, Ld = lengths_rates()
-            return subtract(L[act], closed, out=x_buf), Ld[act]
-
-        def interpolate_rate(xd_next):
-            """Rate input and its derivative for the step: the rate changes linearly by
-            ẋ_k+1 − ẋ_k, a = (ẋ_k+1 − ẋ_k)/H, and starts at the secant rate minus half that
-            change, so that the FMU's stroke x_k + v τ + a τ²/2 still ends at x_k+1. Into the
-            input buffers; the caller sends them."""
-            subtract(xd_next, xd_k, out=dv)
-            np.multiply(dv, inv_H, out=a_in)
-            np.multiply(dv, 0.5, out=dv)
-            subtract(v_in, dv, out=v_in)
-
-        def fill_row(row, x, xd):
+        def fill_row(row):
             # time and commands are filled per block from the precomputed arrays (finish)
-            row[o_z:o_zd] = z_view
-            row[o_zd:o_x] = zd_view
-            row[o_x:o_v] = x
-            row[o_v:o_F] = xd
+            row[o_z:o_zd] = state.z
+            row[o_zd:o_x] = state.zd
+            row[o_x:o_v] = state.x
+            row[o_v:o_F] = state.xd
             row[o_F:o_c] = out[:o_c - o_F]
+
+        def python_steps(k0, k_end, cmd):
+            """The reference loop: the strategy's Python step, rows as the compiled loop writes them."""
+            nonlocal k_done, n_in_block
+            step = strategy.step
+            t_list = (t0 + H * np.arange(k0, k_end)).tolist()
+            for k in range(k0, k_end):
+                step(state, t_list[k - k0], cmd[k - k0])
+                k_done = k + 1
+                if k_done % record_every == 0 or k_done == n_steps:
+                    fill_row(block[n_in_block])
+                    block_k[n_in_block] = k_done
+                    n_in_block += 1
+                    if n_in_block == block_steps:
+                        return
+
+        compiled = None
+        if loop != "python":
+            from . import compiled_loop
+            if compiled_loop.available(self, strategy):
+                compiled = compiled_loop.CompiledLoop(
+                    self, state, strategy, block, block_k,
+                    {"z": o_z, "zd": o_zd, "x": o_x, "v": o_v, "F": o_F, "n_outputs": o_c - o_F})
+            elif loop == "compiled":
+                raise CosimError(f"scheme {scheme.name} has no compiled loop for this simulator and FMU; "
+                                 f"use loop='python' or 'auto'")
+        self.loop_used = "compiled" if compiled is not None else "python"
+
+        def compiled_steps(k0, k_end, cmd):
+            nonlocal k_done, n_in_block
+            try:
+                compiled.steps(t0, k0, k_end, n_steps, record_every, cmd[:k_end - k0], n_in_block)
+            finally:
+                # also when the call raised or a Ctrl-C landed around it: what C completed counts
+                done, n_in_block = compiled.progress()
+                k_done = k0 + done
+
+        steps = compiled_steps if compiled is not None else python_steps
 
         def finish(n):
             # times and commands of the block's rows (a block may span command chunks)
@@ -443,108 +364,37 @@ class CoSimulation:
             if names:
                 block[:n, o_c:] = commands.sample(names, t_rows)
 
-        t_list = times.tolist()
         interrupted = False
         wall0 = time.perf_counter()
         n_in_block = 0
         k_done = 0
         try:
-            x, xd = kinematics()          # one kinematics evaluation per macro step, reused
-            fill_row(block[0], x, xd)
+            fill_row(block[0])
             block_k[0] = 0
             n_in_block = 1
             if 0 in snap_steps:
                 snapshots.append((t0, sim.marker_positions(), sim.body_poses()))
-            for k in range(n_steps):
-                if k >= c_next:
-                    times, cmd = command_chunk(k)
-                    t_list = times.tolist()
-                    c0, c_next = k, k + CHUNK_STEPS
-                t = t_list[k - c0]
-                x_in[:] = x
-                c_in[:] = cmd[k - c0]
-                if corrections:
-                    x_k[:] = x
-                    z_save[:] = z_view
-                    zd_save[:] = zd_view
-                    slave.save_state()
-                # forces the mechanics use over [t_k, t_k+1]: F_k, or the linear
-                # extrapolant at the step midpoint F_k + (F_k - F_k-1)/2
-                if hold:
-                    F_mech[:] = F_k
-                else:
-                    subtract(F_k, F_km1, out=dF)
-                    dF *= 0.5
-                    # not across a rate reversal between t_k-1 (xd_k, still last step's) and
-                    # t_k: the friction jumps through its band there (module text)
-                    if gauss_seidel:  # (jacobi measured: no gain, 2 ms worse)
-                        np.multiply(xd, xd_k, out=rate_product)
-                        np.less(rate_product, 0.0, out=reversed_rate)
-                        np.copyto(dF, 0.0, where=reversed_rate)
-                    add(F_k, dF, out=F_mech)
-                xd_k[:] = xd
-                if gauss_seidel:
-                    if scatter:
-                        F_applied[idx] = F_mech
-                    step_rk4(H)
-                    x, xd = kinematics()
-                    subtract(x, x_in, out=v_in)      # secant rate: the FMU ends where the mechanics did
-                    v_in *= inv_H
-                    if interpolate:
-                        interpolate_rate(xd)
-                    set_inputs()
-                    if interpolate:
-                        set_input_derivatives()
-                    do_step(t, H)
-                else:
-                    v_in[:] = xd
-                    set_inputs()
-                    do_step(t, H)
-                    if scatter:
-                        F_applied[idx] = F_mech
-                    step_rk4(H)
-                    x, xd = kinematics()
-                get_outputs()
-                for _ in range(corrections):
-                    # roll both sides back; redo with trapezoidal forces and the corrected secant rate
-                    add(F_out, F_k, out=dF)
-                    dF *= 0.5
-                    sim.set_state(z_save, zd_save, t)
-                    F_mech[:] = dF
-                    if scatter:
-                        F_applied[idx] = F_mech
-                    step_rk4(H)
-                    x, xd = kinematics()
-                    subtract(x, x_k, out=v_in)
-                    v_in *= inv_H
-                    if interpolate:
-                        interpolate_rate(xd)
-                    x_in[:] = x_k
-                    slave.restore_state()        # also brings back the derivative saved at t_k:
-                    set_inputs()                 # send the inputs and the new derivative after it
-                    if interpolate:
-                        set_input_derivatives()
-                    do_step(t, H)
-                    get_outputs()
-                F_km1, F_k = F_k, F_km1   # the history moves by one step without a copy
-                F_k[:] = F_out
-                k_done = k + 1
-                if k_done % record_every == 0 or k_done == n_steps:
-                    fill_row(block[n_in_block], x, xd)
-                    block_k[n_in_block] = k_done
-                    n_in_block += 1
-                    if n_in_block == block_steps:
-                        finish(n_in_block)
-                        error = self.check_rows(block[:n_in_block], cols, p_min, p_max)
-                        self._flush(block, n_in_block, writer, kept)
-                        n_in_block = 0
-                        if error:
-                            break
-                        if progress:
-                            wall = time.perf_counter() - wall0
-                            done = time_at(k_done) - t0
-                            progress.update(done, f"{done / max(wall, 1e-9):.0f}× real time")
-                if snap_steps and k_done in snap_steps:
+            next_snaps = [s for s in snap_steps if s > 0]
+            cmd, c0 = command_chunk(0), 0
+            while k_done < n_steps:
+                if k_done >= c0 + CHUNK_STEPS:
+                    cmd, c0 = command_chunk(k_done), k_done
+                # a call ends at the command chunk's end, at a snapshot and when the block is full
+                k_end = min(n_steps, c0 + CHUNK_STEPS, next_snaps[0] if next_snaps else n_steps)
+                steps(k_done, k_end, cmd[k_done - c0:])
+                if n_in_block == block_steps:
+                    finish(n_in_block)
+                    error = self.check_rows(block[:n_in_block], cols, p_min, p_max)
+                    self._flush(block, n_in_block, writer, kept)
+                    n_in_block = 0
+                    if error:
+                        break
+                    if progress:
+                        wall = time.perf_counter() - wall0
+                        done = time_at(k_done) - t0
+                        progress.update(done, f"{done / max(wall, 1e-9):.0f}× real time")
+                if next_snaps and k_done == next_snaps[0]:
+                    next_snaps.pop(0)
                     snapshots.append((time_at(k_done), sim.marker_positions(), sim.body_poses()))
             else:
                 finish(n_in_block)
@@ -580,6 +430,7 @@ class CoSimulation:
             k_done = int(round(simulated / H))
         summary = self.summarize(cols, data, simulated, wall, k_done, H, scheme.name, commands, error,
                                  extremes=(kept.maxima, kept.minima) if kept is not None and kept.rows_seen else None)
+        summary["loop"] = self.loop_used
         if kept is not None:
             summary["rows_recorded"] = kept.rows_seen
             summary["rows_in_memory"] = int(data.shape[0])

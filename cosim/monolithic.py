@@ -56,6 +56,7 @@ import numpy as np
 from .errors import CosimError, DivergenceError, RunInterrupted
 from .master import CoSimulation, RunResult, write_summary
 from .progress import Progress
+from .compiled import compiled_library, multibody_handles as _multibody_handles
 from .results import OutputFolder, ResultsWriter
 
 METHODS = ("rk4", "trapezoidal", "reference", "rk4-python")
@@ -267,64 +268,12 @@ class MonolithicSystem:
         self.hydraulics(t, y[:nd], y[nd:2 * nd], y[2 * nd:], command)
 
 
-# --------------------------------------------------------------------------- compiled loops
-_LIBRARIES: dict = {}
-
-
-def compiled_library(source: Path):
-    """ctypes handle of a plain C file of this package (an integrator loop, no physics),
-    compiled once per content hash into the cache folder with the system compiler."""
-    import ctypes
-    import hashlib
-    import os
-    import subprocess
-    import tempfile
-    from fmu_build.compile import BuildError, find_compiler
-    from fmu_build.compile import cache_dir
-
-    source = Path(source)
-    if source in _LIBRARIES:
-        return _LIBRARIES[source]
-    flags = ["-O2", "-std=c99", "-shared", "-fPIC"]
-    # the key covers the file, the headers beside it it may include (rk4_loop.h) and the flags
-    headers = b"".join(h.read_bytes() for h in sorted(source.parent.glob("*.h")))
-    key = hashlib.sha256(source.read_bytes() + headers + " ".join(flags).encode()).hexdigest()[:16]
-    folder = cache_dir()
-    folder.mkdir(parents=True, exist_ok=True)
-    library = folder / f"{source.stem}-{key}.so"
-    if not library.is_file():
-        try:
-            cc = find_compiler()
-        except BuildError as e:
-            raise CosimError(f"compiling {source.name}: {e}") from None
-        fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
-        os.close(fd)
-        proc = subprocess.run([cc, *flags, "-o", tmp, str(source), "-lm"], capture_output=True, text=True)
-        if proc.returncode != 0:
-            os.unlink(tmp)
-            raise CosimError(f"compiling {source} failed: {proc.stderr.strip()}")
-        os.replace(tmp, library)  # atomic: a half-written library is never loaded
-    _LIBRARIES[source] = ctypes.CDLL(str(library))
-    return _LIBRARIES[source]
-
-
 # --------------------------------------------------------------------------- private handles
 # The compiled loops need the raw C pointers of the multibody Simulator and of the
 # hydraulics binding, which neither exposes publicly (cosim/multibody and hydraulics_c
 # are other components; their owners keep these names stable). Every use of those
-# private attributes is in the four functions below, nowhere else in this package.
-def _multibody_handles(sim) -> dict:
-    """Addresses of the Simulator's C model, settings and data, its kernel functions
-    mbs_update_elements / mbs_accelerations, and its augmented-Lagrangian penalty alpha."""
-    ffi, lib = sim._ffi, sim._lib
-    addr = lambda x: int(ffi.cast("uintptr_t", x))  # noqa: E731
-    return {"model": addr(sim._c_model), "settings": addr(sim._c_settings), "data": addr(sim._c_data),
-            "update_elements": addr(ffi.addressof(lib, "mbs_update_elements")),
-            "accelerations": addr(ffi.addressof(lib, "mbs_accelerations")),
-            "alpha": float(sim._c_settings.alpha), "projection_tol": float(sim._c_settings.proj_tol),
-            "projection_max_iter": int(sim._c_settings.proj_max_iter)}
-
-
+# private attributes is in cosim/compiled.py (the Simulator's) and in the three
+# functions below (the binding's), nowhere else in this package.
 def _constraint_velocity_term(sim, z, zd) -> np.ndarray:
     """dot(Phi_z) zd of the cut joints at (z, zd): the kernel computes it with Phi, Phi_z
     (MBS_EVAL_CONSTRAINTS) into its workspace, which Simulator.constraints does not return."""

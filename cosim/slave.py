@@ -276,6 +276,26 @@ class FmuSlave:
         if status > FMI2_WARNING:
             self._fail("fmi2SetFMUstate", status)
 
+    def c_handles(self) -> dict:
+        """Addresses a compiled loop (cosim/cosim_loop.c) calls the bound exchange with: the
+        instance, the FMI functions, the state slot of save_state/restore_state, and the
+        value-reference and value buffers of bind / bind_input_derivatives (the numpy
+        ``inputs``, ``outputs`` and ``input_derivatives`` share them)."""
+        dll = self.fmu.dll
+        address = lambda f: ctypes.cast(f, c_void_p).value  # noqa: E731
+        h = {"component": self._component, "set_real": address(dll.fmi2SetReal),
+             "get_real": address(dll.fmi2GetReal), "do_step": address(dll.fmi2DoStep),
+             "set_derivatives": address(dll.fmi2SetRealInputDerivatives),
+             "get_state": address(dll.fmi2GetFMUstate), "set_state": address(dll.fmi2SetFMUstate),
+             "state": ctypes.addressof(self._state),
+             "in_vr": ctypes.addressof(self._in_vr), "inputs": ctypes.addressof(self._in_buf),
+             "n_in": len(self.input_names), "out_vr": ctypes.addressof(self._out_vr),
+             "outputs": ctypes.addressof(self._out_buf), "n_out": len(self.output_names)}
+        if self.input_derivative_names:
+            h.update(der_vr=ctypes.addressof(self._der_vr), der_order=ctypes.addressof(self._der_order),
+                     derivatives=ctypes.addressof(self._der_buf))
+        return h
+
     @property
     def can_rollback(self) -> bool:
         return bool(self.model_description.coSimulation.canGetAndSetFMUstate)

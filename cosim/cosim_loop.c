@@ -1,0 +1,181 @@
+/* The co-simulation macro-step loop (cosim_loop.h): the compiled form of the schemes'
+ * Python steps in cosim/schemes.py, operation for operation in the same order, so the
+ * two agree to the last bit on the same machine (tests/test_cosim_compiled_loop.py).
+ * Nothing physical is written here: the FMU and the kernel compute everything. */
+#include <math.h>
+#include <string.h>
+
+#include "cosim_loop.h"
+#include "multibody/kernel.h"
+
+#define FMI2_WARNING 1
+#define MAX_ACT 64
+
+/* An FMU call's status above fmi2Warning stops the loop (the master's rule). */
+#define FMU_CALL(call_id, expr)                                     \
+    do {                                                            \
+        const int status_ = (expr);                                 \
+        if (status_ > FMI2_WARNING) {                               \
+            L->failed_call = (call_id);                             \
+            L->fmu_status = status_;                                \
+            L->failed_time = t;                                     \
+            return HC_LOOP_FMU;                                     \
+        }                                                           \
+    } while (0)
+
+#define MECHANICS_STEP()                                                       \
+    do {                                                                       \
+        const int code_ = L->step_rk4(L->mb_model, L->mb_settings, d, H);      \
+        if (code_) {                                                           \
+            L->mechanics_code = code_;                                         \
+            L->failed_time = t;                                                \
+            return HC_LOOP_MECHANICS;                                          \
+        }                                                                      \
+    } while (0)
+
+/* stroke x = drive position - closed length and rate of each bound actuator, at the
+ * mechanics' current state (the kernel refreshes its drive buffers after every step) */
+static void kinematics(hc_cosim_loop *L, const mbs_data *d) {
+    for (int j = 0; j < L->n_act; j++) {
+        L->x[j] = d->act_length[L->act_index[j]] - L->closed_length[j];
+        L->xd[j] = d->act_rate[L->act_index[j]];
+    }
+}
+
+static void apply_forces(hc_cosim_loop *L, mbs_data *d) {
+    for (int j = 0; j < L->n_act; j++) d->actuator_force[L->act_index[j]] = L->F_mech[j];
+}
+
+/* Rate input and its derivative (schemes.py, interpolate_rate): a = (xd_k+1 - xd_k)/H,
+ * the rate sent starts at the secant minus aH/2, so the FMU's stroke still ends at x_k+1. */
+static void interpolate_rate(hc_cosim_loop *L, double *v_in, double inv_H) {
+    for (int j = 0; j < L->n_act; j++) {
+        double dv = L->xd[j] - L->xd_k[j];
+        L->derivatives[j] = dv * inv_H;
+        dv = dv * 0.5;
+        v_in[j] = v_in[j] - dv;
+    }
+}
+
+/* one macro step from t (schemes.py: Jacobi.step / GaussSeidel.step, the forces rule,
+ * the corrections) */
+static int macro_step(hc_cosim_loop *L, mbs_data *d, const mbs_model *m, double t, const double *command) {
+    const int na = L->n_act;
+    const double H = L->H, inv_H = 1.0 / H;
+    const int gauss_seidel = L->coupling == HC_LOOP_GAUSS_SEIDEL;
+    const int nd = m->n_dof;
+    double *x_in = L->inputs, *v_in = L->inputs + na, *c_in = L->inputs + 2 * na;
+    const double *F_out = L->outputs;
+
+    for (int j = 0; j < na; j++) x_in[j] = L->x[j];
+    for (int j = 0; j < L->n_commands; j++) c_in[j] = command[j];
+    if (L->corrections) {
+        for (int j = 0; j < na; j++) L->x_k[j] = L->x[j];
+        memcpy(L->z_save, d->z, nd * sizeof(double));
+        memcpy(L->zd_save, d->zd, nd * sizeof(double));
+        FMU_CALL(HC_CALL_GET_STATE, L->get_state(L->component, L->state));
+    }
+    /* the forces the mechanics use over the step: F_k, or the midpoint extrapolant */
+    if (L->hold) {
+        for (int j = 0; j < na; j++) L->F_mech[j] = L->F_k[j];
+    } else {
+        for (int j = 0; j < na; j++) {
+            L->dF[j] = L->F_k[j] - L->F_km1[j];
+            L->dF[j] *= 0.5;
+            /* not across a rate reversal between t_k-1 and t_k (schemes.py) */
+            if (gauss_seidel && L->xd[j] * L->xd_k[j] < 0.0) L->dF[j] = 0.0;
+            L->F_mech[j] = L->F_k[j] + L->dF[j];
+        }
+    }
+    for (int j = 0; j < na; j++) L->xd_k[j] = L->xd[j];
+    if (gauss_seidel) {
+        apply_forces(L, d);
+        MECHANICS_STEP();
+        kinematics(L, d);
+        for (int j = 0; j < na; j++) {
+            v_in[j] = L->x[j] - x_in[j];   /* secant rate: the FMU ends where the mechanics did */
+            v_in[j] *= inv_H;
+        }
+        if (L->interpolate) interpolate_rate(L, v_in, inv_H);
+        FMU_CALL(HC_CALL_SET_REAL, L->set_real(L->component, L->in_vr, L->n_in, L->inputs));
+        if (L->interpolate)
+            FMU_CALL(HC_CALL_SET_DERIVATIVES,
+                     L->set_derivatives(L->component, L->der_vr, (size_t)na, L->der_order, L->derivatives));
+        FMU_CALL(HC_CALL_DO_STEP, L->do_step(L->component, t, H, 0));
+    } else {
+        for (int j = 0; j < na; j++) v_in[j] = L->xd[j];
+        FMU_CALL(HC_CALL_SET_REAL, L->set_real(L->component, L->in_vr, L->n_in, L->inputs));
+        FMU_CALL(HC_CALL_DO_STEP, L->do_step(L->component, t, H, 0));
+        apply_forces(L, d);
+        MECHANICS_STEP();
+        kinematics(L, d);
+    }
+    FMU_CALL(HC_CALL_GET_REAL, L->get_real(L->component, L->out_vr, L->n_out, L->outputs));
+    for (int c = 0; c < L->corrections; c++) {
+        /* roll both sides back; redo with trapezoidal forces and the corrected secant rate */
+        for (int j = 0; j < na; j++) {
+            L->dF[j] = F_out[j] + L->F_k[j];
+            L->dF[j] *= 0.5;
+        }
+        memcpy(d->z, L->z_save, nd * sizeof(double));   /* Simulator.set_state(z, zd, t) */
+        memcpy(d->zd, L->zd_save, nd * sizeof(double));
+        d->t[0] = t;
+        for (int i = 0; i < m->n_cut_rows; i++) d->lambda[i] = 0.0;
+        d->zdd_valid = 0;
+        L->update_elements(m, d);
+        for (int j = 0; j < na; j++) L->F_mech[j] = L->dF[j];
+        apply_forces(L, d);
+        MECHANICS_STEP();
+        kinematics(L, d);
+        for (int j = 0; j < na; j++) {
+            v_in[j] = L->x[j] - L->x_k[j];
+            v_in[j] *= inv_H;
+        }
+        if (L->interpolate) interpolate_rate(L, v_in, inv_H);
+        for (int j = 0; j < na; j++) x_in[j] = L->x_k[j];
+        /* the restore also brings back the derivative saved at t_k: send it after */
+        FMU_CALL(HC_CALL_SET_STATE, L->set_state(L->component, *L->state));
+        FMU_CALL(HC_CALL_SET_REAL, L->set_real(L->component, L->in_vr, L->n_in, L->inputs));
+        if (L->interpolate)
+            FMU_CALL(HC_CALL_SET_DERIVATIVES,
+                     L->set_derivatives(L->component, L->der_vr, (size_t)na, L->der_order, L->derivatives));
+        FMU_CALL(HC_CALL_DO_STEP, L->do_step(L->component, t, H, 0));
+        FMU_CALL(HC_CALL_GET_REAL, L->get_real(L->component, L->out_vr, L->n_out, L->outputs));
+    }
+    for (int j = 0; j < na; j++) {
+        L->F_km1[j] = L->F_k[j];
+        L->F_k[j] = F_out[j];
+    }
+    return HC_LOOP_OK;
+}
+
+static void write_row(const hc_cosim_loop *L, const mbs_data *d, int nd, double *row) {
+    memcpy(row + L->o_z, d->z, nd * sizeof(double));
+    memcpy(row + L->o_zd, d->zd, nd * sizeof(double));
+    memcpy(row + L->o_x, L->x, L->n_act * sizeof(double));
+    memcpy(row + L->o_v, L->xd, L->n_act * sizeof(double));
+    memcpy(row + L->o_F, L->outputs, L->n_row_outputs * sizeof(double));
+}
+
+int hc_cosim_steps(hc_cosim_loop *L, double t0, long k0, long k_end, long n_total, long record_every,
+                   const double *commands, long max_rows, long *n_rows, long *steps_done) {
+    mbs_data *d = (mbs_data *)L->mb_data;
+    const mbs_model *m = (const mbs_model *)L->mb_model;
+    *steps_done = 0;
+    if (L->n_act > MAX_ACT || record_every < 1 || !(L->H > 0.0) || *n_rows >= max_rows
+        || (size_t)(2 * L->n_act + L->n_commands) != L->n_in || (size_t)L->n_act > L->n_out)
+        return HC_LOOP_ARGUMENTS;
+    for (long k = k0; k < k_end; k++) {
+        const double t = t0 + L->H * (double)k;
+        const int status = macro_step(L, d, m, t, commands + (k - k0) * L->n_commands);
+        if (status) return status;
+        const long k_done = k + 1;
+        *steps_done = k_done - k0;
+        if (k_done % record_every == 0 || k_done == n_total) {
+            write_row(L, d, m->n_dof, L->rows + *n_rows * L->n_columns);
+            L->row_step[*n_rows] = k_done;
+            if (++*n_rows == max_rows) return HC_LOOP_OK;
+        }
+    }
+    return HC_LOOP_OK;
+}
