@@ -57,7 +57,8 @@ typedef struct {
     OilParams oil;                /* hose compliance switch and modulus inside */
     double laminar_pressure_drop; /* dp_lam [Pa] of every orifice law (orifice.h) */
     double tank_pressure;         /* [Pa abs] */
-    double internal_step;         /* RK4 sub-step of doStep [s] */
+    double internal_step;         /* the largest RK4 sub-step of doStep [s] (a cap) */
+    double stability_safety;      /* sub-step <= this x RK4_STABILITY_LIMIT / |lambda|, in (0, 1] */
 } CircuitGlobals;
 
 /* What the runtime hands one component and what the component writes back. A
@@ -170,9 +171,24 @@ extern const char *const circuit_output_names[CIRCUIT_N_Y_STORAGE]; /* public na
 
 /* RK4 is stable for h |lambda| < 2.78 on the negative real axis. */
 #define RK4_STABILITY_LIMIT 2.78
-/* A doStep needing more RK4 sub-steps than this is refused: an importer must never
- * hang. The cost of one doStep is n_sub = ceil(h / solver.internalStep) sub-steps
- * of four circuit evaluations each. */
+/* The sub-step law of doStep(h) (circuit_model.c, model_do_step):
+ *   lambda = max(circuit_stiffest_eigenvalue at the step's start inputs,
+ *                circuit_stiffest_eigenvalue at its end inputs),
+ *   n_sub  = max(1, ceil(h / solver.internalStep),
+ *                ceil(h lambda / (solver.stabilitySafety RK4_STABILITY_LIMIT))),
+ *   n_sub equal sub-steps of h / n_sub, so every sub-step has
+ *   dt <= solver.internalStep and dt lambda <= safety x RK4_STABILITY_LIMIT.
+ * Why lambda at both ends suffices: the bound is an upper bound over the states
+ * (smallest node volumes, steepest slopes over each component's range), so it depends
+ * on parameters and inputs only; inside a step the inputs move from their start to
+ * their end values (u_k + du tau; a stroke x_k + v tau + a tau^2/2, which no bound
+ * reads). A component bound that reads an input must be monotone along that motion,
+ * so its largest value is at an end; the shipped bounds read no input at all. The
+ * cost of one doStep is n_sub sub-steps of four circuit evaluations each, plus the two
+ * bound evaluations. A divisor of h as internalStep gives exactly h / internalStep
+ * sub-steps (a remainder of 1e-9 of a sub-step is rounding). */
+/* A doStep needing more RK4 sub-steps than this is refused, naming h, lambda and the
+ * parameters: an importer must never hang. */
 #define CIRCUIT_MAX_SUBSTEPS 100000
 
 /* Which nodes are algebraic and how they group (neighbouring algebraic nodes, joined

@@ -11,12 +11,13 @@
  * With a = 0 a rate is held (first order in the macro step); with a sent as
  * (v_{k+1} - v_k)/H the motion is second order. The derivative sent for a stroke
  * itself is stored but not used: its rate input is the stroke rate by definition.
- * Sub-steps are solver.internalStep long, the last one shortened to land on t + h
- * (ends computed as t + k*internal_step, not accumulated). After each sub-step
- * the pressures are clamped to the cavitation floor and component states to their
- * ranges; a non-finite state is an error, never returned. A step beyond RK4's
- * stability bound (circuit_stiffest_eigenvalue) or needing more than
- * CIRCUIT_MAX_SUBSTEPS sub-steps is refused, naming the parameter to change.
+ * The step is n_sub equal RK4 sub-steps, as many as the cap solver.internalStep and
+ * the stiffness bound ask for (the sub-step law in circuit.h): the step adapts to the
+ * circuit, stable by the bound, and ends are computed as t + k h / n_sub, not
+ * accumulated. After each sub-step the pressures are clamped to the cavitation floor
+ * and component states to their ranges; a non-finite state is an error, never
+ * returned. A step needing more than CIRCUIT_MAX_SUBSTEPS sub-steps is refused,
+ * naming h, lambda and the parameters to change.
  */
 #include <math.h>
 #include <stdio.h>
@@ -45,6 +46,9 @@ static int check_globals(const ModelData *m, char *msg, size_t msg_len) {
              oil->cavitation_pressure, m->g.tank_pressure);
     if (!(m->g.internal_step > 0.0))
         FAIL("solver.internalStep = %g s must be > 0", m->g.internal_step);
+    if (!(m->g.stability_safety > 0.0 && m->g.stability_safety <= 1.0))
+        FAIL("solver.stabilitySafety = %g must be in (0, 1]: the fraction of RK4's stability limit "
+             "a sub-step may use", m->g.stability_safety);
     return 0;
 }
 
@@ -218,21 +222,55 @@ static int stage(ModelData *m, const CircuitPlan *plan, double tau, double *x, d
     return circuit_evaluate(m, plan, u, x, dx, y, mode);
 }
 
+/* The stiffness bound over a step: the larger of its values at the start and the end
+ * inputs (circuit.h, the sub-step law); *at_end tells which. */
+static double step_stiffness(ModelData *m, double h, int *at_end) {
+    double start_in[CIRCUIT_N_IN_STORAGE], end_in[CIRCUIT_N_IN_STORAGE];
+    const double at_start = circuit_stiffest_eigenvalue(m, NULL, 0);
+    inputs_at(m, h, end_in);
+    memcpy(start_in, m->in, sizeof start_in);
+    memcpy(m->in, end_in, sizeof end_in);
+    const double at_stop = circuit_stiffest_eigenvalue(m, NULL, 0);
+    memcpy(m->in, start_in, sizeof start_in);
+    *at_end = at_stop > at_start;
+    return *at_end ? at_stop : at_start;
+}
+
+/* The text naming the mode that sets the bound, at the end of the step that sets it. */
+static void stiffest_mode(ModelData *m, double h, int at_end, char *what, size_t what_len) {
+    double start_in[CIRCUIT_N_IN_STORAGE], end_in[CIRCUIT_N_IN_STORAGE];
+    inputs_at(m, at_end ? h : 0.0, end_in);
+    memcpy(start_in, m->in, sizeof start_in);
+    memcpy(m->in, end_in, sizeof end_in);
+    circuit_stiffest_eigenvalue(m, what, what_len);
+    memcpy(m->in, start_in, sizeof start_in);
+}
+
 int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
     if (!(h > 0.0) || !isfinite(h)) FAIL("communication step h = %g s must be > 0 and finite", h);
     if (check_inputs(m, msg, msg_len) || check_states(m, msg, msg_len)) return 1;
-    const double internal = m->g.internal_step;
-    if (h / internal > CIRCUIT_MAX_SUBSTEPS)
-        FAIL("communication step h = %g s would take %.3g RK4 sub-steps of solver.internalStep = %g s "
-             "(allowed: at most %d per doStep); use a shorter communication step or a larger "
-             "solver.internalStep", h, h / internal, internal, CIRCUIT_MAX_SUBSTEPS);
-    char what[400];
-    const double lambda = circuit_stiffest_eigenvalue(m, NULL, 0);
-    const double step = internal < h ? internal : h;
-    if (step * lambda > RK4_STABILITY_LIMIT && circuit_stiffest_eigenvalue(m, what, sizeof what) > 0.0)
-        FAIL("solver.internalStep = %g s is beyond the RK4 stability limit of this circuit; allowed: "
-             "solver.internalStep <= %.3g s (= %.2f/|lambda|, |lambda| <= %.3g 1/s of %s)",
-             internal, RK4_STABILITY_LIMIT / lambda, RK4_STABILITY_LIMIT, lambda, what);
+    const double cap = m->g.internal_step, safety = m->g.stability_safety;
+    int at_end;
+    const double lambda = step_stiffness(m, h, &at_end);
+    const double by_cap = h / cap;                                       /* sub-steps the cap asks for */
+    const double by_bound = h * lambda / (safety * RK4_STABILITY_LIMIT); /* ... and the stability bound */
+    if (!(by_cap <= CIRCUIT_MAX_SUBSTEPS && by_bound <= CIRCUIT_MAX_SUBSTEPS)) {
+        if (!(by_bound > by_cap))
+            FAIL("communication step h = %g s would take %.3g RK4 sub-steps of solver.internalStep = %g s "
+                 "(allowed: at most %d per doStep; |lambda| <= %.3g 1/s at solver.stabilitySafety = %g asks "
+                 "for %.3g); use a shorter communication step or a larger solver.internalStep",
+                 h, by_cap, cap, CIRCUIT_MAX_SUBSTEPS, lambda, safety, by_bound);
+        char what[400];
+        stiffest_mode(m, h, at_end, what, sizeof what);
+        FAIL("communication step h = %g s would take %.3g RK4 sub-steps of solver.stabilitySafety = %g x "
+             "%.2f/|lambda| = %.3g s (allowed: at most %d per doStep); use a shorter communication step; "
+             "|lambda| <= %.3g 1/s of %s", h, by_bound, safety, RK4_STABILITY_LIMIT,
+             safety * RK4_STABILITY_LIMIT / lambda, CIRCUIT_MAX_SUBSTEPS, lambda, what);
+    }
+    /* a cap that divides h gives exactly h / cap sub-steps: a remainder of 1e-9 of one is rounding */
+    long n_steps = (long)ceil(by_cap - 1e-9);
+    if ((long)ceil(by_bound) > n_steps) n_steps = (long)ceil(by_bound);
+    if (n_steps < 1) n_steps = 1;
 
     double x[CIRCUIT_N_X_STORAGE], k1[CIRCUIT_N_X_STORAGE], k2[CIRCUIT_N_X_STORAGE], k3[CIRCUIT_N_X_STORAGE],
            k4[CIRCUIT_N_X_STORAGE], tmp[CIRCUIT_N_X_STORAGE], warm[CIRCUIT_N_X_STORAGE];
@@ -241,14 +279,9 @@ int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
     circuit_plan(m, NULL, &plan);
     memcpy(x, m->x, sizeof x);
 
-    long n_full = (long)floor(h / internal);
-    double rest = h - (double)n_full * internal;
-    /* a remainder below 1e-9 of a sub-step is rounding: absorb it in the last step */
-    if (rest < 1e-9 * internal && n_full > 0) { n_full--; rest += internal; }
-    const long n_steps = n_full + (rest > 0.0 ? 1 : 0);
     for (long k = 0; k < n_steps; k++) {
-        const double t0 = (double)k * internal;
-        const double t1 = (k + 1 == n_steps) ? h : (double)(k + 1) * internal;
+        const double t0 = h * (double)k / (double)n_steps;
+        const double t1 = (k + 1 == n_steps) ? h : h * (double)(k + 1) / (double)n_steps;
         const double dt = t1 - t0;
         /* An algebraic node's slot carries the latest root into the next stage: it is only
          * the solver's warm start (rate 0), and the root moves little from stage to stage. */
