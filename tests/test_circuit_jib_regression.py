@@ -6,7 +6,9 @@ every doStep of two crane co-simulations (the default `cosim run` and a lift/til
 reversal) with the inputs and input derivatives the master sent, and every Real output
 and local after each 10th step. Replaying those inputs into the FMU built from
 models/jib_hydraulics.toml must give the same outputs to 1e-9 relative: the circuit
-runtime walks the same component equations in the same order.
+runtime walks the same component equations in the same order. The record was made with
+fixed 0.25 ms RK4 sub-steps; the replay sets that as the cap solver.internalStep, which the
+circuit's stiffness bound allows, so the adaptive step law takes the same four sub-steps.
 """
 import numpy as np
 import pytest
@@ -17,6 +19,8 @@ from fmpy.fmi2 import FMU2Slave
 RECORD = __import__("pathlib").Path(__file__).parent / "data" / "jib_regression.npz"
 # Solver diagnostics, not physics: the Newton iteration count depends on warm starts.
 NOT_COMPARED = {"supply.iterations"}
+# The recorded implementation's sub-step: 4 per 1 ms doStep (circuit.h, the sub-step law).
+RECORDED_STEPPING = {"solver.internalStep": 2.5e-4}
 
 
 def replay(fmu_path, data, run):
@@ -26,7 +30,7 @@ def replay(fmu_path, data, run):
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName="regression")
     fmu.instantiate()
     try:
-        params = dict(zip(data[f"{run}_param_names"], data[f"{run}_param_values"]))
+        params = {**dict(zip(data[f"{run}_param_names"], data[f"{run}_param_values"])), **RECORDED_STEPPING}
         fmu.setReal([vr[n] for n in params], list(params.values()))
         inputs = [vr[n] for n in data[f"{run}_input_names"]]
         derivs = [vr[n] for n in data[f"{run}_derivative_names"]]
