@@ -78,7 +78,8 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
               macro_step: float | None = None, scheme: Scheme | str = DEFAULT_SCHEME,
               parameters: dict | None = None, output_dir=None, plots: bool = True,
               progress: bool | None = None, record_every: int = 1, z0=None,
-              equilibrium: bool = True, fmu_values: dict | None = None, log=None) -> RunResult:
+              equilibrium: bool = True, fmu_values: dict | None = None, log=None,
+              loop: str = "auto") -> RunResult:
     """Co-simulate a machine with its hydraulics FMU.
 
     model: model file path, loaded Model, or None for the shipped jib crane.
@@ -95,6 +96,8 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
         the RunResult then keeps at most MEMORY_ROWS rows (every n-th, summary peaks exact)
         — read the file (cosim.results.read_results) for all of them.
     progress: progress bar on stderr (default: when stderr is a terminal).
+    loop: "auto" (the compiled macro-step loop wherever the scheme has one, else the
+        Python steps), "compiled" or "python" (the readable reference; the same rows).
     Returns a RunResult (columns, data, summary; .error holds a DivergenceError if the
     run stopped early — its rows up to then are kept). Ctrl-C raises RunInterrupted (a
     KeyboardInterrupt) after results.csv, summary.json and the plots of the rows so far
@@ -118,11 +121,11 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
     folder = OutputFolder.checked(output_dir, log=log)
     with folder if folder is not None else nullcontext():
         return _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset,
-                    parameters, folder, plots, progress, record_every, z0, equilibrium, fmu_values, log)
+                    parameters, folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, loop)
 
 
 def _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset, parameters,
-         folder, plots, progress, record_every, z0, equilibrium, fmu_values, log) -> RunResult:
+         folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, loop="auto") -> RunResult:
     """run_cosim after its checks; ``folder`` (an open OutputFolder or None) is where the run
     writes, moved into place at the end (also when it diverged or was interrupted). Ctrl-C
     stops the set-up or the step loop; from the loop's last step on it waits for the files
@@ -130,11 +133,12 @@ def _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu
     with deferred_interrupt(live=True) as gate:
         return _run_gated(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset,
                           parameters, folder, plots, progress, record_every, z0, equilibrium, fmu_values,
-                          log, gate)
+                          log, gate, loop)
 
 
 def _run_gated(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset, parameters,
-               folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, gate) -> RunResult:
+               folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, gate,
+               loop="auto") -> RunResult:
     fmu_path = resolve_fmu(binding, fmu, preset, fmu_values, log=log)
     from .slave import FmuSlave
 
@@ -155,7 +159,7 @@ def _run_gated(model, binding, model_file, commands, duration, macro_step, schem
             result = cs.run(commands, duration, macro_step, scheme, writer=writer, progress=bar,
                             record_every=record_every, snapshot_times=snaps,
                             memory_rows=MEMORY_ROWS if writer is not None else None,
-                            on_loop_end=gate.hold)
+                            on_loop_end=gate.hold, loop=loop)
         except RunInterrupted as stop:   # Ctrl-C: write what was computed, then stop the caller
             result, interrupted = stop.result, stop
         finally:
