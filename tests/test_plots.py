@@ -1,0 +1,186 @@
+"""cosim.plots: the drawing decimation keeps what a reader needs (extremes, ends, gaps), and
+plotting a run writes PNGs matplotlib can read back."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import cosim
+from cosim import plots
+from cosim.api import load_machine
+from cosim.master import RunResult
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _noisy(n, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 10.0, n)
+    y = np.sin(3 * t) + 0.05 * rng.standard_normal(n)
+    y[n // 3] = 7.5      # one-sample spike
+    y[2 * n // 3] = -4.0  # one-sample trough
+    return t, y
+
+
+@pytest.mark.parametrize("n", [5_000, 20_001, 200_000])
+def test_decimate_keeps_exact_extremes_ends_order_and_bounds_the_points(n):
+    t, y = _noisy(n)
+    columns = 800
+    td, yd = plots.decimate(t, y, columns)
+    assert len(td) == len(yd) <= 4 * columns
+    assert yd.max() == y.max() and yd.min() == y.min()
+    assert (td[0], yd[0], td[-1], yd[-1]) == (t[0], y[0], t[-1], y[-1])
+    assert np.all(np.diff(td) >= 0)
+    # every kept point is a sample of the series (no invented values)
+    idx = np.searchsorted(t, td)
+    assert np.array_equal(t[idx], td) and np.array_equal(y[idx], yd)
+    # each pixel column's own extremes survive, not only the global ones
+    scale = columns / (t[-1] - t[0])
+    col = np.minimum(((t - t[0]) * scale).astype(int), columns - 1)
+    cold = np.minimum(((td - t[0]) * scale).astype(int), columns - 1)
+    for c in (0, columns // 3, columns // 2, columns - 1):
+        assert yd[cold == c].max() == y[col == c].max() and yd[cold == c].min() == y[col == c].min()
+
+
+def test_decimate_passes_short_series_and_unusual_time_unchanged():
+    t, y = _noisy(1000)
+    td, yd = plots.decimate(t, y, 800)
+    assert np.array_equal(td, t) and np.array_equal(yd, y)
+    shuffled = np.r_[t[:600], t[:600]]            # time not non-decreasing: left as it is
+    assert np.array_equal(plots.decimate(shuffled, np.r_[y[:600], y[:600]], 100)[0], shuffled)
+    flat = np.zeros(5000)                         # no time span
+    assert plots.decimate(flat, np.ones(5000), 100)[0].size == 5000
+
+
+def test_decimate_keeps_a_divergence_visible():
+    t, y = _noisy(20_001)
+    y[15_000:15_010] = [1e3, 5e3, 2e4, np.inf, np.nan, np.nan, -np.inf, np.nan, np.nan, np.nan]
+    y[15_010:] = np.nan                           # the run stopped: rows after it non-finite
+    td, yd = plots.decimate(t, y, 800)
+    assert len(td) <= 8 * 800 and np.all(np.diff(td) >= 0)
+    finite = np.isfinite(yd)
+    assert yd[finite].max() == 2e4                # the blow-up is drawn, to its last finite value
+    last = np.flatnonzero(finite)[-1]
+    assert td[last] == t[15_002] and not np.isfinite(yd[last + 1])   # the line ends where the data ends
+    assert np.isnan(yd[-1]) and td[-1] == t[-1]
+    # a gap in the middle stays a gap: the samples around it are kept, a non-finite one between
+    t2, y2 = _noisy(20_001, seed=1)
+    y2[8_000:8_003] = np.nan
+    td2, yd2 = plots.decimate(t2, y2, 800)
+    k = np.flatnonzero(np.isnan(yd2))
+    assert k.size and td2[k[0] - 1] == t2[7_999] and td2[k[-1] + 1] == t2[8_003]
+
+
+def test_hull_is_the_convex_outline_and_a_line_for_collinear_points():
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5], [0.2, 0.7], [1, 0.5]])
+    hull = plots._hull(square)
+    assert {tuple(p) for p in hull} == {(0, 0), (1, 0), (1, 1), (0, 1)}
+    x, y = hull[:, 0], hull[:, 1]
+    assert 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) == pytest.approx(1.0)  # counter-clockwise
+    line = plots._hull(np.array([[0, 0], [2, 2], [1, 1], [3, 3]]))
+    assert {tuple(p) for p in line} == {(0, 0), (3, 3)}
+    assert len(plots._hull(np.array([[0, 0], [1, 1]]))) == 2
+
+
+@pytest.fixture(scope="module")
+def crane():
+    """The shipped jib crane, its binding and machine snapshots (no FMU needed)."""
+    from cosim.multibody import Simulator
+
+    model, binding, _ = load_machine()
+    sim = Simulator(model)
+    snaps = [(t, sim.marker_positions(), sim.body_poses()) for t in (0.0, 5.0, 10.0)]
+    return model, binding, snaps
+
+
+def _synthetic_run(model, binding, snaps, n=20_001):
+    """A RunResult shaped like the crane's: every column the plot reads, long enough to be
+    decimated, with one-sample peaks the picture must keep."""
+    t = np.linspace(0.0, 10.0, n)
+    cols = ["time"] + list(model.coordinate_names)
+    for a in binding.actuators:
+        cols += [f"{a.actuator}.stroke"] + [p for p in a.pressures if p not in cols]
+    data = np.empty((n, len(cols)))
+    data[:, 0] = t
+    for j in range(1, len(cols)):
+        data[:, j] = (1 + 0.1 * j) * (1 + np.sin((0.5 + j) * t))
+    data[:, 1:] *= np.where([c.endswith(("pA", "pB")) for c in cols[1:]], 1e7, 0.2)
+    p = cols.index(binding.actuators[0].pressures[0])
+    data[n // 4, p] = 3.3e7
+    data[3 * n // 4, p] = 1e4
+    return RunResult(cols, data, {"input": "synthetic"}, snapshots=snaps)
+
+
+def _capture(monkeypatch):
+    """plots._save keeps each figure (before it is written) for inspection."""
+    figures = []
+    real = plots._save
+
+    def keep(fig, path):
+        figures.append(fig)
+        real(fig, path)
+
+    monkeypatch.setattr(plots, "_save", keep)
+    return figures
+
+
+def _read_png(path):
+    import matplotlib.image as mpimg
+
+    assert path.read_bytes()[:8] == PNG_SIGNATURE
+    return mpimg.imread(path)
+
+
+def test_plot_run_draws_decimated_lines_with_the_data_extremes(crane, tmp_path, monkeypatch):
+    model, binding, snaps = crane
+    r = _synthetic_run(model, binding, snaps)
+    figures = _capture(monkeypatch)
+    files = plots.plot_run(r, model, binding, tmp_path)
+    assert set(files) == {"time_series", "machine"}
+    assert files["time_series"] == tmp_path / "time_series.png" and files["machine"] == tmp_path / "machine.png"
+    image = _read_png(files["time_series"])
+    assert image.shape[:2] == (9 * plots.DPI, 8 * plots.DPI)
+    assert _read_png(files["machine"]).shape[:2] == (6 * plots.DPI, 8 * plots.DPI)
+    axes = figures[0].axes
+    assert [ax.get_ylabel() for ax in axes] == ["pressure [bar abs]", "stroke [mm]", "joint coordinate [deg | mm]"]
+    assert axes[2].get_xlabel() == "time [s]"
+    lines = {ln.get_label(): ln for ax in axes for ln in ax.get_lines()}
+    pressures = [p for a in binding.actuators for p in a.pressures]
+    assert set(pressures) <= set(lines)
+    for name in pressures:   # in bar, every peak and trough of the full series, fewer points
+        x, y = lines[name].get_xdata(), lines[name].get_ydata()
+        full = r[name] / 1e5
+        assert y.max() == full.max() and y.min() == full.min()
+        assert len(x) <= 4 * plots._columns(figures[0]) < len(full)
+        assert (x[0], x[-1]) == (r.time[0], r.time[-1])
+    a = binding.actuators[0]
+    stroke = lines[f"{a.actuator} stroke"].get_ydata()
+    assert stroke.max() == (1e3 * r[f"{a.actuator}.stroke"]).max()
+
+
+def test_plot_run_of_a_diverged_run_shows_it_up_to_the_blow_up(crane, tmp_path, monkeypatch):
+    model, binding, snaps = crane
+    r = _synthetic_run(model, binding, snaps)
+    name = binding.actuators[0].pressures[0]
+    j = r.columns.index(name)
+    stop = 12_000
+    r.data[stop - 3:stop, j] = [5e7, 2e8, 9e8]
+    r.data[stop:, j] = np.nan
+    figures = _capture(monkeypatch)
+    plots.plot_run(r, model, binding, tmp_path)
+    _read_png(tmp_path / "time_series.png")
+    line = next(ln for ln in figures[0].axes[0].get_lines() if ln.get_label() == name)
+    x, y = line.get_xdata(), line.get_ydata()
+    finite = np.isfinite(y)
+    assert y[finite].max() == 9e8 / 1e5                    # the blow-up itself is in the picture
+    assert x[np.flatnonzero(finite)[-1]] == r.time[stop - 1] and np.isnan(y[-1])
+
+
+def test_a_short_run_writes_readable_pngs(jib_fmu, tmp_path):
+    r = cosim.run_cosim(fmu=jib_fmu, duration=0.3, output_dir=tmp_path / "run", progress=False)
+    assert r.error is None
+    for name in ("time_series", "machine"):
+        assert r.files[name] == tmp_path / "run" / f"{name}.png"
+        image = _read_png(r.files[name])
+        assert image.ndim == 3 and image.shape[1] == 8 * plots.DPI
+        assert image[..., :3].min() < 0.5      # something is drawn on the white figure
