@@ -183,7 +183,11 @@ extern const char *const circuit_output_names[CIRCUIT_N_Y_STORAGE]; /* public na
  * on parameters and inputs only; inside a step the inputs move from their start to
  * their end values (u_k + du tau; a stroke x_k + v tau + a tau^2/2, which no bound
  * reads). A component bound that reads an input must be monotone along that motion,
- * so its largest value is at an end; the shipped bounds read no input at all. The
+ * so its largest value is at an end; the shipped bounds read no input at all.
+ * Why the default safety 0.5: the bound counts a lumped node's own flow slopes (the
+ * Jacobian's diagonal); a component joining two lumped nodes adds an equal cross slope,
+ * so by Gershgorin the true |lambda| reaches twice the bound, and the disc
+ * |z + 1.39| <= 1.39 that dt lambda then lies in is inside RK4's stability region. The
  * cost of one doStep is n_sub sub-steps of four circuit evaluations each, plus the two
  * bound evaluations. A divisor of h as internalStep gives exactly h / internalStep
  * sub-steps (a remainder of 1e-9 of a sub-step is rounding). */
