@@ -8,13 +8,39 @@ Public API (each `cosim` command is a thin layer over one of these):
     sweep_air(model=None, *, presets=None, duration=None, jobs=None, output_dir=None, ...) -> StudyResult
     frequency_response(model=None, *, presets=None, frequencies=None, jobs=None, ...) -> StudyResult
 """
-from .api import run_cosim
-from .errors import CosimError, DivergenceError, RunInterrupted
-from .inputs import Commands, Sine, Step, Table, read_commands_csv, sine_input, step_input, zero_input
-from .master import DEFAULT_SCHEME, CoSimulation, RunResult, Scheme
-from .slave import FmuSlave
-from .studies import StudyResult, frequency_response, sweep_air
+from __future__ import annotations
+
+import importlib
+import importlib.util
+
+# Public names and the submodule each comes from. They are imported on first use (PEP 562):
+# `cosim --help` then loads no numpy, and each command only the modules it runs.
+_EXPORTS = {
+    "run_cosim": "api",
+    "CosimError": "errors", "DivergenceError": "errors", "RunInterrupted": "errors",
+    "Commands": "inputs", "Sine": "inputs", "Step": "inputs", "Table": "inputs",
+    "read_commands_csv": "inputs", "sine_input": "inputs", "step_input": "inputs", "zero_input": "inputs",
+    "DEFAULT_SCHEME": "master", "CoSimulation": "master", "RunResult": "master", "Scheme": "master",
+    "FmuSlave": "slave",
+    "StudyResult": "studies", "frequency_response": "studies", "sweep_air": "studies",
+}
 
 __all__ = ["run_cosim", "sweep_air", "frequency_response", "Scheme", "DEFAULT_SCHEME", "RunResult",
            "StudyResult", "CoSimulation", "FmuSlave", "Commands", "Step", "Sine", "Table", "step_input",
            "sine_input", "zero_input", "read_commands_csv", "CosimError", "DivergenceError", "RunInterrupted"]
+
+
+def __getattr__(name: str):
+    """A public name, or a submodule (``cosim.analysis``) that nothing has imported yet."""
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    elif not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        value = importlib.import_module(f".{name}", __name__)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

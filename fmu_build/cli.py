@@ -3,11 +3,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-import warnings
 from pathlib import Path
 
-from .build import BuildError, StepWarning, build_fmu, find_table, registered_models
-from .table import ModelTable, TableError
+TYPE_CHECKING = False   # typing itself costs a start-up import; checkers read this name
+if TYPE_CHECKING:
+    from .table import ModelTable
+
+# The builder (.build, .table) is imported by the commands that use it: `cosim` imports this
+# module for quiet_on_closed_pipe only.
 
 EPILOG = """\
 examples:
@@ -69,11 +72,13 @@ def _parser() -> argparse.ArgumentParser:
 
 def parse_assignment(text: str, table: ModelTable) -> tuple[str, float]:
     """'NAME=VALUE' → (NAME, value); the value must be a number (or true/false for a Boolean)."""
+    from .build import check_parameter_name
+    from .table import TableError
+
     name, sep, value = text.partition("=")
     name, value = name.strip(), value.strip()
     if not sep or not name or not value:
         raise TableError(f"--set {text!r}: expected NAME=VALUE, e.g. --set pump.p=2e7")
-    from .build import check_parameter_name
     check_parameter_name(table, name)
     variable = table.variable(name)
     if variable.type == "Boolean" and value.lower() in ("true", "false"):
@@ -107,6 +112,8 @@ def _describe(table: ModelTable) -> str:
 
 
 def _list(model: str | None) -> int:
+    from .build import find_table, registered_models
+
     if model:
         print(_describe(find_table(model)))
         return 0
@@ -137,6 +144,8 @@ def _validate(paths: list[str]) -> int:
 def _reference(output: str) -> int:
     """The circuit-file reference to stdout (-o left at its default) or to the file -o names."""
     from .circuit_docs import reference
+    from .table import TableError
+
     text = reference()
     if output == ".":
         sys.stdout.write(text)
@@ -181,6 +190,11 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    import warnings
+
+    from .build import BuildError, StepWarning, build_fmu, find_table
+    from .table import TableError
+
     try:
         if args.validate:
             return _validate(args.validate)
