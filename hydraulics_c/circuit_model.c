@@ -262,10 +262,10 @@ int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
                  h, by_cap, cap, CIRCUIT_MAX_SUBSTEPS, lambda, safety, by_bound);
         char what[400];
         stiffest_mode(m, h, at_end, what, sizeof what);
-        FAIL("communication step h = %g s would take %.3g RK4 sub-steps of solver.stabilitySafety = %g x "
-             "%.2f/|lambda| = %.3g s (allowed: at most %d per doStep); use a shorter communication step; "
-             "|lambda| <= %.3g 1/s of %s", h, by_bound, safety, RK4_STABILITY_LIMIT,
-             safety * RK4_STABILITY_LIMIT / lambda, CIRCUIT_MAX_SUBSTEPS, lambda, what);
+        FAIL("communication step h = %g s would take %.3g RK4 sub-steps of %.3g s = solver.stabilitySafety %g "
+             "x %.2f/|lambda| (at most %d allowed per doStep: use a shorter step); |lambda| <= %.3g 1/s of %s",
+             h, by_bound, safety * RK4_STABILITY_LIMIT / lambda, safety, RK4_STABILITY_LIMIT,
+             CIRCUIT_MAX_SUBSTEPS, lambda, what);
     }
     /* a cap that divides h gives exactly h / cap sub-steps: a remainder of 1e-9 of one is rounding */
     long n_steps = (long)ceil(by_cap - 1e-9);

@@ -220,7 +220,7 @@ except FMICallException:
     assert output.startswith("REFUSED"), output + result.stderr[-500:]
     _, seconds, message = output.split(" ", 2)
     assert float(seconds) < 1.0
-    for part in ("h = 0.1 s", "solver.stabilitySafety = 0.5", "|lambda| <= 1.51e+06 1/s", "at most 100000",
+    for part in ("h = 0.1 s", "solver.stabilitySafety 0.5", "|lambda| <= 1.51e+06 1/s", "at most 100000",
                  "the lumped node"):
         assert part in message, (part, message)
     inst = Instance(pair_fmu).initialize()
