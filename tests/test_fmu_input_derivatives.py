@@ -7,7 +7,8 @@ of a stroke is accepted for every continuous input but not used (v is the rate).
 The reference is independent of the co-simulation integrator: the Model Exchange
 right-hand side (model_derivatives through the binding) with the EXACT prescribed
 motion x(t), v(t) as inputs at every evaluation, integrated by scipy's DOP853 at
-rtol 1e-11. Against it, at communication steps H = 4, 2, 1, 0.5 ms:
+rtol 1e-11. Against it, at communication steps H = 4, 2, 1, 0.5 ms, every run capping
+the RK4 sub-step at solver.internalStep = 0.25 ms:
 - a constant-acceleration (quadratic) stroke with its acceleration given: the
   step's motion is exact, the error is the RK4 sub-step floor (< 1 Pa), while the
   held rate (no derivative) is first order in H (~7 kPa at 1 ms);
@@ -46,7 +47,9 @@ FMI2_OK, FMI2_ERROR = 0, 3
 
 END_TIME = 0.2       # s
 VALVE_COMMAND = 4.0  # V on lift.u: the lift valve open P->A while the rod extends
-STEPS = (4e-3, 2e-3, 1e-3, 5e-4)  # all multiples of the default 0.25 ms RK4 sub-step
+STEPS = (4e-3, 2e-3, 1e-3, 5e-4)  # all multiples of the RK4 sub-step cap below
+# these runs measure the input interpolation, not the sub-step error: a 0.25 ms cap keeps that < 1 Pa
+SUB_STEP = {"solver.internalStep": 2.5e-4}
 ACCELERATION = 0.5   # m/s2 of the quadratic stroke
 
 
@@ -95,7 +98,7 @@ def cosimulate(fmu, motion, step, derivative):
     derivative(t_k, step)."""
     inst = Instance(fmu)
     x0, v0 = motion(0.0)
-    inst.initialize({"lift.u": VALVE_COMMAND, "lift.x": x0, "lift.v": v0})
+    inst.initialize({**SUB_STEP, "lift.u": VALVE_COMMAND, "lift.x": x0, "lift.v": v0})
     stroke_refs, rate_ref = inst.refs(["lift.x", "lift.v"]), inst.vr["lift.v"]
     rows = []
     for k in range(round(END_TIME / step)):
@@ -210,7 +213,7 @@ def cosimulate_command(fmu, command, step, derivative):
     before every step and, unless derivative is None, d(lift.u)/dt = derivative(t_k, step)."""
     inst = Instance(fmu)
     x0, v0 = steady_stroke(0.0)
-    inst.initialize({"lift.u": command(0.0), "lift.x": x0, "lift.v": v0})
+    inst.initialize({**SUB_STEP, "lift.u": command(0.0), "lift.x": x0, "lift.v": v0})
     refs, command_ref = inst.refs(["lift.x", "lift.u"]), inst.vr["lift.u"]
     rows = []
     for k in range(round(END_TIME / step)):
