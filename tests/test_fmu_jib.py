@@ -21,9 +21,9 @@ STEP_TIME, STEP_VOLTS = 0.1, 5.0
 
 def test_co_simulation_and_model_exchange_agree_on_a_valve_step(jib_fmu):
     """lift.u steps 0 -> 5 V at 0.1 s with both rods held: the A chamber fills to pump
-    pressure. CS (the FMU's RK4 with its default 0.25 ms sub-steps) and ME (fmpy's CVODE, rtol 1e-8,
-    the step as a time event) must agree within 1e-5 of the pump pressure (80 Pa at
-    80 bar) at every 1 ms sample, spool within 1e-6."""
+    pressure. CS (the FMU's RK4 with its default sub-step law: one per 1 ms step) and ME
+    (fmpy's CVODE, rtol 1e-8, the step as a time event) must agree within 1e-5 of the pump
+    pressure (80 Pa at 80 bar) at every 1 ms sample, spool within 1e-6."""
     outputs = PRESSURES + ["lift.spool"]
     n = 600
     inst = Instance(jib_fmu).initialize(FIXED)
@@ -140,12 +140,14 @@ def test_fmpy_simulate_fmu_co_simulation_equals_a_hand_driven_run(jib_fmu):
 
 
 def test_a_failing_model_step_enters_the_error_state_and_reset_recovers(jib_fmu):
-    """An internal step far beyond RK4's stability limit makes the model refuse the step:
-    fmi2Error with the model's reason, then only getters/state restore/reset are allowed."""
-    inst = Instance(jib_fmu).initialize({**FIXED, "solver.internalStep": 0.5})
-    with pytest.raises(FMICallException):  # sub-step min(0.5 s, 10 ms) with |lambda| ~ 1e3 1/s
+    """A step needing more RK4 sub-steps than a doStep may take (h = 10 ms of 1 ns sub-steps:
+    1e7 > 100000) makes the model refuse it: fmi2Error with the model's reason, then only
+    getters/state restore/reset are allowed."""
+    inst = Instance(jib_fmu).initialize({**FIXED, "solver.internalStep": 1e-9})
+    with pytest.raises(FMICallException):
         inst.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)
-    assert "solver.internalStep" in inst.errors()[-1]
+    message = inst.errors()[-1]
+    assert "h = 0.01 s" in message and "solver.internalStep = 1e-09 s" in message and "100000" in message, message
     with pytest.raises(FMICallException):
         inst.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
     assert "not allowed in state error" in inst.errors()[-1]
@@ -156,27 +158,45 @@ def test_a_failing_model_step_enters_the_error_state_and_reset_recovers(jib_fmu)
     inst.free()
 
 
-def test_lumped_supply_node_beyond_the_rk4_limit_is_refused_naming_the_parameter_and_the_limit(jib_fmu):
-    """supply.method = 0 with the default 1 cm3 node: |lambda| <= beta_l/V * (dQ/dp of every
-    edge into the node at its steepest: the laminar-blend slope 5a/(4 sqrt(dp_lam)) of the
-    pump throttle and both valves fully open, plus the relief conductance), written here
-    from the component laws. The refusal names solver.internalStep, its allowed bound
-    2.78/|lambda| and the way out; a step just inside that bound runs."""
-    inst = Instance(jib_fmu).initialize(FIXED, integers={"supply.method": 0})  # lumped ODE
+def test_a_stiff_lumped_supply_node_steps_stably_and_agrees_with_the_singular_perturbation_node(jib_fmu):
+    """supply.method = 0 with the default 1 cm3 node is stiff: a 1 ms doStep
+    takes as many RK4 sub-steps as the stiffness bound asks for, so the lumped node runs stably
+    and follows the algebraic node of supply.method = 1, from which it differs by its O(V/beta)
+    lag (seed 000): both agree within the CS/ME tolerance above, 1e-5 of the pump pressure,
+    through both valves opening."""
+    def run(method):
+        inst = Instance(jib_fmu).initialize(FIXED, integers={"supply.method": method})
+        pump_p = inst.get(["pump.p"])[0]
+        rows = np.array(run_cs(inst, 0.0, 200, H, PRESSURES, inputs=lambda t: {
+            "lift.u": STEP_VOLTS if t >= 0.02 - 1e-12 else 0.0, "tilt.u": -6.0 if t >= 0.05 - 1e-12 else 0.0}))
+        assert inst.errors() == []
+        inst.free()
+        return rows, pump_p
+
+    lumped, pump_p = run(0)
+    singular, _ = run(1)
+    assert np.all(np.isfinite(lumped))
+    assert np.max(np.abs(lumped - singular)) < 1e-5 * pump_p, np.max(np.abs(lumped - singular), axis=0)
+    assert np.ptp(singular[:, 0]) > 0.3 * pump_p and np.ptp(singular[:, 4]) > 1e4  # a transient, not a rest
+
+
+def test_a_tiny_lumped_supply_node_is_refused_naming_its_bound_from_the_component_laws(jib_fmu):
+    """supply.V = 1e-10 m3 lumped: |lambda| <= beta_l/V * (dQ/dp of every edge into the node at
+    its steepest: the laminar-blend slope 5a/(4 sqrt(dp_lam)) of the pump throttle and both
+    valves fully open, plus the relief conductance), written here from the component laws. A
+    1 ms doStep would need h |lambda| / (0.5 x 2.78) > 100000 sub-steps: refused with fmi2Error
+    naming h, that |lambda|, the safety and the way out (supply.method = 1)."""
+    inst = Instance(jib_fmu).initialize({**FIXED, "supply.V": 1e-10}, integers={"supply.method": 0})
     beta, volume, dp_lam = inst.get(["oil.bulkModulus", "supply.V", "orifice.laminarPressureDrop"])
     a_thr, c_lift, c_tilt, g_relief = inst.get(["supply.throttleCoefficient", "lift.valveCoefficient",
                                                 "tilt.valveCoefficient", "pump.reliefConductance"])
-    bound = 2.78 / (beta / volume * (1.25 / math.sqrt(dp_lam) * (a_thr + c_lift + c_tilt) + g_relief))
+    bound = beta / volume * (1.25 / math.sqrt(dp_lam) * (a_thr + c_lift + c_tilt) + g_relief)
+    assert H * bound / (0.5 * 2.78) > 100000
     with pytest.raises(FMICallException):
         inst.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
     message = inst.errors()[-1]
-    assert "solver.internalStep = 0.00025 s" in message and "supply.method = 1" in message, message
-    allowed = float(message.split("solver.internalStep <= ")[1].split(" s")[0])
-    assert allowed == pytest.approx(bound, rel=2e-3)  # printed to 3 digits
-    inst.free()
-    inst = Instance(jib_fmu).initialize({**FIXED, "solver.internalStep": 0.99 * bound, "lift.u": STEP_VOLTS},
-                                        integers={"supply.method": 0})
-    rows = run_cs(inst, 0.0, 20, H, PRESSURES)
-    assert all(math.isfinite(x) for row in rows for x in row)
-    assert rows[-1][0] > rows[0][0]  # lift.pA rises as the valve opens: the run is live, not frozen
+    for part in ("h = 0.001 s", "solver.stabilitySafety 0.5", "at most 100000", "supply.p", "supply.method = 1"):
+        assert part in message, (part, message)
+    lam = float(message.split("|lambda| <= ")[1].split(" 1/s")[0])
+    assert lam == pytest.approx(bound, rel=2e-3)  # printed to 3 digits
     inst.free()
