@@ -178,10 +178,10 @@ def test_a_state_saved_in_the_error_state_restores_the_error_state(jib_fmu):
     """FMI 2.0.4 2.1.3: after fmi2Error the simulation restarts only from a state saved
     in a non-erroneous state. A state saved in the error state puts the instance back
     into it: getters yes; fmi2DoStep, fmi2Terminate, fmi2GetRealStatus no."""
-    inst = Instance(jib_fmu).initialize({"solver.internalStep": 1.0})  # beyond RK4 stability for h = 0.01
+    inst = Instance(jib_fmu).initialize({"solver.internalStep": 1e-9})  # h = 0.01: 1e7 > 100000 sub-steps
     good = inst.fmu.getFMUstate()
     message = refused(inst, inst.fmu.doStep, currentCommunicationPoint=0.0, communicationStepSize=0.01)
-    assert "solver.internalStep" in message
+    assert "solver.internalStep = 1e-09 s" in message and "100000" in message, message
     in_error = inst.fmu.getFMUstate()
     assert blob_state(inst.fmu.serializeFMUstate(in_error))[0] == "error"
     other = Instance(jib_fmu).initialize()
@@ -193,7 +193,7 @@ def test_a_state_saved_in_the_error_state_restores_the_error_state(jib_fmu):
     assert "not allowed in state error" in refused(other, other.fmu.getRealStatus, fmi2LastSuccessfulTime)
     assert all(map(math.isfinite, other.fmu.getReal(all_reals(other))))  # values are finite and readable
     other.fmu.setFMUstate(good)  # a state saved before the failure: a restart point
-    other.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-4)
+    other.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-6)  # 1000 sub-steps of 1 ns: runs
     # the same through bytes
     blob = inst.fmu.serializeFMUstate(in_error)
     restored = other.fmu.deSerializeFMUstate(blob)
