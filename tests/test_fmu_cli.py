@@ -77,17 +77,21 @@ def test_bad_input_is_one_clear_message_and_nothing_written(tmp_path, capsys, ar
 
 
 def test_an_fmu_that_initializes_but_cannot_step_is_built_with_a_warning(tmp_path, capsys):
-    """The lumped 1 cm3 supply node needs an internal step below ~1.6 us: Co-Simulation with
-    the default 0.25 ms refuses to step, Model Exchange is fine, so the FMU is written and
-    the warning gives the model's reason; with a stable internal step there is no warning."""
-    assert main(["jib-hydraulics", "-o", str(tmp_path), "--set", "supply.method=0"]) == 0
+    """A lumped supply node of 1e-10 m3 is so stiff that a 1 ms doStep would need more than
+    the 100000 RK4 sub-steps a step may take: Co-Simulation refuses to step, Model Exchange
+    is fine, so the FMU is written and the warning gives the model's reason (the bounded-work
+    refusal: the sub-step count, the limit and the way out). The default 1 cm3 lumped node
+    steps under the sub-step law: no warning."""
+    assert main(["jib-hydraulics", "-o", str(tmp_path), "--set", "supply.method=0", "--set", "supply.V=1e-10"]) == 0
     err = capsys.readouterr().err
     assert "warning" in err and "refuses a step of 0.001 s" in err and "Model Exchange is unaffected" in err
-    assert "allowed: solver.internalStep <= 1.56e-06 s" in err
+    for part in ("h = 0.001 s would take 1.28e+07 RK4 sub-steps", "solver.stabilitySafety 0.5",
+                 "at most 100000 allowed per doStep", "lumped node supply.p", "supply.method = 1"):
+        assert part in err, (part, err)
     assert (tmp_path / "jib_hydraulics.fmu").is_file()
-    assert main(["jib-hydraulics", "-o", str(tmp_path), "--name", "stable.fmu", "--set", "supply.method=0",
-                 "--set", "solver.internalStep=1.5e-6"]) == 0
+    assert main(["jib-hydraulics", "-o", str(tmp_path), "--name", "lumped.fmu", "--set", "supply.method=0"]) == 0
     assert "warning" not in capsys.readouterr().err
+    assert (tmp_path / "lumped.fmu").is_file()
 
 
 def test_output_folder_that_is_a_file_is_one_clear_error(tmp_path, capsys):
