@@ -31,6 +31,7 @@ from .schemes import DEFAULT_SCHEME, FORCE_RULES, LoopState, Scheme  # noqa: F40
 from .schemes import COUPLINGS as _STRATEGIES
 
 CHUNK_STEPS = 8192   # macro steps whose times and commands are sampled at once (run)
+BLOCK_TIME = 1.0     # s simulated: the longest block of rows between divergence checks (run)
 COUPLINGS = tuple(_STRATEGIES)
 LOOPS = ("auto", "compiled", "python")
 
@@ -239,7 +240,7 @@ class CoSimulation:
 
     def run(self, commands: Commands, duration: float, macro_step: float, scheme: Scheme = DEFAULT_SCHEME,
             writer: ResultsWriter | None = None, progress: Progress | None = None,
-            block_steps: int = 200, keep_in_memory: bool = True, record_every: int = 1,
+            block_steps: int = 1000, keep_in_memory: bool = True, record_every: int = 1,
             snapshot_times: tuple[float, ...] = (), memory_rows: int | None = None,
             on_loop_end=None, loop: str = "auto") -> RunResult:
         """Run for ``duration`` s at macro step H. Every recorded row goes to ``writer``;
@@ -298,9 +299,10 @@ class CoSimulation:
         o_x = 1 + 2 * n_dof
         o_v, o_F = o_x + na, o_x + 2 * na
         o_c = o_F + na + len(self.record)   # forces and recorded outputs: one copy of the FMU buffer
-        # rows are checked and flushed per block: at most every 0.2 s simulated, so a large
-        # macro step still stops soon after a pressure leaves its range
-        block_steps = max(1, min(block_steps, int(0.2 / (H * record_every))))
+        # rows are checked and flushed per block: at most every BLOCK_TIME simulated, so a
+        # large macro step still stops soon after a pressure leaves its range; a block is also
+        # one call of the compiled loop, long enough that the per-block Python is small
+        block_steps = max(1, min(block_steps, int(BLOCK_TIME / (H * record_every))))
         block = np.empty((block_steps, nc))
         block_k = np.zeros(block_steps, dtype=np.intp)  # macro-step index of each row
         kept = RowKeeper(nc, memory_rows) if keep_in_memory else None

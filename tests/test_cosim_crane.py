@@ -177,7 +177,7 @@ def test_a_run_that_blows_up_names_the_pressure_that_left_its_range_first(oil_fm
 
 def test_ctrl_c_keeps_the_rows_and_writes_the_summary(oil_fmus, tmp_path, monkeypatch):
     """A KeyboardInterrupt mid-run (here raised by the progress bar's 3rd update, i.e.
-    after 3 blocks of 200 rows, t = 0 … 0.599 s) stops the run as RunInterrupted: results.csv holds
+    after 3 blocks of 1000 rows (cosim.master.BLOCK_TIME = 1 s at 1 ms), t = 0 … 2.999 s) stops the run as RunInterrupted: results.csv holds
     every row up to then, summary.json says where it stopped."""
     import json
 
@@ -197,7 +197,7 @@ def test_ctrl_c_keeps_the_rows_and_writes_the_summary(oil_fmus, tmp_path, monkey
     with pytest.raises(cosim.RunInterrupted) as stop:
         cosim.run_cosim(fmu=oil_fmus["oil-1.9"], duration=5.0, output_dir=tmp_path, plots=False, progress=True)
     kept = read_results(tmp_path / "results.csv")
-    assert np.allclose(kept["time"], 1e-3 * np.arange(600))
+    assert np.allclose(kept["time"], 1e-3 * np.arange(3000))
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["stopped"] == "interrupted at t = 0.599 s" and summary["simulated_time_s"] == pytest.approx(0.599)
-    assert stop.value.result.data.shape[0] == 600
+    assert summary["stopped"] == "interrupted at t = 2.999 s" and summary["simulated_time_s"] == pytest.approx(2.999)
+    assert stop.value.result.data.shape[0] == 3000

@@ -199,31 +199,53 @@ static void kinematics_base_to_tip(const mbs_model *m, mbs_data *d, const double
     }
 }
 
-/* Marker positions, velocities and accelerations at zdd = 0:
+/* One marker's position, velocity and (with_acceleration) acceleration at zdd = 0:
  * r = rot x_ref + pos, v = s_dot + w x r, a0 = s_ddot0 + w_dot0 x r + w x v. */
+static void marker_state(const mbs_model *m, mbs_data *d, int k, int with_acceleration)
+{
+    int body = m->marker_body[k];
+    double *r = d->mpos + 3 * k, *v = d->mvel + 3 * k, *a = d->macc0 + 3 * k;
+    const double *x = m->marker_point + 3 * k;
+    if (body < 0) {
+        memcpy(r, x, 3 * sizeof(double));
+        memset(v, 0, 3 * sizeof(double));
+        memset(a, 0, 3 * sizeof(double));
+        return;
+    }
+    const double *Z = d->Z + 6 * body, *Zd0 = d->Zd0 + 6 * body;
+    double t[3];
+    mat3_vec(d->rot + 9 * body, x, r);
+    const double *p = d->pos + 3 * body;
+    r[0] += p[0]; r[1] += p[1]; r[2] += p[2];
+    cross(Z + 3, r, v);
+    v[0] += Z[0]; v[1] += Z[1]; v[2] += Z[2];
+    if (!with_acceleration) return;
+    cross(Zd0 + 3, r, a);
+    cross(Z + 3, v, t);
+    a[0] += Zd0[0] + t[0]; a[1] += Zd0[1] + t[1]; a[2] += Zd0[2] + t[2];
+}
+
+/* Every marker (outputs, constraints: the accelerations feed the cut joints' terms). */
 static void marker_kinematics(const mbs_model *m, mbs_data *d)
 {
-    for (int k = 0; k < m->n_markers; k++) {
-        int body = m->marker_body[k];
-        double *r = d->mpos + 3 * k, *v = d->mvel + 3 * k, *a = d->macc0 + 3 * k;
-        const double *x = m->marker_point + 3 * k;
-        if (body < 0) {
-            memcpy(r, x, 3 * sizeof(double));
-            memset(v, 0, 3 * sizeof(double));
-            memset(a, 0, 3 * sizeof(double));
-            continue;
-        }
-        const double *Z = d->Z + 6 * body, *Zd0 = d->Zd0 + 6 * body;
-        double t[3];
-        mat3_vec(d->rot + 9 * body, x, r);
-        const double *p = d->pos + 3 * body;
-        r[0] += p[0]; r[1] += p[1]; r[2] += p[2];
-        cross(Z + 3, r, v);
-        v[0] += Z[0]; v[1] += Z[1]; v[2] += Z[2];
-        cross(Zd0 + 3, r, a);
-        cross(Z + 3, v, t);
-        a[0] += Zd0[0] + t[0]; a[1] += Zd0[1] + t[1]; a[2] += Zd0[2] + t[2];
+    for (int k = 0; k < m->n_markers; k++) marker_state(m, d, k, 1);
+}
+
+/* Only what the forces of an open tree need: positions and velocities of the markers of
+ * springs, actuators and loads (a marker only drawn or read out is skipped; a shared one
+ * is computed twice, with the same result). The other markers are refreshed by
+ * mbs_update_elements after every step and by every mbs_evaluate. */
+static void force_marker_kinematics(const mbs_model *m, mbs_data *d)
+{
+    for (int k = 0; k < m->n_springs; k++) {
+        marker_state(m, d, m->spring_marker[2 * k], 0);
+        marker_state(m, d, m->spring_marker[2 * k + 1], 0);
     }
+    for (int k = 0; k < m->n_actuators; k++) {
+        marker_state(m, d, m->actuator_marker[2 * k], 0);
+        marker_state(m, d, m->actuator_marker[2 * k + 1], 0);
+    }
+    for (int k = 0; k < m->n_loads; k++) marker_state(m, d, m->load_marker[k], 0);
 }
 
 /* Length, unit vector from 'from' to 'to', and rate of a two-marker element. */
@@ -492,7 +514,7 @@ static int articulated_forward_dynamics(const mbs_model *m, mbs_data *d, const d
     static const double zero6[6] = {0, 0, 0, 0, 0, 0};
     int nb = m->n_bodies;
     kinematics_base_to_tip(m, d, z, zd);
-    marker_kinematics(m, d);
+    force_marker_kinematics(m, d);
     body_mass_and_forces(m, d, z, zd, force, 1);
     double *IA = d->Msum, *pA = d->Psum;
     memcpy(IA, d->Mbar, 36 * nb * sizeof(double));
