@@ -1,0 +1,347 @@
+"""The speed benchmark of the crane co-simulation, side by side with Exudyn (issue 9).
+
+One command, everything in this process back to back (the whole-process runs as child
+processes), each case repeated, medians with min–max:
+
+1. In-process solve of the jib crane, 10 s at a 1 ms macro step, the default valve step
+   (10 V on the lift valve at 1 s): the co-simulation with the compiled loop and with
+   the Python reference loop, our FMU with a constant-bulk-modulus oil (oil.model = 0,
+   the kind of oil Exudyn's actuator models), the monolithic RK4, and the same crane
+   in Exudyn (scripts/exudyn_crane.py: its bodies, joints and cylinder pins from
+   models/jib_crane.toml, two HydraulicActuatorSimple, generalized-α at 1 ms).
+2. The split of our compiled macro step: the FMU's exchange and doStep, and the
+   mechanics' RK4 step, each replayed alone in a C loop along the run's own trajectory
+   (the inputs and forces it recorded); the master's overhead is the rest.
+3. Whole-process times: `cosim run --no-plots`, `cosim run` (with its plots) and
+   `python scripts/exudyn_crane.py`.
+4. Accuracy, so speed is compared at stated accuracy: each of our runs against the
+   monolithic solve_ivp Radau reference of the same equations (rtol 1e-9; the
+   constant-β run against a constant-β reference), on the 2 s window of
+   `cosim compare-coupling` (the valve step at 1 s, the whole response): the max
+   pressure error in bar and the max joint-angle error. Exudyn's hydraulics differ in
+   detail, so its difference to our constant-β run is a model difference, reported
+   as such, not an error.
+
+Writes JSON (default scripts/results/bench.json, with the machine record) and a
+Markdown table (stdout and scripts/results/bench.md); README's speed table comes
+from it. The machine is shared on CI and laptops: read the medians, compare the
+ratios within one run, never across runs.
+
+    python scripts/bench.py                 # everything, 5 repeats
+    python scripts/bench.py --repeat 3 --no-exudyn
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bench_common import RESULTS, ROOT, machine  # noqa: E402  (this folder)
+
+DURATION, H = 10.0, 1e-3
+CONSTANT_BETA = {"oil.model": 0}   # constant oil.bulkModulus: the oil of Exudyn's actuator
+ACCURACY_WINDOW = 2.0              # s, compare-coupling's window: the valve step at 1 s
+
+
+def stats(values: list[float]) -> dict:
+    return {"median": statistics.median(values), "min": min(values), "max": max(values), "n": len(values)}
+
+
+def step_input():
+    from cosim.inputs import step_input
+    return step_input("lift.u", 10.0, 1.0)
+
+
+# --------------------------------------------------------------------------- 1. solves
+def cosim_solve(loop: str, parameters=None, duration=DURATION):
+    import cosim
+    r = cosim.run_cosim(inputs=step_input(), duration=duration, macro_step=H, progress=False,
+                        parameters=parameters, loop=loop)
+    return r.summary["wall_time_s"], r
+
+
+def monolithic_solve(duration=DURATION, step=H):
+    from cosim.monolithic import run_monolithic
+    r = run_monolithic(inputs=step_input(), duration=duration, step=step, method="rk4", plots=False, progress=False)
+    return r.summary["wall_time_s"], r
+
+
+def exudyn_solve(duration=DURATION, bulk_modulus=None):
+    import exudyn_crane
+    r = exudyn_crane.build_and_run(duration=duration, step=H, bulk_modulus=bulk_modulus, record=True)
+    return r["solve_s"], r
+
+
+# --------------------------------------------------------------------------- 2. the split
+_PARTS_C = r"""
+#include <stddef.h>
+#include <time.h>
+typedef int (*array_fn)(void *, const unsigned int *, size_t, double *);
+typedef int (*do_step_fn)(void *, double, double, int);
+typedef int (*mbs_step_fn)(const void *, const void *, void *, double);
+
+static double now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+/* n macro steps of the FMU alone: inputs row k in, doStep, outputs out */
+double replay_fmu(void *c, array_fn set_real, do_step_fn do_step, array_fn get_real,
+                  const unsigned int *in_vr, size_t n_in, const double *inputs, double *buffer,
+                  const unsigned int *out_vr, size_t n_out, double *outputs, double t0, double h, long n) {
+    const double start = now();
+    for (long k = 0; k < n; k++) {
+        for (size_t i = 0; i < n_in; i++) buffer[i] = inputs[k * n_in + i];
+        if (set_real(c, in_vr, n_in, buffer) > 1 || do_step(c, t0 + h * (double)k, h, 0) > 1
+            || get_real(c, out_vr, n_out, outputs) > 1) return -1.0;
+    }
+    return now() - start;
+}
+
+/* n RK4 steps of the mechanics alone, the drive forces of row k held over step k */
+double replay_mechanics(const void *m, const void *s, void *d, mbs_step_fn step, double *drive_force,
+                        const long *index, int n_act, const double *forces, double h, long n) {
+    const double start = now();
+    for (long k = 0; k < n; k++) {
+        for (int j = 0; j < n_act; j++) drive_force[index[j]] = forces[k * n_act + j];
+        if (step(m, s, d, h)) return -1.0;
+    }
+    return now() - start;
+}
+"""
+
+
+def _parts_library():
+    import cffi
+    ffi = cffi.FFI()
+    ffi.cdef("""
+        double replay_fmu(void *, void *, void *, void *, const unsigned int *, size_t, const double *, double *,
+                          const unsigned int *, size_t, double *, double, double, long);
+        double replay_mechanics(const void *, const void *, void *, void *, double *, const long *, int,
+                                const double *, double, long);""")
+    ffi.set_source("_bench_parts", _PARTS_C)
+    folder = Path(tempfile.mkdtemp(prefix="hydrocosim-bench-"))
+    lib = ffi.compile(tmpdir=str(folder), verbose=False)
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("_bench_parts", lib)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def split(result, repeat: int) -> dict:
+    """The FMU's and the mechanics' share of the compiled macro step, each replayed alone along
+    the recorded run: the FMU gets each step's recorded inputs (stroke, the secant rate the
+    master sent, commands), the mechanics each step's recorded forces."""
+    from cosim.api import load_machine, resolve_fmu
+    from cosim.compiled import multibody_handles
+    from cosim.master import CoSimulation
+    from cosim.slave import FmuSlave
+
+    parts = _parts_library()
+    ffi, lib = parts.ffi, parts.lib
+    model, binding, _ = load_machine(None)
+    fmu = resolve_fmu(binding, None, None, None)
+    acts = [a.actuator for a in binding.actuators]
+    x = np.column_stack([result[f"{a}.stroke"] for a in acts])
+    F = np.column_stack([result[f"{a}.force"] for a in acts])
+    cmd = np.column_stack([result[c] for c in binding.command_names])
+    n = x.shape[0] - 1
+    secant = (x[1:] - x[:-1]) / H
+    inputs = np.ascontiguousarray(np.hstack([x[:-1], secant, cmd[:-1]]))
+    # the mechanics' force over step k: what the default scheme applied is the extrapolant
+    # 1.5 F_k − 0.5 F_k−1; its cost does not depend on the value, so F_k is replayed
+    forces = np.ascontiguousarray(F[:-1])
+    out = {"fmu_us": [], "mechanics_us": []}
+    with FmuSlave(fmu) as slave:
+        cs = CoSimulation(model, binding, slave)
+        for i in range(repeat):
+            if i:
+                slave.reset()
+            cs.start()
+            h = slave.c_handles()
+            p = lambda a, t="double *": ffi.cast(t, ffi.from_buffer(a))  # noqa: E731
+            buffer = np.empty(inputs.shape[1])
+            outputs = np.empty(h["n_out"])
+            wall = lib.replay_fmu(ffi.cast("void *", h["component"]), ffi.cast("void *", h["set_real"]),
+                                  ffi.cast("void *", h["do_step"]), ffi.cast("void *", h["get_real"]),
+                                  ffi.cast("unsigned int *", h["in_vr"]), inputs.shape[1], p(inputs), p(buffer),
+                                  ffi.cast("unsigned int *", h["out_vr"]), h["n_out"], p(outputs), 0.0, H, n)
+            out["fmu_us"].append(1e6 * wall / n)
+            cs.sim.set_state(model.initial_z)
+            mb = multibody_handles(cs.sim)
+            index = np.ascontiguousarray(cs.actuator_index, dtype=np.dtype(f"i{ffi.sizeof('long')}"))
+            wall = lib.replay_mechanics(ffi.cast("void *", mb["model"]), ffi.cast("void *", mb["settings"]),
+                                        ffi.cast("void *", mb["data"]), ffi.cast("void *", mb["step_rk4"]),
+                                        p(cs.sim.drive_forces), p(index, "long *"), len(acts), p(forces), H, n)
+            out["mechanics_us"].append(1e6 * wall / n)
+    return {k: stats(v) for k, v in out.items()}
+
+
+# --------------------------------------------------------------------------- 3. whole processes
+def whole_process(cmd: list[str], repeat: int, cwd: Path) -> dict:
+    walls = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+        walls.append(time.perf_counter() - t0)
+        if proc.returncode != 0:
+            return {"error": (proc.stderr or proc.stdout).strip()[-400:]}
+    return stats(walls)
+
+
+# --------------------------------------------------------------------------- 4. accuracy
+def accuracy() -> dict:
+    """Max pressure (bar) and angle (deg) errors against the Radau reference on the 2 s window."""
+    import cosim
+    from cosim.api import load_machine
+    from cosim.monolithic import run_monolithic
+
+    _, binding, _ = load_machine(None)
+    pressures = [p for a in binding.actuators for p in a.pressures]
+    angles = ["lift_joint", "tilt_joint"]
+
+    def errors(r, ref):
+        idx = np.rint((r.time - ref.time[0]) / H).astype(int)
+        ep = max(float(np.max(np.abs(r[p] - ref[p][idx]))) for p in pressures)
+        ea = max(float(np.max(np.abs(r[a] - ref[a][idx]))) for a in angles)
+        return {"pressure_bar": ep / 1e5, "angle_deg": math.degrees(ea)}
+
+    common = dict(inputs=step_input(), duration=ACCURACY_WINDOW, progress=False)
+    ref = run_monolithic(method="reference", step=H, plots=False, **common)
+    ref_beta = run_monolithic(method="reference", step=H, plots=False, hydraulics_values=CONSTANT_BETA, **common)
+    out = {}
+    for loop in ("compiled", "python"):
+        out[f"cosim ({loop} loop)"] = errors(cosim.run_cosim(macro_step=H, loop=loop, **common), ref)
+    out["cosim, constant-β oil"] = errors(cosim.run_cosim(macro_step=H, parameters=CONSTANT_BETA, **common),
+                                          ref_beta)
+    out["monolithic RK4"] = errors(run_monolithic(step=H, method="rk4", plots=False, **common), ref)
+    return out
+
+
+# --------------------------------------------------------------------------- report
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeat", type=int, default=5, help="repetitions of every case (default 5)")
+    ap.add_argument("--no-exudyn", action="store_true", help="leave out the Exudyn peer")
+    ap.add_argument("--json", default=str(RESULTS / "bench.json"))
+    ap.add_argument("--markdown", default=str(RESULTS / "bench.md"))
+    args = ap.parse_args(argv)
+    if args.repeat < 1:
+        print("bench: --repeat must be ≥ 1", file=sys.stderr)
+        return 2
+    exudyn = not args.no_exudyn
+    if exudyn:
+        try:
+            import exudyn as _  # noqa: F401
+        except ImportError:
+            print("bench: exudyn is not installed (pip install exudyn); running without it", file=sys.stderr)
+            exudyn = False
+    n = int(round(DURATION / H))
+    info = machine()
+    solves, runs = {}, {}
+    cases = [("cosim, compiled loop", lambda: cosim_solve("compiled")),
+             ("cosim, Python loop", lambda: cosim_solve("python")),
+             ("cosim, compiled loop, constant-β oil", lambda: cosim_solve("compiled", CONSTANT_BETA)),
+             ("monolithic RK4 (h = 1 ms)", monolithic_solve)]
+    if exudyn:
+        cases.append(("Exudyn (2 × HydraulicActuatorSimple, generalized-α)", exudyn_solve))
+    for label, fn in cases:
+        fn()   # warm: compiled caches, imports, the FMU build
+    for _ in range(args.repeat):   # interleaved: a slow phase of the machine hits every case alike
+        for label, fn in cases:
+            wall, r = fn()
+            solves.setdefault(label, []).append(wall)
+            runs[label] = r
+    solves = {k: stats(v) for k, v in solves.items()}
+    parts = split(runs["cosim, compiled loop"], args.repeat)
+    total = solves["cosim, compiled loop"]["median"] * 1e6 / n
+    parts["overhead_us"] = {"median": total - parts["fmu_us"]["median"] - parts["mechanics_us"]["median"]}
+
+    env = dict(os.environ)
+    with tempfile.TemporaryDirectory() as tmp:
+        procs = {"cosim run --no-plots": [sys.executable, "-m", "cosim", "run", "--no-plots", "--no-progress",
+                                          "-o", str(Path(tmp) / "a")],
+                 "cosim run (with plots)": [sys.executable, "-m", "cosim", "run", "--no-progress",
+                                            "-o", str(Path(tmp) / "b")]}
+        if exudyn:
+            procs["python scripts/exudyn_crane.py"] = [sys.executable, str(ROOT / "scripts" / "exudyn_crane.py")]
+        whole = {}
+        for label, cmd in procs.items():
+            if label.startswith("cosim"):
+                # each run needs a new output folder: the first one refuses a used folder
+                walls = []
+                for i in range(args.repeat):
+                    out = Path(tmp) / f"{label.split()[-1]}-{i}"
+                    t0 = time.perf_counter()
+                    proc = subprocess.run(cmd[:-1] + [str(out)], capture_output=True, text=True, env=env)
+                    walls.append(time.perf_counter() - t0)
+                    if proc.returncode != 0:
+                        walls = None
+                        whole[label] = {"error": proc.stderr.strip()[-400:]}
+                        break
+                if walls:
+                    whole[label] = stats(walls)
+            else:
+                whole[label] = whole_process(cmd, args.repeat, ROOT)
+    acc = accuracy()
+
+    def row(label, s):
+        return (f"| {label} | {s['median']:.3f} | {s['min']:.3f} – {s['max']:.3f} | "
+                f"{1e6 * s['median'] / n:.2f} | {DURATION / s['median']:.0f}× |")
+
+    lines = [f"Jib crane, {DURATION:g} s at a {H * 1e3:g} ms step, 10 V lift-valve step at 1 s; "
+             f"{args.repeat} repeats, medians (min – max). Machine: {info['cpu']}, {info['cores']} cores, "
+             f"Python {info['python']}" + (f", Exudyn {info['exudyn']}" if 'exudyn' in info else "") + ".", "",
+             "| solve (in process) | wall [s] | min – max [s] | µs / step | real time |", "|---|---|---|---|---|"]
+    for label, s in solves.items():
+        lines.append(row(label, s))
+    exu = next((k for k in solves if k.startswith("Exudyn")), None)
+    if exu:
+        ratio = solves["cosim, compiled loop"]["median"] / solves[exu]["median"]
+        lines += ["", f"Ratio of our compiled co-simulation to Exudyn's solve: **{ratio:.3f}×**."]
+    lines += ["", "| compiled macro step, split | µs |", "|---|---|",
+              f"| FMU: fmi2SetReal + fmi2DoStep + fmi2GetReal | {parts['fmu_us']['median']:.2f} |",
+              f"| mechanics: one RK4 step | {parts['mechanics_us']['median']:.2f} |",
+              f"| master (the rest) | {parts['overhead_us']['median']:.2f} |",
+              f"| total | {total:.2f} |",
+              "", "| whole process | wall [s] | min – max [s] |", "|---|---|---|"]
+    for label, s in whole.items():
+        lines.append(f"| `{label}` | {s['median']:.3f} | {s['min']:.3f} – {s['max']:.3f} |" if "median" in s
+                     else f"| `{label}` | failed: {s['error'][:80]} | |")
+    lines += ["", f"| accuracy against the Radau reference ({ACCURACY_WINDOW:g} s window) | max pressure error [bar] "
+              "| max angle error [deg] |", "|---|---|---|"]
+    for label, e in acc.items():
+        lines.append(f"| {label} | {e['pressure_bar']:.4f} | {e['angle_deg']:.2e} |")
+    if exu:
+        ours = runs["cosim, compiled loop, constant-β oil"]
+        theirs = runs[exu]
+        peak_ours = float(np.max(ours["lift.pA"]))
+        lines += ["", f"Model difference to Exudyn (not an error): peak lift p_A {peak_ours / 1e5:.2f} bar (ours, "
+                  f"constant β) vs {theirs['peak_lift_pA'] / 1e5:.2f} bar (Exudyn); final lift angle "
+                  f"{math.degrees(float(ours['lift_joint'][-1])):.3f}° vs "
+                  f"{math.degrees(theirs['final']['lift_joint']):.3f}°. {theirs.get('models', '')}"]
+    table = "\n".join(lines)
+    print(table)
+    result = {"machine": info, "duration_s": DURATION, "step_s": H, "repeat": args.repeat, "solves": solves,
+              "split_us": parts, "whole_process": whole, "accuracy": acc, "table": table}
+    for path, text in ((Path(args.json), json.dumps(result, indent=2, default=float) + "\n"),
+                       (Path(args.markdown), table + "\n")):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    print(f"\nwrote {args.json} and {args.markdown}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
