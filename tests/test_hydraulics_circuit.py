@@ -161,12 +161,11 @@ def test_lumped_and_singular_perturbation_agree_for_a_small_volume():
     bound = lumped.stiffest_eigenvalue()
     assert abs(lam) <= bound and abs(lam) > 0.1 * bound  # the C bound is an upper bound, not a wild one
     h_stable = 2.78 / bound
-    assert h_stable < 1e-4 / 10  # the lumped node needs a >10x smaller step than the default
-    with pytest.raises(HydraulicsError, match="solver.internalStep"):
-        lumped.do_step(0.0, H)  # the default 1e-4 s is refused: unstable for this node
-
-    lumped = rk4_scene(h_stable / 2, method=0, supply_volume=1e-6)
-    lm = run(lumped, t_end, record=names)
+    assert h_stable < 1e-4 / 10  # the lumped node needs a >10x smaller sub-step than the 1e-4 s cap
+    # the cap is not refused: the sub-step law (circuit.h) splits each step into
+    # ceil(H bound / (0.5 x 2.78)) equal sub-steps, so the run at the 1e-4 s cap is stable
+    lm = run(rk4_scene(1e-4, method=0, supply_volume=1e-6), t_end, record=names)
+    assert np.all(np.isfinite(lm))
     scale = np.ptp(sp[:, :4], axis=0).max()
     assert np.abs(lm[:, :4] - sp[:, :4]).max() < 1e-3 * scale
     assert np.abs(lm[:, 4] - sp[:, 4]).max() < 2e-3 * np.ptp(sp[:, 4]) + 100.0
@@ -383,15 +382,29 @@ def test_a_step_of_more_than_1e5_sub_steps_is_refused_not_left_running():
 
 def test_a_fast_spool_limits_the_internal_step_too():
     """Eq. 17, dU/dt = (U_cmd - U)/tau_v, is a mode with eigenvalue -1/tau_v: with
-    tau_v = 0.1 ms a 1 ms RK4 sub-step (h/tau = 10) would be unstable, so it is refused
-    naming lift.valveTimeConstant; within 2.78 tau_v the spool follows the closed form
-    U(t) = U_cmd (1 - exp(-t/tau_v)) (RK4 per-step error ~ (h/tau)^5/120)."""
-    tau = 1e-4
+    tau_v = 0.1 ms one 1 ms RK4 sub-step (h/tau = 10) would be unstable, so the sub-step
+    law takes n = ceil(h / (tau_v 0.5 x 2.78)) = 8 equal sub-steps although the cap is 1 ms.
+    The spool law is linear, so RK4's result is exactly U_cmd (1 - R(-h/(n tau_v))^n) with
+    R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24: it tells n = 8 from 7 or 9, and it is close to
+    the closed form U(t) = U_cmd (1 - exp(-t/tau_v)); within 2.78 tau_v sub-steps of a finer
+    cap follow that closed form (RK4 per-step error ~ (h/tau)^5/120)."""
+    tau, h, u_cmd = 1e-4, 1e-3, 0.5
     m = JibHydraulics()
     m.set_many({"lift.valveTimeConstant": tau, "solver.internalStep": 1e-3, "lift.u": 5.0})
     m.initialize()
-    with pytest.raises(HydraulicsError, match=r"solver\.internalStep <= 0\.000278 s .*lift\.valveTimeConstant"):
-        m.do_step(0.0, 1e-3)
+    assert m.stiffest_eigenvalue() == pytest.approx(1.0 / tau, rel=1e-12)  # the spool is the stiffest mode
+    n = math.ceil(h / (tau * 0.5 * 2.78))
+    assert n == 8
+
+    def rk4_spool(sub_steps):
+        z = -h / (sub_steps * tau)
+        return u_cmd * (1.0 - (1.0 + z + z * z / 2 + z ** 3 / 6 + z ** 4 / 24) ** sub_steps)
+
+    m.do_step(0.0, h)
+    spool = m.get("lift.spool")
+    assert spool == pytest.approx(rk4_spool(n), rel=1e-12)
+    assert abs(spool - rk4_spool(n - 1)) > 1e-6 and abs(spool - rk4_spool(n + 1)) > 1e-6
+    assert spool == pytest.approx(u_cmd * (1 - math.exp(-h / tau)), abs=1e-4 * u_cmd)
     m.set("solver.internalStep", 1e-5)
     m.initialize()
     for k, t in enumerate((1e-4, 2e-4, 3e-4)):
