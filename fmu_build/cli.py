@@ -35,8 +35,8 @@ Start values are checked against their ranges before compiling and, after compil
 initializing the FMU once, so values that are in range one by one but inconsistent together
 (lift.x beyond lift.stroke, pump.reliefPressure below pump.p, ...) are refused with the
 model's own reason. One co-simulation step of the default experiment is tried too: if the
-FMU refuses it (supply.method=0 without a solver.internalStep inside the lumped node's RK4
-limit), it is still built, for Model Exchange, with a warning giving the reason. The FMU is written atomically: on any error nothing is left in the
+FMU refuses it (a step needing more than 100000 RK4 sub-steps: supply.method=0 with a
+tiny supply.V), it is still built, for Model Exchange, with a warning giving the reason. The FMU is written atomically: on any error nothing is left in the
 output folder.
 Exit status: 0 success, 1 build or validation failure, 2 bad input.
 """
