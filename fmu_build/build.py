@@ -35,7 +35,7 @@ FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 GENERATED_SOURCES = ("model_table.c",)
 GENERATED_HEADERS = ("model_config.h",)
 PLATFORM = "linux64"  # FMI 2.0 binary folder for x86-64 Linux
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-static-libgcc",
+CFLAGS = ("-std=c99", "-O3", "-fno-math-errno", "-fPIC", "-shared", "-fvisibility=hidden", "-static-libgcc",
           "-Wall", "-Wextra", "-Wl,-z,defs")
 _INCLUDE = re.compile(r'^\s*#\s*include\s*"([^"]+)"', re.MULTILINE)
 
