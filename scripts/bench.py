@@ -212,10 +212,15 @@ def accuracy() -> dict:
     angles = ["lift_joint", "tilt_joint"]
 
     def errors(r, ref):
-        idx = np.rint((r.time - ref.time[0]) / H).astype(int)
-        ep = max(float(np.max(np.abs(r[p] - ref[p][idx]))) for p in pressures)
-        ea = max(float(np.max(np.abs(r[a] - ref[a][idx]))) for a in angles)
-        return {"pressure_bar": ep / 1e5, "angle_deg": math.degrees(ea)}
+        # over the rows both have (a reference that stopped early bounds the window, said so)
+        rows = np.nonzero(r.time <= ref.time[-1] + 1e-12)[0]
+        idx = np.rint((r.time[rows] - ref.time[0]) / H).astype(int)
+        ep = max(float(np.max(np.abs(r[p][rows] - ref[p][idx]))) for p in pressures)
+        ea = max(float(np.max(np.abs(r[a][rows] - ref[a][idx]))) for a in angles)
+        out = {"pressure_bar": ep / 1e5, "angle_deg": math.degrees(ea), "window_s": float(ref.time[-1])}
+        if ref.error is not None:
+            out["reference_stopped"] = str(ref.error)
+        return out
 
     common = dict(inputs=step_input(), duration=ACCURACY_WINDOW, progress=False)
     ref = run_monolithic(method="reference", step=H, plots=False, **common)
@@ -321,8 +326,14 @@ def main(argv=None) -> int:
                      else f"| `{label}` | failed: {s['error'][:80]} | |")
     lines += ["", f"| accuracy against the Radau reference ({ACCURACY_WINDOW:g} s window) | max pressure error [bar] "
               "| max angle error [deg] |", "|---|---|---|"]
+    notes = []
     for label, e in acc.items():
-        lines.append(f"| {label} | {e['pressure_bar']:.4f} | {e['angle_deg']:.2e} |")
+        mark = ""
+        if "reference_stopped" in e:
+            notes.append(f"¹ over 0 – {e['window_s']:.3g} s: the reference stopped there ({e['reference_stopped']}).")
+            mark = " ¹"
+        lines.append(f"| {label}{mark} | {e['pressure_bar']:.4f} | {e['angle_deg']:.2e} |")
+    lines += [""] + notes if notes else []
     if exu:
         ours = runs["cosim, compiled loop, constant-β oil"]
         theirs = runs[exu]
