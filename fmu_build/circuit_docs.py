@@ -24,7 +24,7 @@ TOP_TABLES = {
     "hose": ("table", "no", "hose-wall compliance"),
     "orifice": ("table", "no", "the laminar blend of every orifice law"),
     "tank": ("table", "no", "the tank pressure"),
-    "solver": ("table", "no", "the co-simulation RK4 sub-step"),
+    "solver": ("table", "no", "the co-simulation RK4 sub-step: its cap and its stability safety"),
     "nodes": ("array of tables", "yes, at least one", "hydraulic volumes (lines, galleries, chambers)"),
     "components": ("array of tables", "yes, at least one", "components of the library, their ports "
                    "connected to nodes or `tank`, and their values"),
@@ -326,9 +326,11 @@ def _nodes() -> list[str]:
            "component volumes (cylinder chambers `A x + V_dead`), C the compliances `dV/dp` the "
            "components add (accumulators), Q_k the flows into the node (a cylinder adds `-A dx/dt`), "
            "and beta the oil's effective bulk modulus `beta_e(p)` in series with the hose wall on the "
-           "line share when `hose.compliant`. A small lumped volume is a fast mode: the co-simulation "
-           "step refuses an `solver.internalStep` beyond RK4's stability limit, naming the node and "
-           "the allowed step.",
+           "line share when `hose.compliant`. A small lumped volume is a fast mode: its share of the "
+           "stiffness bound, `oil.bulkModulus` / V x the steepest flow slopes into the node, makes a "
+           "co-simulation doStep take more (shorter) RK4 sub-steps, at most `solver.stabilitySafety` x "
+           "2.78/|lambda| each, and a doStep needing more than 100000 is refused, naming the node and "
+           "the way out.",
            "- **singular perturbation** (`method = \"singular_perturbation\"`, 1; seed 000): the volume "
            "is taken to zero and the pressure is the root of `0 = sum_k Q_k(p)`. Neighbouring "
            "algebraic nodes (joined by a component) form one group solved together by Newton with "
@@ -381,8 +383,8 @@ def _component(t: ComponentType) -> list[str]:
         out += ["**Parameters**: none.", ""]
     if t.states:
         out += ["**States** (each with `der(<component>.<name>)`; set to its start at initialization, "
-                "clamped to its range after each RK4 sub-step; the rate bound bounds its eigenvalue in "
-                "the RK4 stability check of `solver.internalStep`):", ""]
+                "clamped to its range after each RK4 sub-step; the rate bound, a bound on its eigenvalue, "
+                "enters the stiffness bound that sets doStep's RK4 sub-steps, `solver.stabilitySafety`):", ""]
         out += table(("name", "unit", "start", "range", "rate bound", "causality", "description"),
                      [(f"`{q.name}`", unit_of(q), number(q.default or 0.0), range_of(q),
                        code(q.rate_bound), q.causality, description_of(q)) for q in t.states])
