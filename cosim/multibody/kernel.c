@@ -306,11 +306,17 @@ static void joint_drives(const mbs_model *m, mbs_data *d, const double *z, const
 
 /* Body mass matrix Mbar = [[m I, -m g~], [m g~, J_G - m g~ g~]] and forces
  * Qbar = [f - m w x g_dot; g x (f - m w x g_dot) - w x J_G w] (notes/multibody.md),
- * then the force elements, loads, actuators and joint drives. */
+ * then the force elements, loads, actuators and joint drives. A body flagged in
+ * `welded` (fixed to the ground through fixed joints only: no coordinate moves it) gets
+ * neither: its inertia and forces go to the ground and no recursion reads them. */
 static void body_mass_and_forces(const mbs_model *m, mbs_data *d, const double *z, const double *zd,
-                                 const double *force, int with_force)
+                                 const double *force, int with_force, const unsigned char *welded)
 {
     for (int k = 0; k < m->n_bodies; k++) {
+        if (welded && welded[k]) {
+            memset(d->Qbar + 6 * k, 0, 6 * sizeof(double));   /* the element forces add into it */
+            continue;
+        }
         const double *rot = d->rot + 9 * k, *J0 = m->inertia + 9 * k, *g = d->g + 3 * k;
         double mass = m->mass[k], RJ[9], J[9];
         /* J_G = rot J0 rot^T */
@@ -493,7 +499,7 @@ int mbs_evaluate(const mbs_model *m, mbs_data *d, const double *z, const double 
     int with_mass = (flags & MBS_EVAL_MASS) != 0, with_force = (flags & MBS_EVAL_FORCE) != 0;
     kinematics_base_to_tip(m, d, z, zd);
     marker_kinematics(m, d);
-    body_mass_and_forces(m, d, z, zd, force, with_force);
+    body_mass_and_forces(m, d, z, zd, force, with_force, NULL);
     composite_tip_to_base(m, d, with_mass, with_force);
     assemble_joint_space(m, d, with_mass, with_force);
     if ((flags & MBS_EVAL_CONSTRAINTS) && m->n_cut_rows > 0) cut_constraints(m, d);
@@ -513,13 +519,17 @@ static int articulated_forward_dynamics(const mbs_model *m, mbs_data *d, const d
 {
     static const double zero6[6] = {0, 0, 0, 0, 0, 0};
     int nb = m->n_bodies;
+    unsigned char welded[nb > 0 ? nb : 1];   /* fixed to the ground: outside the recursion (topological order) */
+    for (int k = 0; k < nb; k++)
+        welded[k] = m->dof_of_body[k] < 0 && (m->parent[k] < 0 || welded[m->parent[k]]);
     kinematics_base_to_tip(m, d, z, zd);
     force_marker_kinematics(m, d);
-    body_mass_and_forces(m, d, z, zd, force, 1);
+    body_mass_and_forces(m, d, z, zd, force, 1, welded);
     double *IA = d->Msum, *pA = d->Psum;
     memcpy(IA, d->Mbar, 36 * nb * sizeof(double));
     for (int r = 0; r < 6 * nb; r++) pA[r] = -d->Qbar[r];
     for (int k = nb - 1; k >= 0; k--) {
+        if (welded[k]) continue;
         int i = m->parent[k], dof = m->dof_of_body[k];
         double *I = IA + 36 * k, *p = pA + 6 * k, dk[6];
         const double *Zd0_i = i >= 0 ? d->Zd0 + 6 * i : zero6;
