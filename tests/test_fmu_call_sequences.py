@@ -21,7 +21,7 @@ def test_random_call_sequences_never_crash_or_return_non_finite_values(jib_fmu, 
 import json, sys
 sys.path.insert(0, {str(TESTS)!r})
 from fmu_support import random_call_sequence
-print(json.dumps(random_call_sequence({str(jib_fmu)!r}, {kind!r}, {seed}, 1500)))
+print(json.dumps(random_call_sequence({str(jib_fmu)!r}, {kind!r}, {seed}, 3000)))
 """
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, f"the process died (exit {result.returncode}): {result.stderr[-2000:]}"
