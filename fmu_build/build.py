@@ -237,12 +237,12 @@ def check_initialization(root: Path, identifier: str, guid: str, step: float = 1
     co-simulation step of ``step`` (the default experiment's).
 
     The per-variable ranges are checked from the table before compiling; the
-    cross-checks (lift.x within lift.stroke, pump.reliefPressure >= pump.p, an
-    internal step within the RK4 stability limit, ...) live once, in the model's C
-    code. Running it here turns an FMU that could never initialize into a
-    TableError with the model's own reason. One that initializes but refuses the
-    step (e.g. a lumped supply node with the default internal step) is still a
-    valid Model Exchange FMU: that gives a StepWarning with the reason.
+    cross-checks (lift.x within lift.stroke, pump.reliefPressure >= pump.p, ...) live
+    once, in the model's C code. Running it here turns an FMU that could never
+    initialize into a TableError with the model's own reason. One that initializes but
+    refuses the step (e.g. a lumped node so small that one step would need more than
+    the bounded number of RK4 sub-steps) is still a valid Model Exchange FMU: that
+    gives a StepWarning with the reason.
     """
     from fmpy.fmi2 import FMU2Slave
 
