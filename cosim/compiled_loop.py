@@ -48,7 +48,8 @@ def available(cosim, strategy) -> bool:
 
 
 class CompiledLoop:
-    def __init__(self, cosim, state, strategy, block: np.ndarray, block_k: np.ndarray, offsets: dict):
+    def __init__(self, cosim, state, strategy, block: np.ndarray, block_k: np.ndarray, offsets: dict,
+                 timing: bool = False):
         ffi, lib = _load()
         self.ffi, self.lib = ffi, lib
         self.cosim, self.state = cosim, state
@@ -104,6 +105,7 @@ class CompiledLoop:
         L.n_columns = block.shape[1]
         L.o_z, L.o_zd, L.o_x, L.o_v, L.o_F = (offsets[k] for k in ("z", "zd", "x", "v", "F"))
         L.n_row_outputs = offsets["n_outputs"]
+        L.timing = int(timing)
         self.L = L
         self.max_rows = block.shape[0]
         self._n_rows = ffi.new("long *")

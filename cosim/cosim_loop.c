@@ -2,8 +2,10 @@
  * Python steps in cosim/schemes.py, operation for operation in the same order, so the
  * two agree to the last bit on the same machine (tests/test_cosim_compiled_loop.py).
  * Nothing physical is written here: the FMU and the kernel compute everything. */
+#define _POSIX_C_SOURCE 199309L   /* clock_gettime */
 #include <math.h>
 #include <string.h>
+#include <time.h>
 
 #include "cosim_loop.h"
 #include "multibody/kernel.h"
@@ -11,10 +13,18 @@
 #define FMI2_WARNING 1
 #define MAX_ACT 64
 
+static double now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
 /* An FMU call's status above fmi2Warning stops the loop (the master's rule). */
 #define FMU_CALL(call_id, expr)                                     \
     do {                                                            \
+        const double t0_ = L->timing ? now() : 0.0;                 \
         const int status_ = (expr);                                 \
+        if (L->timing) L->fmu_seconds += now() - t0_;               \
         if (status_ > FMI2_WARNING) {                               \
             L->failed_call = (call_id);                             \
             L->fmu_status = status_;                                \
@@ -25,7 +35,9 @@
 
 #define MECHANICS_STEP()                                                       \
     do {                                                                       \
+        const double t0_ = L->timing ? now() : 0.0;                            \
         const int code_ = L->step_rk4(L->mb_model, L->mb_settings, d, H);      \
+        if (L->timing) L->mechanics_seconds += now() - t0_;                    \
         if (code_) {                                                           \
             L->mechanics_code = code_;                                         \
             L->failed_time = t;                                                \

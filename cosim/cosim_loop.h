@@ -95,6 +95,10 @@ typedef struct {
     double *rows;                   /* [max_rows x n_columns] */
     long *row_step;                 /* [max_rows] macro-step index of each row */
     int n_columns, o_z, o_zd, o_x, o_v, o_F, n_row_outputs;
+    /* with timing != 0 the loop adds the wall time of its FMU calls and of its mechanics
+     * steps to these (s; the benchmark's split of a macro step) */
+    int timing;
+    double fmu_seconds, mechanics_seconds;
     /* what stopped the last call */
     int failed_call, fmu_status, mechanics_code;
     double failed_time;

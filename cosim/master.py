@@ -242,7 +242,7 @@ class CoSimulation:
             writer: ResultsWriter | None = None, progress: Progress | None = None,
             block_steps: int = 1000, keep_in_memory: bool = True, record_every: int = 1,
             snapshot_times: tuple[float, ...] = (), memory_rows: int | None = None,
-            on_loop_end=None, loop: str = "auto") -> RunResult:
+            on_loop_end=None, loop: str = "auto", timing: bool = False) -> RunResult:
         """Run for ``duration`` s at macro step H. Every recorded row goes to ``writer``;
         in memory (the RunResult) stay all rows, or with ``memory_rows`` at most that many
         (every n-th: cosim.results.RowKeeper; the summary's peaks stay exact). The times
@@ -250,7 +250,9 @@ class CoSimulation:
         ``on_loop_end()`` is called as soon as the step loop ends (however it ends): from then
         on a Ctrl-C should wait for the results to be written (cosim.results.deferred_interrupt).
         ``loop``: "auto" (the compiled loop where the scheme has one, else Python), "compiled"
-        (refused where it does not apply) or "python" (the reference steps)."""
+        (refused where it does not apply) or "python" (the reference steps). ``timing``: the
+        compiled loop also clocks its FMU calls and mechanics steps; the summary then gives
+        their µs per macro step (``split_us``: the benchmark's split)."""
         H = float(macro_step)
         duration = float(duration)
         self._last_row_time = None  # time of the last row flushed (an interrupted run ends there)
@@ -341,7 +343,7 @@ class CoSimulation:
             if compiled_loop.available(self, strategy):
                 compiled = compiled_loop.CompiledLoop(
                     self, state, strategy, block, block_k,
-                    {"z": o_z, "zd": o_zd, "x": o_x, "v": o_v, "F": o_F, "n_outputs": o_c - o_F})
+                    {"z": o_z, "zd": o_zd, "x": o_x, "v": o_v, "F": o_F, "n_outputs": o_c - o_F}, timing=timing)
             elif loop == "compiled":
                 raise CosimError(f"scheme {scheme.name} has no compiled loop for this simulator and FMU; "
                                  f"use loop='python' or 'auto'")
@@ -433,6 +435,9 @@ class CoSimulation:
         summary = self.summarize(cols, data, simulated, wall, k_done, H, scheme.name, commands, error,
                                  extremes=(kept.maxima, kept.minima) if kept is not None and kept.rows_seen else None)
         summary["loop"] = self.loop_used
+        if timing and compiled is not None and k_done:
+            summary["split_us"] = {"fmu": 1e6 * compiled.L.fmu_seconds / k_done,
+                                   "mechanics": 1e6 * compiled.L.mechanics_seconds / k_done}
         if kept is not None:
             summary["rows_recorded"] = kept.rows_seen
             summary["rows_in_memory"] = int(data.shape[0])

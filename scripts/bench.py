@@ -10,8 +10,8 @@ processes), each case repeated, medians with min–max:
    in Exudyn (scripts/exudyn_crane.py: its bodies, joints and cylinder pins from
    models/jib_crane.toml, two HydraulicActuatorSimple, generalized-α at 1 ms).
 2. The split of our compiled macro step: the FMU's exchange and doStep, and the
-   mechanics' RK4 step, each replayed alone in a C loop along the run's own trajectory
-   (the inputs and forces it recorded); the master's overhead is the rest.
+   mechanics' RK4 step, clocked inside the compiled loop (CoSimulation.run(timing=True));
+   the master's share is the rest of that run's wall time.
 3. Whole-process times: `cosim run --no-plots`, `cosim run` (with its plots) and
    `python scripts/exudyn_crane.py`.
 4. Accuracy, so speed is compared at stated accuracy: each of our runs against the
@@ -82,109 +82,29 @@ def exudyn_solve(duration=DURATION, bulk_modulus=None):
 
 
 # --------------------------------------------------------------------------- 2. the split
-_PARTS_C = r"""
-#include <stddef.h>
-#include <time.h>
-typedef int (*array_fn)(void *, const unsigned int *, size_t, double *);
-typedef int (*do_step_fn)(void *, double, double, int);
-typedef int (*mbs_step_fn)(const void *, const void *, void *, double);
-
-static double now(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}
-
-/* n macro steps of the FMU alone: inputs row k in, doStep, outputs out */
-double replay_fmu(void *c, array_fn set_real, do_step_fn do_step, array_fn get_real,
-                  const unsigned int *in_vr, size_t n_in, const double *inputs, double *buffer,
-                  const unsigned int *out_vr, size_t n_out, double *outputs, double t0, double h, long n) {
-    const double start = now();
-    for (long k = 0; k < n; k++) {
-        for (size_t i = 0; i < n_in; i++) buffer[i] = inputs[k * n_in + i];
-        if (set_real(c, in_vr, n_in, buffer) > 1 || do_step(c, t0 + h * (double)k, h, 0) > 1
-            || get_real(c, out_vr, n_out, outputs) > 1) return -1.0;
-    }
-    return now() - start;
-}
-
-/* n RK4 steps of the mechanics alone, the drive forces of row k held over step k */
-double replay_mechanics(const void *m, const void *s, void *d, mbs_step_fn step, double *drive_force,
-                        const long *index, int n_act, const double *forces, double h, long n) {
-    const double start = now();
-    for (long k = 0; k < n; k++) {
-        for (int j = 0; j < n_act; j++) drive_force[index[j]] = forces[k * n_act + j];
-        if (step(m, s, d, h)) return -1.0;
-    }
-    return now() - start;
-}
-"""
-
-
-def _parts_library():
-    import cffi
-    ffi = cffi.FFI()
-    ffi.cdef("""
-        double replay_fmu(void *, void *, void *, void *, const unsigned int *, size_t, const double *, double *,
-                          const unsigned int *, size_t, double *, double, double, long);
-        double replay_mechanics(const void *, const void *, void *, void *, double *, const long *, int,
-                                const double *, double, long);""")
-    ffi.set_source("_bench_parts", _PARTS_C)
-    folder = Path(tempfile.mkdtemp(prefix="hydrocosim-bench-"))
-    lib = ffi.compile(tmpdir=str(folder), verbose=False)
-    import importlib.util
-    spec = importlib.util.spec_from_file_location("_bench_parts", lib)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def split(result, repeat: int) -> dict:
-    """The FMU's and the mechanics' share of the compiled macro step, each replayed alone along
-    the recorded run: the FMU gets each step's recorded inputs (stroke, the secant rate the
-    master sent, commands), the mechanics each step's recorded forces."""
-    from cosim.api import load_machine, resolve_fmu
-    from cosim.compiled import multibody_handles
+def split(repeat: int) -> dict:
+    """The FMU's and the mechanics' share of the compiled macro step, clocked inside the
+    compiled loop itself (CoSimulation.run(timing=True): around every FMI call and every
+    mechanics step); the master's share is the rest of that run's wall time."""
+    from cosim.api import as_commands, load_machine, resolve_fmu
     from cosim.master import CoSimulation
     from cosim.slave import FmuSlave
 
-    parts = _parts_library()
-    ffi, lib = parts.ffi, parts.lib
     model, binding, _ = load_machine(None)
-    fmu = resolve_fmu(binding, None, None, None)
-    acts = [a.actuator for a in binding.actuators]
-    x = np.column_stack([result[f"{a}.stroke"] for a in acts])
-    F = np.column_stack([result[f"{a}.force"] for a in acts])
-    cmd = np.column_stack([result[c] for c in binding.command_names])
-    n = x.shape[0] - 1
-    secant = (x[1:] - x[:-1]) / H
-    inputs = np.ascontiguousarray(np.hstack([x[:-1], secant, cmd[:-1]]))
-    # the mechanics' force over step k: what the default scheme applied is the extrapolant
-    # 1.5 F_k − 0.5 F_k−1; its cost does not depend on the value, so F_k is replayed
-    forces = np.ascontiguousarray(F[:-1])
-    out = {"fmu_us": [], "mechanics_us": []}
-    with FmuSlave(fmu) as slave:
+    commands = as_commands(step_input(), binding)
+    out = {"fmu_us": [], "mechanics_us": [], "master_us": [], "total_us": []}
+    with FmuSlave(resolve_fmu(binding, None, None, None)) as slave:
         cs = CoSimulation(model, binding, slave)
         for i in range(repeat):
             if i:
                 slave.reset()
             cs.start()
-            h = slave.c_handles()
-            p = lambda a, t="double *": ffi.cast(t, ffi.from_buffer(a))  # noqa: E731
-            buffer = np.empty(inputs.shape[1])
-            outputs = np.empty(h["n_out"])
-            wall = lib.replay_fmu(ffi.cast("void *", h["component"]), ffi.cast("void *", h["set_real"]),
-                                  ffi.cast("void *", h["do_step"]), ffi.cast("void *", h["get_real"]),
-                                  ffi.cast("unsigned int *", h["in_vr"]), inputs.shape[1], p(inputs), p(buffer),
-                                  ffi.cast("unsigned int *", h["out_vr"]), h["n_out"], p(outputs), 0.0, H, n)
-            out["fmu_us"].append(1e6 * wall / n)
-            cs.sim.set_state(model.initial_z)
-            mb = multibody_handles(cs.sim)
-            index = np.ascontiguousarray(cs.actuator_index, dtype=np.dtype(f"i{ffi.sizeof('long')}"))
-            wall = lib.replay_mechanics(ffi.cast("void *", mb["model"]), ffi.cast("void *", mb["settings"]),
-                                        ffi.cast("void *", mb["data"]), ffi.cast("void *", mb["step_rk4"]),
-                                        p(cs.sim.drive_forces), p(index, "long *"), len(acts), p(forces), H, n)
-            out["mechanics_us"].append(1e6 * wall / n)
+            r = cs.run(commands, DURATION, H, loop="compiled", timing=True)
+            total, parts = r.summary["us_per_macro_step"], r.summary["split_us"]
+            out["fmu_us"].append(parts["fmu"])
+            out["mechanics_us"].append(parts["mechanics"])
+            out["master_us"].append(total - parts["fmu"] - parts["mechanics"])
+            out["total_us"].append(total)
     return {k: stats(v) for k, v in out.items()}
 
 
@@ -269,9 +189,7 @@ def main(argv=None) -> int:
             solves.setdefault(label, []).append(wall)
             runs[label] = r
     solves = {k: stats(v) for k, v in solves.items()}
-    parts = split(runs["cosim, compiled loop"], args.repeat)
-    total = solves["cosim, compiled loop"]["median"] * 1e6 / n
-    parts["overhead_us"] = {"median": total - parts["fmu_us"]["median"] - parts["mechanics_us"]["median"]}
+    parts = split(args.repeat)
 
     env = dict(os.environ)
     with tempfile.TemporaryDirectory() as tmp:
@@ -315,11 +233,14 @@ def main(argv=None) -> int:
     if exu:
         ratio = solves["cosim, compiled loop"]["median"] / solves[exu]["median"]
         lines += ["", f"Ratio of our compiled co-simulation to Exudyn's solve: **{ratio:.3f}×**."]
-    lines += ["", "| compiled macro step, split | µs |", "|---|---|",
-              f"| FMU: fmi2SetReal + fmi2DoStep + fmi2GetReal | {parts['fmu_us']['median']:.2f} |",
-              f"| mechanics: one RK4 step | {parts['mechanics_us']['median']:.2f} |",
-              f"| master (the rest) | {parts['overhead_us']['median']:.2f} |",
-              f"| total | {total:.2f} |",
+    lines += ["", "| compiled macro step, split (clocked inside the loop) | µs | min – max |", "|---|---|---|"]
+    for key, label in (("fmu_us", "FMU: fmi2SetReal (+ input derivatives) + fmi2DoStep + fmi2GetReal"),
+                       ("mechanics_us", "mechanics: one RK4 step of the kernel"),
+                       ("master_us", "master: the rest (force rule, rows, checks, CSV-free record)"),
+                       ("total_us", "total (this run, with the clock calls)")):
+        p = parts[key]
+        lines.append(f"| {label} | {p['median']:.2f} | {p['min']:.2f} – {p['max']:.2f} |")
+    lines += [
               "", "| whole process | wall [s] | min – max [s] |", "|---|---|---|"]
     for label, s in whole.items():
         lines.append(f"| `{label}` | {s['median']:.3f} | {s['min']:.3f} – {s['max']:.3f} |" if "median" in s
