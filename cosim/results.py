@@ -8,7 +8,6 @@ of numpy columns back.
 from __future__ import annotations
 
 import csv
-import io
 import os
 import shutil
 from pathlib import Path
@@ -27,15 +26,15 @@ class ResultsWriter:
         self._file.write(",".join(f'"{c}"' for c in self.columns) + "\n")
         self._file.flush()
         self.rows_written = 0
+        self._row_format = ",".join(["%.10g"] * len(self.columns)) + "\n"
 
     def write_block(self, block: np.ndarray) -> None:
         if block.size == 0:
             return
         if block.ndim != 2 or block.shape[1] != len(self.columns):
             raise ValueError(f"block has shape {block.shape}, expected (n, {len(self.columns)})")
-        buf = io.StringIO()
-        np.savetxt(buf, block, delimiter=",", fmt="%.10g")
-        self._file.write(buf.getvalue())
+        # one %-format over the whole block: the text np.savetxt(fmt="%.10g") writes, in fewer steps
+        self._file.write((self._row_format * block.shape[0]) % tuple(block.ravel().tolist()))
         self._file.flush()
         self.rows_written += block.shape[0]
 
