@@ -27,6 +27,8 @@ examples:
   fmu-build --validate build/jib_hydraulics.fmu
         fmpy's validation plus: GUID of binary = modelDescription, sources complete,
         only fmi2* exported, only libc/libm needed, wrong GUID refused, CS and ME run
+  fmu-build --mechanics models/jib_crane.toml -o build/
+        the multibody model (its C kernel, RK4 in doStep) as an FMU: docs/mechanics_fmu.md
   fmu-build --reference -o docs/circuits.md
         the circuit-file reference generated from the component library (stdout without -o)
 
@@ -63,6 +65,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--list", action="store_true",
                         help="list known models (or MODEL's presets and parameters with ranges) and exit")
     parser.add_argument("--validate", nargs="+", metavar="FMU", help="validate FMU file(s) and exit")
+    parser.add_argument("--mechanics", metavar="MODEL.toml",
+                        help="build the FMU of a multibody model file instead (cosim.multibody's kernel, "
+                             "RK4 in doStep; see docs/mechanics_fmu.md); takes -o, --set and --name")
     parser.add_argument("--reference", action="store_true",
                         help="print the circuit-file reference (Markdown: schema, node methods, every "
                              "component type with ports, parameters, units and ranges) generated from "
@@ -202,6 +207,9 @@ def _main(argv: list[str] | None = None) -> int:
             return _list(args.model)
         if args.reference:
             return _reference(args.output)
+        if args.mechanics:
+            from .mechanics import build_from_cli
+            return build_from_cli(args)
         if not args.model:
             parser.error("give a MODEL to build (or --list, --validate); see --help")
         table = find_table(args.model)
