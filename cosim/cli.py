@@ -40,7 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--record-every", type=int, default=1, help="write every N-th macro step (default 1)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from .coupling_studies import add_commands, add_run_options  # issue 5 (monolithic coupling, studies)
+    from .coupling_cli import add_commands, add_run_options  # issue 5 (monolithic coupling, studies)
     add_run_options(run)
     for name, helptext in (("sweep-air", "the oils under the step input: D1, D2, D1/D2 (seed 001 Table IV, Fig. 6)"),
                            ("freq-response", "sine inputs per oil: pressure amplitude at the input frequency (Figs. 5, 7)")):

@@ -16,7 +16,6 @@ import math
 import os
 import sys
 from contextlib import nullcontext
-from concurrent.futures import ProcessPoolExecutor, as_completed, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -224,6 +223,9 @@ def run_cases(function, cases: list[dict], jobs: int | None, progress: bool | No
             _STOP_REQUESTED = False
         bar.close()
         return rows, len(rows) < len(cases)
+    # imported here: concurrent.futures' pool brings multiprocessing, which only studies need
+    from concurrent.futures import ProcessPoolExecutor, as_completed, wait
+
     pool = ProcessPoolExecutor(max_workers=min(jobs, len(cases)), initializer=_worker_init)
     futures = []
     collected = set()
