@@ -11,6 +11,8 @@ simulate_fmu in CS and ME, libcosim), the validators and the refusals.
 from __future__ import annotations
 
 import math
+import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -233,6 +235,56 @@ def test_the_variables_carry_the_result_columns_of_a_co_simulation(fmus):
 @pytest.mark.parametrize("key", list(MODELS))
 def test_fmpy_and_fmu_build_validators_find_nothing(fmus, key):
     assert validate_fmu(fmus[key]) == []
+    tool = shutil.which("fmutool", path=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
+    if tool:   # a third checker (fmu-manipulation-toolbox), when installed
+        result = subprocess.run([tool, "-input", str(fmus[key]), "-check"], capture_output=True, text=True,
+                                timeout=120)
+        assert result.returncode == 0 and "No semantic error" in result.stdout + result.stderr
+
+
+def test_loads_springs_and_a_prismatic_joint_step_as_the_simulator(tmp_path):
+    """tests/models_mbs/slider.toml (a spring-damper on a prismatic joint) with a load: the
+    load's inputs start at the file's values and a change between steps acts as sim.loads."""
+    path = tmp_path / "slider_load.toml"
+    path.write_text((ROOT / "tests" / "models_mbs" / "slider.toml").read_text() + """
+[[loads]]
+name = "push"
+marker = "slider_centre"
+force = [1.0, 2.0, 3.0]
+torque = [0.0, 0.0, 0.5]
+""")
+    fmu = build_mechanics_fmu(path, tmp_path)
+    sim = Simulator(load_model(path))
+    sim.set_state([0.1])
+    inst = Instance(fmu).initialize({"slide.initial": 0.1})
+    assert inst.get([f"push.{q}.{x}" for q in ("force", "torque") for x in "xyz"]) == [1.0, 2.0, 3.0, 0.0, 0.0, 0.5]
+    for k in range(300):
+        if k == 100:
+            inst.set_values({"push.force.x": -20.0, "slide.force": 3.0})
+            sim.loads[0, 0], sim.joint_forces[0] = -20.0, 3.0
+        inst.fmu.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        sim.step_rk4(H)
+        assert inst.get(["slide", "slide.rate"]) == [sim.z[0], sim.zd[0]]
+    inst.free()
+    assert validate_fmu(fmu) == []
+
+
+def test_a_model_without_joint_coordinates_builds_a_valid_fmu(tmp_path):
+    path = tmp_path / "frame.toml"
+    path.write_text("""[model]
+name = "frame"
+[[bodies]]
+name = "frame"
+mass = 1.0
+com = [0.0, 0.0, 0.0]
+inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0]
+[[joints]]
+name = "mount"
+type = "fixed"
+parent = "ground"
+child = "frame"
+""")
+    assert validate_fmu(build_mechanics_fmu(path, tmp_path)) == []
 
 
 def test_fmpy_simulate_fmu_co_simulation_and_model_exchange(fmus):
