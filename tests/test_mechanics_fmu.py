@@ -22,7 +22,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 
-from cosim.multibody import ModelFileError, Simulator, load_model
+from cosim.multibody import ModelFileError, SimulationError, Simulator, load_model
 from fmu_build.cli import main
 from fmu_build.mechanics import build_mechanics_fmu
 from fmu_build.validate import validate_fmu
@@ -209,6 +209,29 @@ def test_internal_step_makes_equal_rk4_sub_steps_and_bounds_them(fmus):
     with pytest.raises(FMICallException):
         inst.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
     assert "mechanics.internalStep = 1e-09 s" in inst.errors()[-1] and "at most 100000" in inst.errors()[-1]
+    inst.free()
+
+
+def test_a_step_the_kernel_refuses_is_the_error_state_with_the_simulators_reason(fmus):
+    """A force that makes the state non-finite: the Simulator raises, the FMU enters the error
+    state with the same text, and a state saved before the step restarts it."""
+    model = load_model(MODELS["jib"])
+    sim = Simulator(model)
+    sim.step_rk4(H)
+    sim.actuator_forces[0] = 1e306
+    with pytest.raises(SimulationError) as refusal:
+        sim.step_rk4(H)
+    inst = Instance(fmus["jib"]).initialize()
+    inst.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
+    saved = inst.fmu.getFMUstate()
+    inst.set_values({"lift.force": 1e306})
+    with pytest.raises(FMICallException):
+        inst.fmu.doStep(currentCommunicationPoint=H, communicationStepSize=H)
+    assert inst.errors()[-1] == f"fmi2DoStep at t = 0.001: {refusal.value}"
+    inst.fmu.setFMUstate(saved)
+    inst.set_values({"lift.force": 0.0})
+    inst.fmu.doStep(currentCommunicationPoint=H, communicationStepSize=H)
+    assert math.isfinite(inst.get(["lift_joint"])[0])
     inst.free()
 
 
