@@ -55,6 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             s.add_argument("--start", type=float, help="step time in s (default from the model, 1)")
     add_commands(sub)
+    from .ssp import add_command as add_export_ssp  # issue 10 (SSP export; argparse only)
+    add_export_ssp(sub)
     return parser
 
 
@@ -122,6 +124,9 @@ def _main(argv: list[str] | None = None) -> int:
     from .master import DEFAULT_SCHEME
     scheme = args.scheme or DEFAULT_SCHEME
     try:
+        if command == "export-ssp":
+            from .ssp import export_from_cli
+            return export_from_cli(args)
         if command in ("compare-coupling", "small-volume") or getattr(args, "coupling", "cosim") == "monolithic":
             from .coupling_studies import run_command
             return run_command(args)
