@@ -36,19 +36,15 @@ an event at the first step whose start is at or after the event time). With no i
 scenario holds the binding's default step (the input of ``cosim run`` without --input) and
 the SSD alone keeps the valves at 0 V: at rest.
 
-Only the standard library is imported at module level (``cosim --help`` builds the parser
-from ``add_command`` without loading numpy, the master or fmpy).
+``cosim --help`` builds its parser with ``add_command`` from this module, so the module level
+imports nothing beyond pathlib (numpy, the master, fmpy, zipfile and ElementTree are
+imported where they are used).
 """
 from __future__ import annotations
 
-import json
 import math
 import os
-import tempfile
-import zipfile
-from dataclasses import dataclass, field
 from pathlib import Path
-from xml.etree import ElementTree as ET
 
 from .errors import CosimError
 
@@ -66,27 +62,31 @@ MAX_SCENARIO_EVENTS = 200_000     # command changes written as scenario events (
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)  # fixed entry times: the same inputs give the same package bytes
 _BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
-for _prefix, _uri in NS.items():
-    ET.register_namespace(_prefix, _uri)
-
 
 def _q(prefix: str, tag: str) -> str:
     return f"{{{NS[prefix]}}}{tag}"
 
 
-@dataclass
 class SspExport:
-    """What ``export_ssp`` wrote: the package and, for checks and tests, its content."""
-    path: Path
-    fmus: dict[str, str]                          # component → entry name of its FMU in the package
-    connections: list[tuple[str, str, str, str]]  # (start component, connector, end component, connector)
-    parameters: dict[str, dict[str, float]]       # component → variable → start value
-    commands: dict[str, float]                    # valve command → its value at t = 0 (the SSD's)
-    scenario: dict | None                         # the libcosim scenario (SCENARIO_ENTRY) or None
-    duration: float
-    macro_step: float
-    static_forces: list[float] | None = None
-    units: dict[str, dict] = field(default_factory=dict)   # unit name → base-unit exponents (SSD Units)
+    """What ``export_ssp`` wrote: the package and, for checks and tests, its content.
+
+    path: the .ssp file; fmus: component → entry name of its FMU in the package;
+    connections: (start component, connector, end component, connector); parameters:
+    component → variable → start value; commands: valve command → its value at t = 0 (the
+    SSD's); scenario: the libcosim scenario (SCENARIO_ENTRY) or None; duration, macro_step:
+    the default experiment; static_forces: the forces that hold the start pose (None
+    without an equilibrium start); units: unit name → base-unit exponents (the SSD's Units).
+    (A plain class: ``cosim --help`` imports this module and should not pay for dataclasses.)"""
+
+    def __init__(self, path, fmus, connections, parameters, commands, scenario, duration, macro_step,
+                 static_forces=None, units=None):
+        self.path, self.fmus, self.connections = Path(path), fmus, connections
+        self.parameters, self.commands, self.scenario = parameters, commands, scenario
+        self.duration, self.macro_step = duration, macro_step
+        self.static_forces, self.units = static_forces, units or {}
+
+    def __repr__(self) -> str:
+        return f"SspExport({self.path}, {len(self.connections)} connections, scenario={self.scenario is not None})"
 
 
 # ---- the FMUs' variables ---------------------------------------------------------------
@@ -143,6 +143,8 @@ def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None =
         default step as the scenario. duration, macro_step: the default experiment (defaults
         from the binding). mechanics_fmu: a mechanics FMU already built from this model file
         (default: built here into a temporary folder)."""
+    import tempfile
+
     import numpy as np
 
     from .api import as_commands, default_commands, load_machine, resolve_fmu
@@ -247,13 +249,14 @@ def _fmu_file(f: _Fmu) -> str:
     return f"{ident}.fmu" if ident.isascii() and ident.replace("_", "").isalnum() else f"{f.role}.fmu"
 
 
-@dataclass
 class _Plan:
-    """The connectors of both components and the connections between them."""
-    connectors: dict[str, list[tuple[str, str]]]      # component → [(variable, kind)]
-    connections: list[tuple[str, str, str, str]]
-    drive_inputs: list[str]                           # mechanics input of each bound drive
-    joint_names: dict[str, str]                       # model joint → FMI name prefix
+    """The connectors of both components (component → [(variable, kind)]), the connections
+    between them, the mechanics input of each bound drive and the FMI name prefix of each
+    model joint."""
+
+    def __init__(self, connectors, connections, drive_inputs, joint_names):
+        self.connectors, self.connections = connectors, connections
+        self.drive_inputs, self.joint_names = drive_inputs, joint_names
 
 
 def _plan(model, binding, hyd: _Fmu, mech: _Fmu, hyd_outputs: list[str]) -> _Plan:
@@ -350,6 +353,8 @@ def _scenario(commands, names: list[str], c0: dict[str, float], duration: float,
 
 def _scenario_text(scenario: dict) -> str:
     """The scenario as JSON (libcosim reads it with its YAML parser), one event a line."""
+    import json
+
     head = {k: v for k, v in scenario.items() if k != "events"}
     lines = ",\n".join("  " + json.dumps(e) for e in scenario["events"])
     text = json.dumps(head, indent=1)
@@ -366,12 +371,18 @@ def _num(x: float) -> str:
 
 
 def _unit_element(parent, name: str, base: dict):
+    from xml.etree import ElementTree as ET
+
     u = ET.SubElement(parent, _q("ssc", "Unit"), {"name": name})
     ET.SubElement(u, _q("ssc", "BaseUnit"), {k: (str(v) if k in _BASE_UNITS else _num(v)) for k, v in base.items()})
 
 
 def _ssd(model, binding, plan: _Plan, hyd: _Fmu, mech: _Fmu, entries: dict, start: dict, duration: float,
          H: float, units: dict, model_file: Path, hydraulics_path: Path, commands, has_scenario: bool) -> bytes:
+    from xml.etree import ElementTree as ET
+
+    for prefix, uri in NS.items():   # libcosim reads the tags by these literal prefixes
+        ET.register_namespace(prefix, uri)
     fmus = {HYDRAULICS: hyd, MECHANICS: mech}
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {
         "version": "1.0", "name": f"{model.name}",
@@ -447,6 +458,8 @@ def _ssd(model, binding, plan: _Plan, hyd: _Fmu, mech: _Fmu, entries: dict, star
 def _write_package(output: Path, ssd: bytes, fmus: dict[str, Path], scenario: str | None) -> None:
     """The zip (SSP 1.0 §3: deflated or stored entries, no encryption, ASCII names), written
     next to ``output`` and moved into place, so a reader never sees half a package."""
+    import zipfile
+
     output.parent.mkdir(parents=True, exist_ok=True)
     partial = output.with_name(f".{output.name}.partial-{os.getpid()}")
     try:
