@@ -44,7 +44,7 @@ def resolve_fmu(binding: Binding, fmu=None, preset: str | None = None, fmu_value
     if fmu is not None:
         path = Path(fmu)
         if not path.is_file():
-            raise CosimError(f"FMU {path}: no such file")
+            raise CosimError(f"FMU {path}: " + ("a folder, not an FMU file" if path.is_dir() else "no such file"))
         return path
     source = binding.fmu_model()
     if source is None:

@@ -162,6 +162,11 @@ class Binding:
     def command_names(self) -> list[str]:
         return [a.command for a in self.actuators if a.command]
 
+    def roles(self) -> list[tuple[str, str]]:
+        """(FMU variable, role) of every name the binding writes or reads as one part of the
+        machine: the actuators' names, then ``parameters`` (each may appear once)."""
+        return [r for a in self.actuators for r in a.roles()] + [(k, "parameters") for k in self.parameters]
+
     def fmu_model(self) -> str | Path | None:
         """The fmu_build model: a registered name, or a table path resolved against the model file."""
         if self.fmu is None:
@@ -270,18 +275,15 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
         raise CosimError(f"{where}: 'parameters' must be a table of FMU parameter = value")
     for k, v in params.items():
         _number(f"{where} parameters", v, k)
-    # one FMU variable, one role: a name bound twice would be written (or read) by two parts
-    # of the machine at once
-    bound: dict[str, str] = {}
-    roles = [r for a in actuators for r in a.roles()] + [(k, "parameters") for k in params]
-    for variable, role in roles:
-        if variable in bound:
-            raise CosimError(f"{where}: FMU variable {variable!r} is bound twice: as {bound[variable]} "
-                             f"and as {role}")
-        bound[variable] = role
+    refuse_bound_twice(where, [r for a in actuators for r in a.roles()] + [(k, "parameters") for k in params])
     record = table.get("record")
     if record is not None and (not isinstance(record, list) or not all(isinstance(r, str) for r in record)):
         raise CosimError(f"{where}: 'record' must be a list of FMU output names")
+    if record is not None:
+        twice = sorted({r for r in record if record.count(r) > 1})
+        if twice:
+            raise CosimError(f"{where}: 'record' lists {', '.join(map(repr, twice))} more than once "
+                             f"(one results column each)")
     presets = table.get("presets", [])
     if not isinstance(presets, list) or not all(isinstance(p, str) for p in presets):
         raise CosimError(f"{where}: 'presets' must be a list of fmu_build preset names")
@@ -325,6 +327,23 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
         macro_step=_number(where, table.get("macro_step", 1e-3), "macro_step", positive=True),
         duration=_number(where, table.get("duration", 10.0), "duration", positive=True),
         limits=limits, studies=studies, folder=folder)
+
+
+def refuse_bound_twice(where: str, roles: list[tuple[str, str]], same=None) -> None:
+    """One FMU variable, one role: a variable bound twice would be written (or read) by two
+    parts of the machine at once, the last write winning unseen. ``roles``: (name, role)
+    pairs (Binding.roles); ``same(name)``: what makes two names one variable (default the
+    name; the master passes the FMU's value reference, so aliases count as one). The
+    CosimError names the variable and both roles."""
+    bound: dict = {}
+    for variable, role in roles:
+        key = variable if same is None else same(variable)
+        if key in bound:
+            first, first_role = bound[key]
+            alias = "" if first == variable else f" (an alias of {first!r}: one FMU variable)"
+            raise CosimError(f"{where}: FMU variable {variable!r}{alias} is bound twice: as {first_role} "
+                             f"and as {role}")
+        bound[key] = (variable, role)
 
 
 def _equilibrium(w: str, raw: dict) -> Equilibrium | None:

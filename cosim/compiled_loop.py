@@ -121,8 +121,8 @@ class CompiledLoop:
               n_rows: int) -> None:
         """Macro steps k0 … < k_end in C (commands: one row per step from k0); rows into the
         block from n_rows. ``progress()`` then says how far it got, also after an error;
-        raises what the Python step would (CosimError for an FMU call, the Simulator's
-        error for the mechanics)."""
+        raises what the Python step would (CosimError for an FMU call, StepDiscarded for an
+        fmi2Discard of fmi2DoStep, the Simulator's error for the mechanics)."""
         commands = np.ascontiguousarray(commands, float)
         self._n_rows[0] = n_rows
         self._done[0] = 0
@@ -133,10 +133,9 @@ class CompiledLoop:
             return
         L = self.L
         if status == 1:
-            call = _CALLS.get(L.failed_call, "an FMI call")
-            if call == "fmi2DoStep":
-                call = f"fmi2DoStep(t={L.failed_time:.6g} s, h={L.H:g} s)"
-            self.cosim.slave._fail(call, L.fmu_status)
+            if L.failed_call == 2:   # fmi2DoStep: Discard, Pending, Error told apart as the Python step does
+                self.cosim.slave.step_failed(L.failed_time, L.H, L.fmu_status)
+            self.cosim.slave._fail(_CALLS.get(L.failed_call, "an FMI call"), L.fmu_status)
         if status == 2:
             raise mechanics_error(self.cosim.sim, L.mechanics_code, "RK4 step", L.H)
         raise CosimError("compiled loop: inconsistent set-up (a bug: please report it)")

@@ -39,7 +39,10 @@ typedef void (*hc_mbs_update_fn)(const void *model, void *data);
 
 /* what stopped a call (hc_cosim_steps' return value) */
 #define HC_LOOP_OK 0            /* every step asked for, or the row buffer is full */
-#define HC_LOOP_FMU 1           /* an FMU call returned Discard/Error/Fatal: failed_call, fmu_status */
+#define HC_LOOP_FMU 1           /* an FMU call returned Discard/Error/Fatal/Pending: failed_call,
+                                   fmu_status, failed_time (the step's start); *steps_done counts
+                                   the steps before it, so the caller can end the run there or
+                                   redo that step (the master's handling of fmi2Discard) */
 #define HC_LOOP_MECHANICS 2     /* the mechanics step failed: mechanics_code (MBS_ERR_*) */
 #define HC_LOOP_ARGUMENTS 3     /* the set-up is inconsistent */
 

@@ -16,6 +16,23 @@ class DivergenceError(CosimError):
         self.value = value
 
 
+class StepDiscarded(CosimError):
+    """fmi2DoStep(time, step) answered fmi2Discard (FMI 2.0.4 4.2.3): the FMU computed only
+    part of the step. ``terminated``: it asks to end the run (fmi2Terminated), which ends
+    the run cleanly at the last step both sides completed; otherwise a master that can
+    roll the FMU back redoes the step shorter. ``last_time``: fmi2LastSuccessfulTime, or
+    None where the FMU does not give it; ``log``: the FMU's last messages."""
+
+    def __init__(self, message: str, fmu: str, time: float, step: float, terminated: bool,
+                 last_time: float | None, log: str = ""):
+        super().__init__(message)
+        self.fmu, self.time, self.step = fmu, time, step
+        self.terminated, self.last_time, self.log = terminated, last_time, log
+
+    def __reduce__(self):
+        return type(self), (str(self), self.fmu, self.time, self.step, self.terminated, self.last_time, self.log)
+
+
 class RunInterrupted(KeyboardInterrupt):
     """Ctrl-C during a run: the rows computed so far are written and flushed, and
     ``result`` holds them with the summary ("stopped": "interrupted at t = …"). A

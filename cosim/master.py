@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .binding import Binding
-from .errors import CosimError, DivergenceError, RunInterrupted
+from .binding import Binding, refuse_bound_twice
+from .errors import CosimError, DivergenceError, RunInterrupted, StepDiscarded
 from .multibody import SimulationError
 from .inputs import Commands
 from .progress import Progress
@@ -31,6 +31,8 @@ from .schemes import DEFAULT_SCHEME, FORCE_RULES, LoopState, Scheme  # noqa: F40
 from .schemes import COUPLINGS as _STRATEGIES
 
 CHUNK_STEPS = 8192   # macro steps whose times and commands are sampled at once (run)
+MAX_STEP_HALVINGS = 5   # a discarded macro step is redone in 2, 4, … 2**MAX_STEP_HALVINGS sub-steps
+REDO_SPAN = 8        # steps per loop call after a discard (each call starts at a rollback point)
 BLOCK_TIME = 1.0     # s simulated: the longest block of rows between divergence checks (run)
 COUPLINGS = tuple(_STRATEGIES)
 LOOPS = ("auto", "compiled", "python")
@@ -98,6 +100,14 @@ class CoSimulation:
                     slave.variable(a.equilibrium.other, ("parameter",), f"parameter ({a.actuator} other chamber)")
         for name in binding.parameters:
             slave.variable(name, ("parameter",), "parameter (binding parameters)")
+        # one variable, one role, also for a Binding not made by parse_binding and for two
+        # names of one FMU variable (aliases share type and value reference)
+        def variable_key(name):
+            v = slave.variable(name)
+            vr = getattr(v, "valueReference", None)
+            return name if vr is None else (getattr(v, "type", None), vr)
+        refuse_bound_twice(f"{binding.source}: [cosim] with FMU {Path(str(getattr(slave, 'path', 'FMU'))).name}",
+                           binding.roles(), same=variable_key)
         if binding.record is not None:
             record = list(binding.record)
             for name in record:
@@ -359,6 +369,77 @@ class CoSimulation:
                 k_done = k0 + done
 
         steps = compiled_steps if compiled is not None else python_steps
+        # fmi2Discard (FMI 2.0.4 4.2.3): with fmi2Terminated the run ends cleanly at the last
+        # step both sides completed; otherwise an FMU that can be rolled back has the step
+        # redone shorter (StepRedo), else the run stops there naming the FMU, call and time
+        redo = (StepRedo(self, state) if getattr(slave, "can_rollback", False)
+                and getattr(slave, "state_slots", 1) > 1 else None)
+        ended: StepDiscarded | None = None
+
+        def redo_shorter(k):
+            """Macro step k again from the rollback point at its start, as 2, 4, … sub-steps
+            of the scheme's Python step; its row as the loops write it."""
+            nonlocal k_done, n_in_block
+            t_k = time_at(k)
+            for level in range(1, MAX_STEP_HALVINGS + 1):
+                n = 2 ** level
+                h = H / n
+                t_sub = t_k + h * np.arange(n)
+                cmd_sub = commands.sample(names, t_sub) if names else np.zeros((n, 0))
+                state.H, state.inv_H = h, 1.0 / h
+                try:
+                    for j in range(n):
+                        strategy.step(state, float(t_sub[j]), cmd_sub[j])
+                except StepDiscarded as d:
+                    redo.restore()
+                    if d.terminated:
+                        raise
+                    if level == MAX_STEP_HALVINGS:
+                        log = getattr(slave, "log", None)
+                        raise CosimError(
+                            f"FMU {d.fmu}: fmi2DoStep from t = {t_k:.6g} s returned Discard for the macro step "
+                            f"of {H:g} s and again when redone as 2, 4, … {n} steps (h = {h:g} s)"
+                            + (f"; last FMU message: {log[-1]}" if log else "")) from None
+                    continue
+                finally:
+                    state.H, state.inv_H = H, 1.0 / H
+                redo.redone += 1
+                k_done = k + 1
+                if k_done % record_every == 0 or k_done == n_steps:
+                    fill_row(block[n_in_block])
+                    block_k[n_in_block] = k_done
+                    n_in_block += 1
+                return
+
+        def guarded_steps(k0, k_end, cmd):
+            """``steps`` from a rollback point: a discarded step (not terminated) is redone
+            shorter. The point is saved once per call; the calls are short after a discard
+            (REDO_SPAN, doubling per clean call), so that getting back to the failing step —
+            from the point, forward again through the same steps — stays short."""
+            nonlocal k_done, n_in_block
+            if redo is None:
+                return steps(k0, k_end, cmd)
+            k_stop = min(k_end, k0 + redo.span) if redo.span else k_end
+            redo.save(n_in_block)
+            try:
+                steps(k0, k_stop, cmd)
+            except StepDiscarded as d:
+                if d.terminated:
+                    raise
+                k_fail = k_done
+                redo.restore()
+                n_in_block, k_done = redo.n_rows, k0
+                redo.span = REDO_SPAN
+                if k_fail > k0:
+                    steps(k0, k_fail, cmd)   # the same steps again: the same state at the failing one
+                    if k_done != k_fail:
+                        raise CosimError(f"redoing the step from t = {time_at(k_fail):.6g} s: the steps "
+                                         f"before it stopped at t = {time_at(k_done):.6g} s") from None
+                    redo.save(n_in_block)
+                redo_shorter(k_fail)
+            else:
+                if redo.span:
+                    redo.span *= 2
 
         def finish(n):
             # times and commands of the block's rows (a block may span command chunks)
@@ -385,7 +466,13 @@ class CoSimulation:
                     cmd, c0 = command_chunk(k_done), k_done
                 # a call ends at the command chunk's end, at a snapshot and when the block is full
                 k_end = min(n_steps, c0 + CHUNK_STEPS, next_snaps[0] if next_snaps else n_steps)
-                steps(k_done, k_end, cmd[k_done - c0:])
+                try:
+                    guarded_steps(k_done, k_end, cmd[k_done - c0:])
+                except StepDiscarded as d:
+                    if not d.terminated:
+                        raise
+                    ended = d   # the FMU ended the run: a finished run up to k_done
+                    break
                 if n_in_block == block_steps:
                     finish(n_in_block)
                     error = self.check_rows(block[:n_in_block], cols, p_min, p_max)
@@ -403,6 +490,9 @@ class CoSimulation:
             else:
                 finish(n_in_block)
                 error = self.check_rows(block[:n_in_block], cols, p_min, p_max)
+            if ended is not None:   # its rows are checked as a finished run's last block
+                finish(n_in_block)
+                error = self.check_rows(block[:n_in_block], cols, p_min, p_max)
         except KeyboardInterrupt:
             finish(n_in_block)
             self._flush(block, n_in_block, writer, kept)
@@ -414,6 +504,11 @@ class CoSimulation:
             # its range before the state became non-finite): name that if so.
             finish(n_in_block)
             t_fail = time_at(k_done)
+            if isinstance(e, StepDiscarded) and redo is None:
+                e = CosimError(f"{e}; {slave.path.name} cannot be rolled back to redo the step shorter "
+                               f"(canGetAndSetFMUstate=false); {e.log}")
+            elif isinstance(e, StepDiscarded):
+                e = CosimError(f"{e}; {e.log}")
             error = self.check_rows(block[:n_in_block], cols, p_min, p_max) or DivergenceError(
                 f"stopped at t = {t_fail:.6g} s: {e}", t_fail,
                 "fmu" if isinstance(e, CosimError) else "mechanics", math.nan)
@@ -435,6 +530,15 @@ class CoSimulation:
         summary = self.summarize(cols, data, simulated, wall, k_done, H, scheme.name, commands, error,
                                  extremes=(kept.maxima, kept.minima) if kept is not None and kept.rows_seen else None)
         summary["loop"] = self.loop_used
+        if redo is not None and redo.redone:
+            summary["redone_steps"] = redo.redone   # discarded macro steps redone in shorter steps
+        if ended is not None and error is None:
+            # a finished run that the FMU ended: said as such, not as a divergence
+            at = ended.last_time if ended.last_time is not None else ended.time
+            log = getattr(slave, "log", None)
+            reason = log[-1][len("[Discard] "):] if log and log[-1].startswith("[Discard] ") else ""
+            summary["stopped"] = str(ended) + (f": {reason}" if reason else "")
+            summary["fmu_terminated_s"] = float(at)
         if timing and compiled is not None and k_done:
             summary["split_us"] = {"fmu": 1e6 * compiled.L.fmu_seconds / k_done,
                                    "mechanics": 1e6 * compiled.L.mechanics_seconds / k_done}
@@ -528,6 +632,39 @@ class CoSimulation:
         return s
 
 
+class StepRedo:
+    """The rollback point from which a macro step that the FMU discarded (fmi2Discard, not
+    terminated) is redone shorter: the FMU state (its slot 1, FMI 2.0.4 4.2.3: "redoing a
+    step is only possible if the FMU state has been recorded at the beginning of the
+    current (failed) step"), the mechanics' state and the coupling's memory (strokes,
+    rates, forces at t_k and t_k−1, the FMU's outputs), and the rows in the block then."""
+
+    def __init__(self, cosim, state: LoopState):
+        self.slave, self.sim = cosim.slave, cosim.sim
+        self._live = (state.x, state.xd, state.F_k, state.F_km1, state.xd_k, cosim.slave.outputs)
+        self._saved = tuple(np.array(a) for a in self._live)
+        self._z, self._zd = np.array(self.sim.z), np.array(self.sim.zd)
+        self.t = float(self.sim.t)
+        self.n_rows = 0
+        self.span = None   # steps per call: None is as many as the loop asks for
+        self.redone = 0
+
+    def save(self, n_rows: int) -> None:
+        self.slave.save_state(1)
+        for saved, live in zip(self._saved, self._live):
+            saved[:] = live
+        self._z[:] = self.sim.z
+        self._zd[:] = self.sim.zd
+        self.t = float(self.sim.t)
+        self.n_rows = n_rows
+
+    def restore(self) -> None:
+        self.slave.restore_state(1)
+        self.sim.set_state(self._z, self._zd, self.t)
+        for saved, live in zip(self._saved, self._live):
+            live[:] = saved
+
+
 def format_summary(summary: dict) -> str:
     lines = [f"simulated {summary['simulated_time_s']:.4g} s in {summary['wall_time_s']:.3g} s wall "
              f"({summary['real_time_factor']:.0f}× real time, {summary['us_per_macro_step']:.1f} µs per macro step "
@@ -540,7 +677,9 @@ def format_summary(summary: dict) -> str:
             f"{n} {math.degrees(v):.3f}°" if units.get(n, "rad") == "rad" else f"{n} {1e3 * v:.1f} mm"
             for n, v in summary["final_pose"].items())
                      + "  (strokes " + ", ".join(f"{n} {1e3 * v:.1f} mm" for n, v in summary["final_strokes_m"].items()) + ")")
-    if summary.get("stopped"):
+    if summary.get("fmu_terminated_s") is not None:
+        lines.append(f"ended: {summary['stopped']}")
+    elif summary.get("stopped"):
         lines.append(f"STOPPED: {summary['stopped']}")
     return "\n".join(lines)
 

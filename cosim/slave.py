@@ -11,11 +11,19 @@ so the master writes commands and reads results with plain numpy slicing.
 An FMU that declares canInterpolateInputs also takes the first time-derivatives
 of chosen inputs (``bind_input_derivatives``: fmi2SetRealInputDerivatives, order 1)
 in one more call per step through arrays of the same kind.
+
+What fmi2DoStep may answer (FMI 2.0.4 4.2.3) is told apart (``step_failed``):
+fmi2Discard raises StepDiscarded with the FMU's fmi2Terminated and
+fmi2LastSuccessfulTime, for the master to end the run or redo the step shorter;
+fmi2Pending (an asynchronous step) is cancelled and refused; fmi2Error and
+fmi2Fatal stop. ``fmi_state`` follows the FMU's state machine (4.2.4) where a
+failure moves it, so that ``close`` makes only the calls that state allows.
 """
 from __future__ import annotations
 
 import ctypes
 import difflib
+import os
 import shutil
 import tempfile
 from collections import deque
@@ -24,9 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import CosimError
+from .errors import CosimError, StepDiscarded
 
-FMI2_OK, FMI2_WARNING, FMI2_DISCARD, FMI2_ERROR, FMI2_FATAL = range(5)
+FMI2_OK, FMI2_WARNING, FMI2_DISCARD, FMI2_ERROR, FMI2_FATAL, FMI2_PENDING = range(6)
+FMI2_LAST_SUCCESSFUL_TIME, FMI2_TERMINATED = 2, 3   # fmi2StatusKind
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
 # Prototypes without argument conversion: the master passes plain integers
@@ -35,10 +44,37 @@ _ARRAY_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p)
 _DO_STEP = CFUNCTYPE(c_int, c_void_p, c_double, c_double, c_int)
 _STATE_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p)
 _DERIVATIVE_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p, c_void_p)
+_STATUS_CALL = CFUNCTYPE(c_int, c_void_p, c_int, c_void_p)
+_CANCEL = CFUNCTYPE(c_int, c_void_p)
 
 
 def _raw(function, prototype):
     return prototype(ctypes.cast(function, c_void_p).value)
+
+
+def _check_archive(path: Path) -> None:
+    """What an FMI 2.0 archive is before fmpy reads it, each as one message naming the file:
+    a zip archive, with a modelDescription.xml that is XML and says fmiVersion 2.0."""
+    import zipfile
+    from xml.etree import ElementTree
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            try:
+                text = archive.read("modelDescription.xml")
+            except KeyError:
+                raise CosimError(f"FMU {path}: not an FMU: the archive has no modelDescription.xml") from None
+    except zipfile.BadZipFile:
+        raise CosimError(f"FMU {path}: not an FMU: the file is not a zip archive") from None
+    except (OSError, RuntimeError, NotImplementedError, EOFError) as e:   # unreadable, encrypted, bad compression
+        raise CosimError(f"FMU {path}: cannot read the archive ({e})") from None
+    try:
+        version = ElementTree.fromstring(text).get("fmiVersion")
+    except ElementTree.ParseError as e:
+        raise CosimError(f"FMU {path}: modelDescription.xml is not valid XML ({e})") from None
+    if version != "2.0":
+        raise CosimError(f"FMU {path}: an FMI {version or '(no fmiVersion)'} FMU; this master runs FMI 2.0 "
+                         f"Co-Simulation FMUs")
 
 
 def lookup_variable(variables: dict, owner: str, name: str, causality: tuple[str, ...] | None = None,
@@ -71,13 +107,17 @@ class FmuSlave:
         s.inputs[:] = x, v; s.set_inputs(); s.do_step(t, h); s.get_outputs(); s.outputs[0]
     """
 
+    state_slots = 2   # save_state/restore_state slots (below)
+
     def __init__(self, fmu_path: str | Path, instance_name: str = "hydraulics"):
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
         self.path = Path(fmu_path)
         if not self.path.is_file():
-            raise CosimError(f"FMU {self.path}: no such file")
+            raise CosimError(f"FMU {self.path}: " + ("a folder, not an FMU file" if self.path.is_dir()
+                                                      else "no such file"))
+        _check_archive(self.path)
         try:
             self.model_description = md = read_model_description(str(self.path), validate=False)
         except Exception as e:  # fmpy raises plain Exceptions for invalid archives
@@ -106,26 +146,44 @@ class FmuSlave:
         callbacks.allocateMemory = defaultCallbacks.allocateMemory  # libc calloc/free
         callbacks.freeMemory = defaultCallbacks.freeMemory
         self._callbacks = callbacks
+        cwd = os.getcwd()
         try:
             self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._tmp,
                                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
         except Exception as e:  # the binary does not load (wrong architecture, missing library)
+            os.chdir(cwd)   # fmpy loads from the binary's folder and leaves it there on failure
             self.close()
             raise CosimError(f"FMU {self.path}: cannot load its binary for this platform ({e})") from None
         try:
             self.fmu.instantiate(callbacks=callbacks, loggingOn=False)
         except Exception as e:
-            raise CosimError(f"FMU {self.path}: instantiate failed ({e}); {self._log_text()}") from None
+            text = self._log_text()
+            try:
+                self.fmu.freeLibrary()   # no instance to free
+            except Exception:
+                pass
+            self.fmu = None
+            self.close()
+            raise CosimError(f"FMU {self.path}: instantiate failed ({e}); {text}") from None
         dll = self.fmu.dll
         self._component = self.fmu.component
         self._set_real = _raw(dll.fmi2SetReal, _ARRAY_CALL)
         self._get_real = _raw(dll.fmi2GetReal, _ARRAY_CALL)
         self._do_step = _raw(dll.fmi2DoStep, _DO_STEP)
         self._set_derivatives = _raw(dll.fmi2SetRealInputDerivatives, _DERIVATIVE_CALL)
+        self._get_state = _raw(dll.fmi2GetFMUstate, _STATE_CALL)
+        self._set_state = _raw(dll.fmi2SetFMUstate, _STATE_CALL)
+        self._real_status = _raw(dll.fmi2GetRealStatus, _STATUS_CALL)
+        self._boolean_status = _raw(dll.fmi2GetBooleanStatus, _STATUS_CALL)
+        self._cancel_step = _raw(dll.fmi2CancelStep, _CANCEL)
         self.input_derivatives = np.zeros(0)
         self.input_derivative_names: list[str] = []
-        self._state = c_void_p()
+        # saved FMU states: slot 0 for the corrections' rollback (also the compiled loop's),
+        # slot 1 for the master's redo of a discarded step
+        self._states = (c_void_p(), c_void_p())
+        self._state = self._states[0]
         self.initialized = False
+        self.fmi_state = "instantiated"   # as far as the calls made tell (module text)
         self.inputs = np.zeros(0)
         self.outputs = np.zeros(0)
         self.input_names: list[str] = []
@@ -231,6 +289,7 @@ class FmuSlave:
         except Exception as e:
             raise CosimError(f"FMU {self.path.name}: initialization failed ({e}); {self._log_text()}") from None
         self.initialized = True
+        self.fmi_state = "stepComplete"
         if self.output_names:
             self.get_outputs()
 
@@ -241,6 +300,7 @@ class FmuSlave:
         except Exception as e:
             raise CosimError(f"FMU {self.path.name}: reset failed ({e}); {self._log_text()}") from None
         self.initialized = False
+        self.fmi_state = "instantiated"
 
     # ---- the inner loop ---------------------------------------------------
     def set_inputs(self) -> None:
@@ -263,30 +323,70 @@ class FmuSlave:
     def do_step(self, t: float, h: float) -> None:
         status = self._do_step(self._component, t, h, 0)
         if status > FMI2_WARNING:
-            self._fail(f"fmi2DoStep(t={t:.6g} s, h={h:g} s)", status)
+            self.step_failed(t, h, status)
 
-    def save_state(self) -> None:
-        """Keep the FMU state (one buffer, overwritten on each save) for a rollback."""
-        status = self.fmu.fmi2GetFMUstate(self._component, byref(self._state))
+    def step_failed(self, t: float, h: float, status: int):
+        """Raise what fmi2DoStep(t, h) answering ``status`` (> fmi2Warning) means (FMI 2.0.4
+        4.2.3): StepDiscarded for fmi2Discard (with fmi2Terminated and fmi2LastSuccessfulTime
+        as the FMU gives them); for fmi2Pending the step is cancelled (fmi2CancelStep) and
+        refused, since this master runs every step to its end; a CosimError otherwise."""
+        call = f"fmi2DoStep(t={t:.6g} s, h={h:g} s)"
+        if status == FMI2_DISCARD:
+            self.fmi_state = "stepFailed"
+            terminated = self._status(self._boolean_status, FMI2_TERMINATED, ctypes.c_int)
+            last = self._status(self._real_status, FMI2_LAST_SUCCESSFUL_TIME, c_double)
+            terminated = bool(terminated)
+            if terminated:
+                what = (f"the FMU ended the run at t = {last if last is not None else t:.6g} s "
+                        f"(fmi2Terminated)")
+            else:
+                what = (f"FMU {self.path.name}: {call} returned Discard: it computed the step only up to "
+                        + (f"t = {last:.6g} s" if last is not None else "a time it does not give")
+                        + " (fmi2LastSuccessfulTime)")
+            raise StepDiscarded(what, fmu=self.path.name, time=t, step=h, terminated=terminated,
+                                last_time=last, log=self._log_text())
+        if status == FMI2_PENDING:
+            cancelled = self._cancel_step(self._component) <= FMI2_WARNING
+            self.fmi_state = "stepCanceled"   # also when refused: the step is not to be waited for
+            raise CosimError(f"FMU {self.path.name}: {call} returned Pending (an asynchronous step); this "
+                             f"master runs every step to its end and does not wait for asynchronous steps, "
+                             f"so the step was {'cancelled (fmi2CancelStep)' if cancelled else 'abandoned (fmi2CancelStep refused)'}"
+                             f"; {self._log_text()}")
+        self._fail(call, status)
+
+    def _status(self, function, kind: int, ctype):
+        """fmi2Get*Status(kind), or None where the FMU does not give it (fmi2Discard, 2.1.3)."""
+        value = ctype()
+        try:
+            status = function(self._component, kind, ctypes.addressof(value))
+        except Exception:
+            return None
+        return value.value if status <= FMI2_WARNING else None
+
+    def save_state(self, slot: int = 0) -> None:
+        """Keep the FMU state in ``slot`` (one buffer each, overwritten on each save) for a
+        rollback: 0 for the corrections, 1 for the redo of a discarded step."""
+        status = self._get_state(self._component, ctypes.addressof(self._states[slot]))
         if status > FMI2_WARNING:
             self._fail("fmi2GetFMUstate", status)
 
-    def restore_state(self) -> None:
-        status = self.fmu.fmi2SetFMUstate(self._component, self._state)
+    def restore_state(self, slot: int = 0) -> None:
+        status = self._set_state(self._component, self._states[slot].value)
         if status > FMI2_WARNING:
             self._fail("fmi2SetFMUstate", status)
+        self.fmi_state = "stepComplete"   # the states saved here are of completed steps
 
     def c_handles(self) -> dict:
         """Addresses a compiled loop (cosim/cosim_loop.c) calls the bound exchange with: the
         instance, the FMI functions, the state slot of save_state/restore_state, and the
         value-reference and value buffers of bind / bind_input_derivatives (the numpy
         ``inputs``, ``outputs`` and ``input_derivatives`` share them)."""
-        dll = self.fmu.dll
         address = lambda f: ctypes.cast(f, c_void_p).value  # noqa: E731
-        h = {"component": self._component, "set_real": address(dll.fmi2SetReal),
-             "get_real": address(dll.fmi2GetReal), "do_step": address(dll.fmi2DoStep),
-             "set_derivatives": address(dll.fmi2SetRealInputDerivatives),
-             "get_state": address(dll.fmi2GetFMUstate), "set_state": address(dll.fmi2SetFMUstate),
+        # the calls through the pointers the Python loop uses (a test may stand in for one)
+        h = {"component": self._component, "set_real": address(self._set_real),
+             "get_real": address(self._get_real), "do_step": address(self._do_step),
+             "set_derivatives": address(self._set_derivatives),
+             "get_state": address(self._get_state), "set_state": address(self._set_state),
              "state": ctypes.addressof(self._state),
              "in_vr": ctypes.addressof(self._in_vr), "inputs": ctypes.addressof(self._in_buf),
              "n_in": len(self.input_names), "out_vr": ctypes.addressof(self._out_vr),
@@ -304,19 +404,30 @@ class FmuSlave:
         return "FMU log: " + " | ".join(self.log) if self.log else "the FMU logged nothing"
 
     def _fail(self, call: str, status: int):
+        if status == FMI2_ERROR:
+            self.fmi_state = "error"
+        elif status == FMI2_FATAL:
+            self.fmi_state = "fatal"
         raise CosimError(f"FMU {self.path.name}: {call} returned {_STATUS.get(status, status)}; {self._log_text()}")
 
     def close(self) -> None:
+        """Free the instance with the calls its state allows (FMI 2.0.4 4.2.4): fmi2Terminate
+        from stepComplete or stepFailed only; after fmi2Fatal no call at all."""
         fmu = getattr(self, "fmu", None)
         if fmu is not None:
-            try:
-                if self._state:
-                    self.fmu.fmi2FreeFMUstate(self._component, byref(self._state))
-                if self.initialized:
-                    fmu.terminate()
-                fmu.freeInstance()
-            except Exception:
-                pass
+            if getattr(self, "fmi_state", "instantiated") != "fatal":
+                try:
+                    for state in getattr(self, "_states", ()):
+                        if state:
+                            fmu.fmi2FreeFMUstate(self._component, byref(state))
+                    if getattr(self, "initialized", False) and self.fmi_state in ("stepComplete", "stepFailed"):
+                        fmu.terminate()
+                except Exception:
+                    pass
+                try:
+                    fmu.freeInstance()
+                except Exception:
+                    pass
             self.fmu = None
         if getattr(self, "_tmp", None):
             shutil.rmtree(self._tmp, ignore_errors=True)

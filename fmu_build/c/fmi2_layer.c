@@ -28,6 +28,16 @@
  * fmi2(De)SerializeFMUstate, fmi2Reset and fmi2FreeInstance are accepted
  * (FMI 2.0.4 section 2.1.3 and the state tables of 3.2.3 and 4.2.4).
  *
+ * Discard (Co-Simulation): a model_do_step answering MODEL_STEP_ENDED or
+ * MODEL_STEP_REFUSED (model.h) took no part of the step, so fmi2DoStep returns
+ * fmi2Discard with fmi2LastSuccessfulTime = the step's start and
+ * fmi2Terminated = whether the model ended the simulation (4.2.3), and the
+ * instance enters stepFailed. There, by the table of 4.2.4: getters (the
+ * values at the last successful time, no model call), fmi2Get*Status,
+ * fmi2GetFMUstate (saved as the state of the last successful step: the model
+ * took nothing), fmi2SetFMUstate (how a master redoes the step shorter),
+ * fmi2Terminate, fmi2Reset, fmi2FreeInstance; no fmi2Set*, no fmi2DoStep.
+ *
  * No value leaves with fmi2OK unless it is finite: the model's results are
  * checked after every model call, getters refuse NaN/inf left by a failure,
  * and a restored or deserialized FMU state is checked like start values (one
@@ -49,7 +59,7 @@ enum {
     ST_INSTANTIATED = 1u << 0,
     ST_INITIALIZATION = 1u << 1,
     ST_STEP_COMPLETE = 1u << 2,      /* CS */
-    ST_STEP_FAILED = 1u << 3,        /* CS: never entered (no fmi2Discard) */
+    ST_STEP_FAILED = 1u << 3,        /* CS: after fmi2DoStep returned fmi2Discard */
     ST_EVENT = 1u << 4,              /* ME */
     ST_CONTINUOUS_TIME = 1u << 5,    /* ME */
     ST_TERMINATED = 1u << 6,
@@ -140,6 +150,8 @@ typedef struct {
     int logging_on_at_instantiate;
     int log_enabled[N_LOG_CATEGORIES];
     int independent_vr;          /* value reference of the time variable, or -1 */
+    int end_requested;           /* the model ended the simulation (fmi2Terminated); not part of an
+                                    FMU state: a state is saved as of its last successful step */
 } Instance;
 
 #define SERIAL_MAGIC "HCFMU2S"   /* 7 chars + NUL */
@@ -162,8 +174,8 @@ static unsigned long long fnv1a(const void *data, size_t size) {
     return hash;
 }
 
-/* FMI states an instance of each interface can be in, so the only ones a state
- * restored from elsewhere may carry (stepFailed is never entered: no fmi2Discard). */
+/* FMI states a saved state may carry, so the only ones a state restored from
+ * elsewhere may have (one saved in stepFailed carries stepComplete: fmi2GetFMUstate). */
 #define ST_CS_STATES (ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR)
 #define ST_ME_STATES (ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS_TIME | ST_TERMINATED | ST_ERROR)
 
@@ -307,7 +319,9 @@ static int deliverable(Instance *inst, const char *function, const char *what, d
 static fmi2Status update_values(Instance *inst, const char *function) {
     char msg[512] = "";
     int rc;
-    if (!inst->sim.values_stale || (inst->sim.fmi_state & (ST_INSTANTIATED | ST_TERMINATED | ST_ERROR)))
+    /* stepFailed: the values stay those of the last successful time (FMI 2.0.4 4.2.4, note 8) */
+    if (!inst->sim.values_stale ||
+        (inst->sim.fmi_state & (ST_INSTANTIATED | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)))
         return fmi2OK;
     sync_time_variable(inst);
     /* In initialization mode the states follow from the parameters; then
@@ -324,6 +338,7 @@ static fmi2Status update_values(Instance *inst, const char *function) {
 
 static void set_fresh_state(Instance *inst) {
     memset(&inst->sim, 0, sizeof inst->sim);
+    inst->end_requested = 0;
     model_set_start_values(&inst->sim.model);
     inst->sim.fmi_state = ST_INSTANTIATED;
     inst->sim.values_stale = 1;
@@ -677,7 +692,7 @@ static int check_restored_state(Instance *inst, const char *function, const Simu
     char name[256];
     double bad;
     if (s->fmi_state == 0 || (s->fmi_state & (s->fmi_state - 1)) || !(s->fmi_state & possible)) {
-        LOG_ERROR_MSG(inst, "%s: the state was saved in FMI state %s (0x%x), which a %s instance cannot be in",
+        LOG_ERROR_MSG(inst, "%s: the state was saved in FMI state %s (0x%x), which a restored %s instance cannot be in",
                       function, state_name(s->fmi_state), s->fmi_state, cs ? "Co-Simulation" : "Model Exchange");
         return 0;
     }
@@ -743,6 +758,9 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
         return fmi2Error;
     }
     *copy = inst->sim;
+    /* after a discarded step the model took nothing: what is saved is the state of the last
+     * successful step, a point to redo the step from (FMI 2.0.4 4.2.3) */
+    if (copy->fmi_state == ST_STEP_FAILED) copy->fmi_state = ST_STEP_COMPLETE;
     *FMUstate = copy;
     return fmi2OK;
 }
@@ -757,6 +775,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
      * it only getters, fmi2SetFMUstate of another state, fmi2Reset and
      * fmi2FreeInstance are accepted, as after the failure itself. */
     inst->sim = *(const SimulationState *)FMUstate;
+    inst->end_requested = 0;
     sync_time_variable(inst);
     log_message(inst, fmi2OK, LOG_EVENTS, "FMU state restored: t = %.17g, state %s", inst->sim.time,
                 state_name(inst->sim.fmi_state));
@@ -1080,7 +1099,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     SimulationState *sim;
     char msg[512] = "";
     double tolerance, t_end, t_new;
-    int same_h;
+    int same_h, rc;
     (void)noSetFMUStatePriorToCurrentCommunicationPoint;
     if (!call_allowed(inst, CALL_DO_STEP)) return fmi2Error;
     sim = &inst->sim;
@@ -1111,8 +1130,17 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                       "not a finite time after the current one", communicationStepSize, sim->time, t_new);
         return fmi2Error;
     }
-    if (model_do_step(&sim->model, sim->time, communicationStepSize, msg, sizeof msg))
-        return model_failed(inst, "fmi2DoStep", msg);
+    rc = model_do_step(&sim->model, sim->time, communicationStepSize, msg, sizeof msg);
+    if (rc == MODEL_STEP_ENDED || rc == MODEL_STEP_REFUSED) {
+        /* the model took no part of the step (model.h): t is the last successful time */
+        sim->fmi_state = ST_STEP_FAILED;
+        inst->end_requested = rc == MODEL_STEP_ENDED;
+        log_message(inst, fmi2Discard, LOG_WARNING, "fmi2DoStep from t = %.17g (h = %.17g): %s%s%s", sim->time,
+                    communicationStepSize, rc == MODEL_STEP_ENDED ? "the model ended the simulation"
+                    : "the model refused this step size", msg[0] ? ": " : "", msg);
+        return fmi2Discard;
+    }
+    if (rc) return model_failed(inst, "fmi2DoStep", msg);
     if (check_computed_values(inst, "fmi2DoStep") != fmi2OK) return fmi2Error;
     if (same_h) {
         sim->steps_since_origin++;
@@ -1137,7 +1165,8 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
     Instance *inst = (Instance *)c;
     if (!call_allowed(inst, CALL_GET_STATUS)) return fmi2Error;
     if (s == fmi2DoStepStatus && value) {
-        *value = fmi2OK; /* steps are never asynchronous; not callable in the error state */
+        /* steps are never asynchronous: the status of the last fmi2DoStep */
+        *value = inst->sim.fmi_state == ST_STEP_FAILED ? fmi2Discard : fmi2OK;
         return fmi2OK;
     }
     LOG_ERROR_MSG(inst, "fmi2GetStatus: status kind %d not provided", (int)s);
@@ -1148,7 +1177,8 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     Instance *inst = (Instance *)c;
     if (!call_allowed(inst, CALL_GET_STATUS)) return fmi2Error;
     if (s == fmi2LastSuccessfulTime && value) {
-        /* the end of the last completed step: fmi2DoStep only moves time to a finite value */
+        /* the end of the last completed step (a discarded step leaves time at its start):
+         * fmi2DoStep only moves time to a finite value */
         if (!deliverable(inst, "fmi2GetRealStatus", "fmi2LastSuccessfulTime", inst->sim.time)) return fmi2Error;
         *value = inst->sim.time;
         return fmi2OK;
@@ -1169,7 +1199,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
     Instance *inst = (Instance *)c;
     if (!call_allowed(inst, CALL_GET_STATUS)) return fmi2Error;
     if (s == fmi2Terminated && value) {
-        *value = fmi2False; /* the FMU never asks to stop */
+        *value = inst->end_requested ? fmi2True : fmi2False; /* the model ended the simulation */
         return fmi2OK;
     }
     LOG_ERROR_MSG(inst, "fmi2GetBooleanStatus: status kind %d not provided", (int)s);

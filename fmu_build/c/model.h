@@ -80,9 +80,10 @@ static inline double *model_value_ptr(ModelData *m, unsigned int vr) {
 }
 
 /* ---- Written by the model ------------------------------------------------
- * Each returns 0 on success; on failure it returns non-zero and writes a
- * one-line reason (naming the variable and the allowed range where that
- * applies) into msg[0..msg_len).
+ * Each returns 0 on success; on failure it returns non-zero (never one of the
+ * two codes only model_do_step may answer, below) and writes a one-line
+ * reason (naming the variable and the allowed range where that applies) into
+ * msg[0..msg_len).
  */
 
 /* Called once when the importer leaves initialization mode, after start
@@ -96,7 +97,17 @@ int model_derivatives(ModelData *m, double t, char *msg, size_t msg_len);
 
 /* Co-Simulation: advance the states from t to t + h with the inputs held as
  * the model documents (moving with their derivative fields where the table
- * names them), and leave the outputs at t + h. */
+ * names them), and leave the outputs at t + h.
+ *
+ * Besides 0 and a failure, model_do_step may answer one of the two codes
+ * below, FMI 2.0.4 4.2.3's fmi2Discard. With either the model takes no part
+ * of the step: it leaves m exactly as it was at t (so t is the last
+ * successful time) and may write a one-line reason into msg. The layer then
+ * returns fmi2Discard and enters stepFailed (4.2.4), where the importer may
+ * read values and status, restore an FMU state, terminate, reset or free,
+ * but not step. */
+#define MODEL_STEP_ENDED 100    /* the model ends the simulation at t: fmi2Terminated is true */
+#define MODEL_STEP_REFUSED 101  /* not this step size from t; a shorter step may succeed */
 int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len);
 
 #endif
