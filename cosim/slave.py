@@ -348,10 +348,10 @@ class FmuSlave:
         if status == FMI2_PENDING:
             cancelled = self._cancel_step(self._component) <= FMI2_WARNING
             self.fmi_state = "stepCanceled"   # also when refused: the step is not to be waited for
+            how = "cancelled (fmi2CancelStep)" if cancelled else "abandoned (fmi2CancelStep refused)"
             raise CosimError(f"FMU {self.path.name}: {call} returned Pending (an asynchronous step); this "
                              f"master runs every step to its end and does not wait for asynchronous steps, "
-                             f"so the step was {'cancelled (fmi2CancelStep)' if cancelled else 'abandoned (fmi2CancelStep refused)'}"
-                             f"; {self._log_text()}")
+                             f"so the step was {how}; {self._log_text()}")
         self._fail(call, status)
 
     def _status(self, function, kind: int, ctype):
