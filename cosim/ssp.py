@@ -515,8 +515,12 @@ def export_from_cli(args) -> int:
                         duration=args.duration, macro_step=args.macro_step,
                         log=lambda m: print(m, file=sys.stderr))
     print(f"{result.path}: {SSD_ENTRY}, " + ", ".join(result.fmus.values())
-          + (f", {SCENARIO_ENTRY} ({len(result.scenario['events'])} events)" if result.scenario else ""))
+          + (f", {SCENARIO_ENTRY} ({_plural(len(result.scenario['events']), 'event')})" if result.scenario else ""))
     print(f"  {len(result.connections)} connections, start {0.0:g} s, stop {result.duration:g} s, "
           f"step {result.macro_step:g} s; valves at start: "
           + (", ".join(f"{k} {v:g} V" for k, v in result.commands.items()) or "none"))
     return 0
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
