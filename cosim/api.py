@@ -175,9 +175,14 @@ def _run_gated(model, binding, model_file, commands, duration, macro_step, schem
         write_summary(work / "summary.json", result.summary)
         files = {"results": work / "results.csv", "summary": work / "summary.json"}
         if plots and result.data.shape[0] > 1:
-            from .plots import plot_run
+            from . import plot_worker
             try:
-                files.update(plot_run(result, model, binding, work))
+                worker = plot_worker.current()   # the CLI's (matplotlib imported meanwhile)
+                made = worker.plot(result, model, binding, work) if worker is not None else None
+                if made is None:
+                    from .plots import plot_run
+                    made = plot_run(result, model, binding, work)
+                files.update(made)
             except KeyboardInterrupt:
                 result.summary["plots"] = "not written: interrupted"
                 write_summary(work / "summary.json", result.summary)

@@ -121,6 +121,20 @@ def _main(argv: list[str] | None = None) -> int:
     command = args.command or "run"
     if args.command is None:
         args = parser.parse_args(["run"] + argv)
+    if command == "run" and not args.no_plots and getattr(args, "coupling", "cosim") == "cosim":
+        # before anything heavy is imported: matplotlib loads in a second process meanwhile
+        from . import plot_worker
+        plot_worker.start()
+    try:
+        return _command(args, command)
+    finally:
+        from . import plot_worker
+        worker = plot_worker.current()
+        if worker is not None:   # the run ended without plots (refused, or none to draw)
+            worker.stop()
+
+
+def _command(args, command: str) -> int:
     from .master import DEFAULT_SCHEME
     scheme = args.scheme or DEFAULT_SCHEME
     try:

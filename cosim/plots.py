@@ -70,6 +70,15 @@ def _figure(figsize):
     return fig
 
 
+def warm_up() -> None:
+    """Import what drawing needs and lay out one text (font cache, mathtext, Agg): the
+    cost a plot worker pays before the run hands it the data (cosim/plot_worker.py)."""
+    fig = _figure((1, 1))
+    ax = fig.subplots()
+    ax.set_xlabel("t [s]")
+    fig.canvas.draw()
+
+
 def _save(fig, path: Path) -> None:
     fig.tight_layout()
     # tight_layout leaves a placeholder layout engine, which makes savefig draw the whole

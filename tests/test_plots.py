@@ -184,3 +184,61 @@ def test_a_short_run_writes_readable_pngs(jib_fmu, tmp_path):
         image = _read_png(r.files[name])
         assert image.ndim == 3 and image.shape[1] == 8 * plots.DPI
         assert image[..., :3].min() < 0.5      # something is drawn on the white figure
+
+
+# --------------------------------------------------------------------------- the CLI's plot worker
+def _cli(args, cwd):
+    import subprocess
+    import sys
+    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=300)
+
+
+def test_the_cli_plot_worker_draws_the_same_pngs_as_the_run_itself(jib_fmu, tmp_path):
+    """`cosim run` draws in a second process (cosim/plot_worker.py); the PNGs are byte for
+    byte those the API draws in-process, and no scratch folder of the worker is left."""
+    common = ["--fmu", str(jib_fmu), "--duration", "0.5", "--no-progress"]
+    done = _cli(["run", *common, "-o", str(tmp_path / "cli")], tmp_path)
+    assert done.returncode == 0, done.stderr
+    r = cosim.run_cosim(fmu=jib_fmu, duration=0.5, output_dir=tmp_path / "api", progress=False)
+    for name in ("time_series.png", "machine.png"):
+        assert (tmp_path / "cli" / name).read_bytes() == (tmp_path / "api" / name).read_bytes()
+    assert r.files["machine"].is_file()
+    assert not list(tmp_path.glob(".plots-*"))
+
+
+def test_a_refused_run_ends_its_plot_worker(tmp_path):
+    done = _cli(["run", "--input", "bogus.u=step:10", "-o", str(tmp_path / "x")], tmp_path)
+    assert done.returncode == 2 and "bogus.u" in done.stderr
+    assert not (tmp_path / "x").exists() and not list(tmp_path.glob(".plots-*"))
+    # the worker (a fork: the same command line) was killed, not left running after the CLI
+    assert [p for p in _processes() if str(tmp_path / "x") in p] == []
+
+
+def _processes() -> list[str]:
+    import os
+    lines = []
+    for pid in os.listdir("/proc") if os.path.isdir("/proc") else []:
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                lines.append(f.read().replace(b"\0", b" ").decode(errors="replace"))
+        except OSError:
+            pass
+    return lines
+
+
+def test_the_plot_worker_falls_back_when_it_cannot_draw(jib_fmu, tmp_path, monkeypatch):
+    """A worker that fails (here: the data cannot be pickled) leaves the drawing to the run."""
+    import sys
+    from cosim import plot_worker
+    if not hasattr(plot_worker.os, "fork"):
+        pytest.skip("no fork on this platform")
+    # (this test process has numpy: start() would refuse; fork the worker as the CLI would)
+    with monkeypatch.context() as m:
+        m.delitem(sys.modules, "numpy")
+        worker = plot_worker.start()
+    assert worker is not None
+    monkeypatch.setattr(plot_worker.pickle, "dumps", lambda *a, **k: (_ for _ in ()).throw(TypeError("no")))
+    r = cosim.run_cosim(fmu=jib_fmu, duration=0.3, output_dir=tmp_path / "run", progress=False)
+    assert r.files["time_series"].is_file() and plot_worker.current() is None
+    assert not list(tmp_path.glob(".plots-*"))
