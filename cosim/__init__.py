@@ -10,8 +10,7 @@ Public API (each `cosim` command is a thin layer over one of these):
 """
 from __future__ import annotations
 
-import importlib
-import importlib.util
+from fmu_build.lazy import lazy_attributes
 
 # Public names and the submodule each comes from. They are imported on first use (PEP 562):
 # `cosim --help` then loads no numpy, and each command only the modules it runs.
@@ -30,17 +29,4 @@ __all__ = ["run_cosim", "sweep_air", "frequency_response", "Scheme", "DEFAULT_SC
            "sine_input", "zero_input", "read_commands_csv", "CosimError", "DivergenceError", "RunInterrupted"]
 
 
-def __getattr__(name: str):
-    """A public name, or a submodule (``cosim.analysis``) that nothing has imported yet."""
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-    elif not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
-        value = importlib.import_module(f".{name}", __name__)
-    else:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_attributes(__name__, _EXPORTS, __all__, globals())

@@ -8,8 +8,7 @@ fmu_build.validate.validate_fmu.
 """
 from __future__ import annotations
 
-import importlib
-import importlib.util
+from .lazy import lazy_attributes
 
 # Imported on first use (PEP 562): `cosim` reaches fmu_build.compile (the cache folder)
 # and fmu_build.cli (the closed-pipe handler) without loading the builder and validator.
@@ -19,17 +18,4 @@ _EXPORTS = {"BuildError": "build", "build_fmu": "build", "registered_models": "b
 __all__ = ["BuildError", "TableError", "build_fmu", "registered_models", "validate_fmu"]
 
 
-def __getattr__(name: str):
-    """A public name, or a submodule (``fmu_build.circuit``) that nothing has imported yet."""
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-    elif not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
-        value = importlib.import_module(f".{name}", __name__)
-    else:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_attributes(__name__, _EXPORTS, __all__, globals())

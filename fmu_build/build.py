@@ -308,7 +308,13 @@ def build_fmu(model: str | os.PathLike, output_dir: str | os.PathLike, values: d
     bad model/parameter input and BuildError when compiling fails; in either
     case nothing is written to output_dir.
     """
-    table = find_table(model)
+    return build_table_fmu(find_table(model), output_dir, values, preset, fmu_name)
+
+
+def build_table_fmu(table, output_dir: str | os.PathLike, values: dict[str, float] | None = None,
+                    preset: str | None = None, fmu_name: str | None = None) -> Path:
+    """build_fmu for a table already made (a circuit, a variable table, or a generated one
+    such as fmu_build.mechanics'): stage, check the initialization, write atomically."""
     applied = resolve_start_values(table, values, preset)
     name = fmu_name or default_fmu_name(table, preset)
     if not name.endswith(".fmu") or "/" in name:

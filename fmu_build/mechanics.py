@@ -31,15 +31,12 @@ from __future__ import annotations
 import math
 import os
 import re
-import shutil
 import sys
-import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-from .build import (LAYER_DIR, StepWarning, _output_folder, _remove_created_folders, _zip_folder,
-                    check_initialization, find_compiler, resolve_start_values, stage_fmu)
+from .build import LAYER_DIR, StepWarning, build_table_fmu
 from .compile import BuildError
 from .table import ModelTable, TableError, Variable
 
@@ -333,35 +330,7 @@ def build_mechanics_fmu(path: str | os.PathLike, output_dir: str | os.PathLike,
     values: start values by variable name (e.g. ``{"lift_joint.initial": 0.1}``), checked
     against their ranges. TableError for a model file the Simulator refuses (its message)
     or a bad value, BuildError when compiling fails; either way nothing is written."""
-    return _build(mechanics_table(path).table, output_dir, values, fmu_name)
-
-
-def _build(table: ModelTable, output_dir, values, fmu_name) -> Path:
-    """build_fmu's staging, check and atomic write for a table made here."""
-    applied = resolve_start_values(table, values, None)
-    name = fmu_name or f"{table.identifier}.fmu"
-    if not name.endswith(".fmu") or "/" in name:
-        raise TableError(f"FMU name {name!r} must be a file name ending in .fmu")
-    find_compiler()
-    output_dir = Path(output_dir)
-    existing = _output_folder(output_dir)
-    with tempfile.TemporaryDirectory(prefix="fmu-build-") as tmp:
-        staged = Path(tmp) / "fmu"
-        guid = stage_fmu(table, applied, None, staged)
-        check_initialization(staged, table.identifier, guid, float(table.default_experiment["step_size"]))
-        archive = Path(tmp) / name
-        _zip_folder(staged, archive)
-        partial = output_dir / f".{name}.partial-{os.getpid()}"
-        try:
-            output_dir.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(archive, partial)
-            os.replace(partial, output_dir / name)
-        except OSError as e:
-            _remove_created_folders(output_dir, existing)
-            raise BuildError(f"cannot write {output_dir / name}: {e.strerror or e}") from None
-        finally:
-            partial.unlink(missing_ok=True)
-    return output_dir / name
+    return build_table_fmu(mechanics_table(path).table, output_dir, values, None, fmu_name)
 
 
 def build_from_cli(args) -> int:
@@ -379,7 +348,7 @@ def build_from_cli(args) -> int:
     values = dict(parse_assignment(text, table) for text in args.assignments)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", StepWarning)
-        path = _build(table, args.output, values, args.name)
+        path = build_table_fmu(table, args.output, values, None, args.name)
     for warning in caught:
         print(f"fmu-build: warning: {warning.message}", file=sys.stderr)
     from fmpy import read_model_description

@@ -17,7 +17,6 @@ from __future__ import annotations
 import ctypes
 import math
 import struct
-import subprocess
 import sys
 import zipfile
 from pathlib import Path
@@ -27,7 +26,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2LastSuccessfulTime
 
 from fmu_build.validate import validate_fmu
-from fmu_support import Instance
+from fmu_support import Instance, refused_step_in_subprocess
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
 from fuzz_fmu import FMI_STATE_FROM_END, HEADER_SIZE, blob_state, with_checksum  # noqa: E402
@@ -232,27 +231,8 @@ def test_a_step_needing_too_many_sub_steps_is_refused_quickly(jib_fmu):
     """solver.internalStep = 1e-9 s and h = 0.01 s: 1e7 RK4 sub-steps. The model refuses any
     doStep needing more than 100000 with fmi2Error naming solver.internalStep and the bound,
     at once. Run in a subprocess, so that a hang is a failed test, not a stuck suite."""
-    script = f"""
-import sys, time
-sys.path.insert(0, {str(TESTS)!r})
-from fmpy.fmi1 import FMICallException
-from fmu_support import Instance
-inst = Instance({str(jib_fmu)!r}).initialize({{"solver.internalStep": 1e-9}})
-start = time.perf_counter()
-try:
-    inst.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)
-    print("ACCEPTED")
-except FMICallException:
-    print("REFUSED", time.perf_counter() - start, inst.errors()[-1])
-"""
-    try:
-        result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=8)
-    except subprocess.TimeoutExpired:
-        pytest.fail("doStep with 1e7 sub-steps ran for more than 8 s")
-    output = result.stdout.strip()
-    assert output.startswith("REFUSED"), output + result.stderr[-500:]
-    _, seconds, message = output.split(" ", 2)
-    assert float(seconds) < 1.0
+    seconds, message = refused_step_in_subprocess(jib_fmu, 0.01, {"solver.internalStep": 1e-9})
+    assert seconds < 1.0
     assert "solver.internalStep" in message and ("100000" in message or "1e+05" in message), message
 
 

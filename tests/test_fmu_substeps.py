@@ -17,8 +17,6 @@ ceil(h |lambda| / (solver.stabilitySafety 2.78))), |lambda| the circuit's stiffn
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +24,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from cosim.hydraulics import CompiledModel, JibHydraulics
-from fmu_support import DRIVES, Instance
+from fmu_support import DRIVES, Instance, refused_step_in_subprocess
 
 TESTS = Path(__file__).parent
 ROOT = TESTS.parent
@@ -199,27 +197,8 @@ def test_a_step_the_bound_splits_beyond_the_limit_is_refused_quickly(pair_fmu):
     lambda, solver.stabilitySafety and the limit. In a subprocess, so a hang fails the test."""
     lam = pair_model().stiffest_eigenvalue()
     assert sub_steps(0.1, lam, 0.5) > 100000 > sub_steps(0.05, lam, 0.5)
-    script = f"""
-import sys, time
-sys.path.insert(0, {str(TESTS)!r})
-from fmpy.fmi1 import FMICallException
-from fmu_support import Instance
-inst = Instance({str(pair_fmu)!r}).initialize()
-start = time.perf_counter()
-try:
-    inst.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.1)
-    print("ACCEPTED")
-except FMICallException:
-    print("REFUSED", time.perf_counter() - start, inst.errors()[-1])
-"""
-    try:
-        result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=8)
-    except subprocess.TimeoutExpired:
-        pytest.fail("a doStep of 1e5 sub-steps ran for more than 8 s")
-    output = result.stdout.strip()
-    assert output.startswith("REFUSED"), output + result.stderr[-500:]
-    _, seconds, message = output.split(" ", 2)
-    assert float(seconds) < 1.0
+    seconds, message = refused_step_in_subprocess(pair_fmu, 0.1)
+    assert seconds < 1.0
     for part in ("h = 0.1 s", "solver.stabilitySafety 0.5", "|lambda| <= 1.51e+06 1/s", "at most 100000",
                  "the lumped node"):
         assert part in message, (part, message)
