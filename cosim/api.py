@@ -143,11 +143,13 @@ def _run_gated(model, binding, model_file, commands, duration, macro_step, schem
     from .slave import FmuSlave
 
     slave = FmuSlave(fmu_path)
+    closers = []   # the extra FMUs of a system ([[cosim.fmus]])
     writer = None
     interrupted = None
     work = folder.path if folder is not None else None
     try:
-        cs = CoSimulation(model, binding, slave)
+        cs = CoSimulation(model, binding, slave, log=log)
+        closers.append(cs.close_system)
         cs.start(z0=z0, parameters=parameters, equilibrium=equilibrium)
         if work is not None:
             writer = ResultsWriter(work / "results.csv", cs.columns())
@@ -167,6 +169,8 @@ def _run_gated(model, binding, model_file, commands, duration, macro_step, schem
     finally:
         if writer is not None:
             writer.close()
+        for close in closers:
+            close()
         slave.close()
     result.summary["model"] = str(model_file)
     if work is not None:

@@ -50,6 +50,16 @@ names unless said otherwise; see models/jib_crane.toml for the crane)::
     pressure_margin = 100e5         # Pa above relief_pressure still accepted
     constraint_tolerance = 1e-4     # m, closed-loop constraint violation
 
+    [[cosim.fmus]]                  # further FMUs of the system (optional; docs/system.md)
+    name = "controller"             # instance name (not "hydraulics" or "mechanics")
+    fmu = "controllers/lift_pi.toml"  # an .fmu file or an fmu_build table (.toml), relative to
+                                    #   the model file, or an fmu_build model name (built, cached)
+    parameters = { "pi.setpoint" = 0.2 }  # set before its initialization (optional)
+
+    [[cosim.connections]]           # any output to any input (optional; docs/system.md)
+    from = "mechanics.lift_joint"   # INSTANCE.variable: an extra FMU, hydraulics or mechanics
+    to = "controller.angle"
+
     [cosim.studies]                 # what sweep-air / freq-response excite and observe
     valve = "lift.u"; response = "lift.pA"
     step_amplitude = 10.0; step_start = 1.0; step_end = 4.0   # V, s, s (step_end optional)
@@ -64,7 +74,10 @@ from pathlib import Path
 from .errors import CosimError
 
 _TOP_KEYS = {"fmu", "presets", "default_preset", "parameters", "record", "macro_step", "duration",
-             "actuators", "limits", "studies"}
+             "actuators", "limits", "studies", "fmus", "connections"}
+_FMU_KEYS = {"name", "fmu", "parameters"}
+_CONNECTION_KEYS = {"from", "to"}
+RESERVED_INSTANCES = ("hydraulics", "mechanics")
 _LINEAR_KEYS = {"actuator", "stroke", "rate", "force", "stroke_parameter"}
 _ROTARY_KEYS = {"joint", "angle", "speed", "torque"}
 _SHARED_KEYS = {"command", "pressures", "equilibrium"}
@@ -123,6 +136,25 @@ class ActuatorBinding:
 
 
 @dataclass(frozen=True)
+class ExtraFmu:
+    """One further FMU of the system ([[cosim.fmus]])."""
+    name: str
+    fmu: str
+    parameters: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Connection:
+    """An output to an input ([[cosim.connections]]): (instance, variable) at each end."""
+    source: tuple[str, str]
+    target: tuple[str, str]
+
+    @property
+    def text(self) -> str:
+        return f"{'.'.join(self.source)} -> {'.'.join(self.target)}"
+
+
+@dataclass(frozen=True)
 class Limits:
     min_pressure: str | float = 1e3
     relief_pressure: str | float | None = None
@@ -157,6 +189,8 @@ class Binding:
     limits: Limits = Limits()
     studies: Studies = Studies()
     folder: Path | None = None
+    fmus: tuple[ExtraFmu, ...] = ()
+    connections: tuple[Connection, ...] = ()
 
     @property
     def command_names(self) -> list[str]:
@@ -317,6 +351,7 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
                               "sine_duration", positive=True),
         frequencies=tuple(_number(f"{where} studies", f, "frequencies", positive=True) for f in freqs))
 
+    fmus, connections = _system(where, table, actuators)
     fmu = table.get("fmu")
     if fmu is not None and not isinstance(fmu, str):
         raise CosimError(f"{where}: 'fmu' must be an fmu_build model name or a variable-table path")
@@ -326,7 +361,86 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
         record=tuple(record) if record is not None else None,
         macro_step=_number(where, table.get("macro_step", 1e-3), "macro_step", positive=True),
         duration=_number(where, table.get("duration", 10.0), "duration", positive=True),
-        limits=limits, studies=studies, folder=folder)
+        limits=limits, studies=studies, folder=folder, fmus=fmus, connections=connections)
+
+
+def _endpoint(w: str, value, key: str, instances: list[str]) -> tuple[str, str]:
+    """'INSTANCE.variable' split at the first dot; the instance must be known."""
+    if not isinstance(value, str) or "." not in value:
+        raise CosimError(f"{w}: '{key}' must be \"INSTANCE.variable\", got {value!r}")
+    inst, var = value.split(".", 1)
+    if inst not in instances:
+        close = difflib.get_close_matches(inst, instances, n=2)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise CosimError(f"{w}: '{key}' = {value!r}: no instance {inst!r}{hint}; instances: {', '.join(instances)}")
+    if not var:
+        raise CosimError(f"{w}: '{key}' = {value!r} names no variable after {inst!r}")
+    return inst, var
+
+
+def _system(where: str, table: dict, actuators) -> tuple[tuple[ExtraFmu, ...], tuple[Connection, ...]]:
+    """[[cosim.fmus]] and [[cosim.connections]]: what can be checked without the FMUs."""
+    raw_fmus = table.get("fmus", [])
+    if not isinstance(raw_fmus, list):
+        raise CosimError(f"{where}: 'fmus' must be a list of [[cosim.fmus]] tables")
+    fmus = []
+    for k, raw in enumerate(raw_fmus):
+        w = f"{where} fmus[{k}]"
+        if not isinstance(raw, dict):
+            raise CosimError(f"{w} must be a table")
+        _unknown_keys(w, raw, _FMU_KEYS)
+        name = raw.get("name")
+        if not isinstance(name, str) or not name or "." in name:
+            raise CosimError(f"{w}: needs 'name' (an instance name without dots), got {name!r}")
+        if name in RESERVED_INSTANCES:
+            raise CosimError(f"{w}: instance name {name!r} is reserved (the binding's "
+                             f"{'main FMU' if name == 'hydraulics' else 'built-in mechanics'})")
+        if any(f.name == name for f in fmus):
+            raise CosimError(f"{w}: instance {name!r} is declared twice")
+        fmu = raw.get("fmu")
+        if not isinstance(fmu, str) or not fmu:
+            raise CosimError(f"{w} ({name!r}): needs 'fmu' (an .fmu file, an fmu_build table or model name)")
+        params = raw.get("parameters", {})
+        if not isinstance(params, dict):
+            raise CosimError(f"{w} ({name!r}): 'parameters' must be a table of parameter = value")
+        for p, v in params.items():
+            if isinstance(v, bool):
+                continue
+            _number(f"{w} ({name!r}) parameters", v, p)
+        fmus.append(ExtraFmu(name, fmu, dict(params)))
+    instances = list(RESERVED_INSTANCES) + [f.name for f in fmus]
+    raw_conn = table.get("connections", [])
+    if not isinstance(raw_conn, list):
+        raise CosimError(f"{where}: 'connections' must be a list of [[cosim.connections]] tables")
+    driven = {}
+    for a in actuators:
+        kind = "joint" if a.rotary else "actuator"
+        keys = ("angle", "speed") if a.rotary else ("stroke", "rate")
+        driven[a.stroke] = f"{kind} {a.actuator!r} {keys[0]}"
+        driven[a.rate] = f"{kind} {a.actuator!r} {keys[1]}"
+    connections: list[Connection] = []
+    fed: dict[tuple[str, str], Connection] = {}
+    for k, raw in enumerate(raw_conn):
+        w = f"{where} connections[{k}]"
+        if not isinstance(raw, dict):
+            raise CosimError(f"{w} must be a table")
+        _unknown_keys(w, raw, _CONNECTION_KEYS)
+        if "from" not in raw or "to" not in raw:
+            raise CosimError(f"{w}: needs 'from' and 'to' (\"INSTANCE.variable\" each)")
+        c = Connection(_endpoint(w, raw["from"], "from", instances), _endpoint(w, raw["to"], "to", instances))
+        w = f"{where} connection {c.text}"
+        if c.target[0] == "mechanics":
+            raise CosimError(f"{w}: the mechanics have no inputs (their signals are outputs: joint "
+                             f"coordinates, <joint>.rate, <actuator>.stroke, <actuator>.strokeRate)")
+        if c.target in fed:
+            raise CosimError(f"{w}: input {'.'.join(c.target)} is connected twice (also from "
+                             f"{'.'.join(fed[c.target].source)}); an input takes one source")
+        if c.target[0] == "hydraulics" and c.target[1] in driven:
+            raise CosimError(f"{w}: hydraulics input {c.target[1]!r} is already driven by the binding "
+                             f"({driven[c.target[1]]}); it cannot also take a connection")
+        fed[c.target] = c
+        connections.append(c)
+    return tuple(fmus), tuple(connections)
 
 
 def refuse_bound_twice(where: str, roles: list[tuple[str, str]], same=None) -> None:

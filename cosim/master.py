@@ -63,7 +63,9 @@ class RunResult:
 class CoSimulation:
     """A multibody Simulator bound to an FmuSlave by a Binding (the [cosim] table)."""
 
-    def __init__(self, model, binding: Binding, slave, simulator=None):
+    def __init__(self, model, binding: Binding, slave, simulator=None, extras: dict | None = None, log=None):
+        """``extras``: {instance: FmuSlave} of the binding's [[cosim.fmus]] (default: loaded here
+        and closed by ``close_system``)."""
         from .multibody import Simulator
 
         self.model = model
@@ -81,6 +83,12 @@ class CoSimulation:
                                        for a, i in zip(binding.actuators, self.actuator_index)], float)
         self.n_act = len(binding.actuators)
         self.commands = binding.command_names
+        self.system = None
+        if binding.fmus or binding.connections:
+            from .system import System
+            self.system = System(self, extras, log=log)
+            # a valve command that a connection feeds is no longer a command of the run's input
+            self.commands = [c for c in self.commands if c not in self.system.fed_commands]
         # Every name of the binding must exist in the FMU with the right causality (clear error otherwise).
         for a in binding.actuators:
             for name, role, caus in ((a.stroke, "input", ("input",)), (a.rate, "input", ("input",)),
@@ -123,7 +131,13 @@ class CoSimulation:
         self.output_names = forces + self.record + extra
         self.input_names = ([a.stroke for a in binding.actuators] + [a.rate for a in binding.actuators]
                             + self.commands)
+        if self.system is not None:
+            # connected hydraulics inputs after the commands, sources read after the rest
+            self.input_names += self.system.hyd_targets
+            self.output_names += [n for n in self.system.hyd_sources if n not in self.output_names]
         slave.bind(self.input_names, self.output_names)
+        if self.system is not None:
+            self.system.bind()
         self.pressure_index = [self.output_names.index(p) for p in self.pressure_names]
         # FMI input interpolation (canInterpolateInputs): gauss-seidel sends the time-derivative
         # of each actuator's rate input with the step (module text)
@@ -142,6 +156,21 @@ class CoSimulation:
         return float(ref)
 
     def start(self, z0=None, parameters: dict | None = None, equilibrium: bool = True) -> None:
+        """``_start`` (below), then the system's extra FMUs (cosim/system.py) from the start."""
+        self._start(z0, parameters, equilibrium)
+        if self.system is not None:
+            L, Ld = self.sim.drive_positions_rates()
+            from types import SimpleNamespace
+            self._system_state = SimpleNamespace(x=np.asarray(L)[self.actuator_index] - self.closed_length,
+                                                 xd=np.asarray(Ld)[self.actuator_index])
+            self.system.initialize(float(self.sim.t))
+
+    def close_system(self) -> None:
+        """Close the extra FMUs this CoSimulation loaded."""
+        if self.system is not None:
+            self.system.close()
+
+    def _start(self, z0=None, parameters: dict | None = None, equilibrium: bool = True) -> None:
         """Put the crane at rest at z0 (default: the model's initial pose) and initialize the
         FMU so that its initial cylinder forces equal the static forces that hold that pose.
 
@@ -246,7 +275,8 @@ class CoSimulation:
         acts = [a.actuator for a in self.binding.actuators]
         return (["time"] + names + [f"{n}.rate" for n in names]
                 + [f"{a}.stroke" for a in acts] + [f"{a}.strokeRate" for a in acts]
-                + [f"{a}.force" for a in acts] + self.record + list(self.commands))
+                + [f"{a}.force" for a in acts] + self.record + list(self.commands)
+                + (self.system.record if self.system is not None else []))
 
     def run(self, commands: Commands, duration: float, macro_step: float, scheme: Scheme = DEFAULT_SCHEME,
             writer: ResultsWriter | None = None, progress: Progress | None = None,
@@ -280,6 +310,18 @@ class CoSimulation:
         scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
         strategy = scheme.strategy()
         strategy.check(self)
+        if self.system is not None and scheme.corrections:
+            raise CosimError(f"scheme {scheme.name}: corrections roll the FMUs back, and a system with "
+                             f"further FMUs ([[cosim.fmus]]) has no rollback of them; use a scheme without "
+                             f"'+N'")
+        ignored = []
+        if self.system is not None and self.system.fed_commands:
+            # a command input that a connection feeds is not taken from the run's input
+            fed = self.system.fed_commands
+            ignored = sorted(n for n in commands.signals if n in fed)
+            kept_signals = {n: sig for n, sig in commands.signals.items() if n not in fed}
+            commands = Commands(kept_signals, description=", ".join(
+                f"{n}: {sig.describe()}" for n, sig in kept_signals.items()) or "other valves 0 V")
         n_steps = int(round(duration / H))
         if abs(n_steps * H - duration) > 1e-9 * duration:
             n_steps = int(math.ceil(duration / H - 1e-9))
@@ -302,6 +344,7 @@ class CoSimulation:
             slave.input_derivatives[:] = 0.0
             slave.set_input_derivatives()
         state = LoopState(self, scheme, H)
+        self._system_state = state   # the mechanics' stroke signals of the connections
         n_dof = state.z_save.size
         na = self.n_act
         cols = self.columns()
@@ -311,6 +354,8 @@ class CoSimulation:
         o_x = 1 + 2 * n_dof
         o_v, o_F = o_x + na, o_x + 2 * na
         o_c = o_F + na + len(self.record)   # forces and recorded outputs: one copy of the FMU buffer
+        o_s = o_c + len(names)              # the extra FMUs' outputs (a system of FMUs)
+        system = self.system
         # rows are checked and flushed per block: at most every BLOCK_TIME simulated, so a
         # large macro step still stops soon after a pressure leaves its range; a block is also
         # one call of the compiled loop, long enough that the per-block Python is small
@@ -331,6 +376,8 @@ class CoSimulation:
             row[o_x:o_v] = state.x
             row[o_v:o_F] = state.xd
             row[o_F:o_c] = out[:o_c - o_F]
+            if system is not None:
+                row[o_s:] = system.record_values()
 
         def python_steps(k0, k_end, cmd):
             """The reference loop: the strategy's Python step, rows as the compiled loop writes them."""
@@ -348,7 +395,11 @@ class CoSimulation:
                         return
 
         compiled = None
-        if loop != "python":
+        if system is not None and loop == "compiled":
+            raise CosimError("a machine with further FMUs ([[cosim.fmus]]) runs in the Python loop; "
+                             "use loop='python' or 'auto'")
+        # the compiled loop exchanges with one FMU: a system of FMUs runs the Python steps
+        if loop != "python" and system is None:
             from . import compiled_loop
             if compiled_loop.available(self, strategy):
                 compiled = compiled_loop.CompiledLoop(
@@ -372,8 +423,9 @@ class CoSimulation:
         # fmi2Discard (FMI 2.0.4 4.2.3): with fmi2Terminated the run ends cleanly at the last
         # step both sides completed; otherwise an FMU that can be rolled back has the step
         # redone shorter (StepRedo), else the run stops there naming the FMU, call and time
+        # (not with extra FMUs: their states are not rolled back with the hydraulics')
         redo = (StepRedo(self, state) if getattr(slave, "can_rollback", False)
-                and getattr(slave, "state_slots", 1) > 1 else None)
+                and getattr(slave, "state_slots", 1) > 1 and system is None else None)
         ended: StepDiscarded | None = None
 
         def redo_shorter(k):
@@ -447,7 +499,7 @@ class CoSimulation:
             t_rows = t0 + H * ks
             block[:n, 0] = t_rows
             if names:
-                block[:n, o_c:] = commands.sample(names, t_rows)
+                block[:n, o_c:o_s] = commands.sample(names, t_rows)
 
         interrupted = False
         wall0 = time.perf_counter()
@@ -530,6 +582,13 @@ class CoSimulation:
         summary = self.summarize(cols, data, simulated, wall, k_done, H, scheme.name, commands, error,
                                  extremes=(kept.maxima, kept.minima) if kept is not None and kept.rows_seen else None)
         summary["loop"] = self.loop_used
+        if system is not None:
+            summary["fmus"] = {x.name: str(x.slave.path) for x in system.extras}
+            summary["connections"] = [c.text for c in self.binding.connections]
+            if system.fed_commands:
+                summary["connected_commands"] = dict(system.fed_commands)
+                summary["input"] += "; " + ", ".join(f"{v} from {src}" for v, src in system.fed_commands.items()) \
+                    + " (connections, not from the input" + (f": its {', '.join(ignored)} unused)" if ignored else ")")
         if redo is not None and redo.redone:
             summary["redone_steps"] = redo.redone   # discarded macro steps redone in shorter steps
         if ended is not None and error is None:

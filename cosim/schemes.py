@@ -78,7 +78,12 @@ class LoopState:
         self.scatter = not contiguous
         self.closed = cosim.closed_length
         u = slave.inputs
-        self.x_in, self.v_in, self.c_in = u[:na], u[na:2 * na], u[2 * na:]
+        # the valve commands; after them, with a system of FMUs, the inputs that connections feed
+        self.x_in, self.v_in = u[:na], u[na:2 * na]
+        n_c = len(cosim.commands) if hasattr(cosim, "commands") else u.size - 2 * na
+        self.c_in = u[2 * na:2 * na + n_c]
+        # a system of FMUs (cosim/system.py) steps its extra FMUs inside the exchange
+        self.system = getattr(cosim, "system", None)
         self.outputs = slave.outputs
         self.F_out = slave.outputs[:na]
         self.drive_forces = sim.drive_forces     # writable view into the mechanics
@@ -220,6 +225,8 @@ class Jacobi(CouplingStrategy):
     compiled = 0   # HC_LOOP_JACOBI
 
     def exchange(self, s, t):
+        if s.system is not None:
+            s.system.jacobi(t, s.H)   # every connection from t_k, before any side steps
         s.v_in[:] = s.xd
         s.slave.set_inputs()
         s.slave.do_step(t, s.H)
@@ -239,6 +246,8 @@ class GaussSeidel(CouplingStrategy):
         s.apply_forces()
         s.sim.step_rk4(s.H)
         s.kinematics()
+        if s.system is not None:
+            s.system.gauss_seidel(t, s.H)   # the extra FMUs after the mechanics, before the hydraulics
         np.subtract(s.x, s.x_in, out=s.v_in)   # secant rate: the FMU ends where the mechanics did
         s.v_in *= s.inv_H
         if s.interpolate:
