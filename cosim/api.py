@@ -9,6 +9,7 @@ import numpy as np
 
 from .binding import Binding, binding_of
 from .errors import CosimError, RunInterrupted
+from .limits import check_run_length
 from .fmu_cache import ensure_fmu
 from .inputs import Commands, read_commands_csv, step_input
 from .master import DEFAULT_SCHEME, CoSimulation, RunResult, Scheme, format_summary, write_summary
@@ -106,13 +107,7 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
     commands = as_commands(inputs, binding)
     duration = binding.duration if duration is None else float(duration)
     macro_step = binding.macro_step if macro_step is None else float(macro_step)
-    if not macro_step > 0:
-        raise CosimError(f"macro step {macro_step:g} s must be > 0")
-    if not duration > 0:
-        raise CosimError(f"duration {duration:g} s must be > 0")
-    if macro_step > duration:
-        raise CosimError(f"macro step {macro_step:g} s is larger than the run ({duration:g} s); "
-                         f"allowed: 0 < macro step ≤ duration")
+    duration, macro_step = check_run_length(duration, macro_step)
     if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
         raise CosimError(f"record every {record_every!r} macro steps (--record-every): must be a whole number ≥ 1")
     scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme

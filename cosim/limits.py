@@ -93,3 +93,18 @@ def check_input_file_size(path: Path, size: int) -> None:
         raise CosimError(f"input file {path}: {_mb(size)} is larger than the limit of "
                          f"{_mb(INPUT_CSV_MAX_BYTES)} for a commands CSV (about 3 million rows); "
                          f"resample the commands more coarsely (they are linear between rows)")
+
+
+def check_run_length(duration: float, step: float, step_name: str = "macro step") -> tuple[float, float]:
+    """(duration, step) as floats, or one CosimError: both finite and > 0, the step within the run."""
+    import math
+
+    duration, step = float(duration), float(step)
+    if not (math.isfinite(step) and step > 0):
+        raise CosimError(f"{step_name} {step:g} s must be > 0")
+    if not (math.isfinite(duration) and duration > 0):
+        raise CosimError(f"duration {duration:g} s must be > 0")
+    if step > duration:
+        raise CosimError(f"{step_name} {step:g} s is larger than the run ({duration:g} s); "
+                         f"allowed: 0 < {step_name} ≤ duration")
+    return duration, step

@@ -293,16 +293,10 @@ class CoSimulation:
         (refused where it does not apply) or "python" (the reference steps). ``timing``: the
         compiled loop also clocks its FMU calls and mechanics steps; the summary then gives
         their µs per macro step (``split_us``: the benchmark's split)."""
-        H = float(macro_step)
-        duration = float(duration)
+        from .limits import check_run_length
+
         self._last_row_time = None  # time of the last row flushed (an interrupted run ends there)
-        if not (math.isfinite(H) and H > 0):
-            raise CosimError(f"macro step {H:g} s must be > 0")
-        if not (math.isfinite(duration) and duration > 0):
-            raise CosimError(f"duration {duration:g} s must be > 0")
-        if H > duration:
-            raise CosimError(f"macro step {H:g} s is larger than the run ({duration:g} s); "
-                             f"allowed: 0 < macro step ≤ duration")
+        duration, H = check_run_length(duration, macro_step)
         if not (isinstance(record_every, int) and record_every >= 1):
             raise CosimError(f"record_every {record_every!r} must be a whole number ≥ 1")
         if loop not in LOOPS:

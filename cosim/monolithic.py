@@ -54,6 +54,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from .errors import CosimError, DivergenceError, RunInterrupted
+from .limits import check_run_length
 from .master import CoSimulation, RunResult, write_summary
 from .progress import Progress
 from .compiled import compiled_library, multibody_handles as _multibody_handles
@@ -826,6 +827,10 @@ def monolithic_system(model=None, *, preset: str | None = None, hydraulics_value
     from .multibody import Simulator
 
     model, binding, model_file = load_machine(model)
+    if binding.fmus:
+        raise CosimError(f"{binding.source}: the monolithic coupling integrates the mechanics and the hydraulics "
+                         f"only; this machine's [[cosim.fmus]] ({', '.join(f.name for f in binding.fmus)}) "
+                         f"need the co-simulation (--coupling cosim)")
     source = binding.fmu_model()
     if source is None:
         raise CosimError(f"{binding.source}: [cosim] names no 'fmu' model; the monolithic coupling compiles "
@@ -873,12 +878,7 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
     commands = as_commands(inputs, binding)
     duration = binding.duration if duration is None else float(duration)
     h = binding.macro_step if step is None else float(step)
-    if not (math.isfinite(h) and h > 0):
-        raise CosimError(f"step {h:g} s must be > 0")
-    if not (math.isfinite(duration) and duration > 0):
-        raise CosimError(f"duration {duration:g} s must be > 0")
-    if h > duration:
-        raise CosimError(f"step {h:g} s is larger than the run ({duration:g} s); allowed: 0 < step ≤ duration")
+    duration, h = check_run_length(duration, h, "step")
     if not (isinstance(record_every, int) and record_every >= 1):
         raise CosimError(f"record_every {record_every!r} must be a whole number ≥ 1")
     n_steps = int(round(duration / h))

@@ -47,6 +47,7 @@ import os
 from pathlib import Path
 
 from .errors import CosimError
+from .limits import check_run_length
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -152,16 +153,14 @@ def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None =
     from .slave import FmuSlave
 
     model, binding, model_file = load_machine(model)
+    if binding.fmus:
+        raise CosimError(f"{binding.source}: export-ssp writes the mechanics and the hydraulics FMU; this "
+                         f"machine's [[cosim.fmus]] ({', '.join(f.name for f in binding.fmus)}) and their "
+                         f"connections are not exported yet")
     model_file = Path(model_file)
     duration = binding.duration if duration is None else float(duration)
     H = binding.macro_step if macro_step is None else float(macro_step)
-    if not (math.isfinite(H) and H > 0):
-        raise CosimError(f"macro step {H:g} s must be > 0")
-    if not (math.isfinite(duration) and duration > 0):
-        raise CosimError(f"duration {duration:g} s must be > 0")
-    if H > duration:
-        raise CosimError(f"macro step {H:g} s is larger than the run ({duration:g} s); "
-                         f"allowed: 0 < macro step ≤ duration")
+    duration, H = check_run_length(duration, H)
     output = Path(output)
     if output.suffix != ".ssp":
         raise CosimError(f"output {output}: an SSP package is a .ssp file")

@@ -197,3 +197,18 @@ def test_a_hydraulics_output_feeds_an_extra_fmu_one_step_late(tmp_path, jib_fmu,
     assert seen[0] == p[0]
     np.testing.assert_array_equal(seen[1:], p[:-1])
     assert np.ptp(p) > 1e5   # the step moved it
+
+
+def test_the_monolithic_coupling_and_the_ssp_export_refuse_a_system_of_fmus(tmp_path):
+    """Neither knows the extra FMUs yet: each says so instead of dropping the controller."""
+    from cosim.errors import CosimError
+    from cosim.monolithic import run_monolithic
+    from cosim.ssp import export_ssp
+    from hydrocosim_models import model_path
+
+    machine = model_path("jib_crane_pi")
+    with pytest.raises(CosimError, match=r"\[\[cosim.fmus\]\] \(controller\) need the co-simulation"):
+        run_monolithic(machine, duration=0.1, plots=False, progress=False)
+    with pytest.raises(CosimError, match=r"\[\[cosim.fmus\]\] \(controller\) and their connections are not exported"):
+        export_ssp(machine, tmp_path / "x.ssp")
+    assert not (tmp_path / "x.ssp").exists()
