@@ -40,6 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--record-every", type=int, default=1, help="write every N-th macro step (default 1)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument("--ssp", metavar="FILE.ssp", help="run an SSP 1.0 package's system of FMUs instead of a "
+                     "machine (--scheme jacobi or gauss-seidel, default jacobi; docs/ssp.md)")
     from .coupling_cli import add_commands, add_run_options  # issue 5 (monolithic coupling, studies)
     add_run_options(run)
     for name, helptext in (("sweep-air", "the oils under the step input: D1, D2, D1/D2 (seed 001 Table IV, Fig. 6)"),
@@ -144,6 +146,9 @@ def _command(args, command: str) -> int:
         if command in ("compare-coupling", "small-volume") or getattr(args, "coupling", "cosim") == "monolithic":
             from .coupling_studies import run_command
             return run_command(args)
+        if command == "run" and args.ssp is not None:   # issue 10 (SSP import)
+            from .ssp_import import run_from_cli
+            return run_from_cli(args, args.scheme)
         if command == "run":
             from .api import run_cosim
             out = Path(args.output or "results/run")

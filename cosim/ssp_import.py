@@ -1,0 +1,443 @@
+"""`cosim run --ssp FILE.ssp`: an SSP 1.0 system of FMUs run in hydrocosim's master.
+
+The package's SystemStructure.ssd maps to the master as follows (docs/ssp.md, "Running an
+SSP in hydrocosim"):
+
+- each ``ssd:Component`` (FMI 2.0 Co-Simulation, its ``source`` an entry of the package) is
+  one FMU instance named as the component, stepped in document order;
+- its ``ssd:Connectors`` name the variables the connections may use (type and unit checked
+  against the FMU's model description);
+- its ``ssd:ParameterBindings`` (inline ``ssd:ParameterValues``, or an .ssv entry of the
+  package) are set before initialization, with the binding's ``prefix``;
+- each ``ssd:Connection`` carries one output to one input (the same type, the same unit);
+- ``ssd:DefaultExperiment`` gives start and stop; the macro step is libcosim's
+  ``osp:FixedStepAlgorithm baseStepSize`` annotation, else ``--macro-step``.
+
+No built-in mechanics and no hydraulics binding: a pure system of FMUs. Per macro step
+t_k -> t_k+1, jacobi feeds every connection from t_k before any component steps (what
+libcosim's fixed-step algorithm does); gauss-seidel steps the components in document order,
+each fed just before its step from the values at hand (earlier components' of t_k+1).
+
+The results are ``time`` and every output of every component as ``COMPONENT.variable``.
+Every refusal happens before the output folder is touched.
+"""
+from __future__ import annotations
+
+import math
+import zipfile
+from pathlib import Path, PurePosixPath
+
+from .errors import CosimError
+from .ssp import NS, SCENARIO_ENTRY, SSD_ENTRY
+
+SCHEMES = ("jacobi", "gauss-seidel")
+TYPES = ("Real", "Integer", "Boolean")
+BLOCK_ROWS = 1000   # rows per write of results.csv
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+class SspComponent:
+    """One component of the SSD: name, package entry of its FMU, connectors (name → (kind,
+    type, unit or None)), start values (name → value) and, once unpacked, its FMU file."""
+
+    def __init__(self, name: str, source: str):
+        self.name, self.source = name, source
+        self.connectors: dict[str, tuple[str, str, str | None]] = {}
+        self.parameters: dict[str, float] = {}
+        self.fmu: Path | None = None
+
+
+class SspSystem:
+    """What ``read_ssp`` found: components in document order, connections (start component,
+    connector, end component, connector), start and stop time, the annotated step or None."""
+
+    def __init__(self, path, components, connections, start, stop, step):
+        self.path, self.components, self.connections = Path(path), components, connections
+        self.start, self.stop, self.step = start, stop, step
+
+
+def _float(text, what: str) -> float:
+    try:
+        x = float(text)
+    except (TypeError, ValueError):
+        raise CosimError(f"{what}: {text!r} is not a number") from None
+    if not math.isfinite(x):
+        raise CosimError(f"{what}: {text!r} is not finite")
+    return x
+
+
+def _connector_type(conn, where: str) -> tuple[str, str | None]:
+    for t in TYPES + ("String", "Enumeration", "Binary"):
+        e = conn.find(_q("ssc", t))
+        if e is not None:
+            if t not in TYPES:
+                raise CosimError(f"{where}: a {t} connector; connections carry Real, Integer or Boolean")
+            return t, (e.get("unit") or None)
+    return "", None   # no type given: the FMU's variable decides
+
+
+def _parameter_set(pset, prefix: str, where: str) -> dict[str, float]:
+    values = {}
+    params = pset.find(_q("ssv", "Parameters"))
+    for p in (params if params is not None else []):
+        name = prefix + (p.get("name") or "")
+        for t in TYPES:
+            e = p.find(_q("ssv", t))
+            if e is not None:
+                break
+        else:
+            kinds = [c.tag.rpartition("}")[2] for c in p]
+            raise CosimError(f"{where}: parameter {name!r}: a {'/'.join(kinds) or 'typeless'} value; "
+                             f"start values are Real, Integer or Boolean")
+        v = e.get("value")
+        if t == "Boolean":
+            if v not in ("true", "false", "1", "0"):
+                raise CosimError(f"{where}: parameter {name!r}: Boolean value {v!r}")
+            values[name] = 1.0 if v in ("true", "1") else 0.0
+        else:
+            values[name] = _float(v, f"{where}: parameter {name!r}")
+    return values
+
+
+def read_ssp(path, workdir) -> SspSystem:
+    """Parse the package and unpack its FMUs into ``workdir`` (one CosimError otherwise)."""
+    from xml.etree import ElementTree as ET
+
+    path = Path(path)
+    if not path.is_file():
+        raise CosimError(f"SSP {path}: " + ("a folder, not an .ssp file" if path.is_dir() else "no such file"))
+    try:
+        z = zipfile.ZipFile(path)
+    except zipfile.BadZipFile:
+        raise CosimError(f"SSP {path}: not an SSP package: the file is not a zip archive") from None
+    except OSError as e:
+        raise CosimError(f"SSP {path}: cannot read it ({e.strerror or e})") from None
+    with z:
+        names = set(z.namelist())
+        if SSD_ENTRY not in names:
+            raise CosimError(f"SSP {path}: not an SSP package: no {SSD_ENTRY} at the top of the archive")
+        try:
+            root = ET.fromstring(z.read(SSD_ENTRY))
+        except ET.ParseError as e:
+            raise CosimError(f"SSP {path}: {SSD_ENTRY} is not valid XML ({e})") from None
+        where = f"SSP {path.name}"
+        if root.tag != _q("ssd", "SystemStructureDescription"):
+            raise CosimError(f"{where}: {SSD_ENTRY} is not an SSP 1.0 SystemStructureDescription "
+                             f"(root element {root.tag})")
+        system = root.find(_q("ssd", "System"))
+        if system is None:
+            raise CosimError(f"{where}: the SSD has no System")
+        components: dict[str, SspComponent] = {}
+        elements = system.find(_q("ssd", "Elements"))
+        for e in (elements if elements is not None else []):
+            kind = e.tag.rpartition("}")[2]
+            if kind != "Component":
+                raise CosimError(f"{where}: element {e.get('name')!r} is a {kind}; nested systems and "
+                                 f"signal dictionaries are not supported (components only)")
+            name, source = e.get("name"), e.get("source")
+            if not name or not source:
+                raise CosimError(f"{where}: a component without name or source")
+            if name in components:
+                raise CosimError(f"{where}: two components named {name!r}")
+            ctype = e.get("type") or "application/x-fmu-sharedlibrary"
+            if ctype != "application/x-fmu-sharedlibrary":
+                raise CosimError(f"{where}: component {name!r} is {ctype}; FMUs only")
+            if e.get("implementation", "any") not in ("any", "CoSimulation"):
+                raise CosimError(f"{where}: component {name!r}: implementation {e.get('implementation')}; "
+                                 f"this master runs Co-Simulation FMUs")
+            c = components[name] = SspComponent(name, source)
+            conns = e.find(_q("ssd", "Connectors"))
+            for cn in (conns if conns is not None else []):
+                cname = cn.get("name")
+                t, unit = _connector_type(cn, f"{where}: connector {name}.{cname}")
+                c.connectors[cname] = (cn.get("kind", ""), t, unit)
+            bindings = e.find(_q("ssd", "ParameterBindings"))
+            for pb in (bindings if bindings is not None else []):
+                prefix, src = pb.get("prefix", ""), pb.get("source")
+                if src:
+                    entry = str(PurePosixPath(src))
+                    if entry not in names:
+                        raise CosimError(f"{where}: component {name!r}: parameter source {src!r} is not "
+                                         f"in the package")
+                    try:
+                        pset = ET.fromstring(z.read(entry))
+                    except ET.ParseError as err:
+                        raise CosimError(f"{where}: {src} is not valid XML ({err})") from None
+                    c.parameters.update(_parameter_set(pset, prefix, f"{where}: {src}"))
+                pv = pb.find(_q("ssd", "ParameterValues"))
+                if pv is not None:
+                    for pset in pv.findall(_q("ssv", "ParameterSet")):
+                        c.parameters.update(_parameter_set(pset, prefix, f"{where}: component {name!r}"))
+        if not components:
+            raise CosimError(f"{where}: the system has no components")
+        connections = []
+        conns = system.find(_q("ssd", "Connections"))
+        for cn in (conns if conns is not None else []):
+            a, ca, b, cb = (cn.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector"))
+            text = f"{a}.{ca} -> {b}.{cb}"
+            for comp, conn in ((a, ca), (b, cb)):
+                if comp is None:
+                    raise CosimError(f"{where}: connection {text}: connectors of the system itself are "
+                                     f"not supported (component to component only)")
+                if comp not in components:
+                    raise CosimError(f"{where}: connection {text}: no component {comp!r}; components: "
+                                     f"{', '.join(components)}")
+                if conn not in components[comp].connectors:
+                    raise CosimError(f"{where}: connection {text}: component {comp!r} has no connector "
+                                     f"{conn!r}")
+            connections.append((a, ca, b, cb))
+        start, stop, step = 0.0, None, None
+        exp = root.find(_q("ssd", "DefaultExperiment"))
+        if exp is not None:
+            start = _float(exp.get("startTime", "0"), f"{where}: DefaultExperiment startTime")
+            if exp.get("stopTime") is not None:
+                stop = _float(exp.get("stopTime"), f"{where}: DefaultExperiment stopTime")
+            alg = exp.find(f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}/{_q('osp', 'Algorithm')}/"
+                           f"{_q('osp', 'FixedStepAlgorithm')}")
+            if alg is not None:
+                step = _float(alg.get("baseStepSize"), f"{where}: FixedStepAlgorithm baseStepSize")
+        # the FMUs, each checked as an FMI 2.0 archive once unpacked
+        from .slave import _check_archive
+        workdir = Path(workdir)
+        for i, c in enumerate(components.values()):
+            entry = str(PurePosixPath(c.source))
+            if entry not in names:
+                raise CosimError(f"{where}: component {c.name!r}: its FMU {c.source!r} is not in the package "
+                                 f"(only FMUs inside the package are run)")
+            c.fmu = workdir / f"{i}_{PurePosixPath(entry).name}"
+            c.fmu.write_bytes(z.read(entry))
+            try:
+                _check_archive(c.fmu)
+            except CosimError as e:
+                raise CosimError(f"{where}: component {c.name!r} ({c.source}): {str(e).partition(': ')[2]}") from None
+        found = SspSystem(path, list(components.values()), connections, start, stop, step)
+        found.scenario = SCENARIO_ENTRY in names
+    return found
+
+
+def _unit_of(v) -> str | None:
+    from .system import _unit
+    return _unit(v)
+
+
+class SspRun:
+    """A finished run: summary (also summary.json), files written, error (None, or why it
+    stopped early; the rows up to then are kept)."""
+
+    def __init__(self, summary, files, error=None):
+        self.summary, self.files, self.error = summary, files, error
+
+
+def run_ssp(path, output_dir="results/ssp", *, duration=None, macro_step=None, scheme="jacobi",
+            log=None) -> SspRun:
+    """Run the package's system (module text) and write results.csv and summary.json."""
+    import json
+    import tempfile
+    import time
+
+    import numpy as np
+
+    from .limits import check_run_length
+    from .results import OutputFolder, ResultsWriter
+    from .slave import FmuSlave
+    from .system import Extra
+
+    scheme = scheme or "jacobi"
+    if scheme not in SCHEMES:
+        raise CosimError(f"--scheme {scheme!r}: an SSP system runs with {' or '.join(SCHEMES)}")
+    folder = OutputFolder.checked(output_dir, log=log)
+    extras: list = []
+    with tempfile.TemporaryDirectory(prefix="hydrocosim-ssp-import-") as tmp:
+        try:
+            ssp = read_ssp(path, tmp)
+            where = f"SSP {ssp.path.name}"
+            H = ssp.step if macro_step is None else float(macro_step)
+            if H is None:
+                raise CosimError(f"{where}: no macro step: the SSD has no libcosim FixedStepAlgorithm "
+                                 f"annotation; give --macro-step")
+            if duration is None:
+                if ssp.stop is None:
+                    raise CosimError(f"{where}: the DefaultExperiment has no stopTime; give --duration")
+                duration = ssp.stop - ssp.start
+            duration, H = check_run_length(duration, H)
+            if ssp.scenario and log:   # its events would change inputs during the run: say they are not applied
+                log(f"cosim: {where}: the libcosim scenario {SCENARIO_ENTRY} is not applied (the SSD's start "
+                    f"values hold for the whole run)")
+            n_steps = int(round(duration / H))
+            if abs(n_steps * H - duration) > 1e-9 * duration:
+                n_steps = int(math.ceil(duration / H - 1e-9))
+            for c in ssp.components:
+                slave = FmuSlave(c.fmu, instance_name=c.name)
+                x = Extra(c.name, slave, {})
+                extras.append(x)
+                for name, value in c.parameters.items():
+                    slave.variable(name, ("parameter", "input"), f"start value ({c.name} ParameterBindings)")
+                x.parameters = c.parameters
+                for cname, (kind, t, unit) in c.connectors.items():
+                    v = slave.variables.get(cname)
+                    if v is None:
+                        raise CosimError(f"{where}: connector {c.name}.{cname}: the FMU {c.source} has no "
+                                         f"variable {cname!r}")
+                    if t and v.type != t:
+                        raise CosimError(f"{where}: connector {c.name}.{cname} is {t}, the FMU's variable "
+                                         f"is {v.type}")
+                    if unit and _unit_of(v) and unit != _unit_of(v):
+                        raise CosimError(f"{where}: connector {c.name}.{cname} is in {unit!r}, the FMU's "
+                                         f"variable in {_unit_of(v)!r} (units are not converted)")
+            by_name = {x.name: x for x in extras}
+            comps = {c.name: c for c in ssp.components}
+            plan, fed = [], set()
+            for a, ca, b, cb in ssp.connections:
+                text = f"{a}.{ca} -> {b}.{cb}"
+                va, vb = by_name[a].slave.variables[ca], by_name[b].slave.variables[cb]
+                if va.causality != "output":
+                    raise CosimError(f"{where}: connection {text}: {a}.{ca} is a {va.causality}, not an output")
+                if vb.causality != "input":
+                    raise CosimError(f"{where}: connection {text}: {b}.{cb} is a {vb.causality}, not an input")
+                for comp, conn, v in ((a, ca, va), (b, cb, vb)):
+                    if v.type not in TYPES:
+                        raise CosimError(f"{where}: connection {text}: {comp}.{conn} is {v.type}; connections "
+                                         f"carry Real, Integer or Boolean")
+                if va.type != vb.type:
+                    raise CosimError(f"{where}: connection {text}: type mismatch: {a}.{ca} is {va.type}, "
+                                     f"{b}.{cb} is {vb.type}")
+                ua = comps[a].connectors[ca][2] or _unit_of(va)
+                ub = comps[b].connectors[cb][2] or _unit_of(vb)
+                if (ua or ub) and ua != ub:
+                    say = lambda end, u: f"{end} in {u!r}" if u else f"{end} declares no unit"  # noqa: E731
+                    raise CosimError(f"{where}: connection {text}: unit mismatch: {say(f'{a}.{ca}', ua)}, "
+                                     f"{say(f'{b}.{cb}', ub)} (units are not converted)")
+                if (b, cb) in fed:
+                    raise CosimError(f"{where}: connection {text}: {b}.{cb} is already connected "
+                                     f"(an input takes one connection)")
+                fed.add((b, cb))
+                plan.append((a, ca, b, cb, vb.type))
+            wants = [(by_name[b].add_input(cb, t), by_name[b], t) for a, ca, b, cb, t in plan]
+            for x in extras:
+                x.bind()
+            feeds = {x.name: [] for x in extras}   # target component → [(source, index, array, index)]
+            for (a, ca, b, cb, t), (j, x, kind) in zip(plan, wants):
+                arr = x.slave.inputs if kind == "Real" else x.int_in if kind == "Integer" else x.bool_in
+                feeds[b].append((by_name[a], by_name[a].output_index(ca), arr, j))
+            columns = ["time"] + [f"{x.name}.{n}" for x in extras for n in x.record_names]
+            folder.open() if folder is not None else None
+        except BaseException:
+            for x in extras:
+                x.slave.close()
+            raise
+        try:
+            t0 = ssp.start
+            stop = t0 + n_steps * H
+            ready = set()
+            for x in extras:   # document order; an input whose source is not initialized keeps its start value
+                for src, i, arr, j in feeds[x.name]:
+                    if src.name in ready:
+                        arr[j] = src.values[i]
+                x.slave.set_parameters(x.parameters)
+                x.write()
+                x.slave.initialize(t0, stop)
+                x.read()
+                ready.add(x.name)
+            all_feeds = [f for x in extras for f in feeds[x.name]]
+            parts = [x.values for x in extras]
+            width = len(columns)
+            block = np.empty((BLOCK_ROWS, width))
+            writer = ResultsWriter(folder.path / "results.csv", columns) if folder is not None else None
+            if folder is not None:
+                folder.started = True
+            rows_kept = []
+            error = None
+            n_block = 0
+            t_wall = time.perf_counter()
+            done = 0
+
+            def add_row(t):
+                nonlocal n_block
+                block[n_block, 0] = t
+                block[n_block, 1:] = np.concatenate(parts) if parts else ()
+                n_block += 1
+                if n_block == BLOCK_ROWS:
+                    flush()
+
+            def flush():
+                nonlocal n_block
+                if writer is not None:
+                    writer.write_block(block[:n_block])
+                rows_kept.append(block[:n_block].copy())
+                n_block = 0
+
+            add_row(t0)
+            try:
+                for k in range(n_steps):
+                    t = t0 + k * H
+                    if scheme == "jacobi":
+                        values = [src.values[i] for src, i, _, _ in all_feeds]
+                        for (_, _, arr, j), v in zip(all_feeds, values):
+                            arr[j] = v
+                        for x in extras:
+                            x.write()
+                            x.slave.do_step(t, H)
+                            x.read()
+                    else:
+                        for x in extras:
+                            for src, i, arr, j in feeds[x.name]:
+                                arr[j] = src.values[i]
+                            x.write()
+                            x.slave.do_step(t, H)
+                            x.read()
+                    done = k + 1
+                    add_row(t0 + done * H)
+            except CosimError as e:   # a step refused or discarded: the rows so far are kept
+                error = f"stopped at t = {t0 + done * H:g} s: {e}"
+            flush()
+            wall = time.perf_counter() - t_wall
+            if writer is not None:
+                writer.close()
+            data = np.vstack(rows_kept)
+            summary = {
+                "ssp": str(ssp.path), "scheme": scheme, "components": [x.name for x in extras],
+                "connections": [f"{a}.{ca} -> {b}.{cb}" for a, ca, b, cb, _ in plan],
+                "start_time_s": t0, "simulated_time_s": done * H, "macro_step_s": H, "macro_steps": done,
+                "wall_time_s": wall, "columns": columns,
+                "final": {c: float(v) for c, v in zip(columns[1:], data[-1, 1:])},
+                "stopped": error, "scenario_ignored": bool(ssp.scenario),
+            }
+            files = {}
+            if folder is not None:
+                (folder.path / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+                final = folder.commit()
+                files = {"results": final / "results.csv", "summary": final / "summary.json"}
+            result = SspRun(summary, files, error)
+            result.data = {c: data[:, j] for j, c in enumerate(columns)}
+            return result
+        finally:
+            if folder is not None and folder.path is not None:
+                folder.discard() if not folder.started else None
+            for x in extras:
+                x.slave.close()
+
+
+# ---- the command line ---------------------------------------------------------------------
+
+def run_from_cli(args, scheme) -> int:
+    """`cosim run --ssp FILE`: the run and a short account on stdout; 3 if it stopped early."""
+    import sys
+
+    others = [opt for opt, value in (("--model", args.model), ("--fmu", args.fmu), ("--oil", args.preset),
+                                     ("--input", args.input), ("--set", args.set)) if value]
+    if others:
+        raise CosimError(f"--ssp runs the package's own system; {', '.join(others)} do not apply to it")
+    result = run_ssp(args.ssp, args.output or "results/ssp", duration=args.duration,
+                     macro_step=args.macro_step, scheme=scheme, log=lambda m: print(m, file=sys.stderr))
+    s = result.summary
+    print(f"simulated {s['simulated_time_s']:.4g} s in {s['wall_time_s']:.3g} s wall ({s['macro_steps']} macro "
+          f"steps of {s['macro_step_s']:g} s, scheme {s['scheme']}): {len(s['components'])} components, "
+          f"{len(s['connections'])} connections")
+    print("files: " + ", ".join(str(p) for p in result.files.values()))
+    if result.error is not None:
+        print(f"cosim: {result.error}", file=sys.stderr)
+        return 3
+    return 0
