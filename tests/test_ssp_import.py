@@ -283,3 +283,12 @@ def test_the_exported_crane_runs_as_in_libcosim(crane):
             ours = d[f"{c}.{n}"][1:]
             scale = float(np.max(np.abs(ours)))
             assert float(np.max(np.abs(got[:, j] - ours))) <= 1e-10 * scale, n
+
+
+def test_a_libcosim_scenario_is_not_applied_and_the_run_says_so(fmus, tmp_path):
+    path = write_ssp(tmp_path / "scenario.ssp", fmus, [COUNTER, FEED1, FEED2], CHAIN)
+    with zipfile.ZipFile(path, "a") as z:
+        z.writestr("extra/com.opensimulationplatform/scenario.json", '{"events": []}')
+    said = []
+    r = run_ssp(path, tmp_path / "out", log=said.append)
+    assert r.summary["scenario_ignored"] and any("scenario" in m and "not applied" in m for m in said)
