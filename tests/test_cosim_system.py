@@ -212,3 +212,25 @@ def test_the_monolithic_coupling_and_the_ssp_export_refuse_a_system_of_fmus(tmp_
     with pytest.raises(CosimError, match=r"\[\[cosim.fmus\]\] \(controller\) and their connections are not exported"):
         export_ssp(machine, tmp_path / "x.ssp")
     assert not (tmp_path / "x.ssp").exists()
+
+
+def test_the_shipped_controller_fmu_passes_the_validators(build_fmu_factory):
+    """The PI controller is an FMU we ship: fmpy's validation, fmu_build's own checks and,
+    if installed, fmutool -check (XSD conformity and FMI 2.0 semantics) find nothing."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    from fmpy.validation import validate_fmu as fmpy_validate
+
+    from fmu_build.validate import validate_fmu
+
+    fmu = build_fmu_factory(PI)
+    assert fmpy_validate(str(fmu)) == []
+    assert validate_fmu(fmu) == []
+    tool = shutil.which("fmutool", path=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
+    if tool:
+        result = subprocess.run([tool, "-input", str(fmu), "-check"], capture_output=True, text=True, timeout=120)
+        report = result.stdout + result.stderr
+        assert result.returncode == 0 and "No semantic error" in report, report
