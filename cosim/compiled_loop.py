@@ -9,7 +9,7 @@ owns the run (progress, Ctrl-C, divergence checks, incremental CSV): a call retu
 when the row block is full, so it never runs longer than one block.
 
 The header cosim_loop.h is the one declaration of the struct: cffi (ABI mode) reads
-it and lays the struct out as the C compiler does.
+it once per version and lays the struct out as the C compiler does.
 """
 from __future__ import annotations
 
@@ -30,14 +30,42 @@ _ffi_lib = None
 def _load():
     global _ffi_lib
     if _ffi_lib is None:
+        _ffi_lib = _declarations(), None
+        ffi = _ffi_lib[0]
+        _ffi_lib = ffi, ffi.dlopen(str(library_path(HERE / "cosim_loop.c")))
+    return _ffi_lib
+
+
+def _declarations():
+    """cffi's FFI of cosim_loop.h, made once per header version into the cache folder as
+    cffi's out-of-line ABI module (its types come pre-parsed: no C parser at each start)."""
+    import hashlib
+    import importlib.util
+    import os
+    import tempfile
+
+    from fmu_build.compile import cache_dir
+
+    header = (HERE / "cosim_loop.h").read_text()
+    name = "_hc_cosim_loop_ffi_" + hashlib.sha256(header.encode()).hexdigest()[:16]
+    folder = cache_dir()
+    path = folder / f"{name}.py"
+    if not path.is_file():
         import cffi
 
         ffi = cffi.FFI()
-        lines = [ln for ln in (HERE / "cosim_loop.h").read_text().splitlines()
+        lines = [ln for ln in header.splitlines()
                  if not ln.lstrip().startswith(("#ifndef", "#endif", "#include", "#define HC_COSIM_LOOP_H"))]
         ffi.cdef("\n".join(lines))
-        _ffi_lib = ffi, ffi.dlopen(str(library_path(HERE / "cosim_loop.c")))
-    return _ffi_lib
+        ffi.set_source(name, None)
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            built = ffi.compile(tmpdir=tmp, verbose=False)
+            os.replace(built, path)   # atomic: a half-written module is never imported
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.ffi
 
 
 def available(cosim, strategy) -> bool:
