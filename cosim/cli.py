@@ -59,6 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_commands(sub)
     from .ssp import add_command as add_export_ssp  # issue 10 (SSP export; argparse only)
     add_export_ssp(sub)
+    from .study import add_command as add_study  # issue 11 (parameter studies on Dask)
+    add_study(sub)
     return parser
 
 
@@ -140,6 +142,9 @@ def _command(args, command: str) -> int:
     from .master import DEFAULT_SCHEME
     scheme = args.scheme or DEFAULT_SCHEME
     try:
+        if command == "study":
+            from .study import run_from_cli as run_study_cli
+            return run_study_cli(args)
         if command == "export-ssp":
             from .ssp import export_from_cli
             return export_from_cli(args)
