@@ -1,0 +1,244 @@
+"""`cosim study` (issue 11): a parameter study on a real dask.distributed LocalCluster
+(processes, 2 workers), its resumable table, its designs and the refusals of a bad study file."""
+from __future__ import annotations
+
+import csv
+import textwrap
+
+import pytest
+
+pytest.importorskip("dask.distributed")
+
+from cosim.cli import main  # noqa: E402
+from cosim.errors import CosimError  # noqa: E402
+from cosim.study import case_key, load_study, read_table, run_study  # noqa: E402
+
+GRID = """
+inputs = ["lift.u=step:10@0.05"]
+duration = 0.2
+[factors]
+"pump.p" = [6e6, 8e6]
+amplitude = {start = 4, stop = 8, num = 3}
+[[responses]]
+name = "peak_supply"
+signal = "supply.p"
+kind = "max"
+[[responses]]
+name = "command"
+signal = "lift.u"
+kind = "final"
+[[responses]]
+name = "command_before"
+signal = "lift.u"
+kind = "max"
+window = [0.0, 0.04]
+"""
+
+
+def _file(tmp_path, text, name="study.toml"):
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+def test_grid_on_a_local_cluster_one_row_per_case_with_its_factors(tmp_path):
+    study = _file(tmp_path, GRID)
+    run = run_study(study, tmp_path / "out", workers=2, progress=False)
+    assert (run.total, run.finished, run.remaining, run.interrupted) == (6, 6, 0, False)
+    rows = read_table(tmp_path / "out")
+    assert len(rows) == 6 and len({r["case"] for r in rows}) == 6
+    assert {(r["pump.p"], r["amplitude"]) for r in rows} == {(p, a) for p in (6e6, 8e6) for a in (4.0, 6.0, 8.0)}
+    assert len({r["worker"] for r in rows}) >= 1
+    for r in rows:
+        assert r["status"] == "done" and r["wall_time_s"] > 0
+        assert r["command"] == pytest.approx(r["amplitude"])   # the amplitude factor reaches the valve
+        assert r["command_before"] == 0.0                      # the window: before the step at 0.05 s
+        assert r["case"] == case_key({"pump.p": r["pump.p"], "amplitude": r["amplitude"]})
+    # the FMU parameter is applied: the supply pressure follows the pump's
+    for a in (4.0, 6.0, 8.0):
+        lo, hi = (next(r for r in rows if r["pump.p"] == p and r["amplitude"] == a) for p in (6e6, 8e6))
+        assert hi["peak_supply"] > lo["peak_supply"] + 1.5e6
+
+
+def test_resume_after_an_interruption_and_after_deleted_rows_every_case_once(tmp_path):
+    study = _file(tmp_path, GRID)
+    out = tmp_path / "out"
+
+    def stop_after_two(row, n):
+        if n == 2:
+            raise KeyboardInterrupt   # as a Ctrl-C in the study's loop
+
+    first = run_study(study, out, workers=2, progress=False, on_row=stop_after_two)
+    assert first.interrupted and first.finished == 2 and first.remaining == 4
+    assert len(read_table(out)) == 2
+    second = run_study(study, out, workers=2, progress=False)
+    assert (second.skipped, second.finished, second.remaining) == (2, 4, 0)
+    rows = read_table(out)
+    assert len(rows) == 6 and len({r["case"] for r in rows}) == 6
+    # delete two cases from the table (and cut the last line mid-row): a rerun runs exactly those
+    lines = (out / "cases.csv").read_text().splitlines(keepends=True)
+    (out / "cases.csv").write_text("".join(lines[:1] + lines[3:]) + "abc123,6e6")
+    third = run_study(study, out, workers=2, progress=False)
+    assert (third.skipped, third.finished) == (4, 2)
+    rows = read_table(out)
+    assert len(rows) == 6 and len({r["case"] for r in rows}) == 6
+    # nothing left: no cluster is started, nothing runs
+    assert run_study(study, out, workers=2, progress=False).finished == 0
+
+
+def test_an_existing_cluster_by_address_runs_the_same_study(tmp_path):
+    from dask.distributed import LocalCluster
+
+    study = _file(tmp_path, """
+        inputs = ["lift.u=sine:5:4"]
+        duration = 0.5
+        [factors]
+        scheme = ["jacobi/hold", "gauss-seidel/extrapolate"]
+        [[responses]]
+        name = "amp_u"
+        signal = "lift.u"
+        kind = "amplitude"
+        window = [0.0, 0.5]
+        """)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        run = run_study(study, tmp_path / "out", scheduler=cluster.scheduler_address, progress=False)
+    assert run.finished == 2
+    rows = read_table(tmp_path / "out")
+    assert sorted(r["scheme"] for r in rows) == ["gauss-seidel/extrapolate", "jacobi/hold"]
+    for r in rows:   # the amplitude at the input frequency of the recorded command: its own amplitude
+        assert r["amp_u"] == pytest.approx(5.0, rel=2e-3)
+
+
+def test_a_failing_case_is_a_failed_row_and_the_others_run(tmp_path):
+    study = _file(tmp_path, """
+        duration = 0.1
+        [factors]
+        preset = ["oil-1.9", "no-such-oil"]
+        [[responses]]
+        signal = "lift.pA"
+        kind = "rms"
+        """)
+    assert main([ "study", str(study), "-o", str(tmp_path / "out"), "--workers", "2", "--no-progress"]) == 3
+    rows = {r["preset"]: r for r in read_table(tmp_path / "out")}
+    assert rows["oil-1.9"]["status"] == "done" and rows["oil-1.9"]["rms_lift.pA"] > 1e5
+    assert rows["no-such-oil"]["status"] == "failed" and "no-such-oil" in rows["no-such-oil"]["message"]
+
+
+def test_latin_hypercube_and_sobol_reproducible_with_their_seed_and_inside_the_ranges(tmp_path):
+    text = """
+        duration = 0.1
+        [design]
+        sample = "{s}"
+        n = 16
+        seed = {seed}
+        [factors]
+        "pump.p" = {{start = 6e6, stop = 9e6}}
+        "lift.valveCoefficient" = {{start = 3e-8, stop = 5e-8}}
+        [[responses]]
+        signal = "lift.pA"
+        kind = "max"
+        """
+    for s in ("lhs", "sobol"):
+        a = load_study(_file(tmp_path, text.format(s=s, seed=7), "a.toml")).cases
+        b = load_study(_file(tmp_path, text.format(s=s, seed=7), "b.toml")).cases
+        c = load_study(_file(tmp_path, text.format(s=s, seed=8), "c.toml")).cases
+        assert a == b and a != c and len(a) == 16
+        for case in a:
+            assert 6e6 <= case["pump.p"] <= 9e6 and 3e-8 <= case["lift.valveCoefficient"] <= 5e-8
+    lhs = load_study(_file(tmp_path, text.format(s="lhs", seed=7), "a.toml")).cases
+    # a Latin hypercube: one point in each of the n strata of every factor
+    strata = sorted(int((c["pump.p"] - 6e6) / 3e6 * 16) for c in lhs)
+    assert strata == list(range(16))
+
+
+BAD = [
+    ("duration = 0.1\n", "at least one [[responses]]"),
+    ("[[responses]]\nsignal='x'\nkind='max'\n", "duration: missing"),
+    ("duration = 0.1\ncolour = 1\n", "unknown key 'colour'"),
+    ("duration = 0.1\n[factors]\n'pump.p' = []\n[[responses]]\nsignal='x'\nkind='max'\n", "non-empty list"),
+    ("duration = 0.1\n[factors]\n'pump.p' = {start=1, stop=2}\n[[responses]]\nsignal='x'\nkind='max'\n",
+     "needs 'num'"),
+    ("duration = 0.1\n[design]\nsample='lhs'\nn=4\n[factors]\n'pump.p' = [1, 2]\n[[responses]]\nsignal='x'\n"
+     "kind='max'\n", "ranges only"),
+    ("duration = 0.1\n[[responses]]\nsignal='x'\nkind='median'\n", "kind = 'median'"),
+    ("duration = 0.1\ninputs = ['lift.u=wobble:3']\n[[responses]]\nsignal='x'\nkind='max'\n", "inputs:"),
+    ("duration = 0.1\n[factors]\nfrequency = [1, 2]\n[[responses]]\nsignal='x'\nkind='max'\n", "first of 'inputs'"),
+    ("duration = 0.1\n[[responses]]\nsignal='x'\nkind='amplitude'\n", "needs a frequency"),
+    ("duration = [\n", "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("text, message", BAD)
+def test_a_bad_study_file_is_refused_with_one_message(tmp_path, capsys, text, message):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(CosimError, match=None) as e:
+        load_study(p)
+    assert message in str(e.value)
+    assert main(["study", str(p), "-o", str(tmp_path / "out"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_folder_of_another_study_is_refused(tmp_path, capsys):
+    out = tmp_path / "out"
+    run_study(_file(tmp_path, "duration = 0.05\n[[responses]]\nsignal='lift.pA'\nkind='max'\n"), out,
+              workers=1, progress=False)
+    other = _file(tmp_path, "duration = 0.06\n[[responses]]\nsignal='lift.pA'\nkind='max'\n", "other.toml")
+    assert main(["study", str(other), "-o", str(out), "--no-progress"]) == 2
+    assert "holds another study" in capsys.readouterr().err
+    with open(out / "cases.csv") as fh:
+        assert len(list(csv.DictReader(fh))) == 1
+
+
+class _KillOn:
+    """A worker plugin that kills its worker (SIGKILL) as a case starts executing: ``always``
+    every time, ``once`` the first time only (a marker file, since the worker process dies)."""
+
+    def __init__(self, always: str, once: str, marker: str):
+        self.always, self.once, self.marker = always, once, marker
+
+    def setup(self, worker):
+        pass
+
+    def teardown(self, worker):
+        pass
+
+    def transition(self, key, start, finish, **kwargs):
+        import os
+        import signal
+
+        if finish != "executing":
+            return
+        if key == self.always or (key == self.once and not os.path.exists(self.marker)):
+            if key == self.once:
+                open(self.marker, "w").close()
+            os.kill(os.getpid(), signal.SIGKILL)
+
+
+def test_a_worker_killed_mid_case_retries_it_once_then_records_it_failed(tmp_path):
+    import dask
+    from dask.distributed import Client, LocalCluster, WorkerPlugin
+
+    study = _file(tmp_path, """
+        duration = 0.1
+        [factors]
+        "pump.p" = [6e6, 7e6, 8e6]
+        [[responses]]
+        signal = "supply.p"
+        kind = "max"
+        """)
+    always, once = (f"case-{case_key({'pump.p': p})}" for p in (6e6, 7e6))
+    plugin = type("KillOn", (_KillOn, WorkerPlugin), {})(always, once, str(tmp_path / "killed-once"))
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
+                          "distributed.scheduler.worker-saturation": 1.0}):
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                          silence_logs=50) as cluster, Client(cluster) as client:
+            client.register_plugin(plugin)
+            run = run_study(study, tmp_path / "out", scheduler=cluster.scheduler_address, progress=False)
+    assert run.finished == 3
+    rows = {r["pump.p"]: r for r in read_table(tmp_path / "out")}
+    assert rows[6e6]["status"] == "failed" and "KilledWorker" in rows[6e6]["message"]
+    assert rows[7e6]["status"] == "done" and (tmp_path / "killed-once").exists(), rows   # its second run
+    assert rows[8e6]["status"] == "done"
