@@ -482,7 +482,26 @@ def _client(workers, scheduler):
                           "distributed.scheduler.worker-saturation": 1.0}):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                silence_logs=40)
-    return Client(cluster), cluster
+    client = Client(cluster)
+    client.register_plugin(_quiet_on_ctrl_c())
+    return client, cluster
+
+
+def _quiet_on_ctrl_c():
+    """A plugin making this machine's workers ignore SIGINT: Ctrl-C in the terminal reaches the
+    whole process group, and the study (this process) stops them itself, without their tracebacks."""
+    from dask.distributed import WorkerPlugin
+
+    class IgnoreSigint(WorkerPlugin):
+        name = "cosim-study-ignore-sigint"
+
+        def setup(self, worker):
+            import signal
+            import threading
+            if threading.current_thread() is threading.main_thread():
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    return IgnoreSigint()
 
 
 def run_study(study_file, output_dir, *, workers: int | None = None, scheduler: str | None = None,
