@@ -193,7 +193,7 @@ def test_a_folder_of_another_study_is_refused(tmp_path, capsys):
 
 
 class _KillOn:
-    """A worker plugin that kills its worker (SIGKILL) as a case starts executing: ``always``
+    """A worker plugin that kills its worker (SIGKILL) shortly after a case starts: ``always``
     every time, ``once`` the first time only (a marker file, since the worker process dies)."""
 
     def __init__(self, always: str, once: str, marker: str):
@@ -208,13 +208,15 @@ class _KillOn:
     def transition(self, key, start, finish, **kwargs):
         import os
         import signal
+        import threading
 
         if finish != "executing":
             return
         if key == self.always or (key == self.once and not os.path.exists(self.marker)):
             if key == self.once:
                 open(self.marker, "w").close()
-            os.kill(os.getpid(), signal.SIGKILL)
+            # a moment into the case: the worker has handed the previous case's row to the client
+            threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGKILL)).start()
 
 
 def test_a_worker_killed_mid_case_retries_it_once_then_records_it_failed(tmp_path):
@@ -222,7 +224,7 @@ def test_a_worker_killed_mid_case_retries_it_once_then_records_it_failed(tmp_pat
     from dask.distributed import Client, LocalCluster, WorkerPlugin
 
     study = _file(tmp_path, """
-        duration = 0.1
+        duration = 60.0
         [factors]
         "pump.p" = [6e6, 7e6, 8e6]
         [[responses]]
@@ -241,4 +243,4 @@ def test_a_worker_killed_mid_case_retries_it_once_then_records_it_failed(tmp_pat
     rows = {r["pump.p"]: r for r in read_table(tmp_path / "out")}
     assert rows[6e6]["status"] == "failed" and "KilledWorker" in rows[6e6]["message"]
     assert rows[7e6]["status"] == "done" and (tmp_path / "killed-once").exists(), rows   # its second run
-    assert rows[8e6]["status"] == "done"
+    assert rows[8e6]["status"] == "done", rows
