@@ -481,7 +481,8 @@ def _client(workers, scheduler):
     with dask.config.set({"distributed.scheduler.allowed-failures": 1,
                           "distributed.scheduler.worker-saturation": 1.0}):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=40)
+                               silence_logs=50)   # cases report their own errors in their rows; stopping
+                                                  # a cluster mid-case makes workers log lost heartbeats
     client = Client(cluster)
     client.register_plugin(_quiet_on_ctrl_c())
     return client, cluster

@@ -244,3 +244,39 @@ def test_a_worker_killed_mid_case_retries_it_once_then_records_it_failed(tmp_pat
     assert rows[6e6]["status"] == "failed" and "KilledWorker" in rows[6e6]["message"]
     assert rows[7e6]["status"] == "done" and (tmp_path / "killed-once").exists(), rows   # its second run
     assert rows[8e6]["status"] == "done", rows
+
+
+def test_ctrl_c_to_the_process_group_keeps_the_finished_cases_and_a_rerun_runs_the_rest(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    study = _file(tmp_path, """
+        duration = 100.0
+        [factors]
+        "pump.p" = {start = 6e6, stop = 9e6, num = 10}
+        [[responses]]
+        signal = "lift.pA"
+        kind = "max"
+        """)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "cosim.cli", "study", str(study), "-o", str(out), "--workers", "2"]
+    p = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 40
+    while time.monotonic() < deadline and p.poll() is None:
+        if (out / "cases.csv").exists() and len((out / "cases.csv").read_text().splitlines()) >= 2:
+            break
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGINT)   # as Ctrl-C in a terminal: the study and its workers
+    _, err = p.communicate(timeout=60)
+    kept = read_table(out)
+    if p.returncode == 0:
+        pytest.skip("the study finished before the Ctrl-C (a fast machine)")
+    assert p.returncode == 130, err
+    assert f"{10 - len(kept)} of 10 cases remain" in err and "Traceback" not in err, err
+    assert 1 <= len(kept) < 10 and all(r["status"] == "done" for r in kept)
+    assert main(["study", str(study), "-o", str(out), "--workers", "2", "--no-progress"]) == 0
+    rows = read_table(out)
+    assert len(rows) == 10 and len({r["case"] for r in rows}) == 10
