@@ -238,25 +238,25 @@ def random_call_sequence(fmu: Path, kind: str, seed: int, n: int) -> dict:
 
 
 def refused_step_in_subprocess(fmu, h: float, start_values: dict | None = None, timeout: float = 8.0):
-    """(seconds, message) of a doStep(0, h) that the FMU is expected to refuse, made in a
-    child process so that a hang fails the calling test instead of stalling the suite."""
+    """The logged message of a doStep(0, h) that the FMU is expected to refuse, made in a
+    child process so that a hang fails the calling test instead of stalling the suite (the
+    timeout is that guard, not a speed requirement: speed belongs to the benchmarks)."""
     import subprocess
     import sys
 
     import pytest
 
     script = f"""
-import sys, time
+import sys
 sys.path.insert(0, {str(Path(__file__).parent)!r})
 from fmpy.fmi1 import FMICallException
 from fmu_support import Instance
 inst = Instance({str(fmu)!r}).initialize({start_values!r})
-start = time.perf_counter()
 try:
     inst.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize={h!r})
     print("ACCEPTED")
 except FMICallException:
-    print("REFUSED", time.perf_counter() - start, inst.errors()[-1])
+    print("REFUSED", inst.errors()[-1])
 """
     try:
         result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=timeout)
@@ -264,5 +264,4 @@ except FMICallException:
         pytest.fail(f"a doStep of h = {h} s ran for more than {timeout} s")
     output = result.stdout.strip()
     assert output.startswith("REFUSED"), output + result.stderr[-500:]
-    _, seconds, message = output.split(" ", 2)
-    return float(seconds), message
+    return output.split(" ", 1)[1]

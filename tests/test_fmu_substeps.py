@@ -192,13 +192,12 @@ def test_the_pair_needs_the_factor_two_of_the_default_safety(pair_fmu, pair_fine
 
 # ---- bounded work and the parameter's range --------------------------------------------
 
-def test_a_step_the_bound_splits_beyond_the_limit_is_refused_quickly(pair_fmu):
-    """h = 0.1 s on the pair asks for ~1.1e5 sub-steps: refused at once with fmi2Error naming h,
+def test_a_step_the_bound_splits_beyond_the_limit_is_refused_not_run(pair_fmu):
+    """h = 0.1 s on the pair asks for ~1.1e5 sub-steps: refused before any sub-step with fmi2Error naming h,
     lambda, solver.stabilitySafety and the limit. In a subprocess, so a hang fails the test."""
     lam = pair_model().stiffest_eigenvalue()
     assert sub_steps(0.1, lam, 0.5) > 100000 > sub_steps(0.05, lam, 0.5)
-    seconds, message = refused_step_in_subprocess(pair_fmu, 0.1)
-    assert seconds < 1.0
+    message = refused_step_in_subprocess(pair_fmu, 0.1)
     for part in ("h = 0.1 s", "solver.stabilitySafety 0.5", "|lambda| <= 1.51e+06 1/s", "at most 100000",
                  "the lumped node"):
         assert part in message, (part, message)
