@@ -13,7 +13,6 @@ it once per version and lays the struct out as the C compiler does.
 """
 from __future__ import annotations
 
-import ctypes
 from pathlib import Path
 
 import numpy as np

@@ -862,9 +862,7 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
     FMU). ``mechanics``: keyword settings of the multibody Simulator, e.g. {"alpha": 1e11} for the
     trapezoidal rule on a heavy closed loop (README "Choosing alpha"). Returns a RunResult with
     the co-simulation's columns and summary keys."""
-    from .hydraulics import HydraulicsError
     from .api import as_commands
-    from .multibody import SimulationError
 
     if method not in METHODS:
         raise CosimError(f"monolithic method {method!r} unknown; allowed: {', '.join(METHODS)}")

@@ -167,9 +167,8 @@ def main(argv=None) -> int:
         return 2
     exudyn = not args.no_exudyn
     if exudyn:
-        try:
-            import exudyn as _  # noqa: F401
-        except ImportError:
+        import importlib.util
+        if importlib.util.find_spec("exudyn") is None:
             print("bench: exudyn is not installed (pip install exudyn); running without it", file=sys.stderr)
             exudyn = False
     n = int(round(DURATION / H))
