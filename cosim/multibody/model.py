@@ -3,8 +3,8 @@
 The file describes the machine at its *reference pose* (all joint coordinates
 zero) in global coordinates, metres and kilograms: bodies, a tree of joints,
 markers (body-fixed points), force elements between markers, loads and cut
-joints that close kinematic loops. The key-by-key format is documented in the
-README ("Multibody model files"); every key is checked here, and a bad file is
+joints that close kinematic loops. The key-by-key format is MODEL_FILE_SCHEMA below
+(docs/reference/model_file.md is generated from it); every key is checked here, and a bad file is
 refused with one ModelFileError naming the file and the key.
 
 The Model holds the data twice: as Python objects for people (names, lists of
@@ -25,9 +25,101 @@ GROUND = "ground"
 JOINT_TYPES = {"fixed": 0, "revolute": 1, "prismatic": 2}
 CUT_TYPES = {"point": 0, "distance": 1}
 CUT_ROWS = {"point": 3, "distance": 1}
-EXTRA_TABLES = ("cosim",)
-# Defaults of seed 000 / the notes: alpha = 1e7, omega = 10 rad/s, xi = 1, 5 AL iterations.
-LOOP_CLOSURE_DEFAULTS = {"alpha": 1e7, "omega": 10.0, "xi": 1.0, "al_iterations": 5}  # top-level tables kept raw for other parts of hydrocosim
+EXTRA_TABLES = ("cosim",)  # top-level tables kept raw for other parts of hydrocosim
+# The penalty defaults of the ALi3 formulation (seed 000, Sec. 2): alpha = 1e7, omega = 10 rad/s,
+# xi = 1, 5 augmented-Lagrangian iterations; docs/theory.md, "Closed loops".
+LOOP_CLOSURE_DEFAULTS = {"alpha": 1e7, "omega": 10.0, "xi": 1.0, "al_iterations": 5}
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key of a model-file table: the validator reads ``required`` from it, the
+    documentation (docs/reference/model_file.md, generated) every field."""
+    required: bool
+    unit: str = ""
+    meaning: str = ""
+    default: str = ""          # what an absent optional key means, or when it is required
+
+
+# The accepted keys of every table of a multibody model file: load_model checks each table
+# against this (an unknown key or a missing required one is a ModelFileError), and the model-file
+# reference is generated from it, so the two cannot differ. [cosim] is cosim.binding.BINDING_SCHEMA.
+MODEL_FILE_SCHEMA: dict[str, dict[str, Key]] = {
+    "model": {
+        "name": Key(False, "", "name of the machine", "the file stem"),
+        "description": Key(False, "", "free text", '""'),
+        "gravity": Key(False, "m/s²", "gravitational acceleration, global", "[0, 0, −9.81]"),
+    },
+    "bodies": {
+        "name": Key(True, "", "unique; `ground` is reserved for the fixed frame"),
+        "mass": Key(True, "kg", "> 0"),
+        "com": Key(True, "m", "centre of mass at the reference pose"),
+        "inertia": Key(True, "kg m²", "`[Ixx, Iyy, Izz, Ixy, Ixz, Iyz]`: the tensor about the centre of mass in "
+                       "global axes at the reference pose (entries of the matrix, products as they appear in it); "
+                       "symmetric positive definite with I1 + I2 ≥ I3"),
+    },
+    "joints": {
+        "name": Key(True, "", "unique; a revolute or prismatic joint's name is its coordinate's name"),
+        "type": Key(True, "", "`revolute`, `prismatic` or `fixed`"),
+        "parent": Key(True, "", "a body name or `ground`"),
+        "child": Key(True, "", "the body this joint carries; each body has exactly one inboard joint"),
+        "point": Key(False, "m", "a point on the axis at the reference pose", "required for revolute; else [0, 0, 0]"),
+        "axis": Key(False, "", "direction (normalized on loading); positive coordinate = right-hand rotation "
+                    "about it / translation along it", "required for revolute and prismatic; refused on fixed"),
+        "initial": Key(False, "rad or m", "initial coordinate (`model.initial_z`)", "0; refused on fixed"),
+        "initial_rate": Key(False, "rad/s or m/s", "initial rate (`model.initial_zd`)", "0; refused on fixed"),
+    },
+    "markers": {
+        "name": Key(True, "", "unique among markers"),
+        "body": Key(True, "", "the body it is fixed to (`ground` for a fixed point)"),
+        "point": Key(True, "m", "its position at the reference pose"),
+    },
+    "spring_dampers": {
+        "name": Key(True, "", "unique among force elements, loads and cut joints"),
+        "from": Key(True, "", "a marker"),
+        "to": Key(True, "", "a marker"),
+        "stiffness": Key(False, "N/m", "≥ 0; tension = k (L − L0) + c L̇", "0"),
+        "damping": Key(False, "N s/m", "≥ 0", "0"),
+        "free_length": Key(False, "m", "L0 ≥ 0", "the reference-pose distance"),
+    },
+    "actuators": {
+        "name": Key(True, "", "an external scalar force along the line from → to, positive pushes apart "
+                    "(`sim.actuator_forces`); unique among force elements"),
+        "from": Key(True, "", "a marker"),
+        "to": Key(True, "", "a marker"),
+        "closed_length": Key(True, "m", "> 0; pin-to-pin length at zero stroke"),
+        "stroke": Key(True, "m", "> 0; the reference-pose length must lie in closed_length … closed_length + stroke"),
+    },
+    "loads": {
+        "name": Key(True, "", "a constant load applied at a marker (writable at run time: `sim.loads`)"),
+        "marker": Key(True, "", "the marker it acts at"),
+        "force": Key(False, "N", "global", "[0, 0, 0]"),
+        "torque": Key(False, "N m", "global", "[0, 0, 0]"),
+    },
+    "cut_joints": {
+        "name": Key(True, "", "unique among force elements, loads and cut joints"),
+        "type": Key(True, "", "`point`: the two markers coincide (3 equations); `distance`: their distance is "
+                    "`length` (1 equation)"),
+        "from": Key(True, "", "a marker"),
+        "to": Key(True, "", "a marker on another body"),
+        "length": Key(False, "m", "> 0; distance cut joints only (refused on a `point`)", "the reference-pose distance"),
+    },
+    "loop_closure": {
+        "alpha": Key(False, "", "penalty factor of the cut joints (> 0): the Simulator's default for this machine",
+                     "1e7"),
+        "omega": Key(False, "rad/s", "Baumgarte frequency (> 0)", "10"),
+        "xi": Key(False, "", "Baumgarte damping ratio (≥ 0)", "1"),
+        "al_iterations": Key(False, "", "augmented-Lagrangian iterations per evaluation, a whole number ≥ 0", "5"),
+    },
+}
+# Array-of-tables sections ([[bodies]]) and single tables ([model]).
+ARRAY_TABLES = ("bodies", "joints", "markers", "spring_dampers", "actuators", "loads", "cut_joints")
+
+
+def _keys(table: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(required, optional) key names of one table of MODEL_FILE_SCHEMA."""
+    keys = MODEL_FILE_SCHEMA[table]
+    return (tuple(k for k, v in keys.items() if v.required), tuple(k for k, v in keys.items() if not v.required))
 
 
 class ModelFileError(ValueError):
@@ -285,13 +377,12 @@ def load_model(path: str | Path) -> Model:
     except tomllib.TOMLDecodeError as exc:
         raise ModelFileError(path, "(syntax)", f"not valid TOML: {exc}") from None
 
-    top_keys = ("model", "bodies", "joints", "markers", "spring_dampers", "actuators", "loads", "cut_joints",
-                "loop_closure")
+    top_keys = tuple(MODEL_FILE_SCHEMA)
     for k in doc:
         if k not in top_keys and k not in EXTRA_TABLES:
             reader.fail(k, f"unknown top-level key; allowed: {', '.join(top_keys + EXTRA_TABLES)}")
     head = reader.table(doc.get("model", {}), "model")
-    reader.check_keys(head, "model", (), ("name", "description", "gravity"))
+    reader.check_keys(head, "model", *_keys("model"))
     name = reader.string(head, "model", "name", default=path.stem)
     description = head.get("description", "")
     if not isinstance(description, str):
@@ -299,7 +390,7 @@ def load_model(path: str | Path) -> Model:
     gravity = reader.vector(head, "model", "gravity", default=[0.0, 0.0, -9.81])
 
     closure = reader.table(doc.get("loop_closure", {}), "loop_closure")
-    reader.check_keys(closure, "loop_closure", (), tuple(LOOP_CLOSURE_DEFAULTS))
+    reader.check_keys(closure, "loop_closure", *_keys("loop_closure"))
     loop_closure = {
         "alpha": reader.number(closure, "loop_closure", "alpha", LOOP_CLOSURE_DEFAULTS["alpha"], 0.0, strictly=True),
         "omega": reader.number(closure, "loop_closure", "omega", LOOP_CLOSURE_DEFAULTS["omega"], 0.0, strictly=True),
@@ -322,7 +413,7 @@ def load_model(path: str | Path) -> Model:
     bodies: dict[str, Body] = {}
     for n, data in enumerate(reader.array_of_tables(doc, "bodies")):
         key = _label("bodies", n, data)
-        reader.check_keys(data, key, ("name", "mass", "com", "inertia"), ())
+        reader.check_keys(data, key, *_keys("bodies"))
         bname = reader.string(data, key, "name")
         unique("body", f"{key}.name", bname)
         mass = reader.number(data, key, "mass", minimum=0.0, strictly=True)
@@ -335,8 +426,7 @@ def load_model(path: str | Path) -> Model:
     joints_by_child: dict[str, Joint] = {}
     for n, data in enumerate(reader.array_of_tables(doc, "joints")):
         key = _label("joints", n, data)
-        reader.check_keys(data, key, ("name", "type", "parent", "child"),
-                          ("point", "axis", "initial", "initial_rate"))
+        reader.check_keys(data, key, *_keys("joints"))
         jname = reader.string(data, key, "name")
         unique("joint", f"{key}.name", jname)
         jtype = reader.string(data, key, "type")
@@ -396,7 +486,7 @@ def load_model(path: str | Path) -> Model:
     markers: dict[str, Marker] = {}
     for n, data in enumerate(reader.array_of_tables(doc, "markers")):
         key = _label("markers", n, data)
-        reader.check_keys(data, key, ("name", "body", "point"), ())
+        reader.check_keys(data, key, *_keys("markers"))
         mname = reader.string(data, key, "name")
         unique("marker", f"{key}.name", mname)
         body = reader.string(data, key, "body")
@@ -425,7 +515,7 @@ def load_model(path: str | Path) -> Model:
     springs = []
     for n, data in enumerate(reader.array_of_tables(doc, "spring_dampers")):
         key = _label("spring_dampers", n, data)
-        reader.check_keys(data, key, ("name", "from", "to"), ("stiffness", "damping", "free_length"))
+        reader.check_keys(data, key, *_keys("spring_dampers"))
         sname = element_name(data, key)
         a, b = marker_ref(data, key, "from"), marker_ref(data, key, "to")
         springs.append(SpringDamper(sname, a, b,
@@ -436,7 +526,7 @@ def load_model(path: str | Path) -> Model:
     actuators = []
     for n, data in enumerate(reader.array_of_tables(doc, "actuators")):
         key = _label("actuators", n, data)
-        reader.check_keys(data, key, ("name", "from", "to", "closed_length", "stroke"), ())
+        reader.check_keys(data, key, *_keys("actuators"))
         aname = element_name(data, key)
         a, b = marker_ref(data, key, "from"), marker_ref(data, key, "to")
         closed = reader.number(data, key, "closed_length", minimum=0.0, strictly=True)
@@ -450,7 +540,7 @@ def load_model(path: str | Path) -> Model:
     loads = []
     for n, data in enumerate(reader.array_of_tables(doc, "loads")):
         key = _label("loads", n, data)
-        reader.check_keys(data, key, ("name", "marker"), ("force", "torque"))
+        reader.check_keys(data, key, *_keys("loads"))
         lname = element_name(data, key)
         loads.append(Load(lname, marker_ref(data, key, "marker"),
                           reader.vector(data, key, "force", default=[0.0, 0.0, 0.0]),
@@ -459,7 +549,7 @@ def load_model(path: str | Path) -> Model:
     cuts = []
     for n, data in enumerate(reader.array_of_tables(doc, "cut_joints")):
         key = _label("cut_joints", n, data)
-        reader.check_keys(data, key, ("name", "type", "from", "to"), ("length",))
+        reader.check_keys(data, key, *_keys("cut_joints"))
         cname = element_name(data, key)
         ctype = reader.string(data, key, "type")
         if ctype not in CUT_TYPES:
