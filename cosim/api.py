@@ -21,7 +21,7 @@ MEMORY_ROWS = 20_000   # rows a run writing results.csv keeps in memory (decimat
 
 def load_machine(model=None):
     """(model, binding, path) from a model file path, a loaded Model, or None (the shipped jib crane)."""
-    from .multibody import ModelFileError, load_model
+    from .multibody import load_model
 
     if model is None:
         from hydrocosim_models import model_path
@@ -30,10 +30,7 @@ def load_machine(model=None):
         path = Path(model)
         from .limits import check_model_file
         check_model_file(path)   # size, nesting, element counts, [cosim]: cheap, before the parse
-        try:
-            loaded = load_model(path)
-        except ModelFileError as e:
-            raise CosimError(str(e)) from None
+        loaded = load_model(path)   # a ModelFileError is a CosimError (bad input, exit 2)
         return loaded, binding_of(loaded, path), path
     path = Path(getattr(model, "source", "model"))
     return model, binding_of(model, path), path

@@ -1,13 +1,17 @@
-"""Errors of the co-simulation master; the CLI prints their message and exits with 2."""
+"""Errors of the co-simulation master, in hydrocosim's one hierarchy (fmu_build.errors):
+the CLI prints their message and exits with their class's exit code."""
 from __future__ import annotations
 
+from fmu_build.errors import HydrocosimError, InputError, RunFailure
 
-class CosimError(Exception):
+
+class CosimError(InputError):
     """Bad input (model file, binding, input file, option) — the message names the problem."""
 
 
 class DivergenceError(CosimError):
     """A run left the physically meaningful range; results up to ``time`` are kept."""
+    exit_code = RunFailure.exit_code   # a CosimError for its callers, but no bad input
 
     def __init__(self, message: str, time: float, variable: str, value: float):
         super().__init__(message)
@@ -22,6 +26,7 @@ class StepDiscarded(CosimError):
     the run cleanly at the last step both sides completed; otherwise a master that can
     roll the FMU back redoes the step shorter. ``last_time``: fmi2LastSuccessfulTime, or
     None where the FMU does not give it; ``log``: the FMU's last messages."""
+    exit_code = RunFailure.exit_code
 
     def __init__(self, message: str, fmu: str, time: float, step: float, terminated: bool,
                  last_time: float | None, log: str = ""):
@@ -44,3 +49,6 @@ class RunInterrupted(KeyboardInterrupt):
 
     def __reduce__(self):  # crosses process boundaries (sweep workers) with its result
         return type(self), (self.result,)
+
+
+__all__ = ["HydrocosimError", "CosimError", "DivergenceError", "StepDiscarded", "RunInterrupted"]

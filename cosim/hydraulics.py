@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from fmu_build.compile import cache_dir
+from fmu_build.errors import BuildFailure, RunFailure
 from fmu_build.table import ModelTable, TableError, generate_c
 
 _MODEL_H_DIR = Path(__import__("fmu_build").__file__).resolve().parent / "c"
@@ -41,11 +42,11 @@ JIB = "jib-hydraulics"
 _DOUBLE = 8  # every ModelData field is a double (model.h contract)
 
 
-class HydraulicsError(RuntimeError):
+class HydraulicsError(RunFailure, RuntimeError):
     """The C model refused a call; the message is the model's own reason."""
 
 
-class CompilerNotFoundError(RuntimeError):
+class CompilerNotFoundError(BuildFailure, RuntimeError):
     """No working C compiler to build the binding."""
 
 

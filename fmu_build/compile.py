@@ -12,8 +12,10 @@ import os
 import shutil
 from pathlib import Path
 
+from .errors import BuildFailure
 
-class BuildError(RuntimeError):
+
+class BuildError(BuildFailure, RuntimeError):
     """The FMU could not be built (compiler missing or failing, bad model files)."""
 
 

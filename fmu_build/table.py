@@ -47,6 +47,8 @@ import uuid
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from .errors import InputError
+
 # SI base-unit exponents (kg, m, s, A) and an optional display unit per unit.
 # Every unit a table uses must be here so modelDescription can declare it.
 UNITS: dict[str, dict] = {
@@ -95,7 +97,7 @@ _MODEL_KEYS = {"identifier", "name", "description", "header", "sources", "defaul
                "version", "author", "do_step", "substeps", "internal_step"}
 
 
-class TableError(ValueError):
+class TableError(InputError, ValueError):
     """A variable table, or a value given for one of its variables, is invalid."""
 
 

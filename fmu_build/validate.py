@@ -23,6 +23,8 @@ import tempfile
 import zipfile
 from pathlib import Path
 
+from .errors import BuildFailure
+
 ALLOWED_LIBRARIES = {"libc.so.6", "libm.so.6"}
 FMI2_COMMON = """GetTypesPlatform GetVersion SetDebugLogging Instantiate FreeInstance SetupExperiment
 EnterInitializationMode ExitInitializationMode Terminate Reset GetReal GetInteger GetBoolean GetString
@@ -35,8 +37,8 @@ GetIntegerStatus GetBooleanStatus GetStringStatus""".split()
 _INCLUDE = re.compile(rb'^\s*#\s*include\s*"([^"]+)"', re.MULTILINE)
 
 
-class ElfError(ValueError):
-    pass
+class ElfError(BuildFailure, ValueError):
+    """An FMU's shared library that is not the ELF file it should be (a validation failure)."""
 
 
 def elf_dynamic_info(data: bytes) -> tuple[list[str], list[str]]:

@@ -19,13 +19,14 @@ import tempfile
 from pathlib import Path
 
 from fmu_build.compile import cache_dir
+from fmu_build.errors import BuildFailure
 
 HERE = Path(__file__).resolve().parent
 SOURCES = ("kernel.h", "kernel.c")
 EXTRA_COMPILE_ARGS = ["-O3", "-std=c99", "-fno-math-errno"]
 
 
-class KernelBuildError(RuntimeError):
+class KernelBuildError(BuildFailure, RuntimeError):
     """The C kernel could not be compiled (usually: no C compiler)."""
 
 

@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import CosimError
+
 GROUND = "ground"
 JOINT_TYPES = {"fixed": 0, "revolute": 1, "prismatic": 2}
 CUT_TYPES = {"point": 0, "distance": 1}
@@ -122,7 +124,7 @@ def _keys(table: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
     return (tuple(k for k, v in keys.items() if v.required), tuple(k for k, v in keys.items() if not v.required))
 
 
-class ModelFileError(ValueError):
+class ModelFileError(CosimError, ValueError):
     """A model file that cannot describe a machine; the message names the file and the key."""
 
     def __init__(self, path: Path | str, key: str, message: str):

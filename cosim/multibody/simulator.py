@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from fmu_build.errors import RunFailure
+
 from ._build import load_kernel
 from .model import Model
 
@@ -27,7 +29,7 @@ _ERRORS = {
 FORWARD_DYNAMICS = ("auto", "mass_matrix", "articulated")
 
 
-class SimulationError(RuntimeError):
+class SimulationError(RunFailure, RuntimeError):
     """The kernel refused a step or an evaluation."""
 
 

@@ -1,0 +1,133 @@
+"""What the two command-line tools (``fmu-build`` and ``cosim``) share: how a command ends
+(one message and the exit code of its error, a closed pipe quietly, ``--debug`` for the
+traceback), ``--version``, and what ``--oil`` means. Imports nothing heavy (``cosim --help``
+loads this module)."""
+from __future__ import annotations
+
+import os
+import sys
+
+from .errors import EXIT_CLOSED_PIPE, EXIT_INTERRUPTED, HydrocosimError
+
+DEBUG_ENV = "HYDROCOSIM_DEBUG"
+DEBUG_HELP = f"on an error, show the Python traceback too (also: environment {DEBUG_ENV}=1)"
+
+
+def package_version() -> str:
+    """The installed hydrocosim distribution's version (its package metadata)."""
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("hydrocosim")
+    except PackageNotFoundError:   # run from a source tree that was never installed
+        return "unknown (not installed)"
+
+
+def add_version_and_debug(parser, prog: str, debug: bool = True) -> None:
+    """``--version`` and ``--debug`` on a parser. ``--debug`` defaults to SUPPRESS so a
+    sub-command's parser does not reset the value the top-level one parsed."""
+    import argparse
+    if prog:
+        parser.add_argument("--version", action="version", version=f"{prog} (hydrocosim) {package_version()}",
+                            help="print the installed hydrocosim version and exit")
+    if debug:
+        parser.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=DEBUG_HELP)
+
+
+def debug_enabled(args=None) -> bool:
+    env = os.environ.get(DEBUG_ENV, "").strip().lower()
+    return bool(getattr(args, "debug", False)) or env not in ("", "0", "false", "no")
+
+
+class Session:
+    """What run_main needs to know from the command it runs: ``debug`` (set once the
+    options are parsed)."""
+    debug = False
+
+
+def run_main(prog: str, body, interrupted: str = "interrupted") -> int:
+    """``body(session)``'s exit code. A hydrocosim error ends it with one line on stderr,
+    ``PROG: LABEL: message``, and the exit code of its class (fmu_build.errors); Ctrl-C
+    with ``PROG: <interrupted>`` and 130; a closed stdout quietly with 141. With --debug
+    (or HYDROCOSIM_DEBUG=1) the traceback is printed before the message."""
+    session = Session()
+    session.debug = debug_enabled()
+
+    def guarded() -> int:
+        try:
+            return body(session)
+        except HydrocosimError as e:
+            if session.debug:
+                import traceback
+                traceback.print_exc()
+            print(f"{prog}: {e.label}: {e}", file=sys.stderr)
+            return e.exit_code
+        except KeyboardInterrupt:
+            if session.debug:
+                import traceback
+                traceback.print_exc()
+            print(f"{prog}: {interrupted}", file=sys.stderr)
+            return EXIT_INTERRUPTED
+
+    return quiet_on_closed_pipe(guarded)
+
+
+def quiet_on_closed_pipe(run) -> int:
+    """run()'s exit code; output piped into a reader that stops early (``| head``) ends
+    quietly with 141 (128 + SIGPIPE), as a C tool killed by SIGPIPE would: whether the
+    pipe breaks while the command prints, in its last flush, or after --help/--version.
+    stdout and stderr then point to /dev/null, so the interpreter's own flush at exit
+    (of text still buffered) raises nothing either. Both CLIs use it."""
+    try:
+        try:
+            return run()
+        finally:
+            sys.stdout.flush()   # a closed pipe shows here (also after --help), not at interpreter exit
+            sys.stderr.flush()
+    except BrokenPipeError:
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            for stream in (sys.stdout, sys.stderr):
+                os.dup2(devnull, stream.fileno())
+            os.close(devnull)
+        except (OSError, ValueError):
+            pass
+        return EXIT_CLOSED_PIPE
+
+
+def _percent(text: str) -> float | None:
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
+def resolve_preset(text: str, presets, model: str = "", option: str = "--oil") -> str:
+    """The preset of ``presets`` (a model table's preset names) that ``text`` names: a
+    preset's own name, or one of its oils by entrained-air percent in either spelling
+    (``4.4``, ``oil-4.4``, ``4.40``). Otherwise one InputError naming the allowed oils
+    (and any other presets), so ``--oil`` means the same in fmu-build and cosim."""
+    from .table import TableError
+
+    presets = list(presets)
+    text = str(text).strip()
+    if text in presets:
+        return text
+    air = _percent(text[4:] if text.startswith("oil-") else text)
+    oils = {p: _percent(p[4:]) for p in presets if p.startswith("oil-")}
+    if air is not None:
+        for name, value in oils.items():
+            if value is not None and value == air:
+                return name
+    shown = f"oil-{air:g}" if air is not None else text
+    allowed = ", ".join(p[4:] for p in oils) or "none"
+    others = [p for p in presets if p not in oils]
+    where = f" for model {model}" if model else ""
+    message = (f"{option} {text}: unknown preset {shown!r}{where}; allowed: {allowed} (percent entrained air; "
+               f"also spelled {', '.join(oils) or 'oil-N'})")
+    if others:
+        message += f"; other presets: {', '.join(others)}"
+    raise TableError(message)
+
+
+__all__ = ["run_main", "quiet_on_closed_pipe", "resolve_preset", "package_version", "add_version_and_debug",
+           "debug_enabled", "DEBUG_ENV"]
