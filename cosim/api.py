@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import sys
 from contextlib import nullcontext
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -77,7 +78,7 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
               parameters: dict | None = None, output_dir=None, plots: bool = True,
               progress: bool | None = None, record_every: int = 1, z0=None,
               equilibrium: bool = True, fmu_values: dict | None = None, log=None,
-              loop: str = "auto") -> RunResult:
+              loop: str = "auto", record=()) -> RunResult:
     """Co-simulate a machine with its hydraulics FMU.
 
     model: model file path, loaded Model, or None for the shipped jib crane.
@@ -96,11 +97,15 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
     progress: progress bar on stderr (default: when stderr is a terminal).
     loop: "auto" (the compiled macro-step loop wherever the scheme has one, else the
         Python steps), "compiled" or "python" (the readable reference; the same rows).
+    record: FMU outputs recorded besides the binding's ``record`` (e.g. ``pump.Q`` for a
+        study's energy response); names it records already are ignored.
     Returns a RunResult (columns, data, summary; .error holds a DivergenceError if the
     run stopped early — its rows up to then are kept). Ctrl-C raises RunInterrupted (a
     KeyboardInterrupt) after results.csv, summary.json and the plots of the rows so far
     are written; its ``result`` holds them."""
     model, binding, model_file = load_machine(model)
+    if record and binding.record is not None:   # None records every output already
+        binding = replace(binding, record=tuple(dict.fromkeys((*binding.record, *record))))
     commands = as_commands(inputs, binding)
     duration = binding.duration if duration is None else float(duration)
     macro_step = binding.macro_step if macro_step is None else float(macro_step)
