@@ -86,7 +86,7 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
         the cache with ``preset`` (default the binding's default_preset) and ``fmu_values``.
     inputs: Commands, {valve: signal}, a CSV path (time,lift.u,tilt.u), or None for the
         binding's step input. duration, macro_step in s (defaults from the binding).
-    scheme: Scheme or text 'COUPLING[/FORCES][+CORRECTIONS]'.
+    scheme: Scheme or text ``COUPLING[/FORCES][+CORRECTIONS]``.
     parameters: FMU parameters set at start (after the binding's).
     output_dir: if given, results.csv (written incrementally), summary.json and PNG plots,
         written into a hidden sibling folder and moved into place when the run ends
@@ -98,14 +98,13 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
     loop: "auto" (the compiled macro-step loop wherever the scheme has one, else the
         Python steps), "compiled" or "python" (the readable reference; the same rows).
     record: FMU outputs recorded besides the binding's ``record`` (e.g. ``pump.Q`` for a
-        study's energy response); names it records already are ignored.
+        study's energy response); names that are no FMU output (commands, mechanics
+        signals: recorded anyway) or that it records already are passed over.
     Returns a RunResult (columns, data, summary; .error holds a DivergenceError if the
     run stopped early — its rows up to then are kept). Ctrl-C raises RunInterrupted (a
     KeyboardInterrupt) after results.csv, summary.json and the plots of the rows so far
     are written; its ``result`` holds them."""
     model, binding, model_file = load_machine(model)
-    if record and binding.record is not None:   # None records every output already
-        binding = replace(binding, record=tuple(dict.fromkeys((*binding.record, *record))))
     commands = as_commands(inputs, binding)
     duration = binding.duration if duration is None else float(duration)
     macro_step = binding.macro_step if macro_step is None else float(macro_step)
@@ -118,11 +117,13 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
     folder = OutputFolder.checked(output_dir, log=log)
     with folder if folder is not None else nullcontext():
         return _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset,
-                    parameters, folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, loop)
+                    parameters, folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, loop,
+                    record)
 
 
 def _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset, parameters,
-         folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, loop="auto") -> RunResult:
+         folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, loop="auto",
+         record=()) -> RunResult:
     """run_cosim after its checks; ``folder`` (an open OutputFolder or None) is where the run
     writes, moved into place at the end (also when it diverged or was interrupted). Ctrl-C
     stops the set-up or the step loop; from the loop's last step on it waits for the files
@@ -130,16 +131,20 @@ def _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu
     with deferred_interrupt(live=True) as gate:
         return _run_gated(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset,
                           parameters, folder, plots, progress, record_every, z0, equilibrium, fmu_values,
-                          log, gate, loop)
+                          log, gate, loop, record)
 
 
 def _run_gated(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset, parameters,
                folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, gate,
-               loop="auto") -> RunResult:
+               loop="auto", record=()) -> RunResult:
     fmu_path = resolve_fmu(binding, fmu, preset, fmu_values, log=log)
     from .slave import FmuSlave
 
     slave = FmuSlave(fmu_path)
+    if record and binding.record is not None:   # None records every output already
+        outputs = {v.name for v in slave.model_description.modelVariables if v.causality == "output"}
+        binding = replace(binding, record=tuple(dict.fromkeys(
+            (*binding.record, *(r for r in record if r in outputs)))))
     closers = []   # the extra FMUs of a system ([[cosim.fmus]])
     writer = None
     interrupted = None
