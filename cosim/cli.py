@@ -1,19 +1,53 @@
 """The `cosim` command: a thin layer over cosim.run_cosim, cosim.sweep_air and
-cosim.frequency_response. Bad input gives one message on stderr and exit code 2."""
+cosim.frequency_response (and the commands other modules register). Each sub-command
+runs through its own ``func`` (set_defaults); an error ends it with one message on stderr
+and its class's exit code (fmu_build.errors: 2 for bad input), an option that does nothing
+in the chosen mode is refused."""
 from __future__ import annotations
 
 import argparse
 import sys
 from pathlib import Path
 
+from fmu_build.clitools import add_version_and_debug, debug_enabled, run_main
+
+from .cli_args import parse_floats, parse_inputs, parse_set, report_run, resolve_oils
 from .errors import CosimError, RunInterrupted
 
-EPILOG = """schemes: COUPLING[/FORCES][+CORRECTIONS] with COUPLING jacobi | gauss-seidel,
+SCHEMES_TEXT = """schemes: COUPLING[/FORCES][+CORRECTIONS] with COUPLING jacobi | gauss-seidel,
   FORCES hold | extrapolate (default extrapolate), CORRECTIONS 0-5 rollback re-iterations;
-  e.g. gauss-seidel/extrapolate (the default), jacobi/hold, gauss-seidel/extrapolate+1.
-inputs (--input, repeatable): VALVE=step:AMP[@START[-END]], VALVE=sine:AMP:FREQ[@START]
-  or VALVE=0 (V, Hz, s), or a CSV file with header time,lift.u,tilt.u (s, V).
-exit codes: 0 done, 2 bad input, 3 the run diverged (rows kept), 130 interrupted."""
+  e.g. gauss-seidel/extrapolate (the default), jacobi/hold, gauss-seidel/extrapolate+1."""
+INPUTS_TEXT = """inputs (--input, repeatable): VALVE=step:AMP[@START[-END]], VALVE=sine:AMP:FREQ[@START]
+  or VALVE=0 (V, Hz, s), or a CSV file with header time,lift.u,tilt.u (s, V); the shipped
+  example file is --input example:commands (lift up, then tilt)."""
+OILS_TEXT = """oils (--oil, --oils): by entrained-air percent, 1.9, 3.45 or 4.4, also spelled
+  oil-1.9, oil-3.45, oil-4.4 (as in fmu-build --oil), or any preset of the model's FMU."""
+EXIT_TEXT = "exit codes: 0 done, 2 bad input, 3 the run diverged (rows kept), 130 interrupted."
+RUN_EPILOG = "\n".join((SCHEMES_TEXT, INPUTS_TEXT, OILS_TEXT, EXIT_TEXT))
+SWEEP_EPILOG = "\n".join((SCHEMES_TEXT, OILS_TEXT, EXIT_TEXT))
+EPILOG = "\n".join((SCHEMES_TEXT, EXIT_TEXT, "`cosim COMMAND --help` lists each command's options."))
+
+# cosim run's modes and the options that do something in each (the others are refused)
+MODES = {"cosim": "a co-simulation run (--coupling cosim, the default)",
+         "monolithic": "--coupling monolithic", "ssp": "--ssp (the package's own system)"}
+RUN_OPTION_MODES = {
+    "model": {"cosim", "monolithic"}, "fmu": {"cosim"}, "preset": {"cosim", "monolithic"},
+    "input": {"cosim", "monolithic"}, "set": {"cosim", "monolithic"},
+    "record_every": {"cosim", "monolithic"}, "scheme": {"cosim", "ssp"}, "method": {"monolithic"},
+    # an SSP run writes no plots and shows no bar: asking for none of them is what it does
+    "no_plots": set(MODES), "no_progress": set(MODES),
+    "macro_step": set(MODES), "duration": set(MODES), "output": set(MODES),
+    "ssp": {"ssp"}, "coupling": {"cosim", "monolithic"},
+}
+RUN_OPTION_HINTS = {
+    "fmu": "the monolithic coupling compiles the model's C sources and uses no FMU; drop --fmu or use "
+           "--coupling cosim",
+    "scheme": "--scheme is a co-simulation option; with --coupling monolithic choose --method",
+    "method": "it chooses the monolithic integrator: add --coupling monolithic or drop --method",
+    "record_every": "an SSP run writes every macro step; drop it",
+}
+_SSP_OWN = "the package's own system runs: --model, --fmu, --oil, --input and --set do not apply to it"
+RUN_OPTION_HINTS.update({(dest, "ssp"): _SSP_OWN for dest in ("model", "fmu", "preset", "input", "set")})
 
 
 def _common(p: argparse.ArgumentParser, default_output: str) -> None:
@@ -24,17 +58,26 @@ def _common(p: argparse.ArgumentParser, default_output: str) -> None:
     p.add_argument("-o", "--output", help=f"output folder (default {default_output})")
 
 
+def _sub(sub, name: str, helptext: str, epilog: str | None = None, **kw) -> argparse.ArgumentParser:
+    return sub.add_parser(name, help=helptext, description=helptext[:1].upper() + helptext[1:] + ".",
+                          epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter, **kw)
+
+
 def build_parser() -> argparse.ArgumentParser:
+    """The complete `cosim` parser (every sub-command, every option with its help)."""
     parser = argparse.ArgumentParser(prog="cosim", description="Co-simulate a hydraulically driven machine "
-                                     "(multibody mechanics + hydraulics FMU).", epilog=EPILOG,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command")
-    run = sub.add_parser("run", help="one co-simulation run (default: jib crane, step input, 1.9 %% air, 10 s)",
-                         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+                                     "(multibody mechanics + hydraulics FMU). Start with `cosim run`.",
+                                     epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_version_and_debug(parser, "cosim")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    parser.commands = sub.choices   # name → sub-command parser (the run's option check reads it)
+    run = _sub(sub, "run", "one co-simulation run (default: jib crane, step input, 1.9 %% air, 10 s)", RUN_EPILOG)
     _common(run, "results/run")
     run.add_argument("--fmu", help="FMU file to use (default: build the model's FMU into the cache)")
-    run.add_argument("--oil", "--preset", dest="preset", help="FMU preset, e.g. oil-1.9, oil-3.45, oil-4.4")
-    run.add_argument("--input", action="append", default=[], help="valve command or CSV file (see below)")
+    run.add_argument("--oil", "--preset", dest="preset",
+                     help="oil of the FMU built from the model: 1.9, 3.45 or 4.4 (or oil-4.4, …; see below)")
+    run.add_argument("--input", action="append", default=[],
+                     help="valve command or CSV file, e.g. --input example:commands (see below)")
     run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      help="FMU parameter set at start (repeatable)")
     run.add_argument("--record-every", type=int, default=1, help="write every N-th macro step (default 1)")
@@ -44,11 +87,13 @@ def build_parser() -> argparse.ArgumentParser:
                      "machine (--scheme jacobi or gauss-seidel, default jacobi; docs/ssp.md)")
     from .coupling_cli import add_commands, add_run_options  # issue 5 (monolithic coupling, studies)
     add_run_options(run)
+    run.set_defaults(func=_run)
     for name, helptext in (("sweep-air", "the oils under the step input: D1, D2, D1/D2 (seed 001 Table IV, Fig. 6)"),
                            ("freq-response", "sine inputs per oil: pressure amplitude at the input frequency (Figs. 5, 7)")):
-        s = sub.add_parser(name, help=helptext, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+        s = _sub(sub, name, helptext, SWEEP_EPILOG)
         _common(s, f"results/{name}")
-        s.add_argument("--oils", "--presets", dest="presets", help="comma-separated FMU presets (default: the model's)")
+        s.add_argument("--oils", "--presets", dest="presets",
+                       help="comma-separated oils, e.g. 1.9,4.4 or oil-1.9,oil-4.4 (default: the model's)")
         s.add_argument("--amplitude", type=float, help="valve command amplitude in V (default from the model, 10)")
         s.add_argument("-j", "--jobs", type=int, help="parallel processes (default: all cores)")
         s.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -56,140 +101,159 @@ def build_parser() -> argparse.ArgumentParser:
             s.add_argument("--frequencies", help="comma-separated Hz (default from the model, 0.5 … 10)")
         else:
             s.add_argument("--start", type=float, help="step time in s (default from the model, 1)")
+        s.set_defaults(func=_sweep)
     add_commands(sub)
+    for name in ("compare-coupling", "small-volume"):
+        sub.choices[name].set_defaults(func=_coupling_study)
     from .ssp import add_command as add_export_ssp  # issue 10 (SSP export; argparse only)
     add_export_ssp(sub)
+    sub.choices["export-ssp"].set_defaults(func=_export_ssp)
     from .study import add_command as add_study  # issue 11 (parameter studies on Dask)
     add_study(sub)
+    sub.choices["study"].set_defaults(func=_study)
+    for p in sub.choices.values():
+        add_version_and_debug(p, "")   # --debug after the command too
+        if p.get_default("func") is None:   # a command registered without its runner is a bug, not a fallback
+            raise RuntimeError(f"cosim {p.prog.split()[-1]}: registered without set_defaults(func=...)")
     return parser
 
 
-def _parse_set(items: list[str]) -> dict[str, float]:
-    values = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise CosimError(f"--set {item!r}: expected NAME=VALUE")
-        try:
-            values[name.strip()] = float(value)
-        except ValueError:
-            raise CosimError(f"--set {item!r}: {value!r} is not a number") from None
-    return values
-
-
-def _inputs(items: list[str]):
-    from .inputs import Commands, parse_signal, read_commands_csv
-
-    if not items:
-        return None
-    signals, csv_files = {}, [i for i in items if "=" not in i]
-    if csv_files:
-        if len(items) > 1:
-            raise CosimError("--input: a CSV file cannot be combined with other inputs")
-        return read_commands_csv(csv_files[0])
-    for item in items:
-        valve, sig = parse_signal(item)
-        signals[valve] = sig
-    return Commands(signals)
-
-
-def _floats(text: str, what: str) -> list[float]:
+def given_options(parser: argparse.ArgumentParser, argv: list[str]) -> set[str]:
+    """The dests of the options argv gives explicitly (a default value given is given too)."""
+    saved = [(a, a.default) for a in parser._actions]
     try:
-        return [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise CosimError(f"{what} {text!r}: expected comma-separated numbers") from None
+        for a, _ in saved:
+            a.default = argparse.SUPPRESS
+        ns, _ = parser.parse_known_args(argv)
+    finally:
+        for a, default in saved:
+            a.default = default
+    return set(vars(ns)) - set(parser._defaults)
 
 
-def report_run(result) -> int:
-    """Print a run's summary and files (stdout), its stop reason (stderr); the exit code:
-    0, or 3 if it diverged."""
-    from .master import format_summary
-    print(format_summary(result.summary))
+def _option_name(parser: argparse.ArgumentParser, dest: str) -> str:
+    for a in parser._actions:
+        if a.dest == dest and a.option_strings:
+            return "/".join(s for s in a.option_strings if s.startswith("--")) or a.option_strings[0]
+    return dest
+
+
+def run_mode(args) -> str:
+    """cosim run's mode: 'ssp', 'monolithic' or 'cosim'."""
+    return "ssp" if args.ssp is not None else args.coupling
+
+
+def check_run_options(parser: argparse.ArgumentParser, argv: list[str], args) -> str:
+    """cosim run's mode; every option given must do something in it (else one CosimError)."""
+    mode = run_mode(args)
+    given = given_options(parser, argv)
+    if args.ssp is not None and args.coupling == "monolithic":
+        raise CosimError("--coupling monolithic does not apply to --ssp: an SSP package's FMUs are co-simulated")
+    for dest in sorted(given):
+        modes = RUN_OPTION_MODES.get(dest)
+        if modes is not None and mode not in modes:
+            hint = RUN_OPTION_HINTS.get((dest, mode)) or RUN_OPTION_HINTS.get(dest, f"it applies to {' or '.join(MODES[m] for m in sorted(modes))} "
+                                        "only; drop it")
+            raise CosimError(f"{_option_name(parser, dest)} does nothing in {MODES[mode]}: {hint}")
+    if mode == "cosim" and args.fmu and args.preset:
+        raise CosimError("--oil/--preset chooses the oil of the FMU built from the model; --fmu runs the given "
+                         "FMU as it is: give one of them")
+    return mode
+
+
+def _run(args, parser, argv) -> int:
+    mode = check_run_options(parser.commands["run"], argv[argv.index("run") + 1:], args)
+    if mode == "cosim" and not args.no_plots:
+        # before anything heavy is imported: matplotlib loads in a second process meanwhile
+        from . import plot_worker
+        plot_worker.start()
+    if mode == "ssp":   # issue 10 (SSP import)
+        from .ssp_import import run_from_cli
+        return run_from_cli(args, args.scheme)
+    if args.preset:
+        args.preset = resolve_oils([args.preset], args.model, "--oil")[0]
+    if mode == "monolithic":
+        from .coupling_studies import run_command
+        return run_command(args)
+    from .api import run_cosim
+    from .master import DEFAULT_SCHEME
+    result = run_cosim(args.model, fmu=args.fmu, preset=args.preset, inputs=parse_inputs(args.input),
+                       duration=args.duration, macro_step=args.macro_step, scheme=args.scheme or DEFAULT_SCHEME,
+                       parameters=parse_set(args.set), output_dir=Path(args.output or "results/run"),
+                       plots=not args.no_plots, progress=False if args.no_progress else None,
+                       record_every=args.record_every, log=lambda m: print(m, file=sys.stderr))
+    return report_run(result)
+
+
+def _sweep(args, parser, argv) -> int:
+    from .master import DEFAULT_SCHEME
+    from .studies import frequency_response, sweep_air
+    presets = None
+    if args.presets:
+        presets = resolve_oils([p.strip() for p in args.presets.split(",") if p.strip()], args.model, "--oils")
+    common = dict(presets=presets, duration=args.duration, macro_step=args.macro_step,
+                  scheme=args.scheme or DEFAULT_SCHEME, amplitude=args.amplitude, jobs=args.jobs,
+                  progress=False if args.no_progress else None)
+    if args.command == "sweep-air":
+        out = Path(args.output or "results/sweep-air")
+        result = sweep_air(args.model, start=args.start, output_dir=out, **common)
+    else:
+        out = Path(args.output or "results/freq-response")
+        freqs = parse_floats(args.frequencies, "--frequencies") if args.frequencies else None
+        result = frequency_response(args.model, frequencies=freqs, output_dir=out, **common)
+    print(result.table)
     print("files: " + ", ".join(str(p) for p in result.files.values()))
-    if result.error is not None:
-        print(f"cosim: {result.error}", file=sys.stderr)
-        return 3
-    return 0
+    stopped = [r for r in result.rows if r.get("stopped")]
+    for r in stopped:
+        print(f"cosim: case {r['label']} stopped: {r['stopped']}", file=sys.stderr)
+    return 130 if result.interrupted else (3 if stopped else 0)
+
+
+def _coupling_study(args, parser, argv) -> int:
+    from .coupling_studies import run_command
+    return run_command(args)
+
+
+def _export_ssp(args, parser, argv) -> int:
+    if args.fmu and args.preset:
+        raise CosimError("--oil/--preset chooses the oil of the FMU built from the model; --fmu packs the given "
+                         "FMU as it is: give one of them")
+    if args.preset:
+        args.preset = resolve_oils([args.preset], args.model, "--oil")[0]
+    from .ssp import export_from_cli
+    return export_from_cli(args)
+
+
+def _study(args, parser, argv) -> int:
+    from .study import run_from_cli
+    return run_from_cli(args)
 
 
 def main(argv: list[str] | None = None) -> int:
     """`cosim`: the exit code (module text); into a closed pipe it ends quietly with 141."""
-    from fmu_build.cli import quiet_on_closed_pipe
-    return quiet_on_closed_pipe(lambda: _main(argv))
+    return run_main("cosim", lambda session: _main(argv, session),
+                    interrupted="interrupted; results written so far are kept")
 
 
-def _main(argv: list[str] | None = None) -> int:
+def _main(argv: list[str] | None, session) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
-    command = args.command or "run"
-    if args.command is None:
-        args = parser.parse_args(["run"] + argv)
-    if command == "run" and not args.no_plots and getattr(args, "coupling", "cosim") == "cosim":
-        # before anything heavy is imported: matplotlib loads in a second process meanwhile
-        from . import plot_worker
-        plot_worker.start()
+    session.debug = debug_enabled(args)
+    if args.command is None:   # like git: the overview, and success
+        parser.print_help()
+        return 0
     try:
-        return _command(args, command)
+        return args.func(args, parser, argv)
+    except RunInterrupted as stop:
+        report_run(stop.result)
+        print("cosim: interrupted; the results computed so far are written", file=sys.stderr)
+        return 130
     finally:
         from . import plot_worker
         worker = plot_worker.current()
         if worker is not None:   # the run ended without plots (refused, or none to draw)
             worker.stop()
-
-
-def _command(args, command: str) -> int:
-    from .master import DEFAULT_SCHEME
-    scheme = args.scheme or DEFAULT_SCHEME
-    try:
-        if command == "study":
-            from .study import run_from_cli as run_study_cli
-            return run_study_cli(args)
-        if command == "export-ssp":
-            from .ssp import export_from_cli
-            return export_from_cli(args)
-        if command in ("compare-coupling", "small-volume") or getattr(args, "coupling", "cosim") == "monolithic":
-            from .coupling_studies import run_command
-            return run_command(args)
-        if command == "run" and args.ssp is not None:   # issue 10 (SSP import)
-            from .ssp_import import run_from_cli
-            return run_from_cli(args, args.scheme)
-        if command == "run":
-            from .api import run_cosim
-            out = Path(args.output or "results/run")
-            result = run_cosim(args.model, fmu=args.fmu, preset=args.preset, inputs=_inputs(args.input),
-                               duration=args.duration, macro_step=args.macro_step, scheme=scheme,
-                               parameters=_parse_set(args.set), output_dir=out, plots=not args.no_plots,
-                               progress=False if args.no_progress else None, record_every=args.record_every,
-                               log=lambda m: print(m, file=sys.stderr))
-            return report_run(result)
-        from .studies import frequency_response, sweep_air
-        presets = [p.strip() for p in args.presets.split(",")] if args.presets else None
-        common = dict(presets=presets, duration=args.duration, macro_step=args.macro_step, scheme=scheme,
-                      amplitude=args.amplitude, jobs=args.jobs, progress=False if args.no_progress else None)
-        if command == "sweep-air":
-            out = Path(args.output or "results/sweep-air")
-            result = sweep_air(args.model, start=args.start, output_dir=out, **common)
-        else:
-            out = Path(args.output or "results/freq-response")
-            freqs = _floats(args.frequencies, "--frequencies") if args.frequencies else None
-            result = frequency_response(args.model, frequencies=freqs, output_dir=out, **common)
-        print(result.table)
-        print("files: " + ", ".join(str(p) for p in result.files.values()))
-        stopped = [r for r in result.rows if r.get("stopped")]
-        for r in stopped:
-            print(f"cosim: case {r['label']} stopped: {r['stopped']}", file=sys.stderr)
-        return 130 if result.interrupted else (3 if stopped else 0)
-    except CosimError as e:
-        print(f"cosim: error: {e}", file=sys.stderr)
-        return 2
-    except RunInterrupted as stop:
-        report_run(stop.result)
-        print("cosim: interrupted; the results computed so far are written", file=sys.stderr)
-        return 130
-    except KeyboardInterrupt:
-        print("cosim: interrupted; results written so far are kept", file=sys.stderr)
-        return 130
 
 
 if __name__ == "__main__":

@@ -27,7 +27,6 @@ def add_commands(sub) -> None:
     c.add_argument("-j", "--jobs", type=int, help="parallel processes (default: all cores)")
     c.add_argument("-o", "--output", help="output folder (default results/compare-coupling)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
-    c.set_defaults(scheme=None)  # cli.main reads args.scheme for every command
     s = sub.add_parser("small-volume", help="supply.V 1e-5 … 1e-8 m³, lumped vs singular perturbation: largest "
                        "stable RK4 step and its error (seed 000)")
     s.add_argument("--model", help="model file (default: the shipped jib crane)")
@@ -40,4 +39,3 @@ def add_commands(sub) -> None:
     s.add_argument("-j", "--jobs", type=int, help="parallel processes (default: all cores)")
     s.add_argument("-o", "--output", help="output folder (default results/small-volume)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
-    s.set_defaults(scheme=None)

@@ -682,18 +682,18 @@ def _plot_small_volume(raw, path: Path) -> Path:
 # --------------------------------------------------------------------------- CLI (options: cosim/coupling_cli.py)
 def run_command(args) -> int:
     """Run a command registered by add_commands; returns the exit code (errors raise CosimError)."""
-    from .cli import _floats
+    from .cli_args import parse_floats
     progress = False if args.no_progress else None
     if getattr(args, "coupling", None) == "monolithic" and args.command in (None, "run"):
         return _run_monolithic_command(args, progress)
     if args.command == "compare-coupling":
-        steps = _floats(args.steps, "--steps") if args.steps else COMPARE_STEPS
+        steps = parse_floats(args.steps, "--steps") if args.steps else COMPARE_STEPS
         schemes = [x.strip() for x in args.schemes.split(",")] if args.schemes else COMPARE_SCHEMES
         result = compare_coupling(args.model, steps=steps, schemes=schemes, duration=args.duration, fmu=args.fmu,
                                   jobs=args.jobs, output_dir=Path(args.output or "results/compare-coupling"),
                                   progress=progress)
     else:
-        volumes = _floats(args.volumes, "--volumes") if args.volumes else SMALL_VOLUMES
+        volumes = parse_floats(args.volumes, "--volumes") if args.volumes else SMALL_VOLUMES
         result = small_volume_study(args.model, volumes=volumes, window=args.window, step_time=args.step_time,
                                     system=args.system,
                                     jobs=args.jobs, output_dir=Path(args.output or "results/small-volume"),
@@ -704,7 +704,7 @@ def run_command(args) -> int:
 
 
 def _run_monolithic_command(args, progress) -> int:
-    from .cli import _inputs, _parse_set, report_run
+    from .cli_args import parse_inputs, parse_set, report_run
     from .monolithic import run_monolithic
 
     if args.fmu:
@@ -713,8 +713,8 @@ def _run_monolithic_command(args, progress) -> int:
     if args.scheme:
         raise CosimError("--scheme is a co-simulation option; with --coupling monolithic choose --method")
     out = Path(args.output or "results/run-monolithic")
-    result = run_monolithic(args.model, method=args.method, preset=args.preset, inputs=_inputs(args.input),
-                            duration=args.duration, step=args.macro_step, parameters=_parse_set(args.set),
+    result = run_monolithic(args.model, method=args.method, preset=args.preset, inputs=parse_inputs(args.input),
+                            duration=args.duration, step=args.macro_step, parameters=parse_set(args.set),
                             output_dir=out, plots=not args.no_plots, progress=progress,
                             record_every=args.record_every)
     return report_run(result)

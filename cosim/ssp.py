@@ -500,17 +500,16 @@ def add_command(sub) -> None:
                    "into a libcosim scenario); default: valves at 0 V, the model's step as the scenario")
     p.add_argument("--duration", type=float, help="stop time of the default experiment in s (default from the model)")
     p.add_argument("--macro-step", type=float, help="fixed step in s (default from the model, 1e-3)")
-    p.set_defaults(scheme=None)   # cli._main reads args.scheme for every command
 
 
 def export_from_cli(args) -> int:
     """`cosim export-ssp`: the package and a short account of it on stdout."""
     import sys
 
-    from .cli import _inputs, _parse_set
+    from .cli_args import parse_inputs, parse_set
 
     result = export_ssp(args.model, args.output, fmu=args.fmu, preset=args.preset,
-                        parameters=_parse_set(args.set), inputs=_inputs(args.input),
+                        parameters=parse_set(args.set), inputs=parse_inputs(args.input),
                         duration=args.duration, macro_step=args.macro_step,
                         log=lambda m: print(m, file=sys.stderr))
     print(f"{result.path}: {SSD_ENTRY}, " + ", ".join(result.fmus.values())

@@ -9,8 +9,9 @@ TYPE_CHECKING = False   # typing itself costs a start-up import; checkers read t
 if TYPE_CHECKING:
     from .table import ModelTable
 
-# The builder (.build, .table) is imported by the commands that use it: `cosim` imports this
-# module for quiet_on_closed_pipe only.
+from .clitools import add_version_and_debug, debug_enabled, quiet_on_closed_pipe, resolve_preset, run_main  # noqa: F401
+
+# The builder (.build, .table) is imported by the commands that use it.
 
 EPILOG = """\
 examples:
@@ -40,7 +41,11 @@ model's own reason. One co-simulation step of the default experiment is tried to
 FMU refuses it (a step needing more than 100000 RK4 sub-steps: supply.method=0 with a
 tiny supply.V), it is still built, for Model Exchange, with a warning giving the reason. The FMU is written atomically: on any error nothing is left in the
 output folder.
-Exit status: 0 success, 1 build or validation failure, 2 bad input.
+An option that does nothing in the chosen mode (--validate, --list, --reference, --mechanics,
+or building a MODEL) is refused. --oil and --preset take an oil in either spelling (4.4 or
+oil-4.4), as cosim --oil does.
+Exit status: 0 success, 1 build or validation failure, 2 bad input, 130 interrupted,
+141 output into a closed pipe. --debug (or HYDROCOSIM_DEBUG=1) shows an error's traceback.
 """
 
 
@@ -49,6 +54,7 @@ def _parser() -> argparse.ArgumentParser:
         prog="fmu-build", formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG,
         description="Build an FMI 2.0 FMU (Co-Simulation and Model Exchange in one) from a model's "
                     "variable table and C code, with the system C compiler.")
+    add_version_and_debug(parser, "fmu-build")
     parser.add_argument("model", nargs="?",
                         help="registered model name (e.g. jib-hydraulics) or path of a variable-table .toml")
     parser.add_argument("-o", "--output", default=".", metavar="DIR",
@@ -57,9 +63,10 @@ def _parser() -> argparse.ArgumentParser:
                         help="set a parameter's (or an input's) start value, SI units (repeatable); "
                              "applied after --oil/--preset")
     parser.add_argument("--oil", metavar="AIR_PERCENT",
-                        help="one of the seed's oils by entrained-air volume percent (1.9, 3.45 or 4.4): "
-                             "shorthand for --preset oil-AIR_PERCENT")
-    parser.add_argument("--preset", metavar="NAME", help="apply a named set of start values from the table")
+                        help="one of the seed's oils by entrained-air volume percent (1.9, 3.45 or 4.4; "
+                             "oil-4.4 is the same): shorthand for --preset oil-AIR_PERCENT")
+    parser.add_argument("--preset", metavar="NAME", help="apply a named set of start values from the table "
+                        "(an oil also as its percent, e.g. 4.4)")
     parser.add_argument("--name", metavar="FILE.fmu",
                         help="FMU file name (default: <identifier>.fmu, or <identifier>_<preset>.fmu)")
     parser.add_argument("--list", action="store_true",
@@ -168,75 +175,92 @@ def _reference(output: str) -> int:
     return 0
 
 
-def quiet_on_closed_pipe(run) -> int:
-    """run()'s exit code; output piped into a reader that stops early (``| head``) ends
-    quietly with 141 (128 + SIGPIPE), as a C tool killed by SIGPIPE would. Both CLIs use it."""
-    import os
+# modes of fmu-build (the first flag given chooses) and the options that do something in each
+MODES = ("validate", "list", "reference", "mechanics", "build")
+MODE_OPTIONS = {
+    "validate": {"validate"},
+    "list": {"list", "model"},
+    "reference": {"reference", "output"},
+    "mechanics": {"mechanics", "output", "assignments", "name"},
+    "build": {"model", "output", "assignments", "oil", "preset", "name"},
+}
+_MODE_FLAGS = {"validate": "--validate", "list": "--list", "reference": "--reference", "mechanics": "--mechanics"}
+_MODE_TAKES = {"validate": "--validate takes only FMU files", "list": "--list takes only an optional MODEL",
+               "reference": "--reference takes only -o FILE",
+               "mechanics": "--mechanics takes only -o, --set and --name",
+               "build": "building a MODEL takes -o, --set, --oil or --preset, and --name"}
+
+
+def given_options(parser: argparse.ArgumentParser, argv: list[str]) -> set[str]:
+    """The dests of the options argv gives explicitly."""
+    saved = [(a, a.default) for a in parser._actions]
     try:
-        try:
-            return run()
-        finally:
-            sys.stdout.flush()   # a closed pipe shows here (also after --help), not at interpreter exit
-    except BrokenPipeError:
-        try:  # stdout to /dev/null: the interpreter's final flush then raises nothing
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            for stream in (sys.stdout, sys.stderr):
-                os.dup2(devnull, stream.fileno())
-            os.close(devnull)
-        except (OSError, ValueError):
-            pass
-        return 141
+        for a, _ in saved:
+            a.default = argparse.SUPPRESS
+        ns, _ = parser.parse_known_args(argv)
+    finally:
+        for a, default in saved:
+            a.default = default
+    return set(vars(ns)) - {"debug", "help", "version"}
+
+
+def check_mode(parser: argparse.ArgumentParser, argv: list[str]) -> str:
+    """The mode argv asks for; an option that does nothing in it is refused (TableError)."""
+    from .table import TableError
+
+    given = given_options(parser, argv)
+    modes = [m for m in MODES[:-1] if m in given]
+    if len(modes) > 1:
+        raise TableError(f"{' and '.join(_MODE_FLAGS[m] for m in modes)}: give one of them")
+    mode = modes[0] if modes else "build"
+    names = {a.dest: (a.option_strings[-1] if a.option_strings else a.dest.upper()) for a in parser._actions}
+    extra = sorted(given - MODE_OPTIONS[mode])
+    if extra:
+        raise TableError(f"{', '.join(names.get(d, d) for d in extra)}: does nothing with "
+                         f"{_MODE_FLAGS.get(mode, 'a MODEL to build')} ({_MODE_TAKES[mode]}); drop it")
+    return mode
 
 
 def main(argv: list[str] | None = None) -> int:
-    return quiet_on_closed_pipe(lambda: _main(argv))
+    """`fmu-build`: its exit code (EPILOG); into a closed pipe it ends quietly with 141."""
+    return run_main("fmu-build", lambda session: _main(argv, session), interrupted="interrupted; nothing written")
 
 
-def _main(argv: list[str] | None = None) -> int:
+def _main(argv: list[str] | None, session) -> int:
     parser = _parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
+    session.debug = debug_enabled(args)
+    mode = check_mode(parser, argv)
+    if mode == "validate":
+        return _validate(args.validate)
+    if mode == "list":
+        return _list(args.model)
+    if mode == "reference":
+        return _reference(args.output)
+    if mode == "mechanics":
+        from .mechanics import build_from_cli
+        return build_from_cli(args)
+    if not args.model:
+        parser.error("give a MODEL to build (or --list, --validate); see --help")
     import warnings
 
-    from .build import BuildError, StepWarning, build_fmu, find_table
+    from .build import StepWarning, build_fmu, find_table
     from .table import TableError
 
-    try:
-        if args.validate:
-            return _validate(args.validate)
-        if args.list:
-            return _list(args.model)
-        if args.reference:
-            return _reference(args.output)
-        if args.mechanics:
-            from .mechanics import build_from_cli
-            return build_from_cli(args)
-        if not args.model:
-            parser.error("give a MODEL to build (or --list, --validate); see --help")
-        table = find_table(args.model)
-        if args.oil and args.preset:
-            raise TableError("--oil and --preset both choose a preset: give one of them")
-        preset = args.preset
-        if args.oil:
-            preset = f"oil-{args.oil}"
-            if preset not in table.presets:
-                oils = [p[4:] for p in table.presets if p.startswith("oil-")]
-                raise TableError(f"--oil {args.oil}: model {table.name} has no preset {preset}; "
-                                 f"allowed: {', '.join(oils) or 'none'} (percent entrained air)")
-        values = dict(parse_assignment(text, table) for text in args.assignments)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", StepWarning)
-            path = build_fmu(table.path, args.output, values=values, preset=preset, fmu_name=args.name)
-        for warning in caught:
-            print(f"fmu-build: warning: {warning.message}", file=sys.stderr)
-    except TableError as e:
-        print(f"fmu-build: error: {e}", file=sys.stderr)
-        return 2
-    except BuildError as e:
-        print(f"fmu-build: build failed: {e}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:  # the FMU is staged in a temporary folder: nothing was written
-        print("fmu-build: interrupted; nothing written", file=sys.stderr)
-        return 130
+    table = find_table(args.model)
+    if args.oil and args.preset:
+        raise TableError("--oil and --preset both choose a preset: give one of them")
+    preset = None
+    if args.oil or args.preset:   # either spelling of an oil, as cosim --oil takes it
+        option, text = ("--oil", args.oil) if args.oil else ("--preset", args.preset)
+        preset = resolve_preset(text, table.presets, table.name, option)
+    values = dict(parse_assignment(text, table) for text in args.assignments)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", StepWarning)
+        path = build_fmu(table.path, args.output, values=values, preset=preset, fmu_name=args.name)
+    for warning in caught:
+        print(f"fmu-build: warning: {warning.message}", file=sys.stderr)
     from fmpy import read_model_description
     print(f"{path}  (GUID {read_model_description(str(path), validate=False).guid})")
     return 0

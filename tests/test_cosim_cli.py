@@ -43,9 +43,9 @@ def test_cosim_run_builds_its_fmu_when_missing(tmp_path, monkeypatch, capsys):
     assert code == 0, out.err
     assert "building FMU" in out.err and list((tmp_path / "cache").glob("jib_hydraulics_oil-1.9-*.fmu"))
     assert "real time" in out.out and (tmp_path / "out" / "results.csv").is_file()
-    # `cosim` with no arguments is the full default run (10 s, plots) and reuses the cached FMU
+    # `cosim run` with no options is the full default run (10 s, plots) and reuses the cached FMU
     monkeypatch.chdir(tmp_path)
-    assert main([]) == 0
+    assert main(["run"]) == 0
     out = capsys.readouterr()
     assert "building FMU" not in out.err and "simulated 10 s" in out.out
     for name in ("results.csv", "summary.json", "time_series.png", "machine.png"):

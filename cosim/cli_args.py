@@ -1,0 +1,110 @@
+"""The option values the `cosim` commands share, parsed into what the API takes: --set,
+--input, comma-separated numbers, --oil/--oils; and a run's report. Used by cosim/cli.py
+and the modules whose commands it dispatches to (coupling_studies, ssp), so none of them
+imports cli.py. Bad values raise CosimError (exit 2)."""
+from __future__ import annotations
+
+import sys
+
+from .errors import CosimError
+
+EXAMPLE_PREFIX = "example:"   # --input example:NAME: models/example_NAME.csv, shipped with the package
+
+
+def parse_set(items: list[str]) -> dict[str, float]:
+    """``--set NAME=VALUE`` (repeatable) → {NAME: value}."""
+    values = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise CosimError(f"--set {item!r}: expected NAME=VALUE")
+        try:
+            values[name.strip()] = float(value)
+        except ValueError:
+            raise CosimError(f"--set {item!r}: {value!r} is not a number") from None
+    return values
+
+
+def example_inputs() -> dict[str, object]:
+    """The shipped example command files: {NAME: path} for ``--input example:NAME``."""
+    from hydrocosim_models import MODELS_DIR
+    return {p.stem[len("example_"):]: p for p in sorted(MODELS_DIR.glob("example_*.csv"))}
+
+
+def input_file(item: str):
+    """The CSV file an --input names: a path, or ``example:NAME`` for a shipped example."""
+    if not item.startswith(EXAMPLE_PREFIX):
+        return item
+    name = item[len(EXAMPLE_PREFIX):]
+    known = example_inputs()
+    if name not in known:
+        allowed = ", ".join(EXAMPLE_PREFIX + k for k in known) or "none"
+        raise CosimError(f"--input {item}: no such shipped example; allowed: {allowed}")
+    return known[name]
+
+
+def parse_inputs(items: list[str]):
+    """``--input`` items → Commands (None: the model's default input). Each item is
+    VALVE=SIGNAL, or one CSV file (a path or example:NAME) on its own."""
+    from .inputs import Commands, parse_signal, read_commands_csv
+
+    if not items:
+        return None
+    signals, csv_files = {}, [i for i in items if "=" not in i]
+    if csv_files:
+        if len(items) > 1:
+            raise CosimError("--input: a CSV file cannot be combined with other inputs")
+        return read_commands_csv(input_file(csv_files[0]))
+    for item in items:
+        valve, sig = parse_signal(item)
+        signals[valve] = sig
+    return Commands(signals)
+
+
+def parse_floats(text: str, what: str) -> list[float]:
+    """``1e-4,2e-4`` → [1e-4, 2e-4]; ``what`` names the option in the message."""
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise CosimError(f"{what} {text!r}: expected comma-separated numbers") from None
+
+
+def model_presets(model) -> tuple[list[str], str]:
+    """(preset names, model name) of the hydraulics FMU the model file's [cosim] table builds;
+    ([], "") when it names none (a run then needs --fmu, which says so itself)."""
+    from fmu_build.build import find_table
+
+    from .api import load_machine
+    _, binding, _ = load_machine(model)
+    source = binding.fmu_model()
+    if source is None:
+        return [], ""
+    table = find_table(source)
+    return list(table.presets), table.name
+
+
+def resolve_oils(texts: list[str], model, option: str) -> list[str]:
+    """--oil/--oils values, either spelling (4.4 or oil-4.4), as the model's preset names;
+    one message listing the allowed ones otherwise (the same rule as fmu-build --oil)."""
+    from fmu_build.clitools import resolve_preset
+
+    presets, name = model_presets(model)
+    if not presets and not name:
+        return list(texts)
+    return [resolve_preset(t, presets, name, option) for t in texts]
+
+
+def report_run(result) -> int:
+    """Print a run's summary and files (stdout), its stop reason (stderr); the exit code:
+    0, or 3 if it diverged."""
+    from .master import format_summary
+    print(format_summary(result.summary))
+    print("files: " + ", ".join(str(p) for p in result.files.values()))
+    if result.error is not None:
+        print(f"cosim: {result.error}", file=sys.stderr)
+        return 3
+    return 0
+
+
+__all__ = ["parse_set", "parse_inputs", "parse_floats", "input_file", "example_inputs", "model_presets",
+           "resolve_oils", "report_run", "EXAMPLE_PREFIX"]
