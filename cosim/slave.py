@@ -4,8 +4,8 @@ fmpy's FMU2Slave loads the binary and does the one-off calls (instantiate, set
 parameters by name, initialize). The per-macro-step calls go straight to the
 FMU's fmi2SetReal / fmi2DoStep / fmi2GetReal function pointers with value
 references and values in ctypes arrays allocated once (``bind``), one call per
-direction: /work/shared/notes/fmi.md measures 12–22 µs per exchange through
-fmpy's convenience methods against 6–7 µs through preallocated arrays. The
+direction: fmpy's convenience methods convert Python lists on every call, which costs
+several times a call through preallocated arrays (scripts/bench_fmu.py measures both). The
 numpy arrays ``inputs`` and ``outputs`` share memory with those ctypes arrays,
 so the master writes commands and reads results with plain numpy slicing.
 An FMU that declares canInterpolateInputs also takes the first time-derivatives

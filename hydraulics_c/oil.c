@@ -24,7 +24,7 @@ static double smooth_ramp(double s, double w, double *slope) {
 
 double oil_undissolved_share(const OilParams *oil, double p, double *dtheta_dp) {
     /* theta = 1 - [ramp(p - p_atm) - ramp(p - p_c)] / (p_c - p_atm): linear
-     * dissolution between p_atm and p_c (notes/hydraulics.md), corners smoothed. */
+     * dissolution between p_atm and p_c (docs/theory.md), corners smoothed. */
     const double p_atm = OIL_ATMOSPHERIC_PRESSURE;
     const double span = oil->critical_pressure - p_atm;
     if (!(span > 0.0)) {

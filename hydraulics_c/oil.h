@@ -12,7 +12,7 @@
  *      beta = beta_l (1 + R r) / (1 + R beta_l p_atm^(1/n) / (n p^((n+1)/n))),
  *      R = X0/(1-X0), r = (p_atm/p)^(1/n);
  *   3  air compression + dissolution (seed 001 eq. 19, written dimensionally
- *      consistently as in notes/hydraulics.md): tangent modulus of a unit
+ *      consistently, docs/theory.md): tangent modulus of a unit
  *      mixture whose liquid part is (1-X0) exp(-(p-p_atm)/beta_l) and whose
  *      free air X0 theta(p) r dissolves linearly between p_atm and p_c:
  *      beta = [(1-X0)E + X0 theta r] / [(1-X0)E/beta_l + X0 r (theta/(n p) + H)],

@@ -5,7 +5,7 @@ output), against peers run in this same script on the same FMU:
   * fmpy.simulate_fmu stepping the hydraulics FMU alone at the same step (no
     mechanics at all);
   * a naive master: the same loop through fmpy's FMU2Slave.setReal/getReal with
-    Python lists (what notes/fmi.md measured at 12–22 µs per exchange);
+    Python lists (fmpy's convenience methods);
 the parts of our macro step measured alone (FMU exchange + doStep at rest, one
 RK4 step of the mechanics), and the master's own overhead: the same loop on a
 one-boom machine with a trivial FMU (tests/models_cosim/, an air spring).
@@ -105,7 +105,7 @@ def bench_speed(fmu: Path, repeat: int, duration: float = 10.0, H: float = 1e-3)
 
     rows["part: mechanics RK4 step"] = median_time(rk4_loop, repeat)
 
-    # the master's own cost: the same loop on a boom with a trivial FMU (an air spring, ~1 µs per doStep)
+    # the master's own cost: the same loop on a boom with a trivial FMU (an air spring: a doStep costs next to nothing)
     from cosim.fmu_cache import ensure_fmu
     root = Path(__file__).resolve().parent.parent / "tests" / "models_cosim"
     air = ensure_fmu(root / "air_spring" / "air_spring.toml")

@@ -228,8 +228,7 @@ def main(argv=None):
         print(f"| ratio Exudyn / hydrocosim | {ex['speedup']:.1f}× |")
         print(f"\nFinal states agree to {ex['final_state_difference_rad']:.1e} rad.")
     else:
-        print(f"Exudyn was not run ({ex['reason']}); the notes' figure for its 3-link KinematicTree with RK4 is "
-              f"0.19 s; ours: {ex['ours_wall_s']:.4f} s.")
+        print(f"Exudyn was not run ({ex['reason']}); ours: {ex['ours_wall_s']:.4f} s.")
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=2))

@@ -303,7 +303,7 @@ def test_hydraulic_spring_frequency_of_a_mass_on_the_closed_cylinder():
 
 
 def test_friction_is_the_stribeck_law_and_the_end_stop_damps_closing_only():
-    """F_fr = [F_C + (F_S - F_C) exp(-(v/v_s)^2)] tanh(v/v_t) + sigma v (notes/hydraulics.md),
+    """F_fr = [F_C + (F_S - F_C) exp(-(v/v_s)^2)] tanh(v/v_t) + sigma v (docs/theory.md, "Cylinder"),
     evaluated here from the table's parameters; F = p_A A_A - p_B A_B - F_fr (eq. 16).
     In the bottom end zone the stop adds k pen + c (pen/zone) (-v) while closing, never pulls."""
     m = JibHydraulics()

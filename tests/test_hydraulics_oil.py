@@ -1,7 +1,7 @@
 """Effective bulk modulus beta_e(p) of the C oil models (hydraulics_c/oil.c).
 
-Every expected value is computed here from the formulas of notes/hydraulics.md,
-written out independently of the C code, or taken from the notes' table.
+Every expected value is computed here from the formulas of docs/theory.md ("Effective
+bulk modulus"), written out independently of the C code, or taken from the table there.
 """
 import math
 
@@ -66,7 +66,7 @@ def test_each_model_matches_its_formula(model, x0):
         assert model.bulk_modulus(p) == pytest.approx(air_dissolution(p, x0, 1e7), rel=1e-12)
 
 
-# notes/hydraulics.md table: beta_e [GPa] without dissolution, and [with] p_c = 10 MPa
+# docs/theory.md table: beta_e [GPa] without dissolution, and [with] p_c = 10 MPa
 NOTES_TABLE = {
     0.019: {5: (0.14, None), 20: (0.73, 0.69), 50: (1.27, 1.21), 80: (1.43, 1.38)},
     0.0345: {5: (0.08, None), 20: (0.50, 0.47), 50: (1.08, 1.01), 80: (1.31, 1.24)},
@@ -76,8 +76,8 @@ NOTES_TABLE = {
 
 @pytest.mark.parametrize("x0", sorted(NOTES_TABLE))
 def test_notes_table_values(model, x0):
-    """The notes print two decimals; one entry (3.45 %, 50 bar, dissolving) is
-    1.0046 GPa by the notes' own formula but printed 1.01, hence 0.006 GPa."""
+    """The table prints two decimals; one entry (3.45 %, 50 bar, dissolving) is
+    1.0046 GPa by the formula but printed 1.01 where the table was first written, hence 0.006 GPa."""
     for gauge, (free, dissolving) in NOTES_TABLE[x0].items():
         p = gauge * 1e5 + P_ATM
         configure(model, 2, x0)

@@ -1,7 +1,7 @@
 """Orifice law with its laminar blend, and the singular-perturbation node solve.
 
 Expected values come from the square-root law and the series-orifice closed form
-(notes/hydraulics.md), written here; the flow balance of the jib supply node is
+(docs/theory.md, "Singular perturbation"), written here; the flow balance of the jib supply node is
 re-summed here from the component laws of seed 001 eqs. 12 and 18.
 """
 import math

@@ -165,7 +165,7 @@ static void kinematics_base_to_tip(const mbs_model *m, mbs_data *d, const double
             t[0] = r0[0] - t[0]; t[1] = r0[1] - t[1]; t[2] = r0[2] - t[2];
             mat3_vec(rot_i, t, pos);
             pos[0] += pos_i[0]; pos[1] += pos_i[1]; pos[2] += pos_i[2];
-            /* b = [rJ x u; u]; bdot = [rJdot x u + rJ x udot; udot] (notes/multibody.md) */
+            /* b = [rJ x u; u]; bdot = [rJdot x u + rJ x udot; udot] (seed 001 eqs. 3-6; docs/theory.md) */
             double udot[3], rJdot[3], a1[3], a2[3];
             cross(rJ, u, b);
             b[3] = u[0]; b[4] = u[1]; b[5] = u[2];
@@ -305,7 +305,8 @@ static void joint_drives(const mbs_model *m, mbs_data *d, const double *z, const
 }
 
 /* Body mass matrix Mbar = [[m I, -m g~], [m g~, J_G - m g~ g~]] and forces
- * Qbar = [f - m w x g_dot; g x (f - m w x g_dot) - w x J_G w] (notes/multibody.md),
+ * Qbar = [f - m w x g_dot; g x (f - m w x g_dot) - w x J_G w] (seed 001 eq. 5 in origin
+ * coordinates; docs/theory.md, "Composite velocities"),
  * then the force elements, loads, actuators and joint drives. A body flagged in
  * `welded` (fixed to the ground through fixed joints only: no coordinate moves it) gets
  * neither: its inertia and forces go to the ground and no recursion reads them. */
@@ -605,7 +606,7 @@ static void add_phiz_transpose(const mbs_model *m, const mbs_data *d, const doub
 
 /* The W-orthogonal projection onto Phi_z x + offset = 0 with the factor L of the
  * penalized matrix T = W + kappa Phi_z^T Phi_z: solve T x = rhs0 - Phi_z^T s, starting
- * from s = kappa offset (the single projection of seed 000 / notes/multibody.md), then
+ * from s = kappa offset (the single projection of seed 000 §2; docs/theory.md), then
  * s <- s + kappa (Phi_z x + offset) until the constraint holds to proj_tol. The single
  * solve leaves a residual of about W / (kappa |Phi_z|^2) of the unprojected one: small
  * with kappa = alpha in the RK4 projection, but with alpha h^2/4 in the trapezoidal rule
@@ -639,7 +640,7 @@ static void iterated_projection(const mbs_model *m, const mbs_settings *s, mbs_d
 }
 
 /* Accelerations: (M + a Phi_z^T Phi_z) zdd = Q - a Phi_z^T (dot(Phi_z) zd + 2 xi w Phi_dot + w^2 Phi) - Phi_z^T lambda,
- * lambda <- lambda + a (Phi_ddot + 2 xi w Phi_dot + w^2 Phi) (augmented Lagrangian, notes/multibody.md). */
+ * lambda <- lambda + a (Phi_ddot + 2 xi w Phi_dot + w^2 Phi) (augmented Lagrangian; docs/theory.md, "Closed loops"). */
 int mbs_accelerations(const mbs_model *m, const mbs_settings *s, mbs_data *d,
                       const double *z, const double *zd, const double *force, double *zdd)
 {
@@ -686,7 +687,7 @@ int mbs_accelerations(const mbs_model *m, const mbs_settings *s, mbs_data *d,
     return MBS_OK;
 }
 
-/* Mass-orthogonal projections after a step (notes/multibody.md):
+/* Mass-orthogonal projections after a step (docs/theory.md, "Closed loops"):
  * positions (M + a Phi_z^T Phi_z) dz = -a Phi_z^T Phi, iterated; then velocities
  * (M + a Phi_z^T Phi_z) zd = M zd*, iterated to Phi_z zd = 0 (iterated_projection). */
 int mbs_project(const mbs_model *m, const mbs_settings *s, mbs_data *d)

@@ -28,8 +28,8 @@ JOINT_TYPES = {"fixed": 0, "revolute": 1, "prismatic": 2}
 CUT_TYPES = {"point": 0, "distance": 1}
 CUT_ROWS = {"point": 3, "distance": 1}
 EXTRA_TABLES = ("cosim",)  # top-level tables kept raw for other parts of hydrocosim
-# The penalty defaults of the ALi3 formulation (seed 000, Sec. 2): alpha = 1e7, omega = 10 rad/s,
-# xi = 1, 5 augmented-Lagrangian iterations; docs/theory.md, "Closed loops".
+# The penalty defaults of the augmented-Lagrangian loop closure (docs/theory.md, "Closed loops"):
+# alpha = 1e7, omega = 10 rad/s, xi = 1, 5 iterations.
 LOOP_CLOSURE_DEFAULTS = {"alpha": 1e7, "omega": 10.0, "xi": 1.0, "al_iterations": 5}
 
 

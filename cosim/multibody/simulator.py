@@ -126,8 +126,8 @@ class Simulator:
             raise ValueError("forward_dynamics='articulated' is for open trees; this model has cut joints "
                              f"({', '.join(c.name for c in model.cut_joints)}): use 'mass_matrix' or 'auto'")
         if forward_dynamics == "auto":
-            # measured (scripts/bench_multibody.py): the O(N) recursion is faster from N = 3 links
-            # up; models with cut joints need the mass matrix for the penalty terms anyway
+            # the O(N) recursion scales linearly in the links, eq. 9 with its Cholesky does not
+            # (scripts/bench_multibody.py compares both paths); models with cut joints need the mass matrix for the penalty terms anyway
             forward_dynamics = "articulated" if nr == 0 else "mass_matrix"
         self.forward_dynamics = forward_dynamics
         c_settings.forward_dynamics = (lib.MBS_FORWARD_ARTICULATED if forward_dynamics == "articulated"
