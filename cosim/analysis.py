@@ -142,3 +142,43 @@ def spectrum(t: np.ndarray, y: np.ndarray, t_start: float = 0.0) -> tuple[np.nda
     dt = float(np.median(np.diff(t[sel])))
     amp = 2.0 * np.abs(np.fft.rfft(ys)) / ys.size
     return np.fft.rfftfreq(ys.size, dt), amp
+
+
+def settling_time(t: np.ndarray, y: np.ndarray, t_step: float, band: float = 0.05,
+                  level: float | None = None) -> float:
+    """The time after ``t_step`` from which y stays within ``band`` of its step's change
+    about the final level: |y − y_f| ≤ band·|y_f − y_0| for good, with y_0 the value
+    before the step and y_f ``level`` (default the last sample). The entry into the band
+    is interpolated linearly between samples. 0 if y never leaves the band after the
+    step; nan if it is outside at the last sample or the step changes nothing."""
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    before = np.nonzero(t < t_step)[0]
+    after = t >= t_step
+    if not after.any():
+        return math.nan
+    ta, ya = t[after], y[after]
+    y0 = float(y[before[-1]]) if before.size else float(ya[0])
+    yf = float(ya[-1]) if level is None else float(level)
+    tol = band * abs(yf - y0)
+    if not tol > 0:
+        return math.nan
+    e = np.abs(ya - yf) - tol
+    outside = np.nonzero(e > 0)[0]
+    if outside.size == 0:
+        return 0.0
+    i = int(outside[-1])
+    if i == ya.size - 1:
+        return math.nan
+    # e crosses zero between samples i (outside) and i + 1 (inside)
+    s = e[i] / (e[i] - e[i + 1]) if e[i] != e[i + 1] else 1.0
+    return float(ta[i] + s * (ta[i + 1] - ta[i]) - t_step)
+
+
+def energy(t: np.ndarray, power: np.ndarray) -> float:
+    """∫ power dt by the trapezoidal rule (J for a power in W)."""
+    t = np.asarray(t, float)
+    p = np.asarray(power, float)
+    if t.size < 2:
+        return 0.0
+    return float(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(t)))

@@ -6,8 +6,11 @@ import time
 
 
 class Progress:
-    def __init__(self, total: float, label: str = "", unit: str = "s", enabled: bool = True, stream=None):
+    def __init__(self, total: float, label: str = "", unit: str = "s", enabled: bool = True, stream=None,
+                 eta: bool = False):
         self.total = float(total)
+        self.eta = eta            # show the time left, from the rate since the first update
+        self._base: tuple[float, float] | None = None
         self.label = label
         self.unit = unit
         self.stream = stream or sys.stderr
@@ -21,6 +24,8 @@ class Progress:
         if not self.enabled:
             return
         now = time.perf_counter()
+        if self._base is None:    # work done before the first update (e.g. resumed) sets no rate
+            self._base = (done, now)
         if not force and now - self._last < 0.2:
             return
         self._last = now
@@ -28,6 +33,9 @@ class Progress:
         width = 30
         bar = "#" * int(frac * width) + "." * (width - int(frac * width))
         text = f"\r{self.label}[{bar}] {100 * frac:5.1f}% {done:.4g}/{self.total:.4g} {self.unit}"
+        if self.eta and done > self._base[0] and done < self.total:
+            left = (now - self._base[1]) / (done - self._base[0]) * (self.total - done)
+            text += f"  ETA {left:.0f} s" if left < 120 else f"  ETA {left / 60:.0f} min"
         if extra:
             text += f"  {extra}"
         self._write(text + "   ")

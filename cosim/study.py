@@ -24,7 +24,10 @@ from pathlib import Path
 
 from .errors import CosimError
 
-RESPONSE_KINDS = ("max", "min", "rms", "final", "amplitude")
+STEP_KINDS = ("d1", "d2", "d1_d2", "damping_ratio", "step_level", "t_d1", "t_d2", "settling_time")
+RESPONSE_KINDS = ("max", "min", "rms", "final", "amplitude", *STEP_KINDS, "energy")
+RESPONSE_KEYS = ("name", "signal", "kind", "window", "frequency", "step_time", "band", "pressure",
+                 "return_pressure")
 SPECIAL_FACTORS = ("preset", "amplitude", "frequency", "macro_step", "scheme")
 TABLE = "cases.csv"
 FIXED = "study.json"
@@ -46,12 +49,22 @@ class Study:
     design: dict
     responses: list[dict]
     cases: list[dict] = field(default_factory=list)
+    case_folders: bool = False        # each case's results.csv, summary.json, case.json in DIR/cases/KEY
+    fmus: dict | None = None          # preset → FMU file (the API's sweeps); else built per preset
+    folder_name: object = None        # factors → a case folder's name (the sweeps'); default cases/KEY
 
     def fixed(self) -> dict:
         """What must not change between a study folder's runs (the table's meaning and columns)."""
         return dict(model=self.model, fmu=self.fmu, preset=self.preset, inputs=self.inputs,
                     duration=self.duration, macro_step=self.macro_step, scheme=self.scheme,
                     factors=list(self.factors), responses=self.responses)
+
+    def signals(self) -> list[str]:
+        """The FMU outputs the responses read, recorded in every case besides the binding's."""
+        names = []
+        for r in self.responses:
+            names += [r["signal"]] + [r[k] for k in ("pressure", "return_pressure") if isinstance(r.get(k), str)]
+        return list(dict.fromkeys(names))
 
     def columns(self) -> list[str]:
         return ["case", *self.factors, *(r["name"] for r in self.responses), *BASE_COLUMNS[1:]]
@@ -93,7 +106,7 @@ def load_study(path) -> Study:
     except tomllib.TOMLDecodeError as e:
         raise _err(src, f"not valid TOML ({e})") from None
     known = {"model", "fmu", "preset", "inputs", "duration", "macro_step", "scheme", "design", "factors",
-             "responses"}
+             "responses", "case_folders"}
     for k in data:
         if k not in known:
             raise _err(src, f"unknown key {k!r} (known: {', '.join(sorted(known))})")
@@ -132,6 +145,9 @@ def load_study(path) -> Study:
     preset = data.get("preset")
     if preset is not None and not isinstance(preset, str):
         raise _err(src, f"preset = {preset!r}: expected a preset name")
+    case_folders = data.get("case_folders", False)
+    if not isinstance(case_folders, bool):
+        raise _err(src, f"case_folders = {case_folders!r}: expected true or false")
 
     design = data.get("design", {})
     if not isinstance(design, dict):
@@ -187,8 +203,8 @@ def load_study(path) -> Study:
         if not isinstance(r, dict):
             raise _err(src, f"{where}: expected a table")
         for k in r:
-            if k not in ("name", "signal", "kind", "window", "frequency"):
-                raise _err(src, f"{where}: unknown key {k!r} (known: name, signal, kind, window, frequency)")
+            if k not in RESPONSE_KEYS:
+                raise _err(src, f"{where}: unknown key {k!r} (known: {', '.join(RESPONSE_KEYS)})")
         for k in ("signal", "kind"):
             if not isinstance(r.get(k), str):
                 raise _err(src, f"{where}: needs {k!r} (a text)")
@@ -214,11 +230,38 @@ def load_study(path) -> Study:
                                 f"or a sine as the first input)")
             if freq is not None and _number(src, f"{where} frequency", freq) <= 0:
                 raise _err(src, f"{where}: frequency must be > 0 Hz")
+        for k, kinds in (("frequency", ("amplitude",)), ("step_time", STEP_KINDS), ("band", ("settling_time",)),
+                         ("pressure", ("energy",)), ("return_pressure", ("energy",))):
+            if k in r and r["kind"] not in kinds:
+                raise _err(src, f"{where}: {k!r} belongs to kind {' / '.join(kinds)}, not {r['kind']!r}")
+        step_time = r.get("step_time")
+        if step_time is not None:
+            step_time = _number(src, f"{where} step_time", step_time)
+        elif r["kind"] in STEP_KINDS and inputs and "step" not in inputs[0]:
+            raise _err(src, f"{where}: kind {r['kind']!r} needs the step's time: 'step_time', or a step as "
+                            f"the first input (has {inputs[0]!r})")
+        band = r.get("band", 0.05 if r["kind"] == "settling_time" else None)
+        if band is not None and not 0 < _number(src, f"{where} band", band) < 1:
+            raise _err(src, f"{where}: band = {band!r}: expected a fraction of the step's change in (0, 1)")
+        pressure, ret = r.get("pressure"), r.get("return_pressure", 0.0)
+        if r["kind"] == "energy":
+            if not isinstance(pressure, str) or not pressure:
+                raise _err(src, f"{where}: an energy needs 'pressure': the signal or FMU parameter "
+                                f"(Pa, or the force in N for a rate) that multiplies 'signal'")
+            if not (isinstance(ret, str) and ret) and not (isinstance(ret, (int, float)) and not isinstance(ret, bool)):
+                raise _err(src, f"{where}: return_pressure = {ret!r}: expected a signal or parameter name, or Pa")
         responses[i - 1] = {"name": name, "signal": r["signal"], "kind": r["kind"], "window": window,
                             "frequency": None if freq is None else float(freq)}
+        extra = {"step_time": step_time, "band": None if band is None else float(band),
+                 "pressure": pressure, "return_pressure": ret if isinstance(ret, str) else float(ret)}
+        # only the keys a kind uses: the study's identity (study.json) stays that of older folders
+        responses[i - 1].update({k: v for k, v in extra.items()
+                                 if (k == "step_time" and r["kind"] in STEP_KINDS)
+                                 or (k == "band" and r["kind"] == "settling_time")
+                                 or (k in ("pressure", "return_pressure") and r["kind"] == "energy")})
 
     study = Study(src, path_of("model"), path_of("fmu"), preset, inputs, duration, macro_step, scheme,
-                  factors, dict(design, sample=sample), responses)
+                  factors, dict(design, sample=sample), responses, case_folders=case_folders)
     study.cases = _design(study)
     return study
 
@@ -271,35 +314,81 @@ def case_key(factors: dict) -> str:
 
 # -- one case, in a worker process -------------------------------------------------------------
 
-def run_case(spec: dict) -> dict:
+def run_case(spec: dict, fmu_bytes: bytes | None = None, model_text: str | None = None) -> dict:
     """Run one case (in a Dask worker): the row — factors, responses, status, wall time.
-    A failing case is a row with its message, not an exception: it must not be retried."""
+    A failing case is a row with its message, not an exception: it must not be retried.
+    ``fmu_bytes`` / ``model_text``: the FMU and model file shipped by the client to workers
+    on other machines (written once per worker into its temporary folder)."""
     import socket
 
     t0 = time.perf_counter()
     row = {"case": spec["key"], **spec["factors"], "status": "done", "stopped_at": "", "message": "",
            "worker": f"{socket.gethostname()}:{os.getpid()}"}
     try:
-        result, commands = _simulate(spec)
+        if fmu_bytes is not None or model_text is not None:
+            spec = _shipped(spec, fmu_bytes, model_text)
+        result, commands, data = _simulate(spec)
         err = getattr(result, "error", None)
         if err is not None:
             row.update(status="diverged", stopped_at=getattr(err, "time", ""), message=str(err))
         for r in spec["responses"]:
-            row[r["name"]] = _response(result, r, spec, commands)
+            row[r["name"]] = _response(result, data, r, spec, commands)
     except Exception as e:  # noqa: BLE001 — any failure is this case's, recorded in its row
         row.update(status="failed", message=f"{type(e).__name__}: {e}" if not isinstance(e, CosimError) else str(e))
         for r in spec["responses"]:
             row.setdefault(r["name"], math.nan)
     row["wall_time_s"] = time.perf_counter() - t0
+    folder = spec.get("folder")
+    if folder is not None and Path(folder).is_dir():
+        (Path(folder) / "case.json").write_text(json.dumps(row, indent=2, default=_json_default) + "\n")
     return row
 
 
+def _json_default(value):
+    return float(value) if isinstance(value, (int, float)) else str(value)
+
+
+def _shipped(spec: dict, fmu_bytes, model_text) -> dict:
+    """The spec with the shipped FMU / model file written into this worker's temporary folder
+    (named by their content, so each is written once per worker and never half-read)."""
+    import tempfile
+
+    folder = Path(tempfile.gettempdir()) / f"hydrocosim-shipped-{os.getuid()}"
+    folder.mkdir(exist_ok=True)
+    spec = dict(spec)
+
+    def put(data: bytes, suffix: str) -> str:
+        path = folder / f"{hashlib.sha256(data).hexdigest()[:20]}{suffix}"
+        if not path.exists():
+            tmp = path.with_name(f".{path.name}.{os.getpid()}")
+            tmp.write_bytes(data)
+            os.replace(tmp, path)
+        return str(path)
+
+    if fmu_bytes is not None:
+        spec["fmu"] = put(fmu_bytes, ".fmu")
+    if model_text is not None:
+        spec["model"] = put(model_text.encode(), ".toml")
+    return spec
+
+
+def _step_time(commands) -> float | None:
+    from .inputs import Step
+
+    for sig in (commands.signals.values() if commands is not None else ()):
+        if isinstance(sig, Step):
+            return sig.start_time
+    return None
+
+
 def _simulate(spec: dict):
-    from .api import run_cosim
+    """Run the case; (result, its commands, its columns at full resolution: name → array)."""
+    import numpy as np
+
+    from .api import default_commands, load_machine, run_cosim
     from .inputs import Commands, Sine, parse_signal
 
     f = spec["factors"]
-    commands = None
     if spec["inputs"]:
         signals = dict(parse_signal(i) for i in spec["inputs"])
         first = next(iter(signals))
@@ -311,25 +400,56 @@ def _simulate(spec: dict):
                 raise CosimError(f"factor amplitude: the first input {spec['inputs'][0]!r} has no amplitude")
             signals[first] = replace(signals[first], **changes)
         commands = Commands(signals)
+    else:
+        commands = default_commands(load_machine(spec["model"])[1])
     parameters = {k: v for k, v in f.items() if k not in SPECIAL_FACTORS}
-    kwargs = dict(fmu=spec["fmu"], preset=f.get("preset", spec["preset"]), inputs=commands,
-                  duration=spec["duration"], macro_step=f.get("macro_step", spec["macro_step"]),
-                  parameters=parameters or None, plots=False, progress=False)
+    preset = f.get("preset", spec["preset"])
+    fmu = spec["fmu"]
+    if fmu is None and spec.get("fmus") and preset in spec["fmus"]:
+        fmu = spec["fmus"][preset]
+    kwargs = dict(fmu=fmu, preset=preset, inputs=commands, duration=spec["duration"],
+                  macro_step=f.get("macro_step", spec["macro_step"]), parameters=parameters or None,
+                  plots=False, progress=False, output_dir=spec.get("folder"), record=spec.get("record", ()))
     scheme = f.get("scheme", spec["scheme"])
     if scheme is not None:
         kwargs["scheme"] = scheme
-    return run_cosim(spec["model"], **kwargs), commands
+    result = run_cosim(spec["model"], **kwargs)
+    data = {c: np.asarray(result[c], float) for c in result.columns}
+    if result.summary.get("rows_in_memory", 0) < result.summary.get("rows_recorded", 0) and spec.get("folder"):
+        # a long run keeps a decimated copy in memory: the responses read every recorded row
+        from .results import read_columns
+        data = {k: np.asarray(v, float) for k, v in
+                read_columns(Path(result.output_dir) / "results.csv", list(result.columns)).items()}
+    return result, commands, data
 
 
-def _response(result, r: dict, spec: dict, commands) -> float:
+def _value_of(name: str, data: dict, result, spec: dict):
+    """A signal (array) or an FMU parameter's value in this case: a factor, a value the master
+    set at start, or the FMU's start value."""
+    if name in data:
+        return data[name]
+    if name in spec["factors"]:
+        return float(spec["factors"][name])
+    initial = result.summary.get("initial_parameters") or {}
+    if name in initial:
+        return float(initial[name])
+    from fmpy import read_model_description
+    for v in read_model_description(result.summary["fmu"]).modelVariables:
+        if v.name == name and v.start is not None:
+            return float(v.start)
+    raise CosimError(f"no recorded signal or FMU parameter {name!r} (recorded: {', '.join(list(data)[1:])})")
+
+
+def _response(result, data: dict, r: dict, spec: dict, commands) -> float:
     import numpy as np
 
-    from .analysis import amplitude_at
+    from .analysis import amplitude_at, energy, settling_time, step_overshoots
 
-    if r["signal"] not in result.columns:
+    if r["signal"] not in data:
         raise CosimError(f"response {r['name']}: no recorded signal {r['signal']!r} "
-                         f"(recorded: {', '.join(result.columns[1:])})")
-    t, y = np.asarray(result.time, float), np.asarray(result[r["signal"]], float)
+                         f"(recorded: {', '.join(list(data)[1:])})")
+    t, y = data["time"], data[r["signal"]]
+    sel = slice(None)
     if r["window"] is not None:
         sel = (t >= r["window"][0]) & (t <= r["window"][1])
         t, y = t[sel], y[sel]
@@ -344,6 +464,27 @@ def _response(result, r: dict, spec: dict, commands) -> float:
         return float(math.sqrt(np.mean(y * y)))
     if kind == "final":
         return float(y[-1])
+    if kind == "energy":
+        try:
+            effort = _value_of(r["pressure"], data, result, spec)
+            ret = r.get("return_pressure", 0.0)
+            back = _value_of(ret, data, result, spec) if isinstance(ret, str) else float(ret)
+        except CosimError as e:
+            raise CosimError(f"response {r['name']}: {e}") from None
+        effort = effort[sel] if isinstance(effort, np.ndarray) else effort
+        back = back[sel] if isinstance(back, np.ndarray) else back
+        return energy(t, (effort - back) * y)
+    if kind in STEP_KINDS:
+        t_step = r.get("step_time")
+        if t_step is None:
+            t_step = _step_time(commands)
+        if t_step is None:
+            raise CosimError(f"response {r['name']}: no step in the inputs; give its 'step_time'")
+        if kind == "settling_time":
+            return settling_time(t, y, t_step, r.get("band") or 0.05)
+        o = step_overshoots(t, y, t_step)
+        return float({"d1": o.d1, "d2": o.d2, "d1_d2": o.ratio, "damping_ratio": o.damping_ratio,
+                      "step_level": o.settled, "t_d1": o.t1, "t_d2": o.t2}[kind])
     freq = r["frequency"] or spec["factors"].get("frequency")
     if freq is None and commands is not None:
         freq = next(iter(commands.signals.values())).frequency
@@ -369,8 +510,9 @@ class StudyFolder:
         self._file = None
         self._writer = None
 
-    def open(self) -> set[str]:
-        """Lock the folder, check it belongs to this study; the keys of the cases already in its table."""
+    def open(self, retry_failed: bool = False) -> set[str]:
+        """Lock the folder, check it belongs to this study; the keys of the cases already in its table
+        (``retry_failed``: without those whose last row is ``failed``)."""
         import fcntl
 
         if self.path.exists() and not self.path.is_dir():
@@ -407,7 +549,8 @@ class StudyFolder:
                 if reader.fieldnames != columns:
                     self.close()
                     raise CosimError(f"study folder {self.path}: {TABLE} has other columns than this study")
-                done = {r["case"] for r in reader if r.get("status")}   # a cut last line has no status
+                last = {r["case"]: r["status"] for r in reader if r.get("status")}   # a cut last line has none
+                done = {k for k, s in last.items() if not (retry_failed and s == "failed")}
             self._file = open(self.table, "a", newline="")
         else:
             self._file = open(self.table, "w", newline="")
@@ -453,7 +596,9 @@ def read_table(path) -> list[dict]:
                 except ValueError:
                     out[k] = v
             rows.append(out)
-    return rows
+    # a case retried (--retry-failed) has several rows: its last one counts
+    last = {r["case"]: i for i, r in enumerate(rows)}
+    return [r for i, r in enumerate(rows) if last[r["case"]] == i]
 
 
 # -- the Dask run ---------------------------------------------------------------------------------
@@ -467,6 +612,7 @@ class StudyRun:
     interrupted: bool
     table: Path
     counts: dict
+    plots: dict = field(default_factory=dict)
 
 
 def _client(workers, scheduler):
@@ -505,47 +651,52 @@ def _quiet_on_ctrl_c():
     return IgnoreSigint()
 
 
-def run_study(study_file, output_dir, *, workers: int | None = None, scheduler: str | None = None,
-              progress: bool | None = None, on_row=None, log=None) -> StudyRun:
-    """Run every case of the study not yet in ``output_dir``'s table on Dask; ``on_row(row, n)``
-    is called after each row is written (a KeyboardInterrupt from it acts as Ctrl-C)."""
+def case_specs(study: Study, factor_sets, root: Path | None) -> list[dict]:
+    """The task of each case (what a worker needs to run it), one per distinct case key."""
+    specs, keys = [], set()
+    for factors in factor_sets:
+        k = case_key(factors)
+        if k in keys:   # a design repeating a case runs it once
+            continue
+        keys.add(k)
+        folder = None
+        if root is not None and study.case_folders:
+            name = study.folder_name(factors) if study.folder_name is not None else f"cases/{k}"
+            folder = str(Path(root) / name)
+        specs.append(dict(key=k, factors=factors, model=study.model, fmu=study.fmu, fmus=study.fmus,
+                          preset=study.preset, inputs=study.inputs, duration=study.duration,
+                          macro_step=study.macro_step, scheme=study.scheme, responses=study.responses,
+                          record=study.signals(), folder=folder))
+    return specs
+
+
+def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler: str | None = None,
+            progress: bool | None = None, label: str = "study ", total: int | None = None, done: int = 0,
+            refine=None, log=None) -> tuple[int, bool, dict]:
+    """Run the cases ``specs`` on Dask — a LocalCluster of ``workers`` processes, or the cluster
+    at ``scheduler`` — calling ``add_row(row)`` as each finishes; ``refine(rows)`` (optional),
+    called when every submitted case has finished with all rows of this run, returns more specs
+    to run on the same cluster (none: the run ends). Ctrl-C cancels the queued cases. Returns
+    (cases finished, interrupted, counts by status)."""
     from .progress import Progress
 
-    if workers is not None and workers < 1:
-        raise CosimError(f"--workers {workers}: must be ≥ 1")
-    study = study_file if isinstance(study_file, Study) else load_study(study_file)
-    folder = StudyFolder(output_dir, study)
-    done = folder.open()
+    counts = {"done": 0, "diverged": 0, "failed": 0}
+    if not specs:
+        return 0, False, counts
+    total = done + len(specs) if total is None else total
+    show = sys.stderr.isatty() if progress is None else progress
+    bar = Progress(total, label=label, unit="cases", enabled=show, eta=True)
+    bar.update(done, force=True)
+    finished, interrupted, rows = 0, False, []
+    client, cluster = _client(workers, scheduler)
+    futures = []
     try:
-        todo, keys = [], set()
-        for factors in study.cases:
-            k = case_key(factors)
-            if k in keys:   # a design repeating a case runs it once
-                continue
-            keys.add(k)
-            if k not in done:
-                todo.append(dict(key=k, factors=factors, model=study.model, fmu=study.fmu, preset=study.preset,
-                                 inputs=study.inputs, duration=study.duration, macro_step=study.macro_step,
-                                 scheme=study.scheme, responses=study.responses))
-        total = len(keys)
-        skipped = total - len(todo)
-        counts = {"done": 0, "diverged": 0, "failed": 0}
-        if log and skipped:
-            log(f"cosim study: {skipped} of {total} cases already in {folder.table}; running the other {len(todo)}")
-        if not todo:
-            return StudyRun(total, skipped, 0, 0, False, folder.table, counts)
-        if scheduler is None:
-            _warm_cache(study, todo, log)
-        show = sys.stderr.isatty() if progress is None else progress
-        bar = Progress(total, label="study ", unit="cases", enabled=show)
-        bar.update(skipped, force=True)
-        finished, interrupted = 0, False
-        client, cluster = _client(workers, scheduler)
-        futures = []
-        try:
-            from dask.distributed import as_completed
-            futures = [client.submit(run_case, s, key=f"case-{s['key']}", pure=False, retries=1) for s in todo]
-            by_key = {f.key: s for f, s in zip(futures, todo)}
+        from dask.distributed import as_completed
+        shipper = _Shipper(client, log) if scheduler is not None else None
+        while specs:
+            futures = [client.submit(run_case, s, *(shipper.args(s) if shipper else ()), key=f"case-{s['key']}",
+                                     pure=False, retries=1) for s in specs]
+            by_key = {f.key: s for f, s in zip(futures, specs)}
             try:
                 for fut in as_completed(futures):
                     try:
@@ -554,27 +705,130 @@ def run_study(study_file, output_dir, *, workers: int | None = None, scheduler: 
                         s = by_key[fut.key]
                         row = {"case": s["key"], **s["factors"], "status": "failed", "stopped_at": "",
                                "message": f"{type(e).__name__}: {e}", "wall_time_s": math.nan, "worker": ""}
-                        row.update({r["name"]: math.nan for r in study.responses})
-                    folder.add(row)
-                    finished += 1
-                    counts[row["status"]] = counts.get(row["status"], 0) + 1
-                    bar.update(skipped + finished, row["status"], force=True)
-                    if on_row is not None:
-                        on_row(row, finished)
+                        row.update({r["name"]: math.nan for r in s["responses"]})
+                    try:
+                        add_row(row)   # a Ctrl-C raised in it comes after the row is written
+                    finally:
+                        rows.append(row)
+                        finished += 1
+                        counts[row["status"]] = counts.get(row["status"], 0) + 1
+                        bar.update(done + finished, row["status"], force=True)
             except KeyboardInterrupt:
                 interrupted = True
                 client.cancel(futures)
+                break
+            specs = list(refine(rows)) if refine is not None else []
+            if specs:
+                bar.total += len(specs)
+    finally:
+        bar.close()
+        try:
+            client.close()
         finally:
-            bar.close()
+            if cluster is not None:
+                cluster.close()
+    return finished, interrupted, counts
+
+
+class _Shipper:
+    """Workers on other machines have the package but neither this machine's FMU cache nor its
+    files: each case's FMU and model file go to them as data of one task each, which a worker
+    fetches once and keeps while its cases need it (run_case writes each once per worker)."""
+
+    def __init__(self, client, log):
+        self.client, self.log = client, log
+        self._data: dict = {}
+
+    def _scatter(self, key, data):
+        # a task returning the data rather than client.scatter: scattered data whose workers
+        # all died is lost (its cases would be cancelled); a task's result is computed again
+        if key not in self._data:
+            digest = hashlib.sha256(data if isinstance(data, bytes) else data.encode()).hexdigest()[:16]
+            self._data[key] = self.client.submit(_shipped_data, data, key=f"shipped-{digest}", pure=False)
+        return self._data[key]
+
+    def args(self, spec: dict) -> tuple:
+        from .api import load_machine, resolve_fmu
+
+        model_key = ("model", spec["model"])
+        if model_key not in self._data:
+            _, binding, path = load_machine(spec["model"])
+            self._data[("binding", spec["model"])] = binding
+            # a machine with further FMUs ([[cosim.fmus]]) names more files: workers read its own path
+            text = Path(path).read_text() if not binding.fmus else None
+            self._data[model_key] = self._scatter(("model-text", str(path)), text) if text is not None else None
+        binding = self._data[("binding", spec["model"])]
+        preset = spec["factors"].get("preset", spec["preset"])
+        fmu = spec["fmu"] or (spec.get("fmus") or {}).get(preset)
+        fmu_key = ("fmu", str(fmu), preset)
+        if fmu_key not in self._data:
             try:
-                client.close()
-            finally:
-                if cluster is not None:
-                    cluster.close()
-        remaining = len(todo) - finished
-        return StudyRun(total, skipped, finished, remaining, interrupted, folder.table, counts)
+                path = resolve_fmu(binding, fmu, preset, log=self.log)   # built here if missing
+                self._data[fmu_key] = self._scatter(("fmu-bytes", str(path)), Path(path).read_bytes())
+            except CosimError:   # the case fails in its worker, with this message
+                self._data[fmu_key] = None
+        return self._data[fmu_key], self._data[model_key]
+
+
+def _shipped_data(data):
+    """The task holding a shipped FMU's bytes or model file's text (see _Shipper)."""
+    return data
+
+
+def run_study(study_file, output_dir, *, workers: int | None = None, scheduler: str | None = None,
+              progress: bool | None = None, on_row=None, log=None, retry_failed: bool = False,
+              plots: bool = True) -> StudyRun:
+    """Run every case of the study not yet in ``output_dir``'s table on Dask (``retry_failed``:
+    failed cases too, their new rows superseding the old); then its plots
+    (cosim.study_plots, from the whole table). ``on_row(row, n)`` is called after each row is
+    written (a KeyboardInterrupt from it acts as Ctrl-C)."""
+    if workers is not None and workers < 1:
+        raise CosimError(f"--workers {workers}: must be ≥ 1")
+    study = study_file if isinstance(study_file, Study) else load_study(study_file)
+    folder = StudyFolder(output_dir, study)
+    done = folder.open(retry_failed=retry_failed)
+    try:
+        specs = case_specs(study, study.cases, folder.path)
+        total = len(specs)
+        todo = [s for s in specs if s["key"] not in done]
+        skipped = total - len(todo)
+        if log and skipped:
+            log(f"cosim study: {skipped} of {total} cases already in {folder.table}; running the other {len(todo)}")
+        if todo and scheduler is None:
+            _warm_cache(study, todo, log)
+        written = [0]
+
+        def add(row):
+            folder.add(row)
+            written[0] += 1
+            if on_row is not None:
+                on_row(row, written[0])
+
+        finished, interrupted, counts = execute(todo, add, workers=workers, scheduler=scheduler,
+                                                progress=progress, total=total, done=skipped, log=log)
     finally:
         folder.close()
+    run = StudyRun(total, skipped, finished, len(todo) - finished, interrupted, folder.table, counts)
+    if plots and (finished or not list(folder.path.glob("study_*.png"))):
+        run.plots = write_plots(study, folder.path, log)
+    return run
+
+
+def write_plots(study: Study, path: Path, log=None) -> dict:
+    """The study's plots from its whole table (one PNG per response)."""
+    try:
+        rows = read_table(path)
+    except OSError:
+        return {}
+    if not rows:
+        return {}
+    from .study_plots import plot_study
+    try:
+        return plot_study(rows, list(study.factors), [r["name"] for r in study.responses], path)
+    except Exception as e:  # noqa: BLE001 — the table is the result; a plot that fails must not hide it
+        if log:
+            log(f"cosim study: plots not written ({type(e).__name__}: {e})")
+        return {}
 
 
 def _warm_cache(study: Study, todo: list[dict], log) -> None:
@@ -596,6 +850,9 @@ def add_command(sub) -> None:
     s.add_argument("-o", "--output", help="study folder (default results/study-<file name>)")
     s.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
     s.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster instead")
+    s.add_argument("--retry-failed", action="store_true",
+                   help="run the cases recorded as failed again (their new rows supersede the old)")
+    s.add_argument("--no-plots", action="store_true", help="skip the PNG plots (study_RESPONSE.png)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.set_defaults(scheme=None)   # the study file names its scheme; the CLI's dispatch reads args.scheme
 
@@ -606,10 +863,13 @@ def run_from_cli(args) -> int:
     if args.workers is not None and args.scheduler is not None:
         raise CosimError("--workers and --scheduler: give one (an existing cluster has its own workers)")
     run = run_study(args.study_file, out, workers=args.workers, scheduler=args.scheduler,
-                    progress=False if args.no_progress else None, log=log)
+                    progress=False if args.no_progress else None, log=log,
+                    retry_failed=getattr(args, "retry_failed", False), plots=not getattr(args, "no_plots", False))
     counts = ", ".join(f"{v} {k}" for k, v in run.counts.items() if v)
     print(f"{run.finished} cases run ({counts or 'none'}), {run.skipped} already done, "
           f"{run.total} in the study; table: {run.table}")
+    if run.plots:
+        print("plots: " + ", ".join(str(p) for p in run.plots.values()))
     if run.interrupted:
         print(f"cosim: interrupted; {run.remaining} of {run.total} cases remain — rerun the same command "
               f"to run them", file=sys.stderr)
