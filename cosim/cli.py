@@ -20,11 +20,11 @@ SCHEMES_TEXT = """schemes: COUPLING[/FORCES][+CORRECTIONS] with COUPLING jacobi 
 INPUTS_TEXT = """inputs (--input, repeatable): VALVE=step:AMP[@START[-END]], VALVE=sine:AMP:FREQ[@START]
   or VALVE=0 (V, Hz, s), or a CSV file with header time,lift.u,tilt.u (s, V); the shipped
   example file is --input example:commands (lift up, then tilt)."""
-OILS_TEXT = """oils (--oil, --oils): by entrained-air percent, 1.9, 3.45 or 4.4, also spelled
-  oil-1.9, oil-3.45, oil-4.4 (as in fmu-build --oil), or any preset of the model's FMU."""
+OILS_TEXT = """oils ({option}): by entrained-air percent, 1.9, 3.45 or 4.4, also spelled
+  oil-1.9, oil-3.45, oil-4.4 (as fmu-build takes them), or any preset of the model's FMU."""
 EXIT_TEXT = "exit codes: 0 done, 2 bad input, 3 the run diverged (rows kept), 130 interrupted."
-RUN_EPILOG = "\n".join((SCHEMES_TEXT, INPUTS_TEXT, OILS_TEXT, EXIT_TEXT))
-SWEEP_EPILOG = "\n".join((SCHEMES_TEXT, OILS_TEXT, EXIT_TEXT))
+RUN_EPILOG = "\n".join((SCHEMES_TEXT, INPUTS_TEXT, OILS_TEXT.format(option="--oil"), EXIT_TEXT))
+SWEEP_EPILOG = "\n".join((SCHEMES_TEXT, OILS_TEXT.format(option="--oils"), EXIT_TEXT))
 EPILOG = "\n".join((SCHEMES_TEXT, EXIT_TEXT, "`cosim COMMAND --help` lists each command's options."))
 
 # cosim run's modes and the options that do something in each (the others are refused)
