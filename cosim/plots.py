@@ -80,10 +80,11 @@ def warm_up() -> None:
 
 
 def _save(fig, path: Path) -> None:
-    fig.tight_layout()
-    # tight_layout leaves a placeholder layout engine, which makes savefig draw the whole
-    # figure once more before the real draw; the layout is done, so drop the engine
-    fig.set_layout_engine(None)
+    if not getattr(fig, "layout_done", False):   # a figure laid out by hand keeps its places
+        fig.tight_layout()
+        # tight_layout leaves a placeholder layout engine, which makes savefig draw the whole
+        # figure once more before the real draw; the layout is done, so drop the engine
+        fig.set_layout_engine(None)
     fig.savefig(path, dpi=DPI, pil_kwargs=dict(PNG_OPTIONS))
 
 
@@ -92,40 +93,238 @@ def _columns(fig) -> int:
     return int(math.ceil(fig.get_figwidth() * DPI))
 
 
-def plot_run(result, model, binding, folder: Path) -> dict[str, Path]:
-    """time_series.png (pressures, strokes, joint angles vs time) and machine.png (the machine
-    drawn at a few instants from its body poses)."""
-    folder = Path(folder)
+# the zoom on a command step: from a little before the step to when the crane's valve and
+# pressure transient has passed (a window in s; clipped to the run)
+ZOOM_BEFORE, ZOOM_AFTER = 0.1, 0.6
+# a command change of at least this fraction of its range between two recorded rows is a step
+STEP_FRACTION = 0.2
+# no zoom when the window would cover this much of the run already
+ZOOM_MAX_SHARE = 0.6
+
+
+def command_steps(result, names) -> list[float]:
+    """Times at which a recorded command jumps (a step of the input), in order."""
     t = result.time
-    fig = _figure((8, 9))
-    axes = fig.subplots(3, 1, sharex=True)
-    cols = _columns(fig)
+    times = []
+    for name in names:
+        if name not in result.columns or len(t) < 2:
+            continue
+        u = result[name]
+        finite = u[np.isfinite(u)]
+        if finite.size < 2:
+            continue
+        span = float(finite.max() - finite.min())
+        if span <= 0:
+            continue
+        jump = np.abs(np.diff(u)) >= STEP_FRACTION * span
+        times += [float(x) for x in t[1:][jump]]
+    return sorted(set(times))
 
-    def line(ax, y, label):
-        ax.plot(*decimate(t, y, cols), label=label)
 
-    pressures = [p for a in binding.actuators for p in a.pressures if p in result.columns]
-    for name in pressures:
-        line(axes[0], result[name] / 1e5, name)
-    axes[0].set_ylabel("pressure [bar abs]")
-    for a in binding.actuators:
-        line(axes[1], 1e3 * result[f"{a.actuator}.stroke"], f"{a.actuator} stroke")
-    axes[1].set_ylabel("stroke [mm]")
-    for name in model.coordinate_names:
-        joint = next(j for j in model.joints if j.name == name)
-        y = result[name]
-        if joint.type == "revolute":
-            line(axes[2], np.degrees(y), f"{name} [deg]")
+def zoom_windows(result, names) -> list[tuple[float, float]]:
+    """Up to two windows around the commands' steps (steps closer than one window share it)."""
+    t = result.time
+    if len(t) < 2:
+        return []
+    t0, t1 = float(t[0]), float(t[-1])
+    windows: list[list[float]] = []
+    for ts in command_steps(result, names):
+        a, b = max(t0, ts - ZOOM_BEFORE), min(t1, ts + ZOOM_AFTER)
+        if windows and a <= windows[-1][1]:
+            windows[-1][1] = max(windows[-1][1], b)
         else:
-            line(axes[2], 1e3 * y, f"{name} [mm]")
-    axes[2].set_ylabel("joint coordinate [deg | mm]")
-    axes[2].set_xlabel("time [s]")
-    for ax in axes:
+            windows.append([a, b])
+    return [(a, b) for a, b in windows[:2] if b > a and (b - a) < ZOOM_MAX_SHARE * (t1 - t0)]
+
+
+def stop_time(result) -> tuple[float, str] | None:
+    """(time, text) where a run diverged or stopped, or where its data stop being finite; None
+    for a run that went to its end."""
+    import re
+
+    err = result.error
+    if err is not None and getattr(err, "time", None) is not None and math.isfinite(err.time):
+        var = getattr(err, "variable", "")
+        return float(err.time), f"diverged at t = {err.time:.4g} s" + (f" ({var})" if var else "")
+    stopped = result.summary.get("stopped") if isinstance(result.summary, dict) else None
+    if stopped:
+        m = re.search(r"t = ([-+0-9.eE]+) s", str(stopped))
+        if m:
+            try:
+                ts = float(m.group(1))
+                word = "interrupted" if "interrupted" in str(stopped) else "stopped"
+                return ts, f"{word} at t = {ts:.4g} s"
+            except ValueError:
+                pass
+    data = result.data[:, 1:] if result.data.ndim == 2 else result.data
+    bad = ~np.isfinite(data).all(axis=1) if data.size else np.zeros(0, bool)
+    if bad.any():
+        ts = float(result.time[np.argmax(bad)])
+        return ts, f"not finite from t = {ts:.4g} s"
+    return None
+
+
+def _valid_limits(ax, t_end: float) -> None:
+    """y-limits from the lines' samples before ``t_end`` (a blow-up after it runs off the axes)."""
+    lo, hi = math.inf, -math.inf
+    for ln in ax.get_lines():
+        x, y = np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float)
+        if x.shape != y.shape:
+            continue
+        ok = (x < t_end) & np.isfinite(y)
+        if ok.any():
+            lo, hi = min(lo, float(y[ok].min())), max(hi, float(y[ok].max()))
+    if lo <= hi:
+        pad = 0.05 * (hi - lo) if hi > lo else max(1.0, abs(hi)) * 0.05
+        ax.set_ylim(lo - pad, hi + pad)
+
+
+def _outside_legend(ax, **kw) -> None:
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0, **kw)
+
+
+def run_title(model, result) -> str:
+    s = result.summary if isinstance(result.summary, dict) else {}
+    bits = [str(s["input"])] if s.get("input") else []
+    if s.get("scheme"):
+        bits.append(str(s["scheme"]))
+    if s.get("macro_step_s"):
+        bits.append(f"H = {1e3 * s['macro_step_s']:g} ms")
+    return f"{model.name}: " + ("; ".join(bits) if bits else "run")
+
+
+def _text_width(fig, texts, size: float) -> float:
+    """Width in inches of the widest of ``texts`` at ``size`` pt (for a fixed layout)."""
+    from matplotlib.font_manager import FontProperties
+
+    renderer = fig.canvas.get_renderer()
+    prop = FontProperties(size=size)
+    return max((renderer.get_text_width_height_descent(s, prop, ismath=False)[0] for s in texts),
+               default=0.0) / fig.dpi
+
+
+# the time series' fixed layout, in inches (tight_layout would lay the figure out by drawing
+# it once more: the panels are known, so their places are computed)
+TS_WIDTH, TS_LEFT, TS_TOP, TS_BOTTOM = 8.0, 0.8, 0.55, 0.5
+TS_GAP, TS_LABELLED_GAP = 0.12, 0.6     # between shared-time panels; below one with its own labels
+TS_HEIGHTS = {"p": 2.0, "zoom": 1.8, "x": 1.4, "deg": 1.4, "mm": 1.4, "u": 1.2}
+LEGEND_PT = 8
+
+
+def time_series_figure(result, model, binding):
+    """The figure of time_series.png (not saved): pressures, a zoom on each command step's
+    transient, strokes, joint coordinates (one panel per unit), valve commands."""
+    t = result.time
+    pressures = [p for a in binding.actuators for p in a.pressures if p in result.columns]
+    strokes = [a.actuator for a in binding.actuators if a.actuator and f"{a.actuator}.stroke" in result.columns]
+    joints = {j.name: j for j in model.joints}
+    coords = [n for n in model.coordinate_names if n in result.columns]
+    angles = [n for n in coords if joints[n].type == "revolute"]
+    positions = [n for n in coords if joints[n].type != "revolute"]
+    commands = [c for c in binding.command_names if c in result.columns]
+    windows = zoom_windows(result, commands)
+    keys = ["p"] + (["zoom"] if windows else []) + (["x"] if strokes else []) + (["deg"] if angles else [])
+    keys += (["mm"] if positions else []) + (["u"] if commands else [])
+    # gap below each panel: a labelled one (the pressures above the zoom, the zoom) needs room
+    gaps = [TS_LABELLED_GAP if k in ("p", "zoom") and "zoom" in keys else TS_GAP for k in keys[:-1]]
+    height = TS_TOP + TS_BOTTOM + sum(TS_HEIGHTS[k] for k in keys) + sum(gaps)
+    fig = _figure((TS_WIDTH, height))
+    labels = pressures + ["zoomed below"] + [f"{n} stroke" for n in strokes] + coords + commands
+    right = 0.25 + _text_width(fig, labels, LEGEND_PT) + 2.8 * LEGEND_PT / 72
+    cols = _columns(fig)
+    W, H = TS_WIDTH, height
+    axes, main, top = {}, None, H - TS_TOP
+    for i, key in enumerate(keys):
+        h = TS_HEIGHTS[key]
+        bottom = top - h
+        rect = [TS_LEFT / W, bottom / H, (W - TS_LEFT - right) / W, h / H]
+        if key == "zoom":
+            n = len(windows)
+            w = (rect[2] - (n - 1) * 0.9 / W) / n
+            axes[key] = [fig.add_axes([rect[0] + j * (w + 0.9 / W), rect[1], w, rect[3]]) for j in range(n)]
+        else:
+            axes[key] = fig.add_axes(rect, sharex=main)
+            main = main or axes[key]
+        top = bottom - (gaps[i] if i < len(gaps) else 0.0)
+    full = [axes[k] for k in keys if k != "zoom"]
+
+    def line(ax, y, label, **kw):
+        return ax.plot(*decimate(t, y, cols), label=label, **kw)[0]
+
+    colours = {}
+    ax = axes["p"]
+    for name in pressures:
+        colours[name] = line(ax, result[name] / 1e5, name, lw=1.2).get_color()
+    ax.set_ylabel("pressure [bar abs]")
+    for a, b in windows:
+        ax.axvspan(a, b, color="0.85", lw=0, zorder=0, label="zoomed below" if (a, b) == windows[0] else None)
+    _outside_legend(ax)
+    for zax, (a, b) in zip(axes.get("zoom", []), windows):
+        i0, i1 = np.searchsorted(t, a, "left"), np.searchsorted(t, b, "right")
+        zcols = max(1, cols // len(windows))
+        for name in pressures:
+            zax.plot(*decimate(t[i0:i1], (result[name] / 1e5)[i0:i1], zcols), color=colours[name], lw=1.2)
+        zax.set_xlim(a, b)
+        zax.set_ylabel("pressure [bar abs]")
+        zax.set_xlabel("time [s]")
+        zax.set_title(f"pressures zoomed on {a:.3g}–{b:.3g} s (command step at {min(b, a + ZOOM_BEFORE):.3g} s)",
+                      fontsize=9)
+    if strokes:
+        ax = axes["x"]
+        for name in strokes:
+            line(ax, 1e3 * result[f"{name}.stroke"], f"{name} stroke")
+        ax.set_ylabel("stroke [mm]")
+        _outside_legend(ax)
+    if angles:
+        ax = axes["deg"]
+        for name in angles:
+            line(ax, np.degrees(result[name]), name)
+        ax.set_ylabel("joint angle [deg]")
+        _outside_legend(ax)
+    if positions:
+        ax = axes["mm"]
+        for name in positions:
+            line(ax, 1e3 * result[name], name)
+        ax.set_ylabel("joint position [mm]")
+        _outside_legend(ax)
+    if commands:
+        ax = axes["u"]
+        for name in commands:
+            line(ax, result[name], name, drawstyle="steps-post")
+        ax.set_ylabel("valve command [V]")
+        _outside_legend(ax)
+    full[-1].set_xlabel("time [s]")
+    for k in keys:
+        if k not in ("zoom", keys[-1]) and not (k == "p" and windows):
+            axes[k].tick_params(labelbottom=False)
+    for ax in full + axes.get("zoom", []):
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-    fig.suptitle(f"{model.name}: {result.summary.get('input', '')}", fontsize=10)
+        # the y labels in one column (set by hand: fig.align_ylabels would need a draw)
+        ax.yaxis.set_label_coords(-0.62 / (ax.get_position().width * W), 0.5)
+        ax.yaxis.label.set_fontsize(9)
+    stop = stop_time(result)
+    if stop is not None and len(t):
+        ts, text = stop
+        t0 = float(t[0])
+        span = max(ts - t0, 1e-12)
+        for ax in full + [z for z, (a, b) in zip(axes.get("zoom", []), windows) if a <= ts <= b]:
+            _valid_limits(ax, ts)
+            ax.axvline(ts, color="red", lw=1.2, ls="--")
+        main.set_xlim(t0, ts + 0.03 * span)
+        axes["p"].text(ts, 1.0, text + " ", transform=axes["p"].get_xaxis_transform(), color="red",
+                       fontsize=9, ha="right", va="bottom", fontweight="bold")
+    fig.suptitle(run_title(model, result), fontsize=10, y=1 - 0.12 / H, va="top")
+    fig.layout_done = True
+    return fig
+
+
+def plot_run(result, model, binding, folder: Path) -> dict[str, Path]:
+    """time_series.png (``time_series_figure``) and machine.png (the machine drawn at a few
+    instants from its body poses)."""
+    folder = Path(folder)
     files = {"time_series": folder / "time_series.png"}
-    _save(fig, files["time_series"])
+    _save(time_series_figure(result, model, binding), files["time_series"])
     if result.snapshots:
         files["machine"] = folder / "machine.png"
         draw_machine(model, result.snapshots, files["machine"])
@@ -165,9 +364,10 @@ def _hull(points: np.ndarray) -> np.ndarray:
     return np.array(lower[:-1] + upper[:-1])
 
 
-def draw_machine(model, snapshots, path: Path) -> None:
-    """Each body as the hull of its markers and joint points, each actuator as a thick line,
-    at each snapshot (t, markers, body poses); later instants drawn darker."""
+def machine_figure(model, snapshots):
+    """The figure of machine.png (not saved): each body as the hull of its markers and joint
+    points, each actuator as a thick line, at each snapshot (t, markers, body poses), one
+    colour per instant (the legend's); bodies and actuators named at the last instant."""
     from matplotlib import colormaps
 
     viridis = colormaps["viridis"]
@@ -176,29 +376,47 @@ def draw_machine(model, snapshots, path: Path) -> None:
     fig = _figure((8, 6))
     ax = fig.subplots()
     n = len(snapshots)
+    names = []
     for k, (t, markers, poses) in enumerate(snapshots):
-        shade = 0.25 + 0.75 * (k + 1) / n
-        color = viridis(k / max(1, n - 1))
+        color = viridis(0.9 * k / max(1, n - 1))   # the top of viridis is too pale on white
+        last = k == n - 1
         for body in model.bodies:
             rot, pos = poses[body.name]
             ref = [m.point for m in model.markers if m.body == body.name]
             ref += [j.point for j in model.joints if j.child == body.name or j.parent == body.name]
+            if not ref:
+                continue
             pts = np.array([rot @ p + pos for p in ref])[:, [ia, ib]]
             hull = _hull(pts)
             closed = np.vstack([hull, hull[:1]]) if len(hull) > 2 else hull
-            ax.fill(closed[:, 0], closed[:, 1], color=color, alpha=0.15 * shade)
-            ax.plot(closed[:, 0], closed[:, 1], color=color, lw=1.5, alpha=shade)
+            ax.fill(closed[:, 0], closed[:, 1], color=color, alpha=0.12, lw=0)
+            ax.plot(closed[:, 0], closed[:, 1], color=color, lw=1.5)
+            if last:
+                names.append((body.name, hull.mean(axis=0), "body"))
         for act in model.actuators:
             p, q = markers[act.from_marker], markers[act.to_marker]
-            ax.plot([p[ia], q[ia]], [p[ib], q[ib]], color=color, lw=4, alpha=shade, solid_capstyle="round")
-        ax.plot([], [], color=color, lw=2, label=f"t = {t:.3g} s")
+            ax.plot([p[ia], q[ia]], [p[ib], q[ib]], color=color, lw=4, solid_capstyle="round")
+            if last:
+                names.append((act.name, 0.5 * (np.asarray(p)[[ia, ib]] + np.asarray(q)[[ia, ib]]), "actuator"))
+        ax.plot([], [], color=color, lw=3, label=f"t = {t:.3g} s")
+    for name, (x, y), kind in names:
+        ax.annotate(name if kind == "body" else f"{name} (cylinder)", (x, y), fontsize=8, ha="center",
+                    va="center", color="black" if kind == "body" else "0.25",
+                    style="normal" if kind == "body" else "italic",
+                    bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.6", lw=0.5, alpha=0.85))
     ax.set_aspect("equal")
     ax.set_xlabel(f"{labels[ia]} [m]")
     ax.set_ylabel(f"{labels[ib]} [m]")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(f"{model.name}: bodies (outlines) and actuators (thick) at {n} instants", fontsize=10)
-    _save(fig, path)
+    ax.legend(fontsize=8, loc="upper left", title="instant", title_fontsize=8)
+    ax.set_title(f"{model.name}: bodies (outlines) and actuators (thick lines) at {n} instants; "
+                 "names at the last", fontsize=10)
+    return fig
+
+
+def draw_machine(model, snapshots, path: Path) -> None:
+    """machine.png: ``machine_figure`` saved."""
+    _save(machine_figure(model, snapshots), path)
 
 
 def plot_step_traces(cases: list[dict], response: str, path: Path, t_step: float | None = None) -> None:

@@ -139,11 +139,11 @@ def test_plot_run_draws_decimated_lines_with_the_data_extremes(crane, tmp_path, 
     assert set(files) == {"time_series", "machine"}
     assert files["time_series"] == tmp_path / "time_series.png" and files["machine"] == tmp_path / "machine.png"
     image = _read_png(files["time_series"])
-    assert image.shape[:2] == (9 * plots.DPI, 8 * plots.DPI)
+    assert image.shape[1] == 8 * plots.DPI
     assert _read_png(files["machine"]).shape[:2] == (6 * plots.DPI, 8 * plots.DPI)
     axes = figures[0].axes
-    assert [ax.get_ylabel() for ax in axes] == ["pressure [bar abs]", "stroke [mm]", "joint coordinate [deg | mm]"]
-    assert axes[2].get_xlabel() == "time [s]"
+    assert [ax.get_ylabel() for ax in axes] == ["pressure [bar abs]", "stroke [mm]", "joint angle [deg]"]
+    assert axes[-1].get_xlabel() == "time [s]"
     lines = {ln.get_label(): ln for ax in axes for ln in ax.get_lines()}
     pressures = [p for a in binding.actuators for p in a.pressures]
     assert set(pressures) <= set(lines)
@@ -174,6 +174,92 @@ def test_plot_run_of_a_diverged_run_shows_it_up_to_the_blow_up(crane, tmp_path, 
     finite = np.isfinite(y)
     assert y[finite].max() == 9e8 / 1e5                    # the blow-up itself is in the picture
     assert x[np.flatnonzero(finite)[-1]] == r.time[stop - 1] and np.isnan(y[-1])
+
+
+def _with_commands(r, binding, step_at=2.0, amplitude=10.0):
+    """The run with its valve commands recorded: the first steps at ``step_at``, the others stay 0."""
+    names = binding.command_names
+    u = np.zeros((r.data.shape[0], len(names)))
+    u[r.time >= step_at, 0] = amplitude
+    return RunResult(r.columns + names, np.hstack([r.data, u]), dict(r.summary, input="lift.u: step"),
+                     snapshots=r.snapshots, error=r.error)
+
+
+def _units_in(label: str) -> bool:
+    return label.endswith("]") and "[" in label and "|" not in label
+
+
+def test_the_time_series_zooms_on_the_command_step_and_draws_the_commands(crane, tmp_path, monkeypatch):
+    model, binding, snaps = crane
+    r = _with_commands(_synthetic_run(model, binding, snaps), binding, step_at=2.0)
+    fig = plots.time_series_figure(r, model, binding)
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert labels == ["pressure [bar abs]", "pressure [bar abs]", "stroke [mm]", "joint angle [deg]",
+                      "valve command [V]"]
+    assert all(_units_in(ax.get_xlabel()) for ax in fig.axes if ax.get_xlabel())
+    assert fig._suptitle.get_text().startswith(model.name) and "lift.u" in fig._suptitle.get_text()
+    p, zoom, *_, cmd = fig.axes
+    a, b = zoom.get_xlim()
+    assert a < 2.0 < b and b - a < 0.25 * (r.time[-1] - r.time[0])   # the zoom is on the step, not the run
+    assert "2" in zoom.get_title()
+    # the zoom draws the same pressures, in the same colours, at full detail inside its window
+    name = binding.actuators[0].pressures[0]
+    full = next(ln for ln in p.get_lines() if ln.get_label() == name)
+    z = zoom.get_lines()[0]
+    assert z.get_color() == full.get_color()
+    inside = (r.time >= a) & (r.time <= b)
+    assert np.max(z.get_ydata()) == pytest.approx(np.max(r[name][inside]) / 1e5)
+    drawn = {ln.get_label(): ln for ln in cmd.get_lines()}
+    assert set(binding.command_names) <= set(drawn)
+    assert np.max(drawn[binding.command_names[0]].get_ydata()) == 10.0
+    # no step in the commands: no zoom panel
+    flat = _with_commands(_synthetic_run(model, binding, snaps), binding, amplitude=0.0)
+    assert [ax.get_ylabel() for ax in plots.time_series_figure(flat, model, binding).axes].count(
+        "pressure [bar abs]") == 1
+
+
+def test_a_diverged_run_is_marked_and_its_axes_keep_the_valid_part(crane, tmp_path):
+    from cosim.errors import DivergenceError
+
+    model, binding, snaps = crane
+    r = _with_commands(_synthetic_run(model, binding, snaps), binding, step_at=2.0)
+    name = binding.actuators[0].pressures[0]
+    j = r.columns.index(name)
+    stop = 12_000
+    t_stop = r.time[stop - 3]                               # the earliest row out of range
+    r.data[stop - 3:stop, j] = [5e7, 2e8, 9e8]
+    r.data[stop:, 1:] = np.nan                               # the rows after the stop hold no values
+    r.error = DivergenceError("pressure out of range", float(t_stop), name, 9e8)
+    fig = plots.time_series_figure(r, model, binding)
+    p = fig.axes[0]
+    texts = [t.get_text() for t in p.texts]
+    assert any("diverged" in t and f"{t_stop:.4g}" in t for t in texts)
+    marks = [ln for ln in p.get_lines() if ln.get_color() == "red" and np.all(np.asarray(ln.get_xdata()) == t_stop)]
+    assert marks                                            # the red line where it diverged
+    lo, hi = p.get_ylim()
+    valid = r.time < t_stop
+    assert hi < 9e8 / 1e5 and hi >= np.nanmax(r[name][valid]) / 1e5   # the axis on the valid part
+    assert p.get_xlim()[1] < r.time[-1]
+    # a run stopped by Ctrl-C says so from its summary
+    r.error = None
+    r.summary["stopped"] = f"interrupted at t = {t_stop:.6g} s"
+    fig = plots.time_series_figure(r, model, binding)
+    assert any("interrupted" in t.get_text() for t in fig.axes[0].texts)
+
+
+def test_the_machine_names_its_bodies_and_actuators_and_the_legend_matches_the_poses(crane):
+    model, binding, snaps = crane
+    fig = plots.machine_figure(model, snaps)
+    (ax,) = fig.axes
+    texts = " ".join(t.get_text() for t in ax.texts)
+    assert all(b.name in texts for b in model.bodies) and all(a.name in texts for a in model.actuators)
+    assert _units_in(ax.get_xlabel()) and _units_in(ax.get_ylabel()) and model.name in ax.get_title()
+    from matplotlib.colors import to_rgba
+    legend = ax.get_legend()
+    drawn = {to_rgba(ln.get_color(), ln.get_alpha()) for ln in ax.get_lines() if len(ln.get_xdata())}
+    for handle, text in zip(legend.legend_handles, legend.get_texts()):
+        assert text.get_text().startswith("t = ")
+        assert to_rgba(handle.get_color(), handle.get_alpha()) in drawn    # the colour a pose is drawn in
 
 
 def test_a_short_run_writes_readable_pngs(jib_fmu, tmp_path):
