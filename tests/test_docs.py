@@ -1,0 +1,116 @@
+"""The documentation: the site builds in strict mode, its runnable examples run as written,
+and no file of the repository points to a document outside it.
+
+- The site (mkdocs.yml, docs/) is built with ``mkdocs build --strict`` into a temporary
+  folder: a broken link, a missing anchor, a page not in the navigation or an API reference
+  that does not resolve fails the build, and with it this test. The generated reference pages
+  (docs/_hooks/reference.py) must list what the code accepts.
+- Every fenced ``bash`` or ``python`` block in docs/*.md preceded by the line
+  ``<!-- runnable -->`` is run, page by page in order, in one empty working folder per page
+  (so a later block sees the files an earlier one wrote). A block must exit 0.
+- No tracked text file refers to notes kept outside the repository.
+"""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+RUNNABLE = re.compile(r"^<!-- runnable -->\n```(bash|python)\n(.*?)^```$", re.MULTILINE | re.DOTALL)
+
+
+def runnable_blocks(page: Path) -> list[tuple[str, str]]:
+    """(language, code) of every block of a page marked runnable, in page order."""
+    return [(m.group(1), m.group(2)) for m in RUNNABLE.finditer(page.read_text())]
+
+
+def _pages_with_examples() -> list[Path]:
+    return sorted(p for p in DOCS.rglob("*.md") if runnable_blocks(p))
+
+
+def _bin_dir() -> str:
+    return str(Path(sys.executable).parent)
+
+
+def test_marker_finds_fenced_blocks():
+    text = "x\n<!-- runnable -->\n```bash\necho one\n```\n\n```bash\necho not marked\n```\n"
+    found = [(m.group(1), m.group(2)) for m in RUNNABLE.finditer(text)]
+    assert found == [("bash", "echo one\n")]
+
+
+def test_site_builds_strict(tmp_path):
+    site = tmp_path / "site"
+    env = dict(os.environ, PATH=_bin_dir() + os.pathsep + os.environ.get("PATH", ""))
+    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(site)],
+                          cwd=ROOT, capture_output=True, text=True, env=env, timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    # the generated reference pages hold what the code defines
+    cli = (site / "reference" / "cli" / "index.html").read_text()
+    from cosim.cli import build_parser
+    for action in build_parser()._actions:
+        for name in getattr(action, "choices", None) or {}:
+            assert f"cosim {name}" in cli, name
+    keys = (site / "reference" / "model_file" / "index.html").read_text()
+    from cosim.binding import BINDING_SCHEMA
+    from cosim.multibody.model import MODEL_FILE_SCHEMA
+    for schema in (MODEL_FILE_SCHEMA, BINDING_SCHEMA):
+        for table in schema.values():
+            for key in table:
+                assert f"<code>{key}</code>" in keys, key
+    variables = (site / "reference" / "fmu_variables" / "index.html").read_text()
+    for name in ("lift.pA", "lift.u", "oil.airFraction", "supply.p"):
+        assert f"<code>{name}</code>" in variables, name
+    api = (site / "reference" / "api" / "index.html").read_text()
+    for name in ("run_cosim", "load_machine", "Simulator", "run_study", "build_fmu"):
+        assert name in api, name
+
+
+@pytest.mark.parametrize("page", _pages_with_examples(), ids=lambda p: str(p.relative_to(DOCS)))
+def test_runnable_examples(page, tmp_path):
+    env = dict(os.environ, PATH=_bin_dir() + os.pathsep + os.environ.get("PATH", ""), MPLBACKEND="Agg")
+    for n, (language, code) in enumerate(runnable_blocks(page)):
+        cmd = ["bash", "-euo", "pipefail", "-c", code] if language == "bash" else [sys.executable, "-c", code]
+        proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, env=env, timeout=300)
+        assert proc.returncode == 0, (f"{page.name}, runnable block {n + 1} ({language}) failed:\n{code}\n"
+                                      f"--- stdout\n{proc.stdout[-3000:]}\n--- stderr\n{proc.stderr[-3000:]}")
+
+
+# A reference to the design notes that were kept outside the repository, in any spelling used
+# before they were replaced by docs/theory.md and the seed papers' equations.
+OUTSIDE = re.compile(r"the notes\b|shared/notes|\bnotes/[a-z_]+\.md|/work/shared", re.IGNORECASE)
+
+
+def _tracked_text_files() -> list[Path]:
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    out = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout
+    files = [ROOT / p for p in out.decode().split("\0") if p]
+    return [p for p in files if p.suffix in {".py", ".c", ".h", ".md", ".toml", ".txt", ".yml", ".cfg", ""}
+            and p.is_file() and p != Path(__file__).resolve()]
+
+
+def test_no_file_points_outside_the_repository():
+    bad = []
+    for path in _tracked_text_files():
+        try:
+            text = path.read_text()
+        except (UnicodeDecodeError, OSError):
+            continue
+        for number, line in enumerate(text.splitlines(), 1):
+            if OUTSIDE.search(line):
+                bad.append(f"{path.relative_to(ROOT)}:{number}: {line.strip()[:120]}")
+    assert not bad, "references to documents outside the repository:\n" + "\n".join(bad)
+
+
+def test_outside_pattern_catches_the_old_spellings():
+    for text in ("see the notes", "(notes/hydraulics.md)", "/work/shared/notes/multibody.md", "The Notes' table"):
+        assert OUTSIDE.search(text), text
+    for text in ("footnotes", "release notes.txt", "seed 001 eq. 19", "docs/theory.md"):
+        assert not OUTSIDE.search(text), text
