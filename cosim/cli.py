@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from fmu_build.clitools import add_version_and_debug, debug_enabled, run_main
+from fmu_build.errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_RUN_FAILED
 
 from .cli_args import parse_floats, parse_inputs, parse_set, report_run, resolve_oils
 from .errors import CosimError, RunInterrupted
@@ -206,7 +207,7 @@ def _sweep(args, parser, argv) -> int:
     stopped = [r for r in result.rows if r.get("stopped")]
     for r in stopped:
         print(f"cosim: case {r['label']} stopped: {r['stopped']}", file=sys.stderr)
-    return 130 if result.interrupted else (3 if stopped else 0)
+    return EXIT_INTERRUPTED if result.interrupted else (EXIT_RUN_FAILED if stopped else EXIT_OK)
 
 
 def _coupling_study(args, parser, argv) -> int:
@@ -242,13 +243,13 @@ def _main(argv: list[str] | None, session) -> int:
     session.debug = debug_enabled(args)
     if args.command is None:   # like git: the overview, and success
         parser.print_help()
-        return 0
+        return EXIT_OK
     try:
         return args.func(args, parser, argv)
     except RunInterrupted as stop:
         report_run(stop.result)
         print("cosim: interrupted; the results computed so far are written", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     finally:
         from . import plot_worker
         worker = plot_worker.current()

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import sys
 
+from fmu_build.errors import EXIT_OK, EXIT_RUN_FAILED
+
 from .errors import CosimError
 
 EXAMPLE_PREFIX = "example:"   # --input example:NAME: models/example_NAME.csv, shipped with the package
@@ -102,8 +104,8 @@ def report_run(result) -> int:
     print("files: " + ", ".join(str(p) for p in result.files.values()))
     if result.error is not None:
         print(f"cosim: {result.error}", file=sys.stderr)
-        return 3
-    return 0
+        return EXIT_RUN_FAILED
+    return EXIT_OK
 
 
 __all__ = ["parse_set", "parse_inputs", "parse_floats", "input_file", "example_inputs", "model_presets",

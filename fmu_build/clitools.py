@@ -7,7 +7,7 @@ from __future__ import annotations
 import os
 import sys
 
-from .errors import EXIT_CLOSED_PIPE, EXIT_INTERRUPTED, HydrocosimError
+from .errors import EXIT_CLOSED_PIPE, HydrocosimError, exit_code_of
 
 DEBUG_ENV = "HYDROCOSIM_DEBUG"
 DEBUG_HELP = f"on an error, show the Python traceback too (also: environment {DEBUG_ENV}=1)"
@@ -60,13 +60,13 @@ def run_main(prog: str, body, interrupted: str = "interrupted") -> int:
                 import traceback
                 traceback.print_exc()
             print(f"{prog}: {e.label}: {e}", file=sys.stderr)
-            return e.exit_code
+            return exit_code_of(e)
         except KeyboardInterrupt:
             if session.debug:
                 import traceback
                 traceback.print_exc()
             print(f"{prog}: {interrupted}", file=sys.stderr)
-            return EXIT_INTERRUPTED
+            return exit_code_of(KeyboardInterrupt())
 
     return quiet_on_closed_pipe(guarded)
 

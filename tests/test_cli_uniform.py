@@ -7,7 +7,6 @@ import ast
 import importlib.metadata
 import inspect
 import json
-import os
 import re
 import shlex
 import shutil
