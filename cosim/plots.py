@@ -419,38 +419,161 @@ def draw_machine(model, snapshots, path: Path) -> None:
     _save(machine_figure(model, snapshots), path)
 
 
-def plot_step_traces(cases: list[dict], response: str, path: Path, t_step: float | None = None) -> None:
-    """Seed 001 Fig. 6: the step response of ``response`` for each oil."""
-    fig = _figure((8, 4.5))
-    ax = fig.subplots()
+# one line style and marker per case, so cases stay apart where their lines overlap
+STYLES = ("-", "--", "-.", ":")
+MARKERS = ("o", "s", "D", "^", "v", "P", "X")
+
+
+def step_traces_figure(cases: list[dict], response: str, t_step: float | None = None, input_text: str | None = None):
+    """The figure of step_traces.png (not saved): each case's trace (its own line style), and,
+    zoomed on the first swings, the turning points P1 and T1 and the level that define D1 and
+    D2 (cosim.analysis.step_overshoots: D1 = P1 − level, D2 = level − T1 for a rising step)."""
+    fig = _figure((8, 8))
+    full, zoom = fig.subplots(2, 1, height_ratios=[1, 1.15])
     cols = _columns(fig)
-    for c in cases:
-        ax.plot(*decimate(c["time"], np.asarray(c["response"], dtype=float) / 1e5, cols), label=c["label"])
+    t_end = max((float(c["time"][-1]) for c in cases if len(c["time"])), default=1.0)
+    z0 = z1 = None
+    for i, c in enumerate(cases):
+        t = np.asarray(c["time"], dtype=float)
+        if not t.size:
+            continue
+        y = np.asarray(c["response"], dtype=float) / 1e5
+        style = dict(ls=STYLES[i % len(STYLES)], lw=1.6, color=f"C{i}")
+        full.plot(*decimate(t, y, cols), label=c["label"], **style)
+        t1, t2 = c.get("t1", math.nan), c.get("t2", math.nan)
+        if t_step is not None and _finite(t1):
+            last = t2 if _finite(t2) else t1
+            a, b = t_step - 0.1 * (last - t_step), last + 1.2 * (last - t_step)
+            z0, z1 = (a, b) if z0 is None else (min(z0, a), max(z1, b))
+    from matplotlib.lines import Line2D
+    handles, values = [], []
+    if z0 is None:   # no turning points: zoom on the start of the response
+        base = t_step if t_step is not None else 0.0
+        z0, z1 = base, base + 0.25 * (t_end - base)
+    for i, c in enumerate(cases):
+        t = np.asarray(c["time"], dtype=float)
+        if not t.size:
+            continue
+        y = np.asarray(c["response"], dtype=float) / 1e5
+        color, marker = f"C{i}", MARKERS[i % len(MARKERS)]
+        i0, i1 = np.searchsorted(t, z0, "left"), np.searchsorted(t, z1, "right")
+        handles.append(Line2D([], [], ls=STYLES[i % len(STYLES)], lw=1.6, color=color, marker=marker, mfc="white",
+                              label=c["label"]))
+        zoom.plot(*decimate(t[i0:i1], y[i0:i1], cols), ls=STYLES[i % len(STYLES)], lw=1.6, color=color,
+                  label=c["label"])
+        level, d1, d2 = (c.get(k, math.nan) for k in ("settled", "d1", "d2"))
+        t1, t2 = c.get("t1", math.nan), c.get("t2", math.nan)
+        if not (_finite(level) and _finite(t1)):
+            continue
+        level, d1, d2 = level / 1e5, d1 / 1e5, d2 / 1e5
+        sign = 1.0 if y[np.searchsorted(t, t1)] >= level else -1.0
+        zoom.hlines(level, t1, z1, color=color, lw=1.0, ls=(0, (1, 2)))
+        for ax in (full, zoom):
+            ax.plot([t1], [level + sign * d1], marker=marker, color=color, ms=7, mfc="white", mew=1.6, ls="none")
+        # the brackets D1 (level to P1) and D2 (T1 to level), moved apart a little per case
+        shift = 0.012 * (z1 - z0) * i
+        arrow = dict(arrowstyle="<->", color=color, lw=1.0, shrinkA=0, shrinkB=0)
+        zoom.annotate("", (t1 + shift, level + sign * d1), (t1 + shift, level), arrowprops=arrow)
+        text = f"{c['label']}: D1 = {d1:.3g} bar"
+        if _finite(t2) and d2 > 0:
+            for ax in (full, zoom):
+                ax.plot([t2], [level - sign * d2], marker=marker, color=color, ms=7, mew=1.6, ls="none")
+            zoom.annotate("", (t2 + shift, level - sign * d2), (t2 + shift, level), arrowprops=arrow)
+            text += f", D2 = {d2:.3g} bar, D1/D2 = {d1 / d2:.3g}"
+        if i == 0:
+            zoom.text(t1 + shift, level + 0.5 * sign * d1, " D1", color=color, fontsize=9, va="center")
+            if _finite(t2) and d2 > 0:
+                zoom.text(t2 + shift, level - 0.5 * sign * d2, " D2", color=color, fontsize=9, va="center")
+        values.append((text, color))
+    for k, (text, color) in enumerate(values):
+        zoom.text(0.99, 0.97 - 0.06 * k, text, transform=zoom.transAxes, ha="right", va="top", fontsize=8,
+                  color=color, bbox=dict(fc="white", ec="none", alpha=0.8, pad=1))
+    zoom.set_xlim(z0, z1)
     if t_step is not None:
-        ax.axvline(t_step, color="0.6", lw=0.8, ls="--")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel(f"{response} [bar abs]")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    ax.set_title(f"{response} under the step input (cf. seed 001 Fig. 6)", fontsize=10)
-    _save(fig, path)
+        for ax in (full, zoom):
+            ax.axvline(t_step, color="0.5", lw=0.8, ls="--")
+        full.axvspan(z0, z1, color="0.9", lw=0, zorder=0)
+    # how to read the marks, once, in the legend of the zoom
+    keys = [Line2D([], [], marker="o", mfc="white", color="0.3", ls="none", label="P1 (first peak)"),
+            Line2D([], [], marker="o", color="0.3", ls="none", label="T1 (first trough)"),
+            Line2D([], [], color="0.3", ls=(0, (1, 2)), label="level implied by the swings")]
+    zoom.legend(handles=keys, fontsize=8, loc="lower right")
+    full.legend(handles=handles, fontsize=9, loc="lower right", title="oil (marker at P1, T1)", title_fontsize=8)
+    full.set_xlabel("time [s]")
+    zoom.set_xlabel("time [s]")
+    full.set_ylabel(f"{response} [bar abs]")
+    zoom.set_ylabel(f"{response} [bar abs]")
+    for ax in (full, zoom):
+        ax.grid(True, alpha=0.3)
+    what = input_text or (f"the step at {t_step:g} s" if t_step is not None else "the step input")
+    full.set_title(f"{response} after {what}, one line per oil (cf. seed 001 Fig. 6)", fontsize=10)
+    zoom.set_title(f"zoom on the first swings {z0:.3g}–{z1:.3g} s: D1 = P1 − level, D2 = level − T1 "
+                   "(cosim.analysis.step_overshoots)", fontsize=9)
+    return fig
 
 
-def plot_frequency_response(rows: list[dict], response: str, path: Path) -> None:
-    """Seed 001 Fig. 7: amplitude of ``response`` at the input frequency, one line per oil."""
-    fig = _figure((8, 4.5))
+def plot_step_traces(cases: list[dict], response: str, path: Path, t_step: float | None = None, *,
+                     input_text: str | None = None) -> None:
+    """Seed 001 Fig. 6: the step response of ``response`` for each oil (``step_traces_figure``)."""
+    _save(step_traces_figure(cases, response, t_step, input_text), path)
+
+
+def _finite(v) -> bool:
+    return isinstance(v, (int, float, np.floating)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def frequency_response_figure(rows: list[dict], response: str, amplitude: float | None = None,
+                              valve: str | None = None):
+    """The figure of frequency_response.png (not saved): per oil the amplitude of ``response``
+    at the input frequency against the frequency (log axis), every computed point marked
+    (sorted by frequency: a refined grid is uneven), each oil's highest point named."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    fig = _figure((8, 5))
     ax = fig.subplots()
-    labels = sorted({r["label"] for r in rows}, key=lambda s: [r["label"] for r in rows].index(s))
-    for label in labels:
-        sel = sorted((r for r in rows if r["label"] == label and math.isfinite(r["amplitude"])),
-                     key=lambda r: r["frequency"])
-        ax.plot([r["frequency"] for r in sel], [r["amplitude"] / 1e5 for r in sel], "o-", label=label)
-    ax.set_xlabel("input frequency [Hz]")
+    labels = list(dict.fromkeys(r["label"] for r in rows))
+    missing = 0
+    freqs = []
+    for i, label in enumerate(labels):
+        mine = [r for r in rows if r["label"] == label]
+        sel = sorted((r for r in mine if _finite(r.get("amplitude")) and _finite(r.get("frequency"))
+                      and r["frequency"] > 0), key=lambda r: r["frequency"])
+        missing += len(mine) - len(sel)
+        if not sel:
+            continue
+        f = np.array([r["frequency"] for r in sel])
+        a = np.array([r["amplitude"] for r in sel]) / 1e5
+        freqs += list(f)
+        color = f"C{i}"
+        ax.plot(f, a, ls=STYLES[i % len(STYLES)], marker=MARKERS[i % len(MARKERS)], ms=5, lw=1.4, color=color,
+                label=f"{label} ({len(sel)} points)")
+        k = int(np.argmax(a))
+        ax.annotate(f"{a[k]:.3g} bar at {f[k]:.3g} Hz", (f[k], a[k]), xytext=(6, 4 + 11 * i),
+                    textcoords="offset points", fontsize=8, color=color)
+    ax.set_xscale("log")
+    ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 3.0, 5.0)))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    if freqs:
+        lo, hi = min(freqs), max(freqs)
+        ax.set_xlim(lo / 1.15, hi * 1.15)
+    ax.set_xlabel("input frequency [Hz] (log scale)")
     ax.set_ylabel(f"amplitude of {response} at the input frequency [bar]")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    ax.set_title("pressure amplitude vs input frequency (cf. seed 001 Fig. 7)", fontsize=10)
-    _save(fig, path)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=9, loc="upper left", title="oil", title_fontsize=8)
+    source = f"{amplitude:g} V sine" if amplitude is not None else "sine"
+    source += f" on {valve}" if valve else " input"
+    note = f"; {missing} case(s) without a value left out" if missing else ""
+    ax.set_title(f"{response} amplitude vs frequency of a {source}, one line per oil (cf. seed 001 Fig. 7){note}",
+                 fontsize=10)
+    return fig
+
+
+def plot_frequency_response(rows: list[dict], response: str, path: Path, *, amplitude: float | None = None,
+                            valve: str | None = None) -> None:
+    """Seed 001 Fig. 7: amplitude of ``response`` at the input frequency, one line per oil;
+    ``amplitude`` (V) and ``valve``: the sine input, stated in the title."""
+    _save(frequency_response_figure(rows, response, amplitude, valve), path)
 
 
 def plot_spectrum(freq: np.ndarray, amp: np.ndarray, f_input: float, response: str, path: Path,

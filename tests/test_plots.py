@@ -328,3 +328,71 @@ def test_the_plot_worker_falls_back_when_it_cannot_draw(jib_fmu, tmp_path, monke
     r = cosim.run_cosim(fmu=jib_fmu, duration=0.3, output_dir=tmp_path / "run", progress=False)
     assert r.files["time_series"].is_file() and plot_worker.current() is None
     assert not list(tmp_path.glob(".plots-*"))
+
+
+# --------------------------------------------------------------------------- the study plots of cosim.studies
+def _step_cases():
+    """Three synthetic step responses: a decaying oscillation about a level, per 'oil'."""
+    from cosim.analysis import step_overshoots
+
+    t = np.linspace(0.0, 4.0, 8001)
+    cases = []
+    for i, (amp, q) in enumerate(((4e5, 0.7), (4.2e5, 0.72), (4.4e5, 0.75))):
+        w = 2 * np.pi * (8 - i)
+        s = np.clip(t - 1.0, 0, None)
+        y = 63e5 + np.where(t >= 1.0, 4e5 + amp * np.exp(np.log(q) * w * s / np.pi) * np.sin(w * s), 0.0)
+        o = step_overshoots(t, y, 1.0)
+        cases.append(dict(label=f"oil-{i}", preset=f"oil-{i}", time=t, response=y, settled=o.settled, d1=o.d1,
+                          d2=o.d2, t1=o.t1, t2=o.t2))
+    return cases
+
+
+def test_step_traces_mark_the_turning_points_and_level_behind_d1_and_d2(tmp_path):
+    cases = _step_cases()
+    fig = plots.step_traces_figure(cases, "lift.pA", 1.0)
+    full, zoom = fig.axes
+    assert all(_units_in(ax.get_xlabel()) and _units_in(ax.get_ylabel()) for ax in (full, zoom))
+    assert "lift.pA" in full.get_title() and "D1" in zoom.get_title()
+    traces = [ln for ln in full.get_lines() if ln.get_label() in {c["label"] for c in cases}]
+    assert len({ln.get_linestyle() for ln in traces}) == len(cases)     # told apart where they overlap
+    a, b = zoom.get_xlim()
+    assert a < 1.0 and all(a < c["t2"] < b for c in cases) and b < 4.0
+    points = [(float(ln.get_xdata()[0]), float(ln.get_ydata()[0])) for ln in zoom.get_lines()
+              if len(ln.get_xdata()) == 1]
+
+    def marked(t, y):
+        return any(x == t and v == pytest.approx(y) for x, v in points)
+
+    for c in cases:   # P1 = level + D1 at t1, T1 = level − D2 at t2, in bar
+        assert marked(c["t1"], (c["settled"] + c["d1"]) / 1e5) and marked(c["t2"], (c["settled"] - c["d2"]) / 1e5)
+    levels = [seg for coll in zoom.collections for seg in coll.get_segments()]
+    assert sorted(round(s[0][1], 9) for s in levels) == sorted(round(c["settled"] / 1e5, 9) for c in cases)
+    texts = " ".join(t.get_text() for t in zoom.texts)
+    assert all(f"{c['d1'] / 1e5:.3g}" in texts and f"{c['d2'] / 1e5:.3g}" in texts for c in cases)
+    plots.plot_step_traces(cases, "lift.pA", tmp_path / "s.png", 1.0)
+    _read_png(tmp_path / "s.png")
+    # a failed case (no trace, NaN results) is left out, the others still drawn
+    broken = cases + [dict(label="oil-x", preset="oil-x", time=np.zeros(0), response=np.zeros(0),
+                           settled=np.nan, d1=np.nan, d2=np.nan, t1=np.nan, t2=np.nan)]
+    assert len(plots.step_traces_figure(broken, "lift.pA", 1.0).axes) == 2
+
+
+def test_frequency_response_uses_a_log_axis_and_marks_every_point_sorted(tmp_path):
+    rng = np.random.default_rng(0)
+    rows = []
+    for label in ("oil-1.9", "oil-4.4"):
+        for f in rng.permutation([0.5, 1.0, 2.0, 2.6, 2.9, 3.1, 3.4, 5.0, 10.0]):   # refined near 3 Hz
+            rows.append(dict(label=label, preset=label, frequency=float(f), amplitude=1e5 / (1 + (f - 3) ** 2)))
+    rows.append(dict(label="oil-1.9", preset="oil-1.9", frequency=7.0, amplitude=float("nan")))
+    fig = plots.frequency_response_figure(rows, "lift.pA", amplitude=10.0, valve="lift.u")
+    (ax,) = fig.axes
+    assert ax.get_xscale() == "log"
+    assert _units_in(ax.get_ylabel()) and "[Hz]" in ax.get_xlabel()
+    assert "10 V" in ax.get_title() and "lift.u" in ax.get_title() and "left out" in ax.get_title()
+    lines = [ln for ln in ax.get_lines() if ln.get_label().startswith("oil")]
+    assert len(lines) == 2 and len({ln.get_marker() for ln in lines}) == 2
+    for ln in lines:
+        x = np.asarray(ln.get_xdata())
+        assert ln.get_marker() not in ("", "None") and len(x) == 9 and np.all(np.diff(x) > 0)
+    plots.plot_frequency_response(rows, "lift.pA", tmp_path / "f.png")    # the old call still works
+    _read_png(tmp_path / "f.png")
