@@ -29,7 +29,7 @@ Integrators (``METHODS``):
   The crane is an open tree: Φ is empty and ALi3 reduces to the trapezoidal rule
   on M z̈ = Q. Models with cut joints get, after each converged step, the ALi3-P
   velocity and acceleration projections, mass-orthogonal and iterated to the exact
-  projection (``_Trapezoidal.project``; README.md, "Monolithic coupling").
+  projection (``_Trapezoidal.project``; docs/tutorial_monolithic.md).
 * ``reference``: ``scipy.integrate.solve_ivp`` (Radau by default, rtol 1e-9),
   restarted at every discontinuity of the valve commands.
 
@@ -589,7 +589,7 @@ class _Trapezoidal:
         self.scale = np.concatenate([np.ones(system.nd), system.nominal])
 
     def project(self, z1, zd1, zdd1, h):
-        """ALi3-P velocity and acceleration projections (seed 000; README "Monolithic coupling"),
+        """ALi3-P velocity and acceleration projections (seed 000; docs/theory.md, "The trapezoidal rule with ALi3-P"),
         mass-orthogonal: (M + k Phi_z^T Phi_z) zd = M zd* - Phi_z^T s and the same for zdd with
         the offset dot(Phi_z) zd, k = alpha h^2/4, each iterated s <- s + k (Phi_z x + offset)
         to the exact projection onto Phi_z zd = 0 / Phi_z zdd + dot(Phi_z) zd = 0, as the
@@ -701,7 +701,7 @@ class _Trapezoidal:
 
     def penalty_advice(self, z, h: float) -> str:
         """With cut joints the multipliers contract by ~1/(1 + r) per iteration,
-        r = alpha h^2/4 |Phi_z|^2 / M (README "Choosing alpha"): say r and the alpha for r = 10."""
+        r = alpha h^2/4 |Phi_z|^2 / M (docs/multibody.md, "Choosing α"): say r and the alpha for r = 10."""
         sim = self.s.sim
         M = sim.mass_matrix(z)
         rows = sim.constraints(z, np.zeros_like(z))[1]
@@ -860,7 +860,7 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
     'reference' (solve_ivp with ``reference_method`` 'Radau' or 'BDF' at ``rtol`` ≤ 1e-8).
     ``hydraulics_values``: start values of hydraulic parameters (what fmu_values are for the
     FMU). ``mechanics``: keyword settings of the multibody Simulator, e.g. {"alpha": 1e11} for the
-    trapezoidal rule on a heavy closed loop (README "Choosing alpha"). Returns a RunResult with
+    trapezoidal rule on a heavy closed loop (docs/multibody.md, "Choosing α"). Returns a RunResult with
     the co-simulation's columns and summary keys."""
     from .api import as_commands
 

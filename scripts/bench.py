@@ -23,8 +23,8 @@ processes), each case repeated, medians with min–max:
    as such, not an error.
 
 Writes JSON (default scripts/results/bench.json, with the machine record) and a
-Markdown table (stdout and scripts/results/bench.md); README's speed table comes
-from it. The machine is shared on CI and laptops: read the medians, compare the
+Markdown table (stdout and scripts/results/bench.md); the benchmarks page of the
+documentation (docs/benchmarks.md) is generated from the JSON. The machine is shared on CI and laptops: read the medians, compare the
 ratios within one run, never across runs.
 
     python scripts/bench.py                 # everything, 5 repeats

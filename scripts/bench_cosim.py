@@ -12,7 +12,7 @@ one-boom machine with a trivial FMU (tests/models_cosim/, an air spring).
 
 Accuracy is not measured here: `cosim compare-coupling` measures every scheme
 against the monolithic Radau reference (an independent formulation of the same
-machine), README.md quotes it.
+machine); docs/cosim.md has its table.
 
 Prints Markdown tables and writes JSON (default scripts/results/bench_cosim.json).
 Medians of --repeat repetitions.

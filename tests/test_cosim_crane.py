@@ -53,9 +53,9 @@ def test_lift_command_moves_the_lift_boom_its_way_with_bounded_pressures(oil_fmu
 def test_halving_the_macro_step_converges_at_second_order(oil_fmus):
     """Default scheme, the FMU interpolating its rate inputs (the master sends each
     rate's derivative, so the friction the FMU evaluates at the rate is not half a step
-    late): halving H quarters the change of p_A (README table), and the change from 1
+    late): halving H quarters the change of p_A (docs/cosim.md table), and the change from 1
     to 0.5 ms is below the stated tolerance. From 1 ms down: at 2 ms the pressure spike
-    after the valve step is not yet resolved at that order (README table)."""
+    after the valve step is not yet resolved at that order (docs/cosim.md table)."""
     fmu = oil_fmus["oil-1.9"]
     inputs = step_input("lift.u", 10.0, 0.5)
     runs = {H: run(fmu, inputs, duration=1.5, macro_step=H) for H in (1e-3, 5e-4, 2.5e-4)}

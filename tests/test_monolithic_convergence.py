@@ -111,7 +111,7 @@ def test_cosimulation_converges_to_the_monolithic_reference(reference, build_fmu
     assert abs(order(steps, ep) - expected) < 0.3 and abs(order(steps, ea) - expected) < 0.3, (ep, ea)
     assert ep[-1] < 0.005 * 80e5, ep
     if interpolating:
-        assert ep[1] < 0.01e5, ep  # 1 ms: within 0.01 bar of the reference (README table)
+        assert ep[1] < 0.01e5, ep  # 1 ms: within 0.01 bar of the reference (docs/cosim.md table)
     assert math.isfinite(ea[-1]) and ea[-1] < 1e-4
 
 

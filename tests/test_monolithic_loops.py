@@ -24,7 +24,7 @@ from cosim.monolithic import _Trapezoidal, monolithic_system, run_monolithic
 MODEL = Path(__file__).parent / "models_cosim" / "hydraulic_four_bar.toml"
 VALVE_STEP = {"lift.u": Step(10.0, 0.5)}   # V at s: the crank turns ~0.5 rad in 2.5 s
 # The ALi3 multipliers contract by ~1/(1 + r) per Newton iteration, r = alpha h^2/4 |Phi_z|^2 / M
-# (README "Choosing alpha"); with M ~ 275 kg m^2 and |Phi_z|^2 ~ 1.5 m^2 the engine's default
+# (docs/multibody.md, "Choosing α"); with M ~ 275 kg m^2 and |Phi_z|^2 ~ 1.5 m^2 the engine's default
 # alpha = 1e7 gives r ~ 1e-2 at 1 ms (no convergence); alpha = 1e11 gives r ~ 35 at 0.5 ms
 # (about 5 iterations per step) and ~140 at 1 ms: the model file sets it in [loop_closure],
 # so every run below (no mechanics= override) uses the file's value.

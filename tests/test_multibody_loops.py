@@ -283,7 +283,7 @@ def test_spatial_rssr_with_a_distance_cut_conserves_energy(tmp_path):
 
     z_rk4, drift_rk4 = run("step_rk4", 1e-3, 1e7)
     assert drift_rk4 < 1e-7, drift_rk4                    # measured 2e-8 (rounding of alpha = 1e7)
-    # ALi3 at 1 ms needs alpha h^2/4 |Phi_z|^2 >~ 10 M here: alpha = 1e9 (README "Choosing alpha")
+    # ALi3 at 1 ms needs alpha h^2/4 |Phi_z|^2 >~ 10 M here: alpha = 1e9 (docs/multibody.md, "Choosing α")
     (z_1, drift_1), (z_05, drift_05) = run("step_trapezoidal", 1e-3, 1e9), run("step_trapezoidal", 5e-4, 1e9)
     assert drift_1 < 2e-5 and 3.5 < drift_1 / drift_05 < 4.5, (drift_1, drift_05)
     d_1, d_05 = np.max(np.abs(z_1 - z_rk4)), np.max(np.abs(z_05 - z_rk4))
