@@ -142,7 +142,7 @@ def _run_gated(model, binding, model_file, commands, duration, macro_step, schem
 
     slave = FmuSlave(fmu_path)
     if record and binding.record is not None:   # None records every output already
-        outputs = {v.name for v in slave.model_description.modelVariables if v.causality == "output"}
+        outputs = {v.name for v in slave.model_description.modelVariables if v.causality in ("output", "local")}
         binding = replace(binding, record=tuple(dict.fromkeys(
             (*binding.record, *(r for r in record if r in outputs)))))
     closers = []   # the extra FMUs of a system ([[cosim.fmus]])

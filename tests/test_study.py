@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import csv
 import textwrap
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("dask.distributed")
@@ -12,6 +14,8 @@ pytest.importorskip("dask.distributed")
 from cosim.cli import main  # noqa: E402
 from cosim.errors import CosimError  # noqa: E402
 from cosim.study import case_key, load_study, read_table, run_study  # noqa: E402
+
+MACHINE = Path(__file__).parent / "models_study" / "slider_force.toml"
 
 GRID = """
 inputs = ["lift.u=step:10@0.05"]
@@ -280,3 +284,117 @@ def test_ctrl_c_to_the_process_group_keeps_the_finished_cases_and_a_rerun_runs_t
     assert main(["study", str(study), "-o", str(out), "--workers", "2", "--no-progress"]) == 0
     rows = read_table(out)
     assert len(rows) == 10 and len({r["case"] for r in rows}) == 10
+
+
+def _dask_cli(*args, env=None, cwd=None):
+    import subprocess
+    import sys
+    return subprocess.Popen([sys.executable, "-m", "dask", *args], env=env, cwd=cwd,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def test_a_cluster_started_with_dask_scheduler_and_dask_worker_gets_the_fmu_shipped(tmp_path):
+    """A cluster as docs/study.md starts one (`dask scheduler`, `dask worker`): its worker
+    has another working folder, an empty FMU cache and its own temporary folder, as on another
+    machine. The client builds the FMU and ships it with the model file: the worker builds
+    nothing and runs every case from the shipped copies."""
+    import json
+    import os
+    import shutil
+    import time
+
+    machine = tmp_path / "client"
+    shutil.copytree(MACHINE.parent, machine)
+    study = _file(machine, f"""
+        model = "slider_force.toml"
+        inputs = ["force.u=step:1@0.1"]
+        duration = 5.0
+        [factors]
+        "force.gain" = [5.0, 10.0]
+        [[responses]]
+        signal = "slide"
+        kind = "final"
+        """)
+    sched_file = tmp_path / "scheduler.json"
+    worker_home = tmp_path / "worker"
+    (worker_home / "tmp").mkdir(parents=True)
+    env = dict(os.environ, HYDROCOSIM_FMU_CACHE=str(worker_home / "fmu-cache"), TMPDIR=str(worker_home / "tmp"))
+    scheduler = _dask_cli("scheduler", "--scheduler-file", str(sched_file), "--port", "0",
+                          "--dashboard-address", ":0", cwd=str(tmp_path))
+    worker = None
+    try:
+        deadline = time.monotonic() + 60
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        address = json.loads(sched_file.read_text())["address"]
+        worker = _dask_cli("worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard",
+                           "--local-directory", str(worker_home), env=env, cwd=str(worker_home))
+        run = run_study(study, tmp_path / "out", scheduler=address, progress=False, plots=False)
+    finally:
+        for p in (worker, scheduler):
+            if p is not None:
+                p.terminate()
+                p.wait(timeout=30)
+    assert run.counts["done"] == 2
+    for r in read_table(tmp_path / "out"):   # settled at gain·u/k
+        assert r["final_slide"] == pytest.approx(r["force.gain"] / 100.0, rel=1e-3)
+    shipped = list((worker_home / "tmp").glob("hydrocosim-shipped-*/*"))
+    assert sorted(p.suffix for p in shipped) == [".fmu", ".toml"]
+    assert not list(worker_home.glob("fmu-cache/*.fmu"))   # built by the client, not the worker
+
+
+def test_retry_failed_runs_the_failed_cases_again_and_their_new_rows_count(tmp_path):
+    study = _file(tmp_path, """
+        duration = 0.1
+        [factors]
+        preset = ["oil-1.9", "no-such-oil"]
+        [[responses]]
+        signal = "lift.pA"
+        kind = "max"
+        """)
+    out = tmp_path / "out"
+    run_study(study, out, workers=1, progress=False, plots=False)
+    assert run_study(study, out, workers=1, progress=False, plots=False).finished == 0   # failed counts as finished
+    again = run_study(study, out, workers=1, progress=False, plots=False, retry_failed=True)
+    assert (again.skipped, again.finished) == (1, 1)
+    rows = read_table(out)
+    assert len(rows) == 2 and len(list(csv.DictReader(open(out / "cases.csv")))) == 3
+    assert {r["preset"]: r["status"] for r in rows} == {"oil-1.9": "done", "no-such-oil": "failed"}
+
+
+def test_case_folders_and_the_energy_drawn_from_the_pump(tmp_path):
+    """case_folders keeps each case's run; the energy response is (pump.p - tank.p)·∫ pump.Q dt
+    (pump.Q recorded for it although the crane's binding does not record it), checked here
+    against that integral of the case's own results.csv by the trapezoidal rule."""
+    import json
+
+    from fmpy import read_model_description
+
+    from cosim.api import resolve_fmu, load_machine
+    from cosim.results import read_results
+
+    study = _file(tmp_path, """
+        inputs = ["lift.u=step:10@0.1"]
+        duration = 0.6
+        case_folders = true
+        [factors]
+        "pump.p" = [7e6, 8e6]
+        [[responses]]
+        name = "pump_energy"
+        signal = "pump.Q"
+        kind = "energy"
+        pressure = "pump.p"
+        return_pressure = "tank.p"
+        """)
+    out = tmp_path / "out"
+    run_study(study, out, workers=2, progress=False, plots=False)
+    md = read_model_description(str(resolve_fmu(load_machine(None)[1])))
+    tank = next(float(v.start) for v in md.modelVariables if v.name == "tank.p")
+    for r in read_table(out):
+        case = out / "cases" / r["case"]
+        assert json.loads((case / "case.json").read_text())["pump_energy"] == r["pump_energy"]
+        assert json.loads((case / "summary.json").read_text())["stopped"] is None
+        res = read_results(case / "results.csv")
+        t, q = res["time"], res["pump.Q"]
+        expected = (r["pump.p"] - tank) * float(np.sum(0.5 * (q[1:] + q[:-1]) * np.diff(t)))
+        assert expected > 0 and r["pump_energy"] == pytest.approx(expected, rel=1e-9)   # results.csv: rounded digits
