@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from fmu_build.clitools import add_version_and_debug, debug_enabled, run_main
+from fmu_build.clitools import add_version_and_debug, debug_enabled, given_options, run_main
 from fmu_build.errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_RUN_FAILED
 
 from .cli_args import parse_floats, parse_inputs, parse_set, report_run, resolve_oils
@@ -117,19 +117,6 @@ def build_parser() -> argparse.ArgumentParser:
         if p.get_default("func") is None:   # a command registered without its runner is a bug, not a fallback
             raise RuntimeError(f"cosim {p.prog.split()[-1]}: registered without set_defaults(func=...)")
     return parser
-
-
-def given_options(parser: argparse.ArgumentParser, argv: list[str]) -> set[str]:
-    """The dests of the options argv gives explicitly (a default value given is given too)."""
-    saved = [(a, a.default) for a in parser._actions]
-    try:
-        for a, _ in saved:
-            a.default = argparse.SUPPRESS
-        ns, _ = parser.parse_known_args(argv)
-    finally:
-        for a, default in saved:
-            a.default = default
-    return set(vars(ns)) - set(parser._defaults)
 
 
 def _option_name(parser: argparse.ArgumentParser, dest: str) -> str:

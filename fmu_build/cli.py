@@ -9,7 +9,8 @@ TYPE_CHECKING = False   # typing itself costs a start-up import; checkers read t
 if TYPE_CHECKING:
     from .table import ModelTable
 
-from .clitools import add_version_and_debug, debug_enabled, quiet_on_closed_pipe, resolve_preset, run_main  # noqa: F401
+from .clitools import (add_version_and_debug, debug_enabled, given_options, quiet_on_closed_pipe,  # noqa: F401
+                       resolve_preset, run_main)
 
 # The builder (.build, .table) is imported by the commands that use it.
 
@@ -189,19 +190,6 @@ _MODE_TAKES = {"validate": "--validate takes only FMU files", "list": "--list ta
                "reference": "--reference takes only -o FILE",
                "mechanics": "--mechanics takes only -o, --set and --name",
                "build": "building a MODEL takes -o, --set, --oil or --preset, and --name"}
-
-
-def given_options(parser: argparse.ArgumentParser, argv: list[str]) -> set[str]:
-    """The dests of the options argv gives explicitly."""
-    saved = [(a, a.default) for a in parser._actions]
-    try:
-        for a, _ in saved:
-            a.default = argparse.SUPPRESS
-        ns, _ = parser.parse_known_args(argv)
-    finally:
-        for a, default in saved:
-            a.default = default
-    return set(vars(ns)) - {"debug", "help", "version"}
 
 
 def check_mode(parser: argparse.ArgumentParser, argv: list[str]) -> str:

@@ -38,6 +38,22 @@ def debug_enabled(args=None) -> bool:
     return bool(getattr(args, "debug", False)) or env not in ("", "0", "false", "no")
 
 
+def given_options(parser, argv: list[str]) -> set[str]:
+    """The dests of the options argv gives explicitly, a default value too (what a mode
+    check needs: ``--method rk4`` without the monolithic coupling is refused all the same).
+    Parses argv once more with every default suppressed; set_defaults values are no options."""
+    import argparse
+    saved = [(a, a.default) for a in parser._actions]
+    try:
+        for a, _ in saved:
+            a.default = argparse.SUPPRESS
+        ns, _ = parser.parse_known_args(argv)
+    finally:
+        for a, default in saved:
+            a.default = default
+    return set(vars(ns)) - set(parser._defaults) - {"debug", "help", "version"}
+
+
 class Session:
     """What run_main needs to know from the command it runs: ``debug`` (set once the
     options are parsed)."""
@@ -129,5 +145,5 @@ def resolve_preset(text: str, presets, model: str = "", option: str = "--oil") -
     raise TableError(message)
 
 
-__all__ = ["run_main", "quiet_on_closed_pipe", "resolve_preset", "package_version", "add_version_and_debug",
+__all__ = ["run_main", "given_options", "quiet_on_closed_pipe", "resolve_preset", "package_version", "add_version_and_debug",
            "debug_enabled", "DEBUG_ENV"]
