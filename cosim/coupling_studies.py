@@ -55,13 +55,6 @@ SMALL_VOLUMES = (1e-5, 1e-6, 1e-7, 1e-8)
 VOLUME_METHODS = {0: "lumped", 1: "singular perturbation"}
 
 
-def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
 # --------------------------------------------------------------------------- compare-coupling
 def _errors_against(result, reference, pressures, angles, ref_step):
     """(max pressure error Pa, max angle error rad) at the run's rows, the reference
@@ -247,32 +240,83 @@ def _write_csv(path: Path, rows: list[dict], keys: list[str]) -> None:
             w.writerow([r.get(k) for k in keys])
 
 
-def _plot_compare(rows, path: Path) -> Path:
-    plt = _pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
+# one (marker, line style) per scheme or integrator, so overlapping curves stay visible;
+# markers hollow and shrinking along the list, so equal points show as concentric marks
+COMPARE_MARKS = (("o", "-"), ("s", "--"), ("D", "-."), ("^", ":"), ("v", "-"), ("P", "--"), ("X", "-."),
+                 ("<", ":"), (">", "-"))
+
+
+def compare_figure(rows):
+    """The figure of error_vs_step.png (not saved): max pressure and angle error against the
+    reference vs the step, one curve per scheme/integrator over its stable steps; an unstable
+    (diverged) case is a mark in the band at the top, never an error value."""
+    from matplotlib.transforms import blended_transform_factory
+
+    from .plots import _figure
+
+    fig = _figure((12, 6.2))
+    axes = fig.subplots(1, 2)
     groups: dict = {}
     for r in rows:
         groups.setdefault((r["kind"], r["scheme"]), []).append(r)
-    for (kind, sc), rs in groups.items():
+    panels = ((axes[0], "max_pressure_error_Pa", 1e-5), (axes[1], "max_angle_error_rad", 180 / math.pi))
+    any_bad = False
+    for g, ((kind, sc), rs) in enumerate(groups.items()):
         rs = sorted(rs, key=lambda r: r["step_s"])
-        style = "-o" if kind == "monolithic" else "--s"
-        for ax, col, scale in ((axes[0], "max_pressure_error_Pa", 1e-5), (axes[1], "max_angle_error_rad", 180 / math.pi)):
-            pts = [(1e3 * r["step_s"], r[col] * scale) for r in rs if r["stable"] and r[col] > 0]
+        marker, ls = COMPARE_MARKS[g % len(COMPARE_MARKS)]
+        color = f"C{g % 10}"
+        size = max(4.0, 10.0 - 0.9 * g)
+        label = f"{kind} {sc}"
+        for ax, col, scale in panels:
+            pts = [(1e3 * r["step_s"], r[col] * scale) for r in rs
+                   if r["stable"] and math.isfinite(r[col]) and r[col] > 0]
             if pts:
-                ax.loglog(*zip(*pts), style, label=f"{kind} {sc}", markersize=4)
+                ax.plot(*zip(*pts), ls=ls, marker=marker, color=color, ms=size, mfc="none", mew=1.4, lw=1.3,
+                        label=label)
             bad = [1e3 * r["step_s"] for r in rs if not r["stable"]]
-            if bad and pts:
-                ax.plot(bad, [max(p[1] for p in pts)] * len(bad), "x", color="red")
-    axes[0].set_ylabel("max pressure error [bar]")
-    axes[1].set_ylabel("max boom-angle error [deg]")
-    for ax in axes:
-        ax.set_xlabel("macro / integrator step [ms]")
+            if bad:
+                any_bad = True
+                top = blended_transform_factory(ax.transData, ax.transAxes)
+                ax.plot(bad, [0.955] * len(bad), ls="none", marker=marker, color=color, ms=size, mfc="none",
+                        mew=1.4, transform=top, clip_on=False, label=f"{label}: diverged" if ax is axes[0] else None)
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    for ax, col, _ in panels:
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        if any_bad:   # room above the curves for the band of diverged cases
+            lo, hi = ax.get_ylim()
+            ax.set_ylim(lo, hi * (hi / lo) ** 0.15)
+            from matplotlib.patches import Rectangle
+            ax.add_patch(Rectangle((0, 0.91), 1, 0.09, transform=ax.transAxes, color="#fde0dc", lw=0, zorder=0))
+            ax.text(0.01, 0.955, "diverged (no error value):", transform=ax.transAxes, fontsize=8,
+                    color="#b2182b", va="center", ha="left")
+        ax.set_xlabel("macro / integrator step [ms] (log scale)")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=7)
-    fig.suptitle("co-simulation vs monolithic: error against the reference (x: unstable)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    axes[0].set_ylabel("max pressure error [bar]")
+    axes[1].set_ylabel("max joint-angle error [deg]")
+    axes[0].set_title("pressures", fontsize=10)
+    axes[1].set_title("joint angles", fontsize=10)
+    handles, labels = axes[0].get_legend_handles_labels()
+    keep = [(h, l) for h, l in zip(handles, labels) if not l.endswith(": diverged")]
+    if keep:
+        fig.legend(*zip(*keep), loc="lower center", ncol=min(4, len(keep)), fontsize=8, frameon=False)
+    fig.suptitle("compare-coupling: max error against the monolithic reference (solve_ivp Radau) vs step; "
+                 "co-simulation schemes and monolithic integrators", fontsize=10)
+    rows_legend = math.ceil(len(keep) / 4) if keep else 0
+    fig.tight_layout(rect=(0, 0.035 * rows_legend + 0.01, 1, 1))
+    fig.set_layout_engine(None)
+    fig.layout_done = True
+    return fig
+
+
+def _plot_compare(rows, path: Path) -> Path:
+    from .plots import _save
+
+    _save(compare_figure(rows), path)
     return path
 
 
@@ -646,36 +690,88 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
     return result
 
 
-def _plot_small_volume(raw, path: Path) -> Path:
-    plt = _pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
-    for m, style in ((0, "-o"), (1, "-s")):
+def small_volume_figure(raw):
+    """The figure of small_volume.png (not saved): the largest stable and the largest accurate
+    RK4 step vs supply.V per method (one curve where the two coincide; ≥ marks a step still
+    stable at the largest step tried), and the reference supply pressure of each case, cases
+    whose traces coincide within a pixel drawn once with one legend entry naming them all.
+    Legends below the panels, off the data."""
+    from .plots import _figure
+
+    fig = _figure((12, 6.4))
+    axes = fig.subplots(1, 2)
+    ax = axes[0]
+    for m, (color, marker) in zip(sorted(VOLUME_METHODS), (("C0", "o"), ("C3", "s"))):
         rs = sorted([r for r in raw if r["method"] == m], key=lambda r: r["volume_m3"])
-        if rs:
-            capped = any(r["stable_step_capped"] for r in rs)
-            axes[0].loglog([r["volume_m3"] for r in rs], [r["largest_stable_step_s"] for r in rs],
-                           "-^" if capped else style,
-                           label=f"{VOLUME_METHODS[m]}: largest stable step"
-                           + (" (≥: still stable at the largest step tried)" if capped else ""))
-            axes[0].loglog([r["volume_m3"] for r in rs], [r["largest_accurate_step_s"] for r in rs], style,
-                           alpha=0.4, label=f"{VOLUME_METHODS[m]}: largest step with error < 1 %")
-    axes[0].set_xlabel("supply.V [m³]")
-    axes[0].set_ylabel("RK4 step [s]")
-    axes[0].grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=7, loc="center right")
-    for r in raw:
-        if r.get("trace_supply") is not None:
-            axes[1].plot(r["trace_time"], np.asarray(r["trace_supply"]) / 1e5,
-                         label=f"V={r['volume_m3']:g} {r['method_name']}", lw=1)
-    axes[1].set_xlabel("time [s]")
-    axes[1].set_ylabel("supply.p reference [bar abs]")
-    axes[1].grid(True, alpha=0.3)
-    axes[1].legend(fontsize=6)
-    fig.suptitle("small volume: lumped ODE vs singular perturbation (RK4, hydraulics with prescribed motion)",
+        if not rs:
+            continue
+        v = np.array([r["volume_m3"] for r in rs])
+        stable = np.array([r["largest_stable_step_s"] for r in rs], dtype=float)
+        accurate = np.array([r["largest_accurate_step_s"] for r in rs], dtype=float)
+        name = VOLUME_METHODS[m]
+        same = np.allclose(stable, accurate, rtol=1e-9, equal_nan=True)
+        ax.plot(v, stable, "-", marker=marker, color=color, ms=7, lw=1.6,
+                label=f"{name}: largest stable step" + (" = largest step with error < 1 %" if same else ""))
+        if not same:
+            ax.plot(v, accurate, "--", marker=marker, color=color, ms=7, mfc="white", lw=1.2,
+                    label=f"{name}: largest step with error < 1 %")
+        capped = [r["stable_step_capped"] or r["accurate_step_capped"] for r in rs]
+        if any(capped):
+            sel = np.array(capped)
+            ax.plot(v[sel], stable[sel] * 1.25, ls="none", marker="^", color=color, ms=8,
+                    label=f"{name}: ≥ (still stable at the largest step tried)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("supply.V [m³]")
+    ax.set_ylabel("fixed RK4 step [s]")
+    ax.set_title("largest RK4 step per supply-node volume", fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=1, frameon=False)
+
+    ax = axes[1]
+    traces = [(r, np.asarray(r["trace_time"], dtype=float), np.asarray(r["trace_supply"], dtype=float) / 1e5)
+              for r in raw if r.get("trace_supply") is not None and len(r["trace_supply"])]
+    if traces:
+        allv = np.concatenate([y for _, _, y in traces])
+        tol = 0.0025 * max(float(np.nanmax(allv) - np.nanmin(allv)), 1e-12)   # about a pixel of the panel
+        groups: list[list] = []
+        for tr in traces:
+            for g in groups:
+                _, t0, y0 = g[0]
+                if t0.shape == tr[1].shape and np.allclose(t0, tr[1]) and np.nanmax(np.abs(y0 - tr[2])) <= tol:
+                    g.append(tr)
+                    break
+            else:
+                groups.append([tr])
+        for k, g in enumerate(groups):
+            r, t, y = g[0]
+            names = ", ".join(f"V={q['volume_m3']:g} {q['method_name']}" for q, _, _ in g)
+            if len(g) > 1:
+                names = f"{len(g)} cases coincide: {names}"
+            ax.plot(t, y, lw=1.4, color=f"C{k}", ls=("-", "--", "-.", ":")[k % 4], label=names)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("supply.p, reference solution [bar abs]")
+    ax.set_title("reference supply pressure (solve_ivp Radau) of each case", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    if traces:
+        import textwrap
+        h, l = ax.get_legend_handles_labels()
+        ax.legend(h, [textwrap.fill(x, 70) for x in l], fontsize=8, loc="upper center",
+                  bbox_to_anchor=(0.5, -0.13), ncol=1, frameon=False)
+    system = {r.get("system") for r in raw}
+    what = ("the monolithic crane" if system == {"monolithic"} else "the hydraulics with the crane's motion prescribed")
+    fig.suptitle(f"small-volume study: supply node lumped ODE vs singular perturbation, fixed-step RK4 on {what}",
                  fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig.set_layout_engine(None)
+    fig.layout_done = True
+    return fig
+
+
+def _plot_small_volume(raw, path: Path) -> Path:
+    from .plots import _save
+
+    _save(small_volume_figure(raw), path)
     return path
 
 

@@ -396,3 +396,94 @@ def test_frequency_response_uses_a_log_axis_and_marks_every_point_sorted(tmp_pat
         assert ln.get_marker() not in ("", "None") and len(x) == 9 and np.all(np.diff(x) > 0)
     plots.plot_frequency_response(rows, "lift.pA", tmp_path / "f.png")    # the old call still works
     _read_png(tmp_path / "f.png")
+
+
+# --------------------------------------------------------------------------- the coupling studies' plots
+def _compare_rows():
+    rows = []
+    groups = [("cosim", "jacobi/hold", 1.0), ("cosim", "gauss-seidel/extrapolate", 2.0),
+              ("cosim", "gauss-seidel/extrapolate+1", 2.0), ("monolithic", "rk4", 4.0),
+              ("monolithic", "trapezoidal", 2.0)]
+    for kind, scheme, order in groups:
+        for h in (1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3):
+            stable = not (scheme == "jacobi/hold" and h == 5e-3)
+            err = 1e2 * (h / 1e-3) ** order
+            rows.append(dict(kind=kind, scheme=scheme, step_s=h, stable=stable, stopped=None if stable else "diverged",
+                             max_pressure_error_Pa=err if stable else 1650e5, max_angle_error_rad=err * 1e-9))
+    # gauss-seidel/extrapolate+1 and trapezoidal: the same errors (curves on top of each other)
+    return rows
+
+
+def test_error_vs_step_keeps_every_curve_visible_and_shows_a_diverged_case_as_such(tmp_path):
+    from cosim.coupling_studies import _plot_compare, compare_figure
+
+    rows = _compare_rows()
+    fig = compare_figure(rows)
+    pressure, angle = fig.axes
+    assert pressure.get_xscale() == angle.get_xscale() == "log"
+    assert all(_units_in(ax.get_xlabel().replace(" (log scale)", "")) and _units_in(ax.get_ylabel())
+               for ax in (pressure, angle))
+    assert "reference" in fig._suptitle.get_text()
+    curves = [ln for ln in pressure.get_lines() if not ln.get_label().endswith("diverged") and len(ln.get_xdata()) > 1]
+    assert len(curves) == 5
+    styles = {(ln.get_marker(), ln.get_linestyle()) for ln in curves}
+    assert len(styles) == 5 and len({ln.get_marker() for ln in curves}) == 5   # no two curves look alike
+    # the curves that coincide are both drawn, hollow markers of different sizes
+    same = [ln for ln in curves if ln.get_label() in ("cosim gauss-seidel/extrapolate+1", "monolithic trapezoidal")]
+    assert len(same) == 2 and same[0].get_markersize() != same[1].get_markersize()
+    assert all(ln.get_markerfacecolor() == "none" for ln in curves)
+    # the diverged case: not an error value (no 1650 bar), a mark in the band labelled "diverged"
+    assert pressure.get_ylim()[1] < 1650
+    assert all(1650 not in np.asarray(ln.get_ydata()) for ln in curves)
+    (mark,) = [ln for ln in pressure.get_lines() if ln.get_label().endswith("diverged")]
+    assert list(mark.get_xdata()) == [5.0] and mark.get_marker() == curves[0].get_marker()
+    assert any("diverged" in t.get_text() for t in pressure.texts)
+    # the legend is the figure's, below the panels: off the data
+    assert not pressure.get_legend() and fig.legends
+    fig.canvas.draw()
+    box = fig.legends[0].get_window_extent()
+    assert all(not box.overlaps(ax.get_window_extent()) for ax in fig.axes)
+    assert _plot_compare(rows, tmp_path / "e.png") == tmp_path / "e.png"
+    _read_png(tmp_path / "e.png")
+
+
+def _small_volume_raw():
+    t = np.linspace(0, 0.1, 101)
+    base = 80e5 - 4e4 * np.clip(t - 0.01, 0, None) / 0.09
+    raw = []
+    for v in (1e-5, 1e-6, 1e-7):
+        for m in (0, 1):
+            lumped = m == 0
+            raw.append(dict(volume_m3=v, method=m, method_name=["lumped", "singular perturbation"][m],
+                            largest_stable_step_s=10 * v if lumped else 5e-3,
+                            largest_accurate_step_s=5 * v if lumped else 5e-3,
+                            stable_step_capped=not lumped, accurate_step_capped=not lumped, system="hydraulics",
+                            trace_time=t, trace_supply=base + (3e3 if v == 1e-5 and lumped else 0.0)))
+    return raw
+
+
+def test_small_volume_draws_no_duplicate_curves_and_keeps_the_legends_off_the_data(tmp_path):
+    from cosim.coupling_studies import _plot_small_volume, small_volume_figure
+
+    raw = _small_volume_raw()
+    fig = small_volume_figure(raw)
+    steps, traces = fig.axes
+    for ax in (steps, traces):
+        assert _units_in(ax.get_xlabel()) and _units_in(ax.get_ylabel()) and ax.get_title()
+        labels = [ln.get_label() for ln in ax.get_lines() if not ln.get_label().startswith("_")]
+        assert len(labels) == len(set(labels))
+        drawn = [tuple(np.round(np.asarray(ln.get_ydata(), float), 12)) for ln in ax.get_lines()]
+        assert len(drawn) == len(set(drawn))    # no curve drawn twice
+    # SP's stable and accurate steps coincide: one curve saying so; the lumped ones differ: two
+    step_labels = [ln.get_label() for ln in steps.get_lines()]
+    assert any("singular perturbation" in s and "=" in s for s in step_labels)
+    assert sum(s.startswith("lumped") and "≥" not in s for s in step_labels) == 2
+    # five coinciding reference traces drawn once, naming all five; the one that differs on its own
+    trace_labels = [ln.get_label() for ln in traces.get_lines()]
+    assert len(trace_labels) == 2 and any(s.startswith("5 cases coincide") for s in trace_labels)
+    fig.canvas.draw()
+    for ax in (steps, traces):
+        assert not ax.get_legend().get_window_extent().overlaps(ax.get_window_extent())
+    assert "small-volume" in fig._suptitle.get_text()
+    assert _plot_small_volume(raw, tmp_path / "s.png") == tmp_path / "s.png"
+    _read_png(tmp_path / "s.png")
