@@ -23,7 +23,9 @@ INPUTS_TEXT = """inputs (--input, repeatable): VALVE=step:AMP[@START[-END]], VAL
   example file is --input example:commands (lift up, then tilt)."""
 OILS_TEXT = """oils ({option}): by entrained-air percent, 1.9, 3.45 or 4.4, also spelled
   oil-1.9, oil-3.45, oil-4.4 (as fmu-build takes them), or any preset of the model's FMU."""
-EXIT_TEXT = "exit codes: 0 done, 2 bad input, 3 the run diverged (rows kept), 130 interrupted."
+EXIT_TEXT = """exit codes: 0 done, 1 a build failed (e.g. no C compiler), 2 bad input, 3 the run diverged
+  or stopped (rows kept), 130 interrupted, 141 output into a closed pipe. An option that
+  does nothing in the chosen mode is refused; --debug shows an error's traceback."""
 RUN_EPILOG = "\n".join((SCHEMES_TEXT, INPUTS_TEXT, OILS_TEXT.format(option="--oil"), EXIT_TEXT))
 SWEEP_EPILOG = "\n".join((SCHEMES_TEXT, OILS_TEXT.format(option="--oils"), EXIT_TEXT))
 EPILOG = "\n".join((SCHEMES_TEXT, EXIT_TEXT, "`cosim COMMAND --help` lists each command's options."))
@@ -105,18 +107,28 @@ def build_parser() -> argparse.ArgumentParser:
         s.set_defaults(func=_sweep)
     add_commands(sub)
     for name in ("compare-coupling", "small-volume"):
-        sub.choices[name].set_defaults(func=_coupling_study)
+        _runs(sub.choices[name], _coupling_study)
     from .ssp import add_command as add_export_ssp  # issue 10 (SSP export; argparse only)
     add_export_ssp(sub)
-    sub.choices["export-ssp"].set_defaults(func=_export_ssp)
+    _runs(sub.choices["export-ssp"], _export_ssp)
     from .study import add_command as add_study  # issue 11 (parameter studies on Dask)
     add_study(sub)
-    sub.choices["study"].set_defaults(func=_study)
+    _runs(sub.choices["study"], _study)
     for p in sub.choices.values():
         add_version_and_debug(p, "")   # --debug after the command too
-        if p.get_default("func") is None:   # a command registered without its runner is a bug, not a fallback
-            raise RuntimeError(f"cosim {p.prog.split()[-1]}: registered without set_defaults(func=...)")
+        _runs(p, _no_runner)   # registered without its own runner: it says so, it runs no other command
     return parser
+
+
+def _runs(parser: argparse.ArgumentParser, func) -> None:
+    """Give a sub-command its runner unless its module gave it one already."""
+    if parser.get_default("func") is None:
+        parser.set_defaults(func=func)
+
+
+def _no_runner(args, parser, argv) -> int:
+    from fmu_build.errors import HydrocosimError
+    raise HydrocosimError(f"cosim {args.command}: registered without a runner (set_defaults(func=...)): a bug")
 
 
 def _option_name(parser: argparse.ArgumentParser, dest: str) -> str:

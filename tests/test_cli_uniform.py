@@ -235,6 +235,20 @@ def test_every_command_runs_its_own_function():
     assert len({funcs[n] for n in ("run", "sweep-air", "export-ssp", "study", "compare-coupling")}) == 5
 
 
+def test_a_command_added_without_a_runner_runs_no_other_command(monkeypatch, capsys):
+    import cosim.study
+    register = cosim.study.add_command
+
+    def add_two(sub):
+        register(sub)
+        sub.add_parser("brand-new", help="a command someone added")
+
+    monkeypatch.setattr(cosim.study, "add_command", add_two)
+    assert cosim_main(["brand-new"]) == 1
+    err = capsys.readouterr().err
+    assert one_message(err) and "brand-new" in err and "runner" in err
+
+
 def test_an_unknown_command_is_refused_not_run(capsys):
     with pytest.raises(SystemExit) as refused:
         cosim_main(["frobnicate"])
