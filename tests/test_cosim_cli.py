@@ -1,5 +1,4 @@
-"""The `cosim` command and the sweep studies, from real short runs."""
-import math
+"""The `cosim` command, from real short runs (the sweep presets: tests/test_presets.py)."""
 
 import numpy as np
 import pytest
@@ -13,27 +12,6 @@ PRESETS = ("oil-1.9", "oil-3.45", "oil-4.4")
 @pytest.fixture(scope="module")
 def oil_fmus(build_fmu_factory):
     return {p: build_fmu_factory("jib-hydraulics", preset=p) for p in PRESETS}
-
-
-def test_sweep_air_table_from_real_runs(oil_fmus, tmp_path):
-    res = cosim.sweep_air(fmus=oil_fmus, duration=2.5, jobs=2, output_dir=tmp_path, progress=False)
-    assert [r["preset"] for r in res.rows] == list(PRESETS) and not res.interrupted
-    for r in res.rows:
-        assert r["d1"] > 0 and r["d2"] > 0 and r["ratio"] == pytest.approx(r["d1"] / r["d2"])
-        assert 40e5 < r["settled"] < 90e5
-        assert (tmp_path / r["preset"] / "results.csv").is_file()   # each case kept its own results
-    assert "| oil-1.9 |" in res.table and "D1/D2" in res.table
-    assert (tmp_path / "step_traces.png").is_file() and (tmp_path / "table.md").read_text().startswith("Step input")
-
-
-def test_frequency_response_table_from_real_runs(oil_fmus, tmp_path):
-    res = cosim.frequency_response(fmus={p: oil_fmus[p] for p in PRESETS[:2]}, frequencies=[1.0, 5.0],
-                                   duration=2.0, jobs=2, output_dir=tmp_path, progress=False)
-    assert len(res.rows) == 4
-    assert all(math.isfinite(r["amplitude"]) and r["amplitude"] > 0 for r in res.rows)
-    assert "| 5 |" in res.table
-    for name in ("frequency_response.png", "spectrum.png", "table.json"):
-        assert (tmp_path / name).is_file()
 
 
 def test_cosim_run_builds_its_fmu_when_missing(tmp_path, monkeypatch, capsys):
@@ -84,36 +62,6 @@ def test_cli_csv_input_drives_the_run(oil_fmus, tmp_path, capsys):
     got = cosim.results.read_results(tmp_path / "o" / "results.csv")
     assert got["lift_joint"][-1] < got["lift_joint"][0] and got["tilt_joint"][-1] > got["tilt_joint"][0]
     assert np.interp(0.15, got["time"], got["lift.u"]) == pytest.approx(-5.0)
-
-
-def test_a_failing_case_does_not_lose_the_others(oil_fmus, tmp_path):
-    """A case whose FMU is not a file (stands for any per-case failure) is reported in its
-    row; the other cases' results and the table are still produced."""
-    fmus = {"oil-1.9": oil_fmus["oil-1.9"], "oil-4.4": tmp_path / "missing.fmu"}
-    res = cosim.sweep_air(fmus=fmus, duration=2.0, jobs=1, output_dir=tmp_path / "s", progress=False)
-    good, bad = res.rows
-    assert good["stopped"] is None and good["d1"] > 0
-    assert "no such file" in bad["stopped"] and math.isnan(bad["d1"])
-    assert "| oil-1.9 |" in res.table and (tmp_path / "s" / "oil-1.9" / "results.csv").is_file()
-
-
-def test_an_interrupted_sweep_keeps_the_finished_cases(oil_fmus, tmp_path, monkeypatch):
-    import cosim.studies as studies
-
-    real = studies._run_case
-    calls = []
-
-    def interrupt_second(case):
-        calls.append(case["preset"])
-        if len(calls) == 2:
-            raise KeyboardInterrupt
-        return real(case)
-
-    monkeypatch.setattr(studies, "_run_case", interrupt_second)
-    res = cosim.sweep_air(fmus=oil_fmus, duration=2.0, jobs=1, output_dir=tmp_path, progress=False)
-    assert res.interrupted and [r["preset"] for r in res.rows] == ["oil-1.9"]
-    assert "interrupted: 1 of 3 cases finished" in (tmp_path / "table.md").read_text()
-    assert (tmp_path / "oil-1.9" / "case.json").is_file()
 
 
 def test_progress_bar_reaches_the_end():
