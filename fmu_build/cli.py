@@ -204,8 +204,9 @@ def check_mode(parser: argparse.ArgumentParser, argv: list[str]) -> str:
     names = {a.dest: (a.option_strings[-1] if a.option_strings else a.dest.upper()) for a in parser._actions}
     extra = sorted(given - MODE_OPTIONS[mode])
     if extra:
-        raise TableError(f"{', '.join(names.get(d, d) for d in extra)}: does nothing with "
-                         f"{_MODE_FLAGS.get(mode, 'a MODEL to build')} ({_MODE_TAKES[mode]}); drop it")
+        verb, it = ("does", "it") if len(extra) == 1 else ("do", "them")
+        raise TableError(f"{', '.join(names.get(d, d) for d in extra)} {verb} nothing with "
+                         f"{_MODE_FLAGS.get(mode, 'a MODEL to build')} ({_MODE_TAKES[mode]}); drop {it}")
     return mode
 
 
