@@ -62,7 +62,8 @@ def _common(p: argparse.ArgumentParser, default_output: str) -> None:
 
 
 def _sub(sub, name: str, helptext: str, epilog: str | None = None, **kw) -> argparse.ArgumentParser:
-    return sub.add_parser(name, help=helptext, description=helptext[:1].upper() + helptext[1:] + ".",
+    description = (helptext[:1].upper() + helptext[1:] + ".").replace("%%", "%")
+    return sub.add_parser(name, help=helptext, description=description,
                           epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter, **kw)
 
 
@@ -77,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     run = _sub(sub, "run", "one co-simulation run (default: jib crane, step input, 1.9 %% air, 10 s)", RUN_EPILOG)
     _common(run, "results/run")
     run.add_argument("--fmu", help="FMU file to use (default: build the model's FMU into the cache)")
-    run.add_argument("--oil", "--preset", dest="preset",
+    run.add_argument("--oil", "--preset", dest="preset", metavar="OIL",
                      help="oil of the FMU built from the model: 1.9, 3.45 or 4.4 (or oil-4.4, …; see below)")
     run.add_argument("--input", action="append", default=[],
                      help="valve command or CSV file, e.g. --input example:commands (see below)")
@@ -95,7 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
                            ("freq-response", "sine inputs per oil: pressure amplitude at the input frequency (Figs. 5, 7)")):
         s = _sub(sub, name, helptext, SWEEP_EPILOG)
         _common(s, f"results/{name}")
-        s.add_argument("--oils", "--presets", dest="presets",
+        s.add_argument("--oils", "--presets", dest="presets", metavar="OILS",
                        help="comma-separated oils, e.g. 1.9,4.4 or oil-1.9,oil-4.4 (default: the model's)")
         s.add_argument("--amplitude", type=float, help="valve command amplitude in V (default from the model, 10)")
         s.add_argument("-j", "--jobs", type=int, help="parallel processes (default: all cores)")
@@ -152,8 +153,9 @@ def check_run_options(parser: argparse.ArgumentParser, argv: list[str], args) ->
     for dest in sorted(given):
         modes = RUN_OPTION_MODES.get(dest)
         if modes is not None and mode not in modes:
-            hint = RUN_OPTION_HINTS.get((dest, mode)) or RUN_OPTION_HINTS.get(dest, f"it applies to {' or '.join(MODES[m] for m in sorted(modes))} "
-                                        "only; drop it")
+            applies = " or ".join(MODES[m] for m in sorted(modes))
+            hint = (RUN_OPTION_HINTS.get((dest, mode)) or RUN_OPTION_HINTS.get(dest)
+                    or f"it applies to {applies} only; drop it")
             raise CosimError(f"{_option_name(parser, dest)} does nothing in {MODES[mode]}: {hint}")
     if mode == "cosim" and args.fmu and args.preset:
         raise CosimError("--oil/--preset chooses the oil of the FMU built from the model; --fmu runs the given "

@@ -145,5 +145,5 @@ def resolve_preset(text: str, presets, model: str = "", option: str = "--oil") -
     raise TableError(message)
 
 
-__all__ = ["run_main", "given_options", "quiet_on_closed_pipe", "resolve_preset", "package_version", "add_version_and_debug",
-           "debug_enabled", "DEBUG_ENV"]
+__all__ = ["run_main", "given_options", "quiet_on_closed_pipe", "resolve_preset", "package_version",
+           "add_version_and_debug", "debug_enabled", "DEBUG_ENV"]
