@@ -1,13 +1,17 @@
-"""The studies of seed 001 §IV, each case a full co-simulation run in its own process.
+"""The studies of seed 001 §IV, presets over the study engine (cosim.study, on Dask).
 
 * ``sweep_air``: the oils (FMU presets) under the step input; D1, D2, D1/D2 of the
   observed pressure (Table IV) and the traces in one plot (Fig. 6).
 * ``frequency_response``: sine inputs over a range of frequencies for each oil;
-  the amplitude of the observed pressure at the input frequency (Figs. 5, 7).
+  the amplitude of the observed pressure at the input frequency (Figs. 5, 7), with the
+  grid refined near each oil's resonance peak.
 
-Cases run in parallel processes (``jobs``, default all cores). Each finished case
-writes its own results.csv and case.json at once, so an interrupted sweep keeps
-them; the table of the finished cases is printed and written either way.
+Each is a study built in code (factors ``preset`` and ``frequency``, responses of the
+engine's kinds) whose cases run as Dask tasks (``jobs`` local worker processes, default
+all cores). Each finished case writes its own folder (results.csv, summary.json,
+case.json) at once, so an interrupted sweep keeps them; the table of the finished cases
+is printed and written either way. compare-coupling and small-volume (coupling_studies)
+still run their cases through ``run_cases``, a process pool.
 """
 from __future__ import annotations
 
@@ -21,10 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import amplitude_at, spectrum, step_overshoots
+from .analysis import spectrum
 from .api import load_machine, resolve_fmu
 from .errors import CosimError
-from .inputs import sine_input, step_input
 from .master import DEFAULT_SCHEME, Scheme
 from .progress import Progress
 from .results import OutputFolder, deferred_interrupt, late_interrupts, read_columns
@@ -41,54 +44,6 @@ class StudyResult:
     interrupted: bool = False
     cases: list[dict] = field(default_factory=list)
     extra: dict = field(default_factory=dict)
-
-
-def _run_case(case: dict) -> dict:
-    """One case in a worker process: run, analyse, write case.json; returns the row (+ trace)."""
-    from .api import run_cosim
-
-    out = Path(case["output_dir"]) if case.get("output_dir") else None
-    if case["kind"] == "step":
-        inputs = step_input(case["valve"], case["amplitude"], case["start"], case.get("end"))
-    else:
-        inputs = sine_input(case["frequency"], case["valve"], case["amplitude"])
-    try:
-        result = run_cosim(case["model"], fmu=case["fmu"], inputs=inputs, duration=case["duration"],
-                           macro_step=case["macro_step"], scheme=case["scheme"], output_dir=out,
-                           plots=False, progress=False)
-    except CosimError as e:  # one failed case must not take the sweep's other results with it
-        nan = math.nan
-        row = {"label": case["label"], "preset": case["preset"], "stopped": str(e), "wall_time_s": nan,
-               "settled": nan, "d1": nan, "d2": nan, "ratio": nan, "t1": nan, "t2": nan, "damping_ratio": nan,
-               "frequency": case.get("frequency", nan), "amplitude": nan}
-        return {**row, "time": np.zeros(0), "response": np.zeros(0)}
-    _case_computed()   # from here on the case finishes: a Ctrl-C no longer cuts it (run_cases)
-    t_plot, y_plot = result.time, result[case["response"]]
-    t, y = t_plot, y_plot
-    if result.summary.get("rows_in_memory", 0) < result.summary.get("rows_recorded", 0) and out is not None:
-        # the in-memory copy is decimated (a long run): analyse every recorded row
-        full = read_columns(out / "results.csv", ["time", case["response"]])
-        t, y = full["time"], full[case["response"]]
-    row = {"label": case["label"], "preset": case["preset"], "stopped": result.summary.get("stopped"),
-           "wall_time_s": result.summary["wall_time_s"]}
-    if case["kind"] == "step":
-        o = step_overshoots(t, y, case["start"])
-        row.update(settled=o.settled, d1=o.d1, d2=o.d2, ratio=o.ratio, t1=o.t1, t2=o.t2,
-                   damping_ratio=o.damping_ratio)
-    else:
-        f = case["frequency"]
-        # the first half of the run is transient (the crane starts from rest)
-        skip = 0.5 * (t[-1] - t[0]) * f
-        try:
-            amp = amplitude_at(t, y, f, skip_periods=skip)
-        except ValueError:
-            amp = math.nan
-        row.update(frequency=f, amplitude=amp)
-    if out is not None:
-        (out / "case.json").write_text(json.dumps(row, indent=2, default=float) + "\n")
-    row["time"] = t_plot      # for the plots: at most MEMORY_ROWS points
-    row["response"] = y_plot
-    return row
 
 
 def write_tables(result: StudyResult, out: Path, data) -> None:
@@ -270,33 +225,99 @@ def run_cases(function, cases: list[dict], jobs: int | None, progress: bool | No
     return rows, len(rows) < len(cases)
 
 
+REFINE_ROUNDS = 6          # at most this many halvings of the peak's bracket per oil
+REFINE_TOLERANCE = 0.01    # ... until the peak's neighbours lie within this fraction of its frequency
+
+
+def _engine_rows(study, specs, jobs, progress, label, refine=None):
+    """(rows, interrupted, total): the cases on the study engine (cosim.study.execute)."""
+    from . import study as engine
+
+    if jobs is not None and jobs < 1:
+        raise CosimError(f"jobs = {jobs} must be ≥ 1")
+    rows, planned = [], [len(specs)]
+
+    def more(done_rows):
+        new = refine(done_rows) if refine is not None else []
+        planned[0] += len(new)
+        return new
+
+    _, interrupted, _ = engine.execute(specs, rows.append, workers=jobs, progress=progress, label=label,
+                                       refine=more if refine is not None else None)
+    return rows, interrupted, planned[0]
+
+
+def _preset_row(row: dict, preset: str) -> dict:
+    """A sweep's row from the engine's: ``stopped`` the reason a case did not finish cleanly."""
+    out = {"label": _label(preset), "preset": preset,
+           "stopped": row["message"] or None if row["status"] != "done" else None,
+           "wall_time_s": row["wall_time_s"]}
+    return out
+
+
+def _trace(folder, response):
+    """(time, response) of a case folder's results.csv, at most MEMORY_ROWS rows (for the plots)."""
+    from .api import MEMORY_ROWS
+    try:
+        cols = read_columns(Path(folder) / "results.csv", ["time", response])
+    except (OSError, CosimError, KeyError, ValueError):
+        return np.zeros(0), np.zeros(0)
+    t, y = cols["time"], cols[response]
+    step = max(1, -(-t.size // MEMORY_ROWS))
+    return t[::step], y[::step]
+
+
+def _preset_study(model_file, inputs, duration, macro_step, scheme, fmus, factors, responses, folder_name, out):
+    from .study import Study, _design
+    study = Study(Path(model_file), str(model_file), None, None, inputs, duration, macro_step, scheme,
+                  factors, {"sample": "grid"}, responses, case_folders=out is not None,
+                  fmus={p: str(f) for p, f in fmus.items()}, folder_name=folder_name)
+    study.cases = _design(study)
+    return study
+
+
 def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: float | None = None,
               macro_step: float | None = None, scheme=DEFAULT_SCHEME, amplitude: float | None = None,
               start: float | None = None, jobs: int | None = None, output_dir=None,
               progress: bool | None = None) -> StudyResult:
     """Seed 001 Table IV / Fig. 6: each oil preset under the binding's step input.
     Returns the rows (D1, D2 in Pa, D1/D2, settled value) and a Markdown table."""
+    from .study import case_specs
+
     model_file, binding, presets, fmus, valve, response = _resolve(model, presets, fmus)
     st = binding.studies
     duration = st.step_duration if duration is None else float(duration)
     start = st.step_start if start is None else float(start)
     if not 0 <= start < duration:
         raise CosimError(f"step start {start:g} s must lie inside the run (0 … {duration:g} s)")
+    amp = st.step_amplitude if amplitude is None else amplitude
+    end = st.step_end
+    text = f"{valve}=step:{amp!r}@{start!r}" + (f"-{end!r}" if end is not None else "")
+    scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
+    kinds = {"settled": "step_level", "d1": "d1", "d2": "d2", "ratio": "d1_d2", "t1": "t_d1", "t2": "t_d2",
+             "damping_ratio": "damping_ratio"}
+    responses = [{"name": k, "signal": response, "kind": v, "window": None, "frequency": None, "step_time": start}
+                 for k, v in kinds.items()]
     folder = OutputFolder.checked(output_dir, log=_log)   # before any case runs
     with folder if folder is not None else nullcontext():
         out = folder.path if folder is not None else None   # the working folder (OutputFolder)
         if folder is not None:
             folder.started = True
-        scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
-        cases = [dict(kind="step", model=str(model_file), fmu=str(fmus[p]), preset=p, label=_label(p), valve=valve,
-                      amplitude=st.step_amplitude if amplitude is None else amplitude, start=start, end=st.step_end,
-                      duration=duration, macro_step=macro_step or binding.macro_step, scheme=scheme,
-                      response=response, output_dir=str(out / p) if out else None) for p in presets]
-        rows, interrupted = run_cases(_run_case, cases, jobs, progress, "sweep-air ")
+        study = _preset_study(model_file, [text], duration, macro_step or binding.macro_step, scheme, fmus,
+                              {"preset": presets}, responses, lambda f: f["preset"], out)
+        specs = case_specs(study, study.cases, out)
+        raw, interrupted, total = _engine_rows(study, specs, jobs, progress, "sweep-air ")
         with deferred_interrupt(force=False):   # the cases are done: a Ctrl-C now waits for the tables
+            rows = []
+            for r in raw:
+                row = _preset_row(r, r["preset"])
+                row.update({k: r[k] for k in kinds})
+                if out is not None:
+                    row["time"], row["response"] = _trace(out / r["preset"], response)
+                rows.append(row)
             order = {p: i for i, p in enumerate(presets)}
             rows.sort(key=lambda r: order[r["preset"]])
-            lines = [f"Step input {cases[0]['amplitude']:g} V on {valve} at {start:g} s; {response} "
+            lines = [f"Step input {amp:g} V on {valve} at {start:g} s; {response} "
                      f"(D1, D2: first and second overshoot, from the first two swings about the level they imply, "
                      f"cosim.analysis.step_overshoots; damping ratio from ln(D1/D2) as for a linear response)", "",
                      "| oil | implied level [bar] | D1 [bar] | D2 [bar] | D1/D2 | damping ratio |",
@@ -304,7 +325,7 @@ def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: f
             for r in rows:
                 lines.append(f"| {r['label']} | {r['settled'] / 1e5:.3f} | {r['d1'] / 1e5:.3f} | {r['d2'] / 1e5:.3f} | "
                              f"{r['ratio']:.4f} | {r['damping_ratio']:.3f} |")
-            result = _sweep_result(lines, rows, len(cases), interrupted, out)
+            result = _sweep_result(lines, rows, total, interrupted, out)
             if out is not None:
                 if rows:
                     from .plots import plot_step_traces
@@ -315,13 +336,37 @@ def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: f
     return result
 
 
+def refine_peak(points: dict, tolerance: float = REFINE_TOLERANCE) -> list[float]:
+    """New frequencies that narrow the bracket of the largest amplitude of ``points``
+    ({frequency: amplitude}): the midpoints between the peak and its two neighbours, where
+    they lie farther apart than ``tolerance`` × the peak's frequency. None when the peak is at
+    an end of the grid (no bracket: the resonance lies outside it) or the bracket is narrow."""
+    finite = sorted((f, a) for f, a in points.items() if math.isfinite(a))
+    if len(finite) < 3:
+        return []
+    i = max(range(len(finite)), key=lambda k: finite[k][1])
+    if i in (0, len(finite) - 1):
+        return []
+    f0 = finite[i][0]
+    new = []
+    for j in (i - 1, i + 1):
+        f = finite[j][0]
+        if abs(f - f0) > tolerance * f0:
+            new.append(0.5 * (f + f0))
+    return new
+
+
 def frequency_response(model=None, *, presets=None, fmus: dict | None = None, frequencies=None,
                        duration: float | None = None, macro_step: float | None = None,
                        scheme=DEFAULT_SCHEME, amplitude: float | None = None, jobs: int | None = None,
-                       output_dir=None, progress: bool | None = None) -> StudyResult:
+                       output_dir=None, progress: bool | None = None, refine: bool = True) -> StudyResult:
     """Seed 001 Figs. 5 and 7: sine inputs at each frequency for each oil; the amplitude
     (Pa) of the observed pressure at the input frequency, from the Fourier coefficient over
-    whole periods of the second half of each run."""
+    whole periods of the second half of each run. ``refine``: after the grid, each oil's
+    peak is bracketed more closely (``refine_peak``, up to REFINE_ROUNDS rounds), so that the
+    peak's height and position do not come from the grid's spacing."""
+    from .study import case_specs
+
     model_file, binding, presets, fmus, valve, response = _resolve(model, presets, fmus)
     st = binding.studies
     frequencies = list(st.frequencies if frequencies is None else frequencies)
@@ -335,31 +380,71 @@ def frequency_response(model=None, *, presets=None, fmus: dict | None = None, fr
         if 0.5 * duration * f < 1:
             raise CosimError(f"frequency {f:g} Hz: the analysed second half of the {duration:g} s run "
                              f"holds less than one period; use a duration ≥ {2 / f:g} s")
+    amp = st.sine_amplitude if amplitude is None else amplitude
+    scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
+    responses = [{"name": "amplitude", "signal": response, "kind": "amplitude", "window": None, "frequency": None}]
     folder = OutputFolder.checked(output_dir, log=_log)   # before any case runs
     with folder if folder is not None else nullcontext():
         out = folder.path if folder is not None else None   # the working folder (OutputFolder)
         if folder is not None:
             folder.started = True
-        scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
-        amp = st.sine_amplitude if amplitude is None else amplitude
-        cases = [dict(kind="sine", model=str(model_file), fmu=str(fmus[p]), preset=p, label=_label(p), valve=valve,
-                      amplitude=amp, frequency=float(f), duration=duration, macro_step=H, scheme=scheme,
-                      response=response, output_dir=str(out / f"{p}_{f:g}Hz") if out else None)
-                 for p in presets for f in frequencies]
-        rows, interrupted = run_cases(_run_case, cases, jobs, progress, "freq-response ")
+        study = _preset_study(model_file, [f"{valve}=sine:{amp!r}:{frequencies[0]!r}"], duration, H, scheme, fmus,
+                              {"preset": presets, "frequency": [float(f) for f in frequencies]}, responses,
+                              lambda c: f"{c['preset']}_{c['frequency']:g}Hz", out)
+        specs = case_specs(study, study.cases, out)
+        rounds = {p: 0 for p in presets}
+
+        def refined(done_rows):   # more cases near each oil's peak, from every row so far
+            if not refine:
+                return []
+            new = []
+            for p in presets:
+                pts = {r["frequency"]: r["amplitude"] for r in done_rows if r["preset"] == p}
+                if rounds[p] >= REFINE_ROUNDS:
+                    continue
+                fs = [f for f in refine_peak(pts) if f not in pts]
+                if fs:
+                    rounds[p] += 1
+                    new += [{"preset": p, "frequency": f} for f in fs]
+            return case_specs(study, new, out)
+
+        raw, interrupted, total = _engine_rows(study, specs, jobs, progress, "freq-response ", refined)
         with deferred_interrupt(force=False):   # the cases are done: a Ctrl-C now waits for the tables
+            rows = []
+            for r in raw:
+                row = _preset_row(r, r["preset"])
+                row.update(frequency=r["frequency"], amplitude=r["amplitude"])
+                if out is not None:
+                    row["time"], row["response"] = _trace(out / f"{r['preset']}_{r['frequency']:g}Hz", response)
+                rows.append(row)
             order = {p: i for i, p in enumerate(presets)}
             rows.sort(key=lambda r: (order[r["preset"]], r["frequency"]))
             done = {(r["preset"], r["frequency"]): r for r in rows}
-            lines = [f"Sine input {amp:g} V on {valve}; amplitude of {response} at the input frequency [bar]", "",
+            grid = sorted({r["frequency"] for r in rows} | {float(f) for f in frequencies})
+            lines = [f"Sine input {amp:g} V on {valve}; amplitude of {response} at the input frequency [bar]"
+                     + (" (frequencies refined near each oil's peak marked *)" if refine else ""), "",
                      "| f [Hz] | " + " | ".join(presets) + " |", "|---|" + "---|" * len(presets)]
-            for f in frequencies:
+            base = {float(f) for f in frequencies}
+            for f in grid:
                 cells = []
                 for p in presets:
-                    r = done.get((p, float(f)))
+                    r = done.get((p, f))
                     cells.append(f"{r['amplitude'] / 1e5:.4f}" if r and math.isfinite(r["amplitude"]) else "–")
-                lines.append(f"| {f:g} | " + " | ".join(cells) + " |")
-            result = _sweep_result(lines, rows, len(cases), interrupted, out)
+                lines.append(f"| {f:g}{'' if f in base else '*'} | " + " | ".join(cells) + " |")
+            peaks = {}
+            for p in presets:
+                pts = [(r["frequency"], r["amplitude"]) for r in rows if r["preset"] == p and math.isfinite(r["amplitude"])]
+                if pts:
+                    f_pk, a_pk = max(pts, key=lambda x: x[1])
+                    peaks[p] = {"frequency": f_pk, "amplitude": a_pk,
+                                "at_grid_end": f_pk in (min(x[0] for x in pts), max(x[0] for x in pts))}
+            if peaks:
+                lines.append("")
+                for p, pk in peaks.items():
+                    where = " (at the end of the grid: the resonance may lie outside it)" if pk["at_grid_end"] else ""
+                    lines.append(f"peak {p}: {pk['amplitude'] / 1e5:.4f} bar at {pk['frequency']:.4g} Hz{where}")
+            result = _sweep_result(lines, rows, total, interrupted, out)
+            result.extra["peaks"] = peaks
             if out is not None:
                 if rows:
                     from .plots import plot_frequency_response, plot_spectrum

@@ -689,7 +689,18 @@ def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler
     bar.update(done, force=True)
     finished, interrupted, rows = 0, False, []
     client, cluster = _client(workers, scheduler)
-    futures = []
+    futures, submitted = [], []
+
+    def take(row):
+        nonlocal finished
+        try:
+            add_row(row)   # a Ctrl-C raised in it comes after the row is written
+        finally:
+            rows.append(row)
+            finished += 1
+            counts[row["status"]] = counts.get(row["status"], 0) + 1
+            bar.update(done + finished, row["status"], force=True)
+
     try:
         from dask.distributed import as_completed
         shipper = _Shipper(client, log) if scheduler is not None else None
@@ -697,6 +708,7 @@ def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler
             futures = [client.submit(run_case, s, *(shipper.args(s) if shipper else ()), key=f"case-{s['key']}",
                                      pure=False, retries=1) for s in specs]
             by_key = {f.key: s for f, s in zip(futures, specs)}
+            submitted += specs
             try:
                 for fut in as_completed(futures):
                     try:
@@ -706,13 +718,7 @@ def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler
                         row = {"case": s["key"], **s["factors"], "status": "failed", "stopped_at": "",
                                "message": f"{type(e).__name__}: {e}", "wall_time_s": math.nan, "worker": ""}
                         row.update({r["name"]: math.nan for r in s["responses"]})
-                    try:
-                        add_row(row)   # a Ctrl-C raised in it comes after the row is written
-                    finally:
-                        rows.append(row)
-                        finished += 1
-                        counts[row["status"]] = counts.get(row["status"], 0) + 1
-                        bar.update(done + finished, row["status"], force=True)
+                    take(row)
             except KeyboardInterrupt:
                 interrupted = True
                 client.cancel(futures)
@@ -721,13 +727,32 @@ def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler
             if specs:
                 bar.total += len(specs)
     finally:
-        bar.close()
         try:
             client.close()
         finally:
             if cluster is not None:
                 cluster.close()
-    return finished, interrupted, counts
+        if interrupted:
+            _recover(submitted, {r["case"] for r in rows}, take)
+        bar.close()
+    return finished, interrupted and finished < len(submitted), counts
+
+
+def _recover(specs, taken: set, take) -> None:
+    """After a Ctrl-C: the rows of cases that finished while the run was stopping (their
+    case.json is written), so that every complete case folder is in the table."""
+    for s in specs:
+        folder = s.get("folder")
+        if s["key"] in taken or folder is None or not (Path(folder) / "case.json").is_file():
+            continue
+        try:
+            row = json.loads((Path(folder) / "case.json").read_text())
+        except (OSError, ValueError):
+            continue
+        try:
+            take(row)
+        except KeyboardInterrupt:   # already stopping
+            pass
 
 
 class _Shipper:
