@@ -217,7 +217,9 @@ def time_series_figure(result, model, binding):
     transient, strokes, joint coordinates (one panel per unit), valve commands."""
     t = result.time
     pressures = [p for a in binding.actuators for p in a.pressures if p in result.columns]
-    strokes = [a.actuator for a in binding.actuators if a.actuator and f"{a.actuator}.stroke" in result.columns]
+    # a rotary drive's "stroke" is its joint's angle, drawn with the joints
+    strokes = [a.actuator for a in binding.actuators
+               if a.actuator and not getattr(a, "rotary", False) and f"{a.actuator}.stroke" in result.columns]
     joints = {j.name: j for j in model.joints}
     coords = [n for n in model.coordinate_names if n in result.columns]
     angles = [n for n in coords if joints[n].type == "revolute"]
@@ -411,6 +413,9 @@ def machine_figure(model, snapshots):
     ax.legend(fontsize=8, loc="upper left", title="instant", title_fontsize=8)
     ax.set_title(f"{model.name}: bodies (outlines) and actuators (thick lines) at {n} instants; "
                  "names at the last", fontsize=10)
+    # one axes of equal aspect: fixed margins hold its labels (no tight_layout pass)
+    fig.subplots_adjust(left=0.085, right=0.98, bottom=0.085, top=0.935)
+    fig.layout_done = True
     return fig
 
 
@@ -545,13 +550,13 @@ def frequency_response_figure(rows: list[dict], response: str, amplitude: float 
         a = np.array([r["amplitude"] for r in sel]) / 1e5
         freqs += list(f)
         color = f"C{i}"
-        ax.plot(f, a, ls=STYLES[i % len(STYLES)], marker=MARKERS[i % len(MARKERS)], ms=5, lw=1.4, color=color,
-                label=f"{label} ({len(sel)} points)")
         k = int(np.argmax(a))
-        ax.annotate(f"{a[k]:.3g} bar at {f[k]:.3g} Hz", (f[k], a[k]), xytext=(6, 4 + 11 * i),
-                    textcoords="offset points", fontsize=8, color=color)
+        ax.plot(f, a, ls=STYLES[i % len(STYLES)], marker=MARKERS[i % len(MARKERS)], ms=5, lw=1.4, color=color,
+                label=f"{label}: highest {a[k]:.3g} bar at {f[k]:.3g} Hz ({len(sel)} points)")
+        # the highest computed point ringed (its value is in the legend, clear of the curves)
+        ax.plot([f[k]], [a[k]], ls="none", marker="o", ms=12, mfc="none", mec=color, mew=1.2)
     ax.set_xscale("log")
-    ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 3.0, 5.0)))
+    ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 3.0, 5.0, 7.0)))
     ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
     ax.xaxis.set_minor_formatter(NullFormatter())
     if freqs:
@@ -560,7 +565,7 @@ def frequency_response_figure(rows: list[dict], response: str, amplitude: float 
     ax.set_xlabel("input frequency [Hz] (log scale)")
     ax.set_ylabel(f"amplitude of {response} at the input frequency [bar]")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=9, loc="upper left", title="oil", title_fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", title="oil (ringed: its highest point)", title_fontsize=8)
     source = f"{amplitude:g} V sine" if amplitude is not None else "sine"
     source += f" on {valve}" if valve else " input"
     note = f"; {missing} case(s) without a value left out" if missing else ""

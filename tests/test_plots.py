@@ -487,3 +487,17 @@ def test_small_volume_draws_no_duplicate_curves_and_keeps_the_legends_off_the_da
     assert "small-volume" in fig._suptitle.get_text()
     assert _plot_small_volume(raw, tmp_path / "s.png") == tmp_path / "s.png"
     _read_png(tmp_path / "s.png")
+
+
+def test_a_rotary_drive_is_drawn_with_the_joints_not_as_a_stroke():
+    from hydrocosim_models import model_path
+
+    model, binding, _ = load_machine(model_path("excavator"))
+    assert any(a.rotary for a in binding.actuators)
+    r = _with_commands(_synthetic_run(model, binding, []), binding)
+    fig = plots.time_series_figure(r, model, binding)
+    strokes = next(ax for ax in fig.axes if ax.get_ylabel() == "stroke [mm]")
+    drawn = {ln.get_label() for ln in strokes.get_lines()}
+    assert drawn == {f"{a.actuator} stroke" for a in binding.actuators if not a.rotary}
+    angles = next(ax for ax in fig.axes if ax.get_ylabel() == "joint angle [deg]")
+    assert {a.joint for a in binding.actuators if a.rotary} <= {ln.get_label() for ln in angles.get_lines()}
