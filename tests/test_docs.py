@@ -6,8 +6,9 @@ and no file of the repository points to a document outside it.
   that does not resolve fails the build, and with it this test. The generated reference pages
   (docs/_hooks/reference.py) must list what the code accepts.
 - Every fenced ``bash`` or ``python`` block in docs/*.md preceded by the line
-  ``<!-- runnable -->`` is run, page by page in order, in one empty working folder per page
-  (so a later block sees the files an earlier one wrote). A block must exit 0.
+  ``<!-- runnable -->`` is run, page by page in order, in one working folder per page that
+  holds only ``models/`` (the shipped machine files, as in a clone of the repository), so a
+  later block sees the files an earlier one wrote. A block must exit 0.
 - No tracked text file refers to notes kept outside the repository.
 """
 from __future__ import annotations
@@ -74,6 +75,7 @@ def test_site_builds_strict(tmp_path):
 
 @pytest.mark.parametrize("page", _pages_with_examples(), ids=lambda p: str(p.relative_to(DOCS)))
 def test_runnable_examples(page, tmp_path):
+    (tmp_path / "models").symlink_to(ROOT / "models")  # the examples name the shipped files as models/...
     env = dict(os.environ, PATH=_bin_dir() + os.pathsep + os.environ.get("PATH", ""), MPLBACKEND="Agg")
     for n, (language, code) in enumerate(runnable_blocks(page)):
         cmd = ["bash", "-euo", "pipefail", "-c", code] if language == "bash" else [sys.executable, "-c", code]
