@@ -84,6 +84,16 @@ def test_runnable_examples(page, tmp_path):
                                       f"--- stdout\n{proc.stdout[-3000:]}\n--- stderr\n{proc.stderr[-3000:]}")
 
 
+def test_readme_links_resolve():
+    """README's relative links (into docs/, read on GitHub) name files that exist, and its
+    picture is committed; the site's own links are checked by the strict build."""
+    text = (ROOT / "README.md").read_text()
+    links = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", text)
+    assert any(link.startswith("docs/") for link in links)
+    missing = [link for link in links if "://" not in link and not (ROOT / link).is_file()]
+    assert not missing, missing
+
+
 # A reference to the design notes that were kept outside the repository, in any spelling used
 # before they were replaced by docs/theory.md and the seed papers' equations.
 OUTSIDE = re.compile(r"the notes\b|shared/notes|\bnotes/[a-z_]+\.md|/work/shared", re.IGNORECASE)

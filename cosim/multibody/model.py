@@ -107,8 +107,9 @@ MODEL_FILE_SCHEMA: dict[str, dict[str, Key]] = {
         "length": Key(False, "m", "> 0; distance cut joints only (refused on a `point`)", "the reference-pose distance"),
     },
     "loop_closure": {
-        "alpha": Key(False, "", "penalty factor of the cut joints (> 0): the Simulator's default for this machine",
-                     "1e7"),
+        "alpha": Key(False, "", "penalty factor of the cut joints (> 0): the Simulator's default for this machine "
+                     "(an explicit argument wins); a heavy closed loop on the trapezoidal rule needs a larger one "
+                     "(the multibody engine's \"Choosing α\")", "1e7"),
         "omega": Key(False, "rad/s", "Baumgarte frequency (> 0)", "10"),
         "xi": Key(False, "", "Baumgarte damping ratio (≥ 0)", "1"),
         "al_iterations": Key(False, "", "augmented-Lagrangian iterations per evaluation, a whole number ≥ 0", "5"),
