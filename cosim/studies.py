@@ -329,7 +329,8 @@ def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: f
             if out is not None:
                 if rows:
                     from .plots import plot_step_traces
-                    plot_step_traces(rows, response, out / "step_traces.png", start)
+                    plot_step_traces(rows, response, out / "step_traces.png", start,
+                                     input_text=f"the {amp:g} V step on {valve} at {start:g} s")
                     result.files["plot"] = out / "step_traces.png"
             if folder is not None:
                 _committed(result, folder)
@@ -448,7 +449,8 @@ def frequency_response(model=None, *, presets=None, fmus: dict | None = None, fr
             if out is not None:
                 if rows:
                     from .plots import plot_frequency_response, plot_spectrum
-                    plot_frequency_response(result.rows, response, out / "frequency_response.png")
+                    plot_frequency_response(result.rows, response, out / "frequency_response.png",
+                                            amplitude=amp, valve=valve)
                     result.files["plot"] = out / "frequency_response.png"
                     # Fig. 5: the spectrum of one run (the first oil, the frequency nearest 5 Hz)
                     first = [r for r in rows if r["preset"] == rows[0]["preset"] and len(r["time"]) > 4]
