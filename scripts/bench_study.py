@@ -18,7 +18,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from cosim.study import case_key, load_study, run_case, run_study
+from cosim.study import _client, case_specs, load_study, run_case, run_study
 
 STUDY = """
 inputs = ["lift.u=step:10@0.1"]
@@ -32,22 +32,24 @@ kind = "max"
 
 
 def _specs(study):
-    return [dict(key=case_key(f), factors=f, model=study.model, fmu=study.fmu, preset=study.preset,
-                 inputs=study.inputs, duration=study.duration, macro_step=study.macro_step,
-                 scheme=study.scheme, responses=study.responses) for f in study.cases]
+    return case_specs(study, study.cases, None)
 
 
 def _dask(specs, workers):
-    from dask.distributed import Client, LocalCluster, wait
+    """The cases on the study's own local cluster (cosim.study._client: its configuration)."""
+    from dask.distributed import wait
 
     t0 = time.perf_counter()
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                      silence_logs=50) as cluster, Client(cluster) as client:
+    client, cluster = _client(workers, None)
+    try:
         started = time.perf_counter() - t0
         wait(client.map(run_case, specs[:workers], pure=False))   # warm: imports, FMU load
         t = time.perf_counter()
         rows = client.gather(client.map(run_case, specs, pure=False))
         wall = time.perf_counter() - t
+    finally:
+        client.close()
+        cluster.close()
     assert all(r["status"] == "done" for r in rows), rows
     return wall, started
 
