@@ -48,7 +48,7 @@ def test_marker_finds_fenced_blocks():
 
 def test_site_builds_strict(tmp_path):
     site = tmp_path / "site"
-    env = dict(os.environ, PATH=_bin_dir() + os.pathsep + os.environ.get("PATH", ""))
+    env = dict(os.environ, PATH=_bin_dir() + os.pathsep + os.environ.get("PATH", ""), NO_MKDOCS_2_WARNING="1")
     proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(site)],
                           cwd=ROOT, capture_output=True, text=True, env=env, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
