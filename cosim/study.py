@@ -34,6 +34,17 @@ FIXED = "study.json"
 BASE_COLUMNS = ("case", "status", "stopped_at", "message", "wall_time_s", "worker")
 
 
+def response_unit(kind: str, signal_unit: str | None) -> str | None:
+    """The SI unit of a response of ``kind`` on a signal of ``signal_unit`` (None: not known)."""
+    if kind == "energy":
+        return "J"
+    if kind in ("t_d1", "t_d2", "settling_time"):
+        return "s"
+    if kind in ("d1_d2", "damping_ratio"):
+        return "1"
+    return signal_unit
+
+
 @dataclass
 class Study:
     """A checked study file: the fixed run settings, the cases (one dict of factor values each), the responses."""
