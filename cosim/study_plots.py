@@ -42,11 +42,19 @@ def _categorical(rows, factor) -> bool:
     return any(isinstance(r.get(factor), str) for r in rows)
 
 
+def _natural(text: str):
+    """Sort key reading the numbers in a name as numbers (oil-3.45 before oil-4.4 before oil-10)."""
+    import re
+
+    return [(0, float(p), "") if re.fullmatch(r"\d+(?:\.\d+)?", p) else (1, 0.0, p)
+            for p in re.split(r"(\d+(?:\.\d+)?)", text) if p]
+
+
 def _levels(rows, factor) -> list:
-    """The factor's distinct values: numbers sorted, names in order of first appearance."""
+    """The factor's distinct values, sorted (names naturally: the table is in finishing order)."""
     values = [r.get(factor) for r in rows if r.get(factor) not in (None, "")]
     if _categorical(rows, factor):
-        return list(dict.fromkeys(str(v) for v in values))
+        return sorted({str(v) for v in values}, key=_natural)
     return sorted({float(v) for v in values if _finite(v)})
 
 
@@ -98,6 +106,20 @@ def _signal_units(model) -> dict:
     except Exception:  # noqa: BLE001 — units are a label; the plot is drawn without them
         pass
     return units
+
+
+def _response_tables(folder, responses) -> dict:
+    """{response name: its table (signal, kind, ...)} from the arguments and the folder's study.json."""
+    tables = {_name(r): r for r in responses if isinstance(r, dict)}
+    meta = Path(folder) / "study.json" if folder is not None else None
+    if meta is not None and meta.is_file():
+        try:
+            for r in json.loads(meta.read_text()).get("responses", []):
+                if isinstance(r, dict) and r.get("name"):
+                    tables.setdefault(r["name"], r)
+        except (OSError, ValueError, AttributeError):
+            pass
+    return tables
 
 
 def study_units(folder, factors, responses) -> dict:
@@ -245,25 +267,27 @@ def _heatmap(fig, rows, factors, response, units):
             for j in range(grid.shape[1]):
                 if math.isfinite(grid[i, j]):
                     light = hi > lo and (grid[i, j] - lo) / (hi - lo) < 0.6
-                    ax.text(j, i, f"{grid[i, j]:.4g}", ha="center", va="center", fontsize=7,
+                    ax.text(j, i, f"{grid[i, j]:.4g}", ha="center", va="center", fontsize=8,
                             color="white" if light else "black")
     for r in diverged:
         ax.text(index(la, ca, r[a]), index(lb, cb, r[b]), "diverged", ha="center", va="center",
-                fontsize=7, color="red", fontweight="bold")
+                fontsize=8, color="red", fontweight="bold")
     for r in failed:
         ax.text(index(la, ca, r[a]), index(lb, cb, r[b]), "failed", ha="center", va="center",
-                fontsize=7, color="0.3")
+                fontsize=8, color="0.3")
 
     def ticks(levels, cat, factor):
         k = _scale(units.get(factor))[1]
         return [str(v) if cat else f"{k * v:.4g}" for v in levels]
 
-    ax.set_xticks(range(len(la)), ticks(la, ca, a), rotation=30 if len(la) > 6 or ca else 0, fontsize=8)
-    ax.set_yticks(range(len(lb)), ticks(lb, cb, b), fontsize=8)
+    ax.set_xticks(range(len(la)), ticks(la, ca, a), rotation=30 if len(la) > 6 or ca else 0, fontsize=9)
+    ax.set_yticks(range(len(lb)), ticks(lb, cb, b), fontsize=9)
     ax.set_xlabel(_label(a, units.get(a), ca))
     ax.set_ylabel(_label(b, units.get(b), cb))
     note = _note(len(rows), diverged, failed, empty).replace("red ×, not in lines, cells or means", "marked")
-    return note + "; grey: no value", f"{response} over {a} × {b}"
+    if np.isnan(grid).any():
+        note += "; grey: no value"
+    return note, f"{response} over {a} × {b}"
 
 
 def _scatter(fig, rows, factors, response, units):
@@ -341,8 +365,9 @@ def _main_effects(fig, rows, factors, response, units):
     return note, f"main effects on {response} (mean per level or bin of each factor)"
 
 
-def study_figure(rows, factors, response, units=None, kind=None):
-    """The figure of one response (not saved): the kind from ``choose_kind`` unless given."""
+def study_figure(rows, factors, response, units=None, kind=None, study=None, what=None):
+    """The figure of one response (not saved): the kind from ``choose_kind`` unless given;
+    ``study``: the study's name and ``what``: the response's meaning ("max of lift.pA"), in the title."""
     units = units or {}
     name = _name(response)
     kind = kind or choose_kind(rows, factors)
@@ -350,16 +375,17 @@ def study_figure(rows, factors, response, units=None, kind=None):
     size = {"main-effects": (4.2 * min(n, 3), 3.6 * math.ceil(n / 3) + 0.9)}.get(kind, (8, 5))
     fig = _figure(size)
     if kind in ("line", "categories"):
-        note, what = _one_factor(fig, rows, factors[0], name, units, kind)
+        note, shown = _one_factor(fig, rows, factors[0], name, units, kind)
     elif kind == "heatmap":
-        note, what = _heatmap(fig, rows, factors, name, units)
+        note, shown = _heatmap(fig, rows, factors, name, units)
     elif kind == "scatter":
-        note, what = _scatter(fig, rows, factors, name, units)
+        note, shown = _scatter(fig, rows, factors, name, units)
     elif kind == "main-effects":
-        note, what = _main_effects(fig, rows, factors, name, units)
+        note, shown = _main_effects(fig, rows, factors, name, units)
     else:
         raise ValueError(f"study plot kind {kind!r} unknown")
-    fig.suptitle(f"study: {what}\n{note}", fontsize=10)
+    head = f"study {study}: {shown}" if study else f"study: {shown}"
+    fig.suptitle(head + (f"  ({what})" if what else "") + f"\n{note}", fontsize=10)
     fig.study_kind = kind
     return fig
 
@@ -376,10 +402,13 @@ def plot_study(rows, factors, responses, folder, *, units=None) -> dict[str, Pat
         return {}
     found = study_units(folder, factors, responses)
     found.update(units or {})
+    tables = _response_tables(folder, responses)
     files = {}
     for response in responses:
         name = _name(response)
-        fig = study_figure(rows, factors, name, found)
+        t = tables.get(name, {})
+        what = f"{t['kind']} of {t['signal']}" if t.get("kind") and t.get("signal") else None
+        fig = study_figure(rows, factors, name, found, study=folder.name or None, what=what)
         safe = "".join(c if c.isalnum() or c in "._-" else "_" for c in name)
         path = folder / f"study_{safe}.png"
         _save(fig, path)

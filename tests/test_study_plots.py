@@ -159,6 +159,20 @@ def test_units_come_from_the_study_folder_and_the_machine(tmp_path, monkeypatch)
     assert figures[0].axes[0].get_xlabel() == "pump.p [bar]"
     assert figures[0].axes[0].get_ylabel() == "peak_pA [bar]"
     assert figures[1].axes[0].get_ylabel() == "final_angle [rad]"
+    title = figures[0]._suptitle.get_text()    # which study and what the response is
+    assert tmp_path.name in title and "max of lift.pA" in title
+
+
+def test_categories_are_in_natural_order_whatever_order_the_cases_finished(tmp_path, monkeypatch):
+    presets = ["oil-10", "oil-4.4", "oil-1.9", "oil-3.45"]
+    rows = [_row(i, {"preset": p}, {"peak": 7e6 + i}) for i, p in enumerate(presets)]
+    figures = _capture(monkeypatch)
+    study_plots.plot_study(rows, ["preset"], ["peak"], tmp_path)
+    ax = figures[0].axes[0]
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["oil-1.9", "oil-3.45", "oil-4.4", "oil-10"]
+    done = ax.get_lines()[0]
+    by_tick = dict(zip(done.get_xdata(), done.get_ydata()))
+    assert by_tick[0] == 7e6 + 2 and by_tick[3] == 7e6 + 0     # each value stays with its preset
 
 
 @pytest.mark.parametrize("factors", [["x"], ["x", "y"], ["x", "y", "z"]])
