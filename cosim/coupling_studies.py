@@ -28,7 +28,7 @@ within ``divergence_bound`` (default 10 %) of the pump pressure of the reference
 solution at every recorded point. (c) matters: past its RK4 limit the lumped node
 does not blow up but limit-cycles inside the pressure range, bounded and wrong by up
 to the whole pump pressure; the largest step moves by ~2× between bounds of 1 %, 10 %
-and 100 % (measured at 1e-6 m³: 5.2e-6, 1.02e-5, 1.5e-5 s). The
+and 100 % (docs/tutorial_monolithic.md has the study's figures). The
 reference of each case is solve_ivp (Radau, rtol 1e-10) on the same hydraulics with
 the same prescribed inputs and the same supply-node method. The seed's claim is then
 checked as: h_SP / h_lumped ≥ 10 with the SP run's max pressure error < 1 % of pump.p.

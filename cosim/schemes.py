@@ -240,7 +240,7 @@ class GaussSeidel(CouplingStrategy):
 
     name = "gauss-seidel"
     compiled = 1   # HC_LOOP_GAUSS_SEIDEL
-    hold_at_reversal = True   # (jacobi: measured no gain)
+    hold_at_reversal = True   # (not for jacobi: there it did not reduce the error)
 
     def exchange(self, s, t):
         s.apply_forces()

@@ -122,10 +122,10 @@ def test_projections_hold_position_and_velocity_constraints(trapezoidal_runs):
     pos, vel = _max_violations(trapezoidal_runs[True])
     pos_free, vel_free = _max_violations(trapezoidal_runs[False])
     # with the projections: positions to the Newton tolerance, velocities to the projection's 1e-12
-    assert pos < 1e-10, pos          # m (measured 1.4e-12)
-    assert vel < 1e-11, vel          # m/s (measured 1.0e-12)
+    assert pos < 1e-10, pos          # m
+    assert vel < 1e-11, vel          # m/s
     # without them the Newmark rates 2/h (z_n+1 - z_n) - zd_n leave the velocity constraint:
-    # measured 2.5e-8 m/s, > 1000x the projected bound; the positions are the same
+    # more than 1000x the projected bound; the positions are the same
     assert vel_free > 1e3 * 1e-11, vel_free
     assert pos_free < 1e-10
     # the projection only removes that violation: the motion itself is unchanged to far
@@ -188,7 +188,6 @@ def test_trapezoidal_second_order_to_reference_and_cosimulation_agrees(reference
     trap = {h: run_monolithic(MODEL, method="trapezoidal", step=h, duration=1.5, inputs=VALVE_STEP,
                               plots=False) for h in steps}
     errors = [_errors(trap[h], reference) for h in steps]
-    # measured: p_A 3632, 908, 228 Pa; crank angle 6.2e-6, 1.6e-6, 3.9e-7 rad
     for order in _orders([e[0] for e in errors]) + _orders([e[1] for e in errors]):
         assert order == pytest.approx(2.0, abs=0.3)
     assert errors[-1][0] < 0.01e5
@@ -196,8 +195,7 @@ def test_trapezoidal_second_order_to_reference_and_cosimulation_agrees(reference
         pos, vel = _max_violations(r)
         assert pos < 1e-10 and vel < 1e-11
     # the co-simulation of the same model (FMU, gauss-seidel/extrapolate, the mechanics' RK4 with
-    # its own projections) converges to the same reference at second order (measured 6885,
-    # 1716, 428 Pa), and agrees with the monolithic trapezoidal run to < 0.01 bar at 0.5 ms
+    # its own projections) converges to the same reference at second order, and agrees with the monolithic trapezoidal run to < 0.01 bar at 0.5 ms
     cosim = {h: run_cosim(MODEL, macro_step=h, duration=1.5, inputs=VALVE_STEP, plots=False) for h in steps}
     cosim_errors = [_errors(cosim[h], reference) for h in steps]
     for order in _orders([e[0] for e in cosim_errors]):

@@ -381,7 +381,7 @@ def test_trapezoidal_rule_converges_to_lagrange_at_second_order(tmp_path, builde
         for _ in range(int(round(1.0 / h))):
             sim.step_trapezoidal(h)
             most = max(most, sim.newton_iterations)
-        assert most <= (4 if tangent == "analytic" else 3), most   # measured 3 and 2; one of margin
+        assert most <= (4 if tangent == "analytic" else 3), most   # the stated 3 and 2, one of margin
         errors.append(np.max(np.abs(sim.z - z_ref)))
     assert errors[1] < 1e-4, errors
     assert 3.6 < errors[0] / errors[1] < 4.4, errors

@@ -79,12 +79,12 @@ def test_four_bar_violation_and_output_angle_over_10_s(method, model_file):
     revolutions = sim.z[0] / (2 * math.pi)
     assert revolutions > 20                  # the crank turned fully, many times
     # the issue asks for 1e-6 m; the position projection (RK4, to 1e-12 m) and the converged
-    # ALi3 multipliers (trapezoidal) hold it below 1e-10 m (measured: <= 8e-12 m)
+    # ALi3 multipliers (trapezoidal) hold it below 1e-10 m
     assert worst_violation < 1e-10, worst_violation
-    # the velocity projections hold Phi_z zd = 0 (measured <= 5e-11 m/s at a crank-pin speed of ~2 m/s;
+    # the velocity projections hold Phi_z zd = 0 (at a crank-pin speed of ~2 m/s;
     # a single ALi3-P projection with alpha h^2/4 = 2.5 would leave 2e-4 m/s on this light mechanism)
     assert worst_rate_violation < 1e-9, worst_rate_violation
-    # the rocker angle is the closed-form one to the same order (measured <= 3e-11 rad)
+    # the rocker angle is the closed-form one to the same order
     assert worst_angle < 1e-9, worst_angle
 
 
@@ -113,7 +113,7 @@ def test_trapezoidal_finite_difference_tangent_matches_analytic():
         start(sim)
         for _ in range(500):
             sim.step_trapezoidal(1e-3)
-            assert sim.newton_iterations <= 10         # measured: 6 on average, 8 at most, either tangent
+            assert sim.newton_iterations <= 10         # either tangent
         rocker = ROCKER_REFERENCE + sim.z[sim.model.coordinate_index("rocker_angle")]
         assert abs(wrapped(rocker - rocker_angle_closed_form(CRANK_REFERENCE + sim.z[0]))) < 1e-9
         results.append(sim.z.copy())
@@ -282,7 +282,7 @@ def test_spatial_rssr_with_a_distance_cut_conserves_energy(tmp_path):
         return sim.z.copy(), drift / e0
 
     z_rk4, drift_rk4 = run("step_rk4", 1e-3, 1e7)
-    assert drift_rk4 < 1e-7, drift_rk4                    # measured 2e-8 (rounding of alpha = 1e7)
+    assert drift_rk4 < 1e-7, drift_rk4                    # the rounding floor of alpha = 1e7
     # ALi3 at 1 ms needs alpha h^2/4 |Phi_z|^2 >~ 10 M here: alpha = 1e9 (docs/multibody.md, "Choosing α")
     (z_1, drift_1), (z_05, drift_05) = run("step_trapezoidal", 1e-3, 1e9), run("step_trapezoidal", 5e-4, 1e9)
     assert drift_1 < 2e-5 and 3.5 < drift_1 / drift_05 < 4.5, (drift_1, drift_05)

@@ -228,7 +228,8 @@ class Simulator:
     def _ali3_advice(self, h: float) -> str:
         """The ALi3 multipliers contract by about 1/(1 + r) per Newton iteration, with
         r = alpha h^2/4 |Phi_z|^2 / M (penalty stiffness per step against the joint-space mass);
-        measured on the four-bar of the tests: r = 7.5 takes 6 iterations, r = 0.75 does not converge."""
+        a light linkage at r of order 10 converges in a few iterations, r below 1 does not
+        (docs/multibody.md, "Choosing α")."""
         z = self.z.copy()
         M = self.mass_matrix(z)
         phiz = self.constraints(z, np.zeros_like(z))[1]
