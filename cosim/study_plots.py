@@ -362,7 +362,9 @@ def _main_effects(fig, rows, factors, response, units):
         axes[0].legend(fontsize=7, loc="best")
     note = _note(len(rows), diverged, failed, empty).replace("red ×, not in lines, cells or means",
                                                               "not in the means")
-    return note, f"main effects on {response} (mean per level or bin of each factor)"
+    binned = [f for f in factors if not _categorical(rows, f) and len(_levels(rows, f)) > MAX_LEVELS]
+    how = f"; {', '.join(binned)} in {BINS} equal-count bins" if binned else ""
+    return note, f"main effects on {response} (mean per level of each factor{how})"
 
 
 def study_figure(rows, factors, response, units=None, kind=None, study=None, what=None):
