@@ -56,23 +56,84 @@ def fmu_fingerprint(model: str | Path, preset: str | None, values: dict | None) 
     return h.hexdigest()[:12], table
 
 
+MEMO = "fingerprints.json"   # in the cache folder: the last fingerprint of each request
+
+
+def _signature(files: list[Path]) -> list:
+    """What decides whether files changed without reading them: each one's path, size, mtime."""
+    out = []
+    for f in files:
+        try:
+            s = f.stat()
+        except OSError:
+            return []
+        out.append([str(f), s.st_size, s.st_mtime_ns])
+    return out
+
+
+def _memo_key(model, preset, values) -> str:
+    return json.dumps([str(Path(model).resolve()) if str(model).endswith(".toml") else str(model), preset,
+                       sorted((k, repr(v)) for k, v in (values or {}).items())])
+
+
+def _memo_read(folder: Path) -> dict:
+    try:
+        return json.loads((folder / MEMO).read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def _memo_write(folder: Path, memo: dict) -> None:
+    """Atomically (a concurrent writer's entries may be lost: they are only a shortcut)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = folder / f".{MEMO}.{os.getpid()}"
+        tmp.write_text(json.dumps(memo))
+        os.replace(tmp, folder / MEMO)
+    except OSError:
+        pass
+
+
 def ensure_fmu(model: str | Path, preset: str | None = None, values: dict | None = None,
                folder: str | Path | None = None, log=None) -> Path:
     """Path of the FMU of ``model`` (fmu_build name or table path) with ``preset``/``values``,
-    building it into the cache folder if it is missing or its sources changed."""
+    building it into the cache folder if it is missing or its sources changed.
+
+    The fingerprint needs the circuit compiled and every source read; the cache folder's
+    fingerprints.json remembers it with the sources' sizes and mtimes, so a request whose
+    sources are unchanged (the same files, sizes and mtimes) finds its FMU without either."""
+    folder = Path(folder) if folder is not None else fmu_cache_dir()
+    key = _memo_key(model, preset, values)
+    memo = _memo_read(folder)
+    entry = memo.get(key)
+    if entry:
+        roots = [Path(r) for r in entry["roots"]]
+        files = _source_files(roots[0], Path(entry["model_file"]))
+        if _signature(files) == entry["signature"] and (folder / entry["name"]).is_file():
+            return folder / entry["name"]
     from fmu_build.build import BuildError, build_fmu
     from fmu_build.table import TableError
 
     digest, table = fmu_fingerprint(model, preset, values)
-    folder = Path(folder) if folder is not None else fmu_cache_dir()
     tag = f"_{preset}" if preset else ""
     name = f"{table.identifier}{tag}-{digest}.fmu".replace("/", "_")
     path = folder / name
+
+    def remember():
+        files = _source_files(Path(table.folder), Path(table.path))
+        memo = _memo_read(folder)
+        memo[key] = {"roots": [str(table.folder)], "model_file": str(table.path), "name": name,
+                     "signature": _signature(files)}
+        _memo_write(folder, memo)
+
     if path.is_file():
+        remember()
         return path
     if log:
         log(f"building FMU {name} into {folder} …")
     try:
-        return build_fmu(model, folder, values=values, preset=preset, fmu_name=name)
+        built = build_fmu(model, folder, values=values, preset=preset, fmu_name=name)
     except (TableError, BuildError) as e:
         raise CosimError(f"cannot build the FMU of {model}: {e}") from None
+    remember()
+    return built

@@ -22,3 +22,32 @@ def test_cached_fmu_is_reused_and_rebuilt_when_a_source_changes(tmp_path):
     c.write_text(c.read_text() + "\n/* edited */\n")
     second = ensure_fmu(table, folder=tmp_path / "cache")
     assert second != first and second.is_file()
+
+
+def test_an_unchanged_request_finds_its_fmu_without_compiling_and_a_touched_source_recomputes(tmp_path, monkeypatch):
+    import cosim.fmu_cache as cache
+
+    src = tmp_path / "air_spring"
+    shutil.copytree(AIR_SPRING, src)
+    table = src / "air_spring.toml"
+    first = ensure_fmu(table, folder=tmp_path / "cache")
+    assert (tmp_path / "cache" / cache.MEMO).is_file()
+    calls = []
+    real = cache.fmu_fingerprint
+
+    def counted(*args):
+        calls.append(args)
+        return real(*args)
+
+    monkeypatch.setattr(cache, "fmu_fingerprint", counted)
+    assert ensure_fmu(table, folder=tmp_path / "cache") == first and calls == []
+    # another start value is another request: fingerprinted
+    other = ensure_fmu(table, values={"ram.area": 3e-3}, folder=tmp_path / "cache")
+    assert other != first and len(calls) == 1
+    # a source with a new mtime (same content) is fingerprinted again; its FMU is the same
+    h = src / "air_spring.h"
+    h.write_text(h.read_text())
+    assert ensure_fmu(table, folder=tmp_path / "cache") == first and len(calls) == 2
+    # a deleted FMU is built again
+    first.unlink()
+    assert ensure_fmu(table, folder=tmp_path / "cache") == first and first.is_file()
