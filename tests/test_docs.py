@@ -54,10 +54,14 @@ def test_site_builds_strict(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     # the generated reference pages hold what the code defines
     cli = (site / "reference" / "cli" / "index.html").read_text()
+    import argparse
+
     from cosim.cli import build_parser
-    for action in build_parser()._actions:
-        for name in getattr(action, "choices", None) or {}:
-            assert f"cosim {name}" in cli, name
+    commands = [name for action in build_parser()._actions if isinstance(action, argparse._SubParsersAction)
+                for name in action.choices]
+    assert "run" in commands
+    for name in commands:
+        assert f"cosim {name}" in cli, name
     keys = (site / "reference" / "model_file" / "index.html").read_text()
     from cosim.binding import BINDING_SCHEMA
     from cosim.multibody.model import MODEL_FILE_SCHEMA

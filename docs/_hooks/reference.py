@@ -115,11 +115,13 @@ def _parser_section(title: str, parser: argparse.ArgumentParser, level: int, hel
 
 
 def cli() -> str:
-    from cosim.cli import build_parser
-    from fmu_build.cli import _parser
+    from cosim import cli as cosim_cli
+    from fmu_build import cli as fmu_cli
 
     out = []
-    for title, parser in (("cosim", build_parser()), ("fmu-build", _parser())):
+    for title, module in (("cosim", cosim_cli), ("fmu-build", fmu_cli)):
+        factory = getattr(module, "build_parser", None) or getattr(module, "_parser")
+        parser = factory()
         commands = _subcommands(parser)
         if commands:
             out += [f"`{title}` commands: " + ", ".join(f"[`{title} {n}`](#{title}-{n})" for n, _, _ in commands), ""]
