@@ -188,7 +188,8 @@ def compare_coupling(model=None, *, steps=COMPARE_STEPS, schemes=COMPARE_SCHEMES
                                              "max_angle_error_rad", "stable", "wall_time_s", "stopped"])
         result.files["csv"] = out / "table.csv"
         if rows:
-            result.files["plot"] = _plot_compare(rows, out / "error_vs_step.png")
+            result.files["plot"] = _plot_compare(rows, out / "error_vs_step.png",
+                                                 case=f"{model_obj.name}, {commands.description}, {duration:g} s")
     _write_study(folder, result, write)
     return result
 
@@ -246,10 +247,11 @@ COMPARE_MARKS = (("o", "-"), ("s", "--"), ("D", "-."), ("^", ":"), ("v", "-"), (
                  ("<", ":"), (">", "-"))
 
 
-def compare_figure(rows):
+def compare_figure(rows, case: str | None = None):
     """The figure of error_vs_step.png (not saved): max pressure and angle error against the
     reference vs the step, one curve per scheme/integrator over its stable steps; an unstable
-    (diverged) case is a mark in the band at the top, never an error value."""
+    (diverged) case is a mark in the band at the top, never an error value. ``case``: the
+    machine and input, in the title."""
     from matplotlib.transforms import blended_transform_factory
 
     from .plots import _figure
@@ -304,8 +306,8 @@ def compare_figure(rows):
     keep = [(h, l) for h, l in zip(handles, labels) if not l.endswith(": diverged")]
     if keep:
         fig.legend(*zip(*keep), loc="lower center", ncol=min(4, len(keep)), fontsize=8, frameon=False)
-    fig.suptitle("compare-coupling: max error against the monolithic reference (solve_ivp Radau) vs step; "
-                 "co-simulation schemes and monolithic integrators", fontsize=10)
+    fig.suptitle("compare-coupling" + (f" ({case})" if case else "") + ": max error against the monolithic "
+                 "reference (solve_ivp Radau) vs step,\nco-simulation schemes and monolithic integrators", fontsize=10)
     rows_legend = math.ceil(len(keep) / 4) if keep else 0
     fig.tight_layout(rect=(0, 0.035 * rows_legend + 0.01, 1, 1))
     fig.set_layout_engine(None)
@@ -313,10 +315,10 @@ def compare_figure(rows):
     return fig
 
 
-def _plot_compare(rows, path: Path) -> Path:
+def _plot_compare(rows, path: Path, case: str | None = None) -> Path:
     from .plots import _save
 
-    _save(compare_figure(rows), path)
+    _save(compare_figure(rows, case), path)
     return path
 
 
@@ -685,17 +687,18 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
                                              "sp_vs_lumped_reference_Pa"])
         result.files["csv"] = out / "table.csv"
         if rows:
-            result.files["plot"] = _plot_small_volume(raw, out / "small_volume.png")
+            result.files["plot"] = _plot_small_volume(raw, out / "small_volume.png",
+                                                      case=f"{commands.description}, window 0–{window:g} s")
     _write_study(folder, result, write)
     return result
 
 
-def small_volume_figure(raw):
+def small_volume_figure(raw, case: str | None = None):
     """The figure of small_volume.png (not saved): the largest stable and the largest accurate
     RK4 step vs supply.V per method (one curve where the two coincide; ≥ marks a step still
     stable at the largest step tried), and the reference supply pressure of each case, cases
     whose traces coincide within a pixel drawn once with one legend entry naming them all.
-    Legends below the panels, off the data."""
+    Legends below the panels, off the data. ``case``: the input and window, in the title."""
     from .plots import _figure
 
     fig = _figure((12, 6.4))
@@ -760,18 +763,18 @@ def small_volume_figure(raw):
                   bbox_to_anchor=(0.5, -0.13), ncol=1, frameon=False)
     system = {r.get("system") for r in raw}
     what = ("the monolithic crane" if system == {"monolithic"} else "the hydraulics with the crane's motion prescribed")
-    fig.suptitle(f"small-volume study: supply node lumped ODE vs singular perturbation, fixed-step RK4 on {what}",
-                 fontsize=10)
+    fig.suptitle(f"small-volume study: supply node lumped ODE vs singular perturbation, fixed-step RK4 on {what}"
+                 + (f"\n({case})" if case else ""), fontsize=10)
     fig.tight_layout()
     fig.set_layout_engine(None)
     fig.layout_done = True
     return fig
 
 
-def _plot_small_volume(raw, path: Path) -> Path:
+def _plot_small_volume(raw, path: Path, case: str | None = None) -> Path:
     from .plots import _save
 
-    _save(small_volume_figure(raw), path)
+    _save(small_volume_figure(raw, case), path)
     return path
 
 
