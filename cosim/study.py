@@ -752,7 +752,8 @@ def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler
         if interrupted:
             _recover(submitted, {r["case"] for r in rows}, take)
         bar.close()
-    return finished, interrupted and finished < len(submitted), counts
+    # interrupted: some case did not finish, or the refinement was cut short
+    return finished, interrupted and (finished < len(submitted) or refine is not None), counts
 
 
 def _recover(specs, taken: set, take) -> None:
