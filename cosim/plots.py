@@ -184,13 +184,23 @@ def _outside_legend(ax, **kw) -> None:
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0, **kw)
 
 
-def run_title(model, result) -> str:
+def run_title(model, result, binding=None) -> str:
+    """The run's case in words: machine, input, oil preset, scheme, step."""
+    import re
+
     s = result.summary if isinstance(result.summary, dict) else {}
     bits = [str(s["input"])] if s.get("input") else []
+    # the FMU cache names a preset's FMU <identifier>_<preset>-<hash>.fmu (fmu_build.build.default_fmu_name)
+    fmu = Path(str(s.get("fmu") or "")).name
+    for p in getattr(binding, "presets", None) or ():
+        if f"_{re.sub(r'[^A-Za-z0-9._-]', '_', p)}-" in fmu or fmu.endswith(f"_{p}.fmu"):
+            bits.append(p)
+            break
     if s.get("scheme"):
         bits.append(str(s["scheme"]))
     if s.get("macro_step_s"):
-        bits.append(f"H = {1e3 * s['macro_step_s']:g} ms")
+        h = "h" if s.get("coupling") == "monolithic" else "H"
+        bits.append(f"{h} = {1e3 * s['macro_step_s']:g} ms")
     return f"{model.name}: " + ("; ".join(bits) if bits else "run")
 
 
@@ -316,7 +326,7 @@ def time_series_figure(result, model, binding):
         main.set_xlim(t0, ts + 0.03 * span)
         axes["p"].text(ts, 1.0, text + " ", transform=axes["p"].get_xaxis_transform(), color="red",
                        fontsize=9, ha="right", va="bottom", fontweight="bold")
-    fig.suptitle(run_title(model, result), fontsize=10, y=1 - 0.12 / H, va="top")
+    fig.suptitle(run_title(model, result, binding), fontsize=10, y=1 - 0.12 / H, va="top")
     fig.layout_done = True
     return fig
 

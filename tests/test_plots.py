@@ -501,3 +501,14 @@ def test_a_rotary_drive_is_drawn_with_the_joints_not_as_a_stroke():
     assert drawn == {f"{a.actuator} stroke" for a in binding.actuators if not a.rotary}
     angles = next(ax for ax in fig.axes if ax.get_ylabel() == "joint angle [deg]")
     assert {a.joint for a in binding.actuators if a.rotary} <= {ln.get_label() for ln in angles.get_lines()}
+
+
+def test_the_time_series_title_names_the_case(crane):
+    model, binding, snaps = crane
+    r = _synthetic_run(model, binding, snaps)
+    preset = binding.presets[1]
+    r.summary.update(input="lift.u: step 10 V at 1 s", scheme="jacobi/hold", macro_step_s=5e-4,
+                     fmu=f"/cache/fmus/jib_hydraulics_{preset}-0123456789ab.fmu")
+    title = plots.time_series_figure(r, model, binding)._suptitle.get_text()
+    assert all(s in title for s in (model.name, "lift.u: step 10 V at 1 s", preset, "jacobi/hold", "0.5 ms"))
+    assert all(p not in title for p in binding.presets if p != preset)
