@@ -50,4 +50,4 @@ def median_time(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
-RESULTS = ROOT / "scripts" / "results"   # every script's JSON lands here (git-ignored)
+RESULTS = ROOT / "scripts" / "results"   # every script's JSON lands here; docs/benchmarks.md is generated from it
