@@ -217,7 +217,9 @@ def _text_width(fig, texts, size: float) -> float:
 # the time series' fixed layout, in inches (tight_layout would lay the figure out by drawing
 # it once more: the panels are known, so their places are computed)
 TS_WIDTH, TS_LEFT, TS_TOP, TS_BOTTOM = 8.0, 0.8, 0.55, 0.5
-TS_GAP, TS_LABELLED_GAP = 0.12, 0.6     # between shared-time panels; below one with its own labels
+# below a panel, in inches: shared-time panels; the pressures above the zoom (ticks, label, the
+# zoom's title); the zoom (ticks, label)
+TS_GAP, TS_GAP_ABOVE_ZOOM, TS_GAP_BELOW_ZOOM = 0.12, 0.75, 0.6
 TS_HEIGHTS = {"p": 2.0, "zoom": 1.8, "x": 1.4, "deg": 1.4, "mm": 1.4, "u": 1.2}
 LEGEND_PT = 8
 
@@ -238,8 +240,8 @@ def time_series_figure(result, model, binding):
     windows = zoom_windows(result, commands)
     keys = ["p"] + (["zoom"] if windows else []) + (["x"] if strokes else []) + (["deg"] if angles else [])
     keys += (["mm"] if positions else []) + (["u"] if commands else [])
-    # gap below each panel: a labelled one (the pressures above the zoom, the zoom) needs room
-    gaps = [TS_LABELLED_GAP if k in ("p", "zoom") and "zoom" in keys else TS_GAP for k in keys[:-1]]
+    gaps = [{"p": TS_GAP_ABOVE_ZOOM if windows else TS_GAP, "zoom": TS_GAP_BELOW_ZOOM}.get(k, TS_GAP)
+            for k in keys[:-1]]
     height = TS_TOP + TS_BOTTOM + sum(TS_HEIGHTS[k] for k in keys) + sum(gaps)
     fig = _figure((TS_WIDTH, height))
     labels = pressures + ["zoomed below"] + [f"{n} stroke" for n in strokes] + coords + commands
@@ -307,6 +309,8 @@ def time_series_figure(result, model, binding):
         ax.set_ylabel("valve command [V]")
         _outside_legend(ax)
     full[-1].set_xlabel("time [s]")
+    if windows:   # the pressures show their time ticks above the zoom: label them too
+        axes["p"].set_xlabel("time [s]")
     for k in keys:
         if k not in ("zoom", keys[-1]) and not (k == "p" and windows):
             axes[k].tick_params(labelbottom=False)
@@ -591,9 +595,8 @@ def plot_frequency_response(rows: list[dict], response: str, path: Path, *, ampl
     _save(frequency_response_figure(rows, response, amplitude, valve), path)
 
 
-def plot_spectrum(freq: np.ndarray, amp: np.ndarray, f_input: float, response: str, path: Path,
-                  case: str = "") -> None:
-    """Seed 001 Fig. 5: the amplitude spectrum of one sine run (second half of the run)."""
+def spectrum_figure(freq: np.ndarray, amp: np.ndarray, f_input: float, response: str, case: str = ""):
+    """The figure of spectrum.png (not saved): the amplitude spectrum of one sine run."""
     fig = _figure((8, 4))
     ax = fig.subplots()
     sel = freq <= max(4 * f_input, 20.0)
@@ -605,4 +608,10 @@ def plot_spectrum(freq: np.ndarray, amp: np.ndarray, f_input: float, response: s
                  fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend()
-    _save(fig, path)
+    return fig
+
+
+def plot_spectrum(freq: np.ndarray, amp: np.ndarray, f_input: float, response: str, path: Path,
+                  case: str = "") -> None:
+    """Seed 001 Fig. 5: the amplitude spectrum of one sine run (second half of the run)."""
+    _save(spectrum_figure(freq, amp, f_input, response, case), path)

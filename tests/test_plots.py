@@ -512,3 +512,38 @@ def test_the_time_series_title_names_the_case(crane):
     title = plots.time_series_figure(r, model, binding)._suptitle.get_text()
     assert all(s in title for s in (model.name, "lift.u: step 10 V at 1 s", preset, "jacobi/hold", "0.5 ms"))
     assert all(p not in title for p in binding.presets if p != preset)
+
+
+def _every_figure(crane):
+    from cosim.coupling_studies import compare_figure, small_volume_figure
+
+    model, binding, snaps = crane
+    run = _with_commands(_synthetic_run(model, binding, snaps), binding, step_at=2.0)
+    freq = np.linspace(0, 50, 101)
+    rows = [dict(label="oil-1.9", preset="oil-1.9", frequency=f, amplitude=1e5 * f) for f in (1.0, 2.0, 5.0)]
+    return {"time_series": plots.time_series_figure(run, model, binding),
+            "machine": plots.machine_figure(model, snaps),
+            "step_traces": plots.step_traces_figure(_step_cases(), "lift.pA", 1.0),
+            "frequency_response": plots.frequency_response_figure(rows, "lift.pA", 10.0, "lift.u"),
+            "spectrum": plots.spectrum_figure(freq, np.exp(-freq), 5.0, "lift.pA", "oil-1.9"),
+            "error_vs_step": compare_figure(_compare_rows(), "jib_crane, lift.u step, 2 s"),
+            "small_volume": small_volume_figure(_small_volume_raw(), "lift.u step")}
+
+
+def test_every_plot_has_a_title_and_a_unit_on_every_labelled_axis(crane):
+    for name, fig in _every_figure(crane).items():
+        titles = [fig._suptitle.get_text()] if fig._suptitle else []
+        titles += [ax.get_title() for ax in fig.axes]
+        assert any(len(t) > 10 for t in titles), name
+        for ax in fig.axes:
+            if not ax.get_visible() or ax.get_label() == "<colorbar>":
+                continue
+            ticks_x = any(t.get_visible() and t.label1.get_visible() for t in ax.xaxis.get_major_ticks())
+            for label, shown in ((ax.get_xlabel(), ticks_x), (ax.get_ylabel(), True)):
+                if shown:
+                    assert _units_in(label.replace(" (log scale)", "")), (name, label)
+        # readable at 100 %: no text below 7 pt
+        fig.canvas.draw()
+        sizes = [t.get_fontsize() for t in fig.findobj(lambda a: hasattr(a, "get_fontsize") and hasattr(a, "get_text"))
+                 if t.get_text() and t.get_visible()]
+        assert min(sizes) >= 7, name
