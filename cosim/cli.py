@@ -99,10 +99,13 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument("--oils", "--presets", dest="presets", metavar="OILS",
                        help="comma-separated oils, e.g. 1.9,4.4 or oil-1.9,oil-4.4 (default: the model's)")
         s.add_argument("--amplitude", type=float, help="valve command amplitude in V (default from the model, 10)")
-        s.add_argument("-j", "--jobs", type=int, help="parallel processes (default: all cores)")
+        s.add_argument("-j", "--jobs", type=int, help="local Dask worker processes (default: all cores)")
         s.add_argument("--no-progress", action="store_true", help="no progress bar")
         if name == "freq-response":
             s.add_argument("--frequencies", help="comma-separated Hz (default from the model, 0.5 … 10)")
+            s.add_argument("--no-refine", action="store_true",
+                           help="only the given frequencies (default: after them, more cases near each "
+                                "oil's peak until it is bracketed to 1 %% of its frequency)")
         else:
             s.add_argument("--start", type=float, help="step time in s (default from the model, 1)")
         s.set_defaults(func=_sweep)
@@ -202,7 +205,8 @@ def _sweep(args, parser, argv) -> int:
     else:
         out = Path(args.output or "results/freq-response")
         freqs = parse_floats(args.frequencies, "--frequencies") if args.frequencies else None
-        result = frequency_response(args.model, frequencies=freqs, output_dir=out, **common)
+        result = frequency_response(args.model, frequencies=freqs, output_dir=out, refine=not args.no_refine,
+                                    **common)
     print(result.table)
     print("files: " + ", ".join(str(p) for p in result.files.values()))
     stopped = [r for r in result.rows if r.get("stopped")]

@@ -118,3 +118,14 @@ def test_freq_response_finds_the_resonance_of_a_linear_machine(build_fmu_factory
     assert found["amplitude"] == pytest.approx(amplitude(peak.x), rel=3e-3)
     assert len(res.rows) > 4 and "*" in res.table and "peak lag:" in res.table
     assert (tmp_path / "fr" / "frequency_response.png").is_file()
+
+
+def test_freq_response_no_refine_runs_exactly_the_given_frequencies(tmp_path, capsys):
+    from cosim.cli import main
+
+    code = main(["freq-response", "--oils", "1.9", "--frequencies", "3,4,5", "--duration", "2", "--no-refine",
+                 "-o", str(tmp_path / "fr"), "--no-progress", "--jobs", "1"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    cases = sorted(p.name for p in (tmp_path / "fr").iterdir() if p.is_dir())
+    assert cases == ["oil-1.9_3Hz", "oil-1.9_4Hz", "oil-1.9_5Hz"] and "*" not in out.split("peak")[0]
