@@ -889,9 +889,10 @@ def _warm_cache(study: Study, todo: list[dict], log) -> None:
 
 def add_command(sub) -> None:
     s = sub.add_parser("study", help="a parameter study from a TOML file on Dask, resumable (docs/study.md)")
-    s.add_argument("study_file", metavar="STUDY.toml")
+    s.add_argument("study_file", metavar="STUDY.toml", help="the study file: machine, factors, design, "
+                   "responses (docs/study.md)")
     s.add_argument("-o", "--output", help="study folder (default results/study-<file name>)")
-    s.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    s.add_argument("--workers", type=int, help="local Dask worker processes, one thread each (default: all cores)")
     s.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster instead")
     s.add_argument("--retry-failed", action="store_true",
                    help="run the cases recorded as failed again (their new rows supersede the old)")
