@@ -39,7 +39,7 @@ def _finite(v) -> bool:
 
 
 def _categorical(rows, factor) -> bool:
-    return any(isinstance(r.get(factor), str) for r in rows)
+    return any(isinstance(r.get(factor), str) and r.get(factor) != "" for r in rows)
 
 
 def _natural(text: str):
@@ -245,13 +245,21 @@ def _heatmap(fig, rows, factors, response, units):
     _, k = _scale(units.get(response))
     done, diverged, failed, empty = _split(rows, response)
 
-    def index(levels, cat, v):
-        return levels.index(str(v)) if cat else levels.index(float(v))
+    def cell(r):
+        """(row, column) of a case on the grid; None for a factor value that is missing."""
+        try:
+            i = lb.index(str(r[b])) if cb else lb.index(float(r[b]))
+            j = la.index(str(r[a])) if ca else la.index(float(r[a]))
+        except (KeyError, ValueError, TypeError):
+            return None
+        return i, j
 
     grid = np.full((len(lb), len(la)), np.nan)
     count = np.zeros_like(grid)
     for r in done:
-        i, j = index(lb, cb, r[b]), index(la, ca, r[a])
+        if cell(r) is None:
+            continue
+        i, j = cell(r)
         grid[i, j] = (0 if count[i, j] == 0 else grid[i, j]) + k * r[response]
         count[i, j] += 1
     grid = np.where(count > 0, grid / np.maximum(count, 1), np.nan)
@@ -269,12 +277,12 @@ def _heatmap(fig, rows, factors, response, units):
                     light = hi > lo and (grid[i, j] - lo) / (hi - lo) < 0.6
                     ax.text(j, i, f"{grid[i, j]:.4g}", ha="center", va="center", fontsize=8,
                             color="white" if light else "black")
-    for r in diverged:
-        ax.text(index(la, ca, r[a]), index(lb, cb, r[b]), "diverged", ha="center", va="center",
-                fontsize=8, color="red", fontweight="bold")
-    for r in failed:
-        ax.text(index(la, ca, r[a]), index(lb, cb, r[b]), "failed", ha="center", va="center",
-                fontsize=8, color="0.3")
+    for rs, text, style in ((diverged, "diverged", dict(color="red", fontweight="bold")),
+                            (failed, "failed", dict(color="0.3"))):
+        for r in rs:
+            if cell(r) is not None:
+                i, j = cell(r)
+                ax.text(j, i, text, ha="center", va="center", fontsize=8, **style)
 
     def ticks(levels, cat, factor):
         k = _scale(units.get(factor))[1]

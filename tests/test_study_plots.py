@@ -97,6 +97,8 @@ def test_two_factors_on_a_grid_give_a_heat_map_with_the_failed_cell_named(tmp_pa
     assert grid.shape == (len(b), len(a))
     assert grid[0, 0] == pytest.approx(1.0 * 5.0 * 1e4 * 1e-5) and np.isnan(grid[1, 2])
     assert "failed" in [t.get_text() for t in ax.texts]
+    failed_text = next(t for t in ax.texts if t.get_text() == "failed")
+    assert failed_text.get_position() == (2, 1)                  # in the cell of its factor values
     assert ax.get_xlabel() == "frequency [Hz]" and ax.get_ylabel() == "amplitude [V]"
     assert fig.axes[1].get_ylabel() == "amp_pA [bar]"     # the colour bar
 
@@ -173,6 +175,17 @@ def test_categories_are_in_natural_order_whatever_order_the_cases_finished(tmp_p
     done = ax.get_lines()[0]
     by_tick = dict(zip(done.get_xdata(), done.get_ydata()))
     assert by_tick[0] == 7e6 + 2 and by_tick[3] == 7e6 + 0     # each value stays with its preset
+
+
+def test_a_row_missing_a_factor_value_is_left_out_not_an_error(tmp_path, monkeypatch):
+    rows = [_row(i, {"a": float(i % 2), "b": float(i // 2)}, {"r": float(i)}) for i in range(4)]
+    rows.append(_row(9, {"a": "", "b": 1.0}, {"r": 5.0}, status="failed"))
+    rows.append(_row(10, {"a": math.nan, "b": 1.0}, {"r": 6.0}))
+    figures = _capture(monkeypatch)
+    files = study_plots.plot_study(rows, ["a", "b"], ["r"], tmp_path)
+    assert files["r"].is_file()
+    assert figures[0].study_kind == "heatmap"                    # still numbers, not categories
+    assert [t.get_text() for t in figures[0].axes[0].get_xticklabels()] == ["0", "1"]
 
 
 @pytest.mark.parametrize("factors", [["x"], ["x", "y"], ["x", "y", "z"]])
