@@ -209,7 +209,8 @@ def _one_factor(fig, rows, factor, response, units, kind):
         y = k * np.array([r[response] for r in usable])
         order = np.argsort(x, kind="stable")
         ax.plot(x[order], y[order], ("o" if cat else "o-"), ms=6, lw=1.2, color="C0", label="done")
-    _mark_diverged(ax, diverged, lambda rs: _xy(rs, factor, levels, cat, kx), response, k)
+    placed = [r for r in diverged if (str(r.get(factor)) in levels if cat else _finite(r.get(factor)))]
+    _mark_diverged(ax, placed, lambda rs: _xy(rs, factor, levels, cat, kx), response, k)
     if cat:
         ax.set_xticks(range(len(levels)), levels, rotation=20 if len(levels) > 3 else 0)
         ax.set_xlim(-0.5, len(levels) - 0.5)
@@ -304,6 +305,7 @@ def _scatter(fig, rows, factors, response, units):
     _, k = _scale(units.get(response))
     ka, kb = _scale(units.get(a))[1], _scale(units.get(b))[1]
     done, diverged, failed, empty = _split(rows, response)
+    done, diverged = ([r for r in rs if _finite(r.get(a)) and _finite(r.get(b))] for rs in (done, diverged))
     if done:
         sc = ax.scatter([ka * r[a] for r in done], [kb * r[b] for r in done], c=[k * r[response] for r in done],
                         cmap="viridis", s=36, edgecolors="0.2", linewidths=0.4)

@@ -186,6 +186,11 @@ def test_a_row_missing_a_factor_value_is_left_out_not_an_error(tmp_path, monkeyp
     assert files["r"].is_file()
     assert figures[0].study_kind == "heatmap"                    # still numbers, not categories
     assert [t.get_text() for t in figures[0].axes[0].get_xticklabels()] == ["0", "1"]
+    rows.append(_row(11, {"a": "", "b": 2.0}, {"r": 1.0}, status="diverged"))
+    for factors in (["a"], ["a", "b"]):          # one factor, and a sample's scatter
+        rng = np.random.default_rng(2)
+        sample = rows + [_row(20 + i, {"a": x, "b": y}, {"r": x}) for i, (x, y) in enumerate(rng.uniform(size=(9, 2)))]
+        assert study_plots.plot_study(sample, factors, ["r"], tmp_path)["r"].is_file()
 
 
 @pytest.mark.parametrize("factors", [["x"], ["x", "y"], ["x", "y", "z"]])
