@@ -11,7 +11,7 @@ rtol 1e-11. Against it, at communication steps H = 4, 2, 1, 0.5 ms, every run ca
 the RK4 sub-step at solver.internalStep = 0.25 ms:
 - a constant-acceleration (quadratic) stroke with its acceleration given: the
   step's motion is exact, the error is the RK4 sub-step floor (< 1 Pa), while the
-  held rate (no derivative) is first order in H (~7 kPa at 1 ms);
+  held rate (no derivative) is first order in H;
 - a rate that is not polynomial, v = 0.1 + 0.05 sin(2 pi 5 t) m/s, with the
   derivative a master can form, a = (v_{k+1} - v_k)/H: second order in H in
   the pressure and in the rod force (friction at the rate), first order without;

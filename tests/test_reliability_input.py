@@ -39,7 +39,7 @@ def test_model_nested_100000_deep_is_refused_at_once(tmp_path, capsys, jib_text,
 def test_model_with_a_100000_part_dotted_key_is_refused_at_once(tmp_path, capsys, jib_text):
     f = tmp_path / "dotted.toml"
     f.write_text("[" + ".".join(f"k{i}" for i in range(100_000)) + "]\nx = 1\n" + jib_text)
-    code, _, err = run_cli(capsys, "run", "--model", str(f), "--no-progress")   # tomllib: ~50 s
+    code, _, err = run_cli(capsys, "run", "--model", str(f), "--no-progress")   # refused before tomllib's slow parse of it
     assert code == 2 and one_message(err) and "dotted key" in err and "line 1" in err, err
 
 
