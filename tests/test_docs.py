@@ -98,6 +98,13 @@ def test_readme_links_resolve():
     assert not missing, missing
 
 
+def test_ci_runs_exactly_the_readme_test_command():
+    readme = (ROOT / "README.md").read_text()
+    ci = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines() if "pytest" in line]
+    assert ci and all(f"    {line}\n" in readme for line in ci), ci
+    assert "    python3 -m venv .venv && . .venv/bin/activate && pip install . && cosim run\n" in readme
+
+
 # A reference to the design notes that were kept outside the repository, in any spelling used
 # before they were replaced by docs/theory.md and the seed papers' equations.
 OUTSIDE = re.compile(r"the notes\b|shared/notes|\bnotes/[a-z_]+\.md|/work/shared", re.IGNORECASE)
