@@ -220,15 +220,16 @@ class _KillOn:
             if key == self.once:
                 open(self.marker, "w").close()
             # a moment into the case: the worker has handed the previous case's row to the client
-            threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGKILL)).start()
+            threading.Timer(0.1, os.kill, (os.getpid(), signal.SIGKILL)).start()
 
 
 def test_a_worker_killed_mid_case_retries_it_once_then_records_it_failed(tmp_path):
     import dask
     from dask.distributed import Client, LocalCluster, WorkerPlugin
 
+    # cases long enough (hundreds of ms or more) that the kill 0.1 s in cannot come after the case ended
     study = _file(tmp_path, """
-        duration = 60.0
+        duration = 200.0
         [factors]
         "pump.p" = [6e6, 7e6, 8e6]
         [[responses]]
