@@ -121,20 +121,22 @@ def command_steps(result, names) -> list[float]:
     return sorted(set(times))
 
 
-def zoom_windows(result, names) -> list[tuple[float, float]]:
-    """Up to two windows around the commands' steps (steps closer than one window share it)."""
+def zoom_windows(result, names) -> list[tuple[float, float, list[float]]]:
+    """Up to two windows (start, end, step times) around the commands' steps; steps closer
+    than one window share it."""
     t = result.time
     if len(t) < 2:
         return []
     t0, t1 = float(t[0]), float(t[-1])
-    windows: list[list[float]] = []
+    windows: list[list] = []
     for ts in command_steps(result, names):
         a, b = max(t0, ts - ZOOM_BEFORE), min(t1, ts + ZOOM_AFTER)
         if windows and a <= windows[-1][1]:
             windows[-1][1] = max(windows[-1][1], b)
+            windows[-1][2].append(ts)
         else:
-            windows.append([a, b])
-    return [(a, b) for a, b in windows[:2] if b > a and (b - a) < ZOOM_MAX_SHARE * (t1 - t0)]
+            windows.append([a, b, [ts]])
+    return [(a, b, steps) for a, b, steps in windows[:2] if b > a and (b - a) < ZOOM_MAX_SHARE * (t1 - t0)]
 
 
 def stop_time(result) -> tuple[float, str] | None:
@@ -157,7 +159,10 @@ def stop_time(result) -> tuple[float, str] | None:
             except ValueError:
                 pass
     data = result.data[:, 1:] if result.data.ndim == 2 else result.data
-    bad = ~np.isfinite(data).all(axis=1) if data.size else np.zeros(0, bool)
+    if not data.size:
+        return None
+    watched = np.isfinite(data[0])   # a column non-finite from the start says nothing about a blow-up
+    bad = ~np.isfinite(data[:, watched]).all(axis=1)
     if bad.any():
         ts = float(result.time[np.argmax(bad)])
         return ts, f"not finite from t = {ts:.4g} s"
@@ -271,10 +276,10 @@ def time_series_figure(result, model, binding):
     for name in pressures:
         colours[name] = line(ax, result[name] / 1e5, name, lw=1.2).get_color()
     ax.set_ylabel("pressure [bar abs]")
-    for a, b in windows:
-        ax.axvspan(a, b, color="0.85", lw=0, zorder=0, label="zoomed below" if (a, b) == windows[0] else None)
+    for k, (a, b, _) in enumerate(windows):
+        ax.axvspan(a, b, color="0.85", lw=0, zorder=0, label="zoomed below" if k == 0 else None)
     _outside_legend(ax)
-    for zax, (a, b) in zip(axes.get("zoom", []), windows):
+    for zax, (a, b, steps) in zip(axes.get("zoom", []), windows):
         i0, i1 = np.searchsorted(t, a, "left"), np.searchsorted(t, b, "right")
         zcols = max(1, cols // len(windows))
         for name in pressures:
@@ -282,8 +287,9 @@ def time_series_figure(result, model, binding):
         zax.set_xlim(a, b)
         zax.set_ylabel("pressure [bar abs]")
         zax.set_xlabel("time [s]")
-        zax.set_title(f"pressures zoomed on {a:.3g}–{b:.3g} s (command step at {min(b, a + ZOOM_BEFORE):.3g} s)",
-                      fontsize=9)
+        at = ", ".join(f"{x:.3g}" for x in steps[:3]) + ("…" if len(steps) > 3 else "")
+        zax.set_title(f"pressures zoomed on {a:.3g}–{b:.3g} s (command step at {at} s)" if len(windows) == 1
+                      else f"zoom {a:.3g}–{b:.3g} s (step at {at} s)", fontsize=9)
     if strokes:
         ax = axes["x"]
         for name in strokes:
@@ -324,7 +330,7 @@ def time_series_figure(result, model, binding):
         ts, text = stop
         t0 = float(t[0])
         span = max(ts - t0, 1e-12)
-        for ax in full + [z for z, (a, b) in zip(axes.get("zoom", []), windows) if a <= ts <= b]:
+        for ax in full + [z for z, (a, b, _) in zip(axes.get("zoom", []), windows) if a <= ts <= b]:
             _valid_limits(ax, ts)
             ax.axvline(ts, color="red", lw=1.2, ls="--")
         main.set_xlim(t0, ts + 0.03 * span)

@@ -547,3 +547,19 @@ def test_every_plot_has_a_title_and_a_unit_on_every_labelled_axis(crane):
         sizes = [t.get_fontsize() for t in fig.findobj(lambda a: hasattr(a, "get_fontsize") and hasattr(a, "get_text"))
                  if t.get_text() and t.get_visible()]
         assert min(sizes) >= 7, name
+
+
+def test_a_pulse_gets_a_zoom_on_each_of_its_steps_and_a_dead_column_is_no_divergence(crane):
+    model, binding, snaps = crane
+    r = _with_commands(_synthetic_run(model, binding, snaps), binding, step_at=2.0)
+    r.data[r.time >= 6.0, r.columns.index(binding.command_names[0])] = 0.0    # the pulse ends at 6 s
+    fig = plots.time_series_figure(r, model, binding)
+    zooms = [ax for ax in fig.axes if ax.get_title().startswith("zoom")]
+    assert len(zooms) == 2
+    for ax, t_step in zip(zooms, (2.0, 6.0)):
+        a, b = ax.get_xlim()
+        assert a < t_step < b and f"{t_step:g}" in ax.get_title()
+    # a column that is NaN from the first row (nothing recorded there) does not mark the run as diverged
+    r.data[:, r.columns.index(binding.actuators[0].pressures[1])] = np.nan
+    fig = plots.time_series_figure(r, model, binding)
+    assert not fig.axes[0].texts and fig.axes[0].get_xlim()[1] >= r.time[-1]
