@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .errors import CosimError
 
 HERE = Path(__file__).resolve().parent
 
@@ -49,14 +48,14 @@ def library_path(source: Path) -> Path:
     if not library.is_file():
         try:
             cc = find_compiler()
-        except BuildError as e:
-            raise CosimError(f"compiling {source.name}: {e}") from None
+        except BuildError as e:   # a build failure (exit 1), not bad input
+            raise BuildError(f"compiling {source.name}: {e}") from None
         fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
         os.close(fd)
         proc = subprocess.run([cc, *flags, "-o", tmp, str(source), "-lm"], capture_output=True, text=True)
         if proc.returncode != 0:
             os.unlink(tmp)
-            raise CosimError(f"compiling {source} failed: {proc.stderr.strip()}")
+            raise BuildError(f"compiling {source} failed: {proc.stderr.strip()}")
         os.replace(tmp, library)  # atomic: a half-written library is never loaded
     return library
 

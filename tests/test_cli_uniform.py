@@ -361,3 +361,19 @@ def test_an_unknown_example_names_the_shipped_ones(tmp_path, capsys):
     assert cosim_main(["run", "--input", "example:nothing", "-o", str(tmp_path / "o"), "--no-plots"]) == 2
     err = capsys.readouterr().err
     assert one_message(err) and "example:commands" in err
+
+
+def test_cosim_run_without_a_c_compiler_is_a_build_failure_exit_1(jib_fmu, tmp_path):
+    """First use on a machine without a compiler (a fresh compile cache): one line saying so,
+    exit 1 (a build failed), not exit 2 (bad input), and no output folder."""
+    import os
+
+    env = {**os.environ, "PATH": str(tmp_path / "empty"), "HYDROCOSIM_CACHE": str(tmp_path / "cache")}
+    env.pop("CC", None)
+    out = tmp_path / "out"
+    result = subprocess.run([sys.executable, "-m", "cosim", "run", "--fmu", str(jib_fmu), "--duration", "0.1",
+                             "--no-plots", "--no-progress", "-o", str(out)],
+                            capture_output=True, text=True, env=env, timeout=120)
+    assert result.returncode == 1, result.stderr
+    assert "C compiler" in result.stderr and result.stderr.count("\n") == 1, result.stderr
+    assert "Traceback" not in result.stderr and not out.exists()
