@@ -7,6 +7,10 @@ Public API (each `cosim` command is a thin layer over one of these):
               macro_step=None, scheme=..., parameters=None, output_dir=None, ...) -> RunResult
     sweep_air(model=None, *, presets=None, duration=None, jobs=None, output_dir=None, ...) -> StudyResult
     frequency_response(model=None, *, presets=None, frequencies=None, jobs=None, ...) -> StudyResult
+    run_study(study_file, output_dir, *, workers=None, scheduler=None, ...) -> StudyRun
+    load_study(path) -> Study;  read_table(folder) -> list of rows
+
+Every error derives from HydrocosimError (fmu_build.errors), which carries its CLI exit code.
 """
 from __future__ import annotations
 
@@ -16,17 +20,19 @@ from fmu_build.lazy import lazy_attributes
 # `cosim --help` then loads no numpy, and each command only the modules it runs.
 _EXPORTS = {
     "run_cosim": "api",
-    "CosimError": "errors", "DivergenceError": "errors", "RunInterrupted": "errors",
+    "CosimError": "errors", "DivergenceError": "errors", "RunInterrupted": "errors", "HydrocosimError": "errors",
     "Commands": "inputs", "Sine": "inputs", "Step": "inputs", "Table": "inputs",
     "read_commands_csv": "inputs", "sine_input": "inputs", "step_input": "inputs", "zero_input": "inputs",
     "DEFAULT_SCHEME": "master", "CoSimulation": "master", "RunResult": "master", "Scheme": "master",
     "FmuSlave": "slave",
     "StudyResult": "studies", "frequency_response": "studies", "sweep_air": "studies",
+    "run_study": "study", "load_study": "study", "read_table": "study",
 }
 
 __all__ = ["run_cosim", "sweep_air", "frequency_response", "Scheme", "DEFAULT_SCHEME", "RunResult",
            "StudyResult", "CoSimulation", "FmuSlave", "Commands", "Step", "Sine", "Table", "step_input",
-           "sine_input", "zero_input", "read_commands_csv", "CosimError", "DivergenceError", "RunInterrupted"]
+           "sine_input", "zero_input", "read_commands_csv", "CosimError", "DivergenceError", "RunInterrupted",
+           "HydrocosimError", "run_study", "load_study", "read_table"]
 
 
 __getattr__, __dir__ = lazy_attributes(__name__, _EXPORTS, __all__, globals())
