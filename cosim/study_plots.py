@@ -25,7 +25,7 @@ from .plots import _figure, _save
 SPECIAL_UNITS = {"amplitude": "V", "frequency": "Hz", "macro_step": "s", "preset": None, "scheme": None}
 # display: SI unit → (shown unit, factor)
 DISPLAY = {"Pa": ("bar", 1e-5)}
-HEAT_MAP_CELL_TEXT = 120   # annotate the cells of a heat map up to this many cells
+HEAT_MAP_TEXT_GRID = (12, 20)   # values written in the cells up to this many columns × rows (else they overflow)
 MAX_LEVELS = 8             # a numeric factor with more distinct values is binned in a main-effects chart
 BINS = 5
 
@@ -270,7 +270,7 @@ def _heatmap(fig, rows, factors, response, units):
                      extent=(-0.5, len(la) - 0.5, -0.5, len(lb) - 0.5), interpolation="nearest")
     bar = fig.colorbar(mesh, ax=ax)
     bar.set_label(_label(response, units.get(response)) + (" (mean of repeats)" if (count > 1).any() else ""))
-    if grid.size <= HEAT_MAP_CELL_TEXT and np.isfinite(grid).any():
+    if len(la) <= HEAT_MAP_TEXT_GRID[0] and len(lb) <= HEAT_MAP_TEXT_GRID[1] and np.isfinite(grid).any():
         lo, hi = np.nanmin(grid), np.nanmax(grid)
         for i in range(grid.shape[0]):
             for j in range(grid.shape[1]):
