@@ -9,8 +9,8 @@ from the code itself, so the reference can never fall behind:
 - ``model-file``: every key of a multibody model file and of its ``[cosim]`` table,
   from the schemas the validators use (``cosim.multibody.model.MODEL_FILE_SCHEMA``,
   ``cosim.binding.BINDING_SCHEMA``);
-- ``fmu-variables``: every variable of every registered hydraulics model and of the
-  crane's mechanics FMU, with unit, range and meaning, from the variable tables the
+- ``fmu-variables``: every variable of every registered hydraulics model, of the shipped
+  controller tables (``models/controllers/``) and of the crane's mechanics FMU, with unit, range and meaning, from the variable tables the
   FMU builder uses (``fmu_build.build.find_table``, ``fmu_build.mechanics``);
 - ``benchmarks [RECORD]``: the tables of the benchmark scripts' JSON records in
   ``scripts/results/*.json`` (written by ``python scripts/bench*.py``), or of one of them.
@@ -184,6 +184,13 @@ def fmu_variables() -> str:
     out = []
     for name in sorted(registered_models()):
         out += [f"## `{name}`", ""] + _variables(find_table(name))
+    from fmu_build.build import load_model_file
+
+    for path in sorted((ROOT / "models" / "controllers").glob("*.toml")):
+        table = load_model_file(path)
+        out += [f"## `{table.name}` (`models/controllers/{path.name}`)", "",
+                "A variable table with hand-written C (`fmu_build/c/model.h`), used by "
+                "`models/jib_crane_pi.toml` ([systems of FMUs](../system.md)).", ""] + _variables(table)
     mech = ROOT / "models" / "jib_crane.toml"
     out += ["## The jib crane's mechanics FMU", "",
             "`fmu-build --mechanics models/jib_crane.toml` ([Mechanics FMU](../mechanics_fmu.md)).", ""]
