@@ -321,16 +321,20 @@ def _scatter(fig, rows, factors, response, units):
         f"{response} over the sampled {a} × {b}"
 
 
-def _groups(rows, factor, k=1.0):
+def _groups(rows, factor, k=1.0, every=None):
     """(tick labels, positions, groups of rows) per level of a factor, or per equal-count bin of
-    a numeric factor with many distinct values (a sample)."""
-    levels = _levels(rows, factor)
-    if _categorical(rows, factor):
+    a numeric factor with many distinct values (a sample). ``every``: all the study's rows, whose
+    levels are shown even where ``rows`` (the done ones) have none."""
+    every = rows if every is None else every
+    levels = _levels(every, factor)
+    if _categorical(every, factor):
         return levels, list(range(len(levels))), [[r for r in rows if str(r.get(factor)) == v] for v in levels], True
     vals = [r for r in rows if _finite(r.get(factor))]
     if len(levels) <= MAX_LEVELS:
         groups = [[r for r in vals if float(r[factor]) == v] for v in levels]
         return [f"{k * v:.4g}" for v in levels], [k * v for v in levels], groups, False
+    if not vals:
+        return [], [], [], False
     edges = np.quantile([float(r[factor]) for r in vals], np.linspace(0, 1, BINS + 1))
     groups, centres = [], []
     for i in range(BINS):
@@ -352,7 +356,7 @@ def _main_effects(fig, rows, factors, response, units):
     done, diverged, failed, empty = _split(rows, response)
     overall = k * float(np.mean([r[response] for r in done])) if done else math.nan
     for ax, factor in zip(axes, factors):
-        labels, pos, groups, cat = _groups(done, factor, _scale(units.get(factor))[1])
+        labels, pos, groups, cat = _groups(done, factor, _scale(units.get(factor))[1], every=rows)
         means = [k * float(np.mean([r[response] for r in g])) if g else math.nan for g in groups]
         ax.plot(pos, means, "o-", ms=6, color="C0")
         if math.isfinite(overall):

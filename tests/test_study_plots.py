@@ -205,6 +205,21 @@ def test_every_case_failed_or_nan_still_writes_a_labelled_plot(tmp_path, monkeyp
     assert "failed" in fig._suptitle.get_text()
 
 
+def test_main_effects_keep_a_level_whose_cases_all_failed_and_survive_an_all_failed_sample(tmp_path, monkeypatch):
+    rng = np.random.default_rng(4)
+    rows = [_row(i, {"preset": p, "x": float(rng.uniform()), "y": float(rng.uniform())}, {"r": float(i)},
+                 status="failed" if p == "oil-4.4" else "done")
+            for i, p in enumerate(["oil-1.9", "oil-4.4", "oil-3.45"] * 5)]
+    figures = _capture(monkeypatch)
+    study_plots.plot_study(rows, ["preset", "x", "y"], ["r"], tmp_path)
+    preset = next(ax for ax in figures[0].axes if ax.get_xlabel() == "preset (category)")
+    assert [t.get_text() for t in preset.get_xticklabels()] == ["oil-1.9", "oil-3.45", "oil-4.4"]
+    assert np.isnan(preset.get_lines()[0].get_ydata()[2])          # no mean for the failed level
+    for r in rows:
+        r["status"] = "failed"
+    assert study_plots.plot_study(rows, ["preset", "x", "y"], ["r"], tmp_path)["r"].is_file()
+
+
 def test_no_factors_or_no_rows_draw_nothing(tmp_path):
     assert study_plots.plot_study([], ["x"], ["r"], tmp_path) == {}
     assert study_plots.plot_study([_row(0, {}, {"r": 1.0})], [], ["r"], tmp_path) == {}
