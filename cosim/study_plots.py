@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .plots import _figure, _save
+from .study import response_unit
 
 # units of the factors cosim.study knows by name (an FMU parameter's comes from its variable table)
 SPECIAL_UNITS = {"amplitude": "V", "frequency": "Hz", "macro_step": "s", "preset": None, "scheme": None}
@@ -127,6 +128,7 @@ def study_units(folder, factors, responses) -> dict:
     each response's signal) and the machine's variable table; a name left out has no known unit."""
     units = {f: SPECIAL_UNITS[f] for f in factors if f in SPECIAL_UNITS}
     signals = {_name(r): r.get("signal") for r in responses if isinstance(r, dict)}
+    kinds = {_name(r): r.get("kind") for r in responses if isinstance(r, dict)}
     model = None
     meta = Path(folder) / "study.json" if folder is not None else None
     if meta is not None and meta.is_file():
@@ -135,6 +137,7 @@ def study_units(folder, factors, responses) -> dict:
             model = fixed.get("model")
             for r in fixed.get("responses", []):
                 signals.setdefault(r.get("name"), r.get("signal"))
+                kinds.setdefault(r.get("name"), r.get("kind"))
         except (OSError, ValueError, AttributeError):
             pass
     wanted = [f for f in factors if f not in units] + [s for s in signals.values() if s]
@@ -144,8 +147,10 @@ def study_units(folder, factors, responses) -> dict:
             if f not in units and f in table:
                 units[f] = table[f]
         for name, sig in signals.items():
-            if sig in table:
-                units[name] = table[sig]
+            # an energy is in J, a time in s, a ratio in 1, whatever the signal's unit
+            unit = response_unit(kinds.get(name) or "", table.get(sig))
+            if unit is not None:
+                units[name] = unit
     return units
 
 
