@@ -234,3 +234,14 @@ def test_choose_kind_tells_a_partly_run_grid_from_a_sample():
     assert study_plots.choose_kind(sample, ["a", "b"]) == "scatter"
     assert study_plots.choose_kind(sample, ["a"]) == "line"
     assert plots.DPI > 0
+
+
+def test_a_response_unit_follows_its_kind_not_its_signal():
+    from cosim.study_plots import study_units
+
+    responses = [{"name": "e", "signal": "pump.Q", "kind": "energy"},
+                 {"name": "ts", "signal": "lift.pA", "kind": "settling_time"},
+                 {"name": "r", "signal": "lift.pA", "kind": "d1_d2"},
+                 {"name": "d1", "signal": "lift.pA", "kind": "d1"}]
+    units = study_units(None, [], responses)
+    assert (units["e"], units["ts"], units["r"], units["d1"]) == ("J", "s", "1", "Pa")
