@@ -636,11 +636,14 @@ def _client(workers, scheduler):
     # a worker that dies mid-case: its case runs once more, then is recorded as failed; one case
     # per worker thread at a time, so that a death counts against that case alone
     import warnings
-    # the workers' statistical profiler samples every worker's stack in a thread: CPU the
-    # cases need on a machine whose cores are all workers
+    # every core is a worker: what the workers, nannies and scheduler do besides the cases
+    # takes CPU from them. Off: the statistical profiler (a thread sampling each worker's
+    # stack); less often: the event-loop tick, the memory and the system monitors
+    quiet = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "500ms",
+             "distributed.worker.memory.monitor-interval": "1s",
+             "distributed.admin.system-monitor.interval": "5s"}
     with dask.config.set({"distributed.scheduler.allowed-failures": 1,
-                          "distributed.scheduler.worker-saturation": 1.0,
-                          "distributed.worker.profile.enabled": False}), warnings.catch_warnings():
+                          "distributed.scheduler.worker-saturation": 1.0, **quiet}), warnings.catch_warnings():
         # its health/metrics HTTP server (no dashboard) takes another port if 8787 is taken: fine
         warnings.filterwarnings("ignore", message="Port .* is already in use")
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
