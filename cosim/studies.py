@@ -409,7 +409,8 @@ def frequency_response(model=None, *, presets=None, fmus: dict | None = None, fr
                     new += [{"preset": p, "frequency": f} for f in fs]
             return case_specs(study, new, out)
 
-        raw, interrupted, total = _engine_rows(study, specs, jobs, progress, "freq-response ", refined)
+        raw, interrupted, total = _engine_rows(study, specs, jobs, progress, "freq-response ",
+                                                  refined if refine else None)
         with deferred_interrupt(force=False):   # the cases are done: a Ctrl-C now waits for the tables
             rows = []
             for r in raw:

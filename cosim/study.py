@@ -725,11 +725,11 @@ def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler
         from dask.distributed import as_completed
         shipper = _Shipper(client, log) if scheduler is not None else None
         while specs:
-            futures = [client.submit(run_case, s, *(shipper.args(s) if shipper else ()), key=f"case-{s['key']}",
-                                     pure=False, retries=1) for s in specs]
-            by_key = {f.key: s for f, s in zip(futures, specs)}
-            submitted += specs
             try:
+                futures = [client.submit(run_case, s, *(shipper.args(s) if shipper else ()),
+                                         key=f"case-{s['key']}", pure=False, retries=1) for s in specs]
+                by_key = {f.key: s for f, s in zip(futures, specs)}
+                submitted += specs
                 for fut in as_completed(futures):
                     try:
                         row = fut.result()
@@ -739,21 +739,24 @@ def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler
                                "message": f"{type(e).__name__}: {e}", "wall_time_s": math.nan, "worker": ""}
                         row.update({r["name"]: math.nan for r in s["responses"]})
                     take(row)
+                specs = list(refine(rows)) if refine is not None else []
+                if specs:
+                    bar.total += len(specs)
             except KeyboardInterrupt:
                 interrupted = True
                 client.cancel(futures)
                 break
-            specs = list(refine(rows)) if refine is not None else []
-            if specs:
-                bar.total += len(specs)
     finally:
-        try:
-            client.close()
-        finally:
-            if cluster is not None:
-                cluster.close()
-        if interrupted:
-            _recover(submitted, {r["case"] for r in rows}, take)
+        from .results import deferred_interrupt
+        # the cases are over (done or cancelled): a Ctrl-C while the cluster stops waits for it
+        with deferred_interrupt(force=False):
+            try:
+                client.close()
+            finally:
+                if cluster is not None:
+                    cluster.close()
+            if interrupted:
+                _recover(submitted, {r["case"] for r in rows}, take)
         bar.close()
     # interrupted: some case did not finish, or the refinement was cut short
     return finished, interrupted and (finished < len(submitted) or refine is not None), counts

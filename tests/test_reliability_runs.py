@@ -211,7 +211,7 @@ def fmu_cache(build_fmu_factory, tmp_path_factory, monkeypatch):
 
 @pytest.mark.parametrize("command, group", [
     (["sweep-air", "--oils", "oil-1.9,oil-4.4"], False),
-    (["freq-response", "--oils", "oil-1.9", "--frequencies", "1,2,3"], True),
+    (["freq-response", "--oils", "oil-1.9", "--frequencies", "1,2,3", "--no-refine"], True),
 ], ids=["sweep-air-parent", "freq-response-process-group"])
 def test_ctrl_c_during_a_sweep_keeps_every_finished_case(fmu_cache, tmp_path, command, group):
     out = tmp_path / "sw"
@@ -244,10 +244,10 @@ def test_ctrl_c_while_a_finished_run_writes_its_plots_waits_for_them(jib_fmu, tm
 
     real = plots.plot_run
 
-    def interrupted_plot(*args):
+    def interrupted_plot(*args, **kwargs):
         os.kill(os.getpid(), signal.SIGINT)   # Ctrl-C arrives while plotting
         time.sleep(0.05)
-        return real(*args)
+        return real(*args, **kwargs)
 
     monkeypatch.setattr(plots, "plot_run", interrupted_plot)
     code = main(["run", "--fmu", str(jib_fmu), "--duration", "0.2", "-o", str(tmp_path / "o"), "--no-progress"])
@@ -262,10 +262,10 @@ def test_ctrl_c_after_the_last_case_of_a_sweep_is_not_an_interruption(build_fmu_
 
     real = plots.plot_step_traces
 
-    def interrupted_plot(*args):
+    def interrupted_plot(*args, **kwargs):
         os.kill(os.getpid(), signal.SIGINT)
         time.sleep(0.05)
-        return real(*args)
+        return real(*args, **kwargs)
 
     monkeypatch.setattr(plots, "plot_step_traces", interrupted_plot)
     fmus = {p: build_fmu_factory("jib-hydraulics", preset=p) for p in PRESETS[:2]}
