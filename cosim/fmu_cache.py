@@ -72,8 +72,15 @@ def _signature(files: list[Path]) -> list:
 
 
 def _memo_key(model, preset, values) -> str:
+    """The request, and where the running installation's sources are: two installations
+    sharing one cache folder (a clone and a venv) must not take each other's fingerprints."""
+    import fmu_build
+    import hydraulics_c
+    import hydrocosim_models
+
+    here = [str(Path(m.__file__).resolve().parent) for m in (fmu_build, hydraulics_c, hydrocosim_models)]
     return json.dumps([str(Path(model).resolve()) if str(model).endswith(".toml") else str(model), preset,
-                       sorted((k, repr(v)) for k, v in (values or {}).items())])
+                       sorted((k, repr(v)) for k, v in (values or {}).items()), here])
 
 
 def _memo_read(folder: Path) -> dict:

@@ -32,6 +32,13 @@ def test_an_unchanged_request_finds_its_fmu_without_compiling_and_a_touched_sour
     table = src / "air_spring.toml"
     first = ensure_fmu(table, folder=tmp_path / "cache")
     assert (tmp_path / "cache" / cache.MEMO).is_file()
+    # an entry belongs to this installation: another one sharing the cache folder (a clone and a
+    # venv) has other sources under another path, and must not take this one's fingerprint
+    import json
+
+    import fmu_build
+    (key,) = json.loads((tmp_path / "cache" / cache.MEMO).read_text())
+    assert str(Path(fmu_build.__file__).resolve().parent) in json.loads(key)[-1]
     calls = []
     real = cache.fmu_fingerprint
 
