@@ -339,6 +339,10 @@ def run_case(spec: dict, fmu_bytes: bytes | None = None, model_text: str | None 
         if fmu_bytes is not None or model_text is not None:
             spec = _shipped(spec, fmu_bytes, model_text)
         result, commands, data = _simulate(spec)
+        if commands is None and any(r["kind"] in STEP_KINDS and r.get("step_time") is None
+                                    for r in spec["responses"]):
+            from .api import default_commands, load_machine   # the model's default input: its step
+            commands = default_commands(load_machine(spec["model"])[1])
         err = getattr(result, "error", None)
         if err is not None:
             row.update(status="diverged", stopped_at=getattr(err, "time", ""), message=str(err))
@@ -393,10 +397,11 @@ def _step_time(commands) -> float | None:
 
 
 def _simulate(spec: dict):
-    """Run the case; (result, its commands, its columns at full resolution: name → array)."""
+    """Run the case; (result, its commands — None: the model's default input —, its columns at
+    full resolution: name → array)."""
     import numpy as np
 
-    from .api import default_commands, load_machine, run_cosim
+    from .api import run_cosim
     from .inputs import Commands, Sine, parse_signal
 
     f = spec["factors"]
@@ -412,7 +417,7 @@ def _simulate(spec: dict):
             signals[first] = replace(signals[first], **changes)
         commands = Commands(signals)
     else:
-        commands = default_commands(load_machine(spec["model"])[1])
+        commands = None
     parameters = {k: v for k, v in f.items() if k not in SPECIAL_FACTORS}
     preset = f.get("preset", spec["preset"])
     fmu = spec["fmu"]

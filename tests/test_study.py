@@ -39,6 +39,16 @@ window = [0.0, 0.04]
 """
 
 
+# a study of two cases, one of whose oils does not exist (a case that fails in its worker)
+ONE_GOOD_ONE_BAD_OIL = """
+duration = 0.1
+[factors]
+preset = ["oil-1.9", "no-such-oil"]
+[[responses]]
+signal = "lift.pA"
+kind = "{kind}"
+"""
+
 def _file(tmp_path, text, name="study.toml"):
     p = tmp_path / name
     p.write_text(textwrap.dedent(text))
@@ -114,14 +124,7 @@ def test_an_existing_cluster_by_address_runs_the_same_study(tmp_path):
 
 
 def test_a_failing_case_is_a_failed_row_and_the_others_run(tmp_path):
-    study = _file(tmp_path, """
-        duration = 0.1
-        [factors]
-        preset = ["oil-1.9", "no-such-oil"]
-        [[responses]]
-        signal = "lift.pA"
-        kind = "rms"
-        """)
+    study = _file(tmp_path, ONE_GOOD_ONE_BAD_OIL.format(kind="rms"))
     assert main([ "study", str(study), "-o", str(tmp_path / "out"), "--workers", "2", "--no-progress"]) == 3
     rows = {r["preset"]: r for r in read_table(tmp_path / "out")}
     assert rows["oil-1.9"]["status"] == "done" and rows["oil-1.9"]["rms_lift.pA"] > 1e5
@@ -306,7 +309,7 @@ def test_a_cluster_started_with_dask_scheduler_and_dask_worker_gets_the_fmu_ship
 
     machine = tmp_path / "client"
     shutil.copytree(MACHINE.parent, machine)
-    study = _file(machine, f"""
+    study = _file(machine, """
         model = "slider_force.toml"
         inputs = ["force.u=step:1@0.1"]
         duration = 5.0
@@ -345,14 +348,7 @@ def test_a_cluster_started_with_dask_scheduler_and_dask_worker_gets_the_fmu_ship
 
 
 def test_retry_failed_runs_the_failed_cases_again_and_their_new_rows_count(tmp_path):
-    study = _file(tmp_path, """
-        duration = 0.1
-        [factors]
-        preset = ["oil-1.9", "no-such-oil"]
-        [[responses]]
-        signal = "lift.pA"
-        kind = "max"
-        """)
+    study = _file(tmp_path, ONE_GOOD_ONE_BAD_OIL.format(kind="max"))
     out = tmp_path / "out"
     run_study(study, out, workers=1, progress=False, plots=False)
     assert run_study(study, out, workers=1, progress=False, plots=False).finished == 0   # failed counts as finished
@@ -399,3 +395,23 @@ def test_case_folders_and_the_energy_drawn_from_the_pump(tmp_path):
         t, q = res["time"], res["pump.Q"]
         expected = (r["pump.p"] - tank) * float(np.sum(0.5 * (q[1:] + q[:-1]) * np.diff(t)))
         assert expected > 0 and r["pump_energy"] == pytest.approx(expected, rel=1e-9)   # results.csv: rounded digits
+
+
+def test_a_step_response_without_inputs_takes_the_models_own_step(tmp_path):
+    """No `inputs`: the model's default input (the crane's 10 V lift step at 1 s) drives the
+    case, and a step response without `step_time` measures from that step: the same D1 as
+    with the step named explicitly."""
+    text = """
+        {inputs}
+        duration = 2.5
+        [[responses]]
+        name = "D1"
+        signal = "lift.pA"
+        kind = "d1"
+        """
+    implicit = _file(tmp_path, text.format(inputs=""), "a.toml")
+    explicit = _file(tmp_path, text.format(inputs='inputs = ["lift.u=step:10@1"]'), "b.toml")
+    run_study(implicit, tmp_path / "a", workers=1, progress=False, plots=False)
+    run_study(explicit, tmp_path / "b", workers=1, progress=False, plots=False)
+    (a,), (b,) = read_table(tmp_path / "a"), read_table(tmp_path / "b")
+    assert a["status"] == "done" and a["D1"] > 1e5 and a["D1"] == b["D1"]
