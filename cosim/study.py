@@ -636,7 +636,11 @@ def _client(workers, scheduler):
     from dask.distributed import Client, LocalCluster
 
     if scheduler is not None:
-        return Client(scheduler, timeout="20s"), None
+        try:
+            return Client(scheduler, timeout="20s"), None
+        except (OSError, ValueError, TypeError) as e:   # nothing listening, a malformed address
+            raise CosimError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({e}); start one "
+                             f"with `dask scheduler` and give the address it prints (docs/study.md)") from None
     n = workers or os.cpu_count() or 1
     # a worker that dies mid-case: its case runs once more, then is recorded as failed; one case
     # per worker thread at a time, so that a death counts against that case alone
@@ -840,7 +844,9 @@ def run_study(study_file, output_dir, *, workers: int | None = None, scheduler: 
         raise CosimError(f"--workers {workers}: must be ≥ 1")
     study = study_file if isinstance(study_file, Study) else load_study(study_file)
     folder = StudyFolder(output_dir, study)
+    created = not Path(output_dir).exists()
     done = folder.open(retry_failed=retry_failed)
+    written = [0]
     try:
         specs = case_specs(study, study.cases, folder.path)
         total = len(specs)
@@ -850,7 +856,6 @@ def run_study(study_file, output_dir, *, workers: int | None = None, scheduler: 
             log(f"cosim study: {skipped} of {total} cases already in {folder.table}; running the other {len(todo)}")
         if todo and scheduler is None:
             _warm_cache(study, todo, log)
-        written = [0]
 
         def add(row):
             folder.add(row)
@@ -860,6 +865,12 @@ def run_study(study_file, output_dir, *, workers: int | None = None, scheduler: 
 
         finished, interrupted, counts = execute(todo, add, workers=workers, scheduler=scheduler,
                                                 progress=progress, total=total, done=skipped, log=log)
+    except CosimError:
+        folder.close()
+        if created and written[0] == 0:   # refused before any case (e.g. no scheduler there): no trace
+            import shutil
+            shutil.rmtree(folder.path, ignore_errors=True)
+        raise
     finally:
         folder.close()
     run = StudyRun(total, skipped, finished, len(todo) - finished, interrupted, folder.table, counts)

@@ -415,3 +415,12 @@ def test_a_step_response_without_inputs_takes_the_models_own_step(tmp_path):
     run_study(explicit, tmp_path / "b", workers=1, progress=False, plots=False)
     (a,), (b,) = read_table(tmp_path / "a"), read_table(tmp_path / "b")
     assert a["status"] == "done" and a["D1"] > 1e5 and a["D1"] == b["D1"]
+
+
+def test_a_scheduler_that_is_not_there_is_one_message_and_leaves_no_folder(tmp_path, capsys):
+    study = _file(tmp_path, ONE_GOOD_ONE_BAD_OIL.format(kind="max"))
+    out = tmp_path / "out"
+    assert main(["study", str(study), "-o", str(out), "--scheduler", "no-such-address", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "--scheduler no-such-address: cannot reach a Dask scheduler" in err and err.count("\n") == 1, err
+    assert not out.exists()
