@@ -233,8 +233,6 @@ def _engine_rows(study, specs, jobs, progress, label, refine=None):
     """(rows, interrupted, total): the cases on the study engine (cosim.study.execute)."""
     from . import study as engine
 
-    if jobs is not None and jobs < 1:
-        raise CosimError(f"jobs = {jobs} must be ≥ 1")
     rows, planned = [], [len(specs)]
 
     def more(done_rows):
@@ -284,6 +282,8 @@ def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: f
     Returns the rows (D1, D2 in Pa, D1/D2, settled value) and a Markdown table."""
     from .study import case_specs
 
+    if jobs is not None and jobs < 1:   # before anything is built or written
+        raise CosimError(f"--jobs {jobs}: must be ≥ 1")
     model_file, binding, presets, fmus, valve, response = _resolve(model, presets, fmus)
     st = binding.studies
     duration = st.step_duration if duration is None else float(duration)
@@ -368,6 +368,8 @@ def frequency_response(model=None, *, presets=None, fmus: dict | None = None, fr
     peak's height and position do not come from the grid's spacing."""
     from .study import case_specs
 
+    if jobs is not None and jobs < 1:   # before anything is built or written
+        raise CosimError(f"--jobs {jobs}: must be ≥ 1")
     model_file, binding, presets, fmus, valve, response = _resolve(model, presets, fmus)
     st = binding.studies
     frequencies = list(st.frequencies if frequencies is None else frequencies)

@@ -129,3 +129,13 @@ def test_freq_response_no_refine_runs_exactly_the_given_frequencies(tmp_path, ca
     assert code == 0, out
     cases = sorted(p.name for p in (tmp_path / "fr").iterdir() if p.is_dir())
     assert cases == ["oil-1.9_3Hz", "oil-1.9_4Hz", "oil-1.9_5Hz"] and "*" not in out.split("peak")[0]
+
+
+def test_a_bad_jobs_count_is_refused_before_anything_is_written(tmp_path, capsys):
+    from cosim.cli import main
+
+    for command in ("sweep-air", "freq-response"):
+        assert main([command, "--jobs", "0", "-o", str(tmp_path / command), "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert "--jobs 0: must be ≥ 1" in err and err.count("\n") == 1, err
+    assert list(tmp_path.iterdir()) == []   # no output folder, no hidden partial one
