@@ -1,0 +1,146 @@
+"""The one rule for strings that reach generated code.
+
+Anything a user's file names (a circuit, node, component or interface variable, a
+modelIdentifier, a mechanics body) ends up as a C identifier, inside a C string literal,
+as an XML attribute and sometimes as a file name. Such files are shared between people,
+so they are input from someone else: nothing in them may become code.
+
+- **Names** (anything used as an identifier or part of a variable name) must match one
+  grammar, checked here and only here: ASCII identifier segments, optionally joined by
+  dots, with a length limit, and not a C keyword, a reserved C identifier or a name of the
+  FMI API. ``check_identifier`` is for a single segment (a modelIdentifier, a node or
+  component name); ``check_variable_name`` for a dotted public name (``lift.pA``).
+- **Free text** (descriptions, reasons, units, sources) may hold any Unicode that XML 1.0
+  can carry; ``check_text`` refuses the rest, and ``c_string_literal`` turns any text
+  into a C string literal that cannot end early, start a preprocessor line or form a
+  trigraph: every byte outside printable ASCII, and ``\\``, ``"`` and ``?``, is written as
+  a three-digit octal escape.
+
+Generated C never puts file text in comments: a comment cannot be escaped (``*/`` ends it).
+"""
+from __future__ import annotations
+
+import re
+
+from .errors import InputError
+
+IDENTIFIER_MAX = 64      # characters of one identifier segment (modelIdentifier, node, component)
+VARIABLE_NAME_MAX = 128  # characters of a dotted variable name
+TEXT_MAX = 4096          # characters of a description, reason, unit or source text
+
+_SEGMENT = r"[A-Za-z_][A-Za-z0-9_]*"
+_IDENTIFIER = re.compile(_SEGMENT)
+_VARIABLE_NAME = re.compile(rf"{_SEGMENT}(?:\.{_SEGMENT})*")
+
+# C11 keywords and the C99/C11 spellings compilers also reserve; a modelIdentifier or any name
+# pasted into C must not be one of these.
+C_KEYWORDS = frozenset("""
+auto break case char const continue default do double else enum extern float for goto if
+inline int long register restrict return short signed sizeof static struct switch typedef
+union unsigned void volatile while _Alignas _Alignof _Atomic _Bool _Complex _Generic
+_Imaginary _Noreturn _Static_assert _Thread_local asm typeof bool true false
+""".split())
+
+# Names of the standard C library and of the runtime the FMU links: as a modelIdentifier
+# (a macro token and the binary's name) they would collide with a function of the FMU.
+_RESERVED_NAMES = frozenset("""
+main exit abort malloc calloc realloc free memcpy memset strlen printf fprintf sprintf
+snprintf system errno stdin stdout stderr NULL
+""".split())
+
+
+class UnsafeNameError(InputError, ValueError):
+    """A name or text from a user's file that cannot reach generated code."""
+
+
+def _where(what: str) -> str:
+    return f"{what}: " if what else ""
+
+
+def _check_str(value: object, what: str) -> str:
+    if not isinstance(value, str):
+        raise UnsafeNameError(f"{_where(what)}must be a string, got {type(value).__name__} {value!r}")
+    return value
+
+
+def _is_reserved_segment(segment: str) -> str | None:
+    """Why ``segment`` may not be used as a C name, or None."""
+    if segment in C_KEYWORDS:
+        return "a C keyword"
+    if segment in _RESERVED_NAMES:
+        return "a name of the C library"
+    if segment.startswith("__") or re.match(r"_[A-Z]", segment):
+        return "reserved by the C standard (starts with __ or _ and a capital)"
+    if re.match(r"fmi[23]?[A-Z_]", segment) or segment.lower() in ("fmi", "fmi2", "fmi3"):
+        return "in the FMI API's namespace (fmi, fmi2…, fmi3…)"
+    return None
+
+
+def check_identifier(value: object, what: str = "", max_length: int = IDENTIFIER_MAX) -> str:
+    """``value`` as a C identifier segment, or UnsafeNameError naming ``what`` and the rule."""
+    text = _check_str(value, what)
+    rule = (f"a C identifier: a letter or _, then letters, digits or _, at most {max_length} characters, "
+            "not a C keyword or an FMI name")
+    if not text:
+        raise UnsafeNameError(f"{_where(what)}is empty; it must be {rule}")
+    if len(text) > max_length:
+        raise UnsafeNameError(f"{_where(what)}has {len(text)} characters; it must be {rule}")
+    if not _IDENTIFIER.fullmatch(text):
+        raise UnsafeNameError(f"{_where(what)}{text!r} is not {rule}")
+    why = _is_reserved_segment(text)
+    if why:
+        raise UnsafeNameError(f"{_where(what)}{text!r} is {why}; it must be {rule}")
+    return text
+
+
+def check_variable_name(value: object, what: str = "", max_length: int = VARIABLE_NAME_MAX) -> str:
+    """``value`` as a public variable name: identifier segments joined by dots (``lift.pA``)."""
+    text = _check_str(value, what)
+    rule = (f"a variable name: identifiers (letters, digits, _; not starting with a digit) joined "
+            f"by dots, at most {max_length} characters")
+    if not text:
+        raise UnsafeNameError(f"{_where(what)}is empty; it must be {rule}")
+    if len(text) > max_length:
+        raise UnsafeNameError(f"{_where(what)}has {len(text)} characters; it must be {rule}")
+    if not _VARIABLE_NAME.fullmatch(text):
+        raise UnsafeNameError(f"{_where(what)}{text!r} is not {rule}")
+    return text
+
+
+def _xml_char_ok(ch: str) -> bool:
+    """A character XML 1.0 can carry (its Char production)."""
+    c = ord(ch)
+    return (c in (0x9, 0xA, 0xD) or 0x20 <= c <= 0xD7FF or 0xE000 <= c <= 0xFFFD
+            or 0x10000 <= c <= 0x10FFFF)
+
+
+def check_text(value: object, what: str = "", max_length: int = TEXT_MAX) -> str:
+    """Free text (a description, reason, unit, source): any character XML 1.0 allows."""
+    text = _check_str(value, what)
+    if len(text) > max_length:
+        raise UnsafeNameError(f"{_where(what)}has {len(text)} characters; at most {max_length} are allowed")
+    for i, ch in enumerate(text):
+        if not _xml_char_ok(ch):
+            raise UnsafeNameError(f"{_where(what)}holds the character U+{ord(ch):04X} at position {i}, "
+                             "which XML cannot carry (control characters other than tab and newline)")
+    return text
+
+
+_SAFE_BYTES = frozenset(range(0x20, 0x7F)) - {ord("\\"), ord('"'), ord("?")}
+
+
+def c_string_literal(text: str) -> str:
+    """A C string literal whose bytes at run time are ``text`` encoded as UTF-8.
+
+    Every byte that is not printable ASCII, and ``\\``, ``"`` and ``?`` (trigraphs), becomes a
+    three-digit octal escape, which never takes a following digit into it; so no input can
+    end the literal, continue a line, or reach the preprocessor."""
+    out = ['"']
+    for b in text.encode("utf-8", "surrogatepass"):
+        out.append(chr(b) if b in _SAFE_BYTES else f"\\{b:03o}")
+    out.append('"')
+    return "".join(out)
+
+
+__all__ = ["IDENTIFIER_MAX", "VARIABLE_NAME_MAX", "TEXT_MAX", "C_KEYWORDS", "UnsafeNameError",
+           "check_identifier", "check_variable_name", "check_text", "c_string_literal"]
