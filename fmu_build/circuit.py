@@ -60,28 +60,28 @@ import difflib
 import importlib.util
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from . import schema
+from .circuit_schema import (CircuitFile, CircuitHead, Component, LibraryGlobals,
+                             LibraryQuantity, LibraryType, Node)
 from .table import UNITS, ModelTable, TableError, Variable
 
 RUNTIME_SOURCES = ("oil.c", "orifice.c", "small_volume.c", "circuit.c", "circuit_model.c")
 GENERATED = ("circuit_config.h", "component_types.h", "component_types.c", "circuit_data.c")
 GENERATED_SOURCES = ("component_types.c", "circuit_data.c")
 NODE_METHODS = {"lumped": 0, "singular_perturbation": 1}
-NODE_KEYS = {"name", "V", "method", "p0", "hose", "description"}
-COMPONENT_KEYS = {"name", "type", "ports", "description"}
-CIRCUIT_KEYS = {"name", "identifier", "description", "version", "expose", "default_experiment",
-                "interpolate_inputs"}
+# the keys of each table, from the schema (fmu_build.circuit_schema)
+NODE_KEYS = set(Node.model_fields)
+COMPONENT_KEYS = set(Component.model_fields)
+CIRCUIT_KEYS = set(CircuitHead.model_fields)
 GLOBAL_GROUPS = ("oil", "hose", "orifice", "tank", "solver")
-TOP_KEYS = {"circuit", "nodes", "components", "interface", "constraints", "presets", *GLOBAL_GROUPS}
+TOP_KEYS = set(CircuitFile.model_fields)
 NODE_LOCALS = (("volume", "m3", "total volume: line volume plus the volumes components add (chambers)"),
                ("beta", "Pa", "effective bulk modulus of the oil (hose compliance included when on)"),
                ("iterations", "1", "Newton iterations of the last flow-balance solve of its algebraic group "
                                    "(singular perturbation; 0 when lumped)"))
-MAX_NODES = 200
-MAX_COMPONENTS = 400
 
 
 class CircuitError(TableError):
@@ -112,6 +112,7 @@ class Quantity:
     rate_bound: str | None = None    # states
     choices: tuple[str, ...] = ()    # Integer parameters given by name
     field: str | None = None         # circuit-wide parameters: the CircuitGlobals member
+    positive: bool = False           # the law needs it > 0 (an orifice area): 0 is refused
 
 
 @dataclass(frozen=True)
@@ -144,44 +145,41 @@ class ComponentType:
         return None
 
 
-def _quantity(data: dict, where: str, kind: str) -> Quantity:
-    allowed = {"name", "unit", "default", "start", "min", "max", "description", "type", "causality",
-               "integral_of", "rate_bound", "choices", "field"}
-    bad = set(data) - allowed
-    if bad:
-        raise CircuitError(f"{where}: unknown key(s) {sorted(bad)}")
-    if "name" not in data:
-        raise CircuitError(f"{where}: needs 'name'")
-    unit = data.get("unit")
-    if unit is not None and unit not in UNITS:
-        raise CircuitError(f"{where}: unit {unit!r} is not one of fmu_build.table.UNITS")
-    default = data.get("default", data.get("start"))
-    if kind in ("parameters", "inputs") and default is None and kind != "outputs":
-        raise CircuitError(f"{where}: needs a default")
-    causality = data.get("causality", "output" if kind == "states" else "local")
-    return Quantity(name=data["name"], unit=unit, default=None if default is None else float(default),
-                    min=data.get("min"), max=data.get("max"), description=data.get("description", ""),
-                    type=data.get("type", "Real"), causality=causality, integral_of=data.get("integral_of"),
-                    rate_bound=data.get("rate_bound"), choices=tuple(data.get("choices", ())),
-                    field=data.get("field"))
+def _quantity(q: LibraryQuantity, path: Path, loc: tuple, kind: str) -> Quantity:
+    """A library quantity; its structure is checked by the schema, here what needs the unit table."""
+    if q.unit is not None and q.unit not in UNITS:
+        schema.fail(path, loc + ("unit",), f"{q.unit!r} is not a unit of fmu_build.table.UNITS",
+                    ", ".join(UNITS), error=CircuitError)
+    default = q.default if q.default is not None else q.start
+    if kind in ("parameters", "inputs") and default is None:
+        schema.fail(path, loc, "needs a default", error=CircuitError)
+    causality = q.causality or ("output" if kind == "states" else "local")
+    return Quantity(name=q.name, unit=q.unit, default=default, min=q.min, max=q.max, description=q.description,
+                    type=q.type, causality=causality, integral_of=q.integral_of, rate_bound=q.rate_bound,
+                    choices=tuple(q.choices), field=q.field, positive=q.positive)
 
 
 def _load_type(path: Path) -> ComponentType:
-    data = tomllib.loads(path.read_text())
-    head = data.get("component", {})
-    kinds = {k: tuple(_quantity(q, f"{path}: {k}[{i}]", k) for i, q in enumerate(data.get(k, [])))
+    data = schema.load(path, LibraryType, CircuitError, "component table")
+    head = data.component
+    kinds = {k: tuple(_quantity(q, path, (k, i), k) for i, q in enumerate(getattr(data, k)))
              for k in ("parameters", "states", "inputs", "outputs")}
-    t = ComponentType(type=head["type"], summary=head.get("summary", ""), equations=head.get("equations", ""),
-                      ports=tuple(head["ports"]), pilot_ports=tuple(head.get("pilot_ports", ())),
-                      check=bool(head.get("check")), source_pressure=bool(head.get("source_pressure")),
-                      flow_source=bool(head.get("flow_source")), storage=bool(head.get("storage")),
-                      fixed_flow=bool(head.get("fixed_flow")), path=path, **kinds)
+    t = ComponentType(type=head.type, summary=head.summary, equations=head.equations,
+                      ports=tuple(head.ports), pilot_ports=tuple(head.pilot_ports),
+                      check=head.check, source_pressure=head.source_pressure,
+                      flow_source=head.flow_source, storage=head.storage,
+                      fixed_flow=head.fixed_flow, path=path, **kinds)
     names = [q.name for k in kinds.values() for q in k]
     if len(names) != len(set(names)):
-        raise CircuitError(f"{path}: a name is used twice among parameters, states, inputs and outputs")
-    for q in t.inputs:
+        schema.fail(path, "", "a name is used twice among parameters, states, inputs and outputs", error=CircuitError)
+    for k, q in enumerate(t.inputs):
         if q.integral_of and q.integral_of not in [i.name for i in t.inputs]:
-            raise CircuitError(f"{path}: input {q.name}: integral_of {q.integral_of!r} is not an input")
+            schema.fail(path, ("inputs", k, "integral_of"), f"{q.integral_of!r} is not an input",
+                        ", ".join(i.name for i in t.inputs), error=CircuitError)
+    for port in t.pilot_ports:
+        if port not in t.ports:
+            schema.fail(path, "component.pilot_ports", f"{port!r} is not a port", ", ".join(t.ports),
+                        error=CircuitError)
     return t
 
 
@@ -196,9 +194,9 @@ def load_library(folder: Path | None = None) -> tuple[dict[str, ComponentType], 
         for path in sorted((folder / "components").glob("*.toml")):
             t = _load_type(path)
             types[t.type] = t
-        data = tomllib.loads((folder / "circuit_globals.toml").read_text())
-        globals_ = tuple(_quantity(q, f"circuit_globals.toml: parameters[{i}]", "parameters")
-                         for i, q in enumerate(data["parameters"]))
+        path = folder / "circuit_globals.toml"
+        data = schema.load(path, LibraryGlobals, CircuitError, "table of circuit-wide parameters")
+        globals_ = tuple(_quantity(q, path, ("parameters", i), "parameters") for i, q in enumerate(data.parameters))
         _LIBRARY[folder] = (types, globals_)
     return _LIBRARY[folder]
 
@@ -239,10 +237,10 @@ def _number(value, where: str):
             raise CircuitError(f"{where}: a value given as a table needs 'value' (and optionally 'source'), "
                                f"got keys {sorted(value)}")
         return _number(value["value"], where)[0], str(value.get("source", ""))
-    if isinstance(value, bool):
-        return float(value), ""
+    if isinstance(value, bool):   # TOML true is not 1
+        raise CircuitError(f"{where}: must be a number, got {str(value).lower()} (a boolean)")
     if not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise CircuitError(f"{where}: expected a finite number, got {value!r}")
+        raise CircuitError(f"{where}: must be a finite number, got {value!r}")
     return float(value), ""
 
 
@@ -254,12 +252,17 @@ def _choice(q: Quantity, value, where: str) -> tuple[float, str]:
     return _number(value, where)
 
 
-def _check_range(q: Quantity, value: float, where: str) -> None:
+def _check_range(q: Quantity, value: float, where: str, path: Path | None = None) -> None:
+    """``value`` within the quantity's range; the message names the file when given."""
+    file = f"{path}: " if path else ""
+    if q.positive and value <= 0:
+        raise CircuitError(f"{file}{where} = {value:g}: its law needs a value > 0; allowed: > 0"
+                           + (f" … {q.max:g}" if q.max is not None else ""))
     probe = Variable(name=where, field="_", type=q.type, unit=q.unit, min=q.min, max=q.max)
     try:
         probe.check_value(value)
     except TableError as e:
-        raise CircuitError(str(e)) from None
+        raise CircuitError(f"{file}{e}") from None
 
 
 def _hint(name: str, known) -> str:
@@ -277,173 +280,17 @@ def compile_circuit(path: str | Path, library: Path | None = None) -> Compiled:
     where = str(path)
     lib_dir = (library or library_dir()).resolve()
     types, globals_ = load_library(lib_dir)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise CircuitError(f"{where}: no such circuit file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise CircuitError(f"{where}: cannot read the circuit file: {e}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise CircuitError(f"{where}: not valid TOML: {e}") from None
-    except RecursionError:
-        raise CircuitError(f"{where}: nested too deeply to be a circuit file") from None
-    bad = set(data) - TOP_KEYS
-    if bad:
-        raise CircuitError(f"{where}: unknown top-level key(s) {sorted(bad)}; allowed: {sorted(TOP_KEYS)}")
-    head = data.get("circuit")
-    if not isinstance(head, dict):
-        raise CircuitError(f"{where}: missing [circuit] table (name, identifier)")
-    bad = set(head) - CIRCUIT_KEYS
-    if bad:
-        raise CircuitError(f"{where}: [circuit]: unknown key(s) {sorted(bad)}; allowed: {sorted(CIRCUIT_KEYS)}")
-    for key in ("name", "identifier"):
-        if not isinstance(head.get(key), str) or not head[key]:
-            raise CircuitError(f"{where}: [circuit] needs '{key}' (a string)")
-    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", head["identifier"]):
-        raise CircuitError(f"{where}: [circuit] identifier {head['identifier']!r} must be a C identifier")
+    # keys, types, finite numbers and names by the schema; below what needs the library
+    data = schema.load(path, CircuitFile, CircuitError, "circuit file").model_dump(exclude_unset=True)
+    head = data["circuit"]
     expose = head.get("expose", "all")
-    if expose not in ("all", "listed"):
-        raise CircuitError(f"{where}: [circuit] expose = {expose!r}; allowed: 'all', 'listed'")
 
     slots: list[_Slot] = []
     hidden_defaults: list[tuple[str, float]] = []
 
-    # ---- circuit-wide parameters
-    by_group: dict[str, dict[str, Quantity]] = {}
-    for q in globals_:
-        group, name = q.name.split(".", 1)
-        by_group.setdefault(group, {})[name] = q
-    for group in GLOBAL_GROUPS:
-        given = data.get(group, {})
-        if not isinstance(given, dict):
-            raise CircuitError(f"{where}: [{group}] must be a table")
-        known = by_group.get(group, {})
-        for key in given:
-            if key not in known:
-                raise CircuitError(f"{where}: [{group}]: unknown key {key!r}{_hint(key, known)}; "
-                                   f"allowed: {', '.join(known)}")
-        for name, q in known.items():
-            value, source = (_choice(q, given[name], f"{where}: [{group}] {name}") if name in given
-                             else (q.default, ""))
-            _check_range(q, value, f"{group}.{name}")
-            slots.append(_Slot(q.name, q.field, "parameter", q, value, source=source))
-
-    # ---- nodes
-    raw_nodes = data.get("nodes", [])
-    if not isinstance(raw_nodes, list) or not raw_nodes:
-        raise CircuitError(f"{where}: needs at least one [[nodes]] entry")
-    if len(raw_nodes) > MAX_NODES:
-        raise CircuitError(f"{where}: {len(raw_nodes)} nodes; allowed: at most {MAX_NODES}")
-    nodes: list[dict] = []
-    node_index: dict[str, int] = {}
-    par_count = 0
-    for k, nd in enumerate(raw_nodes):
-        label = f"{where}: nodes[{k}]"
-        if not isinstance(nd, dict) or not isinstance(nd.get("name"), str):
-            raise CircuitError(f"{label}: needs a 'name'")
-        name = nd["name"]
-        label = f"{where}: node {name!r}"
-        bad = set(nd) - NODE_KEYS
-        if bad:
-            raise CircuitError(f"{label}: unknown key(s) {sorted(bad)}; allowed: {sorted(NODE_KEYS)}")
-        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name) or name == "tank":
-            raise CircuitError(f"{label}: a node name must be an identifier other than 'tank'")
-        if name in node_index:
-            raise CircuitError(f"{label}: duplicate node name")
-        node_index[name] = k
-        if "V" not in nd:
-            raise CircuitError(f"{label}: needs 'V', its line volume in m3 (0 for a chamber whose "
-                               "cylinder gives the volume)")
-        V, V_src = _number(nd["V"], f"{label}: V")
-        vq = Quantity("V", "m3", V, 0.0, 1.0, "line (hose, gallery) volume of the node")
-        _check_range(vq, V, f"{name}.V")
-        method_text = nd.get("method", "lumped")
-        if method_text not in NODE_METHODS and method_text not in (0, 1):
-            raise CircuitError(f"{label}: method {method_text!r}; allowed: lumped, singular_perturbation")
-        method = NODE_METHODS.get(method_text, method_text)
-        mq = Quantity("method", None, method, 0, 1, "node method: 0 lumped ODE (seed 001 eq. 11), 1 singular "
-                      "perturbation, the algebraic flow balance 0 = sum Q (seed 000)", type="Integer")
-        entry = {"name": name, "V": par_count, "method": par_count + 1, "p0": None,
-                 "hose": bool(nd.get("hose", True)), "description": nd.get("description", "")}
-        slots.append(_Slot(f"{name}.V", f"par[{par_count}]", "parameter", vq, V, source=V_src))
-        slots.append(_Slot(f"{name}.method", f"par[{par_count + 1}]", "parameter", mq, float(method)))
-        par_count += 2
-        if "p0" in nd:
-            p0, p0_src = _number(nd["p0"], f"{label}: p0")
-            pq = Quantity("p0", "Pa", p0, 1.0, 1e9, "initial pressure of the node (absolute)")
-            _check_range(pq, p0, f"{name}.p0")
-            entry["p0"] = par_count
-            slots.append(_Slot(f"{name}.p0", f"par[{par_count}]", "parameter", pq, p0, source=p0_src))
-            par_count += 1
-        nodes.append(entry)
-
-    # ---- components
-    raw_comps = data.get("components", [])
-    if not isinstance(raw_comps, list) or not raw_comps:
-        raise CircuitError(f"{where}: needs at least one [[components]] entry")
-    if len(raw_comps) > MAX_COMPONENTS:
-        raise CircuitError(f"{where}: {len(raw_comps)} components; allowed: at most {MAX_COMPONENTS}")
-    comps: list[dict] = []
-    seen: set[str] = set(node_index)
-    in_count = 0
-    for k, cd in enumerate(raw_comps):
-        if not isinstance(cd, dict) or not isinstance(cd.get("name"), str):
-            raise CircuitError(f"{where}: components[{k}]: needs a 'name'")
-        name = cd["name"]
-        label = f"{where}: component {name!r}"
-        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
-            raise CircuitError(f"{label}: a component name must be an identifier")
-        if name in seen:
-            raise CircuitError(f"{label}: duplicate name (nodes and components share one namespace)")
-        seen.add(name)
-        tname = cd.get("type")
-        if tname not in types:
-            raise CircuitError(f"{label}: unknown component type {tname!r}{_hint(str(tname), types)}; "
-                               f"known: {', '.join(sorted(types))}")
-        t = types[tname]
-        ports = cd.get("ports")
-        if not isinstance(ports, dict):
-            raise CircuitError(f"{label}: needs 'ports', a table port -> node, e.g. "
-                               f"ports = {{ {', '.join(f'{p} = ...' for p in t.ports)} }}")
-        for port in ports:
-            if port not in t.ports:
-                raise CircuitError(f"{label}: {tname} has no port {port!r}; its ports: {', '.join(t.ports)}")
-        port_nodes = []
-        for port in t.ports:
-            if port not in ports:
-                raise CircuitError(f"{label}: port {port} is left unconnected; connect it to a node or 'tank'")
-            target = ports[port]
-            if target == "tank":
-                port_nodes.append(-1)
-            elif target in node_index:
-                port_nodes.append(node_index[target])
-            else:
-                raise CircuitError(f"{label}: port {port} is connected to unknown node {target!r}"
-                                   f"{_hint(str(target), node_index)}; nodes: {', '.join(node_index)}, tank")
-        given = {key: v for key, v in cd.items() if key not in COMPONENT_KEYS}
-        settable = {q.name: q for q in (*t.parameters, *t.inputs)}
-        for key in given:
-            if key not in settable:
-                other = t.quantity(key)
-                why = (f"{key} is one of its {other[0]} and has no value to set" if other
-                       else f"unknown key {key!r}{_hint(key, settable)}")
-                raise CircuitError(f"{label}: {why}; {tname} takes {', '.join(settable)}")
-        entry = {"name": name, "type": t, "ports": port_nodes, "par": par_count, "u": in_count}
-        for q in t.parameters:
-            value, source = (_choice(q, given[q.name], f"{label}: {q.name}") if q.name in given
-                             else (q.default, ""))
-            _check_range(q, value, f"{name}.{q.name}")
-            slots.append(_Slot(f"{name}.{q.name}", f"par[{par_count}]", "parameter", q, value, source=source))
-            par_count += 1
-        for q in t.inputs:
-            value, source = _number(given[q.name], f"{label}: {q.name}") if q.name in given else (q.default, "")
-            _check_range(q, value, f"{name}.{q.name}")
-            slots.append(_Slot(f"{name}.{q.name}", f"in[{in_count}]", "input", q, value,
-                               derivative_field=f"in_der[{in_count}]", source=source))
-            in_count += 1
-        comps.append(entry)
+    _circuit_globals(path, data, globals_, slots)
+    nodes, node_index, par_count = _nodes(path, data["nodes"], slots)
+    comps, par_count, in_count = _components(path, data["components"], types, node_index, par_count, slots)
 
     _check_topology(where, nodes, comps, slots)
 
@@ -476,7 +323,7 @@ def compile_circuit(path: str | Path, library: Path | None = None) -> Compiled:
     for st in state_slots:
         slots.append(_Slot(f"der({st.internal})", "d" + st.field, "local",
                            Quantity("der", {"Pa": "Pa/s"}.get(st.quantity.unit, "1/s"),
-                                    description=f"time derivative of the state"), derivative_of=st.internal))
+                                    description="time derivative of the state"), derivative_of=st.internal))
     renames, descriptions = _interface(where, data.get("interface", []), {s.internal for s in slots})
     public = {s.internal: renames.get(s.internal, s.internal) for s in slots}
     for st in state_slots:
@@ -513,7 +360,7 @@ def compile_circuit(path: str | Path, library: Path | None = None) -> Compiled:
             if (q.min is not None and lo is not None and lo < q.min) or (q.max is not None and hi is not None and hi > q.max):
                 raise CircuitError(f"{where}: interface {public[internal]}: the range [{lo}, {hi}] must lie within "
                                    f"the library's [{q.min}, {q.max}]")
-            _check_range(replace(q, min=lo, max=hi), s.start, public[internal])
+            _check_range(replace(q, min=lo, max=hi), s.start, public[internal], path)
             kwargs.update(start=s.start, min=lo, max=hi,
                           variability="fixed" if s.causality == "parameter" else
                           ("continuous" if q.type == "Real" else "discrete"))
@@ -546,6 +393,132 @@ def compile_circuit(path: str | Path, library: Path | None = None) -> Compiled:
         except TableError as e:
             raise CircuitError(f"{where}: preset {pname!r}: {e}") from None
     return Compiled(table=table, generated=generated, nodes=nodes, components=comps)
+
+
+def _circuit_globals(path: Path, data: dict, globals_: tuple[Quantity, ...], slots: list[_Slot]) -> None:
+    """The circuit-wide parameters: [oil], [hose], [orifice], [tank], [solver] against the library's."""
+    by_group: dict[str, dict[str, Quantity]] = {}
+    for q in globals_:
+        group, name = q.name.split(".", 1)
+        by_group.setdefault(group, {})[name] = q
+    for group in GLOBAL_GROUPS:
+        given = data.get(group, {})
+        known = by_group.get(group, {})
+        for key in given:
+            if key not in known:
+                schema.fail(path, (group, key), f"unknown key {key!r}{_hint(key, known)}", ", ".join(known),
+                            error=CircuitError)
+        for name, q in known.items():
+            value, source = (_choice(q, given[name], f"{path}: {group}.{name}") if name in given
+                             else (q.default, ""))
+            _check_range(q, value, f"{group}.{name}", path)
+            slots.append(_Slot(q.name, q.field, "parameter", q, value, source=source))
+
+
+def _nodes(path: Path, raw_nodes: list[dict], slots: list[_Slot]) -> tuple[list[dict], dict[str, int], int]:
+    """(nodes, index by name, parameter count) of the [[nodes]]; their slots appended to ``slots``."""
+    nodes: list[dict] = []
+    node_index: dict[str, int] = {}
+    par_count = 0
+    for k, nd in enumerate(raw_nodes):
+        name = nd["name"]
+        label = f"{path}: nodes[{k}]: node {name!r}"
+        if name in node_index:
+            raise CircuitError(f"{label}: duplicate node name")
+        node_index[name] = k
+        V, V_src = _number(nd["V"], f"{label}: V")
+        vq = Quantity("V", "m3", V, 0.0, 1.0, "line (hose, gallery) volume of the node")
+        _check_range(vq, V, f"{name}.V", path)
+        method_text = nd.get("method", "lumped")
+        method = NODE_METHODS.get(method_text, method_text)
+        mq = Quantity("method", None, method, 0, 1, "node method: 0 lumped ODE (seed 001 eq. 11), 1 singular "
+                      "perturbation, the algebraic flow balance 0 = sum Q (seed 000)", type="Integer")
+        entry = {"name": name, "V": par_count, "method": par_count + 1, "p0": None,
+                 "hose": nd.get("hose", True), "description": nd.get("description", "")}
+        slots.append(_Slot(f"{name}.V", f"par[{par_count}]", "parameter", vq, V, source=V_src))
+        slots.append(_Slot(f"{name}.method", f"par[{par_count + 1}]", "parameter", mq, float(method)))
+        par_count += 2
+        if nd.get("p0") is not None:
+            p0, p0_src = _number(nd["p0"], f"{label}: p0")
+            pq = Quantity("p0", "Pa", p0, 1.0, 1e9, "initial pressure of the node (absolute)")
+            _check_range(pq, p0, f"{name}.p0", path)
+            entry["p0"] = par_count
+            slots.append(_Slot(f"{name}.p0", f"par[{par_count}]", "parameter", pq, p0, source=p0_src))
+            par_count += 1
+        nodes.append(entry)
+    return nodes, node_index, par_count
+
+
+def _ports(path: Path, k: int, cd: dict, t: ComponentType, node_index: dict[str, int]) -> list[int]:
+    """The node index of each port of component ``cd`` (-1: the tank), in the type's port order."""
+    name, ports = cd["name"], cd["ports"]
+    label = f"{path}: components[{k}].ports: component {name!r}"
+    for port in ports:
+        if port not in t.ports:
+            raise CircuitError(f"{label}: {t.type} has no port {port!r}; allowed: {', '.join(t.ports)}")
+    port_nodes = []
+    for port in t.ports:
+        if port not in ports:
+            raise CircuitError(f"{label}: port {port} is left unconnected; connect it to a node or 'tank'")
+        target = ports[port]
+        if target == "tank":
+            port_nodes.append(-1)
+        elif target in node_index:
+            port_nodes.append(node_index[target])
+        else:
+            raise CircuitError(f"{label}: port {port} is connected to unknown node {target!r}"
+                               f"{_hint(str(target), node_index)}; allowed: {', '.join(node_index)}, tank")
+    flow = [(p, n) for p, n in zip(t.ports, port_nodes) if p not in t.pilot_ports and n >= 0]
+    for i, (p, n) in enumerate(flow):
+        for q, m in flow[i + 1:]:
+            if n == m:
+                raise CircuitError(f"{label}: ports {p} and {q} both connect node {ports[p]!r}: a component "
+                                   "from a node to itself passes no flow; allowed: two different nodes (or tank)")
+    return port_nodes
+
+
+def _components(path: Path, raw_comps: list[dict], types: dict[str, ComponentType], node_index: dict[str, int],
+                par_count: int, slots: list[_Slot]) -> tuple[list[dict], int, int]:
+    """(components, parameter count, input count) of the [[components]]; their slots appended."""
+    comps: list[dict] = []
+    seen: set[str] = set(node_index)
+    in_count = 0
+    for k, cd in enumerate(raw_comps):
+        name = cd["name"]
+        label = f"{path}: components[{k}]: component {name!r}"
+        if name in seen:
+            raise CircuitError(f"{label}: duplicate name (nodes and components share one namespace)")
+        seen.add(name)
+        tname = cd["type"]
+        if tname not in types:
+            raise CircuitError(f"{path}: components[{k}].type: component {name!r}: unknown component type "
+                               f"{tname!r}{_hint(str(tname), types)}; allowed: {', '.join(sorted(types))}")
+        t = types[tname]
+        port_nodes = _ports(path, k, cd, t, node_index)
+        given = {key: v for key, v in cd.items() if key not in COMPONENT_KEYS}
+        settable = {q.name: q for q in (*t.parameters, *t.inputs)}
+        for key in given:
+            if key not in settable:
+                other = t.quantity(key)
+                why = (f"{key} is one of its {other[0]} and has no value to set" if other
+                       else f"unknown key {key!r}{_hint(key, settable)}")
+                raise CircuitError(f"{path}: components[{k}].{key}: component {name!r}: {why}; "
+                                   f"allowed: {', '.join(settable)}")
+        entry = {"name": name, "type": t, "ports": port_nodes, "par": par_count, "u": in_count}
+        for q in t.parameters:
+            value, source = (_choice(q, given[q.name], f"{label}: {q.name}") if q.name in given
+                             else (q.default, ""))
+            _check_range(q, value, f"{name}.{q.name}", path)
+            slots.append(_Slot(f"{name}.{q.name}", f"par[{par_count}]", "parameter", q, value, source=source))
+            par_count += 1
+        for q in t.inputs:
+            value, source = _number(given[q.name], f"{label}: {q.name}") if q.name in given else (q.default, "")
+            _check_range(q, value, f"{name}.{q.name}", path)
+            slots.append(_Slot(f"{name}.{q.name}", f"in[{in_count}]", "input", q, value,
+                               derivative_field=f"in_der[{in_count}]", source=source))
+            in_count += 1
+        comps.append(entry)
+    return comps, par_count, in_count
 
 
 def _check_topology(where: str, nodes: list[dict], comps: list[dict], slots: list[_Slot]) -> None:
