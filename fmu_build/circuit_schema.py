@@ -11,14 +11,12 @@ from typing import Literal
 
 from pydantic import Field, field_validator
 
-from .schema import (DefaultExperiment, Identifier, Name, Number, PublicName, Table, Text,
-                     VariableName, doc)
+from .schema import DefaultExperiment, Identifier, ModelName, Name, Number, PublicName, Table, Text, VariableName, doc
 
 MAX_NODES = 200
 MAX_COMPONENTS = 400
 
 NodeMethod = Literal["lumped", "singular_perturbation", 0, 1]
-CIRCUIT_NAME = r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}$"   # a name on the command line and in file names
 
 
 class Sourced(Table):
@@ -32,7 +30,7 @@ SettableValue = Number | Sourced | str   # an Integer parameter may be given by 
 
 
 class CircuitHead(Table):
-    name: str = doc("the model's name for `fmu-build` (letters, digits, `_ . + -`)", pattern=CIRCUIT_NAME)
+    name: ModelName = doc("the model's name for `fmu-build` (letters, digits, `_ . + -`)")
     identifier: Identifier = doc("the FMI modelIdentifier: the binary's name, a C identifier")
     description: Text = doc("free text", default_text='""', default="")
     version: Text | Number = doc("the FMU's version", default_text='"0.1"', default="0.1")

@@ -22,8 +22,9 @@ import math
 import tomllib
 import types
 import typing
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any, Callable, Literal, TypeVar
+from typing import Annotated, Any, Literal, TypeVar
 
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 from pydantic.fields import FieldInfo
@@ -160,6 +161,9 @@ def _explain(model: type[BaseModel], err: dict) -> tuple[str, str | None]:
         bound = ctx.get("min_length") if kind == "too_short" else ctx.get("max_length")
         more = "at least" if kind == "too_short" else "at most"
         return f"has {ctx.get('actual_length')} entries", f"{more} {bound}"
+    if kind == "string_pattern_mismatch":
+        text = _PATTERNS.get(str(ctx.get("pattern")), "a text of the allowed characters")
+        return f"{value!r} must be {text}", text
     if kind == "string_too_short":
         return "is empty", "a non-empty text"
     if kind == "value_error":
@@ -231,6 +235,15 @@ def _finite(value: float) -> float:
     return value
 
 
+_PATTERNS: dict[str, str] = {}
+
+
+def pattern(regex: str, text: str) -> Any:
+    """A text matching ``regex``; ``text`` says in words what it is (for messages and the docs)."""
+    _PATTERNS[regex] = text
+    return Annotated[str, Field(pattern=regex)]
+
+
 Number = Annotated[float, BeforeValidator(_as_float), AfterValidator(_finite)]
 Positive = Annotated[Number, Field(gt=0)]
 NonNegative = Annotated[Number, Field(ge=0)]
@@ -247,6 +260,9 @@ def _name_check(check: Callable[..., str]) -> Callable[[Any], str]:
 
 
 Identifier = Annotated[str, AfterValidator(_name_check(check_identifier))]
+# a name on the command line and in file names
+ModelName = pattern(r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}$",
+                    "a model name: a letter or digit, then up to 63 letters, digits or _ . + -")
 VariableName = Annotated[str, AfterValidator(_name_check(check_variable_name))]
 
 
@@ -279,7 +295,7 @@ class DefaultExperiment(Table):
                                      default=None)
 
     @model_validator(mode="after")
-    def _sensible(self) -> "DefaultExperiment":
+    def _sensible(self) -> DefaultExperiment:
         if self.stop_time is not None and self.stop_time <= self.start_time:
             raise ValueError(f"stop_time = {self.stop_time:g} must be after start_time = {self.start_time:g}")
         if self.stop_time is not None and self.step_size is not None \
@@ -365,5 +381,5 @@ def reference_rows(model: type[BaseModel]) -> list[tuple[str, str, str, str, str
 
 
 __all__ = ["SchemaError", "MAX_STEPS", "key_path", "message", "fail", "did_you_mean", "read_toml", "validate",
-           "load", "allowed_keys", "Table", "Number", "Positive", "NonNegative", "Count", "Identifier",
+           "load", "allowed_keys", "Table", "pattern", "Number", "Positive", "NonNegative", "Count", "Identifier", "ModelName",
            "VariableName", "PublicName", "Text", "Name", "doc", "DefaultExperiment", "check_steps", "reference_rows"]

@@ -41,13 +41,13 @@ from __future__ import annotations
 
 import hashlib
 import math
-import re
-import tomllib
 import uuid
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from . import schema
 from .errors import InputError
+from .table_schema import VariableTable
 
 # SI base-unit exponents (kg, m, s, A) and an optional display unit per unit.
 # Every unit a table uses must be here so modelDescription can declare it.
@@ -91,10 +91,6 @@ _C_ENUM = {
     "constant": "MODEL_CONSTANT", "fixed": "MODEL_FIXED", "tunable": "MODEL_TUNABLE",
     "discrete": "MODEL_DISCRETE", "continuous": "MODEL_CONTINUOUS",
 }
-_VARIABLE_KEYS = {"name", "field", "type", "causality", "variability", "unit", "start",
-                  "min", "max", "description", "derivative_of", "nominal", "derivative_field"}
-_MODEL_KEYS = {"identifier", "name", "description", "header", "sources", "default_experiment",
-               "version", "author", "do_step", "substeps", "internal_step"}
 
 
 class TableError(InputError, ValueError):
@@ -189,7 +185,7 @@ class ModelTable:
         """(state, derivative) pairs in table order of the derivatives."""
         return [(self.variable(d.derivative_of), d) for d in self.variables if d.derivative_of]
 
-    def with_start_values(self, values: dict[str, float]) -> "ModelTable":
+    def with_start_values(self, values: dict[str, float]) -> ModelTable:
         """A copy whose parameters (or inputs) get new start values, checked against their ranges."""
         rows = list(self.variables)
         for name, value in values.items():
@@ -224,55 +220,25 @@ def load_table(path: str | Path) -> ModelTable:
     """Read and validate a variable table; every error names the file and the entry."""
     path = Path(path).resolve()
     where = str(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise TableError(f"{where}: no such variable table") from None
-    except tomllib.TOMLDecodeError as e:
-        raise TableError(f"{where}: not valid TOML: {e}") from None
-
-    unknown = set(data) - {"model", "variables", "presets"}
-    if unknown:
-        raise TableError(f"{where}: unknown top-level key(s) {sorted(unknown)}; allowed: model, variables, presets")
-    model = data.get("model")
-    if not isinstance(model, dict):
-        raise TableError(f"{where}: missing [model] table")
-    bad = set(model) - _MODEL_KEYS
-    if bad:
-        raise TableError(f"{where}: [model] has unknown key(s) {sorted(bad)}; allowed: {sorted(_MODEL_KEYS)}")
-    for key in ("identifier", "name", "header", "sources"):
-        if key not in model:
-            raise TableError(f"{where}: [model] needs '{key}'")
-    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", model["identifier"]):
-        raise TableError(f"{where}: model.identifier {model['identifier']!r} must be a C identifier")
-
+    # keys, types, finite numbers and names by the schema; below what needs several rows
+    data = schema.load(path, VariableTable, TableError, "variable table").model_dump(exclude_unset=True)
+    model = data["model"]
     variables: list[Variable] = []
     seen: set[str] = set()
     for k, row in enumerate(data.get("variables", [])):
-        label = f"{where}: variables[{k}] ({row.get('name', '?')})"
-        bad = set(row) - _VARIABLE_KEYS
-        if bad:
-            raise TableError(f"{label}: unknown key(s) {sorted(bad)}; allowed: {sorted(_VARIABLE_KEYS)}")
-        for key in ("name", "field"):
-            if key not in row:
-                raise TableError(f"{label}: needs '{key}'")
+        label = f"{where}: variables[{k}] ({row['name']})"
         if row["name"] in seen:
             raise TableError(f"{label}: duplicate name")
         seen.add(row["name"])
         vtype = row.get("type", "Real")
         causality = row.get("causality", "local")
-        if vtype not in TYPES:
-            raise TableError(f"{label}: type {vtype!r} not one of {TYPES}")
-        if causality not in CAUSALITIES:
-            raise TableError(f"{label}: causality {causality!r} not one of {CAUSALITIES}")
         variability = row.get("variability", _default_variability(causality, vtype))
-        if variability not in VARIABILITIES:
-            raise TableError(f"{label}: variability {variability!r} not one of {VARIABILITIES}")
         if variability == "continuous" and vtype != "Real":
             raise TableError(f"{label}: only Real variables may be continuous")
         unit = row.get("unit")
         if unit is not None and unit not in UNITS:
-            raise TableError(f"{label}: unit {unit!r} unknown; known: {sorted(UNITS)} (add it to fmu_build/table.py)")
+            schema.fail(where, f"variables[{k}].unit", f"unit {unit!r} unknown (add it to fmu_build/table.py)",
+                        ", ".join(sorted(UNITS)), error=TableError)
         if causality in ("parameter", "input") and "start" not in row:
             raise TableError(f"{label}: a {causality} needs a start value")
         v = Variable(name=row["name"], field=row["field"], type=vtype, causality=causality,
@@ -280,17 +246,10 @@ def load_table(path: str | Path) -> ModelTable:
                      min=row.get("min"), max=row.get("max"),
                      description=row.get("description", ""), derivative_of=row.get("derivative_of"),
                      nominal=row.get("nominal"), derivative_field=row.get("derivative_field"))
-        if v.derivative_field is not None:
-            if not (v.causality == "input" and v.type == "Real" and v.variability == "continuous"):
-                raise TableError(f"{label}: derivative_field is only for continuous Real inputs "
-                                 f"(this is a {v.variability} {v.type} {v.causality})")
-            if not (isinstance(v.derivative_field, str)
-                    and re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*", v.derivative_field)):
-                raise TableError(f"{label}: derivative_field {v.derivative_field!r} must be a ModelData "
-                                 f"member designator such as 'in_der.lift_v'")
-        if v.nominal is not None and not (isinstance(v.nominal, (int, float)) and math.isfinite(v.nominal)
-                                          and v.nominal > 0):
-            raise TableError(f"{label}: nominal must be a finite number > 0, got {v.nominal!r}")
+        if v.derivative_field is not None and not (v.causality == "input" and v.type == "Real"
+                                                   and v.variability == "continuous"):
+            raise TableError(f"{label}: derivative_field is only for continuous Real inputs "
+                             f"(this is a {v.variability} {v.type} {v.causality})")
         if v.start is not None:
             try:
                 v.check_value(v.start)
@@ -317,22 +276,17 @@ def load_table(path: str | Path) -> ModelTable:
         derivative_owner[v.derivative_field] = v.name
 
     presets = {}
-    for k, p in enumerate(data.get("presets", [])):
-        if "name" not in p or not isinstance(p.get("values"), dict):
-            raise TableError(f"{where}: presets[{k}] needs 'name' and a 'values' table")
+    for p in data.get("presets", []):
         presets[p["name"]] = {"description": p.get("description", ""), "values": dict(p["values"])}
 
     default_step = None
     if model.get("do_step", "own") == "default":
         keys = [k for k in ("substeps", "internal_step") if k in model]
         if len(keys) != 1:
-            raise TableError(f"{where}: [model] do_step = \"default\" needs one of 'substeps' (an Integer "
-                             "parameter: RK4 sub-steps per doStep) or 'internal_step' (a Real parameter: their "
-                             "length in s)")
+            schema.fail(where, "model.do_step", "do_step = \"default\" needs one of 'substeps' or "
+                        "'internal_step'", "substeps = an Integer parameter (RK4 sub-steps per doStep) or "
+                        "internal_step = a Real parameter (their length in s)", error=TableError)
         default_step = (keys[0], model[keys[0]])
-    elif model.get("do_step", "own") != "own":
-        raise TableError(f"{where}: [model] do_step = {model['do_step']!r}; allowed: 'own' (the model's "
-                         "model_do_step) or 'default' (RK4 over model_derivatives)")
     table = ModelTable(path=path, identifier=model["identifier"], name=model["name"],
                        description=model.get("description", ""), header=model["header"],
                        sources=tuple(model["sources"]), variables=tuple(variables),
@@ -343,7 +297,8 @@ def load_table(path: str | Path) -> ModelTable:
         want = "Integer" if kind == "substeps" else "Real"
         v = table.variable(name) if name in {x.name for x in variables} else None
         if v is None or v.causality != "parameter" or v.type != want:
-            raise TableError(f"{where}: [model] {kind} = {name!r} must name a {want} parameter of the table")
+            schema.fail(where, f"model.{kind}", f"{name!r} must name a {want} parameter of the table",
+                        error=TableError)
     for name, p in presets.items():
         try:
             table.with_start_values(p["values"])
