@@ -67,8 +67,13 @@ def message(file: str | Path, loc: tuple | list | str, what: str, allowed: str |
 
 def fail(file: str | Path, loc: tuple | list | str, what: str, allowed: str | None = None,
          error: ErrorFactory = SchemaError) -> typing.NoReturn:
-    """Raise the loader's error with the one message format."""
-    raise error(message(file, loc, what, allowed))
+    """Raise the loader's error with the one message format (its ``path`` and ``key`` set when it takes them)."""
+    exc = error(message(file, loc, what, allowed))
+    try:
+        exc.path, exc.key = str(file), loc if isinstance(loc, str) else key_path(loc)
+    except AttributeError:
+        pass
+    raise exc
 
 
 def did_you_mean(name: str, known) -> str:
@@ -104,9 +109,27 @@ def validate(model: type[M], data: Any, file: str | Path, error: ErrorFactory = 
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        first = exc.errors(include_url=False)[0]
+        # a union reports one error per member: the one that got furthest into the value is meant
+        errors = [dict(e, loc=_data_loc(data, e)) for e in exc.errors(include_url=False)]
+        first = max(errors, key=lambda e: len(e["loc"]))
         what, allowed = _explain(model, first)
         fail(file, loc + tuple(first["loc"]), what, allowed, error=error)
+
+
+def _data_loc(data: Any, err: dict) -> tuple:
+    """The error's location as keys and indices of the file: without the member tags of unions."""
+    out: list[Any] = []
+    current = data
+    loc = tuple(err["loc"])
+    for n, part in enumerate(loc):
+        if isinstance(part, int) and isinstance(current, list) and 0 <= part < len(current):
+            current = current[part]
+        elif isinstance(current, dict) and part in current:
+            current = current[part]
+        elif not (n == len(loc) - 1 and err["type"] == "missing"):
+            continue   # a union member's tag, not a key of the file
+        out.append(part)
+    return tuple(out)
 
 
 def load(path: str | Path, model: type[M], error: ErrorFactory = SchemaError, kind: str = "file") -> M:
@@ -140,11 +163,12 @@ def _explain(model: type[BaseModel], err: dict) -> tuple[str, str | None]:
         return "missing (required)", None
     if kind in _RELATIONS:
         sign, key = _RELATIONS[kind]
-        return f"{value!r} is out of range", f"{sign} {ctx[key]:g}"
-    if kind == "finite_number":
-        return f"must be a finite number, {_got(value)}", None
+        return f"must be {sign} {ctx[key]:g}, got {value!r}", f"{sign} {ctx[key]:g}"
+    not_finite = kind == "value_error" and str(ctx.get("error")).startswith("must be a finite number")
+    if kind == "finite_number" or not_finite:
+        return f"must be a finite number, {_got(value)}", _number_allowed(model, loc)
     if kind in ("float_type", "float_parsing"):
-        return f"must be a number, {_got(value)}", None
+        return f"must be a number, {_got(value)}", _number_allowed(model, loc)
     if kind in ("int_type", "int_from_float", "int_parsing"):
         return f"must be a whole number, {_got(value)}", None
     if kind == "bool_type":
@@ -169,6 +193,22 @@ def _explain(model: type[BaseModel], err: dict) -> tuple[str, str | None]:
     if kind == "value_error":
         return str(ctx.get("error", err["msg"])), None
     return err["msg"], None
+
+
+def _number_allowed(model: type[BaseModel], loc: tuple) -> str:
+    """'a finite number > 0': what the field at ``loc`` takes."""
+    bounds = ""
+    current: list[Any] = [model]
+    for part in loc[:-1]:
+        current = [a for t in current for a in _step(t, part)]
+    for t in current:
+        for m in _unwrap(t):
+            f = _field_by_key(m, loc[-1]) if isinstance(m, type) and issubclass(m, BaseModel) else None
+            if f is not None:
+                bounds = bounds or _bounds(f.annotation, f.metadata)
+        for a in _step(t, loc[-1]) if isinstance(loc[-1], int) else []:
+            bounds = bounds or _bounds(a, [])
+    return f"a finite number {bounds}".strip()
 
 
 # ---------------------------------------------------------------- walking models
@@ -255,7 +295,7 @@ def _name_check(check: Callable[..., str]) -> Callable[[Any], str]:
         try:
             return check(value)
         except InputError as e:   # the rule's own words, without a second location
-            raise ValueError(str(e)) from None
+            raise ValueError(str(e).replace("; it must be ", "; allowed: ", 1)) from None
     return run
 
 
@@ -381,5 +421,6 @@ def reference_rows(model: type[BaseModel]) -> list[tuple[str, str, str, str, str
 
 
 __all__ = ["SchemaError", "MAX_STEPS", "key_path", "message", "fail", "did_you_mean", "read_toml", "validate",
-           "load", "allowed_keys", "Table", "pattern", "Number", "Positive", "NonNegative", "Count", "Identifier", "ModelName",
+           "load", "allowed_keys", "Table", "pattern", "Number", "Positive", "NonNegative", "Count", "Identifier",
+           "ModelName",
            "VariableName", "PublicName", "Text", "Name", "doc", "DefaultExperiment", "check_steps", "reference_rows"]

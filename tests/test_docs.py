@@ -64,11 +64,14 @@ def test_site_builds_strict(tmp_path):
         assert f"cosim {name}" in cli, name
     keys = (site / "reference" / "model_file" / "index.html").read_text()
     from cosim.binding import BINDING_SCHEMA
-    from cosim.multibody.model import MODEL_FILE_SCHEMA
-    for schema in (MODEL_FILE_SCHEMA, BINDING_SCHEMA):
-        for table in schema.values():
-            for key in table:
-                assert f"<code>{key}</code>" in keys, key
+    from cosim.multibody.model import SECTIONS
+    from fmu_build.schema import allowed_keys
+    for section in SECTIONS.values():
+        for key in allowed_keys(section, ()):
+            assert f"<code>{key}</code>" in keys, key
+    for table in BINDING_SCHEMA.values():
+        for key in table:
+            assert f"<code>{key}</code>" in keys, key
     variables = (site / "reference" / "fmu_variables" / "index.html").read_text()
     for name in ("lift.pA", "lift.u", "oil.airFraction", "supply.p"):
         assert f"<code>{name}</code>" in variables, name

@@ -64,15 +64,15 @@ def test_valid_file_and_optional_cosim_table_kept_raw(tmp_path):
 
 
 def test_unknown_keys(tmp_path):
-    refused(tmp_path, PENDULUM + "\n[solver]\nx = 1\n", "solver", "unknown top-level key")
-    refused(tmp_path, PENDULUM.replace('mass = 1.0', 'mass = 1.0\ncolour = "red"'), "bodies[0] (bob).colour",
+    refused(tmp_path, PENDULUM + "\n[solver]\nx = 1\n", "solver", "unknown key")
+    refused(tmp_path, PENDULUM.replace('mass = 1.0', 'mass = 1.0\ncolour = "red"'), "bodies[0].colour",
             "unknown key")
-    refused(tmp_path, PENDULUM.replace('initial = 0.01', 'initial = 0.01\nlimit = 1.0'), "joints[0] (swing).limit",
+    refused(tmp_path, PENDULUM.replace('initial = 0.01', 'initial = 0.01\nlimit = 1.0'), "joints[0].limit",
             "unknown key")
 
 
 def test_parent_that_does_not_exist(tmp_path):
-    refused(tmp_path, TWO_BODIES.replace("PARENT_A", "pillar"), "joints[0] (ja).parent", "no body named 'pillar'")
+    refused(tmp_path, TWO_BODIES.replace("PARENT_A", "pillar"), "joints[0].parent", "no body named 'pillar'")
 
 
 def test_cycle_in_the_tree(tmp_path):
@@ -80,38 +80,38 @@ def test_cycle_in_the_tree(tmp_path):
 
 
 def test_negative_mass(tmp_path):
-    refused(tmp_path, PENDULUM.replace("mass = 1.0", "mass = -1.0"), "bodies[0] (bob).mass", "must be > 0")
+    refused(tmp_path, PENDULUM.replace("mass = 1.0", "mass = -1.0"), "bodies[0].mass", "must be > 0")
 
 
 def test_inertia_not_positive_definite(tmp_path):
     refused(tmp_path, PENDULUM.replace("inertia = [1e-6, 1e-6, 1e-6, 0.0, 0.0, 0.0]",
                                        "inertia = [1.0, 1.0, 1.0, 2.0, 0.0, 0.0]"),
-            "bodies[0] (bob).inertia", "positive definite")
+            "bodies[0].inertia", "positive definite")
     refused(tmp_path, PENDULUM.replace("inertia = [1e-6, 1e-6, 1e-6, 0.0, 0.0, 0.0]",
                                        "inertia = [0.1, 0.1, 1.0, 0.0, 0.0, 0.0]"),
-            "bodies[0] (bob).inertia", "I1 + I2 >= I3")
+            "bodies[0].inertia", "I1 + I2 >= I3")
 
 
 def test_unknown_marker_in_a_force_element(tmp_path):
     text = PENDULUM + '\n[[spring_dampers]]\nname = "s"\nfrom = "bob_centre"\nto = "hook"\nstiffness = 1.0\n'
-    refused(tmp_path, text, "spring_dampers[0] (s).to", "no marker named 'hook'")
+    refused(tmp_path, text, "spring_dampers[0].to", "no marker named 'hook'")
     text = PENDULUM + ('\n[[actuators]]\nname = "cyl"\nfrom = "nowhere"\nto = "bob_centre"\n'
                        'closed_length = 0.5\nstroke = 0.5\n')
-    refused(tmp_path, text, "actuators[0] (cyl).from", "no marker named 'nowhere'")
+    refused(tmp_path, text, "actuators[0].from", "no marker named 'nowhere'")
 
 
 def test_other_defects(tmp_path):
-    refused(tmp_path, PENDULUM.replace('type = "revolute"', 'type = "ball"'), "joints[0] (swing).type",
-            "unknown joint type")
+    refused(tmp_path, PENDULUM.replace('type = "revolute"', 'type = "ball"'), "joints[0].type",
+            "'ball' is not allowed")
     refused(tmp_path, PENDULUM.replace("axis = [0.0, 0.0, 1.0]", "axis = [0.0, 0.0, 0.0]"),
-            "joints[0] (swing).axis", "non-zero")
-    refused(tmp_path, PENDULUM.replace('com = [0.0, -1.0, 0.0]', 'com = [0.0, -1.0]'), "bodies[0] (bob).com",
+            "joints[0].axis", "non-zero")
+    refused(tmp_path, PENDULUM.replace('com = [0.0, -1.0, 0.0]', 'com = [0.0, -1.0]'), "bodies[0].com",
             "3 finite numbers")
     refused(tmp_path, PENDULUM + '\n[[bodies]]\nname = "loose"\nmass = 1.0\ncom = [0.0, 0.0, 0.0]\n'
-            'inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0]\n', "bodies (loose)", "no inboard joint")
+            'inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0]\n', "bodies[1]", "no inboard joint")
     refused(tmp_path, PENDULUM + ('\n[[actuators]]\nname = "cyl"\nfrom = "bob_centre"\nto = "bob_centre"\n'
-                                  'closed_length = 0.5\nstroke = 0.5\n'), "actuators[0] (cyl)", "outside")
-    refused(tmp_path, "[model\n", "(syntax)", "not valid TOML")
+                                  'closed_length = 0.5\nstroke = 0.5\n'), "actuators[0]", "outside")
+    refused(tmp_path, "[model\n", "", "not valid TOML")
 
 
 def test_kernel_build_without_a_compiler_says_what_to_install(tmp_path):
@@ -156,6 +156,6 @@ def test_loop_closure_settings_belong_to_the_machine(tmp_path):
     assert gap_after(fast) < gap_after(slow)
 
     refused(tmp_path, PENDULUM + "\n[loop_closure]\nalpha = -1.0\n", "loop_closure.alpha", "must be > 0")
-    refused(tmp_path, PENDULUM + "\n[loop_closure]\nbeta = 1.0\n", "loop_closure", "unknown key")
+    refused(tmp_path, PENDULUM + "\n[loop_closure]\nbeta = 1.0\n", "loop_closure.beta", "unknown key")
     refused(tmp_path, PENDULUM + "\n[loop_closure]\nal_iterations = 2.5\n", "loop_closure.al_iterations",
             "whole number")

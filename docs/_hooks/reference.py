@@ -7,8 +7,8 @@ from the code itself, so the reference can never fall behind:
 - ``cli``: every command and option of ``cosim`` (``cosim.cli.build_parser()``) and
   ``fmu-build`` (``fmu_build.cli._parser()``), walked from the argparse parsers;
 - ``model-file``: every key of a multibody model file and of its ``[cosim]`` table,
-  from the schemas the validators use (``cosim.multibody.model.MODEL_FILE_SCHEMA``,
-  ``cosim.binding.BINDING_SCHEMA``);
+  from the schemas the validators use (the fmu_build.schema classes of
+  ``cosim.multibody.model_schema``, and ``cosim.binding.BINDING_SCHEMA``);
 - ``fmu-variables``: every variable of every registered hydraulics model, of the shipped
   controller tables (``models/controllers/``) and of the crane's mechanics FMU, with unit, range and meaning, from the variable tables the
   FMU builder uses (``fmu_build.build.find_table``, ``fmu_build.mechanics``);
@@ -130,20 +130,27 @@ def cli() -> str:
 
 
 # ---------------------------------------------------------------- model files
+def schema_table(model) -> list[str]:
+    """The reference table of one schema class (fmu_build.schema): every key the loader accepts."""
+    from fmu_build.schema import reference_rows
+
+    return _table(("key", "type", "unit", "required / default", "meaning"),
+                  [(f"`{k}`", t, unit, default, meaning) for k, t, unit, default, meaning in reference_rows(model)])
+
+
 def model_file() -> str:
     from cosim.binding import BINDING_SCHEMA
-    from cosim.multibody.model import ARRAY_TABLES, MODEL_FILE_SCHEMA
+    from cosim.multibody.model import ARRAY_TABLES, SECTIONS
 
     out = ["## Mechanics tables", "",
            "Accepted top-level tables: " + ", ".join(
-               f"`[[{t}]]`" if t in ARRAY_TABLES else f"`[{t}]`" for t in MODEL_FILE_SCHEMA)
-           + ", and `[cosim]` (below). Any other key is refused.", ""]
-    for name, keys in MODEL_FILE_SCHEMA.items():
+               f"`[[{t}]]`" if t in ARRAY_TABLES else f"`[{t}]`" for t in SECTIONS)
+           + ", and `[cosim]` (below). Any other key is refused. Numbers must be finite; a TOML "
+           "boolean is not a number.", ""]
+    for name, section in SECTIONS.items():
         title = f"[[{name}]]" if name in ARRAY_TABLES else f"[{name}]"
         out += [f"### `{title}`", ""]
-        out += _table(("key", "required", "unit", "meaning"),
-                      [(f"`{k}`", "yes" if v.required else f"no ({v.default})" if v.default else "no",
-                        v.unit, v.meaning) for k, v in keys.items()])
+        out += schema_table(section)
     out += ["## The binding: `[cosim]`", "",
             "Read by the co-simulation master (`cosim.binding.parse_binding`); the mechanics reader keeps "
             "it raw. A `[[cosim.actuators]]` entry is either a cylinder (the cylinder keys) or a rotary drive "
