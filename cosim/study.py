@@ -18,11 +18,14 @@ import math
 import os
 import sys
 import time
-import tomllib
+import typing
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from fmu_build import schema
+
 from .errors import CosimError
+from .study_schema import Range, StudyFile
 
 STEP_KINDS = ("d1", "d2", "d1_d2", "damping_ratio", "step_level", "t_d1", "t_d2", "settling_time")
 RESPONSE_KINDS = ("max", "min", "rms", "final", "amplitude", *STEP_KINDS, "energy")
@@ -85,206 +88,122 @@ def _err(source, message: str) -> CosimError:
     return CosimError(f"{source}: {message}")
 
 
-def _number(src, where: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise _err(src, f"{where} = {value!r}: expected a finite number")
-    return float(value)
+def _fail(src, key: str, what: str, allowed: str | None = None) -> typing.NoReturn:
+    schema.fail(src, key, what, allowed, error=CosimError)
 
 
-def _range(src, name: str, spec: dict) -> dict:
-    unknown = set(spec) - {"start", "stop", "num"}
-    if unknown:
-        raise _err(src, f"[factors] {name}: unknown key {sorted(unknown)[0]!r} (a range has start, stop, num)")
-    for k in ("start", "stop"):
-        if k not in spec:
-            raise _err(src, f"[factors] {name}: a range needs {k!r}")
-    start, stop = _number(src, f"{name}.start", spec["start"]), _number(src, f"{name}.stop", spec["stop"])
-    num = spec.get("num")
-    if num is not None and (isinstance(num, bool) or not isinstance(num, int) or num < 1):
-        raise _err(src, f"[factors] {name}.num = {num!r}: expected a whole number ≥ 1")
-    return {"start": start, "stop": stop, "num": num}
+def _factors(src, given: dict, sample: str) -> dict:
+    """NAME → a list of values (numbers, or names for preset and scheme) or a range {start, stop, num}."""
+    factors: dict = {}
+    for name, spec in given.items():
+        key = f"factors.{schema.key_path([name])}"
+        names_only = name in ("preset", "scheme")
+        if isinstance(spec, Range):
+            if names_only:
+                _fail(src, key, "a range of names", "a list of names")
+            if sample == "grid" and spec.num is None:
+                _fail(src, key, "a range in a grid needs 'num'", "{start, stop, num}")
+            factors[name] = {"start": spec.start, "stop": spec.stop, "num": spec.num}
+            continue
+        if sample != "grid":
+            _fail(src, key, f"a {sample} sample draws from ranges only", "{start, stop}")
+        for n, v in enumerate(spec):
+            if isinstance(v, str) != names_only:
+                _fail(src, f"{key}[{n}]", f"{v!r} is not a {'name' if names_only else 'number'}",
+                      "names" if names_only else "finite numbers")
+            if name == "scheme":
+                _check_scheme(src, f"{key}[{n}]", v)
+            if name in ("macro_step", "frequency") and v <= 0:
+                _fail(src, f"{key}[{n}]", f"{v:g} is not > 0", "> 0")
+        factors[name] = list(spec)
+    return factors
+
+
+def _checked_response(src, n: int, r, factors: dict, inputs: list[str]) -> dict:
+    """One response as the cases compute it: only the keys its kind uses (the study's identity, study.json,
+    stays that of older folders)."""
+    key, kind = f"responses[{n}]", r.kind
+    name = r.name or f"{kind}_{r.signal}"
+    if name in factors or name in BASE_COLUMNS:
+        _fail(src, f"{key}.name", f"{name!r} is the name of a factor or a column",
+              f"a name other than the factors' and {', '.join(BASE_COLUMNS)}")
+    if kind == "amplitude" and r.frequency is None and "frequency" not in factors \
+            and not (inputs and "sine" in inputs[0]):
+        _fail(src, key, "an amplitude needs a frequency",
+              "its own 'frequency', the factor frequency, or a sine as the first input")
+    for k, kinds in (("frequency", ("amplitude",)), ("step_time", STEP_KINDS), ("band", ("settling_time",)),
+                     ("pressure", ("energy",)), ("return_pressure", ("energy",))):
+        if getattr(r, k) is not None and kind not in kinds:
+            _fail(src, f"{key}.{k}", f"{k!r} belongs to kind {' / '.join(kinds)}, not {kind!r}",
+                  f"kind = {' / '.join(kinds)}")
+    if kind in STEP_KINDS and r.step_time is None and inputs and "step" not in inputs[0]:
+        _fail(src, f"{key}.step_time", f"kind {kind!r} needs the step's time (the first input is {inputs[0]!r})",
+              "'step_time', or a step as the first input")
+    if kind == "energy" and r.pressure is None:
+        _fail(src, f"{key}.pressure", "an energy needs 'pressure'",
+              "the signal or FMU parameter (Pa, or the force in N for a rate) that multiplies 'signal'")
+    out = {"name": name, "signal": r.signal, "kind": kind, "window": r.window, "frequency": r.frequency}
+    if kind in STEP_KINDS:
+        out["step_time"] = r.step_time
+    if kind == "settling_time":
+        out["band"] = 0.05 if r.band is None else r.band
+    if kind == "energy":
+        ret = 0.0 if r.return_pressure is None else r.return_pressure
+        out.update(pressure=r.pressure, return_pressure=ret)
+    return out
 
 
 def load_study(path) -> Study:
-    """The checked study of a TOML file; CosimError with one message naming the first problem."""
+    """The checked study of a TOML file; one CosimError naming the file, the key and what is allowed."""
     src = Path(path)
-    try:
-        data = tomllib.loads(src.read_text())
-    except FileNotFoundError:
-        raise CosimError(f"study file {src}: no such file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise CosimError(f"study file {src}: cannot read it ({e})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise _err(src, f"not valid TOML ({e})") from None
-    known = {"model", "fmu", "preset", "inputs", "duration", "macro_step", "scheme", "design", "factors",
-             "responses", "case_folders"}
-    for k in data:
-        if k not in known:
-            raise _err(src, f"unknown key {k!r} (known: {', '.join(sorted(known))})")
+    doc = schema.load(src, StudyFile, CosimError, "study file")
     base = src.parent
 
-    def path_of(key):
-        v = data.get(key)
-        if v is None:
+    def path_of(value: str | None) -> str | None:
+        if value is None:
             return None
-        if not isinstance(v, str) or not v:
-            raise _err(src, f"{key} = {v!r}: expected a file path")
-        p = Path(v).expanduser()
+        p = Path(value).expanduser()
         return str(p if p.is_absolute() else (base / p).resolve())
 
-    inputs = data.get("inputs", [])
-    if isinstance(inputs, str):
-        inputs = [inputs]
-    if not isinstance(inputs, list) or not all(isinstance(i, str) for i in inputs):
-        raise _err(src, "inputs: expected a list of `cosim run --input` texts, e.g. [\"lift.u=step:10@1\"]")
-    if inputs:
-        from .inputs import parse_signal
-        for i in inputs:
-            try:
-                parse_signal(i)
-            except CosimError as e:
-                raise _err(src, f"inputs: {e}") from None
-    if "duration" not in data:
-        raise _err(src, "duration: missing (simulated time per case in s)")
-    duration = _number(src, "duration", data["duration"])
-    if duration <= 0:
-        raise _err(src, f"duration = {duration:g}: must be > 0 s")
-    macro_step = None if data.get("macro_step") is None else _number(src, "macro_step", data["macro_step"])
-    scheme = data.get("scheme")
-    if scheme is not None:
-        _check_scheme(src, "scheme", scheme)
-    preset = data.get("preset")
-    if preset is not None and not isinstance(preset, str):
-        raise _err(src, f"preset = {preset!r}: expected a preset name")
-    case_folders = data.get("case_folders", False)
-    if not isinstance(case_folders, bool):
-        raise _err(src, f"case_folders = {case_folders!r}: expected true or false")
-
-    design = data.get("design", {})
-    if not isinstance(design, dict):
-        raise _err(src, "design: expected a table ([design] sample = \"grid\" | \"lhs\" | \"sobol\", n, seed)")
-    for k in design:
-        if k not in ("sample", "n", "seed"):
-            raise _err(src, f"[design] unknown key {k!r} (known: sample, n, seed)")
-    sample = design.get("sample", "grid")
-    if sample not in ("grid", "lhs", "sobol"):
-        raise _err(src, f"[design] sample = {sample!r}: expected \"grid\", \"lhs\" or \"sobol\"")
-
-    factors_in = data.get("factors", {})
-    if not isinstance(factors_in, dict):
-        raise _err(src, "factors: expected a table [factors] NAME = [values] or {start, stop, num}")
-    factors: dict = {}
-    for name, spec in factors_in.items():
-        if isinstance(spec, dict):
-            if name in ("preset", "scheme"):
-                raise _err(src, f"[factors] {name}: a list of names, not a range")
-            r = _range(src, name, spec)
-            if sample == "grid" and r["num"] is None:
-                raise _err(src, f"[factors] {name}: a range in a grid needs 'num'")
-            factors[name] = r
-        elif isinstance(spec, list) and spec:
-            if sample != "grid":
-                raise _err(src, f"[factors] {name}: a {sample} sample draws from ranges only; "
-                                f"give {{start, stop}}")
-            if name in ("preset", "scheme"):
-                if not all(isinstance(v, str) for v in spec):
-                    raise _err(src, f"[factors] {name}: expected a list of names")
-                if name == "scheme":
-                    for v in spec:
-                        _check_scheme(src, "[factors] scheme", v)
-            else:
-                spec = [_number(src, f"[factors] {name}", v) for v in spec]
-            factors[name] = spec
-        else:
-            raise _err(src, f"[factors] {name} = {spec!r}: expected a non-empty list or {{start, stop, num}}")
-        if name in ("macro_step", "frequency") and not isinstance(spec, dict):
-            if any(v <= 0 for v in factors[name]):
-                raise _err(src, f"[factors] {name}: values must be > 0")
+    inputs = [doc.inputs] if isinstance(doc.inputs, str) else list(doc.inputs)
+    from .inputs import parse_signal
+    for n, text in enumerate(inputs):
+        try:
+            parse_signal(text)
+        except CosimError as e:
+            _fail(src, f"inputs[{n}]", str(e))
+    if doc.macro_step is not None:
+        schema.check_steps(doc.duration, doc.macro_step, src, "macro_step", error=CosimError)
+    if doc.scheme is not None:
+        _check_scheme(src, "scheme", doc.scheme)
+    sample = doc.design.sample
+    factors = _factors(src, doc.factors, sample)
+    for n, step in enumerate(factors.get("macro_step", [])):
+        schema.check_steps(doc.duration, step, src, f"factors.macro_step[{n}]", error=CosimError)
     if ("amplitude" in factors or "frequency" in factors) and not inputs:
-        raise _err(src, "[factors] amplitude/frequency vary the first of 'inputs', and there is none")
+        _fail(src, "factors", "amplitude/frequency vary the first of 'inputs', and there is none",
+              "an input signal in 'inputs'")
     if "frequency" in factors and inputs and ":" in inputs[0] and "sine" not in inputs[0]:
-        raise _err(src, "[factors] frequency varies the first input, which is not a sine")
-
-    responses = data.get("responses", [])
-    if not isinstance(responses, list) or not responses:
-        raise _err(src, "responses: at least one [[responses]] table (name, signal, kind) is needed")
-    names = set()
-    for i, r in enumerate(responses, 1):
-        where = f"[[responses]] #{i}"
-        if not isinstance(r, dict):
-            raise _err(src, f"{where}: expected a table")
-        for k in r:
-            if k not in RESPONSE_KEYS:
-                raise _err(src, f"{where}: unknown key {k!r} (known: {', '.join(RESPONSE_KEYS)})")
-        for k in ("signal", "kind"):
-            if not isinstance(r.get(k), str):
-                raise _err(src, f"{where}: needs {k!r} (a text)")
-        if r["kind"] not in RESPONSE_KINDS:
-            raise _err(src, f"{where}: kind = {r['kind']!r}: expected one of {', '.join(RESPONSE_KINDS)}")
-        name = r.get("name", f"{r['kind']}_{r['signal']}")
-        if not isinstance(name, str) or name in names or name in factors or name in BASE_COLUMNS:
-            raise _err(src, f"{where}: name {name!r} is not a text or is used twice (factors, responses, "
-                            f"{', '.join(BASE_COLUMNS)})")
-        names.add(name)
-        window = r.get("window")
-        if window is not None:
-            if not (isinstance(window, list) and len(window) == 2):
-                raise _err(src, f"{where}: window = {window!r}: expected [t_start, t_end] in s")
-            a, b = (_number(src, f"{where} window", w) for w in window)
-            if not a < b:
-                raise _err(src, f"{where}: window [{a:g}, {b:g}]: the start must be before the end")
-            window = [a, b]
-        freq = r.get("frequency")
-        if r["kind"] == "amplitude":
-            if freq is None and "frequency" not in factors and not (inputs and "sine" in inputs[0]):
-                raise _err(src, f"{where}: an amplitude needs a frequency (its own 'frequency', the factor, "
-                                f"or a sine as the first input)")
-            if freq is not None and _number(src, f"{where} frequency", freq) <= 0:
-                raise _err(src, f"{where}: frequency must be > 0 Hz")
-        for k, kinds in (("frequency", ("amplitude",)), ("step_time", STEP_KINDS), ("band", ("settling_time",)),
-                         ("pressure", ("energy",)), ("return_pressure", ("energy",))):
-            if k in r and r["kind"] not in kinds:
-                raise _err(src, f"{where}: {k!r} belongs to kind {' / '.join(kinds)}, not {r['kind']!r}")
-        step_time = r.get("step_time")
-        if step_time is not None:
-            step_time = _number(src, f"{where} step_time", step_time)
-        elif r["kind"] in STEP_KINDS and inputs and "step" not in inputs[0]:
-            raise _err(src, f"{where}: kind {r['kind']!r} needs the step's time: 'step_time', or a step as "
-                            f"the first input (has {inputs[0]!r})")
-        band = r.get("band", 0.05 if r["kind"] == "settling_time" else None)
-        if band is not None and not 0 < _number(src, f"{where} band", band) < 1:
-            raise _err(src, f"{where}: band = {band!r}: expected a fraction of the step's change in (0, 1)")
-        pressure, ret = r.get("pressure"), r.get("return_pressure", 0.0)
-        if r["kind"] == "energy":
-            if not isinstance(pressure, str) or not pressure:
-                raise _err(src, f"{where}: an energy needs 'pressure': the signal or FMU parameter "
-                                f"(Pa, or the force in N for a rate) that multiplies 'signal'")
-            if not (isinstance(ret, str) and ret) and not (isinstance(ret, (int, float)) and not isinstance(ret, bool)):
-                raise _err(src, f"{where}: return_pressure = {ret!r}: expected a signal or parameter name, or Pa")
-        responses[i - 1] = {"name": name, "signal": r["signal"], "kind": r["kind"], "window": window,
-                            "frequency": None if freq is None else float(freq)}
-        extra = {"step_time": step_time, "band": None if band is None else float(band),
-                 "pressure": pressure, "return_pressure": ret if isinstance(ret, str) else float(ret)}
-        # only the keys a kind uses: the study's identity (study.json) stays that of older folders
-        responses[i - 1].update({k: v for k, v in extra.items()
-                                 if (k == "step_time" and r["kind"] in STEP_KINDS)
-                                 or (k == "band" and r["kind"] == "settling_time")
-                                 or (k in ("pressure", "return_pressure") and r["kind"] == "energy")})
-
-    study = Study(src, path_of("model"), path_of("fmu"), preset, inputs, duration, macro_step, scheme,
-                  factors, dict(design, sample=sample), responses, case_folders=case_folders)
+        _fail(src, "factors.frequency", "frequency varies the first input, which is not a sine",
+              "a sine as the first input")
+    responses: list[dict] = []
+    for n, r in enumerate(doc.responses):
+        responses.append(_checked_response(src, n, r, factors, inputs))
+        if responses[-1]["name"] in {x["name"] for x in responses[:-1]}:
+            _fail(src, f"responses[{n}].name", f"{responses[-1]['name']!r} is used twice", "a name of its own")
+    design = dict(doc.design.model_dump(exclude_unset=True), sample=sample)
+    study = Study(src, path_of(doc.model), path_of(doc.fmu), doc.preset, inputs, doc.duration, doc.macro_step,
+                  doc.scheme, factors, design, responses, case_folders=doc.case_folders)
     study.cases = _design(study)
     return study
 
 
 def _check_scheme(src, where, text):
     from .master import Scheme
-    if not isinstance(text, str):
-        raise _err(src, f"{where} = {text!r}: expected a scheme text")
     try:
         Scheme.parse(text)
     except (CosimError, ValueError) as e:
-        raise _err(src, f"{where} {text!r}: {e}") from None
+        _fail(src, where, f"{text!r}: {e}")
 
 
 def _design(study: Study) -> list[dict]:

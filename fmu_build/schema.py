@@ -109,9 +109,10 @@ def validate(model: type[M], data: Any, file: str | Path, error: ErrorFactory = 
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        # a union reports one error per member: the one that got furthest into the value is meant
+        # an unknown key first (a misspelt key also leaves a required one missing); of a union's errors,
+        # one per member, the one that got furthest into the value
         errors = [dict(e, loc=_data_loc(data, e)) for e in exc.errors(include_url=False)]
-        first = max(errors, key=lambda e: len(e["loc"]))
+        first = max(errors, key=lambda e: (e["type"] == "extra_forbidden", len(e["loc"])))
         what, allowed = _explain(model, first)
         fail(file, loc + tuple(first["loc"]), what, allowed, error=error)
 
@@ -170,15 +171,15 @@ def _explain(model: type[BaseModel], err: dict) -> tuple[str, str | None]:
     if kind in ("float_type", "float_parsing"):
         return f"must be a number, {_got(value)}", _number_allowed(model, loc)
     if kind in ("int_type", "int_from_float", "int_parsing"):
-        return f"must be a whole number, {_got(value)}", None
+        return f"must be a whole number, {_got(value)}", f"a whole number {_number_bounds(model, loc)}".strip()
     if kind == "bool_type":
-        return f"must be true or false, {_got(value)}", None
+        return f"must be true or false, {_got(value)}", "true, false"
     if kind == "string_type":
-        return f"must be a text, {_got(value)}", None
+        return f"must be a text, {_got(value)}", "a text in quotes"
     if kind in ("list_type", "tuple_type"):
-        return f"must be a list, {_got(value)}", None
+        return f"must be a list, {_got(value)}", "a list [ … ]"
     if kind in ("dict_type", "model_type", "model_attributes_type"):
-        return f"must be a table, {_got(value)}", None
+        return f"must be a table, {_got(value)}", "a table (a [section] or { key = value, … })"
     if kind == "literal_error":
         return f"{value!r} is not allowed", str(ctx.get("expected", "")).replace(" or ", ", ")
     if kind in ("too_short", "too_long"):
@@ -197,6 +198,11 @@ def _explain(model: type[BaseModel], err: dict) -> tuple[str, str | None]:
 
 def _number_allowed(model: type[BaseModel], loc: tuple) -> str:
     """'a finite number > 0': what the field at ``loc`` takes."""
+    return f"a finite number {_number_bounds(model, loc)}".strip()
+
+
+def _number_bounds(model: type[BaseModel], loc: tuple) -> str:
+    """'> 0, ≤ 1e+06': the bounds of the field at ``loc``."""
     bounds = ""
     current: list[Any] = [model]
     for part in loc[:-1]:
@@ -208,7 +214,7 @@ def _number_allowed(model: type[BaseModel], loc: tuple) -> str:
                 bounds = bounds or _bounds(f.annotation, f.metadata)
         for a in _step(t, loc[-1]) if isinstance(loc[-1], int) else []:
             bounds = bounds or _bounds(a, [])
-    return f"a finite number {bounds}".strip()
+    return bounds
 
 
 # ---------------------------------------------------------------- walking models

@@ -159,16 +159,16 @@ def test_latin_hypercube_and_sobol_reproducible_with_their_seed_and_inside_the_r
 
 
 BAD = [
-    ("duration = 0.1\n", "at least one [[responses]]"),
+    ("duration = 0.1\n", "responses: missing"),
     ("[[responses]]\nsignal='x'\nkind='max'\n", "duration: missing"),
     ("duration = 0.1\ncolour = 1\n", "unknown key 'colour'"),
-    ("duration = 0.1\n[factors]\n'pump.p' = []\n[[responses]]\nsignal='x'\nkind='max'\n", "non-empty list"),
+    ("duration = 0.1\n[factors]\n'pump.p' = []\n[[responses]]\nsignal='x'\nkind='max'\n", "factors.\"pump.p\": has 0 entries; allowed: at least 1"),
     ("duration = 0.1\n[factors]\n'pump.p' = {start=1, stop=2}\n[[responses]]\nsignal='x'\nkind='max'\n",
      "needs 'num'"),
     ("duration = 0.1\n[design]\nsample='lhs'\nn=4\n[factors]\n'pump.p' = [1, 2]\n[[responses]]\nsignal='x'\n"
      "kind='max'\n", "ranges only"),
-    ("duration = 0.1\n[[responses]]\nsignal='x'\nkind='median'\n", "kind = 'median'"),
-    ("duration = 0.1\ninputs = ['lift.u=wobble:3']\n[[responses]]\nsignal='x'\nkind='max'\n", "inputs:"),
+    ("duration = 0.1\n[[responses]]\nsignal='x'\nkind='median'\n", "responses[0].kind: 'median' is not allowed"),
+    ("duration = 0.1\ninputs = ['lift.u=wobble:3']\n[[responses]]\nsignal='x'\nkind='max'\n", "inputs[0]:"),
     ("duration = 0.1\n[factors]\nfrequency = [1, 2]\n[[responses]]\nsignal='x'\nkind='max'\n", "first of 'inputs'"),
     ("duration = 0.1\n[[responses]]\nsignal='x'\nkind='amplitude'\n", "needs a frequency"),
     ("duration = [\n", "not valid TOML"),
