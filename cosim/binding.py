@@ -71,82 +71,19 @@ import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from fmu_build.schema import reference_rows, validate
+
+from .binding_schema import SECTIONS, CosimTable, Required
 from .errors import CosimError
 
 RESERVED_INSTANCES = ("hydraulics", "mechanics")
 
-# Every key of the [cosim] table and its sub-tables: (required, unit, meaning). parse_binding
-# refuses any other key from these tables (the key sets below are views of it), and the
-# model-file reference (docs/reference/model_file.md) is generated from it: one source of truth.
+# Every key of the [cosim] table and its sub-tables: (required, unit, meaning), a view of the schema
+# classes of cosim.binding_schema; parse_binding checks the table against them, and the model-file
+# reference (docs/reference/model_file.md) is generated from them: one source of truth.
 BINDING_SCHEMA: dict[str, dict[str, tuple[bool, str, str]]] = {
-    "cosim": {
-        "fmu": (False, "", "fmu_build model name, or a variable-table / circuit TOML path relative to the model "
-                "file; built on demand into the cache"),
-        "presets": (False, "", "fmu_build presets the studies sweep, e.g. `[\"oil-1.9\", \"oil-3.45\"]`"),
-        "default_preset": (False, "", "preset of a plain run"),
-        "parameters": (False, "SI", "FMU parameters set before initialization, `{ \"pump.p\" = 80e5 }`"),
-        "record": (False, "", "FMU outputs written to the results (default: all outputs)"),
-        "macro_step": (False, "s", "default macro step H (1e-3 if absent)"),
-        "duration": (False, "s", "default run length (10 if absent)"),
-        "actuators": (True, "", "`[[cosim.actuators]]`: at least one bound drive (a cylinder or a rotary drive)"),
-        "limits": (False, "", "`[cosim.limits]`: the divergence checks"),
-        "studies": (False, "", "`[cosim.studies]`: what sweep-air / freq-response excite and observe"),
-        "fmus": (False, "", "`[[cosim.fmus]]`: further FMUs of the system (docs/system.md)"),
-        "connections": (False, "", "`[[cosim.connections]]`: any output to any input (docs/system.md)"),
-    },
-    "cosim.actuators (cylinder)": {
-        "actuator": (True, "", "an `[[actuators]]` entry of the model file"),
-        "stroke": (True, "m", "FMU input ← stroke x = L − closed_length"),
-        "rate": (True, "m/s", "FMU input ← dx/dt = dL/dt"),
-        "force": (True, "N", "FMU output → actuator force (> 0 pushes the pins apart)"),
-        "stroke_parameter": (False, "m", "FMU parameter ← the actuator's stroke (one source of truth)"),
-    },
-    "cosim.actuators (rotary)": {
-        "joint": (True, "", "a revolute joint of the model file; the torque acts on it"),
-        "angle": (True, "rad", "FMU input ← the joint angle"),
-        "speed": (True, "rad/s", "FMU input ← the joint rate"),
-        "torque": (True, "N m", "FMU output → torque on the joint (> 0 drives its angle up; equal and opposite "
-                   "on the parent body)"),
-    },
-    "cosim.actuators (both)": {
-        "command": (False, "V", "FMU input ← the valve command"),
-        "pressures": (False, "Pa", "FMU outputs checked against the pressure limits"),
-        "equilibrium": (False, "", "`[cosim.actuators.equilibrium]`: the consistent start"),
-    },
-    "cosim.actuators.equilibrium": {
-        "push": (True, "", "parameter solved so that the FMU's initial force equals the static force, when "
-                 "that force pushes"),
-        "pull": (False, "", "the same when the static force pulls"),
-        "other": (False, "Pa", "value of the other chamber's parameter: Pa or a parameter name"),
-    },
-    "cosim.limits": {
-        "min_pressure": (False, "Pa", "floor, Pa abs or a parameter name (the cavitation floor); 1e3 if absent"),
-        "relief_pressure": (False, "Pa", "relief level, Pa abs or a parameter name"),
-        "pressure_margin": (False, "Pa", "accepted above relief_pressure (100e5 if absent)"),
-        "constraint_tolerance": (False, "m", "closed-loop constraint violation accepted (1e-4 if absent)"),
-    },
-    "cosim.studies": {
-        "valve": (False, "", "the FMU input the studies excite (also `cosim run`'s default step input)"),
-        "response": (False, "", "the FMU output they observe"),
-        "step_amplitude": (False, "V", "step height (10 if absent)"),
-        "step_start": (False, "s", "step time (1 if absent)"),
-        "step_end": (False, "s", "the step ends (default: held to the end)"),
-        "step_duration": (False, "s", "length of each sweep-air run (10 if absent)"),
-        "sine_amplitude": (False, "V", "sine amplitude (10 if absent)"),
-        "sine_duration": (False, "s", "length of each freq-response run (10 if absent)"),
-        "frequencies": (False, "Hz", "the freq-response frequencies"),
-    },
-    "cosim.fmus": {
-        "name": (True, "", "instance name, without dots, not `hydraulics` or `mechanics`"),
-        "fmu": (True, "", "an .fmu file or an fmu_build table (.toml), relative to the model file, or an "
-                "fmu_build model name"),
-        "parameters": (False, "SI", "set before its initialization"),
-    },
-    "cosim.connections": {
-        "from": (True, "", "`INSTANCE.variable`: an output of an extra FMU, the hydraulics or the mechanics"),
-        "to": (True, "", "`INSTANCE.variable`: an input (each input takes one source)"),
-    },
-}
+    section: {key: (default == Required, unit, meaning) for key, _, unit, default, meaning in reference_rows(model)}
+    for section, model in SECTIONS.items()}
 _TOP_KEYS = set(BINDING_SCHEMA["cosim"])
 _FMU_KEYS = set(BINDING_SCHEMA["cosim.fmus"])
 _CONNECTION_KEYS = set(BINDING_SCHEMA["cosim.connections"])
@@ -320,8 +257,7 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
     """Check and parse a raw ``[cosim]`` table; ``actuator_names`` are the model's actuators,
     ``joints`` its joints {name: type} (rotary entries are checked against them when given)."""
     where = f"{source}: [cosim]"
-    if not isinstance(table, dict):
-        raise CosimError(f"{where} must be a table")
+    validate(CosimTable, table, source, CosimError, loc=("cosim",))   # keys, types, finite numbers
     _unknown_keys(where, table, _TOP_KEYS)
     raw_actuators = table.get("actuators")
     if not isinstance(raw_actuators, list) or not raw_actuators:

@@ -144,7 +144,7 @@ GOOD = {"fmu": "x", "actuators": [{"actuator": "lift", "stroke": "lift.x", "rate
 
 def test_binding_refuses_unknown_keys_with_a_suggestion():
     bad = {**GOOD, "actuators": [{**GOOD["actuators"][0], "forse": "lift.F"}]}
-    with pytest.raises(CosimError, match="unknown key.*'forse' \\(did you mean 'force'\\?\\)"):
+    with pytest.raises(CosimError, match=r"cosim.actuators\[0\].forse: unknown key 'forse' \(did you mean force\?\)"):
         parse_binding(bad, "m.toml", actuator_names=["lift"])
 
 

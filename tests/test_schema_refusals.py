@@ -53,12 +53,13 @@ def table(tmp_path: Path, old: str, new: str) -> Path:
     return path
 
 
-def model(tmp_path: Path, old: str, new: str) -> Path:
+def model(tmp_path: Path, old: str = "", new: str = "", cosim: str = "") -> Path:
     """The pendulum model file, bound to an FMU (a run needs [cosim]), with one edit."""
     text = (HERE / "models_mbs" / "pendulum.toml").read_text()
     assert old in text, old
     path = tmp_path / "machine.toml"
-    path.write_text(text.replace(old, new, 1) + '\n[cosim]\nfmu = "x.fmu"\n[[cosim.actuators]]\nactuator = "a"\n')
+    path.write_text(text.replace(old, new, 1) + f'\n[cosim]\nfmu = "x.fmu"\n{cosim}\n'
+                    '[[cosim.actuators]]\nactuator = "a"\n')
     return path
 
 
@@ -115,6 +116,14 @@ CASES = [
      "bodies[0].com[2]", "finite", "a finite number"),
     ("model misspelt key", lambda t: model(t, "mass = 1.0", "mas = 1.0"), "run", "bodies[0].mas",
      "did you mean mass", "name, mass, com, inertia"),
+    ("binding macro_step=1e400", lambda t: model(t, cosim="macro_step = 1e400"), "run", "cosim.macro_step",
+     "finite", "a finite number"),
+    ("binding duration=true", lambda t: model(t, cosim="duration = true"), "run", "cosim.duration", "boolean",
+     "> 0"),
+    ("binding parameter nan", lambda t: model(t, cosim='parameters = { "pump.p" = nan }'), "run",
+     'cosim.parameters."pump.p"', "finite", "a finite number"),
+    ("binding empty record name", lambda t: model(t, cosim='record = [""]'), "run", "cosim.record[0]", "empty",
+     "a non-empty text"),
     ("study huge duration", lambda t: study(t, duration="1e300"), "study", "duration", "1e+300", "<= 1e+06"),
     ("study duration=true", lambda t: study(t, duration="true"), "study", "duration", "boolean", "> 0"),
     ("study step 1e-300", lambda t: study(t, more="macro_step = 1e-300"), "study", "macro_step", "1e-300",

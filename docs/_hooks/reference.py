@@ -8,7 +8,7 @@ from the code itself, so the reference can never fall behind:
   ``fmu-build`` (``fmu_build.cli._parser()``), walked from the argparse parsers;
 - ``model-file``: every key of a multibody model file and of its ``[cosim]`` table,
   from the schemas the validators use (the fmu_build.schema classes of
-  ``cosim.multibody.model_schema``, and ``cosim.binding.BINDING_SCHEMA``);
+  ``cosim.multibody.model_schema`` and ``cosim.binding_schema``);
 - ``fmu-variables``: every variable of every registered hydraulics model, of the shipped
   controller tables (``models/controllers/``) and of the crane's mechanics FMU, with unit, range and meaning, from the variable tables the
   FMU builder uses (``fmu_build.build.find_table``, ``fmu_build.mechanics``);
@@ -139,7 +139,7 @@ def schema_table(model) -> list[str]:
 
 
 def model_file() -> str:
-    from cosim.binding import BINDING_SCHEMA
+    from cosim.binding_schema import SECTIONS as BINDING_SECTIONS
     from cosim.multibody.model import ARRAY_TABLES, SECTIONS
 
     out = ["## Mechanics tables", "",
@@ -155,10 +155,9 @@ def model_file() -> str:
             "Read by the co-simulation master (`cosim.binding.parse_binding`); the mechanics reader keeps "
             "it raw. A `[[cosim.actuators]]` entry is either a cylinder (the cylinder keys) or a rotary drive "
             "(the rotary keys), plus the keys both take.", ""]
-    for name, keys in BINDING_SCHEMA.items():
+    for name, section in BINDING_SECTIONS.items():
         out += [f"### `{name}`", ""]
-        out += _table(("key", "required", "unit", "meaning"),
-                      [(f"`{k}`", "yes" if req else "no", unit, meaning) for k, (req, unit, meaning) in keys.items()])
+        out += schema_table(section)
     return "\n".join(out)
 
 
