@@ -410,6 +410,17 @@ def _bounds(annotation: Any, metadata: list) -> str:
     return ", ".join(dict.fromkeys(out))
 
 
+def _toml(value: Any) -> str:
+    """A default as it would be written in the file."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, float):
+        return f"{value:g}"
+    return repr(value)
+
+
 def reference_rows(model: type[BaseModel]) -> list[tuple[str, str, str, str, str]]:
     """(key, type, unit, required or default, meaning) of every field of ``model``, for the docs."""
     rows = []
@@ -417,7 +428,7 @@ def reference_rows(model: type[BaseModel]) -> list[tuple[str, str, str, str, str
         extra = f.json_schema_extra if isinstance(f.json_schema_extra, dict) else {}
         required = f.is_required()
         default = "required" if required else str(extra.get("default_text") or (
-            "" if f.default in (None, PydanticUndefined) else repr(f.default)))
+            "" if f.default is None or f.default is PydanticUndefined else _toml(f.default)))
         meaning = f.description or ""
         bounds = _bounds(f.annotation, f.metadata)
         if bounds and bounds not in meaning:

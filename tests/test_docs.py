@@ -72,6 +72,11 @@ def test_site_builds_strict(tmp_path):
     for table in BINDING_SCHEMA.values():
         for key in table:
             assert f"<code>{key}</code>" in keys, key
+    from cosim.study_schema import Design, Range, Response, StudyFile
+    study = (site / "study" / "index.html").read_text()
+    for section in (StudyFile, Design, Range, Response):
+        for key in allowed_keys(section, ()):
+            assert f"<code>{key}</code>" in study, key
     variables = (site / "reference" / "fmu_variables" / "index.html").read_text()
     for name in ("lift.pA", "lift.u", "oil.airFraction", "supply.p"):
         assert f"<code>{name}</code>" in variables, name

@@ -17,7 +17,7 @@ from pydantic import AfterValidator, Field, field_validator, model_validator
 from fmu_build.schema import Name, NonNegative, Number, Positive, Table, Text, doc
 
 GROUND = "ground"
-MAX_ENTRIES = 10000   # entries of one array of tables: the kernel's arrays are sized from them
+MAX_ENTRIES = 1000    # entries of one array of tables (cosim.limits.MODEL_MAX_ELEMENTS): the kernel's arrays
 
 
 def _vector(n: int, text: str) -> Any:

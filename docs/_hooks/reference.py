@@ -9,6 +9,7 @@ from the code itself, so the reference can never fall behind:
 - ``model-file``: every key of a multibody model file and of its ``[cosim]`` table,
   from the schemas the validators use (the fmu_build.schema classes of
   ``cosim.multibody.model_schema`` and ``cosim.binding_schema``);
+- ``study-file``: every key of a study file, from ``cosim.study_schema``;
 - ``fmu-variables``: every variable of every registered hydraulics model, of the shipped
   controller tables (``models/controllers/``) and of the crane's mechanics FMU, with unit, range and meaning, from the variable tables the
   FMU builder uses (``fmu_build.build.find_table``, ``fmu_build.mechanics``);
@@ -161,6 +162,16 @@ def model_file() -> str:
     return "\n".join(out)
 
 
+def study_file() -> str:
+    from cosim.study_schema import Design, Range, Response, StudyFile
+
+    out = ["#### Top level", ""] + schema_table(StudyFile)
+    for title, section in (("`[design]`", Design), ("A range in `[factors]`: `NAME = {start, stop, num}`", Range),
+                           ("`[[responses]]`", Response)):
+        out += [f"#### {title}", ""] + schema_table(section)
+    return "\n".join(out)
+
+
 # ---------------------------------------------------------------- FMU variables
 def _number(x) -> str:
     return "" if x is None else f"{x:g}"
@@ -283,7 +294,7 @@ def benchmarks(record: str | None = None, folder: Path | None = None) -> str:
     return "\n".join(out)
 
 
-GENERATORS = {"cli": cli, "model-file": model_file, "fmu-variables": fmu_variables, "benchmarks": benchmarks}
+GENERATORS = {"cli": cli, "model-file": model_file, "study-file": study_file, "fmu-variables": fmu_variables, "benchmarks": benchmarks}
 
 
 def expand(markdown: str) -> str:
