@@ -259,15 +259,11 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
     where = f"{source}: [cosim]"
     validate(CosimTable, table, source, CosimError, loc=("cosim",))   # keys, types, finite numbers
     _unknown_keys(where, table, _TOP_KEYS)
-    raw_actuators = table.get("actuators")
-    if not isinstance(raw_actuators, list) or not raw_actuators:
-        raise CosimError(f"{where}: needs at least one [[cosim.actuators]] entry")
+    raw_actuators = table["actuators"]
     actuators = []
     seen = set()
     for k, raw in enumerate(raw_actuators):
         w = f"{where} actuators[{k}]"
-        if not isinstance(raw, dict):
-            raise CosimError(f"{w} must be a table")
         rotary = bool(_ROTARY_KEYS & set(raw))
         if rotary and _LINEAR_KEYS & set(raw):
             lin, rot = sorted(_LINEAR_KEYS & set(raw)), sorted(_ROTARY_KEYS & set(raw))
@@ -312,26 +308,29 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
             pressures=tuple(pressures), equilibrium=eq))
 
     params = table.get("parameters", {})
-    if not isinstance(params, dict):
-        raise CosimError(f"{where}: 'parameters' must be a table of FMU parameter = value")
-    for k, v in params.items():
-        _number(f"{where} parameters", v, k)
     refuse_bound_twice(where, [r for a in actuators for r in a.roles()] + [(k, "parameters") for k in params])
     record = table.get("record")
-    if record is not None and (not isinstance(record, list) or not all(isinstance(r, str) for r in record)):
-        raise CosimError(f"{where}: 'record' must be a list of FMU output names")
     if record is not None:
         twice = sorted({r for r in record if record.count(r) > 1})
         if twice:
             raise CosimError(f"{where}: 'record' lists {', '.join(map(repr, twice))} more than once "
                              f"(one results column each)")
     presets = table.get("presets", [])
-    if not isinstance(presets, list) or not all(isinstance(p, str) for p in presets):
-        raise CosimError(f"{where}: 'presets' must be a list of fmu_build preset names")
+    limits, studies = _limits(where, table.get("limits", {})), _studies(where, table.get("studies", {}))
+    fmus, connections = _system(where, table, actuators)
+    fmu = table.get("fmu")
+    return Binding(
+        source=source, fmu=fmu, actuators=tuple(actuators), presets=tuple(presets),
+        default_preset=table.get("default_preset"), parameters=dict(params),
+        record=tuple(record) if record is not None else None,
+        macro_step=_number(where, table.get("macro_step", 1e-3), "macro_step", positive=True),
+        duration=_number(where, table.get("duration", 10.0), "duration", positive=True),
+        limits=limits, studies=studies, folder=folder, fmus=fmus, connections=connections)
 
-    lim = table.get("limits", {})
+
+def _limits(where: str, lim: dict) -> Limits:
     _unknown_keys(f"{where} limits", lim, _LIMIT_KEYS)
-    limits = Limits(
+    return Limits(
         min_pressure=_name_or_number(f"{where} limits", lim.get("min_pressure", 1e3), "min_pressure"),
         relief_pressure=(_name_or_number(f"{where} limits", lim["relief_pressure"], "relief_pressure")
                          if "relief_pressure" in lim else None),
@@ -339,13 +338,12 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
         constraint_tolerance=_number(f"{where} limits", lim.get("constraint_tolerance", 1e-4),
                                      "constraint_tolerance", positive=True))
 
-    st = table.get("studies", {})
+
+def _studies(where: str, st: dict) -> Studies:
     _unknown_keys(f"{where} studies", st, _STUDY_KEYS)
     defaults = Studies()
     freqs = st.get("frequencies", list(defaults.frequencies))
-    if not isinstance(freqs, list) or not freqs:
-        raise CosimError(f"{where} studies: 'frequencies' must be a non-empty list of Hz")
-    studies = Studies(
+    return Studies(
         valve=_name(f"{where} studies", st.get("valve"), "valve", required=False),
         response=_name(f"{where} studies", st.get("response"), "response", required=False),
         step_amplitude=_number(f"{where} studies", st.get("step_amplitude", defaults.step_amplitude), "step_amplitude"),
@@ -357,18 +355,6 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
         sine_duration=_number(f"{where} studies", st.get("sine_duration", defaults.sine_duration),
                               "sine_duration", positive=True),
         frequencies=tuple(_number(f"{where} studies", f, "frequencies", positive=True) for f in freqs))
-
-    fmus, connections = _system(where, table, actuators)
-    fmu = table.get("fmu")
-    if fmu is not None and not isinstance(fmu, str):
-        raise CosimError(f"{where}: 'fmu' must be an fmu_build model name or a variable-table path")
-    return Binding(
-        source=source, fmu=fmu, actuators=tuple(actuators), presets=tuple(presets),
-        default_preset=table.get("default_preset"), parameters=dict(params),
-        record=tuple(record) if record is not None else None,
-        macro_step=_number(where, table.get("macro_step", 1e-3), "macro_step", positive=True),
-        duration=_number(where, table.get("duration", 10.0), "duration", positive=True),
-        limits=limits, studies=studies, folder=folder, fmus=fmus, connections=connections)
 
 
 def _endpoint(w: str, value, key: str, instances: list[str]) -> tuple[str, str]:
