@@ -226,21 +226,22 @@ def load_table(path: str | Path) -> ModelTable:
     variables: list[Variable] = []
     seen: set[str] = set()
     for k, row in enumerate(data.get("variables", [])):
-        label = f"{where}: variables[{k}] ({row['name']})"
+        label = f"{where}: variables[{k}]"
         if row["name"] in seen:
-            raise TableError(f"{label}: duplicate name")
+            raise TableError(f"{label}.name: {row['name']!r} is a duplicate name; allowed: a name of its own")
         seen.add(row["name"])
         vtype = row.get("type", "Real")
         causality = row.get("causality", "local")
         variability = row.get("variability", _default_variability(causality, vtype))
         if variability == "continuous" and vtype != "Real":
-            raise TableError(f"{label}: only Real variables may be continuous")
+            raise TableError(f"{label}.variability: only Real variables may be continuous; allowed: constant, fixed, "
+                             "tunable, discrete")
         unit = row.get("unit")
         if unit is not None and unit not in UNITS:
             schema.fail(where, f"variables[{k}].unit", f"unit {unit!r} unknown (add it to fmu_build/table.py)",
                         ", ".join(sorted(UNITS)), error=TableError)
         if causality in ("parameter", "input") and "start" not in row:
-            raise TableError(f"{label}: a {causality} needs a start value")
+            raise TableError(f"{label}.start: a {causality} needs a start value; allowed: a finite number")
         v = Variable(name=row["name"], field=row["field"], type=vtype, causality=causality,
                      variability=variability, unit=unit, start=row.get("start"),
                      min=row.get("min"), max=row.get("max"),
@@ -248,13 +249,13 @@ def load_table(path: str | Path) -> ModelTable:
                      nominal=row.get("nominal"), derivative_field=row.get("derivative_field"))
         if v.derivative_field is not None and not (v.causality == "input" and v.type == "Real"
                                                    and v.variability == "continuous"):
-            raise TableError(f"{label}: derivative_field is only for continuous Real inputs "
+            raise TableError(f"{label}.derivative_field: derivative_field is only for continuous Real inputs "
                              f"(this is a {v.variability} {v.type} {v.causality})")
         if v.start is not None:
             try:
                 v.check_value(v.start)
             except TableError as e:
-                raise TableError(f"{label}: start value: {e}") from None
+                raise TableError(f"{label}.start: {e}") from None
         variables.append(v)
 
     names = {v.name for v in variables}
