@@ -138,13 +138,17 @@ def load(path: str | Path, model: type[M], error: ErrorFactory = SchemaError, ki
     return validate(model, read_toml(path, error, kind), path, error)
 
 
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text[:60] + "…" if len(text) > 60 else text
+
+
 def _got(value: Any) -> str:
     if isinstance(value, bool):
         return f"got {str(value).lower()} (a boolean)"
     if isinstance(value, (dict, list)):
         return f"got a {'table' if isinstance(value, dict) else 'list'}"
-    text = repr(value)
-    return f"got {text[:60] + '…' if len(text) > 60 else text}"
+    return f"got {_short(value)}"
 
 
 _RELATIONS = {"greater_than": (">", "gt"), "greater_than_equal": (">=", "ge"),
@@ -181,14 +185,14 @@ def _explain(model: type[BaseModel], err: dict) -> tuple[str, str | None]:
     if kind in ("dict_type", "model_type", "model_attributes_type"):
         return f"must be a table, {_got(value)}", "a table (a [section] or { key = value, … })"
     if kind == "literal_error":
-        return f"{value!r} is not allowed", str(ctx.get("expected", "")).replace(" or ", ", ")
+        return f"{_short(value)} is not allowed", str(ctx.get("expected", "")).replace(" or ", ", ")
     if kind in ("too_short", "too_long"):
         bound = ctx.get("min_length") if kind == "too_short" else ctx.get("max_length")
         more = "at least" if kind == "too_short" else "at most"
         return f"has {ctx.get('actual_length')} entries", f"{more} {bound}"
     if kind == "string_pattern_mismatch":
         text = _PATTERNS.get(str(ctx.get("pattern")), "a text of the allowed characters")
-        return f"{value!r} must be {text}", text
+        return f"{_short(value)} must be {text}", text
     if kind == "string_too_short":
         return "is empty", "a non-empty text"
     if kind == "value_error":
