@@ -104,7 +104,7 @@ CASES = [
     ("table name=5", lambda t: table(t, 'name = "mass-spring-damper"', "name = 5"), "fmu", "model.name",
      "must be a text", "a text"),
     ("table model name 5000 chars", lambda t: table(t, 'name = "mass-spring-damper"', f'name = "{BIG}"'), "fmu",
-     "model.name", "must be a model name", "at most 63 letters"),
+     "model.name", "must be a model name", "up to 63 letters"),
     ("table variable name 5000 chars", lambda t: table(t, 'name = "mass.m"', f'name = "{BIG}"'), "fmu",
      "variables[0].name", "5000 characters", "a variable name"),
     ("model mass=true", lambda t: model(t, "mass = 1.0", "mass = true"), "run", "bodies[0].mass", "boolean",
