@@ -218,7 +218,7 @@ def test_binding_refuses_a_joint_that_is_not_a_revolute_joint_of_the_model(joint
 def test_binding_rotary_entry_needs_its_names_and_knows_its_keys():
     with pytest.raises(CosimError, match="needs 'torque'"):
         parse({k: v for k, v in ROTARY.items() if k != "torque"})
-    with pytest.raises(CosimError, match="unknown key.*'sped' \\(did you mean 'speed'\\?\\)"):
+    with pytest.raises(CosimError, match=r"cosim.actuators\[0\].sped: unknown key 'sped' \(did you mean speed\?\)"):
         parse({**ROTARY, "sped": "m.speed"})
     with pytest.raises(CosimError, match="needs 'joint'"):
         parse({k: v for k, v in ROTARY.items() if k != "joint"})
