@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import circuit
+from . import circuit, circuit_schema
 from .circuit import ComponentType, Quantity, load_library
 
 DOC_PATH = "docs/circuits.md"
@@ -241,7 +241,7 @@ def _schema(globals_: tuple[Quantity, ...]) -> list[str]:
     out += ["### `[[nodes]]`", "",
             "One entry per hydraulic volume: a line (hose), a valve-block gallery, or the line to a "
             "cylinder chamber (the cylinder adds the chamber's volume). "
-            f"At most {circuit.MAX_NODES} nodes.", ""]
+            f"At most {circuit_schema.MAX_NODES} nodes.", ""]
     out += key_table(NODE_KEYS, circuit.NODE_KEYS, "[[nodes]]")
     out += ["```toml", "[[nodes]]", 'name = "supply"', "V = 1e-6",
             'method = "singular_perturbation"   # a small gallery: its flow balance, no ODE',
@@ -252,7 +252,7 @@ def _schema(globals_: tuple[Quantity, ...]) -> list[str]:
             "One entry per component: its `name`, its `type`, its `ports` and, by name, the values of "
             "its parameters and the start values of its inputs (anything left out keeps the "
             "library's default). States and outputs take no value. "
-            f"At most {circuit.MAX_COMPONENTS} components.", ""]
+            f"At most {circuit_schema.MAX_COMPONENTS} components.", ""]
     out += key_table(COMPONENT_KEYS, circuit.COMPONENT_KEYS, "[[components]]")[:-1]
     out += ["| `<parameter>` | number | the library's | the value of a parameter of the type "
             "(its table under [Component types](#component-types)) |",
