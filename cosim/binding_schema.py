@@ -13,8 +13,7 @@ from pydantic import Field
 
 from fmu_build.schema import Name, Number, Positive, Table, doc
 
-MAX_DURATION = 1e6     # s, as a study's
-MIN_STEP = 1e-9        # s
+from .study_schema import MAX_DURATION, MIN_STEP  # a machine's default run is bounded as a study's
 
 NameOrNumber = Name | Number
 Required = "required"   # the default text of a key an entry of its kind must have
