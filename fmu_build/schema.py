@@ -26,7 +26,16 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar
 
-from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    PlainValidator,
+    ValidationError,
+    model_validator,
+)
 from pydantic.fields import FieldInfo
 from pydantic_core import PydanticUndefined
 
@@ -295,6 +304,14 @@ def pattern(regex: str, text: str) -> Any:
 
 
 Number = Annotated[float, BeforeValidator(_as_float), AfterValidator(_finite)]
+def _scalar(value: Any) -> Any:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"must be a number, {_got(value)}; allowed: a finite number")
+    return _finite(value) if isinstance(value, float) else value
+
+
+# a number kept as the file wrote it (a TOML integer stays an int: an Integer variable's start)
+Scalar = Annotated[int | float, PlainValidator(_scalar)]
 Positive = Annotated[Number, Field(gt=0)]
 NonNegative = Annotated[Number, Field(ge=0)]
 Count = Annotated[int, Field(ge=1)]
@@ -442,6 +459,6 @@ def reference_rows(model: type[BaseModel]) -> list[tuple[str, str, str, str, str
 
 
 __all__ = ["SchemaError", "MAX_STEPS", "key_path", "message", "fail", "did_you_mean", "read_toml", "validate",
-           "load", "allowed_keys", "Table", "pattern", "Number", "Positive", "NonNegative", "Count", "Identifier",
+           "load", "allowed_keys", "Table", "pattern", "Number", "Scalar", "Positive", "NonNegative", "Count", "Identifier",
            "ModelName",
            "VariableName", "PublicName", "Text", "Name", "doc", "DefaultExperiment", "check_steps", "reference_rows"]

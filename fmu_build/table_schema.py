@@ -18,6 +18,7 @@ from .schema import (
     Number,
     Positive,
     PublicName,
+    Scalar,
     Table,
     Text,
     doc,
@@ -59,9 +60,9 @@ class TableVariable(Table):
     variability: Literal["constant", "fixed", "tunable", "discrete", "continuous"] | None = doc(
         "FMI variability", default_text="from causality and type", default=None)
     unit: str | None = doc("one of fmu_build.table.UNITS", default=None)
-    start: Number | None = doc("required for parameters and inputs", default=None)
-    min: Number | None = doc("lower bound, enforced by the FMU at set time", default=None)
-    max: Number | None = doc("upper bound, enforced by the FMU at set time", default=None)
+    start: Scalar | None = doc("required for parameters and inputs", default=None)
+    min: Scalar | None = doc("lower bound, enforced by the FMU at set time", default=None)
+    max: Scalar | None = doc("upper bound, enforced by the FMU at set time", default=None)
     description: Text = doc("free text", default="")
     derivative_of: PublicName | None = doc("on derivative variables: the state", default=None)
     nominal: Positive | None = doc("on states: magnitude for solver tolerances", default=None)
@@ -72,7 +73,7 @@ class TableVariable(Table):
 class TablePreset(Table):
     name: Name = doc("the preset's name (`fmu-build --preset NAME`)")
     description: Text = doc("free text", default="")
-    values: dict[str, Number] = doc("start values by variable name")
+    values: dict[str, Scalar] = doc("start values by variable name")
 
 
 class VariableTable(Table):
