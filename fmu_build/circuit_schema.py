@@ -11,7 +11,19 @@ from typing import Literal
 
 from pydantic import Field, field_validator
 
-from .schema import DefaultExperiment, Identifier, ModelName, Name, Number, PublicName, Table, Text, VariableName, doc
+from .schema import (
+    DefaultExperiment,
+    Identifier,
+    ModelName,
+    Name,
+    Number,
+    PublicName,
+    Scalar,
+    Table,
+    Text,
+    VariableName,
+    doc,
+)
 
 MAX_NODES = 200
 MAX_COMPONENTS = 400
@@ -118,8 +130,8 @@ class LibraryQuantity(Table):
     unit: str | None = doc("one of fmu_build.table.UNITS", default=None)
     default: Number | None = doc("parameters and inputs: the default value; states: the start", default=None)
     start: Number | None = doc("the same as default", default=None)
-    min: Number | None = doc("lower bound", default=None)
-    max: Number | None = doc("upper bound", default=None)
+    min: Scalar | None = doc("lower bound", default=None)
+    max: Scalar | None = doc("upper bound", default=None)
     positive: bool = doc("the law needs it > 0 (an orifice area): 0 is refused in circuit files", default=False)
     description: Text = doc("what it is, with its equation", default="")
     type: Literal["Real", "Integer", "Boolean"] = doc("FMI type", default="Real")
