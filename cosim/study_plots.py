@@ -1,4 +1,4 @@
-"""The plots of a parameter study (``cosim study``, issue 11): one PNG per response.
+"""The plots of a parameter study (``cosim study``): one PNG per response.
 
 * one factor: the response against the factor (a categorical factor — preset, scheme — as
   categories on the axis);

@@ -1,4 +1,4 @@
-"""The speed benchmark of the crane co-simulation, side by side with Exudyn (issue 9).
+"""The speed benchmark of the crane co-simulation, side by side with Exudyn.
 
 One command, everything in this process back to back (the whole-process runs as child
 processes), each case repeated, medians with min–max:

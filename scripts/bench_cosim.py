@@ -1,4 +1,4 @@
-"""Benchmark of the co-simulation master on the jib crane (issue 4).
+"""Benchmark of the co-simulation master on the jib crane.
 
 Speed: µs per 1 ms macro step and real-time factor of a 10 s crane run (no file
 output), against peers run in this same script on the same FMU:

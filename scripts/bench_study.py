@@ -1,4 +1,4 @@
-"""Throughput of `cosim study` (issue 11): cases per minute on the crane with 1 and 2 Dask
+"""Throughput of `cosim study`: cases per minute on the crane with 1 and 2 Dask
 workers, and Dask's dispatch overhead per case against a bare ProcessPoolExecutor running the
 same case function on the same cases. A benchmark, not a test: it prints its numbers.
 

@@ -1,4 +1,4 @@
-"""The jib crane built in Exudyn: the peer model of the speed benchmark (issue 9).
+"""The jib crane built in Exudyn: the peer model of the speed benchmark.
 
 Every number comes from the project's data files, read with tomllib: the machine
 (models/jib_crane.toml: bodies, joints, markers, the two actuators), the circuit
@@ -467,7 +467,7 @@ def compare_with_ours(duration: float = 10.0, step: float = 1e-3, log=print) -> 
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description="The jib crane in Exudyn (speed benchmark peer, issue 9) under "
+    ap = argparse.ArgumentParser(description="The jib crane in Exudyn (speed benchmark peer) under "
                                              "our run's default input (the [cosim.studies] lift-valve step)")
     run = _load(MACHINE_FILE)["cosim"]   # our run's duration and macro step
     ap.add_argument("--duration", type=float, default=float(run["duration"]),

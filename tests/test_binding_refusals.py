@@ -1,4 +1,4 @@
-"""One FMU variable, one role (issue 10): the binding refuses a variable used twice —
+"""One FMU variable, one role: the binding refuses a variable used twice —
 one input bound as two things, two actuators on one input, an input connected twice
 through two names of one FMU variable — naming the variable and both roles; in the
 [cosim] table (cosim.binding.parse_binding), in CoSimulation for a Binding made in code

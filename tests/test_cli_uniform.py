@@ -1,4 +1,4 @@
-"""Issue 12, "One CLI": fmu-build and cosim behave the same way — --oil spellings, refused
+"""One CLI: fmu-build and cosim behave the same way — --oil spellings, refused
 options that would do nothing, --version, bare `cosim`, closed pipes, dispatch, one
 exception hierarchy with one exit-code mapping, --debug, and the shipped example input."""
 from __future__ import annotations

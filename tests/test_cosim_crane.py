@@ -1,4 +1,4 @@
-"""The jib crane co-simulated with its hydraulics FMU (issue 4 tests): bounded
+"""The jib crane co-simulated with its hydraulics FMU: bounded
 pressures, the sign of motion, the equilibrium start, convergence in the macro
 step, the air-content finding of seed 001, divergence handling."""
 import math

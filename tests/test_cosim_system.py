@@ -1,4 +1,4 @@
-"""A system of FMUs (issue 10, docs/system.md): further FMUs in the [cosim] table and
+"""A system of FMUs (docs/system.md): further FMUs in the [cosim] table and
 connections between any output and any input.
 
 - models/jib_crane_pi.toml: the crane's lift boom under a PI controller FMU settles at

@@ -1,4 +1,4 @@
-"""The Exudyn peer of the jib crane (scripts/exudyn_crane.py, issue 9): it starts in
+"""The Exudyn peer of the jib crane (scripts/exudyn_crane.py): it starts in
 static equilibrium, stays put with the valves closed, and lifts under a lift-valve step.
 Skipped without exudyn (an optional tool, not a dependency)."""
 from __future__ import annotations

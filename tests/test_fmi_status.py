@@ -1,4 +1,4 @@
-"""What FMI 2.0 lets an FMU answer fmi2DoStep, end to end (issue 10).
+"""What FMI 2.0 lets an FMU answer fmi2DoStep, end to end.
 
 The layer (fmu_build/c/fmi2_layer.c): a model_do_step answering MODEL_STEP_ENDED or
 MODEL_STEP_REFUSED (model.h) makes fmi2DoStep return fmi2Discard, with fmi2Terminated

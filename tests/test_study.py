@@ -1,4 +1,4 @@
-"""`cosim study` (issue 11): a parameter study on a real dask.distributed LocalCluster
+"""`cosim study`: a parameter study on a real dask.distributed LocalCluster
 (processes, 2 workers), its resumable table, its designs and the refusals of a bad study file."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""`cosim study` responses against closed forms (issue 11), on a machine whose dynamics are
+"""`cosim study` responses against closed forms, on a machine whose dynamics are
 linear and known: tests/models_study/slider_force.toml, a 1 kg slider on a spring-damper
 (k = 100 N/m, c = 4 N s/m) pushed by a force that follows its command through a lag,
 tau F' + F = g u (force_source/, tau = 0.02 s, g = 10 N/V). The expected values are written
