@@ -24,8 +24,6 @@ from __future__ import annotations
 import ctypes
 import difflib
 import os
-import shutil
-import tempfile
 from collections import deque
 from ctypes import CFUNCTYPE, byref, c_double, c_int, c_size_t, c_uint, c_void_p
 from pathlib import Path
@@ -54,14 +52,17 @@ def _raw(function, prototype):
 
 def _check_archive(path: Path) -> None:
     """What an FMI 2.0 archive is before fmpy reads it, each as one message naming the file:
-    a zip archive, with a modelDescription.xml that is XML and says fmiVersion 2.0."""
+    a zip archive, with a modelDescription.xml (within the size limit of a description,
+    cosim/fmi/archive.py) that is XML and says fmiVersion 2.0."""
     import zipfile
     from xml.etree import ElementTree
+
+    from .fmi.archive import read_text_member
 
     try:
         with zipfile.ZipFile(path) as archive:
             try:
-                text = archive.read("modelDescription.xml")
+                text = read_text_member(archive, "modelDescription.xml", f"FMU {path}")
             except KeyError:
                 raise CosimError(f"FMU {path}: not an FMU: the archive has no modelDescription.xml") from None
     except zipfile.BadZipFile:
@@ -75,6 +76,52 @@ def _check_archive(path: Path) -> None:
     if version != "2.0":
         raise CosimError(f"FMU {path}: an FMI {version or '(no fmiVersion)'} FMU; this master runs FMI 2.0 "
                          f"Co-Simulation FMUs")
+
+
+def _check_binary(path: Path, folder: Path, identifier: str) -> None:
+    """One message naming the FMU and the platforms it has when it has no binary for this one."""
+    from fmpy import platform, sharedLibraryExtension
+
+    binaries = folder / "binaries"
+    if (binaries / platform / (identifier + sharedLibraryExtension)).is_file():
+        return
+    have = sorted(p.name for p in binaries.iterdir() if p.is_dir()) if binaries.is_dir() else []
+    raise CosimError(f"FMU {path}: no binary for this platform ({platform}: binaries/{platform}/"
+                     f"{identifier}{sharedLibraryExtension} is missing); it has "
+                     f"{', '.join(have) if have else 'no binaries'}")
+
+
+def read_archive(path: Path, unzipped: Path | None = None):
+    """(model description, folder, owned) of an FMI 2.0 Co-Simulation FMU: checked, then
+    unpacked within the archive limits into a new temporary folder (owned: the caller
+    removes it with cosim.fmi.cleanup.remove_folder), or taken as already unpacked in
+    ``unzipped``. One CosimError naming the file otherwise (the folder then removed)."""
+    from fmpy import read_model_description
+
+    from .fmi.archive import extract_all
+    from .fmi.cleanup import make_folder, remove_folder
+
+    if not path.is_file():
+        raise CosimError(f"FMU {path}: " + ("a folder, not an FMU file" if path.is_dir() else "no such file"))
+    _check_archive(path)
+    try:
+        md = read_model_description(str(path), validate=False)
+    except Exception as e:  # fmpy raises plain Exceptions for invalid archives
+        raise CosimError(f"FMU {path}: cannot read modelDescription.xml ({e})") from None
+    if md.fmiVersion != "2.0" or md.coSimulation is None:
+        raise CosimError(f"FMU {path}: needs FMI 2.0 Co-Simulation "
+                         f"(found FMI {md.fmiVersion}, co-simulation: {md.coSimulation is not None})")
+    if unzipped is not None:
+        return md, Path(unzipped), False
+    folder = make_folder("hydrocosim-fmu-")
+    try:
+        # validation is fmu-build --validate's job, not the master's
+        extract_all(path, folder, f"FMU {path}")
+        _check_binary(path, folder, md.coSimulation.modelIdentifier)
+    except BaseException:
+        remove_folder(folder)
+        raise
+    return md, folder, True
 
 
 def lookup_variable(variables: dict, owner: str, name: str, causality: tuple[str, ...] | None = None,
@@ -109,32 +156,18 @@ class FmuSlave:
 
     state_slots = 2   # save_state/restore_state slots (below)
 
-    def __init__(self, fmu_path: str | Path, instance_name: str = "hydraulics"):
-        from fmpy import extract, read_model_description
+    def __init__(self, fmu_path: str | Path, instance_name: str = "hydraulics", unzipped: Path | None = None):
+        """``unzipped``: the FMU's folder, already unpacked by the caller (who removes it)."""
         from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
         self.path = Path(fmu_path)
-        if not self.path.is_file():
-            raise CosimError(f"FMU {self.path}: " + ("a folder, not an FMU file" if self.path.is_dir()
-                                                      else "no such file"))
-        _check_archive(self.path)
-        try:
-            self.model_description = md = read_model_description(str(self.path), validate=False)
-        except Exception as e:  # fmpy raises plain Exceptions for invalid archives
-            raise CosimError(f"FMU {self.path}: cannot read modelDescription.xml ({e})") from None
-        if md.fmiVersion != "2.0" or md.coSimulation is None:
-            raise CosimError(f"FMU {self.path}: needs FMI 2.0 Co-Simulation "
-                             f"(found FMI {md.fmiVersion}, co-simulation: {md.coSimulation is not None})")
+        self._tmp = None
+        md, folder, owned = read_archive(self.path, unzipped)
+        self.model_description = md
+        self._tmp = folder if owned else None   # removed by close
         self.variables = {v.name: v for v in md.modelVariables}
         self.guid = md.guid
         self.log: deque[str] = deque(maxlen=20)
-        self._tmp = tempfile.mkdtemp(prefix="hydrocosim-fmu-")
-        try:
-            extract(str(self.path), self._tmp)  # validation is fmu-build --validate's job, not the master's
-        except Exception as e:  # a bad zip, a full disk
-            self.close()
-            raise CosimError(f"FMU {self.path}: cannot unpack it ({e})") from None
-        self._check_binary(md.coSimulation.modelIdentifier)
 
         def logger(env, instance, status, category, message):
             self.log.append(f"[{_STATUS.get(status, status)}] {(message or b'').decode(errors='replace')}")
@@ -148,7 +181,7 @@ class FmuSlave:
         self._callbacks = callbacks
         cwd = os.getcwd()
         try:
-            self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._tmp,
+            self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(folder),
                                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
         except Exception as e:  # the binary does not load (wrong architecture, missing library)
             os.chdir(cwd)   # fmpy loads from the binary's folder and leaves it there on failure
@@ -188,19 +221,6 @@ class FmuSlave:
         self.outputs = np.zeros(0)
         self.input_names: list[str] = []
         self.output_names: list[str] = []
-
-    def _check_binary(self, identifier: str) -> None:
-        """One message naming the FMU and the platforms it has when it has no binary for this one."""
-        from fmpy import platform, sharedLibraryExtension
-
-        binaries = Path(self._tmp) / "binaries"
-        if (binaries / platform / (identifier + sharedLibraryExtension)).is_file():
-            return
-        have = sorted(p.name for p in binaries.iterdir() if p.is_dir()) if binaries.is_dir() else []
-        self.close()
-        raise CosimError(f"FMU {self.path}: no binary for this platform ({platform}: binaries/{platform}/"
-                         f"{identifier}{sharedLibraryExtension} is missing); it has "
-                         f"{', '.join(have) if have else 'no binaries'}")
 
     # ---- names ------------------------------------------------------------
     def variable(self, name: str, causality: tuple[str, ...] | None = None, role: str = "variable"):
@@ -430,7 +450,8 @@ class FmuSlave:
                     pass
             self.fmu = None
         if getattr(self, "_tmp", None):
-            shutil.rmtree(self._tmp, ignore_errors=True)
+            from .fmi.cleanup import remove_folder
+            remove_folder(self._tmp)
             self._tmp = None
 
     def __enter__(self):

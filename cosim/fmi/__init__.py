@@ -1,0 +1,1 @@
+"""FMUs as slaves of the master: loading, calling, isolating, packaging."""
