@@ -138,9 +138,9 @@ def _run_gated(model, binding, model_file, commands, duration, macro_step, schem
                folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, gate,
                loop="auto", record=()) -> RunResult:
     fmu_path = resolve_fmu(binding, fmu, preset, fmu_values, log=log)
-    from .slave import FmuSlave
+    from .fmi.worker import open_slave
 
-    slave = FmuSlave(fmu_path)
+    slave = open_slave(fmu_path)
     if record and binding.record is not None:   # None records every output already
         outputs = {v.name for v in slave.model_description.modelVariables if v.causality in ("output", "local")}
         binding = replace(binding, record=tuple(dict.fromkeys(

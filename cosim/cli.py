@@ -24,8 +24,11 @@ INPUTS_TEXT = """inputs (--input, repeatable): VALVE=step:AMP[@START[-END]], VAL
 OILS_TEXT = """oils ({option}): by entrained-air percent, 1.9, 3.45 or 4.4, also spelled
   oil-1.9, oil-3.45, oil-4.4 (as fmu-build takes them), or any preset of the model's FMU."""
 EXIT_TEXT = """exit codes: 0 done, 1 a build failed (e.g. no C compiler), 2 bad input, 3 the run diverged
-  or stopped (rows kept), 130 interrupted, 141 output into a closed pipe. An option that
-  does nothing in the chosen mode is refused; --debug shows an error's traceback."""
+  or stopped (rows kept), 4 an FMU crashed, exited or hung in its worker process (rows kept),
+  130 interrupted, 141 output into a closed pipe. An option that does nothing in the chosen
+  mode is refused; --debug shows an error's traceback. FMUs not built by hydrocosim run in
+  worker processes ($HYDROCOSIM_ISOLATE=foreign|always|never, $HYDROCOSIM_FMU_TIMEOUT s
+  per FMI call, default 60)."""
 RUN_EPILOG = "\n".join((SCHEMES_TEXT, INPUTS_TEXT, OILS_TEXT.format(option="--oil"), EXIT_TEXT))
 SWEEP_EPILOG = "\n".join((SCHEMES_TEXT, OILS_TEXT.format(option="--oils"), EXIT_TEXT))
 EPILOG = "\n".join((SCHEMES_TEXT, EXIT_TEXT, "`cosim COMMAND --help` lists each command's options."))

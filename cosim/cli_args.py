@@ -98,13 +98,13 @@ def resolve_oils(texts: list[str], model, option: str) -> list[str]:
 
 def report_run(result) -> int:
     """Print a run's summary and files (stdout), its stop reason (stderr); the exit code:
-    0, or 3 if it diverged."""
+    0, or the stop's exit code: 3 if it diverged, 4 if an FMU crashed (fmu_build.errors)."""
     from .master import format_summary
     print(format_summary(result.summary))
     print("files: " + ", ".join(str(p) for p in result.files.values()))
     if result.error is not None:
         print(f"cosim: {result.error}", file=sys.stderr)
-        return EXIT_RUN_FAILED
+        return getattr(result.error, "exit_code", EXIT_RUN_FAILED)
     return EXIT_OK
 
 

@@ -2,7 +2,7 @@
 the CLI prints their message and exits with their class's exit code."""
 from __future__ import annotations
 
-from fmu_build.errors import HydrocosimError, InputError, RunFailure
+from fmu_build.errors import FmuCrashed, HydrocosimError, InputError, RunFailure
 
 
 class CosimError(InputError):
@@ -51,4 +51,4 @@ class RunInterrupted(KeyboardInterrupt):
         return type(self), (self.result,)
 
 
-__all__ = ["HydrocosimError", "CosimError", "DivergenceError", "StepDiscarded", "RunInterrupted"]
+__all__ = ["HydrocosimError", "CosimError", "FmuCrashed", "DivergenceError", "StepDiscarded", "RunInterrupted"]

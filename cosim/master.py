@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .binding import Binding, refuse_bound_twice
-from .errors import CosimError, DivergenceError, RunInterrupted, StepDiscarded
+from .errors import CosimError, DivergenceError, FmuCrashed, RunInterrupted, StepDiscarded
 from .multibody import SimulationError
 from .inputs import Commands
 from .progress import Progress
@@ -544,7 +544,7 @@ class CoSimulation:
             self._flush(block, n_in_block, writer, kept)
             n_in_block = 0
             interrupted = True
-        except (CosimError, SimulationError) as e:
+        except (CosimError, SimulationError, FmuCrashed) as e:
             # an FMU call or a mechanics step failed: keep what was computed, say when. The
             # rows since the last check usually show the cause first (a pressure that left
             # its range before the state became non-finite): name that if so.
@@ -555,7 +555,8 @@ class CoSimulation:
                                f"(canGetAndSetFMUstate=false); {e.log}")
             elif isinstance(e, StepDiscarded):
                 e = CosimError(f"{e}; {e.log}")
-            error = self.check_rows(block[:n_in_block], cols, p_min, p_max) or DivergenceError(
+            error = e if isinstance(e, FmuCrashed) else self.check_rows(   # a dead FMU says why itself
+                block[:n_in_block], cols, p_min, p_max) or DivergenceError(
                 f"stopped at t = {t_fail:.6g} s: {e}", t_fail,
                 "fmu" if isinstance(e, CosimError) else "mechanics", math.nan)
             self._flush(block, n_in_block, writer, kept)

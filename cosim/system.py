@@ -124,7 +124,7 @@ class System:
     """The extra FMUs and the connections of one CoSimulation (made in its __init__)."""
 
     def __init__(self, cosim, slaves: dict | None = None, log=None):
-        from .slave import FmuSlave
+        from .fmi.worker import open_slave
 
         b = cosim.binding
         self.cosim = cosim
@@ -135,7 +135,7 @@ class System:
         try:
             for e in b.fmus:
                 if e.name not in slaves:
-                    slaves[e.name] = FmuSlave(resolve_extra_fmu(b, e, log), instance_name=e.name)
+                    slaves[e.name] = open_slave(resolve_extra_fmu(b, e, log), instance_name=e.name)
                 for p in e.parameters:
                     slaves[e.name].variable(p, ("parameter",), f"parameter ({e.name} parameters)")
                 self.extras.append(Extra(e.name, slaves[e.name], e.parameters))

@@ -13,6 +13,7 @@ EXIT_OK = 0
 EXIT_FAILED = 1        # a build or validation that failed
 EXIT_BAD_INPUT = 2     # the user's input (option, file, value) is refused
 EXIT_RUN_FAILED = 3    # a run that diverged or stopped early (its rows are kept)
+EXIT_FMU_FAILED = 4    # an FMU crashed, exited or hung in its worker process (rows so far kept)
 EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT)
 EXIT_CLOSED_PIPE = 141  # the reader of stdout went away (128 + SIGPIPE)
 
@@ -40,6 +41,23 @@ class RunFailure(HydrocosimError):
     exit_code = EXIT_RUN_FAILED
 
 
+class FmuCrashed(RunFailure):
+    """An FMU running in a worker process died by a signal, ended its process or did not
+    answer in time, inside one FMI call: exit 4. ``instance`` and ``fmu`` name it, ``call``
+    is the FMI function, ``time`` the simulation time of the call (None before the first
+    step). ``variable``/``value`` as a run's stop reason reads them."""
+    exit_code = EXIT_FMU_FAILED
+
+    def __init__(self, message: str, instance: str = "", fmu: str = "", call: str = "",
+                 time: float | None = None):
+        super().__init__(message)
+        self.instance, self.fmu, self.call, self.time = instance, fmu, call, time
+        self.variable, self.value = "fmu", float("nan")
+
+    def __reduce__(self):
+        return type(self), (str(self), self.instance, self.fmu, self.call, self.time)
+
+
 def exit_code_of(exc: BaseException) -> int:
     """The CLI exit code for an exception that ended a command."""
     if isinstance(exc, KeyboardInterrupt):
@@ -51,5 +69,5 @@ def exit_code_of(exc: BaseException) -> int:
     return EXIT_FAILED
 
 
-__all__ = ["HydrocosimError", "InputError", "BuildFailure", "RunFailure", "exit_code_of",
-           "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT", "EXIT_RUN_FAILED", "EXIT_INTERRUPTED", "EXIT_CLOSED_PIPE"]
+__all__ = ["HydrocosimError", "InputError", "BuildFailure", "RunFailure", "FmuCrashed", "exit_code_of",
+           "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT", "EXIT_RUN_FAILED", "EXIT_FMU_FAILED", "EXIT_INTERRUPTED", "EXIT_CLOSED_PIPE"]
