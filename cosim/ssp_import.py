@@ -24,7 +24,6 @@ Every refusal happens before the output folder is touched.
 from __future__ import annotations
 
 import math
-import zipfile
 from pathlib import Path, PurePosixPath
 
 from .errors import CosimError
@@ -109,18 +108,14 @@ def read_ssp(path, workdir) -> SspSystem:
     path = Path(path)
     if not path.is_file():
         raise CosimError(f"SSP {path}: " + ("a folder, not an .ssp file" if path.is_dir() else "no such file"))
-    try:
-        z = zipfile.ZipFile(path)
-    except zipfile.BadZipFile:
-        raise CosimError(f"SSP {path}: not an SSP package: the file is not a zip archive") from None
-    except OSError as e:
-        raise CosimError(f"SSP {path}: cannot read it ({e.strerror or e})") from None
-    with z:
+    from .fmi.package import check_component_count, extract_fmus, open_package, read_description
+
+    with open_package(path) as z:   # its members checked against the archive limits
         names = set(z.namelist())
         if SSD_ENTRY not in names:
             raise CosimError(f"SSP {path}: not an SSP package: no {SSD_ENTRY} at the top of the archive")
         try:
-            root = ET.fromstring(z.read(SSD_ENTRY))
+            root = ET.fromstring(read_description(z, SSD_ENTRY, f"SSP {path.name}"))
         except ET.ParseError as e:
             raise CosimError(f"SSP {path}: {SSD_ENTRY} is not valid XML ({e})") from None
         where = f"SSP {path.name}"
@@ -148,6 +143,7 @@ def read_ssp(path, workdir) -> SspSystem:
             if e.get("implementation", "any") not in ("any", "CoSimulation"):
                 raise CosimError(f"{where}: component {name!r}: implementation {e.get('implementation')}; "
                                  f"this master runs Co-Simulation FMUs")
+            check_component_count(len(components) + 1, where)
             c = components[name] = SspComponent(name, source)
             conns = e.find(_q("ssd", "Connectors"))
             for cn in (conns if conns is not None else []):
@@ -163,7 +159,7 @@ def read_ssp(path, workdir) -> SspSystem:
                         raise CosimError(f"{where}: component {name!r}: parameter source {src!r} is not "
                                          f"in the package")
                     try:
-                        pset = ET.fromstring(z.read(entry))
+                        pset = ET.fromstring(read_description(z, entry, where))
                     except ET.ParseError as err:
                         raise CosimError(f"{where}: {src} is not valid XML ({err})") from None
                     c.parameters.update(_parameter_set(pset, prefix, f"{where}: {src}"))
@@ -202,13 +198,14 @@ def read_ssp(path, workdir) -> SspSystem:
         # the FMUs, each checked as an FMI 2.0 archive once unpacked
         from .slave import _check_archive
         workdir = Path(workdir)
-        for i, c in enumerate(components.values()):
+        for c in components.values():
             entry = str(PurePosixPath(c.source))
             if entry not in names:
                 raise CosimError(f"{where}: component {c.name!r}: its FMU {c.source!r} is not in the package "
                                  f"(only FMUs inside the package are run)")
-            c.fmu = workdir / f"{i}_{PurePosixPath(entry).name}"
-            c.fmu.write_bytes(z.read(entry))
+        files = extract_fmus(z, [str(PurePosixPath(c.source)) for c in components.values()], workdir, where)
+        for c, fmu in zip(components.values(), files, strict=True):
+            c.fmu = fmu
             try:
                 _check_archive(c.fmu)
             except CosimError as e:
@@ -235,14 +232,16 @@ def run_ssp(path, output_dir="results/ssp", *, duration=None, macro_step=None, s
             log=None) -> SspRun:
     """Run the package's system (module text) and write results.csv and summary.json."""
     import json
-    import tempfile
     import time
 
     import numpy as np
 
+    from .errors import FmuCrashed
+    from .fmi.cleanup import temporary_folder
+    from .fmi.package import step_count
+    from .fmi.worker import open_slave
     from .limits import check_run_length
     from .results import OutputFolder, ResultsWriter
-    from .slave import FmuSlave
     from .system import Extra
 
     scheme = scheme or "jacobi"
@@ -250,7 +249,7 @@ def run_ssp(path, output_dir="results/ssp", *, duration=None, macro_step=None, s
         raise CosimError(f"--scheme {scheme!r}: an SSP system runs with {' or '.join(SCHEMES)}")
     folder = OutputFolder.checked(output_dir, log=log)
     extras: list = []
-    with tempfile.TemporaryDirectory(prefix="hydrocosim-ssp-import-") as tmp:
+    with temporary_folder("hydrocosim-ssp-import-") as tmp:   # removed on SIGTERM too
         try:
             ssp = read_ssp(path, tmp)
             where = f"SSP {ssp.path.name}"
@@ -266,11 +265,9 @@ def run_ssp(path, output_dir="results/ssp", *, duration=None, macro_step=None, s
             if ssp.scenario and log:   # its events would change inputs during the run: say they are not applied
                 log(f"cosim: {where}: the libcosim scenario {SCENARIO_ENTRY} is not applied (the SSD's start "
                     f"values hold for the whole run)")
-            n_steps = int(round(duration / H))
-            if abs(n_steps * H - duration) > 1e-9 * duration:
-                n_steps = int(math.ceil(duration / H - 1e-9))
+            n_steps = step_count(duration, H, where)
             for c in ssp.components:
-                slave = FmuSlave(c.fmu, instance_name=c.name)
+                slave = open_slave(c.fmu, instance_name=c.name)
                 x = Extra(c.name, slave, {})
                 extras.append(x)
                 for name, value in c.parameters.items():
@@ -350,6 +347,7 @@ def run_ssp(path, output_dir="results/ssp", *, duration=None, macro_step=None, s
                 folder.started = True
             rows_kept = []
             error = None
+            exit_code = 3
             n_block = 0
             t_wall = time.perf_counter()
             done = 0
@@ -392,6 +390,8 @@ def run_ssp(path, output_dir="results/ssp", *, duration=None, macro_step=None, s
                     add_row(t0 + done * H)
             except CosimError as e:   # a step refused or discarded: the rows so far are kept
                 error = f"stopped at t = {t0 + done * H:g} s: {e}"
+            except FmuCrashed as e:   # a worker's FMU died or hung: the rows so far are kept, exit 4
+                error, exit_code = str(e), e.exit_code
             flush()
             wall = time.perf_counter() - t_wall
             if writer is not None:
@@ -411,6 +411,7 @@ def run_ssp(path, output_dir="results/ssp", *, duration=None, macro_step=None, s
                 final = folder.commit()
                 files = {"results": final / "results.csv", "summary": final / "summary.json"}
             result = SspRun(summary, files, error)
+            result.exit_code = exit_code if error is not None else 0
             result.data = {c: data[:, j] for j, c in enumerate(columns)}
             return result
         finally:
@@ -439,5 +440,5 @@ def run_from_cli(args, scheme) -> int:
     print("files: " + ", ".join(str(p) for p in result.files.values()))
     if result.error is not None:
         print(f"cosim: {result.error}", file=sys.stderr)
-        return 3
+        return result.exit_code
     return 0
