@@ -198,3 +198,27 @@ def test_a_crash_in_process_api_keeps_the_slave_interface(faulty):
     with pytest.raises(CosimError, match="its worker process has ended"):
         s.do_step(0.0, 0.01)
     s.close()
+
+
+@pytest.mark.parametrize("fault, how", [(1, "crashed in fmi2DoStep at t=0.05 s (signal SIGSEGV)"),
+                                        (3, "ended its process in fmi2DoStep at t=0.05 s (exit status 0)")])
+def test_a_faulty_component_of_an_ssp_package_exits_4_with_the_rows_before_it(tmp_path, faulty, fault, how):
+    from test_ssp_import import write_ssp
+
+    wheel = ("wheel", "faulty", [("u", "input", "Real", None), ("x", "output", "Real", None)])
+    ssp = write_ssp(tmp_path / "wheel.ssp", {"faulty": faulty}, [wheel], [],
+                    parameters={"wheel": {"fault": float(fault), "faultTime": FAULT_TIME}}, stop=1.0, step=1e-3)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = {**os.environ, "HYDROCOSIM_FMU_TIMEOUT": "5", "TMPDIR": str(tmp)}
+    env.pop("HYDROCOSIM_ISOLATE", None)
+    r = subprocess.run([str(COSIM), "run", "--ssp", str(ssp), "-o", str(tmp_path / "out"), "--no-plots"],
+                       capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 4, r.stderr
+    assert r.stderr.splitlines() == [f"cosim: FMU 'wheel' (faulty.fmu) {how}"], r.stderr
+    data = results(tmp_path)
+    t = data["time"]
+    assert len(t) == round(FAULT_TIME / 1e-3) + 1 and t[-1] == pytest.approx(FAULT_TIME, abs=1e-12)
+    np.testing.assert_allclose(data["wheel.x"], t, atol=1e-12)   # x' = u = 1 (its start value) from 0
+    assert workers_of(str(tmp)) == []
+    assert list(tmp.iterdir()) == []

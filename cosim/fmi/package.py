@@ -53,7 +53,8 @@ def extract_fmus(z: zipfile.ZipFile, entries: list[str], workdir: Path, where: s
     files: dict[str, Path] = {}
     for entry in entries:
         if entry not in files:
-            target = workdir / f"{len(files)}_{Path(entry).name}"
+            target = workdir / str(len(files)) / Path(entry).name   # messages name the FMU by its file name
+            target.parent.mkdir()
             files[entry] = extract_member(z, entry, target, where, SSP_LIMITS)
     return [files[e] for e in entries]
 
