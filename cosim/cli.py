@@ -43,7 +43,7 @@ RUN_OPTION_MODES = {
     # an SSP run writes no plots and shows no bar: asking for none of them is what it does
     "no_plots": set(MODES), "no_progress": set(MODES),
     "macro_step": set(MODES), "duration": set(MODES), "output": set(MODES),
-    "ssp": {"ssp"}, "coupling": {"cosim", "monolithic"},
+    "ssp": {"ssp"}, "coupling": {"cosim", "monolithic"}, "fmu_timeout": {"cosim", "ssp"},
 }
 RUN_OPTION_HINTS = {
     "fmu": "the monolithic coupling compiles the model's C sources and uses no FMU; drop --fmu or use "
@@ -51,6 +51,7 @@ RUN_OPTION_HINTS = {
     "scheme": "--scheme is a co-simulation option; with --coupling monolithic choose --method",
     "method": "it chooses the monolithic integrator: add --coupling monolithic or drop --method",
     "record_every": "an SSP run writes every macro step; drop it",
+    "fmu_timeout": "the monolithic coupling runs no FMU; drop --fmu-timeout",
 }
 _SSP_OWN = "the package's own system runs: --model, --fmu, --oil, --input and --set do not apply to it"
 RUN_OPTION_HINTS.update({(dest, "ssp"): _SSP_OWN for dest in ("model", "fmu", "preset", "input", "set")})
@@ -90,6 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--record-every", type=int, default=1, help="write every N-th macro step (default 1)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument("--fmu-timeout", metavar="S", help="seconds each FMI call of an FMU in a worker process "
+                     "may take (default $HYDROCOSIM_FMU_TIMEOUT, else 60; docs/system.md)")
     run.add_argument("--ssp", metavar="FILE.ssp", help="run an SSP 1.0 package's system of FMUs instead of a "
                      "machine (--scheme jacobi or gauss-seidel, default jacobi; docs/ssp.md)")
     from .coupling_cli import add_commands, add_run_options  # issue 5 (monolithic coupling, studies)
@@ -171,6 +174,9 @@ def check_run_options(parser: argparse.ArgumentParser, argv: list[str], args) ->
 
 def _run(args, parser, argv) -> int:
     mode = check_run_options(parser.commands["run"], argv[argv.index("run") + 1:], args)
+    if args.fmu_timeout is not None:
+        from .fmi.worker import set_fmu_timeout
+        set_fmu_timeout(args.fmu_timeout, "--fmu-timeout")
     if mode == "cosim" and not args.no_plots:
         # before anything heavy is imported: matplotlib loads in a second process meanwhile
         from . import plot_worker

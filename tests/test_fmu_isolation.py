@@ -57,12 +57,16 @@ def workers_of(marker: str) -> list[int]:
     return found
 
 
-def run_cli(tmp_path: Path, model: Path, timeout_s: float = 2.0, extra_env: dict | None = None):
+def run_cli(tmp_path: Path, model: Path, timeout_s: float = 2.0, extra_env: dict | None = None, option=False):
+    """`cosim run` of ``model``, the FMU timeout by $HYDROCOSIM_FMU_TIMEOUT or (``option``) --fmu-timeout."""
     tmp = tmp_path / "tmp"
     tmp.mkdir(exist_ok=True)
-    env = {**os.environ, "HYDROCOSIM_FMU_TIMEOUT": str(timeout_s), "TMPDIR": str(tmp), **(extra_env or {})}
+    env = {**os.environ, "TMPDIR": str(tmp)}
     env.pop("HYDROCOSIM_ISOLATE", None)
-    r = subprocess.run([str(COSIM), "run", "--model", str(model), "-o", str(tmp_path / "out"), "--no-plots"],
+    env.update(extra_env or {})
+    env["HYDROCOSIM_FMU_TIMEOUT"] = "600" if option else str(timeout_s)
+    extra = ["--fmu-timeout", str(timeout_s)] if option else []
+    r = subprocess.run([str(COSIM), "run", "--model", str(model), "-o", str(tmp_path / "out"), "--no-plots", *extra],
                        capture_output=True, text=True, env=env, timeout=120)
     return r, tmp
 
@@ -74,12 +78,15 @@ def results(tmp_path: Path) -> dict[str, np.ndarray]:
     return {name: data[:, j] for j, name in enumerate(rows[0])}
 
 
-@pytest.mark.parametrize("fault, how", [(1, r"crashed in fmi2DoStep at t=0\.05 s \(signal SIGSEGV\)"),
-                                        (2, r"crashed in fmi2DoStep at t=0\.05 s \(signal SIGABRT\)"),
-                                        (3, r"ended its process in fmi2DoStep at t=0\.05 s \(exit status 0\)"),
-                                        (4, r"hung in fmi2DoStep at t=0\.05 s: no answer within 1 s")])
-def test_a_faulty_step_ends_the_run_with_one_line_exit_4_and_the_rows_before_it(tmp_path, faulty, fault, how):
-    r, tmp = run_cli(tmp_path, machine(tmp_path, faulty, fault), timeout_s=1.0)
+@pytest.mark.parametrize("fault, how, option", [
+    (1, r"crashed in fmi2DoStep at t=0\.05 s \(signal SIGSEGV\)", False),
+    (2, r"crashed in fmi2DoStep at t=0\.05 s \(signal SIGABRT\)", False),
+    (3, r"ended its process in fmi2DoStep at t=0\.05 s \(exit status 0\)", False),
+    (4, r"hung in fmi2DoStep at t=0\.05 s: no answer within 1 s", False),
+    (4, r"hung in fmi2DoStep at t=0\.05 s: no answer within 1 s", True)])
+def test_a_faulty_step_ends_the_run_with_one_line_exit_4_and_the_rows_before_it(tmp_path, faulty, fault, how,
+                                                                                option):
+    r, tmp = run_cli(tmp_path, machine(tmp_path, faulty, fault), timeout_s=1.0, option=option)
     assert r.returncode == 4, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if not ln.startswith("building FMU")]
     assert len(lines) == 1, r.stderr
@@ -222,3 +229,18 @@ def test_a_faulty_component_of_an_ssp_package_exits_4_with_the_rows_before_it(tm
     np.testing.assert_allclose(data["wheel.x"], t, atol=1e-12)   # x' = u = 1 (its start value) from 0
     assert workers_of(str(tmp)) == []
     assert list(tmp.iterdir()) == []
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--fmu-timeout", "0"], "--fmu-timeout '0': must be a number of seconds > 0"),
+    (["--fmu-timeout", "nan"], "--fmu-timeout 'nan': must be a number of seconds > 0"),
+    (["--coupling", "monolithic", "--fmu-timeout", "5"], "drop --fmu-timeout")])
+def test_a_bad_fmu_timeout_option_is_refused(args, message, tmp_path, capsys, monkeypatch):
+    from cosim.cli import main
+
+    monkeypatch.delenv("HYDROCOSIM_FMU_TIMEOUT", raising=False)
+    assert main(["run", "--no-plots", "-o", str(tmp_path / "out"), *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err, err
+    assert not (tmp_path / "out").exists()
+    assert "HYDROCOSIM_FMU_TIMEOUT" not in os.environ

@@ -59,17 +59,27 @@ def isolation_mode() -> str:
     return mode
 
 
-def fmu_timeout() -> float:
-    text = os.environ.get(TIMEOUT_ENV)
-    if text is None or not text.strip():
-        return DEFAULT_TIMEOUT
+def _seconds(text: str, what: str) -> float:
     try:
         value = float(text)
     except ValueError:
         value = math.nan
     if not (math.isfinite(value) and value > 0):
-        raise CosimError(f"{TIMEOUT_ENV}={text!r}: must be a number of seconds > 0")
+        raise CosimError(f"{what}: must be a number of seconds > 0")
     return value
+
+
+def fmu_timeout() -> float:
+    text = os.environ.get(TIMEOUT_ENV)
+    if text is None or not text.strip():
+        return DEFAULT_TIMEOUT
+    return _seconds(text, f"{TIMEOUT_ENV}={text!r}")
+
+
+def set_fmu_timeout(text: str, option: str) -> None:
+    """The timeout for this process and the processes it starts (sweep cases, workers)."""
+    _seconds(text, f"{option} {text!r}")
+    os.environ[TIMEOUT_ENV] = text
 
 
 def built_by_hydrocosim(path: Path) -> bool:
