@@ -531,8 +531,13 @@ def _serve(conn, folder: Path) -> None:
         log = list(slave.log) if slave is not None else []
         if slave is not None:
             slave.log.clear()
-        conn.send((*answer, log, getattr(slave, "fmi_state", "instantiated"),
-                   bool(getattr(slave, "initialized", False))))
+        state = (log, getattr(slave, "fmi_state", "instantiated"), bool(getattr(slave, "initialized", False)))
+        try:
+            data = pickle.dumps((*answer, *state))
+        except Exception as e:   # an error that does not pickle: its message
+            text = str(answer[1]) if answer[0] == "error" else f"{type(e).__name__}: {e}"
+            data = pickle.dumps(("error", CosimError(text), *state))
+        conn.send_bytes(data)
     if slave is not None:
         slave.close()
 
