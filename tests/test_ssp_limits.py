@@ -192,3 +192,21 @@ def test_sigterm_leaves_no_temporary_folder_and_no_worker(kind, fmus, tmp_path):
     assert list(tmp.iterdir()) == []
     assert processes_with(str(tmp)) == []
     assert "Traceback" not in err
+
+
+def test_an_fmu_whose_members_collide_is_refused(tmp_path, tmpdir_of_run):
+    """A member that is a file and the folder of another member: one message, nothing left."""
+    from cosim.errors import CosimError
+    from cosim.fmi.worker import open_slave
+
+    fmu = tmp_path / "clash.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.writestr("modelDescription.xml", '<fmiModelDescription fmiVersion="2.0" modelName="clash" guid="g">'
+                   '<CoSimulation modelIdentifier="clash"/><ModelVariables/><ModelStructure/>'
+                   '</fmiModelDescription>')
+        z.writestr("binaries", b"a file")
+        z.writestr("binaries/linux64/clash.so", b"")
+    with pytest.raises(CosimError, match=r"member binaries/linux64/clash.so cannot be unpacked \(.*a file and "
+                                         r"a folder of the same name\?\)"):
+        open_slave(fmu, "clash")
+    assert list(tmpdir_of_run.iterdir()) == []

@@ -141,11 +141,16 @@ def extract_all(path: str | Path, folder: str | Path, where: str, limits: Limits
         for info in infos:
             rel = member_path(info.filename)
             target = folder.joinpath(*rel.parts)
-            if info.is_dir():
-                target.mkdir(parents=True, exist_ok=True)
-                continue
-            target.parent.mkdir(parents=True, exist_ok=True)
-            with open(target, "wb") as out:
+            try:
+                if info.is_dir():
+                    target.mkdir(parents=True, exist_ok=True)
+                    continue
+                target.parent.mkdir(parents=True, exist_ok=True)
+                out = open(target, "wb")
+            except OSError as e:   # a member that is a file and a folder at once; a full disk
+                raise ArchiveRefused(f"{where}: member {info.filename} cannot be unpacked "
+                                     f"({e.strerror or e}: a file and a folder of the same name?)") from None
+            with out:
                 _inflate(archive, info, where, out, info.file_size)
 
 
