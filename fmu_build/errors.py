@@ -70,4 +70,5 @@ def exit_code_of(exc: BaseException) -> int:
 
 
 __all__ = ["HydrocosimError", "InputError", "BuildFailure", "RunFailure", "FmuCrashed", "exit_code_of",
-           "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT", "EXIT_RUN_FAILED", "EXIT_FMU_FAILED", "EXIT_INTERRUPTED", "EXIT_CLOSED_PIPE"]
+           "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT", "EXIT_RUN_FAILED", "EXIT_FMU_FAILED", "EXIT_INTERRUPTED",
+           "EXIT_CLOSED_PIPE"]
