@@ -86,6 +86,11 @@ double hc_stiffest_eigenvalue(const ModelData *m);
 int circuit_integrated_derivatives(ModelData *m, double t, char *msg, size_t msg_len);
 int hc_held_derivatives(ModelData *m, double t, const double *x, size_t n_inputs,
                         const size_t *input_offsets, const double *u, double *dx, char *msg, size_t msg_len);
+int model_directional_derivative(ModelData *m, const unsigned int vr_unknown[], size_t n_unknown,
+                                 const unsigned int vr_known[], size_t n_known,
+                                 const double seed[], double sensitivity[]);
+int circuit_jacobian_matrix(ModelData *m, const unsigned int vr_unknown[], size_t n_unknown,
+                            const unsigned int vr_known[], size_t n_known, double J[]);
 """
 
 # Thin glue, generic over any table: copies vectors through the generated offset
@@ -285,6 +290,8 @@ class CompiledModel:
         self._pu = ffi.from_buffer("double[]", self._u)
         self._pdx = ffi.from_buffer("double[]", self._dx)
         self._msg = ffi.new("char[512]")
+        self._input_idx = np.array([self._index[n] for n in self.input_names], dtype=np.intp)
+        self._jacobian_cache: dict = {}
         self.reset()
 
     # ---- variables by name
@@ -418,6 +425,70 @@ class CompiledModel:
         if status[0] != 0:
             raise HydraulicsError(f"the flow balance around {pressure} has no root")
         return p
+
+    # ---- analytic Jacobians (circuits only; circuit.h, model.h)
+    def default_jacobian_names(self) -> tuple[list[str], list[str]]:
+        """(unknowns, knowns) of the full Jacobian: the derivatives (state order) and the
+        outputs; the states and the inputs."""
+        derivs = [d.name for _, d in self.table.states]
+        return derivs + self.output_names, self.state_names + self.input_names
+
+    def _jacobian_refs(self, unknowns, knowns):
+        key = (tuple(unknowns), tuple(knowns))
+        refs = self._jacobian_cache.get(key)
+        if refs is None:
+            u = self.ffi.new("unsigned int[]", [self.table.index(n) for n in unknowns] or [0])
+            k = self.ffi.new("unsigned int[]", [self.table.index(n) for n in knowns] or [0])
+            for name in knowns:
+                v = self.table.variable(name)
+                if v.causality != "input" and name not in self.state_names:
+                    raise TableError(f"{name} is a {v.causality}; a Jacobian's knowns are states and inputs")
+            refs = self._jacobian_cache[key] = (u, k, len(key[0]), len(key[1]))
+        return refs
+
+    def _load_point(self, state, inputs) -> None:
+        if state is not None:
+            self._values[self._state_idx] = state
+        if inputs is not None:
+            self._values[self._input_idx] = inputs
+
+    def jacobian(self, unknowns=None, knowns=None, *, state=None, inputs=None,
+                 out: np.ndarray | None = None) -> np.ndarray:
+        """d(unknowns)/d(knowns), dense (len(unknowns) x len(knowns)), analytic from the
+        components' own laws, at the stored states and inputs (or those given, written
+        into the model as derivatives() does). Default: default_jacobian_names(). One C
+        call, one linearisation for all columns; with ``out`` (float64, C order) nothing
+        is allocated. An algebraic node's slot: see circuit_linearization_apply."""
+        lib = self._circuit("jacobian")
+        if unknowns is None or knowns is None:
+            du, dk = self.default_jacobian_names()
+            unknowns = du if unknowns is None else unknowns
+            knowns = dk if knowns is None else knowns
+        u, k, nu, nk = self._jacobian_refs(unknowns, knowns)
+        if out is None:
+            out = np.empty((nu, nk))
+        elif out.shape != (nu, nk) or out.dtype != np.float64 or not out.flags.c_contiguous:
+            raise ValueError(f"jacobian: out must be a C-ordered float64 array of shape ({nu}, {nk})")
+        self._load_point(state, inputs)
+        status = lib.circuit_jacobian_matrix(self._m, u, nu, k, nk, self.ffi.from_buffer("double[]", out))
+        if status != 0:
+            raise HydraulicsError(f"jacobian: the circuit cannot be linearised at this state (code {status})")
+        return out
+
+    def directional_derivative(self, unknowns, knowns, seed) -> np.ndarray:
+        """J seed for the given unknowns and knowns (model_directional_derivative, what
+        fmi2GetDirectionalDerivative returns) at the stored states and inputs."""
+        lib = self._circuit("directional_derivative")
+        u, k, nu, nk = self._jacobian_refs(unknowns, knowns)
+        seed = np.ascontiguousarray(seed, dtype=np.float64)
+        if seed.shape != (nk,):
+            raise ValueError(f"directional_derivative: seed needs {nk} values, got shape {seed.shape}")
+        out = np.empty(nu)
+        status = lib.model_directional_derivative(self._m, u, nu, k, nk, self.ffi.from_buffer("double[]", seed),
+                                                  self.ffi.from_buffer("double[]", out))
+        if status != 0:
+            raise HydraulicsError(f"directional_derivative: the circuit cannot be linearised (code {status})")
+        return out
 
     def stiffest_eigenvalue(self) -> float:
         """Upper bound of |lambda| [1/s] the RK4 sub-step must resolve (circuit.h)."""

@@ -539,7 +539,7 @@ def compile_circuit(path: str | Path, library: Path | None = None) -> Compiled:
                        sources=library_sources(lib_dir) + GENERATED_SOURCES, variables=tuple(variables),
                        default_experiment=dict(head.get("default_experiment", {})), presets=presets,
                        version=str(head.get("version", "0.1")), source_dir=lib_dir,
-                       generated=generated, hidden=tuple(hidden_defaults))
+                       generated=generated, hidden=tuple(hidden_defaults), directional_derivative=True)
     for pname, p in presets.items():
         try:
             table.with_start_values(p["values"])
@@ -707,6 +707,7 @@ def _generate(path: Path, identifier: str, types: dict[str, ComponentType], node
             if labels:
                 decl.append("enum { " + ", ".join(f"{up}_{kind}_{lab.upper()}" for lab in labels) + " };")
         decl.append(f"void {t.type}_evaluate(ComponentIO *io);\n"
+                    f"void {t.type}_jacobian(const ComponentIO *io, ComponentJacobian *J);\n"
                     f"void {t.type}_bounds(const ComponentIO *io, ComponentBounds *b);")
         if t.check:
             decl.append(f"int {t.type}_check(const ComponentIO *io, const char *const *par_names, "
@@ -728,7 +729,7 @@ def _generate(path: Path, identifier: str, types: dict[str, ComponentType], node
                     f"{t.type + '_check' if t.check else 'NULL'}, "
                     f"{t.type + '_source_pressure' if t.source_pressure else 'NULL'}, {int(t.flow_source)}, "
                     f"{int(t.storage)}, {t.type}_state_min, {t.type}_state_max, {t.type}_state_start, "
-                    f"{t.type}_integral_of }};\n")
+                    f"{t.type}_integral_of, {t.type}_jacobian }};\n")
     types_h = head + ("#ifndef COMPONENT_TYPES_H\n#define COMPONENT_TYPES_H\n#include \"circuit.h\"\n\n"
                       + "\n".join(decl) + "\n#endif\n")
     types_c = head + "#include <stddef.h>\n#include \"component_types.h\"\n\n" + "\n".join(defs)

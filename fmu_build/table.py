@@ -161,6 +161,8 @@ class ModelTable:
     # do_step = "default": fmu_build/c/default_step.c integrates the states by RK4 over
     # model_derivatives; ("substeps" | "internal_step", parameter name) sets its sub-steps.
     default_step: tuple | None = None
+    # The model implements model_directional_derivative (model.h): the circuits do.
+    directional_derivative: bool = False
 
     @property
     def folder(self) -> Path:
@@ -381,6 +383,7 @@ def generate_c(table: ModelTable, guid: str) -> dict[str, str]:
 #define MODEL_N_VARIABLES {len(table.variables)}
 #define MODEL_N_STATES {n_states}
 #define MODEL_N_INPUT_DERIVATIVES {len(table.interpolable_inputs)}{_default_step_config(table)}
+#define MODEL_PROVIDES_DIRECTIONAL_DERIVATIVE {int(table.directional_derivative)}
 #include "{table.header}"
 #endif
 """

@@ -94,7 +94,9 @@ def model_description_xml(table: ModelTable, guid: str, source_files: list[str],
         "numberOfEventIndicators": "0",
     })
     for tag, extra in (("ModelExchange", ME_CAPABILITIES), ("CoSimulation", cs_capabilities(table))):
-        element = ET.SubElement(root, tag, {"modelIdentifier": table.identifier, **CAPABILITIES, **extra})
+        provides = {"providesDirectionalDerivative": "true"} if table.directional_derivative else {}
+        element = ET.SubElement(root, tag, {"modelIdentifier": table.identifier, **CAPABILITIES, **provides,
+                                            **extra})
         files = ET.SubElement(element, "SourceFiles")
         for name in source_files:
             ET.SubElement(files, "File", {"name": name})
@@ -231,7 +233,7 @@ GUID <code>{e(guid)}</code>. All values are in SI units, pressures absolute; dis
 <p>Continuous states (Model Exchange state vector order): {states}. Default experiment: {experiment}.</p>
 <p>Co-Simulation: each <code>fmi2DoStep</code> advances the model's own fixed-step integrator with the inputs
 given at the start of the step, held over it as each input's description says{interpolation}. Model Exchange: no event indicators. FMU state get/set and serialization are supported;
-directional derivatives are not.</p>
+directional derivatives {"are provided (analytic, <code>fmi2GetDirectionalDerivative</code>)" if table.directional_derivative else "are not"}.</p>
 <h2>Variables</h2>
 <table>
 <tr><th>vr</th><th>name</th><th>causality</th><th>variability</th><th>type</th><th>unit</th><th>start</th>

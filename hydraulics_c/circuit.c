@@ -526,3 +526,230 @@ double circuit_stiffest_eigenvalue(const ModelData *m, char *what, size_t what_l
     }
     return lambda;
 }
+
+/* ---- Jacobian (circuit.h) ------------------------------------------------------- */
+
+/* LU factorisation with partial pivoting in place (row-major n x n); 0 if singular. */
+static int lu_factor(int n, double *A, int *piv) {
+    for (int col = 0; col < n; col++) {
+        int p = col;
+        for (int row = col + 1; row < n; row++)
+            if (fabs(A[row * n + col]) > fabs(A[p * n + col])) p = row;
+        piv[col] = p;
+        if (!(fabs(A[p * n + col]) > 0.0)) return 0;
+        if (p != col)
+            for (int k = 0; k < n; k++) {
+                const double t = A[col * n + k]; A[col * n + k] = A[p * n + k]; A[p * n + k] = t;
+            }
+        for (int row = col + 1; row < n; row++) {
+            const double f = (A[row * n + col] /= A[col * n + col]);
+            for (int k = col + 1; k < n; k++) A[row * n + k] -= f * A[col * n + k];
+        }
+    }
+    return 1;
+}
+
+static void lu_solve(int n, const double *A, const int *piv, double *b) {
+    for (int col = 0; col < n; col++) {
+        if (piv[col] != col) { const double t = b[col]; b[col] = b[piv[col]]; b[piv[col]] = t; }
+        for (int row = col + 1; row < n; row++) b[row] -= A[row * n + col] * b[col];
+    }
+    for (int row = n - 1; row >= 0; row--) {
+        double s = b[row];
+        for (int k = row + 1; k < n; k++) s -= A[row * n + k] * b[k];
+        b[row] = s / A[row * n + row];
+    }
+}
+
+/* Evaluate every component at L->pn with its Jacobian; sum the nodes' Q, V, C. */
+static void linearize_components(const ModelData *m, const double *x, double *y, CircuitLinearization *L) {
+    ComponentIO io;
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
+        L->Q[n] = 0.0;
+        L->V[n] = m->par[circuit_nodes[n].V];
+        L->C[n] = 0.0;
+    }
+    for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
+        const CircuitComponent *cc = &circuit_components[c];
+        ComponentJacobian *J = &L->comp[c];
+        double p[CIRCUIT_MAX_PORTS];
+        evaluate_component(m, c, L->pn, x, m->in, L->dx, y, &io, 1);
+        memset(J, 0, sizeof *J);
+        memcpy(J->dq_dp, io.dq_dp, sizeof J->dq_dp);
+        for (int k = 0; k < cc->type->n_ports; k++) { /* evaluate_component's port pressures */
+            const int n = cc->port_node[k];
+            p[k] = n == CIRCUIT_TANK ? m->g.tank_pressure : L->pn[n];
+        }
+        io.p = p;
+        cc->type->jacobian(&io, J);
+        for (int k = 0; k < cc->type->n_ports; k++) {
+            const int n = cc->port_node[k];
+            if (n < 0) continue;
+            L->Q[n] += io.q[k];
+            L->V[n] += io.volume[k];
+            L->C[n] += io.compliance[k];
+        }
+    }
+}
+
+int circuit_linearize(const ModelData *m, CircuitLinearization *L) {
+    const OilParams *oil = &m->g.oil;
+    const double fl = oil->cavitation_pressure;
+    double x[CIRCUIT_N_X_STORAGE], y[CIRCUIT_N_Y_STORAGE], iterations[CIRCUIT_N_NODES_STORAGE];
+    memcpy(x, m->x, sizeof x);
+    circuit_plan(m, NULL, &L->plan);
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
+        L->pn[n] = floored(x[n], fl);
+        L->dpn_dx[n] = (!L->plan.algebraic[n] && x[n] > fl) ? 1.0 : 0.0;
+    }
+    int status = 0;
+    if (L->plan.any)
+        status = solve_algebraic_nodes(m, &L->plan, L->pn, x, m->in, L->dx, y, iterations, NULL);
+    linearize_components(m, x, y, L);
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
+        const CircuitNode *node = &circuit_nodes[n];
+        const double beta_e = oil_bulk_modulus(oil, L->pn[n]);
+        const double share = node->hose ? m->par[node->V] / L->V[n] : 0.0;
+        double db_dbe, db_dshare;
+        L->beta[n] = oil_bulk_modulus_with_hose(oil, beta_e, share);
+        oil_bulk_modulus_with_hose_slopes(oil, beta_e, share, &db_dbe, &db_dshare);
+        L->dbeta_dp[n] = db_dbe * oil_bulk_modulus_slope(oil, L->pn[n]);
+        L->dbeta_dV[n] = node->hose ? -db_dshare * m->par[node->V] / (L->V[n] * L->V[n]) : 0.0;
+        L->held[n] = 0;
+        L->rate[n] = 0.0;
+        if (L->plan.algebraic[n]) continue;
+        const double b = L->beta[n];
+        double rate = L->C[n] == 0.0 ? b / L->V[n] * L->Q[n] : L->Q[n] / (L->V[n] / b + L->C[n]);
+        if (x[n] <= fl && rate < 0.0) { rate = 0.0; L->held[n] = 1; }
+        L->rate[n] = L->dx[n] = rate;
+    }
+    /* factorise each group's J_ss = d R / d p_s (the Newton matrix of solve_group) */
+    int at = 0;
+    for (int gi = 0; gi < L->plan.n_groups; gi++) {
+        Group g = group_of_plan(&L->plan, gi);
+        const int ng = g.n_nodes;
+        double *A = L->lu + at;
+        L->lu_start[gi] = at;
+        for (int i = 0; i < ng * ng; i++) A[i] = 0.0;
+        for (int i = 0; i < g.n_comps; i++) {
+            const int c = g.comps[i];
+            const CircuitComponent *cc = &circuit_components[c];
+            for (int k = 0; k < cc->type->n_ports; k++) {
+                const int row = row_of(&g, cc->port_node[k]);
+                if (row < 0) continue;
+                for (int l = 0; l < cc->type->n_ports; l++) {
+                    const int col = row_of(&g, cc->port_node[l]);
+                    if (col >= 0) A[row * ng + col] += L->comp[c].dq_dp[k][l];
+                }
+            }
+        }
+        L->singular[gi] = !lu_factor(ng, A, L->pivot + L->plan.node_start[gi]);
+        at += ng * ng;
+    }
+    L->lu_start[L->plan.n_groups] = at;
+    return status;
+}
+
+/* Node pressure seeds dp: the lumped nodes' from seed_x, then each algebraic group's
+ * root from the implicit function theorem, dp_s = -J_ss^-1 (the group's inflow seed
+ * with dp_s = 0). */
+static void pressure_seeds(const ModelData *m, const CircuitLinearization *L, const double *seed_x,
+                           const double *seed_u, double *dp) {
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) dp[n] = L->dpn_dx[n] * seed_x[n];
+    for (int gi = 0; gi < L->plan.n_groups; gi++) {
+        Group g = group_of_plan(&L->plan, gi);
+        double r[CIRCUIT_N_NODES_STORAGE];
+        for (int i = 0; i < g.n_nodes; i++) r[i] = 0.0;
+        for (int i = 0; i < g.n_comps; i++) {
+            const int c = g.comps[i];
+            const CircuitComponent *cc = &circuit_components[c];
+            const ComponentJacobian *J = &L->comp[c];
+            for (int k = 0; k < cc->type->n_ports; k++) {
+                const int row = row_of(&g, cc->port_node[k]);
+                if (row < 0) continue;
+                double s = 0.0;
+                for (int l = 0; l < cc->type->n_ports; l++) {
+                    const int j = cc->port_node[l];
+                    if (j >= 0) s += J->dq_dp[k][l] * dp[j]; /* 0 for the group's own nodes */
+                }
+                for (int i2 = 0; i2 < cc->type->n_states; i2++) s += J->dq_dx[k][i2] * seed_x[cc->x + i2];
+                for (int j2 = 0; j2 < cc->type->n_inputs; j2++) s += J->dq_du[k][j2] * seed_u[cc->u + j2];
+                r[row] += s;
+            }
+        }
+        if (!L->singular[gi]) lu_solve(g.n_nodes, L->lu + L->lu_start[gi], L->pivot + L->plan.node_start[gi], r);
+        for (int i = 0; i < g.n_nodes; i++) dp[g.nodes[i]] = L->singular[gi] ? 0.0 : -r[i];
+    }
+    (void)m;
+}
+
+/* The rates of the lumped nodes, (V/beta + C) dp/dt = Q with beta = beta(p, V):
+ * d rate = (dQ - rate dD) / D, dD = dV/beta - V dbeta/beta^2 + dC. Node locals too. */
+static void node_seeds(const CircuitLinearization *L, const double *dp, const double *dQ, const double *dV,
+                       const double *dC, double *d_dx, double *d_y) {
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
+        const double b = L->beta[n];
+        const double db = L->dbeta_dp[n] * dp[n] + L->dbeta_dV[n] * dV[n];
+        double *out = d_y + circuit_nodes[n].y;
+        out[NODE_OUT_VOLUME] = dV[n];
+        out[NODE_OUT_BETA] = db;
+        out[NODE_OUT_ITERATIONS] = 0.0;
+        if (L->plan.algebraic[n]) continue;
+        const double D = L->V[n] / b + L->C[n];
+        const double dD = dV[n] / b - L->V[n] * db / (b * b) + dC[n];
+        d_dx[n] = L->held[n] ? 0.0 : (dQ[n] - L->rate[n] * dD) / D;
+    }
+}
+
+/* Every rate and output seed. An algebraic slot's rate is its root's time derivative
+ * S f (S = d p_s / d(other states), f their rates, circuit.h); its seed is S df, the
+ * part of d(S f) that the components' first derivatives give: the curvature of the
+ * root, (dS) f, needs their second derivatives and is left out. */
+void circuit_linearization_apply(const ModelData *m, const CircuitLinearization *L, const double *seed_x,
+                                 const double *seed_u, double *d_dx, double *d_y) {
+    double dp[CIRCUIT_N_NODES_STORAGE], dQ[CIRCUIT_N_NODES_STORAGE], dV[CIRCUIT_N_NODES_STORAGE];
+    double dC[CIRCUIT_N_NODES_STORAGE];
+    pressure_seeds(m, L, seed_x, seed_u, dp);
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) dQ[n] = dV[n] = dC[n] = 0.0;
+    for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
+        const CircuitComponent *cc = &circuit_components[c];
+        const ComponentType *t = cc->type;
+        const ComponentJacobian *J = &L->comp[c];
+        double dpc[CIRCUIT_MAX_PORTS];
+        const double *sx = seed_x + cc->x, *su = seed_u + cc->u;
+        for (int k = 0; k < t->n_ports; k++) dpc[k] = cc->port_node[k] >= 0 ? dp[cc->port_node[k]] : 0.0;
+        for (int k = 0; k < t->n_ports; k++) {
+            const int n = cc->port_node[k];
+            if (n < 0) continue;
+            double q = 0.0, v = 0.0;
+            for (int l = 0; l < t->n_ports; l++) q += J->dq_dp[k][l] * dpc[l];
+            for (int i = 0; i < t->n_states; i++) q += J->dq_dx[k][i] * sx[i];
+            for (int j = 0; j < t->n_inputs; j++) { q += J->dq_du[k][j] * su[j]; v += J->dvolume_du[k][j] * su[j]; }
+            dQ[n] += q;
+            dV[n] += v;
+            dC[n] += J->dcompliance_dp[k] * dpc[k];
+        }
+        for (int i = 0; i < t->n_states; i++) {
+            double s = 0.0;
+            for (int k = 0; k < t->n_ports; k++) s += J->ddx_dp[i][k] * dpc[k];
+            for (int i2 = 0; i2 < t->n_states; i2++) s += J->ddx_dx[i][i2] * sx[i2];
+            for (int j = 0; j < t->n_inputs; j++) s += J->ddx_du[i][j] * su[j];
+            d_dx[cc->x + i] = s;
+        }
+        for (int o = 0; o < t->n_outputs; o++) {
+            double s = 0.0;
+            for (int k = 0; k < t->n_ports; k++) s += J->dy_dp[o][k] * dpc[k];
+            for (int i = 0; i < t->n_states; i++) s += J->dy_dx[o][i] * sx[i];
+            for (int j = 0; j < t->n_inputs; j++) s += J->dy_du[o][j] * su[j];
+            d_y[cc->y + o] = s;
+        }
+    }
+    node_seeds(L, dp, dQ, dV, dC, d_dx, d_y);
+    if (L->plan.any) {
+        double df[CIRCUIT_N_X_STORAGE], zero_u[CIRCUIT_N_IN_STORAGE], droot[CIRCUIT_N_NODES_STORAGE];
+        for (int i = 0; i < CIRCUIT_N_X; i++) df[i] = (i < CIRCUIT_N_NODES && L->plan.algebraic[i]) ? 0.0 : d_dx[i];
+        for (int j = 0; j < CIRCUIT_N_IN; j++) zero_u[j] = 0.0;
+        pressure_seeds(m, L, df, zero_u, droot);
+        for (int n = 0; n < CIRCUIT_N_NODES; n++) if (L->plan.algebraic[n]) d_dx[n] = droot[n];
+    }
+}

@@ -89,7 +89,32 @@ typedef struct {
     double volume_min[CIRCUIT_MAX_PORTS];
 } ComponentBounds;
 
+#define CIRCUIT_MAX_OUTPUTS 4   /* per component */
+
+/* The partials of a component's law at the point of its last evaluate (analytic, from
+ * the same law). The runtime calls evaluate with io->jacobian = 1 first (so io->q,
+ * io->dq_dp are those of the point; it copies dq_dp in here), zeroes the rest of this
+ * struct, and then the component's jacobian function, which writes the nonzero
+ * partials of its port flows q, added volumes and compliances, state rates dx and
+ * outputs y with respect to its port pressures p, states x and inputs u. At a switch
+ * or kink of its law it gives the slope of the branch its evaluate takes (or, where
+ * it says so, the mean of the two one-sided slopes). */
+typedef struct {
+    double dq_dp[CIRCUIT_MAX_PORTS][CIRCUIT_MAX_PORTS];   /* copied from ComponentIO by the runtime */
+    double dq_dx[CIRCUIT_MAX_PORTS][CIRCUIT_MAX_STATES];
+    double dq_du[CIRCUIT_MAX_PORTS][CIRCUIT_MAX_INPUTS];
+    double dvolume_du[CIRCUIT_MAX_PORTS][CIRCUIT_MAX_INPUTS];
+    double dcompliance_dp[CIRCUIT_MAX_PORTS];             /* d compliance[k] / d p[k] */
+    double ddx_dp[CIRCUIT_MAX_STATES][CIRCUIT_MAX_PORTS];
+    double ddx_dx[CIRCUIT_MAX_STATES][CIRCUIT_MAX_STATES];
+    double ddx_du[CIRCUIT_MAX_STATES][CIRCUIT_MAX_INPUTS];
+    double dy_dp[CIRCUIT_MAX_OUTPUTS][CIRCUIT_MAX_PORTS];
+    double dy_dx[CIRCUIT_MAX_OUTPUTS][CIRCUIT_MAX_STATES];
+    double dy_du[CIRCUIT_MAX_OUTPUTS][CIRCUIT_MAX_INPUTS];
+} ComponentJacobian;
+
 typedef void (*ComponentEvaluate)(ComponentIO *io);
+typedef void (*ComponentJacobianFn)(const ComponentIO *io, ComponentJacobian *J);
 typedef void (*ComponentBound)(const ComponentIO *io, ComponentBounds *b);
 /* Consistency of parameters and start inputs at initialization: 0, or 1 with a
  * one-line reason in msg naming the variables by the names given (public names). */
@@ -114,6 +139,7 @@ typedef struct {
      * its rate: x = x_k + v_k tau + a tau^2/2 inside a step), or -1 (the input
      * moves with its own first derivative: u = u_k + du tau) */
     const int *integral_of;
+    ComponentJacobianFn jacobian;           /* <type>_jacobian, beside <type>_evaluate */
 } ComponentType;
 
 /* One component of a circuit (generated circuit_data.c). */
@@ -234,6 +260,49 @@ int circuit_integrated_derivatives(ModelData *m, double t, char *msg, size_t msg
 /* Initial pressures of the nodes marked in balance[]: their flow balance with the
  * other states as they are (roots written into m->x). 0, or -1 without a root. */
 int circuit_initial_balance(ModelData *m, const int *balance);
+
+/* ---- Jacobian -----------------------------------------------------------------
+ * The circuit's linearisation at its states x and inputs u: every component's
+ * ComponentJacobian at the node pressures of the point (algebraic roots solved), and
+ * per node what the rate law (V/beta + C) dp/dt = sum Q needs to be differentiated,
+ * beta = beta(p, V) included (oil_bulk_modulus_slope, hose share V_line/V). An
+ * algebraic group's root p_s(x, u) of R(p_s, x, u) = 0 has the sensitivity
+ * dp_s = -J_ss^-1 (dR/dx dx + dR/du du) (implicit function theorem, J_ss the same flow-
+ * balance Jacobian as its Newton solve), kept factorised. Fixed-size storage, no
+ * allocation. */
+typedef struct {
+    CircuitPlan plan;
+    double pn[CIRCUIT_N_NODES_STORAGE];       /* node pressures used (floored, roots) */
+    double dpn_dx[CIRCUIT_N_NODES_STORAGE];   /* lumped: 1 above the cavitation floor, 0 on it */
+    double Q[CIRCUIT_N_NODES_STORAGE], V[CIRCUIT_N_NODES_STORAGE], C[CIRCUIT_N_NODES_STORAGE];
+    double beta[CIRCUIT_N_NODES_STORAGE];     /* beta with the hose share */
+    double dbeta_dp[CIRCUIT_N_NODES_STORAGE]; /* partials of beta(p, V) */
+    double dbeta_dV[CIRCUIT_N_NODES_STORAGE];
+    double rate[CIRCUIT_N_NODES_STORAGE];     /* dp/dt of the lumped nodes */
+    int held[CIRCUIT_N_NODES_STORAGE];        /* 1: rate clamped at 0 on the floor (its slope is 0) */
+    double dx[CIRCUIT_N_X_STORAGE];           /* the rates at the point */
+    ComponentJacobian comp[CIRCUIT_N_COMPONENTS_STORAGE];
+    double lu[CIRCUIT_N_NODES_STORAGE * CIRCUIT_N_NODES_STORAGE]; /* group g's J_ss at lu_start[g] */
+    int lu_start[CIRCUIT_N_NODES_STORAGE + 1];
+    int pivot[CIRCUIT_N_NODES_STORAGE];       /* group g's pivots at node_start[g] */
+    int singular[CIRCUIT_N_NODES_STORAGE];    /* 1: J_ss singular (every path shut): sensitivity 0 */
+} CircuitLinearization;
+
+/* The linearisation at m's states and inputs; 0, or -1 if an algebraic group has no root. */
+int circuit_linearize(const ModelData *m, CircuitLinearization *L);
+
+/* The directional derivative along (seed_x over the states, seed_u over the inputs,
+ * both laid out as ModelData's x and in): d_dx of the rates (an algebraic slot: its
+ * root's rate, see circuit_linearization_apply in circuit.c), d_y of the outputs and
+ * node locals. */
+void circuit_linearization_apply(const ModelData *m, const CircuitLinearization *L, const double *seed_x,
+                                 const double *seed_u, double *d_dx, double *d_y);
+
+/* The dense Jacobian J[i n_known + k] = d unknown_i / d known_k by value references, as
+ * model_directional_derivative (same return codes) with unit seeds: one linearisation
+ * for all columns (circuit_model.c). */
+int circuit_jacobian_matrix(ModelData *m, const unsigned int vr_unknown[], size_t n_unknown,
+                            const unsigned int vr_known[], size_t n_known, double J[]);
 
 /* Upper bound of |lambda| [1/s] over the circuit's modes (lumped nodes and
  * component states), and a text naming the mode that sets it. */

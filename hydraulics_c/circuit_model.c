@@ -319,3 +319,104 @@ int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
     }
     return check_results(m, msg, msg_len);
 }
+
+/* ---- directional derivatives (model.h) ----------------------------------------- */
+
+/* Where a ModelData offset lies: *index set to its position in that array. */
+enum { FIELD_OTHER, FIELD_X, FIELD_DX, FIELD_IN, FIELD_Y };
+
+static int field_of(size_t offset, int *index) {
+    static const struct { size_t start, count; int kind; } arrays[] = {
+        { offsetof(ModelData, x), CIRCUIT_N_X, FIELD_X },
+        { offsetof(ModelData, dx), CIRCUIT_N_X, FIELD_DX },
+        { offsetof(ModelData, in), CIRCUIT_N_IN, FIELD_IN },
+        { offsetof(ModelData, y), CIRCUIT_N_Y, FIELD_Y },
+    };
+    for (size_t a = 0; a < sizeof arrays / sizeof arrays[0]; a++) {
+        if (offset >= arrays[a].start && offset < arrays[a].start + arrays[a].count * sizeof(double)) {
+            *index = (int)((offset - arrays[a].start) / sizeof(double));
+            return arrays[a].kind;
+        }
+    }
+    *index = -1;
+    return FIELD_OTHER;
+}
+
+/* 0, or the model.h code of the first bad value reference. */
+static int check_references(const unsigned int vr_unknown[], size_t n_unknown, const unsigned int vr_known[],
+                            size_t n_known) {
+    int index;
+    for (size_t k = 0; k < n_known; k++) {
+        if (vr_known[k] >= MODEL_N_VARIABLES) return MODEL_DD_BAD_REFERENCE;
+        const int kind = field_of(model_variables[vr_known[k]].offset, &index);
+        if (kind != FIELD_X && kind != FIELD_IN) return MODEL_DD_BAD_KNOWN;
+    }
+    for (size_t k = 0; k < n_unknown; k++)
+        if (vr_unknown[k] >= MODEL_N_VARIABLES) return MODEL_DD_BAD_REFERENCE;
+    return 0;
+}
+
+/* The unknowns' seeds out of the applied linearisation; 1 if one is not finite. */
+static int gather(const unsigned int vr_unknown[], size_t n_unknown, const double *sx, const double *su,
+                  const double *d_dx, const double *d_y, double *out, size_t stride) {
+    int index;
+    for (size_t k = 0; k < n_unknown; k++) {
+        const int kind = field_of(model_variables[vr_unknown[k]].offset, &index);
+        double s = 0.0;
+        if (kind == FIELD_X) s = sx[index];
+        else if (kind == FIELD_DX) s = d_dx[index];
+        else if (kind == FIELD_IN) s = su[index];
+        else if (kind == FIELD_Y) s = d_y[index];
+        if (!isfinite(s)) return 1;
+        out[k * stride] = s;
+    }
+    return 0;
+}
+
+/* Adds seed to the state or input slot of a known (checked by check_references). */
+static void add_seed(unsigned int vr, double seed, double *sx, double *su) {
+    int index;
+    if (field_of(model_variables[vr].offset, &index) == FIELD_X) sx[index] += seed;
+    else su[index] += seed;
+}
+
+static int linearize_checked(ModelData *m, CircuitLinearization *L) {
+    char msg[256];
+    if (check_inputs(m, msg, sizeof msg) || check_states(m, msg, sizeof msg)) return 1;
+    return circuit_linearize(m, L) != 0;
+}
+
+/* The linearisation at m (circuit_linearize) and J seed by circuit_linearization_apply,
+ * one pass over the circuit for the whole seed. */
+int model_directional_derivative(ModelData *m, const unsigned int vr_unknown[], size_t n_unknown,
+                                 const unsigned int vr_known[], size_t n_known,
+                                 const double seed[], double sensitivity[]) {
+    double sx[CIRCUIT_N_X_STORAGE], su[CIRCUIT_N_IN_STORAGE], d_dx[CIRCUIT_N_X_STORAGE], d_y[CIRCUIT_N_Y_STORAGE];
+    const int bad = check_references(vr_unknown, n_unknown, vr_known, n_known);
+    if (bad) return bad;
+    CircuitLinearization L;
+    if (linearize_checked(m, &L)) return 1;
+    memset(sx, 0, sizeof sx);
+    memset(su, 0, sizeof su);
+    for (size_t k = 0; k < n_known; k++) add_seed(vr_known[k], seed[k], sx, su);
+    circuit_linearization_apply(m, &L, sx, su, d_dx, d_y);
+    return gather(vr_unknown, n_unknown, sx, su, d_dx, d_y, sensitivity, 1);
+}
+
+/* One linearisation, then one pass over the circuit per known (a unit seed each). */
+int circuit_jacobian_matrix(ModelData *m, const unsigned int vr_unknown[], size_t n_unknown,
+                            const unsigned int vr_known[], size_t n_known, double J[]) {
+    double sx[CIRCUIT_N_X_STORAGE], su[CIRCUIT_N_IN_STORAGE], d_dx[CIRCUIT_N_X_STORAGE], d_y[CIRCUIT_N_Y_STORAGE];
+    const int bad = check_references(vr_unknown, n_unknown, vr_known, n_known);
+    if (bad) return bad;
+    CircuitLinearization L;
+    if (linearize_checked(m, &L)) return 1;
+    for (size_t k = 0; k < n_known; k++) {
+        memset(sx, 0, sizeof sx);
+        memset(su, 0, sizeof su);
+        add_seed(vr_known[k], 1.0, sx, su);
+        circuit_linearization_apply(m, &L, sx, su, d_dx, d_y);
+        if (gather(vr_unknown, n_unknown, sx, su, d_dx, d_y, J + k, n_known)) return 1;
+    }
+    return 0;
+}

@@ -22,6 +22,23 @@ static double smooth_ramp(double s, double w, double *slope) {
     return w * u * u * u * (1.0 - 0.5 * u);       /* integral of the slope */
 }
 
+/* The ramp's curvature: d(slope)/ds = 6 u (1 - u) / w inside the corner, 0 outside. */
+static double smooth_ramp_curvature(double s, double w) {
+    if (w <= 0.0 || s >= 0.5 * w || s <= -0.5 * w) return 0.0;
+    const double u = (s + 0.5 * w) / w;
+    return 6.0 * u * (1.0 - u) / w;
+}
+
+/* d^2 theta / dp^2 of oil_undissolved_share (same branches). */
+static double undissolved_share_curvature(const OilParams *oil, double p) {
+    const double span = oil->critical_pressure - OIL_ATMOSPHERIC_PRESSURE;
+    if (!(span > 0.0)) return 0.0;
+    const double w = oil->dissolution_width > 0.0 ? oil->dissolution_width : 0.0;
+    if (p >= oil->critical_pressure + 0.5 * w || p <= OIL_ATMOSPHERIC_PRESSURE - 0.5 * w) return 0.0;
+    return -(smooth_ramp_curvature(p - OIL_ATMOSPHERIC_PRESSURE, oil->dissolution_width)
+             - smooth_ramp_curvature(p - oil->critical_pressure, oil->dissolution_width)) / span;
+}
+
 double oil_undissolved_share(const OilParams *oil, double p, double *dtheta_dp) {
     /* theta = 1 - [ramp(p - p_atm) - ramp(p - p_c)] / (p_c - p_atm): linear
      * dissolution between p_atm and p_c (docs/theory.md), corners smoothed. */
@@ -91,4 +108,62 @@ double oil_bulk_modulus_with_hose(const OilParams *oil, double beta_e, double ho
     if (oil->hose_compliant < 0.5 || !(hose_fraction > 0.0) || !(oil->hose_bulk_modulus > 0.0))
         return beta_e;
     return 1.0 / (1.0 / beta_e + hose_fraction / oil->hose_bulk_modulus);
+}
+
+/* Derivative of each branch of oil_bulk_modulus by the quotient rule. */
+double oil_bulk_modulus_slope(const OilParams *oil, double p) {
+    const double p_atm = OIL_ATMOSPHERIC_PRESSURE;
+    const double beta_l = oil->bulk_modulus;
+    const double X0 = oil->air_fraction;
+    const double n = oil->polytropic_index;
+    if (!(p > oil->cavitation_pressure) || !(p > 1.0)) return 0.0; /* floored: constant there */
+
+    switch (oil_model_index(oil)) {
+    case OIL_MODEL_MERRITT: {
+        /* beta = 1/c, c = (1-X0)/beta_l + X0/(n p): dbeta/dp = -c'/c^2, c' = -X0/(n p^2) */
+        const double c = (1.0 - X0) / beta_l + X0 / (n * p);
+        return X0 / (n * p * p) / (c * c);
+    }
+    case OIL_MODEL_POLYTROPIC_AIR: {
+        const double R = X0 / (1.0 - X0);
+        const double r = pow(p_atm / p, 1.0 / n);
+        const double dr = -r / (n * p);                     /* dr/dp */
+        const double num = beta_l * (1.0 + R * r), dnum = beta_l * R * dr;
+        const double den = 1.0 + R * beta_l * r / (n * p);
+        const double dden = R * beta_l / n * (dr / p - r / (p * p));
+        return (dnum * den - num * dden) / (den * den);
+    }
+    case OIL_MODEL_AIR_DISSOLUTION: {
+        const double E = exp(-(p - p_atm) / beta_l), dE = -E / beta_l;
+        const double r = pow(p_atm / p, 1.0 / n), dr = -r / (n * p);
+        double dtheta;
+        const double theta = oil_undissolved_share(oil, p, &dtheta);
+        if (theta == 0.0 && dtheta == 0.0) return 0.0; /* pure oil, as oil_bulk_modulus */
+        const double d2theta = undissolved_share_curvature(oil, p);
+        const double volume = (1.0 - X0) * E + X0 * theta * r;
+        const double dvolume = (1.0 - X0) * dE + X0 * (dtheta * r + theta * dr);
+        const double air = theta / (n * p) - dtheta;
+        const double dair = dtheta / (n * p) - theta / (n * p * p) - d2theta;
+        const double compliance = (1.0 - X0) * E / beta_l + X0 * r * air;
+        const double dcompliance = (1.0 - X0) * dE / beta_l + X0 * (dr * air + r * dair);
+        return (dvolume * compliance - volume * dcompliance) / (compliance * compliance);
+    }
+    case OIL_MODEL_CONSTANT:
+    default:
+        return 0.0;
+    }
+}
+
+double oil_bulk_modulus_with_hose_slopes(const OilParams *oil, double beta_e, double hose_fraction,
+                                         double *dbeta_dbeta_e, double *dbeta_dfraction) {
+    if (oil->hose_compliant < 0.5 || !(hose_fraction > 0.0) || !(oil->hose_bulk_modulus > 0.0)) {
+        *dbeta_dbeta_e = 1.0;
+        *dbeta_dfraction = 0.0;
+        return beta_e;
+    }
+    /* beta = 1/(1/beta_e + f/beta_hose) */
+    const double beta = 1.0 / (1.0 / beta_e + hose_fraction / oil->hose_bulk_modulus);
+    *dbeta_dbeta_e = beta * beta / (beta_e * beta_e);
+    *dbeta_dfraction = -beta * beta / oil->hose_bulk_modulus;
+    return beta;
 }

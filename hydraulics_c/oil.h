@@ -54,6 +54,15 @@ double oil_bulk_modulus(const OilParams *oil, double p);
  * Returns beta_e unchanged when hoses are rigid (hose_compliant == 0). */
 double oil_bulk_modulus_with_hose(const OilParams *oil, double beta_e, double hose_fraction);
 
+/* d beta_e / dp [1/1] of oil_bulk_modulus at p, analytic (0 on the cavitation floor
+ * and for the constant model); the Jacobian of a node's pressure rate needs it. */
+double oil_bulk_modulus_slope(const OilParams *oil, double p);
+
+/* Series-with-hose modulus and its partials: *dbeta_dbeta_e = d beta / d beta_e and
+ * *dbeta_dfraction = d beta / d hose_fraction (both of oil_bulk_modulus_with_hose). */
+double oil_bulk_modulus_with_hose_slopes(const OilParams *oil, double beta_e, double hose_fraction,
+                                         double *dbeta_dbeta_e, double *dbeta_dfraction);
+
 /* Free-air fraction still undissolved, theta(p) in [0, 1], with the smoothed
  * corners of model 3; dtheta_dp receives its derivative (may be NULL). */
 double oil_undissolved_share(const OilParams *oil, double p, double *dtheta_dp);

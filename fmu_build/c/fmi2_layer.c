@@ -872,14 +872,56 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     return fmi2OK;
 }
 
+#if MODEL_PROVIDES_DIRECTIONAL_DERIVATIVE
+/* A known of a directional derivative: a continuous state or an input (FMI 2.0.4 3.2.1). */
+static int is_state_or_input(unsigned int vr) {
+    if (model_variables[vr].causality == MODEL_INPUT) return 1;
+#if MODEL_N_STATES > 0
+    for (int i = 0; i < MODEL_N_STATES; i++)
+        if (model_state_offsets[i] == model_variables[vr].offset) return 1;
+#endif
+    return 0;
+}
+#endif
+
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown,
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    static const char *const function = "fmi2GetDirectionalDerivative";
     Instance *inst = (Instance *)c;
-    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
     if (!call_allowed(inst, CALL_DIRECTIONAL_DERIVATIVE)) return fmi2Error;
-    LOG_ERROR_MSG(inst, "fmi2GetDirectionalDerivative: not provided (providesDirectionalDerivative = false)");
+#if MODEL_PROVIDES_DIRECTIONAL_DERIVATIVE
+    if (nUnknown == 0) return fmi2OK;
+    if (null_argument(inst, function, "vUnknown_ref", vUnknown_ref) ||
+        null_argument(inst, function, "dvUnknown", dvUnknown) ||
+        (nKnown > 0 && (null_argument(inst, function, "vKnown_ref", vKnown_ref) ||
+                        null_argument(inst, function, "dvKnown", dvKnown))))
+        return fmi2Error;
+    for (size_t i = 0; i < nUnknown; i++)
+        if (!check_reference(inst, function, vUnknown_ref[i], MODEL_REAL)) return fmi2Error;
+    for (size_t i = 0; i < nKnown; i++) {
+        if (!check_reference(inst, function, vKnown_ref[i], MODEL_REAL)) return fmi2Error;
+        if (!is_state_or_input(vKnown_ref[i])) {
+            LOG_ERROR_MSG(inst, "%s: the known %s (value reference %u) is neither a continuous state nor an input",
+                          function, model_variables[vKnown_ref[i]].name, vKnown_ref[i]);
+            return fmi2Error;
+        }
+        if (!isfinite(dvKnown[i])) {
+            LOG_ERROR_MSG(inst, "%s: the seed of %s is %g, not a finite number", function,
+                          model_variables[vKnown_ref[i]].name, dvKnown[i]);
+            return fmi2Error;
+        }
+    }
+    if (update_values(inst, function) != fmi2OK) return fmi2Error;
+    if (model_directional_derivative(&inst->sim.model, vUnknown_ref, nUnknown, vKnown_ref, nKnown,
+                                     dvKnown, dvUnknown) != 0)
+        return model_failed(inst, function, "the model's partial derivatives are not finite at this state");
+    return fmi2OK;
+#else
+    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
+    LOG_ERROR_MSG(inst, "%s: not provided (providesDirectionalDerivative = false)", function);
     return fmi2Error;
+#endif
 }
 
 /* ---- Model Exchange --------------------------------------------------------- */

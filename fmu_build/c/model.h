@@ -95,6 +95,20 @@ int model_initialize(ModelData *m, double t, char *msg, size_t msg_len);
  * derivative fields and the outputs at time t. */
 int model_derivatives(ModelData *m, double t, char *msg, size_t msg_len);
 
+/* Analytic directional derivative, for models whose generated model_config.h
+ * defines MODEL_PROVIDES_DIRECTIONAL_DERIVATIVE 1 (the circuits; the layers call it
+ * only then): sensitivity = J·seed, J = ∂(unknowns)/∂(knowns) at the current state,
+ * both given by value reference. The knowns must be continuous states or inputs; an
+ * unknown may be any variable (a derivative, an output or local, a state or input
+ * itself: its seed, a parameter: 0). Returns 0 on success; MODEL_DD_BAD_KNOWN if a
+ * known is no state or input, MODEL_DD_BAD_REFERENCE for a value reference out of
+ * range, or another non-zero code if the model cannot be evaluated at the state. */
+#define MODEL_DD_BAD_KNOWN 2
+#define MODEL_DD_BAD_REFERENCE 3
+int model_directional_derivative(ModelData *m, const unsigned int vr_unknown[], size_t n_unknown,
+                                 const unsigned int vr_known[], size_t n_known,
+                                 const double seed[], double sensitivity[]);
+
 /* Co-Simulation: advance the states from t to t + h with the inputs held as
  * the model documents (moving with their derivative fields where the table
  * names them), and leave the outputs at t + h.

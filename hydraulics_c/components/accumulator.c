@@ -16,6 +16,23 @@ void accumulator_evaluate(ComponentIO *io) {
     io->y[ACCUMULATOR_OUT_GASPRESSURE] = above;
 }
 
+/* Compliance C = S V0 (p0/p)^(1/n) / (n p): dC/dp = (S'/cornerWidth - S (1 + 1/n) / p) V0 (p0/p)^(1/n) / (n p);
+ * above p0 the oil volume V0 - V_g has the slope V_g / (n p) and the gas pressure 1, below both 0. */
+void accumulator_jacobian(const ComponentIO *io, ComponentJacobian *J) {
+    const AccumulatorParams *a = (const AccumulatorParams *)io->par;
+    const double p = io->p[ACCUMULATOR_PORT_A];
+    const double p0 = a->prechargePressure, n = a->polytropicIndex;
+    double ds;
+    const double s = smooth_step((p - p0) / a->cornerWidth + 0.5, &ds);
+    const double c0 = a->gasVolume * pow(p0 / p, 1.0 / n) / (n * p);
+    J->dcompliance_dp[ACCUMULATOR_PORT_A] = (ds / a->cornerWidth - s * (1.0 + 1.0 / n) / p) * c0;
+    if (p > p0) {
+        const double gas = a->gasVolume * pow(p0 / p, 1.0 / n);
+        J->dy_dp[ACCUMULATOR_OUT_OILVOLUME][ACCUMULATOR_PORT_A] = gas / (n * p);
+        J->dy_dp[ACCUMULATOR_OUT_GASPRESSURE][ACCUMULATOR_PORT_A] = 1.0;
+    }
+}
+
 void accumulator_bounds(const ComponentIO *io, ComponentBounds *b) {
     (void)io; /* storage only lowers the node's eigenvalue: nothing to add */
     (void)b;

@@ -17,6 +17,18 @@ void check_valve_evaluate(ComponentIO *io) {
     io->y[CHECK_VALVE_OUT_OPENING] = s;
 }
 
+/* Q from A to B (its slope is the port flows'), opening s(dp) with ds/ddp = S'/openingPressure. */
+void check_valve_jacobian(const ComponentIO *io, ComponentJacobian *J) {
+    const CheckValveParams *c = (const CheckValveParams *)io->par;
+    const double dp = io->p[CHECK_VALVE_PORT_A] - io->p[CHECK_VALVE_PORT_B];
+    double ds;
+    smooth_step((dp - c->crackingPressure) / c->openingPressure, &ds);
+    J->dy_dp[CHECK_VALVE_OUT_Q][CHECK_VALVE_PORT_A] = -io->dq_dp[CHECK_VALVE_PORT_A][CHECK_VALVE_PORT_A];
+    J->dy_dp[CHECK_VALVE_OUT_Q][CHECK_VALVE_PORT_B] = -io->dq_dp[CHECK_VALVE_PORT_A][CHECK_VALVE_PORT_B];
+    J->dy_dp[CHECK_VALVE_OUT_OPENING][CHECK_VALVE_PORT_A] = ds / c->openingPressure;
+    J->dy_dp[CHECK_VALVE_OUT_OPENING][CHECK_VALVE_PORT_B] = -ds / c->openingPressure;
+}
+
 void check_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
     const CheckValveParams *c = (const CheckValveParams *)io->par;
     /* the orifice's steepest slope, plus the opening's: max S' = 1.5 times f <= sqrt(dp) at full opening */

@@ -32,6 +32,20 @@ void counterbalance_valve_evaluate(ComponentIO *io) {
     io->y[COUNTERBALANCE_VALVE_OUT_OPENING] = sm;
 }
 
+/* Q = q[load] (its slope is the port flows'); the metering opening sm(drive) with
+ * drive = (p_load - p_valve) + pilotRatio (p_pilot - p_valve) - setting. */
+void counterbalance_valve_jacobian(const ComponentIO *io, ComponentJacobian *J) {
+    const CounterbalanceValveParams *c = (const CounterbalanceValveParams *)io->par;
+    const double drive = (io->p[L] - io->p[V]) + c->pilotRatio * (io->p[P] - io->p[V]) - c->setting;
+    double dsm;
+    smooth_step(drive / c->openingPressure, &dsm);
+    const double k = dsm / c->openingPressure;
+    for (int j = 0; j < 3; j++) J->dy_dp[COUNTERBALANCE_VALVE_OUT_Q][j] = io->dq_dp[L][j];
+    J->dy_dp[COUNTERBALANCE_VALVE_OUT_OPENING][L] = k;
+    J->dy_dp[COUNTERBALANCE_VALVE_OUT_OPENING][V] = -k * (1.0 + c->pilotRatio);
+    J->dy_dp[COUNTERBALANCE_VALVE_OUT_OPENING][P] = k * c->pilotRatio;
+}
+
 void counterbalance_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
     const CounterbalanceValveParams *c = (const CounterbalanceValveParams *)io->par;
     /* orifice slope of both paths, plus the openings' slopes (max S' = 1.5) times f, with

@@ -26,6 +26,35 @@ double cylinder_endstop_force(const CylinderParams *p, double x, double v) {
     return 0.0;
 }
 
+/* d F_friction / dv of cylinder_friction_force. */
+static double friction_slope(const CylinderParams *p, double v) {
+    const double s = v / p->stribeckVelocity;
+    const double bump = (p->staticFriction - p->coulombFriction) * exp(-s * s);
+    const double level = p->coulombFriction + bump;
+    const double th = tanh(v / p->frictionTanhVelocity);
+    return -2.0 * s / p->stribeckVelocity * bump * th + level * (1.0 - th * th) / p->frictionTanhVelocity
+         + p->viscousFriction;
+}
+
+/* Partials of cylinder_endstop_force, on the branch it takes. */
+static void endstop_slopes(const CylinderParams *p, double x, double v, double *dF_dx, double *dF_dv) {
+    const double zone = p->endstopZone;
+    *dF_dx = *dF_dv = 0.0;
+    if (!(zone > 0.0) || cylinder_endstop_force(p, x, v) == 0.0) return;
+    const double pen_bottom = zone - x;
+    const double pen_top = x - (p->stroke - zone);
+    const double c = p->endstopDamping;
+    if (pen_bottom > 0.0) { /* F = k pen - c w(pen) v, pen = zone - x */
+        const double w = pen_bottom < zone ? pen_bottom / zone : 1.0;
+        *dF_dx = -p->endstopStiffness + (pen_bottom < zone ? c * v / zone : 0.0);
+        *dF_dv = -c * w;
+    } else if (pen_top > 0.0) { /* F = -(k pen + c w(pen) v), pen = x - (l - zone) */
+        const double w = pen_top < zone ? pen_top / zone : 1.0;
+        *dF_dx = -(p->endstopStiffness + (pen_top < zone ? c * v / zone : 0.0));
+        *dF_dv = -c * w;
+    }
+}
+
 void cylinder_evaluate(ComponentIO *io) {
     const CylinderParams *p = (const CylinderParams *)io->par;
     const double x = io->u[CYLINDER_IN_X], v = io->u[CYLINDER_IN_V];
@@ -53,6 +82,33 @@ void cylinder_evaluate(ComponentIO *io) {
     /* eq. 16 */
     io->y[CYLINDER_OUT_F] = io->p[CYLINDER_PORT_A] * p->areaA - io->p[CYLINDER_PORT_B] * p->areaB
                           - friction + endstop;
+}
+
+/* Partials of the chambers' volumes and flows (x clamped to the stroke, a rate into a
+ * stop dropped: their slopes are 0 there) and of the rod force. */
+void cylinder_jacobian(const ComponentIO *io, ComponentJacobian *J) {
+    const CylinderParams *p = (const CylinderParams *)io->par;
+    const double x = io->u[CYLINDER_IN_X], v = io->u[CYLINDER_IN_V];
+    const int inside = x > 0.0 && x < p->stroke;
+    const int moves = inside || (x <= 0.0 && v >= 0.0) || (x >= p->stroke && v <= 0.0);
+    if (inside) {
+        J->dvolume_du[CYLINDER_PORT_A][CYLINDER_IN_X] = p->areaA;
+        J->dvolume_du[CYLINDER_PORT_B][CYLINDER_IN_X] = -p->areaB;
+    }
+    if (moves) {
+        J->dq_du[CYLINDER_PORT_A][CYLINDER_IN_V] = -p->areaA;
+        J->dq_du[CYLINDER_PORT_B][CYLINDER_IN_V] = p->areaB;
+    }
+    const double dfric = friction_slope(p, v);
+    double dend_dx, dend_dv;
+    endstop_slopes(p, x, v, &dend_dx, &dend_dv);
+    J->dy_du[CYLINDER_OUT_FRICTION][CYLINDER_IN_V] = dfric;
+    J->dy_du[CYLINDER_OUT_ENDSTOPFORCE][CYLINDER_IN_X] = dend_dx;
+    J->dy_du[CYLINDER_OUT_ENDSTOPFORCE][CYLINDER_IN_V] = dend_dv;
+    J->dy_dp[CYLINDER_OUT_F][CYLINDER_PORT_A] = p->areaA;
+    J->dy_dp[CYLINDER_OUT_F][CYLINDER_PORT_B] = -p->areaB;
+    J->dy_du[CYLINDER_OUT_F][CYLINDER_IN_X] = dend_dx;
+    J->dy_du[CYLINDER_OUT_F][CYLINDER_IN_V] = -dfric + dend_dv;
 }
 
 void cylinder_bounds(const ComponentIO *io, ComponentBounds *b) {

@@ -15,6 +15,23 @@ void motor_evaluate(ComponentIO *io) {
                        - m->coulombTorque * tanh(w / m->frictionTanhSpeed) - m->viscousTorque * w;
 }
 
+/* Partials of Q = D w / (2 pi) + leakage (p_A - p_B) and of the torque T. */
+void motor_jacobian(const ComponentIO *io, ComponentJacobian *J) {
+    const MotorParams *m = (const MotorParams *)io->par;
+    const double w = io->u[MOTOR_IN_SPEED];
+    const double dQ_dw = m->displacement / TWO_PI;
+    const double th = tanh(w / m->frictionTanhSpeed);
+    J->dq_du[MOTOR_PORT_A][MOTOR_IN_SPEED] = -dQ_dw;
+    J->dq_du[MOTOR_PORT_B][MOTOR_IN_SPEED] = dQ_dw;
+    J->dy_dp[MOTOR_OUT_Q][MOTOR_PORT_A] = m->leakage;
+    J->dy_dp[MOTOR_OUT_Q][MOTOR_PORT_B] = -m->leakage;
+    J->dy_du[MOTOR_OUT_Q][MOTOR_IN_SPEED] = dQ_dw;
+    J->dy_dp[MOTOR_OUT_T][MOTOR_PORT_A] = m->mechanicalEfficiency * m->displacement / TWO_PI;
+    J->dy_dp[MOTOR_OUT_T][MOTOR_PORT_B] = -m->mechanicalEfficiency * m->displacement / TWO_PI;
+    J->dy_du[MOTOR_OUT_T][MOTOR_IN_SPEED] = -m->coulombTorque * (1.0 - th * th) / m->frictionTanhSpeed
+                                            - m->viscousTorque;
+}
+
 void motor_bounds(const ComponentIO *io, ComponentBounds *b) {
     const MotorParams *m = (const MotorParams *)io->par;
     b->port_slope[MOTOR_PORT_A] = m->leakage;

@@ -16,6 +16,12 @@ void orifice_evaluate(ComponentIO *io) {
     io->y[ORIFICE_OUT_Q] = Q;
 }
 
+/* Q from A to B: dQ/dp_A = -d q[A]/dp_A. */
+void orifice_jacobian(const ComponentIO *io, ComponentJacobian *J) {
+    J->dy_dp[ORIFICE_OUT_Q][ORIFICE_PORT_A] = -io->dq_dp[ORIFICE_PORT_A][ORIFICE_PORT_A];
+    J->dy_dp[ORIFICE_OUT_Q][ORIFICE_PORT_B] = -io->dq_dp[ORIFICE_PORT_A][ORIFICE_PORT_B];
+}
+
 void orifice_bounds(const ComponentIO *io, ComponentBounds *b) {
     const double slope = 1.25 * opening(io) / sqrt(io->g->laminar_pressure_drop);
     b->port_slope[ORIFICE_PORT_A] = slope;

@@ -13,6 +13,11 @@ void pressure_source_evaluate(ComponentIO *io) {
     io->y[PRESSURE_SOURCE_OUT_Q] = Q;
 }
 
+/* Q = orifice(p_source - p): its output's slope is the port flow's. */
+void pressure_source_jacobian(const ComponentIO *io, ComponentJacobian *J) {
+    J->dy_dp[PRESSURE_SOURCE_OUT_Q][PRESSURE_SOURCE_PORT_P] = io->dq_dp[PRESSURE_SOURCE_PORT_P][PRESSURE_SOURCE_PORT_P];
+}
+
 void pressure_source_bounds(const ComponentIO *io, ComponentBounds *b) {
     const PressureSourceParams *s = (const PressureSourceParams *)io->par;
     b->port_slope[PRESSURE_SOURCE_PORT_P] = 1.25 * s->throttleCoefficient / sqrt(io->g->laminar_pressure_drop);

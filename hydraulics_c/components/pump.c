@@ -13,6 +13,19 @@ void pump_evaluate(ComponentIO *io) {
     io->y[PUMP_OUT_T] = p->displacement * dp / TWO_PI;
 }
 
+/* Partials of the law above: Q = D w / (2 pi) - leakage (p_P - p_S), T = D (p_P - p_S) / (2 pi). */
+void pump_jacobian(const ComponentIO *io, ComponentJacobian *J) {
+    const PumpParams *p = (const PumpParams *)io->par;
+    const double dQ_dw = p->displacement / TWO_PI;
+    J->dq_du[PUMP_PORT_S][PUMP_IN_SPEED] = -dQ_dw;
+    J->dq_du[PUMP_PORT_P][PUMP_IN_SPEED] = dQ_dw;
+    J->dy_dp[PUMP_OUT_Q][PUMP_PORT_P] = -p->leakage;
+    J->dy_dp[PUMP_OUT_Q][PUMP_PORT_S] = p->leakage;
+    J->dy_du[PUMP_OUT_Q][PUMP_IN_SPEED] = dQ_dw;
+    J->dy_dp[PUMP_OUT_T][PUMP_PORT_P] = p->displacement / TWO_PI;
+    J->dy_dp[PUMP_OUT_T][PUMP_PORT_S] = -p->displacement / TWO_PI;
+}
+
 void pump_bounds(const ComponentIO *io, ComponentBounds *b) {
     const PumpParams *p = (const PumpParams *)io->par;
     b->port_slope[PUMP_PORT_S] = p->leakage;

@@ -22,6 +22,12 @@ void relief_valve_evaluate(ComponentIO *io) {
     io->y[RELIEF_VALVE_OUT_Q] = Q;
 }
 
+/* Q from A to B: dQ/dp_A = -d q[A]/dp_A. */
+void relief_valve_jacobian(const ComponentIO *io, ComponentJacobian *J) {
+    J->dy_dp[RELIEF_VALVE_OUT_Q][RELIEF_VALVE_PORT_A] = -io->dq_dp[RELIEF_VALVE_PORT_A][RELIEF_VALVE_PORT_A];
+    J->dy_dp[RELIEF_VALVE_OUT_Q][RELIEF_VALVE_PORT_B] = -io->dq_dp[RELIEF_VALVE_PORT_A][RELIEF_VALVE_PORT_B];
+}
+
 void relief_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
     const ReliefValveParams *r = (const ReliefValveParams *)io->par;
     b->port_slope[RELIEF_VALVE_PORT_A] = r->conductance;

@@ -28,7 +28,7 @@ static void add_edge(ComponentIO *io, int i, int j, Edge e) {
 }
 
 /* The metering edges' Jacobian, d q[port] / d p[port]. */
-static void valve43_jacobian(ComponentIO *io, Edge PA, Edge BT, Edge PB, Edge AT) {
+static void metering_jacobian(ComponentIO *io, Edge PA, Edge BT, Edge PB, Edge AT) {
     io->dq_dp[VALVE43_PORT_P][VALVE43_PORT_P] = -PA.g - PB.g;
     io->dq_dp[VALVE43_PORT_P][VALVE43_PORT_A] = PA.g;
     io->dq_dp[VALVE43_PORT_P][VALVE43_PORT_B] = PB.g;
@@ -67,7 +67,7 @@ void valve43_evaluate(ComponentIO *io) {
     io->q[VALVE43_PORT_A] = PA.Q - AT.Q;
     io->q[VALVE43_PORT_B] = PB.Q - BT.Q;
     io->q[VALVE43_PORT_T] = BT.Q + AT.Q;
-    if (io->jacobian) valve43_jacobian(io, PA, BT, PB, AT);
+    if (io->jacobian) metering_jacobian(io, PA, BT, PB, AT);
     const int centre = v->centre > 1.5 ? 2 : (v->centre > 0.5 ? 1 : 0); /* a checked whole number */
     if (centre != 0) {
         const double closing = 1.0 - fabs(spool) / v->centreWidth;
@@ -82,6 +82,62 @@ void valve43_evaluate(ComponentIO *io) {
     io->y[VALVE43_OUT_QA] = io->q[VALVE43_PORT_A];
     io->y[VALVE43_OUT_QB] = io->q[VALVE43_PORT_B];
     io->y[VALVE43_OUT_QP] = -io->q[VALVE43_PORT_P];
+}
+
+/* d(edge flow)/d(opening a) = the orifice law per unit opening (Q is linear in a > 0). */
+static double per_opening(double dp, double dp_lam) {
+    return orifice_flow(1.0, dp, dp_lam, NULL);
+}
+
+/* Adds an edge's flow slope along the spool, dQ/dU, to the ports it joins (i to j). */
+static void add_spool_slope(ComponentJacobian *J, int i, int j, double dQ_dU) {
+    J->dq_dx[i][VALVE43_STATE_SPOOL] -= dQ_dU;
+    J->dq_dx[j][VALVE43_STATE_SPOOL] += dQ_dU;
+}
+
+/* The partials of the spool law and of the flows along the spool (the pressure
+ * partials are the evaluate's dq_dp). The openings are linear in U on each side of
+ * U = 0 and the centre path's in |U|: at U = 0 exactly the slope is the mean of the
+ * two one-sided slopes (the kink of the metering edges); a spool beyond its travel
+ * +-1 or a saturated command has slope 0. */
+void valve43_jacobian(const ComponentIO *io, ComponentJacobian *J) {
+    const Valve43Params *v = (const Valve43Params *)io->par;
+    const double dp_lam = io->g->laminar_pressure_drop;
+    const double *p = io->p;
+    const double U = io->x[VALVE43_STATE_SPOOL];
+    const double cmd = io->u[VALVE43_IN_U] / VALVE_FULL_SCALE_COMMAND;
+    J->ddx_dx[VALVE43_STATE_SPOOL][VALVE43_STATE_SPOOL] = -1.0 / v->timeConstant;
+    if (cmd > -1.0 && cmd < 1.0)
+        J->ddx_du[VALVE43_STATE_SPOOL][VALVE43_IN_U] = 1.0 / (VALVE_FULL_SCALE_COMMAND * v->timeConstant);
+    if (U > -1.0 && U < 1.0) {
+        /* da/dU of the P->A, B->T pair and of the P->B, A->T pair */
+        const double half = U == 0.0 ? 0.5 : 1.0;
+        const double da_pos = U >= 0.0 ? half * v->flowCoefficient : 0.0;
+        const double da_neg = U <= 0.0 ? -half * v->flowCoefficient : 0.0;
+        add_spool_slope(J, VALVE43_PORT_P, VALVE43_PORT_A, da_pos * per_opening(p[VALVE43_PORT_P] - p[VALVE43_PORT_A], dp_lam));
+        add_spool_slope(J, VALVE43_PORT_B, VALVE43_PORT_T, da_pos * per_opening(p[VALVE43_PORT_B] - p[VALVE43_PORT_T], dp_lam));
+        add_spool_slope(J, VALVE43_PORT_P, VALVE43_PORT_B, da_neg * per_opening(p[VALVE43_PORT_P] - p[VALVE43_PORT_B], dp_lam));
+        add_spool_slope(J, VALVE43_PORT_A, VALVE43_PORT_T, da_neg * per_opening(p[VALVE43_PORT_A] - p[VALVE43_PORT_T], dp_lam));
+        const int centre = v->centre > 1.5 ? 2 : (v->centre > 0.5 ? 1 : 0);
+        if (centre != 0 && U != 0.0 && fabs(U) < v->centreWidth) { /* a = Cv o (1 - |U|/w) */
+            const double da = -v->flowCoefficient * v->centreOpening * (U > 0.0 ? 1.0 : -1.0) / v->centreWidth;
+            if (centre == 1) {
+                add_spool_slope(J, VALVE43_PORT_P, VALVE43_PORT_T, da * per_opening(p[VALVE43_PORT_P] - p[VALVE43_PORT_T], dp_lam));
+            } else {
+                add_spool_slope(J, VALVE43_PORT_A, VALVE43_PORT_T, da * per_opening(p[VALVE43_PORT_A] - p[VALVE43_PORT_T], dp_lam));
+                add_spool_slope(J, VALVE43_PORT_B, VALVE43_PORT_T, da * per_opening(p[VALVE43_PORT_B] - p[VALVE43_PORT_T], dp_lam));
+            }
+        }
+    }
+    /* outputs: QA = q[A], QB = q[B], QP = -q[P] */
+    for (int k = 0; k < 4; k++) {
+        J->dy_dp[VALVE43_OUT_QA][k] = io->dq_dp[VALVE43_PORT_A][k];
+        J->dy_dp[VALVE43_OUT_QB][k] = io->dq_dp[VALVE43_PORT_B][k];
+        J->dy_dp[VALVE43_OUT_QP][k] = -io->dq_dp[VALVE43_PORT_P][k];
+    }
+    J->dy_dx[VALVE43_OUT_QA][VALVE43_STATE_SPOOL] = J->dq_dx[VALVE43_PORT_A][VALVE43_STATE_SPOOL];
+    J->dy_dx[VALVE43_OUT_QB][VALVE43_STATE_SPOOL] = J->dq_dx[VALVE43_PORT_B][VALVE43_STATE_SPOOL];
+    J->dy_dx[VALVE43_OUT_QP][VALVE43_STATE_SPOOL] = -J->dq_dx[VALVE43_PORT_P][VALVE43_STATE_SPOOL];
 }
 
 void valve43_bounds(const ComponentIO *io, ComponentBounds *b) {
