@@ -17,6 +17,9 @@ int small_volume_solve(FlowBalance balance, void *context, double p_low, double 
      * warm start there, and Newton may land on it, instead of bisecting towards it. */
     double p = (p_guess >= p_low && p_guess <= p_high) ? p_guess : 0.5 * (p_low + p_high);
     double d;
+    /* the last two steps: Newton that does not halve the step before the last (a
+     * 2-cycle across a kink of the balance, e.g. a valve opening) bisects instead */
+    double step = high0 - low0, step_before = step;
     int it = 1;
     for (; it <= SOLVE_MAX_ITERATIONS; it++) {
         const double f = balance(context, p, &d);
@@ -27,7 +30,10 @@ int small_volume_solve(FlowBalance balance, void *context, double p_low, double 
          * would land on the bracket end just set and be mistaken for a bad step */
         if (fabs(newton_step) <= tolerance) { p += newton_step; break; }
         double next = p + newton_step;
-        if (!(next >= p_low && next <= p_high) || next == p) next = 0.5 * (p_low + p_high); /* bisect */
+        if (!(next >= p_low && next <= p_high) || next == p || fabs(newton_step) > 0.5 * fabs(step_before))
+            next = 0.5 * (p_low + p_high); /* bisect */
+        step_before = step;
+        step = next - p;
         p = next;
         if (p_high - p_low <= tolerance) break;
     }
