@@ -1,0 +1,272 @@
+"""The analytic Jacobians of the circuits (circuit_linearize in hydraulics_c/circuit.c,
+each component's <type>_jacobian beside its law) against central finite differences of
+the same C laws through the binding: d(state derivatives, outputs)/d(states, inputs).
+
+Finite differences. Each known k gets a step h_k = 1e-6 s_k, s_k the scale on which its
+laws change (1 MPa for a pressure: the narrowest pressure feature of the laws is a 1 bar
+opening window; 10 mm for a stroke: the end-stop zone; 5 mm/s for a stroke rate: the
+Stribeck velocity; ...). The central difference D(h) has truncation error c h^2, so
+D(h) - D(h/2) = 3/4 c h^2 and the error of D(h/2) is a third of that difference:
+4 |D(h) - D(h/2)| bounds it with margin (Richardson). Rounding adds ~eps |f| / h. On top,
+a relative 1e-6 where the law is smooth (what the analytic partials must meet) and a
+floor of 1e-8 of the row's largest entry on the known's scale (an entry of that size
+changes the unknown by less than 1e-8 of its typical change). The points stay away from
+every kink of a law by far more than the step (the test checks that the two differences
+agree, so a point too near a kink fails loudly instead of passing by a wide tolerance).
+
+A node on singular perturbation has its pressure from a Newton solve, converged to
+SOLVE_RELATIVE_TOLERANCE p_high (circuit.c): the difference of a rate through that root
+carries a noise |d rate / d p_root| * ROOT_NOISE / h, which the tolerance adds, with
+d rate / d p_root read off the same circuit with the node lumped. The rate slot of an
+algebraic node (the root's time derivative S f) is left out: its partials need the
+second derivatives of the laws (circuit_linearization_apply says so); the root itself,
+as an output, is checked.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.hydraulics import CompiledModel
+
+ROOT = Path(__file__).resolve().parents[1]
+ALL = ROOT / "tests" / "circuits" / "jacobian_all.toml"
+JIB = ROOT / "models" / "jib_hydraulics.toml"
+EXCAVATOR = ROOT / "models" / "excavator_hydraulics.toml"
+
+SCALE_BY_UNIT = {"Pa": 1e6, "m": 0.01, "m/s": 0.005, "rad": 1.0, "rad/s": 0.01, "V": 1.0, "1": 0.1}
+REL_STEP = 1e-6
+RTOL = 1e-6
+ROW_FLOOR = 1e-8
+ROOT_NOISE = 1e-4   # [Pa] 1e-12 p_high + 1e-9 with p_high <= 1e8 Pa
+EPS = np.finfo(float).eps
+
+
+def scales(m: CompiledModel, names) -> np.ndarray:
+    return np.array([SCALE_BY_UNIT[m.table.variable(n).unit] for n in names])
+
+
+def evaluate(m: CompiledModel, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    d = m.derivatives(x, u)
+    return np.concatenate([d, m.get_many(m.output_names)])
+
+
+def central(m, z, nx, h):
+    cols = []
+    for k in range(len(z)):
+        zp, zm = z.copy(), z.copy()
+        zp[k] += h[k]
+        zm[k] -= h[k]
+        cols.append((evaluate(m, zp[:nx], zp[nx:]) - evaluate(m, zm[:nx], zm[nx:])) / (2.0 * h[k]))
+    return np.array(cols).T
+
+
+def check_point(m: CompiledModel, x, u, *, skip_rows=(), root_slopes=None, what=""):
+    """Analytic Jacobian at (x, u) against the central differences; root_slopes: the
+    partials of every unknown by the algebraic nodes' pressures (for the root noise)."""
+    unknowns, knowns = m.default_jacobian_names()
+    x, u = np.asarray(x, float), np.asarray(u, float)
+    J = m.jacobian(state=x, inputs=u).copy()
+    s = scales(m, knowns)
+    h = REL_STEP * s
+    z = np.concatenate([x, u])
+    f0 = evaluate(m, x, u)
+    D1 = central(m, z, len(x), h)
+    D2 = central(m, z, len(x), h / 2.0)
+    richardson = np.abs(D1 - D2)
+    row_max = np.max(np.abs(J) * s, axis=1, keepdims=True)
+    noise = 100.0 * EPS * np.abs(f0)[:, None] / (h / 2.0)
+    if root_slopes is not None:
+        noise = noise + np.abs(root_slopes).sum(axis=1, keepdims=True) * ROOT_NOISE / (h / 2.0)
+    allowed = RTOL * np.abs(D2) + ROW_FLOOR * row_max / s + 4.0 * richardson + noise
+    rows = [i for i, name in enumerate(unknowns) if name not in skip_rows]
+    bad = [(unknowns[i], knowns[k], J[i, k], D2[i, k], richardson[i, k])
+           for i in rows for k in range(len(knowns)) if not abs(J[i, k] - D2[i, k]) <= allowed[i, k]]
+    assert not bad, f"{what}: analytic vs central difference (unknown, known, analytic, FD, |D(h)-D(h/2)|): " + \
+        "; ".join(f"{a} by {b}: {c:.6g} vs {d:.6g} ({e:.2g})" for a, b, c, d, e in bad[:8])
+    # the differences themselves must have converged: the point is not at a kink
+    unsettled = richardson[rows] > 1e-3 * (np.abs(D2[rows]) + row_max[rows] / s) + noise[rows]
+    assert not unsettled.any(), f"{what}: the point is too near a kink for central differences"
+    return J
+
+
+# ------------------------------------------------------------------ every component type (jacobian_all.toml)
+ALL_NODES = ["s", "h", "a1", "b1", "a2", "b2", "a3", "b3", "l"]
+ALGEBRAIC = ("s", "a3", "b3")
+TANK = 1e5
+
+
+def all_point(rng, regime: str):
+    """A point of jacobian_all.toml in one regime of the component laws: pressures (node
+    order), spools, inputs (pmp.speed, v1.u, cyl.x, cyl.v, v2.u, mot.angle, mot.speed, v3.u)."""
+    p = dict(zip(ALL_NODES, rng.uniform(5e5, 250e5, len(ALL_NODES))))
+    spools = rng.uniform(-0.95, 0.95, 3)
+    u = {"pmp.speed": rng.uniform(50, 200), "v1.u": rng.uniform(-9.5, 9.5), "cyl.x": rng.uniform(0.02, 0.38),
+         "cyl.v": rng.uniform(-0.2, 0.2), "v2.u": rng.uniform(-9.5, 9.5), "mot.angle": rng.uniform(-3, 3),
+         "mot.speed": rng.uniform(-20, 20), "v3.u": rng.uniform(-9.5, 9.5)}
+    if regime == "check_valve":      # chk (s -> h): cracking 3 bar, open 4 bar above; shut just below
+        p["h"] = rng.uniform(20e5, 200e5)
+        p["s"] = p["h"] + rng.choice([rng.uniform(3.05e5, 6.95e5), rng.uniform(1e4, 2.9e5)])
+    elif regime == "relief":         # rlf at h: cracking 150 bar, corner 2 bar
+        p["h"] = 150e5 + rng.uniform(-6e5, 6e5)
+    elif regime == "accumulator":    # acc at h: precharge 80 bar, corner 2 bar
+        p["h"] = 80e5 + rng.uniform(-6e5, 6e5)
+    elif regime == "end_stops":      # cyl within its 8 mm end-stop zones, rod moving either way
+        pen = rng.uniform(2e-4, 7.5e-3)
+        u["cyl.x"] = pen if rng.random() < 0.5 else 0.4 - pen
+        u["cyl.v"] = rng.uniform(-0.05, 0.05)
+    elif regime == "counterbalance":  # cbv metering: (p_l - p_v) + 4 (p_pilot - p_v) - 100 bar in (0, 50 bar)
+        p["b1"] = rng.uniform(10e5, 40e5)
+        p["a1"] = p["b1"] + rng.uniform(5e5, 20e5)
+        p["l"] = p["b1"] + 100e5 + 50e5 * rng.uniform(0.05, 0.95) - 4.0 * (p["a1"] - p["b1"])
+    elif regime == "counterbalance_check":  # cbv check path: p_v - p_l inside 1 bar + (0, 3 bar)
+        p["a1"] = p["b1"] = rng.uniform(60e5, 120e5)
+        p["l"] = p["b1"] - rng.uniform(1.1e5, 3.9e5)
+    elif regime == "low_pressure":   # the entrained-air region of the oil (air + dissolution model)
+        p = dict(zip(ALL_NODES, rng.uniform(0.3e5, 8e5, len(ALL_NODES))))
+    elif regime == "centre_and_stiction":  # spools about the centre, motor inside its friction tanh
+        spools = rng.uniform(-0.4, 0.4, 3)
+        u["mot.speed"] = rng.uniform(-0.04, 0.04)
+        u["cyl.v"] = rng.uniform(-0.004, 0.004)
+    x = np.array([p[n] for n in ALL_NODES] + list(spools))
+    return x, np.array(list(u.values()))
+
+
+REGIMES = ["generic", "check_valve", "relief", "accumulator", "end_stops", "counterbalance", "counterbalance_check",
+           "low_pressure", "centre_and_stiction"]
+
+
+@pytest.fixture(scope="module")
+def all_model():
+    m = CompiledModel(ALL)
+    m.initialize()
+    assert m.input_names == ["pmp.speed", "v1.u", "cyl.x", "cyl.v", "v2.u", "mot.angle", "mot.speed", "v3.u"]
+    assert m.state_names[:len(ALL_NODES)] == [f"{n}.p" for n in ALL_NODES]
+    return m
+
+
+def set_methods(m, nodes, method: int):
+    for n in nodes:
+        m.set(f"{n}.method", method)
+
+
+@pytest.mark.parametrize("regime", REGIMES)
+def test_every_component_lumped(all_model, regime):
+    """All nodes lumped: each node's rate sees each of its components' partials directly."""
+    rng = np.random.default_rng(REGIMES.index(regime))
+    set_methods(all_model, ALGEBRAIC, 0)
+    for i in range(12):
+        x, u = all_point(rng, regime)
+        check_point(all_model, x, u, what=f"{regime} point {i}")
+
+
+def root_slopes(m, x, u, nodes):
+    """d(unknown)/d(p_node) for the given nodes with them lumped, at their roots."""
+    _, knowns = m.default_jacobian_names()
+    m.derivatives(x, u)
+    roots = {n: m.node_pressure(f"{n}.p") for n in nodes}
+    set_methods(m, nodes, 0)
+    try:
+        xl = x.copy()
+        for n, r in roots.items():
+            xl[m.state_names.index(f"{n}.p")] = r
+        J = m.jacobian(state=xl, inputs=u)
+        return J[:, [knowns.index(f"{n}.p") for n in nodes]].copy()
+    finally:
+        set_methods(m, nodes, 1)
+
+
+@pytest.mark.parametrize("regime", ["generic", "check_valve", "relief", "low_pressure", "centre_and_stiction"])
+def test_every_component_algebraic_roots(all_model, regime):
+    """s alone and (a3, b3) as one group on singular perturbation: the roots' sensitivities
+    (implicit function theorem) reach the lumped rates, the outputs and the roots."""
+    rng = np.random.default_rng(100 + REGIMES.index(regime))
+    set_methods(all_model, ALGEBRAIC, 1)
+    try:
+        for i in range(8):
+            x, u = all_point(rng, regime)
+            slopes = root_slopes(all_model, x, u, ALGEBRAIC)
+            check_point(all_model, x, u, skip_rows={f"der({n}.p)" for n in ALGEBRAIC}, root_slopes=slopes,
+                        what=f"{regime} point {i}")
+    finally:
+        set_methods(all_model, ALGEBRAIC, 0)
+
+
+def test_jacobian_has_every_component_partial(all_model):
+    """The test circuit exercises every law: each component's inputs and outputs have
+    nonzero partials (a component whose jacobian wrote nothing would pass the FD check
+    only where its law is flat)."""
+    set_methods(all_model, ALGEBRAIC, 0)
+    unknowns, knowns = all_model.default_jacobian_names()
+    for unknown, known, regime in [
+            ("cyl.F", "a1.p", "generic"), ("cyl.F", "cyl.v", "generic"), ("der(a1.p)", "cyl.x", "generic"),
+            ("cyl.F", "cyl.x", "end_stops"), ("mot.T", "mot.speed", "centre_and_stiction"),
+            ("der(a2.p)", "mot.speed", "generic"), ("der(s.p)", "pmp.speed", "generic"),
+            ("der(v1.spool)", "v1.u", "generic"), ("der(a1.p)", "v1.spool", "generic"),
+            ("der(l.p)", "a1.p", "counterbalance"), ("der(l.p)", "b1.p", "counterbalance_check"),
+            ("der(h.p)", "s.p", "check_valve"), ("der(a3.p)", "b3.p", "generic"),
+            ("h.beta", "h.p", "low_pressure")]:
+        x, u = all_point(np.random.default_rng(7), regime)
+        J = all_model.jacobian(unknowns + ["h.beta"], knowns, state=x, inputs=u)
+        assert J[(unknowns + ["h.beta"]).index(unknown), knowns.index(known)] != 0.0, (unknown, known, regime)
+
+
+# ------------------------------------------------------------------ the machines' circuits
+def machine_point(m, rng):
+    x = m.state.copy()
+    for i, name in enumerate(m.state_names):
+        x[i] = rng.uniform(-0.95, 0.95) if name.endswith(".spool") else rng.uniform(3e5, 200e5)
+    u = np.empty(len(m.input_names))
+    for k, name in enumerate(m.input_names):
+        unit = m.table.variable(name).unit
+        stroke = m.get(name.replace(".x", ".stroke")) if unit == "m" else None
+        u[k] = {"V": rng.uniform(-9.5, 9.5), "m": rng.uniform(0.01, 0.99) * (stroke or 1.0),
+                "m/s": rng.uniform(-0.2, 0.2), "rad": rng.uniform(-3, 3), "rad/s": rng.uniform(-1, 1)}[unit]
+    return x, u
+
+
+@pytest.mark.parametrize("path", [JIB, EXCAVATOR], ids=["jib", "excavator"])
+def test_machine_circuits(path):
+    m = CompiledModel(path)
+    m.initialize()
+    algebraic = [n[:-2] for n in m.state_names if n.endswith(".p") and m.get(f"{n[:-2]}.method") == 1]
+    assert algebraic, "the machines' circuits have a node on singular perturbation"
+    rng = np.random.default_rng(3)
+    for i in range(10):
+        x, u = machine_point(m, rng)
+        slopes = root_slopes(m, x, u, algebraic)
+        check_point(m, x, u, skip_rows={f"der({n}.p)" for n in algebraic}, root_slopes=slopes,
+                    what=f"{path.stem} point {i}")
+    # and all lumped: every rate row, the algebraic nodes' too
+    for n in algebraic:
+        m.set(f"{n}.method", 0)
+    for i in range(6):
+        x, u = machine_point(m, rng)
+        check_point(m, x, u, what=f"{path.stem} lumped point {i}")
+
+
+def test_singular_perturbation_root_from_any_warm_start(all_model):
+    """The pump-fed node s with the check valve opening above it (a kink of its balance
+    inside the bracket): from every warm start its root is the one where the node,
+    lumped, has no net inflow (the Newton solve must not cycle across the kink)."""
+    rng = np.random.default_rng(23)
+    i_s = all_model.state_names.index("s.p")
+    try:
+        for _ in range(6):
+            x, u = all_point(rng, "relief")
+            roots = []
+            for guess in np.linspace(2e5, 250e5, 9):
+                set_methods(all_model, ["s"], 1)
+                x[i_s] = guess
+                all_model.derivatives(x, u)
+                roots.append(all_model.node_pressure("s.p"))
+            assert max(roots) - min(roots) <= 1e-9 * max(roots), roots
+            set_methods(all_model, ["s"], 0)
+            x[i_s] = roots[0]
+            rate = all_model.derivatives(x, u)[i_s]
+            x[i_s] = roots[0] + 10.0   # the rate's change over 10 Pa bounds what a root error gives
+            assert abs(rate) <= abs(all_model.derivatives(x, u)[i_s] - rate), rate
+    finally:
+        set_methods(all_model, ALGEBRAIC, 0)
