@@ -650,6 +650,17 @@ int circuit_linearize(const ModelData *m, CircuitLinearization *L) {
     return status;
 }
 
+/* 1 if component c sees no seed: its port pressures' (dp), its states' and inputs'
+ * all 0. Its partials then add nothing, so a column of the Jacobian costs only the
+ * components its known reaches through the circuit graph. */
+static inline int unseeded(const CircuitComponent *cc, const double *dp, const double *seed_x, const double *seed_u) {
+    const ComponentType *t = cc->type;
+    for (int k = 0; k < t->n_ports; k++) if (cc->port_node[k] >= 0 && dp[cc->port_node[k]] != 0.0) return 0;
+    for (int i = 0; i < t->n_states; i++) if (seed_x[cc->x + i] != 0.0) return 0;
+    for (int j = 0; j < t->n_inputs; j++) if (seed_u[cc->u + j] != 0.0) return 0;
+    return 1;
+}
+
 /* Node pressure seeds dp: the lumped nodes' from seed_x, then each algebraic group's
  * root from the implicit function theorem, dp_s = -J_ss^-1 (the group's inflow seed
  * with dp_s = 0). */
@@ -659,11 +670,14 @@ static void pressure_seeds(const ModelData *m, const CircuitLinearization *L, co
     for (int gi = 0; gi < L->plan.n_groups; gi++) {
         Group g = group_of_plan(&L->plan, gi);
         double r[CIRCUIT_N_NODES_STORAGE];
+        int seeded = 0;
         for (int i = 0; i < g.n_nodes; i++) r[i] = 0.0;
         for (int i = 0; i < g.n_comps; i++) {
             const int c = g.comps[i];
             const CircuitComponent *cc = &circuit_components[c];
             const ComponentJacobian *J = &L->comp[c];
+            if (unseeded(cc, dp, seed_x, seed_u)) continue; /* the group's own dp are 0 here */
+            seeded = 1;
             for (int k = 0; k < cc->type->n_ports; k++) {
                 const int row = row_of(&g, cc->port_node[k]);
                 if (row < 0) continue;
@@ -677,6 +691,7 @@ static void pressure_seeds(const ModelData *m, const CircuitLinearization *L, co
                 r[row] += s;
             }
         }
+        if (!seeded) continue; /* dp of its nodes stays 0 */
         if (!L->singular[gi]) lu_solve(g.n_nodes, L->lu + L->lu_start[gi], L->pivot + L->plan.node_start[gi], r);
         for (int i = 0; i < g.n_nodes; i++) dp[g.nodes[i]] = L->singular[gi] ? 0.0 : -r[i];
     }
@@ -688,9 +703,14 @@ static void pressure_seeds(const ModelData *m, const CircuitLinearization *L, co
 static void node_seeds(const CircuitLinearization *L, const double *dp, const double *dQ, const double *dV,
                        const double *dC, double *d_dx, double *d_y) {
     for (int n = 0; n < CIRCUIT_N_NODES; n++) {
+        double *out = d_y + circuit_nodes[n].y;
+        if (dp[n] == 0.0 && dQ[n] == 0.0 && dV[n] == 0.0 && dC[n] == 0.0) { /* not reached by the seed */
+            out[NODE_OUT_VOLUME] = out[NODE_OUT_BETA] = out[NODE_OUT_ITERATIONS] = 0.0;
+            if (!L->plan.algebraic[n]) d_dx[n] = 0.0;
+            continue;
+        }
         const double b = L->beta[n];
         const double db = L->dbeta_dp[n] * dp[n] + L->dbeta_dV[n] * dV[n];
-        double *out = d_y + circuit_nodes[n].y;
         out[NODE_OUT_VOLUME] = dV[n];
         out[NODE_OUT_BETA] = db;
         out[NODE_OUT_ITERATIONS] = 0.0;
@@ -717,6 +737,11 @@ void circuit_linearization_apply(const ModelData *m, const CircuitLinearization 
         const ComponentJacobian *J = &L->comp[c];
         double dpc[CIRCUIT_MAX_PORTS];
         const double *sx = seed_x + cc->x, *su = seed_u + cc->u;
+        if (unseeded(cc, dp, seed_x, seed_u)) {
+            for (int i = 0; i < t->n_states; i++) d_dx[cc->x + i] = 0.0;
+            for (int o = 0; o < t->n_outputs; o++) d_y[cc->y + o] = 0.0;
+            continue;
+        }
         for (int k = 0; k < t->n_ports; k++) dpc[k] = cc->port_node[k] >= 0 ? dp[cc->port_node[k]] : 0.0;
         for (int k = 0; k < t->n_ports; k++) {
             const int n = cc->port_node[k];

@@ -356,17 +356,32 @@ static int check_references(const unsigned int vr_unknown[], size_t n_unknown, c
     return 0;
 }
 
-/* The unknowns' seeds out of the applied linearisation; 1 if one is not finite. */
-static int gather(const unsigned int vr_unknown[], size_t n_unknown, const double *sx, const double *su,
-                  const double *d_dx, const double *d_y, double *out, size_t stride) {
-    int index;
+/* Where an unknown's value lies in the applied linearisation (field_of). */
+typedef struct { int kind, index; } Slot;
+
+static Slot slot_of(unsigned int vr) {
+    Slot s;
+    s.kind = field_of(model_variables[vr].offset, &s.index);
+    return s;
+}
+
+static double slot_value(Slot s, const double *sx, const double *su, const double *d_dx, const double *d_y) {
+    switch (s.kind) {
+    case FIELD_X: return sx[s.index];
+    case FIELD_DX: return d_dx[s.index];
+    case FIELD_IN: return su[s.index];
+    case FIELD_Y: return d_y[s.index];
+    default: return 0.0; /* a parameter */
+    }
+}
+
+/* The unknowns' seeds out of the applied linearisation, out[k stride]; the first
+ * n_slots unknowns by their resolved slots, the rest looked up; 1 if one is not finite. */
+static int gather(const unsigned int vr_unknown[], size_t n_unknown, const Slot *slots, size_t n_slots,
+                  const double *sx, const double *su, const double *d_dx, const double *d_y, double *out,
+                  size_t stride) {
     for (size_t k = 0; k < n_unknown; k++) {
-        const int kind = field_of(model_variables[vr_unknown[k]].offset, &index);
-        double s = 0.0;
-        if (kind == FIELD_X) s = sx[index];
-        else if (kind == FIELD_DX) s = d_dx[index];
-        else if (kind == FIELD_IN) s = su[index];
-        else if (kind == FIELD_Y) s = d_y[index];
+        const double s = slot_value(k < n_slots ? slots[k] : slot_of(vr_unknown[k]), sx, su, d_dx, d_y);
         if (!isfinite(s)) return 1;
         out[k * stride] = s;
     }
@@ -400,10 +415,11 @@ int model_directional_derivative(ModelData *m, const unsigned int vr_unknown[], 
     memset(su, 0, sizeof su);
     for (size_t k = 0; k < n_known; k++) add_seed(vr_known[k], seed[k], sx, su);
     circuit_linearization_apply(m, &L, sx, su, d_dx, d_y);
-    return gather(vr_unknown, n_unknown, sx, su, d_dx, d_y, sensitivity, 1);
+    return gather(vr_unknown, n_unknown, NULL, 0, sx, su, d_dx, d_y, sensitivity, 1);
 }
 
-/* One linearisation, then one pass over the circuit per known (a unit seed each). */
+/* One linearisation, then one pass per known (a unit seed each) over the components
+ * that seed reaches (circuit_linearization_apply skips the rest). */
 int circuit_jacobian_matrix(ModelData *m, const unsigned int vr_unknown[], size_t n_unknown,
                             const unsigned int vr_known[], size_t n_known, double J[]) {
     double sx[CIRCUIT_N_X_STORAGE], su[CIRCUIT_N_IN_STORAGE], d_dx[CIRCUIT_N_X_STORAGE], d_y[CIRCUIT_N_Y_STORAGE];
@@ -411,12 +427,17 @@ int circuit_jacobian_matrix(ModelData *m, const unsigned int vr_unknown[], size_
     if (bad) return bad;
     CircuitLinearization L;
     if (linearize_checked(m, &L)) return 1;
+    Slot slots[MODEL_N_VARIABLES]; /* resolved once for all columns; beyond (repeats): looked up */
+    const size_t n_slots = n_unknown < MODEL_N_VARIABLES ? n_unknown : MODEL_N_VARIABLES;
+    for (size_t k = 0; k < n_slots; k++) slots[k] = slot_of(vr_unknown[k]);
+    memset(sx, 0, sizeof sx);
+    memset(su, 0, sizeof su);
     for (size_t k = 0; k < n_known; k++) {
-        memset(sx, 0, sizeof sx);
-        memset(su, 0, sizeof su);
         add_seed(vr_known[k], 1.0, sx, su);
         circuit_linearization_apply(m, &L, sx, su, d_dx, d_y);
-        if (gather(vr_unknown, n_unknown, sx, su, d_dx, d_y, J + k, n_known)) return 1;
+        const int bad_value = gather(vr_unknown, n_unknown, slots, n_slots, sx, su, d_dx, d_y, J + k, n_known);
+        add_seed(vr_known[k], -1.0, sx, su); /* back to exactly 0 */
+        if (bad_value) return 1;
     }
     return 0;
 }
