@@ -16,6 +16,7 @@ import zipfile
 import numpy as np
 import pytest
 from fmpy.fmi2 import FMU2Model
+from fmpy.validation import validate_fmu as fmpy_validate
 from fmu_support import Instance
 from test_jacobians import (
     ALL,
@@ -153,6 +154,7 @@ def test_model_description_declares_directional_derivatives(which, all_fmu, jib_
     are ModelStructure unknowns; where an unknown declares dependencies, no partial of
     the Jacobian is nonzero outside them (at random points)."""
     fmu = all_fmu if which == "all" else jib_fmu
+    assert fmpy_validate(str(fmu)) == []
     root = model_structure(fmu)
     for tag in ("ModelExchange", "CoSimulation"):
         assert root.find(tag).get("providesDirectionalDerivative") == "true", tag

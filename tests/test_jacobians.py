@@ -270,3 +270,23 @@ def test_singular_perturbation_root_from_any_warm_start(all_model):
             assert abs(rate) <= abs(all_model.derivatives(x, u)[i_s] - rate), rate
     finally:
         set_methods(all_model, ALGEBRAIC, 0)
+
+
+def test_matrix_columns_equal_dense_directional_derivatives(all_model):
+    """circuit_jacobian_matrix (unit seeds, skipping what a seed does not reach) against
+    model_directional_derivative along random dense seeds (every component seeded):
+    J s for each s, with singular-perturbation groups."""
+    rng = np.random.default_rng(31)
+    unknowns, knowns = all_model.default_jacobian_names()
+    set_methods(all_model, ALGEBRAIC, 1)
+    try:
+        for regime in ("generic", "check_valve", "low_pressure"):
+            x, u = all_point(rng, regime)
+            J = all_model.jacobian(state=x, inputs=u).copy()
+            for _ in range(3):
+                seed = rng.normal(size=len(knowns)) * scales(all_model, knowns)
+                along = all_model.directional_derivative(unknowns, knowns, seed)
+                bound = np.abs(J) @ np.abs(seed)
+                assert np.all(np.abs(along - J @ seed) <= 1e-12 * bound + 1e-300), regime
+    finally:
+        set_methods(all_model, ALGEBRAIC, 0)
