@@ -184,3 +184,43 @@ def test_model_description_declares_directional_derivatives(which, all_fmu, jib_
                 assert not undeclared, f"{name} has partials by {undeclared} but declares no dependency on them"
     finally:
         me.inst.free()
+
+
+def test_co_simulation_outputs_by_inputs(jib_fmu):
+    """Co-Simulation: d(outputs)/d(inputs) between steps, against differences of the
+    outputs fmi2GetReal gives after fmi2SetReal of the inputs (no step taken)."""
+    inst = Instance(jib_fmu, kind="cs").initialize()
+    try:
+        md = inst.md
+        outputs = [u.variable for u in md.outputs]
+        inputs = [v for v in md.modelVariables if v.causality == "input"]
+        out_refs, in_refs = [v.valueReference for v in outputs], [v.valueReference for v in inputs]
+        inst.set_values({"lift.u": 10.0, "tilt.u": -6.0})
+        inst.fmu.doStep(0.0, 0.05)
+        rng = np.random.default_rng(41)
+        u0 = np.array([{"m": rng.uniform(0.05, 0.45), "m/s": rng.uniform(-0.1, 0.1), "V": rng.uniform(-9, 9)}[v.unit]
+                       for v in inputs])
+        h = REL_STEP * np.array([SCALE_BY_UNIT[v.unit] for v in inputs])
+
+        def outs(u):
+            inst.fmu.setReal(in_refs, list(u))
+            return np.array(inst.fmu.getReal(out_refs))
+
+        reached = set()
+        for k in range(len(inputs)):
+            up, um = u0.copy(), u0.copy()
+            up[k] += h[k]
+            um[k] -= h[k]
+            fd = (outs(up) - outs(um)) / (2 * h[k])
+            up[k] -= h[k] / 2
+            um[k] += h[k] / 2
+            fd2 = (outs(up) - outs(um)) / h[k]
+            outs(u0)
+            dd = np.array(inst.fmu.getDirectionalDerivative(out_refs, [in_refs[k]], [1.0]))
+            allowed = RTOL * np.abs(fd2) + 4 * np.abs(fd - fd2) + 1e-8 * np.abs(dd).max() + 1e-12
+            assert np.all(np.abs(dd - fd2) <= allowed), (inputs[k].name, dd, fd2)
+            reached |= {(outputs[i].name, inputs[k].name) for i in np.nonzero(dd)[0]}
+        assert {("lift.F", "lift.v"), ("tilt.F", "tilt.v")} <= reached, reached
+        assert not inst.errors()
+    finally:
+        inst.free()
