@@ -93,7 +93,8 @@ def main() -> None:
                      f"| {r['central_difference_ratio']} |")
     print("\n".join(lines))
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"machine": machine(("numpy", "cffi")), "circuits": rows}, indent=2) + "\n")
+    record = {"machine": machine(("numpy", "cffi")), "table": "\n".join(lines), "circuits": rows}
+    args.out.write_text(json.dumps(record, indent=2) + "\n")
 
 
 if __name__ == "__main__":
