@@ -290,3 +290,19 @@ def test_matrix_columns_equal_dense_directional_derivatives(all_model):
                 assert np.all(np.abs(along - J @ seed) <= 1e-12 * bound + 1e-300), regime
     finally:
         set_methods(all_model, ALGEBRAIC, 0)
+
+
+@pytest.mark.parametrize("oil_model", [0, 1, 2, 3], ids=["constant", "merritt", "polytropic_air", "air_dissolution"])
+def test_every_oil_model(all_model, oil_model):
+    """d beta / dp of each oil model (and the hose share) in the node rates: across the
+    pressure range and in the entrained-air region at low pressure."""
+    rng = np.random.default_rng(200 + oil_model)
+    set_methods(all_model, ALGEBRAIC, 0)
+    before = all_model.get("oil.model")
+    all_model.set("oil.model", oil_model)
+    try:
+        for regime in ("generic", "low_pressure", "low_pressure"):
+            x, u = all_point(rng, regime)
+            check_point(all_model, x, u, what=f"oil model {oil_model}, {regime}")
+    finally:
+        all_model.set("oil.model", before)
