@@ -62,8 +62,12 @@ class MEPoint:
         self.fmu.setReal([v.valueReference for v in self.inputs], list(z[n:]))
 
     def evaluate(self, z):
+        """fmi2GetDerivatives (state vector order = ModelStructure Derivatives), then the outputs."""
         self.set(z)
-        return np.array(self.fmu.getReal(self.unknowns))
+        n = len(self.states)
+        dx = (n * ctypes.c_double)()
+        self.fmu.getDerivatives(dx, n)
+        return np.concatenate([np.array(dx[:]), self.fmu.getReal([v.valueReference for v in self.outputs])])
 
     def jacobian(self, z):
         self.set(z)
