@@ -298,7 +298,7 @@ def _zip_folder(folder: Path, target: Path) -> None:
 
 
 def build_fmu(model: str | os.PathLike, output_dir: str | os.PathLike, values: dict[str, float] | None = None,
-              preset: str | None = None, fmu_name: str | None = None) -> Path:
+              preset: str | None = None, fmu_name: str | None = None, fmi_version: int = 2) -> Path:
     """Build the FMU of ``model`` into ``output_dir`` and return its path.
 
     values: start values by variable name (parameters or inputs), applied after
@@ -306,15 +306,22 @@ def build_fmu(model: str | os.PathLike, output_dir: str | os.PathLike, values: d
     values give a different GUID. fmu_name: file name, default
     ``<identifier>.fmu`` or ``<identifier>_<preset>.fmu``. Raises TableError for
     bad model/parameter input and BuildError when compiling fails; in either
-    case nothing is written to output_dir.
+    case nothing is written to output_dir. fmi_version: 2 (default) or 3, the FMI version
+    of the FMU (the same table and C either way; fmu_build.build3 for 3).
     """
-    return build_table_fmu(find_table(model), output_dir, values, preset, fmu_name)
+    return build_table_fmu(find_table(model), output_dir, values, preset, fmu_name, fmi_version)
 
 
 def build_table_fmu(table, output_dir: str | os.PathLike, values: dict[str, float] | None = None,
-                    preset: str | None = None, fmu_name: str | None = None) -> Path:
+                    preset: str | None = None, fmu_name: str | None = None, fmi_version: int = 2) -> Path:
     """build_fmu for a table already made (a circuit, a variable table, or a generated one
     such as fmu_build.mechanics'): stage, check the initialization, write atomically."""
+    if fmi_version not in (2, 3):
+        raise TableError(f"FMI version {fmi_version!r} is not one fmu-build writes (allowed: 2 or 3)")
+    stage, check = stage_fmu, check_initialization
+    if fmi_version == 3:
+        from .build3 import check_initialization3, stage_fmu3
+        stage, check = stage_fmu3, check_initialization3
     applied = resolve_start_values(table, values, preset)
     name = fmu_name or default_fmu_name(table, preset)
     if not name.endswith(".fmu") or "/" in name:
@@ -324,8 +331,8 @@ def build_table_fmu(table, output_dir: str | os.PathLike, values: dict[str, floa
     existing = _output_folder(output_dir)
     with tempfile.TemporaryDirectory(prefix="fmu-build-") as tmp:
         staged = Path(tmp) / "fmu"
-        guid = stage_fmu(table, applied, preset, staged)
-        check_initialization(staged, table.identifier, guid,
+        guid = stage(table, applied, preset, staged)
+        check(staged, table.identifier, guid,
                              float(table.default_experiment.get("step_size", 1e-3)))
         archive = Path(tmp) / name
         _zip_folder(staged, archive)
