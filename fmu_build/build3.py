@@ -13,8 +13,15 @@ import subprocess
 import warnings
 from pathlib import Path
 
-from .build import (CFLAGS, GENERATED_SOURCES, LAYER_DIR, LAYER_HEADERS, StepWarning, _collect_model_files,
-                    documentation_html)
+from .build import (
+    CFLAGS,
+    GENERATED_SOURCES,
+    LAYER_DIR,
+    LAYER_HEADERS,
+    StepWarning,
+    _collect_model_files,
+    documentation_html,
+)
 from .compile import BuildError, find_compiler
 from .table import ModelTable, TableError, generate_c
 from .xml3 import build_description_xml, model_description_xml3

@@ -29,6 +29,8 @@ examples:
   fmu-build --validate build/jib_hydraulics.fmu
         fmpy's validation plus: GUID of binary = modelDescription, sources complete,
         only fmi2* exported, only libc/libm needed, wrong GUID refused, CS and ME run
+  fmu-build jib-hydraulics -o build3/ --fmi-version 3
+        the same FMU as FMI 3.0 (Model Exchange and Co-Simulation; also with --mechanics)
   fmu-build --mechanics models/jib_crane.toml -o build/
         the multibody model (its C kernel, RK4 in doStep) as an FMU: docs/mechanics_fmu.md
   fmu-build --reference -o docs/circuits.md
@@ -50,11 +52,19 @@ Exit status: 0 success, 1 build or validation failure, 2 bad input, 130 interrup
 """
 
 
+def fmi_version(text: str) -> int:
+    """--fmi-version: 2 or 3 (2.0 and 3.0 accepted as the same)."""
+    versions = {"2": 2, "2.0": 2, "3": 3, "3.0": 3}
+    if text.strip() not in versions:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an FMI version fmu-build writes (allowed: 2 or 3)")
+    return versions[text.strip()]
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="fmu-build", formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG,
-        description="Build an FMI 2.0 FMU (Co-Simulation and Model Exchange in one) from a model's "
-                    "variable table and C code, with the system C compiler.")
+        description="Build an FMI 2.0 (or, with --fmi-version 3, FMI 3.0) FMU (Co-Simulation and Model Exchange "
+                    "in one) from a model's variable table and C code, with the system C compiler.")
     add_version_and_debug(parser, "fmu-build")
     parser.add_argument("model", nargs="?",
                         help="registered model name (e.g. jib-hydraulics) or path of a variable-table .toml")
@@ -76,6 +86,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--mechanics", metavar="MODEL.toml",
                         help="build the FMU of a multibody model file instead (cosim.multibody's kernel, "
                              "RK4 in doStep; see docs/mechanics_fmu.md); takes -o, --set and --name")
+    parser.add_argument("--fmi-version", type=fmi_version, default=2, metavar="{2,3}",
+                        help="FMI version of the FMU: 2 (default) or 3 (FMI 3.0, Model Exchange and "
+                             "Co-Simulation, docs/fmi3.md); for a MODEL and for --mechanics")
     parser.add_argument("--reference", action="store_true",
                         help="print the circuit-file reference (Markdown: schema, node methods, every "
                              "component type with ports, parameters, units and ranges) generated from "
@@ -182,14 +195,14 @@ MODE_OPTIONS = {
     "validate": {"validate"},
     "list": {"list", "model"},
     "reference": {"reference", "output"},
-    "mechanics": {"mechanics", "output", "assignments", "name"},
-    "build": {"model", "output", "assignments", "oil", "preset", "name"},
+    "mechanics": {"mechanics", "output", "assignments", "name", "fmi_version"},
+    "build": {"model", "output", "assignments", "oil", "preset", "name", "fmi_version"},
 }
 _MODE_FLAGS = {"validate": "--validate", "list": "--list", "reference": "--reference", "mechanics": "--mechanics"}
 _MODE_TAKES = {"validate": "--validate takes only FMU files", "list": "--list takes only an optional MODEL",
                "reference": "--reference takes only -o FILE",
-               "mechanics": "--mechanics takes only -o, --set and --name",
-               "build": "building a MODEL takes -o, --set, --oil or --preset, and --name"}
+               "mechanics": "--mechanics takes only -o, --set, --name and --fmi-version",
+               "build": "building a MODEL takes -o, --set, --oil or --preset, --name and --fmi-version"}
 
 
 def check_mode(parser: argparse.ArgumentParser, argv: list[str]) -> str:
@@ -247,7 +260,8 @@ def _main(argv: list[str] | None, session) -> int:
     values = dict(parse_assignment(text, table) for text in args.assignments)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", StepWarning)
-        path = build_fmu(table.path, args.output, values=values, preset=preset, fmu_name=args.name)
+        path = build_fmu(table.path, args.output, values=values, preset=preset, fmu_name=args.name,
+                         fmi_version=args.fmi_version)
     for warning in caught:
         print(f"fmu-build: warning: {warning.message}", file=sys.stderr)
     from fmpy import read_model_description

@@ -324,13 +324,15 @@ def mechanics_table(path: str | os.PathLike, identifier: str | None = None) -> M
 
 
 def build_mechanics_fmu(path: str | os.PathLike, output_dir: str | os.PathLike,
-                        values: dict[str, float] | None = None, fmu_name: str | None = None) -> Path:
+                        values: dict[str, float] | None = None, fmu_name: str | None = None,
+                        fmi_version: int = 2) -> Path:
     """Build the FMU of a multibody model file into output_dir and return its path.
 
     values: start values by variable name (e.g. ``{"lift_joint.initial": 0.1}``), checked
     against their ranges. TableError for a model file the Simulator refuses (its message)
-    or a bad value, BuildError when compiling fails; either way nothing is written."""
-    return build_table_fmu(mechanics_table(path).table, output_dir, values, None, fmu_name)
+    or a bad value, BuildError when compiling fails; either way nothing is written.
+    fmi_version: 2 (default) or 3."""
+    return build_table_fmu(mechanics_table(path).table, output_dir, values, None, fmu_name, fmi_version)
 
 
 def build_from_cli(args) -> int:
@@ -348,7 +350,7 @@ def build_from_cli(args) -> int:
     values = dict(parse_assignment(text, table) for text in args.assignments)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", StepWarning)
-        path = build_table_fmu(table, args.output, values, None, args.name)
+        path = build_table_fmu(table, args.output, values, None, args.name, getattr(args, "fmi_version", 2))
     for warning in caught:
         print(f"fmu-build: warning: {warning.message}", file=sys.stderr)
     from fmpy import read_model_description

@@ -5,6 +5,9 @@ Own checks (each problem is one line naming the file or symbol):
   escaping name would be written outside the importer's folder (fmpy refuses
   to extract such an FMU);
 - every modelIdentifier has binaries/linux64/<id>.so;
+- an FMI 3.0 FMU gets the FMI 3.0 versions of these checks (fmu_build.validate3:
+  binaries/x86_64-linux, fmi3* exports, sources from buildDescription.xml, the model
+  structure against the binary, wrong instantiation token refused);
 - the binary carries the GUID of modelDescription.xml (built together);
 - the binary exports only fmi2* symbols, all the FMI 2.0 functions, and needs
   only libc/libm (read from the ELF dynamic section here, no readelf needed);
@@ -115,7 +118,8 @@ def check_member_names(names: list[str]) -> list[str]:
 def _check_sources(files: dict[str, bytes], source_files: list[str]) -> list[str]:
     problems = []
     if not source_files:
-        return ["modelDescription.xml lists no SourceFiles: the FMU cannot be rebuilt from sources/"]
+        return ["modelDescription.xml (FMI 3.0: sources/buildDescription.xml) lists no source files: "
+                "the FMU cannot be rebuilt from sources/"]
     pending, seen = [f"sources/{f}" for f in source_files], set()
     while pending:
         path = pending.pop()
@@ -221,10 +225,16 @@ def validate_fmu(path: str | Path, smoke_test: bool = True) -> list[str]:
         element = getattr(model_description, kind)
         if element is not None:
             interfaces.setdefault(element.modelIdentifier, set()).add(kind[0].upper() + kind[1:])
+    fmi3 = model_description.fmiVersion.startswith("3.")
+    if fmi3:
+        from .validate3 import PLATFORM3, check_binary3, check_structure3, smoke_test3
+        problems += check_structure3(model_description)
     for identifier, kinds in interfaces.items():
-        name = f"binaries/linux64/{identifier}.so"
+        name = f"binaries/{PLATFORM3 if fmi3 else 'linux64'}/{identifier}.so"
         if name not in files:
             problems.append(f"{name} missing")
+        elif fmi3:
+            problems += check_binary3(name, files[name], model_description.guid, kinds)
         else:
             problems += _check_binary(name, files[name], model_description.guid, kinds)
     configs = model_description.buildConfigurations
@@ -236,5 +246,5 @@ def validate_fmu(path: str | Path, smoke_test: bool = True) -> list[str]:
         with tempfile.TemporaryDirectory(prefix="fmu-validate-") as tmp:
             with zipfile.ZipFile(path) as archive:
                 archive.extractall(tmp)
-            problems += _smoke_test(Path(tmp), model_description)
+            problems += (smoke_test3 if fmi3 else _smoke_test)(Path(tmp), model_description)
     return problems

@@ -157,7 +157,7 @@ def model_description_xml3(table: ModelTable, token: str, provides_derivatives: 
         "description": _text(table.description, "model description"),
         "version": _text(table.version, "model version"),
         "generationTool": generation_tool,
-        "generationDateAndTime": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "generationDateAndTime": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "variableNamingConvention": "structured",
     })
     me, cs = capabilities(provides_derivatives)

@@ -1029,6 +1029,16 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
 /* ---- Partial derivatives (FMI 3.0 2.2.12) ----------------------------------- */
 
 #if HAVE_DERIVATIVES
+/* A known of a partial derivative: a continuous state or an input (FMI 3.0 2.2.12). */
+static int is_state_or_input(unsigned int vr) {
+    if (model_variables[vr].causality == MODEL_INPUT) return 1;
+#if MODEL_N_STATES > 0
+    for (int i = 0; i < MODEL_N_STATES; i++)
+        if (model_state_offsets[i] == model_variables[vr].offset) return 1;
+#endif
+    return 0;
+}
+
 /* Arguments of both derivative functions: lengths (scalars: one seed per known for the
  * directional, one per unknown for the adjoint) and value references of the table. */
 static int derivative_arguments_ok(Instance *inst, const char *function, const fmi3ValueReference unknowns[],
@@ -1053,6 +1063,11 @@ static int derivative_arguments_ok(Instance *inst, const char *function, const f
         if (vr >= MODEL_N_VARIABLES || model_variables[vr].type != MODEL_REAL) {
             LOG_ERROR_MSG(inst, "%s: value reference %u is no Float64 variable of the model's table (0 ... %u)",
                           function, vr, MODEL_N_VARIABLES - 1);
+            return 0;
+        }
+        if (i >= nUnknowns && !is_state_or_input(vr)) {
+            LOG_ERROR_MSG(inst, "%s: the known %s (value reference %u) is neither a continuous state nor an input",
+                          function, model_variables[vr].name, vr);
             return 0;
         }
     }
