@@ -68,6 +68,7 @@ nav:
       - The multibody engine: multibody.md
       - Systems of FMUs: system.md
       - The mechanics as an FMU: mechanics_fmu.md
+      - FMI 3.0 FMUs: fmi3.md
       - SSP export and import: ssp.md
       - Parameter studies (cosim study): study.md
       - Reliability: reliability.md
