@@ -103,8 +103,8 @@ class _Fmu:
             self.md = read_model_description(str(self.path), validate=False)
         except Exception as e:   # fmpy raises plain Exceptions for archives it cannot read
             raise CosimError(f"{role} FMU {self.path}: cannot read modelDescription.xml ({e})") from None
-        if self.md.fmiVersion != "2.0" or self.md.coSimulation is None:
-            raise CosimError(f"{role} FMU {self.path}: an SSP for libcosim needs FMI 2.0 Co-Simulation")
+        if self.md.fmiVersion not in ("2.0", "3.0") or self.md.coSimulation is None:
+            raise CosimError(f"{role} FMU {self.path}: an SSP needs FMI 2.0 (libcosim) or FMI 3.0 Co-Simulation")
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.units = {u.name: u for u in self.md.unitDefinitions}
 
@@ -133,7 +133,7 @@ class _Fmu:
 def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None = None,
                fmu_values: dict | None = None, parameters: dict | None = None, inputs=None,
                duration: float | None = None, macro_step: float | None = None,
-               mechanics_fmu=None, log=None) -> SspExport:
+               mechanics_fmu=None, log=None, fmi_version: int = 2) -> SspExport:
     """Write the SSP 1.0 package of a machine to ``output`` (a .ssp file) and return what it holds.
 
     model: model file path (a [cosim] table), a loaded Model with its source file, or None
@@ -143,7 +143,10 @@ def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None =
         signal}, a CSV path); None keeps the valves at 0 V in the SSD and writes the binding's
         default step as the scenario. duration, macro_step: the default experiment (defaults
         from the binding). mechanics_fmu: a mechanics FMU already built from this model file
-        (default: built here into a temporary folder)."""
+        (default: built here into a temporary folder). fmi_version: 2 (default) or 3: with 3
+        the package holds the FMI 3.0 twins of both FMUs, built here from the model (the
+        equilibrium start is still solved with the FMI 2.0 hydraulics: the same variables
+        and the same C); fmu and mechanics_fmu are then refused."""
     import tempfile
 
     import numpy as np
@@ -169,6 +172,7 @@ def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None =
     commands = default_commands(binding) if inputs is None else as_commands(inputs, binding)
     names = list(binding.command_names)
     commands.sample(names, np.zeros(1))   # unknown valve names: one message, before any build
+    _check_fmi_version(fmi_version, fmu, mechanics_fmu)
 
     hydraulics_path = resolve_fmu(binding, fmu, preset, fmu_values, log=log)
     hyd = _Fmu(hydraulics_path, "hydraulics")
@@ -183,7 +187,7 @@ def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None =
             if log:
                 log(f"building the mechanics FMU of {model_file.name} …")
             try:
-                mechanics_fmu = build_mechanics_fmu(model_file, tmp)
+                mechanics_fmu = build_mechanics_fmu(model_file, tmp, fmi_version=fmi_version)
             except (TableError, BuildError) as e:
                 raise CosimError(f"mechanics FMU of {model_file}: {e}") from None
         mech = _Fmu(Path(mechanics_fmu), "mechanics")
@@ -201,6 +205,8 @@ def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None =
             hyd_outputs = list(cs.output_names)
         finally:
             slave.close()
+        if fmi_version == 3:
+            hyd = _Fmu(_fmi3_hydraulics(binding, preset, fmu_values, Path(tmp), log), "hydraulics")
 
         plan = _plan(model, binding, hyd, mech, hyd_outputs)
         # start values: the hydraulics' parameters, then its inputs (strokes, rates, commands);
@@ -241,6 +247,33 @@ def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None =
                      scenario=scenario, duration=duration, macro_step=H,
                      static_forces=[float(f) for f in cs.static_forces] if cs.static_forces is not None else None,
                      units=units)
+
+
+def _check_fmi_version(fmi_version, fmu, mechanics_fmu) -> None:
+    if fmi_version not in (2, 3):
+        raise CosimError(f"FMI version {fmi_version!r}: an SSP package holds FMI 2 or 3 FMUs (allowed: 2 or 3)")
+    if fmi_version == 3 and (fmu is not None or mechanics_fmu is not None):
+        raise CosimError("--fmi-version 3 builds both FMUs from the model; it takes no --fmu (an FMU given as a "
+                         "file cannot be rebuilt as FMI 3.0)")
+
+
+def _fmi3_hydraulics(binding, preset, fmu_values, folder: Path, log) -> Path:
+    """The FMI 3.0 twin of the binding's hydraulics FMU (the same model, preset and values), built into folder."""
+    from fmu_build.build import build_fmu
+    from fmu_build.compile import BuildError
+    from fmu_build.table import TableError
+
+    source = binding.fmu_model()
+    if source is None:
+        raise CosimError(f"{binding.source}: [cosim] names no 'fmu' to build as FMI 3.0")
+    preset = preset if preset is not None else binding.default_preset
+    if log:
+        log(f"building the FMI 3.0 hydraulics FMU of {source} …")
+    (folder / "fmi3").mkdir()
+    try:
+        return build_fmu(source, folder / "fmi3", values=fmu_values, preset=preset, fmi_version=3)
+    except (TableError, BuildError) as e:
+        raise CosimError(f"FMI 3.0 hydraulics FMU of {source}: {e}") from None
 
 
 def _fmu_file(f: _Fmu) -> str:
@@ -418,14 +451,14 @@ def _ssd(model, binding, plan: _Plan, hyd: _Fmu, mech: _Fmu, entries: dict, star
         for name, value in start[comp].items():
             p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": name})
             v = f.variables[name]
-            if v.type == "Real":
+            if v.type in ("Real", "Float64"):
                 attrs = {"value": _num(value)}
                 unit = f.unit_of(name)
                 if unit is not None:
                     attrs["unit"] = unit[0]
                     set_units[unit[0]] = unit[1]
                 ET.SubElement(p, _q("ssv", "Real"), attrs)
-            elif v.type in ("Integer", "Enumeration"):
+            elif v.type in ("Integer", "Int32", "Enumeration"):
                 if float(value) != int(value):
                     raise CosimError(f"{f.role} FMU: {name} is an {v.type} variable, got {value!r}")
                 ET.SubElement(p, _q("ssv", "Integer"), {"value": str(int(value))})
@@ -500,6 +533,18 @@ def add_command(sub) -> None:
                    "into a libcosim scenario); default: valves at 0 V, the model's step as the scenario")
     p.add_argument("--duration", type=float, help="stop time of the default experiment in s (default from the model)")
     p.add_argument("--macro-step", type=float, help="fixed step in s (default from the model, 1e-3)")
+    p.add_argument("--fmi-version", type=_fmi_version, default=2, metavar="{2,3}",
+                   help="FMI version of the two FMUs: 2 (default; libcosim) or 3 (their FMI 3.0 twins, built "
+                   "from the model; not with --fmu)")
+
+
+def _fmi_version(text: str) -> int:
+    import argparse
+
+    versions = {"2": 2, "2.0": 2, "3": 3, "3.0": 3}
+    if text.strip() not in versions:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an FMI version of the package (allowed: 2 or 3)")
+    return versions[text.strip()]
 
 
 def export_from_cli(args) -> int:
@@ -511,7 +556,7 @@ def export_from_cli(args) -> int:
     result = export_ssp(args.model, args.output, fmu=args.fmu, preset=args.preset,
                         parameters=parse_set(args.set), inputs=parse_inputs(args.input),
                         duration=args.duration, macro_step=args.macro_step,
-                        log=lambda m: print(m, file=sys.stderr))
+                        log=lambda m: print(m, file=sys.stderr), fmi_version=args.fmi_version)
     print(f"{result.path}: {SSD_ENTRY}, " + ", ".join(result.fmus.values())
           + (f", {SCENARIO_ENTRY} ({_plural(len(result.scenario['events']), 'event')})" if result.scenario else ""))
     print(f"  {len(result.connections)} connections, start {0.0:g} s, stop {result.duration:g} s, "

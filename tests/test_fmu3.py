@@ -422,3 +422,25 @@ def test_directional_and_adjoint_derivatives_match_central_differences(twins):
             inst.getDirectionalDerivative(unknowns[:1], [parameter.valueReference], [1.0])
     finally:
         inst.freeInstance()
+
+
+# ---- SSP packages of FMI 3.0 FMUs ---------------------------------------------------------------
+
+def test_export_ssp_fmi3_holds_the_fmi3_twins_with_the_same_system_structure(twins, tmp_path):
+    from cosim.ssp import SSD_ENTRY, export_ssp
+
+    two = export_ssp(None, tmp_path / "two.ssp", mechanics_fmu=twins["mechanics"][2])
+    three = export_ssp(None, tmp_path / "three.ssp", fmi_version=3)
+    assert three.fmus == two.fmus and three.connections == two.connections
+    assert three.parameters == two.parameters  # the same equilibrium start
+    with zipfile.ZipFile(two.path) as a, zipfile.ZipFile(three.path) as b:
+        assert b.read(SSD_ENTRY) == a.read(SSD_ENTRY)
+        for entry in three.fmus.values():
+            fmu = tmp_path / Path(entry).name
+            fmu.write_bytes(b.read(entry))
+            assert read_model_description(str(fmu), validate=True).fmiVersion == "3.0"
+            assert validate_fmu(fmu, smoke_test=False) == []
+            fmu.unlink()
+    with pytest.raises(Exception, match="no --fmu"):
+        export_ssp(None, tmp_path / "refused.ssp", fmu=twins["circuit"][2], fmi_version=3)
+    assert not (tmp_path / "refused.ssp").exists()
