@@ -40,6 +40,12 @@ def _jib_inputs(t):
             "lift.v": np.full_like(t, 0.01), "lift.x": 0.25 + 0.01 * t}
 
 
+def _excavator_inputs(t):
+    return {"boom_valve.u": np.where(t >= 0.02, 5.0, 0.0), "arm_valve.u": np.where(t >= 0.05, -3.0, 0.0),
+            "slew_valve.u": np.where(t >= 0.03, 4.0, 0.0), "boom.v": np.full_like(t, 0.01),
+            "boom.x": 0.275 + 0.01 * t, "slew.speed": np.full_like(t, 0.1)}
+
+
 def _mechanics_inputs(t):
     return {"lift.force": 2e5 * (1.0 + np.sin(20.0 * t)), "tilt.force": np.where(t >= 0.05, 5e4, 0.0)}
 
@@ -51,6 +57,7 @@ def _pi_inputs(t):
 # key -> (builder(folder, version), input signals(t))
 CASES = {
     "circuit": (lambda d, v: build_fmu("jib-hydraulics", d, fmi_version=v), _jib_inputs),
+    "excavator": (lambda d, v: build_fmu("excavator-hydraulics", d, fmi_version=v), _excavator_inputs),
     "mechanics": (lambda d, v: build_mechanics_fmu(MODELS / "jib_crane.toml", d, fmi_version=v), _mechanics_inputs),
     "controller": (lambda d, v: build_fmu(MODELS / "controllers" / "lift_pi.toml", d, fmi_version=v), _pi_inputs),
 }
@@ -344,13 +351,15 @@ def _me_instance(fmu):
     return inst, md
 
 
-def _moving_state(inst, md, vr):
-    """Initialize, open both valves and integrate 30 ms by explicit Euler: a state mid-motion."""
+def _moving_state(inst, md, vr, key):
+    """Initialize, set the case's inputs of t = 0.1 s (valves open, actuators moving) and integrate
+    30 ms by explicit Euler: a state mid-motion."""
     inst.enterInitializationMode(startTime=0.0)
     inst.exitInitializationMode()
     inst.updateDiscreteStates()
     inst.enterContinuousTimeMode()
-    inst.setFloat64([vr["lift.u"], vr["tilt.u"], vr["lift.v"], vr["tilt.v"]], [5.0, -3.0, 0.02, -0.01])
+    for name, value in CASES[key][1](np.array([0.1])).items():
+        inst.setFloat64([vr[name]], [float(value[0])])
     nx = len(md.derivatives)
     x, dx = (ctypes.c_double * nx)(), (ctypes.c_double * nx)()
     h = 1e-5
@@ -369,11 +378,12 @@ def _evaluate(inst, unknowns, nx):
     return np.array(list(dx) + inst.getFloat64(unknowns[nx:]))
 
 
-def test_directional_and_adjoint_derivatives_match_central_differences(twins):
-    inst, md = _me_instance(twins["circuit"][3])
+@pytest.mark.parametrize("key", ["circuit", "excavator"])
+def test_directional_and_adjoint_derivatives_match_central_differences(twins, key):
+    inst, md = _me_instance(twins[key][3])
     vr = {v.name: v.valueReference for v in md.modelVariables}
     try:
-        nx = _moving_state(inst, md, vr)
+        nx = _moving_state(inst, md, vr, key)
         states = [u.variable.derivative for u in md.derivatives]
         inputs = [v for v in md.modelVariables if v.causality == "input"]
         unknowns = [u.variable.valueReference for u in md.derivatives] + [u.variable.valueReference
@@ -420,6 +430,29 @@ def test_directional_and_adjoint_derivatives_match_central_differences(twins):
         with pytest.raises(FMICallException, match=r"status 3 \(error\)"):  # a parameter is no known
             parameter = next(v for v in md.modelVariables if v.causality == "parameter" and v.type == "Float64")
             inst.getDirectionalDerivative(unknowns[:1], [parameter.valueReference], [1.0])
+    finally:
+        inst.freeInstance()
+    np.testing.assert_array_equal(_fmi2_jacobian(twins[key][2], base, unknowns, knowns, nx), analytic)
+
+
+def _fmi2_jacobian(fmu, values, unknowns, knowns, nx):
+    """The FMI 2.0 twin's fmi2GetDirectionalDerivative columns at the same states and inputs."""
+    from fmpy.fmi2 import FMU2Model
+
+    md = read_model_description(str(fmu), validate=False)
+    inst = FMU2Model(guid=md.guid, unzipDirectory=str(extract(fmu)), modelIdentifier=md.modelExchange.modelIdentifier,
+                     instanceName="jacobian2")
+    inst.instantiate()
+    try:
+        inst.setupExperiment(startTime=0.0)
+        inst.enterInitializationMode()
+        inst.exitInitializationMode()
+        inst.newDiscreteStates()
+        inst.enterContinuousTimeMode()
+        inst.setContinuousStates((ctypes.c_double * nx)(*values[:nx]), nx)
+        inst.setReal(knowns[nx:], list(values[nx:]))
+        return np.column_stack([inst.getDirectionalDerivative(unknowns, knowns, list(np.eye(len(knowns))[j]))
+                                for j in range(len(knowns))])
     finally:
         inst.freeInstance()
 
