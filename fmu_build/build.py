@@ -25,6 +25,7 @@ from pathlib import Path
 
 from .circuit import compile_circuit
 from .compile import BuildError, cache_dir, find_compiler  # noqa: F401 (the one compile cache)
+from .names import check_text
 from .table import ModelTable, TableError, generate_c, load_table
 from .xml import documentation_html, model_description_xml
 
@@ -317,8 +318,9 @@ def build_table_fmu(table, output_dir: str | os.PathLike, values: dict[str, floa
     such as fmu_build.mechanics'): stage, check the initialization, write atomically."""
     applied = resolve_start_values(table, values, preset)
     name = fmu_name or default_fmu_name(table, preset)
-    if not name.endswith(".fmu") or "/" in name:
+    if not isinstance(name, str) or not name.endswith(".fmu") or "/" in name or name == ".fmu":
         raise TableError(f"FMU name {name!r} must be a file name ending in .fmu")
+    check_text(name, "FMU name")  # no control character (a NUL is no file name)
     find_compiler()  # fail before any work
     output_dir = Path(output_dir)
     existing = _output_folder(output_dir)

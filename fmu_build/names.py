@@ -9,7 +9,12 @@ so they are input from someone else: nothing in them may become code.
   grammar, checked here and only here: ASCII identifier segments, optionally joined by
   dots, with a length limit, and not a C keyword, a reserved C identifier or a name of the
   FMI API. ``check_identifier`` is for a single segment (a modelIdentifier, a node or
-  component name); ``check_variable_name`` for a dotted public name (``lift.pA``).
+  component name, a component type); ``check_variable_name`` for a public FMI name: the
+  structured convention of FMI 2.0.4 section 2.2.9 (``lift.pA``, ``der(lift.pA)``,
+  ``'boom joint'.rate``) without escapes, which reaches C only as a string literal;
+  ``check_member_designator`` for the ModelData member an ``offsetof`` names
+  (``in.lift_x``, ``par[3]``); ``check_file_name`` for a source or header name (an
+  ``#include``, a file of the FMU's sources/ folder).
 - **Free text** (descriptions, reasons, units, sources) may hold any Unicode that XML 1.0
   can carry; ``check_text`` refuses the rest, and ``c_string_literal`` turns any text
   into a C string literal that cannot end early, start a preprocessor line or form a
@@ -30,7 +35,15 @@ TEXT_MAX = 4096          # characters of a description, reason, unit or source t
 
 _SEGMENT = r"[A-Za-z_][A-Za-z0-9_]*"
 _IDENTIFIER = re.compile(_SEGMENT)
-_VARIABLE_NAME = re.compile(rf"{_SEGMENT}(?:\.{_SEGMENT})*")
+# FMI 2.0.4 2.2.9: B-name = nondigit {digit|nondigit} | Q-name; Q-char without escapes
+_Q_NAME = r"'[A-Za-z0-9_!#$%&()*+,\-./:;<>=?@\[\]^{}|~ ]+'"
+_INDICES = r"(?:\[[0-9]+(?:,[0-9]+)*\])?"
+_B_NAME = rf"(?:{_SEGMENT}|{_Q_NAME}){_INDICES}"
+_STRUCTURED = rf"{_B_NAME}(?:\.{_B_NAME})*"
+_VARIABLE_NAME = re.compile(rf"{_STRUCTURED}|der\({_STRUCTURED}(?:,[0-9]+)?\)")
+_MEMBER = re.compile(rf"{_SEGMENT}(?:\[[0-9]+\])*(?:\.{_SEGMENT}(?:\[[0-9]+\])*)*")
+_FILE_SEGMENT = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]*")
+FILE_NAME_MAX = 255      # characters of a source or header name (its relative path)
 
 # C11 keywords and the C99/C11 spellings compilers also reserve; a modelIdentifier or any name
 # pasted into C must not be one of these.
@@ -94,15 +107,50 @@ def check_identifier(value: object, what: str = "", max_length: int = IDENTIFIER
 
 
 def check_variable_name(value: object, what: str = "", max_length: int = VARIABLE_NAME_MAX) -> str:
-    """``value`` as a public variable name: identifier segments joined by dots (``lift.pA``)."""
+    """``value`` as a public FMI variable name (structured convention): identifier segments
+    joined by dots (``lift.pA``), a segment optionally quoted (``'boom joint'``: letters,
+    digits, space and ``_!#$%&()*+,-./:;<>=?@[]^{}|~``) or indexed (``x[2]``), the whole
+    optionally ``der(name)`` or ``der(name,order)``."""
     text = _check_str(value, what)
-    rule = (f"a variable name: identifiers (letters, digits, _; not starting with a digit) joined "
-            f"by dots, at most {max_length} characters")
+    rule = (f"an FMI variable name: identifiers (letters, digits, _; not starting with a digit) or "
+            f"'quoted names' (no quote, backslash, control or non-ASCII character) joined by dots, "
+            f"optionally der(...), at most {max_length} characters")
     if not text:
         raise UnsafeNameError(f"{_where(what)}is empty; it must be {rule}")
     if len(text) > max_length:
         raise UnsafeNameError(f"{_where(what)}has {len(text)} characters; it must be {rule}")
     if not _VARIABLE_NAME.fullmatch(text):
+        raise UnsafeNameError(f"{_where(what)}{text!r} is not {rule}")
+    return text
+
+
+def check_member_designator(value: object, what: str = "", max_length: int = VARIABLE_NAME_MAX) -> str:
+    """``value`` as the ModelData member an ``offsetof`` or ``m->`` names: identifiers joined by
+    dots, each optionally indexed by constants (``in.lift_x``, ``par[3]``); no C keyword."""
+    text = _check_str(value, what)
+    rule = (f"a ModelData member designator: identifiers joined by dots, each optionally indexed "
+            f"([3]), at most {max_length} characters")
+    if len(text) > max_length:
+        raise UnsafeNameError(f"{_where(what)}has {len(text)} characters; it must be {rule}")
+    if not _MEMBER.fullmatch(text):
+        raise UnsafeNameError(f"{_where(what)}{text!r} is not {rule}")
+    keywords = [seg for seg in re.findall(_SEGMENT, text) if seg in C_KEYWORDS]
+    if keywords:
+        raise UnsafeNameError(f"{_where(what)}{text!r} holds the C keyword {keywords[0]!r}; it must be {rule}")
+    return text
+
+
+def check_file_name(value: object, what: str = "", max_length: int = FILE_NAME_MAX) -> str:
+    """``value`` as a relative source or header name: segments of letters, digits and ``_.+-``
+    (not starting with ``.`` or ``-``) joined by ``/``; nothing that leaves its folder."""
+    text = _check_str(value, what)
+    rule = (f"a relative file name: letters, digits and _ . + - (not starting with . or -), folders "
+            f"joined by /, at most {max_length} characters")
+    if not text:
+        raise UnsafeNameError(f"{_where(what)}is empty; it must be {rule}")
+    if len(text) > max_length:
+        raise UnsafeNameError(f"{_where(what)}has {len(text)} characters; it must be {rule}")
+    if not all(_FILE_SEGMENT.fullmatch(seg) for seg in text.split("/")):
         raise UnsafeNameError(f"{_where(what)}{text!r} is not {rule}")
     return text
 
@@ -135,6 +183,7 @@ def c_string_literal(text: str) -> str:
     Every byte that is not printable ASCII, and ``\\``, ``"`` and ``?`` (trigraphs), becomes a
     three-digit octal escape, which never takes a following digit into it; so no input can
     end the literal, continue a line, or reach the preprocessor."""
+    _check_str(text, "text for a C string literal")
     out = ['"']
     for b in text.encode("utf-8", "surrogatepass"):
         out.append(chr(b) if b in _SAFE_BYTES else f"\\{b:03o}")
@@ -142,5 +191,6 @@ def c_string_literal(text: str) -> str:
     return "".join(out)
 
 
-__all__ = ["IDENTIFIER_MAX", "VARIABLE_NAME_MAX", "TEXT_MAX", "C_KEYWORDS", "UnsafeNameError",
-           "check_identifier", "check_variable_name", "check_text", "c_string_literal"]
+__all__ = ["IDENTIFIER_MAX", "VARIABLE_NAME_MAX", "TEXT_MAX", "FILE_NAME_MAX", "C_KEYWORDS", "UnsafeNameError",
+           "check_identifier", "check_variable_name", "check_member_designator", "check_file_name",
+           "check_text", "c_string_literal"]

@@ -48,6 +48,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .errors import InputError
+from .names import (UnsafeNameError, c_string_literal, check_file_name, check_identifier,
+                    check_member_designator, check_text, check_variable_name)
 
 # SI base-unit exponents (kg, m, s, A) and an optional display unit per unit.
 # Every unit a table uses must be here so modelDescription can declare it.
@@ -162,6 +164,9 @@ class ModelTable:
     # model_derivatives; ("substeps" | "internal_step", parameter name) sets its sub-steps.
     default_step: tuple | None = None
 
+    def __post_init__(self) -> None:
+        check_table(self)
+
     @property
     def folder(self) -> Path:
         """Where the model's C sources live (the table's folder, or the circuit library)."""
@@ -212,6 +217,61 @@ class ModelTable:
             h.update(name.encode() + b"\0" + self.generated[name].encode())
         h.update(repr(self.hidden).encode())
         return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=4)) + "}"
+
+
+def _is_real(x: object) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _check_variable(v: Variable) -> None:
+    """One row's strings and numbers, as generate_c and the XML writer use them."""
+    check_variable_name(v.name, "variable name")
+    label = f"variable {v.name}"
+    check_member_designator(v.field, f"{label}: field")
+    check_text(v.description, f"{label}: description")
+    for key, allowed in (("type", TYPES), ("causality", CAUSALITIES), ("variability", VARIABILITIES)):
+        if getattr(v, key) not in allowed:
+            raise TableError(f"{label}: {key} {getattr(v, key)!r} is not one of {', '.join(allowed)}")
+    if v.unit is not None and v.unit not in UNITS:
+        raise TableError(f"{label}: unit {v.unit!r} is not one of fmu_build.table.UNITS")
+    for key in ("start", "min", "max", "nominal"):
+        if getattr(v, key) is not None and not _is_real(getattr(v, key)):
+            raise TableError(f"{label}: {key} must be a number, got {getattr(v, key)!r}")
+    if v.derivative_of is not None:
+        check_variable_name(v.derivative_of, f"{label}: derivative_of")
+    if v.derivative_field is not None:
+        check_member_designator(v.derivative_field, f"{label}: derivative_field")
+
+
+def check_table(table: "ModelTable") -> None:
+    """Every string of a table that reaches generated C, modelDescription.xml or a file name,
+    checked by the one rule of fmu_build.names (whichever loader made the table): an
+    UnsafeNameError (exit 2) naming the table's file and the entry."""
+    try:
+        check_identifier(table.identifier, "modelIdentifier")
+        check_text(table.name, "model name")
+        check_text(table.description, "model description")
+        check_text(table.version, "model version")
+        for name in (table.header, *table.sources, *table.generated):
+            check_file_name(name, "source file")
+        for name, text in table.generated.items():
+            if not isinstance(text, str):
+                raise TableError(f"generated file {name}: its text must be a string")
+        for v in table.variables:
+            if not isinstance(v, Variable):
+                raise TableError(f"a variable must be a fmu_build.table.Variable, got {type(v).__name__}")
+            _check_variable(v)
+        for row in table.hidden:
+            if not (isinstance(row, tuple) and len(row) == 2 and _is_real(row[1])):
+                raise TableError(f"a hidden value must be (ModelData field, number), got {row!r}")
+            check_member_designator(row[0], "hidden field")
+        for key, value in table.default_experiment.items():
+            if not _is_real(value):
+                raise TableError(f"default_experiment {key} must be a number, got {value!r}")
+    except UnsafeNameError as e:
+        raise UnsafeNameError(f"{table.path}: {e}") from None
+    except TableError as e:
+        raise TableError(f"{table.path}: {e}") from None
 
 
 def _default_variability(causality: str, vtype: str) -> str:
@@ -366,42 +426,52 @@ def _default_step_config(table: ModelTable) -> str:
         return ""
     kind, name = table.default_step
     macro = "MODEL_SUBSTEPS_VR" if kind == "substeps" else "MODEL_INTERNAL_STEP_VR"
-    return f"\n#define MODEL_DEFAULT_DO_STEP 1 /* fmu_build/c/default_step.c */\n#define {macro} {table.index(name)} /* {name} */"
+    return f"\n#define MODEL_DEFAULT_DO_STEP 1 /* fmu_build/c/default_step.c */\n#define {macro} {table.index(name)}"
+
+
+_GUID = re.compile(r"\{[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}\}")
 
 
 def generate_c(table: ModelTable, guid: str) -> dict[str, str]:
-    """The generated C files: model_config.h and model_table.c."""
+    """The generated C files: model_config.h and model_table.c.
+
+    Identifiers and member designators are checked (check_table), every other string is a
+    c_string_literal, and comments hold no text from the table (a comment cannot be escaped)."""
+    check_table(table)
+    if not (isinstance(guid, str) and _GUID.fullmatch(guid)):
+        raise TableError(f"{table.path}: GUID {guid!r} is not of the form ModelTable.guid() gives")
     n_states = len(table.states)
-    config = f"""/* Generated by fmu_build from {table.path.name}. Do not edit. */
+    config = f"""/* Generated by fmu_build. Do not edit. */
 #ifndef MODEL_CONFIG_H
 #define MODEL_CONFIG_H
 #define MODEL_IDENTIFIER {table.identifier}
-#define MODEL_IDENTIFIER_STRING "{table.identifier}"
-#define MODEL_GUID "{guid}"
+#define MODEL_IDENTIFIER_STRING {c_string_literal(table.identifier)}
+#define MODEL_GUID {c_string_literal(guid)}
 #define MODEL_N_VARIABLES {len(table.variables)}
 #define MODEL_N_STATES {n_states}
 #define MODEL_N_INPUT_DERIVATIVES {len(table.interpolable_inputs)}{_default_step_config(table)}
-#include "{table.header}"
+#include {c_string_literal(table.header)}
 #endif
 """
     rows = []
     for i, v in enumerate(table.variables):
         start = _c_double(v.start, "0.0")
         rows.append(
-            f'    /* vr {i} */ {{"{v.name}", {_C_ENUM[v.type]}, {_C_ENUM[v.causality]}, '
+            f'    /* vr {i} */ {{{c_string_literal(v.name)}, {_C_ENUM[v.type]}, {_C_ENUM[v.causality]}, '
             f"{_C_ENUM[v.variability]}, offsetof(ModelData, {v.field}), {start}, "
             f"{_c_double(v.min, '-HUGE_VAL')}, {_c_double(v.max, 'HUGE_VAL')}}},"
         )
+    vr = {v.name: i for i, v in enumerate(table.variables)}
     states = "\n".join(
-        f"    offsetof(ModelData, {s.field}), /* {s.name} */" for s, _ in table.states)
+        f"    offsetof(ModelData, {s.field}), /* vr {vr[s.name]} */" for s, _ in table.states)
     derivs = "\n".join(
-        f"    offsetof(ModelData, {d.field}), /* {d.name} */" for _, d in table.states)
+        f"    offsetof(ModelData, {d.field}), /* vr {vr[d.name]} */" for _, d in table.states)
     nominals = "\n".join(
-        f"    {_c_double(s.nominal, '1.0')}, /* {s.name} */" for s, _ in table.states)
+        f"    {_c_double(s.nominal, '1.0')}, /* vr {vr[s.name]} */" for s, _ in table.states)
     state_block = ""
     interpolable = table.interpolable_inputs
     if interpolable:
-        entries = "\n".join(f"    {{{table.index(v.name)}, offsetof(ModelData, {v.derivative_field})}}, /* d({v.name})/dt */"
+        entries = "\n".join(f"    {{{vr[v.name]}, offsetof(ModelData, {v.derivative_field})}}, /* d(vr {vr[v.name]})/dt */"
                             for v in interpolable)
         state_block += (f"const ModelInputDerivative model_input_derivatives[MODEL_N_INPUT_DERIVATIVES] = {{\n"
                         f"{entries}\n}};\n")
@@ -411,7 +481,7 @@ def generate_c(table: ModelTable, guid: str) -> dict[str, str]:
                        f"const double model_state_nominals[MODEL_N_STATES] = {{\n{nominals}\n}};\n")
     hidden = "".join(f"    m->{fld} = {_c_double(value, '0.0')}; /* fixed by the circuit file, no FMI variable */\n"
                      for fld, value in table.hidden)
-    table_c = f"""/* Generated by fmu_build from {table.path.name}. Do not edit. */
+    table_c = f"""/* Generated by fmu_build. Do not edit. */
 #include <math.h>
 #include <string.h>
 #include "model.h"

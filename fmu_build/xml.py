@@ -24,7 +24,8 @@ import datetime
 import html
 import xml.etree.ElementTree as ET
 
-from .table import UNITS, ModelTable, Variable
+from .names import check_file_name, check_text
+from .table import UNITS, ModelTable, Variable, check_table
 
 LOG_CATEGORIES = (
     ("logEvents", "Mode changes: initialization, termination, reset, FMU state restore"),
@@ -82,6 +83,14 @@ def _start_text(v: Variable) -> str | None:
 
 def model_description_xml(table: ModelTable, guid: str, source_files: list[str],
                           generation_tool: str = "hydrocosim fmu-build") -> str:
+    """The modelDescription.xml text. Every attribute from the table passed the one rule of
+    fmu_build.names (check_table: names by their grammar, free text as XML can carry it), and
+    ElementTree escapes the markup characters of each attribute."""
+    check_table(table)
+    for name in (guid, generation_tool):
+        check_text(name, "modelDescription attribute")
+    for name in source_files:
+        check_file_name(name, "source file")
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0",
         "modelName": table.name,
