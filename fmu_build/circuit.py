@@ -780,7 +780,7 @@ def _generate(path: Path, identifier: str, types: dict[str, ComponentType], node
             text = q.rate_bound or "its rate"
             for p in t.parameters:
                 public = names[f"{cn}.{p.name}"]
-                text = re.sub(rf"\b{re.escape(p.name)}\b", lambda _: public, text)
+                text = re.sub(rf"\b{re.escape(p.name)}\b", lambda _, public=public: public, text)
             bounds.append(c_string_literal(text))
         lines.append(f"static const char *const c{c}_bound_text[] = {{ {', '.join(bounds) or 'NULL'} }};")
         ports = ", ".join(str(n) for n in comp["ports"] + [-1] * (4 - len(comp["ports"])))

@@ -155,11 +155,9 @@ def check_file_name(value: object, what: str = "", max_length: int = FILE_NAME_M
     return text
 
 
-def _xml_char_ok(ch: str) -> bool:
-    """A character XML 1.0 can carry (its Char production)."""
-    c = ord(ch)
-    return (c in (0x9, 0xA, 0xD) or 0x20 <= c <= 0xD7FF or 0xE000 <= c <= 0xFFFD
-            or 0x10000 <= c <= 0x10FFFF)
+# a character outside XML 1.0's Char production (control characters other than tab, newline
+# and carriage return; surrogates; U+FFFE, U+FFFF)
+_NOT_XML_CHAR = re.compile("[^\t\n\r\x20-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
 
 
 def check_text(value: object, what: str = "", max_length: int = TEXT_MAX) -> str:
@@ -167,10 +165,10 @@ def check_text(value: object, what: str = "", max_length: int = TEXT_MAX) -> str
     text = _check_str(value, what)
     if len(text) > max_length:
         raise UnsafeNameError(f"{_where(what)}has {len(text)} characters; at most {max_length} are allowed")
-    for i, ch in enumerate(text):
-        if not _xml_char_ok(ch):
-            raise UnsafeNameError(f"{_where(what)}holds the character U+{ord(ch):04X} at position {i}, "
-                             "which XML cannot carry (control characters other than tab and newline)")
+    bad = _NOT_XML_CHAR.search(text)
+    if bad:
+        raise UnsafeNameError(f"{_where(what)}holds the character U+{ord(bad.group()):04X} at position {bad.start()}, "
+                              "which XML cannot carry (control characters other than tab and newline)")
     return text
 
 

@@ -243,7 +243,7 @@ def _check_variable(v: Variable) -> None:
         check_member_designator(v.derivative_field, f"{label}: derivative_field")
 
 
-def check_table(table: "ModelTable") -> None:
+def check_table(table: ModelTable) -> None:
     """Every string of a table that reaches generated C, modelDescription.xml or a file name,
     checked by the one rule of fmu_build.names (whichever loader made the table): an
     UnsafeNameError (exit 2) naming the table's file and the entry."""

@@ -1,0 +1,174 @@
+"""Circuit files never become code: every name that reaches generated C, modelDescription.xml
+or a file name passes one grammar (fmu_build.names) or ``fmu-build`` refuses it with one line
+and exit 2; every other string reaches C as a literal that decodes to it and XML as an
+attribute that parses back to it; no input adds a symbol to the FMU's binary.
+
+The regression cases are the attacks found against circuit files (C code in an interface name,
+``*/`` in a state's name, a newline and ``#include`` in free text, the trigraph ``??/`` in a
+constraint's reason, a modelIdentifier that is a C keyword, an FMI function or 5000
+characters). The property tests run scripts/fuzz_codegen.py's properties on a short,
+derandomized profile: arbitrary text in every string field of a circuit file, checked at the
+generators (no compiler), by ``gcc -fsyntax-only`` for a few and by a full build for one.
+The long campaign is the script itself (--examples N --build-examples M)."""
+from __future__ import annotations
+
+import importlib.util
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+
+from fmu_build.cli import main
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+_spec = importlib.util.spec_from_file_location("fuzz_codegen", SCRIPTS / "fuzz_codegen.py")
+fuzz = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(fuzz)
+
+needs_tools = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("nm") is None,
+                                 reason="needs gcc and nm")
+INJECTED = '"); int injected_symbol(void) { return 1; } //'
+
+
+def probe(tmp_path: Path, **fields: str) -> Path:
+    """The probe circuit of scripts/fuzz_codegen.py with the given string fields."""
+    path = tmp_path / "probe.toml"
+    path.write_text(fuzz.circuit_text({**fuzz.BASELINE, **fields}), encoding="utf-8")
+    return path
+
+
+def refusal(tmp_path: Path, capsys, path: Path) -> str:
+    """fmu-build's one-line refusal of ``path`` (exit 2, nothing written)."""
+    out = tmp_path / "out"
+    code = main([str(path), "-o", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.count("\n") == 1 and err.startswith("fmu-build: "), err
+    assert "Traceback" not in err and path.name in err, err
+    assert not out.exists() or not any(out.iterdir())
+    return err
+
+
+@pytest.mark.parametrize("fields, expected", [
+    # C code in an [[interface]] name (it went into model_table.c unescaped)
+    ({"interface": INJECTED}, "is not an FMI variable name"),
+    ({"interface": "o_area\n#include \"/etc/passwd\"\n"}, "is not an FMI variable name"),
+    # a state's public name went into a C comment, where */ ended it; as a plain name it is refused
+    ({"state": "p */ int injected_symbol(void) { return 1; } /*"}, "is not an FMI variable name"),
+    ({"state": "der(x)\\"}, "is not an FMI variable name"),
+    # the modelIdentifier is a macro token and the binary's name
+    ({"identifier": "int"}, "is a C keyword"),
+    ({"identifier": "fmi2DoStep"}, "FMI API's namespace"),
+    ({"identifier": "a" * 5000}, "has 5000 characters"),
+    ({"identifier": "x;system"}, "C identifier"),
+    # free text XML cannot carry is refused, not silently dropped
+    ({"description": "a\x00b"}, "U+0000"),
+    ({"interface_description": "\x1b[31mred"}, "U+001B"),
+])
+def test_a_name_that_would_become_code_is_refused_in_one_line(tmp_path, capsys, fields, expected):
+    err = refusal(tmp_path, capsys, probe(tmp_path, **fields))
+    assert expected in err, err
+
+
+def test_the_refusal_is_one_line_from_the_console_script_too(tmp_path):
+    """The same refusal from a real process: exit 2 and one line, no traceback on stderr."""
+    path = probe(tmp_path, interface=INJECTED)
+    result = subprocess.run([sys.executable, "-m", "fmu_build", str(path), "-o", str(tmp_path / "out")],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr, result.stderr
+    assert not (tmp_path / "out").exists()
+
+
+# ---------------------------------------------------------------- one build with every attack at once
+HOSTILE = {
+    "circuit_name": 'probe"\n#include "/etc/passwd"\n',
+    "description": "*/ int injected_description(void) { return 1; } /* ??/ \\ \" \u00e9 \U0001F4A5",
+    "version": '1.0??/" ); int injected_version; //',
+    # quoted names of FMI's structured convention may hold C's delimiters: they reach C only as literals
+    "interface": "'area*/ int injected_name(void) { return 1; } /*'",
+    "state": "'p */ int injected_state; /* ??/'",
+    "interface_description": "??=define injected_macro 1\n#include <stdio.h>\r\n\t%s%n",
+    "reason": 'reason??/"); int injected_reason(void) { return 1; } // %s%n\n#include "/etc/passwd"',
+    "source": "seed\n#include </etc/passwd>",
+}
+
+
+@pytest.fixture(scope="module")
+def hostile_fmu(tmp_path_factory) -> Path:
+    if shutil.which("gcc") is None or shutil.which("nm") is None:
+        pytest.skip("needs gcc and nm")
+    folder = tmp_path_factory.mktemp("hostile")
+    code = main([str(probe(folder, **HOSTILE)), "-o", str(folder / "out")])
+    assert code == 0
+    return folder / "out" / f"{fuzz.BASELINE['identifier']}.fmu"
+
+
+def test_free_text_reads_back_unchanged_from_model_description(hostile_fmu):
+    md = read_model_description(str(hostile_fmu), validate=False)
+    assert (md.modelName, md.description, md.version) == (HOSTILE["circuit_name"], HOSTILE["description"],
+                                                          HOSTILE["version"])
+    described = {v.name: v.description for v in md.modelVariables}
+    assert described[HOSTILE["interface"]] == HOSTILE["interface_description"]
+    assert described["src.p"].endswith("; " + HOSTILE["source"])
+    assert HOSTILE["state"] in described and f"der({HOSTILE['state']})" in described
+
+
+def test_the_binary_holds_the_strings_and_no_injected_symbol(hostile_fmu, tmp_path):
+    binary = fuzz.binary_of(hostile_fmu, tmp_path)
+    data = binary.read_bytes()
+    for text in (HOSTILE["interface"], HOSTILE["state"], HOSTILE["reason"]):
+        assert text.encode() in data, text
+    every = fuzz.symbols(binary, dynamic=False)
+    assert not [s for s in every if "injected" in s]
+    exported = fuzz.symbols(binary, dynamic=True)
+    assert exported <= fuzz.FMI2_FUNCTIONS, sorted(exported - fuzz.FMI2_FUNCTIONS)
+    assert {"fmi2DoStep", "fmi2Instantiate"} <= exported
+
+
+def test_the_reason_and_names_reach_the_log_unchanged(hostile_fmu):
+    """The constraint src.p > a.p0 broken at initialization: the FMU's message holds both
+    public names and the reason as the circuit file spelled them (through the C literal the
+    generator wrote; the logger's message is a printf format, FMI 2.0.4 2.1.5, so a % is doubled)."""
+    from fmu_support import Instance
+
+    inst = Instance(hostile_fmu)
+    try:
+        with pytest.raises(FMICallException):
+            inst.initialize({"a.p0": 2e7})
+        errors = " ".join(inst.errors())
+    finally:
+        inst.free()
+    reason = HOSTILE["reason"].replace("%", "%%")
+    assert f"src.p = 1e+07 must be > a.p0 = 2e+07 ({reason})" in errors, errors
+
+
+# ---------------------------------------------------------------- property tests, short profile
+def test_arbitrary_strings_are_refused_or_reach_c_and_xml_unchanged():
+    """Generator level, derandomized: refused with one line and exit 2, or C that outside its
+    string literals is the baseline's text, every string a literal of its own, the XML gives
+    every string back. Both outcomes occur (the strategy is not all-refused or all-accepted)."""
+    counts = fuzz.run_campaign(examples=120, syntax_examples=0, build_examples=0, seed_value=None)
+    assert counts["generated"] >= 30 and counts["generator_refused"] >= 10, counts
+
+
+@needs_tools
+def test_generated_sources_of_arbitrary_strings_compile():
+    """gcc -std=c99 -fsyntax-only -Werror=trigraphs over the generated sources of accepted examples."""
+    counts = fuzz.run_campaign(examples=12, syntax_examples=4, build_examples=0, seed_value=None)
+    assert counts["syntax_checked"] == 4, counts
+
+
+@needs_tools
+@pytest.mark.slow
+def test_arbitrary_strings_build_or_are_refused_with_no_foreign_symbol():
+    """The full build for two examples (and the baseline): fmu-build exits 2 in one line, or the
+    FMU gives the strings back (fmpy), holds them in its binary, has the baseline's symbols only
+    and exports only FMI 2.0 functions."""
+    counts = fuzz.run_campaign(examples=1, syntax_examples=0, build_examples=2, seed_value=None)
+    assert counts["built"] + counts["build_refused"] == 2, counts
+
