@@ -380,6 +380,8 @@ def _ssd(model, binding, plan: _Plan, hyd: _Fmu, mech: _Fmu, entries: dict, star
          H: float, units: dict, model_file: Path, hydraulics_path: Path, commands, has_scenario: bool) -> bytes:
     from xml.etree import ElementTree as ET
 
+    from fmu_build.names import check_xml_attributes
+
     for prefix, uri in NS.items():   # libcosim reads the tags by these literal prefixes
         ET.register_namespace(prefix, uri)
     fmus = {HYDRAULICS: hyd, MECHANICS: mech}
@@ -451,6 +453,7 @@ def _ssd(model, binding, plan: _Plan, hyd: _Fmu, mech: _Fmu, entries: dict, star
     alg = ET.SubElement(osp, _q("osp", "Algorithm"))
     ET.SubElement(alg, _q("osp", "FixedStepAlgorithm"), {"baseStepSize": _num(H)})
     ET.indent(root)
+    check_xml_attributes(root, f"{model_file}: {SSD_ENTRY}")  # model names are the user's text
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
 
 

@@ -172,6 +172,19 @@ def check_text(value: object, what: str = "", max_length: int = TEXT_MAX) -> str
     return text
 
 
+def check_xml_attributes(root, what: str) -> None:
+    """Every attribute value and text of an ElementTree ``root`` (and its children) as free
+    text: the last guard before a generated XML file is written, whatever field a generator
+    adds (ElementTree escapes markup characters but writes control characters as they are,
+    which makes the file unreadable)."""
+    for element in root.iter():
+        for key, value in element.attrib.items():
+            check_text(value, f"{what}: {element.tag} {key}")
+        for text in (element.text, element.tail):
+            if text is not None:
+                check_text(text, f"{what}: text of {element.tag}")
+
+
 _SAFE_BYTES = frozenset(range(0x20, 0x7F)) - {ord("\\"), ord('"'), ord("?")}
 
 
@@ -191,4 +204,4 @@ def c_string_literal(text: str) -> str:
 
 __all__ = ["IDENTIFIER_MAX", "VARIABLE_NAME_MAX", "TEXT_MAX", "FILE_NAME_MAX", "C_KEYWORDS", "UnsafeNameError",
            "check_identifier", "check_variable_name", "check_member_designator", "check_file_name",
-           "check_text", "c_string_literal"]
+           "check_text", "check_xml_attributes", "c_string_literal"]

@@ -48,7 +48,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .errors import InputError
-from .names import (UnsafeNameError, c_string_literal, check_file_name, check_identifier,
+from .names import (VARIABLE_NAME_MAX, UnsafeNameError, c_string_literal, check_file_name, check_identifier,
                     check_member_designator, check_text, check_variable_name)
 
 # SI base-unit exponents (kg, m, s, A) and an optional display unit per unit.
@@ -243,6 +243,22 @@ def _check_variable(v: Variable) -> None:
         check_member_designator(v.derivative_field, f"{label}: derivative_field")
 
 
+def _check_presets(presets: object) -> None:
+    """Preset names reach the command line, documentation/index.html and the FMU's file name
+    (default_fmu_name), their descriptions the documentation."""
+    if not isinstance(presets, dict):
+        raise TableError(f"presets must be a dict of name -> {{description, values}}, got {type(presets).__name__}")
+    for name, preset in presets.items():
+        check_text(name, "preset name", max_length=VARIABLE_NAME_MAX)
+        if not name:
+            raise TableError("a preset name is empty")
+        if not (isinstance(preset, dict) and isinstance(preset.get("values"), dict)):
+            raise TableError(f"preset {name!r} must have a values table")
+        check_text(preset.get("description", ""), f"preset {name!r}: description")
+        for key in preset["values"]:
+            check_text(key, f"preset {name!r}: variable name", max_length=VARIABLE_NAME_MAX)
+
+
 def check_table(table: ModelTable) -> None:
     """Every string of a table that reaches generated C, modelDescription.xml or a file name,
     checked by the one rule of fmu_build.names (whichever loader made the table): an
@@ -268,6 +284,7 @@ def check_table(table: ModelTable) -> None:
         for key, value in table.default_experiment.items():
             if not _is_real(value):
                 raise TableError(f"default_experiment {key} must be a number, got {value!r}")
+        _check_presets(table.presets)
     except UnsafeNameError as e:
         raise UnsafeNameError(f"{table.path}: {e}") from None
     except TableError as e:

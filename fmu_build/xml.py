@@ -24,7 +24,7 @@ import datetime
 import html
 import xml.etree.ElementTree as ET
 
-from .names import check_file_name, check_text
+from .names import check_file_name, check_text, check_xml_attributes
 from .table import UNITS, ModelTable, Variable, check_table
 
 LOG_CATEGORIES = (
@@ -187,6 +187,7 @@ def model_description_xml(table: ModelTable, guid: str, source_files: list[str],
                 ET.SubElement(element, "Unknown", {"index": str(index[v.name])})
 
     ET.indent(root, space="  ")
+    check_xml_attributes(root, f"{table.path}: modelDescription.xml")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 

@@ -68,6 +68,9 @@ def refusal(tmp_path: Path, capsys, path: Path) -> str:
     # free text XML cannot carry is refused, not silently dropped
     ({"description": "a\x00b"}, "U+0000"),
     ({"interface_description": "\x1b[31mred"}, "U+001B"),
+    # a preset's name reaches the command line, the documentation and the FMU's file name
+    ({"preset": "p" * 300}, "has 300 characters"),
+    ({"preset_description": "bell\x07"}, "U+0007"),
 ])
 def test_a_name_that_would_become_code_is_refused_in_one_line(tmp_path, capsys, fields, expected):
     err = refusal(tmp_path, capsys, probe(tmp_path, **fields))
@@ -145,6 +148,73 @@ def test_the_reason_and_names_reach_the_log_unchanged(hostile_fmu):
         inst.free()
     reason = HOSTILE["reason"].replace("%", "%%")
     assert f"src.p = 1e+07 must be > a.p0 = 2e+07 ({reason})" in errors, errors
+
+
+# ---------------------------------------------------------------- the other generators
+PENDULUM = Path(__file__).parent / "models_mbs" / "pendulum.toml"
+
+
+def pendulum(tmp_path: Path, joint: str, name: str = "pendulum") -> Path:
+    text = PENDULUM.read_text().replace('name = "swing"', f"name = {fuzz.toml_string(joint)}")
+    path = tmp_path / "pendulum.toml"
+    path.write_text(text.replace('name = "pendulum"', f"name = {fuzz.toml_string(name)}", 1), encoding="utf-8")
+    return path
+
+
+def test_mechanics_names_reach_c_only_as_literals(tmp_path):
+    """A multibody model's joint name with C's delimiters becomes a quoted FMI name; the
+    generated C is the plain model's outside its string literals, the name a literal of its
+    own; the model's name reads back from modelDescription.xml."""
+    import xml.etree.ElementTree as ET
+
+    from fmu_build.mechanics import mechanics_table
+    from fmu_build.table import generate_c
+    from fmu_build.xml import model_description_xml
+
+    def generated(joint, name="pendulum"):
+        table = mechanics_table(pendulum(tmp_path, joint, name)).table
+        return table, generate_c(table, table.guid())
+
+    _, plain = generated("swing")
+    joint = "swing*/ int injected_symbol(void) { return 1; } /* ??/"
+    table, hostile = generated(joint, 'pendulum"\n#include "/etc/passwd"')
+    for name, text in hostile.items():
+        assert fuzz.structure(text) == fuzz.structure(plain[name]), name
+    assert f"'{joint}'" in fuzz.literals(hostile["model_table.c"])
+    root = ET.fromstring(model_description_xml(table, table.guid(), []))
+    assert root.get("modelName") == 'pendulum"\n#include "/etc/passwd"-mechanics'
+    assert f"'{joint}'" in {v.get("name") for v in root.iter("ScalarVariable")}
+
+
+@pytest.mark.parametrize("joint, expected", [
+    ('swing"); int injected_symbol(void) { return 1; } //', "cannot be an FMI variable name"),
+    ("swing\n#include <stdio.h>", "cannot be an FMI variable name"),
+    ("s" * 200, "cannot be an FMI variable name"),
+])
+def test_a_mechanics_name_no_fmi_name_can_hold_is_refused_in_one_line(tmp_path, capsys, joint, expected):
+    path = pendulum(tmp_path, joint)
+    code = main(["--mechanics", str(path), "-o", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and expected in err and "Traceback" not in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_generated_xml_refuses_text_xml_cannot_carry():
+    """The last guard of modelDescription.xml and the SSP's SystemStructure.ssd: ElementTree
+    escapes markup but would write a control character as it is, and the file would not parse."""
+    import xml.etree.ElementTree as ET
+
+    from fmu_build.errors import exit_code_of
+    from fmu_build.names import UnsafeNameError, check_xml_attributes
+
+    root = ET.Element("a", {"name": 'x"<&>\n\t'})
+    ET.SubElement(root, "b").text = "fine ]]> too"
+    check_xml_attributes(root, "probe.xml")
+    assert ET.fromstring(ET.tostring(root)).get("name") == 'x"<&>\n\t'
+    ET.SubElement(root, "c", {"description": "escape \x1b[2J"})
+    with pytest.raises(UnsafeNameError, match="probe.xml: c description: holds the character U\\+001B") as e:
+        check_xml_attributes(root, "probe.xml")
+    assert exit_code_of(e.value) == 2
 
 
 # ---------------------------------------------------------------- property tests, short profile
