@@ -48,8 +48,16 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .errors import InputError
-from .names import (VARIABLE_NAME_MAX, UnsafeNameError, c_string_literal, check_file_name, check_identifier,
-                    check_member_designator, check_text, check_variable_name)
+from .names import (
+    VARIABLE_NAME_MAX,
+    UnsafeNameError,
+    c_string_literal,
+    check_file_name,
+    check_identifier,
+    check_member_designator,
+    check_text,
+    check_variable_name,
+)
 
 # SI base-unit exponents (kg, m, s, A) and an optional display unit per unit.
 # Every unit a table uses must be here so modelDescription can declare it.
