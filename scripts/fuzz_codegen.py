@@ -3,9 +3,12 @@
 
 Every string field of a small circuit file (circuit name, identifier, description and
 version; a node's and a component's name and description; an interface name and
-description; a constraint's reason; a value's source; a preset's name and description)
-is drawn from arbitrary text: control characters, quotes, backslashes, ``??/``
-trigraphs, ``*/``, newlines followed by ``#include``, C code, non-ASCII. Properties:
+description; a state's public name; a constraint's reason; a value's source; a preset's
+name and description) is drawn from arbitrary text: control characters, quotes,
+backslashes, ``??/`` trigraphs, ``*/``, newlines followed by ``#include``, C code,
+non-ASCII. Most examples keep every name plausible (identifiers, FMI quoted names full of
+C's delimiters) and draw the free text from what XML can carry, so that they reach the
+generators; one field in most examples is drawn from any text. Properties:
 
 - generator level (many examples, no compiler): the circuit is either refused with an
   input error (exit code 2) or its generated C is, outside string literals, the same text

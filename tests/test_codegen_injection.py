@@ -21,6 +21,8 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fmu_build.cli import main
 
@@ -218,6 +220,30 @@ def test_generated_xml_refuses_text_xml_cannot_carry():
 
 
 # ---------------------------------------------------------------- property tests, short profile
+@needs_tools
+@settings(max_examples=4, deadline=None, derandomize=True, database=None)
+@given(st.lists(st.one_of(fuzz.hostile_text(), st.text(), st.binary(max_size=8).map(lambda b: b.decode("latin-1")),
+                          st.sampled_from(["??/", "??=", "???/", "\\\n", "\0" + "1", "\x00" + "7"])),
+                min_size=1, max_size=40))
+def test_c_string_literal_is_the_text_for_a_c99_compiler(tmp_path_factory, texts):
+    """The C compiler is the independent decoder: a program of c_string_literal(text) for many
+    texts, compiled with -std=c99 (trigraphs on), writes each literal's bytes (sizeof - 1: an
+    embedded NUL counts); they are the text's UTF-8, and the program declares nothing else."""
+    from fmu_build.names import c_string_literal
+
+    folder = tmp_path_factory.mktemp("literal")
+    rows = ",\n".join(f"    {{{c_string_literal(t)}, sizeof {c_string_literal(t)} - 1}}" for t in texts)
+    (folder / "p.c").write_text(
+        "#include <stdio.h>\nstruct row { const char *s; size_t n; };\n"
+        f"static const struct row rows[] = {{\n{rows}\n}};\n"
+        "int main(void) {\n    for (size_t i = 0; i < sizeof rows / sizeof rows[0]; i++) {\n"
+        "        fwrite(rows[i].s, 1, rows[i].n, stdout);\n        fputc(0xff, stdout);\n    }\n    return 0;\n}\n")
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", "-o", str(folder / "p"), str(folder / "p.c")],
+                   check=True, capture_output=True, timeout=60)
+    out = subprocess.run([str(folder / "p")], check=True, capture_output=True, timeout=10).stdout
+    assert out.split(b"\xff")[:-1] == [t.encode("utf-8", "surrogatepass") for t in texts]
+    assert fuzz.symbols(folder / "p", dynamic=False) & {"injected_symbol"} == set()
+
 def test_arbitrary_strings_are_refused_or_reach_c_and_xml_unchanged():
     """Generator level, derandomized: refused with one line and exit 2, or C that outside its
     string literals is the baseline's text, every string a literal of its own, the XML gives
