@@ -201,6 +201,51 @@ def test_a_mechanics_name_no_fmi_name_can_hold_is_refused_in_one_line(tmp_path, 
     assert not (tmp_path / "out").exists()
 
 
+CONTROLLER = Path(__file__).resolve().parents[1] / "models" / "controllers"
+
+
+def controller(tmp_path: Path, old: str, new: str) -> Path:
+    """The shipped PI controller's variable table (a hand-written model) with one line replaced."""
+    folder = tmp_path / "controller"
+    shutil.copytree(CONTROLLER, folder)
+    path = folder / "lift_pi.toml"
+    text = path.read_text()
+    assert old in text
+    path.write_text(text.replace(old, new, 1), encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize("old, new, expected", [
+    ('field = "u"', 'field = "u, 0); int injected_symbol(void) { return 1; } //"', "ModelData member designator"),
+    ('header = "lift_pi.h"', 'header = "lift_pi.h\\"\\n#include \\"/etc/passwd"', "relative file name"),
+    ('sources = ["lift_pi.c"]', 'sources = ["lift_pi.c", "../../../etc/passwd"]', "relative file name"),
+    ('sources = ["lift_pi.c"]', 'sources = ["lift_pi.c", "-fplugin=evil.so"]', "relative file name"),
+    ('identifier = "lift_pi"', 'identifier = "fmi2DoStep"', "FMI API's namespace"),
+    ('name = "u"', 'name = "u\\"); int injected_symbol; //"', "is not an FMI variable name"),
+])
+def test_a_variable_table_name_that_would_become_code_is_refused_in_one_line(tmp_path, capsys, old, new, expected):
+    """Hand-written models (the controllers) are variable tables: the same rule, whichever loader."""
+    path = controller(tmp_path, old, new)
+    err = refusal(tmp_path, capsys, path)
+    assert expected in err, err
+
+
+def test_variable_table_free_text_reaches_xml_unchanged_and_c_not_at_all(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    from fmu_build.table import generate_c, load_table
+    from fmu_build.xml import model_description_xml
+
+    plain = load_table(CONTROLLER / "lift_pi.toml")
+    text = '*/ int injected_symbol(void) { return 1; } /* ??/\n#include "/etc/passwd"'
+    table = load_table(controller(tmp_path, 'description = "Command, clamped to [uMin, uMax]"',
+                                  f"description = {fuzz.toml_string(text)}"))
+    hostile, reference = generate_c(table, plain.guid()), generate_c(plain, plain.guid())
+    assert hostile == reference  # a description never reaches the C
+    root = ET.fromstring(model_description_xml(table, table.guid(), []))
+    assert {v.get("name"): v.get("description") for v in root.iter("ScalarVariable")}["u"] == text
+
+
 def test_generated_xml_refuses_text_xml_cannot_carry():
     """The last guard of modelDescription.xml and the SSP's SystemStructure.ssd: ElementTree
     escapes markup but would write a control character as it is, and the file would not parse."""
