@@ -5,9 +5,10 @@ loads this module)."""
 from __future__ import annotations
 
 import os
+import re
 import sys
 
-from .errors import EXIT_CLOSED_PIPE, HydrocosimError, exit_code_of
+from .errors import EXIT_CLOSED_PIPE, HydrocosimError, InputError, exit_code_of
 
 DEBUG_ENV = "HYDROCOSIM_DEBUG"
 DEBUG_HELP = f"on an error, show the Python traceback too (also: environment {DEBUG_ENV}=1)"
@@ -60,6 +61,20 @@ class Session:
     debug = False
 
 
+# C0 and C1 control characters, DEL: terminal escapes and line breaks a message may carry
+# from a user's file (a constraint's reason, an FMU's log)
+_CONTROL = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f]")
+_CONTROL_OR_BREAK = re.compile("[\x00-\x1f\x7f-\x9f]")
+
+
+def printable(message: str, one_line: bool) -> str:
+    """``message`` with every control character written as its Python escape (``\\x1b``,
+    ``\\n``), so text from someone else's file can neither drive the terminal nor forge a line
+    of output; ``one_line=False`` keeps line breaks and tabs (a compiler's output)."""
+    pattern = _CONTROL_OR_BREAK if one_line else _CONTROL
+    return pattern.sub(lambda m: m.group().encode("unicode_escape").decode("ascii"), message)
+
+
 def run_main(prog: str, body, interrupted: str = "interrupted") -> int:
     """``body(session)``'s exit code. A hydrocosim error ends it with one line on stderr,
     ``PROG: LABEL: message``, and the exit code of its class (fmu_build.errors); Ctrl-C
@@ -75,7 +90,7 @@ def run_main(prog: str, body, interrupted: str = "interrupted") -> int:
             if session.debug:
                 import traceback
                 traceback.print_exc()
-            print(f"{prog}: {e.label}: {e}", file=sys.stderr)
+            print(f"{prog}: {e.label}: {printable(str(e), one_line=isinstance(e, InputError))}", file=sys.stderr)
             return exit_code_of(e)
         except KeyboardInterrupt:
             if session.debug:

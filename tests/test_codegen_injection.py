@@ -89,6 +89,20 @@ def test_the_refusal_is_one_line_from_the_console_script_too(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+@needs_tools
+def test_text_from_the_file_cannot_forge_output_lines_or_drive_the_terminal(tmp_path, capsys):
+    """A constraint's reason is printed when the build's initialization check refuses the start
+    values: its newline and terminal escapes come out as escapes, in the one line of the refusal."""
+    reason = "line1\nfmu-build: ok, \x1b[32mbuilt\x1b[0m\r\x9b2J"
+    path = probe(tmp_path, reason=reason)
+    path.write_text(path.read_text().replace("p0 = 50e5", "p0 = 150e5"), encoding="utf-8")  # src.p > a.p0 broken
+    code = main([str(path), "-o", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and not (tmp_path / "out").exists(), err
+    assert "must be > a.p0" in err and "line1\\nfmu-build: ok, \\x1b[32mbuilt\\x1b[0m\\r\\x9b2J" in err, err
+    assert not any(c in err[:-1] for c in "\x1b\r\x9b\n"), err
+
+
 # ---------------------------------------------------------------- one build with every attack at once
 HOSTILE = {
     "circuit_name": 'probe"\n#include "/etc/passwd"\n',
