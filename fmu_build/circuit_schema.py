@@ -11,10 +11,10 @@ from typing import Literal
 
 from pydantic import Field, field_validator
 
+from .names import TEXT_MAX
 from .schema import (
     DefaultExperiment,
     Identifier,
-    ModelName,
     Name,
     Number,
     PublicName,
@@ -42,7 +42,7 @@ SettableValue = Number | Sourced | str   # an Integer parameter may be given by 
 
 
 class CircuitHead(Table):
-    name: ModelName = doc("the model's name for `fmu-build` (letters, digits, `_ . + -`)")
+    name: Text = doc("the model's name (modelName): free text")
     identifier: Identifier = doc("the FMI modelIdentifier: the binary's name, a C identifier")
     description: Text = doc("free text", default_text='""', default="")
     version: Text | Number = doc("the FMU's version", default_text='"0.1"', default="0.1")
@@ -92,7 +92,9 @@ class Constraint(Table):
     left: str = doc("a component or node parameter")
     op: Literal[">=", ">"] = doc("the relation left op right")
     right: str = doc("a component or node parameter")
-    reason: Text = doc("why the relation must hold (the FMU's message when it does not)", default="")
+    # any text: it reaches only C, as one escaped literal (fmu_build.names.c_string_literal), never XML
+    reason: str = doc("why the relation must hold (the FMU's message when it does not)", default="",
+                      max_length=TEXT_MAX)
 
 
 class Preset(Table):

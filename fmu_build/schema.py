@@ -327,9 +327,6 @@ def _name_check(check: Callable[..., str]) -> Callable[[Any], str]:
 
 
 Identifier = Annotated[str, AfterValidator(_name_check(check_identifier))]
-# a name on the command line and in file names
-ModelName = pattern(r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}$",
-                    "a model name: a letter or digit, then up to 63 letters, digits or _ . + -")
 VariableName = Annotated[str, AfterValidator(_name_check(check_variable_name))]
 
 
@@ -460,5 +457,4 @@ def reference_rows(model: type[BaseModel]) -> list[tuple[str, str, str, str, str
 
 __all__ = ["SchemaError", "MAX_STEPS", "key_path", "message", "fail", "did_you_mean", "read_toml", "validate",
            "load", "allowed_keys", "Table", "pattern", "Number", "Scalar", "Positive", "NonNegative", "Count", "Identifier",
-           "ModelName",
            "VariableName", "PublicName", "Text", "Name", "doc", "DefaultExperiment", "check_steps", "reference_rows"]

@@ -13,7 +13,6 @@ from pydantic import Field
 from .schema import (
     DefaultExperiment,
     Identifier,
-    ModelName,
     Name,
     Number,
     Positive,
@@ -28,17 +27,14 @@ from .schema import (
 # a ModelData member designator: the generated C reads and writes the variable there
 DESIGNATOR = r"^[A-Za-z_][A-Za-z0-9_]{0,63}(\[[0-9]{1,6}\])?(\.[A-Za-z_][A-Za-z0-9_]{0,63}(\[[0-9]{1,6}\])?){0,7}$"
 Designator = pattern(DESIGNATOR, "a ModelData member designator such as 'in_der.lift_v'")
-# a C file: its path reaches an #include line and the compiler's command line (so no leading '-')
-SourceFile = pattern(r"^[A-Za-z0-9_./+][A-Za-z0-9_./+-]{0,1023}$",
-                     "a file path of letters, digits and _ . / + - (not starting with -)")
-
 
 class TableHead(Table):
     identifier: Identifier = doc("the FMI modelIdentifier: the binary's name, a C identifier")
-    name: ModelName = doc("the model's name for `fmu-build` (letters, digits, `_ . + -`)")
+    name: Text = doc("the model's name (modelName): free text")
     description: Text = doc("free text", default="")
-    header: SourceFile = doc("the C header declaring the struct type ModelData, next to the table")
-    sources: list[SourceFile] = doc("the C files, next to the table")
+    # file names are checked by fmu_build.table.check_table, the one rule of every table that is built
+    header: str = doc("the C header declaring the struct type ModelData, next to the table")
+    sources: list[str] = doc("the C files, next to the table")
     default_experiment: DefaultExperiment = doc("the FMU's default experiment", default_text="none",
                                                 default_factory=DefaultExperiment)
     version: Text | Number = doc("the FMU's version", default_text='"0.1"', default="0.1")

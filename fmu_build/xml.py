@@ -24,7 +24,8 @@ import datetime
 import html
 import xml.etree.ElementTree as ET
 
-from .table import UNITS, ModelTable, Variable
+from .names import check_file_name, check_text, check_xml_attributes
+from .table import UNITS, ModelTable, Variable, check_table
 
 LOG_CATEGORIES = (
     ("logEvents", "Mode changes: initialization, termination, reset, FMU state restore"),
@@ -82,6 +83,14 @@ def _start_text(v: Variable) -> str | None:
 
 def model_description_xml(table: ModelTable, guid: str, source_files: list[str],
                           generation_tool: str = "hydrocosim fmu-build") -> str:
+    """The modelDescription.xml text. Every attribute from the table passed the one rule of
+    fmu_build.names (check_table: names by their grammar, free text as XML can carry it), and
+    ElementTree escapes the markup characters of each attribute."""
+    check_table(table)
+    for name in (guid, generation_tool):
+        check_text(name, "modelDescription attribute")
+    for name in source_files:
+        check_file_name(name, "source file")
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0",
         "modelName": table.name,
@@ -94,7 +103,9 @@ def model_description_xml(table: ModelTable, guid: str, source_files: list[str],
         "numberOfEventIndicators": "0",
     })
     for tag, extra in (("ModelExchange", ME_CAPABILITIES), ("CoSimulation", cs_capabilities(table))):
-        element = ET.SubElement(root, tag, {"modelIdentifier": table.identifier, **CAPABILITIES, **extra})
+        provides = {"providesDirectionalDerivative": "true"} if table.directional_derivative else {}
+        element = ET.SubElement(root, tag, {"modelIdentifier": table.identifier, **CAPABILITIES, **provides,
+                                            **extra})
         files = ET.SubElement(element, "SourceFiles")
         for name in source_files:
             ET.SubElement(files, "File", {"name": name})
@@ -178,6 +189,7 @@ def model_description_xml(table: ModelTable, guid: str, source_files: list[str],
                 ET.SubElement(element, "Unknown", {"index": str(index[v.name])})
 
     ET.indent(root, space="  ")
+    check_xml_attributes(root, f"{table.path}: modelDescription.xml")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
@@ -231,7 +243,7 @@ GUID <code>{e(guid)}</code>. All values are in SI units, pressures absolute; dis
 <p>Continuous states (Model Exchange state vector order): {states}. Default experiment: {experiment}.</p>
 <p>Co-Simulation: each <code>fmi2DoStep</code> advances the model's own fixed-step integrator with the inputs
 given at the start of the step, held over it as each input's description says{interpolation}. Model Exchange: no event indicators. FMU state get/set and serialization are supported;
-directional derivatives are not.</p>
+directional derivatives {"are provided (analytic, <code>fmi2GetDirectionalDerivative</code>)" if table.directional_derivative else "are not"}.</p>
 <h2>Variables</h2>
 <table>
 <tr><th>vr</th><th>name</th><th>causality</th><th>variability</th><th>type</th><th>unit</th><th>start</th>
