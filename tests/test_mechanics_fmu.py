@@ -414,7 +414,7 @@ def test_the_cli_builds_with_set_and_name_and_the_module_entry_point_runs(tmp_pa
     assert "did you mean lift_joint.initial" in capsys.readouterr().err
     result = subprocess.run([sys.executable, "-m", "fmu_build", "--mechanics", str(tmp_path / "none.toml"),
                              "-o", str(tmp_path / "y")], capture_output=True, text=True, timeout=120)
-    assert result.returncode == 2 and "none.toml: (file): no such file" in result.stderr
+    assert result.returncode == 2 and "none.toml: no such model file" in result.stderr
 
 
 def test_names_that_are_no_identifiers_are_quoted_and_clashes_refused(tmp_path, capsys):
