@@ -238,13 +238,15 @@ def _number(value, where: str):
                                f"got keys {sorted(value)}")
         return _number(value["value"], where)[0], str(value.get("source", ""))
     if isinstance(value, bool):   # TOML true is not 1
-        raise CircuitError(f"{where}: must be a number, got {str(value).lower()} (a boolean)")
+        raise CircuitError(f"{where}: must be a number, got {str(value).lower()} (a boolean); allowed: a finite number")
     if not isinstance(value, (int, float)) or not math.isfinite(value):
         raise CircuitError(f"{where}: must be a finite number, got {value!r}")
     return float(value), ""
 
 
 def _choice(q: Quantity, value, where: str) -> tuple[float, str]:
+    if isinstance(value, bool) and q.type == "Boolean":   # true is a Boolean's value, never a number's
+        return float(value), ""
     if isinstance(value, str):
         if value not in q.choices:
             raise CircuitError(f"{where}: {value!r} is not one of {', '.join(q.choices)}")

@@ -38,7 +38,8 @@ class Sourced(Table):
 
 
 Value = Number | Sourced
-SettableValue = Number | Sourced | str   # an Integer parameter may be given by the name of its choice
+# an Integer parameter may be given by the name of its choice, a Boolean one by true / false
+SettableValue = Number | Sourced | str | bool
 
 
 class CircuitHead(Table):
