@@ -1,8 +1,6 @@
 """The public entry point of a single co-simulation run: ``run_cosim``."""
 from __future__ import annotations
 
-import sys
-from contextlib import nullcontext
 from dataclasses import replace
 from pathlib import Path
 
@@ -13,9 +11,8 @@ from .errors import CosimError, RunInterrupted
 from .limits import check_run_length
 from .fmu_cache import ensure_fmu
 from .inputs import Commands, read_commands_csv, step_input
-from .master import DEFAULT_SCHEME, CoSimulation, RunResult, Scheme, format_summary, write_summary
-from .progress import Progress
-from .results import OutputFolder, ResultsWriter, deferred_interrupt
+from .master import DEFAULT_SCHEME, CoSimulation, RunResult, Scheme, format_summary
+from .run.envelope import RunEnvelope, run_plots
 
 MEMORY_ROWS = 20_000   # rows a run writing results.csv keeps in memory (decimated beyond; module text)
 
@@ -114,29 +111,19 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
     scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
     # everything about the input is checked before the output folder is touched
     commands.sample(list(binding.command_names), np.zeros(1))   # valve names (one message)
-    folder = OutputFolder.checked(output_dir, log=log)
-    with folder if folder is not None else nullcontext():
+    envelope = RunEnvelope(output_dir, log=log, plots=plots, gate=True)
+    with envelope:
         return _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset,
-                    parameters, folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, loop,
-                    record)
+                    parameters, envelope, progress, record_every, z0, equilibrium, fmu_values, log, loop, record)
 
 
 def _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset, parameters,
-         folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, loop="auto",
+         envelope: RunEnvelope, progress, record_every, z0, equilibrium, fmu_values, log, loop="auto",
          record=()) -> RunResult:
-    """run_cosim after its checks; ``folder`` (an open OutputFolder or None) is where the run
-    writes, moved into place at the end (also when it diverged or was interrupted). Ctrl-C
-    stops the set-up or the step loop; from the loop's last step on it waits for the files
-    (``gate``: the master holds it when its loop ends; a second Ctrl-C skips the plots)."""
-    with deferred_interrupt(live=True) as gate:
-        return _run_gated(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset,
-                          parameters, folder, plots, progress, record_every, z0, equilibrium, fmu_values,
-                          log, gate, loop, record)
-
-
-def _run_gated(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset, parameters,
-               folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, gate,
-               loop="auto", record=()) -> RunResult:
+    """run_cosim after its checks, inside its open envelope (cosim/run/envelope.py): the
+    folder is moved into place at the end (also when the run diverged or was interrupted).
+    Ctrl-C stops the set-up or the step loop; from the loop's last step on it waits for the
+    files (the master holds the envelope's gate when its loop ends)."""
     fmu_path = resolve_fmu(binding, fmu, preset, fmu_values, log=log)
     from .slave import FmuSlave
 
@@ -146,59 +133,32 @@ def _run_gated(model, binding, model_file, commands, duration, macro_step, schem
         binding = replace(binding, record=tuple(dict.fromkeys(
             (*binding.record, *(r for r in record if r in outputs)))))
     closers = []   # the extra FMUs of a system ([[cosim.fmus]])
-    writer = None
     interrupted = None
-    work = folder.path if folder is not None else None
     try:
         cs = CoSimulation(model, binding, slave, log=log)
         closers.append(cs.close_system)
         cs.start(z0=z0, parameters=parameters, equilibrium=equilibrium)
-        if work is not None:
-            writer = ResultsWriter(work / "results.csv", cs.columns())
-            folder.started = True
-        show = sys.stderr.isatty() if progress is None else bool(progress)
-        bar = Progress(duration, label="cosim ", enabled=show)
-        snaps = tuple(duration * f for f in (0.0, 0.25, 0.5, 0.75, 1.0)) if plots and work is not None else ()
+        writer = envelope.results_writer(cs.columns())
+        bar = envelope.progress_bar(duration, "cosim ", progress)
         try:
             result = cs.run(commands, duration, macro_step, scheme, writer=writer, progress=bar,
-                            record_every=record_every, snapshot_times=snaps,
+                            record_every=record_every, snapshot_times=envelope.snapshot_times(duration),
                             memory_rows=MEMORY_ROWS if writer is not None else None,
-                            on_loop_end=gate.hold, loop=loop)
+                            on_loop_end=envelope.hold, loop=loop)
         except RunInterrupted as stop:   # Ctrl-C: write what was computed, then stop the caller
             result, interrupted = stop.result, stop
         finally:
             bar.close()
     finally:
-        if writer is not None:
-            writer.close()
+        envelope.close_writer()
         for close in closers:
             close()
         slave.close()
     result.summary["model"] = str(model_file)
-    if work is not None:
-        # summary and plots complete the folder (a Ctrl-C now waits for them: the gate is
-        # held; a second one skips the plots), then it moves into place as one consistent run
-        write_summary(work / "summary.json", result.summary)
-        files = {"results": work / "results.csv", "summary": work / "summary.json"}
-        if plots and result.data.shape[0] > 1:
-            from . import plot_worker
-            try:
-                worker = plot_worker.current()   # the CLI's (matplotlib imported meanwhile)
-                made = worker.plot(result, model, binding, work) if worker is not None else None
-                if made is None:
-                    from .plots import plot_run
-                    made = plot_run(result, model, binding, work)
-                files.update(made)
-            except KeyboardInterrupt:
-                result.summary["plots"] = "not written: interrupted"
-                write_summary(work / "summary.json", result.summary)
-                if interrupted is None:
-                    interrupted = RunInterrupted(result)
-        final = folder.commit()
-        if gate.interrupted and interrupted is None and log:
-            log("cosim: Ctrl-C came after the run had finished; its results are complete")
-        result.output_dir = final
-        result.files = {k: final / p.relative_to(work) for k, p in files.items()}
+    # summary and plots complete the folder (a Ctrl-C now waits for them: the gate is held;
+    # a second one skips the plots), then it moves into place as one consistent run
+    interrupted = envelope.complete(result, run_plots(result, model, binding), interrupted,
+                                    on_interrupt=lambda: RunInterrupted(result))
     if interrupted is not None:
         raise interrupted
     return result

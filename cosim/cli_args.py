@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import sys
 
-from fmu_build.errors import EXIT_OK, EXIT_RUN_FAILED
-
 from .errors import CosimError
 
 EXAMPLE_PREFIX = "example:"   # --input example:NAME: models/example_NAME.csv, shipped with the package
@@ -100,12 +98,12 @@ def report_run(result) -> int:
     """Print a run's summary and files (stdout), its stop reason (stderr); the exit code:
     0, or 3 if it diverged."""
     from .master import format_summary
+    from .run.envelope import exit_code
     print(format_summary(result.summary))
     print("files: " + ", ".join(str(p) for p in result.files.values()))
     if result.error is not None:
         print(f"cosim: {result.error}", file=sys.stderr)
-        return EXIT_RUN_FAILED
-    return EXIT_OK
+    return exit_code(result)
 
 
 __all__ = ["parse_set", "parse_inputs", "parse_floats", "input_file", "example_inputs", "model_presets",

@@ -43,10 +43,7 @@ and continuously (reference): a smooth input does not lose an order to a hold.
 """
 from __future__ import annotations
 
-from contextlib import nullcontext
-
 import math
-import sys
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -55,10 +52,10 @@ import numpy as np
 
 from .errors import CosimError, DivergenceError, RunInterrupted
 from .limits import check_run_length
-from .master import CoSimulation, RunResult, write_summary
-from .progress import Progress
+from .master import CoSimulation, RunResult
 from .compiled import compiled_library, multibody_handles as _multibody_handles
-from .results import OutputFolder, ResultsWriter
+from .results import ResultsWriter
+from .run.envelope import RunEnvelope, run_plots
 
 METHODS = ("rk4", "trapezoidal", "reference", "rk4-python")
 REFERENCE_RTOL = 1e-9
@@ -884,98 +881,81 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
         n_steps = int(math.ceil(duration / h - 1e-9))
 
     commands.sample(list(binding.command_names), np.zeros(1))   # valve names, before any folder is touched
-    # The run writes into a working folder beside output_dir and moves it into place at the
-    # end (cosim.results.OutputFolder, as cosim run does): a refused run changes nothing.
-    folder = OutputFolder.checked(output_dir, log=log)
-    with folder if folder is not None else nullcontext():
+    # the run writes into a working folder beside output_dir, moved into place at the end
+    # (cosim/run/envelope.py, as cosim run does): a refused run changes nothing
+    envelope = RunEnvelope(output_dir, plots=plots, log=log)
+    with envelope:
         return _run_monolithic(system, model_file, binding, commands, method, duration, h, n_steps, parameters,
-                               folder, plots, progress, record_every, z0, equilibrium, rtol, reference_method)
+                               envelope, progress, record_every, z0, equilibrium, rtol, reference_method)
 
 
-def _run_monolithic(system, model_file, binding, commands, method, duration, h, n_steps, parameters, folder,
-                    plots, progress, record_every, z0, equilibrium, rtol, reference_method) -> RunResult:
-    from .hydraulics import HydraulicsError
-    from .multibody import SimulationError
-
+def _run_monolithic(system, model_file, binding, commands, method, duration, h, n_steps, parameters,
+                    envelope: RunEnvelope, progress, record_every, z0, equilibrium, rtol,
+                    reference_method) -> RunResult:
     y = system.start(z0=z0, parameters=parameters, equilibrium=equilibrium)
     t0 = system.t0
     sample = _command_sampler(commands, system.command_names)
-    out = folder.path if folder is not None else None
-    writer = None
-    if out is not None:
-        writer = ResultsWriter(out / "results.csv", system.cs.columns())
-        folder.started = True
-    snaps = tuple(t0 + duration * f for f in (0.0, 0.25, 0.5, 0.75, 1.0)) if plots and out is not None else ()
-    recorder = _Recorder(system, writer, snapshot_times=snaps)
-    show = sys.stderr.isatty() if progress is None else bool(progress)
-    bar = Progress(duration, label=f"monolithic {method} ", enabled=show)
+    writer = envelope.results_writer(system.cs.columns())
+    recorder = _Recorder(system, writer, snapshot_times=envelope.snapshot_times(duration, t0))
+    bar = envelope.progress_bar(duration, f"monolithic {method} ", progress)
     wall0 = time.perf_counter()
-    interrupted = False
     try:
-        c0 = sample(t0)[0]
-        system.outputs_at(t0, y, c0)
-        _adopt_state(system, y)
-        recorder.add(t0, y, c0)
-        kwargs = {}
-        if method == "reference":
-            kwargs = dict(commands=commands, rtol=rtol, method=reference_method)
-        try:
-            y, done = _INTEGRATORS[method](system, y, t0, h, n_steps, sample, recorder, record_every, bar, wall0,
-                                           **kwargs)
-        except (CosimError, HydraulicsError, SimulationError) as e:
-            # an evaluation refused mid-step (a stage state the C models reject): the run
-            # diverged there; the rows recorded so far are kept
-            done = 0
-            t_last = float(recorder.block[recorder.n - 1, 0]) if recorder.n else t0
-            recorder.error = recorder.error or DivergenceError(f"stopped after t = {t_last:.6g} s: {e}", t_last,
-                                                               "evaluation", math.nan)
-        except KeyboardInterrupt:  # Ctrl-C: keep the rows so far, write the files, then stop the caller
-            interrupted = True
-            done = 0  # counted from the rows kept, below
-        recorder.flush()
+        interrupted = _integrate(system, y, t0, h, n_steps, sample, recorder, record_every, bar, wall0, method,
+                                 dict(commands=commands, rtol=rtol, method=reference_method))
     finally:
         bar.close()
-        if writer is not None:
-            writer.close()
+        envelope.close_writer()
     wall = time.perf_counter() - wall0
     data = recorder.data()
-    error = recorder.error
     simulated = float(data[-1, 0] - t0) if data.shape[0] else 0.0
-    if interrupted:
-        done = int(round(simulated / h))
+    done = int(round(simulated / h)) if interrupted else recorder.done
     label = method if method != "reference" else f"reference ({reference_method}, rtol {rtol:g})"
     summary = system.cs.summarize(recorder.cols, data, simulated, wall, max(done, 1), h, f"monolithic {label}",
-                                  commands, error)
+                                  commands, recorder.error)
     summary.pop("fmu", None)
     if interrupted:
         summary["stopped"] = f"interrupted at t = {t0 + simulated:.6g} s"
-    summary["coupling"] = "monolithic"
-    summary["method"] = method
-    summary["hydraulics"] = str(system.slave.path)
-    summary["rhs_evaluations"] = system.evaluations
-    summary["model"] = str(model_file)
+    summary.update(coupling="monolithic", method=method, hydraulics=str(system.slave.path),
+                   rhs_evaluations=system.evaluations, model=str(model_file))
     if getattr(system, "newton", None):
         summary["newton"] = system.newton
     if getattr(system, "reference_stats", None):
         summary["reference_stats"] = system.reference_stats
-    result = RunResult(recorder.cols, data, summary, error=error, snapshots=recorder.snapshots)
-    if out is not None:
-        write_summary(out / "summary.json", summary)
-        files = {"results": out / "results.csv", "summary": out / "summary.json"}
-        if plots and data.shape[0] > 1:
-            from .plots import plot_run
-            try:
-                files.update(plot_run(result, system.model, binding, out))
-            except KeyboardInterrupt:
-                summary["plots"] = "not written: interrupted"
-                write_summary(out / "summary.json", summary)
-                interrupted = True
-        final = folder.commit()
-        result.output_dir = final
-        result.files = {k: final / p.relative_to(out) for k, p in files.items()}
-    if interrupted:
-        raise RunInterrupted(result)
+    result = RunResult(recorder.cols, data, summary, error=recorder.error, snapshots=recorder.snapshots)
+    stop = envelope.complete(result, run_plots(result, system.model, binding),
+                             RunInterrupted(result) if interrupted else None,
+                             on_interrupt=lambda: RunInterrupted(result))
+    if stop is not None:
+        raise stop
     return result
+
+
+def _integrate(system, y, t0, h, n_steps, sample, recorder, record_every, bar, wall0, method,
+               reference) -> bool:
+    """The integrator's steps from the start row; True when Ctrl-C stopped them. An
+    evaluation refused mid-step (a stage state the C models reject) is the run diverging
+    there; the rows recorded so far are kept either way (``recorder.done``: steps made)."""
+    from .hydraulics import HydraulicsError
+    from .multibody import SimulationError
+
+    interrupted = False
+    recorder.done = 0
+    c0 = sample(t0)[0]
+    system.outputs_at(t0, y, c0)
+    _adopt_state(system, y)
+    recorder.add(t0, y, c0)
+    kwargs = reference if method == "reference" else {}
+    try:
+        y, recorder.done = _INTEGRATORS[method](system, y, t0, h, n_steps, sample, recorder, record_every, bar,
+                                                wall0, **kwargs)
+    except (CosimError, HydraulicsError, SimulationError) as e:
+        t_last = float(recorder.block[recorder.n - 1, 0]) if recorder.n else t0
+        recorder.error = recorder.error or DivergenceError(f"stopped after t = {t_last:.6g} s: {e}", t_last,
+                                                           "evaluation", math.nan)
+    except KeyboardInterrupt:  # Ctrl-C: keep the rows so far, write the files, then stop the caller
+        interrupted = True
+    recorder.flush()
+    return interrupted
 
 
 __all__ = ["run_monolithic", "monolithic_system", "MonolithicSystem", "CompiledSlave", "METHODS"]

@@ -234,190 +234,214 @@ class SspRun:
 def run_ssp(path, output_dir="results/ssp", *, duration=None, macro_step=None, scheme="jacobi",
             log=None) -> SspRun:
     """Run the package's system (module text) and write results.csv and summary.json."""
-    import json
     import tempfile
-    import time
 
-    import numpy as np
-
-    from .limits import check_run_length
-    from .results import OutputFolder, ResultsWriter
-    from .slave import FmuSlave
-    from .system import Extra
+    from .run.envelope import RunEnvelope
 
     scheme = scheme or "jacobi"
     if scheme not in SCHEMES:
         raise CosimError(f"--scheme {scheme!r}: an SSP system runs with {' or '.join(SCHEMES)}")
-    folder = OutputFolder.checked(output_dir, log=log)
-    extras: list = []
+    envelope = RunEnvelope(output_dir, log=log, plots=False)
     with tempfile.TemporaryDirectory(prefix="hydrocosim-ssp-import-") as tmp:
+        ssp = read_ssp(path, tmp)
+        loaded = _load_system(ssp, duration, macro_step, log)
         try:
-            ssp = read_ssp(path, tmp)
-            where = f"SSP {ssp.path.name}"
-            H = ssp.step if macro_step is None else float(macro_step)
-            if H is None:
-                raise CosimError(f"{where}: no macro step: the SSD has no libcosim FixedStepAlgorithm "
-                                 f"annotation; give --macro-step")
-            if duration is None:
-                if ssp.stop is None:
-                    raise CosimError(f"{where}: the DefaultExperiment has no stopTime; give --duration")
-                duration = ssp.stop - ssp.start
-            duration, H = check_run_length(duration, H)
-            if ssp.scenario and log:   # its events would change inputs during the run: say they are not applied
-                log(f"cosim: {where}: the libcosim scenario {SCENARIO_ENTRY} is not applied (the SSD's start "
-                    f"values hold for the whole run)")
-            n_steps = int(round(duration / H))
-            if abs(n_steps * H - duration) > 1e-9 * duration:
-                n_steps = int(math.ceil(duration / H - 1e-9))
-            for c in ssp.components:
-                slave = FmuSlave(c.fmu, instance_name=c.name)
-                x = Extra(c.name, slave, {})
-                extras.append(x)
-                for name, value in c.parameters.items():
-                    slave.variable(name, ("parameter", "input"), f"start value ({c.name} ParameterBindings)")
-                x.parameters = c.parameters
-                for cname, (kind, t, unit) in c.connectors.items():
-                    v = slave.variables.get(cname)
-                    if v is None:
-                        raise CosimError(f"{where}: connector {c.name}.{cname}: the FMU {c.source} has no "
-                                         f"variable {cname!r}")
-                    if t and v.type != t:
-                        raise CosimError(f"{where}: connector {c.name}.{cname} is {t}, the FMU's variable "
-                                         f"is {v.type}")
-                    if unit and _unit_of(v) and unit != _unit_of(v):
-                        raise CosimError(f"{where}: connector {c.name}.{cname} is in {unit!r}, the FMU's "
-                                         f"variable in {_unit_of(v)!r} (units are not converted)")
-            by_name = {x.name: x for x in extras}
-            comps = {c.name: c for c in ssp.components}
-            plan, fed = [], set()
-            for a, ca, b, cb in ssp.connections:
-                text = f"{a}.{ca} -> {b}.{cb}"
-                va, vb = by_name[a].slave.variables[ca], by_name[b].slave.variables[cb]
-                if va.causality != "output":
-                    raise CosimError(f"{where}: connection {text}: {a}.{ca} is a {va.causality}, not an output")
-                if vb.causality != "input":
-                    raise CosimError(f"{where}: connection {text}: {b}.{cb} is a {vb.causality}, not an input")
-                for comp, conn, v in ((a, ca, va), (b, cb, vb)):
-                    if v.type not in TYPES:
-                        raise CosimError(f"{where}: connection {text}: {comp}.{conn} is {v.type}; connections "
-                                         f"carry Real, Integer or Boolean")
-                if va.type != vb.type:
-                    raise CosimError(f"{where}: connection {text}: type mismatch: {a}.{ca} is {va.type}, "
-                                     f"{b}.{cb} is {vb.type}")
-                ua = comps[a].connectors[ca][2] or _unit_of(va)
-                ub = comps[b].connectors[cb][2] or _unit_of(vb)
-                if (ua or ub) and ua != ub:
-                    say = lambda end, u: f"{end} in {u!r}" if u else f"{end} declares no unit"  # noqa: E731
-                    raise CosimError(f"{where}: connection {text}: unit mismatch: {say(f'{a}.{ca}', ua)}, "
-                                     f"{say(f'{b}.{cb}', ub)} (units are not converted)")
-                if (b, cb) in fed:
-                    raise CosimError(f"{where}: connection {text}: {b}.{cb} is already connected "
-                                     f"(an input takes one connection)")
-                fed.add((b, cb))
-                plan.append((a, ca, b, cb, vb.type))
-            wants = [(by_name[b].add_input(cb, t), by_name[b], t) for a, ca, b, cb, t in plan]
-            for x in extras:
-                x.bind()
-            feeds = {x.name: [] for x in extras}   # target component → [(source, index, array, index)]
-            for (a, ca, b, cb, t), (j, x, kind) in zip(plan, wants):
-                arr = x.slave.inputs if kind == "Real" else x.int_in if kind == "Integer" else x.bool_in
-                feeds[b].append((by_name[a], by_name[a].output_index(ca), arr, j))
-            columns = ["time"] + [f"{x.name}.{n}" for x in extras for n in x.record_names]
-            folder.open() if folder is not None else None
-        except BaseException:
-            for x in extras:
-                x.slave.close()
-            raise
-        try:
-            t0 = ssp.start
-            stop = t0 + n_steps * H
-            ready = set()
-            for x in extras:   # document order; an input whose source is not initialized keeps its start value
-                for src, i, arr, j in feeds[x.name]:
-                    if src.name in ready:
-                        arr[j] = src.values[i]
-                x.slave.set_parameters(x.parameters)
-                x.write()
-                x.slave.initialize(t0, stop)
-                x.read()
-                ready.add(x.name)
-            all_feeds = [f for x in extras for f in feeds[x.name]]
-            parts = [x.values for x in extras]
-            width = len(columns)
-            block = np.empty((BLOCK_ROWS, width))
-            writer = ResultsWriter(folder.path / "results.csv", columns) if folder is not None else None
-            if folder is not None:
-                folder.started = True
-            rows_kept = []
-            error = None
-            n_block = 0
-            t_wall = time.perf_counter()
-            done = 0
-
-            def add_row(t):
-                nonlocal n_block
-                block[n_block, 0] = t
-                block[n_block, 1:] = np.concatenate(parts) if parts else ()
-                n_block += 1
-                if n_block == BLOCK_ROWS:
-                    flush()
-
-            def flush():
-                nonlocal n_block
-                if writer is not None:
-                    writer.write_block(block[:n_block])
-                rows_kept.append(block[:n_block].copy())
-                n_block = 0
-
-            add_row(t0)
-            try:
-                for k in range(n_steps):
-                    t = t0 + k * H
-                    if scheme == "jacobi":
-                        values = [src.values[i] for src, i, _, _ in all_feeds]
-                        for (_, _, arr, j), v in zip(all_feeds, values):
-                            arr[j] = v
-                        for x in extras:
-                            x.write()
-                            x.slave.do_step(t, H)
-                            x.read()
-                    else:
-                        for x in extras:
-                            for src, i, arr, j in feeds[x.name]:
-                                arr[j] = src.values[i]
-                            x.write()
-                            x.slave.do_step(t, H)
-                            x.read()
-                    done = k + 1
-                    add_row(t0 + done * H)
-            except CosimError as e:   # a step refused or discarded: the rows so far are kept
-                error = f"stopped at t = {t0 + done * H:g} s: {e}"
-            flush()
-            wall = time.perf_counter() - t_wall
-            if writer is not None:
-                writer.close()
-            data = np.vstack(rows_kept)
-            summary = {
-                "ssp": str(ssp.path), "scheme": scheme, "components": [x.name for x in extras],
-                "connections": [f"{a}.{ca} -> {b}.{cb}" for a, ca, b, cb, _ in plan],
-                "start_time_s": t0, "simulated_time_s": done * H, "macro_step_s": H, "macro_steps": done,
-                "wall_time_s": wall, "columns": columns,
-                "final": {c: float(v) for c, v in zip(columns[1:], data[-1, 1:])},
-                "stopped": error, "scenario_ignored": bool(ssp.scenario),
-            }
-            files = {}
-            if folder is not None:
-                (folder.path / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-                final = folder.commit()
-                files = {"results": final / "results.csv", "summary": final / "summary.json"}
-            result = SspRun(summary, files, error)
-            result.data = {c: data[:, j] for j, c in enumerate(columns)}
-            return result
+            with envelope:
+                return _run_system(ssp, loaded, scheme, envelope)
         finally:
-            if folder is not None and folder.path is not None:
-                folder.discard() if not folder.started else None
-            for x in extras:
+            for x in loaded.extras:
                 x.slave.close()
+
+
+class _Loaded:
+    """An SSP system bound to its FMUs: the members (cosim.system.Extra), the connection
+    plan, the feeds of each member's inputs, the result columns, macro step and steps."""
+
+    def __init__(self, extras, plan, feeds, columns, H, n_steps):
+        self.extras, self.plan, self.feeds, self.columns = extras, plan, feeds, columns
+        self.H, self.n_steps = H, n_steps
+
+
+def _run_length(ssp: SspSystem, duration, macro_step, log) -> tuple[float, int]:
+    from .limits import check_run_length
+
+    where = f"SSP {ssp.path.name}"
+    H = ssp.step if macro_step is None else float(macro_step)
+    if H is None:
+        raise CosimError(f"{where}: no macro step: the SSD has no libcosim FixedStepAlgorithm "
+                         f"annotation; give --macro-step")
+    if duration is None:
+        if ssp.stop is None:
+            raise CosimError(f"{where}: the DefaultExperiment has no stopTime; give --duration")
+        duration = ssp.stop - ssp.start
+    duration, H = check_run_length(duration, H)
+    if ssp.scenario and log:   # its events would change inputs during the run: say they are not applied
+        log(f"cosim: {where}: the libcosim scenario {SCENARIO_ENTRY} is not applied (the SSD's start "
+            f"values hold for the whole run)")
+    n_steps = int(round(duration / H))
+    if abs(n_steps * H - duration) > 1e-9 * duration:
+        n_steps = int(math.ceil(duration / H - 1e-9))
+    return H, n_steps
+
+
+def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
+    """Every FMU loaded and every connector and connection checked (before any folder is
+    touched); the FMUs are closed again if a check refuses."""
+    from .slave import FmuSlave
+    from .stepping.fmu_group import source_getter
+    from .system import Extra
+
+    H, n_steps = _run_length(ssp, duration, macro_step, log)
+    extras: list = []
+    try:
+        for c in ssp.components:
+            slave = FmuSlave(c.fmu, instance_name=c.name)
+            extras.append(Extra(c.name, slave, {}))
+            _check_component(ssp, c, slave)
+            extras[-1].parameters = c.parameters
+        by_name = {x.name: x for x in extras}
+        plan = _connection_plan(ssp, by_name)
+        wants = [(by_name[b].add_input(cb, t), by_name[b], t) for a, ca, b, cb, t in plan]
+        for x in extras:
+            x.bind()
+        feeds = {x.name: [] for x in extras}   # target component → [(source value, array, index)]
+        for (a, ca, b, cb, t), (j, x, kind) in zip(plan, wants):
+            arr = x.slave.inputs if kind == "Real" else x.int_in if kind == "Integer" else x.bool_in
+            feeds[b].append((source_getter(by_name[a], by_name[a].output_index(ca)), arr, j))
+        columns = ["time"] + [f"{x.name}.{n}" for x in extras for n in x.record_names]
+    except BaseException:
+        for x in extras:
+            x.slave.close()
+        raise
+    return _Loaded(extras, plan, feeds, columns, H, n_steps)
+
+
+def _check_component(ssp: SspSystem, c: SspComponent, slave) -> None:
+    where = f"SSP {ssp.path.name}"
+    for name in c.parameters:
+        slave.variable(name, ("parameter", "input"), f"start value ({c.name} ParameterBindings)")
+    for cname, (kind, t, unit) in c.connectors.items():
+        v = slave.variables.get(cname)
+        if v is None:
+            raise CosimError(f"{where}: connector {c.name}.{cname}: the FMU {c.source} has no "
+                             f"variable {cname!r}")
+        if t and v.type != t:
+            raise CosimError(f"{where}: connector {c.name}.{cname} is {t}, the FMU's variable "
+                             f"is {v.type}")
+        if unit and _unit_of(v) and unit != _unit_of(v):
+            raise CosimError(f"{where}: connector {c.name}.{cname} is in {unit!r}, the FMU's "
+                             f"variable in {_unit_of(v)!r} (units are not converted)")
+
+
+def _connection_plan(ssp: SspSystem, by_name: dict) -> list:
+    """(source, connector, target, connector, type) of each connection, checked."""
+    where = f"SSP {ssp.path.name}"
+    comps = {c.name: c for c in ssp.components}
+    plan, fed = [], set()
+    for a, ca, b, cb in ssp.connections:
+        text = f"{a}.{ca} -> {b}.{cb}"
+        va, vb = by_name[a].slave.variables[ca], by_name[b].slave.variables[cb]
+        if va.causality != "output":
+            raise CosimError(f"{where}: connection {text}: {a}.{ca} is a {va.causality}, not an output")
+        if vb.causality != "input":
+            raise CosimError(f"{where}: connection {text}: {b}.{cb} is a {vb.causality}, not an input")
+        for comp, conn, v in ((a, ca, va), (b, cb, vb)):
+            if v.type not in TYPES:
+                raise CosimError(f"{where}: connection {text}: {comp}.{conn} is {v.type}; connections "
+                                 f"carry Real, Integer or Boolean")
+        if va.type != vb.type:
+            raise CosimError(f"{where}: connection {text}: type mismatch: {a}.{ca} is {va.type}, "
+                             f"{b}.{cb} is {vb.type}")
+        ua = comps[a].connectors[ca][2] or _unit_of(va)
+        ub = comps[b].connectors[cb][2] or _unit_of(vb)
+        if (ua or ub) and ua != ub:
+            say = lambda end, u: f"{end} in {u!r}" if u else f"{end} declares no unit"  # noqa: E731
+            raise CosimError(f"{where}: connection {text}: unit mismatch: {say(f'{a}.{ca}', ua)}, "
+                             f"{say(f'{b}.{cb}', ub)} (units are not converted)")
+        if (b, cb) in fed:
+            raise CosimError(f"{where}: connection {text}: {b}.{cb} is already connected "
+                             f"(an input takes one connection)")
+        fed.add((b, cb))
+        plan.append((a, ca, b, cb, vb.type))
+    return plan
+
+
+def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRun:
+    """The steps of the system's registered stepper (cosim/stepping/fmu_group.py), one row
+    per step, inside the run's open envelope."""
+    import time
+
+    import numpy as np
+
+    from .stepping.fmu_group import FmuGroup
+    from .stepping.protocol import Status, make_stepper
+
+    extras, H, n_steps = loaded.extras, loaded.H, loaded.n_steps
+    t0 = ssp.start
+    stepper = make_stepper("fmus", scheme, FmuGroup(extras, loaded.feeds),
+                           {x.name: x.parameters for x in extras}, t0 + n_steps * H)
+    stepper.start(t0)
+    parts = [x.values for x in extras]
+    rows = _Rows(len(loaded.columns), envelope.results_writer(loaded.columns))
+    error = None
+    t_wall = time.perf_counter()
+    done = 0
+    rows.add(t0, parts)
+    bar = envelope.progress_bar(n_steps * H, "ssp ", None)
+    try:
+        for k in range(n_steps):
+            if stepper.step(t0 + k * H, H) is not Status.OK:
+                raise stepper.discarded
+            done = k + 1
+            rows.add(t0 + done * H, parts)
+            bar.update(done * H)
+    except CosimError as e:   # a step refused or discarded: the rows so far are kept
+        error = f"stopped at t = {t0 + done * H:g} s: {e}"
+    finally:
+        bar.close()
+    rows.flush()
+    wall = time.perf_counter() - t_wall
+    data = np.vstack(rows.kept)
+    columns = loaded.columns
+    summary = {
+        "ssp": str(ssp.path), "scheme": scheme, "components": [x.name for x in extras],
+        "connections": [f"{a}.{ca} -> {b}.{cb}" for a, ca, b, cb, _ in loaded.plan],
+        "start_time_s": t0, "simulated_time_s": done * H, "macro_step_s": H, "macro_steps": done,
+        "wall_time_s": wall, "columns": columns,
+        "final": {c: float(v) for c, v in zip(columns[1:], data[-1, 1:])},
+        "stopped": error, "scenario_ignored": bool(ssp.scenario),
+    }
+    result = SspRun(summary, {}, error)
+    envelope.complete(result)
+    result.data = {c: data[:, j] for j, c in enumerate(columns)}
+    return result
+
+
+class _Rows:
+    """Rows of a system of FMUs: time and every member's outputs, written per block."""
+
+    def __init__(self, width: int, writer):
+        import numpy as np
+
+        self.block = np.empty((BLOCK_ROWS, width))
+        self.writer = writer
+        self.kept: list = []
+        self.n = 0
+
+    def add(self, t: float, parts: list) -> None:
+        import numpy as np
+
+        self.block[self.n, 0] = t
+        self.block[self.n, 1:] = np.concatenate(parts) if parts else ()
+        self.n += 1
+        if self.n == BLOCK_ROWS:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.writer is not None:
+            self.writer.write_block(self.block[:self.n])
+        self.kept.append(self.block[:self.n].copy())
+        self.n = 0
 
 
 # ---- the command line ---------------------------------------------------------------------
@@ -425,6 +449,8 @@ def run_ssp(path, output_dir="results/ssp", *, duration=None, macro_step=None, s
 def run_from_cli(args, scheme) -> int:
     """`cosim run --ssp FILE`: the run and a short account on stdout; 3 if it stopped early."""
     import sys
+
+    from .run.envelope import exit_code
 
     others = [opt for opt, value in (("--model", args.model), ("--fmu", args.fmu), ("--oil", args.preset),
                                      ("--input", args.input), ("--set", args.set)) if value]
@@ -439,5 +465,4 @@ def run_from_cli(args, scheme) -> int:
     print("files: " + ", ".join(str(p) for p in result.files.values()))
     if result.error is not None:
         print(f"cosim: {result.error}", file=sys.stderr)
-        return 3
-    return 0
+    return exit_code(result)

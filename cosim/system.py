@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import CosimError
+from .stepping.fmu_group import FmuGroup
 
 TYPES = ("Real", "Integer", "Boolean")
 
@@ -250,7 +251,8 @@ class System:
                 j, x, kind = want
                 arr = x.slave.inputs if kind == "Real" else x.int_in if kind == "Integer" else x.bool_in
             self.feeds[ti].append((get, arr, j))
-        self.all_feeds = [f for name in [x.name for x in self.extras] + ["hydraulics"] for f in self.feeds[name]]
+        self.group = FmuGroup(self.extras, self.feeds, fed_with=["hydraulics"])
+        self.all_feeds = self.group.all_feeds
         self.record = [f"{x.name}.{n}" for x in self.extras for n in x.record_names]
         self._record_parts = [x.values for x in self.extras]
 
@@ -285,31 +287,18 @@ class System:
         self._feed("hydraulics")
 
     def _feed(self, name: str) -> None:
-        for get, arr, j in self.feeds[name]:
-            arr[j] = get()
+        self.group.feed(name)
 
     def jacobi(self, t: float, H: float) -> None:
-        """Every source at t_k first, then the extra FMUs step (module text)."""
-        values = [get() for get, _, _ in self.all_feeds]
-        for (_, arr, j), v in zip(self.all_feeds, values):
-            arr[j] = v
-        self._step_all(t, H)
+        """Every source at t_k first (the hydraulics' too), then the extra FMUs step
+        (cosim/stepping/fmu_group.py)."""
+        self.group.jacobi(t, H)
 
     def gauss_seidel(self, t: float, H: float) -> None:
         """After the mechanics' step: each extra FMU fed and stepped in turn, then the
         hydraulics fed (module text)."""
-        for x in self.extras:
-            self._feed(x.name)
-            x.write()
-            x.slave.do_step(t, H)
-            x.read()
-        self._feed("hydraulics")
-
-    def _step_all(self, t, H):
-        for x in self.extras:
-            x.write()
-            x.slave.do_step(t, H)
-            x.read()
+        self.group.gauss_seidel(t, H)
+        self.group.feed("hydraulics")
 
     def record_values(self) -> np.ndarray:
         return np.concatenate(self._record_parts) if self._record_parts else np.zeros(0)

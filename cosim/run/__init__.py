@@ -1,0 +1,1 @@
+"""The one run envelope every command and the Python API go through."""

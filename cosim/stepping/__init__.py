@@ -1,0 +1,1 @@
+"""Ways to advance a bound machine over a macro step, behind one protocol."""
