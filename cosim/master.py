@@ -13,27 +13,27 @@ scheme has a compiled form, else the Python steps, which stay the readable refer
 """
 from __future__ import annotations
 
-import json
 import math
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .binding import Binding, refuse_bound_twice
-from .errors import CosimError, DivergenceError, RunInterrupted, StepDiscarded
-from .multibody import SimulationError
+from .errors import CosimError, DivergenceError
 from .inputs import Commands
 from .progress import Progress
-from .results import ResultsWriter, RowKeeper
-from .schemes import DEFAULT_SCHEME, FORCE_RULES, LoopState, Scheme  # noqa: F401  (public re-exports)
+from .results import ResultsWriter
+from .run.envelope import write_summary  # noqa: F401  (public re-export)
 from .schemes import COUPLINGS as _STRATEGIES
+from .schemes import DEFAULT_SCHEME, FORCE_RULES, LoopState, Scheme  # noqa: F401  (public re-exports)
+from .stepping import machine_run as _machine_run
+from .stepping.machine_run import MAX_STEP_HALVINGS, REDO_SPAN, MachineRun, StepRedo  # noqa: F401
 
-CHUNK_STEPS = 8192   # macro steps whose times and commands are sampled at once (run)
-MAX_STEP_HALVINGS = 5   # a discarded macro step is redone in 2, 4, … 2**MAX_STEP_HALVINGS sub-steps
-REDO_SPAN = 8        # steps per loop call after a discard (each call starts at a rollback point)
-BLOCK_TIME = 1.0     # s simulated: the longest block of rows between divergence checks (run)
+# the step loop's chunk of sampled commands and longest block between checks; read per run here
+# (cosim/stepping/machine_run.py), so that a test can set them
+CHUNK_STEPS = _machine_run.CHUNK_STEPS
+BLOCK_TIME = _machine_run.BLOCK_TIME
 COUPLINGS = tuple(_STRATEGIES)
 LOOPS = ("auto", "compiled", "python")
 
@@ -319,290 +319,11 @@ class CoSimulation:
         n_steps = int(round(duration / H))
         if abs(n_steps * H - duration) > 1e-9 * duration:
             n_steps = int(math.ceil(duration / H - 1e-9))
-        t0 = float(self.sim.t)
-        names = self.commands
-
-        def time_at(k):  # the time of macro step k, equal to (t0 + H * np.arange(...))[k]
-            return float(t0 + H * np.float64(k))
-
-        def command_chunk(k):
-            """The commands of the steps k … k + CHUNK_STEPS (one more than the loop uses,
-            for the row recorded after the last step of the chunk)."""
-            t = t0 + H * np.arange(k, min(k + CHUNK_STEPS, n_steps) + 1)
-            return commands.sample(names, t) if names else np.zeros((t.size, 0))
-
-        sim, slave = self.sim, self.slave
-        if self.interpolates:
-            # zero first (the FMU keeps a derivative until it is sent again, also from an
-            # earlier run); a refusal shows here, before any step
-            slave.input_derivatives[:] = 0.0
-            slave.set_input_derivatives()
-        state = LoopState(self, scheme, H)
-        self._system_state = state   # the mechanics' stroke signals of the connections
-        n_dof = state.z_save.size
-        na = self.n_act
-        cols = self.columns()
-        nc = len(cols)
-        # column offsets of a results row
-        o_z, o_zd = 1, 1 + n_dof
-        o_x = 1 + 2 * n_dof
-        o_v, o_F = o_x + na, o_x + 2 * na
-        o_c = o_F + na + len(self.record)   # forces and recorded outputs: one copy of the FMU buffer
-        o_s = o_c + len(names)              # the extra FMUs' outputs (a system of FMUs)
-        system = self.system
-        # rows are checked and flushed per block: at most every BLOCK_TIME simulated, so a
-        # large macro step still stops soon after a pressure leaves its range; a block is also
-        # one call of the compiled loop, long enough that the per-block Python is small
-        block_steps = max(1, min(block_steps, int(BLOCK_TIME / (H * record_every))))
-        block = np.empty((block_steps, nc))
-        block_k = np.zeros(block_steps, dtype=np.intp)  # macro-step index of each row
-        kept = RowKeeper(nc, memory_rows) if keep_in_memory else None
-        p_min, p_max = self.pressure_limits()
-        error: DivergenceError | None = None
-        snapshots: list[tuple[float, dict, dict]] = []
-        snap_steps = sorted({min(n_steps, max(0, int(round((s - t0) / H)))) for s in snapshot_times})
-        out = slave.outputs
-
-        def fill_row(row):
-            # time and commands are filled per block from the precomputed arrays (finish)
-            row[o_z:o_zd] = state.z
-            row[o_zd:o_x] = state.zd
-            row[o_x:o_v] = state.x
-            row[o_v:o_F] = state.xd
-            row[o_F:o_c] = out[:o_c - o_F]
-            if system is not None:
-                row[o_s:] = system.record_values()
-
-        def python_steps(k0, k_end, cmd):
-            """The reference loop: the strategy's Python step, rows as the compiled loop writes them."""
-            nonlocal k_done, n_in_block
-            step = strategy.step
-            t_list = (t0 + H * np.arange(k0, k_end)).tolist()
-            for k in range(k0, k_end):
-                step(state, t_list[k - k0], cmd[k - k0])
-                k_done = k + 1
-                if k_done % record_every == 0 or k_done == n_steps:
-                    fill_row(block[n_in_block])
-                    block_k[n_in_block] = k_done
-                    n_in_block += 1
-                    if n_in_block == block_steps:
-                        return
-
-        compiled = None
-        if system is not None and loop == "compiled":
-            raise CosimError("a machine with further FMUs ([[cosim.fmus]]) runs in the Python loop; "
-                             "use loop='python' or 'auto'")
-        # the compiled loop exchanges with one FMU: a system of FMUs runs the Python steps
-        if loop != "python" and system is None:
-            from . import compiled_loop
-            if compiled_loop.available(self, strategy):
-                compiled = compiled_loop.CompiledLoop(
-                    self, state, strategy, block, block_k,
-                    {"z": o_z, "zd": o_zd, "x": o_x, "v": o_v, "F": o_F, "n_outputs": o_c - o_F}, timing=timing)
-            elif loop == "compiled":
-                raise CosimError(f"scheme {scheme.name} has no compiled loop for this simulator and FMU; "
-                                 f"use loop='python' or 'auto'")
-        self.loop_used = "compiled" if compiled is not None else "python"
-
-        def compiled_steps(k0, k_end, cmd):
-            nonlocal k_done, n_in_block
-            try:
-                compiled.steps(t0, k0, k_end, n_steps, record_every, cmd[:k_end - k0], n_in_block)
-            finally:
-                # also when the call raised or a Ctrl-C landed around it: what C completed counts
-                done, n_in_block = compiled.progress()
-                k_done = k0 + done
-
-        steps = compiled_steps if compiled is not None else python_steps
-        # fmi2Discard (FMI 2.0.4 4.2.3): with fmi2Terminated the run ends cleanly at the last
-        # step both sides completed; otherwise an FMU that can be rolled back has the step
-        # redone shorter (StepRedo), else the run stops there naming the FMU, call and time
-        # (not with extra FMUs: their states are not rolled back with the hydraulics')
-        redo = (StepRedo(self, state) if getattr(slave, "can_rollback", False)
-                and getattr(slave, "state_slots", 1) > 1 and system is None else None)
-        ended: StepDiscarded | None = None
-
-        def redo_shorter(k):
-            """Macro step k again from the rollback point at its start, as 2, 4, … sub-steps
-            of the scheme's Python step; its row as the loops write it."""
-            nonlocal k_done, n_in_block
-            t_k = time_at(k)
-            for level in range(1, MAX_STEP_HALVINGS + 1):
-                n = 2 ** level
-                h = H / n
-                t_sub = t_k + h * np.arange(n)
-                cmd_sub = commands.sample(names, t_sub) if names else np.zeros((n, 0))
-                state.H, state.inv_H = h, 1.0 / h
-                try:
-                    for j in range(n):
-                        strategy.step(state, float(t_sub[j]), cmd_sub[j])
-                except StepDiscarded as d:
-                    redo.restore()
-                    if d.terminated:
-                        raise
-                    if level == MAX_STEP_HALVINGS:
-                        log = getattr(slave, "log", None)
-                        raise CosimError(
-                            f"FMU {d.fmu}: fmi2DoStep from t = {t_k:.6g} s returned Discard for the macro step "
-                            f"of {H:g} s and again when redone as 2, 4, … {n} steps (h = {h:g} s)"
-                            + (f"; last FMU message: {log[-1]}" if log else "")) from None
-                    continue
-                finally:
-                    state.H, state.inv_H = H, 1.0 / H
-                redo.redone += 1
-                k_done = k + 1
-                if k_done % record_every == 0 or k_done == n_steps:
-                    fill_row(block[n_in_block])
-                    block_k[n_in_block] = k_done
-                    n_in_block += 1
-                return
-
-        def guarded_steps(k0, k_end, cmd):
-            """``steps`` from a rollback point: a discarded step (not terminated) is redone
-            shorter. The point is saved once per call; the calls are short after a discard
-            (REDO_SPAN, doubling per clean call), so that getting back to the failing step —
-            from the point, forward again through the same steps — stays short."""
-            nonlocal k_done, n_in_block
-            if redo is None:
-                return steps(k0, k_end, cmd)
-            k_stop = min(k_end, k0 + redo.span) if redo.span else k_end
-            redo.save(n_in_block)
-            try:
-                steps(k0, k_stop, cmd)
-            except StepDiscarded as d:
-                if d.terminated:
-                    raise
-                k_fail = k_done
-                redo.restore()
-                n_in_block, k_done = redo.n_rows, k0
-                redo.span = REDO_SPAN
-                if k_fail > k0:
-                    steps(k0, k_fail, cmd)   # the same steps again: the same state at the failing one
-                    if k_done != k_fail:
-                        raise CosimError(f"redoing the step from t = {time_at(k_fail):.6g} s: the steps "
-                                         f"before it stopped at t = {time_at(k_done):.6g} s") from None
-                    redo.save(n_in_block)
-                redo_shorter(k_fail)
-            else:
-                if redo.span:
-                    redo.span *= 2
-
-        def finish(n):
-            # times and commands of the block's rows (a block may span command chunks)
-            ks = block_k[:n]
-            t_rows = t0 + H * ks
-            block[:n, 0] = t_rows
-            if names:
-                block[:n, o_c:o_s] = commands.sample(names, t_rows)
-
-        interrupted = False
-        wall0 = time.perf_counter()
-        n_in_block = 0
-        k_done = 0
-        try:
-            fill_row(block[0])
-            block_k[0] = 0
-            n_in_block = 1
-            if 0 in snap_steps:
-                snapshots.append((t0, sim.marker_positions(), sim.body_poses()))
-            next_snaps = [s for s in snap_steps if s > 0]
-            cmd, c0 = command_chunk(0), 0
-            while k_done < n_steps:
-                if k_done >= c0 + CHUNK_STEPS:
-                    cmd, c0 = command_chunk(k_done), k_done
-                # a call ends at the command chunk's end, at a snapshot and when the block is full
-                k_end = min(n_steps, c0 + CHUNK_STEPS, next_snaps[0] if next_snaps else n_steps)
-                try:
-                    guarded_steps(k_done, k_end, cmd[k_done - c0:])
-                except StepDiscarded as d:
-                    if not d.terminated:
-                        raise
-                    ended = d   # the FMU ended the run: a finished run up to k_done
-                    break
-                if n_in_block == block_steps:
-                    finish(n_in_block)
-                    error = self.check_rows(block[:n_in_block], cols, p_min, p_max)
-                    self._flush(block, n_in_block, writer, kept)
-                    n_in_block = 0
-                    if error:
-                        break
-                    if progress:
-                        wall = time.perf_counter() - wall0
-                        done = time_at(k_done) - t0
-                        progress.update(done, f"{done / max(wall, 1e-9):.0f}× real time")
-                if next_snaps and k_done == next_snaps[0]:
-                    next_snaps.pop(0)
-                    snapshots.append((time_at(k_done), sim.marker_positions(), sim.body_poses()))
-            else:
-                finish(n_in_block)
-                error = self.check_rows(block[:n_in_block], cols, p_min, p_max)
-            if ended is not None:   # its rows are checked as a finished run's last block
-                finish(n_in_block)
-                error = self.check_rows(block[:n_in_block], cols, p_min, p_max)
-        except KeyboardInterrupt:
-            finish(n_in_block)
-            self._flush(block, n_in_block, writer, kept)
-            n_in_block = 0
-            interrupted = True
-        except (CosimError, SimulationError) as e:
-            # an FMU call or a mechanics step failed: keep what was computed, say when. The
-            # rows since the last check usually show the cause first (a pressure that left
-            # its range before the state became non-finite): name that if so.
-            finish(n_in_block)
-            t_fail = time_at(k_done)
-            if isinstance(e, StepDiscarded) and redo is None:
-                e = CosimError(f"{e}; {slave.path.name} cannot be rolled back to redo the step shorter "
-                               f"(canGetAndSetFMUstate=false); {e.log}")
-            elif isinstance(e, StepDiscarded):
-                e = CosimError(f"{e}; {e.log}")
-            error = self.check_rows(block[:n_in_block], cols, p_min, p_max) or DivergenceError(
-                f"stopped at t = {t_fail:.6g} s: {e}", t_fail,
-                "fmu" if isinstance(e, CosimError) else "mechanics", math.nan)
-            self._flush(block, n_in_block, writer, kept)
-            n_in_block = 0
-        finally:
-            if on_loop_end is not None:
-                on_loop_end()
-            if n_in_block:
-                finish(n_in_block)
-                self._flush(block, n_in_block, writer, kept)
-        wall = time.perf_counter() - wall0
-        data = kept.data() if kept is not None else np.zeros((0, nc))
-        simulated = time_at(k_done) - t0
-        if interrupted and getattr(self, "_last_row_time", None) is not None:
-            # Ctrl-C can land between a step and its row: the run is what its rows say
-            simulated = min(simulated, self._last_row_time - t0)
-            k_done = int(round(simulated / H))
-        summary = self.summarize(cols, data, simulated, wall, k_done, H, scheme.name, commands, error,
-                                 extremes=(kept.maxima, kept.minima) if kept is not None and kept.rows_seen else None)
-        summary["loop"] = self.loop_used
-        if system is not None:
-            summary["fmus"] = {x.name: str(x.slave.path) for x in system.extras}
-            summary["connections"] = [c.text for c in self.binding.connections]
-            if system.fed_commands:
-                summary["connected_commands"] = dict(system.fed_commands)
-                summary["input"] += "; " + ", ".join(f"{v} from {src}" for v, src in system.fed_commands.items()) \
-                    + " (connections, not from the input" + (f": its {', '.join(ignored)} unused)" if ignored else ")")
-        if redo is not None and redo.redone:
-            summary["redone_steps"] = redo.redone   # discarded macro steps redone in shorter steps
-        if ended is not None and error is None:
-            # a finished run that the FMU ended: said as such, not as a divergence
-            at = ended.last_time if ended.last_time is not None else ended.time
-            log = getattr(slave, "log", None)
-            reason = log[-1][len("[Discard] "):] if log and log[-1].startswith("[Discard] ") else ""
-            summary["stopped"] = str(ended) + (f": {reason}" if reason else "")
-            summary["fmu_terminated_s"] = float(at)
-        if timing and compiled is not None and k_done:
-            summary["split_us"] = {"fmu": 1e6 * compiled.L.fmu_seconds / k_done,
-                                   "mechanics": 1e6 * compiled.L.mechanics_seconds / k_done}
-        if kept is not None:
-            summary["rows_recorded"] = kept.rows_seen
-            summary["rows_in_memory"] = int(data.shape[0])
-        result = RunResult(cols, data, summary, error=error, snapshots=snapshots)
-        if interrupted:
-            summary["stopped"] = f"interrupted at t = {t0 + simulated:.6g} s"
-            raise RunInterrupted(result)
-        return result
+        steps = MachineRun(self, commands, H, n_steps, scheme, strategy, writer=writer, progress=progress,
+                           block_steps=block_steps, keep_in_memory=keep_in_memory, record_every=record_every,
+                           snapshot_times=snapshot_times, memory_rows=memory_rows, loop=loop, timing=timing,
+                           chunk_steps=CHUNK_STEPS, block_time=BLOCK_TIME)
+        return steps.run(RunResult, on_loop_end, ignored)
 
     def _flush(self, block, n, writer, kept):
         if n == 0:
@@ -685,39 +406,6 @@ class CoSimulation:
         return s
 
 
-class StepRedo:
-    """The rollback point from which a macro step that the FMU discarded (fmi2Discard, not
-    terminated) is redone shorter: the FMU state (its slot 1, FMI 2.0.4 4.2.3: "redoing a
-    step is only possible if the FMU state has been recorded at the beginning of the
-    current (failed) step"), the mechanics' state and the coupling's memory (strokes,
-    rates, forces at t_k and t_k−1, the FMU's outputs), and the rows in the block then."""
-
-    def __init__(self, cosim, state: LoopState):
-        self.slave, self.sim = cosim.slave, cosim.sim
-        self._live = (state.x, state.xd, state.F_k, state.F_km1, state.xd_k, cosim.slave.outputs)
-        self._saved = tuple(np.array(a) for a in self._live)
-        self._z, self._zd = np.array(self.sim.z), np.array(self.sim.zd)
-        self.t = float(self.sim.t)
-        self.n_rows = 0
-        self.span = None   # steps per call: None is as many as the loop asks for
-        self.redone = 0
-
-    def save(self, n_rows: int) -> None:
-        self.slave.save_state(1)
-        for saved, live in zip(self._saved, self._live):
-            saved[:] = live
-        self._z[:] = self.sim.z
-        self._zd[:] = self.sim.zd
-        self.t = float(self.sim.t)
-        self.n_rows = n_rows
-
-    def restore(self) -> None:
-        self.slave.restore_state(1)
-        self.sim.set_state(self._z, self._zd, self.t)
-        for saved, live in zip(self._saved, self._live):
-            live[:] = saved
-
-
 def format_summary(summary: dict) -> str:
     lines = [f"simulated {summary['simulated_time_s']:.4g} s in {summary['wall_time_s']:.3g} s wall "
              f"({summary['real_time_factor']:.0f}× real time, {summary['us_per_macro_step']:.1f} µs per macro step "
@@ -736,6 +424,3 @@ def format_summary(summary: dict) -> str:
         lines.append(f"STOPPED: {summary['stopped']}")
     return "\n".join(lines)
 
-
-def write_summary(path: Path, summary: dict) -> None:
-    path.write_text(json.dumps(summary, indent=2) + "\n")

@@ -8,8 +8,9 @@ strategy makes one macro step in Python over a ``LoopState`` (the arrays of one 
 A strategy whose ``compiled`` code is set has the same step in C (cosim/cosim_loop.c,
 operation for operation): the master then runs whole blocks of macro steps there, and
 the Python step stays the readable reference the tests hold it equal to. A new scheme
-is one subclass of ``CouplingStrategy`` registered in ``COUPLINGS``; without a compiled
-form it runs in the Python loop.
+is one subclass of ``CouplingStrategy`` registered as a 'machine' stepper
+(``@register("machine", NAME)``, cosim/stepping/protocol.py); without a compiled form
+it runs in the Python loop.
 
 The couplings:
 
@@ -54,6 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import CosimError
+from .stepping.protocol import register, registered
 
 FORCE_RULES = ("hold", "extrapolate")
 MAX_CORRECTIONS = 5
@@ -218,6 +220,7 @@ class CouplingStrategy:
         s.F_k[:] = s.F_out
 
 
+@register("machine", "jacobi")
 class Jacobi(CouplingStrategy):
     """Both sides from t_k: the FMU gets x_k and ẋ_k, the mechanics the forces of t_k."""
 
@@ -235,6 +238,7 @@ class Jacobi(CouplingStrategy):
         s.kinematics()
 
 
+@register("machine", "gauss-seidel")
 class GaussSeidel(CouplingStrategy):
     """The mechanics first; the FMU follows along the secant (and interpolated rate)."""
 
@@ -256,7 +260,7 @@ class GaussSeidel(CouplingStrategy):
         s.slave.do_step(t, s.H)
 
 
-COUPLINGS: dict[str, type[CouplingStrategy]] = {c.name: c for c in (Jacobi, GaussSeidel)}
+COUPLINGS: dict[str, type[CouplingStrategy]] = registered("machine")   # the registry's (cosim/stepping)
 
 
 @dataclass(frozen=True)

@@ -181,7 +181,7 @@ def test_ctrl_c_keeps_the_rows_and_writes_the_summary(oil_fmus, tmp_path, monkey
     every row up to then, summary.json says where it stopped."""
     import json
 
-    import cosim.api
+    import cosim.run.envelope
     from cosim.progress import Progress
 
     class Interrupting(Progress):
@@ -193,7 +193,7 @@ def test_ctrl_c_keeps_the_rows_and_writes_the_summary(oil_fmus, tmp_path, monkey
                 raise KeyboardInterrupt
             return super().update(*a, **k)
 
-    monkeypatch.setattr(cosim.api, "Progress", Interrupting)
+    monkeypatch.setattr(cosim.run.envelope, "Progress", Interrupting)   # the run envelope's bar
     with pytest.raises(cosim.RunInterrupted) as stop:
         cosim.run_cosim(fmu=oil_fmus["oil-1.9"], duration=5.0, output_dir=tmp_path, plots=False, progress=True)
     kept = read_results(tmp_path / "results.csv")

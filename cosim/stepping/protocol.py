@@ -6,10 +6,12 @@ A stepper is started once at the start time, then advanced one macro step at a t
 (``Status``). A stepper that can roll back saves its state at a step's start
 (``save``) and goes back to it (``restore``), so that a step its FMUs discarded is
 redone shorter. Steppers are registered by name (``register``) and made by
-``make_stepper``; the couplings of the master (cosim/stepping/coupling.py), the
-monolithic integrators (cosim/monolithic.py), the compiled loop
-(cosim/stepping/compiled.py) and a system of FMUs such as an imported SSP
-(cosim/stepping/fmu_group.py) are the implementations.
+``make_stepper``. The implementations: the couplings of a machine's mechanics and
+hydraulics (cosim/schemes.py, kind 'machine'), made one macro step at a time by
+``CouplingStepper`` (cosim/stepping/machine_stepper.py) and a block at a time by the
+step loop (cosim/stepping/machine_run.py: the compiled loop or the Python steps); a
+system of FMUs such as an imported SSP (cosim/stepping/fmu_group.py, kind 'fmus');
+the monolithic integrators (cosim/monolithic.py, kind 'monolithic').
 """
 from __future__ import annotations
 
@@ -65,6 +67,11 @@ def register(kind: str, name: str) -> Callable[[StepperFactory], StepperFactory]
 def names(kind: str) -> tuple[str, ...]:
     """The registered steppers of machines of ``kind``, in registration order."""
     return tuple(n for k, n in _REGISTRY if k == kind)
+
+
+def registered(kind: str) -> dict[str, StepperFactory]:
+    """The factories of the steppers of ``kind`` by name, in registration order."""
+    return {n: f for (k, n), f in _REGISTRY.items() if k == kind}
 
 
 def make_stepper(kind: str, name: str, *args: Any, **kwargs: Any) -> Any:
