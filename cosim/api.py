@@ -1,37 +1,17 @@
 """The public entry point of a single co-simulation run: ``run_cosim``."""
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
-from .binding import Binding, binding_of
+from .binding import Binding
 from .errors import CosimError, RunInterrupted
-from .limits import check_run_length
 from .fmu_cache import ensure_fmu
-from .inputs import Commands, read_commands_csv, step_input
-from .master import DEFAULT_SCHEME, CoSimulation, RunResult, Scheme, format_summary
+from .limits import check_run_length
+from .machine.bound import BoundMachine, as_commands, bind_machine, default_commands, load_machine  # noqa: F401
+from .master import DEFAULT_SCHEME, RunResult, Scheme, format_summary  # noqa: F401  (format_summary: public)
 from .run.envelope import RunEnvelope, run_plots
 
 MEMORY_ROWS = 20_000   # rows a run writing results.csv keeps in memory (decimated beyond; module text)
-
-
-def load_machine(model=None):
-    """(model, binding, path) from a model file path, a loaded Model, or None (the shipped jib crane)."""
-    from .multibody import load_model
-
-    if model is None:
-        from hydrocosim_models import model_path
-        model = model_path("jib_crane")
-    if isinstance(model, (str, Path)):
-        path = Path(model)
-        from .limits import check_model_file
-        check_model_file(path)   # size, nesting, element counts, [cosim]: cheap, before the parse
-        loaded = load_model(path)   # a ModelFileError is a CosimError (bad input, exit 2)
-        return loaded, binding_of(loaded, path), path
-    path = Path(getattr(model, "source", "model"))
-    return model, binding_of(model, path), path
 
 
 def resolve_fmu(binding: Binding, fmu=None, preset: str | None = None, fmu_values: dict | None = None,
@@ -47,27 +27,6 @@ def resolve_fmu(binding: Binding, fmu=None, preset: str | None = None, fmu_value
         raise CosimError(f"{binding.source}: [cosim] names no 'fmu' to build; pass an FMU file (--fmu)")
     preset = preset if preset is not None else binding.default_preset
     return ensure_fmu(source, preset, fmu_values, log=log)
-
-
-def default_commands(binding: Binding) -> Commands:
-    """The binding's step input (seed 001 Fig. 4a), or all valves at 0 V if it names none."""
-    st = binding.studies
-    valve = st.valve or (binding.command_names[0] if binding.command_names else None)
-    if valve is None:
-        return Commands({})
-    return step_input(valve, st.step_amplitude, st.step_start, st.step_end)
-
-
-def as_commands(inputs, binding: Binding) -> Commands:
-    if inputs is None:
-        return default_commands(binding)
-    if isinstance(inputs, Commands):
-        return inputs
-    if isinstance(inputs, (str, Path)):
-        return read_commands_csv(inputs)
-    if isinstance(inputs, dict):
-        return Commands(inputs)
-    raise CosimError(f"inputs must be Commands, a dict valve → signal or a CSV path, got {type(inputs).__name__}")
 
 
 def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, duration: float | None = None,
@@ -101,8 +60,8 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
     run stopped early — its rows up to then are kept). Ctrl-C raises RunInterrupted (a
     KeyboardInterrupt) after results.csv, summary.json and the plots of the rows so far
     are written; its ``result`` holds them."""
-    model, binding, model_file = load_machine(model)
-    commands = as_commands(inputs, binding)
+    machine = bind_machine(model, inputs=inputs, parameters=parameters, record=record)
+    binding = machine.binding
     duration = binding.duration if duration is None else float(duration)
     macro_step = binding.macro_step if macro_step is None else float(macro_step)
     duration, macro_step = check_run_length(duration, macro_step)
@@ -110,38 +69,32 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
         raise CosimError(f"record every {record_every!r} macro steps (--record-every): must be a whole number ≥ 1")
     scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
     # everything about the input is checked before the output folder is touched
-    commands.sample(list(binding.command_names), np.zeros(1))   # valve names (one message)
     envelope = RunEnvelope(output_dir, log=log, plots=plots, gate=True)
     with envelope:
-        return _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset,
-                    parameters, envelope, progress, record_every, z0, equilibrium, fmu_values, log, loop, record)
+        return _run(machine, duration, macro_step, scheme, fmu, preset, envelope, progress, record_every, z0,
+                    equilibrium, fmu_values, log, loop)
 
 
-def _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset, parameters,
-         envelope: RunEnvelope, progress, record_every, z0, equilibrium, fmu_values, log, loop="auto",
-         record=()) -> RunResult:
+def _run(machine: BoundMachine, duration, macro_step, scheme, fmu, preset, envelope: RunEnvelope, progress,
+         record_every, z0, equilibrium, fmu_values, log, loop="auto") -> RunResult:
     """run_cosim after its checks, inside its open envelope (cosim/run/envelope.py): the
     folder is moved into place at the end (also when the run diverged or was interrupted).
     Ctrl-C stops the set-up or the step loop; from the loop's last step on it waits for the
     files (the master holds the envelope's gate when its loop ends)."""
-    fmu_path = resolve_fmu(binding, fmu, preset, fmu_values, log=log)
+    fmu_path = resolve_fmu(machine.binding, fmu, preset, fmu_values, log=log)
     from .slave import FmuSlave
 
     slave = FmuSlave(fmu_path)
-    if record and binding.record is not None:   # None records every output already
-        outputs = {v.name for v in slave.model_description.modelVariables if v.causality in ("output", "local")}
-        binding = replace(binding, record=tuple(dict.fromkeys(
-            (*binding.record, *(r for r in record if r in outputs)))))
     closers = []   # the extra FMUs of a system ([[cosim.fmus]])
     interrupted = None
     try:
-        cs = CoSimulation(model, binding, slave, log=log)
+        cs = machine.cosimulation(slave, log=log)
         closers.append(cs.close_system)
-        cs.start(z0=z0, parameters=parameters, equilibrium=equilibrium)
+        cs.start(z0=z0, parameters=machine.parameters, equilibrium=equilibrium)
         writer = envelope.results_writer(cs.columns())
         bar = envelope.progress_bar(duration, "cosim ", progress)
         try:
-            result = cs.run(commands, duration, macro_step, scheme, writer=writer, progress=bar,
+            result = cs.run(machine.commands, duration, macro_step, scheme, writer=writer, progress=bar,
                             record_every=record_every, snapshot_times=envelope.snapshot_times(duration),
                             memory_rows=MEMORY_ROWS if writer is not None else None,
                             on_loop_end=envelope.hold, loop=loop)
@@ -154,14 +107,11 @@ def _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu
         for close in closers:
             close()
         slave.close()
-    result.summary["model"] = str(model_file)
+    result.summary["model"] = str(machine.source)
     # summary and plots complete the folder (a Ctrl-C now waits for them: the gate is held;
     # a second one skips the plots), then it moves into place as one consistent run
-    interrupted = envelope.complete(result, run_plots(result, model, binding), interrupted,
+    interrupted = envelope.complete(result, run_plots(result, machine.model, cs.binding), interrupted,
                                     on_interrupt=lambda: RunInterrupted(result))
     if interrupted is not None:
         raise interrupted
     return result
-
-
-__all__ = ["run_cosim", "load_machine", "resolve_fmu", "default_commands", "format_summary"]

@@ -52,10 +52,12 @@ import numpy as np
 
 from .errors import CosimError, DivergenceError, RunInterrupted
 from .limits import check_run_length
+from .machine.bound import as_commands, load_machine
 from .master import CoSimulation, RunResult
 from .compiled import compiled_library, multibody_handles as _multibody_handles
 from .results import ResultsWriter
 from .run.envelope import RunEnvelope, run_plots
+from .stepping.protocol import register, registered
 
 METHODS = ("rk4", "trapezoidal", "reference", "rk4-python")
 REFERENCE_RTOL = 1e-9
@@ -482,6 +484,7 @@ def _left(t_end: np.ndarray, h: float) -> np.ndarray:
     return t_end - 1e-9 * h
 
 
+@register("monolithic", "rk4")
 def integrate_rk4(system, y, t0, h, n_steps, sample, recorder, record_every, progress, wall0):
     """RK4 in compiled code (cosim/monolithic_rk4.c), in chunks so the progress bar moves
     and the rows are flushed as the run goes; the same arithmetic as integrate_rk4_python."""
@@ -525,6 +528,7 @@ def integrate_rk4(system, y, t0, h, n_steps, sample, recorder, record_every, pro
     return y, done
 
 
+@register("monolithic", "rk4-python")
 def integrate_rk4_python(system, y, t0, h, n_steps, sample, recorder, record_every, progress, wall0):
     """The RK4 loop in Python: the readable form of monolithic_rk4.c (and its test)."""
     rhs = system.rhs
@@ -708,6 +712,7 @@ class _Trapezoidal:
                 f"pass mechanics={{'alpha': {10 * mass / gain:.1e}}} or more")
 
 
+@register("monolithic", "trapezoidal")
 def integrate_trapezoidal(system, y, t0, h, n_steps, sample, recorder, record_every, progress, wall0):
     s = system
     nd = s.nd
@@ -743,6 +748,7 @@ def integrate_trapezoidal(system, y, t0, h, n_steps, sample, recorder, record_ev
     return y, done
 
 
+@register("monolithic", "reference")
 def integrate_reference(system, y, t0, h, n_steps, sample, recorder, record_every, progress, wall0,
                         commands=None, rtol: float = REFERENCE_RTOL, method: str = "Radau"):
     """solve_ivp between the command discontinuities; rows on the grid t0 + k·h·record_every."""
@@ -811,8 +817,9 @@ def integrate_reference(system, y, t0, h, n_steps, sample, recorder, record_ever
     return y, int(round(n_done * record_every))
 
 
-_INTEGRATORS = {"rk4": integrate_rk4, "rk4-python": integrate_rk4_python, "trapezoidal": integrate_trapezoidal,
-                "reference": integrate_reference}
+# the integrators by method: the stepping registry's 'monolithic' steppers (cosim/stepping/protocol.py),
+# each the whole run of steps from y at t0 (one C call per block for rk4, trapezoidal)
+_INTEGRATORS = registered("monolithic")
 
 
 # --------------------------------------------------------------------------- public entry point
@@ -820,7 +827,6 @@ def monolithic_system(model=None, *, preset: str | None = None, hydraulics_value
                       mechanics: dict | None = None):
     """(system, model file) for a model file / Model / None (the shipped crane). ``mechanics``:
     settings of the multibody Simulator (e.g. {"alpha": 1e11}; default its own defaults)."""
-    from .api import load_machine
     from .multibody import Simulator
 
     model, binding, model_file = load_machine(model)
@@ -859,8 +865,6 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
     FMU). ``mechanics``: keyword settings of the multibody Simulator, e.g. {"alpha": 1e11} for the
     trapezoidal rule on a heavy closed loop (docs/multibody.md, "Choosing α"). Returns a RunResult with
     the co-simulation's columns and summary keys."""
-    from .api import as_commands
-
     if method not in METHODS:
         raise CosimError(f"monolithic method {method!r} unknown; allowed: {', '.join(METHODS)}")
     if reference_method not in ("Radau", "BDF"):

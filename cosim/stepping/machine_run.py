@@ -153,16 +153,21 @@ class MachineRun:
     def python_steps(self, k0: int, k_end: int, cmd) -> None:
         """The reference loop: the strategy's Python step, rows as the compiled loop writes them."""
         step, state, record_every, n_steps = self.strategy.step, self.state, self.record_every, self.n_steps
+        block, block_k, fill_row, block_steps = self.block, self.block_k, self.fill_row, self.block_steps
         t_list = (self.t0 + self.H * np.arange(k0, k_end)).tolist()
-        for k in range(k0, k_end):
-            step(state, t_list[k - k0], cmd[k - k0])
-            self.k_done = k_done = k + 1
-            if k_done % record_every == 0 or k_done == n_steps:
-                self.fill_row(self.block[self.n_in_block])
-                self.block_k[self.n_in_block] = k_done
-                self.n_in_block += 1
-                if self.n_in_block == self.block_steps:
-                    return
+        n, k_done = self.n_in_block, self.k_done
+        try:
+            for k in range(k0, k_end):
+                step(state, t_list[k - k0], cmd[k - k0])
+                k_done = k + 1
+                if k_done % record_every == 0 or k_done == n_steps:
+                    fill_row(block[n])
+                    block_k[n] = k_done
+                    n += 1
+                    if n == block_steps:
+                        return
+        finally:   # also when a step raised: the steps and rows made count
+            self.k_done, self.n_in_block = k_done, n
 
     def compiled_steps(self, k0: int, k_end: int, cmd) -> None:
         try:
