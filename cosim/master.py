@@ -22,6 +22,7 @@ import numpy as np
 from .binding import Binding, refuse_bound_twice
 from .errors import CosimError, DivergenceError
 from .inputs import Commands
+from .machine.mechanics import make_mechanics
 from .progress import Progress
 from .results import ResultsWriter
 from .run.envelope import write_summary  # noqa: F401  (public re-export)
@@ -66,12 +67,11 @@ class CoSimulation:
     def __init__(self, model, binding: Binding, slave, simulator=None, extras: dict | None = None, log=None):
         """``extras``: {instance: FmuSlave} of the binding's [[cosim.fmus]] (default: loaded here
         and closed by ``close_system``)."""
-        from .multibody import Simulator
-
         self.model = model
         self.binding = binding
         self.slave = slave
-        self.sim = simulator if simulator is not None else Simulator(model)
+        # the mechanics: any engine of the mechanics interface (cosim/machine/mechanics.py)
+        self.sim = simulator if simulator is not None else make_mechanics(model)
         # each bound drive's position in the mechanics' drive arrays (sim.drive_forces,
         # drive_positions, drive_rates): a cylinder's actuator index, or n_actuators + the
         # coordinate index of a motor's revolute joint; the FMU's stroke input is
