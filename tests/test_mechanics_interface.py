@@ -79,3 +79,60 @@ def test_another_engine_plugs_in_and_gives_the_same_rows(scheme):
     assert other.columns == built_in.columns and other.data.shape == built_in.data.shape
     assert np.array_equal(other.data.view(np.uint64), built_in.data.view(np.uint64))
     assert np.ptp(other["lift_joint"]) > 1e-4   # it moved
+
+
+@pytest.fixture(scope="module")
+def mechanics_fmu(tmp_path_factory):
+    from hydrocosim_models import model_path
+
+    from fmu_build.mechanics import build_mechanics_fmu
+
+    return build_mechanics_fmu(model_path("jib_crane"), tmp_path_factory.mktemp("mechanics"))
+
+
+def _run_with(engine_of, scheme="jacobi/extrapolate", duration=0.3):
+    model, binding, _ = load_machine(None)
+    fmu = resolve_fmu(binding, None, None, None)
+    commands = as_commands(step_input("lift.u", 10.0, 0.05), binding)
+    mechanics = engine_of(model)
+    try:
+        with FmuSlave(fmu) as slave:
+            cs = CoSimulation(model, binding, slave, simulator=mechanics)
+            cs.start()
+            return cs.run(commands, duration, 1e-3, scheme, loop="auto")
+    finally:
+        getattr(mechanics, "close", lambda: None)()
+
+
+@pytest.mark.parametrize("names", ["ours", "spelled out"])
+def test_the_mechanics_fmu_plugs_in_as_the_engine_it_was_built_from(mechanics_fmu, names):
+    """Our mechanics FMU makes the kernel's RK4 step per doStep (docs/mechanics_fmu.md), so
+    the crane coupled through it runs as with the built-in engine, to rounding; 'spelled
+    out' names every variable, as a third-party mechanics FMU is given (its table in
+    docs/mechanics_fmu.md)."""
+    from cosim.machine.fmu_mechanics import MechanicsNames
+
+    spelled = MechanicsNames(
+        coordinates=("lift_joint", "tilt_joint"), rates=("lift_joint.rate", "tilt_joint.rate"),
+        drive_forces=("lift.force", "tilt.force", "lift_joint.torque", "tilt_joint.torque"),
+        drive_positions=("lift.length", "tilt.length", "lift_joint", "tilt_joint"),
+        drive_rates=("lift.strokeRate", "tilt.strokeRate", "lift_joint.rate", "tilt_joint.rate"),
+        initial=("lift_joint.initial", "tilt_joint.initial"),
+        initial_rates=("lift_joint.initialRate", "tilt_joint.initialRate"))
+
+    def fmu_engine(model):
+        return make_mechanics(model, "fmu", fmu=mechanics_fmu, names=spelled if names == "spelled out" else None,
+                              simulator=Simulator(model))
+
+    built_in = _run_with(make_mechanics)
+    other = _run_with(fmu_engine)
+    assert other.summary["loop"] == "python" and other.columns == built_in.columns
+    assert other.data.shape == built_in.data.shape
+    scale = np.maximum(np.max(np.abs(built_in.data), axis=0), 1e-9)
+    assert np.max(np.abs(other.data - built_in.data) / scale) < 1e-9
+    assert np.ptp(other["lift_joint"]) > 1e-4
+
+
+def test_a_mechanics_fmu_without_an_engine_says_what_it_lacks(mechanics_fmu):
+    with pytest.raises(CosimError, match="gives no static forces.*equilibrium=False"):
+        _run_with(lambda model: make_mechanics(model, "fmu", fmu=mechanics_fmu))

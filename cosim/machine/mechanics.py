@@ -3,10 +3,11 @@ any engine that answers it plugs in the same way (``CoSimulation(..., simulator=
 the couplings of cosim/schemes.py, the step loop of cosim/stepping/machine_run.py).
 
 The semi-recursive multibody engine (cosim/multibody ``Simulator``) is the built-in
-one, registered as 'semi-recursive'. Another engine — the mechanics FMU built from the
-same model file (docs/mechanics_fmu.md), or a third-party mechanics FMU — is an object
-with the members of ``Mechanics`` registered under its own name (``register_mechanics``)
-and made by ``make_mechanics``. A drive is a bound actuator (index i < n_actuators) or a
+one, registered as 'semi-recursive'; a mechanics FMU — the one built from the same model
+file (docs/mechanics_fmu.md), or a third-party one given its variable names — is the
+engine 'fmu' (cosim/machine/fmu_mechanics.py). Any other engine is an object with the
+members of ``Mechanics`` registered under its own name (``register_mechanics``); all are
+made by ``make_mechanics``. A drive is a bound actuator (index i < n_actuators) or a
 joint driven by a motor (n_actuators + its coordinate index), as ``Model.drive_index``
 numbers them; every array is SI and updated in place (the couplings hold views).
 
@@ -81,3 +82,15 @@ def semi_recursive(model: Any, **settings: Any) -> Mechanics:
     from cosim.multibody import Simulator
 
     return Simulator(model, **settings)
+
+
+@register_mechanics("fmu")
+def mechanics_fmu(model: Any, fmu: Any = None, **settings: Any) -> Mechanics:
+    """A mechanics FMU (cosim/machine/fmu_mechanics.py): ours (``fmu-build --mechanics``) or,
+    with ``names``, a third-party one."""
+    from cosim.errors import CosimError
+    from cosim.machine.fmu_mechanics import FmuMechanics
+
+    if fmu is None:
+        raise CosimError("mechanics engine 'fmu': give the mechanics FMU (fmu=PATH)")
+    return FmuMechanics(model, fmu, **settings)
