@@ -108,3 +108,14 @@ def check_run_length(duration: float, step: float, step_name: str = "macro step"
         raise CosimError(f"{step_name} {step:g} s is larger than the run ({duration:g} s); "
                          f"allowed: 0 < {step_name} ≤ duration")
     return duration, step
+
+
+def step_count(duration: float, step: float) -> int:
+    """The steps of ``step`` that make a run of ``duration``: the nearest whole number when it
+    makes the duration to rounding, else one more step than fits (the run ends at or after it)."""
+    import math
+
+    n = int(round(duration / step))
+    if abs(n * step - duration) > 1e-9 * duration:
+        n = int(math.ceil(duration / step - 1e-9))
+    return n

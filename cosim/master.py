@@ -293,7 +293,7 @@ class CoSimulation:
         (refused where it does not apply) or "python" (the reference steps). ``timing``: the
         compiled loop also clocks its FMU calls and mechanics steps; the summary then gives
         their µs per macro step (``split_us``: the benchmark's split)."""
-        from .limits import check_run_length
+        from .limits import check_run_length, step_count
 
         self._last_row_time = None  # time of the last row flushed (an interrupted run ends there)
         duration, H = check_run_length(duration, macro_step)
@@ -316,9 +316,7 @@ class CoSimulation:
             kept_signals = {n: sig for n, sig in commands.signals.items() if n not in fed}
             commands = Commands(kept_signals, description=", ".join(
                 f"{n}: {sig.describe()}" for n, sig in kept_signals.items()) or "other valves 0 V")
-        n_steps = int(round(duration / H))
-        if abs(n_steps * H - duration) > 1e-9 * duration:
-            n_steps = int(math.ceil(duration / H - 1e-9))
+        n_steps = step_count(duration, H)
         steps = MachineRun(self, commands, H, n_steps, scheme, strategy, writer=writer, progress=progress,
                            block_steps=block_steps, keep_in_memory=keep_in_memory, record_every=record_every,
                            snapshot_times=snapshot_times, memory_rows=memory_rows, loop=loop, timing=timing,

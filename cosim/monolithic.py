@@ -51,7 +51,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from .errors import CosimError, DivergenceError, RunInterrupted
-from .limits import check_run_length
+from .limits import check_run_length, step_count
 from .machine.bound import as_commands, load_machine
 from .master import CoSimulation, RunResult
 from .compiled import compiled_library, multibody_handles as _multibody_handles
@@ -880,9 +880,7 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
     duration, h = check_run_length(duration, h, "step")
     if not (isinstance(record_every, int) and record_every >= 1):
         raise CosimError(f"record_every {record_every!r} must be a whole number ≥ 1")
-    n_steps = int(round(duration / h))
-    if abs(n_steps * h - duration) > 1e-9 * duration:
-        n_steps = int(math.ceil(duration / h - 1e-9))
+    n_steps = step_count(duration, h)
 
     commands.sample(list(binding.command_names), np.zeros(1))   # valve names, before any folder is touched
     # the run writes into a working folder beside output_dir, moved into place at the end

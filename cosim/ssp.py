@@ -47,7 +47,7 @@ import os
 from pathlib import Path
 
 from .errors import CosimError
-from .limits import check_run_length
+from .limits import check_run_length, step_count
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -322,9 +322,7 @@ def _scenario(commands, names: list[str], c0: dict[str, float], duration: float,
 
     if not names:
         return None
-    n_steps = int(round(duration / H))
-    if abs(n_steps * H - duration) > 1e-9 * duration:
-        n_steps = int(math.ceil(duration / H - 1e-9))
+    n_steps = step_count(duration, H)
     events = []
     chunk = 65536
     last = np.array([c0[n] for n in names], float)

@@ -263,7 +263,7 @@ class _Loaded:
 
 
 def _run_length(ssp: SspSystem, duration, macro_step, log) -> tuple[float, int]:
-    from .limits import check_run_length
+    from .limits import check_run_length, step_count
 
     where = f"SSP {ssp.path.name}"
     H = ssp.step if macro_step is None else float(macro_step)
@@ -278,9 +278,7 @@ def _run_length(ssp: SspSystem, duration, macro_step, log) -> tuple[float, int]:
     if ssp.scenario and log:   # its events would change inputs during the run: say they are not applied
         log(f"cosim: {where}: the libcosim scenario {SCENARIO_ENTRY} is not applied (the SSD's start "
             f"values hold for the whole run)")
-    n_steps = int(round(duration / H))
-    if abs(n_steps * H - duration) > 1e-9 * duration:
-        n_steps = int(math.ceil(duration / H - 1e-9))
+    n_steps = step_count(duration, H)
     return H, n_steps
 
 
