@@ -21,7 +21,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from cosim.errors import StepDiscarded
-from cosim.stepping.protocol import Status, register
+from cosim.stepping.protocol import Status, register, step_status
 
 Feed = tuple[Callable[[], float], np.ndarray, int]   # (source value, input array, index)
 
@@ -120,12 +120,8 @@ class GroupStepper:
         raise NotImplementedError
 
     def step(self, t: float, H: float) -> Status:
-        try:
-            self.advance(t, H)
-        except StepDiscarded as d:
-            self.discarded = d
-            return Status.TERMINATED if d.terminated else Status.DISCARD
-        return Status.OK
+        status, self.discarded = step_status(lambda: self.advance(t, H))
+        return status
 
     @property
     def can_rollback(self) -> bool:

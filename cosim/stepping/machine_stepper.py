@@ -17,7 +17,7 @@ import numpy as np
 from cosim.errors import CosimError, StepDiscarded
 from cosim.schemes import LoopState
 from cosim.stepping.machine_run import StepRedo
-from cosim.stepping.protocol import Status
+from cosim.stepping.protocol import Status, step_status
 
 
 class CouplingStepper:
@@ -50,12 +50,8 @@ class CouplingStepper:
         state = self.state
         if H != state.H:
             state.H, state.inv_H = float(H), 1.0 / float(H)
-        try:
-            self.strategy.step(state, t, self.command)
-        except StepDiscarded as d:
-            self.discarded = d
-            return Status.TERMINATED if d.terminated else Status.DISCARD
-        return Status.OK
+        status, self.discarded = step_status(lambda: self.strategy.step(state, t, self.command))
+        return status
 
     @property
     def can_rollback(self) -> bool:

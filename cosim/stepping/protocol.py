@@ -19,6 +19,8 @@ import enum
 from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
 
+from cosim.errors import StepDiscarded
+
 
 class Status(enum.IntEnum):
     """How a macro step ended (the FMI 2.0 statuses a master acts on, FMI 2.0.4 4.2.3)."""
@@ -48,6 +50,15 @@ class Stepper(Protocol):
 
     def restore(self) -> None:
         """Go back to the state ``save`` recorded."""
+
+
+def step_status(advance: Callable[[], None]) -> tuple[Status, StepDiscarded | None]:
+    """The Status of a step ``advance()`` makes, and the discard that ended it (or None)."""
+    try:
+        advance()
+    except StepDiscarded as d:
+        return (Status.TERMINATED if d.terminated else Status.DISCARD), d
+    return Status.OK, None
 
 
 StepperFactory = Callable[..., Any]
