@@ -133,89 +133,114 @@ def read_ssp(path, workdir) -> SspSystem:
         components: dict[str, SspComponent] = {}
         elements = system.find(_q("ssd", "Elements"))
         for e in (elements if elements is not None else []):
-            kind = e.tag.rpartition("}")[2]
-            if kind != "Component":
-                raise CosimError(f"{where}: element {e.get('name')!r} is a {kind}; nested systems and "
-                                 f"signal dictionaries are not supported (components only)")
-            name, source = e.get("name"), e.get("source")
-            if not name or not source:
-                raise CosimError(f"{where}: a component without name or source")
-            if name in components:
-                raise CosimError(f"{where}: two components named {name!r}")
-            ctype = e.get("type") or "application/x-fmu-sharedlibrary"
-            if ctype != "application/x-fmu-sharedlibrary":
-                raise CosimError(f"{where}: component {name!r} is {ctype}; FMUs only")
-            if e.get("implementation", "any") not in ("any", "CoSimulation"):
-                raise CosimError(f"{where}: component {name!r}: implementation {e.get('implementation')}; "
-                                 f"this master runs Co-Simulation FMUs")
-            c = components[name] = SspComponent(name, source)
-            conns = e.find(_q("ssd", "Connectors"))
-            for cn in (conns if conns is not None else []):
-                cname = cn.get("name")
-                t, unit = _connector_type(cn, f"{where}: connector {name}.{cname}")
-                c.connectors[cname] = (cn.get("kind", ""), t, unit)
-            bindings = e.find(_q("ssd", "ParameterBindings"))
-            for pb in (bindings if bindings is not None else []):
-                prefix, src = pb.get("prefix", ""), pb.get("source")
-                if src:
-                    entry = str(PurePosixPath(src))
-                    if entry not in names:
-                        raise CosimError(f"{where}: component {name!r}: parameter source {src!r} is not "
-                                         f"in the package")
-                    try:
-                        pset = ET.fromstring(z.read(entry))
-                    except ET.ParseError as err:
-                        raise CosimError(f"{where}: {src} is not valid XML ({err})") from None
-                    c.parameters.update(_parameter_set(pset, prefix, f"{where}: {src}"))
-                pv = pb.find(_q("ssd", "ParameterValues"))
-                if pv is not None:
-                    for pset in pv.findall(_q("ssv", "ParameterSet")):
-                        c.parameters.update(_parameter_set(pset, prefix, f"{where}: component {name!r}"))
+            c = _component(e, z, names, where, components)
+            components[c.name] = c
         if not components:
             raise CosimError(f"{where}: the system has no components")
-        connections = []
-        conns = system.find(_q("ssd", "Connections"))
-        for cn in (conns if conns is not None else []):
-            a, ca, b, cb = (cn.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector"))
-            text = f"{a}.{ca} -> {b}.{cb}"
-            for comp, conn in ((a, ca), (b, cb)):
-                if comp is None:
-                    raise CosimError(f"{where}: connection {text}: connectors of the system itself are "
-                                     f"not supported (component to component only)")
-                if comp not in components:
-                    raise CosimError(f"{where}: connection {text}: no component {comp!r}; components: "
-                                     f"{', '.join(components)}")
-                if conn not in components[comp].connectors:
-                    raise CosimError(f"{where}: connection {text}: component {comp!r} has no connector "
-                                     f"{conn!r}")
-            connections.append((a, ca, b, cb))
-        start, stop, step = 0.0, None, None
-        exp = root.find(_q("ssd", "DefaultExperiment"))
-        if exp is not None:
-            start = _float(exp.get("startTime", "0"), f"{where}: DefaultExperiment startTime")
-            if exp.get("stopTime") is not None:
-                stop = _float(exp.get("stopTime"), f"{where}: DefaultExperiment stopTime")
-            alg = exp.find(f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}/{_q('osp', 'Algorithm')}/"
-                           f"{_q('osp', 'FixedStepAlgorithm')}")
-            if alg is not None:
-                step = _float(alg.get("baseStepSize"), f"{where}: FixedStepAlgorithm baseStepSize")
-        # the FMUs, each checked as an FMI 2.0 archive once unpacked
-        from .slave import _check_archive
-        workdir = Path(workdir)
-        for i, c in enumerate(components.values()):
-            entry = str(PurePosixPath(c.source))
-            if entry not in names:
-                raise CosimError(f"{where}: component {c.name!r}: its FMU {c.source!r} is not in the package "
-                                 f"(only FMUs inside the package are run)")
-            c.fmu = workdir / f"{i}_{PurePosixPath(entry).name}"
-            c.fmu.write_bytes(z.read(entry))
-            try:
-                _check_archive(c.fmu)
-            except CosimError as e:
-                raise CosimError(f"{where}: component {c.name!r} ({c.source}): {str(e).partition(': ')[2]}") from None
+        connections = _connections(system, components, where)
+        start, stop, step = _experiment(root, where)
+        _unpack(components, z, names, Path(workdir), where)
         found = SspSystem(path, list(components.values()), connections, start, stop, step)
         found.scenario = SCENARIO_ENTRY in names
     return found
+
+
+def _component(e, z, names: set, where: str, components: dict) -> SspComponent:
+    """A Component element of the SSD: its connectors and parameter bindings, checked."""
+    from xml.etree import ElementTree as ET
+
+    kind = e.tag.rpartition("}")[2]
+    if kind != "Component":
+        raise CosimError(f"{where}: element {e.get('name')!r} is a {kind}; nested systems and "
+                         f"signal dictionaries are not supported (components only)")
+    name, source = e.get("name"), e.get("source")
+    if not name or not source:
+        raise CosimError(f"{where}: a component without name or source")
+    if name in components:
+        raise CosimError(f"{where}: two components named {name!r}")
+    ctype = e.get("type") or "application/x-fmu-sharedlibrary"
+    if ctype != "application/x-fmu-sharedlibrary":
+        raise CosimError(f"{where}: component {name!r} is {ctype}; FMUs only")
+    if e.get("implementation", "any") not in ("any", "CoSimulation"):
+        raise CosimError(f"{where}: component {name!r}: implementation {e.get('implementation')}; "
+                         f"this master runs Co-Simulation FMUs")
+    c = SspComponent(name, source)
+    conns = e.find(_q("ssd", "Connectors"))
+    for cn in (conns if conns is not None else []):
+        cname = cn.get("name")
+        t, unit = _connector_type(cn, f"{where}: connector {name}.{cname}")
+        c.connectors[cname] = (cn.get("kind", ""), t, unit)
+    bindings = e.find(_q("ssd", "ParameterBindings"))
+    for pb in (bindings if bindings is not None else []):
+        prefix, src = pb.get("prefix", ""), pb.get("source")
+        if src:
+            entry = str(PurePosixPath(src))
+            if entry not in names:
+                raise CosimError(f"{where}: component {name!r}: parameter source {src!r} is not "
+                                 f"in the package")
+            try:
+                pset = ET.fromstring(z.read(entry))
+            except ET.ParseError as err:
+                raise CosimError(f"{where}: {src} is not valid XML ({err})") from None
+            c.parameters.update(_parameter_set(pset, prefix, f"{where}: {src}"))
+        pv = pb.find(_q("ssd", "ParameterValues"))
+        if pv is not None:
+            for pset in pv.findall(_q("ssv", "ParameterSet")):
+                c.parameters.update(_parameter_set(pset, prefix, f"{where}: component {name!r}"))
+    return c
+
+
+def _connections(system, components: dict, where: str) -> list:
+    """The system's connections (component to component), their ends checked."""
+    connections = []
+    conns = system.find(_q("ssd", "Connections"))
+    for cn in (conns if conns is not None else []):
+        a, ca, b, cb = (cn.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector"))
+        text = f"{a}.{ca} -> {b}.{cb}"
+        for comp, conn in ((a, ca), (b, cb)):
+            if comp is None:
+                raise CosimError(f"{where}: connection {text}: connectors of the system itself are "
+                                 f"not supported (component to component only)")
+            if comp not in components:
+                raise CosimError(f"{where}: connection {text}: no component {comp!r}; components: "
+                                 f"{', '.join(components)}")
+            if conn not in components[comp].connectors:
+                raise CosimError(f"{where}: connection {text}: component {comp!r} has no connector "
+                                 f"{conn!r}")
+        connections.append((a, ca, b, cb))
+    return connections
+
+
+def _experiment(root, where: str) -> tuple[float, float | None, float | None]:
+    """(start, stop, macro step) of the DefaultExperiment and libcosim's FixedStepAlgorithm."""
+    start, stop, step = 0.0, None, None
+    exp = root.find(_q("ssd", "DefaultExperiment"))
+    if exp is not None:
+        start = _float(exp.get("startTime", "0"), f"{where}: DefaultExperiment startTime")
+        if exp.get("stopTime") is not None:
+            stop = _float(exp.get("stopTime"), f"{where}: DefaultExperiment stopTime")
+        alg = exp.find(f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}/{_q('osp', 'Algorithm')}/"
+                       f"{_q('osp', 'FixedStepAlgorithm')}")
+        if alg is not None:
+            step = _float(alg.get("baseStepSize"), f"{where}: FixedStepAlgorithm baseStepSize")
+    return start, stop, step
+
+
+def _unpack(components: dict, z, names: set, workdir: Path, where: str) -> None:
+    """The FMUs into ``workdir``, each checked as an FMI 2.0 archive once unpacked."""
+    from .slave import _check_archive
+
+    for i, c in enumerate(components.values()):
+        entry = str(PurePosixPath(c.source))
+        if entry not in names:
+            raise CosimError(f"{where}: component {c.name!r}: its FMU {c.source!r} is not in the package "
+                             f"(only FMUs inside the package are run)")
+        c.fmu = workdir / f"{i}_{PurePosixPath(entry).name}"
+        c.fmu.write_bytes(z.read(entry))
+        try:
+            _check_archive(c.fmu)
+        except CosimError as e:
+            raise CosimError(f"{where}: component {c.name!r} ({c.source}): {str(e).partition(': ')[2]}") from None
 
 
 def _unit_of(v) -> str | None:
