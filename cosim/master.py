@@ -5,8 +5,10 @@ Per macro step t_k → t_k+1 = t0 + (k+1)·H the FMU receives each cylinder's
 stroke x = L − L_closed and rate, and the valve commands; it returns the rod
 forces (and pressures). How the two sides step and what they exchange is the
 coupling scheme (cosim/schemes.py: the schemes, their registry and their Python
-step). ``CoSimulation.run`` owns what every scheme shares: the set-up, the record
-loop (rows in blocks, divergence checks, incremental CSV, progress, Ctrl-C,
+step). ``CoSimulation`` binds the mechanics (any engine of the mechanics interface,
+cosim/machine/mechanics.py) to the FMU and starts them; ``CoSimulation.run`` checks a
+run's options and hands it to the step loop (cosim/stepping/machine_run.py): the
+record loop (rows in blocks, divergence checks, incremental CSV, progress, Ctrl-C,
 snapshots) and the choice of the loop that makes the steps — the compiled one
 (cosim/cosim_loop.c, for any FMI 2.0 CS FMU and the multibody kernel) wherever the
 scheme has a compiled form, else the Python steps, which stay the readable reference.

@@ -4,7 +4,7 @@
 A scheme is a ``Scheme`` value (coupling, force rule, corrections; written as text
 'COUPLING[/FORCES][+N]') whose coupling names a strategy class in ``COUPLINGS``. A
 strategy makes one macro step in Python over a ``LoopState`` (the arrays of one run);
-``CoSimulation.run`` (cosim/master.py) owns the set-up and the record loop around it.
+the step loop (cosim/stepping/machine_run.py) owns the record loop around it.
 A strategy whose ``compiled`` code is set has the same step in C (cosim/cosim_loop.c,
 operation for operation): the master then runs whole blocks of macro steps there, and
 the Python step stays the readable reference the tests hold it equal to. A new scheme
