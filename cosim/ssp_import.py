@@ -108,7 +108,7 @@ def read_ssp(path, workdir) -> SspSystem:
     path = Path(path)
     if not path.is_file():
         raise CosimError(f"SSP {path}: " + ("a folder, not an .ssp file" if path.is_dir() else "no such file"))
-    from .fmi.package import check_component_count, extract_fmus, open_package, read_description
+    from .fmi.package import check_component_count, open_package, read_description
 
     with open_package(path) as z:   # its members checked against the archive limits
         names = set(z.namelist())
@@ -128,91 +128,119 @@ def read_ssp(path, workdir) -> SspSystem:
         components: dict[str, SspComponent] = {}
         elements = system.find(_q("ssd", "Elements"))
         for e in (elements if elements is not None else []):
-            kind = e.tag.rpartition("}")[2]
-            if kind != "Component":
-                raise CosimError(f"{where}: element {e.get('name')!r} is a {kind}; nested systems and "
-                                 f"signal dictionaries are not supported (components only)")
-            name, source = e.get("name"), e.get("source")
-            if not name or not source:
-                raise CosimError(f"{where}: a component without name or source")
-            if name in components:
-                raise CosimError(f"{where}: two components named {name!r}")
-            ctype = e.get("type") or "application/x-fmu-sharedlibrary"
-            if ctype != "application/x-fmu-sharedlibrary":
-                raise CosimError(f"{where}: component {name!r} is {ctype}; FMUs only")
-            if e.get("implementation", "any") not in ("any", "CoSimulation"):
-                raise CosimError(f"{where}: component {name!r}: implementation {e.get('implementation')}; "
-                                 f"this master runs Co-Simulation FMUs")
             check_component_count(len(components) + 1, where)
-            c = components[name] = SspComponent(name, source)
-            conns = e.find(_q("ssd", "Connectors"))
-            for cn in (conns if conns is not None else []):
-                cname = cn.get("name")
-                t, unit = _connector_type(cn, f"{where}: connector {name}.{cname}")
-                c.connectors[cname] = (cn.get("kind", ""), t, unit)
-            bindings = e.find(_q("ssd", "ParameterBindings"))
-            for pb in (bindings if bindings is not None else []):
-                prefix, src = pb.get("prefix", ""), pb.get("source")
-                if src:
-                    entry = str(PurePosixPath(src))
-                    if entry not in names:
-                        raise CosimError(f"{where}: component {name!r}: parameter source {src!r} is not "
-                                         f"in the package")
-                    try:
-                        pset = ET.fromstring(read_description(z, entry, where))
-                    except ET.ParseError as err:
-                        raise CosimError(f"{where}: {src} is not valid XML ({err})") from None
-                    c.parameters.update(_parameter_set(pset, prefix, f"{where}: {src}"))
-                pv = pb.find(_q("ssd", "ParameterValues"))
-                if pv is not None:
-                    for pset in pv.findall(_q("ssv", "ParameterSet")):
-                        c.parameters.update(_parameter_set(pset, prefix, f"{where}: component {name!r}"))
+            c = _component(e, z, names, where, components)
+            components[c.name] = c
         if not components:
             raise CosimError(f"{where}: the system has no components")
-        connections = []
-        conns = system.find(_q("ssd", "Connections"))
-        for cn in (conns if conns is not None else []):
-            a, ca, b, cb = (cn.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector"))
-            text = f"{a}.{ca} -> {b}.{cb}"
-            for comp, conn in ((a, ca), (b, cb)):
-                if comp is None:
-                    raise CosimError(f"{where}: connection {text}: connectors of the system itself are "
-                                     f"not supported (component to component only)")
-                if comp not in components:
-                    raise CosimError(f"{where}: connection {text}: no component {comp!r}; components: "
-                                     f"{', '.join(components)}")
-                if conn not in components[comp].connectors:
-                    raise CosimError(f"{where}: connection {text}: component {comp!r} has no connector "
-                                     f"{conn!r}")
-            connections.append((a, ca, b, cb))
-        start, stop, step = 0.0, None, None
-        exp = root.find(_q("ssd", "DefaultExperiment"))
-        if exp is not None:
-            start = _float(exp.get("startTime", "0"), f"{where}: DefaultExperiment startTime")
-            if exp.get("stopTime") is not None:
-                stop = _float(exp.get("stopTime"), f"{where}: DefaultExperiment stopTime")
-            alg = exp.find(f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}/{_q('osp', 'Algorithm')}/"
-                           f"{_q('osp', 'FixedStepAlgorithm')}")
-            if alg is not None:
-                step = _float(alg.get("baseStepSize"), f"{where}: FixedStepAlgorithm baseStepSize")
-        # the FMUs, each checked as an FMI 2.0 archive once unpacked
-        from .slave import _check_archive
-        workdir = Path(workdir)
-        for c in components.values():
-            entry = str(PurePosixPath(c.source))
-            if entry not in names:
-                raise CosimError(f"{where}: component {c.name!r}: its FMU {c.source!r} is not in the package "
-                                 f"(only FMUs inside the package are run)")
-        files = extract_fmus(z, [str(PurePosixPath(c.source)) for c in components.values()], workdir, where)
-        for c, fmu in zip(components.values(), files, strict=True):
-            c.fmu = fmu
-            try:
-                _check_archive(c.fmu)
-            except CosimError as e:
-                raise CosimError(f"{where}: component {c.name!r} ({c.source}): {str(e).partition(': ')[2]}") from None
+        connections = _connections(system, components, where)
+        start, stop, step = _experiment(root, where)
+        _unpack(components, z, names, Path(workdir), where)
         found = SspSystem(path, list(components.values()), connections, start, stop, step)
         found.scenario = SCENARIO_ENTRY in names
     return found
+
+
+def _component(e, z, names: set, where: str, components: dict) -> SspComponent:
+    """A Component element of the SSD: its connectors and parameter bindings, checked."""
+    from xml.etree import ElementTree as ET
+
+    from .fmi.package import read_description
+
+    kind = e.tag.rpartition("}")[2]
+    if kind != "Component":
+        raise CosimError(f"{where}: element {e.get('name')!r} is a {kind}; nested systems and "
+                         f"signal dictionaries are not supported (components only)")
+    name, source = e.get("name"), e.get("source")
+    if not name or not source:
+        raise CosimError(f"{where}: a component without name or source")
+    if name in components:
+        raise CosimError(f"{where}: two components named {name!r}")
+    ctype = e.get("type") or "application/x-fmu-sharedlibrary"
+    if ctype != "application/x-fmu-sharedlibrary":
+        raise CosimError(f"{where}: component {name!r} is {ctype}; FMUs only")
+    if e.get("implementation", "any") not in ("any", "CoSimulation"):
+        raise CosimError(f"{where}: component {name!r}: implementation {e.get('implementation')}; "
+                         f"this master runs Co-Simulation FMUs")
+    c = SspComponent(name, source)
+    conns = e.find(_q("ssd", "Connectors"))
+    for cn in (conns if conns is not None else []):
+        cname = cn.get("name")
+        t, unit = _connector_type(cn, f"{where}: connector {name}.{cname}")
+        c.connectors[cname] = (cn.get("kind", ""), t, unit)
+    bindings = e.find(_q("ssd", "ParameterBindings"))
+    for pb in (bindings if bindings is not None else []):
+        prefix, src = pb.get("prefix", ""), pb.get("source")
+        if src:
+            entry = str(PurePosixPath(src))
+            if entry not in names:
+                raise CosimError(f"{where}: component {name!r}: parameter source {src!r} is not "
+                                 f"in the package")
+            try:
+                pset = ET.fromstring(read_description(z, entry, where))
+            except ET.ParseError as err:
+                raise CosimError(f"{where}: {src} is not valid XML ({err})") from None
+            c.parameters.update(_parameter_set(pset, prefix, f"{where}: {src}"))
+        pv = pb.find(_q("ssd", "ParameterValues"))
+        if pv is not None:
+            for pset in pv.findall(_q("ssv", "ParameterSet")):
+                c.parameters.update(_parameter_set(pset, prefix, f"{where}: component {name!r}"))
+    return c
+
+
+def _connections(system, components: dict, where: str) -> list:
+    """The system's connections (component to component), their ends checked."""
+    connections = []
+    conns = system.find(_q("ssd", "Connections"))
+    for cn in (conns if conns is not None else []):
+        a, ca, b, cb = (cn.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector"))
+        text = f"{a}.{ca} -> {b}.{cb}"
+        for comp, conn in ((a, ca), (b, cb)):
+            if comp is None:
+                raise CosimError(f"{where}: connection {text}: connectors of the system itself are "
+                                 f"not supported (component to component only)")
+            if comp not in components:
+                raise CosimError(f"{where}: connection {text}: no component {comp!r}; components: "
+                                 f"{', '.join(components)}")
+            if conn not in components[comp].connectors:
+                raise CosimError(f"{where}: connection {text}: component {comp!r} has no connector "
+                                 f"{conn!r}")
+        connections.append((a, ca, b, cb))
+    return connections
+
+
+def _experiment(root, where: str) -> tuple[float, float | None, float | None]:
+    """(start, stop, macro step) of the DefaultExperiment and libcosim's FixedStepAlgorithm."""
+    start, stop, step = 0.0, None, None
+    exp = root.find(_q("ssd", "DefaultExperiment"))
+    if exp is not None:
+        start = _float(exp.get("startTime", "0"), f"{where}: DefaultExperiment startTime")
+        if exp.get("stopTime") is not None:
+            stop = _float(exp.get("stopTime"), f"{where}: DefaultExperiment stopTime")
+        alg = exp.find(f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}/{_q('osp', 'Algorithm')}/"
+                       f"{_q('osp', 'FixedStepAlgorithm')}")
+        if alg is not None:
+            step = _float(alg.get("baseStepSize"), f"{where}: FixedStepAlgorithm baseStepSize")
+    return start, stop, step
+
+
+def _unpack(components: dict, z, names: set, workdir: Path, where: str) -> None:
+    """The FMUs into ``workdir``, each checked as an FMI 2.0 archive once unpacked."""
+    from .fmi.package import extract_fmus
+    from .slave import _check_archive
+
+    for c in components.values():
+        entry = str(PurePosixPath(c.source))
+        if entry not in names:
+            raise CosimError(f"{where}: component {c.name!r}: its FMU {c.source!r} is not in the package "
+                             f"(only FMUs inside the package are run)")
+    files = extract_fmus(z, [str(PurePosixPath(c.source)) for c in components.values()], workdir, where)
+    for c, fmu in zip(components.values(), files, strict=True):
+        c.fmu = fmu
+        try:
+            _check_archive(c.fmu)
+        except CosimError as e:
+            raise CosimError(f"{where}: component {c.name!r} ({c.source}): {str(e).partition(': ')[2]}") from None
 
 
 def _unit_of(v) -> str | None:
@@ -226,199 +254,223 @@ class SspRun:
 
     def __init__(self, summary, files, error=None):
         self.summary, self.files, self.error = summary, files, error
+        self.failure_code = None   # the exit code of a stop that has its own (4: an FMU crashed)
 
 
 def run_ssp(path, output_dir="results/ssp", *, duration=None, macro_step=None, scheme="jacobi",
             log=None) -> SspRun:
     """Run the package's system (module text) and write results.csv and summary.json."""
-    import json
+    from .fmi.cleanup import temporary_folder
+    from .run.envelope import RunEnvelope
+
+    scheme = scheme or "jacobi"
+    if scheme not in SCHEMES:
+        raise CosimError(f"--scheme {scheme!r}: an SSP system runs with {' or '.join(SCHEMES)}")
+    envelope = RunEnvelope(output_dir, log=log, plots=False)
+    with temporary_folder("hydrocosim-ssp-import-") as tmp:   # removed on SIGTERM too
+        ssp = read_ssp(path, tmp)
+        loaded = _load_system(ssp, duration, macro_step, log)
+        try:
+            with envelope:
+                return _run_system(ssp, loaded, scheme, envelope)
+        finally:
+            for x in loaded.extras:
+                x.slave.close()
+
+
+class _Loaded:
+    """An SSP system bound to its FMUs: the members (cosim.system.Extra), the connection
+    plan, the feeds of each member's inputs, the result columns, macro step and steps."""
+
+    def __init__(self, extras, plan, feeds, columns, H, n_steps):
+        self.extras, self.plan, self.feeds, self.columns = extras, plan, feeds, columns
+        self.H, self.n_steps = H, n_steps
+
+
+def _run_length(ssp: SspSystem, duration, macro_step, log) -> tuple[float, int]:
+    from .fmi.package import step_count
+    from .limits import check_run_length
+
+    where = f"SSP {ssp.path.name}"
+    H = ssp.step if macro_step is None else float(macro_step)
+    if H is None:
+        raise CosimError(f"{where}: no macro step: the SSD has no libcosim FixedStepAlgorithm "
+                         f"annotation; give --macro-step")
+    if duration is None:
+        if ssp.stop is None:
+            raise CosimError(f"{where}: the DefaultExperiment has no stopTime; give --duration")
+        duration = ssp.stop - ssp.start
+    duration, H = check_run_length(duration, H)
+    if ssp.scenario and log:   # its events would change inputs during the run: say they are not applied
+        log(f"cosim: {where}: the libcosim scenario {SCENARIO_ENTRY} is not applied (the SSD's start "
+            f"values hold for the whole run)")
+    n_steps = step_count(duration, H, where)
+    return H, n_steps
+
+
+def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
+    """Every FMU loaded and every connector and connection checked (before any folder is
+    touched); the FMUs are closed again if a check refuses."""
+    from .fmi.worker import open_slave
+    from .stepping.fmu_group import source_getter
+    from .system import Extra
+
+    H, n_steps = _run_length(ssp, duration, macro_step, log)
+    extras: list = []
+    try:
+        for c in ssp.components:
+            slave = open_slave(c.fmu, instance_name=c.name)
+            extras.append(Extra(c.name, slave, {}))
+            _check_component(ssp, c, slave)
+            extras[-1].parameters = c.parameters
+        by_name = {x.name: x for x in extras}
+        plan = _connection_plan(ssp, by_name)
+        wants = [(by_name[b].add_input(cb, t), by_name[b], t) for a, ca, b, cb, t in plan]
+        for x in extras:
+            x.bind()
+        feeds = {x.name: [] for x in extras}   # target component → [(source value, array, index)]
+        for (a, ca, b, cb, t), (j, x, kind) in zip(plan, wants):
+            arr = x.slave.inputs if kind == "Real" else x.int_in if kind == "Integer" else x.bool_in
+            feeds[b].append((source_getter(by_name[a], by_name[a].output_index(ca)), arr, j))
+        columns = ["time"] + [f"{x.name}.{n}" for x in extras for n in x.record_names]
+    except BaseException:
+        for x in extras:
+            x.slave.close()
+        raise
+    return _Loaded(extras, plan, feeds, columns, H, n_steps)
+
+
+def _check_component(ssp: SspSystem, c: SspComponent, slave) -> None:
+    where = f"SSP {ssp.path.name}"
+    for name in c.parameters:
+        slave.variable(name, ("parameter", "input"), f"start value ({c.name} ParameterBindings)")
+    for cname, (kind, t, unit) in c.connectors.items():
+        v = slave.variables.get(cname)
+        if v is None:
+            raise CosimError(f"{where}: connector {c.name}.{cname}: the FMU {c.source} has no "
+                             f"variable {cname!r}")
+        if t and v.type != t:
+            raise CosimError(f"{where}: connector {c.name}.{cname} is {t}, the FMU's variable "
+                             f"is {v.type}")
+        if unit and _unit_of(v) and unit != _unit_of(v):
+            raise CosimError(f"{where}: connector {c.name}.{cname} is in {unit!r}, the FMU's "
+                             f"variable in {_unit_of(v)!r} (units are not converted)")
+
+
+def _connection_plan(ssp: SspSystem, by_name: dict) -> list:
+    """(source, connector, target, connector, type) of each connection, checked."""
+    where = f"SSP {ssp.path.name}"
+    comps = {c.name: c for c in ssp.components}
+    plan, fed = [], set()
+    for a, ca, b, cb in ssp.connections:
+        text = f"{a}.{ca} -> {b}.{cb}"
+        va, vb = by_name[a].slave.variables[ca], by_name[b].slave.variables[cb]
+        if va.causality != "output":
+            raise CosimError(f"{where}: connection {text}: {a}.{ca} is a {va.causality}, not an output")
+        if vb.causality != "input":
+            raise CosimError(f"{where}: connection {text}: {b}.{cb} is a {vb.causality}, not an input")
+        for comp, conn, v in ((a, ca, va), (b, cb, vb)):
+            if v.type not in TYPES:
+                raise CosimError(f"{where}: connection {text}: {comp}.{conn} is {v.type}; connections "
+                                 f"carry Real, Integer or Boolean")
+        if va.type != vb.type:
+            raise CosimError(f"{where}: connection {text}: type mismatch: {a}.{ca} is {va.type}, "
+                             f"{b}.{cb} is {vb.type}")
+        ua = comps[a].connectors[ca][2] or _unit_of(va)
+        ub = comps[b].connectors[cb][2] or _unit_of(vb)
+        if (ua or ub) and ua != ub:
+            say = lambda end, u: f"{end} in {u!r}" if u else f"{end} declares no unit"  # noqa: E731
+            raise CosimError(f"{where}: connection {text}: unit mismatch: {say(f'{a}.{ca}', ua)}, "
+                             f"{say(f'{b}.{cb}', ub)} (units are not converted)")
+        if (b, cb) in fed:
+            raise CosimError(f"{where}: connection {text}: {b}.{cb} is already connected "
+                             f"(an input takes one connection)")
+        fed.add((b, cb))
+        plan.append((a, ca, b, cb, vb.type))
+    return plan
+
+
+def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRun:
+    """The steps of the system's registered stepper (cosim/stepping/fmu_group.py), one row
+    per step, inside the run's open envelope."""
     import time
 
     import numpy as np
 
     from .errors import FmuCrashed
-    from .fmi.cleanup import temporary_folder
-    from .fmi.package import step_count
-    from .fmi.worker import open_slave
-    from .limits import check_run_length
-    from .results import OutputFolder, ResultsWriter
-    from .system import Extra
+    from .stepping.fmu_group import FmuGroup
+    from .stepping.protocol import Status, make_stepper
 
-    scheme = scheme or "jacobi"
-    if scheme not in SCHEMES:
-        raise CosimError(f"--scheme {scheme!r}: an SSP system runs with {' or '.join(SCHEMES)}")
-    folder = OutputFolder.checked(output_dir, log=log)
-    extras: list = []
-    with temporary_folder("hydrocosim-ssp-import-") as tmp:   # removed on SIGTERM too
-        try:
-            ssp = read_ssp(path, tmp)
-            where = f"SSP {ssp.path.name}"
-            H = ssp.step if macro_step is None else float(macro_step)
-            if H is None:
-                raise CosimError(f"{where}: no macro step: the SSD has no libcosim FixedStepAlgorithm "
-                                 f"annotation; give --macro-step")
-            if duration is None:
-                if ssp.stop is None:
-                    raise CosimError(f"{where}: the DefaultExperiment has no stopTime; give --duration")
-                duration = ssp.stop - ssp.start
-            duration, H = check_run_length(duration, H)
-            if ssp.scenario and log:   # its events would change inputs during the run: say they are not applied
-                log(f"cosim: {where}: the libcosim scenario {SCENARIO_ENTRY} is not applied (the SSD's start "
-                    f"values hold for the whole run)")
-            n_steps = step_count(duration, H, where)
-            for c in ssp.components:
-                slave = open_slave(c.fmu, instance_name=c.name)
-                x = Extra(c.name, slave, {})
-                extras.append(x)
-                for name, value in c.parameters.items():
-                    slave.variable(name, ("parameter", "input"), f"start value ({c.name} ParameterBindings)")
-                x.parameters = c.parameters
-                for cname, (kind, t, unit) in c.connectors.items():
-                    v = slave.variables.get(cname)
-                    if v is None:
-                        raise CosimError(f"{where}: connector {c.name}.{cname}: the FMU {c.source} has no "
-                                         f"variable {cname!r}")
-                    if t and v.type != t:
-                        raise CosimError(f"{where}: connector {c.name}.{cname} is {t}, the FMU's variable "
-                                         f"is {v.type}")
-                    if unit and _unit_of(v) and unit != _unit_of(v):
-                        raise CosimError(f"{where}: connector {c.name}.{cname} is in {unit!r}, the FMU's "
-                                         f"variable in {_unit_of(v)!r} (units are not converted)")
-            by_name = {x.name: x for x in extras}
-            comps = {c.name: c for c in ssp.components}
-            plan, fed = [], set()
-            for a, ca, b, cb in ssp.connections:
-                text = f"{a}.{ca} -> {b}.{cb}"
-                va, vb = by_name[a].slave.variables[ca], by_name[b].slave.variables[cb]
-                if va.causality != "output":
-                    raise CosimError(f"{where}: connection {text}: {a}.{ca} is a {va.causality}, not an output")
-                if vb.causality != "input":
-                    raise CosimError(f"{where}: connection {text}: {b}.{cb} is a {vb.causality}, not an input")
-                for comp, conn, v in ((a, ca, va), (b, cb, vb)):
-                    if v.type not in TYPES:
-                        raise CosimError(f"{where}: connection {text}: {comp}.{conn} is {v.type}; connections "
-                                         f"carry Real, Integer or Boolean")
-                if va.type != vb.type:
-                    raise CosimError(f"{where}: connection {text}: type mismatch: {a}.{ca} is {va.type}, "
-                                     f"{b}.{cb} is {vb.type}")
-                ua = comps[a].connectors[ca][2] or _unit_of(va)
-                ub = comps[b].connectors[cb][2] or _unit_of(vb)
-                if (ua or ub) and ua != ub:
-                    say = lambda end, u: f"{end} in {u!r}" if u else f"{end} declares no unit"  # noqa: E731
-                    raise CosimError(f"{where}: connection {text}: unit mismatch: {say(f'{a}.{ca}', ua)}, "
-                                     f"{say(f'{b}.{cb}', ub)} (units are not converted)")
-                if (b, cb) in fed:
-                    raise CosimError(f"{where}: connection {text}: {b}.{cb} is already connected "
-                                     f"(an input takes one connection)")
-                fed.add((b, cb))
-                plan.append((a, ca, b, cb, vb.type))
-            wants = [(by_name[b].add_input(cb, t), by_name[b], t) for a, ca, b, cb, t in plan]
-            for x in extras:
-                x.bind()
-            feeds = {x.name: [] for x in extras}   # target component → [(source, index, array, index)]
-            for (a, ca, b, cb, t), (j, x, kind) in zip(plan, wants):
-                arr = x.slave.inputs if kind == "Real" else x.int_in if kind == "Integer" else x.bool_in
-                feeds[b].append((by_name[a], by_name[a].output_index(ca), arr, j))
-            columns = ["time"] + [f"{x.name}.{n}" for x in extras for n in x.record_names]
-            folder.open() if folder is not None else None
-        except BaseException:
-            for x in extras:
-                x.slave.close()
-            raise
-        try:
-            t0 = ssp.start
-            stop = t0 + n_steps * H
-            ready = set()
-            for x in extras:   # document order; an input whose source is not initialized keeps its start value
-                for src, i, arr, j in feeds[x.name]:
-                    if src.name in ready:
-                        arr[j] = src.values[i]
-                x.slave.set_parameters(x.parameters)
-                x.write()
-                x.slave.initialize(t0, stop)
-                x.read()
-                ready.add(x.name)
-            all_feeds = [f for x in extras for f in feeds[x.name]]
-            parts = [x.values for x in extras]
-            width = len(columns)
-            block = np.empty((BLOCK_ROWS, width))
-            writer = ResultsWriter(folder.path / "results.csv", columns) if folder is not None else None
-            if folder is not None:
-                folder.started = True
-            rows_kept = []
-            error = None
-            exit_code = 3
-            n_block = 0
-            t_wall = time.perf_counter()
-            done = 0
+    extras, H, n_steps = loaded.extras, loaded.H, loaded.n_steps
+    t0 = ssp.start
+    stepper = make_stepper("fmus", scheme, FmuGroup(extras, loaded.feeds),
+                           {x.name: x.parameters for x in extras}, t0 + n_steps * H)
+    stepper.start(t0)
+    parts = [x.values for x in extras]
+    rows = _Rows(len(loaded.columns), envelope.results_writer(loaded.columns))
+    error = None
+    failure_code = None
+    t_wall = time.perf_counter()
+    done = 0
+    rows.add(t0, parts)
+    bar = envelope.progress_bar(n_steps * H, "ssp ", None)
+    try:
+        for k in range(n_steps):
+            if stepper.step(t0 + k * H, H) is not Status.OK:
+                raise stepper.discarded
+            done = k + 1
+            rows.add(t0 + done * H, parts)
+            bar.update(done * H)
+    except CosimError as e:   # a step refused or discarded: the rows so far are kept
+        error = f"stopped at t = {t0 + done * H:g} s: {e}"
+    except FmuCrashed as e:   # a worker's FMU died or hung: the rows so far are kept, exit 4
+        error, failure_code = str(e), e.exit_code
+    finally:
+        bar.close()
+    rows.flush()
+    wall = time.perf_counter() - t_wall
+    data = np.vstack(rows.kept)
+    columns = loaded.columns
+    summary = {
+        "ssp": str(ssp.path), "scheme": scheme, "components": [x.name for x in extras],
+        "connections": [f"{a}.{ca} -> {b}.{cb}" for a, ca, b, cb, _ in loaded.plan],
+        "start_time_s": t0, "simulated_time_s": done * H, "macro_step_s": H, "macro_steps": done,
+        "wall_time_s": wall, "columns": columns,
+        "final": {c: float(v) for c, v in zip(columns[1:], data[-1, 1:])},
+        "stopped": error, "scenario_ignored": bool(ssp.scenario),
+    }
+    result = SspRun(summary, {}, error)
+    result.failure_code = failure_code
+    envelope.complete(result)
+    result.data = {c: data[:, j] for j, c in enumerate(columns)}
+    return result
 
-            def add_row(t):
-                nonlocal n_block
-                block[n_block, 0] = t
-                block[n_block, 1:] = np.concatenate(parts) if parts else ()
-                n_block += 1
-                if n_block == BLOCK_ROWS:
-                    flush()
 
-            def flush():
-                nonlocal n_block
-                if writer is not None:
-                    writer.write_block(block[:n_block])
-                rows_kept.append(block[:n_block].copy())
-                n_block = 0
+class _Rows:
+    """Rows of a system of FMUs: time and every member's outputs, written per block."""
 
-            add_row(t0)
-            try:
-                for k in range(n_steps):
-                    t = t0 + k * H
-                    if scheme == "jacobi":
-                        values = [src.values[i] for src, i, _, _ in all_feeds]
-                        for (_, _, arr, j), v in zip(all_feeds, values):
-                            arr[j] = v
-                        for x in extras:
-                            x.write()
-                            x.slave.do_step(t, H)
-                            x.read()
-                    else:
-                        for x in extras:
-                            for src, i, arr, j in feeds[x.name]:
-                                arr[j] = src.values[i]
-                            x.write()
-                            x.slave.do_step(t, H)
-                            x.read()
-                    done = k + 1
-                    add_row(t0 + done * H)
-            except CosimError as e:   # a step refused or discarded: the rows so far are kept
-                error = f"stopped at t = {t0 + done * H:g} s: {e}"
-            except FmuCrashed as e:   # a worker's FMU died or hung: the rows so far are kept, exit 4
-                error, exit_code = str(e), e.exit_code
-            flush()
-            wall = time.perf_counter() - t_wall
-            if writer is not None:
-                writer.close()
-            data = np.vstack(rows_kept)
-            summary = {
-                "ssp": str(ssp.path), "scheme": scheme, "components": [x.name for x in extras],
-                "connections": [f"{a}.{ca} -> {b}.{cb}" for a, ca, b, cb, _ in plan],
-                "start_time_s": t0, "simulated_time_s": done * H, "macro_step_s": H, "macro_steps": done,
-                "wall_time_s": wall, "columns": columns,
-                "final": {c: float(v) for c, v in zip(columns[1:], data[-1, 1:])},
-                "stopped": error, "scenario_ignored": bool(ssp.scenario),
-            }
-            files = {}
-            if folder is not None:
-                (folder.path / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-                final = folder.commit()
-                files = {"results": final / "results.csv", "summary": final / "summary.json"}
-            result = SspRun(summary, files, error)
-            result.exit_code = exit_code if error is not None else 0
-            result.data = {c: data[:, j] for j, c in enumerate(columns)}
-            return result
-        finally:
-            if folder is not None and folder.path is not None:
-                folder.discard() if not folder.started else None
-            for x in extras:
-                x.slave.close()
+    def __init__(self, width: int, writer):
+        import numpy as np
+
+        self.block = np.empty((BLOCK_ROWS, width))
+        self.writer = writer
+        self.kept: list = []
+        self.n = 0
+
+    def add(self, t: float, parts: list) -> None:
+        import numpy as np
+
+        self.block[self.n, 0] = t
+        self.block[self.n, 1:] = np.concatenate(parts) if parts else ()
+        self.n += 1
+        if self.n == BLOCK_ROWS:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.writer is not None:
+            self.writer.write_block(self.block[:self.n])
+        self.kept.append(self.block[:self.n].copy())
+        self.n = 0
 
 
 # ---- the command line ---------------------------------------------------------------------
@@ -426,6 +478,8 @@ def run_ssp(path, output_dir="results/ssp", *, duration=None, macro_step=None, s
 def run_from_cli(args, scheme) -> int:
     """`cosim run --ssp FILE`: the run and a short account on stdout; 3 if it stopped early."""
     import sys
+
+    from .run.envelope import exit_code
 
     others = [opt for opt, value in (("--model", args.model), ("--fmu", args.fmu), ("--oil", args.preset),
                                      ("--input", args.input), ("--set", args.set)) if value]
@@ -440,5 +494,4 @@ def run_from_cli(args, scheme) -> int:
     print("files: " + ", ".join(str(p) for p in result.files.values()))
     if result.error is not None:
         print(f"cosim: {result.error}", file=sys.stderr)
-        return result.exit_code
-    return 0
+    return exit_code(result)

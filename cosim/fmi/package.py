@@ -66,10 +66,9 @@ def step_count(duration: float, step: float, where: str) -> int:
     if not math.isfinite(ratio) or ratio > MAX_STEPS:
         raise CosimError(f"{where}: duration {duration:g} s in macro steps of {step:g} s is {ratio:.3g} steps, "
                          f"more than the limit of {MAX_STEPS:.0e}; allowed: duration / macro step ≤ {MAX_STEPS:.0e}")
-    n = int(round(ratio))
-    if abs(n * step - duration) > 1e-9 * duration:
-        n = int(math.ceil(ratio - 1e-9))
-    return n
+    from cosim.limits import step_count as whole_steps
+
+    return whole_steps(duration, step)
 
 
 __all__ = ["SSP_LIMITS", "MAX_COMPONENTS", "MAX_STEPS", "open_package", "read_description",
