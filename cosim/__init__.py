@@ -21,12 +21,12 @@ from fmu_build.lazy import lazy_attributes
 _EXPORTS = {
     "run_cosim": "api",
     "CosimError": "errors", "DivergenceError": "errors", "RunInterrupted": "errors", "HydrocosimError": "errors",
-    "Commands": "inputs", "Sine": "inputs", "Step": "inputs", "Table": "inputs",
-    "read_commands_csv": "inputs", "sine_input": "inputs", "step_input": "inputs", "zero_input": "inputs",
-    "DEFAULT_SCHEME": "master", "CoSimulation": "master", "RunResult": "master", "Scheme": "master",
-    "FmuSlave": "slave",
-    "StudyResult": "studies", "frequency_response": "studies", "sweep_air": "studies",
-    "run_study": "study", "load_study": "study", "read_table": "study",
+    "Commands": "machine.inputs", "Sine": "machine.inputs", "Step": "machine.inputs", "Table": "machine.inputs",
+    "read_commands_csv": "machine.inputs", "sine_input": "machine.inputs", "step_input": "machine.inputs", "zero_input": "machine.inputs",
+    "DEFAULT_SCHEME": "stepping.master", "CoSimulation": "stepping.master", "RunResult": "stepping.master", "Scheme": "stepping.master",
+    "FmuSlave": "fmi.slave",
+    "StudyResult": "study.presets", "frequency_response": "study.presets", "sweep_air": "study.presets",
+    "run_study": "study.engine", "load_study": "study.engine", "read_table": "study.engine",
 }
 
 __all__ = ["run_cosim", "sweep_air", "frequency_response", "Scheme", "DEFAULT_SCHEME", "RunResult",

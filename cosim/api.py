@@ -3,13 +3,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .binding import Binding
-from .errors import CosimError, RunInterrupted
-from .fmu_cache import ensure_fmu
-from .limits import check_run_length
-from .machine.bound import BoundMachine, as_commands, bind_machine, default_commands, load_machine  # noqa: F401
-from .master import DEFAULT_SCHEME, RunResult, Scheme, format_summary  # noqa: F401  (format_summary: public)
-from .run.envelope import RunEnvelope, run_plots
+from cosim.machine.binding import Binding
+from cosim.errors import CosimError, RunInterrupted
+from cosim.fmi.fmu_cache import ensure_fmu
+from cosim.machine.limits import check_run_length
+from cosim.machine.bound import BoundMachine, as_commands, bind_machine, default_commands, load_machine  # noqa: F401
+from cosim.stepping.master import DEFAULT_SCHEME, RunResult, Scheme, format_summary  # noqa: F401  (format_summary: public)
+from cosim.run.envelope import RunEnvelope, run_plots
 
 MEMORY_ROWS = 20_000   # rows a run writing results.csv keeps in memory (decimated beyond; module text)
 
@@ -49,7 +49,7 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
         (finished, diverged or interrupted), replacing a previous run's folder whole; a
         second run into the same folder meanwhile is refused. Every row goes to the file;
         the RunResult then keeps at most MEMORY_ROWS rows (every n-th, summary peaks exact)
-        — read the file (cosim.results.read_results) for all of them.
+        — read the file (cosim.output.results.read_results) for all of them.
     progress: progress bar on stderr (default: when stderr is a terminal).
     loop: "auto" (the compiled macro-step loop wherever the scheme has one, else the
         Python steps), "compiled" or "python" (the readable reference; the same rows).
@@ -82,7 +82,7 @@ def _run(machine: BoundMachine, duration, macro_step, scheme, fmu, preset, envel
     Ctrl-C stops the set-up or the step loop; from the loop's last step on it waits for the
     files (the master holds the envelope's gate when its loop ends)."""
     fmu_path = resolve_fmu(machine.binding, fmu, preset, fmu_values, log=log)
-    from .fmi.worker import open_slave
+    from cosim.fmi.worker import open_slave
 
     slave = open_slave(fmu_path)
     closers = []   # the extra FMUs of a system ([[cosim.fmus]])

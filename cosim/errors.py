@@ -43,7 +43,7 @@ class RunInterrupted(KeyboardInterrupt):
     ``result`` holds them with the summary ("stopped": "interrupted at t = …"). A
     KeyboardInterrupt, so a loop or sweep over runs stops as the user asked."""
 
-    def __init__(self, result):  # a cosim.master.RunResult
+    def __init__(self, result):  # a cosim.stepping.master.RunResult
         super().__init__(result.summary.get("stopped", "interrupted"))
         self.result = result
 

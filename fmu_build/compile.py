@@ -1,8 +1,8 @@
 """The one compile cache of hydrocosim and the C compiler it uses.
 
 Everything hydrocosim compiles on first use — the cffi binding of a circuit or
-variable table (cosim.hydraulics), the multibody kernel (cosim.multibody), the
-compiled loops (cosim.monolithic) and the FMUs built on demand (cosim.fmu_cache,
+variable table (cosim.machine.hydraulics), the multibody kernel (cosim.multibody), the
+compiled loops (cosim.stepping.monolithic) and the FMUs built on demand (cosim.fmi.fmu_cache,
 under fmus/) — lives under ``cache_dir()``, keyed by a hash of its inputs, so an
 edit of any source rebuilds it and an unchanged one is reused.
 """

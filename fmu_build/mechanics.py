@@ -75,7 +75,7 @@ def load_mechanics(path: str | os.PathLike):
     """(model, simulator) of a model file, refused as the Simulator refuses it: the same one-line
     message (ModelFileError, or the Simulator's ValueError) as a TableError."""
     from cosim.errors import CosimError
-    from cosim.limits import check_model_file
+    from cosim.machine.limits import check_model_file
     from cosim.multibody import ModelFileError, Simulator, load_model
 
     try:

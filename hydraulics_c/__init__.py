@@ -10,7 +10,7 @@
 - circuit_globals.toml: the circuit-wide parameters (oil, hoses, orifice, tank, solver).
 
 No Python imports this package's code: fmu_build compiles it into FMUs, and
-cosim.hydraulics compiles the same files into a cffi binding.
+cosim.machine.hydraulics compiles the same files into a cffi binding.
 """
 from pathlib import Path
 

@@ -57,7 +57,7 @@ def stats(values: list[float]) -> dict:
 
 
 def step_input():
-    from cosim.inputs import step_input
+    from cosim.machine.inputs import step_input
     return step_input("lift.u", 10.0, 1.0)
 
 
@@ -70,7 +70,7 @@ def cosim_solve(loop: str, parameters=None, duration=DURATION):
 
 
 def monolithic_solve(duration=DURATION, step=H):
-    from cosim.monolithic import run_monolithic
+    from cosim.stepping.monolithic import run_monolithic
     r = run_monolithic(inputs=step_input(), duration=duration, step=step, method="rk4", plots=False, progress=False)
     return r.summary["wall_time_s"], r
 
@@ -87,8 +87,8 @@ def split(repeat: int) -> dict:
     compiled loop itself (CoSimulation.run(timing=True): around every FMI call and every
     mechanics step); the master's share is the rest of that run's wall time."""
     from cosim.api import as_commands, load_machine, resolve_fmu
-    from cosim.master import CoSimulation
-    from cosim.slave import FmuSlave
+    from cosim.stepping.master import CoSimulation
+    from cosim.fmi.slave import FmuSlave
 
     model, binding, _ = load_machine(None)
     commands = as_commands(step_input(), binding)
@@ -125,7 +125,7 @@ def accuracy() -> dict:
     """Max pressure (bar) and angle (deg) errors against the Radau reference on the 2 s window."""
     import cosim
     from cosim.api import load_machine
-    from cosim.monolithic import run_monolithic
+    from cosim.stepping.monolithic import run_monolithic
 
     _, binding, _ = load_machine(None)
     pressures = [p for a in binding.actuators for p in a.pressures]

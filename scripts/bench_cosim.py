@@ -36,9 +36,9 @@ from bench_common import RESULTS, machine, median_time  # noqa: E402  (this fold
 
 def bench_speed(fmu: Path, repeat: int, duration: float = 10.0, H: float = 1e-3) -> dict:
     import cosim
-    from cosim.inputs import step_input
+    from cosim.machine.inputs import step_input
     from cosim.multibody import Simulator, load_model
-    from cosim.slave import FmuSlave
+    from cosim.fmi.slave import FmuSlave
     from hydrocosim_models import model_path
 
     n = int(round(duration / H))
@@ -106,7 +106,7 @@ def bench_speed(fmu: Path, repeat: int, duration: float = 10.0, H: float = 1e-3)
     rows["part: mechanics RK4 step"] = median_time(rk4_loop, repeat)
 
     # the master's own cost: the same loop on a boom with a trivial FMU (an air spring: a doStep costs next to nothing)
-    from cosim.fmu_cache import ensure_fmu
+    from cosim.fmi.fmu_cache import ensure_fmu
     root = Path(__file__).resolve().parent.parent / "tests" / "models_cosim"
     air = ensure_fmu(root / "air_spring" / "air_spring.toml")
     for scheme in ("gauss-seidel/extrapolate", "jacobi/hold"):

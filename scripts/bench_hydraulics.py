@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from bench_common import RESULTS, machine  # this folder
-from cosim.hydraulics import JibHydraulics
+from cosim.machine.hydraulics import JibHydraulics
 
 SCENE = {"lift.u": 10.0, "lift.x": 0.25, "lift.v": 0.02, "tilt.u": -6.0, "tilt.x": 0.2}
 
@@ -155,7 +155,7 @@ def previous_implementation(rev: str, number: int, repeat: int):
         try:
             new, old = [], []
             for _ in range(repeat):
-                new.append(_child_cost(REPO, "from cosim.hydraulics import JibHydraulics", Path(tmp) / "c1", number))
+                new.append(_child_cost(REPO, "from cosim.machine.hydraulics import JibHydraulics", Path(tmp) / "c1", number))
                 old.append(_child_cost(tree, "from hydraulics_c.binding import JibHydraulics", Path(tmp) / "c0", number))
             return new, old
         finally:
@@ -179,7 +179,7 @@ def scaling_circuit(n: int) -> str:
 
 
 def scaling(sizes, number: int, repeat: int):
-    from cosim.hydraulics import CompiledModel
+    from cosim.machine.hydraulics import CompiledModel
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench-scaling-") as tmp:
         for n in sizes:

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 from bench_common import RESULTS, ROOT, machine  # this folder
 
-from cosim.hydraulics import CompiledModel
+from cosim.machine.hydraulics import CompiledModel
 
 CIRCUITS = {
     "jib": (ROOT / "models" / "jib_hydraulics.toml",

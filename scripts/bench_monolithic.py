@@ -16,8 +16,8 @@ import numpy as np
 
 from bench_common import RESULTS, machine  # this folder
 from cosim.api import run_cosim
-from cosim.inputs import step_input
-from cosim.monolithic import run_monolithic
+from cosim.machine.inputs import step_input
+from cosim.stepping.monolithic import run_monolithic
 
 DURATION = 2.0
 INPUT = step_input("lift.u", 10.0, 1.0)

@@ -21,7 +21,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from bench_common import machine
-from cosim.study import _client, case_specs, load_study, run_case, run_study
+from cosim.study.engine import _client, case_specs, load_study, run_case, run_study
 
 STUDY = """
 inputs = ["lift.u=step:10@0.1"]
@@ -39,7 +39,7 @@ def _specs(study):
 
 
 def _dask(specs, workers, repeat):
-    """The cases on the study's own local cluster (cosim.study._client: its configuration):
+    """The cases on the study's own local cluster (cosim.study.engine._client: its configuration):
     the median wall time of ``repeat`` runs of all of them, and the cluster's start time."""
     from dask.distributed import wait
 

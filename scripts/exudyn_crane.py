@@ -209,7 +209,7 @@ def build_and_run(duration: float = 10.0, step: float = 1e-3, bulk_modulus: floa
     with record=False), exudyn_version, models (text), and with record=True (sensors
     stored in memory at every step, inside solve_s) the series: time, <actuator>.pA /
     .pB (Pa), <joint> (rad), <actuator>.spool.
-    commands: cosim.inputs.Commands (default: our run's, the [cosim.studies] step: 10 V
+    commands: cosim.machine.inputs.Commands (default: our run's, the [cosim.studies] step: 10 V
     on the lift valve at 1 s); z0: start pose (default the model's initial_z); newton:
     Exudyn Newton settings to change (default: Exudyn's own)."""
     try:
@@ -428,7 +428,7 @@ def compare_with_ours(duration: float = 10.0, step: float = 1e-3, log=print) -> 
     Coulomb/Stribeck friction off and the supply throttle opened 1000-fold (what Exudyn
     leaves out). Returns {case: {peak_pA, t_peak, lift, tilt, pB_end, rms_dpA, max_dlift}}."""
     from cosim import run_cosim
-    from cosim.inputs import zero_input
+    from cosim.machine.inputs import zero_input
 
     rest = build_and_run(2.0, step, commands=zero_input())
     log(f"at rest (0 V, 2 s): drift {rest['drift_rad']:.3g} rad, lift pA {rest['p_start']['lift'][0] / 1e5:.3f} "
@@ -486,7 +486,7 @@ def main(argv=None) -> int:
         return 0
     commands = None
     if args.rest:
-        from cosim.inputs import zero_input
+        from cosim.machine.inputs import zero_input
         commands = zero_input()
     r = build_and_run(args.duration, args.step, args.bulk_modulus, record=not args.no_record, commands=commands)
     angles = " ".join(f"{k} {v:+.4f} rad" for k, v in r["final"].items())

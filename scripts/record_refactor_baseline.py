@@ -42,7 +42,7 @@ def _cosim(scheme: str, loop: str, model: str | None = None, duration: float = V
 def _folder(tmp: Path) -> dict:
     """The default run as `cosim run` makes it: through an output folder, its CSV read back."""
     from cosim.api import run_cosim
-    from cosim.results import read_results
+    from cosim.output.results import read_results
 
     r = run_cosim(duration=DURATION, output_dir=tmp / "run", plots=False, progress=False)
     table = read_results(r.files["results"])
@@ -51,7 +51,7 @@ def _folder(tmp: Path) -> dict:
 
 def _monolithic(method: str, duration: float) -> Callable[[Path], dict]:
     def run(tmp: Path) -> dict:
-        from cosim.monolithic import run_monolithic
+        from cosim.stepping.monolithic import run_monolithic
 
         r = run_monolithic(method=method, duration=duration, plots=False, progress=False)
         return {"columns": r.columns, "data": r.data}
@@ -60,8 +60,8 @@ def _monolithic(method: str, duration: float) -> Callable[[Path], dict]:
 
 def _ssp(scheme: str) -> Callable[[Path], dict]:
     def run(tmp: Path) -> dict:
-        from cosim.ssp import export_ssp
-        from cosim.ssp_import import run_ssp
+        from cosim.fmi.ssp import export_ssp
+        from cosim.fmi.ssp_import import run_ssp
 
         package = tmp / "crane.ssp"
         if not package.is_file():

@@ -40,7 +40,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", choices=("compare_coupling", "small_volume"))
     args = ap.parse_args(argv)
-    from cosim.coupling_studies import compare_coupling, small_volume_study
+    from cosim.study.coupling import compare_coupling, small_volume_study
 
     if args.only in (None, "compare_coupling"):
         _record("compare_coupling", "cosim compare-coupling",

@@ -1,7 +1,7 @@
 """One FMU variable, one role: the binding refuses a variable used twice —
 one input bound as two things, two actuators on one input, an input connected twice
 through two names of one FMU variable — naming the variable and both roles; in the
-[cosim] table (cosim.binding.parse_binding), in CoSimulation for a Binding made in code
+[cosim] table (cosim.machine.binding.parse_binding), in CoSimulation for a Binding made in code
 and for aliases (only the FMU knows them), and through `cosim run`."""
 from __future__ import annotations
 
@@ -10,12 +10,12 @@ from pathlib import Path
 
 import pytest
 
-from cosim.binding import ActuatorBinding, Binding, parse_binding
-from cosim.cli import main as cosim_main
+from cosim.machine.binding import ActuatorBinding, Binding, parse_binding
+from cosim.cli.main import main as cosim_main
 from cosim.errors import CosimError
-from cosim.master import CoSimulation
+from cosim.stepping.master import CoSimulation
 from cosim.multibody import load_model
-from cosim.slave import FmuSlave
+from cosim.fmi.slave import FmuSlave
 
 HERE = Path(__file__).parent / "models_status"
 TABLE = HERE / "stair_spring" / "stair_spring.toml"
@@ -103,7 +103,7 @@ def test_cosimulation_refuses_two_names_of_one_fmu_variable(stair_fmu, tmp_path)
 
 def test_cosimulation_accepts_the_machine_as_shipped(stair_fmu):
     slave, model = slave_and_model(stair_fmu)
-    from cosim.binding import binding_of
+    from cosim.machine.binding import binding_of
     with slave:
         cs = CoSimulation(model, binding_of(model, MODEL), slave)
         assert cs.input_names == ["spring.x", "spring.v"]

@@ -1,6 +1,6 @@
 """Every component type of the library against its closed form, written here from the
 equations in its hydraulics_c/components/<type>.toml, through the Python binding of the
-same C the FMU runs (cosim.hydraulics.CompiledModel of a small circuit in tests/circuits/).
+same C the FMU runs (cosim.machine.hydraulics.CompiledModel of a small circuit in tests/circuits/).
 
 Port pressures are set through the state vector (every node of a test circuit is lumped
 with a given p0), flows and forces read from the component outputs (or, where a flow is
@@ -27,7 +27,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from cosim.hydraulics import CompiledModel
+from cosim.machine.hydraulics import CompiledModel
 
 CIRCUITS = Path(__file__).parent / "circuits"
 TWO_PI = 2.0 * math.pi

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from cosim.hydraulics import CompiledModel, JibHydraulics
+from cosim.machine.hydraulics import CompiledModel, JibHydraulics
 from fmu_build.build import registered_models
 from fmu_build.circuit import CircuitError, compile_circuit
 from fmu_build.validate import validate_fmu

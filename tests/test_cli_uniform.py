@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim.cli import build_parser
-from cosim.cli import main as cosim_main
+from cosim.cli.main import build_parser
+from cosim.cli.main import main as cosim_main
 from fmu_build.cli import _parser as fmu_parser
 from fmu_build.cli import main as fmu_main
 from fmu_build.errors import BuildFailure, HydrocosimError, InputError, RunFailure, exit_code_of
@@ -32,7 +32,7 @@ def one_message(err: str, prog: str = "cosim") -> bool:
 @pytest.fixture(scope="module")
 def fmu_cache(build_fmu_factory, tmp_path_factory):
     """The FMU cache holding the jib's oil FMUs under the names cosim would build them to."""
-    from cosim.fmu_cache import fmu_fingerprint
+    from cosim.fmi.fmu_cache import fmu_fingerprint
     folder = tmp_path_factory.mktemp("fmu-cache")
     for p in ("oil-1.9", "oil-4.4"):
         digest, table = fmu_fingerprint("jib-hydraulics", p, None)
@@ -99,7 +99,7 @@ def test_cosim_unknown_oil_is_one_message_before_any_run(argv, tmp_path, capsys)
 
 @pytest.mark.parametrize("command, function", [("sweep-air", "sweep_air"), ("freq-response", "frequency_response")])
 def test_study_oils_reach_the_study_as_preset_names(command, function, monkeypatch, tmp_path, capsys):
-    import cosim.studies
+    import cosim.study.presets
     seen = {}
 
     class Result:
@@ -109,7 +109,7 @@ def test_study_oils_reach_the_study_as_preset_names(command, function, monkeypat
         seen.update(kw)
         return Result()
 
-    monkeypatch.setattr(cosim.studies, function, fake)
+    monkeypatch.setattr(cosim.study.presets, function, fake)
     assert cosim_main([command, "--oils", "1.9, oil-4.4", "-o", str(tmp_path / "o")]) == 0
     assert seen["presets"] == ["oil-1.9", "oil-4.4"]
 
@@ -195,7 +195,7 @@ def test_bare_cosim_prints_its_help_and_succeeds(capsys):
 
 
 def _tool(name: str) -> list[str]:
-    module = "cosim.cli" if name == "cosim" else "fmu_build.cli"
+    module = "cosim.cli.main" if name == "cosim" else "fmu_build.cli"
     return [sys.executable, "-c", f"import sys; from {module} import main; sys.exit(main())"]
 
 
@@ -236,14 +236,14 @@ def test_every_command_runs_its_own_function():
 
 
 def test_a_command_added_without_a_runner_runs_no_other_command(monkeypatch, capsys):
-    import cosim.study
-    register = cosim.study.add_command
+    import cosim.study.engine
+    register = cosim.study.engine.add_command
 
     def add_two(sub):
         register(sub)
         sub.add_parser("brand-new", help="a command someone added")
 
-    monkeypatch.setattr(cosim.study, "add_command", add_two)
+    monkeypatch.setattr(cosim.study.engine, "add_command", add_two)
     assert cosim_main(["brand-new"]) == 1
     err = capsys.readouterr().err
     assert one_message(err) and "brand-new" in err and "runner" in err
@@ -255,16 +255,16 @@ def test_an_unknown_command_is_refused_not_run(capsys):
     assert refused.value.code == 2 and "invalid choice" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("module", ["cosim.coupling_studies", "cosim.ssp", "cosim.cli_args"])
+@pytest.mark.parametrize("module", ["cosim.study.coupling", "cosim.fmi.ssp", "cosim.cli.args"])
 def test_command_modules_do_not_import_the_cli(module):
     tree = ast.parse(inspect.getsource(importlib.import_module(module)))
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
-            assert not (node.level == 1 and node.module == "cli") and node.module != "cosim.cli", module
+            assert not (node.level == 1 and node.module == "cli") and node.module != "cosim.cli.main", module
 
 
 def test_argument_helpers_parse_and_refuse():
-    from cosim.cli_args import parse_floats, parse_inputs, parse_set
+    from cosim.cli.args import parse_floats, parse_inputs, parse_set
     from cosim.errors import CosimError
     assert parse_set(["pump.p=2e7"]) == {"pump.p": 2e7}
     assert parse_floats("1e-4, 2e-4", "--steps") == [1e-4, 2e-4]
@@ -278,7 +278,7 @@ def test_argument_helpers_parse_and_refuse():
 # ------------------------------------------------------------------ 5. one exception hierarchy
 def _error_classes():
     from cosim.errors import CosimError, DivergenceError, StepDiscarded
-    from cosim.hydraulics import CompilerNotFoundError, HydraulicsError
+    from cosim.machine.hydraulics import CompilerNotFoundError, HydraulicsError
     from cosim.multibody import KernelBuildError, ModelFileError, SimulationError
     from fmu_build.circuit import CircuitError
     from fmu_build.compile import BuildError
@@ -342,8 +342,8 @@ def test_example_commands_file_is_shipped_as_package_data():
 
 
 def test_example_commands_drive_a_run(jib_fmu, tmp_path, capsys):
-    from cosim.inputs import read_commands_csv
-    from cosim.results import read_results
+    from cosim.machine.inputs import read_commands_csv
+    from cosim.output.results import read_results
     from hydrocosim_models import MODELS_DIR
     out = tmp_path / "o"
     code = cosim_main(["run", "--fmu", str(jib_fmu), "--input", "example:commands", "--duration", "0.5",

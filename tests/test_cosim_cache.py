@@ -2,7 +2,7 @@
 import shutil
 from pathlib import Path
 
-from cosim.fmu_cache import ensure_fmu, fmu_fingerprint
+from cosim.fmi.fmu_cache import ensure_fmu, fmu_fingerprint
 
 AIR_SPRING = Path(__file__).parent / "models_cosim" / "air_spring"
 
@@ -25,7 +25,7 @@ def test_cached_fmu_is_reused_and_rebuilt_when_a_source_changes(tmp_path):
 
 
 def test_an_unchanged_request_finds_its_fmu_without_compiling_and_a_touched_source_recomputes(tmp_path, monkeypatch):
-    import cosim.fmu_cache as cache
+    import cosim.fmi.fmu_cache as cache
 
     src = tmp_path / "air_spring"
     shutil.copytree(AIR_SPRING, src)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.cli import main
+from cosim.cli.main import main
 
 PRESETS = ("oil-1.9", "oil-3.45", "oil-4.4")
 
@@ -59,7 +59,7 @@ def test_cli_csv_input_drives_the_run(oil_fmus, tmp_path, capsys):
     code = main(["run", "--fmu", str(oil_fmus["oil-1.9"]), "--input", str(f), "--duration", "1",
                  "-o", str(tmp_path / "o"), "--no-progress", "--no-plots"])
     assert code == 0, capsys.readouterr().err
-    got = cosim.results.read_results(tmp_path / "o" / "results.csv")
+    got = cosim.output.results.read_results(tmp_path / "o" / "results.csv")
     assert got["lift_joint"][-1] < got["lift_joint"][0] and got["tilt_joint"][-1] > got["tilt_joint"][0]
     assert np.interp(0.15, got["time"], got["lift.u"]) == pytest.approx(-5.0)
 
@@ -67,7 +67,7 @@ def test_cli_csv_input_drives_the_run(oil_fmus, tmp_path, capsys):
 def test_progress_bar_reaches_the_end():
     import io
 
-    from cosim.progress import Progress
+    from cosim.output.progress import Progress
 
     buf = io.StringIO()
     bar = Progress(2.0, label="cosim ", stream=buf)

@@ -1,5 +1,5 @@
-"""The compiled co-simulation loop (cosim/cosim_loop.c) makes the same macro steps as the
-schemes' Python steps (cosim/schemes.py), the readable reference: every scheme, every
+"""The compiled co-simulation loop (cosim/stepping/cosim_loop.c) makes the same macro steps as the
+schemes' Python steps (cosim/stepping/schemes.py), the readable reference: every scheme, every
 path through the record loop (blocks, command chunks, record_every, snapshots, a
 failing FMU call, Ctrl-C), the crane, a machine with a motor (scattered drives) and an
 FMU of another kind. Same operations in the same order on the same machine: the rows
@@ -7,12 +7,12 @@ agree to rounding (here: exactly)."""
 import numpy as np
 import pytest
 
-from cosim import schemes
+from cosim.stepping import schemes
 from cosim.api import as_commands, load_machine, resolve_fmu
 from cosim.errors import CosimError, RunInterrupted
-from cosim.inputs import Commands, Sine, Step, step_input
-from cosim.master import CoSimulation
-from cosim.slave import FmuSlave
+from cosim.machine.inputs import Commands, Sine, Step, step_input
+from cosim.stepping.master import CoSimulation
+from cosim.fmi.slave import FmuSlave
 from hydrocosim_models import model_path
 
 HERE = __import__("pathlib").Path(__file__).parent
@@ -59,7 +59,7 @@ def test_every_scheme_steps_the_crane_alike(jib_fmu, scheme):
 
 
 def test_blocks_chunks_decimation_and_snapshots_alike(jib_fmu, monkeypatch):
-    from cosim import master
+    from cosim.stepping import master
     monkeypatch.setattr(master, "CHUNK_STEPS", 37)   # command chunks end inside blocks
     kw = dict(block_steps=11, record_every=3, snapshot_times=(0.0, 0.05, 0.1234, 0.3))
     py = run(None, "python", fmu=jib_fmu, duration=0.301, **kw)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.inputs import sine_input, step_input, zero_input
-from cosim.results import read_results
+from cosim.machine.inputs import sine_input, step_input, zero_input
+from cosim.output.results import read_results
 
 CAVITATION_FLOOR = 1e4   # Pa, oil.cavitationPressure default (models/jib_hydraulics.toml)
 RELIEF = 90e5            # Pa, pump.reliefPressure default
@@ -99,8 +99,8 @@ def test_more_air_gives_a_lower_pressure_amplitude_at_the_input_frequency(oil_fm
         r = run(oil_fmus[preset], sine_input(f, "lift.u", 10.0), duration=4.0)
         assert r.error is None
         t, p = r.time, r["lift.pA"]
-        amps.append(cosim.analysis.amplitude_at(t, p, f, skip_periods=2.0))
-        freq, amp = cosim.analysis.spectrum(t, p, t_start=2.0)
+        amps.append(cosim.output.analysis.amplitude_at(t, p, f, skip_periods=2.0))
+        freq, amp = cosim.output.analysis.spectrum(t, p, t_start=2.0)
         assert freq[np.argmax(amp)] == pytest.approx(f, abs=0.5 / 2.0)  # peak in the input's bin
     assert amps[0] > amps[1] > amps[2] > 0
 
@@ -177,12 +177,12 @@ def test_a_run_that_blows_up_names_the_pressure_that_left_its_range_first(oil_fm
 
 def test_ctrl_c_keeps_the_rows_and_writes_the_summary(oil_fmus, tmp_path, monkeypatch):
     """A KeyboardInterrupt mid-run (here raised by the progress bar's 3rd update, i.e.
-    after 3 blocks of 1000 rows (cosim.master.BLOCK_TIME = 1 s at 1 ms), t = 0 … 2.999 s) stops the run as RunInterrupted: results.csv holds
+    after 3 blocks of 1000 rows (cosim.stepping.master.BLOCK_TIME = 1 s at 1 ms), t = 0 … 2.999 s) stops the run as RunInterrupted: results.csv holds
     every row up to then, summary.json says where it stopped."""
     import json
 
     import cosim.run.envelope
-    from cosim.progress import Progress
+    from cosim.output.progress import Progress
 
     class Interrupting(Progress):
         calls = 0

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.inputs import step_input, zero_input
+from cosim.machine.inputs import step_input, zero_input
 
 HERE = __import__("pathlib").Path(__file__).parent / "models_cosim"
 MODEL = HERE / "boom_air_spring.toml"

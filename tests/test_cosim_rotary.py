@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.binding import parse_binding
+from cosim.machine.binding import parse_binding
 from cosim.errors import CosimError
-from cosim.inputs import zero_input
-from cosim.monolithic import run_monolithic
+from cosim.machine.inputs import zero_input
+from cosim.stepping.monolithic import run_monolithic
 from cosim.multibody import Simulator, load_model
 
 HERE = Path(__file__).parent / "models_cosim" / "torsion_motor"
@@ -240,7 +240,7 @@ def test_binding_refuses_a_parameter_that_is_also_solved():
 
 
 def test_binding_of_the_rotor_file():
-    from cosim.binding import binding_of
+    from cosim.machine.binding import binding_of
     b = binding_of(load_model(ROTOR), ROTOR)
     assert b.actuators[0].joint == "spin" and b.actuators[0].force == "motor.T"
 

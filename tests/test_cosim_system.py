@@ -18,7 +18,7 @@ import pytest
 
 from cosim.api import run_cosim
 from cosim.errors import CosimError
-from cosim.inputs import Commands, step_input
+from cosim.machine.inputs import Commands, step_input
 
 ROOT = Path(__file__).resolve().parents[1]
 CRANE = ROOT / "models" / "jib_crane.toml"
@@ -167,7 +167,7 @@ def test_the_crane_without_extra_fmus_is_unchanged(jib_fmu):
 def test_cosim_run_runs_the_pi_example(tmp_path, capsys):
     import json
 
-    from cosim.cli import main
+    from cosim.cli.main import main
 
     out = tmp_path / "run"
     assert main(["run", "--model", str(CRANE_PI), "--duration", "0.5", "-o", str(out), "--no-progress",
@@ -202,8 +202,8 @@ def test_a_hydraulics_output_feeds_an_extra_fmu_one_step_late(tmp_path, jib_fmu,
 def test_the_monolithic_coupling_and_the_ssp_export_refuse_a_system_of_fmus(tmp_path):
     """Neither knows the extra FMUs yet: each says so instead of dropping the controller."""
     from cosim.errors import CosimError
-    from cosim.monolithic import run_monolithic
-    from cosim.ssp import export_ssp
+    from cosim.stepping.monolithic import run_monolithic
+    from cosim.fmi.ssp import export_ssp
     from hydrocosim_models import model_path
 
     machine = model_path("jib_crane_pi")

@@ -56,14 +56,14 @@ def test_site_builds_strict(tmp_path):
     cli = (site / "reference" / "cli" / "index.html").read_text()
     import argparse
 
-    from cosim.cli import build_parser
+    from cosim.cli.main import build_parser
     commands = [name for action in build_parser()._actions if isinstance(action, argparse._SubParsersAction)
                 for name in action.choices]
     assert "run" in commands
     for name in commands:
         assert f"cosim {name}" in cli, name
     keys = (site / "reference" / "model_file" / "index.html").read_text()
-    from cosim.binding import BINDING_SCHEMA
+    from cosim.machine.binding import BINDING_SCHEMA
     from cosim.multibody.model import MODEL_FILE_SCHEMA
     for schema in (MODEL_FILE_SCHEMA, BINDING_SCHEMA):
         for table in schema.values():

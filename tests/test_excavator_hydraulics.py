@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.hydraulics import CompiledModel
+from cosim.machine.hydraulics import CompiledModel
 from hydrocosim_models import model_path
 
 PATH = model_path("excavator_hydraulics")

@@ -10,7 +10,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from cosim.binding import binding_of
+from cosim.machine.binding import binding_of
 from cosim.multibody import Simulator, load_model
 from hydrocosim_models import model_path
 
@@ -201,7 +201,7 @@ class HeldPressures:
         self.reset()
 
     def variable(self, name, causality=None, role="variable"):
-        from cosim.slave import lookup_variable
+        from cosim.fmi.slave import lookup_variable
         return lookup_variable(self.variables, "stand-in", name, causality, role)
 
     def start_value(self, name):
@@ -248,8 +248,8 @@ def test_the_master_starts_and_holds_the_excavator_with_a_stand_in(model, scheme
     """The master's whole path on this machine (three cylinders and the slew motor): the
     equilibrium start solves each piston pressure for the hand statics' force, and at rest
     under those forces and a torque-free slew motor nothing moves."""
-    from cosim.inputs import zero_input
-    from cosim.master import CoSimulation
+    from cosim.machine.inputs import zero_input
+    from cosim.stepping.master import CoSimulation
     cs = CoSimulation(model, binding_of(model, PATH), HeldPressures())
     cs.start()
     for name, force in hand_static_forces().items():

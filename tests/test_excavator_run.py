@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from cosim.api import run_cosim
-from cosim.inputs import Commands, Step
-from cosim.monolithic import run_monolithic
+from cosim.machine.inputs import Commands, Step
+from cosim.stepping.monolithic import run_monolithic
 from hydrocosim_models import model_path
 
 MODEL = model_path("excavator")

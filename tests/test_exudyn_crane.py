@@ -41,7 +41,7 @@ def test_hydraulics_come_from_the_circuit(crane):
 def test_at_rest_it_stays_put(crane):
     """Started in equilibrium with the valves closed: after 0.5 s the joints have moved
     less than 1e-9 rad and the lift piston side less than 10 Pa."""
-    from cosim.inputs import zero_input
+    from cosim.machine.inputs import zero_input
 
     r = crane.build_and_run(duration=0.5, step=1e-3, commands=zero_input())
     assert r["steps"] == 500
@@ -60,7 +60,7 @@ def test_at_rest_it_stays_put(crane):
 def test_a_lift_step_raises_the_boom(crane):
     """A 10 V lift step at 0 s: the spool follows its lag, the piston side pressure rises
     above the holding pressure and the lift angle grows; the closed tilt valve holds."""
-    from cosim.inputs import step_input
+    from cosim.machine.inputs import step_input
 
     r = crane.build_and_run(duration=0.3, step=1e-3, commands=step_input("lift.u", 10.0, 0.0))
     tau = crane.Circuit().param("lift_valve", "timeConstant")

@@ -3,7 +3,7 @@
 The layer (fmu_build/c/fmi2_layer.c): a model_do_step answering MODEL_STEP_ENDED or
 MODEL_STEP_REFUSED (model.h) makes fmi2DoStep return fmi2Discard, with fmi2Terminated
 and fmi2LastSuccessfulTime, and the instance follows the stepFailed row of FMI 2.0.4
-4.2.4. The master (cosim/master.py): a terminated Discard ends the run as a finished
+4.2.4. The master (cosim/stepping/master.py): a terminated Discard ends the run as a finished
 one; another Discard is redone in shorter steps where the FMU can be rolled back, else
 stops naming the FMU, the call and the time; fmi2Pending is refused. The FMU is the
 stair spring of tests/models_status/ on the boom of boom_stair.toml.
@@ -26,10 +26,10 @@ from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 from fmu_support import Instance
 
 import cosim
-from cosim.cli import main as cosim_main
+from cosim.cli.main import main as cosim_main
 from cosim.errors import CosimError, StepDiscarded
-from cosim.results import read_results
-from cosim.slave import FmuSlave
+from cosim.output.results import read_results
+from cosim.fmi.slave import FmuSlave
 
 HERE = Path(__file__).parent / "models_status"
 TABLE = HERE / "stair_spring" / "stair_spring.toml"

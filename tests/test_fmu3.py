@@ -460,7 +460,7 @@ def _fmi2_jacobian(fmu, values, unknowns, knowns, nx):
 # ---- SSP packages of FMI 3.0 FMUs ---------------------------------------------------------------
 
 def test_export_ssp_fmi3_holds_the_fmi3_twins_with_the_same_system_structure(twins, tmp_path):
-    from cosim.ssp import SSD_ENTRY, export_ssp
+    from cosim.fmi.ssp import SSD_ENTRY, export_ssp
 
     two = export_ssp(None, tmp_path / "two.ssp", mechanics_fmu=twins["mechanics"][2])
     three = export_ssp(None, tmp_path / "three.ssp", fmi_version=3)

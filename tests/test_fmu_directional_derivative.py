@@ -31,7 +31,7 @@ from test_jacobians import (
     root_slopes,
 )
 
-from cosim.hydraulics import CompiledModel
+from cosim.machine.hydraulics import CompiledModel
 
 JIB_ALGEBRAIC = "supply"
 

@@ -38,7 +38,7 @@ from fmpy.validation import validate_fmu as fmpy_validate
 from scipy.integrate import solve_ivp
 
 from fmu_build.table import TableError, load_table
-from cosim.hydraulics import JibHydraulics
+from cosim.machine.hydraulics import JibHydraulics
 
 from conftest import MSD_TABLE
 from fmu_support import Instance

@@ -20,7 +20,7 @@ from faulty_fmu import build_faulty_fmu
 
 from cosim.errors import CosimError, FmuCrashed
 from cosim.fmi.worker import WorkerSlave, built_by_hydrocosim, open_slave
-from cosim.slave import FmuSlave
+from cosim.fmi.slave import FmuSlave
 
 HERE = Path(__file__).parent
 BASE = HERE / "models_status" / "boom_stair.toml"
@@ -236,7 +236,7 @@ def test_a_faulty_component_of_an_ssp_package_exits_4_with_the_rows_before_it(tm
     (["--fmu-timeout", "nan"], "--fmu-timeout 'nan': must be a number of seconds > 0"),
     (["--coupling", "monolithic", "--fmu-timeout", "5"], "drop --fmu-timeout")])
 def test_a_bad_fmu_timeout_option_is_refused(args, message, tmp_path, capsys, monkeypatch):
-    from cosim.cli import main
+    from cosim.cli.main import main
 
     monkeypatch.delenv("HYDROCOSIM_FMU_TIMEOUT", raising=False)
     assert main(["run", "--no-plots", "-o", str(tmp_path / "out"), *args]) == 2

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from cosim.hydraulics import CompiledModel, JibHydraulics
+from cosim.machine.hydraulics import CompiledModel, JibHydraulics
 from fmu_support import DRIVES, Instance, refused_step_in_subprocess
 
 TESTS = Path(__file__).parent

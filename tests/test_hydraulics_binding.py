@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from fmu_build.table import TableError
-from cosim import hydraulics as binding
-from cosim.hydraulics import JibHydraulics
+from cosim.machine import hydraulics as binding
+from cosim.machine.hydraulics import JibHydraulics
 
 
 def test_parameters_by_name_with_ranges_from_the_table():

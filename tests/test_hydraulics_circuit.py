@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from cosim.hydraulics import HydraulicsError, JibHydraulics
+from cosim.machine.hydraulics import HydraulicsError, JibHydraulics
 
 H = 1e-3  # co-simulation step
 

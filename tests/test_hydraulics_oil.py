@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.hydraulics import JibHydraulics
+from cosim.machine.hydraulics import JibHydraulics
 
 P_ATM = 1.01325e5
 BETA_L = 1.6e9

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.hydraulics import JibHydraulics, orifice_flow, orifice_node_pressure
+from cosim.machine.hydraulics import JibHydraulics, orifice_flow, orifice_node_pressure
 
 DP_LAM = 2e5
 

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.hydraulics import CompiledModel
+from cosim.machine.hydraulics import CompiledModel
 
 ROOT = Path(__file__).resolve().parents[1]
 ALL = ROOT / "tests" / "circuits" / "jacobian_all.toml"

@@ -10,11 +10,11 @@ import pytest
 
 from cosim.api import as_commands, load_machine, resolve_fmu
 from cosim.errors import CosimError
-from cosim.inputs import step_input
+from cosim.machine.inputs import step_input
 from cosim.machine.mechanics import Mechanics, engines, make_mechanics, register_mechanics
-from cosim.master import CoSimulation
+from cosim.stepping.master import CoSimulation
 from cosim.multibody import Simulator
-from cosim.slave import FmuSlave
+from cosim.fmi.slave import FmuSlave
 
 
 class InterfaceOnly:

@@ -9,7 +9,7 @@ import ctypes
 import numpy as np
 import pytest
 
-from cosim.hydraulics import JibHydraulics
+from cosim.machine.hydraulics import JibHydraulics
 
 
 def random_points(n, seed):

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.inputs import step_input
-from cosim.monolithic import run_monolithic
+from cosim.machine.inputs import step_input
+from cosim.stepping.monolithic import run_monolithic
 
 DURATION = 0.4
 STEP_INPUT = step_input("lift.u", 10.0, 0.05)

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.api import run_cosim
-from cosim.monolithic import run_monolithic
+from cosim.stepping.monolithic import run_monolithic
 
 MODEL = Path(__file__).parent / "models_cosim" / "boom_air_spring.toml"
 

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from cosim import Step, run_cosim
-from cosim.monolithic import _Trapezoidal, monolithic_system, run_monolithic
+from cosim.stepping.monolithic import _Trapezoidal, monolithic_system, run_monolithic
 
 MODEL = Path(__file__).parent / "models_cosim" / "hydraulic_four_bar.toml"
 VALVE_STEP = {"lift.u": Step(10.0, 0.5)}   # V at s: the crank turns ~0.5 rad in 2.5 s

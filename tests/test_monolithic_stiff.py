@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.inputs import step_input
-from cosim.monolithic import run_monolithic
+from cosim.machine.inputs import step_input
+from cosim.stepping.monolithic import run_monolithic
 
 LUMPED_SMALL = {"supply.method": 0, "supply.V": 1e-6}
 STEP = 2e-4

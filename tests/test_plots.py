@@ -1,4 +1,4 @@
-"""cosim.plots: the drawing decimation keeps what a reader needs (extremes, ends, gaps), and
+"""cosim.output.plots: the drawing decimation keeps what a reader needs (extremes, ends, gaps), and
 plotting a run writes PNGs matplotlib can read back."""
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim import plots
+from cosim.output import plots
 from cosim.api import load_machine
-from cosim.master import RunResult
+from cosim.stepping.master import RunResult
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -281,7 +281,7 @@ def _cli(args, cwd):
 
 
 def test_the_cli_plot_worker_draws_the_same_pngs_as_the_run_itself(jib_fmu, tmp_path):
-    """`cosim run` draws in a second process (cosim/plot_worker.py); the PNGs are byte for
+    """`cosim run` draws in a second process (cosim/output/plot_worker.py); the PNGs are byte for
     byte those the API draws in-process, and no scratch folder of the worker is left."""
     common = ["--fmu", str(jib_fmu), "--duration", "0.5", "--no-progress"]
     done = _cli(["run", *common, "-o", str(tmp_path / "cli")], tmp_path)
@@ -316,7 +316,7 @@ def _processes() -> list[str]:
 def test_the_plot_worker_falls_back_when_it_cannot_draw(jib_fmu, tmp_path, monkeypatch):
     """A worker that fails (here: the data cannot be pickled) leaves the drawing to the run."""
     import sys
-    from cosim import plot_worker
+    from cosim.output import plot_worker
     if not hasattr(plot_worker.os, "fork"):
         pytest.skip("no fork on this platform")
     # (this test process has numpy: start() would refuse; fork the worker as the CLI would)
@@ -330,10 +330,10 @@ def test_the_plot_worker_falls_back_when_it_cannot_draw(jib_fmu, tmp_path, monke
     assert not list(tmp_path.glob(".plots-*"))
 
 
-# --------------------------------------------------------------------------- the study plots of cosim.studies
+# --------------------------------------------------------------------------- the study plots of cosim.study.presets
 def _step_cases():
     """Three synthetic step responses: a decaying oscillation about a level, per 'oil'."""
-    from cosim.analysis import step_overshoots
+    from cosim.output.analysis import step_overshoots
 
     t = np.linspace(0.0, 4.0, 8001)
     cases = []
@@ -415,7 +415,7 @@ def _compare_rows():
 
 
 def test_error_vs_step_keeps_every_curve_visible_and_shows_a_diverged_case_as_such(tmp_path):
-    from cosim.coupling_studies import _plot_compare, compare_figure
+    from cosim.study.coupling import _plot_compare, compare_figure
 
     rows = _compare_rows()
     fig = compare_figure(rows)
@@ -463,7 +463,7 @@ def _small_volume_raw():
 
 
 def test_small_volume_draws_no_duplicate_curves_and_keeps_the_legends_off_the_data(tmp_path):
-    from cosim.coupling_studies import _plot_small_volume, small_volume_figure
+    from cosim.study.coupling import _plot_small_volume, small_volume_figure
 
     raw = _small_volume_raw()
     fig = small_volume_figure(raw)
@@ -515,7 +515,7 @@ def test_the_time_series_title_names_the_case(crane):
 
 
 def _every_figure(crane):
-    from cosim.coupling_studies import compare_figure, small_volume_figure
+    from cosim.study.coupling import compare_figure, small_volume_figure
 
     model, binding, snaps = crane
     run = _with_commands(_synthetic_run(model, binding, snaps), binding, step_at=2.0)

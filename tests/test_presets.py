@@ -1,4 +1,4 @@
-"""`sweep-air` and `freq-response`: presets over the study engine (cosim.study on Dask), from
+"""`sweep-air` and `freq-response`: presets over the study engine (cosim.study.engine on Dask), from
 real short runs; the refinement near the resonance against a closed form."""
 import math
 from pathlib import Path
@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 import cosim
-from cosim.studies import refine_peak
+from cosim.study.presets import refine_peak
 
 PRESETS = ("oil-1.9", "oil-3.45", "oil-4.4")
 SLIDER = Path(__file__).parent / "models_study" / "slider_force.toml"
@@ -53,7 +53,7 @@ def test_an_interrupted_sweep_keeps_the_finished_cases(oil_fmus, tmp_path, monke
     """A Ctrl-C after the first finished case (raised where the engine takes its row, as
     the real one in tests/test_reliability_runs.py arrives): the queued cases are cancelled,
     the finished one is kept with its folder and counted in the table."""
-    import cosim.study as engine
+    import cosim.study.engine as engine
 
     real = engine.execute
 
@@ -121,7 +121,7 @@ def test_freq_response_finds_the_resonance_of_a_linear_machine(build_fmu_factory
 
 
 def test_freq_response_no_refine_runs_exactly_the_given_frequencies(tmp_path, capsys):
-    from cosim.cli import main
+    from cosim.cli.main import main
 
     code = main(["freq-response", "--oils", "1.9", "--frequencies", "3,4,5", "--duration", "2", "--no-refine",
                  "-o", str(tmp_path / "fr"), "--no-progress", "--jobs", "1"])
@@ -132,7 +132,7 @@ def test_freq_response_no_refine_runs_exactly_the_given_frequencies(tmp_path, ca
 
 
 def test_a_bad_jobs_count_is_refused_before_anything_is_written(tmp_path, capsys):
-    from cosim.cli import main
+    from cosim.cli.main import main
 
     for command in ("sweep-air", "freq-response"):
         assert main([command, "--jobs", "0", "-o", str(tmp_path / command), "--no-progress"]) == 2

@@ -6,8 +6,8 @@ import zipfile
 
 import pytest
 
-from cosim import limits
-from cosim.cli import main
+from cosim.machine import limits
+from cosim.cli.main import main
 from hydrocosim_models import model_path
 
 
@@ -93,7 +93,7 @@ def test_broken_commands_csv_one_message(tmp_path, capsys, jib_fmu, content, mes
 
 
 def test_commands_csv_rows_read_into_arrays(tmp_path):
-    from cosim.inputs import read_commands_csv
+    from cosim.machine.inputs import read_commands_csv
 
     f = tmp_path / "c.csv"
     f.write_text("time,lift.u\n" + "".join(f"{0.001 * k},{(k % 7) - 3}\n" for k in range(5000)))

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.cli import main
-from cosim.results import OutputFolder, RowKeeper, read_results
+from cosim.cli.main import main
+from cosim.output.results import OutputFolder, RowKeeper, read_results
 
 PRESETS = ("oil-1.9", "oil-3.45", "oil-4.4")
 
@@ -146,7 +146,7 @@ def test_a_long_run_keeps_bounded_rows_in_memory_and_every_row_on_disk(jib_fmu, 
 
 
 def test_commands_sampled_per_chunk_give_the_same_run(jib_fmu, monkeypatch):
-    import cosim.master as master
+    import cosim.stepping.master as master
 
     inputs = {"lift.u": cosim.Sine(8.0, 3.0), "tilt.u": cosim.Step(-5.0, 0.05, 0.2)}
     ref = cosim.run_cosim(fmu=jib_fmu, duration=0.3, inputs=inputs, progress=False)
@@ -199,7 +199,7 @@ def test_ctrl_c_during_a_run_moves_the_partial_run_into_place(jib_fmu, tmp_path)
 @pytest.fixture
 def fmu_cache(build_fmu_factory, tmp_path_factory, monkeypatch):
     """A cache folder with the oils' FMUs under the names cosim looks for (built once per session)."""
-    from cosim.fmu_cache import fmu_fingerprint
+    from cosim.fmi.fmu_cache import fmu_fingerprint
 
     folder = tmp_path_factory.mktemp("fmu-cache")
     for p in ("oil-1.9", "oil-4.4"):
@@ -240,7 +240,7 @@ def test_ctrl_c_during_a_sweep_keeps_every_finished_case(fmu_cache, tmp_path, co
 
 
 def test_ctrl_c_while_a_finished_run_writes_its_plots_waits_for_them(jib_fmu, tmp_path, monkeypatch, capsys):
-    import cosim.plots as plots
+    import cosim.output.plots as plots
 
     real = plots.plot_run
 
@@ -258,7 +258,7 @@ def test_ctrl_c_while_a_finished_run_writes_its_plots_waits_for_them(jib_fmu, tm
 
 
 def test_ctrl_c_after_the_last_case_of_a_sweep_is_not_an_interruption(build_fmu_factory, tmp_path, monkeypatch):
-    import cosim.plots as plots
+    import cosim.output.plots as plots
 
     real = plots.plot_step_traces
 

@@ -34,14 +34,14 @@ import pytest
 from lxml import etree
 
 from cosim.api import run_cosim
-from cosim.cli import main
+from cosim.cli.main import main
 from cosim.errors import CosimError
-from cosim.inputs import Sine, Step, Zero
-from cosim.master import CoSimulation
+from cosim.machine.inputs import Sine, Step, Zero
+from cosim.stepping.master import CoSimulation
 from cosim.multibody import load_model
-from cosim.slave import FmuSlave
-from cosim.binding import binding_of
-from cosim.ssp import SCENARIO_ENTRY, SSD_ENTRY, export_ssp
+from cosim.fmi.slave import FmuSlave
+from cosim.machine.binding import binding_of
+from cosim.fmi.ssp import SCENARIO_ENTRY, SSD_ENTRY, export_ssp
 from fmu_build.mechanics import build_mechanics_fmu
 from fmu_support import Instance
 
@@ -392,7 +392,7 @@ def test_a_motor_on_a_joint_maps_angle_speed_and_torque(build_fmu_factory, tmp_p
     lc = Libcosim(e.path).run(300, {"mechanics": names, "hydraulics": ["slew.T", "boom.F"]})
     master = run_cosim(EXCAVATOR, fmu=hyd, inputs=cmd, duration=0.3, scheme="jacobi/hold", plots=False,
                        progress=False)
-    # a motor's results columns: <joint> the angle, <joint>.force the torque (cosim/binding.py)
+    # a motor's results columns: <joint> the angle, <joint>.force the torque (cosim/machine/binding.py)
     compare_with_master(lc, master, exact_steps(H, 300), {"slew.T": "slew_joint.force", "boom.F": "boom.force"})
     assert master["slew_joint"][-1] > 1e-3
 

@@ -1,4 +1,4 @@
-"""`cosim run --ssp`: an SSP 1.0 system of FMUs run by the master (cosim/ssp_import.py).
+"""`cosim run --ssp`: an SSP 1.0 system of FMUs run by the master (cosim/fmi/ssp_import.py).
 
 The system: a counter (tests/models_ssp/counter: y = slope·k after its k-th step, slope set
 by the SSD's ParameterBinding) and a chain of two feedthroughs (y = the u of the last step).
@@ -22,10 +22,10 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-from cosim.cli import main
+from cosim.cli.main import main
 from cosim.errors import CosimError
-from cosim.ssp import NS
-from cosim.ssp_import import run_ssp
+from cosim.fmi.ssp import NS
+from cosim.fmi.ssp_import import run_ssp
 
 MODELS = Path(__file__).parent / "models_ssp"
 SLOPE = 0.5
@@ -230,8 +230,8 @@ def crane(build_fmu_factory, tmp_path_factory):
     """The jib crane exported with lift.u = 5 V from t = 0 (in the SSD, no scenario) and
     the master's jacobi/hold run of the same machine and command."""
     from cosim.api import run_cosim
-    from cosim.inputs import Step
-    from cosim.ssp import export_ssp
+    from cosim.machine.inputs import Step
+    from cosim.fmi.ssp import export_ssp
 
     jib = Path(__file__).parents[1] / "models" / "jib_crane.toml"
     hydraulics = build_fmu_factory("jib-hydraulics", preset="oil-1.9")

@@ -20,8 +20,8 @@ from faulty_fmu import build_faulty_fmu
 from test_ssp_import import CHAIN, COUNTER, FEED1, FEED2, MODELS, write_ssp
 
 import cosim.fmi.package  # noqa: F401  (imported before memory is measured)
-import cosim.ssp_import  # noqa: F401
-from cosim.cli import main
+import cosim.fmi.ssp_import  # noqa: F401
+from cosim.cli.main import main
 from cosim.fmi.archive import LIMITS
 from cosim.fmi.package import MAX_COMPONENTS, MAX_STEPS, SSP_LIMITS
 

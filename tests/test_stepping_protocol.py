@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from cosim.api import as_commands, load_machine, resolve_fmu
-from cosim.inputs import step_input
-from cosim.master import CoSimulation
-from cosim.schemes import COUPLINGS, Scheme
-from cosim.slave import FmuSlave
+from cosim.machine.inputs import step_input
+from cosim.stepping.master import CoSimulation
+from cosim.stepping.schemes import COUPLINGS, Scheme
+from cosim.fmi.slave import FmuSlave
 from cosim.stepping import protocol
 from cosim.stepping.fmu_group import FmuGroup, GaussSeidelGroup, JacobiGroup, source_getter
 from cosim.stepping.machine_stepper import CouplingStepper

@@ -11,9 +11,9 @@ import pytest
 
 pytest.importorskip("dask.distributed")
 
-from cosim.cli import main  # noqa: E402
+from cosim.cli.main import main  # noqa: E402
 from cosim.errors import CosimError  # noqa: E402
-from cosim.study import case_key, load_study, read_table, run_study  # noqa: E402
+from cosim.study.engine import case_key, load_study, read_table, run_study  # noqa: E402
 
 MACHINE = Path(__file__).parent / "models_study" / "slider_force.toml"
 
@@ -270,7 +270,7 @@ def test_ctrl_c_to_the_process_group_keeps_the_finished_cases_and_a_rerun_runs_t
         kind = "max"
         """)
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "cosim.cli", "study", str(study), "-o", str(out), "--workers", "2"]
+    cmd = [sys.executable, "-m", "cosim.cli.main", "study", str(study), "-o", str(out), "--workers", "2"]
     p = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 40
     while time.monotonic() < deadline and p.poll() is None:
@@ -368,7 +368,7 @@ def test_case_folders_and_the_energy_drawn_from_the_pump(tmp_path):
     from fmpy import read_model_description
 
     from cosim.api import resolve_fmu, load_machine
-    from cosim.results import read_results
+    from cosim.output.results import read_results
 
     study = _file(tmp_path, """
         inputs = ["lift.u=step:10@0.1"]

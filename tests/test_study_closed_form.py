@@ -18,7 +18,7 @@ import pytest
 
 pytest.importorskip("dask.distributed")
 
-from cosim.study import read_table, run_study  # noqa: E402
+from cosim.study.engine import read_table, run_study  # noqa: E402
 
 MACHINE = Path(__file__).parent / "models_study" / "slider_force.toml"
 M, K, C, TAU, GAIN = 1.0, 100.0, 4.0, 0.02, 10.0

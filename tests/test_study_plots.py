@@ -1,6 +1,6 @@
-"""cosim.study_plots: the plot kind follows the study's factors, every response gets its PNG,
+"""cosim.study.plots: the plot kind follows the study's factors, every response gets its PNG,
 units label the axes, and diverged, failed and NaN cases neither break a plot nor pass as results.
-Synthetic rows shaped like cosim.study.read_table's (no Dask, no FMU)."""
+Synthetic rows shaped like cosim.study.engine.read_table's (no Dask, no FMU)."""
 from __future__ import annotations
 
 import itertools
@@ -10,7 +10,9 @@ import math
 import numpy as np
 import pytest
 
-from cosim import plots, study_plots
+from cosim.output import plots
+
+from cosim.study import plots as study_plots
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -237,7 +239,7 @@ def test_choose_kind_tells_a_partly_run_grid_from_a_sample():
 
 
 def test_a_response_unit_follows_its_kind_not_its_signal():
-    from cosim.study_plots import study_units
+    from cosim.study.plots import study_units
 
     responses = [{"name": "e", "signal": "pump.Q", "kind": "energy"},
                  {"name": "ts", "signal": "lift.pA", "kind": "settling_time"},

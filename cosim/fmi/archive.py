@@ -15,7 +15,7 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
-from ..errors import CosimError
+from cosim.errors import CosimError
 
 CHUNK = 1 << 20
 

@@ -1,4 +1,4 @@
-"""SSP packages from others opened within stated limits (cosim/ssp_import.py reads them).
+"""SSP packages from others opened within stated limits (cosim/fmi/ssp_import.py reads them).
 
 The archive is checked as a whole before anything is inflated (``archive.check_members``:
 member count, sizes, compression ratio, member names that stay inside the package); the
@@ -13,7 +13,7 @@ import math
 import zipfile
 from pathlib import Path
 
-from ..errors import CosimError
+from cosim.errors import CosimError
 from .archive import Limits, check_members, extract_member, read_text_member
 
 SSP_LIMITS = Limits(xml_bytes=16 << 20)   # an SSD or SSV: tens of thousands of elements still fit
@@ -66,7 +66,7 @@ def step_count(duration: float, step: float, where: str) -> int:
     if not math.isfinite(ratio) or ratio > MAX_STEPS:
         raise CosimError(f"{where}: duration {duration:g} s in macro steps of {step:g} s is {ratio:.3g} steps, "
                          f"more than the limit of {MAX_STEPS:.0e}; allowed: duration / macro step ≤ {MAX_STEPS:.0e}")
-    from cosim.limits import step_count as whole_steps
+    from cosim.machine.limits import step_count as whole_steps
 
     return whole_steps(duration, step)
 

@@ -1,6 +1,6 @@
 """FMUs in a worker process: a crash, an exit or a hang of a foreign FMU becomes one error.
 
-``WorkerSlave`` has the interface of cosim.slave.FmuSlave (the master, the systems of
+``WorkerSlave`` has the interface of cosim.fmi.slave.FmuSlave (the master, the systems of
 FMUs and the SSP runs call it unchanged). The parent reads and unpacks the FMU (no FMU
 code runs there); a child process (``python -m cosim.fmi.worker``) loads the binary and
 makes every FMI call through an FmuSlave of its own. They talk over a socket pair with
@@ -41,7 +41,7 @@ import numpy as np
 
 from fmu_build.errors import FmuCrashed
 
-from ..errors import CosimError
+from cosim.errors import CosimError
 
 ISOLATE_ENV = "HYDROCOSIM_ISOLATE"
 TIMEOUT_ENV = "HYDROCOSIM_FMU_TIMEOUT"
@@ -88,7 +88,7 @@ def built_by_hydrocosim(path: Path) -> bool:
     import zipfile
     from xml.etree import ElementTree
 
-    from ..fmu_cache import fmu_cache_dir
+    from cosim.fmi.fmu_cache import fmu_cache_dir
     from .archive import read_text_member
 
     try:
@@ -103,7 +103,7 @@ def built_by_hydrocosim(path: Path) -> bool:
 
 def open_slave(fmu_path: str | Path, instance_name: str = "hydraulics"):
     """The slave for one FMU instance: in this process or in a worker (module text)."""
-    from ..slave import FmuSlave
+    from cosim.fmi.slave import FmuSlave
 
     path = Path(fmu_path)
     mode = isolation_mode()
@@ -113,7 +113,7 @@ def open_slave(fmu_path: str | Path, instance_name: str = "hydraulics"):
 
 
 class _DiscreteCalls:
-    """What cosim.system.Extra calls on ``slave.fmu`` for Integer and Boolean variables,
+    """What cosim.fmi.system.Extra calls on ``slave.fmu`` for Integer and Boolean variables,
     through the worker: setters wait for the next answered call; a getter's value
     references are remembered and read again with every step's answer."""
 
@@ -140,7 +140,7 @@ class WorkerSlave:
     isolated = True
 
     def __init__(self, fmu_path: str | Path, instance_name: str = "hydraulics", timeout: float | None = None):
-        from ..slave import read_archive
+        from cosim.fmi.slave import read_archive
         from .cleanup import register_process
 
         self.path = Path(fmu_path)
@@ -260,7 +260,7 @@ class WorkerSlave:
 
     # ---- names ----------------------------------------------------------------
     def variable(self, name: str, causality: tuple[str, ...] | None = None, role: str = "variable"):
-        from ..slave import lookup_variable
+        from cosim.fmi.slave import lookup_variable
         return lookup_variable(self.variables, f"FMU {self.path.name}", name, causality, role)
 
     def start_value(self, name: str) -> float:
@@ -495,7 +495,7 @@ def _outputs(slave, reads, mark):
 
 
 def _serve(conn, folder: Path) -> None:
-    from ..slave import FmuSlave
+    from cosim.fmi.slave import FmuSlave
 
     mark = _marker(folder)
     import fmpy.fmi1
@@ -580,7 +580,7 @@ def main(argv: list[str]) -> None:
     try:
         import fmpy.fmi2  # noqa: F401  (imported before "ready": the FMU's timeout is for FMU code)
 
-        from .. import slave  # noqa: F401
+        from cosim.fmi import slave  # noqa: F401
         conn.send("ready")
         _serve(conn, folder)
     finally:

@@ -5,7 +5,7 @@ that does not depend on how it is stepped.
 valve commands, parameters, the further FMUs and their connections, the recorded
 variables), takes the run's inputs and FMU parameters and checks them against it, before
 any FMU is loaded or any folder touched. ``BoundMachine.cosimulation`` binds it to its
-hydraulics FMU (the FMU's variable names checked there, cosim/master.py); a stepper
+hydraulics FMU (the FMU's variable names checked there, cosim/stepping/master.py); a stepper
 (cosim/stepping) then advances it, a run envelope (cosim/run) records it.
 """
 from __future__ import annotations
@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from cosim.binding import Binding, binding_of
+from cosim.machine.binding import Binding, binding_of
 from cosim.errors import CosimError
-from cosim.inputs import Commands, read_commands_csv, step_input
-from cosim.master import CoSimulation
+from cosim.machine.inputs import Commands, read_commands_csv, step_input
+from cosim.stepping.master import CoSimulation
 
 
 def load_machine(model=None):
@@ -32,7 +32,7 @@ def load_machine(model=None):
         model = model_path("jib_crane")
     if isinstance(model, (str, Path)):
         path = Path(model)
-        from cosim.limits import check_model_file
+        from cosim.machine.limits import check_model_file
         check_model_file(path)   # size, nesting, element counts, [cosim]: cheap, before the parse
         loaded = load_model(path)   # a ModelFileError is a CosimError (bad input, exit 2)
         return loaded, binding_of(loaded, path), path

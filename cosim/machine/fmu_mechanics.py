@@ -56,7 +56,7 @@ class FmuMechanics:
 
     def __init__(self, model: Any, fmu: Any, *, names: MechanicsNames | None = None, simulator: Any = None,
                  instance_name: str = "mechanics") -> None:
-        from cosim.slave import FmuSlave
+        from cosim.fmi.slave import FmuSlave
 
         self.model = model
         self.names = n = names if names is not None else our_names(model)

@@ -1,6 +1,6 @@
 """The mechanics interface: what the master asks of the mechanics of a machine, so that
 any engine that answers it plugs in the same way (``CoSimulation(..., simulator=...)``,
-the couplings of cosim/schemes.py, the step loop of cosim/stepping/machine_run.py).
+the couplings of cosim/stepping/schemes.py, the step loop of cosim/stepping/machine_run.py).
 
 The semi-recursive multibody engine (cosim/multibody ``Simulator``) is the built-in
 one, registered as 'semi-recursive'; a mechanics FMU — the one built from the same model

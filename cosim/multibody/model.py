@@ -45,7 +45,7 @@ class Key:
 
 # The accepted keys of every table of a multibody model file: load_model checks each table
 # against this (an unknown key or a missing required one is a ModelFileError), and the model-file
-# reference is generated from it, so the two cannot differ. [cosim] is cosim.binding.BINDING_SCHEMA.
+# reference is generated from it, so the two cannot differ. [cosim] is cosim.machine.binding.BINDING_SCHEMA.
 MODEL_FILE_SCHEMA: dict[str, dict[str, Key]] = {
     "model": {
         "name": Key(False, "", "name of the machine", "the file stem"),

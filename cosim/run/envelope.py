@@ -6,11 +6,11 @@ and entering the envelope opens the folder's working copy beside the final one. 
 the run gets its results writer (``results_writer``), progress bar (``progress_bar``)
 and plot snapshot times; ``complete`` writes summary.json and the plots and moves the
 folder into place, so that a refused or failed run never touches the previous results
-(cosim.results.OutputFolder). ``exit_code`` is the one mapping of an ended run to the
+(cosim.output.results.OutputFolder). ``exit_code`` is the one mapping of an ended run to the
 command line's code.
 
 With ``gate`` the envelope also holds Ctrl-C back from the end of the step loop on
-(cosim.results.deferred_interrupt): the loop calls ``hold`` when it ends, and the files
+(cosim.output.results.deferred_interrupt): the loop calls ``hold`` when it ends, and the files
 are then written whatever the user presses (a second Ctrl-C skips the plots).
 """
 from __future__ import annotations
@@ -23,8 +23,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Protocol
 
-from cosim.progress import Progress
-from cosim.results import OutputFolder, ResultsWriter, deferred_interrupt
+from cosim.output.progress import Progress
+from cosim.output.results import OutputFolder, ResultsWriter, deferred_interrupt
 from fmu_build.errors import EXIT_FMU_FAILED, EXIT_OK, EXIT_RUN_FAILED
 
 SNAPSHOT_FRACTIONS = (0.0, 0.25, 0.5, 0.75, 1.0)   # of the run: the poses the plots draw
@@ -155,12 +155,12 @@ def run_plots(result: Any, model: Any, binding: Any) -> Plotter:
     def plot(work: Path) -> dict[str, Path]:
         if result.data.shape[0] <= 1:
             return {}
-        from cosim import plot_worker
+        from cosim.output import plot_worker
 
         worker = plot_worker.current()
         made = worker.plot(result, model, binding, work) if worker is not None else None
         if made is None:
-            from cosim.plots import plot_run
+            from cosim.output.plots import plot_run
             made = plot_run(result, model, binding, work)
         return dict(made)
     return plot

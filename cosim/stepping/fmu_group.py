@@ -9,9 +9,9 @@ and the position in it. Per macro step t_k -> t_k+1:
 * gauss-seidel: the members step in order, each fed just before its step from the
   values at hand (an earlier member's of t_k+1, a later one's of t_k).
 
-The group is the extra FMUs of a machine (cosim/system.py: the mechanics and the
+The group is the extra FMUs of a machine (cosim/fmi/system.py: the mechanics and the
 hydraulics step around it) and, alone, the system of an imported SSP package
-(cosim/ssp_import.py: ``GroupStepper``).
+(cosim/fmi/ssp_import.py: ``GroupStepper``).
 """
 from __future__ import annotations
 

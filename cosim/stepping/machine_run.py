@@ -1,7 +1,7 @@
 """The step loop of a machine's co-simulation run: the macro steps of its coupling
-(cosim/schemes.py) in the compiled loop or the Python reference steps, the record rows
+(cosim/stepping/schemes.py) in the compiled loop or the Python reference steps, the record rows
 in blocks, their divergence checks, the rollback and shorter redo of a discarded step,
-progress, snapshots and Ctrl-C. ``CoSimulation.run`` (cosim/master.py) checks the
+progress, snapshots and Ctrl-C. ``CoSimulation.run`` (cosim/stepping/master.py) checks the
 run's options and hands them here; ``MachineRun.run`` makes the steps and returns the
 RunResult.
 """
@@ -13,10 +13,10 @@ import time
 import numpy as np
 
 from cosim.errors import CosimError, DivergenceError, FmuCrashed, RunInterrupted, StepDiscarded
-from cosim.inputs import Commands
+from cosim.machine.inputs import Commands
 from cosim.multibody import SimulationError
-from cosim.results import RowKeeper
-from cosim.schemes import LoopState
+from cosim.output.results import RowKeeper
+from cosim.stepping.schemes import LoopState
 
 CHUNK_STEPS = 8192   # macro steps whose times and commands are sampled at once (chunk_steps)
 MAX_STEP_HALVINGS = 5   # a discarded macro step is redone in 2, 4, … 2**MAX_STEP_HALVINGS sub-steps
@@ -93,7 +93,7 @@ class MachineRun:
         # the compiled loop exchanges with one FMU: a system of FMUs runs the Python steps
         if loop == "python" or self.system is not None:
             return None
-        from cosim import compiled_loop
+        from cosim.stepping import compiled_loop
         if compiled_loop.available(self.cosim, self.strategy):
             return compiled_loop.CompiledLoop(
                 self.cosim, self.state, self.strategy, self.block, self.block_k,
@@ -325,7 +325,7 @@ class MachineRun:
 
     # ---- the result -----------------------------------------------------------
     def run(self, result_type, on_loop_end=None, ignored=()):
-        """The loop, then its result (``result_type``: cosim.master.RunResult);
+        """The loop, then its result (``result_type``: cosim.stepping.master.RunResult);
         RunInterrupted (carrying it) after a Ctrl-C."""
         interrupted = self.loop(on_loop_end)
         wall = time.perf_counter() - self.wall0

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from cosim.errors import CosimError, StepDiscarded
-from cosim.schemes import LoopState
+from cosim.stepping.schemes import LoopState
 from cosim.stepping.machine_run import StepRedo
 from cosim.stepping.protocol import Status, step_status
 

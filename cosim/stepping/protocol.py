@@ -7,11 +7,11 @@ A stepper is started once at the start time, then advanced one macro step at a t
 (``save``) and goes back to it (``restore``), so that a step its FMUs discarded is
 redone shorter. Steppers are registered by name (``register``) and made by
 ``make_stepper``. The implementations: the couplings of a machine's mechanics and
-hydraulics (cosim/schemes.py, kind 'machine'), made one macro step at a time by
+hydraulics (cosim/stepping/schemes.py, kind 'machine'), made one macro step at a time by
 ``CouplingStepper`` (cosim/stepping/machine_stepper.py) and a block at a time by the
 step loop (cosim/stepping/machine_run.py: the compiled loop or the Python steps); a
 system of FMUs such as an imported SSP (cosim/stepping/fmu_group.py, kind 'fmus');
-the monolithic integrators (cosim/monolithic.py, kind 'monolithic').
+the monolithic integrators (cosim/stepping/monolithic.py, kind 'monolithic').
 """
 from __future__ import annotations
 

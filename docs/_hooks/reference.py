@@ -4,11 +4,11 @@ A page asks for a generated block with an HTML comment on a line of its own,
 ``<!-- generate: NAME -->``; at build time this hook replaces it with Markdown made
 from the code itself, so the reference can never fall behind:
 
-- ``cli``: every command and option of ``cosim`` (``cosim.cli.build_parser()``) and
+- ``cli``: every command and option of ``cosim`` (``cosim.cli.main.build_parser()``) and
   ``fmu-build`` (``fmu_build.cli._parser()``), walked from the argparse parsers;
 - ``model-file``: every key of a multibody model file and of its ``[cosim]`` table,
   from the schemas the validators use (``cosim.multibody.model.MODEL_FILE_SCHEMA``,
-  ``cosim.binding.BINDING_SCHEMA``);
+  ``cosim.machine.binding.BINDING_SCHEMA``);
 - ``fmu-variables``: every variable of every registered hydraulics model, of the shipped
   controller tables (``models/controllers/``) and of the crane's mechanics FMU, with unit, range and meaning, from the variable tables the
   FMU builder uses (``fmu_build.build.find_table``, ``fmu_build.mechanics``);
@@ -115,7 +115,7 @@ def _parser_section(title: str, parser: argparse.ArgumentParser, level: int, hel
 
 
 def cli() -> str:
-    from cosim import cli as cosim_cli
+    from cosim.cli import main as cosim_cli
     from fmu_build import cli as fmu_cli
 
     out = []
@@ -131,7 +131,7 @@ def cli() -> str:
 
 # ---------------------------------------------------------------- model files
 def model_file() -> str:
-    from cosim.binding import BINDING_SCHEMA
+    from cosim.machine.binding import BINDING_SCHEMA
     from cosim.multibody.model import ARRAY_TABLES, MODEL_FILE_SCHEMA
 
     out = ["## Mechanics tables", "",
@@ -145,7 +145,7 @@ def model_file() -> str:
                       [(f"`{k}`", "yes" if v.required else f"no ({v.default})" if v.default else "no",
                         v.unit, v.meaning) for k, v in keys.items()])
     out += ["## The binding: `[cosim]`", "",
-            "Read by the co-simulation master (`cosim.binding.parse_binding`); the mechanics reader keeps "
+            "Read by the co-simulation master (`cosim.machine.binding.parse_binding`); the mechanics reader keeps "
             "it raw. A `[[cosim.actuators]]` entry is either a cylinder (the cylinder keys) or a rotary drive "
             "(the rotary keys), plus the keys both take.", ""]
     for name, keys in BINDING_SCHEMA.items():

@@ -6,7 +6,7 @@ keys, the number of elements of each kind and the presence of the ``[cosim]`` ta
 A file beyond a limit is refused at once with one message naming the file, the limit
 and its value, instead of a RecursionError from the TOML parser, minutes of parsing
 or gigabytes of memory. A commands CSV is refused above ``INPUT_CSV_MAX_BYTES``
-(cosim.inputs reads it row by row, so below the limit memory stays ~8 bytes a value).
+(cosim.machine.inputs reads it row by row, so below the limit memory stays ~8 bytes a value).
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import re
 import tomllib
 from pathlib import Path
 
-from .errors import CosimError
+from cosim.errors import CosimError
 
 MODEL_FILE_MAX_BYTES = 1 << 20           # 1 MiB: a model file of thousands of bodies still fits
 MODEL_MAX_NESTING = 32                   # arrays / inline tables inside each other

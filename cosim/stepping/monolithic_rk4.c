@@ -1,5 +1,5 @@
 /* Fixed-step classical RK4 of the monolithic system y = [z, zd, x_h] (seed 000) in
- * one C loop: the compiled path of cosim/monolithic.py's RK4 (the Python loop there is
+ * one C loop: the compiled path of cosim/stepping/monolithic.py's RK4 (the Python loop there is
  * the readable version and the test's independent check).
  *
  * Nothing physical is written here. Each stage calls

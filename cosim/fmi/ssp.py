@@ -16,7 +16,7 @@ them, so that any SSP importer can co-simulate the machine without hydrocosim's 
   the run): the valve commands as a libcosim scenario.
 
 What maps to what, per bound drive of the ``[cosim]`` table (the master's exchange,
-cosim/schemes.py): mechanics ``<a>.stroke`` → hydraulics stroke input, ``<a>.strokeRate`` →
+cosim/stepping/schemes.py): mechanics ``<a>.stroke`` → hydraulics stroke input, ``<a>.strokeRate`` →
 rate input, hydraulics force output → mechanics ``<a>.force``; for a motor on a revolute
 joint, mechanics ``<joint>`` → angle input, ``<joint>.rate`` → speed input, hydraulics
 torque output → mechanics ``<joint>.torque``.
@@ -28,7 +28,7 @@ start at the initial strokes and 0; the mechanics' force inputs start at the sta
 (``static_forces``), so that both sides start at rest whatever the importer does first.
 
 The valve commands are open loop: the master samples each at the macro-step start times
-and holds it over the step (cosim/inputs.py). The SSD gives each command its value at
+and holds it over the step (cosim/machine/inputs.py). The SSD gives each command its value at
 t = 0 as the start value of the hydraulics input (0 V when no input is given); each change
 of the sampled command at a later step start becomes an ``override`` event of the scenario
 at that time, which libcosim applies to the step starting then (its scenario manager runs
@@ -46,8 +46,8 @@ import math
 import os
 from pathlib import Path
 
-from .errors import CosimError
-from .limits import check_run_length, step_count
+from cosim.errors import CosimError
+from cosim.machine.limits import check_run_length, step_count
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -109,7 +109,7 @@ class _Fmu:
         self.units = {u.name: u for u in self.md.unitDefinitions}
 
     def variable(self, name: str, causality: tuple[str, ...], what: str):
-        from .slave import lookup_variable
+        from cosim.fmi.slave import lookup_variable
         return lookup_variable(self.variables, f"{self.role} FMU {self.path.name}", name, causality, what)
 
     def unit_of(self, name: str):
@@ -151,9 +151,9 @@ def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None =
 
     import numpy as np
 
-    from .api import as_commands, default_commands, load_machine, resolve_fmu
-    from .master import CoSimulation
-    from .slave import FmuSlave
+    from cosim.api import as_commands, default_commands, load_machine, resolve_fmu
+    from cosim.stepping.master import CoSimulation
+    from cosim.fmi.slave import FmuSlave
 
     model, binding, model_file = load_machine(model)
     if binding.fmus:
@@ -552,7 +552,7 @@ def export_from_cli(args) -> int:
     """`cosim export-ssp`: the package and a short account of it on stdout."""
     import sys
 
-    from .cli_args import parse_inputs, parse_set
+    from cosim.cli.main.args import parse_inputs, parse_set
 
     result = export_ssp(args.model, args.output, fmu=args.fmu, preset=args.preset,
                         parameters=parse_set(args.set), inputs=parse_inputs(args.input),

@@ -22,7 +22,7 @@ import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from .errors import CosimError
+from cosim.errors import CosimError
 
 STEP_KINDS = ("d1", "d2", "d1_d2", "damping_ratio", "step_level", "t_d1", "t_d2", "settling_time")
 RESPONSE_KINDS = ("max", "min", "rms", "final", "amplitude", *STEP_KINDS, "energy")
@@ -138,7 +138,7 @@ def load_study(path) -> Study:
     if not isinstance(inputs, list) or not all(isinstance(i, str) for i in inputs):
         raise _err(src, "inputs: expected a list of `cosim run --input` texts, e.g. [\"lift.u=step:10@1\"]")
     if inputs:
-        from .inputs import parse_signal
+        from cosim.machine.inputs import parse_signal
         for i in inputs:
             try:
                 parse_signal(i)
@@ -278,7 +278,7 @@ def load_study(path) -> Study:
 
 
 def _check_scheme(src, where, text):
-    from .master import Scheme
+    from cosim.stepping.master import Scheme
     if not isinstance(text, str):
         raise _err(src, f"{where} = {text!r}: expected a scheme text")
     try:
@@ -341,7 +341,7 @@ def run_case(spec: dict, fmu_bytes: bytes | None = None, model_text: str | None 
         result, commands, data = _simulate(spec)
         if commands is None and any(r["kind"] in STEP_KINDS and r.get("step_time") is None
                                     for r in spec["responses"]):
-            from .api import default_commands, load_machine   # the model's default input: its step
+            from cosim.api import default_commands, load_machine   # the model's default input: its step
             commands = default_commands(load_machine(spec["model"])[1])
         err = getattr(result, "error", None)
         if err is not None:
@@ -388,7 +388,7 @@ def _shipped(spec: dict, fmu_bytes, model_text) -> dict:
 
 
 def _step_time(commands) -> float | None:
-    from .inputs import Step
+    from cosim.machine.inputs import Step
 
     for sig in (commands.signals.values() if commands is not None else ()):
         if isinstance(sig, Step):
@@ -401,8 +401,8 @@ def _simulate(spec: dict):
     full resolution: name → array)."""
     import numpy as np
 
-    from .api import run_cosim
-    from .inputs import Commands, Sine, parse_signal
+    from cosim.api import run_cosim
+    from cosim.machine.inputs import Commands, Sine, parse_signal
 
     f = spec["factors"]
     if spec["inputs"]:
@@ -433,7 +433,7 @@ def _simulate(spec: dict):
     data = {c: np.asarray(result[c], float) for c in result.columns}
     if result.summary.get("rows_in_memory", 0) < result.summary.get("rows_recorded", 0) and spec.get("folder"):
         # a long run keeps a decimated copy in memory: the responses read every recorded row
-        from .results import read_columns
+        from cosim.output.results import read_columns
         data = {k: np.asarray(v, float) for k, v in
                 read_columns(Path(result.output_dir) / "results.csv", list(result.columns)).items()}
     return result, commands, data
@@ -459,7 +459,7 @@ def _value_of(name: str, data: dict, result, spec: dict):
 def _response(result, data: dict, r: dict, spec: dict, commands) -> float:
     import numpy as np
 
-    from .analysis import amplitude_at, energy, settling_time, step_overshoots
+    from cosim.output.analysis import amplitude_at, energy, settling_time, step_overshoots
 
     if r["signal"] not in data:
         raise CosimError(f"response {r['name']}: no recorded signal {r['signal']!r} "
@@ -707,7 +707,7 @@ def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler
     called when every submitted case has finished with all rows of this run, returns more specs
     to run on the same cluster (none: the run ends). Ctrl-C cancels the queued cases. Returns
     (cases finished, interrupted, counts by status)."""
-    from .progress import Progress
+    from cosim.output.progress import Progress
 
     counts = {"done": 0, "diverged": 0, "failed": 0}
     if not specs:
@@ -756,7 +756,7 @@ def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler
                 client.cancel(futures)
                 break
     finally:
-        from .results import deferred_interrupt
+        from cosim.output.results import deferred_interrupt
         # the cases are over (done or cancelled): a Ctrl-C while the cluster stops waits for it
         with deferred_interrupt(force=False):
             try:
@@ -806,7 +806,7 @@ class _Shipper:
         return self._data[key]
 
     def args(self, spec: dict) -> tuple:
-        from .api import load_machine, resolve_fmu
+        from cosim.api import load_machine, resolve_fmu
 
         model_key = ("model", spec["model"])
         if model_key not in self._data:
@@ -838,7 +838,7 @@ def run_study(study_file, output_dir, *, workers: int | None = None, scheduler: 
               plots: bool = True) -> StudyRun:
     """Run every case of the study not yet in ``output_dir``'s table on Dask (``retry_failed``:
     failed cases too, their new rows superseding the old); then its plots
-    (cosim.study_plots, from the whole table). ``on_row(row, n)`` is called after each row is
+    (cosim.study.plots, from the whole table). ``on_row(row, n)`` is called after each row is
     written (a KeyboardInterrupt from it acts as Ctrl-C)."""
     if workers is not None and workers < 1:
         raise CosimError(f"--workers {workers}: must be ≥ 1")
@@ -887,7 +887,7 @@ def write_plots(study: Study, path: Path, log=None) -> dict:
         return {}
     if not rows:
         return {}
-    from .study_plots import plot_study
+    from cosim.study.plots import plot_study
     try:
         return plot_study(rows, list(study.factors), [r["name"] for r in study.responses], path)
     except Exception as e:  # noqa: BLE001 — the table is the result; a plot that fails must not hide it
@@ -900,7 +900,7 @@ def _warm_cache(study: Study, todo: list[dict], log) -> None:
     """Build the local FMUs once before the workers start, so they do not build the same one at once."""
     if study.fmu is not None:
         return
-    from .api import load_machine, resolve_fmu
+    from cosim.api import load_machine, resolve_fmu
     _, binding, _ = load_machine(study.model)
     for p in sorted({s["factors"].get("preset", study.preset) or "" for s in todo}):
         try:

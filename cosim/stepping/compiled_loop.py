@@ -1,9 +1,9 @@
-"""The compiled co-simulation loop (cosim/cosim_loop.c) bound to one run's LoopState.
+"""The compiled co-simulation loop (cosim/stepping/cosim_loop.c) bound to one run's LoopState.
 
 ``CompiledLoop(cosim, state, strategy, block, block_k)`` fills the C loop's
 description once — the FMU's function pointers and the slave's value-reference and
 value buffers (FmuSlave.c_handles), the kernel's model, settings and data
-(cosim.compiled.multibody_handles), the binding, the scheme, and the LoopState's
+(cosim.stepping.compiled.multibody_handles), the binding, the scheme, and the LoopState's
 arrays — and ``steps`` then runs blocks of macro steps in C. Between calls Python
 owns the run (progress, Ctrl-C, divergence checks, incremental CSV): a call returns
 when the row block is full, so it never runs longer than one block.
@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .compiled import library_path, mechanics_error, multibody_handles
-from .errors import CosimError
+from cosim.stepping.compiled import library_path, mechanics_error, multibody_handles
+from cosim.errors import CosimError
 
 HERE = Path(__file__).resolve().parent
 _CALLS = {0: "fmi2SetReal", 1: "fmi2SetRealInputDerivatives", 2: "fmi2DoStep", 3: "fmi2GetReal",

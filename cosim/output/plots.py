@@ -72,7 +72,7 @@ def _figure(figsize):
 
 def warm_up() -> None:
     """Import what drawing needs and lay out one text (font cache, mathtext, Agg): the
-    cost a plot worker pays before the run hands it the data (cosim/plot_worker.py)."""
+    cost a plot worker pays before the run hands it the data (cosim/output/plot_worker.py)."""
     fig = _figure((1, 1))
     ax = fig.subplots()
     ax.set_xlabel("t [s]")
@@ -452,7 +452,7 @@ MARKERS = ("o", "s", "D", "^", "v", "P", "X")
 def step_traces_figure(cases: list[dict], response: str, t_step: float | None = None, input_text: str | None = None):
     """The figure of step_traces.png (not saved): each case's trace (its own line style), and,
     zoomed on the first swings, the turning points P1 and T1 and the level that define D1 and
-    D2 (cosim.analysis.step_overshoots: D1 = P1 − level, D2 = level − T1 for a rising step)."""
+    D2 (cosim.output.analysis.step_overshoots: D1 = P1 − level, D2 = level − T1 for a rising step)."""
     fig = _figure((8, 8))
     full, zoom = fig.subplots(2, 1, height_ratios=[1, 1.15])
     cols = _columns(fig)
@@ -533,7 +533,7 @@ def step_traces_figure(cases: list[dict], response: str, t_step: float | None = 
     what = input_text or (f"the step at {t_step:g} s" if t_step is not None else "the step input")
     full.set_title(f"{response} after {what}, one line per oil (cf. seed 001 Fig. 6)", fontsize=10)
     zoom.set_title(f"zoom on the first swings {z0:.3g}–{z1:.3g} s: D1 = P1 − level, D2 = level − T1 "
-                   "(cosim.analysis.step_overshoots)", fontsize=9)
+                   "(cosim.output.analysis.step_overshoots)", fontsize=9)
     return fig
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import CosimError
+from cosim.errors import CosimError
 
 VALVE_COMMAND_LIMIT_V = 10.0  # seed 001 §IV: "a real number between 10 and -10"
 
@@ -147,11 +147,11 @@ def zero_input() -> Commands:
 def read_commands_csv(path: str | Path) -> Commands:
     """Commands from a CSV file: a header ``time,<valve>,<valve>…`` (e.g. time,lift.u,tilt.u),
     then rows of numbers with strictly increasing time in s and commands in V. Read row by
-    row into float arrays (8 bytes a value); a file above cosim.limits.INPUT_CSV_MAX_BYTES
+    row into float arrays (8 bytes a value); a file above cosim.machine.limits.INPUT_CSV_MAX_BYTES
     is refused before reading."""
     from array import array
 
-    from .limits import check_input_file_size
+    from cosim.machine.limits import check_input_file_size
 
     path = Path(path)
     try:

@@ -1,6 +1,6 @@
 """The command-line options of the coupling studies (``cosim run --coupling``,
 ``compare-coupling``, ``small-volume``): argparse only, so that building the CLI's parser
-imports nothing heavy; cosim/coupling_studies.py runs them (run_command)."""
+imports nothing heavy; cosim/study/coupling.py runs them (run_command)."""
 from __future__ import annotations
 
 

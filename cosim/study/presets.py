@@ -1,4 +1,4 @@
-"""The studies of seed 001 §IV, presets over the study engine (cosim.study, on Dask).
+"""The studies of seed 001 §IV, presets over the study engine (cosim.study.engine, on Dask).
 
 * ``sweep_air``: the oils (FMU presets) under the step input; D1, D2, D1/D2 of the
   observed pressure (Table IV) and the traces in one plot (Fig. 6).
@@ -25,12 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import spectrum
-from .api import load_machine, resolve_fmu
-from .errors import CosimError
-from .master import DEFAULT_SCHEME, Scheme
-from .progress import Progress
-from .results import OutputFolder, deferred_interrupt, late_interrupts, read_columns
+from cosim.output.analysis import spectrum
+from cosim.api import load_machine, resolve_fmu
+from cosim.errors import CosimError
+from cosim.stepping.master import DEFAULT_SCHEME, Scheme
+from cosim.output.progress import Progress
+from cosim.output.results import OutputFolder, deferred_interrupt, late_interrupts, read_columns
 
 
 @dataclass
@@ -230,8 +230,8 @@ REFINE_TOLERANCE = 0.01    # ... until the peak's neighbours lie within this fra
 
 
 def _engine_rows(study, specs, jobs, progress, label, refine=None):
-    """(rows, interrupted, total): the cases on the study engine (cosim.study.execute)."""
-    from . import study as engine
+    """(rows, interrupted, total): the cases on the study engine (cosim.study.engine.execute)."""
+    from cosim.study import engine
 
     rows, planned = [], [len(specs)]
 
@@ -255,7 +255,7 @@ def _preset_row(row: dict, preset: str) -> dict:
 
 def _trace(folder, response):
     """(time, response) of a case folder's results.csv, at most MEMORY_ROWS rows (for the plots)."""
-    from .api import MEMORY_ROWS
+    from cosim.api import MEMORY_ROWS
     try:
         cols = read_columns(Path(folder) / "results.csv", ["time", response])
     except (OSError, CosimError, KeyError, ValueError):
@@ -266,7 +266,7 @@ def _trace(folder, response):
 
 
 def _preset_study(model_file, inputs, duration, macro_step, scheme, fmus, factors, responses, folder_name, out):
-    from .study import Study, _design
+    from cosim.study.engine import Study, _design
     study = Study(Path(model_file), str(model_file), None, None, inputs, duration, macro_step, scheme,
                   factors, {"sample": "grid"}, responses, case_folders=out is not None,
                   fmus={p: str(f) for p, f in fmus.items()}, folder_name=folder_name)
@@ -280,7 +280,7 @@ def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: f
               progress: bool | None = None) -> StudyResult:
     """Seed 001 Table IV / Fig. 6: each oil preset under the binding's step input.
     Returns the rows (D1, D2 in Pa, D1/D2, settled value) and a Markdown table."""
-    from .study import case_specs
+    from cosim.study.engine import case_specs
 
     if jobs is not None and jobs < 1:   # before anything is built or written
         raise CosimError(f"--jobs {jobs}: must be ≥ 1")
@@ -319,7 +319,7 @@ def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: f
             rows.sort(key=lambda r: order[r["preset"]])
             lines = [f"Step input {amp:g} V on {valve} at {start:g} s; {response} "
                      f"(D1, D2: first and second overshoot, from the first two swings about the level they imply, "
-                     f"cosim.analysis.step_overshoots; damping ratio from ln(D1/D2) as for a linear response)", "",
+                     f"cosim.output.analysis.step_overshoots; damping ratio from ln(D1/D2) as for a linear response)", "",
                      "| oil | implied level [bar] | D1 [bar] | D2 [bar] | D1/D2 | damping ratio |",
                      "|---|---|---|---|---|---|"]
             for r in rows:
@@ -328,7 +328,7 @@ def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: f
             result = _sweep_result(lines, rows, total, interrupted, out)
             if out is not None:
                 if rows:
-                    from .plots import plot_step_traces
+                    from cosim.output.plots import plot_step_traces
                     plot_step_traces(rows, response, out / "step_traces.png", start,
                                      input_text=f"the {amp:g} V step on {valve} at {start:g} s")
                     result.files["plot"] = out / "step_traces.png"
@@ -366,7 +366,7 @@ def frequency_response(model=None, *, presets=None, fmus: dict | None = None, fr
     whole periods of the second half of each run. ``refine``: after the grid, each oil's
     peak is bracketed more closely (``refine_peak``, up to REFINE_ROUNDS rounds), so that the
     peak's height and position do not come from the grid's spacing."""
-    from .study import case_specs
+    from cosim.study.engine import case_specs
 
     if jobs is not None and jobs < 1:   # before anything is built or written
         raise CosimError(f"--jobs {jobs}: must be ≥ 1")
@@ -451,7 +451,7 @@ def frequency_response(model=None, *, presets=None, fmus: dict | None = None, fr
             result.extra["peaks"] = peaks
             if out is not None:
                 if rows:
-                    from .plots import plot_frequency_response, plot_spectrum
+                    from cosim.output.plots import plot_frequency_response, plot_spectrum
                     plot_frequency_response(result.rows, response, out / "frequency_response.png",
                                             amplitude=amp, valve=valve)
                     result.files["plot"] = out / "frequency_response.png"

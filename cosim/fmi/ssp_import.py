@@ -26,8 +26,8 @@ from __future__ import annotations
 import math
 from pathlib import Path, PurePosixPath
 
-from .errors import CosimError
-from .ssp import NS, SCENARIO_ENTRY, SSD_ENTRY
+from cosim.errors import CosimError
+from cosim.fmi.ssp import NS, SCENARIO_ENTRY, SSD_ENTRY
 
 SCHEMES = ("jacobi", "gauss-seidel")
 TYPES = ("Real", "Integer", "Boolean")
@@ -108,7 +108,7 @@ def read_ssp(path, workdir) -> SspSystem:
     path = Path(path)
     if not path.is_file():
         raise CosimError(f"SSP {path}: " + ("a folder, not an .ssp file" if path.is_dir() else "no such file"))
-    from .fmi.package import check_component_count, open_package, read_description
+    from cosim.fmi.package import check_component_count, open_package, read_description
 
     with open_package(path) as z:   # its members checked against the archive limits
         names = set(z.namelist())
@@ -145,7 +145,7 @@ def _component(e, z, names: set, where: str, components: dict) -> SspComponent:
     """A Component element of the SSD: its connectors and parameter bindings, checked."""
     from xml.etree import ElementTree as ET
 
-    from .fmi.package import read_description
+    from cosim.fmi.package import read_description
 
     kind = e.tag.rpartition("}")[2]
     if kind != "Component":
@@ -226,8 +226,8 @@ def _experiment(root, where: str) -> tuple[float, float | None, float | None]:
 
 def _unpack(components: dict, z, names: set, workdir: Path, where: str) -> None:
     """The FMUs into ``workdir``, each checked as an FMI 2.0 archive once unpacked."""
-    from .fmi.package import extract_fmus
-    from .slave import _check_archive
+    from cosim.fmi.package import extract_fmus
+    from cosim.fmi.slave import _check_archive
 
     for c in components.values():
         entry = str(PurePosixPath(c.source))
@@ -244,7 +244,7 @@ def _unpack(components: dict, z, names: set, workdir: Path, where: str) -> None:
 
 
 def _unit_of(v) -> str | None:
-    from .system import _unit
+    from cosim.fmi.system import _unit
     return _unit(v)
 
 
@@ -260,8 +260,8 @@ class SspRun:
 def run_ssp(path, output_dir="results/ssp", *, duration=None, macro_step=None, scheme="jacobi",
             log=None) -> SspRun:
     """Run the package's system (module text) and write results.csv and summary.json."""
-    from .fmi.cleanup import temporary_folder
-    from .run.envelope import RunEnvelope
+    from cosim.fmi.cleanup import temporary_folder
+    from cosim.run.envelope import RunEnvelope
 
     scheme = scheme or "jacobi"
     if scheme not in SCHEMES:
@@ -279,7 +279,7 @@ def run_ssp(path, output_dir="results/ssp", *, duration=None, macro_step=None, s
 
 
 class _Loaded:
-    """An SSP system bound to its FMUs: the members (cosim.system.Extra), the connection
+    """An SSP system bound to its FMUs: the members (cosim.fmi.system.Extra), the connection
     plan, the feeds of each member's inputs, the result columns, macro step and steps."""
 
     def __init__(self, extras, plan, feeds, columns, H, n_steps):
@@ -288,8 +288,8 @@ class _Loaded:
 
 
 def _run_length(ssp: SspSystem, duration, macro_step, log) -> tuple[float, int]:
-    from .fmi.package import step_count
-    from .limits import check_run_length
+    from cosim.fmi.package import step_count
+    from cosim.machine.limits import check_run_length
 
     where = f"SSP {ssp.path.name}"
     H = ssp.step if macro_step is None else float(macro_step)
@@ -311,9 +311,9 @@ def _run_length(ssp: SspSystem, duration, macro_step, log) -> tuple[float, int]:
 def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
     """Every FMU loaded and every connector and connection checked (before any folder is
     touched); the FMUs are closed again if a check refuses."""
-    from .fmi.worker import open_slave
-    from .stepping.fmu_group import source_getter
-    from .system import Extra
+    from cosim.fmi.worker import open_slave
+    from cosim.stepping.fmu_group import source_getter
+    from cosim.fmi.system import Extra
 
     H, n_steps = _run_length(ssp, duration, macro_step, log)
     extras: list = []
@@ -397,9 +397,9 @@ def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRu
 
     import numpy as np
 
-    from .errors import FmuCrashed
-    from .stepping.fmu_group import FmuGroup
-    from .stepping.protocol import Status, make_stepper
+    from cosim.errors import FmuCrashed
+    from cosim.stepping.fmu_group import FmuGroup
+    from cosim.stepping.protocol import Status, make_stepper
 
     extras, H, n_steps = loaded.extras, loaded.H, loaded.n_steps
     t0 = ssp.start
@@ -479,7 +479,7 @@ def run_from_cli(args, scheme) -> int:
     """`cosim run --ssp FILE`: the run and a short account on stdout; 3 if it stopped early."""
     import sys
 
-    from .run.envelope import exit_code
+    from cosim.run.envelope import exit_code
 
     others = [opt for opt, value in (("--model", args.model), ("--fmu", args.fmu), ("--oil", args.preset),
                                      ("--input", args.input), ("--set", args.set)) if value]

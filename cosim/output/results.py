@@ -206,7 +206,7 @@ class OutputFolder:
     # -- checks ---------------------------------------------------------------
     def check(self) -> None:
         """The checks of ``open`` that touch nothing: the path is usable (CosimError otherwise)."""
-        from .errors import CosimError
+        from cosim.errors import CosimError
 
         final = self.final
         if final.exists() or final.is_symlink():
@@ -231,7 +231,7 @@ class OutputFolder:
     def open(self) -> "OutputFolder":
         import fcntl
 
-        from .errors import CosimError
+        from cosim.errors import CosimError
 
         self.check()
         final = self.final.resolve()

@@ -1,12 +1,12 @@
 """The option values the `cosim` commands share, parsed into what the API takes: --set,
---input, comma-separated numbers, --oil/--oils; and a run's report. Used by cosim/cli.py
+--input, comma-separated numbers, --oil/--oils; and a run's report. Used by cosim/cli/main.py
 and the modules whose commands it dispatches to (coupling_studies, ssp), so none of them
 imports cli.py. Bad values raise CosimError (exit 2)."""
 from __future__ import annotations
 
 import sys
 
-from .errors import CosimError
+from cosim.errors import CosimError
 
 EXAMPLE_PREFIX = "example:"   # --input example:NAME: models/example_NAME.csv, shipped with the package
 
@@ -46,7 +46,7 @@ def input_file(item: str):
 def parse_inputs(items: list[str]):
     """``--input`` items → Commands (None: the model's default input). Each item is
     VALVE=SIGNAL, or one CSV file (a path or example:NAME) on its own."""
-    from .inputs import Commands, parse_signal, read_commands_csv
+    from cosim.machine.inputs import Commands, parse_signal, read_commands_csv
 
     if not items:
         return None
@@ -74,7 +74,7 @@ def model_presets(model) -> tuple[list[str], str]:
     ([], "") when it names none (a run then needs --fmu, which says so itself)."""
     from fmu_build.build import find_table
 
-    from .api import load_machine
+    from cosim.api import load_machine
     _, binding, _ = load_machine(model)
     source = binding.fmu_model()
     if source is None:
@@ -97,8 +97,8 @@ def resolve_oils(texts: list[str], model, option: str) -> list[str]:
 def report_run(result) -> int:
     """Print a run's summary and files (stdout), its stop reason (stderr); the exit code:
     0, or the stop's exit code: 3 if it diverged, 4 if an FMU crashed (fmu_build.errors)."""
-    from .master import format_summary
-    from .run.envelope import exit_code
+    from cosim.stepping.master import format_summary
+    from cosim.run.envelope import exit_code
     print(format_summary(result.summary))
     print("files: " + ", ".join(str(p) for p in result.files.values()))
     if result.error is not None:

@@ -12,6 +12,8 @@ from pathlib import Path
 
 
 HERE = Path(__file__).resolve().parent
+# the C headers a loop may include: its own (rk4_loop.h) and the kernel's (multibody/kernel.h)
+C_HEADERS_ROOT = HERE.parent
 
 _LIBRARIES: dict = {}
 
@@ -40,7 +42,7 @@ def library_path(source: Path) -> Path:
     flags = ["-O2", "-std=c99", "-shared", "-fPIC"]
     # the key covers the file, the headers of this package it may include (rk4_loop.h, the
     # kernel's multibody/kernel.h) and the flags
-    headers = b"".join(h.read_bytes() for h in sorted(HERE.rglob("*.h")))
+    headers = b"".join(h.read_bytes() for h in sorted(C_HEADERS_ROOT.rglob("*.h")))
     key = hashlib.sha256(source.read_bytes() + headers + " ".join(flags).encode()).hexdigest()[:16]
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)

@@ -1,5 +1,5 @@
-/* The fixed-step classical RK4 loop shared by cosim/monolithic_rk4.c (the coupled
- * machine) and cosim/prescribed_rk4.c (the hydraulics with prescribed inputs). An
+/* The fixed-step classical RK4 loop shared by cosim/stepping/monolithic_rk4.c (the coupled
+ * machine) and cosim/stepping/prescribed_rk4.c (the hydraulics with prescribed inputs). An
  * integrator only: the rates come from the caller's stage function.
  *
  * stage(ctx, k, which, t, y, dy, adopt) writes dy = f(t, y) for step k at

@@ -1,5 +1,5 @@
 /* The co-simulation macro-step loop (cosim_loop.h): the compiled form of the schemes'
- * Python steps in cosim/schemes.py, operation for operation in the same order, so the
+ * Python steps in cosim/stepping/schemes.py, operation for operation in the same order, so the
  * two agree to the last bit on the same machine (tests/test_cosim_compiled_loop.py).
  * Nothing physical is written here: the FMU and the kernel compute everything. */
 #define _POSIX_C_SOURCE 199309L   /* clock_gettime */
@@ -8,7 +8,7 @@
 #include <time.h>
 
 #include "cosim_loop.h"
-#include "multibody/kernel.h"
+#include "../multibody/kernel.h"
 
 #define FMI2_WARNING 1
 #define MAX_ACT 64

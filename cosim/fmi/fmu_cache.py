@@ -13,7 +13,7 @@ import json
 import os
 from pathlib import Path
 
-from .errors import CosimError
+from cosim.errors import CosimError
 
 
 def fmu_cache_dir() -> Path:

@@ -71,7 +71,7 @@ import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import CosimError
+from cosim.errors import CosimError
 
 RESERVED_INSTANCES = ("hydraulics", "mechanics")
 

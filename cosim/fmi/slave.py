@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import CosimError, StepDiscarded
+from cosim.errors import CosimError, StepDiscarded
 
 FMI2_OK, FMI2_WARNING, FMI2_DISCARD, FMI2_ERROR, FMI2_FATAL, FMI2_PENDING = range(6)
 FMI2_LAST_SUCCESSFUL_TIME, FMI2_TERMINATED = 2, 3   # fmi2StatusKind
@@ -57,7 +57,7 @@ def _check_archive(path: Path) -> None:
     import zipfile
     from xml.etree import ElementTree
 
-    from .fmi.archive import read_text_member
+    from cosim.fmi.archive import read_text_member
 
     try:
         with zipfile.ZipFile(path) as archive:
@@ -98,8 +98,8 @@ def read_archive(path: Path, unzipped: Path | None = None):
     ``unzipped``. One CosimError naming the file otherwise (the folder then removed)."""
     from fmpy import read_model_description
 
-    from .fmi.archive import extract_all
-    from .fmi.cleanup import make_folder, remove_folder
+    from cosim.fmi.archive import extract_all
+    from cosim.fmi.cleanup import make_folder, remove_folder
 
     if not path.is_file():
         raise CosimError(f"FMU {path}: " + ("a folder, not an FMU file" if path.is_dir() else "no such file"))
@@ -397,7 +397,7 @@ class FmuSlave:
         self.fmi_state = "stepComplete"   # the states saved here are of completed steps
 
     def c_handles(self) -> dict:
-        """Addresses a compiled loop (cosim/cosim_loop.c) calls the bound exchange with: the
+        """Addresses a compiled loop (cosim/stepping/cosim_loop.c) calls the bound exchange with: the
         instance, the FMI functions, the state slot of save_state/restore_state, and the
         value-reference and value buffers of bind / bind_input_derivatives (the numpy
         ``inputs``, ``outputs`` and ``input_derivatives`` share them)."""
@@ -450,7 +450,7 @@ class FmuSlave:
                     pass
             self.fmu = None
         if getattr(self, "_tmp", None):
-            from .fmi.cleanup import remove_folder
+            from cosim.fmi.cleanup import remove_folder
             remove_folder(self._tmp)
             self._tmp = None
 

@@ -16,7 +16,7 @@ step at ``step_time``) and prescribed as inputs, linearly interpolated. Why: (1)
 stiffness under study, β/V·∂ΣQ/∂p of the supply node, is a property of the
 hydraulics; the mechanics only set the operating point, which the prescribed motion
 reproduces; (2) with V = 1e-8 m³ the lumped node needs RK4 steps of ~1e-8 s, so a
-0.1 s window is ~10⁷ steps — affordable in compiled code (cosim/prescribed_rk4.c, an
+0.1 s window is ~10⁷ steps — affordable in compiled code (cosim/stepping/prescribed_rk4.c, an
 integrator over the binding's model_derivatives; no hydraulic equation in it), not in
 a Python loop over the coupled system; (3) every case then sees the same motion,
 so the cases differ only in the supply node.
@@ -43,11 +43,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import CosimError
-from .results import OutputFolder
-from .studies import StudyResult, run_cases, write_tables
+from cosim.errors import CosimError
+from cosim.output.results import OutputFolder
+from cosim.study.presets import StudyResult, run_cases, write_tables
 
-HERE = Path(__file__).resolve().parent
 COMPARE_STEPS = (1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
 COMPARE_SCHEMES = ("jacobi/hold", "jacobi/extrapolate", "gauss-seidel/hold", "gauss-seidel/extrapolate",
                    "gauss-seidel/extrapolate+1")
@@ -74,8 +73,8 @@ def _errors_against(result, reference, pressures, angles, ref_step):
 
 
 def _compare_case(case: dict) -> dict:
-    from .api import run_cosim
-    from .monolithic import run_monolithic
+    from cosim.api import run_cosim
+    from cosim.stepping.monolithic import run_monolithic
 
     kind, h = case["kind"], case["step"]
     common = dict(inputs=case["inputs"], duration=case["duration"], plots=False, progress=False)
@@ -108,8 +107,8 @@ def compare_coupling(model=None, *, steps=COMPARE_STEPS, schemes=COMPARE_SCHEMES
     [rad] over the model's coordinates, stable (the run finished and stayed inside the
     binding's limits), wall time [s]. The default input is the binding's valve step; with
     a 2 s run the step sits at 1 s, so the compared second holds the whole response."""
-    from .api import as_commands, load_machine, resolve_fmu
-    from .monolithic import run_monolithic
+    from cosim.api import as_commands, load_machine, resolve_fmu
+    from cosim.stepping.monolithic import run_monolithic
 
     steps = sorted(float(s) for s in steps)
     if not steps or steps[0] <= 0:
@@ -145,7 +144,7 @@ def compare_coupling(model=None, *, steps=COMPARE_STEPS, schemes=COMPARE_SCHEMES
             cases.append(dict(kind="monolithic", method=m, label=f"monolithic {m} h={h:g}", step=h,
                               model=str(model_file), inputs=commands, duration=duration))
     raw, interrupted = run_cases(_compare_case, cases, jobs, progress, "compare-coupling ")
-    from .master import RunResult
+    from cosim.stepping.master import RunResult
     rows = []
     for r in raw:
         row = {k: v for k, v in r.items() if k not in ("columns", "data")}
@@ -254,7 +253,7 @@ def compare_figure(rows, case: str | None = None):
     machine and input, in the title."""
     from matplotlib.transforms import blended_transform_factory
 
-    from .plots import _figure
+    from cosim.output.plots import _figure
 
     fig = _figure((12, 6.2))
     axes = fig.subplots(1, 2)
@@ -316,7 +315,7 @@ def compare_figure(rows, case: str | None = None):
 
 
 def _plot_compare(rows, path: Path, case: str | None = None) -> Path:
-    from .plots import _save
+    from cosim.output.plots import _save
 
     _save(compare_figure(rows, case), path)
     return path
@@ -324,10 +323,11 @@ def _plot_compare(rows, path: Path, case: str | None = None) -> Path:
 
 # --------------------------------------------------------------------------- the prescribed-input RK4 driver
 def _driver():
-    """ctypes function hc_rk4_prescribed of cosim/prescribed_rk4.c (compiled on first use)."""
-    from .compiled import compiled_library
+    """ctypes function hc_rk4_prescribed of cosim/stepping/prescribed_rk4.c (compiled on first use)."""
+    from cosim.stepping.compiled import HERE as C_SOURCES
+    from cosim.stepping.compiled import compiled_library
 
-    f = compiled_library(HERE / "prescribed_rk4.c").hc_rk4_prescribed
+    f = compiled_library(C_SOURCES / "prescribed_rk4.c").hc_rk4_prescribed
     P, D, L = ctypes.c_void_p, ctypes.c_double, ctypes.c_long
     f.argtypes = [P, P, ctypes.c_int, P, P, ctypes.c_int, P, P, L, D, D, D, D, L, P, L, P, P, P, P,
                   P, ctypes.c_size_t]
@@ -351,7 +351,7 @@ class PrescribedHydraulics:
         if not np.allclose(dt, dt[0], rtol=1e-9, atol=0):
             raise CosimError("prescribed inputs need a uniform time grid")
         self.dt = float(dt[0])
-        from .monolithic import _hydraulics_handles
+        from cosim.stepping.monolithic import _hydraulics_handles
         handles = _hydraulics_handles(hyd)
         self.n = len(hyd.state_names)
         self.state_offsets, self.derivative_offsets = handles["state_offsets"], handles["derivative_offsets"]
@@ -389,7 +389,7 @@ class PrescribedHydraulics:
     def reference(self, y0, t0: float, t1: float, rtol: float = 1e-10):
         """solve_ivp (Radau) of the same hydraulics with the same inputs; dense output."""
         from scipy.integrate import solve_ivp
-        from .monolithic import fixed_scale_jacobian
+        from cosim.stepping.monolithic import fixed_scale_jacobian
         hyd = self.hyd
         nominal = np.array([(s.nominal or 1.0) for s, _ in hyd.table.states])
 
@@ -412,9 +412,9 @@ class PrescribedHydraulics:
 def _prescribed_setup(model_file: str, step_time: float, window: float, amplitude: float | None,
                       table_step: float):
     """Monolithic reference of the crane (default circuit) → input table and start parameters."""
-    from .api import load_machine
-    from .inputs import step_input
-    from .monolithic import run_monolithic
+    from cosim.api import load_machine
+    from cosim.machine.inputs import step_input
+    from cosim.stepping.monolithic import run_monolithic
 
     _, binding, _ = load_machine(model_file)
     st = binding.studies
@@ -431,7 +431,7 @@ def _prescribed_setup(model_file: str, step_time: float, window: float, amplitud
 def _hydraulics_prober(case: dict):
     """probe(h) → (stable, max pressure error Pa, wall s, steps, reason) for the hydraulics
     alone with the prescribed inputs; plus the eigenvalue bound and the reference traces."""
-    from .monolithic import CompiledSlave
+    from cosim.stepping.monolithic import CompiledSlave
 
     slave = CompiledSlave(case["source"], case["preset"], None)
     hyd = slave.model
@@ -480,8 +480,8 @@ def _monolithic_prober(case: dict):
     """The same probe for the monolithic crane (run_monolithic RK4 against its own Radau
     reference with the same supply node), rows compared by linear interpolation of the
     reference on a 1e-5 s grid."""
-    from cosim.hydraulics import JibHydraulics
-    from .monolithic import run_monolithic
+    from cosim.machine.hydraulics import JibHydraulics
+    from cosim.stepping.monolithic import run_monolithic
 
     values = {"supply.V": case["volume"], "supply.method": case["method"]}
     common = dict(duration=case["window"], inputs=case["commands"], plots=False, progress=False,
@@ -585,7 +585,7 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
     ``system``: 'hydraulics' (default: the hydraulics alone with the prescribed motion, RK4 in
     compiled code) or 'monolithic' (the whole crane, run_monolithic RK4, its compiled loop;
     a cross-check that the prescribed-motion result carries over to the coupled machine)."""
-    from .api import load_machine
+    from cosim.api import load_machine
 
     if system not in ("hydraulics", "monolithic"):
         raise CosimError(f"small-volume system {system!r} unknown; allowed: hydraulics, monolithic")
@@ -603,7 +603,7 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
     folder = OutputFolder.checked(output_dir, log=lambda m: print(m, file=sys.stderr))  # before any work
     source = binding.fmu_model()
     ref, binding, commands = _prescribed_setup(str(model_file), step_time, window, amplitude, table_step)
-    from .monolithic import monolithic_system
+    from cosim.stepping.monolithic import monolithic_system
     crane, _ = monolithic_system(str(model_file))
     crane.start()
     init = dict(crane.cs.initial_parameters)
@@ -699,7 +699,7 @@ def small_volume_figure(raw, case: str | None = None):
     stable at the largest step tried), and the reference supply pressure of each case, cases
     whose traces coincide within a pixel drawn once with one legend entry naming them all.
     Legends below the panels, off the data. ``case``: the input and window, in the title."""
-    from .plots import _figure
+    from cosim.output.plots import _figure
 
     fig = _figure((12, 6.4))
     axes = fig.subplots(1, 2)
@@ -772,16 +772,16 @@ def small_volume_figure(raw, case: str | None = None):
 
 
 def _plot_small_volume(raw, path: Path, case: str | None = None) -> Path:
-    from .plots import _save
+    from cosim.output.plots import _save
 
     _save(small_volume_figure(raw, case), path)
     return path
 
 
-# --------------------------------------------------------------------------- CLI (options: cosim/coupling_cli.py)
+# --------------------------------------------------------------------------- CLI (options: cosim/cli/coupling.py)
 def run_command(args) -> int:
     """Run a command registered by add_commands; returns the exit code (errors raise CosimError)."""
-    from .cli_args import parse_floats
+    from cosim.cli.args import parse_floats
     progress = False if args.no_progress else None
     if getattr(args, "coupling", None) == "monolithic" and args.command in (None, "run"):
         return _run_monolithic_command(args, progress)
@@ -803,8 +803,8 @@ def run_command(args) -> int:
 
 
 def _run_monolithic_command(args, progress) -> int:
-    from .cli_args import parse_inputs, parse_set, report_run
-    from .monolithic import run_monolithic
+    from cosim.cli.args import parse_inputs, parse_set, report_run
+    from cosim.stepping.monolithic import run_monolithic
 
     if args.fmu:
         raise CosimError("--fmu: the monolithic coupling compiles the model's C sources through the cffi binding "

@@ -12,8 +12,8 @@ from pathlib import Path
 from fmu_build.clitools import add_version_and_debug, debug_enabled, given_options, run_main
 from fmu_build.errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_RUN_FAILED
 
-from .cli_args import parse_floats, parse_inputs, parse_set, report_run, resolve_oils
-from .errors import CosimError, RunInterrupted
+from cosim.cli.args import parse_floats, parse_inputs, parse_set, report_run, resolve_oils
+from cosim.errors import CosimError, RunInterrupted
 
 SCHEMES_TEXT = """schemes: COUPLING[/FORCES][+CORRECTIONS] with COUPLING jacobi | gauss-seidel,
   FORCES hold | extrapolate (default extrapolate), CORRECTIONS 0-5 rollback re-iterations;
@@ -95,7 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
                      "may take (default $HYDROCOSIM_FMU_TIMEOUT, else 60; docs/system.md)")
     run.add_argument("--ssp", metavar="FILE.ssp", help="run an SSP 1.0 package's system of FMUs instead of a "
                      "machine (--scheme jacobi or gauss-seidel, default jacobi; docs/ssp.md)")
-    from .coupling_cli import add_commands, add_run_options  # issue 5 (monolithic coupling, studies)
+    from cosim.cli.coupling import add_commands, add_run_options  # issue 5 (monolithic coupling, studies)
     add_run_options(run)
     run.set_defaults(func=_run)
     for name, helptext in (("sweep-air", "the oils under the step input: D1, D2, D1/D2 (seed 001 Table IV, Fig. 6)"),
@@ -118,10 +118,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_commands(sub)
     for name in ("compare-coupling", "small-volume"):
         _runs(sub.choices[name], _coupling_study)
-    from .ssp import add_command as add_export_ssp  # issue 10 (SSP export; argparse only)
+    from cosim.fmi.ssp import add_command as add_export_ssp  # issue 10 (SSP export; argparse only)
     add_export_ssp(sub)
     _runs(sub.choices["export-ssp"], _export_ssp)
-    from .study import add_command as add_study  # issue 11 (parameter studies on Dask)
+    from cosim.study.engine import add_command as add_study  # issue 11 (parameter studies on Dask)
     add_study(sub)
     _runs(sub.choices["study"], _study)
     for p in sub.choices.values():
@@ -175,22 +175,22 @@ def check_run_options(parser: argparse.ArgumentParser, argv: list[str], args) ->
 def _run(args, parser, argv) -> int:
     mode = check_run_options(parser.commands["run"], argv[argv.index("run") + 1:], args)
     if args.fmu_timeout is not None:
-        from .fmi.worker import set_fmu_timeout
+        from cosim.fmi.worker import set_fmu_timeout
         set_fmu_timeout(args.fmu_timeout, "--fmu-timeout")
     if mode == "cosim" and not args.no_plots:
         # before anything heavy is imported: matplotlib loads in a second process meanwhile
-        from . import plot_worker
+        from cosim.output import plot_worker
         plot_worker.start()
     if mode == "ssp":   # issue 10 (SSP import)
-        from .ssp_import import run_from_cli
+        from cosim.fmi.ssp_import import run_from_cli
         return run_from_cli(args, args.scheme)
     if args.preset:
         args.preset = resolve_oils([args.preset], args.model, "--oil")[0]
     if mode == "monolithic":
-        from .coupling_studies import run_command
+        from cosim.study.coupling import run_command
         return run_command(args)
-    from .api import run_cosim
-    from .master import DEFAULT_SCHEME
+    from cosim.api import run_cosim
+    from cosim.stepping.master import DEFAULT_SCHEME
     result = run_cosim(args.model, fmu=args.fmu, preset=args.preset, inputs=parse_inputs(args.input),
                        duration=args.duration, macro_step=args.macro_step, scheme=args.scheme or DEFAULT_SCHEME,
                        parameters=parse_set(args.set), output_dir=Path(args.output or "results/run"),
@@ -200,8 +200,8 @@ def _run(args, parser, argv) -> int:
 
 
 def _sweep(args, parser, argv) -> int:
-    from .master import DEFAULT_SCHEME
-    from .studies import frequency_response, sweep_air
+    from cosim.stepping.master import DEFAULT_SCHEME
+    from cosim.study.presets import frequency_response, sweep_air
     presets = None
     if args.presets:
         presets = resolve_oils([p.strip() for p in args.presets.split(",") if p.strip()], args.model, "--oils")
@@ -225,7 +225,7 @@ def _sweep(args, parser, argv) -> int:
 
 
 def _coupling_study(args, parser, argv) -> int:
-    from .coupling_studies import run_command
+    from cosim.study.coupling import run_command
     return run_command(args)
 
 
@@ -235,12 +235,12 @@ def _export_ssp(args, parser, argv) -> int:
                          "FMU as it is: give one of them")
     if args.preset:
         args.preset = resolve_oils([args.preset], args.model, "--oil")[0]
-    from .ssp import export_from_cli
+    from cosim.fmi.ssp import export_from_cli
     return export_from_cli(args)
 
 
 def _study(args, parser, argv) -> int:
-    from .study import run_from_cli
+    from cosim.study.engine import run_from_cli
     return run_from_cli(args)
 
 
@@ -265,7 +265,7 @@ def _main(argv: list[str] | None, session) -> int:
         print("cosim: interrupted; the results computed so far are written", file=sys.stderr)
         return EXIT_INTERRUPTED
     finally:
-        from . import plot_worker
+        from cosim.output import plot_worker
         worker = plot_worker.current()
         if worker is not None:   # the run ended without plots (refused, or none to draw)
             worker.stop()

@@ -1,13 +1,13 @@
 /* The co-simulation macro-step loop in C: the compiled form of the Python loop in
- * cosim/master.py and cosim/schemes.py (which stays the readable reference; the tests
+ * cosim/stepping/master.py and cosim/stepping/schemes.py (which stays the readable reference; the tests
  * hold the two equal). Any FMI 2.0 Co-Simulation FMU, through its function pointers;
  * the multibody mechanics through the kernel (cosim/multibody/kernel.h).
  *
- * This header is also the cffi declaration of the loop (cosim/compiled_loop.py passes
+ * This header is also the cffi declaration of the loop (cosim/stepping/compiled_loop.py passes
  * it, minus its preprocessor lines, to ffi.cdef): plain C declarations only, the
  * kernel's structs as void pointers.
  *
- * Per macro step k (t = t0 + k H), scheme by scheme (cosim/schemes.py says why):
+ * Per macro step k (t = t0 + k H), scheme by scheme (cosim/stepping/schemes.py says why):
  *   forces for the mechanics: hold F_k, or extrapolate F_k + (F_k - F_k-1)/2 (held
  *     back to F_k for an actuator whose rate changed sign, Gauss-Seidel only);
  *   Jacobi: FMU inputs (x_k, rate_k, commands) -> doStep, mechanics RK4 step;

@@ -1,10 +1,10 @@
 """Monolithic coupling (seed 000): the mechanics and the hydraulics as ONE system of
 equations, y = [z, ż, x_h], integrated by one integrator.
 
-The hydraulics are the cffi binding of the circuit's C sources (cosim/hydraulics.py),
+The hydraulics are the cffi binding of the circuit's C sources (cosim/machine/hydraulics.py),
 compiled from the same C sources and variable table as the FMU: no hydraulic
 equation is written in Python. The machine ↔ hydraulics binding is the same
-``[cosim]`` table of the model file the co-simulation reads (cosim/binding.py), and
+``[cosim]`` table of the model file the co-simulation reads (cosim/machine/binding.py), and
 the start is the co-simulation's own static-equilibrium start (CoSimulation.start,
 run here against the binding through ``CompiledSlave``, an FmuSlave look-alike).
 
@@ -50,14 +50,14 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .errors import CosimError, DivergenceError, RunInterrupted
-from .limits import check_run_length, step_count
-from .machine.bound import as_commands, load_machine
-from .master import CoSimulation, RunResult
-from .compiled import compiled_library, multibody_handles as _multibody_handles
-from .results import ResultsWriter
-from .run.envelope import RunEnvelope, run_plots
-from .stepping.protocol import register, registered
+from cosim.errors import CosimError, DivergenceError, RunInterrupted
+from cosim.machine.limits import check_run_length, step_count
+from cosim.machine.bound import as_commands, load_machine
+from cosim.stepping.master import CoSimulation, RunResult
+from cosim.stepping.compiled import compiled_library, multibody_handles as _multibody_handles
+from cosim.output.results import ResultsWriter
+from cosim.run.envelope import RunEnvelope, run_plots
+from cosim.stepping.protocol import register, registered
 
 METHODS = ("rk4", "trapezoidal", "reference", "rk4-python")
 REFERENCE_RTOL = 1e-9
@@ -65,7 +65,7 @@ REFERENCE_RTOL = 1e-9
 
 # --------------------------------------------------------------------------- the hydraulics
 class CompiledSlave:
-    """The FmuSlave interface (cosim/slave.py) over the cffi binding of a variable table,
+    """The FmuSlave interface (cosim/fmi/slave.py) over the cffi binding of a variable table,
     so the co-simulation's binding checks, equilibrium start, columns and divergence
     checks run unchanged against the compiled C hydraulics.
 
@@ -75,7 +75,7 @@ class CompiledSlave:
     def __init__(self, table_source, preset: str | None = None, values: dict | None = None):
         from fmu_build.build import find_table, resolve_start_values
         from fmu_build.table import TableError
-        from .hydraulics import CompiledModel
+        from cosim.machine.hydraulics import CompiledModel
 
         try:
             table = find_table(table_source)
@@ -102,7 +102,7 @@ class CompiledSlave:
 
     # names
     def variable(self, name: str, causality=None, role: str = "variable"):
-        from .slave import lookup_variable
+        from cosim.fmi.slave import lookup_variable
         return lookup_variable(self.variables, f"hydraulics {self.path.name}", name, causality, role)
 
     def start_value(self, name: str) -> float:
@@ -143,7 +143,7 @@ class CompiledSlave:
             self.outputs[j] = self.model.get(name)
 
     def initialize(self, start_time: float = 0.0, stop_time=None) -> None:
-        from .hydraulics import HydraulicsError
+        from cosim.machine.hydraulics import HydraulicsError
         self.set_inputs()
         try:
             self.model.initialize(start_time)
@@ -158,7 +158,7 @@ class CompiledSlave:
         self.initialized = False
 
     def do_step(self, t: float, h: float) -> None:
-        from .hydraulics import HydraulicsError
+        from cosim.machine.hydraulics import HydraulicsError
         try:
             self.model.do_step(t, h)
         except HydraulicsError as e:
@@ -272,7 +272,7 @@ class MonolithicSystem:
 # The compiled loops need the raw C pointers of the multibody Simulator and of the
 # hydraulics binding, which neither exposes publicly (cosim/multibody and hydraulics_c
 # are other components; their owners keep these names stable). Every use of those
-# private attributes is in cosim/compiled.py (the Simulator's) and in the three
+# private attributes is in cosim/stepping/compiled.py (the Simulator's) and in the three
 # functions below (the binding's), nowhere else in this package.
 def _constraint_velocity_term(sim, z, zd) -> np.ndarray:
     """dot(Phi_z) zd of the cut joints at (z, zd): the kernel computes it with Phi, Phi_z
@@ -302,7 +302,7 @@ def _hydraulics_values(hyd) -> np.ndarray:
 
 
 class CompiledRK4:
-    """cosim/monolithic_rk4.c bound to one MonolithicSystem: the RK4 loop in C over the
+    """cosim/stepping/monolithic_rk4.c bound to one MonolithicSystem: the RK4 loop in C over the
     multibody kernel's and the hydraulics' own compiled functions."""
 
     def __init__(self, system: "MonolithicSystem"):
@@ -486,7 +486,7 @@ def _left(t_end: np.ndarray, h: float) -> np.ndarray:
 
 @register("monolithic", "rk4")
 def integrate_rk4(system, y, t0, h, n_steps, sample, recorder, record_every, progress, wall0):
-    """RK4 in compiled code (cosim/monolithic_rk4.c), in chunks so the progress bar moves
+    """RK4 in compiled code (cosim/stepping/monolithic_rk4.c), in chunks so the progress bar moves
     and the rows are flushed as the run goes; the same arithmetic as integrate_rk4_python."""
     compiled = CompiledRK4(system)
     chunk = max(record_every, (20000 // record_every) * record_every)
@@ -827,7 +827,7 @@ def monolithic_system(model=None, *, preset: str | None = None, hydraulics_value
                       mechanics: dict | None = None):
     """(system, model file) for a model file / Model / None (the shipped crane). ``mechanics``:
     settings of the multibody Simulator (e.g. {"alpha": 1e11}; default its own defaults)."""
-    from .multibody import Simulator
+    from cosim.multibody import Simulator
 
     model, binding, model_file = load_machine(model)
     if binding.fmus:
@@ -937,8 +937,8 @@ def _integrate(system, y, t0, h, n_steps, sample, recorder, record_every, bar, w
     """The integrator's steps from the start row; True when Ctrl-C stopped them. An
     evaluation refused mid-step (a stage state the C models reject) is the run diverging
     there; the rows recorded so far are kept either way (``recorder.done``: steps made)."""
-    from .hydraulics import HydraulicsError
-    from .multibody import SimulationError
+    from cosim.machine.hydraulics import HydraulicsError
+    from cosim.multibody import SimulationError
 
     interrupted = False
     recorder.done = 0

@@ -7,7 +7,7 @@ in rad/s or m/s, a bound actuator's ``<actuator>.stroke`` in m and ``.strokeRate
 m/s — rad and rad/s for a rotary drive). A connection carries Real, Integer or Boolean,
 the same type at both ends; units must match where either end declares one.
 
-Per macro step t_k -> t_k+1 (the scheme's coupling; hooks in cosim/schemes.py):
+Per macro step t_k -> t_k+1 (the scheme's coupling; hooks in cosim/stepping/schemes.py):
 
 * jacobi: every connection carries its source's value at t_k (all are read before any
   instance steps); the extra FMUs step from t_k, then the mechanics and hydraulics.
@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import CosimError
-from .stepping.fmu_group import FmuGroup
+from cosim.errors import CosimError
+from cosim.stepping.fmu_group import FmuGroup
 
 TYPES = ("Real", "Integer", "Boolean")
 
@@ -43,7 +43,7 @@ def resolve_extra_fmu(binding, extra, log=None) -> Path:
     """An extra FMU's file: an .fmu path (relative to the model file), else an fmu_build
     table path (.toml, relative to the model file) or model name, built into the FMU cache
     (the same cache as the binding's FMU) with its default start values."""
-    from .fmu_cache import ensure_fmu
+    from cosim.fmi.fmu_cache import ensure_fmu
 
     folder = binding.folder or Path.cwd()
     if extra.fmu.endswith(".fmu"):
@@ -125,7 +125,7 @@ class System:
     """The extra FMUs and the connections of one CoSimulation (made in its __init__)."""
 
     def __init__(self, cosim, slaves: dict | None = None, log=None):
-        from .fmi.worker import open_slave
+        from cosim.fmi.worker import open_slave
 
         b = cosim.binding
         self.cosim = cosim

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .plots import _figure, _save
-from .study import response_unit
+from cosim.output.plots import _figure, _save
+from cosim.study.engine import response_unit
 
-# units of the factors cosim.study knows by name (an FMU parameter's comes from its variable table)
+# units of the factors cosim.study.engine knows by name (an FMU parameter's comes from its variable table)
 SPECIAL_UNITS = {"amplitude": "V", "frequency": "Hz", "macro_step": "s", "preset": None, "scheme": None}
 # display: SI unit → (shown unit, factor)
 DISPLAY = {"Pa": ("bar", 1e-5)}
@@ -88,7 +88,7 @@ def _signal_units(model) -> dict:
     try:
         from fmu_build.build import find_table
 
-        from .api import load_machine
+        from cosim.api import load_machine
         mech, binding, _ = load_machine(model)
         try:
             table = find_table(binding.fmu_model())
@@ -413,7 +413,7 @@ def study_figure(rows, factors, response, units=None, kind=None, study=None, wha
 
 def plot_study(rows, factors, responses, folder, *, units=None) -> dict[str, Path]:
     """``study_<response>.png`` in ``folder`` for each response; {response name: path}.
-    ``rows`` as cosim.study.read_table gives them; ``responses`` names (or the study's
+    ``rows`` as cosim.study.engine.read_table gives them; ``responses`` names (or the study's
     response tables); ``units``: SI unit per factor/response name, else found from the
     folder's study.json and the machine. A study without factors or rows draws nothing."""
     folder = Path(folder)

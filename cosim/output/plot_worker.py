@@ -81,7 +81,7 @@ def _serve(inbox: int, outbox: int) -> None:
     code = 1
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        from . import plots
+        from cosim.output import plots
         plots.warm_up()
         message = _read_message(inbox)
         if message is None:   # the run needs no plots (refused, or it ended early)

@@ -4,13 +4,13 @@ an FMI 2.0 Co-Simulation FMU of the hydraulics through a macro step H.
 Per macro step t_k → t_k+1 = t0 + (k+1)·H the FMU receives each cylinder's
 stroke x = L − L_closed and rate, and the valve commands; it returns the rod
 forces (and pressures). How the two sides step and what they exchange is the
-coupling scheme (cosim/schemes.py: the schemes, their registry and their Python
+coupling scheme (cosim/stepping/schemes.py: the schemes, their registry and their Python
 step). ``CoSimulation`` binds the mechanics (any engine of the mechanics interface,
 cosim/machine/mechanics.py) to the FMU and starts them; ``CoSimulation.run`` checks a
 run's options and hands it to the step loop (cosim/stepping/machine_run.py): the
 record loop (rows in blocks, divergence checks, incremental CSV, progress, Ctrl-C,
 snapshots) and the choice of the loop that makes the steps — the compiled one
-(cosim/cosim_loop.c, for any FMI 2.0 CS FMU and the multibody kernel) wherever the
+(cosim/stepping/cosim_loop.c, for any FMI 2.0 CS FMU and the multibody kernel) wherever the
 scheme has a compiled form, else the Python steps, which stay the readable reference.
 """
 from __future__ import annotations
@@ -21,17 +21,17 @@ from pathlib import Path
 
 import numpy as np
 
-from .binding import Binding, refuse_bound_twice
-from .errors import CosimError, DivergenceError
-from .inputs import Commands
-from .machine.mechanics import make_mechanics
-from .progress import Progress
-from .results import ResultsWriter
-from .run.envelope import write_summary  # noqa: F401  (public re-export)
-from .schemes import COUPLINGS as _STRATEGIES
-from .schemes import DEFAULT_SCHEME, FORCE_RULES, LoopState, Scheme  # noqa: F401  (public re-exports)
-from .stepping import machine_run as _machine_run
-from .stepping.machine_run import MAX_STEP_HALVINGS, REDO_SPAN, MachineRun, StepRedo  # noqa: F401
+from cosim.machine.binding import Binding, refuse_bound_twice
+from cosim.errors import CosimError, DivergenceError
+from cosim.machine.inputs import Commands
+from cosim.machine.mechanics import make_mechanics
+from cosim.output.progress import Progress
+from cosim.output.results import ResultsWriter
+from cosim.run.envelope import write_summary  # noqa: F401  (public re-export)
+from cosim.stepping.schemes import COUPLINGS as _STRATEGIES
+from cosim.stepping.schemes import DEFAULT_SCHEME, FORCE_RULES, LoopState, Scheme  # noqa: F401  (public re-exports)
+from cosim.stepping import machine_run as _machine_run
+from cosim.stepping.machine_run import MAX_STEP_HALVINGS, REDO_SPAN, MachineRun, StepRedo  # noqa: F401
 
 # the step loop's chunk of sampled commands and longest block between checks; read per run here
 # (cosim/stepping/machine_run.py), so that a test can set them
@@ -87,7 +87,7 @@ class CoSimulation:
         self.commands = binding.command_names
         self.system = None
         if binding.fmus or binding.connections:
-            from .system import System
+            from cosim.fmi.system import System
             self.system = System(self, extras, log=log)
             # a valve command that a connection feeds is no longer a command of the run's input
             self.commands = [c for c in self.commands if c not in self.system.fed_commands]
@@ -158,7 +158,7 @@ class CoSimulation:
         return float(ref)
 
     def start(self, z0=None, parameters: dict | None = None, equilibrium: bool = True) -> None:
-        """``_start`` (below), then the system's extra FMUs (cosim/system.py) from the start."""
+        """``_start`` (below), then the system's extra FMUs (cosim/fmi/system.py) from the start."""
         self._start(z0, parameters, equilibrium)
         if self.system is not None:
             L, Ld = self.sim.drive_positions_rates()
@@ -287,15 +287,15 @@ class CoSimulation:
             on_loop_end=None, loop: str = "auto", timing: bool = False) -> RunResult:
         """Run for ``duration`` s at macro step H. Every recorded row goes to ``writer``;
         in memory (the RunResult) stay all rows, or with ``memory_rows`` at most that many
-        (every n-th: cosim.results.RowKeeper; the summary's peaks stay exact). The times
+        (every n-th: cosim.output.results.RowKeeper; the summary's peaks stay exact). The times
         and commands are made per chunk of CHUNK_STEPS steps: memory is flat in the run length.
         ``on_loop_end()`` is called as soon as the step loop ends (however it ends): from then
-        on a Ctrl-C should wait for the results to be written (cosim.results.deferred_interrupt).
+        on a Ctrl-C should wait for the results to be written (cosim.output.results.deferred_interrupt).
         ``loop``: "auto" (the compiled loop where the scheme has one, else Python), "compiled"
         (refused where it does not apply) or "python" (the reference steps). ``timing``: the
         compiled loop also clocks its FMU calls and mechanics steps; the summary then gives
         their µs per macro step (``split_us``: the benchmark's split)."""
-        from .limits import check_run_length, step_count
+        from cosim.machine.limits import check_run_length, step_count
 
         self._last_row_time = None  # time of the last row flushed (an interrupted run ends there)
         duration, H = check_run_length(duration, macro_step)

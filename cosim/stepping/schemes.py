@@ -5,7 +5,7 @@ A scheme is a ``Scheme`` value (coupling, force rule, corrections; written as te
 'COUPLING[/FORCES][+N]') whose coupling names a strategy class in ``COUPLINGS``. A
 strategy makes one macro step in Python over a ``LoopState`` (the arrays of one run);
 the step loop (cosim/stepping/machine_run.py) owns the record loop around it.
-A strategy whose ``compiled`` code is set has the same step in C (cosim/cosim_loop.c,
+A strategy whose ``compiled`` code is set has the same step in C (cosim/stepping/cosim_loop.c,
 operation for operation): the master then runs whole blocks of macro steps there, and
 the Python step stays the readable reference the tests hold it equal to. A new scheme
 is one subclass of ``CouplingStrategy`` registered as a 'machine' stepper
@@ -54,8 +54,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import CosimError
-from .stepping.protocol import register, registered
+from cosim.errors import CosimError
+from cosim.stepping.protocol import register, registered
 
 FORCE_RULES = ("hold", "extrapolate")
 MAX_CORRECTIONS = 5
@@ -84,7 +84,7 @@ class LoopState:
         self.x_in, self.v_in = u[:na], u[na:2 * na]
         n_c = len(cosim.commands) if hasattr(cosim, "commands") else u.size - 2 * na
         self.c_in = u[2 * na:2 * na + n_c]
-        # a system of FMUs (cosim/system.py) steps its extra FMUs inside the exchange
+        # a system of FMUs (cosim/fmi/system.py) steps its extra FMUs inside the exchange
         self.system = getattr(cosim, "system", None)
         self.outputs = slave.outputs
         self.F_out = slave.outputs[:na]
@@ -147,7 +147,7 @@ class CouplingStrategy:
     """One macro step of a coupling. Subclasses implement ``exchange`` (the order in which
     the mechanics and the FMU step, and what the FMU gets); the force rule, the
     corrections and the history are shared here. ``compiled``: the HC_LOOP_* code of the
-    same step in cosim/cosim_loop.c, or None (Python loop only)."""
+    same step in cosim/stepping/cosim_loop.c, or None (Python loop only)."""
 
     name = ""
     compiled: int | None = None
@@ -161,7 +161,7 @@ class CouplingStrategy:
     def check(self, cosim) -> None:
         """Refuse what this scheme cannot do with this FMU (before any step)."""
         if self.corrections and not cosim.slave.can_rollback:
-            raise CosimError(f"scheme {self.scheme.name} rolls the FMU back, but {cosim.slave.path.name} "
+            raise CosimError(f"scheme {self.scheme.name} rolls the FMU back, but {cosim.fmi.slave.path.name} "
                              f"cannot get and set its state (canGetAndSetFMUstate=false)")
 
     def mechanics_forces(self, s: LoopState) -> None:

@@ -4,7 +4,7 @@
  * own model_derivatives (the same C the FMU is built from), reached through a
  * function pointer taken from the cffi binding (hydraulics_c/binding.py).
  *
- * Used by the small-volume study (cosim/coupling_studies.py) to find the largest
+ * Used by the small-volume study (cosim/study/coupling.py) to find the largest
  * stable RK4 step of a stiff small volume: steps down to ~1e-8 s over a 0.1 s
  * window are millions of steps, which a Python loop cannot afford.
  *
