@@ -229,29 +229,23 @@ TS_HEIGHTS = {"p": 2.0, "zoom": 1.8, "x": 1.4, "deg": 1.4, "mm": 1.4, "u": 1.2}
 LEGEND_PT = 8
 
 
-def time_series_figure(result, model, binding):
-    """The figure of time_series.png (not saved): pressures, a zoom on each command step's
-    transient, strokes, joint coordinates (one panel per unit), valve commands."""
-    t = result.time
+def _ts_series(result, model, binding) -> dict[str, list[str]]:
+    """The recorded names time_series.png draws, by panel key (``coords``: every joint coordinate)."""
     pressures = [p for a in binding.actuators for p in a.pressures if p in result.columns]
     # a rotary drive's "stroke" is its joint's angle, drawn with the joints
     strokes = [a.actuator for a in binding.actuators
                if a.actuator and not getattr(a, "rotary", False) and f"{a.actuator}.stroke" in result.columns]
     joints = {j.name: j for j in model.joints}
     coords = [n for n in model.coordinate_names if n in result.columns]
-    angles = [n for n in coords if joints[n].type == "revolute"]
-    positions = [n for n in coords if joints[n].type != "revolute"]
-    commands = [c for c in binding.command_names if c in result.columns]
-    windows = zoom_windows(result, commands)
-    keys = ["p"] + (["zoom"] if windows else []) + (["x"] if strokes else []) + (["deg"] if angles else [])
-    keys += (["mm"] if positions else []) + (["u"] if commands else [])
-    gaps = [{"p": TS_GAP_ABOVE_ZOOM if windows else TS_GAP, "zoom": TS_GAP_BELOW_ZOOM}.get(k, TS_GAP)
-            for k in keys[:-1]]
-    height = TS_TOP + TS_BOTTOM + sum(TS_HEIGHTS[k] for k in keys) + sum(gaps)
-    fig = _figure((TS_WIDTH, height))
-    labels = pressures + ["zoomed below"] + [f"{n} stroke" for n in strokes] + coords + commands
-    right = 0.25 + _text_width(fig, labels, LEGEND_PT) + 2.8 * LEGEND_PT / 72
-    cols = _columns(fig)
+    return {"p": pressures, "x": strokes, "coords": coords,
+            "deg": [n for n in coords if joints[n].type == "revolute"],
+            "mm": [n for n in coords if joints[n].type != "revolute"],
+            "u": [c for c in binding.command_names if c in result.columns]}
+
+
+def _ts_axes(fig, keys, windows, gaps, right: float, height: float) -> dict:
+    """The panels at their fixed places, top to bottom: one axes per key (a list for the zooms);
+    the full-time panels share their time axis."""
     W, H = TS_WIDTH, height
     axes, main, top = {}, None, H - TS_TOP
     for i, key in enumerate(keys):
@@ -266,11 +260,12 @@ def time_series_figure(result, model, binding):
             axes[key] = fig.add_axes(rect, sharex=main)
             main = main or axes[key]
         top = bottom - (gaps[i] if i < len(gaps) else 0.0)
-    full = [axes[k] for k in keys if k != "zoom"]
+    return axes
 
-    def line(ax, y, label, **kw):
-        return ax.plot(*decimate(t, y, cols), label=label, **kw)[0]
 
+def _ts_pressures(axes, result, pressures, windows, cols: int, line) -> None:
+    """The pressures panel, its zoomed spans, and each zoom drawn in the same colours."""
+    t = result.time
     colours = {}
     ax = axes["p"]
     for name in pressures:
@@ -290,30 +285,27 @@ def time_series_figure(result, model, binding):
         at = ", ".join(f"{x:.3g}" for x in steps[:3]) + ("…" if len(steps) > 3 else "")
         zax.set_title(f"pressures zoomed on {a:.3g}–{b:.3g} s (command step at {at} s)" if len(windows) == 1
                       else f"zoom {a:.3g}–{b:.3g} s (step at {at} s)", fontsize=9)
-    if strokes:
-        ax = axes["x"]
-        for name in strokes:
-            line(ax, 1e3 * result[f"{name}.stroke"], f"{name} stroke")
-        ax.set_ylabel("stroke [mm]")
+
+
+def _ts_lower_panels(axes, result, series, line) -> None:
+    """The strokes, joint angles, joint positions and valve commands panels (those with data)."""
+    panels = (("x", "stroke [mm]", lambda n: (1e3 * result[f"{n}.stroke"], f"{n} stroke"), {}),
+              ("deg", "joint angle [deg]", lambda n: (np.degrees(result[n]), n), {}),
+              ("mm", "joint position [mm]", lambda n: (1e3 * result[n], n), {}),
+              ("u", "valve command [V]", lambda n: (result[n], n), {"drawstyle": "steps-post"}))
+    for key, ylabel, curve, kw in panels:
+        if not series[key]:
+            continue
+        ax = axes[key]
+        for name in series[key]:
+            y, label = curve(name)
+            line(ax, y, label, **kw)
+        ax.set_ylabel(ylabel)
         _outside_legend(ax)
-    if angles:
-        ax = axes["deg"]
-        for name in angles:
-            line(ax, np.degrees(result[name]), name)
-        ax.set_ylabel("joint angle [deg]")
-        _outside_legend(ax)
-    if positions:
-        ax = axes["mm"]
-        for name in positions:
-            line(ax, 1e3 * result[name], name)
-        ax.set_ylabel("joint position [mm]")
-        _outside_legend(ax)
-    if commands:
-        ax = axes["u"]
-        for name in commands:
-            line(ax, result[name], name, drawstyle="steps-post")
-        ax.set_ylabel("valve command [V]")
-        _outside_legend(ax)
+
+
+def _ts_style(axes, keys, windows, full) -> None:
+    """Time labels and ticks where a reader needs them, grids, y labels in one column."""
     full[-1].set_xlabel("time [s]")
     if windows:   # the pressures show their time ticks above the zoom: label them too
         axes["p"].set_xlabel("time [s]")
@@ -323,20 +315,53 @@ def time_series_figure(result, model, binding):
     for ax in full + axes.get("zoom", []):
         ax.grid(True, alpha=0.3)
         # the y labels in one column (set by hand: fig.align_ylabels would need a draw)
-        ax.yaxis.set_label_coords(-0.62 / (ax.get_position().width * W), 0.5)
+        ax.yaxis.set_label_coords(-0.62 / (ax.get_position().width * TS_WIDTH), 0.5)
         ax.yaxis.label.set_fontsize(9)
+
+
+def _ts_mark_stop(result, axes, windows, full) -> None:
+    """Where a run diverged or stopped: a red line, the text, and axes limited to the valid part."""
+    t = result.time
     stop = stop_time(result)
-    if stop is not None and len(t):
-        ts, text = stop
-        t0 = float(t[0])
-        span = max(ts - t0, 1e-12)
-        for ax in full + [z for z, (a, b, _) in zip(axes.get("zoom", []), windows) if a <= ts <= b]:
-            _valid_limits(ax, ts)
-            ax.axvline(ts, color="red", lw=1.2, ls="--")
-        main.set_xlim(t0, ts + 0.03 * span)
-        axes["p"].text(ts, 1.0, text + " ", transform=axes["p"].get_xaxis_transform(), color="red",
-                       fontsize=9, ha="right", va="bottom", fontweight="bold")
-    fig.suptitle(run_title(model, result, binding), fontsize=10, y=1 - 0.12 / H, va="top")
+    if stop is None or not len(t):
+        return
+    ts, text = stop
+    t0 = float(t[0])
+    span = max(ts - t0, 1e-12)
+    for ax in full + [z for z, (a, b, _) in zip(axes.get("zoom", []), windows) if a <= ts <= b]:
+        _valid_limits(ax, ts)
+        ax.axvline(ts, color="red", lw=1.2, ls="--")
+    full[0].set_xlim(t0, ts + 0.03 * span)
+    axes["p"].text(ts, 1.0, text + " ", transform=axes["p"].get_xaxis_transform(), color="red",
+                   fontsize=9, ha="right", va="bottom", fontweight="bold")
+
+
+def time_series_figure(result, model, binding):
+    """The figure of time_series.png (not saved): pressures, a zoom on each command step's
+    transient, strokes, joint coordinates (one panel per unit), valve commands."""
+    t = result.time
+    series = _ts_series(result, model, binding)
+    windows = zoom_windows(result, series["u"])
+    keys = ["p"] + (["zoom"] if windows else []) + [k for k in ("x", "deg", "mm", "u") if series[k]]
+    gaps = [{"p": TS_GAP_ABOVE_ZOOM if windows else TS_GAP, "zoom": TS_GAP_BELOW_ZOOM}.get(k, TS_GAP)
+            for k in keys[:-1]]
+    height = TS_TOP + TS_BOTTOM + sum(TS_HEIGHTS[k] for k in keys) + sum(gaps)
+    fig = _figure((TS_WIDTH, height))
+    labels = (series["p"] + ["zoomed below"] + [f"{n} stroke" for n in series["x"]] + series["coords"]
+              + series["u"])
+    right = 0.25 + _text_width(fig, labels, LEGEND_PT) + 2.8 * LEGEND_PT / 72
+    cols = _columns(fig)
+    axes = _ts_axes(fig, keys, windows, gaps, right, height)
+    full = [axes[k] for k in keys if k != "zoom"]
+
+    def line(ax, y, label, **kw):
+        return ax.plot(*decimate(t, y, cols), label=label, **kw)[0]
+
+    _ts_pressures(axes, result, series["p"], windows, cols, line)
+    _ts_lower_panels(axes, result, series, line)
+    _ts_style(axes, keys, windows, full)
+    _ts_mark_stop(result, axes, windows, full)
+    fig.suptitle(run_title(model, result, binding), fontsize=10, y=1 - 0.12 / height, va="top")
     fig.layout_done = True
     return fig
 
