@@ -357,6 +357,103 @@ def refine_peak(points: dict, tolerance: float = REFINE_TOLERANCE) -> list[float
     return new
 
 
+def _check_frequencies(frequencies, duration: float, macro_step: float) -> None:
+    """Each frequency resolved by the macro step and at least one period in the analysed half."""
+    for f in frequencies:
+        if f * 2 * macro_step > 0.1:
+            raise CosimError(f"frequency {f:g} Hz needs a macro step below {0.05 / f:g} s (has {macro_step:g} s)")
+        if 0.5 * duration * f < 1:
+            raise CosimError(f"frequency {f:g} Hz: the analysed second half of the {duration:g} s run "
+                             f"holds less than one period; use a duration ≥ {2 / f:g} s")
+
+
+def _peak_refiner(study, presets, out):
+    """The engine's ``refine`` callback: more cases near each oil's peak, from every row so far,
+    up to REFINE_ROUNDS rounds per oil."""
+    from .study import case_specs
+
+    rounds = {p: 0 for p in presets}
+
+    def refined(done_rows):
+        new = []
+        for p in presets:
+            pts = {r["frequency"]: r["amplitude"] for r in done_rows if r["preset"] == p}
+            if rounds[p] >= REFINE_ROUNDS:
+                continue
+            fs = [f for f in refine_peak(pts) if f not in pts]
+            if fs:
+                rounds[p] += 1
+                new += [{"preset": p, "frequency": f} for f in fs]
+        return case_specs(study, new, out)
+
+    return refined
+
+
+def _frequency_rows(raw, presets, out, response) -> list[dict]:
+    """The sweep's rows from the engine's, by oil then frequency (with the traces when kept)."""
+    rows = []
+    for r in raw:
+        row = _preset_row(r, r["preset"])
+        row.update(frequency=r["frequency"], amplitude=r["amplitude"])
+        if out is not None:
+            row["time"], row["response"] = _trace(out / f"{r['preset']}_{r['frequency']:g}Hz", response)
+        rows.append(row)
+    order = {p: i for i, p in enumerate(presets)}
+    rows.sort(key=lambda r: (order[r["preset"]], r["frequency"]))
+    return rows
+
+
+def _amplitude_peaks(rows, presets) -> dict:
+    """Each oil's largest finite amplitude: its frequency, amplitude, and whether it sits at an end
+    of the frequencies run."""
+    peaks = {}
+    for p in presets:
+        pts = [(r["frequency"], r["amplitude"]) for r in rows if r["preset"] == p and math.isfinite(r["amplitude"])]
+        if pts:
+            f_pk, a_pk = max(pts, key=lambda x: x[1])
+            peaks[p] = {"frequency": f_pk, "amplitude": a_pk,
+                        "at_grid_end": f_pk in (min(x[0] for x in pts), max(x[0] for x in pts))}
+    return peaks
+
+
+def _frequency_table(rows, presets, frequencies, peaks, amp, valve, response, refine: bool) -> list[str]:
+    """The Markdown table (frequency × oil, refined frequencies starred) and the peak lines."""
+    done = {(r["preset"], r["frequency"]): r for r in rows}
+    grid = sorted({r["frequency"] for r in rows} | {float(f) for f in frequencies})
+    lines = [f"Sine input {amp:g} V on {valve}; amplitude of {response} at the input frequency [bar]"
+             + (" (frequencies refined near each oil's peak marked *)" if refine else ""), "",
+             "| f [Hz] | " + " | ".join(presets) + " |", "|---|" + "---|" * len(presets)]
+    base = {float(f) for f in frequencies}
+    for f in grid:
+        cells = []
+        for p in presets:
+            r = done.get((p, f))
+            cells.append(f"{r['amplitude'] / 1e5:.4f}" if r and math.isfinite(r["amplitude"]) else "–")
+        lines.append(f"| {f:g}{'' if f in base else '*'} | " + " | ".join(cells) + " |")
+    if peaks:
+        lines.append("")
+        for p, pk in peaks.items():
+            where = " (at the end of the grid: the resonance may lie outside it)" if pk["at_grid_end"] else ""
+            lines.append(f"peak {p}: {pk['amplitude'] / 1e5:.4f} bar at {pk['frequency']:.4g} Hz{where}")
+    return lines
+
+
+def _frequency_plots(result: StudyResult, rows, out: Path, response, amp, valve) -> None:
+    """frequency_response.png and, Fig. 5, the spectrum of one run (the first oil, the frequency
+    nearest 5 Hz), added to ``result.files``."""
+    from .plots import plot_frequency_response, plot_spectrum
+
+    plot_frequency_response(result.rows, response, out / "frequency_response.png", amplitude=amp, valve=valve)
+    result.files["plot"] = out / "frequency_response.png"
+    first = [r for r in rows if r["preset"] == rows[0]["preset"] and len(r["time"]) > 4]
+    if first:
+        r5 = min(first, key=lambda r: abs(r["frequency"] - 5.0))
+        t, y = np.asarray(r5["time"]), np.asarray(r5["response"])
+        fr, am = spectrum(t, y, t_start=0.5 * (t[-1] + t[0]))
+        plot_spectrum(fr, am, r5["frequency"], response, out / "spectrum.png", case=r5["preset"])
+        result.files["spectrum"] = out / "spectrum.png"
+
+
 def frequency_response(model=None, *, presets=None, fmus: dict | None = None, frequencies=None,
                        duration: float | None = None, macro_step: float | None = None,
                        scheme=DEFAULT_SCHEME, amplitude: float | None = None, jobs: int | None = None,
@@ -377,12 +474,7 @@ def frequency_response(model=None, *, presets=None, fmus: dict | None = None, fr
         raise CosimError(f"frequencies {frequencies} must be a non-empty list of values > 0 Hz")
     duration = st.sine_duration if duration is None else float(duration)
     H = macro_step or binding.macro_step
-    for f in frequencies:
-        if f * 2 * H > 0.1:
-            raise CosimError(f"frequency {f:g} Hz needs a macro step below {0.05 / f:g} s (has {H:g} s)")
-        if 0.5 * duration * f < 1:
-            raise CosimError(f"frequency {f:g} Hz: the analysed second half of the {duration:g} s run "
-                             f"holds less than one period; use a duration ≥ {2 / f:g} s")
+    _check_frequencies(frequencies, duration, H)
     amp = st.sine_amplitude if amplitude is None else amplitude
     scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
     responses = [{"name": "amplitude", "signal": response, "kind": "amplitude", "window": None, "frequency": None}]
@@ -395,74 +487,16 @@ def frequency_response(model=None, *, presets=None, fmus: dict | None = None, fr
                               {"preset": presets, "frequency": [float(f) for f in frequencies]}, responses,
                               lambda c: f"{c['preset']}_{c['frequency']:g}Hz", out)
         specs = case_specs(study, study.cases, out)
-        rounds = {p: 0 for p in presets}
-
-        def refined(done_rows):   # more cases near each oil's peak, from every row so far
-            if not refine:
-                return []
-            new = []
-            for p in presets:
-                pts = {r["frequency"]: r["amplitude"] for r in done_rows if r["preset"] == p}
-                if rounds[p] >= REFINE_ROUNDS:
-                    continue
-                fs = [f for f in refine_peak(pts) if f not in pts]
-                if fs:
-                    rounds[p] += 1
-                    new += [{"preset": p, "frequency": f} for f in fs]
-            return case_specs(study, new, out)
-
         raw, interrupted, total = _engine_rows(study, specs, jobs, progress, "freq-response ",
-                                                  refined if refine else None)
+                                                  _peak_refiner(study, presets, out) if refine else None)
         with deferred_interrupt(force=False):   # the cases are done: a Ctrl-C now waits for the tables
-            rows = []
-            for r in raw:
-                row = _preset_row(r, r["preset"])
-                row.update(frequency=r["frequency"], amplitude=r["amplitude"])
-                if out is not None:
-                    row["time"], row["response"] = _trace(out / f"{r['preset']}_{r['frequency']:g}Hz", response)
-                rows.append(row)
-            order = {p: i for i, p in enumerate(presets)}
-            rows.sort(key=lambda r: (order[r["preset"]], r["frequency"]))
-            done = {(r["preset"], r["frequency"]): r for r in rows}
-            grid = sorted({r["frequency"] for r in rows} | {float(f) for f in frequencies})
-            lines = [f"Sine input {amp:g} V on {valve}; amplitude of {response} at the input frequency [bar]"
-                     + (" (frequencies refined near each oil's peak marked *)" if refine else ""), "",
-                     "| f [Hz] | " + " | ".join(presets) + " |", "|---|" + "---|" * len(presets)]
-            base = {float(f) for f in frequencies}
-            for f in grid:
-                cells = []
-                for p in presets:
-                    r = done.get((p, f))
-                    cells.append(f"{r['amplitude'] / 1e5:.4f}" if r and math.isfinite(r["amplitude"]) else "–")
-                lines.append(f"| {f:g}{'' if f in base else '*'} | " + " | ".join(cells) + " |")
-            peaks = {}
-            for p in presets:
-                pts = [(r["frequency"], r["amplitude"]) for r in rows if r["preset"] == p and math.isfinite(r["amplitude"])]
-                if pts:
-                    f_pk, a_pk = max(pts, key=lambda x: x[1])
-                    peaks[p] = {"frequency": f_pk, "amplitude": a_pk,
-                                "at_grid_end": f_pk in (min(x[0] for x in pts), max(x[0] for x in pts))}
-            if peaks:
-                lines.append("")
-                for p, pk in peaks.items():
-                    where = " (at the end of the grid: the resonance may lie outside it)" if pk["at_grid_end"] else ""
-                    lines.append(f"peak {p}: {pk['amplitude'] / 1e5:.4f} bar at {pk['frequency']:.4g} Hz{where}")
+            rows = _frequency_rows(raw, presets, out, response)
+            peaks = _amplitude_peaks(rows, presets)
+            lines = _frequency_table(rows, presets, frequencies, peaks, amp, valve, response, refine)
             result = _sweep_result(lines, rows, total, interrupted, out)
             result.extra["peaks"] = peaks
-            if out is not None:
-                if rows:
-                    from .plots import plot_frequency_response, plot_spectrum
-                    plot_frequency_response(result.rows, response, out / "frequency_response.png",
-                                            amplitude=amp, valve=valve)
-                    result.files["plot"] = out / "frequency_response.png"
-                    # Fig. 5: the spectrum of one run (the first oil, the frequency nearest 5 Hz)
-                    first = [r for r in rows if r["preset"] == rows[0]["preset"] and len(r["time"]) > 4]
-                    if first:
-                        r5 = min(first, key=lambda r: abs(r["frequency"] - 5.0))
-                        t, y = np.asarray(r5["time"]), np.asarray(r5["response"])
-                        fr, am = spectrum(t, y, t_start=0.5 * (t[-1] + t[0]))
-                        plot_spectrum(fr, am, r5["frequency"], response, out / "spectrum.png", case=r5["preset"])
-                        result.files["spectrum"] = out / "spectrum.png"
+            if out is not None and rows:
+                _frequency_plots(result, rows, out, response, amp, valve)
             if folder is not None:
                 _committed(result, folder)
     return result
