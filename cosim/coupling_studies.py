@@ -573,20 +573,10 @@ def _small_volume_case(case: dict) -> dict:
     return row
 
 
-def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), window: float = 0.1,
-                       step_time: float = 0.01, amplitude: float | None = None, divergence_bound: float = 0.10,
-                       rel_tol: float = 0.02, h_max: float = 5e-3, table_step: float = 1e-4,
-                       system: str = "hydraulics", jobs: int | None = None, output_dir=None,
-                       progress: bool | None = None) -> StudyResult:
-    """Largest stable fixed RK4 step of the hydraulics with the supply node lumped vs
-    singular perturbation, for each ``supply.V`` in ``volumes`` (m³); see the module text
-    for the set-up and the definition of stable. Window [0, window] s with the binding's
-    valve stepped at ``step_time``; prescribed motion from the crane's monolithic reference.
-    ``system``: 'hydraulics' (default: the hydraulics alone with the prescribed motion, RK4 in
-    compiled code) or 'monolithic' (the whole crane, run_monolithic RK4, its compiled loop;
-    a cross-check that the prescribed-motion result carries over to the coupled machine)."""
-    from .api import load_machine
-
+def _small_volume_options(system: str, volumes, methods, window: float, step_time: float,
+                          divergence_bound: float) -> tuple[list[float], list[int]]:
+    """(volumes, methods) as numbers, the study's options checked in range (before anything is
+    loaded or written)."""
     if system not in ("hydraulics", "monolithic"):
         raise CosimError(f"small-volume system {system!r} unknown; allowed: hydraulics, monolithic")
     volumes = [float(v) for v in volumes]
@@ -599,22 +589,12 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
     if not (0 < divergence_bound <= 1):
         raise CosimError(f"divergence bound {divergence_bound:g} out of range (allowed: 0 < bound ≤ 1, "
                          "a fraction of the pump pressure)")
-    _, binding, model_file = load_machine(model)
-    folder = OutputFolder.checked(output_dir, log=lambda m: print(m, file=sys.stderr))  # before any work
-    source = binding.fmu_model()
-    ref, binding, commands = _prescribed_setup(str(model_file), step_time, window, amplitude, table_step)
-    from .monolithic import monolithic_system
-    crane, _ = monolithic_system(str(model_file))
-    crane.start()
-    init = dict(crane.cs.initial_parameters)
-    hyd = crane.hyd
-    from fmu_build.table import TableError
-    for v in volumes:
-        try:
-            hyd.table.variable("supply.V").check_value(v)
-        except TableError as e:
-            raise CosimError(f"small-volume: {e}") from None
-    # prescribed inputs in the hydraulics' input order: strokes/rates from the run, commands too
+    return volumes, methods
+
+
+def _prescribed_inputs(ref, binding, hyd) -> np.ndarray:
+    """The prescribed inputs in the hydraulics' input order: strokes/rates from the run, commands
+    too; an input the run did not record keeps the hydraulics' value."""
     inputs = np.empty((ref.time.size, len(hyd.input_names)))
     for j, name in enumerate(hyd.input_names):
         col = None
@@ -626,25 +606,24 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
         if col is None and name in ref.columns:
             col = ref[name]
         inputs[:, j] = col if col is not None else hyd.get(name)
-    p_max = crane.cs.pressure_limits()[1]
-    p_pump = float(init.get("pump.p", hyd.get("pump.p")))
-    cases = [dict(source=str(source), preset=binding.default_preset, initial_parameters=init, volume=v, method=m,
-                  times=ref.time, table=inputs, p_max=p_max, pump_pressure=p_pump,
-                  divergence_bound=divergence_bound, rel_tol=rel_tol, h_max=h_max,
-                  system=system, model=str(model_file), window=window, commands=commands, reference_grid=1e-5,
-                  pressure_names=[n for (sv, _), n in zip(hyd.table.states, hyd.state_names) if sv.unit == "Pa"],
-                  label=f"V={v:g} {VOLUME_METHODS[m]}")
-             for v in volumes for m in methods]
-    raw, interrupted = run_cases(_small_volume_case, cases, jobs, progress, "small-volume ")
-    raw.sort(key=lambda r: (-r["volume_m3"], r["method"]))
+    return inputs
+
+
+def _small_volume_rows(raw) -> tuple[list[dict], dict]:
+    """(rows without the traces, raw rows by (volume, method)); each row with the model difference,
+    its reference pressures against the other method's at the same volume."""
     rows = [{k: v for k, v in r.items() if not k.startswith("trace")} for r in raw]
-    # the model difference: SP reference vs lumped reference at the same volume
     by = {(r["volume_m3"], r["method"]): r for r in raw}
     for r in rows:
         other = by.get((r["volume_m3"], 1 - r["method"]))
         if other is not None:
             d = np.max(np.abs(by[(r["volume_m3"], r["method"])]["trace_pressures"] - other["trace_pressures"]))
             r["sp_vs_lumped_reference_Pa"] = float(d)
+    return rows, by
+
+
+def _small_volume_claims(by: dict, volumes) -> list[dict]:
+    """Seed 000's claim per volume with both methods: SP's stable step ≥ 10× lumped's, SP's error < 1 %."""
     claims = []
     for v in volumes:
         lumped, sp = by.get((v, 0)), by.get((v, 1))
@@ -654,6 +633,12 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
             claims.append({"volume_m3": v, "step_ratio": ratio, "sp_error_pct_pump": sp["error_at_stable_step_pct_pump"],
                            "accurate_step_ratio": sp["largest_accurate_step_s"] / lumped["largest_accurate_step_s"],
                            "claim_holds": bool(ok)})
+    return claims
+
+
+def _small_volume_table(rows, claims, *, system, commands, window, p_max, p_pump, divergence_bound, rel_tol,
+                        interrupted, n_cases) -> str:
+    """The Markdown table of the steps per case and of the claim per volume."""
     what = ("Hydraulics alone, prescribed crane motion (monolithic reference" if system == "hydraulics"
             else "Monolithic crane (mechanics + hydraulics, one RK4; reference solve_ivp Radau of the same system")
     lines = [f"{what}, {commands.description}), "
@@ -676,9 +661,59 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
         lines.append(f"| {c['volume_m3']:g} | {c['step_ratio']:.3g} | {c['sp_error_pct_pump']:.3g} | "
                      f"{c['accurate_step_ratio']:.3g} | {'yes' if c['claim_holds'] else 'NO'} |")
     if interrupted:
-        lines.append(f"\n(interrupted: {len(rows)} of {len(cases)} cases finished)")
-    table = "\n".join(lines)
+        lines.append(f"\n(interrupted: {len(rows)} of {n_cases} cases finished)")
+    return "\n".join(lines)
+
+
+def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), window: float = 0.1,
+                       step_time: float = 0.01, amplitude: float | None = None, divergence_bound: float = 0.10,
+                       rel_tol: float = 0.02, h_max: float = 5e-3, table_step: float = 1e-4,
+                       system: str = "hydraulics", jobs: int | None = None, output_dir=None,
+                       progress: bool | None = None) -> StudyResult:
+    """Largest stable fixed RK4 step of the hydraulics with the supply node lumped vs
+    singular perturbation, for each ``supply.V`` in ``volumes`` (m³); see the module text
+    for the set-up and the definition of stable. Window [0, window] s with the binding's
+    valve stepped at ``step_time``; prescribed motion from the crane's monolithic reference.
+    ``system``: 'hydraulics' (default: the hydraulics alone with the prescribed motion, RK4 in
+    compiled code) or 'monolithic' (the whole crane, run_monolithic RK4, its compiled loop;
+    a cross-check that the prescribed-motion result carries over to the coupled machine)."""
+    from .api import load_machine
+
+    volumes, methods = _small_volume_options(system, volumes, methods, window, step_time, divergence_bound)
+    _, binding, model_file = load_machine(model)
+    folder = OutputFolder.checked(output_dir, log=lambda m: print(m, file=sys.stderr))  # before any work
+    source = binding.fmu_model()
+    ref, binding, commands = _prescribed_setup(str(model_file), step_time, window, amplitude, table_step)
+    from .monolithic import monolithic_system
+    crane, _ = monolithic_system(str(model_file))
+    crane.start()
+    init = dict(crane.cs.initial_parameters)
+    hyd = crane.hyd
+    from fmu_build.table import TableError
+    for v in volumes:
+        try:
+            hyd.table.variable("supply.V").check_value(v)
+        except TableError as e:
+            raise CosimError(f"small-volume: {e}") from None
+    inputs = _prescribed_inputs(ref, binding, hyd)
+    p_max = crane.cs.pressure_limits()[1]
+    p_pump = float(init.get("pump.p", hyd.get("pump.p")))
+    cases = [dict(source=str(source), preset=binding.default_preset, initial_parameters=init, volume=v, method=m,
+                  times=ref.time, table=inputs, p_max=p_max, pump_pressure=p_pump,
+                  divergence_bound=divergence_bound, rel_tol=rel_tol, h_max=h_max,
+                  system=system, model=str(model_file), window=window, commands=commands, reference_grid=1e-5,
+                  pressure_names=[n for (sv, _), n in zip(hyd.table.states, hyd.state_names) if sv.unit == "Pa"],
+                  label=f"V={v:g} {VOLUME_METHODS[m]}")
+             for v in volumes for m in methods]
+    raw, interrupted = run_cases(_small_volume_case, cases, jobs, progress, "small-volume ")
+    raw.sort(key=lambda r: (-r["volume_m3"], r["method"]))
+    rows, by = _small_volume_rows(raw)
+    claims = _small_volume_claims(by, volumes)
+    table = _small_volume_table(rows, claims, system=system, commands=commands, window=window, p_max=p_max,
+                                p_pump=p_pump, divergence_bound=divergence_bound, rel_tol=rel_tol,
+                                interrupted=interrupted, n_cases=len(cases))
     result = StudyResult(rows, table, interrupted=interrupted, extra={"claims": claims})
+
     def write(out: Path) -> None:
         write_tables(result, out, {"rows": rows, "claims": claims})
         _write_csv(out / "table.csv", rows, ["volume_m3", "method_name", "h_bound_rk4", "largest_stable_step_s",
