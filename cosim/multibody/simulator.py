@@ -29,6 +29,31 @@ _ERRORS = {
 FORWARD_DYNAMICS = ("auto", "mass_matrix", "articulated")
 
 
+def _buffer(size) -> np.ndarray:
+    """Zeros for a C buffer: at least one entry, so that the pointer is valid."""
+    return np.zeros(max(int(size), 1))
+
+
+def _check_settings(alpha, omega, xi, al_iterations, tangent, newton_tol, newton_max_iter, projection_tol,
+                    forward_dynamics) -> None:
+    """The simulator's settings in range (ValueError naming the setting otherwise)."""
+    for name, value in (("alpha", alpha), ("omega", omega)):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    if not (np.isfinite(xi) and xi >= 0):
+        raise ValueError(f"xi must be >= 0, got {xi!r}")
+    for name, value, least in (("al_iterations", al_iterations, 0), ("newton_max_iter", newton_max_iter, 1)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+            raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
+    for name, value in (("newton_tol", newton_tol), ("projection_tol", projection_tol)):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    if forward_dynamics not in FORWARD_DYNAMICS:
+        raise ValueError(f"forward_dynamics must be one of {', '.join(FORWARD_DYNAMICS)}, got {forward_dynamics!r}")
+    if tangent not in ("analytic", "finite_difference"):
+        raise ValueError(f"tangent must be 'analytic' or 'finite_difference', got {tangent!r}")
+
+
 class SimulationError(RunFailure, RuntimeError):
     """The kernel refused a step or an evaluation."""
 
@@ -70,84 +95,92 @@ class Simulator:
         omega = closure["omega"] if omega is None else omega
         xi = closure["xi"] if xi is None else xi
         al_iterations = closure["al_iterations"] if al_iterations is None else al_iterations
-        for name, value in (("alpha", alpha), ("omega", omega)):
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-        if not (np.isfinite(xi) and xi >= 0):
-            raise ValueError(f"xi must be >= 0, got {xi!r}")
-        for name, value, least in (("al_iterations", al_iterations, 0), ("newton_max_iter", newton_max_iter, 1)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
-                raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
-        for name, value in (("newton_tol", newton_tol), ("projection_tol", projection_tol)):
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-        if forward_dynamics not in FORWARD_DYNAMICS:
-            raise ValueError(f"forward_dynamics must be one of {', '.join(FORWARD_DYNAMICS)}, got {forward_dynamics!r}")
-        if tangent not in ("analytic", "finite_difference"):
-            raise ValueError(f"tangent must be 'analytic' or 'finite_difference', got {tangent!r}")
+        _check_settings(alpha, omega, xi, al_iterations, tangent, newton_tol, newton_max_iter, projection_tol,
+                        forward_dynamics)
         kernel = load_kernel()
-        self._ffi, self._lib = ffi, lib = kernel.ffi, kernel.lib
+        self._ffi, self._lib = kernel.ffi, kernel.lib
         self.model = model
-        nb, nd, nm = len(model.bodies), model.n_dof, len(model.markers)
-        ns, na, nr = len(model.spring_dampers), len(model.actuators), model.n_cut_rows
         self._keep = []  # every array a C pointer refers to
+        self._c_model = self._new_c_model()
+        self._c_settings = self._new_c_settings(alpha, omega, xi, al_iterations, tangent, newton_tol,
+                                                newton_max_iter, projection_tol, forward_dynamics)
+        self._c_data = self._new_c_data()
+        self._bind_views()
+        # the hot path, bound once
+        self._rk4 = self._lib.mbs_step_rk4
+        self._trap = self._lib.mbs_step_trapezoidal
+        self.set_state(model.initial_z, model.initial_zd)
 
-        def ptr(arr, ctype="double *"):
-            self._keep.append(arr)
-            return ffi.cast(ctype, ffi.from_buffer(arr))
+    # ------------------------------------------------------------ construction
+    def _held(self, arr, ctype="double *"):
+        """A C pointer into ``arr``, which the simulator keeps alive."""
+        self._keep.append(arr)
+        return self._ffi.cast(ctype, self._ffi.from_buffer(arr))
 
-        def buf(size):
-            return np.zeros(max(int(size), 1))
-
-        c_model = ffi.new("mbs_model *")
-        c_model.n_bodies, c_model.n_dof, c_model.n_markers = nb, nd, nm
-        c_model.n_springs, c_model.n_actuators, c_model.n_loads = ns, na, len(model.loads)
-        c_model.n_cuts, c_model.n_cut_rows = len(model.cut_joints), nr
+    def _new_c_model(self):
+        """The kernel's model struct, pointing into the model's arrays (the loads into a copy of
+        their own: ``sim.loads``)."""
+        model = self.model
+        c_model = self._ffi.new("mbs_model *")
+        c_model.n_bodies, c_model.n_dof, c_model.n_markers = len(model.bodies), model.n_dof, len(model.markers)
+        c_model.n_springs, c_model.n_actuators = len(model.spring_dampers), len(model.actuators)
+        c_model.n_loads = len(model.loads)
+        c_model.n_cuts, c_model.n_cut_rows = len(model.cut_joints), model.n_cut_rows
         for field, arr in model.arrays.items():
             if field == "load_value":
                 arr = arr.copy()   # per simulator: sim.loads may be changed while running
                 self._load_value = arr
             ctype = "int *" if arr.dtype == np.intc else "double *"
-            setattr(c_model, field, ptr(arr, ctype))
+            setattr(c_model, field, self._held(arr, ctype))
         # external loads [force (N), torque (N m)] per [[loads]] entry, global, writable
         self.loads = self._load_value[: 6 * len(model.loads)].reshape(len(model.loads), 6)
         for k in range(3):
             c_model.gravity[k] = float(model.gravity[k])
-        self._c_model = c_model
+        return c_model
 
-        c_settings = ffi.new("mbs_settings *")
+    def _new_c_settings(self, alpha, omega, xi, al_iterations, tangent, newton_tol, newton_max_iter,
+                        projection_tol, forward_dynamics):
+        """The kernel's settings struct; sets ``forward_dynamics`` ('auto' resolved)."""
+        lib, model = self._lib, self.model
+        c_settings = self._ffi.new("mbs_settings *")
         c_settings.alpha, c_settings.omega, c_settings.xi = alpha, omega, xi
         c_settings.al_max_iter, c_settings.al_tol = int(al_iterations), 1e-10
         c_settings.proj_max_iter, c_settings.proj_tol = 10, projection_tol
         c_settings.newton_max_iter, c_settings.newton_tol = int(newton_max_iter), newton_tol
         c_settings.tangent = lib.MBS_TANGENT_ANALYTIC if tangent == "analytic" else lib.MBS_TANGENT_FINITE_DIFFERENCE
         c_settings.fd_step = 1e-7
-        if forward_dynamics == "articulated" and nr:
+        if forward_dynamics == "articulated" and model.n_cut_rows:
             raise ValueError("forward_dynamics='articulated' is for open trees; this model has cut joints "
                              f"({', '.join(c.name for c in model.cut_joints)}): use 'mass_matrix' or 'auto'")
         if forward_dynamics == "auto":
             # the O(N) recursion scales linearly in the links, eq. 9 with its Cholesky does not
             # (scripts/bench_multibody.py compares both paths); models with cut joints need the mass matrix for the penalty terms anyway
-            forward_dynamics = "articulated" if nr == 0 else "mass_matrix"
+            forward_dynamics = "articulated" if model.n_cut_rows == 0 else "mass_matrix"
         self.forward_dynamics = forward_dynamics
         c_settings.forward_dynamics = (lib.MBS_FORWARD_ARTICULATED if forward_dynamics == "articulated"
                                        else lib.MBS_FORWARD_MASS_MATRIX)
-        self._c_settings = c_settings
+        return c_settings
 
-        c_data = ffi.new("mbs_data *")
-        self._t = buf(1)
+    def _new_c_data(self):
+        """The kernel's state and workspace struct; sets the state arrays (t, z, zd, zdd, the drive
+        forces, the multipliers) and the workspace ``_ws`` it points into."""
+        model = self.model
+        nb, nd, nm = len(model.bodies), model.n_dof, len(model.markers)
+        ns, na, nr = len(model.spring_dampers), len(model.actuators), model.n_cut_rows
+        c_data = self._ffi.new("mbs_data *")
+        self._t = _buffer(1)
         # the C buffers have at least one entry; the public arrays are views of the used length
-        z_buf, zd_buf, zdd_buf, force_buf = buf(nd), buf(nd), buf(nd), buf(na + nd)
+        z_buf, zd_buf, zdd_buf, force_buf = _buffer(nd), _buffer(nd), _buffer(nd), _buffer(na + nd)
         self.z, self.zd, self.zdd = z_buf[:nd], zd_buf[:nd], zdd_buf[:nd]
         # drives (kernel.h): the actuators' forces, then one generalized force per coordinate
         self.drive_forces = force_buf[:na + nd]
         self.actuator_forces = force_buf[:na]
         self.joint_forces = force_buf[na:na + nd]
-        self._lambda = buf(nr)
-        c_data.t = ptr(self._t)
-        c_data.z, c_data.zd, c_data.zdd = ptr(z_buf), ptr(zd_buf), ptr(zdd_buf)
-        c_data.actuator_force = ptr(force_buf)
-        setattr(c_data, "lambda", ptr(self._lambda))
+        self._lambda = _buffer(nr)
+        c_data.t = self._held(self._t)
+        c_data.z, c_data.zd, c_data.zdd = self._held(z_buf), self._held(zd_buf), self._held(zdd_buf)
+        c_data.actuator_force = self._held(force_buf)
+        setattr(c_data, "lambda", self._held(self._lambda))
         self._ws = {}
         sizes = {"rot": 9 * nb, "pos": 3 * nb, "axis": 3 * nb, "jpoint": 3 * nb, "b": 6 * nb, "Z": 6 * nb,
                  "Zd0": 6 * nb, "g": 3 * nb, "gd": 3 * nb, "Mbar": 36 * nb, "Qbar": 6 * nb, "Msum": 36 * nb,
@@ -157,9 +190,13 @@ class Simulator:
                  "T": nd * nd, "work": 20 * nd + 4 * nr + 6, "art_U": 6 * nb, "art_D": nb, "art_u": nb,
                  "Zdd": 6 * nb}
         for field, size in sizes.items():
-            self._ws[field] = buf(size)
-            setattr(c_data, field, ptr(self._ws[field]))
-        self._c_data = c_data
+            self._ws[field] = _buffer(size)
+            setattr(c_data, field, self._held(self._ws[field]))
+        return c_data
+
+    def _bind_views(self):
+        """The read-only live views of the workspace and the helpers' scratch arrays."""
+        nd, na = self.model.n_dof, len(self.model.actuators)
         # actuator lengths (m) and rates (m/s) at the current state: read-only views of
         # the C buffers, refreshed by every step and by set_state (the coupling's hot path)
         self.actuator_length = self._ws["act_length"][:na]
@@ -172,13 +209,9 @@ class Simulator:
         self.drive_positions.flags.writeable = False
         self.drive_rates.flags.writeable = False
         # scratch for the helpers (not used by the step)
-        self._zdd_out = buf(nd)
-        self._Lz = buf(na * nd)
-        self._energy = buf(2)
-        # the hot path, bound once
-        self._rk4 = lib.mbs_step_rk4
-        self._trap = lib.mbs_step_trapezoidal
-        self.set_state(model.initial_z, model.initial_zd)
+        self._zdd_out = _buffer(nd)
+        self._Lz = _buffer(na * nd)
+        self._energy = _buffer(2)
 
     # ------------------------------------------------------------ state
     @property
