@@ -198,7 +198,8 @@ def key_table(keys: dict[str, tuple[str, str, str]], known: set[str] | None, whe
 
 
 # ---------------------------------------------------------------- the document
-def _schema(globals_: tuple[Quantity, ...]) -> list[str]:
+def _schema_intro() -> list[str]:
+    """What a circuit file is, and its top-level tables."""
     out = ["## The circuit file", "",
            "A circuit file is one TOML file: a netlist of nodes (hydraulic volumes) and components "
            "of the library whose ports connect to the nodes or to `tank`, with the values of their "
@@ -217,18 +218,27 @@ def _schema(globals_: tuple[Quantity, ...]) -> list[str]:
     out += table(("table", "kind", "required", "what"),
                  [(f"`[{k}]`" if kind == "table" else f"`[[{k}]]`", kind, req, what)
                   for k, (kind, req, what) in TOP_TABLES.items()])
-    out += ["### `[circuit]`", ""]
+    return out
+
+
+def _schema_circuit() -> list[str]:
+    """The `[circuit]` table's keys and an example."""
+    out = ["### `[circuit]`", ""]
     out += key_table(CIRCUIT_KEYS, circuit.CIRCUIT_KEYS, "[circuit]")
     out += ["```toml", "[circuit]", 'name = "my-circuit"', 'identifier = "my_circuit"',
             'description = "..."', 'version = "0.1"', "",
             "[circuit.default_experiment]",
             "start_time = 0.0", "stop_time = 10.0", "step_size = 1e-3", "tolerance = 1e-6", "```", ""]
+    return out
 
-    out += ["### Circuit-wide parameters: " + ", ".join(f"`[{g}]`" for g in circuit.GLOBAL_GROUPS), "",
-            "Tables of these names set the circuit-wide parameters (`hydraulics_c/circuit_globals.toml`), "
-            "e.g. `[oil] airFraction = 0.019`, `[tank] p = 1e5`. Each is an FMU parameter named "
-            "`<table>.<key>` (`oil.airFraction`); a key left out keeps its default. A value may be "
-            "given with its source (below).", ""]
+
+def _schema_globals(globals_: tuple[Quantity, ...]) -> list[str]:
+    """The circuit-wide parameters, one table per group."""
+    out = ["### Circuit-wide parameters: " + ", ".join(f"`[{g}]`" for g in circuit.GLOBAL_GROUPS), "",
+           "Tables of these names set the circuit-wide parameters (`hydraulics_c/circuit_globals.toml`), "
+           "e.g. `[oil] airFraction = 0.019`, `[tank] p = 1e5`. Each is an FMU parameter named "
+           "`<table>.<key>` (`oil.airFraction`); a key left out keeps its default. A value may be "
+           "given with its source (below).", ""]
     by_group: dict[str, list[Quantity]] = {}
     for q in globals_:
         by_group.setdefault(q.name.split(".", 1)[0], []).append(q)
@@ -237,22 +247,30 @@ def _schema(globals_: tuple[Quantity, ...]) -> list[str]:
         out += table(("key", "FMU name", "unit", "default", "range", "description"),
                      [(f"`{q.name.split('.', 1)[1]}`", f"`{q.name}`", unit_of(q), default_of(q), range_of(q),
                        description_of(q)) for q in by_group.get(group, [])])
+    return out
 
-    out += ["### `[[nodes]]`", "",
-            "One entry per hydraulic volume: a line (hose), a valve-block gallery, or the line to a "
-            "cylinder chamber (the cylinder adds the chamber's volume). "
-            f"At most {circuit.MAX_NODES} nodes.", ""]
+
+def _schema_nodes() -> list[str]:
+    """The `[[nodes]]` keys and an example."""
+    out = ["### `[[nodes]]`", "",
+           "One entry per hydraulic volume: a line (hose), a valve-block gallery, or the line to a "
+           "cylinder chamber (the cylinder adds the chamber's volume). "
+           f"At most {circuit.MAX_NODES} nodes.", ""]
     out += key_table(NODE_KEYS, circuit.NODE_KEYS, "[[nodes]]")
     out += ["```toml", "[[nodes]]", 'name = "supply"', "V = 1e-6",
             'method = "singular_perturbation"   # a small gallery: its flow balance, no ODE',
             "hose = false", "", "[[nodes]]", 'name = "lift_A"',
             'V = { value = 1.2e-4, source = "assumption: 1.5 m of 10 mm bore hose" }', "p0 = 40e5", "```", ""]
+    return out
 
-    out += ["### `[[components]]`", "",
-            "One entry per component: its `name`, its `type`, its `ports` and, by name, the values of "
-            "its parameters and the start values of its inputs (anything left out keeps the "
-            "library's default). States and outputs take no value. "
-            f"At most {circuit.MAX_COMPONENTS} components.", ""]
+
+def _schema_components() -> list[str]:
+    """The `[[components]]` keys (and the values they take by name) and an example."""
+    out = ["### `[[components]]`", "",
+           "One entry per component: its `name`, its `type`, its `ports` and, by name, the values of "
+           "its parameters and the start values of its inputs (anything left out keeps the "
+           "library's default). States and outputs take no value. "
+           f"At most {circuit.MAX_COMPONENTS} components.", ""]
     out += key_table(COMPONENT_KEYS, circuit.COMPONENT_KEYS, "[[components]]")[:-1]
     out += ["| `<parameter>` | number | the library's | the value of a parameter of the type "
             "(its table under [Component types](#component-types)) |",
@@ -261,8 +279,12 @@ def _schema(globals_: tuple[Quantity, ...]) -> list[str]:
             'ports = { P = "supply", A = "lift_A", B = "lift_B", T = "tank" }',
             "flowCoefficient = 3.984e-8",
             'timeConstant = { value = 0.1, source = "seed 001 Table II" }', "```", ""]
+    return out
 
-    out += ["### Values and their sources", "",
+
+def _schema_values() -> list[str]:
+    """A value given with its source; booleans and choices."""
+    return ["### Values and their sources", "",
             "Wherever a number is expected (a node's `V` and `p0`, a circuit-wide or component "
             "parameter, an input's start value) it may be given as a table "
             "`{ value = 3.984e-8, source = \"seed 001 Table II\" }`: the source is appended to the "
@@ -270,29 +292,44 @@ def _schema(globals_: tuple[Quantity, ...]) -> list[str]:
             "0 / 1 (`hose.compliant = true`); an Integer parameter with choices takes its name "
             "(`model = \"air_dissolution\"`). Every value must be finite and inside its range.", ""]
 
-    out += ["### `[[interface]]`", "",
-            "Optional renames and descriptions: which variable the FMU shows under which public "
-            "name. With `expose = \"listed\"` the entries are the FMU's variables, in their order "
-            "(and the states). Each variable may be listed once; public names must be unique.", ""]
+
+def _schema_interface() -> list[str]:
+    """The `[[interface]]` keys and an example."""
+    out = ["### `[[interface]]`", "",
+           "Optional renames and descriptions: which variable the FMU shows under which public "
+           "name. With `expose = \"listed\"` the entries are the FMU's variables, in their order "
+           "(and the states). Each variable may be listed once; public names must be unique.", ""]
     out += key_table(INTERFACE_KEYS, None, "[[interface]]")
     out += ["```toml", "[[interface]]", 'name = "lift.pA"', 'variable = "lift_A.p"',
             'description = "lift piston-side chamber pressure, absolute"', "```", ""]
+    return out
 
-    out += ["### `[[constraints]]`", "",
-            "Inequalities between two parameters (of components or nodes, not circuit-wide ones) "
-            "that hold one by one in range but must also hold together; the FMU checks them at "
-            "initialization and refuses values that break them with the reason (so does `fmu-build "
-            "--set`, which initializes the FMU once before writing it).", ""]
+
+def _schema_constraints() -> list[str]:
+    """The `[[constraints]]` keys and an example."""
+    out = ["### `[[constraints]]`", "",
+           "Inequalities between two parameters (of components or nodes, not circuit-wide ones) "
+           "that hold one by one in range but must also hold together; the FMU checks them at "
+           "initialization and refuses values that break them with the reason (so does `fmu-build "
+           "--set`, which initializes the FMU once before writing it).", ""]
     out += key_table(CONSTRAINT_KEYS, None, "[[constraints]]")
     out += ["```toml", "[[constraints]]", 'left = "relief.crackingPressure"', 'op = ">="', 'right = "pump.p"',
             'reason = "the relief must not open below the pump setting"', "```", ""]
+    return out
 
-    out += ["### `[[presets]]`", ""]
+
+def _schema_presets() -> list[str]:
+    """The `[[presets]]` keys and an example."""
+    out = ["### `[[presets]]`", ""]
     out += key_table(PRESET_KEYS, None, "[[presets]]")
     out += ["```toml", "[[presets]]", 'name = "oil-3.45"', 'description = "oil with 3.45 % entrained air"',
             'values = { "oil.airFraction" = 0.0345 }', "```", ""]
+    return out
 
-    out += ["### Default public names", "",
+
+def _schema_names() -> list[str]:
+    """The default public names, the causalities and the compiler's topology checks."""
+    return ["### Default public names", "",
             "Without an `[[interface]]` entry a variable is public under its internal name:", "",
             "- `<component>.<variable>` for every parameter, input, state and output of a component "
             "(`boom_valve.u`, `boom.F`, `boom_valve.spool`);",
@@ -314,7 +351,13 @@ def _schema(globals_: tuple[Quantity, ...]) -> list[str]:
             "valve, relief, check valve, counterbalance valve, pressure source; not a cylinder, motor "
             "or pump, whose flows do not depend on the pressures), so its flow balance can be bracketed.",
             ""]
-    return out
+
+
+def _schema(globals_: tuple[Quantity, ...]) -> list[str]:
+    """The circuit file's schema: what it is, then every table with its keys, section by section."""
+    return (_schema_intro() + _schema_circuit() + _schema_globals(globals_) + _schema_nodes()
+            + _schema_components() + _schema_values() + _schema_interface() + _schema_constraints()
+            + _schema_presets() + _schema_names())
 
 
 def _nodes() -> list[str]:
