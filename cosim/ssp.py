@@ -152,8 +152,6 @@ def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None =
     import numpy as np
 
     from .api import as_commands, default_commands, load_machine, resolve_fmu
-    from .master import CoSimulation
-    from .slave import FmuSlave
 
     model, binding, model_file = load_machine(model)
     if binding.fmus:
@@ -165,10 +163,7 @@ def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None =
     H = binding.macro_step if macro_step is None else float(macro_step)
     duration, H = check_run_length(duration, H)
     output = Path(output)
-    if output.suffix != ".ssp":
-        raise CosimError(f"output {output}: an SSP package is a .ssp file")
-    if output.is_dir():
-        raise CosimError(f"output {output}: a folder, not a .ssp file")
+    _check_output(output)
     commands = default_commands(binding) if inputs is None else as_commands(inputs, binding)
     names = list(binding.command_names)
     commands.sample(names, np.zeros(1))   # unknown valve names: one message, before any build
@@ -178,65 +173,20 @@ def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None =
     hyd = _Fmu(hydraulics_path, "hydraulics")
     with tempfile.TemporaryDirectory(prefix="hydrocosim-ssp-") as tmp:
         if mechanics_fmu is None:
-            if not model_file.is_file():
-                raise CosimError(f"{model_file}: the mechanics FMU is built from a model file; "
-                                 f"pass the model as a file path")
-            from fmu_build.compile import BuildError
-            from fmu_build.mechanics import build_mechanics_fmu
-            from fmu_build.table import TableError
-            if log:
-                log(f"building the mechanics FMU of {model_file.name} …")
-            try:
-                mechanics_fmu = build_mechanics_fmu(model_file, tmp, fmi_version=fmi_version)
-            except (TableError, BuildError) as e:
-                raise CosimError(f"mechanics FMU of {model_file}: {e}") from None
+            mechanics_fmu = _build_mechanics(model_file, tmp, log, fmi_version)
         mech = _Fmu(Path(mechanics_fmu), "mechanics")
-
-        # the master's equilibrium start, once: solved pressures, static forces, initial strokes
-        slave = FmuSlave(hydraulics_path)
-        try:
-            cs = CoSimulation(model, binding, slave)
-            cs.start(parameters=parameters)
-            hyd_params = {k: float(v) for k, v in cs.initial_parameters.items()}
-            F0 = np.array(cs.static_forces if cs.static_forces is not None else slave.outputs[:cs.n_act], float)
-            L, _ = cs.sim.drive_positions_rates()
-            x0 = np.asarray(L, float)[cs.actuator_index] - cs.closed_length
-            z0 = np.array(cs.sim.z, float)
-            hyd_outputs = list(cs.output_names)
-        finally:
-            slave.close()
+        cs, hyd_params, F0, x0, z0, hyd_outputs = _equilibrium_start(model, binding, hydraulics_path, parameters)
         if fmi_version == 3:
             hyd = _Fmu(_fmi3_hydraulics(binding, preset, fmu_values, Path(tmp), log), "hydraulics")
-
         plan = _plan(model, binding, hyd, mech, hyd_outputs)
-        # start values: the hydraulics' parameters, then its inputs (strokes, rates, commands);
-        # the mechanics' initial state and drive forces
-        hyd_start = dict(hyd_params)
-        na = len(binding.actuators)
-        for j, a in enumerate(binding.actuators):
-            hyd_start[a.stroke] = float(x0[j])
-            hyd_start[a.rate] = 0.0
         if inputs is None:
             c0 = dict.fromkeys(names, 0.0)
         else:
             c0 = dict(zip(names, (float(v) for v in commands.sample(names, np.zeros(1))[0])))
-        hyd_start.update(c0)
-        mech_start: dict[str, float] = {}
-        coordinates = [j for j in model.joints if j.type != "fixed"]
-        for j, q in zip(coordinates, z0):
-            mech_start[f"{plan.joint_names[j.name]}.initial"] = float(q)
-            mech_start[f"{plan.joint_names[j.name]}.initialRate"] = 0.0
-        for j in range(na):
-            mech_start[plan.drive_inputs[j]] = float(F0[j])
-        for name in list(hyd_start):
-            hyd.variable(name, ("parameter", "input"), "start value")
-        for name in mech_start:
-            mech.variable(name, ("parameter", "input"), "start value")
+        hyd_start, mech_start = _start_values(model, binding, plan, hyd, mech, hyd_params, x0, z0, F0, c0)
 
         scenario = _scenario(commands, names, c0, duration, H)
-        entries = {HYDRAULICS: f"resources/{_fmu_file(hyd)}", MECHANICS: f"resources/{_fmu_file(mech)}"}
-        if entries[HYDRAULICS] == entries[MECHANICS]:
-            entries[MECHANICS] = entries[MECHANICS][:-4] + "_mechanics.fmu"
+        entries = _package_entries(hyd, mech)
         units: dict[str, dict] = {}
         ssd = _ssd(model, binding, plan, hyd, mech, entries, {HYDRAULICS: hyd_start, MECHANICS: mech_start},
                    duration, H, units, model_file, hydraulics_path, commands, scenario is not None)
@@ -247,6 +197,87 @@ def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None =
                      scenario=scenario, duration=duration, macro_step=H,
                      static_forces=[float(f) for f in cs.static_forces] if cs.static_forces is not None else None,
                      units=units)
+
+
+def _check_output(output: Path) -> None:
+    """The package's path: a .ssp file name, not a folder (before anything is built)."""
+    if output.suffix != ".ssp":
+        raise CosimError(f"output {output}: an SSP package is a .ssp file")
+    if output.is_dir():
+        raise CosimError(f"output {output}: a folder, not a .ssp file")
+
+
+def _build_mechanics(model_file: Path, folder, log, fmi_version: int) -> Path:
+    """The mechanics FMU of the model file, built into ``folder`` for ``fmi_version``."""
+    if not model_file.is_file():
+        raise CosimError(f"{model_file}: the mechanics FMU is built from a model file; "
+                         f"pass the model as a file path")
+    from fmu_build.compile import BuildError
+    from fmu_build.mechanics import build_mechanics_fmu
+    from fmu_build.table import TableError
+    if log:
+        log(f"building the mechanics FMU of {model_file.name} …")
+    try:
+        return build_mechanics_fmu(model_file, folder, fmi_version=fmi_version)
+    except (TableError, BuildError) as e:
+        raise CosimError(f"mechanics FMU of {model_file}: {e}") from None
+
+
+def _equilibrium_start(model, binding, hydraulics_path, parameters):
+    """The master's equilibrium start, once: (the started CoSimulation, the hydraulics' solved
+    parameters, the static drive forces F0, the initial strokes x0, the joint coordinates z0,
+    the hydraulics' output names)."""
+    import numpy as np
+
+    from .master import CoSimulation
+    from .slave import FmuSlave
+
+    slave = FmuSlave(hydraulics_path)
+    try:
+        cs = CoSimulation(model, binding, slave)
+        cs.start(parameters=parameters)
+        hyd_params = {k: float(v) for k, v in cs.initial_parameters.items()}
+        F0 = np.array(cs.static_forces if cs.static_forces is not None else slave.outputs[:cs.n_act], float)
+        L, _ = cs.sim.drive_positions_rates()
+        x0 = np.asarray(L, float)[cs.actuator_index] - cs.closed_length
+        z0 = np.array(cs.sim.z, float)
+        hyd_outputs = list(cs.output_names)
+    finally:
+        slave.close()
+    return cs, hyd_params, F0, x0, z0, hyd_outputs
+
+
+def _start_values(model, binding, plan: _Plan, hyd: _Fmu, mech: _Fmu, hyd_params: dict, x0, z0, F0,
+                  c0: dict[str, float]) -> tuple[dict[str, float], dict[str, float]]:
+    """(hydraulics, mechanics) start values: the hydraulics' parameters, then its inputs (strokes,
+    rates, commands ``c0``); the mechanics' initial state and drive forces. Each is checked to be
+    a parameter or input of its FMU."""
+    hyd_start = dict(hyd_params)
+    na = len(binding.actuators)
+    for j, a in enumerate(binding.actuators):
+        hyd_start[a.stroke] = float(x0[j])
+        hyd_start[a.rate] = 0.0
+    hyd_start.update(c0)
+    mech_start: dict[str, float] = {}
+    coordinates = [j for j in model.joints if j.type != "fixed"]
+    for j, q in zip(coordinates, z0):
+        mech_start[f"{plan.joint_names[j.name]}.initial"] = float(q)
+        mech_start[f"{plan.joint_names[j.name]}.initialRate"] = 0.0
+    for j in range(na):
+        mech_start[plan.drive_inputs[j]] = float(F0[j])
+    for name in list(hyd_start):
+        hyd.variable(name, ("parameter", "input"), "start value")
+    for name in mech_start:
+        mech.variable(name, ("parameter", "input"), "start value")
+    return hyd_start, mech_start
+
+
+def _package_entries(hyd: _Fmu, mech: _Fmu) -> dict[str, str]:
+    """The FMUs' paths inside the package, by component (distinct even for equal identifiers)."""
+    entries = {HYDRAULICS: f"resources/{_fmu_file(hyd)}", MECHANICS: f"resources/{_fmu_file(mech)}"}
+    if entries[HYDRAULICS] == entries[MECHANICS]:
+        entries[MECHANICS] = entries[MECHANICS][:-4] + "_mechanics.fmu"
+    return entries
 
 
 def _check_fmi_version(fmi_version, fmu, mechanics_fmu) -> None:
