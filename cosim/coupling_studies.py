@@ -214,18 +214,17 @@ def _observed_orders(rows) -> dict:
     groups: dict = {}
     for r in rows:
         groups.setdefault((r["kind"], r["scheme"]), []).append(r)
-    orders = {}
-    for key, rs in groups.items():
-        def slope(col, floor):
-            # asymptotic order: the slope between the two smallest stable steps whose error
-            # is above 10x the reference's floor (larger steps may sit near a stability limit)
-            pts = sorted((r["step_s"], r[col]) for r in rs if r["stable"] and r[col] > 10 * floor and r[col] > 0)
-            if len(pts) < 2:
-                return math.nan
-            (h1, e1), (h2, e2) = pts[0], pts[1]
-            return float(math.log(e2 / e1) / math.log(h2 / h1))
-        orders[key] = (slope("max_pressure_error_Pa", floor_p), slope("max_angle_error_rad", floor_a))
-    return orders
+    def slope(rs, col, floor):
+        # asymptotic order: the slope between the two smallest stable steps whose error
+        # is above 10x the reference's floor (larger steps may sit near a stability limit)
+        pts = sorted((r["step_s"], r[col]) for r in rs if r["stable"] and r[col] > 10 * floor and r[col] > 0)
+        if len(pts) < 2:
+            return math.nan
+        (h1, e1), (h2, e2) = pts[0], pts[1]
+        return float(math.log(e2 / e1) / math.log(h2 / h1))
+
+    return {key: (slope(rs, "max_pressure_error_Pa", floor_p), slope(rs, "max_angle_error_rad", floor_a))
+            for key, rs in groups.items()}
 
 
 def _fmt(x, scale=1.0) -> str:
@@ -283,7 +282,7 @@ def compare_figure(rows, case: str | None = None):
                         mew=1.4, transform=top, clip_on=False, label=f"{label}: diverged" if ax is axes[0] else None)
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
-    for ax, col, _ in panels:
+    for ax, _col, _ in panels:
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
@@ -303,7 +302,7 @@ def compare_figure(rows, case: str | None = None):
     axes[0].set_title("pressures", fontsize=10)
     axes[1].set_title("joint angles", fontsize=10)
     handles, labels = axes[0].get_legend_handles_labels()
-    keep = [(h, l) for h, l in zip(handles, labels) if not l.endswith(": diverged")]
+    keep = [(h, text) for h, text in zip(handles, labels) if not text.endswith(": diverged")]
     if keep:
         fig.legend(*zip(*keep), loc="lower center", ncol=min(4, len(keep)), fontsize=8, frameon=False)
     fig.suptitle("compare-coupling" + (f" ({case})" if case else "") + ": max error against the monolithic "
@@ -389,6 +388,7 @@ class PrescribedHydraulics:
     def reference(self, y0, t0: float, t1: float, rtol: float = 1e-10):
         """solve_ivp (Radau) of the same hydraulics with the same inputs; dense output."""
         from scipy.integrate import solve_ivp
+
         from .monolithic import fixed_scale_jacobian
         hyd = self.hyd
         nominal = np.array([(s.nominal or 1.0) for s, _ in hyd.table.states])
@@ -481,6 +481,7 @@ def _monolithic_prober(case: dict):
     reference with the same supply node), rows compared by linear interpolation of the
     reference on a 1e-5 s grid."""
     from cosim.hydraulics import JibHydraulics
+
     from .monolithic import run_monolithic
 
     values = {"supply.V": case["volume"], "supply.method": case["method"]}
@@ -793,8 +794,8 @@ def small_volume_figure(raw, case: str | None = None):
     ax.grid(True, alpha=0.3)
     if traces:
         import textwrap
-        h, l = ax.get_legend_handles_labels()
-        ax.legend(h, [textwrap.fill(x, 70) for x in l], fontsize=8, loc="upper center",
+        h, texts = ax.get_legend_handles_labels()
+        ax.legend(h, [textwrap.fill(x, 70) for x in texts], fontsize=8, loc="upper center",
                   bbox_to_anchor=(0.5, -0.13), ncol=1, frameon=False)
     system = {r.get("system") for r in raw}
     what = ("the monolithic crane" if system == {"monolithic"} else "the hydraulics with the crane's motion prescribed")
