@@ -8,39 +8,85 @@ of numpy columns back.
 from __future__ import annotations
 
 import csv
+import errno
 import os
 import shutil
 from pathlib import Path
 
 import numpy as np
 
+from fmu_build.errors import InputError
+
+# errno of a write the machine refused for room: the disk (or quota) is full, or the
+# process's file-size limit (RLIMIT_FSIZE, `ulimit -f`) is reached with SIGXFSZ ignored
+_NO_ROOM = {errno.ENOSPC: "the disk is full", errno.EDQUOT: "the disk quota is used up",
+            errno.EFBIG: "the file-size limit (ulimit -f) is reached"}
+
+
+def is_no_room(exc: BaseException) -> bool:
+    """True for an OSError saying the output has no room (disk full, quota, file-size limit)."""
+    return isinstance(exc, OSError) and exc.errno in _NO_ROOM
+
+
+class NoRoomError(InputError):
+    """A run's output refused for room (disk full, quota, file-size limit): one line, exit 2;
+    the run's partial folder is removed (OutputFolder) and the previous results stay. Not a
+    CosimError: the master must not take it for an FMU's failure and keep stepping."""
+
+
+def no_room_error(exc: OSError, path=None) -> NoRoomError:
+    """The one-line NoRoomError for an ``is_no_room`` OSError writing ``path``."""
+    where = exc.filename or path or "the output"
+    return NoRoomError(f"cannot write {where}: {_NO_ROOM[exc.errno]} ({exc.strerror}); "
+                      f"free some space or raise the limit, or choose another output folder (-o)")
+
 
 class ResultsWriter:
-    """Appends blocks of rows to a CSV file and flushes after each block."""
+    """Appends blocks of rows to a CSV file, each block written through to the file at once.
+
+    Unbuffered (os.write on the descriptor): a block the disk refuses (full, file-size
+    limit) raises one CosimError here and nothing stays behind in a buffer for ``close``
+    to fail on again."""
 
     def __init__(self, path: str | Path, columns: list[str]):
         self.path = Path(path)
         self.columns = list(columns)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "w", newline="")
-        self._file.write(",".join(f'"{c}"' for c in self.columns) + "\n")
-        self._file.flush()
+        self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         self.rows_written = 0
         self._row_format = ",".join(["%.10g"] * len(self.columns)) + "\n"
+        self._refused: NoRoomError | None = None
+        self._write(",".join(f'"{c}"' for c in self.columns) + "\n")
+
+    def _write(self, text: str) -> None:
+        data = memoryview(text.encode("ascii"))
+        try:
+            while data:   # os.write may take part of it (a limit reached mid-block)
+                data = data[os.write(self._fd, data):]
+        except OSError as e:
+            self.close()
+            if is_no_room(e):
+                self._refused = no_room_error(e, self.path)
+                raise self._refused from None
+            raise
 
     def write_block(self, block: np.ndarray) -> None:
         if block.size == 0:
             return
         if block.ndim != 2 or block.shape[1] != len(self.columns):
             raise ValueError(f"block has shape {block.shape}, expected (n, {len(self.columns)})")
+        if self._refused is not None:   # a caller's clean-up flushing again: the same one line
+            raise NoRoomError(str(self._refused))
+        if self._fd is None:
+            raise ValueError(f"{self.path}: the writer is closed")
         # one %-format over the whole block: the text np.savetxt(fmt="%.10g") writes, in fewer steps
-        self._file.write((self._row_format * block.shape[0]) % tuple(block.ravel().tolist()))
-        self._file.flush()
+        self._write((self._row_format * block.shape[0]) % tuple(block.ravel().tolist()))
         self.rows_written += block.shape[0]
 
     def close(self) -> None:
-        if not self._file.closed:
-            self._file.close()
+        if self._fd is not None:
+            fd, self._fd = self._fd, None
+            os.close(fd)
 
     def __enter__(self):
         return self
@@ -263,10 +309,10 @@ class OutputFolder:
             if same:
                 break
             os.close(fd)
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         self._lock_fd, self._lock_path = fd, lock
         try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
             self.check()   # again, under the lock
             stale = sorted(parent.glob(f".{final.name}.partial-*"))
             if stale and self.log:
@@ -276,8 +322,10 @@ class OutputFolder:
             if self.path.exists():
                 shutil.rmtree(self.path)
             self.path.mkdir()
-        except BaseException:
+        except BaseException as e:
             self._unlock()
+            if is_no_room(e):
+                raise no_room_error(e, lock) from None
             raise
         return self
 
@@ -300,7 +348,12 @@ class OutputFolder:
                     return keep
                 old = final.parent / f".{final.name}.old-{os.getpid()}"
                 os.replace(final, old)
-            os.replace(self.path, final)
+            try:
+                os.replace(self.path, final)
+            except OSError:
+                if old is not None:   # the previous run goes back where it was
+                    os.replace(old, final)
+                raise
             self.path = None
             if old is not None:
                 shutil.rmtree(old, ignore_errors=True)
@@ -327,6 +380,14 @@ class OutputFolder:
         return self.open()
 
     def __exit__(self, exc_type, exc, tb):
+        if self.path is not None and (isinstance(exc, NoRoomError) or is_no_room(exc)):
+            # no room for the output (results, summary, plots, the move into place): the
+            # partial folder goes, so that it neither fills the disk nor confuses the next
+            # run; the previous run's folder was never touched
+            work = str(self.path)
+            message = str(exc if isinstance(exc, NoRoomError) else no_room_error(exc, self.final))
+            self.discard()
+            raise NoRoomError(message.replace(work, str(self.final))) from None
         if self.path is not None:   # not committed: an error before or during the run
             if self.started:        # rows may have been computed: keep them where they are
                 if self.log:

@@ -1,0 +1,125 @@
+"""The machine refusing a run's output: the disk full (ENOSPC) or the process's file-size
+limit (RLIMIT_FSIZE with SIGXFSZ ignored: EFBIG) while a run writes. One line, exit 2, no
+traceback, no partial file left, the previous results untouched, the next run unaffected."""
+import errno
+import os
+import pathlib
+import resource
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from cosim.cli import main
+from cosim.results import NoRoomError, ResultsWriter
+
+import numpy as np
+
+
+def snapshot(folder: Path) -> dict:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+@pytest.fixture
+def previous(jib_fmu, tmp_path):
+    """An output folder holding a good earlier run."""
+    out = tmp_path / "ox"
+    assert main(["run", "--fmu", str(jib_fmu), "--duration", "0.2", "-o", str(out), "--no-progress",
+                 "--no-plots"]) == 0
+    return out
+
+
+def _limited(limit: int):
+    def pre():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)   # the write fails with EFBIG instead of a kill
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+    return pre
+
+
+def test_the_file_size_limit_mid_run_is_one_line_and_leaves_the_previous_run(previous, jib_fmu, tmp_path):
+    before = snapshot(previous)
+    assert os.path.getsize(jib_fmu) < 600_000   # the FMU itself unpacks under the limit
+    # 3 s of the jib write ~0.6 MB of rows (2 ms steps, 11 columns): past a 200 kB limit mid-run
+    cmd = [sys.executable, "-m", "cosim", "run", "--fmu", str(jib_fmu), "--duration", "3", "-o", str(previous),
+           "--no-progress", "--no-plots"]
+    p = subprocess.run(cmd, preexec_fn=_limited(200_000), capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    assert "Traceback" not in p.stderr and p.stderr.count("\n") == 1, p.stderr
+    assert "file-size limit" in p.stderr and str(previous) in p.stderr
+    assert snapshot(previous) == before                               # the previous run untouched
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["ox"]       # no partial folder, no lock
+    # the next run, without the limit, is unaffected
+    assert main(["run", "--fmu", str(jib_fmu), "--duration", "0.3", "-o", str(previous), "--no-progress",
+                 "--no-plots"]) == 0
+    assert snapshot(previous) != before
+
+
+def _refuse_writes_to(name: str, monkeypatch, after_bytes: int = 0):
+    """os.write fails with ENOSPC on the file ``name`` once ``after_bytes`` went into it."""
+    real = os.write
+    written = {"n": 0}
+
+    def write(fd, data):
+        try:
+            target = os.readlink(f"/proc/self/fd/{fd}")
+        except OSError:
+            target = ""
+        if target.endswith("/" + name):
+            if written["n"] + len(data) > after_bytes:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            written["n"] += len(data)
+        return real(fd, data)
+
+    monkeypatch.setattr(os, "write", write)
+
+
+def test_a_full_disk_while_rows_stream_is_one_line_exit_2(previous, jib_fmu, tmp_path, capsys, monkeypatch):
+    before = snapshot(previous)
+    _refuse_writes_to("results.csv", monkeypatch, after_bytes=50_000)
+    capsys.readouterr()
+    code = main(["run", "--fmu", str(jib_fmu), "--duration", "1", "-o", str(previous), "--no-progress",
+                 "--no-plots"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert "the disk is full" in err and f"{previous}/results.csv" in err
+    assert snapshot(previous) == before
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["ox"]
+    monkeypatch.undo()
+    assert main(["run", "--fmu", str(jib_fmu), "--duration", "0.3", "-o", str(previous), "--no-progress",
+                 "--no-plots"]) == 0
+
+
+def test_a_full_disk_for_the_summary_removes_the_partial_run(previous, jib_fmu, tmp_path, capsys, monkeypatch):
+    before = snapshot(previous)
+    real = pathlib.Path.write_text
+
+    def write_text(self, data, *a, **k):
+        if self.name == "summary.json":
+            with open(self, "w") as fh:   # a part of it, then no room: a partial file to clean up
+                fh.write(data[:10])
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real(self, data, *a, **k)
+
+    monkeypatch.setattr(pathlib.Path, "write_text", write_text)
+    capsys.readouterr()
+    code = main(["run", "--fmu", str(jib_fmu), "--duration", "0.3", "-o", str(previous), "--no-progress",
+                 "--no-plots"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert snapshot(previous) == before
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["ox"]
+
+
+def test_the_writer_refuses_once_and_its_clean_up_does_not_fail_again(tmp_path, monkeypatch):
+    """A refused block: one NoRoomError; a caller flushing again gets the same line, close() none."""
+    w = ResultsWriter(tmp_path / "results.csv", ["time", "x"])
+    _refuse_writes_to("results.csv", monkeypatch)
+    with pytest.raises(NoRoomError) as first:
+        w.write_block(np.ones((3, 2)))
+    with pytest.raises(NoRoomError) as again:
+        w.write_block(np.ones((1, 2)))
+    assert str(again.value) == str(first.value)
+    w.close()
+    w.close()
