@@ -32,6 +32,11 @@ SPECIAL_FACTORS = ("preset", "amplitude", "frequency", "macro_step", "scheme")
 TABLE = "cases.csv"
 FIXED = "study.json"
 BASE_COLUMNS = ("case", "status", "stopped_at", "message", "wall_time_s", "worker")
+MAX_CASES = 1_000_000   # a case is a whole run (about a second): more is days of a cluster, or a typo
+MAX_DURATION = 1e6      # s of simulated time per case (11.6 days): past it, a typo in the exponent
+MAX_STEPS = 10**8       # macro steps per case (its time grid and rows are built in memory)
+DEFAULT_CASE_TIMEOUT = 1800.0   # s of wall time per case: far beyond a real case, and a hang ends
+CASE_STARTED = "cosim-case-started"   # the event a worker logs as it starts a case (run_case)
 
 
 def response_unit(kind: str, signal_unit: str | None) -> str | None:
@@ -105,8 +110,9 @@ def _range(src, name: str, spec: dict) -> dict:
     return {"start": start, "stop": stop, "num": num}
 
 
-def load_study(path) -> Study:
-    """The checked study of a TOML file; CosimError with one message naming the first problem."""
+def load_study(path, max_cases: int = MAX_CASES) -> Study:
+    """The checked study of a TOML file; CosimError with one message naming the first problem
+    (a design of more than ``max_cases`` cases is one, found from its count)."""
     src = Path(path)
     try:
         data = tomllib.loads(src.read_text())
@@ -147,8 +153,6 @@ def load_study(path) -> Study:
     if "duration" not in data:
         raise _err(src, "duration: missing (simulated time per case in s)")
     duration = _number(src, "duration", data["duration"])
-    if duration <= 0:
-        raise _err(src, f"duration = {duration:g}: must be > 0 s")
     macro_step = None if data.get("macro_step") is None else _number(src, "macro_step", data["macro_step"])
     scheme = data.get("scheme")
     if scheme is not None:
@@ -204,6 +208,7 @@ def load_study(path) -> Study:
         raise _err(src, "[factors] amplitude/frequency vary the first of 'inputs', and there is none")
     if "frequency" in factors and inputs and ":" in inputs[0] and "sine" not in inputs[0]:
         raise _err(src, "[factors] frequency varies the first input, which is not a sine")
+    check_run_bounds(src, duration, macro_step, factors.get("macro_step"))
 
     responses = data.get("responses", [])
     if not isinstance(responses, list) or not responses:
@@ -273,7 +278,7 @@ def load_study(path) -> Study:
 
     study = Study(src, path_of("model"), path_of("fmu"), preset, inputs, duration, macro_step, scheme,
                   factors, dict(design, sample=sample), responses, case_folders=case_folders)
-    study.cases = _design(study)
+    study.cases = _design(study, max_cases)
     return study
 
 
@@ -287,13 +292,60 @@ def _check_scheme(src, where, text):
         raise _err(src, f"{where} {text!r}: {e}") from None
 
 
-def _design(study: Study) -> list[dict]:
+def check_run_bounds(source, duration: float, macro_step: float | None, step_factor=None) -> None:
+    """A case's simulated time and macro steps in range: 0 < duration ≤ MAX_DURATION, each macro
+    step (the fixed one, the factor's values or range ends) in (0, duration], at most MAX_STEPS
+    steps. CosimError naming the key and the allowed range (the schema's loader calls it too)."""
+    if not 0 < duration <= MAX_DURATION:
+        raise _err(source, f"duration = {duration:g}: expected 0 < duration ≤ {MAX_DURATION:g} s")
+    steps = [("macro_step", macro_step)] if macro_step is not None else []
+    if isinstance(step_factor, dict):
+        steps += [(f"[factors] macro_step.{k}", step_factor[k]) for k in ("start", "stop")]
+    elif step_factor is not None:
+        steps += [("[factors] macro_step", v) for v in step_factor]
+    for where, h in steps:
+        if not 0 < h <= duration:
+            raise _err(source, f"{where} = {h:g}: expected 0 < step ≤ the duration ({duration:g} s)")
+        if duration / h > MAX_STEPS:
+            raise _err(source, f"{where} = {h:g}: {duration / h:.3g} steps in the duration of {duration:g} s; "
+                               f"at most {MAX_STEPS:.0e} steps (a longer step or a shorter duration)")
+
+
+def case_count(study: Study) -> int:
+    """How many cases the design has, computed from its axes or ``n`` (nothing is built)."""
+    f, d = study.factors, study.design
+    if not f:
+        return 1
+    if d["sample"] == "grid":
+        return math.prod(v["num"] if isinstance(v, dict) else len(v) for v in f.values())
+    n = d.get("n")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise _err(study.source, f"[design] n = {n!r}: a {d['sample']} sample needs a whole number of cases ≥ 1")
+    return n
+
+
+def check_case_count(study: Study, limit: int = MAX_CASES) -> int:
+    """The case count, or a CosimError naming it and the limit before any case is materialised."""
+    n = case_count(study)
+    if n > limit:
+        if study.design["sample"] == "grid":
+            sizes = " × ".join(f"{len(v) if isinstance(v, list) else v['num']} {k}" for k, v in study.factors.items())
+            how = f"a grid of {sizes}"
+        else:
+            how = f"[design] n = {n}"
+        raise _err(study.source, f"{how} is {n:.3g} cases; at most {limit:,} are allowed (--max-cases): fewer "
+                                 f"values or a smaller num per factor, or an lhs/sobol sample of fewer cases")
+    return n
+
+
+def _design(study: Study, max_cases: int = MAX_CASES) -> list[dict]:
     """The cases: every combination (grid) or n points of a seeded LHS/Sobol sample of the ranges."""
     import numpy as np
 
     src, f, d = study.source, study.factors, study.design
     if not f:
         return [{}]
+    check_case_count(study, max_cases)
     if d["sample"] == "grid":
         axes = {k: (list(np.linspace(v["start"], v["stop"], v["num"])) if isinstance(v, dict) else v)
                 for k, v in f.items()}
@@ -332,6 +384,7 @@ def run_case(spec: dict, fmu_bytes: bytes | None = None, model_text: str | None 
     on other machines (written once per worker into its temporary folder)."""
     import socket
 
+    _log_start(spec["key"])
     t0 = time.perf_counter()
     row = {"case": spec["key"], **spec["factors"], "status": "done", "stopped_at": "", "message": "",
            "worker": f"{socket.gethostname()}:{os.getpid()}"}
@@ -357,6 +410,16 @@ def run_case(spec: dict, fmu_bytes: bytes | None = None, model_text: str | None 
     if folder is not None and Path(folder).is_dir():
         (Path(folder) / "case.json").write_text(json.dumps(row, indent=2, default=_json_default) + "\n")
     return row
+
+
+def _log_start(key: str) -> None:
+    """Tell the client this worker starts case ``key`` (its per-case timeout counts from now)."""
+    try:
+        from distributed import get_worker
+        worker = get_worker()
+    except (ImportError, ValueError):   # not in a Dask worker (a direct call)
+        return
+    worker.log_event(CASE_STARTED, {"key": key, "worker": worker.address})
 
 
 def _json_default(value):
@@ -631,16 +694,45 @@ class StudyRun:
     plots: dict = field(default_factory=dict)
 
 
-def _client(workers, scheduler):
+def _remote_security(scheduler: str, tls: dict | None):
+    """The Security for ``--scheduler`` from ``--tls-ca-file/--tls-cert/--tls-key`` (None: Dask's
+    own configuration, e.g. its ``distributed.comm.tls`` keys, decides)."""
+    given = {k: v for k, v in (tls or {}).items() if v}
+    if not given:
+        return None
+    names = {"ca_file": "--tls-ca-file", "cert": "--tls-cert", "key": "--tls-key"}
+    missing = [names[k] for k in names if k not in given]
+    if missing:
+        raise CosimError(f"--scheduler {scheduler}: TLS needs --tls-ca-file, --tls-cert and --tls-key "
+                         f"(missing {', '.join(missing)})")
+    if not scheduler.startswith("tls://"):
+        raise CosimError(f"--scheduler {scheduler}: TLS options need a tls:// address (the scheduler "
+                         f"started with its certificate, docs/study.md)")
+    for k, option in names.items():
+        if not Path(given[k]).is_file():
+            raise CosimError(f"{option} {given[k]}: no such file")
+    from distributed.security import Security
+    return Security(require_encryption=True, tls_ca_file=given["ca_file"], tls_client_cert=given["cert"],
+                    tls_client_key=given["key"])
+
+
+def _client(workers, scheduler, tls: dict | None = None):
+    """(client, the LocalCluster or None): the cluster at ``scheduler`` (with the ``tls`` files),
+    or a local one of ``workers`` processes that only this process can talk to."""
     import dask
     from dask.distributed import Client, LocalCluster
+    from distributed.security import Security
 
     if scheduler is not None:
+        security = _remote_security(scheduler, tls)
         try:
-            return Client(scheduler, timeout="20s"), None
-        except (OSError, ValueError, TypeError) as e:   # nothing listening, a malformed address
+            return Client(scheduler, timeout="20s", security=security), None
+        except (OSError, ValueError, TypeError) as e:   # nothing listening, a malformed address, TLS refused
             raise CosimError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({e}); start one "
                              f"with `dask scheduler` and give the address it prints (docs/study.md)") from None
+    if tls and any(tls.values()):
+        raise CosimError("--tls-ca-file/--tls-cert/--tls-key are for --scheduler; the local cluster makes "
+                         "its own certificate")
     n = workers or os.cpu_count() or 1
     # a worker that dies mid-case: its case runs once more, then is recorded as failed; one case
     # per worker thread at a time, so that a death counts against that case alone
@@ -651,14 +743,23 @@ def _client(workers, scheduler):
     quiet = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "500ms",
              "distributed.worker.memory.monitor-interval": "1s",
              "distributed.admin.system-monitor.interval": "5s"}
+    # the scheduler runs whatever a connected client submits: every connection (client, workers,
+    # nannies) is mutual TLS with a self-signed key made now, which only this process and its
+    # workers hold (Dask writes it only for the moment of loading it, into a private temporary
+    # folder); another user of the machine can reach the loopback port but not complete a
+    # handshake. The HTTP servers serve no route (nothing about the cases on a plain port)
+    closed = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
+    security = Security.temporary()
     with dask.config.set({"distributed.scheduler.allowed-failures": 1,
-                          "distributed.scheduler.worker-saturation": 1.0, **quiet}), warnings.catch_warnings():
+                          "distributed.scheduler.worker-saturation": 1.0, **quiet, **closed}), \
+            warnings.catch_warnings():
         # its health/metrics HTTP server (no dashboard) takes another port if 8787 is taken: fine
         warnings.filterwarnings("ignore", message="Port .* is already in use")
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                               protocol="tls://", security=security,
                                silence_logs=50)   # cases report their own errors in their rows; stopping
                                                   # a cluster mid-case makes workers log lost heartbeats
-    client = Client(cluster)
+    client = Client(cluster, security=security)
     client.register_plugin(_quiet_on_ctrl_c())
     return client, cluster
 
@@ -701,9 +802,12 @@ def case_specs(study: Study, factor_sets, root: Path | None) -> list[dict]:
 
 def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler: str | None = None,
             progress: bool | None = None, label: str = "study ", total: int | None = None, done: int = 0,
-            refine=None, log=None) -> tuple[int, bool, dict]:
+            refine=None, log=None, case_timeout: float = DEFAULT_CASE_TIMEOUT,
+            tls: dict | None = None) -> tuple[int, bool, dict]:
     """Run the cases ``specs`` on Dask — a LocalCluster of ``workers`` processes, or the cluster
-    at ``scheduler`` — calling ``add_row(row)`` as each finishes; ``refine(rows)`` (optional),
+    at ``scheduler`` (``tls``: its CA, certificate and key files) — calling ``add_row(row)`` as
+    each finishes (a case running longer than ``case_timeout`` s is a failed row and its worker
+    is restarted); ``refine(rows)`` (optional),
     called when every submitted case has finished with all rows of this run, returns more specs
     to run on the same cluster (none: the run ends). Ctrl-C cancels the queued cases. Returns
     (cases finished, interrupted, counts by status)."""
@@ -717,7 +821,8 @@ def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler
     bar = Progress(total, label=label, unit="cases", enabled=show, eta=True)
     bar.update(done, force=True)
     finished, interrupted, rows = 0, False, []
-    client, cluster = _client(workers, scheduler)
+    check_case_timeout(case_timeout)
+    client, cluster = _client(workers, scheduler, tls)
     futures, submitted = [], []
 
     def take(row):
@@ -731,23 +836,13 @@ def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler
             bar.update(done + finished, row["status"], force=True)
 
     try:
-        from dask.distributed import as_completed
         shipper = _Shipper(client, log) if scheduler is not None else None
         while specs:
             try:
                 futures = [client.submit(run_case, s, *(shipper.args(s) if shipper else ()),
                                          key=f"case-{s['key']}", pure=False, retries=1) for s in specs]
-                by_key = {f.key: s for f, s in zip(futures, specs)}
                 submitted += specs
-                for fut in as_completed(futures):
-                    try:
-                        row = fut.result()
-                    except Exception as e:  # noqa: BLE001 — a lost worker (KilledWorker) or a task error
-                        s = by_key[fut.key]
-                        row = {"case": s["key"], **s["factors"], "status": "failed", "stopped_at": "",
-                               "message": f"{type(e).__name__}: {e}", "wall_time_s": math.nan, "worker": ""}
-                        row.update({r["name"]: math.nan for r in s["responses"]})
-                    take(row)
+                _gather(client, futures, specs, take, case_timeout, log)
                 specs = list(refine(rows)) if refine is not None else []
                 if specs:
                     bar.total += len(specs)
@@ -769,6 +864,69 @@ def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler
         bar.close()
     # interrupted: some case did not finish, or the refinement was cut short
     return finished, interrupted and (finished < len(submitted) or refine is not None), counts
+
+
+def check_case_timeout(value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 < value < math.inf):
+        raise CosimError(f"case timeout {value!r} (--case-timeout): expected a number of seconds > 0")
+    return float(value)
+
+
+def _failed_row(spec: dict, message: str) -> dict:
+    row = {"case": spec["key"], **spec["factors"], "status": "failed", "stopped_at": "", "message": message,
+           "wall_time_s": math.nan, "worker": ""}
+    row.update({r["name"]: math.nan for r in spec["responses"]})
+    return row
+
+
+def _gather(client, futures, specs, take, timeout: float, log) -> None:
+    """``take(row)`` for each case as it finishes. A case whose worker has been running it for
+    ``timeout`` s (from the event run_case logs as it starts) becomes a failed row at once, its
+    future is cancelled and its worker restarted by its nanny: a case stuck in an FMU's C code
+    cannot be stopped any other way, and it would hold the worker for ever."""
+    from dask.distributed import as_completed
+
+    by_key = {f.key: (f, s) for f, s in zip(futures, specs)}
+    started: dict = {}   # future key → (monotonic time its worker started it, worker address)
+    taken: set = set()
+
+    def on_start(event) -> None:
+        msg = event[1]
+        # each attempt (a retry after a lost worker too) counts from its own start, on its own worker
+        started[f"case-{msg['key']}"] = (time.monotonic(), msg["worker"])
+
+    client.subscribe_topic(CASE_STARTED, on_start)
+    # results fetched as each case ends (before a later death of that worker could lose them)
+    pending = as_completed(futures, with_results=True, raise_errors=False)
+    try:
+        while len(taken) < len(by_key):
+            for fut, result in (pending.next_batch(block=False) if pending.has_ready() else ()):
+                if fut.key in taken:   # cancelled after its timeout: its row is in
+                    continue
+                if fut.status == "error":   # a lost worker (KilledWorker) or a task error
+                    typ, exc, _ = result
+                    result = _failed_row(by_key[fut.key][1], f"{typ.__name__}: {exc}")
+                elif not isinstance(result, dict):   # cancelled by someone else
+                    result = _failed_row(by_key[fut.key][1], f"{type(result).__name__}: {result}")
+                taken.add(fut.key)
+                take(result)
+            now = time.monotonic()
+            for key, (t0, worker) in list(started.items()):
+                if key in taken or key not in by_key or now - t0 < timeout:
+                    continue
+                fut, spec = by_key[key]
+                taken.add(key)
+                fut.cancel()
+                take(_failed_row(spec, f"timeout after {timeout:g} s"))
+                try:
+                    client.restart_workers([worker], raise_for_error=False)
+                except Exception as e:  # noqa: BLE001 — no nanny (it cannot restart): say so once
+                    if log:
+                        log(f"cosim study: could not restart worker {worker} after a timeout ({e})")
+            if not pending.has_ready():
+                time.sleep(0.05)
+    finally:
+        client.unsubscribe_topic(CASE_STARTED)
 
 
 def _recover(specs, taken: set, take) -> None:
@@ -835,14 +993,23 @@ def _shipped_data(data):
 
 def run_study(study_file, output_dir, *, workers: int | None = None, scheduler: str | None = None,
               progress: bool | None = None, on_row=None, log=None, retry_failed: bool = False,
-              plots: bool = True) -> StudyRun:
+              plots: bool = True, case_timeout: float | None = None, tls: dict | None = None,
+              max_cases: int = MAX_CASES) -> StudyRun:
     """Run every case of the study not yet in ``output_dir``'s table on Dask (``retry_failed``:
     failed cases too, their new rows superseding the old); then its plots
     (cosim.study_plots, from the whole table). ``on_row(row, n)`` is called after each row is
-    written (a KeyboardInterrupt from it acts as Ctrl-C)."""
+    written (a KeyboardInterrupt from it acts as Ctrl-C). ``case_timeout``: s of wall time a
+    case may take (None: DEFAULT_CASE_TIMEOUT); ``tls``: the ca_file, cert and key files for a
+    ``scheduler`` started with TLS; ``max_cases``: the most cases a study file may ask for."""
     if workers is not None and workers < 1:
         raise CosimError(f"--workers {workers}: must be ≥ 1")
-    study = study_file if isinstance(study_file, Study) else load_study(study_file)
+    if case_timeout is not None:
+        check_case_timeout(case_timeout)
+    if isinstance(max_cases, bool) or not isinstance(max_cases, int) or max_cases < 1:
+        raise CosimError(f"--max-cases {max_cases!r}: expected a whole number ≥ 1")
+    study = study_file if isinstance(study_file, Study) else load_study(study_file, max_cases=max_cases)
+    if case_timeout is None:
+        case_timeout = DEFAULT_CASE_TIMEOUT
     folder = StudyFolder(output_dir, study)
     created = not Path(output_dir).exists()
     done = folder.open(retry_failed=retry_failed)
@@ -864,7 +1031,8 @@ def run_study(study_file, output_dir, *, workers: int | None = None, scheduler: 
                 on_row(row, written[0])
 
         finished, interrupted, counts = execute(todo, add, workers=workers, scheduler=scheduler,
-                                                progress=progress, total=total, done=skipped, log=log)
+                                                progress=progress, total=total, done=skipped, log=log,
+                                                case_timeout=case_timeout, tls=tls)
     except CosimError:
         folder.close()
         if created and written[0] == 0:   # refused before any case (e.g. no scheduler there): no trace
@@ -915,7 +1083,18 @@ def add_command(sub) -> None:
                    "responses (docs/study.md)")
     s.add_argument("-o", "--output", help="study folder (default results/study-<file name>)")
     s.add_argument("--workers", type=int, help="local Dask worker processes, one thread each (default: all cores)")
-    s.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster instead")
+    s.add_argument("--scheduler", metavar="tls://HOST:PORT", help="run on an existing Dask cluster instead "
+                   "(tls:// with the three --tls-* files, or Dask's own TLS configuration; docs/study.md)")
+    s.add_argument("--tls-ca-file", metavar="CA.pem", help="the certificate of the CA that signed the "
+                   "cluster's certificates (with --scheduler tls://...)")
+    s.add_argument("--tls-cert", metavar="CLIENT.pem", help="this client's certificate, signed by that CA")
+    s.add_argument("--tls-key", metavar="CLIENT.key", help="this client's private key")
+    s.add_argument("--case-timeout", type=float, metavar="SECONDS",
+                   help=f"wall time a case may take before it is recorded as failed and its worker "
+                        f"restarted (default {DEFAULT_CASE_TIMEOUT:g} s)")
+    s.add_argument("--max-cases", type=int, default=MAX_CASES, metavar="N",
+                   help=f"the most cases the study file may ask for, counted before any is built "
+                        f"(default {MAX_CASES:,})")
     s.add_argument("--retry-failed", action="store_true",
                    help="run the cases recorded as failed again (their new rows supersede the old)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG plots (study_RESPONSE.png)")
@@ -928,8 +1107,13 @@ def run_from_cli(args) -> int:
     out = Path(args.output or f"results/study-{Path(args.study_file).stem}")
     if args.workers is not None and args.scheduler is not None:
         raise CosimError("--workers and --scheduler: give one (an existing cluster has its own workers)")
+    tls = {"ca_file": args.tls_ca_file, "cert": args.tls_cert, "key": args.tls_key}
+    if any(tls.values()) and args.scheduler is None:
+        raise CosimError("--tls-ca-file/--tls-cert/--tls-key are for --scheduler tls://...; the local cluster "
+                         "makes its own certificate")
     run = run_study(args.study_file, out, workers=args.workers, scheduler=args.scheduler,
                     progress=False if args.no_progress else None, log=log,
+                    case_timeout=args.case_timeout, tls=tls, max_cases=args.max_cases,
                     retry_failed=getattr(args, "retry_failed", False), plots=not getattr(args, "no_plots", False))
     counts = ", ".join(f"{v} {k}" for k, v in run.counts.items() if v)
     print(f"{run.finished} cases run ({counts or 'none'}), {run.skipped} already done, "
