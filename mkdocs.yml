@@ -71,6 +71,7 @@ nav:
       - SSP export and import: ssp.md
       - Parameter studies (cosim study): study.md
       - Reliability: reliability.md
+      - Security: security.md
   - Reference:
       - Command line: reference/cli.md
       - Model files: reference/model_file.md

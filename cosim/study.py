@@ -728,6 +728,10 @@ def _client(workers, scheduler, tls: dict | None = None):
         try:
             return Client(scheduler, timeout="20s", security=security), None
         except (OSError, ValueError, TypeError) as e:   # nothing listening, a malformed address, TLS refused
+            if scheduler.startswith("tls://") and "TLS" in str(e):   # no certificate, or one the CA did not sign
+                raise CosimError(f"--scheduler {scheduler}: the TLS handshake failed ({e}); give the cluster's "
+                                 f"--tls-ca-file and a --tls-cert/--tls-key signed by that CA "
+                                 f"(docs/study.md, a cluster of machines)") from None
             raise CosimError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({e}); start one "
                              f"with `dask scheduler` and give the address it prints (docs/study.md)") from None
     if tls and any(tls.values()):

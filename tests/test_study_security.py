@@ -76,6 +76,7 @@ class _HangOn:
         pass
 
 
+@pytest.mark.filterwarnings("ignore:Port .* is already in use")
 def test_a_hanging_case_is_a_timeout_row_and_the_study_goes_on(tmp_path):
     import dask
     from dask.distributed import Client, LocalCluster, WorkerPlugin
@@ -178,7 +179,8 @@ def test_bad_cluster_options_are_one_message(tmp_path, capsys, monkeypatch, opti
     assert not (tmp_path / "out").exists()
 
 
-def test_a_remote_cluster_with_tls_files_runs_the_study(tmp_path):
+@pytest.mark.filterwarnings("ignore:Port .* is already in use")
+def test_a_remote_cluster_with_tls_files_runs_the_study(tmp_path, capsys):
     """A cluster secured as docs/study.md sets one up: certificates in files, the scheduler at a
     tls:// address; the study reaches it with --tls-ca-file, --tls-cert and --tls-key, and
     without them is refused with one message."""
@@ -205,6 +207,15 @@ def test_a_remote_cluster_with_tls_files_runs_the_study(tmp_path):
                      "--tls-key", files["key.pem"]]) == 0
         rows = read_table(tmp_path / "out")
         assert len(rows) == 2 and all(r["status"] == "done" for r in rows)
-        assert main(["study", str(study), "-o", str(tmp_path / "out2"), "--no-progress", "--no-plots",
-                     "--scheduler", address]) == 2
-        assert not (tmp_path / "out2").exists()
+        # no certificate, or one of its own that the cluster's CA did not sign: one message, nothing left
+        other = Security.temporary()
+        for name, text in (("o.pem", other.tls_client_cert), ("o.key", other.tls_client_key)):
+            (tmp_path / name).write_text(text)
+        for extra in ([], ["--tls-ca-file", str(tmp_path / "o.pem"), "--tls-cert", str(tmp_path / "o.pem"),
+                           "--tls-key", str(tmp_path / "o.key")]):
+            capsys.readouterr()
+            assert main(["study", str(study), "-o", str(tmp_path / "out2"), "--no-progress", "--no-plots",
+                         "--scheduler", address, *extra]) == 2
+            err = capsys.readouterr().err
+            assert err.count("\n") == 1 and "the TLS handshake failed" in err, err
+            assert not (tmp_path / "out2").exists()
