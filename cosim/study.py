@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import io
 import itertools
 import json
 import math
@@ -23,6 +24,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .errors import CosimError
+from .results import NoRoomError, is_no_room, no_room_error
 
 STEP_KINDS = ("d1", "d2", "d1_d2", "damping_ratio", "step_level", "t_d1", "t_d2", "settling_time")
 RESPONSE_KINDS = ("max", "min", "rms", "final", "amplitude", *STEP_KINDS, "energy")
@@ -586,8 +588,7 @@ class StudyFolder:
         self.study = study
         self.table = self.path / TABLE
         self._lock = None
-        self._file = None
-        self._writer = None
+        self._fd = None       # the table, appended with os.write: a refused row leaves no buffer behind
 
     def open(self, retry_failed: bool = False) -> set[str]:
         """Lock the folder, check it belongs to this study; the keys of the cases already in its table
@@ -619,7 +620,14 @@ class StudyFolder:
             self.close()
             raise CosimError(f"study folder {self.path}: holds files no study wrote; choose a new or empty folder (-o)")
         else:
-            meta.write_text(json.dumps(fixed, indent=2) + "\n")
+            try:
+                meta.write_text(json.dumps(fixed, indent=2) + "\n")
+            except OSError as e:
+                meta.unlink(missing_ok=True)
+                self.close()
+                if is_no_room(e):
+                    raise no_room_error(e, meta) from None
+                raise CosimError(f"study folder {self.path}: cannot write {FIXED} ({e.strerror})") from None
         done = set()
         columns = self.study.columns()
         if self.table.exists():
@@ -630,30 +638,46 @@ class StudyFolder:
                     raise CosimError(f"study folder {self.path}: {TABLE} has other columns than this study")
                 last = {r["case"]: r["status"] for r in reader if r.get("status")}   # a cut last line has none
                 done = {k for k, s in last.items() if not (retry_failed and s == "failed")}
-            self._file = open(self.table, "a", newline="")
+        self._fd = os.open(self.table, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+        size = os.fstat(self._fd).st_size
+        if size == 0:
+            header = io.StringIO()
+            csv.writer(header).writerow(columns)
+            self._append(header.getvalue())
         else:
-            self._file = open(self.table, "w", newline="")
-        self._writer = csv.DictWriter(self._file, fieldnames=columns, extrasaction="ignore")
-        if self._file.tell() == 0:
-            self._writer.writeheader()
-        else:
-            self._file.seek(0, os.SEEK_END)
             with open(self.table, "rb") as fh:
                 fh.seek(-1, os.SEEK_END)
                 if fh.read(1) != b"\n":   # a process killed mid-line: start the next row on its own line
-                    self._file.write("\n")
-        self._file.flush()
+                    self._append("\n")
         return done
 
+    def _append(self, text: str) -> None:
+        """Append ``text`` whole, or (disk full, file-size limit) cut the table back to where it was
+        and raise NoRoomError: the table never ends in a partial row of this process."""
+        data, start = text.encode(), os.lseek(self._fd, 0, os.SEEK_END)
+        try:
+            while data:
+                data = data[os.write(self._fd, data):]
+            os.fsync(self._fd)
+        except OSError as e:
+            try:
+                os.ftruncate(self._fd, start)
+            except OSError:
+                pass
+            if is_no_room(e):
+                raise no_room_error(e, self.table) from None
+            raise CosimError(f"study folder {self.path}: cannot write {TABLE} ({e.strerror})") from None
+
     def add(self, row: dict) -> None:
-        self._writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()})
-        self._file.flush()
-        os.fsync(self._file.fileno())
+        buffer = io.StringIO()
+        csv.DictWriter(buffer, fieldnames=self.study.columns(), extrasaction="ignore").writerow(
+            {k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()})
+        self._append(buffer.getvalue())
 
     def close(self) -> None:
-        if self._file is not None:
-            self._file.close()
-            self._file = None
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
         if self._lock is not None:
             os.close(self._lock)
             self._lock = None
@@ -759,10 +783,16 @@ def _client(workers, scheduler, tls: dict | None = None):
             warnings.catch_warnings():
         # its health/metrics HTTP server (no dashboard) takes another port if 8787 is taken: fine
         warnings.filterwarnings("ignore", message="Port .* is already in use")
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               protocol="tls://", security=security,
-                               silence_logs=50)   # cases report their own errors in their rows; stopping
-                                                  # a cluster mid-case makes workers log lost heartbeats
+        try:
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   protocol="tls://", security=security,
+                                   silence_logs=50)   # cases report their own errors in their rows; stopping
+                                                      # a cluster mid-case makes workers log lost heartbeats
+        except (RuntimeError, OSError) as e:   # Dask's "Cluster failed to start", e.g. no room for its files
+            cause = e.__cause__ if isinstance(e.__cause__, OSError) else e
+            if is_no_room(cause):
+                raise no_room_error(cause, "the local Dask cluster's temporary files") from None
+            raise CosimError(f"the local Dask cluster did not start ({e})") from None
     client = Client(cluster, security=security)
     client.register_plugin(_quiet_on_ctrl_c())
     return client, cluster
@@ -1037,7 +1067,7 @@ def run_study(study_file, output_dir, *, workers: int | None = None, scheduler: 
         finished, interrupted, counts = execute(todo, add, workers=workers, scheduler=scheduler,
                                                 progress=progress, total=total, done=skipped, log=log,
                                                 case_timeout=case_timeout, tls=tls)
-    except CosimError:
+    except (CosimError, NoRoomError):
         folder.close()
         if created and written[0] == 0:   # refused before any case (e.g. no scheduler there): no trace
             import shutil

@@ -10,12 +10,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cosim.cli import main
 from cosim.results import NoRoomError, ResultsWriter
-
-import numpy as np
 
 
 def snapshot(folder: Path) -> dict:
@@ -123,3 +122,54 @@ def test_the_writer_refuses_once_and_its_clean_up_does_not_fail_again(tmp_path, 
     assert str(again.value) == str(first.value)
     w.close()
     w.close()
+
+
+STUDY = """duration = 0.2
+[factors]
+"pump.p" = [6e6, 7e6, 8e6]
+[[responses]]
+signal = "supply.p"
+kind = "max"
+"""
+
+
+def test_a_study_whose_table_the_disk_refuses_stops_with_one_line_and_the_rerun_completes(tmp_path, capsys,
+                                                                                           monkeypatch):
+    from cosim.study import read_table
+
+    study = tmp_path / "s.toml"
+    study.write_text(STUDY)
+    out = tmp_path / "out"
+    real, calls = os.write, []
+
+    def write(fd, data):   # the table takes its header and one row, then the disk is full
+        if os.readlink(f"/proc/self/fd/{fd}").endswith("/cases.csv"):
+            calls.append(len(data))
+            if len(calls) > 2:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real(fd, data)
+
+    monkeypatch.setattr(os, "write", write)
+    code = main(["study", str(study), "-o", str(out), "--workers", "1", "--no-progress", "--no-plots"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert "the disk is full" in err and f"{out}/cases.csv" in err
+    text = (out / "cases.csv").read_bytes()
+    assert text.endswith(b"\r\n") and text.count(b"\r\n") == 2   # the header and the one row: no partial row
+    assert len(read_table(out)) == 1
+    monkeypatch.undo()
+    assert main(["study", str(study), "-o", str(out), "--workers", "1", "--no-progress", "--no-plots"]) == 0
+    rows = read_table(out)
+    assert sorted(r["pump.p"] for r in rows) == [6e6, 7e6, 8e6] and {r["status"] for r in rows} == {"done"}
+
+
+def test_a_study_under_a_tiny_file_size_limit_is_one_line_and_leaves_no_folder(tmp_path):
+    study = tmp_path / "s.toml"
+    study.write_text(STUDY)
+    cmd = [sys.executable, "-m", "cosim", "study", str(study), "-o", str(tmp_path / "out"), "--workers", "1",
+           "--no-progress", "--no-plots"]
+    # 400 bytes: study.json and the table's header fit, the local cluster's key file does not
+    p = subprocess.run(cmd, preexec_fn=_limited(400), capture_output=True, text=True, timeout=180)
+    assert p.returncode == 2, p.stderr
+    assert "Traceback" not in p.stderr and p.stderr.count("\n") == 1 and "file-size limit" in p.stderr, p.stderr
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["s.toml"]
