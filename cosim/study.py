@@ -1118,7 +1118,8 @@ def add_command(sub) -> None:
     s.add_argument("-o", "--output", help="study folder (default results/study-<file name>)")
     s.add_argument("--workers", type=int, help="local Dask worker processes, one thread each (default: all cores)")
     s.add_argument("--scheduler", metavar="tls://HOST:PORT", help="run on an existing Dask cluster instead "
-                   "(tls:// with the three --tls-* files, or Dask's own TLS configuration; docs/study.md)")
+                   "(tls:// with --tls-ca-file, --tls-cert and --tls-key, or Dask's own TLS configuration; "
+                   "docs/study.md)")
     s.add_argument("--tls-ca-file", metavar="CA.pem", help="the certificate of the CA that signed the "
                    "cluster's certificates (with --scheduler tls://...)")
     s.add_argument("--tls-cert", metavar="CLIENT.pem", help="this client's certificate, signed by that CA")
