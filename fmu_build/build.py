@@ -27,18 +27,20 @@ from .circuit import compile_circuit
 from .compile import BuildError, cache_dir, find_compiler  # noqa: F401 (the one compile cache)
 from .names import check_text
 from .table import ModelTable, TableError, generate_c, load_table
+from .sources import (  # noqa: F401  (public here too: the build's constants and warning)
+    CFLAGS,
+    FMI2_HEADERS,
+    GENERATED_HEADERS,
+    GENERATED_SOURCES,
+    LAYER_DIR,
+    LAYER_HEADERS,
+    LAYER_SOURCES,
+    PLATFORM,
+    StepWarning,
+    collect_model_files,
+)
 from .xml import documentation_html, model_description_xml
 
-LAYER_DIR = Path(__file__).parent / "c"
-LAYER_SOURCES = ("fmi2_layer.c", "default_step.c")  # default_step.c is empty unless the table asks for it
-LAYER_HEADERS = ("model.h",)
-FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-GENERATED_SOURCES = ("model_table.c",)
-GENERATED_HEADERS = ("model_config.h",)
-PLATFORM = "linux64"  # FMI 2.0 binary folder for x86-64 Linux
-CFLAGS = ("-std=c99", "-O3", "-fno-math-errno", "-fPIC", "-shared", "-fvisibility=hidden", "-static-libgcc",
-          "-Wall", "-Wextra", "-Wl,-z,defs")
-_INCLUDE = re.compile(r'^\s*#\s*include\s*"([^"]+)"', re.MULTILINE)
 
 
 def _model_dirs() -> list[Path]:
@@ -135,6 +137,24 @@ def check_parameter_name(table: ModelTable, name: str) -> None:
                      f"(`fmu-build --list {table.name}` lists them)")
 
 
+def parse_assignment(text: str, table: ModelTable) -> tuple[str, float]:
+    """'NAME=VALUE' → (NAME, value); the value must be a number (or true/false for a Boolean)."""
+    name, sep, value = text.partition("=")
+    name, value = name.strip(), value.strip()
+    if not sep or not name or not value:
+        raise TableError(f"--set {text!r}: expected NAME=VALUE, e.g. --set pump.p=2e7")
+    check_parameter_name(table, name)
+    variable = table.variable(name)
+    if variable.type == "Boolean" and value.lower() in ("true", "false"):
+        return name, float(value.lower() == "true")
+    try:
+        number = float(value)
+    except ValueError:
+        raise TableError(f"--set {name}={value}: {value!r} is not a number{variable.range_text()}") from None
+    variable.check_value(number)
+    return name, number
+
+
 def resolve_start_values(table: ModelTable, values: dict[str, float] | None,
                          preset: str | None) -> dict[str, float]:
     """The start values to apply: the preset's, then ``values`` on top; names and ranges checked."""
@@ -160,35 +180,6 @@ def fmi2_header_dir() -> Path:
     return folder
 
 
-def _collect_model_files(table: ModelTable) -> dict[str, Path]:
-    """The model's C files and every header they include from its folder: sources/ path → file."""
-    files: dict[str, Path] = {}
-    pending = [table.folder / f for f in (table.header, *table.sources) if f not in table.generated]
-    provided = set(LAYER_HEADERS) | set(GENERATED_HEADERS) | set(FMI2_HEADERS) | set(table.generated)
-    while pending:
-        path = pending.pop().resolve()
-        try:
-            relative = path.relative_to(table.folder).as_posix()
-        except ValueError:
-            raise BuildError(f"{path} is outside the model folder {table.folder}; "
-                             "an FMU's sources/ must be self-contained") from None
-        if relative in files:
-            continue
-        if relative in provided:
-            raise BuildError(f"{path}: the model may not provide its own {relative} (fmu_build does)")
-        files[relative] = path
-        for name in _INCLUDE.findall(path.read_text()):
-            if name in provided:
-                continue
-            for base in (path.parent, table.folder):
-                if (base / name).is_file():
-                    pending.append(base / name)
-                    break
-            else:
-                raise BuildError(f'{path}: #include "{name}" not found next to it or in {table.folder}')
-    return files
-
-
 def default_fmu_name(table: ModelTable, preset: str | None) -> str:
     """<identifier>.fmu, or <identifier>_<preset>.fmu for a preset (one file per variant)."""
     if preset is None:
@@ -199,7 +190,7 @@ def default_fmu_name(table: ModelTable, preset: str | None) -> str:
 def stage_fmu(table: ModelTable, applied: dict[str, float], preset: str | None, root: Path) -> str:
     """Write the unzipped FMU into root (an empty directory); return its GUID."""
     configured = table.with_start_values(applied)
-    model_files = _collect_model_files(table)
+    model_files = collect_model_files(table)
     layer = {name: LAYER_DIR / name for name in (*LAYER_SOURCES, *LAYER_HEADERS)}
     texts = {name: path.read_text() for name, path in {**layer, **model_files}.items()}
     guid = configured.guid(texts)  # start values, interface and every line of C
@@ -227,10 +218,6 @@ def stage_fmu(table: ModelTable, applied: dict[str, float], preset: str | None, 
     (root / "documentation").mkdir()
     (root / "documentation" / "index.html").write_text(documentation_html(configured, guid, applied, preset))
     return guid
-
-
-class StepWarning(UserWarning):
-    """The FMU initializes but refuses a co-simulation step of its default experiment."""
 
 
 def check_initialization(root: Path, identifier: str, guid: str, step: float = 1e-3) -> None:

@@ -13,15 +13,8 @@ import subprocess
 import warnings
 from pathlib import Path
 
-from .build import (
-    CFLAGS,
-    GENERATED_SOURCES,
-    LAYER_DIR,
-    LAYER_HEADERS,
-    StepWarning,
-    _collect_model_files,
-    documentation_html,
-)
+from .sources import CFLAGS, GENERATED_SOURCES, LAYER_DIR, LAYER_HEADERS, StepWarning, collect_model_files
+from .xml import documentation_html
 from .compile import BuildError, find_compiler
 from .table import ModelTable, TableError, generate_c
 from .xml3 import build_description_xml, model_description_xml3
@@ -49,7 +42,7 @@ def provides_derivatives(texts: dict[str, str]) -> bool:
 def stage_fmu3(table: ModelTable, applied: dict[str, float], preset: str | None, root: Path) -> str:
     """Write the unzipped FMI 3.0 FMU into root (an empty directory); return its instantiation token."""
     configured = table.with_start_values(applied)
-    model_files = _collect_model_files(table)
+    model_files = collect_model_files(table)
     layer = {name: LAYER_DIR / name for name in (*LAYER3_SOURCES, *LAYER_HEADERS)}
     texts = {name: path.read_text() for name, path in {**layer, **model_files}.items()}
     token = configured.guid({**texts, "fmiVersion": "3.0"})  # differs from the FMI 2.0 twin's GUID

@@ -96,27 +96,6 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def parse_assignment(text: str, table: ModelTable) -> tuple[str, float]:
-    """'NAME=VALUE' → (NAME, value); the value must be a number (or true/false for a Boolean)."""
-    from .build import check_parameter_name
-    from .table import TableError
-
-    name, sep, value = text.partition("=")
-    name, value = name.strip(), value.strip()
-    if not sep or not name or not value:
-        raise TableError(f"--set {text!r}: expected NAME=VALUE, e.g. --set pump.p=2e7")
-    check_parameter_name(table, name)
-    variable = table.variable(name)
-    if variable.type == "Boolean" and value.lower() in ("true", "false"):
-        return name, float(value.lower() == "true")
-    try:
-        number = float(value)
-    except ValueError:
-        raise TableError(f"--set {name}={value}: {value!r} is not a number{variable.range_text()}") from None
-    variable.check_value(number)
-    return name, number
-
-
 def _describe(table: ModelTable) -> str:
     lines = [f"{table.name}  (identifier {table.identifier}, table {table.path})", f"  {table.description}"]
     if table.presets:
@@ -247,7 +226,7 @@ def _main(argv: list[str] | None, session) -> int:
         parser.error("give a MODEL to build (or --list, --validate); see --help")
     import warnings
 
-    from .build import StepWarning, build_fmu, find_table
+    from .build import StepWarning, build_fmu, find_table, parse_assignment
     from .table import TableError
 
     table = find_table(args.model)

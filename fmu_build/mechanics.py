@@ -36,7 +36,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-from .build import LAYER_DIR, StepWarning, build_table_fmu
+from .build import LAYER_DIR, StepWarning, build_table_fmu, parse_assignment
 from .compile import BuildError
 from .names import IDENTIFIER_MAX, VARIABLE_NAME_MAX, UnsafeNameError, c_string_literal, check_variable_name
 from .table import ModelTable, TableError, Variable
@@ -189,7 +189,7 @@ def _array(ctype: str, name: str, values) -> str:
 
 def _generate(model, sim) -> dict[str, str]:
     """mechanics_data.h and mechanics_arrays.c for one model (module text)."""
-    from cosim.multibody.simulator import _ERRORS
+    from cosim.multibody.simulator import KERNEL_ERRORS
 
     ffi = sim._ffi
     nd, na, nl = model.n_dof, len(model.actuators), len(model.loads)
@@ -266,7 +266,7 @@ typedef struct {{
     for name, f in ffi.typeof("mbs_settings").fields:
         value = getattr(c_settings, name)
         settings.append(f"    .{name} = {int(value) if f.type.cname == 'int' else _real(value)},")
-    texts = [_ERRORS.get(code, f"kernel error {code}") for code in range(1, max(_ERRORS) + 1)]
+    texts = [KERNEL_ERRORS.get(code, f"kernel error {code}") for code in range(1, max(KERNEL_ERRORS) + 1)]
     errors = [f"    {c_string_literal(t)}," for t in texts]
     unbinds = "\n".join(f"    m->work.{k} = (double)d->{k};" for k in ints)
     rebinds = "\n".join(f"    d->{k} = (int)m->work.{k};" for k in ints)
@@ -305,7 +305,7 @@ void mechanics_unbind(ModelData *m, const mbs_data *d) {{
 
 def mechanics_table(path: str | os.PathLike, identifier: str | None = None) -> MechanicsBuild:
     """The variable table (with its generated C) of the FMU of a multibody model file."""
-    from cosim.multibody._build import HERE as KERNEL_DIR
+    from cosim.multibody import KERNEL_DIR
 
     path = Path(path)
     model, sim = load_mechanics(path)
@@ -345,7 +345,6 @@ def build_from_cli(args) -> int:
     """`fmu-build --mechanics MODEL.toml [-o DIR] [--set NAME=VALUE] [--name FILE.fmu]`
     (fmu_build.cli hands its parsed arguments here; it maps TableError to exit 2 and
     BuildError to exit 1)."""
-    from .cli import parse_assignment
 
     if args.model:
         raise TableError(f"--mechanics {args.mechanics}: give either a MODEL to build or --mechanics, not both "

@@ -40,7 +40,7 @@ FMI3_CS = "EnterStepMode GetOutputDerivatives DoStep".split()
 
 def check_binary3(name: str, data: bytes, token: str, interfaces: set[str]) -> list[str]:
     """Problems of one FMI 3.0 shared library (exports, libraries, token)."""
-    from .validate import ALLOWED_LIBRARIES, ElfError, elf_dynamic_info
+    from .elf import ALLOWED_LIBRARIES, ElfError, elf_dynamic_info
 
     try:
         exported, needed = elf_dynamic_info(data)

@@ -95,7 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
                      "may take (default $HYDROCOSIM_FMU_TIMEOUT, else 60; docs/system.md)")
     run.add_argument("--ssp", metavar="FILE.ssp", help="run an SSP 1.0 package's system of FMUs instead of a "
                      "machine (--scheme jacobi or gauss-seidel, default jacobi; docs/ssp.md)")
-    from cosim.cli.coupling import add_commands, add_run_options  # issue 5 (monolithic coupling, studies)
+    from cosim.cli.coupling import add_commands, add_run_options  # monolithic coupling, coupling studies
     add_run_options(run)
     run.set_defaults(func=_run)
     for name, helptext in (("sweep-air", "the oils under the step input: D1, D2, D1/D2 (seed 001 Table IV, Fig. 6)"),
@@ -118,10 +118,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_commands(sub)
     for name in ("compare-coupling", "small-volume"):
         _runs(sub.choices[name], _coupling_study)
-    from cosim.fmi.ssp import add_command as add_export_ssp  # issue 10 (SSP export; argparse only)
+    from cosim.fmi.ssp import add_command as add_export_ssp  # SSP export (argparse only)
     add_export_ssp(sub)
     _runs(sub.choices["export-ssp"], _export_ssp)
-    from cosim.study.engine import add_command as add_study  # issue 11 (parameter studies on Dask)
+    from cosim.study.engine import add_command as add_study  # parameter studies on Dask
     add_study(sub)
     _runs(sub.choices["study"], _study)
     for p in sub.choices.values():
@@ -181,7 +181,7 @@ def _run(args, parser, argv) -> int:
         # before anything heavy is imported: matplotlib loads in a second process meanwhile
         from cosim.output import plot_worker
         plot_worker.start()
-    if mode == "ssp":   # issue 10 (SSP import)
+    if mode == "ssp":   # an SSP package's own system
         from cosim.fmi.ssp_import import run_from_cli
         return run_from_cli(args, args.scheme)
     if args.preset:

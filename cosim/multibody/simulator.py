@@ -14,7 +14,7 @@ from fmu_build.errors import RunFailure
 from ._build import load_kernel
 from .model import Model
 
-_ERRORS = {
+KERNEL_ERRORS = {
     1: "the (penalized) mass matrix is not positive definite",
     2: "the Newton iteration of the trapezoidal rule did not converge (with cut joints the ALi3 multipliers "
        "converge fast only while alpha h^2/4 |Phi_z|^2 is large against the joint-space mass: raise alpha, "
@@ -241,7 +241,7 @@ class Simulator:
         if code == 5:
             raise ValueError(f"{what}: the step h must be a positive finite number of seconds, got {h!r}")
         if code:
-            raise SimulationError(f"{what} at t = {self.t:.6g} s: {_ERRORS.get(code, f'error {code}')}")
+            raise SimulationError(f"{what} at t = {self.t:.6g} s: {KERNEL_ERRORS.get(code, f'error {code}')}")
 
     # ------------------------------------------------------------ integration
     def step_rk4(self, h: float) -> None:
@@ -254,7 +254,7 @@ class Simulator:
         """One implicit trapezoidal step (index-3 augmented Lagrangian with projections, ALi3-P)."""
         code = self._trap(self._c_model, self._c_settings, self._c_data, h)
         if code == 2 and self.model.n_cut_rows:
-            raise SimulationError(f"trapezoidal step at t = {self.t:.6g} s: {_ERRORS[2]}; {self._ali3_advice(h)}")
+            raise SimulationError(f"trapezoidal step at t = {self.t:.6g} s: {KERNEL_ERRORS[2]}; {self._ali3_advice(h)}")
         if code:
             self._check(code, "trapezoidal step", h)
 

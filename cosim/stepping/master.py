@@ -176,7 +176,7 @@ class CoSimulation:
         """Put the crane at rest at z0 (default: the model's initial pose) and initialize the
         FMU so that its initial cylinder forces equal the static forces that hold that pose.
 
-        Equilibrium (issue 4: a consistent start, no jump): the actuator forces that
+        Equilibrium (a consistent start, no jump): the actuator forces that
         hold z0 at rest come from the mechanics (static_actuator_forces); for each
         actuator the binding names the chamber-pressure parameter solved for that force
         (push side when it pushes, pull side when it pulls) and the value given to the

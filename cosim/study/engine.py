@@ -1,4 +1,4 @@
-"""`cosim study STUDY.toml`: a general parameter study on Dask (issue 11), resumable.
+"""`cosim study STUDY.toml`: a general parameter study on Dask, resumable.
 
 A study file names the machine, its FMU, the input signals, the **factors** (FMU
 parameters, ``preset``, the first input's ``amplitude``/``frequency``, ``macro_step``,
