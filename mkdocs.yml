@@ -80,6 +80,7 @@ nav:
       - FMU variables: reference/fmu_variables.md
       - Python API: reference/api.md
   - Theory: theory.md
+  - Architecture: architecture.md
   - Validation and benchmarks:
       - What is checked against what: validation.md
       - Benchmarks: benchmarks.md

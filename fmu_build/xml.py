@@ -110,6 +110,29 @@ def model_description_xml(table: ModelTable, guid: str, source_files: list[str],
         for name in source_files:
             ET.SubElement(files, "File", {"name": name})
 
+    _unit_definitions(root, table)
+
+    categories = ET.SubElement(root, "LogCategories")
+    for name, description in LOG_CATEGORIES:
+        ET.SubElement(categories, "Category", {"name": name, "description": description})
+
+    experiment = table.default_experiment
+    if experiment:
+        keys = {"start_time": "startTime", "stop_time": "stopTime", "step_size": "stepSize", "tolerance": "tolerance"}
+        ET.SubElement(root, "DefaultExperiment", {keys[k]: _fmt(x) for k, x in experiment.items() if k in keys})
+
+    index = {v.name: i + 1 for i, v in enumerate(table.variables)}
+    _model_variables(root, table, index)
+
+    _model_structure(root, table, index)
+
+    ET.indent(root, space="  ")
+    check_xml_attributes(root, f"{table.path}: modelDescription.xml")
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _unit_definitions(root: ET.Element, table: ModelTable) -> None:
+    """UnitDefinitions: every unit the variables use, with its SI base units and display unit."""
     used_units = sorted({v.unit for v in table.variables if v.unit})
     if used_units:
         units = ET.SubElement(root, "UnitDefinitions")
@@ -124,16 +147,9 @@ def model_description_xml(table: ModelTable, guid: str, source_files: list[str],
                 display, factor = UNITS[name]["display"]
                 ET.SubElement(unit, "DisplayUnit", {"name": display, "factor": _fmt(factor)})
 
-    categories = ET.SubElement(root, "LogCategories")
-    for name, description in LOG_CATEGORIES:
-        ET.SubElement(categories, "Category", {"name": name, "description": description})
 
-    experiment = table.default_experiment
-    if experiment:
-        keys = {"start_time": "startTime", "stop_time": "stopTime", "step_size": "stepSize", "tolerance": "tolerance"}
-        ET.SubElement(root, "DefaultExperiment", {keys[k]: _fmt(x) for k, x in experiment.items() if k in keys})
-
-    index = {v.name: i + 1 for i, v in enumerate(table.variables)}
+def _model_variables(root: ET.Element, table: ModelTable, index: dict[str, int]) -> None:
+    """ModelVariables: one ScalarVariable per table row, value reference = row number."""
     variables = ET.SubElement(root, "ModelVariables")
     for vr, v in enumerate(table.variables):
         attributes = {"name": v.name, "valueReference": str(vr), "description": v.description,
@@ -162,6 +178,9 @@ def model_description_xml(table: ModelTable, guid: str, source_files: list[str],
             typed["start"] = start
         ET.SubElement(scalar, v.type, typed)
 
+
+def _model_structure(root: ET.Element, table: ModelTable, index: dict[str, int]) -> None:
+    """ModelStructure: outputs, state derivatives and initial unknowns (by 1-based index)."""
     structure = ET.SubElement(root, "ModelStructure")
     outputs = [v for v in table.variables if v.causality == "output"]
     if outputs:
@@ -187,10 +206,6 @@ def model_description_xml(table: ModelTable, guid: str, source_files: list[str],
         for v in table.variables:  # in ModelVariables order, as the standard requires
             if v.name in unknowns:
                 ET.SubElement(element, "Unknown", {"index": str(index[v.name])})
-
-    ET.indent(root, space="  ")
-    check_xml_attributes(root, f"{table.path}: modelDescription.xml")
-    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
 def _value_text(x: float | None, v: Variable) -> str:
