@@ -161,7 +161,7 @@ class CouplingStrategy:
     def check(self, cosim) -> None:
         """Refuse what this scheme cannot do with this FMU (before any step)."""
         if self.corrections and not cosim.slave.can_rollback:
-            raise CosimError(f"scheme {self.scheme.name} rolls the FMU back, but {cosim.fmi.slave.path.name} "
+            raise CosimError(f"scheme {self.scheme.name} rolls the FMU back, but {cosim.slave.path.name} "
                              f"cannot get and set its state (canGetAndSetFMUstate=false)")
 
     def mechanics_forces(self, s: LoopState) -> None:
