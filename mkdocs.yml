@@ -72,6 +72,7 @@ nav:
       - SSP export and import: ssp.md
       - Parameter studies (cosim study): study.md
       - Reliability: reliability.md
+      - Security: security.md
   - Reference:
       - Command line: reference/cli.md
       - Model files: reference/model_file.md
@@ -79,6 +80,7 @@ nav:
       - FMU variables: reference/fmu_variables.md
       - Python API: reference/api.md
   - Theory: theory.md
+  - Architecture: architecture.md
   - Validation and benchmarks:
       - What is checked against what: validation.md
       - Benchmarks: benchmarks.md

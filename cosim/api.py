@@ -1,40 +1,17 @@
 """The public entry point of a single co-simulation run: ``run_cosim``."""
 from __future__ import annotations
 
-import sys
-from contextlib import nullcontext
-from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
-from .binding import Binding, binding_of
-from .errors import CosimError, RunInterrupted
-from .limits import check_run_length
-from .fmu_cache import ensure_fmu
-from .inputs import Commands, read_commands_csv, step_input
-from .master import DEFAULT_SCHEME, CoSimulation, RunResult, Scheme, format_summary, write_summary
-from .progress import Progress
-from .results import OutputFolder, ResultsWriter, deferred_interrupt
+from cosim.machine.binding import Binding
+from cosim.errors import CosimError, RunInterrupted
+from cosim.fmi.fmu_cache import ensure_fmu
+from cosim.machine.limits import check_run_length
+from cosim.machine.bound import BoundMachine, as_commands, bind_machine, default_commands, load_machine  # noqa: F401
+from cosim.stepping.master import DEFAULT_SCHEME, RunResult, Scheme, format_summary  # noqa: F401  (format_summary: public)
+from cosim.run.envelope import RunEnvelope, run_plots
 
 MEMORY_ROWS = 20_000   # rows a run writing results.csv keeps in memory (decimated beyond; module text)
-
-
-def load_machine(model=None):
-    """(model, binding, path) from a model file path, a loaded Model, or None (the shipped jib crane)."""
-    from .multibody import load_model
-
-    if model is None:
-        from hydrocosim_models import model_path
-        model = model_path("jib_crane")
-    if isinstance(model, (str, Path)):
-        path = Path(model)
-        from .limits import check_model_file
-        check_model_file(path)   # size, nesting, element counts, [cosim]: cheap, before the parse
-        loaded = load_model(path)   # a ModelFileError is a CosimError (bad input, exit 2)
-        return loaded, binding_of(loaded, path), path
-    path = Path(getattr(model, "source", "model"))
-    return model, binding_of(model, path), path
 
 
 def resolve_fmu(binding: Binding, fmu=None, preset: str | None = None, fmu_values: dict | None = None,
@@ -50,27 +27,6 @@ def resolve_fmu(binding: Binding, fmu=None, preset: str | None = None, fmu_value
         raise CosimError(f"{binding.source}: [cosim] names no 'fmu' to build; pass an FMU file (--fmu)")
     preset = preset if preset is not None else binding.default_preset
     return ensure_fmu(source, preset, fmu_values, log=log)
-
-
-def default_commands(binding: Binding) -> Commands:
-    """The binding's step input (seed 001 Fig. 4a), or all valves at 0 V if it names none."""
-    st = binding.studies
-    valve = st.valve or (binding.command_names[0] if binding.command_names else None)
-    if valve is None:
-        return Commands({})
-    return step_input(valve, st.step_amplitude, st.step_start, st.step_end)
-
-
-def as_commands(inputs, binding: Binding) -> Commands:
-    if inputs is None:
-        return default_commands(binding)
-    if isinstance(inputs, Commands):
-        return inputs
-    if isinstance(inputs, (str, Path)):
-        return read_commands_csv(inputs)
-    if isinstance(inputs, dict):
-        return Commands(inputs)
-    raise CosimError(f"inputs must be Commands, a dict valve → signal or a CSV path, got {type(inputs).__name__}")
 
 
 def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, duration: float | None = None,
@@ -93,7 +49,7 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
         (finished, diverged or interrupted), replacing a previous run's folder whole; a
         second run into the same folder meanwhile is refused. Every row goes to the file;
         the RunResult then keeps at most MEMORY_ROWS rows (every n-th, summary peaks exact)
-        — read the file (cosim.results.read_results) for all of them.
+        — read the file (cosim.output.results.read_results) for all of them.
     progress: progress bar on stderr (default: when stderr is a terminal).
     loop: "auto" (the compiled macro-step loop wherever the scheme has one, else the
         Python steps), "compiled" or "python" (the readable reference; the same rows).
@@ -104,8 +60,8 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
     run stopped early — its rows up to then are kept). Ctrl-C raises RunInterrupted (a
     KeyboardInterrupt) after results.csv, summary.json and the plots of the rows so far
     are written; its ``result`` holds them."""
-    model, binding, model_file = load_machine(model)
-    commands = as_commands(inputs, binding)
+    machine = bind_machine(model, inputs=inputs, parameters=parameters, record=record)
+    binding = machine.binding
     duration = binding.duration if duration is None else float(duration)
     macro_step = binding.macro_step if macro_step is None else float(macro_step)
     duration, macro_step = check_run_length(duration, macro_step)
@@ -113,95 +69,49 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
         raise CosimError(f"record every {record_every!r} macro steps (--record-every): must be a whole number ≥ 1")
     scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
     # everything about the input is checked before the output folder is touched
-    commands.sample(list(binding.command_names), np.zeros(1))   # valve names (one message)
-    folder = OutputFolder.checked(output_dir, log=log)
-    with folder if folder is not None else nullcontext():
-        return _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset,
-                    parameters, folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, loop,
-                    record)
+    envelope = RunEnvelope(output_dir, log=log, plots=plots, gate=True)
+    with envelope:
+        return _run(machine, duration, macro_step, scheme, fmu, preset, envelope, progress, record_every, z0,
+                    equilibrium, fmu_values, log, loop)
 
 
-def _run(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset, parameters,
-         folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, loop="auto",
-         record=()) -> RunResult:
-    """run_cosim after its checks; ``folder`` (an open OutputFolder or None) is where the run
-    writes, moved into place at the end (also when it diverged or was interrupted). Ctrl-C
-    stops the set-up or the step loop; from the loop's last step on it waits for the files
-    (``gate``: the master holds it when its loop ends; a second Ctrl-C skips the plots)."""
-    with deferred_interrupt(live=True) as gate:
-        return _run_gated(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset,
-                          parameters, folder, plots, progress, record_every, z0, equilibrium, fmu_values,
-                          log, gate, loop, record)
-
-
-def _run_gated(model, binding, model_file, commands, duration, macro_step, scheme, fmu, preset, parameters,
-               folder, plots, progress, record_every, z0, equilibrium, fmu_values, log, gate,
-               loop="auto", record=()) -> RunResult:
-    fmu_path = resolve_fmu(binding, fmu, preset, fmu_values, log=log)
-    from .fmi.worker import open_slave
+def _run(machine: BoundMachine, duration, macro_step, scheme, fmu, preset, envelope: RunEnvelope, progress,
+         record_every, z0, equilibrium, fmu_values, log, loop="auto") -> RunResult:
+    """run_cosim after its checks, inside its open envelope (cosim/run/envelope.py): the
+    folder is moved into place at the end (also when the run diverged or was interrupted).
+    Ctrl-C stops the set-up or the step loop; from the loop's last step on it waits for the
+    files (the master holds the envelope's gate when its loop ends)."""
+    fmu_path = resolve_fmu(machine.binding, fmu, preset, fmu_values, log=log)
+    from cosim.fmi.worker import open_slave
 
     slave = open_slave(fmu_path)
-    if record and binding.record is not None:   # None records every output already
-        outputs = {v.name for v in slave.model_description.modelVariables if v.causality in ("output", "local")}
-        binding = replace(binding, record=tuple(dict.fromkeys(
-            (*binding.record, *(r for r in record if r in outputs)))))
     closers = []   # the extra FMUs of a system ([[cosim.fmus]])
-    writer = None
     interrupted = None
-    work = folder.path if folder is not None else None
     try:
-        cs = CoSimulation(model, binding, slave, log=log)
+        cs = machine.cosimulation(slave, log=log)
         closers.append(cs.close_system)
-        cs.start(z0=z0, parameters=parameters, equilibrium=equilibrium)
-        if work is not None:
-            writer = ResultsWriter(work / "results.csv", cs.columns())
-            folder.started = True
-        show = sys.stderr.isatty() if progress is None else bool(progress)
-        bar = Progress(duration, label="cosim ", enabled=show)
-        snaps = tuple(duration * f for f in (0.0, 0.25, 0.5, 0.75, 1.0)) if plots and work is not None else ()
+        cs.start(z0=z0, parameters=machine.parameters, equilibrium=equilibrium)
+        writer = envelope.results_writer(cs.columns())
+        bar = envelope.progress_bar(duration, "cosim ", progress)
         try:
-            result = cs.run(commands, duration, macro_step, scheme, writer=writer, progress=bar,
-                            record_every=record_every, snapshot_times=snaps,
+            result = cs.run(machine.commands, duration, macro_step, scheme, writer=writer, progress=bar,
+                            record_every=record_every, snapshot_times=envelope.snapshot_times(duration),
                             memory_rows=MEMORY_ROWS if writer is not None else None,
-                            on_loop_end=gate.hold, loop=loop)
+                            on_loop_end=envelope.hold, loop=loop)
         except RunInterrupted as stop:   # Ctrl-C: write what was computed, then stop the caller
             result, interrupted = stop.result, stop
         finally:
             bar.close()
     finally:
-        if writer is not None:
-            writer.close()
+        envelope.close_writer()
         for close in closers:
             close()
         slave.close()
-    result.summary["model"] = str(model_file)
-    if work is not None:
-        # summary and plots complete the folder (a Ctrl-C now waits for them: the gate is
-        # held; a second one skips the plots), then it moves into place as one consistent run
-        write_summary(work / "summary.json", result.summary)
-        files = {"results": work / "results.csv", "summary": work / "summary.json"}
-        if plots and result.data.shape[0] > 1:
-            from . import plot_worker
-            try:
-                worker = plot_worker.current()   # the CLI's (matplotlib imported meanwhile)
-                made = worker.plot(result, model, binding, work) if worker is not None else None
-                if made is None:
-                    from .plots import plot_run
-                    made = plot_run(result, model, binding, work)
-                files.update(made)
-            except KeyboardInterrupt:
-                result.summary["plots"] = "not written: interrupted"
-                write_summary(work / "summary.json", result.summary)
-                if interrupted is None:
-                    interrupted = RunInterrupted(result)
-        final = folder.commit()
-        if gate.interrupted and interrupted is None and log:
-            log("cosim: Ctrl-C came after the run had finished; its results are complete")
-        result.output_dir = final
-        result.files = {k: final / p.relative_to(work) for k, p in files.items()}
+    result.summary["model"] = str(machine.source)
+    # summary and plots complete the folder (a Ctrl-C now waits for them: the gate is held;
+    # a second one skips the plots), then it moves into place as one consistent run
+    interrupted = envelope.complete(result, run_plots(result, machine.model, cs.binding), interrupted,
+                                    on_interrupt=lambda: RunInterrupted(result))
     if interrupted is not None:
         raise interrupted
     return result
-
-
-__all__ = ["run_cosim", "load_machine", "resolve_fmu", "default_commands", "format_summary"]

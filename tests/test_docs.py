@@ -56,14 +56,14 @@ def test_site_builds_strict(tmp_path):
     cli = (site / "reference" / "cli" / "index.html").read_text()
     import argparse
 
-    from cosim.cli import build_parser
+    from cosim.cli.main import build_parser
     commands = [name for action in build_parser()._actions if isinstance(action, argparse._SubParsersAction)
                 for name in action.choices]
     assert "run" in commands
     for name in commands:
         assert f"cosim {name}" in cli, name
     keys = (site / "reference" / "model_file" / "index.html").read_text()
-    from cosim.binding import BINDING_SCHEMA
+    from cosim.machine.binding import BINDING_SCHEMA
     from cosim.multibody.model import SECTIONS
     from fmu_build.schema import allowed_keys
     for section in SECTIONS.values():
@@ -72,7 +72,7 @@ def test_site_builds_strict(tmp_path):
     for table in BINDING_SCHEMA.values():
         for key in table:
             assert f"<code>{key}</code>" in keys, key
-    from cosim.study_schema import Design, Range, Response, StudyFile
+    from cosim.study.schema import Design, Range, Response, StudyFile
     study = (site / "study" / "index.html").read_text()
     for section in (StudyFile, Design, Range, Response):
         for key in allowed_keys(section, ()):

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.cli import main as cosim_main
+from cosim.cli.main import main as cosim_main
 from fmu_build.cli import main as fmu_main
 
 HERE = Path(__file__).parent

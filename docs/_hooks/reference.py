@@ -4,12 +4,12 @@ A page asks for a generated block with an HTML comment on a line of its own,
 ``<!-- generate: NAME -->``; at build time this hook replaces it with Markdown made
 from the code itself, so the reference can never fall behind:
 
-- ``cli``: every command and option of ``cosim`` (``cosim.cli.build_parser()``) and
+- ``cli``: every command and option of ``cosim`` (``cosim.cli.main.build_parser()``) and
   ``fmu-build`` (``fmu_build.cli._parser()``), walked from the argparse parsers;
 - ``model-file``: every key of a multibody model file and of its ``[cosim]`` table,
   from the schemas the validators use (the fmu_build.schema classes of
-  ``cosim.multibody.model_schema`` and ``cosim.binding_schema``);
-- ``study-file``: every key of a study file, from ``cosim.study_schema``;
+  ``cosim.multibody.model_schema`` and ``cosim.machine.binding_schema``);
+- ``study-file``: every key of a study file, from ``cosim.study.schema``;
 - ``fmu-variables``: every variable of every registered hydraulics model, of the shipped
   controller tables (``models/controllers/``) and of the crane's mechanics FMU, with unit, range and meaning, from the variable tables the
   FMU builder uses (``fmu_build.build.find_table``, ``fmu_build.mechanics``);
@@ -116,7 +116,7 @@ def _parser_section(title: str, parser: argparse.ArgumentParser, level: int, hel
 
 
 def cli() -> str:
-    from cosim import cli as cosim_cli
+    from cosim.cli import main as cosim_cli
     from fmu_build import cli as fmu_cli
 
     out = []
@@ -140,7 +140,7 @@ def schema_table(model) -> list[str]:
 
 
 def model_file() -> str:
-    from cosim.binding_schema import SECTIONS as BINDING_SECTIONS
+    from cosim.machine.binding_schema import SECTIONS as BINDING_SECTIONS
     from cosim.multibody.model import ARRAY_TABLES, SECTIONS
 
     out = ["## Mechanics tables", "",
@@ -153,7 +153,7 @@ def model_file() -> str:
         out += [f"### `{title}`", ""]
         out += schema_table(section)
     out += ["## The binding: `[cosim]`", "",
-            "Read by the co-simulation master (`cosim.binding.parse_binding`); the mechanics reader keeps "
+            "Read by the co-simulation master (`cosim.machine.binding.parse_binding`); the mechanics reader keeps "
             "it raw. A `[[cosim.actuators]]` entry is either a cylinder (the cylinder keys) or a rotary drive "
             "(the rotary keys), plus the keys both take.", ""]
     for name, section in BINDING_SECTIONS.items():
@@ -163,7 +163,7 @@ def model_file() -> str:
 
 
 def study_file() -> str:
-    from cosim.study_schema import Design, Range, Response, StudyFile
+    from cosim.study.schema import Design, Range, Response, StudyFile
 
     out = ["#### Top level", ""] + schema_table(StudyFile)
     for title, section in (("`[design]`", Design), ("A range in `[factors]`: `NAME = {start, stop, num}`", Range),
