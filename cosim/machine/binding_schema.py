@@ -11,9 +11,8 @@ from typing import Annotated
 
 from pydantic import Field
 
+from cosim.machine.limits import MAX_DURATION, MIN_STEP
 from fmu_build.schema import Name, Number, Positive, Table, doc
-
-from cosim.study.schema import MAX_DURATION, MIN_STEP  # a machine's default run is bounded as a study's
 
 NameOrNumber = Name | Number
 Required = "required"   # the default text of a key an entry of its kind must have

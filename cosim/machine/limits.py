@@ -22,6 +22,8 @@ MODEL_MAX_KEY_PARTS = 32                 # a.b.c… parts of one dotted key or t
 MODEL_MAX_ELEMENTS = 1000                # per kind: bodies, joints, markers, actuators, …
 ELEMENT_KINDS = ("bodies", "joints", "markers", "spring_dampers", "actuators", "loads", "cut_joints")
 INPUT_CSV_MAX_BYTES = 64 << 20           # 64 MiB, about 3 million rows of time,lift.u,tilt.u
+MAX_DURATION = 1e6                       # s of simulated time of one run (11.6 days): past it, a typo
+MIN_STEP = 1e-9                          # s: the shortest macro step a file may ask for
 
 # strings and comments (skipped whole, so their brackets do not count) and the brackets
 _TOKENS = re.compile(r'"""[\s\S]*?"""|\'\'\'[\s\S]*?\'\'\'|"(?:[^"\\\n]|\\.)*"|\'[^\'\n]*\'|#[^\n]*|[\[\]{}]')

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from cosim.errors import CosimError
+from cosim.machine.limits import MAX_DURATION
 from cosim.output.results import NoRoomError, is_no_room, no_room_error
 from fmu_build import schema
 
@@ -38,7 +39,6 @@ TABLE = "cases.csv"
 FIXED = "study.json"
 BASE_COLUMNS = ("case", "status", "stopped_at", "message", "wall_time_s", "worker")
 MAX_CASES = 1_000_000   # a case is a whole run (about a second): more is days of a cluster, or a typo
-MAX_DURATION = 1e6      # s of simulated time per case (11.6 days): past it, a typo in the exponent
 MAX_STEPS = 10**8       # macro steps per case (its time grid and rows are built in memory)
 DEFAULT_CASE_TIMEOUT = 1800.0   # s of wall time per case: far beyond a real case, and a hang ends
 CASE_STARTED = "cosim-case-started"   # the event a worker logs as it starts a case (run_case)
@@ -1011,7 +1011,7 @@ def write_plots(study: Study, path: Path, log=None) -> dict:
         return {}
     if not rows:
         return {}
-    from cosim.study.engine.plots import plot_study
+    from cosim.study.plots import plot_study
     try:
         return plot_study(rows, list(study.factors), [r["name"] for r in study.responses], path)
     except Exception as e:  # noqa: BLE001 — the table is the result; a plot that fails must not hide it

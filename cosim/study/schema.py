@@ -11,10 +11,9 @@ from typing import Annotated, Literal
 
 from pydantic import AfterValidator, Field
 
+from cosim.machine.limits import MAX_DURATION, MIN_STEP
 from fmu_build.schema import Name, Number, Positive, Table, doc
 
-MAX_DURATION = 1e6      # s of simulated time per case (11.6 days)
-MIN_STEP = 1e-9         # s: a macro step below it cannot advance a run of any length in memory
 MAX_FACTOR_VALUES = 10000
 MAX_SAMPLE = 10**6      # cases of an LHS / Sobol sample
 
