@@ -272,27 +272,9 @@ def _hint(name: str, known) -> str:
     return f"; did you mean {', '.join(close)}?" if close else ""
 
 
-def compile_circuit(path: str | Path, library: Path | None = None) -> Compiled:
-    """Read and validate a circuit file; return its variable table and generated C."""
-    path = Path(path).resolve()
-    where = str(path)
-    lib_dir = (library or library_dir()).resolve()
-    types, globals_ = load_library(lib_dir)
-    # keys, types, finite numbers and names by the schema; below what needs the library
-    data = schema.load(path, CircuitFile, CircuitError, "circuit file").model_dump(exclude_unset=True)
-    head = data["circuit"]
-    expose = head.get("expose", "all")
-
-    slots: list[_Slot] = []
-    hidden_defaults: list[tuple[str, float]] = []
-
-    _circuit_globals(path, data, globals_, slots)
-    nodes, node_index, par_count = _nodes(path, data["nodes"], slots)
-    comps, par_count, in_count = _components(path, data["components"], types, node_index, par_count, slots)
-
-    _check_topology(where, nodes, comps, slots)
-
-    # ---- states, derivatives and outputs
+def _state_slots(nodes: list, comps: list, slots: list) -> tuple[list, int, int]:
+    """The states (node pressures, then the components' states) and the outputs' rows: adds the
+    node locals and component outputs to ``slots``; (state slots, number of x, number of y)."""
     x_count = len(nodes)
     y_count = 3 * len(nodes)
     pq = Quantity("p", "Pa", None, description="pressure of the node, absolute, a state (seed 001 eq. 11; "
@@ -315,14 +297,20 @@ def compile_circuit(path: str | Path, library: Path | None = None) -> Compiled:
             slots.append(_Slot(f"{c['name']}.{q.name}", f"y[{y_count}]", q.causality, q))
             y_count += 1
     slots.extend(state_slots)
-
-    # ---- public names. A derivative is a variable der(<state>) that follows its state's
-    # public name; the interface may place it (variable = "der(node.p)") to fix its row.
+    # every state's derivative der(<state>): a variable the interface may place and rename
     for st in state_slots:
         slots.append(_Slot(f"der({st.internal})", "d" + st.field, "local",
                            Quantity("der", {"Pa": "Pa/s"}.get(st.quantity.unit, "1/s"),
                                     description="time derivative of the state"), derivative_of=st.internal))
-    renames, descriptions = _interface(where, data.get("interface", []), {s.internal for s in slots})
+    return state_slots, x_count, y_count
+
+
+
+def _variable_order(where: str, slots: list, state_slots: list, renames: dict, expose: str):
+    """(public name by internal, the variables' order, slot by internal, the state names); a
+    derivative der(<state>) follows its state's public name unless the interface places it."""
+    # ---- public names. A derivative is a variable der(<state>) that follows its state's
+    # public name; the interface may place it (variable = "der(node.p)") to fix its row.
     public = {s.internal: renames.get(s.internal, s.internal) for s in slots}
     for st in state_slots:
         public[f"der({st.internal})"] = f"der({public[st.internal]})"
@@ -342,6 +330,14 @@ def compile_circuit(path: str | Path, library: Path | None = None) -> Compiled:
         if name in names_seen:
             raise CircuitError(f"{where}: public name {name!r} is used by both {names_seen[name]} and {internal}")
         names_seen[name] = internal
+    return public, order, by_internal, state_internal
+
+
+def _variables(path: Path, head: dict, order: list, by_internal: dict, public: dict, descriptions: dict,
+               narrowed: dict, state_internal: set) -> list[Variable]:
+    """The table's variables in ``order``, with descriptions, ranges (an interface may narrow a
+    library range, never widen it) and starts checked."""
+    where = str(path)
     variables: list[Variable] = []
     for internal in order:
         s = by_internal[internal]
@@ -371,6 +367,34 @@ def compile_circuit(path: str | Path, library: Path | None = None) -> Compiled:
         if internal in state_internal and q.unit == "Pa":
             kwargs["nominal"] = 1e6
         variables.append(Variable(**kwargs))
+    return variables
+
+
+def compile_circuit(path: str | Path, library: Path | None = None) -> Compiled:
+    """Read and validate a circuit file; return its variable table and generated C."""
+    path = Path(path).resolve()
+    where = str(path)
+    lib_dir = (library or library_dir()).resolve()
+    types, globals_ = load_library(lib_dir)
+    # keys, types, finite numbers and names by the schema; below what needs the library
+    data = schema.load(path, CircuitFile, CircuitError, "circuit file").model_dump(exclude_unset=True)
+    head = data["circuit"]
+    expose = head.get("expose", "all")
+
+    slots: list[_Slot] = []
+    hidden_defaults: list[tuple[str, float]] = []
+
+    _circuit_globals(path, data, globals_, slots)
+    nodes, node_index, par_count = _nodes(path, data["nodes"], slots)
+    comps, par_count, in_count = _components(path, data["components"], types, node_index, par_count, slots)
+
+    _check_topology(where, nodes, comps, slots)
+
+    state_slots, x_count, y_count = _state_slots(nodes, comps, slots)
+
+    renames, descriptions, narrowed = _interface(where, data.get("interface", []), {s.internal for s in slots})
+    public, order, by_internal, state_internal = _variable_order(where, slots, state_slots, renames, expose)
+    variables = _variables(path, head, order, by_internal, public, descriptions, narrowed, state_internal)
     exposed = set(order)
     hidden_defaults = [(s.field, s.start) for s in slots if s.internal not in exposed and s.start is not None]
 
@@ -580,15 +604,13 @@ def _check_topology(where: str, nodes: list[dict], comps: list[dict], slots: lis
                                "one of them lumped or connect such a component")
 
 
-narrowed: dict[str, dict] = {}  # internal name -> {min, max} of the last _interface call
-
-
-def _interface(where: str, entries, known: set[str]) -> tuple[dict[str, str], dict[str, str]]:
+def _interface(where: str, entries, known: set[str]) -> tuple[dict[str, str], dict[str, str], dict[str, dict]]:
+    """(public name, description, narrowed {min, max}) by internal name, from [[interface]]."""
     if not isinstance(entries, list):
         raise CircuitError(f"{where}: [[interface]] must be an array of tables")
     renames: dict[str, str] = {}
     descriptions: dict[str, str] = {}
-    narrowed.clear()
+    narrowed: dict[str, dict] = {}
     for k, e in enumerate(entries):
         label = f"{where}: interface[{k}]"
         if not isinstance(e, dict) or set(e) - {"name", "variable", "description", "min", "max"} or "variable" not in e:
@@ -607,7 +629,7 @@ def _interface(where: str, entries, known: set[str]) -> tuple[dict[str, str], di
                 if not isinstance(e[bound], (int, float)) or isinstance(e[bound], bool):
                     raise CircuitError(f"{label}: {bound} must be a number")
                 narrowed.setdefault(internal, {})[bound] = float(e[bound])
-    return renames, descriptions
+    return renames, descriptions, narrowed
 
 
 def _constraints(where: str, entries, by_internal: dict, public: dict) -> list[dict]:
@@ -686,7 +708,15 @@ def _generate(path: Path, identifier: str, types: dict[str, ComponentType], node
 #define CIRCUIT_N_CONSTRAINTS_STORAGE {_storage(len(constraints))}
 #endif
 """
-    # component_types.h / .c: the library's types (the same for every circuit)
+    types_h, types_c = _component_types(types, head)
+    lines = _circuit_data_nodes(head, nodes, comps, names)
+    lines += _circuit_data_components(comps, constraints, names, slots, n_y)
+    return {"circuit_config.h": config, "component_types.h": types_h, "component_types.c": types_c,
+            "circuit_data.c": "\n".join(lines) + "\n"}
+
+
+def _component_types(types: dict[str, ComponentType], head: str) -> tuple[str, str]:
+    """component_types.h / .c: the library's types (the same for every circuit)."""
     decl, defs = [], []
     for t in (types[k] for k in sorted(types)):
         up = t.type.upper()
@@ -726,7 +756,11 @@ def _generate(path: Path, identifier: str, types: dict[str, ComponentType], node
                       + "\n".join(decl) + "\n#endif\n")
     types_c = head + "#include <stddef.h>\n#include \"component_types.h\"\n\n" + "\n".join(defs)
 
-    # circuit_data.c: this circuit
+    return types_h, types_c
+
+
+def _circuit_data_nodes(head: str, nodes, comps, names: dict[str, str]) -> list[str]:
+    """circuit_data.c, first part: the nodes and the node-component adjacency."""
     lines = [head, "#include <stddef.h>", '#include "model.h"', '#include "component_types.h"', ""]
     adjacency: list[int] = []
     first: list[int] = []
@@ -744,6 +778,12 @@ def _generate(path: Path, identifier: str, types: dict[str, ComponentType], node
     lines.append("const CircuitNode circuit_nodes[CIRCUIT_N_NODES_STORAGE] = {\n" + "\n".join(node_rows) + "\n};")
     lines.append("const int circuit_adjacency[CIRCUIT_N_ADJACENCY_STORAGE] = { "
                  + (", ".join(map(str, adjacency)) or "0") + " };")
+    return lines
+
+
+def _circuit_data_components(comps, constraints, names: dict[str, str], slots, n_y: int) -> list[str]:
+    """circuit_data.c, second part: components, constraints and the output names."""
+    lines: list[str] = []
     comp_rows = []
     for c, comp in enumerate(comps):
         t, cn = comp["type"], comp["name"]
@@ -773,5 +813,4 @@ def _generate(path: Path, identifier: str, types: dict[str, ComponentType], node
             y_names[int(s.field[2:-1])] = names[s.internal]
     lines.append("const char *const circuit_output_names[CIRCUIT_N_Y_STORAGE] = { "
                  + ", ".join(c_string_literal(n) for n in y_names) + " };")
-    return {"circuit_config.h": config, "component_types.h": types_h, "component_types.c": types_c,
-            "circuit_data.c": "\n".join(lines) + "\n"}
+    return lines

@@ -28,10 +28,9 @@ from cosim.machine.limits import MAX_DURATION
 from cosim.output.results import NoRoomError, is_no_room, no_room_error
 from fmu_build import schema
 
+from .responses import RESPONSE_KINDS, STEP_KINDS, response_unit  # noqa: F401  (public here too)
 from .schema import Range, StudyFile
 
-STEP_KINDS = ("d1", "d2", "d1_d2", "damping_ratio", "step_level", "t_d1", "t_d2", "settling_time")
-RESPONSE_KINDS = ("max", "min", "rms", "final", "amplitude", *STEP_KINDS, "energy")
 RESPONSE_KEYS = ("name", "signal", "kind", "window", "frequency", "step_time", "band", "pressure",
                  "return_pressure")
 SPECIAL_FACTORS = ("preset", "amplitude", "frequency", "macro_step", "scheme")
@@ -42,17 +41,6 @@ MAX_CASES = 1_000_000   # a case is a whole run (about a second): more is days o
 MAX_STEPS = 10**8       # macro steps per case (its time grid and rows are built in memory)
 DEFAULT_CASE_TIMEOUT = 1800.0   # s of wall time per case: far beyond a real case, and a hang ends
 CASE_STARTED = "cosim-case-started"   # the event a worker logs as it starts a case (run_case)
-
-
-def response_unit(kind: str, signal_unit: str | None) -> str | None:
-    """The SI unit of a response of ``kind`` on a signal of ``signal_unit`` (None: not known)."""
-    if kind == "energy":
-        return "J"
-    if kind in ("t_d1", "t_d2", "settling_time"):
-        return "s"
-    if kind in ("d1_d2", "damping_ratio"):
-        return "1"
-    return signal_unit
 
 
 @dataclass

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.output.plots import _figure, _save
-from cosim.study.engine import response_unit
+from cosim.study.responses import response_unit
 
 # units of the factors cosim.study.engine knows by name (an FMU parameter's comes from its variable table)
 SPECIAL_UNITS = {"amplitude": "V", "frequency": "Hz", "macro_step": "s", "preset": None, "scheme": None}
