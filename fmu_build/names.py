@@ -26,6 +26,7 @@ Generated C never puts file text in comments: a comment cannot be escaped (``*/`
 from __future__ import annotations
 
 import re
+from typing import Any
 
 from .errors import InputError
 
@@ -172,7 +173,7 @@ def check_text(value: object, what: str = "", max_length: int = TEXT_MAX) -> str
     return text
 
 
-def check_xml_attributes(root, what: str) -> None:
+def check_xml_attributes(root: Any, what: str) -> None:
     """Every attribute value and text of an ElementTree ``root`` (and its children) as free
     text: the last guard before a generated XML file is written, whatever field a generator
     adds (ElementTree escapes markup characters but writes control characters as they are,

@@ -12,6 +12,7 @@ temporary folder it was going to.
 from __future__ import annotations
 
 import zipfile
+from typing import BinaryIO
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
@@ -92,7 +93,7 @@ def read_text_member(archive: zipfile.ZipFile, name: str, where: str, limits: Li
     return _inflate(archive, info, where, None, limits.xml_bytes)
 
 
-def _inflate(archive: zipfile.ZipFile, info: zipfile.ZipInfo, where: str, out, cap: int) -> bytes:
+def _inflate(archive: zipfile.ZipFile, info: zipfile.ZipInfo, where: str, out: BinaryIO | None, cap: int) -> bytes:
     """Inflate one member in chunks, into ``out`` (a binary file) or returned as bytes;
     refused if more than ``cap`` bytes come out whatever the header said."""
     parts, n = [], 0

@@ -23,7 +23,7 @@ from cosim.machine.inputs import Commands, read_commands_csv, step_input
 from cosim.stepping.master import CoSimulation
 
 
-def load_machine(model=None):
+def load_machine(model: Any = None) -> tuple[Any, Binding, Path]:
     """(model, binding, path) from a model file path, a loaded Model, or None (the shipped jib crane)."""
     from cosim.multibody import load_model
 
@@ -49,7 +49,7 @@ def default_commands(binding: Binding) -> Commands:
     return step_input(valve, st.step_amplitude, st.step_start, st.step_end)
 
 
-def as_commands(inputs, binding: Binding) -> Commands:
+def as_commands(inputs: Any, binding: Binding) -> Commands:
     if inputs is None:
         return default_commands(binding)
     if isinstance(inputs, Commands):
@@ -68,7 +68,7 @@ class BoundMachine:
     binding: Binding            # [cosim]: actuators, commands, parameters, FMUs, connections, limits
     source: Path                # the model file
     commands: Commands          # the valve inputs of the run, their names checked
-    parameters: dict = field(default_factory=dict)   # FMU parameters set at start (after the binding's)
+    parameters: dict[str, float] = field(default_factory=dict)   # FMU parameters set at start (after the binding's)
     record: tuple[str, ...] = ()   # FMU outputs recorded besides the binding's
 
     @property
@@ -76,11 +76,11 @@ class BoundMachine:
         return list(self.binding.command_names)
 
     @property
-    def fmus(self):
+    def fmus(self) -> tuple[Any, Any]:
         """The further FMU instances ([[cosim.fmus]]) and the connections between them and the machine."""
         return self.binding.fmus, self.binding.connections
 
-    def recorded_binding(self, slave) -> Binding:
+    def recorded_binding(self, slave: Any) -> Binding:
         """The binding recording also ``record``'s names that are outputs of ``slave`` (the
         others — commands, mechanics signals — are recorded anyway, or are no output)."""
         binding = self.binding
@@ -90,13 +90,14 @@ class BoundMachine:
                 (*binding.record, *(r for r in self.record if r in outputs)))))
         return binding
 
-    def cosimulation(self, slave, log=None):
+    def cosimulation(self, slave: Any, log: Any = None) -> CoSimulation:
         """The machine bound to its hydraulics FMU ``slave`` (and its further FMUs, loaded
         here and closed by ``close_system``): a CoSimulation, not yet started."""
         return CoSimulation(self.model, self.recorded_binding(slave), slave, log=log)
 
 
-def bind_machine(model=None, *, inputs=None, parameters: dict | None = None, record=()) -> BoundMachine:
+def bind_machine(model: Any = None, *, inputs: Any = None, parameters: dict[str, float] | None = None,
+                 record: tuple[str, ...] | list[str] = ()) -> BoundMachine:
     """The machine of ``model`` (a model file, a loaded Model or None: the shipped jib
     crane) with the run's ``inputs`` (Commands, {valve: signal}, a CSV path, or None: the
     binding's step input), checked before anything is loaded or written."""

@@ -27,7 +27,10 @@ import numpy as np
 class Mechanics(Protocol):
     """The mechanics of a machine, stepped by a coupling (module text)."""
 
-    t: float             # s, the time of the state
+    @property
+    def t(self) -> float:
+        """s, the time of the state."""
+
     z: np.ndarray        # joint coordinates (rad or m), updated in place by every step
     zd: np.ndarray       # their rates
     drive_forces: np.ndarray   # the drives' forces (N) or torques (N m), held over a step

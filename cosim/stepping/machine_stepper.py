@@ -12,6 +12,8 @@ drives the machine itself, a step at a time, with its own commands:
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from cosim.errors import CosimError, StepDiscarded
@@ -24,7 +26,7 @@ class CouplingStepper:
     """The scheme's coupling over a started CoSimulation (module text). ``command``: the
     valve commands of the next step (the machine's command names, in order)."""
 
-    def __init__(self, cosim, scheme, H: float) -> None:
+    def __init__(self, cosim: Any, scheme: Any, H: float) -> None:
         self.cosim = cosim
         self.scheme = scheme
         self.strategy = scheme.strategy()
@@ -38,7 +40,7 @@ class CouplingStepper:
         cosim._system_state = self.state   # the mechanics' stroke signals of the connections
         self.command = np.zeros(len(cosim.commands))
         self.discarded: StepDiscarded | None = None   # why the last step was not OK
-        self._redo = None
+        self._redo: StepRedo | None = None
 
     def start(self, t0: float) -> None:
         """The machine is started by ``CoSimulation.start`` (the equilibrium start); a
