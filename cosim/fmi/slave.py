@@ -18,6 +18,13 @@ fmi2LastSuccessfulTime, for the master to end the run or redo the step shorter;
 fmi2Pending (an asynchronous step) is cancelled and refused; fmi2Error and
 fmi2Fatal stop. ``fmi_state`` follows the FMU's state machine (4.2.4) where a
 failure moves it, so that ``close`` makes only the calls that state allows.
+
+The one-off calls follow the order of the standard's state machine and of the mainstream
+importers: instantiate, fmi2SetupExperiment, the start values (``set_parameters`` before
+``initialize`` keeps them until then: an FMU may reset its parameters in setup experiment),
+enter and exit initialization mode. fmi2DoStep's noSetFMUStatePriorToCurrentPoint is
+fmi2True unless a saved state may still be restored after the step (``save_state`` until
+``release_state``): an FMU may drop the history it keeps for a rollback on fmi2True.
 """
 from __future__ import annotations
 
@@ -215,6 +222,9 @@ class FmuSlave:
         # slot 1 for the master's redo of a discarded step
         self._states = (c_void_p(), c_void_p())
         self._state = self._states[0]
+        self._kept_slots: set[int] = set()   # saved states a restore may still come back to
+        self.no_set_prior = 1                 # fmi2DoStep's noSetFMUStatePriorToCurrentPoint
+        self._start_values: dict = {}         # set_parameters before initialize, set after setup
         self.initialized = False
         self.fmi_state = "instantiated"   # as far as the calls made tell (module text)
         self.inputs = np.zeros(0)
@@ -236,22 +246,27 @@ class FmuSlave:
 
     # ---- one-off calls ----------------------------------------------------
     def set_parameters(self, values: dict[str, float]) -> None:
-        """Set parameters (or input start values) by name, before ``initialize``."""
+        """Set parameters (or input start values) by name. Before ``initialize`` they are
+        checked here and set there, after fmi2SetupExperiment (module text)."""
         for name, value in values.items():
             v = self.variable(name, ("parameter", "input"), "parameter")
-            try:
-                if v.type == "Real":
-                    self.fmu.setReal([v.valueReference], [float(value)])
-                elif v.type == "Integer":
-                    self.fmu.setInteger([v.valueReference], [int(value)])
-                elif v.type == "Boolean":
-                    self.fmu.setBoolean([v.valueReference], [bool(value)])
-                else:
-                    raise CosimError(f"FMU {self.path.name}: cannot set {v.type} variable {name!r}")
-            except CosimError:
-                raise
-            except Exception:
-                raise CosimError(f"FMU {self.path.name} refused {name} = {value!r}; {self._log_text()}") from None
+            if v.type not in ("Real", "Integer", "Boolean"):
+                raise CosimError(f"FMU {self.path.name}: cannot set {v.type} variable {name!r}")
+            if self.initialized:
+                self._set_value(v, value)
+            else:
+                self._start_values[name] = (v, value)
+
+    def _set_value(self, v, value) -> None:
+        try:
+            if v.type == "Real":
+                self.fmu.setReal([v.valueReference], [float(value)])
+            elif v.type == "Integer":
+                self.fmu.setInteger([v.valueReference], [int(value)])
+            else:
+                self.fmu.setBoolean([v.valueReference], [bool(value)])
+        except Exception:
+            raise CosimError(f"FMU {self.path.name} refused {v.name} = {value!r}; {self._log_text()}") from None
 
     def get_real(self, names: list[str]) -> np.ndarray:
         """Values by name (slow path: for set-up and checks, not the inner loop)."""
@@ -297,9 +312,13 @@ class FmuSlave:
                           ctypes.addressof(self._der_order), ctypes.addressof(self._der_buf))
 
     def initialize(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
-        """setup experiment, initialization mode with the current inputs, exit: outputs valid at start_time."""
+        """setup experiment, the start values kept by ``set_parameters``, initialization mode
+        with the current inputs, exit: outputs valid at start_time."""
         try:
             self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
+            starts, self._start_values = self._start_values, {}
+            for v, value in starts.values():
+                self._set_value(v, value)
             self.fmu.enterInitializationMode()
             if self.input_names:
                 self.set_inputs()
@@ -319,6 +338,8 @@ class FmuSlave:
             self.fmu.reset()
         except Exception as e:
             raise CosimError(f"FMU {self.path.name}: reset failed ({e}); {self._log_text()}") from None
+        self._kept_slots.clear()   # the states saved before are of the run that ended
+        self.no_set_prior = 1
         self.initialized = False
         self.fmi_state = "instantiated"
 
@@ -341,7 +362,7 @@ class FmuSlave:
             self._fail("fmi2GetReal", status)
 
     def do_step(self, t: float, h: float) -> None:
-        status = self._do_step(self._component, t, h, 0)
+        status = self._do_step(self._component, t, h, self.no_set_prior)
         if status > FMI2_WARNING:
             self.step_failed(t, h, status)
 
@@ -389,6 +410,14 @@ class FmuSlave:
         status = self._get_state(self._component, ctypes.addressof(self._states[slot]))
         if status > FMI2_WARNING:
             self._fail("fmi2GetFMUstate", status)
+        self._kept_slots.add(slot)
+        self.no_set_prior = 0
+
+    def release_state(self, slot: int = 0) -> None:
+        """The state in ``slot`` is not restored after the coming steps (it is kept for a
+        save_state): they get noSetFMUStatePriorToCurrentPoint = fmi2True if no other is."""
+        self._kept_slots.discard(slot)
+        self.no_set_prior = 0 if self._kept_slots else 1
 
     def restore_state(self, slot: int = 0) -> None:
         status = self._set_state(self._component, self._states[slot].value)

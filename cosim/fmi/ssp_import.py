@@ -414,10 +414,14 @@ def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRu
     done = 0
     rows.add(t0, parts)
     bar = envelope.progress_bar(n_steps * H, "ssp ", None)
+    ended = None
     try:
         for k in range(n_steps):
             if stepper.step(t0 + k * H, H) is not Status.OK:
-                raise stepper.discarded
+                if not stepper.discarded.terminated:
+                    raise stepper.discarded
+                ended = _ended(stepper.discarded, extras, rows, parts, t0 + done * H)
+                break
             done = k + 1
             rows.add(t0 + done * H, parts)
             bar.update(done * H)
@@ -434,16 +438,31 @@ def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRu
     summary = {
         "ssp": str(ssp.path), "scheme": scheme, "components": [x.name for x in extras],
         "connections": [f"{a}.{ca} -> {b}.{cb}" for a, ca, b, cb, _ in loaded.plan],
-        "start_time_s": t0, "simulated_time_s": done * H, "macro_step_s": H, "macro_steps": done,
+        "start_time_s": t0, "simulated_time_s": (ended - t0) if ended is not None else done * H,
+        "macro_step_s": H, "macro_steps": done,
         "wall_time_s": wall, "columns": columns,
         "final": {c: float(v) for c, v in zip(columns[1:], data[-1, 1:])},
         "stopped": error, "scenario_ignored": bool(ssp.scenario),
     }
+    if ended is not None and error is None:   # a finished run that an FMU ended: said as such
+        summary["stopped"], summary["fmu_terminated_s"] = str(stepper.discarded), ended
     result = SspRun(summary, {}, error)
     result.failure_code = failure_code
     envelope.complete(result)
     result.data = {c: data[:, j] for j, c in enumerate(columns)}
     return result
+
+
+def _ended(discarded, extras, rows, parts, t_done: float) -> float:
+    """An FMU ended the run (fmi2Discard with fmi2Terminated): the row at the time it reached
+    (fmi2LastSuccessfulTime, read after the Discard as fmpy records it) when later than
+    the last row; that time, where the run ends."""
+    at = discarded.last_time if discarded.last_time is not None else t_done
+    if at > t_done:
+        for x in extras:
+            x.read()
+        rows.add(at, parts)
+    return max(at, t_done)
 
 
 class _Rows:
@@ -494,4 +513,6 @@ def run_from_cli(args, scheme) -> int:
     print("files: " + ", ".join(str(p) for p in result.files.values()))
     if result.error is not None:
         print(f"cosim: {result.error}", file=sys.stderr)
+    elif s.get("stopped"):
+        print(f"ended: {s['stopped']}")
     return exit_code(result)

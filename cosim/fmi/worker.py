@@ -41,7 +41,7 @@ import numpy as np
 
 from fmu_build.errors import FmuCrashed
 
-from cosim.errors import CosimError
+from cosim.errors import CosimError, StepDiscarded
 
 ISOLATE_ENV = "HYDROCOSIM_ISOLATE"
 TIMEOUT_ENV = "HYDROCOSIM_FMU_TIMEOUT"
@@ -332,7 +332,11 @@ class WorkerSlave:
         self._take(self._call("get_outputs", self._reads, hint="fmi2GetReal", t=self._time))
 
     def do_step(self, t: float, h: float) -> None:
-        answer = self._call("step", t, h, self._reads, hint="fmi2DoStep", t=t)
+        try:
+            answer = self._call("step", t, h, self._reads, hint="fmi2DoStep", t=t)
+        except StepDiscarded:
+            self._fresh = False   # the outputs then are read again (fmi2GetReal after fmi2Discard)
+            raise
         self._time = t + h
         self._take(answer)
 
@@ -353,6 +357,9 @@ class WorkerSlave:
 
     def save_state(self, slot: int = 0) -> None:
         self._pending.append(("save", slot))
+
+    def release_state(self, slot: int = 0) -> None:
+        self._pending.append(("release", slot))
 
     def restore_state(self, slot: int = 0) -> None:
         self._pending.append(("restore", slot))
@@ -469,6 +476,8 @@ def _apply(slave, pending, mark) -> None:
         elif kind == "restore":
             mark("fmi2SetFMUstate")
             slave.restore_state(item[1])
+        elif kind == "release":
+            slave.release_state(item[1])
         elif kind in ("set_int", "set_bool"):
             try:
                 (slave.fmu.setInteger if kind == "set_int" else slave.fmu.setBoolean)(item[1], item[2])

@@ -153,6 +153,8 @@ class CompiledLoop:
         commands = np.ascontiguousarray(commands, float)
         self._n_rows[0] = n_rows
         self._done[0] = 0
+        # fmi2True unless a rollback point (a redo's) is kept over these steps
+        self.L.no_set_prior = int(getattr(self.cosim.slave, "no_set_prior", 1))
         status = self.lib.hc_cosim_steps(self.L, float(t0), int(k0), int(k_end), int(n_total), int(record_every),
                                          self.ffi.cast("double *", self.ffi.from_buffer(commands)) if commands.size
                                          else self.ffi.NULL, self.max_rows, self._n_rows, self._done)

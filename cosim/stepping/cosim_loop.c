@@ -76,6 +76,8 @@ static int macro_step(hc_cosim_loop *L, mbs_data *d, const mbs_model *m, double 
     const double H = L->H, inv_H = 1.0 / H;
     const int gauss_seidel = L->coupling == HC_LOOP_GAUSS_SEIDEL;
     const int nd = m->n_dof;
+    /* a step the corrections roll back gets noSetFMUStatePriorToCurrentPoint = fmi2False */
+    const int first_no_set_prior = L->corrections ? 0 : L->no_set_prior;
     double *x_in = L->inputs, *v_in = L->inputs + na, *c_in = L->inputs + 2 * na;
     const double *F_out = L->outputs;
 
@@ -113,11 +115,11 @@ static int macro_step(hc_cosim_loop *L, mbs_data *d, const mbs_model *m, double 
         if (L->interpolate)
             FMU_CALL(HC_CALL_SET_DERIVATIVES,
                      L->set_derivatives(L->component, L->der_vr, (size_t)na, L->der_order, L->derivatives));
-        FMU_CALL(HC_CALL_DO_STEP, L->do_step(L->component, t, H, 0));
+        FMU_CALL(HC_CALL_DO_STEP, L->do_step(L->component, t, H, first_no_set_prior));
     } else {
         for (int j = 0; j < na; j++) v_in[j] = L->xd[j];
         FMU_CALL(HC_CALL_SET_REAL, L->set_real(L->component, L->in_vr, L->n_in, L->inputs));
-        FMU_CALL(HC_CALL_DO_STEP, L->do_step(L->component, t, H, 0));
+        FMU_CALL(HC_CALL_DO_STEP, L->do_step(L->component, t, H, first_no_set_prior));
         apply_forces(L, d);
         MECHANICS_STEP();
         kinematics(L, d);
@@ -151,7 +153,8 @@ static int macro_step(hc_cosim_loop *L, mbs_data *d, const mbs_model *m, double 
         if (L->interpolate)
             FMU_CALL(HC_CALL_SET_DERIVATIVES,
                      L->set_derivatives(L->component, L->der_vr, (size_t)na, L->der_order, L->derivatives));
-        FMU_CALL(HC_CALL_DO_STEP, L->do_step(L->component, t, H, 0));
+        /* noSetFMUStatePriorToCurrentPoint: the last redo is not rolled back (slave.py) */
+        FMU_CALL(HC_CALL_DO_STEP, L->do_step(L->component, t, H, c == L->corrections - 1 ? L->no_set_prior : 0));
         FMU_CALL(HC_CALL_GET_REAL, L->get_real(L->component, L->out_vr, L->n_out, L->outputs));
     }
     for (int j = 0; j < na; j++) {

@@ -88,6 +88,8 @@ typedef struct {
     int corrections;
     int interpolate;                /* send the rate inputs' derivatives (Gauss-Seidel) */
     double H;
+    int no_set_prior;               /* fmi2DoStep's noSetFMUStatePriorToCurrentPoint for a step no
+                                       correction rolls back: 0 while a rollback point is kept */
     /* the loop's state between calls, [n_act] each */
     double *x, *xd;                 /* stroke and rate at the current step */
     double *F_k, *F_km1;            /* the FMU's forces at t_k and t_k-1 */

@@ -214,7 +214,9 @@ class CouplingStrategy:
         s.xd_k[:] = s.xd
         self.exchange(s, t)
         s.slave.get_outputs()
-        for _ in range(self.corrections):
+        for c in range(self.corrections):
+            if c == self.corrections - 1 and hasattr(s.slave, "release_state"):
+                s.slave.release_state()   # the last redo is not rolled back: fmi2True unless kept
             self.correct(s, t)
         s.F_km1[:] = s.F_k
         s.F_k[:] = s.F_out

@@ -1,0 +1,56 @@
+"""Build the hand-written conformance FMU of tests/models_conform/ (no fmu_build code: it
+stands for an FMU from another tool) with the system C compiler and fmpy's FMI 2.0 headers."""
+from __future__ import annotations
+
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+HERE = Path(__file__).parent / "models_conform"
+P_DEFAULT = 69.0   # what the FMU's fmi2SetupExperiment resets p to
+
+MODEL_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="conform" guid="{5f1c9a0e-2b7d-4e3a-8c61-conform00001}"
+  generationTool="a supplier's hand-written C" variableNamingConvention="flat" numberOfEventIndicators="0">
+  <CoSimulation modelIdentifier="conform" canHandleVariableCommunicationStepSize="true"
+    canGetAndSetFMUstate="{rollback}" canSerializeFMUstate="{rollback}"/>
+  <DefaultExperiment startTime="0" stopTime="1" stepSize="0.01"/>
+  <ModelVariables>
+    <ScalarVariable name="p" valueReference="0" causality="parameter" variability="fixed">
+      <Real start="69"/></ScalarVariable>
+    <ScalarVariable name="endTime" valueReference="1" causality="parameter" variability="fixed">
+      <Real start="1e300"/></ScalarVariable>
+    <ScalarVariable name="x" valueReference="2" causality="output" variability="continuous" initial="exact">
+      <Real start="0"/></ScalarVariable>
+    <ScalarVariable name="falseSteps" valueReference="3" causality="output" variability="discrete"
+      initial="exact"><Real start="0"/></ScalarVariable>
+    <ScalarVariable name="wheel" valueReference="4" causality="output" variability="continuous" initial="exact">
+      <Real start="0"/></ScalarVariable>
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs><Unknown index="3"/><Unknown index="4"/><Unknown index="5"/></Outputs>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+
+
+def build_conform_fmu(folder: Path, name: str = "conform.fmu", rollback: bool = True) -> Path:
+    """conform.fmu in ``folder``: conform.c compiled for this platform, with its modelDescription
+    (canGetAndSetFMUstate as ``rollback``)."""
+    import fmpy
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    assert cc, "a C compiler is needed for the conformance test FMU"
+    folder.mkdir(parents=True, exist_ok=True)
+    library = folder / f"conform{fmpy.sharedLibraryExtension}"
+    headers = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run([cc, "-shared", "-fPIC", "-O1", "-std=c99", "-I", str(headers), str(HERE / "conform.c"),
+                    "-o", str(library), "-lm"], check=True, capture_output=True)
+    fmu = folder / name
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("modelDescription.xml", MODEL_DESCRIPTION.replace("{rollback}", str(rollback).lower()))
+        z.write(library, f"binaries/{fmpy.platform}/conform{fmpy.sharedLibraryExtension}")
+        z.write(HERE / "conform.c", "sources/conform.c")
+    library.unlink()
+    return fmu
