@@ -1,0 +1,163 @@
+"""Conformance with FMI 2.0 of what the master asks of an FMU, on FMUs written for it.
+
+tests/models_conform/conform.c is hand-written C (no fmu_build code: it stands for another
+tool's FMU) that does what some exporters do: its fmi2SetupExperiment resets the parameter
+p to 69; it counts the steps called with noSetFMUStatePriorToCurrentPoint = fmi2False and
+its "wheel" stays where it is on those; at endTime it returns fmi2Discard with
+fmi2Terminated. Its state is x' = p, x(t0) = 0, so x = p (t − t0) at every step (closed
+form). Each behaviour is run through the master (an SSP package of one component: the
+worker process, the system's call sequence) and compared with the closed form and with
+fmpy.simulate_fmu at the same step.
+
+The machine's step loops (compiled and Python) are checked on the stair spring of
+tests/models_status/ with a callback standing in for fmi2DoStep that records the flag.
+"""
+from __future__ import annotations
+
+import ctypes
+import json
+from ctypes import c_double, c_int
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from conform_fmu import P_DEFAULT, build_conform_fmu
+from test_ssp_import import write_ssp
+
+import cosim
+from cosim.cli.main import main as cosim_main
+from cosim.fmi.slave import FmuSlave
+from cosim.fmi.ssp_import import run_ssp
+
+P = 2.0          # the value the package binds, not the FMU's default
+H = 0.01
+STOP = 0.05
+STATUS = Path(__file__).parent / "models_status"
+COMPONENT = ("c", "conform", [("x", "output", "Real", None), ("falseSteps", "output", "Real", None),
+                              ("wheel", "output", "Real", None)])
+
+
+@pytest.fixture(scope="module")
+def conform_fmu(tmp_path_factory):
+    return build_conform_fmu(tmp_path_factory.mktemp("conform"))
+
+
+def package(fmu: Path, folder: Path, **parameters) -> Path:
+    return write_ssp(folder / "conform.ssp", {"conform": fmu}, [COMPONENT], [],
+                     parameters={"c": {"p": P, **parameters}}, stop=STOP, step=H)
+
+
+def reference(fmu: Path, **parameters):
+    """fmpy's run at the same communication step."""
+    return fmpy.simulate_fmu(str(fmu), start_values={"p": P, **parameters}, output_interval=H, stop_time=STOP)
+
+
+# ---- start values after setup experiment, fmi2True on every step --------------------
+
+def test_a_parameter_the_fmu_resets_in_setup_experiment_keeps_the_bound_value(conform_fmu, tmp_path):
+    assert P != P_DEFAULT
+    r = run_ssp(package(conform_fmu, tmp_path), tmp_path / "out")
+    assert r.error is None
+    t = r.data["time"]
+    assert np.allclose(t, np.arange(6) * H, rtol=0, atol=1e-15)
+    assert np.allclose(r.data["c.x"], P * t, rtol=1e-12, atol=0)           # closed form
+    ref = reference(conform_fmu)
+    assert np.allclose(ref["time"], t, rtol=0, atol=1e-15)
+    assert np.allclose(r.data["c.x"], ref["x"], rtol=1e-12, atol=0)         # fmpy
+
+
+def test_a_run_without_rollback_passes_fmi2true_on_every_step(conform_fmu, tmp_path):
+    r = run_ssp(package(conform_fmu, tmp_path), tmp_path / "out")
+    assert np.all(r.data["c.falseSteps"] == 0)
+    assert np.array_equal(r.data["c.wheel"], r.data["c.x"])               # the wheel did not freeze
+    assert np.array_equal(reference(conform_fmu)["falseSteps"], r.data["c.falseSteps"])
+
+
+def test_the_slave_passes_fmi2false_only_while_a_saved_state_is_kept(conform_fmu):
+    with FmuSlave(conform_fmu, instance_name="c") as s:
+        s.set_parameters({"p": P})
+        s.bind([], ["x", "falseSteps", "wheel"])
+        s.initialize(0.0)
+        s.do_step(0.0, H)
+        s.save_state(1)              # a rollback point: the steps after it may be undone
+        s.do_step(H, H)
+        s.do_step(2 * H, H)
+        s.release_state(1)
+        s.do_step(3 * H, H)
+        s.get_outputs()
+        x, false_steps, wheel = s.outputs
+    assert x == pytest.approx(P * 4 * H, rel=1e-12) and false_steps == 2
+    assert wheel == pytest.approx(P * 2 * H, rel=1e-12)   # frozen on the two kept steps only
+
+
+# ---- the FMU ends the run: fmi2Discard with fmi2Terminated -----------------------------
+
+@pytest.mark.parametrize("end", [0.0305, 0.03])   # inside a step, and at a communication point
+def test_an_fmu_ending_the_run_keeps_its_last_row_as_fmpy_does(conform_fmu, tmp_path, end):
+    r = run_ssp(package(conform_fmu, tmp_path, endTime=end), tmp_path / "out")
+    assert r.error is None and r.failure_code is None
+    t = r.data["time"]
+    assert t[-1] == pytest.approx(end, abs=1e-15) and np.all(np.diff(t) > 0)
+    assert r.data["c.x"][-1] == pytest.approx(P * end, rel=1e-12)        # closed form at the end
+    assert r.summary["simulated_time_s"] == pytest.approx(end, abs=1e-15)
+    assert r.summary["stopped"].startswith(f"the FMU ended the run at t = {end:g} s (fmi2Terminated)")
+    ref = reference(conform_fmu, endTime=end)
+    assert np.allclose(ref["time"], t, rtol=0, atol=1e-15)
+    assert np.allclose(ref["x"], r.data["c.x"], rtol=1e-12, atol=0)
+
+
+def test_the_cli_ends_with_exit_0_and_a_note_when_the_fmu_ends_the_run(conform_fmu, tmp_path, capsys):
+    out = tmp_path / "out"
+    code = cosim_main(["run", "--ssp", str(package(conform_fmu, tmp_path, endTime=0.0305)), "--no-plots",
+                       "--no-progress", "-o", str(out)])
+    stdout, err = capsys.readouterr()
+    assert code == 0, err
+    assert "ended: the FMU ended the run at t = 0.0305 s (fmi2Terminated)" in stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["fmu_terminated_s"] == pytest.approx(0.0305) and summary["stopped"].startswith("the FMU")
+
+
+# ---- the machine's step loops: the flag per fmi2DoStep ----------------------------------
+
+DO_STEP = ctypes.CFUNCTYPE(c_int, ctypes.c_void_p, c_double, c_double, c_int)
+
+
+@pytest.fixture(scope="module")
+def stair_fmu(build_fmu_factory):
+    return build_fmu_factory(STATUS / "stair_spring" / "stair_spring.toml")
+
+
+def flags_of_runs(monkeypatch, **run):
+    """The noSetFMUStatePriorToCurrentPoint of every fmi2DoStep of a machine run."""
+    flags: list[int] = []
+    original = FmuSlave.__init__
+
+    def init(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        real = self._do_step
+
+        def do_step(component, t, h, flag):
+            flags.append(flag)
+            return real(component, t, h, flag)
+        self._do_step = DO_STEP(do_step)
+        self._keep_do_step = self._do_step   # the callback lives as long as the slave
+
+    monkeypatch.setattr(FmuSlave, "__init__", init)
+    r = cosim.run_cosim(STATUS / "boom_stair.toml", equilibrium=False, progress=False, duration=0.02, **run)
+    assert r.error is None
+    return r, flags
+
+
+@pytest.mark.parametrize("loop", ["compiled", "python"])
+def test_the_machine_passes_fmi2false_only_on_steps_it_may_roll_back(stair_fmu, tmp_path, monkeypatch, loop):
+    from test_fmi_status import no_rollback
+
+    # an FMU that cannot be rolled back: every step fmi2True
+    r, flags = flags_of_runs(monkeypatch, fmu=no_rollback(stair_fmu, tmp_path), loop=loop)
+    assert len(flags) == r.summary["macro_steps"] and set(flags) == {1}
+    # the corrections roll each step back and redo it: the last redo is kept (fmi2True);
+    # the redo of a discarded step held off, so that no other rollback point is kept
+    monkeypatch.setattr(FmuSlave, "state_slots", 1)
+    r, flags = flags_of_runs(monkeypatch, fmu=stair_fmu, loop=loop, scheme="gauss-seidel/extrapolate+2")
+    assert flags == [0, 0, 1] * r.summary["macro_steps"]
