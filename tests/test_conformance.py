@@ -161,3 +161,32 @@ def test_the_machine_passes_fmi2false_only_on_steps_it_may_roll_back(stair_fmu, 
     monkeypatch.setattr(FmuSlave, "state_slots", 1)
     r, flags = flags_of_runs(monkeypatch, fmu=stair_fmu, loop=loop, scheme="gauss-seidel/extrapolate+2")
     assert flags == [0, 0, 1] * r.summary["macro_steps"]
+
+
+# ---- refusals inside a package name its members --------------------------------------
+
+def without_binaries(fmu: Path, target: Path) -> Path:
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(target, "w") as out:
+        for name in src.namelist():
+            if not name.startswith("binaries/"):
+                out.writestr(name, src.read(name))
+    return target
+
+
+@pytest.mark.parametrize("case, message", [
+    ("no binary", "component 'c' (resources/conform.fmu): no binary for this platform"),
+    ("unknown parameter", "component 'c' (resources/conform.fmu) has no variable 'q'"),
+    ("not a parameter", "component 'c' (resources/conform.fmu): 'x' is a output"),
+])
+def test_a_refusal_inside_a_package_names_the_member_not_the_extracted_file(conform_fmu, tmp_path, capsys,
+                                                                           case, message):
+    fmu = without_binaries(conform_fmu, tmp_path / "nobin.fmu") if case == "no binary" else conform_fmu
+    parameters = {"unknown parameter": {"q": 1.0}, "not a parameter": {"x": 1.0}}.get(case, {})
+    path = package(fmu, tmp_path, **parameters)
+    code = cosim_main(["run", "--ssp", str(path), "--no-plots", "--no-progress", "-o", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert err.startswith(f"cosim: error: SSP {path.name}: {message}"), err
+    assert "hydrocosim-ssp-import" not in err and "/tmp" not in err and str(tmp_path) not in err

@@ -319,9 +319,12 @@ def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
     extras: list = []
     try:
         for c in ssp.components:
-            slave = open_slave(c.fmu, instance_name=c.name)
-            extras.append(Extra(c.name, slave, {}))
-            _check_component(ssp, c, slave)
+            try:
+                slave = open_slave(c.fmu, instance_name=c.name)
+                extras.append(Extra(c.name, slave, {}))
+                _check_component(ssp, c, slave)
+            except CosimError as e:
+                raise _in_package(e, ssp, c) from None
             extras[-1].parameters = c.parameters
         by_name = {x.name: x for x in extras}
         plan = _connection_plan(ssp, by_name)
@@ -338,6 +341,32 @@ def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
             x.slave.close()
         raise
     return _Loaded(extras, plan, feeds, columns, H, n_steps)
+
+
+def _in_package(e: CosimError, ssp: SspSystem, c: SspComponent) -> CosimError:
+    """A refusal about a component's FMU, naming the package, the component and its member
+    of the package instead of the file it was extracted to."""
+    text = str(e)
+    for prefix, joint in ((f"FMU {c.fmu}: ", ": "), (f"FMU {c.fmu.name}: ", ": "), (f"FMU {c.fmu.name} ", " ")):
+        if text.startswith(prefix):
+            text = text[len(prefix):]
+            break
+    else:
+        joint = ": "
+    text = text.replace(str(c.fmu), c.source).replace(str(c.fmu.parent), "the package")
+    if text.startswith(f"SSP {ssp.path.name}: "):
+        return CosimError(text)
+    return CosimError(f"SSP {ssp.path.name}: component {c.name!r} ({c.source}){joint}{text}")
+
+
+def _name_members(text: str, ssp: SspSystem) -> str:
+    """A message of a run: each FMU named by its component and member of the package where
+    that is unambiguous (one component of that file name), never by its extracted file."""
+    for c in ssp.components:
+        text = text.replace(str(c.fmu), c.source)
+        if sum(o.fmu.name == c.fmu.name for o in ssp.components) == 1:
+            text = text.replace(f"FMU {c.fmu.name}", f"component {c.name!r} ({c.source})")
+    return text
 
 
 def _check_component(ssp: SspSystem, c: SspComponent, slave) -> None:
@@ -405,7 +434,10 @@ def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRu
     t0 = ssp.start
     stepper = make_stepper("fmus", scheme, FmuGroup(extras, loaded.feeds),
                            {x.name: x.parameters for x in extras}, t0 + n_steps * H)
-    stepper.start(t0)
+    try:
+        stepper.start(t0)
+    except CosimError as e:
+        raise CosimError(f"SSP {ssp.path.name}: {_name_members(str(e), ssp)}") from None
     parts = [x.values for x in extras]
     rows = _Rows(len(loaded.columns), envelope.results_writer(loaded.columns))
     error = None
@@ -426,7 +458,7 @@ def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRu
             rows.add(t0 + done * H, parts)
             bar.update(done * H)
     except CosimError as e:   # a step refused or discarded: the rows so far are kept
-        error = f"stopped at t = {t0 + done * H:g} s: {e}"
+        error = f"stopped at t = {t0 + done * H:g} s: {_name_members(str(e), ssp)}"
     except FmuCrashed as e:   # a worker's FMU died or hung: the rows so far are kept, exit 4
         error, failure_code = str(e), e.exit_code
     finally:
