@@ -153,7 +153,7 @@ def _list(model: str | None) -> int:
 
 
 def _validate(paths: list[str]) -> int:
-    from .validate import validate_fmu
+    from .validate import made_by_fmu_build, validate_fmu
     failed = 0
     for path in paths:
         problems = validate_fmu(path)
@@ -163,7 +163,9 @@ def _validate(paths: list[str]) -> int:
             for problem in problems:
                 print(f"  - {problem}")
         else:
-            print(f"{path}: valid (fmpy validation and fmu-build checks passed)")
+            own = ("and fmu-build's own layout rules passed" if made_by_fmu_build(path)
+                   else "passed; another tool's FMU: fmu-build's own layout rules not applied")
+            print(f"{path}: valid (fmpy validation and the FMI checks {own})")
     return 1 if failed else 0
 
 

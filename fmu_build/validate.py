@@ -1,19 +1,25 @@
-"""Check a built FMU: fmpy's validation plus what fmpy does not check.
+"""Check an FMU: fmpy's validation plus what fmpy does not check.
 
-Own checks (each problem is one line naming the file or symbol):
+Any FMU is checked against the standard: fmpy's validation (schema, structure), member
+names, the FMI functions its binary for this platform must export, the SourceFiles it
+lists present in sources/, binaries or sources at all. The layout rules of fmu-build
+(marked "ours" below) apply only to FMUs it built (generationTool "hydrocosim ..."): another
+tool's FMU may ship no sources or documentation, link other libraries and export more.
+
+Checks (each problem is one line naming the file or symbol):
 - every archive member has a relative path without ``..``: an absolute or
   escaping name would be written outside the importer's folder (fmpy refuses
   to extract such an FMU);
-- every modelIdentifier has binaries/linux64/<id>.so;
+- ours: every modelIdentifier has binaries/linux64/<id>.so;
 - an FMI 3.0 FMU gets the FMI 3.0 versions of these checks (fmu_build.validate3:
   binaries/x86_64-linux, fmi3* exports, sources from buildDescription.xml, the model
   structure against the binary, wrong instantiation token refused);
-- the binary carries the GUID of modelDescription.xml (built together);
-- the binary exports only fmi2* symbols, all the FMI 2.0 functions, and needs
-  only libc/libm (read from the ELF dynamic section here, no readelf needed);
-- sources/ holds every listed SourceFile and every header they include;
-- documentation/index.html exists;
-- loading the binary: a wrong GUID is refused at fmi2Instantiate, the right
+- the binary exports all the FMI 2.0 functions of its interfaces; ours: only fmi2*
+  symbols, needing only libc/libm (read from the ELF dynamic section here, no readelf
+  needed), carrying the GUID of modelDescription.xml (built together);
+- sources/ holds every listed SourceFile; ours: some are listed, with every header they include;
+- ours: documentation/index.html exists;
+- ours: loading the binary: a wrong GUID is refused at fmi2Instantiate, the right
   one instantiates, initializes and steps as Co-Simulation and Model Exchange.
 """
 from __future__ import annotations
@@ -75,13 +81,28 @@ def elf_dynamic_info(data: bytes) -> tuple[list[str], list[str]]:
     return exported, needed
 
 
-def _check_binary(name: str, data: bytes, guid: str, interfaces: set[str]) -> list[str]:
+def built_here(model_description) -> bool:
+    """The FMU says fmu-build made it (its generationTool): the own layout rules apply."""
+    return (model_description.generationTool or "").startswith("hydrocosim")
+
+
+def made_by_fmu_build(path: str | Path) -> bool:
+    """The FMU file at ``path`` says fmu-build made it (False if it cannot be read)."""
+    from fmpy import read_model_description
+
+    try:
+        return built_here(read_model_description(str(path), validate=False))
+    except Exception:
+        return False
+
+
+def _check_binary(name: str, data: bytes, guid: str, interfaces: set[str], ours: bool = True) -> list[str]:
     problems = []
     try:
         exported, needed = elf_dynamic_info(data)
     except (ElfError, struct.error, IndexError, ValueError) as e:
         return [f"{name}: cannot read ELF dynamic section: {e}"]
-    foreign = sorted(s for s in exported if not s.startswith("fmi2"))
+    foreign = sorted(s for s in exported if not s.startswith("fmi2")) if ours else []
     if foreign:
         problems.append(f"{name} exports non-FMI symbols: {', '.join(foreign[:10])}")
     required = FMI2_COMMON + (FMI2_ME if "ModelExchange" in interfaces else []) + \
@@ -89,6 +110,8 @@ def _check_binary(name: str, data: bytes, guid: str, interfaces: set[str]) -> li
     missing = sorted(f"fmi2{f}" for f in required if f"fmi2{f}" not in exported)
     if missing:
         problems.append(f"{name} lacks FMI 2.0 functions: {', '.join(missing)}")
+    if not ours:
+        return problems
     extra = sorted(set(needed) - ALLOWED_LIBRARIES)
     if extra:
         problems.append(f"{name} depends on {', '.join(extra)} (allowed: libc.so.6, libm.so.6 only)")
@@ -115,11 +138,16 @@ def check_member_names(names: list[str]) -> list[str]:
     return problems
 
 
-def _check_sources(files: dict[str, bytes], source_files: list[str]) -> list[str]:
+def _check_sources(files: dict[str, bytes], source_files: list[str], ours: bool = True) -> list[str]:
+    """The listed source files are in sources/ (the standard); ours: some are listed, and
+    the headers they include are there too."""
     problems = []
     if not source_files:
         return ["modelDescription.xml (FMI 3.0: sources/buildDescription.xml) lists no source files: "
-                "the FMU cannot be rebuilt from sources/"]
+                "the FMU cannot be rebuilt from sources/"] if ours else []
+    if not ours:
+        return [f"sources/{f} is listed but missing from the FMU" for f in source_files
+                if posixpath.normpath(f"sources/{f}") not in files]
     pending, seen = [f"sources/{f}" for f in source_files], set()
     while pending:
         path = pending.pop()
@@ -197,6 +225,32 @@ def _smoke_test(unzipdir: Path, model_description) -> list[str]:
     return problems
 
 
+def _check_layout(model_description, files: dict[str, bytes], interfaces: dict, ours: bool) -> list[str]:
+    """Structure, binaries and sources: the standard's rules, and ours for FMUs fmu-build made."""
+    problems = []
+    fmi3 = model_description.fmiVersion.startswith("3.")
+    if fmi3:
+        from .validate3 import PLATFORM3, check_binary3, check_structure3
+        problems += check_structure3(model_description)
+    for identifier, kinds in interfaces.items():
+        name = f"binaries/{PLATFORM3 if fmi3 else 'linux64'}/{identifier}.so"
+        if name not in files:
+            if ours:   # another tool's FMU may be made for other platforms only
+                problems.append(f"{name} missing")
+        elif fmi3:
+            problems += check_binary3(name, files[name], model_description.guid, kinds, ours)
+        else:
+            problems += _check_binary(name, files[name], model_description.guid, kinds, ours)
+    configs = model_description.buildConfigurations
+    sources = configs[0].sourceFileSets[0].sourceFiles if configs and configs[0].sourceFileSets else []
+    problems += _check_sources(files, sources, ours)
+    if not any(n.startswith(("binaries/", "sources/")) and not n.endswith("/") for n in files):
+        problems.append("neither binaries/ nor sources/: the FMU has no implementation")
+    if ours and "documentation/index.html" not in files:
+        problems.append("documentation/index.html missing")
+    return problems
+
+
 def validate_fmu(path: str | Path, smoke_test: bool = True) -> list[str]:
     """All problems found in the FMU at path (empty list: valid)."""
     from fmpy import read_model_description
@@ -225,24 +279,11 @@ def validate_fmu(path: str | Path, smoke_test: bool = True) -> list[str]:
         element = getattr(model_description, kind)
         if element is not None:
             interfaces.setdefault(element.modelIdentifier, set()).add(kind[0].upper() + kind[1:])
+    problems += _check_layout(model_description, files, interfaces, built_here(model_description))
     fmi3 = model_description.fmiVersion.startswith("3.")
-    if fmi3:
-        from .validate3 import PLATFORM3, check_binary3, check_structure3, smoke_test3
-        problems += check_structure3(model_description)
-    for identifier, kinds in interfaces.items():
-        name = f"binaries/{PLATFORM3 if fmi3 else 'linux64'}/{identifier}.so"
-        if name not in files:
-            problems.append(f"{name} missing")
-        elif fmi3:
-            problems += check_binary3(name, files[name], model_description.guid, kinds)
-        else:
-            problems += _check_binary(name, files[name], model_description.guid, kinds)
-    configs = model_description.buildConfigurations
-    sources = configs[0].sourceFileSets[0].sourceFiles if configs and configs[0].sourceFileSets else []
-    problems += _check_sources(files, sources)
-    if "documentation/index.html" not in files:
-        problems.append("documentation/index.html missing")
-    if smoke_test and not problems and model_description.coSimulation and model_description.modelExchange:
+    if (smoke_test and not problems and built_here(model_description) and model_description.coSimulation
+            and model_description.modelExchange):
+        from .validate3 import smoke_test3
         with tempfile.TemporaryDirectory(prefix="fmu-validate-") as tmp:
             with zipfile.ZipFile(path) as archive:
                 archive.extractall(tmp)

@@ -38,8 +38,9 @@ GetNumberOfEventIndicators GetNumberOfContinuousStates""".split()
 FMI3_CS = "EnterStepMode GetOutputDerivatives DoStep".split()
 
 
-def check_binary3(name: str, data: bytes, token: str, interfaces: set[str]) -> list[str]:
-    """Problems of one FMI 3.0 shared library (exports, libraries, token)."""
+def check_binary3(name: str, data: bytes, token: str, interfaces: set[str], ours: bool = True) -> list[str]:
+    """Problems of one FMI 3.0 shared library: the FMI 3.0 functions of its interfaces;
+    ours (fmu-build's FMUs): only fmi3* exports, libc/libm only, the token."""
     from .validate import ALLOWED_LIBRARIES, ElfError, elf_dynamic_info
 
     try:
@@ -49,7 +50,7 @@ def check_binary3(name: str, data: bytes, token: str, interfaces: set[str]) -> l
     except Exception as e:  # struct.error
         return [f"{name}: cannot read ELF dynamic section: {e}"]
     problems = []
-    foreign = sorted(s for s in exported if not s.startswith("fmi3"))
+    foreign = sorted(s for s in exported if not s.startswith("fmi3")) if ours else []
     if foreign:
         problems.append(f"{name} exports non-FMI 3.0 symbols: {', '.join(foreign[:10])}")
     required = FMI3_COMMON + (FMI3_ME if "ModelExchange" in interfaces else []) + \
@@ -57,6 +58,8 @@ def check_binary3(name: str, data: bytes, token: str, interfaces: set[str]) -> l
     missing = sorted(f"fmi3{f}" for f in required if f"fmi3{f}" not in exported)
     if missing:
         problems.append(f"{name} lacks FMI 3.0 functions: {', '.join(missing)}")
+    if not ours:
+        return problems
     extra = sorted(set(needed) - ALLOWED_LIBRARIES)
     if extra:
         problems.append(f"{name} depends on {', '.join(extra)} (allowed: libc.so.6, libm.so.6 only)")

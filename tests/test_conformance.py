@@ -190,3 +190,36 @@ def test_a_refusal_inside_a_package_names_the_member_not_the_extracted_file(conf
     assert code == 2 and err.count("\n") == 1
     assert err.startswith(f"cosim: error: SSP {path.name}: {message}"), err
     assert "hydrocosim-ssp-import" not in err and "/tmp" not in err and str(tmp_path) not in err
+
+
+# ---- fmu-build --validate: the standard for any FMU, our layout rules for ours -----------
+
+def rewritten_description(fmu: Path, target: Path, edit) -> Path:
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(target, "w") as out:
+        for name in src.namelist():
+            data = src.read(name)
+            out.writestr(name, edit(data.decode()).encode() if name == "modelDescription.xml" else data)
+    return target
+
+
+def test_validate_holds_another_tools_fmu_to_the_standard_only(conform_fmu, tmp_path, capsys):
+    from fmu_build.cli import main as fmu_build_main
+    from fmu_build.validate import validate_fmu
+
+    # no documentation/, sources/ without the fmi2 headers it includes, no SourceFiles listed
+    assert validate_fmu(conform_fmu) == []
+    assert fmu_build_main(["--validate", str(conform_fmu)]) == 0
+    assert "another tool's FMU: fmu-build's own layout rules not applied" in capsys.readouterr().out
+    # the same files said to come from fmu-build: its layout rules apply
+    ours = rewritten_description(conform_fmu, tmp_path / "ours.fmu", lambda t: t.replace(
+        'generationTool="a supplier\'s hand-written C"', 'generationTool="hydrocosim fmu-build"'))
+    problems = validate_fmu(ours)
+    assert any("documentation/index.html missing" in p for p in problems)
+    assert any("lists no source files" in p for p in problems)
+    # a SourceFile it lists but does not ship breaks the standard, whoever made it
+    listed = rewritten_description(conform_fmu, tmp_path / "listed.fmu", lambda t: t.replace(
+        'canSerializeFMUstate="true"/>', 'canSerializeFMUstate="true">'
+        '<SourceFiles><File name="conform.c"/><File name="gone.c"/></SourceFiles></CoSimulation>'))
+    assert validate_fmu(listed) == ["sources/gone.c is listed but missing from the FMU"]
