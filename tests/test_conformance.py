@@ -223,3 +223,38 @@ def test_validate_holds_another_tools_fmu_to_the_standard_only(conform_fmu, tmp_
         'canSerializeFMUstate="true"/>', 'canSerializeFMUstate="true">'
         '<SourceFiles><File name="conform.c"/><File name="gone.c"/></SourceFiles></CoSimulation>'))
     assert validate_fmu(listed) == ["sources/gone.c is listed but missing from the FMU"]
+
+
+# ---- the package's own experiment, and what of an OSP scenario is not applied --------------
+
+def test_the_ssd_default_experiment_sets_start_and_stop_and_a_scenario_is_named_as_not_applied(
+        conform_fmu, tmp_path):
+    import zipfile
+
+    (tmp_path / "a").mkdir()
+    path = package(conform_fmu, tmp_path / "a")
+    moved = tmp_path / "moved.ssp"
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(moved, "w") as out:
+        for name in src.namelist():
+            data = src.read(name)
+            if name == "SystemStructure.ssd":   # start at 1 s, stop at 1.03 s
+                data = data.replace(b'startTime="0.0" stopTime="0.05"', b'startTime="1.0" stopTime="1.03"')
+            out.writestr(name, data)
+        out.writestr("extra/com.opensimulationplatform/scenario.json", json.dumps({"events": [
+            {"time": 0.01, "model": "c", "variable": "p", "action": "override", "value": 3}], "end": 0.02}))
+    said: list[str] = []
+    r = run_ssp(moved, tmp_path / "out", log=said.append)
+    t = r.data["time"]
+    assert np.allclose(t, 1.0 + np.arange(4) * H, rtol=0, atol=1e-12)
+    assert np.allclose(r.data["c.x"], P * (t - 1.0), rtol=0, atol=1e-12)   # x(t0) = 0 at the SSD's start
+    ref = fmpy.simulate_fmu(str(conform_fmu), start_values={"p": P}, start_time=1.0, stop_time=1.03,
+                            output_interval=H)
+    assert np.allclose(ref["x"], r.data["c.x"], rtol=0, atol=1e-12)
+    assert r.summary["experiment"]["length_from"] == "SSD DefaultExperiment stopTime"
+    assert "1 event at t = 0.01 … 0.01 s on c.p and its end time 0.02 s" in r.summary["scenario_not_applied"]
+    assert any("is not applied: its 1 event" in m for m in said)
+    # the command line wins
+    r = run_ssp(moved, tmp_path / "out2", duration=0.01)
+    assert r.summary["experiment"] == {"start_time_s": 1.0, "stop_time_s": pytest.approx(1.01),
+                                       "length_from": "--duration",
+                                       "macro_step_from": "osp:FixedStepAlgorithm baseStepSize"}

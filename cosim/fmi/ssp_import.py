@@ -137,8 +137,40 @@ def read_ssp(path, workdir) -> SspSystem:
         start, stop, step = _experiment(root, where)
         _unpack(components, z, names, Path(workdir), where)
         found = SspSystem(path, list(components.values()), connections, start, stop, step)
-        found.scenario = SCENARIO_ENTRY in names
+        found.scenario = _scenario_text(z, where) if SCENARIO_ENTRY in names else None
+        found.ignored = _ignored_annotations(root)
     return found
+
+
+def _scenario_text(z, where: str) -> str:
+    """What an OSP scenario of the package holds, said as what the run does not apply."""
+    import json
+
+    from cosim.fmi.package import read_description
+
+    try:
+        scenario = json.loads(read_description(z, SCENARIO_ENTRY, where))
+        events = scenario.get("events", []) if isinstance(scenario, dict) else []
+        times = sorted(float(e["time"]) for e in events if isinstance(e, dict) and "time" in e)
+        targets = sorted({f"{e.get('model')}.{e.get('variable')}" for e in events if isinstance(e, dict)})
+        end = scenario.get("end") if isinstance(scenario, dict) else None
+    except (ValueError, TypeError, AttributeError, CosimError) as e:
+        return f"not read ({str(e).splitlines()[0][:200]})"
+    parts = [f"{len(events)} event{'s' if len(events) != 1 else ''}"
+             + (f" at t = {times[0]:g} … {times[-1]:g} s on {', '.join(targets[:8])}"
+                + (", …" if len(targets) > 8 else "") if times else "")]
+    if end is not None:
+        parts.append(f"its end time {end} s")
+    return " and ".join(parts)
+
+
+def _ignored_annotations(root) -> list[str]:
+    """The DefaultExperiment's annotations other than libcosim's (not applied: said so)."""
+    exp = root.find(_q("ssd", "DefaultExperiment"))
+    if exp is None:
+        return []
+    return [a.get("type", "(no type)") for a in exp.iterfind(f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}")
+            if a.get("type") != "com.opensimulationplatform"]
 
 
 def _component(e, z, names: set, where: str, components: dict) -> SspComponent:
@@ -302,8 +334,10 @@ def _run_length(ssp: SspSystem, duration, macro_step, log) -> tuple[float, int]:
         duration = ssp.stop - ssp.start
     duration, H = check_run_length(duration, H)
     if ssp.scenario and log:   # its events would change inputs during the run: say they are not applied
-        log(f"cosim: {where}: the libcosim scenario {SCENARIO_ENTRY} is not applied (the SSD's start "
-            f"values hold for the whole run)")
+        log(f"cosim: {where}: the OSP scenario {SCENARIO_ENTRY} is not applied: its {ssp.scenario} (the SSD's "
+            f"start values hold for the whole run)")
+    for kind in getattr(ssp, "ignored", ()) if log else ():
+        log(f"cosim: {where}: the DefaultExperiment annotation {kind!r} is not applied")
     n_steps = step_count(duration, H, where)
     return H, n_steps
 
@@ -340,7 +374,9 @@ def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
         for x in extras:
             x.slave.close()
         raise
-    return _Loaded(extras, plan, feeds, columns, H, n_steps)
+    loaded = _Loaded(extras, plan, feeds, columns, H, n_steps)
+    loaded.duration_given, loaded.step_given = duration is not None, macro_step is not None
+    return loaded
 
 
 def _in_package(e: CosimError, ssp: SspSystem, c: SspComponent) -> CosimError:
@@ -475,7 +511,14 @@ def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRu
         "wall_time_s": wall, "columns": columns,
         "final": {c: float(v) for c, v in zip(columns[1:], data[-1, 1:])},
         "stopped": error, "scenario_ignored": bool(ssp.scenario),
+        # where the run's start, length and step came from (the command line wins)
+        "experiment": {"start_time_s": t0, "stop_time_s": t0 + n_steps * H,
+                       "length_from": "--duration" if loaded.duration_given else "SSD DefaultExperiment stopTime",
+                       "macro_step_from": "--macro-step" if loaded.step_given
+                       else "osp:FixedStepAlgorithm baseStepSize"},
     }
+    if ssp.scenario:
+        summary["scenario_not_applied"] = f"{SCENARIO_ENTRY}: its {ssp.scenario}"
     if ended is not None and error is None:   # a finished run that an FMU ended: said as such
         summary["stopped"], summary["fmu_terminated_s"] = str(stepper.discarded), ended
     result = SspRun(summary, {}, error)
