@@ -27,9 +27,14 @@ MODEL_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
       initial="exact"><Real start="0"/></ScalarVariable>
     <ScalarVariable name="wheel" valueReference="4" causality="output" variability="continuous" initial="exact">
       <Real start="0"/></ScalarVariable>
+    <ScalarVariable name="u" valueReference="5" causality="input" variability="continuous">
+      <Real start="0"/></ScalarVariable>
+    <ScalarVariable name="y" valueReference="6" causality="output" variability="continuous" initial="calculated">
+      <Real/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
-    <Outputs><Unknown index="3"/><Unknown index="4"/><Unknown index="5"/></Outputs>
+    <Outputs><Unknown index="3"/><Unknown index="4"/><Unknown index="5"/><Unknown index="7" dependencies="6"/></Outputs>
+    <InitialUnknowns><Unknown index="7" dependencies="6"/></InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>
 """

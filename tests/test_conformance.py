@@ -258,3 +258,71 @@ def test_the_ssd_default_experiment_sets_start_and_stop_and_a_scenario_is_named_
     assert r.summary["experiment"] == {"start_time_s": 1.0, "stop_time_s": pytest.approx(1.01),
                                        "length_from": "--duration",
                                        "macro_step_from": "osp:FixedStepAlgorithm baseStepSize"}
+
+
+# ---- SSP connection transformations and what is refused by name ------------------------------
+
+FEED = ("f", "conform", [("u", "input", "Real", None), ("y", "output", "Real", None)])
+
+
+def edited_package(fmu: Path, folder: Path, edit) -> Path:
+    """Source component c (x = P t) connected to f.u, the SSD passed through edit(root)."""
+    import zipfile
+    from xml.etree import ElementTree as ET
+
+    from cosim.fmi.ssp import NS
+
+    plain = write_ssp(folder / "plain.ssp", {"conform": fmu}, [COMPONENT, FEED], [("c", "x", "f", "u")],
+                      parameters={"c": {"p": P}}, stop=STOP, step=H)
+    path = folder / "edited.ssp"
+    with zipfile.ZipFile(plain) as src, zipfile.ZipFile(path, "w") as out:
+        for name in src.namelist():
+            data = src.read(name)
+            if name == "SystemStructure.ssd":
+                root = ET.fromstring(data)
+                edit(root, lambda prefix, tag: f"{{{NS[prefix]}}}{tag}")
+                data = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+            out.writestr(name, data)
+    return path
+
+
+def test_a_linear_transformation_on_a_connection_is_applied(conform_fmu, tmp_path):
+    from xml.etree import ElementTree as ET
+
+    def transform(root, q):
+        ET.SubElement(root.find(f".//{q('ssd', 'Connection')}"), q("ssc", "LinearTransformation"),
+                      {"factor": "3", "offset": "1"})
+    r = run_ssp(edited_package(conform_fmu, tmp_path, transform), tmp_path / "out")
+    t = r.data["time"]
+    # jacobi: f.u is set from c.x at t_k, f.y is that u after the step; 3·0 + 1 at the start
+    expected = np.concatenate([[1.0], 3.0 * P * t[:-1] + 1.0])
+    assert np.allclose(r.data["f.y"], expected, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("where, element, message", [
+    ("connection", "ssc:IntegerMappingTransformation",
+     "connection c.x -> f.u: ssc:IntegerMappingTransformation is not supported"),
+    ("connection", "ssc:BooleanMappingTransformation",
+     "connection c.x -> f.u: ssc:BooleanMappingTransformation is not supported"),
+    ("connection", "ssc:EnumerationMappingTransformation",
+     "connection c.x -> f.u: ssc:EnumerationMappingTransformation is not supported"),
+    ("system", "ssd:ParameterBindings", "system 'chain': ssd:ParameterBindings: system-level ParameterBindings"),
+    ("system", "ssd:SignalDictionaries", "system 'chain': ssd:SignalDictionaries: signal dictionaries"),
+    ("binding", "ssd:ParameterMapping", "component 'c': ParameterBinding: ssd:ParameterMapping (.ssm)"),
+])
+def test_an_ssp_element_the_master_does_not_apply_is_refused_naming_it(conform_fmu, tmp_path, capsys,
+                                                                      where, element, message):
+    from xml.etree import ElementTree as ET
+
+    prefix, tag = element.split(":")
+
+    def add(root, q):
+        parent = {"connection": f".//{q('ssd', 'Connection')}", "system": q("ssd", "System"),
+                  "binding": f".//{q('ssd', 'ParameterBinding')}"}[where]
+        ET.SubElement(root.find(parent), q(prefix, tag))
+    path = edited_package(conform_fmu, tmp_path, add)
+    code = cosim_main(["run", "--ssp", str(path), "--no-plots", "--no-progress", "-o", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert err.startswith(f"cosim: error: SSP edited.ssp: {message}"), err
+    assert not (tmp_path / "out").exists()

@@ -9,7 +9,11 @@ SSP in hydrocosim"):
   against the FMU's model description);
 - its ``ssd:ParameterBindings`` (inline ``ssd:ParameterValues``, or an .ssv entry of the
   package) are set before initialization, with the binding's ``prefix``;
-- each ``ssd:Connection`` carries one output to one input (the same type, the same unit);
+- each ``ssd:Connection`` carries one output to one input (the same type, the same unit),
+  through its ``ssc:LinearTransformation`` (factor · value + offset, Real) if it has one;
+- refused naming the element and its place, never ignored: the other ssc mappings
+  (Boolean, Integer, Enumeration), ``ssd:ParameterMapping`` (.ssm), system-level
+  ``ssd:ParameterBindings``, signal dictionaries, nested systems;
 - ``ssd:DefaultExperiment`` gives start and stop; the macro step is libcosim's
   ``osp:FixedStepAlgorithm baseStepSize`` annotation, else ``--macro-step``.
 
@@ -56,6 +60,9 @@ class SspSystem:
     def __init__(self, path, components, connections, start, stop, step):
         self.path, self.components, self.connections = Path(path), components, connections
         self.start, self.stop, self.step = start, stop, step
+        self.transforms: dict = {}     # (a, ca, b, cb) → (factor, offset) of an ssc:LinearTransformation
+        self.scenario: str | None = None   # what an OSP scenario of the package holds (not applied)
+        self.ignored: list[str] = []   # DefaultExperiment annotations not applied
 
 
 def _float(text, what: str) -> float:
@@ -133,10 +140,13 @@ def read_ssp(path, workdir) -> SspSystem:
             components[c.name] = c
         if not components:
             raise CosimError(f"{where}: the system has no components")
-        connections = _connections(system, components, where)
+        _refuse_unsupported(system, where)
+        transforms: dict = {}
+        connections = _connections(system, components, where, transforms)
         start, stop, step = _experiment(root, where)
         _unpack(components, z, names, Path(workdir), where)
         found = SspSystem(path, list(components.values()), connections, start, stop, step)
+        found.transforms = transforms
         found.scenario = _scenario_text(z, where) if SCENARIO_ENTRY in names else None
         found.ignored = _ignored_annotations(root)
     return found
@@ -213,6 +223,10 @@ def _component(e, z, names: set, where: str, components: dict) -> SspComponent:
             except ET.ParseError as err:
                 raise CosimError(f"{where}: {src} is not valid XML ({err})") from None
             c.parameters.update(_parameter_set(pset, prefix, f"{where}: {src}"))
+        if pb.find(_q("ssd", "ParameterMapping")) is not None:
+            raise CosimError(f"{where}: component {name!r}: ParameterBinding"
+                             + (f" {src!r}" if src else "") + ": ssd:ParameterMapping (.ssm) is not supported; "
+                             "name the FMU's parameters in the parameter set itself")
         pv = pb.find(_q("ssd", "ParameterValues"))
         if pv is not None:
             for pset in pv.findall(_q("ssv", "ParameterSet")):
@@ -220,8 +234,9 @@ def _component(e, z, names: set, where: str, components: dict) -> SspComponent:
     return c
 
 
-def _connections(system, components: dict, where: str) -> list:
-    """The system's connections (component to component), their ends checked."""
+def _connections(system, components: dict, where: str, transforms: dict) -> list:
+    """The system's connections (component to component), their ends checked; their linear
+    transformations into ``transforms`` ((a, ca, b, cb) → (factor, offset))."""
     connections = []
     conns = system.find(_q("ssd", "Connections"))
     for cn in (conns if conns is not None else []):
@@ -238,7 +253,34 @@ def _connections(system, components: dict, where: str) -> list:
                 raise CosimError(f"{where}: connection {text}: component {comp!r} has no connector "
                                  f"{conn!r}")
         connections.append((a, ca, b, cb))
+        transform = _transformation(cn, f"{where}: connection {text}")
+        if transform is not None:
+            transforms[(a, ca, b, cb)] = transform
     return connections
+
+
+def _transformation(connection, where: str) -> tuple[float, float] | None:
+    """(factor, offset) of a connection's ssc:LinearTransformation; the other mappings are
+    refused by name (an ignored mapping would run a different system)."""
+    found = None
+    for child in connection:
+        kind = child.tag.rpartition("}")[2]
+        if kind == "LinearTransformation":
+            found = (_float(child.get("factor", "1"), f"{where}: ssc:LinearTransformation factor"),
+                     _float(child.get("offset", "0"), f"{where}: ssc:LinearTransformation offset"))
+        elif kind.endswith("MappingTransformation"):
+            raise CosimError(f"{where}: ssc:{kind} is not supported (of the connection transformations, "
+                             f"ssc:LinearTransformation only)")
+    return found
+
+
+def _refuse_unsupported(system, where: str) -> None:
+    """What of a system this master does not apply, refused naming the element and its place."""
+    for tag, what in (("ParameterBindings", "system-level ParameterBindings"),
+                      ("SignalDictionaries", "signal dictionaries")):
+        if system.find(_q("ssd", tag)) is not None:
+            raise CosimError(f"{where}: system {system.get('name')!r}: ssd:{tag}: {what} are not supported "
+                             f"(components' own parameter bindings and connections only)")
 
 
 def _experiment(root, where: str) -> tuple[float, float | None, float | None]:
@@ -336,7 +378,7 @@ def _run_length(ssp: SspSystem, duration, macro_step, log) -> tuple[float, int]:
     if ssp.scenario and log:   # its events would change inputs during the run: say they are not applied
         log(f"cosim: {where}: the OSP scenario {SCENARIO_ENTRY} is not applied: its {ssp.scenario} (the SSD's "
             f"start values hold for the whole run)")
-    for kind in getattr(ssp, "ignored", ()) if log else ():
+    for kind in ssp.ignored if log else ():
         log(f"cosim: {where}: the DefaultExperiment annotation {kind!r} is not applied")
     n_steps = step_count(duration, H, where)
     return H, n_steps
@@ -345,9 +387,9 @@ def _run_length(ssp: SspSystem, duration, macro_step, log) -> tuple[float, int]:
 def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
     """Every FMU loaded and every connector and connection checked (before any folder is
     touched); the FMUs are closed again if a check refuses."""
+    from cosim.fmi.system import Extra
     from cosim.fmi.worker import open_slave
     from cosim.stepping.fmu_group import source_getter
-    from cosim.fmi.system import Extra
 
     H, n_steps = _run_length(ssp, duration, macro_step, log)
     extras: list = []
@@ -366,9 +408,12 @@ def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
         for x in extras:
             x.bind()
         feeds = {x.name: [] for x in extras}   # target component → [(source value, array, index)]
-        for (a, ca, b, cb, t), (j, x, kind) in zip(plan, wants):
+        for (a, ca, b, cb, _t), (j, x, kind) in zip(plan, wants):
             arr = x.slave.inputs if kind == "Real" else x.int_in if kind == "Integer" else x.bool_in
-            feeds[b].append((source_getter(by_name[a], by_name[a].output_index(ca)), arr, j))
+            get = source_getter(by_name[a], by_name[a].output_index(ca))
+            if (a, ca, b, cb) in ssp.transforms:
+                get = _transformed(get, *ssp.transforms[(a, ca, b, cb)])
+            feeds[b].append((get, arr, j))
         columns = ["time"] + [f"{x.name}.{n}" for x in extras for n in x.record_names]
     except BaseException:
         for x in extras:
@@ -379,16 +424,23 @@ def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
     return loaded
 
 
+def _transformed(get, factor: float, offset: float):
+    """The getter of factor · source + offset (ssc:LinearTransformation), tagged with the
+    source as ``source_getter`` is."""
+    def value() -> float:
+        return factor * get() + offset
+    value.source = get.source   # type: ignore[attr-defined]
+    return value
+
+
 def _in_package(e: CosimError, ssp: SspSystem, c: SspComponent) -> CosimError:
     """A refusal about a component's FMU, naming the package, the component and its member
     of the package instead of the file it was extracted to."""
-    text = str(e)
-    for prefix, joint in ((f"FMU {c.fmu}: ", ": "), (f"FMU {c.fmu.name}: ", ": "), (f"FMU {c.fmu.name} ", " ")):
+    text, joint = str(e), ": "
+    for prefix, then in ((f"FMU {c.fmu}: ", ": "), (f"FMU {c.fmu.name}: ", ": "), (f"FMU {c.fmu.name} ", " ")):
         if text.startswith(prefix):
-            text = text[len(prefix):]
+            text, joint = text[len(prefix):], then
             break
-    else:
-        joint = ": "
     text = text.replace(str(c.fmu), c.source).replace(str(c.fmu.parent), "the package")
     if text.startswith(f"SSP {ssp.path.name}: "):
         return CosimError(text)
@@ -409,7 +461,7 @@ def _check_component(ssp: SspSystem, c: SspComponent, slave) -> None:
     where = f"SSP {ssp.path.name}"
     for name in c.parameters:
         slave.variable(name, ("parameter", "input"), f"start value ({c.name} ParameterBindings)")
-    for cname, (kind, t, unit) in c.connectors.items():
+    for cname, (_kind, t, unit) in c.connectors.items():
         v = slave.variables.get(cname)
         if v is None:
             raise CosimError(f"{where}: connector {c.name}.{cname}: the FMU {c.source} has no "
@@ -447,6 +499,9 @@ def _connection_plan(ssp: SspSystem, by_name: dict) -> list:
             say = lambda end, u: f"{end} in {u!r}" if u else f"{end} declares no unit"  # noqa: E731
             raise CosimError(f"{where}: connection {text}: unit mismatch: {say(f'{a}.{ca}', ua)}, "
                              f"{say(f'{b}.{cb}', ub)} (units are not converted)")
+        if (a, ca, b, cb) in ssp.transforms and va.type != "Real":
+            raise CosimError(f"{where}: connection {text}: an ssc:LinearTransformation of {va.type} values "
+                             f"(it maps Real connections)")
         if (b, cb) in fed:
             raise CosimError(f"{where}: connection {text}: {b}.{cb} is already connected "
                              f"(an input takes one connection)")

@@ -7,13 +7,14 @@
  *   otherwise and stays where it was);
  *   at endTime the step returns fmi2Discard with fmi2Terminated = fmi2True and
  *   fmi2LastSuccessfulTime = endTime, its outputs at endTime.
+ * y is the input u as last set (a feedthrough, for the connections of a package).
  * fmi2Get/SetFMUstate save and restore x, wheel and the time (not the counter). */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include "fmi2Functions.h"
 
-enum { VR_P, VR_END, VR_X, VR_FALSE_STEPS, VR_WHEEL };
+enum { VR_P, VR_END, VR_X, VR_FALSE_STEPS, VR_WHEEL, VR_U, VR_Y };
 #define P_DEFAULT 69.0
 
 typedef struct {
@@ -21,7 +22,7 @@ typedef struct {
 } State;
 
 typedef struct {
-    double p, end_time, t0, false_steps;
+    double p, end_time, t0, false_steps, u;
     int terminated;
     State s;
 } Instance;
@@ -72,6 +73,7 @@ static double *real_at(Instance *inst, fmi2ValueReference vr) {
     case VR_X: return &inst->s.x;
     case VR_FALSE_STEPS: return &inst->false_steps;
     case VR_WHEEL: return &inst->s.wheel;
+    case VR_U: case VR_Y: return &inst->u;
     default: return NULL;
     }
 }
@@ -86,7 +88,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 }
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[]) {
     for (size_t i = 0; i < n; i++) {
-        if (vr[i] != VR_P && vr[i] != VR_END) return fmi2Error;
+        if (vr[i] != VR_P && vr[i] != VR_END && vr[i] != VR_U) return fmi2Error;
         *real_at(c, vr[i]) = value[i];
     }
     return fmi2OK;
