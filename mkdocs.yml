@@ -70,6 +70,7 @@ nav:
       - The mechanics as an FMU: mechanics_fmu.md
       - FMI 3.0 FMUs: fmi3.md
       - SSP export and import: ssp.md
+      - FMI conformance: conformance.md
       - Parameter studies (cosim study): study.md
       - Reliability: reliability.md
       - Security: security.md

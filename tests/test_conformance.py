@@ -326,3 +326,12 @@ def test_an_ssp_element_the_master_does_not_apply_is_refused_naming_it(conform_f
     assert code == 2 and err.count("\n") == 1
     assert err.startswith(f"cosim: error: SSP edited.ssp: {message}"), err
     assert not (tmp_path / "out").exists()
+
+
+def test_the_conformance_table_lists_every_case():
+    import re
+
+    table = (Path(__file__).parent.parent / "docs" / "conformance.md").read_text()
+    listed = set(re.findall(r"`(test_\w+)`", table)) - {"test_the_conformance_table_lists_every_case"}
+    here = {name for name in globals() if name.startswith("test_")} - {"test_the_conformance_table_lists_every_case"}
+    assert listed == here, (sorted(here - listed), sorted(listed - here))
