@@ -91,7 +91,15 @@ class Extra:
         self._ri, self._ii, self._bi = slice(0, nr), slice(nr, nr + ni), slice(nr + ni, None)
 
     def write(self) -> None:
+        """The inputs to the FMU; before its initialization as start values, which the slave
+        sets after fmi2SetupExperiment (the Real ones go with ``initialize``)."""
         s = self.slave
+        if not s.initialized:
+            starts = dict(zip(self.in_names["Integer"], (int(round(v)) for v in self.int_in)))
+            starts.update(zip(self.in_names["Boolean"], (bool(v) for v in self.bool_in)))
+            if starts:
+                s.set_parameters(starts)
+            return
         if s.input_names:
             s.set_inputs()
         try:
