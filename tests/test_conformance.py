@@ -101,7 +101,8 @@ def test_an_fmu_ending_the_run_keeps_its_last_row_as_fmpy_does(conform_fmu, tmp_
     assert t[-1] == pytest.approx(end, abs=1e-15) and np.all(np.diff(t) > 0)
     assert r.data["c.x"][-1] == pytest.approx(P * end, rel=1e-12)        # closed form at the end
     assert r.summary["simulated_time_s"] == pytest.approx(end, abs=1e-15)
-    assert r.summary["stopped"].startswith(f"the FMU ended the run at t = {end:g} s (fmi2Terminated)")
+    assert r.summary["stopped"].startswith(f"component 'c' (resources/conform.fmu): the FMU ended the run at "
+                                           f"t = {end:g} s (fmi2Terminated)")
     ref = reference(conform_fmu, endTime=end)
     assert np.allclose(ref["time"], t, rtol=0, atol=1e-15)
     assert np.allclose(ref["x"], r.data["c.x"], rtol=1e-12, atol=0)
@@ -113,9 +114,10 @@ def test_the_cli_ends_with_exit_0_and_a_note_when_the_fmu_ends_the_run(conform_f
                        "--no-progress", "-o", str(out)])
     stdout, err = capsys.readouterr()
     assert code == 0, err
-    assert "ended: the FMU ended the run at t = 0.0305 s (fmi2Terminated)" in stdout
+    assert "ended: component 'c' (resources/conform.fmu): the FMU ended the run at t = 0.0305 s (fmi2Terminated)" \
+        in stdout
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["fmu_terminated_s"] == pytest.approx(0.0305) and summary["stopped"].startswith("the FMU")
+    assert summary["fmu_terminated_s"] == pytest.approx(0.0305) and "the FMU ended the run" in summary["stopped"]
 
 
 # ---- the machine's step loops: the flag per fmi2DoStep ----------------------------------

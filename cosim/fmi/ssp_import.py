@@ -575,7 +575,8 @@ def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRu
     if ssp.scenario:
         summary["scenario_not_applied"] = f"{SCENARIO_ENTRY}: its {ssp.scenario}"
     if ended is not None and error is None:   # a finished run that an FMU ended: said as such
-        summary["stopped"], summary["fmu_terminated_s"] = str(stepper.discarded), ended
+        by = _name_members(f"FMU {stepper.discarded.fmu}", ssp)
+        summary["stopped"], summary["fmu_terminated_s"] = f"{by}: {stepper.discarded}", ended
     result = SspRun(summary, {}, error)
     result.failure_code = failure_code
     envelope.complete(result)
