@@ -26,6 +26,7 @@ from pathlib import Path
 from .circuit import compile_circuit
 from .compile import BuildError, cache_dir, find_compiler  # noqa: F401 (the one compile cache)
 from .names import check_text
+from .provenance import record_built
 from .table import ModelTable, TableError, generate_c, load_table
 from .sources import (  # noqa: F401  (public here too: the build's constants and warning)
     CFLAGS,
@@ -330,6 +331,7 @@ def build_table_fmu(table, output_dir: str | os.PathLike, values: dict[str, floa
             output_dir.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(archive, partial)
             os.replace(partial, output_dir / name)  # atomic within one folder
+            record_built(output_dir / name)   # one of ours: run in process (fmu_build.provenance)
         except OSError as e:
             _remove_created_folders(output_dir, existing)
             raise BuildError(f"cannot write {output_dir / name}: {e.strerror or e}") from None

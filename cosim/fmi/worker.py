@@ -21,8 +21,8 @@ FMU file, the FMI call, the time and the signal or exit status. The child dies w
 parent (PR_SET_PDEATHSIG) and ignores Ctrl-C, which the parent handles.
 
 Which FMUs run here (``open_slave``, $HYDROCOSIM_ISOLATE): ``foreign`` (default) every FMU
-not built by hydrocosim — neither in the FMU cache nor with a generationTool of
-hydrocosim — so that its own FMUs keep the compiled in-process loop; ``always``; ``never``.
+not built by hydrocosim — neither in the FMU cache nor a file this user's fmu-build wrote
+(fmu_build.provenance) — so that its own FMUs keep the compiled in-process loop; ``always``; ``never``.
 A worker contains faults; it is no sandbox: the FMU's code still runs as the user.
 """
 from __future__ import annotations
@@ -83,22 +83,17 @@ def set_fmu_timeout(text: str, option: str) -> None:
 
 
 def built_by_hydrocosim(path: Path) -> bool:
-    """The FMU is one of ours: a file of the FMU cache, or a generationTool of hydrocosim
-    (fmu-build writes "hydrocosim fmu-build")."""
-    import zipfile
-    from xml.etree import ElementTree
-
+    """The FMU is one of ours: a file of the FMU cache, or a file whose bytes this user's
+    fmu-build wrote (fmu_build.provenance: not its generationTool, which anyone can write)."""
     from cosim.fmi.fmu_cache import fmu_cache_dir
-    from .archive import read_text_member
+    from fmu_build.provenance import was_built_here
 
     try:
         if path.resolve().is_relative_to(fmu_cache_dir().resolve()):
             return True
-        with zipfile.ZipFile(path) as archive:
-            root = ElementTree.fromstring(read_text_member(archive, "modelDescription.xml", f"FMU {path}"))
-        return (root.get("generationTool") or "").startswith("hydrocosim")
-    except Exception:   # unreadable: whichever slave opens it says why
+    except OSError:
         return False
+    return was_built_here(path)
 
 
 def open_slave(fmu_path: str | Path, instance_name: str = "hydraulics"):
