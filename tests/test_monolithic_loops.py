@@ -183,6 +183,10 @@ def _orders(errors):
     return [math.log2(a / b) for a, b in zip(errors[:-1], errors[1:])]
 
 
+# slow (a Radau reference and six 1.5 s runs of the four-bar): `pytest -m slow`; the suite keeps
+# the convergence of co-simulation and trapezoidal to the reference on the crane
+# (tests/test_monolithic_convergence.py)
+@pytest.mark.slow
 def test_trapezoidal_second_order_to_reference_and_cosimulation_agrees(reference):
     steps = (2e-3, 1e-3, 5e-4)
     trap = {h: run_monolithic(MODEL, method="trapezoidal", step=h, duration=1.5, inputs=VALVE_STEP,
