@@ -102,13 +102,14 @@ def built_by_hydrocosim(path: Path) -> bool:
 
 
 def open_slave(fmu_path: str | Path, instance_name: str = "hydraulics"):
-    """The slave for one FMU instance: in this process or in a worker (module text)."""
-    from cosim.fmi.slave import FmuSlave
+    """The slave for one FMU instance, FMI 2.0 or 3.0 by its fmiVersion: in this process or
+    in a worker (module text)."""
+    from cosim.fmi.slave3 import make_slave
 
     path = Path(fmu_path)
     mode = isolation_mode()
     if mode == "never" or (mode == "foreign" and built_by_hydrocosim(path)):
-        return FmuSlave(path, instance_name=instance_name)
+        return make_slave(path, instance_name=instance_name)
     return WorkerSlave(path, instance_name=instance_name)
 
 
@@ -140,7 +141,7 @@ class WorkerSlave:
     isolated = True
 
     def __init__(self, fmu_path: str | Path, instance_name: str = "hydraulics", timeout: float | None = None):
-        from cosim.fmi.slave import read_archive
+        from cosim.fmi.slave3 import read_any_archive
         from .cleanup import register_process
 
         self.path = Path(fmu_path)
@@ -153,7 +154,7 @@ class WorkerSlave:
         self._read_values = {"int": [], "bool": []}
         self._time: float | None = None
         self.dead = False
-        md, folder, _ = read_archive(self.path)
+        md, folder, _ = read_any_archive(self.path)
         self._tmp = folder
         self.model_description = md
         self.variables = {v.name: v for v in md.modelVariables}
@@ -170,7 +171,8 @@ class WorkerSlave:
         try:
             self._start(folder)
             register_process(self._proc)
-            self._call("open", str(self.path), instance_name, hint="fmi2Instantiate")
+            self._call("open", str(self.path), instance_name, hint="fmi3InstantiateCoSimulation"
+                       if md.fmiVersion.startswith("3.") else "fmi2Instantiate")
         except BaseException:
             self.close()
             raise
@@ -449,6 +451,11 @@ def _marker(folder: Path):
     return mark
 
 
+def _call_name(slave, key: str, fmi2_name: str) -> str:
+    """The FMI function a slave's call makes: its own name for an FMI 3.0 slave."""
+    return getattr(slave, "calls", {}).get(key, fmi2_name)
+
+
 def _apply(slave, pending, mark) -> None:
     """The calls that waited in the parent, in their order."""
     for item in pending:
@@ -457,17 +464,17 @@ def _apply(slave, pending, mark) -> None:
             slave.set_parameters(item[1])
         elif kind == "inputs":
             slave.inputs[:] = item[1]
-            mark("fmi2SetReal")
+            mark(_call_name(slave, "set_real", "fmi2SetReal"))
             slave.set_inputs()
         elif kind == "derivatives":
             slave.input_derivatives[:] = item[1]
-            mark("fmi2SetRealInputDerivatives")
+            mark(_call_name(slave, "set_derivatives", "fmi2SetRealInputDerivatives"))
             slave.set_input_derivatives()
         elif kind == "save":
-            mark("fmi2GetFMUstate")
+            mark(_call_name(slave, "save", "fmi2GetFMUstate"))
             slave.save_state(item[1])
         elif kind == "restore":
-            mark("fmi2SetFMUstate")
+            mark(_call_name(slave, "restore", "fmi2SetFMUstate"))
             slave.restore_state(item[1])
         elif kind in ("set_int", "set_bool"):
             try:
@@ -480,7 +487,7 @@ def _apply(slave, pending, mark) -> None:
 def _outputs(slave, reads, mark):
     """The Real outputs and the remembered Integer/Boolean reads, after a call."""
     if slave.output_names:
-        mark("fmi2GetReal")
+        mark(_call_name(slave, "get_real", "fmi2GetReal"))
         slave.get_outputs()
     values = {"int": [], "bool": []}
     try:
@@ -495,7 +502,7 @@ def _outputs(slave, reads, mark):
 
 
 def _serve(conn, folder: Path) -> None:
-    from cosim.fmi.slave import FmuSlave
+    from cosim.fmi.slave3 import make_slave
 
     mark = _marker(folder)
     import fmpy.fmi1
@@ -516,7 +523,7 @@ def _serve(conn, folder: Path) -> None:
         try:
             if op == "open":
                 mark("loading the binary")
-                slave = FmuSlave(args[0], instance_name=args[1], unzipped=folder)
+                slave = make_slave(args[0], instance_name=args[1], unzipped=folder)
                 slave.instance = args[1]
                 value = None
             else:
@@ -545,7 +552,7 @@ def _serve(conn, folder: Path) -> None:
 def _do(slave, op: str, args: tuple, mark):
     if op == "step":
         t, h, reads = args
-        mark("fmi2DoStep")
+        mark(_call_name(slave, "do_step", "fmi2DoStep"))
         slave.do_step(t, h)
         return _outputs(slave, reads, mark)
     if op == "get_outputs":

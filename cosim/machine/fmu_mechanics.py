@@ -56,14 +56,14 @@ class FmuMechanics:
 
     def __init__(self, model: Any, fmu: Any, *, names: MechanicsNames | None = None, simulator: Any = None,
                  instance_name: str = "mechanics") -> None:
-        from cosim.fmi.slave import FmuSlave
+        from cosim.fmi.slave3 import make_slave
 
         self.model = model
         self.names = n = names if names is not None else our_names(model)
         nd = len(n.coordinates)
         if len(n.rates) != nd or len({len(n.drive_positions), len(n.drive_forces), len(n.drive_rates)}) != 1:
             raise CosimError("mechanics FMU names: one rate per coordinate, one position and rate per drive")
-        self.slave = FmuSlave(fmu, instance_name=instance_name)
+        self.slave = make_slave(fmu, instance_name=instance_name)
         extra = [n.constraint_violation] if n.constraint_violation else []
         self.slave.bind(list(n.drive_forces), [*n.coordinates, *n.rates, *n.drive_positions, *n.drive_rates,
                                                *extra])
