@@ -70,6 +70,21 @@ def is_fmi3(path: str | Path) -> bool:
     return Path(path).is_file() and (fmi_version(Path(path)) or "").startswith("3.")
 
 
+def check_archive(path: Path) -> None:
+    """An FMI 3.0 archive as this master imports it, else what cosim.fmi.slave checks of
+    an FMI 2.0 one: one CosimError naming the file otherwise."""
+    if (fmi_version(path) or "").startswith("3."):
+        from fmpy import read_model_description
+        try:
+            md = read_model_description(str(path), validate=False)
+        except Exception as e:  # fmpy raises plain Exceptions for invalid archives
+            raise CosimError(f"FMU {path}: cannot read modelDescription.xml ({e})") from None
+        _refusals(md, path)
+        return
+    from cosim.fmi.slave import _check_archive
+    _check_archive(path)
+
+
 def _refusals(md, path: Path) -> None:
     """One CosimError naming what of the FMU this master does not import (module text)."""
     where = f"FMU {path}"

@@ -225,9 +225,9 @@ def _experiment(root, where: str) -> tuple[float, float | None, float | None]:
 
 
 def _unpack(components: dict, z, names: set, workdir: Path, where: str) -> None:
-    """The FMUs into ``workdir``, each checked as an FMI 2.0 archive once unpacked."""
+    """The FMUs into ``workdir``, each checked as an FMI 2.0 or 3.0 archive once unpacked."""
     from cosim.fmi.package import extract_fmus
-    from cosim.fmi.slave import _check_archive
+    from cosim.fmi.slave3 import check_archive
 
     for c in components.values():
         entry = str(PurePosixPath(c.source))
@@ -238,7 +238,7 @@ def _unpack(components: dict, z, names: set, workdir: Path, where: str) -> None:
     for c, fmu in zip(components.values(), files, strict=True):
         c.fmu = fmu
         try:
-            _check_archive(c.fmu)
+            check_archive(c.fmu)
         except CosimError as e:
             raise CosimError(f"{where}: component {c.name!r} ({c.source}): {str(e).partition(': ')[2]}") from None
 

@@ -157,6 +157,7 @@ class WorkerSlave:
         md, folder, _ = read_any_archive(self.path)
         self._tmp = folder
         self.model_description = md
+        self.fmi_version = md.fmiVersion
         self.variables = {v.name: v for v in md.modelVariables}
         self.guid = md.guid
         from collections import deque

@@ -74,6 +74,15 @@ def available(cosim, strategy) -> bool:
             and hasattr(cosim.slave, "c_handles") and hasattr(cosim.sim, "drive_positions"))
 
 
+def unavailable(cosim, scheme_name: str) -> str:
+    """Why loop='compiled' cannot run (``available`` is false), as the refusal's message."""
+    version = getattr(cosim.slave, "fmi_version", None)
+    if version is not None and not version.startswith("2."):
+        return (f"FMU {Path(str(cosim.slave.path)).name} is an FMI {version} FMU: the compiled loop runs FMI 2.0 "
+                f"Co-Simulation FMUs only; use loop='python' or 'auto' (which runs the Python loop for it)")
+    return f"scheme {scheme_name} has no compiled loop for this simulator and FMU; use loop='python' or 'auto'"
+
+
 class CompiledLoop:
     def __init__(self, cosim, state, strategy, block: np.ndarray, block_k: np.ndarray, offsets: dict,
                  timing: bool = False):

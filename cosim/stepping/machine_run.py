@@ -100,8 +100,7 @@ class MachineRun:
                 {"z": self.o_z, "zd": self.o_zd, "x": self.o_x, "v": self.o_v, "F": self.o_F,
                  "n_outputs": self.o_c - self.o_F}, timing=self.timing)
         if loop == "compiled":
-            raise CosimError(f"scheme {self.scheme.name} has no compiled loop for this simulator and FMU; "
-                             f"use loop='python' or 'auto'")
+            raise CosimError(compiled_loop.unavailable(self.cosim, self.scheme.name))
         return None
 
     # ---- rows -----------------------------------------------------------------
