@@ -277,3 +277,14 @@ def test_what_is_not_imported_is_refused_by_name(twins, tmp_path, case, monkeypa
     err = capsys.readouterr().err
     assert code == 2 and "Traceback" not in err and "bad.fmu" in err
     assert not out.exists()   # refused before anything was written
+
+
+def test_an_fmi1_fmu_is_refused_naming_the_versions(twins, tmp_path):
+    with zipfile.ZipFile(twins["pi"][2]) as src, zipfile.ZipFile(tmp_path / "old.fmu", "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b'fmiVersion="2.0"', b'fmiVersion="1.0"')
+            dst.writestr(item, data)
+    with pytest.raises(CosimError, match=r"an FMI 1.0 FMU; this master runs FMI 2.0 and 3.0 Co-Simulation FMUs"):
+        open_slave(tmp_path / "old.fmu")

@@ -359,8 +359,8 @@ def _broken_fmus(fmu: Path, folder: Path) -> dict[str, tuple[Path, str]]:
             "no binary": (write("nobin.fmu", keep=lambda n: not n.startswith("binaries/")),
                           "no binary for this platform"),
             "not a zip": (folder / "notzip.fmu", "not an FMU: the file is not a zip archive"),
-            "FMI 3.0": (write("fmi3.fmu", change={"modelDescription.xml": fmi3}),
-                        "an FMI 3.0 FMU; this master runs FMI 2.0 Co-Simulation FMUs"),
+            "FMI 3.0": (write("fmi3.fmu", change={"modelDescription.xml": fmi3}),   # an FMI 2.0 description
+                        "cannot read modelDescription.xml as FMI 3.0"),
             "no modelDescription": (write("nomd.fmu", keep=lambda n: n != "modelDescription.xml"),
                                     "not an FMU: the archive has no modelDescription.xml"),
             "bad XML": (write("badxml.fmu", change={"modelDescription.xml": md[:200]}),

@@ -75,7 +75,7 @@ def _check_archive(path: Path) -> None:
         raise CosimError(f"FMU {path}: modelDescription.xml is not valid XML ({e})") from None
     if version != "2.0":
         raise CosimError(f"FMU {path}: an FMI {version or '(no fmiVersion)'} FMU; this master runs FMI 2.0 "
-                         f"Co-Simulation FMUs")
+                         f"and 3.0 Co-Simulation FMUs")
 
 
 def _check_binary(path: Path, folder: Path, identifier: str) -> None:

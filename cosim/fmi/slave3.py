@@ -78,7 +78,7 @@ def check_archive(path: Path) -> None:
         try:
             md = read_model_description(str(path), validate=False)
         except Exception as e:  # fmpy raises plain Exceptions for invalid archives
-            raise CosimError(f"FMU {path}: cannot read modelDescription.xml ({e})") from None
+            raise CosimError(f"FMU {path}: cannot read modelDescription.xml as FMI 3.0 ({e})") from None
         _refusals(md, path)
         return
     from cosim.fmi.slave import _check_archive
@@ -142,7 +142,7 @@ def read_archive3(path: Path, unzipped: Path | None = None):
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as e:  # fmpy raises plain Exceptions for invalid archives
-        raise CosimError(f"FMU {path}: cannot read modelDescription.xml ({e})") from None
+        raise CosimError(f"FMU {path}: cannot read modelDescription.xml as FMI 3.0 ({e})") from None
     _refusals(md, path)
     if unzipped is not None:
         return _shown(md), Path(unzipped), False, md
