@@ -288,3 +288,28 @@ def test_an_fmi1_fmu_is_refused_naming_the_versions(twins, tmp_path):
             dst.writestr(item, data)
     with pytest.raises(CosimError, match=r"an FMI 1.0 FMU; this master runs FMI 2.0 and 3.0 Co-Simulation FMUs"):
         open_slave(tmp_path / "old.fmu")
+
+
+@pytest.mark.parametrize("isolate", ["never", "always"])
+def test_an_fmi3_integer_output_in_an_ssp_system_is_its_fmi2_twins(build_fmu_factory, tmp_path, monkeypatch,
+                                                                    isolate):
+    """The counter of tests/test_ssp_import.py (a Real and an Integer output) as an FMI 3.0
+    member of the chain with FMI 2.0 feedthroughs, in process and in a worker."""
+    from test_ssp_import import CHAIN, COUNTER, FEED1, FEED2, SLOPE, write_ssp
+
+    from cosim.fmi.ssp_import import run_ssp
+
+    counter = Path(__file__).parent / "models_ssp" / "counter" / "counter.toml"
+    fmus = {"counter": build_fmu_factory(counter),
+            "feedthrough": build_fmu_factory(Path(__file__).parent / "models_ssp" / "feedthrough" / "feedthrough.toml")}
+    counter3 = build_fmu(counter, tmp_path / "c3", fmi_version=3)
+    monkeypatch.setenv("HYDROCOSIM_ISOLATE", isolate)
+    runs = []
+    for key, files in (("2", None), ("3", {"counter": counter3})):
+        package = write_ssp(tmp_path / f"chain{key}.ssp", fmus, [COUNTER, FEED1, FEED2], CHAIN,
+                            parameters={"counter": {"slope": SLOPE}}, fmu_files=files)
+        runs.append(run_ssp(package, tmp_path / f"out{key}", scheme="jacobi").data)
+    assert runs[0].keys() == runs[1].keys()
+    for name in runs[0]:
+        np.testing.assert_array_equal(runs[0][name], runs[1][name], err_msg=name)
+    assert runs[1]["counter.n"][-1] > 0 and runs[1]["feed2.y"][-1] > 0
