@@ -7,7 +7,7 @@ crane's PI controller as an FMI 3.0 member of a system, the crane's mechanics as
 engine, an SSP package with an FMI 3.0 member — each against the all-FMI 2.0 run. FMI 3.0
 Co-Simulation has no input derivatives, so where the FMI 2.0 twin would take them
 (gauss-seidel with canInterpolateInputs) the FMI 2.0 run is made without them. Then the
-FMU state round trip, the worker process, the loop choice, and the refusals by name.
+FMU state round trip, the worker process, the compiled loop, and the refusals by name.
 """
 from __future__ import annotations
 
@@ -94,10 +94,15 @@ def test_the_excavator_with_fmi3_hydraulics_gives_the_fmi2_rows(excavator):
     assert np.ptp(runs[1]["boom_A.p"]) > 1e5 and np.ptp(runs[1]["slew_joint"]) > 1e-5
 
 
-def test_auto_runs_the_python_loop_and_compiled_is_refused_naming_the_version(twins):
-    assert _run(twins["jib"][3], inputs=LIFT, duration=0.01).summary["loop"] == "python"
-    with pytest.raises(CosimError, match=r"jib_hydraulics.fmu is an FMI 3.0 FMU: the compiled loop runs FMI 2.0"):
-        _run(twins["jib"][3], inputs=LIFT, duration=0.01, loop="compiled")
+@pytest.mark.parametrize("scheme", ["jacobi", "gauss-seidel", "jacobi/hold+2"])
+def test_the_compiled_loop_steps_an_fmi3_fmu_as_the_python_loop(twins, scheme):
+    """Through the shim (cosim/fmi/fmi3_shim.c) the compiled loop makes the Python loop's calls: bit for bit."""
+    inputs = cosim.Commands({"lift.u": cosim.Sine(8.0, 5.0), "tilt.u": cosim.Step(-6.0, 0.1)})
+    auto = _run(twins["jib"][3], inputs=inputs, scheme=scheme, duration=0.5)
+    python = _run(twins["jib"][3], inputs=inputs, scheme=scheme, duration=0.5, loop="python")
+    assert auto.summary["loop"] == "compiled" and python.summary["loop"] == "python"
+    np.testing.assert_array_equal(auto.data, python.data)
+    assert np.ptp(auto["lift_joint"]) > 1e-4
 
 
 def test_in_a_worker_process_it_gives_the_in_process_rows(twins, monkeypatch):

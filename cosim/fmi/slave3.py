@@ -41,6 +41,9 @@ CALLS = {"set_real": "fmi3SetFloat64", "get_real": "fmi3GetFloat64", "do_step": 
          "instantiate": "fmi3InstantiateCoSimulation", "exit_init": "fmi3ExitInitializationMode",
          "reset": "fmi3Reset"}
 
+FMI3_NAME = {"fmi2SetReal": "fmi3SetFloat64", "fmi2GetReal": "fmi3GetFloat64", "fmi2DoStep": "fmi3DoStep",
+             "fmi2GetFMUstate": "fmi3GetFMUState", "fmi2SetFMUstate": "fmi3SetFMUState"}
+
 _ARRAY_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p, c_size_t)
 _DO_STEP = CFUNCTYPE(c_int, c_void_p, c_double, c_double, c_bool, c_void_p, c_void_p, c_void_p, c_void_p)
 _STATE_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p)
@@ -207,6 +210,25 @@ class _TypedCalls:
 
     def getBoolean(self, vrs):
         return [bool(v) for v in self._get(vrs)]
+
+
+class _Shim(ctypes.Structure):
+    """hc_fmi3_shim of cosim/fmi/fmi3_shim.c: the instance, its functions, fmi3DoStep's flags."""
+    _fields_ = [(name, c_void_p) for name in ("instance", "set_float64", "get_float64", "do_step", "get_state",
+                                              "set_state", "event_handling_needed", "terminate", "early_return",
+                                              "last_successful_time")]
+
+
+_shim_library = None
+
+
+def _shim():
+    """The compiled shim (cosim/fmi/fmi3_shim.c), built into the cache folder once."""
+    global _shim_library
+    if _shim_library is None:
+        from cosim.stepping.compiled import library_path
+        _shim_library = ctypes.CDLL(str(library_path(Path(__file__).with_name("fmi3_shim.c"))))
+    return _shim_library
 
 
 class _Exchange:
@@ -454,10 +476,36 @@ class Fmu3Slave:
             self._fail("fmi3SetFMUState", status)
         self.fmi_state = "stepComplete"
 
+    @property
+    def compiled_exchange(self) -> bool:
+        """The bound variables are all Float64, as the compiled loop's buffers are."""
+        return bool(getattr(self, "_in", None) and self._in.direct and self._out.direct)
+
+    def c_handles(self) -> dict:
+        """What FmuSlave.c_handles gives the compiled loop (cosim/stepping/cosim_loop.c), with
+        the FMI 3.0 calls behind the shim's FMI 2.0 signatures (cosim/fmi/fmi3_shim.c): the
+        loop's component is the shim, which holds the instance."""
+        if not self.compiled_exchange:
+            raise CosimError(f"FMU {self.path.name}: the compiled loop exchanges Float64 variables only")
+        lib = _shim()
+        address = lambda f: ctypes.cast(f, c_void_p).value  # noqa: E731
+        set64, get64 = self._raw["Float64"]
+        self._shim = _Shim(self._component, address(set64), address(get64), address(self._do_step),
+                           address(self._get_state), address(self._set_state), *self._flag_args)
+        (_, args_in), (_, args_out) = self._in.direct, self._out.direct
+        return {"component": ctypes.addressof(self._shim), "set_real": address(lib.hc_fmi3_set_real),
+                "get_real": address(lib.hc_fmi3_get_real), "do_step": address(lib.hc_fmi3_do_step),
+                "set_derivatives": address(lib.hc_fmi3_set_derivatives),
+                "get_state": address(lib.hc_fmi3_get_state), "set_state": address(lib.hc_fmi3_set_state),
+                "state": ctypes.addressof(self._states[0]),
+                "in_vr": args_in[1], "inputs": args_in[3], "n_in": len(self.input_names),
+                "out_vr": args_out[1], "outputs": args_out[3], "n_out": len(self.output_names)}
+
     def _log_text(self) -> str:
         return "FMU log: " + " | ".join(self.log) if self.log else "the FMU logged nothing"
 
     def _fail(self, call: str, status: int):
+        call = FMI3_NAME.get(call, call)   # the compiled loop names the FMI 2.0 calls it makes
         if status == ERROR:
             self.fmi_state = "error"
         elif status == FATAL:

@@ -71,15 +71,15 @@ def available(cosim, strategy) -> bool:
     """The compiled loop applies: a compiled form of the scheme, our multibody Simulator and
     an FmuSlave with its C handles."""
     return (strategy.compiled is not None and hasattr(cosim.sim, "_c_data")
-            and hasattr(cosim.slave, "c_handles") and hasattr(cosim.sim, "drive_positions"))
+            and hasattr(cosim.slave, "c_handles") and getattr(cosim.slave, "compiled_exchange", True)
+            and hasattr(cosim.sim, "drive_positions"))
 
 
 def unavailable(cosim, scheme_name: str) -> str:
     """Why loop='compiled' cannot run (``available`` is false), as the refusal's message."""
-    version = getattr(cosim.slave, "fmi_version", None)
-    if version is not None and not version.startswith("2."):
-        return (f"FMU {Path(str(cosim.slave.path)).name} is an FMI {version} FMU: the compiled loop runs FMI 2.0 "
-                f"Co-Simulation FMUs only; use loop='python' or 'auto' (which runs the Python loop for it)")
+    if not getattr(cosim.slave, "compiled_exchange", True):
+        return (f"FMU {Path(str(cosim.slave.path)).name} exchanges Float32 variables: the compiled loop exchanges "
+                f"Float64 only; use loop='python' or 'auto' (which runs the Python loop for it)")
     return f"scheme {scheme_name} has no compiled loop for this simulator and FMU; use loop='python' or 'auto'"
 
 
