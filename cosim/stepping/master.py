@@ -1,5 +1,5 @@
 """The co-simulation master: the multibody mechanics (RK4, seed 001) coupled with
-an FMI 2.0 Co-Simulation FMU of the hydraulics through a macro step H.
+an FMI 2.0 or 3.0 Co-Simulation FMU of the hydraulics through a macro step H.
 
 Per macro step t_k → t_k+1 = t0 + (k+1)·H the FMU receives each cylinder's
 stroke x = L − L_closed and rate, and the valve commands; it returns the rod
@@ -10,7 +10,7 @@ cosim/machine/mechanics.py) to the FMU and starts them; ``CoSimulation.run`` che
 run's options and hands it to the step loop (cosim/stepping/machine_run.py): the
 record loop (rows in blocks, divergence checks, incremental CSV, progress, Ctrl-C,
 snapshots) and the choice of the loop that makes the steps — the compiled one
-(cosim/stepping/cosim_loop.c, for any FMI 2.0 CS FMU and the multibody kernel) wherever the
+(cosim/stepping/cosim_loop.c, for any in-process FMI 2.0 or 3.0 CS FMU and the multibody kernel) wherever the
 scheme has a compiled form, else the Python steps, which stay the readable reference.
 """
 from __future__ import annotations
