@@ -318,3 +318,37 @@ def test_an_fmi3_integer_output_in_an_ssp_system_is_its_fmi2_twins(build_fmu_fac
     for name in runs[0]:
         np.testing.assert_array_equal(runs[0][name], runs[1][name], err_msg=name)
     assert runs[1]["counter.n"][-1] > 0 and runs[1]["feed2.y"][-1] > 0
+
+
+def test_float32_variables_are_exchanged_through_buffers_of_their_type():
+    """The Float32 path of the exchange (none of our FMUs has Float32 variables): each type
+    goes to its own FMI 3.0 call with its value references and values in its own C type."""
+    import ctypes
+    from types import SimpleNamespace
+
+    from cosim.fmi.slave3 import _ARRAY_CALL, _Exchange
+
+    seen = {}
+
+    def call(kind, ctype, answer):
+        def f(component, vr, n, values, n_values):
+            refs = list((ctypes.c_uint32 * n).from_address(vr))
+            buf = (ctype * n_values).from_address(values)
+            seen[kind] = (refs, list(buf))
+            for i in range(n_values):
+                buf[i] = answer(refs[i])
+            return 0
+        return _ARRAY_CALL(f)
+
+    calls = {"Float64": call("Float64", ctypes.c_double, lambda r: r + 0.1),
+             "Float32": call("Float32", ctypes.c_float, lambda r: r + 0.5)}
+    variables = [SimpleNamespace(name=n, valueReference=r) for n, r in (("a", 7), ("b", 3), ("c", 9))]
+    types = {"a": "Float64", "b": "Float32", "c": "Float64"}
+    out = _Exchange(0, variables, types, calls)
+    assert out.direct is None
+    assert out.receive() == 0
+    assert seen["Float64"][0] == [7, 9] and seen["Float32"][0] == [3]
+    np.testing.assert_array_equal(out.values, [7.1, 3.5, 9.1])   # 3.5 is exact in single precision
+    out.values[:] = 1.25, 2.5, 3.75
+    assert out.send() == 0
+    assert seen["Float64"][1] == [1.25, 3.75] and seen["Float32"][1] == [2.5]
