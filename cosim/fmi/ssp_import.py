@@ -311,9 +311,9 @@ def _run_length(ssp: SspSystem, duration, macro_step, log) -> tuple[float, int]:
 def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
     """Every FMU loaded and every connector and connection checked (before any folder is
     touched); the FMUs are closed again if a check refuses."""
+    from cosim.fmi.system import Extra
     from cosim.fmi.worker import open_slave
     from cosim.stepping.fmu_group import source_getter
-    from cosim.fmi.system import Extra
 
     H, n_steps = _run_length(ssp, duration, macro_step, log)
     extras: list = []

@@ -39,9 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fmu_build.errors import FmuCrashed
-
 from cosim.errors import CosimError
+from fmu_build.errors import FmuCrashed
 
 ISOLATE_ENV = "HYDROCOSIM_ISOLATE"
 TIMEOUT_ENV = "HYDROCOSIM_FMU_TIMEOUT"
@@ -89,6 +88,7 @@ def built_by_hydrocosim(path: Path) -> bool:
     from xml.etree import ElementTree
 
     from cosim.fmi.fmu_cache import fmu_cache_dir
+
     from .archive import read_text_member
 
     try:
@@ -142,6 +142,7 @@ class WorkerSlave:
 
     def __init__(self, fmu_path: str | Path, instance_name: str = "hydraulics", timeout: float | None = None):
         from cosim.fmi.slave3 import read_any_archive
+
         from .cleanup import register_process
 
         self.path = Path(fmu_path)

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.stepping.compiled import library_path, mechanics_error, multibody_handles
 from cosim.errors import CosimError
+from cosim.stepping.compiled import library_path, mechanics_error, multibody_handles
 
 HERE = Path(__file__).resolve().parent
 _CALLS = {0: "fmi2SetReal", 1: "fmi2SetRealInputDerivatives", 2: "fmi2DoStep", 3: "fmi2GetReal",
