@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.errors import CosimError
+from cosim.errors import CosimError, StepDiscarded
 from fmu_build.errors import FmuCrashed
 
 ISOLATE_ENV = "HYDROCOSIM_ISOLATE"
@@ -336,7 +336,11 @@ class WorkerSlave:
         self._take(self._call("get_outputs", self._reads, hint="fmi2GetReal", t=self._time))
 
     def do_step(self, t: float, h: float) -> None:
-        answer = self._call("step", t, h, self._reads, hint="fmi2DoStep", t=t)
+        try:
+            answer = self._call("step", t, h, self._reads, hint="fmi2DoStep", t=t)
+        except StepDiscarded:
+            self._fresh = False   # the outputs then are read again (fmi2GetReal after fmi2Discard)
+            raise
         self._time = t + h
         self._take(answer)
 
@@ -357,6 +361,9 @@ class WorkerSlave:
 
     def save_state(self, slot: int = 0) -> None:
         self._pending.append(("save", slot))
+
+    def release_state(self, slot: int = 0) -> None:
+        self._pending.append(("release", slot))
 
     def restore_state(self, slot: int = 0) -> None:
         self._pending.append(("restore", slot))
@@ -478,6 +485,8 @@ def _apply(slave, pending, mark) -> None:
         elif kind == "restore":
             mark(_call_name(slave, "restore", "fmi2SetFMUstate"))
             slave.restore_state(item[1])
+        elif kind == "release":
+            slave.release_state(item[1])
         elif kind in ("set_int", "set_bool"):
             try:
                 (slave.fmu.setInteger if kind == "set_int" else slave.fmu.setBoolean)(item[1], item[2])

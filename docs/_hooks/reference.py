@@ -7,8 +7,9 @@ from the code itself, so the reference can never fall behind:
 - ``cli``: every command and option of ``cosim`` (``cosim.cli.main.build_parser()``) and
   ``fmu-build`` (``fmu_build.cli._parser()``), walked from the argparse parsers;
 - ``model-file``: every key of a multibody model file and of its ``[cosim]`` table,
-  from the schemas the validators use (``cosim.multibody.model.MODEL_FILE_SCHEMA``,
-  ``cosim.machine.binding.BINDING_SCHEMA``);
+  from the schemas the validators use (the fmu_build.schema classes of
+  ``cosim.multibody.model_schema`` and ``cosim.machine.binding_schema``);
+- ``study-file``: every key of a study file, from ``cosim.study.schema``;
 - ``fmu-variables``: every variable of every registered hydraulics model, of the shipped
   controller tables (``models/controllers/``) and of the crane's mechanics FMU, with unit, range and meaning, from the variable tables the
   FMU builder uses (``fmu_build.build.find_table``, ``fmu_build.mechanics``);
@@ -130,28 +131,44 @@ def cli() -> str:
 
 
 # ---------------------------------------------------------------- model files
+def schema_table(model) -> list[str]:
+    """The reference table of one schema class (fmu_build.schema): every key the loader accepts."""
+    from fmu_build.schema import reference_rows
+
+    return _table(("key", "type", "unit", "required / default", "meaning"),
+                  [(f"`{k}`", t, unit, default, meaning) for k, t, unit, default, meaning in reference_rows(model)])
+
+
 def model_file() -> str:
-    from cosim.machine.binding import BINDING_SCHEMA
-    from cosim.multibody.model import ARRAY_TABLES, MODEL_FILE_SCHEMA
+    from cosim.machine.binding_schema import SECTIONS as BINDING_SECTIONS
+    from cosim.multibody.model import ARRAY_TABLES, SECTIONS
 
     out = ["## Mechanics tables", "",
            "Accepted top-level tables: " + ", ".join(
-               f"`[[{t}]]`" if t in ARRAY_TABLES else f"`[{t}]`" for t in MODEL_FILE_SCHEMA)
-           + ", and `[cosim]` (below). Any other key is refused.", ""]
-    for name, keys in MODEL_FILE_SCHEMA.items():
+               f"`[[{t}]]`" if t in ARRAY_TABLES else f"`[{t}]`" for t in SECTIONS)
+           + ", and `[cosim]` (below). Any other key is refused. Numbers must be finite; a TOML "
+           "boolean is not a number.", ""]
+    for name, section in SECTIONS.items():
         title = f"[[{name}]]" if name in ARRAY_TABLES else f"[{name}]"
         out += [f"### `{title}`", ""]
-        out += _table(("key", "required", "unit", "meaning"),
-                      [(f"`{k}`", "yes" if v.required else f"no ({v.default})" if v.default else "no",
-                        v.unit, v.meaning) for k, v in keys.items()])
+        out += schema_table(section)
     out += ["## The binding: `[cosim]`", "",
             "Read by the co-simulation master (`cosim.machine.binding.parse_binding`); the mechanics reader keeps "
             "it raw. A `[[cosim.actuators]]` entry is either a cylinder (the cylinder keys) or a rotary drive "
             "(the rotary keys), plus the keys both take.", ""]
-    for name, keys in BINDING_SCHEMA.items():
+    for name, section in BINDING_SECTIONS.items():
         out += [f"### `{name}`", ""]
-        out += _table(("key", "required", "unit", "meaning"),
-                      [(f"`{k}`", "yes" if req else "no", unit, meaning) for k, (req, unit, meaning) in keys.items()])
+        out += schema_table(section)
+    return "\n".join(out)
+
+
+def study_file() -> str:
+    from cosim.study.schema import Design, Range, Response, StudyFile
+
+    out = ["#### Top level", ""] + schema_table(StudyFile)
+    for title, section in (("`[design]`", Design), ("A range in `[factors]`: `NAME = {start, stop, num}`", Range),
+                           ("`[[responses]]`", Response)):
+        out += [f"#### {title}", ""] + schema_table(section)
     return "\n".join(out)
 
 
@@ -277,7 +294,7 @@ def benchmarks(record: str | None = None, folder: Path | None = None) -> str:
     return "\n".join(out)
 
 
-GENERATORS = {"cli": cli, "model-file": model_file, "fmu-variables": fmu_variables, "benchmarks": benchmarks}
+GENERATORS = {"cli": cli, "model-file": model_file, "study-file": study_file, "fmu-variables": fmu_variables, "benchmarks": benchmarks}
 
 
 def expand(markdown: str) -> str:
