@@ -13,7 +13,11 @@ What this master imports of FMI 3.0: Co-Simulation, scalar Float64/Float32/Int*/
 Boolean/String/Enumeration variables, FMU state for rollback. Refused at open, each by
 name: array variables, clocks (and clocked variables), Binary variables, an FMU with
 scheduled execution or model exchange only. The instance is made without event mode
-and without early return, which FMI 3.0 lets an importer ask for.
+and without early return, which FMI 3.0 lets an importer ask for. The start values are set
+in the instantiated state, before fmi3EnterInitializationMode (FMI 3.0 has no setup
+experiment: start and stop time go with entering initialization mode). fmi3DoStep's
+noSetFMUStatePriorToCurrentPoint is true unless a saved state may still be restored after
+the step (``save_state`` until ``release_state``), as in the FMI 2.0 slave.
 
 ``make_slave`` and ``read_any_archive`` choose the slave by the archive's fmiVersion.
 """
@@ -307,7 +311,8 @@ class Fmu3Slave:
         self.input_names: list[str] = []
         self.output_names: list[str] = []
         self.input_derivative_names: list[str] = []
-        self.no_set_fmu_state_prior = False   # False: the master may roll this step back
+        self.no_set_prior = 1            # fmi3DoStep's noSetFMUStatePriorToCurrentPoint (module text)
+        self._kept_slots: set[int] = set()
         self._flags = (c_bool(), c_bool(), c_bool(), c_double())   # eventHandlingNeeded, terminate, early, last
         self._flag_args = tuple(ctypes.addressof(f) for f in self._flags)
 
@@ -422,6 +427,8 @@ class Fmu3Slave:
             self._fmu3.reset()
         except Exception as e:
             raise CosimError(f"FMU {self.path.name}: fmi3Reset failed ({e}); {self._log_text()}") from None
+        self._kept_slots.clear()   # the states saved before are of the run that ended
+        self.no_set_prior = 1
         self.initialized = False
         self.fmi_state = "instantiated"
 
@@ -440,7 +447,7 @@ class Fmu3Slave:
             self._fail("fmi3GetFloat64", status)
 
     def do_step(self, t: float, h: float) -> None:
-        status = self._do_step(self._component, t, h, self.no_set_fmu_state_prior, *self._flag_args)
+        status = self._do_step(self._component, t, h, bool(self.no_set_prior), *self._flag_args)
         if status > WARNING or self._flags[1].value:
             self.step_failed(t, h, status)
 
@@ -469,6 +476,14 @@ class Fmu3Slave:
         status = self._get_state(self._component, ctypes.addressof(self._states[slot]))
         if status > WARNING:
             self._fail("fmi3GetFMUState", status)
+        self._kept_slots.add(slot)
+        self.no_set_prior = 0
+
+    def release_state(self, slot: int = 0) -> None:
+        """The state in ``slot`` is not restored after the coming steps: they get
+        noSetFMUStatePriorToCurrentPoint = true if no other is kept."""
+        self._kept_slots.discard(slot)
+        self.no_set_prior = 0 if self._kept_slots else 1
 
     def restore_state(self, slot: int = 0) -> None:
         status = self._set_state(self._component, self._states[slot].value)
