@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.stepping.compiled import library_path, mechanics_error, multibody_handles
 from cosim.errors import CosimError
+from cosim.stepping.compiled import library_path, mechanics_error, multibody_handles
 
 HERE = Path(__file__).resolve().parent
 _CALLS = {0: "fmi2SetReal", 1: "fmi2SetRealInputDerivatives", 2: "fmi2DoStep", 3: "fmi2GetReal",
@@ -71,7 +71,16 @@ def available(cosim, strategy) -> bool:
     """The compiled loop applies: a compiled form of the scheme, our multibody Simulator and
     an FmuSlave with its C handles."""
     return (strategy.compiled is not None and hasattr(cosim.sim, "_c_data")
-            and hasattr(cosim.slave, "c_handles") and hasattr(cosim.sim, "drive_positions"))
+            and hasattr(cosim.slave, "c_handles") and getattr(cosim.slave, "compiled_exchange", True)
+            and hasattr(cosim.sim, "drive_positions"))
+
+
+def unavailable(cosim, scheme_name: str) -> str:
+    """Why loop='compiled' cannot run (``available`` is false), as the refusal's message."""
+    if not getattr(cosim.slave, "compiled_exchange", True):
+        return (f"FMU {Path(str(cosim.slave.path)).name} exchanges Float32 variables: the compiled loop exchanges "
+                f"Float64 only; use loop='python' or 'auto' (which runs the Python loop for it)")
+    return f"scheme {scheme_name} has no compiled loop for this simulator and FMU; use loop='python' or 'auto'"
 
 
 class CompiledLoop:
