@@ -13,11 +13,13 @@ class DivergenceError(CosimError):
     """A run left the physically meaningful range; results up to ``time`` are kept."""
     exit_code = RunFailure.exit_code   # a CosimError for its callers, but no bad input
 
-    def __init__(self, message: str, time: float, variable: str, value: float):
+    def __init__(self, message: str, time: float, variable: str, value: float, row: int | None = None):
         super().__init__(message)
         self.time = time
         self.variable = variable
         self.value = value
+        self.row = row          # the first bad row of the checked block of rows, when known
+        self.details: dict = {}   # where (FMU or mechanics) and the likely cause, for the summary
 
 
 class StepDiscarded(CosimError):

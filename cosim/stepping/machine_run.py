@@ -72,6 +72,7 @@ class MachineRun:
                      and getattr(self.slave, "state_slots", 1) > 1 and self.system is None else None)
         self.ended: StepDiscarded | None = None
         self.k_done = 0
+        self.k_flushed = 0   # the macro step of the last row written
         self.n_in_block = 0
 
     def _layout(self, n_dof: int) -> None:
@@ -143,9 +144,42 @@ class MachineRun:
 
     def check_block(self) -> DivergenceError | None:
         self.finish(self.n_in_block)
-        return self.cosim.check_rows(self.block[:self.n_in_block], self.cols, self.p_min, self.p_max)
+        return self.cut(self.cosim.check_rows(self.block[:self.n_in_block], self.cols, self.p_min, self.p_max))
+
+    def cut(self, e: DivergenceError | None) -> DivergenceError | None:
+        """The run ends at the last good row: the block keeps the rows before the first bad one
+        (nothing after it is written) and the run's length is that row's time."""
+        if e is None or e.row is None:
+            return e
+        self.n_in_block = min(self.n_in_block, e.row)
+        self.k_done = int(self.block_k[self.n_in_block - 1]) if self.n_in_block else self.k_flushed
+        return self.explain(e)
+
+    def explain(self, e: DivergenceError) -> DivergenceError:
+        """The error with where it showed (the FMU or the mechanics) and its likely cause."""
+        name = getattr(self.slave, "path", None)
+        fmu = name.name if name is not None else "the FMU"
+        where = (f"FMU {fmu}" if e.variable in self.cosim.output_names or e.variable.endswith(".force")
+                 else "the system's FMUs" if self.system is not None and e.variable in self.system.record
+                 else "the mechanics")
+        limit = self.cosim.stable_step
+        if limit is not None and self.H > limit["limit_s"]:
+            cause = (f"the macro step {self.H:g} s exceeds the estimated stable step {limit['limit_s']:.3g} s "
+                     f"of the explicit coupling at actuator {limit['actuator']} (docs/reliability.md); "
+                     f"use --macro-step {limit['limit_s'] / 2:.2g} or shorter")
+        elif e.variable in self.cosim.pressure_names and e.value < self.p_min:
+            cause = "a chamber emptied (cavitation): the load outran the pump, or the valve opened against it"
+        elif e.variable in self.cosim.pressure_names:
+            cause = "a pressure above relief: a blocked motion (end stop, closed valve) or a load the circuit cannot hold"
+        else:
+            cause = "an unstable exchange or a mechanics step that failed; try a shorter macro step"
+        out = DivergenceError(f"{e} in {where}; likely cause: {cause}", e.time, e.variable, e.value, e.row)
+        out.details = {"time_s": e.time, "variable": e.variable, "value": e.value, "in": where, "cause": cause}
+        return out
 
     def flush(self) -> None:
+        if self.n_in_block:
+            self.k_flushed = int(self.block_k[self.n_in_block - 1])
         self.cosim._flush(self.block, self.n_in_block, self.writer, self.kept)
         self.n_in_block = 0
 
@@ -317,8 +351,8 @@ class MachineRun:
             self.error = e
             self.flush()
             return
-        self.error = self.cosim.check_rows(self.block[:self.n_in_block], self.cols, self.p_min,
-                                           self.p_max) or DivergenceError(
+        self.error = self.cut(self.cosim.check_rows(self.block[:self.n_in_block], self.cols, self.p_min,
+                                                    self.p_max)) or DivergenceError(
             f"stopped at t = {t_fail:.6g} s: {e}", t_fail,
             "fmu" if isinstance(e, CosimError) else "mechanics", math.nan)
         self.flush()
@@ -361,6 +395,10 @@ class MachineRun:
                 summary["connected_commands"] = dict(system.fed_commands)
                 summary["input"] += "; " + ", ".join(f"{v} from {src}" for v, src in system.fed_commands.items()) \
                     + " (connections, not from the input" + (f": its {', '.join(ignored)} unused)" if ignored else ")")
+        if self.error is not None and self.error.details:
+            summary["divergence"] = dict(self.error.details)
+        if self.cosim.stable_step is not None:
+            summary["stable_step"] = self.cosim.stable_step
         if self.redo is not None and self.redo.redone:
             summary["redone_steps"] = self.redo.redone   # discarded macro steps redone in shorter steps
         ended = self.ended

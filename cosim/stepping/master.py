@@ -148,6 +148,8 @@ class CoSimulation:
             slave.bind_input_derivatives([a.rate for a in binding.actuators])
         self.initial_parameters: dict[str, float] = {}
         self.static_forces = None
+        self.log = log
+        self.stable_step: dict | None = None   # the last run's stable-step estimate (cosim/stepping/stability.py)
 
     # ---- start ------------------------------------------------------------
     def parameter_value(self, ref, parameters: dict) -> float:
@@ -319,11 +321,26 @@ class CoSimulation:
             commands = Commands(kept_signals, description=", ".join(
                 f"{n}: {sig.describe()}" for n, sig in kept_signals.items()) or "other valves 0 V")
         n_steps = step_count(duration, H)
+        self.stable_step = self.check_stable_step(H, scheme)
         steps = MachineRun(self, commands, H, n_steps, scheme, strategy, writer=writer, progress=progress,
                            block_steps=block_steps, keep_in_memory=keep_in_memory, record_every=record_every,
                            snapshot_times=snapshot_times, memory_rows=memory_rows, loop=loop, timing=timing,
                            chunk_steps=CHUNK_STEPS, block_time=BLOCK_TIME)
         return steps.run(RunResult, on_loop_end, ignored)
+
+    def check_stable_step(self, H: float, scheme: Scheme) -> dict | None:
+        """The stable-step estimate at the start state (cosim/stepping/stability.py), and a
+        warning (to ``log``, else stderr) when H exceeds it."""
+        import sys
+
+        from cosim.stepping import stability
+
+        est = stability.estimate(self, H, scheme)
+        if est is not None and H > est["limit_s"]:
+            text = (f"warning: macro step {H:g} s exceeds the estimated stable step {est['limit_s']:.3g} s of "
+                    f"scheme {scheme.name} at actuator {est['actuator']} (docs/reliability.md)")
+            (self.log or (lambda m: print(m, file=sys.stderr)))(text)
+        return est
 
     def _flush(self, block, n, writer, kept):
         if n == 0:
@@ -339,42 +356,43 @@ class CoSimulation:
         """Divergence checks of a block of result rows b (columns ``cols``; the FMU outputs and
         the mechanics at the block's last row): NaN/inf anywhere, pressures outside
         [p_min, p_max] = [cavitation floor, relief + margin] (``pressure_limits``), the
-        closed-loop constraint violation. The first offending row names time and variable."""
+        closed-loop constraint violation. The earliest offending row names time and variable;
+        the error's ``row`` is its index in b (the rows before it are the good ones)."""
         if b.shape[0] == 0:
             return None
+        first = None   # (row, column, why): the earliest row that fails any per-row check
         bad = ~np.isfinite(b)
         if bad.any():
             r, c = np.argwhere(bad)[0]
-            return DivergenceError(f"diverged at t = {b[r, 0]:.6g} s: {cols[c]} is {b[r, c]}",
-                                   float(b[r, 0]), cols[c], float(b[r, c]))
-        if self.pressure_names:
-            first = None  # (row, name): the earliest row where any recorded pressure is out of range
-            for name in self.pressure_names:
-                if name in self.record:
-                    p = b[:, cols.index(name)]
-                    out_of = np.nonzero((p < p_min * (1 - 1e-9)) | (p > p_max))[0]
-                    if out_of.size and (first is None or out_of[0] < first[0]):
-                        first = (int(out_of[0]), name)
-            if first is not None:
-                r, name = first
-                p = float(b[r, cols.index(name)])
-                return DivergenceError(
-                    f"diverged at t = {b[r, 0]:.6g} s: {name} = {p / 1e5:.5g} bar is outside "
-                    f"[{p_min / 1e5:g}, {p_max / 1e5:g}] bar (cavitation floor, relief + margin)",
-                    float(b[r, 0]), name, p)
-            # pressures not recorded are checked at the block end from the live buffer
-            for name, j in zip(self.pressure_names, self.pressure_index):
-                if name not in self.record:
-                    p = float(self.slave.outputs[j])
-                    if not (p_min * (1 - 1e-9) <= p <= p_max):
-                        return DivergenceError(f"diverged at t = {b[-1, 0]:.6g} s: {name} = {p / 1e5:.5g} bar "
-                                               f"is outside [{p_min / 1e5:g}, {p_max / 1e5:g}] bar",
-                                               float(b[-1, 0]), name, p)
+            first = (int(r), int(c), f"{cols[c]} is {b[r, c]}")
+        for name in self.pressure_names:
+            if name in self.record:
+                c = cols.index(name)
+                p = b[:, c]
+                # NaN fails neither comparison: the non-finite check above has it
+                out_of = np.nonzero((p < p_min * (1 - 1e-9)) | (p > p_max))[0]
+                if out_of.size and (first is None or out_of[0] < first[0]):
+                    r = int(out_of[0])
+                    first = (r, c, f"{name} = {b[r, c] / 1e5:.5g} bar is outside [{p_min / 1e5:g}, "
+                                   f"{p_max / 1e5:g}] bar (cavitation floor, relief + margin)")
+        if first is not None:
+            r, c, why = first
+            return DivergenceError(f"diverged at t = {b[r, 0]:.6g} s: {why}", float(b[r, 0]), cols[c],
+                             float(b[r, c]), r)
+        last = b.shape[0] - 1
+        # pressures not recorded are checked at the block end from the live buffer
+        for name, j in zip(self.pressure_names, self.pressure_index):
+            if name not in self.record:
+                p = float(self.slave.outputs[j])
+                if not (p_min * (1 - 1e-9) <= p <= p_max):
+                    return DivergenceError(f"diverged at t = {b[-1, 0]:.6g} s: {name} = {p / 1e5:.5g} bar "
+                                     f"is outside [{p_min / 1e5:g}, {p_max / 1e5:g}] bar",
+                                     float(b[-1, 0]), name, p, last)
         violation = float(self.sim.constraint_violation())
         if violation > self.binding.limits.constraint_tolerance:
             return DivergenceError(f"diverged at t = {b[-1, 0]:.6g} s: constraint violation {violation:.3g} m "
-                                   f"exceeds the tolerance {self.binding.limits.constraint_tolerance:g} m",
-                                   float(b[-1, 0]), "constraint violation", violation)
+                             f"exceeds the tolerance {self.binding.limits.constraint_tolerance:g} m",
+                             float(b[-1, 0]), "constraint violation", violation, last)
         return None
 
     def summarize(self, cols, data, simulated, wall, steps, H, scheme: str, commands, error,

@@ -1,0 +1,159 @@
+"""The stable-step estimate of an explicit coupling, before a run (docs/reliability.md).
+
+Each hydraulic–mechanical interface is read as one degree of freedom: the mass m the
+actuator moves (from the mechanics), the hydraulic stiffness k = Σ β A²/V of its chambers
+and the damping c = dF/dv of its force law (the friction slope), both from the FMU. Neither
+is computed from the FMU's equations here: k and c are the FMU's own force response to a
+small stroke rate over a step (a probe from the start state, rolled back), m is the
+mechanics' own rate response to a small drive force. The macro-step map of that
+one-degree-of-freedom system under the run's scheme (its coupling and force rule) is then
+a 4×4 matrix; the stable step is the longest H whose spectral radius stays ≤ 1.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+PROBE_RATE = 0.05     # share of the friction's tanh velocity used as the probe rate (the slope's linear range)
+PROBE_SHORT = 1e-3    # share of H: the short probe step, over which the pressure barely moves
+
+
+def step_map(H: float, k: float, c: float, m: float, coupling: str, rule: str) -> np.ndarray:
+    """The macro-step matrix of the 1-DOF interface on (v_k, P_k, F_k, F_k−1): P the pressure
+    force (P' = −k v), F = P − c v what the FMU returns; the mechanics move with the held
+    force (F_k or 1.5 F_k − 0.5 F_k−1), the FMU sees the rate of t_k (jacobi) or the secant
+    rate of the mechanics' step (gauss-seidel)."""
+    M = np.empty((4, 4))
+    for j in range(4):
+        v, P, F, Fm1 = np.eye(4)[j]
+        Fu = F if rule == "hold" else 1.5 * F - 0.5 * Fm1
+        v1 = v + H / m * Fu
+        rate = v if coupling == "jacobi" else v + 0.5 * H / m * Fu
+        P1 = P - k * H * rate
+        F1 = P1 - c * (v if coupling == "jacobi" else v1)
+        M[:, j] = (v1, P1, F1, F)
+    return M
+
+
+def stable_step(k: float, c: float, m: float, coupling: str = "gauss-seidel", rule: str = "extrapolate") -> float:
+    """The longest macro step whose map has spectral radius ≤ 1 (module text); inf when none
+    up to 100/ω is unstable. The closed form 2/ω·(√(1+ζ²) − ζ) of the hold rule is its check."""
+    k, c = max(k, 0.0), max(c, 0.0)
+    scale = 1.0 / math.sqrt(k / m) if k > 0 else (m / c if c > 0 else math.inf)
+    if not math.isfinite(scale):
+        return math.inf
+
+    def stable(H):
+        return max(abs(np.linalg.eigvals(step_map(H, k, c, m, coupling, rule)))) <= 1.0 + 1e-9
+
+    grid = scale * np.logspace(-4, 2, 121)
+    lo = 0.0
+    for H in grid:
+        if not stable(H):
+            hi = H
+            break
+        lo = H
+    else:
+        return math.inf
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
+
+
+def _drive_masses(cosim) -> np.ndarray:
+    """The mass (or inertia) each bound drive moves: h·δF / δ(rate) after one short step from
+    rest, the mechanics put back where they were."""
+    sim = cosim.sim
+    z, zd, t = np.array(sim.z), np.array(sim.zd), float(sim.t)
+    forces = np.array(sim.drive_forces)
+    h = 1e-5
+    masses = np.empty(cosim.n_act)
+    try:
+        rates = []
+        for j in range(-1, cosim.n_act):
+            sim.set_state(z, np.zeros_like(z), t)
+            sim.drive_forces[:] = forces
+            if j >= 0:
+                dF = max(1.0, 1e-3 * abs(forces[cosim.actuator_index[j]]))
+                sim.drive_forces[cosim.actuator_index[j]] += dF
+            sim.step_rk4(h)
+            rates.append(np.asarray(sim.drive_positions_rates()[1])[cosim.actuator_index])
+        for j in range(cosim.n_act):
+            dF = max(1.0, 1e-3 * abs(forces[cosim.actuator_index[j]]))
+            d_rate = rates[j + 1][j] - rates[0][j]
+            masses[j] = h * dF / d_rate if d_rate > 0 else math.inf
+    finally:
+        sim.set_state(z, zd, t)
+        sim.drive_forces[:] = forces
+    return masses
+
+
+def _force_slope(cosim, j: int, v: float, h: float, t: float) -> float:
+    """dF_j/dv of the FMU's force output after a step h with actuator j's rate input at v,
+    from the saved start state."""
+    s, na = cosim.slave, cosim.n_act
+    out = []
+    for rate in (0.0, v):
+        s.restore_state(0)
+        s.inputs[na:2 * na] = 0.0
+        s.inputs[na + j] = rate
+        s.set_inputs()
+        s.do_step(t, h)
+        s.get_outputs()
+        out.append(float(s.outputs[j]))
+    return (out[1] - out[0]) / v
+
+
+def _interface(cosim, H: float) -> list[tuple[float, float]] | None:
+    """(k, c) of each actuator from the FMU's force response (module text); None when the FMU
+    cannot be rolled back to its start state."""
+    s = cosim.slave
+    if not getattr(s, "can_rollback", False) or cosim.system is not None:
+        return None
+    t = float(cosim.sim.t)
+    inputs, outputs = np.array(s.inputs), np.array(s.outputs)
+    s.save_state(0)
+    result = []
+    try:
+        for j, a in enumerate(cosim.binding.actuators):
+            v = PROBE_RATE * _tanh_velocity(cosim, a)
+            short = PROBE_SHORT * H
+            d_short = -_force_slope(cosim, j, v, short, t)
+            d_long = -_force_slope(cosim, j, v, H, t)
+            k = max(0.0, (d_long - d_short) / (H - short))
+            result.append((k, max(0.0, d_short - k * short)))
+    finally:
+        s.restore_state(0)
+        s.inputs[:] = inputs
+        s.set_inputs()
+        s.outputs[:] = outputs
+    return result
+
+
+def _tanh_velocity(cosim, a) -> float:
+    """The friction's tanh velocity of the actuator's component when the FMU has it, else 1 mm/s."""
+    name = a.force.rsplit(".", 1)[0] + ".frictionTanhVelocity"
+    try:
+        return float(cosim.slave.start_value(name)) if cosim.slave.has(name) else 1e-3
+    except Exception:   # an FMU without start values for it: the default scale
+        return 1e-3
+
+
+def estimate(cosim, H: float, scheme) -> dict | None:
+    """{'limit_s', 'actuator', 'actuators': [{name, stiffness_N_per_m, damping_N_s_per_m,
+    mass_kg, stable_step_s}]} for the run's scheme, or None when the FMU cannot be probed."""
+    kc = _interface(cosim, H)
+    if kc is None:
+        return None
+    masses = _drive_masses(cosim)
+    rows = []
+    for a, (k, c), m in zip(cosim.binding.actuators, kc, masses, strict=True):
+        h = float(stable_step(k, c, m, scheme.coupling, scheme.forces)) if math.isfinite(m) else math.inf
+        rows.append({"name": a.actuator, "stiffness_N_per_m": k, "damping_N_s_per_m": c, "mass_kg": float(m),
+                     "stable_step_s": h})
+    worst = min(rows, key=lambda r: r["stable_step_s"]) if rows else None
+    if worst is None or not math.isfinite(worst["stable_step_s"]):
+        return None
+    return {"limit_s": worst["stable_step_s"], "actuator": worst["name"], "actuators": rows}
