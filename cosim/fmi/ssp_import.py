@@ -418,6 +418,11 @@ def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRu
         for k in range(n_steps):
             if stepper.step(t0 + k * H, H) is not Status.OK:
                 raise stepper.discarded
+            bad = _first_non_finite(parts, loaded.columns)
+            if bad is not None:   # a diverged step: the rows before it are kept, nothing after
+                error = f"diverged at t = {t0 + (k + 1) * H:g} s: {bad}; likely cause: a macro step too long " \
+                        f"for the explicit coupling of the connected FMUs (try a shorter one)"
+                break
             done = k + 1
             rows.add(t0 + done * H, parts)
             bar.update(done * H)
@@ -444,6 +449,18 @@ def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRu
     envelope.complete(result)
     result.data = {c: data[:, j] for j, c in enumerate(columns)}
     return result
+
+
+def _first_non_finite(parts: list, columns: list[str]) -> str | None:
+    """'column is value' for the first NaN or inf among the members' outputs, else None."""
+    import numpy as np
+
+    for j, part in enumerate(parts):
+        if not np.all(np.isfinite(part)):
+            offset = 1 + sum(len(p) for p in parts[:j])
+            i = int(np.argmin(np.isfinite(part)))
+            return f"{columns[offset + i]} is {part[i]}"
+    return None
 
 
 class _Rows:

@@ -16,6 +16,7 @@ from cosim.errors import CosimError, DivergenceError, FmuCrashed, RunInterrupted
 from cosim.machine.inputs import Commands
 from cosim.multibody import SimulationError
 from cosim.output.results import RowKeeper
+from cosim.stepping.energy import InterfaceEnergy
 from cosim.stepping.schemes import LoopState
 
 CHUNK_STEPS = 8192   # macro steps whose times and commands are sampled at once (chunk_steps)
@@ -54,6 +55,7 @@ class MachineRun:
         self.block_k = np.zeros(self.block_steps, dtype=np.intp)  # macro-step index of each row
         self.kept = RowKeeper(self.nc, memory_rows) if keep_in_memory else None
         self.p_min, self.p_max = cosim.pressure_limits()
+        self.energy = InterfaceEnergy(cosim, strategy, self.cols, H, record_every)
         self.error: DivergenceError | None = None
         self.snapshots: list[tuple[float, dict, dict]] = []
         self.snap_steps = sorted({min(n_steps, max(0, int(round((s - self.t0) / H)))) for s in snapshot_times})
@@ -180,6 +182,7 @@ class MachineRun:
     def flush(self) -> None:
         if self.n_in_block:
             self.k_flushed = int(self.block_k[self.n_in_block - 1])
+            self.energy.add(self.block[:self.n_in_block])
         self.cosim._flush(self.block, self.n_in_block, self.writer, self.kept)
         self.n_in_block = 0
 
@@ -375,6 +378,7 @@ class MachineRun:
                                   extremes=(kept.maxima, kept.minima) if kept is not None and kept.rows_seen
                                   else None)
         summary["loop"] = cosim.loop_used
+        summary["energy"] = self.energy.summary()
         self._summarize(summary, ignored)
         if kept is not None:
             summary["rows_recorded"] = kept.rows_seen

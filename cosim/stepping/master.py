@@ -436,6 +436,14 @@ def format_summary(summary: dict) -> str:
             f"{n} {math.degrees(v):.3f}°" if units.get(n, "rad") == "rad" else f"{n} {1e3 * v:.1f} mm"
             for n, v in summary["final_pose"].items())
                      + "  (strokes " + ", ".join(f"{n} {1e3 * v:.1f} mm" for n, v in summary["final_strokes_m"].items()) + ")")
+    from cosim.stepping.energy import format_energy
+
+    energy = format_energy(summary.get("energy"))
+    if energy:
+        lines.append(energy)
+    if summary.get("stable_step"):
+        st = summary["stable_step"]
+        lines.append(f"stable step (estimate): {st['limit_s']:.3g} s at actuator {st['actuator']}")
     if summary.get("fmu_terminated_s") is not None:
         lines.append(f"ended: {summary['stopped']}")
     elif summary.get("stopped"):

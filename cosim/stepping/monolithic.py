@@ -416,7 +416,9 @@ class _Recorder:
             self.s.slave.get_outputs()  # the live outputs of the last row, for the block-end checks
             self.error = self.s.cs.check_rows(self.block[:self.n], self.cols, self.p_min, self.p_max)
         part = self.block[:self.n].copy()
-        if self.error is not None:
+        if self.error is not None and self.error.row is not None:
+            part = part[:self.error.row]   # the rows before the first bad one
+        elif self.error is not None:
             # keep the rows up to the failure
             bad = np.nonzero(part[:, 0] > self.error.time)[0]
             part = part[:bad[0]] if bad.size else part
@@ -919,6 +921,13 @@ def _run_monolithic(system, model_file, binding, commands, method, duration, h, 
         summary["stopped"] = f"interrupted at t = {t0 + simulated:.6g} s"
     summary.update(coupling="monolithic", method=method, hydraulics=str(system.slave.path),
                    rhs_evaluations=system.evaluations, model=str(model_file))
+    if recorder.error is not None and not interrupted:
+        e = recorder.error
+        summary["divergence"] = {"time_s": e.time, "variable": e.variable, "value": e.value,
+                                 "in": "the monolithic system",
+                                 "cause": f"the {method} step {h:g} s is too long for the system's stiffest mode, or "
+                                          f"a load the circuit cannot hold; try a shorter step or --method "
+                                          f"trapezoidal"}
     if getattr(system, "newton", None):
         summary["newton"] = system.newton
     if getattr(system, "reference_stats", None):

@@ -179,6 +179,21 @@ class CouplingStrategy:
             np.copyto(s.dF, 0.0, where=s.reversed_rate)
         np.add(s.F_k, s.dF, out=s.F_mech)
 
+    def held_forces(self, F_k, F_km1, xd_k, xd_km1):
+        """``mechanics_forces`` over recorded rows (arrays of steps × actuators): the force the
+        mechanics held over each step, for the interface energy (cosim/stepping/energy.py)."""
+        if self.hold:
+            return F_k
+        dF = 0.5 * (F_k - F_km1)
+        if self.hold_at_reversal:
+            dF = np.where(xd_k * xd_km1 < 0.0, 0.0, dF)
+        return F_k + dF
+
+    def fmu_displacement(self, dx, xd_k, H: float):
+        """How far the FMU moved each cylinder over a step whose mechanics moved it dx: the
+        secant ends where the mechanics did."""
+        return dx
+
     def exchange(self, s: LoopState, t: float) -> None:
         raise NotImplementedError
 
@@ -226,6 +241,9 @@ class Jacobi(CouplingStrategy):
 
     name = "jacobi"
     compiled = 0   # HC_LOOP_JACOBI
+
+    def fmu_displacement(self, dx, xd_k, H: float):
+        return H * xd_k   # the FMU moves at the rate of t_k, wherever the mechanics went
 
     def exchange(self, s, t):
         if s.system is not None:

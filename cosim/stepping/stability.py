@@ -38,7 +38,8 @@ def step_map(H: float, k: float, c: float, m: float, coupling: str, rule: str) -
 
 def stable_step(k: float, c: float, m: float, coupling: str = "gauss-seidel", rule: str = "extrapolate") -> float:
     """The longest macro step whose map has spectral radius ≤ 1 (module text); inf when none
-    up to 100/ω is unstable. The closed form 2/ω·(√(1+ζ²) − ζ) of the hold rule is its check."""
+    up to 100/ω is unstable, 0 when already 1e-4/ω is. Its check is the closed form of
+    gauss-seidel/hold, min(2c/k, 2m/c) (docs/reliability.md)."""
     k, c = max(k, 0.0), max(c, 0.0)
     scale = 1.0 / math.sqrt(k / m) if k > 0 else (m / c if c > 0 else math.inf)
     if not math.isfinite(scale):
@@ -56,6 +57,8 @@ def stable_step(k: float, c: float, m: float, coupling: str = "gauss-seidel", ru
         lo = H
     else:
         return math.inf
+    if lo == 0.0:
+        return 0.0   # unstable at every step length (no damping to beat the coupling's lag)
     for _ in range(40):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if stable(mid) else (lo, mid)

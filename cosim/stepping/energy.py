@@ -1,0 +1,93 @@
+"""The energy the coupling exchanges at each hydraulic–mechanical interface, from the step
+loop's rows (per block, vectorised; nothing recorded changes). Per actuator and macro step
+k → k+1, with F the FMU's force output and x the stroke in the rows:
+
+* the work the FMU sees: ½ (F_k + F_k+1) · d_k, d_k its own motion over the step (the
+  mechanics' Δx_k for gauss-seidel, H ẋ_k for jacobi: ``fmu_displacement`` of the scheme);
+* the work the mechanics receive: F_held,k · Δx_k, exact for the force the scheme held over
+  the step (``held_forces``);
+* their difference, the coupling's energy residual (docs/reliability.md), and where the FMU
+  has the cylinder's areas and both chamber pressures are recorded, the piston work
+  ∫ (p_A A_A − p_B A_B) · v dt, whose excess over the FMU's work is friction and end stops.
+
+It needs a row for every macro step (record_every 1) and a scheme without corrections
+(their final forces are not in the rows); otherwise the section says why it is absent.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class InterfaceEnergy:
+    """Running sums of the module text over the blocks of rows of one run."""
+
+    def __init__(self, cosim, strategy, cols: list[str], H: float, record_every: int) -> None:
+        self.strategy, self.H = strategy, H
+        self.names = [a.actuator for a in cosim.binding.actuators]
+        self.reason = ("needs every macro step recorded (record_every 1)" if record_every != 1
+                       else "not for a scheme with corrections" if strategy.corrections else None)
+        col = {c: i for i, c in enumerate(cols)}
+        self.c_x = np.array([col[f"{n}.stroke"] for n in self.names], int)
+        self.c_v = np.array([col[f"{n}.strokeRate"] for n in self.names], int)
+        self.c_F = np.array([col[f"{n}.force"] for n in self.names], int)
+        self.pistons = {}   # actuator index → (column A, area A, column B, area B)
+        for j, a in enumerate(cosim.binding.actuators):
+            comp = a.force.rsplit(".", 1)[0]
+            areas = [f"{comp}.areaA", f"{comp}.areaB"]
+            if (len(a.pressures) == 2 and all(p in col for p in a.pressures)
+                    and all(cosim.slave.has(n) for n in areas)):
+                A = [cosim.parameter_value(n, cosim.initial_parameters) for n in areas]
+                self.pistons[j] = (col[a.pressures[0]], A[0], col[a.pressures[1]], A[1])
+        na = len(self.names)
+        self.fmu, self.mech, self.piston, self.scale = (np.zeros(na) for _ in range(4))
+        self.carry = None   # the last two rows of the previous block
+
+    def add(self, rows: np.ndarray) -> None:
+        if self.reason is not None or rows.shape[0] == 0:
+            return
+        R = rows if self.carry is None else np.vstack((self.carry, rows))
+        start = 0 if self.carry is None else self.carry.shape[0] - 1
+        self.carry = R[-2:].copy()
+        j = np.arange(start, R.shape[0] - 1)
+        if j.size == 0:
+            return
+        jm1 = np.maximum(j - 1, 0)   # the first step: F_k−1 = F_k (the loop starts so)
+        F_k, F_k1, F_km1 = R[j][:, self.c_F], R[j + 1][:, self.c_F], R[jm1][:, self.c_F]
+        xd_k, xd_km1 = R[j][:, self.c_v], R[jm1][:, self.c_v]
+        dx = R[j + 1][:, self.c_x] - R[j][:, self.c_x]
+        held = self.strategy.held_forces(F_k, F_km1, xd_k, xd_km1)
+        d = self.strategy.fmu_displacement(dx, xd_k, self.H)
+        seen = 0.5 * (F_k + F_k1) * d
+        self.fmu += seen.sum(axis=0)
+        self.scale += np.abs(seen).sum(axis=0)
+        self.mech += (held * dx).sum(axis=0)
+        for i, (ca, area_a, cb, area_b) in self.pistons.items():
+            P = R[:, ca] * area_a - R[:, cb] * area_b
+            self.piston[i] += float((0.5 * (P[j] + P[j + 1]) * d[:, i]).sum())
+
+    def summary(self) -> dict:
+        """The summary's ``energy`` section."""
+        if self.reason is not None:
+            return {"available": False, "reason": self.reason}
+        out = {}
+        for i, n in enumerate(self.names):
+            e = {"fmu_work_J": float(self.fmu[i]), "mechanics_work_J": float(self.mech[i]),
+                 "residual_J": float(self.fmu[i] - self.mech[i]),
+                 "relative_residual": float((self.fmu[i] - self.mech[i]) / self.scale[i])
+                 if self.scale[i] > 0 else 0.0}
+            if i in self.pistons:
+                e["piston_work_J"] = float(self.piston[i])
+                e["friction_and_stops_J"] = float(self.piston[i] - self.fmu[i])
+            out[n] = e
+        return {"available": True, "actuators": out}
+
+
+def format_energy(energy: dict) -> str | None:
+    """One line of the printed summary."""
+    if not energy:
+        return None
+    if not energy.get("available"):
+        return f"energy: not computed ({energy.get('reason')})"
+    return "energy residual (FMU − mechanics work): " + ", ".join(
+        f"{n} {e['residual_J']:.3g} J of {e['fmu_work_J']:.4g} J ({100 * e['relative_residual']:.2g} %)"
+        for n, e in energy["actuators"].items())

@@ -1,0 +1,138 @@
+"""A wrong result never looks like a right one: the divergence stop, the stable-step estimate
+and the interface energy in the summary, on a machine of this test's own
+(tests/models_trust/: a 20 kg slider on a double-rod cylinder between two closed chambers,
+a hydraulic spring with viscous friction only, no gravity). Its interface in closed form:
+k = β A² (1/V_A + 1/V_B), c = the viscous friction, m = the slider."""
+from __future__ import annotations
+
+import csv
+import math
+import os
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.api import run_cosim
+from cosim.errors import CosimError
+from cosim.stepping.stability import stable_step
+
+HERE = Path(__file__).parent / "models_trust"
+MODEL = HERE / "mass_cylinder.toml"
+CIRCUIT = tomllib.loads((HERE / "mass_cylinder_circuit.toml").read_text())
+MACHINE = tomllib.loads(MODEL.read_text())
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def interface():
+    """(k, c, m) of the test machine from its own files."""
+    cyl = next(c for c in CIRCUIT["components"] if c["name"] == "cyl")
+    beta = CIRCUIT["oil"]["bulkModulus"]
+    V_A = cyl["areaA"] * cyl["x"] + cyl["deadVolumeA"]
+    V_B = cyl["areaB"] * (cyl["stroke"] - cyl["x"]) + cyl["deadVolumeB"]
+    k = beta * (cyl["areaA"] ** 2 / V_A + cyl["areaB"] ** 2 / V_B)
+    return k, cyl["viscousFriction"], MACHINE["bodies"][0]["mass"]
+
+
+def run(H, scheme="gauss-seidel/extrapolate", duration=1.0, **kw):
+    return run_cosim(MODEL, macro_step=H, duration=duration, scheme=scheme, plots=False, progress=False, **kw)
+
+
+# ---- the stable-step estimate ------------------------------------------------------------
+
+@pytest.mark.parametrize("k, c, m", [(1.8e7, 2000.0, 20.0), (3e6, 3e5, 600.0), (1e5, 50.0, 1.0)])
+def test_gauss_seidel_hold_bound_is_the_closed_form(k, c, m):
+    # docs/reliability.md: the held force lags half a step, a negative damping kH/2 that the
+    # real damping must beat (H ≤ 2c/k), and the damper itself is explicit (H ≤ 2m/c)
+    assert stable_step(k, c, m, "gauss-seidel", "hold") == pytest.approx(min(2 * c / k, 2 * m / c), rel=1e-6)
+
+
+def test_undamped_explicit_coupling_has_no_stable_step():
+    # without damping the lag pumps energy in at every step length
+    assert stable_step(1e6, 0.0, 1.0, "gauss-seidel", "hold") == 0.0
+
+
+def test_the_probe_reads_the_interface_of_the_circuit():
+    k, c, m = interface()
+    est = run(1e-4, duration=0.01).summary["stable_step"]["actuators"][0]
+    assert est["stiffness_N_per_m"] == pytest.approx(k, rel=1e-3)
+    assert est["damping_N_s_per_m"] == pytest.approx(c, rel=1e-3)
+    assert est["mass_kg"] == pytest.approx(m, rel=1e-3)
+
+
+@pytest.mark.parametrize("scheme", ["gauss-seidel/extrapolate", "gauss-seidel/hold", "jacobi/hold",
+                                    "jacobi/extrapolate"])
+def test_stable_below_the_estimate_diverges_above(scheme):
+    k, c, m = interface()
+    limit = run(1e-5, scheme, duration=1e-3).summary["stable_step"]["limit_s"]
+    assert limit < 2 * math.sqrt(m / k)   # shorter than the oscillator's own explicit bound
+    below = run(0.8 * limit, scheme)
+    assert below.error is None
+    # the free oscillation decays as exp(−c t / 2m): stable means it did, not just finite
+    p = below["a.p"]
+    assert np.ptp(p[-len(p) // 10:]) < 0.1 * np.ptp(p[:len(p) // 10])
+    above = run(1.25 * limit, scheme)
+    assert above.error is not None
+    assert "stable step" in above.summary["divergence"]["cause"]
+
+
+# ---- the divergence stop -----------------------------------------------------------------
+
+def test_a_diverged_run_keeps_only_its_good_rows(tmp_path):
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "cosim", "run", "--model", str(MODEL), "--macro-step", "2e-3",
+                        "--duration", "1", "--no-plots", "--no-progress", "-o", str(out)],
+                       capture_output=True, text=True, cwd=ROOT, env=dict(os.environ), timeout=600)
+    assert r.returncode == 3, r.stderr
+    assert "exceeds the estimated stable step" in r.stderr   # the warning before and the cause after
+    with open(out / "results.csv") as f:
+        rows = list(csv.DictReader(f))
+    lim = MACHINE["cosim"]["limits"]
+    p = np.array([[float(row["a.p"]), float(row["b.p"])] for row in rows])
+    assert np.all(np.isfinite(p)) and p.min() >= lim["min_pressure"] and p.max() <= lim["relief_pressure"]
+    import json
+    summary = json.loads((out / "summary.json").read_text())
+    assert float(rows[-1]["time"]) == pytest.approx(summary["simulated_time_s"])
+    # the stop is the first row that left the bounds: one step after the last row kept
+    assert summary["divergence"]["time_s"] == pytest.approx(summary["simulated_time_s"] + 2e-3)
+    assert summary["divergence"]["variable"] in ("a.p", "b.p")
+    assert "FMU" in summary["divergence"]["in"]
+    assert max(summary["peak_pressures_bar"].values()) <= lim["relief_pressure"] / 1e5
+
+
+@pytest.mark.parametrize("H, duration", [(0.0, 1.0), (-1e-3, 1.0), (2.0, 1.0)])
+def test_macro_steps_outside_the_run_are_refused(H, duration):
+    with pytest.raises(CosimError, match="macro step"):
+        run(H, duration=duration)
+
+
+# ---- the interface energy ----------------------------------------------------------------
+
+def test_mechanics_work_is_the_kinetic_energy_gained():
+    # no gravity, no other force: the work of the held forces is the slider's kinetic energy
+    k, c, m = interface()
+    r = run(1e-4, duration=0.05)
+    e = r.summary["energy"]["actuators"]["cyl"]
+    v = r["cyl.strokeRate"]
+    assert e["mechanics_work_J"] == pytest.approx(0.5 * m * (v[-1] ** 2 - v[0] ** 2), rel=1e-6, abs=1e-9)
+
+
+def test_piston_work_beyond_the_fmu_work_is_the_friction():
+    k, c, m = interface()
+    r = run(1e-5, duration=0.05)
+    e = r.summary["energy"]["actuators"]["cyl"]
+    v, t = r["cyl.strokeRate"], r.time
+    dissipated = c * float(np.sum(0.5 * (v[1:] ** 2 + v[:-1] ** 2) * np.diff(t)))
+    assert e["friction_and_stops_J"] == pytest.approx(dissipated, rel=2e-2)
+
+
+@pytest.mark.parametrize("scheme, order", [("gauss-seidel/hold", 1), ("gauss-seidel/extrapolate", 1),
+                                           ("jacobi/hold", 1)])
+def test_energy_residual_vanishes_with_the_macro_step(scheme, order):
+    steps = [4e-5, 2e-5, 1e-5]
+    res = [abs(run(H, scheme, duration=0.05).summary["energy"]["actuators"]["cyl"]["residual_J"]) for H in steps]
+    for coarse, fine in zip(res, res[1:]):
+        assert fine <= coarse * 2.0 ** -order * 1.2   # halving H at least halves it (first order or better)
