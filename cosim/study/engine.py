@@ -401,8 +401,15 @@ def run_case(spec: dict, fmu_bytes: bytes | None = None, model_text: str | None 
         err = getattr(result, "error", None)
         if err is not None:
             row.update(status="diverged", stopped_at=getattr(err, "time", ""), message=str(err))
+        undefined = []
         for r in spec["responses"]:
-            row[r["name"]] = _response(result, data, r, spec, commands)
+            try:
+                row[r["name"]] = _response(result, data, r, spec, commands)
+            except UndefinedMeasure as u:   # NaN in the table, the reason in the case's message
+                row[r["name"]] = math.nan
+                undefined.append(f"{r['name']} undefined: {u}")
+        if undefined:
+            row["message"] = "; ".join(([row["message"]] if row["message"] else []) + undefined)
     except Exception as e:  # noqa: BLE001 — any failure is this case's, recorded in its row
         row.update(status="failed", message=f"{type(e).__name__}: {e}" if not isinstance(e, CosimError) else str(e))
         for r in spec["responses"]:
@@ -521,6 +528,10 @@ def _value_of(name: str, data: dict, result, spec: dict):
     raise CosimError(f"no recorded signal or FMU parameter {name!r} (recorded: {', '.join(list(data)[1:])})")
 
 
+class UndefinedMeasure(ValueError):
+    """A response that has no value for this case (e.g. D1/D2 with D2 = 0); the text says why."""
+
+
 def _response(result, data: dict, r: dict, spec: dict, commands) -> float:
     import numpy as np
 
@@ -535,7 +546,7 @@ def _response(result, data: dict, r: dict, spec: dict, commands) -> float:
         sel = (t >= r["window"][0]) & (t <= r["window"][1])
         t, y = t[sel], y[sel]
     if t.size == 0:
-        return math.nan
+        raise UndefinedMeasure("no recorded row in its window" if r["window"] is not None else "no recorded row")
     kind = r["kind"]
     if kind == "max":
         return float(y.max())
@@ -564,6 +575,10 @@ def _response(result, data: dict, r: dict, spec: dict, commands) -> float:
         if kind == "settling_time":
             return settling_time(t, y, t_step, r.get("band") or 0.05)
         o = step_overshoots(t, y, t_step)
+        if kind in ("d2", "d1_d2", "damping_ratio", "t_d2") and o.d2 == 0:
+            raise UndefinedMeasure("D2 = 0 (no second overshoot in the record: the response did not swing "
+                                   "back, or the run is too short)" if o.d1 > 0 else
+                                   "D1 = D2 = 0 (no overshoot: an overdamped response or no step response)")
         return float({"d1": o.d1, "d2": o.d2, "d1_d2": o.ratio, "damping_ratio": o.damping_ratio,
                       "step_level": o.settled, "t_d1": o.t1, "t_d2": o.t2}[kind])
     freq = r["frequency"] or spec["factors"].get("frequency")
@@ -573,8 +588,8 @@ def _response(result, data: dict, r: dict, spec: dict, commands) -> float:
         # a window gives the analysed span itself; without one the first half is taken as transient
         skip = 0.0 if r["window"] is not None else 0.5 * (t[-1] - t[0]) * freq
         return amplitude_at(t, y, freq, skip_periods=skip)
-    except ValueError:
-        return math.nan
+    except ValueError as e:
+        raise UndefinedMeasure(str(e)) from None
 
 
 # -- the study folder ---------------------------------------------------------------------------
@@ -1044,6 +1059,7 @@ def run_study(study_file, output_dir, *, workers: int | None = None, scheduler: 
     study = study_file if isinstance(study_file, Study) else load_study(study_file, max_cases=max_cases)
     if case_timeout is None:
         case_timeout = DEFAULT_CASE_TIMEOUT
+    check_factor_names(study, log)   # before the folder is touched or any case runs
     folder = StudyFolder(output_dir, study)
     created = not Path(output_dir).exists()
     done = folder.open(retry_failed=retry_failed)
@@ -1089,13 +1105,40 @@ def write_plots(study: Study, path: Path, log=None) -> dict:
         return {}
     if not rows:
         return {}
-    from cosim.study.engine.plots import plot_study
+    from cosim.study.plots import plot_study
     try:
         return plot_study(rows, list(study.factors), [r["name"] for r in study.responses], path)
     except Exception as e:  # noqa: BLE001 — the table is the result; a plot that fails must not hide it
         if log:
             log(f"cosim study: plots not written ({type(e).__name__}: {e})")
         return {}
+
+
+def check_factor_names(study: Study, log=None) -> None:
+    """Refuse a factor that is no parameter of the study's FMU (the model's, built into the
+    cache with the first preset the study runs): else every case would run and fail alike."""
+    import difflib
+
+    from fmpy import read_model_description
+
+    names = [n for n in study.factors if n not in SPECIAL_FACTORS]
+    if not names:
+        return
+    presets = study.factors.get("preset")
+    first = presets[0] if isinstance(presets, list) and presets else study.preset
+    if study.fmu is not None or (study.fmus and first in study.fmus):
+        fmu = Path(study.fmu if study.fmu is not None else study.fmus[first])
+    else:
+        from cosim.api import load_machine, resolve_fmu
+        _, binding, _ = load_machine(study.model)
+        fmu = resolve_fmu(binding, None, first or None, log=log)
+    params = {v.name for v in read_model_description(str(fmu)).modelVariables if v.causality == "parameter"}
+    for n in names:
+        if n not in params:
+            close = difflib.get_close_matches(n, sorted(params), n=1)
+            raise CosimError(f"{study.source}: [factors] {n}: no parameter of the FMU {fmu.name}"
+                             + (f" (did you mean {close[0]!r}?)" if close else "")
+                             + f"; factors are FMU parameters or {', '.join(SPECIAL_FACTORS)}")
 
 
 def _warm_cache(study: Study, todo: list[dict], log) -> None:

@@ -249,8 +249,14 @@ def _preset_row(row: dict, preset: str) -> dict:
     """A sweep's row from the engine's: ``stopped`` the reason a case did not finish cleanly."""
     out = {"label": _label(preset), "preset": preset,
            "stopped": row["message"] or None if row["status"] != "done" else None,
+           "undefined": row["message"] or None if row["status"] == "done" else None,   # measures without value
            "wall_time_s": row["wall_time_s"]}
     return out
+
+
+def _bar(value: float, digits: int) -> str:
+    """A table cell in bar: 'undefined' for NaN (the reason follows the table)."""
+    return "undefined" if math.isnan(value) else f"{value / 1e5:.{digits}f}"
 
 
 def _trace(folder, response):
@@ -323,8 +329,11 @@ def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: f
                      "| oil | implied level [bar] | D1 [bar] | D2 [bar] | D1/D2 | damping ratio |",
                      "|---|---|---|---|---|---|"]
             for r in rows:
-                lines.append(f"| {r['label']} | {r['settled'] / 1e5:.3f} | {r['d1'] / 1e5:.3f} | {r['d2'] / 1e5:.3f} | "
-                             f"{r['ratio']:.4f} | {r['damping_ratio']:.3f} |")
+                ratio, zeta = (("undefined" if math.isnan(r[k]) else f"{r[k]:.{d}f}")
+                               for k, d in (("ratio", 4), ("damping_ratio", 3)))
+                lines.append(f"| {r['label']} | {_bar(r['settled'], 3)} | {_bar(r['d1'], 3)} | {_bar(r['d2'], 3)} | "
+                             f"{ratio} | {zeta} |")
+            lines += [f"{r['label']}: {r['undefined']}" for r in rows if r.get("undefined")]
             result = _sweep_result(lines, rows, total, interrupted, out)
             if out is not None:
                 if rows:
