@@ -136,3 +136,45 @@ def test_energy_residual_vanishes_with_the_macro_step(scheme, order):
     res = [abs(run(H, scheme, duration=0.05).summary["energy"]["actuators"]["cyl"]["residual_J"]) for H in steps]
     for coarse, fine in zip(res, res[1:]):
         assert fine <= coarse * 2.0 ** -order * 1.2   # halving H at least halves it (first order or better)
+
+
+# ---- studies -----------------------------------------------------------------------------
+
+def _step_response(zeta: float, t):
+    """The unit step response of a second-order system with damping ratio zeta (ω = 2π rad/s), from t = 0.1 s."""
+    w = 2 * math.pi
+    tau = np.clip(t - 0.1, 0.0, None)
+    if zeta >= 1.0:   # critically damped: no overshoot at all
+        return 1.0 - (1.0 + w * tau) * np.exp(-w * tau)
+    wd = w * math.sqrt(1 - zeta ** 2)
+    return 1.0 - np.exp(-zeta * w * tau) * (np.cos(wd * tau) + zeta * w / wd * np.sin(wd * tau))
+
+
+def _measure(kind, y, t):
+    from cosim.study.engine import _response
+    r = {"name": kind, "signal": "p", "kind": kind, "window": None, "frequency": None, "step_time": 0.1}
+    return _response(None, {"time": t, "p": y}, r, {"factors": {}}, None)
+
+
+def test_undefined_step_measures_say_why():
+    from cosim.study.engine import UndefinedMeasure
+    t = np.linspace(0.0, 3.0, 30001)
+    y = _step_response(1.0, t)
+    for kind in ("d1_d2", "damping_ratio", "d2"):
+        with pytest.raises(UndefinedMeasure, match="D2 = 0|no overshoot"):
+            _measure(kind, y, t)
+    # an underdamped response keeps its number: D1/D2 of a linear system is exp(ζπ/√(1−ζ²))
+    zeta = 0.2
+    y = _step_response(zeta, t)
+    assert _measure("d1_d2", y, t) == pytest.approx(math.exp(zeta * math.pi / math.sqrt(1 - zeta ** 2)), rel=1e-2)
+
+
+def test_a_study_with_an_unknown_factor_is_refused_before_any_case(tmp_path):
+    from cosim.study.engine import run_study
+    study = tmp_path / "study.toml"
+    study.write_text(f'model = "{(ROOT / "tests" / "models_study" / "slider_force.toml").as_posix()}"\n'
+                     'duration = 0.1\n[factors]\n"no.such.parameter" = [1.0, 2.0]\n'
+                     '[[responses]]\nsignal = "time"\nkind = "max"\n')
+    with pytest.raises(CosimError, match="no.such.parameter"):
+        run_study(study, tmp_path / "out", workers=1, progress=False, plots=False)
+    assert not (tmp_path / "out").exists()
