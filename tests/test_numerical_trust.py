@@ -178,3 +178,26 @@ def test_a_study_with_an_unknown_factor_is_refused_before_any_case(tmp_path):
     with pytest.raises(CosimError, match="no.such.parameter"):
         run_study(study, tmp_path / "out", workers=1, progress=False, plots=False)
     assert not (tmp_path / "out").exists()
+
+
+# ---- the equilibrium start ---------------------------------------------------------------
+
+def test_unloaded_actuator_starts_at_its_force_balance(tmp_path):
+    # no load: p_A A_A = p_B A_B with p_B at tank (1 bar) and A_B = A_A / 2, so p_A = 0.5 bar —
+    # below the 1 bar start value, where a probe 10 bar down would leave the physical range
+    text = (HERE / "mass_cylinder_circuit.toml").read_text()
+    text = text.replace("areaB = 1e-3", "areaB = 0.5e-3").replace("p0 = 60e5", "p0 = 1e5").replace(
+        "p0 = 50e5", "p0 = 1e5")
+    (tmp_path / "mass_cylinder_circuit.toml").write_text(text)
+    model = MODEL.read_text().replace('pressures = ["a.p", "b.p"]',
+                                      'pressures = ["a.p", "b.p"]\n'
+                                      'equilibrium = { push = "a.p0", pull = "b.p0", other = "tank.p" }')
+    model = model.replace("min_pressure = 1e5", "min_pressure = 1e3")
+    (tmp_path / "m.toml").write_text(model)
+    r = run_cosim(tmp_path / "m.toml", macro_step=1e-4, duration=0.02, plots=False, progress=False)
+    assert r.error is None
+    p0 = r.summary["initial_parameters"]
+    tank = p0.get("tank.p", 1e5)
+    assert p0["b.p0"] == pytest.approx(tank)
+    assert p0["a.p0"] == pytest.approx(tank * 0.5e-3 / 1e-3, rel=1e-6)
+    assert np.max(np.abs(r["cyl.strokeRate"])) < 1e-9   # held at rest

@@ -231,7 +231,8 @@ class CoSimulation:
         target = self.static_forces
         guess = {j: self.parameter_value(name, params) for j, name in solve.items()}
         p_prev, F_prev = None, None
-        for iteration in range(8):
+        bounds = self._pressure_bounds(params)
+        for _ in range(8):
             trial = dict(params)
             trial.update({solve[j]: guess[j] for j in solve})
             F = self._initialize(trial)
@@ -240,19 +241,37 @@ class CoSimulation:
             if all(abs(e) <= 1e-7 * scale for e in err.values()):
                 self.initial_parameters = trial
                 return
-            new = {}
-            for j in solve:
-                if p_prev is None or F_prev[j] == F[j]:
-                    # first probe: a 10 bar change of the unknown pressure
-                    new[j] = guess[j] + (10e5 if err[j] < 0 else -10e5)
-                else:
-                    slope = (F[j] - F_prev[j]) / (guess[j] - p_prev[j])
-                    new[j] = guess[j] - err[j] / slope
+            new = {j: self._next_guess(guess[j], err[j], None if p_prev is None or F_prev[j] == F[j]
+                                       else (F[j] - F_prev[j]) / (guess[j] - p_prev[j]), bounds)
+                   for j in solve}
             p_prev, F_prev = dict(guess), F.copy()
             guess = new
             self.slave.reset()
         raise CosimError(f"{self.binding.source}: could not find initial pressures that hold the start pose "
                          f"(static forces {target} N, FMU forces {F} N)")
+
+    def _pressure_bounds(self, params: dict) -> tuple[float, float]:
+        """[cavitation floor, relief + margin] with the start parameters ``params``."""
+        lim = self.binding.limits
+        p_min = self.parameter_value(lim.min_pressure, params)
+        p_max = (self.parameter_value(lim.relief_pressure, params) + lim.pressure_margin
+                 if lim.relief_pressure is not None else math.inf)
+        return p_min, p_max
+
+    @staticmethod
+    def _next_guess(p: float, err: float, slope: float | None, bounds: tuple[float, float]) -> float:
+        """The equilibrium's next trial pressure: a 10 bar probe (towards the force wanted, or the
+        other way where that leaves the physical range: an unloaded actuator sits near the floor),
+        else the secant step, kept within the range."""
+        lo, hi = bounds
+        if slope is None:
+            step = 10e5 if err < 0 else -10e5
+            new = p + step
+            if not lo <= new <= hi:
+                new = p - step
+            return min(max(new, lo), hi)
+        new = p - err / slope
+        return new if lo <= new <= hi else min(max(new, lo), hi)
 
     def pressure_limits(self) -> tuple[float, float]:
         """(cavitation floor, relief + margin) in Pa from the binding's [cosim.limits] and the
