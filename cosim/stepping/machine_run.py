@@ -165,7 +165,9 @@ class MachineRun:
                  else "the system's FMUs" if self.system is not None and e.variable in self.system.record
                  else "the mechanics")
         limit = self.cosim.stable_step
-        if limit is not None and self.H > limit["limit_s"]:
+        if e.variable in self.names:
+            where, cause = "the input", "a command that is not a finite number (check the input file or signal)"
+        elif limit is not None and self.H > limit["limit_s"]:
             cause = (f"the macro step {self.H:g} s exceeds the estimated stable step {limit['limit_s']:.3g} s "
                      f"of the explicit coupling at actuator {limit['actuator']} (docs/reliability.md); "
                      f"use --macro-step {limit['limit_s'] / 2:.2g} or shorter")

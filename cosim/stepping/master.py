@@ -396,8 +396,10 @@ class CoSimulation:
                                    f"{p_max / 1e5:g}] bar (cavitation floor, relief + margin)")
         if first is not None:
             r, c, why = first
+            # a bad command is the next step's input: the row's state is still good, so kept
+            keep = r + 1 if cols[c] in self.commands else r
             return DivergenceError(f"diverged at t = {b[r, 0]:.6g} s: {why}", float(b[r, 0]), cols[c],
-                             float(b[r, c]), r)
+                                   float(b[r, c]), keep)
         last = b.shape[0] - 1
         # pressures not recorded are checked at the block end from the live buffer
         for name, j in zip(self.pressure_names, self.pressure_index):

@@ -147,7 +147,12 @@ def _tanh_velocity(cosim, a) -> float:
 def estimate(cosim, H: float, scheme) -> dict | None:
     """{'limit_s', 'actuator', 'actuators': [{name, stiffness_N_per_m, damping_N_s_per_m,
     mass_kg, stable_step_s}]} for the run's scheme, or None when the FMU cannot be probed."""
-    kc = _interface(cosim, H)
+    from cosim.errors import CosimError
+
+    try:
+        kc = _interface(cosim, H)
+    except CosimError:   # a probe the FMU refused (e.g. a discarded step): no estimate, the run decides
+        return None
     if kc is None:
         return None
     masses = _drive_masses(cosim)
