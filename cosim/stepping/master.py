@@ -231,7 +231,9 @@ class CoSimulation:
         target = self.static_forces
         guess = {j: self.parameter_value(name, params) for j, name in solve.items()}
         p_prev, F_prev = None, None
-        bounds = self._pressure_bounds(params)
+        # a pressure unknown stays within the physical range; another (e.g. a motor's torque bias) is free
+        bounds = {j: self._pressure_bounds(params) if self._unit(name) == "Pa" else (-math.inf, math.inf)
+                  for j, name in solve.items()}
         for _ in range(8):
             trial = dict(params)
             trial.update({solve[j]: guess[j] for j in solve})
@@ -242,13 +244,20 @@ class CoSimulation:
                 self.initial_parameters = trial
                 return
             new = {j: self._next_guess(guess[j], err[j], None if p_prev is None or F_prev[j] == F[j]
-                                       else (F[j] - F_prev[j]) / (guess[j] - p_prev[j]), bounds)
+                                       else (F[j] - F_prev[j]) / (guess[j] - p_prev[j]), bounds[j])
                    for j in solve}
             p_prev, F_prev = dict(guess), F.copy()
             guess = new
             self.slave.reset()
         raise CosimError(f"{self.binding.source}: could not find initial pressures that hold the start pose "
                          f"(static forces {target} N, FMU forces {F} N)")
+
+    def _unit(self, name: str) -> str | None:
+        """The FMU variable's unit (its own or its declared type's), if it has one."""
+        v = self.slave.variable(name)
+        unit = getattr(v, "unit", None)
+        declared = getattr(v, "declaredType", None)
+        return unit or (getattr(declared, "unit", None) if declared is not None else None)
 
     def _pressure_bounds(self, params: dict) -> tuple[float, float]:
         """[cavitation floor, relief + margin] with the start parameters ``params``."""
