@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import cosim
+import cosim.output.analysis
 from cosim.machine.inputs import sine_input, step_input, zero_input
 from cosim.output.results import read_results
 
@@ -135,7 +136,9 @@ def test_divergence_stops_with_time_and_variable_and_keeps_rows(oil_fmus, tmp_pa
     assert r.error.variable == "lift.pA" and 0.2 < r.error.time < 1.0 and r.error.value > 68e5
     assert "lift.pA" in str(r.error) and "bar" in str(r.error)
     kept = read_results(tmp_path / "results.csv")
-    assert kept["time"][-1] >= r.error.time and kept["time"][-1] < 2.0
+    # the rows end at the last good step: the first bad one and everything after it are not written
+    assert kept["time"][-1] == pytest.approx(r.error.time - 1e-3)
+    assert kept["lift.pA"].max() <= 68e5 and r.summary["simulated_time_s"] == pytest.approx(kept["time"][-1])
 
 
 @pytest.mark.parametrize("kw, message", [
@@ -166,13 +169,11 @@ def test_a_run_that_blows_up_names_the_pressure_that_left_its_range_first(oil_fm
     assert isinstance(r.error, cosim.DivergenceError)
     kept = read_results(tmp_path / "results.csv")
     assert r.error.variable in ("lift.pA", "lift.pB", "tilt.pA", "tilt.pB")
-    row = int(np.argmin(np.abs(kept["time"] - r.error.time)))
-    assert kept[r.error.variable][row] == pytest.approx(r.error.value, rel=1e-9)
     assert not (CAVITATION_FLOOR <= r.error.value <= RELIEF + 100e5)
-    # the first row where any pressure is out of range is the one named
+    # the rows kept are the good ones, up to the step before the one named: every pressure in range
     p = np.column_stack([kept[n] for n in ("lift.pA", "lift.pB", "tilt.pA", "tilt.pB")])
-    first = np.nonzero(np.any((p < CAVITATION_FLOOR * (1 - 1e-9)) | (p > RELIEF + 100e5), axis=1))[0][0]
-    assert kept["time"][first] == pytest.approx(r.error.time)
+    assert np.all(np.isfinite(p)) and np.all((p >= CAVITATION_FLOOR * (1 - 1e-9)) & (p <= RELIEF + 100e5))
+    assert kept["time"][-1] == pytest.approx(r.error.time - 0.07)
 
 
 def test_ctrl_c_keeps_the_rows_and_writes_the_summary(oil_fmus, tmp_path, monkeypatch):

@@ -165,12 +165,18 @@ class MachineRun:
                  else "the system's FMUs" if self.system is not None and e.variable in self.system.record
                  else "the mechanics")
         limit = self.cosim.stable_step
+        # the actuator the variable belongs to (its pressures, stroke, rate or force), if any
+        owner = next((a.actuator for a in self.cosim.binding.actuators
+                      if e.variable in a.pressures or e.variable.split(".")[0] == a.actuator), None)
+        too_long = [r for r in (limit or {}).get("actuators", ())
+                    if self.H > r["stable_step_s"] and (owner is None or r["name"] == owner)]
         if e.variable in self.names:
             where, cause = "the input", "a command that is not a finite number (check the input file or signal)"
-        elif limit is not None and self.H > limit["limit_s"]:
-            cause = (f"the macro step {self.H:g} s exceeds the estimated stable step {limit['limit_s']:.3g} s "
-                     f"of the explicit coupling at actuator {limit['actuator']} (docs/reliability.md); "
-                     f"use --macro-step {limit['limit_s'] / 2:.2g} or shorter")
+        elif too_long:
+            r = min(too_long, key=lambda r: r["stable_step_s"])
+            cause = (f"the macro step {self.H:g} s exceeds the estimated stable step {r['stable_step_s']:.3g} s "
+                     f"of the explicit coupling at actuator {r['name']} (docs/reliability.md); "
+                     f"use --macro-step {r['stable_step_s'] / 2:.2g} or shorter")
         elif e.variable in self.cosim.pressure_names and e.value < self.p_min:
             cause = "a chamber emptied (cavitation): the load outran the pump, or the valve opened against it"
         elif e.variable in self.cosim.pressure_names:
