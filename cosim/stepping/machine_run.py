@@ -407,7 +407,7 @@ class MachineRun:
                 summary["connected_commands"] = dict(system.fed_commands)
                 summary["input"] += "; " + ", ".join(f"{v} from {src}" for v, src in system.fed_commands.items()) \
                     + " (connections, not from the input" + (f": its {', '.join(ignored)} unused)" if ignored else ")")
-        if self.error is not None and self.error.details:
+        if getattr(self.error, "details", None):   # (an FmuCrashed has none: it says why itself)
             summary["divergence"] = dict(self.error.details)
         if self.cosim.stable_step is not None:
             summary["stable_step"] = self.cosim.stable_step
