@@ -9,7 +9,11 @@ SSP in hydrocosim"):
   against the FMU's model description);
 - its ``ssd:ParameterBindings`` (inline ``ssd:ParameterValues``, or an .ssv entry of the
   package) are set before initialization, with the binding's ``prefix``;
-- each ``ssd:Connection`` carries one output to one input (the same type, the same unit);
+- each ``ssd:Connection`` carries one output to one input (the same type, the same unit),
+  through its ``ssc:LinearTransformation`` (factor · value + offset, Real) if it has one;
+- refused naming the element and its place, never ignored: the other ssc mappings
+  (Boolean, Integer, Enumeration), ``ssd:ParameterMapping`` (.ssm), system-level
+  ``ssd:ParameterBindings``, signal dictionaries, nested systems;
 - ``ssd:DefaultExperiment`` gives start and stop; the macro step is libcosim's
   ``osp:FixedStepAlgorithm baseStepSize`` annotation, else ``--macro-step``.
 
@@ -56,6 +60,9 @@ class SspSystem:
     def __init__(self, path, components, connections, start, stop, step):
         self.path, self.components, self.connections = Path(path), components, connections
         self.start, self.stop, self.step = start, stop, step
+        self.transforms: dict = {}     # (a, ca, b, cb) → (factor, offset) of an ssc:LinearTransformation
+        self.scenario: str | None = None   # what an OSP scenario of the package holds (not applied)
+        self.ignored: list[str] = []   # DefaultExperiment annotations not applied
 
 
 def _float(text, what: str) -> float:
@@ -133,12 +140,47 @@ def read_ssp(path, workdir) -> SspSystem:
             components[c.name] = c
         if not components:
             raise CosimError(f"{where}: the system has no components")
-        connections = _connections(system, components, where)
+        _refuse_unsupported(system, where)
+        transforms: dict = {}
+        connections = _connections(system, components, where, transforms)
         start, stop, step = _experiment(root, where)
         _unpack(components, z, names, Path(workdir), where)
         found = SspSystem(path, list(components.values()), connections, start, stop, step)
-        found.scenario = SCENARIO_ENTRY in names
+        found.transforms = transforms
+        found.scenario = _scenario_text(z, where) if SCENARIO_ENTRY in names else None
+        found.ignored = _ignored_annotations(root)
     return found
+
+
+def _scenario_text(z, where: str) -> str:
+    """What an OSP scenario of the package holds, said as what the run does not apply."""
+    import json
+
+    from cosim.fmi.package import read_description
+
+    try:
+        scenario = json.loads(read_description(z, SCENARIO_ENTRY, where))
+        events = scenario.get("events", []) if isinstance(scenario, dict) else []
+        times = sorted(float(e["time"]) for e in events if isinstance(e, dict) and "time" in e)
+        targets = sorted({f"{e.get('model')}.{e.get('variable')}" for e in events if isinstance(e, dict)})
+        end = scenario.get("end") if isinstance(scenario, dict) else None
+    except (ValueError, TypeError, AttributeError, CosimError) as e:
+        return f"not read ({str(e).splitlines()[0][:200]})"
+    parts = [f"{len(events)} event{'s' if len(events) != 1 else ''}"
+             + (f" at t = {times[0]:g} … {times[-1]:g} s on {', '.join(targets[:8])}"
+                + (", …" if len(targets) > 8 else "") if times else "")]
+    if end is not None:
+        parts.append(f"its end time {end} s")
+    return " and ".join(parts)
+
+
+def _ignored_annotations(root) -> list[str]:
+    """The DefaultExperiment's annotations other than libcosim's (not applied: said so)."""
+    exp = root.find(_q("ssd", "DefaultExperiment"))
+    if exp is None:
+        return []
+    return [a.get("type", "(no type)") for a in exp.iterfind(f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}")
+            if a.get("type") != "com.opensimulationplatform"]
 
 
 def _component(e, z, names: set, where: str, components: dict) -> SspComponent:
@@ -181,6 +223,10 @@ def _component(e, z, names: set, where: str, components: dict) -> SspComponent:
             except ET.ParseError as err:
                 raise CosimError(f"{where}: {src} is not valid XML ({err})") from None
             c.parameters.update(_parameter_set(pset, prefix, f"{where}: {src}"))
+        if pb.find(_q("ssd", "ParameterMapping")) is not None:
+            raise CosimError(f"{where}: component {name!r}: ParameterBinding"
+                             + (f" {src!r}" if src else "") + ": ssd:ParameterMapping (.ssm) is not supported; "
+                             "name the FMU's parameters in the parameter set itself")
         pv = pb.find(_q("ssd", "ParameterValues"))
         if pv is not None:
             for pset in pv.findall(_q("ssv", "ParameterSet")):
@@ -188,8 +234,9 @@ def _component(e, z, names: set, where: str, components: dict) -> SspComponent:
     return c
 
 
-def _connections(system, components: dict, where: str) -> list:
-    """The system's connections (component to component), their ends checked."""
+def _connections(system, components: dict, where: str, transforms: dict) -> list:
+    """The system's connections (component to component), their ends checked; their linear
+    transformations into ``transforms`` ((a, ca, b, cb) → (factor, offset))."""
     connections = []
     conns = system.find(_q("ssd", "Connections"))
     for cn in (conns if conns is not None else []):
@@ -206,7 +253,34 @@ def _connections(system, components: dict, where: str) -> list:
                 raise CosimError(f"{where}: connection {text}: component {comp!r} has no connector "
                                  f"{conn!r}")
         connections.append((a, ca, b, cb))
+        transform = _transformation(cn, f"{where}: connection {text}")
+        if transform is not None:
+            transforms[(a, ca, b, cb)] = transform
     return connections
+
+
+def _transformation(connection, where: str) -> tuple[float, float] | None:
+    """(factor, offset) of a connection's ssc:LinearTransformation; the other mappings are
+    refused by name (an ignored mapping would run a different system)."""
+    found = None
+    for child in connection:
+        kind = child.tag.rpartition("}")[2]
+        if kind == "LinearTransformation":
+            found = (_float(child.get("factor", "1"), f"{where}: ssc:LinearTransformation factor"),
+                     _float(child.get("offset", "0"), f"{where}: ssc:LinearTransformation offset"))
+        elif kind.endswith("MappingTransformation"):
+            raise CosimError(f"{where}: ssc:{kind} is not supported (of the connection transformations, "
+                             f"ssc:LinearTransformation only)")
+    return found
+
+
+def _refuse_unsupported(system, where: str) -> None:
+    """What of a system this master does not apply, refused naming the element and its place."""
+    for tag, what in (("ParameterBindings", "system-level ParameterBindings"),
+                      ("SignalDictionaries", "signal dictionaries")):
+        if system.find(_q("ssd", tag)) is not None:
+            raise CosimError(f"{where}: system {system.get('name')!r}: ssd:{tag}: {what} are not supported "
+                             f"(components' own parameter bindings and connections only)")
 
 
 def _experiment(root, where: str) -> tuple[float, float | None, float | None]:
@@ -302,8 +376,10 @@ def _run_length(ssp: SspSystem, duration, macro_step, log) -> tuple[float, int]:
         duration = ssp.stop - ssp.start
     duration, H = check_run_length(duration, H)
     if ssp.scenario and log:   # its events would change inputs during the run: say they are not applied
-        log(f"cosim: {where}: the libcosim scenario {SCENARIO_ENTRY} is not applied (the SSD's start "
-            f"values hold for the whole run)")
+        log(f"cosim: {where}: the OSP scenario {SCENARIO_ENTRY} is not applied: its {ssp.scenario} (the SSD's "
+            f"start values hold for the whole run)")
+    for kind in ssp.ignored if log else ():
+        log(f"cosim: {where}: the DefaultExperiment annotation {kind!r} is not applied")
     n_steps = step_count(duration, H, where)
     return H, n_steps
 
@@ -311,17 +387,20 @@ def _run_length(ssp: SspSystem, duration, macro_step, log) -> tuple[float, int]:
 def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
     """Every FMU loaded and every connector and connection checked (before any folder is
     touched); the FMUs are closed again if a check refuses."""
+    from cosim.fmi.system import Extra
     from cosim.fmi.worker import open_slave
     from cosim.stepping.fmu_group import source_getter
-    from cosim.fmi.system import Extra
 
     H, n_steps = _run_length(ssp, duration, macro_step, log)
     extras: list = []
     try:
         for c in ssp.components:
-            slave = open_slave(c.fmu, instance_name=c.name)
-            extras.append(Extra(c.name, slave, {}))
-            _check_component(ssp, c, slave)
+            try:
+                slave = open_slave(c.fmu, instance_name=c.name)
+                extras.append(Extra(c.name, slave, {}))
+                _check_component(ssp, c, slave)
+            except CosimError as e:
+                raise _in_package(e, ssp, c) from None
             extras[-1].parameters = c.parameters
         by_name = {x.name: x for x in extras}
         plan = _connection_plan(ssp, by_name)
@@ -329,22 +408,60 @@ def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
         for x in extras:
             x.bind()
         feeds = {x.name: [] for x in extras}   # target component → [(source value, array, index)]
-        for (a, ca, b, cb, t), (j, x, kind) in zip(plan, wants):
+        for (a, ca, b, cb, _t), (j, x, kind) in zip(plan, wants):
             arr = x.slave.inputs if kind == "Real" else x.int_in if kind == "Integer" else x.bool_in
-            feeds[b].append((source_getter(by_name[a], by_name[a].output_index(ca)), arr, j))
+            get = source_getter(by_name[a], by_name[a].output_index(ca))
+            if (a, ca, b, cb) in ssp.transforms:
+                get = _transformed(get, *ssp.transforms[(a, ca, b, cb)])
+            feeds[b].append((get, arr, j))
         columns = ["time"] + [f"{x.name}.{n}" for x in extras for n in x.record_names]
     except BaseException:
         for x in extras:
             x.slave.close()
         raise
-    return _Loaded(extras, plan, feeds, columns, H, n_steps)
+    loaded = _Loaded(extras, plan, feeds, columns, H, n_steps)
+    loaded.duration_given, loaded.step_given = duration is not None, macro_step is not None
+    return loaded
+
+
+def _transformed(get, factor: float, offset: float):
+    """The getter of factor · source + offset (ssc:LinearTransformation), tagged with the
+    source as ``source_getter`` is."""
+    def value() -> float:
+        return factor * get() + offset
+    value.source = get.source   # type: ignore[attr-defined]
+    return value
+
+
+def _in_package(e: CosimError, ssp: SspSystem, c: SspComponent) -> CosimError:
+    """A refusal about a component's FMU, naming the package, the component and its member
+    of the package instead of the file it was extracted to."""
+    text, joint = str(e), ": "
+    for prefix, then in ((f"FMU {c.fmu}: ", ": "), (f"FMU {c.fmu.name}: ", ": "), (f"FMU {c.fmu.name} ", " ")):
+        if text.startswith(prefix):
+            text, joint = text[len(prefix):], then
+            break
+    text = text.replace(str(c.fmu), c.source).replace(str(c.fmu.parent), "the package")
+    if text.startswith(f"SSP {ssp.path.name}: "):
+        return CosimError(text)
+    return CosimError(f"SSP {ssp.path.name}: component {c.name!r} ({c.source}){joint}{text}")
+
+
+def _name_members(text: str, ssp: SspSystem) -> str:
+    """A message of a run: each FMU named by its component and member of the package where
+    that is unambiguous (one component of that file name), never by its extracted file."""
+    for c in ssp.components:
+        text = text.replace(str(c.fmu), c.source)
+        if sum(o.fmu.name == c.fmu.name for o in ssp.components) == 1:
+            text = text.replace(f"FMU {c.fmu.name}", f"component {c.name!r} ({c.source})")
+    return text
 
 
 def _check_component(ssp: SspSystem, c: SspComponent, slave) -> None:
     where = f"SSP {ssp.path.name}"
     for name in c.parameters:
         slave.variable(name, ("parameter", "input"), f"start value ({c.name} ParameterBindings)")
-    for cname, (kind, t, unit) in c.connectors.items():
+    for cname, (_kind, t, unit) in c.connectors.items():
         v = slave.variables.get(cname)
         if v is None:
             raise CosimError(f"{where}: connector {c.name}.{cname}: the FMU {c.source} has no "
@@ -382,6 +499,9 @@ def _connection_plan(ssp: SspSystem, by_name: dict) -> list:
             say = lambda end, u: f"{end} in {u!r}" if u else f"{end} declares no unit"  # noqa: E731
             raise CosimError(f"{where}: connection {text}: unit mismatch: {say(f'{a}.{ca}', ua)}, "
                              f"{say(f'{b}.{cb}', ub)} (units are not converted)")
+        if (a, ca, b, cb) in ssp.transforms and va.type != "Real":
+            raise CosimError(f"{where}: connection {text}: an ssc:LinearTransformation of {va.type} values "
+                             f"(it maps Real connections)")
         if (b, cb) in fed:
             raise CosimError(f"{where}: connection {text}: {b}.{cb} is already connected "
                              f"(an input takes one connection)")
@@ -405,7 +525,10 @@ def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRu
     t0 = ssp.start
     stepper = make_stepper("fmus", scheme, FmuGroup(extras, loaded.feeds),
                            {x.name: x.parameters for x in extras}, t0 + n_steps * H)
-    stepper.start(t0)
+    try:
+        stepper.start(t0)
+    except CosimError as e:
+        raise CosimError(f"SSP {ssp.path.name}: {_name_members(str(e), ssp)}") from None
     parts = [x.values for x in extras]
     rows = _Rows(len(loaded.columns), envelope.results_writer(loaded.columns))
     error = None
@@ -414,10 +537,14 @@ def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRu
     done = 0
     rows.add(t0, parts)
     bar = envelope.progress_bar(n_steps * H, "ssp ", None)
+    ended = None
     try:
         for k in range(n_steps):
             if stepper.step(t0 + k * H, H) is not Status.OK:
-                raise stepper.discarded
+                if not stepper.discarded.terminated:
+                    raise stepper.discarded
+                ended = _ended(stepper.discarded, extras, rows, parts, t0 + done * H)
+                break
             bad = _first_non_finite(parts, loaded.columns)
             if bad is not None:   # a diverged step: the rows before it are kept, nothing after
                 error = f"diverged at t = {t0 + (k + 1) * H:g} s: {bad}; likely cause: a macro step too long " \
@@ -427,7 +554,7 @@ def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRu
             rows.add(t0 + done * H, parts)
             bar.update(done * H)
     except CosimError as e:   # a step refused or discarded: the rows so far are kept
-        error = f"stopped at t = {t0 + done * H:g} s: {e}"
+        error = f"stopped at t = {t0 + done * H:g} s: {_name_members(str(e), ssp)}"
     except FmuCrashed as e:   # a worker's FMU died or hung: the rows so far are kept, exit 4
         error, failure_code = str(e), e.exit_code
     finally:
@@ -439,11 +566,22 @@ def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRu
     summary = {
         "ssp": str(ssp.path), "scheme": scheme, "components": [x.name for x in extras],
         "connections": [f"{a}.{ca} -> {b}.{cb}" for a, ca, b, cb, _ in loaded.plan],
-        "start_time_s": t0, "simulated_time_s": done * H, "macro_step_s": H, "macro_steps": done,
+        "start_time_s": t0, "simulated_time_s": (ended - t0) if ended is not None else done * H,
+        "macro_step_s": H, "macro_steps": done,
         "wall_time_s": wall, "columns": columns,
         "final": {c: float(v) for c, v in zip(columns[1:], data[-1, 1:])},
         "stopped": error, "scenario_ignored": bool(ssp.scenario),
+        # where the run's start, length and step came from (the command line wins)
+        "experiment": {"start_time_s": t0, "stop_time_s": t0 + n_steps * H,
+                       "length_from": "--duration" if loaded.duration_given else "SSD DefaultExperiment stopTime",
+                       "macro_step_from": "--macro-step" if loaded.step_given
+                       else "osp:FixedStepAlgorithm baseStepSize"},
     }
+    if ssp.scenario:
+        summary["scenario_not_applied"] = f"{SCENARIO_ENTRY}: its {ssp.scenario}"
+    if ended is not None and error is None:   # a finished run that an FMU ended: said as such
+        by = _name_members(f"FMU {stepper.discarded.fmu}", ssp)
+        summary["stopped"], summary["fmu_terminated_s"] = f"{by}: {stepper.discarded}", ended
     result = SspRun(summary, {}, error)
     result.failure_code = failure_code
     envelope.complete(result)
@@ -461,6 +599,18 @@ def _first_non_finite(parts: list, columns: list[str]) -> str | None:
             i = int(np.argmin(np.isfinite(part)))
             return f"{columns[offset + i]} is {part[i]}"
     return None
+
+
+def _ended(discarded, extras, rows, parts, t_done: float) -> float:
+    """An FMU ended the run (fmi2Discard with fmi2Terminated): the row at the time it reached
+    (fmi2LastSuccessfulTime, read after the Discard as fmpy records it) when later than
+    the last row; that time, where the run ends."""
+    at = discarded.last_time if discarded.last_time is not None else t_done
+    if at > t_done:
+        for x in extras:
+            x.read()
+        rows.add(at, parts)
+    return max(at, t_done)
 
 
 class _Rows:
@@ -511,4 +661,6 @@ def run_from_cli(args, scheme) -> int:
     print("files: " + ", ".join(str(p) for p in result.files.values()))
     if result.error is not None:
         print(f"cosim: {result.error}", file=sys.stderr)
+    elif s.get("stopped"):
+        print(f"ended: {s['stopped']}")
     return exit_code(result)

@@ -21,8 +21,8 @@ FMU file, the FMI call, the time and the signal or exit status. The child dies w
 parent (PR_SET_PDEATHSIG) and ignores Ctrl-C, which the parent handles.
 
 Which FMUs run here (``open_slave``, $HYDROCOSIM_ISOLATE): ``foreign`` (default) every FMU
-not built by hydrocosim — neither in the FMU cache nor with a generationTool of
-hydrocosim — so that its own FMUs keep the compiled in-process loop; ``always``; ``never``.
+not built by hydrocosim — neither in the FMU cache nor a file this user's fmu-build wrote
+(fmu_build.provenance) — so that its own FMUs keep the compiled in-process loop; ``always``; ``never``.
 A worker contains faults; it is no sandbox: the FMU's code still runs as the user.
 """
 from __future__ import annotations
@@ -41,7 +41,7 @@ import numpy as np
 
 from fmu_build.errors import FmuCrashed
 
-from cosim.errors import CosimError
+from cosim.errors import CosimError, StepDiscarded
 
 ISOLATE_ENV = "HYDROCOSIM_ISOLATE"
 TIMEOUT_ENV = "HYDROCOSIM_FMU_TIMEOUT"
@@ -83,22 +83,17 @@ def set_fmu_timeout(text: str, option: str) -> None:
 
 
 def built_by_hydrocosim(path: Path) -> bool:
-    """The FMU is one of ours: a file of the FMU cache, or a generationTool of hydrocosim
-    (fmu-build writes "hydrocosim fmu-build")."""
-    import zipfile
-    from xml.etree import ElementTree
-
+    """The FMU is one of ours: a file of the FMU cache, or a file whose bytes this user's
+    fmu-build wrote (fmu_build.provenance: not its generationTool, which anyone can write)."""
     from cosim.fmi.fmu_cache import fmu_cache_dir
-    from .archive import read_text_member
+    from fmu_build.provenance import was_built_here
 
     try:
         if path.resolve().is_relative_to(fmu_cache_dir().resolve()):
             return True
-        with zipfile.ZipFile(path) as archive:
-            root = ElementTree.fromstring(read_text_member(archive, "modelDescription.xml", f"FMU {path}"))
-        return (root.get("generationTool") or "").startswith("hydrocosim")
-    except Exception:   # unreadable: whichever slave opens it says why
+    except OSError:
         return False
+    return was_built_here(path)
 
 
 def open_slave(fmu_path: str | Path, instance_name: str = "hydraulics"):
@@ -332,7 +327,11 @@ class WorkerSlave:
         self._take(self._call("get_outputs", self._reads, hint="fmi2GetReal", t=self._time))
 
     def do_step(self, t: float, h: float) -> None:
-        answer = self._call("step", t, h, self._reads, hint="fmi2DoStep", t=t)
+        try:
+            answer = self._call("step", t, h, self._reads, hint="fmi2DoStep", t=t)
+        except StepDiscarded:
+            self._fresh = False   # the outputs then are read again (fmi2GetReal after fmi2Discard)
+            raise
         self._time = t + h
         self._take(answer)
 
@@ -353,6 +352,9 @@ class WorkerSlave:
 
     def save_state(self, slot: int = 0) -> None:
         self._pending.append(("save", slot))
+
+    def release_state(self, slot: int = 0) -> None:
+        self._pending.append(("release", slot))
 
     def restore_state(self, slot: int = 0) -> None:
         self._pending.append(("restore", slot))
@@ -469,6 +471,8 @@ def _apply(slave, pending, mark) -> None:
         elif kind == "restore":
             mark("fmi2SetFMUstate")
             slave.restore_state(item[1])
+        elif kind == "release":
+            slave.release_state(item[1])
         elif kind in ("set_int", "set_bool"):
             try:
                 (slave.fmu.setInteger if kind == "set_int" else slave.fmu.setBoolean)(item[1], item[2])

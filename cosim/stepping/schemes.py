@@ -161,7 +161,7 @@ class CouplingStrategy:
     def check(self, cosim) -> None:
         """Refuse what this scheme cannot do with this FMU (before any step)."""
         if self.corrections and not cosim.slave.can_rollback:
-            raise CosimError(f"scheme {self.scheme.name} rolls the FMU back, but {cosim.fmi.slave.path.name} "
+            raise CosimError(f"scheme {self.scheme.name} rolls the FMU back, but {cosim.slave.path.name} "
                              f"cannot get and set its state (canGetAndSetFMUstate=false)")
 
     def mechanics_forces(self, s: LoopState) -> None:
@@ -229,7 +229,9 @@ class CouplingStrategy:
         s.xd_k[:] = s.xd
         self.exchange(s, t)
         s.slave.get_outputs()
-        for _ in range(self.corrections):
+        for c in range(self.corrections):
+            if c == self.corrections - 1 and hasattr(s.slave, "release_state"):
+                s.slave.release_state()   # the last redo is not rolled back: fmi2True unless kept
             self.correct(s, t)
         s.F_km1[:] = s.F_k
         s.F_k[:] = s.F_out
