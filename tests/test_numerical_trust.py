@@ -201,3 +201,20 @@ def test_unloaded_actuator_starts_at_its_force_balance(tmp_path):
     assert p0["b.p0"] == pytest.approx(tank)
     assert p0["a.p0"] == pytest.approx(tank * 0.5e-3 / 1e-3, rel=1e-6)
     assert np.max(np.abs(r["cyl.strokeRate"])) < 1e-9   # held at rest
+
+
+def test_the_monolithic_path_stops_at_its_first_bad_step_too():
+    # RK4 on the undamped oscillator is stable for ωh ≤ 2.785 (its stability region on the
+    # imaginary axis); well above it the run must stop with only good rows kept
+    from cosim.stepping.monolithic import run_monolithic
+    k, c, m = interface()
+    h = 1.5 * 2.785 / math.sqrt(k / m)
+    r = run_monolithic(MODEL, method="rk4", step=h, duration=0.5, plots=False, progress=False)
+    assert r.error is not None and r.summary["divergence"]["in"] == "the monolithic system"
+    lim = MACHINE["cosim"]["limits"]
+    p = np.column_stack([r["a.p"], r["b.p"]])
+    assert np.all(np.isfinite(r.data)) and p.min() >= lim["min_pressure"] and p.max() <= lim["relief_pressure"]
+    assert r.time[-1] < r.error.time
+    fine = run_monolithic(MODEL, method="rk4", step=0.5 * 2.785 / math.sqrt(k / m), duration=0.5, plots=False,
+                          progress=False)
+    assert fine.error is None

@@ -414,7 +414,10 @@ class _Recorder:
             return self.error is None
         if self.error is None:
             self.s.slave.get_outputs()  # the live outputs of the last row, for the block-end checks
-            self.error = self.s.cs.check_rows(self.block[:self.n], self.cols, self.p_min, self.p_max)
+        # also after an integrator's own stop: a row before it may already have left the bounds
+        found = self.s.cs.check_rows(self.block[:self.n], self.cols, self.p_min, self.p_max)
+        if found is not None and (self.error is None or found.time <= self.error.time):
+            self.error = found
         part = self.block[:self.n].copy()
         if self.error is not None and self.error.row is not None:
             part = part[:self.error.row]   # the rows before the first bad one
