@@ -44,7 +44,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from bench_common import RESULTS, ROOT, machine  # noqa: E402  (this folder)
 
 DURATION, H = 10.0, 1e-3
@@ -87,8 +86,8 @@ def split(repeat: int) -> dict:
     compiled loop itself (CoSimulation.run(timing=True): around every FMI call and every
     mechanics step); the master's share is the rest of that run's wall time."""
     from cosim.api import as_commands, load_machine, resolve_fmu
-    from cosim.stepping.master import CoSimulation
     from cosim.fmi.slave import FmuSlave
+    from cosim.stepping.master import CoSimulation
 
     model, binding, _ = load_machine(None)
     commands = as_commands(step_input(), binding)
@@ -180,7 +179,7 @@ def main(argv=None) -> int:
              ("monolithic RK4 (h = 1 ms)", monolithic_solve)]
     if exudyn:
         cases.append(("Exudyn (2 × HydraulicActuatorSimple, generalized-α)", exudyn_solve))
-    for label, fn in cases:
+    for _label, fn in cases:
         fn()   # warm: compiled caches, imports, the FMU build
     for _ in range(args.repeat):   # interleaved: a slow phase of the machine hits every case alike
         for label, fn in cases:

@@ -26,19 +26,14 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
 from bench_common import RESULTS, machine, median_time  # noqa: E402  (this folder)
-
-
-
-
 
 
 def bench_speed(fmu: Path, repeat: int, duration: float = 10.0, H: float = 1e-3) -> dict:
     import cosim
+    from cosim.fmi.slave import FmuSlave
     from cosim.machine.inputs import step_input
     from cosim.multibody import Simulator, load_model
-    from cosim.fmi.slave import FmuSlave
     from hydrocosim_models import model_path
 
     n = int(round(duration / H))

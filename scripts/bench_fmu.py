@@ -77,6 +77,7 @@ int main(int argc, char **argv) {
 
 def models(tmp: Path) -> dict:
     from conftest import MSD_TABLE
+
     from fmu_build.build import build_fmu
     return {
         "jib-hydraulics": dict(
@@ -98,43 +99,46 @@ def per_step(run, steps: int, repeat: int) -> float:
     return statistics.median(samples)
 
 
-def bench_fmpy(spec, steps, repeat, mode):
+def _fmpy_once(spec, steps, mode):
+    """One timed run of `steps` steps (µs per step); a function of its own so `run` closes over one instance."""
     from fmu_support import Instance
-    results = []
-    for _ in range(repeat):
-        inst = Instance(spec["fmu"]).initialize(spec["inputs"])
-        vin, vout = inst.refs(spec["inputs"]), inst.refs(spec["outputs"])
-        values = list(spec["inputs"].values())
-        f = inst.fmu
-        comp = ctypes.c_void_p(f.component)
-        n_in, n_out = len(vin), len(vout)
-        cvin = (ctypes.c_uint * n_in)(*vin)
-        cin = (ctypes.c_double * n_in)(*values)
-        cvout = (ctypes.c_uint * n_out)(*vout)
-        cout = (ctypes.c_double * n_out)()
-        set_real, get_real, do_step = f.dll.fmi2SetReal, f.dll.fmi2GetReal, f.dll.fmi2DoStep
-        do_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
+    inst = Instance(spec["fmu"]).initialize(spec["inputs"])
+    vin, vout = inst.refs(spec["inputs"]), inst.refs(spec["outputs"])
+    values = list(spec["inputs"].values())
+    f = inst.fmu
+    comp = ctypes.c_void_p(f.component)
+    n_in, n_out = len(vin), len(vout)
+    cvin = (ctypes.c_uint * n_in)(*vin)
+    cin = (ctypes.c_double * n_in)(*values)
+    cvout = (ctypes.c_uint * n_out)(*vout)
+    cout = (ctypes.c_double * n_out)()
+    set_real, get_real, do_step = f.dll.fmi2SetReal, f.dll.fmi2GetReal, f.dll.fmi2DoStep
+    do_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
 
-        def run(n):
-            t = 0.0
-            for k in range(n):
-                t = k * H
-                if mode == "fmpy":
-                    f.setReal(vin, values)
-                    f.doStep(currentCommunicationPoint=t, communicationStepSize=H)
-                    f.getReal(vout)
-                elif mode == "ctypes":
-                    set_real(comp, cvin, n_in, cin)
-                    do_step(comp, t, H, 1)
-                    get_real(comp, cvout, n_out, cout)
-                else:
-                    do_step(comp, t, H, 1)
+    def run(n):
+        t = 0.0
+        for k in range(n):
+            t = k * H
+            if mode == "fmpy":
+                f.setReal(vin, values)
+                f.doStep(currentCommunicationPoint=t, communicationStepSize=H)
+                f.getReal(vout)
+            elif mode == "ctypes":
+                set_real(comp, cvin, n_in, cin)
+                do_step(comp, t, H, 1)
+                get_real(comp, cvout, n_out, cout)
+            else:
+                do_step(comp, t, H, 1)
 
-        start = time.perf_counter()
-        run(steps)
-        results.append((time.perf_counter() - start) / steps * 1e6)
-        inst.free()
-    return statistics.median(results)
+    start = time.perf_counter()
+    run(steps)
+    us = (time.perf_counter() - start) / steps * 1e6
+    inst.free()
+    return us
+
+
+def bench_fmpy(spec, steps, repeat, mode):
+    return statistics.median([_fmpy_once(spec, steps, mode) for _ in range(repeat)])
 
 
 def bench_c(spec, steps, repeat, driver: Path):
@@ -150,10 +154,10 @@ def bench_c(spec, steps, repeat, driver: Path):
 
 
 def bench_libcosim(spec, steps, repeat):
+    from fmu_support import Instance
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimSlave import CosimLocalSlave
-    from fmu_support import Instance
     log_output_level(CosimLogLevel.WARNING)
     inst = Instance(spec["fmu"])
     vr = inst.vr

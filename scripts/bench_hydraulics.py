@@ -32,8 +32,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from bench_common import RESULTS, machine  # this folder
+
 from cosim.machine.hydraulics import JibHydraulics
 
 SCENE = {"lift.u": 10.0, "lift.x": 0.25, "lift.v": 0.02, "tilt.u": -6.0, "tilt.x": 0.2}
@@ -70,6 +70,7 @@ def fmu_step_cost(number, repeat):
     try:
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
+
         from fmu_build.build import build_fmu
     except Exception as e:  # the FMU builder is another part of the project
         return None, f"not measured: {e}"
@@ -164,7 +165,7 @@ def previous_implementation(rev: str, number: int, repeat: int):
 
 def scaling_circuit(n: int) -> str:
     """A circuit file of n valve-cylinder pairs on one algebraic supply node."""
-    parts = ['[circuit]\nname = "bench-{0}"\nidentifier = "bench_{0}"\n'.format(n),
+    parts = [f'[circuit]\nname = "bench-{n}"\nidentifier = "bench_{n}"\n',
              '[[nodes]]\nname = "supply"\nV = 1e-6\nmethod = "singular_perturbation"\nhose = false\n',
              '[[components]]\nname = "pump"\ntype = "pressure_source"\nports = { P = "supply" }\n'
              f'throttleCoefficient = {2e-7 * n / 2:.6g}\n',
@@ -227,7 +228,7 @@ def main(argv=None):
     if fmu_cost is not None:
         rows.append((f"FMU doStep 1 ms ({note})", fmu_cost))
 
-    print(f"| case | µs per call | ratio to default doStep |\n|---|---|---|")
+    print("| case | µs per call | ratio to default doStep |\n|---|---|---|")
     for name, cost in rows:
         print(f"| {name} | {cost * 1e6:.2f} | {cost / sp_default:.3g} |")
     if fmu_cost is None:

@@ -13,8 +13,8 @@ import sys
 import time
 
 import numpy as np
-
 from bench_common import RESULTS, machine  # this folder
+
 from cosim.api import run_cosim
 from cosim.machine.inputs import step_input
 from cosim.stepping.monolithic import run_monolithic
@@ -45,12 +45,12 @@ def main() -> None:
     rows = []
     for h in STEPS:
         runs = {
-            "cosim gauss-seidel/extrapolate": lambda: run_cosim(macro_step=h, duration=DURATION, inputs=INPUT,
-                                                                plots=False, progress=False),
-            "monolithic rk4": lambda: run_monolithic(method="rk4", step=h, duration=DURATION, inputs=INPUT,
-                                                     plots=False, progress=False),
-            "monolithic trapezoidal": lambda: run_monolithic(method="trapezoidal", step=h, duration=DURATION,
-                                                             inputs=INPUT, plots=False, progress=False),
+            "cosim gauss-seidel/extrapolate": lambda h=h: run_cosim(macro_step=h, duration=DURATION, inputs=INPUT,
+                                                                    plots=False, progress=False),
+            "monolithic rk4": lambda h=h: run_monolithic(method="rk4", step=h, duration=DURATION, inputs=INPUT,
+                                                         plots=False, progress=False),
+            "monolithic trapezoidal": lambda h=h: run_monolithic(method="trapezoidal", step=h, duration=DURATION,
+                                                                 inputs=INPUT, plots=False, progress=False),
         }
         for name, fn in runs.items():
             wall, r = best_of(fn)

@@ -23,7 +23,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from bench_common import RESULTS, machine, median_time  # noqa: E402  (this folder)
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -164,7 +163,7 @@ def main(argv=None):
             row = {"links": n, "auto_uses": Simulator(model).forward_dynamics}
             for method in ("mass_matrix", "articulated"):
                 chain = Simulator(model, forward_dynamics=method)
-                wall = median_time(lambda: simulate_ours(chain, z0, chain_steps, h), repeats)
+                wall = median_time(lambda c=chain, z=z0, k=chain_steps: simulate_ours(c, z, k, h), repeats)
                 step_us = wall / chain_steps * 1e6
                 row[method] = {"rk4_step_us": step_us, "evaluation_us": step_us / 4,
                                "evaluation_us_per_link": step_us / 4 / n}
@@ -221,7 +220,7 @@ def main(argv=None):
     print()
     ex = results["exudyn"]
     if ex["run"]:
-        print(f"| 3-link chain, RK4, 1 ms, 10 s | wall (s) |")
+        print("| 3-link chain, RK4, 1 ms, 10 s | wall (s) |")
         print("|---|---|")
         print(f"| hydrocosim (Python loop over one-call C steps) | {ex['ours_wall_s']:.4f} |")
         print(f"| Exudyn {ex['version']} ObjectKinematicTree, RK44 | {ex['exudyn_wall_s']:.4f} |")

@@ -21,6 +21,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from bench_common import machine
+
 from cosim.study.engine import _client, case_specs, load_study, run_case, run_study
 
 STUDY = """

@@ -216,8 +216,14 @@ def build_and_run(duration: float = 10.0, step: float = 1e-3, bulk_modulus: floa
         import exudyn as exu
     except ModuleNotFoundError:
         raise ModuleNotFoundError(f"the Exudyn peer needs Exudyn: pip install {EXUDYN_REQUIREMENT}") from None
-    from exudyn.itemInterface import (HydraulicActuatorSimple, MarkerBodyPosition, NodeGenericODE1,
-                                      ObjectGround, SensorNode, VHydraulicActuatorSimple)
+    from exudyn.itemInterface import (
+        HydraulicActuatorSimple,
+        MarkerBodyPosition,
+        NodeGenericODE1,
+        ObjectGround,
+        SensorNode,
+        VHydraulicActuatorSimple,
+    )
     from exudyn.rigidBodyUtilities import RigidBodyInertia
 
     from cosim.api import default_commands, load_machine

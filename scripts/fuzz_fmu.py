@@ -320,7 +320,7 @@ def run_sequence(data, unzipdir: Path, md, report: Report, n_calls: int, max_cal
         for _ in range(data.draw(st.integers(1, 5), label="run length")):
             if kind == "cs":
                 t0 = s.time
-                s.call("doStep", lambda: f.doStep(currentCommunicationPoint=t0, communicationStepSize=1e-3),
+                s.call("doStep", lambda t0=t0: f.doStep(currentCommunicationPoint=t0, communicationStepSize=1e-3),
                        describe=f"{t0}, 0.001")
             else:
                 do_me()

@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from cosim.api import run_cosim
-from cosim.machine.inputs import Commands, Table
 from cosim.fmi.slave import FmuSlave
+from cosim.machine.inputs import Commands, Table
 
 
 def record(inputs, duration: float):
