@@ -125,6 +125,7 @@ def random_call_sequence(fmu: Path, kind: str, seed: int, n: int) -> dict:
     import ctypes
     import math
     import random
+
     from fmpy.fmi1 import FMICallException
 
     rng = random.Random(seed)

@@ -10,12 +10,12 @@ from pathlib import Path
 
 import pytest
 
-from cosim.machine.binding import ActuatorBinding, Binding, parse_binding
 from cosim.cli.main import main as cosim_main
 from cosim.errors import CosimError
-from cosim.stepping.master import CoSimulation
-from cosim.multibody import load_model
 from cosim.fmi.slave import FmuSlave
+from cosim.machine.binding import ActuatorBinding, Binding, parse_binding
+from cosim.multibody import load_model
+from cosim.stepping.master import CoSimulation
 
 HERE = Path(__file__).parent / "models_status"
 TABLE = HERE / "stair_spring" / "stair_spring.toml"

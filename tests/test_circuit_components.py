@@ -25,7 +25,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-from scipy.optimize import brentq
 
 from cosim.machine.hydraulics import CompiledModel
 
@@ -304,7 +303,10 @@ def valve43_closed_form(U, p, centre, leakage=0.0):
         Q, g = Q + G * (p[i] - p[j]), g + G
         q[i] -= Q
         q[j] += Q
-        J[i, i] -= g; J[i, j] += g; J[j, j] -= g; J[j, i] += g
+        J[i, i] -= g
+        J[i, j] += g
+        J[j, j] -= g
+        J[j, i] += g
     return q, J
 
 
@@ -374,8 +376,8 @@ def cylinder_friction(v):
 
 
 def cylinder_endstop(x, v):
-    zone, l = CYL["zone"], CYL["stroke"]
-    pen_bottom, pen_top = zone - x, x - (l - zone)
+    zone, stroke = CYL["zone"], CYL["stroke"]
+    pen_bottom, pen_top = zone - x, x - (stroke - zone)
     if pen_bottom > 0:
         f = CYL["k"] * pen_bottom - CYL["c"] * min(pen_bottom / zone, 1.0) * v
         return max(f, 0.0)

@@ -15,7 +15,6 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-
 RECORD = __import__("pathlib").Path(__file__).parent / "data" / "jib_regression.npz"
 # Solver diagnostics, not physics: the Newton iteration count depends on warm starts.
 NOT_COMPARED = {"supply.iterations"}

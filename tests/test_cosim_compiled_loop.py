@@ -7,12 +7,12 @@ agree to rounding (here: exactly)."""
 import numpy as np
 import pytest
 
-from cosim.stepping import schemes
 from cosim.api import as_commands, load_machine, resolve_fmu
 from cosim.errors import CosimError, RunInterrupted
-from cosim.machine.inputs import Commands, Sine, Step, step_input
-from cosim.stepping.master import CoSimulation
 from cosim.fmi.slave import FmuSlave
+from cosim.machine.inputs import Commands, Sine, Step, step_input
+from cosim.stepping import schemes
+from cosim.stepping.master import CoSimulation
 from hydrocosim_models import model_path
 
 HERE = __import__("pathlib").Path(__file__).parent
@@ -71,6 +71,10 @@ def test_blocks_chunks_decimation_and_snapshots_alike(jib_fmu, monkeypatch):
     for (_, m1, b1), (_, m2, b2) in zip(py.snapshots, c.snapshots):
         for name in m1:
             np.testing.assert_array_equal(m1[name], m2[name])
+        assert b1.keys() == b2.keys()
+        for name, (rot, pos) in b1.items():
+            np.testing.assert_array_equal(rot, b2[name][0])
+            np.testing.assert_array_equal(pos, b2[name][1])
 
 
 def test_a_machine_with_a_motor_and_scattered_drives_alike():

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.machine.binding import parse_binding
 from cosim.errors import CosimError
+from cosim.machine.binding import parse_binding
 from cosim.machine.inputs import zero_input
-from cosim.stepping.monolithic import run_monolithic
 from cosim.multibody import Simulator, load_model
+from cosim.stepping.monolithic import run_monolithic
 
 HERE = Path(__file__).parent / "models_cosim" / "torsion_motor"
 ROTOR = HERE / "rotor.toml"

@@ -202,8 +202,8 @@ def test_a_hydraulics_output_feeds_an_extra_fmu_one_step_late(tmp_path, jib_fmu,
 def test_the_monolithic_coupling_and_the_ssp_export_refuse_a_system_of_fmus(tmp_path):
     """Neither knows the extra FMUs yet: each says so instead of dropping the controller."""
     from cosim.errors import CosimError
-    from cosim.stepping.monolithic import run_monolithic
     from cosim.fmi.ssp import export_ssp
+    from cosim.stepping.monolithic import run_monolithic
     from hydrocosim_models import model_path
 
     machine = model_path("jib_crane_pi")

@@ -6,12 +6,12 @@ import math
 import numpy as np
 import pytest
 
-from cosim.output.analysis import amplitude_at, spectrum, step_overshoots
-from cosim.machine.binding import parse_binding
 from cosim.errors import CosimError
+from cosim.machine.binding import parse_binding
 from cosim.machine.inputs import Commands, Sine, Step, parse_signal, read_commands_csv
-from cosim.stepping.master import Scheme
+from cosim.output.analysis import amplitude_at, spectrum, step_overshoots
 from cosim.output.results import ResultsWriter, read_results
+from cosim.stepping.master import Scheme
 
 
 # ---- valve commands ----------------------------------------------------------

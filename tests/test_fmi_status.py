@@ -22,14 +22,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 from fmu_support import Instance
 
 import cosim
 from cosim.cli.main import main as cosim_main
 from cosim.errors import CosimError, StepDiscarded
-from cosim.output.results import read_results
 from cosim.fmi.slave import FmuSlave
+from cosim.output.results import read_results
 
 HERE = Path(__file__).parent / "models_status"
 TABLE = HERE / "stair_spring" / "stair_spring.toml"
@@ -131,7 +132,7 @@ def test_a_refused_step_discards_without_terminating_and_a_shorter_one_runs(stai
 
 
 def refusal(inst, call, *args, **kwargs) -> str:
-    with pytest.raises(Exception):
+    with pytest.raises(FMICallException):
         call(*args, **kwargs)
     return inst.errors()[-1]
 

@@ -9,9 +9,9 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from conftest import MSD_TABLE
 from fmpy import read_model_description
 
-from conftest import MSD_TABLE
 from fmu_build.cli import main
 
 

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu as fmpy_validate
+from fmu_support import DRIVES, Instance, extract, run_cs
 
 from fmu_build.validate import validate_fmu
-from fmu_support import DRIVES, Instance, extract, run_cs
 
 H = 1e-3
 TESTS = Path(__file__).parent

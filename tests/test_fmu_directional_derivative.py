@@ -119,9 +119,8 @@ def test_every_component_through_fmpy(all_fmu):
     me = MEPoint(all_fmu)
     try:
         rng = np.random.default_rng(11)
-        for i, regime in enumerate(["generic", "check_valve", "relief", "accumulator", "end_stops",
-                                    "counterbalance", "counterbalance_check", "low_pressure",
-                                    "centre_and_stiction"]):
+        for regime in ["generic", "check_valve", "relief", "accumulator", "end_stops",
+                       "counterbalance", "counterbalance_check", "low_pressure", "centre_and_stiction"]:
             x, u = all_point(rng, regime)
             compare(me, np.concatenate([x, u]), what=f"{regime} point")
         # a seed over several knowns at once is the same linear combination

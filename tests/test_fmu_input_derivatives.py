@@ -33,15 +33,14 @@ import zipfile
 
 import numpy as np
 import pytest
+from conftest import MSD_TABLE
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu as fmpy_validate
+from fmu_support import Instance
 from scipy.integrate import solve_ivp
 
-from fmu_build.table import TableError, load_table
 from cosim.machine.hydraulics import JibHydraulics
-
-from conftest import MSD_TABLE
-from fmu_support import Instance
+from fmu_build.table import TableError, load_table
 
 FMI2_OK, FMI2_ERROR = 0, 3
 

@@ -19,8 +19,8 @@ import pytest
 from faulty_fmu import build_faulty_fmu
 
 from cosim.errors import CosimError, FmuCrashed
-from cosim.fmi.worker import WorkerSlave, built_by_hydrocosim, open_slave
 from cosim.fmi.slave import FmuSlave
+from cosim.fmi.worker import WorkerSlave, built_by_hydrocosim, open_slave
 
 HERE = Path(__file__).parent
 BASE = HERE / "models_status" / "boom_stair.toml"

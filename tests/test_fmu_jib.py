@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 from fmpy.fmi1 import FMICallException
-
 from fmu_support import Instance, run_cs
 
 H = 1e-3

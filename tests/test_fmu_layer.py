@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 from fmpy.fmi1 import FMICallException
-
 from fmu_support import Instance, run_cs
 
 M, K, D, X0 = 1.0, 100.0, 2.0, 0.1  # the table's start values, restated here
@@ -222,9 +221,9 @@ def test_out_of_memory_is_a_logged_fatal_message_not_a_crash(msd_fmu):
     fmi2GetFMUstate fails with fmi2Error; both say why in category logStatusFatal."""
     from fmpy import calloc
     from fmpy.fmi2 import FMU2Slave, fmi2CallbackAllocateMemoryTYPE
+    from fmu_support import extract
 
     from fmu_build.validate import recording_callbacks
-    from fmu_support import extract
 
     budget = {"left": 0}
 
@@ -241,7 +240,7 @@ def test_out_of_memory_is_a_logged_fatal_message_not_a_crash(msd_fmu):
     probe.free()
     fmu = FMU2Slave(guid=probe.md.guid, unzipDirectory=str(extract(msd_fmu)),
                     modelIdentifier=probe.md.coSimulation.modelIdentifier, instanceName="oom")
-    with pytest.raises(Exception):
+    with pytest.raises(Exception, match="Failed to instantiate"):   # fmpy's own, for a NULL instance
         fmu.instantiate(callbacks=callbacks)
     assert messages[-1][1] == "logStatusFatal" and "out of memory" in messages[-1][2]
     budget["left"] = 2  # the instance and its name, nothing more

@@ -24,9 +24,9 @@ from pathlib import Path
 import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2LastSuccessfulTime
+from fmu_support import Instance, refused_step_in_subprocess
 
 from fmu_build.validate import validate_fmu
-from fmu_support import Instance, refused_step_in_subprocess
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
 from fuzz_fmu import FMI_STATE_FROM_END, HEADER_SIZE, blob_state, with_checksum  # noqa: E402

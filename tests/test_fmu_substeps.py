@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
+from fmu_support import DRIVES, Instance, refused_step_in_subprocess
 
 from cosim.machine.hydraulics import CompiledModel, JibHydraulics
-from fmu_support import DRIVES, Instance, refused_step_in_subprocess
 
 TESTS = Path(__file__).parent
 ROOT = TESTS.parent

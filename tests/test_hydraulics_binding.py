@@ -3,9 +3,9 @@ agree with the co-simulation step, presets, and the no-compiler error."""
 import numpy as np
 import pytest
 
-from fmu_build.table import TableError
 from cosim.machine import hydraulics as binding
 from cosim.machine.hydraulics import JibHydraulics
+from fmu_build.table import TableError
 
 
 def test_parameters_by_name_with_ranges_from_the_table():

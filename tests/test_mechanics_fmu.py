@@ -21,12 +21,12 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
+from fmu_support import Instance
 
 from cosim.multibody import ModelFileError, SimulationError, Simulator, load_model
 from fmu_build.cli import main
 from fmu_build.mechanics import build_mechanics_fmu
 from fmu_build.validate import validate_fmu
-from fmu_support import Instance
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = {"jib": ROOT / "models" / "jib_crane.toml", "excavator": ROOT / "models" / "excavator.toml",
@@ -168,7 +168,7 @@ def test_fmu_state_get_set_and_serialize_round_trip_the_mechanics_exactly(fmus):
         inst = Instance(fmus[key]).initialize(values)
         inputs, outputs = drive_names(model), state_names(model) + ["mechanics.constraintViolation"]
 
-        def steps(instance, k0, k1):
+        def steps(instance, k0, k1, key=key, sim=sim, held=held, inputs=inputs, outputs=outputs):
             rows = []
             for k in range(k0, k1):
                 instance.set_values(dict(zip(inputs, forces_at(key, sim, held, k * H))))

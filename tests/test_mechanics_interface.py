@@ -10,11 +10,11 @@ import pytest
 
 from cosim.api import as_commands, load_machine, resolve_fmu
 from cosim.errors import CosimError
+from cosim.fmi.slave import FmuSlave
 from cosim.machine.inputs import step_input
 from cosim.machine.mechanics import Mechanics, engines, make_mechanics, register_mechanics
-from cosim.stepping.master import CoSimulation
 from cosim.multibody import Simulator
-from cosim.fmi.slave import FmuSlave
+from cosim.stepping.master import CoSimulation
 
 
 class InterfaceOnly:
@@ -83,9 +83,8 @@ def test_another_engine_plugs_in_and_gives_the_same_rows(scheme):
 
 @pytest.fixture(scope="module")
 def mechanics_fmu(tmp_path_factory):
-    from hydrocosim_models import model_path
-
     from fmu_build.mechanics import build_mechanics_fmu
+    from hydrocosim_models import model_path
 
     return build_mechanics_fmu(model_path("jib_crane"), tmp_path_factory.mktemp("mechanics"))
 

@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import math
 import re
-import shutil
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from cosim.machine.hydraulics import JibHydraulics
 from cosim.machine.inputs import step_input
 from cosim.stepping.monolithic import monolithic_system, run_monolithic
-from cosim.machine.hydraulics import JibHydraulics
 
 
 def test_supply_pressure_is_the_flow_balance_root_at_every_output_point():

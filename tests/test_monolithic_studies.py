@@ -6,9 +6,9 @@ from __future__ import annotations
 import math
 
 from cosim.cli.main import main
-from cosim.study.coupling import compare_coupling, small_volume_study
 from cosim.machine.inputs import step_input
 from cosim.output.results import read_results
+from cosim.study.coupling import compare_coupling, small_volume_study
 
 
 def test_small_volume_stable_step_scales_with_the_volume(tmp_path):

@@ -127,7 +127,6 @@ class LagrangeReference:
         qd = sp.symbols(f"qd0:{n}")
         index = {j["name"]: k for k, j in enumerate(dof_joints)}
         poses = {"ground": (sp.eye(3), sp.zeros(3, 1))}
-        bodies = {b["name"]: b for b in spec["bodies"]}
         remaining = list(joints)
         while remaining:  # place bodies whose parent is placed
             for j in list(remaining):

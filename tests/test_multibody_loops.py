@@ -257,12 +257,12 @@ def test_spatial_rssr_with_a_distance_cut_conserves_energy(tmp_path):
         J = transverse * np.eye(3) + (mass * side ** 2 / 6 - transverse) * np.outer(axis, axis)
         return {"com": (a + b) / 2, "inertia": [J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[0, 2], J[1, 2]]}
 
-    O, P, B, Q = [0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.4, 0.1, 0.0], [0.4, 0.1, 0.3]
+    G, P, B, Q = [0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.4, 0.1, 0.0], [0.4, 0.1, 0.3]
     doc = {"model": {"name": "rssr", "gravity": [0.0, -9.81, 0.0]},
-           "bodies": [{"name": "crank", "mass": 1.0, **rod(1.0, O, P)},
+           "bodies": [{"name": "crank", "mass": 1.0, **rod(1.0, G, P)},
                       {"name": "rocker", "mass": 2.0, **rod(2.0, B, Q)}],
            "joints": [{"name": "crank_angle", "type": "revolute", "parent": "ground", "child": "crank",
-                       "point": O, "axis": [0.0, 0.0, 1.0]},
+                       "point": G, "axis": [0.0, 0.0, 1.0]},
                       {"name": "rocker_angle", "type": "revolute", "parent": "ground", "child": "rocker",
                        "point": B, "axis": [1.0, 0.0, 0.0]}],
            "markers": [{"name": "crank_pin", "body": "crank", "point": P},

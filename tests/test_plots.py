@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.output import plots
 from cosim.api import load_machine
+from cosim.output import plots
 from cosim.stepping.master import RunResult
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -316,6 +316,7 @@ def _processes() -> list[str]:
 def test_the_plot_worker_falls_back_when_it_cannot_draw(jib_fmu, tmp_path, monkeypatch):
     """A worker that fails (here: the data cannot be pickled) leaves the drawing to the run."""
     import sys
+
     from cosim.output import plot_worker
     if not hasattr(plot_worker.os, "fork"):
         pytest.skip("no fork on this platform")

@@ -6,8 +6,8 @@ import zipfile
 
 import pytest
 
-from cosim.machine import limits
 from cosim.cli.main import main
+from cosim.machine import limits
 from hydrocosim_models import model_path
 
 

@@ -10,9 +10,9 @@ import pytest
 
 from cosim.api import run_cosim
 from cosim.errors import CosimError
-from cosim.stepping.monolithic import run_monolithic
-from cosim.run.envelope import RunEnvelope, exit_code
 from cosim.fmi.ssp_import import run_ssp
+from cosim.run.envelope import RunEnvelope, exit_code
+from cosim.stepping.monolithic import run_monolithic
 from fmu_build.errors import EXIT_OK, EXIT_RUN_FAILED
 
 RUNS = {

@@ -31,19 +31,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmu_support import Instance
 from lxml import etree
 
 from cosim.api import run_cosim
 from cosim.cli.main import main
 from cosim.errors import CosimError
-from cosim.machine.inputs import Sine, Step, Zero
-from cosim.stepping.master import CoSimulation
-from cosim.multibody import load_model
 from cosim.fmi.slave import FmuSlave
-from cosim.machine.binding import binding_of
 from cosim.fmi.ssp import SCENARIO_ENTRY, SSD_ENTRY, export_ssp
+from cosim.machine.binding import binding_of
+from cosim.machine.inputs import Sine, Step, Zero
+from cosim.multibody import load_model
+from cosim.stepping.master import CoSimulation
 from fmu_build.mechanics import build_mechanics_fmu
-from fmu_support import Instance
 
 libcosimpy = pytest.importorskip("libcosimpy")
 from libcosimpy.CosimExecution import CosimExecution  # noqa: E402
@@ -295,7 +295,7 @@ def test_libcosim_keeps_the_crane_at_rest_like_cosim_run(exported, hydraulics):
                                       "hydraulics": ["lift.pA", "tilt.pA", "lift.u"]})
     master = run_cosim(JIB, fmu=hydraulics, inputs={"lift.u": Zero()}, plots=False, progress=False)
     assert master.error is None and master["time"][-1] == pytest.approx(10.0)
-    for (component, name), values in lc.items():
+    for (_component, name), values in lc.items():
         m = master[name]
         bound = {"lift_joint": REST_ANGLE, "tilt_joint": REST_ANGLE, "lift.stroke": REST_STROKE,
                  "lift.pA": REST_PRESSURE, "tilt.pA": REST_PRESSURE, "lift.u": 0.0}[name]

@@ -230,8 +230,8 @@ def crane(build_fmu_factory, tmp_path_factory):
     """The jib crane exported with lift.u = 5 V from t = 0 (in the SSD, no scenario) and
     the master's jacobi/hold run of the same machine and command."""
     from cosim.api import run_cosim
-    from cosim.machine.inputs import Step
     from cosim.fmi.ssp import export_ssp
+    from cosim.machine.inputs import Step
 
     jib = Path(__file__).parents[1] / "models" / "jib_crane.toml"
     hydraulics = build_fmu_factory("jib-hydraulics", preset="oil-1.9")

@@ -12,14 +12,14 @@ import numpy as np
 import pytest
 
 from cosim.api import as_commands, load_machine, resolve_fmu
-from cosim.machine.inputs import step_input
-from cosim.stepping.master import CoSimulation
-from cosim.stepping.schemes import COUPLINGS, Scheme
 from cosim.fmi.slave import FmuSlave
+from cosim.machine.inputs import step_input
 from cosim.stepping import protocol
 from cosim.stepping.fmu_group import FmuGroup, GaussSeidelGroup, JacobiGroup, source_getter
 from cosim.stepping.machine_stepper import CouplingStepper
+from cosim.stepping.master import CoSimulation
 from cosim.stepping.protocol import Status, Stepper, make_stepper
+from cosim.stepping.schemes import COUPLINGS, Scheme
 
 H = 1e-3
 

@@ -367,7 +367,7 @@ def test_case_folders_and_the_energy_drawn_from_the_pump(tmp_path):
 
     from fmpy import read_model_description
 
-    from cosim.api import resolve_fmu, load_machine
+    from cosim.api import load_machine, resolve_fmu
     from cosim.output.results import read_results
 
     study = _file(tmp_path, """

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from cosim.output import plots
-
 from cosim.study import plots as study_plots
 
 PNG = b"\x89PNG\r\n\x1a\n"
