@@ -737,7 +737,7 @@ def _component_types(types: dict[str, ComponentType], head: str) -> tuple[str, s
             decl.append(f"double {t.type}_source_pressure(const void *par);")
         decl.append(f"extern const ComponentType {t.type}_type;\n")
 
-        def arr(name, values, ctype="double"):
+        def arr(name, values, ctype="double", t=t):
             vals = ", ".join(_c_real(v, f"{t.path}: {name}") if ctype == "double" else str(int(v))
                              for v in values) or "0"
             return f"static const {ctype} {t.type}_{name}[] = {{ {vals} }};"

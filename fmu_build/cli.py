@@ -5,12 +5,18 @@ import argparse
 import sys
 from pathlib import Path
 
+from .clitools import (  # noqa: F401
+    add_version_and_debug,
+    debug_enabled,
+    given_options,
+    quiet_on_closed_pipe,
+    resolve_preset,
+    run_main,
+)
+
 TYPE_CHECKING = False   # typing itself costs a start-up import; checkers read this name
 if TYPE_CHECKING:
     from .table import ModelTable
-
-from .clitools import (add_version_and_debug, debug_enabled, given_options, quiet_on_closed_pipe,  # noqa: F401
-                       resolve_preset, run_main)
 
 # The builder (.build, .table) is imported by the commands that use it.
 

@@ -98,7 +98,7 @@ def model_description_xml(table: ModelTable, guid: str, source_files: list[str],
         "description": table.description,
         "version": table.version,
         "generationTool": generation_tool,
-        "generationDateAndTime": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "generationDateAndTime": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "variableNamingConvention": "structured",
         "numberOfEventIndicators": "0",
     })

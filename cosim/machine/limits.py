@@ -28,7 +28,7 @@ MIN_STEP = 1e-9                          # s: the shortest macro step a file may
 # strings and comments (skipped whole, so their brackets do not count) and the brackets
 _TOKENS = re.compile(r'"""[\s\S]*?"""|\'\'\'[\s\S]*?\'\'\'|"(?:[^"\\\n]|\\.)*"|\'[^\'\n]*\'|#[^\n]*|[\[\]{}]')
 # a chain of dot-joined key parts: tomllib's time grows with the square of their number
-_LONG_KEY = re.compile(r'(?:(?:"[^"\n]*"|\'[^\'\n]*\'|[A-Za-z0-9_-]+)[ \t]*\.[ \t]*){%d,}' % MODEL_MAX_KEY_PARTS)
+_LONG_KEY = re.compile(rf'(?:(?:"[^"\n]*"|\'[^\'\n]*\'|[A-Za-z0-9_-]+)[ \t]*\.[ \t]*){{{MODEL_MAX_KEY_PARTS},}}')
 
 
 def _mb(n: int) -> str:

@@ -20,10 +20,10 @@ import struct
 import tempfile
 from pathlib import Path
 
-_current: "PlotWorker | None" = None
+_current: PlotWorker | None = None
 
 
-def start() -> "PlotWorker | None":
+def start() -> PlotWorker | None:
     """Fork the worker (once per process); None where it cannot run — no fork, or numpy is
     already imported (a program calling the CLI in-process: its BLAS threads would not
     survive the fork, and there is no import left to overlap)."""
@@ -47,7 +47,7 @@ def start() -> "PlotWorker | None":
     return _current
 
 
-def current() -> "PlotWorker | None":
+def current() -> PlotWorker | None:
     return _current
 
 

@@ -67,7 +67,7 @@ class LoopState:
     input and output buffers, the mechanics' drive buffers, and the coupling's memory
     (forces at t_k and t_k−1, rates at t_k)."""
 
-    def __init__(self, cosim, scheme: "Scheme", H: float):
+    def __init__(self, cosim, scheme: Scheme, H: float):
         slave, sim = cosim.slave, cosim.sim
         na = cosim.n_act
         self.n_act, self.H, self.inv_H = na, float(H), 1.0 / float(H)
@@ -153,7 +153,7 @@ class CouplingStrategy:
     compiled: int | None = None
     hold_at_reversal = False   # extrapolate: hold F_k for an actuator whose rate changed sign
 
-    def __init__(self, scheme: "Scheme"):
+    def __init__(self, scheme: Scheme):
         self.scheme = scheme
         self.hold = scheme.forces == "hold"
         self.corrections = scheme.corrections
@@ -288,7 +288,7 @@ class Scheme:
         return COUPLINGS[self.coupling](self)
 
     @classmethod
-    def parse(cls, text: str) -> "Scheme":
+    def parse(cls, text: str) -> Scheme:
         """From 'COUPLING[/FORCES][+N]', e.g. 'jacobi', 'gauss-seidel/hold', 'gauss-seidel/extrapolate+1'."""
         if isinstance(text, Scheme):
             return text

@@ -121,7 +121,7 @@ def cli() -> str:
 
     out = []
     for title, module in (("cosim", cosim_cli), ("fmu-build", fmu_cli)):
-        factory = getattr(module, "build_parser", None) or getattr(module, "_parser")
+        factory = getattr(module, "build_parser", None) or module._parser
         parser = factory()
         commands = _subcommands(parser)
         if commands:
