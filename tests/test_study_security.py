@@ -117,7 +117,7 @@ def test_a_hanging_case_is_a_timeout_row_and_the_study_goes_on(tmp_path):
      "1e+09 cases"),
     ("[factors]\n" + "".join(f'"p{i}" = {{start = 0, stop = 1, num = 1000}}\n' for i in range(6)), "1e+18 cases"),
     ('[design]\nsample = "sobol"\nn = 1000000000\n[factors]\n"pump.p" = {start = 6e6, stop = 8e6}\n',
-     "n = 1000000000 is 1e+09 cases"),
+     "design.n: must be <= 1e+06, got 1000000000"),
 ])
 def test_a_design_too_large_is_refused_from_its_count_at_once(tmp_path, capsys, text, shown):
     study = _file(tmp_path, 'inputs = ["lift.u=sine:5:4"]\nduration = 0.2\n' + text +
@@ -126,17 +126,17 @@ def test_a_design_too_large_is_refused_from_its_count_at_once(tmp_path, capsys, 
     code = main(["study", str(study), "-o", str(tmp_path / "out"), "--no-progress"])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and shown in err, err
-    assert f"at most {MAX_CASES:,}" in err
+    assert f"at most {MAX_CASES:,}" in err or f"<= {MAX_CASES:.0e}" in err   # the cap, in either wording
     assert time.monotonic() - t0 < 2.0
     assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize("text, shown", [
     # every case would overflow its time grid, or build 10^300 steps, before these were refused
-    ('duration = 1e300\n', "duration = 1e+300: expected 0 < duration ≤ 1e+06 s"),
-    ('duration = 1.0\nmacro_step = 1e-300\n', "1e+300 steps in the duration of 1 s; at most 1e+08 steps"),
+    ('duration = 1e300\n', "duration: must be <= 1e+06, got 1e+300"),
+    ('duration = 1.0\nmacro_step = 1e-300\n', "macro_step: must be >= 1e-09, got 1e-300"),
     ('duration = 1.0\nmacro_step = 2.0\n', "macro_step = 2: expected 0 < step ≤ the duration (1 s)"),
-    ('duration = 1.0\n[factors]\nmacro_step = [1e-3, 1e-300]\n', "[factors] macro_step = 1e-300: 1e+300 steps"),
+    ('duration = 1.0\n[factors]\nmacro_step = [1e-3, 1e-300]\n', "factors.macro_step[1]: a duration of 1 s in steps of 1e-300 s is 1e+300 steps"),
     ('duration = 1.0\n[factors]\nmacro_step = {start = 0, stop = 1e-3, num = 3}\n',
      "[factors] macro_step.start = 0: expected 0 < step"),
 ])
