@@ -27,7 +27,6 @@ from .circuit import compile_circuit
 from .compile import BuildError, cache_dir, find_compiler  # noqa: F401 (the one compile cache)
 from .names import check_text
 from .provenance import record_built
-from .table import ModelTable, TableError, generate_c, load_table
 from .sources import (  # noqa: F401  (public here too: the build's constants and warning)
     CFLAGS,
     FMI2_HEADERS,
@@ -40,8 +39,8 @@ from .sources import (  # noqa: F401  (public here too: the build's constants an
     StepWarning,
     collect_model_files,
 )
+from .table import ModelTable, TableError, generate_c, load_table
 from .xml import documentation_html, model_description_xml
-
 
 
 def _model_dirs() -> list[Path]:

@@ -13,10 +13,10 @@ import subprocess
 import warnings
 from pathlib import Path
 
-from .sources import CFLAGS, GENERATED_SOURCES, LAYER_DIR, LAYER_HEADERS, StepWarning, collect_model_files
-from .xml import documentation_html
 from .compile import BuildError, find_compiler
+from .sources import CFLAGS, GENERATED_SOURCES, LAYER_DIR, LAYER_HEADERS, StepWarning, collect_model_files
 from .table import ModelTable, TableError, generate_c
+from .xml import documentation_html
 from .xml3 import build_description_xml, model_description_xml3
 
 LAYER3_SOURCES = ("fmi3_layer.c", "default_step.c")

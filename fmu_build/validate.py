@@ -131,8 +131,12 @@ def _check_sources(files: dict[str, bytes], source_files: list[str], ours: bool 
 def recording_callbacks(messages: list) -> object:
     """fmpy FMI 2.0 callbacks whose logger appends (status, category, message) to messages."""
     from fmpy import calloc, free
-    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
 
     def log(_environment, _instance, status, category, message):
         messages.append((status, category.decode(), message.decode()))

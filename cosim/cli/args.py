@@ -72,9 +72,8 @@ def parse_floats(text: str, what: str) -> list[float]:
 def model_presets(model) -> tuple[list[str], str]:
     """(preset names, model name) of the hydraulics FMU the model file's [cosim] table builds;
     ([], "") when it names none (a run then needs --fmu, which says so itself)."""
-    from fmu_build.build import find_table
-
     from cosim.api import load_machine
+    from fmu_build.build import find_table
     _, binding, _ = load_machine(model)
     source = binding.fmu_model()
     if source is None:
@@ -97,8 +96,8 @@ def resolve_oils(texts: list[str], model, option: str) -> list[str]:
 def report_run(result) -> int:
     """Print a run's summary and files (stdout), its stop reason (stderr); the exit code:
     0, or the stop's exit code: 3 if it diverged, 4 if an FMU crashed (fmu_build.errors)."""
-    from cosim.stepping.master import format_summary
     from cosim.run.envelope import exit_code
+    from cosim.stepping.master import format_summary
     print(format_summary(result.summary))
     print("files: " + ", ".join(str(p) for p in result.files.values()))
     if result.error is not None:

@@ -9,11 +9,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from fmu_build.clitools import add_version_and_debug, debug_enabled, given_options, run_main
-from fmu_build.errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_RUN_FAILED
-
 from cosim.cli.args import parse_floats, parse_inputs, parse_set, report_run, resolve_oils
 from cosim.errors import CosimError, RunInterrupted
+from fmu_build.clitools import add_version_and_debug, debug_enabled, given_options, run_main
+from fmu_build.errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_RUN_FAILED
 
 SCHEMES_TEXT = """schemes: COUPLING[/FORCES][+CORRECTIONS] with COUPLING jacobi | gauss-seidel,
   FORCES hold | extrapolate (default extrapolate), CORRECTIONS 0-5 rollback re-iterations;

@@ -12,9 +12,9 @@ temporary folder it was going to.
 from __future__ import annotations
 
 import zipfile
-from typing import BinaryIO
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
+from typing import BinaryIO
 
 from cosim.errors import CosimError
 

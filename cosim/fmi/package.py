@@ -14,6 +14,7 @@ import zipfile
 from pathlib import Path
 
 from cosim.errors import CosimError
+
 from .archive import Limits, check_members, extract_member, read_text_member
 
 SSP_LIMITS = Limits(xml_bytes=16 << 20)   # an SSD or SSV: tens of thousands of elements still fit

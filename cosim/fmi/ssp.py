@@ -229,8 +229,8 @@ def _equilibrium_start(model, binding, hydraulics_path, parameters):
     the hydraulics' output names)."""
     import numpy as np
 
-    from cosim.stepping.master import CoSimulation
     from cosim.fmi.slave import FmuSlave
+    from cosim.stepping.master import CoSimulation
 
     slave = FmuSlave(hydraulics_path)
     try:

@@ -227,7 +227,7 @@ class System:
                                  f"the hydraulics FMU give Real connections only")
             plan.append((c, src, (ti, tv), t_type))
         # the buffers: hydraulics outputs/inputs are appended to its bound lists (master)
-        for c, src, (ti, tv), t_type in plan:
+        for _c, src, (ti, tv), _t_type in plan:
             if src[0] == "hydraulics" and src[1] not in self.hyd_sources:
                 self.hyd_sources.append(src[1])
             if ti == "hydraulics":
@@ -243,7 +243,7 @@ class System:
         self.feeds = {x.name: [] for x in self.extras}
         self.feeds["hydraulics"] = []
         wants = []
-        for c, src, (ti, tv), t_type in self._plan:
+        for _c, _src, (ti, tv), t_type in self._plan:
             if ti != "hydraulics":
                 x = self.by_name[ti]
                 wants.append((x.add_input(tv, t_type), x, t_type))
@@ -251,7 +251,7 @@ class System:
                 wants.append(None)
         for x in self.extras:
             x.bind()
-        for (c, src, (ti, tv), t_type), want in zip(self._plan, wants):
+        for (_c, src, (ti, tv), _t_type), want in zip(self._plan, wants):
             get = self._getter(src)
             if want is None:
                 arr, j = cs.slave.inputs, cs.slave.input_names.index(tv)

@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from cosim.machine.binding import Binding, binding_of
 from cosim.errors import CosimError
+from cosim.machine.binding import Binding, binding_of
 from cosim.machine.inputs import Commands, read_commands_csv, step_input
 from cosim.stepping.master import CoSimulation
 

@@ -232,7 +232,7 @@ class OutputFolder:
     its rows in the hidden partial folder (reported by the next run into that folder)."""
 
     @classmethod
-    def checked(cls, final, log=None) -> "OutputFolder | None":
+    def checked(cls, final, log=None) -> OutputFolder | None:
         """The OutputFolder of ``final`` with its path checked now (before anything is
         computed), or None when there is no output folder."""
         if final is None:
@@ -274,7 +274,7 @@ class OutputFolder:
         if not os.access(probe, os.W_OK | os.X_OK):
             raise CosimError(f"output folder {final}: cannot write into {probe} (permission denied)")
 
-    def open(self) -> "OutputFolder":
+    def open(self) -> OutputFolder:
         import fcntl
 
         from cosim.errors import CosimError

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-
 HERE = Path(__file__).resolve().parent
 # the C headers a loop may include: its own (rk4_loop.h) and the kernel's (multibody/kernel.h)
 C_HEADERS_ROOT = HERE.parent
@@ -35,8 +34,8 @@ def library_path(source: Path) -> Path:
     import os
     import subprocess
     import tempfile
-    from fmu_build.compile import BuildError, find_compiler
-    from fmu_build.compile import cache_dir
+
+    from fmu_build.compile import BuildError, cache_dir, find_compiler
 
     source = Path(source)
     flags = ["-O2", "-std=c99", "-shared", "-fPIC"]

@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 
 from cosim.errors import CosimError, StepDiscarded
-from cosim.stepping.schemes import LoopState
 from cosim.stepping.machine_run import StepRedo
 from cosim.stepping.protocol import Status, step_status
+from cosim.stepping.schemes import LoopState
 
 
 class CouplingStepper:

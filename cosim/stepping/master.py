@@ -21,17 +21,17 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.machine.binding import Binding, refuse_bound_twice
 from cosim.errors import CosimError, DivergenceError
+from cosim.machine.binding import Binding, refuse_bound_twice
 from cosim.machine.inputs import Commands
 from cosim.machine.mechanics import make_mechanics
 from cosim.output.progress import Progress
 from cosim.output.results import ResultsWriter
 from cosim.run.envelope import write_summary  # noqa: F401  (public re-export)
-from cosim.stepping.schemes import COUPLINGS as _STRATEGIES
-from cosim.stepping.schemes import DEFAULT_SCHEME, FORCE_RULES, LoopState, Scheme  # noqa: F401  (public re-exports)
 from cosim.stepping import machine_run as _machine_run
 from cosim.stepping.machine_run import MAX_STEP_HALVINGS, REDO_SPAN, MachineRun, StepRedo  # noqa: F401
+from cosim.stepping.schemes import COUPLINGS as _STRATEGIES
+from cosim.stepping.schemes import DEFAULT_SCHEME, FORCE_RULES, LoopState, Scheme  # noqa: F401  (public re-exports)
 
 # the step loop's chunk of sampled commands and longest block between checks; read per run here
 # (cosim/stepping/machine_run.py), so that a test can set them

@@ -51,12 +51,13 @@ from types import SimpleNamespace
 import numpy as np
 
 from cosim.errors import CosimError, DivergenceError, RunInterrupted
-from cosim.machine.limits import check_run_length, step_count
 from cosim.machine.bound import as_commands, load_machine
-from cosim.stepping.master import CoSimulation, RunResult
-from cosim.stepping.compiled import compiled_library, multibody_handles as _multibody_handles
+from cosim.machine.limits import check_run_length, step_count
 from cosim.output.results import ResultsWriter
 from cosim.run.envelope import RunEnvelope, run_plots
+from cosim.stepping.compiled import compiled_library
+from cosim.stepping.compiled import multibody_handles as _multibody_handles
+from cosim.stepping.master import CoSimulation, RunResult
 from cosim.stepping.protocol import register, registered
 
 METHODS = ("rk4", "trapezoidal", "reference", "rk4-python")
@@ -73,9 +74,9 @@ class CompiledSlave:
     re-applied after every ``reset`` (as an FMU built with them would have them)."""
 
     def __init__(self, table_source, preset: str | None = None, values: dict | None = None):
+        from cosim.machine.hydraulics import CompiledModel
         from fmu_build.build import find_table, resolve_start_values
         from fmu_build.table import TableError
-        from cosim.machine.hydraulics import CompiledModel
 
         try:
             table = find_table(table_source)
@@ -305,11 +306,11 @@ class CompiledRK4:
     """cosim/stepping/monolithic_rk4.c bound to one MonolithicSystem: the RK4 loop in C over the
     multibody kernel's and the hydraulics' own compiled functions."""
 
-    def __init__(self, system: "MonolithicSystem"):
+    def __init__(self, system: MonolithicSystem):
         import ctypes
         lib = compiled_library(Path(__file__).resolve().parent / "monolithic_rk4.c")
         f = lib.hc_monolithic_rk4
-        P, I, D, L = ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_long
+        P, I, D, L = ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_long  # noqa: E741  (the C types' initials)
         f.argtypes = [P, P, P, P, P, P, P, P, P, I, I, P, P, I, P, P, I, P, P, P, P, P, I, P, P, P, P,
                       D, D, L, P, P, P, L, P, P, P, ctypes.c_size_t]
         f.restype = I
@@ -670,7 +671,7 @@ class _Trapezoidal:
         if self.J_lu is None or self.J_h != h:
             self.jacobian(w_pred, args)
             self.J_h, fresh = h, True
-        for attempt in range(2):
+        for _attempt in range(2):
             w = w_pred.copy()
             self.lam[:] = 0.0
             prev = math.inf

@@ -481,7 +481,6 @@ def _monolithic_prober(case: dict):
     reference with the same supply node), rows compared by linear interpolation of the
     reference on a 1e-5 s grid."""
     from cosim.machine.hydraulics import JibHydraulics
-
     from cosim.stepping.monolithic import run_monolithic
 
     values = {"supply.V": case["volume"], "supply.method": case["method"]}

@@ -86,9 +86,8 @@ def _signal_units(model) -> dict:
     """Units of the machine's FMU variables and recorded mechanics columns (best effort: {})."""
     units: dict = {}
     try:
-        from fmu_build.build import find_table
-
         from cosim.api import load_machine
+        from fmu_build.build import find_table
         mech, binding, _ = load_machine(model)
         try:
             table = find_table(binding.fmu_model())

@@ -25,12 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.output.analysis import spectrum
 from cosim.api import load_machine, resolve_fmu
 from cosim.errors import CosimError
-from cosim.stepping.master import DEFAULT_SCHEME, Scheme
+from cosim.output.analysis import spectrum
 from cosim.output.progress import Progress
 from cosim.output.results import OutputFolder, deferred_interrupt, late_interrupts, read_columns
+from cosim.stepping.master import DEFAULT_SCHEME, Scheme
 
 
 @dataclass
