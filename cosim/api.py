@@ -1,4 +1,5 @@
 """The public entry point of a single co-simulation run: ``run_cosim``."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -11,11 +12,12 @@ from cosim.machine.limits import check_run_length
 from cosim.run.envelope import RunEnvelope, run_plots
 from cosim.stepping.master import DEFAULT_SCHEME, RunResult, Scheme, format_summary  # noqa: F401  (format_summary: public)
 
-MEMORY_ROWS = 20_000   # rows a run writing results.csv keeps in memory (decimated beyond; module text)
+MEMORY_ROWS = 20_000  # rows a run writing results.csv keeps in memory (decimated beyond; module text)
 
 
-def resolve_fmu(binding: Binding, fmu=None, preset: str | None = None, fmu_values: dict | None = None,
-                log=None) -> Path:
+def resolve_fmu(
+    binding: Binding, fmu=None, preset: str | None = None, fmu_values: dict | None = None, log=None
+) -> Path:
     """The FMU to run: ``fmu`` if given, else the binding's model built (cached) with the preset."""
     if fmu is not None:
         path = Path(fmu)
@@ -29,12 +31,27 @@ def resolve_fmu(binding: Binding, fmu=None, preset: str | None = None, fmu_value
     return ensure_fmu(source, preset, fmu_values, log=log)
 
 
-def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, duration: float | None = None,
-              macro_step: float | None = None, scheme: Scheme | str = DEFAULT_SCHEME,
-              parameters: dict | None = None, output_dir=None, plots: bool = True,
-              progress: bool | None = None, record_every: int = 1, z0=None,
-              equilibrium: bool = True, fmu_values: dict | None = None, log=None,
-              loop: str = "auto", record=()) -> RunResult:
+def run_cosim(
+    model=None,
+    *,
+    fmu=None,
+    preset: str | None = None,
+    inputs=None,
+    duration: float | None = None,
+    macro_step: float | None = None,
+    scheme: Scheme | str = DEFAULT_SCHEME,
+    parameters: dict | None = None,
+    output_dir=None,
+    plots: bool = True,
+    progress: bool | None = None,
+    record_every: int = 1,
+    z0=None,
+    equilibrium: bool = True,
+    fmu_values: dict | None = None,
+    log=None,
+    loop: str = "auto",
+    record=(),
+) -> RunResult:
     """Co-simulate a machine with its hydraulics FMU.
 
     model: model file path, loaded Model, or None for the shipped jib crane.
@@ -71,12 +88,40 @@ def run_cosim(model=None, *, fmu=None, preset: str | None = None, inputs=None, d
     # everything about the input is checked before the output folder is touched
     envelope = RunEnvelope(output_dir, log=log, plots=plots, gate=True)
     with envelope:
-        return _run(machine, duration, macro_step, scheme, fmu, preset, envelope, progress, record_every, z0,
-                    equilibrium, fmu_values, log, loop)
+        return _run(
+            machine,
+            duration,
+            macro_step,
+            scheme,
+            fmu,
+            preset,
+            envelope,
+            progress,
+            record_every,
+            z0,
+            equilibrium,
+            fmu_values,
+            log,
+            loop,
+        )
 
 
-def _run(machine: BoundMachine, duration, macro_step, scheme, fmu, preset, envelope: RunEnvelope, progress,
-         record_every, z0, equilibrium, fmu_values, log, loop="auto") -> RunResult:
+def _run(
+    machine: BoundMachine,
+    duration,
+    macro_step,
+    scheme,
+    fmu,
+    preset,
+    envelope: RunEnvelope,
+    progress,
+    record_every,
+    z0,
+    equilibrium,
+    fmu_values,
+    log,
+    loop="auto",
+) -> RunResult:
     """run_cosim after its checks, inside its open envelope (cosim/run/envelope.py): the
     folder is moved into place at the end (also when the run diverged or was interrupted).
     Ctrl-C stops the set-up or the step loop; from the loop's last step on it waits for the
@@ -85,7 +130,7 @@ def _run(machine: BoundMachine, duration, macro_step, scheme, fmu, preset, envel
     from cosim.fmi.worker import open_slave
 
     slave = open_slave(fmu_path)
-    closers = []   # the extra FMUs of a system ([[cosim.fmus]])
+    closers = []  # the extra FMUs of a system ([[cosim.fmus]])
     interrupted = None
     try:
         cs = machine.cosimulation(slave, log=log)
@@ -94,11 +139,20 @@ def _run(machine: BoundMachine, duration, macro_step, scheme, fmu, preset, envel
         writer = envelope.results_writer(cs.columns())
         bar = envelope.progress_bar(duration, "cosim ", progress)
         try:
-            result = cs.run(machine.commands, duration, macro_step, scheme, writer=writer, progress=bar,
-                            record_every=record_every, snapshot_times=envelope.snapshot_times(duration),
-                            memory_rows=MEMORY_ROWS if writer is not None else None,
-                            on_loop_end=envelope.hold, loop=loop)
-        except RunInterrupted as stop:   # Ctrl-C: write what was computed, then stop the caller
+            result = cs.run(
+                machine.commands,
+                duration,
+                macro_step,
+                scheme,
+                writer=writer,
+                progress=bar,
+                record_every=record_every,
+                snapshot_times=envelope.snapshot_times(duration),
+                memory_rows=MEMORY_ROWS if writer is not None else None,
+                on_loop_end=envelope.hold,
+                loop=loop,
+            )
+        except RunInterrupted as stop:  # Ctrl-C: write what was computed, then stop the caller
             result, interrupted = stop.result, stop
         finally:
             bar.close()
@@ -110,8 +164,9 @@ def _run(machine: BoundMachine, duration, macro_step, scheme, fmu, preset, envel
     result.summary["model"] = str(machine.source)
     # summary and plots complete the folder (a Ctrl-C now waits for them: the gate is held;
     # a second one skips the plots), then it moves into place as one consistent run
-    interrupted = envelope.complete(result, run_plots(result, machine.model, cs.binding), interrupted,
-                                    on_interrupt=lambda: RunInterrupted(result))
+    interrupted = envelope.complete(
+        result, run_plots(result, machine.model, cs.binding), interrupted, on_interrupt=lambda: RunInterrupted(result)
+    )
     if interrupted is not None:
         raise interrupted
     return result

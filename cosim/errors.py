@@ -1,5 +1,6 @@
 """Errors of the co-simulation master, in hydrocosim's one hierarchy (fmu_build.errors):
 the CLI prints their message and exits with their class's exit code."""
+
 from __future__ import annotations
 
 from fmu_build.errors import FmuCrashed, HydrocosimError, InputError, RunFailure
@@ -11,15 +12,16 @@ class CosimError(InputError):
 
 class DivergenceError(CosimError):
     """A run left the physically meaningful range; results up to ``time`` are kept."""
-    exit_code = RunFailure.exit_code   # a CosimError for its callers, but no bad input
+
+    exit_code = RunFailure.exit_code  # a CosimError for its callers, but no bad input
 
     def __init__(self, message: str, time: float, variable: str, value: float, row: int | None = None):
         super().__init__(message)
         self.time = time
         self.variable = variable
         self.value = value
-        self.row = row          # the first bad row of the checked block of rows, when known
-        self.details: dict = {}   # where (FMU or mechanics) and the likely cause, for the summary
+        self.row = row  # the first bad row of the checked block of rows, when known
+        self.details: dict = {}  # where (FMU or mechanics) and the likely cause, for the summary
 
 
 class StepDiscarded(CosimError):
@@ -28,10 +30,12 @@ class StepDiscarded(CosimError):
     the run cleanly at the last step both sides completed; otherwise a master that can
     roll the FMU back redoes the step shorter. ``last_time``: fmi2LastSuccessfulTime, or
     None where the FMU does not give it; ``log``: the FMU's last messages."""
+
     exit_code = RunFailure.exit_code
 
-    def __init__(self, message: str, fmu: str, time: float, step: float, terminated: bool,
-                 last_time: float | None, log: str = ""):
+    def __init__(
+        self, message: str, fmu: str, time: float, step: float, terminated: bool, last_time: float | None, log: str = ""
+    ):
         super().__init__(message)
         self.fmu, self.time, self.step = fmu, time, step
         self.terminated, self.last_time, self.log = terminated, last_time, log

@@ -6,14 +6,20 @@
 The `fmu-build` command (fmu_build.cli) is a thin layer over build_fmu and
 fmu_build.validate.validate_fmu.
 """
+
 from __future__ import annotations
 
 from .lazy import lazy_attributes
 
 # Imported on first use (PEP 562): `cosim` reaches fmu_build.compile (the cache folder)
 # and fmu_build.cli (the closed-pipe handler) without loading the builder and validator.
-_EXPORTS = {"BuildError": "build", "build_fmu": "build", "registered_models": "build",
-            "TableError": "table", "validate_fmu": "validate"}
+_EXPORTS = {
+    "BuildError": "build",
+    "build_fmu": "build",
+    "registered_models": "build",
+    "TableError": "table",
+    "validate_fmu": "validate",
+}
 
 __all__ = ["BuildError", "TableError", "build_fmu", "registered_models", "validate_fmu"]
 

@@ -1,4 +1,5 @@
 """`python -m fmu_build` = the `fmu-build` command."""
+
 import sys
 
 from .cli import main

@@ -9,6 +9,7 @@ hydraulics_c/, e.g. "jib-hydraulics") or the path of a variable-table TOML
 of one's own model. The FMU is staged in a temporary directory and moved into
 ``output_dir`` in one rename: on any error nothing is left there.
 """
+
 from __future__ import annotations
 
 import difflib
@@ -119,8 +120,10 @@ def find_table(model: str | os.PathLike) -> ModelTable:
         return load_model_file(known[text])
     close = difflib.get_close_matches(text, list(known), n=3)
     hint = f"; did you mean {', '.join(close)}?" if close else ""
-    raise TableError(f"unknown model {text!r}{hint}; known models: {', '.join(sorted(known)) or 'none'}, "
-                     "or give the path of a variable-table .toml")
+    raise TableError(
+        f"unknown model {text!r}{hint}; known models: {', '.join(sorted(known)) or 'none'}, "
+        "or give the path of a variable-table .toml"
+    )
 
 
 def check_parameter_name(table: ModelTable, name: str) -> None:
@@ -129,12 +132,15 @@ def check_parameter_name(table: ModelTable, name: str) -> None:
     if name in settable:
         return
     if name in {v.name for v in table.variables}:
-        raise TableError(f"{name} is a {table.variable(name).causality} of model {table.name}; "
-                         "only parameters and inputs have start values to set")
+        raise TableError(
+            f"{name} is a {table.variable(name).causality} of model {table.name}; "
+            "only parameters and inputs have start values to set"
+        )
     close = difflib.get_close_matches(name, settable, n=3, cutoff=0.5)
     hint = f"; did you mean {', '.join(close)}?" if close else ""
-    raise TableError(f"unknown parameter {name!r} in model {table.name}{hint} "
-                     f"(`fmu-build --list {table.name}` lists them)")
+    raise TableError(
+        f"unknown parameter {name!r} in model {table.name}{hint} (`fmu-build --list {table.name}` lists them)"
+    )
 
 
 def parse_assignment(text: str, table: ModelTable) -> tuple[str, float]:
@@ -155,8 +161,7 @@ def parse_assignment(text: str, table: ModelTable) -> tuple[str, float]:
     return name, number
 
 
-def resolve_start_values(table: ModelTable, values: dict[str, float] | None,
-                         preset: str | None) -> dict[str, float]:
+def resolve_start_values(table: ModelTable, values: dict[str, float] | None, preset: str | None) -> dict[str, float]:
     """The start values to apply: the preset's, then ``values`` on top; names and ranges checked."""
     applied: dict[str, float] = {}
     if preset is not None:
@@ -173,6 +178,7 @@ def resolve_start_values(table: ModelTable, values: dict[str, float] | None,
 
 def fmi2_header_dir() -> Path:
     import fmpy
+
     folder = Path(fmpy.__file__).parent / "c-code"
     missing = [h for h in FMI2_HEADERS if not (folder / h).is_file()]
     if missing:
@@ -237,13 +243,13 @@ def check_initialization(root: Path, identifier: str, guid: str, step: float = 1
     from .validate import recording_callbacks
 
     messages: list = []
-    fmu = FMU2Slave(guid=guid, unzipDirectory=str(root), modelIdentifier=identifier,
-                    instanceName="fmu-build-check")
+    fmu = FMU2Slave(guid=guid, unzipDirectory=str(root), modelIdentifier=identifier, instanceName="fmu-build-check")
     try:
         fmu.instantiate(callbacks=recording_callbacks(messages))
     except Exception as e:
         fmu.freeLibrary()
         raise BuildError(f"the built binary does not instantiate: {e} {messages[-1:]}") from None
+
     def reason(default: str) -> str:
         reasons = [m for _, category, m in messages if category == "logStatusError"]
         return reasons[-1].split(": ", 1)[-1] if reasons else default
@@ -254,14 +260,19 @@ def check_initialization(root: Path, identifier: str, guid: str, step: float = 1
             fmu.enterInitializationMode()
             fmu.exitInitializationMode()
         except Exception:
-            raise TableError("the start values are inconsistent, the FMU could not initialize: "
-                             + reason("model_initialize failed")) from None
+            raise TableError(
+                "the start values are inconsistent, the FMU could not initialize: " + reason("model_initialize failed")
+            ) from None
         try:
             fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=step)
         except Exception:
-            warnings.warn(StepWarning(
-                f"with these start values Co-Simulation refuses a step of {step:g} s (the default experiment's; "
-                f"Model Exchange is unaffected): " + reason("model_do_step failed")), stacklevel=3)
+            warnings.warn(
+                StepWarning(
+                    f"with these start values Co-Simulation refuses a step of {step:g} s (the default experiment's; "
+                    f"Model Exchange is unaffected): " + reason("model_do_step failed")
+                ),
+                stacklevel=3,
+            )
     finally:
         fmu.freeInstance()
 
@@ -285,8 +296,14 @@ def _zip_folder(folder: Path, target: Path) -> None:
                 archive.write(path, path.relative_to(folder).as_posix())
 
 
-def build_fmu(model: str | os.PathLike, output_dir: str | os.PathLike, values: dict[str, float] | None = None,
-              preset: str | None = None, fmu_name: str | None = None, fmi_version: int = 2) -> Path:
+def build_fmu(
+    model: str | os.PathLike,
+    output_dir: str | os.PathLike,
+    values: dict[str, float] | None = None,
+    preset: str | None = None,
+    fmu_name: str | None = None,
+    fmi_version: int = 2,
+) -> Path:
     """Build the FMU of ``model`` into ``output_dir`` and return its path.
 
     values: start values by variable name (parameters or inputs), applied after
@@ -300,8 +317,14 @@ def build_fmu(model: str | os.PathLike, output_dir: str | os.PathLike, values: d
     return build_table_fmu(find_table(model), output_dir, values, preset, fmu_name, fmi_version)
 
 
-def build_table_fmu(table, output_dir: str | os.PathLike, values: dict[str, float] | None = None,
-                    preset: str | None = None, fmu_name: str | None = None, fmi_version: int = 2) -> Path:
+def build_table_fmu(
+    table,
+    output_dir: str | os.PathLike,
+    values: dict[str, float] | None = None,
+    preset: str | None = None,
+    fmu_name: str | None = None,
+    fmi_version: int = 2,
+) -> Path:
     """build_fmu for a table already made (a circuit, a variable table, or a generated one
     such as fmu_build.mechanics'): stage, check the initialization, write atomically."""
     if fmi_version not in (2, 3):
@@ -309,6 +332,7 @@ def build_table_fmu(table, output_dir: str | os.PathLike, values: dict[str, floa
     stage, check = stage_fmu, check_initialization
     if fmi_version == 3:
         from .build3 import check_initialization3, stage_fmu3
+
         stage, check = stage_fmu3, check_initialization3
     applied = resolve_start_values(table, values, preset)
     name = fmu_name or default_fmu_name(table, preset)
@@ -321,8 +345,7 @@ def build_table_fmu(table, output_dir: str | os.PathLike, values: dict[str, floa
     with tempfile.TemporaryDirectory(prefix="fmu-build-") as tmp:
         staged = Path(tmp) / "fmu"
         guid = stage(table, applied, preset, staged)
-        check(staged, table.identifier, guid,
-                             float(table.default_experiment.get("step_size", 1e-3)))
+        check(staged, table.identifier, guid, float(table.default_experiment.get("step_size", 1e-3)))
         archive = Path(tmp) / name
         _zip_folder(staged, archive)
         partial = output_dir / f".{name}.partial-{os.getpid()}"
@@ -330,7 +353,7 @@ def build_table_fmu(table, output_dir: str | os.PathLike, values: dict[str, floa
             output_dir.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(archive, partial)
             os.replace(partial, output_dir / name)  # atomic within one folder
-            record_built(output_dir / name)   # one of ours: run in process (fmu_build.provenance)
+            record_built(output_dir / name)  # one of ours: run in process (fmu_build.provenance)
         except OSError as e:
             _remove_created_folders(output_dir, existing)
             raise BuildError(f"cannot write {output_dir / name}: {e.strerror or e}") from None

@@ -5,6 +5,7 @@ The model C, the generated model_table.c/model_config.h and default_step.c are t
 the description: modelDescription.xml from fmu_build.xml3, sources/buildDescription.xml
 in place of FMI 2.0's <SourceFiles>, binaries/x86_64-linux/<identifier>.so.
 """
+
 from __future__ import annotations
 
 import re
@@ -27,6 +28,7 @@ _PROVIDES = re.compile(r"^\s*#\s*define\s+MODEL_PROVIDES_DIRECTIONAL_DERIVATIVE\
 
 def fmi3_header_dir() -> Path:
     import fmpy
+
     folder = Path(fmpy.__file__).parent / "c-code"
     missing = [h for h in FMI3_HEADERS if not (folder / h).is_file()]
     if missing:
@@ -61,8 +63,16 @@ def stage_fmu3(table: ModelTable, applied: dict[str, float], preset: str | None,
 
     binary = root / "binaries" / PLATFORM3 / f"{table.identifier}.so"
     binary.parent.mkdir(parents=True)
-    command = [find_compiler(), *CFLAGS, "-I", str(sources), *(str(sources / f) for f in c_files),
-               "-o", str(binary), "-lm"]
+    command = [
+        find_compiler(),
+        *CFLAGS,
+        "-I",
+        str(sources),
+        *(str(sources / f) for f in c_files),
+        "-o",
+        str(binary),
+        "-lm",
+    ]
     result = subprocess.run(command, capture_output=True, text=True)
     if result.returncode != 0:
         raise BuildError(f"compiling {table.name} (FMI 3.0) failed ({' '.join(command)}):\n{result.stderr.strip()}")
@@ -71,8 +81,10 @@ def stage_fmu3(table: ModelTable, applied: dict[str, float], preset: str | None,
     (root / "modelDescription.xml").write_text(model_description_xml3(configured, token, derivatives))
     (root / "documentation").mkdir()
     html = documentation_html(configured, token, applied, preset)
-    html = html.replace("FMI 2.0 FMU for Co-Simulation and Model Exchange",
-                        "FMI 3.0 FMU for Co-Simulation and Model Exchange (instantiation token below)")
+    html = html.replace(
+        "FMI 2.0 FMU for Co-Simulation and Model Exchange",
+        "FMI 3.0 FMU for Co-Simulation and Model Exchange (instantiation token below)",
+    )
     (root / "documentation" / "index.html").write_text(html)
     return token
 
@@ -103,13 +115,18 @@ def check_initialization3(root: Path, identifier: str, token: str, step: float =
             fmu.enterInitializationMode(startTime=0.0)
             fmu.exitInitializationMode()
         except Exception:
-            raise TableError("the start values are inconsistent, the FMU could not initialize: "
-                             + reason("model_initialize failed")) from None
+            raise TableError(
+                "the start values are inconsistent, the FMU could not initialize: " + reason("model_initialize failed")
+            ) from None
         try:
             fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=step)
         except Exception:
-            warnings.warn(StepWarning(
-                f"with these start values Co-Simulation refuses a step of {step:g} s (the default experiment's; "
-                f"Model Exchange is unaffected): " + reason("model_do_step failed")), stacklevel=3)
+            warnings.warn(
+                StepWarning(
+                    f"with these start values Co-Simulation refuses a step of {step:g} s (the default experiment's; "
+                    f"Model Exchange is unaffected): " + reason("model_do_step failed")
+                ),
+                stacklevel=3,
+            )
     finally:
         fmu.freeInstance()

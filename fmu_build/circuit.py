@@ -54,6 +54,7 @@ Default public names: <component>.<variable>, <node>.p (pressure, a state), <nod
 every state x gets der(x). Every key is checked; an error names the file, the node or
 component and the key (CircuitError, a TableError).
 """
+
 from __future__ import annotations
 
 import difflib
@@ -78,10 +79,16 @@ COMPONENT_KEYS = set(Component.model_fields)
 CIRCUIT_KEYS = set(CircuitHead.model_fields)
 GLOBAL_GROUPS = ("oil", "hose", "orifice", "tank", "solver")
 TOP_KEYS = set(CircuitFile.model_fields)
-NODE_LOCALS = (("volume", "m3", "total volume: line volume plus the volumes components add (chambers)"),
-               ("beta", "Pa", "effective bulk modulus of the oil (hose compliance included when on)"),
-               ("iterations", "1", "Newton iterations of the last flow-balance solve of its algebraic group "
-                                   "(singular perturbation; 0 when lumped)"))
+NODE_LOCALS = (
+    ("volume", "m3", "total volume: line volume plus the volumes components add (chambers)"),
+    ("beta", "Pa", "effective bulk modulus of the oil (hose compliance included when on)"),
+    (
+        "iterations",
+        "1",
+        "Newton iterations of the last flow-balance solve of its algebraic group "
+        "(singular perturbation; 0 when lumped)",
+    ),
+)
 
 
 class CircuitError(TableError):
@@ -100,19 +107,20 @@ def library_dir() -> Path:
 @dataclass(frozen=True)
 class Quantity:
     """A parameter, state, input or output of a component type (or a circuit-wide parameter)."""
+
     name: str
     unit: str | None = None
-    default: float | None = None     # parameters; inputs' and states' start
+    default: float | None = None  # parameters; inputs' and states' start
     min: float | None = None
     max: float | None = None
     description: str = ""
     type: str = "Real"
-    causality: str = "local"         # outputs and states: output | local
-    integral_of: str | None = None   # inputs
-    rate_bound: str | None = None    # states
-    choices: tuple[str, ...] = ()    # Integer parameters given by name
-    field: str | None = None         # circuit-wide parameters: the CircuitGlobals member
-    positive: bool = False           # the law needs it > 0 (an orifice area): 0 is refused
+    causality: str = "local"  # outputs and states: output | local
+    integral_of: str | None = None  # inputs
+    rate_bound: str | None = None  # states
+    choices: tuple[str, ...] = ()  # Integer parameters given by name
+    field: str | None = None  # circuit-wide parameters: the CircuitGlobals member
+    positive: bool = False  # the law needs it > 0 (an orifice area): 0 is refused
 
 
 @dataclass(frozen=True)
@@ -148,38 +156,72 @@ class ComponentType:
 def _quantity(q: LibraryQuantity, path: Path, loc: tuple, kind: str) -> Quantity:
     """A library quantity; its structure is checked by the schema, here what needs the unit table."""
     if q.unit is not None and q.unit not in UNITS:
-        schema.fail(path, loc + ("unit",), f"{q.unit!r} is not a unit of fmu_build.table.UNITS",
-                    ", ".join(UNITS), error=CircuitError)
+        schema.fail(
+            path,
+            loc + ("unit",),
+            f"{q.unit!r} is not a unit of fmu_build.table.UNITS",
+            ", ".join(UNITS),
+            error=CircuitError,
+        )
     default = q.default if q.default is not None else q.start
     if kind in ("parameters", "inputs") and default is None:
         schema.fail(path, loc, "needs a default", error=CircuitError)
     causality = q.causality or ("output" if kind == "states" else "local")
-    return Quantity(name=q.name, unit=q.unit, default=default, min=q.min, max=q.max, description=q.description,
-                    type=q.type, causality=causality, integral_of=q.integral_of, rate_bound=q.rate_bound,
-                    choices=tuple(q.choices), field=q.field, positive=q.positive)
+    return Quantity(
+        name=q.name,
+        unit=q.unit,
+        default=default,
+        min=q.min,
+        max=q.max,
+        description=q.description,
+        type=q.type,
+        causality=causality,
+        integral_of=q.integral_of,
+        rate_bound=q.rate_bound,
+        choices=tuple(q.choices),
+        field=q.field,
+        positive=q.positive,
+    )
 
 
 def _load_type(path: Path) -> ComponentType:
     data = schema.load(path, LibraryType, CircuitError, "component table")
     head = data.component
-    kinds = {k: tuple(_quantity(q, path, (k, i), k) for i, q in enumerate(getattr(data, k)))
-             for k in ("parameters", "states", "inputs", "outputs")}
-    t = ComponentType(type=head.type, summary=head.summary, equations=head.equations,
-                      ports=tuple(head.ports), pilot_ports=tuple(head.pilot_ports),
-                      check=head.check, source_pressure=head.source_pressure,
-                      flow_source=head.flow_source, storage=head.storage,
-                      fixed_flow=head.fixed_flow, path=path, **kinds)
+    kinds = {
+        k: tuple(_quantity(q, path, (k, i), k) for i, q in enumerate(getattr(data, k)))
+        for k in ("parameters", "states", "inputs", "outputs")
+    }
+    t = ComponentType(
+        type=head.type,
+        summary=head.summary,
+        equations=head.equations,
+        ports=tuple(head.ports),
+        pilot_ports=tuple(head.pilot_ports),
+        check=head.check,
+        source_pressure=head.source_pressure,
+        flow_source=head.flow_source,
+        storage=head.storage,
+        fixed_flow=head.fixed_flow,
+        path=path,
+        **kinds,
+    )
     names = [q.name for k in kinds.values() for q in k]
     if len(names) != len(set(names)):
         schema.fail(path, "", "a name is used twice among parameters, states, inputs and outputs", error=CircuitError)
     for k, q in enumerate(t.inputs):
         if q.integral_of and q.integral_of not in [i.name for i in t.inputs]:
-            schema.fail(path, ("inputs", k, "integral_of"), f"{q.integral_of!r} is not an input",
-                        ", ".join(i.name for i in t.inputs), error=CircuitError)
+            schema.fail(
+                path,
+                ("inputs", k, "integral_of"),
+                f"{q.integral_of!r} is not an input",
+                ", ".join(i.name for i in t.inputs),
+                error=CircuitError,
+            )
     for port in t.pilot_ports:
         if port not in t.ports:
-            schema.fail(path, "component.pilot_ports", f"{port!r} is not a port", ", ".join(t.ports),
-                        error=CircuitError)
+            schema.fail(
+                path, "component.pilot_ports", f"{port!r} is not a port", ", ".join(t.ports), error=CircuitError
+            )
     return t
 
 
@@ -212,8 +254,9 @@ def library_sources(folder: Path | None = None) -> tuple[str, ...]:
 @dataclass
 class _Slot:
     """One variable of the compiled circuit before it is named publicly."""
-    internal: str              # <owner>.<variable>
-    field: str                 # ModelData member designator
+
+    internal: str  # <owner>.<variable>
+    field: str  # ModelData member designator
     causality: str
     quantity: Quantity
     start: float | None = None
@@ -234,10 +277,11 @@ def _number(value, where: str):
     if isinstance(value, dict):
         bad = set(value) - {"value", "source"}
         if bad or "value" not in value:
-            raise CircuitError(f"{where}: a value given as a table needs 'value' (and optionally 'source'), "
-                               f"got keys {sorted(value)}")
+            raise CircuitError(
+                f"{where}: a value given as a table needs 'value' (and optionally 'source'), got keys {sorted(value)}"
+            )
         return _number(value["value"], where)[0], str(value.get("source", ""))
-    if isinstance(value, bool):   # TOML true is not 1
+    if isinstance(value, bool):  # TOML true is not 1
         raise CircuitError(f"{where}: must be a number, got {str(value).lower()} (a boolean); allowed: a finite number")
     if not isinstance(value, (int, float)) or not math.isfinite(value):
         raise CircuitError(f"{where}: must be a finite number, got {value!r}")
@@ -245,7 +289,7 @@ def _number(value, where: str):
 
 
 def _choice(q: Quantity, value, where: str) -> tuple[float, str]:
-    if isinstance(value, bool) and q.type == "Boolean":   # true is a Boolean's value, never a number's
+    if isinstance(value, bool) and q.type == "Boolean":  # true is a Boolean's value, never a number's
         return float(value), ""
     if isinstance(value, str):
         if value not in q.choices:
@@ -258,8 +302,10 @@ def _check_range(q: Quantity, value: float, where: str, path: Path | None = None
     """``value`` within the quantity's range; the message names the file when given."""
     file = f"{path}: " if path else ""
     if q.positive and value <= 0:
-        raise CircuitError(f"{file}{where} = {value:g}: its law needs a value > 0; allowed: > 0"
-                           + (f" … {q.max:g}" if q.max is not None else ""))
+        raise CircuitError(
+            f"{file}{where} = {value:g}: its law needs a value > 0; allowed: > 0"
+            + (f" … {q.max:g}" if q.max is not None else "")
+        )
     probe = Variable(name=where, field="_", type=q.type, unit=q.unit, min=q.min, max=q.max)
     try:
         probe.check_value(value)
@@ -277,16 +323,23 @@ def _state_slots(nodes: list, comps: list, slots: list) -> tuple[list, int, int]
     node locals and component outputs to ``slots``; (state slots, number of x, number of y)."""
     x_count = len(nodes)
     y_count = 3 * len(nodes)
-    pq = Quantity("p", "Pa", None, description="pressure of the node, absolute, a state (seed 001 eq. 11; "
-                  "the flow-balance root when singular_perturbation)", causality="output")
+    pq = Quantity(
+        "p",
+        "Pa",
+        None,
+        description="pressure of the node, absolute, a state (seed 001 eq. 11; "
+        "the flow-balance root when singular_perturbation)",
+        causality="output",
+    )
     state_slots: list[_Slot] = []
     for n, nd in enumerate(nodes):
         s = _Slot(f"{nd['name']}.p", f"x[{n}]", "output", pq)
         state_slots.append(s)
         nd["y"] = 3 * n
         for j, (local, unit, text) in enumerate(NODE_LOCALS):
-            slots.append(_Slot(f"{nd['name']}.{local}", f"y[{3 * n + j}]", "local",
-                               Quantity(local, unit, description=text)))
+            slots.append(
+                _Slot(f"{nd['name']}.{local}", f"y[{3 * n + j}]", "local", Quantity(local, unit, description=text))
+            )
     for c in comps:
         t = c["type"]
         c["x"], c["y"] = x_count, y_count
@@ -299,11 +352,18 @@ def _state_slots(nodes: list, comps: list, slots: list) -> tuple[list, int, int]
     slots.extend(state_slots)
     # every state's derivative der(<state>): a variable the interface may place and rename
     for st in state_slots:
-        slots.append(_Slot(f"der({st.internal})", "d" + st.field, "local",
-                           Quantity("der", {"Pa": "Pa/s"}.get(st.quantity.unit, "1/s"),
-                                    description="time derivative of the state"), derivative_of=st.internal))
+        slots.append(
+            _Slot(
+                f"der({st.internal})",
+                "d" + st.field,
+                "local",
+                Quantity(
+                    "der", {"Pa": "Pa/s"}.get(st.quantity.unit, "1/s"), description="time derivative of the state"
+                ),
+                derivative_of=st.internal,
+            )
+        )
     return state_slots, x_count, y_count
-
 
 
 def _variable_order(where: str, slots: list, state_slots: list, renames: dict, expose: str):
@@ -333,8 +393,16 @@ def _variable_order(where: str, slots: list, state_slots: list, renames: dict, e
     return public, order, by_internal, state_internal
 
 
-def _variables(path: Path, head: dict, order: list, by_internal: dict, public: dict, descriptions: dict,
-               narrowed: dict, state_internal: set) -> list[Variable]:
+def _variables(
+    path: Path,
+    head: dict,
+    order: list,
+    by_internal: dict,
+    public: dict,
+    descriptions: dict,
+    narrowed: dict,
+    state_internal: set,
+) -> list[Variable]:
     """The table's variables in ``order``, with descriptions, ranges (an interface may narrow a
     library range, never widen it) and starts checked."""
     where = str(path)
@@ -347,17 +415,27 @@ def _variables(path: Path, head: dict, order: list, by_internal: dict, public: d
             text = f"time derivative of {public[s.derivative_of]}"
         if s.source and internal not in descriptions:
             text = f"{text}; {s.source}" if text else s.source
-        kwargs = dict(name=public[internal], field=s.field, type=q.type, causality=s.causality,
-                      unit=q.unit, description=text)
+        kwargs = dict(
+            name=public[internal], field=s.field, type=q.type, causality=s.causality, unit=q.unit, description=text
+        )
         if s.causality in ("parameter", "input"):
             lo, hi = narrowed.get(internal, {}).get("min", q.min), narrowed.get(internal, {}).get("max", q.max)
-            if (q.min is not None and lo is not None and lo < q.min) or (q.max is not None and hi is not None and hi > q.max):
-                raise CircuitError(f"{where}: interface {public[internal]}: the range [{lo}, {hi}] must lie within "
-                                   f"the library's [{q.min}, {q.max}]")
+            if (q.min is not None and lo is not None and lo < q.min) or (
+                q.max is not None and hi is not None and hi > q.max
+            ):
+                raise CircuitError(
+                    f"{where}: interface {public[internal]}: the range [{lo}, {hi}] must lie within "
+                    f"the library's [{q.min}, {q.max}]"
+                )
             _check_range(replace(q, min=lo, max=hi), s.start, public[internal], path)
-            kwargs.update(start=s.start, min=lo, max=hi,
-                          variability="fixed" if s.causality == "parameter" else
-                          ("continuous" if q.type == "Real" else "discrete"))
+            kwargs.update(
+                start=s.start,
+                min=lo,
+                max=hi,
+                variability="fixed"
+                if s.causality == "parameter"
+                else ("continuous" if q.type == "Real" else "discrete"),
+            )
         else:
             kwargs.update(variability="continuous" if q.type == "Real" else "discrete")
         if s.derivative_field and head.get("interpolate_inputs", True) is not False:
@@ -401,14 +479,25 @@ def compile_circuit(path: str | Path, library: Path | None = None) -> Compiled:
     constraints = _constraints(where, data.get("constraints", []), by_internal, public)
     presets = _presets(where, data.get("presets", []))
     names = {n: public[n] for n in by_internal}
-    generated = _generate(path, head["identifier"], types, nodes, comps, par_count, in_count, x_count, y_count,
-                          constraints, names, slots)
-    table = ModelTable(path=path, identifier=head["identifier"], name=head["name"],
-                       description=head.get("description", ""), header="circuit.h",
-                       sources=library_sources(lib_dir) + GENERATED_SOURCES, variables=tuple(variables),
-                       default_experiment=dict(head.get("default_experiment", {})), presets=presets,
-                       version=str(head.get("version", "0.1")), source_dir=lib_dir,
-                       generated=generated, hidden=tuple(hidden_defaults), directional_derivative=True)
+    generated = _generate(
+        path, head["identifier"], types, nodes, comps, par_count, in_count, x_count, y_count, constraints, names, slots
+    )
+    table = ModelTable(
+        path=path,
+        identifier=head["identifier"],
+        name=head["name"],
+        description=head.get("description", ""),
+        header="circuit.h",
+        sources=library_sources(lib_dir) + GENERATED_SOURCES,
+        variables=tuple(variables),
+        default_experiment=dict(head.get("default_experiment", {})),
+        presets=presets,
+        version=str(head.get("version", "0.1")),
+        source_dir=lib_dir,
+        generated=generated,
+        hidden=tuple(hidden_defaults),
+        directional_derivative=True,
+    )
     for pname, p in presets.items():
         try:
             table.with_start_values(p["values"])
@@ -428,11 +517,11 @@ def _circuit_globals(path: Path, data: dict, globals_: tuple[Quantity, ...], slo
         known = by_group.get(group, {})
         for key in given:
             if key not in known:
-                schema.fail(path, (group, key), f"unknown key {key!r}{_hint(key, known)}", ", ".join(known),
-                            error=CircuitError)
+                schema.fail(
+                    path, (group, key), f"unknown key {key!r}{_hint(key, known)}", ", ".join(known), error=CircuitError
+                )
         for name, q in known.items():
-            value, source = (_choice(q, given[name], f"{path}: {group}.{name}") if name in given
-                             else (q.default, ""))
+            value, source = _choice(q, given[name], f"{path}: {group}.{name}") if name in given else (q.default, "")
             _check_range(q, value, f"{group}.{name}", path)
             slots.append(_Slot(q.name, q.field, "parameter", q, value, source=source))
 
@@ -453,10 +542,24 @@ def _nodes(path: Path, raw_nodes: list[dict], slots: list[_Slot]) -> tuple[list[
         _check_range(vq, V, f"{name}.V", path)
         method_text = nd.get("method", "lumped")
         method = NODE_METHODS.get(method_text, method_text)
-        mq = Quantity("method", None, method, 0, 1, "node method: 0 lumped ODE (seed 001 eq. 11), 1 singular "
-                      "perturbation, the algebraic flow balance 0 = sum Q (seed 000)", type="Integer")
-        entry = {"name": name, "V": par_count, "method": par_count + 1, "p0": None,
-                 "hose": nd.get("hose", True), "description": nd.get("description", "")}
+        mq = Quantity(
+            "method",
+            None,
+            method,
+            0,
+            1,
+            "node method: 0 lumped ODE (seed 001 eq. 11), 1 singular "
+            "perturbation, the algebraic flow balance 0 = sum Q (seed 000)",
+            type="Integer",
+        )
+        entry = {
+            "name": name,
+            "V": par_count,
+            "method": par_count + 1,
+            "p0": None,
+            "hose": nd.get("hose", True),
+            "description": nd.get("description", ""),
+        }
         slots.append(_Slot(f"{name}.V", f"par[{par_count}]", "parameter", vq, V, source=V_src))
         slots.append(_Slot(f"{name}.method", f"par[{par_count + 1}]", "parameter", mq, float(method)))
         par_count += 2
@@ -488,19 +591,29 @@ def _ports(path: Path, k: int, cd: dict, t: ComponentType, node_index: dict[str,
         elif target in node_index:
             port_nodes.append(node_index[target])
         else:
-            raise CircuitError(f"{label}: port {port} is connected to unknown node {target!r}"
-                               f"{_hint(str(target), node_index)}; allowed: {', '.join(node_index)}, tank")
+            raise CircuitError(
+                f"{label}: port {port} is connected to unknown node {target!r}"
+                f"{_hint(str(target), node_index)}; allowed: {', '.join(node_index)}, tank"
+            )
     flow = [(p, n) for p, n in zip(t.ports, port_nodes) if p not in t.pilot_ports and n >= 0]
     for i, (p, n) in enumerate(flow):
-        for q, m in flow[i + 1:]:
+        for q, m in flow[i + 1 :]:
             if n == m:
-                raise CircuitError(f"{label}: ports {p} and {q} both connect node {ports[p]!r}: a component "
-                                   "from a node to itself passes no flow; allowed: two different nodes (or tank)")
+                raise CircuitError(
+                    f"{label}: ports {p} and {q} both connect node {ports[p]!r}: a component "
+                    "from a node to itself passes no flow; allowed: two different nodes (or tank)"
+                )
     return port_nodes
 
 
-def _components(path: Path, raw_comps: list[dict], types: dict[str, ComponentType], node_index: dict[str, int],
-                par_count: int, slots: list[_Slot]) -> tuple[list[dict], int, int]:
+def _components(
+    path: Path,
+    raw_comps: list[dict],
+    types: dict[str, ComponentType],
+    node_index: dict[str, int],
+    par_count: int,
+    slots: list[_Slot],
+) -> tuple[list[dict], int, int]:
     """(components, parameter count, input count) of the [[components]]; their slots appended."""
     comps: list[dict] = []
     seen: set[str] = set(node_index)
@@ -513,8 +626,10 @@ def _components(path: Path, raw_comps: list[dict], types: dict[str, ComponentTyp
         seen.add(name)
         tname = cd["type"]
         if tname not in types:
-            raise CircuitError(f"{path}: components[{k}].type: component {name!r}: unknown component type "
-                               f"{tname!r}{_hint(str(tname), types)}; allowed: {', '.join(sorted(types))}")
+            raise CircuitError(
+                f"{path}: components[{k}].type: component {name!r}: unknown component type "
+                f"{tname!r}{_hint(str(tname), types)}; allowed: {', '.join(sorted(types))}"
+            )
         t = types[tname]
         port_nodes = _ports(path, k, cd, t, node_index)
         given = {key: v for key, v in cd.items() if key not in COMPONENT_KEYS}
@@ -522,22 +637,34 @@ def _components(path: Path, raw_comps: list[dict], types: dict[str, ComponentTyp
         for key in given:
             if key not in settable:
                 other = t.quantity(key)
-                why = (f"{key} is one of its {other[0]} and has no value to set" if other
-                       else f"unknown key {key!r}{_hint(key, settable)}")
-                raise CircuitError(f"{path}: components[{k}].{key}: component {name!r}: {why}; "
-                                   f"allowed: {', '.join(settable)}")
+                why = (
+                    f"{key} is one of its {other[0]} and has no value to set"
+                    if other
+                    else f"unknown key {key!r}{_hint(key, settable)}"
+                )
+                raise CircuitError(
+                    f"{path}: components[{k}].{key}: component {name!r}: {why}; allowed: {', '.join(settable)}"
+                )
         entry = {"name": name, "type": t, "ports": port_nodes, "par": par_count, "u": in_count}
         for q in t.parameters:
-            value, source = (_choice(q, given[q.name], f"{label}: {q.name}") if q.name in given
-                             else (q.default, ""))
+            value, source = _choice(q, given[q.name], f"{label}: {q.name}") if q.name in given else (q.default, "")
             _check_range(q, value, f"{name}.{q.name}", path)
             slots.append(_Slot(f"{name}.{q.name}", f"par[{par_count}]", "parameter", q, value, source=source))
             par_count += 1
         for q in t.inputs:
             value, source = _number(given[q.name], f"{label}: {q.name}") if q.name in given else (q.default, "")
             _check_range(q, value, f"{name}.{q.name}", path)
-            slots.append(_Slot(f"{name}.{q.name}", f"in[{in_count}]", "input", q, value,
-                               derivative_field=f"in_der[{in_count}]", source=source))
+            slots.append(
+                _Slot(
+                    f"{name}.{q.name}",
+                    f"in[{in_count}]",
+                    "input",
+                    q,
+                    value,
+                    derivative_field=f"in_der[{in_count}]",
+                    source=source,
+                )
+            )
             in_count += 1
         comps.append(entry)
     return comps, par_count, in_count
@@ -565,17 +692,23 @@ def _check_topology(where: str, nodes: list[dict], comps: list[dict], slots: lis
         label = f"{where}: node {nd['name']!r}"
         if not flow_ports[n]:
             sensed = [c["name"] for c in adjacent[n]]
-            raise CircuitError(f"{label}: nothing can fill or drain it (no component's flow port is connected"
-                               + (f"; only the pilot ports of {', '.join(sensed)} sense it" if sensed else "")
-                               + ")")
+            raise CircuitError(
+                f"{label}: nothing can fill or drain it (no component's flow port is connected"
+                + (f"; only the pilot ports of {', '.join(sensed)} sense it" if sensed else "")
+                + ")"
+            )
         if n not in algebraic and value[f"{nd['name']}.V"] == 0.0 and not volume_adders[n]:
-            raise CircuitError(f"{label}: a lumped node needs a volume: V = 0 and no cylinder chamber or "
-                               "accumulator on it (give V > 0, or make it method = 'singular_perturbation')")
+            raise CircuitError(
+                f"{label}: a lumped node needs a volume: V = 0 and no cylinder chamber or "
+                "accumulator on it (give V > 0, or make it method = 'singular_perturbation')"
+            )
         if n in algebraic:
             stores = [c["name"] for c in adjacent[n] if c["type"].storage]
             if stores:
-                raise CircuitError(f"{label}: {', '.join(stores)} stores oil, but a singular_perturbation node "
-                                   "has no storage; make the node lumped")
+                raise CircuitError(
+                    f"{label}: {', '.join(stores)} stores oil, but a singular_perturbation node "
+                    "has no storage; make the node lumped"
+                )
     seen: set[int] = set()
     for n in sorted(algebraic):
         if n in seen:
@@ -598,10 +731,12 @@ def _check_topology(where: str, nodes: list[dict], comps: list[dict], slots: lis
                     anchored = True
         if not anchored:
             names = ", ".join(sorted(nodes[j]["name"] for j in group))
-            raise CircuitError(f"{where}: singular_perturbation node(s) {names}: no pressure-dependent path "
-                               "(orifice, valve, relief, check valve, pressure source) joins them to a lumped "
-                               "node, the tank or a source, so their flow balance cannot be bracketed; make "
-                               "one of them lumped or connect such a component")
+            raise CircuitError(
+                f"{where}: singular_perturbation node(s) {names}: no pressure-dependent path "
+                "(orifice, valve, relief, check valve, pressure source) joins them to a lumped "
+                "node, the tank or a source, so their flow balance cannot be bracketed; make "
+                "one of them lumped or connect such a component"
+            )
 
 
 def _interface(where: str, entries, known: set[str]) -> tuple[dict[str, str], dict[str, str], dict[str, dict]]:
@@ -614,8 +749,10 @@ def _interface(where: str, entries, known: set[str]) -> tuple[dict[str, str], di
     for k, e in enumerate(entries):
         label = f"{where}: interface[{k}]"
         if not isinstance(e, dict) or set(e) - {"name", "variable", "description", "min", "max"} or "variable" not in e:
-            raise CircuitError(f"{label}: needs 'variable' (component.variable) and optionally 'name', "
-                               "'description', 'min', 'max' (a narrower range)")
+            raise CircuitError(
+                f"{label}: needs 'variable' (component.variable) and optionally 'name', "
+                "'description', 'min', 'max' (a narrower range)"
+            )
         internal = e["variable"]
         if internal not in known:
             raise CircuitError(f"{label}: unknown variable {internal!r}{_hint(internal, known)}")
@@ -636,7 +773,11 @@ def _constraints(where: str, entries, by_internal: dict, public: dict) -> list[d
     out = []
     for k, e in enumerate(entries if isinstance(entries, list) else [None]):
         label = f"{where}: constraints[{k}]"
-        if not isinstance(e, dict) or set(e) - {"left", "op", "right", "reason"} or not {"left", "op", "right"} <= set(e):
+        if (
+            not isinstance(e, dict)
+            or set(e) - {"left", "op", "right", "reason"}
+            or not {"left", "op", "right"} <= set(e)
+        ):
             raise CircuitError(f"{label}: needs 'left', 'op' ('>=' or '>'), 'right' (parameter names) and a 'reason'")
         if e["op"] not in (">=", ">"):
             raise CircuitError(f"{label}: op {e['op']!r}; allowed: '>=', '>'")
@@ -644,8 +785,10 @@ def _constraints(where: str, entries, by_internal: dict, public: dict) -> list[d
         for side in ("left", "right"):
             s = by_internal.get(e[side])
             if s is None or s.causality != "parameter" or not s.field.startswith("par["):
-                raise CircuitError(f"{label}: {side} {e[side]!r} is not a component or node parameter"
-                                   f"{_hint(str(e[side]), [i for i, v in by_internal.items() if v.causality == 'parameter'])}")
+                raise CircuitError(
+                    f"{label}: {side} {e[side]!r} is not a component or node parameter"
+                    f"{_hint(str(e[side]), [i for i, v in by_internal.items() if v.causality == 'parameter'])}"
+                )
             sides.append((int(s.field[4:-1]), public[e[side]]))
         out.append({"a": sides[0], "b": sides[1], "strict": e["op"] == ">", "reason": e.get("reason", "")})
     return out
@@ -684,12 +827,26 @@ def _check_library_names(types: dict[str, ComponentType]) -> None:
             check_identifier(q.name, f"{where}: quantity name")
 
 
-def _generate(path: Path, identifier: str, types: dict[str, ComponentType], nodes, comps, n_par, n_in, n_x, n_y,
-              constraints, names: dict[str, str], slots) -> dict[str, str]:
+def _generate(
+    path: Path,
+    identifier: str,
+    types: dict[str, ComponentType],
+    nodes,
+    comps,
+    n_par,
+    n_in,
+    n_x,
+    n_y,
+    constraints,
+    names: dict[str, str],
+    slots,
+) -> dict[str, str]:
     n_adj = sum(1 for c in comps for n in c["ports"] if n >= 0)
     _check_library_names(types)
     head = "/* Generated by fmu_build.circuit. Do not edit. */\n"
-    config = head + f"""#ifndef CIRCUIT_CONFIG_H
+    config = (
+        head
+        + f"""#ifndef CIRCUIT_CONFIG_H
 #define CIRCUIT_CONFIG_H
 #define CIRCUIT_N_NODES {len(nodes)}
 #define CIRCUIT_N_COMPONENTS {len(comps)}
@@ -708,11 +865,16 @@ def _generate(path: Path, identifier: str, types: dict[str, ComponentType], node
 #define CIRCUIT_N_CONSTRAINTS_STORAGE {_storage(len(constraints))}
 #endif
 """
+    )
     types_h, types_c = _component_types(types, head)
     lines = _circuit_data_nodes(head, nodes, comps, names)
     lines += _circuit_data_components(comps, constraints, names, slots, n_y)
-    return {"circuit_config.h": config, "component_types.h": types_h, "component_types.c": types_c,
-            "circuit_data.c": "\n".join(lines) + "\n"}
+    return {
+        "circuit_config.h": config,
+        "component_types.h": types_h,
+        "component_types.c": types_c,
+        "circuit_data.c": "\n".join(lines) + "\n",
+    }
 
 
 def _component_types(types: dict[str, ComponentType], head: str) -> tuple[str, str]:
@@ -722,39 +884,55 @@ def _component_types(types: dict[str, ComponentType], head: str) -> tuple[str, s
         up = t.type.upper()
         fields = "\n".join(f"    double {q.name};" for q in t.parameters)
         decl.append(f"typedef struct {{\n{fields or '    double unused;'}\n}} {t.c_name}Params;")
-        for kind, items, tag in (("PORT", t.ports, None), ("PAR", t.parameters, 1), ("STATE", t.states, 1),
-                                 ("IN", t.inputs, 1), ("OUT", t.outputs, 1)):
+        for kind, items, tag in (
+            ("PORT", t.ports, None),
+            ("PAR", t.parameters, 1),
+            ("STATE", t.states, 1),
+            ("IN", t.inputs, 1),
+            ("OUT", t.outputs, 1),
+        ):
             labels = [(x.name if tag else x) for x in items]
             if labels:
                 decl.append("enum { " + ", ".join(f"{up}_{kind}_{lab.upper()}" for lab in labels) + " };")
-        decl.append(f"void {t.type}_evaluate(ComponentIO *io);\n"
-                    f"void {t.type}_jacobian(const ComponentIO *io, ComponentJacobian *J);\n"
-                    f"void {t.type}_bounds(const ComponentIO *io, ComponentBounds *b);")
+        decl.append(
+            f"void {t.type}_evaluate(ComponentIO *io);\n"
+            f"void {t.type}_jacobian(const ComponentIO *io, ComponentJacobian *J);\n"
+            f"void {t.type}_bounds(const ComponentIO *io, ComponentBounds *b);"
+        )
         if t.check:
-            decl.append(f"int {t.type}_check(const ComponentIO *io, const char *const *par_names, "
-                        f"const char *const *in_names, char *msg, size_t msg_len);")
+            decl.append(
+                f"int {t.type}_check(const ComponentIO *io, const char *const *par_names, "
+                f"const char *const *in_names, char *msg, size_t msg_len);"
+            )
         if t.source_pressure:
             decl.append(f"double {t.type}_source_pressure(const void *par);")
         decl.append(f"extern const ComponentType {t.type}_type;\n")
 
         def arr(name, values, ctype="double", t=t):
-            vals = ", ".join(_c_real(v, f"{t.path}: {name}") if ctype == "double" else str(int(v))
-                             for v in values) or "0"
+            vals = (
+                ", ".join(_c_real(v, f"{t.path}: {name}") if ctype == "double" else str(int(v)) for v in values) or "0"
+            )
             return f"static const {ctype} {t.type}_{name}[] = {{ {vals} }};"
+
         defs.append(arr("state_min", [q.min if q.min is not None else -1e300 for q in t.states]))
         defs.append(arr("state_max", [q.max if q.max is not None else 1e300 for q in t.states]))
         defs.append(arr("state_start", [q.default or 0.0 for q in t.states]))
         inputs = [q.name for q in t.inputs]
         defs.append(arr("integral_of", [inputs.index(q.integral_of) if q.integral_of else -1 for q in t.inputs], "int"))
-        defs.append(f"const ComponentType {t.type}_type = {{ {c_string_literal(t.type)}, {len(t.ports)}, {len(t.states)}, "
-                    f"{len(t.inputs)}, {len(t.outputs)}, {t.type}_evaluate, {t.type}_bounds, "
-                    f"{t.type + '_check' if t.check else 'NULL'}, "
-                    f"{t.type + '_source_pressure' if t.source_pressure else 'NULL'}, {int(t.flow_source)}, "
-                    f"{int(t.storage)}, {t.type}_state_min, {t.type}_state_max, {t.type}_state_start, "
-                    f"{t.type}_integral_of, {t.type}_jacobian }};\n")
-    types_h = head + ("#ifndef COMPONENT_TYPES_H\n#define COMPONENT_TYPES_H\n#include \"circuit.h\"\n\n"
-                      + "\n".join(decl) + "\n#endif\n")
-    types_c = head + "#include <stddef.h>\n#include \"component_types.h\"\n\n" + "\n".join(defs)
+        defs.append(
+            f"const ComponentType {t.type}_type = {{ {c_string_literal(t.type)}, {len(t.ports)}, {len(t.states)}, "
+            f"{len(t.inputs)}, {len(t.outputs)}, {t.type}_evaluate, {t.type}_bounds, "
+            f"{t.type + '_check' if t.check else 'NULL'}, "
+            f"{t.type + '_source_pressure' if t.source_pressure else 'NULL'}, {int(t.flow_source)}, "
+            f"{int(t.storage)}, {t.type}_state_min, {t.type}_state_max, {t.type}_state_start, "
+            f"{t.type}_integral_of, {t.type}_jacobian }};\n"
+        )
+    types_h = head + (
+        '#ifndef COMPONENT_TYPES_H\n#define COMPONENT_TYPES_H\n#include "circuit.h"\n\n'
+        + "\n".join(decl)
+        + "\n#endif\n"
+    )
+    types_c = head + '#include <stddef.h>\n#include "component_types.h"\n\n' + "\n".join(defs)
 
     return types_h, types_c
 
@@ -770,14 +948,19 @@ def _circuit_data_nodes(head: str, nodes, comps, names: dict[str, str]) -> list[
     node_rows = []
     for n, nd in enumerate(nodes):
         count = (first[n + 1] if n + 1 < len(nodes) else len(adjacency)) - first[n]
-        p0_name = c_string_literal(names[nd['name'] + '.p0']) if nd['p0'] is not None else "NULL"
-        node_rows.append(f"    {{ {c_string_literal(names[nd['name'] + '.p'])}, {p0_name}, "
-                         f"{c_string_literal(names[nd['name'] + '.method'])}, {nd['V']}, {nd['method']}, "
-                         f"{nd['p0'] if nd['p0'] is not None else 'CIRCUIT_NONE'}, {int(nd['hose'])}, {nd['y']}, "
-                         f"{first[n]}, {count} }},")
+        p0_name = c_string_literal(names[nd["name"] + ".p0"]) if nd["p0"] is not None else "NULL"
+        node_rows.append(
+            f"    {{ {c_string_literal(names[nd['name'] + '.p'])}, {p0_name}, "
+            f"{c_string_literal(names[nd['name'] + '.method'])}, {nd['V']}, {nd['method']}, "
+            f"{nd['p0'] if nd['p0'] is not None else 'CIRCUIT_NONE'}, {int(nd['hose'])}, {nd['y']}, "
+            f"{first[n]}, {count} }},"
+        )
     lines.append("const CircuitNode circuit_nodes[CIRCUIT_N_NODES_STORAGE] = {\n" + "\n".join(node_rows) + "\n};")
-    lines.append("const int circuit_adjacency[CIRCUIT_N_ADJACENCY_STORAGE] = { "
-                 + (", ".join(map(str, adjacency)) or "0") + " };")
+    lines.append(
+        "const int circuit_adjacency[CIRCUIT_N_ADJACENCY_STORAGE] = { "
+        + (", ".join(map(str, adjacency)) or "0")
+        + " };"
+    )
     return lines
 
 
@@ -799,18 +982,30 @@ def _circuit_data_components(comps, constraints, names: dict[str, str], slots, n
             bounds.append(c_string_literal(text))
         lines.append(f"static const char *const c{c}_bound_text[] = {{ {', '.join(bounds) or 'NULL'} }};")
         ports = ", ".join(str(n) for n in comp["ports"] + [-1] * (4 - len(comp["ports"])))
-        comp_rows.append(f"    {{ &{t.type}_type, {{ {ports} }}, {comp['par']}, {comp['x']}, {comp['u']}, "
-                         f"{comp['y']}, c{c}_par_names, c{c}_in_names, c{c}_state_names, c{c}_bound_text }}, /* component {c} */")
-    lines.append("const CircuitComponent circuit_components[CIRCUIT_N_COMPONENTS_STORAGE] = {\n"
-                 + "\n".join(comp_rows) + "\n};")
-    rows = [f"    {{ {r['a'][0]}, {r['b'][0]}, {int(r['strict'])}, {c_string_literal(r['a'][1])}, {c_string_literal(r['b'][1])}, "
-            f"{c_string_literal(r['reason'])} }}," for r in constraints]
-    lines.append("const CircuitConstraint circuit_constraints[CIRCUIT_N_CONSTRAINTS_STORAGE] = {\n"
-                 + ("\n".join(rows) or "    { 0, 0, 0, NULL, NULL, NULL }") + "\n};")
+        comp_rows.append(
+            f"    {{ &{t.type}_type, {{ {ports} }}, {comp['par']}, {comp['x']}, {comp['u']}, "
+            f"{comp['y']}, c{c}_par_names, c{c}_in_names, c{c}_state_names, c{c}_bound_text }}, /* component {c} */"
+        )
+    lines.append(
+        "const CircuitComponent circuit_components[CIRCUIT_N_COMPONENTS_STORAGE] = {\n" + "\n".join(comp_rows) + "\n};"
+    )
+    rows = [
+        f"    {{ {r['a'][0]}, {r['b'][0]}, {int(r['strict'])}, {c_string_literal(r['a'][1])}, {c_string_literal(r['b'][1])}, "
+        f"{c_string_literal(r['reason'])} }},"
+        for r in constraints
+    ]
+    lines.append(
+        "const CircuitConstraint circuit_constraints[CIRCUIT_N_CONSTRAINTS_STORAGE] = {\n"
+        + ("\n".join(rows) or "    { 0, 0, 0, NULL, NULL, NULL }")
+        + "\n};"
+    )
     y_names = ["?"] * _storage(n_y)
     for s in slots:
         if s.field.startswith("y["):
             y_names[int(s.field[2:-1])] = names[s.internal]
-    lines.append("const char *const circuit_output_names[CIRCUIT_N_Y_STORAGE] = { "
-                 + ", ".join(c_string_literal(n) for n in y_names) + " };")
+    lines.append(
+        "const char *const circuit_output_names[CIRCUIT_N_Y_STORAGE] = { "
+        + ", ".join(c_string_literal(n) for n in y_names)
+        + " };"
+    )
     return lines

@@ -5,6 +5,7 @@ can reach generated C. What needs the component library (a component's parameter
 ports, a node it connects to) is checked by ``fmu_build.circuit.compile_circuit`` after
 the model, in the same message format.
 """
+
 from __future__ import annotations
 
 from typing import Literal
@@ -12,18 +13,7 @@ from typing import Literal
 from pydantic import Field, field_validator
 
 from .names import TEXT_MAX
-from .schema import (
-    DefaultExperiment,
-    Identifier,
-    Name,
-    Number,
-    PublicName,
-    Scalar,
-    Table,
-    Text,
-    VariableName,
-    doc,
-)
+from .schema import DefaultExperiment, Identifier, Name, Number, PublicName, Scalar, Table, Text, VariableName, doc
 
 MAX_NODES = 200
 MAX_COMPONENTS = 400
@@ -33,6 +23,7 @@ NodeMethod = Literal["lumped", "singular_perturbation", 0, 1]
 
 class Sourced(Table):
     """A value given with where it comes from: ``{ value = 0.1, source = "seed 001 Table II" }``."""
+
     value: Number = doc("the value, in the key's unit")
     source: Text = doc("where the value comes from (shown in the variable's description)", default="")
 
@@ -47,19 +38,21 @@ class CircuitHead(Table):
     identifier: Identifier = doc("the FMI modelIdentifier: the binary's name, a C identifier")
     description: Text = doc("free text", default_text='""', default="")
     version: Text | Number = doc("the FMU's version", default_text='"0.1"', default="0.1")
-    expose: Literal["all", "listed"] = doc("`all`: every variable under its default name; `listed`: only "
-                                           "`[[interface]]` (and the states)", default="all")
-    interpolate_inputs: bool = doc("inputs take fmi2SetRealInputDerivatives (canInterpolateInputs)",
-                                   default=True)
-    default_experiment: DefaultExperiment = doc("the FMU's default experiment", default_text="none",
-                                                default_factory=DefaultExperiment)
+    expose: Literal["all", "listed"] = doc(
+        "`all`: every variable under its default name; `listed`: only `[[interface]]` (and the states)", default="all"
+    )
+    interpolate_inputs: bool = doc("inputs take fmi2SetRealInputDerivatives (canInterpolateInputs)", default=True)
+    default_experiment: DefaultExperiment = doc(
+        "the FMU's default experiment", default_text="none", default_factory=DefaultExperiment
+    )
 
 
 class Node(Table):
     name: Identifier = doc("unique among nodes and components; `tank` is the tank, not a node")
     V: Value = doc("line (hose, gallery) volume; 0 for a chamber whose cylinder gives the volume", "m3")
-    method: NodeMethod = doc("`lumped` (pressure ODE) or `singular_perturbation` (algebraic flow balance)",
-                             default="lumped")
+    method: NodeMethod = doc(
+        "`lumped` (pressure ODE) or `singular_perturbation` (algebraic flow balance)", default="lumped"
+    )
     p0: Value | None = doc("initial pressure, absolute", "Pa", "starts at its flow balance", default=None)
     hose: bool = doc("its line volume is a hose (hose compliance applies)", default=True)
     description: Text = doc("free text", default="")
@@ -74,6 +67,7 @@ class Node(Table):
 
 class Component(Table):
     """A component: its type's parameters and input start values are further keys, by name."""
+
     model_config = Table.model_config | {"extra": "allow"}
     name: Identifier = doc("unique among nodes and components")
     type: str = doc("a component type of the library (hydraulics_c/components/)")
@@ -94,8 +88,9 @@ class Constraint(Table):
     op: Literal[">=", ">"] = doc("the relation left op right")
     right: str = doc("a component or node parameter")
     # any text: it reaches only C, as one escaped literal (fmu_build.names.c_string_literal), never XML
-    reason: str = doc("why the relation must hold (the FMU's message when it does not)", default="",
-                      max_length=TEXT_MAX)
+    reason: str = doc(
+        "why the relation must hold (the FMU's message when it does not)", default="", max_length=TEXT_MAX
+    )
 
 
 class Preset(Table):
@@ -109,10 +104,10 @@ GlobalGroup = dict[str, SettableValue]
 
 class CircuitFile(Table):
     """A circuit file: a hydraulic netlist of nodes and library components."""
+
     circuit: CircuitHead = doc("the model: names, version, what it exposes")
     nodes: list[Node] = doc("the hydraulic volumes", min_length=1, max_length=MAX_NODES)
-    components: list[Component] = doc("the library components between nodes", min_length=1,
-                                      max_length=MAX_COMPONENTS)
+    components: list[Component] = doc("the library components between nodes", min_length=1, max_length=MAX_COMPONENTS)
     interface: list[Interface] = doc("optional renames: public name -> variable", default_factory=list)
     constraints: list[Constraint] = doc("checks between parameters at initialization", default_factory=list)
     presets: list[Preset] = doc("named sets of start values", default_factory=list)
@@ -129,6 +124,7 @@ QuantityKind = Literal["parameters", "states", "inputs", "outputs"]
 
 class LibraryQuantity(Table):
     """A parameter, state, input or output of a component type (or a circuit-wide parameter)."""
+
     name: Identifier | VariableName = doc("its name (`<group>.<name>` for circuit-wide parameters)")
     unit: str | None = doc("one of fmu_build.table.UNITS", default=None)
     default: Number | None = doc("parameters and inputs: the default value; states: the start", default=None)
@@ -160,6 +156,7 @@ class LibraryHead(Table):
 
 class LibraryType(Table):
     """hydraulics_c/components/<type>.toml."""
+
     component: LibraryHead
     parameters: list[LibraryQuantity] = Field(default_factory=list)
     states: list[LibraryQuantity] = Field(default_factory=list)
@@ -169,8 +166,23 @@ class LibraryType(Table):
 
 class LibraryGlobals(Table):
     """hydraulics_c/circuit_globals.toml."""
+
     parameters: list[LibraryQuantity] = Field(min_length=1)
 
 
-__all__ = ["MAX_NODES", "MAX_COMPONENTS", "CircuitFile", "CircuitHead", "Node", "Component", "Interface",
-           "Constraint", "Preset", "Sourced", "LibraryQuantity", "LibraryHead", "LibraryType", "LibraryGlobals"]
+__all__ = [
+    "MAX_NODES",
+    "MAX_COMPONENTS",
+    "CircuitFile",
+    "CircuitHead",
+    "Node",
+    "Component",
+    "Interface",
+    "Constraint",
+    "Preset",
+    "Sourced",
+    "LibraryQuantity",
+    "LibraryHead",
+    "LibraryType",
+    "LibraryGlobals",
+]

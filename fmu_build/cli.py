@@ -1,4 +1,5 @@
 """`fmu-build`: build, list and validate FMUs (a thin layer over build_fmu and validate_fmu)."""
+
 from __future__ import annotations
 
 import argparse
@@ -14,7 +15,7 @@ from .clitools import (  # noqa: F401
     run_main,
 )
 
-TYPE_CHECKING = False   # typing itself costs a start-up import; checkers read this name
+TYPE_CHECKING = False  # typing itself costs a start-up import; checkers read this name
 if TYPE_CHECKING:
     from .table import ModelTable
 
@@ -68,37 +69,70 @@ def fmi_version(text: str) -> int:
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="fmu-build", formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG,
+        prog="fmu-build",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=EPILOG,
         description="Build an FMI 2.0 (or, with --fmi-version 3, FMI 3.0) FMU (Co-Simulation and Model Exchange "
-                    "in one) from a model's variable table and C code, with the system C compiler.")
+        "in one) from a model's variable table and C code, with the system C compiler.",
+    )
     add_version_and_debug(parser, "fmu-build")
-    parser.add_argument("model", nargs="?",
-                        help="registered model name (e.g. jib-hydraulics) or path of a variable-table .toml")
-    parser.add_argument("-o", "--output", default=".", metavar="DIR",
-                        help="folder to write the FMU into (created if missing; default: current folder)")
-    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="assignments",
-                        help="set a parameter's (or an input's) start value, SI units (repeatable); "
-                             "applied after --oil/--preset")
-    parser.add_argument("--oil", metavar="AIR_PERCENT",
-                        help="one of the seed's oils by entrained-air volume percent (1.9, 3.45 or 4.4; "
-                             "oil-4.4 is the same): shorthand for --preset oil-AIR_PERCENT")
-    parser.add_argument("--preset", metavar="NAME", help="apply a named set of start values from the table "
-                        "(an oil also as its percent, e.g. 4.4)")
-    parser.add_argument("--name", metavar="FILE.fmu",
-                        help="FMU file name (default: <identifier>.fmu, or <identifier>_<preset>.fmu)")
-    parser.add_argument("--list", action="store_true",
-                        help="list known models (or MODEL's presets and parameters with ranges) and exit")
+    parser.add_argument(
+        "model", nargs="?", help="registered model name (e.g. jib-hydraulics) or path of a variable-table .toml"
+    )
+    parser.add_argument(
+        "-o",
+        "--output",
+        default=".",
+        metavar="DIR",
+        help="folder to write the FMU into (created if missing; default: current folder)",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        dest="assignments",
+        help="set a parameter's (or an input's) start value, SI units (repeatable); applied after --oil/--preset",
+    )
+    parser.add_argument(
+        "--oil",
+        metavar="AIR_PERCENT",
+        help="one of the seed's oils by entrained-air volume percent (1.9, 3.45 or 4.4; "
+        "oil-4.4 is the same): shorthand for --preset oil-AIR_PERCENT",
+    )
+    parser.add_argument(
+        "--preset",
+        metavar="NAME",
+        help="apply a named set of start values from the table (an oil also as its percent, e.g. 4.4)",
+    )
+    parser.add_argument(
+        "--name", metavar="FILE.fmu", help="FMU file name (default: <identifier>.fmu, or <identifier>_<preset>.fmu)"
+    )
+    parser.add_argument(
+        "--list", action="store_true", help="list known models (or MODEL's presets and parameters with ranges) and exit"
+    )
     parser.add_argument("--validate", nargs="+", metavar="FMU", help="validate FMU file(s) and exit")
-    parser.add_argument("--mechanics", metavar="MODEL.toml",
-                        help="build the FMU of a multibody model file instead (cosim.multibody's kernel, "
-                             "RK4 in doStep; see docs/mechanics_fmu.md); takes -o, --set and --name")
-    parser.add_argument("--fmi-version", type=fmi_version, default=2, metavar="{2,3}",
-                        help="FMI version of the FMU: 2 (default) or 3 (FMI 3.0, Model Exchange and "
-                             "Co-Simulation, docs/fmi3.md); for a MODEL and for --mechanics")
-    parser.add_argument("--reference", action="store_true",
-                        help="print the circuit-file reference (Markdown: schema, node methods, every "
-                             "component type with ports, parameters, units and ranges) generated from "
-                             "the component library, or write it to -o FILE, and exit")
+    parser.add_argument(
+        "--mechanics",
+        metavar="MODEL.toml",
+        help="build the FMU of a multibody model file instead (cosim.multibody's kernel, "
+        "RK4 in doStep; see docs/mechanics_fmu.md); takes -o, --set and --name",
+    )
+    parser.add_argument(
+        "--fmi-version",
+        type=fmi_version,
+        default=2,
+        metavar="{2,3}",
+        help="FMI version of the FMU: 2 (default) or 3 (FMI 3.0, Model Exchange and "
+        "Co-Simulation, docs/fmi3.md); for a MODEL and for --mechanics",
+    )
+    parser.add_argument(
+        "--reference",
+        action="store_true",
+        help="print the circuit-file reference (Markdown: schema, node methods, every "
+        "component type with ports, parameters, units and ranges) generated from "
+        "the component library, or write it to -o FILE, and exit",
+    )
     return parser
 
 
@@ -139,6 +173,7 @@ def _list(model: str | None) -> int:
 
 def _validate(paths: list[str]) -> int:
     from .validate import made_by_fmu_build, validate_fmu
+
     failed = 0
     for path in paths:
         problems = validate_fmu(path)
@@ -148,8 +183,11 @@ def _validate(paths: list[str]) -> int:
             for problem in problems:
                 print(f"  - {problem}")
         else:
-            own = ("and fmu-build's own layout rules passed" if made_by_fmu_build(path)
-                   else "passed; another tool's FMU: fmu-build's own layout rules not applied")
+            own = (
+                "and fmu-build's own layout rules passed"
+                if made_by_fmu_build(path)
+                else "passed; another tool's FMU: fmu-build's own layout rules not applied"
+            )
             print(f"{path}: valid (fmpy validation and the FMI checks {own})")
     return 1 if failed else 0
 
@@ -165,8 +203,9 @@ def _reference(output: str) -> int:
         return 0
     path = Path(output)
     if path.is_dir():
-        raise TableError(f"--reference -o {output}: is a folder; give the Markdown file to write, "
-                         "e.g. -o docs/circuits.md")
+        raise TableError(
+            f"--reference -o {output}: is a folder; give the Markdown file to write, e.g. -o docs/circuits.md"
+        )
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text)
@@ -186,10 +225,13 @@ MODE_OPTIONS = {
     "build": {"model", "output", "assignments", "oil", "preset", "name", "fmi_version"},
 }
 _MODE_FLAGS = {"validate": "--validate", "list": "--list", "reference": "--reference", "mechanics": "--mechanics"}
-_MODE_TAKES = {"validate": "--validate takes only FMU files", "list": "--list takes only an optional MODEL",
-               "reference": "--reference takes only -o FILE",
-               "mechanics": "--mechanics takes only -o, --set, --name and --fmi-version",
-               "build": "building a MODEL takes -o, --set, --oil or --preset, --name and --fmi-version"}
+_MODE_TAKES = {
+    "validate": "--validate takes only FMU files",
+    "list": "--list takes only an optional MODEL",
+    "reference": "--reference takes only -o FILE",
+    "mechanics": "--mechanics takes only -o, --set, --name and --fmi-version",
+    "build": "building a MODEL takes -o, --set, --oil or --preset, --name and --fmi-version",
+}
 
 
 def check_mode(parser: argparse.ArgumentParser, argv: list[str]) -> str:
@@ -205,8 +247,10 @@ def check_mode(parser: argparse.ArgumentParser, argv: list[str]) -> str:
     extra = sorted(given - MODE_OPTIONS[mode])
     if extra:
         verb, it = ("does", "it") if len(extra) == 1 else ("do", "them")
-        raise TableError(f"{', '.join(names.get(d, d) for d in extra)} {verb} nothing with "
-                         f"{_MODE_FLAGS.get(mode, 'a MODEL to build')} ({_MODE_TAKES[mode]}); drop {it}")
+        raise TableError(
+            f"{', '.join(names.get(d, d) for d in extra)} {verb} nothing with "
+            f"{_MODE_FLAGS.get(mode, 'a MODEL to build')} ({_MODE_TAKES[mode]}); drop {it}"
+        )
     return mode
 
 
@@ -229,6 +273,7 @@ def _main(argv: list[str] | None, session) -> int:
         return _reference(args.output)
     if mode == "mechanics":
         from .mechanics import build_from_cli
+
         return build_from_cli(args)
     if not args.model:
         parser.error("give a MODEL to build (or --list, --validate); see --help")
@@ -241,17 +286,19 @@ def _main(argv: list[str] | None, session) -> int:
     if args.oil and args.preset:
         raise TableError("--oil and --preset both choose a preset: give one of them")
     preset = None
-    if args.oil or args.preset:   # either spelling of an oil, as cosim --oil takes it
+    if args.oil or args.preset:  # either spelling of an oil, as cosim --oil takes it
         option, text = ("--oil", args.oil) if args.oil else ("--preset", args.preset)
         preset = resolve_preset(text, table.presets, table.name, option)
     values = dict(parse_assignment(text, table) for text in args.assignments)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", StepWarning)
-        path = build_fmu(table.path, args.output, values=values, preset=preset, fmu_name=args.name,
-                         fmi_version=args.fmi_version)
+        path = build_fmu(
+            table.path, args.output, values=values, preset=preset, fmu_name=args.name, fmi_version=args.fmi_version
+        )
     for warning in caught:
         print(f"fmu-build: warning: {warning.message}", file=sys.stderr)
     from fmpy import read_model_description
+
     print(f"{path}  (GUID {read_model_description(str(path), validate=False).guid})")
     return 0
 

@@ -2,6 +2,7 @@
 (one message and the exit code of its error, a closed pipe quietly, ``--debug`` for the
 traceback), ``--version``, and what ``--oil`` means. Imports nothing heavy (``cosim --help``
 loads this module)."""
+
 from __future__ import annotations
 
 import os
@@ -17,9 +18,10 @@ DEBUG_HELP = f"on an error, show the Python traceback too (also: environment {DE
 def package_version() -> str:
     """The installed hydrocosim distribution's version (its package metadata)."""
     from importlib.metadata import PackageNotFoundError, version
+
     try:
         return version("hydrocosim")
-    except PackageNotFoundError:   # run from a source tree that was never installed
+    except PackageNotFoundError:  # run from a source tree that was never installed
         return "unknown (not installed)"
 
 
@@ -27,9 +29,14 @@ def add_version_and_debug(parser, prog: str, debug: bool = True) -> None:
     """``--version`` and ``--debug`` on a parser. ``--debug`` defaults to SUPPRESS so a
     sub-command's parser does not reset the value the top-level one parsed."""
     import argparse
+
     if prog:
-        parser.add_argument("--version", action="version", version=f"{prog} (hydrocosim) {package_version()}",
-                            help="print the installed hydrocosim version and exit")
+        parser.add_argument(
+            "--version",
+            action="version",
+            version=f"{prog} (hydrocosim) {package_version()}",
+            help="print the installed hydrocosim version and exit",
+        )
     if debug:
         parser.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=DEBUG_HELP)
 
@@ -44,6 +51,7 @@ def given_options(parser, argv: list[str]) -> set[str]:
     check needs: ``--method rk4`` without the monolithic coupling is refused all the same).
     Parses argv once more with every default suppressed; set_defaults values are no options."""
     import argparse
+
     saved = [(a, a.default) for a in parser._actions]
     try:
         for a, _ in saved:
@@ -58,6 +66,7 @@ def given_options(parser, argv: list[str]) -> set[str]:
 class Session:
     """What run_main needs to know from the command it runs: ``debug`` (set once the
     options are parsed)."""
+
     debug = False
 
 
@@ -89,12 +98,14 @@ def run_main(prog: str, body, interrupted: str = "interrupted") -> int:
         except HydrocosimError as e:
             if session.debug:
                 import traceback
+
                 traceback.print_exc()
             print(f"{prog}: {e.label}: {printable(str(e), one_line=isinstance(e, InputError))}", file=sys.stderr)
             return exit_code_of(e)
         except KeyboardInterrupt:
             if session.debug:
                 import traceback
+
                 traceback.print_exc()
             print(f"{prog}: {interrupted}", file=sys.stderr)
             return exit_code_of(KeyboardInterrupt())
@@ -112,7 +123,7 @@ def quiet_on_closed_pipe(run) -> int:
         try:
             return run()
         finally:
-            sys.stdout.flush()   # a closed pipe shows here (also after --help), not at interpreter exit
+            sys.stdout.flush()  # a closed pipe shows here (also after --help), not at interpreter exit
             sys.stderr.flush()
     except BrokenPipeError:
         try:
@@ -153,12 +164,22 @@ def resolve_preset(text: str, presets, model: str = "", option: str = "--oil") -
     allowed = ", ".join(p[4:] for p in oils) or "none"
     others = [p for p in presets if p not in oils]
     where = f" for model {model}" if model else ""
-    message = (f"{option} {text}: unknown preset {shown!r}{where}; allowed: {allowed} (percent entrained air; "
-               f"also spelled {', '.join(oils) or 'oil-N'})")
+    message = (
+        f"{option} {text}: unknown preset {shown!r}{where}; allowed: {allowed} (percent entrained air; "
+        f"also spelled {', '.join(oils) or 'oil-N'})"
+    )
     if others:
         message += f"; other presets: {', '.join(others)}"
     raise TableError(message)
 
 
-__all__ = ["run_main", "given_options", "quiet_on_closed_pipe", "resolve_preset", "package_version",
-           "add_version_and_debug", "debug_enabled", "DEBUG_ENV"]
+__all__ = [
+    "run_main",
+    "given_options",
+    "quiet_on_closed_pipe",
+    "resolve_preset",
+    "package_version",
+    "add_version_and_debug",
+    "debug_enabled",
+    "DEBUG_ENV",
+]

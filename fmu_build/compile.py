@@ -6,6 +6,7 @@ compiled loops (cosim.stepping.monolithic) and the FMUs built on demand (cosim.f
 under fmus/) — lives under ``cache_dir()``, keyed by a hash of its inputs, so an
 edit of any source rebuilds it and an unchanged one is reused.
 """
+
 from __future__ import annotations
 
 import os
@@ -38,5 +39,6 @@ def find_compiler() -> str:
     for candidate in ("cc", "gcc", "clang"):
         if shutil.which(candidate):
             return shutil.which(candidate)
-    raise BuildError("no C compiler found (looked for $CC, cc, gcc, clang): install one, "
-                     "e.g. `apt-get install gcc`, or set CC")
+    raise BuildError(
+        "no C compiler found (looked for $CC, cc, gcc, clang): install one, e.g. `apt-get install gcc`, or set CC"
+    )

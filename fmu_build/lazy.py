@@ -1,5 +1,6 @@
 """Package attributes imported on first use (PEP 562), shared by fmu_build and cosim: a
 command reaches the one module it needs without loading the others."""
+
 from __future__ import annotations
 
 import importlib

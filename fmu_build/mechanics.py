@@ -26,6 +26,7 @@ input, ``<actuator>.length``, ``.stroke`` (length - closed length) and
 and torque as inputs; ``mechanics.internalStep``, ``mechanics.gravity.x|y|z``,
 ``mechanics.constraintViolation``.
 """
+
 from __future__ import annotations
 
 import math
@@ -41,18 +42,19 @@ from .compile import BuildError
 from .names import IDENTIFIER_MAX, VARIABLE_NAME_MAX, UnsafeNameError, c_string_literal, check_variable_name
 from .table import ModelTable, TableError, Variable
 
-SOURCE = "mechanics_model.c"          # the generic model, in fmu_build/c/
+SOURCE = "mechanics_model.c"  # the generic model, in fmu_build/c/
 GENERATED_C = "mechanics_arrays.c"
 HEADER = "mechanics_data.h"
 KERNEL_FILES = ("kernel.h", "kernel.c")
-MAX_SUBSTEPS = 100000                 # mechanics_model.c refuses a doStep needing more
+MAX_SUBSTEPS = 100000  # mechanics_model.c refuses a doStep needing more
 
 
 @dataclass(frozen=True)
 class MechanicsBuild:
     """What the generator produced for one model file."""
+
     table: ModelTable
-    model: object                     # cosim.multibody.Model
+    model: object  # cosim.multibody.Model
 
 
 def fmi_name(kind: str, name: str) -> str:
@@ -66,9 +68,11 @@ def fmi_name(kind: str, name: str) -> str:
             continue
         if not candidate.startswith("der("):
             return candidate
-    raise TableError(f"{kind} {name!r}: the name cannot be an FMI variable name (quotes, backslashes, control and "
-                     f"non-ASCII characters have no place in a structured name, at most {VARIABLE_NAME_MAX} "
-                     "characters); rename it in the model file")
+    raise TableError(
+        f"{kind} {name!r}: the name cannot be an FMI variable name (quotes, backslashes, control and "
+        f"non-ASCII characters have no place in a structured name, at most {VARIABLE_NAME_MAX} "
+        "characters); rename it in the model file"
+    )
 
 
 def load_mechanics(path: str | os.PathLike):
@@ -79,8 +83,8 @@ def load_mechanics(path: str | os.PathLike):
     from cosim.multibody import ModelFileError, Simulator, load_model
 
     try:
-        if os.path.lexists(path):   # a missing file gets load_model's message, as the Simulator's user sees it
-            check_model_file(path, require_cosim=False)   # the cosim commands' limits on a model file
+        if os.path.lexists(path):  # a missing file gets load_model's message, as the Simulator's user sees it
+            check_model_file(path, require_cosim=False)  # the cosim commands' limits on a model file
         model = load_model(path)
         return model, Simulator(model)
     except (ModelFileError, CosimError, ValueError) as e:
@@ -92,7 +96,7 @@ def _c_identifier(text: str) -> str:
     modelIdentifier it gives is checked by the one rule with the table (fmu_build.names)."""
     ident = re.sub(r"[^A-Za-z0-9_]", "_", text)
     ident = ident if re.match(r"[A-Za-z_]", ident) else f"m_{ident}"
-    return ident[:IDENTIFIER_MAX - len("_mechanics")]
+    return ident[: IDENTIFIER_MAX - len("_mechanics")]
 
 
 def _real(x: float) -> str:
@@ -110,16 +114,35 @@ def _variables(model) -> list[Variable]:
     def add(**kw):
         rows.append(Variable(**kw))
 
-    add(name="mechanics.internalStep", field="internal_step", causality="parameter", variability="fixed",
-        unit="s", start=0.0, min=0.0,
+    add(
+        name="mechanics.internalStep",
+        field="internal_step",
+        causality="parameter",
+        variability="fixed",
+        unit="s",
+        start=0.0,
+        min=0.0,
         description="RK4 sub-step: 0 = one step of the whole communication step h (the master's built-in "
-                    "mechanics); > 0 = ceil(h / internalStep) equal RK4 steps per doStep, drive forces held "
-                    f"(at most {MAX_SUBSTEPS})")
+        "mechanics); > 0 = ceil(h / internalStep) equal RK4 steps per doStep, drive forces held "
+        f"(at most {MAX_SUBSTEPS})",
+    )
     for k, axis in enumerate("xyz"):
-        add(name=f"mechanics.gravity.{axis}", field=f"gravity[{k}]", causality="parameter", variability="fixed",
-            unit="m/s2", start=float(model.gravity[k]), description=f"Gravity, global {axis} component")
-    add(name="mechanics.constraintViolation", field="constraint_violation", causality="output", unit="m",
-        description="max |Phi| of the cut-joint constraints at the current state (0 for an open tree)")
+        add(
+            name=f"mechanics.gravity.{axis}",
+            field=f"gravity[{k}]",
+            causality="parameter",
+            variability="fixed",
+            unit="m/s2",
+            start=float(model.gravity[k]),
+            description=f"Gravity, global {axis} component",
+        )
+    add(
+        name="mechanics.constraintViolation",
+        field="constraint_violation",
+        causality="output",
+        unit="m",
+        description="max |Phi| of the cut-joint constraints at the current state (0 for an open tree)",
+    )
 
     coordinates = [j for j in model.joints if j.type != "fixed"]
     for i, j in enumerate(coordinates):
@@ -127,63 +150,136 @@ def _variables(model) -> list[Variable]:
         revolute = j.type == "revolute"
         pos, rate, acc = ("rad", "rad/s", "rad/s2") if revolute else ("m", "m/s", "m/s2")
         what = "angle" if revolute else "position"
-        add(name=f"{n}.initial", field=f"z0[{i}]", causality="parameter", variability="fixed", unit=pos,
-            start=float(j.initial), description=f"Initial {what} of joint {j.name} (model file 'initial')")
-        add(name=f"{n}.initialRate", field=f"zd0[{i}]", causality="parameter", variability="fixed", unit=rate,
-            start=float(j.initial_rate), description=f"Initial rate of joint {j.name} (model file 'initial_rate')")
+        add(
+            name=f"{n}.initial",
+            field=f"z0[{i}]",
+            causality="parameter",
+            variability="fixed",
+            unit=pos,
+            start=float(j.initial),
+            description=f"Initial {what} of joint {j.name} (model file 'initial')",
+        )
+        add(
+            name=f"{n}.initialRate",
+            field=f"zd0[{i}]",
+            causality="parameter",
+            variability="fixed",
+            unit=rate,
+            start=float(j.initial_rate),
+            description=f"Initial rate of joint {j.name} (model file 'initial_rate')",
+        )
         drive = "torque" if revolute else "force"
-        add(name=f"{n}.{drive}", field=f"drive_force[{len(model.actuators) + i}]", causality="input",
-            unit="N.m" if revolute else "N", start=0.0,
+        add(
+            name=f"{n}.{drive}",
+            field=f"drive_force[{len(model.actuators) + i}]",
+            causality="input",
+            unit="N.m" if revolute else "N",
+            start=0.0,
             description=f"Joint drive on {j.name}: generalized {drive} on its coordinate, positive drives it "
-                        "positive, applied to child and parent as an equal and opposite pair; held over a doStep")
-        add(name=n, field=f"z[{i}]", causality="output", unit=pos,
-            description=f"Joint coordinate of {j.name} ({what} from the reference pose; a state)")
-        add(name=f"{n}.rate", field=f"zd[{i}]", causality="output", unit=rate,
-            description=f"Rate of joint {j.name} (a state)")
-        add(name=f"der({n})", field=f"dz[{i}]", unit=rate, derivative_of=n,
-            description=f"d({n})/dt = {n}.rate")
-        add(name=f"der({n}.rate)", field=f"dzd[{i}]", unit=acc, derivative_of=f"{n}.rate",
-            description=f"Acceleration of joint {j.name} with the drive forces of the current step")
+            "positive, applied to child and parent as an equal and opposite pair; held over a doStep",
+        )
+        add(
+            name=n,
+            field=f"z[{i}]",
+            causality="output",
+            unit=pos,
+            description=f"Joint coordinate of {j.name} ({what} from the reference pose; a state)",
+        )
+        add(
+            name=f"{n}.rate",
+            field=f"zd[{i}]",
+            causality="output",
+            unit=rate,
+            description=f"Rate of joint {j.name} (a state)",
+        )
+        add(name=f"der({n})", field=f"dz[{i}]", unit=rate, derivative_of=n, description=f"d({n})/dt = {n}.rate")
+        add(
+            name=f"der({n}.rate)",
+            field=f"dzd[{i}]",
+            unit=acc,
+            derivative_of=f"{n}.rate",
+            description=f"Acceleration of joint {j.name} with the drive forces of the current step",
+        )
 
     for k, a in enumerate(model.actuators):
         n = fmi_name("actuator", a.name)
-        add(name=f"{n}.force", field=f"drive_force[{k}]", causality="input", unit="N", start=0.0,
+        add(
+            name=f"{n}.force",
+            field=f"drive_force[{k}]",
+            causality="input",
+            unit="N",
+            start=0.0,
             description=f"Force of actuator {a.name} along its pin-to-pin line, positive pushes the pins apart; "
-                        "held over a doStep")
-        add(name=f"{n}.length", field=f"act_length[{k}]", causality="output", unit="m",
-            description=f"Pin-to-pin length of actuator {a.name}")
-        add(name=f"{n}.stroke", field=f"act_stroke[{k}]", causality="output", unit="m",
-            description=f"Stroke of actuator {a.name}: {n}.length - {n}.closedLength")
-        add(name=f"{n}.strokeRate", field=f"act_rate[{k}]", causality="output", unit="m/s",
-            description=f"Rate of the stroke (and of the length) of actuator {a.name}")
-        add(name=f"{n}.closedLength", field=f"closed_length[{k}]", causality="calculatedParameter", variability="fixed",
-            unit="m", start=float(a.closed_length),
-            description=f"Pin-to-pin length of actuator {a.name} at zero stroke (model file 'closed_length')")
-        add(name=f"{n}.maxStroke", field=f"max_stroke[{k}]", causality="calculatedParameter", variability="fixed",
-            unit="m", start=float(a.stroke),
-            description=f"Stroke length of actuator {a.name} (model file 'stroke')")
+            "held over a doStep",
+        )
+        add(
+            name=f"{n}.length",
+            field=f"act_length[{k}]",
+            causality="output",
+            unit="m",
+            description=f"Pin-to-pin length of actuator {a.name}",
+        )
+        add(
+            name=f"{n}.stroke",
+            field=f"act_stroke[{k}]",
+            causality="output",
+            unit="m",
+            description=f"Stroke of actuator {a.name}: {n}.length - {n}.closedLength",
+        )
+        add(
+            name=f"{n}.strokeRate",
+            field=f"act_rate[{k}]",
+            causality="output",
+            unit="m/s",
+            description=f"Rate of the stroke (and of the length) of actuator {a.name}",
+        )
+        add(
+            name=f"{n}.closedLength",
+            field=f"closed_length[{k}]",
+            causality="calculatedParameter",
+            variability="fixed",
+            unit="m",
+            start=float(a.closed_length),
+            description=f"Pin-to-pin length of actuator {a.name} at zero stroke (model file 'closed_length')",
+        )
+        add(
+            name=f"{n}.maxStroke",
+            field=f"max_stroke[{k}]",
+            causality="calculatedParameter",
+            variability="fixed",
+            unit="m",
+            start=float(a.stroke),
+            description=f"Stroke length of actuator {a.name} (model file 'stroke')",
+        )
 
     for k, load in enumerate(model.loads):
         n = fmi_name("load", load.name)
         for part, unit, values, offset in (("force", "N", load.force, 0), ("torque", "N.m", load.torque, 3)):
             for c, axis in enumerate("xyz"):
-                add(name=f"{n}.{part}.{axis}", field=f"load_value[{6 * k + offset + c}]", causality="input",
-                    unit=unit, start=float(values[c]),
-                    description=f"Load {load.name} on marker {load.marker}: {part}, global {axis}; held over a doStep")
+                add(
+                    name=f"{n}.{part}.{axis}",
+                    field=f"load_value[{6 * k + offset + c}]",
+                    causality="input",
+                    unit=unit,
+                    start=float(values[c]),
+                    description=f"Load {load.name} on marker {load.marker}: {part}, global {axis}; held over a doStep",
+                )
 
     seen: dict[str, int] = {}
     for i, v in enumerate(rows):
         if v.name in seen:
-            raise TableError(f"{model.source}: two elements give the FMU variable {v.name!r} ("
-                             f"{rows[seen[v.name]].description!r} and {v.description!r}); rename one in the "
-                             "model file")
+            raise TableError(
+                f"{model.source}: two elements give the FMU variable {v.name!r} ("
+                f"{rows[seen[v.name]].description!r} and {v.description!r}); rename one in the "
+                "model file"
+            )
         seen[v.name] = i
     return rows
 
 
 def _array(ctype: str, name: str, values) -> str:
     items = [str(int(x)) for x in values] if ctype == "int" else [_real(x) for x in values]
-    body = ",\n    ".join(", ".join(items[i:i + 6]) for i in range(0, len(items), 6))
+    body = ",\n    ".join(", ".join(items[i : i + 6]) for i in range(0, len(items), 6))
     return f"static const {ctype} {name}[{len(items)}] = {{\n    {body}\n}};\n"
 
 
@@ -200,7 +296,7 @@ def _generate(model, sim) -> dict[str, str]:
 #include "model.h"
 #include "mechanics_model.h"
 
-{''.join(parts)}
+{"".join(parts)}
 const mbs_model mechanics_kernel_model = {{
 {chr(10).join(fields)}
 }};
@@ -234,7 +330,7 @@ def _kernel_buffers(model, sim) -> tuple[list[str], list[str], dict[str, int]]:
     nd1 = max(model.n_dof, 1)
     # workspace buffers, sized as the Simulator sizes them (its own allocation is the reference)
     work = {"t": 1, "zdd": nd1, "lambda": int(sim._lambda.size), **{k: int(v.size) for k, v in sim._ws.items()}}
-    in_model = {"z": "z", "zd": "zd", "actuator_force": "drive_force"}   # kernel pointer -> ModelData field
+    in_model = {"z": "z", "zd": "zd", "actuator_force": "drive_force"}  # kernel pointer -> ModelData field
     ints = []
     binds = []
     for name, f in ffi.typeof("mbs_data").fields:
@@ -245,8 +341,10 @@ def _kernel_buffers(model, sim) -> tuple[list[str], list[str], dict[str, int]]:
         elif name in work:
             binds.append(f"    d->{name} = m->work.{name};")
         else:
-            raise BuildError(f"kernel.h: mbs_data.{name} has no buffer in the mechanics FMU generator "
-                             "(fmu_build/mechanics.py); teach it the buffer's size")
+            raise BuildError(
+                f"kernel.h: mbs_data.{name} has no buffer in the mechanics FMU generator "
+                "(fmu_build/mechanics.py); teach it the buffer's size"
+            )
     return ints, binds, work
 
 
@@ -305,8 +403,10 @@ def _kernel_constants(model, sim) -> tuple[list[str], list[str], list[str], list
             fields.append(f"    .{name} = {int(getattr(c_model, name))},")
         elif cname in ("int *", "double *"):
             if name not in model.arrays:
-                raise BuildError(f"kernel.h: mbs_model.{name} is not among the model file's arrays "
-                                 "(cosim/multibody/model.py _flatten)")
+                raise BuildError(
+                    f"kernel.h: mbs_model.{name} is not among the model file's arrays "
+                    "(cosim/multibody/model.py _flatten)"
+                )
             parts.append(_array(cname[:-2], f"mech_{name}", model.arrays[name]))
             fields.append(f"    .{name} = mech_{name},")
         elif cname == "double[3]":
@@ -331,27 +431,44 @@ def mechanics_table(path: str | os.PathLike, identifier: str | None = None) -> M
     model, sim = load_mechanics(path)
     identifier = identifier or f"{_c_identifier(model.name)}_mechanics"
     generated = _generate(model, sim)
-    for name in KERNEL_FILES:                      # the Simulator's own kernel source, verbatim
+    for name in KERNEL_FILES:  # the Simulator's own kernel source, verbatim
         generated[name] = (KERNEL_DIR / name).read_text()
-    closure = (f" and {model.n_cut_rows} cut-joint constraint rows (penalty, augmented Lagrangian, "
-               "projections after each RK4 step)" if model.n_cut_rows else "")
+    closure = (
+        f" and {model.n_cut_rows} cut-joint constraint rows (penalty, augmented Lagrangian, "
+        "projections after each RK4 step)"
+        if model.n_cut_rows
+        else ""
+    )
     experiment = {"start_time": 0.0, "stop_time": 10.0, "step_size": 1e-3}
     macro = model.extra.get("cosim", {}).get("macro_step") if isinstance(model.extra.get("cosim"), dict) else None
     if isinstance(macro, (int, float)) and not isinstance(macro, bool) and math.isfinite(macro) and macro > 0:
         experiment["step_size"] = float(macro)
     table = ModelTable(
-        path=path.resolve(), identifier=identifier, name=f"{model.name}-mechanics",
-        description=(f"Multibody mechanics of {model.name} ({model.description or 'model file ' + path.name}): "
-                     f"{len(model.bodies)} bodies, {model.n_dof} joint coordinates{closure}; "
-                     "classical RK4 of cosim/multibody/kernel.c in doStep"),
-        header=HEADER, sources=(SOURCE, "kernel.c", GENERATED_C), variables=tuple(_variables(model)),
-        default_experiment=experiment, source_dir=LAYER_DIR, generated=generated)
+        path=path.resolve(),
+        identifier=identifier,
+        name=f"{model.name}-mechanics",
+        description=(
+            f"Multibody mechanics of {model.name} ({model.description or 'model file ' + path.name}): "
+            f"{len(model.bodies)} bodies, {model.n_dof} joint coordinates{closure}; "
+            "classical RK4 of cosim/multibody/kernel.c in doStep"
+        ),
+        header=HEADER,
+        sources=(SOURCE, "kernel.c", GENERATED_C),
+        variables=tuple(_variables(model)),
+        default_experiment=experiment,
+        source_dir=LAYER_DIR,
+        generated=generated,
+    )
     return MechanicsBuild(table=table, model=model)
 
 
-def build_mechanics_fmu(path: str | os.PathLike, output_dir: str | os.PathLike,
-                        values: dict[str, float] | None = None, fmu_name: str | None = None,
-                        fmi_version: int = 2) -> Path:
+def build_mechanics_fmu(
+    path: str | os.PathLike,
+    output_dir: str | os.PathLike,
+    values: dict[str, float] | None = None,
+    fmu_name: str | None = None,
+    fmi_version: int = 2,
+) -> Path:
     """Build the FMU of a multibody model file into output_dir and return its path.
 
     values: start values by variable name (e.g. ``{"lift_joint.initial": 0.1}``), checked
@@ -367,8 +484,10 @@ def build_from_cli(args) -> int:
     BuildError to exit 1)."""
 
     if args.model:
-        raise TableError(f"--mechanics {args.mechanics}: give either a MODEL to build or --mechanics, not both "
-                         f"(got MODEL {args.model!r})")
+        raise TableError(
+            f"--mechanics {args.mechanics}: give either a MODEL to build or --mechanics, not both "
+            f"(got MODEL {args.model!r})"
+        )
     if args.oil or args.preset:
         raise TableError("--mechanics: a mechanics FMU has no presets (--oil, --preset); use --set")
     table = mechanics_table(args.mechanics).table
@@ -379,5 +498,6 @@ def build_from_cli(args) -> int:
     for warning in caught:
         print(f"fmu-build: warning: {warning.message}", file=sys.stderr)
     from fmpy import read_model_description
+
     print(f"{path}  (GUID {read_model_description(str(path), validate=False).guid})")
     return 0

@@ -23,6 +23,7 @@ so they are input from someone else: nothing in them may become code.
 
 Generated C never puts file text in comments: a comment cannot be escaped (``*/`` ends it).
 """
+
 from __future__ import annotations
 
 import re
@@ -30,9 +31,9 @@ from typing import Any
 
 from .errors import InputError
 
-IDENTIFIER_MAX = 64      # characters of one identifier segment (modelIdentifier, node, component)
+IDENTIFIER_MAX = 64  # characters of one identifier segment (modelIdentifier, node, component)
 VARIABLE_NAME_MAX = 128  # characters of a dotted variable name
-TEXT_MAX = 4096          # characters of a description, reason, unit or source text
+TEXT_MAX = 4096  # characters of a description, reason, unit or source text
 
 _SEGMENT = r"[A-Za-z_][A-Za-z0-9_]*"
 _IDENTIFIER = re.compile(_SEGMENT)
@@ -44,23 +45,27 @@ _STRUCTURED = rf"{_B_NAME}(?:\.{_B_NAME})*"
 _VARIABLE_NAME = re.compile(rf"{_STRUCTURED}|der\({_STRUCTURED}(?:,[0-9]+)?\)")
 _MEMBER = re.compile(rf"{_SEGMENT}(?:\[[0-9]+\])*(?:\.{_SEGMENT}(?:\[[0-9]+\])*)*")
 _FILE_SEGMENT = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]*")
-FILE_NAME_MAX = 255      # characters of a source or header name (its relative path)
+FILE_NAME_MAX = 255  # characters of a source or header name (its relative path)
 
 # C11 keywords and the C99/C11 spellings compilers also reserve; a modelIdentifier or any name
 # pasted into C must not be one of these.
-C_KEYWORDS = frozenset("""
+C_KEYWORDS = frozenset(
+    """
 auto break case char const continue default do double else enum extern float for goto if
 inline int long register restrict return short signed sizeof static struct switch typedef
 union unsigned void volatile while _Alignas _Alignof _Atomic _Bool _Complex _Generic
 _Imaginary _Noreturn _Static_assert _Thread_local asm typeof bool true false
-""".split())
+""".split()
+)
 
 # Names of the standard C library and of the runtime the FMU links: as a modelIdentifier
 # (a macro token and the binary's name) they would collide with a function of the FMU.
-_RESERVED_NAMES = frozenset("""
+_RESERVED_NAMES = frozenset(
+    """
 main exit abort malloc calloc realloc free memcpy memset strlen printf fprintf sprintf
 snprintf system errno stdin stdout stderr NULL
-""".split())
+""".split()
+)
 
 
 class UnsafeNameError(InputError, ValueError):
@@ -93,8 +98,10 @@ def _is_reserved_segment(segment: str) -> str | None:
 def check_identifier(value: object, what: str = "", max_length: int = IDENTIFIER_MAX) -> str:
     """``value`` as a C identifier segment, or UnsafeNameError naming ``what`` and the rule."""
     text = _check_str(value, what)
-    rule = (f"a C identifier: a letter or _, then letters, digits or _, at most {max_length} characters, "
-            "not a C keyword or an FMI name")
+    rule = (
+        f"a C identifier: a letter or _, then letters, digits or _, at most {max_length} characters, "
+        "not a C keyword or an FMI name"
+    )
     if not text:
         raise UnsafeNameError(f"{_where(what)}is empty; it must be {rule}")
     if len(text) > max_length:
@@ -113,9 +120,11 @@ def check_variable_name(value: object, what: str = "", max_length: int = VARIABL
     digits, space and ``_!#$%&()*+,-./:;<>=?@[]^{}|~``) or indexed (``x[2]``), the whole
     optionally ``der(name)`` or ``der(name,order)``."""
     text = _check_str(value, what)
-    rule = (f"an FMI variable name: identifiers (letters, digits, _; not starting with a digit) or "
-            f"'quoted names' (no quote, backslash, control or non-ASCII character) joined by dots, "
-            f"optionally der(...), at most {max_length} characters")
+    rule = (
+        f"an FMI variable name: identifiers (letters, digits, _; not starting with a digit) or "
+        f"'quoted names' (no quote, backslash, control or non-ASCII character) joined by dots, "
+        f"optionally der(...), at most {max_length} characters"
+    )
     if not text:
         raise UnsafeNameError(f"{_where(what)}is empty; it must be {rule}")
     if len(text) > max_length:
@@ -129,8 +138,10 @@ def check_member_designator(value: object, what: str = "", max_length: int = VAR
     """``value`` as the ModelData member an ``offsetof`` or ``m->`` names: identifiers joined by
     dots, each optionally indexed by constants (``in.lift_x``, ``par[3]``); no C keyword."""
     text = _check_str(value, what)
-    rule = (f"a ModelData member designator: identifiers joined by dots, each optionally indexed "
-            f"([3]), at most {max_length} characters")
+    rule = (
+        f"a ModelData member designator: identifiers joined by dots, each optionally indexed "
+        f"([3]), at most {max_length} characters"
+    )
     if len(text) > max_length:
         raise UnsafeNameError(f"{_where(what)}has {len(text)} characters; it must be {rule}")
     if not _MEMBER.fullmatch(text):
@@ -145,8 +156,10 @@ def check_file_name(value: object, what: str = "", max_length: int = FILE_NAME_M
     """``value`` as a relative source or header name: segments of letters, digits and ``_.+-``
     (not starting with ``.`` or ``-``) joined by ``/``; nothing that leaves its folder."""
     text = _check_str(value, what)
-    rule = (f"a relative file name: letters, digits and _ . + - (not starting with . or -), folders "
-            f"joined by /, at most {max_length} characters")
+    rule = (
+        f"a relative file name: letters, digits and _ . + - (not starting with . or -), folders "
+        f"joined by /, at most {max_length} characters"
+    )
     if not text:
         raise UnsafeNameError(f"{_where(what)}is empty; it must be {rule}")
     if len(text) > max_length:
@@ -168,8 +181,10 @@ def check_text(value: object, what: str = "", max_length: int = TEXT_MAX) -> str
         raise UnsafeNameError(f"{_where(what)}has {len(text)} characters; at most {max_length} are allowed")
     bad = _NOT_XML_CHAR.search(text)
     if bad:
-        raise UnsafeNameError(f"{_where(what)}holds the character U+{ord(bad.group()):04X} at position {bad.start()}, "
-                              "which XML cannot carry (control characters other than tab and newline)")
+        raise UnsafeNameError(
+            f"{_where(what)}holds the character U+{ord(bad.group()):04X} at position {bad.start()}, "
+            "which XML cannot carry (control characters other than tab and newline)"
+        )
     return text
 
 
@@ -203,6 +218,18 @@ def c_string_literal(text: str) -> str:
     return "".join(out)
 
 
-__all__ = ["IDENTIFIER_MAX", "VARIABLE_NAME_MAX", "TEXT_MAX", "FILE_NAME_MAX", "C_KEYWORDS", "UnsafeNameError",
-           "check_identifier", "check_variable_name", "check_member_designator", "check_file_name",
-           "check_text", "check_xml_attributes", "c_string_literal"]
+__all__ = [
+    "IDENTIFIER_MAX",
+    "VARIABLE_NAME_MAX",
+    "TEXT_MAX",
+    "FILE_NAME_MAX",
+    "C_KEYWORDS",
+    "UnsafeNameError",
+    "check_identifier",
+    "check_variable_name",
+    "check_member_designator",
+    "check_file_name",
+    "check_text",
+    "check_xml_attributes",
+    "c_string_literal",
+]

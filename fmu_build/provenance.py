@@ -7,6 +7,7 @@ modelDescription.xml. The SHA-256 of every FMU file fmu-build writes is therefor
 in the user's cache folder (fmu_build.compile.cache_dir), which other users cannot write; an
 FMU is one of ours when its bytes hash to a recorded value.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -15,7 +16,7 @@ from pathlib import Path
 
 from .compile import cache_dir
 
-RECORD = "built-fmus.sha256"   # one hex digest per line, appended by every build
+RECORD = "built-fmus.sha256"  # one hex digest per line, appended by every build
 
 
 def _digest(path: Path) -> str:
@@ -35,7 +36,7 @@ def record_built(path: str | os.PathLike) -> None:
         folder.mkdir(parents=True, exist_ok=True)
         fd = os.open(folder / RECORD, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o600)
         try:
-            os.write(fd, (digest + "\n").encode())   # one write: lines of concurrent builds stay whole
+            os.write(fd, (digest + "\n").encode())  # one write: lines of concurrent builds stay whole
         finally:
             os.close(fd)
     except OSError:

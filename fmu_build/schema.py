@@ -15,6 +15,7 @@ raised as a ``SchemaError`` (an ``InputError``: exit 2, one line, no traceback) 
 loader's own subclass of ``InputError``. The documentation's file references are generated
 from the same models (``reference_rows``), so the docs and the checks cannot differ.
 """
+
 from __future__ import annotations
 
 import difflib
@@ -42,7 +43,7 @@ from pydantic_core import PydanticUndefined
 from .errors import InputError
 from .names import check_identifier, check_text, check_variable_name
 
-MAX_STEPS = 10**8   # macro steps a duration / step pair may ask for (time grids are built in memory)
+MAX_STEPS = 10**8  # macro steps a duration / step pair may ask for (time grids are built in memory)
 
 
 class SchemaError(InputError, ValueError):
@@ -74,8 +75,9 @@ def message(file: str | Path, loc: tuple | list | str, what: str, allowed: str |
     return f"{text}; allowed: {allowed}" if allowed else text
 
 
-def fail(file: str | Path, loc: tuple | list | str, what: str, allowed: str | None = None,
-         error: ErrorFactory = SchemaError) -> typing.NoReturn:
+def fail(
+    file: str | Path, loc: tuple | list | str, what: str, allowed: str | None = None, error: ErrorFactory = SchemaError
+) -> typing.NoReturn:
     """Raise the loader's error with the one message format (its ``path`` and ``key`` set when it takes them)."""
     exc = error(message(file, loc, what, allowed))
     try:
@@ -112,8 +114,7 @@ def read_toml(path: str | Path, error: ErrorFactory = SchemaError, kind: str = "
 M = TypeVar("M", bound=BaseModel)
 
 
-def validate(model: type[M], data: Any, file: str | Path, error: ErrorFactory = SchemaError,
-             loc: tuple = ()) -> M:
+def validate(model: type[M], data: Any, file: str | Path, error: ErrorFactory = SchemaError, loc: tuple = ()) -> M:
     """``data`` as ``model``, or the error of its first defect in the one format."""
     try:
         return model.model_validate(data)
@@ -137,7 +138,7 @@ def _data_loc(data: Any, err: dict) -> tuple:
         elif isinstance(current, dict) and part in current:
             current = current[part]
         elif not (n == len(loc) - 1 and err["type"] == "missing"):
-            continue   # a union member's tag, not a key of the file
+            continue  # a union member's tag, not a key of the file
         out.append(part)
     return tuple(out)
 
@@ -160,8 +161,12 @@ def _got(value: Any) -> str:
     return f"got {_short(value)}"
 
 
-_RELATIONS = {"greater_than": (">", "gt"), "greater_than_equal": (">=", "ge"),
-              "less_than": ("<", "lt"), "less_than_equal": ("<=", "le")}
+_RELATIONS = {
+    "greater_than": (">", "gt"),
+    "greater_than_equal": (">=", "ge"),
+    "less_than": ("<", "lt"),
+    "less_than_equal": ("<=", "le"),
+}
 
 
 def _explain(model: type[BaseModel], err: dict) -> tuple[str, str | None]:
@@ -279,8 +284,8 @@ def allowed_keys(model: type[BaseModel], loc: tuple) -> list[str]:
 # ---------------------------------------------------------------- the shared building blocks
 class Table(BaseModel):
     """A TOML table: unknown keys refused, no type coercion (a bool is not a number), finite floats."""
-    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, populate_by_name=True,
-                              frozen=True)
+
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, populate_by_name=True, frozen=True)
 
 
 def _as_float(value: Any) -> Any:
@@ -304,6 +309,8 @@ def pattern(regex: str, text: str) -> Any:
 
 
 Number = Annotated[float, BeforeValidator(_as_float), AfterValidator(_finite)]
+
+
 def _scalar(value: Any) -> Any:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ValueError(f"must be a number, {_got(value)}; allowed: a finite number")
@@ -321,8 +328,9 @@ def _name_check(check: Callable[..., str]) -> Callable[[Any], str]:
     def run(value: Any) -> str:
         try:
             return check(value)
-        except InputError as e:   # the rule's own words, without a second location
+        except InputError as e:  # the rule's own words, without a second location
             raise ValueError(str(e).replace("; it must be ", "; allowed: ", 1)) from None
+
     return run
 
 
@@ -351,30 +359,39 @@ def doc(meaning: str, unit: str = "", default_text: str = "", **kw: Any) -> Any:
 
 class DefaultExperiment(Table):
     """[... .default_experiment] of an FMU: the run a tool offers by default."""
+
     start_time: Number = doc("start of the run", "s", "0", default=0.0)
     stop_time: Number | None = doc("end of the run, after start_time", "s", "the tool's choice", default=None)
-    step_size: Positive | None = doc("communication step, at most the run's length", "s", "the tool's choice",
-                                     default=None)
-    tolerance: Positive | None = doc("relative tolerance of the integration", "", "the tool's choice",
-                                     default=None)
+    step_size: Positive | None = doc(
+        "communication step, at most the run's length", "s", "the tool's choice", default=None
+    )
+    tolerance: Positive | None = doc("relative tolerance of the integration", "", "the tool's choice", default=None)
 
     @model_validator(mode="after")
     def _sensible(self) -> DefaultExperiment:
         if self.stop_time is not None and self.stop_time <= self.start_time:
             raise ValueError(f"stop_time = {self.stop_time:g} must be after start_time = {self.start_time:g}")
-        if self.stop_time is not None and self.step_size is not None \
-                and self.step_size > self.stop_time - self.start_time:
-            raise ValueError(f"step_size = {self.step_size:g} s is longer than the run "
-                             f"({self.stop_time - self.start_time:g} s)")
+        if (
+            self.stop_time is not None
+            and self.step_size is not None
+            and self.step_size > self.stop_time - self.start_time
+        ):
+            raise ValueError(
+                f"step_size = {self.step_size:g} s is longer than the run ({self.stop_time - self.start_time:g} s)"
+            )
         return self
 
 
-def check_steps(duration: float, step: float, file: str | Path, loc: str,
-                error: ErrorFactory = SchemaError) -> None:
+def check_steps(duration: float, step: float, file: str | Path, loc: str, error: ErrorFactory = SchemaError) -> None:
     """A run of ``duration`` in steps of ``step`` must have at most MAX_STEPS steps."""
     if duration / step > MAX_STEPS:
-        fail(file, loc, f"a duration of {duration:g} s in steps of {step:g} s is {duration / step:.3g} steps",
-             f"at most {MAX_STEPS:.0e} steps (a longer step or a shorter duration)", error=error)
+        fail(
+            file,
+            loc,
+            f"a duration of {duration:g} s in steps of {step:g} s is {duration / step:.3g} steps",
+            f"at most {MAX_STEPS:.0e} steps (a longer step or a shorter duration)",
+            error=error,
+        )
 
 
 # ---------------------------------------------------------------- documentation
@@ -445,8 +462,14 @@ def reference_rows(model: type[BaseModel]) -> list[tuple[str, str, str, str, str
     for name, f in model.model_fields.items():
         extra = f.json_schema_extra if isinstance(f.json_schema_extra, dict) else {}
         required = f.is_required()
-        default = "required" if required else str(extra.get("default_text") or (
-            "" if f.default is None or f.default is PydanticUndefined else _toml(f.default)))
+        default = (
+            "required"
+            if required
+            else str(
+                extra.get("default_text")
+                or ("" if f.default is None or f.default is PydanticUndefined else _toml(f.default))
+            )
+        )
         meaning = f.description or ""
         bounds = _bounds(f.annotation, f.metadata)
         if bounds and bounds not in meaning:
@@ -455,6 +478,31 @@ def reference_rows(model: type[BaseModel]) -> list[tuple[str, str, str, str, str
     return rows
 
 
-__all__ = ["SchemaError", "MAX_STEPS", "key_path", "message", "fail", "did_you_mean", "read_toml", "validate",
-           "load", "allowed_keys", "Table", "pattern", "Number", "Scalar", "Positive", "NonNegative", "Count", "Identifier",
-           "VariableName", "PublicName", "Text", "Name", "doc", "DefaultExperiment", "check_steps", "reference_rows"]
+__all__ = [
+    "SchemaError",
+    "MAX_STEPS",
+    "key_path",
+    "message",
+    "fail",
+    "did_you_mean",
+    "read_toml",
+    "validate",
+    "load",
+    "allowed_keys",
+    "Table",
+    "pattern",
+    "Number",
+    "Scalar",
+    "Positive",
+    "NonNegative",
+    "Count",
+    "Identifier",
+    "VariableName",
+    "PublicName",
+    "Text",
+    "Name",
+    "doc",
+    "DefaultExperiment",
+    "check_steps",
+    "reference_rows",
+]

@@ -1,6 +1,7 @@
 """What goes into an FMU's sources/ and how it is compiled: the generic layer's files, the
 generated files, the compiler flags, and the model's own C files with every header they include.
 Shared by the FMI 2.0 build (fmu_build.build) and the FMI 3.0 build (fmu_build.build3)."""
+
 from __future__ import annotations
 
 import re
@@ -16,8 +17,18 @@ FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 GENERATED_SOURCES = ("model_table.c",)
 GENERATED_HEADERS = ("model_config.h",)
 PLATFORM = "linux64"  # FMI 2.0 binary folder for x86-64 Linux
-CFLAGS = ("-std=c99", "-O3", "-fno-math-errno", "-fPIC", "-shared", "-fvisibility=hidden", "-static-libgcc",
-          "-Wall", "-Wextra", "-Wl,-z,defs")
+CFLAGS = (
+    "-std=c99",
+    "-O3",
+    "-fno-math-errno",
+    "-fPIC",
+    "-shared",
+    "-fvisibility=hidden",
+    "-static-libgcc",
+    "-Wall",
+    "-Wextra",
+    "-Wl,-z,defs",
+)
 _INCLUDE = re.compile(r'^\s*#\s*include\s*"([^"]+)"', re.MULTILINE)
 
 
@@ -35,8 +46,9 @@ def collect_model_files(table: ModelTable) -> dict[str, Path]:
         try:
             relative = path.relative_to(table.folder).as_posix()
         except ValueError:
-            raise BuildError(f"{path} is outside the model folder {table.folder}; "
-                             "an FMU's sources/ must be self-contained") from None
+            raise BuildError(
+                f"{path} is outside the model folder {table.folder}; an FMU's sources/ must be self-contained"
+            ) from None
         if relative in files:
             continue
         if relative in provided:

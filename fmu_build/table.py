@@ -37,6 +37,7 @@ circuits are circuit files instead, fmu_build/circuit.py)::
                                      # field starts at 0 and is no FMI variable of its own. An FMU
                                      # with at least one such input declares canInterpolateInputs.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -95,12 +96,20 @@ CAUSALITIES = ("parameter", "calculatedParameter", "input", "output", "local", "
 VARIABILITIES = ("constant", "fixed", "tunable", "discrete", "continuous")
 TYPES = ("Real", "Integer", "Boolean")
 _C_ENUM = {
-    "Real": "MODEL_REAL", "Integer": "MODEL_INTEGER", "Boolean": "MODEL_BOOLEAN",
-    "parameter": "MODEL_PARAMETER", "calculatedParameter": "MODEL_CALCULATED_PARAMETER",
-    "input": "MODEL_INPUT", "output": "MODEL_OUTPUT", "local": "MODEL_LOCAL",
+    "Real": "MODEL_REAL",
+    "Integer": "MODEL_INTEGER",
+    "Boolean": "MODEL_BOOLEAN",
+    "parameter": "MODEL_PARAMETER",
+    "calculatedParameter": "MODEL_CALCULATED_PARAMETER",
+    "input": "MODEL_INPUT",
+    "output": "MODEL_OUTPUT",
+    "local": "MODEL_LOCAL",
     "independent": "MODEL_INDEPENDENT",
-    "constant": "MODEL_CONSTANT", "fixed": "MODEL_FIXED", "tunable": "MODEL_TUNABLE",
-    "discrete": "MODEL_DISCRETE", "continuous": "MODEL_CONTINUOUS",
+    "constant": "MODEL_CONSTANT",
+    "fixed": "MODEL_FIXED",
+    "tunable": "MODEL_TUNABLE",
+    "discrete": "MODEL_DISCRETE",
+    "continuous": "MODEL_CONTINUOUS",
 }
 
 
@@ -163,8 +172,8 @@ class ModelTable:
     # A circuit (fmu_build.circuit) keeps its C in the library folder, brings generated
     # C files of its own, and sets values that are no FMI variable (hidden).
     source_dir: Path | None = None
-    generated: dict = field(default_factory=dict)   # file name -> text
-    hidden: tuple = ()                              # (ModelData field, value) set with the start values
+    generated: dict = field(default_factory=dict)  # file name -> text
+    hidden: tuple = ()  # (ModelData field, value) set with the start values
     # do_step = "default": fmu_build/c/default_step.c integrates the states by RK4 over
     # model_derivatives; ("substeps" | "internal_step", parameter name) sets its sub-steps.
     default_step: tuple | None = None
@@ -322,23 +331,43 @@ def load_table(path: str | Path) -> ModelTable:
         causality = row.get("causality", "local")
         variability = row.get("variability", _default_variability(causality, vtype))
         if variability == "continuous" and vtype != "Real":
-            raise TableError(f"{label}.variability: only Real variables may be continuous; allowed: constant, fixed, "
-                             "tunable, discrete")
+            raise TableError(
+                f"{label}.variability: only Real variables may be continuous; allowed: constant, fixed, "
+                "tunable, discrete"
+            )
         unit = row.get("unit")
         if unit is not None and unit not in UNITS:
-            schema.fail(where, f"variables[{k}].unit", f"unit {unit!r} unknown (add it to fmu_build/table.py)",
-                        ", ".join(sorted(UNITS)), error=TableError)
+            schema.fail(
+                where,
+                f"variables[{k}].unit",
+                f"unit {unit!r} unknown (add it to fmu_build/table.py)",
+                ", ".join(sorted(UNITS)),
+                error=TableError,
+            )
         if causality in ("parameter", "input") and "start" not in row:
             raise TableError(f"{label}.start: a {causality} needs a start value; allowed: a finite number")
-        v = Variable(name=row["name"], field=row["field"], type=vtype, causality=causality,
-                     variability=variability, unit=unit, start=row.get("start"),
-                     min=row.get("min"), max=row.get("max"),
-                     description=row.get("description", ""), derivative_of=row.get("derivative_of"),
-                     nominal=row.get("nominal"), derivative_field=row.get("derivative_field"))
-        if v.derivative_field is not None and not (v.causality == "input" and v.type == "Real"
-                                                   and v.variability == "continuous"):
-            raise TableError(f"{label}.derivative_field: derivative_field is only for continuous Real inputs "
-                             f"(this is a {v.variability} {v.type} {v.causality})")
+        v = Variable(
+            name=row["name"],
+            field=row["field"],
+            type=vtype,
+            causality=causality,
+            variability=variability,
+            unit=unit,
+            start=row.get("start"),
+            min=row.get("min"),
+            max=row.get("max"),
+            description=row.get("description", ""),
+            derivative_of=row.get("derivative_of"),
+            nominal=row.get("nominal"),
+            derivative_field=row.get("derivative_field"),
+        )
+        if v.derivative_field is not None and not (
+            v.causality == "input" and v.type == "Real" and v.variability == "continuous"
+        ):
+            raise TableError(
+                f"{label}.derivative_field: derivative_field is only for continuous Real inputs "
+                f"(this is a {v.variability} {v.type} {v.causality})"
+            )
         if v.start is not None:
             try:
                 v.check_value(v.start)
@@ -357,11 +386,15 @@ def load_table(path: str | Path) -> ModelTable:
             continue
         # Its own storage: aliasing a variable or another input's derivative would corrupt both.
         if v.derivative_field in fields:
-            raise TableError(f"{where}: {v.name}: derivative_field {v.derivative_field!r} is the field of "
-                             f"variable {fields[v.derivative_field]}; it needs a ModelData field of its own")
+            raise TableError(
+                f"{where}: {v.name}: derivative_field {v.derivative_field!r} is the field of "
+                f"variable {fields[v.derivative_field]}; it needs a ModelData field of its own"
+            )
         if v.derivative_field in derivative_owner:
-            raise TableError(f"{where}: {v.name}: derivative_field {v.derivative_field!r} is already the "
-                             f"derivative field of {derivative_owner[v.derivative_field]}")
+            raise TableError(
+                f"{where}: {v.name}: derivative_field {v.derivative_field!r} is already the "
+                f"derivative field of {derivative_owner[v.derivative_field]}"
+            )
         derivative_owner[v.derivative_field] = v.name
 
     presets = {}
@@ -372,22 +405,34 @@ def load_table(path: str | Path) -> ModelTable:
     if model.get("do_step", "own") == "default":
         keys = [k for k in ("substeps", "internal_step") if k in model]
         if len(keys) != 1:
-            schema.fail(where, "model.do_step", "do_step = \"default\" needs one of 'substeps' or "
-                        "'internal_step'", "substeps = an Integer parameter (RK4 sub-steps per doStep) or "
-                        "internal_step = a Real parameter (their length in s)", error=TableError)
+            schema.fail(
+                where,
+                "model.do_step",
+                "do_step = \"default\" needs one of 'substeps' or 'internal_step'",
+                "substeps = an Integer parameter (RK4 sub-steps per doStep) or "
+                "internal_step = a Real parameter (their length in s)",
+                error=TableError,
+            )
         default_step = (keys[0], model[keys[0]])
-    table = ModelTable(path=path, identifier=model["identifier"], name=model["name"],
-                       description=model.get("description", ""), header=model["header"],
-                       sources=tuple(model["sources"]), variables=tuple(variables),
-                       default_experiment=dict(model.get("default_experiment", {})),
-                       presets=presets, version=str(model.get("version", "0.1")), default_step=default_step)
+    table = ModelTable(
+        path=path,
+        identifier=model["identifier"],
+        name=model["name"],
+        description=model.get("description", ""),
+        header=model["header"],
+        sources=tuple(model["sources"]),
+        variables=tuple(variables),
+        default_experiment=dict(model.get("default_experiment", {})),
+        presets=presets,
+        version=str(model.get("version", "0.1")),
+        default_step=default_step,
+    )
     if default_step:
         kind, name = default_step
         want = "Integer" if kind == "substeps" else "Real"
         v = table.variable(name) if name in {x.name for x in variables} else None
         if v is None or v.causality != "parameter" or v.type != want:
-            schema.fail(where, f"model.{kind}", f"{name!r} must name a {want} parameter of the table",
-                        error=TableError)
+            schema.fail(where, f"model.{kind}", f"{name!r} must name a {want} parameter of the table", error=TableError)
     for name, p in presets.items():
         try:
             table.with_start_values(p["values"])
@@ -442,30 +487,34 @@ def generate_c(table: ModelTable, guid: str) -> dict[str, str]:
     for i, v in enumerate(table.variables):
         start = _c_double(v.start, "0.0")
         rows.append(
-            f'    /* vr {i} */ {{{c_string_literal(v.name)}, {_C_ENUM[v.type]}, {_C_ENUM[v.causality]}, '
+            f"    /* vr {i} */ {{{c_string_literal(v.name)}, {_C_ENUM[v.type]}, {_C_ENUM[v.causality]}, "
             f"{_C_ENUM[v.variability]}, offsetof(ModelData, {v.field}), {start}, "
             f"{_c_double(v.min, '-HUGE_VAL')}, {_c_double(v.max, 'HUGE_VAL')}}},"
         )
     vr = {v.name: i for i, v in enumerate(table.variables)}
-    states = "\n".join(
-        f"    offsetof(ModelData, {s.field}), /* vr {vr[s.name]} */" for s, _ in table.states)
-    derivs = "\n".join(
-        f"    offsetof(ModelData, {d.field}), /* vr {vr[d.name]} */" for _, d in table.states)
-    nominals = "\n".join(
-        f"    {_c_double(s.nominal, '1.0')}, /* vr {vr[s.name]} */" for s, _ in table.states)
+    states = "\n".join(f"    offsetof(ModelData, {s.field}), /* vr {vr[s.name]} */" for s, _ in table.states)
+    derivs = "\n".join(f"    offsetof(ModelData, {d.field}), /* vr {vr[d.name]} */" for _, d in table.states)
+    nominals = "\n".join(f"    {_c_double(s.nominal, '1.0')}, /* vr {vr[s.name]} */" for s, _ in table.states)
     state_block = ""
     interpolable = table.interpolable_inputs
     if interpolable:
-        entries = "\n".join(f"    {{{vr[v.name]}, offsetof(ModelData, {v.derivative_field})}}, /* d(vr {vr[v.name]})/dt */"
-                            for v in interpolable)
-        state_block += (f"const ModelInputDerivative model_input_derivatives[MODEL_N_INPUT_DERIVATIVES] = {{\n"
-                        f"{entries}\n}};\n")
+        entries = "\n".join(
+            f"    {{{vr[v.name]}, offsetof(ModelData, {v.derivative_field})}}, /* d(vr {vr[v.name]})/dt */"
+            for v in interpolable
+        )
+        state_block += (
+            f"const ModelInputDerivative model_input_derivatives[MODEL_N_INPUT_DERIVATIVES] = {{\n{entries}\n}};\n"
+        )
     if n_states:
-        state_block += (f"const size_t model_state_offsets[MODEL_N_STATES] = {{\n{states}\n}};\n"
-                       f"const size_t model_derivative_offsets[MODEL_N_STATES] = {{\n{derivs}\n}};\n"
-                       f"const double model_state_nominals[MODEL_N_STATES] = {{\n{nominals}\n}};\n")
-    hidden = "".join(f"    m->{fld} = {_c_double(value, '0.0')}; /* fixed by the circuit file, no FMI variable */\n"
-                     for fld, value in table.hidden)
+        state_block += (
+            f"const size_t model_state_offsets[MODEL_N_STATES] = {{\n{states}\n}};\n"
+            f"const size_t model_derivative_offsets[MODEL_N_STATES] = {{\n{derivs}\n}};\n"
+            f"const double model_state_nominals[MODEL_N_STATES] = {{\n{nominals}\n}};\n"
+        )
+    hidden = "".join(
+        f"    m->{fld} = {_c_double(value, '0.0')}; /* fixed by the circuit file, no FMI variable */\n"
+        for fld, value in table.hidden
+    )
     table_c = f"""/* Generated by fmu_build. Do not edit. */
 #include <math.h>
 #include <string.h>

@@ -4,29 +4,19 @@ Keys, types, finite numbers and names are checked here (fmu_build.schema); what 
 several rows (a derivative of an unknown variable, a start value out of its row's range) by
 ``fmu_build.table.load_table`` after the model, in the same message format.
 """
+
 from __future__ import annotations
 
 from typing import Literal
 
 from pydantic import Field
 
-from .schema import (
-    DefaultExperiment,
-    Identifier,
-    Name,
-    Number,
-    Positive,
-    PublicName,
-    Scalar,
-    Table,
-    Text,
-    doc,
-    pattern,
-)
+from .schema import DefaultExperiment, Identifier, Name, Number, Positive, PublicName, Scalar, Table, Text, doc, pattern
 
 # a ModelData member designator: the generated C reads and writes the variable there
 DESIGNATOR = r"^[A-Za-z_][A-Za-z0-9_]{0,63}(\[[0-9]{1,6}\])?(\.[A-Za-z_][A-Za-z0-9_]{0,63}(\[[0-9]{1,6}\])?){0,7}$"
 Designator = pattern(DESIGNATOR, "a ModelData member designator such as 'in_der.lift_v'")
+
 
 class TableHead(Table):
     identifier: Identifier = doc("the FMI modelIdentifier: the binary's name, a C identifier")
@@ -35,16 +25,20 @@ class TableHead(Table):
     # file names are checked by fmu_build.table.check_table, the one rule of every table that is built
     header: str = doc("the C header declaring the struct type ModelData, next to the table")
     sources: list[str] = doc("the C files, next to the table")
-    default_experiment: DefaultExperiment = doc("the FMU's default experiment", default_text="none",
-                                                default_factory=DefaultExperiment)
+    default_experiment: DefaultExperiment = doc(
+        "the FMU's default experiment", default_text="none", default_factory=DefaultExperiment
+    )
     version: Text | Number = doc("the FMU's version", default_text='"0.1"', default="0.1")
     author: Text = doc("free text", default="")
-    do_step: Literal["own", "default"] = doc("`own`: the model's model_do_step; `default`: RK4 over "
-                                             "model_derivatives", default="own")
-    substeps: PublicName | None = doc("with do_step = default: an Integer parameter, RK4 sub-steps per doStep",
-                                      default=None)
-    internal_step: PublicName | None = doc("with do_step = default: a Real parameter, the "
-                                                        "sub-steps' length in s", default=None)
+    do_step: Literal["own", "default"] = doc(
+        "`own`: the model's model_do_step; `default`: RK4 over model_derivatives", default="own"
+    )
+    substeps: PublicName | None = doc(
+        "with do_step = default: an Integer parameter, RK4 sub-steps per doStep", default=None
+    )
+    internal_step: PublicName | None = doc(
+        "with do_step = default: a Real parameter, the sub-steps' length in s", default=None
+    )
 
 
 class TableVariable(Table):
@@ -52,9 +46,11 @@ class TableVariable(Table):
     field: Designator = doc("member designator inside ModelData (`in.lift_x`)")
     type: Literal["Real", "Integer", "Boolean"] = doc("FMI type", default="Real")
     causality: Literal["parameter", "calculatedParameter", "input", "output", "local", "independent"] = doc(
-        "FMI causality", default="local")
+        "FMI causality", default="local"
+    )
     variability: Literal["constant", "fixed", "tunable", "discrete", "continuous"] | None = doc(
-        "FMI variability", default_text="from causality and type", default=None)
+        "FMI variability", default_text="from causality and type", default=None
+    )
     unit: str | None = doc("one of fmu_build.table.UNITS", default=None)
     start: Scalar | None = doc("required for parameters and inputs", default=None)
     min: Scalar | None = doc("lower bound, enforced by the FMU at set time", default=None)
@@ -62,8 +58,9 @@ class TableVariable(Table):
     description: Text = doc("free text", default="")
     derivative_of: PublicName | None = doc("on derivative variables: the state", default=None)
     nominal: Positive | None = doc("on states: magnitude for solver tolerances", default=None)
-    derivative_field: Designator | None = doc("continuous Real inputs: where fmi2SetRealInputDerivatives stores "
-                                              "the input's time-derivative", default=None)
+    derivative_field: Designator | None = doc(
+        "continuous Real inputs: where fmi2SetRealInputDerivatives stores the input's time-derivative", default=None
+    )
 
 
 class TablePreset(Table):
@@ -74,6 +71,7 @@ class TablePreset(Table):
 
 class VariableTable(Table):
     """A variable table: the model, its variables and presets."""
+
     model: TableHead
     variables: list[TableVariable] = Field(default_factory=list, max_length=100000)
     presets: list[TablePreset] = Field(default_factory=list)

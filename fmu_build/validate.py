@@ -22,6 +22,7 @@ Checks (each problem is one line naming the file or symbol):
 - ours: loading the binary: a wrong GUID is refused at fmi2Instantiate, the right
   one instantiates, initializes and steps as Co-Simulation and Model Exchange.
 """
+
 from __future__ import annotations
 
 import math
@@ -69,8 +70,11 @@ def _check_binary(name: str, data: bytes, guid: str, interfaces: set[str], ours:
     foreign = sorted(s for s in exported if not s.startswith("fmi2")) if ours else []
     if foreign:
         problems.append(f"{name} exports non-FMI symbols: {', '.join(foreign[:10])}")
-    required = FMI2_COMMON + (FMI2_ME if "ModelExchange" in interfaces else []) + \
-        (FMI2_CS if "CoSimulation" in interfaces else [])
+    required = (
+        FMI2_COMMON
+        + (FMI2_ME if "ModelExchange" in interfaces else [])
+        + (FMI2_CS if "CoSimulation" in interfaces else [])
+    )
     missing = sorted(f"fmi2{f}" for f in required if f"fmi2{f}" not in exported)
     if missing:
         problems.append(f"{name} lacks FMI 2.0 functions: {', '.join(missing)}")
@@ -80,8 +84,10 @@ def _check_binary(name: str, data: bytes, guid: str, interfaces: set[str], ours:
     if extra:
         problems.append(f"{name} depends on {', '.join(extra)} (allowed: libc.so.6, libm.so.6 only)")
     if guid.encode() not in data:
-        problems.append(f"{name} does not contain the GUID {guid} of modelDescription.xml: "
-                        "binary and modelDescription come from different builds")
+        problems.append(
+            f"{name} does not contain the GUID {guid} of modelDescription.xml: "
+            "binary and modelDescription come from different builds"
+        )
     return problems
 
 
@@ -94,11 +100,14 @@ def check_member_names(names: list[str]) -> list[str]:
     for name in names:
         parts = name.replace("\\", "/").split("/")
         if name.startswith(("/", "\\")) or _DRIVE.match(name):
-            problems.append(f"archive member {name!r} has an absolute path: an FMU's members must be relative "
-                            "to its root (importers refuse to extract it or write outside their folder)")
+            problems.append(
+                f"archive member {name!r} has an absolute path: an FMU's members must be relative "
+                "to its root (importers refuse to extract it or write outside their folder)"
+            )
         elif ".." in parts:
-            problems.append(f"archive member {name!r} has a '..' component: it would be extracted outside "
-                            "the FMU's folder")
+            problems.append(
+                f"archive member {name!r} has a '..' component: it would be extracted outside the FMU's folder"
+            )
     return problems
 
 
@@ -107,11 +116,20 @@ def _check_sources(files: dict[str, bytes], source_files: list[str], ours: bool 
     the headers they include are there too."""
     problems = []
     if not source_files:
-        return ["modelDescription.xml (FMI 3.0: sources/buildDescription.xml) lists no source files: "
-                "the FMU cannot be rebuilt from sources/"] if ours else []
+        return (
+            [
+                "modelDescription.xml (FMI 3.0: sources/buildDescription.xml) lists no source files: "
+                "the FMU cannot be rebuilt from sources/"
+            ]
+            if ours
+            else []
+        )
     if not ours:
-        return [f"sources/{f} is listed but missing from the FMU" for f in source_files
-                if posixpath.normpath(f"sources/{f}") not in files]
+        return [
+            f"sources/{f} is listed but missing from the FMU"
+            for f in source_files
+            if posixpath.normpath(f"sources/{f}") not in files
+        ]
     pending, seen = [f"sources/{f}" for f in source_files], set()
     while pending:
         path = pending.pop()
@@ -164,8 +182,9 @@ def _smoke_test(unzipdir: Path, model_description) -> list[str]:
         wrong.freeLibrary()  # refused, as it must be
     experiment = model_description.defaultExperiment
     step = float(experiment.stepSize) if experiment and experiment.stepSize else 1e-3
-    outputs = [v.valueReference for v in model_description.modelVariables
-               if v.causality == "output" and v.type == "Real"]
+    outputs = [
+        v.valueReference for v in model_description.modelVariables if v.causality == "output" and v.type == "Real"
+    ]
     for kind, cls in (("Co-Simulation", FMU2Slave), ("Model Exchange", FMU2Model)):
         fmu = cls(instanceName="validate", guid=model_description.guid, **common)
         try:
@@ -199,11 +218,12 @@ def _check_layout(model_description, files: dict[str, bytes], interfaces: dict, 
     fmi3 = model_description.fmiVersion.startswith("3.")
     if fmi3:
         from .validate3 import PLATFORM3, check_binary3, check_structure3
+
         problems += check_structure3(model_description)
     for identifier, kinds in interfaces.items():
         name = f"binaries/{PLATFORM3 if fmi3 else 'linux64'}/{identifier}.so"
         if name not in files:
-            if ours:   # another tool's FMU may be made for other platforms only
+            if ours:  # another tool's FMU may be made for other platforms only
                 problems.append(f"{name} missing")
         elif fmi3:
             problems += check_binary3(name, files[name], model_description.guid, kinds, ours)
@@ -249,9 +269,15 @@ def validate_fmu(path: str | Path, smoke_test: bool = True) -> list[str]:
             interfaces.setdefault(element.modelIdentifier, set()).add(kind[0].upper() + kind[1:])
     problems += _check_layout(model_description, files, interfaces, built_here(model_description))
     fmi3 = model_description.fmiVersion.startswith("3.")
-    if (smoke_test and not problems and built_here(model_description) and model_description.coSimulation
-            and model_description.modelExchange):
+    if (
+        smoke_test
+        and not problems
+        and built_here(model_description)
+        and model_description.coSimulation
+        and model_description.modelExchange
+    ):
         from .validate3 import smoke_test3
+
         with tempfile.TemporaryDirectory(prefix="fmu-validate-") as tmp:
             with zipfile.ZipFile(path) as archive:
                 archive.extractall(tmp)

@@ -15,6 +15,7 @@ units, model structure, one independent variable, unique value references):
   instantiate, initialize and step; the directional derivative answers exactly when
   providesDirectionalDerivatives says so.
 """
+
 from __future__ import annotations
 
 import math
@@ -53,8 +54,11 @@ def check_binary3(name: str, data: bytes, token: str, interfaces: set[str], ours
     foreign = sorted(s for s in exported if not s.startswith("fmi3")) if ours else []
     if foreign:
         problems.append(f"{name} exports non-FMI 3.0 symbols: {', '.join(foreign[:10])}")
-    required = FMI3_COMMON + (FMI3_ME if "ModelExchange" in interfaces else []) + \
-        (FMI3_CS if "CoSimulation" in interfaces else [])
+    required = (
+        FMI3_COMMON
+        + (FMI3_ME if "ModelExchange" in interfaces else [])
+        + (FMI3_CS if "CoSimulation" in interfaces else [])
+    )
     missing = sorted(f"fmi3{f}" for f in required if f"fmi3{f}" not in exported)
     if missing:
         problems.append(f"{name} lacks FMI 3.0 functions: {', '.join(missing)}")
@@ -64,8 +68,10 @@ def check_binary3(name: str, data: bytes, token: str, interfaces: set[str], ours
     if extra:
         problems.append(f"{name} depends on {', '.join(extra)} (allowed: libc.so.6, libm.so.6 only)")
     if token.encode() not in data:
-        problems.append(f"{name} does not contain the instantiation token {token} of modelDescription.xml: "
-                        "binary and modelDescription come from different builds")
+        problems.append(
+            f"{name} does not contain the instantiation token {token} of modelDescription.xml: "
+            "binary and modelDescription come from different builds"
+        )
     return problems
 
 
@@ -73,22 +79,27 @@ def check_structure3(model_description) -> list[str]:
     """ModelStructure against ModelVariables: references resolved, derivatives well-formed."""
     problems = []
     variables = {id(v) for v in model_description.modelVariables}
-    for kind, unknowns in (("Output", model_description.outputs),
-                           ("ContinuousStateDerivative", model_description.derivatives),
-                           ("InitialUnknown", model_description.initialUnknowns),
-                           ("EventIndicator", model_description.eventIndicators)):
+    for kind, unknowns in (
+        ("Output", model_description.outputs),
+        ("ContinuousStateDerivative", model_description.derivatives),
+        ("InitialUnknown", model_description.initialUnknowns),
+        ("EventIndicator", model_description.eventIndicators),
+    ):
         for unknown in unknowns:
             if unknown.variable is None or id(unknown.variable) not in variables:
-                problems.append(f"ModelStructure/{kind} (line {unknown.sourceline}) names no variable of "
-                                "ModelVariables")
+                problems.append(
+                    f"ModelStructure/{kind} (line {unknown.sourceline}) names no variable of ModelVariables"
+                )
     for unknown in model_description.derivatives:
         derivative = unknown.variable
         state = getattr(derivative, "derivative", None)
         if derivative is None:
             continue
         if derivative.type != "Float64" or state is None:
-            problems.append(f"ContinuousStateDerivative {derivative.name}: must be a Float64 with a 'derivative' "
-                            "attribute naming its state")
+            problems.append(
+                f"ContinuousStateDerivative {derivative.name}: must be a Float64 with a 'derivative' "
+                "attribute naming its state"
+            )
         elif state.type != "Float64" or state.variability != "continuous":
             problems.append(f"the state {state.name} of {derivative.name} must be a continuous Float64")
     return problems
@@ -133,8 +144,9 @@ def _binary_facts(common: dict, token: str, log, probe: tuple[int, int] | None) 
         if probe is not None:
             unknown, known, seed, out = c_uint(probe[0]), c_uint(probe[1]), c_double(1.0), c_double()
             try:
-                fmu.fmi3GetDirectionalDerivative(fmu.component, byref(unknown), 1, byref(known), 1, byref(seed), 1,
-                                                 byref(out), 1)
+                fmu.fmi3GetDirectionalDerivative(
+                    fmu.component, byref(unknown), 1, byref(known), 1, byref(seed), 1, byref(out), 1
+                )
                 answered = math.isfinite(out.value)
             except Exception:
                 answered = False
@@ -164,8 +176,9 @@ def smoke_test3(unzipdir: Path, model_description) -> list[str]:
         wrong.freeLibrary()  # refused, as it must be
     experiment = model_description.defaultExperiment
     step = float(experiment.stepSize) if experiment and experiment.stepSize else 1e-3
-    outputs = [v.valueReference for v in model_description.modelVariables
-               if v.causality == "output" and v.type == "Float64"]
+    outputs = [
+        v.valueReference for v in model_description.modelVariables if v.causality == "output" and v.type == "Float64"
+    ]
     for kind, cls in (("Co-Simulation", FMU3Slave), ("Model Exchange", FMU3Model)):
         try:
             _smoke(cls, common, token, step, outputs, log)
@@ -174,21 +187,33 @@ def smoke_test3(unzipdir: Path, model_description) -> list[str]:
     if problems:
         return problems
     unknowns = [u.variable.valueReference for u in (*model_description.outputs, *model_description.derivatives)]
-    knowns = [v.valueReference for v in model_description.modelVariables
-              if v.type == "Float64" and (v.causality == "input" or any(
-                  u.variable.derivative is v for u in model_description.derivatives))]
+    knowns = [
+        v.valueReference
+        for v in model_description.modelVariables
+        if v.type == "Float64"
+        and (v.causality == "input" or any(u.variable.derivative is v for u in model_description.derivatives))
+    ]
     probe = (unknowns[0], knowns[0]) if unknowns and knowns else None
     nx, nz, answered = _binary_facts(common, token, log, probe)
     if nx != len(model_description.derivatives):
-        problems.append(f"fmi3GetNumberOfContinuousStates = {nx}, but ModelStructure lists "
-                        f"{len(model_description.derivatives)} ContinuousStateDerivative")
+        problems.append(
+            f"fmi3GetNumberOfContinuousStates = {nx}, but ModelStructure lists "
+            f"{len(model_description.derivatives)} ContinuousStateDerivative"
+        )
     if nz != len(model_description.eventIndicators):
-        problems.append(f"fmi3GetNumberOfEventIndicators = {nz}, but ModelStructure lists "
-                        f"{len(model_description.eventIndicators)} EventIndicator")
+        problems.append(
+            f"fmi3GetNumberOfEventIndicators = {nz}, but ModelStructure lists "
+            f"{len(model_description.eventIndicators)} EventIndicator"
+        )
     root = ET.parse(unzipdir / "modelDescription.xml").getroot()
-    claimed = any(e.get("providesDirectionalDerivatives") in ("true", "1")
-                  for e in (root.find("ModelExchange"), root.find("CoSimulation")) if e is not None)
+    claimed = any(
+        e.get("providesDirectionalDerivatives") in ("true", "1")
+        for e in (root.find("ModelExchange"), root.find("CoSimulation"))
+        if e is not None
+    )
     if probe is not None and claimed != answered:
-        problems.append(f"providesDirectionalDerivatives = {str(claimed).lower()}, but fmi3GetDirectionalDerivative "
-                        f"{'refuses' if claimed else 'answers'}")
+        problems.append(
+            f"providesDirectionalDerivatives = {str(claimed).lower()}, but fmi3GetDirectionalDerivative "
+            f"{'refuses' if claimed else 'answers'}"
+        )
     return problems

@@ -18,6 +18,7 @@ rules followed (FMI 2.0.4 section 2.2, and what `fmpy validate` checks):
   ``derivative_field`` (fmi2SetRealInputDerivatives, order 1, accepted for those
   inputs); ``maxOutputDerivativeOrder`` is 0: no output derivatives are provided.
 """
+
 from __future__ import annotations
 
 import datetime
@@ -29,8 +30,11 @@ from .table import UNITS, ModelTable, Variable, check_table
 
 LOG_CATEGORIES = (
     ("logEvents", "Mode changes: initialization, termination, reset, FMU state restore"),
-    ("logStatusWarning", "Warnings (on from instantiation; the layer issues none at present, "
-                         "declared so importers may switch the standard category)"),
+    (
+        "logStatusWarning",
+        "Warnings (on from instantiation; the layer issues none at present, "
+        "declared so importers may switch the standard category)",
+    ),
     ("logStatusError", "Every refused call and model failure with its reason (on from instantiation)"),
     ("logStatusFatal", "Out of memory in the importer's allocateMemory (on from instantiation)"),
     ("logAll", "Every FMI function call with the instance's state"),
@@ -81,8 +85,9 @@ def _start_text(v: Variable) -> str | None:
     return _fmt(v.start)
 
 
-def model_description_xml(table: ModelTable, guid: str, source_files: list[str],
-                          generation_tool: str = "hydrocosim fmu-build") -> str:
+def model_description_xml(
+    table: ModelTable, guid: str, source_files: list[str], generation_tool: str = "hydrocosim fmu-build"
+) -> str:
     """The modelDescription.xml text. Every attribute from the table passed the one rule of
     fmu_build.names (check_table: names by their grammar, free text as XML can carry it), and
     ElementTree escapes the markup characters of each attribute."""
@@ -91,21 +96,23 @@ def model_description_xml(table: ModelTable, guid: str, source_files: list[str],
         check_text(name, "modelDescription attribute")
     for name in source_files:
         check_file_name(name, "source file")
-    root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "2.0",
-        "modelName": table.name,
-        "guid": guid,
-        "description": table.description,
-        "version": table.version,
-        "generationTool": generation_tool,
-        "generationDateAndTime": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "variableNamingConvention": "structured",
-        "numberOfEventIndicators": "0",
-    })
+    root = ET.Element(
+        "fmiModelDescription",
+        {
+            "fmiVersion": "2.0",
+            "modelName": table.name,
+            "guid": guid,
+            "description": table.description,
+            "version": table.version,
+            "generationTool": generation_tool,
+            "generationDateAndTime": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "variableNamingConvention": "structured",
+            "numberOfEventIndicators": "0",
+        },
+    )
     for tag, extra in (("ModelExchange", ME_CAPABILITIES), ("CoSimulation", cs_capabilities(table))):
         provides = {"providesDirectionalDerivative": "true"} if table.directional_derivative else {}
-        element = ET.SubElement(root, tag, {"modelIdentifier": table.identifier, **CAPABILITIES, **provides,
-                                            **extra})
+        element = ET.SubElement(root, tag, {"modelIdentifier": table.identifier, **CAPABILITIES, **provides, **extra})
         files = ET.SubElement(element, "SourceFiles")
         for name in source_files:
             ET.SubElement(files, "File", {"name": name})
@@ -152,8 +159,13 @@ def _model_variables(root: ET.Element, table: ModelTable, index: dict[str, int])
     """ModelVariables: one ScalarVariable per table row, value reference = row number."""
     variables = ET.SubElement(root, "ModelVariables")
     for vr, v in enumerate(table.variables):
-        attributes = {"name": v.name, "valueReference": str(vr), "description": v.description,
-                      "causality": v.causality, "variability": v.variability}
+        attributes = {
+            "name": v.name,
+            "valueReference": str(vr),
+            "description": v.description,
+            "causality": v.causality,
+            "variability": v.variability,
+        }
         if initial_of(v):
             attributes["initial"] = initial_of(v)
         scalar = ET.SubElement(variables, "ScalarVariable", attributes)
@@ -227,21 +239,44 @@ def documentation_html(table: ModelTable, guid: str, applied: dict[str, float], 
         if v.unit and "display" in UNITS[v.unit]:
             display = f" (shown in {UNITS[v.unit]['display'][0]})"
         rows.append(
-            "<tr>" + "".join(f"<td>{c}</td>" for c in (
-                vr, f"<code>{e(v.name)}</code>", e(v.causality), e(v.variability), e(v.type),
-                e((v.unit or "") + display), e(_value_text(v.start, v)), e(_value_text(v.min, v)),
-                e(_value_text(v.max, v)), e(v.description))) + "</tr>")
-    built = "".join(f"<li><code>{e(k)}</code> = {x:g}</li>" for k, x in applied.items()) or "<li>none (table defaults)</li>"
-    presets = "".join(
-        f"<li><code>{e(name)}</code>: {e(p['description'])} "
-        f"({', '.join(f'{e(k)} = {x:g}' for k, x in p['values'].items())})</li>"
-        for name, p in table.presets.items()) or "<li>none</li>"
+            "<tr>"
+            + "".join(
+                f"<td>{c}</td>"
+                for c in (
+                    vr,
+                    f"<code>{e(v.name)}</code>",
+                    e(v.causality),
+                    e(v.variability),
+                    e(v.type),
+                    e((v.unit or "") + display),
+                    e(_value_text(v.start, v)),
+                    e(_value_text(v.min, v)),
+                    e(_value_text(v.max, v)),
+                    e(v.description),
+                )
+            )
+            + "</tr>"
+        )
+    built = (
+        "".join(f"<li><code>{e(k)}</code> = {x:g}</li>" for k, x in applied.items()) or "<li>none (table defaults)</li>"
+    )
+    presets = (
+        "".join(
+            f"<li><code>{e(name)}</code>: {e(p['description'])} "
+            f"({', '.join(f'{e(k)} = {x:g}' for k, x in p['values'].items())})</li>"
+            for name, p in table.presets.items()
+        )
+        or "<li>none</li>"
+    )
     states = ", ".join(f"<code>{e(s.name)}</code>" for s, _ in table.states) or "none"
     experiment = ", ".join(f"{e(k)} = {x:g}" for k, x in table.default_experiment.items()) or "none"
     interpolable = ", ".join(f"<code>{e(v.name)}</code>" for v in table.interpolable_inputs)
-    interpolation = (f"; <code>fmi2SetRealInputDerivatives</code> (order 1) gives {interpolable} a first "
-                     f"time-derivative, kept until set again, with which it moves over the step"
-                     if interpolable else "")
+    interpolation = (
+        f"; <code>fmi2SetRealInputDerivatives</code> (order 1) gives {interpolable} a first "
+        f"time-derivative, kept until set again, with which it moves over the step"
+        if interpolable
+        else ""
+    )
     return f"""<!DOCTYPE html>
 <html lang="en">
 <head><meta charset="utf-8"><title>{e(table.name)}</title>

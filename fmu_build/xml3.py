@@ -19,6 +19,7 @@ The same table as the FMI 2.0 description (fmu_build/xml.py), written the FMI 3.
   no intermediate update; FMU state get/set and serialization; directional and
   adjoint derivatives exactly when the model's C provides them.
 """
+
 from __future__ import annotations
 
 import datetime
@@ -45,10 +46,16 @@ def capabilities(provides_derivatives: bool) -> tuple[dict[str, str], dict[str, 
         "providesPerElementDependencies": "false",
     }
     me = {**common, "needsCompletedIntegratorStep": "false", "providesEvaluateDiscreteStates": "false"}
-    cs = {**common, "canHandleVariableCommunicationStepSize": "true", "maxOutputDerivativeOrder": "0",
-          "providesIntermediateUpdate": "false", "mightReturnEarlyFromDoStep": "false",
-          "canReturnEarlyAfterIntermediateUpdate": "false", "hasEventMode": "false",
-          "providesEvaluateDiscreteStates": "false"}
+    cs = {
+        **common,
+        "canHandleVariableCommunicationStepSize": "true",
+        "maxOutputDerivativeOrder": "0",
+        "providesIntermediateUpdate": "false",
+        "mightReturnEarlyFromDoStep": "false",
+        "canReturnEarlyAfterIntermediateUpdate": "false",
+        "hasEventMode": "false",
+        "providesEvaluateDiscreteStates": "false",
+    }
     return me, cs
 
 
@@ -101,8 +108,13 @@ def _typed_attributes(v: Variable, vr_of: dict[str, int]) -> dict[str, str]:
         if v.max is not None:
             typed["max"] = convert(v.max)
     if v.start is not None and initial_of(v) != "calculated" and v.causality != "independent":
-        typed["start"] = ("true" if v.start else "false") if v.type == "Boolean" else \
-            str(int(v.start)) if v.type == "Integer" else _fmt(v.start)
+        typed["start"] = (
+            ("true" if v.start else "false")
+            if v.type == "Boolean"
+            else str(int(v.start))
+            if v.type == "Integer"
+            else _fmt(v.start)
+        )
     if v.derivative_of:
         typed["derivative"] = str(vr_of[v.derivative_of])
     return typed
@@ -113,15 +125,30 @@ def _variables(root: ET.Element, table: ModelTable) -> None:
     vr_of = {v.name: vr for vr, v in enumerate(table.variables)}
     if time_reference(table) == len(table.variables):
         if TIME_NAME in vr_of:
-            raise TableError(f"model {table.name}: a variable named {TIME_NAME!r} that is not the independent "
-                             "variable leaves FMI 3.0 no name for time")
-        ET.SubElement(variables, "Float64", {
-            "name": TIME_NAME, "valueReference": str(len(table.variables)), "causality": "independent",
-            "variability": "continuous", "description": "Simulation time", "unit": "s"})
+            raise TableError(
+                f"model {table.name}: a variable named {TIME_NAME!r} that is not the independent "
+                "variable leaves FMI 3.0 no name for time"
+            )
+        ET.SubElement(
+            variables,
+            "Float64",
+            {
+                "name": TIME_NAME,
+                "valueReference": str(len(table.variables)),
+                "causality": "independent",
+                "variability": "continuous",
+                "description": "Simulation time",
+                "unit": "s",
+            },
+        )
     for vr, v in enumerate(table.variables):
-        attributes = {"name": _text(v.name, "variable name"), "valueReference": str(vr),
-                      "description": _text(v.description, f"description of {v.name}"),
-                      "causality": v.causality, "variability": v.variability}
+        attributes = {
+            "name": _text(v.name, "variable name"),
+            "valueReference": str(vr),
+            "description": _text(v.description, f"description of {v.name}"),
+            "causality": v.causality,
+            "variability": v.variability,
+        }
         if v.causality != "input" and initial_of(v):
             attributes["initial"] = initial_of(v)
         if v.causality == "independent":
@@ -137,9 +164,12 @@ def _structure(root: ET.Element, table: ModelTable) -> None:
             ET.SubElement(structure, "Output", {"valueReference": str(vr_of[v.name])})
     for _, derivative in table.states:
         ET.SubElement(structure, "ContinuousStateDerivative", {"valueReference": str(vr_of[derivative.name])})
-    unknowns = {v.name for v in table.variables
-                if (v.causality == "output" and initial_of(v) in ("approx", "calculated"))
-                or v.causality == "calculatedParameter"}
+    unknowns = {
+        v.name
+        for v in table.variables
+        if (v.causality == "output" and initial_of(v) in ("approx", "calculated"))
+        or v.causality == "calculatedParameter"
+    }
     for state, derivative in table.states:
         unknowns |= {v.name for v in (state, derivative) if initial_of(v) in ("approx", "calculated")}
     for v in table.variables:
@@ -147,19 +177,23 @@ def _structure(root: ET.Element, table: ModelTable) -> None:
             ET.SubElement(structure, "InitialUnknown", {"valueReference": str(vr_of[v.name])})
 
 
-def model_description_xml3(table: ModelTable, token: str, provides_derivatives: bool,
-                           generation_tool: str = "hydrocosim fmu-build") -> str:
+def model_description_xml3(
+    table: ModelTable, token: str, provides_derivatives: bool, generation_tool: str = "hydrocosim fmu-build"
+) -> str:
     """modelDescription.xml of the FMI 3.0 FMU of table (Model Exchange and Co-Simulation)."""
-    root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "3.0",
-        "modelName": _text(table.name, "model name"),
-        "instantiationToken": token,
-        "description": _text(table.description, "model description"),
-        "version": _text(table.version, "model version"),
-        "generationTool": generation_tool,
-        "generationDateAndTime": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "variableNamingConvention": "structured",
-    })
+    root = ET.Element(
+        "fmiModelDescription",
+        {
+            "fmiVersion": "3.0",
+            "modelName": _text(table.name, "model name"),
+            "instantiationToken": token,
+            "description": _text(table.description, "model description"),
+            "version": _text(table.version, "model version"),
+            "generationTool": generation_tool,
+            "generationDateAndTime": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "variableNamingConvention": "structured",
+        },
+    )
     me, cs = capabilities(provides_derivatives)
     ET.SubElement(root, "ModelExchange", {"modelIdentifier": table.identifier, **me})
     ET.SubElement(root, "CoSimulation", {"modelIdentifier": table.identifier, **cs})
@@ -180,9 +214,14 @@ def model_description_xml3(table: ModelTable, token: str, provides_derivatives: 
 def build_description_xml(identifier: str, source_files: list[str]) -> str:
     """sources/buildDescription.xml (FMI 3.0 2.4.10): the C files to compile, C99, sources/ included."""
     root = ET.Element("fmiBuildDescription", {"fmiVersion": "3.0"})
-    config = ET.SubElement(root, "BuildConfiguration", {
-        "modelIdentifier": identifier,
-        "description": "Every file below compiled together into one shared library; it needs only libm"})
+    config = ET.SubElement(
+        root,
+        "BuildConfiguration",
+        {
+            "modelIdentifier": identifier,
+            "description": "Every file below compiled together into one shared library; it needs only libm",
+        },
+    )
     files = ET.SubElement(config, "SourceFileSet", {"language": "C99"})
     for name in source_files:
         ET.SubElement(files, "SourceFile", {"name": _text(name, "source file name")})

@@ -12,6 +12,7 @@
 No Python imports this package's code: fmu_build compiles it into FMUs, and
 cosim.machine.hydraulics compiles the same files into a cffi binding.
 """
+
 from pathlib import Path
 
 SOURCE_DIR = Path(__file__).resolve().parent

@@ -1,4 +1,5 @@
 """Machine data files (TOML) shipped with hydrocosim; installed as ``hydrocosim_models``."""
+
 from pathlib import Path
 
 MODELS_DIR = Path(__file__).resolve().parent

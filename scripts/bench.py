@@ -30,6 +30,7 @@ ratios within one run, never across runs.
     python scripts/bench.py                 # everything, 5 repeats
     python scripts/bench.py --repeat 3 --no-exudyn
 """
+
 from __future__ import annotations
 
 import argparse
@@ -47,8 +48,8 @@ import numpy as np
 from bench_common import RESULTS, ROOT, machine  # noqa: E402  (this folder)
 
 DURATION, H = 10.0, 1e-3
-CONSTANT_BETA = {"oil.model": 0}   # constant oil.bulkModulus: the oil of Exudyn's actuator
-ACCURACY_WINDOW = 2.0              # s, compare-coupling's window: the valve step at 1 s
+CONSTANT_BETA = {"oil.model": 0}  # constant oil.bulkModulus: the oil of Exudyn's actuator
+ACCURACY_WINDOW = 2.0  # s, compare-coupling's window: the valve step at 1 s
 
 
 def stats(values: list[float]) -> dict:
@@ -57,25 +58,30 @@ def stats(values: list[float]) -> dict:
 
 def step_input():
     from cosim.machine.inputs import step_input
+
     return step_input("lift.u", 10.0, 1.0)
 
 
 # --------------------------------------------------------------------------- 1. solves
 def cosim_solve(loop: str, parameters=None, duration=DURATION):
     import cosim
-    r = cosim.run_cosim(inputs=step_input(), duration=duration, macro_step=H, progress=False,
-                        parameters=parameters, loop=loop)
+
+    r = cosim.run_cosim(
+        inputs=step_input(), duration=duration, macro_step=H, progress=False, parameters=parameters, loop=loop
+    )
     return r.summary["wall_time_s"], r
 
 
 def monolithic_solve(duration=DURATION, step=H):
     from cosim.stepping.monolithic import run_monolithic
+
     r = run_monolithic(inputs=step_input(), duration=duration, step=step, method="rk4", plots=False, progress=False)
     return r.summary["wall_time_s"], r
 
 
 def exudyn_solve(duration=DURATION, bulk_modulus=None):
     import exudyn_crane
+
     r = exudyn_crane.build_and_run(duration=duration, step=H, bulk_modulus=bulk_modulus, record=True)
     return r["solve_s"], r
 
@@ -147,8 +153,7 @@ def accuracy() -> dict:
     out = {}
     for loop in ("compiled", "python"):
         out[f"cosim ({loop} loop)"] = errors(cosim.run_cosim(macro_step=H, loop=loop, **common), ref)
-    out["cosim, constant-β oil"] = errors(cosim.run_cosim(macro_step=H, parameters=CONSTANT_BETA, **common),
-                                          ref_beta)
+    out["cosim, constant-β oil"] = errors(cosim.run_cosim(macro_step=H, parameters=CONSTANT_BETA, **common), ref_beta)
     out["monolithic RK4"] = errors(run_monolithic(step=H, method="rk4", plots=False, **common), ref)
     return out
 
@@ -167,21 +172,24 @@ def main(argv=None) -> int:
     exudyn = not args.no_exudyn
     if exudyn:
         import importlib.util
+
         if importlib.util.find_spec("exudyn") is None:
             print("bench: exudyn is not installed (pip install exudyn); running without it", file=sys.stderr)
             exudyn = False
     n = int(round(DURATION / H))
     info = machine()
     solves, runs = {}, {}
-    cases = [("cosim, compiled loop", lambda: cosim_solve("compiled")),
-             ("cosim, Python loop", lambda: cosim_solve("python")),
-             ("cosim, compiled loop, constant-β oil", lambda: cosim_solve("compiled", CONSTANT_BETA)),
-             ("monolithic RK4 (h = 1 ms)", monolithic_solve)]
+    cases = [
+        ("cosim, compiled loop", lambda: cosim_solve("compiled")),
+        ("cosim, Python loop", lambda: cosim_solve("python")),
+        ("cosim, compiled loop, constant-β oil", lambda: cosim_solve("compiled", CONSTANT_BETA)),
+        ("monolithic RK4 (h = 1 ms)", monolithic_solve),
+    ]
     if exudyn:
         cases.append(("Exudyn (2 × HydraulicActuatorSimple, generalized-α)", exudyn_solve))
     for _label, fn in cases:
-        fn()   # warm: compiled caches, imports, the FMU build
-    for _ in range(args.repeat):   # interleaved: a slow phase of the machine hits every case alike
+        fn()  # warm: compiled caches, imports, the FMU build
+    for _ in range(args.repeat):  # interleaved: a slow phase of the machine hits every case alike
         for label, fn in cases:
             wall, r = fn()
             solves.setdefault(label, []).append(wall)
@@ -191,10 +199,27 @@ def main(argv=None) -> int:
 
     env = dict(os.environ)
     with tempfile.TemporaryDirectory() as tmp:
-        procs = {"cosim run --no-plots": [sys.executable, "-m", "cosim", "run", "--no-plots", "--no-progress",
-                                          "-o", str(Path(tmp) / "a")],
-                 "cosim run (with plots)": [sys.executable, "-m", "cosim", "run", "--no-progress",
-                                            "-o", str(Path(tmp) / "b")]}
+        procs = {
+            "cosim run --no-plots": [
+                sys.executable,
+                "-m",
+                "cosim",
+                "run",
+                "--no-plots",
+                "--no-progress",
+                "-o",
+                str(Path(tmp) / "a"),
+            ],
+            "cosim run (with plots)": [
+                sys.executable,
+                "-m",
+                "cosim",
+                "run",
+                "--no-progress",
+                "-o",
+                str(Path(tmp) / "b"),
+            ],
+        }
         if exudyn:
             procs["python scripts/exudyn_crane.py"] = [sys.executable, str(ROOT / "scripts" / "exudyn_crane.py")]
         whole = {}
@@ -218,13 +243,19 @@ def main(argv=None) -> int:
     acc = accuracy()
 
     def row(label, s):
-        return (f"| {label} | {s['median']:.3f} | {s['min']:.3f} – {s['max']:.3f} | "
-                f"{1e6 * s['median'] / n:.2f} | {DURATION / s['median']:.0f}× |")
+        return (
+            f"| {label} | {s['median']:.3f} | {s['min']:.3f} – {s['max']:.3f} | "
+            f"{1e6 * s['median'] / n:.2f} | {DURATION / s['median']:.0f}× |"
+        )
 
-    lines = [f"Jib crane, {DURATION:g} s at a {H * 1e3:g} ms step, 10 V lift-valve step at 1 s; "
-             f"{args.repeat} repeats, medians (min – max). Machine: {info['cpu']}, {info['cores']} cores, "
-             f"Python {info['python']}" + (f", Exudyn {info['exudyn']}" if 'exudyn' in info else "") + ".", "",
-             "| solve (in process) | wall [s] | min – max [s] | µs / step | real time |", "|---|---|---|---|---|"]
+    lines = [
+        f"Jib crane, {DURATION:g} s at a {H * 1e3:g} ms step, 10 V lift-valve step at 1 s; "
+        f"{args.repeat} repeats, medians (min – max). Machine: {info['cpu']}, {info['cores']} cores, "
+        f"Python {info['python']}" + (f", Exudyn {info['exudyn']}" if "exudyn" in info else "") + ".",
+        "",
+        "| solve (in process) | wall [s] | min – max [s] | µs / step | real time |",
+        "|---|---|---|---|---|",
+    ]
     for label, s in solves.items():
         lines.append(row(label, s))
     exu = next((k for k in solves if k.startswith("Exudyn")), None)
@@ -232,19 +263,27 @@ def main(argv=None) -> int:
         ratio = solves["cosim, compiled loop"]["median"] / solves[exu]["median"]
         lines += ["", f"Ratio of our compiled co-simulation to Exudyn's solve: **{ratio:.3f}×**."]
     lines += ["", "| compiled macro step, split (clocked inside the loop) | µs | min – max |", "|---|---|---|"]
-    for key, label in (("fmu_us", "FMU: fmi2SetReal (+ input derivatives) + fmi2DoStep + fmi2GetReal"),
-                       ("mechanics_us", "mechanics: one RK4 step of the kernel"),
-                       ("master_us", "master: the rest (force rule, rows, checks, CSV-free record)"),
-                       ("total_us", "total (this run, with the clock calls)")):
+    for key, label in (
+        ("fmu_us", "FMU: fmi2SetReal (+ input derivatives) + fmi2DoStep + fmi2GetReal"),
+        ("mechanics_us", "mechanics: one RK4 step of the kernel"),
+        ("master_us", "master: the rest (force rule, rows, checks, CSV-free record)"),
+        ("total_us", "total (this run, with the clock calls)"),
+    ):
         p = parts[key]
         lines.append(f"| {label} | {p['median']:.2f} | {p['min']:.2f} – {p['max']:.2f} |")
-    lines += [
-              "", "| whole process | wall [s] | min – max [s] |", "|---|---|---|"]
+    lines += ["", "| whole process | wall [s] | min – max [s] |", "|---|---|---|"]
     for label, s in whole.items():
-        lines.append(f"| `{label}` | {s['median']:.3f} | {s['min']:.3f} – {s['max']:.3f} |" if "median" in s
-                     else f"| `{label}` | failed: {s['error'][:80]} | |")
-    lines += ["", f"| accuracy against the Radau reference ({ACCURACY_WINDOW:g} s window) | max pressure error [bar] "
-              "| max angle error [deg] |", "|---|---|---|"]
+        lines.append(
+            f"| `{label}` | {s['median']:.3f} | {s['min']:.3f} – {s['max']:.3f} |"
+            if "median" in s
+            else f"| `{label}` | failed: {s['error'][:80]} | |"
+        )
+    lines += [
+        "",
+        f"| accuracy against the Radau reference ({ACCURACY_WINDOW:g} s window) | max pressure error [bar] "
+        "| max angle error [deg] |",
+        "|---|---|---|",
+    ]
     notes = []
     for label, e in acc.items():
         mark = ""
@@ -257,16 +296,30 @@ def main(argv=None) -> int:
         ours = runs["cosim, compiled loop, constant-β oil"]
         theirs = runs[exu]
         peak_ours = float(np.max(ours["lift.pA"]))
-        lines += ["", f"Model difference to Exudyn (not an error): peak lift p_A {peak_ours / 1e5:.2f} bar (ours, "
-                  f"constant β) vs {theirs['peak_lift_pA'] / 1e5:.2f} bar (Exudyn); final lift angle "
-                  f"{math.degrees(float(ours['lift_joint'][-1])):.3f}° vs "
-                  f"{math.degrees(theirs['final']['lift_joint']):.3f}°. {theirs.get('models', '')}"]
+        lines += [
+            "",
+            f"Model difference to Exudyn (not an error): peak lift p_A {peak_ours / 1e5:.2f} bar (ours, "
+            f"constant β) vs {theirs['peak_lift_pA'] / 1e5:.2f} bar (Exudyn); final lift angle "
+            f"{math.degrees(float(ours['lift_joint'][-1])):.3f}° vs "
+            f"{math.degrees(theirs['final']['lift_joint']):.3f}°. {theirs.get('models', '')}",
+        ]
     table = "\n".join(lines)
     print(table)
-    result = {"machine": info, "duration_s": DURATION, "step_s": H, "repeat": args.repeat, "solves": solves,
-              "split_us": parts, "whole_process": whole, "accuracy": acc, "table": table}
-    for path, text in ((Path(args.json), json.dumps(result, indent=2, default=float) + "\n"),
-                       (Path(args.markdown), table + "\n")):
+    result = {
+        "machine": info,
+        "duration_s": DURATION,
+        "step_s": H,
+        "repeat": args.repeat,
+        "solves": solves,
+        "split_us": parts,
+        "whole_process": whole,
+        "accuracy": acc,
+        "table": table,
+    }
+    for path, text in (
+        (Path(args.json), json.dumps(result, indent=2, default=float) + "\n"),
+        (Path(args.markdown), table + "\n"),
+    ):
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text)
     print(f"\nwrote {args.json} and {args.markdown}", file=sys.stderr)

@@ -3,6 +3,7 @@
 Imported by the scripts in this folder (run as `python scripts/bench_X.py`, so this
 folder is on sys.path).
 """
+
 from __future__ import annotations
 
 import os
@@ -33,8 +34,8 @@ def machine(modules: tuple[str, ...] = ("numpy", "cffi", "fmpy", "exudyn")) -> d
             pass
     try:
         info["hydrocosim_commit"] = subprocess.run(
-            ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
-            capture_output=True, text=True, timeout=10).stdout.strip()
+            ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=10
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         pass
     return info
@@ -50,4 +51,4 @@ def median_time(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
-RESULTS = ROOT / "scripts" / "results"   # every script's JSON lands here; docs/benchmarks.md is generated from it
+RESULTS = ROOT / "scripts" / "results"  # every script's JSON lands here; docs/benchmarks.md is generated from it

@@ -17,6 +17,7 @@ machine); docs/cosim.md has its table.
 Prints Markdown tables and writes JSON (default scripts/results/bench_cosim.json).
 Medians of --repeat repetitions.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -49,8 +50,9 @@ def bench_speed(fmu: Path, repeat: int, duration: float = 10.0, H: float = 1e-3)
 
     walls = []
     for _ in range(repeat):
-        r = cosim.run_cosim(fmu=fmu, inputs=inputs, duration=duration, macro_step=H, progress=False,
-                            scheme="jacobi/hold")
+        r = cosim.run_cosim(
+            fmu=fmu, inputs=inputs, duration=duration, macro_step=H, progress=False, scheme="jacobi/hold"
+        )
         walls.append(r.summary["wall_time_s"])
     rows["hydrocosim master (jacobi/hold)"] = statistics.median(walls)
 
@@ -58,8 +60,10 @@ def bench_speed(fmu: Path, repeat: int, duration: float = 10.0, H: float = 1e-3)
     model = load_model(model_path("jib_crane"))
     sim = Simulator(model)
     s = FmuSlave(fmu)
-    s.bind(["lift.x", "tilt.x", "lift.v", "tilt.v", "lift.u", "tilt.u"],
-           ["lift.F", "tilt.F", "lift.pA", "lift.pB", "tilt.pA", "tilt.pB", "lift.spool", "tilt.spool", "supply.p"])
+    s.bind(
+        ["lift.x", "tilt.x", "lift.v", "tilt.v", "lift.u", "tilt.u"],
+        ["lift.F", "tilt.F", "lift.pA", "lift.pB", "tilt.pA", "tilt.pB", "lift.spool", "tilt.spool", "supply.p"],
+    )
     L, _ = sim.actuator_lengths_rates()
     s.inputs[:2] = L - np.array([a.closed_length for a in model.actuators])
     s.initialize(0.0)
@@ -102,13 +106,15 @@ def bench_speed(fmu: Path, repeat: int, duration: float = 10.0, H: float = 1e-3)
 
     # the master's own cost: the same loop on a boom with a trivial FMU (an air spring: a doStep costs next to nothing)
     from cosim.fmi.fmu_cache import ensure_fmu
+
     root = Path(__file__).resolve().parent.parent / "tests" / "models_cosim"
     air = ensure_fmu(root / "air_spring" / "air_spring.toml")
     for scheme in ("gauss-seidel/extrapolate", "jacobi/hold"):
         walls = []
         for _ in range(repeat):
-            r = cosim.run_cosim(root / "boom_air_spring.toml", fmu=air, duration=duration, macro_step=H,
-                                scheme=scheme, progress=False)
+            r = cosim.run_cosim(
+                root / "boom_air_spring.toml", fmu=air, duration=duration, macro_step=H, scheme=scheme, progress=False
+            )
             walls.append(r.summary["wall_time_s"])
         rows[f"master overhead: 1-DOF boom + trivial FMU ({scheme})"] = statistics.median(walls)
     s.close()
@@ -116,12 +122,21 @@ def bench_speed(fmu: Path, repeat: int, duration: float = 10.0, H: float = 1e-3)
     from fmpy import simulate_fmu
 
     def fmpy_peer():
-        simulate_fmu(str(fmu), stop_time=duration, step_size=H, output_interval=H, fmi_type="CoSimulation",
-                     validate=False, output=["lift.pA"])
+        simulate_fmu(
+            str(fmu),
+            stop_time=duration,
+            step_size=H,
+            output_interval=H,
+            fmi_type="CoSimulation",
+            validate=False,
+            output=["lift.pA"],
+        )
 
     rows["peer: fmpy simulate_fmu, FMU alone (no mechanics)"] = median_time(fmpy_peer, repeat)
-    return {name: {"wall_s": w, "us_per_macro_step": 1e6 * w / n, "real_time_factor": duration / w}
-            for name, w in rows.items()}
+    return {
+        name: {"wall_s": w, "us_per_macro_step": 1e6 * w / n, "real_time_factor": duration / w}
+        for name, w in rows.items()
+    }
 
 
 def main(argv=None) -> int:
@@ -135,15 +150,19 @@ def main(argv=None) -> int:
     _, binding, _ = load_machine(None)
     fmu = Path(args.fmu) if args.fmu else resolve_fmu(binding, None, "oil-1.9")
     info = machine()
-    print(f"machine: {info['cpu']}, {info['cores']} cores; Python {info['python']}, numpy {info['numpy']}, "
-          f"fmpy {info['fmpy']}\n")
+    print(
+        f"machine: {info['cpu']}, {info['cores']} cores; Python {info['python']}, numpy {info['numpy']}, "
+        f"fmpy {info['fmpy']}\n"
+    )
     speed = bench_speed(fmu, args.repeat)
     base = speed["hydrocosim master (default scheme, in memory)"]["wall_s"]
     print("| 10 s of jib crane at H = 1 ms | wall [s] | µs / macro step | real-time factor | ratio to ours |")
     print("|---|---|---|---|---|")
     for name, r in speed.items():
-        print(f"| {name} | {r['wall_s']:.3f} | {r['us_per_macro_step']:.1f} | {r['real_time_factor']:.0f}× | "
-              f"{r['wall_s'] / base:.2f} |")
+        print(
+            f"| {name} | {r['wall_s']:.3f} | {r['us_per_macro_step']:.1f} | {r['real_time_factor']:.0f}× | "
+            f"{r['wall_s'] / base:.2f} |"
+        )
     result = {"machine": info, "speed": speed}
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)

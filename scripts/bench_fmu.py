@@ -12,6 +12,7 @@ jib/peer, and writes scripts/results/bench_fmu.json.
 
     python scripts/bench_fmu.py [--steps 2000] [--repeat 5]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -79,14 +80,26 @@ def models(tmp: Path) -> dict:
     from conftest import MSD_TABLE
 
     from fmu_build.build import build_fmu
+
     return {
         "jib-hydraulics": dict(
             fmu=build_fmu("jib-hydraulics", tmp / "jib"),
             inputs={"lift.x": 0.2, "lift.v": 0.01, "lift.u": 5.0, "tilt.x": 0.1, "tilt.v": 0.0, "tilt.u": -3.0},
-            outputs=["lift.pA", "lift.pB", "lift.F", "lift.spool", "tilt.pA", "tilt.pB", "tilt.F", "tilt.spool",
-                     "supply.p"]),
+            outputs=[
+                "lift.pA",
+                "lift.pB",
+                "lift.F",
+                "lift.spool",
+                "tilt.pA",
+                "tilt.pB",
+                "tilt.F",
+                "tilt.spool",
+                "supply.p",
+            ],
+        ),
         "mass-spring-damper (peer)": dict(
-            fmu=build_fmu(MSD_TABLE, tmp / "msd"), inputs={"load.F": 1.0}, outputs=["mass.x", "mass.v", "support.F"]),
+            fmu=build_fmu(MSD_TABLE, tmp / "msd"), inputs={"load.F": 1.0}, outputs=["mass.x", "mass.v", "support.F"]
+        ),
     }
 
 
@@ -102,6 +115,7 @@ def per_step(run, steps: int, repeat: int) -> float:
 def _fmpy_once(spec, steps, mode):
     """One timed run of `steps` steps (µs per step); a function of its own so `run` closes over one instance."""
     from fmu_support import Instance
+
     inst = Instance(spec["fmu"]).initialize(spec["inputs"])
     vin, vout = inst.refs(spec["inputs"]), inst.refs(spec["outputs"])
     values = list(spec["inputs"].values())
@@ -143,13 +157,23 @@ def bench_fmpy(spec, steps, repeat, mode):
 
 def bench_c(spec, steps, repeat, driver: Path):
     from fmu_support import Instance, extract
+
     inst = Instance(spec["fmu"])
     vin, vout = inst.refs(spec["inputs"]), inst.refs(spec["outputs"])
     guid = inst.md.guid
     inst.free()
     so = next((extract(spec["fmu"]) / "binaries" / "linux64").glob("*.so"))
-    argv = [str(driver), str(so), guid, str(steps), str(len(vin)), str(len(vout)), *map(str, vin),
-            *map(repr, spec["inputs"].values()), *map(str, vout)]
+    argv = [
+        str(driver),
+        str(so),
+        guid,
+        str(steps),
+        str(len(vin)),
+        str(len(vout)),
+        *map(str, vin),
+        *map(repr, spec["inputs"].values()),
+        *map(str, vout),
+    ]
     return statistics.median(float(subprocess.check_output(argv, text=True)) for _ in range(repeat))
 
 
@@ -158,6 +182,7 @@ def bench_libcosim(spec, steps, repeat):
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimSlave import CosimLocalSlave
+
     log_output_level(CosimLogLevel.WARNING)
     inst = Instance(spec["fmu"])
     vr = inst.vr
@@ -181,13 +206,15 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
     from fmu_build.build import find_compiler, fmi2_header_dir
+
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         specs = models(tmp)
         driver = tmp / "driver"
         (tmp / "driver.c").write_text(C_DRIVER)
-        subprocess.check_call([find_compiler(), "-O2", "-I", str(fmi2_header_dir()), str(tmp / "driver.c"),
-                               "-o", str(driver), "-ldl"])
+        subprocess.check_call(
+            [find_compiler(), "-O2", "-I", str(fmi2_header_dir()), str(tmp / "driver.c"), "-o", str(driver), "-ldl"]
+        )
         rows = {}
         for name, spec in specs.items():
             rows[name] = {
@@ -198,8 +225,10 @@ def main() -> int:
                 "libcosim: one macro step": bench_libcosim(spec, args.steps, args.repeat),
             }
     names = list(rows)
-    print(f"µs per 1 ms macro step, median of {args.repeat} × {args.steps} steps "
-          f"({platform.processor() or platform.machine()}, Python {platform.python_version()})\n")
+    print(
+        f"µs per 1 ms macro step, median of {args.repeat} × {args.steps} steps "
+        f"({platform.processor() or platform.machine()}, Python {platform.python_version()})\n"
+    )
     print(f"| importer | {' | '.join(names)} | ratio jib / peer |")
     print("|---|" + "---|" * (len(names) + 1))
     for measure in rows[names[0]]:
@@ -207,8 +236,19 @@ def main() -> int:
         print(f"| {measure} | {a:.2f} | {b:.2f} | {a / b:.1f} |")
     out = RESULTS / "bench_fmu.json"
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"unit": "microseconds per macro step", "step_size": H, "steps": args.steps,
-                               "repeat": args.repeat, "machine": machine(), "results": rows}, indent=2))
+    out.write_text(
+        json.dumps(
+            {
+                "unit": "microseconds per macro step",
+                "step_size": H,
+                "steps": args.steps,
+                "repeat": args.repeat,
+                "machine": machine(),
+                "results": rows,
+            },
+            indent=2,
+        )
+    )
     print(f"\nwritten {out}")
     return 0
 

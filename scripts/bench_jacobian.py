@@ -14,6 +14,7 @@ Prints a Markdown table, writes JSON (default scripts/results/bench_jacobian.jso
 
     python scripts/bench_jacobian.py [--out FILE] [--repeat N] [--number N]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,13 +28,24 @@ from bench_common import RESULTS, ROOT, machine  # this folder
 from cosim.machine.hydraulics import CompiledModel
 
 CIRCUITS = {
-    "jib": (ROOT / "models" / "jib_hydraulics.toml",
-            {"lift.u": 10.0, "lift.v": 0.02, "tilt.u": -6.0, "tilt.v": -0.01}),
-    "excavator": (ROOT / "models" / "excavator_hydraulics.toml",
-                  {"boom_valve.u": 8.0, "boom.v": 0.03, "arm_valve.u": -5.0, "arm.v": -0.02,
-                   "bucket_valve.u": 4.0, "bucket.v": 0.02, "slew_valve.u": 3.0, "slew.speed": 0.2}),
-    "every component": (ROOT / "tests" / "circuits" / "jacobian_all.toml",
-                        {"v1.u": 6.0, "cyl.v": 0.05, "v2.u": -4.0, "mot.speed": 5.0, "v3.u": 2.0}),
+    "jib": (ROOT / "models" / "jib_hydraulics.toml", {"lift.u": 10.0, "lift.v": 0.02, "tilt.u": -6.0, "tilt.v": -0.01}),
+    "excavator": (
+        ROOT / "models" / "excavator_hydraulics.toml",
+        {
+            "boom_valve.u": 8.0,
+            "boom.v": 0.03,
+            "arm_valve.u": -5.0,
+            "arm.v": -0.02,
+            "bucket_valve.u": 4.0,
+            "bucket.v": 0.02,
+            "slew_valve.u": 3.0,
+            "slew.speed": 0.2,
+        },
+    ),
+    "every component": (
+        ROOT / "tests" / "circuits" / "jacobian_all.toml",
+        {"v1.u": 6.0, "cyl.v": 0.05, "v2.u": -4.0, "mot.speed": 5.0, "v3.u": 2.0},
+    ),
 }
 
 
@@ -55,12 +67,12 @@ def bench(path: Path, inputs: dict, number: int, repeat: int) -> dict:
     m = CompiledModel(path)
     m.initialize()
     m.set_many(inputs)
-    m.do_step(0.0, 0.05)   # a state of motion: pressures built up, spools moved
+    m.do_step(0.0, 0.05)  # a state of motion: pressures built up, spools moved
     lib, ffi = m.lib, m.ffi
     msg = ffi.new("char[256]")
     unknowns, knowns = m.default_jacobian_names()
     J = np.empty((len(unknowns), len(knowns)))
-    m.jacobian(unknowns, knowns, out=J)   # refs cached, checks passed
+    m.jacobian(unknowns, knowns, out=J)  # refs cached, checks passed
     u_refs, k_refs, nu, nk = m._jacobian_refs(unknowns, knowns)
     out = ffi.from_buffer("double[]", J)
     model = m._m
@@ -72,9 +84,17 @@ def bench(path: Path, inputs: dict, number: int, repeat: int) -> dict:
         lib.circuit_jacobian_matrix(model, u_refs, nu, k_refs, nk, out)
 
     t_der, t_jac = best_per_call([derivatives, jacobian], number, repeat)
-    return {"states": len(m.state_names), "inputs": len(m.input_names), "unknowns": nu, "knowns": nk,
-            "nonzeros": int(np.count_nonzero(J)), "derivatives_us": t_der * 1e6, "jacobian_us": t_jac * 1e6,
-            "ratio": t_jac / t_der, "central_difference_ratio": 2 * nk}
+    return {
+        "states": len(m.state_names),
+        "inputs": len(m.input_names),
+        "unknowns": nu,
+        "knowns": nk,
+        "nonzeros": int(np.count_nonzero(J)),
+        "derivatives_us": t_der * 1e6,
+        "jacobian_us": t_jac * 1e6,
+        "ratio": t_jac / t_der,
+        "central_difference_ratio": 2 * nk,
+    }
 
 
 def main() -> None:
@@ -84,13 +104,17 @@ def main() -> None:
     parser.add_argument("--number", type=int, default=500)
     args = parser.parse_args()
     rows = {name: bench(path, inputs, args.number, args.repeat) for name, (path, inputs) in CIRCUITS.items()}
-    head = ("| circuit | states + inputs | unknowns | nonzeros | derivatives [us] | full Jacobian [us] | ratio "
-            "| central differences (ratio) |")
+    head = (
+        "| circuit | states + inputs | unknowns | nonzeros | derivatives [us] | full Jacobian [us] | ratio "
+        "| central differences (ratio) |"
+    )
     lines = [head, "|---|---|---|---|---|---|---|---|"]
     for name, r in rows.items():
-        lines.append(f"| {name} | {r['states']} + {r['inputs']} | {r['unknowns']} | {r['nonzeros']} "
-                     f"| {r['derivatives_us']:.2f} | {r['jacobian_us']:.2f} | {r['ratio']:.1f} "
-                     f"| {r['central_difference_ratio']} |")
+        lines.append(
+            f"| {name} | {r['states']} + {r['inputs']} | {r['unknowns']} | {r['nonzeros']} "
+            f"| {r['derivatives_us']:.2f} | {r['jacobian_us']:.2f} | {r['ratio']:.1f} "
+            f"| {r['central_difference_ratio']} |"
+        )
     print("\n".join(lines))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     record = {"machine": machine(("numpy", "cffi")), "table": "\n".join(lines), "circuits": rows}

@@ -12,6 +12,7 @@ Measures (medians of several repetitions, one process, back to back):
   to give the same final state — and the ratio of wall times.
 Prints a Markdown table and writes JSON.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -35,14 +36,10 @@ LINK_LENGTH, LINK_MASS, LINK_WIDTH = 0.5, 2.0, 0.05
 GRAVITY = 9.81
 
 
-
-
-
-
 def link_inertia():
     """Slender link along x, square section: about x m w^2/6, about y, z m l^2/12 + m w^2/12."""
-    transverse = LINK_MASS * LINK_LENGTH ** 2 / 12 + LINK_MASS * LINK_WIDTH ** 2 / 12
-    return [LINK_MASS * LINK_WIDTH ** 2 / 6, transverse, transverse]
+    transverse = LINK_MASS * LINK_LENGTH**2 / 12 + LINK_MASS * LINK_WIDTH**2 / 12
+    return [LINK_MASS * LINK_WIDTH**2 / 6, transverse, transverse]
 
 
 def chain_model_file(n: int, folder: Path) -> Path:
@@ -50,11 +47,22 @@ def chain_model_file(n: int, folder: Path) -> Path:
     Jx, Jy, Jz = link_inertia()
     lines = ["[model]", f'name = "chain{n}"', f"gravity = [0.0, {-GRAVITY}, 0.0]", ""]
     for k in range(n):
-        lines += ["[[bodies]]", f'name = "link{k}"', f"mass = {LINK_MASS}",
-                  f"com = [{(k + 0.5) * LINK_LENGTH}, 0.0, 0.0]", f"inertia = [{Jx}, {Jy}, {Jz}, 0.0, 0.0, 0.0]", "",
-                  "[[joints]]", f'name = "joint{k}"', 'type = "revolute"',
-                  f'parent = "{"ground" if k == 0 else f"link{k - 1}"}"', f'child = "link{k}"',
-                  f"point = [{k * LINK_LENGTH}, 0.0, 0.0]", "axis = [0.0, 0.0, 1.0]", ""]
+        lines += [
+            "[[bodies]]",
+            f'name = "link{k}"',
+            f"mass = {LINK_MASS}",
+            f"com = [{(k + 0.5) * LINK_LENGTH}, 0.0, 0.0]",
+            f"inertia = [{Jx}, {Jy}, {Jz}, 0.0, 0.0, 0.0]",
+            "",
+            "[[joints]]",
+            f'name = "joint{k}"',
+            'type = "revolute"',
+            f'parent = "{"ground" if k == 0 else f"link{k - 1}"}"',
+            f'child = "link{k}"',
+            f"point = [{k * LINK_LENGTH}, 0.0, 0.0]",
+            "axis = [0.0, 0.0, 1.0]",
+            "",
+        ]
     path = folder / f"chain{n}.toml"
     path.write_text("\n".join(lines))
     return path
@@ -84,13 +92,28 @@ def exudyn_chain(n: int, z0, t_end: float, h: float):
         offsets.Append([0.0 if k == 0 else LINK_LENGTH, 0.0, 0.0])
         coms.Append([0.5 * LINK_LENGTH, 0.0, 0.0])
         inertias.Append(np.diag([Jx, Jy, Jz]))
-    node = mbs.AddNode(NodeGenericODE2(referenceCoordinates=[0.0] * n, initialCoordinates=list(z0),
-                                       initialCoordinates_t=[0.0] * n, numberOfODE2Coordinates=n))
-    mbs.AddObject(ObjectKinematicTree(nodeNumber=node, jointTypes=[exu.JointType.RevoluteZ] * n,
-                                      linkParents=list(range(-1, n - 1)), jointTransformations=transforms,
-                                      jointOffsets=offsets, linkInertiasCOM=inertias, linkCOMs=coms,
-                                      linkMasses=[LINK_MASS] * n, baseOffset=[0.0, 0.0, 0.0],
-                                      gravity=[0.0, -GRAVITY, 0.0]))
+    node = mbs.AddNode(
+        NodeGenericODE2(
+            referenceCoordinates=[0.0] * n,
+            initialCoordinates=list(z0),
+            initialCoordinates_t=[0.0] * n,
+            numberOfODE2Coordinates=n,
+        )
+    )
+    mbs.AddObject(
+        ObjectKinematicTree(
+            nodeNumber=node,
+            jointTypes=[exu.JointType.RevoluteZ] * n,
+            linkParents=list(range(-1, n - 1)),
+            jointTransformations=transforms,
+            jointOffsets=offsets,
+            linkInertiasCOM=inertias,
+            linkCOMs=coms,
+            linkMasses=[LINK_MASS] * n,
+            baseOffset=[0.0, 0.0, 0.0],
+            gravity=[0.0, -GRAVITY, 0.0],
+        )
+    )
     mbs.Assemble()
     settings = exu.SimulationSettings()
     settings.timeIntegration.numberOfSteps = int(round(t_end / h))
@@ -122,19 +145,23 @@ def main(argv=None):
 
     def step_us(sim, method, z, zd):
         """Median wall per step (µs) of `steps` steps of sim.<method> from (z, zd)."""
+
         def run():
             sim.set_state(z, zd)
             step = getattr(sim, method)
             for _ in range(steps):
                 step(h)
+
         return median_time(run, repeats) / steps * 1e6
 
     paths = {}
-    for path in ("articulated", "mass_matrix"):    # Simulator(crane) runs "articulated" (open tree)
+    for path in ("articulated", "mass_matrix"):  # Simulator(crane) runs "articulated" (open tree)
         sim = Simulator(crane, forward_dynamics=path)
         sim.actuator_forces[:] = sim.static_actuator_forces(crane.initial_z)
-        paths[path] = {"rk4_step_us": step_us(sim, "step_rk4", z_moving, zd_moving),
-                       "trapezoidal_step_us": step_us(sim, "step_trapezoidal", z_moving, zd_moving)}
+        paths[path] = {
+            "rk4_step_us": step_us(sim, "step_rk4", z_moving, zd_moving),
+            "trapezoidal_step_us": step_us(sim, "step_trapezoidal", z_moving, zd_moving),
+        }
     sim = Simulator(crane)
 
     def crane_acc():
@@ -148,11 +175,19 @@ def main(argv=None):
     four_bar = Simulator(load_model(ROOT / "tests" / "models_mbs" / "four_bar.toml"))
     z_fb = four_bar.solve_loop_closure([0.3, 0.0, 0.0], fixed=["crank_angle"])
     zd_fb = four_bar.consistent_velocities(z_fb, [20.0, 0.0, 0.0], fixed=["crank_angle"])
-    results["four_bar"] = {"rk4_step_us": step_us(four_bar, "step_rk4", z_fb, zd_fb),
-                           "trapezoidal_step_us": step_us(four_bar, "step_trapezoidal", z_fb, zd_fb)}
-    results["crane"] = {"default_path": sim.forward_dynamics, "rk4_step_us": rk4_us, "trapezoidal_step_us": trap_us,
-                        "accelerations_call_us": acc_us, "by_path": paths,
-                        "wall_per_simulated_s_rk4_1ms": rk4_us * 1e-6 * 1000, "target_rk4_step_us": 10.0}
+    results["four_bar"] = {
+        "rk4_step_us": step_us(four_bar, "step_rk4", z_fb, zd_fb),
+        "trapezoidal_step_us": step_us(four_bar, "step_trapezoidal", z_fb, zd_fb),
+    }
+    results["crane"] = {
+        "default_path": sim.forward_dynamics,
+        "rk4_step_us": rk4_us,
+        "trapezoidal_step_us": trap_us,
+        "accelerations_call_us": acc_us,
+        "by_path": paths,
+        "wall_per_simulated_s_rk4_1ms": rk4_us * 1e-6 * 1000,
+        "target_rk4_step_us": 10.0,
+    }
 
     # ---- chains
     with tempfile.TemporaryDirectory() as tmp:
@@ -165,13 +200,16 @@ def main(argv=None):
                 chain = Simulator(model, forward_dynamics=method)
                 wall = median_time(lambda c=chain, z=z0, k=chain_steps: simulate_ours(c, z, k, h), repeats)
                 step_us = wall / chain_steps * 1e6
-                row[method] = {"rk4_step_us": step_us, "evaluation_us": step_us / 4,
-                               "evaluation_us_per_link": step_us / 4 / n}
+                row[method] = {
+                    "rk4_step_us": step_us,
+                    "evaluation_us": step_us / 4,
+                    "evaluation_us_per_link": step_us / 4 / n,
+                }
             results["chains"].append(row)
 
         # ---- Exudyn on the 3-link chain: same model, RK4, 1 ms, 10 s
         n, t_end = 3, 10.0
-        z0 = np.array([-np.pi / 2 + 0.2, -0.1, 0.1])   # swinging about hanging: not chaotic, final states comparable
+        z0 = np.array([-np.pi / 2 + 0.2, -0.1, 0.1])  # swinging about hanging: not chaotic, final states comparable
         chain = Simulator(load_model(chain_model_file(n, Path(tmp))))
         ours = [None]
 
@@ -181,42 +219,65 @@ def main(argv=None):
         ours_wall = median_time(run_ours, repeats)
         ex_runs = [exudyn_chain(n, z0, t_end, h) for _ in range(repeats)]
         if ex_runs[0] is None:
-            results["exudyn"] = {"run": False, "reason": "exudyn not importable",
-                                 "notes_figure_s": 0.19, "ours_wall_s": ours_wall}
+            results["exudyn"] = {
+                "run": False,
+                "reason": "exudyn not importable",
+                "notes_figure_s": 0.19,
+                "ours_wall_s": ours_wall,
+            }
         else:
             ex_wall = statistics.median(r[0] for r in ex_runs)
-            results["exudyn"] = {"run": True, "version": ex_runs[0][2], "links": n, "t_end_s": t_end, "h_s": h,
-                                 "exudyn_wall_s": ex_wall, "ours_wall_s": ours_wall,
-                                 "speedup": ex_wall / ours_wall,
-                                 "final_state_difference_rad": float(np.max(np.abs(ex_runs[0][1] - ours[0])))}
+            results["exudyn"] = {
+                "run": True,
+                "version": ex_runs[0][2],
+                "links": n,
+                "t_end_s": t_end,
+                "h_s": h,
+                "exudyn_wall_s": ex_wall,
+                "ours_wall_s": ours_wall,
+                "speedup": ex_wall / ours_wall,
+                "final_state_difference_rad": float(np.max(np.abs(ex_runs[0][1] - ours[0]))),
+            }
 
     # ---- report
     c = results["crane"]
     mach = results["machine"]
-    print(f"Machine: {mach['cpu']}, {mach['cores']} cores, Python {mach['python']}, numpy {mach['numpy']}, "
-          f"cffi {mach.get('cffi', '?')}, exudyn {mach.get('exudyn', 'not installed')}, "
-          f"commit {mach.get('hydrocosim_commit', '?')}; medians of {repeats} repetitions\n")
+    print(
+        f"Machine: {mach['cpu']}, {mach['cores']} cores, Python {mach['python']}, numpy {mach['numpy']}, "
+        f"cffi {mach.get('cffi', '?')}, exudyn {mach.get('exudyn', 'not installed')}, "
+        f"commit {mach.get('hydrocosim_commit', '?')}; medians of {repeats} repetitions\n"
+    )
     print("| quantity | value |")
     print("|---|---|")
-    print(f"| crane: one RK4 step from Python (4 evaluations, default `{c['default_path']}`) | "
-          f"{c['rk4_step_us']:.2f} µs (target ≤ 10 µs) |")
+    print(
+        f"| crane: one RK4 step from Python (4 evaluations, default `{c['default_path']}`) | "
+        f"{c['rk4_step_us']:.2f} µs (target ≤ 10 µs) |"
+    )
     print(f"| crane: one trapezoidal step (ALi3-P, Newton) | {c['trapezoidal_step_us']:.2f} µs |")
-    print(f"| crane: one RK4 step with eq. 9 (`forward_dynamics=\"mass_matrix\"`) | "
-          f"{c['by_path']['mass_matrix']['rk4_step_us']:.2f} µs |")
-    print(f"| crane: one `accelerations()` call (a helper: argument checks, a new array) | "
-          f"{c['accelerations_call_us']:.2f} µs |")
+    print(
+        f'| crane: one RK4 step with eq. 9 (`forward_dynamics="mass_matrix"`) | '
+        f"{c['by_path']['mass_matrix']['rk4_step_us']:.2f} µs |"
+    )
+    print(
+        f"| crane: one `accelerations()` call (a helper: argument checks, a new array) | "
+        f"{c['accelerations_call_us']:.2f} µs |"
+    )
     print(f"| crane: wall time per simulated second, RK4 at 1 ms | {c['wall_per_simulated_s_rk4_1ms'] * 1e3:.1f} ms |")
     fb = results["four_bar"]
     print(f"| four-bar, one cut joint: one RK4 step incl. projections | {fb['rk4_step_us']:.2f} µs |")
     print(f"| four-bar: one trapezoidal step (ALi3-P) | {fb['trapezoidal_step_us']:.2f} µs |")
     print()
-    print("| chain links N | RK4 step, R^T M R + Cholesky (µs) | per evaluation per link (µs) "
-          "| RK4 step, O(N) recursion (µs) | per evaluation per link (µs) | `auto` uses |")
+    print(
+        "| chain links N | RK4 step, R^T M R + Cholesky (µs) | per evaluation per link (µs) "
+        "| RK4 step, O(N) recursion (µs) | per evaluation per link (µs) | `auto` uses |"
+    )
     print("|---|---|---|---|---|---|")
     for row in results["chains"]:
         dense, art = row["mass_matrix"], row["articulated"]
-        print(f"| {row['links']} | {dense['rk4_step_us']:.2f} | {dense['evaluation_us_per_link']:.3f} | "
-              f"{art['rk4_step_us']:.2f} | {art['evaluation_us_per_link']:.3f} | {row['auto_uses']} |")
+        print(
+            f"| {row['links']} | {dense['rk4_step_us']:.2f} | {dense['evaluation_us_per_link']:.3f} | "
+            f"{art['rk4_step_us']:.2f} | {art['evaluation_us_per_link']:.3f} | {row['auto_uses']} |"
+        )
     print()
     ex = results["exudyn"]
     if ex["run"]:

@@ -8,6 +8,7 @@ Each timing starts with the workers up and warm (one case each run first), so it
 the dispatch and the cases, not the start of the processes; the start of a LocalCluster and
 one end-to-end run_study are timed on their own.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -49,7 +50,7 @@ def _dask(specs, workers, repeat):
     walls = []
     try:
         started = time.perf_counter() - t0
-        wait(client.map(run_case, specs[:workers], pure=False))   # warm: imports, FMU load
+        wait(client.map(run_case, specs[:workers], pure=False))  # warm: imports, FMU load
         for _ in range(repeat):
             t = time.perf_counter()
             rows = client.gather(client.map(run_case, specs, pure=False))
@@ -78,11 +79,16 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", type=int, default=32)
     ap.add_argument("--repeat", type=int, default=3, help="timings per configuration; the median is reported")
     ap.add_argument("--durations", default="0.5,10", help="simulated s per case, comma-separated")
-    ap.add_argument("--json", default=str(Path(__file__).parent / "results" / "bench_study.json"),
-                    help="where to write the record (default scripts/results/bench_study.json)")
+    ap.add_argument(
+        "--json",
+        default=str(Path(__file__).parent / "results" / "bench_study.json"),
+        help="where to write the record (default scripts/results/bench_study.json)",
+    )
     args = ap.parse_args(argv)
-    print(f"{os.cpu_count()} cores; {args.cases} crane cases per timing (step input, pump.p varied), "
-          f"median of {args.repeat}")
+    print(
+        f"{os.cpu_count()} cores; {args.cases} crane cases per timing (step input, pump.p varied), "
+        f"median of {args.repeat}"
+    )
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for duration in (float(d) for d in args.durations.split(",")):
@@ -101,35 +107,57 @@ def main(argv=None) -> int:
                 dask_wall, started = _dask(specs, w, args.repeat)
                 pool_wall = _pool(specs, w, args.repeat)
                 per[w] = dask_wall
-                rows.append({"case_s": duration, "workers": w, "dask_cases_per_min": 60 * len(specs) / dask_wall,
-                             "pool_cases_per_min": 60 * len(specs) / pool_wall,
-                             "dask_overhead_ms_per_case": (dask_wall - pool_wall) / len(specs) * 1e3,
-                             "one_case_ms": one * 1e3, "cluster_start_s": started})
-                print(f"  {w} worker(s): dask {60 * len(specs) / dask_wall:7.0f} cases/min, "
-                      f"process pool {60 * len(specs) / pool_wall:7.0f} cases/min; dask overhead "
-                      f"{(dask_wall - pool_wall) / len(specs) * 1e3:+.1f} ms/case "
-                      f"(LocalCluster start {started:.2f} s)")
+                rows.append(
+                    {
+                        "case_s": duration,
+                        "workers": w,
+                        "dask_cases_per_min": 60 * len(specs) / dask_wall,
+                        "pool_cases_per_min": 60 * len(specs) / pool_wall,
+                        "dask_overhead_ms_per_case": (dask_wall - pool_wall) / len(specs) * 1e3,
+                        "one_case_ms": one * 1e3,
+                        "cluster_start_s": started,
+                    }
+                )
+                print(
+                    f"  {w} worker(s): dask {60 * len(specs) / dask_wall:7.0f} cases/min, "
+                    f"process pool {60 * len(specs) / pool_wall:7.0f} cases/min; dask overhead "
+                    f"{(dask_wall - pool_wall) / len(specs) * 1e3:+.1f} ms/case "
+                    f"(LocalCluster start {started:.2f} s)"
+                )
             rows[-1]["speedup_2_vs_1"] = per[1] / per[2]
             print(f"  speed-up 2 vs 1 Dask workers: {per[1] / per[2]:.2f}x")
             t = time.perf_counter()
             run_study(study, Path(tmp) / f"out_{duration:g}", workers=2, progress=False, plots=False)
             wall = time.perf_counter() - t
             rows[-1]["run_study_end_to_end_s"] = wall
-            print(f"  run_study end to end, 2 workers (cluster start, FMU check, CSV rows): {wall:.2f} s, "
-                  f"{60 * len(specs) / wall:.0f} cases/min")
-    lines = ["| case [s simulated] | workers | Dask [cases/min] | process pool [cases/min] | "
-             "Dask overhead [ms/case] | 2 vs 1 Dask workers | run_study end to end [s] |",
-             "|---|---|---|---|---|---|---|"]
+            print(
+                f"  run_study end to end, 2 workers (cluster start, FMU check, CSV rows): {wall:.2f} s, "
+                f"{60 * len(specs) / wall:.0f} cases/min"
+            )
+    lines = [
+        "| case [s simulated] | workers | Dask [cases/min] | process pool [cases/min] | "
+        "Dask overhead [ms/case] | 2 vs 1 Dask workers | run_study end to end [s] |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['case_s']:g} | {r['workers']} | {r['dask_cases_per_min']:.0f} | "
-                     f"{r['pool_cases_per_min']:.0f} | {r['dask_overhead_ms_per_case']:+.1f} | "
-                     f"{r.get('speedup_2_vs_1', float('nan')):.2f}× | "
-                     f"{r.get('run_study_end_to_end_s', float('nan')):.2f} |".replace("| nan× |", "| |")
-                     .replace("| nan |", "| |"))
+        lines.append(
+            f"| {r['case_s']:g} | {r['workers']} | {r['dask_cases_per_min']:.0f} | "
+            f"{r['pool_cases_per_min']:.0f} | {r['dask_overhead_ms_per_case']:+.1f} | "
+            f"{r.get('speedup_2_vs_1', float('nan')):.2f}× | "
+            f"{r.get('run_study_end_to_end_s', float('nan')):.2f} |".replace("| nan× |", "| |").replace(
+                "| nan |", "| |"
+            )
+        )
     table = "\n".join(lines)
     print("\n" + table)
-    record = {"cases": args.cases, "repeat": args.repeat, "machine": machine(("numpy", "dask", "distributed", "fmpy")),
-              "date": time.strftime("%Y-%m-%d %H:%M"), "rows": rows, "table": table}
+    record = {
+        "cases": args.cases,
+        "repeat": args.repeat,
+        "machine": machine(("numpy", "dask", "distributed", "fmpy")),
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        "rows": rows,
+        "table": table,
+    }
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps(record, indent=2) + "\n")
     print(f"record: {args.json}")

@@ -65,6 +65,7 @@ differs
 * Solver: ours is a co-simulation (macro step h, the FMU sub-steps its RK4); Exudyn is
   one monolithic implicit system (mechanics and pressures solved together).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -197,8 +198,15 @@ def _joint_angle(R_parent: np.ndarray, R_child: np.ndarray, axis: np.ndarray) ->
     return math.atan2(float(axis @ vee), (np.trace(R) - 1.0) / 2.0)
 
 
-def build_and_run(duration: float = 10.0, step: float = 1e-3, bulk_modulus: float | None = None,
-                  record: bool = True, commands=None, z0=None, newton: dict | None = None) -> dict:
+def build_and_run(
+    duration: float = 10.0,
+    step: float = 1e-3,
+    bulk_modulus: float | None = None,
+    record: bool = True,
+    commands=None,
+    z0=None,
+    newton: dict | None = None,
+) -> dict:
     """Build the crane in Exudyn, solve ``duration`` s at the fixed ``step`` and return a dict:
 
     solve_s (wall time of Exudyn's SolveDynamic alone, perf_counter), build_s (everything
@@ -236,7 +244,7 @@ def build_and_run(duration: float = 10.0, step: float = 1e-3, bulk_modulus: floa
     model, binding, _ = load_machine(MACHINE_FILE)
     z0 = np.array(model.initial_z if z0 is None else z0, float)
     if commands is None:
-        commands = default_commands(binding)   # our run's input: [cosim.studies] step
+        commands = default_commands(binding)  # our run's input: [cosim.studies] step
     n_steps = int(round(duration / step))
     if n_steps < 1 or abs(n_steps * step - duration) > 1e-9 * max(1.0, duration):
         raise ValueError(f"duration {duration:g} s is not a whole number of steps of {step:g} s")
@@ -252,33 +260,46 @@ def build_and_run(duration: float = 10.0, step: float = 1e-3, bulk_modulus: floa
     ground = mbs.AddObject(ObjectGround())
     gravity = [float(g) for g in machine["model"]["gravity"]]
     parent_of = {j["child"]: j for j in machine["joints"]}
-    item = {"ground": ground}          # body -> Exudyn object (ground for fixed-to-ground bodies)
-    frame = {"ground": (np.eye(3), np.zeros(3), np.zeros(3))}   # body -> (R, t, com ref)
+    item = {"ground": ground}  # body -> Exudyn object (ground for fixed-to-ground bodies)
+    frame = {"ground": (np.eye(3), np.zeros(3), np.zeros(3))}  # body -> (R, t, com ref)
     for body in machine["bodies"]:
         name, joint = body["name"], parent_of[body["name"]]
         R, t = poses[name]
         com = np.array(body["com"], float)
         if joint["type"] == "fixed" and item[joint["parent"]] == ground:
-            item[name] = ground        # welded to the ground: a ground marker holds its points
+            item[name] = ground  # welded to the ground: a ground marker holds its points
             frame[name] = (R, t, None)
             continue
         xx, yy, zz, xy, xz, yz = (float(v) for v in body["inertia"])
         J = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
         # body frame: the global axes of the reference pose, origin at the centre of mass
         inertia = RigidBodyInertia(mass=float(body["mass"]), inertiaTensor=J, inertiaTensorAtCOM=True)
-        item[name] = mbs.CreateRigidBody(name=name, referencePosition=(R @ com + t).tolist(),
-                                         referenceRotationMatrix=R, inertia=inertia, gravity=gravity,
-                                         show=False)
+        item[name] = mbs.CreateRigidBody(
+            name=name,
+            referencePosition=(R @ com + t).tolist(),
+            referenceRotationMatrix=R,
+            inertia=inertia,
+            gravity=gravity,
+            show=False,
+        )
         frame[name] = (R, t, com)
         parent = item[joint["parent"]]
         if joint["type"] == "revolute":
-            mbs.CreateRevoluteJoint(itemNumbers=[parent, item[name]],
-                                    position=(R @ np.array(joint["point"], float) + t).tolist(),
-                                    axis=(R @ np.array(joint["axis"], float)).tolist(),
-                                    useGlobalFrame=True, show=False)
+            mbs.CreateRevoluteJoint(
+                itemNumbers=[parent, item[name]],
+                position=(R @ np.array(joint["point"], float) + t).tolist(),
+                axis=(R @ np.array(joint["axis"], float)).tolist(),
+                useGlobalFrame=True,
+                show=False,
+            )
         elif joint["type"] == "fixed":
-            mbs.CreateGenericJoint(itemNumbers=[parent, item[name]], position=(R @ com + t).tolist(),
-                                   constrainedAxes=[1] * 6, useGlobalFrame=True, show=False)
+            mbs.CreateGenericJoint(
+                itemNumbers=[parent, item[name]],
+                position=(R @ com + t).tolist(),
+                constrainedAxes=[1] * 6,
+                useGlobalFrame=True,
+                show=False,
+            )
         else:
             raise NotImplementedError(f"joint type {joint['type']!r} is not built here")
 
@@ -288,29 +309,49 @@ def build_and_run(duration: float = 10.0, step: float = 1e-3, bulk_modulus: floa
         m = markers[marker_name]
         R, t, com = frame[m["body"]]
         p = np.array(m["point"], float)
-        if com is None:                # a ground marker: the point's global position
+        if com is None:  # a ground marker: the point's global position
             local = R @ p + t
-        else:                          # body frame = reference-pose axes at the com
+        else:  # body frame = reference-pose axes at the com
             local = p - com
         return mbs.AddMarker(MarkerBodyPosition(bodyNumber=item[m["body"]], localPosition=local.tolist()))
 
     actuators, p_start = {}, {}
     for a in machine["actuators"]:
         h = hyd[a["name"]]
-        F = float(static_force[a["name"]])   # push positive: F = p0 A0 - p1 A1 at rest
+        F = float(static_force[a["name"]])  # push positive: F = p0 A0 - p1 A1 at rest
         A0, A1, pt = h["chamberCrossSection0"], h["chamberCrossSection1"], h["tankPressure"]
         p0, p1 = ((F + pt * A1) / A0, pt) if F >= 0 else (pt, (pt * A0 - F) / A1)
         p_start[a["name"]] = (p0, p1)
-        node = mbs.AddNode(NodeGenericODE1(referenceCoordinates=[0.0, 0.0], initialCoordinates=[p0, p1],
-                                           numberOfODE1Coordinates=2))
-        keys = ("offsetLength", "strokeLength", "chamberCrossSection0", "chamberCrossSection1",
-                "hoseVolume0", "hoseVolume1", "actuatorDamping", "oilBulkModulus", "nominalFlow",
-                "systemPressure", "tankPressure")
-        obj = mbs.AddObject(HydraulicActuatorSimple(
-            name=a["name"], markerNumbers=[position_marker(a["from"]), position_marker(a["to"])],
-            nodeNumbers=[node], valveOpening0=0.0, valveOpening1=0.0, cylinderBulkModulus=0.0,
-            hoseBulkModulus=0.0, useChamberVolumeChange=True,
-            visualization=VHydraulicActuatorSimple(show=False), **{k: h[k] for k in keys}))
+        node = mbs.AddNode(
+            NodeGenericODE1(referenceCoordinates=[0.0, 0.0], initialCoordinates=[p0, p1], numberOfODE1Coordinates=2)
+        )
+        keys = (
+            "offsetLength",
+            "strokeLength",
+            "chamberCrossSection0",
+            "chamberCrossSection1",
+            "hoseVolume0",
+            "hoseVolume1",
+            "actuatorDamping",
+            "oilBulkModulus",
+            "nominalFlow",
+            "systemPressure",
+            "tankPressure",
+        )
+        obj = mbs.AddObject(
+            HydraulicActuatorSimple(
+                name=a["name"],
+                markerNumbers=[position_marker(a["from"]), position_marker(a["to"])],
+                nodeNumbers=[node],
+                valveOpening0=0.0,
+                valveOpening1=0.0,
+                cylinderBulkModulus=0.0,
+                hoseBulkModulus=0.0,
+                useChamberVolumeChange=True,
+                visualization=VHydraulicActuatorSimple(show=False),
+                **{k: h[k] for k in keys},
+            )
+        )
         actuators[a["name"]] = dict(obj=obj, node=node, **h)
 
     # valve commands sampled at each step start and held over the step, as our master does
@@ -321,16 +362,16 @@ def build_and_run(duration: float = 10.0, step: float = 1e-3, bulk_modulus: floa
     # it is open loop, so the whole series is known before the run
     tau = np.array([h["timeConstant"] for h in actuators.values()])
     decay = np.exp(-step / tau)
-    mean_gain = tau / step * (1.0 - decay)   # mean of exp(-s/tau) over s in [0, h]
-    spool = np.zeros_like(u_cmd)             # U at the step starts, centred at t = 0
+    mean_gain = tau / step * (1.0 - decay)  # mean of exp(-s/tau) over s in [0, h]
+    spool = np.zeros_like(u_cmd)  # U at the step starts, centred at t = 0
     for k in range(n_steps):
         spool[k + 1] = u_cmd[k] + (spool[k] - u_cmd[k]) * decay
-    opening = (u_cmd + (spool - u_cmd) * mean_gain).tolist()   # mean U over each step
+    opening = (u_cmd + (spool - u_cmd) * mean_gain).tolist()  # mean U over each step
     objs = [h["obj"] for h in actuators.values()]
     calls = [0]
 
     def pre_step(mbs, t):
-        k = min(max(int(round(t / step)) - 1, 0), n_steps)   # Exudyn passes the step's end time
+        k = min(max(int(round(t / step)) - 1, 0), n_steps)  # Exudyn passes the step's end time
         calls[0] += 1
         for obj, U in zip(objs, opening[k]):
             # valve43, closed centre: U > 0 opens P->A and B->T
@@ -346,11 +387,23 @@ def build_and_run(duration: float = 10.0, step: float = 1e-3, bulk_modulus: floa
         for name, it in item.items():
             if it != ground:
                 node = mbs.GetObject(it)["nodeNumber"]
-                rot_sensor[name] = mbs.AddSensor(SensorNode(nodeNumber=node, storeInternal=True, writeToFile=False,
-                                                            outputVariableType=exu.OutputVariableType.RotationMatrix))
+                rot_sensor[name] = mbs.AddSensor(
+                    SensorNode(
+                        nodeNumber=node,
+                        storeInternal=True,
+                        writeToFile=False,
+                        outputVariableType=exu.OutputVariableType.RotationMatrix,
+                    )
+                )
         for name, h in actuators.items():
-            p_sensor[name] = mbs.AddSensor(SensorNode(nodeNumber=h["node"], storeInternal=True, writeToFile=False,
-                                                      outputVariableType=exu.OutputVariableType.Coordinates))
+            p_sensor[name] = mbs.AddSensor(
+                SensorNode(
+                    nodeNumber=h["node"],
+                    storeInternal=True,
+                    writeToFile=False,
+                    outputVariableType=exu.OutputVariableType.Coordinates,
+                )
+            )
     mbs.Assemble()
 
     settings = exu.SimulationSettings()
@@ -359,7 +412,7 @@ def build_and_run(duration: float = 10.0, step: float = 1e-3, bulk_modulus: floa
     ti.endTime = n_steps * step
     ti.verboseMode = 0
     ti.verboseModeFile = 0
-    ti.adaptiveStep = False        # a fixed step: a failed Newton solve stops the run
+    ti.adaptiveStep = False  # a fixed step: a failed Newton solve stops the run
     settings.solution.file.write = False
     settings.solution.sensors.writePeriod = step
     settings.show.statistics = False
@@ -385,14 +438,26 @@ def build_and_run(duration: float = 10.0, step: float = 1e-3, bulk_modulus: floa
         return _joint_angle(R_parent, R_child, np.array(j["axis"], float))
 
     final = {j["name"]: angle(j, rotation(j["parent"]), rotation(j["child"])) for j in joints}
-    final_p = {n: tuple(float(p) for p in mbs.GetNodeOutput(h["node"], exu.OutputVariableType.Coordinates))
-               for n, h in actuators.items()}
-    result = dict(solve_s=solve_s, build_s=build_s, steps=calls[0], step=step, duration=n_steps * step,
-                  newton_iterations=int(it.newtonStepsCount), jacobians=int(it.newtonJacobiCount),
-                  bulk_modulus=actuators[next(iter(actuators))]["oilBulkModulus"], p_start=p_start,
-                  final=final, final_p=final_p,
-                  drift_rad=max(abs(final[j["name"]] - z0[k]) for k, j in enumerate(joints)),
-                  exudyn_version=exu.__version__, models=MODELS_TEXT)
+    final_p = {
+        n: tuple(float(p) for p in mbs.GetNodeOutput(h["node"], exu.OutputVariableType.Coordinates))
+        for n, h in actuators.items()
+    }
+    result = dict(
+        solve_s=solve_s,
+        build_s=build_s,
+        steps=calls[0],
+        step=step,
+        duration=n_steps * step,
+        newton_iterations=int(it.newtonStepsCount),
+        jacobians=int(it.newtonJacobiCount),
+        bulk_modulus=actuators[next(iter(actuators))]["oilBulkModulus"],
+        p_start=p_start,
+        final=final,
+        final_p=final_p,
+        drift_rad=max(abs(final[j["name"]] - z0[k]) for k, j in enumerate(joints)),
+        exudyn_version=exu.__version__,
+        models=MODELS_TEXT,
+    )
     # the studied response (seed 001: the lift piston-side pressure) names the lift actuator
     response = machine["cosim"]["studies"]["response"]
     lift = next(n for n, h in actuators.items() if h["pressures"][0] == response)
@@ -410,7 +475,7 @@ def build_and_run(duration: float = 10.0, step: float = 1e-3, bulk_modulus: floa
             Rc = rot.get(j["child"], np.broadcast_to(ground_R[1], (len(result["time"]), 3, 3)))
             result[j["name"]] = np.array([angle(j, a, b) for a, b in zip(Rp, Rc)])
         for c, name in enumerate(actuators):
-            result[f"{name}.spool"] = spool[:len(result["time"]), c]
+            result[f"{name}.spool"] = spool[: len(result["time"]), c]
         result["peak_lift_pA"] = float(np.max(result[f"{lift}.pA"]))
         result["t_peak_lift_pA"] = float(result["time"][int(np.argmax(result[f"{lift}.pA"]))])
     return result
@@ -424,7 +489,8 @@ MODELS_TEXT = (
     "pump pressure, tank pressure, viscous cylinder damping; spool lag (first order) in the pre-step "
     "user function; generalized-alpha, fixed step. Not modelled: entrained air (pressure-dependent "
     "bulk modulus), laminar valve blend, supply throttle/node and relief, Coulomb/Stribeck friction, "
-    "end stops, cavitation floor.")
+    "end stops, cavitation floor."
+)
 
 
 def compare_with_ours(duration: float = 10.0, step: float = 1e-3, log=print) -> dict:
@@ -437,8 +503,10 @@ def compare_with_ours(duration: float = 10.0, step: float = 1e-3, log=print) -> 
     from cosim.machine.inputs import zero_input
 
     rest = build_and_run(2.0, step, commands=zero_input())
-    log(f"at rest (0 V, 2 s): drift {rest['drift_rad']:.3g} rad, lift pA {rest['p_start']['lift'][0] / 1e5:.3f} "
-        f"-> {rest['final_p']['lift'][0] / 1e5:.3f} bar")
+    log(
+        f"at rest (0 V, 2 s): drift {rest['drift_rad']:.3g} rad, lift pA {rest['p_start']['lift'][0] / 1e5:.3f} "
+        f"-> {rest['final_p']['lift'][0] / 1e5:.3f} bar"
+    )
     ex = build_and_run(duration, step)
     beta = ex["bulk_modulus"]
     circuit = Circuit()
@@ -447,45 +515,82 @@ def compare_with_ours(duration: float = 10.0, step: float = 1e-3, log=print) -> 
     no_friction = {f"{a}.{k}": 0.0 for a in acts for k in ("coulombFriction", "staticFriction")}
     throttle = "supply.throttleCoefficient"
     stiff = {throttle: 1e3 * circuit.param(circuit.component(throttle), "throttleCoefficient")}
-    cases = {"ours, default oil (air)": None,
-             "ours, oil.model=0": {"oil.model": 0, "oil.bulkModulus": beta},
-             "ours, oil.model=0, no Coulomb, stiff supply": {"oil.model": 0, "oil.bulkModulus": beta,
-                                                             **no_friction, **stiff}}
-    rows = {"exudyn": dict(peak_pA=ex["peak_lift_pA"], t_peak=ex["t_peak_lift_pA"], lift=ex["final"]["lift_joint"],
-                           tilt=ex["final"]["tilt_joint"], pB_end=ex["lift.pB"][-1], rms_dpA=0.0, max_dlift=0.0)}
+    cases = {
+        "ours, default oil (air)": None,
+        "ours, oil.model=0": {"oil.model": 0, "oil.bulkModulus": beta},
+        "ours, oil.model=0, no Coulomb, stiff supply": {
+            "oil.model": 0,
+            "oil.bulkModulus": beta,
+            **no_friction,
+            **stiff,
+        },
+    }
+    rows = {
+        "exudyn": dict(
+            peak_pA=ex["peak_lift_pA"],
+            t_peak=ex["t_peak_lift_pA"],
+            lift=ex["final"]["lift_joint"],
+            tilt=ex["final"]["tilt_joint"],
+            pB_end=ex["lift.pB"][-1],
+            rms_dpA=0.0,
+            max_dlift=0.0,
+        )
+    }
     for label, params in cases.items():
         r = run_cosim(duration=duration, macro_step=step, progress=False, parameters=params)  # default input
         t = np.asarray(r.time)
         pA, q = np.asarray(r["lift.pA"]), np.asarray(r["lift_joint"])
         d_pA = np.interp(ex["time"], t, pA) - ex["lift.pA"]
         d_q = np.interp(ex["time"], t, q) - ex["lift_joint"]
-        rows[label] = dict(peak_pA=float(pA.max()), t_peak=float(t[pA.argmax()]), lift=float(q[-1]),
-                           tilt=float(np.asarray(r["tilt_joint"])[-1]), pB_end=float(np.asarray(r["lift.pB"])[-1]),
-                           rms_dpA=float(np.sqrt(np.mean(d_pA ** 2))), max_dlift=float(np.max(np.abs(d_q))))
+        rows[label] = dict(
+            peak_pA=float(pA.max()),
+            t_peak=float(t[pA.argmax()]),
+            lift=float(q[-1]),
+            tilt=float(np.asarray(r["tilt_joint"])[-1]),
+            pB_end=float(np.asarray(r["lift.pB"])[-1]),
+            rms_dpA=float(np.sqrt(np.mean(d_pA**2))),
+            max_dlift=float(np.max(np.abs(d_q))),
+        )
     log(f"default input (lift-valve step), {duration:g} s at {step:g} s; Exudyn bulk modulus {beta:.3g} Pa")
-    log(f"{'run':46s} {'peak pA':>8s} {'at':>6s} {'lift end':>9s} {'tilt end':>10s} {'pB end':>7s} "
-        f"{'rms dpA':>8s} {'max dlift':>9s}")
+    log(
+        f"{'run':46s} {'peak pA':>8s} {'at':>6s} {'lift end':>9s} {'tilt end':>10s} {'pB end':>7s} "
+        f"{'rms dpA':>8s} {'max dlift':>9s}"
+    )
     for label, v in rows.items():
-        log(f"{label:46s} {v['peak_pA'] / 1e5:7.2f}b {v['t_peak']:6.3f} {v['lift']:9.5f} {v['tilt']:+10.6f} "
-            f"{v['pB_end'] / 1e5:6.2f}b {v['rms_dpA'] / 1e5:7.3f}b {v['max_dlift']:9.5f}")
+        log(
+            f"{label:46s} {v['peak_pA'] / 1e5:7.2f}b {v['t_peak']:6.3f} {v['lift']:9.5f} {v['tilt']:+10.6f} "
+            f"{v['pB_end'] / 1e5:6.2f}b {v['rms_dpA'] / 1e5:7.3f}b {v['max_dlift']:9.5f}"
+        )
     rows["rest"] = dict(drift_rad=rest["drift_rad"], final_p=rest["final_p"])
     return rows
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description="The jib crane in Exudyn (speed benchmark peer) under "
-                                             "our run's default input (the [cosim.studies] lift-valve step)")
-    run = _load(MACHINE_FILE)["cosim"]   # our run's duration and macro step
-    ap.add_argument("--duration", type=float, default=float(run["duration"]),
-                    help="simulated time, s (default: [cosim] duration, %(default)g)")
-    ap.add_argument("--step", type=float, default=float(run["macro_step"]),
-                    help="fixed step, s (default: [cosim] macro_step, %(default)g)")
-    ap.add_argument("--bulk-modulus", type=float, default=None,
-                    help="oil bulk modulus, Pa (default: the circuit's oil.bulkModulus)")
+    ap = argparse.ArgumentParser(
+        description="The jib crane in Exudyn (speed benchmark peer) under "
+        "our run's default input (the [cosim.studies] lift-valve step)"
+    )
+    run = _load(MACHINE_FILE)["cosim"]  # our run's duration and macro step
+    ap.add_argument(
+        "--duration",
+        type=float,
+        default=float(run["duration"]),
+        help="simulated time, s (default: [cosim] duration, %(default)g)",
+    )
+    ap.add_argument(
+        "--step",
+        type=float,
+        default=float(run["macro_step"]),
+        help="fixed step, s (default: [cosim] macro_step, %(default)g)",
+    )
+    ap.add_argument(
+        "--bulk-modulus", type=float, default=None, help="oil bulk modulus, Pa (default: the circuit's oil.bulkModulus)"
+    )
     ap.add_argument("--no-record", action="store_true", help="no sensors (final values only)")
     ap.add_argument("--rest", action="store_true", help="all valves 0 V (the crane must stay put)")
-    ap.add_argument("--compare", action="store_true",
-                    help="run the sanity checks against our co-simulation instead (slower)")
+    ap.add_argument(
+        "--compare", action="store_true", help="run the sanity checks against our co-simulation instead (slower)"
+    )
     args = ap.parse_args(argv)
     if args.compare:
         compare_with_ours(args.duration, args.step)
@@ -493,14 +598,17 @@ def main(argv=None) -> int:
     commands = None
     if args.rest:
         from cosim.machine.inputs import zero_input
+
         commands = zero_input()
     r = build_and_run(args.duration, args.step, args.bulk_modulus, record=not args.no_record, commands=commands)
     angles = " ".join(f"{k} {v:+.4f} rad" for k, v in r["final"].items())
     peak = "" if r["peak_lift_pA"] is None else f"peak lift pA {r['peak_lift_pA'] / 1e5:.2f} bar; "
     drift = f" (drift {r['drift_rad']:.2g} rad)" if args.rest else ""
-    print(f"exudyn {r['exudyn_version']} jib crane: {r['duration']:g} s in {r['steps']} steps of "
-          f"{r['step']:g} s: solve {r['solve_s']:.3f} s, build {r['build_s']:.3f} s; {peak}"
-          f"final {angles}{drift}")
+    print(
+        f"exudyn {r['exudyn_version']} jib crane: {r['duration']:g} s in {r['steps']} steps of "
+        f"{r['step']:g} s: solve {r['solve_s']:.3f} s, build {r['build_s']:.3f} s; {peak}"
+        f"final {angles}{drift}"
+    )
     return 0
 
 

@@ -27,6 +27,7 @@ generators; one field in most examples is drawn from any text. Properties:
 Prints a JSON report of counts; exits 1 on the first falsified property (hypothesis shows
 the minimal circuit file).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -53,19 +54,60 @@ from fmu_build.xml import model_description_xml
 LAYER_C = Path(__import__("fmu_build").__file__).parent / "c"
 
 BASELINE = {
-    "circuit_name": "codegen-probe", "identifier": "codegen_probe", "description": "a probe",
-    "version": "0.1", "node": "a", "node_description": "the node", "component": "o",
-    "component_description": "an orifice", "interface": "o_area", "interface_description": "its area",
-    "state": "a_pressure", "reason": "a reason", "source": "a source", "preset": "p1",
+    "circuit_name": "codegen-probe",
+    "identifier": "codegen_probe",
+    "description": "a probe",
+    "version": "0.1",
+    "node": "a",
+    "node_description": "the node",
+    "component": "o",
+    "component_description": "an orifice",
+    "interface": "o_area",
+    "interface_description": "its area",
+    "state": "a_pressure",
+    "reason": "a reason",
+    "source": "a source",
+    "preset": "p1",
     "preset_description": "a preset",
 }
 NAME_FIELDS = ("identifier", "node", "component", "interface", "state")
 
 # Fragments an attacker would use, mixed with arbitrary text.
-FRAGMENTS = ('"', "\\", "'", "??/", "??=", "?", "*/", "/*", "//", "\n", "\r", "\t", "\x00", "\x1b[31m", "\x7f",
-             '\n#include "/etc/passwd"\n', '"); int injected_symbol(void) { return 1; } //',
-             "*/ int injected_symbol(void) { return 1; } /*", "%s%n", "der(", ")", ".", "[1]", "é", "\u2028",
-             "\U0001F4A5", "\ufffe", "\ud7ff", "int", "fmi2DoStep", "__x", "a" * 70, "x" * 5000)
+FRAGMENTS = (
+    '"',
+    "\\",
+    "'",
+    "??/",
+    "??=",
+    "?",
+    "*/",
+    "/*",
+    "//",
+    "\n",
+    "\r",
+    "\t",
+    "\x00",
+    "\x1b[31m",
+    "\x7f",
+    '\n#include "/etc/passwd"\n',
+    '"); int injected_symbol(void) { return 1; } //',
+    "*/ int injected_symbol(void) { return 1; } /*",
+    "%s%n",
+    "der(",
+    ")",
+    ".",
+    "[1]",
+    "é",
+    "\u2028",
+    "\U0001f4a5",
+    "\ufffe",
+    "\ud7ff",
+    "int",
+    "fmi2DoStep",
+    "__x",
+    "a" * 70,
+    "x" * 5000,
+)
 
 
 _XML_UNSAFE = [chr(c) for c in range(0x20) if c not in (0x9, 0xA, 0xD)] + ["\ufffe", "\uffff"]
@@ -79,8 +121,11 @@ def hostile_text(xml_safe: bool = False) -> st.SearchStrategy[str]:
         chars = st.characters(blacklist_categories=("Cs",), blacklist_characters=_XML_UNSAFE)
         piece = st.one_of(st.sampled_from(XML_SAFE_FRAGMENTS), st.text(chars, max_size=6))
     else:
-        piece = st.one_of(st.sampled_from(FRAGMENTS), st.text(max_size=6),
-                          st.from_regex(r"[A-Za-z_][A-Za-z0-9_]{0,8}", fullmatch=True))
+        piece = st.one_of(
+            st.sampled_from(FRAGMENTS),
+            st.text(max_size=6),
+            st.from_regex(r"[A-Za-z_][A-Za-z0-9_]{0,8}", fullmatch=True),
+        )
     return st.lists(piece, min_size=1, max_size=6).map("".join)
 
 
@@ -114,60 +159,59 @@ def circuits(draw) -> dict[str, str]:
 
 def toml_string(text: str) -> str:
     """A TOML basic string holding exactly ``text`` (every control character as \\uXXXX)."""
-    return '"' + "".join(c if c not in '"\\' and 0x20 <= ord(c) != 0x7F else f"\\u{ord(c):04X}"
-                         for c in text) + '"'
+    return '"' + "".join(c if c not in '"\\' and 0x20 <= ord(c) != 0x7F else f"\\u{ord(c):04X}" for c in text) + '"'
 
 
 def circuit_text(v: dict[str, str]) -> str:
     q = {k: toml_string(x) for k, x in v.items()}
     return f"""[circuit]
-name = {q['circuit_name']}
-identifier = {q['identifier']}
-description = {q['description']}
-version = {q['version']}
+name = {q["circuit_name"]}
+identifier = {q["identifier"]}
+description = {q["description"]}
+version = {q["version"]}
 
 [oil]
 model = "constant"
 
 [[nodes]]
-name = {q['node']}
+name = {q["node"]}
 V = 0.001
 p0 = 50e5
-description = {q['node_description']}
+description = {q["node_description"]}
 
 [[components]]
 name = "src"
 type = "pressure_source"
-ports = {{ P = {q['node']} }}
-p = {{ value = 100e5, source = {q['source']} }}
+ports = {{ P = {q["node"]} }}
+p = {{ value = 100e5, source = {q["source"]} }}
 throttleCoefficient = 1e-7
 
 [[components]]
-name = {q['component']}
+name = {q["component"]}
 type = "orifice"
-ports = {{ A = {q['node']}, B = "tank" }}
+ports = {{ A = {q["node"]}, B = "tank" }}
 area = 2e-6
-description = {q['component_description']}
+description = {q["component_description"]}
 
 [[interface]]
-name = {q['interface']}
-variable = {toml_string(v['component'] + '.area')}
-description = {q['interface_description']}
+name = {q["interface"]}
+variable = {toml_string(v["component"] + ".area")}
+description = {q["interface_description"]}
 
 [[interface]]
-name = {q['state']}
-variable = {toml_string(v['node'] + '.p')}
+name = {q["state"]}
+variable = {toml_string(v["node"] + ".p")}
 
 [[constraints]]
 left = "src.p"
 op = ">"
-right = {toml_string(v['node'] + '.p0')}
-reason = {q['reason']}
+right = {toml_string(v["node"] + ".p0")}
+reason = {q["reason"]}
 
 [[presets]]
-name = {q['preset']}
-description = {q['preset_description']}
-values = {{ {q['interface']} = 3e-6 }}
+name = {q["preset"]}
+description = {q["preset_description"]}
+values = {{ {q["interface"]} = 3e-6 }}
 """
 
 
@@ -180,8 +224,7 @@ def literals(c_text: str) -> list[str]:
     out = []
     for _comment, literal in _TOKENS.findall(c_text):
         if literal:
-            raw = re.sub(rb"\\([0-7]{3})", lambda m: bytes([int(m.group(1), 8)]),
-                         literal[1:-1].encode("ascii"))
+            raw = re.sub(rb"\\([0-7]{3})", lambda m: bytes([int(m.group(1), 8)]), literal[1:-1].encode("ascii"))
             out.append(raw.decode("utf-8"))
     return out
 
@@ -252,18 +295,39 @@ def check_descriptions(described: dict[str, str], v: dict[str, str]) -> None:
 def syntax_check(files: dict[str, str], folder: Path) -> None:
     """gcc -std=c99 -fsyntax-only over the generated sources with the shipped headers."""
     import fmpy
+
     for name, text in files.items():
         (folder / name).write_text(text, encoding="utf-8")
     sources = [str(folder / n) for n in files if n.endswith(".c")]
-    result = subprocess.run(["gcc", "-std=c99", "-fsyntax-only", "-Wall", "-Werror=trigraphs", "-I", str(folder),
-                             "-I", str(library_dir()), "-I", str(LAYER_C),
-                             "-I", str(Path(fmpy.__file__).parent / "c-code"), *sources],
-                            capture_output=True, text=True, timeout=60)
+    result = subprocess.run(
+        [
+            "gcc",
+            "-std=c99",
+            "-fsyntax-only",
+            "-Wall",
+            "-Werror=trigraphs",
+            "-I",
+            str(folder),
+            "-I",
+            str(library_dir()),
+            "-I",
+            str(LAYER_C),
+            "-I",
+            str(Path(fmpy.__file__).parent / "c-code"),
+            *sources,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert result.returncode == 0, result.stderr
 
 
 # ---------------------------------------------------------------- build level
-FMI2_FUNCTIONS = frozenset(re.findall(r"\b(fmi2[A-Z]\w+)\b", """
+FMI2_FUNCTIONS = frozenset(
+    re.findall(
+        r"\b(fmi2[A-Z]\w+)\b",
+        """
 fmi2GetTypesPlatform fmi2GetVersion fmi2SetDebugLogging fmi2Instantiate fmi2FreeInstance
 fmi2SetupExperiment fmi2EnterInitializationMode fmi2ExitInitializationMode fmi2Terminate fmi2Reset
 fmi2GetReal fmi2GetInteger fmi2GetBoolean fmi2GetString fmi2SetReal fmi2SetInteger fmi2SetBoolean
@@ -273,7 +337,9 @@ fmi2NewDiscreteStates fmi2EnterContinuousTimeMode fmi2CompletedIntegratorStep fm
 fmi2SetContinuousStates fmi2GetDerivatives fmi2GetEventIndicators fmi2GetContinuousStates
 fmi2GetNominalsOfContinuousStates fmi2SetRealInputDerivatives fmi2GetRealOutputDerivatives fmi2DoStep
 fmi2CancelStep fmi2GetStatus fmi2GetRealStatus fmi2GetIntegerStatus fmi2GetBooleanStatus
-fmi2GetStringStatus"""))
+fmi2GetStringStatus""",
+    )
+)
 
 
 def symbols(binary: Path, dynamic: bool) -> set[str]:
@@ -285,6 +351,7 @@ def symbols(binary: Path, dynamic: bool) -> set[str]:
 def build_probe(values: dict[str, str], folder: Path) -> tuple[int, str, Path | None]:
     """(exit code, stderr, FMU) of ``fmu-build probe.toml`` run in this process."""
     from fmu_build.cli import main
+
     path = folder / "probe.toml"
     path.write_text(circuit_text(values), encoding="utf-8")
     out, err = io.StringIO(), io.StringIO()
@@ -304,6 +371,7 @@ def binary_of(fmu: Path, folder: Path) -> Path:
 def check_build(values: dict[str, str], folder: Path, baseline_symbols: set[str] | None) -> bool:
     """The build-level properties; True when the FMU was built (False: refused with exit 2)."""
     from fmpy import read_model_description
+
     code, err, fmu = build_probe(values, folder)
     assert "Traceback" not in err, err
     if code == 2:
@@ -311,8 +379,11 @@ def check_build(values: dict[str, str], folder: Path, baseline_symbols: set[str]
         return False
     assert code == 0 and fmu is not None, f"exit {code}: {err}"
     md = read_model_description(str(fmu), validate=False)
-    assert (md.modelName, md.description, md.version) == (values["circuit_name"], values["description"],
-                                                          values["version"])
+    assert (md.modelName, md.description, md.version) == (
+        values["circuit_name"],
+        values["description"],
+        values["version"],
+    )
     assert md.coSimulation.modelIdentifier == values["identifier"]
     described = {v.name: v.description for v in md.modelVariables}
     check_descriptions(described, values)
@@ -341,11 +412,17 @@ def baseline_symbols(folder: Path) -> set[str]:
 
 
 # ---------------------------------------------------------------- campaigns
-def run_campaign(examples: int, syntax_examples: int, build_examples: int, seed_value: int | None,
-                 deadline_ms: int | None = None) -> dict:
+def run_campaign(
+    examples: int, syntax_examples: int, build_examples: int, seed_value: int | None, deadline_ms: int | None = None
+) -> dict:
     counts = {"generated": 0, "generator_refused": 0, "syntax_checked": 0, "built": 0, "build_refused": 0}
-    fast = settings(max_examples=examples, deadline=deadline_ms, database=None, derandomize=seed_value is None,
-                    suppress_health_check=list(HealthCheck))
+    fast = settings(
+        max_examples=examples,
+        deadline=deadline_ms,
+        database=None,
+        derandomize=seed_value is None,
+        suppress_health_check=list(HealthCheck),
+    )
     with tempfile.TemporaryDirectory(prefix="fuzz-codegen-") as tmp:
         root = Path(tmp)
         (root / "base").mkdir()

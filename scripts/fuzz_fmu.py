@@ -31,6 +31,7 @@ caller down (the test suite does). Prints a JSON report of counts.
 --shrink lets hypothesis minimise the first violating sequence and print it
 (otherwise violations are collected and counted, and the campaign goes on).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -45,7 +46,7 @@ import time
 import zipfile
 from pathlib import Path
 
-HEADER_SIZE = 88            # SerialHeader: magic[8], format, state size, guid[64], checksum (fmi2_layer.c)
+HEADER_SIZE = 88  # SerialHeader: magic[8], format, state size, guid[64], checksum (fmi2_layer.c)
 CHECKSUM_AT = 80
 # SimulationState = ModelData, then 5 doubles (time, start, stop, step origin, step size),
 # steps (u64), stopTimeDefined, fmiState, valuesStale (ints), 4 bytes of padding: offsets from the end.
@@ -54,34 +55,65 @@ TIME_FROM_END = 64
 
 CS_STATES = {"instantiated", "initializationMode", "stepComplete", "terminated", "error"}
 ME_STATES = {"instantiated", "initializationMode", "eventMode", "continuousTimeMode", "terminated", "error"}
-STATE_BITS = {1: "instantiated", 2: "initializationMode", 4: "stepComplete", 8: "stepFailed", 16: "eventMode",
-              32: "continuousTimeMode", 64: "terminated", 128: "error"}
+STATE_BITS = {
+    1: "instantiated",
+    2: "initializationMode",
+    4: "stepComplete",
+    8: "stepFailed",
+    16: "eventMode",
+    32: "continuousTimeMode",
+    64: "terminated",
+    128: "error",
+}
 ALL = CS_STATES | ME_STATES
 # FMI 2.0.4 state tables (3.2.3 Model Exchange, 4.2.4 Co-Simulation): where each call may be made.
 ALLOWED = {
-    "setDebugLogging": ALL, "reset": ALL, "getFMUstate": ALL, "setFMUstate": ALL, "freeFMUstate": ALL,
-    "serializeFMUstate": ALL, "deSerializeFMUstate": ALL,
-    "setupExperiment": {"instantiated"}, "enterInitializationMode": {"instantiated"},
+    "setDebugLogging": ALL,
+    "reset": ALL,
+    "getFMUstate": ALL,
+    "setFMUstate": ALL,
+    "freeFMUstate": ALL,
+    "serializeFMUstate": ALL,
+    "deSerializeFMUstate": ALL,
+    "setupExperiment": {"instantiated"},
+    "enterInitializationMode": {"instantiated"},
     "exitInitializationMode": {"initializationMode"},
     "terminate": {"stepComplete", "stepFailed", "eventMode", "continuousTimeMode"},
-    "getReal": ALL - {"instantiated"}, "getInteger": ALL - {"instantiated"}, "getBoolean": ALL - {"instantiated"},
+    "getReal": ALL - {"instantiated"},
+    "getInteger": ALL - {"instantiated"},
+    "getBoolean": ALL - {"instantiated"},
     "setReal": {"instantiated", "initializationMode", "stepComplete", "eventMode", "continuousTimeMode"},
     "setInteger": {"instantiated", "initializationMode", "stepComplete", "eventMode", "continuousTimeMode"},
     "setBoolean": {"instantiated", "initializationMode", "stepComplete", "eventMode", "continuousTimeMode"},
     "doStep": {"stepComplete"},
     "getRealStatus": {"stepComplete", "stepFailed", "terminated"},
-    "enterEventMode": {"eventMode", "continuousTimeMode"}, "newDiscreteStates": {"eventMode"},
-    "enterContinuousTimeMode": {"eventMode"}, "completedIntegratorStep": {"continuousTimeMode"},
-    "setTime": {"eventMode", "continuousTimeMode"}, "setContinuousStates": {"continuousTimeMode"},
+    "enterEventMode": {"eventMode", "continuousTimeMode"},
+    "newDiscreteStates": {"eventMode"},
+    "enterContinuousTimeMode": {"eventMode"},
+    "completedIntegratorStep": {"continuousTimeMode"},
+    "setTime": {"eventMode", "continuousTimeMode"},
+    "setContinuousStates": {"continuousTimeMode"},
     "getDerivatives": {"initializationMode", "eventMode", "continuousTimeMode", "terminated", "error"},
     "getContinuousStates": {"initializationMode", "eventMode", "continuousTimeMode", "terminated", "error"},
 }
 # Calls that run the model, so may fail inside it and enter the error state.
-MODEL_CALLS = {"exitInitializationMode", "doStep", "getReal", "getInteger", "getBoolean", "getDerivatives",
-               "getContinuousStates"}
+MODEL_CALLS = {
+    "exitInitializationMode",
+    "doStep",
+    "getReal",
+    "getInteger",
+    "getBoolean",
+    "getDerivatives",
+    "getContinuousStates",
+}
 # The state an accepted call leads to (None: unchanged).
-TARGET = {"enterInitializationMode": "initializationMode", "terminate": "terminated", "reset": "instantiated",
-          "enterEventMode": "eventMode", "enterContinuousTimeMode": "continuousTimeMode"}
+TARGET = {
+    "enterInitializationMode": "initializationMode",
+    "terminate": "terminated",
+    "reset": "instantiated",
+    "enterEventMode": "eventMode",
+    "enterContinuousTimeMode": "continuousTimeMode",
+}
 SPECIAL = [math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, -0.0, 1e-300]
 
 
@@ -98,8 +130,8 @@ def with_checksum(blob: bytearray) -> bytes:
 
 
 def blob_state(blob: bytes) -> tuple[str, float]:
-    word, = struct.unpack_from("<I", blob, len(blob) - FMI_STATE_FROM_END)
-    t, = struct.unpack_from("<d", blob, len(blob) - TIME_FROM_END)
+    (word,) = struct.unpack_from("<I", blob, len(blob) - FMI_STATE_FROM_END)
+    (t,) = struct.unpack_from("<d", blob, len(blob) - TIME_FROM_END)
     return STATE_BITS.get(word, f"invalid(0x{word:x})"), t
 
 
@@ -116,11 +148,19 @@ class Report:
         self.max_call_seconds = 0.0
 
     def as_dict(self):
-        return {"sequences": self.sequences, "calls": self.calls, "accepted": self.accepted,
-                "refused": self.refused, "forged_states": self.forged, "model_failures": self.model_failures,
-                "slowest_call_s": round(self.max_call_seconds, 3), "slow_calls": self.slow_calls[:50],
-                "n_slow_calls": len(self.slow_calls), "anomalies": self.anomalies[:200],
-                "n_anomalies": len(self.anomalies)}
+        return {
+            "sequences": self.sequences,
+            "calls": self.calls,
+            "accepted": self.accepted,
+            "refused": self.refused,
+            "forged_states": self.forged,
+            "model_failures": self.model_failures,
+            "slowest_call_s": round(self.max_call_seconds, 3),
+            "slow_calls": self.slow_calls[:50],
+            "n_slow_calls": len(self.slow_calls),
+            "anomalies": self.anomalies[:200],
+            "n_anomalies": len(self.anomalies),
+        }
 
 
 class Session:
@@ -130,17 +170,22 @@ class Session:
         from fmpy.fmi2 import FMU2Model, FMU2Slave
 
         from fmu_build.validate import recording_callbacks
+
         self.md, self.kind, self.report = md, kind, report
         self.max_call_seconds = max_call_seconds
         self.messages: list = []
         self._callbacks = recording_callbacks(self.messages)
         cls = FMU2Slave if kind == "cs" else FMU2Model
-        self.fmu = cls(guid=md.guid, unzipDirectory=str(unzipdir), modelIdentifier=md.coSimulation.modelIdentifier,
-                       instanceName="fuzz")
+        self.fmu = cls(
+            guid=md.guid,
+            unzipDirectory=str(unzipdir),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName="fuzz",
+        )
         self.fmu.instantiate(callbacks=self._callbacks)
         self.variables = list(md.modelVariables)
         self.nx = md.numberOfContinuousStates
-        self.saved: list = []   # FMU state handles
+        self.saved: list = []  # FMU state handles
         self.blobs: list[bytes] = []
         self.log: list[str] = []
         self.errors_logged = True  # until fmi2SetDebugLogging switches logStatusError off
@@ -215,6 +260,7 @@ class Session:
     def raw(self, function: str, argtypes: list, *args):
         """Call an FMI function by name, also one of the other interface (fmpy binds only its own)."""
         from fmpy.fmi1 import FMICallException
+
         fn = self.fmu.dll[function]  # a fresh function object: fmpy's own bindings stay untouched
         fn.argtypes = [ctypes.c_void_p, *argtypes]
         fn.restype = ctypes.c_int
@@ -234,6 +280,7 @@ class Session:
 
 def build_strategies():
     from hypothesis import strategies as st
+
     any_float = st.one_of(st.sampled_from(SPECIAL), st.floats(allow_nan=True, allow_infinity=True))
     return st, any_float
 
@@ -255,15 +302,27 @@ def run_sequence(data, unzipdir: Path, md, report: Report, n_calls: int, max_cal
         lo = float(v.min) if v.min is not None else -1e3
         hi = float(v.max) if v.max is not None else 1e3
         start = float(v.start) if v.start not in (None, "") and v.type == "Real" else 1.0
-        return data.draw(st.one_of(
-            st.just(start), st.floats(0.5, 1.5).map(lambda r: start * r), st.floats(lo, hi),
-            st.sampled_from([lo, hi]), any_float), label=f"value {v.name}")
+        return data.draw(
+            st.one_of(
+                st.just(start),
+                st.floats(0.5, 1.5).map(lambda r: start * r),
+                st.floats(lo, hi),
+                st.sampled_from([lo, hi]),
+                any_float,
+            ),
+            label=f"value {v.name}",
+        )
 
     def vr_for(type_: str):
         pool = by_type[type_] or variables
-        return data.draw(st.one_of(
-            st.sampled_from(pool).map(lambda v: v.valueReference),
-            st.integers(0, n_vars - 1), st.integers(n_vars, 2**32 - 1)), label="vr")
+        return data.draw(
+            st.one_of(
+                st.sampled_from(pool).map(lambda v: v.valueReference),
+                st.integers(0, n_vars - 1),
+                st.integers(n_vars, 2**32 - 1),
+            ),
+            label="vr",
+        )
 
     def do_set():
         type_ = data.draw(st.sampled_from(["Real", "Real", "Real", "Integer", "Boolean"]), label="set type")
@@ -275,7 +334,7 @@ def run_sequence(data, unzipdir: Path, md, report: Report, n_calls: int, max_cal
             values = [value_for(v) for v in chosen]
             s.call("setReal", f.setReal, refs, values, describe=f"{refs}, {values}")
         elif type_ == "Integer":
-            values = [data.draw(st.one_of(st.integers(-2, 5), st.integers(-2**31, 2**31 - 1))) for _ in chosen]
+            values = [data.draw(st.one_of(st.integers(-2, 5), st.integers(-(2**31), 2**31 - 1))) for _ in chosen]
             s.call("setInteger", f.setInteger, refs, values, describe=f"{refs}, {values}")
         else:
             values = [data.draw(st.booleans()) for _ in chosen]
@@ -300,18 +359,25 @@ def run_sequence(data, unzipdir: Path, md, report: Report, n_calls: int, max_cal
     def do_init():
         start = pick("start", (6, st.just(0.0)), (1, st.floats(-10, 10)), (1, any_float))
         stop = pick("stop", (4, st.none()), (3, st.just(10.0)), (1, any_float))
-        s.call("setupExperiment", lambda: f.setupExperiment(startTime=start, stopTime=stop),
-               describe=f"{start}, {stop}")
+        s.call(
+            "setupExperiment", lambda: f.setupExperiment(startTime=start, stopTime=stop), describe=f"{start}, {stop}"
+        )
         s.call("enterInitializationMode", f.enterInitializationMode)
         s.call("exitInitializationMode", f.exitInitializationMode)
 
     def do_step():
         t = pick("t", (8, st.just(s.time)), (1, st.just(s.time + 1.0)), (1, any_float))
-        h = pick("h", (8, st.sampled_from([1e-3, 1e-4, 5e-3, 0.02])),
-                 (2, st.sampled_from([0.0, -1e-3, math.nan, math.inf, 1e300, 1e-300, 1e12])))
+        h = pick(
+            "h",
+            (8, st.sampled_from([1e-3, 1e-4, 5e-3, 0.02])),
+            (2, st.sampled_from([0.0, -1e-3, math.nan, math.inf, 1e300, 1e-300, 1e12])),
+        )
         t0 = s.time
-        step = (lambda: f.doStep(currentCommunicationPoint=t, communicationStepSize=h)) if kind == "cs" else \
-            (lambda: s.raw("fmi2DoStep", [ctypes.c_double, ctypes.c_double, ctypes.c_int], t, h, 0))
+        step = (
+            (lambda: f.doStep(currentCommunicationPoint=t, communicationStepSize=h))
+            if kind == "cs"
+            else (lambda: s.raw("fmi2DoStep", [ctypes.c_double, ctypes.c_double, ctypes.c_int], t, h, 0))
+        )
         ok, _ = s.call("doStep", step, describe=f"{t}, {h}")
         if ok and not (s.time > t0 and abs(s.time - (t0 + h)) <= 1e-9 * max(1.0, abs(t0) + h)):
             s.anomaly(f"doStep({t}, {h}) accepted from t = {t0}: time is now {s.time}")
@@ -320,8 +386,11 @@ def run_sequence(data, unzipdir: Path, md, report: Report, n_calls: int, max_cal
         for _ in range(data.draw(st.integers(1, 5), label="run length")):
             if kind == "cs":
                 t0 = s.time
-                s.call("doStep", lambda t0=t0: f.doStep(currentCommunicationPoint=t0, communicationStepSize=1e-3),
-                       describe=f"{t0}, 0.001")
+                s.call(
+                    "doStep",
+                    lambda t0=t0: f.doStep(currentCommunicationPoint=t0, communicationStepSize=1e-3),
+                    describe=f"{t0}, 0.001",
+                )
             else:
                 do_me()
 
@@ -330,16 +399,26 @@ def run_sequence(data, unzipdir: Path, md, report: Report, n_calls: int, max_cal
             ok, value = s.call("getRealStatus", f.getRealStatus, fmi2LastSuccessfulTime)
         else:
             out = ctypes.c_double(0.0)
-            ok, _ = s.call("getRealStatus", s.raw, "fmi2GetRealStatus", [ctypes.c_int, ctypes.POINTER(ctypes.c_double)],
-                           fmi2LastSuccessfulTime, ctypes.byref(out))
+            ok, _ = s.call(
+                "getRealStatus",
+                s.raw,
+                "fmi2GetRealStatus",
+                [ctypes.c_int, ctypes.POINTER(ctypes.c_double)],
+                fmi2LastSuccessfulTime,
+                ctypes.byref(out),
+            )
             value = out.value
         if ok and not math.isfinite(value):
             s.anomaly(f"fmi2GetRealStatus(fmi2LastSuccessfulTime) returned {value} with fmi2OK")
 
     def do_me():
         nx = s.nx
-        choice = data.draw(st.sampled_from(["ct", "event", "newDiscrete", "completed", "setTime", "states",
-                                            "derivatives", "derivatives"]), label="me call")
+        choice = data.draw(
+            st.sampled_from(
+                ["ct", "event", "newDiscrete", "completed", "setTime", "states", "derivatives", "derivatives"]
+            ),
+            label="me call",
+        )
         if choice == "ct":
             s.call("enterContinuousTimeMode", f.enterContinuousTimeMode)
         elif choice == "event":
@@ -353,8 +432,7 @@ def run_sequence(data, unzipdir: Path, md, report: Report, n_calls: int, max_cal
             s.call("setTime", f.setTime, t, describe=f"{t}")
         elif choice == "states":
             x = [data.draw(st.one_of(st.floats(-1e7, 1e8), any_float), label="x") for _ in range(nx)]
-            s.call("setContinuousStates", f.setContinuousStates, (ctypes.c_double * nx)(*x), nx,
-                   describe=f"{x[:3]}")
+            s.call("setContinuousStates", f.setContinuousStates, (ctypes.c_double * nx)(*x), nx, describe=f"{x[:3]}")
         else:
             x, dx = (ctypes.c_double * nx)(), (ctypes.c_double * nx)()
             ok, _ = s.call("getContinuousStates", f.getContinuousStates, x, nx)
@@ -404,8 +482,10 @@ def run_sequence(data, unzipdir: Path, md, report: Report, n_calls: int, max_cal
                 struct.pack_into("<d", blob, HEADER_SIZE + 8 * slot, data.draw(any_float, label="forged value"))
             what = f"slot {slot}"
         elif where == "state word":
-            word = data.draw(st.one_of(st.sampled_from([0, 3, 8, 0x84, 0x81, 256, 2**32 - 1]),
-                                       st.sampled_from(list(STATE_BITS))), label="word")
+            word = data.draw(
+                st.one_of(st.sampled_from([0, 3, 8, 0x84, 0x81, 256, 2**32 - 1]), st.sampled_from(list(STATE_BITS))),
+                label="word",
+            )
             struct.pack_into("<I", blob, len(blob) - FMI_STATE_FROM_END, word)
             what = f"state word 0x{word:x}"
         else:
@@ -433,13 +513,33 @@ def run_sequence(data, unzipdir: Path, md, report: Report, n_calls: int, max_cal
         if ok and (categories == [] or categories == ["logStatusError"]):
             s.errors_logged = on
 
-    actions = [do_init, do_init, do_run, do_run, do_set, do_set, do_set, do_get, do_get, do_step, do_step, do_step, do_step,
-               do_status, do_save, do_restore, do_serialize, do_forge, do_forge,
-               lambda: s.call("enterInitializationMode", f.enterInitializationMode),
-               lambda: s.call("exitInitializationMode", f.exitInitializationMode),
-               lambda: s.call("terminate", f.terminate),
-               lambda: s.call("reset", f.reset),
-               do_logging]
+    actions = [
+        do_init,
+        do_init,
+        do_run,
+        do_run,
+        do_set,
+        do_set,
+        do_set,
+        do_get,
+        do_get,
+        do_step,
+        do_step,
+        do_step,
+        do_step,
+        do_status,
+        do_save,
+        do_restore,
+        do_serialize,
+        do_forge,
+        do_forge,
+        lambda: s.call("enterInitializationMode", f.enterInitializationMode),
+        lambda: s.call("exitInitializationMode", f.exitInitializationMode),
+        lambda: s.call("terminate", f.terminate),
+        lambda: s.call("reset", f.reset),
+        do_logging,
+    ]
+
     def do_other_interface():  # Model Exchange calls on a Co-Simulation instance: always refused
         nx = s.nx
         which = data.draw(st.sampled_from(["enterEventMode", "getDerivatives", "setTime"]), label="ME call on CS")
@@ -448,8 +548,14 @@ def run_sequence(data, unzipdir: Path, md, report: Report, n_calls: int, max_cal
         elif which == "setTime":
             s.call(which, s.raw, "fmi2SetTime", [ctypes.c_double], 0.0)
         else:
-            s.call(which, s.raw, "fmi2GetDerivatives", [ctypes.POINTER(ctypes.c_double), ctypes.c_size_t],
-                   (ctypes.c_double * max(nx, 1))(), nx)
+            s.call(
+                which,
+                s.raw,
+                "fmi2GetDerivatives",
+                [ctypes.POINTER(ctypes.c_double), ctypes.c_size_t],
+                (ctypes.c_double * max(nx, 1))(),
+                nx,
+            )
 
     if kind == "me":
         actions += [do_me] * 6
@@ -463,8 +569,15 @@ def run_sequence(data, unzipdir: Path, md, report: Report, n_calls: int, max_cal
     report.sequences += 1
 
 
-def campaign(fmu: Path, sequences: int, calls: int, seed: int | None, library: Path | None = None,
-             max_call_seconds: float = 5.0, shrink: bool = False) -> dict:
+def campaign(
+    fmu: Path,
+    sequences: int,
+    calls: int,
+    seed: int | None,
+    library: Path | None = None,
+    max_call_seconds: float = 5.0,
+    shrink: bool = False,
+) -> dict:
     """Run `sequences` hypothesis examples of up to `calls` actions each; the report as a dict."""
     from fmpy import read_model_description
     from hypothesis import HealthCheck, Phase, given, settings
@@ -482,8 +595,14 @@ def campaign(fmu: Path, sequences: int, calls: int, seed: int | None, library: P
         report = Report()
         started = time.perf_counter()
 
-        options = dict(max_examples=sequences, deadline=None, database=None, derandomize=seed is None,
-                       suppress_health_check=list(HealthCheck), print_blob=shrink)
+        options = dict(
+            max_examples=sequences,
+            deadline=None,
+            database=None,
+            derandomize=seed is None,
+            suppress_health_check=list(HealthCheck),
+            print_blob=shrink,
+        )
         if not shrink:  # a campaign: generate and count, no shrinking
             options["phases"] = [Phase.generate]
 
@@ -515,11 +634,16 @@ def main(argv=None) -> int:
     source.add_argument("--model", help="build this registered model (or table path) first, then fuzz it")
     parser.add_argument("--sequences", type=int, default=200, help="number of call sequences (default 200)")
     parser.add_argument("--calls", type=int, default=60, help="at most this many actions per sequence (default 60)")
-    parser.add_argument("--seed", type=int, default=None,
-                        help="random seed; without it hypothesis is derandomized (the same run every time)")
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="random seed; without it hypothesis is derandomized (the same run every time)",
+    )
     parser.add_argument("--library", type=Path, help="use this shared object instead of the FMU's binary")
-    parser.add_argument("--max-call-seconds", type=float, default=5.0,
-                        help="a call slower than this is reported as slow (default 5)")
+    parser.add_argument(
+        "--max-call-seconds", type=float, default=5.0, help="a call slower than this is reported as slow (default 5)"
+    )
     parser.add_argument("--shrink", action="store_true", help="stop at the first violation and minimise it")
     parser.add_argument("--json", type=Path, help="also write the report to this file")
     args = parser.parse_args(argv)
@@ -528,11 +652,11 @@ def main(argv=None) -> int:
     tmp = None
     if args.model:
         from fmu_build.build import build_fmu
+
         tmp = tempfile.mkdtemp(prefix="fmu-fuzz-build-")
         fmu = build_fmu(args.model, tmp)
     try:
-        report = campaign(fmu, args.sequences, args.calls, args.seed, args.library, args.max_call_seconds,
-                          args.shrink)
+        report = campaign(fmu, args.sequences, args.calls, args.seed, args.library, args.max_call_seconds, args.shrink)
     finally:
         if tmp:
             shutil.rmtree(tmp, ignore_errors=True)

@@ -11,6 +11,7 @@ minutes): not part of the test suite, which runs a short smoke version
     python scripts/probe_long_run.py                 # 3600 s and 36000 s
     python scripts/probe_long_run.py --durations 600,3600
 """
+
 from __future__ import annotations
 
 import argparse
@@ -25,8 +26,20 @@ from pathlib import Path
 
 def probe(duration: float, folder: Path) -> dict:
     out = folder / f"run_{duration:g}s"
-    cmd = [sys.executable, "-m", "cosim", "run", "--input", "lift.u=0", "--duration", f"{duration:g}",
-           "--no-plots", "--no-progress", "-o", str(out)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "cosim",
+        "run",
+        "--input",
+        "lift.u=0",
+        "--duration",
+        f"{duration:g}",
+        "--no-plots",
+        "--no-progress",
+        "-o",
+        str(out),
+    ]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(proc.pid, 0)
@@ -35,10 +48,18 @@ def probe(duration: float, folder: Path) -> dict:
     code = os.waitstatus_to_exitcode(status)
     summary = json.loads((out / "summary.json").read_text()) if (out / "summary.json").is_file() else {}
     csv_bytes = (out / "results.csv").stat().st_size if (out / "results.csv").is_file() else 0
-    return {"duration_s": duration, "exit_code": code, "wall_s": wall, "peak_rss_MB": usage.ru_maxrss / 1024,
-            "rows_recorded": summary.get("rows_recorded"), "rows_in_memory": summary.get("rows_in_memory"),
-            "results_csv_MB": csv_bytes / 1e6, "us_per_macro_step": summary.get("us_per_macro_step"),
-            "stderr": stderr.strip()[-300:] if code else "", "stdout_tail": stdout.strip()[-200:]}
+    return {
+        "duration_s": duration,
+        "exit_code": code,
+        "wall_s": wall,
+        "peak_rss_MB": usage.ru_maxrss / 1024,
+        "rows_recorded": summary.get("rows_recorded"),
+        "rows_in_memory": summary.get("rows_in_memory"),
+        "results_csv_MB": csv_bytes / 1e6,
+        "us_per_macro_step": summary.get("us_per_macro_step"),
+        "stderr": stderr.strip()[-300:] if code else "",
+        "stdout_tail": stdout.strip()[-200:],
+    }
 
 
 def main() -> int:
@@ -56,8 +77,11 @@ def main() -> int:
         for d in durations:
             r = probe(d, folder)
             rows.append(r)
-            print(f"| {d:g} | {r['wall_s']:.1f} | {r['peak_rss_MB']:.0f} | {r['rows_recorded']} | "
-                  f"{r['rows_in_memory']} | {r['results_csv_MB']:.0f} | {r['exit_code']} |", flush=True)
+            print(
+                f"| {d:g} | {r['wall_s']:.1f} | {r['peak_rss_MB']:.0f} | {r['rows_recorded']} | "
+                f"{r['rows_in_memory']} | {r['results_csv_MB']:.0f} | {r['exit_code']} |",
+                flush=True,
+            )
             if r["exit_code"]:
                 print(r["stderr"], file=sys.stderr)
     print(json.dumps(rows, indent=2))

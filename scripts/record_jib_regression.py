@@ -14,6 +14,7 @@ of the previous implementation, not an independent reference.
 
     python scripts/record_jib_regression.py [OUT.npz]
 """
+
 from __future__ import annotations
 
 import sys
@@ -37,8 +38,9 @@ def record(inputs, duration: float):
     def do_step(self, t, h):
         if "names" not in log:
             md = self.model_description
-            log["names"] = [v.name for v in md.modelVariables
-                            if v.type == "Real" and v.causality in ("output", "local")]
+            log["names"] = [
+                v.name for v in md.modelVariables if v.type == "Real" and v.causality in ("output", "local")
+            ]
             log["vrs"] = [self.variable(n).valueReference for n in log["names"]]
             log["inputs"] = list(self.input_names)
             log["derivatives"] = list(getattr(self, "input_derivative_names", []))
@@ -71,7 +73,7 @@ def pack(prefix: str, log: dict) -> dict:
         f"{prefix}_inputs": np.array([s[2] for s in steps]),
         f"{prefix}_derivatives": np.array([s[3] for s in steps]),
         # every OUTPUT_EVERY-th step's outputs (the inputs of every step are kept, to replay)
-        f"{prefix}_outputs": np.array([s[4] for s in steps[OUTPUT_EVERY - 1::OUTPUT_EVERY]]),
+        f"{prefix}_outputs": np.array([s[4] for s in steps[OUTPUT_EVERY - 1 :: OUTPUT_EVERY]]),
         f"{prefix}_output_every": np.array(OUTPUT_EVERY),
     }
 
@@ -79,16 +81,18 @@ def pack(prefix: str, log: dict) -> dict:
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     out = Path(argv[0]) if argv else Path(__file__).resolve().parents[1] / "tests" / "data" / "jib_regression.npz"
-    reversal = Commands({
-        "lift.u": Table(tuple([0.0, 0.5, 0.5001, 2.0, 2.0001, 3.5, 3.5001, 5.0]),
-                        tuple([0.0, 0.0, 10.0, 10.0, -10.0, -10.0, 5.0, 5.0])),
-        "tilt.u": Table(tuple([0.0, 1.0, 1.0001, 2.5, 2.5001, 5.0]),
-                        tuple([0.0, 0.0, -10.0, -10.0, 10.0, 10.0])),
-    })
+    reversal = Commands(
+        {
+            "lift.u": Table(
+                tuple([0.0, 0.5, 0.5001, 2.0, 2.0001, 3.5, 3.5001, 5.0]),
+                tuple([0.0, 0.0, 10.0, 10.0, -10.0, -10.0, 5.0, 5.0]),
+            ),
+            "tilt.u": Table(tuple([0.0, 1.0, 1.0001, 2.5, 2.5001, 5.0]), tuple([0.0, 0.0, -10.0, -10.0, 10.0, 10.0])),
+        }
+    )
     data = {**pack("default", record(None, 10.0)), **pack("reversal", record(reversal, 5.0))}
     np.savez_compressed(out, **data)
-    print(f"{out}: {out.stat().st_size} bytes, "
-          f"{len(data['default_t'])} + {len(data['reversal_t'])} steps")
+    print(f"{out}: {out.stat().st_size} bytes, {len(data['default_t'])} + {len(data['reversal_t'])} steps")
     return 0
 
 

@@ -12,6 +12,7 @@ and the default run through an output folder (its results.csv read back).
 Run only on the code the recording is meant to describe:
     .venv/bin/python scripts/record_refactor_baseline.py [OUTPUT.npz]
 """
+
 from __future__ import annotations
 
 import sys
@@ -23,9 +24,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 OUTPUT = ROOT / "tests" / "data" / "refactor_baseline.npz"
-DURATION = 3.0   # s: the default run
-VARIANT = 1.0    # s: the other schemes and loops
-SHORT = 0.5      # s: the slower modes
+DURATION = 3.0  # s: the default run
+VARIANT = 1.0  # s: the other schemes and loops
+SHORT = 0.5  # s: the slower modes
 
 
 def _cosim(scheme: str, loop: str, model: str | None = None, duration: float = VARIANT) -> Callable[[Path], dict]:
@@ -33,9 +34,16 @@ def _cosim(scheme: str, loop: str, model: str | None = None, duration: float = V
         from cosim.api import run_cosim
         from hydrocosim_models import model_path
 
-        r = run_cosim(None if model is None else model_path(model), duration=duration, scheme=scheme,
-                      loop=loop, plots=False, progress=False)
+        r = run_cosim(
+            None if model is None else model_path(model),
+            duration=duration,
+            scheme=scheme,
+            loop=loop,
+            plots=False,
+            progress=False,
+        )
         return {"columns": r.columns, "data": r.data}
+
     return run
 
 
@@ -55,6 +63,7 @@ def _monolithic(method: str, duration: float) -> Callable[[Path], dict]:
 
         r = run_monolithic(method=method, duration=duration, plots=False, progress=False)
         return {"columns": r.columns, "data": r.data}
+
     return run
 
 
@@ -69,16 +78,25 @@ def _ssp(scheme: str) -> Callable[[Path], dict]:
         r = run_ssp(package, None, scheme=scheme)
         columns = list(r.data)
         return {"columns": columns, "data": np.column_stack([r.data[c] for c in columns])}
+
     return run
 
 
 CASES: dict[str, Callable[[Path], dict]] = {
     "default": _cosim("gauss-seidel/extrapolate", "auto", duration=DURATION),
     "folder": _folder,
-    **{f"{scheme.replace('/', '_').replace('+', '_c')}__{loop}": _cosim(scheme, loop)
-       for scheme in ("jacobi/hold", "jacobi/extrapolate", "gauss-seidel/hold", "gauss-seidel/extrapolate",
-                      "jacobi/extrapolate+1", "gauss-seidel/extrapolate+1")
-       for loop in ("compiled", "python")},
+    **{
+        f"{scheme.replace('/', '_').replace('+', '_c')}__{loop}": _cosim(scheme, loop)
+        for scheme in (
+            "jacobi/hold",
+            "jacobi/extrapolate",
+            "gauss-seidel/hold",
+            "gauss-seidel/extrapolate",
+            "jacobi/extrapolate+1",
+            "gauss-seidel/extrapolate+1",
+        )
+        for loop in ("compiled", "python")
+    },
     "system_pi__jacobi": _cosim("jacobi/extrapolate", "auto", "jib_crane_pi", SHORT),
     "system_pi__gauss-seidel": _cosim("gauss-seidel/extrapolate", "auto", "jib_crane_pi", SHORT),
     "monolithic__rk4": _monolithic("rk4", DURATION),

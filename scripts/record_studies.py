@@ -8,6 +8,7 @@ Markdown table, "command", "machine", "date", "wall_s"}); the documentation site
 them (`<!-- generate: benchmarks compare_coupling -->`), so its tables are the studies' own
 output, not copies. Minutes of work on two cores (small-volume is the longer one).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -29,8 +30,13 @@ def _record(name: str, command: str, run) -> None:
         wall = time.perf_counter() - t
     if result.interrupted:
         raise SystemExit(f"{name}: interrupted; no record written")
-    record = {"command": command, "table": result.table, "wall_s": wall,
-              "date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine(("numpy", "scipy", "fmpy"))}
+    record = {
+        "command": command,
+        "table": result.table,
+        "wall_s": wall,
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        "machine": machine(("numpy", "scipy", "fmpy")),
+    }
     path = RESULTS / f"{name}.json"
     path.write_text(json.dumps(record, indent=2) + "\n")
     print(f"{name}: {wall:.1f} s; record {path}")
@@ -43,11 +49,11 @@ def main(argv=None) -> int:
     from cosim.study.coupling import compare_coupling, small_volume_study
 
     if args.only in (None, "compare_coupling"):
-        _record("compare_coupling", "cosim compare-coupling",
-                lambda out: compare_coupling(output_dir=out, progress=False))
+        _record(
+            "compare_coupling", "cosim compare-coupling", lambda out: compare_coupling(output_dir=out, progress=False)
+        )
     if args.only in (None, "small_volume"):
-        _record("small_volume", "cosim small-volume",
-                lambda out: small_volume_study(output_dir=out, progress=False))
+        _record("small_volume", "cosim small-volume", lambda out: small_volume_study(output_dir=out, progress=False))
     return 0
 
 

@@ -16,6 +16,7 @@ any definite/indirect/possible leak or memory error fails.
 
 Prints a JSON report per FMU; exit status 1 on any valgrind error or leak.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -132,6 +133,7 @@ int main(int argc, char **argv) {
 
 def check(fmu: Path, cycles: int, steps: int, workdir: Path) -> dict:
     from fmpy import read_model_description
+
     valgrind = shutil.which("valgrind")
     if not valgrind:
         return {"fmu": str(fmu), "skipped": "valgrind not installed"}
@@ -143,13 +145,26 @@ def check(fmu: Path, cycles: int, steps: int, workdir: Path) -> dict:
     driver_c, driver = workdir / "driver.c", workdir / f"driver_{fmu.stem}"
     driver_c.write_text(DRIVER)
     cc = shutil.which("gcc") or shutil.which("cc") or "cc"
-    build = subprocess.run([cc, "-std=c99", "-g", "-O1", "-I", str(unzipped / "sources"), str(driver_c), "-o",
-                            str(driver), "-ldl"], capture_output=True, text=True)
+    build = subprocess.run(
+        [cc, "-std=c99", "-g", "-O1", "-I", str(unzipped / "sources"), str(driver_c), "-o", str(driver), "-ldl"],
+        capture_output=True,
+        text=True,
+    )
     if build.returncode != 0:
         raise RuntimeError(f"driver build failed:\n{build.stderr}")
-    command = [valgrind, "--leak-check=full", "--show-leak-kinds=definite,indirect,possible",
-               "--errors-for-leak-kinds=definite,indirect,possible", "--error-exitcode=99",
-               str(driver), str(library), md.guid, str(len(md.modelVariables)), str(cycles), str(steps)]
+    command = [
+        valgrind,
+        "--leak-check=full",
+        "--show-leak-kinds=definite,indirect,possible",
+        "--errors-for-leak-kinds=definite,indirect,possible",
+        "--error-exitcode=99",
+        str(driver),
+        str(library),
+        md.guid,
+        str(len(md.modelVariables)),
+        str(cycles),
+        str(steps),
+    ]
     result = subprocess.run(command, capture_output=True, text=True)
     log = result.stderr
 
@@ -157,13 +172,17 @@ def check(fmu: Path, cycles: int, steps: int, workdir: Path) -> dict:
         found = re.search(pattern, log)
         return int(found.group(1).replace(",", "")) if found else 0
 
-    return {"fmu": str(fmu), "exit": result.returncode, "driver": result.stdout.strip(),
-            "errors": number(r"ERROR SUMMARY: ([\d,]+) errors"),
-            "definitely_lost_bytes": number(r"definitely lost: ([\d,]+) bytes"),
-            "indirectly_lost_bytes": number(r"indirectly lost: ([\d,]+) bytes"),
-            "possibly_lost_bytes": number(r"possibly lost: ([\d,]+) bytes"),
-            "allocations": number(r"total heap usage: ([\d,]+) allocs"),
-            "log_tail": log[-3000:] if result.returncode != 0 else ""}
+    return {
+        "fmu": str(fmu),
+        "exit": result.returncode,
+        "driver": result.stdout.strip(),
+        "errors": number(r"ERROR SUMMARY: ([\d,]+) errors"),
+        "definitely_lost_bytes": number(r"definitely lost: ([\d,]+) bytes"),
+        "indirectly_lost_bytes": number(r"indirectly lost: ([\d,]+) bytes"),
+        "possibly_lost_bytes": number(r"possibly lost: ([\d,]+) bytes"),
+        "allocations": number(r"total heap usage: ([\d,]+) allocs"),
+        "log_tail": log[-3000:] if result.returncode != 0 else "",
+    }
 
 
 def main(argv=None) -> int:

@@ -1,5 +1,6 @@
 """Build the hand-written conformance FMU of tests/models_conform/ (no fmu_build code: it
 stands for an FMU from another tool) with the system C compiler and fmpy's FMI 2.0 headers."""
+
 from __future__ import annotations
 
 import shutil
@@ -8,7 +9,7 @@ import zipfile
 from pathlib import Path
 
 HERE = Path(__file__).parent / "models_conform"
-P_DEFAULT = 69.0   # what the FMU's fmi2SetupExperiment resets p to
+P_DEFAULT = 69.0  # what the FMU's fmi2SetupExperiment resets p to
 
 MODEL_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="conform" guid="{5f1c9a0e-2b7d-4e3a-8c61-conform00001}"
@@ -50,8 +51,23 @@ def build_conform_fmu(folder: Path, name: str = "conform.fmu", rollback: bool = 
     folder.mkdir(parents=True, exist_ok=True)
     library = folder / f"conform{fmpy.sharedLibraryExtension}"
     headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run([cc, "-shared", "-fPIC", "-O1", "-std=c99", "-I", str(headers), str(HERE / "conform.c"),
-                    "-o", str(library), "-lm"], check=True, capture_output=True)
+    subprocess.run(
+        [
+            cc,
+            "-shared",
+            "-fPIC",
+            "-O1",
+            "-std=c99",
+            "-I",
+            str(headers),
+            str(HERE / "conform.c"),
+            "-o",
+            str(library),
+            "-lm",
+        ],
+        check=True,
+        capture_output=True,
+    )
     fmu = folder / name
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("modelDescription.xml", MODEL_DESCRIPTION.replace("{rollback}", str(rollback).lower()))

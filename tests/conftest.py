@@ -7,6 +7,7 @@
 - ``msd_fmu``: the mass-spring-damper test model (tests/models/), an FMU this
   project's hydraulics did not produce.
 """
+
 from __future__ import annotations
 
 import warnings
@@ -29,8 +30,9 @@ def build_fmu_factory(tmp_path_factory):
         if key not in cache:
             with warnings.catch_warnings():  # e.g. a lumped-node FMU built for Model Exchange only
                 warnings.simplefilter("ignore", StepWarning)
-                cache[key] = build_fmu(model, tmp_path_factory.mktemp("fmu"), values=values,
-                                       preset=preset, fmu_name=fmu_name)
+                cache[key] = build_fmu(
+                    model, tmp_path_factory.mktemp("fmu"), values=values, preset=preset, fmu_name=fmu_name
+                )
         return cache[key]
 
     return factory

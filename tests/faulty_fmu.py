@@ -1,5 +1,6 @@
 """Build the hand-written faulty FMU of tests/models_faulty/ (no fmu_build code: it stands
 for a supplier's FMU) with the system C compiler and fmpy's FMI 2.0 headers."""
+
 from __future__ import annotations
 
 import shutil
@@ -44,8 +45,11 @@ def build_faulty_fmu(folder: Path, name: str = "faulty.fmu") -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     library = folder / f"faulty{fmpy.sharedLibraryExtension}"
     headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run([cc, "-shared", "-fPIC", "-O1", "-std=c99", "-I", str(headers), str(HERE / "faulty.c"),
-                    "-o", str(library)], check=True, capture_output=True)
+    subprocess.run(
+        [cc, "-shared", "-fPIC", "-O1", "-std=c99", "-I", str(headers), str(HERE / "faulty.c"), "-o", str(library)],
+        check=True,
+        capture_output=True,
+    )
     fmu = folder / name
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("modelDescription.xml", MODEL_DESCRIPTION)

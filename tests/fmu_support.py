@@ -3,6 +3,7 @@
 Used by the tests/test_fmu_*.py files; independent of fmu_build's own code
 except for the recording logger callbacks.
 """
+
 from __future__ import annotations
 
 import atexit
@@ -34,16 +35,21 @@ def extract(fmu: Path) -> Path:
 class Instance:
     """One FMU instance (CS or ME) with a logger that records every message."""
 
-    def __init__(self, fmu: Path, kind: str = "cs", name: str = "test", guid: str | None = None,
-                 logging_on: bool = False):
+    def __init__(
+        self, fmu: Path, kind: str = "cs", name: str = "test", guid: str | None = None, logging_on: bool = False
+    ):
         self.unzipdir = extract(fmu)
         self.md = read_model_description(str(self.unzipdir / "modelDescription.xml"), validate=False)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.messages: list[tuple[int, str, str]] = []
         self._callbacks = recording_callbacks(self.messages)
         cls = FMU2Slave if kind == "cs" else FMU2Model
-        self.fmu = cls(guid=guid or self.md.guid, unzipDirectory=str(self.unzipdir),
-                       modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu = cls(
+            guid=guid or self.md.guid,
+            unzipDirectory=str(self.unzipdir),
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         try:
             self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
         except Exception:
@@ -60,8 +66,14 @@ class Instance:
     def get(self, names):
         return self.fmu.getReal(self.refs(names))
 
-    def initialize(self, start_values: dict[str, float] | None = None, start_time=0.0, stop_time=None,
-                   integers: dict[str, int] | None = None, booleans: dict[str, bool] | None = None):
+    def initialize(
+        self,
+        start_values: dict[str, float] | None = None,
+        start_time=0.0,
+        stop_time=None,
+        integers: dict[str, int] | None = None,
+        booleans: dict[str, bool] | None = None,
+    ):
         """setupExperiment, the given Real/Integer/Boolean start values, enter and exit initialization."""
         self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
         self.set_values(start_values or {})
@@ -95,13 +107,20 @@ def run_cs(inst: Instance, t0: float, n: int, h: float, outputs, inputs=None):
 # Input programmes for repeatable trajectories: model key -> (outputs, inputs(t), fmu fixture name).
 def _msd_inputs(t):
     import math
+
     return {"load.F": 10.0 * math.sin(5.0 * t)}
 
 
 def _jib_inputs(t):
     # lift valve opens half at 20 ms while the rod creeps out; tilt valve opens negative at 50 ms
-    return {"lift.x": 0.2 + 0.01 * t, "lift.v": 0.01, "lift.u": 5.0 if t >= 0.02 else 0.0,
-            "tilt.x": 0.1, "tilt.v": 0.0, "tilt.u": -3.0 if t >= 0.05 else 0.0}
+    return {
+        "lift.x": 0.2 + 0.01 * t,
+        "lift.v": 0.01,
+        "lift.u": 5.0 if t >= 0.02 else 0.0,
+        "tilt.x": 0.1,
+        "tilt.v": 0.0,
+        "tilt.u": -3.0 if t >= 0.05 else 0.0,
+    }
 
 
 DRIVES = {
@@ -203,26 +222,39 @@ def random_call_sequence(fmu: Path, kind: str, seed: int, n: int) -> dict:
         return int(v.start) if rng.random() < 0.7 else rng.randint(-1, 4)
 
     actions = [
-        initialize, initialize,
+        initialize,
+        initialize,
         lambda: (f.enterInitializationMode(), "enterInitializationMode")[1],
         lambda: (f.exitInitializationMode(), "exitInitializationMode")[1],
         *[lambda: (lambda v: (f.setReal([v.valueReference], [value(v)]), "setReal input")[1])(rng.choice(inputs))] * 2,
         lambda: (lambda v: (f.setReal([v.valueReference], [value(v)]), "setReal parameter")[1])(rng.choice(parameters)),
-        *([lambda: (lambda v: (f.setInteger([v.valueReference], [integer(v)]), "setInteger")[1])(
-            rng.choice(integers))] if integers else []),
-        *[step] * 8, get_reals,
+        *(
+            [
+                lambda: (lambda v: (f.setInteger([v.valueReference], [integer(v)]), "setInteger")[1])(
+                    rng.choice(integers)
+                )
+            ]
+            if integers
+            else []
+        ),
+        *[step] * 8,
+        get_reals,
         lambda: (saved.append(f.getFMUstate()), "getFMUstate")[1],
-        restore, serialize,
+        restore,
+        serialize,
         lambda: (f.reset(), clock.update(t=0.0), "reset")[2],
         lambda: (f.terminate(), "terminate")[1],
-        lambda: (f.setDebugLogging(rng.random() < 0.5, rng.choice([[], ["logAll"], ["logEvents"]])),
-                 "setDebugLogging")[1],
+        lambda: (f.setDebugLogging(rng.random() < 0.5, rng.choice([[], ["logAll"], ["logEvents"]])), "setDebugLogging")[
+            1
+        ],
     ]
     if kind == "me":
-        actions += [lambda: (f.enterContinuousTimeMode(), "enterContinuousTimeMode")[1],
-                    lambda: (f.enterEventMode(), "enterEventMode")[1],
-                    lambda: (f.newDiscreteStates(), "newDiscreteStates")[1],
-                    lambda: (f.completedIntegratorStep(), "completedIntegratorStep")[1]]
+        actions += [
+            lambda: (f.enterContinuousTimeMode(), "enterContinuousTimeMode")[1],
+            lambda: (f.enterEventMode(), "enterEventMode")[1],
+            lambda: (f.newDiscreteStates(), "newDiscreteStates")[1],
+            lambda: (f.completedIntegratorStep(), "completedIntegratorStep")[1],
+        ]
     refused = 0
     for _ in range(n):
         try:

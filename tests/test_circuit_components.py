@@ -16,6 +16,7 @@ Slopes are checked twice:
     (root(x + tau dx) - root(x - tau dx)) / (2 tau), which uses flows only: a wrong
     analytic slope of the component shows up as a wrong rate.
 """
+
 from __future__ import annotations
 
 import math
@@ -31,9 +32,9 @@ from cosim.machine.hydraulics import CompiledModel
 CIRCUITS = Path(__file__).parent / "circuits"
 TWO_PI = 2.0 * math.pi
 P_TANK = 1e5
-DP_LAM = 2e5       # orifice.laminarPressureDrop default
-RHO = 870.0        # oil.density default
-BETA = 1.6e9       # oil.bulkModulus default (the test circuits use oil.model = constant)
+DP_LAM = 2e5  # orifice.laminarPressureDrop default
+RHO = 870.0  # oil.density default
+BETA = 1.6e9  # oil.bulkModulus default (the test circuits use oil.model = constant)
 
 
 # ---------------------------------------------------------------- closed forms (from the .toml files)
@@ -79,11 +80,13 @@ def compiled_in_parallel():
 @pytest.fixture(scope="module")
 def circuit():
     """circuit(name) -> a fresh, initialized model of tests/circuits/<name>.toml (compiled once)."""
+
     def make(name: str, **values) -> CompiledModel:
         m = CompiledModel(CIRCUITS / f"{name}.toml")
         m.set_many(values)
         m.initialize()
         return m
+
     return make
 
 
@@ -169,7 +172,7 @@ def test_orifice_and_source_analytic_slopes_through_the_root_rate(circuit):
     p_a = assert_root_rate_uses_exact_slopes(m, "a")
     # the root is the balance of the source and the orifice (the closed form, both turbulent)
     a_s = 1e-7
-    expected = (a_s ** 2 * 100e5 + ORIFICE_A ** 2 * 10e5) / (a_s ** 2 + ORIFICE_A ** 2)
+    expected = (a_s**2 * 100e5 + ORIFICE_A**2 * 10e5) / (a_s**2 + ORIFICE_A**2)
     assert p_a == pytest.approx(expected, rel=1e-10)
     m = circuit("orifice")
     set_pressures(m, a=50e5, b=10e5)
@@ -209,7 +212,8 @@ def test_check_valve_leakage_flows_both_ways(circuit, dp):
     Q = flow_at(m, "cv.Q", a=25e5 + dp, b=25e5)
     assert Q == pytest.approx(check_valve_closed_form(dp, leakage=1e-12)[0], rel=1e-12)
     assert fd_slope(m, "cv.Q", "b", {"a": 25e5 + dp, "b": 25e5}) == pytest.approx(
-        -check_valve_closed_form(dp, leakage=1e-12)[1], rel=1e-6)
+        -check_valve_closed_form(dp, leakage=1e-12)[1], rel=1e-6
+    )
 
 
 def test_check_valve_analytic_slope_through_the_root_rate(circuit):
@@ -287,8 +291,12 @@ def valve43_closed_form(U, p, centre, leakage=0.0):
     Uc = max(-1.0, min(1.0, U))
     a_pos = CV43 * Uc if Uc > 0 else 0.0
     a_neg = -CV43 * Uc if Uc < 0 else 0.0
-    edges = [("P", "A", a_pos, leakage), ("B", "T", a_pos, leakage),
-             ("P", "B", a_neg, leakage), ("A", "T", a_neg, leakage)]
+    edges = [
+        ("P", "A", a_pos, leakage),
+        ("B", "T", a_pos, leakage),
+        ("P", "B", a_neg, leakage),
+        ("A", "T", a_neg, leakage),
+    ]
     closing = 1.0 - abs(Uc) / C_WIDTH
     a_c = CV43 * C_OPEN * closing if closing > 0 else 0.0
     if centre == 1:
@@ -366,12 +374,27 @@ def test_valve43_analytic_slopes_through_the_root_rate(circuit, U, node, centre)
 
 
 # ---------------------------------------------------------------- cylinder
-CYL = dict(AA=2e-3, AB=1.2e-3, stroke=0.4, dA=3e-5, dB=4e-5, VA=1e-4, VB=2e-4,
-           FC=210.0, FS=300.0, vs=0.005, vt=0.001, sigma=330.0, k=1e7, c=5e3, zone=0.008)
+CYL = dict(
+    AA=2e-3,
+    AB=1.2e-3,
+    stroke=0.4,
+    dA=3e-5,
+    dB=4e-5,
+    VA=1e-4,
+    VB=2e-4,
+    FC=210.0,
+    FS=300.0,
+    vs=0.005,
+    vt=0.001,
+    sigma=330.0,
+    k=1e7,
+    c=5e3,
+    zone=0.008,
+)
 
 
 def cylinder_friction(v):
-    level = CYL["FC"] + (CYL["FS"] - CYL["FC"]) * math.exp(-(v / CYL["vs"]) ** 2)
+    level = CYL["FC"] + (CYL["FS"] - CYL["FC"]) * math.exp(-((v / CYL["vs"]) ** 2))
     return level * math.tanh(v / CYL["vt"]) + CYL["sigma"] * v
 
 
@@ -387,9 +410,23 @@ def cylinder_endstop(x, v):
     return 0.0
 
 
-@pytest.mark.parametrize("x, v", [(0.1, 0.05), (0.3, -0.08), (0.2, 0.0), (0.2, 0.003), (0.004, -0.02),
-                                  (0.004, 0.02), (0.397, 0.01), (0.0, -0.05), (-0.002, -0.05),
-                                  (0.4, 0.05), (0.41, 0.02), (0.4, -0.03)])
+@pytest.mark.parametrize(
+    "x, v",
+    [
+        (0.1, 0.05),
+        (0.3, -0.08),
+        (0.2, 0.0),
+        (0.2, 0.003),
+        (0.004, -0.02),
+        (0.004, 0.02),
+        (0.397, 0.01),
+        (0.0, -0.05),
+        (-0.002, -0.05),
+        (0.4, 0.05),
+        (0.41, 0.02),
+        (0.4, -0.03),
+    ],
+)
 def test_cylinder_volumes_flows_and_rod_force(circuit, x, v):
     m = circuit("cylinder")
     m.set("cyl.x", x)
@@ -413,7 +450,10 @@ def test_cylinder_volumes_flows_and_rod_force(circuit, x, v):
 
 def test_cylinder_end_stop_never_pulls_and_friction_opposes_motion(circuit):
     m = circuit("cylinder")
-    for x, v in ((0.002, 20.0), (0.398, -20.0)):  # leaving a stop faster than k zone / c = 16 m/s: the damper would pull
+    for x, v in (
+        (0.002, 20.0),
+        (0.398, -20.0),
+    ):  # leaving a stop faster than k zone / c = 16 m/s: the damper would pull
         m.set("cyl.x", x)
         m.set("cyl.v", v)
         m.evaluate()
@@ -444,7 +484,7 @@ def test_pump_against_a_drain_as_an_algebraic_node_has_the_closed_form_root(circ
     m.evaluate()
     D, w, leak, a_d = 2e-5, 150.0, 1e-11, turbulent_coefficient(0.7, 1e-6)
     q0 = D * w / TWO_PI
-    r = (-a_d + math.sqrt(a_d ** 2 + 4 * leak * q0)) / (2 * leak)  # leak r^2 + a_d r - q0 = 0
+    r = (-a_d + math.sqrt(a_d**2 + 4 * leak * q0)) / (2 * leak)  # leak r^2 + a_d r - q0 = 0
     assert m.node_pressure("a.p") == pytest.approx(P_TANK + r * r, rel=1e-10)
     assert m.get("pmp.Q") == pytest.approx(m.get("drain_a.Q"), rel=1e-10)
 
@@ -486,7 +526,7 @@ def test_accumulator_charge_follows_the_polytropic_law_from_the_integrated_volum
     m = circuit("accumulator")
     assert m.get("pmp.Q") == pytest.approx(ACC["Q"], rel=1e-12)
     p0, V0, n = ACC["p0"], ACC["V0"], ACC["n"]
-    gas_law = p0 * V0 ** n
+    gas_law = p0 * V0**n
     oil_start = m.get("accumulator.oilVolume")
     assert oil_start == pytest.approx(V0 * (1 - (p0 / ACC["p_start"]) ** (1 / n)), rel=1e-12)
     h, steps = 0.05, 100
@@ -507,6 +547,7 @@ def test_accumulator_charge_follows_the_polytropic_law_from_the_integrated_volum
     def rhs(_, y):
         gas = V0 * (p0 / y[0]) ** (1 / n)
         return [ACC["Q"] / (ACC["V"] / BETA + gas / (n * y[0]))]
+
     ref = solve_ivp(rhs, (0, t[-1]), [ACC["p_start"]], t_eval=t, rtol=1e-12, atol=1e-6, method="DOP853").y[0]
     np.testing.assert_allclose(p, ref, rtol=1e-8)
 
@@ -520,8 +561,7 @@ def test_accumulator_below_its_precharge_stores_nothing(circuit):
     # above the corner the compliance V_g/(n p) adds to V/beta
     set_pressures(m, acc=80e5)
     gas = ACC["V0"] * (ACC["p0"] / 80e5) ** (1 / ACC["n"])
-    assert m.get("der(acc.p)") == pytest.approx(ACC["Q"] / (ACC["V"] / BETA + gas / (ACC["n"] * 80e5)),
-                                                rel=1e-12)
+    assert m.get("der(acc.p)") == pytest.approx(ACC["Q"] / (ACC["V"] / BETA + gas / (ACC["n"] * 80e5)), rel=1e-12)
 
 
 # ---------------------------------------------------------------- counterbalance valve
@@ -587,7 +627,8 @@ def test_counterbalance_free_flow_through_its_check(circuit, p_valve):
     assert Q >= 0.0 and (Q > 0) == (p_valve - 50e5 > CBV["crack"])
     if abs(p_valve - 50e5 - CBV["crack"]) > 100:
         assert fd_slope(m, "cbv.Q", "b", {"a": 50e5, "b": p_valve, "c": P_TANK}) == pytest.approx(
-            slopes[1], rel=1e-6, abs=1e-19)
+            slopes[1], rel=1e-6, abs=1e-19
+        )
 
 
 def test_counterbalance_analytic_slopes_through_the_root_rate(circuit):

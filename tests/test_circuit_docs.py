@@ -1,6 +1,7 @@
 """docs/circuits.md is the circuit-file reference generated from the component library:
 it must be up to date, and name every component type, port, parameter, state, input,
 output and circuit-wide parameter, and every key the circuit compiler accepts."""
+
 from __future__ import annotations
 
 import re
@@ -32,8 +33,10 @@ def sections(text: str) -> dict[str, str]:
 
 def test_docs_circuits_md_is_up_to_date(text):
     assert DOC.is_file(), "docs/circuits.md is missing: fmu-build --reference -o docs/circuits.md"
-    assert DOC.read_text() == text, ("docs/circuits.md is out of date with the component library; "
-                                     "regenerate it: fmu-build --reference -o docs/circuits.md")
+    assert DOC.read_text() == text, (
+        "docs/circuits.md is out of date with the component library; "
+        "regenerate it: fmu-build --reference -o docs/circuits.md"
+    )
 
 
 def test_every_component_type_and_every_variable_is_documented(text):
@@ -70,7 +73,7 @@ def test_parameter_rows_give_default_and_range(text):
     assert float("3.984e-8") == q.default
     for g in globals_:
         assert f"`{g.name}`" in text, f"circuit-wide parameter {g.name}"
-    assert '3 (`"air_dissolution"`)' in text   # an Integer parameter given by name
+    assert '3 (`"air_dissolution"`)' in text  # an Integer parameter given by name
 
 
 def test_every_schema_key_is_documented(text):
@@ -83,7 +86,7 @@ def test_every_schema_key_is_documented(text):
         assert f"| `{key}` |" in text, key
     for local, _, _ in circuit.NODE_LOCALS:
         assert f"`<node>.{local}`" in text
-    assert "Model Exchange" in text and "Co-Simulation" in text   # what an algebraic node's slot means
+    assert "Model Exchange" in text and "Co-Simulation" in text  # what an algebraic node's slot means
 
 
 def test_cli_prints_and_writes_the_reference(text, tmp_path, capsys):
@@ -98,9 +101,10 @@ def test_cli_prints_and_writes_the_reference(text, tmp_path, capsys):
 
 def test_cli_reference_into_a_closed_pipe_ends_quietly():
     """A reader gone before the text is written (| head -0): exit 141, no traceback."""
-    proc = subprocess.Popen([sys.executable, "-m", "fmu_build", "--reference"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, cwd=ROOT)
-    proc.stdout.close()   # long before the interpreter has started and generated the text
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fmu_build", "--reference"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT
+    )
+    proc.stdout.close()  # long before the interpreter has started and generated the text
     err = proc.stderr.read()
     assert proc.wait(timeout=60) == 141
     assert err == b"", err.decode()

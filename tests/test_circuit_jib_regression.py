@@ -10,6 +10,7 @@ runtime walks the same component equations in the same order. The record was mad
 fixed 0.25 ms RK4 sub-steps; the replay sets that as the cap solver.internalStep, which the
 circuit's stiffness bound allows, so the adaptive step law takes the same four sub-steps.
 """
+
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
@@ -25,8 +26,12 @@ RECORDED_STEPPING = {"solver.internalStep": 2.5e-4}
 def replay(fmu_path, data, run):
     md = read_model_description(str(fmu_path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu_path)),
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="regression")
+    fmu = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=extract(str(fmu_path)),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="regression",
+    )
     fmu.instantiate()
     try:
         params = {**dict(zip(data[f"{run}_param_names"], data[f"{run}_param_values"])), **RECORDED_STEPPING}

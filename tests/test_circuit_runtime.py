@@ -4,6 +4,7 @@ nodes against the closed form of restrictions in series and against the lumped s
 their volumes shrink, the FMI validators on every shipped circuit, and the compiler's
 refusals of broken circuit files (tests/circuits/invalid/), each naming what is wrong.
 """
+
 from __future__ import annotations
 
 import math
@@ -58,20 +59,24 @@ def jib_supply_flows(m) -> dict[str, float]:
     return flows
 
 
-@pytest.mark.parametrize("lift_U, tilt_U, pA, pB, values", [
-    (0.6, -0.4, 30e5, 10e5, {}),      # both valves draw from the supply
-    (1.0, 1.0, 1e5, 1e5, {}),         # both fully open into empty chambers: the supply sags
-    (0.3, 0.0, 150e5, 150e5, {}),     # a loaded chamber drives oil back, the throttle returns it
-    (1.0, 0.0, 250e5, 150e5, {"supply.throttleCoefficient": 1e-8}),  # ... more than it returns: relief
-    (-0.05, 0.02, 60e5, 75e5, {}),    # nearly centred spools
-    (0.0, 0.0, 40e5, 1e5, {}),        # all closed
-])
+@pytest.mark.parametrize(
+    "lift_U, tilt_U, pA, pB, values",
+    [
+        (0.6, -0.4, 30e5, 10e5, {}),  # both valves draw from the supply
+        (1.0, 1.0, 1e5, 1e5, {}),  # both fully open into empty chambers: the supply sags
+        (0.3, 0.0, 150e5, 150e5, {}),  # a loaded chamber drives oil back, the throttle returns it
+        (1.0, 0.0, 250e5, 150e5, {"supply.throttleCoefficient": 1e-8}),  # ... more than it returns: relief
+        (-0.05, 0.02, 60e5, 75e5, {}),  # nearly centred spools
+        (0.0, 0.0, 40e5, 1e5, {}),  # all closed
+    ],
+)
 def test_jib_supply_flow_balance(jib, lift_U, tilt_U, pA, pB, values):
     m = jib()
     m.set_many(values)
     m.initialize()
-    set_state(m, **{"lift.spool": lift_U, "tilt.spool": tilt_U, "lift.pA": pA, "lift.pB": pB,
-                    "tilt.pA": pB, "tilt.pB": pA})
+    set_state(
+        m, **{"lift.spool": lift_U, "tilt.spool": tilt_U, "lift.pA": pA, "lift.pB": pB, "tilt.pA": pB, "tilt.pB": pA}
+    )
     m.set("lift.u", 10 * lift_U)
     m.set("tilt.u", 10 * tilt_U)
     m.evaluate()
@@ -115,12 +120,15 @@ def excavator():
     return lambda: CompiledModel(MODELS / "excavator_hydraulics.toml")
 
 
-@pytest.mark.parametrize("spools, pressures", [
-    ({}, {}),                                                            # everything centred
-    ({"boom_valve": 0.7, "arm_valve": -0.5}, {"boom_A": 60e5, "arm_A": 80e5}),   # lifting the boom
-    ({"boom_valve": -0.6, "bucket_valve": 1.0}, {"boom_A": 90e5, "boom_B": 40e5}),  # lowering on the pilot
-    ({"slew_valve": 0.4, "boom_valve": 0.03}, {"slew_A": 120e5, "acc": 170e5}),
-])
+@pytest.mark.parametrize(
+    "spools, pressures",
+    [
+        ({}, {}),  # everything centred
+        ({"boom_valve": 0.7, "arm_valve": -0.5}, {"boom_A": 60e5, "arm_A": 80e5}),  # lifting the boom
+        ({"boom_valve": -0.6, "bucket_valve": 1.0}, {"boom_A": 90e5, "boom_B": 40e5}),  # lowering on the pilot
+        ({"slew_valve": 0.4, "boom_valve": 0.03}, {"slew_A": 120e5, "acc": 170e5}),
+    ],
+)
 def test_excavator_two_node_group_flow_balance(excavator, spools, pressures):
     m = excavator()
     m.initialize()
@@ -129,8 +137,10 @@ def test_excavator_two_node_group_flow_balance(excavator, spools, pressures):
         m.set(f"{v}.u", 10 * U)
     m.evaluate()
     supply, boom_line = excavator_balances(m)
-    scale = max([abs(q) for q in (*supply.values(), *boom_line.values())]
-                + [m.get("pump.throttleCoefficient") * math.sqrt(m.get("pump.p"))])
+    scale = max(
+        [abs(q) for q in (*supply.values(), *boom_line.values())]
+        + [m.get("pump.throttleCoefficient") * math.sqrt(m.get("pump.p"))]
+    )
     assert_balanced(supply, scale, "excavator supply")
     assert_balanced(boom_line, scale, "excavator boom_VA")
 
@@ -145,13 +155,14 @@ def series():
         m.set_many(values)
         m.initialize()
         return m
+
     return make
 
 
 A_S = 1e-7
 A_1 = 0.7 * 1e-6 * math.sqrt(2 / RHO)
 A_2 = 0.6 * 1.5e-6 * math.sqrt(2 / RHO)
-A_EFF = (A_S ** -2 + A_1 ** -2 + A_2 ** -2) ** -0.5
+A_EFF = (A_S**-2 + A_1**-2 + A_2**-2) ** -0.5
 P_S, V_C = 100e5, 1e-2
 
 
@@ -200,8 +211,9 @@ def lumped_run(m: CompiledModel, t_eval: np.ndarray) -> np.ndarray:
     _, p1, p2 = series_closed_form(1e5)
     x0 = m.state
     x0[m.state_names.index("n1.p")], x0[m.state_names.index("n2.p")] = p1, p2
-    sol = solve_ivp(lambda _, x: m.derivatives(x, []), (0, t_eval[-1]), x0, t_eval=t_eval,
-                    method="Radau", rtol=1e-10, atol=1e-2)
+    sol = solve_ivp(
+        lambda _, x: m.derivatives(x, []), (0, t_eval[-1]), x0, t_eval=t_eval, method="Radau", rtol=1e-10, atol=1e-2
+    )
     assert sol.success
     return sol.y
 

@@ -1,6 +1,7 @@
 """One CLI: fmu-build and cosim behave the same way — --oil spellings, refused
 options that would do nothing, --version, bare `cosim`, closed pipes, dispatch, one
 exception hierarchy with one exit-code mapping, --debug, and the shipped example input."""
+
 from __future__ import annotations
 
 import ast
@@ -33,6 +34,7 @@ def one_message(err: str, prog: str = "cosim") -> bool:
 def fmu_cache(build_fmu_factory, tmp_path_factory):
     """The FMU cache holding the jib's oil FMUs under the names cosim would build them to."""
     from cosim.fmi.fmu_cache import fmu_fingerprint
+
     folder = tmp_path_factory.mktemp("fmu-cache")
     for p in ("oil-1.9", "oil-4.4"):
         digest, table = fmu_fingerprint("jib-hydraulics", p, None)
@@ -44,13 +46,15 @@ def fmu_cache(build_fmu_factory, tmp_path_factory):
 @pytest.mark.parametrize("text", ["4.4", "oil-4.4", "4.40", " 4.4 "])
 def test_one_helper_reads_both_spellings_of_an_oil(text):
     from fmu_build.clitools import resolve_preset
+
     assert resolve_preset(text, OILS, "jib") == "oil-4.4"
-    assert resolve_preset("other", OILS + ("other",), "jib") == "other"   # a preset's own name
+    assert resolve_preset("other", OILS + ("other",), "jib") == "other"  # a preset's own name
 
 
 def test_an_unknown_oil_names_the_allowed_ones():
     from fmu_build.clitools import resolve_preset
     from fmu_build.table import TableError
+
     with pytest.raises(TableError) as refusal:
         resolve_preset("5", OILS, "jib", "--oil")
     assert "--oil 5" in str(refusal.value) and "allowed: 1.9, 3.45, 4.4" in str(refusal.value)
@@ -80,16 +84,22 @@ def test_fmu_build_unknown_oil_is_one_message(argv, tmp_path, capsys):
 def test_cosim_run_oil_takes_both_spellings(spelling, fmu_cache, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("HYDROCOSIM_FMU_CACHE", str(fmu_cache))
     out = tmp_path / "o"
-    code = cosim_main(["run", "--oil", spelling, "--duration", "0.05", "-o", str(out), "--no-plots",
-                       "--no-progress"])
+    code = cosim_main(["run", "--oil", spelling, "--duration", "0.05", "-o", str(out), "--no-plots", "--no-progress"])
     assert code == 0, capsys.readouterr().err
     fmu = json.loads((out / "summary.json").read_text())["fmu"]
     assert Path(fmu).parent == fmu_cache and "_oil-4.4-" in Path(fmu).name
 
 
-@pytest.mark.parametrize("argv", [["run", "--oil", "5"], ["run", "--preset", "oil-2"],
-                                  ["sweep-air", "--oils", "1.9,5"], ["freq-response", "--oils", "oil-7"],
-                                  ["export-ssp", "--oil", "9"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["run", "--oil", "5"],
+        ["run", "--preset", "oil-2"],
+        ["sweep-air", "--oils", "1.9,5"],
+        ["freq-response", "--oils", "oil-7"],
+        ["export-ssp", "--oil", "9"],
+    ],
+)
 def test_cosim_unknown_oil_is_one_message_before_any_run(argv, tmp_path, capsys):
     assert cosim_main(argv + ["-o", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
@@ -100,6 +110,7 @@ def test_cosim_unknown_oil_is_one_message_before_any_run(argv, tmp_path, capsys)
 @pytest.mark.parametrize("command, function", [("sweep-air", "sweep_air"), ("freq-response", "frequency_response")])
 def test_study_oils_reach_the_study_as_preset_names(command, function, monkeypatch, tmp_path, capsys):
     import cosim.study.presets
+
     seen = {}
 
     class Result:
@@ -115,17 +126,20 @@ def test_study_oils_reach_the_study_as_preset_names(command, function, monkeypat
 
 
 # ------------------------------------------------------------------ 2. options that would do nothing
-@pytest.mark.parametrize("extra, named", [
-    (["--method", "trapezoidal"], "--method"),                                  # co-simulation
-    (["--coupling", "cosim", "--method", "rk4"], "--method"),                   # even its default value
-    (["--coupling", "monolithic", "--scheme", "jacobi"], "--scheme"),
-    (["--coupling", "monolithic", "--fmu", "x.fmu"], "--fmu"),
-    (["--ssp", "x.ssp", "--method", "rk4"], "--method"),
-    (["--ssp", "x.ssp", "--record-every", "2"], "--record-every"),
-    (["--ssp", "x.ssp", "--oil", "4.4"], "--oil"),
-    (["--ssp", "x.ssp", "--coupling", "monolithic"], "--coupling"),
-    (["--fmu", "x.fmu", "--oil", "4.4"], "--oil"),
-])
+@pytest.mark.parametrize(
+    "extra, named",
+    [
+        (["--method", "trapezoidal"], "--method"),  # co-simulation
+        (["--coupling", "cosim", "--method", "rk4"], "--method"),  # even its default value
+        (["--coupling", "monolithic", "--scheme", "jacobi"], "--scheme"),
+        (["--coupling", "monolithic", "--fmu", "x.fmu"], "--fmu"),
+        (["--ssp", "x.ssp", "--method", "rk4"], "--method"),
+        (["--ssp", "x.ssp", "--record-every", "2"], "--record-every"),
+        (["--ssp", "x.ssp", "--oil", "4.4"], "--oil"),
+        (["--ssp", "x.ssp", "--coupling", "monolithic"], "--coupling"),
+        (["--fmu", "x.fmu", "--oil", "4.4"], "--oil"),
+    ],
+)
 def test_run_refuses_an_option_that_does_nothing_in_its_mode(extra, named, tmp_path, capsys):
     assert cosim_main(["run", "--duration", "0.05", "-o", str(tmp_path / "o"), "--no-plots"] + extra) == 2
     err = capsys.readouterr().err
@@ -138,13 +152,16 @@ def test_export_ssp_refuses_an_oil_with_a_given_fmu(tmp_path, capsys):
     assert one_message(capsys.readouterr().err)
 
 
-@pytest.mark.parametrize("argv, named", [
-    (["--validate", "x.fmu", "--oil", "4.4"], "--oil"),
-    (["--list", "-o", "build"], "--output"),
-    (["--reference", "--set", "pump.p=1e7"], "--set"),
-    (["--mechanics", "m.toml", "--preset", "oil-1.9"], "--preset"),
-    (["--list", "--validate", "x.fmu"], "--validate"),
-])
+@pytest.mark.parametrize(
+    "argv, named",
+    [
+        (["--validate", "x.fmu", "--oil", "4.4"], "--oil"),
+        (["--list", "-o", "build"], "--output"),
+        (["--reference", "--set", "pump.p=1e7"], "--set"),
+        (["--mechanics", "m.toml", "--preset", "oil-1.9"], "--preset"),
+        (["--list", "--validate", "x.fmu"], "--validate"),
+    ],
+)
 def test_fmu_build_refuses_an_option_that_does_nothing_in_its_mode(argv, named, capsys):
     assert fmu_main(argv) == 2
     err = capsys.readouterr().err
@@ -169,7 +186,7 @@ def test_fmu_build_help_mentions_only_options_it_accepts():
     assert set(re.findall(r"(?<![\w-])--[a-z][a-z-]*[a-z]", parser.format_help())) <= accepted
 
 
-def test_every_option_has_help_text():   # the docs site generates the CLI reference from these parsers
+def test_every_option_has_help_text():  # the docs site generates the CLI reference from these parsers
     parsers = [fmu_parser(), build_parser(), *_commands().values()]
     for parser in parsers:
         for action in parser._actions:
@@ -199,15 +216,19 @@ def _tool(name: str) -> list[str]:
     return [sys.executable, "-c", f"import sys; from {module} import main; sys.exit(main())"]
 
 
-@pytest.mark.parametrize("argv", [
-    ["fmu-build", "--list"], ["fmu-build", "--help"], ["cosim", "--help"], ["cosim", "run", "--help"],
-])
+@pytest.mark.parametrize(
+    "argv", [["fmu-build", "--list"], ["fmu-build", "--help"], ["cosim", "--help"], ["cosim", "run", "--help"]]
+)
 def test_piped_into_head_ends_quietly(argv, tmp_path):
     """`TOOL … | head -1` through a real shell pipe: the first line, no traceback."""
     cmd = shlex.join(_tool(argv[0]) + argv[1:])
     err_file = tmp_path / "err.txt"
-    proc = subprocess.run(["bash", "-c", f"{cmd} 2>{shlex.quote(str(err_file))} | head -1; "
-                           "echo \"${PIPESTATUS[0]}\""], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        ["bash", "-c", f'{cmd} 2>{shlex.quote(str(err_file))} | head -1; echo "${{PIPESTATUS[0]}}"'],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     lines = proc.stdout.splitlines()
     assert len(lines) == 2 and lines[0].strip(), proc.stdout
     assert lines[1] in ("0", "141") and err_file.read_text() == "", (lines, err_file.read_text())
@@ -217,8 +238,17 @@ def test_piped_into_head_ends_quietly(argv, tmp_path):
 def test_cosim_run_into_a_reader_that_stops_ends_quietly(stage, jib_fmu, tmp_path):
     """The reader goes before the run prints (its summary comes after the run) or after the
     first line: 141 or 0, nothing on stderr, either way."""
-    argv = _tool("cosim") + ["run", "--fmu", str(jib_fmu), "--duration", "0.05", "--no-plots", "--no-progress",
-                             "-o", str(tmp_path / "o")]
+    argv = _tool("cosim") + [
+        "run",
+        "--fmu",
+        str(jib_fmu),
+        "--duration",
+        "0.05",
+        "--no-plots",
+        "--no-progress",
+        "-o",
+        str(tmp_path / "o"),
+    ]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     if stage == "after-first-line":
         assert proc.stdout.readline()
@@ -237,6 +267,7 @@ def test_every_command_runs_its_own_function():
 
 def test_a_command_added_without_a_runner_runs_no_other_command(monkeypatch, capsys):
     import cosim.study.engine
+
     register = cosim.study.engine.add_command
 
     def add_two(sub):
@@ -266,11 +297,15 @@ def test_command_modules_do_not_import_the_cli(module):
 def test_argument_helpers_parse_and_refuse():
     from cosim.cli.args import parse_floats, parse_inputs, parse_set
     from cosim.errors import CosimError
+
     assert parse_set(["pump.p=2e7"]) == {"pump.p": 2e7}
     assert parse_floats("1e-4, 2e-4", "--steps") == [1e-4, 2e-4]
     assert set(parse_inputs(["lift.u=step:5@1"]).signals) == {"lift.u"}
-    for call in (lambda: parse_set(["pump.p"]), lambda: parse_floats("1,x", "--steps"),
-                 lambda: parse_inputs(["example:nothing"])):
+    for call in (
+        lambda: parse_set(["pump.p"]),
+        lambda: parse_floats("1,x", "--steps"),
+        lambda: parse_inputs(["example:nothing"]),
+    ):
         with pytest.raises(CosimError):
             call()
 
@@ -284,12 +319,21 @@ def _error_classes():
     from fmu_build.compile import BuildError
     from fmu_build.table import TableError
     from fmu_build.validate import ElfError
-    return {CosimError: (InputError, Exception), DivergenceError: (CosimError, Exception),
-            StepDiscarded: (CosimError, Exception), ModelFileError: (InputError, ValueError),
-            SimulationError: (RunFailure, RuntimeError), KernelBuildError: (BuildFailure, RuntimeError),
-            HydraulicsError: (RunFailure, RuntimeError), CompilerNotFoundError: (BuildFailure, RuntimeError),
-            ElfError: (BuildFailure, ValueError), TableError: (InputError, ValueError),
-            CircuitError: (TableError, ValueError), BuildError: (BuildFailure, RuntimeError)}
+
+    return {
+        CosimError: (InputError, Exception),
+        DivergenceError: (CosimError, Exception),
+        StepDiscarded: (CosimError, Exception),
+        ModelFileError: (InputError, ValueError),
+        SimulationError: (RunFailure, RuntimeError),
+        KernelBuildError: (BuildFailure, RuntimeError),
+        HydraulicsError: (RunFailure, RuntimeError),
+        CompilerNotFoundError: (BuildFailure, RuntimeError),
+        ElfError: (BuildFailure, ValueError),
+        TableError: (InputError, ValueError),
+        CircuitError: (TableError, ValueError),
+        BuildError: (BuildFailure, RuntimeError),
+    }
 
 
 def test_every_error_class_is_a_hydrocosim_error_keeping_its_builtin_base():
@@ -301,6 +345,7 @@ def test_the_exit_code_follows_the_kind_of_error():
     from cosim.errors import CosimError, DivergenceError
     from fmu_build.compile import BuildError
     from fmu_build.table import TableError
+
     assert exit_code_of(TableError("x")) == exit_code_of(CosimError("x")) == 2
     assert exit_code_of(BuildError("x")) == 1
     assert exit_code_of(DivergenceError("x", 1.0, "p", 1e9)) == 3
@@ -308,8 +353,9 @@ def test_the_exit_code_follows_the_kind_of_error():
 
 
 def test_fmu_errors_module_imports_without_numpy_or_cosim():
-    code = ("import sys, fmu_build.errors, fmu_build.clitools; "
-            "sys.exit(any(m in sys.modules for m in ('numpy', 'cosim')))")
+    code = (
+        "import sys, fmu_build.errors, fmu_build.clitools; sys.exit(any(m in sys.modules for m in ('numpy', 'cosim')))"
+    )
     assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0
 
 
@@ -337,6 +383,7 @@ def test_fmu_build_debug_flag(capsys):
 # ------------------------------------------------------------------ 6. the shipped example input
 def test_example_commands_file_is_shipped_as_package_data():
     from hydrocosim_models import MODELS_DIR
+
     path = MODELS_DIR / "example_commands.csv"
     assert path.read_text().splitlines()[0] == "time,lift.u,tilt.u"
 
@@ -345,16 +392,31 @@ def test_example_commands_drive_a_run(jib_fmu, tmp_path, capsys):
     from cosim.machine.inputs import read_commands_csv
     from cosim.output.results import read_results
     from hydrocosim_models import MODELS_DIR
+
     out = tmp_path / "o"
-    code = cosim_main(["run", "--fmu", str(jib_fmu), "--input", "example:commands", "--duration", "0.5",
-                       "-o", str(out), "--no-plots", "--no-progress"])
+    code = cosim_main(
+        [
+            "run",
+            "--fmu",
+            str(jib_fmu),
+            "--input",
+            "example:commands",
+            "--duration",
+            "0.5",
+            "-o",
+            str(out),
+            "--no-plots",
+            "--no-progress",
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     got = read_results(out / "results.csv")
     assert got["time"][-1] == pytest.approx(0.5)
     import numpy as np
+
     want = read_commands_csv(MODELS_DIR / "example_commands.csv").sample(["lift.u", "tilt.u"], got["time"])
     np.testing.assert_allclose(np.column_stack([got["lift.u"], got["tilt.u"]]), want, atol=1e-9)
-    assert got["lift_joint"][-1] > got["lift_joint"][0]   # a positive lift command raises the boom
+    assert got["lift_joint"][-1] > got["lift_joint"][0]  # a positive lift command raises the boom
 
 
 def test_an_unknown_example_names_the_shipped_ones(tmp_path, capsys):
@@ -371,9 +433,26 @@ def test_cosim_run_without_a_c_compiler_is_a_build_failure_exit_1(jib_fmu, tmp_p
     env = {**os.environ, "PATH": str(tmp_path / "empty"), "HYDROCOSIM_CACHE": str(tmp_path / "cache")}
     env.pop("CC", None)
     out = tmp_path / "out"
-    result = subprocess.run([sys.executable, "-m", "cosim", "run", "--fmu", str(jib_fmu), "--duration", "0.1",
-                             "--no-plots", "--no-progress", "-o", str(out)],
-                            capture_output=True, text=True, env=env, timeout=120)
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cosim",
+            "run",
+            "--fmu",
+            str(jib_fmu),
+            "--duration",
+            "0.1",
+            "--no-plots",
+            "--no-progress",
+            "-o",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
     assert result.returncode == 1, result.stderr
     assert "C compiler" in result.stderr and result.stderr.count("\n") == 1, result.stderr
     assert "Traceback" not in result.stderr and not out.exists()

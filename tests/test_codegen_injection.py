@@ -10,6 +10,7 @@ characters). The property tests run scripts/fuzz_codegen.py's properties on a sh
 derandomized profile: arbitrary text in every string field of a circuit file, checked at the
 generators (no compiler), by ``gcc -fsyntax-only`` for a few and by a full build for one.
 The long campaign is the script itself (--examples N --build-examples M)."""
+
 from __future__ import annotations
 
 import importlib.util
@@ -31,8 +32,7 @@ _spec = importlib.util.spec_from_file_location("fuzz_codegen", SCRIPTS / "fuzz_c
 fuzz = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(fuzz)
 
-needs_tools = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("nm") is None,
-                                 reason="needs gcc and nm")
+needs_tools = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("nm") is None, reason="needs gcc and nm")
 INJECTED = '"); int injected_symbol(void) { return 1; } //'
 
 
@@ -55,25 +55,28 @@ def refusal(tmp_path: Path, capsys, path: Path) -> str:
     return err
 
 
-@pytest.mark.parametrize("fields, expected", [
-    # C code in an [[interface]] name (it went into model_table.c unescaped)
-    ({"interface": INJECTED}, "is not an FMI variable name"),
-    ({"interface": "o_area\n#include \"/etc/passwd\"\n"}, "is not an FMI variable name"),
-    # a state's public name went into a C comment, where */ ended it; as a plain name it is refused
-    ({"state": "p */ int injected_symbol(void) { return 1; } /*"}, "is not an FMI variable name"),
-    ({"state": "der(x)\\"}, "is not an FMI variable name"),
-    # the modelIdentifier is a macro token and the binary's name
-    ({"identifier": "int"}, "is a C keyword"),
-    ({"identifier": "fmi2DoStep"}, "FMI API's namespace"),
-    ({"identifier": "a" * 5000}, "has 5000 characters"),
-    ({"identifier": "x;system"}, "C identifier"),
-    # free text XML cannot carry is refused, not silently dropped
-    ({"description": "a\x00b"}, "U+0000"),
-    ({"interface_description": "\x1b[31mred"}, "U+001B"),
-    # a preset's name reaches the command line, the documentation and the FMU's file name
-    ({"preset": "p" * 300}, "has 300 characters"),
-    ({"preset_description": "bell\x07"}, "U+0007"),
-])
+@pytest.mark.parametrize(
+    "fields, expected",
+    [
+        # C code in an [[interface]] name (it went into model_table.c unescaped)
+        ({"interface": INJECTED}, "is not an FMI variable name"),
+        ({"interface": 'o_area\n#include "/etc/passwd"\n'}, "is not an FMI variable name"),
+        # a state's public name went into a C comment, where */ ended it; as a plain name it is refused
+        ({"state": "p */ int injected_symbol(void) { return 1; } /*"}, "is not an FMI variable name"),
+        ({"state": "der(x)\\"}, "is not an FMI variable name"),
+        # the modelIdentifier is a macro token and the binary's name
+        ({"identifier": "int"}, "is a C keyword"),
+        ({"identifier": "fmi2DoStep"}, "FMI API's namespace"),
+        ({"identifier": "a" * 5000}, "has 5000 characters"),
+        ({"identifier": "x;system"}, "C identifier"),
+        # free text XML cannot carry is refused, not silently dropped
+        ({"description": "a\x00b"}, "U+0000"),
+        ({"interface_description": "\x1b[31mred"}, "U+001B"),
+        # a preset's name reaches the command line, the documentation and the FMU's file name
+        ({"preset": "p" * 300}, "has 300 characters"),
+        ({"preset_description": "bell\x07"}, "U+0007"),
+    ],
+)
 def test_a_name_that_would_become_code_is_refused_in_one_line(tmp_path, capsys, fields, expected):
     err = refusal(tmp_path, capsys, probe(tmp_path, **fields))
     assert expected in err, err
@@ -82,8 +85,12 @@ def test_a_name_that_would_become_code_is_refused_in_one_line(tmp_path, capsys, 
 def test_the_refusal_is_one_line_from_the_console_script_too(tmp_path):
     """The same refusal from a real process: exit 2 and one line, no traceback on stderr."""
     path = probe(tmp_path, interface=INJECTED)
-    result = subprocess.run([sys.executable, "-m", "fmu_build", str(path), "-o", str(tmp_path / "out")],
-                            capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-m", "fmu_build", str(path), "-o", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2, result.stderr
     assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr, result.stderr
     assert not (tmp_path / "out").exists()
@@ -106,7 +113,7 @@ def test_text_from_the_file_cannot_forge_output_lines_or_drive_the_terminal(tmp_
 # ---------------------------------------------------------------- one build with every attack at once
 HOSTILE = {
     "circuit_name": 'probe"\n#include "/etc/passwd"\n',
-    "description": "*/ int injected_description(void) { return 1; } /* ??/ \\ \" \u00e9 \U0001F4A5",
+    "description": '*/ int injected_description(void) { return 1; } /* ??/ \\ " \u00e9 \U0001f4a5',
     "version": '1.0??/" ); int injected_version; //',
     # quoted names of FMI's structured convention may hold C's delimiters: they reach C only as literals
     "interface": "'area*/ int injected_name(void) { return 1; } /*'",
@@ -129,8 +136,11 @@ def hostile_fmu(tmp_path_factory) -> Path:
 
 def test_free_text_reads_back_unchanged_from_model_description(hostile_fmu):
     md = read_model_description(str(hostile_fmu), validate=False)
-    assert (md.modelName, md.description, md.version) == (HOSTILE["circuit_name"], HOSTILE["description"],
-                                                          HOSTILE["version"])
+    assert (md.modelName, md.description, md.version) == (
+        HOSTILE["circuit_name"],
+        HOSTILE["description"],
+        HOSTILE["version"],
+    )
     described = {v.name: v.description for v in md.modelVariables}
     assert described[HOSTILE["interface"]] == HOSTILE["interface_description"]
     assert described["src.p"].endswith("; " + HOSTILE["source"])
@@ -202,11 +212,14 @@ def test_mechanics_names_reach_c_only_as_literals(tmp_path):
     assert f"'{joint}'" in {v.get("name") for v in root.iter("ScalarVariable")}
 
 
-@pytest.mark.parametrize("joint, expected", [
-    ('swing"); int injected_symbol(void) { return 1; } //', "cannot be an FMI variable name"),
-    ("swing\n#include <stdio.h>", "cannot be an FMI variable name"),
-    ("s" * 200, "cannot be an FMI variable name"),
-])
+@pytest.mark.parametrize(
+    "joint, expected",
+    [
+        ('swing"); int injected_symbol(void) { return 1; } //', "cannot be an FMI variable name"),
+        ("swing\n#include <stdio.h>", "cannot be an FMI variable name"),
+        ("s" * 200, "cannot be an FMI variable name"),
+    ],
+)
 def test_a_mechanics_name_no_fmi_name_can_hold_is_refused_in_one_line(tmp_path, capsys, joint, expected):
     path = pendulum(tmp_path, joint)
     code = main(["--mechanics", str(path), "-o", str(tmp_path / "out")])
@@ -229,14 +242,17 @@ def controller(tmp_path: Path, old: str, new: str) -> Path:
     return path
 
 
-@pytest.mark.parametrize("old, new, expected", [
-    ('field = "u"', 'field = "u, 0); int injected_symbol(void) { return 1; } //"', "ModelData member designator"),
-    ('header = "lift_pi.h"', 'header = "lift_pi.h\\"\\n#include \\"/etc/passwd"', "relative file name"),
-    ('sources = ["lift_pi.c"]', 'sources = ["lift_pi.c", "../../../etc/passwd"]', "relative file name"),
-    ('sources = ["lift_pi.c"]', 'sources = ["lift_pi.c", "-fplugin=evil.so"]', "relative file name"),
-    ('identifier = "lift_pi"', 'identifier = "fmi2DoStep"', "FMI API's namespace"),
-    ('name = "u"', 'name = "u\\"); int injected_symbol; //"', "is not an FMI variable name"),
-])
+@pytest.mark.parametrize(
+    "old, new, expected",
+    [
+        ('field = "u"', 'field = "u, 0); int injected_symbol(void) { return 1; } //"', "ModelData member designator"),
+        ('header = "lift_pi.h"', 'header = "lift_pi.h\\"\\n#include \\"/etc/passwd"', "relative file name"),
+        ('sources = ["lift_pi.c"]', 'sources = ["lift_pi.c", "../../../etc/passwd"]', "relative file name"),
+        ('sources = ["lift_pi.c"]', 'sources = ["lift_pi.c", "-fplugin=evil.so"]', "relative file name"),
+        ('identifier = "lift_pi"', 'identifier = "fmi2DoStep"', "FMI API's namespace"),
+        ('name = "u"', 'name = "u\\"); int injected_symbol; //"', "is not an FMI variable name"),
+    ],
+)
 def test_a_variable_table_name_that_would_become_code_is_refused_in_one_line(tmp_path, capsys, old, new, expected):
     """Hand-written models (the controllers) are variable tables: the same rule, whichever loader."""
     path = controller(tmp_path, old, new)
@@ -252,8 +268,11 @@ def test_variable_table_free_text_reaches_xml_unchanged_and_c_not_at_all(tmp_pat
 
     plain = load_table(CONTROLLER / "lift_pi.toml")
     text = '*/ int injected_symbol(void) { return 1; } /* ??/\n#include "/etc/passwd"'
-    table = load_table(controller(tmp_path, 'description = "Command, clamped to [uMin, uMax]"',
-                                  f"description = {fuzz.toml_string(text)}"))
+    table = load_table(
+        controller(
+            tmp_path, 'description = "Command, clamped to [uMin, uMax]"', f"description = {fuzz.toml_string(text)}"
+        )
+    )
     hostile, reference = generate_c(table, plain.guid()), generate_c(plain, plain.guid())
     assert hostile == reference  # a description never reaches the C
     root = ET.fromstring(model_description_xml(table, table.guid(), []))
@@ -281,9 +300,18 @@ def test_generated_xml_refuses_text_xml_cannot_carry():
 # ---------------------------------------------------------------- property tests, short profile
 @needs_tools
 @settings(max_examples=4, deadline=None, derandomize=True, database=None)
-@given(st.lists(st.one_of(fuzz.hostile_text(), st.text(), st.binary(max_size=8).map(lambda b: b.decode("latin-1")),
-                          st.sampled_from(["??/", "??=", "???/", "\\\n", "\0" + "1", "\x00" + "7"])),
-                min_size=1, max_size=40))
+@given(
+    st.lists(
+        st.one_of(
+            fuzz.hostile_text(),
+            st.text(),
+            st.binary(max_size=8).map(lambda b: b.decode("latin-1")),
+            st.sampled_from(["??/", "??=", "???/", "\\\n", "\0" + "1", "\x00" + "7"]),
+        ),
+        min_size=1,
+        max_size=40,
+    )
+)
 def test_c_string_literal_is_the_text_for_a_c99_compiler(tmp_path_factory, texts):
     """The C compiler is the independent decoder: a program of c_string_literal(text) for many
     texts, compiled with -std=c99 (trigraphs on), writes each literal's bytes (sizeof - 1: an
@@ -296,12 +324,18 @@ def test_c_string_literal_is_the_text_for_a_c99_compiler(tmp_path_factory, texts
         "#include <stdio.h>\nstruct row { const char *s; size_t n; };\n"
         f"static const struct row rows[] = {{\n{rows}\n}};\n"
         "int main(void) {\n    for (size_t i = 0; i < sizeof rows / sizeof rows[0]; i++) {\n"
-        "        fwrite(rows[i].s, 1, rows[i].n, stdout);\n        fputc(0xff, stdout);\n    }\n    return 0;\n}\n")
-    subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", "-o", str(folder / "p"), str(folder / "p.c")],
-                   check=True, capture_output=True, timeout=60)
+        "        fwrite(rows[i].s, 1, rows[i].n, stdout);\n        fputc(0xff, stdout);\n    }\n    return 0;\n}\n"
+    )
+    subprocess.run(
+        ["gcc", "-std=c99", "-Wall", "-Werror", "-o", str(folder / "p"), str(folder / "p.c")],
+        check=True,
+        capture_output=True,
+        timeout=60,
+    )
     out = subprocess.run([str(folder / "p")], check=True, capture_output=True, timeout=10).stdout
     assert out.split(b"\xff")[:-1] == [t.encode("utf-8", "surrogatepass") for t in texts]
     assert fuzz.symbols(folder / "p", dynamic=False) & {"injected_symbol"} == set()
+
 
 def test_arbitrary_strings_are_refused_or_reach_c_and_xml_unchanged():
     """Generator level, derandomized: refused with one line and exit 2, or C that outside its
@@ -326,4 +360,3 @@ def test_arbitrary_strings_build_or_are_refused_with_no_foreign_symbol():
     and exports only FMI 2.0 functions."""
     counts = fuzz.run_campaign(examples=1, syntax_examples=0, build_examples=2, seed_value=None)
     assert counts["built"] + counts["build_refused"] == 2, counts
-

@@ -12,6 +12,7 @@ fmpy.simulate_fmu at the same step.
 The machine's step loops (compiled and Python) are checked on the stair spring of
 tests/models_status/ with a callback standing in for fmi2DoStep that records the flag.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -30,12 +31,15 @@ from cosim.cli.main import main as cosim_main
 from cosim.fmi.slave import FmuSlave
 from cosim.fmi.ssp_import import run_ssp
 
-P = 2.0          # the value the package binds, not the FMU's default
+P = 2.0  # the value the package binds, not the FMU's default
 H = 0.01
 STOP = 0.05
 STATUS = Path(__file__).parent / "models_status"
-COMPONENT = ("c", "conform", [("x", "output", "Real", None), ("falseSteps", "output", "Real", None),
-                              ("wheel", "output", "Real", None)])
+COMPONENT = (
+    "c",
+    "conform",
+    [("x", "output", "Real", None), ("falseSteps", "output", "Real", None), ("wheel", "output", "Real", None)],
+)
 
 
 @pytest.fixture(scope="module")
@@ -44,8 +48,15 @@ def conform_fmu(tmp_path_factory):
 
 
 def package(fmu: Path, folder: Path, **parameters) -> Path:
-    return write_ssp(folder / "conform.ssp", {"conform": fmu}, [COMPONENT], [],
-                     parameters={"c": {"p": P, **parameters}}, stop=STOP, step=H)
+    return write_ssp(
+        folder / "conform.ssp",
+        {"conform": fmu},
+        [COMPONENT],
+        [],
+        parameters={"c": {"p": P, **parameters}},
+        stop=STOP,
+        step=H,
+    )
 
 
 def reference(fmu: Path, **parameters):
@@ -55,22 +66,23 @@ def reference(fmu: Path, **parameters):
 
 # ---- start values after setup experiment, fmi2True on every step --------------------
 
+
 def test_a_parameter_the_fmu_resets_in_setup_experiment_keeps_the_bound_value(conform_fmu, tmp_path):
     assert P != P_DEFAULT
     r = run_ssp(package(conform_fmu, tmp_path), tmp_path / "out")
     assert r.error is None
     t = r.data["time"]
     assert np.allclose(t, np.arange(6) * H, rtol=0, atol=1e-15)
-    assert np.allclose(r.data["c.x"], P * t, rtol=1e-12, atol=0)           # closed form
+    assert np.allclose(r.data["c.x"], P * t, rtol=1e-12, atol=0)  # closed form
     ref = reference(conform_fmu)
     assert np.allclose(ref["time"], t, rtol=0, atol=1e-15)
-    assert np.allclose(r.data["c.x"], ref["x"], rtol=1e-12, atol=0)         # fmpy
+    assert np.allclose(r.data["c.x"], ref["x"], rtol=1e-12, atol=0)  # fmpy
 
 
 def test_a_run_without_rollback_passes_fmi2true_on_every_step(conform_fmu, tmp_path):
     r = run_ssp(package(conform_fmu, tmp_path), tmp_path / "out")
     assert np.all(r.data["c.falseSteps"] == 0)
-    assert np.array_equal(r.data["c.wheel"], r.data["c.x"])               # the wheel did not freeze
+    assert np.array_equal(r.data["c.wheel"], r.data["c.x"])  # the wheel did not freeze
     assert np.array_equal(reference(conform_fmu)["falseSteps"], r.data["c.falseSteps"])
 
 
@@ -80,7 +92,7 @@ def test_the_slave_passes_fmi2false_only_while_a_saved_state_is_kept(conform_fmu
         s.bind([], ["x", "falseSteps", "wheel"])
         s.initialize(0.0)
         s.do_step(0.0, H)
-        s.save_state(1)              # a rollback point: the steps after it may be undone
+        s.save_state(1)  # a rollback point: the steps after it may be undone
         s.do_step(H, H)
         s.do_step(2 * H, H)
         s.release_state(1)
@@ -88,21 +100,23 @@ def test_the_slave_passes_fmi2false_only_while_a_saved_state_is_kept(conform_fmu
         s.get_outputs()
         x, false_steps, wheel = s.outputs
     assert x == pytest.approx(P * 4 * H, rel=1e-12) and false_steps == 2
-    assert wheel == pytest.approx(P * 2 * H, rel=1e-12)   # frozen on the two kept steps only
+    assert wheel == pytest.approx(P * 2 * H, rel=1e-12)  # frozen on the two kept steps only
 
 
 # ---- the FMU ends the run: fmi2Discard with fmi2Terminated -----------------------------
 
-@pytest.mark.parametrize("end", [0.0305, 0.03])   # inside a step, and at a communication point
+
+@pytest.mark.parametrize("end", [0.0305, 0.03])  # inside a step, and at a communication point
 def test_an_fmu_ending_the_run_keeps_its_last_row_as_fmpy_does(conform_fmu, tmp_path, end):
     r = run_ssp(package(conform_fmu, tmp_path, endTime=end), tmp_path / "out")
     assert r.error is None and r.failure_code is None
     t = r.data["time"]
     assert t[-1] == pytest.approx(end, abs=1e-15) and np.all(np.diff(t) > 0)
-    assert r.data["c.x"][-1] == pytest.approx(P * end, rel=1e-12)        # closed form at the end
+    assert r.data["c.x"][-1] == pytest.approx(P * end, rel=1e-12)  # closed form at the end
     assert r.summary["simulated_time_s"] == pytest.approx(end, abs=1e-15)
-    assert r.summary["stopped"].startswith(f"component 'c' (resources/conform.fmu): the FMU ended the run at "
-                                           f"t = {end:g} s (fmi2Terminated)")
+    assert r.summary["stopped"].startswith(
+        f"component 'c' (resources/conform.fmu): the FMU ended the run at t = {end:g} s (fmi2Terminated)"
+    )
     ref = reference(conform_fmu, endTime=end)
     assert np.allclose(ref["time"], t, rtol=0, atol=1e-15)
     assert np.allclose(ref["x"], r.data["c.x"], rtol=1e-12, atol=0)
@@ -110,12 +124,22 @@ def test_an_fmu_ending_the_run_keeps_its_last_row_as_fmpy_does(conform_fmu, tmp_
 
 def test_the_cli_ends_with_exit_0_and_a_note_when_the_fmu_ends_the_run(conform_fmu, tmp_path, capsys):
     out = tmp_path / "out"
-    code = cosim_main(["run", "--ssp", str(package(conform_fmu, tmp_path, endTime=0.0305)), "--no-plots",
-                       "--no-progress", "-o", str(out)])
+    code = cosim_main(
+        [
+            "run",
+            "--ssp",
+            str(package(conform_fmu, tmp_path, endTime=0.0305)),
+            "--no-plots",
+            "--no-progress",
+            "-o",
+            str(out),
+        ]
+    )
     stdout, err = capsys.readouterr()
     assert code == 0, err
-    assert "ended: component 'c' (resources/conform.fmu): the FMU ended the run at t = 0.0305 s (fmi2Terminated)" \
-        in stdout
+    assert (
+        "ended: component 'c' (resources/conform.fmu): the FMU ended the run at t = 0.0305 s (fmi2Terminated)" in stdout
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert summary["fmu_terminated_s"] == pytest.approx(0.0305) and "the FMU ended the run" in summary["stopped"]
 
@@ -142,8 +166,9 @@ def flags_of_runs(monkeypatch, **run):
         def do_step(component, t, h, flag):
             flags.append(flag)
             return real(component, t, h, flag)
+
         self._do_step = DO_STEP(do_step)
-        self._keep_do_step = self._do_step   # the callback lives as long as the slave
+        self._keep_do_step = self._do_step  # the callback lives as long as the slave
 
     monkeypatch.setattr(FmuSlave, "__init__", init)
     r = cosim.run_cosim(STATUS / "boom_stair.toml", equilibrium=False, progress=False, duration=0.02, **run)
@@ -167,6 +192,7 @@ def test_the_machine_passes_fmi2false_only_on_steps_it_may_roll_back(stair_fmu, 
 
 # ---- refusals inside a package name its members --------------------------------------
 
+
 def without_binaries(fmu: Path, target: Path) -> Path:
     import zipfile
 
@@ -177,13 +203,17 @@ def without_binaries(fmu: Path, target: Path) -> Path:
     return target
 
 
-@pytest.mark.parametrize("case, message", [
-    ("no binary", "component 'c' (resources/conform.fmu): no binary for this platform"),
-    ("unknown parameter", "component 'c' (resources/conform.fmu) has no variable 'q'"),
-    ("not a parameter", "component 'c' (resources/conform.fmu): 'x' is a output"),
-])
-def test_a_refusal_inside_a_package_names_the_member_not_the_extracted_file(conform_fmu, tmp_path, capsys,
-                                                                           case, message):
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        ("no binary", "component 'c' (resources/conform.fmu): no binary for this platform"),
+        ("unknown parameter", "component 'c' (resources/conform.fmu) has no variable 'q'"),
+        ("not a parameter", "component 'c' (resources/conform.fmu): 'x' is a output"),
+    ],
+)
+def test_a_refusal_inside_a_package_names_the_member_not_the_extracted_file(
+    conform_fmu, tmp_path, capsys, case, message
+):
     fmu = without_binaries(conform_fmu, tmp_path / "nobin.fmu") if case == "no binary" else conform_fmu
     parameters = {"unknown parameter": {"q": 1.0}, "not a parameter": {"x": 1.0}}.get(case, {})
     path = package(fmu, tmp_path, **parameters)
@@ -195,6 +225,7 @@ def test_a_refusal_inside_a_package_names_the_member_not_the_extracted_file(conf
 
 
 # ---- fmu-build --validate: the standard for any FMU, our layout rules for ours -----------
+
 
 def rewritten_description(fmu: Path, target: Path, edit) -> Path:
     import zipfile
@@ -215,22 +246,31 @@ def test_validate_holds_another_tools_fmu_to_the_standard_only(conform_fmu, tmp_
     assert fmu_build_main(["--validate", str(conform_fmu)]) == 0
     assert "another tool's FMU: fmu-build's own layout rules not applied" in capsys.readouterr().out
     # the same files said to come from fmu-build: its layout rules apply
-    ours = rewritten_description(conform_fmu, tmp_path / "ours.fmu", lambda t: t.replace(
-        'generationTool="a supplier\'s hand-written C"', 'generationTool="hydrocosim fmu-build"'))
+    ours = rewritten_description(
+        conform_fmu,
+        tmp_path / "ours.fmu",
+        lambda t: t.replace('generationTool="a supplier\'s hand-written C"', 'generationTool="hydrocosim fmu-build"'),
+    )
     problems = validate_fmu(ours)
     assert any("documentation/index.html missing" in p for p in problems)
     assert any("lists no source files" in p for p in problems)
     # a SourceFile it lists but does not ship breaks the standard, whoever made it
-    listed = rewritten_description(conform_fmu, tmp_path / "listed.fmu", lambda t: t.replace(
-        'canSerializeFMUstate="true"/>', 'canSerializeFMUstate="true">'
-        '<SourceFiles><File name="conform.c"/><File name="gone.c"/></SourceFiles></CoSimulation>'))
+    listed = rewritten_description(
+        conform_fmu,
+        tmp_path / "listed.fmu",
+        lambda t: t.replace(
+            'canSerializeFMUstate="true"/>',
+            'canSerializeFMUstate="true">'
+            '<SourceFiles><File name="conform.c"/><File name="gone.c"/></SourceFiles></CoSimulation>',
+        ),
+    )
     assert validate_fmu(listed) == ["sources/gone.c is listed but missing from the FMU"]
 
 
 # ---- the package's own experiment, and what of an OSP scenario is not applied --------------
 
-def test_the_ssd_default_experiment_sets_start_and_stop_and_a_scenario_is_named_as_not_applied(
-        conform_fmu, tmp_path):
+
+def test_the_ssd_default_experiment_sets_start_and_stop_and_a_scenario_is_named_as_not_applied(conform_fmu, tmp_path):
     import zipfile
 
     (tmp_path / "a").mkdir()
@@ -239,27 +279,36 @@ def test_the_ssd_default_experiment_sets_start_and_stop_and_a_scenario_is_named_
     with zipfile.ZipFile(path) as src, zipfile.ZipFile(moved, "w") as out:
         for name in src.namelist():
             data = src.read(name)
-            if name == "SystemStructure.ssd":   # start at 1 s, stop at 1.03 s
+            if name == "SystemStructure.ssd":  # start at 1 s, stop at 1.03 s
                 data = data.replace(b'startTime="0.0" stopTime="0.05"', b'startTime="1.0" stopTime="1.03"')
             out.writestr(name, data)
-        out.writestr("extra/com.opensimulationplatform/scenario.json", json.dumps({"events": [
-            {"time": 0.01, "model": "c", "variable": "p", "action": "override", "value": 3}], "end": 0.02}))
+        out.writestr(
+            "extra/com.opensimulationplatform/scenario.json",
+            json.dumps(
+                {
+                    "events": [{"time": 0.01, "model": "c", "variable": "p", "action": "override", "value": 3}],
+                    "end": 0.02,
+                }
+            ),
+        )
     said: list[str] = []
     r = run_ssp(moved, tmp_path / "out", log=said.append)
     t = r.data["time"]
     assert np.allclose(t, 1.0 + np.arange(4) * H, rtol=0, atol=1e-12)
-    assert np.allclose(r.data["c.x"], P * (t - 1.0), rtol=0, atol=1e-12)   # x(t0) = 0 at the SSD's start
-    ref = fmpy.simulate_fmu(str(conform_fmu), start_values={"p": P}, start_time=1.0, stop_time=1.03,
-                            output_interval=H)
+    assert np.allclose(r.data["c.x"], P * (t - 1.0), rtol=0, atol=1e-12)  # x(t0) = 0 at the SSD's start
+    ref = fmpy.simulate_fmu(str(conform_fmu), start_values={"p": P}, start_time=1.0, stop_time=1.03, output_interval=H)
     assert np.allclose(ref["x"], r.data["c.x"], rtol=0, atol=1e-12)
     assert r.summary["experiment"]["length_from"] == "SSD DefaultExperiment stopTime"
     assert "1 event at t = 0.01 … 0.01 s on c.p and its end time 0.02 s" in r.summary["scenario_not_applied"]
     assert any("is not applied: its 1 event" in m for m in said)
     # the command line wins
     r = run_ssp(moved, tmp_path / "out2", duration=0.01)
-    assert r.summary["experiment"] == {"start_time_s": 1.0, "stop_time_s": pytest.approx(1.01),
-                                       "length_from": "--duration",
-                                       "macro_step_from": "osp:FixedStepAlgorithm baseStepSize"}
+    assert r.summary["experiment"] == {
+        "start_time_s": 1.0,
+        "stop_time_s": pytest.approx(1.01),
+        "length_from": "--duration",
+        "macro_step_from": "osp:FixedStepAlgorithm baseStepSize",
+    }
 
 
 # ---- SSP connection transformations and what is refused by name ------------------------------
@@ -274,8 +323,15 @@ def edited_package(fmu: Path, folder: Path, edit) -> Path:
 
     from cosim.fmi.ssp import NS
 
-    plain = write_ssp(folder / "plain.ssp", {"conform": fmu}, [COMPONENT, FEED], [("c", "x", "f", "u")],
-                      parameters={"c": {"p": P}}, stop=STOP, step=H)
+    plain = write_ssp(
+        folder / "plain.ssp",
+        {"conform": fmu},
+        [COMPONENT, FEED],
+        [("c", "x", "f", "u")],
+        parameters={"c": {"p": P}},
+        stop=STOP,
+        step=H,
+    )
     path = folder / "edited.ssp"
     with zipfile.ZipFile(plain) as src, zipfile.ZipFile(path, "w") as out:
         for name in src.namelist():
@@ -292,8 +348,10 @@ def test_a_linear_transformation_on_a_connection_is_applied(conform_fmu, tmp_pat
     from xml.etree import ElementTree as ET
 
     def transform(root, q):
-        ET.SubElement(root.find(f".//{q('ssd', 'Connection')}"), q("ssc", "LinearTransformation"),
-                      {"factor": "3", "offset": "1"})
+        ET.SubElement(
+            root.find(f".//{q('ssd', 'Connection')}"), q("ssc", "LinearTransformation"), {"factor": "3", "offset": "1"}
+        )
+
     r = run_ssp(edited_package(conform_fmu, tmp_path, transform), tmp_path / "out")
     t = r.data["time"]
     # jacobi: f.u is set from c.x at t_k, f.y is that u after the step; 3·0 + 1 at the start
@@ -301,27 +359,44 @@ def test_a_linear_transformation_on_a_connection_is_applied(conform_fmu, tmp_pat
     assert np.allclose(r.data["f.y"], expected, rtol=1e-12, atol=1e-15)
 
 
-@pytest.mark.parametrize("where, element, message", [
-    ("connection", "ssc:IntegerMappingTransformation",
-     "connection c.x -> f.u: ssc:IntegerMappingTransformation is not supported"),
-    ("connection", "ssc:BooleanMappingTransformation",
-     "connection c.x -> f.u: ssc:BooleanMappingTransformation is not supported"),
-    ("connection", "ssc:EnumerationMappingTransformation",
-     "connection c.x -> f.u: ssc:EnumerationMappingTransformation is not supported"),
-    ("system", "ssd:ParameterBindings", "system 'chain': ssd:ParameterBindings: system-level ParameterBindings"),
-    ("system", "ssd:SignalDictionaries", "system 'chain': ssd:SignalDictionaries: signal dictionaries"),
-    ("binding", "ssd:ParameterMapping", "component 'c': ParameterBinding: ssd:ParameterMapping (.ssm)"),
-])
-def test_an_ssp_element_the_master_does_not_apply_is_refused_naming_it(conform_fmu, tmp_path, capsys,
-                                                                      where, element, message):
+@pytest.mark.parametrize(
+    "where, element, message",
+    [
+        (
+            "connection",
+            "ssc:IntegerMappingTransformation",
+            "connection c.x -> f.u: ssc:IntegerMappingTransformation is not supported",
+        ),
+        (
+            "connection",
+            "ssc:BooleanMappingTransformation",
+            "connection c.x -> f.u: ssc:BooleanMappingTransformation is not supported",
+        ),
+        (
+            "connection",
+            "ssc:EnumerationMappingTransformation",
+            "connection c.x -> f.u: ssc:EnumerationMappingTransformation is not supported",
+        ),
+        ("system", "ssd:ParameterBindings", "system 'chain': ssd:ParameterBindings: system-level ParameterBindings"),
+        ("system", "ssd:SignalDictionaries", "system 'chain': ssd:SignalDictionaries: signal dictionaries"),
+        ("binding", "ssd:ParameterMapping", "component 'c': ParameterBinding: ssd:ParameterMapping (.ssm)"),
+    ],
+)
+def test_an_ssp_element_the_master_does_not_apply_is_refused_naming_it(
+    conform_fmu, tmp_path, capsys, where, element, message
+):
     from xml.etree import ElementTree as ET
 
     prefix, tag = element.split(":")
 
     def add(root, q):
-        parent = {"connection": f".//{q('ssd', 'Connection')}", "system": q("ssd", "System"),
-                  "binding": f".//{q('ssd', 'ParameterBinding')}"}[where]
+        parent = {
+            "connection": f".//{q('ssd', 'Connection')}",
+            "system": q("ssd", "System"),
+            "binding": f".//{q('ssd', 'ParameterBinding')}",
+        }[where]
         ET.SubElement(root.find(parent), q(prefix, tag))
+
     path = edited_package(conform_fmu, tmp_path, add)
     code = cosim_main(["run", "--ssp", str(path), "--no-plots", "--no-progress", "-o", str(tmp_path / "out")])
     err = capsys.readouterr().err

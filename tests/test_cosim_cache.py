@@ -1,4 +1,5 @@
 """The FMU cache of `cosim run`: reuse while the sources are unchanged, rebuild when one changes."""
+
 import shutil
 from pathlib import Path
 
@@ -37,6 +38,7 @@ def test_an_unchanged_request_finds_its_fmu_without_compiling_and_a_touched_sour
     import json
 
     import fmu_build
+
     (key,) = json.loads((tmp_path / "cache" / cache.MEMO).read_text())
     assert str(Path(fmu_build.__file__).resolve().parent) in json.loads(key)[-1]
     calls = []

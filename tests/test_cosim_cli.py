@@ -30,17 +30,32 @@ def test_cosim_run_builds_its_fmu_when_missing(tmp_path, monkeypatch, capsys):
         assert (tmp_path / "results" / "run" / name).stat().st_size > 0
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--macro-step", "0"], "macro step 0 s must be > 0"),
-    (["--macro-step", "1", "--duration", "0.5"], "larger than the run"),
-    (["--scheme", "zigzag"], "coupling 'zigzag' unknown"),
-    (["--input", "lift.u=ramp:1"], "expected VALVE=step"),
-    (["--input", "boom.u=step:1"], "not valve commands"),
-    (["--model", "/nonexistent/model.toml"], "no such file"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--macro-step", "0"], "macro step 0 s must be > 0"),
+        (["--macro-step", "1", "--duration", "0.5"], "larger than the run"),
+        (["--scheme", "zigzag"], "coupling 'zigzag' unknown"),
+        (["--input", "lift.u=ramp:1"], "expected VALVE=step"),
+        (["--input", "boom.u=step:1"], "not valve commands"),
+        (["--model", "/nonexistent/model.toml"], "no such file"),
+    ],
+)
 def test_cli_bad_input_one_message_exit_2(oil_fmus, tmp_path, capsys, args, message):
-    code = main(["run", "--fmu", str(oil_fmus["oil-1.9"]), "--duration", "0.2", "-o", str(tmp_path),
-                 "--no-progress", "--no-plots"] + args)
+    code = main(
+        [
+            "run",
+            "--fmu",
+            str(oil_fmus["oil-1.9"]),
+            "--duration",
+            "0.2",
+            "-o",
+            str(tmp_path),
+            "--no-progress",
+            "--no-plots",
+        ]
+        + args
+    )
     err = capsys.readouterr().err
     assert code == 2 and message in err and err.count("\n") == 1
 
@@ -48,16 +63,30 @@ def test_cli_bad_input_one_message_exit_2(oil_fmus, tmp_path, capsys, args, mess
 def test_cli_bad_input_file(oil_fmus, tmp_path, capsys):
     f = tmp_path / "in.csv"
     f.write_text("time,lift.u\n0,0\n1,5\n0.5,5\n")
-    code = main(["run", "--fmu", str(oil_fmus["oil-1.9"]), "--input", str(f), "-o", str(tmp_path / "o"),
-                 "--no-progress"])
+    code = main(
+        ["run", "--fmu", str(oil_fmus["oil-1.9"]), "--input", str(f), "-o", str(tmp_path / "o"), "--no-progress"]
+    )
     assert code == 2 and "does not increase" in capsys.readouterr().err
 
 
 def test_cli_csv_input_drives_the_run(oil_fmus, tmp_path, capsys):
     f = tmp_path / "in.csv"
     f.write_text("time,lift.u,tilt.u\n0,0,0\n0.1,0,0\n0.2,-10,10\n1,-10,10\n")
-    code = main(["run", "--fmu", str(oil_fmus["oil-1.9"]), "--input", str(f), "--duration", "1",
-                 "-o", str(tmp_path / "o"), "--no-progress", "--no-plots"])
+    code = main(
+        [
+            "run",
+            "--fmu",
+            str(oil_fmus["oil-1.9"]),
+            "--input",
+            str(f),
+            "--duration",
+            "1",
+            "-o",
+            str(tmp_path / "o"),
+            "--no-progress",
+            "--no-plots",
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     got = cosim.output.results.read_results(tmp_path / "o" / "results.csv")
     assert got["lift_joint"][-1] < got["lift_joint"][0] and got["tilt_joint"][-1] > got["tilt_joint"][0]

@@ -4,6 +4,7 @@ path through the record loop (blocks, command chunks, record_every, snapshots, a
 failing FMU call, Ctrl-C), the crane, a machine with a motor (scattered drives) and an
 FMU of another kind. Same operations in the same order on the same machine: the rows
 agree to rounding (here: exactly)."""
+
 import numpy as np
 import pytest
 
@@ -18,8 +19,7 @@ from hydrocosim_models import model_path
 HERE = __import__("pathlib").Path(__file__).parent
 
 
-def run(machine, loop, scheme="gauss-seidel", inputs=None, duration=0.3, H=1e-3, fmu=None, parameters=None,
-        **kw):
+def run(machine, loop, scheme="gauss-seidel", inputs=None, duration=0.3, H=1e-3, fmu=None, parameters=None, **kw):
     model, binding, _ = load_machine(machine)
     fmu = fmu or resolve_fmu(binding, None, None, None)
     with FmuSlave(fmu) as slave:
@@ -47,25 +47,28 @@ def assert_same(a, b):
         assert str(a.error) == str(b.error)
 
 
-@pytest.mark.parametrize("scheme", ["gauss-seidel", "gauss-seidel/hold", "jacobi", "jacobi/hold",
-                                    "gauss-seidel/extrapolate+1", "jacobi/hold+2"])
+@pytest.mark.parametrize(
+    "scheme",
+    ["gauss-seidel", "gauss-seidel/hold", "jacobi", "jacobi/hold", "gauss-seidel/extrapolate+1", "jacobi/hold+2"],
+)
 def test_every_scheme_steps_the_crane_alike(jib_fmu, scheme):
     # a valve sine makes the cylinders reverse: the reversal rule is exercised
     inputs = Commands({"lift.u": Sine(8.0, 5.0), "tilt.u": Step(-6.0, 0.1)})
     py = run(None, "python", scheme, inputs, fmu=jib_fmu)
     c = run(None, "compiled", scheme, inputs, fmu=jib_fmu)
     assert_same(py, c)
-    assert np.ptp(c["lift_joint"]) > 1e-4     # it moved
+    assert np.ptp(c["lift_joint"]) > 1e-4  # it moved
 
 
 def test_blocks_chunks_decimation_and_snapshots_alike(jib_fmu, monkeypatch):
     from cosim.stepping import master
-    monkeypatch.setattr(master, "CHUNK_STEPS", 37)   # command chunks end inside blocks
+
+    monkeypatch.setattr(master, "CHUNK_STEPS", 37)  # command chunks end inside blocks
     kw = dict(block_steps=11, record_every=3, snapshot_times=(0.0, 0.05, 0.1234, 0.3))
     py = run(None, "python", fmu=jib_fmu, duration=0.301, **kw)
     c = run(None, "compiled", fmu=jib_fmu, duration=0.301, **kw)
     assert_same(py, c)
-    assert c.data.shape[0] == 1 + 301 // 3 + 1          # every 3rd step and the last one
+    assert c.data.shape[0] == 1 + 301 // 3 + 1  # every 3rd step and the last one
     assert [t for t, _, _ in c.snapshots] == [t for t, _, _ in py.snapshots]
     assert len(c.snapshots) == 4
     for (_, m1, b1), (_, m2, b2) in zip(py.snapshots, c.snapshots):
@@ -79,8 +82,14 @@ def test_blocks_chunks_decimation_and_snapshots_alike(jib_fmu, monkeypatch):
 
 def test_a_machine_with_a_motor_and_scattered_drives_alike():
     # the excavator's slew motor drives a joint coordinate: drives are not contiguous
-    moves = Commands({"boom_valve.u": Step(10.0, 0.02), "arm_valve.u": Step(-6.0, 0.03),
-                      "bucket_valve.u": Step(8.0, 0.03), "slew_valve.u": Step(5.0, 0.02)})
+    moves = Commands(
+        {
+            "boom_valve.u": Step(10.0, 0.02),
+            "arm_valve.u": Step(-6.0, 0.03),
+            "bucket_valve.u": Step(8.0, 0.03),
+            "slew_valve.u": Step(5.0, 0.02),
+        }
+    )
     py = run(model_path("excavator"), "python", inputs=moves, duration=0.1)
     c = run(model_path("excavator"), "compiled", inputs=moves, duration=0.1)
     assert_same(py, c)
@@ -110,12 +119,14 @@ class FailsAt:
 
 @pytest.mark.parametrize("scheme", ["gauss-seidel", "jacobi/hold+1"])
 def test_a_failing_fmu_call_stops_both_loops_alike(jib_fmu, scheme):
-    a, b = (run(None, loop, scheme, Commands({"lift.u": FailsAt(0.1234)}), fmu=jib_fmu, block_steps=50)
-            for loop in ("python", "compiled"))
+    a, b = (
+        run(None, loop, scheme, Commands({"lift.u": FailsAt(0.1234)}), fmu=jib_fmu, block_steps=50)
+        for loop in ("python", "compiled")
+    )
     assert_same(a, b)
     # the rows name the cause (the NaN command) before the FMU's refusal of it
     assert "lift.u is nan" in str(a.error)
-    assert a.summary["macro_steps"] == 124 and a.data.shape[0] == 125   # every good step kept
+    assert a.summary["macro_steps"] == 124 and a.data.shape[0] == 125  # every good step kept
 
 
 def test_ctrl_c_keeps_the_same_rows(jib_fmu):
@@ -132,12 +143,13 @@ def test_ctrl_c_keeps_the_same_rows(jib_fmu):
     b = run(None, "compiled", fmu=jib_fmu, progress=Interrupt(), block_steps=20)
     assert_same(a, b)
     assert a.summary["stopped"].startswith("interrupted")
-    assert a.data.shape[0] == 60    # three blocks of 20 rows, flushed before the progress call
+    assert a.data.shape[0] == 60  # three blocks of 20 rows, flushed before the progress call
 
 
 def test_a_new_scheme_is_one_class_and_runs_in_the_python_loop(jib_fmu, monkeypatch):
     class HalfStepJacobi(schemes.Jacobi):
         """A scheme of this test: Jacobi without a compiled form."""
+
         name = "test-jacobi"
         compiled = None
 

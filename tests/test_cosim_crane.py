@@ -1,6 +1,7 @@
 """The jib crane co-simulated with its hydraulics FMU: bounded
 pressures, the sign of motion, the equilibrium start, convergence in the macro
 step, the air-content finding of seed 001, divergence handling."""
+
 import math
 
 import numpy as np
@@ -11,8 +12,8 @@ import cosim.output.analysis
 from cosim.machine.inputs import sine_input, step_input, zero_input
 from cosim.output.results import read_results
 
-CAVITATION_FLOOR = 1e4   # Pa, oil.cavitationPressure default (models/jib_hydraulics.toml)
-RELIEF = 90e5            # Pa, pump.reliefPressure default
+CAVITATION_FLOOR = 1e4  # Pa, oil.cavitationPressure default (models/jib_hydraulics.toml)
+RELIEF = 90e5  # Pa, pump.reliefPressure default
 
 
 @pytest.fixture(scope="module")
@@ -28,13 +29,16 @@ def test_zero_command_stays_put_from_the_equilibrium_start(oil_fmus):
     r = run(oil_fmus["oil-1.9"], zero_input())
     assert r.error is None
     # the FMU's initial forces are the static forces that hold the pose (secant-solved p_A0)
-    assert np.allclose(r.data[0, [r.columns.index("lift.force"), r.columns.index("tilt.force")]],
-                       r.summary["static_forces_N"], rtol=1e-6)
+    assert np.allclose(
+        r.data[0, [r.columns.index("lift.force"), r.columns.index("tilt.force")]],
+        r.summary["static_forces_N"],
+        rtol=1e-6,
+    )
     for name in ("lift_joint", "tilt_joint"):
-        assert np.max(np.abs(r[name] - r[name][0])) < 1e-6          # rad: no drift, no jump
-        assert np.max(np.abs(r[f"{name}.rate"])) < 1e-5             # rad/s
+        assert np.max(np.abs(r[name] - r[name][0])) < 1e-6  # rad: no drift, no jump
+        assert np.max(np.abs(r[f"{name}.rate"])) < 1e-5  # rad/s
     for p in ("lift.pA", "lift.pB", "tilt.pA", "tilt.pB"):
-        assert np.ptp(r[p]) < 0.01e5                                 # Pa: < 0.01 bar
+        assert np.ptp(r[p]) < 0.01e5  # Pa: < 0.01 bar
 
 
 @pytest.mark.parametrize("amplitude, sign", [(10.0, +1), (-10.0, -1)])
@@ -43,7 +47,7 @@ def test_lift_command_moves_the_lift_boom_its_way_with_bounded_pressures(oil_fmu
     assert r.error is None
     assert np.all(np.isfinite(r.data))
     rise = r["lift_joint"][-1] - r["lift_joint"][0]
-    assert sign * rise > math.radians(0.5)          # at least half a degree in 1.8 s
+    assert sign * rise > math.radians(0.5)  # at least half a degree in 1.8 s
     assert sign * (r["lift.stroke"][-1] - r["lift.stroke"][0]) > 0
     for p in ("lift.pA", "lift.pB", "tilt.pA", "tilt.pB"):
         assert np.all(r[p] >= CAVITATION_FLOOR) and np.all(r[p] <= RELIEF + 20e5)
@@ -67,8 +71,8 @@ def test_halving_the_macro_step_converges_at_second_order(oil_fmus):
 
     d1 = np.max(np.abs(p(1e-3) - p(5e-4)))
     d2 = np.max(np.abs(p(5e-4) - p(2.5e-4)))
-    assert d1 < 0.01e5                       # stated tolerance: 0.01 bar between 1 and 0.5 ms
-    assert 3.2 < d1 / d2 < 4.8               # second order: halving H quarters the change
+    assert d1 < 0.01e5  # stated tolerance: 0.01 bar between 1 and 0.5 ms
+    assert 3.2 < d1 / d2 < 4.8  # second order: halving H quarters the change
 
 
 def test_without_rate_dependent_forces_the_default_scheme_is_second_order(oil_fmus):
@@ -76,8 +80,9 @@ def test_without_rate_dependent_forces_the_default_scheme_is_second_order(oil_fm
     through the chamber volumes (kept exact at the step ends by the secant-consistent
     stroke), and the default gauss-seidel/extrapolate is second order here too."""
     fmu = oil_fmus["oil-1.9"]
-    no_friction = {f"{a}.{k}": 0.0 for a in ("lift", "tilt")
-                   for k in ("coulombFriction", "staticFriction", "viscousFriction")}
+    no_friction = {
+        f"{a}.{k}": 0.0 for a in ("lift", "tilt") for k in ("coulombFriction", "staticFriction", "viscousFriction")
+    }
     inputs = step_input("lift.u", 10.0, 0.5)
     runs = {H: run(fmu, inputs, duration=1.5, macro_step=H, parameters=no_friction) for H in (2e-3, 1e-3, 5e-4)}
     grid = runs[2e-3].time
@@ -110,8 +115,18 @@ def test_results_csv_is_complete_and_summary_reports(oil_fmus, tmp_path):
     r = run(oil_fmus["oil-1.9"], step_input("lift.u", 10.0, 0.2), duration=0.6, output_dir=tmp_path)
     got = read_results(tmp_path / "results.csv")
     assert len(got["time"]) == 601 and got["time"][-1] == pytest.approx(0.6)
-    for col in ("lift_joint", "lift_joint.rate", "lift.stroke", "lift.strokeRate", "lift.pA", "lift.pB",
-                "lift.force", "lift.spool", "tilt.pA", "lift.u"):
+    for col in (
+        "lift_joint",
+        "lift_joint.rate",
+        "lift.stroke",
+        "lift.strokeRate",
+        "lift.pA",
+        "lift.pB",
+        "lift.force",
+        "lift.spool",
+        "tilt.pA",
+        "lift.u",
+    ):
         assert col in got
     assert np.allclose(got["lift.pA"], r["lift.pA"], rtol=1e-9)
     assert (tmp_path / "time_series.png").stat().st_size > 0 and (tmp_path / "machine.png").stat().st_size > 0
@@ -129,9 +144,16 @@ def test_divergence_stops_with_time_and_variable_and_keeps_rows(oil_fmus, tmp_pa
     from hydrocosim_models import model_path
 
     model = load_model(model_path("jib_crane"))
-    model.extra["cosim"]["limits"]["pressure_margin"] = 68e5 - RELIEF   # limit 68 bar
-    r = cosim.run_cosim(model, fmu=oil_fmus["oil-1.9"], inputs=step_input("lift.u", 10.0, 0.2),
-                        duration=2.0, progress=False, output_dir=tmp_path, plots=False)
+    model.extra["cosim"]["limits"]["pressure_margin"] = 68e5 - RELIEF  # limit 68 bar
+    r = cosim.run_cosim(
+        model,
+        fmu=oil_fmus["oil-1.9"],
+        inputs=step_input("lift.u", 10.0, 0.2),
+        duration=2.0,
+        progress=False,
+        output_dir=tmp_path,
+        plots=False,
+    )
     assert isinstance(r.error, cosim.DivergenceError)
     assert r.error.variable == "lift.pA" and 0.2 < r.error.time < 1.0 and r.error.value > 68e5
     assert "lift.pA" in str(r.error) and "bar" in str(r.error)
@@ -141,10 +163,13 @@ def test_divergence_stops_with_time_and_variable_and_keeps_rows(oil_fmus, tmp_pa
     assert kept["lift.pA"].max() <= 68e5 and r.summary["simulated_time_s"] == pytest.approx(kept["time"][-1])
 
 
-@pytest.mark.parametrize("kw, message", [
-    ({"macro_step": 0.0}, "macro step 0 s must be > 0"),
-    ({"macro_step": 3.0, "duration": 2.0}, "larger than the run"),
-])
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        ({"macro_step": 0.0}, "macro step 0 s must be > 0"),
+        ({"macro_step": 3.0, "duration": 2.0}, "larger than the run"),
+    ],
+)
 def test_bad_macro_step_is_refused(oil_fmus, kw, message):
     with pytest.raises(cosim.CosimError, match=message):
         cosim.run_cosim(fmu=oil_fmus["oil-1.9"], progress=False, **{"duration": 1.0, **kw})
@@ -164,8 +189,15 @@ def test_a_run_that_blows_up_names_the_pressure_that_left_its_range_first(oil_fm
     """jacobi/hold at a 70 ms macro step is violently unstable: the pressures leave
     [cavitation floor, relief + margin] before the mechanics' state becomes non-finite.
     The stop must name that first offending pressure and its time, and keep the rows."""
-    r = cosim.run_cosim(fmu=oil_fmus["oil-1.9"], macro_step=0.07, duration=2.0, scheme="jacobi/hold",
-                        progress=False, output_dir=tmp_path, plots=False)
+    r = cosim.run_cosim(
+        fmu=oil_fmus["oil-1.9"],
+        macro_step=0.07,
+        duration=2.0,
+        scheme="jacobi/hold",
+        progress=False,
+        output_dir=tmp_path,
+        plots=False,
+    )
     assert isinstance(r.error, cosim.DivergenceError)
     kept = read_results(tmp_path / "results.csv")
     assert r.error.variable in ("lift.pA", "lift.pB", "tilt.pA", "tilt.pB")
@@ -194,7 +226,7 @@ def test_ctrl_c_keeps_the_rows_and_writes_the_summary(oil_fmus, tmp_path, monkey
                 raise KeyboardInterrupt
             return super().update(*a, **k)
 
-    monkeypatch.setattr(cosim.run.envelope, "Progress", Interrupting)   # the run envelope's bar
+    monkeypatch.setattr(cosim.run.envelope, "Progress", Interrupting)  # the run envelope's bar
     with pytest.raises(cosim.RunInterrupted) as stop:
         cosim.run_cosim(fmu=oil_fmus["oil-1.9"], duration=5.0, output_dir=tmp_path, plots=False, progress=True)
     kept = read_results(tmp_path / "results.csv")

@@ -1,6 +1,7 @@
 """The master runs a machine and an FMU that were not written for the crane: a boom
 held by an isothermal air spring (tests/models_cosim/), bound only by its model
 file's [cosim] table, with other variable names and a single chamber."""
+
 import numpy as np
 import pytest
 
@@ -9,8 +10,8 @@ from cosim.machine.inputs import step_input, zero_input
 
 HERE = __import__("pathlib").Path(__file__).parent / "models_cosim"
 MODEL = HERE / "boom_air_spring.toml"
-DEAD_LENGTH = 0.2   # m, ram.deadLength default (air_spring.toml)
-P_AMBIENT = 1e5     # Pa, ambient.p default
+DEAD_LENGTH = 0.2  # m, ram.deadLength default (air_spring.toml)
+P_AMBIENT = 1e5  # Pa, ambient.p default
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +39,7 @@ def test_gas_law_holds_along_the_cosimulated_motion(air_spring_fmu):
     master fed to the FMU (closed form, independent of both integrators' step)."""
     r = cosim.run_cosim(MODEL, fmu=air_spring_fmu, inputs=zero_input(), equilibrium=False, progress=False)
     x, p = r["air_spring.stroke"], r["chamber.p"]
-    assert np.ptp(x) > 0.05                       # it really moved (m)
+    assert np.ptp(x) > 0.05  # it really moved (m)
     pv = p * (x + DEAD_LENGTH)
     assert np.ptp(pv) / pv[0] < 1e-9
 

@@ -2,6 +2,7 @@
 [cosim] binding's rotary entries, and the co-simulation and monolithic coupling of a
 rotor turned by the torsion-motor test FMU (tests/models_cosim/torsion_motor/), each
 against a closed form written here."""
+
 from __future__ import annotations
 
 import shutil
@@ -19,15 +20,15 @@ from cosim.stepping.monolithic import run_monolithic
 
 HERE = Path(__file__).parent / "models_cosim" / "torsion_motor"
 ROTOR = HERE / "rotor.toml"
-J = 5.0                                   # kg m², disc about its axis (rotor.toml: m r²/2)
-K, C, THETA0 = 50.0, 2.0, 0.5             # torsion_motor.toml defaults: N m/rad, N m s/rad, rad
+J = 5.0  # kg m², disc about its axis (rotor.toml: m r²/2)
+K, C, THETA0 = 50.0, 2.0, 0.5  # torsion_motor.toml defaults: N m/rad, N m s/rad, rad
 
 
 def damped_oscillator(t, theta_start=0.0):
     """J θ'' + c θ' + k (θ − θ0) = 0 from rest at theta_start (underdamped)."""
     wn = np.sqrt(K / J)
     zeta = C / (2.0 * np.sqrt(K * J))
-    wd = wn * np.sqrt(1.0 - zeta ** 2)
+    wd = wn * np.sqrt(1.0 - zeta**2)
     a = theta_start - THETA0
     return THETA0 + a * np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta * wn / wd * np.sin(wd * t))
 
@@ -134,8 +135,9 @@ def test_joint_drive_does_virtual_work_on_its_own_coordinate_only(chain, forward
         drives = np.zeros(3)
         drives[j] = tau
         np.testing.assert_allclose(sim.generalized_forces(z, zd, drives) - base_Q, tau * np.eye(3)[j], atol=1e-12)
-        np.testing.assert_allclose(sim.accelerations(z, zd, drives) - base_a,
-                                   np.linalg.solve(M, tau * np.eye(3)[j]), rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(
+            sim.accelerations(z, zd, drives) - base_a, np.linalg.solve(M, tau * np.eye(3)[j]), rtol=1e-10, atol=1e-12
+        )
 
 
 def test_revolute_drive_equals_an_equal_and_opposite_torque_pair(chain):
@@ -185,16 +187,23 @@ LINEAR = {"actuator": "lift", "stroke": "lift.x", "rate": "lift.v", "force": "li
 
 
 def parse(*entries, **top):
-    return parse_binding({"fmu": "x", "actuators": list(entries), **top}, "m.toml",
-                         actuator_names=["lift"], joints=JOINTS)
+    return parse_binding(
+        {"fmu": "x", "actuators": list(entries), **top}, "m.toml", actuator_names=["lift"], joints=JOINTS
+    )
 
 
 def test_binding_reads_a_rotary_entry_beside_a_linear_one():
     b = parse(LINEAR, ROTARY)
     lin, rot = b.actuators
     assert not lin.rotary and rot.rotary
-    assert (rot.actuator, rot.joint, rot.stroke, rot.rate, rot.force, rot.command) == \
-        ("spin", "spin", "m.angle", "m.speed", "m.T", "m.u")
+    assert (rot.actuator, rot.joint, rot.stroke, rot.rate, rot.force, rot.command) == (
+        "spin",
+        "spin",
+        "m.angle",
+        "m.speed",
+        "m.T",
+        "m.u",
+    )
     assert b.command_names == ["m.u"]
 
 
@@ -205,11 +214,14 @@ def test_binding_refuses_mixed_entries_naming_the_keys():
         parse({**LINEAR, "torque": "lift.T"})
 
 
-@pytest.mark.parametrize("joint, message", [
-    ("slide", "joint 'slide' is prismatic; a rotary drive needs a revolute joint \\(revolute joints: spin\\)"),
-    ("weld", "joint 'weld' is fixed"),
-    ("spinn", "no joint 'spinn' \\(did you mean 'spin'\\?\\)"),
-])
+@pytest.mark.parametrize(
+    "joint, message",
+    [
+        ("slide", "joint 'slide' is prismatic; a rotary drive needs a revolute joint \\(revolute joints: spin\\)"),
+        ("weld", "joint 'weld' is fixed"),
+        ("spinn", "no joint 'spinn' \\(did you mean 'spin'\\?\\)"),
+    ],
+)
 def test_binding_refuses_a_joint_that_is_not_a_revolute_joint_of_the_model(joint, message):
     with pytest.raises(CosimError, match=message):
         parse({**ROTARY, "joint": joint})
@@ -224,11 +236,14 @@ def test_binding_rotary_entry_needs_its_names_and_knows_its_keys():
         parse({k: v for k, v in ROTARY.items() if k != "joint"})
 
 
-@pytest.mark.parametrize("entries, first, second", [
-    ([LINEAR, {**ROTARY, "speed": "lift.v"}], "actuator 'lift' rate", "joint 'spin' speed"),
-    ([LINEAR, {**ROTARY, "command": "lift.x"}], "actuator 'lift' stroke", "joint 'spin' command"),
-    ([{**ROTARY, "pressures": ["m.T"]}], "joint 'spin' torque", "joint 'spin' pressures"),
-])
+@pytest.mark.parametrize(
+    "entries, first, second",
+    [
+        ([LINEAR, {**ROTARY, "speed": "lift.v"}], "actuator 'lift' rate", "joint 'spin' speed"),
+        ([LINEAR, {**ROTARY, "command": "lift.x"}], "actuator 'lift' stroke", "joint 'spin' command"),
+        ([{**ROTARY, "pressures": ["m.T"]}], "joint 'spin' torque", "joint 'spin' pressures"),
+    ],
+)
 def test_binding_refuses_a_variable_bound_twice_naming_both_roles(entries, first, second):
     with pytest.raises(CosimError, match=f"FMU variable .* is bound twice: as {first} and as {second}"):
         parse(*entries)
@@ -241,6 +256,7 @@ def test_binding_refuses_a_parameter_that_is_also_solved():
 
 def test_binding_of_the_rotor_file():
     from cosim.machine.binding import binding_of
+
     b = binding_of(load_model(ROTOR), ROTOR)
     assert b.actuators[0].joint == "spin" and b.actuators[0].force == "motor.T"
 
@@ -252,13 +268,26 @@ def test_constant_torque_spins_the_rotor_up_as_t_squared_in_every_scheme(motor_f
     derivative, so the FMU's ∫T ω dt is ½ J ω² exactly too; Jacobi holds ω_k over the step."""
     T0 = 30.0
     params = {"motor.stiffness": 0.0, "motor.damping": 0.0, "motor.bias": T0}
-    for scheme in ("jacobi/hold", "jacobi/extrapolate", "gauss-seidel/hold", "gauss-seidel/extrapolate",
-                   "gauss-seidel/extrapolate+1"):
-        r = cosim.run_cosim(ROTOR, fmu=motor_fmu, inputs=zero_input(), duration=1.0, scheme=scheme,
-                            parameters=params, progress=False, plots=False)
+    for scheme in (
+        "jacobi/hold",
+        "jacobi/extrapolate",
+        "gauss-seidel/hold",
+        "gauss-seidel/extrapolate",
+        "gauss-seidel/extrapolate+1",
+    ):
+        r = cosim.run_cosim(
+            ROTOR,
+            fmu=motor_fmu,
+            inputs=zero_input(),
+            duration=1.0,
+            scheme=scheme,
+            parameters=params,
+            progress=False,
+            plots=False,
+        )
         assert r.error is None
         t = r.time
-        np.testing.assert_allclose(r["spin"], T0 * t ** 2 / (2 * J), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(r["spin"], T0 * t**2 / (2 * J), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(r["spin.force"], T0, rtol=1e-15)
         if scheme.startswith("gauss-seidel"):
             np.testing.assert_allclose(r["motor.work"], 0.5 * J * (T0 * t / J) ** 2, rtol=1e-9, atol=1e-12)
@@ -267,17 +296,24 @@ def test_constant_torque_spins_the_rotor_up_as_t_squared_in_every_scheme(motor_f
 def _errors(fmu, scheme, steps=(4e-3, 2e-3, 1e-3)):
     errors = []
     for H in steps:
-        r = cosim.run_cosim(ROTOR, fmu=fmu, inputs=zero_input(), macro_step=H, scheme=scheme,
-                            progress=False, plots=False)
+        r = cosim.run_cosim(
+            ROTOR, fmu=fmu, inputs=zero_input(), macro_step=H, scheme=scheme, progress=False, plots=False
+        )
         assert r.error is None
         errors.append(np.max(np.abs(r["spin"] - damped_oscillator(r.time))))
     return np.array(errors)
 
 
-@pytest.mark.parametrize("scheme, order", [
-    ("gauss-seidel/extrapolate", 2.0), ("gauss-seidel/extrapolate+1", 2.0),
-    ("gauss-seidel/hold", 1.0), ("jacobi/hold", 1.0), ("jacobi/extrapolate", 1.0),
-])
+@pytest.mark.parametrize(
+    "scheme, order",
+    [
+        ("gauss-seidel/extrapolate", 2.0),
+        ("gauss-seidel/extrapolate+1", 2.0),
+        ("gauss-seidel/hold", 1.0),
+        ("jacobi/hold", 1.0),
+        ("jacobi/extrapolate", 1.0),
+    ],
+)
 def test_torsion_motor_converges_to_the_damped_oscillator(motor_fmu, scheme, order):
     """The motor's torque depends on the angle and speed it is sent: the coupling error
     shrinks at the scheme's order (2 for Gauss-Seidel with extrapolated torques and the
@@ -286,7 +322,7 @@ def test_torsion_motor_converges_to_the_damped_oscillator(motor_fmu, scheme, ord
     observed = np.log2(e[:-1] / e[1:])
     assert np.all(np.abs(observed - order) < 0.3), (e, observed)
     if order == 2.0:
-        assert e[-1] < 1e-5   # rad, at H = 1 ms on a 0.5 rad swing
+        assert e[-1] < 1e-5  # rad, at H = 1 ms on a 0.5 rad swing
 
 
 def test_speed_derivative_is_what_makes_gauss_seidel_second_order(held_speed_fmu):
@@ -302,15 +338,23 @@ def test_work_delivered_equals_kinetic_energy_gained(motor_fmu):
     vertical axis: gravity does no work), to the coupling's O(H²)."""
     r = cosim.run_cosim(ROTOR, fmu=motor_fmu, inputs=zero_input(), macro_step=1e-3, progress=False, plots=False)
     kinetic = 0.5 * J * r["spin.rate"] ** 2
-    assert np.max(kinetic) > 0.1                       # J: it really spun
+    assert np.max(kinetic) > 0.1  # J: it really spun
     assert np.max(np.abs(r["motor.work"] - kinetic)) < 1e-4 * np.max(kinetic)
 
 
 def test_command_drives_the_motor(motor_fmu):
     """Spring and damper off, the command alone: T = G u, θ = G u (t − t_on)²/(2J) after the step."""
     params = {"motor.stiffness": 0.0, "motor.damping": 0.0, "motor.gain": 4.0}
-    r = cosim.run_cosim(ROTOR, fmu=motor_fmu, inputs={"motor.u": cosim.Step(5.0, 0.5)}, duration=1.0,
-                        parameters=params, scheme="gauss-seidel/hold", progress=False, plots=False)
+    r = cosim.run_cosim(
+        ROTOR,
+        fmu=motor_fmu,
+        inputs={"motor.u": cosim.Step(5.0, 0.5)},
+        duration=1.0,
+        parameters=params,
+        scheme="gauss-seidel/hold",
+        progress=False,
+        plots=False,
+    )
     t = r.time
     expected = np.where(t > 0.5, 20.0 * (t - 0.5) ** 2 / (2 * J), 0.0)
     # the held torque lags the command by one macro step (H = 1 ms): O(H) in the angle
@@ -323,7 +367,7 @@ def test_monolithic_rotor_matches_the_closed_form(method, tolerance):
     r = run_monolithic(ROTOR, method=method, inputs=zero_input(), step=1e-3, progress=False, plots=False)
     assert r.error is None
     assert np.max(np.abs(r["spin"] - damped_oscillator(r.time))) < tolerance
-    assert r["spin.force"][0] == pytest.approx(K * THETA0)   # N m: the spring's pull at the start
+    assert r["spin.force"][0] == pytest.approx(K * THETA0)  # N m: the spring's pull at the start
 
 
 def test_cosimulation_approaches_the_monolithic_run():
@@ -334,7 +378,7 @@ def test_cosimulation_approaches_the_monolithic_run():
         idx = np.rint(mono.time / H).astype(int)
         diffs.append(np.max(np.abs(co["spin"][idx] - mono["spin"])))
     assert diffs[0] > diffs[1] > diffs[2]
-    assert diffs[2] < 1e-6   # rad
+    assert diffs[2] < 1e-6  # rad
 
 
 # ---- equilibrium start of a motor holding a load ------------------------------------------

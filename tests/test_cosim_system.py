@@ -9,6 +9,7 @@ connections between any output and any input.
 - the refusals, each one message naming the connection;
 - the crane without extra FMUs is unchanged (compiled loop, rows equal to the Python loop).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -29,10 +30,10 @@ PI = ROOT / "models" / "controllers" / "lift_pi.toml"
 
 # the PI example (setpoint 0.2 rad, Kp 1000 V/rad, Ki 200 V/(rad s)): the boom rises at
 # the valve's full opening until the error is about 0.01 rad, then settles
-SETPOINT = 0.2          # rad
-SATURATED_UNTIL = 4.0   # s: the command is at its +10 V limit before this
-SETTLED_AFTER = 7.0     # s: within SETTLE_TOL of the setpoint from here on
-SETTLE_TOL = 1e-3       # rad
+SETPOINT = 0.2  # rad
+SATURATED_UNTIL = 4.0  # s: the command is at its +10 V limit before this
+SETTLED_AFTER = 7.0  # s: within SETTLE_TOL of the setpoint from here on
+SETTLE_TOL = 1e-3  # rad
 
 
 @pytest.fixture(scope="module")
@@ -57,8 +58,9 @@ def test_the_pi_controller_saturates_then_settles_the_lift_boom(pi_run):
     assert "not from the input" in r.summary["input"]
 
 
-def machine(tmp_path, fmus: list[tuple[str, Path, dict]], connections: list[tuple[str, str]],
-            base: Path = CRANE) -> Path:
+def machine(
+    tmp_path, fmus: list[tuple[str, Path, dict]], connections: list[tuple[str, str]], base: Path = CRANE
+) -> Path:
     """The crane's model file with [[cosim.fmus]] and [[cosim.connections]] appended."""
     text = base.read_text().split("[cosim.studies]")[0]
     for name, fmu, params in fmus:
@@ -77,26 +79,36 @@ TYPED = [("source.value", "sink.x"), ("source.count", "sink.n"), ("source.flag",
 def run_typed(tmp_path, jib_fmu, scheme, order=("source", "sink"), steps=10, H=1e-3):
     files = {"source": SOURCE, "sink": SINK}
     path = machine(tmp_path, [(n, files[n], {}) for n in order], TYPED)
-    return run_cosim(path, fmu=jib_fmu, duration=steps * H, macro_step=H, scheme=scheme,
-                     inputs=Commands({}), plots=False, progress=False)
+    return run_cosim(
+        path,
+        fmu=jib_fmu,
+        duration=steps * H,
+        macro_step=H,
+        scheme=scheme,
+        inputs=Commands({}),
+        plots=False,
+        progress=False,
+    )
 
 
-@pytest.mark.parametrize("scheme,order,delay", [
-    ("jacobi", ("source", "sink"), 1),
-    ("jacobi", ("sink", "source"), 1),
-    ("gauss-seidel", ("source", "sink"), 0),
-    ("gauss-seidel", ("sink", "source"), 1),
-])
-def test_real_integer_boolean_connections_carry_values_with_the_stated_delay(tmp_path, jib_fmu, scheme,
-                                                                             order, delay):
+@pytest.mark.parametrize(
+    "scheme,order,delay",
+    [
+        ("jacobi", ("source", "sink"), 1),
+        ("jacobi", ("sink", "source"), 1),
+        ("gauss-seidel", ("source", "sink"), 0),
+        ("gauss-seidel", ("sink", "source"), 1),
+    ],
+)
+def test_real_integer_boolean_connections_carry_values_with_the_stated_delay(tmp_path, jib_fmu, scheme, order, delay):
     r = run_typed(tmp_path, jib_fmu, scheme, order)
     assert r.error is None
-    k = np.arange(r.data.shape[0])           # row k: after macro step k
+    k = np.arange(r.data.shape[0])  # row k: after macro step k
     H = 1e-3
     assert np.array_equal(r["source.count"], k)
     assert np.array_equal(r["source.flag"], k % 2)
     np.testing.assert_allclose(r["source.value"], k * H, rtol=0, atol=1e-15)
-    seen = np.maximum(k - delay, 0)          # row 0: the sink initialized from the source's start
+    seen = np.maximum(k - delay, 0)  # row 0: the sink initialized from the source's start
     assert np.array_equal(r["sink.n_seen"], seen)
     assert np.array_equal(r["sink.b_seen"], seen % 2)
     np.testing.assert_allclose(r["sink.x_seen"], seen * H, rtol=0, atol=1e-15)
@@ -104,8 +116,15 @@ def test_real_integer_boolean_connections_carry_values_with_the_stated_delay(tmp
 
 def refusal(tmp_path, jib_fmu, fmus, connections, **kw) -> str:
     with pytest.raises(CosimError) as e:
-        run_cosim(machine(tmp_path, fmus, connections), fmu=jib_fmu, duration=0.01, inputs=Commands({}),
-                  plots=False, progress=False, **kw)
+        run_cosim(
+            machine(tmp_path, fmus, connections),
+            fmu=jib_fmu,
+            duration=0.01,
+            inputs=Commands({}),
+            plots=False,
+            progress=False,
+            **kw,
+        )
     return str(e.value)
 
 
@@ -170,8 +189,24 @@ def test_cosim_run_runs_the_pi_example(tmp_path, capsys):
     from cosim.cli.main import main
 
     out = tmp_path / "run"
-    assert main(["run", "--model", str(CRANE_PI), "--duration", "0.5", "-o", str(out), "--no-progress",
-                 "--no-plots", "--input", "lift.u=step:5@0.1"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--model",
+                str(CRANE_PI),
+                "--duration",
+                "0.5",
+                "-o",
+                str(out),
+                "--no-progress",
+                "--no-plots",
+                "--input",
+                "lift.u=step:5@0.1",
+            ]
+        )
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert summary["connected_commands"] == {"lift.u": "controller.u"}
     assert "its lift.u unused" in summary["input"]
@@ -190,13 +225,20 @@ def test_the_pi_example_settles_under_jacobi_too():
 def test_a_hydraulics_output_feeds_an_extra_fmu_one_step_late(tmp_path, jib_fmu, scheme):
     # the sink steps before the hydraulics under either coupling: it gets p_A of t_k
     path = machine(tmp_path, [("sink", SINK, {})], [("hydraulics.lift.pA", "sink.p")])
-    r = run_cosim(path, fmu=jib_fmu, duration=0.05, scheme=scheme, inputs=step_input("lift.u", 10.0, 0.01),
-                  plots=False, progress=False)
+    r = run_cosim(
+        path,
+        fmu=jib_fmu,
+        duration=0.05,
+        scheme=scheme,
+        inputs=step_input("lift.u", 10.0, 0.01),
+        plots=False,
+        progress=False,
+    )
     assert r.error is None
     p, seen = r["lift.pA"], r["sink.p_seen"]
     assert seen[0] == p[0]
     np.testing.assert_array_equal(seen[1:], p[:-1])
-    assert np.ptp(p) > 1e5   # the step moved it
+    assert np.ptp(p) > 1e5  # the step moved it
 
 
 def test_the_monolithic_coupling_and_the_ssp_export_refuse_a_system_of_fmus(tmp_path):

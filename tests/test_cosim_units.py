@@ -1,6 +1,7 @@
 """Co-simulation pieces that need no FMU: valve commands, CSV input validation, the
 incremental results writer, the step/FFT analysis against closed forms, the binding
 parser and the scheme names."""
+
 import math
 
 import numpy as np
@@ -51,14 +52,17 @@ def test_csv_commands_interpolate_linearly(tmp_path):
     assert np.allclose(got, [[0, 0], [5, -2.5], [10, -2.5], [10, 0]])
 
 
-@pytest.mark.parametrize("text, message", [
-    ("t,lift.u\n0,1\n", "bad header"),
-    ("time,lift.u\n0,1\n0.5,2\n0.5,3\n", "line 4: time 0.5 s does not increase"),
-    ("time,lift.u\n0,1\n1,x\n", "line 3: not a number"),
-    ("time,lift.u\n0,1\n1,12\n", "line 3: lift.u = 12 V is out of range"),
-    ("time,lift.u\n0,1,2\n", "line 2: 3 values, the header has 2"),
-    ("", "empty"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("t,lift.u\n0,1\n", "bad header"),
+        ("time,lift.u\n0,1\n0.5,2\n0.5,3\n", "line 4: time 0.5 s does not increase"),
+        ("time,lift.u\n0,1\n1,x\n", "line 3: not a number"),
+        ("time,lift.u\n0,1\n1,12\n", "line 3: lift.u = 12 V is out of range"),
+        ("time,lift.u\n0,1,2\n", "line 2: 3 values, the header has 2"),
+        ("", "empty"),
+    ],
+)
 def test_bad_csv_inputs_get_one_clear_message(tmp_path, text, message):
     f = tmp_path / "bad.csv"
     f.write_text(text)
@@ -82,8 +86,8 @@ def test_results_are_on_disk_after_each_block_before_close(tmp_path):
 # ---- analysis against closed forms ---------------------------------------------
 def second_order_step(t, zeta, wn, size):
     """Unit step response of a linear second-order system, scaled by size."""
-    wd = wn * math.sqrt(1 - zeta ** 2)
-    return size * (1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta ** 2) * np.sin(wd * t)))
+    wd = wn * math.sqrt(1 - zeta**2)
+    return size * (1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * t)))
 
 
 @pytest.mark.parametrize("zeta", [0.05, 0.15, 0.3])
@@ -92,12 +96,12 @@ def test_overshoots_of_a_second_order_step(zeta):
     t = np.arange(0, 12, 1e-4)
     y = 63e5 + np.where(t >= t_step, second_order_step(np.maximum(t - t_step, 0), zeta, wn, size), 0.0)
     o = step_overshoots(t, y, t_step)
-    e = math.exp(-zeta * math.pi / math.sqrt(1 - zeta ** 2))   # overshoot fraction per half period
+    e = math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))  # overshoot fraction per half period
     assert o.settled == pytest.approx(63e5 + size, rel=1e-5)
     assert o.d1 == pytest.approx(size * e, rel=1e-3)
-    assert o.d2 == pytest.approx(size * e ** 2, rel=1e-3)
+    assert o.d2 == pytest.approx(size * e**2, rel=1e-3)
     assert o.damping_ratio == pytest.approx(zeta, rel=1e-3)
-    wd = wn * math.sqrt(1 - zeta ** 2)
+    wd = wn * math.sqrt(1 - zeta**2)
     assert o.t1 - t_step == pytest.approx(math.pi / wd, abs=2e-4)
     assert o.t2 - t_step == pytest.approx(2 * math.pi / wd, abs=2e-4)
 
@@ -111,7 +115,7 @@ def test_overshoots_do_not_depend_on_the_record_length_or_a_drift():
     t = np.arange(0, 20, 1e-4)
     tt = np.maximum(t - t_step, 0)
     clean = 63e5 + np.where(t >= t_step, second_order_step(tt, zeta, wn, size), 0.0)
-    drift = np.where(t >= t_step, -0.3e5 * tt, 0.0)              # -0.3 bar/s
+    drift = np.where(t >= t_step, -0.3e5 * tt, 0.0)  # -0.3 bar/s
     wiggle = 0.02 * size * np.sin(2 * np.pi * 60 * t) * np.exp(-tt)
     ref = step_overshoots(t, clean, t_step)
     got = [step_overshoots(t[t < end], (clean + drift + wiggle)[t < end], t_step) for end in (3.0, 10.0, 20.0)]
@@ -131,8 +135,13 @@ def test_overdamped_step_has_no_second_overshoot():
 def test_amplitude_at_the_input_frequency():
     t = np.arange(0, 10, 1e-3)
     rng = np.random.default_rng(1)
-    y = (65e5 + 3e5 * np.sin(2 * np.pi * 5 * t + 0.4) + 1e5 * np.sin(2 * np.pi * 13.7 * t)
-         + 2e5 * np.exp(-t) + 1e3 * rng.standard_normal(t.size))
+    y = (
+        65e5
+        + 3e5 * np.sin(2 * np.pi * 5 * t + 0.4)
+        + 1e5 * np.sin(2 * np.pi * 13.7 * t)
+        + 2e5 * np.exp(-t)
+        + 1e3 * rng.standard_normal(t.size)
+    )
     assert amplitude_at(t, y, 5.0, skip_periods=25) == pytest.approx(3e5, rel=2e-3)
     f, a = spectrum(t, y, t_start=5.0)
     assert f[np.argmax(a)] == pytest.approx(5.0, abs=0.2)

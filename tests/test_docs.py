@@ -11,6 +11,7 @@ and no file of the repository points to a document outside it.
   later block sees the files an earlier one wrote. A block must exit 0.
 - No tracked text file refers to notes kept outside the repository.
 """
+
 from __future__ import annotations
 
 import os
@@ -49,16 +50,27 @@ def test_marker_finds_fenced_blocks():
 def test_site_builds_strict(tmp_path):
     site = tmp_path / "site"
     env = dict(os.environ, PATH=_bin_dir() + os.pathsep + os.environ.get("PATH", ""), NO_MKDOCS_2_WARNING="1")
-    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(site)],
-                          cwd=ROOT, capture_output=True, text=True, env=env, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(site)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     # the generated reference pages hold what the code defines
     cli = (site / "reference" / "cli" / "index.html").read_text()
     import argparse
 
     from cosim.cli.main import build_parser
-    commands = [name for action in build_parser()._actions if isinstance(action, argparse._SubParsersAction)
-                for name in action.choices]
+
+    commands = [
+        name
+        for action in build_parser()._actions
+        if isinstance(action, argparse._SubParsersAction)
+        for name in action.choices
+    ]
     assert "run" in commands
     for name in commands:
         assert f"cosim {name}" in cli, name
@@ -66,6 +78,7 @@ def test_site_builds_strict(tmp_path):
     from cosim.machine.binding import BINDING_SCHEMA
     from cosim.multibody.model import SECTIONS
     from fmu_build.schema import allowed_keys
+
     for section in SECTIONS.values():
         for key in allowed_keys(section, ()):
             assert f"<code>{key}</code>" in keys, key
@@ -73,6 +86,7 @@ def test_site_builds_strict(tmp_path):
         for key in table:
             assert f"<code>{key}</code>" in keys, key
     from cosim.study.schema import Design, Range, Response, StudyFile
+
     study = (site / "study" / "index.html").read_text()
     for section in (StudyFile, Design, Range, Response):
         for key in allowed_keys(section, ()):
@@ -92,8 +106,10 @@ def test_runnable_examples(page, tmp_path):
     for n, (language, code) in enumerate(runnable_blocks(page)):
         cmd = ["bash", "-euo", "pipefail", "-c", code] if language == "bash" else [sys.executable, "-c", code]
         proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, env=env, timeout=300)
-        assert proc.returncode == 0, (f"{page.name}, runnable block {n + 1} ({language}) failed:\n{code}\n"
-                                      f"--- stdout\n{proc.stdout[-3000:]}\n--- stderr\n{proc.stderr[-3000:]}")
+        assert proc.returncode == 0, (
+            f"{page.name}, runnable block {n + 1} ({language}) failed:\n{code}\n"
+            f"--- stdout\n{proc.stdout[-3000:]}\n--- stderr\n{proc.stderr[-3000:]}"
+        )
 
 
 def test_readme_links_resolve():
@@ -123,8 +139,13 @@ def _tracked_text_files() -> list[Path]:
         pytest.skip("not a git checkout")
     out = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout
     files = [ROOT / p for p in out.decode().split("\0") if p]
-    return [p for p in files if p.suffix in {".py", ".c", ".h", ".md", ".toml", ".txt", ".yml", ".cfg", ""}
-            and p.is_file() and p != Path(__file__).resolve()]
+    return [
+        p
+        for p in files
+        if p.suffix in {".py", ".c", ".h", ".md", ".toml", ".txt", ".yml", ".cfg", ""}
+        and p.is_file()
+        and p != Path(__file__).resolve()
+    ]
 
 
 def test_no_file_points_outside_the_repository():

@@ -4,6 +4,7 @@ centred, the accumulator's polytropic pressure-volume law along a run (with the 
 integrated here from the flow into it), and the slew motor's torque = eta dp D / 2 pi.
 The mechanics is held by the inputs (cylinder strokes and rates, the motor's speed).
 """
+
 from __future__ import annotations
 
 import math
@@ -28,6 +29,7 @@ def excavator():
         m.set_many(values)
         m.initialize()
         return m
+
     return make
 
 
@@ -111,8 +113,11 @@ def test_accumulator_follows_its_polytropic_law_along_a_run(excavator):
     both the accumulator's output and the volume integrated here from the flow into the
     node acc less what its line's own oil compression takes, int V/beta dp."""
     m = excavator(**{"boom.v": 0.0})
-    p0, V0, n = m.get("accumulator.prechargePressure"), m.get("accumulator.gasVolume"), m.get(
-        "accumulator.polytropicIndex")
+    p0, V0, n = (
+        m.get("accumulator.prechargePressure"),
+        m.get("accumulator.gasVolume"),
+        m.get("accumulator.polytropicIndex"),
+    )
     V_line = m.get("acc.V")
     m.set("pump.p", 160e5)
     m.evaluate()  # the flows at t = 0+, after the change
@@ -121,16 +126,17 @@ def test_accumulator_follows_its_polytropic_law_along_a_run(excavator):
     assert p[0] > 199e5 and 155e5 < p[-1] < 165e5  # discharged towards the new setting
     assert np.all(p > p0 + 1e5)  # above the precharge (and its smoothed corner) all along
     np.testing.assert_array_equal(r["accumulator.gasPressure"], p)
-    np.testing.assert_allclose(p * (V0 - oil) ** n, p0 * V0 ** n, rtol=1e-12)
+    np.testing.assert_allclose(p * (V0 - oil) ** n, p0 * V0**n, rtol=1e-12)
     # the stored oil from the flow into the node (trapezoids on the 1 ms steps)
     inflow = np.concatenate([[0.0], np.cumsum(0.5 * H * (r["acc_orifice.Q"][1:] + r["acc_orifice.Q"][:-1]))])
-    compression = np.concatenate([[0.0], np.cumsum(0.5 * (V_line / r["acc.beta"][1:] + V_line / r["acc.beta"][:-1])
-                                                   * np.diff(p))])
+    compression = np.concatenate(
+        [[0.0], np.cumsum(0.5 * (V_line / r["acc.beta"][1:] + V_line / r["acc.beta"][:-1]) * np.diff(p))]
+    )
     oil_integrated = oil[0] + inflow - compression
     released = oil[0] - oil[-1]
     assert released > 0.5 * oil[0]
     np.testing.assert_allclose(oil_integrated, oil, rtol=0, atol=2e-3 * released)
-    np.testing.assert_allclose(p * (V0 - oil_integrated) ** n, p0 * V0 ** n, rtol=2e-3)
+    np.testing.assert_allclose(p * (V0 - oil_integrated) ** n, p0 * V0**n, rtol=2e-3)
 
 
 # ---------------------------------------------------------------- the slew motor

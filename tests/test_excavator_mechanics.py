@@ -3,6 +3,7 @@
 forces against moment balances about each joint written here from the file's masses
 and points, the slew axis free of gravity torque, the strokes over the working range,
 the pressures the assumed bores need, and the [cosim] binding's names."""
+
 from __future__ import annotations
 
 import tomllib
@@ -19,7 +20,7 @@ DATA = tomllib.loads(PATH.read_text())
 G = 9.81
 # the bores the file's comments assume for the hydraulics (bore, rod diameter), m
 BORES = {"boom": (0.080, 0.045), "arm": (0.070, 0.040), "bucket": (0.060, 0.035)}
-P_TANK = 1e5      # Pa abs
+P_TANK = 1e5  # Pa abs
 P_SUPPLY = 200e5  # Pa abs
 # downstream bodies of each joint, and the cylinder that crosses it (its other pin upstream)
 SUBTREE = {"boom_joint": ["boom", "arm", "bucket"], "arm_joint": ["arm", "bucket"], "bucket_joint": ["bucket"]}
@@ -45,8 +46,9 @@ def hand_static_forces():
     forces = {}
     for joint, bodies in SUBTREE.items():
         pivot = np.array(JOINTS[joint]["point"][:2])
-        weight = sum(cross_z(np.array(BODIES[b]["com"][:2]) - pivot, np.array([0.0, -BODIES[b]["mass"] * G]))
-                     for b in bodies)
+        weight = sum(
+            cross_z(np.array(BODIES[b]["com"][:2]) - pivot, np.array([0.0, -BODIES[b]["mass"] * G])) for b in bodies
+        )
         act = ACTUATORS[CROSSING[joint]]
         p = np.array(MARKERS[act["from"]]["point"][:2])
         q = np.array(MARKERS[act["to"]]["point"][:2])
@@ -93,7 +95,7 @@ def test_the_slew_axis_carries_no_gravity_torque(model, slew):
     z[model.coordinate_index("slew_joint")] = slew
     held = sim.static_actuator_forces(z, joints=["slew_joint"])
     cylinders, slew_torque = held[:3], held[3]
-    assert abs(slew_torque) < 1e-9 * np.max(np.abs(cylinders))   # N m against kN
+    assert abs(slew_torque) < 1e-9 * np.max(np.abs(cylinders))  # N m against kN
     hand = hand_static_forces()
     for name, force in hand.items():
         assert cylinders[model.actuator_index(name)] == pytest.approx(force, rel=1e-10)
@@ -106,13 +108,17 @@ def test_piston_pressures_at_rest_are_far_below_the_supply():
     """p_A A_A − p_B A_B = F with the rod side at tank pressure, for the assumed bores."""
     for name, force in hand_static_forces().items():
         bore, rod = BORES[name]
-        area_a = np.pi * bore ** 2 / 4
-        area_b = area_a - np.pi * rod ** 2 / 4
+        area_a = np.pi * bore**2 / 4
+        area_b = area_a - np.pi * rod**2 / 4
         p_a = (force + P_TANK * area_b) / area_a
         assert P_TANK < p_a < 0.25 * P_SUPPLY, (name, p_a)
 
 
-WORKING_RANGE = {"boom_joint": (-0.5, 0.6), "arm_joint": (-0.6, 0.9), "bucket_joint": (-1.2, 0.9)}   # rad, models/excavator.toml
+WORKING_RANGE = {
+    "boom_joint": (-0.5, 0.6),
+    "arm_joint": (-0.6, 0.9),
+    "bucket_joint": (-1.2, 0.9),
+}  # rad, models/excavator.toml
 
 
 @pytest.mark.parametrize("joint", list(WORKING_RANGE))
@@ -150,14 +156,27 @@ def test_the_binding_names_the_excavator_hydraulics(model):
     linear = {a.actuator: a for a in b.actuators if not a.rotary}
     for name in ("boom", "arm", "bucket"):
         a = linear[name]
-        assert (a.stroke, a.rate, a.force, a.command, a.stroke_parameter) == \
-            (f"{name}.x", f"{name}.v", f"{name}.F", f"{name}_valve.u", f"{name}.stroke")
+        assert (a.stroke, a.rate, a.force, a.command, a.stroke_parameter) == (
+            f"{name}.x",
+            f"{name}.v",
+            f"{name}.F",
+            f"{name}_valve.u",
+            f"{name}.stroke",
+        )
         assert a.pressures == (f"{name}_A.p", f"{name}_B.p")
-        assert (a.equilibrium.push, a.equilibrium.pull, a.equilibrium.other) == \
-            (f"{name}_A.p0", f"{name}_B.p0", "tank.p")
+        assert (a.equilibrium.push, a.equilibrium.pull, a.equilibrium.other) == (
+            f"{name}_A.p0",
+            f"{name}_B.p0",
+            "tank.p",
+        )
     (slew,) = [a for a in b.actuators if a.rotary]
-    assert (slew.joint, slew.stroke, slew.rate, slew.force, slew.command) == \
-        ("slew_joint", "slew.angle", "slew.speed", "slew.T", "slew_valve.u")
+    assert (slew.joint, slew.stroke, slew.rate, slew.force, slew.command) == (
+        "slew_joint",
+        "slew.angle",
+        "slew.speed",
+        "slew.T",
+        "slew_valve.u",
+    )
     assert slew.pressures == ("slew_A.p", "slew_B.p")
     assert set(b.record) == {p for a in b.actuators for p in a.pressures} | {"supply.p"}
     assert (b.limits.min_pressure, b.limits.relief_pressure) == ("oil.cavitationPressure", "relief.crackingPressure")
@@ -167,9 +186,10 @@ def test_the_coupling_layout_of_the_excavator(model):
     """What the master will exchange once the FMU exists: the drive positions of the three
     cylinders and the slew joint are one contiguous block (the master's no-copy path)."""
     b = binding_of(model, PATH)
-    index = [model.drive_index(joint=a.joint) if a.rotary else model.drive_index(actuator=a.actuator)
-             for a in b.actuators]
-    assert index == [0, 1, 2, 3]   # boom, arm, bucket, then slew_joint = coordinate 0
+    index = [
+        model.drive_index(joint=a.joint) if a.rotary else model.drive_index(actuator=a.actuator) for a in b.actuators
+    ]
+    assert index == [0, 1, 2, 3]  # boom, arm, bucket, then slew_joint = coordinate 0
     sim = Simulator(model)
     assert sim.drive_positions[3] == sim.z[model.coordinate_index("slew_joint")]
 
@@ -183,18 +203,39 @@ class HeldPressures:
     def __init__(self):
         from pathlib import Path
         from types import SimpleNamespace
+
         self.path = Path("held-pressures-stand-in")
         self.start = {"tank.p": P_TANK, "oil.cavitationPressure": 1e3, "relief.crackingPressure": 210e5}
         kinds = {}
         for name in BORES:
-            kinds.update({f"{name}.x": "input", f"{name}.v": "input", f"{name}_valve.u": "input",
-                          f"{name}.F": "output", f"{name}_A.p": "output", f"{name}_B.p": "output",
-                          f"{name}.stroke": "parameter", f"{name}_A.p0": "parameter", f"{name}_B.p0": "parameter"})
+            kinds.update(
+                {
+                    f"{name}.x": "input",
+                    f"{name}.v": "input",
+                    f"{name}_valve.u": "input",
+                    f"{name}.F": "output",
+                    f"{name}_A.p": "output",
+                    f"{name}_B.p": "output",
+                    f"{name}.stroke": "parameter",
+                    f"{name}_A.p0": "parameter",
+                    f"{name}_B.p0": "parameter",
+                }
+            )
             self.start.update({f"{name}_A.p0": 50e5, f"{name}_B.p0": P_TANK, f"{name}.stroke": 0.5})
-        kinds.update({"slew.angle": "input", "slew.speed": "input", "slew_valve.u": "input", "slew.T": "output",
-                      "slew_A.p": "output", "slew_B.p": "output",
-                      "supply.p": "output", "tank.p": "parameter", "oil.cavitationPressure": "parameter",
-                      "relief.crackingPressure": "parameter"})
+        kinds.update(
+            {
+                "slew.angle": "input",
+                "slew.speed": "input",
+                "slew_valve.u": "input",
+                "slew.T": "output",
+                "slew_A.p": "output",
+                "slew_B.p": "output",
+                "supply.p": "output",
+                "tank.p": "parameter",
+                "oil.cavitationPressure": "parameter",
+                "relief.crackingPressure": "parameter",
+            }
+        )
         self.variables = {n: SimpleNamespace(name=n, causality=c, type="Real") for n, c in kinds.items()}
         self.model_description = SimpleNamespace(modelVariables=list(self.variables.values()))
         self.can_interpolate_inputs, self.can_rollback = False, True
@@ -202,6 +243,7 @@ class HeldPressures:
 
     def variable(self, name, causality=None, role="variable"):
         from cosim.fmi.slave import lookup_variable
+
         return lookup_variable(self.variables, "stand-in", name, causality, role)
 
     def start_value(self, name):
@@ -223,9 +265,9 @@ class HeldPressures:
     def get_outputs(self):
         v = self.values
         for name, (bore, rod) in BORES.items():
-            area_a = np.pi * bore ** 2 / 4
+            area_a = np.pi * bore**2 / 4
             v[f"{name}_A.p"], v[f"{name}_B.p"] = v[f"{name}_A.p0"], v[f"{name}_B.p0"]
-            v[f"{name}.F"] = v[f"{name}_A.p0"] * area_a - v[f"{name}_B.p0"] * (area_a - np.pi * rod ** 2 / 4)
+            v[f"{name}.F"] = v[f"{name}_A.p0"] * area_a - v[f"{name}_B.p0"] * (area_a - np.pi * rod**2 / 4)
         v["slew.T"], v["supply.p"] = 0.0, P_SUPPLY
         v["slew_A.p"] = v["slew_B.p"] = P_TANK
         self.outputs[:] = [v[n] for n in self.output_names]
@@ -250,12 +292,13 @@ def test_the_master_starts_and_holds_the_excavator_with_a_stand_in(model, scheme
     under those forces and a torque-free slew motor nothing moves."""
     from cosim.machine.inputs import zero_input
     from cosim.stepping.master import CoSimulation
+
     cs = CoSimulation(model, binding_of(model, PATH), HeldPressures())
     cs.start()
     for name, force in hand_static_forces().items():
         bore, rod = BORES[name]
-        area_a = np.pi * bore ** 2 / 4
-        expected = (force + P_TANK * (area_a - np.pi * rod ** 2 / 4)) / area_a
+        area_a = np.pi * bore**2 / 4
+        expected = (force + P_TANK * (area_a - np.pi * rod**2 / 4)) / area_a
         assert cs.initial_parameters[f"{name}_A.p0"] == pytest.approx(expected, rel=1e-8)
     r = cs.run(zero_input(), duration=0.2, macro_step=1e-3, scheme=scheme)
     assert r.error is None

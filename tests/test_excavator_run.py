@@ -3,6 +3,7 @@
 compiled into the binding), and the two couplings agree, with every valve and the slew
 motor moving. Independent of both: at rest nothing moves (the equilibrium start and the
 counterbalance valve hold the arm)."""
+
 import numpy as np
 import pytest
 
@@ -12,8 +13,14 @@ from cosim.stepping.monolithic import run_monolithic
 from hydrocosim_models import model_path
 
 MODEL = model_path("excavator")
-MOVES = Commands({"boom_valve.u": Step(10.0, 0.05), "arm_valve.u": Step(-6.0, 0.1),
-                  "bucket_valve.u": Step(8.0, 0.1), "slew_valve.u": Step(5.0, 0.05)})
+MOVES = Commands(
+    {
+        "boom_valve.u": Step(10.0, 0.05),
+        "arm_valve.u": Step(-6.0, 0.1),
+        "bucket_valve.u": Step(8.0, 0.1),
+        "slew_valve.u": Step(5.0, 0.05),
+    }
+)
 
 
 PRESSURES = ("boom_A.p", "boom_B.p", "arm_A.p", "arm_B.p", "bucket_A.p", "slew_A.p")
@@ -23,9 +30,18 @@ JOINTS = ("slew_joint", "boom_joint", "arm_joint", "bucket_joint")
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     out = tmp_path_factory.mktemp("excavator")
-    cs = {H: run_cosim(MODEL, inputs=MOVES, duration=0.4, macro_step=H, progress=False, plots=H == 1e-3,
-                       output_dir=out / "cosim" if H == 1e-3 else None)
-          for H in (1e-3, 5e-4)}
+    cs = {
+        H: run_cosim(
+            MODEL,
+            inputs=MOVES,
+            duration=0.4,
+            macro_step=H,
+            progress=False,
+            plots=H == 1e-3,
+            output_dir=out / "cosim" if H == 1e-3 else None,
+        )
+        for H in (1e-3, 5e-4)
+    }
     mono = run_monolithic(MODEL, inputs=MOVES, duration=0.4, step=2.5e-4, plots=False, progress=False)
     return cs, mono, out
 
@@ -39,8 +55,8 @@ def test_cosimulation_converges_to_the_monolithic_run_with_every_drive_moving(ru
     for name in PRESSURES:
         assert np.ptp(mono[name]) > 0.5e5, name  # the run moves it
         err = {H: np.max(np.abs(r[name] - np.interp(r.time, mono.time, mono[name]))) for H, r in cs.items()}
-        assert err[1e-3] < 3e5, (name, err)                # a few bar at 1 ms, in a 0.4 s transient
-        assert err[1e-3] / err[5e-4] > 3.0, (name, err)    # second order
+        assert err[1e-3] < 3e5, (name, err)  # a few bar at 1 ms, in a 0.4 s transient
+        assert err[1e-3] / err[5e-4] > 3.0, (name, err)  # second order
     for joint in JOINTS:
         q = cs[1e-3][joint]
         assert abs(q[-1] - q[0]) > 1e-3, joint  # every joint turns

@@ -1,6 +1,7 @@
 """The Exudyn peer of the jib crane (scripts/exudyn_crane.py): it starts in
 static equilibrium, stays put with the valves closed, and lifts under a lift-valve step.
 Skipped without exudyn (an optional tool, not a dependency)."""
+
 from __future__ import annotations
 
 import importlib.util
@@ -50,6 +51,7 @@ def test_at_rest_it_stays_put(crane):
     assert np.max(np.abs(r["lift.pA"] - p0)) < 10.0
     # the start pressures hold the static force of our mechanics: p_A A_A - p_B A_B = F
     from cosim.multibody import Simulator, load_model
+
     model = load_model(crane.MACHINE_FILE)
     F = Simulator(model).static_actuator_forces(model.initial_z)[0]
     hyd = crane.hydraulics(crane.Circuit(), crane._load(crane.MACHINE_FILE), None)["lift"]

@@ -9,6 +9,7 @@ Co-Simulation has no input derivatives, so where the FMI 2.0 twin would take the
 (gauss-seidel with canInterpolateInputs) the FMI 2.0 run is made without them. Then the
 FMU state round trip, the worker process, the compiled loop, and the refusals by name.
 """
+
 from __future__ import annotations
 
 import shutil
@@ -39,8 +40,11 @@ def _build(tmp_path_factory, key, version):
         warnings.simplefilter("ignore", StepWarning)
         if key == "mechanics":
             return build_mechanics_fmu(MODELS / "jib_crane.toml", folder, fmi_version=version)
-        model = {"jib": "jib-hydraulics", "excavator": "excavator-hydraulics",
-                 "pi": MODELS / "controllers" / "lift_pi.toml"}[key]
+        model = {
+            "jib": "jib-hydraulics",
+            "excavator": "excavator-hydraulics",
+            "pi": MODELS / "controllers" / "lift_pi.toml",
+        }[key]
         return build_fmu(model, folder, fmi_version=version)
 
 
@@ -76,6 +80,7 @@ def no_fmi2_interpolation(monkeypatch):
 
 # ---- the crane and the excavator with FMI 3.0 hydraulics ----------------------------------------
 
+
 @pytest.mark.parametrize("scheme", ["jacobi", "jacobi+1", "gauss-seidel", "gauss-seidel/hold+2"])
 def test_the_crane_with_fmi3_hydraulics_gives_the_fmi2_rows(twins, scheme, no_fmi2_interpolation):
     """+1, +2: corrections, which roll the FMU back (fmi3GetFMUState/fmi3SetFMUState) every step."""
@@ -83,13 +88,15 @@ def test_the_crane_with_fmi3_hydraulics_gives_the_fmi2_rows(twins, scheme, no_fm
     fmi3 = _run(twins["jib"][3], inputs=LIFT, scheme=scheme, loop="python")
     assert fmi3.summary["loop"] == "python"
     _same_rows(fmi2, fmi3)
-    assert np.ptp(fmi3["lift_joint"]) > 1e-4 and np.ptp(fmi3["lift.pA"]) > 1e5   # it moved
+    assert np.ptp(fmi3["lift_joint"]) > 1e-4 and np.ptp(fmi3["lift.pA"]) > 1e5  # it moved
 
 
 def test_the_excavator_with_fmi3_hydraulics_gives_the_fmi2_rows(excavator):
     inputs = {"boom_valve.u": cosim.Step(5.0, 0.02), "slew_valve.u": cosim.Step(4.0, 0.03)}
-    runs = [_run(excavator[v], MODELS / "excavator.toml", inputs=inputs, scheme="jacobi", loop="python",
-                 duration=0.2) for v in (2, 3)]
+    runs = [
+        _run(excavator[v], MODELS / "excavator.toml", inputs=inputs, scheme="jacobi", loop="python", duration=0.2)
+        for v in (2, 3)
+    ]
     _same_rows(*runs)
     assert np.ptp(runs[1]["boom_A.p"]) > 1e5 and np.ptp(runs[1]["slew_joint"]) > 1e-5
 
@@ -117,12 +124,24 @@ def test_in_a_worker_process_it_gives_the_in_process_rows(twins, monkeypatch):
 def test_the_command_line_runs_an_fmi3_fmu(twins, tmp_path):
     from cosim.cli.main import main
 
-    code = main(["run", "--fmu", str(twins["jib"][3]), "--duration", "0.05", "-o", str(tmp_path / "out"),
-                 "--no-progress", "--no-plots"])
+    code = main(
+        [
+            "run",
+            "--fmu",
+            str(twins["jib"][3]),
+            "--duration",
+            "0.05",
+            "-o",
+            str(tmp_path / "out"),
+            "--no-progress",
+            "--no-plots",
+        ]
+    )
     assert code == 0 and (tmp_path / "out" / "results.csv").is_file()
 
 
 # ---- rollback ------------------------------------------------------------------------------------
+
 
 def test_a_restored_fmu_state_repeats_the_steps_bit_for_bit(twins):
     with Fmu3Slave(twins["jib"][3]) as s:
@@ -155,10 +174,11 @@ def test_a_restored_fmu_state_repeats_the_steps_bit_for_bit(twins):
         third = ten_steps(t)
     np.testing.assert_array_equal(first, again)
     np.testing.assert_array_equal(first, third)
-    assert np.ptp(first[:, 1]) > 0   # the pressure moved over the steps
+    assert np.ptp(first[:, 1]) > 0  # the pressure moved over the steps
 
 
 # ---- systems of FMUs, mechanics FMUs, SSP --------------------------------------------------------
+
 
 def _pi_machine(tmp_path, controller: Path) -> Path:
     """models/jib_crane_pi.toml with its controller taken from the file ``controller``."""
@@ -171,8 +191,9 @@ def _pi_machine(tmp_path, controller: Path) -> Path:
 
 
 @pytest.mark.parametrize("hydraulics, controller", [(2, 3), (3, 3), (3, 2)])
-def test_a_system_mixing_fmi3_and_fmi2_fmus_gives_the_all_fmi2_rows(twins, tmp_path, hydraulics, controller,
-                                                                     no_fmi2_interpolation):
+def test_a_system_mixing_fmi3_and_fmi2_fmus_gives_the_all_fmi2_rows(
+    twins, tmp_path, hydraulics, controller, no_fmi2_interpolation
+):
     def run(h, c):
         folder = tmp_path / f"{h}{c}"
         folder.mkdir(exist_ok=True)
@@ -181,7 +202,7 @@ def test_a_system_mixing_fmi3_and_fmi2_fmus_gives_the_all_fmi2_rows(twins, tmp_p
     reference, mixed = run(2, 2), run(hydraulics, controller)
     _same_rows(reference, mixed)
     u = mixed["controller.u"]
-    assert np.max(np.abs(u)) > 1.0 and np.ptp(mixed["lift_joint"]) > 1e-4   # the controller drove the lift
+    assert np.max(np.abs(u)) > 1.0 and np.ptp(mixed["lift_joint"]) > 1e-4  # the controller drove the lift
 
 
 def test_an_fmi3_mechanics_fmu_runs_with_fmi2_hydraulics_as_its_fmi2_twin(twins):
@@ -223,12 +244,20 @@ def test_an_ssp_with_fmi3_members_runs_as_the_fmi2_package(twins, tmp_path):
     from cosim.fmi.ssp import export_ssp
     from cosim.fmi.ssp_import import run_ssp
 
-    exported = export_ssp(MODELS / "jib_crane.toml", tmp_path / "crane.ssp", fmu=twins["jib"][2],
-                          mechanics_fmu=twins["mechanics"][2], inputs={"lift.u": cosim.Step(5.0, 0.0)},
-                          duration=0.2, macro_step=1e-3)
+    exported = export_ssp(
+        MODELS / "jib_crane.toml",
+        tmp_path / "crane.ssp",
+        fmu=twins["jib"][2],
+        mechanics_fmu=twins["mechanics"][2],
+        inputs={"lift.u": cosim.Step(5.0, 0.0)},
+        duration=0.2,
+        macro_step=1e-3,
+    )
     reference = run_ssp(exported.path, tmp_path / "r2", scheme="jacobi").data
-    members = {"resources/jib_hydraulics.fmu": twins["jib"][3],
-               "resources/jib_crane_mechanics.fmu": twins["mechanics"][3]}
+    members = {
+        "resources/jib_hydraulics.fmu": twins["jib"][3],
+        "resources/jib_crane_mechanics.fmu": twins["mechanics"][3],
+    }
     for i, (member, fmu) in enumerate(members.items()):
         mixed = _swap_member(exported.path, member, fmu, tmp_path / f"mixed{i}.ssp")
         d = run_ssp(mixed, tmp_path / f"r{i}", scheme="jacobi").data
@@ -242,13 +271,23 @@ def test_an_ssp_with_fmi3_members_runs_as_the_fmi2_package(twins, tmp_path):
 # ---- refusals --------------------------------------------------------------------------------------
 
 EDITS = {
-    "array": ("</ModelVariables>", '<Float64 name="gains" valueReference="90001" causality="parameter" '
-              'variability="fixed" start="1 2 3"><Dimension start="3"/></Float64></ModelVariables>',
-              r"'gains' is an array variable; this master imports FMI 3.0 FMUs with scalar"),
-    "clock": ("</ModelVariables>", '<Clock name="tick" valueReference="90002" causality="input" '
-              'intervalVariability="triggered"/></ModelVariables>', r"'tick' is a clock"),
-    "binary": ("</ModelVariables>", '<Binary name="blob" valueReference="90003" causality="parameter" '
-               'variability="fixed"/></ModelVariables>', r"'blob' is a Binary variable"),
+    "array": (
+        "</ModelVariables>",
+        '<Float64 name="gains" valueReference="90001" causality="parameter" '
+        'variability="fixed" start="1 2 3"><Dimension start="3"/></Float64></ModelVariables>',
+        r"'gains' is an array variable; this master imports FMI 3.0 FMUs with scalar",
+    ),
+    "clock": (
+        "</ModelVariables>",
+        '<Clock name="tick" valueReference="90002" causality="input" '
+        'intervalVariability="triggered"/></ModelVariables>',
+        r"'tick' is a clock",
+    ),
+    "binary": (
+        "</ModelVariables>",
+        '<Binary name="blob" valueReference="90003" causality="parameter" variability="fixed"/></ModelVariables>',
+        r"'blob' is a Binary variable",
+    ),
     "model exchange only": (None, None, r"an FMI 3.0 FMU without Co-Simulation \(it offers model exchange\)"),
 }
 
@@ -281,7 +320,7 @@ def test_what_is_not_imported_is_refused_by_name(twins, tmp_path, case, monkeypa
     code = main(["run", "--fmu", str(bad), "--duration", "0.01", "-o", str(out), "--no-progress", "--no-plots"])
     err = capsys.readouterr().err
     assert code == 2 and "Traceback" not in err and "bad.fmu" in err
-    assert not out.exists()   # refused before anything was written
+    assert not out.exists()  # refused before anything was written
 
 
 def test_an_fmi1_fmu_is_refused_naming_the_versions(twins, tmp_path):
@@ -296,8 +335,7 @@ def test_an_fmi1_fmu_is_refused_naming_the_versions(twins, tmp_path):
 
 
 @pytest.mark.parametrize("isolate", ["never", "always"])
-def test_an_fmi3_integer_output_in_an_ssp_system_is_its_fmi2_twins(build_fmu_factory, tmp_path, monkeypatch,
-                                                                    isolate):
+def test_an_fmi3_integer_output_in_an_ssp_system_is_its_fmi2_twins(build_fmu_factory, tmp_path, monkeypatch, isolate):
     """The counter of tests/test_ssp_import.py (a Real and an Integer output) as an FMI 3.0
     member of the chain with FMI 2.0 feedthroughs, in process and in a worker."""
     from test_ssp_import import CHAIN, COUNTER, FEED1, FEED2, SLOPE, write_ssp
@@ -305,14 +343,22 @@ def test_an_fmi3_integer_output_in_an_ssp_system_is_its_fmi2_twins(build_fmu_fac
     from cosim.fmi.ssp_import import run_ssp
 
     counter = Path(__file__).parent / "models_ssp" / "counter" / "counter.toml"
-    fmus = {"counter": build_fmu_factory(counter),
-            "feedthrough": build_fmu_factory(Path(__file__).parent / "models_ssp" / "feedthrough" / "feedthrough.toml")}
+    fmus = {
+        "counter": build_fmu_factory(counter),
+        "feedthrough": build_fmu_factory(Path(__file__).parent / "models_ssp" / "feedthrough" / "feedthrough.toml"),
+    }
     counter3 = build_fmu(counter, tmp_path / "c3", fmi_version=3)
     monkeypatch.setenv("HYDROCOSIM_ISOLATE", isolate)
     runs = []
     for key, files in (("2", None), ("3", {"counter": counter3})):
-        package = write_ssp(tmp_path / f"chain{key}.ssp", fmus, [COUNTER, FEED1, FEED2], CHAIN,
-                            parameters={"counter": {"slope": SLOPE}}, fmu_files=files)
+        package = write_ssp(
+            tmp_path / f"chain{key}.ssp",
+            fmus,
+            [COUNTER, FEED1, FEED2],
+            CHAIN,
+            parameters={"counter": {"slope": SLOPE}},
+            fmu_files=files,
+        )
         runs.append(run_ssp(package, tmp_path / f"out{key}", scheme="jacobi").data)
     assert runs[0].keys() == runs[1].keys()
     for name in runs[0]:
@@ -338,17 +384,20 @@ def test_float32_variables_are_exchanged_through_buffers_of_their_type():
             for i in range(n_values):
                 buf[i] = answer(refs[i])
             return 0
+
         return _ARRAY_CALL(f)
 
-    calls = {"Float64": call("Float64", ctypes.c_double, lambda r: r + 0.1),
-             "Float32": call("Float32", ctypes.c_float, lambda r: r + 0.5)}
+    calls = {
+        "Float64": call("Float64", ctypes.c_double, lambda r: r + 0.1),
+        "Float32": call("Float32", ctypes.c_float, lambda r: r + 0.5),
+    }
     variables = [SimpleNamespace(name=n, valueReference=r) for n, r in (("a", 7), ("b", 3), ("c", 9))]
     types = {"a": "Float64", "b": "Float32", "c": "Float64"}
     out = _Exchange(0, variables, types, calls)
     assert out.direct is None
     assert out.receive() == 0
     assert seen["Float64"][0] == [7, 9] and seen["Float32"][0] == [3]
-    np.testing.assert_array_equal(out.values, [7.1, 3.5, 9.1])   # 3.5 is exact in single precision
+    np.testing.assert_array_equal(out.values, [7.1, 3.5, 9.1])  # 3.5 is exact in single precision
     out.values[:] = 1.25, 2.5, 3.75
     assert out.send() == 0
     assert seen["Float64"][1] == [1.25, 3.75] and seen["Float32"][1] == [2.5]

@@ -11,6 +11,7 @@ stair spring of tests/models_status/ on the boom of boom_stair.toml.
 fmi2Pending cannot come from an FMU of this project's layer (it never steps
 asynchronously), so the tests of it stand a ctypes callback in for fmi2DoStep.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -57,10 +58,12 @@ def no_rollback(fmu: Path, tmp_path: Path) -> Path:
     def edit(text):
         assert 'canGetAndSetFMUstate="true"' in text
         return text.replace('canGetAndSetFMUstate="true"', 'canGetAndSetFMUstate="false"')
+
     return rewritten(fmu, tmp_path / "norollback.fmu", edit)
 
 
 # ---- the layer -------------------------------------------------------------------
+
 
 class Raw:
     """The FMI calls fmpy would raise on for fmi2Discard, made as they are."""
@@ -105,7 +108,7 @@ def steps_until_discard(raw: Raw, h: float, n: int = 1000) -> float:
 
 def test_a_model_that_ends_the_run_makes_do_step_discard_with_terminated(stair_fmu):
     inst, raw = started(stair_fmu, **{"run.endTime": 0.25})
-    assert raw.terminated() == (FMI2_OK, 0)           # before: not terminated
+    assert raw.terminated() == (FMI2_OK, 0)  # before: not terminated
     assert steps_until_discard(raw, 0.01) == pytest.approx(0.25)
     assert raw.terminated() == (FMI2_OK, 1)
     assert raw.last_time() == (FMI2_OK, pytest.approx(0.25, abs=1e-12))
@@ -147,7 +150,8 @@ def test_after_a_discard_the_instance_follows_the_step_failed_row(stair_fmu, val
     assert "fmi2DoStep is not allowed in state stepFailed" in refusal(inst, inst.fmu.doStep, t, 1e-4)
     assert "fmi2Set* is not allowed in state stepFailed" in refusal(inst, inst.fmu.setReal, [x], [0.1])
     assert "fmi2SetRealInputDerivatives is not allowed in state stepFailed" in refusal(
-        inst, inst.fmu.setRealInputDerivatives, [x], [1], [0.0])
+        inst, inst.fmu.setRealInputDerivatives, [x], [1], [0.0]
+    )
     assert all(map(math.isfinite, inst.get(["spring.F", "stair.count", "spring.x"])))
     assert raw.last_time()[0] == FMI2_OK and raw.terminated()[0] == FMI2_OK
     # a state saved after the discard is the state of the last successful step: a redo point
@@ -175,10 +179,19 @@ def test_after_a_discard_the_instance_follows_the_step_failed_row(stair_fmu, val
 
 # ---- the master: fmi2Terminated ends the run ---------------------------------------
 
+
 @pytest.mark.parametrize("loop", ["compiled", "python"])
 def test_the_fmu_ending_the_run_is_a_finished_run(stair_fmu, tmp_path, loop):
-    r = cosim.run_cosim(MODEL, fmu=stair_fmu, equilibrium=False, parameters={"run.endTime": 0.2505},
-                        output_dir=tmp_path / "run", plots=False, progress=False, loop=loop)
+    r = cosim.run_cosim(
+        MODEL,
+        fmu=stair_fmu,
+        equilibrium=False,
+        parameters={"run.endTime": 0.2505},
+        output_dir=tmp_path / "run",
+        plots=False,
+        progress=False,
+        loop=loop,
+    )
     assert r.error is None
     assert r.summary["stopped"].startswith("the FMU ended the run at t = 0.251 s (fmi2Terminated)")
     assert "run.endTime = 0.2505 s reached" in r.summary["stopped"]
@@ -186,24 +199,41 @@ def test_the_fmu_ending_the_run_is_a_finished_run(stair_fmu, tmp_path, loop):
     assert r.summary["simulated_time_s"] == pytest.approx(0.251) and r.summary["macro_steps"] == 251
     t = r.time
     assert t[-1] == pytest.approx(0.251) and len(t) == 252 and np.all(np.diff(t) > 0)
-    assert np.array_equal(r["stair.count"], np.floor(t / 0.1 + 1e-9))   # the FMU's output, row by row
-    assert np.ptp(r["hinge"]) > 1e-3                                      # the boom moved
+    assert np.array_equal(r["stair.count"], np.floor(t / 0.1 + 1e-9))  # the FMU's output, row by row
+    assert np.ptp(r["hinge"]) > 1e-3  # the boom moved
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["stopped"] == r.summary["stopped"]
     written = read_results(tmp_path / "run" / "results.csv")
-    assert np.allclose(written["time"], t, rtol=0, atol=1e-12)   # every row, written as a finished run
+    assert np.allclose(written["time"], t, rtol=0, atol=1e-12)  # every row, written as a finished run
 
 
 def test_both_loops_end_the_run_alike(stair_fmu):
-    runs = [cosim.run_cosim(MODEL, fmu=stair_fmu, equilibrium=False, parameters={"run.endTime": 0.1234},
-                            progress=False, loop=loop) for loop in ("compiled", "python")]
+    runs = [
+        cosim.run_cosim(
+            MODEL, fmu=stair_fmu, equilibrium=False, parameters={"run.endTime": 0.1234}, progress=False, loop=loop
+        )
+        for loop in ("compiled", "python")
+    ]
     assert np.array_equal(runs[0].data, runs[1].data)
     assert runs[0].summary["stopped"] == runs[1].summary["stopped"]
 
 
 def test_cli_run_ends_with_exit_0_when_the_fmu_ends_the_run(stair_fmu, tmp_path, capsys):
-    code = cosim_main(["run", "--model", str(MODEL), "--fmu", str(stair_fmu), "--set", "run.endTime=0.2505",
-                       "--no-plots", "--no-progress", "-o", str(tmp_path / "out")])
+    code = cosim_main(
+        [
+            "run",
+            "--model",
+            str(MODEL),
+            "--fmu",
+            str(stair_fmu),
+            "--set",
+            "run.endTime=0.2505",
+            "--no-plots",
+            "--no-progress",
+            "-o",
+            str(tmp_path / "out"),
+        ]
+    )
     out, err = capsys.readouterr()
     assert code == 0, err
     assert "ended: the FMU ended the run at t = 0.251 s (fmi2Terminated)" in out
@@ -212,14 +242,23 @@ def test_cli_run_ends_with_exit_0_when_the_fmu_ends_the_run(stair_fmu, tmp_path,
 
 # ---- the master: fmi2Discard is redone shorter ----------------------------------------
 
+
 @pytest.mark.parametrize("loop", ["compiled", "python"])
 def test_discarded_steps_are_redone_shorter_and_equal_a_run_at_the_shorter_step(stair_fmu, loop):
     """Every 2 ms step is refused (step.max = 1 ms): each is redone as two 1 ms steps, so the
     run is the 1 ms run, every second row."""
-    redone = cosim.run_cosim(MODEL, fmu=stair_fmu, equilibrium=False, parameters={"step.max": 1e-3},
-                             macro_step=2e-3, progress=False, loop=loop)
-    short = cosim.run_cosim(MODEL, fmu=stair_fmu, equilibrium=False, macro_step=1e-3, record_every=2,
-                            progress=False, loop=loop)
+    redone = cosim.run_cosim(
+        MODEL,
+        fmu=stair_fmu,
+        equilibrium=False,
+        parameters={"step.max": 1e-3},
+        macro_step=2e-3,
+        progress=False,
+        loop=loop,
+    )
+    short = cosim.run_cosim(
+        MODEL, fmu=stair_fmu, equilibrium=False, macro_step=1e-3, record_every=2, progress=False, loop=loop
+    )
     assert redone.error is None and redone.summary["stopped"] is None
     assert redone.summary["redone_steps"] == 250 and redone.summary["macro_steps"] == 250
     assert redone.data.shape == short.data.shape == (251, len(redone.columns))
@@ -234,18 +273,28 @@ def test_a_discard_later_in_the_run_is_redone_from_the_steps_before_it(stair_fmu
     are those of the run without refusals, and both loops agree."""
     clean = cosim.run_cosim(MODEL, fmu=stair_fmu, equilibrium=False, macro_step=2e-3, progress=False)
     values = {"step.max": 1e-3, "step.maxFrom": 0.1005}
-    runs = [cosim.run_cosim(MODEL, fmu=stair_fmu, equilibrium=False, parameters=values, macro_step=2e-3,
-                            progress=False, loop=loop) for loop in ("compiled", "python")]
+    runs = [
+        cosim.run_cosim(
+            MODEL, fmu=stair_fmu, equilibrium=False, parameters=values, macro_step=2e-3, progress=False, loop=loop
+        )
+        for loop in ("compiled", "python")
+    ]
     for r in runs:
         assert r.error is None and r.summary["redone_steps"] == 250 - 51
-        assert np.array_equal(r.data[:52], clean.data[:52])        # up to t = 0.102 s
-        assert not np.array_equal(r.data[52:], clean.data[52:])    # then 1 ms steps
+        assert np.array_equal(r.data[:52], clean.data[:52])  # up to t = 0.102 s
+        assert not np.array_equal(r.data[52:], clean.data[52:])  # then 1 ms steps
     assert np.array_equal(runs[0].data, runs[1].data)
 
 
 def test_a_step_discarded_in_every_redo_stops_naming_the_fmu_call_and_time(stair_fmu):
-    r = cosim.run_cosim(MODEL, fmu=stair_fmu, equilibrium=False,
-                        parameters={"step.max": 1e-6, "step.maxFrom": 0.05}, macro_step=2e-3, progress=False)
+    r = cosim.run_cosim(
+        MODEL,
+        fmu=stair_fmu,
+        equilibrium=False,
+        parameters={"step.max": 1e-6, "step.maxFrom": 0.05},
+        macro_step=2e-3,
+        progress=False,
+    )
     message = str(r.error)
     assert r.error is not None and r.error.time == pytest.approx(0.05)
     assert "stair_spring.fmu" in message and "fmi2DoStep from t = 0.05 s returned Discard" in message
@@ -255,9 +304,25 @@ def test_a_step_discarded_in_every_redo_stops_naming_the_fmu_call_and_time(stair
 
 def test_a_discard_the_fmu_cannot_roll_back_from_stops_the_run(stair_fmu, tmp_path, capsys):
     fmu = no_rollback(stair_fmu, tmp_path)
-    code = cosim_main(["run", "--model", str(MODEL), "--fmu", str(fmu), "--set", "step.max=1e-3",
-                       "--set", "step.maxFrom=0.1005", "--macro-step", "2e-3", "--no-plots", "--no-progress",
-                       "-o", str(tmp_path / "out")])
+    code = cosim_main(
+        [
+            "run",
+            "--model",
+            str(MODEL),
+            "--fmu",
+            str(fmu),
+            "--set",
+            "step.max=1e-3",
+            "--set",
+            "step.maxFrom=0.1005",
+            "--macro-step",
+            "2e-3",
+            "--no-plots",
+            "--no-progress",
+            "-o",
+            str(tmp_path / "out"),
+        ]
+    )
     out, err = capsys.readouterr()
     assert code == 3
     assert "stopped at t = 0.102 s: FMU norollback.fmu: fmi2DoStep(t=0.102 s, h=0.002 s) returned Discard" in err
@@ -339,6 +404,7 @@ def test_the_slave_tells_a_terminated_discard_from_a_refused_step(stair_fmu):
 
 # ---- an FMU that does not load: one message, exit 2 -----------------------------------
 
+
 def _broken_fmus(fmu: Path, folder: Path) -> dict[str, tuple[Path, str]]:
     with zipfile.ZipFile(fmu) as src:
         names = src.namelist()
@@ -357,18 +423,30 @@ def _broken_fmus(fmu: Path, folder: Path) -> dict[str, tuple[Path, str]]:
         (folder / "notzip.fmu").write_text("not an archive")
         (folder / "folder.fmu").mkdir()
         return {
-            "no binary": (write("nobin.fmu", keep=lambda n: not n.startswith("binaries/")),
-                          "no binary for this platform"),
+            "no binary": (
+                write("nobin.fmu", keep=lambda n: not n.startswith("binaries/")),
+                "no binary for this platform",
+            ),
             "not a zip": (folder / "notzip.fmu", "not an FMU: the file is not a zip archive"),
-            "FMI 3.0": (write("fmi3.fmu", change={"modelDescription.xml": fmi3}),   # an FMI 2.0 description
-                        "cannot read modelDescription.xml as FMI 3.0"),
-            "no modelDescription": (write("nomd.fmu", keep=lambda n: n != "modelDescription.xml"),
-                                    "not an FMU: the archive has no modelDescription.xml"),
-            "bad XML": (write("badxml.fmu", change={"modelDescription.xml": md[:200]}),
-                        "modelDescription.xml is not valid XML"),
-            "bad binary": (write("badso.fmu", change={n: b"not a library" for n in names if n.startswith("binaries/")
-                                                     and not n.endswith("/")}),
-                           "cannot load its binary for this platform"),
+            "FMI 3.0": (
+                write("fmi3.fmu", change={"modelDescription.xml": fmi3}),  # an FMI 2.0 description
+                "cannot read modelDescription.xml as FMI 3.0",
+            ),
+            "no modelDescription": (
+                write("nomd.fmu", keep=lambda n: n != "modelDescription.xml"),
+                "not an FMU: the archive has no modelDescription.xml",
+            ),
+            "bad XML": (
+                write("badxml.fmu", change={"modelDescription.xml": md[:200]}),
+                "modelDescription.xml is not valid XML",
+            ),
+            "bad binary": (
+                write(
+                    "badso.fmu",
+                    change={n: b"not a library" for n in names if n.startswith("binaries/") and not n.endswith("/")},
+                ),
+                "cannot load its binary for this platform",
+            ),
             "a folder": (folder / "folder.fmu", "a folder, not an FMU file"),
         }
 
@@ -376,12 +454,24 @@ def _broken_fmus(fmu: Path, folder: Path) -> dict[str, tuple[Path, str]]:
 def test_an_fmu_that_does_not_load_gives_one_message_and_exit_2(stair_fmu, tmp_path, capsys):
     cwd = Path.cwd()
     for case, (path, cause) in _broken_fmus(stair_fmu, tmp_path).items():
-        code = cosim_main(["run", "--model", str(MODEL), "--fmu", str(path), "--duration", "0.01",
-                           "--no-plots", "--no-progress", "-o", str(tmp_path / "out")])
+        code = cosim_main(
+            [
+                "run",
+                "--model",
+                str(MODEL),
+                "--fmu",
+                str(path),
+                "--duration",
+                "0.01",
+                "--no-plots",
+                "--no-progress",
+                "-o",
+                str(tmp_path / "out"),
+            ]
+        )
         out, err = capsys.readouterr()
         assert code == 2, (case, err)
         lines = err.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith(f"cosim: error: FMU {path}: ") and cause in lines[0], \
-            (case, err)
+        assert len(lines) == 1 and lines[0].startswith(f"cosim: error: FMU {path}: ") and cause in lines[0], (case, err)
         assert "Traceback" not in err
-        assert Path.cwd() == cwd, case   # a binary that did not load leaves the process where it was
+        assert Path.cwd() == cwd, case  # a binary that did not load leaves the process where it was

@@ -7,6 +7,7 @@ the FMI 3.0 schema, fmpy's validation and `fmu-build --validate`, restore its FM
 (directly and serialized) and reset to a fresh start; its directional and adjoint
 derivatives must match central finite differences taken through the FMU itself.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -36,14 +37,23 @@ STOP = 0.2
 
 
 def _jib_inputs(t):
-    return {"lift.u": np.where(t >= 0.02, 5.0, 0.0), "tilt.u": np.where(t >= 0.05, -3.0, 0.0),
-            "lift.v": np.full_like(t, 0.01), "lift.x": 0.25 + 0.01 * t}
+    return {
+        "lift.u": np.where(t >= 0.02, 5.0, 0.0),
+        "tilt.u": np.where(t >= 0.05, -3.0, 0.0),
+        "lift.v": np.full_like(t, 0.01),
+        "lift.x": 0.25 + 0.01 * t,
+    }
 
 
 def _excavator_inputs(t):
-    return {"boom_valve.u": np.where(t >= 0.02, 5.0, 0.0), "arm_valve.u": np.where(t >= 0.05, -3.0, 0.0),
-            "slew_valve.u": np.where(t >= 0.03, 4.0, 0.0), "boom.v": np.full_like(t, 0.01),
-            "boom.x": 0.275 + 0.01 * t, "slew.speed": np.full_like(t, 0.1)}
+    return {
+        "boom_valve.u": np.where(t >= 0.02, 5.0, 0.0),
+        "arm_valve.u": np.where(t >= 0.05, -3.0, 0.0),
+        "slew_valve.u": np.where(t >= 0.03, 4.0, 0.0),
+        "boom.v": np.full_like(t, 0.01),
+        "boom.x": 0.275 + 0.01 * t,
+        "slew.speed": np.full_like(t, 0.1),
+    }
 
 
 def _mechanics_inputs(t):
@@ -93,6 +103,7 @@ def _outputs(md):
 
 # ---- the description --------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("key", CASES)
 def test_fmi3_description_passes_the_schema_and_both_validators(twins, key):
     fmu = twins[key][3]
@@ -112,8 +123,9 @@ def test_fmi3_structure_and_capabilities_are_the_twins(twins, key):
     # every output, every state derivative (state vector order), by value reference
     assert [u.variable.name for u in md3.outputs] == [u.variable.name for u in md2.outputs] == _outputs(md2)
     assert [u.variable.name for u in md3.derivatives] == [u.variable.name for u in md2.derivatives]
-    assert [u.variable.derivative.name for u in md3.derivatives] == \
-        [u.variable.derivative.name for u in md2.derivatives]
+    assert [u.variable.derivative.name for u in md3.derivatives] == [
+        u.variable.derivative.name for u in md2.derivatives
+    ]
     assert {u.variable.name for u in md3.initialUnknowns} >= {u.variable.name for u in md2.initialUnknowns}
     # same variables with the same units and starts; FMI 3.0's one independent variable
     real3 = {v.name: v for v in md3.modelVariables if v.type == "Float64"}
@@ -124,8 +136,12 @@ def test_fmi3_structure_and_capabilities_are_the_twins(twins, key):
     assert [v.name for v in md3.modelVariables if v.causality == "independent"] == ["time"]
     # no early return, no clocks, no CS event mode; FMU state and serialization
     cs, me = root.find("CoSimulation"), root.find("ModelExchange")
-    assert cs.get("mightReturnEarlyFromDoStep") == "false" and cs.get("canReturnEarlyAfterIntermediateUpdate") \
-        == "false" and cs.get("hasEventMode") == "false" and cs.get("providesIntermediateUpdate") == "false"
+    assert (
+        cs.get("mightReturnEarlyFromDoStep") == "false"
+        and cs.get("canReturnEarlyAfterIntermediateUpdate") == "false"
+        and cs.get("hasEventMode") == "false"
+        and cs.get("providesIntermediateUpdate") == "false"
+    )
     assert not root.findall("ModelVariables/Clock")
     for element in (cs, me):
         assert element.get("canGetAndSetFMUState") == element.get("canSerializeFMUState") == "true"
@@ -139,14 +155,19 @@ def test_the_derivative_flags_follow_the_model_c(twins):
     def flags(fmu):
         with zipfile.ZipFile(fmu) as archive:
             root = ET.fromstring(archive.read("modelDescription.xml"))
-        return {(e.get("providesDirectionalDerivatives"), e.get("providesAdjointDerivatives"))
-                for e in (root.find("CoSimulation"), root.find("ModelExchange"))}
+        return {
+            (e.get("providesDirectionalDerivatives"), e.get("providesAdjointDerivatives"))
+            for e in (root.find("CoSimulation"), root.find("ModelExchange"))
+        }
 
     assert flags(twins["circuit"][3]) == {("true", "true")}  # the circuits' model_directional_derivative
     assert flags(twins["mechanics"][3]) == {("false", "false")}
-    inst = FMU3Model(guid=read_model_description(str(twins["mechanics"][3])).guid,
-                     unzipDirectory=str(extract(twins["mechanics"][3])), modelIdentifier="jib_crane_mechanics",
-                     instanceName="dd")
+    inst = FMU3Model(
+        guid=read_model_description(str(twins["mechanics"][3])).guid,
+        unzipDirectory=str(extract(twins["mechanics"][3])),
+        modelIdentifier="jib_crane_mechanics",
+        instanceName="dd",
+    )
     inst.instantiate()
     try:
         inst.enterInitializationMode()
@@ -159,15 +180,21 @@ def test_the_derivative_flags_follow_the_model_c(twins):
 
 # ---- same results as the FMI 2.0 twin ----------------------------------------------------------
 
+
 @pytest.mark.parametrize("mode", ["CoSimulation", "CVode", "Euler"])
 @pytest.mark.parametrize("key", CASES)
 def test_fmi3_and_fmi2_twins_give_the_same_trajectories(twins, key, mode):
     md = read_model_description(str(twins[key][2]), validate=False)
     outputs, signals = _outputs(md), _signals(key, md)
-    options = {"fmi_type": "CoSimulation"} if mode == "CoSimulation" else \
-        {"fmi_type": "ModelExchange", "solver": mode, **({"step_size": 1e-4} if mode == "Euler" else {})}
-    runs = [simulate_fmu(str(twins[key][v]), stop_time=STOP, output_interval=1e-3, input=signals, output=outputs,
-                         **options) for v in (2, 3)]
+    options = (
+        {"fmi_type": "CoSimulation"}
+        if mode == "CoSimulation"
+        else {"fmi_type": "ModelExchange", "solver": mode, **({"step_size": 1e-4} if mode == "Euler" else {})}
+    )
+    runs = [
+        simulate_fmu(str(twins[key][v]), stop_time=STOP, output_interval=1e-3, input=signals, output=outputs, **options)
+        for v in (2, 3)
+    ]
     assert len(runs[0]) == len(runs[1]) and runs[0]["time"][-1] == pytest.approx(STOP)
     moving = 0
     for name in outputs:
@@ -180,10 +207,15 @@ def test_fmi3_and_fmi2_twins_give_the_same_trajectories(twins, key, mode):
 
 # ---- FMU state, serialization, reset ----------------------------------------------------------
 
+
 def _slave(fmu):
     md = read_model_description(str(fmu), validate=False)
-    inst = FMU3Slave(guid=md.guid, unzipDirectory=str(extract(fmu)), modelIdentifier=md.coSimulation.modelIdentifier,
-                     instanceName="state")
+    inst = FMU3Slave(
+        guid=md.guid,
+        unzipDirectory=str(extract(fmu)),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="state",
+    )
     inst.instantiate()
     vr = {v.name: v.valueReference for v in md.modelVariables}
     return inst, md, vr
@@ -236,11 +268,15 @@ def test_fmu_state_get_set_and_serialized_round_trip_exactly(twins, key):
 def test_reset_starts_over_as_a_fresh_instance(twins, key):
     inst, md, vr = _slave(twins[key][3])
     outputs = _outputs(md)
+
     def moved(v):
         return float(v.start) * 1.01 + 1e-3
 
-    changed = next(v for v in md.modelVariables if v.causality == "parameter" and v.type == "Float64"
-                   and (v.max is None or moved(v) <= float(v.max)))
+    changed = next(
+        v
+        for v in md.modelVariables
+        if v.causality == "parameter" and v.type == "Float64" and (v.max is None or moved(v) <= float(v.max))
+    )
     try:
         inst.enterInitializationMode(startTime=0.0)
         inst.exitInitializationMode()
@@ -258,6 +294,7 @@ def test_reset_starts_over_as_a_fresh_instance(twins, key):
 
 # ---- rebuilt from its sources -----------------------------------------------------------------
 
+
 def test_the_sources_rebuild_a_binary_that_runs_the_same(twins, tmp_path):
     fmu = twins["controller"][3]
     md = read_model_description(str(fmu), validate=False)
@@ -267,20 +304,37 @@ def test_the_sources_rebuild_a_binary_that_runs_the_same(twins, tmp_path):
     files = config.sourceFileSets[0].sourceFiles
     binary = folder / "binaries" / "x86_64-linux" / f"{md.coSimulation.modelIdentifier}.so"
     binary.unlink()
-    subprocess.run(["cc", "-std=c99", "-O2", "-fPIC", "-shared", "-I", str(folder / "sources"),
-                    *(str(folder / "sources" / f) for f in files), "-o", str(binary), "-lm"], check=True)
+    subprocess.run(
+        [
+            "cc",
+            "-std=c99",
+            "-O2",
+            "-fPIC",
+            "-shared",
+            "-I",
+            str(folder / "sources"),
+            *(str(folder / "sources" / f) for f in files),
+            "-o",
+            str(binary),
+            "-lm",
+        ],
+        check=True,
+    )
     rebuilt = tmp_path / "rebuilt.fmu"
     with zipfile.ZipFile(rebuilt, "w") as archive:
         for path in folder.rglob("*"):
             archive.write(path, path.relative_to(folder).as_posix())
     signals, outputs = _signals("controller", md), _outputs(md)
-    shipped, ours = (simulate_fmu(str(f), stop_time=STOP, output_interval=1e-3, input=signals, output=outputs)
-                     for f in (fmu, rebuilt))
+    shipped, ours = (
+        simulate_fmu(str(f), stop_time=STOP, output_interval=1e-3, input=signals, output=outputs)
+        for f in (fmu, rebuilt)
+    )
     for name in outputs:
         np.testing.assert_allclose(ours[name], shipped[name], rtol=1e-12, atol=1e-15)
 
 
 # ---- validator ---------------------------------------------------------------------------------
+
 
 def _tampered(fmu, tmp_path, member, edit):
     target = tmp_path / fmu.name
@@ -295,6 +349,7 @@ def test_validate_refuses_broken_fmi3_fmus(twins, tmp_path):
     fmu = twins["circuit"][3]
     md = read_model_description(str(fmu), validate=False)
     first_derivative = md.derivatives[0].variable.valueReference
+
     # a state derivative dropped from ModelStructure: the binary still has all its states
     def drop(data):
         for tag in ("ContinuousStateDerivative", "InitialUnknown"):
@@ -305,22 +360,35 @@ def test_validate_refuses_broken_fmi3_fmus(twins, tmp_path):
     assert any("fmi3GetNumberOfContinuousStates" in p for p in problems), problems
     # a source file the build description names but the FMU lacks
     (tmp_path / "b").mkdir()
-    missing = _tampered(fmu, tmp_path / "b", "sources/buildDescription.xml",
-                        lambda d: d.replace(b'name="fmi3_layer.c"', b'name="fmi3_layer_gone.c"'))
+    missing = _tampered(
+        fmu,
+        tmp_path / "b",
+        "sources/buildDescription.xml",
+        lambda d: d.replace(b'name="fmi3_layer.c"', b'name="fmi3_layer_gone.c"'),
+    )
     assert any("fmi3_layer_gone.c" in p for p in validate_fmu(missing))
     # a description from another build (another instantiation token)
     (tmp_path / "c").mkdir()
-    other = _tampered(fmu, tmp_path / "c", "modelDescription.xml",
-                      lambda d: d.replace(md.guid.encode(), b"{11111111-2222-4333-8444-555555555555}"))
+    other = _tampered(
+        fmu,
+        tmp_path / "c",
+        "modelDescription.xml",
+        lambda d: d.replace(md.guid.encode(), b"{11111111-2222-4333-8444-555555555555}"),
+    )
     assert any("instantiation token" in p for p in validate_fmu(other))
     # not the FMI 3.0 schema
     (tmp_path / "d").mkdir()
-    schema = _tampered(fmu, tmp_path / "d", "modelDescription.xml",
-                       lambda d: d.replace(b'causality="output"', b'causality="outlet"', 1))
+    schema = _tampered(
+        fmu,
+        tmp_path / "d",
+        "modelDescription.xml",
+        lambda d: d.replace(b'causality="output"', b'causality="outlet"', 1),
+    )
     assert validate_fmu(schema)
 
 
 # ---- the command line --------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("given", ["4", "1", "x", "3.1", ""])
 def test_fmi_version_other_than_2_or_3_is_exit_2_naming_them(tmp_path, capsys, given):
@@ -336,17 +404,21 @@ def test_cli_writes_fmi3_and_validates_it(tmp_path, capsys):
     fmu = tmp_path / "lift_pi.fmu"
     assert read_model_description(str(fmu)).fmiVersion == "3.0"
     assert main(["--validate", str(fmu)]) == 0
-    assert main([str(MODELS / "controllers" / "lift_pi.toml"), "-o", str(tmp_path / "two"),
-                 "--fmi-version", "2"]) == 0
+    assert main([str(MODELS / "controllers" / "lift_pi.toml"), "-o", str(tmp_path / "two"), "--fmi-version", "2"]) == 0
     assert read_model_description(str(tmp_path / "two" / "lift_pi.fmu")).fmiVersion == "2.0"
 
 
 # ---- directional and adjoint derivatives --------------------------------------------------------
 
+
 def _me_instance(fmu):
     md = read_model_description(str(fmu), validate=False)
-    inst = FMU3Model(guid=md.guid, unzipDirectory=str(extract(fmu)), modelIdentifier=md.modelExchange.modelIdentifier,
-                     instanceName="jacobian")
+    inst = FMU3Model(
+        guid=md.guid,
+        unzipDirectory=str(extract(fmu)),
+        modelIdentifier=md.modelExchange.modelIdentifier,
+        instanceName="jacobian",
+    )
     inst.instantiate()
     return inst, md
 
@@ -386,17 +458,21 @@ def test_directional_and_adjoint_derivatives_match_central_differences(twins, ke
         nx = _moving_state(inst, md, vr, key)
         states = [u.variable.derivative for u in md.derivatives]
         inputs = [v for v in md.modelVariables if v.causality == "input"]
-        unknowns = [u.variable.valueReference for u in md.derivatives] + [u.variable.valueReference
-                                                                          for u in md.outputs]
+        unknowns = [u.variable.valueReference for u in md.derivatives] + [u.variable.valueReference for u in md.outputs]
         knowns = [v.valueReference for v in states + inputs]
         x = (ctypes.c_double * nx)()
         inst.getContinuousStates(x, nx)
         base = list(x) + inst.getFloat64([v.valueReference for v in inputs])
-        analytic = np.column_stack([inst.getDirectionalDerivative(unknowns, knowns, list(np.eye(len(knowns))[j]))
-                                    for j in range(len(knowns))])
+        analytic = np.column_stack(
+            [inst.getDirectionalDerivative(unknowns, knowns, list(np.eye(len(knowns))[j])) for j in range(len(knowns))]
+        )
         seed = np.random.default_rng(7).normal(size=len(knowns))
-        np.testing.assert_allclose(inst.getDirectionalDerivative(unknowns, knowns, list(seed)), analytic @ seed,
-                                   rtol=1e-12, atol=1e-12 * np.abs(analytic).max())
+        np.testing.assert_allclose(
+            inst.getDirectionalDerivative(unknowns, knowns, list(seed)),
+            analytic @ seed,
+            rtol=1e-12,
+            atol=1e-12 * np.abs(analytic).max(),
+        )
 
         def at(values):
             inst.setContinuousStates((ctypes.c_double * nx)(*values[:nx]), nx)
@@ -422,11 +498,19 @@ def test_directional_and_adjoint_derivatives_match_central_differences(twins, ke
         weights = np.random.default_rng(11).normal(size=len(unknowns))
         # (fmpy's nSensitivity defaults to len(unknowns); the adjoint gives one per known)
         n = len(knowns)
-        np.testing.assert_allclose(inst.getAdjointDerivative(unknowns, knowns, list(weights), n), weights @ analytic,
-                                   rtol=1e-12, atol=1e-12 * np.abs(weights @ analytic).max())
+        np.testing.assert_allclose(
+            inst.getAdjointDerivative(unknowns, knowns, list(weights), n),
+            weights @ analytic,
+            rtol=1e-12,
+            atol=1e-12 * np.abs(weights @ analytic).max(),
+        )
         for i in (0, nx, len(unknowns) - 1):
-            np.testing.assert_allclose(inst.getAdjointDerivative(unknowns, knowns, list(np.eye(len(unknowns))[i]), n),
-                                       analytic[i], rtol=1e-12, atol=0)
+            np.testing.assert_allclose(
+                inst.getAdjointDerivative(unknowns, knowns, list(np.eye(len(unknowns))[i]), n),
+                analytic[i],
+                rtol=1e-12,
+                atol=0,
+            )
         with pytest.raises(FMICallException, match=r"status 3 \(error\)"):  # a parameter is no known
             parameter = next(v for v in md.modelVariables if v.causality == "parameter" and v.type == "Float64")
             inst.getDirectionalDerivative(unknowns[:1], [parameter.valueReference], [1.0])
@@ -440,8 +524,12 @@ def _fmi2_jacobian(fmu, values, unknowns, knowns, nx):
     from fmpy.fmi2 import FMU2Model
 
     md = read_model_description(str(fmu), validate=False)
-    inst = FMU2Model(guid=md.guid, unzipDirectory=str(extract(fmu)), modelIdentifier=md.modelExchange.modelIdentifier,
-                     instanceName="jacobian2")
+    inst = FMU2Model(
+        guid=md.guid,
+        unzipDirectory=str(extract(fmu)),
+        modelIdentifier=md.modelExchange.modelIdentifier,
+        instanceName="jacobian2",
+    )
     inst.instantiate()
     try:
         inst.setupExperiment(startTime=0.0)
@@ -451,13 +539,15 @@ def _fmi2_jacobian(fmu, values, unknowns, knowns, nx):
         inst.enterContinuousTimeMode()
         inst.setContinuousStates((ctypes.c_double * nx)(*values[:nx]), nx)
         inst.setReal(knowns[nx:], list(values[nx:]))
-        return np.column_stack([inst.getDirectionalDerivative(unknowns, knowns, list(np.eye(len(knowns))[j]))
-                                for j in range(len(knowns))])
+        return np.column_stack(
+            [inst.getDirectionalDerivative(unknowns, knowns, list(np.eye(len(knowns))[j])) for j in range(len(knowns))]
+        )
     finally:
         inst.freeInstance()
 
 
 # ---- SSP packages of FMI 3.0 FMUs ---------------------------------------------------------------
+
 
 def test_export_ssp_fmi3_holds_the_fmi3_twins_with_the_same_system_structure(twins, tmp_path):
     from cosim.fmi.ssp import SSD_ENTRY, export_ssp

@@ -2,6 +2,7 @@
 values in and out of range, never crash the FMU and never return NaN or inf from a
 call it accepts. Run in a subprocess each, so a crash is a failed test, not a dead
 test session."""
+
 from __future__ import annotations
 
 import json

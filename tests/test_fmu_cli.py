@@ -1,4 +1,5 @@
 """`fmu-build`: start values and GUIDs of built FMUs, and bad input refused cleanly."""
+
 from __future__ import annotations
 
 import os
@@ -54,24 +55,32 @@ def assert_refused(tmp_path, capsys, argv, *expected):
     return err
 
 
-@pytest.mark.parametrize("argv, expected", [
-    (["jib-hydraulics", "--set", "pump.pp=1e7"], ("unknown parameter 'pump.pp'", "did you mean pump.p")),
-    (["jib-hydraulics", "--set", "oil.airFraction=1.5"], ("oil.airFraction", "out of range", "0 … 0.99")),
-    (["jib-hydraulics", "--set", "lift.deadVolumeA=-1e-5"], ("lift.deadVolumeA", "out of range", "m3")),
-    (["jib-hydraulics", "--set", "pump.p=nan"], ("pump.p", "not a finite number")),
-    (["jib-hydraulics", "--set", "pump.p"], ("expected NAME=VALUE",)),
-    (["jib-hydraulics", "--set", "pump.p=high"], ("'high' is not a number", "pump.p")),
-    (["jib-hydraulics", "--set", "lift.pA=1e6"], ("lift.pA is a output",)),
-    (["jib-hydraulics", "--oil", "2.5"], ("--oil 2.5", "allowed: 1.9, 3.45, 4.4")),
-    (["jib-hydraulics", "--preset", "oil-9"], ("unknown preset 'oil-9'", "oil-1.9")),
-    (["jib-hydrolics"], ("unknown model 'jib-hydrolics'", "did you mean jib-hydraulics")),
-    (["jib-hydraulics", "--set", "hose.compliant=2"], ("hose.compliant = 2 is not a Boolean", "0 or 1")),
-    (["jib-hydraulics", "--set", "oil.model=2.5"], ("oil.model", "whole number", "0 … 3")),
-    # in range one by one, inconsistent together: the model's own initialization check, run at build time
-    (["jib-hydraulics", "--set", "lift.x=0.7"], ("could not initialize", "lift.x = 0.7", "[0, 0.5] m (lift.stroke)")),
-    (["jib-hydraulics", "--set", "pump.reliefPressure=5e6"], ("could not initialize", "pump.reliefPressure",
-                                                              "must be >= pump.p")),
-])
+@pytest.mark.parametrize(
+    "argv, expected",
+    [
+        (["jib-hydraulics", "--set", "pump.pp=1e7"], ("unknown parameter 'pump.pp'", "did you mean pump.p")),
+        (["jib-hydraulics", "--set", "oil.airFraction=1.5"], ("oil.airFraction", "out of range", "0 … 0.99")),
+        (["jib-hydraulics", "--set", "lift.deadVolumeA=-1e-5"], ("lift.deadVolumeA", "out of range", "m3")),
+        (["jib-hydraulics", "--set", "pump.p=nan"], ("pump.p", "not a finite number")),
+        (["jib-hydraulics", "--set", "pump.p"], ("expected NAME=VALUE",)),
+        (["jib-hydraulics", "--set", "pump.p=high"], ("'high' is not a number", "pump.p")),
+        (["jib-hydraulics", "--set", "lift.pA=1e6"], ("lift.pA is a output",)),
+        (["jib-hydraulics", "--oil", "2.5"], ("--oil 2.5", "allowed: 1.9, 3.45, 4.4")),
+        (["jib-hydraulics", "--preset", "oil-9"], ("unknown preset 'oil-9'", "oil-1.9")),
+        (["jib-hydrolics"], ("unknown model 'jib-hydrolics'", "did you mean jib-hydraulics")),
+        (["jib-hydraulics", "--set", "hose.compliant=2"], ("hose.compliant = 2 is not a Boolean", "0 or 1")),
+        (["jib-hydraulics", "--set", "oil.model=2.5"], ("oil.model", "whole number", "0 … 3")),
+        # in range one by one, inconsistent together: the model's own initialization check, run at build time
+        (
+            ["jib-hydraulics", "--set", "lift.x=0.7"],
+            ("could not initialize", "lift.x = 0.7", "[0, 0.5] m (lift.stroke)"),
+        ),
+        (
+            ["jib-hydraulics", "--set", "pump.reliefPressure=5e6"],
+            ("could not initialize", "pump.reliefPressure", "must be >= pump.p"),
+        ),
+    ],
+)
 def test_bad_input_is_one_clear_message_and_nothing_written(tmp_path, capsys, argv, expected):
     assert_refused(tmp_path, capsys, argv, *expected)
 
@@ -85,8 +94,13 @@ def test_an_fmu_that_initializes_but_cannot_step_is_built_with_a_warning(tmp_pat
     assert main(["jib-hydraulics", "-o", str(tmp_path), "--set", "supply.method=0", "--set", "supply.V=1e-10"]) == 0
     err = capsys.readouterr().err
     assert "warning" in err and "refuses a step of 0.001 s" in err and "Model Exchange is unaffected" in err
-    for part in ("h = 0.001 s would take 1.28e+07 RK4 sub-steps", "solver.stabilitySafety 0.5",
-                 "at most 100000 allowed per doStep", "lumped node supply.p", "supply.method = 1"):
+    for part in (
+        "h = 0.001 s would take 1.28e+07 RK4 sub-steps",
+        "solver.stabilitySafety 0.5",
+        "at most 100000 allowed per doStep",
+        "lumped node supply.p",
+        "supply.method = 1",
+    ):
         assert part in err, (part, err)
     assert (tmp_path / "jib_hydraulics.fmu").is_file()
     assert main(["jib-hydraulics", "-o", str(tmp_path), "--name", "lumped.fmu", "--set", "supply.method=0"]) == 0
@@ -134,8 +148,13 @@ def test_missing_compiler_is_reported(tmp_path):
     env = {**os.environ, "PATH": str(tmp_path / "empty")}  # no cc, gcc or clang
     env.pop("CC", None)
     out = tmp_path / "out"
-    result = subprocess.run([sys.executable, "-m", "fmu_build", str(MSD_TABLE), "-o", str(out)],
-                            capture_output=True, text=True, env=env, timeout=60)
+    result = subprocess.run(
+        [sys.executable, "-m", "fmu_build", str(MSD_TABLE), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
     assert result.returncode != 0
     assert "no C compiler found" in result.stderr
     assert not out.exists()

@@ -2,6 +2,7 @@
 on the mass-spring-damper test model: validation, binary hygiene, FMU state
 round trips (also across processes), reset, independent instances, rebuild
 from sources/."""
+
 from __future__ import annotations
 
 import json
@@ -65,8 +66,11 @@ def test_binary_exports_only_fmi2_and_needs_only_libc_libm(model):
     _, fmu = model
     binary = next((extract(fmu) / "binaries" / "linux64").glob("*.so"))
     symbols = subprocess.run(["readelf", "--dyn-syms", "-W", str(binary)], capture_output=True, text=True).stdout
-    defined = [line.split()[-1] for line in symbols.splitlines()
-               if len(line.split()) >= 8 and line.split()[4] in ("GLOBAL", "WEAK") and line.split()[6] != "UND"]
+    defined = [
+        line.split()[-1]
+        for line in symbols.splitlines()
+        if len(line.split()) >= 8 and line.split()[4] in ("GLOBAL", "WEAK") and line.split()[6] != "UND"
+    ]
     assert defined and all(name.startswith("fmi2") for name in defined), defined
     assert "fmi2DoStep" in defined and "fmi2GetDerivatives" in defined
     dynamic = subprocess.run(["readelf", "-d", str(binary)], capture_output=True, text=True).stdout
@@ -192,8 +196,9 @@ def test_fmpy_compile_rebuilds_a_working_binary_from_sources(jib_fmu, tmp_path, 
     monkeypatch.setenv("PATH", f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")  # venv's cmake
     if not shutil.which("cmake"):
         pytest.skip("cmake not installed (pip install cmake: it is in the test extra)")
-    result = subprocess.run([sys.executable, "-m", "fmpy", "compile", str(stripped)],
-                            capture_output=True, text=True, timeout=300)
+    result = subprocess.run(
+        [sys.executable, "-m", "fmpy", "compile", str(stripped)], capture_output=True, text=True, timeout=300
+    )
     assert result.returncode == 0, result.stdout + result.stderr
     with zipfile.ZipFile(stripped) as archive:
         assert "binaries/linux64/jib_hydraulics.so" in archive.namelist()

@@ -7,6 +7,7 @@ known's scale, Richardson estimate of the truncation error, rounding and the
 singular-perturbation root's noise); the rate slot of a node on singular perturbation is
 left out there for the reason given there.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -97,9 +98,13 @@ def compare(me: MEPoint, z, skip_rows=(), root_slopes=None, what=""):
     if root_slopes is not None:
         noise = noise + np.abs(root_slopes).sum(axis=1, keepdims=True) * ROOT_NOISE / (h / 2.0)
     allowed = RTOL * np.abs(D2) + ROW_FLOOR * row_max / me.scales + 4.0 * richardson + noise
-    bad = [(me.unknown_names[i], me.known_names[k], J[i, k], D2[i, k])
-           for i in range(len(J)) if me.unknown_names[i] not in skip_rows
-           for k in range(len(z)) if not abs(J[i, k] - D2[i, k]) <= allowed[i, k]]
+    bad = [
+        (me.unknown_names[i], me.known_names[k], J[i, k], D2[i, k])
+        for i in range(len(J))
+        if me.unknown_names[i] not in skip_rows
+        for k in range(len(z))
+        if not abs(J[i, k] - D2[i, k]) <= allowed[i, k]
+    ]
     assert not bad, f"{what}: " + "; ".join(f"{a} by {b}: {c:.6g} vs FD {d:.6g}" for a, b, c, d in bad[:8])
     return J
 
@@ -119,8 +124,17 @@ def test_every_component_through_fmpy(all_fmu):
     me = MEPoint(all_fmu)
     try:
         rng = np.random.default_rng(11)
-        for regime in ["generic", "check_valve", "relief", "accumulator", "end_stops",
-                       "counterbalance", "counterbalance_check", "low_pressure", "centre_and_stiction"]:
+        for regime in [
+            "generic",
+            "check_valve",
+            "relief",
+            "accumulator",
+            "end_stops",
+            "counterbalance",
+            "counterbalance_check",
+            "low_pressure",
+            "centre_and_stiction",
+        ]:
             x, u = all_point(rng, regime)
             compare(me, np.concatenate([x, u]), what=f"{regime} point")
         # a seed over several knowns at once is the same linear combination
@@ -145,8 +159,13 @@ def test_jib_fmu_through_fmpy(jib_fmu):
         for i in range(6):
             x, u = machine_point(binding, rng)
             slopes = root_slopes(binding, x, u, [JIB_ALGEBRAIC])
-            compare(me, np.concatenate([x, u]), skip_rows={f"der({JIB_ALGEBRAIC}.p)"}, root_slopes=slopes,
-                    what=f"jib point {i}")
+            compare(
+                me,
+                np.concatenate([x, u]),
+                skip_rows={f"der({JIB_ALGEBRAIC}.p)"},
+                root_slopes=slopes,
+                what=f"jib point {i}",
+            )
     finally:
         me.inst.free()
 
@@ -201,8 +220,12 @@ def test_co_simulation_outputs_by_inputs(jib_fmu):
         inst.set_values({"lift.u": 10.0, "tilt.u": -6.0})
         inst.fmu.doStep(0.0, 0.05)
         rng = np.random.default_rng(41)
-        u0 = np.array([{"m": rng.uniform(0.05, 0.45), "m/s": rng.uniform(-0.1, 0.1), "V": rng.uniform(-9, 9)}[v.unit]
-                       for v in inputs])
+        u0 = np.array(
+            [
+                {"m": rng.uniform(0.05, 0.45), "m/s": rng.uniform(-0.1, 0.1), "V": rng.uniform(-9, 9)}[v.unit]
+                for v in inputs
+            ]
+        )
         h = REL_STEP * np.array([SCALE_BY_UNIT[v.unit] for v in inputs])
 
         def outs(u):

@@ -5,6 +5,7 @@ shipped sources (marker `slow`; skipped without libasan), and a valgrind leak
 check over instantiate/step/state/free cycles (skipped without valgrind).
 Each runs in a subprocess, so a crash is a failed test, not a dead session.
 The long campaigns are the scripts themselves (--sequences N)."""
+
 from __future__ import annotations
 
 import json
@@ -19,8 +20,9 @@ SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 
 
 def run_script(name: str, *args, timeout=300) -> tuple[int, list[dict], str]:
-    result = subprocess.run([sys.executable, str(SCRIPTS / name), *map(str, args)], capture_output=True,
-                            text=True, timeout=timeout)
+    result = subprocess.run(
+        [sys.executable, str(SCRIPTS / name), *map(str, args)], capture_output=True, text=True, timeout=timeout
+    )
     reports, text = [], result.stdout
     decoder = json.JSONDecoder()
     position = text.find("{")
@@ -62,6 +64,7 @@ def test_fuzz_campaign_is_deterministic(msd_fmu):
 def _has_libasan() -> bool:
     sys.path.insert(0, str(SCRIPTS))
     from sanitize_fmu import libasan
+
     return libasan() is not None
 
 

@@ -24,6 +24,7 @@ Also the contract: the capability flags, fmpy validation, refusals with a logged
 reason that change nothing, the derivative kept across steps, reset by fmi2Reset,
 carried by FMU states, and the same C path through the binding.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -44,12 +45,12 @@ from fmu_build.table import TableError, load_table
 
 FMI2_OK, FMI2_ERROR = 0, 3
 
-END_TIME = 0.2       # s
+END_TIME = 0.2  # s
 VALVE_COMMAND = 4.0  # V on lift.u: the lift valve open P->A while the rod extends
 STEPS = (4e-3, 2e-3, 1e-3, 5e-4)  # all multiples of the RK4 sub-step cap below
 # these runs measure the input interpolation, not the sub-step error: a 0.25 ms cap keeps that < 1 Pa
 SUB_STEP = {"solver.internalStep": 2.5e-4}
-ACCELERATION = 0.5   # m/s2 of the quadratic stroke
+ACCELERATION = 0.5  # m/s2 of the quadratic stroke
 
 
 def quadratic_stroke(t):
@@ -79,8 +80,15 @@ def reference(motion):
         u[ix], u[iv] = motion(t)
         return u
 
-    solution = solve_ivp(lambda t, y: model.derivatives(y, inputs_at(t), t), (0.0, END_TIME), model.state,
-                         method="DOP853", rtol=1e-11, atol=1e-4, dense_output=True)
+    solution = solve_ivp(
+        lambda t, y: model.derivatives(y, inputs_at(t), t),
+        (0.0, END_TIME),
+        model.state,
+        method="DOP853",
+        rtol=1e-11,
+        atol=1e-4,
+        dense_output=True,
+    )
     assert solution.success
     ipa = model.state_names.index("lift.pA")
 
@@ -136,8 +144,9 @@ def wavy_reference():
 
 def test_quadratic_stroke_with_its_acceleration_is_exact_and_without_it_first_order(jib_fmu, quadratic_reference):
     held = [errors(cosimulate(jib_fmu, quadratic_stroke, h, None), quadratic_reference) for h in STEPS]
-    interpolated = [errors(cosimulate(jib_fmu, quadratic_stroke, h, lambda t, h: ACCELERATION), quadratic_reference)
-                    for h in STEPS]
+    interpolated = [
+        errors(cosimulate(jib_fmu, quadratic_stroke, h, lambda t, h: ACCELERATION), quadratic_reference) for h in STEPS
+    ]
     held_pa = [e[0] for e in held]
     assert 0.9 < observed_orders(held_pa) < 1.1, held_pa
     assert 0.9 < observed_orders([e[1] for e in held]) < 1.1, held
@@ -152,8 +161,9 @@ def test_rate_derivative_from_the_next_rate_makes_the_step_second_order(jib_fmu,
         return (wavy_stroke(t + h)[1] - wavy_stroke(t)[1]) / h
 
     held = np.array([errors(cosimulate(jib_fmu, wavy_stroke, h, None), wavy_reference) for h in STEPS])
-    interpolated = np.array([errors(cosimulate(jib_fmu, wavy_stroke, h, finite_difference), wavy_reference)
-                             for h in STEPS])
+    interpolated = np.array(
+        [errors(cosimulate(jib_fmu, wavy_stroke, h, finite_difference), wavy_reference) for h in STEPS]
+    )
     for column, what in ((0, "pA"), (1, "F")):
         assert 0.9 < observed_orders(held[:, column]) < 1.1, (what, held[:, column])
         assert 1.8 < observed_orders(interpolated[:, column]) < 2.2, (what, interpolated[:, column])
@@ -201,8 +211,15 @@ def command_reference(command):
     ipa, ispool = model.state_names.index("lift.pA"), model.state_names.index("lift.spool")
     absolute = np.full(len(model.state_names), 1e-4)  # Pa on the pressures
     absolute[[model.state_names.index("lift.spool"), model.state_names.index("tilt.spool")]] = 1e-12  # spool in [-1, 1]
-    solution = solve_ivp(lambda t, y: model.derivatives(y, inputs_at(t), t), (0.0, END_TIME), model.state,
-                         method="DOP853", rtol=1e-11, atol=absolute, dense_output=True)
+    solution = solve_ivp(
+        lambda t, y: model.derivatives(y, inputs_at(t), t),
+        (0.0, END_TIME),
+        model.state,
+        method="DOP853",
+        rtol=1e-11,
+        atol=absolute,
+        dense_output=True,
+    )
     assert solution.success
     return lambda t: (solution.sol(t)[ipa], solution.sol(t)[ispool])
 
@@ -237,11 +254,11 @@ def wave_reference():
     return command_reference(command_wave)
 
 
-def test_command_ramp_with_its_rate_is_exact_through_the_saturation_and_held_is_first_order(jib_fmu,
-                                                                                          ramp_reference):
+def test_command_ramp_with_its_rate_is_exact_through_the_saturation_and_held_is_first_order(jib_fmu, ramp_reference):
     held = [errors(cosimulate_command(jib_fmu, command_ramp, h, None), ramp_reference) for h in STEPS]
-    ramped = [errors(cosimulate_command(jib_fmu, command_ramp, h, lambda t, h: RAMP_RATE), ramp_reference)
-              for h in STEPS]
+    ramped = [
+        errors(cosimulate_command(jib_fmu, command_ramp, h, lambda t, h: RAMP_RATE), ramp_reference) for h in STEPS
+    ]
     for column, what in ((0, "pA"), (1, "spool")):
         assert 0.9 < observed_orders([e[column] for e in held]) < 1.1, (what, held)
     for (p_held, s_held), (p, s) in zip(held, ramped):
@@ -255,8 +272,7 @@ def test_command_derivative_from_the_next_command_makes_the_step_second_order(ji
         return (command_wave(t + h) - command_wave(t)) / h
 
     held = np.array([errors(cosimulate_command(jib_fmu, command_wave, h, None), wave_reference) for h in STEPS])
-    ramped = np.array([errors(cosimulate_command(jib_fmu, command_wave, h, secant), wave_reference)
-                       for h in STEPS])
+    ramped = np.array([errors(cosimulate_command(jib_fmu, command_wave, h, secant), wave_reference) for h in STEPS])
     for column, what in ((0, "pA"), (1, "spool")):
         assert 0.9 < observed_orders(held[:, column]) < 1.1, (what, held[:, column])
         assert 1.8 < observed_orders(ramped[:, column]) < 2.2, (what, ramped[:, column])
@@ -264,6 +280,7 @@ def test_command_derivative_from_the_next_command_makes_the_step_second_order(ji
 
 
 # ---- the contract ------------------------------------------------------------
+
 
 def _cs_attributes(fmu):
     with zipfile.ZipFile(fmu) as archive:
@@ -293,17 +310,20 @@ def _fresh(fmu, derivative=None):
 ALL_INPUTS = ["lift.x", "lift.v", "lift.u", "tilt.x", "tilt.v", "tilt.u"]  # table order
 
 
-@pytest.mark.parametrize("case, vr_name, order, value, words", [
-    ("order 2", "lift.v", 2, 1.0, ["order 2", "lift.v", "order 1"]),
-    ("order 0", "lift.v", 0, 1.0, ["order 0", "lift.v"]),
-    ("order 2 of a command", "lift.u", 2, 1.0, ["order 2", "lift.u", "order 1"]),
-    ("order 2 of a stroke", "tilt.x", 2, 1.0, ["order 2", "tilt.x", "order 1"]),
-    ("output", "lift.pA", 1, 1.0, ["lift.pA", "not an input this FMU interpolates", ", ".join(ALL_INPUTS)]),
-    ("NaN", "tilt.v", 1, math.nan, ["tilt.v", "not a finite number"]),
-    ("infinity", "lift.v", 1, math.inf, ["lift.v", "not a finite number"]),
-    ("NaN command rate", "tilt.u", 1, math.nan, ["tilt.u", "not a finite number"]),
-    ("infinite stroke derivative", "lift.x", 1, -math.inf, ["lift.x", "not a finite number"]),
-])
+@pytest.mark.parametrize(
+    "case, vr_name, order, value, words",
+    [
+        ("order 2", "lift.v", 2, 1.0, ["order 2", "lift.v", "order 1"]),
+        ("order 0", "lift.v", 0, 1.0, ["order 0", "lift.v"]),
+        ("order 2 of a command", "lift.u", 2, 1.0, ["order 2", "lift.u", "order 1"]),
+        ("order 2 of a stroke", "tilt.x", 2, 1.0, ["order 2", "tilt.x", "order 1"]),
+        ("output", "lift.pA", 1, 1.0, ["lift.pA", "not an input this FMU interpolates", ", ".join(ALL_INPUTS)]),
+        ("NaN", "tilt.v", 1, math.nan, ["tilt.v", "not a finite number"]),
+        ("infinity", "lift.v", 1, math.inf, ["lift.v", "not a finite number"]),
+        ("NaN command rate", "tilt.u", 1, math.nan, ["tilt.u", "not a finite number"]),
+        ("infinite stroke derivative", "lift.x", 1, -math.inf, ["lift.x", "not a finite number"]),
+    ],
+)
 def test_refusals_return_error_with_a_reason_and_change_nothing(jib_fmu, case, vr_name, order, value, words):
     plain = _fresh(jib_fmu)
     expected = _step_pa(plain, 0.0)
@@ -322,13 +342,24 @@ def _raw_set_input_derivatives(inst, names, orders, values) -> int:
     """The binary's fmi2SetRealInputDerivatives, returning its fmi2Status (fmpy's
     wrapper raises instead, and FMU2Model has none for this CS function)."""
     from fmpy.fmi2 import fmi2Integer, fmi2Real, fmi2ValueReference
+
     function = inst.fmu.dll.fmi2SetRealInputDerivatives
-    function.argtypes = [ctypes.c_void_p, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t,
-                         ctypes.POINTER(fmi2Integer), ctypes.POINTER(fmi2Real)]
+    function.argtypes = [
+        ctypes.c_void_p,
+        ctypes.POINTER(fmi2ValueReference),
+        ctypes.c_size_t,
+        ctypes.POINTER(fmi2Integer),
+        ctypes.POINTER(fmi2Real),
+    ]
     function.restype = ctypes.c_int
     n = len(names)
-    return function(inst.fmu.component, (fmi2ValueReference * n)(*inst.refs(names)), n,
-                    (fmi2Integer * n)(*orders), (fmi2Real * n)(*values))
+    return function(
+        inst.fmu.component,
+        (fmi2ValueReference * n)(*inst.refs(names)),
+        n,
+        (fmi2Integer * n)(*orders),
+        (fmi2Real * n)(*values),
+    )
 
 
 def test_model_exchange_instance_refuses(jib_fmu):
@@ -345,8 +376,10 @@ OUTPUTS = ["lift.pA", "lift.pB", "lift.F", "lift.spool", "tilt.pA", "tilt.pB", "
 def _run(inst, derivatives: dict[str, float], steps=20, h=2e-3):
     """Set the derivatives once, then steps doSteps of h; all outputs after each."""
     if derivatives:
-        assert _raw_set_input_derivatives(inst, list(derivatives), [1] * len(derivatives),
-                                          list(derivatives.values())) == FMI2_OK
+        assert (
+            _raw_set_input_derivatives(inst, list(derivatives), [1] * len(derivatives), list(derivatives.values()))
+            == FMI2_OK
+        )
     rows = []
     for k in range(steps):
         inst.fmu.doStep(k * h, h)
@@ -363,9 +396,13 @@ def test_derivatives_of_all_inputs_in_one_call_are_accepted_and_the_stroke_deriv
     start = {"lift.u": VALVE_COMMAND, "lift.v": 0.1, "tilt.u": -3.0, "tilt.v": -0.05}
     moving = {"lift.v": 0.5, "lift.u": 20.0, "tilt.v": -0.3, "tilt.u": 15.0}
     runs = {}
-    for case, derivatives in (("all", {"lift.x": 1.7, "tilt.x": -0.4, **moving}),
-                              ("consistent x", {"lift.x": 0.1, "tilt.x": -0.05, **moving}),
-                              ("no x", moving), ("only x", {"lift.x": 1.7, "tilt.x": -0.4}), ("none", {})):
+    for case, derivatives in (
+        ("all", {"lift.x": 1.7, "tilt.x": -0.4, **moving}),
+        ("consistent x", {"lift.x": 0.1, "tilt.x": -0.05, **moving}),
+        ("no x", moving),
+        ("only x", {"lift.x": 1.7, "tilt.x": -0.4}),
+        ("none", {}),
+    ):
         inst = Instance(jib_fmu).initialize(start)
         runs[case] = _run(inst, derivatives)
         inst.free()
@@ -379,7 +416,7 @@ def test_command_derivative_is_carried_by_the_fmu_state_and_reset(jib_fmu):
     held_state = inst.fmu.getFMUstate()  # du = 0
     inst.fmu.setRealInputDerivatives([inst.vr["lift.u"]], [1], [50.0])
     ramp_state = inst.fmu.getFMUstate()  # du = 50 V/s
-    ramped = _run(inst, {}, steps=2)      # set once, kept over both steps
+    ramped = _run(inst, {}, steps=2)  # set once, kept over both steps
     inst.fmu.setFMUstate(held_state)
     held = _run(inst, {}, steps=2)
     spool = OUTPUTS.index("lift.spool")
@@ -442,8 +479,9 @@ def test_binding_takes_the_same_derivative_as_the_fmu(jib_fmu):
     model.do_step(0.0, 1e-2, input_derivatives={"lift.v": 3.0, "lift.u": 40.0})
     assert model.get("lift.pA") == fmu_pa and model.get_input_derivative("lift.v") == 3.0
     assert model.get_input_derivative("lift.u") == 40.0
-    with pytest.raises(TableError, match="lift.pA takes no input derivative; interpolable inputs: "
-                                         + ", ".join(ALL_INPUTS)):
+    with pytest.raises(
+        TableError, match="lift.pA takes no input derivative; interpolable inputs: " + ", ".join(ALL_INPUTS)
+    ):
         model.set_input_derivative("lift.pA", 1.0)
     with pytest.raises(TableError, match=r"d\(tilt.v\)/dt must be a finite number"):
         model.set_input_derivative("tilt.v", math.nan)
@@ -479,11 +517,14 @@ start = 1.0
     return path
 
 
-@pytest.mark.parametrize("extra, message", [
-    ('derivative_field = "par.k"', "is the field of variable k"),
-    ('derivative_field = "not a field"', "must be a ModelData member designator"),
-    ('derivative_field = "der.x"\nvariability = "discrete"', "only for continuous Real inputs"),
-])
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        ('derivative_field = "par.k"', "is the field of variable k"),
+        ('derivative_field = "not a field"', "must be a ModelData member designator"),
+        ('derivative_field = "der.x"\nvariability = "discrete"', "only for continuous Real inputs"),
+    ],
+)
 def test_table_refuses_bad_derivative_fields(tmp_path, extra, message):
     with pytest.raises(TableError, match=message):
         load_table(_table_with(tmp_path, extra))

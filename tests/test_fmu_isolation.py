@@ -5,6 +5,7 @@ left behind. The FMU is hand-written C (tests/models_faulty/faulty.c), not fmu_b
 what a supplier's FMU is. The machine is the boom of the FMI status tests held by the stair
 spring, with the faulty FMU as an extra instance ``wheel`` (x' = u, u = 1 held: its x
 column is t exactly, its steps column counts the steps)."""
+
 from __future__ import annotations
 
 import csv
@@ -26,7 +27,7 @@ HERE = Path(__file__).parent
 BASE = HERE / "models_status" / "boom_stair.toml"
 STAIR = HERE / "models_status" / "stair_spring" / "stair_spring.toml"
 COSIM = Path(sys.executable).parent / "cosim"
-FAULT_TIME = 0.05   # s: the faulty step starts here (50 macro steps of 1 ms done)
+FAULT_TIME = 0.05  # s: the faulty step starts here (50 macro steps of 1 ms done)
 
 
 @pytest.fixture(scope="module")
@@ -37,8 +38,10 @@ def faulty(tmp_path_factory) -> Path:
 def machine(tmp_path: Path, fmu: Path, fault: int, name: str = "wheel") -> Path:
     text = BASE.read_text().replace('fmu = "stair_spring/stair_spring.toml"', f'fmu = "{STAIR}"')
     text = text.replace("duration = 0.5", "duration = 0.1")
-    text += (f'\n[[cosim.fmus]]\nname = "{name}"\nfmu = "{fmu}"\n'
-             f'parameters = {{ "fault" = {fault}, "faultTime" = {FAULT_TIME} }}\n')
+    text += (
+        f'\n[[cosim.fmus]]\nname = "{name}"\nfmu = "{fmu}"\n'
+        f'parameters = {{ "fault" = {fault}, "faultTime" = {FAULT_TIME} }}\n'
+    )
     path = tmp_path / "machine.toml"
     path.write_text(text)
     return path
@@ -66,8 +69,13 @@ def run_cli(tmp_path: Path, model: Path, timeout_s: float = 2.0, extra_env: dict
     env.update(extra_env or {})
     env["HYDROCOSIM_FMU_TIMEOUT"] = "600" if option else str(timeout_s)
     extra = ["--fmu-timeout", str(timeout_s)] if option else []
-    r = subprocess.run([str(COSIM), "run", "--model", str(model), "-o", str(tmp_path / "out"), "--no-plots", *extra],
-                       capture_output=True, text=True, env=env, timeout=120)
+    r = subprocess.run(
+        [str(COSIM), "run", "--model", str(model), "-o", str(tmp_path / "out"), "--no-plots", *extra],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
     return r, tmp
 
 
@@ -78,20 +86,24 @@ def results(tmp_path: Path) -> dict[str, np.ndarray]:
     return {name: data[:, j] for j, name in enumerate(rows[0])}
 
 
-@pytest.mark.parametrize("fault, how, option", [
-    (1, r"crashed in fmi2DoStep at t=0\.05 s \(signal SIGSEGV\)", False),
-    (2, r"crashed in fmi2DoStep at t=0\.05 s \(signal SIGABRT\)", False),
-    (3, r"ended its process in fmi2DoStep at t=0\.05 s \(exit status 0\)", False),
-    (4, r"hung in fmi2DoStep at t=0\.05 s: no answer within 1 s", False),
-    (4, r"hung in fmi2DoStep at t=0\.05 s: no answer within 1 s", True)])
-def test_a_faulty_step_ends_the_run_with_one_line_exit_4_and_the_rows_before_it(tmp_path, faulty, fault, how,
-                                                                                option):
+@pytest.mark.parametrize(
+    "fault, how, option",
+    [
+        (1, r"crashed in fmi2DoStep at t=0\.05 s \(signal SIGSEGV\)", False),
+        (2, r"crashed in fmi2DoStep at t=0\.05 s \(signal SIGABRT\)", False),
+        (3, r"ended its process in fmi2DoStep at t=0\.05 s \(exit status 0\)", False),
+        (4, r"hung in fmi2DoStep at t=0\.05 s: no answer within 1 s", False),
+        (4, r"hung in fmi2DoStep at t=0\.05 s: no answer within 1 s", True),
+    ],
+)
+def test_a_faulty_step_ends_the_run_with_one_line_exit_4_and_the_rows_before_it(tmp_path, faulty, fault, how, option):
     r, tmp = run_cli(tmp_path, machine(tmp_path, faulty, fault), timeout_s=1.0, option=option)
     assert r.returncode == 4, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if not ln.startswith("building FMU")]
     assert len(lines) == 1, r.stderr
     assert lines[0].startswith("cosim: FMU 'wheel' (faulty.fmu) ")
     import re
+
     assert re.search(how, lines[0]), lines[0]
     assert "Traceback" not in r.stderr + r.stdout
     # every step before the faulty one is in results.csv: x' = u = 1 from x = 0
@@ -102,7 +114,7 @@ def test_a_faulty_step_ends_the_run_with_one_line_exit_4_and_the_rows_before_it(
     np.testing.assert_allclose(data["wheel.x"], t, atol=1e-12)
     np.testing.assert_array_equal(data["wheel.steps"], np.arange(len(t)))
     assert workers_of(str(tmp)) == []
-    assert list(tmp.iterdir()) == []   # the unpacked FMUs removed
+    assert list(tmp.iterdir()) == []  # the unpacked FMUs removed
 
 
 def test_an_fmu_hanging_in_instantiate_is_stopped_and_named(tmp_path, faulty):
@@ -110,10 +122,12 @@ def test_an_fmu_hanging_in_instantiate_is_stopped_and_named(tmp_path, faulty):
     r, tmp = run_cli(tmp_path, machine(tmp_path, faulty, 0, name="hangar"), timeout_s=1.0)
     assert r.returncode == 4, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if not ln.startswith("building FMU")]
-    assert lines == ["cosim: error: FMU 'hangar' (faulty.fmu) hung in fmi2Instantiate: no answer within 1 s "
-                     "(HYDROCOSIM_FMU_TIMEOUT); its process was stopped"], r.stderr
+    assert lines == [
+        "cosim: error: FMU 'hangar' (faulty.fmu) hung in fmi2Instantiate: no answer within 1 s "
+        "(HYDROCOSIM_FMU_TIMEOUT); its process was stopped"
+    ], r.stderr
     assert time.perf_counter() - t0 < 60
-    assert not (tmp_path / "out").exists()   # nothing computed: no output folder
+    assert not (tmp_path / "out").exists()  # nothing computed: no output folder
     assert workers_of(str(tmp)) == []
     assert list(tmp.iterdir()) == []
 
@@ -183,8 +197,8 @@ def test_rollback_goes_through_the_worker(faulty):
         s.restore_state(1)
         s.get_outputs()
         assert s.outputs[0] == pytest.approx(0.1, abs=1e-15)
-        assert s.fmu.getInteger([4]) == [5]   # the step counter rolled back too
-        s.do_step(0.05, 0.02)                 # u = 2 again: the saved state held the input
+        assert s.fmu.getInteger([4]) == [5]  # the step counter rolled back too
+        s.do_step(0.05, 0.02)  # u = 2 again: the saved state held the input
         assert s.outputs[0] == pytest.approx(0.14, abs=1e-15)
     finally:
         s.close()
@@ -207,34 +221,55 @@ def test_a_crash_in_process_api_keeps_the_slave_interface(faulty):
     s.close()
 
 
-@pytest.mark.parametrize("fault, how", [(1, "crashed in fmi2DoStep at t=0.05 s (signal SIGSEGV)"),
-                                        (3, "ended its process in fmi2DoStep at t=0.05 s (exit status 0)")])
+@pytest.mark.parametrize(
+    "fault, how",
+    [
+        (1, "crashed in fmi2DoStep at t=0.05 s (signal SIGSEGV)"),
+        (3, "ended its process in fmi2DoStep at t=0.05 s (exit status 0)"),
+    ],
+)
 def test_a_faulty_component_of_an_ssp_package_exits_4_with_the_rows_before_it(tmp_path, faulty, fault, how):
     from test_ssp_import import write_ssp
 
     wheel = ("wheel", "faulty", [("u", "input", "Real", None), ("x", "output", "Real", None)])
-    ssp = write_ssp(tmp_path / "wheel.ssp", {"faulty": faulty}, [wheel], [],
-                    parameters={"wheel": {"fault": float(fault), "faultTime": FAULT_TIME}}, stop=1.0, step=1e-3)
+    ssp = write_ssp(
+        tmp_path / "wheel.ssp",
+        {"faulty": faulty},
+        [wheel],
+        [],
+        parameters={"wheel": {"fault": float(fault), "faultTime": FAULT_TIME}},
+        stop=1.0,
+        step=1e-3,
+    )
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     env = {**os.environ, "HYDROCOSIM_FMU_TIMEOUT": "5", "TMPDIR": str(tmp)}
     env.pop("HYDROCOSIM_ISOLATE", None)
-    r = subprocess.run([str(COSIM), "run", "--ssp", str(ssp), "-o", str(tmp_path / "out"), "--no-plots"],
-                       capture_output=True, text=True, env=env, timeout=120)
+    r = subprocess.run(
+        [str(COSIM), "run", "--ssp", str(ssp), "-o", str(tmp_path / "out"), "--no-plots"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
     assert r.returncode == 4, r.stderr
     assert r.stderr.splitlines() == [f"cosim: FMU 'wheel' (faulty.fmu) {how}"], r.stderr
     data = results(tmp_path)
     t = data["time"]
     assert len(t) == round(FAULT_TIME / 1e-3) + 1 and t[-1] == pytest.approx(FAULT_TIME, abs=1e-12)
-    np.testing.assert_allclose(data["wheel.x"], t, atol=1e-12)   # x' = u = 1 (its start value) from 0
+    np.testing.assert_allclose(data["wheel.x"], t, atol=1e-12)  # x' = u = 1 (its start value) from 0
     assert workers_of(str(tmp)) == []
     assert list(tmp.iterdir()) == []
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--fmu-timeout", "0"], "--fmu-timeout '0': must be a number of seconds > 0"),
-    (["--fmu-timeout", "nan"], "--fmu-timeout 'nan': must be a number of seconds > 0"),
-    (["--coupling", "monolithic", "--fmu-timeout", "5"], "drop --fmu-timeout")])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--fmu-timeout", "0"], "--fmu-timeout '0': must be a number of seconds > 0"),
+        (["--fmu-timeout", "nan"], "--fmu-timeout 'nan': must be a number of seconds > 0"),
+        (["--coupling", "monolithic", "--fmu-timeout", "5"], "drop --fmu-timeout"),
+    ],
+)
 def test_a_bad_fmu_timeout_option_is_refused(args, message, tmp_path, capsys, monkeypatch):
     from cosim.cli.main import main
 

@@ -1,6 +1,7 @@
 """The jib-hydraulics FMU through importers: Co-Simulation against Model Exchange
 (CVODE), libcosim (a second, independent FMI importer) against fmpy, and the
 run-time refusals of bad values."""
+
 from __future__ import annotations
 
 import math
@@ -27,13 +28,24 @@ def test_co_simulation_and_model_exchange_agree_on_a_valve_step(jib_fmu):
     n = 600
     inst = Instance(jib_fmu).initialize(FIXED)
     pump_p = inst.get(["pump.p"])[0]
-    cs = np.array(run_cs(inst, 0.0, n, H, outputs,
-                         inputs=lambda t: {"lift.u": STEP_VOLTS if t >= STEP_TIME - 1e-12 else 0.0}))
+    cs = np.array(
+        run_cs(inst, 0.0, n, H, outputs, inputs=lambda t: {"lift.u": STEP_VOLTS if t >= STEP_TIME - 1e-12 else 0.0})
+    )
     inst.free()
-    signal = np.array([(0.0, 0.0), (STEP_TIME, 0.0), (STEP_TIME, STEP_VOLTS), (n * H, STEP_VOLTS)],
-                      dtype=[("time", float), ("lift.u", float)])
-    me = simulate_fmu(jib_fmu, fmi_type="ModelExchange", input=signal, start_values=FIXED, stop_time=n * H,
-                      output_interval=H, relative_tolerance=1e-8, output=outputs)
+    signal = np.array(
+        [(0.0, 0.0), (STEP_TIME, 0.0), (STEP_TIME, STEP_VOLTS), (n * H, STEP_VOLTS)],
+        dtype=[("time", float), ("lift.u", float)],
+    )
+    me = simulate_fmu(
+        jib_fmu,
+        fmi_type="ModelExchange",
+        input=signal,
+        start_values=FIXED,
+        stop_time=n * H,
+        output_interval=H,
+        relative_tolerance=1e-8,
+        output=outputs,
+    )
     row_at = {round(t / H): i for i, t in enumerate(me["time"])}  # after-event row at the step time
     rows = [row_at[k + 1] for k in range(n)]  # CS row k is at t = (k + 1) h
     for j, name in enumerate(outputs):
@@ -68,8 +80,9 @@ def test_libcosim_steps_the_fmu_and_agrees_with_fmpy(jib_fmu):
         inst.free()
 
     execution = CosimExecution.from_step_size(step_size=int(round(H * 1e9)))  # nanoseconds
-    slaves = {name: execution.add_local_slave(CosimLocalSlave(fmu_path=str(jib_fmu), instance_name=name))
-              for name in variants}
+    slaves = {
+        name: execution.add_local_slave(CosimLocalSlave(fmu_path=str(jib_fmu), instance_name=name)) for name in variants
+    }
     for name, start in variants.items():
         for variable, value in start.items():
             execution.real_initial_value(slaves[name], vr[variable], value)
@@ -94,9 +107,11 @@ def test_libcosim_steps_the_fmu_and_agrees_with_fmpy(jib_fmu):
 
 def test_nan_inf_and_out_of_range_values_are_refused_naming_the_variable(jib_fmu):
     inst = Instance(jib_fmu)
-    for name, value, expected in (("oil.airFraction", 1.5, "0 ... 0.99"),
-                                  ("oil.airFraction", math.nan, "oil.airFraction"),
-                                  ("lift.u", math.inf, "not a finite number")):
+    for name, value, expected in (
+        ("oil.airFraction", 1.5, "0 ... 0.99"),
+        ("oil.airFraction", math.nan, "oil.airFraction"),
+        ("lift.u", math.inf, "not a finite number"),
+    ):
         with pytest.raises(FMICallException):
             inst.fmu.setReal([inst.vr[name]], [value])
         assert name in inst.errors()[-1] and expected in inst.errors()[-1]
@@ -115,13 +130,19 @@ def test_arbitrary_inputs_give_finite_pressures_above_the_cavitation_floor(jib_f
     floor = inst.get(["oil.cavitationPressure"])[0]
     stroke = inst.get(["lift.stroke"])[0]
     for k in range(150):
-        inst.set_values({"lift.u": rng.uniform(-12, 12), "tilt.u": rng.uniform(-12, 12),
-                         "lift.x": rng.uniform(-0.05, stroke + 0.05), "lift.v": rng.uniform(-0.5, 0.5),
-                         "tilt.v": rng.uniform(-0.5, 0.5)})
+        inst.set_values(
+            {
+                "lift.u": rng.uniform(-12, 12),
+                "tilt.u": rng.uniform(-12, 12),
+                "lift.x": rng.uniform(-0.05, stroke + 0.05),
+                "lift.v": rng.uniform(-0.5, 0.5),
+                "tilt.v": rng.uniform(-0.5, 0.5),
+            }
+        )
         inst.fmu.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         values = inst.get(PRESSURES + ["lift.F", "tilt.F", "lift.spool"])
         assert all(map(math.isfinite, values)), values
-        assert min(values[:len(PRESSURES)]) >= floor
+        assert min(values[: len(PRESSURES)]) >= floor
     inst.free()
 
 
@@ -163,11 +184,23 @@ def test_a_stiff_lumped_supply_node_steps_stably_and_agrees_with_the_singular_pe
     and follows the algebraic node of supply.method = 1, from which it differs by its O(V/beta)
     lag (seed 000): both agree within the CS/ME tolerance above, 1e-5 of the pump pressure,
     through both valves opening."""
+
     def run(method):
         inst = Instance(jib_fmu).initialize(FIXED, integers={"supply.method": method})
         pump_p = inst.get(["pump.p"])[0]
-        rows = np.array(run_cs(inst, 0.0, 200, H, PRESSURES, inputs=lambda t: {
-            "lift.u": STEP_VOLTS if t >= 0.02 - 1e-12 else 0.0, "tilt.u": -6.0 if t >= 0.05 - 1e-12 else 0.0}))
+        rows = np.array(
+            run_cs(
+                inst,
+                0.0,
+                200,
+                H,
+                PRESSURES,
+                inputs=lambda t: {
+                    "lift.u": STEP_VOLTS if t >= 0.02 - 1e-12 else 0.0,
+                    "tilt.u": -6.0 if t >= 0.05 - 1e-12 else 0.0,
+                },
+            )
+        )
         assert inst.errors() == []
         inst.free()
         return rows, pump_p
@@ -187,8 +220,9 @@ def test_a_tiny_lumped_supply_node_is_refused_naming_its_bound_from_the_componen
     naming h, that |lambda|, the safety and the way out (supply.method = 1)."""
     inst = Instance(jib_fmu).initialize({**FIXED, "supply.V": 1e-10}, integers={"supply.method": 0})
     beta, volume, dp_lam = inst.get(["oil.bulkModulus", "supply.V", "orifice.laminarPressureDrop"])
-    a_thr, c_lift, c_tilt, g_relief = inst.get(["supply.throttleCoefficient", "lift.valveCoefficient",
-                                                "tilt.valveCoefficient", "pump.reliefConductance"])
+    a_thr, c_lift, c_tilt, g_relief = inst.get(
+        ["supply.throttleCoefficient", "lift.valveCoefficient", "tilt.valveCoefficient", "pump.reliefConductance"]
+    )
     bound = beta / volume * (1.25 / math.sqrt(dp_lam) * (a_thr + c_lift + c_tilt) + g_relief)
     assert H * bound / (0.5 * 2.78) > 100000
     with pytest.raises(FMICallException):

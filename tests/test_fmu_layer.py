@@ -3,6 +3,7 @@
 Physics is checked against the closed-form damped oscillator; FMI behaviour
 against the standard (state machine, refusals, GUID, state round trips).
 """
+
 from __future__ import annotations
 
 import math
@@ -36,8 +37,14 @@ def test_cs_matches_closed_form(msd_fmu):
 
 
 def test_me_with_cvode_matches_closed_form(msd_fmu):
-    result = simulate_fmu(msd_fmu, fmi_type="ModelExchange", stop_time=2.0, output_interval=1e-3,
-                          relative_tolerance=1e-9, output=["mass.x"])
+    result = simulate_fmu(
+        msd_fmu,
+        fmi_type="ModelExchange",
+        stop_time=2.0,
+        output_interval=1e-3,
+        relative_tolerance=1e-9,
+        output=["mass.x"],
+    )
     assert np.max(np.abs(result["mass.x"] - oscillator(result["time"]))) < 1e-7 * X0 * 10
 
 
@@ -70,6 +77,7 @@ def test_time_is_t0_plus_n_h(msd_fmu):
     for k in range(n):
         inst.fmu.doStep(currentCommunicationPoint=0.25 + k * h, communicationStepSize=h)
     from fmpy.fmi2 import fmi2LastSuccessfulTime
+
     assert inst.fmu.getRealStatus(fmi2LastSuccessfulTime) == 0.25 + n * h  # not the accumulated sum of h
     # a new step size restarts the count from the current time (variable communication steps)
     t1, h2 = 0.25 + n * h, 0.03
@@ -131,6 +139,7 @@ FMI2_ERROR = 3
 def raw_call(inst, function: str, *args) -> int:
     """Call an FMI function fmpy does not bind for this interface; returns the fmi2Status."""
     from ctypes import c_int, c_void_p
+
     f = getattr(inst.fmu.dll, function)
     f.restype = c_int
     return f(c_void_p(inst.fmu.component), *args)
@@ -145,7 +154,8 @@ def call_refused(inst, call, *args, **kwargs) -> str:
 def test_forbidden_call_sequences_are_refused_with_a_reason(msd_fmu):
     inst = Instance(msd_fmu)
     assert "not allowed in state instantiated" in call_refused(
-        inst, inst.fmu.doStep, currentCommunicationPoint=0.0, communicationStepSize=1e-3)
+        inst, inst.fmu.doStep, currentCommunicationPoint=0.0, communicationStepSize=1e-3
+    )
     assert "not allowed" in call_refused(inst, inst.fmu.exitInitializationMode)
     assert "not allowed" in call_refused(inst, inst.fmu.getReal, [0])
     inst.fmu.setupExperiment(startTime=0.0, stopTime=0.01)
@@ -153,29 +163,31 @@ def test_forbidden_call_sequences_are_refused_with_a_reason(msd_fmu):
     assert "not allowed" in call_refused(inst, inst.fmu.setupExperiment, startTime=0.0)
     inst.fmu.exitInitializationMode()
     assert "currentCommunicationPoint" in call_refused(
-        inst, inst.fmu.doStep, currentCommunicationPoint=0.5, communicationStepSize=1e-3)
+        inst, inst.fmu.doStep, currentCommunicationPoint=0.5, communicationStepSize=1e-3
+    )
     assert "must be a finite number > 0" in call_refused(
-        inst, inst.fmu.doStep, currentCommunicationPoint=0.0, communicationStepSize=-1e-3)
-    assert "stopTime" in call_refused(
-        inst, inst.fmu.doStep, currentCommunicationPoint=0.0, communicationStepSize=0.02)
+        inst, inst.fmu.doStep, currentCommunicationPoint=0.0, communicationStepSize=-1e-3
+    )
+    assert "stopTime" in call_refused(inst, inst.fmu.doStep, currentCommunicationPoint=0.0, communicationStepSize=0.02)
     assert "does not exist" in call_refused(inst, inst.fmu.getReal, [999])
     assert "is a Integer variable, not Real" in call_refused(inst, inst.fmu.getReal, [inst.vr["solver.substeps"]])
     assert "not a parameter or an input" in call_refused(inst, inst.fmu.setReal, [inst.vr["mass.x"]], [1.0])
     assert raw_call(inst, "fmi2EnterEventMode") == FMI2_ERROR
     assert "fmi2EnterEventMode is a Model Exchange function" in inst.errors()[-1]
-    assert "unknown log category 'logNonsense'" in call_refused(
-        inst, inst.fmu.setDebugLogging, True, ["logNonsense"])
+    assert "unknown log category 'logNonsense'" in call_refused(inst, inst.fmu.setDebugLogging, True, ["logNonsense"])
     inst.fmu.setDebugLogging(True, ["logEvents", "logAll"])
     inst.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)  # still works
     assert any(c == "logAll" and "fmi2DoStep" in m for _, c, m in inst.messages)
     inst.fmu.terminate()
     assert "not allowed in state terminated" in call_refused(
-        inst, inst.fmu.doStep, currentCommunicationPoint=1e-3, communicationStepSize=1e-3)
+        inst, inst.fmu.doStep, currentCommunicationPoint=1e-3, communicationStepSize=1e-3
+    )
     inst.free()
 
 
 def test_model_exchange_interface(msd_fmu):
     from ctypes import c_double
+
     inst = Instance(msd_fmu, kind="me")
     assert raw_call(inst, "fmi2DoStep", c_double(0.0), c_double(1e-3), 0) == FMI2_ERROR
     assert "fmi2DoStep is a Co-Simulation function" in inst.errors()[-1]
@@ -193,17 +205,21 @@ def test_model_exchange_interface(msd_fmu):
     inst.fmu.fmi2GetNominalsOfContinuousStates(inst.fmu.component, nominal, 2)
     assert list(nominal) == [0.1, 1.0]  # the table's nominal for mass.x, default 1
     assert "got 3 states, this model has 2" in call_refused(inst, inst.fmu.getDerivatives, dx, 3)
-    assert "not a finite number" in call_refused(
-        inst, inst.fmu.setContinuousStates, (c_double * 2)(math.nan, 0.0), 2)
+    assert "not a finite number" in call_refused(inst, inst.fmu.setContinuousStates, (c_double * 2)(math.nan, 0.0), 2)
     inst.free()
 
 
 def test_null_component_and_null_arguments_are_errors_not_crashes(msd_fmu):
     from ctypes import POINTER, c_double, c_int, c_size_t, c_uint, c_void_p
+
     inst = Instance(msd_fmu).initialize()
     dll = inst.fmu.dll
-    for name, args in (("fmi2DoStep", (c_double(0.0), c_double(1e-3), 0)), ("fmi2Terminate", ()),
-                       ("fmi2Reset", ()), ("fmi2EnterInitializationMode", ())):
+    for name, args in (
+        ("fmi2DoStep", (c_double(0.0), c_double(1e-3), 0)),
+        ("fmi2Terminate", ()),
+        ("fmi2Reset", ()),
+        ("fmi2EnterInitializationMode", ()),
+    ):
         f = getattr(dll, name)
         f.restype = c_int
         assert f(c_void_p(None), *args) == FMI2_ERROR, name
@@ -238,9 +254,13 @@ def test_out_of_memory_is_a_logged_fatal_message_not_a_crash(msd_fmu):
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(allocate)
     probe = Instance(msd_fmu)  # for the model description
     probe.free()
-    fmu = FMU2Slave(guid=probe.md.guid, unzipDirectory=str(extract(msd_fmu)),
-                    modelIdentifier=probe.md.coSimulation.modelIdentifier, instanceName="oom")
-    with pytest.raises(Exception, match="Failed to instantiate"):   # fmpy's own, for a NULL instance
+    fmu = FMU2Slave(
+        guid=probe.md.guid,
+        unzipDirectory=str(extract(msd_fmu)),
+        modelIdentifier=probe.md.coSimulation.modelIdentifier,
+        instanceName="oom",
+    )
+    with pytest.raises(Exception, match="Failed to instantiate"):  # fmpy's own, for a NULL instance
         fmu.instantiate(callbacks=callbacks)
     assert messages[-1][1] == "logStatusFatal" and "out of memory" in messages[-1][2]
     budget["left"] = 2  # the instance and its name, nothing more

@@ -1,5 +1,6 @@
 """Which FMUs run in the master's process: the files this user's fmu-build wrote (by their
 bytes), not an FMU that only says "hydrocosim" in its generationTool."""
+
 from __future__ import annotations
 
 import shutil
@@ -25,7 +26,7 @@ def test_an_fmu_fmu_build_wrote_is_ours_and_a_changed_copy_is_not(jib_fmu, tmp_p
     assert was_built_here(jib_fmu) and built_by_hydrocosim(jib_fmu)
     copy = tmp_path / "copy.fmu"
     shutil.copyfile(jib_fmu, copy)
-    assert built_by_hydrocosim(copy)   # the same bytes, wherever they lie
+    assert built_by_hydrocosim(copy)  # the same bytes, wherever they lie
     tampered = tmp_path / "tampered.fmu"
     _rezip_with(jib_fmu, tampered, extra="resources/added.txt")
     assert not was_built_here(tampered) and not built_by_hydrocosim(tampered)

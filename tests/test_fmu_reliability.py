@@ -12,6 +12,7 @@ mass-spring-damper test model:
 - no call runs unbounded;
 - `fmu-build --validate` refuses archive members with absolute paths or `..`.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -59,6 +60,7 @@ def blob_of(inst) -> bytes:
 
 # ---- non-finite values -------------------------------------------------------
 
+
 def test_a_non_finite_model_result_is_a_model_failure_never_fmi2ok(msd_fmu):
     """The test model computes support.F = k x and dv/dt = (F - k x - d v)/m without any
     check of its own: x = 1e307 makes them inf. The layer, not the model, must catch that."""
@@ -105,10 +107,11 @@ def test_huge_inputs_give_finite_values_or_an_error(fmu):
 
 # ---- restored and deserialized states ----------------------------------------
 
+
 def slot_of(blob: bytes, value: float) -> int:
     """Byte offset of the one double equal to value in the state part of a blob."""
     packed = struct.pack("<d", value)
-    hits = [k for k in range(HEADER_SIZE, len(blob) - 7, 8) if blob[k:k + 8] == packed]
+    hits = [k for k in range(HEADER_SIZE, len(blob) - 7, 8) if blob[k : k + 8] == packed]
     assert len(hits) == 1, hits
     return hits[0]
 
@@ -122,8 +125,15 @@ def forge(blob: bytes, offset: int, value: float) -> bytes:
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, "below", "above"])
 def test_a_forged_parameter_in_a_serialized_state_is_refused_with_name_and_range(fmu, bad):
     inst = Instance(fmu)
-    parameter = next(v for v in inst.md.modelVariables if v.causality == "parameter" and v.type == "Real"
-                     and v.min is not None and v.max is not None and float(v.min) > 0)
+    parameter = next(
+        v
+        for v in inst.md.modelVariables
+        if v.causality == "parameter"
+        and v.type == "Real"
+        and v.min is not None
+        and v.max is not None
+        and float(v.min) > 0
+    )
     lo, hi = float(parameter.min), float(parameter.max)
     marker = lo + (hi - lo) * 0.123456789012345  # a value no other slot holds
     inst.initialize({parameter.name: marker})
@@ -186,8 +196,9 @@ def test_a_state_saved_in_the_error_state_restores_the_error_state(jib_fmu):
     other = Instance(jib_fmu).initialize()
     other.fmu.setFMUstate(in_error)  # accepted: the call is allowed; the state it restores is the error state
     assert any("saved in the error state" in m for _, _, m in other.messages)
-    assert "not allowed in state error" in refused(other, other.fmu.doStep, currentCommunicationPoint=0.0,
-                                                   communicationStepSize=1e-3)
+    assert "not allowed in state error" in refused(
+        other, other.fmu.doStep, currentCommunicationPoint=0.0, communicationStepSize=1e-3
+    )
     assert "not allowed in state error" in refused(other, other.fmu.terminate)
     assert "not allowed in state error" in refused(other, other.fmu.getRealStatus, fmi2LastSuccessfulTime)
     assert all(map(math.isfinite, other.fmu.getReal(all_reals(other))))  # values are finite and readable
@@ -197,8 +208,9 @@ def test_a_state_saved_in_the_error_state_restores_the_error_state(jib_fmu):
     blob = inst.fmu.serializeFMUstate(in_error)
     restored = other.fmu.deSerializeFMUstate(blob)
     other.fmu.setFMUstate(restored)
-    assert "not allowed in state error" in refused(other, other.fmu.doStep, currentCommunicationPoint=0.0,
-                                                   communicationStepSize=1e-3)
+    assert "not allowed in state error" in refused(
+        other, other.fmu.doStep, currentCommunicationPoint=0.0, communicationStepSize=1e-3
+    )
     other.fmu.reset()  # and reset leaves it
     other.initialize()
     other.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
@@ -210,15 +222,18 @@ def test_a_state_saved_in_the_error_state_restores_the_error_state(jib_fmu):
 
 # ---- time ------------------------------------------------------------------------
 
+
 def test_time_never_overflows_and_last_successful_time_is_finite(msd_fmu):
     inst = Instance(msd_fmu).initialize(start_time=1e308)
-    assert "not a finite time" in refused(inst, inst.fmu.doStep, currentCommunicationPoint=1e308,
-                                          communicationStepSize=1e308)
+    assert "not a finite time" in refused(
+        inst, inst.fmu.doStep, currentCommunicationPoint=1e308, communicationStepSize=1e308
+    )
     assert inst.fmu.getRealStatus(fmi2LastSuccessfulTime) == 1e308
     inst.free()
     inst = Instance(msd_fmu).initialize(start_time=1e20)  # 1e20 + 1e-3 == 1e20: the step would not advance
     assert "not a finite time after the current one" in refused(
-        inst, inst.fmu.doStep, currentCommunicationPoint=1e20, communicationStepSize=1e-3)
+        inst, inst.fmu.doStep, currentCommunicationPoint=1e20, communicationStepSize=1e-3
+    )
     inst.free()
     inst = Instance(msd_fmu)
     assert "stopTime" in refused(inst, inst.fmu.setupExperiment, startTime=0.0, stopTime=math.inf)
@@ -226,6 +241,7 @@ def test_time_never_overflows_and_last_successful_time_is_finite(msd_fmu):
 
 
 # ---- bounded work ------------------------------------------------------------------
+
 
 def test_a_step_needing_too_many_sub_steps_is_refused_not_run(jib_fmu):
     """solver.internalStep = 1e-9 s and h = 0.01 s: 1e7 RK4 sub-steps. The model refuses any
@@ -237,8 +253,10 @@ def test_a_step_needing_too_many_sub_steps_is_refused_not_run(jib_fmu):
 
 # ---- validation of the archive -------------------------------------------------------
 
-@pytest.mark.parametrize("member", ["/tmp/hydrocosim-evil.txt", "../evil.txt", "documentation/../../evil.txt",
-                                    "C:/evil.txt"])
+
+@pytest.mark.parametrize(
+    "member", ["/tmp/hydrocosim-evil.txt", "../evil.txt", "documentation/../../evil.txt", "C:/evil.txt"]
+)
 def test_validate_refuses_absolute_and_escaping_member_names(jib_fmu, tmp_path, member):
     bad = tmp_path / "bad.fmu"
     with zipfile.ZipFile(jib_fmu) as source, zipfile.ZipFile(bad, "w") as target:

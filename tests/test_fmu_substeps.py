@@ -14,6 +14,7 @@ ceil(h |lambda| / (solver.stabilitySafety 2.78))), |lambda| the circuit's stiffn
   fmi2Error naming h, lambda and solver.stabilitySafety; the safety's range (0, 1] is
   enforced.
 """
+
 from __future__ import annotations
 
 import math
@@ -80,6 +81,7 @@ def sub_steps(h, lam, safety, cap=1.0):
 
 # ---- the jib: one sub-step per 1 ms doStep -----------------------------------------------
 
+
 def test_a_1ms_jib_step_is_one_sub_step_and_agrees_with_a_fine_fixed_step(jib_fmu, jib_fine):
     lam = jib_bound()
     assert sub_steps(H, lam, 0.5, cap=1e-3) == 1  # the shipped cap and default safety
@@ -112,14 +114,17 @@ def test_the_error_falls_at_fourth_order_with_the_safety_factor(jib_safety_fmu, 
     safeties = (0.5, 0.4, 0.2, 0.12)
     counts = [sub_steps(H, lam, s) for s in safeties]
     assert counts == [1, 2, 3, 4]
-    errors = [np.max(np.abs(run_jib(jib_safety_fmu, {"solver.internalStep": 1.0, "solver.stabilitySafety": s})
-                            - jib_fine)) for s in safeties]
+    errors = [
+        np.max(np.abs(run_jib(jib_safety_fmu, {"solver.internalStep": 1.0, "solver.stabilitySafety": s}) - jib_fine))
+        for s in safeties
+    ]
     assert all(a > b for a, b in zip(errors, errors[1:])), errors
     order = np.polyfit(np.log(H / np.array(counts)), np.log(errors), 1)[0]  # log error vs log sub-step
     assert 3.6 < order < 4.4, (order, errors)
 
 
 # ---- a stiff circuit: the bound keeps it stable -----------------------------------------
+
 
 def pair_model() -> CompiledModel:
     m = CompiledModel(PAIR)
@@ -192,14 +197,20 @@ def test_the_pair_needs_the_factor_two_of_the_default_safety(pair_fmu, pair_fine
 
 # ---- bounded work and the parameter's range --------------------------------------------
 
+
 def test_a_step_the_bound_splits_beyond_the_limit_is_refused_not_run(pair_fmu):
     """h = 0.1 s on the pair asks for ~1.1e5 sub-steps: refused before any sub-step with fmi2Error naming h,
     lambda, solver.stabilitySafety and the limit. In a subprocess, so a hang fails the test."""
     lam = pair_model().stiffest_eigenvalue()
     assert sub_steps(0.1, lam, 0.5) > 100000 > sub_steps(0.05, lam, 0.5)
     message = refused_step_in_subprocess(pair_fmu, 0.1)
-    for part in ("h = 0.1 s", "solver.stabilitySafety 0.5", "|lambda| <= 1.51e+06 1/s", "at most 100000",
-                 "the lumped node"):
+    for part in (
+        "h = 0.1 s",
+        "solver.stabilitySafety 0.5",
+        "|lambda| <= 1.51e+06 1/s",
+        "at most 100000",
+        "the lumped node",
+    ):
         assert part in message, (part, message)
     inst = Instance(pair_fmu).initialize()
     inst.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.05)  # just inside: it runs

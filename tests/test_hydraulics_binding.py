@@ -1,5 +1,6 @@
 """The cffi binding: variables by name from the table, one-call derivatives that
 agree with the co-simulation step, presets, and the no-compiler error."""
+
 import numpy as np
 import pytest
 

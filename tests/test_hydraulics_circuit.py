@@ -5,6 +5,7 @@ forms of the chamber equation, RK4 convergence order, stability of explicit RK4
 from a numerically estimated eigenvalue, and the lumped/singular-perturbation
 limit of seed 000.
 """
+
 import math
 
 import numpy as np
@@ -36,21 +37,32 @@ def test_blocked_chamber_fills_towards_pump_pressure_as_eq11_predicts():
     series, a_eff = a_thr a_v / sqrt(a_thr^2 + a_v^2), a_v = C_v U(t),
     U(t) = 1 - exp(-t/tau), constant beta (oil.model = 0)."""
     m = JibHydraulics()
-    m.set_many({"oil.model": 0, "lift.u": 10.0, "lift.x": 0.2, "lift.pA0": 10e5,
-                "orifice.laminarPressureDrop": 1e2,  # root law down to 100 Pa ...
-                "solver.internalStep": 2.5e-5})      # ... whose steeper laminar slope needs a shorter step
+    m.set_many(
+        {
+            "oil.model": 0,
+            "lift.u": 10.0,
+            "lift.x": 0.2,
+            "lift.pA0": 10e5,
+            "orifice.laminarPressureDrop": 1e2,  # root law down to 100 Pa ...
+            "solver.internalStep": 2.5e-5,
+        }
+    )  # ... whose steeper laminar slope needs a shorter step
     m.initialize()
     t_end = 0.6
     p = run(m, t_end)[:, 0]
     t = np.arange(len(p)) * H
 
     beta, V = m.get("oil.bulkModulus"), chamber_A_volume(m, 0.2)
-    a_thr, c_v, tau = m.get("supply.throttleCoefficient"), m.get("lift.valveCoefficient"), m.get("lift.valveTimeConstant")
+    a_thr, c_v, tau = (
+        m.get("supply.throttleCoefficient"),
+        m.get("lift.valveCoefficient"),
+        m.get("lift.valveTimeConstant"),
+    )
     p_pump = m.get("pump.p")
 
     def rhs(tt, y):
         a_v = c_v * (1 - math.exp(-tt / tau))
-        a_eff = a_thr * a_v / math.sqrt(a_thr ** 2 + a_v ** 2)
+        a_eff = a_thr * a_v / math.sqrt(a_thr**2 + a_v**2)
         return [beta / V * a_eff * math.sqrt(max(p_pump - y[0], 0.0))]
 
     ref = solve_ivp(rhs, (0, t_end), [10e5], t_eval=t, rtol=1e-10, atol=1e-3, method="LSODA").y[0]
@@ -67,20 +79,28 @@ def test_blocked_chamber_with_constant_spool_matches_analytic_solution():
     so sqrt(Delta(t)) = sqrt(Delta0) - k (t - tau) / 2 with k = beta/V a_eff; the
     spool lag 1 - exp(-t/tau) delays the opening by tau once t >> tau."""
     m = JibHydraulics()
-    m.set_many({"oil.model": 0, "lift.u": 10.0, "lift.x": 0.3, "lift.pA0": 5e5,
-                "lift.valveTimeConstant": 1e-4, "orifice.laminarPressureDrop": 1e2,
-                "solver.internalStep": 2.5e-5})
+    m.set_many(
+        {
+            "oil.model": 0,
+            "lift.u": 10.0,
+            "lift.x": 0.3,
+            "lift.pA0": 5e5,
+            "lift.valveTimeConstant": 1e-4,
+            "orifice.laminarPressureDrop": 1e2,
+            "solver.internalStep": 2.5e-5,
+        }
+    )
     m.initialize()
     p = run(m, 0.25)[:, 0]
     t = np.arange(len(p)) * H
     beta, V = m.get("oil.bulkModulus"), chamber_A_volume(m, 0.3)
     a_thr, c_v = m.get("supply.throttleCoefficient"), m.get("lift.valveCoefficient")
-    k = beta / V * a_thr * c_v / math.sqrt(a_thr ** 2 + c_v ** 2)
+    k = beta / V * a_thr * c_v / math.sqrt(a_thr**2 + c_v**2)
     delta0 = m.get("pump.p") - 5e5
     tau = m.get("lift.valveTimeConstant")
     root = np.maximum(math.sqrt(delta0) - k * (t - tau) / 2, 0.0)
-    expected = m.get("pump.p") - root ** 2
-    mask = (t > 0.01) & (root ** 2 > 1e4)  # after the 0.1 ms spool transient, on the root law
+    expected = m.get("pump.p") - root**2
+    mask = (t > 0.01) & (root**2 > 1e4)  # after the 0.1 ms spool transient, on the root law
     assert mask.sum() > 50
     np.testing.assert_allclose(p[mask], expected[mask], rtol=0, atol=1e-3 * delta0)
 
@@ -113,10 +133,21 @@ def test_constant_displacement_flow_gives_the_linear_then_logarithmic_rise():
 def rk4_scene(internal_step, method=1, supply_volume=1e-6):
     """Valve opening while the rod extends at 20 mm/s; all drops stay on the root law."""
     m = JibHydraulics()
-    m.set_many({"oil.model": 3, "lift.u": 10.0, "lift.x": 0.25, "lift.v": 0.02,
-                "lift.valveTimeConstant": 0.01, "lift.pA0": 40e5, "lift.pB0": 10e5,
-                "tilt.u": -6.0, "supply.method": method, "supply.V": supply_volume,
-                "solver.internalStep": internal_step})
+    m.set_many(
+        {
+            "oil.model": 3,
+            "lift.u": 10.0,
+            "lift.x": 0.25,
+            "lift.v": 0.02,
+            "lift.valveTimeConstant": 0.01,
+            "lift.pA0": 40e5,
+            "lift.pB0": 10e5,
+            "tilt.u": -6.0,
+            "supply.method": method,
+            "supply.V": supply_volume,
+            "solver.internalStep": internal_step,
+        }
+    )
     m.initialize()
     return m
 
@@ -189,8 +220,7 @@ def test_closed_valve_holds_a_load():
     """Closed centre, no land leakage (the default), rods held: no edge is open, so by eq. 11
     every chamber pressure is exactly constant; even the supply node's balance cannot leak in."""
     m = JibHydraulics()
-    m.set_many({"lift.pA0": 63e5, "lift.pB0": 1e5, "tilt.pA0": 20e5, "tilt.pB0": 3e5,
-                "lift.x": 0.25, "tilt.x": 0.2})
+    m.set_many({"lift.pA0": 63e5, "lift.pB0": 1e5, "tilt.pA0": 20e5, "tilt.pB0": 3e5, "lift.x": 0.25, "tilt.x": 0.2})
     m.initialize()
     p = run(m, 10.0, record=("lift.pA", "lift.pB", "tilt.pA", "tilt.pB"))
     assert np.abs(p - p[0]).max() < 1e-6  # Pa over 10 s; a land leakage of 1e-15 m3/(s Pa) drifts ~1 bar
@@ -214,10 +244,19 @@ def test_leakage_drift_matches_eq11():
     assert p[0] - p[-1] > 5e5  # a visible drift, unlike the default (no leakage)
 
 
-@pytest.mark.parametrize("x,v,u", [
-    (0.0, 0.0, 10.0), (0.5, 0.0, -10.0), (-0.05, -1.0, 1e3), (0.56, 1.0, -1e3),
-    (0.25, 100.0, 10.0), (0.25, -100.0, -10.0), (0.0, -100.0, 1e6), (0.5, 100.0, -1e6),
-])
+@pytest.mark.parametrize(
+    "x,v,u",
+    [
+        (0.0, 0.0, 10.0),
+        (0.5, 0.0, -10.0),
+        (-0.05, -1.0, 1e3),
+        (0.56, 1.0, -1e3),
+        (0.25, 100.0, 10.0),
+        (0.25, -100.0, -10.0),
+        (0.0, -100.0, 1e6),
+        (0.5, 100.0, -1e6),
+    ],
+)
 def test_extreme_inputs_stay_finite_and_above_the_floor(x, v, u):
     m = JibHydraulics()
     m.initialize()
@@ -249,7 +288,9 @@ def test_end_stop_pushes_back_and_friction_opposes_motion():
         m.set("lift.v", v)
         m.evaluate()
         assert m.get("lift.friction") * v > 0
-        assert m.get("lift.F") == pytest.approx(1e5 * (m.get("lift.areaA") - m.get("lift.areaB")) - m.get("lift.friction"))
+        assert m.get("lift.F") == pytest.approx(
+            1e5 * (m.get("lift.areaA") - m.get("lift.areaB")) - m.get("lift.friction")
+        )
 
 
 def test_initialize_rejects_inconsistent_parameters_by_name():
@@ -274,8 +315,15 @@ def test_hydraulic_spring_frequency_of_a_mass_on_the_closed_cylinder():
     Mechanics and hydraulics integrated together (solve_ivp) through derivatives()."""
     m = JibHydraulics()
     mass, g, x0, pB0 = 1000.0, 9.81, 0.25, 5e5
-    m.set_many({"oil.model": 0, "lift.coulombFriction": 0.0, "lift.staticFriction": 0.0,
-                "lift.viscousFriction": 0.0, "lift.x": x0})
+    m.set_many(
+        {
+            "oil.model": 0,
+            "lift.coulombFriction": 0.0,
+            "lift.staticFriction": 0.0,
+            "lift.viscousFriction": 0.0,
+            "lift.x": x0,
+        }
+    )
     A_A, A_B = m.get("lift.areaA"), m.get("lift.areaB")
     pA0 = (mass * g + pB0 * A_B) / A_A
     m.set_many({"lift.pA0": pA0, "lift.pB0": pB0})
@@ -297,7 +345,7 @@ def test_hydraulic_spring_frequency_of_a_mass_on_the_closed_cylinder():
     beta = m.get("oil.bulkModulus")
     V_A = x0 * A_A + m.get("lift.deadVolumeA") + m.get("lift.hoseVolumeA")
     V_B = (m.get("lift.stroke") - x0) * A_B + m.get("lift.deadVolumeB") + m.get("lift.hoseVolumeB")
-    k_h = beta * (A_A ** 2 / V_A + A_B ** 2 / V_B)
+    k_h = beta * (A_A**2 / V_A + A_B**2 / V_B)
     assert len(ups) >= 4
     assert 2 * np.pi / period == pytest.approx(math.sqrt(k_h / mass), rel=2e-3)
 
@@ -315,10 +363,11 @@ def test_friction_is_the_stribeck_law_and_the_end_stop_damps_closing_only():
     for v in (-0.3, -0.02, -0.004, -5e-4, 0.0, 2e-4, 0.001, 0.005, 0.05, 0.5):
         m.set("lift.v", v)
         m.evaluate()
-        expected = (F_C + (F_S - F_C) * math.exp(-(v / v_s) ** 2)) * math.tanh(v / v_t) + sigma * v
+        expected = (F_C + (F_S - F_C) * math.exp(-((v / v_s) ** 2))) * math.tanh(v / v_t) + sigma * v
         assert m.get("lift.friction") == pytest.approx(expected, rel=1e-12, abs=1e-12)
-        assert m.get("lift.F") == pytest.approx(30e5 * m.get("lift.areaA") - 5e5 * m.get("lift.areaB") - expected,
-                                                rel=1e-12)
+        assert m.get("lift.F") == pytest.approx(
+            30e5 * m.get("lift.areaA") - 5e5 * m.get("lift.areaB") - expected, rel=1e-12
+        )
     # breakaway: just above v_t (<< v_s) the Stribeck term lifts friction over F_C towards F_S
     m.set("lift.v", 3 * v_t)
     m.evaluate()
@@ -326,8 +375,12 @@ def test_friction_is_the_stribeck_law_and_the_end_stop_damps_closing_only():
     zone, k, c = m.get("lift.endstopZone"), m.get("lift.endstopStiffness"), m.get("lift.endstopDamping")
     pen = 0.003
     m.set("lift.x", zone - pen)
-    for v, expected in ((-0.05, k * pen + c * pen / zone * 0.05), (0.0, k * pen),
-                        (0.05, max(k * pen - c * pen / zone * 0.05, 0.0)), (50.0, 0.0)):
+    for v, expected in (
+        (-0.05, k * pen + c * pen / zone * 0.05),
+        (0.0, k * pen),
+        (0.05, max(k * pen - c * pen / zone * 0.05, 0.0)),
+        (50.0, 0.0),
+    ):
         m.set("lift.v", v)
         m.evaluate()
         assert m.get("lift.endstopForce") == pytest.approx(expected, rel=1e-12, abs=1e-9), v
@@ -345,9 +398,15 @@ def test_relief_valve_caps_the_supply_node_when_a_load_drives_oil_back():
 
     def node(relief_pressure, conductance):
         m = JibHydraulics()
-        m.set_many({"orifice.laminarPressureDrop": 1e3, "pump.reliefPressure": relief_pressure,
-                    "pump.reliefConductance": conductance, "lift.x": 0.25,
-                    "supply.throttleCoefficient": 1e-8})  # a throttle that passes little back
+        m.set_many(
+            {
+                "orifice.laminarPressureDrop": 1e3,
+                "pump.reliefPressure": relief_pressure,
+                "pump.reliefConductance": conductance,
+                "lift.x": 0.25,
+                "supply.throttleCoefficient": 1e-8,
+            }
+        )  # a throttle that passes little back
         m.initialize()
         m.state = [150e5, 1e5, 1.0, 40e5, 1e5, 0.0, 80e5]
         return m, m.supply_node_root()[0]
@@ -374,7 +433,9 @@ def test_a_step_of_more_than_1e5_sub_steps_is_refused_not_left_running():
     m = JibHydraulics()
     m.set("solver.internalStep", 1e-9)
     m.initialize()
-    with pytest.raises(HydraulicsError, match=r"1e\+09 RK4 sub-steps of solver\.internalStep = 1e-09 s.*at most 100000"):
+    with pytest.raises(
+        HydraulicsError, match=r"1e\+09 RK4 sub-steps of solver\.internalStep = 1e-09 s.*at most 100000"
+    ):
         m.do_step(0.0, 1.0)
     m.do_step(0.0, 1e-6)  # 1000 sub-steps: fine
     assert np.all(np.isfinite(m.state))
@@ -398,7 +459,7 @@ def test_a_fast_spool_limits_the_internal_step_too():
 
     def rk4_spool(sub_steps):
         z = -h / (sub_steps * tau)
-        return u_cmd * (1.0 - (1.0 + z + z * z / 2 + z ** 3 / 6 + z ** 4 / 24) ** sub_steps)
+        return u_cmd * (1.0 - (1.0 + z + z * z / 2 + z**3 / 6 + z**4 / 24) ** sub_steps)
 
     m.do_step(0.0, h)
     spool = m.get("lift.spool")

@@ -3,6 +3,7 @@
 Every expected value is computed here from the formulas of docs/theory.md ("Effective
 bulk modulus"), written out independently of the C code, or taken from the table there.
 """
+
 import math
 
 import numpy as np
@@ -22,8 +23,11 @@ def merritt(p, x0, beta_l=BETA_L, n=N):
 
 def ifp(p, x0, beta_l=BETA_L, n=N):
     r_frac = x0 / (1 - x0)
-    return beta_l * (1 + r_frac * (P_ATM / p) ** (1 / n)) / (
-        1 + r_frac * beta_l * P_ATM ** (1 / n) / (n * p ** ((n + 1) / n)))
+    return (
+        beta_l
+        * (1 + r_frac * (P_ATM / p) ** (1 / n))
+        / (1 + r_frac * beta_l * P_ATM ** (1 / n) / (n * p ** ((n + 1) / n)))
+    )
 
 
 def air_dissolution(p, x0, p_c, beta_l=BETA_L, n=N):
@@ -46,8 +50,16 @@ def model():
 
 def configure(m, model, x0, p_c=1e7, width=3e5):
     m.reset()
-    m.set_many({"oil.model": model, "oil.airFraction": x0, "oil.bulkModulus": BETA_L,
-                "oil.polytropicIndex": N, "oil.criticalPressure": p_c, "oil.dissolutionWidth": width})
+    m.set_many(
+        {
+            "oil.model": model,
+            "oil.airFraction": x0,
+            "oil.bulkModulus": BETA_L,
+            "oil.polytropicIndex": N,
+            "oil.criticalPressure": p_c,
+            "oil.dissolutionWidth": width,
+        }
+    )
 
 
 PRESSURES = [3e5, 5e5, 1.2e6, 3e6, 6e6, 9.4e6, 1.05e7, 2e7, 5e7]  # none within 1.5 bar of a corner

@@ -4,6 +4,7 @@ Expected values come from the square-root law and the series-orifice closed form
 (docs/theory.md, "Singular perturbation"), written here; the flow balance of the jib supply node is
 re-summed here from the component laws of seed 001 eqs. 12 and 18.
 """
+
 import math
 
 import numpy as np
@@ -32,13 +33,13 @@ def test_laminar_blend_is_c1_monotone_with_finite_slope():
     eps = 1e-3
     q_in, d_in = orifice_flow(a, DP_LAM - eps, DP_LAM)
     q_out, d_out = orifice_flow(a, DP_LAM + eps, DP_LAM)
-    assert q_in == pytest.approx(q_out, rel=1e-8)           # value continuous at dp_lam
-    assert d_in == pytest.approx(d_out, rel=1e-6)           # slope continuous at dp_lam
+    assert q_in == pytest.approx(q_out, rel=1e-8)  # value continuous at dp_lam
+    assert d_in == pytest.approx(d_out, rel=1e-6)  # slope continuous at dp_lam
     grid = np.linspace(-2 * DP_LAM, 2 * DP_LAM, 4001)
     q = np.array([orifice_flow(a, x, DP_LAM)[0] for x in grid])
-    assert np.all(np.diff(q) > 0)                           # monotone
+    assert np.all(np.diff(q) > 0)  # monotone
     np.testing.assert_allclose(q, -q[::-1], rtol=0, atol=1e-20)  # odd
-    for x in (-1.5e5, -3e4, 1e3, 9e4, 1.99e5, 2.5e5):      # analytic slope = finite difference
+    for x in (-1.5e5, -3e4, 1e3, 9e4, 1.99e5, 2.5e5):  # analytic slope = finite difference
         h = 1.0
         fd = (orifice_flow(a, x + h, DP_LAM)[0] - orifice_flow(a, x - h, DP_LAM)[0]) / (2 * h)
         assert orifice_flow(a, x, DP_LAM)[1] == pytest.approx(fd, rel=1e-6)
@@ -49,21 +50,19 @@ def test_closed_orifice_passes_nothing():
     assert orifice_flow(-1.0, 1e7, DP_LAM) == (0.0, 0.0)
 
 
-@pytest.mark.parametrize("a1,a2,p1,p2", [
-    (1e-7, 1e-7, 80e5, 1e5),
-    (2e-7, 3.984e-8, 80e5, 1e5),
-    (3.984e-8, 2e-7, 150e5, 20e5),
-    (5e-8, 1e-8, 9e6, 3e6),
-])
+@pytest.mark.parametrize(
+    "a1,a2,p1,p2",
+    [(1e-7, 1e-7, 80e5, 1e5), (2e-7, 3.984e-8, 80e5, 1e5), (3.984e-8, 2e-7, 150e5, 20e5), (5e-8, 1e-8, 9e6, 3e6)],
+)
 def test_two_orifices_in_series_closed_form(a1, a2, p1, p2):
     """Series node: p = (a1^2 p1 + a2^2 p2)/(a1^2 + a2^2), Q = a1 a2 sqrt(p1-p2)/sqrt(a1^2+a2^2).
     The laminar band is made negligible (1 kPa) so the pure root law applies."""
     dp_lam = 1e3
     p, iterations = orifice_node_pressure([a1, a2], [p1, p2], dp_lam)
-    expected = (a1 ** 2 * p1 + a2 ** 2 * p2) / (a1 ** 2 + a2 ** 2)
+    expected = (a1**2 * p1 + a2**2 * p2) / (a1**2 + a2**2)
     assert p == pytest.approx(expected, rel=1e-10)
     q = orifice_flow(a1, p1 - p, dp_lam)[0]
-    assert q == pytest.approx(a1 * a2 * math.sqrt(p1 - p2) / math.sqrt(a1 ** 2 + a2 ** 2), rel=1e-9)
+    assert q == pytest.approx(a1 * a2 * math.sqrt(p1 - p2) / math.sqrt(a1**2 + a2**2), rel=1e-9)
     assert 0 < iterations < 60
 
 

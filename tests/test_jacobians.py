@@ -22,6 +22,7 @@ algebraic node (the root's time derivative S f) is left out: its partials need t
 second derivatives of the laws (circuit_linearization_apply says so); the root itself,
 as an output, is checked.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -40,7 +41,7 @@ SCALE_BY_UNIT = {"Pa": 1e6, "m": 0.01, "m/s": 0.005, "rad": 1.0, "rad/s": 0.01, 
 REL_STEP = 1e-6
 RTOL = 1e-6
 ROW_FLOOR = 1e-8
-ROOT_NOISE = 1e-4   # [Pa] 1e-12 p_high + 1e-9 with p_high <= 1e8 Pa
+ROOT_NOISE = 1e-4  # [Pa] 1e-12 p_high + 1e-9 with p_high <= 1e8 Pa
 EPS = np.finfo(float).eps
 
 
@@ -82,10 +83,16 @@ def check_point(m: CompiledModel, x, u, *, skip_rows=(), root_slopes=None, what=
         noise = noise + np.abs(root_slopes).sum(axis=1, keepdims=True) * ROOT_NOISE / (h / 2.0)
     allowed = RTOL * np.abs(D2) + ROW_FLOOR * row_max / s + 4.0 * richardson + noise
     rows = [i for i, name in enumerate(unknowns) if name not in skip_rows]
-    bad = [(unknowns[i], knowns[k], J[i, k], D2[i, k], richardson[i, k])
-           for i in rows for k in range(len(knowns)) if not abs(J[i, k] - D2[i, k]) <= allowed[i, k]]
-    assert not bad, f"{what}: analytic vs central difference (unknown, known, analytic, FD, |D(h)-D(h/2)|): " + \
-        "; ".join(f"{a} by {b}: {c:.6g} vs {d:.6g} ({e:.2g})" for a, b, c, d, e in bad[:8])
+    bad = [
+        (unknowns[i], knowns[k], J[i, k], D2[i, k], richardson[i, k])
+        for i in rows
+        for k in range(len(knowns))
+        if not abs(J[i, k] - D2[i, k]) <= allowed[i, k]
+    ]
+    assert not bad, (
+        f"{what}: analytic vs central difference (unknown, known, analytic, FD, |D(h)-D(h/2)|): "
+        + "; ".join(f"{a} by {b}: {c:.6g} vs {d:.6g} ({e:.2g})" for a, b, c, d, e in bad[:8])
+    )
     # the differences themselves must have converged: the point is not at a kink
     unsettled = richardson[rows] > 1e-3 * (np.abs(D2[rows]) + row_max[rows] / s) + noise[rows]
     assert not unsettled.any(), f"{what}: the point is too near a kink for central differences"
@@ -103,17 +110,24 @@ def all_point(rng, regime: str):
     order), spools, inputs (pmp.speed, v1.u, cyl.x, cyl.v, v2.u, mot.angle, mot.speed, v3.u)."""
     p = dict(zip(ALL_NODES, rng.uniform(5e5, 250e5, len(ALL_NODES))))
     spools = rng.uniform(-0.95, 0.95, 3)
-    u = {"pmp.speed": rng.uniform(50, 200), "v1.u": rng.uniform(-9.5, 9.5), "cyl.x": rng.uniform(0.02, 0.38),
-         "cyl.v": rng.uniform(-0.2, 0.2), "v2.u": rng.uniform(-9.5, 9.5), "mot.angle": rng.uniform(-3, 3),
-         "mot.speed": rng.uniform(-20, 20), "v3.u": rng.uniform(-9.5, 9.5)}
-    if regime == "check_valve":      # chk (s -> h): cracking 3 bar, open 4 bar above; shut just below
+    u = {
+        "pmp.speed": rng.uniform(50, 200),
+        "v1.u": rng.uniform(-9.5, 9.5),
+        "cyl.x": rng.uniform(0.02, 0.38),
+        "cyl.v": rng.uniform(-0.2, 0.2),
+        "v2.u": rng.uniform(-9.5, 9.5),
+        "mot.angle": rng.uniform(-3, 3),
+        "mot.speed": rng.uniform(-20, 20),
+        "v3.u": rng.uniform(-9.5, 9.5),
+    }
+    if regime == "check_valve":  # chk (s -> h): cracking 3 bar, open 4 bar above; shut just below
         p["h"] = rng.uniform(20e5, 200e5)
         p["s"] = p["h"] + rng.choice([rng.uniform(3.05e5, 6.95e5), rng.uniform(1e4, 2.9e5)])
-    elif regime == "relief":         # rlf at h: cracking 150 bar, corner 2 bar
+    elif regime == "relief":  # rlf at h: cracking 150 bar, corner 2 bar
         p["h"] = 150e5 + rng.uniform(-6e5, 6e5)
-    elif regime == "accumulator":    # acc at h: precharge 80 bar, corner 2 bar
+    elif regime == "accumulator":  # acc at h: precharge 80 bar, corner 2 bar
         p["h"] = 80e5 + rng.uniform(-6e5, 6e5)
-    elif regime == "end_stops":      # cyl within its 8 mm end-stop zones, rod moving either way
+    elif regime == "end_stops":  # cyl within its 8 mm end-stop zones, rod moving either way
         pen = rng.uniform(2e-4, 7.5e-3)
         u["cyl.x"] = pen if rng.random() < 0.5 else 0.4 - pen
         u["cyl.v"] = rng.uniform(-0.05, 0.05)
@@ -124,7 +138,7 @@ def all_point(rng, regime: str):
     elif regime == "counterbalance_check":  # cbv check path: p_v - p_l inside 1 bar + (0, 3 bar)
         p["a1"] = p["b1"] = rng.uniform(60e5, 120e5)
         p["l"] = p["b1"] - rng.uniform(1.1e5, 3.9e5)
-    elif regime == "low_pressure":   # the entrained-air region of the oil (air + dissolution model)
+    elif regime == "low_pressure":  # the entrained-air region of the oil (air + dissolution model)
         p = dict(zip(ALL_NODES, rng.uniform(0.3e5, 8e5, len(ALL_NODES))))
     elif regime == "centre_and_stiction":  # spools about the centre, motor inside its friction tanh
         spools = rng.uniform(-0.4, 0.4, 3)
@@ -134,8 +148,17 @@ def all_point(rng, regime: str):
     return x, np.array(list(u.values()))
 
 
-REGIMES = ["generic", "check_valve", "relief", "accumulator", "end_stops", "counterbalance", "counterbalance_check",
-           "low_pressure", "centre_and_stiction"]
+REGIMES = [
+    "generic",
+    "check_valve",
+    "relief",
+    "accumulator",
+    "end_stops",
+    "counterbalance",
+    "counterbalance_check",
+    "low_pressure",
+    "centre_and_stiction",
+]
 
 
 @pytest.fixture(scope="module")
@@ -143,7 +166,7 @@ def all_model():
     m = CompiledModel(ALL)
     m.initialize()
     assert m.input_names == ["pmp.speed", "v1.u", "cyl.x", "cyl.v", "v2.u", "mot.angle", "mot.speed", "v3.u"]
-    assert m.state_names[:len(ALL_NODES)] == [f"{n}.p" for n in ALL_NODES]
+    assert m.state_names[: len(ALL_NODES)] == [f"{n}.p" for n in ALL_NODES]
     return m
 
 
@@ -188,8 +211,14 @@ def test_every_component_algebraic_roots(all_model, regime):
         for i in range(8):
             x, u = all_point(rng, regime)
             slopes = root_slopes(all_model, x, u, ALGEBRAIC)
-            check_point(all_model, x, u, skip_rows={f"der({n}.p)" for n in ALGEBRAIC}, root_slopes=slopes,
-                        what=f"{regime} point {i}")
+            check_point(
+                all_model,
+                x,
+                u,
+                skip_rows={f"der({n}.p)" for n in ALGEBRAIC},
+                root_slopes=slopes,
+                what=f"{regime} point {i}",
+            )
     finally:
         set_methods(all_model, ALGEBRAIC, 0)
 
@@ -201,13 +230,21 @@ def test_jacobian_has_every_component_partial(all_model):
     set_methods(all_model, ALGEBRAIC, 0)
     unknowns, knowns = all_model.default_jacobian_names()
     for unknown, known, regime in [
-            ("cyl.F", "a1.p", "generic"), ("cyl.F", "cyl.v", "generic"), ("der(a1.p)", "cyl.x", "generic"),
-            ("cyl.F", "cyl.x", "end_stops"), ("mot.T", "mot.speed", "centre_and_stiction"),
-            ("der(a2.p)", "mot.speed", "generic"), ("der(s.p)", "pmp.speed", "generic"),
-            ("der(v1.spool)", "v1.u", "generic"), ("der(a1.p)", "v1.spool", "generic"),
-            ("der(l.p)", "a1.p", "counterbalance"), ("der(l.p)", "b1.p", "counterbalance_check"),
-            ("der(h.p)", "s.p", "check_valve"), ("der(a3.p)", "b3.p", "generic"),
-            ("h.beta", "h.p", "low_pressure")]:
+        ("cyl.F", "a1.p", "generic"),
+        ("cyl.F", "cyl.v", "generic"),
+        ("der(a1.p)", "cyl.x", "generic"),
+        ("cyl.F", "cyl.x", "end_stops"),
+        ("mot.T", "mot.speed", "centre_and_stiction"),
+        ("der(a2.p)", "mot.speed", "generic"),
+        ("der(s.p)", "pmp.speed", "generic"),
+        ("der(v1.spool)", "v1.u", "generic"),
+        ("der(a1.p)", "v1.spool", "generic"),
+        ("der(l.p)", "a1.p", "counterbalance"),
+        ("der(l.p)", "b1.p", "counterbalance_check"),
+        ("der(h.p)", "s.p", "check_valve"),
+        ("der(a3.p)", "b3.p", "generic"),
+        ("h.beta", "h.p", "low_pressure"),
+    ]:
         x, u = all_point(np.random.default_rng(7), regime)
         J = all_model.jacobian(unknowns + ["h.beta"], knowns, state=x, inputs=u)
         assert J[(unknowns + ["h.beta"]).index(unknown), knowns.index(known)] != 0.0, (unknown, known, regime)
@@ -222,8 +259,13 @@ def machine_point(m, rng):
     for k, name in enumerate(m.input_names):
         unit = m.table.variable(name).unit
         stroke = m.get(name.replace(".x", ".stroke")) if unit == "m" else None
-        u[k] = {"V": rng.uniform(-9.5, 9.5), "m": rng.uniform(0.01, 0.99) * (stroke or 1.0),
-                "m/s": rng.uniform(-0.2, 0.2), "rad": rng.uniform(-3, 3), "rad/s": rng.uniform(-1, 1)}[unit]
+        u[k] = {
+            "V": rng.uniform(-9.5, 9.5),
+            "m": rng.uniform(0.01, 0.99) * (stroke or 1.0),
+            "m/s": rng.uniform(-0.2, 0.2),
+            "rad": rng.uniform(-3, 3),
+            "rad/s": rng.uniform(-1, 1),
+        }[unit]
     return x, u
 
 
@@ -237,8 +279,9 @@ def test_machine_circuits(path):
     for i in range(10):
         x, u = machine_point(m, rng)
         slopes = root_slopes(m, x, u, algebraic)
-        check_point(m, x, u, skip_rows={f"der({n}.p)" for n in algebraic}, root_slopes=slopes,
-                    what=f"{path.stem} point {i}")
+        check_point(
+            m, x, u, skip_rows={f"der({n}.p)" for n in algebraic}, root_slopes=slopes, what=f"{path.stem} point {i}"
+        )
     # and all lumped: every rate row, the algebraic nodes' too
     for n in algebraic:
         m.set(f"{n}.method", 0)
@@ -266,7 +309,7 @@ def test_singular_perturbation_root_from_any_warm_start(all_model):
             set_methods(all_model, ["s"], 0)
             x[i_s] = roots[0]
             rate = all_model.derivatives(x, u)[i_s]
-            x[i_s] = roots[0] + 10.0   # the rate's change over 10 Pa bounds what a root error gives
+            x[i_s] = roots[0] + 10.0  # the rate's change over 10 Pa bounds what a root error gives
             assert abs(rate) <= abs(all_model.derivatives(x, u)[i_s] - rate), rate
     finally:
         set_methods(all_model, ALGEBRAIC, 0)

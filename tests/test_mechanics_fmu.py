@@ -8,6 +8,7 @@ drive on its slew joint) and the four-bar closed by a cut joint (RK4 with projec
 then the FMU state round trip, the sub-step parameter, the importers (fmpy's
 simulate_fmu in CS and ME, libcosim), the validators and the refusals.
 """
+
 from __future__ import annotations
 
 import math
@@ -29,8 +30,11 @@ from fmu_build.mechanics import build_mechanics_fmu
 from fmu_build.validate import validate_fmu
 
 ROOT = Path(__file__).resolve().parents[1]
-MODELS = {"jib": ROOT / "models" / "jib_crane.toml", "excavator": ROOT / "models" / "excavator.toml",
-          "four_bar": ROOT / "tests" / "models_mbs" / "four_bar.toml"}
+MODELS = {
+    "jib": ROOT / "models" / "jib_crane.toml",
+    "excavator": ROOT / "models" / "excavator.toml",
+    "four_bar": ROOT / "tests" / "models_mbs" / "four_bar.toml",
+}
 H = 1e-3
 
 
@@ -43,8 +47,9 @@ def fmus(tmp_path_factory):
 def drive_names(model) -> list[str]:
     """The FMU inputs in the kernel's drive order: actuator forces, then one per coordinate."""
     joints = [j for j in model.joints if j.type != "fixed"]
-    return ([f"{a}.force" for a in model.actuator_names]
-            + [f"{j.name}.{'torque' if j.type == 'revolute' else 'force'}" for j in joints])
+    return [f"{a}.force" for a in model.actuator_names] + [
+        f"{j.name}.{'torque' if j.type == 'revolute' else 'force'}" for j in joints
+    ]
 
 
 def state_names(model) -> list[str]:
@@ -106,8 +111,13 @@ def run_both(fmu, key, n, forces):
         inst.fmu.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         sim.step_rk4(H)
         ours = np.array(inst.get(states + elements))
-        theirs = np.concatenate([sim.z, sim.zd, np.column_stack(
-            [sim.actuator_length, sim.actuator_length - closed, sim.actuator_rate]).reshape(-1)])
+        theirs = np.concatenate(
+            [
+                sim.z,
+                sim.zd,
+                np.column_stack([sim.actuator_length, sim.actuator_length - closed, sim.actuator_rate]).reshape(-1),
+            ]
+        )
         scale = np.maximum(np.abs(theirs), 1e-3)
         worst = max(worst, float(np.max(np.abs(ours - theirs) / scale)))
     inst.free()
@@ -120,8 +130,8 @@ def test_the_fmu_steps_as_the_simulator_under_the_same_held_forces(fmus, key, ki
     def forces(sim, held, t):
         if kind == "constant":
             f = np.zeros(len(sim.drive_forces))
-            f[:len(held)] = 0.97 * held          # the machine sags
-            if key == "four_bar":                # a constant crank torque
+            f[: len(held)] = 0.97 * held  # the machine sags
+            if key == "four_bar":  # a constant crank torque
                 f[len(held) + sim.model.coordinate_index("crank_angle")] = 0.1
             return f
         return forces_at(key, sim, held, t)
@@ -129,7 +139,7 @@ def test_the_fmu_steps_as_the_simulator_under_the_same_held_forces(fmus, key, ki
     worst, sim = run_both(fmus[key], key, 400, forces)
     assert worst <= 1e-12, worst
     moved = np.max(np.abs(sim.z - start(key)[1].z))
-    assert moved > 1e-4      # a motion was compared, not a pose at rest
+    assert moved > 1e-4  # a motion was compared, not a pose at rest
     if key == "four_bar":
         assert sim.constraint_violation() < 1e-10
 
@@ -145,8 +155,8 @@ def test_the_jib_at_rest_with_the_static_forces_stays_put(fmus):
     z = np.array(inst.get(states))
     inst.free()
     assert np.array_equal(z, np.concatenate([sim.z, sim.zd]))
-    assert np.max(np.abs(z[:model.n_dof] - model.initial_z)) < 1e-9
-    assert np.max(np.abs(z[model.n_dof:])) < 1e-9
+    assert np.max(np.abs(z[: model.n_dof] - model.initial_z)) < 1e-9
+    assert np.max(np.abs(z[model.n_dof :])) < 1e-9
 
 
 def test_constraint_violation_and_accelerations_are_the_simulators(fmus):
@@ -186,7 +196,8 @@ def test_fmu_state_get_set_and_serialize_round_trip_the_mechanics_exactly(fmus):
         other.fmu.setFMUstate(other.fmu.deSerializeFMUstate(blob))
         assert np.array_equal(steps(other, 100, 200), first), key
         assert other.fmu.serializeFMUstate(other.fmu.getFMUstate()) == inst.fmu.serializeFMUstate(
-            inst.fmu.getFMUstate())   # every byte, the kernel's workspace included
+            inst.fmu.getFMUstate()
+        )  # every byte, the kernel's workspace included
         inst.fmu.freeFMUstate(saved)
         other.free()
         inst.free()
@@ -252,16 +263,16 @@ def test_the_variables_carry_the_result_columns_of_a_co_simulation(fmus):
     assert v["mechanics.internalStep"].start == "0.0"
     assert [float(v[f"mechanics.gravity.{x}"].start) for x in "xyz"] == list(model.gravity)
     assert [d.variable.name for d in md.derivatives] == [
-        x for c in model.coordinate_names for x in (f"der({c})", f"der({c}.rate)")]   # the ME state order
+        x for c in model.coordinate_names for x in (f"der({c})", f"der({c}.rate)")
+    ]  # the ME state order
 
 
 @pytest.mark.parametrize("key", list(MODELS))
 def test_fmpy_and_fmu_build_validators_find_nothing(fmus, key):
     assert validate_fmu(fmus[key]) == []
     tool = shutil.which("fmutool", path=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
-    if tool:   # a third checker (fmu-manipulation-toolbox), when installed
-        result = subprocess.run([tool, "-input", str(fmus[key]), "-check"], capture_output=True, text=True,
-                                timeout=120)
+    if tool:  # a third checker (fmu-manipulation-toolbox), when installed
+        result = subprocess.run([tool, "-input", str(fmus[key]), "-check"], capture_output=True, text=True, timeout=120)
         assert result.returncode == 0 and "No semantic error" in result.stdout + result.stderr
 
 
@@ -269,13 +280,16 @@ def test_loads_springs_and_a_prismatic_joint_step_as_the_simulator(tmp_path):
     """tests/models_mbs/slider.toml (a spring-damper on a prismatic joint) with a load: the
     load's inputs start at the file's values and a change between steps acts as sim.loads."""
     path = tmp_path / "slider_load.toml"
-    path.write_text((ROOT / "tests" / "models_mbs" / "slider.toml").read_text() + """
+    path.write_text(
+        (ROOT / "tests" / "models_mbs" / "slider.toml").read_text()
+        + """
 [[loads]]
 name = "push"
 marker = "slider_centre"
 force = [1.0, 2.0, 3.0]
 torque = [0.0, 0.0, 0.5]
-""")
+"""
+    )
     fmu = build_mechanics_fmu(path, tmp_path)
     sim = Simulator(load_model(path))
     sim.set_state([0.1])
@@ -325,11 +339,18 @@ def test_fmpy_simulate_fmu_co_simulation_and_model_exchange(fmus):
         expected.append(sim.z.copy())
     for j, name in enumerate(names):
         np.testing.assert_allclose(cs[name][1:], np.array(expected)[:, j], rtol=1e-12, atol=1e-15, err_msg=name)
-    me = simulate_fmu(fmus["jib"], fmi_type="ModelExchange", start_values=start_values, stop_time=0.5,
-                      output_interval=H, relative_tolerance=1e-10, output=names)
+    me = simulate_fmu(
+        fmus["jib"],
+        fmi_type="ModelExchange",
+        start_values=start_values,
+        stop_time=0.5,
+        output_interval=H,
+        relative_tolerance=1e-10,
+        output=names,
+    )
     for j, name in enumerate(names):
         assert np.max(np.abs(me[name][1:] - np.array(expected)[:, j])) < 1e-8, name
-    assert abs(expected[-1][0] - model.initial_z[0]) > 1e-2     # the crane fell a visible angle
+    assert abs(expected[-1][0] - model.initial_z[0]) > 1e-2  # the crane fell a visible angle
 
 
 def test_libcosim_runs_the_fmu_and_agrees_with_fmpy(fmus):
@@ -374,7 +395,7 @@ def test_libcosim_runs_the_fmu_and_agrees_with_fmpy(fmus):
         by_libcosim.append(observer.last_real_values(slave, [vr["lift_joint"], vr["tilt_joint"]]))
     np.testing.assert_allclose(by_libcosim, by_fmpy, rtol=1e-12, atol=1e-15)
     by_fmpy = np.array(by_fmpy)
-    assert by_fmpy[-1, 0] - by_fmpy[switch, 0] > 1e-3     # the raised force lifted the boom
+    assert by_fmpy[-1, 0] - by_fmpy[switch, 0] > 1e-3  # the raised force lifted the boom
 
 
 def _refused(tmp_path, capsys, text):
@@ -388,12 +409,15 @@ def _refused(tmp_path, capsys, text):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("edit", [
-    ("closed_length = 0.78", "closed_length = 1.5"),            # the pins outside the stroke range
-    ('type = "revolute"', 'type = "hinge"'),                    # an unknown joint type
-    ("mass = 270.0", "mass = -270.0"),
-    ("[[markers]]", "[[markerz]]"),
-])
+@pytest.mark.parametrize(
+    "edit",
+    [
+        ("closed_length = 0.78", "closed_length = 1.5"),  # the pins outside the stroke range
+        ('type = "revolute"', 'type = "hinge"'),  # an unknown joint type
+        ("mass = 270.0", "mass = -270.0"),
+        ("[[markers]]", "[[markerz]]"),
+    ],
+)
 def test_a_model_file_the_simulator_refuses_is_refused_with_its_message(tmp_path, capsys, edit):
     text = MODELS["jib"].read_text()
     assert edit[0] in text
@@ -401,8 +425,21 @@ def test_a_model_file_the_simulator_refuses_is_refused_with_its_message(tmp_path
 
 
 def test_the_cli_builds_with_set_and_name_and_the_module_entry_point_runs(tmp_path, capsys):
-    assert main(["--mechanics", str(MODELS["jib"]), "-o", str(tmp_path), "--set", "lift_joint.initial=0.1",
-                 "--name", "crane.fmu"]) == 0
+    assert (
+        main(
+            [
+                "--mechanics",
+                str(MODELS["jib"]),
+                "-o",
+                str(tmp_path),
+                "--set",
+                "lift_joint.initial=0.1",
+                "--name",
+                "crane.fmu",
+            ]
+        )
+        == 0
+    )
     fmu = tmp_path / "crane.fmu"
     assert str(fmu) in capsys.readouterr().out
     md = read_model_description(str(fmu), validate=False)
@@ -412,8 +449,12 @@ def test_the_cli_builds_with_set_and_name_and_the_module_entry_point_runs(tmp_pa
     inst.free()
     assert main(["--mechanics", str(MODELS["jib"]), "-o", str(tmp_path / "x"), "--set", "lift_joint.intial=1"]) == 2
     assert "did you mean lift_joint.initial" in capsys.readouterr().err
-    result = subprocess.run([sys.executable, "-m", "fmu_build", "--mechanics", str(tmp_path / "none.toml"),
-                             "-o", str(tmp_path / "y")], capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-m", "fmu_build", "--mechanics", str(tmp_path / "none.toml"), "-o", str(tmp_path / "y")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2 and "none.toml: no such model file" in result.stderr
 
 

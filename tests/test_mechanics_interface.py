@@ -3,6 +3,7 @@ only what the interface lists. An engine registered under its own name, here a c
 that exposes nothing but the interface's members (and the optional ones: the static
 forces of the equilibrium start) around the built-in engine, runs the crane through the
 same couplings to the same rows, bit for bit, as the built-in engine."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -78,7 +79,7 @@ def test_another_engine_plugs_in_and_gives_the_same_rows(scheme):
     built_in, other = runs
     assert other.columns == built_in.columns and other.data.shape == built_in.data.shape
     assert np.array_equal(other.data.view(np.uint64), built_in.data.view(np.uint64))
-    assert np.ptp(other["lift_joint"]) > 1e-4   # it moved
+    assert np.ptp(other["lift_joint"]) > 1e-4  # it moved
 
 
 @pytest.fixture(scope="module")
@@ -112,16 +113,23 @@ def test_the_mechanics_fmu_plugs_in_as_the_engine_it_was_built_from(mechanics_fm
     from cosim.machine.fmu_mechanics import MechanicsNames
 
     spelled = MechanicsNames(
-        coordinates=("lift_joint", "tilt_joint"), rates=("lift_joint.rate", "tilt_joint.rate"),
+        coordinates=("lift_joint", "tilt_joint"),
+        rates=("lift_joint.rate", "tilt_joint.rate"),
         drive_forces=("lift.force", "tilt.force", "lift_joint.torque", "tilt_joint.torque"),
         drive_positions=("lift.length", "tilt.length", "lift_joint", "tilt_joint"),
         drive_rates=("lift.strokeRate", "tilt.strokeRate", "lift_joint.rate", "tilt_joint.rate"),
         initial=("lift_joint.initial", "tilt_joint.initial"),
-        initial_rates=("lift_joint.initialRate", "tilt_joint.initialRate"))
+        initial_rates=("lift_joint.initialRate", "tilt_joint.initialRate"),
+    )
 
     def fmu_engine(model):
-        return make_mechanics(model, "fmu", fmu=mechanics_fmu, names=spelled if names == "spelled out" else None,
-                              simulator=Simulator(model))
+        return make_mechanics(
+            model,
+            "fmu",
+            fmu=mechanics_fmu,
+            names=spelled if names == "spelled out" else None,
+            simulator=Simulator(model),
+        )
 
     built_in = _run_with(make_mechanics)
     other = _run_with(fmu_engine)

@@ -7,6 +7,7 @@ error, max over both cylinders' chambers): monolithic RK4 order ≈ 4, monolithi
 trapezoidal ≈ 2, co-simulation (default scheme) ≈ 2 with the FMU interpolating its
 rate inputs (fmi2SetRealInputDerivatives), ≈ 1 with an FMU built without that
 capability (it holds the rate over the step and evaluates the friction there)."""
+
 from __future__ import annotations
 
 import math
@@ -28,8 +29,9 @@ GRID = 2.5e-4  # reference rows; every step below is a multiple of it
 
 @pytest.fixture(scope="module")
 def reference():
-    r = run_monolithic(method="reference", step=GRID, duration=DURATION, inputs=STEP_INPUT,
-                       plots=False, progress=False, rtol=1e-10)
+    r = run_monolithic(
+        method="reference", step=GRID, duration=DURATION, inputs=STEP_INPUT, plots=False, progress=False, rtol=1e-10
+    )
     assert r.error is None
     return r
 
@@ -52,13 +54,22 @@ def test_reference_moves_the_crane(reference):
     assert np.ptp(reference["lift.pA"]) > 1e5
 
 
-@pytest.mark.parametrize("method, steps, expected, tol", [
-    ("rk4", (2e-3, 1e-3, 5e-4), 4.0, 0.4),
-    ("trapezoidal", (2e-3, 1e-3, 5e-4), 2.0, 0.3),
-])
+@pytest.mark.parametrize(
+    "method, steps, expected, tol",
+    [("rk4", (2e-3, 1e-3, 5e-4), 4.0, 0.4), ("trapezoidal", (2e-3, 1e-3, 5e-4), 2.0, 0.3)],
+)
 def test_monolithic_order(reference, method, steps, expected, tol):
-    ep, ea = zip(*(errors(run_monolithic(method=method, step=h, duration=DURATION, inputs=STEP_INPUT,
-                                         plots=False, progress=False), reference) for h in steps))
+    ep, ea = zip(
+        *(
+            errors(
+                run_monolithic(
+                    method=method, step=h, duration=DURATION, inputs=STEP_INPUT, plots=False, progress=False
+                ),
+                reference,
+            )
+            for h in steps
+        )
+    )
     assert all(np.diff(ep) < 0) and all(np.diff(ea) < 0)
     assert abs(order(steps, ep) - expected) < tol, (method, ep)
     assert abs(order(steps, ea) - expected) < tol, (method, ea)
@@ -69,6 +80,7 @@ def _held_rate_fmu(folder, build_fmu_factory):
     """The same hydraulics built from a copy of the circuit file with interpolate_inputs =
     false: an FMU with canInterpolateInputs = false, which holds the rate over each step."""
     from fmu_build.build import registered_models
+
     text = registered_models()["jib-hydraulics"].read_text()
     text = re.sub(r'^expose = "listed"$', 'expose = "listed"\ninterpolate_inputs = false', text, count=1, flags=re.M)
     (folder / "jib_held.toml").write_text(text)
@@ -78,13 +90,17 @@ def _held_rate_fmu(folder, build_fmu_factory):
     return fmu
 
 
-@pytest.mark.parametrize("scheme, interpolating, expected", [
-    ("gauss-seidel/extrapolate", True, 2.0),       # the default
-    ("gauss-seidel/extrapolate", False, 1.0),
-    ("gauss-seidel/extrapolate+1", True, 2.0),     # the rollback restores the FMU state, derivative resent
-])
-def test_cosimulation_converges_to_the_monolithic_reference(reference, build_fmu_factory, tmp_path,
-                                                            scheme, interpolating, expected):
+@pytest.mark.parametrize(
+    "scheme, interpolating, expected",
+    [
+        ("gauss-seidel/extrapolate", True, 2.0),  # the default
+        ("gauss-seidel/extrapolate", False, 1.0),
+        ("gauss-seidel/extrapolate+1", True, 2.0),  # the rollback restores the FMU state, derivative resent
+    ],
+)
+def test_cosimulation_converges_to_the_monolithic_reference(
+    reference, build_fmu_factory, tmp_path, scheme, interpolating, expected
+):
     """Default scheme (gauss-seidel/extrapolate). The FMU evaluates the cylinder friction
     (and dV/dt) at its rate input; sent the rate's derivative (a = (ẋ_k+1 − ẋ_k)/H) it
     moves the rate with the mechanics and the coupling is second order; an FMU that
@@ -94,13 +110,24 @@ def test_cosimulation_converges_to_the_monolithic_reference(reference, build_fmu
     from hydrocosim_models import model_path
 
     model = load_model(model_path("jib_crane"))
-    fmu = (build_fmu_factory("jib-hydraulics", preset="oil-1.9") if interpolating
-           else _held_rate_fmu(tmp_path, build_fmu_factory))
+    fmu = (
+        build_fmu_factory("jib-hydraulics", preset="oil-1.9")
+        if interpolating
+        else _held_rate_fmu(tmp_path, build_fmu_factory)
+    )
     steps = (2e-3, 1e-3, 5e-4, 2.5e-4)
     ep, ea = [], []
     for h in steps:
-        r = run_cosim(model, fmu=fmu, macro_step=h, duration=DURATION, inputs=STEP_INPUT, plots=False,
-                      progress=False, scheme=scheme)
+        r = run_cosim(
+            model,
+            fmu=fmu,
+            macro_step=h,
+            duration=DURATION,
+            inputs=STEP_INPUT,
+            plots=False,
+            progress=False,
+            scheme=scheme,
+        )
         assert r.error is None
         e = errors(r, reference)
         ep.append(e[0])
@@ -117,10 +144,24 @@ def test_compiled_rk4_loop_equals_the_python_loop():
     # monolithic_rk4.c is the same RK4 over the same compiled evaluations as the readable
     # Python loop: the trajectories agree to rounding, also when recording every 7th step
     for every in (1, 7):
-        fast = run_monolithic(method="rk4", step=1e-3, duration=DURATION, inputs=STEP_INPUT, plots=False,
-                              progress=False, record_every=every)
-        slow = run_monolithic(method="rk4-python", step=1e-3, duration=DURATION, inputs=STEP_INPUT,
-                              plots=False, progress=False, record_every=every)
+        fast = run_monolithic(
+            method="rk4",
+            step=1e-3,
+            duration=DURATION,
+            inputs=STEP_INPUT,
+            plots=False,
+            progress=False,
+            record_every=every,
+        )
+        slow = run_monolithic(
+            method="rk4-python",
+            step=1e-3,
+            duration=DURATION,
+            inputs=STEP_INPUT,
+            plots=False,
+            progress=False,
+            record_every=every,
+        )
         assert fast.columns == slow.columns and fast.data.shape == slow.data.shape
         scale = np.maximum(np.max(np.abs(slow.data), axis=0), 1e-3)
         assert np.max(np.abs(fast.data - slow.data) / scale) < 1e-12

@@ -2,6 +2,7 @@
 tests/models_cosim (a machine and a hydraulics-like model this project's crane does
 not share: one chamber, its own variable table) runs monolithically from the same
 [cosim] binding, and agrees with its own co-simulation as the macro step shrinks."""
+
 from __future__ import annotations
 
 from pathlib import Path

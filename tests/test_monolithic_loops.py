@@ -9,6 +9,7 @@ monolithic Radau reference, an independent formulation (the penalty/augmented-La
 ODE with Baumgarte stabilization, solve_ivp at rtol 1e-9), and the co-simulation of the
 same model (real FMU, default scheme) converges to the same reference.
 """
+
 from __future__ import annotations
 
 import math
@@ -22,7 +23,7 @@ from cosim import Step, run_cosim
 from cosim.stepping.monolithic import _Trapezoidal, monolithic_system, run_monolithic
 
 MODEL = Path(__file__).parent / "models_cosim" / "hydraulic_four_bar.toml"
-VALVE_STEP = {"lift.u": Step(10.0, 0.5)}   # V at s: the crank turns ~0.5 rad in 2.5 s
+VALVE_STEP = {"lift.u": Step(10.0, 0.5)}  # V at s: the crank turns ~0.5 rad in 2.5 s
 # The ALi3 multipliers contract by ~1/(1 + r) per Newton iteration, r = alpha h^2/4 |Phi_z|^2 / M
 # (docs/multibody.md, "Choosing α"); with M ~ 275 kg m^2 and |Phi_z|^2 ~ 1.5 m^2 the engine's default
 # alpha = 1e7 gives r ~ 1e-2 at 1 ms (no convergence); alpha = 1e11 gives r ~ 35 at 0.5 ms
@@ -35,7 +36,7 @@ def _rotation(angle):
     return np.array([[c, -s], [s, c]])
 
 
-_J = np.array([[0.0, -1.0], [1.0, 0.0]])   # d/dphi R(phi) = J R(phi)
+_J = np.array([[0.0, -1.0], [1.0, 0.0]])  # d/dphi R(phi) = J R(phi)
 
 
 class PlanarFourBar:
@@ -55,9 +56,11 @@ class PlanarFourBar:
         """(position, velocity, acceleration) of the two ends' difference for (phi, v) pairs."""
         th1, th2, th3 = z
         # each end as a sum of rotated vectors R(phi) v with absolute angle phi
-        parts = [(th1, self.P0 - self.OA, 1.0, (zd[0], zdd[0])),
-                 (th1 + th2, self.Q0 - self.P0, 1.0, (zd[0] + zd[1], zdd[0] + zdd[1])),
-                 (th3, self.Q0 - self.OB, -1.0, (zd[2], zdd[2]))]
+        parts = [
+            (th1, self.P0 - self.OA, 1.0, (zd[0], zdd[0])),
+            (th1 + th2, self.Q0 - self.P0, 1.0, (zd[0] + zd[1], zdd[0] + zdd[1])),
+            (th3, self.Q0 - self.OB, -1.0, (zd[2], zdd[2])),
+        ]
         pos = self.OA - self.OB
         vel = np.zeros(2)
         acc = np.zeros(2)
@@ -95,8 +98,9 @@ def trapezoidal_runs():
     for projections in (True, False):
         _Trapezoidal.projections = projections
         try:
-            runs[projections] = run_monolithic(MODEL, method="trapezoidal", step=1e-3, duration=3.0,
-                                               inputs=VALVE_STEP, plots=False)
+            runs[projections] = run_monolithic(
+                MODEL, method="trapezoidal", step=1e-3, duration=3.0, inputs=VALVE_STEP, plots=False
+            )
         finally:
             _Trapezoidal.projections = True
     for r in runs.values():
@@ -122,8 +126,8 @@ def test_projections_hold_position_and_velocity_constraints(trapezoidal_runs):
     pos, vel = _max_violations(trapezoidal_runs[True])
     pos_free, vel_free = _max_violations(trapezoidal_runs[False])
     # with the projections: positions to the Newton tolerance, velocities to the projection's 1e-12
-    assert pos < 1e-10, pos          # m
-    assert vel < 1e-11, vel          # m/s
+    assert pos < 1e-10, pos  # m
+    assert vel < 1e-11, vel  # m/s
     # without them the Newmark rates 2/h (z_n+1 - z_n) - zd_n leave the velocity constraint:
     # more than 1000x the projected bound; the positions are the same
     assert vel_free > 1e3 * 1e-11, vel_free
@@ -149,12 +153,12 @@ def test_projection_is_the_exact_mass_orthogonal_one():
     h = 1e-3
     zd, zdd = trap.project(z, zd_star, zdd_star, h)
     _, vel, acc = LOOP.violations(z, zd, zdd)
-    assert np.max(np.abs(LOOP.violations(z, zd_star)[1])) > 0.1   # it started far off
+    assert np.max(np.abs(LOOP.violations(z, zd_star)[1])) > 0.1  # it started far off
     assert np.max(np.abs(vel)) < 1e-11
     assert np.max(np.abs(acc)) < 1e-9
     M = sim.mass_matrix(z)
     phiz = sim.constraints(z, zd)[1]
-    null = np.linalg.svd(phiz)[2][np.linalg.matrix_rank(phiz):]   # admissible directions
+    null = np.linalg.svd(phiz)[2][np.linalg.matrix_rank(phiz) :]  # admissible directions
     scale = np.abs(M).max()
     assert np.max(np.abs(null @ M @ (zd - zd_star))) < 1e-9 * scale
     assert np.max(np.abs(null @ M @ (zdd - zdd_star))) < 1e-9 * scale * 10
@@ -189,8 +193,10 @@ def _orders(errors):
 @pytest.mark.slow
 def test_trapezoidal_second_order_to_reference_and_cosimulation_agrees(reference):
     steps = (2e-3, 1e-3, 5e-4)
-    trap = {h: run_monolithic(MODEL, method="trapezoidal", step=h, duration=1.5, inputs=VALVE_STEP,
-                              plots=False) for h in steps}
+    trap = {
+        h: run_monolithic(MODEL, method="trapezoidal", step=h, duration=1.5, inputs=VALVE_STEP, plots=False)
+        for h in steps
+    }
     errors = [_errors(trap[h], reference) for h in steps]
     for order in _orders([e[0] for e in errors]) + _orders([e[1] for e in errors]):
         assert order == pytest.approx(2.0, abs=0.3)
@@ -213,8 +219,9 @@ def test_trapezoidal_second_order_to_reference_and_cosimulation_agrees(reference
 
 def test_default_alpha_names_the_penalty_that_converges():
     """The engine's default alpha = 1e7 (overriding the file's [loop_closure]) is far too small here."""
-    r = run_monolithic(MODEL, method="trapezoidal", step=1e-3, duration=0.01, inputs=VALVE_STEP, plots=False,
-                       mechanics={"alpha": 1e7})
+    r = run_monolithic(
+        MODEL, method="trapezoidal", step=1e-3, duration=0.01, inputs=VALVE_STEP, plots=False, mechanics={"alpha": 1e7}
+    )
     assert r.error is not None
     assert "r = alpha h^2/4" in str(r.error) and "alpha" in str(r.error)
 
@@ -226,8 +233,11 @@ def test_open_tree_ignores_the_projections():
     for projections in (True, False):
         _Trapezoidal.projections = projections
         try:
-            runs.append(run_monolithic(method="trapezoidal", step=1e-3, duration=0.3,
-                                       inputs={"lift.u": Step(10.0, 0.1)}, plots=False))
+            runs.append(
+                run_monolithic(
+                    method="trapezoidal", step=1e-3, duration=0.3, inputs={"lift.u": Step(10.0, 0.1)}, plots=False
+                )
+            )
         finally:
             _Trapezoidal.projections = True
     assert np.array_equal(runs[0].data, runs[1].data)
@@ -235,6 +245,7 @@ def test_open_tree_ignores_the_projections():
 
 def test_bad_mechanics_settings_are_refused_by_name():
     from cosim.errors import CosimError
+
     with pytest.raises(CosimError, match="alpha"):
         monolithic_system(MODEL, mechanics={"alpha": -1.0})
     with pytest.raises(CosimError, match="mechanics settings"):

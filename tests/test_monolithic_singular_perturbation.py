@@ -8,6 +8,7 @@ der(supply.p) = β_e(p)/V · ΣQ(p) (seed 001 eq. 11 with dV/dt = 0), so
 each recorded row we check |ΣQ(p_s)| against the pump flow scale and that ΣQ
 changes sign across p_s (ΣQ is decreasing in p), so p_s is the root, not just a
 point of small imbalance."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -18,8 +19,9 @@ from cosim.stepping.monolithic import monolithic_system, run_monolithic
 
 
 def test_supply_pressure_is_the_flow_balance_root_at_every_output_point():
-    r = run_monolithic(method="rk4", step=1e-3, duration=0.6, inputs=step_input("lift.u", 10.0, 0.05),
-                       plots=False, progress=False)
+    r = run_monolithic(
+        method="rk4", step=1e-3, duration=0.6, inputs=step_input("lift.u", 10.0, 0.05), plots=False, progress=False
+    )
     assert r.error is None
     system, _ = monolithic_system()
     system.start()
@@ -31,8 +33,14 @@ def test_supply_pressure_is_the_flow_balance_root_at_every_output_point():
     lumped.set("supply.method", 0)
     volume = lumped.get("supply.V")
     states, inputs = lumped.state_names, lumped.input_names
-    columns = {"lift.x": "lift.stroke", "lift.v": "lift.strokeRate", "tilt.x": "tilt.stroke",
-               "tilt.v": "tilt.strokeRate", "lift.u": "lift.u", "tilt.u": "tilt.u"}
+    columns = {
+        "lift.x": "lift.stroke",
+        "lift.v": "lift.strokeRate",
+        "tilt.x": "tilt.stroke",
+        "tilt.v": "tilt.strokeRate",
+        "lift.u": "lift.u",
+        "tilt.u": "tilt.u",
+    }
 
     def net_inflow(row, p_s):
         x = np.array([r[s][row] for s in states])

@@ -5,6 +5,7 @@ With the supply node lumped (supply.method = 0) and supply.V = 1e-6 m³, its
 eigenvalue is ~ -1e6 1/s (hydraulics_c/circuit.c, circuit_stiffest_eigenvalue): RK4 needs h < ~1e-5 s. At
 h = 2e-4 s RK4 must blow up, while the A-stable trapezoidal rule runs through and
 stays close to the reference (solve_ivp Radau) of the same stiff system."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -19,8 +20,15 @@ INPUT = step_input("lift.u", 10.0, 0.02)
 
 
 def run(method, step=STEP):
-    return run_monolithic(method=method, step=step, duration=DURATION, inputs=INPUT, plots=False,
-                          progress=False, hydraulics_values=LUMPED_SMALL)
+    return run_monolithic(
+        method=method,
+        step=step,
+        duration=DURATION,
+        inputs=INPUT,
+        plots=False,
+        progress=False,
+        hydraulics_values=LUMPED_SMALL,
+    )
 
 
 def test_rk4_is_unstable_on_the_lumped_small_volume():

@@ -6,6 +6,7 @@ The hand statics below use only the numbers of the model file's comment
 ``pytest -s tests/test_multibody_crane.py`` to see the derivation of the
 static cylinder pressures.
 """
+
 import math
 
 import numpy as np
@@ -16,16 +17,16 @@ from hydrocosim_models import model_path
 
 G = 9.81
 M_LIFT, M_TILT = 270.0, 114.0
-J1 = np.array([0.0, 1.52])          # lift joint (l_p)
-J2 = np.array([2.32, 1.52])         # tilt joint (l_l)
-LIFT_PILLAR = np.array([0.18, 0.22])        # (l_b, l_p - l_a)
-LIFT_BOOM = np.array([0.48, 1.20])          # (l_c, l_p - l_d)
-TILT_LIFT = np.array([1.44, 1.20])          # (l_j, l_p - l_g)
-TILT_TILT = np.array([2.47, 1.22])          # (l_l + l_i, l_p - l_h)
-G_LIFT = np.array([1.16, 1.52])             # mid-length of the lift boom
-G_TILT = np.array([3.32, 1.52])             # mid-length of the tilt boom
-A_A, A_B = 1.963e-3, 1.649e-3               # m^2: 50 mm bore, 50/20 annulus
-P_TANK = 1e5                                # Pa absolute (rod side vented to tank)
+J1 = np.array([0.0, 1.52])  # lift joint (l_p)
+J2 = np.array([2.32, 1.52])  # tilt joint (l_l)
+LIFT_PILLAR = np.array([0.18, 0.22])  # (l_b, l_p - l_a)
+LIFT_BOOM = np.array([0.48, 1.20])  # (l_c, l_p - l_d)
+TILT_LIFT = np.array([1.44, 1.20])  # (l_j, l_p - l_g)
+TILT_TILT = np.array([2.47, 1.22])  # (l_l + l_i, l_p - l_h)
+G_LIFT = np.array([1.16, 1.52])  # mid-length of the lift boom
+G_TILT = np.array([3.32, 1.52])  # mid-length of the tilt boom
+A_A, A_B = 1.963e-3, 1.649e-3  # m^2: 50 mm bore, 50/20 annulus
+P_TANK = 1e5  # Pa absolute (rod side vented to tank)
 P_SUPPLY = 80e5
 
 
@@ -42,8 +43,12 @@ def cross2(a, b):
 def hand_pose(lift, tilt):
     """Planar positions of the crane's points at lift angle `lift` and relative tilt angle `tilt`."""
     j2 = rotate(J2, J1, lift)
-    pts = {"lift_boom": rotate(LIFT_BOOM, J1, lift), "tilt_lift": rotate(TILT_LIFT, J1, lift),
-           "g_lift": rotate(G_LIFT, J1, lift), "j2": j2}
+    pts = {
+        "lift_boom": rotate(LIFT_BOOM, J1, lift),
+        "tilt_lift": rotate(TILT_LIFT, J1, lift),
+        "g_lift": rotate(G_LIFT, J1, lift),
+        "j2": j2,
+    }
     for name, p in (("tilt_tilt", TILT_TILT), ("g_tilt", G_TILT)):
         pts[name] = rotate(rotate(p, J1, lift), j2, tilt)
     pts["lift_pillar"] = LIFT_PILLAR
@@ -60,7 +65,9 @@ def hand_statics(lift, tilt):
     e_lift = (p["lift_boom"] - p["lift_pillar"]) / np.linalg.norm(p["lift_boom"] - p["lift_pillar"])
     w_lift, w_tilt = np.array([0.0, -M_LIFT * G]), np.array([0.0, -M_TILT * G])
     F_tilt = -cross2(p["g_tilt"] - p["j2"], w_tilt) / cross2(p["tilt_tilt"] - p["j2"], e_tilt)
-    F_lift = -(cross2(p["g_lift"] - J1, w_lift) + cross2(p["g_tilt"] - J1, w_tilt)) / cross2(p["lift_boom"] - J1, e_lift)
+    F_lift = -(cross2(p["g_lift"] - J1, w_lift) + cross2(p["g_tilt"] - J1, w_tilt)) / cross2(
+        p["lift_boom"] - J1, e_lift
+    )
     return np.array([F_lift, F_tilt])
 
 
@@ -80,18 +87,21 @@ def test_model_data(crane):
     assert model.coordinate_names == ["lift_joint", "tilt_joint"]
     assert model.body_names == ["pillar", "lift_boom", "tilt_boom"]
     assert model.actuator_names == ["lift", "tilt"]
-    assert [b.mass for b in model.bodies] == [135.0, 270.0, 114.0]   # seed 001 Table I
+    assert [b.mass for b in model.bodies] == [135.0, 270.0, 114.0]  # seed 001 Table I
     np.testing.assert_array_equal(model.initial_z, [0.0, 0.0])
     # the inertias are the slender-beam values the file states: m l^2/12 + m a^2/12 transverse,
     # m a^2/6 about the long axis (x for the booms, y for the pillar), section sides a
-    for body, length, side, long_axis in (("pillar", 1.52, 0.20, 1), ("lift_boom", 2.32, 0.15, 0),
-                                          ("tilt_boom", 2.00, 0.12, 0)):
+    for body, length, side, long_axis in (
+        ("pillar", 1.52, 0.20, 1),
+        ("lift_boom", 2.32, 0.15, 0),
+        ("tilt_boom", 2.00, 0.12, 0),
+    ):
         b = model.bodies[model.body_names.index(body)]
-        expected = np.full(3, b.mass * (length ** 2 + side ** 2) / 12)
-        expected[long_axis] = b.mass * side ** 2 / 6
+        expected = np.full(3, b.mass * (length**2 + side**2) / 12)
+        expected[long_axis] = b.mass * side**2 / 6
         np.testing.assert_allclose(np.diag(b.inertia), expected, rtol=1e-4)
         assert np.count_nonzero(b.inertia - np.diag(np.diag(b.inertia))) == 0
-    assert set(model.extra) <= {"cosim"}           # kept raw for the co-simulation master
+    assert set(model.extra) <= {"cosim"}  # kept raw for the co-simulation master
 
 
 def test_static_forces_match_hand_statics_and_hold_the_crane(crane):
@@ -125,8 +135,8 @@ def test_static_pressures_at_the_reference_pose_are_as_designed(crane):
     print("\nJib crane at rest in the reference pose (booms horizontal), seed 001 areas:")
     print(f"  lift cylinder: F = {forces[0] / 1e3:.2f} kN -> p_A = (F + p_T A_B)/A_A = {p_lift / 1e5:.1f} bar abs")
     print(f"  tilt cylinder: F = {forces[1] / 1e3:.2f} kN -> p_A = {p_tilt / 1e5:.1f} bar abs")
-    assert forces[0] > 0 and forces[1] > 0              # both push (extending lifts)
-    assert 40e5 < p_lift < 66e5                          # seed 001 Table III: ~65 bar
+    assert forces[0] > 0 and forces[1] > 0  # both push (extending lifts)
+    assert 40e5 < p_lift < 66e5  # seed 001 Table III: ~65 bar
     assert 10e5 < p_tilt < P_SUPPLY
     assert cap_pressure(hand_statics(-0.4, 0.0)[0]) > P_SUPPLY
     # over the working range (model file comment) the 80 bar supply still holds the load;
@@ -163,8 +173,11 @@ def test_actuator_lengths_and_rates(crane):
         sim.set_state(z, zd)
         lengths, rates = sim.actuator_lengths_rates()
         p = hand_pose(*z)
-        np.testing.assert_allclose(lengths, [np.linalg.norm(p["lift_boom"] - p["lift_pillar"]),
-                                             np.linalg.norm(p["tilt_tilt"] - p["tilt_lift"])], rtol=1e-13)
+        np.testing.assert_allclose(
+            lengths,
+            [np.linalg.norm(p["lift_boom"] - p["lift_pillar"]), np.linalg.norm(p["tilt_tilt"] - p["tilt_lift"])],
+            rtol=1e-13,
+        )
         eps = 1e-6
         sim.set_state(z + eps * zd)
         plus, _ = sim.actuator_lengths_rates()

@@ -8,6 +8,7 @@ M(q) q'' = dL/dq - d/dq(dL/dq') q', integrated by scipy's DOP853 to 1e-12.
 Nothing of the recursive formulation (composite velocities, R columns,
 accumulated inertias) is used by the reference.
 """
+
 import math
 
 import numpy as np
@@ -24,8 +25,8 @@ G = 9.81
 def rod_inertia(mass, length, axis, thickness=0.05):
     """Uniform rod of square section along a unit axis: long-axis m a^2/6, transverse m l^2/12 + m a^2/12."""
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
-    long_axis = mass * thickness ** 2 / 6
-    transverse = mass * length ** 2 / 12 + mass * thickness ** 2 / 12
+    long_axis = mass * thickness**2 / 6
+    transverse = mass * length**2 / 12 + mass * thickness**2 / 12
     return transverse * np.eye(3) + (long_axis - transverse) * np.outer(axis, axis)
 
 
@@ -62,12 +63,18 @@ def spatial_chain():
         ],
         "joints": [
             dict(name="yaw", type="revolute", parent="ground", child="base", point=[0, 0, 0], axis=[0.1, 0.2, 1.0]),
-            dict(name="slide", type="prismatic", parent="base", child="slider", point=[0.3, 0, 0], axis=[1.0, 0.3, -0.4]),
-            dict(name="roll", type="revolute", parent="slider", child="arm", point=[0.7, 0.2, 0.3], axis=[1.0, -0.5, 0.3]),
+            dict(
+                name="slide", type="prismatic", parent="base", child="slider", point=[0.3, 0, 0], axis=[1.0, 0.3, -0.4]
+            ),
+            dict(
+                name="roll", type="revolute", parent="slider", child="arm", point=[0.7, 0.2, 0.3], axis=[1.0, -0.5, 0.3]
+            ),
         ],
         # a spring keeps the slider near its reference position
-        "markers": [dict(name="anchor", body="base", point=[0.3, 0.0, 0.0]),
-                    dict(name="slider_pin", body="slider", point=[0.6, 0.2, 0.3])],
+        "markers": [
+            dict(name="anchor", body="base", point=[0.3, 0.0, 0.0]),
+            dict(name="slider_pin", body="slider", point=[0.6, 0.2, 0.3]),
+        ],
         "spring_dampers": [dict(name="slide_spring", **{"from": "anchor", "to": "slider_pin"}, stiffness=150.0)],
     }
 
@@ -76,8 +83,15 @@ def branched_tree():
     """Branches, a fixed joint in the middle, and a second root: every case of the ancestor walk."""
     return {
         "gravity": [0.0, 0.0, -G],
-        "bodies": [dict(name=f"b{k}", mass=1.0 + 0.3 * k, com=list(np.array([0.2, 0.1, 0.0]) * (k + 1)),
-                        inertia=skewed_inertia(1.0 + 0.3 * k, 10 + k)) for k in (0, 1, 2, 4, 5, 6)],
+        "bodies": [
+            dict(
+                name=f"b{k}",
+                mass=1.0 + 0.3 * k,
+                com=list(np.array([0.2, 0.1, 0.0]) * (k + 1)),
+                inertia=skewed_inertia(1.0 + 0.3 * k, 10 + k),
+            )
+            for k in (0, 1, 2, 4, 5, 6)
+        ],
         "joints": [
             dict(name="j0", type="revolute", parent="ground", child="b0", point=[0, 0, 0], axis=[0, 0, 1]),
             dict(name="j1", type="revolute", parent="b0", child="b1", point=[0.3, 0, 0], axis=[1, 0, 0]),
@@ -91,17 +105,29 @@ def branched_tree():
 
 def write_model(spec, path):
     """The test machine as a model file (the documented format)."""
+
     def vec(v):
         return "[" + ", ".join(repr(float(x)) for x in v) + "]"
 
     lines = ["[model]", f'name = "{path.stem}"', f"gravity = {vec(spec['gravity'])}", ""]
     for b in spec["bodies"]:
         J = np.asarray(b["inertia"])
-        lines += ["[[bodies]]", f'name = "{b["name"]}"', f"mass = {b['mass']!r}", f"com = {vec(b['com'])}",
-                  f"inertia = {vec([J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[0, 2], J[1, 2]])}", ""]
+        lines += [
+            "[[bodies]]",
+            f'name = "{b["name"]}"',
+            f"mass = {b['mass']!r}",
+            f"com = {vec(b['com'])}",
+            f"inertia = {vec([J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[0, 2], J[1, 2]])}",
+            "",
+        ]
     for j in spec["joints"]:
-        lines += ["[[joints]]", f'name = "{j["name"]}"', f'type = "{j["type"]}"', f'parent = "{j["parent"]}"',
-                  f'child = "{j["child"]}"']
+        lines += [
+            "[[joints]]",
+            f'name = "{j["name"]}"',
+            f'type = "{j["type"]}"',
+            f'parent = "{j["parent"]}"',
+            f'child = "{j["child"]}"',
+        ]
         for key in ("point", "axis"):
             if key in j:
                 lines.append(f"{key} = {vec(j[key])}")
@@ -109,8 +135,14 @@ def write_model(spec, path):
     for mk in spec.get("markers", []):
         lines += ["[[markers]]", f'name = "{mk["name"]}"', f'body = "{mk["body"]}"', f"point = {vec(mk['point'])}", ""]
     for s in spec.get("spring_dampers", []):
-        lines += ["[[spring_dampers]]", f'name = "{s["name"]}"', f'from = "{s["from"]}"', f'to = "{s["to"]}"',
-                  f"stiffness = {s['stiffness']!r}", ""]
+        lines += [
+            "[[spring_dampers]]",
+            f'name = "{s["name"]}"',
+            f'from = "{s["from"]}"',
+            f'to = "{s["to"]}"',
+            f"stiffness = {s['stiffness']!r}",
+            "",
+        ]
     path.write_text("\n".join(lines))
     return path
 
@@ -167,8 +199,14 @@ class LagrangeReference:
             w = Jw * qdv
             T += sp.Rational(1, 2) * b["mass"] * (v.T * v)[0] + sp.Rational(1, 2) * (w.T * JG * w)[0]
             V += -b["mass"] * (grav.T * g)[0]
-            self.jacobians.append((b["mass"], sp.lambdify([q], Jv, "numpy", cse=True),
-                                   sp.lambdify([q], Jw, "numpy", cse=True), sp.lambdify([q], JG, "numpy", cse=True)))
+            self.jacobians.append(
+                (
+                    b["mass"],
+                    sp.lambdify([q], Jv, "numpy", cse=True),
+                    sp.lambdify([q], Jw, "numpy", cse=True),
+                    sp.lambdify([q], JG, "numpy", cse=True),
+                )
+            )
         for s in spec.get("spring_dampers", []):
             mk = {m["name"]: m for m in spec["markers"]}
             ends = []
@@ -213,8 +251,9 @@ class LagrangeReference:
         def f(t, y):
             return np.concatenate([y[n:], self.accelerations(y[:n], y[n:])])
 
-        sol = solve_ivp(f, (times[0], times[-1]), np.concatenate([z0, zd0]), method="DOP853",
-                        t_eval=times, rtol=1e-12, atol=1e-12)
+        sol = solve_ivp(
+            f, (times[0], times[-1]), np.concatenate([z0, zd0]), method="DOP853", t_eval=times, rtol=1e-12, atol=1e-12
+        )
         assert sol.success
         return sol.y[:n].T, sol.y[n:].T
 
@@ -269,15 +308,16 @@ def simulate_rk4(sim, z0, zd0, h, times):
 
 # ------------------------------------------------------------ tests
 @pytest.mark.parametrize("forward_dynamics", ["mass_matrix", "articulated"])
-@pytest.mark.parametrize("builder, z0, zd0", [
-    (double_pendulum, [0.6, -0.9], [0.0, 1.5]),
-    (spatial_chain, [0.4, 0.05, -0.7], [1.0, -0.2, 2.0]),
-])
+@pytest.mark.parametrize(
+    "builder, z0, zd0",
+    [(double_pendulum, [0.6, -0.9], [0.0, 1.5]), (spatial_chain, [0.4, 0.05, -0.7], [1.0, -0.2, 2.0])],
+)
 def test_trajectory_matches_lagrange_equations(tmp_path, builder, z0, zd0, forward_dynamics):
     """Both forward-dynamics paths of the kernel: R^T M R + Cholesky and the O(N) recursion."""
     spec = builder()
-    sim = Simulator(load_model(write_model(spec, tmp_path / f"{builder.__name__}.toml")),
-                    forward_dynamics=forward_dynamics)
+    sim = Simulator(
+        load_model(write_model(spec, tmp_path / f"{builder.__name__}.toml")), forward_dynamics=forward_dynamics
+    )
     reference = reference_for(builder)
     # one evaluation first: the equations themselves
     for k in range(3):
@@ -362,10 +402,10 @@ def test_branched_tree_accelerations_match_lagrange_from_the_slow_mass_matrix(tm
 
 
 @pytest.mark.parametrize("tangent", ["analytic", "finite_difference"])
-@pytest.mark.parametrize("builder, z0, zd0", [
-    (double_pendulum, [0.6, -0.9], [0.0, 1.5]),
-    (spatial_chain, [0.4, 0.05, -0.7], [1.0, -0.2, 2.0]),
-])
+@pytest.mark.parametrize(
+    "builder, z0, zd0",
+    [(double_pendulum, [0.6, -0.9], [0.0, 1.5]), (spatial_chain, [0.4, 0.05, -0.7], [1.0, -0.2, 2.0])],
+)
 def test_trapezoidal_rule_converges_to_lagrange_at_second_order(tmp_path, builder, z0, zd0, tangent):
     """The implicit trapezoidal rule on nonlinear trees, both Newton tangents. The analytic one
     leaves out the stiffness of gravity and the velocity (Coriolis, gyroscopic) terms, so its
@@ -380,7 +420,7 @@ def test_trapezoidal_rule_converges_to_lagrange_at_second_order(tmp_path, builde
         for _ in range(int(round(1.0 / h))):
             sim.step_trapezoidal(h)
             most = max(most, sim.newton_iterations)
-        assert most <= (4 if tangent == "analytic" else 3), most   # the stated 3 and 2, one of margin
+        assert most <= (4 if tangent == "analytic" else 3), most  # the stated 3 and 2, one of margin
         errors.append(np.max(np.abs(sim.z - z_ref)))
     assert errors[1] < 1e-4, errors
     assert 3.6 < errors[0] / errors[1] < 4.4, errors

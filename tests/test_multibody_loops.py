@@ -8,6 +8,7 @@ about the crank pin (radius = coupler) with the circle about the rocker pivot
 same four-bar turned skew (same closed form), and a spatial RSSR against the
 conservation of energy.
 """
+
 import math
 from pathlib import Path
 
@@ -21,7 +22,7 @@ MODEL = Path(__file__).parent / "models_mbs" / "four_bar.toml"
 DISTANCE_MODEL = Path(__file__).parent / "models_mbs" / "four_bar_distance.toml"
 CRANK, COUPLER, ROCKER, GROUND_LINK = 0.1, 0.35, 0.3, 0.4
 Q_REFERENCE = np.array([0.298721895053173, 0.282387580212692])
-CRANK_REFERENCE = math.pi / 2           # the crank is vertical at the reference pose
+CRANK_REFERENCE = math.pi / 2  # the crank is vertical at the reference pose
 ROCKER_REFERENCE = math.atan2(Q_REFERENCE[1], Q_REFERENCE[0] - GROUND_LINK)
 
 
@@ -32,8 +33,8 @@ def rocker_angle_closed_form(crank_angle):
     D = np.linalg.norm(O_B - P)
     ex = (O_B - P) / D
     ey = np.array([-ex[1], ex[0]])
-    x = (COUPLER ** 2 - ROCKER ** 2 + D ** 2) / (2 * D)
-    Q = P + x * ex + math.sqrt(COUPLER ** 2 - x ** 2) * ey
+    x = (COUPLER**2 - ROCKER**2 + D**2) / (2 * D)
+    Q = P + x * ex + math.sqrt(COUPLER**2 - x**2) * ey
     return math.atan2(Q[1], Q[0] - GROUND_LINK)
 
 
@@ -67,7 +68,7 @@ def test_four_bar_violation_and_output_angle_over_10_s(method, model_file):
     start(sim)
     step = getattr(sim, method)
     worst_violation = worst_rate_violation = worst_angle = 0.0
-    for k in range(10000):                   # 10 s at 1 ms
+    for k in range(10000):  # 10 s at 1 ms
         step(1e-3)
         if k % 20 == 0:
             phi, _, phi_dot = sim.constraints()
@@ -77,7 +78,7 @@ def test_four_bar_violation_and_output_angle_over_10_s(method, model_file):
             expected = rocker_angle_closed_form(CRANK_REFERENCE + sim.z[0])
             worst_angle = max(worst_angle, abs(wrapped(rocker - expected)))
     revolutions = sim.z[0] / (2 * math.pi)
-    assert revolutions > 20                  # the crank turned fully, many times
+    assert revolutions > 20  # the crank turned fully, many times
     # the issue asks for 1e-6 m; the position projection (RK4, to 1e-12 m) and the converged
     # ALi3 multipliers (trapezoidal) hold it below 1e-10 m
     assert worst_violation < 1e-10, worst_violation
@@ -113,7 +114,7 @@ def test_trapezoidal_finite_difference_tangent_matches_analytic():
         start(sim)
         for _ in range(500):
             sim.step_trapezoidal(1e-3)
-            assert sim.newton_iterations <= 10         # either tangent
+            assert sim.newton_iterations <= 10  # either tangent
         rocker = ROCKER_REFERENCE + sim.z[sim.model.coordinate_index("rocker_angle")]
         assert abs(wrapped(rocker - rocker_angle_closed_form(CRANK_REFERENCE + sim.z[0]))) < 1e-9
         results.append(sim.z.copy())
@@ -126,7 +127,7 @@ def test_static_equilibrium_with_a_cut_joint_minimizes_the_closed_form_potential
     written with the closed-form kinematics, is least."""
     from scipy.optimize import minimize_scalar
 
-    masses = (0.5, 1.0, 0.8)   # crank, coupler, rocker (four_bar.toml), centres at mid-length
+    masses = (0.5, 1.0, 0.8)  # crank, coupler, rocker (four_bar.toml), centres at mid-length
 
     def potential(crank_angle):
         P = CRANK * np.array([math.cos(crank_angle), math.sin(crank_angle)])
@@ -135,8 +136,7 @@ def test_static_equilibrium_with_a_cut_joint_minimizes_the_closed_form_potential
         heights = (P[1] / 2, (P[1] + Q[1]) / 2, Q[1] / 2)
         return 9.81 * sum(m * y for m, y in zip(masses, heights))
 
-    best = minimize_scalar(potential, bounds=(-math.pi, math.pi), method="bounded",
-                           options={"xatol": 1e-12})
+    best = minimize_scalar(potential, bounds=(-math.pi, math.pi), method="bounded", options={"xatol": 1e-12})
     sim = Simulator(load_model(MODEL))
     # an assembled guess 0.2 rad off the minimum, reached by continuation from the reference pose
     guess = np.zeros(3)
@@ -153,10 +153,10 @@ def test_static_equilibrium_with_a_cut_joint_minimizes_the_closed_form_potential
 def test_target_pose_with_a_closed_loop_matches_the_closed_form_rocker(tmp_path):
     """solve_pose: put the crank pin at a target point; the loop is closed by the same Newton
     iteration, and the rocker lands where the circle intersection says."""
-    path = tmp_path / "four_bar_pin.toml"   # the four-bar plus a marker at the crank pin (0, 0.1)
+    path = tmp_path / "four_bar_pin.toml"  # the four-bar plus a marker at the crank pin (0, 0.1)
     path.write_text(MODEL.read_text() + '\n[[markers]]\nname = "crank_pin"\nbody = "crank"\npoint = [0.0, 0.1, 0.0]\n')
     sim = Simulator(load_model(path))
-    crank = 2.0                                          # absolute crank angle, rad
+    crank = 2.0  # absolute crank angle, rad
     target = [CRANK * math.cos(crank), CRANK * math.sin(crank), 0.0]
     z = sim.solve_pose({"crank_pin": target}, z_guess=np.zeros(sim.model.n_dof))
     sim.set_state(z)
@@ -171,10 +171,14 @@ def test_a_heavier_loop_at_the_default_alpha_is_refused_with_the_alpha_it_needs(
     converge (alpha h^2/4 |Phi_z|^2 is 0.07 of the mass); the error says so and names an alpha,
     and with that alpha the step converges and keeps the loop closed."""
     import re
+
     text = MODEL.read_text()
     text = re.sub(r"mass = ([0-9.e-]+)", lambda mo: f"mass = {100 * float(mo.group(1))!r}", text)
-    text = re.sub(r"inertia = \[([^\]]*)\]",
-                  lambda mo: "inertia = [" + ", ".join(repr(100 * float(x)) for x in mo.group(1).split(",")) + "]", text)
+    text = re.sub(
+        r"inertia = \[([^\]]*)\]",
+        lambda mo: "inertia = [" + ", ".join(repr(100 * float(x)) for x in mo.group(1).split(",")) + "]",
+        text,
+    )
     path = tmp_path / "heavy_four_bar.toml"
     path.write_text(text)
     sim = Simulator(load_model(path))
@@ -216,6 +220,7 @@ def test_four_bar_turned_out_of_every_coordinate_plane_keeps_the_closed_form(tmp
     with it): all three rows of the point cut joint are non-zero and one is redundant. The
     physics is unchanged, so the closed-form rocker angle and the violation bounds must hold."""
     import tomllib
+
     doc = tomllib.loads(MODEL.read_text())
     u = np.array([1.0, 2.0, 3.0]) / math.sqrt(14.0)
     K = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
@@ -231,7 +236,7 @@ def test_four_bar_turned_out_of_every_coordinate_plane_keeps_the_closed_form(tmp
     for mk in doc["markers"]:
         mk["point"] = R @ np.array(mk["point"], float)
     sim = Simulator(load_model(_write_model(doc, tmp_path / "skew_four_bar.toml")))
-    assert np.min(np.max(np.abs(sim.constraints()[1]), axis=1)) > 0.01    # no zero row
+    assert np.min(np.max(np.abs(sim.constraints()[1]), axis=1)) > 0.01  # no zero row
     start(sim)
     rocker_index = sim.model.coordinate_index("rocker_angle")
     worst_angle = worst_violation = 0.0
@@ -250,24 +255,42 @@ def test_spatial_rssr_with_a_distance_cut_conserves_energy(tmp_path):
     """A spatial crank-rocker (RSSR): crank about z, rocker about x (skew axes), the massless
     coupler a distance cut joint. With ideal constraints the energy T + V is conserved: RK4 keeps it
     to its rounding floor, the trapezoidal rule to its O(h^2), and the two agree to that order."""
+
     def rod(mass, a, b, side=0.03):
         a, b = np.array(a, float), np.array(b, float)
         length, axis = np.linalg.norm(b - a), (b - a) / np.linalg.norm(b - a)
-        transverse = mass * (length ** 2 + side ** 2) / 12
-        J = transverse * np.eye(3) + (mass * side ** 2 / 6 - transverse) * np.outer(axis, axis)
+        transverse = mass * (length**2 + side**2) / 12
+        J = transverse * np.eye(3) + (mass * side**2 / 6 - transverse) * np.outer(axis, axis)
         return {"com": (a + b) / 2, "inertia": [J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[0, 2], J[1, 2]]}
 
     G, P, B, Q = [0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.4, 0.1, 0.0], [0.4, 0.1, 0.3]
-    doc = {"model": {"name": "rssr", "gravity": [0.0, -9.81, 0.0]},
-           "bodies": [{"name": "crank", "mass": 1.0, **rod(1.0, G, P)},
-                      {"name": "rocker", "mass": 2.0, **rod(2.0, B, Q)}],
-           "joints": [{"name": "crank_angle", "type": "revolute", "parent": "ground", "child": "crank",
-                       "point": G, "axis": [0.0, 0.0, 1.0]},
-                      {"name": "rocker_angle", "type": "revolute", "parent": "ground", "child": "rocker",
-                       "point": B, "axis": [1.0, 0.0, 0.0]}],
-           "markers": [{"name": "crank_pin", "body": "crank", "point": P},
-                       {"name": "rocker_tip", "body": "rocker", "point": Q}],
-           "cut_joints": [{"name": "coupler", "type": "distance", "from": "crank_pin", "to": "rocker_tip"}]}
+    doc = {
+        "model": {"name": "rssr", "gravity": [0.0, -9.81, 0.0]},
+        "bodies": [{"name": "crank", "mass": 1.0, **rod(1.0, G, P)}, {"name": "rocker", "mass": 2.0, **rod(2.0, B, Q)}],
+        "joints": [
+            {
+                "name": "crank_angle",
+                "type": "revolute",
+                "parent": "ground",
+                "child": "crank",
+                "point": G,
+                "axis": [0.0, 0.0, 1.0],
+            },
+            {
+                "name": "rocker_angle",
+                "type": "revolute",
+                "parent": "ground",
+                "child": "rocker",
+                "point": B,
+                "axis": [1.0, 0.0, 0.0],
+            },
+        ],
+        "markers": [
+            {"name": "crank_pin", "body": "crank", "point": P},
+            {"name": "rocker_tip", "body": "rocker", "point": Q},
+        ],
+        "cut_joints": [{"name": "coupler", "type": "distance", "from": "crank_pin", "to": "rocker_tip"}],
+    }
     model = load_model(_write_model(doc, tmp_path / "rssr.toml"))
 
     def run(method, h, alpha):
@@ -282,7 +305,7 @@ def test_spatial_rssr_with_a_distance_cut_conserves_energy(tmp_path):
         return sim.z.copy(), drift / e0
 
     z_rk4, drift_rk4 = run("step_rk4", 1e-3, 1e7)
-    assert drift_rk4 < 1e-7, drift_rk4                    # the rounding floor of alpha = 1e7
+    assert drift_rk4 < 1e-7, drift_rk4  # the rounding floor of alpha = 1e7
     # ALi3 at 1 ms needs alpha h^2/4 |Phi_z|^2 >~ 10 M here: alpha = 1e9 (docs/multibody.md, "Choosing α")
     (z_1, drift_1), (z_05, drift_05) = run("step_trapezoidal", 1e-3, 1e9), run("step_trapezoidal", 5e-4, 1e9)
     assert drift_1 < 2e-5 and 3.5 < drift_1 / drift_05 < 4.5, (drift_1, drift_05)

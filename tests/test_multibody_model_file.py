@@ -1,5 +1,6 @@
 """The model-file loader: a valid file becomes a Model; every defect is refused
 with one ModelFileError that names the file and the key."""
+
 from pathlib import Path
 
 import pytest
@@ -65,10 +66,10 @@ def test_valid_file_and_optional_cosim_table_kept_raw(tmp_path):
 
 def test_unknown_keys(tmp_path):
     refused(tmp_path, PENDULUM + "\n[solver]\nx = 1\n", "solver", "unknown key")
-    refused(tmp_path, PENDULUM.replace('mass = 1.0', 'mass = 1.0\ncolour = "red"'), "bodies[0].colour",
-            "unknown key")
-    refused(tmp_path, PENDULUM.replace('initial = 0.01', 'initial = 0.01\nlimit = 1.0'), "joints[0].limit",
-            "unknown key")
+    refused(tmp_path, PENDULUM.replace("mass = 1.0", 'mass = 1.0\ncolour = "red"'), "bodies[0].colour", "unknown key")
+    refused(
+        tmp_path, PENDULUM.replace("initial = 0.01", "initial = 0.01\nlimit = 1.0"), "joints[0].limit", "unknown key"
+    )
 
 
 def test_parent_that_does_not_exist(tmp_path):
@@ -84,33 +85,53 @@ def test_negative_mass(tmp_path):
 
 
 def test_inertia_not_positive_definite(tmp_path):
-    refused(tmp_path, PENDULUM.replace("inertia = [1e-6, 1e-6, 1e-6, 0.0, 0.0, 0.0]",
-                                       "inertia = [1.0, 1.0, 1.0, 2.0, 0.0, 0.0]"),
-            "bodies[0].inertia", "positive definite")
-    refused(tmp_path, PENDULUM.replace("inertia = [1e-6, 1e-6, 1e-6, 0.0, 0.0, 0.0]",
-                                       "inertia = [0.1, 0.1, 1.0, 0.0, 0.0, 0.0]"),
-            "bodies[0].inertia", "I1 + I2 >= I3")
+    refused(
+        tmp_path,
+        PENDULUM.replace("inertia = [1e-6, 1e-6, 1e-6, 0.0, 0.0, 0.0]", "inertia = [1.0, 1.0, 1.0, 2.0, 0.0, 0.0]"),
+        "bodies[0].inertia",
+        "positive definite",
+    )
+    refused(
+        tmp_path,
+        PENDULUM.replace("inertia = [1e-6, 1e-6, 1e-6, 0.0, 0.0, 0.0]", "inertia = [0.1, 0.1, 1.0, 0.0, 0.0, 0.0]"),
+        "bodies[0].inertia",
+        "I1 + I2 >= I3",
+    )
 
 
 def test_unknown_marker_in_a_force_element(tmp_path):
     text = PENDULUM + '\n[[spring_dampers]]\nname = "s"\nfrom = "bob_centre"\nto = "hook"\nstiffness = 1.0\n'
     refused(tmp_path, text, "spring_dampers[0].to", "no marker named 'hook'")
-    text = PENDULUM + ('\n[[actuators]]\nname = "cyl"\nfrom = "nowhere"\nto = "bob_centre"\n'
-                       'closed_length = 0.5\nstroke = 0.5\n')
+    text = PENDULUM + (
+        '\n[[actuators]]\nname = "cyl"\nfrom = "nowhere"\nto = "bob_centre"\nclosed_length = 0.5\nstroke = 0.5\n'
+    )
     refused(tmp_path, text, "actuators[0].from", "no marker named 'nowhere'")
 
 
 def test_other_defects(tmp_path):
-    refused(tmp_path, PENDULUM.replace('type = "revolute"', 'type = "ball"'), "joints[0].type",
-            "'ball' is not allowed")
-    refused(tmp_path, PENDULUM.replace("axis = [0.0, 0.0, 1.0]", "axis = [0.0, 0.0, 0.0]"),
-            "joints[0].axis", "non-zero")
-    refused(tmp_path, PENDULUM.replace('com = [0.0, -1.0, 0.0]', 'com = [0.0, -1.0]'), "bodies[0].com",
-            "3 finite numbers")
-    refused(tmp_path, PENDULUM + '\n[[bodies]]\nname = "loose"\nmass = 1.0\ncom = [0.0, 0.0, 0.0]\n'
-            'inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0]\n', "bodies[1]", "no inboard joint")
-    refused(tmp_path, PENDULUM + ('\n[[actuators]]\nname = "cyl"\nfrom = "bob_centre"\nto = "bob_centre"\n'
-                                  'closed_length = 0.5\nstroke = 0.5\n'), "actuators[0]", "outside")
+    refused(tmp_path, PENDULUM.replace('type = "revolute"', 'type = "ball"'), "joints[0].type", "'ball' is not allowed")
+    refused(
+        tmp_path, PENDULUM.replace("axis = [0.0, 0.0, 1.0]", "axis = [0.0, 0.0, 0.0]"), "joints[0].axis", "non-zero"
+    )
+    refused(
+        tmp_path, PENDULUM.replace("com = [0.0, -1.0, 0.0]", "com = [0.0, -1.0]"), "bodies[0].com", "3 finite numbers"
+    )
+    refused(
+        tmp_path,
+        PENDULUM + '\n[[bodies]]\nname = "loose"\nmass = 1.0\ncom = [0.0, 0.0, 0.0]\n'
+        "inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0]\n",
+        "bodies[1]",
+        "no inboard joint",
+    )
+    refused(
+        tmp_path,
+        PENDULUM
+        + (
+            '\n[[actuators]]\nname = "cyl"\nfrom = "bob_centre"\nto = "bob_centre"\nclosed_length = 0.5\nstroke = 0.5\n'
+        ),
+        "actuators[0]",
+        "outside",
+    )
     refused(tmp_path, "[model\n", "", "not valid TOML")
 
 
@@ -122,9 +143,11 @@ def test_kernel_build_without_a_compiler_says_what_to_install(tmp_path):
     import sys
 
     env = dict(os.environ, HYDROCOSIM_CACHE=str(tmp_path / "cache"), CC=str(tmp_path / "no-such-cc"))
-    code = ("from cosim.multibody import KernelBuildError\n"
-            "from cosim.multibody._build import load_kernel\n"
-            "try:\n    load_kernel()\nexcept KernelBuildError as e:\n    print('REFUSED', e)\n")
+    code = (
+        "from cosim.multibody import KernelBuildError\n"
+        "from cosim.multibody._build import load_kernel\n"
+        "try:\n    load_kernel()\nexcept KernelBuildError as e:\n    print('REFUSED', e)\n"
+    )
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert "REFUSED" in out.stdout, out.stdout + out.stderr
     assert "C compiler" in out.stdout
@@ -136,26 +159,32 @@ def test_loop_closure_settings_belong_to_the_machine(tmp_path):
     distance constraint relaxes (Phi'' + 2 xi omega Phi' + omega^2 Phi = 0 in the limit
     of a large alpha), so the run with the file's larger omega closes the gap sooner."""
     from cosim.multibody import Simulator
+
     four_bar = (Path(__file__).parent / "models_mbs" / "four_bar.toml").read_text()
     assert load_model(write(tmp_path, four_bar, "default.toml")).loop_closure == {
-        "alpha": 1e7, "omega": 10.0, "xi": 1.0, "al_iterations": 5}
+        "alpha": 1e7,
+        "omega": 10.0,
+        "xi": 1.0,
+        "al_iterations": 5,
+    }
     path = write(tmp_path, four_bar + "\n[loop_closure]\nalpha = 1e9\nomega = 40.0\nal_iterations = 3\n", "tuned.toml")
     model = load_model(path)
     assert model.loop_closure == {"alpha": 1e9, "omega": 40.0, "xi": 1.0, "al_iterations": 3}
 
     def gap_after(sim, t_end=0.2, h=1e-4):
         z = model.initial_z.copy()
-        z[0] += 0.05                      # crank moved off the closed pose: the loop is open by some mm
+        z[0] += 0.05  # crank moved off the closed pose: the loop is open by some mm
         sim.set_state(z, model.initial_zd * 0.0)
         for _ in range(int(round(t_end / h))):
             sim.step_rk4(h)
         return sim.constraint_violation()
 
-    fast = Simulator(model)                      # omega = 40 from the file
-    slow = Simulator(model, omega=10.0)          # the argument overrides the file
+    fast = Simulator(model)  # omega = 40 from the file
+    slow = Simulator(model, omega=10.0)  # the argument overrides the file
     assert gap_after(fast) < gap_after(slow)
 
     refused(tmp_path, PENDULUM + "\n[loop_closure]\nalpha = -1.0\n", "loop_closure.alpha", "must be > 0")
     refused(tmp_path, PENDULUM + "\n[loop_closure]\nbeta = 1.0\n", "loop_closure.beta", "unknown key")
-    refused(tmp_path, PENDULUM + "\n[loop_closure]\nal_iterations = 2.5\n", "loop_closure.al_iterations",
-            "whole number")
+    refused(
+        tmp_path, PENDULUM + "\n[loop_closure]\nal_iterations = 2.5\n", "loop_closure.al_iterations", "whole number"
+    )

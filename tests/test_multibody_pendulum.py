@@ -3,6 +3,7 @@
 Independent references: the small-angle period 2 pi sqrt(L/g) and the energy
 invariant of the conservative system; nothing here is taken from the engine.
 """
+
 import math
 from pathlib import Path
 
@@ -24,7 +25,7 @@ def test_small_angle_period_matches_mathematical_pendulum():
     model = load_model(MODEL)
     assert model.coordinate_names == ["swing"] and model.n_dof == 1
     sim = Simulator(model)
-    assert np.allclose(sim.z, [0.01])          # initial angle from the file
+    assert np.allclose(sim.z, [0.01])  # initial angle from the file
     h, n = 1e-3, 12000
     times, angles = np.empty(n + 1), np.empty(n + 1)
     times[0], angles[0] = sim.t, sim.z[0]
@@ -42,7 +43,7 @@ def test_small_angle_period_matches_mathematical_pendulum():
 
 def test_rk4_energy_drift_over_100_periods_is_below_the_rk4_bound():
     sim = Simulator(load_model(MODEL))
-    sim.set_state([1.0], [0.0])                # a large swing: 57 degrees
+    sim.set_state([1.0], [0.0])  # a large swing: 57 degrees
     kinetic, potential = sim.energy()
     # at rest at 1 rad the energy is m g L (1 - cos 1) above the bottom; check the engine's potential
     assert abs(kinetic) < 1e-15
@@ -66,7 +67,9 @@ def test_static_equilibrium_under_external_force_and_torque(tmp_path):
     """Loads from the model file: a horizontal force F at the bob tilts the pendulum
     to tan(theta) = F/(m g); a torque T about the axis to sin(theta) = T/(m g L)."""
     force, torque = 3.0, 2.0
-    text = MODEL.read_text() + f"""
+    text = (
+        MODEL.read_text()
+        + f"""
 [[loads]]
 name = "push"
 marker = "bob_centre"
@@ -77,6 +80,7 @@ name = "twist"
 marker = "bob_centre"
 torque = [0.0, 0.0, {torque}]
 """
+    )
     for keep in ("push", "twist"):
         drop = "twist" if keep == "push" else "push"
         start = text.index(f'[[loads]]\nname = "{drop}"')

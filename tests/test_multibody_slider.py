@@ -1,5 +1,6 @@
 """A slider on a skew prismatic joint with a spring-damper, against the
 analytic damped oscillation m x'' + c x' + k x = m g.u."""
+
 import math
 from pathlib import Path
 
@@ -17,19 +18,22 @@ GRAVITY = np.array([0.0, 0.0, -9.81])
 def analytic(t, x0, v0):
     w = math.sqrt(K / MASS)
     zeta = C / (2 * math.sqrt(K * MASS))
-    wd = w * math.sqrt(1 - zeta ** 2)
+    wd = w * math.sqrt(1 - zeta**2)
     x_eq = MASS * GRAVITY @ U / K
     a = x0 - x_eq
     b = (v0 + zeta * w * a) / wd
     return x_eq + np.exp(-zeta * w * t) * (a * np.cos(wd * t) + b * np.sin(wd * t))
 
 
-@pytest.mark.parametrize("method, tangent, tolerance", [
-    ("step_rk4", "analytic", 1e-8),
-    # trapezoidal rule: phase error (w h)^2/12 per radian, w = 20 rad/s -> ~1e-4 m here
-    ("step_trapezoidal", "analytic", 3e-4),
-    ("step_trapezoidal", "finite_difference", 3e-4),
-])
+@pytest.mark.parametrize(
+    "method, tangent, tolerance",
+    [
+        ("step_rk4", "analytic", 1e-8),
+        # trapezoidal rule: phase error (w h)^2/12 per radian, w = 20 rad/s -> ~1e-4 m here
+        ("step_trapezoidal", "analytic", 3e-4),
+        ("step_trapezoidal", "finite_difference", 3e-4),
+    ],
+)
 def test_slider_follows_the_damped_oscillation(method, tangent, tolerance):
     sim = Simulator(load_model(MODEL), tangent=tangent)
     x0, v0 = 0.1, -0.5
@@ -64,8 +68,12 @@ def test_bad_step_and_settings_are_refused_by_name():
         for step in (sim.step_rk4, sim.step_trapezoidal):
             with pytest.raises(ValueError, match="step h must be a positive finite number"):
                 step(h)
-    assert sim.t == 0.0                       # nothing was integrated
-    for kwargs, name in (({"alpha": 0.0}, "alpha"), ({"newton_max_iter": 0}, "newton_max_iter"),
-                         ({"tangent": "secant"}, "tangent"), ({"forward_dynamics": "sparse"}, "forward_dynamics")):
+    assert sim.t == 0.0  # nothing was integrated
+    for kwargs, name in (
+        ({"alpha": 0.0}, "alpha"),
+        ({"newton_max_iter": 0}, "newton_max_iter"),
+        ({"tangent": "secant"}, "tangent"),
+        ({"forward_dynamics": "sparse"}, "forward_dynamics"),
+    ):
         with pytest.raises(ValueError, match=name):
             Simulator(sim.model, **kwargs)

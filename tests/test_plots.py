@@ -1,5 +1,6 @@
 """cosim.output.plots: the drawing decimation keeps what a reader needs (extremes, ends, gaps), and
 plotting a run writes PNGs matplotlib can read back."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -17,7 +18,7 @@ def _noisy(n, seed=0):
     rng = np.random.default_rng(seed)
     t = np.linspace(0.0, 10.0, n)
     y = np.sin(3 * t) + 0.05 * rng.standard_normal(n)
-    y[n // 3] = 7.5      # one-sample spike
+    y[n // 3] = 7.5  # one-sample spike
     y[2 * n // 3] = -4.0  # one-sample trough
     return t, y
 
@@ -46,22 +47,22 @@ def test_decimate_passes_short_series_and_unusual_time_unchanged():
     t, y = _noisy(1000)
     td, yd = plots.decimate(t, y, 800)
     assert np.array_equal(td, t) and np.array_equal(yd, y)
-    shuffled = np.r_[t[:600], t[:600]]            # time not non-decreasing: left as it is
+    shuffled = np.r_[t[:600], t[:600]]  # time not non-decreasing: left as it is
     assert np.array_equal(plots.decimate(shuffled, np.r_[y[:600], y[:600]], 100)[0], shuffled)
-    flat = np.zeros(5000)                         # no time span
+    flat = np.zeros(5000)  # no time span
     assert plots.decimate(flat, np.ones(5000), 100)[0].size == 5000
 
 
 def test_decimate_keeps_a_divergence_visible():
     t, y = _noisy(20_001)
     y[15_000:15_010] = [1e3, 5e3, 2e4, np.inf, np.nan, np.nan, -np.inf, np.nan, np.nan, np.nan]
-    y[15_010:] = np.nan                           # the run stopped: rows after it non-finite
+    y[15_010:] = np.nan  # the run stopped: rows after it non-finite
     td, yd = plots.decimate(t, y, 800)
     assert len(td) <= 8 * 800 and np.all(np.diff(td) >= 0)
     finite = np.isfinite(yd)
-    assert yd[finite].max() == 2e4                # the blow-up is drawn, to its last finite value
+    assert yd[finite].max() == 2e4  # the blow-up is drawn, to its last finite value
     last = np.flatnonzero(finite)[-1]
-    assert td[last] == t[15_002] and not np.isfinite(yd[last + 1])   # the line ends where the data ends
+    assert td[last] == t[15_002] and not np.isfinite(yd[last + 1])  # the line ends where the data ends
     assert np.isnan(yd[-1]) and td[-1] == t[-1]
     # a gap in the middle stays a gap: the samples around it are kept, a non-finite one between
     t2, y2 = _noisy(20_001, seed=1)
@@ -147,7 +148,7 @@ def test_plot_run_draws_decimated_lines_with_the_data_extremes(crane, tmp_path, 
     lines = {ln.get_label(): ln for ax in axes for ln in ax.get_lines()}
     pressures = [p for a in binding.actuators for p in a.pressures]
     assert set(pressures) <= set(lines)
-    for name in pressures:   # in bar, every peak and trough of the full series, fewer points
+    for name in pressures:  # in bar, every peak and trough of the full series, fewer points
         x, y = lines[name].get_xdata(), lines[name].get_ydata()
         full = r[name] / 1e5
         assert y.max() == full.max() and y.min() == full.min()
@@ -164,7 +165,7 @@ def test_plot_run_of_a_diverged_run_shows_it_up_to_the_blow_up(crane, tmp_path, 
     name = binding.actuators[0].pressures[0]
     j = r.columns.index(name)
     stop = 12_000
-    r.data[stop - 3:stop, j] = [5e7, 2e8, 9e8]
+    r.data[stop - 3 : stop, j] = [5e7, 2e8, 9e8]
     r.data[stop:, j] = np.nan
     figures = _capture(monkeypatch)
     plots.plot_run(r, model, binding, tmp_path)
@@ -172,7 +173,7 @@ def test_plot_run_of_a_diverged_run_shows_it_up_to_the_blow_up(crane, tmp_path, 
     line = next(ln for ln in figures[0].axes[0].get_lines() if ln.get_label() == name)
     x, y = line.get_xdata(), line.get_ydata()
     finite = np.isfinite(y)
-    assert y[finite].max() == 9e8 / 1e5                    # the blow-up itself is in the picture
+    assert y[finite].max() == 9e8 / 1e5  # the blow-up itself is in the picture
     assert x[np.flatnonzero(finite)[-1]] == r.time[stop - 1] and np.isnan(y[-1])
 
 
@@ -181,8 +182,13 @@ def _with_commands(r, binding, step_at=2.0, amplitude=10.0):
     names = binding.command_names
     u = np.zeros((r.data.shape[0], len(names)))
     u[r.time >= step_at, 0] = amplitude
-    return RunResult(r.columns + names, np.hstack([r.data, u]), dict(r.summary, input="lift.u: step"),
-                     snapshots=r.snapshots, error=r.error)
+    return RunResult(
+        r.columns + names,
+        np.hstack([r.data, u]),
+        dict(r.summary, input="lift.u: step"),
+        snapshots=r.snapshots,
+        error=r.error,
+    )
 
 
 def _units_in(label: str) -> bool:
@@ -194,13 +200,18 @@ def test_the_time_series_zooms_on_the_command_step_and_draws_the_commands(crane,
     r = _with_commands(_synthetic_run(model, binding, snaps), binding, step_at=2.0)
     fig = plots.time_series_figure(r, model, binding)
     labels = [ax.get_ylabel() for ax in fig.axes]
-    assert labels == ["pressure [bar abs]", "pressure [bar abs]", "stroke [mm]", "joint angle [deg]",
-                      "valve command [V]"]
+    assert labels == [
+        "pressure [bar abs]",
+        "pressure [bar abs]",
+        "stroke [mm]",
+        "joint angle [deg]",
+        "valve command [V]",
+    ]
     assert all(_units_in(ax.get_xlabel()) for ax in fig.axes if ax.get_xlabel())
     assert fig._suptitle.get_text().startswith(model.name) and "lift.u" in fig._suptitle.get_text()
     p, zoom, *_, cmd = fig.axes
     a, b = zoom.get_xlim()
-    assert a < 2.0 < b and b - a < 0.25 * (r.time[-1] - r.time[0])   # the zoom is on the step, not the run
+    assert a < 2.0 < b and b - a < 0.25 * (r.time[-1] - r.time[0])  # the zoom is on the step, not the run
     assert "2" in zoom.get_title()
     # the zoom draws the same pressures, in the same colours, at full detail inside its window
     name = binding.actuators[0].pressures[0]
@@ -215,7 +226,8 @@ def test_the_time_series_zooms_on_the_command_step_and_draws_the_commands(crane,
     # no step in the commands: no zoom panel
     flat = _with_commands(_synthetic_run(model, binding, snaps), binding, amplitude=0.0)
     assert [ax.get_ylabel() for ax in plots.time_series_figure(flat, model, binding).axes].count(
-        "pressure [bar abs]") == 1
+        "pressure [bar abs]"
+    ) == 1
 
 
 def test_a_diverged_run_is_marked_and_its_axes_keep_the_valid_part(crane, tmp_path):
@@ -226,19 +238,19 @@ def test_a_diverged_run_is_marked_and_its_axes_keep_the_valid_part(crane, tmp_pa
     name = binding.actuators[0].pressures[0]
     j = r.columns.index(name)
     stop = 12_000
-    t_stop = r.time[stop - 3]                               # the earliest row out of range
-    r.data[stop - 3:stop, j] = [5e7, 2e8, 9e8]
-    r.data[stop:, 1:] = np.nan                               # the rows after the stop hold no values
+    t_stop = r.time[stop - 3]  # the earliest row out of range
+    r.data[stop - 3 : stop, j] = [5e7, 2e8, 9e8]
+    r.data[stop:, 1:] = np.nan  # the rows after the stop hold no values
     r.error = DivergenceError("pressure out of range", float(t_stop), name, 9e8)
     fig = plots.time_series_figure(r, model, binding)
     p = fig.axes[0]
     texts = [t.get_text() for t in p.texts]
     assert any("diverged" in t and f"{t_stop:.4g}" in t for t in texts)
     marks = [ln for ln in p.get_lines() if ln.get_color() == "red" and np.all(np.asarray(ln.get_xdata()) == t_stop)]
-    assert marks                                            # the red line where it diverged
+    assert marks  # the red line where it diverged
     lo, hi = p.get_ylim()
     valid = r.time < t_stop
-    assert hi < 9e8 / 1e5 and hi >= np.nanmax(r[name][valid]) / 1e5   # the axis on the valid part
+    assert hi < 9e8 / 1e5 and hi >= np.nanmax(r[name][valid]) / 1e5  # the axis on the valid part
     assert p.get_xlim()[1] < r.time[-1]
     # a run stopped by Ctrl-C says so from its summary
     r.error = None
@@ -255,11 +267,12 @@ def test_the_machine_names_its_bodies_and_actuators_and_the_legend_matches_the_p
     assert all(b.name in texts for b in model.bodies) and all(a.name in texts for a in model.actuators)
     assert _units_in(ax.get_xlabel()) and _units_in(ax.get_ylabel()) and model.name in ax.get_title()
     from matplotlib.colors import to_rgba
+
     legend = ax.get_legend()
     drawn = {to_rgba(ln.get_color(), ln.get_alpha()) for ln in ax.get_lines() if len(ln.get_xdata())}
     for handle, text in zip(legend.legend_handles, legend.get_texts()):
         assert text.get_text().startswith("t = ")
-        assert to_rgba(handle.get_color(), handle.get_alpha()) in drawn    # the colour a pose is drawn in
+        assert to_rgba(handle.get_color(), handle.get_alpha()) in drawn  # the colour a pose is drawn in
 
 
 def test_a_short_run_writes_readable_pngs(jib_fmu, tmp_path):
@@ -269,15 +282,15 @@ def test_a_short_run_writes_readable_pngs(jib_fmu, tmp_path):
         assert r.files[name] == tmp_path / "run" / f"{name}.png"
         image = _read_png(r.files[name])
         assert image.ndim == 3 and image.shape[1] == 8 * plots.DPI
-        assert image[..., :3].min() < 0.5      # something is drawn on the white figure
+        assert image[..., :3].min() < 0.5  # something is drawn on the white figure
 
 
 # --------------------------------------------------------------------------- the CLI's plot worker
 def _cli(args, cwd):
     import subprocess
     import sys
-    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=300)
+
+    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True, cwd=cwd, timeout=300)
 
 
 def test_the_cli_plot_worker_draws_the_same_pngs_as_the_run_itself(jib_fmu, tmp_path):
@@ -303,6 +316,7 @@ def test_a_refused_run_ends_its_plot_worker(tmp_path):
 
 def _processes() -> list[str]:
     import os
+
     lines = []
     for pid in os.listdir("/proc") if os.path.isdir("/proc") else []:
         try:
@@ -318,6 +332,7 @@ def test_the_plot_worker_falls_back_when_it_cannot_draw(jib_fmu, tmp_path, monke
     import sys
 
     from cosim.output import plot_worker
+
     if not hasattr(plot_worker.os, "fork"):
         pytest.skip("no fork on this platform")
     # (this test process has numpy: start() would refuse; fork the worker as the CLI would)
@@ -343,8 +358,19 @@ def _step_cases():
         s = np.clip(t - 1.0, 0, None)
         y = 63e5 + np.where(t >= 1.0, 4e5 + amp * np.exp(np.log(q) * w * s / np.pi) * np.sin(w * s), 0.0)
         o = step_overshoots(t, y, 1.0)
-        cases.append(dict(label=f"oil-{i}", preset=f"oil-{i}", time=t, response=y, settled=o.settled, d1=o.d1,
-                          d2=o.d2, t1=o.t1, t2=o.t2))
+        cases.append(
+            dict(
+                label=f"oil-{i}",
+                preset=f"oil-{i}",
+                time=t,
+                response=y,
+                settled=o.settled,
+                d1=o.d1,
+                d2=o.d2,
+                t1=o.t1,
+                t2=o.t2,
+            )
+        )
     return cases
 
 
@@ -355,16 +381,17 @@ def test_step_traces_mark_the_turning_points_and_level_behind_d1_and_d2(tmp_path
     assert all(_units_in(ax.get_xlabel()) and _units_in(ax.get_ylabel()) for ax in (full, zoom))
     assert "lift.pA" in full.get_title() and "D1" in zoom.get_title()
     traces = [ln for ln in full.get_lines() if ln.get_label() in {c["label"] for c in cases}]
-    assert len({ln.get_linestyle() for ln in traces}) == len(cases)     # told apart where they overlap
+    assert len({ln.get_linestyle() for ln in traces}) == len(cases)  # told apart where they overlap
     a, b = zoom.get_xlim()
     assert a < 1.0 and all(a < c["t2"] < b for c in cases) and b < 4.0
-    points = [(float(ln.get_xdata()[0]), float(ln.get_ydata()[0])) for ln in zoom.get_lines()
-              if len(ln.get_xdata()) == 1]
+    points = [
+        (float(ln.get_xdata()[0]), float(ln.get_ydata()[0])) for ln in zoom.get_lines() if len(ln.get_xdata()) == 1
+    ]
 
     def marked(t, y):
         return any(x == t and v == pytest.approx(y) for x, v in points)
 
-    for c in cases:   # P1 = level + D1 at t1, T1 = level − D2 at t2, in bar
+    for c in cases:  # P1 = level + D1 at t1, T1 = level − D2 at t2, in bar
         assert marked(c["t1"], (c["settled"] + c["d1"]) / 1e5) and marked(c["t2"], (c["settled"] - c["d2"]) / 1e5)
     levels = [seg for coll in zoom.collections for seg in coll.get_segments()]
     assert sorted(round(s[0][1], 9) for s in levels) == sorted(round(c["settled"] / 1e5, 9) for c in cases)
@@ -373,8 +400,19 @@ def test_step_traces_mark_the_turning_points_and_level_behind_d1_and_d2(tmp_path
     plots.plot_step_traces(cases, "lift.pA", tmp_path / "s.png", 1.0)
     _read_png(tmp_path / "s.png")
     # a failed case (no trace, NaN results) is left out, the others still drawn
-    broken = cases + [dict(label="oil-x", preset="oil-x", time=np.zeros(0), response=np.zeros(0),
-                           settled=np.nan, d1=np.nan, d2=np.nan, t1=np.nan, t2=np.nan)]
+    broken = cases + [
+        dict(
+            label="oil-x",
+            preset="oil-x",
+            time=np.zeros(0),
+            response=np.zeros(0),
+            settled=np.nan,
+            d1=np.nan,
+            d2=np.nan,
+            t1=np.nan,
+            t2=np.nan,
+        )
+    ]
     assert len(plots.step_traces_figure(broken, "lift.pA", 1.0).axes) == 2
 
 
@@ -382,7 +420,7 @@ def test_frequency_response_uses_a_log_axis_and_marks_every_point_sorted(tmp_pat
     rng = np.random.default_rng(0)
     rows = []
     for label in ("oil-1.9", "oil-4.4"):
-        for f in rng.permutation([0.5, 1.0, 2.0, 2.6, 2.9, 3.1, 3.4, 5.0, 10.0]):   # refined near 3 Hz
+        for f in rng.permutation([0.5, 1.0, 2.0, 2.6, 2.9, 3.1, 3.4, 5.0, 10.0]):  # refined near 3 Hz
             rows.append(dict(label=label, preset=label, frequency=float(f), amplitude=1e5 / (1 + (f - 3) ** 2)))
     rows.append(dict(label="oil-1.9", preset="oil-1.9", frequency=7.0, amplitude=float("nan")))
     fig = plots.frequency_response_figure(rows, "lift.pA", amplitude=10.0, valve="lift.u")
@@ -395,22 +433,35 @@ def test_frequency_response_uses_a_log_axis_and_marks_every_point_sorted(tmp_pat
     for ln in lines:
         x = np.asarray(ln.get_xdata())
         assert ln.get_marker() not in ("", "None") and len(x) == 9 and np.all(np.diff(x) > 0)
-    plots.plot_frequency_response(rows, "lift.pA", tmp_path / "f.png")    # the old call still works
+    plots.plot_frequency_response(rows, "lift.pA", tmp_path / "f.png")  # the old call still works
     _read_png(tmp_path / "f.png")
 
 
 # --------------------------------------------------------------------------- the coupling studies' plots
 def _compare_rows():
     rows = []
-    groups = [("cosim", "jacobi/hold", 1.0), ("cosim", "gauss-seidel/extrapolate", 2.0),
-              ("cosim", "gauss-seidel/extrapolate+1", 2.0), ("monolithic", "rk4", 4.0),
-              ("monolithic", "trapezoidal", 2.0)]
+    groups = [
+        ("cosim", "jacobi/hold", 1.0),
+        ("cosim", "gauss-seidel/extrapolate", 2.0),
+        ("cosim", "gauss-seidel/extrapolate+1", 2.0),
+        ("monolithic", "rk4", 4.0),
+        ("monolithic", "trapezoidal", 2.0),
+    ]
     for kind, scheme, order in groups:
         for h in (1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3):
             stable = not (scheme == "jacobi/hold" and h == 5e-3)
             err = 1e2 * (h / 1e-3) ** order
-            rows.append(dict(kind=kind, scheme=scheme, step_s=h, stable=stable, stopped=None if stable else "diverged",
-                             max_pressure_error_Pa=err if stable else 1650e5, max_angle_error_rad=err * 1e-9))
+            rows.append(
+                dict(
+                    kind=kind,
+                    scheme=scheme,
+                    step_s=h,
+                    stable=stable,
+                    stopped=None if stable else "diverged",
+                    max_pressure_error_Pa=err if stable else 1650e5,
+                    max_angle_error_rad=err * 1e-9,
+                )
+            )
     # gauss-seidel/extrapolate+1 and trapezoidal: the same errors (curves on top of each other)
     return rows
 
@@ -422,13 +473,15 @@ def test_error_vs_step_keeps_every_curve_visible_and_shows_a_diverged_case_as_su
     fig = compare_figure(rows)
     pressure, angle = fig.axes
     assert pressure.get_xscale() == angle.get_xscale() == "log"
-    assert all(_units_in(ax.get_xlabel().replace(" (log scale)", "")) and _units_in(ax.get_ylabel())
-               for ax in (pressure, angle))
+    assert all(
+        _units_in(ax.get_xlabel().replace(" (log scale)", "")) and _units_in(ax.get_ylabel())
+        for ax in (pressure, angle)
+    )
     assert "reference" in fig._suptitle.get_text()
     curves = [ln for ln in pressure.get_lines() if not ln.get_label().endswith("diverged") and len(ln.get_xdata()) > 1]
     assert len(curves) == 5
     styles = {(ln.get_marker(), ln.get_linestyle()) for ln in curves}
-    assert len(styles) == 5 and len({ln.get_marker() for ln in curves}) == 5   # no two curves look alike
+    assert len(styles) == 5 and len({ln.get_marker() for ln in curves}) == 5  # no two curves look alike
     # the curves that coincide are both drawn, hollow markers of different sizes
     same = [ln for ln in curves if ln.get_label() in ("cosim gauss-seidel/extrapolate+1", "monolithic trapezoidal")]
     assert len(same) == 2 and same[0].get_markersize() != same[1].get_markersize()
@@ -455,11 +508,20 @@ def _small_volume_raw():
     for v in (1e-5, 1e-6, 1e-7):
         for m in (0, 1):
             lumped = m == 0
-            raw.append(dict(volume_m3=v, method=m, method_name=["lumped", "singular perturbation"][m],
-                            largest_stable_step_s=10 * v if lumped else 5e-3,
-                            largest_accurate_step_s=5 * v if lumped else 5e-3,
-                            stable_step_capped=not lumped, accurate_step_capped=not lumped, system="hydraulics",
-                            trace_time=t, trace_supply=base + (3e3 if v == 1e-5 and lumped else 0.0)))
+            raw.append(
+                dict(
+                    volume_m3=v,
+                    method=m,
+                    method_name=["lumped", "singular perturbation"][m],
+                    largest_stable_step_s=10 * v if lumped else 5e-3,
+                    largest_accurate_step_s=5 * v if lumped else 5e-3,
+                    stable_step_capped=not lumped,
+                    accurate_step_capped=not lumped,
+                    system="hydraulics",
+                    trace_time=t,
+                    trace_supply=base + (3e3 if v == 1e-5 and lumped else 0.0),
+                )
+            )
     return raw
 
 
@@ -474,7 +536,7 @@ def test_small_volume_draws_no_duplicate_curves_and_keeps_the_legends_off_the_da
         labels = [ln.get_label() for ln in ax.get_lines() if not ln.get_label().startswith("_")]
         assert len(labels) == len(set(labels))
         drawn = [tuple(np.round(np.asarray(ln.get_ydata(), float), 12)) for ln in ax.get_lines()]
-        assert len(drawn) == len(set(drawn))    # no curve drawn twice
+        assert len(drawn) == len(set(drawn))  # no curve drawn twice
     # SP's stable and accurate steps coincide: one curve saying so; the lumped ones differ: two
     step_labels = [ln.get_label() for ln in steps.get_lines()]
     assert any("singular perturbation" in s and "=" in s for s in step_labels)
@@ -508,8 +570,12 @@ def test_the_time_series_title_names_the_case(crane):
     model, binding, snaps = crane
     r = _synthetic_run(model, binding, snaps)
     preset = binding.presets[1]
-    r.summary.update(input="lift.u: step 10 V at 1 s", scheme="jacobi/hold", macro_step_s=5e-4,
-                     fmu=f"/cache/fmus/jib_hydraulics_{preset}-0123456789ab.fmu")
+    r.summary.update(
+        input="lift.u: step 10 V at 1 s",
+        scheme="jacobi/hold",
+        macro_step_s=5e-4,
+        fmu=f"/cache/fmus/jib_hydraulics_{preset}-0123456789ab.fmu",
+    )
     title = plots.time_series_figure(r, model, binding)._suptitle.get_text()
     assert all(s in title for s in (model.name, "lift.u: step 10 V at 1 s", preset, "jacobi/hold", "0.5 ms"))
     assert all(p not in title for p in binding.presets if p != preset)
@@ -522,13 +588,15 @@ def _every_figure(crane):
     run = _with_commands(_synthetic_run(model, binding, snaps), binding, step_at=2.0)
     freq = np.linspace(0, 50, 101)
     rows = [dict(label="oil-1.9", preset="oil-1.9", frequency=f, amplitude=1e5 * f) for f in (1.0, 2.0, 5.0)]
-    return {"time_series": plots.time_series_figure(run, model, binding),
-            "machine": plots.machine_figure(model, snaps),
-            "step_traces": plots.step_traces_figure(_step_cases(), "lift.pA", 1.0),
-            "frequency_response": plots.frequency_response_figure(rows, "lift.pA", 10.0, "lift.u"),
-            "spectrum": plots.spectrum_figure(freq, np.exp(-freq), 5.0, "lift.pA", "oil-1.9"),
-            "error_vs_step": compare_figure(_compare_rows(), "jib_crane, lift.u step, 2 s"),
-            "small_volume": small_volume_figure(_small_volume_raw(), "lift.u step")}
+    return {
+        "time_series": plots.time_series_figure(run, model, binding),
+        "machine": plots.machine_figure(model, snaps),
+        "step_traces": plots.step_traces_figure(_step_cases(), "lift.pA", 1.0),
+        "frequency_response": plots.frequency_response_figure(rows, "lift.pA", 10.0, "lift.u"),
+        "spectrum": plots.spectrum_figure(freq, np.exp(-freq), 5.0, "lift.pA", "oil-1.9"),
+        "error_vs_step": compare_figure(_compare_rows(), "jib_crane, lift.u step, 2 s"),
+        "small_volume": small_volume_figure(_small_volume_raw(), "lift.u step"),
+    }
 
 
 def test_every_plot_has_a_title_and_a_unit_on_every_labelled_axis(crane):
@@ -545,15 +613,18 @@ def test_every_plot_has_a_title_and_a_unit_on_every_labelled_axis(crane):
                     assert _units_in(label.replace(" (log scale)", "")), (name, label)
         # readable at 100 %: no text below 7 pt
         fig.canvas.draw()
-        sizes = [t.get_fontsize() for t in fig.findobj(lambda a: hasattr(a, "get_fontsize") and hasattr(a, "get_text"))
-                 if t.get_text() and t.get_visible()]
+        sizes = [
+            t.get_fontsize()
+            for t in fig.findobj(lambda a: hasattr(a, "get_fontsize") and hasattr(a, "get_text"))
+            if t.get_text() and t.get_visible()
+        ]
         assert min(sizes) >= 7, name
 
 
 def test_a_pulse_gets_a_zoom_on_each_of_its_steps_and_a_dead_column_is_no_divergence(crane):
     model, binding, snaps = crane
     r = _with_commands(_synthetic_run(model, binding, snaps), binding, step_at=2.0)
-    r.data[r.time >= 6.0, r.columns.index(binding.command_names[0])] = 0.0    # the pulse ends at 6 s
+    r.data[r.time >= 6.0, r.columns.index(binding.command_names[0])] = 0.0  # the pulse ends at 6 s
     fig = plots.time_series_figure(r, model, binding)
     zooms = [ax for ax in fig.axes if ax.get_title().startswith("zoom")]
     assert len(zooms) == 2

@@ -1,5 +1,6 @@
 """`sweep-air` and `freq-response`: presets over the study engine (cosim.study.engine on Dask), from
 real short runs; the refinement near the resonance against a closed form."""
+
 import math
 from pathlib import Path
 
@@ -23,14 +24,20 @@ def test_sweep_air_table_from_real_runs(oil_fmus, tmp_path):
     for r in res.rows:
         assert r["d1"] > 0 and r["d2"] > 0 and r["ratio"] == pytest.approx(r["d1"] / r["d2"])
         assert 40e5 < r["settled"] < 90e5
-        assert (tmp_path / r["preset"] / "results.csv").is_file()   # each case kept its own results
+        assert (tmp_path / r["preset"] / "results.csv").is_file()  # each case kept its own results
     assert "| oil-1.9 |" in res.table and "D1/D2" in res.table
     assert (tmp_path / "step_traces.png").is_file() and (tmp_path / "table.md").read_text().startswith("Step input")
 
 
 def test_frequency_response_table_from_real_runs(oil_fmus, tmp_path):
-    res = cosim.frequency_response(fmus={p: oil_fmus[p] for p in PRESETS[:2]}, frequencies=[1.0, 5.0],
-                                   duration=2.0, jobs=2, output_dir=tmp_path, progress=False)
+    res = cosim.frequency_response(
+        fmus={p: oil_fmus[p] for p in PRESETS[:2]},
+        frequencies=[1.0, 5.0],
+        duration=2.0,
+        jobs=2,
+        output_dir=tmp_path,
+        progress=False,
+    )
     assert len(res.rows) == 4
     assert all(math.isfinite(r["amplitude"]) and r["amplitude"] > 0 for r in res.rows)
     assert "| 5 |" in res.table
@@ -61,6 +68,7 @@ def test_an_interrupted_sweep_keeps_the_finished_cases(oil_fmus, tmp_path, monke
         def add(row):
             add_row(row)
             raise KeyboardInterrupt
+
         return real(specs, add, **kw)
 
     monkeypatch.setattr(engine, "execute", interrupt_after_first)
@@ -70,7 +78,7 @@ def test_an_interrupted_sweep_keeps_the_finished_cases(oil_fmus, tmp_path, monke
     assert res.interrupted and 1 <= len(finished) < 3
     assert f"interrupted: {len(finished)} of 3 cases finished" in (tmp_path / "table.md").read_text()
     folders = sorted(p.name for p in tmp_path.iterdir() if p.is_dir() and not p.name.startswith("."))
-    assert folders == finished   # every complete case folder is in the table, and no other
+    assert folders == finished  # every complete case folder is in the table, and no other
     for name in folders:
         assert (tmp_path / name / "case.json").is_file() and (tmp_path / name / "results.csv").is_file()
 
@@ -87,10 +95,10 @@ def test_refine_peak_brackets_the_maximum_and_stops_at_the_grid_ends_or_the_tole
             break
         pts.update({f: _lorentzian(f) for f in new})
     best = max(pts, key=pts.get)
-    f_true = math.sqrt(2.3 ** 2 - 0.15 ** 2 / 2)   # d/df of the denominator = 0
+    f_true = math.sqrt(2.3**2 - 0.15**2 / 2)  # d/df of the denominator = 0
     assert abs(best - f_true) < 2.5e-3 and len(pts) < 4 + 2 * 12
-    assert refine_peak({1.0: 3.0, 2.0: 2.0, 3.0: 1.0}) == []          # peak at an end: no bracket
-    assert refine_peak({1.0: 1.0, 1.001: 2.0, 1.002: 1.0}) == []      # bracket inside the tolerance
+    assert refine_peak({1.0: 3.0, 2.0: 2.0, 3.0: 1.0}) == []  # peak at an end: no bracket
+    assert refine_peak({1.0: 1.0, 1.001: 2.0, 1.002: 1.0}) == []  # bracket inside the tolerance
     assert refine_peak({1.0: 1.0, 2.0: float("nan"), 3.0: 2.0}) == []  # non-finite points are left out
 
 
@@ -110,8 +118,8 @@ def test_freq_response_finds_the_resonance_of_a_linear_machine(build_fmu_factory
     peak = minimize_scalar(lambda f: -amplitude(f), bounds=(1.0, 2.0), method="bounded", options={"xatol": 1e-9})
     res = cosim.frequency_response(SLIDER, fmus={"lag": fmu}, jobs=2, output_dir=tmp_path / "fr", progress=False)
     grid_best = max(amplitude(f) for f in (0.5, 1.0, 2.0, 3.0))
-    assert grid_best < 0.65 * amplitude(peak.x)   # the grid alone misses the peak by a third
-    for r in res.rows:                                           # every case, refined ones too
+    assert grid_best < 0.65 * amplitude(peak.x)  # the grid alone misses the peak by a third
+    for r in res.rows:  # every case, refined ones too
         assert r["amplitude"] == pytest.approx(amplitude(r["frequency"]), rel=1e-3)
     found = res.extra["peaks"]["lag"]
     assert found["frequency"] == pytest.approx(peak.x, abs=0.02)
@@ -123,8 +131,23 @@ def test_freq_response_finds_the_resonance_of_a_linear_machine(build_fmu_factory
 def test_freq_response_no_refine_runs_exactly_the_given_frequencies(tmp_path, capsys):
     from cosim.cli.main import main
 
-    code = main(["freq-response", "--oils", "1.9", "--frequencies", "3,4,5", "--duration", "2", "--no-refine",
-                 "-o", str(tmp_path / "fr"), "--no-progress", "--jobs", "1"])
+    code = main(
+        [
+            "freq-response",
+            "--oils",
+            "1.9",
+            "--frequencies",
+            "3,4,5",
+            "--duration",
+            "2",
+            "--no-refine",
+            "-o",
+            str(tmp_path / "fr"),
+            "--no-progress",
+            "--jobs",
+            "1",
+        ]
+    )
     out = capsys.readouterr().out
     assert code == 0, out
     cases = sorted(p.name for p in (tmp_path / "fr").iterdir() if p.is_dir())
@@ -138,4 +161,4 @@ def test_a_bad_jobs_count_is_refused_before_anything_is_written(tmp_path, capsys
         assert main([command, "--jobs", "0", "-o", str(tmp_path / command), "--no-progress"]) == 2
         err = capsys.readouterr().err
         assert "--jobs 0: must be ≥ 1" in err and err.count("\n") == 1, err
-    assert list(tmp_path.iterdir()) == []   # no output folder, no hidden partial one
+    assert list(tmp_path.iterdir()) == []  # no output folder, no hidden partial one

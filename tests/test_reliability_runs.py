@@ -1,6 +1,7 @@
 """Runs and results: a refused run leaves the previous results as they were, a folder
 holds one run, a second run into a used folder is refused, memory is bounded, and
 Ctrl-C (real SIGINT, to the process or its group) keeps every finished case."""
+
 import json
 import os
 import shutil
@@ -45,14 +46,17 @@ def test_a_refused_run_leaves_the_previous_results(ox, jib_fmu, tmp_path, capsys
     assert {"results.csv", "summary.json", "time_series.png", "machine.png"} <= set(before)
     csv = tmp_path / "hdr.csv"
     csv.write_text("time,bogus.u\n0,0\n1,1\n")
-    extra = {"header": ["--input", str(csv)], "valve": ["--input", "bogus.u=step:10"],
-             "record-every": ["--record-every", "0"]}[bad]
+    extra = {
+        "header": ["--input", str(csv)],
+        "valve": ["--input", "bogus.u=step:10"],
+        "record-every": ["--record-every", "0"],
+    }[bad]
     capsys.readouterr()
     code = main(["run", "--fmu", str(jib_fmu), "--duration", "0.2", "-o", str(ox), "--no-progress"] + extra)
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1, err
     assert snapshot(ox) == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["hdr.csv", "ox"]   # no partial folder, no lock left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["hdr.csv", "ox"]  # no partial folder, no lock left
 
 
 @pytest.mark.parametrize("bad", ["valve", "record-every"])
@@ -65,12 +69,14 @@ def test_a_refused_monolithic_run_leaves_the_previous_results(ox, tmp_path, caps
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1, err
     assert snapshot(ox) == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["ox"]   # no partial folder, no lock left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ox"]  # no partial folder, no lock left
 
 
 def test_a_monolithic_run_replaces_the_folder_whole(ox):
-    assert main(["run", "--coupling", "monolithic", "--duration", "0.2", "-o", str(ox), "--no-progress",
-                 "--no-plots"]) == 0
+    assert (
+        main(["run", "--coupling", "monolithic", "--duration", "0.2", "-o", str(ox), "--no-progress", "--no-plots"])
+        == 0
+    )
     assert sorted(p.name for p in ox.iterdir()) == ["results.csv", "summary.json"]
     assert json.loads((ox / "summary.json").read_text())["coupling"] == "monolithic"
 
@@ -91,8 +97,7 @@ def test_a_study_into_a_folder_of_other_files_is_refused_before_it_computes(comm
 
 
 def test_a_run_without_plots_replaces_the_folder_whole(ox, jib_fmu):
-    assert main(["run", "--fmu", str(jib_fmu), "--duration", "0.2", "-o", str(ox), "--no-progress",
-                 "--no-plots"]) == 0
+    assert main(["run", "--fmu", str(jib_fmu), "--duration", "0.2", "-o", str(ox), "--no-progress", "--no-plots"]) == 0
     assert sorted(p.name for p in ox.iterdir()) == ["results.csv", "summary.json"]
     summary = json.loads((ox / "summary.json").read_text())
     assert summary["simulated_time_s"] == pytest.approx(0.2)
@@ -101,7 +106,7 @@ def test_a_run_without_plots_replaces_the_folder_whole(ox, jib_fmu):
 
 def test_a_second_run_into_a_folder_in_use_is_refused(ox, jib_fmu, capsys):
     before = snapshot(ox)
-    holder = OutputFolder(ox).open()      # another run holding the folder
+    holder = OutputFolder(ox).open()  # another run holding the folder
     try:
         code = main(["run", "--fmu", str(jib_fmu), "--duration", "0.2", "-o", str(ox), "--no-progress"])
         err = capsys.readouterr().err
@@ -110,8 +115,9 @@ def test_a_second_run_into_a_folder_in_use_is_refused(ox, jib_fmu, capsys):
     finally:
         holder.discard()
     assert snapshot(ox) == before
-    assert main(["run", "--fmu", str(jib_fmu), "--duration", "0.2", "-o", str(ox), "--no-progress",
-                 "--no-plots"]) == 0    # free again
+    assert (
+        main(["run", "--fmu", str(jib_fmu), "--duration", "0.2", "-o", str(ox), "--no-progress", "--no-plots"]) == 0
+    )  # free again
 
 
 def test_row_keeper_is_bounded_and_keeps_exact_extremes():
@@ -120,11 +126,11 @@ def test_row_keeper_is_bounded_and_keeps_exact_extremes():
     rows[:, 0] = np.arange(rows.shape[0])
     keep = RowKeeper(3, max_rows=1000)
     for k in range(0, rows.shape[0], 137):
-        keep.add(rows[k:k + 137])
+        keep.add(rows[k : k + 137])
     data = keep.data()
     assert 500 <= data.shape[0] <= 1001 and keep.rows_seen == rows.shape[0]
     assert np.all(np.diff(data[:, 0]) > 0) and data[0, 0] == 0 and data[-1, 0] == rows.shape[0] - 1
-    assert len(set(np.diff(data[:-1, 0]))) == 1               # evenly spaced (every stride-th row)
+    assert len(set(np.diff(data[:-1, 0]))) == 1  # evenly spaced (every stride-th row)
     assert np.array_equal(keep.maxima, rows.max(axis=0)) and np.array_equal(keep.minima, rows.min(axis=0))
 
 
@@ -139,7 +145,7 @@ def test_a_long_run_keeps_bounded_rows_in_memory_and_every_row_on_disk(jib_fmu, 
     assert full["time"].size == 3001 == r.summary["rows_recorded"]
     assert r.data.shape[0] <= 401 and r.summary["rows_in_memory"] == r.data.shape[0]
     assert r.time[-1] == full["time"][-1]
-    assert r["lift_joint"][-1] == pytest.approx(full["lift_joint"][-1], rel=1e-9)   # CSV: 10 digits
+    assert r["lift_joint"][-1] == pytest.approx(full["lift_joint"][-1], rel=1e-9)  # CSV: 10 digits
     for name, peak in r.summary["peak_pressures_bar"].items():
         assert peak == pytest.approx(np.max(full[name]) / 1e5, rel=1e-9)
     assert (tmp_path / "o" / "time_series.png").is_file()
@@ -159,8 +165,13 @@ def test_commands_sampled_per_chunk_give_the_same_run(jib_fmu, monkeypatch):
 def interrupt_when(argv, ready, group: bool, timeout: float = 120.0):
     """Start `cosim …` in its own session, wait until ready() (polled), send SIGINT to it
     (or its process group), return (exit code, stderr). Bounded by timeout."""
-    proc = subprocess.Popen([sys.executable, "-m", "cosim"] + argv, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim"] + argv,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     try:
         deadline = time.monotonic() + timeout
         while not ready():
@@ -185,8 +196,9 @@ def test_ctrl_c_during_a_run_moves_the_partial_run_into_place(jib_fmu, tmp_path)
     def rows_written():
         return any(p.stat().st_size > 20_000 for p in tmp_path.glob(".ox.partial-*/results.csv"))
 
-    code, err = interrupt_when(["run", "--fmu", str(jib_fmu), "--duration", "600", "-o", str(out),
-                                "--no-progress"], rows_written, group=False)
+    code, err = interrupt_when(
+        ["run", "--fmu", str(jib_fmu), "--duration", "600", "-o", str(out), "--no-progress"], rows_written, group=False
+    )
     assert code == 130 and "Traceback" not in err, err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["stopped"].startswith("interrupted at t = ")
@@ -209,23 +221,28 @@ def fmu_cache(build_fmu_factory, tmp_path_factory, monkeypatch):
     return folder
 
 
-@pytest.mark.parametrize("command, group", [
-    (["sweep-air", "--oils", "oil-1.9,oil-4.4"], False),
-    (["freq-response", "--oils", "oil-1.9", "--frequencies", "1,2,3", "--no-refine"], True),
-], ids=["sweep-air-parent", "freq-response-process-group"])
+@pytest.mark.parametrize(
+    "command, group",
+    [
+        (["sweep-air", "--oils", "oil-1.9,oil-4.4"], False),
+        (["freq-response", "--oils", "oil-1.9", "--frequencies", "1,2,3", "--no-refine"], True),
+    ],
+    ids=["sweep-air-parent", "freq-response-process-group"],
+)
 def test_ctrl_c_during_a_sweep_keeps_every_finished_case(fmu_cache, tmp_path, command, group):
     out = tmp_path / "sw"
 
-    def one_case_finished():   # the other cases are then running or waiting (two workers)
+    def one_case_finished():  # the other cases are then running or waiting (two workers)
         return any(tmp_path.glob(".sw.partial-*/*/case.json"))
 
-    code, err = interrupt_when(command + ["--duration", "6", "--jobs", "2", "-o", str(out), "--no-progress"],
-                               one_case_finished, group=group)
+    code, err = interrupt_when(
+        command + ["--duration", "6", "--jobs", "2", "-o", str(out), "--no-progress"], one_case_finished, group=group
+    )
     assert "Traceback" not in err, err
     n_cases = 2 if command[0] == "sweep-air" else 3
     finished = sorted(p.parent.name for p in out.glob("*/case.json"))
     table = json.loads((out / "table.json").read_text())
-    assert finished and len(table) == len(finished)            # every finished case, no other
+    assert finished and len(table) == len(finished)  # every finished case, no other
     for case in out.iterdir():
         # every case folder is one consistent run (a hidden .partial folder is no case folder:
         # a case stopped in its set-up, before its first row, can leave one; docs/reliability.md)
@@ -245,7 +262,7 @@ def test_ctrl_c_while_a_finished_run_writes_its_plots_waits_for_them(jib_fmu, tm
     real = plots.plot_run
 
     def interrupted_plot(*args, **kwargs):
-        os.kill(os.getpid(), signal.SIGINT)   # Ctrl-C arrives while plotting
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C arrives while plotting
         time.sleep(0.05)
         return real(*args, **kwargs)
 

@@ -2,6 +2,7 @@
 (run_cosim), the monolithic coupling and an imported SSP system refuse an unusable output
 folder with the same message before any work, and a refused run leaves a previous run's
 folder as it was; the exit code of an ended run is 0 or 3 by its stop reason."""
+
 from __future__ import annotations
 
 from types import SimpleNamespace
@@ -29,7 +30,7 @@ def test_every_run_refuses_a_file_as_its_output_folder_before_any_work(kind, tmp
     with pytest.raises(CosimError, match=r"output folder .*results: exists and is not a folder"):
         RUNS[kind](target)
     assert target.read_text() == "not a folder\n"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]   # no working folder, no lock left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]  # no working folder, no lock left
 
 
 def test_a_refused_run_leaves_the_previous_results_as_they_were(tmp_path):

@@ -2,6 +2,7 @@
 the file and the key path and exit 2: numbers that are not finite, not numbers or out of the
 law's range, a default experiment no tool can run, names that cannot reach C, a component from
 a node to itself. Each case was accepted (and built) or ended in a traceback before."""
+
 from __future__ import annotations
 
 import subprocess
@@ -53,16 +54,24 @@ CASES = [  # (circuit, node, component, extra) -> what the message must hold
     (("", "V = 1e-4", "area = 1e400", ""), ["throttle", "area", "finite"]),
     (("", "V = true", "", ""), ["nodes[0].V", "number", "true"]),
     (("", "V = 1e-4", "area = true", ""), ["throttle", "area", "boolean"]),
-    (("", 'V = 1e-4\np0 = nan', "", ""), ["nodes[0].p0", "finite"]),
+    (("", "V = 1e-4\np0 = nan", "", ""), ["nodes[0].p0", "finite"]),
     (("[circuit.default_experiment]\nstop_time = nan", "V = 1e-4", "", ""), ["default_experiment.stop_time", "finite"]),
-    (("[circuit.default_experiment]\nstop_time = 1.0\nstep_size = -1", "V = 1e-4", "", ""),
-     ["default_experiment.step_size", "allowed: > 0"]),
-    (("[circuit.default_experiment]\nstop_time = 1.0\nstep_size = 2.0", "V = 1e-4", "", ""),
-     ["default_experiment", "longer than the run"]),
-    (("[circuit.default_experiment]\nstart_time = 2.0\nstop_time = 1.0", "V = 1e-4", "", ""),
-     ["default_experiment", "after start_time"]),
-    (("[circuit.default_experiment]\nstop_time = 1.0\ntolerance = 0", "V = 1e-4", "", ""),
-     ["default_experiment.tolerance", "> 0"]),
+    (
+        ("[circuit.default_experiment]\nstop_time = 1.0\nstep_size = -1", "V = 1e-4", "", ""),
+        ["default_experiment.step_size", "allowed: > 0"],
+    ),
+    (
+        ("[circuit.default_experiment]\nstop_time = 1.0\nstep_size = 2.0", "V = 1e-4", "", ""),
+        ["default_experiment", "longer than the run"],
+    ),
+    (
+        ("[circuit.default_experiment]\nstart_time = 2.0\nstop_time = 1.0", "V = 1e-4", "", ""),
+        ["default_experiment", "after start_time"],
+    ),
+    (
+        ("[circuit.default_experiment]\nstop_time = 1.0\ntolerance = 0", "V = 1e-4", "", ""),
+        ["default_experiment.tolerance", "> 0"],
+    ),
     (("", "V = 1e-4", "", '[[interface]]\nvariable = "a.V"\nname = ""\n'), ["interface[0].name", "empty"]),
     (("", "V = 1e-4", "area = 0.0", ""), ["throttle.area", "> 0"]),
     (("", "V = 1e-4", "area = -1e-6", ""), ["throttle.area", "allowed: > 0"]),
@@ -92,23 +101,36 @@ def test_an_orifice_from_a_node_to_itself_is_refused(tmp_path):
     assert "components[0].ports" in message and "ports A and B both connect node 'a'" in message, message
 
 
-@pytest.mark.parametrize("identifier, why", [("int", "C keyword"), ("fmi2DoStep", "FMI"),
-                                             ("x" * 5000, "5000 characters"), ("", "empty"),
-                                             ("a b", "not a C identifier")])
+@pytest.mark.parametrize(
+    "identifier, why",
+    [
+        ("int", "C keyword"),
+        ("fmi2DoStep", "FMI"),
+        ("x" * 5000, "5000 characters"),
+        ("", "empty"),
+        ("a b", "not a C identifier"),
+    ],
+)
 def test_a_model_identifier_that_cannot_be_a_c_name_is_refused(tmp_path, identifier, why):
     path = tmp_path / "probe.toml"
-    path.write_text(GOOD.format(circuit="", node="V = 1e-4", component="").replace('identifier = "probe"',
-                                                                            f'identifier = "{identifier}"'))
+    path.write_text(
+        GOOD.format(circuit="", node="V = 1e-4", component="").replace(
+            'identifier = "probe"', f'identifier = "{identifier}"'
+        )
+    )
     message = refused(path)
     assert "circuit.identifier" in message and why in message, message
-    assert len(message) < 600   # the 5000 characters are not echoed back
+    assert len(message) < 600  # the 5000 characters are not echoed back
 
 
 @pytest.mark.parametrize("where, name", [("node", "int"), ("component", "fmi2DoStep"), ("node", "n" * 5000)])
 def test_node_and_component_names_follow_the_identifier_rule(tmp_path, where, name):
     text = GOOD.format(circuit="", node="V = 1e-4", component="")
-    text = text.replace('name = "a"', f'name = "{name}"').replace('A = "a"', f'A = "{name}"') if where == "node" \
+    text = (
+        text.replace('name = "a"', f'name = "{name}"').replace('A = "a"', f'A = "{name}"')
+        if where == "node"
         else text.replace('name = "throttle"', f'name = "{name}"')
+    )
     path = tmp_path / "probe.toml"
     path.write_text(text)
     message = refused(path)
@@ -140,8 +162,12 @@ def test_fmu_build_refuses_in_one_line_with_exit_2(tmp_path, capsys, node, named
 def test_fmu_build_process_refuses_a_non_text_name_without_a_traceback(tmp_path):
     path = tmp_path / "probe.toml"
     path.write_text(GOOD.format(circuit="", node="V = 1e-4", component="").replace('name = "throttle"', "name = 5"))
-    proc = subprocess.run([sys.executable, "-m", "fmu_build", str(path), "-o", str(tmp_path / "out")],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "fmu_build", str(path), "-o", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
     assert "components[0].name" in proc.stderr

@@ -23,6 +23,7 @@ At rest (valves at 0 V) the crane stays put in libcosim as in `cosim run --input
 (REST_* bounds). The SSD is validated against the SSP 1.0 XSDs that fmpy installs
 (fmpy/ssp/schema, the schema files of the SSP 1.0.x release; nothing of them is copied here).
 """
+
 from __future__ import annotations
 
 import json
@@ -55,18 +56,28 @@ ROOT = Path(__file__).resolve().parents[1]
 JIB = ROOT / "models" / "jib_crane.toml"
 EXCAVATOR = ROOT / "models" / "excavator.toml"
 H = 1e-3
-NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-      "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
-      "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-      "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
-SAME_SCHEME_RTOL = 1e-10   # libcosim against jacobi/hold, of each signal's largest magnitude (module text)
-REST_ANGLE = 1e-12         # rad: drift of a joint over the run at rest
-REST_STROKE = 1e-12        # m
-REST_PRESSURE = 1e-3       # Pa (of about 63 bar)
-MECHANICS_SIGNALS = ["lift_joint", "tilt_joint", "lift_joint.rate", "tilt_joint.rate",
-                     "lift.stroke", "tilt.stroke", "lift.strokeRate", "tilt.strokeRate"]
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+SAME_SCHEME_RTOL = 1e-10  # libcosim against jacobi/hold, of each signal's largest magnitude (module text)
+REST_ANGLE = 1e-12  # rad: drift of a joint over the run at rest
+REST_STROKE = 1e-12  # m
+REST_PRESSURE = 1e-3  # Pa (of about 63 bar)
+MECHANICS_SIGNALS = [
+    "lift_joint",
+    "tilt_joint",
+    "lift_joint.rate",
+    "tilt_joint.rate",
+    "lift.stroke",
+    "tilt.stroke",
+    "lift.strokeRate",
+    "tilt.strokeRate",
+]
 HYDRAULICS_SIGNALS = ["lift.F", "tilt.F", "lift.pA", "lift.pB", "tilt.pA", "tilt.pB"]
-MASTER_COLUMN = {"lift.F": "lift.force", "tilt.F": "tilt.force"}   # the results' name of an FMU output
+MASTER_COLUMN = {"lift.F": "lift.force", "tilt.F": "tilt.force"}  # the results' name of an FMU output
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -76,7 +87,7 @@ def quiet_libcosim():
 
 @pytest.fixture(scope="module")
 def hydraulics(build_fmu_factory):
-    return build_fmu_factory("jib-hydraulics", preset="oil-1.9")   # the binding's default preset
+    return build_fmu_factory("jib-hydraulics", preset="oil-1.9")  # the binding's default preset
 
 
 @pytest.fixture(scope="module")
@@ -108,13 +119,14 @@ class Libcosim:
     observer; ``run`` steps it and returns each named signal after every step."""
 
     def __init__(self, path, scenario_dir=None):
-        self.execution = CosimExecution.from_ssp_file(str(path))   # step: the SSD's fixed-step annotation
+        self.execution = CosimExecution.from_ssp_file(str(path))  # step: the SSD's fixed-step annotation
         self.index = {n: self.execution.slave_index_from_instance_name(n) for n in ("mechanics", "hydraulics")}
-        self.vr = {c: {v.name.decode(): v.reference for v in self.execution.slave_variables(i)}
-                   for c, i in self.index.items()}
+        self.vr = {
+            c: {v.name.decode(): v.reference for v in self.execution.slave_variables(i)} for c, i in self.index.items()
+        }
         self.observer = CosimObserver.create_last_value()
         self.execution.add_observer(self.observer)
-        if scenario_dir is not None:   # the package's scenario, extracted (libcosim reads a file)
+        if scenario_dir is not None:  # the package's scenario, extracted (libcosim reads a file)
             with zipfile.ZipFile(path) as z:
                 file = z.extract(SCENARIO_ENTRY, scenario_dir)
             self.manager = CosimManipulator.create_scenario_manager()
@@ -158,16 +170,19 @@ def compare_with_master(lc: dict, master, n_exact: int, columns=None) -> dict[st
     measured = {}
     for (component, name), values in lc.items():
         column = columns.get(name, name)
-        m = master[column][1:1 + values.size]
+        m = master[column][1 : 1 + values.size]
         assert np.array_equal(values[:n_exact], m[:n_exact]), f"{component} {name}: the first {n_exact} steps differ"
         scale = float(np.max(np.abs(m)))
         measured[name] = float(np.max(np.abs(values - m))) / scale if scale else 0.0
     worst = max(measured, key=measured.get)
-    assert measured[worst] <= SAME_SCHEME_RTOL, f"largest difference {worst}: {measured[worst]:.3g} relative; {measured}"
+    assert measured[worst] <= SAME_SCHEME_RTOL, (
+        f"largest difference {worst}: {measured[worst]:.3g} relative; {measured}"
+    )
     return measured
 
 
 # ---- the package ---------------------------------------------------------------------------
+
 
 def test_the_package_is_an_ssp_1_0_archive_with_both_fmus(exported, hydraulics, mechanics):
     """SSP 1.0 §3: a zip with SystemStructure.ssd at the root, resources/ and extra/, deflated
@@ -212,13 +227,22 @@ def test_the_ssd_holds_the_binding_and_the_equilibrium_start(exported, hydraulic
     mechanics' force inputs at the static forces; commands 0 V; the default experiment."""
     e = exported("rest")
     root = ssd_of(e.path)
-    connections = [(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
-                   for c in root.findall(".//ssd:Connection", NS)]
-    assert connections == e.connections == [
-        ("mechanics", "lift.stroke", "hydraulics", "lift.x"), ("mechanics", "lift.strokeRate", "hydraulics", "lift.v"),
-        ("hydraulics", "lift.F", "mechanics", "lift.force"),
-        ("mechanics", "tilt.stroke", "hydraulics", "tilt.x"), ("mechanics", "tilt.strokeRate", "hydraulics", "tilt.v"),
-        ("hydraulics", "tilt.F", "mechanics", "tilt.force")]
+    connections = [
+        (c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+        for c in root.findall(".//ssd:Connection", NS)
+    ]
+    assert (
+        connections
+        == e.connections
+        == [
+            ("mechanics", "lift.stroke", "hydraulics", "lift.x"),
+            ("mechanics", "lift.strokeRate", "hydraulics", "lift.v"),
+            ("hydraulics", "lift.F", "mechanics", "lift.force"),
+            ("mechanics", "tilt.stroke", "hydraulics", "tilt.x"),
+            ("mechanics", "tilt.strokeRate", "hydraulics", "tilt.v"),
+            ("hydraulics", "tilt.F", "mechanics", "tilt.force"),
+        ]
+    )
     units = {}
     for comp in root.findall(".//ssd:Component", NS):
         for c in comp.findall("ssd:Connectors/ssd:Connector", NS):
@@ -252,7 +276,7 @@ def test_the_ssd_holds_the_binding_and_the_equilibrium_start(exported, hydraulic
         slave.close()
     assert start[("hydraulics", "lift.u")] == start[("hydraulics", "tilt.u")] == 0.0
     assert start[("hydraulics", "lift.v")] == 0.0 and start[("mechanics", "lift_joint.initial")] == 0.0
-    assert start[("hydraulics", "lift.pA0")] != 40e5   # solved, not the FMU's start value
+    assert start[("hydraulics", "lift.pA0")] != 40e5  # solved, not the FMU's start value
     exp = root.find("ssd:DefaultExperiment", NS)
     assert (float(exp.get("startTime")), float(exp.get("stopTime"))) == (0.0, 10.0)
     assert float(exp.find(".//osp:FixedStepAlgorithm", NS).get("baseStepSize")) == H
@@ -283,6 +307,7 @@ def test_the_scenario_holds_the_default_step_and_any_input_per_macro_step(export
 
 # ---- libcosim --------------------------------------------------------------------------------
 
+
 def test_libcosim_keeps_the_crane_at_rest_like_cosim_run(exported, hydraulics):
     """The package's own experiment (10 s at its fixed step, from the SSD), no scenario:
     the valves stay at 0 V and the crane stays put, as `cosim run --input lift.u=0` keeps it
@@ -290,15 +315,25 @@ def test_libcosim_keeps_the_crane_at_rest_like_cosim_run(exported, hydraulics):
     e = exported("rest")
     root = ssd_of(e.path)
     exp = root.find("ssd:DefaultExperiment", NS)
-    steps = int(round(float(exp.get("stopTime")) / float(exp.find(".//osp:FixedStepAlgorithm", NS).get("baseStepSize"))))
-    lc = Libcosim(e.path).run(steps, {"mechanics": ["lift_joint", "tilt_joint", "lift.stroke"],
-                                      "hydraulics": ["lift.pA", "tilt.pA", "lift.u"]})
+    steps = int(
+        round(float(exp.get("stopTime")) / float(exp.find(".//osp:FixedStepAlgorithm", NS).get("baseStepSize")))
+    )
+    lc = Libcosim(e.path).run(
+        steps,
+        {"mechanics": ["lift_joint", "tilt_joint", "lift.stroke"], "hydraulics": ["lift.pA", "tilt.pA", "lift.u"]},
+    )
     master = run_cosim(JIB, fmu=hydraulics, inputs={"lift.u": Zero()}, plots=False, progress=False)
     assert master.error is None and master["time"][-1] == pytest.approx(10.0)
     for (_component, name), values in lc.items():
         m = master[name]
-        bound = {"lift_joint": REST_ANGLE, "tilt_joint": REST_ANGLE, "lift.stroke": REST_STROKE,
-                 "lift.pA": REST_PRESSURE, "tilt.pA": REST_PRESSURE, "lift.u": 0.0}[name]
+        bound = {
+            "lift_joint": REST_ANGLE,
+            "tilt_joint": REST_ANGLE,
+            "lift.stroke": REST_STROKE,
+            "lift.pA": REST_PRESSURE,
+            "tilt.pA": REST_PRESSURE,
+            "lift.u": 0.0,
+        }[name]
         assert np.max(np.abs(values - m[0])) <= bound, (name, np.max(np.abs(values - m[0])))
         assert np.max(np.abs(m - m[0])) <= bound, ("cosim run", name, np.max(np.abs(m - m[0])))
 
@@ -307,8 +342,15 @@ def test_libcosim_with_a_constant_command_is_the_masters_jacobi_hold(exported, h
     """lift.u = 5 V from t = 0 set through libcosim (an initial value on the package at rest)
     and from the SSD (a package exported with the constant): both the master's
     jacobi/hold run with the same command, to rounding (module text); the boom rises."""
-    master = run_cosim(JIB, fmu=hydraulics, inputs={"lift.u": Step(5.0, 0.0)}, duration=2.0,
-                       scheme="jacobi/hold", plots=False, progress=False)
+    master = run_cosim(
+        JIB,
+        fmu=hydraulics,
+        inputs={"lift.u": Step(5.0, 0.0)},
+        duration=2.0,
+        scheme="jacobi/hold",
+        plots=False,
+        progress=False,
+    )
     signals = {"mechanics": MECHANICS_SIGNALS, "hydraulics": HYDRAULICS_SIGNALS}
     n_exact = exact_steps(H, 2000)
     assert n_exact == 8
@@ -319,7 +361,7 @@ def test_libcosim_with_a_constant_command_is_the_masters_jacobi_hold(exported, h
     b = Libcosim(exported("lift5", inputs={"lift.u": Step(5.0, 0.0)}, duration=2.0).path).run(2000, signals)
     for key in a:
         assert np.array_equal(a[key], b[key]), key
-    assert master["lift_joint"][-1] > 0.01            # the boom rose visibly
+    assert master["lift_joint"][-1] > 0.01  # the boom rose visibly
     print("libcosim vs jacobi/hold, constant 5 V:", {k: f"{v:.2g}" for k, v in measured.items()})
 
 
@@ -344,8 +386,9 @@ def test_libcosim_with_a_per_step_scenario_is_the_masters_jacobi_hold(exported, 
     sine = Sine(2.0, 3.0)
     lc = Libcosim(exported("sine", inputs={"lift.u": sine}, duration=0.5).path, scenario_dir=tmp_path)
     signals = {"mechanics": MECHANICS_SIGNALS, "hydraulics": HYDRAULICS_SIGNALS}
-    master = run_cosim(JIB, fmu=hydraulics, inputs={"lift.u": sine}, duration=0.5, scheme="jacobi/hold",
-                       plots=False, progress=False)
+    master = run_cosim(
+        JIB, fmu=hydraulics, inputs={"lift.u": sine}, duration=0.5, scheme="jacobi/hold", plots=False, progress=False
+    )
     compare_with_master(lc.run(500, signals), master, exact_steps(H, 500))
 
 
@@ -390,14 +433,14 @@ def test_a_motor_on_a_joint_maps_angle_speed_and_torque(build_fmu_factory, tmp_p
     assert len(e.connections) == 12 and e.commands["slew_valve.u"] == 3.0
     names = ["slew_joint", "boom_joint", "arm_joint", "bucket_joint", "boom.stroke"]
     lc = Libcosim(e.path).run(300, {"mechanics": names, "hydraulics": ["slew.T", "boom.F"]})
-    master = run_cosim(EXCAVATOR, fmu=hyd, inputs=cmd, duration=0.3, scheme="jacobi/hold", plots=False,
-                       progress=False)
+    master = run_cosim(EXCAVATOR, fmu=hyd, inputs=cmd, duration=0.3, scheme="jacobi/hold", plots=False, progress=False)
     # a motor's results columns: <joint> the angle, <joint>.force the torque (cosim/machine/binding.py)
     compare_with_master(lc, master, exact_steps(H, 300), {"slew.T": "slew_joint.force", "boom.F": "boom.force"})
     assert master["slew_joint"][-1] > 1e-3
 
 
 # ---- fmpy, the command line, refusals ----------------------------------------------------------
+
 
 def test_fmpy_reads_the_package_with_the_same_structure(exported):
     """fmpy's SSP reader (validating against its SSP 1.0 schema) finds both components, the
@@ -414,15 +457,32 @@ def test_fmpy_reads_the_package_with_the_same_structure(exported):
     wired = sorted((a.path, b.path) for a, b in get_connections(ssd.system))
     assert wired == sorted((f"{a}.{ca}", f"{b}.{cb}") for a, ca, b, cb in e.connections)
     for name, c in components.items():
-        values = {p.name: float(p.value) for b in c.parameterBindings for s in b.parameterValues
-                  for p in s.parameters}
+        values = {p.name: float(p.value) for b in c.parameterBindings for s in b.parameterValues for p in s.parameters}
         assert values == e.parameters[name]
 
 
 def test_the_command_line_writes_the_package(tmp_path, hydraulics, capsys):
     out = tmp_path / "crane.ssp"
-    assert main(["export-ssp", "--model", str(JIB), "-o", str(out), "--fmu", str(hydraulics),
-                 "--input", "lift.u=step:5", "--duration", "1", "--set", "pump.p=75e5"]) == 0
+    assert (
+        main(
+            [
+                "export-ssp",
+                "--model",
+                str(JIB),
+                "-o",
+                str(out),
+                "--fmu",
+                str(hydraulics),
+                "--input",
+                "lift.u=step:5",
+                "--duration",
+                "1",
+                "--set",
+                "pump.p=75e5",
+            ]
+        )
+        == 0
+    )
     captured = capsys.readouterr()
     assert str(out) in captured.out and "lift.u 5 V" in captured.out
     root = ssd_of(out)
@@ -433,17 +493,34 @@ def test_the_command_line_writes_the_package(tmp_path, hydraulics, capsys):
         assert SCENARIO_ENTRY not in z.namelist()
     assert main(["export-ssp", "--model", str(JIB), "-o", str(tmp_path / "x.zip"), "--fmu", str(hydraulics)]) == 2
     assert "an SSP package is a .ssp file" in capsys.readouterr().err
-    assert main(["export-ssp", "--model", str(JIB), "-o", str(tmp_path / "y.ssp"), "--fmu", str(hydraulics),
-                 "--input", "lift.w=0"]) == 2
+    assert (
+        main(
+            [
+                "export-ssp",
+                "--model",
+                str(JIB),
+                "-o",
+                str(tmp_path / "y.ssp"),
+                "--fmu",
+                str(hydraulics),
+                "--input",
+                "lift.w=0",
+            ]
+        )
+        == 2
+    )
     assert "not valve commands" in capsys.readouterr().err
     assert not (tmp_path / "y.ssp").exists() and not (tmp_path / "x.zip").exists()
 
 
-@pytest.mark.parametrize("kw, message", [
-    ({"macro_step": 2.0, "duration": 1.0}, "larger than the run"),
-    ({"macro_step": 0.0}, "must be > 0"),
-    ({"inputs": {"tilt.x": Zero()}}, "not valve commands"),
-])
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        ({"macro_step": 2.0, "duration": 1.0}, "larger than the run"),
+        ({"macro_step": 0.0}, "must be > 0"),
+        ({"inputs": {"tilt.x": Zero()}}, "not valve commands"),
+    ],
+)
 def test_refusals_come_before_anything_is_written(tmp_path, hydraulics, mechanics, kw, message):
     with pytest.raises(CosimError, match=message):
         export_ssp(JIB, tmp_path / "c.ssp", fmu=hydraulics, mechanics_fmu=mechanics, **kw)

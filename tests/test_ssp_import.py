@@ -12,6 +12,7 @@ With y of every component 0 at t_0:
 libcosim (its fixed-step algorithm is a Jacobi coupling) runs the same file and must give
 the master's jacobi values at every step, exactly: the values are multiples of the slope.
 """
+
 from __future__ import annotations
 
 import json
@@ -35,16 +36,17 @@ STEPS = 50
 
 @pytest.fixture(scope="module")
 def fmus(build_fmu_factory):
-    return {"counter": build_fmu_factory(MODELS / "counter" / "counter.toml"),
-            "feedthrough": build_fmu_factory(MODELS / "feedthrough" / "feedthrough.toml")}
+    return {
+        "counter": build_fmu_factory(MODELS / "counter" / "counter.toml"),
+        "feedthrough": build_fmu_factory(MODELS / "feedthrough" / "feedthrough.toml"),
+    }
 
 
 def q(prefix, tag):
     return f"{{{NS[prefix]}}}{tag}"
 
 
-def write_ssp(path, fmus, components, connections, *, parameters=None, stop=STEPS * H, step=H,
-              fmu_files=None) -> Path:
+def write_ssp(path, fmus, components, connections, *, parameters=None, stop=STEPS * H, step=H, fmu_files=None) -> Path:
     """A package: components [(name, fmu key, [(connector, kind, type, unit)])], connections
     [(a, ca, b, cb)], parameters {component: {name: value}}; the FMU files by key go into
     resources/ (fmu_files overrides them)."""
@@ -55,30 +57,44 @@ def write_ssp(path, fmus, components, connections, *, parameters=None, stop=STEP
     system = ET.SubElement(root, q("ssd", "System"), {"name": "chain"})
     elements = ET.SubElement(system, q("ssd", "Elements"))
     for name, key, connectors in components:
-        c = ET.SubElement(elements, q("ssd", "Component"), {
-            "name": name, "type": "application/x-fmu-sharedlibrary", "source": f"resources/{key}.fmu"})
+        c = ET.SubElement(
+            elements,
+            q("ssd", "Component"),
+            {"name": name, "type": "application/x-fmu-sharedlibrary", "source": f"resources/{key}.fmu"},
+        )
         cs = ET.SubElement(c, q("ssd", "Connectors"))
         for cname, kind, t, unit in connectors:
             cn = ET.SubElement(cs, q("ssd", "Connector"), {"name": cname, "kind": kind})
             ET.SubElement(cn, q("ssc", t), {"unit": unit} if unit else {})
         if parameters and name in parameters:
             pb = ET.SubElement(ET.SubElement(c, q("ssd", "ParameterBindings")), q("ssd", "ParameterBinding"))
-            pset = ET.SubElement(ET.SubElement(pb, q("ssd", "ParameterValues")), q("ssv", "ParameterSet"),
-                                 {"version": "1.0", "name": "start"})
+            pset = ET.SubElement(
+                ET.SubElement(pb, q("ssd", "ParameterValues")),
+                q("ssv", "ParameterSet"),
+                {"version": "1.0", "name": "start"},
+            )
             ps = ET.SubElement(pset, q("ssv", "Parameters"))
             for pname, value in parameters[name].items():
-                ET.SubElement(ET.SubElement(ps, q("ssv", "Parameter"), {"name": pname}), q("ssv", "Real"),
-                              {"value": repr(float(value))})
+                ET.SubElement(
+                    ET.SubElement(ps, q("ssv", "Parameter"), {"name": pname}),
+                    q("ssv", "Real"),
+                    {"value": repr(float(value))},
+                )
     conns = ET.SubElement(system, q("ssd", "Connections"))
     for a, ca, b, cb in connections:
-        ET.SubElement(conns, q("ssd", "Connection"),
-                      {"startElement": a, "startConnector": ca, "endElement": b, "endConnector": cb})
+        ET.SubElement(
+            conns,
+            q("ssd", "Connection"),
+            {"startElement": a, "startConnector": ca, "endElement": b, "endConnector": cb},
+        )
     exp = ET.SubElement(root, q("ssd", "DefaultExperiment"), {"startTime": "0.0", "stopTime": repr(stop)})
     if step is not None:
-        a = ET.SubElement(ET.SubElement(exp, q("ssd", "Annotations")), q("ssc", "Annotation"),
-                          {"type": "com.opensimulationplatform"})
-        ET.SubElement(ET.SubElement(a, q("osp", "Algorithm")), q("osp", "FixedStepAlgorithm"),
-                      {"baseStepSize": repr(step)})
+        a = ET.SubElement(
+            ET.SubElement(exp, q("ssd", "Annotations")), q("ssc", "Annotation"), {"type": "com.opensimulationplatform"}
+        )
+        ET.SubElement(
+            ET.SubElement(a, q("osp", "Algorithm")), q("osp", "FixedStepAlgorithm"), {"baseStepSize": repr(step)}
+        )
     with zipfile.ZipFile(path, "w") as z:
         z.writestr("SystemStructure.ssd", ET.tostring(root, encoding="UTF-8", xml_declaration=True))
         for key in {key for _, key, _ in components}:
@@ -87,16 +103,24 @@ def write_ssp(path, fmus, components, connections, *, parameters=None, stop=STEP
 
 
 COUNTER = ("counter", "counter", [("y", "output", "Real", "m"), ("n", "output", "Integer", None)])
-FEED1 = ("feed1", "feedthrough", [("u", "input", "Real", "m"), ("y", "output", "Real", "m"),
-                                   ("w", "input", "Real", "s")])
+FEED1 = (
+    "feed1",
+    "feedthrough",
+    [("u", "input", "Real", "m"), ("y", "output", "Real", "m"), ("w", "input", "Real", "s")],
+)
 FEED2 = ("feed2", "feedthrough", [("u", "input", "Real", "m"), ("y", "output", "Real", "m")])
 CHAIN = [("counter", "y", "feed1", "u"), ("feed1", "y", "feed2", "u")]
 
 
 @pytest.fixture(scope="module")
 def chain(fmus, tmp_path_factory):
-    return write_ssp(tmp_path_factory.mktemp("ssp") / "chain.ssp", fmus, [COUNTER, FEED1, FEED2], CHAIN,
-                     parameters={"counter": {"slope": SLOPE}})
+    return write_ssp(
+        tmp_path_factory.mktemp("ssp") / "chain.ssp",
+        fmus,
+        [COUNTER, FEED1, FEED2],
+        CHAIN,
+        parameters={"counter": {"slope": SLOPE}},
+    )
 
 
 def delayed(k, d):
@@ -164,16 +188,19 @@ def refused(args, capsys) -> str:
     return err
 
 
-@pytest.mark.parametrize("case, message", [
-    ("not a zip", "not a zip archive"),
-    ("no ssd", "no SystemStructure.ssd"),
-    ("unknown component", "no component 'feed9'"),
-    ("unknown connector", "has no connector 'v'"),
-    ("fmi 3", "FMI 3.0"),
-    ("type mismatch", "type mismatch"),
-    ("unit mismatch", "unit mismatch"),
-    ("no step", "give --macro-step"),
-])
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        ("not a zip", "not a zip archive"),
+        ("no ssd", "no SystemStructure.ssd"),
+        ("unknown component", "no component 'feed9'"),
+        ("unknown connector", "has no connector 'v'"),
+        ("fmi 3", "FMI 3.0"),
+        ("type mismatch", "type mismatch"),
+        ("unit mismatch", "unit mismatch"),
+        ("no step", "give --macro-step"),
+    ],
+)
 def test_refusals_give_one_message_and_leave_the_output_alone(case, message, fmus, tmp_path, capsys):
     path = tmp_path / "bad.ssp"
     comps, conns, kw = [COUNTER, FEED1, FEED2], list(CHAIN), {}
@@ -221,8 +248,10 @@ def test_a_scheme_other_than_jacobi_or_gauss_seidel_is_refused(chain, tmp_path):
 # ---- the crane package of `cosim export-ssp` ------------------------------------------------
 
 CRANE_STEPS = 1000
-CRANE_SIGNALS = {"mechanics": ["lift_joint", "tilt_joint", "lift.stroke", "tilt.strokeRate"],
-                 "hydraulics": ["lift.F", "tilt.F", "lift.pA", "tilt.pB"]}
+CRANE_SIGNALS = {
+    "mechanics": ["lift_joint", "tilt_joint", "lift.stroke", "tilt.strokeRate"],
+    "hydraulics": ["lift.F", "tilt.F", "lift.pA", "tilt.pB"],
+}
 
 
 @pytest.fixture(scope="module")
@@ -236,11 +265,25 @@ def crane(build_fmu_factory, tmp_path_factory):
     jib = Path(__file__).parents[1] / "models" / "jib_crane.toml"
     hydraulics = build_fmu_factory("jib-hydraulics", preset="oil-1.9")
     folder = tmp_path_factory.mktemp("crane")
-    exported = export_ssp(jib, folder / "crane.ssp", fmu=hydraulics, inputs={"lift.u": Step(5.0, 0.0)},
-                          duration=CRANE_STEPS * 1e-3, macro_step=1e-3)
+    exported = export_ssp(
+        jib,
+        folder / "crane.ssp",
+        fmu=hydraulics,
+        inputs={"lift.u": Step(5.0, 0.0)},
+        duration=CRANE_STEPS * 1e-3,
+        macro_step=1e-3,
+    )
     assert exported.scenario is None
-    master = run_cosim(jib, fmu=hydraulics, inputs={"lift.u": Step(5.0, 0.0)}, duration=CRANE_STEPS * 1e-3,
-                       macro_step=1e-3, scheme="jacobi/hold", plots=False, progress=False)
+    master = run_cosim(
+        jib,
+        fmu=hydraulics,
+        inputs={"lift.u": Step(5.0, 0.0)},
+        duration=CRANE_STEPS * 1e-3,
+        macro_step=1e-3,
+        scheme="jacobi/hold",
+        plots=False,
+        progress=False,
+    )
     return exported.path, master
 
 
@@ -249,11 +292,11 @@ def test_the_exported_crane_runs_as_the_masters_jacobi_hold(crane):
     path, master = crane
     d = run_ssp(path, None, scheme="jacobi").data
     assert d["time"].size == CRANE_STEPS + 1
-    column = {"lift.F": "lift.force", "tilt.F": "tilt.force"}   # the master's names of FMU outputs
+    column = {"lift.F": "lift.force", "tilt.F": "tilt.force"}  # the master's names of FMU outputs
     for component, names in CRANE_SIGNALS.items():
         for n in names:
             np.testing.assert_array_equal(d[f"{component}.{n}"], master[column.get(n, n)], err_msg=n)
-    assert d["mechanics.lift_joint"][-1] > 0.001   # the boom rose
+    assert d["mechanics.lift_joint"][-1] > 0.001  # the boom rose
 
 
 def test_the_exported_crane_runs_as_in_libcosim(crane):

@@ -3,6 +3,7 @@ cosim/fmi/package.py): a zip bomb, too many members, a member path that leaves t
 too many components or steps are each refused with one line and exit 2, before anything
 is inflated or computed, the output left alone and no temporary folder left behind; a run
 ended by SIGTERM removes its temporary folders and its worker processes."""
+
 from __future__ import annotations
 
 import os
@@ -26,13 +27,15 @@ from cosim.fmi.archive import LIMITS
 from cosim.fmi.package import MAX_COMPONENTS, MAX_STEPS, SSP_LIMITS
 
 COSIM = Path(sys.executable).parent / "cosim"
-BOMB_BYTES = 128 << 20   # inflated; deflated zeros take ~1/1000 of it on disk
+BOMB_BYTES = 128 << 20  # inflated; deflated zeros take ~1/1000 of it on disk
 
 
 @pytest.fixture(scope="module")
 def fmus(build_fmu_factory):
-    return {"counter": build_fmu_factory(MODELS / "counter" / "counter.toml"),
-            "feedthrough": build_fmu_factory(MODELS / "feedthrough" / "feedthrough.toml")}
+    return {
+        "counter": build_fmu_factory(MODELS / "counter" / "counter.toml"),
+        "feedthrough": build_fmu_factory(MODELS / "feedthrough" / "feedthrough.toml"),
+    }
 
 
 @pytest.fixture
@@ -76,7 +79,7 @@ def refused_alone(ssp: Path, tmp_path: Path, tmpdir: Path, capsys, *extra) -> st
 def test_a_zip_bomb_is_refused_without_inflating_it(fmus, tmp_path, tmpdir_of_run, capsys):
     ssp = write_ssp(tmp_path / "bomb.ssp", fmus, [COUNTER, FEED1, FEED2], CHAIN)
     add_zeros(ssp, "resources/data.bin")
-    assert ssp.stat().st_size < BOMB_BYTES / 100   # small on disk
+    assert ssp.stat().st_size < BOMB_BYTES / 100  # small on disk
     info = zipfile.ZipFile(ssp).getinfo("resources/data.bin")
     assert info.file_size == BOMB_BYTES and info.file_size / info.compress_size > SSP_LIMITS.ratio
     tracemalloc.start()
@@ -94,15 +97,19 @@ def test_a_zip_bomb_inside_a_components_fmu_is_refused(fmus, tmp_path, tmpdir_of
     fmu = tmp_path / "feedthrough.fmu"
     fmu.write_bytes(fmus["feedthrough"].read_bytes())
     add_zeros(fmu, "resources/table.bin")
-    ssp = write_ssp(tmp_path / "inner.ssp", fmus, [COUNTER, FEED1, FEED2], CHAIN,
-                    fmu_files={"feedthrough": fmu})
+    ssp = write_ssp(tmp_path / "inner.ssp", fmus, [COUNTER, FEED1, FEED2], CHAIN, fmu_files={"feedthrough": fmu})
     err = refused_alone(ssp, tmp_path, tmpdir_of_run, capsys)
     assert "member resources/table.bin: compressed" in err and "a zip bomb?" in err, err
 
 
-@pytest.mark.parametrize("member, why", [("../../escaped.txt", "'..' in its path"),
-                                         ("/tmp/escaped.txt", "an absolute path"),
-                                         ("resources\\..\\..\\escaped.txt", "a backslash")])
+@pytest.mark.parametrize(
+    "member, why",
+    [
+        ("../../escaped.txt", "'..' in its path"),
+        ("/tmp/escaped.txt", "an absolute path"),
+        ("resources\\..\\..\\escaped.txt", "a backslash"),
+    ],
+)
 def test_a_member_path_leaving_the_package_is_refused(member, why, fmus, tmp_path, tmpdir_of_run, capsys):
     ssp = write_ssp(tmp_path / "evil.ssp", fmus, [COUNTER, FEED1, FEED2], CHAIN)
     with zipfile.ZipFile(ssp, "a") as z:
@@ -117,7 +124,7 @@ def test_too_many_members_are_refused(fmus, tmp_path, tmpdir_of_run, capsys):
     with zipfile.ZipFile(ssp, "a") as z:
         for i in range(LIMITS.members):
             z.writestr(f"resources/n{i}", b"")
-    n = LIMITS.members + 3   # the SSD and the two FMUs
+    n = LIMITS.members + 3  # the SSD and the two FMUs
     err = refused_alone(ssp, tmp_path, tmpdir_of_run, capsys)
     assert f"{n} members, more than the limit of {LIMITS.members}" in err, err
 
@@ -132,17 +139,20 @@ def test_too_many_components_are_refused_before_any_fmu_is_unpacked(fmus, tmp_pa
 @pytest.mark.parametrize("where", ["ssd", "cli"])
 def test_a_step_count_beyond_the_limit_is_refused(where, fmus, tmp_path, tmpdir_of_run, capsys):
     """baseStepSize = 1e-300 (or --macro-step 1e-300) over 0.5 s: 5e299 steps would never end."""
-    ssp = write_ssp(tmp_path / "tiny.ssp", fmus, [COUNTER, FEED1, FEED2], CHAIN,
-                    step=1e-300 if where == "ssd" else 0.01)
+    ssp = write_ssp(
+        tmp_path / "tiny.ssp", fmus, [COUNTER, FEED1, FEED2], CHAIN, step=1e-300 if where == "ssd" else 0.01
+    )
     extra = ("--macro-step", "1e-300") if where == "cli" else ()
     err = refused_alone(ssp, tmp_path, tmpdir_of_run, capsys, *extra)
     assert "in macro steps of 1e-300 s is 5e+299 steps, more than the limit of 1e+07" in err, err
     # the limit itself runs: duration / step = MAX_STEPS exactly is allowed (checked without running it)
     from cosim.fmi.package import step_count
+
     assert step_count(1.0, 1.0 / MAX_STEPS, "x") == MAX_STEPS
 
 
 # ---- SIGTERM ----------------------------------------------------------------------------
+
 
 def processes_with(marker: str) -> list[int]:
     found = []
@@ -158,28 +168,40 @@ def processes_with(marker: str) -> list[int]:
 
 @pytest.mark.parametrize("kind", ["ours in process", "foreign in a worker"])
 def test_sigterm_leaves_no_temporary_folder_and_no_worker(kind, fmus, tmp_path):
-    if kind == "ours in process":   # a long run of our own FMUs
+    if kind == "ours in process":  # a long run of our own FMUs
         ssp = write_ssp(tmp_path / "long.ssp", fmus, [COUNTER, FEED1, FEED2], CHAIN, stop=1e4, step=1e-3)
-        unpacked = 3   # FMU folders, one per component (all in process)
-    else:               # a foreign FMU hanging in fmi2DoStep, its worker waited on
+        unpacked = 3  # FMU folders, one per component (all in process)
+    else:  # a foreign FMU hanging in fmi2DoStep, its worker waited on
         faulty = build_faulty_fmu(tmp_path / "faulty")
         wheel = ("wheel", "faulty", [("u", "input", "Real", None), ("x", "output", "Real", None)])
-        ssp = write_ssp(tmp_path / "hang.ssp", {**fmus, "faulty": faulty}, [COUNTER, wheel], [],
-                        parameters={"wheel": {"fault": 4.0, "faultTime": 0.05}}, stop=1.0, step=1e-3)
-        unpacked = 2   # the counter in process, the wheel in its worker
+        ssp = write_ssp(
+            tmp_path / "hang.ssp",
+            {**fmus, "faulty": faulty},
+            [COUNTER, wheel],
+            [],
+            parameters={"wheel": {"fault": 4.0, "faultTime": 0.05}},
+            stop=1.0,
+            step=1e-3,
+        )
+        unpacked = 2  # the counter in process, the wheel in its worker
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     env = {**os.environ, "TMPDIR": str(tmp), "HYDROCOSIM_FMU_TIMEOUT": "600"}
     env.pop("HYDROCOSIM_ISOLATE", None)
-    proc = subprocess.Popen([str(COSIM), "run", "--ssp", str(ssp), "-o", str(tmp_path / "out"), "--no-plots"],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [str(COSIM), "run", "--ssp", str(ssp), "-o", str(tmp_path / "out"), "--no-plots"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and proc.poll() is None:
             if sum(p.name.startswith("hydrocosim-fmu-") for p in tmp.iterdir()) >= unpacked:
                 break
             time.sleep(0.05)
-        time.sleep(0.5)   # in the stepping loop
+        time.sleep(0.5)  # in the stepping loop
         assert proc.poll() is None, proc.communicate()
         assert any(p.name.startswith("hydrocosim-ssp-import-") for p in tmp.iterdir())
         proc.send_signal(signal.SIGTERM)
@@ -201,12 +223,18 @@ def test_an_fmu_whose_members_collide_is_refused(tmp_path, tmpdir_of_run):
 
     fmu = tmp_path / "clash.fmu"
     with zipfile.ZipFile(fmu, "w") as z:
-        z.writestr("modelDescription.xml", '<fmiModelDescription fmiVersion="2.0" modelName="clash" guid="g">'
-                   '<CoSimulation modelIdentifier="clash"/><ModelVariables/><ModelStructure/>'
-                   '</fmiModelDescription>')
+        z.writestr(
+            "modelDescription.xml",
+            '<fmiModelDescription fmiVersion="2.0" modelName="clash" guid="g">'
+            '<CoSimulation modelIdentifier="clash"/><ModelVariables/><ModelStructure/>'
+            "</fmiModelDescription>",
+        )
         z.writestr("binaries", b"a file")
         z.writestr("binaries/linux64/clash.so", b"")
-    with pytest.raises(CosimError, match=r"member binaries/linux64/clash.so cannot be unpacked \(.*a file and "
-                                         r"a folder of the same name\?\)"):
+    with pytest.raises(
+        CosimError,
+        match=r"member binaries/linux64/clash.so cannot be unpacked \(.*a file and "
+        r"a folder of the same name\?\)",
+    ):
         open_slave(fmu, "clash")
     assert list(tmpdir_of_run.iterdir()) == []

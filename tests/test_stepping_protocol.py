@@ -6,6 +6,7 @@ same steps as the run's own loop (bit for bit, both couplings); a save/restore g
 to the saved state exactly; the FMU group's two couplings keep their definitions (Jacobi:
 every connection from t_k before any member steps; Gauss-Seidel: each member fed from the
 values at hand just before its step), checked on members that record what they were fed."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -55,7 +56,7 @@ def test_the_coupling_stepped_one_step_at_a_time_is_the_run(scheme):
     got = np.array(z)
     assert got.shape == run.data[:, cols].shape
     assert np.array_equal(got.view(np.uint64), run.data[:, cols].view(np.uint64))
-    assert np.ptp(got[:, 0]) > 0   # it moved
+    assert np.ptp(got[:, 0]) > 0  # it moved
 
 
 def test_restore_goes_back_to_the_saved_state_exactly():
@@ -96,7 +97,7 @@ class _Slave:
     def do_step(self, t, H):
         m = self.member
         m.fed.append(float(m.inputs[0]))
-        m.state += H * (1.0 + m.inputs[0])   # an output that moves with what it was fed
+        m.state += H * (1.0 + m.inputs[0])  # an output that moves with what it was fed
         m.log.append(m.name)
 
     def save_state(self):
@@ -144,7 +145,7 @@ def test_the_group_couplings_feed_as_defined(stepper):
     a_0, b_0 = float(a.values[0]), float(b.values[0])
     assert s.step(0.0, 0.1) is Status.OK
     assert log == ["a", "b"]
-    assert a.fed == [b_0]                      # a steps first: b's value at t_k either way
+    assert a.fed == [b_0]  # a steps first: b's value at t_k either way
     a_1 = a_0 + 0.1 * (1.0 + b_0)
     # jacobi: b gets a's value of t_k; gauss-seidel: a's value after its step (t_k+1)
     assert b.fed == [a_0 if stepper is JacobiGroup else a_1]

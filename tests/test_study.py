@@ -1,5 +1,6 @@
 """`cosim study`: a parameter study on a real dask.distributed LocalCluster
 (processes, 2 workers), its resumable table, its designs and the refusals of a bad study file."""
+
 from __future__ import annotations
 
 import csv
@@ -49,6 +50,7 @@ signal = "lift.pA"
 kind = "{kind}"
 """
 
+
 def _file(tmp_path, text, name="study.toml"):
     p = tmp_path / name
     p.write_text(textwrap.dedent(text))
@@ -65,8 +67,8 @@ def test_grid_on_a_local_cluster_one_row_per_case_with_its_factors(tmp_path):
     assert len({r["worker"] for r in rows}) >= 1
     for r in rows:
         assert r["status"] == "done" and r["wall_time_s"] > 0
-        assert r["command"] == pytest.approx(r["amplitude"])   # the amplitude factor reaches the valve
-        assert r["command_before"] == 0.0                      # the window: before the step at 0.05 s
+        assert r["command"] == pytest.approx(r["amplitude"])  # the amplitude factor reaches the valve
+        assert r["command_before"] == 0.0  # the window: before the step at 0.05 s
         assert r["case"] == case_key({"pump.p": r["pump.p"], "amplitude": r["amplitude"]})
     # the FMU parameter is applied: the supply pressure follows the pump's
     for a in (4.0, 6.0, 8.0):
@@ -80,7 +82,7 @@ def test_resume_after_an_interruption_and_after_deleted_rows_every_case_once(tmp
 
     def stop_after_two(row, n):
         if n == 2:
-            raise KeyboardInterrupt   # as a Ctrl-C in the study's loop
+            raise KeyboardInterrupt  # as a Ctrl-C in the study's loop
 
     first = run_study(study, out, workers=2, progress=False, on_row=stop_after_two)
     assert first.interrupted and first.finished == 2 and first.remaining == 4
@@ -103,7 +105,9 @@ def test_resume_after_an_interruption_and_after_deleted_rows_every_case_once(tmp
 def test_an_existing_cluster_by_address_runs_the_same_study(tmp_path):
     from dask.distributed import LocalCluster
 
-    study = _file(tmp_path, """
+    study = _file(
+        tmp_path,
+        """
         inputs = ["lift.u=sine:5:4"]
         duration = 0.5
         [factors]
@@ -113,19 +117,20 @@ def test_an_existing_cluster_by_address_runs_the_same_study(tmp_path):
         signal = "lift.u"
         kind = "amplitude"
         window = [0.0, 0.5]
-        """)
+        """,
+    )
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         run = run_study(study, tmp_path / "out", scheduler=cluster.scheduler_address, progress=False)
     assert run.finished == 2
     rows = read_table(tmp_path / "out")
     assert sorted(r["scheme"] for r in rows) == ["gauss-seidel/extrapolate", "jacobi/hold"]
-    for r in rows:   # the amplitude at the input frequency of the recorded command: its own amplitude
+    for r in rows:  # the amplitude at the input frequency of the recorded command: its own amplitude
         assert r["amp_u"] == pytest.approx(5.0, rel=2e-3)
 
 
 def test_a_failing_case_is_a_failed_row_and_the_others_run(tmp_path):
     study = _file(tmp_path, ONE_GOOD_ONE_BAD_OIL.format(kind="rms"))
-    assert main([ "study", str(study), "-o", str(tmp_path / "out"), "--workers", "2", "--no-progress"]) == 3
+    assert main(["study", str(study), "-o", str(tmp_path / "out"), "--workers", "2", "--no-progress"]) == 3
     rows = {r["preset"]: r for r in read_table(tmp_path / "out")}
     assert rows["oil-1.9"]["status"] == "done" and rows["oil-1.9"]["rms_lift.pA"] > 1e5
     assert rows["no-such-oil"]["status"] == "failed" and "no-such-oil" in rows["no-such-oil"]["message"]
@@ -162,11 +167,16 @@ BAD = [
     ("duration = 0.1\n", "responses: missing"),
     ("[[responses]]\nsignal='x'\nkind='max'\n", "duration: missing"),
     ("duration = 0.1\ncolour = 1\n", "unknown key 'colour'"),
-    ("duration = 0.1\n[factors]\n'pump.p' = []\n[[responses]]\nsignal='x'\nkind='max'\n", "factors.\"pump.p\": has 0 entries; allowed: at least 1"),
-    ("duration = 0.1\n[factors]\n'pump.p' = {start=1, stop=2}\n[[responses]]\nsignal='x'\nkind='max'\n",
-     "needs 'num'"),
-    ("duration = 0.1\n[design]\nsample='lhs'\nn=4\n[factors]\n'pump.p' = [1, 2]\n[[responses]]\nsignal='x'\n"
-     "kind='max'\n", "ranges only"),
+    (
+        "duration = 0.1\n[factors]\n'pump.p' = []\n[[responses]]\nsignal='x'\nkind='max'\n",
+        'factors."pump.p": has 0 entries; allowed: at least 1',
+    ),
+    ("duration = 0.1\n[factors]\n'pump.p' = {start=1, stop=2}\n[[responses]]\nsignal='x'\nkind='max'\n", "needs 'num'"),
+    (
+        "duration = 0.1\n[design]\nsample='lhs'\nn=4\n[factors]\n'pump.p' = [1, 2]\n[[responses]]\nsignal='x'\n"
+        "kind='max'\n",
+        "ranges only",
+    ),
     ("duration = 0.1\n[[responses]]\nsignal='x'\nkind='median'\n", "responses[0].kind: 'median' is not allowed"),
     ("duration = 0.1\ninputs = ['lift.u=wobble:3']\n[[responses]]\nsignal='x'\nkind='max'\n", "inputs[0]:"),
     ("duration = 0.1\n[factors]\nfrequency = [1, 2]\n[[responses]]\nsignal='x'\nkind='max'\n", "first of 'inputs'"),
@@ -190,8 +200,12 @@ def test_a_bad_study_file_is_refused_with_one_message(tmp_path, capsys, text, me
 
 def test_a_folder_of_another_study_is_refused(tmp_path, capsys):
     out = tmp_path / "out"
-    run_study(_file(tmp_path, "duration = 0.05\n[[responses]]\nsignal='lift.pA'\nkind='max'\n"), out,
-              workers=1, progress=False)
+    run_study(
+        _file(tmp_path, "duration = 0.05\n[[responses]]\nsignal='lift.pA'\nkind='max'\n"),
+        out,
+        workers=1,
+        progress=False,
+    )
     other = _file(tmp_path, "duration = 0.06\n[[responses]]\nsignal='lift.pA'\nkind='max'\n", "other.toml")
     assert main(["study", str(other), "-o", str(out), "--no-progress"]) == 2
     assert "holds another study" in capsys.readouterr().err
@@ -231,26 +245,32 @@ def test_a_worker_killed_mid_case_retries_it_once_then_records_it_failed(tmp_pat
     from dask.distributed import Client, LocalCluster, WorkerPlugin
 
     # cases long enough (hundreds of ms or more) that the kill 0.1 s in cannot come after the case ended
-    study = _file(tmp_path, """
+    study = _file(
+        tmp_path,
+        """
         duration = 200.0
         [factors]
         "pump.p" = [6e6, 7e6, 8e6]
         [[responses]]
         signal = "supply.p"
         kind = "max"
-        """)
+        """,
+    )
     always, once = (f"case-{case_key({'pump.p': p})}" for p in (6e6, 7e6))
     plugin = type("KillOn", (_KillOn, WorkerPlugin), {})(always, once, str(tmp_path / "killed-once"))
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
-                          "distributed.scheduler.worker-saturation": 1.0}):
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                          silence_logs=50) as cluster, Client(cluster) as client:
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1, "distributed.scheduler.worker-saturation": 1.0}):
+        with (
+            LocalCluster(
+                n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=50
+            ) as cluster,
+            Client(cluster) as client,
+        ):
             client.register_plugin(plugin)
             run = run_study(study, tmp_path / "out", scheduler=cluster.scheduler_address, progress=False)
     assert run.finished == 3
     rows = {r["pump.p"]: r for r in read_table(tmp_path / "out")}
     assert rows[6e6]["status"] == "failed" and "KilledWorker" in rows[6e6]["message"]
-    assert rows[7e6]["status"] == "done" and (tmp_path / "killed-once").exists(), rows   # its second run
+    assert rows[7e6]["status"] == "done" and (tmp_path / "killed-once").exists(), rows  # its second run
     assert rows[8e6]["status"] == "done", rows
 
 
@@ -261,14 +281,17 @@ def test_ctrl_c_to_the_process_group_keeps_the_finished_cases_and_a_rerun_runs_t
     import sys
     import time
 
-    study = _file(tmp_path, """
+    study = _file(
+        tmp_path,
+        """
         duration = 100.0
         [factors]
         "pump.p" = {start = 6e6, stop = 9e6, num = 10}
         [[responses]]
         signal = "lift.pA"
         kind = "max"
-        """)
+        """,
+    )
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "cosim.cli.main", "study", str(study), "-o", str(out), "--workers", "2"]
     p = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -277,7 +300,7 @@ def test_ctrl_c_to_the_process_group_keeps_the_finished_cases_and_a_rerun_runs_t
         if (out / "cases.csv").exists() and len((out / "cases.csv").read_text().splitlines()) >= 2:
             break
         time.sleep(0.05)
-    os.killpg(p.pid, signal.SIGINT)   # as Ctrl-C in a terminal: the study and its workers
+    os.killpg(p.pid, signal.SIGINT)  # as Ctrl-C in a terminal: the study and its workers
     _, err = p.communicate(timeout=60)
     kept = read_table(out)
     if p.returncode == 0:
@@ -293,8 +316,10 @@ def test_ctrl_c_to_the_process_group_keeps_the_finished_cases_and_a_rerun_runs_t
 def _dask_cli(*args, env=None, cwd=None):
     import subprocess
     import sys
-    return subprocess.Popen([sys.executable, "-m", "dask", *args], env=env, cwd=cwd,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    return subprocess.Popen(
+        [sys.executable, "-m", "dask", *args], env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
 
 
 def test_a_cluster_started_with_dask_scheduler_and_dask_worker_gets_the_fmu_shipped(tmp_path):
@@ -309,7 +334,9 @@ def test_a_cluster_started_with_dask_scheduler_and_dask_worker_gets_the_fmu_ship
 
     machine = tmp_path / "client"
     shutil.copytree(MACHINE.parent, machine)
-    study = _file(machine, """
+    study = _file(
+        machine,
+        """
         model = "slider_force.toml"
         inputs = ["force.u=step:1@0.1"]
         duration = 5.0
@@ -318,21 +345,34 @@ def test_a_cluster_started_with_dask_scheduler_and_dask_worker_gets_the_fmu_ship
         [[responses]]
         signal = "slide"
         kind = "final"
-        """)
+        """,
+    )
     sched_file = tmp_path / "scheduler.json"
     worker_home = tmp_path / "worker"
     (worker_home / "tmp").mkdir(parents=True)
     env = dict(os.environ, HYDROCOSIM_FMU_CACHE=str(worker_home / "fmu-cache"), TMPDIR=str(worker_home / "tmp"))
-    scheduler = _dask_cli("scheduler", "--scheduler-file", str(sched_file), "--port", "0",
-                          "--dashboard-address", ":0", cwd=str(tmp_path))
+    scheduler = _dask_cli(
+        "scheduler", "--scheduler-file", str(sched_file), "--port", "0", "--dashboard-address", ":0", cwd=str(tmp_path)
+    )
     worker = None
     try:
         deadline = time.monotonic() + 60
         while not sched_file.exists() and time.monotonic() < deadline:
             time.sleep(0.2)
         address = json.loads(sched_file.read_text())["address"]
-        worker = _dask_cli("worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard",
-                           "--local-directory", str(worker_home), env=env, cwd=str(worker_home))
+        worker = _dask_cli(
+            "worker",
+            address,
+            "--nworkers",
+            "1",
+            "--nthreads",
+            "1",
+            "--no-dashboard",
+            "--local-directory",
+            str(worker_home),
+            env=env,
+            cwd=str(worker_home),
+        )
         run = run_study(study, tmp_path / "out", scheduler=address, progress=False, plots=False)
     finally:
         for p in (worker, scheduler):
@@ -340,18 +380,18 @@ def test_a_cluster_started_with_dask_scheduler_and_dask_worker_gets_the_fmu_ship
                 p.terminate()
                 p.wait(timeout=30)
     assert run.counts["done"] == 2
-    for r in read_table(tmp_path / "out"):   # settled at gain·u/k
+    for r in read_table(tmp_path / "out"):  # settled at gain·u/k
         assert r["final_slide"] == pytest.approx(r["force.gain"] / 100.0, rel=1e-3)
     shipped = list((worker_home / "tmp").glob("hydrocosim-shipped-*/*"))
     assert sorted(p.suffix for p in shipped) == [".fmu", ".toml"]
-    assert not list(worker_home.glob("fmu-cache/*.fmu"))   # built by the client, not the worker
+    assert not list(worker_home.glob("fmu-cache/*.fmu"))  # built by the client, not the worker
 
 
 def test_retry_failed_runs_the_failed_cases_again_and_their_new_rows_count(tmp_path):
     study = _file(tmp_path, ONE_GOOD_ONE_BAD_OIL.format(kind="max"))
     out = tmp_path / "out"
     run_study(study, out, workers=1, progress=False, plots=False)
-    assert run_study(study, out, workers=1, progress=False, plots=False).finished == 0   # failed counts as finished
+    assert run_study(study, out, workers=1, progress=False, plots=False).finished == 0  # failed counts as finished
     again = run_study(study, out, workers=1, progress=False, plots=False, retry_failed=True)
     assert (again.skipped, again.finished) == (1, 1)
     rows = read_table(out)
@@ -370,7 +410,9 @@ def test_case_folders_and_the_energy_drawn_from_the_pump(tmp_path):
     from cosim.api import load_machine, resolve_fmu
     from cosim.output.results import read_results
 
-    study = _file(tmp_path, """
+    study = _file(
+        tmp_path,
+        """
         inputs = ["lift.u=step:10@0.1"]
         duration = 0.6
         case_folders = true
@@ -382,7 +424,8 @@ def test_case_folders_and_the_energy_drawn_from_the_pump(tmp_path):
         kind = "energy"
         pressure = "pump.p"
         return_pressure = "tank.p"
-        """)
+        """,
+    )
     out = tmp_path / "out"
     run_study(study, out, workers=2, progress=False, plots=False)
     md = read_model_description(str(resolve_fmu(load_machine(None)[1])))
@@ -394,7 +437,7 @@ def test_case_folders_and_the_energy_drawn_from_the_pump(tmp_path):
         res = read_results(case / "results.csv")
         t, q = res["time"], res["pump.Q"]
         expected = (r["pump.p"] - tank) * float(np.sum(0.5 * (q[1:] + q[:-1]) * np.diff(t)))
-        assert expected > 0 and r["pump_energy"] == pytest.approx(expected, rel=1e-9)   # results.csv: rounded digits
+        assert expected > 0 and r["pump_energy"] == pytest.approx(expected, rel=1e-9)  # results.csv: rounded digits
 
 
 def test_a_step_response_without_inputs_takes_the_models_own_step(tmp_path):

@@ -7,6 +7,7 @@ out here from the equations of motion, not taken from the code:
     X(jw)/U = g / ((1 + jw tau) (k - m w^2 + jw c))          (frequency response)
     E = 1/2 c w^2 |X|^2 T over whole periods T                 (energy the force puts in)
     the step response from scipy.signal's exact solution of the same transfer function."""
+
 from __future__ import annotations
 
 import math
@@ -37,7 +38,9 @@ def _amplitude(f_hz: float, u: float) -> float:
 
 def test_amplitude_and_energy_at_the_input_frequency_match_the_closed_forms(tmp_path):
     # 6 s window: 3, 9 and 12 whole periods; the free transient (decay e^{-2 t}) is gone by 6 s
-    study = _study(tmp_path, """
+    study = _study(
+        tmp_path,
+        """
         inputs = ["force.u=sine:0.5:1"]
         duration = 12.0
         [factors]
@@ -53,13 +56,14 @@ def test_amplitude_and_energy_at_the_input_frequency_match_the_closed_forms(tmp_
         kind = "energy"
         pressure = "ram.force"
         window = [6.0, 12.0]
-        """)
+        """,
+    )
     run = run_study(study, tmp_path / "out", workers=2, progress=False, plots=False)
     assert run.counts["done"] == 3
     for r in read_table(tmp_path / "out"):
         f = r["frequency"]
         x = _amplitude(f, 0.5)
-        assert r["amp"] == pytest.approx(x, rel=3e-4), f   # without the lag: 2e-3 off at 0.5 Hz
+        assert r["amp"] == pytest.approx(x, rel=3e-4), f  # without the lag: 2e-3 off at 0.5 Hz
         w = 2 * math.pi * f
         assert r["work"] == pytest.approx(0.5 * C * w * w * x * x * 6.0, rel=5e-4), f
 
@@ -75,7 +79,9 @@ def _exact_step(t_step: float, u: float, t_end: float):
 
 
 def test_step_responses_d1_d2_and_settling_time_match_the_exact_step_response(tmp_path):
-    study = _study(tmp_path, """
+    study = _study(
+        tmp_path,
+        """
         inputs = ["force.u=step:1@0.5"]
         duration = 6.0
         [[responses]]
@@ -95,7 +101,8 @@ def test_step_responses_d1_d2_and_settling_time_match_the_exact_step_response(tm
         signal = "slide"
         kind = "settling_time"
         band = 0.05
-        """)
+        """,
+    )
     run = run_study(study, tmp_path / "out", workers=1, progress=False, plots=False)
     assert run.counts["done"] == 1
     (row,) = read_table(tmp_path / "out")

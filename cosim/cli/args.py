@@ -2,13 +2,14 @@
 --input, comma-separated numbers, --oil/--oils; and a run's report. Used by cosim/cli/main.py
 and the modules whose commands it dispatches to (coupling_studies, ssp), so none of them
 imports cli.py. Bad values raise CosimError (exit 2)."""
+
 from __future__ import annotations
 
 import sys
 
 from cosim.errors import CosimError
 
-EXAMPLE_PREFIX = "example:"   # --input example:NAME: models/example_NAME.csv, shipped with the package
+EXAMPLE_PREFIX = "example:"  # --input example:NAME: models/example_NAME.csv, shipped with the package
 
 
 def parse_set(items: list[str]) -> dict[str, float]:
@@ -28,14 +29,15 @@ def parse_set(items: list[str]) -> dict[str, float]:
 def example_inputs() -> dict[str, object]:
     """The shipped example command files: {NAME: path} for ``--input example:NAME``."""
     from hydrocosim_models import MODELS_DIR
-    return {p.stem[len("example_"):]: p for p in sorted(MODELS_DIR.glob("example_*.csv"))}
+
+    return {p.stem[len("example_") :]: p for p in sorted(MODELS_DIR.glob("example_*.csv"))}
 
 
 def input_file(item: str):
     """The CSV file an --input names: a path, or ``example:NAME`` for a shipped example."""
     if not item.startswith(EXAMPLE_PREFIX):
         return item
-    name = item[len(EXAMPLE_PREFIX):]
+    name = item[len(EXAMPLE_PREFIX) :]
     known = example_inputs()
     if name not in known:
         allowed = ", ".join(EXAMPLE_PREFIX + k for k in known) or "none"
@@ -74,6 +76,7 @@ def model_presets(model) -> tuple[list[str], str]:
     ([], "") when it names none (a run then needs --fmu, which says so itself)."""
     from cosim.api import load_machine
     from fmu_build.build import find_table
+
     _, binding, _ = load_machine(model)
     source = binding.fmu_model()
     if source is None:
@@ -98,6 +101,7 @@ def report_run(result) -> int:
     0, or the stop's exit code: 3 if it diverged, 4 if an FMU crashed (fmu_build.errors)."""
     from cosim.run.envelope import exit_code
     from cosim.stepping.master import format_summary
+
     print(format_summary(result.summary))
     print("files: " + ", ".join(str(p) for p in result.files.values()))
     if result.error is not None:
@@ -105,5 +109,14 @@ def report_run(result) -> int:
     return exit_code(result)
 
 
-__all__ = ["parse_set", "parse_inputs", "parse_floats", "input_file", "example_inputs", "model_presets",
-           "resolve_oils", "report_run", "EXAMPLE_PREFIX"]
+__all__ = [
+    "parse_set",
+    "parse_inputs",
+    "parse_floats",
+    "input_file",
+    "example_inputs",
+    "model_presets",
+    "resolve_oils",
+    "report_run",
+    "EXAMPLE_PREFIX",
+]

@@ -3,6 +3,7 @@ cosim.frequency_response (and the commands other modules register). Each sub-com
 runs through its own ``func`` (set_defaults); an error ends it with one message on stderr
 and its class's exit code (fmu_build.errors: 2 for bad input), an option that does nothing
 in the chosen mode is refused."""
+
 from __future__ import annotations
 
 import argparse
@@ -33,20 +34,32 @@ SWEEP_EPILOG = "\n".join((SCHEMES_TEXT, OILS_TEXT.format(option="--oils"), EXIT_
 EPILOG = "\n".join((SCHEMES_TEXT, EXIT_TEXT, "`cosim COMMAND --help` lists each command's options."))
 
 # cosim run's modes and the options that do something in each (the others are refused)
-MODES = {"cosim": "a co-simulation run (--coupling cosim, the default)",
-         "monolithic": "--coupling monolithic", "ssp": "--ssp (the package's own system)"}
+MODES = {
+    "cosim": "a co-simulation run (--coupling cosim, the default)",
+    "monolithic": "--coupling monolithic",
+    "ssp": "--ssp (the package's own system)",
+}
 RUN_OPTION_MODES = {
-    "model": {"cosim", "monolithic"}, "fmu": {"cosim"}, "preset": {"cosim", "monolithic"},
-    "input": {"cosim", "monolithic"}, "set": {"cosim", "monolithic"},
-    "record_every": {"cosim", "monolithic"}, "scheme": {"cosim", "ssp"}, "method": {"monolithic"},
+    "model": {"cosim", "monolithic"},
+    "fmu": {"cosim"},
+    "preset": {"cosim", "monolithic"},
+    "input": {"cosim", "monolithic"},
+    "set": {"cosim", "monolithic"},
+    "record_every": {"cosim", "monolithic"},
+    "scheme": {"cosim", "ssp"},
+    "method": {"monolithic"},
     # an SSP run writes no plots and shows no bar: asking for none of them is what it does
-    "no_plots": set(MODES), "no_progress": set(MODES),
-    "macro_step": set(MODES), "duration": set(MODES), "output": set(MODES),
-    "ssp": {"ssp"}, "coupling": {"cosim", "monolithic"}, "fmu_timeout": {"cosim", "ssp"},
+    "no_plots": set(MODES),
+    "no_progress": set(MODES),
+    "macro_step": set(MODES),
+    "duration": set(MODES),
+    "output": set(MODES),
+    "ssp": {"ssp"},
+    "coupling": {"cosim", "monolithic"},
+    "fmu_timeout": {"cosim", "ssp"},
 }
 RUN_OPTION_HINTS = {
-    "fmu": "the monolithic coupling compiles the model's C sources and uses no FMU; drop --fmu or use "
-           "--coupling cosim",
+    "fmu": "the monolithic coupling compiles the model's C sources and uses no FMU; drop --fmu or use --coupling cosim",
     "scheme": "--scheme is a co-simulation option; with --coupling monolithic choose --method",
     "method": "it chooses the monolithic integrator: add --coupling monolithic or drop --method",
     "record_every": "an SSP run writes every macro step; drop it",
@@ -66,51 +79,90 @@ def _common(p: argparse.ArgumentParser, default_output: str) -> None:
 
 def _sub(sub, name: str, helptext: str, epilog: str | None = None, **kw) -> argparse.ArgumentParser:
     description = (helptext[:1].upper() + helptext[1:] + ".").replace("%%", "%")
-    return sub.add_parser(name, help=helptext, description=description,
-                          epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter, **kw)
+    return sub.add_parser(
+        name,
+        help=helptext,
+        description=description,
+        epilog=epilog,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        **kw,
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The complete `cosim` parser (every sub-command, every option with its help)."""
-    parser = argparse.ArgumentParser(prog="cosim", description="Co-simulate a hydraulically driven machine "
-                                     "(multibody mechanics + hydraulics FMU). Start with `cosim run`.",
-                                     epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="cosim",
+        description="Co-simulate a hydraulically driven machine "
+        "(multibody mechanics + hydraulics FMU). Start with `cosim run`.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     add_version_and_debug(parser, "cosim")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    parser.commands = sub.choices   # name → sub-command parser (the run's option check reads it)
+    parser.commands = sub.choices  # name → sub-command parser (the run's option check reads it)
     run = _sub(sub, "run", "one co-simulation run (default: jib crane, step input, 1.9 %% air, 10 s)", RUN_EPILOG)
     _common(run, "results/run")
     run.add_argument("--fmu", help="FMU file to use (default: build the model's FMU into the cache)")
-    run.add_argument("--oil", "--preset", dest="preset", metavar="OIL",
-                     help="oil of the FMU built from the model: 1.9, 3.45 or 4.4 (or oil-4.4, …; see below)")
-    run.add_argument("--input", action="append", default=[],
-                     help="valve command or CSV file, e.g. --input example:commands (see below)")
-    run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                     help="FMU parameter set at start (repeatable)")
+    run.add_argument(
+        "--oil",
+        "--preset",
+        dest="preset",
+        metavar="OIL",
+        help="oil of the FMU built from the model: 1.9, 3.45 or 4.4 (or oil-4.4, …; see below)",
+    )
+    run.add_argument(
+        "--input",
+        action="append",
+        default=[],
+        help="valve command or CSV file, e.g. --input example:commands (see below)",
+    )
+    run.add_argument(
+        "--set", action="append", default=[], metavar="NAME=VALUE", help="FMU parameter set at start (repeatable)"
+    )
     run.add_argument("--record-every", type=int, default=1, help="write every N-th macro step (default 1)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
-    run.add_argument("--fmu-timeout", metavar="S", help="seconds each FMI call of an FMU in a worker process "
-                     "may take (default $HYDROCOSIM_FMU_TIMEOUT, else 60; docs/system.md)")
-    run.add_argument("--ssp", metavar="FILE.ssp", help="run an SSP 1.0 package's system of FMUs instead of a "
-                     "machine (--scheme jacobi or gauss-seidel, default jacobi; docs/ssp.md)")
+    run.add_argument(
+        "--fmu-timeout",
+        metavar="S",
+        help="seconds each FMI call of an FMU in a worker process "
+        "may take (default $HYDROCOSIM_FMU_TIMEOUT, else 60; docs/system.md)",
+    )
+    run.add_argument(
+        "--ssp",
+        metavar="FILE.ssp",
+        help="run an SSP 1.0 package's system of FMUs instead of a "
+        "machine (--scheme jacobi or gauss-seidel, default jacobi; docs/ssp.md)",
+    )
     from cosim.cli.coupling import add_commands, add_run_options  # monolithic coupling, coupling studies
+
     add_run_options(run)
     run.set_defaults(func=_run)
-    for name, helptext in (("sweep-air", "the oils under the step input: D1, D2, D1/D2 (seed 001 Table IV, Fig. 6)"),
-                           ("freq-response", "sine inputs per oil: pressure amplitude at the input frequency (Figs. 5, 7)")):
+    for name, helptext in (
+        ("sweep-air", "the oils under the step input: D1, D2, D1/D2 (seed 001 Table IV, Fig. 6)"),
+        ("freq-response", "sine inputs per oil: pressure amplitude at the input frequency (Figs. 5, 7)"),
+    ):
         s = _sub(sub, name, helptext, SWEEP_EPILOG)
         _common(s, f"results/{name}")
-        s.add_argument("--oils", "--presets", dest="presets", metavar="OILS",
-                       help="comma-separated oils, e.g. 1.9,4.4 or oil-1.9,oil-4.4 (default: the model's)")
+        s.add_argument(
+            "--oils",
+            "--presets",
+            dest="presets",
+            metavar="OILS",
+            help="comma-separated oils, e.g. 1.9,4.4 or oil-1.9,oil-4.4 (default: the model's)",
+        )
         s.add_argument("--amplitude", type=float, help="valve command amplitude in V (default from the model, 10)")
         s.add_argument("-j", "--jobs", type=int, help="local Dask worker processes (default: all cores)")
         s.add_argument("--no-progress", action="store_true", help="no progress bar")
         if name == "freq-response":
             s.add_argument("--frequencies", help="comma-separated Hz (default from the model, 0.5 … 10)")
-            s.add_argument("--no-refine", action="store_true",
-                           help="only the given frequencies (default: after them, more cases near each "
-                                "oil's peak until it is bracketed to 1 %% of its frequency)")
+            s.add_argument(
+                "--no-refine",
+                action="store_true",
+                help="only the given frequencies (default: after them, more cases near each "
+                "oil's peak until it is bracketed to 1 %% of its frequency)",
+            )
         else:
             s.add_argument("--start", type=float, help="step time in s (default from the model, 1)")
         s.set_defaults(func=_sweep)
@@ -118,14 +170,16 @@ def build_parser() -> argparse.ArgumentParser:
     for name in ("compare-coupling", "small-volume"):
         _runs(sub.choices[name], _coupling_study)
     from cosim.fmi.ssp import add_command as add_export_ssp  # SSP export (argparse only)
+
     add_export_ssp(sub)
     _runs(sub.choices["export-ssp"], _export_ssp)
     from cosim.study.engine import add_command as add_study  # parameter studies on Dask
+
     add_study(sub)
     _runs(sub.choices["study"], _study)
     for p in sub.choices.values():
-        add_version_and_debug(p, "")   # --debug after the command too
-        _runs(p, _no_runner)   # registered without its own runner: it says so, it runs no other command
+        add_version_and_debug(p, "")  # --debug after the command too
+        _runs(p, _no_runner)  # registered without its own runner: it says so, it runs no other command
     return parser
 
 
@@ -137,6 +191,7 @@ def _runs(parser: argparse.ArgumentParser, func) -> None:
 
 def _no_runner(args, parser, argv) -> int:
     from fmu_build.errors import HydrocosimError
+
     raise HydrocosimError(f"cosim {args.command}: registered without a runner (set_defaults(func=...)): a bug")
 
 
@@ -162,59 +217,85 @@ def check_run_options(parser: argparse.ArgumentParser, argv: list[str], args) ->
         modes = RUN_OPTION_MODES.get(dest)
         if modes is not None and mode not in modes:
             applies = " or ".join(MODES[m] for m in sorted(modes))
-            hint = (RUN_OPTION_HINTS.get((dest, mode)) or RUN_OPTION_HINTS.get(dest)
-                    or f"it applies to {applies} only; drop it")
+            hint = (
+                RUN_OPTION_HINTS.get((dest, mode))
+                or RUN_OPTION_HINTS.get(dest)
+                or f"it applies to {applies} only; drop it"
+            )
             raise CosimError(f"{_option_name(parser, dest)} does nothing in {MODES[mode]}: {hint}")
     if mode == "cosim" and args.fmu and args.preset:
-        raise CosimError("--oil/--preset chooses the oil of the FMU built from the model; --fmu runs the given "
-                         "FMU as it is: give one of them")
+        raise CosimError(
+            "--oil/--preset chooses the oil of the FMU built from the model; --fmu runs the given "
+            "FMU as it is: give one of them"
+        )
     return mode
 
 
 def _run(args, parser, argv) -> int:
-    mode = check_run_options(parser.commands["run"], argv[argv.index("run") + 1:], args)
+    mode = check_run_options(parser.commands["run"], argv[argv.index("run") + 1 :], args)
     if args.fmu_timeout is not None:
         from cosim.fmi.worker import set_fmu_timeout
+
         set_fmu_timeout(args.fmu_timeout, "--fmu-timeout")
     if mode == "cosim" and not args.no_plots:
         # before anything heavy is imported: matplotlib loads in a second process meanwhile
         from cosim.output import plot_worker
+
         plot_worker.start()
-    if mode == "ssp":   # an SSP package's own system
+    if mode == "ssp":  # an SSP package's own system
         from cosim.fmi.ssp_import import run_from_cli
+
         return run_from_cli(args, args.scheme)
     if args.preset:
         args.preset = resolve_oils([args.preset], args.model, "--oil")[0]
     if mode == "monolithic":
         from cosim.study.coupling import run_command
+
         return run_command(args)
     from cosim.api import run_cosim
     from cosim.stepping.master import DEFAULT_SCHEME
-    result = run_cosim(args.model, fmu=args.fmu, preset=args.preset, inputs=parse_inputs(args.input),
-                       duration=args.duration, macro_step=args.macro_step, scheme=args.scheme or DEFAULT_SCHEME,
-                       parameters=parse_set(args.set), output_dir=Path(args.output or "results/run"),
-                       plots=not args.no_plots, progress=False if args.no_progress else None,
-                       record_every=args.record_every, log=lambda m: print(m, file=sys.stderr))
+
+    result = run_cosim(
+        args.model,
+        fmu=args.fmu,
+        preset=args.preset,
+        inputs=parse_inputs(args.input),
+        duration=args.duration,
+        macro_step=args.macro_step,
+        scheme=args.scheme or DEFAULT_SCHEME,
+        parameters=parse_set(args.set),
+        output_dir=Path(args.output or "results/run"),
+        plots=not args.no_plots,
+        progress=False if args.no_progress else None,
+        record_every=args.record_every,
+        log=lambda m: print(m, file=sys.stderr),
+    )
     return report_run(result)
 
 
 def _sweep(args, parser, argv) -> int:
     from cosim.stepping.master import DEFAULT_SCHEME
     from cosim.study.presets import frequency_response, sweep_air
+
     presets = None
     if args.presets:
         presets = resolve_oils([p.strip() for p in args.presets.split(",") if p.strip()], args.model, "--oils")
-    common = dict(presets=presets, duration=args.duration, macro_step=args.macro_step,
-                  scheme=args.scheme or DEFAULT_SCHEME, amplitude=args.amplitude, jobs=args.jobs,
-                  progress=False if args.no_progress else None)
+    common = dict(
+        presets=presets,
+        duration=args.duration,
+        macro_step=args.macro_step,
+        scheme=args.scheme or DEFAULT_SCHEME,
+        amplitude=args.amplitude,
+        jobs=args.jobs,
+        progress=False if args.no_progress else None,
+    )
     if args.command == "sweep-air":
         out = Path(args.output or "results/sweep-air")
         result = sweep_air(args.model, start=args.start, output_dir=out, **common)
     else:
         out = Path(args.output or "results/freq-response")
         freqs = parse_floats(args.frequencies, "--frequencies") if args.frequencies else None
-        result = frequency_response(args.model, frequencies=freqs, output_dir=out, refine=not args.no_refine,
-                                    **common)
+        result = frequency_response(args.model, frequencies=freqs, output_dir=out, refine=not args.no_refine, **common)
     print(result.table)
     print("files: " + ", ".join(str(p) for p in result.files.values()))
     stopped = [r for r in result.rows if r.get("stopped")]
@@ -225,28 +306,34 @@ def _sweep(args, parser, argv) -> int:
 
 def _coupling_study(args, parser, argv) -> int:
     from cosim.study.coupling import run_command
+
     return run_command(args)
 
 
 def _export_ssp(args, parser, argv) -> int:
     if args.fmu and args.preset:
-        raise CosimError("--oil/--preset chooses the oil of the FMU built from the model; --fmu packs the given "
-                         "FMU as it is: give one of them")
+        raise CosimError(
+            "--oil/--preset chooses the oil of the FMU built from the model; --fmu packs the given "
+            "FMU as it is: give one of them"
+        )
     if args.preset:
         args.preset = resolve_oils([args.preset], args.model, "--oil")[0]
     from cosim.fmi.ssp import export_from_cli
+
     return export_from_cli(args)
 
 
 def _study(args, parser, argv) -> int:
     from cosim.study.engine import run_from_cli
+
     return run_from_cli(args)
 
 
 def main(argv: list[str] | None = None) -> int:
     """`cosim`: the exit code (module text); into a closed pipe it ends quietly with 141."""
-    return run_main("cosim", lambda session: _main(argv, session),
-                    interrupted="interrupted; results written so far are kept")
+    return run_main(
+        "cosim", lambda session: _main(argv, session), interrupted="interrupted; results written so far are kept"
+    )
 
 
 def _main(argv: list[str] | None, session) -> int:
@@ -254,7 +341,7 @@ def _main(argv: list[str] | None, session) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     session.debug = debug_enabled(args)
-    if args.command is None:   # like git: the overview, and success
+    if args.command is None:  # like git: the overview, and success
         parser.print_help()
         return EXIT_OK
     try:
@@ -265,8 +352,9 @@ def _main(argv: list[str] | None, session) -> int:
         return EXIT_INTERRUPTED
     finally:
         from cosim.output import plot_worker
+
         worker = plot_worker.current()
-        if worker is not None:   # the run ended without plots (refused, or none to draw)
+        if worker is not None:  # the run ended without plots (refused, or none to draw)
             worker.stop()
 
 

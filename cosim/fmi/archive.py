@@ -9,6 +9,7 @@ stops a member at its declared size and checks its CRC). A refusal is one
 ``ArchiveRefused`` (a CosimError: exit 2) naming the archive and the member, never the
 temporary folder it was going to.
 """
+
 from __future__ import annotations
 
 import zipfile
@@ -25,12 +26,13 @@ CHUNK = 1 << 20
 class Limits:
     """What one archive may hold. ``ratio`` applies to members above ``ratio_from`` bytes
     (small text files compress well without being bombs)."""
+
     members: int = 10_000
-    member_bytes: int = 1 << 30          # 1 GiB: one FMU binary or resource
-    total_bytes: int = 2 << 30           # 2 GiB unpacked in all
-    ratio: float = 200.0                 # uncompressed / compressed
+    member_bytes: int = 1 << 30  # 1 GiB: one FMU binary or resource
+    total_bytes: int = 2 << 30  # 2 GiB unpacked in all
+    ratio: float = 200.0  # uncompressed / compressed
     ratio_from: int = 1 << 20
-    xml_bytes: int = 64 << 20            # a description read into memory (SSD, SSV, modelDescription)
+    xml_bytes: int = 64 << 20  # a description read into memory (SSD, SSV, modelDescription)
 
 
 LIMITS = Limits()
@@ -67,20 +69,27 @@ def check_members(archive: zipfile.ZipFile, where: str, limits: Limits = LIMITS)
         try:
             member_path(info.filename)
         except ValueError as e:
-            raise ArchiveRefused(f"{where}: member {info.filename!r} is refused: {e} (members must stay "
-                                 f"inside the archive's folder)") from None
+            raise ArchiveRefused(
+                f"{where}: member {info.filename!r} is refused: {e} (members must stay inside the archive's folder)"
+            ) from None
         if info.file_size > limits.member_bytes:
-            raise ArchiveRefused(f"{where}: member {info.filename}: {_mb(info.file_size)} unpacked, more than "
-                                 f"the limit of {_mb(limits.member_bytes)} for one member")
+            raise ArchiveRefused(
+                f"{where}: member {info.filename}: {_mb(info.file_size)} unpacked, more than "
+                f"the limit of {_mb(limits.member_bytes)} for one member"
+            )
         if info.file_size > limits.ratio_from and info.file_size > limits.ratio * max(info.compress_size, 1):
             ratio = info.file_size / max(info.compress_size, 1)
-            raise ArchiveRefused(f"{where}: member {info.filename}: compressed {ratio:.0f} to 1 "
-                                 f"({_mb(info.compress_size)} to {_mb(info.file_size)}), more than the limit of "
-                                 f"{limits.ratio:g} to 1 (a zip bomb?)")
+            raise ArchiveRefused(
+                f"{where}: member {info.filename}: compressed {ratio:.0f} to 1 "
+                f"({_mb(info.compress_size)} to {_mb(info.file_size)}), more than the limit of "
+                f"{limits.ratio:g} to 1 (a zip bomb?)"
+            )
         total += info.file_size
         if total > limits.total_bytes:
-            raise ArchiveRefused(f"{where}: more than {_mb(limits.total_bytes)} unpacked in all (the limit), "
-                                 f"reached at member {info.filename}")
+            raise ArchiveRefused(
+                f"{where}: more than {_mb(limits.total_bytes)} unpacked in all (the limit), "
+                f"reached at member {info.filename}"
+            )
     return infos
 
 
@@ -88,8 +97,10 @@ def read_text_member(archive: zipfile.ZipFile, name: str, where: str, limits: Li
     """One member read into memory (a description file), refused above ``limits.xml_bytes``."""
     info = archive.getinfo(name)
     if info.file_size > limits.xml_bytes:
-        raise ArchiveRefused(f"{where}: member {name}: {_mb(info.file_size)}, more than the limit of "
-                             f"{_mb(limits.xml_bytes)} for a description file")
+        raise ArchiveRefused(
+            f"{where}: member {name}: {_mb(info.file_size)}, more than the limit of "
+            f"{_mb(limits.xml_bytes)} for a description file"
+        )
     return _inflate(archive, info, where, None, limits.xml_bytes)
 
 
@@ -108,18 +119,18 @@ def _inflate(archive: zipfile.ZipFile, info: zipfile.ZipInfo, where: str, out: B
                     continue
                 try:
                     out.write(chunk)
-                except OSError as e:   # a full disk, a file-size limit
-                    raise CosimError(f"{where}: member {info.filename}: cannot write it unpacked "
-                                     f"({e.strerror or e})") from None
-    except zipfile.BadZipFile as e:   # a bad CRC, a truncated member
+                except OSError as e:  # a full disk, a file-size limit
+                    raise CosimError(
+                        f"{where}: member {info.filename}: cannot write it unpacked ({e.strerror or e})"
+                    ) from None
+    except zipfile.BadZipFile as e:  # a bad CRC, a truncated member
         raise ArchiveRefused(f"{where}: member {info.filename} is damaged ({e})") from None
-    except (RuntimeError, NotImplementedError, EOFError, OSError) as e:   # encrypted, unknown method
+    except (RuntimeError, NotImplementedError, EOFError, OSError) as e:  # encrypted, unknown method
         raise ArchiveRefused(f"{where}: member {info.filename} cannot be read ({e})") from None
     return b"".join(parts)
 
 
-def extract_member(archive: zipfile.ZipFile, name: str, target: Path, where: str,
-                   limits: Limits = LIMITS) -> Path:
+def extract_member(archive: zipfile.ZipFile, name: str, target: Path, where: str, limits: Limits = LIMITS) -> Path:
     """One member inflated to the file ``target`` (streamed)."""
     info = archive.getinfo(name)
     with open(target, "wb") as out:
@@ -148,12 +159,22 @@ def extract_all(path: str | Path, folder: str | Path, where: str, limits: Limits
                     continue
                 target.parent.mkdir(parents=True, exist_ok=True)
                 out = open(target, "wb")
-            except OSError as e:   # a member that is a file and a folder at once; a full disk
-                raise ArchiveRefused(f"{where}: member {info.filename} cannot be unpacked "
-                                     f"({e.strerror or e}: a file and a folder of the same name?)") from None
+            except OSError as e:  # a member that is a file and a folder at once; a full disk
+                raise ArchiveRefused(
+                    f"{where}: member {info.filename} cannot be unpacked "
+                    f"({e.strerror or e}: a file and a folder of the same name?)"
+                ) from None
             with out:
                 _inflate(archive, info, where, out, info.file_size)
 
 
-__all__ = ["Limits", "LIMITS", "ArchiveRefused", "check_members", "read_text_member", "extract_member",
-           "extract_all", "member_path"]
+__all__ = [
+    "Limits",
+    "LIMITS",
+    "ArchiveRefused",
+    "check_members",
+    "read_text_member",
+    "extract_member",
+    "extract_all",
+    "member_path",
+]

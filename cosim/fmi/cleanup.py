@@ -8,6 +8,7 @@ would have ended (the previous handler, or the default action). Only the process
 registered a thing removes it: a forked child (a sweep worker) inherits the registry
 but not the ownership.
 """
+
 from __future__ import annotations
 
 import atexit
@@ -19,11 +20,11 @@ import threading
 from contextlib import contextmanager
 from pathlib import Path
 
-_folders: dict[str, int] = {}      # path -> pid of the process that owns it
+_folders: dict[str, int] = {}  # path -> pid of the process that owns it
 _processes: dict[int, object] = {}  # pid -> subprocess.Popen, owned by os.getpid() at registration
 _owner_of_processes: dict[int, int] = {}
 _lock = threading.Lock()
-_installed: list = []               # the previous SIGTERM handler, once ours is installed
+_installed: list = []  # the previous SIGTERM handler, once ours is installed
 _at_exit: list = []
 
 
@@ -53,7 +54,7 @@ def _on_sigterm(signum, frame) -> None:
         return
     if previous == signal.SIG_IGN:
         return
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)   # end as the signal would have ended us
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # end as the signal would have ended us
     os.kill(os.getpid(), signal.SIGTERM)
 
 
@@ -65,7 +66,7 @@ def _install() -> None:
         return
     try:
         _installed.append(signal.signal(signal.SIGTERM, _on_sigterm))
-    except (ValueError, OSError):   # not the main interpreter
+    except (ValueError, OSError):  # not the main interpreter
         pass
 
 

@@ -6,6 +6,7 @@ the start values — so a change to any source gives a new file and a rebuild,
 and an unchanged one is reused. Folder: $HYDROCOSIM_FMU_CACHE, else
 $XDG_CACHE_HOME/hydrocosim/fmus, else ~/.cache/hydrocosim/fmus.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -22,6 +23,7 @@ def fmu_cache_dir() -> Path:
     if env:
         return Path(env)
     from fmu_build.compile import cache_dir
+
     return cache_dir() / "fmus"
 
 
@@ -30,12 +32,18 @@ def _source_files(table_folder: Path, model_file: Path) -> list[Path]:
     library, components/ included), its circuit file or table, and fmu_build itself."""
     import fmu_build
 
-    files = [p for p in table_folder.rglob("*") if p.is_file() and p.suffix in (".c", ".h", ".toml")
-             and "__pycache__" not in p.parts]
+    files = [
+        p
+        for p in table_folder.rglob("*")
+        if p.is_file() and p.suffix in (".c", ".h", ".toml") and "__pycache__" not in p.parts
+    ]
     files.append(model_file)
     pkg = Path(fmu_build.__file__).parent
-    files += [p for p in pkg.rglob("*") if p.is_file() and p.suffix in (".py", ".c", ".h", ".xml", ".html", ".txt")
-              and "__pycache__" not in p.parts]
+    files += [
+        p
+        for p in pkg.rglob("*")
+        if p.is_file() and p.suffix in (".py", ".c", ".h", ".xml", ".html", ".txt") and "__pycache__" not in p.parts
+    ]
     return sorted(files)
 
 
@@ -56,7 +64,7 @@ def fmu_fingerprint(model: str | Path, preset: str | None, values: dict | None) 
     return h.hexdigest()[:12], table
 
 
-MEMO = "fingerprints.json"   # in the cache folder: the last fingerprint of each request
+MEMO = "fingerprints.json"  # in the cache folder: the last fingerprint of each request
 
 
 def _signature(files: list[Path]) -> list:
@@ -79,8 +87,14 @@ def _memo_key(model, preset, values) -> str:
     import hydrocosim_models
 
     here = [str(Path(m.__file__).resolve().parent) for m in (fmu_build, hydraulics_c, hydrocosim_models)]
-    return json.dumps([str(Path(model).resolve()) if str(model).endswith(".toml") else str(model), preset,
-                       sorted((k, repr(v)) for k, v in (values or {}).items()), here])
+    return json.dumps(
+        [
+            str(Path(model).resolve()) if str(model).endswith(".toml") else str(model),
+            preset,
+            sorted((k, repr(v)) for k, v in (values or {}).items()),
+            here,
+        ]
+    )
 
 
 def _memo_read(folder: Path) -> dict:
@@ -101,8 +115,9 @@ def _memo_write(folder: Path, memo: dict) -> None:
         pass
 
 
-def ensure_fmu(model: str | Path, preset: str | None = None, values: dict | None = None,
-               folder: str | Path | None = None, log=None) -> Path:
+def ensure_fmu(
+    model: str | Path, preset: str | None = None, values: dict | None = None, folder: str | Path | None = None, log=None
+) -> Path:
     """Path of the FMU of ``model`` (fmu_build name or table path) with ``preset``/``values``,
     building it into the cache folder if it is missing or its sources changed.
 
@@ -129,8 +144,12 @@ def ensure_fmu(model: str | Path, preset: str | None = None, values: dict | None
     def remember():
         files = _source_files(Path(table.folder), Path(table.path))
         memo = _memo_read(folder)
-        memo[key] = {"roots": [str(table.folder)], "model_file": str(table.path), "name": name,
-                     "signature": _signature(files)}
+        memo[key] = {
+            "roots": [str(table.folder)],
+            "model_file": str(table.path),
+            "name": name,
+            "signature": _signature(files),
+        }
         _memo_write(folder, memo)
 
     if path.is_file():

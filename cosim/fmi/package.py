@@ -7,6 +7,7 @@ one file per distinct source (components that share an FMU share the file). The 
 bounded too: its component count, and its step count (duration / macro step), which bounds
 the rows a run keeps and its time (a baseStepSize of 1e-300 would never end).
 """
+
 from __future__ import annotations
 
 import math
@@ -17,9 +18,9 @@ from cosim.errors import CosimError
 
 from .archive import Limits, check_members, extract_member, read_text_member
 
-SSP_LIMITS = Limits(xml_bytes=16 << 20)   # an SSD or SSV: tens of thousands of elements still fit
+SSP_LIMITS = Limits(xml_bytes=16 << 20)  # an SSD or SSV: tens of thousands of elements still fit
 MAX_COMPONENTS = 1000
-MAX_STEPS = 10_000_000                    # macro steps of one run: its rows are kept in memory
+MAX_STEPS = 10_000_000  # macro steps of one run: its rows are kept in memory
 
 
 def open_package(path: Path) -> zipfile.ZipFile:
@@ -54,7 +55,7 @@ def extract_fmus(z: zipfile.ZipFile, entries: list[str], workdir: Path, where: s
     files: dict[str, Path] = {}
     for entry in entries:
         if entry not in files:
-            target = workdir / str(len(files)) / Path(entry).name   # messages name the FMU by its file name
+            target = workdir / str(len(files)) / Path(entry).name  # messages name the FMU by its file name
             target.parent.mkdir()
             files[entry] = extract_member(z, entry, target, where, SSP_LIMITS)
     return [files[e] for e in entries]
@@ -65,12 +66,22 @@ def step_count(duration: float, step: float, where: str) -> int:
     shorter than a whole step), refused above ``MAX_STEPS``."""
     ratio = duration / step
     if not math.isfinite(ratio) or ratio > MAX_STEPS:
-        raise CosimError(f"{where}: duration {duration:g} s in macro steps of {step:g} s is {ratio:.3g} steps, "
-                         f"more than the limit of {MAX_STEPS:.0e}; allowed: duration / macro step ≤ {MAX_STEPS:.0e}")
+        raise CosimError(
+            f"{where}: duration {duration:g} s in macro steps of {step:g} s is {ratio:.3g} steps, "
+            f"more than the limit of {MAX_STEPS:.0e}; allowed: duration / macro step ≤ {MAX_STEPS:.0e}"
+        )
     from cosim.machine.limits import step_count as whole_steps
 
     return whole_steps(duration, step)
 
 
-__all__ = ["SSP_LIMITS", "MAX_COMPONENTS", "MAX_STEPS", "open_package", "read_description",
-           "check_component_count", "extract_fmus", "step_count"]
+__all__ = [
+    "SSP_LIMITS",
+    "MAX_COMPONENTS",
+    "MAX_STEPS",
+    "open_package",
+    "read_description",
+    "check_component_count",
+    "extract_fmus",
+    "step_count",
+]

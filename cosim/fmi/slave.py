@@ -26,6 +26,7 @@ enter and exit initialization mode. fmi2DoStep's noSetFMUStatePriorToCurrentPoin
 fmi2True unless a saved state may still be restored after the step (``save_state`` until
 ``release_state``): an FMU may drop the history it keeps for a rollback on fmi2True.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -40,7 +41,7 @@ import numpy as np
 from cosim.errors import CosimError, StepDiscarded
 
 FMI2_OK, FMI2_WARNING, FMI2_DISCARD, FMI2_ERROR, FMI2_FATAL, FMI2_PENDING = range(6)
-FMI2_LAST_SUCCESSFUL_TIME, FMI2_TERMINATED = 2, 3   # fmi2StatusKind
+FMI2_LAST_SUCCESSFUL_TIME, FMI2_TERMINATED = 2, 3  # fmi2StatusKind
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
 # Prototypes without argument conversion: the master passes plain integers
@@ -74,15 +75,17 @@ def _check_archive(path: Path) -> None:
                 raise CosimError(f"FMU {path}: not an FMU: the archive has no modelDescription.xml") from None
     except zipfile.BadZipFile:
         raise CosimError(f"FMU {path}: not an FMU: the file is not a zip archive") from None
-    except (OSError, RuntimeError, NotImplementedError, EOFError) as e:   # unreadable, encrypted, bad compression
+    except (OSError, RuntimeError, NotImplementedError, EOFError) as e:  # unreadable, encrypted, bad compression
         raise CosimError(f"FMU {path}: cannot read the archive ({e})") from None
     try:
         version = ElementTree.fromstring(text).get("fmiVersion")
     except ElementTree.ParseError as e:
         raise CosimError(f"FMU {path}: modelDescription.xml is not valid XML ({e})") from None
     if version != "2.0":
-        raise CosimError(f"FMU {path}: an FMI {version or '(no fmiVersion)'} FMU; this master runs FMI 2.0 "
-                         f"and 3.0 Co-Simulation FMUs")
+        raise CosimError(
+            f"FMU {path}: an FMI {version or '(no fmiVersion)'} FMU; this master runs FMI 2.0 "
+            f"and 3.0 Co-Simulation FMUs"
+        )
 
 
 def _check_binary(path: Path, folder: Path, identifier: str) -> None:
@@ -93,9 +96,11 @@ def _check_binary(path: Path, folder: Path, identifier: str) -> None:
     if (binaries / platform / (identifier + sharedLibraryExtension)).is_file():
         return
     have = sorted(p.name for p in binaries.iterdir() if p.is_dir()) if binaries.is_dir() else []
-    raise CosimError(f"FMU {path}: no binary for this platform ({platform}: binaries/{platform}/"
-                     f"{identifier}{sharedLibraryExtension} is missing); it has "
-                     f"{', '.join(have) if have else 'no binaries'}")
+    raise CosimError(
+        f"FMU {path}: no binary for this platform ({platform}: binaries/{platform}/"
+        f"{identifier}{sharedLibraryExtension} is missing); it has "
+        f"{', '.join(have) if have else 'no binaries'}"
+    )
 
 
 def read_archive(path: Path, unzipped: Path | None = None):
@@ -116,8 +121,10 @@ def read_archive(path: Path, unzipped: Path | None = None):
     except Exception as e:  # fmpy raises plain Exceptions for invalid archives
         raise CosimError(f"FMU {path}: cannot read modelDescription.xml ({e})") from None
     if md.fmiVersion != "2.0" or md.coSimulation is None:
-        raise CosimError(f"FMU {path}: needs FMI 2.0 Co-Simulation "
-                         f"(found FMI {md.fmiVersion}, co-simulation: {md.coSimulation is not None})")
+        raise CosimError(
+            f"FMU {path}: needs FMI 2.0 Co-Simulation "
+            f"(found FMI {md.fmiVersion}, co-simulation: {md.coSimulation is not None})"
+        )
     if unzipped is not None:
         return md, Path(unzipped), False
     folder = make_folder("hydrocosim-fmu-")
@@ -131,8 +138,9 @@ def read_archive(path: Path, unzipped: Path | None = None):
     return md, folder, True
 
 
-def lookup_variable(variables: dict, owner: str, name: str, causality: tuple[str, ...] | None = None,
-                    role: str = "variable"):
+def lookup_variable(
+    variables: dict, owner: str, name: str, causality: tuple[str, ...] | None = None, role: str = "variable"
+):
     """variables[name], checked: one CosimError naming ``owner`` (e.g. "FMU jib.fmu"), the
     variable and its wanted role, with close matches if it does not exist or the causality
     it would need if it has another; exchanged inputs/outputs must be Real."""
@@ -142,8 +150,9 @@ def lookup_variable(variables: dict, owner: str, name: str, causality: tuple[str
         hint = f"; close matches: {', '.join(close)}" if close else ""
         raise CosimError(f"{owner} has no variable {name!r} (wanted as {role}){hint}")
     if causality and v.causality not in causality:
-        raise CosimError(f"{owner}: {name!r} is a {v.causality}, "
-                         f"but the binding uses it as {role} (needs {' or '.join(causality)})")
+        raise CosimError(
+            f"{owner}: {name!r} is a {v.causality}, but the binding uses it as {role} (needs {' or '.join(causality)})"
+        )
     if v.type != "Real" and role in ("input", "output"):
         raise CosimError(f"{owner}: {name!r} is {v.type}; exchanged variables must be Real")
     return v
@@ -161,7 +170,7 @@ class FmuSlave:
         s.inputs[:] = x, v; s.set_inputs(); s.do_step(t, h); s.get_outputs(); s.outputs[0]
     """
 
-    state_slots = 2   # save_state/restore_state slots (below)
+    state_slots = 2  # save_state/restore_state slots (below)
 
     def __init__(self, fmu_path: str | Path, instance_name: str = "hydraulics", unzipped: Path | None = None):
         """``unzipped``: the FMU's folder, already unpacked by the caller (who removes it)."""
@@ -171,7 +180,7 @@ class FmuSlave:
         self._tmp = None
         md, folder, owned = read_archive(self.path, unzipped)
         self.model_description = md
-        self._tmp = folder if owned else None   # removed by close
+        self._tmp = folder if owned else None  # removed by close
         self.variables = {v.name: v for v in md.modelVariables}
         self.guid = md.guid
         self.log: deque[str] = deque(maxlen=20)
@@ -183,15 +192,20 @@ class FmuSlave:
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = self._logger
         from fmpy.fmi2 import defaultCallbacks
+
         callbacks.allocateMemory = defaultCallbacks.allocateMemory  # libc calloc/free
         callbacks.freeMemory = defaultCallbacks.freeMemory
         self._callbacks = callbacks
         cwd = os.getcwd()
         try:
-            self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(folder),
-                                 modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
+            self.fmu = FMU2Slave(
+                guid=md.guid,
+                unzipDirectory=str(folder),
+                modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName=instance_name,
+            )
         except Exception as e:  # the binary does not load (wrong architecture, missing library)
-            os.chdir(cwd)   # fmpy loads from the binary's folder and leaves it there on failure
+            os.chdir(cwd)  # fmpy loads from the binary's folder and leaves it there on failure
             self.close()
             raise CosimError(f"FMU {self.path}: cannot load its binary for this platform ({e})") from None
         try:
@@ -199,7 +213,7 @@ class FmuSlave:
         except Exception as e:
             text = self._log_text()
             try:
-                self.fmu.freeLibrary()   # no instance to free
+                self.fmu.freeLibrary()  # no instance to free
             except Exception:
                 pass
             self.fmu = None
@@ -222,11 +236,11 @@ class FmuSlave:
         # slot 1 for the master's redo of a discarded step
         self._states = (c_void_p(), c_void_p())
         self._state = self._states[0]
-        self._kept_slots: set[int] = set()   # saved states a restore may still come back to
-        self.no_set_prior = 1                 # fmi2DoStep's noSetFMUStatePriorToCurrentPoint
-        self._start_values: dict = {}         # set_parameters before initialize, set after setup
+        self._kept_slots: set[int] = set()  # saved states a restore may still come back to
+        self.no_set_prior = 1  # fmi2DoStep's noSetFMUStatePriorToCurrentPoint
+        self._start_values: dict = {}  # set_parameters before initialize, set after setup
         self.initialized = False
-        self.fmi_state = "instantiated"   # as far as the calls made tell (module text)
+        self.fmi_state = "instantiated"  # as far as the calls made tell (module text)
         self.inputs = np.zeros(0)
         self.outputs = np.zeros(0)
         self.input_names: list[str] = []
@@ -287,7 +301,12 @@ class FmuSlave:
         self.outputs = np.ctypeslib.as_array(self._out_buf) if out_vars else np.zeros(0)
         # Everything a call needs, as plain integers: no conversion per step.
         self._args_in = (self._component, ctypes.addressof(self._in_vr), len(in_vars), ctypes.addressof(self._in_buf))
-        self._args_out = (self._component, ctypes.addressof(self._out_vr), len(out_vars), ctypes.addressof(self._out_buf))
+        self._args_out = (
+            self._component,
+            ctypes.addressof(self._out_vr),
+            len(out_vars),
+            ctypes.addressof(self._out_buf),
+        )
         for v in in_vars:
             if v.start is not None:
                 self.inputs[self.input_names.index(v.name)] = float(v.start)
@@ -308,8 +327,13 @@ class FmuSlave:
         self._der_order = (c_int * len(variables))(*([1] * len(variables)))
         self._der_buf = (c_double * len(variables))()
         self.input_derivatives = np.ctypeslib.as_array(self._der_buf) if variables else np.zeros(0)
-        self._args_der = (self._component, ctypes.addressof(self._der_vr), len(variables),
-                          ctypes.addressof(self._der_order), ctypes.addressof(self._der_buf))
+        self._args_der = (
+            self._component,
+            ctypes.addressof(self._der_vr),
+            len(variables),
+            ctypes.addressof(self._der_order),
+            ctypes.addressof(self._der_buf),
+        )
 
     def initialize(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
         """setup experiment, the start values kept by ``set_parameters``, initialization mode
@@ -338,7 +362,7 @@ class FmuSlave:
             self.fmu.reset()
         except Exception as e:
             raise CosimError(f"FMU {self.path.name}: reset failed ({e}); {self._log_text()}") from None
-        self._kept_slots.clear()   # the states saved before are of the run that ended
+        self._kept_slots.clear()  # the states saved before are of the run that ended
         self.no_set_prior = 1
         self.initialized = False
         self.fmi_state = "instantiated"
@@ -378,21 +402,25 @@ class FmuSlave:
             last = self._status(self._real_status, FMI2_LAST_SUCCESSFUL_TIME, c_double)
             terminated = bool(terminated)
             if terminated:
-                what = (f"the FMU ended the run at t = {last if last is not None else t:.6g} s "
-                        f"(fmi2Terminated)")
+                what = f"the FMU ended the run at t = {last if last is not None else t:.6g} s (fmi2Terminated)"
             else:
-                what = (f"FMU {self.path.name}: {call} returned Discard: it computed the step only up to "
-                        + (f"t = {last:.6g} s" if last is not None else "a time it does not give")
-                        + " (fmi2LastSuccessfulTime)")
-            raise StepDiscarded(what, fmu=self.path.name, time=t, step=h, terminated=terminated,
-                                last_time=last, log=self._log_text())
+                what = (
+                    f"FMU {self.path.name}: {call} returned Discard: it computed the step only up to "
+                    + (f"t = {last:.6g} s" if last is not None else "a time it does not give")
+                    + " (fmi2LastSuccessfulTime)"
+                )
+            raise StepDiscarded(
+                what, fmu=self.path.name, time=t, step=h, terminated=terminated, last_time=last, log=self._log_text()
+            )
         if status == FMI2_PENDING:
             cancelled = self._cancel_step(self._component) <= FMI2_WARNING
-            self.fmi_state = "stepCanceled"   # also when refused: the step is not to be waited for
+            self.fmi_state = "stepCanceled"  # also when refused: the step is not to be waited for
             how = "cancelled (fmi2CancelStep)" if cancelled else "abandoned (fmi2CancelStep refused)"
-            raise CosimError(f"FMU {self.path.name}: {call} returned Pending (an asynchronous step); this "
-                             f"master runs every step to its end and does not wait for asynchronous steps, "
-                             f"so the step was {how}; {self._log_text()}")
+            raise CosimError(
+                f"FMU {self.path.name}: {call} returned Pending (an asynchronous step); this "
+                f"master runs every step to its end and does not wait for asynchronous steps, "
+                f"so the step was {how}; {self._log_text()}"
+            )
         self._fail(call, status)
 
     def _status(self, function, kind: int, ctype):
@@ -423,7 +451,7 @@ class FmuSlave:
         status = self._set_state(self._component, self._states[slot].value)
         if status > FMI2_WARNING:
             self._fail("fmi2SetFMUstate", status)
-        self.fmi_state = "stepComplete"   # the states saved here are of completed steps
+        self.fmi_state = "stepComplete"  # the states saved here are of completed steps
 
     def c_handles(self) -> dict:
         """Addresses a compiled loop (cosim/stepping/cosim_loop.c) calls the bound exchange with: the
@@ -432,17 +460,28 @@ class FmuSlave:
         ``inputs``, ``outputs`` and ``input_derivatives`` share them)."""
         address = lambda f: ctypes.cast(f, c_void_p).value  # noqa: E731
         # the calls through the pointers the Python loop uses (a test may stand in for one)
-        h = {"component": self._component, "set_real": address(self._set_real),
-             "get_real": address(self._get_real), "do_step": address(self._do_step),
-             "set_derivatives": address(self._set_derivatives),
-             "get_state": address(self._get_state), "set_state": address(self._set_state),
-             "state": ctypes.addressof(self._state),
-             "in_vr": ctypes.addressof(self._in_vr), "inputs": ctypes.addressof(self._in_buf),
-             "n_in": len(self.input_names), "out_vr": ctypes.addressof(self._out_vr),
-             "outputs": ctypes.addressof(self._out_buf), "n_out": len(self.output_names)}
+        h = {
+            "component": self._component,
+            "set_real": address(self._set_real),
+            "get_real": address(self._get_real),
+            "do_step": address(self._do_step),
+            "set_derivatives": address(self._set_derivatives),
+            "get_state": address(self._get_state),
+            "set_state": address(self._set_state),
+            "state": ctypes.addressof(self._state),
+            "in_vr": ctypes.addressof(self._in_vr),
+            "inputs": ctypes.addressof(self._in_buf),
+            "n_in": len(self.input_names),
+            "out_vr": ctypes.addressof(self._out_vr),
+            "outputs": ctypes.addressof(self._out_buf),
+            "n_out": len(self.output_names),
+        }
         if self.input_derivative_names:
-            h.update(der_vr=ctypes.addressof(self._der_vr), der_order=ctypes.addressof(self._der_order),
-                     derivatives=ctypes.addressof(self._der_buf))
+            h.update(
+                der_vr=ctypes.addressof(self._der_vr),
+                der_order=ctypes.addressof(self._der_order),
+                derivatives=ctypes.addressof(self._der_buf),
+            )
         return h
 
     @property
@@ -480,6 +519,7 @@ class FmuSlave:
             self.fmu = None
         if getattr(self, "_tmp", None):
             from cosim.fmi.cleanup import remove_folder
+
             remove_folder(self._tmp)
             self._tmp = None
 

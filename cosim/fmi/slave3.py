@@ -21,6 +21,7 @@ the step (``save_state`` until ``release_state``), as in the FMI 2.0 slave.
 
 ``make_slave`` and ``read_any_archive`` choose the slave by the archive's fmiVersion.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -36,17 +37,33 @@ from cosim.fmi.slave import FmuSlave, lookup_variable
 
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal"}
-FMI2_TYPE = {"Float64": "Real", "Float32": "Real", "Boolean": "Boolean", "String": "String",
-             "Enumeration": "Enumeration", **{t: "Integer" for t in
-                                              ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64",
-                                               "UInt64")}}
-CALLS = {"set_real": "fmi3SetFloat64", "get_real": "fmi3GetFloat64", "do_step": "fmi3DoStep",
-         "save": "fmi3GetFMUState", "restore": "fmi3SetFMUState", "set_derivatives": "fmi3SetFloat64",
-         "instantiate": "fmi3InstantiateCoSimulation", "exit_init": "fmi3ExitInitializationMode",
-         "reset": "fmi3Reset"}
+FMI2_TYPE = {
+    "Float64": "Real",
+    "Float32": "Real",
+    "Boolean": "Boolean",
+    "String": "String",
+    "Enumeration": "Enumeration",
+    **{t: "Integer" for t in ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")},
+}
+CALLS = {
+    "set_real": "fmi3SetFloat64",
+    "get_real": "fmi3GetFloat64",
+    "do_step": "fmi3DoStep",
+    "save": "fmi3GetFMUState",
+    "restore": "fmi3SetFMUState",
+    "set_derivatives": "fmi3SetFloat64",
+    "instantiate": "fmi3InstantiateCoSimulation",
+    "exit_init": "fmi3ExitInitializationMode",
+    "reset": "fmi3Reset",
+}
 
-FMI3_NAME = {"fmi2SetReal": "fmi3SetFloat64", "fmi2GetReal": "fmi3GetFloat64", "fmi2DoStep": "fmi3DoStep",
-             "fmi2GetFMUstate": "fmi3GetFMUState", "fmi2SetFMUstate": "fmi3SetFMUState"}
+FMI3_NAME = {
+    "fmi2SetReal": "fmi3SetFloat64",
+    "fmi2GetReal": "fmi3GetFloat64",
+    "fmi2DoStep": "fmi3DoStep",
+    "fmi2GetFMUstate": "fmi3GetFMUState",
+    "fmi2SetFMUstate": "fmi3SetFMUState",
+}
 
 _ARRAY_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p, c_size_t)
 _DO_STEP = CFUNCTYPE(c_int, c_void_p, c_double, c_double, c_bool, c_void_p, c_void_p, c_void_p, c_void_p)
@@ -82,6 +99,7 @@ def check_archive(path: Path) -> None:
     an FMI 2.0 one: one CosimError naming the file otherwise."""
     if (fmi_version(path) or "").startswith("3."):
         from fmpy import read_model_description
+
         try:
             md = read_model_description(str(path), validate=False)
         except Exception as e:  # fmpy raises plain Exceptions for invalid archives
@@ -89,6 +107,7 @@ def check_archive(path: Path) -> None:
         _refusals(md, path)
         return
     from cosim.fmi.slave import _check_archive
+
     _check_archive(path)
 
 
@@ -96,11 +115,18 @@ def _refusals(md, path: Path) -> None:
     """One CosimError naming what of the FMU this master does not import (module text)."""
     where = f"FMU {path}"
     if md.coSimulation is None:
-        offers = [k for k, i in (("model exchange", md.modelExchange), ("scheduled execution",
-                                                                          getattr(md, "scheduledExecution", None)))
-                  if i is not None]
-        raise CosimError(f"{where}: an FMI 3.0 FMU without Co-Simulation (it offers "
-                         f"{' and '.join(offers) or 'no interface'}); this master imports FMI 3.0 Co-Simulation")
+        offers = [
+            k
+            for k, i in (
+                ("model exchange", md.modelExchange),
+                ("scheduled execution", getattr(md, "scheduledExecution", None)),
+            )
+            if i is not None
+        ]
+        raise CosimError(
+            f"{where}: an FMI 3.0 FMU without Co-Simulation (it offers "
+            f"{' and '.join(offers) or 'no interface'}); this master imports FMI 3.0 Co-Simulation"
+        )
     for v in md.modelVariables:
         what = None
         if v.dimensions:
@@ -112,9 +138,11 @@ def _refusals(md, path: Path) -> None:
         elif v.type not in FMI2_TYPE:
             what = f"a {v.type} variable"
         if what:
-            raise CosimError(f"{where}: {v.name!r} is {what}; this master imports FMI 3.0 FMUs with scalar "
-                             f"Float64, Float32, Int, UInt, Boolean, String and Enumeration variables only "
-                             f"(no arrays, clocks or Binary)")
+            raise CosimError(
+                f"{where}: {v.name!r} is {what}; this master imports FMI 3.0 FMUs with scalar "
+                f"Float64, Float32, Int, UInt, Boolean, String and Enumeration variables only "
+                f"(no arrays, clocks or Binary)"
+            )
 
 
 def _check_binary(path: Path, folder: Path, identifier: str) -> None:
@@ -126,9 +154,11 @@ def _check_binary(path: Path, folder: Path, identifier: str) -> None:
     if (binaries / platform_tuple / (identifier + sharedLibraryExtension)).is_file():
         return
     have = sorted(p.name for p in binaries.iterdir() if p.is_dir()) if binaries.is_dir() else []
-    raise CosimError(f"FMU {path}: no binary for this platform ({platform_tuple}: binaries/{platform_tuple}/"
-                     f"{identifier}{sharedLibraryExtension} is missing); it has "
-                     f"{', '.join(have) if have else 'no binaries'}")
+    raise CosimError(
+        f"FMU {path}: no binary for this platform ({platform_tuple}: binaries/{platform_tuple}/"
+        f"{identifier}{sharedLibraryExtension} is missing); it has "
+        f"{', '.join(have) if have else 'no binaries'}"
+    )
 
 
 def _shown(md):
@@ -168,6 +198,7 @@ def read_any_archive(path: Path):
     if is_fmi3(path):
         return read_archive3(path)[:3]
     from cosim.fmi.slave import read_archive
+
     return read_archive(path)
 
 
@@ -191,8 +222,10 @@ class _TypedCalls:
             getattr(self._fmu, "setInt64" if t == "Enumeration" else "set" + t)([vr], [cast(value)])
 
     def _get(self, vrs) -> list:
-        return [getattr(self._fmu, "getInt64" if self._types[vr] == "Enumeration" else "get" + self._types[vr])(
-            [vr])[0] for vr in vrs]
+        return [
+            getattr(self._fmu, "getInt64" if self._types[vr] == "Enumeration" else "get" + self._types[vr])([vr])[0]
+            for vr in vrs
+        ]
 
     def setReal(self, vrs, values):
         self._set(vrs, values, float)
@@ -218,9 +251,22 @@ class _TypedCalls:
 
 class _Shim(ctypes.Structure):
     """hc_fmi3_shim of cosim/fmi/fmi3_shim.c: the instance, its functions, fmi3DoStep's flags."""
-    _fields_ = [(name, c_void_p) for name in ("instance", "set_float64", "get_float64", "do_step", "get_state",
-                                              "set_state", "event_handling_needed", "terminate", "early_return",
-                                              "last_successful_time")]
+
+    _fields_ = [
+        (name, c_void_p)
+        for name in (
+            "instance",
+            "set_float64",
+            "get_float64",
+            "do_step",
+            "get_state",
+            "set_state",
+            "event_handling_needed",
+            "terminate",
+            "early_return",
+            "last_successful_time",
+        )
+    ]
 
 
 _shim_library = None
@@ -231,6 +277,7 @@ def _shim():
     global _shim_library
     if _shim_library is None:
         from cosim.stepping.compiled import library_path
+
         _shim_library = ctypes.CDLL(str(library_path(Path(__file__).with_name("fmi3_shim.c"))))
     return _shim_library
 
@@ -291,11 +338,12 @@ class Fmu3Slave:
         self._tmp = None
         self.fmu = None
         if not self.path.is_file():
-            raise CosimError(f"FMU {self.path}: " + ("a folder, not an FMU file" if self.path.is_dir()
-                                                     else "no such file"))
+            raise CosimError(
+                f"FMU {self.path}: " + ("a folder, not an FMU file" if self.path.is_dir() else "no such file")
+            )
         md, folder, owned, raw = read_archive3(self.path, unzipped)
         self.model_description = md
-        self._tmp = folder if owned else None   # removed by close
+        self._tmp = folder if owned else None  # removed by close
         self.variables = {v.name: v for v in md.modelVariables}
         self.fmi3_types = {v.name: v.type for v in raw.modelVariables}
         self.guid = md.guid
@@ -303,7 +351,7 @@ class Fmu3Slave:
         self.instance = instance_name
         self._open(raw, folder, instance_name)
         self._calls = _TypedCalls(self._fmu3, {v.valueReference: v.type for v in raw.modelVariables})
-        self.fmu = self._calls   # the FMI 2.0 named calls of cosim.fmi.system
+        self.fmu = self._calls  # the FMI 2.0 named calls of cosim.fmi.system
         self._states = (c_void_p(), c_void_p())
         self.initialized = False
         self.fmi_state = "instantiated"
@@ -311,9 +359,9 @@ class Fmu3Slave:
         self.input_names: list[str] = []
         self.output_names: list[str] = []
         self.input_derivative_names: list[str] = []
-        self.no_set_prior = 1            # fmi3DoStep's noSetFMUStatePriorToCurrentPoint (module text)
+        self.no_set_prior = 1  # fmi3DoStep's noSetFMUStatePriorToCurrentPoint (module text)
         self._kept_slots: set[int] = set()
-        self._flags = (c_bool(), c_bool(), c_bool(), c_double())   # eventHandlingNeeded, terminate, early, last
+        self._flags = (c_bool(), c_bool(), c_bool(), c_double())  # eventHandlingNeeded, terminate, early, last
         self._flag_args = tuple(ctypes.addressof(f) for f in self._flags)
 
     def _open(self, raw, folder: Path, instance_name: str) -> None:
@@ -324,16 +372,21 @@ class Fmu3Slave:
 
         cwd = os.getcwd()
         try:
-            self._fmu3 = FMU3Slave(guid=raw.instantiationToken, unzipDirectory=str(folder),
-                                   modelIdentifier=raw.coSimulation.modelIdentifier, instanceName=instance_name)
+            self._fmu3 = FMU3Slave(
+                guid=raw.instantiationToken,
+                unzipDirectory=str(folder),
+                modelIdentifier=raw.coSimulation.modelIdentifier,
+                instanceName=instance_name,
+            )
         except Exception as e:  # the binary does not load (wrong architecture, missing library)
             os.chdir(cwd)
             self._fmu3 = None
             self.close()
             raise CosimError(f"FMU {self.path}: cannot load its binary for this platform ({e})") from None
         try:
-            self._fmu3.instantiate(visible=False, loggingOn=False, eventModeUsed=False, earlyReturnAllowed=False,
-                                   logMessage=logger)
+            self._fmu3.instantiate(
+                visible=False, loggingOn=False, eventModeUsed=False, earlyReturnAllowed=False, logMessage=logger
+            )
         except Exception as e:
             text = self._log_text()
             try:
@@ -345,8 +398,10 @@ class Fmu3Slave:
             raise CosimError(f"FMU {self.path}: fmi3InstantiateCoSimulation failed ({e}); {text}") from None
         dll = self._fmu3.dll
         self._component = self._fmu3.component
-        self._raw = {"Float64": (_raw(dll.fmi3SetFloat64, _ARRAY_CALL), _raw(dll.fmi3GetFloat64, _ARRAY_CALL)),
-                     "Float32": (_raw(dll.fmi3SetFloat32, _ARRAY_CALL), _raw(dll.fmi3GetFloat32, _ARRAY_CALL))}
+        self._raw = {
+            "Float64": (_raw(dll.fmi3SetFloat64, _ARRAY_CALL), _raw(dll.fmi3GetFloat64, _ARRAY_CALL)),
+            "Float32": (_raw(dll.fmi3SetFloat32, _ARRAY_CALL), _raw(dll.fmi3GetFloat32, _ARRAY_CALL)),
+        }
         self._do_step = _raw(dll.fmi3DoStep, _DO_STEP)
         self._get_state = _raw(dll.fmi3GetFMUState, _STATE_CALL)
         self._set_state = _raw(dll.fmi3SetFMUState, _STATE_CALL)
@@ -368,7 +423,7 @@ class Fmu3Slave:
 
     @property
     def can_interpolate_inputs(self) -> bool:
-        return False   # FMI 3.0 Co-Simulation has no input derivatives
+        return False  # FMI 3.0 Co-Simulation has no input derivatives
 
     @property
     def can_rollback(self) -> bool:
@@ -380,9 +435,13 @@ class Fmu3Slave:
         for name, value in values.items():
             v = self.variable(name, ("parameter", "structuralParameter", "input"), "parameter")
             try:
-                {"Real": self._calls.setReal, "Integer": self._calls.setInteger, "Enumeration": self._calls.setInteger,
-                 "Boolean": self._calls.setBoolean, "String": self._calls.setString}[v.type](
-                    [v.valueReference], [value])
+                {
+                    "Real": self._calls.setReal,
+                    "Integer": self._calls.setInteger,
+                    "Enumeration": self._calls.setInteger,
+                    "Boolean": self._calls.setBoolean,
+                    "String": self._calls.setString,
+                }[v.type]([v.valueReference], [value])
             except Exception:
                 raise CosimError(f"FMU {self.path.name} refused {name} = {value!r}; {self._log_text()}") from None
 
@@ -427,7 +486,7 @@ class Fmu3Slave:
             self._fmu3.reset()
         except Exception as e:
             raise CosimError(f"FMU {self.path.name}: fmi3Reset failed ({e}); {self._log_text()}") from None
-        self._kept_slots.clear()   # the states saved before are of the run that ended
+        self._kept_slots.clear()  # the states saved before are of the run that ended
         self.no_set_prior = 1
         self.initialized = False
         self.fmi_state = "instantiated"
@@ -439,7 +498,7 @@ class Fmu3Slave:
             self._fail("fmi3SetFloat64", status)
 
     def set_input_derivatives(self) -> None:
-        pass   # none bound (bind_input_derivatives)
+        pass  # none bound (bind_input_derivatives)
 
     def get_outputs(self) -> None:
         status = self._out.receive()
@@ -457,17 +516,27 @@ class Fmu3Slave:
         and for a step whose terminateSimulation asks to end the run; a CosimError otherwise."""
         call = f"fmi3DoStep(t={t:.6g} s, h={h:g} s)"
         terminated, last = bool(self._flags[1].value), float(self._flags[3].value)
-        if status <= WARNING:   # completed, and the FMU asks to end the run
-            raise StepDiscarded(f"the FMU ended the run at t = {t + h:.6g} s (terminateSimulation)",
-                                fmu=self.path.name, time=t, step=h, terminated=True, last_time=t + h,
-                                log=self._log_text())
+        if status <= WARNING:  # completed, and the FMU asks to end the run
+            raise StepDiscarded(
+                f"the FMU ended the run at t = {t + h:.6g} s (terminateSimulation)",
+                fmu=self.path.name,
+                time=t,
+                step=h,
+                terminated=True,
+                last_time=t + h,
+                log=self._log_text(),
+            )
         if status == DISCARD:
             self.fmi_state = "stepFailed"
-            what = (f"the FMU ended the run at t = {last:.6g} s (terminateSimulation)" if terminated else
-                    f"FMU {self.path.name}: {call} returned Discard: it computed the step only up to "
-                    f"t = {last:.6g} s (lastSuccessfulTime)")
-            raise StepDiscarded(what, fmu=self.path.name, time=t, step=h, terminated=terminated,
-                                last_time=last, log=self._log_text())
+            what = (
+                f"the FMU ended the run at t = {last:.6g} s (terminateSimulation)"
+                if terminated
+                else f"FMU {self.path.name}: {call} returned Discard: it computed the step only up to "
+                f"t = {last:.6g} s (lastSuccessfulTime)"
+            )
+            raise StepDiscarded(
+                what, fmu=self.path.name, time=t, step=h, terminated=terminated, last_time=last, log=self._log_text()
+            )
         self._fail(call, status)
 
     def save_state(self, slot: int = 0) -> None:
@@ -505,22 +574,38 @@ class Fmu3Slave:
         lib = _shim()
         address = lambda f: ctypes.cast(f, c_void_p).value  # noqa: E731
         set64, get64 = self._raw["Float64"]
-        self._shim = _Shim(self._component, address(set64), address(get64), address(self._do_step),
-                           address(self._get_state), address(self._set_state), *self._flag_args)
+        self._shim = _Shim(
+            self._component,
+            address(set64),
+            address(get64),
+            address(self._do_step),
+            address(self._get_state),
+            address(self._set_state),
+            *self._flag_args,
+        )
         (_, args_in), (_, args_out) = self._in.direct, self._out.direct
-        return {"component": ctypes.addressof(self._shim), "set_real": address(lib.hc_fmi3_set_real),
-                "get_real": address(lib.hc_fmi3_get_real), "do_step": address(lib.hc_fmi3_do_step),
-                "set_derivatives": address(lib.hc_fmi3_set_derivatives),
-                "get_state": address(lib.hc_fmi3_get_state), "set_state": address(lib.hc_fmi3_set_state),
-                "state": ctypes.addressof(self._states[0]),
-                "in_vr": args_in[1], "inputs": args_in[3], "n_in": len(self.input_names),
-                "out_vr": args_out[1], "outputs": args_out[3], "n_out": len(self.output_names)}
+        return {
+            "component": ctypes.addressof(self._shim),
+            "set_real": address(lib.hc_fmi3_set_real),
+            "get_real": address(lib.hc_fmi3_get_real),
+            "do_step": address(lib.hc_fmi3_do_step),
+            "set_derivatives": address(lib.hc_fmi3_set_derivatives),
+            "get_state": address(lib.hc_fmi3_get_state),
+            "set_state": address(lib.hc_fmi3_set_state),
+            "state": ctypes.addressof(self._states[0]),
+            "in_vr": args_in[1],
+            "inputs": args_in[3],
+            "n_in": len(self.input_names),
+            "out_vr": args_out[1],
+            "outputs": args_out[3],
+            "n_out": len(self.output_names),
+        }
 
     def _log_text(self) -> str:
         return "FMU log: " + " | ".join(self.log) if self.log else "the FMU logged nothing"
 
     def _fail(self, call: str, status: int):
-        call = FMI3_NAME.get(call, call)   # the compiled loop names the FMI 2.0 calls it makes
+        call = FMI3_NAME.get(call, call)  # the compiled loop names the FMI 2.0 calls it makes
         if status == ERROR:
             self.fmi_state = "error"
         elif status == FATAL:
@@ -548,6 +633,7 @@ class Fmu3Slave:
             self.fmu = None
         if getattr(self, "_tmp", None):
             from cosim.fmi.cleanup import remove_folder
+
             remove_folder(self._tmp)
             self._tmp = None
 

@@ -40,6 +40,7 @@ the SSD alone keeps the valves at 0 V: at rest.
 imports nothing beyond pathlib (numpy, the master, fmpy, zipfile and ElementTree are
 imported where they are used).
 """
+
 from __future__ import annotations
 
 import math
@@ -57,9 +58,9 @@ NS = {
 }
 SSD_ENTRY = "SystemStructure.ssd"
 SCENARIO_ENTRY = "extra/com.opensimulationplatform/scenario.json"
-MECHANICS, HYDRAULICS = "mechanics", "hydraulics"   # the SSD's component names (libcosim instance names)
+MECHANICS, HYDRAULICS = "mechanics", "hydraulics"  # the SSD's component names (libcosim instance names)
 PARAMETER_SET = "start"
-MAX_SCENARIO_EVENTS = 200_000     # command changes written as scenario events (one per changed step and valve)
+MAX_SCENARIO_EVENTS = 200_000  # command changes written as scenario events (one per changed step and valve)
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)  # fixed entry times: the same inputs give the same package bytes
 _BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
@@ -79,8 +80,19 @@ class SspExport:
     without an equilibrium start); units: unit name → base-unit exponents (the SSD's Units).
     (A plain class: ``cosim --help`` imports this module and should not pay for dataclasses.)"""
 
-    def __init__(self, path, fmus, connections, parameters, commands, scenario, duration, macro_step,
-                 static_forces=None, units=None):
+    def __init__(
+        self,
+        path,
+        fmus,
+        connections,
+        parameters,
+        commands,
+        scenario,
+        duration,
+        macro_step,
+        static_forces=None,
+        units=None,
+    ):
         self.path, self.fmus, self.connections = Path(path), fmus, connections
         self.parameters, self.commands, self.scenario = parameters, commands, scenario
         self.duration, self.macro_step = duration, macro_step
@@ -92,6 +104,7 @@ class SspExport:
 
 # ---- the FMUs' variables ---------------------------------------------------------------
 
+
 class _Fmu:
     """The model description of one FMU, by variable name, with its unit definitions."""
 
@@ -101,7 +114,7 @@ class _Fmu:
         self.path, self.role = Path(path), role
         try:
             self.md = read_model_description(str(self.path), validate=False)
-        except Exception as e:   # fmpy raises plain Exceptions for archives it cannot read
+        except Exception as e:  # fmpy raises plain Exceptions for archives it cannot read
             raise CosimError(f"{role} FMU {self.path}: cannot read modelDescription.xml ({e})") from None
         if self.md.fmiVersion not in ("2.0", "3.0") or self.md.coSimulation is None:
             raise CosimError(f"{role} FMU {self.path}: an SSP needs FMI 2.0 (libcosim) or FMI 3.0 Co-Simulation")
@@ -110,6 +123,7 @@ class _Fmu:
 
     def variable(self, name: str, causality: tuple[str, ...], what: str):
         from cosim.fmi.slave import lookup_variable
+
         return lookup_variable(self.variables, f"{self.role} FMU {self.path.name}", name, causality, what)
 
     def unit_of(self, name: str):
@@ -130,10 +144,22 @@ class _Fmu:
 
 # ---- the export ------------------------------------------------------------------------
 
-def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None = None,
-               fmu_values: dict | None = None, parameters: dict | None = None, inputs=None,
-               duration: float | None = None, macro_step: float | None = None,
-               mechanics_fmu=None, log=None, fmi_version: int = 2) -> SspExport:
+
+def export_ssp(
+    model=None,
+    output="crane.ssp",
+    *,
+    fmu=None,
+    preset: str | None = None,
+    fmu_values: dict | None = None,
+    parameters: dict | None = None,
+    inputs=None,
+    duration: float | None = None,
+    macro_step: float | None = None,
+    mechanics_fmu=None,
+    log=None,
+    fmi_version: int = 2,
+) -> SspExport:
     """Write the SSP 1.0 package of a machine to ``output`` (a .ssp file) and return what it holds.
 
     model: model file path (a [cosim] table), a loaded Model with its source file, or None
@@ -155,9 +181,11 @@ def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None =
 
     model, binding, model_file = load_machine(model)
     if binding.fmus:
-        raise CosimError(f"{binding.source}: export-ssp writes the mechanics and the hydraulics FMU; this "
-                         f"machine's [[cosim.fmus]] ({', '.join(f.name for f in binding.fmus)}) and their "
-                         f"connections are not exported yet")
+        raise CosimError(
+            f"{binding.source}: export-ssp writes the mechanics and the hydraulics FMU; this "
+            f"machine's [[cosim.fmus]] ({', '.join(f.name for f in binding.fmus)}) and their "
+            f"connections are not exported yet"
+        )
     model_file = Path(model_file)
     duration = binding.duration if duration is None else float(duration)
     H = binding.macro_step if macro_step is None else float(macro_step)
@@ -166,7 +194,7 @@ def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None =
     _check_output(output)
     commands = default_commands(binding) if inputs is None else as_commands(inputs, binding)
     names = list(binding.command_names)
-    commands.sample(names, np.zeros(1))   # unknown valve names: one message, before any build
+    commands.sample(names, np.zeros(1))  # unknown valve names: one message, before any build
     _check_fmi_version(fmi_version, fmu, mechanics_fmu)
 
     hydraulics_path = resolve_fmu(binding, fmu, preset, fmu_values, log=log)
@@ -188,15 +216,40 @@ def export_ssp(model=None, output="crane.ssp", *, fmu=None, preset: str | None =
         scenario = _scenario(commands, names, c0, duration, H)
         entries = _package_entries(hyd, mech)
         units: dict[str, dict] = {}
-        ssd = _ssd(model, binding, plan, hyd, mech, entries, {HYDRAULICS: hyd_start, MECHANICS: mech_start},
-                   duration, H, units, model_file, hydraulics_path, commands, scenario is not None)
-        _write_package(output, ssd, {entries[HYDRAULICS]: hyd.path, entries[MECHANICS]: mech.path},
-                       _scenario_text(scenario) if scenario is not None else None)
-    return SspExport(path=output, fmus=entries, connections=plan.connections,
-                     parameters={HYDRAULICS: hyd_start, MECHANICS: mech_start}, commands=c0,
-                     scenario=scenario, duration=duration, macro_step=H,
-                     static_forces=[float(f) for f in cs.static_forces] if cs.static_forces is not None else None,
-                     units=units)
+        ssd = _ssd(
+            model,
+            binding,
+            plan,
+            hyd,
+            mech,
+            entries,
+            {HYDRAULICS: hyd_start, MECHANICS: mech_start},
+            duration,
+            H,
+            units,
+            model_file,
+            hydraulics_path,
+            commands,
+            scenario is not None,
+        )
+        _write_package(
+            output,
+            ssd,
+            {entries[HYDRAULICS]: hyd.path, entries[MECHANICS]: mech.path},
+            _scenario_text(scenario) if scenario is not None else None,
+        )
+    return SspExport(
+        path=output,
+        fmus=entries,
+        connections=plan.connections,
+        parameters={HYDRAULICS: hyd_start, MECHANICS: mech_start},
+        commands=c0,
+        scenario=scenario,
+        duration=duration,
+        macro_step=H,
+        static_forces=[float(f) for f in cs.static_forces] if cs.static_forces is not None else None,
+        units=units,
+    )
 
 
 def _check_output(output: Path) -> None:
@@ -210,11 +263,11 @@ def _check_output(output: Path) -> None:
 def _build_mechanics(model_file: Path, folder, log, fmi_version: int) -> Path:
     """The mechanics FMU of the model file, built into ``folder`` for ``fmi_version``."""
     if not model_file.is_file():
-        raise CosimError(f"{model_file}: the mechanics FMU is built from a model file; "
-                         f"pass the model as a file path")
+        raise CosimError(f"{model_file}: the mechanics FMU is built from a model file; pass the model as a file path")
     from fmu_build.compile import BuildError
     from fmu_build.mechanics import build_mechanics_fmu
     from fmu_build.table import TableError
+
     if log:
         log(f"building the mechanics FMU of {model_file.name} …")
     try:
@@ -237,7 +290,7 @@ def _equilibrium_start(model, binding, hydraulics_path, parameters):
         cs = CoSimulation(model, binding, slave)
         cs.start(parameters=parameters)
         hyd_params = {k: float(v) for k, v in cs.initial_parameters.items()}
-        F0 = np.array(cs.static_forces if cs.static_forces is not None else slave.outputs[:cs.n_act], float)
+        F0 = np.array(cs.static_forces if cs.static_forces is not None else slave.outputs[: cs.n_act], float)
         L, _ = cs.sim.drive_positions_rates()
         x0 = np.asarray(L, float)[cs.actuator_index] - cs.closed_length
         z0 = np.array(cs.sim.z, float)
@@ -247,8 +300,9 @@ def _equilibrium_start(model, binding, hydraulics_path, parameters):
     return cs, hyd_params, F0, x0, z0, hyd_outputs
 
 
-def _start_values(model, binding, plan: _Plan, hyd: _Fmu, mech: _Fmu, hyd_params: dict, x0, z0, F0,
-                  c0: dict[str, float]) -> tuple[dict[str, float], dict[str, float]]:
+def _start_values(
+    model, binding, plan: _Plan, hyd: _Fmu, mech: _Fmu, hyd_params: dict, x0, z0, F0, c0: dict[str, float]
+) -> tuple[dict[str, float], dict[str, float]]:
     """(hydraulics, mechanics) start values: the hydraulics' parameters, then its inputs (strokes,
     rates, commands ``c0``); the mechanics' initial state and drive forces. Each is checked to be
     a parameter or input of its FMU."""
@@ -284,8 +338,10 @@ def _check_fmi_version(fmi_version, fmu, mechanics_fmu) -> None:
     if fmi_version not in (2, 3):
         raise CosimError(f"FMI version {fmi_version!r}: an SSP package holds FMI 2 or 3 FMUs (allowed: 2 or 3)")
     if fmi_version == 3 and (fmu is not None or mechanics_fmu is not None):
-        raise CosimError("--fmi-version 3 builds both FMUs from the model; it takes no --fmu (an FMU given as a "
-                         "file cannot be rebuilt as FMI 3.0)")
+        raise CosimError(
+            "--fmi-version 3 builds both FMUs from the model; it takes no --fmu (an FMU given as a "
+            "file cannot be rebuilt as FMI 3.0)"
+        )
 
 
 def _fmi3_hydraulics(binding, preset, fmu_values, folder: Path, log) -> Path:
@@ -346,15 +402,20 @@ def _plan(model, binding, hyd: _Fmu, mech: _Fmu, hyd_outputs: list[str]) -> _Pla
             hyd.variable(name, caus, f"{caus[0]} (drive {a.actuator})")
         mech_conn += [(position, "output"), (rate, "output"), (drive, "input")]
         hyd_conn += [(a.stroke, "input"), (a.rate, "input")]
-        connections += [(MECHANICS, position, HYDRAULICS, a.stroke), (MECHANICS, rate, HYDRAULICS, a.rate),
-                        (HYDRAULICS, a.force, MECHANICS, drive)]
+        connections += [
+            (MECHANICS, position, HYDRAULICS, a.stroke),
+            (MECHANICS, rate, HYDRAULICS, a.rate),
+            (HYDRAULICS, a.force, MECHANICS, drive),
+        ]
         drive_inputs.append(drive)
         for x, y in ((position, a.stroke), (rate, a.rate), (a.force, drive)):
             src, dst = (mech, hyd) if x != a.force else (hyd, mech)
             us, ud = src.unit_of(x), dst.unit_of(y)
             if us is not None and ud is not None and us[1] != ud[1]:
-                raise CosimError(f"{binding.source}: {src.role} {x!r} is in {us[0]}, {dst.role} {y!r} in {ud[0]}: "
-                                 f"different units on one connection (libcosim does not convert units)")
+                raise CosimError(
+                    f"{binding.source}: {src.role} {x!r} is in {us[0]}, {dst.role} {y!r} in {ud[0]}: "
+                    f"different units on one connection (libcosim does not convert units)"
+                )
     # the valve commands get start values (ParameterBindings) but no connectors: nothing connects
     # them, SSP asks connectors only of what connections reference, and fmpy 0.3's SSP reader
     # wires an input connector without a connection to the previous connection's source
@@ -399,17 +460,22 @@ def _scenario(commands, names: list[str], c0: dict[str, float], duration: float,
         for r, c in changed:
             events.append({"time": float(t[r]), "variable": names[c], "value": float(values[r, c])})
             if len(events) > MAX_SCENARIO_EVENTS:
-                raise CosimError(f"the valve commands change at more than {MAX_SCENARIO_EVENTS} macro steps; "
-                                 f"a libcosim scenario of them would be too large (use a shorter run, a larger "
-                                 f"macro step or a piecewise-constant input)")
+                raise CosimError(
+                    f"the valve commands change at more than {MAX_SCENARIO_EVENTS} macro steps; "
+                    f"a libcosim scenario of them would be too large (use a shorter run, a larger "
+                    f"macro step or a piecewise-constant input)"
+                )
         last = values[-1]
     if not events:
         return None
     events.sort(key=lambda e: (e["time"], names.index(e["variable"])))
-    return {"description": f"hydrocosim valve commands ({commands.description}), each held from a macro-step "
-                           f"start (H = {H:g} s) as the master holds it",
-            "defaults": {"model": HYDRAULICS, "action": "override"},
-            "events": events, "end": float(duration)}
+    return {
+        "description": f"hydrocosim valve commands ({commands.description}), each held from a macro-step "
+        f"start (H = {H:g} s) as the master holds it",
+        "defaults": {"model": HYDRAULICS, "action": "override"},
+        "events": events,
+        "end": float(duration),
+    }
 
 
 def _scenario_text(scenario: dict) -> str:
@@ -423,6 +489,7 @@ def _scenario_text(scenario: dict) -> str:
 
 
 # ---- the SSD -----------------------------------------------------------------------------
+
 
 def _num(x: float) -> str:
     x = float(x)
@@ -438,32 +505,67 @@ def _unit_element(parent, name: str, base: dict):
     ET.SubElement(u, _q("ssc", "BaseUnit"), {k: (str(v) if k in _BASE_UNITS else _num(v)) for k, v in base.items()})
 
 
-def _ssd(model, binding, plan: _Plan, hyd: _Fmu, mech: _Fmu, entries: dict, start: dict, duration: float,
-         H: float, units: dict, model_file: Path, hydraulics_path: Path, commands, has_scenario: bool) -> bytes:
+def _ssd(
+    model,
+    binding,
+    plan: _Plan,
+    hyd: _Fmu,
+    mech: _Fmu,
+    entries: dict,
+    start: dict,
+    duration: float,
+    H: float,
+    units: dict,
+    model_file: Path,
+    hydraulics_path: Path,
+    commands,
+    has_scenario: bool,
+) -> bytes:
     from xml.etree import ElementTree as ET
 
     from fmu_build.names import check_xml_attributes
 
-    for prefix, uri in NS.items():   # libcosim reads the tags by these literal prefixes
+    for prefix, uri in NS.items():  # libcosim reads the tags by these literal prefixes
         ET.register_namespace(prefix, uri)
     fmus = {HYDRAULICS: hyd, MECHANICS: mech}
-    root = ET.Element(_q("ssd", "SystemStructureDescription"), {
-        "version": "1.0", "name": f"{model.name}",
-        "description": f"{model.name}: mechanics FMU ({mech.path.name}) and hydraulics FMU "
-                       f"({hydraulics_path.name}) coupled as the [cosim] table of {model_file.name} binds them",
-        "generationTool": "hydrocosim cosim export-ssp"})
-    system = ET.SubElement(root, _q("ssd", "System"), {
-        "name": model.name,
-        "description": "Started at rest: the hydraulics' initial chamber pressures solved for the static "
-                       "forces, the mechanics' drive inputs at those forces. Valve commands held at their "
-                       "start values" + (f"; their changes ({commands.description}) are the libcosim "
-                                         f"scenario {SCENARIO_ENTRY}" if has_scenario else "")})
+    root = ET.Element(
+        _q("ssd", "SystemStructureDescription"),
+        {
+            "version": "1.0",
+            "name": f"{model.name}",
+            "description": f"{model.name}: mechanics FMU ({mech.path.name}) and hydraulics FMU "
+            f"({hydraulics_path.name}) coupled as the [cosim] table of {model_file.name} binds them",
+            "generationTool": "hydrocosim cosim export-ssp",
+        },
+    )
+    system = ET.SubElement(
+        root,
+        _q("ssd", "System"),
+        {
+            "name": model.name,
+            "description": "Started at rest: the hydraulics' initial chamber pressures solved for the static "
+            "forces, the mechanics' drive inputs at those forces. Valve commands held at their "
+            "start values"
+            + (
+                f"; their changes ({commands.description}) are the libcosim scenario {SCENARIO_ENTRY}"
+                if has_scenario
+                else ""
+            ),
+        },
+    )
     elements = ET.SubElement(system, _q("ssd", "Elements"))
     for comp in (MECHANICS, HYDRAULICS):
         f = fmus[comp]
-        c = ET.SubElement(elements, _q("ssd", "Component"), {
-            "name": comp, "type": "application/x-fmu-sharedlibrary", "source": entries[comp],
-            "implementation": "CoSimulation"})
+        c = ET.SubElement(
+            elements,
+            _q("ssd", "Component"),
+            {
+                "name": comp,
+                "type": "application/x-fmu-sharedlibrary",
+                "source": entries[comp],
+                "implementation": "CoSimulation",
+            },
+        )
         conns = ET.SubElement(c, _q("ssd", "Connectors"))
         for name, kind in plan.connectors[comp]:
             conn = ET.SubElement(conns, _q("ssd", "Connector"), {"name": name, "kind": kind})
@@ -503,8 +605,11 @@ def _ssd(model, binding, plan: _Plan, hyd: _Fmu, mech: _Fmu, entries: dict, star
                 _unit_element(u, name, set_units[name])
     connections = ET.SubElement(system, _q("ssd", "Connections"))
     for a, ca, b, cb in plan.connections:
-        ET.SubElement(connections, _q("ssd", "Connection"),
-                      {"startElement": a, "startConnector": ca, "endElement": b, "endConnector": cb})
+        ET.SubElement(
+            connections,
+            _q("ssd", "Connection"),
+            {"startElement": a, "startConnector": ca, "endElement": b, "endConnector": cb},
+        )
     if units:
         u = ET.SubElement(root, _q("ssd", "Units"))
         for name in sorted(units):
@@ -528,14 +633,16 @@ def _write_package(output: Path, ssd: bytes, fmus: dict[str, Path], scenario: st
     partial = output.with_name(f".{output.name}.partial-{os.getpid()}")
     try:
         with zipfile.ZipFile(partial, "w", compression=zipfile.ZIP_DEFLATED) as z:
+
             def add(name: str, data: bytes, method=zipfile.ZIP_DEFLATED):
                 info = zipfile.ZipInfo(name, date_time=_ZIP_TIME)
                 info.compress_type = method
                 info.external_attr = 0o644 << 16
                 z.writestr(info, data)
+
             add(SSD_ENTRY, ssd)
             for entry, path in fmus.items():
-                add(entry, Path(path).read_bytes(), zipfile.ZIP_STORED)   # an FMU is a zip already
+                add(entry, Path(path).read_bytes(), zipfile.ZIP_STORED)  # an FMU is a zip already
             if scenario is not None:
                 add(SCENARIO_ENTRY, scenario.encode())
         os.replace(partial, output)
@@ -547,27 +654,45 @@ def _write_package(output: Path, ssd: bytes, fmus: dict[str, Path], scenario: st
 
 # ---- the command line --------------------------------------------------------------------
 
+
 def add_command(sub) -> None:
     """Register ``export-ssp`` on the cosim sub-parser set (argparse only: no imports)."""
-    p = sub.add_parser("export-ssp", help="write the machine as an SSP 1.0 package (both FMUs, the binding's "
-                       "connections, the equilibrium start) for libcosim and other SSP importers",
-                       description="Write a System Structure and Parameterization 1.0 package: the mechanics "
-                       "FMU and the hydraulics FMU, connected as the model's [cosim] table binds them, "
-                       "started at rest (the solved initial pressures, the static forces). See docs/ssp.md.")
+    p = sub.add_parser(
+        "export-ssp",
+        help="write the machine as an SSP 1.0 package (both FMUs, the binding's "
+        "connections, the equilibrium start) for libcosim and other SSP importers",
+        description="Write a System Structure and Parameterization 1.0 package: the mechanics "
+        "FMU and the hydraulics FMU, connected as the model's [cosim] table binds them, "
+        "started at rest (the solved initial pressures, the static forces). See docs/ssp.md.",
+    )
     p.add_argument("--model", help="model file (TOML with a [cosim] table); default: the shipped jib crane")
     p.add_argument("-o", "--output", default="crane.ssp", help="the .ssp file to write (default crane.ssp)")
     p.add_argument("--fmu", help="hydraulics FMU file (default: build the model's FMU into the cache)")
     p.add_argument("--oil", "--preset", dest="preset", help="hydraulics FMU preset, e.g. oil-1.9")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="hydraulics FMU parameter set at start (repeatable)")
-    p.add_argument("--input", action="append", default=[],
-                   help="valve command as for cosim run (its value at t = 0 goes into the SSD, its changes "
-                   "into a libcosim scenario); default: valves at 0 V, the model's step as the scenario")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="hydraulics FMU parameter set at start (repeatable)",
+    )
+    p.add_argument(
+        "--input",
+        action="append",
+        default=[],
+        help="valve command as for cosim run (its value at t = 0 goes into the SSD, its changes "
+        "into a libcosim scenario); default: valves at 0 V, the model's step as the scenario",
+    )
     p.add_argument("--duration", type=float, help="stop time of the default experiment in s (default from the model)")
     p.add_argument("--macro-step", type=float, help="fixed step in s (default from the model, 1e-3)")
-    p.add_argument("--fmi-version", type=_fmi_version, default=2, metavar="{2,3}",
-                   help="FMI version of the two FMUs: 2 (default; libcosim) or 3 (their FMI 3.0 twins, built "
-                   "from the model; not with --fmu)")
+    p.add_argument(
+        "--fmi-version",
+        type=_fmi_version,
+        default=2,
+        metavar="{2,3}",
+        help="FMI version of the two FMUs: 2 (default; libcosim) or 3 (their FMI 3.0 twins, built "
+        "from the model; not with --fmu)",
+    )
 
 
 def _fmi_version(text: str) -> int:
@@ -585,15 +710,28 @@ def export_from_cli(args) -> int:
 
     from cosim.cli.args import parse_inputs, parse_set
 
-    result = export_ssp(args.model, args.output, fmu=args.fmu, preset=args.preset,
-                        parameters=parse_set(args.set), inputs=parse_inputs(args.input),
-                        duration=args.duration, macro_step=args.macro_step,
-                        log=lambda m: print(m, file=sys.stderr), fmi_version=args.fmi_version)
-    print(f"{result.path}: {SSD_ENTRY}, " + ", ".join(result.fmus.values())
-          + (f", {SCENARIO_ENTRY} ({_plural(len(result.scenario['events']), 'event')})" if result.scenario else ""))
-    print(f"  {len(result.connections)} connections, start {0.0:g} s, stop {result.duration:g} s, "
-          f"step {result.macro_step:g} s; valves at start: "
-          + (", ".join(f"{k} {v:g} V" for k, v in result.commands.items()) or "none"))
+    result = export_ssp(
+        args.model,
+        args.output,
+        fmu=args.fmu,
+        preset=args.preset,
+        parameters=parse_set(args.set),
+        inputs=parse_inputs(args.input),
+        duration=args.duration,
+        macro_step=args.macro_step,
+        log=lambda m: print(m, file=sys.stderr),
+        fmi_version=args.fmi_version,
+    )
+    print(
+        f"{result.path}: {SSD_ENTRY}, "
+        + ", ".join(result.fmus.values())
+        + (f", {SCENARIO_ENTRY} ({_plural(len(result.scenario['events']), 'event')})" if result.scenario else "")
+    )
+    print(
+        f"  {len(result.connections)} connections, start {0.0:g} s, stop {result.duration:g} s, "
+        f"step {result.macro_step:g} s; valves at start: "
+        + (", ".join(f"{k} {v:g} V" for k, v in result.commands.items()) or "none")
+    )
     return 0
 
 

@@ -25,6 +25,7 @@ each fed just before its step from the values at hand (earlier components' of t_
 The results are ``time`` and every output of every component as ``COMPONENT.variable``.
 Every refusal happens before the output folder is touched.
 """
+
 from __future__ import annotations
 
 import math
@@ -35,7 +36,7 @@ from cosim.fmi.ssp import NS, SCENARIO_ENTRY, SSD_ENTRY
 
 SCHEMES = ("jacobi", "gauss-seidel")
 TYPES = ("Real", "Integer", "Boolean")
-BLOCK_ROWS = 1000   # rows per write of results.csv
+BLOCK_ROWS = 1000  # rows per write of results.csv
 
 
 def _q(prefix: str, tag: str) -> str:
@@ -60,9 +61,9 @@ class SspSystem:
     def __init__(self, path, components, connections, start, stop, step):
         self.path, self.components, self.connections = Path(path), components, connections
         self.start, self.stop, self.step = start, stop, step
-        self.transforms: dict = {}     # (a, ca, b, cb) → (factor, offset) of an ssc:LinearTransformation
-        self.scenario: str | None = None   # what an OSP scenario of the package holds (not applied)
-        self.ignored: list[str] = []   # DefaultExperiment annotations not applied
+        self.transforms: dict = {}  # (a, ca, b, cb) → (factor, offset) of an ssc:LinearTransformation
+        self.scenario: str | None = None  # what an OSP scenario of the package holds (not applied)
+        self.ignored: list[str] = []  # DefaultExperiment annotations not applied
 
 
 def _float(text, what: str) -> float:
@@ -82,13 +83,13 @@ def _connector_type(conn, where: str) -> tuple[str, str | None]:
             if t not in TYPES:
                 raise CosimError(f"{where}: a {t} connector; connections carry Real, Integer or Boolean")
             return t, (e.get("unit") or None)
-    return "", None   # no type given: the FMU's variable decides
+    return "", None  # no type given: the FMU's variable decides
 
 
 def _parameter_set(pset, prefix: str, where: str) -> dict[str, float]:
     values = {}
     params = pset.find(_q("ssv", "Parameters"))
-    for p in (params if params is not None else []):
+    for p in params if params is not None else []:
         name = prefix + (p.get("name") or "")
         for t in TYPES:
             e = p.find(_q("ssv", t))
@@ -96,8 +97,10 @@ def _parameter_set(pset, prefix: str, where: str) -> dict[str, float]:
                 break
         else:
             kinds = [c.tag.rpartition("}")[2] for c in p]
-            raise CosimError(f"{where}: parameter {name!r}: a {'/'.join(kinds) or 'typeless'} value; "
-                             f"start values are Real, Integer or Boolean")
+            raise CosimError(
+                f"{where}: parameter {name!r}: a {'/'.join(kinds) or 'typeless'} value; "
+                f"start values are Real, Integer or Boolean"
+            )
         v = e.get("value")
         if t == "Boolean":
             if v not in ("true", "false", "1", "0"):
@@ -117,7 +120,7 @@ def read_ssp(path, workdir) -> SspSystem:
         raise CosimError(f"SSP {path}: " + ("a folder, not an .ssp file" if path.is_dir() else "no such file"))
     from cosim.fmi.package import check_component_count, open_package, read_description
 
-    with open_package(path) as z:   # its members checked against the archive limits
+    with open_package(path) as z:  # its members checked against the archive limits
         names = set(z.namelist())
         if SSD_ENTRY not in names:
             raise CosimError(f"SSP {path}: not an SSP package: no {SSD_ENTRY} at the top of the archive")
@@ -127,14 +130,15 @@ def read_ssp(path, workdir) -> SspSystem:
             raise CosimError(f"SSP {path}: {SSD_ENTRY} is not valid XML ({e})") from None
         where = f"SSP {path.name}"
         if root.tag != _q("ssd", "SystemStructureDescription"):
-            raise CosimError(f"{where}: {SSD_ENTRY} is not an SSP 1.0 SystemStructureDescription "
-                             f"(root element {root.tag})")
+            raise CosimError(
+                f"{where}: {SSD_ENTRY} is not an SSP 1.0 SystemStructureDescription (root element {root.tag})"
+            )
         system = root.find(_q("ssd", "System"))
         if system is None:
             raise CosimError(f"{where}: the SSD has no System")
         components: dict[str, SspComponent] = {}
         elements = system.find(_q("ssd", "Elements"))
-        for e in (elements if elements is not None else []):
+        for e in elements if elements is not None else []:
             check_component_count(len(components) + 1, where)
             c = _component(e, z, names, where, components)
             components[c.name] = c
@@ -166,9 +170,14 @@ def _scenario_text(z, where: str) -> str:
         end = scenario.get("end") if isinstance(scenario, dict) else None
     except (ValueError, TypeError, AttributeError, CosimError) as e:
         return f"not read ({str(e).splitlines()[0][:200]})"
-    parts = [f"{len(events)} event{'s' if len(events) != 1 else ''}"
-             + (f" at t = {times[0]:g} … {times[-1]:g} s on {', '.join(targets[:8])}"
-                + (", …" if len(targets) > 8 else "") if times else "")]
+    parts = [
+        f"{len(events)} event{'s' if len(events) != 1 else ''}"
+        + (
+            f" at t = {times[0]:g} … {times[-1]:g} s on {', '.join(targets[:8])}" + (", …" if len(targets) > 8 else "")
+            if times
+            else ""
+        )
+    ]
     if end is not None:
         parts.append(f"its end time {end} s")
     return " and ".join(parts)
@@ -179,8 +188,11 @@ def _ignored_annotations(root) -> list[str]:
     exp = root.find(_q("ssd", "DefaultExperiment"))
     if exp is None:
         return []
-    return [a.get("type", "(no type)") for a in exp.iterfind(f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}")
-            if a.get("type") != "com.opensimulationplatform"]
+    return [
+        a.get("type", "(no type)")
+        for a in exp.iterfind(f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}")
+        if a.get("type") != "com.opensimulationplatform"
+    ]
 
 
 def _component(e, z, names: set, where: str, components: dict) -> SspComponent:
@@ -191,8 +203,10 @@ def _component(e, z, names: set, where: str, components: dict) -> SspComponent:
 
     kind = e.tag.rpartition("}")[2]
     if kind != "Component":
-        raise CosimError(f"{where}: element {e.get('name')!r} is a {kind}; nested systems and "
-                         f"signal dictionaries are not supported (components only)")
+        raise CosimError(
+            f"{where}: element {e.get('name')!r} is a {kind}; nested systems and "
+            f"signal dictionaries are not supported (components only)"
+        )
     name, source = e.get("name"), e.get("source")
     if not name or not source:
         raise CosimError(f"{where}: a component without name or source")
@@ -202,31 +216,35 @@ def _component(e, z, names: set, where: str, components: dict) -> SspComponent:
     if ctype != "application/x-fmu-sharedlibrary":
         raise CosimError(f"{where}: component {name!r} is {ctype}; FMUs only")
     if e.get("implementation", "any") not in ("any", "CoSimulation"):
-        raise CosimError(f"{where}: component {name!r}: implementation {e.get('implementation')}; "
-                         f"this master runs Co-Simulation FMUs")
+        raise CosimError(
+            f"{where}: component {name!r}: implementation {e.get('implementation')}; "
+            f"this master runs Co-Simulation FMUs"
+        )
     c = SspComponent(name, source)
     conns = e.find(_q("ssd", "Connectors"))
-    for cn in (conns if conns is not None else []):
+    for cn in conns if conns is not None else []:
         cname = cn.get("name")
         t, unit = _connector_type(cn, f"{where}: connector {name}.{cname}")
         c.connectors[cname] = (cn.get("kind", ""), t, unit)
     bindings = e.find(_q("ssd", "ParameterBindings"))
-    for pb in (bindings if bindings is not None else []):
+    for pb in bindings if bindings is not None else []:
         prefix, src = pb.get("prefix", ""), pb.get("source")
         if src:
             entry = str(PurePosixPath(src))
             if entry not in names:
-                raise CosimError(f"{where}: component {name!r}: parameter source {src!r} is not "
-                                 f"in the package")
+                raise CosimError(f"{where}: component {name!r}: parameter source {src!r} is not in the package")
             try:
                 pset = ET.fromstring(read_description(z, entry, where))
             except ET.ParseError as err:
                 raise CosimError(f"{where}: {src} is not valid XML ({err})") from None
             c.parameters.update(_parameter_set(pset, prefix, f"{where}: {src}"))
         if pb.find(_q("ssd", "ParameterMapping")) is not None:
-            raise CosimError(f"{where}: component {name!r}: ParameterBinding"
-                             + (f" {src!r}" if src else "") + ": ssd:ParameterMapping (.ssm) is not supported; "
-                             "name the FMU's parameters in the parameter set itself")
+            raise CosimError(
+                f"{where}: component {name!r}: ParameterBinding"
+                + (f" {src!r}" if src else "")
+                + ": ssd:ParameterMapping (.ssm) is not supported; "
+                "name the FMU's parameters in the parameter set itself"
+            )
         pv = pb.find(_q("ssd", "ParameterValues"))
         if pv is not None:
             for pset in pv.findall(_q("ssv", "ParameterSet")):
@@ -239,19 +257,21 @@ def _connections(system, components: dict, where: str, transforms: dict) -> list
     transformations into ``transforms`` ((a, ca, b, cb) → (factor, offset))."""
     connections = []
     conns = system.find(_q("ssd", "Connections"))
-    for cn in (conns if conns is not None else []):
+    for cn in conns if conns is not None else []:
         a, ca, b, cb = (cn.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector"))
         text = f"{a}.{ca} -> {b}.{cb}"
         for comp, conn in ((a, ca), (b, cb)):
             if comp is None:
-                raise CosimError(f"{where}: connection {text}: connectors of the system itself are "
-                                 f"not supported (component to component only)")
+                raise CosimError(
+                    f"{where}: connection {text}: connectors of the system itself are "
+                    f"not supported (component to component only)"
+                )
             if comp not in components:
-                raise CosimError(f"{where}: connection {text}: no component {comp!r}; components: "
-                                 f"{', '.join(components)}")
+                raise CosimError(
+                    f"{where}: connection {text}: no component {comp!r}; components: {', '.join(components)}"
+                )
             if conn not in components[comp].connectors:
-                raise CosimError(f"{where}: connection {text}: component {comp!r} has no connector "
-                                 f"{conn!r}")
+                raise CosimError(f"{where}: connection {text}: component {comp!r} has no connector {conn!r}")
         connections.append((a, ca, b, cb))
         transform = _transformation(cn, f"{where}: connection {text}")
         if transform is not None:
@@ -266,21 +286,29 @@ def _transformation(connection, where: str) -> tuple[float, float] | None:
     for child in connection:
         kind = child.tag.rpartition("}")[2]
         if kind == "LinearTransformation":
-            found = (_float(child.get("factor", "1"), f"{where}: ssc:LinearTransformation factor"),
-                     _float(child.get("offset", "0"), f"{where}: ssc:LinearTransformation offset"))
+            found = (
+                _float(child.get("factor", "1"), f"{where}: ssc:LinearTransformation factor"),
+                _float(child.get("offset", "0"), f"{where}: ssc:LinearTransformation offset"),
+            )
         elif kind.endswith("MappingTransformation"):
-            raise CosimError(f"{where}: ssc:{kind} is not supported (of the connection transformations, "
-                             f"ssc:LinearTransformation only)")
+            raise CosimError(
+                f"{where}: ssc:{kind} is not supported (of the connection transformations, "
+                f"ssc:LinearTransformation only)"
+            )
     return found
 
 
 def _refuse_unsupported(system, where: str) -> None:
     """What of a system this master does not apply, refused naming the element and its place."""
-    for tag, what in (("ParameterBindings", "system-level ParameterBindings"),
-                      ("SignalDictionaries", "signal dictionaries")):
+    for tag, what in (
+        ("ParameterBindings", "system-level ParameterBindings"),
+        ("SignalDictionaries", "signal dictionaries"),
+    ):
         if system.find(_q("ssd", tag)) is not None:
-            raise CosimError(f"{where}: system {system.get('name')!r}: ssd:{tag}: {what} are not supported "
-                             f"(components' own parameter bindings and connections only)")
+            raise CosimError(
+                f"{where}: system {system.get('name')!r}: ssd:{tag}: {what} are not supported "
+                f"(components' own parameter bindings and connections only)"
+            )
 
 
 def _experiment(root, where: str) -> tuple[float, float | None, float | None]:
@@ -291,8 +319,10 @@ def _experiment(root, where: str) -> tuple[float, float | None, float | None]:
         start = _float(exp.get("startTime", "0"), f"{where}: DefaultExperiment startTime")
         if exp.get("stopTime") is not None:
             stop = _float(exp.get("stopTime"), f"{where}: DefaultExperiment stopTime")
-        alg = exp.find(f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}/{_q('osp', 'Algorithm')}/"
-                       f"{_q('osp', 'FixedStepAlgorithm')}")
+        alg = exp.find(
+            f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}/{_q('osp', 'Algorithm')}/"
+            f"{_q('osp', 'FixedStepAlgorithm')}"
+        )
         if alg is not None:
             step = _float(alg.get("baseStepSize"), f"{where}: FixedStepAlgorithm baseStepSize")
     return start, stop, step
@@ -306,8 +336,10 @@ def _unpack(components: dict, z, names: set, workdir: Path, where: str) -> None:
     for c in components.values():
         entry = str(PurePosixPath(c.source))
         if entry not in names:
-            raise CosimError(f"{where}: component {c.name!r}: its FMU {c.source!r} is not in the package "
-                             f"(only FMUs inside the package are run)")
+            raise CosimError(
+                f"{where}: component {c.name!r}: its FMU {c.source!r} is not in the package "
+                f"(only FMUs inside the package are run)"
+            )
     files = extract_fmus(z, [str(PurePosixPath(c.source)) for c in components.values()], workdir, where)
     for c, fmu in zip(components.values(), files, strict=True):
         c.fmu = fmu
@@ -319,6 +351,7 @@ def _unpack(components: dict, z, names: set, workdir: Path, where: str) -> None:
 
 def _unit_of(v) -> str | None:
     from cosim.fmi.system import _unit
+
     return _unit(v)
 
 
@@ -328,11 +361,10 @@ class SspRun:
 
     def __init__(self, summary, files, error=None):
         self.summary, self.files, self.error = summary, files, error
-        self.failure_code = None   # the exit code of a stop that has its own (4: an FMU crashed)
+        self.failure_code = None  # the exit code of a stop that has its own (4: an FMU crashed)
 
 
-def run_ssp(path, output_dir="results/ssp", *, duration=None, macro_step=None, scheme="jacobi",
-            log=None) -> SspRun:
+def run_ssp(path, output_dir="results/ssp", *, duration=None, macro_step=None, scheme="jacobi", log=None) -> SspRun:
     """Run the package's system (module text) and write results.csv and summary.json."""
     from cosim.fmi.cleanup import temporary_folder
     from cosim.run.envelope import RunEnvelope
@@ -341,7 +373,7 @@ def run_ssp(path, output_dir="results/ssp", *, duration=None, macro_step=None, s
     if scheme not in SCHEMES:
         raise CosimError(f"--scheme {scheme!r}: an SSP system runs with {' or '.join(SCHEMES)}")
     envelope = RunEnvelope(output_dir, log=log, plots=False)
-    with temporary_folder("hydrocosim-ssp-import-") as tmp:   # removed on SIGTERM too
+    with temporary_folder("hydrocosim-ssp-import-") as tmp:  # removed on SIGTERM too
         ssp = read_ssp(path, tmp)
         loaded = _load_system(ssp, duration, macro_step, log)
         try:
@@ -368,16 +400,19 @@ def _run_length(ssp: SspSystem, duration, macro_step, log) -> tuple[float, int]:
     where = f"SSP {ssp.path.name}"
     H = ssp.step if macro_step is None else float(macro_step)
     if H is None:
-        raise CosimError(f"{where}: no macro step: the SSD has no libcosim FixedStepAlgorithm "
-                         f"annotation; give --macro-step")
+        raise CosimError(
+            f"{where}: no macro step: the SSD has no libcosim FixedStepAlgorithm annotation; give --macro-step"
+        )
     if duration is None:
         if ssp.stop is None:
             raise CosimError(f"{where}: the DefaultExperiment has no stopTime; give --duration")
         duration = ssp.stop - ssp.start
     duration, H = check_run_length(duration, H)
-    if ssp.scenario and log:   # its events would change inputs during the run: say they are not applied
-        log(f"cosim: {where}: the OSP scenario {SCENARIO_ENTRY} is not applied: its {ssp.scenario} (the SSD's "
-            f"start values hold for the whole run)")
+    if ssp.scenario and log:  # its events would change inputs during the run: say they are not applied
+        log(
+            f"cosim: {where}: the OSP scenario {SCENARIO_ENTRY} is not applied: its {ssp.scenario} (the SSD's "
+            f"start values hold for the whole run)"
+        )
     for kind in ssp.ignored if log else ():
         log(f"cosim: {where}: the DefaultExperiment annotation {kind!r} is not applied")
     n_steps = step_count(duration, H, where)
@@ -407,7 +442,7 @@ def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
         wants = [(by_name[b].add_input(cb, t), by_name[b], t) for a, ca, b, cb, t in plan]
         for x in extras:
             x.bind()
-        feeds = {x.name: [] for x in extras}   # target component → [(source value, array, index)]
+        feeds = {x.name: [] for x in extras}  # target component → [(source value, array, index)]
         for (a, ca, b, cb, _t), (j, x, kind) in zip(plan, wants):
             arr = x.slave.inputs if kind == "Real" else x.int_in if kind == "Integer" else x.bool_in
             get = source_getter(by_name[a], by_name[a].output_index(ca))
@@ -427,9 +462,11 @@ def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
 def _transformed(get, factor: float, offset: float):
     """The getter of factor · source + offset (ssc:LinearTransformation), tagged with the
     source as ``source_getter`` is."""
+
     def value() -> float:
         return factor * get() + offset
-    value.source = get.source   # type: ignore[attr-defined]
+
+    value.source = get.source  # type: ignore[attr-defined]
     return value
 
 
@@ -439,7 +476,7 @@ def _in_package(e: CosimError, ssp: SspSystem, c: SspComponent) -> CosimError:
     text, joint = str(e), ": "
     for prefix, then in ((f"FMU {c.fmu}: ", ": "), (f"FMU {c.fmu.name}: ", ": "), (f"FMU {c.fmu.name} ", " ")):
         if text.startswith(prefix):
-            text, joint = text[len(prefix):], then
+            text, joint = text[len(prefix) :], then
             break
     text = text.replace(str(c.fmu), c.source).replace(str(c.fmu.parent), "the package")
     if text.startswith(f"SSP {ssp.path.name}: "):
@@ -464,14 +501,14 @@ def _check_component(ssp: SspSystem, c: SspComponent, slave) -> None:
     for cname, (_kind, t, unit) in c.connectors.items():
         v = slave.variables.get(cname)
         if v is None:
-            raise CosimError(f"{where}: connector {c.name}.{cname}: the FMU {c.source} has no "
-                             f"variable {cname!r}")
+            raise CosimError(f"{where}: connector {c.name}.{cname}: the FMU {c.source} has no variable {cname!r}")
         if t and v.type != t:
-            raise CosimError(f"{where}: connector {c.name}.{cname} is {t}, the FMU's variable "
-                             f"is {v.type}")
+            raise CosimError(f"{where}: connector {c.name}.{cname} is {t}, the FMU's variable is {v.type}")
         if unit and _unit_of(v) and unit != _unit_of(v):
-            raise CosimError(f"{where}: connector {c.name}.{cname} is in {unit!r}, the FMU's "
-                             f"variable in {_unit_of(v)!r} (units are not converted)")
+            raise CosimError(
+                f"{where}: connector {c.name}.{cname} is in {unit!r}, the FMU's "
+                f"variable in {_unit_of(v)!r} (units are not converted)"
+            )
 
 
 def _connection_plan(ssp: SspSystem, by_name: dict) -> list:
@@ -488,23 +525,28 @@ def _connection_plan(ssp: SspSystem, by_name: dict) -> list:
             raise CosimError(f"{where}: connection {text}: {b}.{cb} is a {vb.causality}, not an input")
         for comp, conn, v in ((a, ca, va), (b, cb, vb)):
             if v.type not in TYPES:
-                raise CosimError(f"{where}: connection {text}: {comp}.{conn} is {v.type}; connections "
-                                 f"carry Real, Integer or Boolean")
+                raise CosimError(
+                    f"{where}: connection {text}: {comp}.{conn} is {v.type}; connections carry Real, Integer or Boolean"
+                )
         if va.type != vb.type:
-            raise CosimError(f"{where}: connection {text}: type mismatch: {a}.{ca} is {va.type}, "
-                             f"{b}.{cb} is {vb.type}")
+            raise CosimError(f"{where}: connection {text}: type mismatch: {a}.{ca} is {va.type}, {b}.{cb} is {vb.type}")
         ua = comps[a].connectors[ca][2] or _unit_of(va)
         ub = comps[b].connectors[cb][2] or _unit_of(vb)
         if (ua or ub) and ua != ub:
             say = lambda end, u: f"{end} in {u!r}" if u else f"{end} declares no unit"  # noqa: E731
-            raise CosimError(f"{where}: connection {text}: unit mismatch: {say(f'{a}.{ca}', ua)}, "
-                             f"{say(f'{b}.{cb}', ub)} (units are not converted)")
+            raise CosimError(
+                f"{where}: connection {text}: unit mismatch: {say(f'{a}.{ca}', ua)}, "
+                f"{say(f'{b}.{cb}', ub)} (units are not converted)"
+            )
         if (a, ca, b, cb) in ssp.transforms and va.type != "Real":
-            raise CosimError(f"{where}: connection {text}: an ssc:LinearTransformation of {va.type} values "
-                             f"(it maps Real connections)")
+            raise CosimError(
+                f"{where}: connection {text}: an ssc:LinearTransformation of {va.type} values "
+                f"(it maps Real connections)"
+            )
         if (b, cb) in fed:
-            raise CosimError(f"{where}: connection {text}: {b}.{cb} is already connected "
-                             f"(an input takes one connection)")
+            raise CosimError(
+                f"{where}: connection {text}: {b}.{cb} is already connected (an input takes one connection)"
+            )
         fed.add((b, cb))
         plan.append((a, ca, b, cb, vb.type))
     return plan
@@ -523,8 +565,9 @@ def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRu
 
     extras, H, n_steps = loaded.extras, loaded.H, loaded.n_steps
     t0 = ssp.start
-    stepper = make_stepper("fmus", scheme, FmuGroup(extras, loaded.feeds),
-                           {x.name: x.parameters for x in extras}, t0 + n_steps * H)
+    stepper = make_stepper(
+        "fmus", scheme, FmuGroup(extras, loaded.feeds), {x.name: x.parameters for x in extras}, t0 + n_steps * H
+    )
     try:
         stepper.start(t0)
     except CosimError as e:
@@ -546,16 +589,18 @@ def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRu
                 ended = _ended(stepper.discarded, extras, rows, parts, t0 + done * H)
                 break
             bad = _first_non_finite(parts, loaded.columns)
-            if bad is not None:   # a diverged step: the rows before it are kept, nothing after
-                error = f"diverged at t = {t0 + (k + 1) * H:g} s: {bad}; likely cause: a macro step too long " \
-                        f"for the explicit coupling of the connected FMUs (try a shorter one)"
+            if bad is not None:  # a diverged step: the rows before it are kept, nothing after
+                error = (
+                    f"diverged at t = {t0 + (k + 1) * H:g} s: {bad}; likely cause: a macro step too long "
+                    f"for the explicit coupling of the connected FMUs (try a shorter one)"
+                )
                 break
             done = k + 1
             rows.add(t0 + done * H, parts)
             bar.update(done * H)
-    except CosimError as e:   # a step refused or discarded: the rows so far are kept
+    except CosimError as e:  # a step refused or discarded: the rows so far are kept
         error = f"stopped at t = {t0 + done * H:g} s: {_name_members(str(e), ssp)}"
-    except FmuCrashed as e:   # a worker's FMU died or hung: the rows so far are kept, exit 4
+    except FmuCrashed as e:  # a worker's FMU died or hung: the rows so far are kept, exit 4
         error, failure_code = str(e), e.exit_code
     finally:
         bar.close()
@@ -564,22 +609,30 @@ def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRu
     data = np.vstack(rows.kept)
     columns = loaded.columns
     summary = {
-        "ssp": str(ssp.path), "scheme": scheme, "components": [x.name for x in extras],
+        "ssp": str(ssp.path),
+        "scheme": scheme,
+        "components": [x.name for x in extras],
         "connections": [f"{a}.{ca} -> {b}.{cb}" for a, ca, b, cb, _ in loaded.plan],
-        "start_time_s": t0, "simulated_time_s": (ended - t0) if ended is not None else done * H,
-        "macro_step_s": H, "macro_steps": done,
-        "wall_time_s": wall, "columns": columns,
+        "start_time_s": t0,
+        "simulated_time_s": (ended - t0) if ended is not None else done * H,
+        "macro_step_s": H,
+        "macro_steps": done,
+        "wall_time_s": wall,
+        "columns": columns,
         "final": {c: float(v) for c, v in zip(columns[1:], data[-1, 1:])},
-        "stopped": error, "scenario_ignored": bool(ssp.scenario),
+        "stopped": error,
+        "scenario_ignored": bool(ssp.scenario),
         # where the run's start, length and step came from (the command line wins)
-        "experiment": {"start_time_s": t0, "stop_time_s": t0 + n_steps * H,
-                       "length_from": "--duration" if loaded.duration_given else "SSD DefaultExperiment stopTime",
-                       "macro_step_from": "--macro-step" if loaded.step_given
-                       else "osp:FixedStepAlgorithm baseStepSize"},
+        "experiment": {
+            "start_time_s": t0,
+            "stop_time_s": t0 + n_steps * H,
+            "length_from": "--duration" if loaded.duration_given else "SSD DefaultExperiment stopTime",
+            "macro_step_from": "--macro-step" if loaded.step_given else "osp:FixedStepAlgorithm baseStepSize",
+        },
     }
     if ssp.scenario:
         summary["scenario_not_applied"] = f"{SCENARIO_ENTRY}: its {ssp.scenario}"
-    if ended is not None and error is None:   # a finished run that an FMU ended: said as such
+    if ended is not None and error is None:  # a finished run that an FMU ended: said as such
         by = _name_members(f"FMU {stepper.discarded.fmu}", ssp)
         summary["stopped"], summary["fmu_terminated_s"] = f"{by}: {stepper.discarded}", ended
     result = SspRun(summary, {}, error)
@@ -635,12 +688,13 @@ class _Rows:
 
     def flush(self) -> None:
         if self.writer is not None:
-            self.writer.write_block(self.block[:self.n])
-        self.kept.append(self.block[:self.n].copy())
+            self.writer.write_block(self.block[: self.n])
+        self.kept.append(self.block[: self.n].copy())
         self.n = 0
 
 
 # ---- the command line ---------------------------------------------------------------------
+
 
 def run_from_cli(args, scheme) -> int:
     """`cosim run --ssp FILE`: the run and a short account on stdout; 3 if it stopped early."""
@@ -648,16 +702,33 @@ def run_from_cli(args, scheme) -> int:
 
     from cosim.run.envelope import exit_code
 
-    others = [opt for opt, value in (("--model", args.model), ("--fmu", args.fmu), ("--oil", args.preset),
-                                     ("--input", args.input), ("--set", args.set)) if value]
+    others = [
+        opt
+        for opt, value in (
+            ("--model", args.model),
+            ("--fmu", args.fmu),
+            ("--oil", args.preset),
+            ("--input", args.input),
+            ("--set", args.set),
+        )
+        if value
+    ]
     if others:
         raise CosimError(f"--ssp runs the package's own system; {', '.join(others)} do not apply to it")
-    result = run_ssp(args.ssp, args.output or "results/ssp", duration=args.duration,
-                     macro_step=args.macro_step, scheme=scheme, log=lambda m: print(m, file=sys.stderr))
+    result = run_ssp(
+        args.ssp,
+        args.output or "results/ssp",
+        duration=args.duration,
+        macro_step=args.macro_step,
+        scheme=scheme,
+        log=lambda m: print(m, file=sys.stderr),
+    )
     s = result.summary
-    print(f"simulated {s['simulated_time_s']:.4g} s in {s['wall_time_s']:.3g} s wall ({s['macro_steps']} macro "
-          f"steps of {s['macro_step_s']:g} s, scheme {s['scheme']}): {len(s['components'])} components, "
-          f"{len(s['connections'])} connections")
+    print(
+        f"simulated {s['simulated_time_s']:.4g} s in {s['wall_time_s']:.3g} s wall ({s['macro_steps']} macro "
+        f"steps of {s['macro_step_s']:g} s, scheme {s['scheme']}): {len(s['components'])} components, "
+        f"{len(s['connections'])} connections"
+    )
     print("files: " + ", ".join(str(p) for p in result.files.values()))
     if result.error is not None:
         print(f"cosim: {result.error}", file=sys.stderr)

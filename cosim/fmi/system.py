@@ -19,6 +19,7 @@ Per macro step t_k -> t_k+1 (the scheme's coupling; hooks in cosim/stepping/sche
 
 Every extra FMU output is a results column ``INSTANCE.variable``.
 """
+
 from __future__ import annotations
 
 import difflib
@@ -84,8 +85,9 @@ class Extra:
         self._int_in_vr, self._bool_in_vr = vr(self.in_names["Integer"]), vr(self.in_names["Boolean"])
         self._int_out_vr, self._bool_out_vr = vr(self.out_names["Integer"]), vr(self.out_names["Boolean"])
         self.int_in = np.array([float(s.variable(n).start or 0) for n in self.in_names["Integer"]])
-        self.bool_in = np.array([float(str(s.variable(n).start).lower() in ("true", "1"))
-                                 for n in self.in_names["Boolean"]])
+        self.bool_in = np.array(
+            [float(str(s.variable(n).start).lower() in ("true", "1")) for n in self.in_names["Boolean"]]
+        )
         nr, ni = len(self.out_names["Real"]), len(self.out_names["Integer"])
         self.values = np.zeros(nr + ni + len(self.out_names["Boolean"]))
         self._ri, self._ii, self._bi = slice(0, nr), slice(nr, nr + ni), slice(nr + ni, None)
@@ -108,8 +110,9 @@ class Extra:
             if self._bool_in_vr:
                 s.fmu.setBoolean(self._bool_in_vr, [bool(v) for v in self.bool_in])
         except Exception:
-            raise CosimError(f"FMU {s.path.name} ({self.name}) refused its Integer/Boolean inputs; "
-                             f"{s._log_text()}") from None
+            raise CosimError(
+                f"FMU {s.path.name} ({self.name}) refused its Integer/Boolean inputs; {s._log_text()}"
+            ) from None
 
     def read(self) -> None:
         s = self.slave
@@ -122,8 +125,9 @@ class Extra:
             if self._bool_out_vr:
                 self.values[self._bi] = [float(bool(v)) for v in s.fmu.getBoolean(self._bool_out_vr)]
         except Exception:
-            raise CosimError(f"FMU {s.path.name} ({self.name}): reading its Integer/Boolean outputs "
-                             f"failed; {s._log_text()}") from None
+            raise CosimError(
+                f"FMU {s.path.name} ({self.name}): reading its Integer/Boolean outputs failed; {s._log_text()}"
+            ) from None
 
     def output_index(self, name: str) -> int:
         return self.record_names.index(name)
@@ -172,31 +176,41 @@ class System:
         if tail in ("stroke", "strokeRate") and base in acts:
             u = "rad" if rotary[base] else "m"
             return ("x" if tail == "stroke" else "xd"), acts.index(base), u if tail == "stroke" else u + "/s"
-        signals = coords + [f"{n}.rate" for n in coords] + [f"{a}.stroke" for a in acts] + [f"{a}.strokeRate" for a in acts]
+        signals = (
+            coords + [f"{n}.rate" for n in coords] + [f"{a}.stroke" for a in acts] + [f"{a}.strokeRate" for a in acts]
+        )
         close = difflib.get_close_matches(name, signals, n=3, cutoff=0.5)
-        raise CosimError(f"{self.where} connection {c.text}: the mechanics have no signal {name!r}"
-                         + (f"; close matches: {', '.join(close)}" if close else "")
-                         + f"; signals: {', '.join(signals)}")
+        raise CosimError(
+            f"{self.where} connection {c.text}: the mechanics have no signal {name!r}"
+            + (f"; close matches: {', '.join(close)}" if close else "")
+            + f"; signals: {', '.join(signals)}"
+        )
 
     def _fmu_variable(self, inst: str, name: str, causality, role: str, c):
         slave = self.cosim.slave if inst == "hydraulics" else self.by_name[inst].slave
         v = slave.variables.get(name)
         if v is None:
             close = difflib.get_close_matches(name, slave.variables, n=4, cutoff=0.5)
-            raise CosimError(f"{self.where} connection {c.text}: {inst} (FMU {slave.path.name}) has no variable "
-                             f"{name!r} (wanted as {role})" + (f"; close matches: {', '.join(close)}" if close else ""))
+            raise CosimError(
+                f"{self.where} connection {c.text}: {inst} (FMU {slave.path.name}) has no variable "
+                f"{name!r} (wanted as {role})" + (f"; close matches: {', '.join(close)}" if close else "")
+            )
         if v.causality not in causality:
-            raise CosimError(f"{self.where} connection {c.text}: {inst}.{name} is a {v.causality}; "
-                             f"as {role} it must be {' or '.join(causality)}")
+            raise CosimError(
+                f"{self.where} connection {c.text}: {inst}.{name} is a {v.causality}; "
+                f"as {role} it must be {' or '.join(causality)}"
+            )
         if v.type not in TYPES:
-            raise CosimError(f"{self.where} connection {c.text}: {inst}.{name} is {v.type}; connections "
-                             f"carry Real, Integer or Boolean")
+            raise CosimError(
+                f"{self.where} connection {c.text}: {inst}.{name} is {v.type}; connections "
+                f"carry Real, Integer or Boolean"
+            )
         return v
 
     def _resolve(self, connections) -> None:
         cs = self.cosim
-        self.hyd_sources: list[str] = []     # hydraulics outputs read by connections
-        self.hyd_targets: list[str] = []     # hydraulics inputs fed, in slave.inputs order after the commands
+        self.hyd_sources: list[str] = []  # hydraulics outputs read by connections
+        self.hyd_targets: list[str] = []  # hydraulics inputs fed, in slave.inputs order after the commands
         self.fed_commands: dict[str, str] = {}
         plan = []
         for c in connections:
@@ -206,25 +220,38 @@ class System:
                 s_type = "Real"
                 src = ("mechanics", kind, index)
             else:
-                v = self._fmu_variable(si, sv, ("output", "local") if si == "hydraulics" else ("output",),
-                                       "a connection's source (an output)", c)
+                v = self._fmu_variable(
+                    si,
+                    sv,
+                    ("output", "local") if si == "hydraulics" else ("output",),
+                    "a connection's source (an output)",
+                    c,
+                )
                 s_type, s_unit = v.type, _unit(v)
                 src = (si, sv)
             v = self._fmu_variable(ti, tv, ("input",), "a connection's target (an input)", c)
             t_type, t_unit = v.type, _unit(v)
             if s_type != t_type:
-                raise CosimError(f"{self.where} connection {c.text}: type mismatch: {'.'.join(c.source)} is "
-                                 f"{s_type}, {'.'.join(c.target)} is {t_type} (a connection carries one type)")
+                raise CosimError(
+                    f"{self.where} connection {c.text}: type mismatch: {'.'.join(c.source)} is "
+                    f"{s_type}, {'.'.join(c.target)} is {t_type} (a connection carries one type)"
+                )
             if (s_unit or t_unit) and s_unit != t_unit:
                 say = lambda end, u: f"{end} in {u!r}" if u else f"{end} declares no unit"  # noqa: E731
-                raise CosimError(f"{self.where} connection {c.text}: unit mismatch: "
-                                 f"{say('.'.join(c.source), s_unit)}, {say('.'.join(c.target), t_unit)}")
+                raise CosimError(
+                    f"{self.where} connection {c.text}: unit mismatch: "
+                    f"{say('.'.join(c.source), s_unit)}, {say('.'.join(c.target), t_unit)}"
+                )
             if ti == "hydraulics" and t_type != "Real":
-                raise CosimError(f"{self.where} connection {c.text}: hydraulics.{tv} is {t_type}; inputs of "
-                                 f"the hydraulics FMU take Real connections only")
+                raise CosimError(
+                    f"{self.where} connection {c.text}: hydraulics.{tv} is {t_type}; inputs of "
+                    f"the hydraulics FMU take Real connections only"
+                )
             if si == "hydraulics" and s_type != "Real":
-                raise CosimError(f"{self.where} connection {c.text}: hydraulics.{sv} is {s_type}; outputs of "
-                                 f"the hydraulics FMU give Real connections only")
+                raise CosimError(
+                    f"{self.where} connection {c.text}: hydraulics.{sv} is {s_type}; outputs of "
+                    f"the hydraulics FMU give Real connections only"
+                )
             plan.append((c, src, (ti, tv), t_type))
         # the buffers: hydraulics outputs/inputs are appended to its bound lists (master)
         for _c, src, (ti, tv), _t_type in plan:

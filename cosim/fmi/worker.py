@@ -25,6 +25,7 @@ not built by hydrocosim — neither in the FMU cache nor a file this user's fmu-
 (fmu_build.provenance) — so that its own FMUs keep the compiled in-process loop; ``always``; ``never``.
 A worker contains faults; it is no sandbox: the FMU's code still runs as the user.
 """
+
 from __future__ import annotations
 
 import math
@@ -45,9 +46,9 @@ from fmu_build.errors import FmuCrashed
 ISOLATE_ENV = "HYDROCOSIM_ISOLATE"
 TIMEOUT_ENV = "HYDROCOSIM_FMU_TIMEOUT"
 MODES = ("foreign", "always", "never")
-DEFAULT_TIMEOUT = 60.0    # s per answer: instantiating a large FMU may take a while
-START_TIMEOUT = 60.0      # s for the child's interpreter to start (its imports), before any FMU code
-CALL_FILE = ".fmi-call"   # in the unpacked folder: the FMI call the child is in
+DEFAULT_TIMEOUT = 60.0  # s per answer: instantiating a large FMU may take a while
+START_TIMEOUT = 60.0  # s for the child's interpreter to start (its imports), before any FMU code
+CALL_FILE = ".fmi-call"  # in the unpacked folder: the FMI call the child is in
 CALL_BYTES = 128
 
 
@@ -144,7 +145,7 @@ class WorkerSlave:
         self.timeout = fmu_timeout() if timeout is None else float(timeout)
         self._proc = self._conn = self._call_map = None
         self._pending: list[tuple] = []
-        self._fresh = False        # outputs (and remembered discrete reads) are of the last answer
+        self._fresh = False  # outputs (and remembered discrete reads) are of the last answer
         self._reads = {"int": None, "bool": None}
         self._read_values = {"int": [], "bool": []}
         self._time: float | None = None
@@ -156,6 +157,7 @@ class WorkerSlave:
         self.variables = {v.name: v for v in md.modelVariables}
         self.guid = md.guid
         from collections import deque
+
         self.log: deque[str] = deque(maxlen=20)
         self.fmu = _DiscreteCalls(self)
         self.inputs = self.outputs = self.input_derivatives = np.zeros(0)
@@ -167,8 +169,12 @@ class WorkerSlave:
         try:
             self._start(folder)
             register_process(self._proc)
-            self._call("open", str(self.path), instance_name, hint="fmi3InstantiateCoSimulation"
-                       if md.fmiVersion.startswith("3.") else "fmi2Instantiate")
+            self._call(
+                "open",
+                str(self.path),
+                instance_name,
+                hint="fmi3InstantiateCoSimulation" if md.fmiVersion.startswith("3.") else "fmi2Instantiate",
+            )
         except BaseException:
             self.close()
             raise
@@ -184,8 +190,11 @@ class WorkerSlave:
         try:
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "cosim.fmi.worker", str(child.fileno()), str(folder), str(os.getpid())],
-                pass_fds=(child.fileno(),), stdin=subprocess.DEVNULL, stdout=sys.stderr.fileno()
-                if _has_fileno(sys.stderr) else None, close_fds=True)
+                pass_fds=(child.fileno(),),
+                stdin=subprocess.DEVNULL,
+                stdout=sys.stderr.fileno() if _has_fileno(sys.stderr) else None,
+                close_fds=True,
+            )
         finally:
             child.close()
         self._conn = Connection(parent.detach())
@@ -196,8 +205,10 @@ class WorkerSlave:
             ready = False
         if not ready:
             self._proc.kill()
-            raise CosimError(f"FMU {self.instance_name!r} ({self.path.name}): its worker process did not start "
-                             f"(exit status {self._proc.wait()})")
+            raise CosimError(
+                f"FMU {self.instance_name!r} ({self.path.name}): its worker process did not start "
+                f"(exit status {self._proc.wait()})"
+            )
 
     # ---- the protocol -------------------------------------------------------
     def _call(self, op: str, *args, hint: str = "an FMI call", t: float | None = None):
@@ -211,7 +222,7 @@ class WorkerSlave:
             self._conn.send((op, args, pending))
             answered = self._conn.poll(self.timeout)
         except (BrokenPipeError, ConnectionError, OSError):
-            answered = True   # it is gone: recv says so
+            answered = True  # it is gone: recv says so
         if not answered:
             self._failed(hint, t, hung=True)
         try:
@@ -248,8 +259,10 @@ class WorkerSlave:
         at = f" at t={t:.6g} s" if t is not None else ""
         who = f"FMU {self.instance_name!r} ({self.path.name})"
         if hung:
-            what = (f"{who} hung in {call}{at}: no answer within {self.timeout:g} s ({TIMEOUT_ENV}); "
-                    f"its process was stopped")
+            what = (
+                f"{who} hung in {call}{at}: no answer within {self.timeout:g} s ({TIMEOUT_ENV}); "
+                f"its process was stopped"
+            )
         elif rc < 0:
             what = f"{who} crashed in {call}{at} (signal {_signal_name(-rc)})"
         else:
@@ -259,6 +272,7 @@ class WorkerSlave:
     # ---- names ----------------------------------------------------------------
     def variable(self, name: str, causality: tuple[str, ...] | None = None, role: str = "variable"):
         from cosim.fmi.slave import lookup_variable
+
         return lookup_variable(self.variables, f"FMU {self.path.name}", name, causality, role)
 
     def start_value(self, name: str) -> float:
@@ -307,8 +321,9 @@ class WorkerSlave:
         self.input_derivatives = np.zeros(len(names))
 
     def initialize(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
-        answer = self._call("initialize", start_time, stop_time, self.inputs.copy(),
-                            hint="fmi2ExitInitializationMode", t=start_time)
+        answer = self._call(
+            "initialize", start_time, stop_time, self.inputs.copy(), hint="fmi2ExitInitializationMode", t=start_time
+        )
         self._time = start_time
         self._take(answer)
 
@@ -333,7 +348,7 @@ class WorkerSlave:
         try:
             answer = self._call("step", t, h, self._reads, hint="fmi2DoStep", t=t)
         except StepDiscarded:
-            self._fresh = False   # the outputs then are read again (fmi2GetReal after fmi2Discard)
+            self._fresh = False  # the outputs then are read again (fmi2GetReal after fmi2Discard)
             raise
         self._time = t + h
         self._take(answer)
@@ -349,8 +364,11 @@ class WorkerSlave:
         if self._fresh and not self._pending and self._reads[kind] == vrs:
             return list(self._read_values[kind])
         self._reads = {**self._reads, kind: vrs}
-        self._take(self._call("get_outputs", self._reads, hint="fmi2GetInteger" if kind == "int"
-                              else "fmi2GetBoolean", t=self._time))
+        self._take(
+            self._call(
+                "get_outputs", self._reads, hint="fmi2GetInteger" if kind == "int" else "fmi2GetBoolean", t=self._time
+            )
+        )
         return list(self._read_values[kind])
 
     def save_state(self, slot: int = 0) -> None:
@@ -432,11 +450,13 @@ def _signal_name(number: int) -> str:
 
 # ---- the child ----------------------------------------------------------------------
 
+
 def _die_with_parent(parent: int) -> None:
     """PR_SET_PDEATHSIG (Linux): SIGKILL when the parent ends; then make sure it has not yet."""
     try:
         import ctypes
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL, 0, 0, 0)   # PR_SET_PDEATHSIG = 1
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
     except (OSError, AttributeError):
         pass
     if os.getppid() != parent:
@@ -449,8 +469,9 @@ def _marker(folder: Path):
         shared = mmap.mmap(f.fileno(), CALL_BYTES)
 
     def mark(name: str) -> None:
-        data = name.encode()[:CALL_BYTES - 1] + b"\0"
-        shared[:len(data)] = data
+        data = name.encode()[: CALL_BYTES - 1] + b"\0"
+        shared[: len(data)] = data
+
     return mark
 
 
@@ -485,8 +506,9 @@ def _apply(slave, pending, mark) -> None:
             try:
                 (slave.fmu.setInteger if kind == "set_int" else slave.fmu.setBoolean)(item[1], item[2])
             except Exception:
-                raise CosimError(f"FMU {slave.path.name} ({slave.instance}) refused its Integer/Boolean inputs; "
-                                 f"{slave._log_text()}") from None
+                raise CosimError(
+                    f"FMU {slave.path.name} ({slave.instance}) refused its Integer/Boolean inputs; {slave._log_text()}"
+                ) from None
 
 
 def _outputs(slave, reads, mark):
@@ -501,8 +523,9 @@ def _outputs(slave, reads, mark):
         if reads.get("bool"):
             values["bool"] = [bool(v) for v in slave.fmu.getBoolean(reads["bool"])]
     except Exception:
-        raise CosimError(f"FMU {slave.path.name} ({slave.instance}): reading its Integer/Boolean outputs "
-                         f"failed; {slave._log_text()}") from None
+        raise CosimError(
+            f"FMU {slave.path.name} ({slave.instance}): reading its Integer/Boolean outputs failed; {slave._log_text()}"
+        ) from None
     return slave.outputs.copy(), values
 
 
@@ -511,11 +534,13 @@ def _serve(conn, folder: Path) -> None:
 
     mark = _marker(folder)
     import fmpy.fmi1
+
     call = fmpy.fmi1._FMU._call
 
-    def marked_call(self, fname, *args):   # every call fmpy makes, named before it is made
+    def marked_call(self, fname, *args):  # every call fmpy makes, named before it is made
         mark(fname)
         return call(self, fname, *args)
+
     fmpy.fmi1._FMU._call = marked_call
     slave = None
     while True:
@@ -537,16 +562,18 @@ def _serve(conn, folder: Path) -> None:
             answer = ("ok", value)
         except CosimError as e:
             answer = ("error", e)
-        except Exception as e:   # anything else as one message naming the FMU
-            answer = ("error", CosimError(f"FMU {Path(args[0] if op == 'open' else slave.path).name}: "
-                                          f"{type(e).__name__}: {e}"))
+        except Exception as e:  # anything else as one message naming the FMU
+            answer = (
+                "error",
+                CosimError(f"FMU {Path(args[0] if op == 'open' else slave.path).name}: {type(e).__name__}: {e}"),
+            )
         log = list(slave.log) if slave is not None else []
         if slave is not None:
             slave.log.clear()
         state = (log, getattr(slave, "fmi_state", "instantiated"), bool(getattr(slave, "initialized", False)))
         try:
             data = pickle.dumps((*answer, *state))
-        except Exception as e:   # an error that does not pickle: its message
+        except Exception as e:  # an error that does not pickle: its message
             text = str(answer[1]) if answer[0] == "error" else f"{type(e).__name__}: {e}"
             data = pickle.dumps(("error", CosimError(text), *state))
         conn.send_bytes(data)
@@ -586,13 +613,14 @@ def main(argv: list[str]) -> None:
 
     fd, folder, parent = int(argv[0]), Path(argv[1]), int(argv[2])
     _die_with_parent(parent)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)    # the parent handles Ctrl-C and closes us
-    os.dup2(2, 1)   # what the FMU prints goes to stderr, never into the command's output
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and closes us
+    os.dup2(2, 1)  # what the FMU prints goes to stderr, never into the command's output
     conn = Connection(fd)
     try:
         import fmpy.fmi2  # noqa: F401  (imported before "ready": the FMU's timeout is for FMU code)
 
         from cosim.fmi import slave  # noqa: F401
+
         conn.send("ready")
         _serve(conn, folder)
     finally:

@@ -65,6 +65,7 @@ names unless said otherwise; see models/jib_crane.toml for the crane)::
     step_amplitude = 10.0; step_start = 1.0; step_end = 4.0   # V, s, s (step_end optional)
     sine_amplitude = 10.0; frequencies = [0.5, 1.0, ...]      # V, Hz
 """
+
 from __future__ import annotations
 
 import difflib
@@ -83,7 +84,8 @@ RESERVED_INSTANCES = ("hydraulics", "mechanics")
 # reference (docs/reference/model_file.md) is generated from them: one source of truth.
 BINDING_SCHEMA: dict[str, dict[str, tuple[bool, str, str]]] = {
     section: {key: (default == Required, unit, meaning) for key, _, unit, default, meaning in reference_rows(model)}
-    for section, model in SECTIONS.items()}
+    for section, model in SECTIONS.items()
+}
 _TOP_KEYS = set(BINDING_SCHEMA["cosim"])
 _FMU_KEYS = set(BINDING_SCHEMA["cosim.fmus"])
 _CONNECTION_KEYS = set(BINDING_SCHEMA["cosim.connections"])
@@ -110,6 +112,7 @@ class ActuatorBinding:
     [[actuators]] entry, stroke/rate/force its FMU variables. Rotary (a motor): ``joint``
     names the revolute joint, ``actuator`` is that same name, and stroke/rate/force are the
     FMU's angle/speed/torque variables."""
+
     actuator: str
     stroke: str
     rate: str
@@ -127,10 +130,13 @@ class ActuatorBinding:
     def roles(self) -> list[tuple[str, str]]:
         """(FMU variable, role) of every name this entry binds (for the duplicate check)."""
         kind = "joint" if self.rotary else "actuator"
-        keys = (("angle", "speed", "torque") if self.rotary else ("stroke", "rate", "force"))
+        keys = ("angle", "speed", "torque") if self.rotary else ("stroke", "rate", "force")
         where = f"{kind} {self.actuator!r}"
-        out = [(self.stroke, f"{where} {keys[0]}"), (self.rate, f"{where} {keys[1]}"),
-               (self.force, f"{where} {keys[2]}")]
+        out = [
+            (self.stroke, f"{where} {keys[0]}"),
+            (self.rate, f"{where} {keys[1]}"),
+            (self.force, f"{where} {keys[2]}"),
+        ]
         if self.command:
             out.append((self.command, f"{where} command"))
         if self.stroke_parameter:
@@ -146,6 +152,7 @@ class ActuatorBinding:
 @dataclass(frozen=True)
 class ExtraFmu:
     """One further FMU of the system ([[cosim.fmus]])."""
+
     name: str
     fmu: str
     parameters: dict = field(default_factory=dict)
@@ -154,6 +161,7 @@ class ExtraFmu:
 @dataclass(frozen=True)
 class Connection:
     """An output to an input ([[cosim.connections]]): (instance, variable) at each end."""
+
     source: tuple[str, str]
     target: tuple[str, str]
 
@@ -252,12 +260,17 @@ def _name_or_number(where: str, value, key: str):
     return _number(where, value, key)
 
 
-def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = None,
-                  actuator_names: list[str] | None = None, joints: dict[str, str] | None = None) -> Binding:
+def parse_binding(
+    table: dict,
+    source: str = "[cosim]",
+    folder: Path | None = None,
+    actuator_names: list[str] | None = None,
+    joints: dict[str, str] | None = None,
+) -> Binding:
     """Check and parse a raw ``[cosim]`` table; ``actuator_names`` are the model's actuators,
     ``joints`` its joints {name: type} (rotary entries are checked against them when given)."""
     where = f"{source}: [cosim]"
-    validate(CosimTable, table, source, CosimError, loc=("cosim",))   # keys, types, finite numbers
+    validate(CosimTable, table, source, CosimError, loc=("cosim",))  # keys, types, finite numbers
     _unknown_keys(where, table, _TOP_KEYS)
     raw_actuators = table["actuators"]
     actuators = []
@@ -267,21 +280,28 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
         rotary = bool(_ROTARY_KEYS & set(raw))
         if rotary and _LINEAR_KEYS & set(raw):
             lin, rot = sorted(_LINEAR_KEYS & set(raw)), sorted(_ROTARY_KEYS & set(raw))
-            raise CosimError(f"{w}: mixes the keys of a linear actuator ({', '.join(lin)}) and of a rotary "
-                             f"one ({', '.join(rot)}); a linear entry has actuator, stroke, rate, force "
-                             f"(stroke_parameter), a rotary one joint, angle, speed, torque")
+            raise CosimError(
+                f"{w}: mixes the keys of a linear actuator ({', '.join(lin)}) and of a rotary "
+                f"one ({', '.join(rot)}); a linear entry has actuator, stroke, rate, force "
+                f"(stroke_parameter), a rotary one joint, angle, speed, torque"
+            )
         if rotary:
             name = _rotary_joint(w, raw, joints)
             if name in seen:
                 raise CosimError(f"{w}: {name!r} is bound twice")
             seen.add(name)
-            actuators.append(ActuatorBinding(
-                actuator=name,
-                stroke=_name(f"{w} (joint {name!r})", raw.get("angle"), "angle"),
-                rate=_name(f"{w} (joint {name!r})", raw.get("speed"), "speed"),
-                force=_name(f"{w} (joint {name!r})", raw.get("torque"), "torque"),
-                command=_name(w, raw.get("command"), "command", required=False),
-                pressures=_pressures(w, raw), equilibrium=_equilibrium(w, raw), joint=name))
+            actuators.append(
+                ActuatorBinding(
+                    actuator=name,
+                    stroke=_name(f"{w} (joint {name!r})", raw.get("angle"), "angle"),
+                    rate=_name(f"{w} (joint {name!r})", raw.get("speed"), "speed"),
+                    force=_name(f"{w} (joint {name!r})", raw.get("torque"), "torque"),
+                    command=_name(w, raw.get("command"), "command", required=False),
+                    pressures=_pressures(w, raw),
+                    equilibrium=_equilibrium(w, raw),
+                    joint=name,
+                )
+            )
             continue
         _unknown_keys(w, raw, _ACTUATOR_KEYS)
         name = raw.get("actuator")
@@ -290,22 +310,25 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
         if actuator_names is not None and name not in actuator_names:
             close = difflib.get_close_matches(name, actuator_names, n=2)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise CosimError(f"{w}: the model has no actuator {name!r}{hint}; "
-                             f"actuators: {', '.join(actuator_names)}")
+            raise CosimError(f"{w}: the model has no actuator {name!r}{hint}; actuators: {', '.join(actuator_names)}")
         if name in seen:
             raise CosimError(f"{w}: actuator {name!r} is bound twice")
         seen.add(name)
         w = f"{where} actuator {name!r}"
         eq = _equilibrium(w, raw)
         pressures = _pressures(w, raw)
-        actuators.append(ActuatorBinding(
-            actuator=name,
-            stroke=_name(w, raw.get("stroke"), "stroke"),
-            rate=_name(w, raw.get("rate"), "rate"),
-            force=_name(w, raw.get("force"), "force"),
-            command=_name(w, raw.get("command"), "command", required=False),
-            stroke_parameter=_name(w, raw.get("stroke_parameter"), "stroke_parameter", required=False),
-            pressures=tuple(pressures), equilibrium=eq))
+        actuators.append(
+            ActuatorBinding(
+                actuator=name,
+                stroke=_name(w, raw.get("stroke"), "stroke"),
+                rate=_name(w, raw.get("rate"), "rate"),
+                force=_name(w, raw.get("force"), "force"),
+                command=_name(w, raw.get("command"), "command", required=False),
+                stroke_parameter=_name(w, raw.get("stroke_parameter"), "stroke_parameter", required=False),
+                pressures=tuple(pressures),
+                equilibrium=eq,
+            )
+        )
 
     params = table.get("parameters", {})
     refuse_bound_twice(where, [r for a in actuators for r in a.roles()] + [(k, "parameters") for k in params])
@@ -313,30 +336,45 @@ def parse_binding(table: dict, source: str = "[cosim]", folder: Path | None = No
     if record is not None:
         twice = sorted({r for r in record if record.count(r) > 1})
         if twice:
-            raise CosimError(f"{where}: 'record' lists {', '.join(map(repr, twice))} more than once "
-                             f"(one results column each)")
+            raise CosimError(
+                f"{where}: 'record' lists {', '.join(map(repr, twice))} more than once (one results column each)"
+            )
     presets = table.get("presets", [])
     limits, studies = _limits(where, table.get("limits", {})), _studies(where, table.get("studies", {}))
     fmus, connections = _system(where, table, actuators)
     fmu = table.get("fmu")
     return Binding(
-        source=source, fmu=fmu, actuators=tuple(actuators), presets=tuple(presets),
-        default_preset=table.get("default_preset"), parameters=dict(params),
+        source=source,
+        fmu=fmu,
+        actuators=tuple(actuators),
+        presets=tuple(presets),
+        default_preset=table.get("default_preset"),
+        parameters=dict(params),
         record=tuple(record) if record is not None else None,
         macro_step=_number(where, table.get("macro_step", 1e-3), "macro_step", positive=True),
         duration=_number(where, table.get("duration", 10.0), "duration", positive=True),
-        limits=limits, studies=studies, folder=folder, fmus=fmus, connections=connections)
+        limits=limits,
+        studies=studies,
+        folder=folder,
+        fmus=fmus,
+        connections=connections,
+    )
 
 
 def _limits(where: str, lim: dict) -> Limits:
     _unknown_keys(f"{where} limits", lim, _LIMIT_KEYS)
     return Limits(
         min_pressure=_name_or_number(f"{where} limits", lim.get("min_pressure", 1e3), "min_pressure"),
-        relief_pressure=(_name_or_number(f"{where} limits", lim["relief_pressure"], "relief_pressure")
-                         if "relief_pressure" in lim else None),
+        relief_pressure=(
+            _name_or_number(f"{where} limits", lim["relief_pressure"], "relief_pressure")
+            if "relief_pressure" in lim
+            else None
+        ),
         pressure_margin=_number(f"{where} limits", lim.get("pressure_margin", 100e5), "pressure_margin"),
-        constraint_tolerance=_number(f"{where} limits", lim.get("constraint_tolerance", 1e-4),
-                                     "constraint_tolerance", positive=True))
+        constraint_tolerance=_number(
+            f"{where} limits", lim.get("constraint_tolerance", 1e-4), "constraint_tolerance", positive=True
+        ),
+    )
 
 
 def _studies(where: str, st: dict) -> Studies:
@@ -349,12 +387,15 @@ def _studies(where: str, st: dict) -> Studies:
         step_amplitude=_number(f"{where} studies", st.get("step_amplitude", defaults.step_amplitude), "step_amplitude"),
         step_start=_number(f"{where} studies", st.get("step_start", defaults.step_start), "step_start"),
         step_end=(_number(f"{where} studies", st["step_end"], "step_end") if "step_end" in st else None),
-        step_duration=_number(f"{where} studies", st.get("step_duration", defaults.step_duration),
-                              "step_duration", positive=True),
+        step_duration=_number(
+            f"{where} studies", st.get("step_duration", defaults.step_duration), "step_duration", positive=True
+        ),
         sine_amplitude=_number(f"{where} studies", st.get("sine_amplitude", defaults.sine_amplitude), "sine_amplitude"),
-        sine_duration=_number(f"{where} studies", st.get("sine_duration", defaults.sine_duration),
-                              "sine_duration", positive=True),
-        frequencies=tuple(_number(f"{where} studies", f, "frequencies", positive=True) for f in freqs))
+        sine_duration=_number(
+            f"{where} studies", st.get("sine_duration", defaults.sine_duration), "sine_duration", positive=True
+        ),
+        frequencies=tuple(_number(f"{where} studies", f, "frequencies", positive=True) for f in freqs),
+    )
 
 
 def _endpoint(w: str, value, key: str, instances: list[str]) -> tuple[str, str]:
@@ -386,8 +427,10 @@ def _system(where: str, table: dict, actuators) -> tuple[tuple[ExtraFmu, ...], t
         if not isinstance(name, str) or not name or "." in name:
             raise CosimError(f"{w}: needs 'name' (an instance name without dots), got {name!r}")
         if name in RESERVED_INSTANCES:
-            raise CosimError(f"{w}: instance name {name!r} is reserved (the binding's "
-                             f"{'main FMU' if name == 'hydraulics' else 'built-in mechanics'})")
+            raise CosimError(
+                f"{w}: instance name {name!r} is reserved (the binding's "
+                f"{'main FMU' if name == 'hydraulics' else 'built-in mechanics'})"
+            )
         if any(f.name == name for f in fmus):
             raise CosimError(f"{w}: instance {name!r} is declared twice")
         fmu = raw.get("fmu")
@@ -423,14 +466,20 @@ def _system(where: str, table: dict, actuators) -> tuple[tuple[ExtraFmu, ...], t
         c = Connection(_endpoint(w, raw["from"], "from", instances), _endpoint(w, raw["to"], "to", instances))
         w = f"{where} connection {c.text}"
         if c.target[0] == "mechanics":
-            raise CosimError(f"{w}: the mechanics have no inputs (their signals are outputs: joint "
-                             f"coordinates, <joint>.rate, <actuator>.stroke, <actuator>.strokeRate)")
+            raise CosimError(
+                f"{w}: the mechanics have no inputs (their signals are outputs: joint "
+                f"coordinates, <joint>.rate, <actuator>.stroke, <actuator>.strokeRate)"
+            )
         if c.target in fed:
-            raise CosimError(f"{w}: input {'.'.join(c.target)} is connected twice (also from "
-                             f"{'.'.join(fed[c.target].source)}); an input takes one source")
+            raise CosimError(
+                f"{w}: input {'.'.join(c.target)} is connected twice (also from "
+                f"{'.'.join(fed[c.target].source)}); an input takes one source"
+            )
         if c.target[0] == "hydraulics" and c.target[1] in driven:
-            raise CosimError(f"{w}: hydraulics input {c.target[1]!r} is already driven by the binding "
-                             f"({driven[c.target[1]]}); it cannot also take a connection")
+            raise CosimError(
+                f"{w}: hydraulics input {c.target[1]!r} is already driven by the binding "
+                f"({driven[c.target[1]]}); it cannot also take a connection"
+            )
         fed[c.target] = c
         connections.append(c)
     return tuple(fmus), tuple(connections)
@@ -448,8 +497,7 @@ def refuse_bound_twice(where: str, roles: list[tuple[str, str]], same=None) -> N
         if key in bound:
             first, first_role = bound[key]
             alias = "" if first == variable else f" (an alias of {first!r}: one FMU variable)"
-            raise CosimError(f"{where}: FMU variable {variable!r}{alias} is bound twice: as {first_role} "
-                             f"and as {role}")
+            raise CosimError(f"{where}: FMU variable {variable!r}{alias} is bound twice: as {first_role} and as {role}")
         bound[key] = (variable, role)
 
 
@@ -460,10 +508,11 @@ def _equilibrium(w: str, raw: dict) -> Equilibrium | None:
     if not isinstance(e, dict):
         raise CosimError(f"{w}: 'equilibrium' must be a table")
     _unknown_keys(f"{w} equilibrium", e, _EQUILIBRIUM_KEYS)
-    return Equilibrium(push=_name(f"{w} equilibrium", e.get("push"), "push"),
-                       pull=_name(f"{w} equilibrium", e.get("pull"), "pull", required=False),
-                       other=(_name_or_number(f"{w} equilibrium", e["other"], "other")
-                              if "other" in e else None))
+    return Equilibrium(
+        push=_name(f"{w} equilibrium", e.get("push"), "push"),
+        pull=_name(f"{w} equilibrium", e.get("pull"), "pull", required=False),
+        other=(_name_or_number(f"{w} equilibrium", e["other"], "other") if "other" in e else None),
+    )
 
 
 def _pressures(w: str, raw: dict) -> tuple[str, ...]:
@@ -487,8 +536,10 @@ def _rotary_joint(w: str, raw: dict, joints: dict[str, str] | None) -> str:
             raise CosimError(f"{w}: the model has no joint {name!r}{hint}; joints: {', '.join(joints) or 'none'}")
         if joints[name] != "revolute":
             revolute = [j for j, kind in joints.items() if kind == "revolute"]
-            raise CosimError(f"{w}: joint {name!r} is {joints[name]}; a rotary drive needs a revolute joint "
-                             f"(revolute joints: {', '.join(revolute) or 'none'})")
+            raise CosimError(
+                f"{w}: joint {name!r} is {joints[name]}; a rotary drive needs a revolute joint "
+                f"(revolute joints: {', '.join(revolute) or 'none'})"
+            )
     return name
 
 
@@ -498,5 +549,6 @@ def binding_of(model, source: str | Path = "model") -> Binding:
     if "cosim" not in extra:
         raise CosimError(f"{source}: the model file has no [cosim] table binding it to an FMU")
     folder = Path(source).resolve().parent if source else None
-    return parse_binding(extra["cosim"], str(source), folder, list(model.actuator_names),
-                         {j.name: j.type for j in model.joints})
+    return parse_binding(
+        extra["cosim"], str(source), folder, list(model.actuator_names), {j.name: j.type for j in model.joints}
+    )

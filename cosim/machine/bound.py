@@ -8,6 +8,7 @@ any FMU is loaded or any folder touched. ``BoundMachine.cosimulation`` binds it 
 hydraulics FMU (the FMU's variable names checked there, cosim/stepping/master.py); a stepper
 (cosim/stepping) then advances it, a run envelope (cosim/run) records it.
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping
@@ -29,12 +30,14 @@ def load_machine(model: Any = None) -> tuple[Any, Binding, Path]:
 
     if model is None:
         from hydrocosim_models import model_path
+
         model = model_path("jib_crane")
     if isinstance(model, (str, Path)):
         path = Path(model)
         from cosim.machine.limits import check_model_file
-        check_model_file(path)   # size, nesting, element counts, [cosim]: cheap, before the parse
-        loaded = load_model(path)   # a ModelFileError is a CosimError (bad input, exit 2)
+
+        check_model_file(path)  # size, nesting, element counts, [cosim]: cheap, before the parse
+        loaded = load_model(path)  # a ModelFileError is a CosimError (bad input, exit 2)
         return loaded, binding_of(loaded, path), path
     path = Path(getattr(model, "source", "model"))
     return model, binding_of(model, path), path
@@ -64,12 +67,13 @@ def as_commands(inputs: Any, binding: Binding) -> Commands:
 @dataclass
 class BoundMachine:
     """A loaded, checked machine (module text)."""
-    model: Any                  # the mechanics: a multibody Model (cosim/multibody)
-    binding: Binding            # [cosim]: actuators, commands, parameters, FMUs, connections, limits
-    source: Path                # the model file
-    commands: Commands          # the valve inputs of the run, their names checked
-    parameters: dict[str, float] = field(default_factory=dict)   # FMU parameters set at start (after the binding's)
-    record: tuple[str, ...] = ()   # FMU outputs recorded besides the binding's
+
+    model: Any  # the mechanics: a multibody Model (cosim/multibody)
+    binding: Binding  # [cosim]: actuators, commands, parameters, FMUs, connections, limits
+    source: Path  # the model file
+    commands: Commands  # the valve inputs of the run, their names checked
+    parameters: dict[str, float] = field(default_factory=dict)  # FMU parameters set at start (after the binding's)
+    record: tuple[str, ...] = ()  # FMU outputs recorded besides the binding's
 
     @property
     def command_names(self) -> list[str]:
@@ -84,10 +88,11 @@ class BoundMachine:
         """The binding recording also ``record``'s names that are outputs of ``slave`` (the
         others — commands, mechanics signals — are recorded anyway, or are no output)."""
         binding = self.binding
-        if self.record and binding.record is not None:   # None records every output already
+        if self.record and binding.record is not None:  # None records every output already
             outputs = {v.name for v in slave.model_description.modelVariables if v.causality in ("output", "local")}
-            binding = replace(binding, record=tuple(dict.fromkeys(
-                (*binding.record, *(r for r in self.record if r in outputs)))))
+            binding = replace(
+                binding, record=tuple(dict.fromkeys((*binding.record, *(r for r in self.record if r in outputs))))
+            )
         return binding
 
     def cosimulation(self, slave: Any, log: Any = None) -> CoSimulation:
@@ -96,14 +101,19 @@ class BoundMachine:
         return CoSimulation(self.model, self.recorded_binding(slave), slave, log=log)
 
 
-def bind_machine(model: Any = None, *, inputs: Any = None, parameters: dict[str, float] | None = None,
-                 record: tuple[str, ...] | list[str] = ()) -> BoundMachine:
+def bind_machine(
+    model: Any = None,
+    *,
+    inputs: Any = None,
+    parameters: dict[str, float] | None = None,
+    record: tuple[str, ...] | list[str] = (),
+) -> BoundMachine:
     """The machine of ``model`` (a model file, a loaded Model or None: the shipped jib
     crane) with the run's ``inputs`` (Commands, {valve: signal}, a CSV path, or None: the
     binding's step input), checked before anything is loaded or written."""
     model, binding, source = load_machine(model)
     commands = as_commands(inputs, binding)
-    commands.sample(list(binding.command_names), np.zeros(1))   # valve names (one message)
+    commands.sample(list(binding.command_names), np.zeros(1))  # valve names (one message)
     if parameters is not None and not isinstance(parameters, Mapping):
         raise CosimError(f"parameters must be a dict name → value, got {type(parameters).__name__}")
     return BoundMachine(model, binding, source, commands, dict(parameters or {}), tuple(record))

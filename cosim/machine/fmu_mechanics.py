@@ -12,6 +12,7 @@ and for a rollback (corrections, a redone step), which therefore re-initializes 
 compute — the static forces of the equilibrium start and the poses of the plots (the
 FMU's state copied into it); without it, start with ``equilibrium=False`` and no plots.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -26,12 +27,13 @@ from cosim.errors import CosimError
 class MechanicsNames:
     """The FMU variables of a mechanics, in the master's orders: coordinates (and their
     rates), drives (bound actuators, then one per joint coordinate, as Model.drive_index)."""
+
     coordinates: tuple[str, ...]
     rates: tuple[str, ...]
-    drive_forces: tuple[str, ...]     # inputs
+    drive_forces: tuple[str, ...]  # inputs
     drive_positions: tuple[str, ...]  # outputs: actuator lengths, then joint coordinates
     drive_rates: tuple[str, ...]
-    initial: tuple[str, ...] = ()     # parameters: initial coordinates and rates (set_state)
+    initial: tuple[str, ...] = ()  # parameters: initial coordinates and rates (set_state)
     initial_rates: tuple[str, ...] = ()
     constraint_violation: str | None = None
 
@@ -42,20 +44,30 @@ def our_names(model: Any) -> MechanicsNames:
     coords = tuple(model.coordinate_names)
     acts = tuple(model.actuator_names)
     return MechanicsNames(
-        coordinates=coords, rates=tuple(f"{n}.rate" for n in coords),
+        coordinates=coords,
+        rates=tuple(f"{n}.rate" for n in coords),
         drive_forces=tuple(f"{a}.force" for a in acts)
         + tuple(f"{j.name}.{'torque' if j.type == 'revolute' else 'force'}" for j in joints),
         drive_positions=tuple(f"{a}.length" for a in acts) + coords,
         drive_rates=tuple(f"{a}.strokeRate" for a in acts) + tuple(f"{n}.rate" for n in coords),
-        initial=tuple(f"{n}.initial" for n in coords), initial_rates=tuple(f"{n}.initialRate" for n in coords),
-        constraint_violation="mechanics.constraintViolation")
+        initial=tuple(f"{n}.initial" for n in coords),
+        initial_rates=tuple(f"{n}.initialRate" for n in coords),
+        constraint_violation="mechanics.constraintViolation",
+    )
 
 
 class FmuMechanics:
     """A mechanics FMU behind the mechanics interface (module text)."""
 
-    def __init__(self, model: Any, fmu: Any, *, names: MechanicsNames | None = None, simulator: Any = None,
-                 instance_name: str = "mechanics") -> None:
+    def __init__(
+        self,
+        model: Any,
+        fmu: Any,
+        *,
+        names: MechanicsNames | None = None,
+        simulator: Any = None,
+        instance_name: str = "mechanics",
+    ) -> None:
         from cosim.fmi.slave3 import make_slave
 
         self.model = model
@@ -65,14 +77,13 @@ class FmuMechanics:
             raise CosimError("mechanics FMU names: one rate per coordinate, one position and rate per drive")
         self.slave = make_slave(fmu, instance_name=instance_name)
         extra = [n.constraint_violation] if n.constraint_violation else []
-        self.slave.bind(list(n.drive_forces), [*n.coordinates, *n.rates, *n.drive_positions, *n.drive_rates,
-                                               *extra])
+        self.slave.bind(list(n.drive_forces), [*n.coordinates, *n.rates, *n.drive_positions, *n.drive_rates, *extra])
         out = self.slave.outputs
         nq = len(n.drive_positions)
-        self._z_out, self._zd_out = out[:nd], out[nd:2 * nd]
-        self._L_out, self._Ld_out = out[2 * nd:2 * nd + nq], out[2 * nd + nq:2 * nd + 2 * nq]
-        self._violation = out[2 * nd + 2 * nq:]
-        self.drive_forces = self.slave.inputs   # written by the couplings, sent by each step
+        self._z_out, self._zd_out = out[:nd], out[nd : 2 * nd]
+        self._L_out, self._Ld_out = out[2 * nd : 2 * nd + nq], out[2 * nd + nq : 2 * nd + 2 * nq]
+        self._violation = out[2 * nd + 2 * nq :]
+        self.drive_forces = self.slave.inputs  # written by the couplings, sent by each step
         self.z, self.zd = np.zeros(nd), np.zeros(nd)
         self.simulator = simulator
         self._t = 0.0
@@ -88,8 +99,10 @@ class FmuMechanics:
         if z.shape != self.z.shape or zd.shape != self.z.shape:
             raise ValueError(f"z and zd must have {self.z.size} entries, got {z.shape} and {zd.shape}")
         if not n.initial:
-            raise CosimError(f"FMU {self.slave.path.name}: no initial-value parameters named for the "
-                             f"mechanics' coordinates (MechanicsNames.initial): it cannot be put at a state")
+            raise CosimError(
+                f"FMU {self.slave.path.name}: no initial-value parameters named for the "
+                f"mechanics' coordinates (MechanicsNames.initial): it cannot be put at a state"
+            )
         if self.slave.initialized:
             self.slave.reset()
         values = dict(zip(n.initial, z.tolist(), strict=True))
@@ -119,8 +132,10 @@ class FmuMechanics:
     # ---- what the FMU does not compute: from the simulator, when given -----------------
     def _engine(self, what: str) -> Any:
         if self.simulator is None:
-            raise CosimError(f"FMU {self.slave.path.name}: a mechanics FMU gives no {what}; pass the "
-                             f"model's Simulator (simulator=), or start with equilibrium=False")
+            raise CosimError(
+                f"FMU {self.slave.path.name}: a mechanics FMU gives no {what}; pass the "
+                f"model's Simulator (simulator=), or start with equilibrium=False"
+            )
         self.simulator.set_state(self.z, self.zd, self._t)
         return self.simulator
 
@@ -135,4 +150,3 @@ class FmuMechanics:
 
     def close(self) -> None:
         self.slave.close()
-

@@ -19,6 +19,7 @@ The FMI layer is not in here; the three model.h functions are (``initialize``,
 (``bulk_modulus``, ``node_pressure``, ``stiffest_eigenvalue``) and the library's
 orifice laws (``orifice_flow``, ``orifice_node_pressure``).
 """
+
 from __future__ import annotations
 
 import fcntl
@@ -167,11 +168,10 @@ int hc_held_derivatives(ModelData *m, double t, const double *x, size_t n_inputs
 """
 
 
-
-
 def _find_compiler() -> str:
     """The C compiler fmu_build would use ($CC, else cc, gcc, clang), as a binding error."""
     from fmu_build.compile import BuildError, find_compiler
+
     try:
         return find_compiler()
     except BuildError as e:
@@ -190,11 +190,14 @@ def _build(table: ModelTable, circuit: bool):
     """Compile (once per content hash) and import the extension for a table."""
     sources = _own_sources(table)
     headers = sorted(table.folder.rglob("*.h")) + [_MODEL_H_DIR / "model.h", _MODEL_H_DIR / "default_step.c"]
-    texts = {str(p.relative_to(table.folder)) if p.is_relative_to(table.folder) else p.name: p.read_text()
-             for p in sources + headers}
+    texts = {
+        str(p.relative_to(table.folder)) if p.is_relative_to(table.folder) else p.name: p.read_text()
+        for p in sources + headers
+    }
     generated = generate_c(table, table.guid(texts))
     h = hashlib.sha256()
     import cffi
+
     for part in (sys.version, cffi.__version__, _CDEF, _GLUE, str(circuit), _CDEF_CIRCUIT, _GLUE_CIRCUIT):
         h.update(part.encode() + b"\0")
     for name in sorted(texts):
@@ -221,6 +224,7 @@ def _build(table: ModelTable, circuit: bool):
 
 def _compile(table: ModelTable, generated: dict[str, str], module_name: str, library: Path, circuit: bool):
     import cffi
+
     _find_compiler()
     work = Path(tempfile.mkdtemp(prefix=module_name + "-", dir=library.parent.parent))
     try:
@@ -234,8 +238,9 @@ def _compile(table: ModelTable, generated: dict[str, str], module_name: str, lib
         ffi.set_source(
             module_name,
             _GLUE + (_GLUE_CIRCUIT if circuit else ""),
-            sources=[str(p) for p in _own_sources(table)] + [str(gen / s) for s in generated_c]
-                    + [str(_MODEL_H_DIR / "default_step.c")],  # empty unless the table asks for it
+            sources=[str(p) for p in _own_sources(table)]
+            + [str(gen / s) for s in generated_c]
+            + [str(_MODEL_H_DIR / "default_step.c")],  # empty unless the table asks for it
             include_dirs=[str(gen), str(table.folder), str(_MODEL_H_DIR)],
             extra_compile_args=["-std=c99", "-O2", "-Wall", "-Werror=implicit-function-declaration"],
             libraries=["m"],
@@ -260,6 +265,7 @@ class CompiledModel:
 
     def __init__(self, table: str | Path | ModelTable = JIB):
         from fmu_build.build import find_table
+
         self.table = table if isinstance(table, ModelTable) else find_table(table)
         self.is_circuit = _is_circuit(self.table)
         key = (str(self.table.path), self.table.guid())
@@ -276,13 +282,15 @@ class CompiledModel:
         self.input_names = [v.name for v in self.table.variables if v.causality == "input"]
         self.output_names = [v.name for v in self.table.variables if v.causality == "output"]
         # Where each interpolable input's first time-derivative lives (table key derivative_field).
-        self._derivative_index = {self.table.variables[lib.hc_input_derivative_vr(k)].name:
-                                  lib.hc_input_derivative_offset(k) // _DOUBLE
-                                  for k in range(lib.hc_n_input_derivatives())}
+        self._derivative_index = {
+            self.table.variables[lib.hc_input_derivative_vr(k)].name: lib.hc_input_derivative_offset(k) // _DOUBLE
+            for k in range(lib.hc_n_input_derivatives())
+        }
         self.interpolable_input_names = list(self._derivative_index)
         self._state_idx = np.array([lib.hc_state_offset(i) // _DOUBLE for i in range(lib.hc_n_states())], dtype=np.intp)
-        self._input_offsets = ffi.new("size_t[]", [lib.hc_variable_offset(self.table.index(n))
-                                                    for n in self.input_names])
+        self._input_offsets = ffi.new(
+            "size_t[]", [lib.hc_variable_offset(self.table.index(n)) for n in self.input_names]
+        )
         self._x = np.zeros(len(self.state_names))
         self._u = np.zeros(len(self.input_names))
         self._dx = np.zeros(len(self.state_names))
@@ -316,8 +324,10 @@ class CompiledModel:
         fmi2SetRealInputDerivatives with order 1: kept until set again or reset()."""
         if name not in self._derivative_index:
             self.table.index(name)  # an unknown name raises with a hint
-            raise TableError(f"{name} takes no input derivative; interpolable inputs: "
-                             f"{', '.join(self.interpolable_input_names) or 'none'}")
+            raise TableError(
+                f"{name} takes no input derivative; interpolable inputs: "
+                f"{', '.join(self.interpolable_input_names) or 'none'}"
+            )
         if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not np.isfinite(value):
             raise TableError(f"d({name})/dt must be a finite number, got {value!r}")
         self._values[self._derivative_index[name]] = float(value)
@@ -377,8 +387,9 @@ class CompiledModel:
         """model_derivatives on the stored states and inputs (outputs, der(...))."""
         self._check(self.lib.model_derivatives(self._m, t, self._msg, 512), "derivatives")
 
-    def derivatives(self, state, inputs, t: float = 0.0, out: np.ndarray | None = None,
-                    held_roots: bool = False) -> np.ndarray:
+    def derivatives(
+        self, state, inputs, t: float = 0.0, out: np.ndarray | None = None, held_roots: bool = False
+    ) -> np.ndarray:
         """d(state)/dt for a state vector (state_names order) and inputs (input_names
         order), in one C call through preallocated buffers. Also leaves the outputs
         for that point readable by get(). An algebraic node's slot gets, as for a Model
@@ -393,7 +404,6 @@ class CompiledModel:
             return self._dx.copy()
         out[:] = self._dx
         return out
-
 
     # ---- the circuit runtime's helpers (circuits only)
     def _circuit(self, what: str):
@@ -452,8 +462,9 @@ class CompiledModel:
         if inputs is not None:
             self._values[self._input_idx] = inputs
 
-    def jacobian(self, unknowns=None, knowns=None, *, state=None, inputs=None,
-                 out: np.ndarray | None = None) -> np.ndarray:
+    def jacobian(
+        self, unknowns=None, knowns=None, *, state=None, inputs=None, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """d(unknowns)/d(knowns), dense (len(unknowns) x len(knowns)), analytic from the
         components' own laws, at the stored states and inputs (or those given, written
         into the model as derivatives() does). Default: default_jacobian_names(). One C
@@ -484,8 +495,9 @@ class CompiledModel:
         if seed.shape != (nk,):
             raise ValueError(f"directional_derivative: seed needs {nk} values, got shape {seed.shape}")
         out = np.empty(nu)
-        status = lib.model_directional_derivative(self._m, u, nu, k, nk, self.ffi.from_buffer("double[]", seed),
-                                                  self.ffi.from_buffer("double[]", out))
+        status = lib.model_directional_derivative(
+            self._m, u, nu, k, nk, self.ffi.from_buffer("double[]", seed), self.ffi.from_buffer("double[]", out)
+        )
         if status != 0:
             raise HydraulicsError(f"directional_derivative: the circuit cannot be linearised (code {status})")
         return out

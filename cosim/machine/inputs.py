@@ -6,6 +6,7 @@ samples every command once, before the run, at every macro-step start time
 precomputed array. The FMU holds each input constant over a macro step, so a
 command is seen as a zero-order hold of its value at the step start.
 """
+
 from __future__ import annotations
 
 import csv
@@ -22,13 +23,16 @@ VALVE_COMMAND_LIMIT_V = 10.0  # seed 001 §IV: "a real number between 10 and -10
 
 def _check_amplitude(name: str, amplitude: float) -> None:
     if not math.isfinite(amplitude) or abs(amplitude) > VALVE_COMMAND_LIMIT_V:
-        raise CosimError(f"{name}: amplitude {amplitude:g} V is out of range "
-                         f"(allowed: -{VALVE_COMMAND_LIMIT_V:g} … {VALVE_COMMAND_LIMIT_V:g} V)")
+        raise CosimError(
+            f"{name}: amplitude {amplitude:g} V is out of range "
+            f"(allowed: -{VALVE_COMMAND_LIMIT_V:g} … {VALVE_COMMAND_LIMIT_V:g} V)"
+        )
 
 
 @dataclass(frozen=True)
 class Step:
     """0 V before ``start_time``, ``amplitude`` V from then on (until ``end_time`` if given)."""
+
     amplitude: float
     start_time: float = 0.0
     end_time: float | None = None
@@ -54,6 +58,7 @@ class Step:
 @dataclass(frozen=True)
 class Sine:
     """``amplitude``·sin(2π f (t − start_time)) for t ≥ ``start_time``, 0 V before."""
+
     amplitude: float
     frequency: float
     start_time: float = 0.0
@@ -87,6 +92,7 @@ class Table:
     """Piecewise-linear command from (time, value) samples; held at the end values outside.
     The samples are kept as read-only float arrays (a long table is sampled per chunk of
     macro steps without conversion)."""
+
     times: np.ndarray
     values: np.ndarray
     source: str = "table"
@@ -109,15 +115,19 @@ class Commands:
 
     def __init__(self, signals: dict[str, object] | None = None, description: str = ""):
         self.signals = dict(signals or {})
-        self.description = description or ", ".join(
-            f"{name}: {sig.describe()}" for name, sig in self.signals.items()) or "all valves 0 V"
+        self.description = (
+            description
+            or ", ".join(f"{name}: {sig.describe()}" for name, sig in self.signals.items())
+            or "all valves 0 V"
+        )
 
     def sample(self, names: list[str], times: np.ndarray) -> np.ndarray:
         """Array (len(times), len(names)) of the commands; a valve with no signal gets 0 V."""
         unknown = sorted(set(self.signals) - set(names))
         if unknown:
-            raise CosimError(f"input names {unknown} are not valve commands of this binding; "
-                             f"valve commands: {', '.join(names)}")
+            raise CosimError(
+                f"input names {unknown} are not valve commands of this binding; valve commands: {', '.join(names)}"
+            )
         out = np.zeros((len(times), len(names)))
         for j, name in enumerate(names):
             if name in self.signals:
@@ -128,14 +138,14 @@ class Commands:
         return f"Commands({self.description})"
 
 
-def step_input(valve: str = "lift.u", amplitude: float = 10.0, start_time: float = 1.0,
-               end_time: float | None = None) -> Commands:
+def step_input(
+    valve: str = "lift.u", amplitude: float = 10.0, start_time: float = 1.0, end_time: float | None = None
+) -> Commands:
     """One valve stepped (seed 001 Fig. 4a), the others at 0 V."""
     return Commands({valve: Step(amplitude, start_time, end_time)})
 
 
-def sine_input(frequency: float, valve: str = "lift.u", amplitude: float = 10.0,
-               start_time: float = 0.0) -> Commands:
+def sine_input(frequency: float, valve: str = "lift.u", amplitude: float = 10.0, start_time: float = 0.0) -> Commands:
     """One valve driven by a sine (seed 001 Fig. 4b), the others at 0 V."""
     return Commands({valve: Sine(amplitude, frequency, start_time)})
 
@@ -174,9 +184,11 @@ def read_commands_csv(path: str | Path) -> Commands:
                 if header is None:
                     header = [c.strip().strip('"') for c in row]
                     if not header or header[0] != "time" or len(header) < 2:
-                        raise CosimError(f"input file {path}: bad header {','.join(header)[:200]!r}; "
-                                         f"expected 'time' then one column per valve command, "
-                                         f"e.g. 'time,lift.u,tilt.u'")
+                        raise CosimError(
+                            f"input file {path}: bad header {','.join(header)[:200]!r}; "
+                            f"expected 'time' then one column per valve command, "
+                            f"e.g. 'time,lift.u,tilt.u'"
+                        )
                     if len(set(header)) != len(header):
                         raise CosimError(f"input file {path}: duplicate column in header {','.join(header)!r}")
                     columns = [array("d") for _ in header]
@@ -205,15 +217,19 @@ def read_commands_csv(path: str | Path) -> Commands:
     bad = np.nonzero(np.diff(t) <= 0)[0]
     if bad.size:
         k = int(bad[0])
-        raise CosimError(f"input file {path}, line {k + 3}: time {t[k + 1]:g} s does not increase "
-                         f"(previous {t[k]:g} s); time must be strictly increasing")
+        raise CosimError(
+            f"input file {path}, line {k + 3}: time {t[k + 1]:g} s does not increase "
+            f"(previous {t[k]:g} s); time must be strictly increasing"
+        )
     signals = {}
     for j, name in enumerate(header[1:], start=1):
         column = np.frombuffer(columns[j], dtype=float)
         over = np.nonzero(np.abs(column) > VALVE_COMMAND_LIMIT_V)[0]
         if over.size:
-            raise CosimError(f"input file {path}, line {int(over[0]) + 2}: {name} = {column[over[0]]:g} V "
-                             f"is out of range (allowed: -{VALVE_COMMAND_LIMIT_V:g} … {VALVE_COMMAND_LIMIT_V:g} V)")
+            raise CosimError(
+                f"input file {path}, line {int(over[0]) + 2}: {name} = {column[over[0]]:g} V "
+                f"is out of range (allowed: -{VALVE_COMMAND_LIMIT_V:g} … {VALVE_COMMAND_LIMIT_V:g} V)"
+            )
         signals[name] = Table(t, column, source=path.name)
     return Commands(signals, description=f"CSV {path.name}")
 
@@ -236,5 +252,7 @@ def parse_signal(spec: str) -> tuple[str, object]:
             return valve, Sine(float(args[0]), float(args[1]), float(when) if when else 0.0)
     except ValueError:
         pass
-    raise CosimError(f"input {spec!r}: expected VALVE=step:AMP[@START[-END]] or VALVE=sine:AMP:FREQ[@START] "
-                     f"(amplitude in V, frequency in Hz, times in s)")
+    raise CosimError(
+        f"input {spec!r}: expected VALVE=step:AMP[@START[-END]] or VALVE=sine:AMP:FREQ[@START] "
+        f"(amplitude in V, frequency in Hz, times in s)"
+    )

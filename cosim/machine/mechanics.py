@@ -15,6 +15,7 @@ Optional members: ``static_actuator_forces`` (without it, start with ``equilibri
 ``marker_positions`` and ``body_poses`` (the plots' snapshots), and ``drive_positions``/``drive_rates`` as live
 buffers refreshed by every step (else ``drive_positions_rates()`` is called).
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -31,9 +32,9 @@ class Mechanics(Protocol):
     def t(self) -> float:
         """s, the time of the state."""
 
-    z: np.ndarray        # joint coordinates (rad or m), updated in place by every step
-    zd: np.ndarray       # their rates
-    drive_forces: np.ndarray   # the drives' forces (N) or torques (N m), held over a step
+    z: np.ndarray  # joint coordinates (rad or m), updated in place by every step
+    zd: np.ndarray  # their rates
+    drive_forces: np.ndarray  # the drives' forces (N) or torques (N m), held over a step
 
     def set_state(self, z: Any, zd: Any = None, t: float = 0.0) -> None:
         """Put the mechanics at z, zd (default at rest) and time t (a start, or a rollback)."""
@@ -54,9 +55,11 @@ _ENGINES: dict[str, MechanicsFactory] = {}
 
 def register_mechanics(name: str) -> Callable[[MechanicsFactory], MechanicsFactory]:
     """Decorator: ``factory(model, **settings)`` makes the mechanics engine ``name``."""
+
     def add(factory: MechanicsFactory) -> MechanicsFactory:
         _ENGINES[name] = factory
         return factory
+
     return add
 
 
@@ -74,8 +77,10 @@ def make_mechanics(model: Any, engine: str = "semi-recursive", **settings: Any) 
         raise CosimError(f"mechanics engine {engine!r} unknown; allowed: {', '.join(_ENGINES)}") from None
     mechanics = factory(model, **settings)
     if not isinstance(mechanics, Mechanics):
-        raise CosimError(f"mechanics engine {engine!r}: {type(mechanics).__name__} lacks members of the "
-                         f"mechanics interface (cosim/machine/mechanics.py)")
+        raise CosimError(
+            f"mechanics engine {engine!r}: {type(mechanics).__name__} lacks members of the "
+            f"mechanics interface (cosim/machine/mechanics.py)"
+        )
     return mechanics
 
 

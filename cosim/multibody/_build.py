@@ -6,6 +6,7 @@ unchanged one is imported straight away. The cache folder is
 ``$HYDROCOSIM_CACHE`` if set, else ``$XDG_CACHE_HOME/hydrocosim`` or
 ``~/.cache/hydrocosim``.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -40,8 +41,6 @@ def _cdef_text() -> str:
             continue
         lines.append(line)
     return "\n".join(lines)
-
-
 
 
 def _module_name() -> str:
@@ -80,8 +79,13 @@ def load_kernel():
             raise KernelBuildError("the multibody kernel needs the 'cffi' package: pip install cffi") from exc
         ffi = cffi.FFI()
         ffi.cdef(_cdef_text())
-        ffi.set_source(name, '#include "kernel.h"\n' + (HERE / "kernel.c").read_text().replace('#include "kernel.h"', ""),
-                       include_dirs=[str(HERE)], extra_compile_args=EXTRA_COMPILE_ARGS, libraries=["m"])
+        ffi.set_source(
+            name,
+            '#include "kernel.h"\n' + (HERE / "kernel.c").read_text().replace('#include "kernel.h"', ""),
+            include_dirs=[str(HERE)],
+            extra_compile_args=EXTRA_COMPILE_ARGS,
+            libraries=["m"],
+        )
         try:
             target_dir.mkdir(parents=True, exist_ok=True)
             probe = target_dir / f".write-test-{os.getpid()}"
@@ -99,7 +103,8 @@ def load_kernel():
                 raise KernelBuildError(
                     "could not compile the multibody kernel cosim/multibody/kernel.c with cffi: "
                     f"{exc}. A C compiler (gcc or clang) and the Python headers are required "
-                    "(Debian/Ubuntu: apt-get install build-essential python3-dev).") from exc
+                    "(Debian/Ubuntu: apt-get install build-essential python3-dev)."
+                ) from exc
             # atomic publish: concurrent first uses must not see a half-written file
             partial = target.with_suffix(target.suffix + f".{os.getpid()}.tmp")
             shutil.copyfile(built, partial)

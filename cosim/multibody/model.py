@@ -12,6 +12,7 @@ The Model holds the data twice: as Python objects for people (names, lists of
 dataclasses) and as flat numpy arrays in topological order for the C kernel
 (``Model.arrays``), in the layout of ``mbs_model`` in kernel.h.
 """
+
 from __future__ import annotations
 
 import typing
@@ -30,8 +31,21 @@ JOINT_TYPES = {"fixed": 0, "revolute": 1, "prismatic": 2}
 CUT_TYPES = {"point": 0, "distance": 1}
 CUT_ROWS = {"point": 3, "distance": 1}
 EXTRA_TABLES = ("cosim",)  # top-level tables kept raw for other parts of hydrocosim
-__all__ = ["ARRAY_TABLES", "GROUND", "SECTIONS", "Actuator", "Body", "CutJoint", "Joint", "Load", "Marker", "Model",
-           "ModelFileError", "SpringDamper", "load_model"]
+__all__ = [
+    "ARRAY_TABLES",
+    "GROUND",
+    "SECTIONS",
+    "Actuator",
+    "Body",
+    "CutJoint",
+    "Joint",
+    "Load",
+    "Marker",
+    "Model",
+    "ModelFileError",
+    "SpringDamper",
+    "load_model",
+]
 # The penalty defaults of the augmented-Lagrangian loop closure (docs/theory.md, "Closed loops"):
 # alpha = 1e7, omega = 10 rad/s, xi = 1, 5 iterations.
 LOOP_CLOSURE_DEFAULTS = {"alpha": 1e7, "omega": 10.0, "xi": 1.0, "al_iterations": 5}
@@ -48,28 +62,28 @@ class ModelFileError(CosimError, ValueError):
 @dataclass(frozen=True)
 class Body:
     name: str
-    mass: float                 # kg
-    com: np.ndarray             # m, reference pose, global
-    inertia: np.ndarray         # kg m^2, 3x3 about the centre of mass, global axes at the reference pose
+    mass: float  # kg
+    com: np.ndarray  # m, reference pose, global
+    inertia: np.ndarray  # kg m^2, 3x3 about the centre of mass, global axes at the reference pose
 
 
 @dataclass(frozen=True)
 class Joint:
     name: str
-    type: str                   # fixed | revolute | prismatic
-    parent: str                 # body name or "ground"
+    type: str  # fixed | revolute | prismatic
+    parent: str  # body name or "ground"
     child: str
-    point: np.ndarray           # m, a point of the axis at the reference pose
-    axis: np.ndarray            # unit vector, reference pose
-    initial: float              # rad or m
-    initial_rate: float         # rad/s or m/s
+    point: np.ndarray  # m, a point of the axis at the reference pose
+    axis: np.ndarray  # unit vector, reference pose
+    initial: float  # rad or m
+    initial_rate: float  # rad/s or m/s
 
 
 @dataclass(frozen=True)
 class Marker:
     name: str
-    body: str                   # body name or "ground"
-    point: np.ndarray           # m, reference pose
+    body: str  # body name or "ground"
+    point: np.ndarray  # m, reference pose
 
 
 @dataclass(frozen=True)
@@ -77,48 +91,50 @@ class SpringDamper:
     name: str
     from_marker: str
     to_marker: str
-    stiffness: float            # N/m
-    damping: float              # N s/m
-    free_length: float          # m
+    stiffness: float  # N/m
+    damping: float  # N s/m
+    free_length: float  # m
 
 
 @dataclass(frozen=True)
 class Actuator:
     """A force element whose scalar force along the line between two markers
     comes from outside (the hydraulic cylinder); positive pushes them apart."""
+
     name: str
     from_marker: str
     to_marker: str
-    closed_length: float        # m, pin-to-pin length at zero stroke
-    stroke: float               # m
+    closed_length: float  # m, pin-to-pin length at zero stroke
+    stroke: float  # m
 
 
 @dataclass(frozen=True)
 class Load:
     name: str
     marker: str
-    force: np.ndarray           # N, global, constant
-    torque: np.ndarray          # N m, global, constant
+    force: np.ndarray  # N, global, constant
+    torque: np.ndarray  # N m, global, constant
 
 
 @dataclass(frozen=True)
 class CutJoint:
     name: str
-    type: str                   # point | distance
+    type: str  # point | distance
     from_marker: str
     to_marker: str
-    length: float               # m (distance constraints)
+    length: float  # m (distance constraints)
 
 
 @dataclass
 class Model:
     """Constant data of a multibody system (Pinocchio's Model)."""
+
     name: str
     description: str
     source: str
     gravity: np.ndarray
-    bodies: list[Body]          # topological order: a body's parent comes before it
-    joints: list[Joint]         # joints[k] is the inboard joint of bodies[k]
+    bodies: list[Body]  # topological order: a body's parent comes before it
+    joints: list[Joint]  # joints[k] is the inboard joint of bodies[k]
     markers: list[Marker]
     spring_dampers: list[SpringDamper]
     actuators: list[Actuator]
@@ -188,6 +204,7 @@ class Model:
 
 # ---------------------------------------------------------------- reading
 
+
 def _fail(path: Path, key: str, what: str, allowed: str | None = None) -> typing.NoReturn:
     schema.fail(path, key, what, allowed, error=lambda text: ModelFileError(path, key, text, whole=True))
 
@@ -225,15 +242,31 @@ def _joints(path: Path, entries, bodies: dict[str, Body], names: _Names) -> dict
         if j.child not in bodies:
             _fail(path, f"{key}.child", f"no body named {j.child!r}", ", ".join(bodies))
         if j.child in by_child:
-            _fail(path, f"{key}.child", f"body {j.child!r} already has an inboard joint ({by_child[j.child].name!r})",
-                  "one inboard joint per body; close loops with [[cut_joints]]")
+            _fail(
+                path,
+                f"{key}.child",
+                f"body {j.child!r} already has an inboard joint ({by_child[j.child].name!r})",
+                "one inboard joint per body; close loops with [[cut_joints]]",
+            )
         axis = np.array(j.axis if j.axis is not None else [0.0, 0.0, 1.0], dtype=float)
-        by_child[j.child] = Joint(j.name, j.type, j.parent, j.child, np.array(j.point or ZERO, dtype=float),
-                                  axis / np.linalg.norm(axis), j.initial or 0.0, j.initial_rate or 0.0)
+        by_child[j.child] = Joint(
+            j.name,
+            j.type,
+            j.parent,
+            j.child,
+            np.array(j.point or ZERO, dtype=float),
+            axis / np.linalg.norm(axis),
+            j.initial or 0.0,
+            j.initial_rate or 0.0,
+        )
     for n, name in enumerate(bodies):
         if name not in by_child:
-            _fail(path, f"bodies[{n}]", f"the body {name!r} has no inboard joint",
-                  f"a [[joints]] entry with child = {name!r} (a 'fixed' joint to {GROUND!r} for a frame)")
+            _fail(
+                path,
+                f"bodies[{n}]",
+                f"the body {name!r} has no inboard joint",
+                f"a [[joints]] entry with child = {name!r} (a 'fixed' joint to {GROUND!r} for a frame)",
+            )
     return by_child
 
 
@@ -244,7 +277,7 @@ def _topological(path: Path, bodies: dict[str, Body], by_child: dict[str, Joint]
     remaining = list(bodies)
     while remaining:
         progressed = False
-        for b in list(remaining):   # a body placed in this pass can carry the next one (the kernel's order)
+        for b in list(remaining):  # a body placed in this pass can carry the next one (the kernel's order)
             if by_child[b].parent in placed:
                 order.append(b)
                 placed.add(b)
@@ -252,13 +285,18 @@ def _topological(path: Path, bodies: dict[str, Body], by_child: dict[str, Joint]
                 progressed = True
         if not progressed:
             cycle = " -> ".join(f"{b} (joint {by_child[b].name})" for b in remaining)
-            _fail(path, "joints", f"the joints form a cycle that does not reach {GROUND!r}: {cycle}",
-                  "a tree rooted at ground; close loops with [[cut_joints]]")
+            _fail(
+                path,
+                "joints",
+                f"the joints form a cycle that does not reach {GROUND!r}: {cycle}",
+                "a tree rooted at ground; close loops with [[cut_joints]]",
+            )
     return order
 
 
 def _elements(path: Path, doc: ModelFile, markers: dict[str, Marker], names: _Names) -> tuple[list, ...]:
     """The spring-dampers, actuators, loads and cut joints, their markers checked."""
+
     def marker(key: str, name: str) -> str:
         if name not in markers:
             _fail(path, key, f"no marker named {name!r}", ", ".join(markers) or "none defined")
@@ -280,14 +318,24 @@ def _elements(path: Path, doc: ModelFile, markers: dict[str, Marker], names: _Na
         a, b = marker(f"{key}.from", s.from_), marker(f"{key}.to", s.to)
         length = distance(a, b)
         if not s.closed_length <= length <= s.closed_length + s.stroke:
-            _fail(path, key, f"pin-to-pin length at the reference pose {length:.4f} m is outside its stroke",
-                  f"closed_length .. closed_length + stroke = {s.closed_length:.4f} .. "
-                  f"{s.closed_length + s.stroke:.4f} m")
+            _fail(
+                path,
+                key,
+                f"pin-to-pin length at the reference pose {length:.4f} m is outside its stroke",
+                f"closed_length .. closed_length + stroke = {s.closed_length:.4f} .. "
+                f"{s.closed_length + s.stroke:.4f} m",
+            )
         actuators.append(Actuator(s.name, a, b, s.closed_length, s.stroke))
     for n, s in enumerate(doc.loads):
         names.add("element", f"loads[{n}].name", s.name)
-        loads.append(Load(s.name, marker(f"loads[{n}].marker", s.marker), np.array(s.force, dtype=float),
-                          np.array(s.torque, dtype=float)))
+        loads.append(
+            Load(
+                s.name,
+                marker(f"loads[{n}].marker", s.marker),
+                np.array(s.force, dtype=float),
+                np.array(s.torque, dtype=float),
+            )
+        )
     for n, s in enumerate(doc.cut_joints):
         key = f"cut_joints[{n}]"
         names.add("element", f"{key}.name", s.name)
@@ -317,9 +365,21 @@ def load_model(path: str | Path) -> Model:
         markers[m.name] = Marker(m.name, m.body, np.array(m.point, dtype=float))
     springs, actuators, loads, cuts = _elements(path, doc, markers, names)
     extra = {"cosim": doc.cosim} if doc.cosim is not None else {}
-    model = Model(doc.model.name or path.stem, doc.model.description, str(path), np.array(doc.model.gravity, float),
-                  [bodies[b] for b in order], [by_child[b] for b in order], list(markers.values()),
-                  springs, actuators, loads, cuts, extra, loop_closure=doc.loop_closure.model_dump())
+    model = Model(
+        doc.model.name or path.stem,
+        doc.model.description,
+        str(path),
+        np.array(doc.model.gravity, float),
+        [bodies[b] for b in order],
+        [by_child[b] for b in order],
+        list(markers.values()),
+        springs,
+        actuators,
+        loads,
+        cuts,
+        extra,
+        loop_closure=doc.loop_closure.model_dump(),
+    )
     model.arrays = _flatten(model)
     return model
 
@@ -344,7 +404,9 @@ def _flatten(model: Model) -> dict[str, np.ndarray]:
         r += CUT_ROWS[c.type]
 
     def ints(values):
-        return np.ascontiguousarray(np.array(values, dtype=np.intc).reshape(-1) if len(values) else np.zeros(1, np.intc))
+        return np.ascontiguousarray(
+            np.array(values, dtype=np.intc).reshape(-1) if len(values) else np.zeros(1, np.intc)
+        )
 
     def reals(values, width):
         arr = np.array(values, dtype=float).reshape(-1)

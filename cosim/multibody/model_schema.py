@@ -7,6 +7,7 @@ after the model, in the same message format. ``[cosim]`` is kept raw here and ch
 ``cosim.binding.parse_binding``. The model-file reference (docs/reference/model_file.md) is
 generated from these classes.
 """
+
 from __future__ import annotations
 
 from typing import Annotated, Any, Literal
@@ -17,7 +18,7 @@ from pydantic import AfterValidator, Field, field_validator, model_validator
 from fmu_build.schema import Name, NonNegative, Number, Positive, Table, Text, doc
 
 GROUND = "ground"
-MAX_ENTRIES = 1000    # entries of one array of tables (cosim.limits.MODEL_MAX_ELEMENTS): the kernel's arrays
+MAX_ENTRIES = 1000  # entries of one array of tables (cosim.limits.MODEL_MAX_ELEMENTS): the kernel's arrays
 
 
 def _vector(n: int, text: str) -> Any:
@@ -25,6 +26,7 @@ def _vector(n: int, text: str) -> Any:
         if len(value) != n:
             raise ValueError(f"has {len(value)} entries; allowed: {text}")
         return value
+
     return Annotated[list[Number], AfterValidator(check)]
 
 
@@ -54,29 +56,31 @@ EntryName = Annotated[Name, AfterValidator(_not_ground)]
 class ModelHead(Table):
     name: Name | None = doc("name of the machine", default_text="the file stem", default=None)
     description: Text = doc("free text", default_text='""', default="")
-    gravity: Vector3 = doc("gravitational acceleration, global", "m/s²", "[0, 0, −9.81]",
-                           default_factory=lambda: [0.0, 0.0, -9.81])
+    gravity: Vector3 = doc(
+        "gravitational acceleration, global", "m/s²", "[0, 0, −9.81]", default_factory=lambda: [0.0, 0.0, -9.81]
+    )
 
 
 class BodyEntry(Table):
     name: EntryName = doc("unique; `ground` is reserved for the fixed frame")
     mass: Positive = doc("its mass", "kg")
     com: Vector3 = doc("centre of mass at the reference pose", "m")
-    inertia: Inertia6 = doc("`[Ixx, Iyy, Izz, Ixy, Ixz, Iyz]`: the tensor about the centre of mass in global axes "
-                            "at the reference pose (entries of the matrix, products as they appear in it); "
-                            "symmetric positive definite with I1 + I2 ≥ I3", "kg m²")
+    inertia: Inertia6 = doc(
+        "`[Ixx, Iyy, Izz, Ixy, Ixz, Iyz]`: the tensor about the centre of mass in global axes "
+        "at the reference pose (entries of the matrix, products as they appear in it); "
+        "symmetric positive definite with I1 + I2 ≥ I3",
+        "kg m²",
+    )
 
     @field_validator("inertia")
     @classmethod
     def _physical(cls, value: list[float]) -> list[float]:
         eig = np.linalg.eigvalsh(inertia_matrix(value))
         if eig[0] <= 0.0:
-            raise ValueError(f"inertia tensor must be symmetric positive definite; its eigenvalues are "
-                             f"{eig.tolist()}")
+            raise ValueError(f"inertia tensor must be symmetric positive definite; its eigenvalues are {eig.tolist()}")
         # a physical inertia satisfies the triangle inequality of its principal moments
         if eig[0] + eig[1] < eig[2] * (1 - 1e-9):
-            raise ValueError(f"principal moments {eig.tolist()} violate I1 + I2 >= I3: no mass distribution "
-                             "has them")
+            raise ValueError(f"principal moments {eig.tolist()} violate I1 + I2 >= I3: no mass distribution has them")
         return value
 
 
@@ -90,15 +94,21 @@ class JointEntry(Table):
     type: Literal["revolute", "prismatic", "fixed"] = doc("the joint type")
     parent: Name = doc("a body name or `ground`")
     child: Name = doc("the body this joint carries; each body has exactly one inboard joint")
-    point: Vector3 | None = doc("a point on the axis at the reference pose", "m",
-                                "required for revolute; else [0, 0, 0]", default=None)
-    axis: Direction | None = doc("direction (normalized on loading); positive coordinate = right-hand rotation "
-                                 "about it / translation along it", "",
-                                 "required for revolute and prismatic; refused on fixed", default=None)
-    initial: Number | None = doc("initial coordinate (`model.initial_z`)", "rad or m", "0; refused on fixed",
-                                 default=None)
-    initial_rate: Number | None = doc("initial rate (`model.initial_zd`)", "rad/s or m/s", "0; refused on fixed",
-                                      default=None)
+    point: Vector3 | None = doc(
+        "a point on the axis at the reference pose", "m", "required for revolute; else [0, 0, 0]", default=None
+    )
+    axis: Direction | None = doc(
+        "direction (normalized on loading); positive coordinate = right-hand rotation about it / translation along it",
+        "",
+        "required for revolute and prismatic; refused on fixed",
+        default=None,
+    )
+    initial: Number | None = doc(
+        "initial coordinate (`model.initial_z`)", "rad or m", "0; refused on fixed", default=None
+    )
+    initial_rate: Number | None = doc(
+        "initial rate (`model.initial_zd`)", "rad/s or m/s", "0; refused on fixed", default=None
+    )
 
     @model_validator(mode="after")
     def _keys_of_its_type(self) -> JointEntry:
@@ -131,8 +141,10 @@ class SpringDamperEntry(Table):
 
 
 class ActuatorEntry(Table):
-    name: Name = doc("an external scalar force along the line from → to, positive pushes apart "
-                     "(`sim.actuator_forces`); unique among force elements")
+    name: Name = doc(
+        "an external scalar force along the line from → to, positive pushes apart "
+        "(`sim.actuator_forces`); unique among force elements"
+    )
     from_: Name = doc("a marker", alias="from")
     to: Name = doc("a marker")
     closed_length: Positive = doc("pin-to-pin length at zero stroke", "m")
@@ -148,12 +160,14 @@ class LoadEntry(Table):
 
 class CutJointEntry(Table):
     name: Name = doc("unique among force elements, loads and cut joints")
-    type: Literal["point", "distance"] = doc("`point`: the two markers coincide (3 equations); `distance`: their "
-                                             "distance is `length` (1 equation)")
+    type: Literal["point", "distance"] = doc(
+        "`point`: the two markers coincide (3 equations); `distance`: their distance is `length` (1 equation)"
+    )
     from_: Name = doc("a marker", alias="from")
     to: Name = doc("a marker on another body")
-    length: Positive | None = doc("distance cut joints only (refused on a `point`)", "m",
-                                  "the reference-pose distance", default=None)
+    length: Positive | None = doc(
+        "distance cut joints only (refused on a `point`)", "m", "the reference-pose distance", default=None
+    )
 
     @model_validator(mode="after")
     def _length_of_distance_only(self) -> CutJointEntry:
@@ -163,13 +177,19 @@ class CutJointEntry(Table):
 
 
 class LoopClosure(Table):
-    alpha: Positive = doc("penalty factor of the cut joints: the Simulator's default for this machine (an "
-                          "explicit argument wins); a heavy closed loop on the trapezoidal rule needs a larger "
-                          "one (the multibody engine's \"Choosing α\")", "", "1e7", default=1e7)
+    alpha: Positive = doc(
+        "penalty factor of the cut joints: the Simulator's default for this machine (an "
+        "explicit argument wins); a heavy closed loop on the trapezoidal rule needs a larger "
+        'one (the multibody engine\'s "Choosing α")',
+        "",
+        "1e7",
+        default=1e7,
+    )
     omega: Positive = doc("Baumgarte frequency", "rad/s", "10", default=10.0)
     xi: NonNegative = doc("Baumgarte damping ratio", "", "1", default=1.0)
-    al_iterations: Annotated[int, Field(ge=0, le=1000)] = doc("augmented-Lagrangian iterations per evaluation",
-                                                              "", "5", default=5)
+    al_iterations: Annotated[int, Field(ge=0, le=1000)] = doc(
+        "augmented-Lagrangian iterations per evaluation", "", "5", default=5
+    )
 
 
 def _entries(meaning: str) -> Any:
@@ -178,6 +198,7 @@ def _entries(meaning: str) -> Any:
 
 class ModelFile(Table):
     """A multibody model file: the machine at its reference pose, and its binding [cosim]."""
+
     model: ModelHead = doc("the machine's name and gravity", default_factory=ModelHead)
     bodies: list[BodyEntry] = doc("the rigid bodies", min_length=1, max_length=MAX_ENTRIES)
     joints: list[JointEntry] = _entries("the tree of joints, one inboard joint per body")
@@ -193,9 +214,15 @@ class ModelFile(Table):
 # the tables in file order; the arrays of tables ([[bodies]]) rather than single tables ([model])
 ARRAY_TABLES = ("bodies", "joints", "markers", "spring_dampers", "actuators", "loads", "cut_joints")
 SECTIONS: dict[str, type[Table]] = {
-    "model": ModelHead, "bodies": BodyEntry, "joints": JointEntry, "markers": MarkerEntry,
-    "spring_dampers": SpringDamperEntry, "actuators": ActuatorEntry, "loads": LoadEntry,
-    "cut_joints": CutJointEntry, "loop_closure": LoopClosure,
+    "model": ModelHead,
+    "bodies": BodyEntry,
+    "joints": JointEntry,
+    "markers": MarkerEntry,
+    "spring_dampers": SpringDamperEntry,
+    "actuators": ActuatorEntry,
+    "loads": LoadEntry,
+    "cut_joints": CutJointEntry,
+    "loop_closure": LoopClosure,
 }
 
 __all__ = ["ARRAY_TABLES", "GROUND", "MAX_ENTRIES", "SECTIONS", "ModelFile", "inertia_matrix"]

@@ -5,6 +5,7 @@ structs hold pointers into them, so ``sim.z``, ``sim.zd`` and
 ``sim.actuator_forces`` are writable views of the C state, and a step is one
 cffi call with no allocation.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -17,8 +18,8 @@ from .model import Model
 KERNEL_ERRORS = {
     1: "the (penalized) mass matrix is not positive definite",
     2: "the Newton iteration of the trapezoidal rule did not converge (with cut joints the ALi3 multipliers "
-       "converge fast only while alpha h^2/4 |Phi_z|^2 is large against the joint-space mass: raise alpha, "
-       "the step, or newton_max_iter)",
+    "converge fast only while alpha h^2/4 |Phi_z|^2 is large against the joint-space mass: raise alpha, "
+    "the step, or newton_max_iter)",
     3: "the position projection on the cut-joint constraints did not converge",
     4: "the state became non-finite (NaN or inf)",
 }
@@ -34,8 +35,9 @@ def _buffer(size) -> np.ndarray:
     return np.zeros(max(int(size), 1))
 
 
-def _check_settings(alpha, omega, xi, al_iterations, tangent, newton_tol, newton_max_iter, projection_tol,
-                    forward_dynamics) -> None:
+def _check_settings(
+    alpha, omega, xi, al_iterations, tangent, newton_tol, newton_max_iter, projection_tol, forward_dynamics
+) -> None:
     """The simulator's settings in range (ValueError naming the setting otherwise)."""
     for name, value in (("alpha", alpha), ("omega", omega)):
         if not (np.isfinite(value) and value > 0):
@@ -85,25 +87,37 @@ class Simulator:
     trapezoidal step. After a SimulationError the state is that of the failed step:
     set_state before stepping on."""
 
-    def __init__(self, model: Model, alpha: float | None = None, omega: float | None = None,
-                 xi: float | None = None, *, al_iterations: int | None = None, tangent: str = "analytic",
-                 newton_tol: float = 1e-10, newton_max_iter: int = 25, projection_tol: float = 1e-12,
-                 forward_dynamics: str = "auto"):
+    def __init__(
+        self,
+        model: Model,
+        alpha: float | None = None,
+        omega: float | None = None,
+        xi: float | None = None,
+        *,
+        al_iterations: int | None = None,
+        tangent: str = "analytic",
+        newton_tol: float = 1e-10,
+        newton_max_iter: int = 25,
+        projection_tol: float = 1e-12,
+        forward_dynamics: str = "auto",
+    ):
         # Loop-closure settings not given here come from the model file's [loop_closure].
         closure = model.loop_closure
         alpha = closure["alpha"] if alpha is None else alpha
         omega = closure["omega"] if omega is None else omega
         xi = closure["xi"] if xi is None else xi
         al_iterations = closure["al_iterations"] if al_iterations is None else al_iterations
-        _check_settings(alpha, omega, xi, al_iterations, tangent, newton_tol, newton_max_iter, projection_tol,
-                        forward_dynamics)
+        _check_settings(
+            alpha, omega, xi, al_iterations, tangent, newton_tol, newton_max_iter, projection_tol, forward_dynamics
+        )
         kernel = load_kernel()
         self._ffi, self._lib = kernel.ffi, kernel.lib
         self.model = model
         self._keep = []  # every array a C pointer refers to
         self._c_model = self._new_c_model()
-        self._c_settings = self._new_c_settings(alpha, omega, xi, al_iterations, tangent, newton_tol,
-                                                newton_max_iter, projection_tol, forward_dynamics)
+        self._c_settings = self._new_c_settings(
+            alpha, omega, xi, al_iterations, tangent, newton_tol, newton_max_iter, projection_tol, forward_dynamics
+        )
         self._c_data = self._new_c_data()
         self._bind_views()
         # the hot path, bound once
@@ -128,7 +142,7 @@ class Simulator:
         c_model.n_cuts, c_model.n_cut_rows = len(model.cut_joints), model.n_cut_rows
         for field, arr in model.arrays.items():
             if field == "load_value":
-                arr = arr.copy()   # per simulator: sim.loads may be changed while running
+                arr = arr.copy()  # per simulator: sim.loads may be changed while running
                 self._load_value = arr
             ctype = "int *" if arr.dtype == np.intc else "double *"
             setattr(c_model, field, self._held(arr, ctype))
@@ -138,8 +152,9 @@ class Simulator:
             c_model.gravity[k] = float(model.gravity[k])
         return c_model
 
-    def _new_c_settings(self, alpha, omega, xi, al_iterations, tangent, newton_tol, newton_max_iter,
-                        projection_tol, forward_dynamics):
+    def _new_c_settings(
+        self, alpha, omega, xi, al_iterations, tangent, newton_tol, newton_max_iter, projection_tol, forward_dynamics
+    ):
         """The kernel's settings struct; sets ``forward_dynamics`` ('auto' resolved)."""
         lib, model = self._lib, self.model
         c_settings = self._ffi.new("mbs_settings *")
@@ -150,15 +165,18 @@ class Simulator:
         c_settings.tangent = lib.MBS_TANGENT_ANALYTIC if tangent == "analytic" else lib.MBS_TANGENT_FINITE_DIFFERENCE
         c_settings.fd_step = 1e-7
         if forward_dynamics == "articulated" and model.n_cut_rows:
-            raise ValueError("forward_dynamics='articulated' is for open trees; this model has cut joints "
-                             f"({', '.join(c.name for c in model.cut_joints)}): use 'mass_matrix' or 'auto'")
+            raise ValueError(
+                "forward_dynamics='articulated' is for open trees; this model has cut joints "
+                f"({', '.join(c.name for c in model.cut_joints)}): use 'mass_matrix' or 'auto'"
+            )
         if forward_dynamics == "auto":
             # the O(N) recursion scales linearly in the links, eq. 9 with its Cholesky does not
             # (scripts/bench_multibody.py compares both paths); models with cut joints need the mass matrix for the penalty terms anyway
             forward_dynamics = "articulated" if model.n_cut_rows == 0 else "mass_matrix"
         self.forward_dynamics = forward_dynamics
-        c_settings.forward_dynamics = (lib.MBS_FORWARD_ARTICULATED if forward_dynamics == "articulated"
-                                       else lib.MBS_FORWARD_MASS_MATRIX)
+        c_settings.forward_dynamics = (
+            lib.MBS_FORWARD_ARTICULATED if forward_dynamics == "articulated" else lib.MBS_FORWARD_MASS_MATRIX
+        )
         return c_settings
 
     def _new_c_data(self):
@@ -173,22 +191,51 @@ class Simulator:
         z_buf, zd_buf, zdd_buf, force_buf = _buffer(nd), _buffer(nd), _buffer(nd), _buffer(na + nd)
         self.z, self.zd, self.zdd = z_buf[:nd], zd_buf[:nd], zdd_buf[:nd]
         # drives (kernel.h): the actuators' forces, then one generalized force per coordinate
-        self.drive_forces = force_buf[:na + nd]
+        self.drive_forces = force_buf[: na + nd]
         self.actuator_forces = force_buf[:na]
-        self.joint_forces = force_buf[na:na + nd]
+        self.joint_forces = force_buf[na : na + nd]
         self._lambda = _buffer(nr)
         c_data.t = self._held(self._t)
         c_data.z, c_data.zd, c_data.zdd = self._held(z_buf), self._held(zd_buf), self._held(zdd_buf)
         c_data.actuator_force = self._held(force_buf)
         setattr(c_data, "lambda", self._held(self._lambda))
         self._ws = {}
-        sizes = {"rot": 9 * nb, "pos": 3 * nb, "axis": 3 * nb, "jpoint": 3 * nb, "b": 6 * nb, "Z": 6 * nb,
-                 "Zd0": 6 * nb, "g": 3 * nb, "gd": 3 * nb, "Mbar": 36 * nb, "Qbar": 6 * nb, "Msum": 36 * nb,
-                 "Psum": 6 * nb, "mpos": 3 * nm, "mvel": 3 * nm, "macc0": 3 * nm, "act_length": na + nd,
-                 "act_rate": na + nd, "spring_length": ns, "spring_rate": ns, "M": nd * nd, "Q": nd,
-                 "Phi": nr, "Phid": nr, "Phizd_zd": nr, "Phiz": nr * nd, "A": nd * nd, "W": nd * nd,
-                 "T": nd * nd, "work": 20 * nd + 4 * nr + 6, "art_U": 6 * nb, "art_D": nb, "art_u": nb,
-                 "Zdd": 6 * nb}
+        sizes = {
+            "rot": 9 * nb,
+            "pos": 3 * nb,
+            "axis": 3 * nb,
+            "jpoint": 3 * nb,
+            "b": 6 * nb,
+            "Z": 6 * nb,
+            "Zd0": 6 * nb,
+            "g": 3 * nb,
+            "gd": 3 * nb,
+            "Mbar": 36 * nb,
+            "Qbar": 6 * nb,
+            "Msum": 36 * nb,
+            "Psum": 6 * nb,
+            "mpos": 3 * nm,
+            "mvel": 3 * nm,
+            "macc0": 3 * nm,
+            "act_length": na + nd,
+            "act_rate": na + nd,
+            "spring_length": ns,
+            "spring_rate": ns,
+            "M": nd * nd,
+            "Q": nd,
+            "Phi": nr,
+            "Phid": nr,
+            "Phizd_zd": nr,
+            "Phiz": nr * nd,
+            "A": nd * nd,
+            "W": nd * nd,
+            "T": nd * nd,
+            "work": 20 * nd + 4 * nr + 6,
+            "art_U": 6 * nb,
+            "art_D": nb,
+            "art_u": nb,
+            "Zdd": 6 * nb,
+        }
         for field, size in sizes.items():
             self._ws[field] = _buffer(size)
             setattr(c_data, field, self._held(self._ws[field]))
@@ -204,8 +251,8 @@ class Simulator:
         self.actuator_length.flags.writeable = False
         self.actuator_rate.flags.writeable = False
         # every drive's position and rate (actuator lengths, then the joint coordinates)
-        self.drive_positions = self._ws["act_length"][:na + nd]
-        self.drive_rates = self._ws["act_rate"][:na + nd]
+        self.drive_positions = self._ws["act_length"][: na + nd]
+        self.drive_rates = self._ws["act_rate"][: na + nd]
         self.drive_positions.flags.writeable = False
         self.drive_rates.flags.writeable = False
         # scratch for the helpers (not used by the step)
@@ -228,8 +275,10 @@ class Simulator:
         z = np.asarray(z, dtype=float).reshape(-1)
         zd = np.zeros(nd) if zd is None else np.asarray(zd, dtype=float).reshape(-1)
         if z.shape != (nd,) or zd.shape != (nd,):
-            raise ValueError(f"z and zd must have {nd} entries ({', '.join(self.model.coordinate_names)}), "
-                             f"got {z.shape} and {zd.shape}")
+            raise ValueError(
+                f"z and zd must have {nd} entries ({', '.join(self.model.coordinate_names)}), "
+                f"got {z.shape} and {zd.shape}"
+            )
         self.z[:] = z
         self.zd[:] = zd
         self._t[0] = t
@@ -269,10 +318,12 @@ class Simulator:
         rows = phiz[np.any(phiz != 0.0, axis=1)]
         if not (rows.size and np.all(np.isfinite(M)) and np.all(np.isfinite(rows))):
             return "the state is not finite"
-        mass, gain = float(np.max(np.diag(M))), float(np.mean(np.sum(rows ** 2, axis=1))) * h * h / 4
+        mass, gain = float(np.max(np.diag(M))), float(np.mean(np.sum(rows**2, axis=1))) * h * h / 4
         alpha = self._c_settings.alpha
-        return (f"here r = alpha h^2/4 |Phi_z|^2 / M = {alpha * gain / mass:.3g} (fast convergence needs "
-                f"r >~ 10): try alpha >= {10 * mass / gain:.1e} for h = {h:g} s")
+        return (
+            f"here r = alpha h^2/4 |Phi_z|^2 / M = {alpha * gain / mass:.3g} (fast convergence needs "
+            f"r >~ 10): try alpha >= {10 * mass / gain:.1e} for h = {h:g} s"
+        )
 
     @property
     def newton_iterations(self) -> int:
@@ -297,8 +348,10 @@ class Simulator:
         if f.shape == (na + nd,):
             return np.ascontiguousarray(f) if f.size else np.zeros(1)  # C wants a valid pointer
         if f.shape != (na,):
-            raise ValueError(f"forces must have {na} entries (actuators) or {na + nd} (actuators, then one "
-                             f"per joint coordinate), got shape {f.shape}")
+            raise ValueError(
+                f"forces must have {na} entries (actuators) or {na + nd} (actuators, then one "
+                f"per joint coordinate), got shape {f.shape}"
+            )
         full = np.zeros(max(na + nd, 1))
         full[:na] = f
         return full
@@ -311,9 +364,18 @@ class Simulator:
         z, zd = self._vector(z, nd, "z"), self._vector(zd, nd, "zd")
         f = self._drive_vector(self.drive_forces if forces is None else forces)
         out = np.zeros(max(nd, 1))
-        self._check(self._lib.mbs_accelerations(self._c_model, self._c_settings, self._c_data, self._pointer(z),
-                                                self._pointer(zd), self._pointer(f), self._pointer(out)),
-                    "acceleration evaluation")
+        self._check(
+            self._lib.mbs_accelerations(
+                self._c_model,
+                self._c_settings,
+                self._c_data,
+                self._pointer(z),
+                self._pointer(zd),
+                self._pointer(f),
+                self._pointer(out),
+            ),
+            "acceleration evaluation",
+        )
         self._refresh_live_views()
         return out[:nd].copy()
 
@@ -326,8 +388,9 @@ class Simulator:
         nd = self.model.n_dof
         z, zd = self._vector(z, nd, "z"), self._vector(zd, nd, "zd")
         f = np.zeros(1) if forces is None else self._drive_vector(forces)
-        self._lib.mbs_evaluate(self._c_model, self._c_data, self._pointer(z), self._pointer(zd),
-                               self._pointer(f), flags)
+        self._lib.mbs_evaluate(
+            self._c_model, self._c_data, self._pointer(z), self._pointer(zd), self._pointer(f), flags
+        )
 
     def mass_matrix(self, z=None) -> np.ndarray:
         """R^T M R at z (default: current)."""
@@ -355,8 +418,11 @@ class Simulator:
         zd = self.zd if zd is None else zd
         self._evaluate(z, zd, None, self._lib.MBS_EVAL_CONSTRAINTS)
         self._refresh_live_views()
-        return (self._ws["Phi"][:nr].copy(), self._ws["Phiz"][: nr * nd].reshape(nr, nd).copy(),
-                self._ws["Phid"][:nr].copy())
+        return (
+            self._ws["Phi"][:nr].copy(),
+            self._ws["Phiz"][: nr * nd].reshape(nr, nd).copy(),
+            self._ws["Phid"][:nr].copy(),
+        )
 
     def constraint_violation(self) -> float:
         """max |Phi| (m) of the cut joints at the current state; 0 for open trees."""
@@ -388,14 +454,16 @@ class Simulator:
         """Global positions (m) of every marker at the current state, for drawing the machine."""
         self._evaluate(self.z, self.zd, None, 0)
         pos = self._ws["mpos"]
-        return {m.name: pos[3 * k: 3 * k + 3].copy() for k, m in enumerate(self.model.markers)}
+        return {m.name: pos[3 * k : 3 * k + 3].copy() for k, m in enumerate(self.model.markers)}
 
     def body_poses(self):
         """{body: (rotation 3x3, translation 3)} mapping reference-pose points to current ones."""
         self._evaluate(self.z, self.zd, None, 0)
         rot, pos = self._ws["rot"], self._ws["pos"]
-        return {b.name: (rot[9 * k: 9 * k + 9].reshape(3, 3).copy(), pos[3 * k: 3 * k + 3].copy())
-                for k, b in enumerate(self.model.bodies)}
+        return {
+            b.name: (rot[9 * k : 9 * k + 9].reshape(3, 3).copy(), pos[3 * k : 3 * k + 3].copy())
+            for k, b in enumerate(self.model.bodies)
+        }
 
     def energy(self):
         """(kinetic, potential) in J at the current state; potential = gravity + springs."""
@@ -420,9 +488,11 @@ class Simulator:
             step, *_ = np.linalg.lstsq(phiz[:, free], -phi, rcond=None)
             z[free] += step
         phi = self.constraints(z, zero)[0]
-        raise SimulationError(f"loop closure did not converge: max |Phi| = {np.max(np.abs(phi)):.3e} m after "
-                              f"{max_iter} Newton iterations (fixed: {', '.join(fixed) or 'none'}); "
-                              "start from a guess nearer an assembled pose")
+        raise SimulationError(
+            f"loop closure did not converge: max |Phi| = {np.max(np.abs(phi)):.3e} m after "
+            f"{max_iter} Newton iterations (fixed: {', '.join(fixed) or 'none'}); "
+            "start from a guess nearer an assembled pose"
+        )
 
     def consistent_velocities(self, z, zd_guess, fixed=()) -> np.ndarray:
         """Joint rates satisfying Phi_z zd = 0 at z, keeping the rates named in `fixed`
@@ -452,7 +522,7 @@ class Simulator:
         Q = self.generalized_forces(z, np.zeros(nd), np.zeros(na))
         drive_columns = np.zeros((nd, len(joints)))
         for c, name in enumerate(joints):
-            drive_columns[model.coordinate_index(name), c] = 1.0   # a joint drive acts on z_j alone
+            drive_columns[model.coordinate_index(name), c] = 1.0  # a joint drive acts on z_j alone
         columns = [self.actuator_jacobian(z).T] if na else []
         if len(joints):
             columns.append(drive_columns)
@@ -469,8 +539,9 @@ class Simulator:
             raise SimulationError(
                 f"the actuators cannot hold pose z = {np.round(z, 6).tolist()}: unbalanced generalized force "
                 f"{residual[worst]:.4g} on coordinate {model.coordinate_names[worst]!r}; a coordinate that no "
-                "actuator drives needs a joint force element or a different pose")
-        return x[:na + len(joints)].copy()
+                "actuator drives needs a joint force element or a different pose"
+            )
+        return x[: na + len(joints)].copy()
 
     def static_equilibrium(self, z_guess, forces=None, tol: float = 1e-9, max_iter: int = 50) -> np.ndarray:
         """Pose z at rest with the given drive forces (as in accelerations; default: sim.drive_forces).
@@ -509,8 +580,10 @@ class Simulator:
                 dx[c] = 1e-6 if c < nd else 1e-6 * max(1.0, abs(x[c]))
                 J[:, c] = (residual(x + dx) - residual(x - dx)) / (2 * dx[c])
             x = x - np.linalg.lstsq(J, r, rcond=None)[0]
-        raise SimulationError(f"static equilibrium did not converge in {max_iter} Newton iterations "
-                              f"(unbalanced {np.max(np.abs(r)):.3g}); try a guess nearer the equilibrium")
+        raise SimulationError(
+            f"static equilibrium did not converge in {max_iter} Newton iterations "
+            f"(unbalanced {np.max(np.abs(r)):.3g}); try a guess nearer the equilibrium"
+        )
 
     def marker_jacobian(self, marker: str, z=None) -> np.ndarray:
         """d(position of a marker)/dz, 3 x n_dof, at z (default: current)."""
@@ -541,8 +614,10 @@ class Simulator:
         for _ in range(max_iter):
             self._evaluate(z, zero, None, 0)
             pos = self._ws["mpos"]
-            rows = [pos[3 * model.marker_names.index(n): 3 * model.marker_names.index(n) + 3] - g
-                    for n, g in zip(names, goal)]
+            rows = [
+                pos[3 * model.marker_names.index(n) : 3 * model.marker_names.index(n) + 3] - g
+                for n, g in zip(names, goal)
+            ]
             jacs = [self.marker_jacobian(n, z) for n in names]
             if model.n_cut_rows:
                 phi, phiz, _ = self.constraints(z, zero)
@@ -556,5 +631,7 @@ class Simulator:
             z[free] += step
             if np.max(np.abs(step)) < tol:
                 break
-        raise SimulationError(f"no pose puts {', '.join(names)} at the targets (residual {np.max(np.abs(r)):.3g} m): "
-                              "out of reach, or a guess on the wrong branch")
+        raise SimulationError(
+            f"no pose puts {', '.join(names)} at the targets (residual {np.max(np.abs(r)):.3g} m): "
+            "out of reach, or a guess on the wrong branch"
+        )

@@ -1,5 +1,6 @@
 """Signal analysis of seed 001 §IV: overshoot amplitudes D1, D2 of a step
 response (Table IV) and the amplitude at the input frequency (Figs. 5 and 7)."""
+
 from __future__ import annotations
 
 import math
@@ -16,6 +17,7 @@ class Overshoots:
     measured from, implied by the swings (see step_overshoots). For a linear second-
     order response D1/D2 = exp(ζπ/√(1−ζ²)): log_decrement δ = ln(D1/D2) is per half
     period and damping_ratio = δ/√(π²+δ²)."""
+
     settled: float
     d1: float
     d2: float
@@ -33,7 +35,7 @@ class Overshoots:
     @property
     def damping_ratio(self) -> float:
         d = self.log_decrement
-        return d / math.sqrt(math.pi ** 2 + d * d) if math.isfinite(d) else 1.0
+        return d / math.sqrt(math.pi**2 + d * d) if math.isfinite(d) else 1.0
 
 
 def _extrema(y: np.ndarray, kind: int) -> np.ndarray:
@@ -54,22 +56,26 @@ def _turning_points(d: np.ndarray, threshold: float) -> list[int]:
     cand, rising = None, None
     for i in np.union1d(_extrema(d, +1), _extrema(d, -1)):
         i = int(i)
-        if rising is None:                      # the first swing away from the start
+        if rising is None:  # the first swing away from the start
             if abs(d[i] - d[0]) >= threshold:
                 cand, rising = i, bool(d[i] > d[0])
-        elif (d[i] > d[cand]) == rising:        # the swing goes on: a new extreme candidate
+        elif (d[i] > d[cand]) == rising:  # the swing goes on: a new extreme candidate
             cand = i
         elif abs(d[i] - d[cand]) >= threshold:  # reversal by the threshold: cand confirmed
             points.append(cand)
             cand, rising = i, not rising
-    if cand is not None and (not points or abs(d[cand] - d[points[-1]]) >= threshold) \
-            and (d[cand] >= d[-1] if rising else d[cand] <= d[-1]):
+    if (
+        cand is not None
+        and (not points or abs(d[cand] - d[points[-1]]) >= threshold)
+        and (d[cand] >= d[-1] if rising else d[cand] <= d[-1])
+    ):
         points.append(cand)
     return points
 
 
-def step_overshoots(t: np.ndarray, y: np.ndarray, t_step: float, direction: int | None = None,
-                    min_swing: float = 0.1) -> Overshoots:
+def step_overshoots(
+    t: np.ndarray, y: np.ndarray, t_step: float, direction: int | None = None, min_swing: float = 0.1
+) -> Overshoots:
     """D1, D2 of the response y(t) to a step applied at t_step, from its first two swings.
 
     The turning points of the deviation from the pre-step value are found by a zigzag
@@ -96,7 +102,7 @@ def step_overshoots(t: np.ndarray, y: np.ndarray, t_step: float, direction: int 
     scale = float(np.max(np.abs(dev))) if dev.size else 0.0
     points = _turning_points(dev, min_swing * scale) if scale > 0 else []
     while direction is not None and points and direction * dev[points[0]] <= 0:
-        points.pop(0)   # P1 must lie on the requested side
+        points.pop(0)  # P1 must lie on the requested side
     if not points:
         return Overshoots(y0, 0.0, 0.0, math.nan, math.nan)
     sign = 1.0 if dev[points[0]] > 0 else -1.0
@@ -124,8 +130,9 @@ def amplitude_at(t: np.ndarray, y: np.ndarray, frequency: float, skip_periods: f
     t0 = t[0] + skip_periods * period
     n_periods = math.floor((t[-1] - t0) / period + 1e-9)
     if n_periods < 1:
-        raise ValueError(f"record of {t[-1] - t[0]:g} s is too short for {frequency:g} Hz "
-                         f"after {skip_periods:g} transient periods")
+        raise ValueError(
+            f"record of {t[-1] - t[0]:g} s is too short for {frequency:g} Hz after {skip_periods:g} transient periods"
+        )
     window = (t >= t0) & (t < t0 + n_periods * period - 1e-12)
     tw, yw = t[window], y[window]
     yw = yw - yw.mean()
@@ -144,8 +151,7 @@ def spectrum(t: np.ndarray, y: np.ndarray, t_start: float = 0.0) -> tuple[np.nda
     return np.fft.rfftfreq(ys.size, dt), amp
 
 
-def settling_time(t: np.ndarray, y: np.ndarray, t_step: float, band: float = 0.05,
-                  level: float | None = None) -> float:
+def settling_time(t: np.ndarray, y: np.ndarray, t_step: float, band: float = 0.05, level: float | None = None) -> float:
     """The time after ``t_step`` from which y stays within ``band`` of its step's change
     about the final level: |y − y_f| ≤ band·|y_f − y_0| for good, with y_0 the value
     before the step and y_f ``level`` (default the last sample). The entry into the band

@@ -10,6 +10,7 @@ its own that the parent moves into the run's folder only when every plot is comp
 Where fork is missing, or anything about the worker fails, the parent draws the plots
 itself, as without a worker.
 """
+
 from __future__ import annotations
 
 import os
@@ -29,6 +30,7 @@ def start() -> PlotWorker | None:
     survive the fork, and there is no import left to overlap)."""
     global _current
     import sys
+
     if _current is not None or not hasattr(os, "fork") or "numpy" in sys.modules:
         return _current
     try:
@@ -37,7 +39,7 @@ def start() -> PlotWorker | None:
         pid = os.fork()
     except OSError:
         return None
-    if pid == 0:   # the worker: never returns
+    if pid == 0:  # the worker: never returns
         os.close(to_child_w)
         os.close(to_parent_r)
         _serve(to_child_r, to_parent_w)
@@ -82,16 +84,17 @@ def _serve(inbox: int, outbox: int) -> None:
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         from cosim.output import plots
+
         plots.warm_up()
         message = _read_message(inbox)
-        if message is None:   # the run needs no plots (refused, or it ended early)
+        if message is None:  # the run needs no plots (refused, or it ended early)
             code = 0
         else:
             result, model, binding, folder = pickle.loads(message)
             files = plots.plot_run(result, model, binding, Path(folder))
             _write_message(outbox, pickle.dumps({k: str(v) for k, v in files.items()}))
             code = 0
-    except BaseException as e:   # the parent draws the plots itself on any failure
+    except BaseException as e:  # the parent draws the plots itself on any failure
         try:
             _write_message(outbox, pickle.dumps({"error": f"{type(e).__name__}: {e}"}))
         except BaseException:

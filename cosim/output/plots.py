@@ -6,6 +6,7 @@ global figure registry; matplotlib is imported on the first plot only). Long tim
 are drawn through ``decimate``: per pixel column the first, lowest, highest and last
 sample, so the picture keeps every peak and trough of the full series at a bounded
 number of points."""
+
 from __future__ import annotations
 
 import math
@@ -41,14 +42,14 @@ def decimate(t, y, columns: int) -> tuple[np.ndarray, np.ndarray]:
     if not (math.isfinite(span) and span > 0) or not np.isfinite(t).all() or (np.diff(t) < 0).any():
         return t, y
     col = np.minimum(((t - t0) * (columns / span)).astype(np.intp), columns - 1)
-    first = np.flatnonzero(np.r_[True, col[1:] != col[:-1]])        # each bucket's first sample
+    first = np.flatnonzero(np.r_[True, col[1:] != col[:-1]])  # each bucket's first sample
     last = np.r_[first[1:] - 1, n - 1]
     bucket = np.repeat(np.arange(first.size), np.diff(np.r_[first, n]))
     bad = ~np.isfinite(y)
     keep = [first, last]
     for pick, fill in ((np.minimum, math.inf), (np.maximum, -math.inf)):
         v = np.where(bad, fill, y) if bad.any() else y
-        hit = np.flatnonzero(v == pick.reduceat(v, first)[bucket])   # an all-gap bucket hits its first sample
+        hit = np.flatnonzero(v == pick.reduceat(v, first)[bucket])  # an all-gap bucket hits its first sample
         keep.append(hit[np.r_[True, bucket[hit][1:] != bucket[hit][:-1]]])
     if bad.any():
         gaps = np.flatnonzero(bad)
@@ -80,7 +81,7 @@ def warm_up() -> None:
 
 
 def _save(fig, path: Path) -> None:
-    if not getattr(fig, "layout_done", False):   # a figure laid out by hand keeps its places
+    if not getattr(fig, "layout_done", False):  # a figure laid out by hand keeps its places
         fig.tight_layout()
         # tight_layout leaves a placeholder layout engine, which makes savefig draw the whole
         # figure once more before the real draw; the layout is done, so drop the engine
@@ -161,7 +162,7 @@ def stop_time(result) -> tuple[float, str] | None:
     data = result.data[:, 1:] if result.data.ndim == 2 else result.data
     if not data.size:
         return None
-    watched = np.isfinite(data[0])   # a column non-finite from the start says nothing about a blow-up
+    watched = np.isfinite(data[0])  # a column non-finite from the start says nothing about a blow-up
     bad = ~np.isfinite(data[:, watched]).all(axis=1)
     if bad.any():
         ts = float(result.time[np.argmax(bad)])
@@ -215,8 +216,7 @@ def _text_width(fig, texts, size: float) -> float:
 
     renderer = fig.canvas.get_renderer()
     prop = FontProperties(size=size)
-    return max((renderer.get_text_width_height_descent(s, prop, ismath=False)[0] for s in texts),
-               default=0.0) / fig.dpi
+    return max((renderer.get_text_width_height_descent(s, prop, ismath=False)[0] for s in texts), default=0.0) / fig.dpi
 
 
 # the time series' fixed layout, in inches (tight_layout would lay the figure out by drawing
@@ -233,14 +233,21 @@ def _ts_series(result, model, binding) -> dict[str, list[str]]:
     """The recorded names time_series.png draws, by panel key (``coords``: every joint coordinate)."""
     pressures = [p for a in binding.actuators for p in a.pressures if p in result.columns]
     # a rotary drive's "stroke" is its joint's angle, drawn with the joints
-    strokes = [a.actuator for a in binding.actuators
-               if a.actuator and not getattr(a, "rotary", False) and f"{a.actuator}.stroke" in result.columns]
+    strokes = [
+        a.actuator
+        for a in binding.actuators
+        if a.actuator and not getattr(a, "rotary", False) and f"{a.actuator}.stroke" in result.columns
+    ]
     joints = {j.name: j for j in model.joints}
     coords = [n for n in model.coordinate_names if n in result.columns]
-    return {"p": pressures, "x": strokes, "coords": coords,
-            "deg": [n for n in coords if joints[n].type == "revolute"],
-            "mm": [n for n in coords if joints[n].type != "revolute"],
-            "u": [c for c in binding.command_names if c in result.columns]}
+    return {
+        "p": pressures,
+        "x": strokes,
+        "coords": coords,
+        "deg": [n for n in coords if joints[n].type == "revolute"],
+        "mm": [n for n in coords if joints[n].type != "revolute"],
+        "u": [c for c in binding.command_names if c in result.columns],
+    }
 
 
 def _ts_axes(fig, keys, windows, gaps, right: float, height: float) -> dict:
@@ -283,16 +290,22 @@ def _ts_pressures(axes, result, pressures, windows, cols: int, line) -> None:
         zax.set_ylabel("pressure [bar abs]")
         zax.set_xlabel("time [s]")
         at = ", ".join(f"{x:.3g}" for x in steps[:3]) + ("…" if len(steps) > 3 else "")
-        zax.set_title(f"pressures zoomed on {a:.3g}–{b:.3g} s (command step at {at} s)" if len(windows) == 1
-                      else f"zoom {a:.3g}–{b:.3g} s (step at {at} s)", fontsize=9)
+        zax.set_title(
+            f"pressures zoomed on {a:.3g}–{b:.3g} s (command step at {at} s)"
+            if len(windows) == 1
+            else f"zoom {a:.3g}–{b:.3g} s (step at {at} s)",
+            fontsize=9,
+        )
 
 
 def _ts_lower_panels(axes, result, series, line) -> None:
     """The strokes, joint angles, joint positions and valve commands panels (those with data)."""
-    panels = (("x", "stroke [mm]", lambda n: (1e3 * result[f"{n}.stroke"], f"{n} stroke"), {}),
-              ("deg", "joint angle [deg]", lambda n: (np.degrees(result[n]), n), {}),
-              ("mm", "joint position [mm]", lambda n: (1e3 * result[n], n), {}),
-              ("u", "valve command [V]", lambda n: (result[n], n), {"drawstyle": "steps-post"}))
+    panels = (
+        ("x", "stroke [mm]", lambda n: (1e3 * result[f"{n}.stroke"], f"{n} stroke"), {}),
+        ("deg", "joint angle [deg]", lambda n: (np.degrees(result[n]), n), {}),
+        ("mm", "joint position [mm]", lambda n: (1e3 * result[n], n), {}),
+        ("u", "valve command [V]", lambda n: (result[n], n), {"drawstyle": "steps-post"}),
+    )
     for key, ylabel, curve, kw in panels:
         if not series[key]:
             continue
@@ -307,7 +320,7 @@ def _ts_lower_panels(axes, result, series, line) -> None:
 def _ts_style(axes, keys, windows, full) -> None:
     """Time labels and ticks where a reader needs them, grids, y labels in one column."""
     full[-1].set_xlabel("time [s]")
-    if windows:   # the pressures show their time ticks above the zoom: label them too
+    if windows:  # the pressures show their time ticks above the zoom: label them too
         axes["p"].set_xlabel("time [s]")
     for k in keys:
         if k not in ("zoom", keys[-1]) and not (k == "p" and windows):
@@ -332,8 +345,17 @@ def _ts_mark_stop(result, axes, windows, full) -> None:
         _valid_limits(ax, ts)
         ax.axvline(ts, color="red", lw=1.2, ls="--")
     full[0].set_xlim(t0, ts + 0.03 * span)
-    axes["p"].text(ts, 1.0, text + " ", transform=axes["p"].get_xaxis_transform(), color="red",
-                   fontsize=9, ha="right", va="bottom", fontweight="bold")
+    axes["p"].text(
+        ts,
+        1.0,
+        text + " ",
+        transform=axes["p"].get_xaxis_transform(),
+        color="red",
+        fontsize=9,
+        ha="right",
+        va="bottom",
+        fontweight="bold",
+    )
 
 
 def time_series_figure(result, model, binding):
@@ -343,12 +365,12 @@ def time_series_figure(result, model, binding):
     series = _ts_series(result, model, binding)
     windows = zoom_windows(result, series["u"])
     keys = ["p"] + (["zoom"] if windows else []) + [k for k in ("x", "deg", "mm", "u") if series[k]]
-    gaps = [{"p": TS_GAP_ABOVE_ZOOM if windows else TS_GAP, "zoom": TS_GAP_BELOW_ZOOM}.get(k, TS_GAP)
-            for k in keys[:-1]]
+    gaps = [
+        {"p": TS_GAP_ABOVE_ZOOM if windows else TS_GAP, "zoom": TS_GAP_BELOW_ZOOM}.get(k, TS_GAP) for k in keys[:-1]
+    ]
     height = TS_TOP + TS_BOTTOM + sum(TS_HEIGHTS[k] for k in keys) + sum(gaps)
     fig = _figure((TS_WIDTH, height))
-    labels = (series["p"] + ["zoomed below"] + [f"{n} stroke" for n in series["x"]] + series["coords"]
-              + series["u"])
+    labels = series["p"] + ["zoomed below"] + [f"{n} stroke" for n in series["x"]] + series["coords"] + series["u"]
     right = 0.25 + _text_width(fig, labels, LEGEND_PT) + 2.8 * LEGEND_PT / 72
     cols = _columns(fig)
     axes = _ts_axes(fig, keys, windows, gaps, right, height)
@@ -425,7 +447,7 @@ def machine_figure(model, snapshots):
     n = len(snapshots)
     names = []
     for k, (t, markers, poses) in enumerate(snapshots):
-        color = viridis(0.9 * k / max(1, n - 1))   # the top of viridis is too pale on white
+        color = viridis(0.9 * k / max(1, n - 1))  # the top of viridis is too pale on white
         last = k == n - 1
         for body in model.bodies:
             rot, pos = poses[body.name]
@@ -447,17 +469,24 @@ def machine_figure(model, snapshots):
                 names.append((act.name, 0.5 * (np.asarray(p)[[ia, ib]] + np.asarray(q)[[ia, ib]]), "actuator"))
         ax.plot([], [], color=color, lw=3, label=f"t = {t:.3g} s")
     for name, (x, y), kind in names:
-        ax.annotate(name if kind == "body" else f"{name} (cylinder)", (x, y), fontsize=8, ha="center",
-                    va="center", color="black" if kind == "body" else "0.25",
-                    style="normal" if kind == "body" else "italic",
-                    bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.6", lw=0.5, alpha=0.85))
+        ax.annotate(
+            name if kind == "body" else f"{name} (cylinder)",
+            (x, y),
+            fontsize=8,
+            ha="center",
+            va="center",
+            color="black" if kind == "body" else "0.25",
+            style="normal" if kind == "body" else "italic",
+            bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.6", lw=0.5, alpha=0.85),
+        )
     ax.set_aspect("equal")
     ax.set_xlabel(f"{labels[ia]} [m]")
     ax.set_ylabel(f"{labels[ib]} [m]")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="upper left", title="instant", title_fontsize=8)
-    ax.set_title(f"{model.name}: bodies (outlines) and actuators (thick lines) at {n} instants; "
-                 "names at the last", fontsize=10)
+    ax.set_title(
+        f"{model.name}: bodies (outlines) and actuators (thick lines) at {n} instants; names at the last", fontsize=10
+    )
     # one axes of equal aspect: fixed margins hold its labels (no tight_layout pass)
     fig.subplots_adjust(left=0.085, right=0.98, bottom=0.085, top=0.935)
     fig.layout_done = True
@@ -496,8 +525,9 @@ def step_traces_figure(cases: list[dict], response: str, t_step: float | None = 
             a, b = t_step - 0.1 * (last - t_step), last + 1.2 * (last - t_step)
             z0, z1 = (a, b) if z0 is None else (min(z0, a), max(z1, b))
     from matplotlib.lines import Line2D
+
     handles, values = [], []
-    if z0 is None:   # no turning points: zoom on the start of the response
+    if z0 is None:  # no turning points: zoom on the start of the response
         base = t_step if t_step is not None else 0.0
         z0, z1 = base, base + 0.25 * (t_end - base)
     for i, c in enumerate(cases):
@@ -507,10 +537,14 @@ def step_traces_figure(cases: list[dict], response: str, t_step: float | None = 
         y = np.asarray(c["response"], dtype=float) / 1e5
         color, marker = f"C{i}", MARKERS[i % len(MARKERS)]
         i0, i1 = np.searchsorted(t, z0, "left"), np.searchsorted(t, z1, "right")
-        handles.append(Line2D([], [], ls=STYLES[i % len(STYLES)], lw=1.6, color=color, marker=marker, mfc="white",
-                              label=c["label"]))
-        zoom.plot(*decimate(t[i0:i1], y[i0:i1], cols), ls=STYLES[i % len(STYLES)], lw=1.6, color=color,
-                  label=c["label"])
+        handles.append(
+            Line2D(
+                [], [], ls=STYLES[i % len(STYLES)], lw=1.6, color=color, marker=marker, mfc="white", label=c["label"]
+            )
+        )
+        zoom.plot(
+            *decimate(t[i0:i1], y[i0:i1], cols), ls=STYLES[i % len(STYLES)], lw=1.6, color=color, label=c["label"]
+        )
         level, d1, d2 = (c.get(k, math.nan) for k in ("settled", "d1", "d2"))
         t1, t2 = c.get("t1", math.nan), c.get("t2", math.nan)
         if not (_finite(level) and _finite(t1)):
@@ -536,17 +570,28 @@ def step_traces_figure(cases: list[dict], response: str, t_step: float | None = 
                 zoom.text(t2 + shift, level - 0.5 * sign * d2, " D2", color=color, fontsize=9, va="center")
         values.append((text, color))
     for k, (text, color) in enumerate(values):
-        zoom.text(0.99, 0.97 - 0.06 * k, text, transform=zoom.transAxes, ha="right", va="top", fontsize=8,
-                  color=color, bbox=dict(fc="white", ec="none", alpha=0.8, pad=1))
+        zoom.text(
+            0.99,
+            0.97 - 0.06 * k,
+            text,
+            transform=zoom.transAxes,
+            ha="right",
+            va="top",
+            fontsize=8,
+            color=color,
+            bbox=dict(fc="white", ec="none", alpha=0.8, pad=1),
+        )
     zoom.set_xlim(z0, z1)
     if t_step is not None:
         for ax in (full, zoom):
             ax.axvline(t_step, color="0.5", lw=0.8, ls="--")
         full.axvspan(z0, z1, color="0.9", lw=0, zorder=0)
     # how to read the marks, once, in the legend of the zoom
-    keys = [Line2D([], [], marker="o", mfc="white", color="0.3", ls="none", label="P1 (first peak)"),
-            Line2D([], [], marker="o", color="0.3", ls="none", label="T1 (first trough)"),
-            Line2D([], [], color="0.3", ls=(0, (1, 2)), label="level implied by the swings")]
+    keys = [
+        Line2D([], [], marker="o", mfc="white", color="0.3", ls="none", label="P1 (first peak)"),
+        Line2D([], [], marker="o", color="0.3", ls="none", label="T1 (first trough)"),
+        Line2D([], [], color="0.3", ls=(0, (1, 2)), label="level implied by the swings"),
+    ]
     zoom.legend(handles=keys, fontsize=8, loc="lower right")
     full.legend(handles=handles, fontsize=9, loc="lower right", title="oil (marker at P1, T1)", title_fontsize=8)
     full.set_xlabel("time [s]")
@@ -557,13 +602,17 @@ def step_traces_figure(cases: list[dict], response: str, t_step: float | None = 
         ax.grid(True, alpha=0.3)
     what = input_text or (f"the step at {t_step:g} s" if t_step is not None else "the step input")
     full.set_title(f"{response} after {what}, one line per oil (cf. seed 001 Fig. 6)", fontsize=10)
-    zoom.set_title(f"zoom on the first swings {z0:.3g}–{z1:.3g} s: D1 = P1 − level, D2 = level − T1 "
-                   "(cosim.output.analysis.step_overshoots)", fontsize=9)
+    zoom.set_title(
+        f"zoom on the first swings {z0:.3g}–{z1:.3g} s: D1 = P1 − level, D2 = level − T1 "
+        "(cosim.output.analysis.step_overshoots)",
+        fontsize=9,
+    )
     return fig
 
 
-def plot_step_traces(cases: list[dict], response: str, path: Path, t_step: float | None = None, *,
-                     input_text: str | None = None) -> None:
+def plot_step_traces(
+    cases: list[dict], response: str, path: Path, t_step: float | None = None, *, input_text: str | None = None
+) -> None:
     """Seed 001 Fig. 6: the step response of ``response`` for each oil (``step_traces_figure``)."""
     _save(step_traces_figure(cases, response, t_step, input_text), path)
 
@@ -572,8 +621,9 @@ def _finite(v) -> bool:
     return isinstance(v, (int, float, np.floating)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def frequency_response_figure(rows: list[dict], response: str, amplitude: float | None = None,
-                              valve: str | None = None):
+def frequency_response_figure(
+    rows: list[dict], response: str, amplitude: float | None = None, valve: str | None = None
+):
     """The figure of frequency_response.png (not saved): per oil the amplitude of ``response``
     at the input frequency against the frequency (log axis), every computed point marked
     (sorted by frequency: a refined grid is uneven), each oil's highest point named."""
@@ -586,8 +636,10 @@ def frequency_response_figure(rows: list[dict], response: str, amplitude: float 
     freqs = []
     for i, label in enumerate(labels):
         mine = [r for r in rows if r["label"] == label]
-        sel = sorted((r for r in mine if _finite(r.get("amplitude")) and _finite(r.get("frequency"))
-                      and r["frequency"] > 0), key=lambda r: r["frequency"])
+        sel = sorted(
+            (r for r in mine if _finite(r.get("amplitude")) and _finite(r.get("frequency")) and r["frequency"] > 0),
+            key=lambda r: r["frequency"],
+        )
         missing += len(mine) - len(sel)
         if not sel:
             continue
@@ -596,8 +648,16 @@ def frequency_response_figure(rows: list[dict], response: str, amplitude: float 
         freqs += list(f)
         color = f"C{i}"
         k = int(np.argmax(a))
-        ax.plot(f, a, ls=STYLES[i % len(STYLES)], marker=MARKERS[i % len(MARKERS)], ms=5, lw=1.4, color=color,
-                label=f"{label}: highest {a[k]:.3g} bar at {f[k]:.3g} Hz ({len(sel)} points)")
+        ax.plot(
+            f,
+            a,
+            ls=STYLES[i % len(STYLES)],
+            marker=MARKERS[i % len(MARKERS)],
+            ms=5,
+            lw=1.4,
+            color=color,
+            label=f"{label}: highest {a[k]:.3g} bar at {f[k]:.3g} Hz ({len(sel)} points)",
+        )
         # the highest computed point ringed (its value is in the legend, clear of the curves)
         ax.plot([f[k]], [a[k]], ls="none", marker="o", ms=12, mfc="none", mec=color, mew=1.2)
     ax.set_xscale("log")
@@ -614,13 +674,15 @@ def frequency_response_figure(rows: list[dict], response: str, amplitude: float 
     source = f"{amplitude:g} V sine" if amplitude is not None else "sine"
     source += f" on {valve}" if valve else " input"
     note = f"; {missing} case(s) without a value left out" if missing else ""
-    ax.set_title(f"{response} amplitude vs frequency of a {source}, one line per oil (cf. seed 001 Fig. 7){note}",
-                 fontsize=10)
+    ax.set_title(
+        f"{response} amplitude vs frequency of a {source}, one line per oil (cf. seed 001 Fig. 7){note}", fontsize=10
+    )
     return fig
 
 
-def plot_frequency_response(rows: list[dict], response: str, path: Path, *, amplitude: float | None = None,
-                            valve: str | None = None) -> None:
+def plot_frequency_response(
+    rows: list[dict], response: str, path: Path, *, amplitude: float | None = None, valve: str | None = None
+) -> None:
     """Seed 001 Fig. 7: amplitude of ``response`` at the input frequency, one line per oil;
     ``amplitude`` (V) and ``valve``: the sine input, stated in the title."""
     _save(frequency_response_figure(rows, response, amplitude, valve), path)
@@ -635,14 +697,15 @@ def spectrum_figure(freq: np.ndarray, amp: np.ndarray, f_input: float, response:
     ax.axvline(f_input, color="r", lw=0.8, ls="--", label=f"input {f_input:g} Hz")
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel(f"amplitude of {response} [bar]")
-    ax.set_title(f"spectrum of {response}{', ' + case if case else ''}, second half of the run (cf. seed 001 Fig. 5)",
-                 fontsize=10)
+    ax.set_title(
+        f"spectrum of {response}{', ' + case if case else ''}, second half of the run (cf. seed 001 Fig. 5)",
+        fontsize=10,
+    )
     ax.grid(True, alpha=0.3)
     ax.legend()
     return fig
 
 
-def plot_spectrum(freq: np.ndarray, amp: np.ndarray, f_input: float, response: str, path: Path,
-                  case: str = "") -> None:
+def plot_spectrum(freq: np.ndarray, amp: np.ndarray, f_input: float, response: str, path: Path, case: str = "") -> None:
     """Seed 001 Fig. 5: the amplitude spectrum of one sine run (second half of the run)."""
     _save(spectrum_figure(freq, amp, f_input, response, case), path)

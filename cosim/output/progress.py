@@ -1,4 +1,5 @@
 """A one-line progress bar on stderr (no dependency), redrawn at most 5 times a second."""
+
 from __future__ import annotations
 
 import sys
@@ -6,10 +7,11 @@ import time
 
 
 class Progress:
-    def __init__(self, total: float, label: str = "", unit: str = "s", enabled: bool = True, stream=None,
-                 eta: bool = False):
+    def __init__(
+        self, total: float, label: str = "", unit: str = "s", enabled: bool = True, stream=None, eta: bool = False
+    ):
         self.total = float(total)
-        self.eta = eta            # show the time left, from the rate since the first update
+        self.eta = eta  # show the time left, from the rate since the first update
         self._base: tuple[float, float] | None = None
         self.label = label
         self.unit = unit
@@ -24,7 +26,7 @@ class Progress:
         if not self.enabled:
             return
         now = time.perf_counter()
-        if self._base is None:    # work done before the first update (e.g. resumed) sets no rate
+        if self._base is None:  # work done before the first update (e.g. resumed) sets no rate
             self._base = (done, now)
         if not force and now - self._last < 0.2:
             return
@@ -45,7 +47,7 @@ class Progress:
             self.stream.write(text)
             self.stream.flush()
         except (BrokenPipeError, ValueError):  # the reader went away, or the stream closed:
-            self.enabled = False               # a progress bar must not stop the run
+            self.enabled = False  # a progress bar must not stop the run
 
     def close(self, extra: str = "") -> None:
         if self.enabled:

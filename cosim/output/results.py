@@ -5,6 +5,7 @@ Format (like fmpy's): one quoted header row of column names, then one row per
 recorded macro step, SI units (Pa, m, rad, N, V, s); `read_results` gives a dict
 of numpy columns back.
 """
+
 from __future__ import annotations
 
 import csv
@@ -19,8 +20,11 @@ from fmu_build.errors import InputError
 
 # errno of a write the machine refused for room: the disk (or quota) is full, or the
 # process's file-size limit (RLIMIT_FSIZE, `ulimit -f`) is reached with SIGXFSZ ignored
-_NO_ROOM = {errno.ENOSPC: "the disk is full", errno.EDQUOT: "the disk quota is used up",
-            errno.EFBIG: "the file-size limit (ulimit -f) is reached"}
+_NO_ROOM = {
+    errno.ENOSPC: "the disk is full",
+    errno.EDQUOT: "the disk quota is used up",
+    errno.EFBIG: "the file-size limit (ulimit -f) is reached",
+}
 
 
 def is_no_room(exc: BaseException) -> bool:
@@ -37,8 +41,10 @@ class NoRoomError(InputError):
 def no_room_error(exc: OSError, path=None) -> NoRoomError:
     """The one-line NoRoomError for an ``is_no_room`` OSError writing ``path``."""
     where = exc.filename or path or "the output"
-    return NoRoomError(f"cannot write {where}: {_NO_ROOM[exc.errno]} ({exc.strerror}); "
-                      f"free some space or raise the limit, or choose another output folder (-o)")
+    return NoRoomError(
+        f"cannot write {where}: {_NO_ROOM[exc.errno]} ({exc.strerror}); "
+        f"free some space or raise the limit, or choose another output folder (-o)"
+    )
 
 
 class ResultsWriter:
@@ -61,8 +67,8 @@ class ResultsWriter:
     def _write(self, text: str) -> None:
         data = memoryview(text.encode("ascii"))
         try:
-            while data:   # os.write may take part of it (a limit reached mid-block)
-                data = data[os.write(self._fd, data):]
+            while data:  # os.write may take part of it (a limit reached mid-block)
+                data = data[os.write(self._fd, data) :]
         except OSError as e:
             self.close()
             if is_no_room(e):
@@ -75,7 +81,7 @@ class ResultsWriter:
             return
         if block.ndim != 2 or block.shape[1] != len(self.columns):
             raise ValueError(f"block has shape {block.shape}, expected (n, {len(self.columns)})")
-        if self._refused is not None:   # a caller's clean-up flushing again: the same one line
+        if self._refused is not None:  # a caller's clean-up flushing again: the same one line
             raise NoRoomError(str(self._refused))
         if self._fd is None:
             raise ValueError(f"{self.path}: the writer is closed")
@@ -141,17 +147,17 @@ class RowKeeper:
         # global indices first … first+n-1; keep those divisible by the stride
         start = (-first) % self.stride
         while True:
-            take = block[start::self.stride]
+            take = block[start :: self.stride]
             room = self._cap - self._n
             if self.max_rows is None and take.shape[0] > room:
                 self._grow(self._n + take.shape[0])
                 room = self._cap - self._n
             if take.shape[0] <= room:
-                self._buf[self._n:self._n + take.shape[0]] = take
+                self._buf[self._n : self._n + take.shape[0]] = take
                 self._n += take.shape[0]
                 return
             # full: keep every second row, double the stride, and place the rest of the block
-            self._buf[:self._n // 2 + self._n % 2] = self._buf[:self._n:2].copy()
+            self._buf[: self._n // 2 + self._n % 2] = self._buf[: self._n : 2].copy()
             self._n = self._n // 2 + self._n % 2
             self.stride *= 2
             start = (-first) % self.stride
@@ -159,7 +165,7 @@ class RowKeeper:
     def _grow(self, need: int) -> None:
         cap = max(need, 2 * self._cap)
         buf = np.empty((cap, self.n_columns))
-        buf[:self._n] = self._buf[:self._n]
+        buf[: self._n] = self._buf[: self._n]
         self._buf, self._cap = buf, cap
 
     @property
@@ -168,7 +174,7 @@ class RowKeeper:
 
     def data(self) -> np.ndarray:
         """The kept rows (a copy), the last recorded row included."""
-        rows = self._buf[:self._n]
+        rows = self._buf[: self._n]
         if self._last is not None and (self.rows_seen - 1) % self.stride != 0:
             rows = np.vstack([rows, self._last])
         return rows.copy()
@@ -244,8 +250,8 @@ class OutputFolder:
     def __init__(self, final: str | Path, log=None):
         self.final = Path(final)
         self.log = log
-        self.path: Path | None = None      # the working folder while open
-        self.started = False               # set by the caller once rows are being computed
+        self.path: Path | None = None  # the working folder while open
+        self.started = False  # set by the caller once rows are being computed
         self._lock_fd = None
         self._lock_path: Path | None = None
 
@@ -257,12 +263,16 @@ class OutputFolder:
         final = self.final
         if final.exists() or final.is_symlink():
             if not final.is_dir():
-                raise CosimError(f"output folder {final}: exists and is not a folder; "
-                                 f"give a folder path (-o) that is new or holds a previous run")
+                raise CosimError(
+                    f"output folder {final}: exists and is not a folder; "
+                    f"give a folder path (-o) that is new or holds a previous run"
+                )
             ok, other = _is_run_output(final)
             if not ok:
-                raise CosimError(f"output folder {final}: holds {other!r}, which no run wrote; a run replaces "
-                                 f"its output folder whole, so choose a new or empty folder (-o)")
+                raise CosimError(
+                    f"output folder {final}: holds {other!r}, which no run wrote; a run replaces "
+                    f"its output folder whole, so choose a new or empty folder (-o)"
+                )
         parent = final.resolve().parent if final.name in ("", ".", "..") else final.parent
         if final.resolve() == Path(final.resolve().anchor):
             raise CosimError(f"output folder {final}: the root folder cannot be an output folder")
@@ -300,8 +310,10 @@ class OutputFolder:
                     holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
                 finally:
                     os.close(fd)
-                raise CosimError(f"output folder {self.final} is in use by another run (process {holder}, "
-                                 f"lock {lock}); wait for it to finish or choose another folder (-o)") from None
+                raise CosimError(
+                    f"output folder {self.final} is in use by another run (process {holder}, "
+                    f"lock {lock}); wait for it to finish or choose another folder (-o)"
+                ) from None
             try:  # the holder before us may have removed the file after we opened it: retry
                 same = os.fstat(fd).st_ino == os.stat(lock).st_ino
             except FileNotFoundError:
@@ -313,11 +325,13 @@ class OutputFolder:
         try:
             os.ftruncate(fd, 0)
             os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-            self.check()   # again, under the lock
+            self.check()  # again, under the lock
             stale = sorted(parent.glob(f".{final.name}.partial-*"))
             if stale and self.log:
-                self.log(f"note: {', '.join(str(s) for s in stale)} hold(s) the rows of an earlier run into "
-                         f"{self.final} that was killed; kept as they are")
+                self.log(
+                    f"note: {', '.join(str(s) for s in stale)} hold(s) the rows of an earlier run into "
+                    f"{self.final} that was killed; kept as they are"
+                )
             self.path = parent / f".{final.name}.partial-{os.getpid()}"
             if self.path.exists():
                 shutil.rmtree(self.path)
@@ -351,7 +365,7 @@ class OutputFolder:
             try:
                 os.replace(self.path, final)
             except OSError:
-                if old is not None:   # the previous run goes back where it was
+                if old is not None:  # the previous run goes back where it was
                     os.replace(old, final)
                 raise
             self.path = None
@@ -370,7 +384,7 @@ class OutputFolder:
     def _unlock(self) -> None:
         if self._lock_fd is not None:
             try:
-                os.unlink(self._lock_path)   # while still holding it (waiters re-check the inode)
+                os.unlink(self._lock_path)  # while still holding it (waiters re-check the inode)
             except OSError:
                 pass
             os.close(self._lock_fd)
@@ -388,8 +402,8 @@ class OutputFolder:
             message = str(exc if isinstance(exc, NoRoomError) else no_room_error(exc, self.final))
             self.discard()
             raise NoRoomError(message.replace(work, str(self.final))) from None
-        if self.path is not None:   # not committed: an error before or during the run
-            if self.started:        # rows may have been computed: keep them where they are
+        if self.path is not None:  # not committed: an error before or during the run
+            if self.started:  # rows may have been computed: keep them where they are
                 if self.log:
                     self.log(f"cosim: the run stopped on an error; its rows so far are in {self.path}")
                 self.path = None
@@ -421,13 +435,15 @@ class deferred_interrupt:
         import threading
 
         if threading.current_thread() is threading.main_thread():
+
             def handler(signum, frame):
                 if self.live:
-                    self.live = False      # once: the loop's own handling must not be cut
+                    self.live = False  # once: the loop's own handling must not be cut
                     raise KeyboardInterrupt
                 if self.interrupted and self.force:
                     raise KeyboardInterrupt
                 self.interrupted = True
+
             self._previous = signal.signal(signal.SIGINT, handler)
         return self
 

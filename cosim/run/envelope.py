@@ -13,6 +13,7 @@ With ``gate`` the envelope also holds Ctrl-C back from the end of the step loop 
 (cosim.output.results.deferred_interrupt): the loop calls ``hold`` when it ends, and the files
 are then written whatever the user presses (a second Ctrl-C skips the plots).
 """
+
 from __future__ import annotations
 
 import json
@@ -27,7 +28,7 @@ from cosim.output.progress import Progress
 from cosim.output.results import OutputFolder, ResultsWriter, deferred_interrupt
 from fmu_build.errors import EXIT_FMU_FAILED, EXIT_OK, EXIT_RUN_FAILED
 
-SNAPSHOT_FRACTIONS = (0.0, 0.25, 0.5, 0.75, 1.0)   # of the run: the poses the plots draw
+SNAPSHOT_FRACTIONS = (0.0, 0.25, 0.5, 0.75, 1.0)  # of the run: the poses the plots draw
 
 Log = Callable[[str], None]
 Plotter = Callable[[Path], "dict[str, Path]"]
@@ -35,6 +36,7 @@ Plotter = Callable[[Path], "dict[str, Path]"]
 
 class EndedRun(Protocol):
     """What a run hands back to its envelope: its summary, files and stop reason."""
+
     summary: dict[str, Any]
     files: dict[str, Path]
     error: Any
@@ -56,9 +58,10 @@ def exit_code(result: EndedRun) -> int:
 class RunEnvelope:
     """The output folder, writer, progress, summary and plots of one run (module text)."""
 
-    def __init__(self, output_dir: str | Path | None, *, log: Log | None = None, plots: bool = True,
-                 gate: bool = False) -> None:
-        self.folder = OutputFolder.checked(output_dir, log=log)   # the path's checks: before any work
+    def __init__(
+        self, output_dir: str | Path | None, *, log: Log | None = None, plots: bool = True, gate: bool = False
+    ) -> None:
+        self.folder = OutputFolder.checked(output_dir, log=log)  # the path's checks: before any work
         self.log = log
         self.plots = plots
         self.writer: ResultsWriter | None = None
@@ -81,8 +84,9 @@ class RunEnvelope:
             self._stack = stack.pop_all()
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> bool | None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> bool | None:
         self.close_writer()
         return self._stack.__exit__(exc_type, exc, tb)
 
@@ -120,9 +124,13 @@ class RunEnvelope:
         return tuple(t0 + duration * f for f in SNAPSHOT_FRACTIONS)
 
     # ---- the end ------------------------------------------------------------
-    def complete(self, result: EndedRun, plot: Plotter | None = None,
-                 interrupted: BaseException | None = None,
-                 on_interrupt: Callable[[], BaseException] | None = None) -> BaseException | None:
+    def complete(
+        self,
+        result: EndedRun,
+        plot: Plotter | None = None,
+        interrupted: BaseException | None = None,
+        on_interrupt: Callable[[], BaseException] | None = None,
+    ) -> BaseException | None:
         """Write summary.json and (``plot``, with plots on) the plots, then move the folder
         into place and point ``result.files`` (and ``output_dir``) at it. A Ctrl-C during the
         plots leaves them out (said in the summary). Returns the interruption to raise, if
@@ -144,7 +152,7 @@ class RunEnvelope:
         final = self.folder.commit()
         if self.gate is not None and self.gate.interrupted and interrupted is None and self.log:
             self.log("cosim: Ctrl-C came after the run had finished; its results are complete")
-        result.output_dir = final   # type: ignore[attr-defined]
+        result.output_dir = final  # type: ignore[attr-defined]
         result.files = {k: final / p.relative_to(work) for k, p in files.items()}
         return interrupted
 
@@ -152,6 +160,7 @@ class RunEnvelope:
 def run_plots(result: Any, model: Any, binding: Any) -> Plotter:
     """The plots of a machine's run: drawn by the CLI's plot worker when one runs (matplotlib
     imported meanwhile in a second process), else here."""
+
     def plot(work: Path) -> dict[str, Path]:
         if result.data.shape[0] <= 1:
             return {}
@@ -161,6 +170,8 @@ def run_plots(result: Any, model: Any, binding: Any) -> Plotter:
         made = worker.plot(result, model, binding, work) if worker is not None else None
         if made is None:
             from cosim.output.plots import plot_run
+
             made = plot_run(result, model, binding, work)
         return dict(made)
+
     return plot

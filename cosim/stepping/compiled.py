@@ -6,6 +6,7 @@ The Simulator (cosim/multibody) does not expose its C pointers publicly; every u
 its private attributes by this package is in ``multibody_handles`` and
 ``mechanics_error`` below, nowhere else.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -49,7 +50,7 @@ def library_path(source: Path) -> Path:
     if not library.is_file():
         try:
             cc = find_compiler()
-        except BuildError as e:   # a build failure (exit 1), not bad input
+        except BuildError as e:  # a build failure (exit 1), not bad input
             raise BuildError(f"compiling {source.name}: {e}") from None
         fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
         os.close(fd)
@@ -66,12 +67,17 @@ def multibody_handles(sim) -> dict:
     mbs_update_elements / mbs_accelerations / mbs_step_rk4, and its augmented-Lagrangian penalty alpha."""
     ffi, lib = sim._ffi, sim._lib
     addr = lambda x: int(ffi.cast("uintptr_t", x))  # noqa: E731
-    return {"model": addr(sim._c_model), "settings": addr(sim._c_settings), "data": addr(sim._c_data),
-            "update_elements": addr(ffi.addressof(lib, "mbs_update_elements")),
-            "accelerations": addr(ffi.addressof(lib, "mbs_accelerations")),
-            "step_rk4": addr(ffi.addressof(lib, "mbs_step_rk4")),
-            "alpha": float(sim._c_settings.alpha), "projection_tol": float(sim._c_settings.proj_tol),
-            "projection_max_iter": int(sim._c_settings.proj_max_iter)}
+    return {
+        "model": addr(sim._c_model),
+        "settings": addr(sim._c_settings),
+        "data": addr(sim._c_data),
+        "update_elements": addr(ffi.addressof(lib, "mbs_update_elements")),
+        "accelerations": addr(ffi.addressof(lib, "mbs_accelerations")),
+        "step_rk4": addr(ffi.addressof(lib, "mbs_step_rk4")),
+        "alpha": float(sim._c_settings.alpha),
+        "projection_tol": float(sim._c_settings.proj_tol),
+        "projection_max_iter": int(sim._c_settings.proj_max_iter),
+    }
 
 
 def mechanics_error(sim, code: int, what: str, h: float) -> Exception:

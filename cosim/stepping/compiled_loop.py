@@ -11,6 +11,7 @@ when the row block is full, so it never runs longer than one block.
 The header cosim_loop.h is the one declaration of the struct: cffi (ABI mode) reads
 it once per version and lays the struct out as the C compiler does.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -21,8 +22,14 @@ from cosim.errors import CosimError
 from cosim.stepping.compiled import library_path, mechanics_error, multibody_handles
 
 HERE = Path(__file__).resolve().parent
-_CALLS = {0: "fmi2SetReal", 1: "fmi2SetRealInputDerivatives", 2: "fmi2DoStep", 3: "fmi2GetReal",
-          4: "fmi2GetFMUstate", 5: "fmi2SetFMUstate"}
+_CALLS = {
+    0: "fmi2SetReal",
+    1: "fmi2SetRealInputDerivatives",
+    2: "fmi2DoStep",
+    3: "fmi2GetReal",
+    4: "fmi2GetFMUstate",
+    5: "fmi2SetFMUstate",
+}
 _ffi_lib = None
 
 
@@ -53,14 +60,17 @@ def _declarations():
         import cffi
 
         ffi = cffi.FFI()
-        lines = [ln for ln in header.splitlines()
-                 if not ln.lstrip().startswith(("#ifndef", "#endif", "#include", "#define HC_COSIM_LOOP_H"))]
+        lines = [
+            ln
+            for ln in header.splitlines()
+            if not ln.lstrip().startswith(("#ifndef", "#endif", "#include", "#define HC_COSIM_LOOP_H"))
+        ]
         ffi.cdef("\n".join(lines))
         ffi.set_source(name, None)
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
             built = ffi.compile(tmpdir=tmp, verbose=False)
-            os.replace(built, path)   # atomic: a half-written module is never imported
+            os.replace(built, path)  # atomic: a half-written module is never imported
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -70,22 +80,29 @@ def _declarations():
 def available(cosim, strategy) -> bool:
     """The compiled loop applies: a compiled form of the scheme, our multibody Simulator and
     an FmuSlave with its C handles."""
-    return (strategy.compiled is not None and hasattr(cosim.sim, "_c_data")
-            and hasattr(cosim.slave, "c_handles") and getattr(cosim.slave, "compiled_exchange", True)
-            and hasattr(cosim.sim, "drive_positions"))
+    return (
+        strategy.compiled is not None
+        and hasattr(cosim.sim, "_c_data")
+        and hasattr(cosim.slave, "c_handles")
+        and getattr(cosim.slave, "compiled_exchange", True)
+        and hasattr(cosim.sim, "drive_positions")
+    )
 
 
 def unavailable(cosim, scheme_name: str) -> str:
     """Why loop='compiled' cannot run (``available`` is false), as the refusal's message."""
     if not getattr(cosim.slave, "compiled_exchange", True):
-        return (f"FMU {Path(str(cosim.slave.path)).name} exchanges Float32 variables: the compiled loop exchanges "
-                f"Float64 only; use loop='python' or 'auto' (which runs the Python loop for it)")
+        return (
+            f"FMU {Path(str(cosim.slave.path)).name} exchanges Float32 variables: the compiled loop exchanges "
+            f"Float64 only; use loop='python' or 'auto' (which runs the Python loop for it)"
+        )
     return f"scheme {scheme_name} has no compiled loop for this simulator and FMU; use loop='python' or 'auto'"
 
 
 class CompiledLoop:
-    def __init__(self, cosim, state, strategy, block: np.ndarray, block_k: np.ndarray, offsets: dict,
-                 timing: bool = False):
+    def __init__(
+        self, cosim, state, strategy, block: np.ndarray, block_k: np.ndarray, offsets: dict, timing: bool = False
+    ):
         ffi, lib = _load()
         self.ffi, self.lib = ffi, lib
         self.cosim, self.state = cosim, state
@@ -94,12 +111,14 @@ class CompiledLoop:
         fmu = cosim.slave.c_handles()
         ptr = self._pointer
         L.component = ffi.cast("void *", fmu["component"])
-        for field, key, ctype in (("set_real", "set_real", "hc_fmi2_array_fn"),
-                                  ("get_real", "get_real", "hc_fmi2_array_fn"),
-                                  ("set_derivatives", "set_derivatives", "hc_fmi2_derivatives_fn"),
-                                  ("do_step", "do_step", "hc_fmi2_do_step_fn"),
-                                  ("get_state", "get_state", "hc_fmi2_get_state_fn"),
-                                  ("set_state", "set_state", "hc_fmi2_set_state_fn")):
+        for field, key, ctype in (
+            ("set_real", "set_real", "hc_fmi2_array_fn"),
+            ("get_real", "get_real", "hc_fmi2_array_fn"),
+            ("set_derivatives", "set_derivatives", "hc_fmi2_derivatives_fn"),
+            ("do_step", "do_step", "hc_fmi2_do_step_fn"),
+            ("get_state", "get_state", "hc_fmi2_get_state_fn"),
+            ("set_state", "set_state", "hc_fmi2_set_state_fn"),
+        ):
             setattr(L, field, ffi.cast(ctype, fmu[key]))
         L.state = ffi.cast("void **", fmu["state"])
         L.in_vr = ffi.cast("unsigned int *", fmu["in_vr"])
@@ -153,8 +172,9 @@ class CompiledLoop:
         self._keep.append(arr)
         return self.ffi.cast(ctype, self.ffi.from_buffer(arr))
 
-    def steps(self, t0: float, k0: int, k_end: int, n_total: int, record_every: int, commands: np.ndarray,
-              n_rows: int) -> None:
+    def steps(
+        self, t0: float, k0: int, k_end: int, n_total: int, record_every: int, commands: np.ndarray, n_rows: int
+    ) -> None:
         """Macro steps k0 … < k_end in C (commands: one row per step from k0); rows into the
         block from n_rows. ``progress()`` then says how far it got, also after an error;
         raises what the Python step would (CosimError for an FMU call, StepDiscarded for an
@@ -164,14 +184,23 @@ class CompiledLoop:
         self._done[0] = 0
         # fmi2True unless a rollback point (a redo's) is kept over these steps
         self.L.no_set_prior = int(getattr(self.cosim.slave, "no_set_prior", 1))
-        status = self.lib.hc_cosim_steps(self.L, float(t0), int(k0), int(k_end), int(n_total), int(record_every),
-                                         self.ffi.cast("double *", self.ffi.from_buffer(commands)) if commands.size
-                                         else self.ffi.NULL, self.max_rows, self._n_rows, self._done)
+        status = self.lib.hc_cosim_steps(
+            self.L,
+            float(t0),
+            int(k0),
+            int(k_end),
+            int(n_total),
+            int(record_every),
+            self.ffi.cast("double *", self.ffi.from_buffer(commands)) if commands.size else self.ffi.NULL,
+            self.max_rows,
+            self._n_rows,
+            self._done,
+        )
         if status == 0:
             return
         L = self.L
         if status == 1:
-            if L.failed_call == 2:   # fmi2DoStep: Discard, Pending, Error told apart as the Python step does
+            if L.failed_call == 2:  # fmi2DoStep: Discard, Pending, Error told apart as the Python step does
                 self.cosim.slave.step_failed(L.failed_time, L.H, L.fmu_status)
             self.cosim.slave._fail(_CALLS.get(L.failed_call, "an FMI call"), L.fmu_status)
         if status == 2:

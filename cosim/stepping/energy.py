@@ -13,6 +13,7 @@ k → k+1, with F the FMU's force output and x the stroke in the rows:
 It needs a row for every macro step (record_every 1) and a scheme without corrections
 (their final forces are not in the rows); otherwise the section says why it is absent.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -24,23 +25,27 @@ class InterfaceEnergy:
     def __init__(self, cosim, strategy, cols: list[str], H: float, record_every: int) -> None:
         self.strategy, self.H = strategy, H
         self.names = [a.actuator for a in cosim.binding.actuators]
-        self.reason = ("needs every macro step recorded (record_every 1)" if record_every != 1
-                       else "not for a scheme with corrections" if strategy.corrections else None)
+        self.reason = (
+            "needs every macro step recorded (record_every 1)"
+            if record_every != 1
+            else "not for a scheme with corrections"
+            if strategy.corrections
+            else None
+        )
         col = {c: i for i, c in enumerate(cols)}
         self.c_x = np.array([col[f"{n}.stroke"] for n in self.names], int)
         self.c_v = np.array([col[f"{n}.strokeRate"] for n in self.names], int)
         self.c_F = np.array([col[f"{n}.force"] for n in self.names], int)
-        self.pistons = {}   # actuator index → (column A, area A, column B, area B)
+        self.pistons = {}  # actuator index → (column A, area A, column B, area B)
         for j, a in enumerate(cosim.binding.actuators):
             comp = a.force.rsplit(".", 1)[0]
             areas = [f"{comp}.areaA", f"{comp}.areaB"]
-            if (len(a.pressures) == 2 and all(p in col for p in a.pressures)
-                    and all(cosim.slave.has(n) for n in areas)):
+            if len(a.pressures) == 2 and all(p in col for p in a.pressures) and all(cosim.slave.has(n) for n in areas):
                 A = [cosim.parameter_value(n, cosim.initial_parameters) for n in areas]
                 self.pistons[j] = (col[a.pressures[0]], A[0], col[a.pressures[1]], A[1])
         na = len(self.names)
         self.fmu, self.mech, self.piston, self.scale = (np.zeros(na) for _ in range(4))
-        self.carry = None   # the last two rows of the previous block
+        self.carry = None  # the last two rows of the previous block
 
     def add(self, rows: np.ndarray) -> None:
         if self.reason is not None or rows.shape[0] == 0:
@@ -51,7 +56,7 @@ class InterfaceEnergy:
         j = np.arange(start, R.shape[0] - 1)
         if j.size == 0:
             return
-        jm1 = np.maximum(j - 1, 0)   # the first step: F_k−1 = F_k (the loop starts so)
+        jm1 = np.maximum(j - 1, 0)  # the first step: F_k−1 = F_k (the loop starts so)
         F_k, F_k1, F_km1 = R[j][:, self.c_F], R[j + 1][:, self.c_F], R[jm1][:, self.c_F]
         xd_k, xd_km1 = R[j][:, self.c_v], R[jm1][:, self.c_v]
         dx = R[j + 1][:, self.c_x] - R[j][:, self.c_x]
@@ -71,10 +76,12 @@ class InterfaceEnergy:
             return {"available": False, "reason": self.reason}
         out = {}
         for i, n in enumerate(self.names):
-            e = {"fmu_work_J": float(self.fmu[i]), "mechanics_work_J": float(self.mech[i]),
-                 "residual_J": float(self.fmu[i] - self.mech[i]),
-                 "relative_residual": float((self.fmu[i] - self.mech[i]) / self.scale[i])
-                 if self.scale[i] > 0 else 0.0}
+            e = {
+                "fmu_work_J": float(self.fmu[i]),
+                "mechanics_work_J": float(self.mech[i]),
+                "residual_J": float(self.fmu[i] - self.mech[i]),
+                "relative_residual": float((self.fmu[i] - self.mech[i]) / self.scale[i]) if self.scale[i] > 0 else 0.0,
+            }
             if i in self.pistons:
                 e["piston_work_J"] = float(self.piston[i])
                 e["friction_and_stops_J"] = float(self.piston[i] - self.fmu[i])
@@ -90,4 +97,5 @@ def format_energy(energy: dict) -> str | None:
         return f"energy: not computed ({energy.get('reason')})"
     return "energy residual (FMU − mechanics work): " + ", ".join(
         f"{n} {e['residual_J']:.3g} J of {e['fmu_work_J']:.4g} J ({100 * e['relative_residual']:.2g} %)"
-        for n, e in energy["actuators"].items())
+        for n, e in energy["actuators"].items()
+    )

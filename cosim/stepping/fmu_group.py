@@ -13,6 +13,7 @@ The group is the extra FMUs of a machine (cosim/fmi/system.py: the mechanics and
 hydraulics step around it) and, alone, the system of an imported SSP package
 (cosim/fmi/ssp_import.py: ``GroupStepper``).
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
@@ -23,11 +24,12 @@ import numpy as np
 from cosim.errors import StepDiscarded
 from cosim.stepping.protocol import Status, register, step_status
 
-Feed = tuple[Callable[[], float], np.ndarray, int]   # (source value, input array, index)
+Feed = tuple[Callable[[], float], np.ndarray, int]  # (source value, input array, index)
 
 
 class Member(Protocol):
     """An FMU instance of a group: its name, its slave and its batched input/output calls."""
+
     name: str
     slave: Any
 
@@ -39,14 +41,14 @@ class Member(Protocol):
 class FmuGroup:
     """Members in order and the feeds of their connected inputs (module text)."""
 
-    def __init__(self, members: Sequence[Member], feeds: Mapping[str, list[Feed]],
-                 fed_with: Sequence[str] = ()) -> None:
+    def __init__(
+        self, members: Sequence[Member], feeds: Mapping[str, list[Feed]], fed_with: Sequence[str] = ()
+    ) -> None:
         """``fed_with``: further targets of ``feeds`` that jacobi feeds with the members
         (from t_k, before any step) and that step outside the group."""
         self.members = list(members)
         self.feeds = feeds
-        self.all_feeds = [f for name in [m.name for m in self.members] + list(fed_with)
-                          for f in feeds.get(name, [])]
+        self.all_feeds = [f for name in [m.name for m in self.members] + list(fed_with) for f in feeds.get(name, [])]
 
     def feed(self, name: str) -> None:
         """The connected inputs of ``name`` from the current source values."""
@@ -94,12 +96,13 @@ class GroupStepper:
 
     name = ""
 
-    def __init__(self, group: FmuGroup, parameters: Mapping[str, Mapping[str, float]],
-                 stop: float | None = None) -> None:
+    def __init__(
+        self, group: FmuGroup, parameters: Mapping[str, Mapping[str, float]], stop: float | None = None
+    ) -> None:
         self.group = group
         self.parameters = parameters
         self.stop = stop
-        self.discarded: StepDiscarded | None = None   # why the last step was not OK
+        self.discarded: StepDiscarded | None = None  # why the last step was not OK
 
     def start(self, t0: float) -> None:
         """Each member in order: its inputs whose source is started from that source (the
@@ -153,7 +156,9 @@ class GaussSeidelGroup(GroupStepper):
 def source_getter(member: Any, index: int) -> Callable[[], float]:
     """The getter of a member's output ``index`` (its ``values``), tagged with the
     member's name (``GroupStepper.start`` feeds only from started members)."""
+
     def get() -> float:
         return float(member.values[index])
-    get.source = member.name   # type: ignore[attr-defined]
+
+    get.source = member.name  # type: ignore[attr-defined]
     return get

@@ -5,6 +5,7 @@ progress, snapshots and Ctrl-C. ``CoSimulation.run`` (cosim/stepping/master.py) 
 run's options and hands them here; ``MachineRun.run`` makes the steps and returns the
 RunResult.
 """
+
 from __future__ import annotations
 
 import math
@@ -19,19 +20,36 @@ from cosim.output.results import RowKeeper
 from cosim.stepping.energy import InterfaceEnergy
 from cosim.stepping.schemes import LoopState
 
-CHUNK_STEPS = 8192   # macro steps whose times and commands are sampled at once (chunk_steps)
-MAX_STEP_HALVINGS = 5   # a discarded macro step is redone in 2, 4, … 2**MAX_STEP_HALVINGS sub-steps
-REDO_SPAN = 8        # steps per loop call after a discard (each call starts at a rollback point)
-BLOCK_TIME = 1.0     # s simulated: the longest block of rows between divergence checks (block_time)
+CHUNK_STEPS = 8192  # macro steps whose times and commands are sampled at once (chunk_steps)
+MAX_STEP_HALVINGS = 5  # a discarded macro step is redone in 2, 4, … 2**MAX_STEP_HALVINGS sub-steps
+REDO_SPAN = 8  # steps per loop call after a discard (each call starts at a rollback point)
+BLOCK_TIME = 1.0  # s simulated: the longest block of rows between divergence checks (block_time)
 
 
 class MachineRun:
     """One run's step loop over ``n_steps`` macro steps of H (module text)."""
 
-    def __init__(self, cosim, commands: Commands, H: float, n_steps: int, scheme, strategy, *, writer=None,
-                 progress=None, block_steps: int = 1000, keep_in_memory: bool = True, record_every: int = 1,
-                 snapshot_times: tuple[float, ...] = (), memory_rows: int | None = None, loop: str = "auto",
-                 timing: bool = False, chunk_steps: int = CHUNK_STEPS, block_time: float = BLOCK_TIME) -> None:
+    def __init__(
+        self,
+        cosim,
+        commands: Commands,
+        H: float,
+        n_steps: int,
+        scheme,
+        strategy,
+        *,
+        writer=None,
+        progress=None,
+        block_steps: int = 1000,
+        keep_in_memory: bool = True,
+        record_every: int = 1,
+        snapshot_times: tuple[float, ...] = (),
+        memory_rows: int | None = None,
+        loop: str = "auto",
+        timing: bool = False,
+        chunk_steps: int = CHUNK_STEPS,
+        block_time: float = BLOCK_TIME,
+    ) -> None:
         self.cosim, self.commands, self.H, self.n_steps = cosim, commands, H, n_steps
         self.scheme, self.strategy = scheme, strategy
         self.writer, self.progress, self.record_every, self.timing = writer, progress, record_every, timing
@@ -45,7 +63,7 @@ class MachineRun:
             self.slave.input_derivatives[:] = 0.0
             self.slave.set_input_derivatives()
         self.state = state = LoopState(cosim, scheme, H)
-        cosim._system_state = state   # the mechanics' stroke signals of the connections
+        cosim._system_state = state  # the mechanics' stroke signals of the connections
         self._layout(state.z_save.size)
         # rows are checked and flushed per block: at most every BLOCK_TIME simulated, so a
         # large macro step still stops soon after a pressure leaves its range; a block is also
@@ -60,9 +78,15 @@ class MachineRun:
         self.snapshots: list[tuple[float, dict, dict]] = []
         self.snap_steps = sorted({min(n_steps, max(0, int(round((s - self.t0) / H)))) for s in snapshot_times})
         self.out = self.slave.outputs
-        self._row_slices = (slice(self.o_z, self.o_zd), slice(self.o_zd, self.o_x), slice(self.o_x, self.o_v),
-                            slice(self.o_v, self.o_F), slice(self.o_F, self.o_c), slice(self.o_s, None))
-        self._out_head = self.out[:self.o_c - self.o_F]   # forces and recorded outputs (a view)
+        self._row_slices = (
+            slice(self.o_z, self.o_zd),
+            slice(self.o_zd, self.o_x),
+            slice(self.o_x, self.o_v),
+            slice(self.o_v, self.o_F),
+            slice(self.o_F, self.o_c),
+            slice(self.o_s, None),
+        )
+        self._out_head = self.out[: self.o_c - self.o_F]  # forces and recorded outputs (a view)
         self.compiled = self._compiled_loop(loop)
         cosim.loop_used = "compiled" if self.compiled is not None else "python"
         self.steps = self.compiled_steps if self.compiled is not None else self.python_steps
@@ -70,11 +94,16 @@ class MachineRun:
         # step both sides completed; otherwise an FMU that can be rolled back has the step
         # redone shorter (StepRedo), else the run stops there naming the FMU, call and time
         # (not with extra FMUs: their states are not rolled back with the hydraulics')
-        self.redo = (StepRedo(cosim, state) if getattr(self.slave, "can_rollback", False)
-                     and getattr(self.slave, "state_slots", 1) > 1 and self.system is None else None)
+        self.redo = (
+            StepRedo(cosim, state)
+            if getattr(self.slave, "can_rollback", False)
+            and getattr(self.slave, "state_slots", 1) > 1
+            and self.system is None
+            else None
+        )
         self.ended: StepDiscarded | None = None
         self.k_done = 0
-        self.k_flushed = 0   # the macro step of the last row written
+        self.k_flushed = 0  # the macro step of the last row written
         self.n_in_block = 0
 
     def _layout(self, n_dof: int) -> None:
@@ -85,23 +114,37 @@ class MachineRun:
         self.o_z, self.o_zd = 1, 1 + n_dof
         self.o_x = 1 + 2 * n_dof
         self.o_v, self.o_F = self.o_x + na, self.o_x + 2 * na
-        self.o_c = self.o_F + na + len(self.cosim.record)   # forces and recorded outputs: one copy of the FMU buffer
-        self.o_s = self.o_c + len(self.names)              # the extra FMUs' outputs (a system of FMUs)
+        self.o_c = self.o_F + na + len(self.cosim.record)  # forces and recorded outputs: one copy of the FMU buffer
+        self.o_s = self.o_c + len(self.names)  # the extra FMUs' outputs (a system of FMUs)
 
     def _compiled_loop(self, loop: str):
         """The compiled loop where it applies (``loop`` 'auto' or 'compiled'), else None."""
         if self.system is not None and loop == "compiled":
-            raise CosimError("a machine with further FMUs ([[cosim.fmus]]) runs in the Python loop; "
-                             "use loop='python' or 'auto'")
+            raise CosimError(
+                "a machine with further FMUs ([[cosim.fmus]]) runs in the Python loop; use loop='python' or 'auto'"
+            )
         # the compiled loop exchanges with one FMU: a system of FMUs runs the Python steps
         if loop == "python" or self.system is not None:
             return None
         from cosim.stepping import compiled_loop
+
         if compiled_loop.available(self.cosim, self.strategy):
             return compiled_loop.CompiledLoop(
-                self.cosim, self.state, self.strategy, self.block, self.block_k,
-                {"z": self.o_z, "zd": self.o_zd, "x": self.o_x, "v": self.o_v, "F": self.o_F,
-                 "n_outputs": self.o_c - self.o_F}, timing=self.timing)
+                self.cosim,
+                self.state,
+                self.strategy,
+                self.block,
+                self.block_k,
+                {
+                    "z": self.o_z,
+                    "zd": self.o_zd,
+                    "x": self.o_x,
+                    "v": self.o_v,
+                    "F": self.o_F,
+                    "n_outputs": self.o_c - self.o_F,
+                },
+                timing=self.timing,
+            )
         if loop == "compiled":
             raise CosimError(compiled_loop.unavailable(self.cosim, self.scheme.name))
         return None
@@ -141,11 +184,11 @@ class MachineRun:
         t_rows = self.t0 + self.H * self.block_k[:n]
         self.block[:n, 0] = t_rows
         if self.names:
-            self.block[:n, self.o_c:self.o_s] = self.commands.sample(self.names, t_rows)
+            self.block[:n, self.o_c : self.o_s] = self.commands.sample(self.names, t_rows)
 
     def check_block(self) -> DivergenceError | None:
         self.finish(self.n_in_block)
-        return self.cut(self.cosim.check_rows(self.block[:self.n_in_block], self.cols, self.p_min, self.p_max))
+        return self.cut(self.cosim.check_rows(self.block[: self.n_in_block], self.cols, self.p_min, self.p_max))
 
     def cut(self, e: DivergenceError | None) -> DivergenceError | None:
         """The run ends at the last good row: the block keeps the rows before the first bad one
@@ -160,26 +203,43 @@ class MachineRun:
         """The error with where it showed (the FMU or the mechanics) and its likely cause."""
         name = getattr(self.slave, "path", None)
         fmu = name.name if name is not None else "the FMU"
-        where = (f"FMU {fmu}" if e.variable in self.cosim.output_names or e.variable.endswith(".force")
-                 else "the system's FMUs" if self.system is not None and e.variable in self.system.record
-                 else "the mechanics")
+        where = (
+            f"FMU {fmu}"
+            if e.variable in self.cosim.output_names or e.variable.endswith(".force")
+            else "the system's FMUs"
+            if self.system is not None and e.variable in self.system.record
+            else "the mechanics"
+        )
         limit = self.cosim.stable_step
         # the actuator the variable belongs to (its pressures, stroke, rate or force), if any
-        owner = next((a.actuator for a in self.cosim.binding.actuators
-                      if e.variable in a.pressures or e.variable.split(".")[0] == a.actuator), None)
-        too_long = [r for r in (limit or {}).get("actuators", ())
-                    if self.H > r["stable_step_s"] and (owner is None or r["name"] == owner)]
+        owner = next(
+            (
+                a.actuator
+                for a in self.cosim.binding.actuators
+                if e.variable in a.pressures or e.variable.split(".")[0] == a.actuator
+            ),
+            None,
+        )
+        too_long = [
+            r
+            for r in (limit or {}).get("actuators", ())
+            if self.H > r["stable_step_s"] and (owner is None or r["name"] == owner)
+        ]
         if e.variable in self.names:
             where, cause = "the input", "a command that is not a finite number (check the input file or signal)"
         elif too_long:
             r = min(too_long, key=lambda r: r["stable_step_s"])
-            cause = (f"the macro step {self.H:g} s exceeds the estimated stable step {r['stable_step_s']:.3g} s "
-                     f"of the explicit coupling at actuator {r['name']} (docs/reliability.md); "
-                     f"use --macro-step {r['stable_step_s'] / 2:.2g} or shorter")
+            cause = (
+                f"the macro step {self.H:g} s exceeds the estimated stable step {r['stable_step_s']:.3g} s "
+                f"of the explicit coupling at actuator {r['name']} (docs/reliability.md); "
+                f"use --macro-step {r['stable_step_s'] / 2:.2g} or shorter"
+            )
         elif e.variable in self.cosim.pressure_names and e.value < self.p_min:
             cause = "a chamber emptied (cavitation): the load outran the pump, or the valve opened against it"
         elif e.variable in self.cosim.pressure_names:
-            cause = "a pressure above relief: a blocked motion (end stop, closed valve) or a load the circuit cannot hold"
+            cause = (
+                "a pressure above relief: a blocked motion (end stop, closed valve) or a load the circuit cannot hold"
+            )
         else:
             cause = "an unstable exchange or a mechanics step that failed; try a shorter macro step"
         out = DivergenceError(f"{e} in {where}; likely cause: {cause}", e.time, e.variable, e.value, e.row)
@@ -189,7 +249,7 @@ class MachineRun:
     def flush(self) -> None:
         if self.n_in_block:
             self.k_flushed = int(self.block_k[self.n_in_block - 1])
-            self.energy.add(self.block[:self.n_in_block])
+            self.energy.add(self.block[: self.n_in_block])
         self.cosim._flush(self.block, self.n_in_block, self.writer, self.kept)
         self.n_in_block = 0
 
@@ -210,13 +270,12 @@ class MachineRun:
                     n += 1
                     if n == block_steps:
                         return
-        finally:   # also when a step raised: the steps and rows made count
+        finally:  # also when a step raised: the steps and rows made count
             self.k_done, self.n_in_block = k_done, n
 
     def compiled_steps(self, k0: int, k_end: int, cmd) -> None:
         try:
-            self.compiled.steps(self.t0, k0, k_end, self.n_steps, self.record_every, cmd[:k_end - k0],
-                                self.n_in_block)
+            self.compiled.steps(self.t0, k0, k_end, self.n_steps, self.record_every, cmd[: k_end - k0], self.n_in_block)
         finally:
             # also when the call raised or a Ctrl-C landed around it: what C completed counts
             done, self.n_in_block = self.compiled.progress()
@@ -228,7 +287,7 @@ class MachineRun:
         H, state, names = self.H, self.state, self.names
         t_k = self.time_at(k)
         for level in range(1, MAX_STEP_HALVINGS + 1):
-            n = 2 ** level
+            n = 2**level
             h = H / n
             t_sub = t_k + h * np.arange(n)
             cmd_sub = self.commands.sample(names, t_sub) if names else np.zeros((n, 0))
@@ -245,7 +304,8 @@ class MachineRun:
                     raise CosimError(
                         f"FMU {d.fmu}: fmi2DoStep from t = {t_k:.6g} s returned Discard for the macro step "
                         f"of {H:g} s and again when redone as 2, 4, … {n} steps (h = {h:g} s)"
-                        + (f"; last FMU message: {log[-1]}" if log else "")) from None
+                        + (f"; last FMU message: {log[-1]}" if log else "")
+                    ) from None
                 continue
             finally:
                 state.H, state.inv_H = H, 1.0 / H
@@ -274,10 +334,12 @@ class MachineRun:
             self.n_in_block, self.k_done = redo.n_rows, k0
             redo.span = REDO_SPAN
             if k_fail > k0:
-                self.steps(k0, k_fail, cmd)   # the same steps again: the same state at the failing one
+                self.steps(k0, k_fail, cmd)  # the same steps again: the same state at the failing one
                 if self.k_done != k_fail:
-                    raise CosimError(f"redoing the step from t = {self.time_at(k_fail):.6g} s: the steps "
-                                     f"before it stopped at t = {self.time_at(self.k_done):.6g} s") from None
+                    raise CosimError(
+                        f"redoing the step from t = {self.time_at(k_fail):.6g} s: the steps "
+                        f"before it stopped at t = {self.time_at(self.k_done):.6g} s"
+                    ) from None
                 redo.save(self.n_in_block)
             self.redo_shorter(k_fail)
         else:
@@ -322,11 +384,11 @@ class MachineRun:
             # a call ends at the command chunk's end, at a snapshot and when the block is full
             k_end = min(n_steps, c0 + chunk, next_snaps[0] if next_snaps else n_steps)
             try:
-                self.guarded_steps(k_done, k_end, cmd[k_done - c0:])
+                self.guarded_steps(k_done, k_end, cmd[k_done - c0 :])
             except StepDiscarded as d:
                 if not d.terminated:
                     raise
-                self.ended = d   # the FMU ended the run: a finished run up to k_done
+                self.ended = d  # the FMU ended the run: a finished run up to k_done
                 break
             if self.n_in_block == self.block_steps:
                 self.error = self.check_block()
@@ -339,11 +401,10 @@ class MachineRun:
                     self.progress.update(done, f"{done / max(wall, 1e-9):.0f}× real time")
             if next_snaps and self.k_done == next_snaps[0]:
                 next_snaps.pop(0)
-                self.snapshots.append((self.time_at(self.k_done), self.sim.marker_positions(),
-                                       self.sim.body_poses()))
+                self.snapshots.append((self.time_at(self.k_done), self.sim.marker_positions(), self.sim.body_poses()))
         else:
             self.error = self.check_block()
-        if self.ended is not None:   # its rows are checked as a finished run's last block
+        if self.ended is not None:  # its rows are checked as a finished run's last block
             self.error = self.check_block()
 
     def _failed(self, e: Exception) -> None:
@@ -353,18 +414,21 @@ class MachineRun:
         self.finish(self.n_in_block)
         t_fail = self.time_at(self.k_done)
         if isinstance(e, StepDiscarded) and self.redo is None:
-            e = CosimError(f"{e}; {self.slave.path.name} cannot be rolled back to redo the step shorter "
-                           f"(canGetAndSetFMUstate=false); {e.log}")
+            e = CosimError(
+                f"{e}; {self.slave.path.name} cannot be rolled back to redo the step shorter "
+                f"(canGetAndSetFMUstate=false); {e.log}"
+            )
         elif isinstance(e, StepDiscarded):
             e = CosimError(f"{e}; {e.log}")
-        if isinstance(e, FmuCrashed):   # a dead FMU says why itself
+        if isinstance(e, FmuCrashed):  # a dead FMU says why itself
             self.error = e
             self.flush()
             return
-        self.error = self.cut(self.cosim.check_rows(self.block[:self.n_in_block], self.cols, self.p_min,
-                                                    self.p_max)) or DivergenceError(
-            f"stopped at t = {t_fail:.6g} s: {e}", t_fail,
-            "fmu" if isinstance(e, CosimError) else "mechanics", math.nan)
+        self.error = self.cut(
+            self.cosim.check_rows(self.block[: self.n_in_block], self.cols, self.p_min, self.p_max)
+        ) or DivergenceError(
+            f"stopped at t = {t_fail:.6g} s: {e}", t_fail, "fmu" if isinstance(e, CosimError) else "mechanics", math.nan
+        )
         self.flush()
 
     # ---- the result -----------------------------------------------------------
@@ -380,10 +444,18 @@ class MachineRun:
             # Ctrl-C can land between a step and its row: the run is what its rows say
             simulated = min(simulated, cosim._last_row_time - self.t0)
             self.k_done = int(round(simulated / H))
-        summary = cosim.summarize(self.cols, data, simulated, wall, self.k_done, H, self.scheme.name,
-                                  self.commands, self.error,
-                                  extremes=(kept.maxima, kept.minima) if kept is not None and kept.rows_seen
-                                  else None)
+        summary = cosim.summarize(
+            self.cols,
+            data,
+            simulated,
+            wall,
+            self.k_done,
+            H,
+            self.scheme.name,
+            self.commands,
+            self.error,
+            extremes=(kept.maxima, kept.minima) if kept is not None and kept.rows_seen else None,
+        )
         summary["loop"] = cosim.loop_used
         summary["energy"] = self.energy.summary()
         self._summarize(summary, ignored)
@@ -404,25 +476,31 @@ class MachineRun:
             summary["connections"] = [c.text for c in cosim.binding.connections]
             if system.fed_commands:
                 summary["connected_commands"] = dict(system.fed_commands)
-                summary["input"] += "; " + ", ".join(f"{v} from {src}" for v, src in system.fed_commands.items()) \
-                    + " (connections, not from the input" + (f": its {', '.join(ignored)} unused)" if ignored else ")")
-        if getattr(self.error, "details", None):   # (an FmuCrashed has none: it says why itself)
+                summary["input"] += (
+                    "; "
+                    + ", ".join(f"{v} from {src}" for v, src in system.fed_commands.items())
+                    + " (connections, not from the input"
+                    + (f": its {', '.join(ignored)} unused)" if ignored else ")")
+                )
+        if getattr(self.error, "details", None):  # (an FmuCrashed has none: it says why itself)
             summary["divergence"] = dict(self.error.details)
         if self.cosim.stable_step is not None:
             summary["stable_step"] = self.cosim.stable_step
         if self.redo is not None and self.redo.redone:
-            summary["redone_steps"] = self.redo.redone   # discarded macro steps redone in shorter steps
+            summary["redone_steps"] = self.redo.redone  # discarded macro steps redone in shorter steps
         ended = self.ended
         if ended is not None and self.error is None:
             # a finished run that the FMU ended: said as such, not as a divergence
             at = ended.last_time if ended.last_time is not None else ended.time
             log = getattr(self.slave, "log", None)
-            reason = log[-1][len("[Discard] "):] if log and log[-1].startswith("[Discard] ") else ""
+            reason = log[-1][len("[Discard] ") :] if log and log[-1].startswith("[Discard] ") else ""
             summary["stopped"] = str(ended) + (f": {reason}" if reason else "")
             summary["fmu_terminated_s"] = float(at)
         if self.timing and self.compiled is not None and self.k_done:
-            summary["split_us"] = {"fmu": 1e6 * self.compiled.L.fmu_seconds / self.k_done,
-                                   "mechanics": 1e6 * self.compiled.L.mechanics_seconds / self.k_done}
+            summary["split_us"] = {
+                "fmu": 1e6 * self.compiled.L.fmu_seconds / self.k_done,
+                "mechanics": 1e6 * self.compiled.L.mechanics_seconds / self.k_done,
+            }
 
 
 class StepRedo:
@@ -439,7 +517,7 @@ class StepRedo:
         self._z, self._zd = np.array(self.sim.z), np.array(self.sim.zd)
         self.t = float(self.sim.t)
         self.n_rows = 0
-        self.span = None   # steps per call: None is as many as the loop asks for
+        self.span = None  # steps per call: None is as many as the loop asks for
         self.redone = 0
 
     def save(self, n_rows: int) -> None:

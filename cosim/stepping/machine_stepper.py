@@ -10,6 +10,7 @@ drives the machine itself, a step at a time, with its own commands:
     stepper.command[:] = valve_voltages
     status = stepper.step(t, H)
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -33,13 +34,13 @@ class CouplingStepper:
         self.strategy.check(cosim)
         self.name = scheme.name
         self.H = float(H)
-        if cosim.interpolates:   # no derivative left from an earlier run
+        if cosim.interpolates:  # no derivative left from an earlier run
             cosim.slave.input_derivatives[:] = 0.0
             cosim.slave.set_input_derivatives()
         self.state = LoopState(cosim, scheme, self.H)
-        cosim._system_state = self.state   # the mechanics' stroke signals of the connections
+        cosim._system_state = self.state  # the mechanics' stroke signals of the connections
         self.command = np.zeros(len(cosim.commands))
-        self.discarded: StepDiscarded | None = None   # why the last step was not OK
+        self.discarded: StepDiscarded | None = None  # why the last step was not OK
         self._redo: StepRedo | None = None
 
     def start(self, t0: float) -> None:
@@ -58,13 +59,18 @@ class CouplingStepper:
     @property
     def can_rollback(self) -> bool:
         slave = self.cosim.slave
-        return (bool(getattr(slave, "can_rollback", False)) and getattr(slave, "state_slots", 1) > 1
-                and self.cosim.system is None)
+        return (
+            bool(getattr(slave, "can_rollback", False))
+            and getattr(slave, "state_slots", 1) > 1
+            and self.cosim.system is None
+        )
 
     def save(self) -> None:
         if not self.can_rollback:
-            raise CosimError(f"{self.cosim.slave.path.name}: this machine cannot be rolled back "
-                             f"(canGetAndSetFMUstate=false, or further FMUs without rollback)")
+            raise CosimError(
+                f"{self.cosim.slave.path.name}: this machine cannot be rolled back "
+                f"(canGetAndSetFMUstate=false, or further FMUs without rollback)"
+            )
         if self._redo is None:
             self._redo = StepRedo(self.cosim, self.state)
         self._redo.save(0)

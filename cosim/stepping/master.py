@@ -13,6 +13,7 @@ snapshots) and the choice of the loop that makes the steps — the compiled one
 (cosim/stepping/cosim_loop.c, for any in-process FMI 2.0 or 3.0 CS FMU and the multibody kernel) wherever the
 scheme has a compiled form, else the Python steps, which stay the readable reference.
 """
+
 from __future__ import annotations
 
 import math
@@ -44,6 +45,7 @@ LOOPS = ("auto", "compiled", "python")
 @dataclass
 class RunResult:
     """What a run computed: the recorded columns (SI), the summary and where files went."""
+
     columns: list[str]
     data: np.ndarray
     summary: dict
@@ -78,24 +80,41 @@ class CoSimulation:
         # drive_positions, drive_rates): a cylinder's actuator index, or n_actuators + the
         # coordinate index of a motor's revolute joint; the FMU's stroke input is
         # position − closed length (0 for a motor: its angle)
-        self.actuator_index = np.array([model.drive_index(joint=a.joint) if a.rotary
-                                        else model.drive_index(actuator=a.actuator)
-                                        for a in binding.actuators], dtype=int)
-        self.closed_length = np.array([0.0 if a.rotary else model.actuators[i].closed_length
-                                       for a, i in zip(binding.actuators, self.actuator_index)], float)
+        self.actuator_index = np.array(
+            [
+                model.drive_index(joint=a.joint) if a.rotary else model.drive_index(actuator=a.actuator)
+                for a in binding.actuators
+            ],
+            dtype=int,
+        )
+        self.closed_length = np.array(
+            [
+                0.0 if a.rotary else model.actuators[i].closed_length
+                for a, i in zip(binding.actuators, self.actuator_index)
+            ],
+            float,
+        )
         self.n_act = len(binding.actuators)
         self.commands = binding.command_names
         self.system = None
         if binding.fmus or binding.connections:
             from cosim.fmi.system import System
+
             self.system = System(self, extras, log=log)
             # a valve command that a connection feeds is no longer a command of the run's input
             self.commands = [c for c in self.commands if c not in self.system.fed_commands]
         # Every name of the binding must exist in the FMU with the right causality (clear error otherwise).
         for a in binding.actuators:
-            for name, role, caus in ((a.stroke, "input", ("input",)), (a.rate, "input", ("input",)),
-                                     (a.force, "output", ("output",))):
-                slave.variable(name, caus, f"{role} ({a.actuator} {'stroke' if name == a.stroke else 'rate' if name == a.rate else 'force'})")
+            for name, role, caus in (
+                (a.stroke, "input", ("input",)),
+                (a.rate, "input", ("input",)),
+                (a.force, "output", ("output",)),
+            ):
+                slave.variable(
+                    name,
+                    caus,
+                    f"{role} ({a.actuator} {'stroke' if name == a.stroke else 'rate' if name == a.rate else 'force'})",
+                )
             if a.command:
                 slave.variable(a.command, ("input",), f"input ({a.actuator} valve command)")
             if a.stroke_parameter:
@@ -110,29 +129,34 @@ class CoSimulation:
                     slave.variable(a.equilibrium.other, ("parameter",), f"parameter ({a.actuator} other chamber)")
         for name in binding.parameters:
             slave.variable(name, ("parameter",), "parameter (binding parameters)")
+
         # one variable, one role, also for a Binding not made by parse_binding and for two
         # names of one FMU variable (aliases share type and value reference)
         def variable_key(name):
             v = slave.variable(name)
             vr = getattr(v, "valueReference", None)
             return name if vr is None else (getattr(v, "type", None), vr)
-        refuse_bound_twice(f"{binding.source}: [cosim] with FMU {Path(str(getattr(slave, 'path', 'FMU'))).name}",
-                           binding.roles(), same=variable_key)
+
+        refuse_bound_twice(
+            f"{binding.source}: [cosim] with FMU {Path(str(getattr(slave, 'path', 'FMU'))).name}",
+            binding.roles(),
+            same=variable_key,
+        )
         if binding.record is not None:
             record = list(binding.record)
             for name in record:
                 slave.variable(name, ("output", "local"), "output (record)")
         else:
-            record = [v.name for v in slave.model_description.modelVariables
-                      if v.causality == "output" and v.type == "Real"]
+            record = [
+                v.name for v in slave.model_description.modelVariables if v.causality == "output" and v.type == "Real"
+            ]
         forces = [a.force for a in binding.actuators]
         self.record = [r for r in record if r not in forces]
         self.pressure_names = [p for a in binding.actuators for p in a.pressures]
         extra = [p for p in self.pressure_names if p not in self.record]
         # Output buffer layout: forces first (contiguous slice for the mechanics), then the rest.
         self.output_names = forces + self.record + extra
-        self.input_names = ([a.stroke for a in binding.actuators] + [a.rate for a in binding.actuators]
-                            + self.commands)
+        self.input_names = [a.stroke for a in binding.actuators] + [a.rate for a in binding.actuators] + self.commands
         if self.system is not None:
             # connected hydraulics inputs after the commands, sources read after the rest
             self.input_names += self.system.hyd_targets
@@ -149,7 +173,7 @@ class CoSimulation:
         self.initial_parameters: dict[str, float] = {}
         self.static_forces = None
         self.log = log
-        self.stable_step: dict | None = None   # the last run's stable-step estimate (cosim/stepping/stability.py)
+        self.stable_step: dict | None = None  # the last run's stable-step estimate (cosim/stepping/stability.py)
 
     # ---- start ------------------------------------------------------------
     def parameter_value(self, ref, parameters: dict) -> float:
@@ -165,8 +189,10 @@ class CoSimulation:
         if self.system is not None:
             L, Ld = self.sim.drive_positions_rates()
             from types import SimpleNamespace
-            self._system_state = SimpleNamespace(x=np.asarray(L)[self.actuator_index] - self.closed_length,
-                                                 xd=np.asarray(Ld)[self.actuator_index])
+
+            self._system_state = SimpleNamespace(
+                x=np.asarray(L)[self.actuator_index] - self.closed_length, xd=np.asarray(Ld)[self.actuator_index]
+            )
             self.system.initialize(float(self.sim.t))
 
     def close_system(self) -> None:
@@ -198,11 +224,13 @@ class CoSimulation:
         x0 = np.asarray(L)[self.actuator_index] - self.closed_length
         for a, x, i in zip(self.binding.actuators, x0, self.actuator_index):
             if a.rotary:
-                continue   # a motor's angle has no stroke range
+                continue  # a motor's angle has no stroke range
             stroke = float(self.model.actuators[i].stroke)
             if not (-1e-9 <= x <= stroke + 1e-9):
-                raise CosimError(f"{self.binding.source}: actuator {a.actuator!r} starts at stroke {x:.4g} m, "
-                                 f"outside its range 0 … {stroke:g} m (check initial_z and closed_length)")
+                raise CosimError(
+                    f"{self.binding.source}: actuator {a.actuator!r} starts at stroke {x:.4g} m, "
+                    f"outside its range 0 … {stroke:g} m (check initial_z and closed_length)"
+                )
         self._x0 = x0
         solve = {}
         if equilibrium and any(a.equilibrium for a in self.binding.actuators):
@@ -210,8 +238,13 @@ class CoSimulation:
             motors = [a.joint for a in self.binding.actuators if a.rotary]
             held = np.asarray(sim.static_actuator_forces(z0, joints=motors), float)
             na_model = len(self.model.actuators)
-            F_static = np.array([held[na_model + motors.index(a.joint)] if a.rotary else held[i]
-                                 for a, i in zip(self.binding.actuators, self.actuator_index)], float)
+            F_static = np.array(
+                [
+                    held[na_model + motors.index(a.joint)] if a.rotary else held[i]
+                    for a, i in zip(self.binding.actuators, self.actuator_index)
+                ],
+                float,
+            )
             self.static_forces = F_static
             for j, a in enumerate(self.binding.actuators):
                 eq = a.equilibrium
@@ -232,8 +265,10 @@ class CoSimulation:
         guess = {j: self.parameter_value(name, params) for j, name in solve.items()}
         p_prev, F_prev = None, None
         # a pressure unknown stays within the physical range; another (e.g. a motor's torque bias) is free
-        bounds = {j: self._pressure_bounds(params) if self._unit(name) == "Pa" else (-math.inf, math.inf)
-                  for j, name in solve.items()}
+        bounds = {
+            j: self._pressure_bounds(params) if self._unit(name) == "Pa" else (-math.inf, math.inf)
+            for j, name in solve.items()
+        }
         for _ in range(8):
             trial = dict(params)
             trial.update({solve[j]: guess[j] for j in solve})
@@ -243,14 +278,22 @@ class CoSimulation:
             if all(abs(e) <= 1e-7 * scale for e in err.values()):
                 self.initial_parameters = trial
                 return
-            new = {j: self._next_guess(guess[j], err[j], None if p_prev is None or F_prev[j] == F[j]
-                                       else (F[j] - F_prev[j]) / (guess[j] - p_prev[j]), bounds[j])
-                   for j in solve}
+            new = {
+                j: self._next_guess(
+                    guess[j],
+                    err[j],
+                    None if p_prev is None or F_prev[j] == F[j] else (F[j] - F_prev[j]) / (guess[j] - p_prev[j]),
+                    bounds[j],
+                )
+                for j in solve
+            }
             p_prev, F_prev = dict(guess), F.copy()
             guess = new
             self.slave.reset()
-        raise CosimError(f"{self.binding.source}: could not find initial pressures that hold the start pose "
-                         f"(static forces {target} N, FMU forces {F} N)")
+        raise CosimError(
+            f"{self.binding.source}: could not find initial pressures that hold the start pose "
+            f"(static forces {target} N, FMU forces {F} N)"
+        )
 
     def _unit(self, name: str) -> str | None:
         """The FMU variable's unit (its own or its declared type's), if it has one."""
@@ -263,8 +306,11 @@ class CoSimulation:
         """[cavitation floor, relief + margin] with the start parameters ``params``."""
         lim = self.binding.limits
         p_min = self.parameter_value(lim.min_pressure, params)
-        p_max = (self.parameter_value(lim.relief_pressure, params) + lim.pressure_margin
-                 if lim.relief_pressure is not None else math.inf)
+        p_max = (
+            self.parameter_value(lim.relief_pressure, params) + lim.pressure_margin
+            if lim.relief_pressure is not None
+            else math.inf
+        )
         return p_min, p_max
 
     @staticmethod
@@ -287,8 +333,11 @@ class CoSimulation:
         start parameters; the divergence checks of every run of this machine use them."""
         lim = self.binding.limits
         p_min = self.parameter_value(lim.min_pressure, self.initial_parameters)
-        p_max = (self.parameter_value(lim.relief_pressure, self.initial_parameters) + lim.pressure_margin
-                 if lim.relief_pressure is not None else math.inf)
+        p_max = (
+            self.parameter_value(lim.relief_pressure, self.initial_parameters) + lim.pressure_margin
+            if lim.relief_pressure is not None
+            else math.inf
+        )
         return p_min, p_max
 
     def _initialize(self, params: dict) -> np.ndarray:
@@ -296,8 +345,8 @@ class CoSimulation:
         s.set_parameters(params)
         na = self.n_act
         s.inputs[:na] = self._x0
-        s.inputs[na:2 * na] = 0.0
-        s.inputs[2 * na:] = 0.0
+        s.inputs[na : 2 * na] = 0.0
+        s.inputs[2 * na :] = 0.0
         s.initialize(0.0)
         return np.array(s.outputs[:na])
 
@@ -305,16 +354,35 @@ class CoSimulation:
     def columns(self) -> list[str]:
         names = list(self.model.coordinate_names)
         acts = [a.actuator for a in self.binding.actuators]
-        return (["time"] + names + [f"{n}.rate" for n in names]
-                + [f"{a}.stroke" for a in acts] + [f"{a}.strokeRate" for a in acts]
-                + [f"{a}.force" for a in acts] + self.record + list(self.commands)
-                + (self.system.record if self.system is not None else []))
+        return (
+            ["time"]
+            + names
+            + [f"{n}.rate" for n in names]
+            + [f"{a}.stroke" for a in acts]
+            + [f"{a}.strokeRate" for a in acts]
+            + [f"{a}.force" for a in acts]
+            + self.record
+            + list(self.commands)
+            + (self.system.record if self.system is not None else [])
+        )
 
-    def run(self, commands: Commands, duration: float, macro_step: float, scheme: Scheme = DEFAULT_SCHEME,
-            writer: ResultsWriter | None = None, progress: Progress | None = None,
-            block_steps: int = 1000, keep_in_memory: bool = True, record_every: int = 1,
-            snapshot_times: tuple[float, ...] = (), memory_rows: int | None = None,
-            on_loop_end=None, loop: str = "auto", timing: bool = False) -> RunResult:
+    def run(
+        self,
+        commands: Commands,
+        duration: float,
+        macro_step: float,
+        scheme: Scheme = DEFAULT_SCHEME,
+        writer: ResultsWriter | None = None,
+        progress: Progress | None = None,
+        block_steps: int = 1000,
+        keep_in_memory: bool = True,
+        record_every: int = 1,
+        snapshot_times: tuple[float, ...] = (),
+        memory_rows: int | None = None,
+        on_loop_end=None,
+        loop: str = "auto",
+        timing: bool = False,
+    ) -> RunResult:
         """Run for ``duration`` s at macro step H. Every recorded row goes to ``writer``;
         in memory (the RunResult) stay all rows, or with ``memory_rows`` at most that many
         (every n-th: cosim.output.results.RowKeeper; the summary's peaks stay exact). The times
@@ -337,23 +405,43 @@ class CoSimulation:
         strategy = scheme.strategy()
         strategy.check(self)
         if self.system is not None and scheme.corrections:
-            raise CosimError(f"scheme {scheme.name}: corrections roll the FMUs back, and a system with "
-                             f"further FMUs ([[cosim.fmus]]) has no rollback of them; use a scheme without "
-                             f"'+N'")
+            raise CosimError(
+                f"scheme {scheme.name}: corrections roll the FMUs back, and a system with "
+                f"further FMUs ([[cosim.fmus]]) has no rollback of them; use a scheme without "
+                f"'+N'"
+            )
         ignored = []
         if self.system is not None and self.system.fed_commands:
             # a command input that a connection feeds is not taken from the run's input
             fed = self.system.fed_commands
             ignored = sorted(n for n in commands.signals if n in fed)
             kept_signals = {n: sig for n, sig in commands.signals.items() if n not in fed}
-            commands = Commands(kept_signals, description=", ".join(
-                f"{n}: {sig.describe()}" for n, sig in kept_signals.items()) or "other valves 0 V")
+            commands = Commands(
+                kept_signals,
+                description=", ".join(f"{n}: {sig.describe()}" for n, sig in kept_signals.items())
+                or "other valves 0 V",
+            )
         n_steps = step_count(duration, H)
         self.stable_step = self.check_stable_step(H, scheme)
-        steps = MachineRun(self, commands, H, n_steps, scheme, strategy, writer=writer, progress=progress,
-                           block_steps=block_steps, keep_in_memory=keep_in_memory, record_every=record_every,
-                           snapshot_times=snapshot_times, memory_rows=memory_rows, loop=loop, timing=timing,
-                           chunk_steps=CHUNK_STEPS, block_time=BLOCK_TIME)
+        steps = MachineRun(
+            self,
+            commands,
+            H,
+            n_steps,
+            scheme,
+            strategy,
+            writer=writer,
+            progress=progress,
+            block_steps=block_steps,
+            keep_in_memory=keep_in_memory,
+            record_every=record_every,
+            snapshot_times=snapshot_times,
+            memory_rows=memory_rows,
+            loop=loop,
+            timing=timing,
+            chunk_steps=CHUNK_STEPS,
+            block_time=BLOCK_TIME,
+        )
         return steps.run(RunResult, on_loop_end, ignored)
 
     def check_stable_step(self, H: float, scheme: Scheme) -> dict | None:
@@ -365,8 +453,10 @@ class CoSimulation:
 
         est = stability.estimate(self, H, scheme)
         if est is not None and H > est["limit_s"]:
-            text = (f"warning: macro step {H:g} s exceeds the estimated stable step {est['limit_s']:.3g} s of "
-                    f"scheme {scheme.name} at actuator {est['actuator']} (docs/reliability.md)")
+            text = (
+                f"warning: macro step {H:g} s exceeds the estimated stable step {est['limit_s']:.3g} s of "
+                f"scheme {scheme.name} at actuator {est['actuator']} (docs/reliability.md)"
+            )
             (self.log or (lambda m: print(m, file=sys.stderr)))(text)
         return est
 
@@ -388,7 +478,7 @@ class CoSimulation:
         the error's ``row`` is its index in b (the rows before it are the good ones)."""
         if b.shape[0] == 0:
             return None
-        first = None   # (row, column, why): the earliest row that fails any per-row check
+        first = None  # (row, column, why): the earliest row that fails any per-row check
         bad = ~np.isfinite(b)
         if bad.any():
             r, c = np.argwhere(bad)[0]
@@ -401,53 +491,74 @@ class CoSimulation:
                 out_of = np.nonzero((p < p_min * (1 - 1e-9)) | (p > p_max))[0]
                 if out_of.size and (first is None or out_of[0] < first[0]):
                     r = int(out_of[0])
-                    first = (r, c, f"{name} = {b[r, c] / 1e5:.5g} bar is outside [{p_min / 1e5:g}, "
-                                   f"{p_max / 1e5:g}] bar (cavitation floor, relief + margin)")
+                    first = (
+                        r,
+                        c,
+                        f"{name} = {b[r, c] / 1e5:.5g} bar is outside [{p_min / 1e5:g}, "
+                        f"{p_max / 1e5:g}] bar (cavitation floor, relief + margin)",
+                    )
         if first is not None:
             r, c, why = first
             # a bad command is the next step's input: the row's state is still good, so kept
             keep = r + 1 if cols[c] in self.commands else r
-            return DivergenceError(f"diverged at t = {b[r, 0]:.6g} s: {why}", float(b[r, 0]), cols[c],
-                                   float(b[r, c]), keep)
+            return DivergenceError(
+                f"diverged at t = {b[r, 0]:.6g} s: {why}", float(b[r, 0]), cols[c], float(b[r, c]), keep
+            )
         last = b.shape[0] - 1
         # pressures not recorded are checked at the block end from the live buffer
         for name, j in zip(self.pressure_names, self.pressure_index):
             if name not in self.record:
                 p = float(self.slave.outputs[j])
                 if not (p_min * (1 - 1e-9) <= p <= p_max):
-                    return DivergenceError(f"diverged at t = {b[-1, 0]:.6g} s: {name} = {p / 1e5:.5g} bar "
-                                     f"is outside [{p_min / 1e5:g}, {p_max / 1e5:g}] bar",
-                                     float(b[-1, 0]), name, p, last)
+                    return DivergenceError(
+                        f"diverged at t = {b[-1, 0]:.6g} s: {name} = {p / 1e5:.5g} bar "
+                        f"is outside [{p_min / 1e5:g}, {p_max / 1e5:g}] bar",
+                        float(b[-1, 0]),
+                        name,
+                        p,
+                        last,
+                    )
         violation = float(self.sim.constraint_violation())
         if violation > self.binding.limits.constraint_tolerance:
-            return DivergenceError(f"diverged at t = {b[-1, 0]:.6g} s: constraint violation {violation:.3g} m "
-                             f"exceeds the tolerance {self.binding.limits.constraint_tolerance:g} m",
-                             float(b[-1, 0]), "constraint violation", violation, last)
+            return DivergenceError(
+                f"diverged at t = {b[-1, 0]:.6g} s: constraint violation {violation:.3g} m "
+                f"exceeds the tolerance {self.binding.limits.constraint_tolerance:g} m",
+                float(b[-1, 0]),
+                "constraint violation",
+                violation,
+                last,
+            )
         return None
 
-    def summarize(self, cols, data, simulated, wall, steps, H, scheme: str, commands, error,
-                  extremes=None) -> dict:
+    def summarize(self, cols, data, simulated, wall, steps, H, scheme: str, commands, error, extremes=None) -> dict:
         """The run summary (summary.json, format_summary): timing, peak and final values;
         ``extremes`` (column maxima, minima over every row) when ``data`` is decimated."""
-        s = {"simulated_time_s": simulated, "wall_time_s": wall, "macro_steps": steps,
-             "macro_step_s": H, "scheme": scheme, "input": commands.description,
-             "real_time_factor": simulated / wall if wall > 0 else math.inf,
-             "us_per_macro_step": 1e6 * wall / steps if steps else math.nan,
-             "fmu": str(self.slave.path), "stopped": None if error is None else str(error)}
+        s = {
+            "simulated_time_s": simulated,
+            "wall_time_s": wall,
+            "macro_steps": steps,
+            "macro_step_s": H,
+            "scheme": scheme,
+            "input": commands.description,
+            "real_time_factor": simulated / wall if wall > 0 else math.inf,
+            "us_per_macro_step": 1e6 * wall / steps if steps else math.nan,
+            "fmu": str(self.slave.path),
+            "stopped": None if error is None else str(error),
+        }
         if data.shape[0]:
             hi = extremes[0] if extremes is not None else np.max(data, axis=0)
             lo = extremes[1] if extremes is not None else np.min(data, axis=0)
-            s["peak_pressures_bar"] = {n: float(hi[cols.index(n)] / 1e5)
-                                       for n in self.pressure_names if n in cols}
-            s["min_pressures_bar"] = {n: float(lo[cols.index(n)] / 1e5)
-                                      for n in self.pressure_names if n in cols}
+            s["peak_pressures_bar"] = {n: float(hi[cols.index(n)] / 1e5) for n in self.pressure_names if n in cols}
+            s["min_pressures_bar"] = {n: float(lo[cols.index(n)] / 1e5) for n in self.pressure_names if n in cols}
             last = data[-1]
             s["final_pose"] = {n: float(last[cols.index(n)]) for n in self.model.coordinate_names}
             s["initial_pose"] = {n: float(data[0, cols.index(n)]) for n in self.model.coordinate_names}
-            s["coordinate_units"] = {j.name: ("rad" if j.type == "revolute" else "m")
-                                     for j in self.model.joints if j.type != "fixed"}
-            s["final_strokes_m"] = {a.actuator: float(last[cols.index(a.actuator + '.stroke')])
-                                    for a in self.binding.actuators}
+            s["coordinate_units"] = {
+                j.name: ("rad" if j.type == "revolute" else "m") for j in self.model.joints if j.type != "fixed"
+            }
+            s["final_strokes_m"] = {
+                a.actuator: float(last[cols.index(a.actuator + ".stroke")]) for a in self.binding.actuators
+            }
         s["initial_parameters"] = {k: float(v) for k, v in self.initial_parameters.items()}
         if self.static_forces is not None:
             s["static_forces_N"] = [float(f) for f in self.static_forces]
@@ -455,17 +566,27 @@ class CoSimulation:
 
 
 def format_summary(summary: dict) -> str:
-    lines = [f"simulated {summary['simulated_time_s']:.4g} s in {summary['wall_time_s']:.3g} s wall "
-             f"({summary['real_time_factor']:.0f}× real time, {summary['us_per_macro_step']:.1f} µs per macro step "
-             f"of {summary['macro_step_s'] * 1e3:g} ms, scheme {summary['scheme']})",
-             f"input: {summary['input']}"]
+    lines = [
+        f"simulated {summary['simulated_time_s']:.4g} s in {summary['wall_time_s']:.3g} s wall "
+        f"({summary['real_time_factor']:.0f}× real time, {summary['us_per_macro_step']:.1f} µs per macro step "
+        f"of {summary['macro_step_s'] * 1e3:g} ms, scheme {summary['scheme']})",
+        f"input: {summary['input']}",
+    ]
     if "peak_pressures_bar" in summary:
-        lines.append("peak pressures: " + ", ".join(f"{n} {p:.2f} bar" for n, p in summary["peak_pressures_bar"].items()))
+        lines.append(
+            "peak pressures: " + ", ".join(f"{n} {p:.2f} bar" for n, p in summary["peak_pressures_bar"].items())
+        )
         units = summary.get("coordinate_units", {})
-        lines.append("final pose: " + ", ".join(
-            f"{n} {math.degrees(v):.3f}°" if units.get(n, "rad") == "rad" else f"{n} {1e3 * v:.1f} mm"
-            for n, v in summary["final_pose"].items())
-                     + "  (strokes " + ", ".join(f"{n} {1e3 * v:.1f} mm" for n, v in summary["final_strokes_m"].items()) + ")")
+        lines.append(
+            "final pose: "
+            + ", ".join(
+                f"{n} {math.degrees(v):.3f}°" if units.get(n, "rad") == "rad" else f"{n} {1e3 * v:.1f} mm"
+                for n, v in summary["final_pose"].items()
+            )
+            + "  (strokes "
+            + ", ".join(f"{n} {1e3 * v:.1f} mm" for n, v in summary["final_strokes_m"].items())
+            + ")"
+        )
     from cosim.stepping.energy import format_energy
 
     energy = format_energy(summary.get("energy"))
@@ -479,4 +600,3 @@ def format_summary(summary: dict) -> str:
     elif summary.get("stopped"):
         lines.append(f"STOPPED: {summary['stopped']}")
     return "\n".join(lines)
-

@@ -41,6 +41,7 @@ in the C model (``CompiledModel.state``), exactly as the FMU's own integrator do
 Valve commands are evaluated at the stage times (RK4), at t_{n+1} (trapezoidal),
 and continuously (reference): a smooth input does not lose an order to a hold.
 """
+
 from __future__ import annotations
 
 import math
@@ -88,11 +89,12 @@ class CompiledSlave:
         self.path = Path(table.path)
         self.variables = {}
         for vr, v in enumerate(self.table.variables):
-            self.variables[v.name] = SimpleNamespace(name=v.name, causality=v.causality, type=v.type,
-                                                     start=v.start, valueReference=vr, unit=v.unit)
+            self.variables[v.name] = SimpleNamespace(
+                name=v.name, causality=v.causality, type=v.type, start=v.start, valueReference=vr, unit=v.unit
+            )
         self.model_description = SimpleNamespace(
-            modelVariables=list(self.variables.values()),
-            coSimulation=SimpleNamespace(canGetAndSetFMUstate=True))
+            modelVariables=list(self.variables.values()), coSimulation=SimpleNamespace(canGetAndSetFMUstate=True)
+        )
         self.inputs = np.zeros(0)
         self.outputs = np.zeros(0)
         self.input_names: list[str] = []
@@ -104,6 +106,7 @@ class CompiledSlave:
     # names
     def variable(self, name: str, causality=None, role: str = "variable"):
         from cosim.fmi.slave import lookup_variable
+
         return lookup_variable(self.variables, f"hydraulics {self.path.name}", name, causality, role)
 
     def start_value(self, name: str) -> float:
@@ -116,6 +119,7 @@ class CompiledSlave:
     # one-off calls
     def set_parameters(self, values: dict) -> None:
         from fmu_build.table import TableError
+
         for name, value in values.items():
             self.variable(name, ("parameter", "input"), "parameter")
             try:
@@ -145,6 +149,7 @@ class CompiledSlave:
 
     def initialize(self, start_time: float = 0.0, stop_time=None) -> None:
         from cosim.machine.hydraulics import HydraulicsError
+
         self.set_inputs()
         try:
             self.model.initialize(start_time)
@@ -160,6 +165,7 @@ class CompiledSlave:
 
     def do_step(self, t: float, h: float) -> None:
         from cosim.machine.hydraulics import HydraulicsError
+
         try:
             self.model.do_step(t, h)
         except HydraulicsError as e:
@@ -197,8 +203,8 @@ class MonolithicSystem:
         self.command_names = list(self.cs.commands)
         self.command_pos = np.array([names.index(c) for c in self.command_names], int)
         self.force_names = [a.force for a in acts]
-        self.act = self.cs.actuator_index      # positions in the mechanics' drive arrays
-        self.closed = self.cs.closed_length    # 0 for a motor: its angle is the drive position
+        self.act = self.cs.actuator_index  # positions in the mechanics' drive arrays
+        self.closed = self.cs.closed_length  # 0 for a motor: its angle is the drive position
         self.n_act = len(acts)
         self.u = np.zeros(len(names))
         # every drive of the model (actuators, then one joint drive per coordinate): the
@@ -210,8 +216,9 @@ class MonolithicSystem:
         # pressure states (unit Pa): every one must stay in [0, relief + margin] Pa abs. The
         # binding's divergence checks cover the chambers it lists; this also covers internal
         # nodes such as a lumped supply node, which an unstable explicit step drives negative
-        self.pressure_states = np.array([2 * self.nd + i for i, (s, _) in enumerate(self.hyd.table.states)
-                                         if s.unit == "Pa"], int)
+        self.pressure_states = np.array(
+            [2 * self.nd + i for i, (s, _) in enumerate(self.hyd.table.states) if s.unit == "Pa"], int
+        )
         self.pressure_state_names = [s.name for s, _ in self.hyd.table.states if s.unit == "Pa"]
         self.p_state_max = math.inf
 
@@ -221,9 +228,13 @@ class MonolithicSystem:
         if bad.size:
             j = int(bad[0])
             name = self.pressure_state_names[j]
-            return DivergenceError(f"diverged at t = {t:.6g} s: {name} = {p[j] / 1e5:.5g} bar is outside "
-                                   f"[0, {self.p_state_max / 1e5:g}] bar (absolute, relief + margin)",
-                                   float(t), name, float(p[j]))
+            return DivergenceError(
+                f"diverged at t = {t:.6g} s: {name} = {p[j] / 1e5:.5g} bar is outside "
+                f"[0, {self.p_state_max / 1e5:g}] bar (absolute, relief + margin)",
+                float(t),
+                name,
+                float(p[j]),
+            )
         return None
 
     # ---- start
@@ -257,7 +268,7 @@ class MonolithicSystem:
 
     def rhs(self, t: float, y, command) -> np.ndarray:
         nd = self.nd
-        z, zd, xh = y[:nd], y[nd:2 * nd], y[2 * nd:]
+        z, zd, xh = y[:nd], y[nd : 2 * nd], y[2 * nd :]
         g, F = self.hydraulics(t, z, zd, xh, command)
         self.forces[self.act] = F
         zdd = self.sim.accelerations(z, zd, self.forces)
@@ -266,7 +277,7 @@ class MonolithicSystem:
     def outputs_at(self, t: float, y, command) -> None:
         """Evaluate at y (outputs readable, algebraic states set) and leave the mechanics at y."""
         nd = self.nd
-        self.hydraulics(t, y[:nd], y[nd:2 * nd], y[2 * nd:], command)
+        self.hydraulics(t, y[:nd], y[nd : 2 * nd], y[2 * nd :], command)
 
 
 # --------------------------------------------------------------------------- private handles
@@ -287,14 +298,20 @@ def _hydraulics_handles(hyd) -> dict:
     byte offsets in ModelData of the states, their derivatives and the named variables."""
     ffi, lib = hyd.ffi, hyd.lib
     n = len(hyd.state_names)
-    return {"model": int(ffi.cast("uintptr_t", hyd._m)),
-            # a circuit's algebraic slots are held by the model (rate 0, root in ModelData):
-            # the integrator needs no rate for what is only a solver's warm start
-            "derivatives": int(ffi.cast("uintptr_t", ffi.addressof(
-                lib, "circuit_integrated_derivatives" if hyd.is_circuit else "model_derivatives"))),
-            "state_offsets": np.array([lib.hc_state_offset(i) for i in range(n)], np.uintp),
-            "derivative_offsets": np.array([lib.hc_derivative_offset(i) for i in range(n)], np.uintp),
-            "offset": lambda name: lib.hc_variable_offset(hyd.table.index(name))}
+    return {
+        "model": int(ffi.cast("uintptr_t", hyd._m)),
+        # a circuit's algebraic slots are held by the model (rate 0, root in ModelData):
+        # the integrator needs no rate for what is only a solver's warm start
+        "derivatives": int(
+            ffi.cast(
+                "uintptr_t",
+                ffi.addressof(lib, "circuit_integrated_derivatives" if hyd.is_circuit else "model_derivatives"),
+            )
+        ),
+        "state_offsets": np.array([lib.hc_state_offset(i) for i in range(n)], np.uintp),
+        "derivative_offsets": np.array([lib.hc_derivative_offset(i) for i in range(n)], np.uintp),
+        "offset": lambda name: lib.hc_variable_offset(hyd.table.index(name)),
+    }
 
 
 def _hydraulics_values(hyd) -> np.ndarray:
@@ -308,11 +325,50 @@ class CompiledRK4:
 
     def __init__(self, system: MonolithicSystem):
         import ctypes
+
         lib = compiled_library(Path(__file__).resolve().parent / "monolithic_rk4.c")
         f = lib.hc_monolithic_rk4
         P, I, D, L = ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_long  # noqa: E741  (the C types' initials)
-        f.argtypes = [P, P, P, P, P, P, P, P, P, I, I, P, P, I, P, P, I, P, P, P, P, P, I, P, P, P, P,
-                      D, D, L, P, P, P, L, P, P, P, ctypes.c_size_t]
+        f.argtypes = [
+            P,
+            P,
+            P,
+            P,
+            P,
+            P,
+            P,
+            P,
+            P,
+            I,
+            I,
+            P,
+            P,
+            I,
+            P,
+            P,
+            I,
+            P,
+            P,
+            P,
+            P,
+            P,
+            I,
+            P,
+            P,
+            P,
+            P,
+            D,
+            D,
+            L,
+            P,
+            P,
+            P,
+            L,
+            P,
+            P,
+            P,
+            ctypes.c_size_t,
+        ]
         f.restype = I
         self.f = f
         self.s = system
@@ -320,7 +376,7 @@ class CompiledRK4:
         mb = _multibody_handles(sim)
         self.mb = (mb["model"], mb["settings"], mb["data"], mb["update_elements"], mb["accelerations"])
         self.z_buf, self.zd_buf = sim.z, sim.zd
-        self.act_length, self.act_rate = sim.drive_positions, sim.drive_rates   # actuators, then joints
+        self.act_length, self.act_rate = sim.drive_positions, sim.drive_rates  # actuators, then joints
         hh = _hydraulics_handles(hyd)
         self.hyd = (hh["model"], hh["derivatives"])
         self.state_offsets, self.derivative_offsets, off = hh["state_offsets"], hh["derivative_offsets"], hh["offset"]
@@ -341,6 +397,7 @@ class CompiledRK4:
     def run(self, y, t0, h, n_steps, c0, ch, c1, record_every):
         """(status, steps done, recorded states, message); y is updated in place."""
         import ctypes
+
         s = self.s
         ptr = lambda a: a.ctypes.data  # noqa: E731
         nc = len(s.command_names)
@@ -349,13 +406,41 @@ class CompiledRK4:
         record = np.full((n_rec, y.size), np.nan)
         done = ctypes.c_long(0)
         z_save, zd_save = self.z_buf.copy(), self.zd_buf.copy()
-        status = self.f(*self.mb, ptr(self.z_buf), ptr(self.zd_buf), ptr(self.act_length), ptr(self.act_rate),
-                        s.nd, s.n_drives, *self.hyd, s.nh, ptr(self.state_offsets),
-                        ptr(self.derivative_offsets), s.n_act, ptr(self.act_index), ptr(self.closed),
-                        ptr(self.stroke_offsets), ptr(self.rate_offsets), ptr(self.force_offsets), nc,
-                        ptr(self.command_offsets), ptr(c0), ptr(ch), ptr(c1), float(t0), float(h), int(n_steps),
-                        ptr(y), ptr(self.lower), ptr(self.upper), int(record_every),
-                        ptr(record), ctypes.byref(done), self.msg, 512)
+        status = self.f(
+            *self.mb,
+            ptr(self.z_buf),
+            ptr(self.zd_buf),
+            ptr(self.act_length),
+            ptr(self.act_rate),
+            s.nd,
+            s.n_drives,
+            *self.hyd,
+            s.nh,
+            ptr(self.state_offsets),
+            ptr(self.derivative_offsets),
+            s.n_act,
+            ptr(self.act_index),
+            ptr(self.closed),
+            ptr(self.stroke_offsets),
+            ptr(self.rate_offsets),
+            ptr(self.force_offsets),
+            nc,
+            ptr(self.command_offsets),
+            ptr(c0),
+            ptr(ch),
+            ptr(c1),
+            float(t0),
+            float(h),
+            int(n_steps),
+            ptr(y),
+            ptr(self.lower),
+            ptr(self.upper),
+            int(record_every),
+            ptr(record),
+            ctypes.byref(done),
+            self.msg,
+            512,
+        )
         self.z_buf[:], self.zd_buf[:] = z_save, zd_save
         return status, int(done.value), record, self.msg.value.decode(errors="replace")
 
@@ -365,8 +450,9 @@ class _Recorder:
     """Rows in the co-simulation's column layout (CoSimulation.columns), flushed in blocks
     to the same ResultsWriter and checked with the same divergence checks."""
 
-    def __init__(self, system: MonolithicSystem, writer: ResultsWriter | None, block_steps: int = 200,
-                 snapshot_times=()):
+    def __init__(
+        self, system: MonolithicSystem, writer: ResultsWriter | None, block_steps: int = 200, snapshot_times=()
+    ):
         self.s = system
         self.snapshot_times = sorted(snapshot_times)
         self.snapshots: list = []
@@ -395,7 +481,7 @@ class _Recorder:
         hyd = s.hyd
         row = self.block[self.n]
         row[0] = t
-        row[self.c_z] = y[:2 * s.nd]
+        row[self.c_z] = y[: 2 * s.nd]
         row[self.c_x] = s.u[s.stroke_pos]
         row[self.c_v] = s.u[s.rate_pos]
         row[self.c_F] = [hyd.get(n) for n in s.force_names]
@@ -416,16 +502,16 @@ class _Recorder:
         if self.error is None:
             self.s.slave.get_outputs()  # the live outputs of the last row, for the block-end checks
         # also after an integrator's own stop: a row before it may already have left the bounds
-        found = self.s.cs.check_rows(self.block[:self.n], self.cols, self.p_min, self.p_max)
+        found = self.s.cs.check_rows(self.block[: self.n], self.cols, self.p_min, self.p_max)
         if found is not None and (self.error is None or found.time <= self.error.time):
             self.error = found
-        part = self.block[:self.n].copy()
+        part = self.block[: self.n].copy()
         if self.error is not None and self.error.row is not None:
-            part = part[:self.error.row]   # the rows before the first bad one
+            part = part[: self.error.row]  # the rows before the first bad one
         elif self.error is not None:
             # keep the rows up to the failure
             bad = np.nonzero(part[:, 0] > self.error.time)[0]
-            part = part[:bad[0]] if bad.size else part
+            part = part[: bad[0]] if bad.size else part
         if self.writer is not None:
             self.writer.write_block(part)
         self.kept.append(part)
@@ -455,7 +541,7 @@ def _breakpoints(commands, t0: float, t1: float) -> list[float]:
 
 def _adopt_state(system: MonolithicSystem, y: np.ndarray) -> None:
     """Algebraic states the last evaluation set in the C model (singular perturbation) → y."""
-    y[2 * system.nd:] = system.hyd.state
+    y[2 * system.nd :] = system.hyd.state
 
 
 def _accept(system: MonolithicSystem, t: float, y: np.ndarray, command) -> DivergenceError | None:
@@ -502,8 +588,9 @@ def integrate_rk4(system, y, t0, h, n_steps, sample, recorder, record_every, pro
         n = min(chunk, n_steps - done)
         t_start = t0 + h * done
         times = t_start + h * np.arange(n + 1)
-        status, k, rec, msg = compiled.run(y, t_start, h, n, sample(times), sample(times[:-1] + 0.5 * h),
-                                           sample(_left(times[1:], h)), record_every)
+        status, k, rec, msg = compiled.run(
+            y, t_start, h, n, sample(times), sample(times[:-1] + 0.5 * h), sample(_left(times[1:], h)), record_every
+        )
         rows = k // record_every
         for j in range(1, rows + 1):
             t = t_start + h * record_every * j
@@ -514,11 +601,15 @@ def integrate_rk4(system, y, t0, h, n_steps, sample, recorder, record_every, pro
                 return yy, done + j * record_every
         if status != 0:
             t_fail = t_start + h * (k + 1)
-            text = {1: "a state left its range (non-finite, or a pressure outside "
-                       f"[0, {system.p_state_max / 1e5:g}] bar abs)", 2: f"the hydraulics refused: {msg}",
-                    3: "the mechanics failed (mass matrix or non-finite accelerations)"}.get(status, msg)
-            recorder.error = DivergenceError(f"diverged at t = {t_fail:.6g} s: {text}", float(t_fail),
-                                             "state", math.nan)
+            text = {
+                1: "a state left its range (non-finite, or a pressure outside "
+                f"[0, {system.p_state_max / 1e5:g}] bar abs)",
+                2: f"the hydraulics refused: {msg}",
+                3: "the mechanics failed (mass matrix or non-finite accelerations)",
+            }.get(status, msg)
+            recorder.error = DivergenceError(
+                f"diverged at t = {t_fail:.6g} s: {text}", float(t_fail), "state", math.nan
+            )
             if k % record_every and k:
                 pass  # the last rows between records are not kept (as with record_every in the co-simulation)
             return y, done + k
@@ -539,9 +630,9 @@ def integrate_rk4_python(system, y, t0, h, n_steps, sample, recorder, record_eve
     """The RK4 loop in Python: the readable form of monolithic_rk4.c (and its test)."""
     rhs = system.rhs
     times = t0 + h * np.arange(n_steps + 1)
-    c0 = sample(times)                      # at t_k (right limit), also the recorded value
+    c0 = sample(times)  # at t_k (right limit), also the recorded value
     ch = sample(times[:-1] + 0.5 * h)
-    c1 = sample(_left(times[1:], h))        # at t_k+1 (left limit)
+    c1 = sample(_left(times[1:], h))  # at t_k+1 (left limit)
     done = 0
     for k in range(n_steps):
         t = times[k]
@@ -554,8 +645,9 @@ def integrate_rk4_python(system, y, t0, h, n_steps, sample, recorder, record_eve
         if recorder.error is not None:
             break
         done = k + 1
-        if not _record_and_report(recorder, progress, times, t0, wall0, y, c0[done], done, n_steps,
-                                  record_every, every=500):
+        if not _record_and_report(
+            recorder, progress, times, t0, wall0, y, c0[done], done, n_steps, record_every, every=500
+        ):
             break
     return y, done
 
@@ -566,7 +658,9 @@ def _record_and_report(recorder, progress, times, t0, wall0, y, command, done, n
     if (done % record_every == 0 or done == n_steps) and not recorder.add(times[done], y, command):
         return False
     if progress and done % every == 0:
-        progress.update(times[done] - t0, f"{(times[done] - t0) / max(time.perf_counter() - wall0, 1e-9):.2f}× real time")
+        progress.update(
+            times[done] - t0, f"{(times[done] - t0) / max(time.perf_counter() - wall0, 1e-9):.2f}× real time"
+        )
     return True
 
 
@@ -607,6 +701,7 @@ class _Trapezoidal:
         correction of least kinetic energy (the engine's W is M too on a model without
         spring-dampers)."""
         import scipy.linalg
+
         sim = self.s.sim
         M = sim.mass_matrix(z1)
         phiz = sim.constraints(z1, zd1)[1]
@@ -655,6 +750,7 @@ class _Trapezoidal:
 
     def jacobian(self, w, args):
         import scipy.linalg
+
         # w is scaled (joint coordinates, hydraulic states / nominal): unit scale per entry
         J = fixed_scale_jacobian(lambda _t, v: self.residual(v, *args)[0], 0.0, w, np.ones(w.size))
         self.jacobians += 1
@@ -662,6 +758,7 @@ class _Trapezoidal:
 
     def step(self, t0, h, z0, zd0, zdd0, xh0, g0, c1):
         import scipy.linalg
+
         s = self.s
         nd = s.nd
         t1 = t0 + h
@@ -703,8 +800,10 @@ class _Trapezoidal:
                 break
             self.jacobian(w_pred, args)
             fresh = True
-        raise CosimError(f"trapezoidal Newton did not converge at t = {t1:.6g} s (h = {h:g} s)"
-                         + (f"; {self.penalty_advice(z0, h)}" if self.nr else ""))
+        raise CosimError(
+            f"trapezoidal Newton did not converge at t = {t1:.6g} s (h = {h:g} s)"
+            + (f"; {self.penalty_advice(z0, h)}" if self.nr else "")
+        )
 
     def penalty_advice(self, z, h: float) -> str:
         """With cut joints the multipliers contract by ~1/(1 + r) per iteration,
@@ -713,9 +812,11 @@ class _Trapezoidal:
         M = sim.mass_matrix(z)
         rows = sim.constraints(z, np.zeros_like(z))[1]
         rows = rows[np.any(rows != 0.0, axis=1)]
-        mass, gain = float(np.max(np.diag(M))), float(np.mean(np.sum(rows ** 2, axis=1))) * h * h / 4.0
-        return (f"r = alpha h^2/4 |Phi_z|^2 / M = {self.alpha * gain / mass:.3g} (needs r >~ 10): "
-                f"pass mechanics={{'alpha': {10 * mass / gain:.1e}}} or more")
+        mass, gain = float(np.max(np.diag(M))), float(np.mean(np.sum(rows**2, axis=1))) * h * h / 4.0
+        return (
+            f"r = alpha h^2/4 |Phi_z|^2 / M = {self.alpha * gain / mass:.3g} (needs r >~ 10): "
+            f"pass mechanics={{'alpha': {10 * mass / gain:.1e}}} or more"
+        )
 
 
 @register("monolithic", "trapezoidal")
@@ -723,14 +824,14 @@ def integrate_trapezoidal(system, y, t0, h, n_steps, sample, recorder, record_ev
     s = system
     nd = s.nd
     times = t0 + h * np.arange(n_steps + 1)
-    cmd = sample(times)                    # right limits (recorded, and g_n of each step)
+    cmd = sample(times)  # right limits (recorded, and g_n of each step)
     cmd_end = sample(_left(times[1:], h))  # left limits at t_n+1 (g_n+1 of each step)
     trap = _Trapezoidal(system)
-    z, zd, xh = y[:nd].copy(), y[nd:2 * nd].copy(), y[2 * nd:].copy()
+    z, zd, xh = y[:nd].copy(), y[nd : 2 * nd].copy(), y[2 * nd :].copy()
     f = s.rhs(t0, y, cmd[0])
-    zdd, g = f[nd:2 * nd].copy(), f[2 * nd:].copy()
+    zdd, g = f[nd : 2 * nd].copy(), f[2 * nd :].copy()
     _adopt_state(s, y)
-    xh = y[2 * nd:].copy()
+    xh = y[2 * nd :].copy()
     done = 0
     for k in range(n_steps):
         if k and not np.array_equal(cmd[k], cmd_end[k - 1]):
@@ -745,18 +846,32 @@ def integrate_trapezoidal(system, y, t0, h, n_steps, sample, recorder, record_ev
         recorder.error = _accept(s, times[k + 1], y, cmd[k + 1])
         if recorder.error is not None:
             break
-        xh = y[2 * nd:].copy()
+        xh = y[2 * nd :].copy()
         done = k + 1
-        if not _record_and_report(recorder, progress, times, t0, wall0, y, cmd[done], done, n_steps,
-                                  record_every, every=200):
+        if not _record_and_report(
+            recorder, progress, times, t0, wall0, y, cmd[done], done, n_steps, record_every, every=200
+        ):
             break
     system.newton = {"iterations": trap.iterations, "jacobians": trap.jacobians}
     return y, done
 
 
 @register("monolithic", "reference")
-def integrate_reference(system, y, t0, h, n_steps, sample, recorder, record_every, progress, wall0,
-                        commands=None, rtol: float = REFERENCE_RTOL, method: str = "Radau"):
+def integrate_reference(
+    system,
+    y,
+    t0,
+    h,
+    n_steps,
+    sample,
+    recorder,
+    record_every,
+    progress,
+    wall0,
+    commands=None,
+    rtol: float = REFERENCE_RTOL,
+    method: str = "Radau",
+):
     """solve_ivp between the command discontinuities; rows on the grid t0 + k·h·record_every."""
     from scipy.integrate import solve_ivp
 
@@ -801,8 +916,12 @@ def integrate_reference(system, y, t0, h, n_steps, sample, recorder, record_ever
         for key in stats:
             stats[key] += int(getattr(sol, key, 0))
         if sol.status != 0:
-            recorder.error = DivergenceError(f"reference solver failed at t = {sol.t[-1]:.6g} s: {sol.message}",
-                                             float(sol.t[-1]), "solve_ivp", math.nan)
+            recorder.error = DivergenceError(
+                f"reference solver failed at t = {sol.t[-1]:.6g} s: {sol.message}",
+                float(sol.t[-1]),
+                "solve_ivp",
+                math.nan,
+            )
             break
         keep = set(np.round(grid[sel], 12).tolist())
         for j, t in enumerate(sol.t):
@@ -829,21 +948,26 @@ _INTEGRATORS = registered("monolithic")
 
 
 # --------------------------------------------------------------------------- public entry point
-def monolithic_system(model=None, *, preset: str | None = None, hydraulics_values: dict | None = None,
-                      mechanics: dict | None = None):
+def monolithic_system(
+    model=None, *, preset: str | None = None, hydraulics_values: dict | None = None, mechanics: dict | None = None
+):
     """(system, model file) for a model file / Model / None (the shipped crane). ``mechanics``:
     settings of the multibody Simulator (e.g. {"alpha": 1e11}; default its own defaults)."""
     from cosim.multibody import Simulator
 
     model, binding, model_file = load_machine(model)
     if binding.fmus:
-        raise CosimError(f"{binding.source}: the monolithic coupling integrates the mechanics and the hydraulics "
-                         f"only; this machine's [[cosim.fmus]] ({', '.join(f.name for f in binding.fmus)}) "
-                         f"need the co-simulation (--coupling cosim)")
+        raise CosimError(
+            f"{binding.source}: the monolithic coupling integrates the mechanics and the hydraulics "
+            f"only; this machine's [[cosim.fmus]] ({', '.join(f.name for f in binding.fmus)}) "
+            f"need the co-simulation (--coupling cosim)"
+        )
     source = binding.fmu_model()
     if source is None:
-        raise CosimError(f"{binding.source}: [cosim] names no 'fmu' model; the monolithic coupling compiles "
-                         "that model's C sources through the cffi binding")
+        raise CosimError(
+            f"{binding.source}: [cosim] names no 'fmu' model; the monolithic coupling compiles "
+            "that model's C sources through the cffi binding"
+        )
     preset = preset if preset is not None else binding.default_preset
     slave = CompiledSlave(source, preset, hydraulics_values)
     simulator = None
@@ -855,12 +979,27 @@ def monolithic_system(model=None, *, preset: str | None = None, hydraulics_value
     return MonolithicSystem(model, binding, slave, simulator), model_file
 
 
-def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None, inputs=None,
-                   duration: float | None = None, step: float | None = None, parameters: dict | None = None,
-                   output_dir=None, plots: bool = True, progress: bool | None = None, record_every: int = 1,
-                   z0=None, equilibrium: bool = True, hydraulics_values: dict | None = None,
-                   rtol: float = REFERENCE_RTOL, reference_method: str = "Radau", mechanics: dict | None = None,
-                   log=None) -> RunResult:
+def run_monolithic(
+    model=None,
+    *,
+    method: str = "rk4",
+    preset: str | None = None,
+    inputs=None,
+    duration: float | None = None,
+    step: float | None = None,
+    parameters: dict | None = None,
+    output_dir=None,
+    plots: bool = True,
+    progress: bool | None = None,
+    record_every: int = 1,
+    z0=None,
+    equilibrium: bool = True,
+    hydraulics_values: dict | None = None,
+    rtol: float = REFERENCE_RTOL,
+    reference_method: str = "Radau",
+    mechanics: dict | None = None,
+    log=None,
+) -> RunResult:
     """Simulate a machine with its hydraulics as one system of equations (seed 000).
 
     Same arguments as ``cosim.run_cosim`` where they mean the same thing; ``step`` is the
@@ -877,8 +1016,9 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
         raise CosimError(f"reference method {reference_method!r} unknown; allowed: Radau, BDF")
     if not (0 < rtol <= 1e-8):
         raise CosimError(f"reference rtol {rtol:g} out of range (allowed: 0 < rtol ≤ 1e-8)")
-    system, model_file = monolithic_system(model, preset=preset, hydraulics_values=hydraulics_values,
-                                           mechanics=mechanics)
+    system, model_file = monolithic_system(
+        model, preset=preset, hydraulics_values=hydraulics_values, mechanics=mechanics
+    )
     binding = system.binding
     commands = as_commands(inputs, binding)
     duration = binding.duration if duration is None else float(duration)
@@ -888,18 +1028,49 @@ def run_monolithic(model=None, *, method: str = "rk4", preset: str | None = None
         raise CosimError(f"record_every {record_every!r} must be a whole number ≥ 1")
     n_steps = step_count(duration, h)
 
-    commands.sample(list(binding.command_names), np.zeros(1))   # valve names, before any folder is touched
+    commands.sample(list(binding.command_names), np.zeros(1))  # valve names, before any folder is touched
     # the run writes into a working folder beside output_dir, moved into place at the end
     # (cosim/run/envelope.py, as cosim run does): a refused run changes nothing
     envelope = RunEnvelope(output_dir, plots=plots, log=log)
     with envelope:
-        return _run_monolithic(system, model_file, binding, commands, method, duration, h, n_steps, parameters,
-                               envelope, progress, record_every, z0, equilibrium, rtol, reference_method)
+        return _run_monolithic(
+            system,
+            model_file,
+            binding,
+            commands,
+            method,
+            duration,
+            h,
+            n_steps,
+            parameters,
+            envelope,
+            progress,
+            record_every,
+            z0,
+            equilibrium,
+            rtol,
+            reference_method,
+        )
 
 
-def _run_monolithic(system, model_file, binding, commands, method, duration, h, n_steps, parameters,
-                    envelope: RunEnvelope, progress, record_every, z0, equilibrium, rtol,
-                    reference_method) -> RunResult:
+def _run_monolithic(
+    system,
+    model_file,
+    binding,
+    commands,
+    method,
+    duration,
+    h,
+    n_steps,
+    parameters,
+    envelope: RunEnvelope,
+    progress,
+    record_every,
+    z0,
+    equilibrium,
+    rtol,
+    reference_method,
+) -> RunResult:
     y = system.start(z0=z0, parameters=parameters, equilibrium=equilibrium)
     t0 = system.t0
     sample = _command_sampler(commands, system.command_names)
@@ -908,8 +1079,20 @@ def _run_monolithic(system, model_file, binding, commands, method, duration, h, 
     bar = envelope.progress_bar(duration, f"monolithic {method} ", progress)
     wall0 = time.perf_counter()
     try:
-        interrupted = _integrate(system, y, t0, h, n_steps, sample, recorder, record_every, bar, wall0, method,
-                                 dict(commands=commands, rtol=rtol, method=reference_method))
+        interrupted = _integrate(
+            system,
+            y,
+            t0,
+            h,
+            n_steps,
+            sample,
+            recorder,
+            record_every,
+            bar,
+            wall0,
+            method,
+            dict(commands=commands, rtol=rtol, method=reference_method),
+        )
     finally:
         bar.close()
         envelope.close_writer()
@@ -918,35 +1101,47 @@ def _run_monolithic(system, model_file, binding, commands, method, duration, h, 
     simulated = float(data[-1, 0] - t0) if data.shape[0] else 0.0
     done = int(round(simulated / h)) if interrupted else recorder.done
     label = method if method != "reference" else f"reference ({reference_method}, rtol {rtol:g})"
-    summary = system.cs.summarize(recorder.cols, data, simulated, wall, max(done, 1), h, f"monolithic {label}",
-                                  commands, recorder.error)
+    summary = system.cs.summarize(
+        recorder.cols, data, simulated, wall, max(done, 1), h, f"monolithic {label}", commands, recorder.error
+    )
     summary.pop("fmu", None)
     if interrupted:
         summary["stopped"] = f"interrupted at t = {t0 + simulated:.6g} s"
-    summary.update(coupling="monolithic", method=method, hydraulics=str(system.slave.path),
-                   rhs_evaluations=system.evaluations, model=str(model_file))
+    summary.update(
+        coupling="monolithic",
+        method=method,
+        hydraulics=str(system.slave.path),
+        rhs_evaluations=system.evaluations,
+        model=str(model_file),
+    )
     if recorder.error is not None and not interrupted:
         e = recorder.error
-        summary["divergence"] = {"time_s": e.time, "variable": e.variable, "value": e.value,
-                                 "in": "the monolithic system",
-                                 "cause": f"the {method} step {h:g} s is too long for the system's stiffest mode, or "
-                                          f"a load the circuit cannot hold; try a shorter step or --method "
-                                          f"trapezoidal"}
+        summary["divergence"] = {
+            "time_s": e.time,
+            "variable": e.variable,
+            "value": e.value,
+            "in": "the monolithic system",
+            "cause": f"the {method} step {h:g} s is too long for the system's stiffest mode, or "
+            f"a load the circuit cannot hold; try a shorter step or --method "
+            f"trapezoidal",
+        }
     if getattr(system, "newton", None):
         summary["newton"] = system.newton
     if getattr(system, "reference_stats", None):
         summary["reference_stats"] = system.reference_stats
     result = RunResult(recorder.cols, data, summary, error=recorder.error, snapshots=recorder.snapshots)
-    stop = envelope.complete(result, run_plots(result, system.model, binding),
-                             RunInterrupted(result) if interrupted else None,
-                             on_interrupt=lambda: RunInterrupted(result))
+    stop = envelope.complete(
+        result,
+        run_plots(result, system.model, binding),
+        RunInterrupted(result) if interrupted else None,
+        on_interrupt=lambda: RunInterrupted(result),
+    )
     if stop is not None:
         raise stop
     return result
 
 
-def _integrate(system, y, t0, h, n_steps, sample, recorder, record_every, bar, wall0, method,
-               reference) -> bool:
+def _integrate(system, y, t0, h, n_steps, sample, recorder, record_every, bar, wall0, method, reference) -> bool:
     """The integrator's steps from the start row; True when Ctrl-C stopped them. An
     evaluation refused mid-step (a stage state the C models reject) is the run diverging
     there; the rows recorded so far are kept either way (``recorder.done``: steps made)."""
@@ -961,12 +1156,14 @@ def _integrate(system, y, t0, h, n_steps, sample, recorder, record_every, bar, w
     recorder.add(t0, y, c0)
     kwargs = reference if method == "reference" else {}
     try:
-        y, recorder.done = _INTEGRATORS[method](system, y, t0, h, n_steps, sample, recorder, record_every, bar,
-                                                wall0, **kwargs)
+        y, recorder.done = _INTEGRATORS[method](
+            system, y, t0, h, n_steps, sample, recorder, record_every, bar, wall0, **kwargs
+        )
     except (CosimError, HydraulicsError, SimulationError) as e:
         t_last = float(recorder.block[recorder.n - 1, 0]) if recorder.n else t0
-        recorder.error = recorder.error or DivergenceError(f"stopped after t = {t_last:.6g} s: {e}", t_last,
-                                                           "evaluation", math.nan)
+        recorder.error = recorder.error or DivergenceError(
+            f"stopped after t = {t_last:.6g} s: {e}", t_last, "evaluation", math.nan
+        )
     except KeyboardInterrupt:  # Ctrl-C: keep the rows so far, write the files, then stop the caller
         interrupted = True
     recorder.flush()

@@ -13,6 +13,7 @@ step loop (cosim/stepping/machine_run.py: the compiled loop or the Python steps)
 system of FMUs such as an imported SSP (cosim/stepping/fmu_group.py, kind 'fmus');
 the monolithic integrators (cosim/stepping/monolithic.py, kind 'monolithic').
 """
+
 from __future__ import annotations
 
 import enum
@@ -24,9 +25,10 @@ from cosim.errors import StepDiscarded
 
 class Status(enum.IntEnum):
     """How a macro step ended (the FMI 2.0 statuses a master acts on, FMI 2.0.4 4.2.3)."""
-    OK = 0           # every part is at t + H
-    DISCARD = 1      # a part refused the step: restore and redo it shorter, or stop
-    TERMINATED = 2   # a part ended the simulation: the run ends at the last step completed
+
+    OK = 0  # every part is at t + H
+    DISCARD = 1  # a part refused the step: restore and redo it shorter, or stop
+    TERMINATED = 2  # a part ended the simulation: the run ends at the last step completed
 
 
 @runtime_checkable
@@ -69,9 +71,11 @@ def register(kind: str, name: str) -> Callable[[StepperFactory], StepperFactory]
     """Decorator: make ``factory`` the stepper ``name`` of machines of ``kind`` ('machine':
     mechanics and hydraulics; 'fmus': a system of FMUs; 'monolithic': one system of
     equations)."""
+
     def add(factory: StepperFactory) -> StepperFactory:
         _REGISTRY[(kind, name)] = factory
         return factory
+
     return add
 
 

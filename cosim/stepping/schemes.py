@@ -48,6 +48,7 @@ Per macro step the Python step keeps to the batched exchange: one fmi2SetReal (a
 interpolating, one fmi2SetRealInputDerivatives), one fmi2DoStep, one fmi2GetReal and
 one compiled RK4 step of the mechanics.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -81,20 +82,20 @@ class LoopState:
         self.closed = cosim.closed_length
         u = slave.inputs
         # the valve commands; after them, with a system of FMUs, the inputs that connections feed
-        self.x_in, self.v_in = u[:na], u[na:2 * na]
+        self.x_in, self.v_in = u[:na], u[na : 2 * na]
         n_c = len(cosim.commands) if hasattr(cosim, "commands") else u.size - 2 * na
-        self.c_in = u[2 * na:2 * na + n_c]
+        self.c_in = u[2 * na : 2 * na + n_c]
         # a system of FMUs (cosim/fmi/system.py) steps its extra FMUs inside the exchange
         self.system = getattr(cosim, "system", None)
         self.outputs = slave.outputs
         self.F_out = slave.outputs[:na]
-        self.drive_forces = sim.drive_forces     # writable view into the mechanics
+        self.drive_forces = sim.drive_forces  # writable view into the mechanics
         # forces the mechanics use over the step (a view into them when contiguous)
         self.F_mech = self.drive_forces[self.act] if contiguous else np.empty(na)
-        self.F_k = np.array(self.F_out)          # forces at t_k (initial: the equilibrium forces)
+        self.F_k = np.array(self.F_out)  # forces at t_k (initial: the equilibrium forces)
         self.F_km1 = self.F_k.copy()
-        self.xd_k = np.zeros(na)                 # stroke rates at t_k
-        self.x = np.empty(na)                    # stroke and rate at the current step
+        self.xd_k = np.zeros(na)  # stroke rates at t_k
+        self.x = np.empty(na)  # stroke and rate at the current step
         self.xd = np.empty(na)
         self.x_k = np.empty(na)
         self.dF = np.empty(na)
@@ -151,7 +152,7 @@ class CouplingStrategy:
 
     name = ""
     compiled: int | None = None
-    hold_at_reversal = False   # extrapolate: hold F_k for an actuator whose rate changed sign
+    hold_at_reversal = False  # extrapolate: hold F_k for an actuator whose rate changed sign
 
     def __init__(self, scheme: Scheme):
         self.scheme = scheme
@@ -161,8 +162,10 @@ class CouplingStrategy:
     def check(self, cosim) -> None:
         """Refuse what this scheme cannot do with this FMU (before any step)."""
         if self.corrections and not cosim.slave.can_rollback:
-            raise CosimError(f"scheme {self.scheme.name} rolls the FMU back, but {cosim.slave.path.name} "
-                             f"cannot get and set its state (canGetAndSetFMUstate=false)")
+            raise CosimError(
+                f"scheme {self.scheme.name} rolls the FMU back, but {cosim.slave.path.name} "
+                f"cannot get and set its state (canGetAndSetFMUstate=false)"
+            )
 
     def mechanics_forces(self, s: LoopState) -> None:
         """The forces the mechanics use over [t_k, t_k+1]: F_k, or the linear extrapolant at
@@ -211,8 +214,8 @@ class CouplingStrategy:
         if s.interpolate:
             s.interpolate_rate()
         s.x_in[:] = s.x_k
-        s.slave.restore_state()      # also brings back the derivative saved at t_k:
-        s.send_inputs()              # send the inputs and the new derivative after it
+        s.slave.restore_state()  # also brings back the derivative saved at t_k:
+        s.send_inputs()  # send the inputs and the new derivative after it
         s.slave.do_step(t, s.H)
         s.slave.get_outputs()
 
@@ -231,7 +234,7 @@ class CouplingStrategy:
         s.slave.get_outputs()
         for c in range(self.corrections):
             if c == self.corrections - 1 and hasattr(s.slave, "release_state"):
-                s.slave.release_state()   # the last redo is not rolled back: fmi2True unless kept
+                s.slave.release_state()  # the last redo is not rolled back: fmi2True unless kept
             self.correct(s, t)
         s.F_km1[:] = s.F_k
         s.F_k[:] = s.F_out
@@ -242,14 +245,14 @@ class Jacobi(CouplingStrategy):
     """Both sides from t_k: the FMU gets x_k and ẋ_k, the mechanics the forces of t_k."""
 
     name = "jacobi"
-    compiled = 0   # HC_LOOP_JACOBI
+    compiled = 0  # HC_LOOP_JACOBI
 
     def fmu_displacement(self, dx, xd_k, H: float):
-        return H * xd_k   # the FMU moves at the rate of t_k, wherever the mechanics went
+        return H * xd_k  # the FMU moves at the rate of t_k, wherever the mechanics went
 
     def exchange(self, s, t):
         if s.system is not None:
-            s.system.jacobi(t, s.H)   # every connection from t_k, before any side steps
+            s.system.jacobi(t, s.H)  # every connection from t_k, before any side steps
         s.v_in[:] = s.xd
         s.slave.set_inputs()
         s.slave.do_step(t, s.H)
@@ -263,16 +266,16 @@ class GaussSeidel(CouplingStrategy):
     """The mechanics first; the FMU follows along the secant (and interpolated rate)."""
 
     name = "gauss-seidel"
-    compiled = 1   # HC_LOOP_GAUSS_SEIDEL
-    hold_at_reversal = True   # (not for jacobi: there it did not reduce the error)
+    compiled = 1  # HC_LOOP_GAUSS_SEIDEL
+    hold_at_reversal = True  # (not for jacobi: there it did not reduce the error)
 
     def exchange(self, s, t):
         s.apply_forces()
         s.sim.step_rk4(s.H)
         s.kinematics()
         if s.system is not None:
-            s.system.gauss_seidel(t, s.H)   # the extra FMUs after the mechanics, before the hydraulics
-        np.subtract(s.x, s.x_in, out=s.v_in)   # secant rate: the FMU ends where the mechanics did
+            s.system.gauss_seidel(t, s.H)  # the extra FMUs after the mechanics, before the hydraulics
+        np.subtract(s.x, s.x_in, out=s.v_in)  # secant rate: the FMU ends where the mechanics did
         s.v_in *= s.inv_H
         if s.interpolate:
             s.interpolate_rate()
@@ -280,13 +283,14 @@ class GaussSeidel(CouplingStrategy):
         s.slave.do_step(t, s.H)
 
 
-COUPLINGS: dict[str, type[CouplingStrategy]] = registered("machine")   # the registry's (cosim/stepping)
+COUPLINGS: dict[str, type[CouplingStrategy]] = registered("machine")  # the registry's (cosim/stepping)
 
 
 @dataclass(frozen=True)
 class Scheme:
     """A coupling scheme: the coupling (a key of COUPLINGS), the force rule and the number
     of corrector passes."""
+
     coupling: str = "gauss-seidel"
     forces: str = "extrapolate"
     corrections: int = 0

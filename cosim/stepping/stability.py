@@ -9,14 +9,15 @@ mechanics' own rate response to a small drive force. The macro-step map of that
 one-degree-of-freedom system under the run's scheme (its coupling and force rule) is then
 a 4×4 matrix; the stable step is the longest H whose spectral radius stays ≤ 1.
 """
+
 from __future__ import annotations
 
 import math
 
 import numpy as np
 
-PROBE_RATE = 0.05     # share of the friction's tanh velocity used as the probe rate (the slope's linear range)
-PROBE_SHORT = 1e-3    # share of H: the short probe step, over which the pressure barely moves
+PROBE_RATE = 0.05  # share of the friction's tanh velocity used as the probe rate (the slope's linear range)
+PROBE_SHORT = 1e-3  # share of H: the short probe step, over which the pressure barely moves
 
 
 def step_map(H: float, k: float, c: float, m: float, coupling: str, rule: str) -> np.ndarray:
@@ -58,7 +59,7 @@ def stable_step(k: float, c: float, m: float, coupling: str = "gauss-seidel", ru
     else:
         return math.inf
     if lo == 0.0:
-        return 0.0   # unstable at every step length (no damping to beat the coupling's lag)
+        return 0.0  # unstable at every step length (no damping to beat the coupling's lag)
     for _ in range(40):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if stable(mid) else (lo, mid)
@@ -100,7 +101,7 @@ def _force_slope(cosim, j: int, v: float, h: float, t: float) -> float:
     out = []
     for rate in (0.0, v):
         s.restore_state(0)
-        s.inputs[na:2 * na] = 0.0
+        s.inputs[na : 2 * na] = 0.0
         s.inputs[na + j] = rate
         s.set_inputs()
         s.do_step(t, h)
@@ -140,7 +141,7 @@ def _tanh_velocity(cosim, a) -> float:
     name = a.force.rsplit(".", 1)[0] + ".frictionTanhVelocity"
     try:
         return float(cosim.slave.start_value(name)) if cosim.slave.has(name) else 1e-3
-    except Exception:   # an FMU without start values for it: the default scale
+    except Exception:  # an FMU without start values for it: the default scale
         return 1e-3
 
 
@@ -151,7 +152,7 @@ def estimate(cosim, H: float, scheme) -> dict | None:
 
     try:
         kc = _interface(cosim, H)
-    except CosimError:   # a probe the FMU refused (e.g. a discarded step): no estimate, the run decides
+    except CosimError:  # a probe the FMU refused (e.g. a discarded step): no estimate, the run decides
         return None
     if kc is None:
         return None
@@ -159,8 +160,15 @@ def estimate(cosim, H: float, scheme) -> dict | None:
     rows = []
     for a, (k, c), m in zip(cosim.binding.actuators, kc, masses, strict=True):
         h = float(stable_step(k, c, m, scheme.coupling, scheme.forces)) if math.isfinite(m) else math.inf
-        rows.append({"name": a.actuator, "stiffness_N_per_m": k, "damping_N_s_per_m": c, "mass_kg": float(m),
-                     "stable_step_s": h})
+        rows.append(
+            {
+                "name": a.actuator,
+                "stiffness_N_per_m": k,
+                "damping_N_s_per_m": c,
+                "mass_kg": float(m),
+                "stable_step_s": h,
+            }
+        )
     worst = min(rows, key=lambda r: r["stable_step_s"]) if rows else None
     if worst is None or not math.isfinite(worst["stable_step_s"]):
         return None

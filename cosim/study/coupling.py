@@ -33,6 +33,7 @@ reference of each case is solve_ivp (Radau, rtol 1e-10) on the same hydraulics w
 the same prescribed inputs and the same supply-node method. The seed's claim is then
 checked as: h_SP / h_lumped ≥ 10 with the SP run's max pressure error < 1 % of pump.p.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -48,8 +49,13 @@ from cosim.output.results import OutputFolder
 from cosim.study.presets import StudyResult, run_cases, write_tables
 
 COMPARE_STEPS = (1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
-COMPARE_SCHEMES = ("jacobi/hold", "jacobi/extrapolate", "gauss-seidel/hold", "gauss-seidel/extrapolate",
-                   "gauss-seidel/extrapolate+1")
+COMPARE_SCHEMES = (
+    "jacobi/hold",
+    "jacobi/extrapolate",
+    "gauss-seidel/hold",
+    "gauss-seidel/extrapolate",
+    "gauss-seidel/extrapolate+1",
+)
 SMALL_VOLUMES = (1e-5, 1e-6, 1e-7, 1e-8)
 VOLUME_METHODS = {0: "lumped", 1: "singular perturbation"}
 
@@ -65,8 +71,10 @@ def _errors_against(result, reference, pressures, angles, ref_step):
     ok = (idx >= 0) & (idx < reference.time.size)
     idx, rows = idx[ok], np.nonzero(ok)[0]
     if np.max(np.abs(reference.time[idx] - t[rows])) > 1e-9:
-        raise CosimError("compare-coupling: a run's output times are not on the reference grid "
-                         "(steps must be multiples of the smallest step)")
+        raise CosimError(
+            "compare-coupling: a run's output times are not on the reference grid "
+            "(steps must be multiples of the smallest step)"
+        )
     ep = max(float(np.max(np.abs(result[p][rows] - reference[p][idx]))) for p in pressures)
     ea = max(float(np.max(np.abs(result[a][rows] - reference[a][idx]))) for a in angles)
     return ep, ea
@@ -83,14 +91,21 @@ def _compare_case(case: dict) -> dict:
         if kind == "cosim":
             r = run_cosim(case["model"], fmu=case["fmu"], macro_step=h, scheme=case["scheme"], **common)
         else:
-            r = run_monolithic(case["model"], method=case["method"], step=h,
-                               record_every=case.get("record_every", 1), **common)
+            r = run_monolithic(
+                case["model"], method=case["method"], step=h, record_every=case.get("record_every", 1), **common
+            )
         error = r.summary.get("stopped")
     except CosimError as e:
         r, error = None, str(e)
     wall = time.perf_counter() - t0
-    row = {"label": case["label"], "kind": kind, "scheme": case.get("scheme") or case.get("method"),
-           "step_s": h, "wall_time_s": wall, "stopped": error}
+    row = {
+        "label": case["label"],
+        "kind": kind,
+        "scheme": case.get("scheme") or case.get("method"),
+        "step_s": h,
+        "wall_time_s": wall,
+        "stopped": error,
+    }
     if r is not None:
         row["columns"] = r.columns
         row["data"] = r.data
@@ -98,9 +113,19 @@ def _compare_case(case: dict) -> dict:
     return row
 
 
-def compare_coupling(model=None, *, steps=COMPARE_STEPS, schemes=COMPARE_SCHEMES, duration: float = 2.0,
-                     inputs=None, fmu=None, jobs: int | None = None, output_dir=None,
-                     progress: bool | None = None, rtol: float = 1e-9) -> StudyResult:
+def compare_coupling(
+    model=None,
+    *,
+    steps=COMPARE_STEPS,
+    schemes=COMPARE_SCHEMES,
+    duration: float = 2.0,
+    inputs=None,
+    fmu=None,
+    jobs: int | None = None,
+    output_dir=None,
+    progress: bool | None = None,
+    rtol: float = 1e-9,
+) -> StudyResult:
     """Co-simulation (each scheme) vs monolithic RK4 vs monolithic trapezoidal vs the
     monolithic reference (solve_ivp Radau at ``rtol``) for each macro/fixed step.
     Rows: max pressure error [Pa] over the binding's pressures, max joint-angle error
@@ -116,8 +141,10 @@ def compare_coupling(model=None, *, steps=COMPARE_STEPS, schemes=COMPARE_SCHEMES
     base = steps[0]
     for s in steps:
         if abs(s / base - round(s / base)) > 1e-6:
-            raise CosimError(f"step {s:g} s is not a multiple of the smallest step {base:g} s "
-                             "(the errors are read on the reference's grid)")
+            raise CosimError(
+                f"step {s:g} s is not a multiple of the smallest step {base:g} s "
+                "(the errors are read on the reference's grid)"
+            )
     if not duration > steps[-1]:
         raise CosimError(f"duration {duration:g} s must exceed the largest step {steps[-1]:g} s")
     model_obj, binding, model_file = load_machine(model)
@@ -129,8 +156,16 @@ def compare_coupling(model=None, *, steps=COMPARE_STEPS, schemes=COMPARE_SCHEMES
 
     # the reference, on the grid of the smallest step (in this process, before the cases)
     t_ref = time.perf_counter()
-    reference = run_monolithic(str(model_file), method="reference", step=base, duration=duration, inputs=commands,
-                               plots=False, progress=False, rtol=rtol)
+    reference = run_monolithic(
+        str(model_file),
+        method="reference",
+        step=base,
+        duration=duration,
+        inputs=commands,
+        plots=False,
+        progress=False,
+        rtol=rtol,
+    )
     t_ref = time.perf_counter() - t_ref
     if reference.error is not None:
         raise CosimError(f"compare-coupling: the reference run failed: {reference.error}")
@@ -138,13 +173,33 @@ def compare_coupling(model=None, *, steps=COMPARE_STEPS, schemes=COMPARE_SCHEMES
     cases = []
     for h in steps:
         for sc in schemes:
-            cases.append(dict(kind="cosim", scheme=sc, label=f"cosim {sc} H={h:g}", step=h, model=str(model_file),
-                              fmu=fmu_path, inputs=commands, duration=duration))
+            cases.append(
+                dict(
+                    kind="cosim",
+                    scheme=sc,
+                    label=f"cosim {sc} H={h:g}",
+                    step=h,
+                    model=str(model_file),
+                    fmu=fmu_path,
+                    inputs=commands,
+                    duration=duration,
+                )
+            )
         for m in ("rk4", "trapezoidal"):
-            cases.append(dict(kind="monolithic", method=m, label=f"monolithic {m} h={h:g}", step=h,
-                              model=str(model_file), inputs=commands, duration=duration))
+            cases.append(
+                dict(
+                    kind="monolithic",
+                    method=m,
+                    label=f"monolithic {m} h={h:g}",
+                    step=h,
+                    model=str(model_file),
+                    inputs=commands,
+                    duration=duration,
+                )
+            )
     raw, interrupted = run_cases(_compare_case, cases, jobs, progress, "compare-coupling ")
     from cosim.stepping.master import RunResult
+
     rows = []
     for r in raw:
         row = {k: v for k, v in r.items() if k not in ("columns", "data")}
@@ -154,41 +209,73 @@ def compare_coupling(model=None, *, steps=COMPARE_STEPS, schemes=COMPARE_SCHEMES
             finished = abs(res.time[-1] - reference.time[-1]) < 1e-9
         else:
             ep, ea, finished = math.nan, math.nan, False
-        row.update(max_pressure_error_Pa=ep, max_angle_error_rad=ea,
-                   stable=bool(finished and not r.get("stopped") and math.isfinite(ep)))
+        row.update(
+            max_pressure_error_Pa=ep,
+            max_angle_error_rad=ea,
+            stable=bool(finished and not r.get("stopped") and math.isfinite(ep)),
+        )
         rows.append(row)
-    order = {(c["kind"], c.get("scheme") or c.get("method")): i for i, c in enumerate(cases[:len(schemes) + 2])}
+    order = {(c["kind"], c.get("scheme") or c.get("method")): i for i, c in enumerate(cases[: len(schemes) + 2])}
     rows.sort(key=lambda r: (order.get((r["kind"], r["scheme"]), 99), r["step_s"]))
     observed = _observed_orders(rows)
-    lines = [f"Valve input: {commands.description}; {duration:g} s; errors against the monolithic reference "
-             f"(solve_ivp Radau, rtol {rtol:g}; {t_ref:.1f} s wall) over {', '.join(pressures)} and "
-             f"{', '.join(angles)}", "",
-             "| coupling | scheme / integrator | step [ms] | max pressure error [bar] | max angle error [deg] "
-             "| stable | wall [s] |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        f"Valve input: {commands.description}; {duration:g} s; errors against the monolithic reference "
+        f"(solve_ivp Radau, rtol {rtol:g}; {t_ref:.1f} s wall) over {', '.join(pressures)} and "
+        f"{', '.join(angles)}",
+        "",
+        "| coupling | scheme / integrator | step [ms] | max pressure error [bar] | max angle error [deg] "
+        "| stable | wall [s] |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         stable = "yes" if r["stable"] else "NO" + (f" ({r['stopped'][:70]}…)" if r.get("stopped") else "")
-        lines.append(f"| {r['kind']} | {r['scheme']} | {1e3 * r['step_s']:g} | "
-                     f"{_fmt(r['max_pressure_error_Pa'], 1e-5)} | {_fmt(r['max_angle_error_rad'], 180 / math.pi)} | "
-                     f"{stable} | {r['wall_time_s']:.2f} |")
-    lines += ["", "Observed order: slope of log error vs log step between the two smallest stable steps whose "
-              "error is above 10× the smallest monolithic-RK4 error (the reference's floor):", "",
-              "| coupling | scheme / integrator | pressure order | angle order |", "|---|---|---|---|"]
+        lines.append(
+            f"| {r['kind']} | {r['scheme']} | {1e3 * r['step_s']:g} | "
+            f"{_fmt(r['max_pressure_error_Pa'], 1e-5)} | {_fmt(r['max_angle_error_rad'], 180 / math.pi)} | "
+            f"{stable} | {r['wall_time_s']:.2f} |"
+        )
+    lines += [
+        "",
+        "Observed order: slope of log error vs log step between the two smallest stable steps whose "
+        "error is above 10× the smallest monolithic-RK4 error (the reference's floor):",
+        "",
+        "| coupling | scheme / integrator | pressure order | angle order |",
+        "|---|---|---|---|",
+    ]
     for (kind, sc), (op, oa) in observed.items():
         lines.append(f"| {kind} | {sc} | {_fmt(op)} | {_fmt(oa)} |")
     if interrupted:
         lines.append(f"\n(interrupted: {len(rows)} of {len(cases)} cases finished)")
     table = "\n".join(lines)
-    result = StudyResult(rows, table, interrupted=interrupted,
-                         extra={"observed_orders": {f"{k[0]} {k[1]}": v for k, v in observed.items()},
-                                "reference_wall_time_s": t_ref})
+    result = StudyResult(
+        rows,
+        table,
+        interrupted=interrupted,
+        extra={"observed_orders": {f"{k[0]} {k[1]}": v for k, v in observed.items()}, "reference_wall_time_s": t_ref},
+    )
+
     def write(out: Path) -> None:
         write_tables(result, out, {"rows": rows, **result.extra})
-        _write_csv(out / "table.csv", rows, ["kind", "scheme", "step_s", "max_pressure_error_Pa",
-                                             "max_angle_error_rad", "stable", "wall_time_s", "stopped"])
+        _write_csv(
+            out / "table.csv",
+            rows,
+            [
+                "kind",
+                "scheme",
+                "step_s",
+                "max_pressure_error_Pa",
+                "max_angle_error_rad",
+                "stable",
+                "wall_time_s",
+                "stopped",
+            ],
+        )
         result.files["csv"] = out / "table.csv"
         if rows:
-            result.files["plot"] = _plot_compare(rows, out / "error_vs_step.png",
-                                                 case=f"{model_obj.name}, {commands.description}, {duration:g} s")
+            result.files["plot"] = _plot_compare(
+                rows, out / "error_vs_step.png", case=f"{model_obj.name}, {commands.description}, {duration:g} s"
+            )
+
     _write_study(folder, result, write)
     return result
 
@@ -206,13 +293,22 @@ def _write_study(folder, result: StudyResult, write) -> None:
 
 
 def _observed_orders(rows) -> dict:
-    floor_p = min((r["max_pressure_error_Pa"] for r in rows if r["kind"] == "monolithic" and r["scheme"] == "rk4"
-                   and r["stable"]), default=0.0)
-    floor_a = min((r["max_angle_error_rad"] for r in rows if r["kind"] == "monolithic" and r["scheme"] == "rk4"
-                   and r["stable"]), default=0.0)
+    floor_p = min(
+        (
+            r["max_pressure_error_Pa"]
+            for r in rows
+            if r["kind"] == "monolithic" and r["scheme"] == "rk4" and r["stable"]
+        ),
+        default=0.0,
+    )
+    floor_a = min(
+        (r["max_angle_error_rad"] for r in rows if r["kind"] == "monolithic" and r["scheme"] == "rk4" and r["stable"]),
+        default=0.0,
+    )
     groups: dict = {}
     for r in rows:
         groups.setdefault((r["kind"], r["scheme"]), []).append(r)
+
     def slope(rs, col, floor):
         # asymptotic order: the slope between the two smallest stable steps whose error
         # is above 10x the reference's floor (larger steps may sit near a stability limit)
@@ -222,8 +318,10 @@ def _observed_orders(rows) -> dict:
         (h1, e1), (h2, e2) = pts[0], pts[1]
         return float(math.log(e2 / e1) / math.log(h2 / h1))
 
-    return {key: (slope(rs, "max_pressure_error_Pa", floor_p), slope(rs, "max_angle_error_rad", floor_a))
-            for key, rs in groups.items()}
+    return {
+        key: (slope(rs, "max_pressure_error_Pa", floor_p), slope(rs, "max_angle_error_rad", floor_a))
+        for key, rs in groups.items()
+    }
 
 
 def _fmt(x, scale=1.0) -> str:
@@ -232,6 +330,7 @@ def _fmt(x, scale=1.0) -> str:
 
 def _write_csv(path: Path, rows: list[dict], keys: list[str]) -> None:
     import csv
+
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(keys)
@@ -241,8 +340,17 @@ def _write_csv(path: Path, rows: list[dict], keys: list[str]) -> None:
 
 # one (marker, line style) per scheme or integrator, so overlapping curves stay visible;
 # markers hollow and shrinking along the list, so equal points show as concentric marks
-COMPARE_MARKS = (("o", "-"), ("s", "--"), ("D", "-."), ("^", ":"), ("v", "-"), ("P", "--"), ("X", "-."),
-                 ("<", ":"), (">", "-"))
+COMPARE_MARKS = (
+    ("o", "-"),
+    ("s", "--"),
+    ("D", "-."),
+    ("^", ":"),
+    ("v", "-"),
+    ("P", "--"),
+    ("X", "-."),
+    ("<", ":"),
+    (">", "-"),
+)
 
 
 def compare_figure(rows, case: str | None = None):
@@ -268,17 +376,30 @@ def compare_figure(rows, case: str | None = None):
         size = max(4.0, 10.0 - 0.9 * g)
         label = f"{kind} {sc}"
         for ax, col, scale in panels:
-            pts = [(1e3 * r["step_s"], r[col] * scale) for r in rs
-                   if r["stable"] and math.isfinite(r[col]) and r[col] > 0]
+            pts = [
+                (1e3 * r["step_s"], r[col] * scale) for r in rs if r["stable"] and math.isfinite(r[col]) and r[col] > 0
+            ]
             if pts:
-                ax.plot(*zip(*pts), ls=ls, marker=marker, color=color, ms=size, mfc="none", mew=1.4, lw=1.3,
-                        label=label)
+                ax.plot(
+                    *zip(*pts), ls=ls, marker=marker, color=color, ms=size, mfc="none", mew=1.4, lw=1.3, label=label
+                )
             bad = [1e3 * r["step_s"] for r in rs if not r["stable"]]
             if bad:
                 any_bad = True
                 top = blended_transform_factory(ax.transData, ax.transAxes)
-                ax.plot(bad, [0.955] * len(bad), ls="none", marker=marker, color=color, ms=size, mfc="none",
-                        mew=1.4, transform=top, clip_on=False, label=f"{label}: diverged" if ax is axes[0] else None)
+                ax.plot(
+                    bad,
+                    [0.955] * len(bad),
+                    ls="none",
+                    marker=marker,
+                    color=color,
+                    ms=size,
+                    mfc="none",
+                    mew=1.4,
+                    transform=top,
+                    clip_on=False,
+                    label=f"{label}: diverged" if ax is axes[0] else None,
+                )
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     for ax, _col, _ in panels:
@@ -287,13 +408,22 @@ def compare_figure(rows, case: str | None = None):
         ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
         ax.xaxis.set_minor_formatter(NullFormatter())
-        if any_bad:   # room above the curves for the band of diverged cases
+        if any_bad:  # room above the curves for the band of diverged cases
             lo, hi = ax.get_ylim()
             ax.set_ylim(lo, hi * (hi / lo) ** 0.15)
             from matplotlib.patches import Rectangle
+
             ax.add_patch(Rectangle((0, 0.91), 1, 0.09, transform=ax.transAxes, color="#fde0dc", lw=0, zorder=0))
-            ax.text(0.01, 0.955, "diverged (no error value):", transform=ax.transAxes, fontsize=8,
-                    color="#b2182b", va="center", ha="left")
+            ax.text(
+                0.01,
+                0.955,
+                "diverged (no error value):",
+                transform=ax.transAxes,
+                fontsize=8,
+                color="#b2182b",
+                va="center",
+                ha="left",
+            )
         ax.set_xlabel("macro / integrator step [ms] (log scale)")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("max pressure error [bar]")
@@ -304,8 +434,11 @@ def compare_figure(rows, case: str | None = None):
     keep = [(h, text) for h, text in zip(handles, labels) if not text.endswith(": diverged")]
     if keep:
         fig.legend(*zip(*keep), loc="lower center", ncol=min(4, len(keep)), fontsize=8, frameon=False)
-    fig.suptitle("compare-coupling" + (f" ({case})" if case else "") + ": max error against the monolithic "
-                 "reference (solve_ivp Radau) vs step,\nco-simulation schemes and monolithic integrators", fontsize=10)
+    fig.suptitle(
+        "compare-coupling" + (f" ({case})" if case else "") + ": max error against the monolithic "
+        "reference (solve_ivp Radau) vs step,\nco-simulation schemes and monolithic integrators",
+        fontsize=10,
+    )
     rows_legend = math.ceil(len(keep) / 4) if keep else 0
     fig.tight_layout(rect=(0, 0.035 * rows_legend + 0.01, 1, 1))
     fig.set_layout_engine(None)
@@ -328,8 +461,7 @@ def _driver():
 
     f = compiled_library(C_SOURCES / "prescribed_rk4.c").hc_rk4_prescribed
     P, D, L = ctypes.c_void_p, ctypes.c_double, ctypes.c_long
-    f.argtypes = [P, P, ctypes.c_int, P, P, ctypes.c_int, P, P, L, D, D, D, D, L, P, L, P, P, P, P,
-                  P, ctypes.c_size_t]
+    f.argtypes = [P, P, ctypes.c_int, P, P, ctypes.c_int, P, P, L, D, D, D, D, L, P, L, P, P, P, P, P, ctypes.c_size_t]
     f.restype = ctypes.c_int
     return f
 
@@ -351,6 +483,7 @@ class PrescribedHydraulics:
             raise CosimError("prescribed inputs need a uniform time grid")
         self.dt = float(dt[0])
         from cosim.stepping.monolithic import _hydraulics_handles
+
         handles = _hydraulics_handles(hyd)
         self.n = len(hyd.state_names)
         self.state_offsets, self.derivative_offsets = handles["state_offsets"], handles["derivative_offsets"]
@@ -370,10 +503,30 @@ class PrescribedHydraulics:
         done = ctypes.c_long(0)
         lower = np.ascontiguousarray(lower, float)
         upper = np.ascontiguousarray(upper, float)
-        status = f(self._model, self._function, self.n, _address(self.state_offsets), _address(self.derivative_offsets),
-                   len(self.input_offsets), _address(self.input_offsets), _address(self.table), self.table.shape[0],
-                   float(self.times[0]), self.dt, float(t0), float(h), int(n_steps), _address(y), int(record_every),
-                   _address(record), _address(lower), _address(upper), ctypes.byref(done), self._msg, 512)
+        status = f(
+            self._model,
+            self._function,
+            self.n,
+            _address(self.state_offsets),
+            _address(self.derivative_offsets),
+            len(self.input_offsets),
+            _address(self.input_offsets),
+            _address(self.table),
+            self.table.shape[0],
+            float(self.times[0]),
+            self.dt,
+            float(t0),
+            float(h),
+            int(n_steps),
+            _address(y),
+            int(record_every),
+            _address(record),
+            _address(lower),
+            _address(upper),
+            ctypes.byref(done),
+            self._msg,
+            512,
+        )
         return status, int(done.value), record, self._msg.value.decode(errors="replace")
 
     def states_at(self, sol, times) -> np.ndarray:
@@ -390,6 +543,7 @@ class PrescribedHydraulics:
         from scipy.integrate import solve_ivp
 
         from cosim.stepping.monolithic import fixed_scale_jacobian
+
         hyd = self.hyd
         nominal = np.array([(s.nominal or 1.0) for s, _ in hyd.table.states])
 
@@ -402,15 +556,23 @@ class PrescribedHydraulics:
 
         # segments between the table's kinks would be exact; the kinks are mild (C0
         # inputs), Radau's error control handles them at this tolerance
-        sol = solve_ivp(f, (t0, t1), np.array(y0, float), method="Radau", rtol=rtol, atol=rtol * nominal,
-                        jac=jac, dense_output=True, max_step=10 * self.dt)
+        sol = solve_ivp(
+            f,
+            (t0, t1),
+            np.array(y0, float),
+            method="Radau",
+            rtol=rtol,
+            atol=rtol * nominal,
+            jac=jac,
+            dense_output=True,
+            max_step=10 * self.dt,
+        )
         if sol.status != 0:
             raise CosimError(f"small-volume reference failed: {sol.message}")
         return sol
 
 
-def _prescribed_setup(model_file: str, step_time: float, window: float, amplitude: float | None,
-                      table_step: float):
+def _prescribed_setup(model_file: str, step_time: float, window: float, amplitude: float | None, table_step: float):
     """Monolithic reference of the crane (default circuit) → input table and start parameters."""
     from cosim.api import load_machine
     from cosim.machine.inputs import step_input
@@ -421,8 +583,9 @@ def _prescribed_setup(model_file: str, step_time: float, window: float, amplitud
     valve = st.valve or binding.command_names[0]
     amp = st.step_amplitude if amplitude is None else amplitude
     commands = step_input(valve, amp, step_time)
-    ref = run_monolithic(model_file, method="reference", step=table_step, duration=window, inputs=commands,
-                         plots=False, progress=False)
+    ref = run_monolithic(
+        model_file, method="reference", step=table_step, duration=window, inputs=commands, plots=False, progress=False
+    )
     if ref.error is not None:
         raise CosimError(f"small-volume study: the crane reference run failed: {ref.error}")
     return ref, binding, commands
@@ -470,9 +633,12 @@ def _hydraulics_prober(case: dict):
 
     grid = np.linspace(t0, t1, 1001)
     states = ph.states_at(sol, grid)
-    traces = {"trace_time": grid,
-              "trace_supply": states[:, hyd.state_names.index("supply.p")] if "supply.p" in hyd.state_names else None,
-              "trace_pressures": states[:, pressures], "reference_nfev": int(sol.nfev)}
+    traces = {
+        "trace_time": grid,
+        "trace_supply": states[:, hyd.state_names.index("supply.p")] if "supply.p" in hyd.state_names else None,
+        "trace_pressures": states[:, pressures],
+        "reference_nfev": int(sol.nfev),
+    }
     return probe, hyd.stiffest_eigenvalue() if hasattr(hyd, "stiffest_eigenvalue") else 0.0, traces
 
 
@@ -484,8 +650,9 @@ def _monolithic_prober(case: dict):
     from cosim.stepping.monolithic import run_monolithic
 
     values = {"supply.V": case["volume"], "supply.method": case["method"]}
-    common = dict(duration=case["window"], inputs=case["commands"], plots=False, progress=False,
-                  hydraulics_values=values)
+    common = dict(
+        duration=case["window"], inputs=case["commands"], plots=False, progress=False, hydraulics_values=values
+    )
     ref = run_monolithic(case["model"], method="reference", step=case["reference_grid"], **common)
     if ref.error is not None:
         raise CosimError(f"small-volume monolithic reference (V = {case['volume']:g}) failed: {ref.error}")
@@ -507,8 +674,11 @@ def _monolithic_prober(case: dict):
     probe_model = JibHydraulics()
     probe_model.set_many(values)
     sel = np.linspace(0, ref.time.size - 1, 1001).astype(int)
-    traces = {"trace_time": ref.time[sel], "trace_supply": ref["supply.p"][sel] if "supply.p" in ref.columns else None,
-              "trace_pressures": np.column_stack([ref[n][sel] for n in names])}
+    traces = {
+        "trace_time": ref.time[sel],
+        "trace_supply": ref["supply.p"][sel] if "supply.p" in ref.columns else None,
+        "trace_pressures": np.column_stack([ref[n][sel] for n in names]),
+    }
     return probe, probe_model.stiffest_eigenvalue(), traces
 
 
@@ -525,17 +695,19 @@ def _small_volume_case(case: dict) -> dict:
     def largest(criterion, h_guess):
         """Largest h with criterion(h) true: bracket by doubling/halving from h_guess, then
         bisection in log h to a ratio of 1 + rel_tol."""
+
         def test(h):
             if h not in cache:
                 cache[h] = probe(h)
             return criterion(cache[h])
+
         h = min(h_guess, case["h_max"])
         if test(h):
             lo = h
             while True:
                 hi = min(2 * lo, case["h_max"])
                 if hi <= lo:
-                    return lo, cache[lo], True   # stable up to the largest step tried
+                    return lo, cache[lo], True  # stable up to the largest step tried
                 if not test(hi):
                     break
                 lo = hi
@@ -557,24 +729,33 @@ def _small_volume_case(case: dict) -> dict:
     guess = min(case["h_max"], 2.78 / lam) if lam > 0 else 1e-4
     h_stable, at_stable, capped = largest(lambda r: r[0], guess)
     h_accurate, at_accurate, capped_accurate = largest(lambda r: r[0] and r[1] < 0.01 * p_pump, h_stable)
-    row = {"label": f"V={case['volume']:g} {VOLUME_METHODS[case['method']]}", "volume_m3": case["volume"],
-           "method": case["method"], "method_name": VOLUME_METHODS[case["method"]],
-           "stiffest_eigenvalue_bound": lam, "h_bound_rk4": 2.78 / lam if lam > 0 else math.nan,
-           "largest_stable_step_s": h_stable,
-           "error_at_stable_step_Pa": at_stable[1] if at_stable else math.nan,
-           "error_at_stable_step_pct_pump": 100 * at_stable[1] / p_pump if at_stable else math.nan,
-           "wall_at_stable_step_s": at_stable[2] if at_stable else math.nan,
-           "steps_at_stable_step": at_stable[3] if at_stable else 0,
-           "largest_accurate_step_s": h_accurate,
-           "error_at_accurate_step_pct_pump": 100 * at_accurate[1] / p_pump if at_accurate else math.nan,
-           "stable_step_capped": capped, "accurate_step_capped": capped_accurate, "probes": len(cache), "case_wall_time_s": time.perf_counter() - t_case,
-           "system": case["system"]}
+    row = {
+        "label": f"V={case['volume']:g} {VOLUME_METHODS[case['method']]}",
+        "volume_m3": case["volume"],
+        "method": case["method"],
+        "method_name": VOLUME_METHODS[case["method"]],
+        "stiffest_eigenvalue_bound": lam,
+        "h_bound_rk4": 2.78 / lam if lam > 0 else math.nan,
+        "largest_stable_step_s": h_stable,
+        "error_at_stable_step_Pa": at_stable[1] if at_stable else math.nan,
+        "error_at_stable_step_pct_pump": 100 * at_stable[1] / p_pump if at_stable else math.nan,
+        "wall_at_stable_step_s": at_stable[2] if at_stable else math.nan,
+        "steps_at_stable_step": at_stable[3] if at_stable else 0,
+        "largest_accurate_step_s": h_accurate,
+        "error_at_accurate_step_pct_pump": 100 * at_accurate[1] / p_pump if at_accurate else math.nan,
+        "stable_step_capped": capped,
+        "accurate_step_capped": capped_accurate,
+        "probes": len(cache),
+        "case_wall_time_s": time.perf_counter() - t_case,
+        "system": case["system"],
+    }
     row.update(traces)
     return row
 
 
-def _small_volume_options(system: str, volumes, methods, window: float, step_time: float,
-                          divergence_bound: float) -> tuple[list[float], list[int]]:
+def _small_volume_options(
+    system: str, volumes, methods, window: float, step_time: float, divergence_bound: float
+) -> tuple[list[float], list[int]]:
     """(volumes, methods) as numbers, the study's options checked in range (before anything is
     loaded or written)."""
     if system not in ("hydraulics", "monolithic"):
@@ -587,8 +768,10 @@ def _small_volume_options(system: str, volumes, methods, window: float, step_tim
     if not (0 < step_time < window):
         raise CosimError(f"step time {step_time:g} s must lie inside the window (0 … {window:g} s)")
     if not (0 < divergence_bound <= 1):
-        raise CosimError(f"divergence bound {divergence_bound:g} out of range (allowed: 0 < bound ≤ 1, "
-                         "a fraction of the pump pressure)")
+        raise CosimError(
+            f"divergence bound {divergence_bound:g} out of range (allowed: 0 < bound ≤ 1, "
+            "a fraction of the pump pressure)"
+        )
     return volumes, methods
 
 
@@ -630,46 +813,80 @@ def _small_volume_claims(by: dict, volumes) -> list[dict]:
         if lumped and sp:
             ratio = sp["largest_stable_step_s"] / lumped["largest_stable_step_s"]
             ok = ratio >= 10 and sp["error_at_stable_step_pct_pump"] < 1.0
-            claims.append({"volume_m3": v, "step_ratio": ratio, "sp_error_pct_pump": sp["error_at_stable_step_pct_pump"],
-                           "accurate_step_ratio": sp["largest_accurate_step_s"] / lumped["largest_accurate_step_s"],
-                           "claim_holds": bool(ok)})
+            claims.append(
+                {
+                    "volume_m3": v,
+                    "step_ratio": ratio,
+                    "sp_error_pct_pump": sp["error_at_stable_step_pct_pump"],
+                    "accurate_step_ratio": sp["largest_accurate_step_s"] / lumped["largest_accurate_step_s"],
+                    "claim_holds": bool(ok),
+                }
+            )
     return claims
 
 
-def _small_volume_table(rows, claims, *, system, commands, window, p_max, p_pump, divergence_bound, rel_tol,
-                        interrupted, n_cases) -> str:
+def _small_volume_table(
+    rows, claims, *, system, commands, window, p_max, p_pump, divergence_bound, rel_tol, interrupted, n_cases
+) -> str:
     """The Markdown table of the steps per case and of the claim per volume."""
-    what = ("Hydraulics alone, prescribed crane motion (monolithic reference" if system == "hydraulics"
-            else "Monolithic crane (mechanics + hydraulics, one RK4; reference solve_ivp Radau of the same system")
-    lines = [f"{what}, {commands.description}), "
-             f"window 0 … {window:g} s, fixed-step RK4; stable = finite, pressures in [0, {p_max / 1e5:g}] bar, "
-             f"error < {100 * divergence_bound:g} % of pump.p = {p_pump / 1e5:g} bar; bisection to "
-             f"{100 * rel_tol:g} %", "",
-             "| supply.V [m³] | method | RK4 bound 2.78/λ [s] | largest stable step [s] | error there [% pump] "
-             "| wall there [s] | largest step with error < 1 % [s] | SP vs lumped model [bar] |",
-             "|---|---|---|---|---|---|---|---|"]
+    what = (
+        "Hydraulics alone, prescribed crane motion (monolithic reference"
+        if system == "hydraulics"
+        else "Monolithic crane (mechanics + hydraulics, one RK4; reference solve_ivp Radau of the same system"
+    )
+    lines = [
+        f"{what}, {commands.description}), "
+        f"window 0 … {window:g} s, fixed-step RK4; stable = finite, pressures in [0, {p_max / 1e5:g}] bar, "
+        f"error < {100 * divergence_bound:g} % of pump.p = {p_pump / 1e5:g} bar; bisection to "
+        f"{100 * rel_tol:g} %",
+        "",
+        "| supply.V [m³] | method | RK4 bound 2.78/λ [s] | largest stable step [s] | error there [% pump] "
+        "| wall there [s] | largest step with error < 1 % [s] | SP vs lumped model [bar] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['volume_m3']:g} | {r['method_name']} | {r['h_bound_rk4']:.3g} | "
-                     f"{'≥ ' if r['stable_step_capped'] else ''}{r['largest_stable_step_s']:.3g} | "
-                     f"{r['error_at_stable_step_pct_pump']:.3g} | {r['wall_at_stable_step_s']:.3g} | "
-                     f"{'≥ ' if r['accurate_step_capped'] else ''}{r['largest_accurate_step_s']:.3g} | "
-                     f"{_fmt(r.get('sp_vs_lumped_reference_Pa', math.nan), 1e-5)} |")
-    lines += ["", "Seed 000's claim — SP allows ≥ 10× the lumped stable step at a pressure error < 1 % of pump pressure:",
-              "", "| supply.V [m³] | stable-step ratio SP/lumped | SP error at its stable step [% pump] "
-              "| accurate-step ratio | claim holds |", "|---|---|---|---|---|"]
+        lines.append(
+            f"| {r['volume_m3']:g} | {r['method_name']} | {r['h_bound_rk4']:.3g} | "
+            f"{'≥ ' if r['stable_step_capped'] else ''}{r['largest_stable_step_s']:.3g} | "
+            f"{r['error_at_stable_step_pct_pump']:.3g} | {r['wall_at_stable_step_s']:.3g} | "
+            f"{'≥ ' if r['accurate_step_capped'] else ''}{r['largest_accurate_step_s']:.3g} | "
+            f"{_fmt(r.get('sp_vs_lumped_reference_Pa', math.nan), 1e-5)} |"
+        )
+    lines += [
+        "",
+        "Seed 000's claim — SP allows ≥ 10× the lumped stable step at a pressure error < 1 % of pump pressure:",
+        "",
+        "| supply.V [m³] | stable-step ratio SP/lumped | SP error at its stable step [% pump] "
+        "| accurate-step ratio | claim holds |",
+        "|---|---|---|---|---|",
+    ]
     for c in claims:
-        lines.append(f"| {c['volume_m3']:g} | {c['step_ratio']:.3g} | {c['sp_error_pct_pump']:.3g} | "
-                     f"{c['accurate_step_ratio']:.3g} | {'yes' if c['claim_holds'] else 'NO'} |")
+        lines.append(
+            f"| {c['volume_m3']:g} | {c['step_ratio']:.3g} | {c['sp_error_pct_pump']:.3g} | "
+            f"{c['accurate_step_ratio']:.3g} | {'yes' if c['claim_holds'] else 'NO'} |"
+        )
     if interrupted:
         lines.append(f"\n(interrupted: {len(rows)} of {n_cases} cases finished)")
     return "\n".join(lines)
 
 
-def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), window: float = 0.1,
-                       step_time: float = 0.01, amplitude: float | None = None, divergence_bound: float = 0.10,
-                       rel_tol: float = 0.02, h_max: float = 5e-3, table_step: float = 1e-4,
-                       system: str = "hydraulics", jobs: int | None = None, output_dir=None,
-                       progress: bool | None = None) -> StudyResult:
+def small_volume_study(
+    model=None,
+    *,
+    volumes=SMALL_VOLUMES,
+    methods=(0, 1),
+    window: float = 0.1,
+    step_time: float = 0.01,
+    amplitude: float | None = None,
+    divergence_bound: float = 0.10,
+    rel_tol: float = 0.02,
+    h_max: float = 5e-3,
+    table_step: float = 1e-4,
+    system: str = "hydraulics",
+    jobs: int | None = None,
+    output_dir=None,
+    progress: bool | None = None,
+) -> StudyResult:
     """Largest stable fixed RK4 step of the hydraulics with the supply node lumped vs
     singular perturbation, for each ``supply.V`` in ``volumes`` (m³); see the module text
     for the set-up and the definition of stable. Window [0, window] s with the binding's
@@ -685,11 +902,13 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
     source = binding.fmu_model()
     ref, binding, commands = _prescribed_setup(str(model_file), step_time, window, amplitude, table_step)
     from cosim.stepping.monolithic import monolithic_system
+
     crane, _ = monolithic_system(str(model_file))
     crane.start()
     init = dict(crane.cs.initial_parameters)
     hyd = crane.hyd
     from fmu_build.table import TableError
+
     for v in volumes:
         try:
             hyd.table.variable("supply.V").check_value(v)
@@ -698,32 +917,73 @@ def small_volume_study(model=None, *, volumes=SMALL_VOLUMES, methods=(0, 1), win
     inputs = _prescribed_inputs(ref, binding, hyd)
     p_max = crane.cs.pressure_limits()[1]
     p_pump = float(init.get("pump.p", hyd.get("pump.p")))
-    cases = [dict(source=str(source), preset=binding.default_preset, initial_parameters=init, volume=v, method=m,
-                  times=ref.time, table=inputs, p_max=p_max, pump_pressure=p_pump,
-                  divergence_bound=divergence_bound, rel_tol=rel_tol, h_max=h_max,
-                  system=system, model=str(model_file), window=window, commands=commands, reference_grid=1e-5,
-                  pressure_names=[n for (sv, _), n in zip(hyd.table.states, hyd.state_names) if sv.unit == "Pa"],
-                  label=f"V={v:g} {VOLUME_METHODS[m]}")
-             for v in volumes for m in methods]
+    cases = [
+        dict(
+            source=str(source),
+            preset=binding.default_preset,
+            initial_parameters=init,
+            volume=v,
+            method=m,
+            times=ref.time,
+            table=inputs,
+            p_max=p_max,
+            pump_pressure=p_pump,
+            divergence_bound=divergence_bound,
+            rel_tol=rel_tol,
+            h_max=h_max,
+            system=system,
+            model=str(model_file),
+            window=window,
+            commands=commands,
+            reference_grid=1e-5,
+            pressure_names=[n for (sv, _), n in zip(hyd.table.states, hyd.state_names) if sv.unit == "Pa"],
+            label=f"V={v:g} {VOLUME_METHODS[m]}",
+        )
+        for v in volumes
+        for m in methods
+    ]
     raw, interrupted = run_cases(_small_volume_case, cases, jobs, progress, "small-volume ")
     raw.sort(key=lambda r: (-r["volume_m3"], r["method"]))
     rows, by = _small_volume_rows(raw)
     claims = _small_volume_claims(by, volumes)
-    table = _small_volume_table(rows, claims, system=system, commands=commands, window=window, p_max=p_max,
-                                p_pump=p_pump, divergence_bound=divergence_bound, rel_tol=rel_tol,
-                                interrupted=interrupted, n_cases=len(cases))
+    table = _small_volume_table(
+        rows,
+        claims,
+        system=system,
+        commands=commands,
+        window=window,
+        p_max=p_max,
+        p_pump=p_pump,
+        divergence_bound=divergence_bound,
+        rel_tol=rel_tol,
+        interrupted=interrupted,
+        n_cases=len(cases),
+    )
     result = StudyResult(rows, table, interrupted=interrupted, extra={"claims": claims})
 
     def write(out: Path) -> None:
         write_tables(result, out, {"rows": rows, "claims": claims})
-        _write_csv(out / "table.csv", rows, ["volume_m3", "method_name", "h_bound_rk4", "largest_stable_step_s",
-                                             "error_at_stable_step_pct_pump", "wall_at_stable_step_s",
-                                             "largest_accurate_step_s", "error_at_accurate_step_pct_pump",
-                                             "sp_vs_lumped_reference_Pa"])
+        _write_csv(
+            out / "table.csv",
+            rows,
+            [
+                "volume_m3",
+                "method_name",
+                "h_bound_rk4",
+                "largest_stable_step_s",
+                "error_at_stable_step_pct_pump",
+                "wall_at_stable_step_s",
+                "largest_accurate_step_s",
+                "error_at_accurate_step_pct_pump",
+                "sp_vs_lumped_reference_Pa",
+            ],
+        )
         result.files["csv"] = out / "table.csv"
         if rows:
-            result.files["plot"] = _plot_small_volume(raw, out / "small_volume.png",
-                                                      case=f"{commands.description}, window 0–{window:g} s")
+            result.files["plot"] = _plot_small_volume(
+                raw, out / "small_volume.png", case=f"{commands.description}, window 0–{window:g} s"
+            )
+
     _write_study(folder, result, write)
     return result
 
@@ -748,16 +1008,40 @@ def small_volume_figure(raw, case: str | None = None):
         accurate = np.array([r["largest_accurate_step_s"] for r in rs], dtype=float)
         name = VOLUME_METHODS[m]
         same = np.allclose(stable, accurate, rtol=1e-9, equal_nan=True)
-        ax.plot(v, stable, "-", marker=marker, color=color, ms=7, lw=1.6,
-                label=f"{name}: largest stable step" + (" = largest step with error < 1 %" if same else ""))
+        ax.plot(
+            v,
+            stable,
+            "-",
+            marker=marker,
+            color=color,
+            ms=7,
+            lw=1.6,
+            label=f"{name}: largest stable step" + (" = largest step with error < 1 %" if same else ""),
+        )
         if not same:
-            ax.plot(v, accurate, "--", marker=marker, color=color, ms=7, mfc="white", lw=1.2,
-                    label=f"{name}: largest step with error < 1 %")
+            ax.plot(
+                v,
+                accurate,
+                "--",
+                marker=marker,
+                color=color,
+                ms=7,
+                mfc="white",
+                lw=1.2,
+                label=f"{name}: largest step with error < 1 %",
+            )
         capped = [r["stable_step_capped"] or r["accurate_step_capped"] for r in rs]
         if any(capped):
             sel = np.array(capped)
-            ax.plot(v[sel], stable[sel] * 1.25, ls="none", marker="^", color=color, ms=8,
-                    label=f"{name}: ≥ (still stable at the largest step tried)")
+            ax.plot(
+                v[sel],
+                stable[sel] * 1.25,
+                ls="none",
+                marker="^",
+                color=color,
+                ms=8,
+                label=f"{name}: ≥ (still stable at the largest step tried)",
+            )
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("supply.V [m³]")
@@ -767,11 +1051,14 @@ def small_volume_figure(raw, case: str | None = None):
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=1, frameon=False)
 
     ax = axes[1]
-    traces = [(r, np.asarray(r["trace_time"], dtype=float), np.asarray(r["trace_supply"], dtype=float) / 1e5)
-              for r in raw if r.get("trace_supply") is not None and len(r["trace_supply"])]
+    traces = [
+        (r, np.asarray(r["trace_time"], dtype=float), np.asarray(r["trace_supply"], dtype=float) / 1e5)
+        for r in raw
+        if r.get("trace_supply") is not None and len(r["trace_supply"])
+    ]
     if traces:
         allv = np.concatenate([y for _, _, y in traces])
-        tol = 0.0025 * max(float(np.nanmax(allv) - np.nanmin(allv)), 1e-12)   # about a pixel of the panel
+        tol = 0.0025 * max(float(np.nanmax(allv) - np.nanmin(allv)), 1e-12)  # about a pixel of the panel
         groups: list[list] = []
         for tr in traces:
             for g in groups:
@@ -793,13 +1080,24 @@ def small_volume_figure(raw, case: str | None = None):
     ax.grid(True, alpha=0.3)
     if traces:
         import textwrap
+
         h, texts = ax.get_legend_handles_labels()
-        ax.legend(h, [textwrap.fill(x, 70) for x in texts], fontsize=8, loc="upper center",
-                  bbox_to_anchor=(0.5, -0.13), ncol=1, frameon=False)
+        ax.legend(
+            h,
+            [textwrap.fill(x, 70) for x in texts],
+            fontsize=8,
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.13),
+            ncol=1,
+            frameon=False,
+        )
     system = {r.get("system") for r in raw}
-    what = ("the monolithic crane" if system == {"monolithic"} else "the hydraulics with the crane's motion prescribed")
-    fig.suptitle(f"small-volume study: supply node lumped ODE vs singular perturbation, fixed-step RK4 on {what}"
-                 + (f"\n({case})" if case else ""), fontsize=10)
+    what = "the monolithic crane" if system == {"monolithic"} else "the hydraulics with the crane's motion prescribed"
+    fig.suptitle(
+        f"small-volume study: supply node lumped ODE vs singular perturbation, fixed-step RK4 on {what}"
+        + (f"\n({case})" if case else ""),
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.set_layout_engine(None)
     fig.layout_done = True
@@ -817,21 +1115,35 @@ def _plot_small_volume(raw, path: Path, case: str | None = None) -> Path:
 def run_command(args) -> int:
     """Run a command registered by add_commands; returns the exit code (errors raise CosimError)."""
     from cosim.cli.args import parse_floats
+
     progress = False if args.no_progress else None
     if getattr(args, "coupling", None) == "monolithic" and args.command in (None, "run"):
         return _run_monolithic_command(args, progress)
     if args.command == "compare-coupling":
         steps = parse_floats(args.steps, "--steps") if args.steps else COMPARE_STEPS
         schemes = [x.strip() for x in args.schemes.split(",")] if args.schemes else COMPARE_SCHEMES
-        result = compare_coupling(args.model, steps=steps, schemes=schemes, duration=args.duration, fmu=args.fmu,
-                                  jobs=args.jobs, output_dir=Path(args.output or "results/compare-coupling"),
-                                  progress=progress)
+        result = compare_coupling(
+            args.model,
+            steps=steps,
+            schemes=schemes,
+            duration=args.duration,
+            fmu=args.fmu,
+            jobs=args.jobs,
+            output_dir=Path(args.output or "results/compare-coupling"),
+            progress=progress,
+        )
     else:
         volumes = parse_floats(args.volumes, "--volumes") if args.volumes else SMALL_VOLUMES
-        result = small_volume_study(args.model, volumes=volumes, window=args.window, step_time=args.step_time,
-                                    system=args.system,
-                                    jobs=args.jobs, output_dir=Path(args.output or "results/small-volume"),
-                                    progress=progress)
+        result = small_volume_study(
+            args.model,
+            volumes=volumes,
+            window=args.window,
+            step_time=args.step_time,
+            system=args.system,
+            jobs=args.jobs,
+            output_dir=Path(args.output or "results/small-volume"),
+            progress=progress,
+        )
     print(result.table)
     print("files: " + ", ".join(str(p) for p in result.files.values()))
     return 130 if result.interrupted else 0
@@ -842,13 +1154,24 @@ def _run_monolithic_command(args, progress) -> int:
     from cosim.stepping.monolithic import run_monolithic
 
     if args.fmu:
-        raise CosimError("--fmu: the monolithic coupling compiles the model's C sources through the cffi binding "
-                         "and uses no FMU; drop --fmu or use --coupling cosim")
+        raise CosimError(
+            "--fmu: the monolithic coupling compiles the model's C sources through the cffi binding "
+            "and uses no FMU; drop --fmu or use --coupling cosim"
+        )
     if args.scheme:
         raise CosimError("--scheme is a co-simulation option; with --coupling monolithic choose --method")
     out = Path(args.output or "results/run-monolithic")
-    result = run_monolithic(args.model, method=args.method, preset=args.preset, inputs=parse_inputs(args.input),
-                            duration=args.duration, step=args.macro_step, parameters=parse_set(args.set),
-                            output_dir=out, plots=not args.no_plots, progress=progress,
-                            record_every=args.record_every)
+    result = run_monolithic(
+        args.model,
+        method=args.method,
+        preset=args.preset,
+        inputs=parse_inputs(args.input),
+        duration=args.duration,
+        step=args.macro_step,
+        parameters=parse_set(args.set),
+        output_dir=out,
+        plots=not args.no_plots,
+        progress=progress,
+        record_every=args.record_every,
+    )
     return report_run(result)

@@ -8,6 +8,7 @@ Dask task that runs ``run_cosim`` in a worker process; one CSV table in the stud
 gets one row per case as cases finish, and a rerun skips the cases already in it.
 Schema and behaviour: docs/study.md.
 """
+
 from __future__ import annotations
 
 import csv
@@ -31,21 +32,21 @@ from fmu_build import schema
 from .responses import RESPONSE_KINDS, STEP_KINDS, response_unit  # noqa: F401  (public here too)
 from .schema import Range, StudyFile
 
-RESPONSE_KEYS = ("name", "signal", "kind", "window", "frequency", "step_time", "band", "pressure",
-                 "return_pressure")
+RESPONSE_KEYS = ("name", "signal", "kind", "window", "frequency", "step_time", "band", "pressure", "return_pressure")
 SPECIAL_FACTORS = ("preset", "amplitude", "frequency", "macro_step", "scheme")
 TABLE = "cases.csv"
 FIXED = "study.json"
 BASE_COLUMNS = ("case", "status", "stopped_at", "message", "wall_time_s", "worker")
-MAX_CASES = 1_000_000   # a case is a whole run (about a second): more is days of a cluster, or a typo
-MAX_STEPS = 10**8       # macro steps per case (its time grid and rows are built in memory)
-DEFAULT_CASE_TIMEOUT = 1800.0   # s of wall time per case: far beyond a real case, and a hang ends
-CASE_STARTED = "cosim-case-started"   # the event a worker logs as it starts a case (run_case)
+MAX_CASES = 1_000_000  # a case is a whole run (about a second): more is days of a cluster, or a typo
+MAX_STEPS = 10**8  # macro steps per case (its time grid and rows are built in memory)
+DEFAULT_CASE_TIMEOUT = 1800.0  # s of wall time per case: far beyond a real case, and a hang ends
+CASE_STARTED = "cosim-case-started"  # the event a worker logs as it starts a case (run_case)
 
 
 @dataclass
 class Study:
     """A checked study file: the fixed run settings, the cases (one dict of factor values each), the responses."""
+
     source: Path
     model: str | None
     fmu: str | None
@@ -54,19 +55,27 @@ class Study:
     duration: float
     macro_step: float | None
     scheme: str | None
-    factors: dict[str, list]          # name → values (grid) or {start, stop} (sample)
+    factors: dict[str, list]  # name → values (grid) or {start, stop} (sample)
     design: dict
     responses: list[dict]
     cases: list[dict] = field(default_factory=list)
-    case_folders: bool = False        # each case's results.csv, summary.json, case.json in DIR/cases/KEY
-    fmus: dict | None = None          # preset → FMU file (the API's sweeps); else built per preset
-    folder_name: object = None        # factors → a case folder's name (the sweeps'); default cases/KEY
+    case_folders: bool = False  # each case's results.csv, summary.json, case.json in DIR/cases/KEY
+    fmus: dict | None = None  # preset → FMU file (the API's sweeps); else built per preset
+    folder_name: object = None  # factors → a case folder's name (the sweeps'); default cases/KEY
 
     def fixed(self) -> dict:
         """What must not change between a study folder's runs (the table's meaning and columns)."""
-        return dict(model=self.model, fmu=self.fmu, preset=self.preset, inputs=self.inputs,
-                    duration=self.duration, macro_step=self.macro_step, scheme=self.scheme,
-                    factors=list(self.factors), responses=self.responses)
+        return dict(
+            model=self.model,
+            fmu=self.fmu,
+            preset=self.preset,
+            inputs=self.inputs,
+            duration=self.duration,
+            macro_step=self.macro_step,
+            scheme=self.scheme,
+            factors=list(self.factors),
+            responses=self.responses,
+        )
 
     def signals(self) -> list[str]:
         """The FMU outputs the responses read, recorded in every case besides the binding's."""
@@ -104,8 +113,12 @@ def _factors(src, given: dict, sample: str) -> dict:
             _fail(src, key, f"a {sample} sample draws from ranges only", "{start, stop}")
         for n, v in enumerate(spec):
             if isinstance(v, str) != names_only:
-                _fail(src, f"{key}[{n}]", f"{v!r} is not a {'name' if names_only else 'number'}",
-                      "names" if names_only else "finite numbers")
+                _fail(
+                    src,
+                    f"{key}[{n}]",
+                    f"{v!r} is not a {'name' if names_only else 'number'}",
+                    "names" if names_only else "finite numbers",
+                )
             if name == "scheme":
                 _check_scheme(src, f"{key}[{n}]", v)
             if name in ("macro_step", "frequency") and v <= 0:
@@ -120,23 +133,52 @@ def _checked_response(src, n: int, r, factors: dict, inputs: list[str]) -> dict:
     key, kind = f"responses[{n}]", r.kind
     name = r.name or f"{kind}_{r.signal}"
     if name in factors or name in BASE_COLUMNS:
-        _fail(src, f"{key}.name", f"{name!r} is the name of a factor or a column",
-              f"a name other than the factors' and {', '.join(BASE_COLUMNS)}")
-    if kind == "amplitude" and r.frequency is None and "frequency" not in factors \
-            and not (inputs and "sine" in inputs[0]):
-        _fail(src, key, "an amplitude needs a frequency",
-              "its own 'frequency', the factor frequency, or a sine as the first input")
-    for k, kinds in (("frequency", ("amplitude",)), ("step_time", STEP_KINDS), ("band", ("settling_time",)),
-                     ("pressure", ("energy",)), ("return_pressure", ("energy",))):
+        _fail(
+            src,
+            f"{key}.name",
+            f"{name!r} is the name of a factor or a column",
+            f"a name other than the factors' and {', '.join(BASE_COLUMNS)}",
+        )
+    if (
+        kind == "amplitude"
+        and r.frequency is None
+        and "frequency" not in factors
+        and not (inputs and "sine" in inputs[0])
+    ):
+        _fail(
+            src,
+            key,
+            "an amplitude needs a frequency",
+            "its own 'frequency', the factor frequency, or a sine as the first input",
+        )
+    for k, kinds in (
+        ("frequency", ("amplitude",)),
+        ("step_time", STEP_KINDS),
+        ("band", ("settling_time",)),
+        ("pressure", ("energy",)),
+        ("return_pressure", ("energy",)),
+    ):
         if getattr(r, k) is not None and kind not in kinds:
-            _fail(src, f"{key}.{k}", f"{k!r} belongs to kind {' / '.join(kinds)}, not {kind!r}",
-                  f"kind = {' / '.join(kinds)}")
+            _fail(
+                src,
+                f"{key}.{k}",
+                f"{k!r} belongs to kind {' / '.join(kinds)}, not {kind!r}",
+                f"kind = {' / '.join(kinds)}",
+            )
     if kind in STEP_KINDS and r.step_time is None and inputs and "step" not in inputs[0]:
-        _fail(src, f"{key}.step_time", f"kind {kind!r} needs the step's time (the first input is {inputs[0]!r})",
-              "'step_time', or a step as the first input")
+        _fail(
+            src,
+            f"{key}.step_time",
+            f"kind {kind!r} needs the step's time (the first input is {inputs[0]!r})",
+            "'step_time', or a step as the first input",
+        )
     if kind == "energy" and r.pressure is None:
-        _fail(src, f"{key}.pressure", "an energy needs 'pressure'",
-              "the signal or FMU parameter (Pa, or the force in N for a rate) that multiplies 'signal'")
+        _fail(
+            src,
+            f"{key}.pressure",
+            "an energy needs 'pressure'",
+            "the signal or FMU parameter (Pa, or the force in N for a rate) that multiplies 'signal'",
+        )
     out = {"name": name, "signal": r.signal, "kind": kind, "window": r.window, "frequency": r.frequency}
     if kind in STEP_KINDS:
         out["step_time"] = r.step_time
@@ -163,6 +205,7 @@ def load_study(path, max_cases: int = MAX_CASES) -> Study:
 
     inputs = [doc.inputs] if isinstance(doc.inputs, str) else list(doc.inputs)
     from cosim.machine.inputs import parse_signal
+
     for n, text in enumerate(inputs):
         try:
             parse_signal(text)
@@ -179,25 +222,46 @@ def load_study(path, max_cases: int = MAX_CASES) -> Study:
         schema.check_steps(doc.duration, step, src, f"factors.macro_step[{n}]", error=CosimError)
     check_run_bounds(src, doc.duration, doc.macro_step, factors.get("macro_step"))
     if ("amplitude" in factors or "frequency" in factors) and not inputs:
-        _fail(src, "factors", "amplitude/frequency vary the first of 'inputs', and there is none",
-              "an input signal in 'inputs'")
+        _fail(
+            src,
+            "factors",
+            "amplitude/frequency vary the first of 'inputs', and there is none",
+            "an input signal in 'inputs'",
+        )
     if "frequency" in factors and inputs and ":" in inputs[0] and "sine" not in inputs[0]:
-        _fail(src, "factors.frequency", "frequency varies the first input, which is not a sine",
-              "a sine as the first input")
+        _fail(
+            src,
+            "factors.frequency",
+            "frequency varies the first input, which is not a sine",
+            "a sine as the first input",
+        )
     responses: list[dict] = []
     for n, r in enumerate(doc.responses):
         responses.append(_checked_response(src, n, r, factors, inputs))
         if responses[-1]["name"] in {x["name"] for x in responses[:-1]}:
             _fail(src, f"responses[{n}].name", f"{responses[-1]['name']!r} is used twice", "a name of its own")
     design = dict(doc.design.model_dump(exclude_unset=True), sample=sample)
-    study = Study(src, path_of(doc.model), path_of(doc.fmu), doc.preset, inputs, doc.duration, doc.macro_step,
-                  doc.scheme, factors, design, responses, case_folders=doc.case_folders)
+    study = Study(
+        src,
+        path_of(doc.model),
+        path_of(doc.fmu),
+        doc.preset,
+        inputs,
+        doc.duration,
+        doc.macro_step,
+        doc.scheme,
+        factors,
+        design,
+        responses,
+        case_folders=doc.case_folders,
+    )
     study.cases = _design(study, max_cases)
     return study
 
 
 def _check_scheme(src, where, text):
     from cosim.stepping.master import Scheme
+
     try:
         Scheme.parse(text)
     except (CosimError, ValueError) as e:
@@ -219,8 +283,11 @@ def check_run_bounds(source, duration: float, macro_step: float | None, step_fac
         if not 0 < h <= duration:
             raise _err(source, f"{where} = {h:g}: expected 0 < step ≤ the duration ({duration:g} s)")
         if duration / h > MAX_STEPS:
-            raise _err(source, f"{where} = {h:g}: {duration / h:.3g} steps in the duration of {duration:g} s; "
-                               f"at most {MAX_STEPS:.0e} steps (a longer step or a shorter duration)")
+            raise _err(
+                source,
+                f"{where} = {h:g}: {duration / h:.3g} steps in the duration of {duration:g} s; "
+                f"at most {MAX_STEPS:.0e} steps (a longer step or a shorter duration)",
+            )
 
 
 def case_count(study: Study) -> int:
@@ -245,8 +312,11 @@ def check_case_count(study: Study, limit: int = MAX_CASES) -> int:
             how = f"a grid of {sizes}"
         else:
             how = f"[design] n = {n}"
-        raise _err(study.source, f"{how} is {n:.3g} cases; at most {limit:,} are allowed (--max-cases): fewer "
-                                 f"values or a smaller num per factor, or an lhs/sobol sample of fewer cases")
+        raise _err(
+            study.source,
+            f"{how} is {n:.3g} cases; at most {limit:,} are allowed (--max-cases): fewer "
+            f"values or a smaller num per factor, or an lhs/sobol sample of fewer cases",
+        )
     return n
 
 
@@ -259,25 +329,33 @@ def _design(study: Study, max_cases: int = MAX_CASES) -> list[dict]:
         return [{}]
     check_case_count(study, max_cases)
     if d["sample"] == "grid":
-        axes = {k: (list(np.linspace(v["start"], v["stop"], v["num"])) if isinstance(v, dict) else v)
-                for k, v in f.items()}
-        return [dict(zip(axes, (float(x) if not isinstance(x, str) else x for x in combo)))
-                for combo in itertools.product(*axes.values())]
+        axes = {
+            k: (list(np.linspace(v["start"], v["stop"], v["num"])) if isinstance(v, dict) else v) for k, v in f.items()
+        }
+        return [
+            dict(zip(axes, (float(x) if not isinstance(x, str) else x for x in combo)))
+            for combo in itertools.product(*axes.values())
+        ]
     n, seed = d.get("n"), d.get("seed")
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise _err(src, f"[design] n = {n!r}: a {d['sample']} sample needs a whole number of cases ≥ 1")
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
         raise _err(src, f"[design] seed = {seed!r}: expected a whole number")
     from scipy.stats import qmc
+
     engine = (qmc.LatinHypercube if d["sample"] == "lhs" else qmc.Sobol)(d=len(f), seed=seed)
     import warnings
-    with warnings.catch_warnings():   # Sobol prefers powers of two; any n is allowed here
+
+    with warnings.catch_warnings():  # Sobol prefers powers of two; any n is allowed here
         warnings.simplefilter("ignore", UserWarning)
         unit = engine.random(n)
     lo = [v["start"] for v in f.values()]
     hi = [v["stop"] for v in f.values()]
-    pts = qmc.scale(unit, np.minimum(lo, hi), np.maximum(lo, hi)) if any(a != b for a, b in zip(lo, hi)) \
+    pts = (
+        qmc.scale(unit, np.minimum(lo, hi), np.maximum(lo, hi))
+        if any(a != b for a, b in zip(lo, hi))
         else np.tile(lo, (n, 1))
+    )
     return [dict(zip(f, map(float, row))) for row in pts]
 
 
@@ -289,6 +367,7 @@ def case_key(factors: dict) -> str:
 
 # -- one case, in a worker process -------------------------------------------------------------
 
+
 def run_case(spec: dict, fmu_bytes: bytes | None = None, model_text: str | None = None) -> dict:
     """Run one case (in a Dask worker): the row — factors, responses, status, wall time.
     A failing case is a row with its message, not an exception: it must not be retried.
@@ -298,15 +377,21 @@ def run_case(spec: dict, fmu_bytes: bytes | None = None, model_text: str | None 
 
     _log_start(spec["key"])
     t0 = time.perf_counter()
-    row = {"case": spec["key"], **spec["factors"], "status": "done", "stopped_at": "", "message": "",
-           "worker": f"{socket.gethostname()}:{os.getpid()}"}
+    row = {
+        "case": spec["key"],
+        **spec["factors"],
+        "status": "done",
+        "stopped_at": "",
+        "message": "",
+        "worker": f"{socket.gethostname()}:{os.getpid()}",
+    }
     try:
         if fmu_bytes is not None or model_text is not None:
             spec = _shipped(spec, fmu_bytes, model_text)
         result, commands, data = _simulate(spec)
-        if commands is None and any(r["kind"] in STEP_KINDS and r.get("step_time") is None
-                                    for r in spec["responses"]):
+        if commands is None and any(r["kind"] in STEP_KINDS and r.get("step_time") is None for r in spec["responses"]):
             from cosim.api import default_commands, load_machine  # the model's default input: its step
+
             commands = default_commands(load_machine(spec["model"])[1])
         err = getattr(result, "error", None)
         if err is not None:
@@ -315,7 +400,7 @@ def run_case(spec: dict, fmu_bytes: bytes | None = None, model_text: str | None 
         for r in spec["responses"]:
             try:
                 row[r["name"]] = _response(result, data, r, spec, commands)
-            except UndefinedMeasure as u:   # NaN in the table, the reason in the case's message
+            except UndefinedMeasure as u:  # NaN in the table, the reason in the case's message
                 row[r["name"]] = math.nan
                 undefined.append(f"{r['name']} undefined: {u}")
         if undefined:
@@ -335,8 +420,9 @@ def _log_start(key: str) -> None:
     """Tell the client this worker starts case ``key`` (its per-case timeout counts from now)."""
     try:
         from distributed import get_worker
+
         worker = get_worker()
-    except (ImportError, ValueError):   # not in a Dask worker (a direct call)
+    except (ImportError, ValueError):  # not in a Dask worker (a direct call)
         return
     worker.log_event(CASE_STARTED, {"key": key, "worker": worker.address})
 
@@ -372,7 +458,7 @@ def _shipped(spec: dict, fmu_bytes, model_text) -> dict:
 def _step_time(commands) -> float | None:
     from cosim.machine.inputs import Step
 
-    for sig in (commands.signals.values() if commands is not None else ()):
+    for sig in commands.signals.values() if commands is not None else ():
         if isinstance(sig, Step):
             return sig.start_time
     return None
@@ -405,9 +491,18 @@ def _simulate(spec: dict):
     fmu = spec["fmu"]
     if fmu is None and spec.get("fmus") and preset in spec["fmus"]:
         fmu = spec["fmus"][preset]
-    kwargs = dict(fmu=fmu, preset=preset, inputs=commands, duration=spec["duration"],
-                  macro_step=f.get("macro_step", spec["macro_step"]), parameters=parameters or None,
-                  plots=False, progress=False, output_dir=spec.get("folder"), record=spec.get("record", ()))
+    kwargs = dict(
+        fmu=fmu,
+        preset=preset,
+        inputs=commands,
+        duration=spec["duration"],
+        macro_step=f.get("macro_step", spec["macro_step"]),
+        parameters=parameters or None,
+        plots=False,
+        progress=False,
+        output_dir=spec.get("folder"),
+        record=spec.get("record", ()),
+    )
     scheme = f.get("scheme", spec["scheme"])
     if scheme is not None:
         kwargs["scheme"] = scheme
@@ -416,8 +511,11 @@ def _simulate(spec: dict):
     if result.summary.get("rows_in_memory", 0) < result.summary.get("rows_recorded", 0) and spec.get("folder"):
         # a long run keeps a decimated copy in memory: the responses read every recorded row
         from cosim.output.results import read_columns
-        data = {k: np.asarray(v, float) for k, v in
-                read_columns(Path(result.output_dir) / "results.csv", list(result.columns)).items()}
+
+        data = {
+            k: np.asarray(v, float)
+            for k, v in read_columns(Path(result.output_dir) / "results.csv", list(result.columns)).items()
+        }
     return result, commands, data
 
 
@@ -432,6 +530,7 @@ def _value_of(name: str, data: dict, result, spec: dict):
     if name in initial:
         return float(initial[name])
     from fmpy import read_model_description
+
     for v in read_model_description(result.summary["fmu"]).modelVariables:
         if v.name == name and v.start is not None:
             return float(v.start)
@@ -448,8 +547,9 @@ def _response(result, data: dict, r: dict, spec: dict, commands) -> float:
     from cosim.output.analysis import amplitude_at, energy, settling_time, step_overshoots
 
     if r["signal"] not in data:
-        raise CosimError(f"response {r['name']}: no recorded signal {r['signal']!r} "
-                         f"(recorded: {', '.join(list(data)[1:])})")
+        raise CosimError(
+            f"response {r['name']}: no recorded signal {r['signal']!r} (recorded: {', '.join(list(data)[1:])})"
+        )
     t, y = data["time"], data[r["signal"]]
     sel = slice(None)
     if r["window"] is not None:
@@ -486,11 +586,22 @@ def _response(result, data: dict, r: dict, spec: dict, commands) -> float:
             return settling_time(t, y, t_step, r.get("band") or 0.05)
         o = step_overshoots(t, y, t_step)
         if kind in ("d2", "d1_d2", "damping_ratio", "t_d2") and o.d2 == 0:
-            raise UndefinedMeasure("D2 = 0 (no second overshoot in the record: the response did not swing "
-                                   "back, or the run is too short)" if o.d1 > 0 else
-                                   "D1 = D2 = 0 (no overshoot: an overdamped response or no step response)")
-        return float({"d1": o.d1, "d2": o.d2, "d1_d2": o.ratio, "damping_ratio": o.damping_ratio,
-                      "step_level": o.settled, "t_d1": o.t1, "t_d2": o.t2}[kind])
+            raise UndefinedMeasure(
+                "D2 = 0 (no second overshoot in the record: the response did not swing back, or the run is too short)"
+                if o.d1 > 0
+                else "D1 = D2 = 0 (no overshoot: an overdamped response or no step response)"
+            )
+        return float(
+            {
+                "d1": o.d1,
+                "d2": o.d2,
+                "d1_d2": o.ratio,
+                "damping_ratio": o.damping_ratio,
+                "step_level": o.settled,
+                "t_d1": o.t1,
+                "t_d2": o.t2,
+            }[kind]
+        )
     freq = r["frequency"] or spec["factors"].get("frequency")
     if freq is None and commands is not None:
         freq = next(iter(commands.signals.values())).frequency
@@ -504,6 +615,7 @@ def _response(result, data: dict, r: dict, spec: dict, commands) -> float:
 
 # -- the study folder ---------------------------------------------------------------------------
 
+
 class StudyFolder:
     """DIR/study.json (the fixed settings) and DIR/cases.csv (one row per finished case), under
     an exclusive lock: a second run into the same folder is refused while the first holds it."""
@@ -513,7 +625,7 @@ class StudyFolder:
         self.study = study
         self.table = self.path / TABLE
         self._lock = None
-        self._fd = None       # the table, appended with os.write: a refused row leaves no buffer behind
+        self._fd = None  # the table, appended with os.write: a refused row leaves no buffer behind
 
     def open(self, retry_failed: bool = False) -> set[str]:
         """Lock the folder, check it belongs to this study; the keys of the cases already in its table
@@ -539,8 +651,10 @@ class StudyFolder:
                 old = None
             if old != fixed:
                 self.close()
-                raise CosimError(f"study folder {self.path}: holds another study (its settings, factor names or "
-                                 f"responses differ from {self.study.source}); choose a new folder (-o)")
+                raise CosimError(
+                    f"study folder {self.path}: holds another study (its settings, factor names or "
+                    f"responses differ from {self.study.source}); choose a new folder (-o)"
+                )
         elif any(p.name not in (".lock",) for p in self.path.iterdir()):
             self.close()
             raise CosimError(f"study folder {self.path}: holds files no study wrote; choose a new or empty folder (-o)")
@@ -561,7 +675,7 @@ class StudyFolder:
                 if reader.fieldnames != columns:
                     self.close()
                     raise CosimError(f"study folder {self.path}: {TABLE} has other columns than this study")
-                last = {r["case"]: r["status"] for r in reader if r.get("status")}   # a cut last line has none
+                last = {r["case"]: r["status"] for r in reader if r.get("status")}  # a cut last line has none
                 done = {k for k, s in last.items() if not (retry_failed and s == "failed")}
         self._fd = os.open(self.table, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
         size = os.fstat(self._fd).st_size
@@ -572,7 +686,7 @@ class StudyFolder:
         else:
             with open(self.table, "rb") as fh:
                 fh.seek(-1, os.SEEK_END)
-                if fh.read(1) != b"\n":   # a process killed mid-line: start the next row on its own line
+                if fh.read(1) != b"\n":  # a process killed mid-line: start the next row on its own line
                     self._append("\n")
         return done
 
@@ -582,7 +696,7 @@ class StudyFolder:
         data, start = text.encode(), os.lseek(self._fd, 0, os.SEEK_END)
         try:
             while data:
-                data = data[os.write(self._fd, data):]
+                data = data[os.write(self._fd, data) :]
             os.fsync(self._fd)
         except OSError as e:
             try:
@@ -596,7 +710,8 @@ class StudyFolder:
     def add(self, row: dict) -> None:
         buffer = io.StringIO()
         csv.DictWriter(buffer, fieldnames=self.study.columns(), extrasaction="ignore").writerow(
-            {k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()})
+            {k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()}
+        )
         self._append(buffer.getvalue())
 
     def close(self) -> None:
@@ -631,12 +746,13 @@ def read_table(path) -> list[dict]:
 
 # -- the Dask run ---------------------------------------------------------------------------------
 
+
 @dataclass
 class StudyRun:
-    total: int          # cases in the study
-    skipped: int        # already in the table
-    finished: int       # finished in this run
-    remaining: int      # not in the table when the run ended
+    total: int  # cases in the study
+    skipped: int  # already in the table
+    finished: int  # finished in this run
+    remaining: int  # not in the table when the run ended
     interrupted: bool
     table: Path
     counts: dict
@@ -652,17 +768,25 @@ def _remote_security(scheduler: str, tls: dict | None):
     names = {"ca_file": "--tls-ca-file", "cert": "--tls-cert", "key": "--tls-key"}
     missing = [names[k] for k in names if k not in given]
     if missing:
-        raise CosimError(f"--scheduler {scheduler}: TLS needs --tls-ca-file, --tls-cert and --tls-key "
-                         f"(missing {', '.join(missing)})")
+        raise CosimError(
+            f"--scheduler {scheduler}: TLS needs --tls-ca-file, --tls-cert and --tls-key (missing {', '.join(missing)})"
+        )
     if not scheduler.startswith("tls://"):
-        raise CosimError(f"--scheduler {scheduler}: TLS options need a tls:// address (the scheduler "
-                         f"started with its certificate, docs/study.md)")
+        raise CosimError(
+            f"--scheduler {scheduler}: TLS options need a tls:// address (the scheduler "
+            f"started with its certificate, docs/study.md)"
+        )
     for k, option in names.items():
         if not Path(given[k]).is_file():
             raise CosimError(f"{option} {given[k]}: no such file")
     from distributed.security import Security
-    return Security(require_encryption=True, tls_ca_file=given["ca_file"], tls_client_cert=given["cert"],
-                    tls_client_key=given["key"])
+
+    return Security(
+        require_encryption=True,
+        tls_ca_file=given["ca_file"],
+        tls_client_cert=given["cert"],
+        tls_client_key=given["key"],
+    )
 
 
 def _client(workers, scheduler, tls: dict | None = None):
@@ -676,26 +800,35 @@ def _client(workers, scheduler, tls: dict | None = None):
         security = _remote_security(scheduler, tls)
         try:
             return Client(scheduler, timeout="20s", security=security), None
-        except (OSError, ValueError, TypeError) as e:   # nothing listening, a malformed address, TLS refused
-            if scheduler.startswith("tls://") and "TLS" in str(e):   # no certificate, or one the CA did not sign
-                raise CosimError(f"--scheduler {scheduler}: the TLS handshake failed ({e}); give the cluster's "
-                                 f"--tls-ca-file and a --tls-cert/--tls-key signed by that CA "
-                                 f"(docs/study.md, a cluster of machines)") from None
-            raise CosimError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({e}); start one "
-                             f"with `dask scheduler` and give the address it prints (docs/study.md)") from None
+        except (OSError, ValueError, TypeError) as e:  # nothing listening, a malformed address, TLS refused
+            if scheduler.startswith("tls://") and "TLS" in str(e):  # no certificate, or one the CA did not sign
+                raise CosimError(
+                    f"--scheduler {scheduler}: the TLS handshake failed ({e}); give the cluster's "
+                    f"--tls-ca-file and a --tls-cert/--tls-key signed by that CA "
+                    f"(docs/study.md, a cluster of machines)"
+                ) from None
+            raise CosimError(
+                f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({e}); start one "
+                f"with `dask scheduler` and give the address it prints (docs/study.md)"
+            ) from None
     if tls and any(tls.values()):
-        raise CosimError("--tls-ca-file/--tls-cert/--tls-key are for --scheduler; the local cluster makes "
-                         "its own certificate")
+        raise CosimError(
+            "--tls-ca-file/--tls-cert/--tls-key are for --scheduler; the local cluster makes its own certificate"
+        )
     n = workers or os.cpu_count() or 1
     # a worker that dies mid-case: its case runs once more, then is recorded as failed; one case
     # per worker thread at a time, so that a death counts against that case alone
     import warnings
+
     # every core is a worker: what the workers, nannies and scheduler do besides the cases
     # takes CPU from them. Off: the statistical profiler (a thread sampling each worker's
     # stack); less often: the event-loop tick, the memory and the system monitors
-    quiet = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "500ms",
-             "distributed.worker.memory.monitor-interval": "1s",
-             "distributed.admin.system-monitor.interval": "5s"}
+    quiet = {
+        "distributed.worker.profile.enabled": False,
+        "distributed.admin.tick.interval": "500ms",
+        "distributed.worker.memory.monitor-interval": "1s",
+        "distributed.admin.system-monitor.interval": "5s",
+    }
     # the scheduler runs whatever a connected client submits: every connection (client, workers,
     # nannies) is mutual TLS with a self-signed key made now, which only this process and its
     # workers hold (Dask writes it only for the moment of loading it, into a private temporary
@@ -703,17 +836,31 @@ def _client(workers, scheduler, tls: dict | None = None):
     # handshake. The HTTP servers serve no route (nothing about the cases on a plain port)
     closed = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
     security = Security.temporary()
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
-                          "distributed.scheduler.worker-saturation": 1.0, **quiet, **closed}), \
-            warnings.catch_warnings():
+    with (
+        dask.config.set(
+            {
+                "distributed.scheduler.allowed-failures": 1,
+                "distributed.scheduler.worker-saturation": 1.0,
+                **quiet,
+                **closed,
+            }
+        ),
+        warnings.catch_warnings(),
+    ):
         # its health/metrics HTTP server (no dashboard) takes another port if 8787 is taken: fine
         warnings.filterwarnings("ignore", message="Port .* is already in use")
         try:
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   protocol="tls://", security=security,
-                                   silence_logs=50)   # cases report their own errors in their rows; stopping
-                                                      # a cluster mid-case makes workers log lost heartbeats
-        except (RuntimeError, OSError) as e:   # Dask's "Cluster failed to start", e.g. no room for its files
+            cluster = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                protocol="tls://",
+                security=security,
+                silence_logs=50,
+            )  # cases report their own errors in their rows; stopping
+            # a cluster mid-case makes workers log lost heartbeats
+        except (RuntimeError, OSError) as e:  # Dask's "Cluster failed to start", e.g. no room for its files
             cause = e.__cause__ if isinstance(e.__cause__, OSError) else e
             if is_no_room(cause):
                 raise no_room_error(cause, "the local Dask cluster's temporary files") from None
@@ -734,6 +881,7 @@ def _quiet_on_ctrl_c():
         def setup(self, worker):
             import signal
             import threading
+
             if threading.current_thread() is threading.main_thread():
                 signal.signal(signal.SIGINT, signal.SIG_IGN)
 
@@ -745,24 +893,48 @@ def case_specs(study: Study, factor_sets, root: Path | None) -> list[dict]:
     specs, keys = [], set()
     for factors in factor_sets:
         k = case_key(factors)
-        if k in keys:   # a design repeating a case runs it once
+        if k in keys:  # a design repeating a case runs it once
             continue
         keys.add(k)
         folder = None
         if root is not None and study.case_folders:
             name = study.folder_name(factors) if study.folder_name is not None else f"cases/{k}"
             folder = str(Path(root) / name)
-        specs.append(dict(key=k, factors=factors, model=study.model, fmu=study.fmu, fmus=study.fmus,
-                          preset=study.preset, inputs=study.inputs, duration=study.duration,
-                          macro_step=study.macro_step, scheme=study.scheme, responses=study.responses,
-                          record=study.signals(), folder=folder))
+        specs.append(
+            dict(
+                key=k,
+                factors=factors,
+                model=study.model,
+                fmu=study.fmu,
+                fmus=study.fmus,
+                preset=study.preset,
+                inputs=study.inputs,
+                duration=study.duration,
+                macro_step=study.macro_step,
+                scheme=study.scheme,
+                responses=study.responses,
+                record=study.signals(),
+                folder=folder,
+            )
+        )
     return specs
 
 
-def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler: str | None = None,
-            progress: bool | None = None, label: str = "study ", total: int | None = None, done: int = 0,
-            refine=None, log=None, case_timeout: float = DEFAULT_CASE_TIMEOUT,
-            tls: dict | None = None) -> tuple[int, bool, dict]:
+def execute(
+    specs: list[dict],
+    add_row,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool | None = None,
+    label: str = "study ",
+    total: int | None = None,
+    done: int = 0,
+    refine=None,
+    log=None,
+    case_timeout: float = DEFAULT_CASE_TIMEOUT,
+    tls: dict | None = None,
+) -> tuple[int, bool, dict]:
     """Run the cases ``specs`` on Dask — a LocalCluster of ``workers`` processes, or the cluster
     at ``scheduler`` (``tls``: its CA, certificate and key files) — calling ``add_row(row)`` as
     each finishes (a case running longer than ``case_timeout`` s is a failed row and its worker
@@ -787,7 +959,7 @@ def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler
     def take(row):
         nonlocal finished
         try:
-            add_row(row)   # a Ctrl-C raised in it comes after the row is written
+            add_row(row)  # a Ctrl-C raised in it comes after the row is written
         finally:
             rows.append(row)
             finished += 1
@@ -798,8 +970,17 @@ def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler
         shipper = _Shipper(client, log) if scheduler is not None else None
         while specs:
             try:
-                futures = [client.submit(run_case, s, *(shipper.args(s) if shipper else ()),
-                                         key=f"case-{s['key']}", pure=False, retries=1) for s in specs]
+                futures = [
+                    client.submit(
+                        run_case,
+                        s,
+                        *(shipper.args(s) if shipper else ()),
+                        key=f"case-{s['key']}",
+                        pure=False,
+                        retries=1,
+                    )
+                    for s in specs
+                ]
                 submitted += specs
                 _gather(client, futures, specs, take, case_timeout, log)
                 specs = list(refine(rows)) if refine is not None else []
@@ -811,6 +992,7 @@ def execute(specs: list[dict], add_row, *, workers: int | None = None, scheduler
                 break
     finally:
         from cosim.output.results import deferred_interrupt
+
         # the cases are over (done or cancelled): a Ctrl-C while the cluster stops waits for it
         with deferred_interrupt(force=False):
             try:
@@ -832,8 +1014,15 @@ def check_case_timeout(value) -> float:
 
 
 def _failed_row(spec: dict, message: str) -> dict:
-    row = {"case": spec["key"], **spec["factors"], "status": "failed", "stopped_at": "", "message": message,
-           "wall_time_s": math.nan, "worker": ""}
+    row = {
+        "case": spec["key"],
+        **spec["factors"],
+        "status": "failed",
+        "stopped_at": "",
+        "message": message,
+        "wall_time_s": math.nan,
+        "worker": "",
+    }
     row.update({r["name"]: math.nan for r in spec["responses"]})
     return row
 
@@ -846,7 +1035,7 @@ def _gather(client, futures, specs, take, timeout: float, log) -> None:
     from dask.distributed import as_completed
 
     by_key = {f.key: (f, s) for f, s in zip(futures, specs)}
-    started: dict = {}   # future key → (monotonic time its worker started it, worker address)
+    started: dict = {}  # future key → (monotonic time its worker started it, worker address)
     taken: set = set()
 
     def on_start(event) -> None:
@@ -859,13 +1048,13 @@ def _gather(client, futures, specs, take, timeout: float, log) -> None:
     pending = as_completed(futures, with_results=True, raise_errors=False)
     try:
         while len(taken) < len(by_key):
-            for fut, result in (pending.next_batch(block=False) if pending.has_ready() else ()):
-                if fut.key in taken:   # cancelled after its timeout: its row is in
+            for fut, result in pending.next_batch(block=False) if pending.has_ready() else ():
+                if fut.key in taken:  # cancelled after its timeout: its row is in
                     continue
-                if fut.status == "error":   # a lost worker (KilledWorker) or a task error
+                if fut.status == "error":  # a lost worker (KilledWorker) or a task error
                     typ, exc, _ = result
                     result = _failed_row(by_key[fut.key][1], f"{typ.__name__}: {exc}")
-                elif not isinstance(result, dict):   # cancelled by someone else
+                elif not isinstance(result, dict):  # cancelled by someone else
                     result = _failed_row(by_key[fut.key][1], f"{type(result).__name__}: {result}")
                 taken.add(fut.key)
                 take(result)
@@ -901,7 +1090,7 @@ def _recover(specs, taken: set, take) -> None:
             continue
         try:
             take(row)
-        except KeyboardInterrupt:   # already stopping
+        except KeyboardInterrupt:  # already stopping
             pass
 
 
@@ -938,9 +1127,9 @@ class _Shipper:
         fmu_key = ("fmu", str(fmu), preset)
         if fmu_key not in self._data:
             try:
-                path = resolve_fmu(binding, fmu, preset, log=self.log)   # built here if missing
+                path = resolve_fmu(binding, fmu, preset, log=self.log)  # built here if missing
                 self._data[fmu_key] = self._scatter(("fmu-bytes", str(path)), Path(path).read_bytes())
-            except CosimError:   # the case fails in its worker, with this message
+            except CosimError:  # the case fails in its worker, with this message
                 self._data[fmu_key] = None
         return self._data[fmu_key], self._data[model_key]
 
@@ -950,10 +1139,21 @@ def _shipped_data(data):
     return data
 
 
-def run_study(study_file, output_dir, *, workers: int | None = None, scheduler: str | None = None,
-              progress: bool | None = None, on_row=None, log=None, retry_failed: bool = False,
-              plots: bool = True, case_timeout: float | None = None, tls: dict | None = None,
-              max_cases: int = MAX_CASES) -> StudyRun:
+def run_study(
+    study_file,
+    output_dir,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool | None = None,
+    on_row=None,
+    log=None,
+    retry_failed: bool = False,
+    plots: bool = True,
+    case_timeout: float | None = None,
+    tls: dict | None = None,
+    max_cases: int = MAX_CASES,
+) -> StudyRun:
     """Run every case of the study not yet in ``output_dir``'s table on Dask (``retry_failed``:
     failed cases too, their new rows superseding the old); then its plots
     (cosim.study.plots, from the whole table). ``on_row(row, n)`` is called after each row is
@@ -969,7 +1169,7 @@ def run_study(study_file, output_dir, *, workers: int | None = None, scheduler: 
     study = study_file if isinstance(study_file, Study) else load_study(study_file, max_cases=max_cases)
     if case_timeout is None:
         case_timeout = DEFAULT_CASE_TIMEOUT
-    check_factor_names(study, log)   # before the folder is touched or any case runs
+    check_factor_names(study, log)  # before the folder is touched or any case runs
     folder = StudyFolder(output_dir, study)
     created = not Path(output_dir).exists()
     done = folder.open(retry_failed=retry_failed)
@@ -990,13 +1190,23 @@ def run_study(study_file, output_dir, *, workers: int | None = None, scheduler: 
             if on_row is not None:
                 on_row(row, written[0])
 
-        finished, interrupted, counts = execute(todo, add, workers=workers, scheduler=scheduler,
-                                                progress=progress, total=total, done=skipped, log=log,
-                                                case_timeout=case_timeout, tls=tls)
+        finished, interrupted, counts = execute(
+            todo,
+            add,
+            workers=workers,
+            scheduler=scheduler,
+            progress=progress,
+            total=total,
+            done=skipped,
+            log=log,
+            case_timeout=case_timeout,
+            tls=tls,
+        )
     except (CosimError, NoRoomError):
         folder.close()
-        if created and written[0] == 0:   # refused before any case (e.g. no scheduler there): no trace
+        if created and written[0] == 0:  # refused before any case (e.g. no scheduler there): no trace
             import shutil
+
             shutil.rmtree(folder.path, ignore_errors=True)
         raise
     finally:
@@ -1016,6 +1226,7 @@ def write_plots(study: Study, path: Path, log=None) -> dict:
     if not rows:
         return {}
     from cosim.study.plots import plot_study
+
     try:
         return plot_study(rows, list(study.factors), [r["name"] for r in study.responses], path)
     except Exception as e:  # noqa: BLE001 — the table is the result; a plot that fails must not hide it
@@ -1040,15 +1251,18 @@ def check_factor_names(study: Study, log=None) -> None:
         fmu = Path(study.fmu if study.fmu is not None else study.fmus[first])
     else:
         from cosim.api import load_machine, resolve_fmu
+
         _, binding, _ = load_machine(study.model)
         fmu = resolve_fmu(binding, None, first or None, log=log)
     params = {v.name for v in read_model_description(str(fmu)).modelVariables if v.causality == "parameter"}
     for n in names:
         if n not in params:
             close = difflib.get_close_matches(n, sorted(params), n=1)
-            raise CosimError(f"{study.source}: [factors] {n}: no parameter of the FMU {fmu.name}"
-                             + (f" (did you mean {close[0]!r}?)" if close else "")
-                             + f"; factors are FMU parameters or {', '.join(SPECIAL_FACTORS)}")
+            raise CosimError(
+                f"{study.source}: [factors] {n}: no parameter of the FMU {fmu.name}"
+                + (f" (did you mean {close[0]!r}?)" if close else "")
+                + f"; factors are FMU parameters or {', '.join(SPECIAL_FACTORS)}"
+            )
 
 
 def _warm_cache(study: Study, todo: list[dict], log) -> None:
@@ -1056,38 +1270,58 @@ def _warm_cache(study: Study, todo: list[dict], log) -> None:
     if study.fmu is not None:
         return
     from cosim.api import load_machine, resolve_fmu
+
     _, binding, _ = load_machine(study.model)
     for p in sorted({s["factors"].get("preset", study.preset) or "" for s in todo}):
         try:
             resolve_fmu(binding, None, p or None, log=log)
-        except CosimError:   # that preset's cases fail in the workers, each with this message
+        except CosimError:  # that preset's cases fail in the workers, each with this message
             pass
 
 
 def add_command(sub) -> None:
     s = sub.add_parser("study", help="a parameter study from a TOML file on Dask, resumable (docs/study.md)")
-    s.add_argument("study_file", metavar="STUDY.toml", help="the study file: machine, factors, design, "
-                   "responses (docs/study.md)")
+    s.add_argument(
+        "study_file", metavar="STUDY.toml", help="the study file: machine, factors, design, responses (docs/study.md)"
+    )
     s.add_argument("-o", "--output", help="study folder (default results/study-<file name>)")
     s.add_argument("--workers", type=int, help="local Dask worker processes, one thread each (default: all cores)")
-    s.add_argument("--scheduler", metavar="tls://HOST:PORT", help="run on an existing Dask cluster instead "
-                   "(tls:// with --tls-ca-file, --tls-cert and --tls-key, or Dask's own TLS configuration; "
-                   "docs/study.md)")
-    s.add_argument("--tls-ca-file", metavar="CA.pem", help="the certificate of the CA that signed the "
-                   "cluster's certificates (with --scheduler tls://...)")
+    s.add_argument(
+        "--scheduler",
+        metavar="tls://HOST:PORT",
+        help="run on an existing Dask cluster instead "
+        "(tls:// with --tls-ca-file, --tls-cert and --tls-key, or Dask's own TLS configuration; "
+        "docs/study.md)",
+    )
+    s.add_argument(
+        "--tls-ca-file",
+        metavar="CA.pem",
+        help="the certificate of the CA that signed the cluster's certificates (with --scheduler tls://...)",
+    )
     s.add_argument("--tls-cert", metavar="CLIENT.pem", help="this client's certificate, signed by that CA")
     s.add_argument("--tls-key", metavar="CLIENT.key", help="this client's private key")
-    s.add_argument("--case-timeout", type=float, metavar="SECONDS",
-                   help=f"wall time a case may take before it is recorded as failed and its worker "
-                        f"restarted (default {DEFAULT_CASE_TIMEOUT:g} s)")
-    s.add_argument("--max-cases", type=int, default=MAX_CASES, metavar="N",
-                   help=f"the most cases the study file may ask for, counted before any is built "
-                        f"(default {MAX_CASES:,})")
-    s.add_argument("--retry-failed", action="store_true",
-                   help="run the cases recorded as failed again (their new rows supersede the old)")
+    s.add_argument(
+        "--case-timeout",
+        type=float,
+        metavar="SECONDS",
+        help=f"wall time a case may take before it is recorded as failed and its worker "
+        f"restarted (default {DEFAULT_CASE_TIMEOUT:g} s)",
+    )
+    s.add_argument(
+        "--max-cases",
+        type=int,
+        default=MAX_CASES,
+        metavar="N",
+        help=f"the most cases the study file may ask for, counted before any is built (default {MAX_CASES:,})",
+    )
+    s.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="run the cases recorded as failed again (their new rows supersede the old)",
+    )
     s.add_argument("--no-plots", action="store_true", help="skip the PNG plots (study_RESPONSE.png)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
-    s.set_defaults(scheme=None)   # the study file names its scheme; the CLI's dispatch reads args.scheme
+    s.set_defaults(scheme=None)  # the study file names its scheme; the CLI's dispatch reads args.scheme
 
 
 def run_from_cli(args) -> int:
@@ -1097,19 +1331,34 @@ def run_from_cli(args) -> int:
         raise CosimError("--workers and --scheduler: give one (an existing cluster has its own workers)")
     tls = {"ca_file": args.tls_ca_file, "cert": args.tls_cert, "key": args.tls_key}
     if any(tls.values()) and args.scheduler is None:
-        raise CosimError("--tls-ca-file/--tls-cert/--tls-key are for --scheduler tls://...; the local cluster "
-                         "makes its own certificate")
-    run = run_study(args.study_file, out, workers=args.workers, scheduler=args.scheduler,
-                    progress=False if args.no_progress else None, log=log,
-                    case_timeout=args.case_timeout, tls=tls, max_cases=args.max_cases,
-                    retry_failed=getattr(args, "retry_failed", False), plots=not getattr(args, "no_plots", False))
+        raise CosimError(
+            "--tls-ca-file/--tls-cert/--tls-key are for --scheduler tls://...; the local cluster "
+            "makes its own certificate"
+        )
+    run = run_study(
+        args.study_file,
+        out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=False if args.no_progress else None,
+        log=log,
+        case_timeout=args.case_timeout,
+        tls=tls,
+        max_cases=args.max_cases,
+        retry_failed=getattr(args, "retry_failed", False),
+        plots=not getattr(args, "no_plots", False),
+    )
     counts = ", ".join(f"{v} {k}" for k, v in run.counts.items() if v)
-    print(f"{run.finished} cases run ({counts or 'none'}), {run.skipped} already done, "
-          f"{run.total} in the study; table: {run.table}")
+    print(
+        f"{run.finished} cases run ({counts or 'none'}), {run.skipped} already done, "
+        f"{run.total} in the study; table: {run.table}"
+    )
     if run.plots:
         print("plots: " + ", ".join(str(p) for p in run.plots.values()))
     if run.interrupted:
-        print(f"cosim: interrupted; {run.remaining} of {run.total} cases remain — rerun the same command "
-              f"to run them", file=sys.stderr)
+        print(
+            f"cosim: interrupted; {run.remaining} of {run.total} cases remain — rerun the same command to run them",
+            file=sys.stderr,
+        )
         return 130
     return 3 if run.counts.get("failed") or run.counts.get("diverged") else 0

@@ -11,6 +11,7 @@ Only ``done`` cases with a finite response enter lines, cells and means. A ``div
 case (its responses come from the rows before it stopped) is drawn as a red cross where it
 lies, a ``failed`` one is left out; every figure states how many of each there were.
 SI inside; pressures (Pa) shown in bar."""
+
 from __future__ import annotations
 
 import json
@@ -26,8 +27,8 @@ from cosim.study.responses import response_unit
 SPECIAL_UNITS = {"amplitude": "V", "frequency": "Hz", "macro_step": "s", "preset": None, "scheme": None}
 # display: SI unit → (shown unit, factor)
 DISPLAY = {"Pa": ("bar", 1e-5)}
-HEAT_MAP_TEXT_GRID = (12, 20)   # values written in the cells up to this many columns × rows (else they overflow)
-MAX_LEVELS = 8             # a numeric factor with more distinct values is binned in a main-effects chart
+HEAT_MAP_TEXT_GRID = (12, 20)  # values written in the cells up to this many columns × rows (else they overflow)
+MAX_LEVELS = 8  # a numeric factor with more distinct values is binned in a main-effects chart
 BINS = 5
 
 
@@ -47,8 +48,11 @@ def _natural(text: str):
     """Sort key reading the numbers in a name as numbers (oil-3.45 before oil-4.4 before oil-10)."""
     import re
 
-    return [(0, float(p), "") if re.fullmatch(r"\d+(?:\.\d+)?", p) else (1, 0.0, p)
-            for p in re.split(r"(\d+(?:\.\d+)?)", text) if p]
+    return [
+        (0, float(p), "") if re.fullmatch(r"\d+(?:\.\d+)?", p) else (1, 0.0, p)
+        for p in re.split(r"(\d+(?:\.\d+)?)", text)
+        if p
+    ]
 
 
 def _levels(rows, factor) -> list:
@@ -88,6 +92,7 @@ def _signal_units(model) -> dict:
     try:
         from cosim.api import load_machine
         from fmu_build.build import find_table
+
         mech, binding, _ = load_machine(model)
         try:
             table = find_table(binding.fmu_model())
@@ -238,8 +243,18 @@ def _mark_diverged(ax, diverged, xs_of, response, k):
     if has.any():
         ax.plot(x[has], vals[has], "x", color="red", ms=9, mew=2, ls="none", label="diverged (value up to the stop)")
     if (~has).any():
-        ax.plot(x[~has], np.ones(int((~has).sum())), "x", color="red", ms=9, mew=2, ls="none",
-                transform=ax.get_xaxis_transform(), clip_on=False, label="diverged (no value)")
+        ax.plot(
+            x[~has],
+            np.ones(int((~has).sum())),
+            "x",
+            color="red",
+            ms=9,
+            mew=2,
+            ls="none",
+            transform=ax.get_xaxis_transform(),
+            clip_on=False,
+            label="diverged (no value)",
+        )
 
 
 def _heatmap(fig, rows, factors, response, units):
@@ -269,9 +284,16 @@ def _heatmap(fig, rows, factors, response, units):
         count[i, j] += 1
     grid = np.where(count > 0, grid / np.maximum(count, 1), np.nan)
     from matplotlib import colormaps
+
     cmap = colormaps["viridis"].with_extremes(bad="0.85")
-    mesh = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto", cmap=cmap,
-                     extent=(-0.5, len(la) - 0.5, -0.5, len(lb) - 0.5), interpolation="nearest")
+    mesh = ax.imshow(
+        np.ma.masked_invalid(grid),
+        origin="lower",
+        aspect="auto",
+        cmap=cmap,
+        extent=(-0.5, len(la) - 0.5, -0.5, len(lb) - 0.5),
+        interpolation="nearest",
+    )
     bar = fig.colorbar(mesh, ax=ax)
     bar.set_label(_label(response, units.get(response)) + (" (mean of repeats)" if (count > 1).any() else ""))
     if len(la) <= HEAT_MAP_TEXT_GRID[0] and len(lb) <= HEAT_MAP_TEXT_GRID[1] and np.isfinite(grid).any():
@@ -280,10 +302,19 @@ def _heatmap(fig, rows, factors, response, units):
             for j in range(grid.shape[1]):
                 if math.isfinite(grid[i, j]):
                     light = hi > lo and (grid[i, j] - lo) / (hi - lo) < 0.6
-                    ax.text(j, i, f"{grid[i, j]:.4g}", ha="center", va="center", fontsize=8,
-                            color="white" if light else "black")
-    for rs, text, style in ((diverged, "diverged", dict(color="red", fontweight="bold")),
-                            (failed, "failed", dict(color="0.3"))):
+                    ax.text(
+                        j,
+                        i,
+                        f"{grid[i, j]:.4g}",
+                        ha="center",
+                        va="center",
+                        fontsize=8,
+                        color="white" if light else "black",
+                    )
+    for rs, text, style in (
+        (diverged, "diverged", dict(color="red", fontweight="bold")),
+        (failed, "failed", dict(color="0.3")),
+    ):
         for r in rs:
             if cell(r) is not None:
                 i, j = cell(r)
@@ -311,18 +342,34 @@ def _scatter(fig, rows, factors, response, units):
     done, diverged, failed, empty = _split(rows, response)
     done, diverged = ([r for r in rs if _finite(r.get(a)) and _finite(r.get(b))] for rs in (done, diverged))
     if done:
-        sc = ax.scatter([ka * r[a] for r in done], [kb * r[b] for r in done], c=[k * r[response] for r in done],
-                        cmap="viridis", s=36, edgecolors="0.2", linewidths=0.4)
+        sc = ax.scatter(
+            [ka * r[a] for r in done],
+            [kb * r[b] for r in done],
+            c=[k * r[response] for r in done],
+            cmap="viridis",
+            s=36,
+            edgecolors="0.2",
+            linewidths=0.4,
+        )
         fig.colorbar(sc, ax=ax).set_label(_label(response, units.get(response)))
     if diverged:
-        ax.plot([ka * r[a] for r in diverged], [kb * r[b] for r in diverged], "x", color="red", ms=9, mew=2,
-                ls="none", label="diverged")
+        ax.plot(
+            [ka * r[a] for r in diverged],
+            [kb * r[b] for r in diverged],
+            "x",
+            color="red",
+            ms=9,
+            mew=2,
+            ls="none",
+            label="diverged",
+        )
         ax.legend(fontsize=8, loc="best")
     ax.set_xlabel(_label(a, units.get(a)))
     ax.set_ylabel(_label(b, units.get(b)))
     ax.grid(True, alpha=0.3)
-    return _note(len(rows), diverged, failed, empty).replace(", not in lines, cells or means", ""), \
-        f"{response} over the sampled {a} × {b}"
+    return _note(len(rows), diverged, failed, empty).replace(
+        ", not in lines, cells or means", ""
+    ), f"{response} over the sampled {a} × {b}"
 
 
 def _groups(rows, factor, k=1.0, every=None):
@@ -378,8 +425,7 @@ def _main_effects(fig, rows, factors, response, units):
         ax.set_ylabel("mean " + _label(response, units.get(response)), fontsize=9)
     if math.isfinite(overall):
         axes[0].legend(fontsize=7, loc="best")
-    note = _note(len(rows), diverged, failed, empty).replace("red ×, not in lines, cells or means",
-                                                              "not in the means")
+    note = _note(len(rows), diverged, failed, empty).replace("red ×, not in lines, cells or means", "not in the means")
     binned = [f for f in factors if not _categorical(rows, f) and len(_levels(rows, f)) > MAX_LEVELS]
     how = f"; {', '.join(binned)} in {BINS} equal-count bins" if binned else ""
     return note, f"main effects on {response} (mean per level of each factor{how})"

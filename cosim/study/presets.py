@@ -13,6 +13,7 @@ case.json) at once, so an interrupted sweep keeps them; the table of the finishe
 is printed and written either way. compare-coupling and small-volume (coupling_studies)
 still run their cases through ``run_cases``, a process pool.
 """
+
 from __future__ import annotations
 
 import json
@@ -38,8 +39,9 @@ class StudyResult:
     """What a study command computed: ``rows`` (one dict per case), the Markdown ``table``,
     the ``files`` written, whether it was ``interrupted``; ``cases`` the rows with their
     traces (sweeps), ``extra`` study-wide results (observed orders, the claim check)."""
+
     rows: list[dict]
-    table: str                      # Markdown
+    table: str  # Markdown
     files: dict[str, Path] = field(default_factory=dict)
     interrupted: bool = False
     cases: list[dict] = field(default_factory=list)
@@ -59,8 +61,12 @@ def _sweep_result(lines: list[str], rows: list[dict], n_cases: int, interrupted:
     ``cases``, dropped from ``rows``); tables written to ``out`` if given."""
     if interrupted:
         lines.append(f"\n(interrupted: {len(rows)} of {n_cases} cases finished)")
-    result = StudyResult([{k: v for k, v in r.items() if k not in ("time", "response")} for r in rows],
-                         "\n".join(lines), interrupted=interrupted, cases=rows)
+    result = StudyResult(
+        [{k: v for k, v in r.items() if k not in ("time", "response")} for r in rows],
+        "\n".join(lines),
+        interrupted=interrupted,
+        cases=rows,
+    )
     if out is not None:
         write_tables(result, out, result.rows)
     return result
@@ -107,19 +113,20 @@ def _label(preset: str) -> str:
 # job, in this process, SIGINT goes to _sigint, which raises only while a case computes.
 _CASE_ACTIVE = False
 _STOP_REQUESTED = False
-STOP_TIMEOUT_S = 60.0   # how long a stopping sweep waits for its workers to write their partial runs
+STOP_TIMEOUT_S = 60.0  # how long a stopping sweep waits for its workers to write their partial runs
 
 
 def _sigint(signum, frame):
     global _CASE_ACTIVE, _STOP_REQUESTED
     _STOP_REQUESTED = True
     if _CASE_ACTIVE:
-        _CASE_ACTIVE = False   # once: a second Ctrl-C must not cut the writing of the partial run
+        _CASE_ACTIVE = False  # once: a second Ctrl-C must not cut the writing of the partial run
         raise KeyboardInterrupt
 
 
 def _worker_init() -> None:
     import signal
+
     signal.signal(signal.SIGINT, _sigint)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
@@ -170,7 +177,7 @@ def run_cases(function, cases: list[dict], jobs: int | None, progress: bool | No
                 except KeyboardInterrupt:
                     break
                 bar.update(len(rows), rows[-1]["label"], force=True)
-                if late_interrupts() != late:   # a Ctrl-C held back while the case finished
+                if late_interrupts() != late:  # a Ctrl-C held back while the case finished
                     break
         finally:
             if main:
@@ -191,7 +198,7 @@ def run_cases(function, cases: list[dict], jobs: int | None, progress: bool | No
         if exc is None:
             rows.append(fut.result())
             bar.update(len(rows), rows[-1]["label"], force=True)
-        elif not isinstance(exc, KeyboardInterrupt):   # a case's RunInterrupted: not finished
+        elif not isinstance(exc, KeyboardInterrupt):  # a case's RunInterrupted: not finished
             raise exc
 
     try:
@@ -199,12 +206,12 @@ def run_cases(function, cases: list[dict], jobs: int | None, progress: bool | No
         for fut in as_completed(futures):
             collect(fut)
     except KeyboardInterrupt:
-        with deferred_interrupt(force=False):   # more Ctrl-C while stopping: already stopping
+        with deferred_interrupt(force=False):  # more Ctrl-C while stopping: already stopping
             for fut in futures:
                 fut.cancel()
             for pid in list(getattr(pool, "_processes", None) or {}):
                 try:
-                    os.kill(pid, signal.SIGINT)   # the running cases stop and write their partial runs
+                    os.kill(pid, signal.SIGINT)  # the running cases stop and write their partial runs
                 except ProcessLookupError:
                     pass
             wait(futures, timeout=STOP_TIMEOUT_S)
@@ -225,8 +232,8 @@ def run_cases(function, cases: list[dict], jobs: int | None, progress: bool | No
     return rows, len(rows) < len(cases)
 
 
-REFINE_ROUNDS = 6          # at most this many halvings of the peak's bracket per oil
-REFINE_TOLERANCE = 0.01    # ... until the peak's neighbours lie within this fraction of its frequency
+REFINE_ROUNDS = 6  # at most this many halvings of the peak's bracket per oil
+REFINE_TOLERANCE = 0.01  # ... until the peak's neighbours lie within this fraction of its frequency
 
 
 def _engine_rows(study, specs, jobs, progress, label, refine=None):
@@ -240,17 +247,21 @@ def _engine_rows(study, specs, jobs, progress, label, refine=None):
         planned[0] += len(new)
         return new
 
-    _, interrupted, _ = engine.execute(specs, rows.append, workers=jobs, progress=progress, label=label,
-                                       refine=more if refine is not None else None)
+    _, interrupted, _ = engine.execute(
+        specs, rows.append, workers=jobs, progress=progress, label=label, refine=more if refine is not None else None
+    )
     return rows, interrupted, planned[0]
 
 
 def _preset_row(row: dict, preset: str) -> dict:
     """A sweep's row from the engine's: ``stopped`` the reason a case did not finish cleanly."""
-    out = {"label": _label(preset), "preset": preset,
-           "stopped": row["message"] or None if row["status"] != "done" else None,
-           "undefined": row["message"] or None if row["status"] == "done" else None,   # measures without value
-           "wall_time_s": row["wall_time_s"]}
+    out = {
+        "label": _label(preset),
+        "preset": preset,
+        "stopped": row["message"] or None if row["status"] != "done" else None,
+        "undefined": row["message"] or None if row["status"] == "done" else None,  # measures without value
+        "wall_time_s": row["wall_time_s"],
+    }
     return out
 
 
@@ -262,6 +273,7 @@ def _bar(value: float, digits: int) -> str:
 def _trace(folder, response):
     """(time, response) of a case folder's results.csv, at most MEMORY_ROWS rows (for the plots)."""
     from cosim.api import MEMORY_ROWS
+
     try:
         cols = read_columns(Path(folder) / "results.csv", ["time", response])
     except (OSError, CosimError, KeyError, ValueError):
@@ -273,22 +285,46 @@ def _trace(folder, response):
 
 def _preset_study(model_file, inputs, duration, macro_step, scheme, fmus, factors, responses, folder_name, out):
     from cosim.study.engine import Study, _design
-    study = Study(Path(model_file), str(model_file), None, None, inputs, duration, macro_step, scheme,
-                  factors, {"sample": "grid"}, responses, case_folders=out is not None,
-                  fmus={p: str(f) for p, f in fmus.items()}, folder_name=folder_name)
+
+    study = Study(
+        Path(model_file),
+        str(model_file),
+        None,
+        None,
+        inputs,
+        duration,
+        macro_step,
+        scheme,
+        factors,
+        {"sample": "grid"},
+        responses,
+        case_folders=out is not None,
+        fmus={p: str(f) for p, f in fmus.items()},
+        folder_name=folder_name,
+    )
     study.cases = _design(study)
     return study
 
 
-def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: float | None = None,
-              macro_step: float | None = None, scheme=DEFAULT_SCHEME, amplitude: float | None = None,
-              start: float | None = None, jobs: int | None = None, output_dir=None,
-              progress: bool | None = None) -> StudyResult:
+def sweep_air(
+    model=None,
+    *,
+    presets=None,
+    fmus: dict | None = None,
+    duration: float | None = None,
+    macro_step: float | None = None,
+    scheme=DEFAULT_SCHEME,
+    amplitude: float | None = None,
+    start: float | None = None,
+    jobs: int | None = None,
+    output_dir=None,
+    progress: bool | None = None,
+) -> StudyResult:
     """Seed 001 Table IV / Fig. 6: each oil preset under the binding's step input.
     Returns the rows (D1, D2 in Pa, D1/D2, settled value) and a Markdown table."""
     from cosim.study.engine import case_specs
 
-    if jobs is not None and jobs < 1:   # before anything is built or written
+    if jobs is not None and jobs < 1:  # before anything is built or written
         raise CosimError(f"--jobs {jobs}: must be ≥ 1")
     model_file, binding, presets, fmus, valve, response = _resolve(model, presets, fmus)
     st = binding.studies
@@ -300,20 +336,39 @@ def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: f
     end = st.step_end
     text = f"{valve}=step:{amp!r}@{start!r}" + (f"-{end!r}" if end is not None else "")
     scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
-    kinds = {"settled": "step_level", "d1": "d1", "d2": "d2", "ratio": "d1_d2", "t1": "t_d1", "t2": "t_d2",
-             "damping_ratio": "damping_ratio"}
-    responses = [{"name": k, "signal": response, "kind": v, "window": None, "frequency": None, "step_time": start}
-                 for k, v in kinds.items()]
-    folder = OutputFolder.checked(output_dir, log=_log)   # before any case runs
+    kinds = {
+        "settled": "step_level",
+        "d1": "d1",
+        "d2": "d2",
+        "ratio": "d1_d2",
+        "t1": "t_d1",
+        "t2": "t_d2",
+        "damping_ratio": "damping_ratio",
+    }
+    responses = [
+        {"name": k, "signal": response, "kind": v, "window": None, "frequency": None, "step_time": start}
+        for k, v in kinds.items()
+    ]
+    folder = OutputFolder.checked(output_dir, log=_log)  # before any case runs
     with folder if folder is not None else nullcontext():
-        out = folder.path if folder is not None else None   # the working folder (OutputFolder)
+        out = folder.path if folder is not None else None  # the working folder (OutputFolder)
         if folder is not None:
             folder.started = True
-        study = _preset_study(model_file, [text], duration, macro_step or binding.macro_step, scheme, fmus,
-                              {"preset": presets}, responses, lambda f: f["preset"], out)
+        study = _preset_study(
+            model_file,
+            [text],
+            duration,
+            macro_step or binding.macro_step,
+            scheme,
+            fmus,
+            {"preset": presets},
+            responses,
+            lambda f: f["preset"],
+            out,
+        )
         specs = case_specs(study, study.cases, out)
         raw, interrupted, total = _engine_rows(study, specs, jobs, progress, "sweep-air ")
-        with deferred_interrupt(force=False):   # the cases are done: a Ctrl-C now waits for the tables
+        with deferred_interrupt(force=False):  # the cases are done: a Ctrl-C now waits for the tables
             rows = []
             for r in raw:
                 row = _preset_row(r, r["preset"])
@@ -323,23 +378,36 @@ def sweep_air(model=None, *, presets=None, fmus: dict | None = None, duration: f
                 rows.append(row)
             order = {p: i for i, p in enumerate(presets)}
             rows.sort(key=lambda r: order[r["preset"]])
-            lines = [f"Step input {amp:g} V on {valve} at {start:g} s; {response} "
-                     f"(D1, D2: first and second overshoot, from the first two swings about the level they imply, "
-                     f"cosim.output.analysis.step_overshoots; damping ratio from ln(D1/D2) as for a linear response)", "",
-                     "| oil | implied level [bar] | D1 [bar] | D2 [bar] | D1/D2 | damping ratio |",
-                     "|---|---|---|---|---|---|"]
+            lines = [
+                f"Step input {amp:g} V on {valve} at {start:g} s; {response} "
+                f"(D1, D2: first and second overshoot, from the first two swings about the level they imply, "
+                f"cosim.output.analysis.step_overshoots; damping ratio from ln(D1/D2) as for a linear response)",
+                "",
+                "| oil | implied level [bar] | D1 [bar] | D2 [bar] | D1/D2 | damping ratio |",
+                "|---|---|---|---|---|---|",
+            ]
             for r in rows:
-                ratio, zeta = (("undefined" if math.isnan(r[k]) else f"{r[k]:.{d}f}")
-                               for k, d in (("ratio", 4), ("damping_ratio", 3)))
-                lines.append(f"| {r['label']} | {_bar(r['settled'], 3)} | {_bar(r['d1'], 3)} | {_bar(r['d2'], 3)} | "
-                             f"{ratio} | {zeta} |")
+                ratio, zeta = (
+                    ("undefined" if math.isnan(r[k]) else f"{r[k]:.{d}f}")
+                    for k, d in (("ratio", 4), ("damping_ratio", 3))
+                )
+                lines.append(
+                    f"| {r['label']} | {_bar(r['settled'], 3)} | {_bar(r['d1'], 3)} | {_bar(r['d2'], 3)} | "
+                    f"{ratio} | {zeta} |"
+                )
             lines += [f"{r['label']}: {r['undefined']}" for r in rows if r.get("undefined")]
             result = _sweep_result(lines, rows, total, interrupted, out)
             if out is not None:
                 if rows:
                     from cosim.output.plots import plot_step_traces
-                    plot_step_traces(rows, response, out / "step_traces.png", start,
-                                     input_text=f"the {amp:g} V step on {valve} at {start:g} s")
+
+                    plot_step_traces(
+                        rows,
+                        response,
+                        out / "step_traces.png",
+                        start,
+                        input_text=f"the {amp:g} V step on {valve} at {start:g} s",
+                    )
                     result.files["plot"] = out / "step_traces.png"
             if folder is not None:
                 _committed(result, folder)
@@ -372,8 +440,10 @@ def _check_frequencies(frequencies, duration: float, macro_step: float) -> None:
         if f * 2 * macro_step > 0.1:
             raise CosimError(f"frequency {f:g} Hz needs a macro step below {0.05 / f:g} s (has {macro_step:g} s)")
         if 0.5 * duration * f < 1:
-            raise CosimError(f"frequency {f:g} Hz: the analysed second half of the {duration:g} s run "
-                             f"holds less than one period; use a duration ≥ {2 / f:g} s")
+            raise CosimError(
+                f"frequency {f:g} Hz: the analysed second half of the {duration:g} s run "
+                f"holds less than one period; use a duration ≥ {2 / f:g} s"
+            )
 
 
 def _peak_refiner(study, presets, out):
@@ -420,8 +490,11 @@ def _amplitude_peaks(rows, presets) -> dict:
         pts = [(r["frequency"], r["amplitude"]) for r in rows if r["preset"] == p and math.isfinite(r["amplitude"])]
         if pts:
             f_pk, a_pk = max(pts, key=lambda x: x[1])
-            peaks[p] = {"frequency": f_pk, "amplitude": a_pk,
-                        "at_grid_end": f_pk in (min(x[0] for x in pts), max(x[0] for x in pts))}
+            peaks[p] = {
+                "frequency": f_pk,
+                "amplitude": a_pk,
+                "at_grid_end": f_pk in (min(x[0] for x in pts), max(x[0] for x in pts)),
+            }
     return peaks
 
 
@@ -429,9 +502,13 @@ def _frequency_table(rows, presets, frequencies, peaks, amp, valve, response, re
     """The Markdown table (frequency × oil, refined frequencies starred) and the peak lines."""
     done = {(r["preset"], r["frequency"]): r for r in rows}
     grid = sorted({r["frequency"] for r in rows} | {float(f) for f in frequencies})
-    lines = [f"Sine input {amp:g} V on {valve}; amplitude of {response} at the input frequency [bar]"
-             + (" (frequencies refined near each oil's peak marked *)" if refine else ""), "",
-             "| f [Hz] | " + " | ".join(presets) + " |", "|---|" + "---|" * len(presets)]
+    lines = [
+        f"Sine input {amp:g} V on {valve}; amplitude of {response} at the input frequency [bar]"
+        + (" (frequencies refined near each oil's peak marked *)" if refine else ""),
+        "",
+        "| f [Hz] | " + " | ".join(presets) + " |",
+        "|---|" + "---|" * len(presets),
+    ]
     base = {float(f) for f in frequencies}
     for f in grid:
         cells = []
@@ -463,10 +540,21 @@ def _frequency_plots(result: StudyResult, rows, out: Path, response, amp, valve)
         result.files["spectrum"] = out / "spectrum.png"
 
 
-def frequency_response(model=None, *, presets=None, fmus: dict | None = None, frequencies=None,
-                       duration: float | None = None, macro_step: float | None = None,
-                       scheme=DEFAULT_SCHEME, amplitude: float | None = None, jobs: int | None = None,
-                       output_dir=None, progress: bool | None = None, refine: bool = True) -> StudyResult:
+def frequency_response(
+    model=None,
+    *,
+    presets=None,
+    fmus: dict | None = None,
+    frequencies=None,
+    duration: float | None = None,
+    macro_step: float | None = None,
+    scheme=DEFAULT_SCHEME,
+    amplitude: float | None = None,
+    jobs: int | None = None,
+    output_dir=None,
+    progress: bool | None = None,
+    refine: bool = True,
+) -> StudyResult:
     """Seed 001 Figs. 5 and 7: sine inputs at each frequency for each oil; the amplitude
     (Pa) of the observed pressure at the input frequency, from the Fourier coefficient over
     whole periods of the second half of each run. ``refine``: after the grid, each oil's
@@ -474,7 +562,7 @@ def frequency_response(model=None, *, presets=None, fmus: dict | None = None, fr
     peak's height and position do not come from the grid's spacing."""
     from cosim.study.engine import case_specs
 
-    if jobs is not None and jobs < 1:   # before anything is built or written
+    if jobs is not None and jobs < 1:  # before anything is built or written
         raise CosimError(f"--jobs {jobs}: must be ≥ 1")
     model_file, binding, presets, fmus, valve, response = _resolve(model, presets, fmus)
     st = binding.studies
@@ -487,18 +575,28 @@ def frequency_response(model=None, *, presets=None, fmus: dict | None = None, fr
     amp = st.sine_amplitude if amplitude is None else amplitude
     scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
     responses = [{"name": "amplitude", "signal": response, "kind": "amplitude", "window": None, "frequency": None}]
-    folder = OutputFolder.checked(output_dir, log=_log)   # before any case runs
+    folder = OutputFolder.checked(output_dir, log=_log)  # before any case runs
     with folder if folder is not None else nullcontext():
-        out = folder.path if folder is not None else None   # the working folder (OutputFolder)
+        out = folder.path if folder is not None else None  # the working folder (OutputFolder)
         if folder is not None:
             folder.started = True
-        study = _preset_study(model_file, [f"{valve}=sine:{amp!r}:{frequencies[0]!r}"], duration, H, scheme, fmus,
-                              {"preset": presets, "frequency": [float(f) for f in frequencies]}, responses,
-                              lambda c: f"{c['preset']}_{c['frequency']:g}Hz", out)
+        study = _preset_study(
+            model_file,
+            [f"{valve}=sine:{amp!r}:{frequencies[0]!r}"],
+            duration,
+            H,
+            scheme,
+            fmus,
+            {"preset": presets, "frequency": [float(f) for f in frequencies]},
+            responses,
+            lambda c: f"{c['preset']}_{c['frequency']:g}Hz",
+            out,
+        )
         specs = case_specs(study, study.cases, out)
-        raw, interrupted, total = _engine_rows(study, specs, jobs, progress, "freq-response ",
-                                                  _peak_refiner(study, presets, out) if refine else None)
-        with deferred_interrupt(force=False):   # the cases are done: a Ctrl-C now waits for the tables
+        raw, interrupted, total = _engine_rows(
+            study, specs, jobs, progress, "freq-response ", _peak_refiner(study, presets, out) if refine else None
+        )
+        with deferred_interrupt(force=False):  # the cases are done: a Ctrl-C now waits for the tables
             rows = _frequency_rows(raw, presets, out, response)
             peaks = _amplitude_peaks(rows, presets)
             lines = _frequency_table(rows, presets, frequencies, peaks, amp, valve, response, refine)

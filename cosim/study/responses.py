@@ -1,5 +1,6 @@
 """The kinds of response a study measures on each case, and their units: shared by the study
 engine (which computes them) and the study plots (which label them)."""
+
 from __future__ import annotations
 
 STEP_KINDS = ("d1", "d2", "d1_d2", "damping_ratio", "step_level", "t_d1", "t_d2", "settling_time")

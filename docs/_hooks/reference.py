@@ -19,6 +19,7 @@ from the code itself, so the reference can never fall behind:
 On GitHub the same pages show the comment's surrounding text, which says where the
 generated content comes from. ``python docs/_hooks/reference.py NAME [ARGUMENT]`` prints a block.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -135,27 +136,37 @@ def schema_table(model) -> list[str]:
     """The reference table of one schema class (fmu_build.schema): every key the loader accepts."""
     from fmu_build.schema import reference_rows
 
-    return _table(("key", "type", "unit", "required / default", "meaning"),
-                  [(f"`{k}`", t, unit, default, meaning) for k, t, unit, default, meaning in reference_rows(model)])
+    return _table(
+        ("key", "type", "unit", "required / default", "meaning"),
+        [(f"`{k}`", t, unit, default, meaning) for k, t, unit, default, meaning in reference_rows(model)],
+    )
 
 
 def model_file() -> str:
     from cosim.machine.binding_schema import SECTIONS as BINDING_SECTIONS
     from cosim.multibody.model import ARRAY_TABLES, SECTIONS
 
-    out = ["## Mechanics tables", "",
-           "Accepted top-level tables: " + ", ".join(
-               f"`[[{t}]]`" if t in ARRAY_TABLES else f"`[{t}]`" for t in SECTIONS)
-           + ", and `[cosim]` (below). Any other key is refused. Numbers must be finite; a TOML "
-           "boolean is not a number.", ""]
+    out = [
+        "## Mechanics tables",
+        "",
+        "Accepted top-level tables: "
+        + ", ".join(f"`[[{t}]]`" if t in ARRAY_TABLES else f"`[{t}]`" for t in SECTIONS)
+        + ", and `[cosim]` (below). Any other key is refused. Numbers must be finite; a TOML "
+        "boolean is not a number.",
+        "",
+    ]
     for name, section in SECTIONS.items():
         title = f"[[{name}]]" if name in ARRAY_TABLES else f"[{name}]"
         out += [f"### `{title}`", ""]
         out += schema_table(section)
-    out += ["## The binding: `[cosim]`", "",
-            "Read by the co-simulation master (`cosim.machine.binding.parse_binding`); the mechanics reader keeps "
-            "it raw. A `[[cosim.actuators]]` entry is either a cylinder (the cylinder keys) or a rotary drive "
-            "(the rotary keys), plus the keys both take.", ""]
+    out += [
+        "## The binding: `[cosim]`",
+        "",
+        "Read by the co-simulation master (`cosim.machine.binding.parse_binding`); the mechanics reader keeps "
+        "it raw. A `[[cosim.actuators]]` entry is either a cylinder (the cylinder keys) or a rotary drive "
+        "(the rotary keys), plus the keys both take.",
+        "",
+    ]
     for name, section in BINDING_SECTIONS.items():
         out += [f"### `{name}`", ""]
         out += schema_table(section)
@@ -166,8 +177,11 @@ def study_file() -> str:
     from cosim.study.schema import Design, Range, Response, StudyFile
 
     out = ["#### Top level", ""] + schema_table(StudyFile)
-    for title, section in (("`[design]`", Design), ("A range in `[factors]`: `NAME = {start, stop, num}`", Range),
-                           ("`[[responses]]`", Response)):
+    for title, section in (
+        ("`[design]`", Design),
+        ("A range in `[factors]`: `NAME = {start, stop, num}`", Range),
+        ("`[[responses]]`", Response),
+    ):
         out += [f"#### {title}", ""] + schema_table(section)
     return "\n".join(out)
 
@@ -180,17 +194,25 @@ def _number(x) -> str:
 def _variables(table) -> list[str]:
     out = [f"`{table.name}` (model identifier `{table.identifier}`): {table.description}", ""]
     if table.presets:
-        out += ["Presets: " + "; ".join(
-            f"`{n}` ({', '.join(f'{k} = {v:g}' for k, v in p['values'].items())})" for n, p in table.presets.items()),
-            ""]
+        out += [
+            "Presets: "
+            + "; ".join(
+                f"`{n}` ({', '.join(f'{k} = {v:g}' for k, v in p['values'].items())})" for n, p in table.presets.items()
+            ),
+            "",
+        ]
     for causality in ("input", "output", "parameter", "calculatedParameter", "local", "independent"):
         rows = [v for v in table.variables if v.causality == causality]
         if not rows:
             continue
         out += [f"**{causality}** ({len(rows)})", ""]
-        out += _table(("name", "type", "unit", "start", "min", "max", "meaning"),
-                      [(f"`{v.name}`", v.type, v.unit or "", _number(v.start), _number(v.min), _number(v.max),
-                        v.description) for v in rows])
+        out += _table(
+            ("name", "type", "unit", "start", "min", "max", "meaning"),
+            [
+                (f"`{v.name}`", v.type, v.unit or "", _number(v.start), _number(v.min), _number(v.max), v.description)
+                for v in rows
+            ],
+        )
     return out
 
 
@@ -205,12 +227,20 @@ def fmu_variables() -> str:
 
     for path in sorted((ROOT / "models" / "controllers").glob("*.toml")):
         table = load_model_file(path)
-        out += [f"## `{table.name}` (`models/controllers/{path.name}`)", "",
-                "A variable table with hand-written C (`fmu_build/c/model.h`), used by "
-                "`models/jib_crane_pi.toml` ([systems of FMUs](../system.md)).", ""] + _variables(table)
+        out += [
+            f"## `{table.name}` (`models/controllers/{path.name}`)",
+            "",
+            "A variable table with hand-written C (`fmu_build/c/model.h`), used by "
+            "`models/jib_crane_pi.toml` ([systems of FMUs](../system.md)).",
+            "",
+        ] + _variables(table)
     mech = ROOT / "models" / "jib_crane.toml"
-    out += ["## The jib crane's mechanics FMU", "",
-            "`fmu-build --mechanics models/jib_crane.toml` ([Mechanics FMU](../mechanics_fmu.md)).", ""]
+    out += [
+        "## The jib crane's mechanics FMU",
+        "",
+        "`fmu-build --mechanics models/jib_crane.toml` ([Mechanics FMU](../mechanics_fmu.md)).",
+        "",
+    ]
     out += _variables(mechanics_table(mech).table)
     return "\n".join(out)
 
@@ -276,8 +306,7 @@ def benchmarks(record: str | None = None, folder: Path | None = None) -> str:
     if not paths:
         which = f"`scripts/results/{record}.json`" if record else "benchmark record in `scripts/results/`"
         script = f"`python scripts/{record}.py`" if record else "the scripts (`python scripts/bench.py`, …)"
-        return (f"*No {which} on this checkout.* Run {script} and rebuild the site; the script writes its "
-                "JSON there.\n")
+        return f"*No {which} on this checkout.* Run {script} and rebuild the site; the script writes its JSON there.\n"
     out = []
     for path in paths:
         try:
@@ -294,16 +323,24 @@ def benchmarks(record: str | None = None, folder: Path | None = None) -> str:
     return "\n".join(out)
 
 
-GENERATORS = {"cli": cli, "model-file": model_file, "study-file": study_file, "fmu-variables": fmu_variables, "benchmarks": benchmarks}
+GENERATORS = {
+    "cli": cli,
+    "model-file": model_file,
+    "study-file": study_file,
+    "fmu-variables": fmu_variables,
+    "benchmarks": benchmarks,
+}
 
 
 def expand(markdown: str) -> str:
     """The page with every ``<!-- generate: NAME -->`` line replaced by its block."""
+
     def block(match):
         name, argument = match.group(1), match.group(2)
         if name not in GENERATORS:
             raise ValueError(f"unknown generated block {name!r}; known: {', '.join(GENERATORS)}")
         return GENERATORS[name](argument) if argument else GENERATORS[name]()
+
     return MARKER.sub(block, markdown)
 
 
