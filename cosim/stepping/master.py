@@ -103,7 +103,23 @@ class CoSimulation:
             self.system = System(self, extras, log=log)
             # a valve command that a connection feeds is no longer a command of the run's input
             self.commands = [c for c in self.commands if c not in self.system.fed_commands]
-        # Every name of the binding must exist in the FMU with the right causality (clear error otherwise).
+        self._check_names(binding, slave)
+        self._bind_io(binding, slave)
+        self.pressure_index = [self.output_names.index(p) for p in self.pressure_names]
+        # FMI input interpolation (canInterpolateInputs): gauss-seidel sends the time-derivative
+        # of each actuator's rate input with the step (module text)
+        self.interpolates = bool(getattr(slave, "can_interpolate_inputs", False))
+        if self.interpolates:
+            slave.bind_input_derivatives([a.rate for a in binding.actuators])
+        self.initial_parameters: dict[str, float] = {}
+        self.static_forces = None
+        self.log = log
+        self.stable_step: dict | None = None  # the last run's stable-step estimate (cosim/stepping/stability.py)
+
+    @staticmethod
+    def _check_names(binding: Binding, slave) -> None:
+        """Every name of the binding exists in the FMU with the right causality, and no FMU
+        variable has two roles (a clear error otherwise)."""
         for a in binding.actuators:
             for name, role, caus in (
                 (a.stroke, "input", ("input",)),
@@ -142,6 +158,10 @@ class CoSimulation:
             binding.roles(),
             same=variable_key,
         )
+
+    def _bind_io(self, binding: Binding, slave) -> None:
+        """The recorded outputs and the FMU's input and output buffer layout, bound to the slave
+        (and to the connected FMUs)."""
         if binding.record is not None:
             record = list(binding.record)
             for name in record:
@@ -164,16 +184,6 @@ class CoSimulation:
         slave.bind(self.input_names, self.output_names)
         if self.system is not None:
             self.system.bind()
-        self.pressure_index = [self.output_names.index(p) for p in self.pressure_names]
-        # FMI input interpolation (canInterpolateInputs): gauss-seidel sends the time-derivative
-        # of each actuator's rate input with the step (module text)
-        self.interpolates = bool(getattr(slave, "can_interpolate_inputs", False))
-        if self.interpolates:
-            slave.bind_input_derivatives([a.rate for a in binding.actuators])
-        self.initial_parameters: dict[str, float] = {}
-        self.static_forces = None
-        self.log = log
-        self.stable_step: dict | None = None  # the last run's stable-step estimate (cosim/stepping/stability.py)
 
     # ---- start ------------------------------------------------------------
     def parameter_value(self, ref, parameters: dict) -> float:
