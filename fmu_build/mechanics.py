@@ -34,6 +34,7 @@ import os
 import re
 import sys
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -114,6 +115,16 @@ def _variables(model) -> list[Variable]:
     def add(**kw):
         rows.append(Variable(**kw))
 
+    _setting_variables(model, add)
+    _coordinate_variables(model, add)
+    _actuator_variables(model, add)
+    _load_variables(model, add)
+    _check_unique_names(model, rows)
+    return rows
+
+
+def _setting_variables(model, add: Callable[..., None]) -> None:
+    """The FMU-wide settings: the RK4 sub-step, gravity, and the constraint violation."""
     add(
         name="mechanics.internalStep",
         field="internal_step",
@@ -144,6 +155,9 @@ def _variables(model) -> list[Variable]:
         description="max |Phi| of the cut-joint constraints at the current state (0 for an open tree)",
     )
 
+
+def _coordinate_variables(model, add: Callable[..., None]) -> None:
+    """Per joint coordinate: initial values, drive input, state outputs and their derivatives."""
     coordinates = [j for j in model.joints if j.type != "fixed"]
     for i, j in enumerate(coordinates):
         n = fmi_name("joint", j.name)
@@ -201,6 +215,9 @@ def _variables(model) -> list[Variable]:
             description=f"Acceleration of joint {j.name} with the drive forces of the current step",
         )
 
+
+def _actuator_variables(model, add: Callable[..., None]) -> None:
+    """Per actuator: the force input, length and stroke outputs, and its fixed lengths."""
     for k, a in enumerate(model.actuators):
         n = fmi_name("actuator", a.name)
         add(
@@ -252,6 +269,9 @@ def _variables(model) -> list[Variable]:
             description=f"Stroke length of actuator {a.name} (model file 'stroke')",
         )
 
+
+def _load_variables(model, add: Callable[..., None]) -> None:
+    """Per load: the force and torque inputs, global components."""
     for k, load in enumerate(model.loads):
         n = fmi_name("load", load.name)
         for part, unit, values, offset in (("force", "N", load.force, 0), ("torque", "N.m", load.torque, 3)):
@@ -265,6 +285,9 @@ def _variables(model) -> list[Variable]:
                     description=f"Load {load.name} on marker {load.marker}: {part}, global {axis}; held over a doStep",
                 )
 
+
+def _check_unique_names(model, rows: list[Variable]) -> None:
+    """Two elements of the model may not give the same FMU variable name."""
     seen: dict[str, int] = {}
     for i, v in enumerate(rows):
         if v.name in seen:
@@ -274,7 +297,6 @@ def _variables(model) -> list[Variable]:
                 "model file"
             )
         seen[v.name] = i
-    return rows
 
 
 def _array(ctype: str, name: str, values) -> str:
