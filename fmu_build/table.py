@@ -320,6 +320,31 @@ def load_table(path: str | Path) -> ModelTable:
     # keys, types, finite numbers and names by the schema; below what needs several rows
     data = schema.load(path, VariableTable, TableError, "variable table").model_dump(exclude_unset=True)
     model = data["model"]
+    variables = _table_variables(data, where)
+    _check_derivatives(variables, where)
+    presets = {}
+    for p in data.get("presets", []):
+        presets[p["name"]] = {"description": p.get("description", ""), "values": dict(p["values"])}
+    default_step = _default_step(model, where)
+    table = ModelTable(
+        path=path,
+        identifier=model["identifier"],
+        name=model["name"],
+        description=model.get("description", ""),
+        header=model["header"],
+        sources=tuple(model["sources"]),
+        variables=tuple(variables),
+        default_experiment=dict(model.get("default_experiment", {})),
+        presets=presets,
+        version=str(model.get("version", "0.1")),
+        default_step=default_step,
+    )
+    _check_references(table, where)
+    return table
+
+
+def _table_variables(data: dict, where: str) -> list[Variable]:
+    """The rows of a table as Variables: defaults filled in, each row checked on its own."""
     variables: list[Variable] = []
     seen: set[str] = set()
     for k, row in enumerate(data.get("variables", [])):
@@ -374,7 +399,11 @@ def load_table(path: str | Path) -> ModelTable:
             except TableError as e:
                 raise TableError(f"{label}.start: {e}") from None
         variables.append(v)
+    return variables
 
+
+def _check_derivatives(variables: list[Variable], where: str) -> None:
+    """derivative_of names a variable of the table; a derivative_field is storage of its own."""
     names = {v.name for v in variables}
     for v in variables:
         if v.derivative_of and v.derivative_of not in names:
@@ -397,10 +426,9 @@ def load_table(path: str | Path) -> ModelTable:
             )
         derivative_owner[v.derivative_field] = v.name
 
-    presets = {}
-    for p in data.get("presets", []):
-        presets[p["name"]] = {"description": p.get("description", ""), "values": dict(p["values"])}
 
+def _default_step(model: dict, where: str) -> tuple[str, str] | None:
+    """do_step = "default": which of substeps / internal_step names the step parameter."""
     default_step = None
     if model.get("do_step", "own") == "default":
         keys = [k for k in ("substeps", "internal_step") if k in model]
@@ -414,26 +442,19 @@ def load_table(path: str | Path) -> ModelTable:
                 error=TableError,
             )
         default_step = (keys[0], model[keys[0]])
-    table = ModelTable(
-        path=path,
-        identifier=model["identifier"],
-        name=model["name"],
-        description=model.get("description", ""),
-        header=model["header"],
-        sources=tuple(model["sources"]),
-        variables=tuple(variables),
-        default_experiment=dict(model.get("default_experiment", {})),
-        presets=presets,
-        version=str(model.get("version", "0.1")),
-        default_step=default_step,
-    )
-    if default_step:
-        kind, name = default_step
+    return default_step
+
+
+def _check_references(table: ModelTable, where: str) -> None:
+    """What the table names exists: the default step's parameter, the presets' variables and
+    values, the source files next to it."""
+    if table.default_step:
+        kind, name = table.default_step
         want = "Integer" if kind == "substeps" else "Real"
-        v = table.variable(name) if name in {x.name for x in variables} else None
+        v = table.variable(name) if name in {x.name for x in table.variables} else None
         if v is None or v.causality != "parameter" or v.type != want:
             schema.fail(where, f"model.{kind}", f"{name!r} must name a {want} parameter of the table", error=TableError)
-    for name, p in presets.items():
+    for name, p in table.presets.items():
         try:
             table.with_start_values(p["values"])
         except TableError as e:
@@ -441,7 +462,6 @@ def load_table(path: str | Path) -> ModelTable:
     for src in (table.header, *table.sources):
         if not (table.folder / src).is_file():
             raise TableError(f"{where}: source file {src!r} not found next to the table")
-    return table
 
 
 def _c_double(x: float | None, default: str) -> str:
