@@ -135,18 +135,8 @@ def compare_coupling(
     from cosim.api import as_commands, load_machine, resolve_fmu
     from cosim.stepping.monolithic import run_monolithic
 
-    steps = sorted(float(s) for s in steps)
-    if not steps or steps[0] <= 0:
-        raise CosimError(f"steps {steps} must be > 0 s")
+    steps = _compare_steps(steps, duration)
     base = steps[0]
-    for s in steps:
-        if abs(s / base - round(s / base)) > 1e-6:
-            raise CosimError(
-                f"step {s:g} s is not a multiple of the smallest step {base:g} s "
-                "(the errors are read on the reference's grid)"
-            )
-    if not duration > steps[-1]:
-        raise CosimError(f"duration {duration:g} s must exceed the largest step {steps[-1]:g} s")
     model_obj, binding, model_file = load_machine(model)
     commands = as_commands(inputs, binding)
     folder = OutputFolder.checked(output_dir, log=lambda m: print(m, file=sys.stderr))  # before any work
@@ -170,6 +160,52 @@ def compare_coupling(
     if reference.error is not None:
         raise CosimError(f"compare-coupling: the reference run failed: {reference.error}")
 
+    cases = _compare_cases(steps, schemes, str(model_file), fmu_path, commands, duration)
+    raw, interrupted = run_cases(_compare_case, cases, jobs, progress, "compare-coupling ")
+    rows = _compare_rows(raw, cases[: len(schemes) + 2], reference, pressures, angles, base)
+    observed = _observed_orders(rows)
+    table = _compare_table(
+        rows,
+        observed,
+        commands=commands,
+        duration=duration,
+        rtol=rtol,
+        t_ref=t_ref,
+        pressures=pressures,
+        angles=angles,
+        interrupted=interrupted,
+        n_cases=len(cases),
+    )
+    result = StudyResult(
+        rows,
+        table,
+        interrupted=interrupted,
+        extra={"observed_orders": {f"{k[0]} {k[1]}": v for k, v in observed.items()}, "reference_wall_time_s": t_ref},
+    )
+    case = f"{model_obj.name}, {commands.description}, {duration:g} s"
+    _write_study(folder, result, lambda out: _write_compare(out, result, rows, case))
+    return result
+
+
+def _compare_steps(steps, duration: float) -> list[float]:
+    """The steps sorted, checked > 0, multiples of the smallest and shorter than the run."""
+    steps = sorted(float(s) for s in steps)
+    if not steps or steps[0] <= 0:
+        raise CosimError(f"steps {steps} must be > 0 s")
+    base = steps[0]
+    for s in steps:
+        if abs(s / base - round(s / base)) > 1e-6:
+            raise CosimError(
+                f"step {s:g} s is not a multiple of the smallest step {base:g} s "
+                "(the errors are read on the reference's grid)"
+            )
+    if not duration > steps[-1]:
+        raise CosimError(f"duration {duration:g} s must exceed the largest step {steps[-1]:g} s")
+    return steps
+
+
+def _compare_cases(steps, schemes, model_file: str, fmu_path: str, commands, duration: float) -> list[dict]:
+    """Per step: one co-simulation case per scheme, then monolithic RK4 and trapezoidal."""
     cases = []
     for h in steps:
         for sc in schemes:
@@ -179,7 +215,7 @@ def compare_coupling(
                     scheme=sc,
                     label=f"cosim {sc} H={h:g}",
                     step=h,
-                    model=str(model_file),
+                    model=model_file,
                     fmu=fmu_path,
                     inputs=commands,
                     duration=duration,
@@ -192,12 +228,17 @@ def compare_coupling(
                     method=m,
                     label=f"monolithic {m} h={h:g}",
                     step=h,
-                    model=str(model_file),
+                    model=model_file,
                     inputs=commands,
                     duration=duration,
                 )
             )
-    raw, interrupted = run_cases(_compare_case, cases, jobs, progress, "compare-coupling ")
+    return cases
+
+
+def _compare_rows(raw, first_cases, reference, pressures, angles, base: float) -> list[dict]:
+    """Rows without the run data, with the errors against the reference and stable; sorted by
+    scheme/integrator in the order of ``first_cases`` (the cases of one step), then by step."""
     from cosim.stepping.master import RunResult
 
     rows = []
@@ -215,9 +256,13 @@ def compare_coupling(
             stable=bool(finished and not r.get("stopped") and math.isfinite(ep)),
         )
         rows.append(row)
-    order = {(c["kind"], c.get("scheme") or c.get("method")): i for i, c in enumerate(cases[: len(schemes) + 2])}
+    order = {(c["kind"], c.get("scheme") or c.get("method")): i for i, c in enumerate(first_cases)}
     rows.sort(key=lambda r: (order.get((r["kind"], r["scheme"]), 99), r["step_s"]))
-    observed = _observed_orders(rows)
+    return rows
+
+
+def _compare_table(rows, observed, *, commands, duration, rtol, t_ref, pressures, angles, interrupted, n_cases) -> str:
+    """The Markdown table of the errors per case and of the observed orders."""
     lines = [
         f"Valve input: {commands.description}; {duration:g} s; errors against the monolithic reference "
         f"(solve_ivp Radau, rtol {rtol:g}; {t_ref:.1f} s wall) over {', '.join(pressures)} and "
@@ -245,39 +290,30 @@ def compare_coupling(
     for (kind, sc), (op, oa) in observed.items():
         lines.append(f"| {kind} | {sc} | {_fmt(op)} | {_fmt(oa)} |")
     if interrupted:
-        lines.append(f"\n(interrupted: {len(rows)} of {len(cases)} cases finished)")
-    table = "\n".join(lines)
-    result = StudyResult(
+        lines.append(f"\n(interrupted: {len(rows)} of {n_cases} cases finished)")
+    return "\n".join(lines)
+
+
+def _write_compare(out: Path, result: StudyResult, rows, case: str) -> None:
+    """The study's files: tables (Markdown, JSON, CSV) and the error-vs-step figure."""
+    write_tables(result, out, {"rows": rows, **result.extra})
+    _write_csv(
+        out / "table.csv",
         rows,
-        table,
-        interrupted=interrupted,
-        extra={"observed_orders": {f"{k[0]} {k[1]}": v for k, v in observed.items()}, "reference_wall_time_s": t_ref},
+        [
+            "kind",
+            "scheme",
+            "step_s",
+            "max_pressure_error_Pa",
+            "max_angle_error_rad",
+            "stable",
+            "wall_time_s",
+            "stopped",
+        ],
     )
-
-    def write(out: Path) -> None:
-        write_tables(result, out, {"rows": rows, **result.extra})
-        _write_csv(
-            out / "table.csv",
-            rows,
-            [
-                "kind",
-                "scheme",
-                "step_s",
-                "max_pressure_error_Pa",
-                "max_angle_error_rad",
-                "stable",
-                "wall_time_s",
-                "stopped",
-            ],
-        )
-        result.files["csv"] = out / "table.csv"
-        if rows:
-            result.files["plot"] = _plot_compare(
-                rows, out / "error_vs_step.png", case=f"{model_obj.name}, {commands.description}, {duration:g} s"
-            )
-
-    _write_study(folder, result, write)
-    return result
+    result.files["csv"] = out / "table.csv"
+    if rows:
+        result.files["plot"] = _plot_compare(rows, out / "error_vs_step.png", case=case)
 
 
 def _write_study(folder, result: StudyResult, write) -> None:
@@ -907,13 +943,7 @@ def small_volume_study(
     crane.start()
     init = dict(crane.cs.initial_parameters)
     hyd = crane.hyd
-    from fmu_build.table import TableError
-
-    for v in volumes:
-        try:
-            hyd.table.variable("supply.V").check_value(v)
-        except TableError as e:
-            raise CosimError(f"small-volume: {e}") from None
+    _check_volumes(hyd, volumes)
     inputs = _prescribed_inputs(ref, binding, hyd)
     p_max = crane.cs.pressure_limits()[1]
     p_pump = float(init.get("pump.p", hyd.get("pump.p")))
@@ -960,32 +990,43 @@ def small_volume_study(
         n_cases=len(cases),
     )
     result = StudyResult(rows, table, interrupted=interrupted, extra={"claims": claims})
-
-    def write(out: Path) -> None:
-        write_tables(result, out, {"rows": rows, "claims": claims})
-        _write_csv(
-            out / "table.csv",
-            rows,
-            [
-                "volume_m3",
-                "method_name",
-                "h_bound_rk4",
-                "largest_stable_step_s",
-                "error_at_stable_step_pct_pump",
-                "wall_at_stable_step_s",
-                "largest_accurate_step_s",
-                "error_at_accurate_step_pct_pump",
-                "sp_vs_lumped_reference_Pa",
-            ],
-        )
-        result.files["csv"] = out / "table.csv"
-        if rows:
-            result.files["plot"] = _plot_small_volume(
-                raw, out / "small_volume.png", case=f"{commands.description}, window 0–{window:g} s"
-            )
-
-    _write_study(folder, result, write)
+    case = f"{commands.description}, window 0–{window:g} s"
+    _write_study(folder, result, lambda out: _write_small_volume(out, result, rows, claims, raw, case))
     return result
+
+
+def _check_volumes(hyd, volumes) -> None:
+    """Each volume inside the range the model table allows for supply.V."""
+    from fmu_build.table import TableError
+
+    for v in volumes:
+        try:
+            hyd.table.variable("supply.V").check_value(v)
+        except TableError as e:
+            raise CosimError(f"small-volume: {e}") from None
+
+
+def _write_small_volume(out: Path, result: StudyResult, rows, claims, raw, case: str) -> None:
+    """The study's files: tables (Markdown, JSON, CSV) and the step-vs-volume figure."""
+    write_tables(result, out, {"rows": rows, "claims": claims})
+    _write_csv(
+        out / "table.csv",
+        rows,
+        [
+            "volume_m3",
+            "method_name",
+            "h_bound_rk4",
+            "largest_stable_step_s",
+            "error_at_stable_step_pct_pump",
+            "wall_at_stable_step_s",
+            "largest_accurate_step_s",
+            "error_at_accurate_step_pct_pump",
+            "sp_vs_lumped_reference_Pa",
+        ],
+    )
+    result.files["csv"] = out / "table.csv"
+    if rows:
+        result.files["plot"] = _plot_small_volume(raw, out / "small_volume.png", case=case)
 
 
 def small_volume_figure(raw, case: str | None = None):
@@ -998,7 +1039,23 @@ def small_volume_figure(raw, case: str | None = None):
 
     fig = _figure((12, 6.4))
     axes = fig.subplots(1, 2)
-    ax = axes[0]
+    _small_volume_steps_panel(axes[0], raw)
+    _small_volume_traces_panel(axes[1], raw)
+    system = {r.get("system") for r in raw}
+    what = "the monolithic crane" if system == {"monolithic"} else "the hydraulics with the crane's motion prescribed"
+    fig.suptitle(
+        f"small-volume study: supply node lumped ODE vs singular perturbation, fixed-step RK4 on {what}"
+        + (f"\n({case})" if case else ""),
+        fontsize=10,
+    )
+    fig.tight_layout()
+    fig.set_layout_engine(None)
+    fig.layout_done = True
+    return fig
+
+
+def _small_volume_steps_panel(ax, raw) -> None:
+    """Left panel: the largest stable and the largest accurate RK4 step vs supply.V per method."""
     for m, (color, marker) in zip(sorted(VOLUME_METHODS), (("C0", "o"), ("C3", "s"))):
         rs = sorted([r for r in raw if r["method"] == m], key=lambda r: r["volume_m3"])
         if not rs:
@@ -1050,24 +1107,33 @@ def small_volume_figure(raw, case: str | None = None):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=1, frameon=False)
 
-    ax = axes[1]
+
+def _coinciding_traces(traces) -> list[list]:
+    """The (row, t, y) traces in groups whose members coincide with the group's first within
+    about a pixel of the panel (same time grid, y within 0.25 % of the range of all y)."""
+    allv = np.concatenate([y for _, _, y in traces])
+    tol = 0.0025 * max(float(np.nanmax(allv) - np.nanmin(allv)), 1e-12)  # about a pixel of the panel
+    groups: list[list] = []
+    for tr in traces:
+        for g in groups:
+            _, t0, y0 = g[0]
+            if t0.shape == tr[1].shape and np.allclose(t0, tr[1]) and np.nanmax(np.abs(y0 - tr[2])) <= tol:
+                g.append(tr)
+                break
+        else:
+            groups.append([tr])
+    return groups
+
+
+def _small_volume_traces_panel(ax, raw) -> None:
+    """Right panel: the reference supply pressure of each case, coinciding cases drawn once."""
     traces = [
         (r, np.asarray(r["trace_time"], dtype=float), np.asarray(r["trace_supply"], dtype=float) / 1e5)
         for r in raw
         if r.get("trace_supply") is not None and len(r["trace_supply"])
     ]
     if traces:
-        allv = np.concatenate([y for _, _, y in traces])
-        tol = 0.0025 * max(float(np.nanmax(allv) - np.nanmin(allv)), 1e-12)  # about a pixel of the panel
-        groups: list[list] = []
-        for tr in traces:
-            for g in groups:
-                _, t0, y0 = g[0]
-                if t0.shape == tr[1].shape and np.allclose(t0, tr[1]) and np.nanmax(np.abs(y0 - tr[2])) <= tol:
-                    g.append(tr)
-                    break
-            else:
-                groups.append([tr])
+        groups = _coinciding_traces(traces)
         for k, g in enumerate(groups):
             r, t, y = g[0]
             names = ", ".join(f"V={q['volume_m3']:g} {q['method_name']}" for q, _, _ in g)
@@ -1091,17 +1157,6 @@ def small_volume_figure(raw, case: str | None = None):
             ncol=1,
             frameon=False,
         )
-    system = {r.get("system") for r in raw}
-    what = "the monolithic crane" if system == {"monolithic"} else "the hydraulics with the crane's motion prescribed"
-    fig.suptitle(
-        f"small-volume study: supply node lumped ODE vs singular perturbation, fixed-step RK4 on {what}"
-        + (f"\n({case})" if case else ""),
-        fontsize=10,
-    )
-    fig.tight_layout()
-    fig.set_layout_engine(None)
-    fig.layout_done = True
-    return fig
 
 
 def _plot_small_volume(raw, path: Path, case: str | None = None) -> Path:
