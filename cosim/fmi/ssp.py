@@ -180,12 +180,7 @@ def export_ssp(
     from cosim.api import as_commands, default_commands, load_machine, resolve_fmu
 
     model, binding, model_file = load_machine(model)
-    if binding.fmus:
-        raise CosimError(
-            f"{binding.source}: export-ssp writes the mechanics and the hydraulics FMU; this "
-            f"machine's [[cosim.fmus]] ({', '.join(f.name for f in binding.fmus)}) and their "
-            f"connections are not exported yet"
-        )
+    _check_no_extra_fmus(binding)
     model_file = Path(model_file)
     duration = binding.duration if duration is None else float(duration)
     H = binding.macro_step if macro_step is None else float(macro_step)
@@ -207,10 +202,7 @@ def export_ssp(
         if fmi_version == 3:
             hyd = _Fmu(_fmi3_hydraulics(binding, preset, fmu_values, Path(tmp), log), "hydraulics")
         plan = _plan(model, binding, hyd, mech, hyd_outputs)
-        if inputs is None:
-            c0 = dict.fromkeys(names, 0.0)
-        else:
-            c0 = dict(zip(names, (float(v) for v in commands.sample(names, np.zeros(1))[0])))
+        c0 = _start_commands(inputs, commands, names)
         hyd_start, mech_start = _start_values(model, binding, plan, hyd, mech, hyd_params, x0, z0, F0, c0)
 
         scenario = _scenario(commands, names, c0, duration, H)
@@ -250,6 +242,25 @@ def export_ssp(
         static_forces=[float(f) for f in cs.static_forces] if cs.static_forces is not None else None,
         units=units,
     )
+
+
+def _check_no_extra_fmus(binding) -> None:
+    """Only the mechanics and the hydraulics FMU are exported: a machine with more is refused."""
+    if binding.fmus:
+        raise CosimError(
+            f"{binding.source}: export-ssp writes the mechanics and the hydraulics FMU; this "
+            f"machine's [[cosim.fmus]] ({', '.join(f.name for f in binding.fmus)}) and their "
+            f"connections are not exported yet"
+        )
+
+
+def _start_commands(inputs, commands, names: list[str]) -> dict[str, float]:
+    """The valve commands at t = 0: 0 V without inputs, else the inputs' first sample."""
+    import numpy as np
+
+    if inputs is None:
+        return dict.fromkeys(names, 0.0)
+    return dict(zip(names, (float(v) for v in commands.sample(names, np.zeros(1))[0])))
 
 
 def _check_output(output: Path) -> None:
@@ -505,6 +516,63 @@ def _unit_element(parent, name: str, base: dict):
     ET.SubElement(u, _q("ssc", "BaseUnit"), {k: (str(v) if k in _BASE_UNITS else _num(v)) for k, v in base.items()})
 
 
+def _component(elements, comp: str, f: _Fmu, source: str, connectors, start: dict, units: dict) -> None:
+    """The Component of one FMU: its connectors (their units collected in ``units``) and its
+    start values as a parameter set."""
+    from xml.etree import ElementTree as ET
+
+    c = ET.SubElement(
+        elements,
+        _q("ssd", "Component"),
+        {"name": comp, "type": "application/x-fmu-sharedlibrary", "source": source, "implementation": "CoSimulation"},
+    )
+    conns = ET.SubElement(c, _q("ssd", "Connectors"))
+    for name, kind in connectors:
+        conn = ET.SubElement(conns, _q("ssd", "Connector"), {"name": name, "kind": kind})
+        unit = f.unit_of(name)
+        attrs = {}
+        if unit is not None:
+            attrs["unit"] = unit[0]
+            units[unit[0]] = unit[1]
+        ET.SubElement(conn, _q("ssc", "Real"), attrs)
+    bindings = ET.SubElement(c, _q("ssd", "ParameterBindings"))
+    pb = ET.SubElement(bindings, _q("ssd", "ParameterBinding"))
+    values = ET.SubElement(pb, _q("ssd", "ParameterValues"))
+    _parameter_set(values, f, start)
+
+
+def _parameter_set(values, f: _Fmu, start: dict) -> None:
+    """The inline ParameterSet of one FMU's start values, typed by its variables, with the
+    units of its Real values."""
+    from xml.etree import ElementTree as ET
+
+    pset = ET.SubElement(values, _q("ssv", "ParameterSet"), {"version": "1.0", "name": PARAMETER_SET})
+    params = ET.SubElement(pset, _q("ssv", "Parameters"))
+    set_units: dict[str, dict] = {}
+    for name, value in start.items():
+        p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": name})
+        v = f.variables[name]
+        if v.type in ("Real", "Float64"):
+            attrs = {"value": _num(value)}
+            unit = f.unit_of(name)
+            if unit is not None:
+                attrs["unit"] = unit[0]
+                set_units[unit[0]] = unit[1]
+            ET.SubElement(p, _q("ssv", "Real"), attrs)
+        elif v.type in ("Integer", "Int32", "Enumeration"):
+            if float(value) != int(value):
+                raise CosimError(f"{f.role} FMU: {name} is an {v.type} variable, got {value!r}")
+            ET.SubElement(p, _q("ssv", "Integer"), {"value": str(int(value))})
+        elif v.type == "Boolean":
+            ET.SubElement(p, _q("ssv", "Boolean"), {"value": "true" if value else "false"})
+        else:
+            raise CosimError(f"{f.role} FMU: cannot write a start value of the {v.type} variable {name!r}")
+    if set_units:
+        u = ET.SubElement(pset, _q("ssv", "Units"))
+        for name in sorted(set_units):
+            _unit_element(u, name, set_units[name])
+
+
 def _ssd(
     model,
     binding,
@@ -555,54 +623,7 @@ def _ssd(
     )
     elements = ET.SubElement(system, _q("ssd", "Elements"))
     for comp in (MECHANICS, HYDRAULICS):
-        f = fmus[comp]
-        c = ET.SubElement(
-            elements,
-            _q("ssd", "Component"),
-            {
-                "name": comp,
-                "type": "application/x-fmu-sharedlibrary",
-                "source": entries[comp],
-                "implementation": "CoSimulation",
-            },
-        )
-        conns = ET.SubElement(c, _q("ssd", "Connectors"))
-        for name, kind in plan.connectors[comp]:
-            conn = ET.SubElement(conns, _q("ssd", "Connector"), {"name": name, "kind": kind})
-            unit = f.unit_of(name)
-            attrs = {}
-            if unit is not None:
-                attrs["unit"] = unit[0]
-                units[unit[0]] = unit[1]
-            ET.SubElement(conn, _q("ssc", "Real"), attrs)
-        bindings = ET.SubElement(c, _q("ssd", "ParameterBindings"))
-        pb = ET.SubElement(bindings, _q("ssd", "ParameterBinding"))
-        values = ET.SubElement(pb, _q("ssd", "ParameterValues"))
-        pset = ET.SubElement(values, _q("ssv", "ParameterSet"), {"version": "1.0", "name": PARAMETER_SET})
-        params = ET.SubElement(pset, _q("ssv", "Parameters"))
-        set_units: dict[str, dict] = {}
-        for name, value in start[comp].items():
-            p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": name})
-            v = f.variables[name]
-            if v.type in ("Real", "Float64"):
-                attrs = {"value": _num(value)}
-                unit = f.unit_of(name)
-                if unit is not None:
-                    attrs["unit"] = unit[0]
-                    set_units[unit[0]] = unit[1]
-                ET.SubElement(p, _q("ssv", "Real"), attrs)
-            elif v.type in ("Integer", "Int32", "Enumeration"):
-                if float(value) != int(value):
-                    raise CosimError(f"{f.role} FMU: {name} is an {v.type} variable, got {value!r}")
-                ET.SubElement(p, _q("ssv", "Integer"), {"value": str(int(value))})
-            elif v.type == "Boolean":
-                ET.SubElement(p, _q("ssv", "Boolean"), {"value": "true" if value else "false"})
-            else:
-                raise CosimError(f"{f.role} FMU: cannot write a start value of the {v.type} variable {name!r}")
-        if set_units:
-            u = ET.SubElement(pset, _q("ssv", "Units"))
-            for name in sorted(set_units):
-                _unit_element(u, name, set_units[name])
+        _component(elements, comp, fmus[comp], entries[comp], plan.connectors[comp], start[comp], units)
     connections = ET.SubElement(system, _q("ssd", "Connections"))
     for a, ca, b, cb in plan.connections:
         ET.SubElement(
