@@ -545,42 +545,10 @@ def step_traces_figure(cases: list[dict], response: str, t_step: float | None = 
         zoom.plot(
             *decimate(t[i0:i1], y[i0:i1], cols), ls=STYLES[i % len(STYLES)], lw=1.6, color=color, label=c["label"]
         )
-        level, d1, d2 = (c.get(k, math.nan) for k in ("settled", "d1", "d2"))
-        t1, t2 = c.get("t1", math.nan), c.get("t2", math.nan)
-        if not (_finite(level) and _finite(t1)):
-            continue
-        level, d1, d2 = level / 1e5, d1 / 1e5, d2 / 1e5
-        sign = 1.0 if y[np.searchsorted(t, t1)] >= level else -1.0
-        zoom.hlines(level, t1, z1, color=color, lw=1.0, ls=(0, (1, 2)))
-        for ax in (full, zoom):
-            ax.plot([t1], [level + sign * d1], marker=marker, color=color, ms=7, mfc="white", mew=1.6, ls="none")
-        # the brackets D1 (level to P1) and D2 (T1 to level), moved apart a little per case
-        shift = 0.012 * (z1 - z0) * i
-        arrow = dict(arrowstyle="<->", color=color, lw=1.0, shrinkA=0, shrinkB=0)
-        zoom.annotate("", (t1 + shift, level + sign * d1), (t1 + shift, level), arrowprops=arrow)
-        text = f"{c['label']}: D1 = {d1:.3g} bar"
-        if _finite(t2) and d2 > 0:
-            for ax in (full, zoom):
-                ax.plot([t2], [level - sign * d2], marker=marker, color=color, ms=7, mew=1.6, ls="none")
-            zoom.annotate("", (t2 + shift, level - sign * d2), (t2 + shift, level), arrowprops=arrow)
-            text += f", D2 = {d2:.3g} bar, D1/D2 = {d1 / d2:.3g}"
-        if i == 0:
-            zoom.text(t1 + shift, level + 0.5 * sign * d1, " D1", color=color, fontsize=9, va="center")
-            if _finite(t2) and d2 > 0:
-                zoom.text(t2 + shift, level - 0.5 * sign * d2, " D2", color=color, fontsize=9, va="center")
-        values.append((text, color))
-    for k, (text, color) in enumerate(values):
-        zoom.text(
-            0.99,
-            0.97 - 0.06 * k,
-            text,
-            transform=zoom.transAxes,
-            ha="right",
-            va="top",
-            fontsize=8,
-            color=color,
-            bbox=dict(fc="white", ec="none", alpha=0.8, pad=1),
-        )
+        text = _mark_overshoots(full, zoom, c, i, t, y, (z0, z1))
+        if text is not None:
+            values.append((text, color))
+    _value_boxes(zoom, values)
     zoom.set_xlim(z0, z1)
     if t_step is not None:
         for ax in (full, zoom):
@@ -608,6 +576,53 @@ def step_traces_figure(cases: list[dict], response: str, t_step: float | None = 
         fontsize=9,
     )
     return fig
+
+
+def _mark_overshoots(full, zoom, c: dict, i: int, t, y, window) -> str | None:
+    """Case ``i``'s turning points P1, T1 and their level on both axes, the brackets D1, D2 on
+    the zoom; returns the text of its values (None when it has no level or no P1)."""
+    z0, z1 = window
+    color, marker = f"C{i}", MARKERS[i % len(MARKERS)]
+    level, d1, d2 = (c.get(k, math.nan) for k in ("settled", "d1", "d2"))
+    t1, t2 = c.get("t1", math.nan), c.get("t2", math.nan)
+    if not (_finite(level) and _finite(t1)):
+        return None
+    level, d1, d2 = level / 1e5, d1 / 1e5, d2 / 1e5
+    sign = 1.0 if y[np.searchsorted(t, t1)] >= level else -1.0
+    zoom.hlines(level, t1, z1, color=color, lw=1.0, ls=(0, (1, 2)))
+    for ax in (full, zoom):
+        ax.plot([t1], [level + sign * d1], marker=marker, color=color, ms=7, mfc="white", mew=1.6, ls="none")
+    # the brackets D1 (level to P1) and D2 (T1 to level), moved apart a little per case
+    shift = 0.012 * (z1 - z0) * i
+    arrow = dict(arrowstyle="<->", color=color, lw=1.0, shrinkA=0, shrinkB=0)
+    zoom.annotate("", (t1 + shift, level + sign * d1), (t1 + shift, level), arrowprops=arrow)
+    text = f"{c['label']}: D1 = {d1:.3g} bar"
+    if _finite(t2) and d2 > 0:
+        for ax in (full, zoom):
+            ax.plot([t2], [level - sign * d2], marker=marker, color=color, ms=7, mew=1.6, ls="none")
+        zoom.annotate("", (t2 + shift, level - sign * d2), (t2 + shift, level), arrowprops=arrow)
+        text += f", D2 = {d2:.3g} bar, D1/D2 = {d1 / d2:.3g}"
+    if i == 0:
+        zoom.text(t1 + shift, level + 0.5 * sign * d1, " D1", color=color, fontsize=9, va="center")
+        if _finite(t2) and d2 > 0:
+            zoom.text(t2 + shift, level - 0.5 * sign * d2, " D2", color=color, fontsize=9, va="center")
+    return text
+
+
+def _value_boxes(zoom, values: list[tuple[str, str]]) -> None:
+    """Each case's D1, D2 text, one line each in its colour, at the top right of the zoom."""
+    for k, (text, color) in enumerate(values):
+        zoom.text(
+            0.99,
+            0.97 - 0.06 * k,
+            text,
+            transform=zoom.transAxes,
+            ha="right",
+            va="top",
+            fontsize=8,
+            color=color,
+            bbox=dict(fc="white", ec="none", alpha=0.8, pad=1),
+        )
 
 
 def plot_step_traces(
