@@ -378,24 +378,7 @@ def sweep_air(
                 rows.append(row)
             order = {p: i for i, p in enumerate(presets)}
             rows.sort(key=lambda r: order[r["preset"]])
-            lines = [
-                f"Step input {amp:g} V on {valve} at {start:g} s; {response} "
-                f"(D1, D2: first and second overshoot, from the first two swings about the level they imply, "
-                f"cosim.output.analysis.step_overshoots; damping ratio from ln(D1/D2) as for a linear response)",
-                "",
-                "| oil | implied level [bar] | D1 [bar] | D2 [bar] | D1/D2 | damping ratio |",
-                "|---|---|---|---|---|---|",
-            ]
-            for r in rows:
-                ratio, zeta = (
-                    ("undefined" if math.isnan(r[k]) else f"{r[k]:.{d}f}")
-                    for k, d in (("ratio", 4), ("damping_ratio", 3))
-                )
-                lines.append(
-                    f"| {r['label']} | {_bar(r['settled'], 3)} | {_bar(r['d1'], 3)} | {_bar(r['d2'], 3)} | "
-                    f"{ratio} | {zeta} |"
-                )
-            lines += [f"{r['label']}: {r['undefined']}" for r in rows if r.get("undefined")]
+            lines = _sweep_air_lines(rows, amp, valve, start, response)
             result = _sweep_result(lines, rows, total, interrupted, out)
             if out is not None:
                 if rows:
@@ -412,6 +395,27 @@ def sweep_air(
             if folder is not None:
                 _committed(result, folder)
     return result
+
+
+def _sweep_air_lines(rows: list[dict], amp: float, valve: str, start: float, response: str) -> list[str]:
+    """The lines of sweep-air's Markdown table: the step, one row per oil, then why a value is undefined."""
+    lines = [
+        f"Step input {amp:g} V on {valve} at {start:g} s; {response} "
+        f"(D1, D2: first and second overshoot, from the first two swings about the level they imply, "
+        f"cosim.output.analysis.step_overshoots; damping ratio from ln(D1/D2) as for a linear response)",
+        "",
+        "| oil | implied level [bar] | D1 [bar] | D2 [bar] | D1/D2 | damping ratio |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        ratio, zeta = (
+            ("undefined" if math.isnan(r[k]) else f"{r[k]:.{d}f}") for k, d in (("ratio", 4), ("damping_ratio", 3))
+        )
+        lines.append(
+            f"| {r['label']} | {_bar(r['settled'], 3)} | {_bar(r['d1'], 3)} | {_bar(r['d2'], 3)} | {ratio} | {zeta} |"
+        )
+    lines += [f"{r['label']}: {r['undefined']}" for r in rows if r.get("undefined")]
+    return lines
 
 
 def refine_peak(points: dict, tolerance: float = REFINE_TOLERANCE) -> list[float]:
