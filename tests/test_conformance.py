@@ -171,6 +171,8 @@ def flags_of_runs(monkeypatch, **run):
         self._keep_do_step = self._do_step  # the callback lives as long as the slave
 
     monkeypatch.setattr(FmuSlave, "__init__", init)
+    # the patched slave runs in this process (a modified copy of an FMU is foreign: a worker's otherwise)
+    monkeypatch.setenv("HYDROCOSIM_ISOLATE", "never")
     r = cosim.run_cosim(STATUS / "boom_stair.toml", equilibrium=False, progress=False, duration=0.02, **run)
     assert r.error is None
     return r, flags
@@ -187,7 +189,10 @@ def test_the_machine_passes_fmi2false_only_on_steps_it_may_roll_back(stair_fmu, 
     # the redo of a discarded step held off, so that no other rollback point is kept
     monkeypatch.setattr(FmuSlave, "state_slots", 1)
     r, flags = flags_of_runs(monkeypatch, fmu=stair_fmu, loop=loop, scheme="gauss-seidel/extrapolate+2")
-    assert flags == [0, 0, 1] * r.summary["macro_steps"]
+    steps = 3 * r.summary["macro_steps"]
+    assert flags[-steps:] == [0, 0, 1] * r.summary["macro_steps"]
+    # before the run, the stable-step probe's steps are rolled back to the start: fmi2False
+    assert len(flags) > steps and set(flags[:-steps]) == {0}
 
 
 # ---- refusals inside a package name its members --------------------------------------

@@ -241,6 +241,9 @@ class HeldPressures:
         self.can_interpolate_inputs, self.can_rollback = False, True
         self.reset()
 
+    def has(self, name):
+        return name in self.variables
+
     def variable(self, name, causality=None, role="variable"):
         from cosim.fmi.slave import lookup_variable
 
@@ -278,10 +281,10 @@ class HeldPressures:
     def do_step(self, t, h):
         self.get_outputs()
 
-    def save_state(self):
+    def save_state(self, slot=0):  # the FMU slave's signature (one held state here)
         pass
 
-    def restore_state(self):
+    def restore_state(self, slot=0):
         pass
 
 

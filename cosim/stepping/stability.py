@@ -130,6 +130,8 @@ def _interface(cosim, H: float) -> list[tuple[float, float]] | None:
             result.append((k, max(0.0, d_short - k * short)))
     finally:
         s.restore_state(0)
+        if hasattr(s, "release_state"):  # the probe's rollback point is gone: later steps may say fmi2True
+            s.release_state(0)
         s.inputs[:] = inputs
         s.set_inputs()
         s.outputs[:] = outputs
