@@ -310,7 +310,11 @@ def simulate_rk4(sim, z0, zd0, h, times):
 @pytest.mark.parametrize("forward_dynamics", ["mass_matrix", "articulated"])
 @pytest.mark.parametrize(
     "builder, z0, zd0",
-    [(double_pendulum, [0.6, -0.9], [0.0, 1.5]), (spatial_chain, [0.4, 0.05, -0.7], [1.0, -0.2, 2.0])],
+    [
+        (double_pendulum, [0.6, -0.9], [0.0, 1.5]),
+        # the spatial chain's symbolic reference takes a minute to derive: a slow probe (-m slow)
+        pytest.param(spatial_chain, [0.4, 0.05, -0.7], [1.0, -0.2, 2.0], marks=pytest.mark.slow),
+    ],
 )
 def test_trajectory_matches_lagrange_equations(tmp_path, builder, z0, zd0, forward_dynamics):
     """Both forward-dynamics paths of the kernel: R^T M R + Cholesky and the O(N) recursion."""
