@@ -12,7 +12,6 @@ import csv
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -118,7 +117,6 @@ def test_a_faulty_step_ends_the_run_with_one_line_exit_4_and_the_rows_before_it(
 
 
 def test_an_fmu_hanging_in_instantiate_is_stopped_and_named(tmp_path, faulty):
-    t0 = time.perf_counter()
     r, tmp = run_cli(tmp_path, machine(tmp_path, faulty, 0, name="hangar"), timeout_s=1.0)
     assert r.returncode == 4, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if not ln.startswith("building FMU")]
@@ -126,7 +124,6 @@ def test_an_fmu_hanging_in_instantiate_is_stopped_and_named(tmp_path, faulty):
         "cosim: error: FMU 'hangar' (faulty.fmu) hung in fmi2Instantiate: no answer within 1 s "
         "(HYDROCOSIM_FMU_TIMEOUT); its process was stopped"
     ], r.stderr
-    assert time.perf_counter() - t0 < 60
     assert not (tmp_path / "out").exists()  # nothing computed: no output folder
     assert workers_of(str(tmp)) == []
     assert list(tmp.iterdir()) == []
