@@ -17,7 +17,6 @@ import importlib.util
 import os
 import re
 import shutil
-import subprocess
 import tempfile
 import tomllib
 import warnings
@@ -25,7 +24,7 @@ import zipfile
 from pathlib import Path
 
 from .circuit import compile_circuit
-from .compile import BuildError, cache_dir, find_compiler  # noqa: F401 (the one compile cache)
+from .compile import BuildError, cache_dir, compile_shared, find_compiler  # noqa: F401 (the one compile cache)
 from .names import check_text
 from .provenance import record_built
 from .sources import (  # noqa: F401  (public here too: the build's constants and warning)
@@ -214,11 +213,10 @@ def stage_fmu(table: ModelTable, applied: dict[str, float], preset: str | None, 
 
     binary = root / "binaries" / PLATFORM / f"{table.identifier}.so"
     binary.parent.mkdir(parents=True)
-    compiler = find_compiler()
-    command = [compiler, *CFLAGS, "-I", str(sources), *(str(sources / f) for f in c_files), "-o", str(binary), "-lm"]
-    result = subprocess.run(command, capture_output=True, text=True)
-    if result.returncode != 0:
-        raise BuildError(f"compiling {table.name} failed ({' '.join(command)}):\n{result.stderr.strip()}")
+    try:
+        compile_shared(sources, c_files, binary, CFLAGS)
+    except BuildError as e:
+        raise BuildError(f"compiling {table.name} failed: {e}") from None
 
     (root / "modelDescription.xml").write_text(model_description_xml(configured, guid, c_files))
     (root / "documentation").mkdir()

@@ -10,11 +10,10 @@ from __future__ import annotations
 
 import re
 import shutil
-import subprocess
 import warnings
 from pathlib import Path
 
-from .compile import BuildError, find_compiler
+from .compile import BuildError, compile_shared
 from .sources import CFLAGS, GENERATED_SOURCES, LAYER_DIR, LAYER_HEADERS, StepWarning, collect_model_files
 from .table import ModelTable, TableError, generate_c
 from .xml import documentation_html
@@ -63,19 +62,10 @@ def stage_fmu3(table: ModelTable, applied: dict[str, float], preset: str | None,
 
     binary = root / "binaries" / PLATFORM3 / f"{table.identifier}.so"
     binary.parent.mkdir(parents=True)
-    command = [
-        find_compiler(),
-        *CFLAGS,
-        "-I",
-        str(sources),
-        *(str(sources / f) for f in c_files),
-        "-o",
-        str(binary),
-        "-lm",
-    ]
-    result = subprocess.run(command, capture_output=True, text=True)
-    if result.returncode != 0:
-        raise BuildError(f"compiling {table.name} (FMI 3.0) failed ({' '.join(command)}):\n{result.stderr.strip()}")
+    try:
+        compile_shared(sources, c_files, binary, CFLAGS)
+    except BuildError as e:
+        raise BuildError(f"compiling {table.name} (FMI 3.0) failed: {e}") from None
 
     derivatives = provides_derivatives({**texts, **generated})
     (root / "modelDescription.xml").write_text(model_description_xml3(configured, token, derivatives))

@@ -495,7 +495,6 @@ def generate_c(table: ModelTable, guid: str) -> dict[str, str]:
 #define MODEL_CONFIG_H
 #define MODEL_IDENTIFIER {table.identifier}
 #define MODEL_IDENTIFIER_STRING {c_string_literal(table.identifier)}
-#define MODEL_GUID {c_string_literal(guid)}
 #define MODEL_N_VARIABLES {len(table.variables)}
 #define MODEL_N_STATES {n_states}
 #define MODEL_N_INPUT_DERIVATIVES {len(table.interpolable_inputs)}{_default_step_config(table)}
@@ -539,6 +538,8 @@ def generate_c(table: ModelTable, guid: str) -> dict[str, str]:
 #include <math.h>
 #include <string.h>
 #include "model.h"
+
+const char model_guid[] = {c_string_literal(guid)};
 
 const ModelVariable model_variables[MODEL_N_VARIABLES] = {{
 {chr(10).join(rows)}

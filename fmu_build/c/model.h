@@ -15,8 +15,8 @@
 #define HYDROCOSIM_MODEL_H
 
 #include <stddef.h>
-#include "model_config.h" /* generated: MODEL_IDENTIFIER, MODEL_GUID, MODEL_HEADER
-                              include, MODEL_N_VARIABLES, MODEL_N_STATES,
+#include "model_config.h" /* generated: MODEL_IDENTIFIER, MODEL_HEADER include,
+                              MODEL_N_VARIABLES, MODEL_N_STATES,
                               MODEL_N_INPUT_DERIVATIVES */
 
 typedef enum { MODEL_REAL = 0, MODEL_INTEGER = 1, MODEL_BOOLEAN = 2 } ModelVarType;
@@ -50,7 +50,11 @@ typedef struct {
     double max;      /* +HUGE_VAL when unbounded */
 } ModelVariable;
 
-/* Generated from the variable table (model_table.c). */
+/* Generated from the variable table (model_table.c). The GUID (FMI 2.0) or instantiation
+   token (FMI 3.0) lives there too, with the start values it depends on, so that no other
+   translation unit changes when only start values do (fmu_build.compile caches objects). */
+extern const char model_guid[];
+#define MODEL_GUID model_guid
 extern const ModelVariable model_variables[MODEL_N_VARIABLES];
 #if MODEL_N_STATES > 0
 extern const size_t model_state_offsets[MODEL_N_STATES];      /* offsetof of each state */
