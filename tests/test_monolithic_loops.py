@@ -93,13 +93,14 @@ def _max_violations(result):
 
 @pytest.fixture(scope="module")
 def trapezoidal_runs():
-    """3 s at h = 1 ms with and without the ALi3-P projections."""
+    """3 s at h = 1 ms with the ALi3-P projections; without them, the first second (half a second
+    of motion after the valve step is enough to see the velocity violation grow)."""
     runs = {}
-    for projections in (True, False):
+    for projections, duration in ((True, 3.0), (False, 1.0)):
         _Trapezoidal.projections = projections
         try:
             runs[projections] = run_monolithic(
-                MODEL, method="trapezoidal", step=1e-3, duration=3.0, inputs=VALVE_STEP, plots=False
+                MODEL, method="trapezoidal", step=1e-3, duration=duration, inputs=VALVE_STEP, plots=False
             )
         finally:
             _Trapezoidal.projections = True
@@ -136,7 +137,7 @@ def test_projections_hold_position_and_velocity_constraints(trapezoidal_runs):
     # below the discretization error (2e-6 rad at 1 ms, next test)
     z, _ = _states(trapezoidal_runs[True])
     z_free, _ = _states(trapezoidal_runs[False])
-    assert np.max(np.abs(z - z_free)) < 1e-9
+    assert len(z_free) > 900 and np.max(np.abs(z[: len(z_free)] - z_free)) < 1e-9
 
 
 def test_projection_is_the_exact_mass_orthogonal_one():

@@ -408,7 +408,11 @@ def test_branched_tree_accelerations_match_lagrange_from_the_slow_mass_matrix(tm
 @pytest.mark.parametrize("tangent", ["analytic", "finite_difference"])
 @pytest.mark.parametrize(
     "builder, z0, zd0",
-    [(double_pendulum, [0.6, -0.9], [0.0, 1.5]), (spatial_chain, [0.4, 0.05, -0.7], [1.0, -0.2, 2.0])],
+    [
+        (double_pendulum, [0.6, -0.9], [0.0, 1.5]),
+        # the spatial chain needs its symbolic reference (a minute to derive): a slow probe
+        pytest.param(spatial_chain, [0.4, 0.05, -0.7], [1.0, -0.2, 2.0], marks=pytest.mark.slow),
+    ],
 )
 def test_trapezoidal_rule_converges_to_lagrange_at_second_order(tmp_path, builder, z0, zd0, tangent):
     """The implicit trapezoidal rule on nonlinear trees, both Newton tangents. The analytic one

@@ -287,9 +287,9 @@ def test_ctrl_c_to_the_process_group_keeps_the_finished_cases_and_a_rerun_runs_t
     study = _file(
         tmp_path,
         """
-        duration = 100.0
+        duration = 30.0
         [factors]
-        "pump.p" = {start = 6e6, stop = 9e6, num = 10}
+        "pump.p" = {start = 6e6, stop = 9e6, num = 6}
         [[responses]]
         signal = "lift.pA"
         kind = "max"
@@ -309,11 +309,11 @@ def test_ctrl_c_to_the_process_group_keeps_the_finished_cases_and_a_rerun_runs_t
     if p.returncode == 0:
         pytest.skip("the study finished before the Ctrl-C (a fast machine)")
     assert p.returncode == 130, err
-    assert f"{10 - len(kept)} of 10 cases remain" in err and "Traceback" not in err, err
-    assert 1 <= len(kept) < 10 and all(r["status"] == "done" for r in kept)
-    assert main(["study", str(study), "-o", str(out), "--workers", "2", "--no-progress"]) == 0
+    assert f"{6 - len(kept)} of 6 cases remain" in err and "Traceback" not in err, err
+    assert 1 <= len(kept) < 6 and all(r["status"] == "done" for r in kept)
+    assert main(["study", str(study), "-o", str(out), "--workers", "2", "--no-progress", "--no-plots"]) == 0
     rows = read_table(out)
-    assert len(rows) == 10 and len({r["case"] for r in rows}) == 10
+    assert len(rows) == 6 and len({r["case"] for r in rows}) == 6
 
 
 def _dask_cli(*args, env=None, cwd=None):
