@@ -75,3 +75,69 @@ def build_conform_fmu(folder: Path, name: str = "conform.fmu", rollback: bool = 
         z.write(HERE / "conform.c", "sources/conform.c")
     library.unlink()
     return fmu
+
+
+BOUNCE_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="bounce" guid="{9a3e7c21-5d4b-4f60-8e1a-bounce000001}"
+  generationTool="a supplier's hand-written C" variableNamingConvention="flat" numberOfEventIndicators="1">
+  <ModelExchange modelIdentifier="bounce" canGetAndSetFMUstate="true" canSerializeFMUstate="true"/>
+  <DefaultExperiment startTime="0" stopTime="1.5"/>
+  <ModelVariables>
+    <ScalarVariable name="h" valueReference="0" causality="output" variability="continuous" initial="calculated">
+      <Real/></ScalarVariable>
+    <ScalarVariable name="v" valueReference="1" causality="output" variability="continuous" initial="calculated">
+      <Real/></ScalarVariable>
+    <ScalarVariable name="der(h)" valueReference="2" causality="local" variability="continuous"
+      initial="calculated"><Real derivative="1"/></ScalarVariable>
+    <ScalarVariable name="der(v)" valueReference="3" causality="local" variability="continuous"
+      initial="calculated"><Real derivative="2"/></ScalarVariable>
+    <ScalarVariable name="g" valueReference="4" causality="parameter" variability="fixed">
+      <Real start="9.81"/></ScalarVariable>
+    <ScalarVariable name="e" valueReference="5" causality="parameter" variability="tunable">
+      <Real start="0.8"/></ScalarVariable>
+    <ScalarVariable name="u" valueReference="6" causality="input" variability="continuous">
+      <Real start="0"/></ScalarVariable>
+    <ScalarVariable name="tKick" valueReference="7" causality="parameter" variability="fixed">
+      <Real start="0.3"/></ScalarVariable>
+    <ScalarVariable name="kick" valueReference="8" causality="parameter" variability="fixed">
+      <Real start="2"/></ScalarVariable>
+    <ScalarVariable name="bounces" valueReference="9" causality="output" variability="discrete"
+      initial="calculated"><Real/></ScalarVariable>
+    <ScalarVariable name="h0" valueReference="10" causality="parameter" variability="fixed">
+      <Real start="1"/></ScalarVariable>
+    <ScalarVariable name="stepEvents" valueReference="11" causality="parameter" variability="fixed">
+      <Real start="0"/></ScalarVariable>
+    <ScalarVariable name="stepEventCount" valueReference="12" causality="output" variability="discrete"
+      initial="calculated"><Real/></ScalarVariable>
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs><Unknown index="1"/><Unknown index="2"/><Unknown index="10"/><Unknown index="13"/></Outputs>
+    <Derivatives><Unknown index="3"/><Unknown index="4"/></Derivatives>
+    <InitialUnknowns><Unknown index="1"/><Unknown index="2"/><Unknown index="3"/><Unknown index="4"/>
+      <Unknown index="10"/><Unknown index="13"/></InitialUnknowns>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+
+
+def build_bounce_fmu(folder: Path, name: str = "bounce.fmu") -> Path:
+    """bounce.fmu in ``folder``: the Model Exchange-only ball of bounce.c for this platform."""
+    import fmpy
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    assert cc, "a C compiler is needed for the conformance test FMU"
+    folder.mkdir(parents=True, exist_ok=True)
+    library = folder / f"bounce{fmpy.sharedLibraryExtension}"
+    headers = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run(
+        [cc, "-shared", "-fPIC", "-O1", "-std=c99", "-I", str(headers), str(HERE / "bounce.c"), "-o", str(library)],
+        check=True,
+        capture_output=True,
+    )
+    fmu = folder / name
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("modelDescription.xml", BOUNCE_DESCRIPTION)
+        z.write(library, f"binaries/{fmpy.platform}/bounce{fmpy.sharedLibraryExtension}")
+        z.write(HERE / "bounce.c", "sources/bounce.c")
+    library.unlink()
+    return fmu

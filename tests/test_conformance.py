@@ -17,13 +17,14 @@ from __future__ import annotations
 
 import ctypes
 import json
+import math
 from ctypes import c_double, c_int
 from pathlib import Path
 
 import fmpy
 import numpy as np
 import pytest
-from conform_fmu import P_DEFAULT, build_conform_fmu
+from conform_fmu import P_DEFAULT, build_bounce_fmu, build_conform_fmu
 from test_ssp_import import write_ssp
 
 import cosim
@@ -408,6 +409,100 @@ def test_an_ssp_element_the_master_does_not_apply_is_refused_naming_it(
     assert code == 2 and err.count("\n") == 1
     assert err.startswith(f"cosim: error: SSP edited.ssp: {message}"), err
     assert not (tmp_path / "out").exists()
+
+
+# ---- a Model Exchange-only FMU: the master integrates it --------------------------------
+
+G, E, T_KICK, KICK, H0 = 9.81, 0.8, 0.3, 2.0, 1.0  # bounce.c's defaults
+BOUNCE = ("b", "bounce", [("h", "output", "Real", None), ("bounces", "output", "Real", None)])
+
+
+def ball(times: np.ndarray, e: float = E) -> tuple[np.ndarray, np.ndarray]:
+    """The ball's height and bounce count at ``times``, event by event in closed form: free
+    fall h + v tau - g tau^2 / 2 between the impacts (the root tau = (v + sqrt(v^2 + 2 g h)) / g)
+    and the kick at T_KICK, written here from the model's statement, not from bounce.c."""
+    t, h, v, n, kicked = 0.0, H0, 0.0, 0, False
+    heights, counts = [], []
+    for target in times:
+        while True:
+            impact = t + (v + math.sqrt(v * v + 2 * G * h)) / G
+            kick = T_KICK if not kicked else math.inf
+            nxt = min(impact, kick)
+            if nxt > target:
+                break
+            tau = nxt - t
+            h, v, t = h + v * tau - G * tau * tau / 2, v - G * tau, nxt
+            if nxt == kick:
+                v, kicked = v + KICK, True
+            else:
+                h, v, n = 0.0, -e * v, n + 1
+        tau = target - t
+        heights.append(h + v * tau - G * tau * tau / 2)
+        counts.append(n)
+    return np.array(heights), np.array(counts)
+
+
+@pytest.fixture(scope="module")
+def bounce_fmu(tmp_path_factory):
+    return build_bounce_fmu(tmp_path_factory.mktemp("bounce"))
+
+
+def test_a_model_exchange_fmu_runs_with_its_state_time_and_step_events_located(bounce_fmu, tmp_path):
+    h = 0.01
+    package = write_ssp(tmp_path / "ball.ssp", {"bounce": bounce_fmu}, [BOUNCE], [], stop=1.5, step=h)
+    r = run_ssp(package, tmp_path / "out")
+    assert r.error is None
+    t = r.data["time"]
+    exact_h, exact_n = ball(t)
+    assert np.array_equal(r.data["b.bounces"], exact_n) and exact_n[-1] >= 2  # every bounce, none extra
+    assert np.max(np.abs(r.data["b.h"] - exact_h)) < 1e-5  # the events located, not stepped over
+    # fmpy's own Model Exchange run (CVode) at the same tolerance, on the same grid
+    ref = fmpy.simulate_fmu(str(bounce_fmu), stop_time=1.5, output_interval=h, relative_tolerance=1e-6)
+    last = {round(float(tt), 9): i for i, tt in enumerate(ref["time"])}  # after an event: its last row
+    rows = [last[round(float(tt), 9)] for tt in t]
+    assert np.max(np.abs(r.data["b.h"] - ref["h"][rows])) < 1e-4
+    # step events (fmi2CompletedIntegratorStep asking for event mode) change nothing here
+    package = write_ssp(
+        tmp_path / "steps.ssp",
+        {"bounce": bounce_fmu},
+        [BOUNCE],
+        [],
+        parameters={"b": {"stepEvents": 1.0}},
+        stop=1.5,
+        step=h,
+    )
+    r_steps = run_ssp(package, tmp_path / "out_steps")
+    assert r_steps.error is None and np.array_equal(r_steps.data["b.bounces"], exact_n)
+    assert np.max(np.abs(r_steps.data["b.h"] - exact_h)) < 1e-5
+
+
+def test_a_model_exchange_fmu_rolls_back_through_its_fmu_state(bounce_fmu):
+    from cosim.fmi.slave3 import make_slave
+
+    with make_slave(bounce_fmu, "b") as s:
+        assert type(s).__name__ == "MeSlave" and s.can_rollback
+        s.bind(["u"], ["h", "bounces"])
+        s.initialize(0.0)
+        for k in range(40):
+            s.do_step(k * 0.01, 0.01)
+        s.save_state(1)
+        for k in range(40, 60):  # over the first bounce
+            s.do_step(k * 0.01, 0.01)
+        s.get_outputs()
+        first = s.outputs.copy()
+        s.restore_state(1)
+        s.release_state(1)
+        for k in range(40, 60):
+            s.do_step(k * 0.01, 0.01)
+        s.get_outputs()
+        assert np.array_equal(s.outputs, first) and first[1] == 1
+        # the held input is the FMU's: an upward acceleration of 2 g turns the fall around
+        s.inputs[:] = 2 * G
+        s.set_inputs()
+        h_before = s.get_real(["h"])[0]
+        for k in range(60, 80):
+            s.do_step(k * 0.01, 0.01)
+        assert s.get_real(["v"])[0] > 0 and s.get_real(["h"])[0] > h_before
 
 
 def test_the_conformance_table_lists_every_case():

@@ -330,7 +330,7 @@ def test_an_fmi1_fmu_is_refused_naming_the_versions(twins, tmp_path):
             if item.filename == "modelDescription.xml":
                 data = data.replace(b'fmiVersion="2.0"', b'fmiVersion="1.0"')
             dst.writestr(item, data)
-    with pytest.raises(CosimError, match=r"an FMI 1.0 FMU; this master runs FMI 2.0 and 3.0 Co-Simulation FMUs"):
+    with pytest.raises(CosimError, match=r"an FMI 1.0 FMU; this master imports FMI 2.0 and 3.0 \(Co-Simulation, or Model Exchange"):
         open_slave(tmp_path / "old.fmu")
 
 

@@ -83,8 +83,8 @@ def _check_archive(path: Path) -> None:
         raise CosimError(f"FMU {path}: modelDescription.xml is not valid XML ({e})") from None
     if version != "2.0":
         raise CosimError(
-            f"FMU {path}: an FMI {version or '(no fmiVersion)'} FMU; this master runs FMI 2.0 "
-            f"and 3.0 Co-Simulation FMUs"
+            f"FMU {path}: an FMI {version or '(no fmiVersion)'} FMU; this master imports FMI 2.0 and 3.0 "
+            f"(Co-Simulation, or Model Exchange which it integrates)"
         )
 
 
@@ -103,8 +103,14 @@ def _check_binary(path: Path, folder: Path, identifier: str) -> None:
     )
 
 
+def interface(md):
+    """The interface the master uses of an FMI 2.0 FMU: Co-Simulation where it offers it, else
+    Model Exchange (cosim.fmi.me_slave integrates it)."""
+    return md.coSimulation if md.coSimulation is not None else md.modelExchange
+
+
 def read_archive(path: Path, unzipped: Path | None = None):
-    """(model description, folder, owned) of an FMI 2.0 Co-Simulation FMU: checked, then
+    """(model description, folder, owned) of an FMI 2.0 FMU (Co-Simulation or Model Exchange): checked, then
     unpacked within the archive limits into a new temporary folder (owned: the caller
     removes it with cosim.fmi.cleanup.remove_folder), or taken as already unpacked in
     ``unzipped``. One CosimError naming the file otherwise (the folder then removed)."""
@@ -120,18 +126,20 @@ def read_archive(path: Path, unzipped: Path | None = None):
         md = read_model_description(str(path), validate=False)
     except Exception as e:  # fmpy raises plain Exceptions for invalid archives
         raise CosimError(f"FMU {path}: cannot read modelDescription.xml ({e})") from None
-    if md.fmiVersion != "2.0" or md.coSimulation is None:
+    if md.fmiVersion != "2.0":
         raise CosimError(
-            f"FMU {path}: needs FMI 2.0 Co-Simulation "
-            f"(found FMI {md.fmiVersion}, co-simulation: {md.coSimulation is not None})"
+            f"FMU {path}: an FMI {md.fmiVersion} FMU; this master imports FMI 2.0 and 3.0 (Co-Simulation, "
+            "or Model Exchange which it integrates)"
         )
+    if md.coSimulation is None and md.modelExchange is None:
+        raise CosimError(f"FMU {path}: offers neither Co-Simulation nor Model Exchange")
     if unzipped is not None:
         return md, Path(unzipped), False
     folder = make_folder("hydrocosim-fmu-")
     try:
         # validation is fmu-build --validate's job, not the master's
         extract_all(path, folder, f"FMU {path}")
-        _check_binary(path, folder, md.coSimulation.modelIdentifier)
+        _check_binary(path, folder, interface(md).modelIdentifier)
     except BaseException:
         remove_folder(folder)
         raise
@@ -179,8 +187,11 @@ class FmuSlave:
         self.path = Path(fmu_path)
         self._tmp = None
         md, folder, owned = read_archive(self.path, unzipped)
-        self.model_description = md
         self._tmp = folder if owned else None  # removed by close
+        if md.coSimulation is None:
+            self.close()
+            raise CosimError(f"FMU {self.path}: a Model Exchange FMU; cosim.fmi.me_slave.MeSlave integrates it")
+        self.model_description = md
         self.variables = {v.name: v for v in md.modelVariables}
         self.guid = md.guid
         self.log: deque[str] = deque(maxlen=20)

@@ -203,11 +203,27 @@ def read_any_archive(path: Path):
 
 
 def make_slave(path: str | Path, instance_name: str = "hydraulics", unzipped: Path | None = None):
-    """The in-process slave of an FMU by its fmiVersion: Fmu3Slave for 3.0, else FmuSlave
-    (which refuses what is not FMI 2.0 Co-Simulation)."""
+    """The in-process slave of an FMU by its fmiVersion and interface: Fmu3Slave for 3.0, MeSlave
+    for an FMI 2.0 FMU that offers only Model Exchange, else FmuSlave."""
     if is_fmi3(path):
         return Fmu3Slave(path, instance_name=instance_name, unzipped=unzipped)
+    if offers_only_model_exchange(path):
+        from cosim.fmi.me_slave import MeSlave
+
+        return MeSlave(path, instance_name=instance_name, unzipped=unzipped)
     return FmuSlave(path, instance_name=instance_name, unzipped=unzipped)
+
+
+def offers_only_model_exchange(path: str | Path) -> bool:
+    """An FMI 2.0 FMU with Model Exchange and no Co-Simulation (False where it cannot be read:
+    the slave's own checks then say why)."""
+    from fmpy import read_model_description
+
+    try:
+        md = read_model_description(str(path), validate=False)
+    except Exception:
+        return False
+    return md.fmiVersion == "2.0" and md.coSimulation is None and md.modelExchange is not None
 
 
 class _TypedCalls:

@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.errors import CosimError, StepDiscarded
+from cosim.fmi.slave import interface
 from fmu_build.errors import FmuCrashed
 
 ISOLATE_ENV = "HYDROCOSIM_ISOLATE"
@@ -284,11 +285,11 @@ class WorkerSlave:
 
     @property
     def can_interpolate_inputs(self) -> bool:
-        return bool(self.model_description.coSimulation.canInterpolateInputs)
+        return bool(getattr(interface(self.model_description), "canInterpolateInputs", False))
 
     @property
     def can_rollback(self) -> bool:
-        return bool(self.model_description.coSimulation.canGetAndSetFMUstate)
+        return bool(interface(self.model_description).canGetAndSetFMUstate)
 
     # ---- one-off calls ----------------------------------------------------------
     def set_parameters(self, values: dict[str, float]) -> None:

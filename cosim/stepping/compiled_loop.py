@@ -91,6 +91,11 @@ def available(cosim, strategy) -> bool:
 
 def unavailable(cosim, scheme_name: str) -> str:
     """Why loop='compiled' cannot run (``available`` is false), as the refusal's message."""
+    if getattr(cosim.slave, "model_exchange", False):
+        return (
+            f"FMU {Path(str(cosim.slave.path)).name} is a Model Exchange FMU, integrated by the master in Python; "
+            "use loop='python' or 'auto'"
+        )
     if not getattr(cosim.slave, "compiled_exchange", True):
         return (
             f"FMU {Path(str(cosim.slave.path)).name} exchanges Float32 variables: the compiled loop exchanges "

@@ -396,15 +396,16 @@ def run_case(spec: dict, fmu_bytes: bytes | None = None, model_text: str | None 
         err = getattr(result, "error", None)
         if err is not None:
             row.update(status="diverged", stopped_at=getattr(err, "time", ""), message=str(err))
-        undefined = []
+        undefined: dict[str, list[str]] = {}  # reason → the measures it leaves undefined
         for r in spec["responses"]:
             try:
                 row[r["name"]] = _response(result, data, r, spec, commands)
             except UndefinedMeasure as u:  # NaN in the table, the reason in the case's message
                 row[r["name"]] = math.nan
-                undefined.append(f"{r['name']} undefined: {u}")
+                undefined.setdefault(str(u), []).append(r["name"])
         if undefined:
-            row["message"] = "; ".join(([row["message"]] if row["message"] else []) + undefined)
+            notes = [f"{', '.join(names)} undefined: {reason}" for reason, names in undefined.items()]
+            row["message"] = "; ".join(([row["message"]] if row["message"] else []) + notes)
     except Exception as e:  # noqa: BLE001 — any failure is this case's, recorded in its row
         row.update(status="failed", message=f"{type(e).__name__}: {e}" if not isinstance(e, CosimError) else str(e))
         for r in spec["responses"]:

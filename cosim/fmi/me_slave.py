@@ -1,0 +1,312 @@
+"""An FMI 2.0 Model Exchange FMU as a co-simulation slave: the master integrates it.
+
+An FMU that offers only Model Exchange has no fmi2DoStep; ``MeSlave`` gives it the interface
+of cosim.fmi.slave.FmuSlave, so that the master, the systems of FMUs and the SSP runs call it
+as any other slave. Its ``do_step(t, h)`` integrates the FMU's continuous states from t to
+t + h with SUNDIALS CVODE (BDF with Newton iterations and a dense Jacobian, as fmpy ships it;
+its own step size, error-controlled to ``relative_tolerance``, the absolute tolerance of
+each state ``relative_tolerance`` × its nominal), with the inputs the master set held over
+the macro step. Within the step it handles the three kinds of event the standard defines
+(FMI 2.0.4 3.1):
+
+- **time events**: the integration stops at the nextEventTime the FMU announced;
+- **state events**: a sign change of an event indicator, located by CVODE's root finding;
+- **step events**: fmi2CompletedIntegratorStep asking for event mode;
+
+each by event mode and the event iteration (fmi2NewDiscreteStates until no new discrete
+states are needed), then continuous-time mode and a restart of the integrator. The solver
+also restarts at a macro step whose inputs differ from the last ones (the equations jump
+there), and after a restored FMU state. An FMU that
+asks to terminate ends the run at that time as a CS FMU answering fmi2Discard with
+fmi2Terminated does (StepDiscarded, terminated). FMU states (fmi2GetFMUstate) serve the
+master's rollbacks when the FMU can get and set them; the integrator restarts from a
+restored state.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import deque
+from ctypes import c_void_p
+from pathlib import Path
+
+import numpy as np
+
+from cosim.errors import CosimError, StepDiscarded
+from cosim.fmi.slave import _ARRAY_CALL, _STATE_CALL, _STATUS, FmuSlave, _raw, read_archive
+
+# CVODE's relative tolerance: tight, since the macro step's coupling error should dominate
+DEFAULT_RELATIVE_TOLERANCE = 1e-8
+# the event iteration of one event: more rounds than this is a model that never settles
+MAX_EVENT_ITERATIONS = 100
+
+
+class _HeldInputs:
+    """What fmpy's CVodeSolver calls before each event-indicator evaluation: the master's
+    inputs are set once per macro step and held, so there is nothing to apply."""
+
+    def apply(self, time: float, continuous: bool = True, discrete: bool = True, after_event: bool = False) -> None:
+        return None
+
+
+class MeSlave(FmuSlave):
+    """One instance of an FMI 2.0 Model Exchange FMU, stepped by CVODE (module text)."""
+
+    state_slots = 2
+    compiled_exchange = False  # do_step is an integration in Python: no compiled loop
+    model_exchange = True
+
+    def __init__(
+        self,
+        fmu_path: str | Path,
+        instance_name: str = "hydraulics",
+        unzipped: Path | None = None,
+        relative_tolerance: float = DEFAULT_RELATIVE_TOLERANCE,
+    ):
+        from fmpy.fmi2 import FMU2Model, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+        if not (math.isfinite(relative_tolerance) and 0.0 < relative_tolerance < 1.0):
+            raise CosimError(
+                f"relative tolerance {relative_tolerance!r} of the Model Exchange solver must be in (0, 1)"
+            )
+        self.path = Path(fmu_path)
+        self._tmp = None
+        self.fmu = None
+        md, folder, owned = read_archive(self.path, unzipped)
+        if md.modelExchange is None:
+            raise CosimError(f"FMU {self.path}: offers no Model Exchange interface")
+        self.model_description = md
+        self._tmp = folder if owned else None
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.guid = md.guid
+        self.log: deque[str] = deque(maxlen=20)
+        self.relative_tolerance = relative_tolerance
+
+        def logger(env, instance, status, category, message):
+            self.log.append(f"[{_STATUS.get(status, status)}] {(message or b'').decode(errors='replace')}")
+
+        self._logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = self._logger
+        callbacks.allocateMemory = defaultCallbacks.allocateMemory
+        callbacks.freeMemory = defaultCallbacks.freeMemory
+        self._callbacks = callbacks
+        cwd = os.getcwd()
+        try:
+            self.fmu = FMU2Model(
+                guid=md.guid,
+                unzipDirectory=str(folder),
+                modelIdentifier=md.modelExchange.modelIdentifier,
+                instanceName=instance_name,
+            )
+        except Exception as e:
+            os.chdir(cwd)
+            self.close()
+            raise CosimError(f"FMU {self.path}: cannot load its binary for this platform ({e})") from None
+        try:
+            self.fmu.instantiate(callbacks=callbacks, loggingOn=False)
+        except Exception as e:
+            text = self._log_text()
+            try:
+                self.fmu.freeLibrary()
+            except Exception:
+                pass
+            self.fmu = None
+            self.close()
+            raise CosimError(f"FMU {self.path}: instantiate failed ({e}); {text}") from None
+        dll = self.fmu.dll
+        self._component = self.fmu.component
+        self._set_real = _raw(dll.fmi2SetReal, _ARRAY_CALL)
+        self._get_real = _raw(dll.fmi2GetReal, _ARRAY_CALL)
+        self._get_state = _raw(dll.fmi2GetFMUstate, _STATE_CALL)
+        self._set_state = _raw(dll.fmi2SetFMUstate, _STATE_CALL)
+        self.input_derivatives = np.zeros(0)
+        self.input_derivative_names: list[str] = []
+        self._states = (c_void_p(), c_void_p())
+        self._state = self._states[0]
+        self._kept_slots: set[int] = set()
+        self.no_set_prior = 1  # what fmi2CompletedIntegratorStep is told
+        self._start_values: dict = {}
+        self.initialized = False
+        self.fmi_state = "instantiated"
+        self.inputs = np.zeros(0)
+        self.outputs = np.zeros(0)
+        self.input_names: list[str] = []
+        self.output_names: list[str] = []
+        self.n_states = int(md.numberOfContinuousStates)
+        self.n_indicators = int(md.numberOfEventIndicators)
+        self._solver = None
+        self.time = 0.0
+        self._next_event: float | None = None  # the FMU's nextEventTime, None when it gives none
+        self._saved_times: dict[int, tuple[float, float | None]] = {}
+        self._sent = np.zeros(0)  # the inputs last set
+        self._restart = True
+        self.events = {"time": 0, "state": 0, "step": 0}  # how many of each were handled
+
+    # ---- what the CS slave has and this one has not ----------------------------
+    @property
+    def can_interpolate_inputs(self) -> bool:
+        return False
+
+    @property
+    def can_rollback(self) -> bool:
+        return bool(self.model_description.modelExchange.canGetAndSetFMUstate)
+
+    def set_input_derivatives(self) -> None:
+        raise CosimError(f"FMU {self.path.name} is a Model Exchange FMU: its inputs are held over each macro step")
+
+    # ---- initialization --------------------------------------------------------
+    def initialize(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
+        """As FmuSlave.initialize, then the initial event iteration, continuous-time mode and
+        the integrator at start_time."""
+        try:
+            self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
+            starts, self._start_values = self._start_values, {}
+            for v, value in starts.values():
+                self._set_value(v, value)
+            self.fmu.enterInitializationMode()
+            if self.input_names:
+                self.set_inputs()
+            self.fmu.exitInitializationMode()
+            self.time = float(start_time)
+            terminate = self._event_iteration()
+            self.fmu.enterContinuousTimeMode()
+        except CosimError:
+            raise
+        except Exception as e:
+            raise CosimError(f"FMU {self.path.name}: initialization failed ({e}); {self._log_text()}") from None
+        if terminate:
+            raise CosimError(f"FMU {self.path.name} asked to terminate in its initial event iteration")
+        self._solver = self._new_solver(start_time)
+        self.initialized = True
+        self.fmi_state = "stepComplete"
+        if self.output_names:
+            self.get_outputs()
+
+    def _new_solver(self, start_time: float):
+        from fmpy.sundials import CVodeSolver
+
+        fmu = self.fmu
+        return CVodeSolver(
+            nx=self.n_states,
+            nz=self.n_indicators,
+            get_x=fmu.getContinuousStates,
+            set_x=fmu.setContinuousStates,
+            get_dx=fmu.getDerivatives,
+            get_z=fmu.getEventIndicators,
+            get_nominals=fmu.getNominalsOfContinuousStates,
+            set_time=fmu.setTime,
+            input=_HeldInputs(),
+            startTime=start_time,
+            relativeTolerance=self.relative_tolerance,
+            maxNumSteps=100_000,
+        )
+
+    def set_inputs(self) -> None:
+        """As FmuSlave.set_inputs; an input that changed restarts the integrator at the next step
+        (the equations jump there), unchanged inputs let it go on with its history."""
+        if not np.array_equal(self.inputs, self._sent):
+            self._restart = True
+            self._sent = self.inputs.copy()
+        super().set_inputs()
+
+    def _event_iteration(self) -> bool:
+        """fmi2NewDiscreteStates until the FMU needs no more; True if it asks to terminate.
+        Keeps its nextEventTime."""
+        for _ in range(MAX_EVENT_ITERATIONS):
+            needed, terminate, _, _, defined, next_time = self.fmu.newDiscreteStates()
+            if terminate:
+                return True
+            if not needed:
+                self._next_event = float(next_time) if defined else None
+                return False
+        raise CosimError(
+            f"FMU {self.path.name}: the event iteration at t = {self.time:.6g} s did not settle in "
+            f"{MAX_EVENT_ITERATIONS} rounds of fmi2NewDiscreteStates"
+        )
+
+    def reset(self) -> None:
+        super().reset()
+        self._solver = None
+        self._restart = True
+        self._saved_times.clear()
+
+    # ---- the inner loop --------------------------------------------------------
+    def do_step(self, t: float, h: float) -> None:
+        """Integrate from t to t + h with the held inputs, handling every event on the way."""
+        end = t + h
+        tolerance = 1e-12 * max(1.0, abs(end))
+        try:
+            if self._restart or t != self.time:  # inputs changed, a restored state, or another time
+                self.fmu.setTime(t)
+                self._solver.reset(t)  # a fresh start of the BDF history from the FMU's states
+                self._restart = False
+            self.time = t
+            while self.time < end - tolerance:
+                self._advance(end, tolerance)
+        except (CosimError, StepDiscarded):
+            raise
+        except Exception as e:
+            self.fmi_state = "error"
+            raise CosimError(
+                f"FMU {self.path.name}: integrating its Model Exchange equations from t = {t:.6g} s "
+                f"over {h:g} s failed at t = {self.time:.6g} s ({e}); {self._log_text()}"
+            ) from None
+
+    def _advance(self, end: float, tolerance: float) -> None:
+        """One integration up to the macro step's end or the next time event, then the events."""
+        target = end
+        if self._next_event is not None and self._next_event < end - tolerance:
+            target = max(self._next_event, self.time)
+        state_event, _, reached = self._solver.step(self.time, target)
+        self.time = reached if state_event else target
+        self.fmu.setTime(self.time)
+        step_event = terminate = False
+        if self.model_description.modelExchange.needsCompletedIntegratorStep:
+            step_event, terminate = self.fmu.completedIntegratorStep(self.no_set_prior)
+        if terminate:
+            self._terminated()
+        time_event = self._next_event is not None and self._next_event <= self.time + tolerance
+        if not (state_event or step_event or time_event):
+            return
+        self.events["state"] += int(state_event)
+        self.events["step"] += int(step_event)
+        self.events["time"] += int(time_event)
+        self.fmu.enterEventMode()
+        if self._event_iteration():
+            self._terminated()
+        self.fmu.enterContinuousTimeMode()
+        self._solver.reset(self.time)
+
+    def _terminated(self) -> None:
+        self.fmi_state = "stepFailed"
+        raise StepDiscarded(
+            f"the FMU ended the run at t = {self.time:.6g} s (it asked to terminate)",
+            fmu=self.path.name,
+            time=self.time,
+            step=0.0,
+            terminated=True,
+            last_time=self.time,
+            log=self._log_text(),
+        )
+
+    # ---- rollback --------------------------------------------------------------
+    def save_state(self, slot: int = 0) -> None:
+        super().save_state(slot)
+        self._saved_times[slot] = (self.time, self._next_event)
+        # the integrator restarts here as it will after a restore: a redo from this point
+        # repeats the step exactly
+        self._restart = True
+
+    def restore_state(self, slot: int = 0) -> None:
+        super().restore_state(slot)
+        self.time, self._next_event = self._saved_times.get(slot, (self.time, self._next_event))
+        self._restart = True  # the next do_step restarts the integrator from the restored states
+
+    def c_handles(self) -> dict:
+        raise CosimError(f"FMU {self.path.name} is a Model Exchange FMU: it runs in the Python loop")
+
+    def close(self) -> None:
+        self._solver = None  # CVODE's memory before the instance it calls back into
+        super().close()
