@@ -12,6 +12,7 @@ FMU state round trip, the worker process, the compiled loop, and the refusals by
 
 from __future__ import annotations
 
+import re
 import shutil
 import warnings
 import zipfile
@@ -330,7 +331,9 @@ def test_an_fmi1_fmu_is_refused_naming_the_versions(twins, tmp_path):
             if item.filename == "modelDescription.xml":
                 data = data.replace(b'fmiVersion="2.0"', b'fmiVersion="1.0"')
             dst.writestr(item, data)
-    with pytest.raises(CosimError, match=r"an FMI 1.0 FMU; this master imports FMI 2.0 and 3.0 \(Co-Simulation, or Model Exchange"):
+    with pytest.raises(
+        CosimError, match=r"an FMI 1.0 FMU; this master imports FMI 2.0 and 3.0 \(Co-Simulation, or Model Exchange"
+    ):
         open_slave(tmp_path / "old.fmu")
 
 
@@ -401,3 +404,35 @@ def test_float32_variables_are_exchanged_through_buffers_of_their_type():
     out.values[:] = 1.25, 2.5, 3.75
     assert out.send() == 0
     assert seen["Float64"][1] == [1.25, 3.75] and seen["Float32"][1] == [2.5]
+
+
+def _model_exchange_only(fmu: Path, folder: Path) -> Path:
+    """A copy of the FMU with its CoSimulation element removed: an FMI 3.0 FMU that offers
+    Model Exchange only (as some tools export)."""
+    out = folder / f"{fmu.stem}_me_only.fmu"
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                text = data.decode()
+                stripped = re.sub(r"<CoSimulation\b.*?(/>|</CoSimulation>)", "", text, flags=re.S)
+                assert stripped != text
+                data = stripped.encode()
+            dst.writestr(item, data)
+    return out
+
+
+def test_an_fmi3_model_exchange_only_hydraulics_fmu_runs_the_crane_as_its_cs_twin(twins, tmp_path):
+    from cosim.fmi.slave3 import make_slave
+
+    me_only = _model_exchange_only(twins["jib"][3], tmp_path)
+    with make_slave(me_only, "h") as s:
+        assert type(s).__name__ == "Me3Slave" and not s.compiled_exchange
+    step = {"lift.u": cosim.Step(10.0, 0.05), "tilt.u": cosim.Step(-5.0, 0.1)}
+    cs, me = _run(twins["jib"][3], inputs=step), _run(me_only, inputs=step)
+    assert cs.error is None and me.error is None
+    # the FMU's own RK4 sub-steps against CVODE at a tight tolerance: the same machine to the
+    # discretization error of the sub-steps, far below the pressures' range
+    for name in ("lift.pA", "lift.pB", "tilt.pA", "lift_joint"):
+        scale = np.ptp(cs[name]) + 1e-12
+        assert np.max(np.abs(me[name] - cs[name])) < 1e-3 * scale, name

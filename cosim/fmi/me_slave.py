@@ -35,6 +35,7 @@ import numpy as np
 
 from cosim.errors import CosimError, StepDiscarded
 from cosim.fmi.slave import _ARRAY_CALL, _STATE_CALL, _STATUS, FmuSlave, _raw, read_archive
+from cosim.fmi.slave3 import Fmu3Slave
 
 # CVODE's relative tolerance: tight, since the macro step's coupling error should dominate
 DEFAULT_RELATIVE_TOLERANCE = 1e-8
@@ -50,12 +51,176 @@ class _HeldInputs:
         return None
 
 
-class MeSlave(FmuSlave):
+class _EventIntegration:
+    """The integration over a macro step with its events, for an FMI 2.0 or 3.0 Model Exchange
+    slave (module text). The slave class gives ``_me`` (fmpy's FMU2Model or FMU3Model),
+    ``_update_discrete_states`` and ``_derivatives_call``, and FmuSlave's or Fmu3Slave's calls."""
+
+    compiled_exchange = False  # do_step is an integration in Python: no compiled loop
+    model_exchange = True
+    relative_tolerance = DEFAULT_RELATIVE_TOLERANCE
+
+    def _init_integration(self, md) -> None:
+        self.n_states = int(md.numberOfContinuousStates)
+        self.n_indicators = int(md.numberOfEventIndicators)
+        self._needs_completed_step = bool(getattr(md.modelExchange, "needsCompletedIntegratorStep", True))
+        self._solver = None
+        self.time = 0.0
+        self._next_event: float | None = None  # the FMU's nextEventTime, None when it gives none
+        self._saved_times: dict[int, tuple[float, float | None]] = {}
+        self._sent = np.zeros(0)  # the inputs last set
+        self._restart = True
+        self.events = {"time": 0, "state": 0, "step": 0}  # how many of each were handled
+
+    @property
+    def can_interpolate_inputs(self) -> bool:
+        return False
+
+    @property
+    def can_rollback(self) -> bool:
+        return bool(self.model_description.modelExchange.canGetAndSetFMUstate)
+
+    def set_input_derivatives(self) -> None:
+        raise CosimError(f"FMU {self.path.name} is a Model Exchange FMU: its inputs are held over each macro step")
+
+    def _enter_continuous_time(self, start_time: float) -> None:
+        """After exit initialization mode: the initial event iteration, continuous-time mode and
+        the integrator at start_time."""
+        self.time = float(start_time)
+        if self._event_iteration():
+            raise CosimError(f"FMU {self.path.name} asked to terminate in its initial event iteration")
+        self._me.enterContinuousTimeMode()
+        self._solver = self._new_solver(start_time)
+
+    def _new_solver(self, start_time: float):
+        from fmpy.sundials import CVodeSolver
+
+        fmu = self._me
+        return CVodeSolver(
+            nx=self.n_states,
+            nz=self.n_indicators,
+            get_x=fmu.getContinuousStates,
+            set_x=fmu.setContinuousStates,
+            get_dx=getattr(fmu, self._derivatives_call),
+            get_z=fmu.getEventIndicators,
+            get_nominals=fmu.getNominalsOfContinuousStates,
+            set_time=fmu.setTime,
+            input=_HeldInputs(),
+            startTime=start_time,
+            relativeTolerance=self.relative_tolerance,
+            maxNumSteps=100_000,
+        )
+
+    def set_inputs(self) -> None:
+        """As FmuSlave.set_inputs; an input that changed restarts the integrator at the next step
+        (the equations jump there), unchanged inputs let it go on with its history."""
+        if not np.array_equal(self.inputs, self._sent):
+            self._restart = True
+            self._sent = self.inputs.copy()
+        super().set_inputs()
+
+    def _update_discrete_states(self) -> tuple:
+        raise NotImplementedError
+
+    def _event_iteration(self) -> bool:
+        """fmi2NewDiscreteStates until the FMU needs no more; True if it asks to terminate.
+        Keeps its nextEventTime."""
+        for _ in range(MAX_EVENT_ITERATIONS):
+            needed, terminate, _, _, defined, next_time = self._update_discrete_states()
+            if terminate:
+                return True
+            if not needed:
+                self._next_event = float(next_time) if defined else None
+                return False
+        raise CosimError(
+            f"FMU {self.path.name}: the event iteration at t = {self.time:.6g} s did not settle in "
+            f"{MAX_EVENT_ITERATIONS} rounds of fmi2NewDiscreteStates"
+        )
+
+    def reset(self) -> None:
+        super().reset()
+        self._solver = None
+        self._restart = True
+        self._saved_times.clear()
+
+    # ---- the inner loop --------------------------------------------------------
+    def do_step(self, t: float, h: float) -> None:
+        """Integrate from t to t + h with the held inputs, handling every event on the way."""
+        end = t + h
+        tolerance = 1e-12 * max(1.0, abs(end))
+        try:
+            if self._restart or t != self.time:  # inputs changed, a restored state, or another time
+                self._me.setTime(t)
+                self._solver.reset(t)  # a fresh start of the BDF history from the FMU's states
+                self._restart = False
+            self.time = t
+            while self.time < end - tolerance:
+                self._advance(end, tolerance)
+        except (CosimError, StepDiscarded):
+            raise
+        except Exception as e:
+            self.fmi_state = "error"
+            raise CosimError(
+                f"FMU {self.path.name}: integrating its Model Exchange equations from t = {t:.6g} s "
+                f"over {h:g} s failed at t = {self.time:.6g} s ({e}); {self._log_text()}"
+            ) from None
+
+    def _advance(self, end: float, tolerance: float) -> None:
+        """One integration up to the macro step's end or the next time event, then the events."""
+        target = end
+        if self._next_event is not None and self._next_event < end - tolerance:
+            target = max(self._next_event, self.time)
+        state_event, _, reached = self._solver.step(self.time, target)
+        self.time = reached if state_event else target
+        self._me.setTime(self.time)
+        step_event = terminate = False
+        if self._needs_completed_step:
+            step_event, terminate = self._me.completedIntegratorStep(self.no_set_prior)
+        if terminate:
+            self._terminated()
+        time_event = self._next_event is not None and self._next_event <= self.time + tolerance
+        if not (state_event or step_event or time_event):
+            return
+        self.events["state"] += int(state_event)
+        self.events["step"] += int(step_event)
+        self.events["time"] += int(time_event)
+        self._me.enterEventMode()
+        if self._event_iteration():
+            self._terminated()
+        self._me.enterContinuousTimeMode()
+        self._solver.reset(self.time)
+
+    def _terminated(self) -> None:
+        self.fmi_state = "stepFailed"
+        raise StepDiscarded(
+            f"the FMU ended the run at t = {self.time:.6g} s (it asked to terminate)",
+            fmu=self.path.name,
+            time=self.time,
+            step=0.0,
+            terminated=True,
+            last_time=self.time,
+            log=self._log_text(),
+        )
+
+    # ---- rollback --------------------------------------------------------------
+    def save_state(self, slot: int = 0) -> None:
+        super().save_state(slot)
+        self._saved_times[slot] = (self.time, self._next_event)
+        # the integrator restarts here as it will after a restore: a redo from this point
+        # repeats the step exactly
+        self._restart = True
+
+    def restore_state(self, slot: int = 0) -> None:
+        super().restore_state(slot)
+        self.time, self._next_event = self._saved_times.get(slot, (self.time, self._next_event))
+        self._restart = True  # the next do_step restarts the integrator from the restored states
+
+
+class MeSlave(_EventIntegration, FmuSlave):
     """One instance of an FMI 2.0 Model Exchange FMU, stepped by CVODE (module text)."""
 
     state_slots = 2
-    compiled_exchange = False  # do_step is an integration in Python: no compiled loop
-    model_exchange = True
+    _derivatives_call = "getDerivatives"
 
     def __init__(
         self,
@@ -134,27 +299,11 @@ class MeSlave(FmuSlave):
         self.outputs = np.zeros(0)
         self.input_names: list[str] = []
         self.output_names: list[str] = []
-        self.n_states = int(md.numberOfContinuousStates)
-        self.n_indicators = int(md.numberOfEventIndicators)
-        self._solver = None
-        self.time = 0.0
-        self._next_event: float | None = None  # the FMU's nextEventTime, None when it gives none
-        self._saved_times: dict[int, tuple[float, float | None]] = {}
-        self._sent = np.zeros(0)  # the inputs last set
-        self._restart = True
-        self.events = {"time": 0, "state": 0, "step": 0}  # how many of each were handled
+        self._me = self.fmu
+        self._init_integration(md)
 
-    # ---- what the CS slave has and this one has not ----------------------------
-    @property
-    def can_interpolate_inputs(self) -> bool:
-        return False
-
-    @property
-    def can_rollback(self) -> bool:
-        return bool(self.model_description.modelExchange.canGetAndSetFMUstate)
-
-    def set_input_derivatives(self) -> None:
-        raise CosimError(f"FMU {self.path.name} is a Model Exchange FMU: its inputs are held over each macro step")
+    def _update_discrete_states(self) -> tuple:
+        return self.fmu.newDiscreteStates()
 
     # ---- initialization --------------------------------------------------------
     def initialize(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
@@ -169,140 +318,15 @@ class MeSlave(FmuSlave):
             if self.input_names:
                 self.set_inputs()
             self.fmu.exitInitializationMode()
-            self.time = float(start_time)
-            terminate = self._event_iteration()
-            self.fmu.enterContinuousTimeMode()
+            self._enter_continuous_time(start_time)
         except CosimError:
             raise
         except Exception as e:
             raise CosimError(f"FMU {self.path.name}: initialization failed ({e}); {self._log_text()}") from None
-        if terminate:
-            raise CosimError(f"FMU {self.path.name} asked to terminate in its initial event iteration")
-        self._solver = self._new_solver(start_time)
         self.initialized = True
         self.fmi_state = "stepComplete"
         if self.output_names:
             self.get_outputs()
-
-    def _new_solver(self, start_time: float):
-        from fmpy.sundials import CVodeSolver
-
-        fmu = self.fmu
-        return CVodeSolver(
-            nx=self.n_states,
-            nz=self.n_indicators,
-            get_x=fmu.getContinuousStates,
-            set_x=fmu.setContinuousStates,
-            get_dx=fmu.getDerivatives,
-            get_z=fmu.getEventIndicators,
-            get_nominals=fmu.getNominalsOfContinuousStates,
-            set_time=fmu.setTime,
-            input=_HeldInputs(),
-            startTime=start_time,
-            relativeTolerance=self.relative_tolerance,
-            maxNumSteps=100_000,
-        )
-
-    def set_inputs(self) -> None:
-        """As FmuSlave.set_inputs; an input that changed restarts the integrator at the next step
-        (the equations jump there), unchanged inputs let it go on with its history."""
-        if not np.array_equal(self.inputs, self._sent):
-            self._restart = True
-            self._sent = self.inputs.copy()
-        super().set_inputs()
-
-    def _event_iteration(self) -> bool:
-        """fmi2NewDiscreteStates until the FMU needs no more; True if it asks to terminate.
-        Keeps its nextEventTime."""
-        for _ in range(MAX_EVENT_ITERATIONS):
-            needed, terminate, _, _, defined, next_time = self.fmu.newDiscreteStates()
-            if terminate:
-                return True
-            if not needed:
-                self._next_event = float(next_time) if defined else None
-                return False
-        raise CosimError(
-            f"FMU {self.path.name}: the event iteration at t = {self.time:.6g} s did not settle in "
-            f"{MAX_EVENT_ITERATIONS} rounds of fmi2NewDiscreteStates"
-        )
-
-    def reset(self) -> None:
-        super().reset()
-        self._solver = None
-        self._restart = True
-        self._saved_times.clear()
-
-    # ---- the inner loop --------------------------------------------------------
-    def do_step(self, t: float, h: float) -> None:
-        """Integrate from t to t + h with the held inputs, handling every event on the way."""
-        end = t + h
-        tolerance = 1e-12 * max(1.0, abs(end))
-        try:
-            if self._restart or t != self.time:  # inputs changed, a restored state, or another time
-                self.fmu.setTime(t)
-                self._solver.reset(t)  # a fresh start of the BDF history from the FMU's states
-                self._restart = False
-            self.time = t
-            while self.time < end - tolerance:
-                self._advance(end, tolerance)
-        except (CosimError, StepDiscarded):
-            raise
-        except Exception as e:
-            self.fmi_state = "error"
-            raise CosimError(
-                f"FMU {self.path.name}: integrating its Model Exchange equations from t = {t:.6g} s "
-                f"over {h:g} s failed at t = {self.time:.6g} s ({e}); {self._log_text()}"
-            ) from None
-
-    def _advance(self, end: float, tolerance: float) -> None:
-        """One integration up to the macro step's end or the next time event, then the events."""
-        target = end
-        if self._next_event is not None and self._next_event < end - tolerance:
-            target = max(self._next_event, self.time)
-        state_event, _, reached = self._solver.step(self.time, target)
-        self.time = reached if state_event else target
-        self.fmu.setTime(self.time)
-        step_event = terminate = False
-        if self.model_description.modelExchange.needsCompletedIntegratorStep:
-            step_event, terminate = self.fmu.completedIntegratorStep(self.no_set_prior)
-        if terminate:
-            self._terminated()
-        time_event = self._next_event is not None and self._next_event <= self.time + tolerance
-        if not (state_event or step_event or time_event):
-            return
-        self.events["state"] += int(state_event)
-        self.events["step"] += int(step_event)
-        self.events["time"] += int(time_event)
-        self.fmu.enterEventMode()
-        if self._event_iteration():
-            self._terminated()
-        self.fmu.enterContinuousTimeMode()
-        self._solver.reset(self.time)
-
-    def _terminated(self) -> None:
-        self.fmi_state = "stepFailed"
-        raise StepDiscarded(
-            f"the FMU ended the run at t = {self.time:.6g} s (it asked to terminate)",
-            fmu=self.path.name,
-            time=self.time,
-            step=0.0,
-            terminated=True,
-            last_time=self.time,
-            log=self._log_text(),
-        )
-
-    # ---- rollback --------------------------------------------------------------
-    def save_state(self, slot: int = 0) -> None:
-        super().save_state(slot)
-        self._saved_times[slot] = (self.time, self._next_event)
-        # the integrator restarts here as it will after a restore: a redo from this point
-        # repeats the step exactly
-        self._restart = True
-
-    def restore_state(self, slot: int = 0) -> None:
-        super().restore_state(slot)
-        self.time, self._next_event = self._saved_times.get(slot, (self.time, self._next_event))
-        self._restart = True  # the next do_step restarts the integrator from the restored states
 
     def c_handles(self) -> dict:
         raise CosimError(f"FMU {self.path.name} is a Model Exchange FMU: it runs in the Python loop")
@@ -310,3 +334,87 @@ class MeSlave(FmuSlave):
     def close(self) -> None:
         self._solver = None  # CVODE's memory before the instance it calls back into
         super().close()
+
+
+class Me3Slave(_EventIntegration, Fmu3Slave):
+    """One instance of an FMI 3.0 Model Exchange FMU, stepped by CVODE as MeSlave is."""
+
+    _derivatives_call = "getContinuousStateDerivatives"
+    _interface = "modelExchange"
+
+    def __init__(
+        self,
+        fmu_path: str | Path,
+        instance_name: str = "hydraulics",
+        unzipped: Path | None = None,
+        relative_tolerance: float = DEFAULT_RELATIVE_TOLERANCE,
+    ):
+        _check_tolerance(relative_tolerance)
+        self.relative_tolerance = relative_tolerance
+        super().__init__(fmu_path, instance_name, unzipped)
+        self._me = self._fmu3
+        self._init_integration(self.model_description)
+
+    def _open(self, raw, folder: Path, instance_name: str) -> None:
+        from fmpy.fmi3 import FMU3Model
+
+        def logger(env, status, category, message):
+            self.log.append(f"[{_STATUS.get(status, status)}] {(message or b'').decode(errors='replace')}")
+
+        cwd = os.getcwd()
+        try:
+            self._fmu3 = FMU3Model(
+                guid=raw.instantiationToken,
+                unzipDirectory=str(folder),
+                modelIdentifier=raw.modelExchange.modelIdentifier,
+                instanceName=instance_name,
+            )
+        except Exception as e:
+            os.chdir(cwd)
+            self._fmu3 = None
+            self.close()
+            raise CosimError(f"FMU {self.path}: cannot load its binary for this platform ({e})") from None
+        try:
+            self._fmu3.instantiate(visible=False, loggingOn=False, logMessage=logger)
+        except Exception as e:
+            text = self._log_text()
+            try:
+                self._fmu3.freeLibrary()
+            except Exception:
+                pass
+            self._fmu3 = None
+            self.close()
+            raise CosimError(f"FMU {self.path}: fmi3InstantiateModelExchange failed ({e}); {text}") from None
+        self._bind_raw_calls()
+
+    def _update_discrete_states(self) -> tuple:
+        return self._fmu3.updateDiscreteStates()
+
+    def initialize(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
+        """Initialization mode, the initial event iteration, continuous-time mode and the integrator."""
+        try:
+            self._fmu3.enterInitializationMode(startTime=start_time, stopTime=stop_time)
+            if self.input_names:
+                self.set_inputs()
+            self._fmu3.exitInitializationMode()
+            self._enter_continuous_time(start_time)
+        except CosimError:
+            raise
+        except Exception as e:
+            raise CosimError(f"FMU {self.path.name}: initialization failed ({e}); {self._log_text()}") from None
+        self.initialized = True
+        self.fmi_state = "stepComplete"
+        if self.output_names:
+            self.get_outputs()
+
+    def c_handles(self) -> dict:
+        raise CosimError(f"FMU {self.path.name} is a Model Exchange FMU: it runs in the Python loop")
+
+    def close(self) -> None:
+        self._solver = None
+        super().close()
+
+
+def _check_tolerance(relative_tolerance: float) -> None:
+    if not (math.isfinite(relative_tolerance) and 0.0 < relative_tolerance < 1.0):
+        raise CosimError(f"relative tolerance {relative_tolerance!r} of the Model Exchange solver must be in (0, 1)")

@@ -114,7 +114,7 @@ def check_archive(path: Path) -> None:
 def _refusals(md, path: Path) -> None:
     """One CosimError naming what of the FMU this master does not import (module text)."""
     where = f"FMU {path}"
-    if md.coSimulation is None:
+    if md.coSimulation is None and md.modelExchange is None:
         offers = [
             k
             for k, i in (
@@ -124,8 +124,8 @@ def _refusals(md, path: Path) -> None:
             if i is not None
         ]
         raise CosimError(
-            f"{where}: an FMI 3.0 FMU without Co-Simulation (it offers "
-            f"{' and '.join(offers) or 'no interface'}); this master imports FMI 3.0 Co-Simulation"
+            f"{where}: an FMI 3.0 FMU without Co-Simulation or Model Exchange (it offers "
+            f"{' and '.join(offers) or 'no interface'}); this master imports FMI 3.0 Co-Simulation and Model Exchange"
         )
     for v in md.modelVariables:
         what = None
@@ -186,7 +186,7 @@ def read_archive3(path: Path, unzipped: Path | None = None):
     folder = make_folder("hydrocosim-fmu-")
     try:
         extract_all(path, folder, f"FMU {path}")
-        _check_binary(path, folder, md.coSimulation.modelIdentifier)
+        _check_binary(path, folder, (md.coSimulation or md.modelExchange).modelIdentifier)
     except BaseException:
         remove_folder(folder)
         raise
@@ -206,6 +206,10 @@ def make_slave(path: str | Path, instance_name: str = "hydraulics", unzipped: Pa
     """The in-process slave of an FMU by its fmiVersion and interface: Fmu3Slave for 3.0, MeSlave
     for an FMI 2.0 FMU that offers only Model Exchange, else FmuSlave."""
     if is_fmi3(path):
+        if offers_only_model_exchange(path):
+            from cosim.fmi.me_slave import Me3Slave
+
+            return Me3Slave(path, instance_name=instance_name, unzipped=unzipped)
         return Fmu3Slave(path, instance_name=instance_name, unzipped=unzipped)
     if offers_only_model_exchange(path):
         from cosim.fmi.me_slave import MeSlave
@@ -215,15 +219,15 @@ def make_slave(path: str | Path, instance_name: str = "hydraulics", unzipped: Pa
 
 
 def offers_only_model_exchange(path: str | Path) -> bool:
-    """An FMI 2.0 FMU with Model Exchange and no Co-Simulation (False where it cannot be read:
-    the slave's own checks then say why)."""
+    """An FMI 2.0 or 3.0 FMU with Model Exchange and no Co-Simulation (False where it cannot be
+    read: the slave's own checks then say why)."""
     from fmpy import read_model_description
 
     try:
         md = read_model_description(str(path), validate=False)
     except Exception:
         return False
-    return md.fmiVersion == "2.0" and md.coSimulation is None and md.modelExchange is not None
+    return md.coSimulation is None and md.modelExchange is not None
 
 
 class _TypedCalls:
@@ -348,6 +352,7 @@ class Fmu3Slave:
     state_slots = 2
     fmi_version = "3.0"
     calls = CALLS
+    _interface = "coSimulation"
 
     def __init__(self, fmu_path: str | Path, instance_name: str = "hydraulics", unzipped: Path | None = None):
         self.path = Path(fmu_path)
@@ -358,6 +363,12 @@ class Fmu3Slave:
                 f"FMU {self.path}: " + ("a folder, not an FMU file" if self.path.is_dir() else "no such file")
             )
         md, folder, owned, raw = read_archive3(self.path, unzipped)
+        if getattr(raw, self._interface) is None:
+            if owned:
+                from cosim.fmi.cleanup import remove_folder
+
+                remove_folder(folder)
+            raise CosimError(f"FMU {self.path}: no {self._interface} interface for this slave (make_slave chooses)")
         self.model_description = md
         self._tmp = folder if owned else None  # removed by close
         self.variables = {v.name: v for v in md.modelVariables}
@@ -412,6 +423,10 @@ class Fmu3Slave:
             self._fmu3 = None
             self.close()
             raise CosimError(f"FMU {self.path}: fmi3InstantiateCoSimulation failed ({e}); {text}") from None
+        self._bind_raw_calls()
+
+    def _bind_raw_calls(self) -> None:
+        """The FMI calls the exchange and the rollbacks make through their function pointers."""
         dll = self._fmu3.dll
         self._component = self._fmu3.component
         self._raw = {
