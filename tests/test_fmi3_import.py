@@ -289,20 +289,35 @@ EDITS = {
         '<Binary name="blob" valueReference="90003" causality="parameter" variability="fixed"/></ModelVariables>',
         r"'blob' is a Binary variable",
     ),
-    "model exchange only": (None, None, r"an FMI 3.0 FMU without Co-Simulation \(it offers model exchange\)"),
+    "scheduled execution only": (
+        None,
+        None,
+        r"an FMI 3.0 FMU without Co-Simulation or Model Exchange \(it offers scheduled execution\)",
+    ),
 }
 
 
-def _edited(fmu: Path, out: Path, case: str) -> Path:
-    import re
+def _without_co_simulation(text: str) -> str:
+    stripped = re.sub(r"<CoSimulation\b.*?(/>|</CoSimulation>)", "", text, flags=re.S)
+    assert stripped != text
+    return stripped
 
+
+def _scheduled_execution_only(text: str) -> str:
+    """Both interfaces replaced by Scheduled Execution (same model identifier)."""
+    identifier = re.search(r'<ModelExchange\b[^>]*modelIdentifier="([^"]+)"', text).group(1)
+    text = re.sub(r"<ModelExchange\b.*?(/>|</ModelExchange>)", "", _without_co_simulation(text), flags=re.S)
+    return text.replace("<ModelVariables>", f'<ScheduledExecution modelIdentifier="{identifier}"/><ModelVariables>', 1)
+
+
+def _edited(fmu: Path, out: Path, case: str) -> Path:
     old, new, _ = EDITS[case]
     with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as dst:
         for item in src.infolist():
             data = src.read(item)
             if item.filename == "modelDescription.xml":
                 text = data.decode()
-                text = re.sub(r"<CoSimulation [^>]*/>", "", text) if old is None else text.replace(old, new)
+                text = _scheduled_execution_only(text) if old is None else text.replace(old, new)
                 data = text.encode()
             dst.writestr(item, data)
     return out
@@ -414,10 +429,7 @@ def _model_exchange_only(fmu: Path, folder: Path) -> Path:
         for item in src.infolist():
             data = src.read(item)
             if item.filename == "modelDescription.xml":
-                text = data.decode()
-                stripped = re.sub(r"<CoSimulation\b.*?(/>|</CoSimulation>)", "", text, flags=re.S)
-                assert stripped != text
-                data = stripped.encode()
+                data = _without_co_simulation(data.decode()).encode()
             dst.writestr(item, data)
     return out
 
