@@ -123,7 +123,7 @@ static int check_results(const ModelData *m, char *msg, size_t msg_len) {
 
 static void list_algebraic_failure(const ModelData *m, char *msg, size_t msg_len) {
     snprintf(msg, msg_len, "the flow balance of an algebraic (singular_perturbation) node has no root between "
-             "oil.cavitationPressure and the highest pressure around it (nodes:");
+             "oil.cavitationPressure and the highest pressure around it, or its solve ran out of iterations (nodes:");
     for (int n = 0; n < CIRCUIT_N_NODES; n++) {
         if (lround(m->par[circuit_nodes[n].method]) != NODE_SINGULAR_PERTURBATION) continue;
         const size_t used = strlen(msg);

@@ -43,7 +43,7 @@ int small_volume_solve(FlowBalance balance, void *context, double p_low, double 
     /* a root pinned on an end of the bracket: is there really a sign change? */
     if (p - low0 <= tolerance && balance(context, low0, &d) < 0.0) return -1;
     if (high0 - p <= tolerance && balance(context, high0, &d) > 0.0) return -1;
-    return it > SOLVE_MAX_ITERATIONS ? SOLVE_MAX_ITERATIONS : it;
+    return it > SOLVE_MAX_ITERATIONS ? -2 : it; /* out of iterations: not a root, say so */
 }
 
 double small_volume_pressure_rate(double bulk_modulus, double volume, double net_inflow) {

@@ -23,8 +23,10 @@ typedef struct {
 typedef double (*FlowBalance)(void *context, double p, double *dsum_dp);
 
 /* Root of balance(p) = 0 on [p_low, p_high] starting from p_guess. Returns the
- * number of iterations (>= 0), or -1 if the bracket does not hold a sign change
- * (the closer end is returned in *p_root then). */
+ * number of iterations (>= 0), -1 if the bracket does not hold a sign change
+ * (the closer end is returned in *p_root then), or -2 if the iterations ran out
+ * before the step or the bracket fell below the tolerance (the last iterate is in
+ * *p_root). The bisection every other step makes -2 a safeguard, not an outcome. */
 int small_volume_solve(FlowBalance balance, void *context, double p_low, double p_high,
                        double p_guess, double *p_root);
 
