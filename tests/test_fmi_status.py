@@ -475,3 +475,26 @@ def test_an_fmu_that_does_not_load_gives_one_message_and_exit_2(stair_fmu, tmp_p
         assert len(lines) == 1 and lines[0].startswith(f"cosim: error: FMU {path}: ") and cause in lines[0], (case, err)
         assert "Traceback" not in err
         assert Path.cwd() == cwd, case  # a binary that did not load leaves the process where it was
+
+
+def test_an_fmu_that_cannot_vary_its_step_is_not_redone_shorter(stair_fmu, tmp_path):
+    """canHandleVariableCommunicationStepSize = false: a discarded step is not redone with
+    half the step; the run stops at it and says why."""
+    fixed = rewritten(
+        stair_fmu,
+        tmp_path / "fixed_step.fmu",
+        lambda text: text.replace(
+            'canHandleVariableCommunicationStepSize="true"', 'canHandleVariableCommunicationStepSize="false"'
+        ),
+    )
+    r = cosim.run_cosim(
+        MODEL,
+        fmu=fixed,
+        equilibrium=False,
+        parameters={"step.max": 1e-3, "step.maxFrom": 0.05},
+        macro_step=2e-3,
+        progress=False,
+    )
+    assert r.error is not None and r.error.time == pytest.approx(0.05)
+    assert "canHandleVariableCommunicationStepSize=false" in str(r.error)
+    assert r.summary.get("redone_steps") is None

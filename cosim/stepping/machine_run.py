@@ -98,6 +98,7 @@ class MachineRun:
             StepRedo(cosim, state)
             if getattr(self.slave, "can_rollback", False)
             and getattr(self.slave, "state_slots", 1) > 1
+            and takes_shorter_steps(self.slave)
             and self.system is None
             else None
         )
@@ -414,10 +415,12 @@ class MachineRun:
         self.finish(self.n_in_block)
         t_fail = self.time_at(self.k_done)
         if isinstance(e, StepDiscarded) and self.redo is None:
-            e = CosimError(
-                f"{e}; {self.slave.path.name} cannot be rolled back to redo the step shorter "
-                f"(canGetAndSetFMUstate=false); {e.log}"
+            why = (
+                "cannot take a step of another length (canHandleVariableCommunicationStepSize=false)"
+                if not takes_shorter_steps(self.slave)
+                else "cannot be rolled back to redo the step shorter (canGetAndSetFMUstate=false)"
             )
+            e = CosimError(f"{e}; {self.slave.path.name} {why}; {e.log}")
         elif isinstance(e, StepDiscarded):
             e = CosimError(f"{e}; {e.log}")
         if isinstance(e, FmuCrashed):  # a dead FMU says why itself
@@ -501,6 +504,17 @@ class MachineRun:
                 "fmu": 1e6 * self.compiled.L.fmu_seconds / self.k_done,
                 "mechanics": 1e6 * self.compiled.L.mechanics_seconds / self.k_done,
             }
+
+
+def takes_shorter_steps(slave) -> bool:
+    """The FMU may be stepped with another communication step than the run's (a redo halves it):
+    canHandleVariableCommunicationStepSize of a Co-Simulation FMU; a Model Exchange FMU, which
+    the master integrates, and the master's own stand-ins always may."""
+    md = getattr(slave, "model_description", None)
+    cs = getattr(md, "coSimulation", None)
+    if cs is None or getattr(slave, "model_exchange", False):
+        return True
+    return bool(getattr(cs, "canHandleVariableCommunicationStepSize", True))
 
 
 class StepRedo:
