@@ -26,15 +26,12 @@ restored state.
 from __future__ import annotations
 
 import math
-import os
-from collections import deque
-from ctypes import c_void_p
 from pathlib import Path
 
 import numpy as np
 
 from cosim.errors import CosimError, StepDiscarded
-from cosim.fmi.slave import _ARRAY_CALL, _STATE_CALL, _STATUS, FmuSlave, _raw, read_archive
+from cosim.fmi.slave import FmuSlave
 from cosim.fmi.slave3 import Fmu3Slave
 
 # CVODE's relative tolerance: tight, since the macro step's coupling error should dominate
@@ -82,6 +79,16 @@ class _EventIntegration:
 
     def set_input_derivatives(self) -> None:
         raise CosimError(f"FMU {self.path.name} is a Model Exchange FMU: its inputs are held over each macro step")
+
+    def c_handles(self) -> dict:
+        raise CosimError(f"FMU {self.path.name} is a Model Exchange FMU: it runs in the Python loop")
+
+    def close(self) -> None:
+        self._solver = None  # CVODE's memory before the instance it calls back into
+        super().close()
+
+    def _after_initialization(self, start_time: float) -> None:
+        self._enter_continuous_time(start_time)
 
     def _enter_continuous_time(self, start_time: float) -> None:
         """After exit initialization mode: the initial event iteration, continuous-time mode and
@@ -219,7 +226,7 @@ class _EventIntegration:
 class MeSlave(_EventIntegration, FmuSlave):
     """One instance of an FMI 2.0 Model Exchange FMU, stepped by CVODE (module text)."""
 
-    state_slots = 2
+    _interface = "modelExchange"
     _derivatives_call = "getDerivatives"
 
     def __init__(
@@ -229,118 +236,31 @@ class MeSlave(_EventIntegration, FmuSlave):
         unzipped: Path | None = None,
         relative_tolerance: float = DEFAULT_RELATIVE_TOLERANCE,
     ):
-        from fmpy.fmi2 import FMU2Model, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-
-        if not (math.isfinite(relative_tolerance) and 0.0 < relative_tolerance < 1.0):
-            raise CosimError(
-                f"relative tolerance {relative_tolerance!r} of the Model Exchange solver must be in (0, 1)"
-            )
-        self.path = Path(fmu_path)
-        self._tmp = None
-        self.fmu = None
-        md, folder, owned = read_archive(self.path, unzipped)
-        if md.modelExchange is None:
-            raise CosimError(f"FMU {self.path}: offers no Model Exchange interface")
-        self.model_description = md
-        self._tmp = folder if owned else None
-        self.variables = {v.name: v for v in md.modelVariables}
-        self.guid = md.guid
-        self.log: deque[str] = deque(maxlen=20)
+        _check_tolerance(relative_tolerance)
         self.relative_tolerance = relative_tolerance
-
-        def logger(env, instance, status, category, message):
-            self.log.append(f"[{_STATUS.get(status, status)}] {(message or b'').decode(errors='replace')}")
-
-        self._logger = fmi2CallbackLoggerTYPE(logger)
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = self._logger
-        callbacks.allocateMemory = defaultCallbacks.allocateMemory
-        callbacks.freeMemory = defaultCallbacks.freeMemory
-        self._callbacks = callbacks
-        cwd = os.getcwd()
-        try:
-            self.fmu = FMU2Model(
-                guid=md.guid,
-                unzipDirectory=str(folder),
-                modelIdentifier=md.modelExchange.modelIdentifier,
-                instanceName=instance_name,
-            )
-        except Exception as e:
-            os.chdir(cwd)
-            self.close()
-            raise CosimError(f"FMU {self.path}: cannot load its binary for this platform ({e})") from None
-        try:
-            self.fmu.instantiate(callbacks=callbacks, loggingOn=False)
-        except Exception as e:
-            text = self._log_text()
-            try:
-                self.fmu.freeLibrary()
-            except Exception:
-                pass
-            self.fmu = None
-            self.close()
-            raise CosimError(f"FMU {self.path}: instantiate failed ({e}); {text}") from None
-        dll = self.fmu.dll
-        self._component = self.fmu.component
-        self._set_real = _raw(dll.fmi2SetReal, _ARRAY_CALL)
-        self._get_real = _raw(dll.fmi2GetReal, _ARRAY_CALL)
-        self._get_state = _raw(dll.fmi2GetFMUstate, _STATE_CALL)
-        self._set_state = _raw(dll.fmi2SetFMUstate, _STATE_CALL)
-        self.input_derivatives = np.zeros(0)
-        self.input_derivative_names: list[str] = []
-        self._states = (c_void_p(), c_void_p())
-        self._state = self._states[0]
-        self._kept_slots: set[int] = set()
-        self.no_set_prior = 1  # what fmi2CompletedIntegratorStep is told
-        self._start_values: dict = {}
-        self.initialized = False
-        self.fmi_state = "instantiated"
-        self.inputs = np.zeros(0)
-        self.outputs = np.zeros(0)
-        self.input_names: list[str] = []
-        self.output_names: list[str] = []
+        super().__init__(fmu_path, instance_name, unzipped)
         self._me = self.fmu
-        self._init_integration(md)
+        self._init_integration(self.model_description)
+
+    @staticmethod
+    def _fmpy_class():
+        from fmpy.fmi2 import FMU2Model
+
+        return FMU2Model
+
+    def _bind_step_calls(self, dll) -> None:
+        """No fmi2DoStep: do_step integrates (module text)."""
 
     def _update_discrete_states(self) -> tuple:
         return self.fmu.newDiscreteStates()
-
-    # ---- initialization --------------------------------------------------------
-    def initialize(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
-        """As FmuSlave.initialize, then the initial event iteration, continuous-time mode and
-        the integrator at start_time."""
-        try:
-            self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
-            starts, self._start_values = self._start_values, {}
-            for v, value in starts.values():
-                self._set_value(v, value)
-            self.fmu.enterInitializationMode()
-            if self.input_names:
-                self.set_inputs()
-            self.fmu.exitInitializationMode()
-            self._enter_continuous_time(start_time)
-        except CosimError:
-            raise
-        except Exception as e:
-            raise CosimError(f"FMU {self.path.name}: initialization failed ({e}); {self._log_text()}") from None
-        self.initialized = True
-        self.fmi_state = "stepComplete"
-        if self.output_names:
-            self.get_outputs()
-
-    def c_handles(self) -> dict:
-        raise CosimError(f"FMU {self.path.name} is a Model Exchange FMU: it runs in the Python loop")
-
-    def close(self) -> None:
-        self._solver = None  # CVODE's memory before the instance it calls back into
-        super().close()
 
 
 class Me3Slave(_EventIntegration, Fmu3Slave):
     """One instance of an FMI 3.0 Model Exchange FMU, stepped by CVODE as MeSlave is."""
 
-    _derivatives_call = "getContinuousStateDerivatives"
     _interface = "modelExchange"
+    _derivatives_call = "getContinuousStateDerivatives"
+    _instantiate_call = "fmi3InstantiateModelExchange"
 
     def __init__(
         self,
@@ -355,64 +275,20 @@ class Me3Slave(_EventIntegration, Fmu3Slave):
         self._me = self._fmu3
         self._init_integration(self.model_description)
 
-    def _open(self, raw, folder: Path, instance_name: str) -> None:
+    @staticmethod
+    def _fmpy_class():
         from fmpy.fmi3 import FMU3Model
 
-        def logger(env, status, category, message):
-            self.log.append(f"[{_STATUS.get(status, status)}] {(message or b'').decode(errors='replace')}")
+        return FMU3Model
 
-        cwd = os.getcwd()
-        try:
-            self._fmu3 = FMU3Model(
-                guid=raw.instantiationToken,
-                unzipDirectory=str(folder),
-                modelIdentifier=raw.modelExchange.modelIdentifier,
-                instanceName=instance_name,
-            )
-        except Exception as e:
-            os.chdir(cwd)
-            self._fmu3 = None
-            self.close()
-            raise CosimError(f"FMU {self.path}: cannot load its binary for this platform ({e})") from None
-        try:
-            self._fmu3.instantiate(visible=False, loggingOn=False, logMessage=logger)
-        except Exception as e:
-            text = self._log_text()
-            try:
-                self._fmu3.freeLibrary()
-            except Exception:
-                pass
-            self._fmu3 = None
-            self.close()
-            raise CosimError(f"FMU {self.path}: fmi3InstantiateModelExchange failed ({e}); {text}") from None
-        self._bind_raw_calls()
+    def _instantiate(self, logger) -> None:
+        self._fmu3.instantiate(visible=False, loggingOn=False, logMessage=logger)
+
+    def _bind_step_calls(self, dll) -> None:
+        """No fmi3DoStep: do_step integrates (module text)."""
 
     def _update_discrete_states(self) -> tuple:
         return self._fmu3.updateDiscreteStates()
-
-    def initialize(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
-        """Initialization mode, the initial event iteration, continuous-time mode and the integrator."""
-        try:
-            self._fmu3.enterInitializationMode(startTime=start_time, stopTime=stop_time)
-            if self.input_names:
-                self.set_inputs()
-            self._fmu3.exitInitializationMode()
-            self._enter_continuous_time(start_time)
-        except CosimError:
-            raise
-        except Exception as e:
-            raise CosimError(f"FMU {self.path.name}: initialization failed ({e}); {self._log_text()}") from None
-        self.initialized = True
-        self.fmi_state = "stepComplete"
-        if self.output_names:
-            self.get_outputs()
-
-    def c_handles(self) -> dict:
-        raise CosimError(f"FMU {self.path.name} is a Model Exchange FMU: it runs in the Python loop")
-
-    def close(self) -> None:
-        self._solver = None
-        super().close()
 
 
 def _check_tolerance(relative_tolerance: float) -> None:

@@ -179,18 +179,20 @@ class FmuSlave:
     """
 
     state_slots = 2  # save_state/restore_state slots (below)
+    _interface = "coSimulation"  # the interface of modelDescription.xml this slave instantiates
 
     def __init__(self, fmu_path: str | Path, instance_name: str = "hydraulics", unzipped: Path | None = None):
         """``unzipped``: the FMU's folder, already unpacked by the caller (who removes it)."""
-        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
         self.path = Path(fmu_path)
         self._tmp = None
+        self.fmu = None
         md, folder, owned = read_archive(self.path, unzipped)
         self._tmp = folder if owned else None  # removed by close
-        if md.coSimulation is None:
+        if getattr(md, self._interface) is None:
             self.close()
-            raise CosimError(f"FMU {self.path}: a Model Exchange FMU; cosim.fmi.me_slave.MeSlave integrates it")
+            raise CosimError(f"FMU {self.path}: no {self._interface} interface for this slave (make_slave chooses)")
         self.model_description = md
         self.variables = {v.name: v for v in md.modelVariables}
         self.guid = md.guid
@@ -209,10 +211,10 @@ class FmuSlave:
         self._callbacks = callbacks
         cwd = os.getcwd()
         try:
-            self.fmu = FMU2Slave(
+            self.fmu = self._fmpy_class()(
                 guid=md.guid,
                 unzipDirectory=str(folder),
-                modelIdentifier=md.coSimulation.modelIdentifier,
+                modelIdentifier=getattr(md, self._interface).modelIdentifier,
                 instanceName=instance_name,
             )
         except Exception as e:  # the binary does not load (wrong architecture, missing library)
@@ -234,13 +236,9 @@ class FmuSlave:
         self._component = self.fmu.component
         self._set_real = _raw(dll.fmi2SetReal, _ARRAY_CALL)
         self._get_real = _raw(dll.fmi2GetReal, _ARRAY_CALL)
-        self._do_step = _raw(dll.fmi2DoStep, _DO_STEP)
-        self._set_derivatives = _raw(dll.fmi2SetRealInputDerivatives, _DERIVATIVE_CALL)
         self._get_state = _raw(dll.fmi2GetFMUstate, _STATE_CALL)
         self._set_state = _raw(dll.fmi2SetFMUstate, _STATE_CALL)
-        self._real_status = _raw(dll.fmi2GetRealStatus, _STATUS_CALL)
-        self._boolean_status = _raw(dll.fmi2GetBooleanStatus, _STATUS_CALL)
-        self._cancel_step = _raw(dll.fmi2CancelStep, _CANCEL)
+        self._bind_step_calls(dll)
         self.input_derivatives = np.zeros(0)
         self.input_derivative_names: list[str] = []
         # saved FMU states: slot 0 for the corrections' rollback (also the compiled loop's),
@@ -256,6 +254,24 @@ class FmuSlave:
         self.outputs = np.zeros(0)
         self.input_names: list[str] = []
         self.output_names: list[str] = []
+
+    @staticmethod
+    def _fmpy_class():
+        from fmpy.fmi2 import FMU2Slave
+
+        return FMU2Slave
+
+    def _bind_step_calls(self, dll) -> None:
+        """The Co-Simulation calls the inner loop makes through their function pointers."""
+        self._do_step = _raw(dll.fmi2DoStep, _DO_STEP)
+        self._set_derivatives = _raw(dll.fmi2SetRealInputDerivatives, _DERIVATIVE_CALL)
+        self._real_status = _raw(dll.fmi2GetRealStatus, _STATUS_CALL)
+        self._boolean_status = _raw(dll.fmi2GetBooleanStatus, _STATUS_CALL)
+        self._cancel_step = _raw(dll.fmi2CancelStep, _CANCEL)
+
+    def _after_initialization(self, start_time: float) -> None:
+        """What follows exit initialization mode: nothing for Co-Simulation (a Model Exchange
+        slave enters continuous-time mode here)."""
 
     # ---- names ------------------------------------------------------------
     def variable(self, name: str, causality: tuple[str, ...] | None = None, role: str = "variable"):
@@ -358,6 +374,7 @@ class FmuSlave:
             if self.input_names:
                 self.set_inputs()
             self.fmu.exitInitializationMode()
+            self._after_initialization(start_time)
         except CosimError:
             raise
         except Exception as e:

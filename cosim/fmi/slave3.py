@@ -391,18 +391,35 @@ class Fmu3Slave:
         self._flags = (c_bool(), c_bool(), c_bool(), c_double())  # eventHandlingNeeded, terminate, early, last
         self._flag_args = tuple(ctypes.addressof(f) for f in self._flags)
 
-    def _open(self, raw, folder: Path, instance_name: str) -> None:
+    _instantiate_call = "fmi3InstantiateCoSimulation"
+
+    @staticmethod
+    def _fmpy_class():
         from fmpy.fmi3 import FMU3Slave
 
+        return FMU3Slave
+
+    def _instantiate(self, logger) -> None:
+        self._fmu3.instantiate(
+            visible=False, loggingOn=False, eventModeUsed=False, earlyReturnAllowed=False, logMessage=logger
+        )
+
+    def _after_initialization(self, start_time: float) -> None:
+        """What follows exit initialization mode: nothing for Co-Simulation."""
+
+    def _bind_step_calls(self, dll) -> None:
+        self._do_step = _raw(dll.fmi3DoStep, _DO_STEP)
+
+    def _open(self, raw, folder: Path, instance_name: str) -> None:
         def logger(env, status, category, message):
             self.log.append(f"[{_STATUS.get(status, status)}] {(message or b'').decode(errors='replace')}")
 
         cwd = os.getcwd()
         try:
-            self._fmu3 = FMU3Slave(
+            self._fmu3 = self._fmpy_class()(
                 guid=raw.instantiationToken,
                 unzipDirectory=str(folder),
-                modelIdentifier=raw.coSimulation.modelIdentifier,
+                modelIdentifier=getattr(raw, self._interface).modelIdentifier,
                 instanceName=instance_name,
             )
         except Exception as e:  # the binary does not load (wrong architecture, missing library)
@@ -411,9 +428,7 @@ class Fmu3Slave:
             self.close()
             raise CosimError(f"FMU {self.path}: cannot load its binary for this platform ({e})") from None
         try:
-            self._fmu3.instantiate(
-                visible=False, loggingOn=False, eventModeUsed=False, earlyReturnAllowed=False, logMessage=logger
-            )
+            self._instantiate(logger)
         except Exception as e:
             text = self._log_text()
             try:
@@ -422,7 +437,7 @@ class Fmu3Slave:
                 pass
             self._fmu3 = None
             self.close()
-            raise CosimError(f"FMU {self.path}: fmi3InstantiateCoSimulation failed ({e}); {text}") from None
+            raise CosimError(f"FMU {self.path}: {self._instantiate_call} failed ({e}); {text}") from None
         self._bind_raw_calls()
 
     def _bind_raw_calls(self) -> None:
@@ -433,7 +448,7 @@ class Fmu3Slave:
             "Float64": (_raw(dll.fmi3SetFloat64, _ARRAY_CALL), _raw(dll.fmi3GetFloat64, _ARRAY_CALL)),
             "Float32": (_raw(dll.fmi3SetFloat32, _ARRAY_CALL), _raw(dll.fmi3GetFloat32, _ARRAY_CALL)),
         }
-        self._do_step = _raw(dll.fmi3DoStep, _DO_STEP)
+        self._bind_step_calls(dll)
         self._get_state = _raw(dll.fmi3GetFMUState, _STATE_CALL)
         self._set_state = _raw(dll.fmi3SetFMUState, _STATE_CALL)
 
@@ -503,6 +518,7 @@ class Fmu3Slave:
             if self.input_names:
                 self.set_inputs()
             self._fmu3.exitInitializationMode()
+            self._after_initialization(start_time)
         except CosimError:
             raise
         except Exception as e:
