@@ -41,40 +41,35 @@ MODEL_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 """
 
 
-def build_conform_fmu(folder: Path, name: str = "conform.fmu", rollback: bool = True) -> Path:
-    """conform.fmu in ``folder``: conform.c compiled for this platform, with its modelDescription
-    (canGetAndSetFMUstate as ``rollback``)."""
+def build_hand_written_fmu(folder: Path, source: Path, description: str, name: str) -> Path:
+    """An FMU of one hand-written C file: compiled for this platform with fmpy's FMI 2.0 headers
+    and tests/models_common (the shared boilerplate), zipped with its modelDescription and source."""
     import fmpy
 
     cc = shutil.which("cc") or shutil.which("gcc")
-    assert cc, "a C compiler is needed for the conformance test FMU"
+    assert cc, "a C compiler is needed for the hand-written test FMUs"
     folder.mkdir(parents=True, exist_ok=True)
-    library = folder / f"conform{fmpy.sharedLibraryExtension}"
+    identifier = source.stem
+    library = folder / f"{identifier}{fmpy.sharedLibraryExtension}"
     headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run(
-        [
-            cc,
-            "-shared",
-            "-fPIC",
-            "-O1",
-            "-std=c99",
-            "-I",
-            str(headers),
-            str(HERE / "conform.c"),
-            "-o",
-            str(library),
-            "-lm",
-        ],
-        check=True,
-        capture_output=True,
-    )
+    common = Path(__file__).parent / "models_common"
+    command = [cc, "-shared", "-fPIC", "-O1", "-std=c99", "-I", str(headers), "-I", str(common), str(source)]
+    subprocess.run([*command, "-o", str(library), "-lm"], check=True, capture_output=True)
     fmu = folder / name
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("modelDescription.xml", MODEL_DESCRIPTION.replace("{rollback}", str(rollback).lower()))
-        z.write(library, f"binaries/{fmpy.platform}/conform{fmpy.sharedLibraryExtension}")
-        z.write(HERE / "conform.c", "sources/conform.c")
+        z.writestr("modelDescription.xml", description)
+        z.write(library, f"binaries/{fmpy.platform}/{identifier}{fmpy.sharedLibraryExtension}")
+        z.write(source, f"sources/{source.name}")
+        z.write(common / "test_fmu_common.h", "sources/test_fmu_common.h")
     library.unlink()
     return fmu
+
+
+def build_conform_fmu(folder: Path, name: str = "conform.fmu", rollback: bool = True) -> Path:
+    """conform.fmu in ``folder``: conform.c with its modelDescription (canGetAndSetFMUstate as
+    ``rollback``)."""
+    description = MODEL_DESCRIPTION.replace("{rollback}", str(rollback).lower())
+    return build_hand_written_fmu(folder, HERE / "conform.c", description, name)
 
 
 BOUNCE_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
@@ -121,23 +116,5 @@ BOUNCE_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 
 
 def build_bounce_fmu(folder: Path, name: str = "bounce.fmu") -> Path:
-    """bounce.fmu in ``folder``: the Model Exchange-only ball of bounce.c for this platform."""
-    import fmpy
-
-    cc = shutil.which("cc") or shutil.which("gcc")
-    assert cc, "a C compiler is needed for the conformance test FMU"
-    folder.mkdir(parents=True, exist_ok=True)
-    library = folder / f"bounce{fmpy.sharedLibraryExtension}"
-    headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run(
-        [cc, "-shared", "-fPIC", "-O1", "-std=c99", "-I", str(headers), str(HERE / "bounce.c"), "-o", str(library)],
-        check=True,
-        capture_output=True,
-    )
-    fmu = folder / name
-    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("modelDescription.xml", BOUNCE_DESCRIPTION)
-        z.write(library, f"binaries/{fmpy.platform}/bounce{fmpy.sharedLibraryExtension}")
-        z.write(HERE / "bounce.c", "sources/bounce.c")
-    library.unlink()
-    return fmu
+    """bounce.fmu in ``folder``: the Model Exchange-only ball of bounce.c."""
+    return build_hand_written_fmu(folder, HERE / "bounce.c", BOUNCE_DESCRIPTION, name)

@@ -3,10 +3,9 @@ for a supplier's FMU) with the system C compiler and fmpy's FMI 2.0 headers."""
 
 from __future__ import annotations
 
-import shutil
-import subprocess
-import zipfile
 from pathlib import Path
+
+from conform_fmu import build_hand_written_fmu
 
 HERE = Path(__file__).parent / "models_faulty"
 
@@ -38,22 +37,4 @@ MODEL_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 
 def build_faulty_fmu(folder: Path, name: str = "faulty.fmu") -> Path:
     """faulty.fmu in ``folder``: faulty.c compiled for this platform, with its modelDescription."""
-    import fmpy
-
-    cc = shutil.which("cc") or shutil.which("gcc")
-    assert cc, "a C compiler is needed for the faulty test FMU"
-    folder.mkdir(parents=True, exist_ok=True)
-    library = folder / f"faulty{fmpy.sharedLibraryExtension}"
-    headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run(
-        [cc, "-shared", "-fPIC", "-O1", "-std=c99", "-I", str(headers), str(HERE / "faulty.c"), "-o", str(library)],
-        check=True,
-        capture_output=True,
-    )
-    fmu = folder / name
-    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("modelDescription.xml", MODEL_DESCRIPTION)
-        z.write(library, f"binaries/{fmpy.platform}/faulty{fmpy.sharedLibraryExtension}")
-        z.write(HERE / "faulty.c", "sources/faulty.c")
-    library.unlink()
-    return fmu
+    return build_hand_written_fmu(folder, HERE / "faulty.c", MODEL_DESCRIPTION, name)
