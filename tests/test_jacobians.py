@@ -107,9 +107,11 @@ TANK = 1e5
 
 def all_point(rng, regime: str):
     """A point of jacobian_all.toml in one regime of the component laws: pressures (node
-    order), spools, inputs (pmp.speed, v1.u, cyl.x, cyl.v, v2.u, mot.angle, mot.speed, v3.u)."""
+    order), spools and the LS pump's swash plate, inputs (pmp.speed, v1.u, cyl.x, cyl.v, v2.u,
+    mot.angle, mot.speed, v3.u, lsp.speed, lsp.on)."""
     p = dict(zip(ALL_NODES, rng.uniform(5e5, 250e5, len(ALL_NODES))))
     spools = rng.uniform(-0.95, 0.95, 3)
+    swash = rng.uniform(0.05, 0.95)
     u = {
         "pmp.speed": rng.uniform(50, 200),
         "v1.u": rng.uniform(-9.5, 9.5),
@@ -119,6 +121,8 @@ def all_point(rng, regime: str):
         "mot.angle": rng.uniform(-3, 3),
         "mot.speed": rng.uniform(-20, 20),
         "v3.u": rng.uniform(-9.5, 9.5),
+        "lsp.speed": rng.uniform(50, 200),
+        "lsp.on": rng.uniform(0.1, 0.9),
     }
     if regime == "check_valve":  # chk (s -> h): cracking 3 bar, open 4 bar above; shut just below
         p["h"] = rng.uniform(20e5, 200e5)
@@ -140,11 +144,20 @@ def all_point(rng, regime: str):
         p["l"] = p["b1"] - rng.uniform(1.1e5, 3.9e5)
     elif regime == "low_pressure":  # the entrained-air region of the oil (air + dissolution model)
         p = dict(zip(ALL_NODES, rng.uniform(0.3e5, 8e5, len(ALL_NODES))))
+    elif regime == "ls_pump":  # lsp's LS command (p_ref + 20 bar - p_h) / 5 bar in (0.05, 0.2), p_ref its LS signal
+        p["a1"] = rng.uniform(5e5, 150e5)  # its torque/power command stays above 0.2
+        p_ref = u["lsp.on"] * p["a1"] + (1.0 - u["lsp.on"]) * TANK
+        p["h"] = p_ref + 20e5 - 5e5 * rng.uniform(0.05, 0.2)
+    elif regime == "ls_cutoff":  # lsp's cut-off (300 bar - p_h) / 5 bar in (0.05, 0.2), the LS signal above
+        p["h"] = 300e5 - 5e5 * rng.uniform(0.05, 0.2)  # its torque command 2 pi 20 N m / (D p_h) > 0.2
+        u["lsp.speed"] = rng.uniform(50, 100)
+        p["a1"] = p["h"]
+        u["lsp.on"] = 1.0
     elif regime == "centre_and_stiction":  # spools about the centre, motor inside its friction tanh
         spools = rng.uniform(-0.4, 0.4, 3)
         u["mot.speed"] = rng.uniform(-0.04, 0.04)
         u["cyl.v"] = rng.uniform(-0.004, 0.004)
-    x = np.array([p[n] for n in ALL_NODES] + list(spools))
+    x = np.array([p[n] for n in ALL_NODES] + list(spools) + [swash])
     return x, np.array(list(u.values()))
 
 
@@ -158,6 +171,8 @@ REGIMES = [
     "counterbalance_check",
     "low_pressure",
     "centre_and_stiction",
+    "ls_pump",
+    "ls_cutoff",
 ]
 
 
@@ -165,7 +180,18 @@ REGIMES = [
 def all_model():
     m = CompiledModel(ALL)
     m.initialize()
-    assert m.input_names == ["pmp.speed", "v1.u", "cyl.x", "cyl.v", "v2.u", "mot.angle", "mot.speed", "v3.u"]
+    assert m.input_names == [
+        "pmp.speed",
+        "v1.u",
+        "cyl.x",
+        "cyl.v",
+        "v2.u",
+        "mot.angle",
+        "mot.speed",
+        "v3.u",
+        "lsp.speed",
+        "lsp.on",
+    ]
     assert m.state_names[: len(ALL_NODES)] == [f"{n}.p" for n in ALL_NODES]
     return m
 
@@ -244,6 +270,11 @@ def test_jacobian_has_every_component_partial(all_model):
         ("der(h.p)", "s.p", "check_valve"),
         ("der(a3.p)", "b3.p", "generic"),
         ("h.beta", "h.p", "low_pressure"),
+        ("der(lsp.swash)", "a1.p", "ls_pump"),
+        ("der(lsp.swash)", "lsp.on", "ls_pump"),
+        ("der(lsp.swash)", "h.p", "ls_cutoff"),
+        ("der(h.p)", "lsp.swash", "generic"),
+        ("der(h.p)", "lsp.speed", "generic"),
     ]:
         x, u = all_point(np.random.default_rng(7), regime)
         J = all_model.jacobian(unknowns + ["h.beta"], knowns, state=x, inputs=u)
