@@ -100,7 +100,7 @@ def check_point(m: CompiledModel, x, u, *, skip_rows=(), root_slopes=None, what=
 
 
 # ------------------------------------------------------------------ every component type (jacobian_all.toml)
-ALL_NODES = ["s", "h", "a1", "b1", "a2", "b2", "a3", "b3", "l"]
+ALL_NODES = ["s", "h", "a1", "b1", "a2", "b2", "a3", "b3", "l", "c"]
 ALGEBRAIC = ("s", "a3", "b3")
 TANK = 1e5
 
@@ -153,6 +153,10 @@ def all_point(rng, regime: str):
         u["lsp.speed"] = rng.uniform(50, 100)
         p["a1"] = p["h"]
         u["lsp.on"] = 1.0
+    elif regime == "shuttle":  # sh's ball inside its 5 bar window: p_a2 - p_l in (-2.5, 2.5) bar
+        p["a2"] = p["l"] + rng.uniform(-2.4e5, 2.4e5)
+    elif regime == "compensator":  # pc opening: (p_a3 - p_c - 2 bar) / 2 bar in (0.05, 0.95)
+        p["a3"] = p["c"] + 2e5 + 2e5 * rng.uniform(0.05, 0.95)
     elif regime == "centre_and_stiction":  # spools about the centre, motor inside its friction tanh
         spools = rng.uniform(-0.4, 0.4, 3)
         u["mot.speed"] = rng.uniform(-0.04, 0.04)
@@ -173,6 +177,8 @@ REGIMES = [
     "centre_and_stiction",
     "ls_pump",
     "ls_cutoff",
+    "shuttle",
+    "compensator",
 ]
 
 
@@ -227,7 +233,9 @@ def root_slopes(m, x, u, nodes):
         set_methods(m, nodes, 1)
 
 
-@pytest.mark.parametrize("regime", ["generic", "check_valve", "relief", "low_pressure", "centre_and_stiction"])
+@pytest.mark.parametrize(
+    "regime", ["generic", "check_valve", "relief", "low_pressure", "centre_and_stiction", "compensator"]
+)
 def test_every_component_algebraic_roots(all_model, regime):
     """s alone and (a3, b3) as one group on singular perturbation: the roots' sensitivities
     (implicit function theorem) reach the lumped rates, the outputs and the roots."""
@@ -275,6 +283,10 @@ def test_jacobian_has_every_component_partial(all_model):
         ("der(lsp.swash)", "h.p", "ls_cutoff"),
         ("der(h.p)", "lsp.swash", "generic"),
         ("der(h.p)", "lsp.speed", "generic"),
+        ("der(c.p)", "l.p", "shuttle"),
+        ("der(a2.p)", "l.p", "shuttle"),
+        ("der(b2.p)", "c.p", "compensator"),
+        ("der(b2.p)", "a3.p", "compensator"),
     ]:
         x, u = all_point(np.random.default_rng(7), regime)
         J = all_model.jacobian(unknowns + ["h.beta"], knowns, state=x, inputs=u)

@@ -1,0 +1,51 @@
+#include <math.h>
+#include "../orifice.h"
+#include "../smooth.h"
+#include "pressure_compensator.h"
+
+enum { I = PRESSURE_COMPENSATOR_PORT_INLET, O = PRESSURE_COMPENSATOR_PORT_OUTLET, L = PRESSURE_COMPENSATOR_PORT_LS };
+
+/* The library's pressures stay below this (the largest cracking pressure a relief takes): it
+ * bounds the orifice law's value sqrt|dp| in the stiffness bound. */
+#define COMPENSATOR_PRESSURE_RANGE 1e8
+
+void pressure_compensator_evaluate(ComponentIO *io) {
+    const PressureCompensatorParams *c = (const PressureCompensatorParams *)io->par;
+    const double *p = io->p, dp = p[I] - p[O];
+    double ds, df;
+    const double s = smooth_step((p[I] - p[L] - c->setting) / c->openingPressure, &ds);
+    const double f = orifice_flow(1.0, dp, io->g->laminar_pressure_drop, &df); /* the law per unit opening */
+    const double Q = c->coefficient * s * f + c->leakage * dp;
+    const double k = c->coefficient * f * ds / c->openingPressure; /* dQ through the opening, per p_inlet */
+    const double dQ_di = c->coefficient * s * df + c->leakage + k;
+    const double dQ_do = -c->coefficient * s * df - c->leakage;
+    const double dQ_dl = -k;
+    io->q[I] = -Q;
+    io->q[O] = Q;
+    io->q[L] = 0.0; /* the pilot senses, no flow */
+    io->dq_dp[I][I] = -dQ_di; io->dq_dp[I][O] = -dQ_do; io->dq_dp[I][L] = -dQ_dl;
+    io->dq_dp[O][I] = dQ_di; io->dq_dp[O][O] = dQ_do; io->dq_dp[O][L] = dQ_dl;
+    io->dq_dp[L][I] = io->dq_dp[L][O] = io->dq_dp[L][L] = 0.0;
+    io->y[PRESSURE_COMPENSATOR_OUT_Q] = Q;
+    io->y[PRESSURE_COMPENSATOR_OUT_OPENING] = s;
+}
+
+/* Q = q[outlet] (its slope is the port flows'); the opening s((p_inlet - p_LS - setting)/openingPressure). */
+void pressure_compensator_jacobian(const ComponentIO *io, ComponentJacobian *J) {
+    const PressureCompensatorParams *c = (const PressureCompensatorParams *)io->par;
+    double ds;
+    smooth_step((io->p[I] - io->p[L] - c->setting) / c->openingPressure, &ds);
+    for (int j = 0; j < 3; j++) J->dy_dp[PRESSURE_COMPENSATOR_OUT_Q][j] = io->dq_dp[O][j];
+    J->dy_dp[PRESSURE_COMPENSATOR_OUT_OPENING][I] = ds / c->openingPressure;
+    J->dy_dp[PRESSURE_COMPENSATOR_OUT_OPENING][L] = -ds / c->openingPressure;
+}
+
+void pressure_compensator_bounds(const ComponentIO *io, ComponentBounds *b) {
+    const PressureCompensatorParams *c = (const PressureCompensatorParams *)io->par;
+    /* the orifice's steepest slope at full opening, plus the opening's (max S' = 1.5) times f */
+    const double laminar = 1.25 / sqrt(io->g->laminar_pressure_drop);
+    const double moving = 1.5 / c->openingPressure * sqrt(COMPENSATOR_PRESSURE_RANGE);
+    b->port_slope[I] = c->coefficient * (laminar + moving) + c->leakage;
+    b->port_slope[O] = c->coefficient * laminar + c->leakage;
+    b->port_slope[L] = 0.0;
+}
