@@ -90,6 +90,8 @@ UNITS: dict[str, dict] = {
     "N.m": {"base": {"kg": 1, "m": 2, "s": -2}},
     "N.m.s/rad": {"base": {"kg": 1, "m": 2, "s": -1}},
     "W": {"base": {"kg": 1, "m": 2, "s": -3}, "display": ("kW", 1e-3)},
+    "K": {"base": {"K": 1}},
+    "m2/s": {"base": {"m": 2, "s": -1}, "display": ("mm2/s", 1e6)},
     "1": {"base": {}},
 }
 

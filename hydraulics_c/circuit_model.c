@@ -41,6 +41,9 @@ static int check_globals(const ModelData *m, char *msg, size_t msg_len) {
         FAIL("oil.criticalPressure = %g Pa must exceed atmospheric %g Pa by more than twice "
              "oil.dissolutionWidth = %g Pa", oil->critical_pressure, OIL_ATMOSPHERIC_PRESSURE,
              oil->dissolution_width);
+    if (!(oil->viscosity100 < oil->viscosity40))
+        FAIL("oil.viscosity100 = %g m2/s must be below oil.viscosity40 = %g m2/s: an oil thins as it warms "
+             "(the Walther law needs it)", oil->viscosity100, oil->viscosity40);
     if (!(oil->cavitation_pressure < m->g.tank_pressure))
         FAIL("oil.cavitationPressure = %g Pa must be below tank.p = %g Pa",
              oil->cavitation_pressure, m->g.tank_pressure);

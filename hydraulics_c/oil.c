@@ -167,3 +167,22 @@ double oil_bulk_modulus_with_hose_slopes(const OilParams *oil, double beta_e, do
     *dbeta_dfraction = -beta * beta / oil->hose_bulk_modulus;
     return beta;
 }
+
+#define OIL_T40 313.15
+#define OIL_T100 373.15
+
+/* Walther's double logarithm of a viscosity in mm2/s. */
+static double walther(double nu_mm2s) {
+    return log10(log10(nu_mm2s + 0.7));
+}
+
+double oil_kinematic_viscosity(const OilParams *oil, double temperature) {
+    const double w40 = walther(oil->viscosity40 * 1e6), w100 = walther(oil->viscosity100 * 1e6);
+    const double B = (w40 - w100) / (log10(OIL_T100) - log10(OIL_T40));
+    const double w = w40 - B * (log10(temperature) - log10(OIL_T40));
+    return (pow(10.0, pow(10.0, w)) - 0.7) * 1e-6;
+}
+
+double oil_leakage_scale(const OilParams *oil) {
+    return oil_kinematic_viscosity(oil, OIL_T40) / oil_kinematic_viscosity(oil, oil->temperature);
+}

@@ -45,6 +45,9 @@ typedef struct {
     double cavitation_pressure; /* floor for every pressure [Pa abs] */
     double hose_compliant;      /* 0/1: add hose compliance in series */
     double hose_bulk_modulus;   /* beta_hose [Pa] of the hose wall */
+    double temperature;         /* oil temperature T [K], a parameter of the run */
+    double viscosity40;         /* kinematic viscosity at 40 C [m2/s] (the leakage parameters' reference) */
+    double viscosity100;        /* kinematic viscosity at 100 C [m2/s] */
 } OilParams;
 
 /* beta_e(p) of the oil-air mixture [Pa]; p absolute (floored inside). */
@@ -66,5 +69,15 @@ double oil_bulk_modulus_with_hose_slopes(const OilParams *oil, double beta_e, do
 /* Free-air fraction still undissolved, theta(p) in [0, 1], with the smoothed
  * corners of model 3; dtheta_dp receives its derivative (may be NULL). */
 double oil_undissolved_share(const OilParams *oil, double p, double *dtheta_dp);
+
+/* Kinematic viscosity nu(T) [m2/s] at the temperature T [K] by the Walther equation
+ * (ASTM D341): log10(log10(nu + 0.7)) = A - B log10(T), nu in mm2/s, A and B through the
+ * two data points viscosity40 (313.15 K) and viscosity100 (373.15 K). */
+double oil_kinematic_viscosity(const OilParams *oil, double temperature);
+
+/* The factor on every laminar leakage conductance at the oil's temperature: the
+ * conductances are given at 40 C and a laminar flow goes as 1/mu = 1/(rho nu) (Hagen-
+ * Poiseuille, density constant), so the factor is nu(40 C) / nu(T): exactly 1 at 40 C. */
+double oil_leakage_scale(const OilParams *oil);
 
 #endif

@@ -217,6 +217,20 @@ def test_every_component_lumped(all_model, regime):
         check_point(all_model, x, u, what=f"{regime} point {i}")
 
 
+def test_every_component_lumped_in_warm_oil(all_model):
+    """At 80 C every leakage conductance is scaled by the viscosity law (oil.temperature): the
+    partials carry the same factor."""
+    rng = np.random.default_rng(77)
+    set_methods(all_model, ALGEBRAIC, 0)
+    all_model.set("oil.temperature", 353.15)
+    try:
+        for i in range(4):
+            x, u = all_point(rng, "generic")
+            check_point(all_model, x, u, what=f"warm oil point {i}")
+    finally:
+        all_model.set("oil.temperature", 313.15)
+
+
 def root_slopes(m, x, u, nodes):
     """d(unknown)/d(p_node) for the given nodes with them lumped, at their roots."""
     _, knowns = m.default_jacobian_names()

@@ -1,17 +1,19 @@
 #include <math.h>
 #include "../orifice.h"
 #include "../smooth.h"
+#include "leakage.h"
 #include "check_valve.h"
 #include "two_port.h"
 
 void check_valve_evaluate(ComponentIO *io) {
     const CheckValveParams *c = (const CheckValveParams *)io->par;
+    const double leak = leakage_at_temperature(c->leakage, io->g);
     const double dp = io->p[CHECK_VALVE_PORT_A] - io->p[CHECK_VALVE_PORT_B];
     double ds, df;
     const double s = smooth_step((dp - c->crackingPressure) / c->openingPressure, &ds);
     const double f = orifice_flow(1.0, dp, io->g->laminar_pressure_drop, &df); /* law per unit opening */
-    const double Q = c->coefficient * s * f + c->leakage * dp;
-    const double dQ = c->coefficient * (s * df + ds / c->openingPressure * f) + c->leakage;
+    const double Q = c->coefficient * s * f + leak * dp;
+    const double dQ = c->coefficient * (s * df + ds / c->openingPressure * f) + leak;
     two_port_flow(io, CHECK_VALVE_PORT_A, CHECK_VALVE_PORT_B, Q, dQ);
     io->y[CHECK_VALVE_OUT_Q] = Q;
     io->y[CHECK_VALVE_OUT_OPENING] = s;
@@ -31,10 +33,11 @@ void check_valve_jacobian(const ComponentIO *io, ComponentJacobian *J) {
 
 void check_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
     const CheckValveParams *c = (const CheckValveParams *)io->par;
+    const double leak = leakage_at_temperature(c->leakage, io->g);
     /* the orifice's steepest slope, plus the opening's: max S' = 1.5 times f <= sqrt(dp) at full opening */
     const double slope = c->coefficient * (1.25 / sqrt(io->g->laminar_pressure_drop)
                          + 1.5 / c->openingPressure * sqrt(c->crackingPressure + c->openingPressure))
-                       + c->leakage;
+                       + leak;
     b->port_slope[CHECK_VALVE_PORT_A] = slope;
     b->port_slope[CHECK_VALVE_PORT_B] = slope;
 }

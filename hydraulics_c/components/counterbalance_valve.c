@@ -1,12 +1,14 @@
 #include <math.h>
 #include "../orifice.h"
 #include "../smooth.h"
+#include "leakage.h"
 #include "counterbalance_valve.h"
 
 enum { L = COUNTERBALANCE_VALVE_PORT_LOAD, V = COUNTERBALANCE_VALVE_PORT_VALVE, P = COUNTERBALANCE_VALVE_PORT_PILOT };
 
 void counterbalance_valve_evaluate(ComponentIO *io) {
     const CounterbalanceValveParams *c = (const CounterbalanceValveParams *)io->par;
+    const double leak = leakage_at_temperature(c->leakage, io->g);
     const double p_load = io->p[L], p_valve = io->p[V], p_pilot = io->p[P];
     const double dp = p_valve - p_load;
     double dsc, dsm, df;
@@ -15,12 +17,12 @@ void counterbalance_valve_evaluate(ComponentIO *io) {
     const double sm = smooth_step(drive / c->openingPressure, &dsm);
     const double a = c->checkCoefficient * sc + c->coefficient * sm;
     const double f = orifice_flow(1.0, dp, io->g->laminar_pressure_drop, &df); /* law per unit opening */
-    const double Q = a * f + c->leakage * dp;
+    const double Q = a * f + leak * dp;
     /* d(opening)/d(pressures) */
     const double ka = c->checkCoefficient * dsc / c->checkOpening, km = c->coefficient * dsm / c->openingPressure;
     const double da_dload = -ka + km, da_dvalve = ka - km * (1.0 + c->pilotRatio), da_dpilot = km * c->pilotRatio;
-    const double dQ_dload = -a * df + f * da_dload - c->leakage;
-    const double dQ_dvalve = a * df + f * da_dvalve + c->leakage;
+    const double dQ_dload = -a * df + f * da_dload - leak;
+    const double dQ_dvalve = a * df + f * da_dvalve + leak;
     const double dQ_dpilot = f * da_dpilot;
     io->q[L] = Q;
     io->q[V] = -Q;
@@ -48,6 +50,7 @@ void counterbalance_valve_jacobian(const ComponentIO *io, ComponentJacobian *J) 
 
 void counterbalance_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
     const CounterbalanceValveParams *c = (const CounterbalanceValveParams *)io->par;
+    const double leak = leakage_at_temperature(c->leakage, io->g);
     /* orifice slope of both paths, plus the openings' slopes (max S' = 1.5) times f, with
      * |dp| at most the setting plus the opening range while the metering path moves */
     const double laminar = 1.25 / sqrt(io->g->laminar_pressure_drop);
@@ -55,7 +58,7 @@ void counterbalance_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
                        + 1.5 * c->checkCoefficient / c->checkOpening * sqrt(c->checkCracking + c->checkOpening)
                        + 1.5 * c->coefficient * (1.0 + c->pilotRatio) / c->openingPressure
                              * sqrt(c->setting + c->openingPressure)
-                       + c->leakage;
+                       + leak;
     b->port_slope[L] = slope;
     b->port_slope[V] = slope;
 }

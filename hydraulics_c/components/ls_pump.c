@@ -1,4 +1,5 @@
 #include <math.h>
+#include "leakage.h"
 #include "ls_pump.h"
 #include "two_port.h"
 
@@ -50,12 +51,13 @@ static double swash_of(double x) {
 
 void ls_pump_evaluate(ComponentIO *io) {
     const LsPumpParams *c = (const LsPumpParams *)io->par;
+    const double leak = leakage_at_temperature(c->leakage, io->g);
     const double x = io->x[LS_PUMP_STATE_SWASH], eps = swash_of(x);
     const Command cmd = ls_pump_command(c, io->p, io->u);
     io->dx[LS_PUMP_STATE_SWASH] = (cmd.eps - x) / c->timeConstant;
     const double dp = io->p[P] - io->p[S];
-    const double Q = eps * c->maxDisplacement * io->u[LS_PUMP_IN_SPEED] / TWO_PI - c->leakage * dp;
-    two_port_flow(io, S, P, Q, c->leakage); /* dQ/d(p_S - p_P) = leakage */
+    const double Q = eps * c->maxDisplacement * io->u[LS_PUMP_IN_SPEED] / TWO_PI - leak * dp;
+    two_port_flow(io, S, P, Q, leak); /* dQ/d(p_S - p_P) = leakage */
     io->q[LS] = 0.0;                        /* the LS port senses, no flow */
     io->dq_dp[S][LS] = io->dq_dp[P][LS] = 0.0;
     io->dq_dp[LS][S] = io->dq_dp[LS][P] = io->dq_dp[LS][LS] = 0.0;
@@ -67,6 +69,7 @@ void ls_pump_evaluate(ComponentIO *io) {
  * and the swash rate (eps_cmd - x) / timeConstant through the command's active branch. */
 void ls_pump_jacobian(const ComponentIO *io, ComponentJacobian *J) {
     const LsPumpParams *c = (const LsPumpParams *)io->par;
+    const double leak = leakage_at_temperature(c->leakage, io->g);
     const double x = io->x[LS_PUMP_STATE_SWASH], eps = swash_of(x);
     const double w = io->u[LS_PUMP_IN_SPEED], D = c->maxDisplacement, tau = c->timeConstant;
     const double dp = io->p[P] - io->p[S];
@@ -82,8 +85,8 @@ void ls_pump_jacobian(const ComponentIO *io, ComponentJacobian *J) {
     J->ddx_dp[LS_PUMP_STATE_SWASH][LS] = cmd.d_pLS / tau;
     J->ddx_du[LS_PUMP_STATE_SWASH][LS_PUMP_IN_SPEED] = cmd.d_speed / tau;
     J->ddx_du[LS_PUMP_STATE_SWASH][LS_PUMP_IN_ON] = cmd.d_on / tau;
-    J->dy_dp[LS_PUMP_OUT_Q][P] = -c->leakage;
-    J->dy_dp[LS_PUMP_OUT_Q][S] = c->leakage;
+    J->dy_dp[LS_PUMP_OUT_Q][P] = -leak;
+    J->dy_dp[LS_PUMP_OUT_Q][S] = leak;
     J->dy_dx[LS_PUMP_OUT_Q][LS_PUMP_STATE_SWASH] = dQ_deps;
     J->dy_du[LS_PUMP_OUT_Q][LS_PUMP_IN_SPEED] = eps * D / TWO_PI;
     J->dy_dp[LS_PUMP_OUT_T][P] = eps * D / TWO_PI;
@@ -93,8 +96,9 @@ void ls_pump_jacobian(const ComponentIO *io, ComponentJacobian *J) {
 
 void ls_pump_bounds(const ComponentIO *io, ComponentBounds *b) {
     const LsPumpParams *c = (const LsPumpParams *)io->par;
-    b->port_slope[S] = c->leakage;
-    b->port_slope[P] = c->leakage;
+    const double leak = leakage_at_temperature(c->leakage, io->g);
+    b->port_slope[S] = leak;
+    b->port_slope[P] = leak;
     b->port_slope[LS] = 0.0;
     b->state_rate[LS_PUMP_STATE_SWASH] = 1.0 / c->timeConstant; /* the swash plate's eigenvalue -1/tau */
 }

@@ -1,4 +1,5 @@
 #include <math.h>
+#include "leakage.h"
 #include "motor.h"
 #include "two_port.h"
 
@@ -6,10 +7,11 @@
 
 void motor_evaluate(ComponentIO *io) {
     const MotorParams *m = (const MotorParams *)io->par;
+    const double leak = leakage_at_temperature(m->leakage, io->g);
     const double w = io->u[MOTOR_IN_SPEED];
     const double dp = io->p[MOTOR_PORT_A] - io->p[MOTOR_PORT_B];
-    const double Q = m->displacement * w / TWO_PI + m->leakage * dp;
-    two_port_flow(io, MOTOR_PORT_A, MOTOR_PORT_B, Q, m->leakage);
+    const double Q = m->displacement * w / TWO_PI + leak * dp;
+    two_port_flow(io, MOTOR_PORT_A, MOTOR_PORT_B, Q, leak);
     io->y[MOTOR_OUT_Q] = Q;
     io->y[MOTOR_OUT_T] = m->mechanicalEfficiency * m->displacement * dp / TWO_PI
                        - m->coulombTorque * tanh(w / m->frictionTanhSpeed) - m->viscousTorque * w;
@@ -18,13 +20,14 @@ void motor_evaluate(ComponentIO *io) {
 /* Partials of Q = D w / (2 pi) + leakage (p_A - p_B) and of the torque T. */
 void motor_jacobian(const ComponentIO *io, ComponentJacobian *J) {
     const MotorParams *m = (const MotorParams *)io->par;
+    const double leak = leakage_at_temperature(m->leakage, io->g);
     const double w = io->u[MOTOR_IN_SPEED];
     const double dQ_dw = m->displacement / TWO_PI;
     const double th = tanh(w / m->frictionTanhSpeed);
     J->dq_du[MOTOR_PORT_A][MOTOR_IN_SPEED] = -dQ_dw;
     J->dq_du[MOTOR_PORT_B][MOTOR_IN_SPEED] = dQ_dw;
-    J->dy_dp[MOTOR_OUT_Q][MOTOR_PORT_A] = m->leakage;
-    J->dy_dp[MOTOR_OUT_Q][MOTOR_PORT_B] = -m->leakage;
+    J->dy_dp[MOTOR_OUT_Q][MOTOR_PORT_A] = leak;
+    J->dy_dp[MOTOR_OUT_Q][MOTOR_PORT_B] = -leak;
     J->dy_du[MOTOR_OUT_Q][MOTOR_IN_SPEED] = dQ_dw;
     J->dy_dp[MOTOR_OUT_T][MOTOR_PORT_A] = m->mechanicalEfficiency * m->displacement / TWO_PI;
     J->dy_dp[MOTOR_OUT_T][MOTOR_PORT_B] = -m->mechanicalEfficiency * m->displacement / TWO_PI;
@@ -34,6 +37,7 @@ void motor_jacobian(const ComponentIO *io, ComponentJacobian *J) {
 
 void motor_bounds(const ComponentIO *io, ComponentBounds *b) {
     const MotorParams *m = (const MotorParams *)io->par;
-    b->port_slope[MOTOR_PORT_A] = m->leakage;
-    b->port_slope[MOTOR_PORT_B] = m->leakage;
+    const double leak = leakage_at_temperature(m->leakage, io->g);
+    b->port_slope[MOTOR_PORT_A] = leak;
+    b->port_slope[MOTOR_PORT_B] = leak;
 }

@@ -1,6 +1,7 @@
 #include <math.h>
 #include "../orifice.h"
 #include "../smooth.h"
+#include "leakage.h"
 #include "pressure_compensator.h"
 
 enum { I = PRESSURE_COMPENSATOR_PORT_INLET, O = PRESSURE_COMPENSATOR_PORT_OUTLET, L = PRESSURE_COMPENSATOR_PORT_LS };
@@ -11,14 +12,15 @@ enum { I = PRESSURE_COMPENSATOR_PORT_INLET, O = PRESSURE_COMPENSATOR_PORT_OUTLET
 
 void pressure_compensator_evaluate(ComponentIO *io) {
     const PressureCompensatorParams *c = (const PressureCompensatorParams *)io->par;
+    const double leak = leakage_at_temperature(c->leakage, io->g);
     const double *p = io->p, dp = p[I] - p[O];
     double ds, df;
     const double s = smooth_step((p[I] - p[L] - c->setting) / c->openingPressure, &ds);
     const double f = orifice_flow(1.0, dp, io->g->laminar_pressure_drop, &df); /* the law per unit opening */
-    const double Q = c->coefficient * s * f + c->leakage * dp;
+    const double Q = c->coefficient * s * f + leak * dp;
     const double k = c->coefficient * f * ds / c->openingPressure; /* dQ through the opening, per p_inlet */
-    const double dQ_di = c->coefficient * s * df + c->leakage + k;
-    const double dQ_do = -c->coefficient * s * df - c->leakage;
+    const double dQ_di = c->coefficient * s * df + leak + k;
+    const double dQ_do = -c->coefficient * s * df - leak;
     const double dQ_dl = -k;
     io->q[I] = -Q;
     io->q[O] = Q;
@@ -42,10 +44,11 @@ void pressure_compensator_jacobian(const ComponentIO *io, ComponentJacobian *J) 
 
 void pressure_compensator_bounds(const ComponentIO *io, ComponentBounds *b) {
     const PressureCompensatorParams *c = (const PressureCompensatorParams *)io->par;
+    const double leak = leakage_at_temperature(c->leakage, io->g);
     /* the orifice's steepest slope at full opening, plus the opening's (max S' = 1.5) times f */
     const double laminar = 1.25 / sqrt(io->g->laminar_pressure_drop);
     const double moving = 1.5 / c->openingPressure * sqrt(COMPENSATOR_PRESSURE_RANGE);
-    b->port_slope[I] = c->coefficient * (laminar + moving) + c->leakage;
-    b->port_slope[O] = c->coefficient * laminar + c->leakage;
+    b->port_slope[I] = c->coefficient * (laminar + moving) + leak;
+    b->port_slope[O] = c->coefficient * laminar + leak;
     b->port_slope[L] = 0.0;
 }

@@ -1,4 +1,5 @@
 #include <math.h>
+#include "leakage.h"
 #include "pump.h"
 #include "two_port.h"
 
@@ -6,9 +7,10 @@
 
 void pump_evaluate(ComponentIO *io) {
     const PumpParams *p = (const PumpParams *)io->par;
+    const double leak = leakage_at_temperature(p->leakage, io->g);
     const double dp = io->p[PUMP_PORT_P] - io->p[PUMP_PORT_S];
-    const double Q = p->displacement * io->u[PUMP_IN_SPEED] / TWO_PI - p->leakage * dp;
-    two_port_flow(io, PUMP_PORT_S, PUMP_PORT_P, Q, p->leakage); /* dQ/d(p_S - p_P) = leakage */
+    const double Q = p->displacement * io->u[PUMP_IN_SPEED] / TWO_PI - leak * dp;
+    two_port_flow(io, PUMP_PORT_S, PUMP_PORT_P, Q, leak); /* dQ/d(p_S - p_P) = leakage */
     io->y[PUMP_OUT_Q] = Q;
     io->y[PUMP_OUT_T] = p->displacement * dp / TWO_PI;
 }
@@ -16,11 +18,12 @@ void pump_evaluate(ComponentIO *io) {
 /* Partials of the law above: Q = D w / (2 pi) - leakage (p_P - p_S), T = D (p_P - p_S) / (2 pi). */
 void pump_jacobian(const ComponentIO *io, ComponentJacobian *J) {
     const PumpParams *p = (const PumpParams *)io->par;
+    const double leak = leakage_at_temperature(p->leakage, io->g);
     const double dQ_dw = p->displacement / TWO_PI;
     J->dq_du[PUMP_PORT_S][PUMP_IN_SPEED] = -dQ_dw;
     J->dq_du[PUMP_PORT_P][PUMP_IN_SPEED] = dQ_dw;
-    J->dy_dp[PUMP_OUT_Q][PUMP_PORT_P] = -p->leakage;
-    J->dy_dp[PUMP_OUT_Q][PUMP_PORT_S] = p->leakage;
+    J->dy_dp[PUMP_OUT_Q][PUMP_PORT_P] = -leak;
+    J->dy_dp[PUMP_OUT_Q][PUMP_PORT_S] = leak;
     J->dy_du[PUMP_OUT_Q][PUMP_IN_SPEED] = dQ_dw;
     J->dy_dp[PUMP_OUT_T][PUMP_PORT_P] = p->displacement / TWO_PI;
     J->dy_dp[PUMP_OUT_T][PUMP_PORT_S] = -p->displacement / TWO_PI;
@@ -28,6 +31,7 @@ void pump_jacobian(const ComponentIO *io, ComponentJacobian *J) {
 
 void pump_bounds(const ComponentIO *io, ComponentBounds *b) {
     const PumpParams *p = (const PumpParams *)io->par;
-    b->port_slope[PUMP_PORT_S] = p->leakage;
-    b->port_slope[PUMP_PORT_P] = p->leakage;
+    const double leak = leakage_at_temperature(p->leakage, io->g);
+    b->port_slope[PUMP_PORT_S] = leak;
+    b->port_slope[PUMP_PORT_P] = leak;
 }

@@ -1,5 +1,6 @@
 #include <math.h>
 #include "../orifice.h"
+#include "leakage.h"
 #include "valve43.h"
 
 double valve_spool_command(double command_volts) {
@@ -49,6 +50,7 @@ static void metering_jacobian(ComponentIO *io, Edge PA, Edge BT, Edge PB, Edge A
 
 void valve43_evaluate(ComponentIO *io) {
     const Valve43Params *v = (const Valve43Params *)io->par;
+    const double leak = leakage_at_temperature(v->leakage, io->g);
     const double dp_lam = io->g->laminar_pressure_drop;
     const double *p = io->p;
     double spool = io->x[VALVE43_STATE_SPOOL];
@@ -57,7 +59,7 @@ void valve43_evaluate(ComponentIO *io) {
     if (spool < -1.0) spool = -1.0;
     const double a_PA_BT = spool > 0.0 ? v->flowCoefficient * spool : 0.0; /* eq. 18 */
     const double a_PB_AT = spool < 0.0 ? -v->flowCoefficient * spool : 0.0;
-    const double G = v->leakage > 0.0 ? v->leakage : 0.0;
+    const double G = leak;
     const Edge PA = edge(a_PA_BT, G, p[VALVE43_PORT_P], p[VALVE43_PORT_A], dp_lam);
     const Edge BT = edge(a_PA_BT, G, p[VALVE43_PORT_B], p[VALVE43_PORT_T], dp_lam);
     const Edge PB = edge(a_PB_AT, G, p[VALVE43_PORT_P], p[VALVE43_PORT_B], dp_lam);
@@ -142,10 +144,11 @@ void valve43_jacobian(const ComponentIO *io, ComponentJacobian *J) {
 
 void valve43_bounds(const ComponentIO *io, ComponentBounds *b) {
     const Valve43Params *v = (const Valve43Params *)io->par;
+    const double leak = leakage_at_temperature(v->leakage, io->g);
     /* one metering edge open at a time, on the laminar blend at dp = 0 its steepest:
      * dQ/dp = 5 a / (4 sqrt(dp_lam)) (orifice.h), plus two leaking lands per port */
     const double laminar = 1.25 / sqrt(io->g->laminar_pressure_drop);
-    const double edge = v->flowCoefficient * laminar + 2.0 * v->leakage;
+    const double edge = v->flowCoefficient * laminar + 2.0 * leak;
     const int centre = v->centre > 1.5 ? 2 : (v->centre > 0.5 ? 1 : 0);
     const double c = centre != 0 ? v->flowCoefficient * v->centreOpening * laminar : 0.0;
     b->port_slope[VALVE43_PORT_P] = edge + (centre == 1 ? c : 0.0);
