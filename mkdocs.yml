@@ -59,6 +59,7 @@ nav:
   - Tutorials:
       - Your own machine: tutorial_own_machine.md
       - Your own circuit: tutorial_own_circuit.md
+      - A load-sensing excavator: tutorial_ls_excavator.md
       - An FMU with your oil, in fmpy and libcosim: tutorial_fmu.md
       - The seed studies: tutorial_seed_studies.md
       - Monolithic coupling and small volumes: tutorial_monolithic.md
