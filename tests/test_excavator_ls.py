@@ -1,6 +1,6 @@
 """The load-sensing excavator (models/excavator_ls.toml on models/excavator_ls_hydraulics.toml)
 end to end, a short smoke run: its circuit builds into an FMU with fmu-build and the machine
-runs through cosim run with the boom raised and the arm moved at once. The physics the run
+runs through cosim run on that FMU with the boom raised and the arm moved at once. The physics the run
 must show: at rest the pump idles destroked and the held boom does not sink; in motion the
 pump holds the supply near the LS signal (the highest load) plus its margin less its band's
 droop, p_P = p_LS + margin - band eps (the closed form's steady state is tests/test_ls_pump.py's;
@@ -43,7 +43,7 @@ def run(tmp_path_factory):
     args = ["--duration", "0.3", "--input", "boom_valve.u=step:10@0.1", "--input", "arm_valve.u=step:-6@0.1"]
     proc = subprocess.run(
         [sys.executable, "-m", "cosim", "run", "--model", str(MODEL), "-o", str(out / "run"), *args]
-        + ["--no-plots", "--no-progress"],
+        + ["--fmu", str(out / "build" / "excavator_ls_hydraulics.fmu"), "--no-plots", "--no-progress"],
         capture_output=True,
         text=True,
         timeout=600,
