@@ -36,6 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 ALL = ROOT / "tests" / "circuits" / "jacobian_all.toml"
 JIB = ROOT / "models" / "jib_hydraulics.toml"
 EXCAVATOR = ROOT / "models" / "excavator_hydraulics.toml"
+EXCAVATOR_LS = ROOT / "models" / "excavator_ls_hydraulics.toml"
 
 SCALE_BY_UNIT = {"Pa": 1e6, "m": 0.01, "m/s": 0.005, "rad": 1.0, "rad/s": 0.01, "V": 1.0, "1": 0.1}
 REL_STEP = 1e-6
@@ -311,11 +312,19 @@ def test_jacobian_has_every_component_partial(all_model):
 def machine_point(m, rng):
     x = m.state.copy()
     for i, name in enumerate(m.state_names):
-        x[i] = rng.uniform(-0.95, 0.95) if name.endswith(".spool") else rng.uniform(3e5, 200e5)
+        if name.endswith(".spool"):
+            x[i] = rng.uniform(-0.95, 0.95)
+        elif name.endswith(".swash"):
+            x[i] = rng.uniform(0.05, 0.95)
+        else:
+            x[i] = rng.uniform(3e5, 200e5)
     u = np.empty(len(m.input_names))
     for k, name in enumerate(m.input_names):
         unit = m.table.variable(name).unit
         stroke = m.get(name.replace(".x", ".stroke")) if unit == "m" else None
+        if unit == "1":  # the LS pump's on/unloaded blend
+            u[k] = rng.uniform(0.1, 0.9)
+            continue
         u[k] = {
             "V": rng.uniform(-9.5, 9.5),
             "m": rng.uniform(0.01, 0.99) * (stroke or 1.0),
@@ -326,7 +335,7 @@ def machine_point(m, rng):
     return x, u
 
 
-@pytest.mark.parametrize("path", [JIB, EXCAVATOR], ids=["jib", "excavator"])
+@pytest.mark.parametrize("path", [JIB, EXCAVATOR, EXCAVATOR_LS], ids=["jib", "excavator", "excavator_ls"])
 def test_machine_circuits(path):
     m = CompiledModel(path)
     m.initialize()
