@@ -36,6 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 ALL = ROOT / "tests" / "circuits" / "jacobian_all.toml"
 JIB = ROOT / "models" / "jib_hydraulics.toml"
 EXCAVATOR = ROOT / "models" / "excavator_hydraulics.toml"
+EXCAVATOR_LS = ROOT / "models" / "excavator_ls_hydraulics.toml"
 
 SCALE_BY_UNIT = {"Pa": 1e6, "m": 0.01, "m/s": 0.005, "rad": 1.0, "rad/s": 0.01, "V": 1.0, "1": 0.1}
 REL_STEP = 1e-6
@@ -100,16 +101,18 @@ def check_point(m: CompiledModel, x, u, *, skip_rows=(), root_slopes=None, what=
 
 
 # ------------------------------------------------------------------ every component type (jacobian_all.toml)
-ALL_NODES = ["s", "h", "a1", "b1", "a2", "b2", "a3", "b3", "l"]
+ALL_NODES = ["s", "h", "a1", "b1", "a2", "b2", "a3", "b3", "l", "c"]
 ALGEBRAIC = ("s", "a3", "b3")
 TANK = 1e5
 
 
 def all_point(rng, regime: str):
     """A point of jacobian_all.toml in one regime of the component laws: pressures (node
-    order), spools, inputs (pmp.speed, v1.u, cyl.x, cyl.v, v2.u, mot.angle, mot.speed, v3.u)."""
+    order), spools and the LS pump's swash plate, inputs (pmp.speed, v1.u, cyl.x, cyl.v, v2.u,
+    mot.angle, mot.speed, v3.u, lsp.speed, lsp.on)."""
     p = dict(zip(ALL_NODES, rng.uniform(5e5, 250e5, len(ALL_NODES))))
     spools = rng.uniform(-0.95, 0.95, 3)
+    swash = rng.uniform(0.05, 0.95)
     u = {
         "pmp.speed": rng.uniform(50, 200),
         "v1.u": rng.uniform(-9.5, 9.5),
@@ -119,6 +122,8 @@ def all_point(rng, regime: str):
         "mot.angle": rng.uniform(-3, 3),
         "mot.speed": rng.uniform(-20, 20),
         "v3.u": rng.uniform(-9.5, 9.5),
+        "lsp.speed": rng.uniform(50, 200),
+        "lsp.on": rng.uniform(0.1, 0.9),
     }
     if regime == "check_valve":  # chk (s -> h): cracking 3 bar, open 4 bar above; shut just below
         p["h"] = rng.uniform(20e5, 200e5)
@@ -140,11 +145,24 @@ def all_point(rng, regime: str):
         p["l"] = p["b1"] - rng.uniform(1.1e5, 3.9e5)
     elif regime == "low_pressure":  # the entrained-air region of the oil (air + dissolution model)
         p = dict(zip(ALL_NODES, rng.uniform(0.3e5, 8e5, len(ALL_NODES))))
+    elif regime == "ls_pump":  # lsp's LS command (p_ref + 20 bar - p_h) / 5 bar in (0.05, 0.2), p_ref its LS signal
+        p["a1"] = rng.uniform(5e5, 150e5)  # its torque/power command stays above 0.2
+        p_ref = u["lsp.on"] * p["a1"] + (1.0 - u["lsp.on"]) * TANK
+        p["h"] = p_ref + 20e5 - 5e5 * rng.uniform(0.05, 0.2)
+    elif regime == "ls_cutoff":  # lsp's cut-off (300 bar - p_h) / 5 bar in (0.05, 0.2), the LS signal above
+        p["h"] = 300e5 - 5e5 * rng.uniform(0.05, 0.2)  # its torque command 2 pi 20 N m / (D p_h) > 0.2
+        u["lsp.speed"] = rng.uniform(50, 100)
+        p["a1"] = p["h"]
+        u["lsp.on"] = 1.0
+    elif regime == "shuttle":  # sh's ball inside its 5 bar window: p_a2 - p_l in (-2.5, 2.5) bar
+        p["a2"] = p["l"] + rng.uniform(-2.4e5, 2.4e5)
+    elif regime == "compensator":  # pc opening: (p_a3 - p_c - 2 bar) / 2 bar in (0.05, 0.95)
+        p["a3"] = p["c"] + 2e5 + 2e5 * rng.uniform(0.05, 0.95)
     elif regime == "centre_and_stiction":  # spools about the centre, motor inside its friction tanh
         spools = rng.uniform(-0.4, 0.4, 3)
         u["mot.speed"] = rng.uniform(-0.04, 0.04)
         u["cyl.v"] = rng.uniform(-0.004, 0.004)
-    x = np.array([p[n] for n in ALL_NODES] + list(spools))
+    x = np.array([p[n] for n in ALL_NODES] + list(spools) + [swash])
     return x, np.array(list(u.values()))
 
 
@@ -158,6 +176,10 @@ REGIMES = [
     "counterbalance_check",
     "low_pressure",
     "centre_and_stiction",
+    "ls_pump",
+    "ls_cutoff",
+    "shuttle",
+    "compensator",
 ]
 
 
@@ -165,7 +187,18 @@ REGIMES = [
 def all_model():
     m = CompiledModel(ALL)
     m.initialize()
-    assert m.input_names == ["pmp.speed", "v1.u", "cyl.x", "cyl.v", "v2.u", "mot.angle", "mot.speed", "v3.u"]
+    assert m.input_names == [
+        "pmp.speed",
+        "v1.u",
+        "cyl.x",
+        "cyl.v",
+        "v2.u",
+        "mot.angle",
+        "mot.speed",
+        "v3.u",
+        "lsp.speed",
+        "lsp.on",
+    ]
     assert m.state_names[: len(ALL_NODES)] == [f"{n}.p" for n in ALL_NODES]
     return m
 
@@ -185,6 +218,20 @@ def test_every_component_lumped(all_model, regime):
         check_point(all_model, x, u, what=f"{regime} point {i}")
 
 
+def test_every_component_lumped_in_warm_oil(all_model):
+    """At 80 C every leakage conductance is scaled by the viscosity law (oil.temperature): the
+    partials carry the same factor."""
+    rng = np.random.default_rng(77)
+    set_methods(all_model, ALGEBRAIC, 0)
+    all_model.set("oil.temperature", 353.15)
+    try:
+        for i in range(4):
+            x, u = all_point(rng, "generic")
+            check_point(all_model, x, u, what=f"warm oil point {i}")
+    finally:
+        all_model.set("oil.temperature", 313.15)
+
+
 def root_slopes(m, x, u, nodes):
     """d(unknown)/d(p_node) for the given nodes with them lumped, at their roots."""
     _, knowns = m.default_jacobian_names()
@@ -201,7 +248,9 @@ def root_slopes(m, x, u, nodes):
         set_methods(m, nodes, 1)
 
 
-@pytest.mark.parametrize("regime", ["generic", "check_valve", "relief", "low_pressure", "centre_and_stiction"])
+@pytest.mark.parametrize(
+    "regime", ["generic", "check_valve", "relief", "low_pressure", "centre_and_stiction", "compensator"]
+)
 def test_every_component_algebraic_roots(all_model, regime):
     """s alone and (a3, b3) as one group on singular perturbation: the roots' sensitivities
     (implicit function theorem) reach the lumped rates, the outputs and the roots."""
@@ -244,6 +293,15 @@ def test_jacobian_has_every_component_partial(all_model):
         ("der(h.p)", "s.p", "check_valve"),
         ("der(a3.p)", "b3.p", "generic"),
         ("h.beta", "h.p", "low_pressure"),
+        ("der(lsp.swash)", "a1.p", "ls_pump"),
+        ("der(lsp.swash)", "lsp.on", "ls_pump"),
+        ("der(lsp.swash)", "h.p", "ls_cutoff"),
+        ("der(h.p)", "lsp.swash", "generic"),
+        ("der(h.p)", "lsp.speed", "generic"),
+        ("der(c.p)", "l.p", "shuttle"),
+        ("der(a2.p)", "l.p", "shuttle"),
+        ("der(b2.p)", "c.p", "compensator"),
+        ("der(b2.p)", "a3.p", "compensator"),
     ]:
         x, u = all_point(np.random.default_rng(7), regime)
         J = all_model.jacobian(unknowns + ["h.beta"], knowns, state=x, inputs=u)
@@ -254,11 +312,19 @@ def test_jacobian_has_every_component_partial(all_model):
 def machine_point(m, rng):
     x = m.state.copy()
     for i, name in enumerate(m.state_names):
-        x[i] = rng.uniform(-0.95, 0.95) if name.endswith(".spool") else rng.uniform(3e5, 200e5)
+        if name.endswith(".spool"):
+            x[i] = rng.uniform(-0.95, 0.95)
+        elif name.endswith(".swash"):
+            x[i] = rng.uniform(0.05, 0.95)
+        else:
+            x[i] = rng.uniform(3e5, 200e5)
     u = np.empty(len(m.input_names))
     for k, name in enumerate(m.input_names):
         unit = m.table.variable(name).unit
         stroke = m.get(name.replace(".x", ".stroke")) if unit == "m" else None
+        if unit == "1":  # the LS pump's on/unloaded blend
+            u[k] = rng.uniform(0.1, 0.9)
+            continue
         u[k] = {
             "V": rng.uniform(-9.5, 9.5),
             "m": rng.uniform(0.01, 0.99) * (stroke or 1.0),
@@ -269,7 +335,7 @@ def machine_point(m, rng):
     return x, u
 
 
-@pytest.mark.parametrize("path", [JIB, EXCAVATOR], ids=["jib", "excavator"])
+@pytest.mark.parametrize("path", [JIB, EXCAVATOR, EXCAVATOR_LS], ids=["jib", "excavator", "excavator_ls"])
 def test_machine_circuits(path):
     m = CompiledModel(path)
     m.initialize()
