@@ -266,15 +266,15 @@ def test_every_command_runs_its_own_function():
 
 
 def test_a_command_added_without_a_runner_runs_no_other_command(monkeypatch, capsys):
-    import cosim.study.engine
+    import cosim.cli.study_args
 
-    register = cosim.study.engine.add_command
+    register = cosim.cli.study_args.add_command
 
     def add_two(sub):
         register(sub)
         sub.add_parser("brand-new", help="a command someone added")
 
-    monkeypatch.setattr(cosim.study.engine, "add_command", add_two)
+    monkeypatch.setattr(cosim.cli.study_args, "add_command", add_two)
     assert cosim_main(["brand-new"]) == 1
     err = capsys.readouterr().err
     assert one_message(err) and "brand-new" in err and "runner" in err

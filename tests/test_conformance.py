@@ -477,7 +477,7 @@ def test_a_model_exchange_fmu_runs_with_its_state_time_and_step_events_located(b
 
 
 def test_a_model_exchange_fmu_rolls_back_through_its_fmu_state(bounce_fmu):
-    from cosim.fmi.slave3 import make_slave
+    from cosim.fmi.slaves import make_slave
 
     with make_slave(bounce_fmu, "b") as s:
         assert type(s).__name__ == "MeSlave" and s.can_rollback

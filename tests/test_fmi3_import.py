@@ -435,7 +435,7 @@ def _model_exchange_only(fmu: Path, folder: Path) -> Path:
 
 
 def test_an_fmi3_model_exchange_only_hydraulics_fmu_runs_the_crane_as_its_cs_twin(twins, tmp_path):
-    from cosim.fmi.slave3 import make_slave
+    from cosim.fmi.slaves import make_slave
 
     me_only = _model_exchange_only(twins["jib"][3], tmp_path)
     with make_slave(me_only, "h") as s:

@@ -173,7 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_export_ssp(sub)
     _runs(sub.choices["export-ssp"], _export_ssp)
-    from cosim.study.engine import add_command as add_study  # parameter studies on Dask
+    from cosim.cli.study_args import add_command as add_study  # parameter studies on Dask (options only)
 
     add_study(sub)
     _runs(sub.choices["study"], _study)

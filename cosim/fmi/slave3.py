@@ -19,7 +19,7 @@ experiment: start and stop time go with entering initialization mode). fmi3DoSte
 noSetFMUStatePriorToCurrentPoint is true unless a saved state may still be restored after
 the step (``save_state`` until ``release_state``), as in the FMI 2.0 slave.
 
-``make_slave`` and ``read_any_archive`` choose the slave by the archive's fmiVersion.
+``read_any_archive`` reads an archive by its fmiVersion (cosim.fmi.slaves.make_slave chooses the slave).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.errors import CosimError, StepDiscarded
-from cosim.fmi.slave import FmuSlave, lookup_variable
+from cosim.fmi.slave import lookup_variable
 
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal"}
@@ -200,34 +200,6 @@ def read_any_archive(path: Path):
     from cosim.fmi.slave import read_archive
 
     return read_archive(path)
-
-
-def make_slave(path: str | Path, instance_name: str = "hydraulics", unzipped: Path | None = None):
-    """The in-process slave of an FMU by its fmiVersion and interface: Fmu3Slave for 3.0, MeSlave
-    for an FMI 2.0 FMU that offers only Model Exchange, else FmuSlave."""
-    if is_fmi3(path):
-        if offers_only_model_exchange(path):
-            from cosim.fmi.me_slave import Me3Slave
-
-            return Me3Slave(path, instance_name=instance_name, unzipped=unzipped)
-        return Fmu3Slave(path, instance_name=instance_name, unzipped=unzipped)
-    if offers_only_model_exchange(path):
-        from cosim.fmi.me_slave import MeSlave
-
-        return MeSlave(path, instance_name=instance_name, unzipped=unzipped)
-    return FmuSlave(path, instance_name=instance_name, unzipped=unzipped)
-
-
-def offers_only_model_exchange(path: str | Path) -> bool:
-    """An FMI 2.0 or 3.0 FMU with Model Exchange and no Co-Simulation (False where it cannot be
-    read: the slave's own checks then say why)."""
-    from fmpy import read_model_description
-
-    try:
-        md = read_model_description(str(path), validate=False)
-    except Exception:
-        return False
-    return md.coSimulation is None and md.modelExchange is not None
 
 
 class _TypedCalls:

@@ -100,7 +100,7 @@ def built_by_hydrocosim(path: Path) -> bool:
 def open_slave(fmu_path: str | Path, instance_name: str = "hydraulics"):
     """The slave for one FMU instance, FMI 2.0 or 3.0 by its fmiVersion: in this process or
     in a worker (module text)."""
-    from cosim.fmi.slave3 import make_slave
+    from cosim.fmi.slaves import make_slave
 
     path = Path(fmu_path)
     mode = isolation_mode()
@@ -531,7 +531,7 @@ def _outputs(slave, reads, mark):
 
 
 def _serve(conn, folder: Path) -> None:
-    from cosim.fmi.slave3 import make_slave
+    from cosim.fmi.slaves import make_slave
 
     mark = _marker(folder)
     import fmpy.fmi1

@@ -68,7 +68,7 @@ class FmuMechanics:
         simulator: Any = None,
         instance_name: str = "mechanics",
     ) -> None:
-        from cosim.fmi.slave3 import make_slave
+        from cosim.fmi.slaves import make_slave
 
         self.model = model
         self.names = n = names if names is not None else our_names(model)

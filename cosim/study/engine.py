@@ -29,6 +29,7 @@ from cosim.machine.limits import MAX_DURATION
 from cosim.output.results import NoRoomError, is_no_room, no_room_error
 from fmu_build import schema
 
+from .limits import DEFAULT_CASE_TIMEOUT, MAX_CASES  # noqa: F401  (public here too)
 from .responses import RESPONSE_KINDS, STEP_KINDS, response_unit  # noqa: F401  (public here too)
 from .schema import Range, StudyFile
 
@@ -37,9 +38,7 @@ SPECIAL_FACTORS = ("preset", "amplitude", "frequency", "macro_step", "scheme")
 TABLE = "cases.csv"
 FIXED = "study.json"
 BASE_COLUMNS = ("case", "status", "stopped_at", "message", "wall_time_s", "worker")
-MAX_CASES = 1_000_000  # a case is a whole run (about a second): more is days of a cluster, or a typo
 MAX_STEPS = 10**8  # macro steps per case (its time grid and rows are built in memory)
-DEFAULT_CASE_TIMEOUT = 1800.0  # s of wall time per case: far beyond a real case, and a hang ends
 CASE_STARTED = "cosim-case-started"  # the event a worker logs as it starts a case (run_case)
 
 
@@ -1278,51 +1277,6 @@ def _warm_cache(study: Study, todo: list[dict], log) -> None:
             resolve_fmu(binding, None, p or None, log=log)
         except CosimError:  # that preset's cases fail in the workers, each with this message
             pass
-
-
-def add_command(sub) -> None:
-    s = sub.add_parser("study", help="a parameter study from a TOML file on Dask, resumable (docs/study.md)")
-    s.add_argument(
-        "study_file", metavar="STUDY.toml", help="the study file: machine, factors, design, responses (docs/study.md)"
-    )
-    s.add_argument("-o", "--output", help="study folder (default results/study-<file name>)")
-    s.add_argument("--workers", type=int, help="local Dask worker processes, one thread each (default: all cores)")
-    s.add_argument(
-        "--scheduler",
-        metavar="tls://HOST:PORT",
-        help="run on an existing Dask cluster instead "
-        "(tls:// with --tls-ca-file, --tls-cert and --tls-key, or Dask's own TLS configuration; "
-        "docs/study.md)",
-    )
-    s.add_argument(
-        "--tls-ca-file",
-        metavar="CA.pem",
-        help="the certificate of the CA that signed the cluster's certificates (with --scheduler tls://...)",
-    )
-    s.add_argument("--tls-cert", metavar="CLIENT.pem", help="this client's certificate, signed by that CA")
-    s.add_argument("--tls-key", metavar="CLIENT.key", help="this client's private key")
-    s.add_argument(
-        "--case-timeout",
-        type=float,
-        metavar="SECONDS",
-        help=f"wall time a case may take before it is recorded as failed and its worker "
-        f"restarted (default {DEFAULT_CASE_TIMEOUT:g} s)",
-    )
-    s.add_argument(
-        "--max-cases",
-        type=int,
-        default=MAX_CASES,
-        metavar="N",
-        help=f"the most cases the study file may ask for, counted before any is built (default {MAX_CASES:,})",
-    )
-    s.add_argument(
-        "--retry-failed",
-        action="store_true",
-        help="run the cases recorded as failed again (their new rows supersede the old)",
-    )
-    s.add_argument("--no-plots", action="store_true", help="skip the PNG plots (study_RESPONSE.png)")
-    s.add_argument("--no-progress", action="store_true", help="no progress bar")
-    s.set_defaults(scheme=None)  # the study file names its scheme; the CLI's dispatch reads args.scheme
 
 
 def run_from_cli(args) -> int:
