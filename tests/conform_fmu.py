@@ -32,10 +32,20 @@ MODEL_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
       <Real start="0"/></ScalarVariable>
     <ScalarVariable name="y" valueReference="6" causality="output" variability="continuous" initial="calculated">
       <Real/></ScalarVariable>
+    <ScalarVariable name="k" valueReference="7" causality="input" variability="discrete"><Integer start="0"/>
+      </ScalarVariable>
+    <ScalarVariable name="kOut" valueReference="8" causality="output" variability="discrete" initial="calculated">
+      <Integer/></ScalarVariable>
+    <ScalarVariable name="b" valueReference="9" causality="input" variability="discrete"><Boolean start="false"/>
+      </ScalarVariable>
+    <ScalarVariable name="bOut" valueReference="10" causality="output" variability="discrete" initial="calculated">
+      <Boolean/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
-    <Outputs><Unknown index="3"/><Unknown index="4"/><Unknown index="5"/><Unknown index="7" dependencies="6"/></Outputs>
-    <InitialUnknowns><Unknown index="7" dependencies="6"/></InitialUnknowns>
+    <Outputs><Unknown index="3"/><Unknown index="4"/><Unknown index="5"/><Unknown index="7" dependencies="6"/>
+      <Unknown index="9" dependencies="8"/><Unknown index="11" dependencies="10"/></Outputs>
+    <InitialUnknowns><Unknown index="7" dependencies="6"/><Unknown index="9" dependencies="8"/>
+      <Unknown index="11" dependencies="10"/></InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>
 """

@@ -365,49 +365,256 @@ def test_a_linear_transformation_on_a_connection_is_applied(conform_fmu, tmp_pat
     assert np.allclose(r.data["f.y"], expected, rtol=1e-12, atol=1e-15)
 
 
+def ssd_package(folder: Path, fmu: Path, system: str, members: dict | None = None) -> Path:
+    """A package of conform.fmu whose SSD holds ``system`` (an ssd:System written out, the
+    prefixes ssd, ssc, ssv, ssm bound) and a DefaultExperiment of STOP with the step H;
+    ``members`` are further entries (name → text)."""
+    import zipfile
+
+    from cosim.fmi.ssp import NS
+    from cosim.fmi.ssp_structure import SSM
+
+    xmlns = " ".join(f'xmlns:{k}="{v}"' for k, v in {**NS, "ssm": SSM}.items())
+    ssd = f"""<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription {xmlns} version="1.0" name="conformance">
+{system}
+<ssd:DefaultExperiment startTime="0" stopTime="{STOP!r}"><ssd:Annotations>
+<ssc:Annotation type="com.opensimulationplatform"><osp:Algorithm>
+<osp:FixedStepAlgorithm baseStepSize="{H!r}"/></osp:Algorithm></ssc:Annotation></ssd:Annotations>
+</ssd:DefaultExperiment></ssd:SystemStructureDescription>"""
+    path = folder / "package.ssp"
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("SystemStructure.ssd", ssd)
+        z.write(fmu, "resources/conform.fmu")
+        for name, text in (members or {}).items():
+            z.writestr(name, f'<?xml version="1.0" encoding="UTF-8"?>\n{text}'.replace("XMLNS", xmlns))
+    return path
+
+
+def conform(name: str, connectors: str = "", bindings: str = "") -> str:
+    """An ssd:Component of conform.fmu with connectors (name, kind, type) written as
+    ``"u input Real; y output Real"`` and ssd:ParameterBinding elements."""
+    rows = [c.split() for c in connectors.split(";") if c.strip()]
+    conns = "".join(f'<ssd:Connector name="{n}" kind="{k}"><ssc:{t}/></ssd:Connector>' for n, k, t in rows)
+    return (
+        f'<ssd:Component name="{name}" type="application/x-fmu-sharedlibrary" source="resources/conform.fmu">'
+        f"<ssd:Connectors>{conns}</ssd:Connectors>"
+        + (f"<ssd:ParameterBindings>{bindings}</ssd:ParameterBindings>" if bindings else "")
+        + "</ssd:Component>"
+    )
+
+
+def values(*parameters, prefix: str = "", mapping: str = "") -> str:
+    """An ssd:ParameterBinding with inline values: (name, type, value) each."""
+    ps = "".join(f'<ssv:Parameter name="{n}"><ssv:{t} value="{v}"/></ssv:Parameter>' for n, t, v in parameters)
+    return (
+        f'<ssd:ParameterBinding prefix="{prefix}"><ssd:ParameterValues><ssv:ParameterSet version="1.0" name="s">'
+        f"<ssv:Parameters>{ps}</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues>{mapping}"
+        "</ssd:ParameterBinding>"
+    )
+
+
+def connection(a: str, b: str, transformation: str = "") -> str:
+    """An ssd:Connection from a to b ("element.connector", or "connector" of the system itself)."""
+    ends = []
+    for which, end in (("start", a), ("end", b)):
+        element, _, connector = end.rpartition(".")
+        ends.append((f'{which}Element="{element}" ' if element else "") + f'{which}Connector="{connector}"')
+    return f"<ssd:Connection {' '.join(ends)}>{transformation}</ssd:Connection>"
+
+
+def linear(factor: float, offset: float = 0.0) -> str:
+    return f'<ssc:LinearTransformation factor="{factor!r}" offset="{offset!r}"/>'
+
+
+def value_map(kind: str, table: dict) -> str:
+    entries = "".join(f'<ssc:MapEntry source="{s}" target="{t}"/>' for s, t in table.items())
+    return f"<ssc:{kind}MappingTransformation>{entries}</ssc:{kind}MappingTransformation>"
+
+
+def jacobi_feed(t: np.ndarray, u0: float, u) -> np.ndarray:
+    """y of a feedthrough fed u(t) under jacobi: u at the start, then u of the step before."""
+    return np.concatenate([[u0], u(t[:-1])])
+
+
+def test_a_nested_system_is_flattened_with_its_chain_of_transformations_composed(conform_fmu, tmp_path):
+    # c.x = P t -> [3 x + 1] -> sub.in -> [2 v] -> sub.f.u; sub.f.y -> sub.out -> g.u
+    sub = (
+        '<ssd:System name="sub"><ssd:Connectors><ssd:Connector name="in" kind="input"><ssc:Real/></ssd:Connector>'
+        '<ssd:Connector name="out" kind="output"><ssc:Real/></ssd:Connector></ssd:Connectors><ssd:Elements>'
+        + conform("f", "u input Real; y output Real", values(("p", "Real", 5.0)))
+        + "</ssd:Elements><ssd:Connections>"
+        + connection("in", "f.u", linear(2.0))
+        + connection("f.y", "out")
+        + "</ssd:Connections></ssd:System>"
+    )
+    system = (
+        '<ssd:System name="top"><ssd:Elements>'
+        + conform("c", "x output Real", values(("p", "Real", P)))
+        + sub
+        + conform("g", "u input Real; y output Real")
+        + "</ssd:Elements><ssd:Connections>"
+        + connection("c.x", "sub.in", linear(3.0, 1.0))
+        + connection("g.u", "sub.out")  # start and end do not give the direction (SSP 1.0 5.3.2.1)
+        + "</ssd:Connections></ssd:System>"
+    )
+    r = run_ssp(ssd_package(tmp_path, conform_fmu, system), tmp_path / "out")
+    assert r.error is None
+    t = r.data["time"]
+    assert r.summary["components"] == ["c", "sub.f", "g"]
+    assert sorted(r.summary["connections"]) == ["c.x -> sub.f.u", "sub.f.y -> g.u"]
+    assert np.allclose(r.data["sub.f.x"], 5.0 * t, rtol=1e-12, atol=0)  # the nested component's binding
+    # the chain's transformations composed in the order of the flow: 2 (3 x + 1) = 6 x + 2
+    f_y = jacobi_feed(t, 2.0, lambda s: 6.0 * P * s + 2.0)
+    assert np.allclose(r.data["sub.f.y"], f_y, rtol=1e-12, atol=1e-15)
+    assert np.allclose(r.data["g.y"], np.concatenate([[f_y[0]], f_y[:-1]]), rtol=1e-12, atol=1e-15)
+
+
+def test_a_parameter_mapping_renames_and_transforms_the_bound_values(conform_fmu, tmp_path):
+    # inline: gain -> p through 2 v + 1, flag -> b through not, level -> k through 3 -> 7;
+    # "unused" is not mapped, so it is not applied (c has no variable named so: it would be refused)
+    inline = (
+        '<ssd:ParameterMapping><ssm:ParameterMapping version="1.0">'
+        f'<ssm:MappingEntry source="gain" target="p">{linear(2.0, 1.0)}</ssm:MappingEntry>'
+        f'<ssm:MappingEntry source="flag" target="b">{value_map("Boolean", {"true": "false", "false": "true"})}'
+        "</ssm:MappingEntry>"
+        f'<ssm:MappingEntry source="level" target="k">{value_map("Integer", {3: 7, 4: 8})}</ssm:MappingEntry>'
+        "</ssm:ParameterMapping></ssd:ParameterMapping>"
+    )
+    c = conform(
+        "c",
+        "x output Real; kOut output Integer; bOut output Boolean",
+        values(
+            ("gain", "Real", 2.5),
+            ("flag", "Boolean", "false"),
+            ("level", "Integer", 3),
+            ("unused", "Real", 7),
+            mapping=inline,
+        ),
+    )
+    # an .ssv source with a prefix, mapped by an .ssm entry of the package
+    d = conform(
+        "d",
+        "x output Real",
+        '<ssd:ParameterBinding source="resources/d.ssv" prefix="pump.">'
+        '<ssd:ParameterMapping source="resources/d.ssm"/></ssd:ParameterBinding>',
+    )
+    members = {
+        "resources/d.ssv": '<ssv:ParameterSet XMLNS version="1.0" name="d"><ssv:Parameters>'
+        '<ssv:Parameter name="gain"><ssv:Real value="4"/></ssv:Parameter></ssv:Parameters></ssv:ParameterSet>',
+        "resources/d.ssm": '<ssm:ParameterMapping XMLNS version="1.0">'
+        '<ssm:MappingEntry source="pump.gain" target="p"/></ssm:ParameterMapping>',
+    }
+    system = f'<ssd:System name="top"><ssd:Elements>{c}{d}</ssd:Elements></ssd:System>'
+    r = run_ssp(ssd_package(tmp_path, conform_fmu, system, members), tmp_path / "out")
+    assert r.error is None
+    t = r.data["time"]
+    assert np.allclose(r.data["c.x"], (2.0 * 2.5 + 1.0) * t, rtol=1e-12, atol=0)
+    assert np.all(r.data["c.bOut"] == 1.0) and np.all(r.data["c.kOut"] == 7)
+    assert np.allclose(r.data["d.x"], 4.0 * t, rtol=1e-12, atol=0)
+
+
+def test_boolean_and_integer_mappings_on_connections_map_their_values(conform_fmu, tmp_path):
+    # c.kOut = 1 -> {0: 5, 1: 9} -> f.k; c.kOut -> {0: 5} -> g.k (1 has no entry: unchanged);
+    # c.bOut = true -> {true: false} -> f.b; c.bOut -> g.b unmapped
+    system = (
+        '<ssd:System name="top"><ssd:Elements>'
+        + conform(
+            "c", "kOut output Integer; bOut output Boolean", values(("k", "Integer", 1), ("b", "Boolean", "true"))
+        )
+        + conform("f", "k input Integer; b input Boolean; kOut output Integer; bOut output Boolean")
+        + conform("g", "k input Integer; b input Boolean; kOut output Integer; bOut output Boolean")
+        + "</ssd:Elements><ssd:Connections>"
+        + connection("c.kOut", "f.k", value_map("Integer", {0: 5, 1: 9}))
+        + connection("c.kOut", "g.k", value_map("Integer", {0: 5}))
+        + connection("c.bOut", "f.b", value_map("Boolean", {"true": "false"}))
+        + connection("c.bOut", "g.b")
+        + "</ssd:Connections></ssd:System>"
+    )
+    r = run_ssp(ssd_package(tmp_path, conform_fmu, system), tmp_path / "out")
+    assert r.error is None
+    assert np.all(r.data["c.kOut"] == 1) and np.all(r.data["c.bOut"] == 1.0)
+    assert np.all(r.data["f.kOut"] == 9) and np.all(r.data["f.bOut"] == 0.0)
+    assert np.all(r.data["g.kOut"] == 1) and np.all(r.data["g.bOut"] == 1.0)
+
+
+def test_system_parameter_bindings_flow_through_connections_and_win_over_lower_levels(conform_fmu, tmp_path):
+    # top binds its parameter connector gain = 1.5 and sub.f.p = 4 (by hierarchical name);
+    # gain -> [2 v] -> c.p (over c's own p = P); gain -> [v + 10] -> sub.q -> e.p;
+    # sub.f's own p = 5 loses to the higher level's 4
+    sub = (
+        '<ssd:System name="sub"><ssd:Connectors><ssd:Connector name="q" kind="parameter"><ssc:Real/></ssd:Connector>'
+        "</ssd:Connectors><ssd:Elements>"
+        + conform("f", "x output Real", values(("p", "Real", 5.0)))
+        + conform("e", "p parameter Real; x output Real")
+        + "</ssd:Elements><ssd:Connections>"
+        + connection("q", "e.p")
+        + "</ssd:Connections></ssd:System>"
+    )
+    system = (
+        '<ssd:System name="top"><ssd:Connectors><ssd:Connector name="gain" kind="parameter"><ssc:Real/>'
+        "</ssd:Connector></ssd:Connectors>"
+        + f"<ssd:Elements>{conform('c', 'p parameter Real; x output Real', values(('p', 'Real', P)))}{sub}"
+        + "</ssd:Elements><ssd:Connections>"
+        + connection("gain", "c.p", linear(2.0))
+        + connection("gain", "sub.q", linear(1.0, 10.0))
+        + "</ssd:Connections>"
+        + f"<ssd:ParameterBindings>{values(('gain', 'Real', 1.5), ('sub.f.p', 'Real', 4.0))}</ssd:ParameterBindings>"
+        + "</ssd:System>"
+    )
+    r = run_ssp(ssd_package(tmp_path, conform_fmu, system), tmp_path / "out")
+    assert r.error is None
+    t = r.data["time"]
+    assert r.summary["connections"] == []  # parameters only: nothing exchanged during the run
+    assert np.allclose(r.data["c.x"], 3.0 * t, rtol=1e-12, atol=0)
+    assert np.allclose(r.data["sub.e.x"], 11.5 * t, rtol=1e-12, atol=0)
+    assert np.allclose(r.data["sub.f.x"], 4.0 * t, rtol=1e-12, atol=0)
+
+
 @pytest.mark.parametrize(
-    "where, element, message",
+    "case, message",
     [
+        ("enumeration mapping", "connection c.x -> f.u: ssc:EnumerationMappingTransformation is not supported"),
+        ("signal dictionaries", "system 'top': ssd:SignalDictionaries: signal dictionaries are not supported"),
+        ("signal dictionary reference", "system 'top': element 'bus' is a SignalDictionaryReference"),
+        ("boolean mapping of reals", "connection c.x -> f.u: an ssc:BooleanMappingTransformation of Real values"),
         (
-            "connection",
-            "ssc:IntegerMappingTransformation",
-            "connection c.x -> f.u: ssc:IntegerMappingTransformation is not supported",
+            "unmapped source",
+            "component 'c': ParameterBinding: ssd:ParameterMapping: MappingEntry 'gain' -> 'p': the parameter "
+            "source has no parameter 'gain'",
         ),
-        (
-            "connection",
-            "ssc:BooleanMappingTransformation",
-            "connection c.x -> f.u: ssc:BooleanMappingTransformation is not supported",
-        ),
-        (
-            "connection",
-            "ssc:EnumerationMappingTransformation",
-            "connection c.x -> f.u: ssc:EnumerationMappingTransformation is not supported",
-        ),
-        ("system", "ssd:ParameterBindings", "system 'chain': ssd:ParameterBindings: system-level ParameterBindings"),
-        ("system", "ssd:SignalDictionaries", "system 'chain': ssd:SignalDictionaries: signal dictionaries"),
-        ("binding", "ssd:ParameterMapping", "component 'c': ParameterBinding: ssd:ParameterMapping (.ssm)"),
+        ("unknown system parameter", "system 'top': ParameterBindings: 'nothing.p' names no connector"),
     ],
 )
-def test_an_ssp_element_the_master_does_not_apply_is_refused_naming_it(
-    conform_fmu, tmp_path, capsys, where, element, message
-):
-    from xml.etree import ElementTree as ET
-
-    prefix, tag = element.split(":")
-
-    def add(root, q):
-        parent = {
-            "connection": f".//{q('ssd', 'Connection')}",
-            "system": q("ssd", "System"),
-            "binding": f".//{q('ssd', 'ParameterBinding')}",
-        }[where]
-        ET.SubElement(root.find(parent), q(prefix, tag))
-
-    path = edited_package(conform_fmu, tmp_path, add)
+def test_an_ssp_element_the_master_does_not_apply_is_refused_naming_it(conform_fmu, tmp_path, capsys, case, message):
+    mapping = {
+        "unmapped source": '<ssd:ParameterMapping><ssm:ParameterMapping version="1.0">'
+        '<ssm:MappingEntry source="gain" target="p"/></ssm:ParameterMapping></ssd:ParameterMapping>'
+    }.get(case, "")
+    transformation = {
+        "enumeration mapping": '<ssc:EnumerationMappingTransformation><ssc:MapEntry source="a" target="b"/>'
+        "</ssc:EnumerationMappingTransformation>",
+        "boolean mapping of reals": value_map("Boolean", {"true": "false"}),
+    }.get(case, "")
+    extra = {
+        "signal dictionaries": '<ssd:SignalDictionaries><ssd:SignalDictionary name="d"/></ssd:SignalDictionaries>',
+        "unknown system parameter": f"<ssd:ParameterBindings>{values(('nothing.p', 'Real', 1))}</ssd:ParameterBindings>",
+    }.get(case, "")
+    reference = '<ssd:SignalDictionaryReference name="bus" dictionary="d"/>' if "reference" in case else ""
+    system = (
+        '<ssd:System name="top"><ssd:Elements>'
+        + conform("c", "x output Real", values(("p", "Real", P), mapping=mapping))
+        + conform("f", "u input Real")
+        + reference
+        + "</ssd:Elements><ssd:Connections>"
+        + connection("c.x", "f.u", transformation)
+        + f"</ssd:Connections>{extra}</ssd:System>"
+    )
+    path = ssd_package(tmp_path, conform_fmu, system)
     code = cosim_main(["run", "--ssp", str(path), "--no-plots", "--no-progress", "-o", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1
-    assert err.startswith(f"cosim: error: SSP edited.ssp: {message}"), err
+    assert err.startswith(f"cosim: error: SSP package.ssp: {message}"), err
     assert not (tmp_path / "out").exists()
 
 

@@ -3,17 +3,19 @@
 The package's SystemStructure.ssd maps to the master as follows (docs/ssp.md, "Running an
 SSP in hydrocosim"):
 
-- each ``ssd:Component`` (FMI 2.0 Co-Simulation, its ``source`` an entry of the package) is
-  one FMU instance named as the component, stepped in document order;
+- the system hierarchy is flattened first (cosim/fmi/ssp_structure.py): each ``ssd:Component``
+  (FMI 2.0 or 3.0, its ``source`` an entry of the package) is one FMU instance, named as the
+  component at the top level and by its path (``sub.c``) inside nested systems, stepped in
+  document order;
 - its ``ssd:Connectors`` name the variables the connections may use (type and unit checked
   against the FMU's model description);
-- its ``ssd:ParameterBindings`` (inline ``ssd:ParameterValues``, or an .ssv entry of the
-  package) are set before initialization, with the binding's ``prefix``;
-- each ``ssd:Connection`` carries one output to one input (the same type, the same unit),
-  through its ``ssc:LinearTransformation`` (factor · value + offset, Real) if it has one;
-- refused naming the element and its place, never ignored: the other ssc mappings
-  (Boolean, Integer, Enumeration), ``ssd:ParameterMapping`` (.ssm), system-level
-  ``ssd:ParameterBindings``, signal dictionaries, nested systems;
+- the parameter bindings of components and systems, through their parameter mappings, are
+  start values set before initialization;
+- each connection, or chain of connections through system connectors, carries one output to
+  one input (the same type, the same unit) through the composed transformations of the chain
+  (``ssc:LinearTransformation``, Boolean and Integer value tables);
+- refused naming the element and its place, never ignored: Enumeration mappings and signal
+  dictionaries;
 - ``ssd:DefaultExperiment`` gives start and stop; the macro step is libcosim's
   ``osp:FixedStepAlgorithm baseStepSize`` annotation, else ``--macro-step``.
 
@@ -28,87 +30,29 @@ Every refusal happens before the output folder is touched.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path, PurePosixPath
 
 from cosim.errors import CosimError
-from cosim.fmi.ssp import NS, SCENARIO_ENTRY, SSD_ENTRY
+from cosim.fmi.ssp import SCENARIO_ENTRY, SSD_ENTRY
+from cosim.fmi.ssp_structure import TYPES, SspComponent, apply_steps, check_steps, flatten
+from cosim.fmi.ssp_structure import number as _float
+from cosim.fmi.ssp_structure import q as _q
 
 SCHEMES = ("jacobi", "gauss-seidel")
-TYPES = ("Real", "Integer", "Boolean")
 BLOCK_ROWS = 1000  # rows per write of results.csv
 
 
-def _q(prefix: str, tag: str) -> str:
-    return f"{{{NS[prefix]}}}{tag}"
-
-
-class SspComponent:
-    """One component of the SSD: name, package entry of its FMU, connectors (name → (kind,
-    type, unit or None)), start values (name → value) and, once unpacked, its FMU file."""
-
-    def __init__(self, name: str, source: str):
-        self.name, self.source = name, source
-        self.connectors: dict[str, tuple[str, str, str | None]] = {}
-        self.parameters: dict[str, float] = {}
-        self.fmu: Path | None = None
-
-
 class SspSystem:
-    """What ``read_ssp`` found: components in document order, connections (start component,
-    connector, end component, connector), start and stop time, the annotated step or None."""
+    """What ``read_ssp`` found: components in document order (nested ones by their path),
+    connections (start component, connector, end component, connector), start and stop
+    time, the annotated step or None."""
 
     def __init__(self, path, components, connections, start, stop, step):
         self.path, self.components, self.connections = Path(path), components, connections
         self.start, self.stop, self.step = start, stop, step
-        self.transforms: dict = {}  # (a, ca, b, cb) → (factor, offset) of an ssc:LinearTransformation
+        self.transforms: dict = {}  # (a, ca, b, cb) → the transformation steps of the connection's chain
         self.scenario: str | None = None  # what an OSP scenario of the package holds (not applied)
         self.ignored: list[str] = []  # DefaultExperiment annotations not applied
-
-
-def _float(text, what: str) -> float:
-    try:
-        x = float(text)
-    except (TypeError, ValueError):
-        raise CosimError(f"{what}: {text!r} is not a number") from None
-    if not math.isfinite(x):
-        raise CosimError(f"{what}: {text!r} is not finite")
-    return x
-
-
-def _connector_type(conn, where: str) -> tuple[str, str | None]:
-    for t in TYPES + ("String", "Enumeration", "Binary"):
-        e = conn.find(_q("ssc", t))
-        if e is not None:
-            if t not in TYPES:
-                raise CosimError(f"{where}: a {t} connector; connections carry Real, Integer or Boolean")
-            return t, (e.get("unit") or None)
-    return "", None  # no type given: the FMU's variable decides
-
-
-def _parameter_set(pset, prefix: str, where: str) -> dict[str, float]:
-    values = {}
-    params = pset.find(_q("ssv", "Parameters"))
-    for p in params if params is not None else []:
-        name = prefix + (p.get("name") or "")
-        for t in TYPES:
-            e = p.find(_q("ssv", t))
-            if e is not None:
-                break
-        else:
-            kinds = [c.tag.rpartition("}")[2] for c in p]
-            raise CosimError(
-                f"{where}: parameter {name!r}: a {'/'.join(kinds) or 'typeless'} value; "
-                f"start values are Real, Integer or Boolean"
-            )
-        v = e.get("value")
-        if t == "Boolean":
-            if v not in ("true", "false", "1", "0"):
-                raise CosimError(f"{where}: parameter {name!r}: Boolean value {v!r}")
-            values[name] = 1.0 if v in ("true", "1") else 0.0
-        else:
-            values[name] = _float(v, f"{where}: parameter {name!r}")
-    return values
 
 
 def read_ssp(path, workdir) -> SspSystem:
@@ -118,7 +62,7 @@ def read_ssp(path, workdir) -> SspSystem:
     path = Path(path)
     if not path.is_file():
         raise CosimError(f"SSP {path}: " + ("a folder, not an .ssp file" if path.is_dir() else "no such file"))
-    from cosim.fmi.package import check_component_count, open_package, read_description
+    from cosim.fmi.package import open_package, read_description
 
     with open_package(path) as z:  # its members checked against the archive limits
         names = set(z.namelist())
@@ -136,20 +80,10 @@ def read_ssp(path, workdir) -> SspSystem:
         system = root.find(_q("ssd", "System"))
         if system is None:
             raise CosimError(f"{where}: the SSD has no System")
-        components: dict[str, SspComponent] = {}
-        elements = system.find(_q("ssd", "Elements"))
-        for e in elements if elements is not None else []:
-            check_component_count(len(components) + 1, where)
-            c = _component(e, z, names, where, components)
-            components[c.name] = c
-        if not components:
-            raise CosimError(f"{where}: the system has no components")
-        _refuse_unsupported(system, where)
-        transforms: dict = {}
-        connections = _connections(system, components, where, transforms)
+        components, connections, transforms = flatten(system, z, names, where)
         start, stop, step = _experiment(root, where)
         _unpack(components, z, names, Path(workdir), where)
-        found = SspSystem(path, list(components.values()), connections, start, stop, step)
+        found = SspSystem(path, components, connections, start, stop, step)
         found.transforms = transforms
         found.scenario = _scenario_text(z, where) if SCENARIO_ENTRY in names else None
         found.ignored = _ignored_annotations(root)
@@ -195,122 +129,6 @@ def _ignored_annotations(root) -> list[str]:
     ]
 
 
-def _component(e, z, names: set, where: str, components: dict) -> SspComponent:
-    """A Component element of the SSD: its connectors and parameter bindings, checked."""
-    from xml.etree import ElementTree as ET
-
-    from cosim.fmi.package import read_description
-
-    kind = e.tag.rpartition("}")[2]
-    if kind != "Component":
-        raise CosimError(
-            f"{where}: element {e.get('name')!r} is a {kind}; nested systems and "
-            f"signal dictionaries are not supported (components only)"
-        )
-    name, source = e.get("name"), e.get("source")
-    if not name or not source:
-        raise CosimError(f"{where}: a component without name or source")
-    if name in components:
-        raise CosimError(f"{where}: two components named {name!r}")
-    ctype = e.get("type") or "application/x-fmu-sharedlibrary"
-    if ctype != "application/x-fmu-sharedlibrary":
-        raise CosimError(f"{where}: component {name!r} is {ctype}; FMUs only")
-    if e.get("implementation", "any") not in ("any", "CoSimulation"):
-        raise CosimError(
-            f"{where}: component {name!r}: implementation {e.get('implementation')}; "
-            f"this master runs Co-Simulation FMUs"
-        )
-    c = SspComponent(name, source)
-    conns = e.find(_q("ssd", "Connectors"))
-    for cn in conns if conns is not None else []:
-        cname = cn.get("name")
-        t, unit = _connector_type(cn, f"{where}: connector {name}.{cname}")
-        c.connectors[cname] = (cn.get("kind", ""), t, unit)
-    bindings = e.find(_q("ssd", "ParameterBindings"))
-    for pb in bindings if bindings is not None else []:
-        prefix, src = pb.get("prefix", ""), pb.get("source")
-        if src:
-            entry = str(PurePosixPath(src))
-            if entry not in names:
-                raise CosimError(f"{where}: component {name!r}: parameter source {src!r} is not in the package")
-            try:
-                pset = ET.fromstring(read_description(z, entry, where))
-            except ET.ParseError as err:
-                raise CosimError(f"{where}: {src} is not valid XML ({err})") from None
-            c.parameters.update(_parameter_set(pset, prefix, f"{where}: {src}"))
-        if pb.find(_q("ssd", "ParameterMapping")) is not None:
-            raise CosimError(
-                f"{where}: component {name!r}: ParameterBinding"
-                + (f" {src!r}" if src else "")
-                + ": ssd:ParameterMapping (.ssm) is not supported; "
-                "name the FMU's parameters in the parameter set itself"
-            )
-        pv = pb.find(_q("ssd", "ParameterValues"))
-        if pv is not None:
-            for pset in pv.findall(_q("ssv", "ParameterSet")):
-                c.parameters.update(_parameter_set(pset, prefix, f"{where}: component {name!r}"))
-    return c
-
-
-def _connections(system, components: dict, where: str, transforms: dict) -> list:
-    """The system's connections (component to component), their ends checked; their linear
-    transformations into ``transforms`` ((a, ca, b, cb) → (factor, offset))."""
-    connections = []
-    conns = system.find(_q("ssd", "Connections"))
-    for cn in conns if conns is not None else []:
-        a, ca, b, cb = (cn.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector"))
-        text = f"{a}.{ca} -> {b}.{cb}"
-        for comp, conn in ((a, ca), (b, cb)):
-            if comp is None:
-                raise CosimError(
-                    f"{where}: connection {text}: connectors of the system itself are "
-                    f"not supported (component to component only)"
-                )
-            if comp not in components:
-                raise CosimError(
-                    f"{where}: connection {text}: no component {comp!r}; components: {', '.join(components)}"
-                )
-            if conn not in components[comp].connectors:
-                raise CosimError(f"{where}: connection {text}: component {comp!r} has no connector {conn!r}")
-        connections.append((a, ca, b, cb))
-        transform = _transformation(cn, f"{where}: connection {text}")
-        if transform is not None:
-            transforms[(a, ca, b, cb)] = transform
-    return connections
-
-
-def _transformation(connection, where: str) -> tuple[float, float] | None:
-    """(factor, offset) of a connection's ssc:LinearTransformation; the other mappings are
-    refused by name (an ignored mapping would run a different system)."""
-    found = None
-    for child in connection:
-        kind = child.tag.rpartition("}")[2]
-        if kind == "LinearTransformation":
-            found = (
-                _float(child.get("factor", "1"), f"{where}: ssc:LinearTransformation factor"),
-                _float(child.get("offset", "0"), f"{where}: ssc:LinearTransformation offset"),
-            )
-        elif kind.endswith("MappingTransformation"):
-            raise CosimError(
-                f"{where}: ssc:{kind} is not supported (of the connection transformations, "
-                f"ssc:LinearTransformation only)"
-            )
-    return found
-
-
-def _refuse_unsupported(system, where: str) -> None:
-    """What of a system this master does not apply, refused naming the element and its place."""
-    for tag, what in (
-        ("ParameterBindings", "system-level ParameterBindings"),
-        ("SignalDictionaries", "signal dictionaries"),
-    ):
-        if system.find(_q("ssd", tag)) is not None:
-            raise CosimError(
-                f"{where}: system {system.get('name')!r}: ssd:{tag}: {what} are not supported "
-                f"(components' own parameter bindings and connections only)"
-            )
-
-
 def _experiment(root, where: str) -> tuple[float, float | None, float | None]:
     """(start, stop, macro step) of the DefaultExperiment and libcosim's FixedStepAlgorithm."""
     start, stop, step = 0.0, None, None
@@ -328,20 +146,20 @@ def _experiment(root, where: str) -> tuple[float, float | None, float | None]:
     return start, stop, step
 
 
-def _unpack(components: dict, z, names: set, workdir: Path, where: str) -> None:
+def _unpack(components: list, z, names: set, workdir: Path, where: str) -> None:
     """The FMUs into ``workdir``, each checked as an FMI 2.0 or 3.0 archive once unpacked."""
     from cosim.fmi.package import extract_fmus
     from cosim.fmi.slave3 import check_archive
 
-    for c in components.values():
+    for c in components:
         entry = str(PurePosixPath(c.source))
         if entry not in names:
             raise CosimError(
                 f"{where}: component {c.name!r}: its FMU {c.source!r} is not in the package "
                 f"(only FMUs inside the package are run)"
             )
-    files = extract_fmus(z, [str(PurePosixPath(c.source)) for c in components.values()], workdir, where)
-    for c, fmu in zip(components.values(), files, strict=True):
+    files = extract_fmus(z, [str(PurePosixPath(c.source)) for c in components], workdir, where)
+    for c, fmu in zip(components, files, strict=True):
         c.fmu = fmu
         try:
             check_archive(c.fmu)
@@ -447,7 +265,7 @@ def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
             arr = x.slave.inputs if kind == "Real" else x.int_in if kind == "Integer" else x.bool_in
             get = source_getter(by_name[a], by_name[a].output_index(ca))
             if (a, ca, b, cb) in ssp.transforms:
-                get = _transformed(get, *ssp.transforms[(a, ca, b, cb)])
+                get = _transformed(get, ssp.transforms[(a, ca, b, cb)])
             feeds[b].append((get, arr, j))
         columns = ["time"] + [f"{x.name}.{n}" for x in extras for n in x.record_names]
     except BaseException:
@@ -459,12 +277,12 @@ def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
     return loaded
 
 
-def _transformed(get, factor: float, offset: float):
-    """The getter of factor · source + offset (ssc:LinearTransformation), tagged with the
-    source as ``source_getter`` is."""
+def _transformed(get, steps: tuple):
+    """The getter of the source through the transformations of the connection's chain
+    (factor · value + offset, or a value table), tagged with the source as ``source_getter`` is."""
 
     def value() -> float:
-        return factor * get() + offset
+        return apply_steps(steps, get())
 
     value.source = get.source  # type: ignore[attr-defined]
     return value
@@ -538,11 +356,7 @@ def _connection_plan(ssp: SspSystem, by_name: dict) -> list:
                 f"{where}: connection {text}: unit mismatch: {say(f'{a}.{ca}', ua)}, "
                 f"{say(f'{b}.{cb}', ub)} (units are not converted)"
             )
-        if (a, ca, b, cb) in ssp.transforms and va.type != "Real":
-            raise CosimError(
-                f"{where}: connection {text}: an ssc:LinearTransformation of {va.type} values "
-                f"(it maps Real connections)"
-            )
+        check_steps(ssp.transforms.get((a, ca, b, cb), ()), va.type, f"{where}: connection {text}")
         if (b, cb) in fed:
             raise CosimError(
                 f"{where}: connection {text}: {b}.{cb} is already connected (an input takes one connection)"

@@ -7,14 +7,15 @@
  *   otherwise and stays where it was);
  *   at endTime the step returns fmi2Discard with fmi2Terminated = fmi2True and
  *   fmi2LastSuccessfulTime = endTime, its outputs at endTime.
- * y is the input u as last set (a feedthrough, for the connections of a package).
+ * y is the input u as last set, kOut the Integer input k, bOut the Boolean input b (feedthroughs,
+ * for the connections and transformations of a package).
  * fmi2Get/SetFMUstate save and restore x, wheel and the time (not the counter). */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include "fmi2Functions.h"
 
-enum { VR_P, VR_END, VR_X, VR_FALSE_STEPS, VR_WHEEL, VR_U, VR_Y };
+enum { VR_P, VR_END, VR_X, VR_FALSE_STEPS, VR_WHEEL, VR_U, VR_Y, VR_K, VR_K_OUT, VR_B, VR_B_OUT };
 #define P_DEFAULT 69.0
 
 typedef struct {
@@ -23,6 +24,8 @@ typedef struct {
 
 typedef struct {
     double p, end_time, t0, false_steps, u;
+    fmi2Integer k;
+    fmi2Boolean b;
     int terminated;
     State s;
 } Instance;
@@ -94,16 +97,32 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     return fmi2OK;
 }
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
-    (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] != VR_K && vr[i] != VR_K_OUT) return fmi2Error;
+        v[i] = ((Instance *)c)->k;
+    }
+    return fmi2OK;
 }
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) {
-    (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] != VR_K) return fmi2Error;
+        ((Instance *)c)->k = v[i];
+    }
+    return fmi2OK;
 }
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {
-    (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] != VR_B && vr[i] != VR_B_OUT) return fmi2Error;
+        v[i] = ((Instance *)c)->b;
+    }
+    return fmi2OK;
 }
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) {
-    (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] != VR_B) return fmi2Error;
+        ((Instance *)c)->b = v[i];
+    }
+    return fmi2OK;
 }
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) {
     (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK;

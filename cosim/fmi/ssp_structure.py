@@ -1,0 +1,412 @@
+"""An SSP 1.0 system flattened into what the master runs (docs/ssp.md, "Running an SSP in
+hydrocosim"): FMU components and direct connections between them.
+
+- Nested ``ssd:System`` elements are expanded: a component ``c`` of a subsystem ``sub`` is the
+  FMU instance ``sub.c`` (the path of system names, SSP 1.0 §5.2.3's hierarchical names); the
+  components of the top-level system keep their own names.
+- A connection reaches a component through any chain of system connectors; the chain becomes
+  one connection whose transformation is the composition of the chain's transformations, in
+  the order of the data flow.
+- Parameter bindings of every level apply (SSP 1.0 §5.2.3): a component's to its FMU, a
+  system's to the hierarchical names of its connectors and elements' variables; a value bound
+  to a system connector flows along the connections to the parameters and inputs it reaches.
+  Bindings of a higher level win over lower ones, later bindings over earlier ones of a level.
+- ``ssd:ParameterMapping`` (inline or an .ssm entry) renames and transforms the values of its
+  binding: only mapped values apply (SSP 1.0 §7).
+- Transformations: ``ssc:LinearTransformation`` (Real), ``ssc:BooleanMappingTransformation``
+  and ``ssc:IntegerMappingTransformation`` (value tables; a value without an entry passes
+  unchanged, as SSP 1.0 §4.5.2 says). Enumeration values are not carried: their mapping and
+  signal dictionaries are refused naming the element and its place.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import PurePosixPath
+
+from cosim.errors import CosimError
+from cosim.fmi.ssp import NS
+
+TYPES = ("Real", "Integer", "Boolean")
+FLOWS_OUT = ("output", "calculatedParameter")  # a component's or subsystem's connector that is a source
+MAPPING_TYPE = "application/x-ssp-parameter-mapping"
+SSM = "http://ssp-standard.org/SSP1/SystemStructureParameterMapping"
+
+
+def q(prefix: str, tag: str) -> str:
+    return f"{{{SSM if prefix == 'ssm' else NS[prefix]}}}{tag}"
+
+
+def number(text, what: str) -> float:
+    try:
+        x = float(text)
+    except (TypeError, ValueError):
+        raise CosimError(f"{what}: {text!r} is not a number") from None
+    if not math.isfinite(x):
+        raise CosimError(f"{what}: {text!r} is not finite")
+    return x
+
+
+class SspComponent:
+    """One component of the SSD: name (its path for a nested one), package entry of its FMU,
+    connectors (name → (kind, type, unit or None)), start values (name → value) and, once
+    unpacked, its FMU file."""
+
+    def __init__(self, name: str, source: str):
+        self.name, self.source = name, source
+        self.connectors: dict[str, tuple[str, str, str | None]] = {}
+        self.parameters: dict[str, float] = {}
+        self.fmu = None
+
+
+# ---- transformations -------------------------------------------------------------------------
+
+
+def _boolean(text, what: str) -> float:
+    if text not in ("true", "false", "1", "0"):
+        raise CosimError(f"{what}: {text!r} is not a Boolean (true, false, 1 or 0)")
+    return 1.0 if text in ("true", "1") else 0.0
+
+
+def _integer(text, what: str) -> float:
+    try:
+        return float(int(str(text).strip()))
+    except ValueError:
+        raise CosimError(f"{what}: {text!r} is not an integer") from None
+
+
+def transformation(parent, where: str) -> tuple | None:
+    """The transformation of a connection or mapping entry as one step: ("Real", factor,
+    offset), ("Boolean", table) or ("Integer", table), the type being what it maps; None
+    without one. Enumeration mappings are refused by name."""
+    found = None
+    for child in parent:
+        kind = child.tag.rpartition("}")[2]
+        what = f"{where}: ssc:{kind}"
+        if kind == "LinearTransformation":
+            found = (
+                "Real",
+                number(child.get("factor", "1"), f"{what} factor"),
+                number(child.get("offset", "0"), f"{what} offset"),
+            )
+        elif kind in ("BooleanMappingTransformation", "IntegerMappingTransformation"):
+            t = "Boolean" if kind.startswith("Boolean") else "Integer"
+            read = _boolean if t == "Boolean" else _integer
+            table: dict[float, float] = {}
+            for entry in child.iter(q("ssc", "MapEntry")):
+                s = read(entry.get("source"), f"{what} MapEntry source")
+                if s in table:  # SSP 1.0 §4.5.2: at most one entry per source value
+                    raise CosimError(f"{what}: two MapEntry elements for the source value {entry.get('source')}")
+                table[s] = read(entry.get("target"), f"{what} MapEntry target")
+            found = (t, table)
+        elif kind.endswith("MappingTransformation"):
+            raise CosimError(
+                f"{what} is not supported: Enumeration values are not carried (of the transformations, "
+                f"ssc:LinearTransformation, ssc:BooleanMappingTransformation and ssc:IntegerMappingTransformation)"
+            )
+    return found
+
+
+def apply_steps(steps: tuple, value: float) -> float:
+    """A value through the transformations of a chain, in the order of the data flow; a value
+    without an entry in a mapping table passes unchanged (SSP 1.0 §4.5.2)."""
+    for step in steps:
+        if step[0] == "Real":
+            value = step[1] * value + step[2]
+        else:
+            value = step[1].get(value, value)
+    return value
+
+
+def check_steps(steps: tuple, t: str, what: str) -> None:
+    """Each step of a chain maps values of type ``t`` (a linear transformation Real ones, a
+    Boolean mapping Boolean ones, an Integer mapping Integer ones)."""
+    names = {"Real": "ssc:LinearTransformation", "Boolean": "ssc:BooleanMappingTransformation"}
+    for step in steps:
+        if step[0] != t:
+            name = names.get(step[0], "ssc:IntegerMappingTransformation")
+            raise CosimError(f"{what}: an {name} of {t} values (it maps {step[0]} values)")
+
+
+# ---- parameter sets, bindings and mappings ------------------------------------------------------
+
+
+def parameter_set(pset, prefix: str, where: str) -> dict[str, tuple[str, float]]:
+    """The values of an ssv:ParameterSet: name (with the binding's prefix) → (type, value)."""
+    values = {}
+    params = pset.find(q("ssv", "Parameters"))
+    for p in params if params is not None else []:
+        name = prefix + (p.get("name") or "")
+        for t in TYPES:
+            e = p.find(q("ssv", t))
+            if e is not None:
+                break
+        else:
+            kinds = [c.tag.rpartition("}")[2] for c in p]
+            raise CosimError(
+                f"{where}: parameter {name!r}: a {'/'.join(kinds) or 'typeless'} value; "
+                f"start values are Real, Integer or Boolean"
+            )
+        v = e.get("value")
+        what = f"{where}: parameter {name!r}"
+        values[name] = (
+            t,
+            _boolean(v, what) if t == "Boolean" else _integer(v, what) if t == "Integer" else number(v, what),
+        )
+    return values
+
+
+def _xml_entry(z, names: set, src: str, where: str):
+    from xml.etree import ElementTree as ET
+
+    from cosim.fmi.package import read_description
+
+    entry = str(PurePosixPath(src))
+    if entry not in names:
+        raise CosimError(f"{where}: {src!r} is not in the package")
+    try:
+        return ET.fromstring(read_description(z, entry, where))
+    except ET.ParseError as err:
+        raise CosimError(f"{where}: {src} is not valid XML ({err})") from None
+
+
+def binding_values(pb, z, names: set, where: str) -> dict[str, tuple[str, float]]:
+    """What one ssd:ParameterBinding sets: its parameter source (an .ssv entry or inline
+    ssd:ParameterValues, names with its prefix), through its ssd:ParameterMapping if it has one."""
+    prefix, src = pb.get("prefix", ""), pb.get("source")
+    values: dict[str, tuple[str, float]] = {}
+    if src:
+        values.update(parameter_set(_xml_entry(z, names, src, f"{where}: parameter source"), prefix, f"{where}: {src}"))
+    pv = pb.find(q("ssd", "ParameterValues"))
+    if pv is not None:
+        for pset in pv.findall(q("ssv", "ParameterSet")):
+            values.update(parameter_set(pset, prefix, where))
+    pm = pb.find(q("ssd", "ParameterMapping"))
+    if pm is None:
+        return values
+    what = f"{where}: ParameterBinding" + (f" {src!r}" if src else "") + ": ssd:ParameterMapping"
+    if pm.get("type", MAPPING_TYPE) != MAPPING_TYPE:
+        raise CosimError(f"{what}: type {pm.get('type')!r} is not supported ({MAPPING_TYPE} only)")
+    if pm.get("sourceBase", "SSD") != "SSD":
+        raise CosimError(f"{what}: sourceBase {pm.get('sourceBase')!r} is not supported (entries of the package only)")
+    if pm.get("source"):
+        mapping = _xml_entry(z, names, pm.get("source"), what)
+        what = f"{where}: {pm.get('source')}"
+    else:
+        mapping = pm.find(q("ssm", "ParameterMapping"))
+    if mapping is None or mapping.tag != q("ssm", "ParameterMapping"):
+        raise CosimError(f"{what}: no ssm:ParameterMapping")
+    return _mapped(values, mapping, what)
+
+
+def _mapped(values: dict, mapping, what: str) -> dict[str, tuple[str, float]]:
+    """SSP 1.0 §7.1: only the values of mapping entries apply, under their target names."""
+    mapped: dict[str, tuple[str, float]] = {}
+    for entry in mapping.findall(q("ssm", "MappingEntry")):
+        s, t = entry.get("source"), entry.get("target")
+        at = f"{what}: MappingEntry {s!r} -> {t!r}"
+        if not s or not t:
+            raise CosimError(f"{at}: a mapping entry needs a source and a target")
+        if s not in values:
+            known = ", ".join(sorted(values)[:10]) or "none"
+            raise CosimError(f"{at}: the parameter source has no parameter {s!r} (it has: {known})")
+        if t in mapped:
+            raise CosimError(f"{at}: two entries map to {t!r}")
+        kind, value = values[s]
+        step = transformation(entry, at)
+        steps = (step,) if step is not None else ()
+        check_steps(steps, kind, at)
+        mapped[t] = (kind, apply_steps(steps, value))
+    return mapped
+
+
+# ---- the hierarchy flattened -----------------------------------------------------------------
+
+
+class Flat:
+    """What the walk through the systems found: the components by path (document order,
+    depth first), each system's connectors and elements by path ("" the top level), the
+    connections as edges between nodes ("c", component path, connector) and ("s", system
+    path, connector), and the bound values in binding order."""
+
+    def __init__(self) -> None:
+        self.components: dict[str, SspComponent] = {}
+        self.systems: dict[str, dict] = {}  # path → {connector: (kind, type, unit)}
+        self.elements: dict[str, dict] = {}  # path → {element name: ("c" | "s", path)}
+        self.edges: list = []  # (source node, target node, transformation step or None)
+        self.bound: list = []  # (depth, node, type, value, what bound it)
+        self.names: dict = {}  # node → its hierarchical name (messages)
+
+
+def connectors(element, where: str) -> dict[str, tuple[str, str, str | None]]:
+    """An element's ssd:Connectors: name → (kind, type or "" if not given, unit or None)."""
+    found = {}
+    conns = element.find(q("ssd", "Connectors"))
+    for cn in conns if conns is not None else []:
+        name, t, unit = cn.get("name"), "", None
+        for kind in TYPES + ("String", "Enumeration", "Binary"):
+            e = cn.find(q("ssc", kind))
+            if e is not None:
+                if kind not in TYPES:
+                    raise CosimError(
+                        f"{where}: connector {name}: a {kind} connector; connections carry Real, Integer or Boolean"
+                    )
+                t, unit = kind, (e.get("unit") or None)
+                break
+        found[name] = (cn.get("kind", ""), t, unit)
+    return found
+
+
+def flatten(system, z, names: set, where: str) -> tuple[list[SspComponent], list, dict]:
+    """The components (parameters applied), the direct connections (source component,
+    connector, target component, connector) and their transformations ((a, ca, b, cb) →
+    steps, in the order of the data flow) of the top-level system and all it holds."""
+    flat = Flat()
+    _walk(system, "", 0, z, names, where, flat)
+    if not flat.components:
+        raise CosimError(f"{where}: the system has no components")
+    connections, transforms = [], {}
+    outgoing: dict = {}
+    for a, b, step in flat.edges:
+        outgoing.setdefault(a, []).append((b, step))
+    for a, b, step in flat.edges:  # document order of the connections that start at a component
+        if a[0] == "c":
+            for end, steps in _reached(outgoing, b, (step,) if step else ()):
+                key = (a[1], a[2], end[1], end[2])
+                connections.append(key)
+                if steps:
+                    transforms[key] = steps
+    _apply_bindings(flat, outgoing)
+    return list(flat.components.values()), connections, transforms
+
+
+def _reached(outgoing: dict, node, steps: tuple, seen: frozenset = frozenset()):
+    """(component node, steps) of every component connector that ``node`` feeds, through
+    system connectors."""
+    if node[0] == "c":
+        yield node, steps
+        return
+    for b, step in outgoing.get(node, ()):
+        if b not in seen:
+            yield from _reached(outgoing, b, steps + ((step,) if step else ()), seen | {node})
+
+
+def _walk(system, path: str, depth: int, z, names: set, where: str, flat: Flat) -> None:
+    """One system: its connectors, elements (subsystems walked in turn), bindings, connections."""
+    from cosim.fmi.package import check_component_count
+
+    label = f"system {path or system.get('name')!r}"
+    if system.find(q("ssd", "SignalDictionaries")) is not None:
+        raise CosimError(f"{where}: {label}: ssd:SignalDictionaries: signal dictionaries are not supported")
+    flat.systems[path] = connectors(system, f"{where}: {label}")
+    local: dict[str, tuple[str, str]] = {}
+    flat.elements[path] = local
+    elements = system.find(q("ssd", "Elements"))
+    for e in elements if elements is not None else []:
+        kind, name = e.tag.rpartition("}")[2], e.get("name")
+        if not name:
+            raise CosimError(f"{where}: {label}: an element without a name")
+        if name in local:
+            raise CosimError(f"{where}: {label}: two elements named {name!r}")
+        full = f"{path}.{name}" if path else name
+        if kind == "System":
+            local[name] = ("s", full)
+            _walk(e, full, depth + 1, z, names, where, flat)
+        elif kind == "Component":
+            check_component_count(len(flat.components) + 1, where)
+            if full in flat.components:
+                raise CosimError(f"{where}: two components named {full!r} (a dotted name and a nested system)")
+            c, values = _component(e, full, z, names, where)
+            local[name], flat.components[full] = ("c", full), c
+            flat.bound += [(depth + 1, ("c", full, n), t, v, f"component {full!r}") for n, (t, v) in values.items()]
+        else:
+            raise CosimError(f"{where}: {label}: element {name!r} is a {kind}; signal dictionaries are not supported")
+    bindings = system.find(q("ssd", "ParameterBindings"))
+    for pb in bindings if bindings is not None else []:
+        for n, (t, v) in binding_values(pb, z, names, f"{where}: {label}").items():
+            targets = _targets(flat, path, n)
+            if not targets:
+                raise CosimError(
+                    f"{where}: {label}: ParameterBindings: {n!r} names no connector of the system and no "
+                    f"variable of its elements (hierarchical names: connector, element.variable)"
+                )
+            flat.bound += [(depth, node, t, v, f"{label} ParameterBindings") for node in targets]
+    conns = system.find(q("ssd", "Connections"))
+    for cn in conns if conns is not None else []:
+        _edge(cn, path, flat, f"{where}: " + (f"{label}: " if path else ""))
+
+
+def _component(e, full: str, z, names: set, where: str) -> tuple[SspComponent, dict]:
+    """A Component element: its connectors, and the values of its own parameter bindings."""
+    source = e.get("source")
+    if not source:
+        raise CosimError(f"{where}: component {full!r} has no source")
+    ctype = e.get("type") or "application/x-fmu-sharedlibrary"
+    if ctype != "application/x-fmu-sharedlibrary":
+        raise CosimError(f"{where}: component {full!r} is {ctype}; FMUs only")
+    if e.get("implementation", "any") not in ("any", "CoSimulation"):
+        raise CosimError(
+            f"{where}: component {full!r}: implementation {e.get('implementation')}; "
+            f"this master runs Co-Simulation FMUs"
+        )
+    c = SspComponent(full, source)
+    c.connectors = connectors(e, f"{where}: component {full!r}")
+    values: dict = {}
+    bindings = e.find(q("ssd", "ParameterBindings"))
+    for pb in bindings if bindings is not None else []:
+        values.update(binding_values(pb, z, names, f"{where}: component {full!r}"))
+    return c, values
+
+
+def _targets(flat: Flat, path: str, name: str) -> list:
+    """The nodes a system's binding of ``name`` applies to (SSP 1.0 §5.2.3: a connector of the
+    system by its name, an element's variable as element.variable; every one that matches)."""
+    found = [("s", path, name)] if name in flat.systems[path] else []
+    for local, (kind, full) in flat.elements[path].items():
+        if name.startswith(local + "."):
+            rest = name[len(local) + 1 :]
+            found += [("c", full, rest)] if kind == "c" else _targets(flat, full, rest)
+    return found
+
+
+def _edge(cn, path: str, flat: Flat, where: str) -> None:
+    """One ssd:Connection as an edge in the direction of its data flow (SSP 1.0 §5.3.2.1:
+    start and end do not give it; the kinds of the connectors do)."""
+    ends = [(cn.get("startElement"), cn.get("startConnector")), (cn.get("endElement"), cn.get("endConnector"))]
+    text = " -> ".join(f"{e}.{c}" if e else f"{c}" for e, c in ends)
+    nodes, kinds = [], []
+    for element, connector in ends:
+        if element is None:
+            conns, node, out = flat.systems[path], ("s", path), ("input", "parameter")
+        else:
+            if element not in flat.elements[path]:
+                raise CosimError(
+                    f"{where}connection {text}: no component {element!r}; "
+                    f"components and systems: {', '.join(flat.elements[path])}"
+                )
+            kind, full = flat.elements[path][element]
+            conns = flat.components[full].connectors if kind == "c" else flat.systems[full]
+            node, out = (kind, full), FLOWS_OUT
+        if connector not in conns:
+            what = "the system" if element is None else f"{'component' if node[0] == 'c' else 'system'} {element!r}"
+            raise CosimError(f"{where}connection {text}: {what} has no connector {connector!r}")
+        nodes.append((*node, connector))
+        kinds.append(conns[connector][0] in out)
+    step = transformation(cn, f"{where}connection {text}")
+    a, b = nodes if kinds[0] or not kinds[1] else nodes[::-1]
+    flat.edges.append((a, b, step))
+
+
+def _apply_bindings(flat: Flat, outgoing: dict) -> None:
+    """The bound values into the components' start values: deeper levels first so that higher
+    ones win, in binding order within a level; a value bound to a system connector through the
+    connections (and their transformations) to every parameter and input it reaches."""
+    final: dict = {}
+    order = sorted(range(len(flat.bound)), key=lambda i: (-flat.bound[i][0], i))
+    for i in order:
+        _depth, node, t, v, what = flat.bound[i]
+        for end, steps in _reached(outgoing, node, ()):
+            check_steps(steps, t, f"{what}: {t} value for {node[1]}.{node[2]}")
+            final[(end[1], end[2])] = apply_steps(steps, v)
+    for (full, name), value in final.items():
+        flat.components[full].parameters[name] = value
