@@ -584,6 +584,10 @@ def test_system_parameter_bindings_flow_through_connections_and_win_over_lower_l
             "source has no parameter 'gain'",
         ),
         ("unknown system parameter", "system 'top': ParameterBindings: 'nothing.p' names no connector"),
+        (
+            "system connector of another type",
+            "connection c.x -> sub.g.u: type mismatch: it passes the system connector sub.in of type Integer",
+        ),
     ],
 )
 def test_an_ssp_element_the_master_does_not_apply_is_refused_naming_it(conform_fmu, tmp_path, capsys, case, message):
@@ -601,6 +605,15 @@ def test_an_ssp_element_the_master_does_not_apply_is_refused_naming_it(conform_f
         "unknown system parameter": f"<ssd:ParameterBindings>{values(('nothing.p', 'Real', 1))}</ssd:ParameterBindings>",
     }.get(case, "")
     reference = '<ssd:SignalDictionaryReference name="bus" dictionary="d"/>' if "reference" in case else ""
+    more = ""
+    if case == "system connector of another type":
+        reference = (
+            '<ssd:System name="sub"><ssd:Connectors><ssd:Connector name="in" kind="input"><ssc:Integer/>'
+            "</ssd:Connector></ssd:Connectors><ssd:Elements>"
+            + conform("g", "u input Real")
+            + f"</ssd:Elements><ssd:Connections>{connection('in', 'g.u')}</ssd:Connections></ssd:System>"
+        )
+        more = connection("c.x", "sub.in")
     system = (
         '<ssd:System name="top"><ssd:Elements>'
         + conform("c", "x output Real", values(("p", "Real", P), mapping=mapping))
@@ -608,6 +621,7 @@ def test_an_ssp_element_the_master_does_not_apply_is_refused_naming_it(conform_f
         + reference
         + "</ssd:Elements><ssd:Connections>"
         + connection("c.x", "f.u", transformation)
+        + more
         + f"</ssd:Connections>{extra}</ssd:System>"
     )
     path = ssd_package(tmp_path, conform_fmu, system)

@@ -51,6 +51,7 @@ class SspSystem:
         self.path, self.components, self.connections = Path(path), components, connections
         self.start, self.stop, self.step = start, stop, step
         self.transforms: dict = {}  # (a, ca, b, cb) → the transformation steps of the connection's chain
+        self.passes: dict = {}  # (a, ca, b, cb) → [(name, type, unit)] of the system connectors it passes
         self.scenario: str | None = None  # what an OSP scenario of the package holds (not applied)
         self.ignored: list[str] = []  # DefaultExperiment annotations not applied
 
@@ -80,11 +81,11 @@ def read_ssp(path, workdir) -> SspSystem:
         system = root.find(_q("ssd", "System"))
         if system is None:
             raise CosimError(f"{where}: the SSD has no System")
-        components, connections, transforms = flatten(system, z, names, where)
+        components, connections, transforms, passes = flatten(system, z, names, where)
         start, stop, step = _experiment(root, where)
         _unpack(components, z, names, Path(workdir), where)
         found = SspSystem(path, components, connections, start, stop, step)
-        found.transforms = transforms
+        found.transforms, found.passes = transforms, passes
         found.scenario = _scenario_text(z, where) if SCENARIO_ENTRY in names else None
         found.ignored = _ignored_annotations(root)
     return found
@@ -356,6 +357,7 @@ def _connection_plan(ssp: SspSystem, by_name: dict) -> list:
                 f"{where}: connection {text}: unit mismatch: {say(f'{a}.{ca}', ua)}, "
                 f"{say(f'{b}.{cb}', ub)} (units are not converted)"
             )
+        _check_passes(ssp.passes.get((a, ca, b, cb), ()), va.type, ua, f"{where}: connection {text}")
         check_steps(ssp.transforms.get((a, ca, b, cb), ()), va.type, f"{where}: connection {text}")
         if (b, cb) in fed:
             raise CosimError(
@@ -364,6 +366,20 @@ def _connection_plan(ssp: SspSystem, by_name: dict) -> list:
         fed.add((b, cb))
         plan.append((a, ca, b, cb, vb.type))
     return plan
+
+
+def _check_passes(passes, t: str, unit: str | None, where: str) -> None:
+    """The system connectors a connection passes declare its type and unit, if any (units are
+    not converted)."""
+    for name, ct, cu in passes:
+        if ct and ct != t:
+            raise CosimError(f"{where}: type mismatch: it passes the system connector {name} of type {ct}, carries {t}")
+        if cu and cu != unit:
+            raise CosimError(
+                f"{where}: unit mismatch: it passes the system connector {name} in {cu!r}, carries "
+                + (f"{unit!r}" if unit else "no unit")
+                + " (units are not converted)"
+            )
 
 
 def _run_system(ssp: SspSystem, loaded: _Loaded, scheme: str, envelope) -> SspRun:

@@ -30,6 +30,7 @@ from cosim.fmi.ssp import NS
 TYPES = ("Real", "Integer", "Boolean")
 FLOWS_OUT = ("output", "calculatedParameter")  # a component's or subsystem's connector that is a source
 MAPPING_TYPE = "application/x-ssp-parameter-mapping"
+SET_TYPE = "application/x-ssp-parameter-set"
 SSM = "http://ssp-standard.org/SSP1/SystemStructureParameterMapping"
 
 
@@ -174,6 +175,13 @@ def binding_values(pb, z, names: set, where: str) -> dict[str, tuple[str, float]
     """What one ssd:ParameterBinding sets: its parameter source (an .ssv entry or inline
     ssd:ParameterValues, names with its prefix), through its ssd:ParameterMapping if it has one."""
     prefix, src = pb.get("prefix", ""), pb.get("source")
+    binding = f"{where}: ParameterBinding" + (f" {src!r}" if src else "")
+    if pb.get("type", SET_TYPE) != SET_TYPE:
+        raise CosimError(f"{binding}: type {pb.get('type')!r} is not supported ({SET_TYPE} only)")
+    if src and pb.get("sourceBase", "SSD") != "SSD":
+        raise CosimError(
+            f"{binding}: sourceBase {pb.get('sourceBase')!r} is not supported (entries of the package only)"
+        )
     values: dict[str, tuple[str, float]] = {}
     if src:
         values.update(parameter_set(_xml_entry(z, names, src, f"{where}: parameter source"), prefix, f"{where}: {src}"))
@@ -184,7 +192,7 @@ def binding_values(pb, z, names: set, where: str) -> dict[str, tuple[str, float]
     pm = pb.find(q("ssd", "ParameterMapping"))
     if pm is None:
         return values
-    what = f"{where}: ParameterBinding" + (f" {src!r}" if src else "") + ": ssd:ParameterMapping"
+    what = f"{binding}: ssd:ParameterMapping"
     if pm.get("type", MAPPING_TYPE) != MAPPING_TYPE:
         raise CosimError(f"{what}: type {pm.get('type')!r} is not supported ({MAPPING_TYPE} only)")
     if pm.get("sourceBase", "SSD") != "SSD":
@@ -257,38 +265,40 @@ def connectors(element, where: str) -> dict[str, tuple[str, str, str | None]]:
     return found
 
 
-def flatten(system, z, names: set, where: str) -> tuple[list[SspComponent], list, dict]:
+def flatten(system, z, names: set, where: str) -> tuple[list[SspComponent], list, dict, dict]:
     """The components (parameters applied), the direct connections (source component,
-    connector, target component, connector) and their transformations ((a, ca, b, cb) →
-    steps, in the order of the data flow) of the top-level system and all it holds."""
+    connector, target component, connector), their transformations ((a, ca, b, cb) → steps,
+    in the order of the data flow) and the system connectors each passes ((a, ca, b, cb) →
+    [(hierarchical name, type, unit)]) of the top-level system and all it holds."""
     flat = Flat()
     _walk(system, "", 0, z, names, where, flat)
     if not flat.components:
         raise CosimError(f"{where}: the system has no components")
-    connections, transforms = [], {}
+    connections, transforms, passes = [], {}, {}
     outgoing: dict = {}
     for a, b, step in flat.edges:
         outgoing.setdefault(a, []).append((b, step))
     for a, b, step in flat.edges:  # document order of the connections that start at a component
         if a[0] == "c":
-            for end, steps in _reached(outgoing, b, (step,) if step else ()):
+            for end, steps, via in _reached(outgoing, b, (step,) if step else ()):
                 key = (a[1], a[2], end[1], end[2])
                 connections.append(key)
                 if steps:
                     transforms[key] = steps
+                passes[key] = [(".".join(filter(None, v[1:])), *flat.systems[v[1]][v[2]][1:]) for v in via]
     _apply_bindings(flat, outgoing)
-    return list(flat.components.values()), connections, transforms
+    return list(flat.components.values()), connections, transforms, passes
 
 
-def _reached(outgoing: dict, node, steps: tuple, seen: frozenset = frozenset()):
-    """(component node, steps) of every component connector that ``node`` feeds, through
-    system connectors."""
+def _reached(outgoing: dict, node, steps: tuple, via: tuple = ()):
+    """(component node, steps, system connectors passed) of every component connector that
+    ``node`` feeds, through system connectors (a loop of them is followed once)."""
     if node[0] == "c":
-        yield node, steps
+        yield node, steps, via
         return
     for b, step in outgoing.get(node, ()):
-        if b not in seen:
-            yield from _reached(outgoing, b, steps + ((step,) if step else ()), seen | {node})
+        if b not in via and b != node:
+            yield from _reached(outgoing, b, steps + ((step,) if step else ()), via + (node,))
 
 
 def _walk(system, path: str, depth: int, z, names: set, where: str, flat: Flat) -> None:
@@ -405,7 +415,7 @@ def _apply_bindings(flat: Flat, outgoing: dict) -> None:
     order = sorted(range(len(flat.bound)), key=lambda i: (-flat.bound[i][0], i))
     for i in order:
         _depth, node, t, v, what = flat.bound[i]
-        for end, steps in _reached(outgoing, node, ()):
+        for end, steps, _via in _reached(outgoing, node, ()):
             check_steps(steps, t, f"{what}: {t} value for {node[1]}.{node[2]}")
             final[(end[1], end[2])] = apply_steps(steps, v)
     for (full, name), value in final.items():
