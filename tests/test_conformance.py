@@ -372,9 +372,9 @@ def ssd_package(folder: Path, fmu: Path, system: str, members: dict | None = Non
     import zipfile
 
     from cosim.fmi.ssp import NS
-    from cosim.fmi.ssp_structure import SSM
+    from cosim.fmi.ssp_structure import SSB, SSM
 
-    xmlns = " ".join(f'xmlns:{k}="{v}"' for k, v in {**NS, "ssm": SSM}.items())
+    xmlns = " ".join(f'xmlns:{k}="{v}"' for k, v in {**NS, "ssm": SSM, "ssb": SSB}.items())
     ssd = f"""<?xml version="1.0" encoding="UTF-8"?>
 <ssd:SystemStructureDescription {xmlns} version="1.0" name="conformance">
 {system}
@@ -571,12 +571,52 @@ def test_system_parameter_bindings_flow_through_connections_and_win_over_lower_l
     assert np.allclose(r.data["sub.f.x"], 4.0 * t, rtol=1e-12, atol=0)
 
 
+def test_a_signal_dictionary_carries_a_signal_between_its_references(conform_fmu, tmp_path):
+    # c.x -> [2 v] -> top's reference busRef.speed = bus entry speed; inside sub, the reference
+    # r (bus looked up in the enclosing system) gives speed -> [v + 1] -> f.u
+    dictionary = (
+        '<ssd:SignalDictionaries><ssd:SignalDictionary name="bus"><ssb:SignalDictionary version="1.0">'
+        '<ssb:DictionaryEntry name="speed"><ssc:Real/></ssb:DictionaryEntry>'
+        '<ssb:DictionaryEntry name="label"><ssc:String/></ssb:DictionaryEntry>'
+        "</ssb:SignalDictionary></ssd:SignalDictionary></ssd:SignalDictionaries>"
+    )
+    reference = (
+        '<ssd:SignalDictionaryReference name="{}" dictionary="bus"><ssd:Connectors>'
+        '<ssd:Connector name="speed" kind="{}"><ssc:Real/></ssd:Connector></ssd:Connectors>'
+        "</ssd:SignalDictionaryReference>"
+    )
+    sub = (
+        '<ssd:System name="sub"><ssd:Elements>'
+        + reference.format("r", "output")
+        + conform("f", "u input Real; y output Real")
+        + f"</ssd:Elements><ssd:Connections>{connection('r.speed', 'f.u', linear(1.0, 1.0))}</ssd:Connections>"
+        "</ssd:System>"
+    )
+    system = (
+        '<ssd:System name="top"><ssd:Elements>'
+        + conform("c", "x output Real", values(("p", "Real", P)))
+        + reference.format("busRef", "input")
+        + sub
+        + f"</ssd:Elements><ssd:Connections>{connection('c.x', 'busRef.speed', linear(2.0))}</ssd:Connections>"
+        + dictionary
+        + "</ssd:System>"
+    )
+    r = run_ssp(ssd_package(tmp_path, conform_fmu, system), tmp_path / "out")
+    assert r.error is None
+    assert r.summary["connections"] == ["c.x -> sub.f.u"]
+    t = r.data["time"]
+    assert np.allclose(r.data["sub.f.y"], jacobi_feed(t, 1.0, lambda s: 2.0 * P * s + 1.0), rtol=1e-12, atol=1e-15)
+
+
 @pytest.mark.parametrize(
     "case, message",
     [
         ("enumeration mapping", "connection c.x -> f.u: ssc:EnumerationMappingTransformation is not supported"),
-        ("signal dictionaries", "system 'top': ssd:SignalDictionaries: signal dictionaries are not supported"),
-        ("signal dictionary reference", "system 'top': element 'bus' is a SignalDictionaryReference"),
+        ("signal dictionary of another type", "system 'top': signal dictionary 'd': type 'text/csv' is not supported"),
+        (
+            "signal dictionary reference",
+            "system 'top': signal dictionary reference 'bus': no signal dictionary 'd' in its system or an enclosing",
+        ),
         ("boolean mapping of reals", "connection c.x -> f.u: an ssc:BooleanMappingTransformation of Real values"),
         (
             "unmapped source",
@@ -586,7 +626,7 @@ def test_system_parameter_bindings_flow_through_connections_and_win_over_lower_l
         ("unknown system parameter", "system 'top': ParameterBindings: 'nothing.p' names no connector"),
         (
             "system connector of another type",
-            "connection c.x -> sub.g.u: type mismatch: it passes the system connector sub.in of type Integer",
+            "connection c.x -> sub.g.u: type mismatch: it passes sub.in of type Integer, carries Real",
         ),
     ],
 )
@@ -601,7 +641,8 @@ def test_an_ssp_element_the_master_does_not_apply_is_refused_naming_it(conform_f
         "boolean mapping of reals": value_map("Boolean", {"true": "false"}),
     }.get(case, "")
     extra = {
-        "signal dictionaries": '<ssd:SignalDictionaries><ssd:SignalDictionary name="d"/></ssd:SignalDictionaries>',
+        "signal dictionary of another type": '<ssd:SignalDictionaries><ssd:SignalDictionary name="d" type="text/csv"/>'
+        "</ssd:SignalDictionaries>",
         "unknown system parameter": f"<ssd:ParameterBindings>{values(('nothing.p', 'Real', 1))}</ssd:ParameterBindings>",
     }.get(case, "")
     reference = '<ssd:SignalDictionaryReference name="bus" dictionary="d"/>' if "reference" in case else ""

@@ -14,8 +14,8 @@ SSP in hydrocosim"):
 - each connection, or chain of connections through system connectors, carries one output to
   one input (the same type, the same unit) through the composed transformations of the chain
   (``ssc:LinearTransformation``, Boolean and Integer value tables);
-- refused naming the element and its place, never ignored: Enumeration mappings and signal
-  dictionaries;
+- a signal dictionary entry is a node that the connections to its references pass through;
+- refused naming the element and its place, never ignored: Enumeration mappings;
 - ``ssd:DefaultExperiment`` gives start and stop; the macro step is libcosim's
   ``osp:FixedStepAlgorithm baseStepSize`` annotation, else ``--macro-step``.
 
@@ -369,14 +369,14 @@ def _connection_plan(ssp: SspSystem, by_name: dict) -> list:
 
 
 def _check_passes(passes, t: str, unit: str | None, where: str) -> None:
-    """The system connectors a connection passes declare its type and unit, if any (units are
-    not converted)."""
+    """The system connectors and signal dictionary entries a connection passes declare its
+    type and unit, if any (units are not converted)."""
     for name, ct, cu in passes:
         if ct and ct != t:
-            raise CosimError(f"{where}: type mismatch: it passes the system connector {name} of type {ct}, carries {t}")
+            raise CosimError(f"{where}: type mismatch: it passes {name} of type {ct}, carries {t}")
         if cu and cu != unit:
             raise CosimError(
-                f"{where}: unit mismatch: it passes the system connector {name} in {cu!r}, carries "
+                f"{where}: unit mismatch: it passes {name} in {cu!r}, carries "
                 + (f"{unit!r}" if unit else "no unit")
                 + " (units are not converted)"
             )

@@ -32,10 +32,12 @@ FLOWS_OUT = ("output", "calculatedParameter")  # a component's or subsystem's co
 MAPPING_TYPE = "application/x-ssp-parameter-mapping"
 SET_TYPE = "application/x-ssp-parameter-set"
 SSM = "http://ssp-standard.org/SSP1/SystemStructureParameterMapping"
+SSB = "http://ssp-standard.org/SSP1/SystemStructureSignalDictionary"
+DICTIONARY_TYPE = "application/x-ssp-signal-dictionary"
 
 
 def q(prefix: str, tag: str) -> str:
-    return f"{{{SSM if prefix == 'ssm' else NS[prefix]}}}{tag}"
+    return f"{{{ {'ssm': SSM, 'ssb': SSB}.get(prefix) or NS[prefix] }}}{tag}"
 
 
 def number(text, what: str) -> float:
@@ -243,14 +245,21 @@ class Flat:
         self.elements: dict[str, dict] = {}  # path → {element name: ("c" | "s", path)}
         self.edges: list = []  # (source node, target node, transformation step or None)
         self.bound: list = []  # (depth, node, type, value, what bound it)
-        self.names: dict = {}  # node → its hierarchical name (messages)
+        self.parents: dict = {}  # system path → the path of its enclosing system
+        self.dictionaries: dict = {}  # (system path, dictionary name) → its key in ``systems``
+        self.references: dict = {}  # reference path → (dictionary key, {connector: (kind, type, unit)})
 
 
 def connectors(element, where: str) -> dict[str, tuple[str, str, str | None]]:
     """An element's ssd:Connectors: name → (kind, type or "" if not given, unit or None)."""
-    found = {}
     conns = element.find(q("ssd", "Connectors"))
-    for cn in conns if conns is not None else []:
+    return connectors_of(conns if conns is not None else [], where)
+
+
+def connectors_of(elements, where: str) -> dict[str, tuple[str, str, str | None]]:
+    """Connectors (or dictionary entries): name → (kind, type or "", unit or None)."""
+    found = {}
+    for cn in elements:
         name, t, unit = cn.get("name"), "", None
         for kind in TYPES + ("String", "Enumeration", "Binary"):
             e = cn.find(q("ssc", kind))
@@ -306,9 +315,10 @@ def _walk(system, path: str, depth: int, z, names: set, where: str, flat: Flat) 
     from cosim.fmi.package import check_component_count
 
     label = f"system {path or system.get('name')!r}"
-    if system.find(q("ssd", "SignalDictionaries")) is not None:
-        raise CosimError(f"{where}: {label}: ssd:SignalDictionaries: signal dictionaries are not supported")
     flat.systems[path] = connectors(system, f"{where}: {label}")
+    dictionaries = system.find(q("ssd", "SignalDictionaries"))
+    for sd in dictionaries if dictionaries is not None else []:
+        _dictionary(sd, path, z, names, f"{where}: {label}", flat)
     local: dict[str, tuple[str, str]] = {}
     flat.elements[path] = local
     elements = system.find(q("ssd", "Elements"))
@@ -320,7 +330,9 @@ def _walk(system, path: str, depth: int, z, names: set, where: str, flat: Flat) 
             raise CosimError(f"{where}: {label}: two elements named {name!r}")
         full = f"{path}.{name}" if path else name
         if kind == "System":
-            local[name] = ("s", full)
+            if full in flat.systems:
+                raise CosimError(f"{where}: {label}: system {name!r} has the name of a signal dictionary")
+            local[name], flat.parents[full] = ("s", full), path
             _walk(e, full, depth + 1, z, names, where, flat)
         elif kind == "Component":
             check_component_count(len(flat.components) + 1, where)
@@ -329,8 +341,16 @@ def _walk(system, path: str, depth: int, z, names: set, where: str, flat: Flat) 
             c, values = _component(e, full, z, names, where)
             local[name], flat.components[full] = ("c", full), c
             flat.bound += [(depth + 1, ("c", full, n), t, v, f"component {full!r}") for n, (t, v) in values.items()]
+        elif kind == "SignalDictionaryReference":
+            at = f"{where}: {label}: signal dictionary reference {name!r}"
+            key = _lookup(flat, path, e.get("dictionary"), at)
+            flat.references[full] = (key, _reference(e, flat.systems[key], at))
+            local[name] = ("r", full)
         else:
-            raise CosimError(f"{where}: {label}: element {name!r} is a {kind}; signal dictionaries are not supported")
+            raise CosimError(
+                f"{where}: {label}: element {name!r} is a {kind}; components, systems and signal dictionary "
+                f"references only"
+            )
     bindings = system.find(q("ssd", "ParameterBindings"))
     for pb in bindings if bindings is not None else []:
         for n, (t, v) in binding_values(pb, z, names, f"{where}: {label}").items():
@@ -368,12 +388,58 @@ def _component(e, full: str, z, names: set, where: str) -> tuple[SspComponent, d
     return c, values
 
 
+def _dictionary(sd, path: str, z, names: set, where: str, flat: Flat) -> None:
+    """An ssd:SignalDictionary of the system at ``path`` (inline or an .ssb entry): its
+    entries as the connectors of a node that its references' connections pass through."""
+    name = sd.get("name")
+    at = f"{where}: signal dictionary {name!r}"
+    if sd.get("type", DICTIONARY_TYPE) != DICTIONARY_TYPE:
+        raise CosimError(f"{at}: type {sd.get('type')!r} is not supported ({DICTIONARY_TYPE} only)")
+    key = f"{path}.{name}" if path else str(name)
+    if not name or (path, name) in flat.dictionaries or key in flat.systems:
+        raise CosimError(f"{at}: a signal dictionary needs a name of its own in its system")
+    body = _xml_entry(z, names, sd.get("source"), at) if sd.get("source") else sd.find(q("ssb", "SignalDictionary"))
+    if body is None or body.tag != q("ssb", "SignalDictionary"):
+        raise CosimError(f"{at}: no ssb:SignalDictionary")
+    entries = {}
+    for entry in body.findall(q("ssb", "DictionaryEntry")):  # of any type: only connected ones must be carried
+        typed = [
+            (c.tag.rpartition("}")[2], c.get("unit") or None) for c in entry if c.tag.startswith(f"{{{NS['ssc']}}}")
+        ]
+        entries[entry.get("name")] = ("", *(typed[0] if typed else ("", None)))
+    flat.dictionaries[(path, name)], flat.systems[key] = key, entries
+
+
+def _lookup(flat: Flat, path: str, name, where: str) -> str:
+    """The key of the dictionary a reference in ``path`` names: looked up in its system, then
+    in each enclosing one (SSP 1.0 §5.3.4)."""
+    scope: str | None = path
+    while scope is not None:
+        if (scope, name) in flat.dictionaries:
+            return flat.dictionaries[(scope, name)]
+        scope = flat.parents.get(scope)
+    raise CosimError(f"{where}: no signal dictionary {name!r} in its system or an enclosing one")
+
+
+def _reference(e, entries: dict, where: str) -> dict:
+    """A signal dictionary reference's connectors, each naming an entry of its dictionary."""
+    found = connectors(e, where)
+    for name, (_kind, t, unit) in found.items():
+        if name not in entries:
+            raise CosimError(f"{where}: connector {name!r} names no entry of the dictionary ({', '.join(entries)})")
+        if (t and entries[name][1] and t != entries[name][1]) or (
+            unit and entries[name][2] and unit != entries[name][2]
+        ):
+            raise CosimError(f"{where}: connector {name!r} is not of its entry's type and unit")
+    return found
+
+
 def _targets(flat: Flat, path: str, name: str) -> list:
     """The nodes a system's binding of ``name`` applies to (SSP 1.0 §5.2.3: a connector of the
     system by its name, an element's variable as element.variable; every one that matches)."""
     found = [("s", path, name)] if name in flat.systems[path] else []
     for local, (kind, full) in flat.elements[path].items():
-        if name.startswith(local + "."):
+        if kind != "r" and name.startswith(local + "."):
             rest = name[len(local) + 1 :]
             found += [("c", full, rest)] if kind == "c" else _targets(flat, full, rest)
     return found
@@ -395,10 +461,14 @@ def _edge(cn, path: str, flat: Flat, where: str) -> None:
                     f"components and systems: {', '.join(flat.elements[path])}"
                 )
             kind, full = flat.elements[path][element]
-            conns = flat.components[full].connectors if kind == "c" else flat.systems[full]
-            node, out = (kind, full), FLOWS_OUT
+            if kind == "r":  # the connector is the dictionary's entry of its name
+                key, conns = flat.references[full]
+                node, out = ("s", key), FLOWS_OUT
+            else:
+                conns = flat.components[full].connectors if kind == "c" else flat.systems[full]
+                node, out = (kind, full), FLOWS_OUT
         if connector not in conns:
-            what = "the system" if element is None else f"{'component' if node[0] == 'c' else 'system'} {element!r}"
+            what = "the system" if element is None else f"element {element!r}"
             raise CosimError(f"{where}connection {text}: {what} has no connector {connector!r}")
         nodes.append((*node, connector))
         kinds.append(conns[connector][0] in out)
