@@ -4,9 +4,11 @@ hydrocosim"): FMU components and direct connections between them.
 - Nested ``ssd:System`` elements are expanded: a component ``c`` of a subsystem ``sub`` is the
   FMU instance ``sub.c`` (the path of system names, SSP 1.0 §5.2.3's hierarchical names); the
   components of the top-level system keep their own names.
-- A connection reaches a component through any chain of system connectors; the chain becomes
-  one connection whose transformation is the composition of the chain's transformations, in
-  the order of the data flow.
+- A connection reaches a component through any chain of system connectors and signal
+  dictionary entries (a reference's connector is the entry of its name, the dictionary looked
+  up in the enclosing systems); the chain becomes one connection whose transformation is the
+  composition of the chain's transformations, in the order of the data flow (the connectors'
+  kinds give it, SSP 1.0 §5.3.2.1).
 - Parameter bindings of every level apply (SSP 1.0 §5.2.3): a component's to its FMU, a
   system's to the hierarchical names of its connectors and elements' variables; a value bound
   to a system connector flows along the connections to the parameters and inputs it reaches.
@@ -15,8 +17,8 @@ hydrocosim"): FMU components and direct connections between them.
   binding: only mapped values apply (SSP 1.0 §7).
 - Transformations: ``ssc:LinearTransformation`` (Real), ``ssc:BooleanMappingTransformation``
   and ``ssc:IntegerMappingTransformation`` (value tables; a value without an entry passes
-  unchanged, as SSP 1.0 §4.5.2 says). Enumeration values are not carried: their mapping and
-  signal dictionaries are refused naming the element and its place.
+  unchanged, as SSP 1.0 §4.5.2 says). Enumeration values are not carried: their connectors,
+  parameters and mapping are refused naming the element and its place.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ TYPES = ("Real", "Integer", "Boolean")
 FLOWS_OUT = ("output", "calculatedParameter")  # a component's or subsystem's connector that is a source
 MAPPING_TYPE = "application/x-ssp-parameter-mapping"
 SET_TYPE = "application/x-ssp-parameter-set"
+MAX_DEPTH = 100  # nested systems, and system connectors or dictionary entries one connection passes
+MAX_CONNECTIONS = 100_000  # connections once flattened (paths through connectors can multiply)
 SSM = "http://ssp-standard.org/SSP1/SystemStructureParameterMapping"
 SSB = "http://ssp-standard.org/SSP1/SystemStructureSignalDictionary"
 DICTIONARY_TYPE = "application/x-ssp-signal-dictionary"
@@ -289,25 +293,29 @@ def flatten(system, z, names: set, where: str) -> tuple[list[SspComponent], list
         outgoing.setdefault(a, []).append((b, step))
     for a, b, step in flat.edges:  # document order of the connections that start at a component
         if a[0] == "c":
-            for end, steps, via in _reached(outgoing, b, (step,) if step else ()):
+            for end, steps, via in _reached(outgoing, b, (step,) if step else (), where):
                 key = (a[1], a[2], end[1], end[2])
                 connections.append(key)
+                if len(connections) > MAX_CONNECTIONS:
+                    raise CosimError(f"{where}: more than {MAX_CONNECTIONS} connections once the systems are flattened")
                 if steps:
                     transforms[key] = steps
                 passes[key] = [(".".join(filter(None, v[1:])), *flat.systems[v[1]][v[2]][1:]) for v in via]
-    _apply_bindings(flat, outgoing)
+    _apply_bindings(flat, outgoing, where)
     return list(flat.components.values()), connections, transforms, passes
 
 
-def _reached(outgoing: dict, node, steps: tuple, via: tuple = ()):
+def _reached(outgoing: dict, node, steps: tuple, where: str, via: tuple = ()):
     """(component node, steps, system connectors passed) of every component connector that
     ``node`` feeds, through system connectors (a loop of them is followed once)."""
     if node[0] == "c":
         yield node, steps, via
         return
+    if len(via) >= MAX_DEPTH:
+        raise CosimError(f"{where}: a connection passes more than {MAX_DEPTH} system connectors or dictionary entries")
     for b, step in outgoing.get(node, ()):
         if b not in via and b != node:
-            yield from _reached(outgoing, b, steps + ((step,) if step else ()), via + (node,))
+            yield from _reached(outgoing, b, steps + ((step,) if step else ()), where, via + (node,))
 
 
 def _walk(system, path: str, depth: int, z, names: set, where: str, flat: Flat) -> None:
@@ -315,6 +323,8 @@ def _walk(system, path: str, depth: int, z, names: set, where: str, flat: Flat) 
     from cosim.fmi.package import check_component_count
 
     label = f"system {path or system.get('name')!r}"
+    if depth > MAX_DEPTH:
+        raise CosimError(f"{where}: {label}: systems nested more than {MAX_DEPTH} deep")
     flat.systems[path] = connectors(system, f"{where}: {label}")
     dictionaries = system.find(q("ssd", "SignalDictionaries"))
     for sd in dictionaries if dictionaries is not None else []:
@@ -477,7 +487,7 @@ def _edge(cn, path: str, flat: Flat, where: str) -> None:
     flat.edges.append((a, b, step))
 
 
-def _apply_bindings(flat: Flat, outgoing: dict) -> None:
+def _apply_bindings(flat: Flat, outgoing: dict, where: str) -> None:
     """The bound values into the components' start values: deeper levels first so that higher
     ones win, in binding order within a level; a value bound to a system connector through the
     connections (and their transformations) to every parameter and input it reaches."""
@@ -485,8 +495,8 @@ def _apply_bindings(flat: Flat, outgoing: dict) -> None:
     order = sorted(range(len(flat.bound)), key=lambda i: (-flat.bound[i][0], i))
     for i in order:
         _depth, node, t, v, what = flat.bound[i]
-        for end, steps, _via in _reached(outgoing, node, ()):
-            check_steps(steps, t, f"{what}: {t} value for {node[1]}.{node[2]}")
+        for end, steps, _via in _reached(outgoing, node, (), where):
+            check_steps(steps, t, f"{where}: {what}: the {t} value of {'.'.join(filter(None, node[1:]))}")
             final[(end[1], end[2])] = apply_steps(steps, v)
     for (full, name), value in final.items():
         flat.components[full].parameters[name] = value
