@@ -9,6 +9,11 @@ form). Each behaviour is run through the master (an SSP package of one component
 worker process, the system's call sequence) and compared with the closed form and with
 fmpy.simulate_fmu at the same step.
 
+SSP packages written in the tests around the same FMU (its Real, Integer and Boolean
+feedthroughs) check what SSP 1.0 asks of an importer of nested systems, parameter mappings,
+value tables, system-level parameter bindings and signal dictionaries, against the values
+worked out by hand from the standard's text.
+
 The machine's step loops (compiled and Python) are checked on the stair spring of
 tests/models_status/ with a callback standing in for fmi2DoStep that records the flag.
 """
