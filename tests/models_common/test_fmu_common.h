@@ -1,7 +1,8 @@
 /* What the hand-written FMI 2.0 test FMUs share (tests/models_conform, tests/models_faulty):
  * FMU states as a copy of the instance's member `s` of type State (the includer defines State
  * and Instance before including this), the typed variables they have none of (an includer
- * with Integer outputs defines TEST_FMU_OWN_GET_INTEGER and its own fmi2GetInteger), and the
+ * with its own defines TEST_FMU_OWN_INTEGER, TEST_FMU_OWN_GET_INTEGER or TEST_FMU_OWN_BOOLEAN
+ * and writes those functions), and the
  * derivative calls they do not provide. */
 #ifndef TEST_FMU_COMMON_H
 #define TEST_FMU_COMMON_H
@@ -35,20 +36,24 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t s
     memcpy(*state, b, sizeof(State)); return fmi2OK;
 }
 
-#ifndef TEST_FMU_OWN_GET_INTEGER
+#if !defined(TEST_FMU_OWN_GET_INTEGER) && !defined(TEST_FMU_OWN_INTEGER)
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
     (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK;
 }
 #endif
+#ifndef TEST_FMU_OWN_INTEGER
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) {
     (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK;
 }
+#endif
+#ifndef TEST_FMU_OWN_BOOLEAN
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {
     (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK;
 }
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) {
     (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK;
 }
+#endif
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) {
     (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK;
 }
