@@ -323,6 +323,8 @@ class MachineRun:
         redo = self.redo
         if redo is None:
             return self.steps(k0, k_end, cmd)
+        if self.compiled is None:
+            return self.stepwise_guarded_steps(k0, k_end, cmd)
         k_stop = min(k_end, k0 + redo.span) if redo.span else k_end
         redo.save(self.n_in_block)
         try:
@@ -346,6 +348,27 @@ class MachineRun:
         else:
             if redo.span:
                 redo.span *= 2
+
+    def stepwise_guarded_steps(self, k0: int, k_end: int, cmd) -> None:
+        """The Python loop's rollback points: one at the start of every step, released at once,
+        since restoring it restores the current communication point and no earlier one (FMI
+        2.0.4 4.2.3): every step keeps noSetFMUStatePriorToCurrentPoint = fmi2True, so an FMU
+        that keeps a history for a rollback need not, and a discarded step is redone shorter
+        from its own start. The compiled loop keeps one point per call (guarded_steps)."""
+        redo = self.redo
+        for k in range(k0, k_end):
+            redo.save(self.n_in_block)
+            self.slave.release_state(1)
+            try:
+                self.steps(k, k + 1, cmd[k - k0 :])
+            except StepDiscarded as d:
+                if d.terminated:
+                    raise
+                redo.restore()
+                self.n_in_block, self.k_done = redo.n_rows, k
+                self.redo_shorter(k)
+            if self.n_in_block == self.block_steps:
+                return
 
     # ---- the loop -------------------------------------------------------------
     def loop(self, on_loop_end=None) -> bool:
