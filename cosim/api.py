@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from cosim.errors import CosimError, RunInterrupted
@@ -51,6 +52,7 @@ def run_cosim(
     log=None,
     loop: str = "auto",
     record=(),
+    interface_jacobian: bool | None = None,
 ) -> RunResult:
     """Co-simulate a machine with its hydraulics FMU.
 
@@ -60,6 +62,8 @@ def run_cosim(
     inputs: Commands, {valve: signal}, a CSV path (time,lift.u,tilt.u), or None for the
         binding's step input. duration, macro_step in s (defaults from the binding).
     scheme: Scheme or text ``COUPLING[/FORCES][+CORRECTIONS]``.
+    interface_jacobian: True/False sets the scheme's interface Jacobian (the FMU's dF/dv
+        integrated by the mechanics, docs/theory.md); None keeps the scheme's (default off).
     parameters: FMU parameters set at start (after the binding's).
     output_dir: if given, results.csv (written incrementally), summary.json and PNG plots,
         written into a hidden sibling folder and moved into place when the run ends
@@ -85,6 +89,8 @@ def run_cosim(
     if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
         raise CosimError(f"record every {record_every!r} macro steps (--record-every): must be a whole number ≥ 1")
     scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
+    if interface_jacobian is not None:
+        scheme = dataclasses.replace(scheme, interface_jacobian=interface_jacobian)
     # everything about the input is checked before the output folder is touched
     envelope = RunEnvelope(output_dir, log=log, plots=plots, gate=True)
     with envelope:

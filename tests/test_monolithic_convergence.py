@@ -91,15 +91,17 @@ def _held_rate_fmu(folder, build_fmu_factory):
 
 
 @pytest.mark.parametrize(
-    "scheme, interpolating, expected",
+    "scheme, interpolating, expected, jacobian",
     [
-        ("gauss-seidel/extrapolate", True, 2.0),  # the default
-        ("gauss-seidel/extrapolate", False, 1.0),
-        ("gauss-seidel/extrapolate+1", True, 2.0),  # the rollback restores the FMU state, derivative resent
+        ("gauss-seidel/extrapolate", True, 2.0, False),  # the default
+        ("gauss-seidel/extrapolate", False, 1.0, False),
+        ("gauss-seidel/extrapolate+1", True, 2.0, False),  # the rollback restores the FMU state, derivative resent
+        # the friction's dF/dv integrated by the mechanics (docs/theory.md): the same order
+        ("gauss-seidel/extrapolate", True, 2.0, True),
     ],
 )
 def test_cosimulation_converges_to_the_monolithic_reference(
-    reference, build_fmu_factory, tmp_path, scheme, interpolating, expected
+    reference, build_fmu_factory, tmp_path, scheme, interpolating, expected, jacobian
 ):
     """Default scheme (gauss-seidel/extrapolate). The FMU evaluates the cylinder friction
     (and dV/dt) at its rate input; sent the rate's derivative (a = (ẋ_k+1 − ẋ_k)/H) it
@@ -127,8 +129,10 @@ def test_cosimulation_converges_to_the_monolithic_reference(
             plots=False,
             progress=False,
             scheme=scheme,
+            interface_jacobian=jacobian,
         )
         assert r.error is None
+        assert r.summary.get("interface_jacobian", "off") == ("on" if jacobian else "off")
         e = errors(r, reference)
         ep.append(e[0])
         ea.append(e[1])

@@ -47,6 +47,7 @@ RUN_OPTION_MODES = {
     "set": {"cosim", "monolithic"},
     "record_every": {"cosim", "monolithic"},
     "scheme": {"cosim", "ssp"},
+    "interface_jacobian": {"cosim"},
     "method": {"monolithic"},
     # an SSP run writes no plots and shows no bar: asking for none of them is what it does
     "no_plots": set(MODES),
@@ -62,6 +63,7 @@ RUN_OPTION_HINTS = {
     "fmu": "the monolithic coupling compiles the model's C sources and uses no FMU; drop --fmu or use --coupling cosim",
     "scheme": "--scheme is a co-simulation option; with --coupling monolithic choose --method",
     "method": "it chooses the monolithic integrator: add --coupling monolithic or drop --method",
+    "interface_jacobian": "it is an option of the machine's co-simulation coupling: drop it",
     "record_every": "an SSP run writes every macro step; drop it",
     "fmu_timeout": "the monolithic coupling runs no FMU; drop --fmu-timeout",
 }
@@ -119,6 +121,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--set", action="append", default=[], metavar="NAME=VALUE", help="FMU parameter set at start (repeatable)"
+    )
+    run.add_argument(
+        "--interface-jacobian",
+        choices=("on", "off"),
+        default=None,
+        help="on: the mechanics integrate the FMU's dF/dv (its directional derivative) as a damper "
+        "inside each macro step, against friction chatter at rest (docs/theory.md); default off",
     )
     run.add_argument("--record-every", type=int, default=1, help="write every N-th macro step (default 1)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -263,6 +272,7 @@ def _run(args, parser, argv) -> int:
         duration=args.duration,
         macro_step=args.macro_step,
         scheme=args.scheme or DEFAULT_SCHEME,
+        interface_jacobian=None if args.interface_jacobian is None else args.interface_jacobian == "on",
         parameters=parse_set(args.set),
         output_dir=Path(args.output or "results/run"),
         plots=not args.no_plots,

@@ -50,6 +50,7 @@ _ARRAY_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p)
 _DO_STEP = CFUNCTYPE(c_int, c_void_p, c_double, c_double, c_int)
 _STATE_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p)
 _DERIVATIVE_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p, c_void_p)
+_DIRECTIONAL_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p, c_size_t, c_void_p, c_void_p)
 _STATUS_CALL = CFUNCTYPE(c_int, c_void_p, c_int, c_void_p)
 _CANCEL = CFUNCTYPE(c_int, c_void_p)
 
@@ -230,6 +231,8 @@ class FmuSlave:
         self._real_status = _raw(dll.fmi2GetRealStatus, _STATUS_CALL)
         self._boolean_status = _raw(dll.fmi2GetBooleanStatus, _STATUS_CALL)
         self._cancel_step = _raw(dll.fmi2CancelStep, _CANCEL)
+        self._directional = _raw(dll.fmi2GetDirectionalDerivative, _DIRECTIONAL_CALL)
+        self.feedthrough = np.zeros(0)  # bind_feedthrough: dF_j/dv_j of the bound pairs
         self.input_derivatives = np.zeros(0)
         self.input_derivative_names: list[str] = []
         # saved FMU states: slot 0 for the corrections' rollback (also the compiled loop's),
@@ -334,6 +337,41 @@ class FmuSlave:
             ctypes.addressof(self._der_order),
             ctypes.addressof(self._der_buf),
         )
+
+    @property
+    def provides_directional_derivative(self) -> bool:
+        """The FMU answers fmi2GetDirectionalDerivative (providesDirectionalDerivative)."""
+        return bool(getattr(self.model_description.coSimulation, "providesDirectionalDerivative", False))
+
+    def bind_feedthrough(self, outputs: list[str], inputs: list[str]) -> None:
+        """Fix the pairs (output j, input j) whose partial derivative ``get_feedthrough`` reads:
+        ``feedthrough`` is the numpy view of their value buffer (zeros)."""
+        if not self.provides_directional_derivative:
+            raise CosimError(
+                f"FMU {self.path.name} gives no directional derivatives (providesDirectionalDerivative=false)"
+            )
+        out_vars = [self.variable(n, ("output",), "output") for n in outputs]
+        in_vars = [self.variable(n, ("input",), "input") for n in inputs]
+        n = len(out_vars)
+        self._ft_out_vr = (c_uint * n)(*[v.valueReference for v in out_vars])
+        self._ft_in_vr = (c_uint * n)(*[v.valueReference for v in in_vars])
+        self._ft_seed = (c_double * 1)(1.0)
+        self._ft_buf = (c_double * n)()
+        self.feedthrough = np.ctypeslib.as_array(self._ft_buf) if n else np.zeros(0)
+        size_vr, size_real = ctypes.sizeof(c_uint), ctypes.sizeof(c_double)
+        out0, in0, buf0 = (ctypes.addressof(a) for a in (self._ft_out_vr, self._ft_in_vr, self._ft_buf))
+        seed = ctypes.addressof(self._ft_seed)
+        # one call per pair (a unit seed on input j, unknown output j): the diagonal of dF/dv
+        self._args_ft = [
+            (self._component, out0 + j * size_vr, 1, in0 + j * size_vr, 1, seed, buf0 + j * size_real) for j in range(n)
+        ]
+
+    def get_feedthrough(self) -> None:
+        """fmi2GetDirectionalDerivative of each bound pair, at the FMU's current state and inputs."""
+        for args in self._args_ft:
+            status = self._directional(*args)
+            if status > FMI2_WARNING:
+                self._fail("fmi2GetDirectionalDerivative", status)
 
     def initialize(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
         """setup experiment, the start values kept by ``set_parameters``, initialization mode
@@ -476,6 +514,14 @@ class FmuSlave:
             "outputs": ctypes.addressof(self._out_buf),
             "n_out": len(self.output_names),
         }
+        if self.feedthrough.size:
+            h.update(
+                get_directional=address(self._directional),
+                ft_out_vr=ctypes.addressof(self._ft_out_vr),
+                ft_in_vr=ctypes.addressof(self._ft_in_vr),
+                ft_seed=ctypes.addressof(self._ft_seed),
+                feedthrough=ctypes.addressof(self._ft_buf),
+            )
         if self.input_derivative_names:
             h.update(
                 der_vr=ctypes.addressof(self._der_vr),

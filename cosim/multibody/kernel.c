@@ -272,6 +272,14 @@ static void add_point_force(mbs_data *d, int body, const double *r, const double
     Q[3] += sign * n[0]; Q[4] += sign * n[1]; Q[5] += sign * n[2];
 }
 
+/* Drive k's force at rate `rate` (kernel.h, mbs_data: drive damping): F + D (rate - rate_ref), the
+ * linear damper of the coupling's interface Jacobian; F itself where there is none. */
+static double damped_drive(const mbs_data *d, int k, double force, double rate)
+{
+    if (!d->drive_damping || d->drive_damping[k] == 0.0) return force;
+    return force + d->drive_damping[k] * (rate - d->drive_rate_ref[k]);
+}
+
 /* Joint drives (kernel.h, Drives): positions and rates are the coordinates; with forces,
  * tau on coordinate j acts on the child as the wrench w = [0; tau u] (revolute: a torque about
  * the axis u) or w = [tau u; rJ x tau u] (prismatic: a force along u through the joint point)
@@ -287,6 +295,7 @@ static void joint_drives(const mbs_model *m, mbs_data *d, const double *z, const
         d->act_length[na + dof] = z[dof];
         d->act_rate[na + dof] = zd[dof];
         double tau = with_force && force ? force[na + dof] : 0.0;
+        if (with_force && force) tau = damped_drive(d, na + dof, tau, zd[dof]);
         if (tau == 0.0) continue;
         const double *u = d->axis + 3 * k;
         double w[6] = {0, 0, 0, 0, 0, 0};
@@ -369,7 +378,7 @@ static void body_mass_and_forces(const mbs_model *m, mbs_data *d, const double *
         d->act_length[k] = length;
         d->act_rate[k] = rate;
         if (!with_force) continue;
-        double push = force ? force[k] : 0.0;
+        double push = force ? damped_drive(d, k, force[k], rate) : 0.0;
         double f[3] = {push * e[0], push * e[1], push * e[2]};
         add_point_force(d, m->marker_body[to], d->mpos + 3 * to, f, 1.0);
         add_point_force(d, m->marker_body[from], d->mpos + 3 * from, f, -1.0);

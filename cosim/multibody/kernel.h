@@ -116,6 +116,11 @@ typedef struct {
     double *work;               /* [20 nd + 4 nr + 6] scratch vectors */
     /* articulated-inertia recursion (Msum, Psum hold the articulated inertia and bias) */
     double *art_U, *art_D, *art_u, *Zdd; /* [6 nb], [nb], [nb], [6 nb] */
+    /* drive damping, the coupling's interface Jacobian (docs/theory.md, "The interface Jacobian"):
+     * with these set, drive k pushes with actuator_force[k] + drive_damping[k] (rate_k - drive_rate_ref[k])
+     * at every evaluation, rate_k that of the evaluated state; a drive whose damping is 0, and every
+     * drive while drive_damping is NULL, pushes with actuator_force[k] alone. [na + nd] each. */
+    double *drive_damping, *drive_rate_ref;
 } mbs_data;
 
 /* one evaluation: flags select what is computed */

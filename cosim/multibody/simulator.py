@@ -82,7 +82,10 @@ class Simulator:
     The coupling sees both kinds of input as one array of drives (kernel.h, Drives):
     drive_forces = [actuator_forces, joint_forces] (writable), drive_positions and
     drive_rates = [actuator lengths, z] and [actuator rates, zd] (read-only, live);
-    model.drive_index(actuator=... | joint=...) gives a drive's position in them. zdd holds the
+    model.drive_index(actuator=... | joint=...) gives a drive's position in them; drive_damping and
+    drive_rate_ref (writable, 0 by default) add a linear damper to each drive's force,
+    drive_forces + drive_damping (rate − drive_rate_ref), evaluated in every stage of a step
+    (the coupling's interface Jacobian, docs/theory.md). zdd holds the
     accelerations at the start of the last RK4 step, or at the end of the last
     trapezoidal step. After a SimulationError the state is that of the failed step:
     set_state before stepping on."""
@@ -198,6 +201,10 @@ class Simulator:
         c_data.t = self._held(self._t)
         c_data.z, c_data.zd, c_data.zdd = self._held(z_buf), self._held(zd_buf), self._held(zdd_buf)
         c_data.actuator_force = self._held(force_buf)
+        # the drives' linear dampers (kernel.h, drive damping: the coupling's interface Jacobian), 0 = none
+        damping_buf, rate_ref_buf = _buffer(na + nd), _buffer(na + nd)
+        self.drive_damping, self.drive_rate_ref = damping_buf[: na + nd], rate_ref_buf[: na + nd]
+        c_data.drive_damping, c_data.drive_rate_ref = self._held(damping_buf), self._held(rate_ref_buf)
         setattr(c_data, "lambda", self._held(self._lambda))
         self._ws = {}
         sizes = {

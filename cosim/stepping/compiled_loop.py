@@ -29,6 +29,7 @@ _CALLS = {
     3: "fmi2GetReal",
     4: "fmi2GetFMUstate",
     5: "fmi2SetFMUstate",
+    6: "fmi2GetDirectionalDerivative",
 }
 _ffi_lib = None
 
@@ -131,6 +132,15 @@ class CompiledLoop:
             L.der_vr = ffi.cast("unsigned int *", fmu["der_vr"])
             L.der_order = ffi.cast("int *", fmu["der_order"])
             L.derivatives = ffi.cast("double *", fmu["derivatives"])
+        L.jacobian = int(state.jacobian)
+        if state.jacobian:
+            L.get_directional = ffi.cast("hc_fmi2_directional_fn", fmu["get_directional"])
+            L.ft_out_vr = ffi.cast("unsigned int *", fmu["ft_out_vr"])
+            L.ft_in_vr = ffi.cast("unsigned int *", fmu["ft_in_vr"])
+            L.ft_seed = ffi.cast("double *", fmu["ft_seed"])
+            L.D = ffi.cast("double *", fmu["feedthrough"])
+            for field in ("w_k", "w_km1", "dw"):
+                setattr(L, field, ptr(getattr(state, field)))
         mb = multibody_handles(cosim.sim)
         L.mb_model = ffi.cast("void *", mb["model"])
         L.mb_settings = ffi.cast("void *", mb["settings"])

@@ -69,6 +69,26 @@ static void interpolate_rate(hc_cosim_loop *L, double *v_in, double inv_H) {
     }
 }
 
+/* The drives' dampers for the step (schemes.py, set_damping): D_j about the rate `reference`. */
+static void set_damping(const hc_cosim_loop *L, mbs_data *d, const double *reference) {
+    for (int j = 0; j < L->n_act; j++) {
+        d->drive_damping[L->act_index[j]] = L->D[j];
+        d->drive_rate_ref[L->act_index[j]] = reference[j];
+    }
+}
+
+/* The rate the FMU's outputs at the step's end were computed at (schemes.py, fmu_rate). */
+static void fmu_rate(const hc_cosim_loop *L, const double *v_in, double H, double *out) {
+    for (int j = 0; j < L->n_act; j++) {
+        if (L->interpolate) {
+            out[j] = L->derivatives[j] * H;
+            out[j] = v_in[j] + out[j];
+        } else {
+            out[j] = v_in[j];
+        }
+    }
+}
+
 /* one macro step from t (schemes.py: Jacobi.step / GaussSeidel.step, the forces rule,
  * the corrections) */
 static int macro_step(hc_cosim_loop *L, mbs_data *d, const mbs_model *m, double t, const double *command) {
@@ -95,12 +115,18 @@ static int macro_step(hc_cosim_loop *L, mbs_data *d, const mbs_model *m, double 
     } else {
         for (int j = 0; j < na; j++) {
             L->dF[j] = L->F_k[j] - L->F_km1[j];
+            if (L->jacobian) {   /* the damper's part is not extrapolated (schemes.py) */
+                L->dw[j] = L->w_k[j] - L->w_km1[j];
+                L->dw[j] = L->dw[j] * L->D[j];
+                L->dF[j] = L->dF[j] - L->dw[j];
+            }
             L->dF[j] *= 0.5;
             /* not across a rate reversal between t_k-1 and t_k (schemes.py) */
             if (gauss_seidel && L->xd[j] * L->xd_k[j] < 0.0) L->dF[j] = 0.0;
             L->F_mech[j] = L->F_k[j] + L->dF[j];
         }
     }
+    if (L->jacobian) set_damping(L, d, L->w_k);
     for (int j = 0; j < na; j++) L->xd_k[j] = L->xd[j];
     if (gauss_seidel) {
         apply_forces(L, d);
@@ -139,6 +165,14 @@ static int macro_step(hc_cosim_loop *L, mbs_data *d, const mbs_model *m, double 
         L->update_elements(m, d);
         for (int j = 0; j < na; j++) L->F_mech[j] = L->dF[j];
         apply_forces(L, d);
+        if (L->jacobian) {   /* the damper about the trapezoidal rate (w_k + w_k+1)/2 */
+            fmu_rate(L, v_in, H, L->dw);
+            for (int j = 0; j < na; j++) {
+                L->dw[j] = L->dw[j] + L->w_k[j];
+                L->dw[j] *= 0.5;
+            }
+            set_damping(L, d, L->dw);
+        }
         MECHANICS_STEP();
         kinematics(L, d);
         for (int j = 0; j < na; j++) {
@@ -160,6 +194,13 @@ static int macro_step(hc_cosim_loop *L, mbs_data *d, const mbs_model *m, double 
     for (int j = 0; j < na; j++) {
         L->F_km1[j] = L->F_k[j];
         L->F_k[j] = F_out[j];
+    }
+    if (L->jacobian) {
+        for (int j = 0; j < na; j++) L->w_km1[j] = L->w_k[j];
+        fmu_rate(L, v_in, H, L->w_k);
+        for (int j = 0; j < na; j++)   /* D at t_k+1 */
+            FMU_CALL(HC_CALL_DIRECTIONAL, L->get_directional(L->component, L->ft_out_vr + j, 1, L->ft_in_vr + j, 1,
+                                                             L->ft_seed, L->D + j));
     }
     return HC_LOOP_OK;
 }

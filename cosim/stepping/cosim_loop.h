@@ -14,7 +14,10 @@
  *   Gauss-Seidel: mechanics RK4 step -> FMU inputs (x_k, secant rate, and with input
  *     interpolation the rate derivative) -> doStep;
  *   then get outputs, and `corrections` times: roll both back, redo with the
- *     trapezoidal forces (F_k + F_k+1)/2.
+ *     trapezoidal forces (F_k + F_k+1)/2;
+ *   with the interface Jacobian: the drives' dampers D_j about w_k over the step (about
+ *     (w_k + w_k+1)/2 in a correction), the damper's part D_j (w_k - w_k-1) left out of the
+ *     extrapolation, and D_j read from the FMU after the step.
  * A row (z, zd, strokes, rates, the FMU outputs) is written after every record_every
  * steps and after the last; the caller fills the rows' time and command columns. */
 #ifndef HC_COSIM_LOOP_H
@@ -30,6 +33,9 @@ typedef int (*hc_fmi2_derivatives_fn)(void *component, const unsigned int *vr, s
 typedef int (*hc_fmi2_do_step_fn)(void *component, double t, double h, int no_set_prior_state);
 typedef int (*hc_fmi2_get_state_fn)(void *component, void **state);
 typedef int (*hc_fmi2_set_state_fn)(void *component, void *state);
+typedef int (*hc_fmi2_directional_fn)(void *component, const unsigned int *vr_unknown, size_t n_unknown,
+                                      const unsigned int *vr_known, size_t n_known, const double *seed,
+                                      double *value);
 /* the kernel's mbs_step_rk4 and mbs_update_elements */
 typedef int (*hc_mbs_step_fn)(const void *model, const void *settings, void *data, double h);
 typedef void (*hc_mbs_update_fn)(const void *model, void *data);
@@ -53,6 +59,7 @@ typedef void (*hc_mbs_update_fn)(const void *model, void *data);
 #define HC_CALL_GET_REAL 3
 #define HC_CALL_GET_STATE 4
 #define HC_CALL_SET_STATE 5
+#define HC_CALL_DIRECTIONAL 6
 
 typedef struct {
     /* the FMU */
@@ -90,6 +97,14 @@ typedef struct {
     double H;
     int no_set_prior;               /* fmi2DoStep's noSetFMUStatePriorToCurrentPoint for a step no
                                        correction rolls back: 0 while a rollback point is kept */
+    /* the interface Jacobian (schemes.py): D_j = dF_j/dv_j read after every step (one
+     * fmi2GetDirectionalDerivative per pair ft_out_vr[j], ft_in_vr[j], seed *ft_seed), the
+     * mechanics' drive dampers D_j about the rate w_k the FMU's forces belong to */
+    int jacobian;
+    hc_fmi2_directional_fn get_directional;
+    const unsigned int *ft_out_vr, *ft_in_vr;
+    const double *ft_seed;
+    double *D, *w_k, *w_km1, *dw;   /* [n_act] each */
     /* the loop's state between calls, [n_act] each */
     double *x, *xd;                 /* stroke and rate at the current step */
     double *F_k, *F_km1;            /* the FMU's forces at t_k and t_k-1 */

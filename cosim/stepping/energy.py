@@ -30,6 +30,8 @@ class InterfaceEnergy:
             if record_every != 1
             else "not for a scheme with corrections"
             if strategy.corrections
+            else "not with the interface Jacobian (the mechanics' force F + D (v − w) changes inside the step)"
+            if strategy.scheme.interface_jacobian and getattr(cosim, "feedthrough_bound", False)
             else None
         )
         col = {c: i for i, c in enumerate(cols)}

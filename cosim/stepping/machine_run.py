@@ -512,7 +512,8 @@ class StepRedo:
 
     def __init__(self, cosim, state) -> None:
         self.slave, self.sim = cosim.slave, cosim.sim
-        self._live = (state.x, state.xd, state.F_k, state.F_km1, state.xd_k, cosim.slave.outputs)
+        self._live = (state.x, state.xd, state.F_k, state.F_km1, state.xd_k, cosim.slave.outputs, state.D, state.w_k)
+        self._live += (state.w_km1,)
         self._saved = tuple(np.array(a) for a in self._live)
         self._z, self._zd = np.array(self.sim.z), np.array(self.sim.zd)
         self.t = float(self.sim.t)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.errors import CosimError, DivergenceError
+from cosim.errors import CosimError, DivergenceError, RunInterrupted
 from cosim.machine.binding import Binding, refuse_bound_twice
 from cosim.machine.inputs import Commands
 from cosim.machine.mechanics import make_mechanics
@@ -115,6 +115,7 @@ class CoSimulation:
         self.static_forces = None
         self.log = log
         self.stable_step: dict | None = None  # the last run's stable-step estimate (cosim/stepping/stability.py)
+        self.feedthrough_bound = False  # the FMU's dF/dv pairs are bound (interface_jacobian)
 
     @staticmethod
     def _check_names(binding: Binding, slave) -> None:
@@ -432,6 +433,7 @@ class CoSimulation:
                 or "other valves 0 V",
             )
         n_steps = step_count(duration, H)
+        jacobian_off = self.prepare_interface_jacobian() if scheme.interface_jacobian else None
         self.stable_step = self.check_stable_step(H, scheme)
         steps = MachineRun(
             self,
@@ -452,7 +454,36 @@ class CoSimulation:
             chunk_steps=CHUNK_STEPS,
             block_time=BLOCK_TIME,
         )
-        return steps.run(RunResult, on_loop_end, ignored)
+        try:
+            result = steps.run(RunResult, on_loop_end, ignored)
+        except RunInterrupted as stop:
+            self._jacobian_summary(stop.result.summary, scheme, jacobian_off)
+            raise
+        finally:
+            if hasattr(self.sim, "drive_damping"):
+                self.sim.drive_damping[:] = 0.0  # the dampers are this run's: no later use sees them
+        self._jacobian_summary(result.summary, scheme, jacobian_off)
+        return result
+
+    def prepare_interface_jacobian(self) -> str | None:
+        """Bind each actuator's (force, rate) pair for the FMU's directional derivative
+        (cosim/stepping/schemes.py, the interface Jacobian); None, or why it has no effect
+        (D = 0: the explicit coupling) when the FMU or the mechanics cannot take it."""
+        if self.feedthrough_bound:
+            return None
+        name = Path(str(getattr(self.slave, "path", "the FMU"))).name
+        if not getattr(self.slave, "provides_directional_derivative", False):
+            return f"FMU {name} gives no directional derivatives (providesDirectionalDerivative=false)"
+        if not hasattr(self.sim, "drive_damping"):
+            return "the mechanics engine has no drive dampers (only the built-in multibody engine has)"
+        self.slave.bind_feedthrough([a.force for a in self.binding.actuators], [a.rate for a in self.binding.actuators])
+        self.feedthrough_bound = True
+        return None
+
+    @staticmethod
+    def _jacobian_summary(summary: dict, scheme: Scheme, off: str | None) -> None:
+        if scheme.interface_jacobian:
+            summary["interface_jacobian"] = "on" if off is None else f"no effect: {off}"
 
     def check_stable_step(self, H: float, scheme: Scheme) -> dict | None:
         """The stable-step estimate at the start state (cosim/stepping/stability.py), and a

@@ -39,6 +39,20 @@ The force rules (what the mechanics use over the step):
   and a slope taken across it overshoots (seen on the crane under a 5 Hz valve sine
   and at the start from rest).
 
+The interface Jacobian (option ``interface_jacobian``; docs/theory.md, "The interface
+Jacobian"): the FMU's force output F_j depends on the rate input v_j directly (the cylinder
+friction: a damper of slope D_j = ∂F_j/∂v_j, 3e5 N·s/m at rest for a 1 mm/s tanh band), and a
+force held over the step applies that damper explicitly, which rings at 1/(2H) once
+|D_j|·H exceeds the mass the drive moves. With the option, each macro step reads D_j from the
+FMU's directional derivative at t_k (fmi2GetDirectionalDerivative, one unit seed per pair) and
+the mechanics integrate F_j(t) = F_mech,j + D_j·(v_j(t) − w_j,k) inside their RK4 stages (a
+linear damper of the kernel's drive, cosim/multibody/kernel.h), w_j,k the rate the FMU's F_j,k
+was computed at: the rate input at the end of its step (v + aH with input derivatives). Only
+the part of F that does not come through D is extrapolated, F_k + (ΔF_k − D_j·Δw_k)/2, and the
+corrections use the trapezoidal rate (w_k + w_k+1)/2 as the damper's reference. An FMU
+without directional derivatives (or mechanics without drive dampers) keeps D = 0: the
+explicit coupling as without the option.
+
 Corrections n ≥ 1: after the step, roll back both sides (FMU state save/restore) and
 redo it with the forces (F_k + F_k+1)/2 (trapezoidal in the forces) and the secant rate
 (and rate derivative) of the corrected motion; the FMU state restore brings back the
@@ -102,6 +116,12 @@ class LoopState:
         self.dv = np.empty(na)
         self.rate_product = np.empty(na)
         self.reversed_rate = np.zeros(na, dtype=bool)
+        # the interface Jacobian (module text): D_j from the FMU, w_k (the rate F_k belongs to), w_k−1
+        self.jacobian = bool(scheme.interface_jacobian and cosim.feedthrough_bound)
+        self.D = slave.feedthrough if self.jacobian else np.zeros(na)
+        self.w_k = np.array(self.v_in)
+        self.w_km1 = self.w_k.copy()
+        self.dw = np.empty(na)
         self.z, self.zd = sim.z, sim.zd
         self.z_save = np.empty_like(np.asarray(sim.z))
         self.zd_save = np.empty_like(np.asarray(sim.zd))
@@ -113,6 +133,8 @@ class LoopState:
             # the mechanics' own buffers, refreshed in C by every step and set_state: no call
             self.L_live, self.Ld_live = sim.drive_positions, sim.drive_rates
         self.kinematics()
+        if self.jacobian:
+            slave.get_feedthrough()  # D at t_0: the FMU's state and inputs after initialization
 
     def kinematics(self) -> None:
         """Stroke x and rate of each bound actuator at the current mechanical state."""
@@ -137,6 +159,20 @@ class LoopState:
         np.multiply(dv, self.inv_H, out=self.a_in)
         np.multiply(dv, 0.5, out=dv)
         np.subtract(self.v_in, dv, out=self.v_in)
+
+    def set_damping(self, reference) -> None:
+        """The mechanics' drive dampers for the step: D_j about the rate ``reference``."""
+        self.sim.drive_damping[self.index] = self.D
+        self.sim.drive_rate_ref[self.index] = reference
+
+    def fmu_rate(self, out) -> None:
+        """The rate input the FMU's outputs at the step's end were computed at: v, or v + aH
+        with input derivatives (the FMU moves the rate linearly over its step)."""
+        if self.interpolate:
+            np.multiply(self.a_in, self.H, out=out)
+            np.add(self.v_in, out, out=out)
+        else:
+            out[:] = self.v_in
 
     def send_inputs(self) -> None:
         self.slave.set_inputs()
@@ -174,6 +210,11 @@ class CouplingStrategy:
             s.F_mech[:] = s.F_k
             return
         np.subtract(s.F_k, s.F_km1, out=s.dF)
+        if s.jacobian:
+            # the damper's part of the change is not extrapolated: the mechanics integrate it
+            np.subtract(s.w_k, s.w_km1, out=s.dw)
+            np.multiply(s.dw, s.D, out=s.dw)
+            np.subtract(s.dF, s.dw, out=s.dF)
         s.dF *= 0.5
         if self.hold_at_reversal:
             # not across a rate reversal between t_k−1 (xd_k, still last step's) and t_k
@@ -201,12 +242,18 @@ class CouplingStrategy:
         raise NotImplementedError
 
     def correct(self, s: LoopState, t: float) -> None:
-        """Roll both sides back to t_k; redo with trapezoidal forces and the corrected secant rate."""
+        """Roll both sides back to t_k; redo with trapezoidal forces and the corrected secant rate
+        (with the interface Jacobian, the damper about the trapezoidal rate (w_k + w_k+1)/2)."""
         np.add(s.F_out, s.F_k, out=s.dF)
         s.dF *= 0.5
         s.sim.set_state(s.z_save, s.zd_save, t)
         s.F_mech[:] = s.dF
         s.apply_forces()
+        if s.jacobian:
+            s.fmu_rate(s.dw)
+            np.add(s.dw, s.w_k, out=s.dw)
+            s.dw *= 0.5
+            s.set_damping(s.dw)
         s.sim.step_rk4(s.H)
         s.kinematics()
         np.subtract(s.x, s.x_k, out=s.v_in)
@@ -229,6 +276,8 @@ class CouplingStrategy:
             s.zd_save[:] = s.zd
             s.slave.save_state()
         self.mechanics_forces(s)
+        if s.jacobian:
+            s.set_damping(s.w_k)
         s.xd_k[:] = s.xd
         self.exchange(s, t)
         s.slave.get_outputs()
@@ -238,6 +287,10 @@ class CouplingStrategy:
             self.correct(s, t)
         s.F_km1[:] = s.F_k
         s.F_k[:] = s.F_out
+        if s.jacobian:
+            s.w_km1[:] = s.w_k
+            s.fmu_rate(s.w_k)
+            s.slave.get_feedthrough()  # D at t_k+1
 
 
 @register("machine", "jacobi")
@@ -294,6 +347,7 @@ class Scheme:
     coupling: str = "gauss-seidel"
     forces: str = "extrapolate"
     corrections: int = 0
+    interface_jacobian: bool = False  # the FMU's dF/dv integrated by the mechanics (module text)
 
     def __post_init__(self):
         if self.coupling not in COUPLINGS:
@@ -302,11 +356,14 @@ class Scheme:
             raise CosimError(f"scheme forces {self.forces!r} unknown; allowed: {', '.join(FORCE_RULES)}")
         if not (isinstance(self.corrections, int) and 0 <= self.corrections <= MAX_CORRECTIONS):
             raise CosimError(f"scheme corrections {self.corrections!r} out of range (allowed: 0 … {MAX_CORRECTIONS})")
+        if not isinstance(self.interface_jacobian, bool):
+            raise CosimError(f"interface_jacobian {self.interface_jacobian!r} must be true or false")
 
     @property
     def name(self) -> str:
         s = f"{self.coupling}/{self.forces}"
-        return s + (f"+{self.corrections} correction{'s' if self.corrections > 1 else ''}" if self.corrections else "")
+        s += f"+{self.corrections} correction{'s' if self.corrections > 1 else ''}" if self.corrections else ""
+        return s + (" with interface Jacobian" if self.interface_jacobian else "")
 
     def strategy(self) -> CouplingStrategy:
         return COUPLINGS[self.coupling](self)

@@ -1,0 +1,103 @@
+"""The interface Jacobian (cosim/stepping/schemes.py; docs/theory.md, "The interface Jacobian"):
+the mechanics integrate the FMU's direct feedthrough D = ∂F/∂v (its analytic directional
+derivative) as a damper inside each macro step instead of holding the force.
+
+At rest, the excavator's cylinder friction (a tanh of 1 mm/s: a damper of 3e5 N·s/m) held
+over a 1 ms step rings at 1/(2H) on the light bucket; with the option nothing moves. The
+compiled loop makes the Python step's operations bit for bit; an FMU without directional
+derivatives runs as without the option."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosim.api import run_cosim
+from cosim.fmi.slave import FmuSlave
+from cosim.machine.inputs import Commands, Sine, Step
+from hydrocosim_models import model_path
+
+EXCAVATOR = model_path("excavator")
+REST_RATE = 1e-6  # m/s: "at rest" (the chatter without the option is hundreds of times more)
+
+
+def at_rest(interface_jacobian: bool, **kw):
+    r = run_cosim(
+        EXCAVATOR,
+        inputs=Commands({}),
+        duration=0.6,
+        macro_step=1e-3,
+        interface_jacobian=interface_jacobian,
+        plots=False,
+        progress=False,
+        log=lambda m: None,
+        **kw,
+    )
+    assert r.error is None
+    return r
+
+
+def stroke_rates(r) -> dict[str, float]:
+    """The largest |stroke rate| of each actuator over the run's second half."""
+    half = r.data.shape[0] // 2
+    return {c: float(np.max(np.abs(r[c][half:]))) for c in r.columns if c.endswith(".strokeRate")}
+
+
+def test_the_excavator_at_rest_does_not_chatter_with_the_interface_jacobian():
+    on = stroke_rates(at_rest(True))
+    assert len(on) == 4 and all(v < REST_RATE for v in on.values()), on
+    # the case can fail: without the option the friction damper held over the step rings
+    off = stroke_rates(at_rest(False))
+    assert off["bucket.strokeRate"] > 10 * REST_RATE, off
+
+
+def bitwise_equal(a, b) -> None:
+    assert a.columns == b.columns and a.data.shape == b.data.shape and a.data.shape[0] > 1
+    assert np.array_equal(a.data.view(np.uint64), b.data.view(np.uint64))
+
+
+@pytest.mark.parametrize("scheme", ["gauss-seidel", "gauss-seidel/hold", "jacobi", "gauss-seidel/extrapolate+1"])
+def test_the_compiled_loop_makes_the_python_steps_bit_for_bit(jib_fmu, scheme):
+    # a valve sine makes the cylinders reverse through the friction's tanh band
+    inputs = Commands({"lift.u": Sine(8.0, 5.0), "tilt.u": Step(-6.0, 0.1)})
+    kw = dict(fmu=jib_fmu, inputs=inputs, duration=0.3, scheme=scheme, interface_jacobian=True)
+    py = run_cosim(**kw, loop="python", plots=False, progress=False)
+    c = run_cosim(**kw, loop="auto", plots=False, progress=False)
+    assert py.summary["loop"] == "python" and c.summary["loop"] == "compiled"
+    assert c.summary["interface_jacobian"] == "on"
+    bitwise_equal(py, c)
+    off = run_cosim(**{**kw, "interface_jacobian": False}, plots=False, progress=False)
+    assert not np.array_equal(off.data, c.data)  # the option changes the steps
+
+
+def test_scattered_drives_and_a_motor_alike():
+    # the excavator's slew motor is a joint drive: its damper acts on the joint coordinate
+    moves = Commands({"boom_valve.u": Step(10.0, 0.02), "slew_valve.u": Step(5.0, 0.02)})
+    kw = dict(inputs=moves, duration=0.1, interface_jacobian=True, plots=False, progress=False, log=lambda m: None)
+    bitwise_equal(run_cosim(EXCAVATOR, loop="python", **kw), run_cosim(EXCAVATOR, loop="compiled", **kw))
+
+
+def test_an_fmu_without_directional_derivatives_runs_as_before(jib_fmu, monkeypatch):
+    kw = dict(fmu=jib_fmu, inputs=Commands({"lift.u": Step(10.0, 0.05)}), duration=0.2, plots=False, progress=False)
+    before = run_cosim(**kw)
+    monkeypatch.setattr(FmuSlave, "provides_directional_derivative", property(lambda self: False))
+    for loop in ("python", "compiled"):
+        r = run_cosim(**kw, interface_jacobian=True, loop=loop)
+        bitwise_equal(before, r)
+        assert r.summary["interface_jacobian"].startswith("no effect: FMU ")
+        assert r.summary["energy"]["available"]  # the explicit coupling's energy section stays
+
+
+def test_the_dampers_end_with_the_run(jib_fmu):
+    """A run with the option leaves the mechanics as it found them: a later run without it
+    gives the rows of a fresh one."""
+    from cosim.api import as_commands, load_machine
+    from cosim.stepping.master import CoSimulation, Scheme
+
+    model, binding, _ = load_machine(None)
+    commands = as_commands(Commands({"lift.u": Step(10.0, 0.02)}), binding)
+    with FmuSlave(jib_fmu) as slave:
+        cs = CoSimulation(model, binding, slave, log=lambda m: None)
+        cs.start()
+        cs.run(commands, 0.05, 1e-3, Scheme(interface_jacobian=True))
+        assert np.all(cs.sim.drive_damping == 0.0)
