@@ -21,12 +21,12 @@ EXCAVATOR = model_path("excavator")
 REST_RATE = 1e-6  # m/s: "at rest" (the chatter without the option is hundreds of times more)
 
 
-def at_rest(interface_jacobian: bool, **kw):
+def at_rest(interface_jacobian: bool, macro_step: float = 1e-3, **kw):
     r = run_cosim(
         EXCAVATOR,
         inputs=Commands({}),
         duration=0.6,
-        macro_step=1e-3,
+        macro_step=macro_step,
         interface_jacobian=interface_jacobian,
         plots=False,
         progress=False,
@@ -49,6 +49,31 @@ def test_the_excavator_at_rest_does_not_chatter_with_the_interface_jacobian():
     # the case can fail: without the option the friction damper held over the step rings
     off = stroke_rates(at_rest(False))
     assert off["bucket.strokeRate"] > 10 * REST_RATE, off
+
+
+def test_the_damper_limit_keeps_rk4_stable_at_a_longer_step(monkeypatch):
+    """At 2 ms the bucket's |D| H / m is about 4, beyond RK4's real-axis bound 2.785: the
+    damper handed to the mechanics is limited to 2.5 m/H (the rest stays explicit) and the
+    machine stays at rest; without the limit RK4 itself rings."""
+    from cosim.stepping import stability
+
+    limited = stroke_rates(at_rest(True, macro_step=2e-3))
+    assert all(v < REST_RATE for v in limited.values()), limited
+    monkeypatch.setattr(stability, "DAMPER_LIMIT", np.inf)
+    unlimited = stroke_rates(at_rest(True, macro_step=2e-3))
+    assert unlimited["bucket.strokeRate"] > 10 * REST_RATE, unlimited
+
+
+def test_the_stable_step_map_reads_the_damper_as_integrated():
+    from cosim.stepping.stability import stable_step
+
+    k, c, m = 7.6e5, 3e5, 150.0  # the excavator's bucket at rest (docs/reliability.md)
+    explicit = stable_step(k, c, m, "gauss-seidel", "hold")
+    assert explicit == pytest.approx(min(2 * c / k, 2 * m / c), rel=1e-6)  # the closed form
+    # with the damper in the mechanics' RK4 only its excess over 2.5 m/H is explicit: the
+    # damper's bound 2m/c moves out, up to the lag bound 2c/k of the pressure part
+    with_jacobian = stable_step(k, c, m, "gauss-seidel", "hold", jacobian=True)
+    assert 4 * explicit < with_jacobian <= 2 * c / k * (1 + 1e-6)
 
 
 def bitwise_equal(a, b) -> None:

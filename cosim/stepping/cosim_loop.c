@@ -201,6 +201,10 @@ static int macro_step(hc_cosim_loop *L, mbs_data *d, const mbs_model *m, double 
         for (int j = 0; j < na; j++)   /* D at t_k+1 */
             FMU_CALL(HC_CALL_DIRECTIONAL, L->get_directional(L->component, L->ft_out_vr + j, 1, L->ft_in_vr + j, 1,
                                                              L->ft_seed, L->D + j));
+        for (int j = 0; j < na; j++) {   /* within +- D_max (numpy's maximum, then minimum) */
+            L->D[j] = L->D[j] > L->D_min[j] ? L->D[j] : L->D_min[j];
+            L->D[j] = L->D[j] < L->D_max[j] ? L->D[j] : L->D_max[j];
+        }
     }
     return HC_LOOP_OK;
 }

@@ -105,6 +105,7 @@ typedef struct {
     const unsigned int *ft_out_vr, *ft_in_vr;
     const double *ft_seed;
     double *D, *w_k, *w_km1, *dw;   /* [n_act] each */
+    const double *D_min, *D_max;    /* [n_act] the limits of D (schemes.py, read_feedthrough) */
     /* the loop's state between calls, [n_act] each */
     double *x, *xd;                 /* stroke and rate at the current step */
     double *F_k, *F_km1;            /* the FMU's forces at t_k and t_k-1 */

@@ -116,6 +116,7 @@ class CoSimulation:
         self.log = log
         self.stable_step: dict | None = None  # the last run's stable-step estimate (cosim/stepping/stability.py)
         self.feedthrough_bound = False  # the FMU's dF/dv pairs are bound (interface_jacobian)
+        self.drive_mass = np.full(self.n_act, np.inf)  # the mass each bound drive moves, at the start
 
     @staticmethod
     def _check_names(binding: Binding, slave) -> None:
@@ -476,7 +477,10 @@ class CoSimulation:
             return f"FMU {name} gives no directional derivatives (providesDirectionalDerivative=false)"
         if not hasattr(self.sim, "drive_damping"):
             return "the mechanics engine has no drive dampers (only the built-in multibody engine has)"
+        from cosim.stepping.stability import drive_masses
+
         self.slave.bind_feedthrough([a.force for a in self.binding.actuators], [a.rate for a in self.binding.actuators])
+        self.drive_mass = drive_masses(self)  # the damper limit's masses (cosim/stepping/schemes.py)
         self.feedthrough_bound = True
         return None
 

@@ -41,10 +41,12 @@ The force rules (what the mechanics use over the step):
 
 The interface Jacobian (option ``interface_jacobian``; docs/theory.md, "The interface
 Jacobian"): the FMU's force output F_j depends on the rate input v_j directly (the cylinder
-friction: a damper of slope D_j = ∂F_j/∂v_j, 3e5 N·s/m at rest for a 1 mm/s tanh band), and a
+friction: a damper of slope D_j = ∂F_j/∂v_j, F_C/v_t at rest for a tanh band v_t), and a
 force held over the step applies that damper explicitly, which rings at 1/(2H) once
 |D_j|·H exceeds the mass the drive moves. With the option, each macro step reads D_j from the
 FMU's directional derivative at t_k (fmi2GetDirectionalDerivative, one unit seed per pair) and
+(limited to DAMPER_LIMIT·m_j/H in size, m_j the mass the drive moves, so that RK4 integrates
+it stably; cosim/stepping/stability.py) and
 the mechanics integrate F_j(t) = F_mech,j + D_j·(v_j(t) − w_j,k) inside their RK4 stages (a
 linear damper of the kernel's drive, cosim/multibody/kernel.h), w_j,k the rate the FMU's F_j,k
 was computed at: the rate input at the end of its step (v + aH with input derivatives). Only
@@ -122,6 +124,12 @@ class LoopState:
         self.w_k = np.array(self.v_in)
         self.w_km1 = self.w_k.copy()
         self.dw = np.empty(na)
+        # |D| H / m ≤ DAMPER_LIMIT: inside RK4's stable range on the drive's mass (the rest stays explicit)
+        from cosim.stepping.stability import DAMPER_LIMIT
+
+        mass = np.asarray(getattr(cosim, "drive_mass", np.full(na, np.inf)), float)
+        self.D_max = DAMPER_LIMIT * mass / self.H
+        self.D_min = -self.D_max
         self.z, self.zd = sim.z, sim.zd
         self.z_save = np.empty_like(np.asarray(sim.z))
         self.zd_save = np.empty_like(np.asarray(sim.zd))
@@ -134,7 +142,13 @@ class LoopState:
             self.L_live, self.Ld_live = sim.drive_positions, sim.drive_rates
         self.kinematics()
         if self.jacobian:
-            slave.get_feedthrough()  # D at t_0: the FMU's state and inputs after initialization
+            self.read_feedthrough()  # D at t_0: the FMU's state and inputs after initialization
+
+    def read_feedthrough(self) -> None:
+        """D_j = ∂F_j/∂v_j from the FMU, limited to ± D_max,j."""
+        self.slave.get_feedthrough()
+        np.maximum(self.D, self.D_min, out=self.D)
+        np.minimum(self.D, self.D_max, out=self.D)
 
     def kinematics(self) -> None:
         """Stroke x and rate of each bound actuator at the current mechanical state."""
@@ -290,7 +304,7 @@ class CouplingStrategy:
         if s.jacobian:
             s.w_km1[:] = s.w_k
             s.fmu_rate(s.w_k)
-            s.slave.get_feedthrough()  # D at t_k+1
+            s.read_feedthrough()  # D at t_k+1
 
 
 @register("machine", "jacobi")

@@ -1,5 +1,8 @@
 """The stable-step estimate of an explicit coupling, before a run (docs/reliability.md).
 
+With the interface Jacobian (cosim/stepping/schemes.py) the mechanics integrate the damping
+(at most DAMPER_LIMIT m/H of it, inside RK4's stable range) themselves; the map says so.
+
 Each hydraulic–mechanical interface is read as one degree of freedom: the mass m the
 actuator moves (from the mechanics), the hydraulic stiffness k = Σ β A²/V of its chambers
 and the damping c = dF/dv of its force law (the friction slope), both from the FMU. Neither
@@ -16,28 +19,51 @@ import math
 
 import numpy as np
 
+DAMPER_LIMIT = 2.5  # the largest |D| H / m the mechanics' RK4 integrates (its real-axis bound is 2.785)
 PROBE_RATE = 0.05  # share of the friction's tanh velocity used as the probe rate (the slope's linear range)
 PROBE_SHORT = 1e-3  # share of H: the short probe step, over which the pressure barely moves
 
 
-def step_map(H: float, k: float, c: float, m: float, coupling: str, rule: str) -> np.ndarray:
-    """The macro-step matrix of the 1-DOF interface on (v_k, P_k, F_k, F_k−1): P the pressure
-    force (P' = −k v), F = P − c v what the FMU returns; the mechanics move with the held
-    force (F_k or 1.5 F_k − 0.5 F_k−1), the FMU sees the rate of t_k (jacobi) or the secant
-    rate of the mechanics' step (gauss-seidel)."""
+def _rk4_damped(v: float, force: float, d: float, m: float, H: float) -> tuple[float, float]:
+    """(v(H), x(H)/H) of one RK4 step of x' = v, m v' = force − d v from x = 0, v."""
+    if d == 0.0:  # a held force: exact
+        return v + H / m * force, v + 0.5 * H / m * force
+    f = lambda vs: (force - d * vs) / m  # noqa: E731
+    a1 = f(v)
+    a2 = f(v + 0.5 * H * a1)
+    a3 = f(v + 0.5 * H * a2)
+    a4 = f(v + H * a3)
+    x_rates = (v, v + 0.5 * H * a1, v + 0.5 * H * a2, v + H * a3)
+    return v + H / 6 * (a1 + 2 * a2 + 2 * a3 + a4), (x_rates[0] + 2 * x_rates[1] + 2 * x_rates[2] + x_rates[3]) / 6
+
+
+def interface_damping(c: float, m: float, H: float) -> float:
+    """The damping the interface Jacobian hands the mechanics: c, at most DAMPER_LIMIT m/H."""
+    return min(c, DAMPER_LIMIT * m / H)
+
+
+def step_map(H: float, k: float, c: float, m: float, coupling: str, rule: str, jacobian: bool = False) -> np.ndarray:
+    """The macro-step matrix of the 1-DOF interface on (v_k, P_k, G_k, G_k−1): P the pressure
+    force (P' = −k v), F = P − c w what the FMU returns (w the rate it saw: v of t_k for
+    jacobi, the end rate for gauss-seidel), G = F + d w its part the coupling holds
+    (d = 0, or the interface Jacobian's damping ``interface_damping``); the mechanics move
+    with G_k or 1.5 G_k − 0.5 G_k−1, minus d v integrated in their RK4 step, the FMU's
+    pressure sees the rate of t_k (jacobi) or the secant rate of the mechanics' step."""
+    d = interface_damping(c, m, H) if jacobian else 0.0
     M = np.empty((4, 4))
     for j in range(4):
-        v, P, F, Fm1 = np.eye(4)[j]
-        Fu = F if rule == "hold" else 1.5 * F - 0.5 * Fm1
-        v1 = v + H / m * Fu
-        rate = v if coupling == "jacobi" else v + 0.5 * H / m * Fu
-        P1 = P - k * H * rate
-        F1 = P1 - c * (v if coupling == "jacobi" else v1)
-        M[:, j] = (v1, P1, F1, F)
+        v, P, G, Gm1 = np.eye(4)[j]
+        Gu = G if rule == "hold" else 1.5 * G - 0.5 * Gm1
+        v1, secant = _rk4_damped(v, Gu, d, m, H)
+        P1 = P - k * H * (v if coupling == "jacobi" else secant)
+        G1 = P1 - (c - d) * (v if coupling == "jacobi" else v1)
+        M[:, j] = (v1, P1, G1, G)
     return M
 
 
-def stable_step(k: float, c: float, m: float, coupling: str = "gauss-seidel", rule: str = "extrapolate") -> float:
+def stable_step(
+    k: float, c: float, m: float, coupling: str = "gauss-seidel", rule: str = "extrapolate", jacobian: bool = False
+) -> float:
     """The longest macro step whose map has spectral radius ≤ 1 (module text); inf when none
     up to 100/ω is unstable, 0 when already 1e-4/ω is. Its check is the closed form of
     gauss-seidel/hold, min(2c/k, 2m/c) (docs/reliability.md)."""
@@ -47,7 +73,7 @@ def stable_step(k: float, c: float, m: float, coupling: str = "gauss-seidel", ru
         return math.inf
 
     def stable(H):
-        return max(abs(np.linalg.eigvals(step_map(H, k, c, m, coupling, rule)))) <= 1.0 + 1e-9
+        return max(abs(np.linalg.eigvals(step_map(H, k, c, m, coupling, rule, jacobian)))) <= 1.0 + 1e-9
 
     grid = scale * np.logspace(-4, 2, 121)
     lo = 0.0
@@ -66,7 +92,7 @@ def stable_step(k: float, c: float, m: float, coupling: str = "gauss-seidel", ru
     return lo
 
 
-def _drive_masses(cosim) -> np.ndarray:
+def drive_masses(cosim) -> np.ndarray:
     """The mass (or inertia) each bound drive moves: h·δF / δ(rate) after one short step from
     rest, the mechanics put back where they were."""
     sim = cosim.sim
@@ -158,10 +184,11 @@ def estimate(cosim, H: float, scheme) -> dict | None:
         return None
     if kc is None:
         return None
-    masses = _drive_masses(cosim)
+    masses = drive_masses(cosim)
+    jacobian = bool(scheme.interface_jacobian and getattr(cosim, "feedthrough_bound", False))
     rows = []
     for a, (k, c), m in zip(cosim.binding.actuators, kc, masses, strict=True):
-        h = float(stable_step(k, c, m, scheme.coupling, scheme.forces)) if math.isfinite(m) else math.inf
+        h = float(stable_step(k, c, m, scheme.coupling, scheme.forces, jacobian)) if math.isfinite(m) else math.inf
         rows.append(
             {
                 "name": a.actuator,
