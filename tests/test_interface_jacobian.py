@@ -126,3 +126,22 @@ def test_the_dampers_end_with_the_run(jib_fmu):
         cs.start()
         cs.run(commands, 0.05, 1e-3, Scheme(interface_jacobian=True))
         assert np.all(cs.sim.drive_damping == 0.0)
+
+
+def test_the_command_line_option(jib_fmu, tmp_path, capsys):
+    import json
+
+    from cosim.cli.main import main
+
+    common = ["run", "--duration", "0.05", "--no-progress", "--no-plots"]
+    assert main([*common, "--fmu", str(jib_fmu), "--interface-jacobian", "on", "-o", str(tmp_path / "on")]) == 0
+    summary = json.loads((tmp_path / "on" / "summary.json").read_text())
+    assert summary["interface_jacobian"] == "on" and summary["scheme"].endswith("with interface Jacobian")
+    assert main([*common, "--fmu", str(jib_fmu), "--interface-jacobian", "off", "-o", str(tmp_path / "off")]) == 0
+    assert "interface_jacobian" not in json.loads((tmp_path / "off" / "summary.json").read_text())
+    capsys.readouterr()
+    # an option of the co-simulation coupling: refused where it would do nothing, one message, exit 2
+    code = main([*common, "--coupling", "monolithic", "--interface-jacobian", "on", "-o", str(tmp_path / "m")])
+    err = capsys.readouterr().err
+    assert code == 2 and "--interface-jacobian does nothing" in err and err.count("\n") == 1
+    assert not (tmp_path / "m").exists()
