@@ -353,11 +353,15 @@ def _kernel_buffers(model, sim) -> tuple[list[str], list[str], dict[str, int]]:
     # workspace buffers, sized as the Simulator sizes them (its own allocation is the reference)
     work = {"t": 1, "zdd": nd1, "lambda": int(sim._lambda.size), **{k: int(v.size) for k, v in sim._ws.items()}}
     in_model = {"z": "z", "zd": "zd", "actuator_force": "drive_force"}  # kernel pointer -> ModelData field
+    # the co-simulation master's drive dampers (kernel.h): none in a mechanics FMU, whose drives take forces only
+    unused = {"drive_damping", "drive_rate_ref"}
     ints = []
     binds = []
     for name, f in ffi.typeof("mbs_data").fields:
         if f.type.cname == "int":
             ints.append(name)
+        elif name in unused:
+            binds.append(f"    d->{name} = (double *)0;")
         elif name in in_model:
             binds.append(f"    d->{name} = m->{in_model[name]};")
         elif name in work:
