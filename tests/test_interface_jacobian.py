@@ -9,6 +9,9 @@ derivatives runs as without the option."""
 
 from __future__ import annotations
 
+import zipfile
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -102,15 +105,21 @@ def test_scattered_drives_and_a_motor_alike():
     bitwise_equal(run_cosim(EXCAVATOR, loop="python", **kw), run_cosim(EXCAVATOR, loop="compiled", **kw))
 
 
-def test_an_fmu_without_directional_derivatives_runs_as_before(jib_fmu, monkeypatch):
-    kw = dict(fmu=jib_fmu, inputs=Commands({"lift.u": Step(10.0, 0.05)}), duration=0.2, plots=False, progress=False)
-    before = run_cosim(**kw)
-    monkeypatch.setattr(FmuSlave, "provides_directional_derivative", property(lambda self: False))
+def test_an_fmu_without_directional_derivatives_runs_as_before(build_fmu_factory):
+    # the air spring's FMU (tests/models_cosim) has a viscous damper in its force and no
+    # directional derivatives: D stays 0, the rows are those of the explicit coupling
+    here = Path(__file__).parent / "models_cosim"
+    fmu = build_fmu_factory(here / "air_spring" / "air_spring.toml")
+    with zipfile.ZipFile(fmu) as archive:
+        assert 'providesDirectionalDerivative="true"' not in archive.read("modelDescription.xml").decode()
+    kw = dict(fmu=fmu, inputs={"valve.signal": Step(2.0, 0.05)}, duration=0.2, plots=False, progress=False)
+    before = run_cosim(here / "boom_air_spring.toml", **kw)
     for loop in ("python", "compiled"):
-        r = run_cosim(**kw, interface_jacobian=True, loop=loop)
+        r = run_cosim(here / "boom_air_spring.toml", **kw, interface_jacobian=True, loop=loop)
         bitwise_equal(before, r)
         assert r.summary["interface_jacobian"].startswith("no effect: FMU ")
         assert r.summary["energy"]["available"]  # the explicit coupling's energy section stays
+    assert np.ptp(before["air_spring.strokeRate"]) > 1e-3  # the valve moves the boom: the damper acts
 
 
 def test_the_dampers_end_with_the_run(jib_fmu):
