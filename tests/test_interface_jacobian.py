@@ -84,7 +84,9 @@ def bitwise_equal(a, b) -> None:
     assert np.array_equal(a.data.view(np.uint64), b.data.view(np.uint64))
 
 
-@pytest.mark.parametrize("scheme", ["gauss-seidel", "gauss-seidel/hold", "jacobi", "gauss-seidel/extrapolate+1"])
+@pytest.mark.parametrize(
+    "scheme", ["gauss-seidel", "gauss-seidel/hold", "jacobi", "gauss-seidel/extrapolate+1", "jacobi/hold+2"]
+)
 def test_the_compiled_loop_makes_the_python_steps_bit_for_bit(jib_fmu, scheme):
     # a valve sine makes the cylinders reverse through the friction's tanh band
     inputs = Commands({"lift.u": Sine(8.0, 5.0), "tilt.u": Step(-6.0, 0.1)})
