@@ -79,6 +79,24 @@ def test_the_stable_step_map_reads_the_damper_as_integrated():
     assert 4 * explicit < with_jacobian <= 2 * c / k * (1 + 1e-6)
 
 
+def test_the_stable_step_warning_names_the_option():
+    """At 1 ms the excavator's bucket exceeds the explicit coupling's estimate (its damper's
+    bound); the warning says the option's estimate, and with the option there is none."""
+    said: list[str] = []
+    kw = dict(inputs=Commands({}), duration=0.01, plots=False, progress=False, log=said.append)
+    off = run_cosim(EXCAVATOR, **kw)
+    est = off.summary["stable_step"]
+    assert est["limit_s"] < 1e-3 < est["limit_with_interface_jacobian_s"]
+    assert any("exceeds the estimated stable step" in m and "--interface-jacobian on" in m for m in said), said
+    said.clear()
+    on = run_cosim(EXCAVATOR, **kw, interface_jacobian=True)
+    assert (
+        on.summary["stable_step"]["limit_s"] > 1e-3
+        and "limit_with_interface_jacobian_s" not in on.summary["stable_step"]
+    )
+    assert not any("exceeds the estimated stable step" in m for m in said), said
+
+
 def bitwise_equal(a, b) -> None:
     assert a.columns == b.columns and a.data.shape == b.data.shape and a.data.shape[0] > 1
     assert np.array_equal(a.data.view(np.uint64), b.data.view(np.uint64))

@@ -502,6 +502,9 @@ class CoSimulation:
                 f"warning: macro step {H:g} s exceeds the estimated stable step {est['limit_s']:.3g} s of "
                 f"scheme {scheme.name} at actuator {est['actuator']} (docs/reliability.md)"
             )
+            with_jacobian = est.get("limit_with_interface_jacobian_s", 0.0)
+            if H <= with_jacobian:
+                text += f"; with --interface-jacobian on it is {with_jacobian:.3g} s (docs/theory.md)"
             (self.log or (lambda m: print(m, file=sys.stderr)))(text)
         return est
 

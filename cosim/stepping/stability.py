@@ -175,7 +175,9 @@ def _tanh_velocity(cosim, a) -> float:
 
 def estimate(cosim, H: float, scheme) -> dict | None:
     """{'limit_s', 'actuator', 'actuators': [{name, stiffness_N_per_m, damping_N_s_per_m,
-    mass_kg, stable_step_s}]} for the run's scheme, or None when the FMU cannot be probed."""
+    mass_kg, stable_step_s}]} for the run's scheme, or None when the FMU cannot be probed; for
+    a run without the interface Jacobian whose FMU and mechanics could take it, also the limit
+    with it ('limit_with_interface_jacobian_s', per actuator 'stable_step_with_interface_jacobian_s')."""
     from cosim.errors import CosimError
 
     try:
@@ -201,4 +203,15 @@ def estimate(cosim, H: float, scheme) -> dict | None:
     worst = min(rows, key=lambda r: r["stable_step_s"]) if rows else None
     if worst is None or not math.isfinite(worst["stable_step_s"]):
         return None
-    return {"limit_s": worst["stable_step_s"], "actuator": worst["name"], "actuators": rows}
+    out = {"limit_s": worst["stable_step_s"], "actuator": worst["name"], "actuators": rows}
+    if (
+        not jacobian
+        and getattr(cosim.slave, "provides_directional_derivative", False)
+        and hasattr(cosim.sim, "drive_damping")
+    ):
+        # what the interface Jacobian would allow (the option's hint when H exceeds the estimate)
+        for r, (k, c), m in zip(rows, kc, masses, strict=True):
+            h = stable_step(k, c, m, scheme.coupling, scheme.forces, True) if math.isfinite(m) else math.inf
+            r["stable_step_with_interface_jacobian_s"] = float(h)
+        out["limit_with_interface_jacobian_s"] = min(r["stable_step_with_interface_jacobian_s"] for r in rows)
+    return out
