@@ -473,7 +473,9 @@ class CoSimulation:
         if self.feedthrough_bound:
             return None
         name = Path(str(getattr(self.slave, "path", "the FMU"))).name
-        if not getattr(self.slave, "provides_directional_derivative", False):
+        if not hasattr(self.slave, "provides_directional_derivative"):
+            return f"FMU {name}: its slave (FMI 3.0, or a worker process) does not ask for directional derivatives"
+        if not self.slave.provides_directional_derivative:
             return f"FMU {name} gives no directional derivatives (providesDirectionalDerivative=false)"
         if not hasattr(self.sim, "drive_damping"):
             return "the mechanics engine has no drive dampers (only the built-in multibody engine has)"
