@@ -58,11 +58,12 @@ def test_the_damper_limit_keeps_rk4_stable_at_a_longer_step(monkeypatch):
     """At 2 ms the bucket's |D| H / m is about 4, beyond RK4's real-axis bound 2.785: the
     damper handed to the mechanics is limited to 2.5 m/H (the rest stays explicit) and the
     machine stays at rest; without the limit RK4 itself rings."""
-    from cosim.stepping import stability
+    from cosim.stepping import schemes, stability
 
     limited = stroke_rates(at_rest(True, macro_step=2e-3))
     assert all(v < REST_RATE for v in limited.values()), limited
-    monkeypatch.setattr(stability, "DAMPER_LIMIT", np.inf)
+    for module in (schemes, stability):
+        monkeypatch.setattr(module, "DAMPER_LIMIT", np.inf)
     unlimited = stroke_rates(at_rest(True, macro_step=2e-3))
     assert unlimited["bucket.strokeRate"] > 10 * REST_RATE, unlimited
 

@@ -44,12 +44,11 @@ Jacobian"): the FMU's force output F_j depends on the rate input v_j directly (t
 friction: a damper of slope D_j = ∂F_j/∂v_j, F_C/v_t at rest for a tanh band v_t), and a
 force held over the step applies that damper explicitly, which rings at 1/(2H) once
 |D_j|·H exceeds the mass the drive moves. With the option, each macro step reads D_j from the
-FMU's directional derivative at t_k (fmi2GetDirectionalDerivative, one unit seed per pair) and
-(limited to DAMPER_LIMIT·m_j/H in size, m_j the mass the drive moves, so that RK4 integrates
-it stably; cosim/stepping/stability.py) and
-the mechanics integrate F_j(t) = F_mech,j + D_j·(v_j(t) − w_j,k) inside their RK4 stages (a
-linear damper of the kernel's drive, cosim/multibody/kernel.h), w_j,k the rate the FMU's F_j,k
-was computed at: the rate input at the end of its step (v + aH with input derivatives). Only
+FMU's directional derivative at t_k (fmi2GetDirectionalDerivative, one unit seed per pair),
+limits its size to DAMPER_LIMIT·m_j/H (m_j the mass the drive moves, so that RK4 integrates it
+stably; cosim/stepping/stability.py), and the mechanics integrate
+F_j(t) = F_mech,j + D_j·(v_j(t) − w_j,k) inside their RK4 stages (a linear damper of the
+kernel's drive, cosim/multibody/kernel.h), w_j,k the rate the FMU's F_j,k was computed at: the rate input at the end of its step (v + aH with input derivatives). Only
 the part of F that does not come through D is extrapolated, F_k + (ΔF_k − D_j·Δw_k)/2, and the
 corrections use the trapezoidal rate (w_k + w_k+1)/2 as the damper's reference. An FMU
 without directional derivatives (or mechanics without drive dampers) keeps D = 0: the
@@ -73,6 +72,7 @@ import numpy as np
 
 from cosim.errors import CosimError
 from cosim.stepping.protocol import register, registered
+from cosim.stepping.stability import DAMPER_LIMIT
 
 FORCE_RULES = ("hold", "extrapolate")
 MAX_CORRECTIONS = 5
@@ -125,8 +125,6 @@ class LoopState:
         self.w_km1 = self.w_k.copy()
         self.dw = np.empty(na)
         # |D| H / m ≤ DAMPER_LIMIT: inside RK4's stable range on the drive's mass (the rest stays explicit)
-        from cosim.stepping.stability import DAMPER_LIMIT
-
         mass = np.asarray(getattr(cosim, "drive_mass", np.full(na, np.inf)), float)
         self.D_max = DAMPER_LIMIT * mass / self.H
         self.D_min = -self.D_max
