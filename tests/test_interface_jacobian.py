@@ -80,6 +80,16 @@ def test_the_stable_step_map_reads_the_damper_as_integrated():
     assert 4 * explicit < with_jacobian <= 2 * c / k * (1 + 1e-6)
 
 
+def test_a_worker_process_fmu_runs_without_it(jib_fmu, monkeypatch):
+    monkeypatch.setenv("HYDROCOSIM_ISOLATE", "always")
+    kw = dict(fmu=jib_fmu, inputs=Commands({"lift.u": Step(10.0, 0.02)}), duration=0.05, plots=False, progress=False)
+    r = run_cosim(**kw, interface_jacobian=True)
+    assert (
+        r.summary["interface_jacobian"].startswith("no effect:") and "worker process" in r.summary["interface_jacobian"]
+    )
+    bitwise_equal(run_cosim(**kw), r)
+
+
 def test_the_stable_step_warning_names_the_option():
     """At 1 ms the excavator's bucket exceeds the explicit coupling's estimate (its damper's
     bound); the warning says the option's estimate, and with the option there is none."""
@@ -175,3 +185,17 @@ def test_the_command_line_option(jib_fmu, tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "--interface-jacobian does nothing" in err and err.count("\n") == 1
     assert not (tmp_path / "m").exists()
+
+
+def test_an_fmi3_fmu_gives_its_directional_derivatives_too(jib_fmu, tmp_path):
+    """fmi3GetDirectionalDerivative, also through the compiled loop's FMI 3.0 shim: the FMI 3.0
+    twin of the crane's hydraulics runs with the option as the FMI 2.0 one does, bit for bit."""
+    from fmu_build.build import build_fmu
+
+    fmu3 = build_fmu("jib-hydraulics", tmp_path, preset="oil-1.9", fmi_version=3)
+    inputs = Commands({"lift.u": Sine(8.0, 5.0), "tilt.u": Step(-6.0, 0.1)})
+    kw = dict(inputs=inputs, duration=0.2, scheme="jacobi", interface_jacobian=True, plots=False, progress=False)
+    runs = [run_cosim(fmu=f, loop=loop, **kw) for f in (jib_fmu, fmu3) for loop in ("python", "compiled")]
+    assert all(r.summary["interface_jacobian"] == "on" for r in runs)
+    for r in runs[1:]:
+        bitwise_equal(runs[0], r)

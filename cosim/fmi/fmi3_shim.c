@@ -12,6 +12,8 @@ typedef int (*f3_get_float64)(void *, const uint32_t *, size_t, double *, size_t
 typedef int (*f3_do_step)(void *, double, double, bool, bool *, bool *, bool *, double *);
 typedef int (*f3_get_state)(void *, void **);
 typedef int (*f3_set_state)(void *, void *);
+typedef int (*f3_directional)(void *, const uint32_t *, size_t, const uint32_t *, size_t, const double *, size_t,
+                              double *, size_t);
 
 typedef struct {
     void *instance;
@@ -22,6 +24,7 @@ typedef struct {
     f3_set_state set_state;
     bool *event_handling_needed, *terminate, *early_return;
     double *last_successful_time;
+    f3_directional get_directional;
 } hc_fmi3_shim;
 
 enum { DISCARD = 2, ERROR = 3 };
@@ -59,4 +62,12 @@ int hc_fmi3_get_state(void *c, void **state) {
 int hc_fmi3_set_state(void *c, void *state) {
     const hc_fmi3_shim *s = c;
     return s->set_state(s->instance, state);
+}
+
+/* fmi2GetDirectionalDerivative's signature: the seed has one entry per known, the result one per unknown */
+int hc_fmi3_get_directional(void *c, const unsigned int *vr_unknown, size_t n_unknown, const unsigned int *vr_known,
+                            size_t n_known, const double *seed, double *value) {
+    const hc_fmi3_shim *s = c;
+    return s->get_directional(s->instance, (const uint32_t *)vr_unknown, n_unknown, (const uint32_t *)vr_known,
+                              n_known, seed, n_known, value, n_unknown);
 }

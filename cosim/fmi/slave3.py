@@ -63,11 +63,15 @@ FMI3_NAME = {
     "fmi2DoStep": "fmi3DoStep",
     "fmi2GetFMUstate": "fmi3GetFMUState",
     "fmi2SetFMUstate": "fmi3SetFMUState",
+    "fmi2GetDirectionalDerivative": "fmi3GetDirectionalDerivative",
 }
 
 _ARRAY_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p, c_size_t)
 _DO_STEP = CFUNCTYPE(c_int, c_void_p, c_double, c_double, c_bool, c_void_p, c_void_p, c_void_p, c_void_p)
 _STATE_CALL = CFUNCTYPE(c_int, c_void_p, c_void_p)
+_DIRECTIONAL_CALL = CFUNCTYPE(
+    c_int, c_void_p, c_void_p, c_size_t, c_void_p, c_size_t, c_void_p, c_size_t, c_void_p, c_size_t
+)
 
 
 def _raw(function, prototype):
@@ -249,6 +253,18 @@ class _TypedCalls:
         return [bool(v) for v in self._get(vrs)]
 
 
+def _provides_directional_derivatives(folder: Path) -> bool:
+    """The CoSimulation element's providesDirectionalDerivatives (fmpy's model description does
+    not carry it for FMI 3.0), from the unpacked modelDescription.xml."""
+    from xml.etree import ElementTree
+
+    try:
+        element = ElementTree.parse(folder / "modelDescription.xml").getroot().find("CoSimulation")
+    except (OSError, ElementTree.ParseError):
+        return False
+    return element is not None and element.get("providesDirectionalDerivatives") in ("true", "1")
+
+
 class _Shim(ctypes.Structure):
     """hc_fmi3_shim of cosim/fmi/fmi3_shim.c: the instance, its functions, fmi3DoStep's flags."""
 
@@ -265,6 +281,7 @@ class _Shim(ctypes.Structure):
             "terminate",
             "early_return",
             "last_successful_time",
+            "get_directional",
         )
     ]
 
@@ -346,6 +363,7 @@ class Fmu3Slave:
         self._tmp = folder if owned else None  # removed by close
         self.variables = {v.name: v for v in md.modelVariables}
         self.fmi3_types = {v.name: v.type for v in raw.modelVariables}
+        self._provides_derivatives = _provides_directional_derivatives(folder)
         self.guid = md.guid
         self.log: deque[str] = deque(maxlen=20)
         self.instance = instance_name
@@ -405,6 +423,8 @@ class Fmu3Slave:
         self._do_step = _raw(dll.fmi3DoStep, _DO_STEP)
         self._get_state = _raw(dll.fmi3GetFMUState, _STATE_CALL)
         self._set_state = _raw(dll.fmi3SetFMUState, _STATE_CALL)
+        self._directional = _raw(dll.fmi3GetDirectionalDerivative, _DIRECTIONAL_CALL)
+        self.feedthrough = np.zeros(0)  # bind_feedthrough: dF_j/dv_j of the bound pairs
 
     # ---- names ------------------------------------------------------------
     def variable(self, name: str, causality: tuple[str, ...] | None = None, role: str = "variable"):
@@ -428,6 +448,42 @@ class Fmu3Slave:
     @property
     def can_rollback(self) -> bool:
         return bool(self.model_description.coSimulation.canGetAndSetFMUstate)
+
+    @property
+    def provides_directional_derivative(self) -> bool:
+        """The FMU answers fmi3GetDirectionalDerivative (providesDirectionalDerivatives)."""
+        return self._provides_derivatives
+
+    def bind_feedthrough(self, outputs: list[str], inputs: list[str]) -> None:
+        """FmuSlave.bind_feedthrough: the pairs (output j, input j) of ``get_feedthrough``, Float64."""
+        pairs = [
+            (self.variable(o, ("output",), "output"), self.variable(i, ("input",), "input"))
+            for o, i in zip(outputs, inputs, strict=True)
+        ]
+        for v in (v for pair in pairs for v in pair):
+            if self.fmi3_types[v.name] != "Float64":
+                raise CosimError(
+                    f"FMU {self.path.name}: {v.name} is {self.fmi3_types[v.name]}; the interface Jacobian reads Float64 pairs"
+                )
+        n = len(pairs)
+        self._ft_out_vr = (c_uint32 * n)(*[o.valueReference for o, _ in pairs])
+        self._ft_in_vr = (c_uint32 * n)(*[i.valueReference for _, i in pairs])
+        self._ft_seed = (c_double * 1)(1.0)
+        self._ft_buf = (c_double * n)()
+        self.feedthrough = np.ctypeslib.as_array(self._ft_buf) if n else np.zeros(0)
+        out0, in0, buf0 = (ctypes.addressof(a) for a in (self._ft_out_vr, self._ft_in_vr, self._ft_buf))
+        seed, size_vr, size_real = ctypes.addressof(self._ft_seed), ctypes.sizeof(c_uint32), ctypes.sizeof(c_double)
+        self._args_ft = [
+            (self._component, out0 + j * size_vr, 1, in0 + j * size_vr, 1, seed, 1, buf0 + j * size_real, 1)
+            for j in range(n)
+        ]
+
+    def get_feedthrough(self) -> None:
+        """fmi3GetDirectionalDerivative of each bound pair, at the FMU's current state and inputs."""
+        for args in self._args_ft:
+            status = self._directional(*args)
+            if status > WARNING:
+                self._fail("fmi3GetDirectionalDerivative", status)
 
     # ---- one-off calls ----------------------------------------------------
     def set_parameters(self, values: dict[str, float]) -> None:
@@ -582,6 +638,7 @@ class Fmu3Slave:
             address(self._get_state),
             address(self._set_state),
             *self._flag_args,
+            address(self._directional),
         )
         (_, args_in), (_, args_out) = self._in.direct, self._out.direct
         return {
@@ -599,6 +656,17 @@ class Fmu3Slave:
             "out_vr": args_out[1],
             "outputs": args_out[3],
             "n_out": len(self.output_names),
+            **(
+                {
+                    "get_directional": address(lib.hc_fmi3_get_directional),
+                    "ft_out_vr": ctypes.addressof(self._ft_out_vr),
+                    "ft_in_vr": ctypes.addressof(self._ft_in_vr),
+                    "ft_seed": ctypes.addressof(self._ft_seed),
+                    "feedthrough": ctypes.addressof(self._ft_buf),
+                }
+                if self.feedthrough.size
+                else {}
+            ),
         }
 
     def _log_text(self) -> str:

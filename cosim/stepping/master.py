@@ -474,7 +474,7 @@ class CoSimulation:
             return None
         name = Path(str(getattr(self.slave, "path", "the FMU"))).name
         if not hasattr(self.slave, "provides_directional_derivative"):
-            return f"FMU {name}: its slave (FMI 3.0, or a worker process) does not ask for directional derivatives"
+            return f"FMU {name}: its slave (a worker process) does not ask for directional derivatives"
         if not self.slave.provides_directional_derivative:
             return f"FMU {name} gives no directional derivatives (providesDirectionalDerivative=false)"
         if not hasattr(self.sim, "drive_damping"):

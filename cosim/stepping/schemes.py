@@ -44,7 +44,7 @@ Jacobian"): the FMU's force output F_j depends on the rate input v_j directly (t
 friction: a damper of slope D_j = ∂F_j/∂v_j, F_C/v_t at rest for a tanh band v_t), and a
 force held over the step applies that damper explicitly, which rings at 1/(2H) once
 |D_j|·H exceeds the mass the drive moves. With the option, each macro step reads D_j from the
-FMU's directional derivative at t_k (fmi2GetDirectionalDerivative, one unit seed per pair),
+FMU's directional derivative at t_k (fmi2/fmi3GetDirectionalDerivative, one unit seed per pair),
 limits its size to DAMPER_LIMIT·m_j/H (m_j the mass the drive moves, so that RK4 integrates it
 stably; cosim/stepping/stability.py), and the mechanics integrate
 F_j(t) = F_mech,j + D_j·(v_j(t) − w_j,k) inside their RK4 stages (a linear damper of the
