@@ -199,3 +199,22 @@ def test_an_fmi3_fmu_gives_its_directional_derivatives_too(jib_fmu, tmp_path):
     assert all(r.summary["interface_jacobian"] == "on" for r in runs)
     for r in runs[1:]:
         bitwise_equal(runs[0], r)
+
+
+def test_the_mechanics_work_is_the_kinetic_energy_gained():
+    """With the option the force changes inside the step (F_mech + D (v − w)); the energy
+    section sums its work: on the trust machine (a slider on a cylinder, viscous friction, no
+    gravity: tests/models_trust) that is the slider's kinetic energy gained."""
+    import tomllib
+
+    here = Path(__file__).parent / "models_trust"
+    m = tomllib.loads((here / "mass_cylinder.toml").read_text())["bodies"][0]["mass"]
+    kw = dict(macro_step=1e-4, duration=0.05, plots=False, progress=False, log=lambda s: None)
+    r = run_cosim(here / "mass_cylinder.toml", interface_jacobian=True, **kw)
+    assert r.summary["interface_jacobian"] == "on"
+    e = r.summary["energy"]["actuators"]["cyl"]
+    v = r["cyl.strokeRate"]
+    gained = 0.5 * m * (v[-1] ** 2 - v[0] ** 2)
+    assert abs(gained) > 1e-5  # it moved
+    assert e["mechanics_work_J"] == pytest.approx(gained, rel=1e-4)
+    assert abs(e["relative_residual"]) < 1e-2  # the FMU's and the mechanics' work agree

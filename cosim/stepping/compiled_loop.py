@@ -139,7 +139,7 @@ class CompiledLoop:
             L.ft_in_vr = ffi.cast("unsigned int *", fmu["ft_in_vr"])
             L.ft_seed = ffi.cast("double *", fmu["ft_seed"])
             L.D = ffi.cast("double *", fmu["feedthrough"])
-            for field in ("w_k", "w_km1", "dw", "D_min", "D_max"):
+            for field in ("w_k", "w_km1", "dw", "D_min", "D_max", "mech_work"):
                 setattr(L, field, ptr(getattr(state, field)))
         mb = multibody_handles(cosim.sim)
         L.mb_model = ffi.cast("void *", mb["model"])

@@ -89,6 +89,22 @@ static void fmu_rate(const hc_cosim_loop *L, const double *v_in, double H, doubl
     }
 }
 
+/* The step's work on the mechanics, F_mech dx + D (H (v_k^2 + v_k v_k+1 + v_k+1^2)/3 - w dx)
+ * (schemes.py, add_mechanics_work), in its order of operations. */
+static void add_mechanics_work(hc_cosim_loop *L, const double *x_in, double H) {
+    for (int j = 0; j < L->n_act; j++) {
+        const double dx = L->x[j] - x_in[j];
+        double q = L->xd_k[j] * L->xd_k[j];
+        q = q + L->xd_k[j] * L->xd[j];
+        q = q + L->xd[j] * L->xd[j];
+        q = q * (H / 3.0);
+        q = q - L->w_k[j] * dx;
+        q = q * L->D[j];
+        q = q + L->F_mech[j] * dx;
+        L->mech_work[j] = L->mech_work[j] + q;
+    }
+}
+
 /* one macro step from t (schemes.py: Jacobi.step / GaussSeidel.step, the forces rule,
  * the corrections) */
 static int macro_step(hc_cosim_loop *L, mbs_data *d, const mbs_model *m, double t, const double *command) {
@@ -150,6 +166,7 @@ static int macro_step(hc_cosim_loop *L, mbs_data *d, const mbs_model *m, double 
         MECHANICS_STEP();
         kinematics(L, d);
     }
+    if (L->jacobian && !L->corrections) add_mechanics_work(L, x_in, H);
     FMU_CALL(HC_CALL_GET_REAL, L->get_real(L->component, L->out_vr, L->n_out, L->outputs));
     for (int c = 0; c < L->corrections; c++) {
         /* roll both sides back; redo with trapezoidal forces and the corrected secant rate */

@@ -106,6 +106,7 @@ typedef struct {
     const double *ft_seed;
     double *D, *w_k, *w_km1, *dw;   /* [n_act] each */
     const double *D_min, *D_max;    /* [n_act] the limits of D (schemes.py, read_feedthrough) */
+    double *mech_work;              /* [n_act] the work on the mechanics, summed (without corrections) */
     /* the loop's state between calls, [n_act] each */
     double *x, *xd;                 /* stroke and rate at the current step */
     double *F_k, *F_km1;            /* the FMU's forces at t_k and t_k-1 */

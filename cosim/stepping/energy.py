@@ -5,7 +5,9 @@ k → k+1, with F the FMU's force output and x the stroke in the rows:
 * the work the FMU sees: ½ (F_k + F_k+1) · d_k, d_k its own motion over the step (the
   mechanics' Δx_k for gauss-seidel, H ẋ_k for jacobi: ``fmu_displacement`` of the scheme);
 * the work the mechanics receive: F_held,k · Δx_k, exact for the force the scheme held over
-  the step (``held_forces``);
+  the step (``held_forces``); with the interface Jacobian, whose force F_mech + D (v − w)
+  changes inside the step, the sum the step loop keeps of F_mech Δx + D (∫v² dt − w Δx)
+  (cosim/stepping/schemes.py, ``add_mechanics_work``);
 * their difference, the coupling's energy residual (docs/reliability.md), and where the FMU
   has the cylinder's areas and both chamber pressures are recorded, the piston work
   ∫ (p_A A_A − p_B A_B) · v dt, whose excess over the FMU's work is friction and end stops.
@@ -22,7 +24,7 @@ import numpy as np
 class InterfaceEnergy:
     """Running sums of the module text over the blocks of rows of one run."""
 
-    def __init__(self, cosim, strategy, cols: list[str], H: float, record_every: int) -> None:
+    def __init__(self, cosim, strategy, cols: list[str], H: float, record_every: int, state=None) -> None:
         self.strategy, self.H = strategy, H
         self.names = [a.actuator for a in cosim.binding.actuators]
         self.reason = (
@@ -30,10 +32,10 @@ class InterfaceEnergy:
             if record_every != 1
             else "not for a scheme with corrections"
             if strategy.corrections
-            else "not with the interface Jacobian (the mechanics' force F + D (v − w) changes inside the step)"
-            if strategy.scheme.interface_jacobian and getattr(cosim, "feedthrough_bound", False)
             else None
         )
+        # with the interface Jacobian the force changes inside the step: the loop sums its work
+        self.loop_work = state.mech_work if state is not None and getattr(state, "jacobian", False) else None
         col = {c: i for i, c in enumerate(cols)}
         self.c_x = np.array([col[f"{n}.stroke"] for n in self.names], int)
         self.c_v = np.array([col[f"{n}.strokeRate"] for n in self.names], int)
@@ -76,6 +78,8 @@ class InterfaceEnergy:
         """The summary's ``energy`` section."""
         if self.reason is not None:
             return {"available": False, "reason": self.reason}
+        if self.loop_work is not None:
+            self.mech = np.array(self.loop_work)
         out = {}
         for i, n in enumerate(self.names):
             e = {

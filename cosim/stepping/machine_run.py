@@ -73,7 +73,7 @@ class MachineRun:
         self.block_k = np.zeros(self.block_steps, dtype=np.intp)  # macro-step index of each row
         self.kept = RowKeeper(self.nc, memory_rows) if keep_in_memory else None
         self.p_min, self.p_max = cosim.pressure_limits()
-        self.energy = InterfaceEnergy(cosim, strategy, self.cols, H, record_every)
+        self.energy = InterfaceEnergy(cosim, strategy, self.cols, H, record_every, state)
         self.error: DivergenceError | None = None
         self.snapshots: list[tuple[float, dict, dict]] = []
         self.snap_steps = sorted({min(n_steps, max(0, int(round((s - self.t0) / H)))) for s in snapshot_times})
@@ -513,7 +513,7 @@ class StepRedo:
     def __init__(self, cosim, state) -> None:
         self.slave, self.sim = cosim.slave, cosim.sim
         self._live = (state.x, state.xd, state.F_k, state.F_km1, state.xd_k, cosim.slave.outputs, state.D, state.w_k)
-        self._live += (state.w_km1,)
+        self._live += (state.w_km1, state.mech_work)
         self._saved = tuple(np.array(a) for a in self._live)
         self._z, self._zd = np.array(self.sim.z), np.array(self.sim.zd)
         self.t = float(self.sim.t)

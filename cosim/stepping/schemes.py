@@ -124,6 +124,8 @@ class LoopState:
         self.w_k = np.array(self.v_in)
         self.w_km1 = self.w_k.copy()
         self.dw = np.empty(na)
+        self.mech_work = np.zeros(na)  # the work the mechanics received, summed over the steps (energy)
+        self.work_scratch = np.empty(na)
         # |D| H / m ≤ DAMPER_LIMIT: inside RK4's stable range on the drive's mass (the rest stays explicit)
         mass = np.asarray(getattr(cosim, "drive_mass", np.full(na, np.inf)), float)
         self.D_max = DAMPER_LIMIT * mass / self.H
@@ -171,6 +173,21 @@ class LoopState:
         np.multiply(dv, self.inv_H, out=self.a_in)
         np.multiply(dv, 0.5, out=dv)
         np.subtract(self.v_in, dv, out=self.v_in)
+
+    def add_mechanics_work(self) -> None:
+        """The work of the step's drive force F_mech + D (v − w) on the mechanics' motion:
+        F_mech Δx + D (∫v² dt − w Δx), ∫v² dt = H (v_k² + v_k v_k+1 + v_k+1²)/3 (v linear over
+        the step; cosim/stepping/energy.py)."""
+        q, dx = self.work_scratch, self.dw
+        np.subtract(self.x, self.x_in, out=dx)
+        np.multiply(self.xd_k, self.xd_k, out=q)
+        q += self.xd_k * self.xd
+        q += self.xd * self.xd
+        q *= self.H / 3.0
+        q -= self.w_k * dx
+        q *= self.D
+        q += self.F_mech * dx
+        self.mech_work += q
 
     def set_damping(self, reference) -> None:
         """The mechanics' drive dampers for the step: D_j about the rate ``reference``."""
@@ -292,6 +309,8 @@ class CouplingStrategy:
             s.set_damping(s.w_k)
         s.xd_k[:] = s.xd
         self.exchange(s, t)
+        if s.jacobian and not self.corrections:
+            s.add_mechanics_work()
         s.slave.get_outputs()
         for c in range(self.corrections):
             if c == self.corrections - 1 and hasattr(s.slave, "release_state"):
