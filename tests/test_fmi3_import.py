@@ -298,7 +298,7 @@ EDITS = {
 
 
 def _without_co_simulation(text: str) -> str:
-    stripped = re.sub(r"<CoSimulation\b.*?(/>|</CoSimulation>)", "", text, flags=re.S)
+    stripped = re.sub(r"<CoSimulation\b[^>]*?(/>|>.*?</CoSimulation>)", "", text, flags=re.S)
     assert stripped != text
     return stripped
 
@@ -306,7 +306,7 @@ def _without_co_simulation(text: str) -> str:
 def _scheduled_execution_only(text: str) -> str:
     """Both interfaces replaced by Scheduled Execution (same model identifier)."""
     identifier = re.search(r'<ModelExchange\b[^>]*modelIdentifier="([^"]+)"', text).group(1)
-    text = re.sub(r"<ModelExchange\b.*?(/>|</ModelExchange>)", "", _without_co_simulation(text), flags=re.S)
+    text = re.sub(r"<ModelExchange\b[^>]*?(/>|>.*?</ModelExchange>)", "", _without_co_simulation(text), flags=re.S)
     return text.replace("<ModelVariables>", f'<ScheduledExecution modelIdentifier="{identifier}"/><ModelVariables>', 1)
 
 
