@@ -174,6 +174,11 @@ def _list(model: str | None) -> int:
 def _validate(paths: list[str]) -> int:
     from .validate import made_by_fmu_build, validate_fmu
 
+    missing = [p for p in paths if not Path(p).is_file()]
+    if missing:  # bad input, not an invalid FMU: nothing validated
+        what = "a folder, not an FMU file" if Path(missing[0]).is_dir() else "no such file"
+        print(f"fmu-build: --validate {missing[0]}: {what}", file=sys.stderr)
+        return 2
     failed = 0
     for path in paths:
         problems = validate_fmu(path)

@@ -456,3 +456,35 @@ def test_cosim_run_without_a_c_compiler_is_a_build_failure_exit_1(jib_fmu, tmp_p
     assert result.returncode == 1, result.stderr
     assert "C compiler" in result.stderr and result.stderr.count("\n") == 1, result.stderr
     assert "Traceback" not in result.stderr and not out.exists()
+
+
+# ---- bad input that names what was meant ---------------------------------------------------
+
+
+def test_a_misspelled_option_gets_the_option_it_was_meant_to_be(tmp_path, capsys):
+    assert cosim_main(["run", "--durration", "2", "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "unrecognized arguments: --durration 2" in err and "did you mean --duration?" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_time_with_a_unit_is_refused_with_the_hint_that_times_are_seconds(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        cosim_main(["run", "--duration", "2s", "-o", str(tmp_path / "out")])
+    assert e.value.code == 2
+    assert "'2s' is not a number of seconds: give seconds as a plain number" in capsys.readouterr().err
+
+
+def test_a_parameter_out_of_range_names_its_unit_and_the_range_in_bar(jib_fmu, tmp_path, capsys):
+    code = cosim_main(
+        ["run", "--fmu", str(jib_fmu), "--set", "pump.p=100", "--duration", "0.01", "-o", str(tmp_path / "out")]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    assert "pump.p = 100 Pa is out of range: allowed" in err and "bar)" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_validating_a_file_that_does_not_exist_is_bad_input(tmp_path, capsys):
+    assert fmu_main(["--validate", str(tmp_path / "missing.fmu")]) == 2
+    assert "missing.fmu: no such file" in capsys.readouterr().err

@@ -5,11 +5,35 @@ imports cli.py. Bad values raise CosimError (exit 2)."""
 
 from __future__ import annotations
 
+import argparse
+import difflib
 import sys
 
 from cosim.errors import CosimError
 
 EXAMPLE_PREFIX = "example:"  # --input example:NAME: models/example_NAME.csv, shipped with the package
+
+
+def seconds(text: str) -> float:
+    """An option's value in seconds: a plain number (argparse type: a unit is refused with the hint)."""
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a number of seconds: give seconds as a plain number, e.g. 2, 0.5 or 1e-3"
+        ) from None
+
+
+def unknown_options(extras: list[str], parser: argparse.ArgumentParser) -> str:
+    """The message for arguments the command does not take, with the closest options it has."""
+    options = [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
+    hints = []
+    for extra in extras:
+        name = extra.split("=", 1)[0]
+        close = difflib.get_close_matches(name, options, n=1, cutoff=0.6) if name.startswith("-") else []
+        if close:
+            hints.append(f"{name}: did you mean {close[0]}?")
+    return f"unrecognized arguments: {' '.join(extras)}" + (f" ({'; '.join(hints)})" if hints else "")
 
 
 def parse_set(items: list[str]) -> dict[str, float]:

@@ -4,6 +4,8 @@ imports nothing heavy; cosim/study/coupling.py runs them (run_command)."""
 
 from __future__ import annotations
 
+from cosim.cli.args import seconds
+
 
 def add_run_options(run) -> None:
     """``cosim run --coupling monolithic|cosim`` and the monolithic integrator choice."""
@@ -33,7 +35,7 @@ def add_commands(sub) -> None:
     c.add_argument("--model", help="model file (default: the shipped jib crane)")
     c.add_argument("--steps", help="comma-separated steps in s (default 1e-4,2e-4,5e-4,1e-3,2e-3,5e-3)")
     c.add_argument("--schemes", help="comma-separated co-simulation schemes (default: all five)")
-    c.add_argument("--duration", type=float, default=2.0, help="simulated time in s (default 2)")
+    c.add_argument("--duration", type=seconds, default=2.0, help="simulated time in s (default 2)")
     c.add_argument("--fmu", help="FMU file for the co-simulation (default: built into the cache)")
     c.add_argument("-j", "--jobs", type=int, help="parallel processes (default: all cores)")
     c.add_argument("-o", "--output", help="output folder (default results/compare-coupling)")

@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from cosim.cli.args import parse_floats, parse_inputs, parse_set, report_run, resolve_oils
+from cosim.cli.args import parse_floats, parse_inputs, parse_set, report_run, resolve_oils, seconds, unknown_options
 from cosim.errors import CosimError, RunInterrupted
 from fmu_build.clitools import add_version_and_debug, debug_enabled, given_options, run_main
 from fmu_build.errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_RUN_FAILED
@@ -73,8 +73,8 @@ RUN_OPTION_HINTS.update({(dest, "ssp"): _SSP_OWN for dest in ("model", "fmu", "p
 
 def _common(p: argparse.ArgumentParser, default_output: str) -> None:
     p.add_argument("--model", help="model file (TOML with a [cosim] table); default: the shipped jib crane")
-    p.add_argument("--macro-step", type=float, help="macro step H in s (default from the model, 1e-3)")
-    p.add_argument("--duration", type=float, help="simulated time in s (default from the model: 10 s)")
+    p.add_argument("--macro-step", type=seconds, help="macro step H in s (default from the model, 1e-3)")
+    p.add_argument("--duration", type=seconds, help="simulated time in s (default from the model: 10 s)")
     p.add_argument("--scheme", default=None, help="coupling scheme (see below; default gauss-seidel/extrapolate)")
     p.add_argument("-o", "--output", help=f"output folder (default {default_output})")
 
@@ -349,7 +349,12 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None, session) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = parser.parse_args(argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:  # as argparse would refuse them, with the options meant where a name is close
+        command = parser.commands.get(getattr(args, "command", None) or "", parser)
+        command.print_usage(sys.stderr)
+        print(f"{command.prog}: error: {unknown_options(extras, command)}", file=sys.stderr)
+        return 2
     session.debug = debug_enabled(args)
     if args.command is None:  # like git: the overview, and success
         parser.print_help()

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import ctypes
 import difflib
+import math
 import os
 from collections import deque
 from ctypes import CFUNCTYPE, byref, c_double, c_int, c_size_t, c_uint, c_void_p
@@ -145,6 +146,30 @@ def read_archive(path: Path, unzipped: Path | None = None):
         remove_folder(folder)
         raise
     return md, folder, True
+
+
+def unit_of(v) -> str:
+    """A variable's unit (its own or its declared type's), '' when it has none."""
+    declared = getattr(v, "declaredType", None)
+    return v.unit or (getattr(declared, "unit", None) if declared is not None else None) or ""
+
+
+def check_range(v, value, owner: str) -> None:
+    """A Real parameter value outside the variable's min … max: one CosimError naming the
+    variable, the value and the allowed range with the unit (and in bar for pascals)."""
+    if v.type not in ("Real", "Float64", "Float32"):
+        return
+    low = float(v.min) if v.min is not None else -math.inf
+    high = float(v.max) if v.max is not None else math.inf
+    x = float(value)
+    if low <= x <= high:
+        return
+    unit = unit_of(v)
+    u = f" {unit}" if unit else ""
+    shown = f"{low:g} … {high:g}{u}"
+    if unit == "Pa":
+        shown += f" ({low / 1e5:g} … {high / 1e5:g} bar)"
+    raise CosimError(f"{owner}: {v.name} = {x:g}{u} is out of range: allowed {shown} (SI units, pressures absolute)")
 
 
 def lookup_variable(
@@ -302,6 +327,7 @@ class FmuSlave:
                 self._start_values[name] = (v, value)
 
     def _set_value(self, v, value) -> None:
+        check_range(v, value, f"FMU {self.path.name}")
         try:
             if v.type == "Real":
                 self.fmu.setReal([v.valueReference], [float(value)])

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.errors import CosimError, StepDiscarded
-from cosim.fmi.slave import lookup_variable
+from cosim.fmi.slave import check_range, lookup_variable
 
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal"}
@@ -508,6 +508,7 @@ class Fmu3Slave:
         """Set parameters (or input start values) by name, before ``initialize``."""
         for name, value in values.items():
             v = self.variable(name, ("parameter", "structuralParameter", "input"), "parameter")
+            check_range(v, value, f"FMU {self.path.name}")
             try:
                 {
                     "Real": self._calls.setReal,
