@@ -166,3 +166,17 @@ def test_outside_pattern_catches_the_old_spellings():
         assert OUTSIDE.search(text), text
     for text in ("footnotes", "release notes.txt", "seed 001 eq. 19", "docs/theory.md"):
         assert not OUTSIDE.search(text), text
+
+
+def test_the_committed_generated_blocks_are_what_the_code_generates():
+    """The reference pages carry their generated text (readable on a code host); it must be what
+    docs/_hooks/reference.py generates now (`python docs/_hooks/reference.py --write` updates it)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("docs_reference", DOCS / "_hooks" / "reference.py")
+    reference = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(reference)
+    pages = reference.pages()
+    assert DOCS / "reference" / "cli.md" in pages
+    stale = [str(p.relative_to(DOCS)) for p in pages if reference.expand(p.read_text()) != p.read_text()]
+    assert not stale, f"generated blocks out of date in {stale}: run python docs/_hooks/reference.py --write"

@@ -29,7 +29,12 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-MARKER = re.compile(r"^<!-- generate: ([a-z-]+)(?: ([A-Za-z0-9_.-]+))? -->$", re.MULTILINE)
+# A generated block: its start line, the text generated last time (committed, so the page reads
+# on a code host too) and its end line; expand() writes the block anew between the two.
+MARKER = re.compile(
+    r"^<!-- generate: ([a-z-]+)(?: ([A-Za-z0-9_.-]+))? -->\n(?:.*?^<!-- end generate -->$)?", re.MULTILINE | re.DOTALL
+)
+END = "<!-- end generate -->"
 
 
 def _cell(text) -> str:
@@ -339,9 +344,29 @@ def expand(markdown: str) -> str:
         name, argument = match.group(1), match.group(2)
         if name not in GENERATORS:
             raise ValueError(f"unknown generated block {name!r}; known: {', '.join(GENERATORS)}")
-        return GENERATORS[name](argument) if argument else GENERATORS[name]()
+        text = GENERATORS[name](argument) if argument else GENERATORS[name]()
+        start = f"<!-- generate: {name}{' ' + argument if argument else ''} -->"
+        return f"{start}\n{text.rstrip()}\n{END}"
 
     return MARKER.sub(block, markdown)
+
+
+def pages() -> list[Path]:
+    """The docs pages with generated blocks."""
+    docs = Path(__file__).resolve().parents[1]
+    return sorted(p for p in docs.rglob("*.md") if MARKER.search(p.read_text()))
+
+
+def write() -> list[Path]:
+    """Regenerate every page's blocks in place; the pages that changed."""
+    changed = []
+    for page in pages():
+        text = page.read_text()
+        new = expand(text)
+        if new != text:
+            page.write_text(new)
+            changed.append(page)
+    return changed
 
 
 def on_page_markdown(markdown, page, config, files):  # the MkDocs hook
@@ -349,4 +374,8 @@ def on_page_markdown(markdown, page, config, files):  # the MkDocs hook
 
 
 if __name__ == "__main__":
-    print(GENERATORS[sys.argv[1]](*sys.argv[2:]))
+    if sys.argv[1:] == ["--write"]:  # python docs/_hooks/reference.py --write
+        for page in write():
+            print(f"regenerated {page}")
+    else:
+        print(GENERATORS[sys.argv[1]](*sys.argv[2:]))
