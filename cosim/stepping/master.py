@@ -633,9 +633,7 @@ def format_summary(summary: dict) -> str:
                 f"{n} {math.degrees(v):.3f}°" if units.get(n, "rad") == "rad" else f"{n} {1e3 * v:.1f} mm"
                 for n, v in summary["final_pose"].items()
             )
-            + "  (strokes "
-            + ", ".join(f"{n} {1e3 * v:.1f} mm" for n, v in summary["final_strokes_m"].items())
-            + ")"
+            + strokes_text(summary["final_strokes_m"], units)
         )
     from cosim.stepping.energy import format_energy
 
@@ -650,3 +648,10 @@ def format_summary(summary: dict) -> str:
     elif summary.get("stopped"):
         lines.append(f"STOPPED: {summary['stopped']}")
     return "\n".join(lines)
+
+
+def strokes_text(strokes: dict, units: dict) -> str:
+    """The cylinders' final strokes in mm; a rotary drive, named by its joint, is in the pose in
+    degrees already and not a stroke."""
+    linear = [(n, v) for n, v in strokes.items() if units.get(n) != "rad"]
+    return "  (strokes " + ", ".join(f"{n} {1e3 * v:.1f} mm" for n, v in linear) + ")" if linear else ""
