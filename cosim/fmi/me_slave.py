@@ -55,7 +55,20 @@ class _EventIntegration:
 
     compiled_exchange = False  # do_step is an integration in Python: no compiled loop
     model_exchange = True
-    relative_tolerance = DEFAULT_RELATIVE_TOLERANCE
+    _model_attribute = "fmu"  # where the slave class keeps fmpy's model object
+
+    def __init__(
+        self,
+        fmu_path: str | Path,
+        instance_name: str = "hydraulics",
+        unzipped: Path | None = None,
+        relative_tolerance: float = DEFAULT_RELATIVE_TOLERANCE,
+    ):
+        _check_tolerance(relative_tolerance)
+        self.relative_tolerance = relative_tolerance
+        super().__init__(fmu_path, instance_name, unzipped)  # the Co-Simulation slave's set-up, with the hooks
+        self._me = getattr(self, self._model_attribute)
+        self._init_integration(self.model_description)
 
     def _init_integration(self, md) -> None:
         self.n_states = int(md.numberOfContinuousStates)
@@ -229,19 +242,6 @@ class MeSlave(_EventIntegration, FmuSlave):
     _interface = "modelExchange"
     _derivatives_call = "getDerivatives"
 
-    def __init__(
-        self,
-        fmu_path: str | Path,
-        instance_name: str = "hydraulics",
-        unzipped: Path | None = None,
-        relative_tolerance: float = DEFAULT_RELATIVE_TOLERANCE,
-    ):
-        _check_tolerance(relative_tolerance)
-        self.relative_tolerance = relative_tolerance
-        super().__init__(fmu_path, instance_name, unzipped)
-        self._me = self.fmu
-        self._init_integration(self.model_description)
-
     @staticmethod
     def _fmpy_class():
         from fmpy.fmi2 import FMU2Model
@@ -261,19 +261,7 @@ class Me3Slave(_EventIntegration, Fmu3Slave):
     _interface = "modelExchange"
     _derivatives_call = "getContinuousStateDerivatives"
     _instantiate_call = "fmi3InstantiateModelExchange"
-
-    def __init__(
-        self,
-        fmu_path: str | Path,
-        instance_name: str = "hydraulics",
-        unzipped: Path | None = None,
-        relative_tolerance: float = DEFAULT_RELATIVE_TOLERANCE,
-    ):
-        _check_tolerance(relative_tolerance)
-        self.relative_tolerance = relative_tolerance
-        super().__init__(fmu_path, instance_name, unzipped)
-        self._me = self._fmu3
-        self._init_integration(self.model_description)
+    _model_attribute = "_fmu3"
 
     @staticmethod
     def _fmpy_class():
