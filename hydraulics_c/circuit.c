@@ -529,8 +529,7 @@ double circuit_stiffest_eigenvalue(const ModelData *m, char *what, size_t what_l
 
 /* ---- Jacobian (circuit.h) ------------------------------------------------------- */
 
-/* LU factorisation with partial pivoting in place (row-major n x n); 0 if singular. */
-static int lu_factor(int n, double *A, int *piv) {
+int circuit_lu_factor(int n, double *A, int *piv) {
     for (int col = 0; col < n; col++) {
         int p = col;
         for (int row = col + 1; row < n; row++)
@@ -549,7 +548,7 @@ static int lu_factor(int n, double *A, int *piv) {
     return 1;
 }
 
-static void lu_solve(int n, const double *A, const int *piv, double *b) {
+void circuit_lu_solve(int n, const double *A, const int *piv, double *b) {
     for (int col = 0; col < n; col++) {
         if (piv[col] != col) { const double t = b[col]; b[col] = b[piv[col]]; b[piv[col]] = t; }
         for (int row = col + 1; row < n; row++) b[row] -= A[row * n + col] * b[col];
@@ -643,7 +642,7 @@ int circuit_linearize(const ModelData *m, CircuitLinearization *L) {
                 }
             }
         }
-        L->singular[gi] = !lu_factor(ng, A, L->pivot + L->plan.node_start[gi]);
+        L->singular[gi] = !circuit_lu_factor(ng, A, L->pivot + L->plan.node_start[gi]);
         at += ng * ng;
     }
     L->lu_start[L->plan.n_groups] = at;
@@ -692,7 +691,7 @@ static void pressure_seeds(const ModelData *m, const CircuitLinearization *L, co
             }
         }
         if (!seeded) continue; /* dp of its nodes stays 0 */
-        if (!L->singular[gi]) lu_solve(g.n_nodes, L->lu + L->lu_start[gi], L->pivot + L->plan.node_start[gi], r);
+        if (!L->singular[gi]) circuit_lu_solve(g.n_nodes, L->lu + L->lu_start[gi], L->pivot + L->plan.node_start[gi], r);
         for (int i = 0; i < g.n_nodes; i++) dp[g.nodes[i]] = L->singular[gi] ? 0.0 : -r[i];
     }
     (void)m;

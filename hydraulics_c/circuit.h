@@ -59,7 +59,15 @@ typedef struct {
     double tank_pressure;         /* [Pa abs] */
     double internal_step;         /* the largest RK4 sub-step of doStep [s] (a cap) */
     double stability_safety;      /* sub-step <= this x RK4_STABILITY_LIMIT / |lambda|, in (0, 1] */
+    double method;                /* SOLVER_RK4 or SOLVER_ROSENBROCK: the doStep integrator */
+    double rtol, atol;            /* error tolerances of the Rosenbrock sub-steps (atol x each state's nominal) */
+    double next_substep;          /* not a parameter: the Rosenbrock controller's proposal carried between
+                                     doSteps (0: none yet); part of the FMU state, so a restored state
+                                     steps the same */
 } CircuitGlobals;
+
+/* The doStep integrators (the Integer parameter solver.method). */
+enum { SOLVER_RK4 = 0, SOLVER_ROSENBROCK = 1 };
 
 /* What the runtime hands one component and what the component writes back. A
  * component writes q[k] and dq_dp[k][l] for all its ports k, l (zeros included: the
@@ -303,6 +311,11 @@ void circuit_linearization_apply(const ModelData *m, const CircuitLinearization 
  * for all columns (circuit_model.c). */
 int circuit_jacobian_matrix(ModelData *m, const unsigned int vr_unknown[], size_t n_unknown,
                             const unsigned int vr_known[], size_t n_known, double J[]);
+
+/* Dense LU with partial pivoting in place (row-major n x n; 0 if singular) and its
+ * solve of A z = b in place: the algebraic groups' J_ss and the Rosenbrock matrix. */
+int circuit_lu_factor(int n, double *A, int *piv);
+void circuit_lu_solve(int n, const double *A, const int *piv, double *b);
 
 /* Upper bound of |lambda| [1/s] over the circuit's modes (lumped nodes and
  * component states), and a text naming the mode that sets it. */

@@ -18,6 +18,11 @@
  * and component states to their ranges; a non-finite state is an error, never
  * returned. A step needing more than CIRCUIT_MAX_SUBSTEPS sub-steps is refused,
  * naming h, lambda and the parameters to change.
+ *
+ * With solver.method = rosenbrock the step is instead a sequence of linearly implicit
+ * RODAS3 sub-steps on the analytic Jacobian, their lengths chosen by the embedded error
+ * estimate (the end of this file): stable whatever the stiffness, so the stiffness bound
+ * is not evaluated at all.
  */
 #include <math.h>
 #include <stdio.h>
@@ -49,6 +54,12 @@ static int check_globals(const ModelData *m, char *msg, size_t msg_len) {
     if (!(m->g.stability_safety > 0.0 && m->g.stability_safety <= 1.0))
         FAIL("solver.stabilitySafety = %g must be in (0, 1]: the fraction of RK4's stability limit "
              "a sub-step may use", m->g.stability_safety);
+    if (!is_choice(m->g.method, SOLVER_RK4, SOLVER_ROSENBROCK))
+        FAIL("solver.method = %g must be 0 (rk4) or 1 (rosenbrock)", m->g.method);
+    if (!(m->g.rtol >= 1e-12 && m->g.rtol <= 0.1))
+        FAIL("solver.rtol = %g must be in [1e-12, 0.1]", m->g.rtol);
+    if (!(m->g.atol >= 1e-12 && m->g.atol <= 0.1))
+        FAIL("solver.atol = %g must be in [1e-12, 0.1] (a fraction of each state's nominal value)", m->g.atol);
     return 0;
 }
 
@@ -137,6 +148,7 @@ int model_initialize(ModelData *m, double t, char *msg, size_t msg_len) {
     if (check_globals(m, msg, msg_len) || check_nodes_and_components(m, msg, msg_len) ||
         check_inputs(m, msg, msg_len))
         return 1;
+    m->g.next_substep = 0.0; /* no Rosenbrock proposal yet */
     for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
         const CircuitComponent *cc = &circuit_components[c];
         for (int i = 0; i < cc->type->n_states; i++) m->x[cc->x + i] = cc->type->state_start[i];
@@ -246,9 +258,12 @@ static void stiffest_mode(ModelData *m, double h, int at_end, char *what, size_t
     memcpy(m->in, start_in, sizeof start_in);
 }
 
+static int rosenbrock_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len);
+
 int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
     if (!(h > 0.0) || !isfinite(h)) FAIL("communication step h = %g s must be > 0 and finite", h);
     if (check_inputs(m, msg, msg_len) || check_states(m, msg, msg_len)) return 1;
+    if (m->g.method > 0.5) return rosenbrock_do_step(m, t, h, msg, msg_len); /* SOLVER_ROSENBROCK, checked */
     const double cap = m->g.internal_step, safety = m->g.stability_safety;
     int at_end;
     const double lambda = step_stiffness(m, h, &at_end);
@@ -440,4 +455,206 @@ int circuit_jacobian_matrix(ModelData *m, const unsigned int vr_unknown[], size_
         if (bad_value) return 1;
     }
     return 0;
+}
+
+/* ---- the Rosenbrock doStep (solver.method = rosenbrock) -------------------------
+ *
+ * RODAS3 of Sandu, Verwer, Blom, Spee, Carmichael and Potra, "Benchmarking stiff ODE
+ * solvers for atmospheric chemistry problems II: Rosenbrock solvers", Atmospheric
+ * Environment 31 (1997) 3459-3472: four stages, order 3, L-stable and stiffly accurate,
+ * with an embedded order-2 solution. In the increment form of that paper, for a sub-step
+ * dt from tau with J = df/dx at (tau, x) and f_tau = df/dtau there,
+ *   G = I / (gamma dt) - J,
+ *   G k_i = f(tau + alpha_i dt, x + sum_j a_ij k_j) + sum_j (c_ij / dt) k_j + dt gamma_i f_tau,
+ *   x_new = x + sum_i m_i k_i,   error estimate e = sum_i e_i k_i (= k_4),
+ * one LU of G per sub-step and three evaluations of f (stage 2 sits where stage 1 does).
+ * The states integrated are the lumped pressures and the component states; an algebraic
+ * (singular-perturbation) node is solved at every stage by its Newton, as in RK4, and J
+ * is the reduced system's, the roots' sensitivities entering by the implicit function
+ * theorem (circuit_linearize). Error control: the root mean square of
+ * e_i / (atol nominal_i + rtol max(|x_i|, |x_new_i|)) must be <= 1; the next sub-step is
+ * dt min(6, max(0.2, 0.9 err^(-1/3))) (no growth right after a rejection), at most
+ * solver.internalStep, and the proposal is carried into the next doStep. */
+#define ROS_STAGES 4
+static const double ros_a[ROS_STAGES][ROS_STAGES] = { { 0 }, { 0 }, { 2.0, 0 }, { 2.0, 0, 1.0 } };
+static const double ros_c[ROS_STAGES][ROS_STAGES] = { { 0 }, { 4.0 }, { 1.0, -1.0 }, { 1.0, -1.0, -8.0 / 3.0 } };
+static const double ros_m[ROS_STAGES] = { 2.0, 0.0, 1.0, 1.0 };
+static const double ros_e[ROS_STAGES] = { 0.0, 0.0, 0.0, 1.0 };
+static const double ros_alpha[ROS_STAGES] = { 0.0, 0.0, 1.0, 1.0 };
+static const double ros_gamma[ROS_STAGES] = { 0.5, 1.5, 0.0, 0.0 };
+static const int ros_new_f[ROS_STAGES] = { 1, 0, 1, 1 };
+#define ROS_ERROR_EXPONENT (1.0 / 3.0) /* the estimate is of local order 3 */
+/* Sub-step attempts (accepted or rejected) one doStep may make before it is refused. */
+#define ROSENBROCK_MAX_SUBSTEPS 10000
+
+/* The integrated states (not an algebraic slot) and each one's absolute tolerance. */
+typedef struct {
+    int n;
+    int idx[CIRCUIT_N_X_STORAGE];
+    double atol[CIRCUIT_N_X_STORAGE]; /* by position in x */
+} RosenbrockSet;
+
+static void rosenbrock_set(const ModelData *m, const CircuitPlan *plan, RosenbrockSet *S) {
+    double nominal[CIRCUIT_N_X_STORAGE];
+    for (int i = 0; i < CIRCUIT_N_X; i++) nominal[i] = 1.0;
+#if MODEL_N_STATES > 0
+    for (int k = 0; k < MODEL_N_STATES; k++) {
+        int i;
+        if (field_of(model_state_offsets[k], &i) == FIELD_X) nominal[i] = model_state_nominals[k];
+    }
+#endif
+    S->n = 0;
+    for (int i = 0; i < CIRCUIT_N_X; i++) {
+        S->atol[i] = m->g.atol * nominal[i];
+        if (!(i < CIRCUIT_N_NODES && plan->algebraic[i])) S->idx[S->n++] = i;
+    }
+}
+
+/* The input rates du/dtau at tau (the motion of inputs_at). */
+static void input_rates_at(const ModelData *m, double tau, double *du) {
+    for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
+        const CircuitComponent *cc = &circuit_components[c];
+        for (int i = 0; i < cc->type->n_inputs; i++) {
+            const int k = cc->u + i, rate = cc->type->integral_of[i];
+            du[k] = rate >= 0 ? m->in[cc->u + rate] + m->in_der[cc->u + rate] * tau : m->in_der[k];
+        }
+    }
+}
+
+/* What a sub-step from (tau, x) needs of the point: f there (algebraic roots written into
+ * x, their rates 0), f_tau and J over the integrated states (row-major n x n). */
+typedef struct {
+    double f[CIRCUIT_N_X_STORAGE], f_tau[CIRCUIT_N_X_STORAGE];
+    double J[CIRCUIT_N_X_STORAGE * CIRCUIT_N_X_STORAGE];
+} RosenbrockPoint;
+
+static int rosenbrock_point(ModelData *m, const CircuitPlan *plan, const RosenbrockSet *S, double tau, double *x,
+                            RosenbrockPoint *P) {
+    double keep_x[CIRCUIT_N_X_STORAGE], keep_in[CIRCUIT_N_IN_STORAGE], u[CIRCUIT_N_IN_STORAGE];
+    double sx[CIRCUIT_N_X_STORAGE], su[CIRCUIT_N_IN_STORAGE], d_dx[CIRCUIT_N_X_STORAGE], d_y[CIRCUIT_N_Y_STORAGE];
+    CircuitLinearization L;
+    inputs_at(m, tau, u);
+    memcpy(keep_x, m->x, sizeof keep_x);
+    memcpy(keep_in, m->in, sizeof keep_in);
+    memcpy(m->x, x, sizeof keep_x);
+    memcpy(m->in, u, sizeof u);
+    const int status = circuit_linearize(m, &L); /* reads the point from m */
+    memcpy(m->in, keep_in, sizeof keep_in);
+    input_rates_at(m, tau, su);
+    memcpy(m->x, keep_x, sizeof keep_x);
+    if (status != 0) return 1;
+    for (int i = 0; i < CIRCUIT_N_X; i++) {
+        const int root = i < CIRCUIT_N_NODES && plan->algebraic[i];
+        if (root) x[i] = L.pn[i];
+        P->f[i] = root ? 0.0 : L.dx[i];
+        sx[i] = 0.0;
+    }
+    circuit_linearization_apply(m, &L, sx, su, d_dx, d_y); /* f_tau = df/du du/dtau */
+    for (int i = 0; i < CIRCUIT_N_X; i++) P->f_tau[i] = d_dx[i];
+    for (int j = 0; j < CIRCUIT_N_IN; j++) su[j] = 0.0;
+    const int n = S->n;
+    for (int col = 0; col < n; col++) { /* one pass per column over the components it reaches */
+        sx[S->idx[col]] = 1.0;
+        circuit_linearization_apply(m, &L, sx, su, d_dx, d_y);
+        sx[S->idx[col]] = 0.0;
+        for (int row = 0; row < n; row++) P->J[row * n + col] = d_dx[S->idx[row]];
+    }
+    return 0;
+}
+
+/* One RODAS3 sub-step of dt from (tau, x) into x_new; *err its scaled error estimate.
+ * 1 if it cannot be made (G singular, a stage without algebraic roots, non-finite). */
+static int rosenbrock_attempt(ModelData *m, const CircuitPlan *plan, const RosenbrockSet *S,
+                              const RosenbrockPoint *P, double tau, double dt, const double *x, double *x_new,
+                              double *err) {
+    const int n = S->n;
+    double G[CIRCUIT_N_X_STORAGE * CIRCUIT_N_X_STORAGE], k[ROS_STAGES][CIRCUIT_N_X_STORAGE];
+    double F[CIRCUIT_N_X_STORAGE], Y[CIRCUIT_N_X_STORAGE];
+    int piv[CIRCUIT_N_X_STORAGE];
+    for (int i = 0; i < n * n; i++) G[i] = -P->J[i];
+    for (int r = 0; r < n; r++) G[r * n + r] += 1.0 / (ros_gamma[0] * dt);
+    if (!circuit_lu_factor(n, G, piv)) return 1;
+    memcpy(Y, x, sizeof Y); /* the algebraic slots: warm starts, then each stage's roots */
+    memcpy(F, P->f, sizeof F);
+    for (int s = 0; s < ROS_STAGES; s++) {
+        if (s > 0 && ros_new_f[s]) {
+            for (int r = 0; r < n; r++) {
+                double v = x[S->idx[r]];
+                for (int j = 0; j < s; j++) v += ros_a[s][j] * k[j][r];
+                Y[S->idx[r]] = v;
+            }
+            if (stage(m, plan, tau + ros_alpha[s] * dt, Y, F, m->y, CIRCUIT_STAGE) != 0) return 1;
+        }
+        for (int r = 0; r < n; r++) {
+            double v = F[S->idx[r]] + dt * ros_gamma[s] * P->f_tau[S->idx[r]];
+            for (int j = 0; j < s; j++) v += ros_c[s][j] / dt * k[j][r];
+            k[s][r] = v;
+        }
+        circuit_lu_solve(n, G, piv, k[s]);
+    }
+    memcpy(x_new, Y, sizeof Y); /* the last stage's roots: the next solve's warm start */
+    double sum = 0.0;
+    for (int r = 0; r < n; r++) {
+        const int i = S->idx[r];
+        double v = x[i], e = 0.0;
+        for (int s = 0; s < ROS_STAGES; s++) { v += ros_m[s] * k[s][r]; e += ros_e[s] * k[s][r]; }
+        if (!isfinite(v) || !isfinite(e)) return 1;
+        x_new[i] = v;
+        const double scale = S->atol[i] + m->g.rtol * fmax(fabs(x[i]), fabs(v));
+        sum += (e / scale) * (e / scale);
+    }
+    *err = n > 0 ? sqrt(sum / n) : 0.0;
+    return 0;
+}
+
+static int rosenbrock_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
+    CircuitPlan plan;
+    RosenbrockSet S;
+    RosenbrockPoint P;
+    double x[CIRCUIT_N_X_STORAGE], x_new[CIRCUIT_N_X_STORAGE];
+    circuit_plan(m, NULL, &plan);
+    rosenbrock_set(m, &plan, &S);
+    memcpy(x, m->x, sizeof x);
+    const double cap = m->g.internal_step;
+    double dt = m->g.next_substep > 0.0 ? m->g.next_substep : h, tau = 0.0, err = 0.0;
+    int fresh = 0, rejected = 0, attempts = 0;
+    while (tau < h) {
+        if (dt > cap) dt = cap;
+        const int last = dt >= (h - tau) * (1.0 - 1e-9);
+        const double step = last ? h - tau : dt;
+        if (++attempts > ROSENBROCK_MAX_SUBSTEPS || !(step > 1e-14 * h))
+            FAIL("communication step h = %g s from t = %g s needs more than %d Rosenbrock sub-steps "
+                 "(solver.method = 1) at solver.rtol = %g, solver.atol = %g: stopped %g s into it with a "
+                 "sub-step of %g s; loosen solver.rtol or solver.atol, shorten the communication step, or "
+                 "use solver.method = 0 (rk4)", h, t, ROSENBROCK_MAX_SUBSTEPS, m->g.rtol, m->g.atol, tau, step);
+        if (!fresh) { /* the Jacobian of a new point; a rejected sub-step keeps it */
+            if (rosenbrock_point(m, &plan, &S, tau, x, &P) != 0) {
+                list_algebraic_failure(m, msg, msg_len);
+                return 1;
+            }
+            fresh = 1;
+        }
+        const int bad = rosenbrock_attempt(m, &plan, &S, &P, tau, step, x, x_new, &err);
+        if (bad || !(err <= 1.0)) { /* reject: shorter, by the estimate where there is one */
+            dt = step * (bad ? 0.25 : fmax(0.2, 0.9 * pow(err, -ROS_ERROR_EXPONENT)));
+            rejected = 1;
+            continue;
+        }
+        double grow = err > 0.0 ? 0.9 * pow(err, -ROS_ERROR_EXPONENT) : 6.0;
+        grow = fmin(rejected ? 1.0 : 6.0, fmax(0.2, grow));
+        const double proposal = step * grow;
+        dt = last ? fmax(proposal, dt) : proposal; /* a short last piece says nothing of the next step */
+        tau = last ? h : tau + step;
+        clamp_states(m, x_new);
+        memcpy(x, x_new, sizeof x);
+        fresh = rejected = 0;
+    }
+    /* rates and outputs at the end of the step (also the algebraic roots) */
+    if (stage(m, &plan, h, x, m->dx, m->y, CIRCUIT_STAGE | CIRCUIT_OUTPUTS) != 0) {
+        list_algebraic_failure(m, msg, msg_len);
+        return 1;
+    }
+    memcpy(m->x, x, sizeof x);
+    m->g.next_substep = dt > cap ? cap : dt;
+    return check_results(m, msg, msg_len);
 }
