@@ -22,6 +22,14 @@ processes), each case repeated, medians with min–max:
    detail, so its difference to our constant-β run is a model difference, reported
    as such, not an error.
 
+5. The excavator (models/excavator.toml: four actuators, two singular-perturbation nodes,
+   a counterbalance valve), 1 s of every drive moving at a 1 ms macro step in the compiled
+   loop, its hydraulics FMU stepping with explicit RK4 (solver.method = rk4, the sub-steps
+   the stiffness bound asks for) and with the linearly implicit RODAS3 (solver.method =
+   rosenbrock, default tolerances): µs per macro step, each with its max pressure and
+   joint-angle error against the monolithic Radau reference of the same window, and the
+   ratio to Exudyn's crane solve per step (the peer of part 1; two actuators, not four).
+
 Writes JSON (default scripts/results/bench.json, with the machine record) and a
 Markdown table (stdout and scripts/results/bench.md); the benchmarks page of the
 documentation (docs/benchmarks.md) is generated from the JSON. The machine is shared on CI and laptops: read the medians, compare the
@@ -29,6 +37,7 @@ ratios within one run, never across runs.
 
     python scripts/bench.py                 # everything, 5 repeats
     python scripts/bench.py --repeat 3 --no-exudyn
+    python scripts/bench.py --only-excavator   # part 5 alone (JSON bench_excavator.json)
 """
 
 from __future__ import annotations
@@ -158,6 +167,116 @@ def accuracy() -> dict:
     return out
 
 
+# --------------------------------------------------------------------------- 5. excavator
+EXCAVATOR_WINDOW = 1.0  # s of every drive moving
+EXCAVATOR_METHODS = {
+    "RK4 (solver.method = rk4)": {"solver.method": 0},
+    "RODAS3 (solver.method = rosenbrock)": {"solver.method": 1},
+}
+
+
+def excavator_commands():
+    from cosim.machine.inputs import Commands, Step
+
+    return Commands(
+        {
+            "boom_valve.u": Step(10.0, 0.05),
+            "arm_valve.u": Step(-6.0, 0.1),
+            "bucket_valve.u": Step(8.0, 0.1),
+            "slew_valve.u": Step(5.0, 0.05),
+        }
+    )
+
+
+def excavator_errors(r, ref) -> dict:
+    """Max pressure (bar) over the chambers and max joint-angle (deg) error against ref."""
+    pressures = [c for c in ref.columns if c.endswith(".p") and c in r.columns and not c.startswith("supply")]
+    joints = [c for c in ("slew_joint", "boom_joint", "arm_joint", "bucket_joint") if c in r.columns]
+    ep = max(float(np.max(np.abs(r[p] - np.interp(r.time, ref.time, ref[p])))) for p in pressures)
+    ea = max(float(np.max(np.abs(r[j] - np.interp(r.time, ref.time, ref[j])))) for j in joints)
+    return {"pressure_bar": ep / 1e5, "angle_deg": math.degrees(ea), "window_s": EXCAVATOR_WINDOW}
+
+
+def excavator(repeat: int) -> dict:
+    """µs per 1 ms macro step of the excavator's co-simulation with each doStep method,
+    medians of `repeat` interleaved runs, and each one's error against Radau."""
+    import cosim
+    from cosim.stepping.monolithic import run_monolithic
+    from hydrocosim_models import model_path
+
+    model = model_path("excavator")
+    n = int(round(EXCAVATOR_WINDOW / H))
+
+    def solve(parameters):
+        return cosim.run_cosim(
+            model,
+            inputs=excavator_commands(),
+            duration=EXCAVATOR_WINDOW,
+            macro_step=H,
+            progress=False,
+            plots=False,
+            parameters=parameters,
+            loop="compiled",
+        )
+
+    walls: dict[str, list[float]] = {k: [] for k in EXCAVATOR_METHODS}
+    runs = {k: solve(p) for k, p in EXCAVATOR_METHODS.items()}  # warm, and the rows for the errors
+    for _ in range(repeat):
+        for label, parameters in EXCAVATOR_METHODS.items():
+            walls[label].append(solve(parameters).summary["wall_time_s"])
+    ref = run_monolithic(
+        model,
+        inputs=excavator_commands(),
+        duration=EXCAVATOR_WINDOW,
+        step=H,
+        method="reference",
+        plots=False,
+        progress=False,
+    )
+    out = {}
+    for label in EXCAVATOR_METHODS:
+        s = stats([1e6 * w / n for w in walls[label]])
+        out[label] = {"us_per_step": s, "error": excavator_errors(runs[label], ref)}
+    return out
+
+
+def excavator_lines(exc: dict, exudyn_us: float | None) -> list[str]:
+    lines = [
+        "",
+        f"Excavator (models/excavator.toml, four actuators), {EXCAVATOR_WINDOW:g} s of every drive moving at a "
+        f"{H * 1e3:g} ms macro step, compiled loop; error against the monolithic Radau reference (rtol 1e-9) of the "
+        "same window:",
+        "",
+        "| hydraulics doStep | µs / macro step | min – max | real time | ratio to Exudyn's crane step "
+        "| max pressure error [bar] | max angle error [deg] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for label, e in exc.items():
+        s, err = e["us_per_step"], e["error"]
+        ratio = f"{s['median'] / exudyn_us:.2f}×" if exudyn_us else "–"
+        lines.append(
+            f"| {label} | {s['median']:.1f} | {s['min']:.1f} – {s['max']:.1f} | {1e3 * H / s['median'] * 1e3:.2f}× "
+            f"| {ratio} | {err['pressure_bar']:.4f} | {err['angle_deg']:.2e} |"
+        )
+    labels = list(exc)
+    if len(labels) == 2:
+        speedup = exc[labels[0]]["us_per_step"]["median"] / exc[labels[1]]["us_per_step"]["median"]
+        lines += ["", f"RODAS3 against RK4 on the excavator: **{speedup:.2f}×** faster per macro step."]
+    return lines
+
+
+def only_excavator(args) -> int:
+    info = machine()
+    exc = excavator(args.repeat)
+    table = "\n".join(excavator_lines(exc, None)).strip()
+    print(table)
+    result = {"machine": info, "step_s": H, "repeat": args.repeat, "excavator": exc, "table": table}
+    path = Path(args.json).with_name("bench_excavator.json")
+    path.write_text(json.dumps(result, indent=2, default=float) + "\n")
+    print(f"\nwrote {path}", file=sys.stderr)
+    return 0
+
+
 # --------------------------------------------------------------------------- report
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -165,10 +284,14 @@ def main(argv=None) -> int:
     ap.add_argument("--no-exudyn", action="store_true", help="leave out the Exudyn peer")
     ap.add_argument("--json", default=str(RESULTS / "bench.json"))
     ap.add_argument("--markdown", default=str(RESULTS / "bench.md"))
+    ap.add_argument("--no-excavator", action="store_true", help="leave out the excavator (part 5)")
+    ap.add_argument("--only-excavator", action="store_true", help="run part 5 alone")
     args = ap.parse_args(argv)
     if args.repeat < 1:
         print("bench: --repeat must be ≥ 1", file=sys.stderr)
         return 2
+    if args.only_excavator:
+        return only_excavator(args)
     exudyn = not args.no_exudyn
     if exudyn:
         import importlib.util
@@ -241,6 +364,7 @@ def main(argv=None) -> int:
             else:
                 whole[label] = whole_process(cmd, args.repeat, ROOT)
     acc = accuracy()
+    exc = None if args.no_excavator else excavator(args.repeat)
 
     def row(label, s):
         return (
@@ -303,6 +427,8 @@ def main(argv=None) -> int:
             f"{math.degrees(float(ours['lift_joint'][-1])):.3f}° vs "
             f"{math.degrees(theirs['final']['lift_joint']):.3f}°. {theirs.get('models', '')}",
         ]
+    if exc:
+        lines += excavator_lines(exc, 1e6 * solves[exu]["median"] / n if exu else None)
     table = "\n".join(lines)
     print(table)
     result = {
@@ -314,6 +440,7 @@ def main(argv=None) -> int:
         "split_us": parts,
         "whole_process": whole,
         "accuracy": acc,
+        "excavator": exc,
         "table": table,
     }
     for path, text in (
