@@ -777,3 +777,59 @@ void circuit_linearization_apply(const ModelData *m, const CircuitLinearization 
         for (int n = 0; n < CIRCUIT_N_NODES; n++) if (L->plan.algebraic[n]) d_dx[n] = droot[n];
     }
 }
+
+/* circuit.h. A port pressure's partial goes to its node's column: 1 for a root, and for a
+ * lumped pressure 0 on the floor (dpn_dx). A lumped row is d rate = (dQ - rate dD) / D,
+ * D = V/beta + C (node_seeds with state seeds: dV = 0, dbeta = dbeta/dp dp,
+ * dC = dcompliance/dp dp). */
+void circuit_state_jacobian(const ModelData *m, const CircuitLinearization *L, double *J) {
+    const int N = CIRCUIT_N_X;
+    double col[CIRCUIT_N_NODES_STORAGE], dC_dp[CIRCUIT_N_NODES_STORAGE];
+    for (int i = 0; i < N * N; i++) J[i] = 0.0; /* node rows gather dQ first */
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
+        col[n] = L->plan.algebraic[n] ? 1.0 : L->dpn_dx[n];
+        dC_dp[n] = 0.0;
+    }
+    for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
+        const CircuitComponent *cc = &circuit_components[c];
+        const ComponentType *t = cc->type;
+        const ComponentJacobian *P = &L->comp[c];
+        for (int k = 0; k < t->n_ports; k++) {
+            const int n = cc->port_node[k];
+            if (n < 0) continue;
+            double *row = J + n * N;
+            for (int l = 0; l < t->n_ports; l++) {
+                const int j = cc->port_node[l];
+                if (j >= 0) row[j] += P->dq_dp[k][l] * col[j];
+            }
+            for (int i = 0; i < t->n_states; i++) row[cc->x + i] += P->dq_dx[k][i];
+            dC_dp[n] += P->dcompliance_dp[k] * col[n];
+        }
+        for (int i = 0; i < t->n_states; i++) {
+            double *row = J + (cc->x + i) * N;
+            for (int k = 0; k < t->n_ports; k++) {
+                const int j = cc->port_node[k];
+                if (j >= 0) row[j] += P->ddx_dp[i][k] * col[j];
+            }
+            for (int i2 = 0; i2 < t->n_states; i2++) row[cc->x + i2] += P->ddx_dx[i][i2];
+        }
+    }
+    const double fl = m->g.oil.cavitation_pressure;
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
+        double *row = J + n * N;
+        if (L->plan.algebraic[n]) {
+            if (L->pn[n] <= fl && L->Q[n] < 0.0) { /* pinned on the floor: dp = 0 */
+                for (int j = 0; j < N; j++) row[j] = 0.0;
+                row[n] = -1.0;
+            }
+            continue;
+        }
+        if (L->held[n]) {
+            for (int j = 0; j < N; j++) row[j] = 0.0;
+            continue;
+        }
+        const double b = L->beta[n], D = L->V[n] / b + L->C[n];
+        row[n] -= L->rate[n] * (-L->V[n] * L->dbeta_dp[n] * col[n] / (b * b) + dC_dp[n]);
+        for (int j = 0; j < N; j++) row[j] /= D;
+    }
+}

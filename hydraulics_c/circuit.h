@@ -299,6 +299,14 @@ typedef struct {
 /* The linearisation at m's states and inputs; 0, or -1 if an algebraic group has no root. */
 int circuit_linearize(const ModelData *m, CircuitLinearization *L);
 
+/* The dense Jacobian J[i N_X + j] of the system in which every node pressure is an
+ * independent state, at the linearisation L: a lumped node's row d(dp/dt)/dx, an
+ * algebraic node's row d(sum Q)/dx of its flow balance (-1 on its own column where
+ * its root is pinned on the cavitation floor), a component state's d(rate)/dx. One pass
+ * over the components' partials; the reduced Jacobian of the rates (the algebraic
+ * pressures eliminated, circuit_linearization_apply) is its Schur complement. */
+void circuit_state_jacobian(const ModelData *m, const CircuitLinearization *L, double *J);
+
 /* The directional derivative along (seed_x over the states, seed_u over the inputs,
  * both laid out as ModelData's x and in): d_dx of the rates (an algebraic slot: its
  * root's rate, see circuit_linearization_apply in circuit.c), d_y of the outputs and

@@ -469,9 +469,10 @@ int circuit_jacobian_matrix(ModelData *m, const unsigned int vr_unknown[], size_
  *   x_new = x + sum_i m_i k_i,   error estimate e = sum_i e_i k_i (= k_4),
  * one LU of G per sub-step and three evaluations of f (stage 2 sits where stage 1 does).
  * The states integrated are the lumped pressures and the component states; an algebraic
- * (singular-perturbation) node is solved at every stage by its Newton, as in RK4, and J
- * is the reduced system's, the roots' sensitivities entering by the implicit function
- * theorem (circuit_linearize). Error control: the root mean square of
+ * (singular-perturbation) node is solved at every stage by its Newton, as in RK4, warm
+ * started from its linear prediction, and J is the reduced system's, the roots
+ * eliminated from the full Jacobian by the implicit function theorem (reduce_jacobian).
+ * Error control: the root mean square of
  * e_i / (atol nominal_i + rtol max(|x_i|, |x_new_i|)) must be <= 1; the next sub-step is
  * dt min(6, max(0.2, 0.9 err^(-1/3))) (no growth right after a rejection), at most
  * solver.internalStep, and the proposal is carried into the next doStep. */
@@ -487,10 +488,12 @@ static const int ros_new_f[ROS_STAGES] = { 1, 0, 1, 1 };
 /* Sub-step attempts (accepted or rejected) one doStep may make before it is refused. */
 #define ROSENBROCK_MAX_SUBSTEPS 10000
 
-/* The integrated states (not an algebraic slot) and each one's absolute tolerance. */
+/* The integrated states (not an algebraic slot) and each one's absolute tolerance, and
+ * the algebraic slots. */
 typedef struct {
-    int n;
+    int n, n_roots;
     int idx[CIRCUIT_N_X_STORAGE];
+    int roots[CIRCUIT_N_NODES_STORAGE];
     double atol[CIRCUIT_N_X_STORAGE]; /* by position in x */
 } RosenbrockSet;
 
@@ -503,10 +506,11 @@ static void rosenbrock_set(const ModelData *m, const CircuitPlan *plan, Rosenbro
         if (field_of(model_state_offsets[k], &i) == FIELD_X) nominal[i] = model_state_nominals[k];
     }
 #endif
-    S->n = 0;
+    S->n = S->n_roots = 0;
     for (int i = 0; i < CIRCUIT_N_X; i++) {
         S->atol[i] = m->g.atol * nominal[i];
-        if (!(i < CIRCUIT_N_NODES && plan->algebraic[i])) S->idx[S->n++] = i;
+        if (i < CIRCUIT_N_NODES && plan->algebraic[i]) S->roots[S->n_roots++] = i;
+        else S->idx[S->n++] = i;
     }
 }
 
@@ -522,16 +526,42 @@ static void input_rates_at(const ModelData *m, double tau, double *du) {
 }
 
 /* What a sub-step from (tau, x) needs of the point: f there (algebraic roots written into
- * x, their rates 0), f_tau and J over the integrated states (row-major n x n). */
+ * x, their rates 0), f_tau, J over the integrated states (row-major n x n) and the roots'
+ * sensitivities to them, dp_root = Sens dx (row-major n_roots x n). */
 typedef struct {
     double f[CIRCUIT_N_X_STORAGE], f_tau[CIRCUIT_N_X_STORAGE];
     double J[CIRCUIT_N_X_STORAGE * CIRCUIT_N_X_STORAGE];
+    double sens[CIRCUIT_N_NODES_STORAGE * CIRCUIT_N_X_STORAGE];
 } RosenbrockPoint;
+
+/* J of the reduced system from the full one (circuit_state_jacobian): with d the
+ * integrated states and s the roots, whose flow balances hold, J_ss dp_s + J_sd dx_d = 0,
+ * so dp_s = Sens dx_d, Sens = -J_ss^-1 J_sd, and J = J_dd + J_ds Sens (the Schur
+ * complement; a singular J_ss, every path shut, gives Sens = 0 as in circuit.c). */
+static void reduce_jacobian(const RosenbrockSet *S, const double *full, RosenbrockPoint *P) {
+    const int N = CIRCUIT_N_X, n = S->n, ns = S->n_roots;
+    double A[CIRCUIT_N_NODES_STORAGE * CIRCUIT_N_NODES_STORAGE], z[CIRCUIT_N_NODES_STORAGE];
+    int piv[CIRCUIT_N_NODES_STORAGE];
+    for (int a = 0; a < ns; a++)
+        for (int b = 0; b < ns; b++) A[a * ns + b] = full[S->roots[a] * N + S->roots[b]];
+    const int regular = ns > 0 && circuit_lu_factor(ns, A, piv);
+    for (int c = 0; c < n; c++) {
+        for (int a = 0; a < ns; a++) z[a] = regular ? full[S->roots[a] * N + S->idx[c]] : 0.0;
+        if (regular) circuit_lu_solve(ns, A, piv, z);
+        for (int a = 0; a < ns; a++) P->sens[a * n + c] = -z[a];
+        for (int r = 0; r < n; r++) {
+            double v = full[S->idx[r] * N + S->idx[c]];
+            for (int a = 0; a < ns; a++) v -= full[S->idx[r] * N + S->roots[a]] * z[a];
+            P->J[r * n + c] = v;
+        }
+    }
+}
 
 static int rosenbrock_point(ModelData *m, const CircuitPlan *plan, const RosenbrockSet *S, double tau, double *x,
                             RosenbrockPoint *P) {
     double keep_x[CIRCUIT_N_X_STORAGE], keep_in[CIRCUIT_N_IN_STORAGE], u[CIRCUIT_N_IN_STORAGE];
-    double sx[CIRCUIT_N_X_STORAGE], su[CIRCUIT_N_IN_STORAGE], d_dx[CIRCUIT_N_X_STORAGE], d_y[CIRCUIT_N_Y_STORAGE];
+    double sx[CIRCUIT_N_X_STORAGE], su[CIRCUIT_N_IN_STORAGE], d_y[CIRCUIT_N_Y_STORAGE];
+    double full[CIRCUIT_N_X_STORAGE * CIRCUIT_N_X_STORAGE];
     CircuitLinearization L;
     inputs_at(m, tau, u);
     memcpy(keep_x, m->x, sizeof keep_x);
@@ -549,16 +579,9 @@ static int rosenbrock_point(ModelData *m, const CircuitPlan *plan, const Rosenbr
         P->f[i] = root ? 0.0 : L.dx[i];
         sx[i] = 0.0;
     }
-    circuit_linearization_apply(m, &L, sx, su, d_dx, d_y); /* f_tau = df/du du/dtau */
-    for (int i = 0; i < CIRCUIT_N_X; i++) P->f_tau[i] = d_dx[i];
-    for (int j = 0; j < CIRCUIT_N_IN; j++) su[j] = 0.0;
-    const int n = S->n;
-    for (int col = 0; col < n; col++) { /* one pass per column over the components it reaches */
-        sx[S->idx[col]] = 1.0;
-        circuit_linearization_apply(m, &L, sx, su, d_dx, d_y);
-        sx[S->idx[col]] = 0.0;
-        for (int row = 0; row < n; row++) P->J[row * n + col] = d_dx[S->idx[row]];
-    }
+    circuit_linearization_apply(m, &L, sx, su, P->f_tau, d_y); /* f_tau = df/du du/dtau */
+    circuit_state_jacobian(m, &L, full);
+    reduce_jacobian(S, full, P);
     return 0;
 }
 
@@ -574,14 +597,21 @@ static int rosenbrock_attempt(ModelData *m, const CircuitPlan *plan, const Rosen
     for (int i = 0; i < n * n; i++) G[i] = -P->J[i];
     for (int r = 0; r < n; r++) G[r * n + r] += 1.0 / (ros_gamma[0] * dt);
     if (!circuit_lu_factor(n, G, piv)) return 1;
-    memcpy(Y, x, sizeof Y); /* the algebraic slots: warm starts, then each stage's roots */
+    memcpy(Y, x, sizeof Y); /* the algebraic slots: each stage's roots */
     memcpy(F, P->f, sizeof F);
     for (int s = 0; s < ROS_STAGES; s++) {
         if (s > 0 && ros_new_f[s]) {
+            double dY[CIRCUIT_N_X_STORAGE];
             for (int r = 0; r < n; r++) {
-                double v = x[S->idx[r]];
+                double v = 0.0;
                 for (int j = 0; j < s; j++) v += ros_a[s][j] * k[j][r];
-                Y[S->idx[r]] = v;
+                dY[r] = v;
+                Y[S->idx[r]] = x[S->idx[r]] + v;
+            }
+            for (int a = 0; a < S->n_roots; a++) { /* the roots' warm start: their linear prediction */
+                double v = x[S->roots[a]];
+                for (int r = 0; r < n; r++) v += P->sens[a * n + r] * dY[r];
+                Y[S->roots[a]] = v;
             }
             if (stage(m, plan, tau + ros_alpha[s] * dt, Y, F, m->y, CIRCUIT_STAGE) != 0) return 1;
         }
