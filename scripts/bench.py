@@ -26,7 +26,7 @@ processes), each case repeated, medians with min–max:
    a counterbalance valve), 1 s of every drive moving at a 1 ms macro step in the compiled
    loop, its hydraulics FMU stepping with explicit RK4 (solver.method = rk4, the sub-steps
    the stiffness bound asks for) and with the linearly implicit RODAS3 (solver.method =
-   rosenbrock, default tolerances): µs per macro step, each with its max pressure and
+   rosenbrock, the default tolerances and tighter ones): µs per macro step, each with its max pressure and
    joint-angle error against the monolithic Radau reference of the same window, and the
    ratio to Exudyn's crane solve per step (the peer of part 1; two actuators, not four).
 
@@ -171,7 +171,9 @@ def accuracy() -> dict:
 EXCAVATOR_WINDOW = 1.0  # s of every drive moving
 EXCAVATOR_METHODS = {
     "RK4 (solver.method = rk4)": {"solver.method": 0},
-    "RODAS3 (solver.method = rosenbrock)": {"solver.method": 1},
+    "RODAS3 (solver.method = rosenbrock), rtol = atol = 1e-4 (default)": {"solver.method": 1},
+    "RODAS3, rtol = atol = 1e-6": {"solver.method": 1, "solver.rtol": 1e-6, "solver.atol": 1e-6},
+    "RODAS3, rtol = atol = 1e-8": {"solver.method": 1, "solver.rtol": 1e-8, "solver.atol": 1e-8},
 }
 
 
@@ -258,10 +260,10 @@ def excavator_lines(exc: dict, exudyn_us: float | None) -> list[str]:
             f"| {label} | {s['median']:.1f} | {s['min']:.1f} – {s['max']:.1f} | {1e3 * H / s['median'] * 1e3:.2f}× "
             f"| {ratio} | {err['pressure_bar']:.4f} | {err['angle_deg']:.2e} |"
         )
-    labels = list(exc)
-    if len(labels) == 2:
-        speedup = exc[labels[0]]["us_per_step"]["median"] / exc[labels[1]]["us_per_step"]["median"]
-        lines += ["", f"RODAS3 against RK4 on the excavator: **{speedup:.2f}×** faster per macro step."]
+    rk4, *implicit = list(exc)
+    for label in implicit:
+        speedup = exc[rk4]["us_per_step"]["median"] / exc[label]["us_per_step"]["median"]
+        lines += ["", f"{label} against RK4 on the excavator: **{speedup:.2f}×** faster per macro step."]
     return lines
 
 
