@@ -268,11 +268,24 @@ def excavator_lines(exc: dict, exudyn_us: float | None) -> list[str]:
 
 
 def only_excavator(args) -> int:
+    import importlib.util
+
     info = machine()
+    exudyn_us = None
+    if not args.no_exudyn and importlib.util.find_spec("exudyn") is not None:  # the peer, in this run
+        exudyn_solve()  # warm
+        exudyn_us = 1e6 * statistics.median(exudyn_solve()[0] for _ in range(args.repeat)) / round(DURATION / H)
     exc = excavator(args.repeat)
-    table = "\n".join(excavator_lines(exc, None)).strip()
+    table = "\n".join(excavator_lines(exc, exudyn_us)).strip()
     print(table)
-    result = {"machine": info, "step_s": H, "repeat": args.repeat, "excavator": exc, "table": table}
+    result = {
+        "machine": info,
+        "step_s": H,
+        "repeat": args.repeat,
+        "exudyn_crane_us_per_step": exudyn_us,
+        "excavator": exc,
+        "table": table,
+    }
     path = Path(args.json).with_name("bench_excavator.json")
     path.write_text(json.dumps(result, indent=2, default=float) + "\n")
     print(f"\nwrote {path}", file=sys.stderr)
