@@ -529,8 +529,7 @@ double circuit_stiffest_eigenvalue(const ModelData *m, char *what, size_t what_l
 
 /* ---- Jacobian (circuit.h) ------------------------------------------------------- */
 
-/* LU factorisation with partial pivoting in place (row-major n x n); 0 if singular. */
-static int lu_factor(int n, double *A, int *piv) {
+int circuit_lu_factor(int n, double *A, int *piv) {
     for (int col = 0; col < n; col++) {
         int p = col;
         for (int row = col + 1; row < n; row++)
@@ -549,7 +548,7 @@ static int lu_factor(int n, double *A, int *piv) {
     return 1;
 }
 
-static void lu_solve(int n, const double *A, const int *piv, double *b) {
+void circuit_lu_solve(int n, const double *A, const int *piv, double *b) {
     for (int col = 0; col < n; col++) {
         if (piv[col] != col) { const double t = b[col]; b[col] = b[piv[col]]; b[piv[col]] = t; }
         for (int row = col + 1; row < n; row++) b[row] -= A[row * n + col] * b[col];
@@ -643,7 +642,7 @@ int circuit_linearize(const ModelData *m, CircuitLinearization *L) {
                 }
             }
         }
-        L->singular[gi] = !lu_factor(ng, A, L->pivot + L->plan.node_start[gi]);
+        L->singular[gi] = !circuit_lu_factor(ng, A, L->pivot + L->plan.node_start[gi]);
         at += ng * ng;
     }
     L->lu_start[L->plan.n_groups] = at;
@@ -692,7 +691,7 @@ static void pressure_seeds(const ModelData *m, const CircuitLinearization *L, co
             }
         }
         if (!seeded) continue; /* dp of its nodes stays 0 */
-        if (!L->singular[gi]) lu_solve(g.n_nodes, L->lu + L->lu_start[gi], L->pivot + L->plan.node_start[gi], r);
+        if (!L->singular[gi]) circuit_lu_solve(g.n_nodes, L->lu + L->lu_start[gi], L->pivot + L->plan.node_start[gi], r);
         for (int i = 0; i < g.n_nodes; i++) dp[g.nodes[i]] = L->singular[gi] ? 0.0 : -r[i];
     }
     (void)m;
@@ -776,5 +775,61 @@ void circuit_linearization_apply(const ModelData *m, const CircuitLinearization 
         for (int j = 0; j < CIRCUIT_N_IN; j++) zero_u[j] = 0.0;
         pressure_seeds(m, L, df, zero_u, droot);
         for (int n = 0; n < CIRCUIT_N_NODES; n++) if (L->plan.algebraic[n]) d_dx[n] = droot[n];
+    }
+}
+
+/* circuit.h. A port pressure's partial goes to its node's column: 1 for a root, and for a
+ * lumped pressure 0 on the floor (dpn_dx). A lumped row is d rate = (dQ - rate dD) / D,
+ * D = V/beta + C (node_seeds with state seeds: dV = 0, dbeta = dbeta/dp dp,
+ * dC = dcompliance/dp dp). */
+void circuit_state_jacobian(const ModelData *m, const CircuitLinearization *L, double *J) {
+    const int N = CIRCUIT_N_X;
+    double col[CIRCUIT_N_NODES_STORAGE], dC_dp[CIRCUIT_N_NODES_STORAGE];
+    for (int i = 0; i < N * N; i++) J[i] = 0.0; /* node rows gather dQ first */
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
+        col[n] = L->plan.algebraic[n] ? 1.0 : L->dpn_dx[n];
+        dC_dp[n] = 0.0;
+    }
+    for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
+        const CircuitComponent *cc = &circuit_components[c];
+        const ComponentType *t = cc->type;
+        const ComponentJacobian *P = &L->comp[c];
+        for (int k = 0; k < t->n_ports; k++) {
+            const int n = cc->port_node[k];
+            if (n < 0) continue;
+            double *row = J + n * N;
+            for (int l = 0; l < t->n_ports; l++) {
+                const int j = cc->port_node[l];
+                if (j >= 0) row[j] += P->dq_dp[k][l] * col[j];
+            }
+            for (int i = 0; i < t->n_states; i++) row[cc->x + i] += P->dq_dx[k][i];
+            dC_dp[n] += P->dcompliance_dp[k] * col[n];
+        }
+        for (int i = 0; i < t->n_states; i++) {
+            double *row = J + (cc->x + i) * N;
+            for (int k = 0; k < t->n_ports; k++) {
+                const int j = cc->port_node[k];
+                if (j >= 0) row[j] += P->ddx_dp[i][k] * col[j];
+            }
+            for (int i2 = 0; i2 < t->n_states; i2++) row[cc->x + i2] += P->ddx_dx[i][i2];
+        }
+    }
+    const double fl = m->g.oil.cavitation_pressure;
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
+        double *row = J + n * N;
+        if (L->plan.algebraic[n]) {
+            if (L->pn[n] <= fl && L->Q[n] < 0.0) { /* pinned on the floor: dp = 0 */
+                for (int j = 0; j < N; j++) row[j] = 0.0;
+                row[n] = -1.0;
+            }
+            continue;
+        }
+        if (L->held[n]) {
+            for (int j = 0; j < N; j++) row[j] = 0.0;
+            continue;
+        }
+        const double b = L->beta[n], D = L->V[n] / b + L->C[n];
+        row[n] -= L->rate[n] * (-L->V[n] * L->dbeta_dp[n] * col[n] / (b * b) + dC_dp[n]);
+        for (int j = 0; j < N; j++) row[j] /= D;
     }
 }
