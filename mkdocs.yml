@@ -64,6 +64,7 @@ nav:
       - Monolithic coupling and small volumes: tutorial_monolithic.md
   - User guide:
       - Co-simulation (cosim): cosim.md
+      - Results files (CSV, MAT, Parquet): results.md
       - The hydraulics FMU (fmu-build): hydraulics_fmu.md
       - The multibody engine: multibody.md
       - Systems of FMUs: system.md

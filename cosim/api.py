@@ -51,6 +51,7 @@ def run_cosim(
     log=None,
     loop: str = "auto",
     record=(),
+    formats=("csv",),
 ) -> RunResult:
     """Co-simulate a machine with its hydraulics FMU.
 
@@ -70,6 +71,10 @@ def run_cosim(
     progress: progress bar on stderr (default: when stderr is a terminal).
     loop: "auto" (the compiled macro-step loop wherever the scheme has one, else the
         Python steps), "compiled" or "python" (the readable reference; the same rows).
+    formats: the results files, "csv", "mat" (the Modelica/Dymola MAT v4 result format) and
+        "parquet" (with pyarrow), one or several (a sequence or "csv,mat"): results.csv,
+        results.mat, results.parquet, each written in blocks as the run goes
+        (cosim/output/formats.py); read any back with cosim.output.read_results.
     record: FMU outputs recorded besides the binding's ``record`` (e.g. ``pump.Q`` for a
         study's energy response); names that are no FMU output (commands, mechanics
         signals: recorded anyway) or that it records already are passed over.
@@ -86,7 +91,7 @@ def run_cosim(
         raise CosimError(f"record every {record_every!r} macro steps (--record-every): must be a whole number ≥ 1")
     scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
     # everything about the input is checked before the output folder is touched
-    envelope = RunEnvelope(output_dir, log=log, plots=plots, gate=True)
+    envelope = RunEnvelope(output_dir, log=log, plots=plots, gate=True, formats=formats)
     with envelope:
         return _run(
             machine,
@@ -136,7 +141,7 @@ def _run(
         cs = machine.cosimulation(slave, log=log)
         closers.append(cs.close_system)
         cs.start(z0=z0, parameters=machine.parameters, equilibrium=equilibrium)
-        writer = envelope.results_writer(cs.columns())
+        writer = envelope.results_writer(cs.columns(), cs.column_info())
         bar = envelope.progress_bar(duration, "cosim ", progress)
         try:
             result = cs.run(

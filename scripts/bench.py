@@ -12,8 +12,11 @@ processes), each case repeated, medians with min–max:
 2. The split of our compiled macro step: the FMU's exchange and doStep, and the
    mechanics' RK4 step, clocked inside the compiled loop (CoSimulation.run(timing=True));
    the master's share is the rest of that run's wall time.
-3. Whole-process times: `cosim run --no-plots`, `cosim run` (with its plots) and
-   `python scripts/exudyn_crane.py`.
+3. Whole-process times: `cosim run --no-plots` (with each results format: csv, mat, and
+   parquet where pyarrow is installed), `cosim run` (with its plots) and
+   `python scripts/exudyn_crane.py`, per macro step and as a ratio to Exudyn's process;
+   in process, the compiled-loop run with its results file written, per format, and with
+   the CSV formatted by Python's %-format as the writer did before (the record's share).
 4. Accuracy, so speed is compared at stated accuracy: each of our runs against the
    monolithic solve_ivp Radau reference of the same equations (rtol 1e-9; the
    constant-β run against a constant-β reference), on the 2 s window of
@@ -69,6 +72,33 @@ def cosim_solve(loop: str, parameters=None, duration=DURATION):
     r = cosim.run_cosim(
         inputs=step_input(), duration=duration, macro_step=H, progress=False, parameters=parameters, loop=loop
     )
+    return r.summary["wall_time_s"], r
+
+
+def cosim_recorded(fmt: str, python_csv: bool = False, duration=DURATION):
+    """The compiled-loop run with its results file written (``fmt``: csv, mat, parquet), as
+    `cosim run --no-plots --format FMT` does; the wall time covers the loop and the writing.
+    ``python_csv``: the CSV text formatted by Python's %-format (the writer before the
+    compiled formatter): the record's share of the run."""
+    import cosim
+    from cosim.output import results
+
+    saved = results._CSV_C
+    if python_csv:
+        results._CSV_C = False
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            r = cosim.run_cosim(
+                inputs=step_input(),
+                duration=duration,
+                macro_step=H,
+                progress=False,
+                output_dir=Path(tmp) / "run",
+                plots=False,
+                formats=fmt,
+            )
+    finally:
+        results._CSV_C = saved
     return r.summary["wall_time_s"], r
 
 
@@ -169,10 +199,10 @@ def main(argv=None) -> int:
     if args.repeat < 1:
         print("bench: --repeat must be ≥ 1", file=sys.stderr)
         return 2
+    import importlib.util
+
     exudyn = not args.no_exudyn
     if exudyn:
-        import importlib.util
-
         if importlib.util.find_spec("exudyn") is None:
             print("bench: exudyn is not installed (pip install exudyn); running without it", file=sys.stderr)
             exudyn = False
@@ -185,6 +215,12 @@ def main(argv=None) -> int:
         ("cosim, compiled loop, constant-β oil", lambda: cosim_solve("compiled", CONSTANT_BETA)),
         ("monolithic RK4 (h = 1 ms)", monolithic_solve),
     ]
+    formats = ["csv", "mat"] + (["parquet"] if importlib.util.find_spec("pyarrow") is not None else [])
+    for fmt in formats:
+        cases.append((f"cosim, compiled loop, recorded: --format {fmt}", lambda fmt=fmt: cosim_recorded(fmt)))
+    cases.append(
+        ("cosim, compiled loop, recorded: CSV formatted in Python (before)", lambda: cosim_recorded("csv", True))
+    )
     if exudyn:
         cases.append(("Exudyn (2 × HydraulicActuatorSimple, generalized-α)", exudyn_solve))
     for _label, fn in cases:
@@ -210,6 +246,21 @@ def main(argv=None) -> int:
                 "-o",
                 str(Path(tmp) / "a"),
             ],
+            **{
+                f"cosim run --no-plots --format {fmt}": [
+                    sys.executable,
+                    "-m",
+                    "cosim",
+                    "run",
+                    "--no-plots",
+                    "--no-progress",
+                    "--format",
+                    fmt,
+                    "-o",
+                    str(Path(tmp) / fmt),
+                ]
+                for fmt in formats[1:]
+            },
             "cosim run (with plots)": [
                 sys.executable,
                 "-m",
@@ -228,7 +279,7 @@ def main(argv=None) -> int:
                 # each run needs a new output folder: the first one refuses a used folder
                 walls = []
                 for i in range(args.repeat):
-                    out = Path(tmp) / f"{label.split()[-1]}-{i}"
+                    out = Path(tmp) / f"{label.replace(' ', '_')}-{i}"
                     t0 = time.perf_counter()
                     proc = subprocess.run(cmd[:-1] + [str(out)], capture_output=True, text=True, env=env)
                     walls.append(time.perf_counter() - t0)
@@ -271,12 +322,27 @@ def main(argv=None) -> int:
     ):
         p = parts[key]
         lines.append(f"| {label} | {p['median']:.2f} | {p['min']:.2f} – {p['max']:.2f} |")
-    lines += ["", "| whole process | wall [s] | min – max [s] |", "|---|---|---|"]
+    if exu:
+        lines += [
+            "",
+            "| recorded run (loop + results file, in process) | µs / step | × Exudyn's solve |",
+            "|---|---|---|",
+        ]
+        for label, s in solves.items():
+            if "recorded" in label:
+                lines.append(f"| {label} | {1e6 * s['median'] / n:.2f} | {s['median'] / solves[exu]['median']:.3f}× |")
+    peer = whole.get("python scripts/exudyn_crane.py", {}).get("median")
+    lines += [
+        "",
+        "| whole process | wall [s] | min – max [s] | µs / step | × Exudyn's process |",
+        "|---|---|---|---|---|",
+    ]
     for label, s in whole.items():
         lines.append(
-            f"| `{label}` | {s['median']:.3f} | {s['min']:.3f} – {s['max']:.3f} |"
+            f"| `{label}` | {s['median']:.3f} | {s['min']:.3f} – {s['max']:.3f} | {1e6 * s['median'] / n:.1f} | "
+            + (f"{s['median'] / peer:.3f}× |" if peer else "– |")
             if "median" in s
-            else f"| `{label}` | failed: {s['error'][:80]} | |"
+            else f"| `{label}` | failed: {s['error'][:80]} | | | |"
         )
     lines += [
         "",

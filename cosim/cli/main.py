@@ -46,6 +46,7 @@ RUN_OPTION_MODES = {
     "input": {"cosim", "monolithic"},
     "set": {"cosim", "monolithic"},
     "record_every": {"cosim", "monolithic"},
+    "format": {"cosim", "monolithic"},
     "scheme": {"cosim", "ssp"},
     "method": {"monolithic"},
     # an SSP run writes no plots and shows no bar: asking for none of them is what it does
@@ -63,6 +64,7 @@ RUN_OPTION_HINTS = {
     "scheme": "--scheme is a co-simulation option; with --coupling monolithic choose --method",
     "method": "it chooses the monolithic integrator: add --coupling monolithic or drop --method",
     "record_every": "an SSP run writes every macro step; drop it",
+    "format": "an SSP run writes results.csv; drop it",
     "fmu_timeout": "the monolithic coupling runs no FMU; drop --fmu-timeout",
 }
 _SSP_OWN = "the package's own system runs: --model, --fmu, --oil, --input and --set do not apply to it"
@@ -87,6 +89,19 @@ def _sub(sub, name: str, helptext: str, epilog: str | None = None, **kw) -> argp
         formatter_class=argparse.RawDescriptionHelpFormatter,
         **kw,
     )
+
+
+def _record_options(run: argparse.ArgumentParser) -> None:
+    """cosim run's options of what it writes: rows, their files, the plots."""
+    run.add_argument("--record-every", type=int, default=1, help="write every N-th macro step (default 1)")
+    run.add_argument(
+        "--format",
+        default="csv",
+        metavar="FORMATS",
+        help="results files: csv (default), mat (Modelica/Dymola MAT v4 result file), parquet (needs "
+        "pyarrow: the [parquet] extra), or several comma-separated, e.g. csv,mat (docs/results.md)",
+    )
+    run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -120,8 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--set", action="append", default=[], metavar="NAME=VALUE", help="FMU parameter set at start (repeatable)"
     )
-    run.add_argument("--record-every", type=int, default=1, help="write every N-th macro step (default 1)")
-    run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    _record_options(run)
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.add_argument(
         "--fmu-timeout",
@@ -177,6 +191,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_study(sub)
     _runs(sub.choices["study"], _study)
+    from cosim.output.replot import add_command as add_plot  # a run's plots again from its results
+
+    add_plot(sub)
     for p in sub.choices.values():
         add_version_and_debug(p, "")  # --debug after the command too
         _runs(p, _no_runner)  # registered without its own runner: it says so, it runs no other command
@@ -269,6 +286,7 @@ def _run(args, parser, argv) -> int:
         progress=False if args.no_progress else None,
         record_every=args.record_every,
         log=lambda m: print(m, file=sys.stderr),
+        formats=args.format,
     )
     return report_run(result)
 

@@ -9,42 +9,57 @@ of numpy columns back.
 from __future__ import annotations
 
 import csv
-import errno
 import os
 import shutil
 from pathlib import Path
 
 import numpy as np
 
-from fmu_build.errors import InputError
+from cosim.output.room import NoRoomError, is_no_room, no_room_error  # noqa: F401  (public here too)
 
-# errno of a write the machine refused for room: the disk (or quota) is full, or the
-# process's file-size limit (RLIMIT_FSIZE, `ulimit -f`) is reached with SIGXFSZ ignored
-_NO_ROOM = {
-    errno.ENOSPC: "the disk is full",
-    errno.EDQUOT: "the disk quota is used up",
-    errno.EFBIG: "the file-size limit (ulimit -f) is reached",
-}
+# --------------------------------------------------------------------------- CSV text
+_CSV_C = None  # the compiled formatter (csv_format.c), False where it cannot be built
 
 
-def is_no_room(exc: BaseException) -> bool:
-    """True for an OSError saying the output has no room (disk full, quota, file-size limit)."""
-    return isinstance(exc, OSError) and exc.errno in _NO_ROOM
+def _csv_formatter():
+    """hc_format_csv of csv_format.c through ctypes (the call releases the GIL), or None where
+    no compiler is at hand: the writer then formats in Python, the same text."""
+    global _CSV_C
+    if _CSV_C is None:
+        import ctypes
+
+        try:
+            from cosim.stepping.compiled import compiled_library
+
+            fn = compiled_library(Path(__file__).with_name("csv_format.c")).hc_format_csv
+            fn.restype = ctypes.c_long
+            fn.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_long, ctypes.c_void_p]
+            _CSV_C = fn
+        except Exception:  # a build failure: the Python path writes the same bytes
+            _CSV_C = False
+    return _CSV_C or None
 
 
-class NoRoomError(InputError):
-    """A run's output refused for room (disk full, quota, file-size limit): one line, exit 2;
-    the run's partial folder is removed (OutputFolder) and the previous results stay. Not a
-    CosimError: the master must not take it for an FMU's failure and keep stepping."""
+CSV_VALUE_MAX = 32  # bytes per value the C formatter may use (csv_format.c, HC_CSV_VALUE_MAX)
 
 
-def no_room_error(exc: OSError, path=None) -> NoRoomError:
-    """The one-line NoRoomError for an ``is_no_room`` OSError writing ``path``."""
-    where = exc.filename or path or "the output"
-    return NoRoomError(
-        f"cannot write {where}: {_NO_ROOM[exc.errno]} ({exc.strerror}); "
-        f"free some space or raise the limit, or choose another output folder (-o)"
-    )
+def format_csv_rows_python(block: np.ndarray, row_format: str | None = None) -> bytes:
+    """The rows as "%.10g" text, one %-format over the whole block (the reference: the text
+    np.savetxt(fmt="%.10g", delimiter=",") writes)."""
+    row_format = row_format or ",".join(["%.10g"] * block.shape[1]) + "\n"
+    return ((row_format * block.shape[0]) % tuple(block.ravel().tolist())).encode("ascii")
+
+
+def format_csv_rows(block: np.ndarray, row_format: str | None = None) -> bytes:
+    """The rows of a 2-D float block as CSV text, byte for byte ``format_csv_rows_python``'s,
+    formatted in C where it is built (csv_format.c says why the digits are the same)."""
+    fn = _csv_formatter()
+    if fn is None or block.shape[1] == 0:
+        return format_csv_rows_python(block, row_format)
+    values = np.ascontiguousarray(block, dtype=np.float64)
+    out = np.empty(values.shape[0] * (values.shape[1] * CSV_VALUE_MAX + 1), dtype=np.uint8)
+    n = fn(values.ctypes.data, values.shape[0], values.shape[1], out.ctypes.data)
+    return out[:n].tobytes()
 
 
 class ResultsWriter:
@@ -64,8 +79,8 @@ class ResultsWriter:
         self._refused: NoRoomError | None = None
         self._write(",".join(f'"{c}"' for c in self.columns) + "\n")
 
-    def _write(self, text: str) -> None:
-        data = memoryview(text.encode("ascii"))
+    def _write(self, text: str | bytes) -> None:
+        data = memoryview(text.encode("ascii") if isinstance(text, str) else text)
         try:
             while data:  # os.write may take part of it (a limit reached mid-block)
                 data = data[os.write(self._fd, data) :]
@@ -85,8 +100,7 @@ class ResultsWriter:
             raise NoRoomError(str(self._refused))
         if self._fd is None:
             raise ValueError(f"{self.path}: the writer is closed")
-        # one %-format over the whole block: the text np.savetxt(fmt="%.10g") writes, in fewer steps
-        self._write((self._row_format * block.shape[0]) % tuple(block.ravel().tolist()))
+        self._write(format_csv_rows(block, self._row_format))
         self.rows_written += block.shape[0]
 
     def close(self) -> None:
@@ -101,9 +115,32 @@ class ResultsWriter:
         self.close()
 
 
-def read_results(path: str | Path) -> dict[str, np.ndarray]:
-    """Columns of a results CSV by name."""
-    path = Path(path)
+def read_results(path: str | Path):
+    """Columns of a run's results by name (a dict of numpy arrays, cosim.output.formats.Results,
+    with ``units`` and ``descriptions`` by name): ``path`` is a results.csv, results.mat or
+    results.parquet, or a run folder (its first of results.mat, results.parquet, results.csv).
+    A CSV's units come from the summary.json beside it (its "units"), where there is one."""
+    from cosim.output import formats
+
+    path = formats.results_file(path)
+    if path.suffix == ".mat":
+        return formats.read_mat(path)
+    if path.suffix == ".parquet":
+        return formats.read_parquet(path)
+    columns = _read_csv(path)
+    units: dict = {}
+    summary = path.with_name("summary.json")
+    if summary.is_file():
+        import json
+
+        try:
+            units = dict(json.loads(summary.read_text()).get("units") or {})
+        except (ValueError, AttributeError):
+            units = {}
+    return formats.Results(columns, units, None, path)
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
     with open(path, newline="") as f:
         header = next(csv.reader(f))
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
@@ -202,7 +239,16 @@ def read_columns(path: str | Path, names: list[str], chunk_rows: int = 100_000) 
 
 
 # --------------------------------------------------------------------------- output folders
-RUN_FILES = ("results.csv", "summary.json", "case.json", "table.md", "table.json", "table.csv")
+RUN_FILES = (
+    "results.csv",
+    "results.mat",
+    "results.parquet",
+    "summary.json",
+    "case.json",
+    "table.md",
+    "table.json",
+    "table.csv",
+)
 
 
 def _is_run_output(folder: Path) -> tuple[bool, str]:

@@ -24,6 +24,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Protocol
 
+from cosim.output.formats import FILE_NAMES, Info, MatWriter, ParquetWriter, ResultsWriters, parse_formats
 from cosim.output.progress import Progress
 from cosim.output.results import OutputFolder, ResultsWriter, deferred_interrupt
 from fmu_build.errors import EXIT_FMU_FAILED, EXIT_OK, EXIT_RUN_FAILED
@@ -59,12 +60,20 @@ class RunEnvelope:
     """The output folder, writer, progress, summary and plots of one run (module text)."""
 
     def __init__(
-        self, output_dir: str | Path | None, *, log: Log | None = None, plots: bool = True, gate: bool = False
+        self,
+        output_dir: str | Path | None,
+        *,
+        log: Log | None = None,
+        plots: bool = True,
+        gate: bool = False,
+        formats: Any = ("csv",),
     ) -> None:
+        self.formats = parse_formats(formats)  # checked with the path, before any work
         self.folder = OutputFolder.checked(output_dir, log=log)  # the path's checks: before any work
         self.log = log
         self.plots = plots
-        self.writer: ResultsWriter | None = None
+        self.writer: Any = None
+        self.units: dict[str, str] = {}
         self._gate_wanted = gate
         self.gate: deferred_interrupt | None = None
         self._stack = ExitStack()
@@ -96,15 +105,36 @@ class RunEnvelope:
             self.gate.hold()
 
     # ---- while the run steps -------------------------------------------------
-    def results_writer(self, columns: list[str]) -> ResultsWriter | None:
-        """results.csv in the working folder, written incrementally; None without a folder.
-        From now on the run's rows count: a failure keeps them in the working folder."""
+    def results_writer(self, columns: list[str], info: Info | None = None) -> Any:
+        """The results files of the run's formats (results.csv by default; results.mat,
+        results.parquet: cosim/output/formats.py) in the working folder, written block by
+        block (``write_block``, ``close``); None without a folder. ``info``: {column: (unit,
+        description)} for the binary formats' metadata and the summary's "units". From now
+        on the run's rows count: a failure keeps them in the working folder."""
         work = self.work
         if work is None or self.folder is None:
             return None
-        self.writer = ResultsWriter(work / "results.csv", columns)
+        kinds = {"csv": ResultsWriter, "mat": MatWriter, "parquet": ParquetWriter}
+        writers: list[Any] = []
+        try:
+            for fmt in self.formats:
+                path = work / FILE_NAMES[fmt]
+                writers.append(ResultsWriter(path, columns) if fmt == "csv" else kinds[fmt](path, columns, info))
+        except BaseException:
+            for w in writers:
+                w.close()
+            raise
+        self.writer = writers[0] if len(writers) == 1 else ResultsWriters(writers)
+        self.units = {c: u for c, (u, _) in (info or {}).items()}
         self.folder.started = True
         return self.writer
+
+    def result_files(self, folder: Path) -> dict[str, Path]:
+        """{"results": the CSV (else the first format's file), "results_mat", "results_parquet"}."""
+        first = "csv" if "csv" in self.formats else self.formats[0]
+        files = {"results": folder / FILE_NAMES[first]}
+        files.update({f"results_{f}": folder / FILE_NAMES[f] for f in self.formats if f != "csv"})
+        return files
 
     def close_writer(self) -> None:
         if self.writer is not None:
@@ -139,8 +169,10 @@ class RunEnvelope:
         work = self.work
         if work is None or self.folder is None:
             return interrupted
+        if self.units:
+            result.summary.setdefault("units", self.units)
         write_summary(work / "summary.json", result.summary)
-        files = {"results": work / "results.csv", "summary": work / "summary.json"}
+        files = {**self.result_files(work), "summary": work / "summary.json"}
         if plot is not None and self.plots:
             try:
                 files.update(plot(work))

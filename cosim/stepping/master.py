@@ -376,6 +376,29 @@ class CoSimulation:
             + (self.system.record if self.system is not None else [])
         )
 
+    def column_info(self) -> dict[str, tuple[str, str]]:
+        """{column: (unit, description)} of ``columns()``: SI units of the mechanics' signals,
+        the FMU's declared unit and description of its variables ("" where it declares none)."""
+        joint_unit = {j.name: "rad" if j.type == "revolute" else "m" for j in self.model.joints}
+        info = {"time": ("s", "simulation time")}
+        for n in self.model.coordinate_names:
+            info[n] = (joint_unit.get(n, ""), f"joint coordinate of {n}")
+            info[f"{n}.rate"] = (joint_unit.get(n, "") + "/s", f"rate of the joint coordinate {n}")
+        for a in self.binding.actuators:
+            kind = "angle of rotary drive" if a.rotary else "stroke of actuator"
+            unit = "rad" if a.rotary else "m"
+            info[f"{a.actuator}.stroke"] = (unit, f"{kind} {a.actuator}")
+            info[f"{a.actuator}.strokeRate"] = (unit + "/s", f"rate of the {kind} {a.actuator}")
+            force_unit = self._unit(a.force) or ("N.m" if a.rotary else "N")
+            info[f"{a.actuator}.force"] = (
+                force_unit,
+                f"{'torque' if a.rotary else 'force'} of {a.actuator} ({a.force})",
+            )
+        for name in self.record + list(self.commands):
+            v = self.slave.variables.get(name) if hasattr(self.slave, "variables") else None
+            info[name] = ((self._unit(name) or "") if v is not None else "", getattr(v, "description", None) or "")
+        return {c: info.get(c, ("", "")) for c in self.columns()}
+
     def run(
         self,
         commands: Commands,

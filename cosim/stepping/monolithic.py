@@ -999,6 +999,7 @@ def run_monolithic(
     reference_method: str = "Radau",
     mechanics: dict | None = None,
     log=None,
+    formats=("csv",),
 ) -> RunResult:
     """Simulate a machine with its hydraulics as one system of equations (seed 000).
 
@@ -1009,7 +1010,7 @@ def run_monolithic(
     ``hydraulics_values``: start values of hydraulic parameters (what fmu_values are for the
     FMU). ``mechanics``: keyword settings of the multibody Simulator, e.g. {"alpha": 1e11} for the
     trapezoidal rule on a heavy closed loop (docs/multibody.md, "Choosing α"). Returns a RunResult with
-    the co-simulation's columns and summary keys."""
+    the co-simulation's columns and summary keys; ``formats`` as for run_cosim."""
     if method not in METHODS:
         raise CosimError(f"monolithic method {method!r} unknown; allowed: {', '.join(METHODS)}")
     if reference_method not in ("Radau", "BDF"):
@@ -1031,7 +1032,7 @@ def run_monolithic(
     commands.sample(list(binding.command_names), np.zeros(1))  # valve names, before any folder is touched
     # the run writes into a working folder beside output_dir, moved into place at the end
     # (cosim/run/envelope.py, as cosim run does): a refused run changes nothing
-    envelope = RunEnvelope(output_dir, plots=plots, log=log)
+    envelope = RunEnvelope(output_dir, plots=plots, log=log, formats=formats)
     with envelope:
         return _run_monolithic(
             system,
@@ -1074,7 +1075,7 @@ def _run_monolithic(
     y = system.start(z0=z0, parameters=parameters, equilibrium=equilibrium)
     t0 = system.t0
     sample = _command_sampler(commands, system.command_names)
-    writer = envelope.results_writer(system.cs.columns())
+    writer = envelope.results_writer(system.cs.columns(), system.cs.column_info())
     recorder = _Recorder(system, writer, snapshot_times=envelope.snapshot_times(duration, t0))
     bar = envelope.progress_bar(duration, f"monolithic {method} ", progress)
     wall0 = time.perf_counter()

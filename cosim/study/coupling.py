@@ -1228,5 +1228,6 @@ def _run_monolithic_command(args, progress) -> int:
         plots=not args.no_plots,
         progress=progress,
         record_every=args.record_every,
+        formats=args.format,
     )
     return report_run(result)
