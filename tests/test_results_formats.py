@@ -262,3 +262,25 @@ def test_cosim_plot_draws_the_standard_plots_from_any_format(run_all, tmp_path, 
 def test_cosim_plot_of_a_folder_without_results_is_refused(tmp_path, capsys):
     assert main(["plot", str(tmp_path)]) == 2
     assert "holds no results file" in capsys.readouterr().err
+
+
+def test_the_plots_start_after_the_results_and_the_summary_are_closed(jib_fmu, tmp_path, monkeypatch):
+    """The plotter of a run sees every results file whole (the Parquet footer written: its
+    writer closed) and summary.json written, before it draws anything."""
+    import cosim.api
+
+    seen = {}
+
+    def run_plots(result, model, binding):
+        def plot(work):
+            seen.update({f: read_results(work / f"results.{f}") for f in ("csv", "mat", "parquet")})
+            seen["summary"] = json.loads((work / "summary.json").read_text())
+            return {}
+
+        return plot
+
+    monkeypatch.setattr(cosim.api, "run_plots", run_plots)
+    r = cosim.run_cosim(fmu=jib_fmu, duration=0.2, output_dir=tmp_path / "o", progress=False, formats=ALL)
+    for f in ("csv", "mat", "parquet"):
+        assert seen[f]["time"].size == r.data.shape[0] and seen[f]["time"][-1] == pytest.approx(0.2)
+    assert seen["summary"]["simulated_time_s"] == pytest.approx(0.2) and seen["summary"]["stopped"] is None
