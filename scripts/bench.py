@@ -223,7 +223,8 @@ def main(argv=None) -> int:
     )
     if exudyn:
         cases.append(("Exudyn (2 × HydraulicActuatorSimple, generalized-α)", exudyn_solve))
-    for _label, fn in cases:
+    for label, fn in cases:
+        print(f"bench: warming {label}", file=sys.stderr, flush=True)
         fn()  # warm: compiled caches, imports, the FMU build
     for _ in range(args.repeat):  # interleaved: a slow phase of the machine hits every case alike
         for label, fn in cases:
@@ -231,6 +232,7 @@ def main(argv=None) -> int:
             solves.setdefault(label, []).append(wall)
             runs[label] = r
     solves = {k: stats(v) for k, v in solves.items()}
+    print("bench: the split of the compiled step", file=sys.stderr, flush=True)
     parts = split(args.repeat)
 
     env = dict(os.environ)
@@ -275,6 +277,7 @@ def main(argv=None) -> int:
             procs["python scripts/exudyn_crane.py"] = [sys.executable, str(ROOT / "scripts" / "exudyn_crane.py")]
         whole = {}
         for label, cmd in procs.items():
+            print(f"bench: whole process {label}", file=sys.stderr, flush=True)
             if label.startswith("cosim"):
                 # each run needs a new output folder: the first one refuses a used folder
                 walls = []
@@ -291,6 +294,7 @@ def main(argv=None) -> int:
                     whole[label] = stats(walls)
             else:
                 whole[label] = whole_process(cmd, args.repeat, ROOT)
+    print("bench: accuracy against the Radau reference", file=sys.stderr, flush=True)
     acc = accuracy()
 
     def row(label, s):
