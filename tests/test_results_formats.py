@@ -284,3 +284,14 @@ def test_the_plots_start_after_the_results_and_the_summary_are_closed(jib_fmu, t
     for f in ("csv", "mat", "parquet"):
         assert seen[f]["time"].size == r.data.shape[0] and seen[f]["time"][-1] == pytest.approx(0.2)
     assert seen["summary"]["simulated_time_s"] == pytest.approx(0.2) and seen["summary"]["stopped"] is None
+
+
+def test_the_monolithic_coupling_writes_the_chosen_formats(tmp_path):
+    from cosim.stepping.monolithic import run_monolithic
+
+    r = run_monolithic(duration=0.05, output_dir=tmp_path / "o", plots=False, progress=False, formats="mat")
+    assert sorted(p.name for p in (tmp_path / "o").iterdir()) == ["results.mat", "summary.json"]
+    m = scipy.io.loadmat(tmp_path / "o" / "results.mat", chars_as_strings=False)
+    assert ["".join(c).rstrip() for c in m["name"].T] == r.columns
+    assert np.array_equal(_bits(m["data_2"].T), _bits(r.data))
+    assert r.files["results"] == r.files["results_mat"] == tmp_path / "o" / "results.mat"
