@@ -193,6 +193,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=5, help="repetitions of every case (default 5)")
     ap.add_argument("--no-exudyn", action="store_true", help="leave out the Exudyn peer")
+    ap.add_argument(
+        "--no-accuracy",
+        action="store_true",
+        help="leave out the accuracy against the Radau reference (its solve_ivp takes minutes on a loaded machine)",
+    )
     ap.add_argument("--json", default=str(RESULTS / "bench.json"))
     ap.add_argument("--markdown", default=str(RESULTS / "bench.md"))
     args = ap.parse_args(argv)
@@ -294,8 +299,10 @@ def main(argv=None) -> int:
                     whole[label] = stats(walls)
             else:
                 whole[label] = whole_process(cmd, args.repeat, ROOT)
-    print("bench: accuracy against the Radau reference", file=sys.stderr, flush=True)
-    acc = accuracy()
+    acc = {}
+    if not args.no_accuracy:
+        print("bench: accuracy against the Radau reference", file=sys.stderr, flush=True)
+        acc = accuracy()
 
     def row(label, s):
         return (
@@ -348,12 +355,16 @@ def main(argv=None) -> int:
             if "median" in s
             else f"| `{label}` | failed: {s['error'][:80]} | | | |"
         )
-    lines += [
-        "",
-        f"| accuracy against the Radau reference ({ACCURACY_WINDOW:g} s window) | max pressure error [bar] "
-        "| max angle error [deg] |",
-        "|---|---|---|",
-    ]
+    lines += (
+        [
+            "",
+            f"| accuracy against the Radau reference ({ACCURACY_WINDOW:g} s window) | max pressure error [bar] "
+            "| max angle error [deg] |",
+            "|---|---|---|",
+        ]
+        if acc
+        else ["", "Accuracy against the Radau reference: not measured in this run (--no-accuracy)."]
+    )
     notes = []
     for label, e in acc.items():
         mark = ""
