@@ -12,8 +12,11 @@ processes), each case repeated, medians with min–max:
 2. The split of our compiled macro step: the FMU's exchange and doStep, and the
    mechanics' RK4 step, clocked inside the compiled loop (CoSimulation.run(timing=True));
    the master's share is the rest of that run's wall time.
-3. Whole-process times: `cosim run --no-plots`, `cosim run` (with its plots) and
-   `python scripts/exudyn_crane.py`.
+3. Whole-process times: `cosim run --no-plots` (with each results format: csv, mat, and
+   parquet where pyarrow is installed), `cosim run` (with its plots) and
+   `python scripts/exudyn_crane.py`, per macro step and as a ratio to Exudyn's process;
+   in process, the compiled-loop run with its results file written, per format, and with
+   the CSV formatted by Python's %-format as the writer did before (the record's share).
 4. Accuracy, so speed is compared at stated accuracy: each of our runs against the
    monolithic solve_ivp Radau reference of the same equations (rtol 1e-9; the
    constant-β run against a constant-β reference), on the 2 s window of
@@ -78,6 +81,33 @@ def cosim_solve(loop: str, parameters=None, duration=DURATION):
     r = cosim.run_cosim(
         inputs=step_input(), duration=duration, macro_step=H, progress=False, parameters=parameters, loop=loop
     )
+    return r.summary["wall_time_s"], r
+
+
+def cosim_recorded(fmt: str, python_csv: bool = False, duration=DURATION):
+    """The compiled-loop run with its results file written (``fmt``: csv, mat, parquet), as
+    `cosim run --no-plots --format FMT` does; the wall time covers the loop and the writing.
+    ``python_csv``: the CSV text formatted by Python's %-format (the writer before the
+    compiled formatter): the record's share of the run."""
+    import cosim
+    from cosim.output import results
+
+    saved = results._CSV_C
+    if python_csv:
+        results._CSV_C = False
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            r = cosim.run_cosim(
+                inputs=step_input(),
+                duration=duration,
+                macro_step=H,
+                progress=False,
+                output_dir=Path(tmp) / "run",
+                plots=False,
+                formats=fmt,
+            )
+    finally:
+        results._CSV_C = saved
     return r.summary["wall_time_s"], r
 
 
@@ -297,6 +327,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=5, help="repetitions of every case (default 5)")
     ap.add_argument("--no-exudyn", action="store_true", help="leave out the Exudyn peer")
+    ap.add_argument(
+        "--no-accuracy",
+        action="store_true",
+        help="leave out the accuracy against the Radau reference (its solve_ivp takes minutes on a loaded machine)",
+    )
     ap.add_argument("--json", default=str(RESULTS / "bench.json"))
     ap.add_argument("--markdown", default=str(RESULTS / "bench.md"))
     ap.add_argument("--no-excavator", action="store_true", help="leave out the excavator (part 5)")
@@ -307,10 +342,10 @@ def main(argv=None) -> int:
         return 2
     if args.only_excavator:
         return only_excavator(args)
+    import importlib.util
+
     exudyn = not args.no_exudyn
     if exudyn:
-        import importlib.util
-
         if importlib.util.find_spec("exudyn") is None:
             print("bench: exudyn is not installed (pip install exudyn); running without it", file=sys.stderr)
             exudyn = False
@@ -323,9 +358,16 @@ def main(argv=None) -> int:
         ("cosim, compiled loop, constant-β oil", lambda: cosim_solve("compiled", CONSTANT_BETA)),
         ("monolithic RK4 (h = 1 ms)", monolithic_solve),
     ]
+    formats = ["csv", "mat"] + (["parquet"] if importlib.util.find_spec("pyarrow") is not None else [])
+    for fmt in formats:
+        cases.append((f"cosim, compiled loop, recorded: --format {fmt}", lambda fmt=fmt: cosim_recorded(fmt)))
+    cases.append(
+        ("cosim, compiled loop, recorded: CSV formatted in Python (before)", lambda: cosim_recorded("csv", True))
+    )
     if exudyn:
         cases.append(("Exudyn (2 × HydraulicActuatorSimple, generalized-α)", exudyn_solve))
-    for _label, fn in cases:
+    for label, fn in cases:
+        print(f"bench: warming {label}", file=sys.stderr, flush=True)
         fn()  # warm: compiled caches, imports, the FMU build
     for _ in range(args.repeat):  # interleaved: a slow phase of the machine hits every case alike
         for label, fn in cases:
@@ -333,6 +375,7 @@ def main(argv=None) -> int:
             solves.setdefault(label, []).append(wall)
             runs[label] = r
     solves = {k: stats(v) for k, v in solves.items()}
+    print("bench: the split of the compiled step", file=sys.stderr, flush=True)
     parts = split(args.repeat)
 
     env = dict(os.environ)
@@ -348,6 +391,21 @@ def main(argv=None) -> int:
                 "-o",
                 str(Path(tmp) / "a"),
             ],
+            **{
+                f"cosim run --no-plots --format {fmt}": [
+                    sys.executable,
+                    "-m",
+                    "cosim",
+                    "run",
+                    "--no-plots",
+                    "--no-progress",
+                    "--format",
+                    fmt,
+                    "-o",
+                    str(Path(tmp) / fmt),
+                ]
+                for fmt in formats[1:]
+            },
             "cosim run (with plots)": [
                 sys.executable,
                 "-m",
@@ -362,11 +420,12 @@ def main(argv=None) -> int:
             procs["python scripts/exudyn_crane.py"] = [sys.executable, str(ROOT / "scripts" / "exudyn_crane.py")]
         whole = {}
         for label, cmd in procs.items():
+            print(f"bench: whole process {label}", file=sys.stderr, flush=True)
             if label.startswith("cosim"):
                 # each run needs a new output folder: the first one refuses a used folder
                 walls = []
                 for i in range(args.repeat):
-                    out = Path(tmp) / f"{label.split()[-1]}-{i}"
+                    out = Path(tmp) / f"{label.replace(' ', '_')}-{i}"
                     t0 = time.perf_counter()
                     proc = subprocess.run(cmd[:-1] + [str(out)], capture_output=True, text=True, env=env)
                     walls.append(time.perf_counter() - t0)
@@ -378,7 +437,10 @@ def main(argv=None) -> int:
                     whole[label] = stats(walls)
             else:
                 whole[label] = whole_process(cmd, args.repeat, ROOT)
-    acc = accuracy()
+    acc = {}
+    if not args.no_accuracy:
+        print("bench: accuracy against the Radau reference", file=sys.stderr, flush=True)
+        acc = accuracy()
     exc = None if args.no_excavator else excavator(args.repeat)
 
     def row(label, s):
@@ -410,19 +472,38 @@ def main(argv=None) -> int:
     ):
         p = parts[key]
         lines.append(f"| {label} | {p['median']:.2f} | {p['min']:.2f} – {p['max']:.2f} |")
-    lines += ["", "| whole process | wall [s] | min – max [s] |", "|---|---|---|"]
-    for label, s in whole.items():
-        lines.append(
-            f"| `{label}` | {s['median']:.3f} | {s['min']:.3f} – {s['max']:.3f} |"
-            if "median" in s
-            else f"| `{label}` | failed: {s['error'][:80]} | |"
-        )
+    if exu:
+        lines += [
+            "",
+            "| recorded run (loop + results file, in process) | µs / step | × Exudyn's solve |",
+            "|---|---|---|",
+        ]
+        for label, s in solves.items():
+            if "recorded" in label:
+                lines.append(f"| {label} | {1e6 * s['median'] / n:.2f} | {s['median'] / solves[exu]['median']:.3f}× |")
+    peer = whole.get("python scripts/exudyn_crane.py", {}).get("median")
     lines += [
         "",
-        f"| accuracy against the Radau reference ({ACCURACY_WINDOW:g} s window) | max pressure error [bar] "
-        "| max angle error [deg] |",
-        "|---|---|---|",
+        "| whole process | wall [s] | min – max [s] | µs / step | × Exudyn's process |",
+        "|---|---|---|---|---|",
     ]
+    for label, s in whole.items():
+        lines.append(
+            f"| `{label}` | {s['median']:.3f} | {s['min']:.3f} – {s['max']:.3f} | {1e6 * s['median'] / n:.1f} | "
+            + (f"{s['median'] / peer:.3f}× |" if peer else "– |")
+            if "median" in s
+            else f"| `{label}` | failed: {s['error'][:80]} | | | |"
+        )
+    lines += (
+        [
+            "",
+            f"| accuracy against the Radau reference ({ACCURACY_WINDOW:g} s window) | max pressure error [bar] "
+            "| max angle error [deg] |",
+            "|---|---|---|",
+        ]
+        if acc
+        else ["", "Accuracy against the Radau reference: not measured in this run (--no-accuracy)."]
+    )
     notes = []
     for label, e in acc.items():
         mark = ""

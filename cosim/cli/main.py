@@ -46,6 +46,7 @@ RUN_OPTION_MODES = {
     "input": {"cosim", "monolithic"},
     "set": {"cosim", "monolithic"},
     "record_every": {"cosim", "monolithic"},
+    "format": {"cosim", "monolithic"},
     "scheme": {"cosim", "ssp"},
     "interface_jacobian": {"cosim"},
     "method": {"monolithic"},
@@ -65,6 +66,7 @@ RUN_OPTION_HINTS = {
     "method": "it chooses the monolithic integrator: add --coupling monolithic or drop --method",
     "interface_jacobian": "it is an option of the machine's co-simulation coupling: drop it",
     "record_every": "an SSP run writes every macro step; drop it",
+    "format": "an SSP run writes results.csv; drop it",
     "fmu_timeout": "the monolithic coupling runs no FMU; drop --fmu-timeout",
 }
 _SSP_OWN = "the package's own system runs: --model, --fmu, --oil, --input and --set do not apply to it"
@@ -89,6 +91,19 @@ def _sub(sub, name: str, helptext: str, epilog: str | None = None, **kw) -> argp
         formatter_class=argparse.RawDescriptionHelpFormatter,
         **kw,
     )
+
+
+def _record_options(run: argparse.ArgumentParser) -> None:
+    """cosim run's options of what it writes: rows, their files, the plots."""
+    run.add_argument("--record-every", type=int, default=1, help="write every N-th macro step (default 1)")
+    run.add_argument(
+        "--format",
+        default="csv",
+        metavar="FORMATS",
+        help="results files: csv (default), mat (Modelica/Dymola MAT v4 result file), parquet (needs "
+        "pyarrow: the [parquet] extra), or several comma-separated, e.g. csv,mat (docs/results.md)",
+    )
+    run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -129,8 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="on: the mechanics integrate the FMU's dF/dv (its directional derivative) as a damper "
         "inside each macro step, against friction chatter at rest (docs/theory.md); default off",
     )
-    run.add_argument("--record-every", type=int, default=1, help="write every N-th macro step (default 1)")
-    run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    _record_options(run)
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.add_argument(
         "--fmu-timeout",
@@ -186,6 +200,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_study(sub)
     _runs(sub.choices["study"], _study)
+    from cosim.output.replot import add_command as add_plot  # a run's plots again from its results
+
+    add_plot(sub)
     for p in sub.choices.values():
         add_version_and_debug(p, "")  # --debug after the command too
         _runs(p, _no_runner)  # registered without its own runner: it says so, it runs no other command
@@ -279,6 +296,7 @@ def _run(args, parser, argv) -> int:
         progress=False if args.no_progress else None,
         record_every=args.record_every,
         log=lambda m: print(m, file=sys.stderr),
+        formats=args.format,
     )
     return report_run(result)
 
