@@ -94,7 +94,15 @@ def _sub(sub, name: str, helptext: str, epilog: str | None = None, **kw) -> argp
 
 
 def _record_options(run: argparse.ArgumentParser) -> None:
-    """cosim run's options of what it writes: rows, their files, the plots."""
+    """cosim run's options of what it writes: rows, their files, the plots (and, before them, the
+    interface Jacobian of the coupling)."""
+    run.add_argument(
+        "--interface-jacobian",
+        choices=("on", "off"),
+        default=None,
+        help="on: the mechanics integrate the FMU's dF/dv (its directional derivative) as a damper "
+        "inside each macro step, against friction chatter at rest (docs/theory.md); default off",
+    )
     run.add_argument("--record-every", type=int, default=1, help="write every N-th macro step (default 1)")
     run.add_argument(
         "--format",
@@ -136,13 +144,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--set", action="append", default=[], metavar="NAME=VALUE", help="FMU parameter set at start (repeatable)"
-    )
-    run.add_argument(
-        "--interface-jacobian",
-        choices=("on", "off"),
-        default=None,
-        help="on: the mechanics integrate the FMU's dF/dv (its directional derivative) as a damper "
-        "inside each macro step, against friction chatter at rest (docs/theory.md); default off",
     )
     _record_options(run)
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
