@@ -62,7 +62,7 @@ def test_grid_on_a_local_cluster_one_row_per_case_with_its_factors(tmp_path):
     run = run_study(study, tmp_path / "out", workers=2, progress=False)
     assert (run.total, run.finished, run.remaining, run.interrupted) == (6, 6, 0, False)
     rows = read_table(tmp_path / "out")
-    assert len(rows) == 8 and len({r["case"] for r in rows}) == 8
+    assert len(rows) == 6 and len({r["case"] for r in rows}) == 6
     assert {(r["pump.p"], r["amplitude"]) for r in rows} == {(p, a) for p in (6e6, 8e6) for a in (4.0, 6.0, 8.0)}
     assert len({r["worker"] for r in rows}) >= 1
     for r in rows:
@@ -90,14 +90,14 @@ def test_resume_after_an_interruption_and_after_deleted_rows_every_case_once(tmp
     second = run_study(study, out, workers=2, progress=False)
     assert (second.skipped, second.finished, second.remaining) == (2, 4, 0)
     rows = read_table(out)
-    assert len(rows) == 8 and len({r["case"] for r in rows}) == 8
+    assert len(rows) == 6 and len({r["case"] for r in rows}) == 6
     # delete two cases from the table (and cut the last line mid-row): a rerun runs exactly those
     lines = (out / "cases.csv").read_text().splitlines(keepends=True)
     (out / "cases.csv").write_text("".join(lines[:1] + lines[3:]) + "abc123,6e6")
     third = run_study(study, out, workers=2, progress=False)
     assert (third.skipped, third.finished) == (4, 2)
     rows = read_table(out)
-    assert len(rows) == 8 and len({r["case"] for r in rows}) == 8
+    assert len(rows) == 6 and len({r["case"] for r in rows}) == 6
     # nothing left: no cluster is started, nothing runs
     assert run_study(study, out, workers=2, progress=False).finished == 0
 
