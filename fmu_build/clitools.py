@@ -5,6 +5,7 @@ loads this module)."""
 
 from __future__ import annotations
 
+import argparse
 import os
 import re
 import sys
@@ -25,16 +26,29 @@ def package_version() -> str:
         return "unknown (not installed)"
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: the package metadata is read only when asked for (reading it costs more
+    than building the whole parser, and every command starts by building it)."""
+
+    def __init__(self, *args, prog_name: str = "", **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.prog_name = prog_name
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        print(f"{self.prog_name} (hydrocosim) {package_version()}")
+        parser.exit()
+
+
 def add_version_and_debug(parser, prog: str, debug: bool = True) -> None:
     """``--version`` and ``--debug`` on a parser. ``--debug`` defaults to SUPPRESS so a
     sub-command's parser does not reset the value the top-level one parsed."""
-    import argparse
-
     if prog:
         parser.add_argument(
             "--version",
-            action="version",
-            version=f"{prog} (hydrocosim) {package_version()}",
+            action=_VersionAction,
+            nargs=0,
+            default=argparse.SUPPRESS,
+            prog_name=prog,
             help="print the installed hydrocosim version and exit",
         )
     if debug:

@@ -285,7 +285,10 @@ def allowed_keys(model: type[BaseModel], loc: tuple) -> list[str]:
 class Table(BaseModel):
     """A TOML table: unknown keys refused, no type coercion (a bool is not a number), finite floats."""
 
-    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, populate_by_name=True, frozen=True)
+    # defer_build: each schema is built when first used, not at import (a run reads two of them)
+    model_config = ConfigDict(
+        extra="forbid", strict=True, allow_inf_nan=False, populate_by_name=True, frozen=True, defer_build=True
+    )
 
 
 def _as_float(value: Any) -> Any:

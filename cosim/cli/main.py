@@ -201,7 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_study(sub)
     _runs(sub.choices["study"], _study)
-    from cosim.output.replot import add_command as add_plot  # a run's plots again from its results
+    from cosim.cli.plot_args import add_command as add_plot  # a run's plots again from its results
 
     add_plot(sub)
     for p in sub.choices.values():
