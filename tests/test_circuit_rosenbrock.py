@@ -26,7 +26,7 @@ SHIPPED = sorted(p for p in (ROOT / "models").glob("*.toml") if "[circuit]" in p
 H = 1e-3
 ROSENBROCK = {"solver.method": 1}
 FINE_RK4 = {"solver.method": 0, "solver.internalStep": 1e-5}
-LOOSE_DEFAULT_CIRCUITS = {"excavator_ls_hydraulics": {"solver.rtol": 1e-8, "solver.atol": 1e-8}}
+LOOSE_DEFAULT_CIRCUITS = {"excavator_ls_hydraulics": {"solver.rtol": 1e-7, "solver.atol": 1e-7}}
 
 
 def linear_closed_form(m: CompiledModel, t: float, ramp: float) -> float:
@@ -105,7 +105,7 @@ def test_rosenbrock_agrees_with_fine_rk4_on_every_shipped_circuit(path, fine_rk4
     opening, and every spool within 1e-3 — errors of the order of a few local tolerances."""
     # the LS circuit's compensators and shuttles switch inside their bands while every valve opens:
     # there the default tolerance leaves bar-sized errors (the estimate under-reports across the
-    # switches), which fall with the tolerance; it runs RK4 by default, and RODAS3 needs 1e-8
+    # switches), which fall with the tolerance; it runs RK4 by default, and RODAS3 needs 1e-7
     values = {**ROSENBROCK, **LOOSE_DEFAULT_CIRCUITS.get(path.stem, {})}
     got, want = run(path, values), fine_rk4[path.name]
     p = pressure_columns(path)
