@@ -128,3 +128,54 @@ BOUNCE_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 def build_bounce_fmu(folder: Path, name: str = "bounce.fmu") -> Path:
     """bounce.fmu in ``folder``: the Model Exchange-only ball of bounce.c."""
     return build_hand_written_fmu(folder, HERE / "bounce.c", BOUNCE_DESCRIPTION, name)
+
+
+def _real(name: str, vr: int, causality: str, start: str | None, variability: str = "continuous") -> str:
+    extra = ' variability="fixed"' if causality == "parameter" else f' variability="{variability}"'
+    if causality == "output":
+        extra += ' initial="calculated"'
+    value = f'<Real start="{start}"/>' if start is not None else "<Real/>"
+    return f'    <ScalarVariable name="{name}" valueReference="{vr}" causality="{causality}"{extra}>{value}</ScalarVariable>'
+
+
+FLAG_SPRING_VARIABLES = [
+    ("spring.k", "parameter", "2e4"),
+    ("spring.c", "parameter", "500"),
+    ("spring.preload", "parameter", "1000"),
+    ("spring.xRef", "parameter", "0.26"),
+    ("step.max", "parameter", "1e300"),
+    ("step.maxFrom", "parameter", "0"),
+    ("spring.x", "input", "0.26"),
+    ("spring.v", "input", "0"),
+    ("spring.F", "output", None),
+    ("flag.trueSteps", "output", None),
+    ("flag.falseSteps", "output", None),
+]
+FLAG_SPRING_DESCRIPTION = (
+    """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="flag_spring" guid="{3b8d2f4a-7c1e-4d5b-9a20-flagspring01}"
+  generationTool="a supplier's hand-written C" variableNamingConvention="structured" numberOfEventIndicators="0">
+  <CoSimulation modelIdentifier="flag_spring" canHandleVariableCommunicationStepSize="true"
+    canGetAndSetFMUstate="true" canSerializeFMUstate="true"/>
+  <ModelVariables>
+"""
+    + "\n".join(
+        _real(n, vr, c, s, "discrete" if n.startswith("flag.") else "continuous")
+        for vr, (n, c, s) in enumerate(FLAG_SPRING_VARIABLES)
+    )
+    + """
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs><Unknown index="9" dependencies="7 8"/><Unknown index="10" dependencies=""/>
+      <Unknown index="11" dependencies=""/></Outputs>
+    <InitialUnknowns><Unknown index="9"/><Unknown index="10"/><Unknown index="11"/></InitialUnknowns>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+)
+
+
+def build_flag_spring_fmu(folder: Path, name: str = "flag_spring.fmu") -> Path:
+    """flag_spring.fmu in ``folder``: the spring of flag_spring.c that counts the fmi2DoStep calls
+    with noSetFMUStatePriorToCurrentPoint = fmi2True and fmi2False."""
+    return build_hand_written_fmu(folder, HERE / "flag_spring.c", FLAG_SPRING_DESCRIPTION, name)

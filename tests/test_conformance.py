@@ -15,7 +15,8 @@ value tables, system-level parameter bindings and signal dictionaries, against t
 worked out by hand from the standard's text.
 
 The machine's step loops (compiled and Python) are checked on the stair spring of
-tests/models_status/ with a callback standing in for fmi2DoStep that records the flag.
+tests/models_status/ with a callback standing in for fmi2DoStep that records the flag, and on
+flag_spring.c (hand-written), which counts the flags it gets in outputs the run records.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
-from conform_fmu import P_DEFAULT, build_bounce_fmu, build_conform_fmu
+from conform_fmu import P_DEFAULT, build_bounce_fmu, build_conform_fmu, build_flag_spring_fmu
 from test_ssp_import import write_ssp
 
 import cosim
@@ -191,14 +192,69 @@ def test_the_machine_passes_fmi2false_only_on_steps_it_may_roll_back(stair_fmu, 
     # an FMU that cannot be rolled back: every step fmi2True
     r, flags = flags_of_runs(monkeypatch, fmu=no_rollback(stair_fmu, tmp_path), loop=loop)
     assert len(flags) == r.summary["macro_steps"] and set(flags) == {1}
-    # the corrections roll each step back and redo it: the last redo is kept (fmi2True);
-    # the redo of a discarded step held off, so that no other rollback point is kept
-    monkeypatch.setattr(FmuSlave, "state_slots", 1)
+    # the corrections roll each step back and redo it: the last redo is kept (fmi2True); the
+    # redo's rollback point at each step's start is restored to that start only: not "prior"
     r, flags = flags_of_runs(monkeypatch, fmu=stair_fmu, loop=loop, scheme="gauss-seidel/extrapolate+2")
     steps = 3 * r.summary["macro_steps"]
     assert flags[-steps:] == [0, 0, 1] * r.summary["macro_steps"]
     # before the run, the stable-step probe's steps are rolled back to the start: fmi2False
     assert len(flags) > steps and set(flags[:-steps]) == {0}
+
+
+@pytest.fixture(scope="module")
+def flag_machine(tmp_path_factory):
+    """The stair spring's boom around flag_spring.fmu (hand-written: it counts the fmi2DoStep
+    calls with fmi2True and with fmi2False), its counters recorded."""
+    folder = tmp_path_factory.mktemp("flag")
+    text = (STATUS / "boom_stair.toml").read_text()
+    text = text.replace('fmu = "stair_spring/stair_spring.toml"\n', "")
+    text = text.replace('record = ["stair.count"]', 'record = ["flag.trueSteps", "flag.falseSteps"]')
+    (folder / "boom_flag.toml").write_text(text)
+    return folder / "boom_flag.toml", build_flag_spring_fmu(folder)
+
+
+FLAG_RUNS = {
+    # every macro step: one fmi2DoStep, fmi2True, also with the redo's rollback point taken
+    "no rollback": ({}, 1e-3, (1, 0)),
+    # from t = 10.5 ms on each 2 ms step is refused (one fmi2True call) and redone from its
+    # start as two 1 ms steps: the first fmi2True, the second fmi2False (it may be rolled back
+    # to the macro step's start, before its own)
+    "discarded steps redone": ({"parameters": {"step.max": 1e-3, "step.maxFrom": 0.0105}}, 2e-3, (2, 1)),
+    # two corrections: the first call and the first redo are rolled back (fmi2False), the last is not
+    "corrections": ({"scheme": "gauss-seidel/extrapolate+2"}, 1e-3, (1, 2)),
+}
+
+
+@pytest.mark.parametrize("case", FLAG_RUNS)
+def test_both_loops_take_a_rollback_point_per_step_and_pass_fmi2true_on_it(flag_machine, monkeypatch, case):
+    machine, fmu = flag_machine
+    run, H, (true_redone, false_per_step) = FLAG_RUNS[case]
+    monkeypatch.setenv("HYDROCOSIM_ISOLATE", "never")  # in process: the compiled loop applies
+    runs = {}
+    for loop in ("compiled", "python"):
+        r = cosim.run_cosim(
+            machine,
+            fmu=fmu,
+            equilibrium=False,
+            progress=False,
+            plots=False,
+            duration=0.02,
+            macro_step=H,
+            loop=loop,
+            **run,
+        )
+        assert r.error is None and r.summary["loop"] == loop
+        runs[loop] = r
+    r = runs["compiled"]
+    t = r.time[1:]
+    trues, falses = np.diff(r["flag.trueSteps"]), np.diff(r["flag.falseSteps"])
+    refused = t - H > 0.0105 if case == "discarded steps redone" else np.zeros(t.size, bool)
+    assert r.summary.get("redone_steps", 0) == refused.sum() and (case != "discarded steps redone" or refused.any())
+    assert np.array_equal(trues, np.where(refused, true_redone, 1))
+    # the first row also counts the stable-step probe's steps before the run (rolled back: fmi2False)
+    expected_false = np.where(refused, 1, 0) if case != "corrections" else np.full(t.size, false_per_step)
+    assert np.array_equal(falses[1:], expected_false[1:]) and falses[0] >= expected_false[0]
+    assert np.array_equal(runs["python"].data, r.data)  # the same steps, bit for bit
 
 
 # ---- refusals inside a package name its members --------------------------------------

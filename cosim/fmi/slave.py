@@ -539,6 +539,12 @@ class FmuSlave:
         self._kept_slots.discard(slot)
         self.no_set_prior = 0 if self._kept_slots else 1
 
+    def keep_state(self, slot: int = 0) -> None:
+        """The state in ``slot`` (saved, here or by the compiled loop) may be restored after the
+        coming steps: they get noSetFMUStatePriorToCurrentPoint = fmi2False until release_state."""
+        self._kept_slots.add(slot)
+        self.no_set_prior = 0
+
     def restore_state(self, slot: int = 0) -> None:
         status = self._set_state(self._component, self._states[slot].value)
         if status > FMI2_WARNING:
@@ -547,7 +553,8 @@ class FmuSlave:
 
     def c_handles(self) -> dict:
         """Addresses a compiled loop (cosim/stepping/cosim_loop.c) calls the bound exchange with: the
-        instance, the FMI functions, the state slot of save_state/restore_state, and the
+        instance, the FMI functions, the state slots of save_state/restore_state (0, and 1 for
+        the redo's rollback point the loop takes itself), and the
         value-reference and value buffers of bind / bind_input_derivatives (the numpy
         ``inputs``, ``outputs`` and ``input_derivatives`` share them)."""
         address = lambda f: ctypes.cast(f, c_void_p).value  # noqa: E731
@@ -561,6 +568,7 @@ class FmuSlave:
             "get_state": address(self._get_state),
             "set_state": address(self._set_state),
             "state": ctypes.addressof(self._state),
+            "redo_state": ctypes.addressof(self._states[1]),
             "in_vr": ctypes.addressof(self._in_vr),
             "inputs": ctypes.addressof(self._in_buf),
             "n_in": len(self.input_names),

@@ -630,6 +630,12 @@ class Fmu3Slave:
         self._kept_slots.discard(slot)
         self.no_set_prior = 0 if self._kept_slots else 1
 
+    def keep_state(self, slot: int = 0) -> None:
+        """The state in ``slot`` may be restored after the coming steps: they get
+        noSetFMUStatePriorToCurrentPoint = false until release_state."""
+        self._kept_slots.add(slot)
+        self.no_set_prior = 0
+
     def restore_state(self, slot: int = 0) -> None:
         status = self._set_state(self._component, self._states[slot].value)
         if status > WARNING:
@@ -670,6 +676,7 @@ class Fmu3Slave:
             "get_state": address(lib.hc_fmi3_get_state),
             "set_state": address(lib.hc_fmi3_set_state),
             "state": ctypes.addressof(self._states[0]),
+            "redo_state": ctypes.addressof(self._states[1]),
             "in_vr": args_in[1],
             "inputs": args_in[3],
             "n_in": len(self.input_names),

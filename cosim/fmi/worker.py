@@ -378,6 +378,9 @@ class WorkerSlave:
     def release_state(self, slot: int = 0) -> None:
         self._pending.append(("release", slot))
 
+    def keep_state(self, slot: int = 0) -> None:
+        self._pending.append(("keep", slot))
+
     def restore_state(self, slot: int = 0) -> None:
         self._pending.append(("restore", slot))
         self._fresh = False
@@ -503,6 +506,8 @@ def _apply(slave, pending, mark) -> None:
             slave.restore_state(item[1])
         elif kind == "release":
             slave.release_state(item[1])
+        elif kind == "keep":
+            slave.keep_state(item[1])
         elif kind in ("set_int", "set_bool"):
             try:
                 (slave.fmu.setInteger if kind == "set_int" else slave.fmu.setBoolean)(item[1], item[2])

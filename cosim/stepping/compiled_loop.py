@@ -127,6 +127,7 @@ class CompiledLoop:
         ):
             setattr(L, field, ffi.cast(ctype, fmu[key]))
         L.state = ffi.cast("void **", fmu["state"])
+        self._redo_state = fmu["redo_state"]  # (c_handles makes a new FMI 3.0 shim per call: once only)
         L.in_vr = ffi.cast("unsigned int *", fmu["in_vr"])
         L.inputs = ffi.cast("double *", fmu["inputs"])
         L.n_in = fmu["n_in"]
@@ -181,6 +182,21 @@ class CompiledLoop:
         self._n_rows = ffi.new("long *")
         self._done = ffi.new("long *")
 
+    def take_rollback_points(self, redo) -> None:
+        """The loop takes ``redo``'s rollback point (a StepRedo) at the start of every step, as
+        the Python loop's StepRedo.save does: the FMU state into the slave's slot 1, the
+        mechanics' state and the coupling's memory into its arrays."""
+        ffi, L = self.ffi, self.L
+        L.redo_state = ffi.cast("void **", self._redo_state)
+        L.redo_z, L.redo_zd, L.redo_t = (self._pointer(a) for a in redo.mechanics_arrays())
+        pairs = redo.coupling_arrays()
+        self._redo_src = ffi.new("double *[]", [self._pointer(src) for src, _ in pairs])
+        self._redo_dst = ffi.new("double *[]", [self._pointer(dst) for _, dst in pairs])
+        n = np.array([src.size for src, _ in pairs], dtype=self.long)
+        L.redo_src, L.redo_dst, L.redo_n = self._redo_src, self._redo_dst, self._pointer(n, "long *")
+        L.n_redo = len(pairs)
+        L.redo = 1
+
     def _pointer(self, arr: np.ndarray, ctype: str = "double *"):
         if not arr.flags.c_contiguous:
             raise CosimError("compiled loop: a buffer is not contiguous")
@@ -197,7 +213,7 @@ class CompiledLoop:
         commands = np.ascontiguousarray(commands, float)
         self._n_rows[0] = n_rows
         self._done[0] = 0
-        # fmi2True unless a rollback point (a redo's) is kept over these steps
+        # fmi2True unless a rollback point is kept over these steps (the redo's own is per step)
         self.L.no_set_prior = int(getattr(self.cosim.slave, "no_set_prior", 1))
         status = self.lib.hc_cosim_steps(
             self.L,

@@ -117,6 +117,13 @@ static int macro_step(hc_cosim_loop *L, mbs_data *d, const mbs_model *m, double 
     double *x_in = L->inputs, *v_in = L->inputs + na, *c_in = L->inputs + 2 * na;
     const double *F_out = L->outputs;
 
+    if (L->redo) {   /* the rollback point of a discarded step's redo (StepRedo.save) */
+        FMU_CALL(HC_CALL_GET_STATE, L->get_state(L->component, L->redo_state));
+        memcpy(L->redo_z, d->z, nd * sizeof(double));
+        memcpy(L->redo_zd, d->zd, nd * sizeof(double));
+        L->redo_t[0] = d->t[0];
+        for (int i = 0; i < L->n_redo; i++) memcpy(L->redo_dst[i], L->redo_src[i], (size_t)L->redo_n[i] * sizeof(double));
+    }
     for (int j = 0; j < na; j++) x_in[j] = L->x[j];
     for (int j = 0; j < L->n_commands; j++) c_in[j] = command[j];
     if (L->corrections) {

@@ -15,6 +15,7 @@
  *     interpolation the rate derivative) -> doStep;
  *   then get outputs, and `corrections` times: roll both back, redo with the
  *     trapezoidal forces (F_k + F_k+1)/2;
+ *   with redo: the redo's rollback point first, at the step's start;
  *   with the interface Jacobian: the drives' dampers D_j about w_k over the step (about
  *     (w_k + w_k+1)/2 in a correction), the damper's part D_j (w_k - w_k-1) left out of the
  *     extrapolation, and D_j read from the FMU after the step.
@@ -97,6 +98,17 @@ typedef struct {
     double H;
     int no_set_prior;               /* fmi2DoStep's noSetFMUStatePriorToCurrentPoint for a step no
                                        correction rolls back: 0 while a rollback point is kept */
+    /* the redo's rollback point (cosim/stepping/machine_run.py, StepRedo): with redo != 0 it is
+     * taken at the start of every step, so restoring it never goes back before the current
+     * communication point: the FMU state into *redo_state (an existing state is overwritten),
+     * the mechanics' z, zd [n_dof] and t [1], and n_redo arrays redo_src[i] into redo_dst[i]
+     * (redo_n[i] values each: the coupling's memory) */
+    int redo;
+    void **redo_state;
+    double *redo_z, *redo_zd, *redo_t;
+    int n_redo;
+    double **redo_src, **redo_dst;
+    const long *redo_n;
     /* the interface Jacobian (schemes.py): D_j = dF_j/dv_j read after every step (one
      * fmi2GetDirectionalDerivative per pair ft_out_vr[j], ft_in_vr[j], seed *ft_seed), the
      * mechanics' drive dampers D_j about the rate w_k the FMU's forces belong to */

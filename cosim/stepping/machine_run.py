@@ -22,7 +22,6 @@ from cosim.stepping.schemes import LoopState
 
 CHUNK_STEPS = 8192  # macro steps whose times and commands are sampled at once (chunk_steps)
 MAX_STEP_HALVINGS = 5  # a discarded macro step is redone in 2, 4, … 2**MAX_STEP_HALVINGS sub-steps
-REDO_SPAN = 8  # steps per loop call after a discard (each call starts at a rollback point)
 BLOCK_TIME = 1.0  # s simulated: the longest block of rows between divergence checks (block_time)
 
 
@@ -102,6 +101,8 @@ class MachineRun:
             and self.system is None
             else None
         )
+        if self.redo is not None and self.compiled is not None:
+            self.compiled.take_rollback_points(self.redo)  # at every step's start, as stepwise_guarded_steps
         self.ended: StepDiscarded | None = None
         self.k_done = 0
         self.k_flushed = 0  # the macro step of the last row written
@@ -284,7 +285,9 @@ class MachineRun:
 
     def redo_shorter(self, k: int) -> None:
         """Macro step k again from the rollback point at its start, as 2, 4, … sub-steps
-        of the scheme's Python step; its row as the loops write it."""
+        of the scheme's Python step; its row as the loops write it. A sub-step after the first
+        may be rolled back to that point, before its own start: it gets
+        noSetFMUStatePriorToCurrentPoint = fmi2False (the first, from the point itself, fmi2True)."""
         H, state, names = self.H, self.state, self.names
         t_k = self.time_at(k)
         for level in range(1, MAX_STEP_HALVINGS + 1):
@@ -295,8 +298,11 @@ class MachineRun:
             state.H, state.inv_H = h, 1.0 / h
             try:
                 for j in range(n):
+                    if j == 1:
+                        self.slave.keep_state(1)
                     self.strategy.step(state, float(t_sub[j]), cmd_sub[j])
             except StepDiscarded as d:
+                self.slave.release_state(1)
                 self.redo.restore()
                 if d.terminated:
                     raise
@@ -310,51 +316,34 @@ class MachineRun:
                 continue
             finally:
                 state.H, state.inv_H = H, 1.0 / H
+            self.slave.release_state(1)
             self.redo.redone += 1
             self.k_done = k + 1
             self.add_row(self.k_done)
             return
 
     def guarded_steps(self, k0: int, k_end: int, cmd) -> None:
-        """``steps`` from a rollback point: a discarded step (not terminated) is redone
-        shorter. The point is saved once per call; the calls are short after a discard
-        (REDO_SPAN, doubling per clean call), so that getting back to the failing step —
-        from the point, forward again through the same steps — stays short."""
+        """``steps`` with the redo's rollback point at the start of every step (FMI 2.0.4 4.2.3:
+        restoring it restores the current communication point, never an earlier one, so every
+        step keeps noSetFMUStatePriorToCurrentPoint = fmi2True): a discarded step (not
+        terminated) is redone shorter from its own start. The compiled loop takes the point
+        itself (CompiledLoop.take_rollback_points), the Python loop here step by step."""
         redo = self.redo
         if redo is None:
             return self.steps(k0, k_end, cmd)
         if self.compiled is None:
             return self.stepwise_guarded_steps(k0, k_end, cmd)
-        k_stop = min(k_end, k0 + redo.span) if redo.span else k_end
-        redo.save(self.n_in_block)
         try:
-            self.steps(k0, k_stop, cmd)
+            self.steps(k0, k_end, cmd)
         except StepDiscarded as d:
             if d.terminated:
                 raise
-            k_fail = self.k_done
-            redo.restore()
-            self.n_in_block, self.k_done = redo.n_rows, k0
-            redo.span = REDO_SPAN
-            if k_fail > k0:
-                self.steps(k0, k_fail, cmd)  # the same steps again: the same state at the failing one
-                if self.k_done != k_fail:
-                    raise CosimError(
-                        f"redoing the step from t = {self.time_at(k_fail):.6g} s: the steps "
-                        f"before it stopped at t = {self.time_at(self.k_done):.6g} s"
-                    ) from None
-                redo.save(self.n_in_block)
-            self.redo_shorter(k_fail)
-        else:
-            if redo.span:
-                redo.span *= 2
+            redo.restore()  # the point of the failing step, k_done: the rows before it are kept
+            self.redo_shorter(self.k_done)
 
     def stepwise_guarded_steps(self, k0: int, k_end: int, cmd) -> None:
-        """The Python loop's rollback points: one at the start of every step, released at once,
-        since restoring it restores the current communication point and no earlier one (FMI
-        2.0.4 4.2.3): every step keeps noSetFMUStatePriorToCurrentPoint = fmi2True, so an FMU
-        that keeps a history for a rollback need not, and a discarded step is redone shorter
-        from its own start. The compiled loop keeps one point per call (guarded_steps)."""
+        """The Python loop's rollback points: one at the start of every step, released at once
+        (the FMU is not told to keep it: restoring it goes back to the step's own start)."""
         redo = self.redo
         for k in range(k0, k_end):
             redo.save(self.n_in_block)
@@ -545,7 +534,9 @@ class StepRedo:
     terminated) is redone shorter: the FMU state (its slot 1, FMI 2.0.4 4.2.3: "redoing a
     step is only possible if the FMU state has been recorded at the beginning of the
     current (failed) step"), the mechanics' state and the coupling's memory (strokes,
-    rates, forces at t_k and t_k−1, the FMU's outputs), and the rows in the block then."""
+    rates, forces at t_k and t_k−1, the FMU's outputs), and the rows in the block then.
+    ``save`` takes it in Python; the compiled loop takes it into the same arrays
+    (``mechanics_arrays``, ``coupling_arrays``) at the start of each of its steps."""
 
     def __init__(self, cosim, state) -> None:
         self.slave, self.sim = cosim.slave, cosim.sim
@@ -553,10 +544,17 @@ class StepRedo:
         self._live += (state.w_km1, state.mech_work)
         self._saved = tuple(np.array(a) for a in self._live)
         self._z, self._zd = np.array(self.sim.z), np.array(self.sim.zd)
-        self.t = float(self.sim.t)
+        self._t = np.array([float(self.sim.t)])
         self.n_rows = 0
-        self.span = None  # steps per call: None is as many as the loop asks for
         self.redone = 0
+
+    def mechanics_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Where the point keeps the mechanics' z, zd and t."""
+        return self._z, self._zd, self._t
+
+    def coupling_arrays(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(live, saved) of the coupling's memory, each a contiguous float array."""
+        return [(live, saved) for live, saved in zip(self._live, self._saved, strict=True) if live.size]
 
     def save(self, n_rows: int) -> None:
         self.slave.save_state(1)
@@ -564,11 +562,11 @@ class StepRedo:
             saved[:] = live
         self._z[:] = self.sim.z
         self._zd[:] = self.sim.zd
-        self.t = float(self.sim.t)
+        self._t[0] = self.sim.t
         self.n_rows = n_rows
 
     def restore(self) -> None:
         self.slave.restore_state(1)
-        self.sim.set_state(self._z, self._zd, self.t)
+        self.sim.set_state(self._z, self._zd, float(self._t[0]))
         for saved, live in zip(self._saved, self._live, strict=True):
             live[:] = saved

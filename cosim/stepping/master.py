@@ -30,7 +30,7 @@ from cosim.output.progress import Progress
 from cosim.output.results import ResultsWriter
 from cosim.run.envelope import write_summary  # noqa: F401  (public re-export)
 from cosim.stepping import machine_run as _machine_run
-from cosim.stepping.machine_run import MAX_STEP_HALVINGS, REDO_SPAN, MachineRun, StepRedo  # noqa: F401
+from cosim.stepping.machine_run import MAX_STEP_HALVINGS, MachineRun, StepRedo  # noqa: F401
 from cosim.stepping.schemes import COUPLINGS as _STRATEGIES
 from cosim.stepping.schemes import DEFAULT_SCHEME, FORCE_RULES, LoopState, Scheme  # noqa: F401  (public re-exports)
 
