@@ -75,10 +75,26 @@ def build_hand_written_fmu(folder: Path, source: Path, description: str, name: s
     return fmu
 
 
-def build_conform_fmu(folder: Path, name: str = "conform.fmu", rollback: bool = True) -> Path:
+def build_conform_fmu(
+    folder: Path, name: str = "conform.fmu", rollback: bool = True, enumeration: dict[str, int] | None = None
+) -> Path:
     """conform.fmu in ``folder``: conform.c with its modelDescription (canGetAndSetFMUstate as
-    ``rollback``)."""
+    ``rollback``). With ``enumeration`` (item name -> value) its Integer feedthrough k -> kOut
+    is an FMI 2.0 Enumeration of that declared type "Gear" (the same fmi2Get/SetInteger calls)."""
     description = MODEL_DESCRIPTION.replace("{rollback}", str(rollback).lower())
+    if enumeration is not None:
+        items = "".join(f'<Item name="{n}" value="{v}"/>' for n, v in enumeration.items())
+        first = next(iter(enumeration.values()))
+        description = (
+            description.replace(
+                "  <DefaultExperiment",
+                f'  <TypeDefinitions><SimpleType name="Gear"><Enumeration>{items}</Enumeration></SimpleType>'
+                "</TypeDefinitions>\n  <DefaultExperiment",
+            )
+            .replace('<Integer start="0"/>', f'<Enumeration declaredType="Gear" start="{first}"/>')
+            .replace("<Integer/>", '<Enumeration declaredType="Gear"/>')
+            .replace("conform00001}", "conformenum1}" if first == 1 else "conformenum2}")
+        )
     return build_hand_written_fmu(folder, HERE / "conform.c", description, name)
 
 

@@ -426,10 +426,13 @@ def test_a_linear_transformation_on_a_connection_is_applied(conform_fmu, tmp_pat
     assert np.allclose(r.data["f.y"], expected, rtol=1e-12, atol=1e-15)
 
 
-def ssd_package(folder: Path, fmu: Path, system: str, members: dict | None = None) -> Path:
+def ssd_package(
+    folder: Path, fmu: Path, system: str, members: dict | None = None, fmus: dict | None = None, after: str = ""
+) -> Path:
     """A package of conform.fmu whose SSD holds ``system`` (an ssd:System written out, the
-    prefixes ssd, ssc, ssv, ssm bound) and a DefaultExperiment of STOP with the step H;
-    ``members`` are further entries (name → text)."""
+    prefixes ssd, ssc, ssv, ssm bound), then ``after`` (e.g. ssd:Enumerations) and a
+    DefaultExperiment of STOP with the step H; ``members`` are further entries (name → text),
+    ``fmus`` further FMUs (entry → file)."""
     import zipfile
 
     from cosim.fmi.ssp import NS
@@ -439,6 +442,7 @@ def ssd_package(folder: Path, fmu: Path, system: str, members: dict | None = Non
     ssd = f"""<?xml version="1.0" encoding="UTF-8"?>
 <ssd:SystemStructureDescription {xmlns} version="1.0" name="conformance">
 {system}
+{after}
 <ssd:DefaultExperiment startTime="0" stopTime="{STOP!r}"><ssd:Annotations>
 <ssc:Annotation type="com.opensimulationplatform"><osp:Algorithm>
 <osp:FixedStepAlgorithm baseStepSize="{H!r}"/></osp:Algorithm></ssc:Annotation></ssd:Annotations>
@@ -447,6 +451,8 @@ def ssd_package(folder: Path, fmu: Path, system: str, members: dict | None = Non
     with zipfile.ZipFile(path, "w") as z:
         z.writestr("SystemStructure.ssd", ssd)
         z.write(fmu, "resources/conform.fmu")
+        for entry, file in (fmus or {}).items():
+            z.write(file, entry)
         for name, text in (members or {}).items():
             z.writestr(name, f'<?xml version="1.0" encoding="UTF-8"?>\n{text}'.replace("XMLNS", xmlns))
     return path
@@ -599,6 +605,108 @@ def test_boolean_and_integer_mappings_on_connections_map_their_values(conform_fm
     assert np.all(r.data["g.kOut"] == 1) and np.all(r.data["g.bOut"] == 1.0)
 
 
+GEAR_A = {"P": 1, "R": 2, "N": 3, "D": 4}  # the two FMUs' declared types: the same names, other values
+GEAR_B = {"D": 1, "N": 2, "R": 3, "P": 4, "L": 5}
+
+
+@pytest.fixture(scope="module")
+def gear_fmus(tmp_path_factory):
+    """conform.c with its k -> kOut feedthrough an FMI 2.0 Enumeration of type GEAR_A, and of GEAR_B."""
+    folder = tmp_path_factory.mktemp("gears")
+    return {
+        "resources/a.fmu": build_conform_fmu(folder, "a.fmu", enumeration=GEAR_A),
+        "resources/b.fmu": build_conform_fmu(folder, "b.fmu", enumeration=GEAR_B),
+    }
+
+
+def gear(name: str, fmu: str, connectors: str, bindings: str = "") -> str:
+    """A component of resources/{fmu}.fmu; a connector type Enumeration:NAME names an SSD enumeration."""
+    text = conform(name, connectors, bindings).replace("resources/conform.fmu", f"resources/{fmu}.fmu")
+    for named in ("GearA", "Missing"):
+        text = text.replace(f"<ssc:Enumeration:{named}/>", f'<ssc:Enumeration name="{named}"/>')
+    return text
+
+
+def test_enumerations_go_by_item_name_through_connections_mappings_and_bindings(conform_fmu, gear_fmus, tmp_path):
+    # by hand, from SSP 1.0 §4.5.2 (an Enumeration value is the name of its item):
+    # c.k bound to item "R": c.kOut = R, A's value 2 (its connector names GearA of ssd:Enumerations)
+    # c.kOut -> f.k (B), no transformation: item R of B, 3
+    # c.kOut -> g.k (B) through {R -> L}: L of B, 5
+    # c.kOut -> h.k (A) through {P -> D}: R has no entry and keeps its name: R of A, 2
+    # d.k (B) bound through a parameter mapping gear -> k with {N -> P}: "N" becomes P of B, 4
+    mapping = (
+        '<ssd:ParameterMapping><ssm:ParameterMapping version="1.0"><ssm:MappingEntry source="gear" target="k">'
+        f"{enum_map({'N': 'P'})}</ssm:MappingEntry></ssm:ParameterMapping></ssd:ParameterMapping>"
+    )
+    system = (
+        '<ssd:System name="top"><ssd:Elements>'
+        + gear("c", "a", "kOut output Enumeration:GearA", values(("k", "Enumeration", "R")))
+        + gear("f", "b", "k input Enumeration; kOut output Enumeration")
+        + gear("g", "b", "k input Enumeration")
+        + gear("h", "a", "k input Enumeration")
+        + gear("d", "b", "kOut output Enumeration", values(("gear", "Enumeration", "N"), mapping=mapping))
+        + "</ssd:Elements><ssd:Connections>"
+        + connection("c.kOut", "f.k")
+        + connection("c.kOut", "g.k", enum_map({"R": "L"}))
+        + connection("c.kOut", "h.k", enum_map({"P": "D"}))
+        + "</ssd:Connections></ssd:System>"
+    )
+    path = ssd_package(tmp_path, conform_fmu, system, fmus=gear_fmus, after=GEAR_A_SSD)
+    r = run_ssp(path, tmp_path / "out")
+    assert r.error is None
+    for column, value in (("c.kOut", 2), ("f.kOut", 3), ("g.kOut", 5), ("h.kOut", 2), ("d.kOut", 4)):
+        assert np.all(r.data[column] == value), column
+
+
+GEAR_A_SSD = (
+    '<ssd:Enumerations><ssc:Enumeration name="GearA">'
+    + "".join(f'<ssc:Item name="{n}" value="{v}"/>' for n, v in GEAR_A.items())
+    + "</ssc:Enumeration></ssd:Enumerations>"
+)
+
+
+def enum_map(table: dict) -> str:
+    return value_map("Enumeration", table)
+
+
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        (
+            "mapped to no item",
+            "connection c.kOut -> f.k: ssc:EnumerationMappingTransformation: 'X' is no item of the target "
+            "(D, N, R, P, L)",
+        ),
+        (
+            "mapped from no item",
+            "connection c.kOut -> f.k: ssc:EnumerationMappingTransformation: 'L' is no item of the source (P, R, N, D)",
+        ),
+        ("bound to no item", "component 'c': start value 'k': 'X' is no item of its enumeration (P, R, N, D)"),
+        ("an enumeration the SSD lacks", "the enumeration 'Missing' of its connector is not in the SSD's"),
+    ],
+)
+def test_an_enumeration_the_package_gets_wrong_is_refused_naming_it(
+    conform_fmu, gear_fmus, tmp_path, capsys, case, message
+):
+    item = "X" if case == "bound to no item" else "R"
+    kind = "Enumeration:Missing" if case == "an enumeration the SSD lacks" else "Enumeration"
+    table = {"mapped to no item": {"R": "X"}, "mapped from no item": {"L": "D"}}.get(case)
+    system = (
+        '<ssd:System name="top"><ssd:Elements>'
+        + gear("c", "a", f"kOut output {kind}", values(("k", "Enumeration", item)))
+        + gear("f", "b", "k input Enumeration")
+        + "</ssd:Elements><ssd:Connections>"
+        + connection("c.kOut", "f.k", enum_map(table) if table else "")
+        + "</ssd:Connections></ssd:System>"
+    )
+    path = ssd_package(tmp_path, conform_fmu, system, fmus=gear_fmus, after=GEAR_A_SSD)
+    code = cosim_main(["run", "--ssp", str(path), "--no-plots", "--no-progress", "-o", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert message in err and err.startswith("cosim: error: SSP package.ssp: "), err
+    assert not (tmp_path / "out").exists()
+
+
 def test_system_parameter_bindings_flow_through_connections_and_win_over_lower_levels(conform_fmu, tmp_path):
     # top binds its parameter connector gain = 1.5 and sub.f.p = 4 (by hierarchical name);
     # gain -> [2 v] -> c.p (over c's own p = P); gain -> [v + 10] -> sub.q -> e.p;
@@ -672,7 +780,10 @@ def test_a_signal_dictionary_carries_a_signal_between_its_references(conform_fmu
 @pytest.mark.parametrize(
     "case, message",
     [
-        ("enumeration mapping", "connection c.x -> f.u: ssc:EnumerationMappingTransformation is not supported"),
+        (
+            "enumeration mapping of reals",
+            "connection c.x -> f.u: an ssc:EnumerationMappingTransformation of Real values",
+        ),
         ("signal dictionary of another type", "system 'top': signal dictionary 'd': type 'text/csv' is not supported"),
         (
             "signal dictionary reference",
@@ -697,8 +808,8 @@ def test_an_ssp_element_the_master_does_not_apply_is_refused_naming_it(conform_f
         '<ssm:MappingEntry source="gain" target="p"/></ssm:ParameterMapping></ssd:ParameterMapping>'
     }.get(case, "")
     transformation = {
-        "enumeration mapping": '<ssc:EnumerationMappingTransformation><ssc:MapEntry source="a" target="b"/>'
-        "</ssc:EnumerationMappingTransformation>",
+        "enumeration mapping of reals": '<ssc:EnumerationMappingTransformation><ssc:MapEntry source="a" '
+        'target="b"/></ssc:EnumerationMappingTransformation>',
         "boolean mapping of reals": value_map("Boolean", {"true": "false"}),
     }.get(case, "")
     extra = {

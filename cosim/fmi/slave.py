@@ -319,7 +319,7 @@ class FmuSlave:
         checked here and set there, after fmi2SetupExperiment (module text)."""
         for name, value in values.items():
             v = self.variable(name, ("parameter", "input"), "parameter")
-            if v.type not in ("Real", "Integer", "Boolean"):
+            if v.type not in ("Real", "Integer", "Boolean", "Enumeration"):
                 raise CosimError(f"FMU {self.path.name}: cannot set {v.type} variable {name!r}")
             if self.initialized:
                 self._set_value(v, value)
@@ -331,7 +331,7 @@ class FmuSlave:
         try:
             if v.type == "Real":
                 self.fmu.setReal([v.valueReference], [float(value)])
-            elif v.type == "Integer":
+            elif v.type in ("Integer", "Enumeration"):  # an FMI 2.0 Enumeration is an Integer of its type
                 self.fmu.setInteger([v.valueReference], [int(value)])
             else:
                 self.fmu.setBoolean([v.valueReference], [bool(value)])

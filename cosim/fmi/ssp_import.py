@@ -13,9 +13,10 @@ SSP in hydrocosim"):
   start values set before initialization;
 - each connection, or chain of connections through system connectors, carries one output to
   one input (the same type, the same unit) through the composed transformations of the chain
-  (``ssc:LinearTransformation``, Boolean and Integer value tables);
+  (``ssc:LinearTransformation``, Boolean and Integer value tables, Enumeration item-name tables:
+  an Enumeration value goes by the name of its item, from the source FMU's type to the item of
+  that name of the target's);
 - a signal dictionary entry is a node that the connections to its references pass through;
-- refused naming the element and its place, never ignored: Enumeration mappings;
 - ``ssd:DefaultExperiment`` gives start and stop; the macro step is libcosim's
   ``osp:FixedStepAlgorithm baseStepSize`` annotation, else ``--macro-step``.
 
@@ -34,7 +35,15 @@ from pathlib import Path, PurePosixPath
 
 from cosim.errors import CosimError
 from cosim.fmi.ssp import SCENARIO_ENTRY, SSD_ENTRY
-from cosim.fmi.ssp_structure import TYPES, SspComponent, apply_steps, check_steps, flatten
+from cosim.fmi.ssp_structure import (
+    TYPES,
+    SspComponent,
+    apply_steps,
+    check_steps,
+    enumeration_table,
+    enumerations,
+    flatten,
+)
 from cosim.fmi.ssp_structure import number as _float
 from cosim.fmi.ssp_structure import q as _q
 
@@ -54,6 +63,7 @@ class SspSystem:
         self.passes: dict = {}  # (a, ca, b, cb) → [(name, type, unit)] of the system connectors it passes
         self.scenario: str | None = None  # what an OSP scenario of the package holds (not applied)
         self.ignored: list[str] = []  # DefaultExperiment annotations not applied
+        self.enumerations: dict[str, dict[str, int]] = {}  # the SSD's ssd:Enumerations
 
 
 def read_ssp(path, workdir) -> SspSystem:
@@ -86,6 +96,7 @@ def read_ssp(path, workdir) -> SspSystem:
         _unpack(components, z, names, Path(workdir), where)
         found = SspSystem(path, components, connections, start, stop, step)
         found.transforms, found.passes = transforms, passes
+        found.enumerations = enumerations(root, where)
         found.scenario = _scenario_text(z, where) if SCENARIO_ENTRY in names else None
         found.ignored = _ignored_annotations(root)
     return found
@@ -263,7 +274,7 @@ def _load_system(ssp: SspSystem, duration, macro_step, log) -> _Loaded:
             x.bind()
         feeds = {x.name: [] for x in extras}  # target component → [(source value, array, index)]
         for (a, ca, b, cb, _t), (j, x, kind) in zip(plan, wants):
-            arr = x.slave.inputs if kind == "Real" else x.int_in if kind == "Integer" else x.bool_in
+            arr = x.slave.inputs if kind == "Real" else x.bool_in if kind == "Boolean" else x.int_in
             get = source_getter(by_name[a], by_name[a].output_index(ca))
             if (a, ca, b, cb) in ssp.transforms:
                 get = _transformed(get, ssp.transforms[(a, ca, b, cb)])
@@ -315,14 +326,29 @@ def _name_members(text: str, ssp: SspSystem) -> str:
 
 def _check_component(ssp: SspSystem, c: SspComponent, slave) -> None:
     where = f"SSP {ssp.path.name}"
-    for name in c.parameters:
-        slave.variable(name, ("parameter", "input"), f"start value ({c.name} ParameterBindings)")
+    for name, value in list(c.parameters.items()):
+        v = slave.variable(name, ("parameter", "input"), f"start value ({c.name} ParameterBindings)")
+        if isinstance(value, str):  # an Enumeration's item name: the FMU takes its value
+            if v.type != "Enumeration":
+                raise CosimError(
+                    f"{where}: component {c.name!r}: start value {name!r}: an ssv:Enumeration value for a {v.type} "
+                    f"variable"
+                )
+            items = items_of(ssp, c, name, v, f"{where}: component {c.name!r}: start value {name!r}")
+            if value not in items:
+                raise CosimError(
+                    f"{where}: component {c.name!r}: start value {name!r}: {value!r} is no item of its "
+                    f"enumeration ({', '.join(items)})"
+                )
+            c.parameters[name] = items[value]
     for cname, (_kind, t, unit) in c.connectors.items():
         v = slave.variables.get(cname)
         if v is None:
             raise CosimError(f"{where}: connector {c.name}.{cname}: the FMU {c.source} has no variable {cname!r}")
         if t and v.type != t:
             raise CosimError(f"{where}: connector {c.name}.{cname} is {t}, the FMU's variable is {v.type}")
+        if t == "Enumeration":
+            items_of(ssp, c, cname, v, f"{where}: connector {c.name}.{cname}")
         if unit and _unit_of(v) and unit != _unit_of(v):
             raise CosimError(
                 f"{where}: connector {c.name}.{cname} is in {unit!r}, the FMU's "
@@ -345,7 +371,8 @@ def _connection_plan(ssp: SspSystem, by_name: dict) -> list:
         for comp, conn, v in ((a, ca, va), (b, cb, vb)):
             if v.type not in TYPES:
                 raise CosimError(
-                    f"{where}: connection {text}: {comp}.{conn} is {v.type}; connections carry Real, Integer or Boolean"
+                    f"{where}: connection {text}: {comp}.{conn} is {v.type}; connections carry Real, Integer, Boolean "
+                    f"or Enumeration"
                 )
         if va.type != vb.type:
             raise CosimError(f"{where}: connection {text}: type mismatch: {a}.{ca} is {va.type}, {b}.{cb} is {vb.type}")
@@ -359,6 +386,15 @@ def _connection_plan(ssp: SspSystem, by_name: dict) -> list:
             )
         _check_passes(ssp.passes.get((a, ca, b, cb), ()), va.type, ua, f"{where}: connection {text}")
         check_steps(ssp.transforms.get((a, ca, b, cb), ()), va.type, f"{where}: connection {text}")
+        if va.type == "Enumeration":  # by item name: one value table from the source's values to the target's
+            at = f"{where}: connection {text}"
+            table = enumeration_table(
+                ssp.transforms.get((a, ca, b, cb), ()),
+                items_of(ssp, comps[a], ca, va, at),
+                items_of(ssp, comps[b], cb, vb, at),
+                at,
+            )
+            ssp.transforms[(a, ca, b, cb)] = (("Integer", table),)
         if (b, cb) in fed:
             raise CosimError(
                 f"{where}: connection {text}: {b}.{cb} is already connected (an input takes one connection)"
@@ -366,6 +402,28 @@ def _connection_plan(ssp: SspSystem, by_name: dict) -> list:
         fed.add((b, cb))
         plan.append((a, ca, b, cb, vb.type))
     return plan
+
+
+def items_of(ssp: SspSystem, c: SspComponent, connector: str, v, where: str) -> dict[str, int]:
+    """The items (name -> value) of an Enumeration variable: its FMU's declared type; the
+    ssd:Enumerations entry its connector names must exist and give its items the same values."""
+    declared = getattr(v, "declaredType", None)
+    items = {i.name: int(i.value) for i in getattr(declared, "items", None) or () if i.name is not None}
+    named = c.enumerations.get(connector)
+    if named is None:
+        return items
+    if named not in ssp.enumerations:
+        raise CosimError(
+            f"{where}: the enumeration {named!r} of its connector is not in the SSD's ssd:Enumerations "
+            f"({', '.join(ssp.enumerations) or 'none'})"
+        )
+    ssd = ssp.enumerations[named]
+    differ = [n for n, value in items.items() if ssd.get(n, value) != value]
+    if differ:
+        raise CosimError(
+            f"{where}: the enumeration {named!r} gives {', '.join(differ)} other values than the FMU's type does"
+        )
+    return items or ssd
 
 
 def _check_passes(passes, t: str, unit: str | None, where: str) -> None:

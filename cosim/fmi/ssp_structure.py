@@ -17,8 +17,10 @@ hydrocosim"): FMU components and direct connections between them.
   binding: only mapped values apply (SSP 1.0 §7).
 - Transformations: ``ssc:LinearTransformation`` (Real), ``ssc:BooleanMappingTransformation``
   and ``ssc:IntegerMappingTransformation`` (value tables; a value without an entry passes
-  unchanged, as SSP 1.0 §4.5.2 says). Enumeration values are not carried: their connectors,
-  parameters and mapping are refused naming the element and its place.
+  unchanged, as SSP 1.0 §4.5.2 says), ``ssc:EnumerationMappingTransformation`` (a table of item
+  names: an Enumeration value travels as the name of its item, an item without an entry keeps
+  its name). Enumeration connectors may name an enumeration of the SSD's ``ssd:Enumerations``
+  (``enumerations``); an ``ssv:Enumeration`` start value is an item name.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from pathlib import PurePosixPath
 from cosim.errors import CosimError
 from cosim.fmi.ssp import NS
 
-TYPES = ("Real", "Integer", "Boolean")
+TYPES = ("Real", "Integer", "Boolean", "Enumeration")
 FLOWS_OUT = ("output", "calculatedParameter")  # a component's or subsystem's connector that is a source
 MAPPING_TYPE = "application/x-ssp-parameter-mapping"
 SET_TYPE = "application/x-ssp-parameter-set"
@@ -62,7 +64,8 @@ class SspComponent:
     def __init__(self, name: str, source: str):
         self.name, self.source = name, source
         self.connectors: dict[str, tuple[str, str, str | None]] = {}
-        self.parameters: dict[str, float] = {}
+        self.parameters: dict[str, float | str] = {}  # an Enumeration's value by its item name
+        self.enumerations: dict[str, str] = {}  # Enumeration connector -> the ssd:Enumerations entry it names
         self.fmu = None
 
 
@@ -84,8 +87,8 @@ def _integer(text, what: str) -> float:
 
 def transformation(parent, where: str) -> tuple | None:
     """The transformation of a connection or mapping entry as one step: ("Real", factor,
-    offset), ("Boolean", table) or ("Integer", table), the type being what it maps; None
-    without one. Enumeration mappings are refused by name."""
+    offset), ("Boolean", table), ("Integer", table) or ("Enumeration", table of item names),
+    the type being what it maps; None without one."""
     found = None
     for child in parent:
         kind = child.tag.rpartition("}")[2]
@@ -106,17 +109,66 @@ def transformation(parent, where: str) -> tuple | None:
                     raise CosimError(f"{what}: two MapEntry elements for the source value {entry.get('source')}")
                 table[s] = read(entry.get("target"), f"{what} MapEntry target")
             found = (t, table)
+        elif kind == "EnumerationMappingTransformation":
+            names: dict[str, str] = {}
+            for entry in child.iter(q("ssc", "MapEntry")):
+                s, t = entry.get("source"), entry.get("target")
+                if not s or not t:
+                    raise CosimError(f"{what}: a MapEntry needs a source and a target item name")
+                if s in names:  # SSP 1.0 §4.5.2: at most one entry per source value
+                    raise CosimError(f"{what}: two MapEntry elements for the source item {s!r}")
+                names[s] = t
+            found = ("Enumeration", names)
         elif kind.endswith("MappingTransformation"):
             raise CosimError(
-                f"{what} is not supported: Enumeration values are not carried (of the transformations, "
-                f"ssc:LinearTransformation, ssc:BooleanMappingTransformation and ssc:IntegerMappingTransformation)"
+                f"{what} is not an SSP 1.0 transformation (ssc:LinearTransformation and the Boolean, Integer "
+                f"and Enumeration mapping transformations)"
             )
     return found
 
 
+def enumerations(root, where: str) -> dict[str, dict[str, int]]:
+    """The SSD's ssd:Enumerations: enumeration name -> {item name: value}."""
+    found: dict[str, dict[str, int]] = {}
+    block = root.find(q("ssd", "Enumerations"))
+    for e in block if block is not None else []:
+        name = e.get("name")
+        what = f"{where}: ssd:Enumerations: enumeration {name!r}"
+        if not name or name in found:
+            raise CosimError(f"{what}: an enumeration needs a name of its own")
+        items: dict[str, int] = {}
+        for item in e.findall(q("ssc", "Item")):
+            if not item.get("name") or item.get("name") in items:
+                raise CosimError(f"{what}: an item needs a name of its own")
+            items[item.get("name")] = int(_integer(item.get("value"), f"{what} item {item.get('name')!r}"))
+        found[name] = items
+    return found
+
+
+def enumeration_table(steps: tuple, source: dict[str, int], target: dict[str, int], what: str) -> dict:
+    """An Enumeration connection as one value table: each item of the source goes as its name
+    through the chain's name tables to the item of that name of the target (SSP 1.0 §4.5.2:
+    a name without an entry is unchanged); a value that is no item of the source, or whose
+    name the target lacks, passes as it is."""
+    name = "ssc:EnumerationMappingTransformation"
+    for s in steps[0][1] if steps else ():
+        if s not in source:
+            raise CosimError(f"{what}: {name}: {s!r} is no item of the source ({', '.join(source)})")
+    for t in steps[-1][1].values() if steps else ():
+        if t not in target:
+            raise CosimError(f"{what}: {name}: {t!r} is no item of the target ({', '.join(target)})")
+    table: dict[float, float] = {}
+    for item, value in source.items():
+        mapped = apply_steps(steps, item)
+        if mapped in target:
+            table[float(value)] = float(target[mapped])
+    return table
+
+
 def apply_steps(steps: tuple, value: float) -> float:
     """A value through the transformations of a chain, in the order of the data flow; a value
-    without an entry in a mapping table passes unchanged (SSP 1.0 §4.5.2)."""
+    without an entry in a mapping table passes unchanged (SSP 1.0 §4.5.2). An Enumeration value
+    goes as its item name (a str) through the name tables."""
     for step in steps:
         if step[0] == "Real":
             value = step[1] * value + step[2]
@@ -127,8 +179,13 @@ def apply_steps(steps: tuple, value: float) -> float:
 
 def check_steps(steps: tuple, t: str, what: str) -> None:
     """Each step of a chain maps values of type ``t`` (a linear transformation Real ones, a
-    Boolean mapping Boolean ones, an Integer mapping Integer ones)."""
-    names = {"Real": "ssc:LinearTransformation", "Boolean": "ssc:BooleanMappingTransformation"}
+    Boolean mapping Boolean ones, an Integer mapping Integer ones, an Enumeration mapping
+    Enumeration ones)."""
+    names = {
+        "Real": "ssc:LinearTransformation",
+        "Boolean": "ssc:BooleanMappingTransformation",
+        "Enumeration": "ssc:EnumerationMappingTransformation",
+    }
     for step in steps:
         if step[0] != t:
             name = names.get(step[0], "ssc:IntegerMappingTransformation")
@@ -138,8 +195,9 @@ def check_steps(steps: tuple, t: str, what: str) -> None:
 # ---- parameter sets, bindings and mappings ------------------------------------------------------
 
 
-def parameter_set(pset, prefix: str, where: str) -> dict[str, tuple[str, float]]:
-    """The values of an ssv:ParameterSet: name (with the binding's prefix) → (type, value)."""
+def parameter_set(pset, prefix: str, where: str) -> dict[str, tuple[str, float | str]]:
+    """The values of an ssv:ParameterSet: name (with the binding's prefix) → (type, value); an
+    Enumeration's value is its item name."""
     values = {}
     params = pset.find(q("ssv", "Parameters"))
     for p in params if params is not None else []:
@@ -152,10 +210,15 @@ def parameter_set(pset, prefix: str, where: str) -> dict[str, tuple[str, float]]
             kinds = [c.tag.rpartition("}")[2] for c in p]
             raise CosimError(
                 f"{where}: parameter {name!r}: a {'/'.join(kinds) or 'typeless'} value; "
-                f"start values are Real, Integer or Boolean"
+                f"start values are Real, Integer, Boolean or Enumeration"
             )
         v = e.get("value")
         what = f"{where}: parameter {name!r}"
+        if t == "Enumeration":
+            if not v:
+                raise CosimError(f"{what}: an ssv:Enumeration value needs the name of an item")
+            values[name] = (t, v)
+            continue
         values[name] = (
             t,
             _boolean(v, what) if t == "Boolean" else _integer(v, what) if t == "Integer" else number(v, what),
@@ -177,7 +240,7 @@ def _xml_entry(z, names: set, src: str, where: str):
         raise CosimError(f"{where}: {src} is not valid XML ({err})") from None
 
 
-def binding_values(pb, z, names: set, where: str) -> dict[str, tuple[str, float]]:
+def binding_values(pb, z, names: set, where: str) -> dict[str, tuple[str, float | str]]:
     """What one ssd:ParameterBinding sets: its parameter source (an .ssv entry or inline
     ssd:ParameterValues, names with its prefix), through its ssd:ParameterMapping if it has one."""
     prefix, src = pb.get("prefix", ""), pb.get("source")
@@ -188,7 +251,7 @@ def binding_values(pb, z, names: set, where: str) -> dict[str, tuple[str, float]
         raise CosimError(
             f"{binding}: sourceBase {pb.get('sourceBase')!r} is not supported (entries of the package only)"
         )
-    values: dict[str, tuple[str, float]] = {}
+    values: dict[str, tuple[str, float | str]] = {}
     if src:
         values.update(parameter_set(_xml_entry(z, names, src, f"{where}: parameter source"), prefix, f"{where}: {src}"))
     pv = pb.find(q("ssd", "ParameterValues"))
@@ -213,9 +276,9 @@ def binding_values(pb, z, names: set, where: str) -> dict[str, tuple[str, float]
     return _mapped(values, mapping, what)
 
 
-def _mapped(values: dict, mapping, what: str) -> dict[str, tuple[str, float]]:
+def _mapped(values: dict, mapping, what: str) -> dict[str, tuple[str, float | str]]:
     """SSP 1.0 §7.1: only the values of mapping entries apply, under their target names."""
-    mapped: dict[str, tuple[str, float]] = {}
+    mapped: dict[str, tuple[str, float | str]] = {}
     for entry in mapping.findall(q("ssm", "MappingEntry")):
         s, t = entry.get("source"), entry.get("target")
         at = f"{what}: MappingEntry {s!r} -> {t!r}"
@@ -254,25 +317,29 @@ class Flat:
         self.references: dict = {}  # reference path → (dictionary key, {connector: (kind, type, unit)})
 
 
-def connectors(element, where: str) -> dict[str, tuple[str, str, str | None]]:
-    """An element's ssd:Connectors: name → (kind, type or "" if not given, unit or None)."""
+def connectors(element, where: str, enumerations: dict | None = None) -> dict[str, tuple[str, str, str | None]]:
+    """An element's ssd:Connectors: name → (kind, type or "" if not given, unit or None); the
+    enumeration an Enumeration connector names into ``enumerations``."""
     conns = element.find(q("ssd", "Connectors"))
-    return connectors_of(conns if conns is not None else [], where)
+    return connectors_of(conns if conns is not None else [], where, enumerations)
 
 
-def connectors_of(elements, where: str) -> dict[str, tuple[str, str, str | None]]:
+def connectors_of(elements, where: str, enumerations: dict | None = None) -> dict[str, tuple[str, str, str | None]]:
     """Connectors (or dictionary entries): name → (kind, type or "", unit or None)."""
     found = {}
     for cn in elements:
         name, t, unit = cn.get("name"), "", None
-        for kind in TYPES + ("String", "Enumeration", "Binary"):
+        for kind in TYPES + ("String", "Binary"):
             e = cn.find(q("ssc", kind))
             if e is not None:
                 if kind not in TYPES:
                     raise CosimError(
-                        f"{where}: connector {name}: a {kind} connector; connections carry Real, Integer or Boolean"
+                        f"{where}: connector {name}: a {kind} connector; connections carry Real, Integer, "
+                        f"Boolean or Enumeration"
                     )
                 t, unit = kind, (e.get("unit") or None)
+                if kind == "Enumeration" and e.get("name") and enumerations is not None:
+                    enumerations[name] = e.get("name")
                 break
         found[name] = (cn.get("kind", ""), t, unit)
     return found
@@ -390,7 +457,7 @@ def _component(e, full: str, z, names: set, where: str) -> tuple[SspComponent, d
             f"this master runs Co-Simulation FMUs"
         )
     c = SspComponent(full, source)
-    c.connectors = connectors(e, f"{where}: component {full!r}")
+    c.connectors = connectors(e, f"{where}: component {full!r}", c.enumerations)
     values: dict = {}
     bindings = e.find(q("ssd", "ParameterBindings"))
     for pb in bindings if bindings is not None else []:

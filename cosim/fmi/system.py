@@ -31,6 +31,7 @@ from cosim.errors import CosimError
 from cosim.stepping.fmu_group import FmuGroup
 
 TYPES = ("Real", "Integer", "Boolean")
+CHANNEL = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "Enumeration": "Integer"}  # FMI 2.0 calls
 
 
 def _unit(v) -> str | None:
@@ -59,13 +60,14 @@ def resolve_extra_fmu(binding, extra, log=None) -> Path:
 class Extra:
     """One extra FMU instance: its FmuSlave, its connected inputs and all its outputs by
     type. Real ones go through the slave's batched ctypes buffers; Integer and Boolean
-    through one fmi2Set/GetInteger and one fmi2Set/GetBoolean call per step each."""
+    through one fmi2Set/GetInteger and one fmi2Set/GetBoolean call per step each; Enumeration
+    ones (FMI 2.0 integers of a declared type) with the Integer ones."""
 
     def __init__(self, name: str, slave, parameters: dict):
         self.name, self.slave, self.parameters = name, slave, dict(parameters)
         md = slave.model_description
-        outs = [v for v in md.modelVariables if v.causality == "output" and v.type in TYPES]
-        self.out_names = {t: [v.name for v in outs if v.type == t] for t in TYPES}
+        outs = [v for v in md.modelVariables if v.causality == "output" and v.type in CHANNEL]
+        self.out_names = {t: [v.name for v in outs if CHANNEL[v.type] == t] for t in TYPES}
         self.in_names = {t: [] for t in TYPES}
         self.int_in = np.zeros(0)
         self.bool_in = np.zeros(0)
@@ -75,6 +77,7 @@ class Extra:
         return [n for t in TYPES for n in self.out_names[t]]
 
     def add_input(self, name: str, kind: str) -> int:
+        kind = CHANNEL[kind]
         self.in_names[kind].append(name)
         return len(self.in_names[kind]) - 1
 
@@ -200,10 +203,10 @@ class System:
                 f"{self.where} connection {c.text}: {inst}.{name} is a {v.causality}; "
                 f"as {role} it must be {' or '.join(causality)}"
             )
-        if v.type not in TYPES:
+        if v.type not in CHANNEL:
             raise CosimError(
                 f"{self.where} connection {c.text}: {inst}.{name} is {v.type}; connections "
-                f"carry Real, Integer or Boolean"
+                f"carry Real, Integer, Boolean or Enumeration"
             )
         return v
 
@@ -284,7 +287,7 @@ class System:
                 arr, j = cs.slave.inputs, cs.slave.input_names.index(tv)
             else:
                 j, x, kind = want
-                arr = x.slave.inputs if kind == "Real" else x.int_in if kind == "Integer" else x.bool_in
+                arr = x.slave.inputs if kind == "Real" else x.bool_in if kind == "Boolean" else x.int_in
             self.feeds[ti].append((get, arr, j))
         self.group = FmuGroup(self.extras, self.feeds, fed_with=["hydraulics"])
         self.all_feeds = self.group.all_feeds
