@@ -634,6 +634,7 @@ def test_enumerations_go_by_item_name_through_connections_mappings_and_bindings(
     # c.kOut -> g.k (B) through {R -> L}: L of B, 5
     # c.kOut -> h.k (A) through {P -> D}: R has no entry and keeps its name: R of A, 2
     # d.k (B) bound through a parameter mapping gear -> k with {N -> P}: "N" becomes P of B, 4
+    # e.k (A) bound by the system (hierarchical name e.k) to "D": D of A, 4
     mapping = (
         '<ssd:ParameterMapping><ssm:ParameterMapping version="1.0"><ssm:MappingEntry source="gear" target="k">'
         f"{enum_map({'N': 'P'})}</ssm:MappingEntry></ssm:ParameterMapping></ssd:ParameterMapping>"
@@ -645,16 +646,18 @@ def test_enumerations_go_by_item_name_through_connections_mappings_and_bindings(
         + gear("g", "b", "k input Enumeration")
         + gear("h", "a", "k input Enumeration")
         + gear("d", "b", "kOut output Enumeration", values(("gear", "Enumeration", "N"), mapping=mapping))
+        + gear("e", "a", "kOut output Enumeration")
         + "</ssd:Elements><ssd:Connections>"
         + connection("c.kOut", "f.k")
         + connection("c.kOut", "g.k", enum_map({"R": "L"}))
         + connection("c.kOut", "h.k", enum_map({"P": "D"}))
-        + "</ssd:Connections></ssd:System>"
+        + f"</ssd:Connections><ssd:ParameterBindings>{values(('e.k', 'Enumeration', 'D'))}</ssd:ParameterBindings>"
+        + "</ssd:System>"
     )
     path = ssd_package(tmp_path, conform_fmu, system, fmus=gear_fmus, after=GEAR_A_SSD)
     r = run_ssp(path, tmp_path / "out")
     assert r.error is None
-    for column, value in (("c.kOut", 2), ("f.kOut", 3), ("g.kOut", 5), ("h.kOut", 2), ("d.kOut", 4)):
+    for column, value in (("c.kOut", 2), ("f.kOut", 3), ("g.kOut", 5), ("h.kOut", 2), ("d.kOut", 4), ("e.kOut", 4)):
         assert np.all(r.data[column] == value), column
 
 
