@@ -14,6 +14,7 @@ runs ended at the same time. Nothing is written but the table (and temporary cop
 from __future__ import annotations
 
 import argparse
+import math
 import re
 import sys
 import tempfile
@@ -34,28 +35,29 @@ def model_exchange_copy(fmu: Path, folder: Path) -> Path:
     return out
 
 
-def master_run(fmu: Path, outputs: list[str], stop: float, h: float) -> tuple[np.ndarray, np.ndarray]:
+def master_run(fmu: Path, outputs: list[str], start: float, stop: float, h: float) -> tuple[np.ndarray, np.ndarray]:
     from cosim.errors import StepDiscarded
     from cosim.fmi.slaves import make_slave
 
     with make_slave(fmu, "x") as s:
         s.bind([], outputs)
-        s.initialize(0.0, stop)
-        rows, times = [s.outputs.copy()], [0.0]
-        n = int(round(stop / h))
+        s.initialize(start, stop)
+        rows, times = [s.outputs.copy()], [start]
+        n = int(math.ceil((stop - start) / h - 1e-9))
         for k in range(n):
+            step = min(h, stop - (start + k * h))  # the last step ends at stop, as fmpy's does
             try:
-                s.do_step(k * h, h)
+                s.do_step(start + k * h, step)
             except StepDiscarded as d:
                 if not d.terminated:
                     raise
                 s.get_outputs()
                 rows.append(s.outputs.copy())
-                times.append(d.last_time if d.last_time is not None else (k + 1) * h)
+                times.append(d.last_time if d.last_time is not None else start + (k + 1) * h)
                 break
             s.get_outputs()
             rows.append(s.outputs.copy())
-            times.append((k + 1) * h)
+            times.append(start + k * h + step)
     return np.array(times), np.array(rows)
 
 
@@ -63,14 +65,17 @@ def compare(fmu: Path, stop: float | None, step: float | None, model_exchange: b
     import fmpy
 
     md = fmpy.read_model_description(str(fmu))
+    # the FMU's own start time on both sides (fmpy starts there too: Roberts starts at 1e-5 s)
+    start = float(getattr(md.defaultExperiment, "startTime", None) or 0.0)
     stop = stop or float(getattr(md.defaultExperiment, "stopTime", None) or 1.0)
-    h = step or float(getattr(md.defaultExperiment, "stepSize", None) or stop / 500)
+    h = step or float(getattr(md.defaultExperiment, "stepSize", None) or (stop - start) / 500)
     outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.type in ("Real", "Float64")]
     kind = "ME" if model_exchange or md.coSimulation is None else "CS"
     ours = model_exchange_copy(fmu, tmp) if model_exchange and md.coSimulation is not None else fmu
-    t, y = master_run(ours, outputs, stop, h)
+    t, y = master_run(ours, outputs, start, stop, h)
     ref = fmpy.simulate_fmu(
         str(fmu),
+        start_time=start,
         stop_time=stop,
         output_interval=h,
         output=outputs,
