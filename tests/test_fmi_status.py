@@ -268,9 +268,9 @@ def test_discarded_steps_are_redone_shorter_and_equal_a_run_at_the_shorter_step(
 
 
 def test_a_discard_later_in_the_run_is_redone_from_the_steps_before_it(stair_fmu):
-    """Refusals from t = 0.1005 s on: the first refused step (from 0.102 s) lies inside a loop
-    call, which goes back to its rollback point and forward again to it; the rows before it
-    are those of the run without refusals, and both loops agree."""
+    """Refusals from t = 0.1005 s on: the first refused step (from 0.102 s) lies inside a call
+    of the compiled loop, which redoes it from the rollback point it took at that step's start;
+    the rows before it are those of the run without refusals, and both loops agree."""
     clean = cosim.run_cosim(MODEL, fmu=stair_fmu, equilibrium=False, macro_step=2e-3, progress=False)
     values = {"step.max": 1e-3, "step.maxFrom": 0.1005}
     runs = [
