@@ -319,7 +319,7 @@ class FmuSlave:
         checked here and set there, after fmi2SetupExperiment (module text)."""
         for name, value in values.items():
             v = self.variable(name, ("parameter", "input"), "parameter")
-            if v.type not in ("Real", "Integer", "Boolean"):
+            if v.type not in ("Real", "Integer", "Boolean", "Enumeration"):
                 raise CosimError(f"FMU {self.path.name}: cannot set {v.type} variable {name!r}")
             if self.initialized:
                 self._set_value(v, value)
@@ -331,7 +331,7 @@ class FmuSlave:
         try:
             if v.type == "Real":
                 self.fmu.setReal([v.valueReference], [float(value)])
-            elif v.type == "Integer":
+            elif v.type in ("Integer", "Enumeration"):  # an FMI 2.0 Enumeration is an Integer of its type
                 self.fmu.setInteger([v.valueReference], [int(value)])
             else:
                 self.fmu.setBoolean([v.valueReference], [bool(value)])
@@ -539,6 +539,12 @@ class FmuSlave:
         self._kept_slots.discard(slot)
         self.no_set_prior = 0 if self._kept_slots else 1
 
+    def keep_state(self, slot: int = 0) -> None:
+        """The state in ``slot`` (saved, here or by the compiled loop) may be restored after the
+        coming steps: they get noSetFMUStatePriorToCurrentPoint = fmi2False until release_state."""
+        self._kept_slots.add(slot)
+        self.no_set_prior = 0
+
     def restore_state(self, slot: int = 0) -> None:
         status = self._set_state(self._component, self._states[slot].value)
         if status > FMI2_WARNING:
@@ -547,7 +553,8 @@ class FmuSlave:
 
     def c_handles(self) -> dict:
         """Addresses a compiled loop (cosim/stepping/cosim_loop.c) calls the bound exchange with: the
-        instance, the FMI functions, the state slot of save_state/restore_state, and the
+        instance, the FMI functions, the state slots of save_state/restore_state (0, and 1 for
+        the redo's rollback point the loop takes itself), and the
         value-reference and value buffers of bind / bind_input_derivatives (the numpy
         ``inputs``, ``outputs`` and ``input_derivatives`` share them)."""
         address = lambda f: ctypes.cast(f, c_void_p).value  # noqa: E731
@@ -561,6 +568,7 @@ class FmuSlave:
             "get_state": address(self._get_state),
             "set_state": address(self._set_state),
             "state": ctypes.addressof(self._state),
+            "redo_state": ctypes.addressof(self._states[1]),
             "in_vr": ctypes.addressof(self._in_vr),
             "inputs": ctypes.addressof(self._in_buf),
             "n_in": len(self.input_names),
