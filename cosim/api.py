@@ -10,7 +10,7 @@ from cosim.fmi.fmu_cache import ensure_fmu
 from cosim.machine.binding import Binding
 from cosim.machine.bound import BoundMachine, as_commands, bind_machine, default_commands, load_machine  # noqa: F401
 from cosim.machine.limits import check_run_length
-from cosim.run.envelope import RunEnvelope, run_plots
+from cosim.run.envelope import RunEnvelope, run_plots, run_report
 from cosim.stepping.master import DEFAULT_SCHEME, RunResult, Scheme, format_summary  # noqa: F401  (format_summary: public)
 
 MEMORY_ROWS = 20_000  # rows a run writing results.csv keeps in memory (decimated beyond; module text)
@@ -54,6 +54,7 @@ def run_cosim(
     record=(),
     interface_jacobian: bool | None = None,
     formats=("csv",),
+    report: bool | None = None,
 ) -> RunResult:
     """Co-simulate a machine with its hydraulics FMU.
 
@@ -79,6 +80,8 @@ def run_cosim(
         "parquet" (with pyarrow), one or several (a sequence or "csv,mat"): results.csv,
         results.mat, results.parquet, each written in blocks as the run goes
         (cosim/output/formats.py); read any back with cosim.output.read_results.
+    report: report.html in the output folder (cosim/output/report.py: the series, the machine
+        animated, the circuit diagram, the summary; one offline page); None: as ``plots``.
     record: FMU outputs recorded besides the binding's ``record`` (e.g. ``pump.Q`` for a
         study's energy response); names that are no FMU output (commands, mechanics
         signals: recorded anyway) or that it records already are passed over.
@@ -97,7 +100,8 @@ def run_cosim(
     if interface_jacobian is not None:
         scheme = dataclasses.replace(scheme, interface_jacobian=interface_jacobian)
     # everything about the input is checked before the output folder is touched
-    envelope = RunEnvelope(output_dir, log=log, plots=plots, gate=True, formats=formats)
+    report = plots if report is None else report
+    envelope = RunEnvelope(output_dir, log=log, plots=plots, gate=True, formats=formats, report=bool(report))
     with envelope:
         return _run(
             machine,
@@ -176,7 +180,11 @@ def _run(
     # summary and plots complete the folder (a Ctrl-C now waits for them: the gate is held;
     # a second one skips the plots), then it moves into place as one consistent run
     interrupted = envelope.complete(
-        result, run_plots(result, machine.model, cs.binding), interrupted, on_interrupt=lambda: RunInterrupted(result)
+        result,
+        run_plots(result, machine.model, cs.binding),
+        interrupted,
+        on_interrupt=lambda: RunInterrupted(result),
+        report=run_report(result, machine.model, cs.binding),
     )
     if interrupted is not None:
         raise interrupted

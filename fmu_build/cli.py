@@ -127,6 +127,12 @@ def _parser() -> argparse.ArgumentParser:
         "Co-Simulation, docs/fmi3.md); for a MODEL and for --mechanics",
     )
     parser.add_argument(
+        "--diagram",
+        metavar="OUT.svg",
+        help="write the circuit diagram of MODEL (a circuit file or a registered name) as an SVG "
+        "(ISO 1219-like symbols, laid out by Graphviz dot where installed) and exit",
+    )
+    parser.add_argument(
         "--reference",
         action="store_true",
         help="print the circuit-file reference (Markdown: schema, node methods, every "
@@ -220,21 +226,50 @@ def _reference(output: str) -> int:
     return 0
 
 
+def _diagram(model: str | None, out: str) -> int:
+    """The circuit diagram of MODEL as an SVG file (fmu_build/diagram.py)."""
+    from .build import find_table
+    from .diagram import write_diagram
+    from .table import TableError
+
+    if not model:
+        raise TableError(
+            "--diagram: give the circuit to draw, e.g. fmu-build models/jib_hydraulics.toml --diagram jib.svg"
+        )
+    path = Path(find_table(model).path)  # a registered name or a path, checked (compiled) as a build would
+    if "[[components]]" not in path.read_text():
+        raise TableError(f"--diagram: {path} is a variable table, not a circuit file: it has no components to draw")
+    target = Path(out)
+    if target.is_dir() or not target.parent.is_dir():
+        raise TableError(f"--diagram {out}: give an SVG file to write in an existing folder")
+    written = write_diagram(path, target)
+    print(f"{written}  (circuit diagram of {path.name})")
+    return 0
+
+
 # modes of fmu-build (the first flag given chooses) and the options that do something in each
-MODES = ("validate", "list", "reference", "mechanics", "build")
+MODES = ("validate", "list", "reference", "mechanics", "diagram", "build")
 MODE_OPTIONS = {
     "validate": {"validate"},
     "list": {"list", "model"},
     "reference": {"reference", "output"},
     "mechanics": {"mechanics", "output", "assignments", "name", "fmi_version"},
+    "diagram": {"diagram", "model"},
     "build": {"model", "output", "assignments", "oil", "preset", "name", "fmi_version"},
 }
-_MODE_FLAGS = {"validate": "--validate", "list": "--list", "reference": "--reference", "mechanics": "--mechanics"}
+_MODE_FLAGS = {
+    "validate": "--validate",
+    "list": "--list",
+    "reference": "--reference",
+    "mechanics": "--mechanics",
+    "diagram": "--diagram",
+}
 _MODE_TAKES = {
     "validate": "--validate takes only FMU files",
     "list": "--list takes only an optional MODEL",
     "reference": "--reference takes only -o FILE",
     "mechanics": "--mechanics takes only -o, --set, --name and --fmi-version",
+    "diagram": "--diagram takes only the circuit MODEL",
     "build": "building a MODEL takes -o, --set, --oil or --preset, --name and --fmi-version",
 }
 
@@ -276,6 +311,8 @@ def _main(argv: list[str] | None, session) -> int:
         return _list(args.model)
     if mode == "reference":
         return _reference(args.output)
+    if mode == "diagram":
+        return _diagram(args.model, args.diagram)
     if mode == "mechanics":
         from .mechanics import build_from_cli
 

@@ -52,6 +52,7 @@ RUN_OPTION_MODES = {
     "method": {"monolithic"},
     # an SSP run writes no plots and shows no bar: asking for none of them is what it does
     "no_plots": set(MODES),
+    "no_report": {"cosim"},
     "no_progress": set(MODES),
     "macro_step": set(MODES),
     "duration": set(MODES),
@@ -68,6 +69,7 @@ RUN_OPTION_HINTS = {
     "record_every": "an SSP run writes every macro step; drop it",
     "format": "an SSP run writes results.csv; drop it",
     "fmu_timeout": "the monolithic coupling runs no FMU; drop --fmu-timeout",
+    "no_report": "only a co-simulation run writes report.html; drop --no-report",
 }
 _SSP_OWN = "the package's own system runs: --model, --fmu, --oil, --input and --set do not apply to it"
 RUN_OPTION_HINTS.update({(dest, "ssp"): _SSP_OWN for dest in ("model", "fmu", "preset", "input", "set")})
@@ -112,6 +114,11 @@ def _record_options(run: argparse.ArgumentParser) -> None:
         "pyarrow: the [parquet] extra), or several comma-separated, e.g. csv,mat (docs/results.md)",
     )
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    run.add_argument(
+        "--no-report",
+        action="store_true",
+        help="skip report.html (the run's interactive page: series, machine, circuit, summary; docs/report.md)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -298,6 +305,7 @@ def _run(args, parser, argv) -> int:
         record_every=args.record_every,
         log=lambda m: print(m, file=sys.stderr),
         formats=args.format,
+        report=not args.no_report,
     )
     return report_run(result)
 

@@ -433,6 +433,16 @@ def _hull(points: np.ndarray) -> np.ndarray:
     return np.array(lower[:-1] + upper[:-1])
 
 
+def body_points(model, body: str) -> np.ndarray:
+    """The points that outline a body at the reference pose: its markers and the pins of its
+    revolute and fixed joints. A prismatic joint's point is any point of its axis line (by
+    default the origin), not a place on the body: drawn, it would stretch the outline into a
+    wedge towards it, so it is left out."""
+    ref = [m.point for m in model.markers if m.body == body]
+    ref += [j.point for j in model.joints if body in (j.child, j.parent) and j.type != "prismatic"]
+    return np.array(ref, dtype=float).reshape(-1, 3)
+
+
 def machine_figure(model, snapshots):
     """The figure of machine.png (not saved): each body as the hull of its markers and joint
     points, each actuator as a thick line, at each snapshot (t, markers, body poses), one
@@ -451,9 +461,8 @@ def machine_figure(model, snapshots):
         last = k == n - 1
         for body in model.bodies:
             rot, pos = poses[body.name]
-            ref = [m.point for m in model.markers if m.body == body.name]
-            ref += [j.point for j in model.joints if j.child == body.name or j.parent == body.name]
-            if not ref:
+            ref = body_points(model, body.name)
+            if not len(ref):
                 continue
             pts = np.array([rot @ p + pos for p in ref])[:, [ia, ib]]
             hull = _hull(pts)

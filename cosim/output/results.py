@@ -248,6 +248,8 @@ RUN_FILES = (
     "table.md",
     "table.json",
     "table.csv",
+    "report.html",
+    "study_report.html",
 )
 
 

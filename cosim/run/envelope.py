@@ -67,11 +67,13 @@ class RunEnvelope:
         plots: bool = True,
         gate: bool = False,
         formats: Any = ("csv",),
+        report: bool = False,
     ) -> None:
         self.formats = parse_formats(formats)  # checked with the path, before any work
         self.folder = OutputFolder.checked(output_dir, log=log)  # the path's checks: before any work
         self.log = log
         self.plots = plots
+        self.report = report  # report.html after the plots (cosim/output/report.py)
         self.writer: Any = None
         self.units: dict[str, str] = {}
         self._gate_wanted = gate
@@ -160,6 +162,7 @@ class RunEnvelope:
         plot: Plotter | None = None,
         interrupted: BaseException | None = None,
         on_interrupt: Callable[[], BaseException] | None = None,
+        report: Plotter | None = None,
     ) -> BaseException | None:
         """Write summary.json and (``plot``, with plots on) the plots, then move the folder
         into place and point ``result.files`` (and ``output_dir``) at it. A Ctrl-C during the
@@ -173,14 +176,17 @@ class RunEnvelope:
             result.summary.setdefault("units", self.units)
         write_summary(work / "summary.json", result.summary)
         files = {**self.result_files(work), "summary": work / "summary.json"}
-        if plot is not None and self.plots:
+        for key, draw in (("plots", plot if self.plots else None), ("report", report if self.report else None)):
+            if draw is None:
+                continue
             try:
-                files.update(plot(work))
+                files.update(draw(work))
             except KeyboardInterrupt:
-                result.summary["plots"] = "not written: interrupted"
+                result.summary[key] = "not written: interrupted"
                 write_summary(work / "summary.json", result.summary)
                 if interrupted is None:
                     interrupted = on_interrupt() if on_interrupt is not None else KeyboardInterrupt()
+                break
         final = self.folder.commit()
         if self.gate is not None and self.gate.interrupted and interrupted is None and self.log:
             self.log("cosim: Ctrl-C came after the run had finished; its results are complete")
@@ -207,3 +213,20 @@ def run_plots(result: Any, model: Any, binding: Any) -> Plotter:
         return dict(made)
 
     return plot
+
+
+def run_report(result: Any, model: Any, binding: Any) -> Plotter:
+    """report.html of a machine's run (cosim/output/report.py); a report that fails is said in
+    the summary and the log, never at the cost of the results."""
+
+    def report(work: Path) -> dict[str, Path]:
+        from cosim.output.report import write_report
+
+        try:
+            return write_report(result, model, binding, work)
+        except Exception as e:  # noqa: BLE001 — the results are written; the page is extra
+            result.summary["report"] = f"not written: {type(e).__name__}: {e}"
+            write_summary(work / "summary.json", result.summary)
+            return {}
+
+    return report
