@@ -39,6 +39,22 @@ def _num(v: float) -> float | None:
     return float(f"{v:.6g}") if math.isfinite(v) else None
 
 
+class _Numbers:
+    """A JSON array already written (6 significant digits, null for NaN and inf): the series'
+    numbers, formatted at C speed by ``%`` rather than one float object each."""
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+
+def _numbers(values: np.ndarray) -> _Numbers:
+    v = np.asarray(values, float)
+    text = ",".join(("%.6g," * v.size % tuple(v.tolist())).split(",")[:-1]) if v.size else ""
+    for bad in ("nan", "-inf", "inf"):
+        text = text.replace(bad, "null")
+    return _Numbers(f"[{text}]")
+
+
 def _rows_shown(data: np.ndarray, limit: int = REPORT_ROWS) -> np.ndarray:
     """Every k-th row (at most ``limit``), the last, and each column's min and max row."""
     n = data.shape[0]
@@ -60,8 +76,8 @@ def _series(result, units: dict) -> dict:
     for j, name in enumerate(result.columns):
         if name == "time":
             continue
-        signals.append({"name": name, "unit": units.get(name, ""), "y": [_num(v) for v in result.data[rows, j]]})
-    return {"t": [_num(v) for v in t], "signals": signals, "rows_shown": int(rows.size)}
+        signals.append({"name": name, "unit": units.get(name, ""), "y": _numbers(result.data[rows, j])})
+    return {"t": _numbers(t), "signals": signals, "rows_shown": int(rows.size)}
 
 
 def _outline(model, body: str) -> np.ndarray:
@@ -110,20 +126,21 @@ def _machine(result, model) -> dict:
     markers = {m.name: m for m in model.markers}
     out: dict = {"t": [f[0] for f in frames], "bodies": [], "actuators": []}
 
-    def place(poses, body, p):
-        if body == "ground":
-            return np.asarray(p, float)
-        rot, pos = poses[body]
-        return rot @ np.asarray(p, float) + pos
+    def place(body: str, points) -> np.ndarray:  # (frames, points, 3): each frame's pose applied
+        p = np.asarray(points, float).reshape(-1, 3)
+        if body == "ground" or not frames:
+            return np.broadcast_to(p, (len(frames), *p.shape))
+        rot = np.array([poses[body][0] for _, poses in frames])
+        pos = np.array([poses[body][1] for _, poses in frames])
+        return np.einsum("fij,pj->fpi", rot, p) + pos[:, None, :]
 
     for b in model.bodies:
         if len(outlines[b.name]):
-            pts = [[place(poses, b.name, p) for p in outlines[b.name]] for _, poses in frames]
-            out["bodies"].append({"name": b.name, "xyz": np.round(np.array(pts), 5).tolist()})
+            out["bodies"].append({"name": b.name, "xyz": np.round(place(b.name, outlines[b.name]), 5).tolist()})
     for a in model.actuators:
         m0, m1 = markers[a.from_marker], markers[a.to_marker]
-        pts = [[place(poses, m0.body, m0.point), place(poses, m1.body, m1.point)] for _, poses in frames]
-        out["actuators"].append({"name": a.name, "xyz": np.round(np.array(pts), 5).tolist()})
+        xyz = np.concatenate([place(m0.body, m0.point), place(m1.body, m1.point)], axis=1)
+        out["actuators"].append({"name": a.name, "xyz": np.round(xyz, 5).tolist()})
     out["camera"] = _camera(model, out)
     return out
 
@@ -183,13 +200,20 @@ def _flow_directions(result, flows: list[dict], times: np.ndarray) -> list[list[
     return out
 
 
+@functools.lru_cache(maxsize=8)
+def _diagram(path: str, mtime_ns: int, size: int):
+    """The circuit's diagram, drawn once per file version in a process (a suite's many runs)."""
+    from fmu_build.diagram import circuit_diagram
+
+    return circuit_diagram(path)
+
+
 def _circuit(result, binding, times: np.ndarray) -> dict:
     path = _circuit_file(binding)
     if path is None:
         return {"svg": "", "note": "The run's FMU was not built from a circuit file: no diagram."}
-    from fmu_build.diagram import circuit_diagram
-
-    d = circuit_diagram(path)
+    stat = path.stat()
+    d = _diagram(str(path), stat.st_mtime_ns, stat.st_size)
     pressures = {}
     for node, var in zip(d.nodes, d.node_vars):
         v = _at_frames(result, var, times)
@@ -262,7 +286,16 @@ def report_data(result, model, binding) -> dict:
 def render(data: dict) -> str:
     """The page: the template with plotly.js, report.js and the data written in."""
     page = (HERE / "report.html").read_text()
-    blob = json.dumps(data, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+    arrays: list[str] = []
+
+    def put(value):  # the pre-written arrays go in as they are, in the place of a marker
+        if isinstance(value, _Numbers):
+            arrays.append(value.text)
+            return f"@ARRAY{len(arrays) - 1}@"
+        raise TypeError(f"not JSON: {type(value).__name__}")
+
+    blob = json.dumps(data, separators=(",", ":"), allow_nan=False, default=put)
+    blob = re.sub('"@ARRAY([0-9]+)@"', lambda m: arrays[int(m.group(1))], blob).replace("</", "<\\/")
     parts = {
         "@TITLE@": html.escape(data["title"]),
         "@PLOTLY@": plotly_js().replace("</script", "<\\/script"),
