@@ -126,3 +126,41 @@ def test_a_prismatic_joints_point_is_no_outline_point():
     model = load_model(Path(__file__).parent / "models_mbs" / "slider.toml")
     pts = body_points(model, "slider")
     np.testing.assert_array_equal(pts, [[0.5, 0.5, 0.5]])
+
+
+def _study_rows(folder: Path) -> list[dict]:
+    """A 4 × 3 grid of two factors with the response y = 2 a − 5 b + 1 (exactly linear)."""
+    rows = []
+    for a in (1.0, 2.0, 3.0, 4.0):
+        for b in (0.0, 0.5, 1.0):
+            rows.append({"case": f"c{a:g}-{b:g}", "status": "done", "a": a, "b": b, "y": 2 * a - 5 * b + 1})
+    rows.append({"case": "bad", "status": "failed", "a": 9.0, "b": 9.0, "y": "", "message": "no such oil"})
+    return rows
+
+
+def test_study_sensitivities_are_the_standardized_coefficients_of_a_linear_response(tmp_path):
+    from cosim.study.report import sensitivities
+
+    rows = _study_rows(tmp_path)
+    done = [r for r in rows if r["status"] == "done"]
+    sa, sb = np.std([r["a"] for r in done]), np.std([r["b"] for r in done])
+    sy = np.std([r["y"] for r in done])
+    beta = sensitivities(rows, ["a", "b"], "y")
+    assert beta["a"] == pytest.approx(2 * sa / sy) and beta["b"] == pytest.approx(-5 * sb / sy)
+    # independent factors (a full grid) and an exactly linear response: the shares add up to 1
+    assert beta["a"] ** 2 + beta["b"] ** 2 == pytest.approx(1.0)
+
+
+def test_the_study_report_links_the_cases_that_have_a_report(tmp_path):
+    from cosim.study.report import write_study_report
+
+    rows = _study_rows(tmp_path)
+    case = tmp_path / "cases" / "k1"
+    case.mkdir(parents=True)
+    (case / "case.json").write_text(json.dumps({"case": "c1-0"}))
+    (case / "report.html").write_text("<html></html>")
+    page = write_study_report(rows, ["a", "b"], ["y"], tmp_path)
+    data = page_data(page)
+    assert data["links"] == {"c1-0": "cases/k1/report.html"}
+    assert [r["case"] for r in data["rows"]] == [r["case"] for r in rows]
+    assert set(data["sensitivities"]["y"]) == {"a", "b"}

@@ -52,7 +52,7 @@ def report(tmp_path_factory):
         page.on("request", lambda r: None if r.url.startswith(("file:", "data:", "blob:")) else requests.append(r.url))
         page.goto(result.files["report"].as_uri(), timeout=180_000)
         page.wait_for_function("window.reportReady === true", timeout=180_000)
-        yield {"page": page, "result": result, "problems": problems, "requests": requests}
+        yield {"page": page, "browser": browser, "result": result, "problems": problems, "requests": requests}
         browser.close()
 
 
@@ -126,3 +126,24 @@ def test_every_component_of_the_circuit_is_in_the_diagram(report):
     # each drawn node is visible with a size (not collapsed off the page)
     box = page.locator('#circuit g.hnode[data-node="supply"]').bounding_box()
     assert box is not None and box["width"] > 0
+
+
+def test_the_study_report_draws_each_response_against_each_factor(report, tmp_path):
+    from cosim.study.report import write_study_report
+
+    rows = [
+        {"case": f"c{a}{b}", "status": "done", "a": float(a), "b": float(b), "y": 2.0 * a - b, "z": a * b}
+        for a in range(3)
+        for b in range(3)
+    ]
+    page = report["browser"].new_page()
+    problems = []
+    page.on("pageerror", lambda e: problems.append(str(e)))
+    page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+    page.goto(write_study_report(rows, ["a", "b"], ["y", "z"], tmp_path).as_uri(), timeout=180_000)
+    page.wait_for_function("window.reportReady === true", timeout=180_000)
+    assert problems == []
+    assert page.locator("#responses .js-plotly-plot").count() == 4  # 2 responses × 2 factors
+    assert page.locator("#sensitivities .js-plotly-plot").count() == 2
+    assert page.locator("#cases tr").count() == len(rows) + 1
+    page.close()

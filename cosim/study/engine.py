@@ -1218,7 +1218,7 @@ def run_study(
 
 
 def write_plots(study: Study, path: Path, log=None) -> dict:
-    """The study's plots from its whole table (one PNG per response)."""
+    """The study's plots from its whole table (one PNG per response) and study_report.html."""
     try:
         rows = read_table(path)
     except OSError:
@@ -1227,12 +1227,21 @@ def write_plots(study: Study, path: Path, log=None) -> dict:
         return {}
     from cosim.study.plots import plot_study
 
+    responses = [r["name"] for r in study.responses]
     try:
-        return plot_study(rows, list(study.factors), [r["name"] for r in study.responses], path)
+        files = dict(plot_study(rows, list(study.factors), responses, path))
     except Exception as e:  # noqa: BLE001 — the table is the result; a plot that fails must not hide it
         if log:
             log(f"cosim study: plots not written ({type(e).__name__}: {e})")
-        return {}
+        files = {}
+    from cosim.study.report import write_study_report
+
+    try:  # the study's page (cosim/study/report.py): the table, responses, sensitivities
+        files["report"] = write_study_report(rows, list(study.factors), responses, path)
+    except Exception as e:  # noqa: BLE001 — as the plots
+        if log:
+            log(f"cosim study: study_report.html not written ({type(e).__name__}: {e})")
+    return files
 
 
 def check_factor_names(study: Study, log=None) -> None:
