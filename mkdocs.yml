@@ -66,6 +66,7 @@ nav:
   - User guide:
       - Co-simulation (cosim): cosim.md
       - Results files (CSV, MAT, Parquet): results.md
+      - The run report (report.html): report.md
       - The hydraulics FMU (fmu-build): hydraulics_fmu.md
       - The multibody engine: multibody.md
       - Systems of FMUs: system.md

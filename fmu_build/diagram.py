@@ -68,14 +68,14 @@ def _flow_rule(comp: dict, port: str, nodes: dict) -> dict:
     if t in TWO_PORT and set(ports) >= {"A", "B"} and port in ("A", "B"):
         sign = 1 if port == "A" else -1  # Q > 0 runs A → B through the component
         a, b = nodes.get(ports["A"], ""), nodes.get(ports["B"], "")
-        return {"kind": "q", "var": pub(f"{comp['name']}.Q"), "sign": sign, "a": a, "b": b}
+        return {"kind": "q", "var": pub(f"{comp['name']}.Q"), "sign": sign, "a": a, "b": b, "floor": 1e-7}
     if t in ("pump", "ls_pump", "pressure_source", "motor"):
         out = "P" if t != "motor" else "B"
         if port in ("P", "S", "A", "B") and port != "LS":
             sign = -1 if port == out else 1  # Q > 0 leaves a pump at P (a motor takes it in at A)
-            return {"kind": "q", "var": pub(f"{comp['name']}.Q"), "sign": sign}
+            return {"kind": "q", "var": pub(f"{comp['name']}.Q"), "sign": sign, "floor": 1e-7}
     if t == "cylinder" and port in ("A", "B"):  # extending takes oil in at A, pushes it out at B
-        return {"kind": "q", "var": f"{comp['name']}.strokeRate", "sign": 1 if port == "A" else -1}
+        return {"kind": "q", "var": f"{comp['name']}.strokeRate", "sign": 1 if port == "A" else -1, "floor": 1e-4}
     return {"kind": "none"}
 
 
@@ -99,7 +99,7 @@ def _graph_node(node: str, comp: str, port: str) -> str:
 
 
 def _dot_source(parts: dict) -> str:
-    lines = ["digraph circuit {", "rankdir=TB; nodesep=0.35; ranksep=0.45; splines=spline;"]
+    lines = ["digraph circuit {", "rankdir=TB; nodesep=0.55; ranksep=0.45; splines=spline;"]
     for name in parts["nodes"]:
         if name != TANK:
             lines.append(f'"n:{name}" [shape=circle, width={2 * DOT_R / 72:.3f}, fixedsize=true, label=""];')
@@ -260,7 +260,10 @@ def _nodes_svg(parts: dict, pos: dict) -> list[str]:
             label = ""
         else:
             shape = f'<circle class="node-fill" r="{DOT_R}" fill="#ccc" stroke="#222" stroke-width="1"/>'
-            label = f'<text class="node-label" x="10" y="-9" font-size="9">{n}</text>'
+            label = (
+                f'<text x="10" y="-14" font-size="9">{n}</text>'
+                '<text class="node-label" x="10" y="-4" font-size="9" font-weight="bold"></text>'
+            )
         out.append(
             f'<g class="hnode" data-node="{n}" data-var="{v}" transform="translate({x:.1f},{y:.1f})">'
             f"<title>{n}: {v}</title>{shape}{label}</g>"

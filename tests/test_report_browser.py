@@ -112,7 +112,7 @@ def test_the_slider_moves_the_machine_and_recolours_the_circuit(report):
     # the shown pressure is the recorded one at the frame's time (results.csv, in bar)
     t = np.asarray(rows["time"])
     for k, label in ((0, label0), (last, label1)):
-        shown = float(re.search(r"([0-9.]+) bar", label).group(1))
+        shown = float(re.fullmatch(r"([0-9.]+) bar", label).group(1))
         assert shown == pytest.approx(np.interp(frames[k], t, np.asarray(rows["lift.pB"])) / 1e5, abs=0.06)
 
 

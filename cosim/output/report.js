@@ -123,7 +123,7 @@ function drawCircuit(k) {
     const fill = p === null ? "#ccc" : colour(p);
     g.querySelector(".node-fill").setAttribute("fill", fill);
     const label = g.querySelector(".node-label");
-    if (label) label.textContent = g.dataset.node + (p === null ? "" : ` ${(p / PA).toFixed(1)} bar`);
+    if (label) label.textContent = p === null ? "" : `${(p / PA).toFixed(1)} bar`;
     g.dataset.colour = fill;
     for (const pipe of circuit.querySelectorAll(`g.port[data-node="${CSS.escape(g.dataset.node)}"] .pipe`)) {
       pipe.setAttribute("stroke", fill);

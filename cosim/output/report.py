@@ -194,7 +194,8 @@ def _flow_directions(result, flows: list[dict], times: np.ndarray) -> list[list[
             d = np.sign(v) * (s / 2) if abs(s) == 2 else np.full_like(v, s)
         else:
             peak = float(np.nanmax(np.abs(result[f["var"]]))) if len(result.time) else 0.0
-            open_ = np.abs(v) > max(1e-3 * peak, 1e-12)
+            # a flow below a thousandth of its peak, or below the rule's floor (m3/s, m/s), is none
+            open_ = np.abs(v) > max(1e-3 * peak, f.get("floor", 0.0))
             d = f["sign"] * np.sign(v)
         out.append(np.where(open_, d, 0).astype(int).tolist())
     return out
