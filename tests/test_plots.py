@@ -635,3 +635,20 @@ def test_a_pulse_gets_a_zoom_on_each_of_its_steps_and_a_dead_column_is_no_diverg
     r.data[:, r.columns.index(binding.actuators[0].pressures[1])] = np.nan
     fig = plots.time_series_figure(r, model, binding)
     assert not fig.axes[0].texts and fig.axes[0].get_xlim()[1] >= r.time[-1]
+
+
+def test_the_supply_and_every_other_recorded_pressure_are_plotted(crane, tmp_path, monkeypatch):
+    """Pressures the binding does not name (the supply node, any other node the FMU outputs)
+    are drawn with the chamber pressures: by their unit (Pa) where the run has units."""
+    model, binding, snaps = crane
+    r = _synthetic_run(model, binding, snaps, n=2000)
+    extra = 8e6 + 1e5 * np.sin(r.time)
+    r.columns.append("supply.p")
+    r.data = np.column_stack([r.data, extra])
+    r.summary["units"] = {c: ("Pa" if c.endswith((".pA", ".pB")) or c == "supply.p" else "m") for c in r.columns}
+    figures = _capture(monkeypatch)
+    plots.plot_run(r, model, binding, tmp_path)
+    pressure_axes = figures[0].axes[0]
+    lines = {ln.get_label(): ln for ln in pressure_axes.get_lines()}
+    assert "supply.p" in lines
+    assert lines["supply.p"].get_ydata().max() == (extra / 1e5).max()

@@ -232,6 +232,14 @@ LEGEND_PT = 8
 def _ts_series(result, model, binding) -> dict[str, list[str]]:
     """The recorded names time_series.png draws, by panel key (``coords``: every joint coordinate)."""
     pressures = [p for a in binding.actuators for p in a.pressures if p in result.columns]
+    # and every other recorded pressure (the supply, nodes the binding does not name): by its
+    # unit where the run knows its units, else by the FMU's naming of a node pressure (NODE.p)
+    units = (getattr(result, "summary", None) or {}).get("units") or {}
+    pressures += [
+        c
+        for c in result.columns
+        if c not in pressures and (units.get(c) == "Pa" if units else c.endswith(".p") and c != "time")
+    ]
     # a rotary drive's "stroke" is its joint's angle, drawn with the joints
     strokes = [
         a.actuator
