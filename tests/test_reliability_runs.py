@@ -98,7 +98,8 @@ def test_a_study_into_a_folder_of_other_files_is_refused_before_it_computes(comm
 
 def test_a_run_without_plots_replaces_the_folder_whole(ox, jib_fmu):
     assert main(["run", "--fmu", str(jib_fmu), "--duration", "0.2", "-o", str(ox), "--no-progress", "--no-plots"]) == 0
-    assert sorted(p.name for p in ox.iterdir()) == ["results.csv", "summary.json"]
+    # the report is on by default, --no-plots leaves only the PNGs out
+    assert sorted(p.name for p in ox.iterdir()) == ["report.html", "results.csv", "summary.json"]
     summary = json.loads((ox / "summary.json").read_text())
     assert summary["simulated_time_s"] == pytest.approx(0.2)
     assert read_results(ox / "results.csv")["time"][-1] == pytest.approx(0.2)

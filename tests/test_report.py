@@ -164,3 +164,15 @@ def test_the_study_report_links_the_cases_that_have_a_report(tmp_path):
     assert data["links"] == {"c1-0": "cases/k1/report.html"}
     assert [r["case"] for r in data["rows"]] == [r["case"] for r in rows]
     assert set(data["sensitivities"]["y"]) == {"a", "b"}
+
+
+@pytest.mark.parametrize("H, warned", [(1e-3, False), (5e-3, True)])
+def test_the_evidence_weighs_the_macro_step_against_the_stable_steps_estimate(run, H, warned):
+    from cosim.output.report import evidence
+
+    summary = dict(run.summary, macro_step_s=H)
+    limit = summary["stable_step"]["limit_s"]
+    assert (H > limit) == warned  # the run's own estimate sits between the two steps
+    lines = [e for e in evidence(summary) if e["text"].startswith("macro step")]
+    assert len(lines) == 1 and lines[0]["warn"] == warned
+    assert lines[0]["text"].startswith(f"macro step {H:g} s is {'above' if warned else 'below'}")

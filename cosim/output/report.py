@@ -243,15 +243,21 @@ def evidence(summary: dict) -> list[dict]:
     st, H = summary.get("stable_step") or {}, summary.get("macro_step_s")
     if st.get("limit_s") and H:
         ok = H <= st["limit_s"]
-        verdict = "below" if ok else "above"
-        lines.append(
-            {
-                "text": f"macro step {H:g} s is {verdict} the stable step's estimate {st['limit_s']:.3g} s "
-                f"(actuator {st.get('actuator')}): "
-                + ("the explicit coupling is expected to stay stable." if ok else "the coupling may diverge."),
-                "warn": not ok,
-            }
+        with_j = st.get("limit_with_interface_jacobian_s")
+        text = (
+            f"macro step {H:g} s is {'below' if ok else 'above'} the stable step's estimate of the explicit coupling, "
         )
+        text += f"{st['limit_s']:.3g} s (actuator {st.get('actuator')})"
+        if ok:
+            text += ": the coupling is expected to stay stable."
+        else:
+            text += ": watch the pressures for a growing oscillation"
+            text += (
+                f"; the interface Jacobian (--interface-jacobian on) raises the estimate to {with_j:.3g} s."
+                if with_j
+                else "."
+            )
+        lines.append({"text": text, "warn": not ok})
     for name, e in ((summary.get("energy") or {}).get("actuators") or {}).items():
         if abs(e.get("relative_residual", 0.0)) > 1e-2:
             lines.append(
