@@ -10,7 +10,8 @@ from cosim.fmi.fmu_cache import ensure_fmu
 from cosim.machine.binding import Binding
 from cosim.machine.bound import BoundMachine, as_commands, bind_machine, default_commands, load_machine  # noqa: F401
 from cosim.machine.limits import check_run_length
-from cosim.run.envelope import RunEnvelope, run_plots, run_report
+from cosim.output.report import run_report
+from cosim.run.envelope import RunEnvelope, run_plots
 from cosim.stepping.master import DEFAULT_SCHEME, RunResult, Scheme, format_summary  # noqa: F401  (format_summary: public)
 
 MEMORY_ROWS = 20_000  # rows a run writing results.csv keeps in memory (decimated beyond; module text)

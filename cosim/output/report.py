@@ -322,3 +322,18 @@ def write_report(result, model, binding, folder: Path) -> dict[str, Path]:
     tmp.write_text(render(report_data(result, model, binding)))
     tmp.replace(path)
     return {"report": path}
+
+
+def run_report(result, model, binding):
+    """The envelope's report step of a machine's run (RunEnvelope.complete): report.html in the
+    working folder; a report that fails is said in the summary, never at the cost of the results."""
+
+    def report(work: Path) -> dict[str, Path]:
+        try:
+            return write_report(result, model, binding, work)
+        except Exception as e:  # noqa: BLE001 — the results are written; the page is extra
+            result.summary["report"] = f"not written: {type(e).__name__}: {e}"
+            (Path(work) / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
+            return {}
+
+    return report

@@ -213,20 +213,3 @@ def run_plots(result: Any, model: Any, binding: Any) -> Plotter:
         return dict(made)
 
     return plot
-
-
-def run_report(result: Any, model: Any, binding: Any) -> Plotter:
-    """report.html of a machine's run (cosim/output/report.py); a report that fails is said in
-    the summary and the log, never at the cost of the results."""
-
-    def report(work: Path) -> dict[str, Path]:
-        from cosim.output.report import write_report
-
-        try:
-            return write_report(result, model, binding, work)
-        except Exception as e:  # noqa: BLE001 — the results are written; the page is extra
-            result.summary["report"] = f"not written: {type(e).__name__}: {e}"
-            write_summary(work / "summary.json", result.summary)
-            return {}
-
-    return report
