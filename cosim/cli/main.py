@@ -52,7 +52,7 @@ RUN_OPTION_MODES = {
     "method": {"monolithic"},
     # an SSP run writes no plots and shows no bar: asking for none of them is what it does
     "no_plots": set(MODES),
-    "no_report": {"cosim"},
+    "no_report": {"cosim", "monolithic"},
     "no_progress": set(MODES),
     "macro_step": set(MODES),
     "duration": set(MODES),
@@ -69,7 +69,7 @@ RUN_OPTION_HINTS = {
     "record_every": "an SSP run writes every macro step; drop it",
     "format": "an SSP run writes results.csv; drop it",
     "fmu_timeout": "the monolithic coupling runs no FMU; drop --fmu-timeout",
-    "no_report": "only a co-simulation run writes report.html; drop --no-report",
+    "no_report": "an SSP run writes no report.html; drop --no-report",
 }
 _SSP_OWN = "the package's own system runs: --model, --fmu, --oil, --input and --set do not apply to it"
 RUN_OPTION_HINTS.update({(dest, "ssp"): _SSP_OWN for dest in ("model", "fmu", "preset", "input", "set")})

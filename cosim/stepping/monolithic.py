@@ -54,6 +54,7 @@ import numpy as np
 from cosim.errors import CosimError, DivergenceError, RunInterrupted
 from cosim.machine.bound import as_commands, load_machine
 from cosim.machine.limits import check_run_length, step_count
+from cosim.output.report import run_report
 from cosim.output.results import ResultsWriter
 from cosim.run.envelope import RunEnvelope, run_plots
 from cosim.stepping.compiled import compiled_library
@@ -1000,6 +1001,7 @@ def run_monolithic(
     mechanics: dict | None = None,
     log=None,
     formats=("csv",),
+    report: bool | None = None,
 ) -> RunResult:
     """Simulate a machine with its hydraulics as one system of equations (seed 000).
 
@@ -1032,7 +1034,8 @@ def run_monolithic(
     commands.sample(list(binding.command_names), np.zeros(1))  # valve names, before any folder is touched
     # the run writes into a working folder beside output_dir, moved into place at the end
     # (cosim/run/envelope.py, as cosim run does): a refused run changes nothing
-    envelope = RunEnvelope(output_dir, plots=plots, log=log, formats=formats)
+    report = plots if report is None else report  # report.html, as run_cosim writes it
+    envelope = RunEnvelope(output_dir, plots=plots, log=log, formats=formats, report=bool(report))
     with envelope:
         return _run_monolithic(
             system,
@@ -1136,6 +1139,7 @@ def _run_monolithic(
         run_plots(result, system.model, binding),
         RunInterrupted(result) if interrupted else None,
         on_interrupt=lambda: RunInterrupted(result),
+        report=run_report(result, system.model, binding),
     )
     if stop is not None:
         raise stop

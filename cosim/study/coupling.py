@@ -1229,5 +1229,6 @@ def _run_monolithic_command(args, progress) -> int:
         progress=progress,
         record_every=args.record_every,
         formats=args.format,
+        report=not args.no_report,
     )
     return report_run(result)
