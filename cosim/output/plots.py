@@ -232,6 +232,14 @@ LEGEND_PT = 8
 def _ts_series(result, model, binding) -> dict[str, list[str]]:
     """The recorded names time_series.png draws, by panel key (``coords``: every joint coordinate)."""
     pressures = [p for a in binding.actuators for p in a.pressures if p in result.columns]
+    # and every other recorded pressure (the supply, nodes the binding does not name): by its
+    # unit where the run knows its units, else by the FMU's naming of a node pressure (NODE.p)
+    units = (getattr(result, "summary", None) or {}).get("units") or {}
+    pressures += [
+        c
+        for c in result.columns
+        if c not in pressures and (units.get(c) == "Pa" if units else c.endswith(".p") and c != "time")
+    ]
     # a rotary drive's "stroke" is its joint's angle, drawn with the joints
     strokes = [
         a.actuator
@@ -433,6 +441,16 @@ def _hull(points: np.ndarray) -> np.ndarray:
     return np.array(lower[:-1] + upper[:-1])
 
 
+def body_points(model, body: str) -> np.ndarray:
+    """The points that outline a body at the reference pose: its markers and the pins of its
+    revolute and fixed joints. A prismatic joint's point is any point of its axis line (by
+    default the origin), not a place on the body: drawn, it would stretch the outline into a
+    wedge towards it, so it is left out."""
+    ref = [m.point for m in model.markers if m.body == body]
+    ref += [j.point for j in model.joints if body in (j.child, j.parent) and j.type != "prismatic"]
+    return np.array(ref, dtype=float).reshape(-1, 3)
+
+
 def machine_figure(model, snapshots):
     """The figure of machine.png (not saved): each body as the hull of its markers and joint
     points, each actuator as a thick line, at each snapshot (t, markers, body poses), one
@@ -451,9 +469,8 @@ def machine_figure(model, snapshots):
         last = k == n - 1
         for body in model.bodies:
             rot, pos = poses[body.name]
-            ref = [m.point for m in model.markers if m.body == body.name]
-            ref += [j.point for j in model.joints if j.child == body.name or j.parent == body.name]
-            if not ref:
+            ref = body_points(model, body.name)
+            if not len(ref):
                 continue
             pts = np.array([rot @ p + pos for p in ref])[:, [ia, ib]]
             hull = _hull(pts)
