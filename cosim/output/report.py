@@ -29,8 +29,17 @@ HERE = Path(__file__).parent
 
 @functools.lru_cache(maxsize=1)
 def plotly_js() -> str:
-    """plotly.js as the installed plotly package ships it (plotly.min.js in its wheel)."""
-    from plotly.offline import get_plotlyjs
+    """plotly.js as the installed plotly package ships it (package_data/plotly.min.js in its
+    wheel, the file plotly.offline.get_plotlyjs reads), read without importing plotly: its
+    import costs a CLI run more than the whole report."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("plotly")
+    if spec is not None and spec.origin:
+        bundled = Path(spec.origin).parent / "package_data" / "plotly.min.js"
+        if bundled.is_file():
+            return bundled.read_text(encoding="utf-8")
+    from plotly.offline import get_plotlyjs  # another layout of the package: its own reader
 
     return get_plotlyjs()
 
@@ -165,7 +174,7 @@ def _circuit_file(binding) -> Path | None:
     source = binding.fmu_model() if binding is not None else None
     if source is None:
         return None
-    from fmu_build.build import registered_models
+    from fmu_build.registry import registered_models
 
     path = Path(source) if str(source).endswith(".toml") else registered_models().get(str(source))
     try:
