@@ -897,6 +897,8 @@ def _component_types(types: dict[str, ComponentType], head: str) -> tuple[str, s
         decl.append(
             f"void {t.type}_evaluate(ComponentIO *io);\n"
             f"void {t.type}_jacobian(const ComponentIO *io, ComponentJacobian *J);\n"
+            f"void {t.type}_flow_curvature(const ComponentIO *io, const ComponentDirection *a, "
+            f"const ComponentDirection *b, double *q2);\n"
             f"void {t.type}_bounds(const ComponentIO *io, ComponentBounds *b);"
         )
         if t.check:
@@ -925,7 +927,7 @@ def _component_types(types: dict[str, ComponentType], head: str) -> tuple[str, s
             f"{t.type + '_check' if t.check else 'NULL'}, "
             f"{t.type + '_source_pressure' if t.source_pressure else 'NULL'}, {int(t.flow_source)}, "
             f"{int(t.storage)}, {t.type}_state_min, {t.type}_state_max, {t.type}_state_start, "
-            f"{t.type}_integral_of, {t.type}_jacobian }};\n"
+            f"{t.type}_integral_of, {t.type}_jacobian, {t.type}_flow_curvature }};\n"
         )
     types_h = head + (
         '#ifndef COMPONENT_TYPES_H\n#define COMPONENT_TYPES_H\n#include "circuit.h"\n\n'

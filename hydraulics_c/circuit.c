@@ -404,40 +404,57 @@ static void assemble(const ModelData *m, const CircuitPlan *plan, const double *
     }
 }
 
-/* dp_root/dt of the algebraic nodes (circuit.h): -J^-1 dR/dt with dR/dt the
- * directional difference of the residual along the rates of every other state. */
+/* Component c's partials at node pressures pn (evaluate with its Jacobian, then its
+ * jacobian function); its rates and outputs go to dx, y; p receives its port pressures. */
+static void component_partials(const ModelData *m, int c, const double *pn, const double *x, const double *u,
+                               double *dx, double *y, ComponentIO *io, ComponentJacobian *P, double *p) {
+    const CircuitComponent *cc = &circuit_components[c];
+    evaluate_component(m, c, pn, x, u, dx, y, io, 1);
+    memset(P, 0, sizeof *P);
+    memcpy(P->dq_dp, io->dq_dp, sizeof P->dq_dp);
+    for (int k = 0; k < cc->type->n_ports; k++) { /* evaluate_component's port pressures */
+        const int n = cc->port_node[k];
+        p[k] = n == CIRCUIT_TANK ? m->g.tank_pressure : pn[n];
+    }
+    io->p = p;
+    cc->type->jacobian(io, P);
+}
+
+/* dp_root/dt of the algebraic nodes (circuit.h): R(p_s, y) = 0 along the trajectory gives
+ * J_ss dp_s/dt = -(dR/dy) dy/dt, y the lumped pressures (their slope 0 on the cavitation
+ * floor) and the component states with their rates dx (inputs are held between calls);
+ * J_ss and dR/dy are the group components' analytic partials at the roots. */
 static void algebraic_rates(const ModelData *m, const CircuitPlan *plan, const double *pn, const double *x,
                             const double *u, double *dx) {
-    double xp[CIRCUIT_N_X_STORAGE], pp[CIRCUIT_N_NODES_STORAGE], pc[CIRCUIT_N_NODES_STORAGE];
-    double dxs[CIRCUIT_N_X_STORAGE], ys[CIRCUIT_N_Y_STORAGE];
-    double R0[CIRCUIT_N_NODES_STORAGE], R1[CIRCUIT_N_NODES_STORAGE], r[CIRCUIT_N_NODES_STORAGE];
-    double J[CIRCUIT_N_NODES_STORAGE * CIRCUIT_N_NODES_STORAGE];
+    double dxs[CIRCUIT_N_X_STORAGE], ys[CIRCUIT_N_Y_STORAGE], w[CIRCUIT_N_NODES_STORAGE];
+    double r[CIRCUIT_N_NODES_STORAGE], J[CIRCUIT_N_NODES_STORAGE * CIRCUIT_N_NODES_STORAGE];
     const double fl = m->g.oil.cavitation_pressure;
-    /* eps: a time small against every state's own scale of change (pressures on 1 bar) */
-    double fastest = 0.0;
-    for (int i = 0; i < CIRCUIT_N_X; i++) {
-        if (i < CIRCUIT_N_NODES && plan->algebraic[i]) continue;
-        const double scale = fmax(fabs(x[i]), i < CIRCUIT_N_NODES ? 1e5 : 1.0);
-        const double rate = fabs(dx[i]) / scale;
-        if (rate > fastest) fastest = rate;
-    }
-    if (!(fastest > 0.0)) {
-        for (int n = 0; n < CIRCUIT_N_NODES; n++) if (plan->algebraic[n]) dx[n] = 0.0;
-        return;
-    }
-    const double eps = 1e-7 / fastest;
-    for (int i = 0; i < CIRCUIT_N_X; i++) xp[i] = x[i] + eps * dx[i];
-    for (int j = 0; j < CIRCUIT_N_NODES; j++) pp[j] = plan->algebraic[j] ? pn[j] : floored(xp[j], fl);
-    memcpy(pc, pn, sizeof pc);
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) w[n] = (!plan->algebraic[n] && x[n] > fl) ? dx[n] : 0.0;
     for (int gi = 0; gi < plan->n_groups; gi++) {
         Group g = group_of_plan(plan, gi);
-        Balance b0 = { m, &g, pc, x, u, dxs, ys, g.nodes[0], NULL };
-        Balance b1 = { m, &g, pp, xp, u, dxs, ys, g.nodes[0], NULL };
-        group_residual(&b0, R0, J);
-        group_residual(&b1, R1, NULL);
-        for (int i = 0; i < g.n_nodes; i++) r[i] = -(R1[i] - R0[i]) / eps;
-        const int ok = solve_linear(g.n_nodes, J, r);
-        for (int i = 0; i < g.n_nodes; i++) dx[g.nodes[i]] = ok && isfinite(r[i]) ? r[i] : 0.0;
+        const int ng = g.n_nodes;
+        for (int i = 0; i < ng; i++) r[i] = 0.0;
+        for (int i = 0; i < ng * ng; i++) J[i] = 0.0;
+        for (int i = 0; i < g.n_comps; i++) {
+            const int c = g.comps[i];
+            const CircuitComponent *cc = &circuit_components[c];
+            ComponentIO io;
+            ComponentJacobian P;
+            double p[CIRCUIT_MAX_PORTS];
+            component_partials(m, c, pn, x, u, dxs, ys, &io, &P, p);
+            for (int k = 0; k < cc->type->n_ports; k++) {
+                const int row = row_of(&g, cc->port_node[k]);
+                if (row < 0) continue;
+                for (int l = 0; l < cc->type->n_ports; l++) {
+                    const int j = cc->port_node[l], col = row_of(&g, j);
+                    if (col >= 0) J[row * ng + col] += P.dq_dp[k][l];
+                    else if (j >= 0) r[row] -= P.dq_dp[k][l] * w[j];
+                }
+                for (int s = 0; s < cc->type->n_states; s++) r[row] -= P.dq_dx[k][s] * dx[cc->x + s];
+            }
+        }
+        const int ok = solve_linear(ng, J, r);
+        for (int i = 0; i < ng; i++) dx[g.nodes[i]] = ok && isfinite(r[i]) ? r[i] : 0.0;
     }
 }
 
@@ -570,17 +587,8 @@ static void linearize_components(const ModelData *m, const double *x, double *y,
     }
     for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
         const CircuitComponent *cc = &circuit_components[c];
-        ComponentJacobian *J = &L->comp[c];
         double p[CIRCUIT_MAX_PORTS];
-        evaluate_component(m, c, L->pn, x, m->in, L->dx, y, &io, 1);
-        memset(J, 0, sizeof *J);
-        memcpy(J->dq_dp, io.dq_dp, sizeof J->dq_dp);
-        for (int k = 0; k < cc->type->n_ports; k++) { /* evaluate_component's port pressures */
-            const int n = cc->port_node[k];
-            p[k] = n == CIRCUIT_TANK ? m->g.tank_pressure : L->pn[n];
-        }
-        io.p = p;
-        cc->type->jacobian(&io, J);
+        component_partials(m, c, L->pn, x, m->in, L->dx, y, &io, &L->comp[c], p);
         for (int k = 0; k < cc->type->n_ports; k++) {
             const int n = cc->port_node[k];
             if (n < 0) continue;
@@ -590,6 +598,8 @@ static void linearize_components(const ModelData *m, const double *x, double *y,
         }
     }
 }
+
+static void node_rates(const ModelData *m, CircuitLinearization *L);
 
 int circuit_linearize(const ModelData *m, CircuitLinearization *L) {
     const OilParams *oil = &m->g.oil;
@@ -646,6 +656,7 @@ int circuit_linearize(const ModelData *m, CircuitLinearization *L) {
         at += ng * ng;
     }
     L->lu_start[L->plan.n_groups] = at;
+    node_rates(m, L);
     return status;
 }
 
@@ -697,6 +708,70 @@ static void pressure_seeds(const ModelData *m, const CircuitLinearization *L, co
     (void)m;
 }
 
+/* L->dp_dt: the node pressures' rates at the point, a lumped one's (0 on the cavitation
+ * floor, dpn_dx) and a root's S f (pressure_seeds along the other states' rates): the
+ * direction the algebraic slots' rates are taken along (algebraic_rates, root_curvature). */
+static void node_rates(const ModelData *m, CircuitLinearization *L) {
+    double w[CIRCUIT_N_X_STORAGE], zero_u[CIRCUIT_N_IN_STORAGE];
+    for (int i = 0; i < CIRCUIT_N_X; i++) w[i] = (i < CIRCUIT_N_NODES && L->plan.algebraic[i]) ? 0.0 : L->dx[i];
+    for (int j = 0; j < CIRCUIT_N_IN; j++) zero_u[j] = 0.0;
+    pressure_seeds(m, L, w, zero_u, L->dp_dt);
+}
+
+/* The curvature of the roots along a seed: the part of d(dp_s/dt) that the laws' second
+ * derivatives give. With W = (dp/dt, dx/dt, du = 0) the trajectory's direction and
+ * sigma = (dp, seed_x, seed_u) the seed's (dp the pressures' seeds, roots' included),
+ * differentiating J_ss dp_s/dt + (dR/dy) dy/dt = 0 along sigma gives
+ *   d(dp_s/dt) = -J_ss^-1 ((dR/dy) d(dy/dt) + R''[sigma, W]),
+ * R''[sigma, W] = sum over the group's components of their flow_curvature. The first
+ * term is pressure_seeds along the rates' seeds; this adds -J_ss^-1 R''[sigma, W]. */
+static void root_curvature(const ModelData *m, const CircuitLinearization *L, const double *dp,
+                           const double *seed_x, const double *seed_u, double *droot) {
+    for (int gi = 0; gi < L->plan.n_groups; gi++) {
+        Group g = group_of_plan(&L->plan, gi);
+        double r[CIRCUIT_N_NODES_STORAGE];
+        int seeded = 0;
+        if (L->singular[gi]) continue;
+        for (int i = 0; i < g.n_nodes; i++) r[i] = 0.0;
+        for (int i = 0; i < g.n_comps; i++) {
+            const int c = g.comps[i];
+            const CircuitComponent *cc = &circuit_components[c];
+            const ComponentType *t = cc->type;
+            if (unseeded(cc, dp, seed_x, seed_u)) continue; /* R'' is linear in sigma */
+            ComponentDirection a, b;
+            ComponentIO io;
+            double p[CIRCUIT_MAX_PORTS], q2[CIRCUIT_MAX_PORTS];
+            memset(&a, 0, sizeof a);
+            memset(&b, 0, sizeof b);
+            for (int k = 0; k < t->n_ports; k++) {
+                const int n = cc->port_node[k];
+                p[k] = n == CIRCUIT_TANK ? m->g.tank_pressure : L->pn[n];
+                a.p[k] = n >= 0 ? dp[n] : 0.0;
+                b.p[k] = n >= 0 ? L->dp_dt[n] : 0.0;
+            }
+            for (int s = 0; s < t->n_states; s++) {
+                a.x[s] = seed_x[cc->x + s];
+                b.x[s] = L->dx[cc->x + s];
+            }
+            for (int j = 0; j < t->n_inputs; j++) a.u[j] = seed_u[cc->u + j];
+            io.p = p;
+            io.par = m->par + cc->par;
+            io.x = m->x + cc->x;
+            io.u = m->in + cc->u;
+            io.g = &m->g;
+            t->flow_curvature(&io, &a, &b, q2);
+            for (int k = 0; k < t->n_ports; k++) {
+                const int row = row_of(&g, cc->port_node[k]);
+                if (row >= 0) r[row] += q2[k];
+            }
+            seeded = 1;
+        }
+        if (!seeded) continue;
+        circuit_lu_solve(g.n_nodes, L->lu + L->lu_start[gi], L->pivot + L->plan.node_start[gi], r);
+        for (int i = 0; i < g.n_nodes; i++) droot[g.nodes[i]] -= r[i];
+    }
+}
+
 /* The rates of the lumped nodes, (V/beta + C) dp/dt = Q with beta = beta(p, V):
  * d rate = (dQ - rate dD) / D, dD = dV/beta - V dbeta/beta^2 + dC. Node locals too. */
 static void node_seeds(const CircuitLinearization *L, const double *dp, const double *dQ, const double *dV,
@@ -721,9 +796,9 @@ static void node_seeds(const CircuitLinearization *L, const double *dp, const do
 }
 
 /* Every rate and output seed. An algebraic slot's rate is its root's time derivative
- * S f (S = d p_s / d(other states), f their rates, circuit.h); its seed is S df, the
- * part of d(S f) that the components' first derivatives give: the curvature of the
- * root, (dS) f, needs their second derivatives and is left out. */
+ * S f (S = d p_s / d(other states), f their rates, circuit.h); its seed is d(S f) =
+ * S df + (dS) f: S df from the components' first derivatives (pressure_seeds along the
+ * rates' seeds), (dS) f, the root's curvature, from their second (root_curvature). */
 void circuit_linearization_apply(const ModelData *m, const CircuitLinearization *L, const double *seed_x,
                                  const double *seed_u, double *d_dx, double *d_y) {
     double dp[CIRCUIT_N_NODES_STORAGE], dQ[CIRCUIT_N_NODES_STORAGE], dV[CIRCUIT_N_NODES_STORAGE];
@@ -774,6 +849,7 @@ void circuit_linearization_apply(const ModelData *m, const CircuitLinearization 
         for (int i = 0; i < CIRCUIT_N_X; i++) df[i] = (i < CIRCUIT_N_NODES && L->plan.algebraic[i]) ? 0.0 : d_dx[i];
         for (int j = 0; j < CIRCUIT_N_IN; j++) zero_u[j] = 0.0;
         pressure_seeds(m, L, df, zero_u, droot);
+        root_curvature(m, L, dp, seed_x, seed_u, droot);
         for (int n = 0; n < CIRCUIT_N_NODES; n++) if (L->plan.algebraic[n]) d_dx[n] = droot[n];
     }
 }

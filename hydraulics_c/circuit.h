@@ -30,8 +30,8 @@
  *     overwrites a state the importer owns. The physics always uses the root;
  *     the slot is only the solver's warm start, and its derivative is the root's
  *     time derivative along the trajectory, dp_root/dt = -J^-1 dR/dt (implicit
- *     function theorem, dR/dt from a directional difference of the residual
- *     along the other states' rates), so the importer's integrated slot follows
+ *     function theorem, dR/dt = (dR/dy) dy/dt from the components' analytic
+ *     partials along the other states' rates), so the importer's integrated slot follows
  *     the root to its own integration accuracy and its error control sees a
  *     smooth, consistent state instead of one that jumps under it.
  * Pressures are floored at oil.cavitationPressure before use, and a lumped
@@ -121,6 +121,21 @@ typedef struct {
     double dy_du[CIRCUIT_MAX_OUTPUTS][CIRCUIT_MAX_INPUTS];
 } ComponentJacobian;
 
+/* A direction in a component's (port pressures, states, inputs). */
+typedef struct {
+    double p[CIRCUIT_MAX_PORTS];
+    double x[CIRCUIT_MAX_STATES];
+    double u[CIRCUIT_MAX_INPUTS];
+} ComponentDirection;
+
+/* The second derivative of the port flows along two directions a and b at the point of io
+ * (io->p, io->x, io->u; nothing evaluated before): q2[k] = sum_ij d^2 q[k] / dz_i dz_j a_i b_j,
+ * z = (p, x, u), symmetric in a and b. A law affine in z writes zeros. At a kink it takes the
+ * branch its jacobian takes. The singular-perturbation roots' rates need it (circuit.c,
+ * root_curvature). */
+typedef void (*ComponentFlowCurvature)(const ComponentIO *io, const ComponentDirection *a,
+                                       const ComponentDirection *b, double *q2);
+
 typedef void (*ComponentEvaluate)(ComponentIO *io);
 typedef void (*ComponentJacobianFn)(const ComponentIO *io, ComponentJacobian *J);
 typedef void (*ComponentBound)(const ComponentIO *io, ComponentBounds *b);
@@ -148,6 +163,7 @@ typedef struct {
      * moves with its own first derivative: u = u_k + du tau) */
     const int *integral_of;
     ComponentJacobianFn jacobian;           /* <type>_jacobian, beside <type>_evaluate */
+    ComponentFlowCurvature flow_curvature;  /* <type>_flow_curvature, beside them */
 } ComponentType;
 
 /* One component of a circuit (generated circuit_data.c). */
@@ -289,6 +305,7 @@ typedef struct {
     double rate[CIRCUIT_N_NODES_STORAGE];     /* dp/dt of the lumped nodes */
     int held[CIRCUIT_N_NODES_STORAGE];        /* 1: rate clamped at 0 on the floor (its slope is 0) */
     double dx[CIRCUIT_N_X_STORAGE];           /* the rates at the point */
+    double dp_dt[CIRCUIT_N_NODES_STORAGE];    /* the pressures' rates there: lumped (0 on the floor), roots' S f */
     ComponentJacobian comp[CIRCUIT_N_COMPONENTS_STORAGE];
     double lu[CIRCUIT_N_NODES_STORAGE * CIRCUIT_N_NODES_STORAGE]; /* group g's J_ss at lu_start[g] */
     int lu_start[CIRCUIT_N_NODES_STORAGE + 1];

@@ -21,3 +21,11 @@ double orifice_flow(double a, double dp, double dp_lam, double *dQ_ddp) {
 double orifice_turbulent_coefficient(double discharge_coefficient, double area, double density) {
     return discharge_coefficient * area * sqrt(2.0 / density);
 }
+
+double orifice_flow_second_derivative(double a, double dp, double dp_lam) {
+    if (!(a > 0.0)) return 0.0;
+    const double mag = fabs(dp);
+    if (dp_lam > 0.0 && mag < dp_lam) return -1.5 * a * dp / (dp_lam * dp_lam * sqrt(dp_lam));
+    if (!(mag > 0.0)) return 0.0;
+    return (dp > 0.0 ? -0.25 : 0.25) * a / (mag * sqrt(mag));
+}

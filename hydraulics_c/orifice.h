@@ -20,6 +20,10 @@
  * dp gives positive Q); dQ_ddp receives dQ/d(dp) (may be NULL). a <= 0 is closed. */
 double orifice_flow(double a, double dp, double dp_lam, double *dQ_ddp);
 
+/* d^2Q/d(dp)^2 of the same law: -3 a dp / (2 dp_lam^2 sqrt(dp_lam)) on the laminar cubic,
+ * -a sign(dp) / (4 |dp|^(3/2)) on the root law (0 at dp = 0 and for a closed opening). */
+double orifice_flow_second_derivative(double a, double dp, double dp_lam);
+
 /* Opening coefficient of a sharp-edged orifice, seed 001 eq. 12:
  * a = C_d A sqrt(2/rho), so that Q = a sqrt(dp) = C_d A sqrt(2 dp/rho). */
 double orifice_turbulent_coefficient(double discharge_coefficient, double area, double density);

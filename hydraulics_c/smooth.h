@@ -10,4 +10,9 @@ static inline double smooth_step(double z, double *ds_dz) {
     return z * z * (3.0 - 2.0 * z);
 }
 
+/* Its second derivative 6 - 12z between 0 and 1, 0 outside (it jumps at both ends: S is C1). */
+static inline double smooth_step_curvature(double z) {
+    return (z > 0.0 && z < 1.0) ? 6.0 - 12.0 * z : 0.0;
+}
+
 #endif

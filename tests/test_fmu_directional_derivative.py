@@ -5,7 +5,7 @@ modelDescription's claims about it (the capability flag, ModelStructure).
 The differences and their tolerance are those of tests/test_jacobians.py (steps on each
 known's scale, Richardson estimate of the truncation error, rounding and the
 singular-perturbation root's noise); the rate slot of a node on singular perturbation is
-left out there for the reason given there.
+checked as there, its root's curvature included.
 """
 
 from __future__ import annotations
@@ -87,7 +87,7 @@ class MEPoint:
         return np.array(cols).T
 
 
-def compare(me: MEPoint, z, skip_rows=(), root_slopes=None, what=""):
+def compare(me: MEPoint, z, root_slopes=None, what=""):
     J = me.jacobian(z)
     h = REL_STEP * me.scales
     f0 = me.evaluate(z)
@@ -101,7 +101,6 @@ def compare(me: MEPoint, z, skip_rows=(), root_slopes=None, what=""):
     bad = [
         (me.unknown_names[i], me.known_names[k], J[i, k], D2[i, k])
         for i in range(len(J))
-        if me.unknown_names[i] not in skip_rows
         for k in range(len(z))
         if not abs(J[i, k] - D2[i, k]) <= allowed[i, k]
     ]
@@ -159,13 +158,7 @@ def test_jib_fmu_through_fmpy(jib_fmu):
         for i in range(6):
             x, u = machine_point(binding, rng)
             slopes = root_slopes(binding, x, u, [JIB_ALGEBRAIC])
-            compare(
-                me,
-                np.concatenate([x, u]),
-                skip_rows={f"der({JIB_ALGEBRAIC}.p)"},
-                root_slopes=slopes,
-                what=f"jib point {i}",
-            )
+            compare(me, np.concatenate([x, u]), root_slopes=slopes, what=f"jib point {i}")
     finally:
         me.inst.free()
 

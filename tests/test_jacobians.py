@@ -18,9 +18,12 @@ A node on singular perturbation has its pressure from a Newton solve, converged 
 SOLVE_RELATIVE_TOLERANCE p_high (circuit.c): the difference of a rate through that root
 carries a noise |d rate / d p_root| * ROOT_NOISE / h, which the tolerance adds, with
 d rate / d p_root read off the same circuit with the node lumped. The rate slot of an
-algebraic node (the root's time derivative S f) is left out: its partials need the
-second derivatives of the laws (circuit_linearization_apply says so); the root itself,
-as an output, is checked.
+algebraic node (the root's time derivative S f) is checked too, with its curvature
+(dS) f from the laws' second derivatives (circuit.c, root_curvature), and without that
+noise allowance: the lumped rate's slope by its own pressure (beta/V times the flows'
+slope) is no bound for the slot's, and a noisy root would show as unsettled differences
+(the check fails loudly then); the roots' last Newton step is within the tolerance, and
+the error after it far below.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ ALL = ROOT / "tests" / "circuits" / "jacobian_all.toml"
 JIB = ROOT / "models" / "jib_hydraulics.toml"
 EXCAVATOR = ROOT / "models" / "excavator_hydraulics.toml"
 EXCAVATOR_LS = ROOT / "models" / "excavator_ls_hydraulics.toml"
+SERIES_SP = ROOT / "tests" / "circuits" / "series_sp.toml"  # the minimal one: two adjacent algebraic nodes
 
 SCALE_BY_UNIT = {"Pa": 1e6, "m": 0.01, "m/s": 0.005, "rad": 1.0, "rad/s": 0.01, "V": 1.0, "1": 0.1}
 REL_STEP = 1e-6
@@ -65,7 +69,7 @@ def central(m, z, nx, h):
     return np.array(cols).T
 
 
-def check_point(m: CompiledModel, x, u, *, skip_rows=(), root_slopes=None, what=""):
+def check_point(m: CompiledModel, x, u, *, root_slopes=None, what=""):
     """Analytic Jacobian at (x, u) against the central differences; root_slopes: the
     partials of every unknown by the algebraic nodes' pressures (for the root noise)."""
     unknowns, knowns = m.default_jacobian_names()
@@ -83,7 +87,7 @@ def check_point(m: CompiledModel, x, u, *, skip_rows=(), root_slopes=None, what=
     if root_slopes is not None:
         noise = noise + np.abs(root_slopes).sum(axis=1, keepdims=True) * ROOT_NOISE / (h / 2.0)
     allowed = RTOL * np.abs(D2) + ROW_FLOOR * row_max / s + 4.0 * richardson + noise
-    rows = [i for i, name in enumerate(unknowns) if name not in skip_rows]
+    rows = list(range(len(unknowns)))
     bad = [
         (unknowns[i], knowns[k], J[i, k], D2[i, k], richardson[i, k])
         for i in rows
@@ -233,7 +237,8 @@ def test_every_component_lumped_in_warm_oil(all_model):
 
 
 def root_slopes(m, x, u, nodes):
-    """d(unknown)/d(p_node) for the given nodes with them lumped, at their roots."""
+    """d(unknown)/d(p_node) for the given nodes with them lumped, at their roots; 0 in the
+    rows of their own rate slots (the module's docstring)."""
     _, knowns = m.default_jacobian_names()
     m.derivatives(x, u)
     roots = {n: m.node_pressure(f"{n}.p") for n in nodes}
@@ -243,7 +248,10 @@ def root_slopes(m, x, u, nodes):
         for n, r in roots.items():
             xl[m.state_names.index(f"{n}.p")] = r
         J = m.jacobian(state=xl, inputs=u)
-        return J[:, [knowns.index(f"{n}.p") for n in nodes]].copy()
+        slopes = J[:, [knowns.index(f"{n}.p") for n in nodes]].copy()
+        unknowns = m.default_jacobian_names()[0]
+        slopes[[unknowns.index(f"der({n}.p)") for n in nodes]] = 0.0
+        return slopes
     finally:
         set_methods(m, nodes, 1)
 
@@ -260,16 +268,24 @@ def test_every_component_algebraic_roots(all_model, regime):
         for i in range(8):
             x, u = all_point(rng, regime)
             slopes = root_slopes(all_model, x, u, ALGEBRAIC)
-            check_point(
-                all_model,
-                x,
-                u,
-                skip_rows={f"der({n}.p)" for n in ALGEBRAIC},
-                root_slopes=slopes,
-                what=f"{regime} point {i}",
-            )
+            check_point(all_model, x, u, root_slopes=slopes, what=f"{regime} point {i}")
     finally:
         set_methods(all_model, ALGEBRAIC, 0)
+
+
+@pytest.mark.parametrize("regime", ["generic", "counterbalance", "counterbalance_check", "shuttle", "compensator"])
+def test_algebraic_group_through_valves(all_model, regime):
+    """l and c as one algebraic group (joined by the shuttle valve): the counterbalance valve,
+    the shuttle valve and the compensator's pilot on the roots, their curvatures in the slots."""
+    rng = np.random.default_rng(300 + REGIMES.index(regime))
+    set_methods(all_model, ("l", "c"), 1)
+    try:
+        for i in range(6):
+            x, u = all_point(rng, regime)
+            slopes = root_slopes(all_model, x, u, ("l", "c"))
+            check_point(all_model, x, u, root_slopes=slopes, what=f"l, c algebraic, {regime} point {i}")
+    finally:
+        set_methods(all_model, ("l", "c"), 0)
 
 
 def test_jacobian_has_every_component_partial(all_model):
@@ -335,7 +351,9 @@ def machine_point(m, rng):
     return x, u
 
 
-@pytest.mark.parametrize("path", [JIB, EXCAVATOR, EXCAVATOR_LS], ids=["jib", "excavator", "excavator_ls"])
+@pytest.mark.parametrize(
+    "path", [JIB, EXCAVATOR, EXCAVATOR_LS, SERIES_SP], ids=["jib", "excavator", "excavator_ls", "series_sp"]
+)
 def test_machine_circuits(path):
     m = CompiledModel(path)
     m.initialize()
@@ -345,9 +363,7 @@ def test_machine_circuits(path):
     for i in range(10):
         x, u = machine_point(m, rng)
         slopes = root_slopes(m, x, u, algebraic)
-        check_point(
-            m, x, u, skip_rows={f"der({n}.p)" for n in algebraic}, root_slopes=slopes, what=f"{path.stem} point {i}"
-        )
+        check_point(m, x, u, root_slopes=slopes, what=f"{path.stem} point {i}")
     # and all lumped: every rate row, the algebraic nodes' too
     for n in algebraic:
         m.set(f"{n}.method", 0)

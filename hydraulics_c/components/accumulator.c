@@ -37,3 +37,12 @@ void accumulator_bounds(const ComponentIO *io, ComponentBounds *b) {
     (void)io; /* storage only lowers the node's eigenvalue: nothing to add */
     (void)b;
 }
+
+/* no flow: its storage enters its node as compliance: no second derivative. */
+void accumulator_flow_curvature(const ComponentIO *io, const ComponentDirection *a, const ComponentDirection *b,
+                                double *q2) {
+    (void)io;
+    (void)a;
+    (void)b;
+    for (int k = 0; k < 1; k++) q2[k] = 0.0;
+}

@@ -41,3 +41,19 @@ void check_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
     b->port_slope[CHECK_VALVE_PORT_A] = slope;
     b->port_slope[CHECK_VALVE_PORT_B] = slope;
 }
+
+/* Q(dp) = C S(z) f(dp) + leak dp, z = (dp - crackingPressure)/openingPressure:
+ * Q'' = C (S'' f / o^2 + 2 S' f' / o + S f''). */
+void check_valve_flow_curvature(const ComponentIO *io, const ComponentDirection *a, const ComponentDirection *b,
+                                double *q2) {
+    enum { A = CHECK_VALVE_PORT_A, B = CHECK_VALVE_PORT_B };
+    const CheckValveParams *c = (const CheckValveParams *)io->par;
+    const double dp = io->p[A] - io->p[B], o = c->openingPressure, lam = io->g->laminar_pressure_drop;
+    const double z = (dp - c->crackingPressure) / o;
+    double ds, df;
+    const double s = smooth_step(z, &ds);
+    const double f = orifice_flow(1.0, dp, lam, &df);
+    const double Q2 = c->coefficient * (smooth_step_curvature(z) * f / (o * o) + 2.0 * ds * df / o
+                                        + s * orifice_flow_second_derivative(1.0, dp, lam));
+    two_port_curvature(q2, A, B, Q2 * (a->p[A] - a->p[B]) * (b->p[A] - b->p[B]));
+}

@@ -62,3 +62,31 @@ void counterbalance_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
     b->port_slope[L] = slope;
     b->port_slope[V] = slope;
 }
+
+/* Q = a(p) f(dp) + leak dp, dp = p_valve - p_load, a = Cc Sc(zc) + Cm Sm(zm),
+ * zc = (dp - checkCracking)/checkOpening, zm = drive/openingPressure (drive linear in p):
+ * Q2 = a2 f + f' (da[a] ddp[b] + da[b] ddp[a]) + a f'' ddp[a] ddp[b],
+ * da[d] = Cc Sc' dzc[d] + Cm Sm' dzm[d], a2 = Cc Sc'' dzc[a] dzc[b] + Cm Sm'' dzm[a] dzm[b]. */
+void counterbalance_valve_flow_curvature(const ComponentIO *io, const ComponentDirection *a,
+                                         const ComponentDirection *b, double *q2) {
+    const CounterbalanceValveParams *c = (const CounterbalanceValveParams *)io->par;
+    const double lam = io->g->laminar_pressure_drop, *p = io->p;
+    const double dp = p[V] - p[L];
+    const double zc = (dp - c->checkCracking) / c->checkOpening;
+    const double zm = ((p[L] - p[V]) + c->pilotRatio * (p[P] - p[V]) - c->setting) / c->openingPressure;
+    double dsc, dsm, df;
+    const double sc = smooth_step(zc, &dsc), sm = smooth_step(zm, &dsm);
+    const double f = orifice_flow(1.0, dp, lam, &df), f2 = orifice_flow_second_derivative(1.0, dp, lam);
+    const double ddp_a = a->p[V] - a->p[L], ddp_b = b->p[V] - b->p[L];
+    const double dzc_a = ddp_a / c->checkOpening, dzc_b = ddp_b / c->checkOpening;
+    const double dzm_a = ((a->p[L] - a->p[V]) + c->pilotRatio * (a->p[P] - a->p[V])) / c->openingPressure;
+    const double dzm_b = ((b->p[L] - b->p[V]) + c->pilotRatio * (b->p[P] - b->p[V])) / c->openingPressure;
+    const double Cc = c->checkCoefficient, Cm = c->coefficient;
+    const double open = Cc * sc + Cm * sm;
+    const double da_a = Cc * dsc * dzc_a + Cm * dsm * dzm_a, da_b = Cc * dsc * dzc_b + Cm * dsm * dzm_b;
+    const double a2 = Cc * smooth_step_curvature(zc) * dzc_a * dzc_b + Cm * smooth_step_curvature(zm) * dzm_a * dzm_b;
+    const double Q2 = a2 * f + df * (da_a * ddp_b + da_b * ddp_a) + open * f2 * ddp_a * ddp_b;
+    q2[L] = Q2;
+    q2[V] = -Q2;
+    q2[P] = 0.0;
+}

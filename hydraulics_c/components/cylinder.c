@@ -137,3 +137,12 @@ int cylinder_check(const ComponentIO *io, const char *const *par, const char *co
     }
     return 0;
 }
+
+/* the chamber flows -A v are linear in the stroke rate (a stop only switches them off): no second derivative. */
+void cylinder_flow_curvature(const ComponentIO *io, const ComponentDirection *a, const ComponentDirection *b,
+                             double *q2) {
+    (void)io;
+    (void)a;
+    (void)b;
+    for (int k = 0; k < 2; k++) q2[k] = 0.0;
+}

@@ -102,3 +102,16 @@ void ls_pump_bounds(const ComponentIO *io, ComponentBounds *b) {
     b->port_slope[LS] = 0.0;
     b->state_rate[LS_PUMP_STATE_SWASH] = 1.0 / c->timeConstant; /* the swash plate's eigenvalue -1/tau */
 }
+
+/* Q = eps(x) D w / (2 pi) - leak dp is bilinear in the swash plate and the speed (eps' = 1
+ * inside [0, 1], as ls_pump_jacobian): Q2 = D / (2 pi) (a_x b_w + b_x a_w). */
+void ls_pump_flow_curvature(const ComponentIO *io, const ComponentDirection *a, const ComponentDirection *b,
+                            double *q2) {
+    const LsPumpParams *c = (const LsPumpParams *)io->par;
+    const double x = io->x[LS_PUMP_STATE_SWASH];
+    const double k = x >= 0.0 && x <= 1.0 ? c->maxDisplacement / TWO_PI : 0.0;
+    const double Q2 = k * (a->x[LS_PUMP_STATE_SWASH] * b->u[LS_PUMP_IN_SPEED]
+                           + b->x[LS_PUMP_STATE_SWASH] * a->u[LS_PUMP_IN_SPEED]);
+    two_port_curvature(q2, S, P, Q2);
+    q2[LS] = 0.0;
+}

@@ -41,3 +41,12 @@ void motor_bounds(const ComponentIO *io, ComponentBounds *b) {
     b->port_slope[MOTOR_PORT_A] = leak;
     b->port_slope[MOTOR_PORT_B] = leak;
 }
+
+/* Q = D w / (2 pi) + leak dp is affine in the pressures and the speed: no second derivative. */
+void motor_flow_curvature(const ComponentIO *io, const ComponentDirection *a, const ComponentDirection *b,
+                          double *q2) {
+    (void)io;
+    (void)a;
+    (void)b;
+    for (int k = 0; k < 2; k++) q2[k] = 0.0;
+}

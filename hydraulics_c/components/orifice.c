@@ -27,3 +27,11 @@ void orifice_bounds(const ComponentIO *io, ComponentBounds *b) {
     b->port_slope[ORIFICE_PORT_A] = slope;
     b->port_slope[ORIFICE_PORT_B] = slope;
 }
+
+/* Q(dp_AB): Q'' da db (orifice.h). */
+void orifice_flow_curvature(const ComponentIO *io, const ComponentDirection *a, const ComponentDirection *b,
+                            double *q2) {
+    enum { A = ORIFICE_PORT_A, B = ORIFICE_PORT_B };
+    const double c = orifice_flow_second_derivative(opening(io), io->p[A] - io->p[B], io->g->laminar_pressure_drop);
+    two_port_curvature(q2, A, B, c * (a->p[A] - a->p[B]) * (b->p[A] - b->p[B]));
+}

@@ -36,3 +36,12 @@ int pressure_source_check(const ComponentIO *io, const char *const *par, const c
     }
     return 0;
 }
+
+/* q = Q(p_source - p): q'' = Q'' (the sign of d(-p) squares away). */
+void pressure_source_flow_curvature(const ComponentIO *io, const ComponentDirection *a,
+                                    const ComponentDirection *b, double *q2) {
+    const PressureSourceParams *s = (const PressureSourceParams *)io->par;
+    enum { P = PRESSURE_SOURCE_PORT_P };
+    q2[P] = orifice_flow_second_derivative(s->throttleCoefficient, s->p - io->p[P], io->g->laminar_pressure_drop)
+          * a->p[P] * b->p[P];
+}

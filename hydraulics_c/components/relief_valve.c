@@ -33,3 +33,13 @@ void relief_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
     b->port_slope[RELIEF_VALVE_PORT_A] = r->conductance;
     b->port_slope[RELIEF_VALVE_PORT_B] = r->conductance;
 }
+
+/* The ramp is quadratic only in its corner: Q'' = G / w there, 0 elsewhere. */
+void relief_valve_flow_curvature(const ComponentIO *io, const ComponentDirection *a, const ComponentDirection *b,
+                                 double *q2) {
+    enum { A = RELIEF_VALVE_PORT_A, B = RELIEF_VALVE_PORT_B };
+    const ReliefValveParams *r = (const ReliefValveParams *)io->par;
+    const double w = r->cornerWidth, e = (io->p[A] - io->p[B]) - r->crackingPressure;
+    const double c = (e > -0.5 * w && e < 0.5 * w) ? r->conductance / w : 0.0;
+    two_port_curvature(q2, A, B, c * (a->p[A] - a->p[B]) * (b->p[A] - b->p[B]));
+}

@@ -53,3 +53,26 @@ void shuttle_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
     b->port_slope[B] = v->coefficient * (laminar + moving);
     b->port_slope[C] = v->coefficient * laminar;
 }
+
+/* Qa = K S(z) fa(p_A - p_C), Qb = K (1 - S(z)) fb(p_B - p_C), z = (p_A - p_B)/w + 1/2: the
+ * second derivatives of the products along a and b. */
+void shuttle_valve_flow_curvature(const ComponentIO *io, const ComponentDirection *a, const ComponentDirection *b,
+                                  double *q2) {
+    const ShuttleValveParams *v = (const ShuttleValveParams *)io->par;
+    const double *p = io->p, w = v->switchingPressure, K = v->coefficient, lam = io->g->laminar_pressure_drop;
+    const double z = (p[A] - p[B]) / w + 0.5;
+    double ds, dfa, dfb;
+    const double s = smooth_step(z, &ds), s2 = smooth_step_curvature(z);
+    const double fa = orifice_flow(1.0, p[A] - p[C], lam, &dfa), fb = orifice_flow(1.0, p[B] - p[C], lam, &dfb);
+    const double fa2 = orifice_flow_second_derivative(1.0, p[A] - p[C], lam);
+    const double fb2 = orifice_flow_second_derivative(1.0, p[B] - p[C], lam);
+    const double dz_a = (a->p[A] - a->p[B]) / w, dz_b = (b->p[A] - b->p[B]) / w;
+    const double da_a = a->p[A] - a->p[C], da_b = b->p[A] - b->p[C];
+    const double db_a = a->p[B] - a->p[C], db_b = b->p[B] - b->p[C];
+    const double Qa2 = K * (s2 * dz_a * dz_b * fa + ds * dfa * (dz_a * da_b + dz_b * da_a) + s * fa2 * da_a * da_b);
+    const double Qb2 = K * (-s2 * dz_a * dz_b * fb - ds * dfb * (dz_a * db_b + dz_b * db_a)
+                            + (1.0 - s) * fb2 * db_a * db_b);
+    q2[A] = -Qa2;
+    q2[B] = -Qb2;
+    q2[C] = Qa2 + Qb2;
+}

@@ -15,4 +15,11 @@ static inline void two_port_flow(ComponentIO *io, int a, int b, double Q, double
     io->dq_dp[b][b] = -g;
 }
 
+/* The flows' second derivative of such a path, Q2 = the second derivative of Q along the
+ * two directions. */
+static inline void two_port_curvature(double *q2, int a, int b, double Q2) {
+    q2[a] = -Q2;
+    q2[b] = Q2;
+}
+
 #endif

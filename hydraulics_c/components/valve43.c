@@ -157,3 +157,48 @@ void valve43_bounds(const ComponentIO *io, ComponentBounds *b) {
     b->port_slope[VALVE43_PORT_T] = edge + (centre == 1 ? c : 2.0 * c);
     b->state_rate[VALVE43_STATE_SPOOL] = 1.0 / v->timeConstant; /* eq. 17's eigenvalue -1/tau_v */
 }
+
+/* One edge's second derivative, from port i to port j, opening a(U) piecewise linear in the
+ * spool (da its slope, as valve43_jacobian takes it) over Q = a f(dp) + leak dp:
+ * Q2 = da f'(dp) (a_U ddp[b] + b_U ddp[a]) + a f''(dp) ddp[a] ddp[b]. */
+static void add_edge_curvature(const ComponentIO *io, const ComponentDirection *a, const ComponentDirection *b,
+                               int i, int j, double open, double da, double *q2) {
+    const double lam = io->g->laminar_pressure_drop, dp = io->p[i] - io->p[j];
+    double df;
+    orifice_flow(1.0, dp, lam, &df);
+    const double ddp_a = a->p[i] - a->p[j], ddp_b = b->p[i] - b->p[j];
+    const double aU = a->x[VALVE43_STATE_SPOOL], bU = b->x[VALVE43_STATE_SPOOL];
+    const double Q2 = da * df * (aU * ddp_b + bU * ddp_a) + orifice_flow_second_derivative(open, dp, lam) * ddp_a * ddp_b;
+    q2[i] -= Q2;
+    q2[j] += Q2;
+}
+
+void valve43_flow_curvature(const ComponentIO *io, const ComponentDirection *a, const ComponentDirection *b,
+                            double *q2) {
+    const Valve43Params *v = (const Valve43Params *)io->par;
+    const double U = io->x[VALVE43_STATE_SPOOL];
+    const double spool = U > 1.0 ? 1.0 : (U < -1.0 ? -1.0 : U);
+    const double a_pos = spool > 0.0 ? v->flowCoefficient * spool : 0.0, a_neg = spool < 0.0 ? -v->flowCoefficient * spool : 0.0;
+    double da_pos = 0.0, da_neg = 0.0, da_centre = 0.0;
+    const int centre = v->centre > 1.5 ? 2 : (v->centre > 0.5 ? 1 : 0);
+    const double closing = 1.0 - fabs(spool) / v->centreWidth;
+    const double a_centre = centre != 0 && closing > 0.0 ? v->flowCoefficient * v->centreOpening * closing : 0.0;
+    if (U > -1.0 && U < 1.0) { /* the slopes valve43_jacobian takes */
+        const double half = U == 0.0 ? 0.5 : 1.0;
+        da_pos = U >= 0.0 ? half * v->flowCoefficient : 0.0;
+        da_neg = U <= 0.0 ? -half * v->flowCoefficient : 0.0;
+        if (centre != 0 && U != 0.0 && fabs(U) < v->centreWidth)
+            da_centre = -v->flowCoefficient * v->centreOpening * (U > 0.0 ? 1.0 : -1.0) / v->centreWidth;
+    }
+    for (int k = 0; k < 4; k++) q2[k] = 0.0;
+    add_edge_curvature(io, a, b, VALVE43_PORT_P, VALVE43_PORT_A, a_pos, da_pos, q2);
+    add_edge_curvature(io, a, b, VALVE43_PORT_B, VALVE43_PORT_T, a_pos, da_pos, q2);
+    add_edge_curvature(io, a, b, VALVE43_PORT_P, VALVE43_PORT_B, a_neg, da_neg, q2);
+    add_edge_curvature(io, a, b, VALVE43_PORT_A, VALVE43_PORT_T, a_neg, da_neg, q2);
+    if (centre == 1) {
+        add_edge_curvature(io, a, b, VALVE43_PORT_P, VALVE43_PORT_T, a_centre, da_centre, q2);
+    } else if (centre == 2) {
+        add_edge_curvature(io, a, b, VALVE43_PORT_A, VALVE43_PORT_T, a_centre, da_centre, q2);
+        add_edge_curvature(io, a, b, VALVE43_PORT_B, VALVE43_PORT_T, a_centre, da_centre, q2);
+    }
+}
