@@ -66,6 +66,7 @@ from pathlib import Path
 
 from . import schema
 from .circuit_schema import CircuitFile, CircuitHead, Component, LibraryGlobals, LibraryQuantity, LibraryType, Node
+from .dependencies import CircuitStructure
 from .names import c_string_literal, check_identifier
 from .table import UNITS, ModelTable, TableError, Variable
 
@@ -497,6 +498,7 @@ def compile_circuit(path: str | Path, library: Path | None = None) -> Compiled:
         generated=generated,
         hidden=tuple(hidden_defaults),
         directional_derivative=True,
+        structure=_structure(nodes, comps, public, exposed),
     )
     for pname, p in presets.items():
         try:
@@ -504,6 +506,28 @@ def compile_circuit(path: str | Path, library: Path | None = None) -> Compiled:
         except TableError as e:
             raise CircuitError(f"{where}: preset {pname!r}: {e}") from None
     return Compiled(table=table, generated=generated, nodes=nodes, components=comps)
+
+
+def _structure(nodes: list[dict], comps: list[dict], public: dict, exposed: set) -> CircuitStructure:
+    """The topology by public names (None where not exposed), for the ModelStructure dependencies."""
+
+    def name(internal: str) -> str | None:
+        return public[internal] if internal in exposed else None
+
+    return CircuitStructure(
+        nodes=tuple(
+            (name(f"{nd['name']}.p"), name(f"{nd['name']}.method"), float(nd["method_default"])) for nd in nodes
+        ),
+        components=tuple(
+            (
+                tuple(c["ports"]),
+                tuple(name(f"{c['name']}.{q.name}") for q in c["type"].states),
+                tuple(name(f"{c['name']}.{q.name}") for q in c["type"].inputs),
+                tuple(name(f"{c['name']}.{q.name}") for q in c["type"].outputs if q.causality == "output"),
+            )
+            for c in comps
+        ),
+    )
 
 
 def _circuit_globals(path: Path, data: dict, globals_: tuple[Quantity, ...], slots: list[_Slot]) -> None:
@@ -559,6 +583,7 @@ def _nodes(path: Path, raw_nodes: list[dict], slots: list[_Slot]) -> tuple[list[
             "p0": None,
             "hose": nd.get("hose", True),
             "description": nd.get("description", ""),
+            "method_default": float(method),
         }
         slots.append(_Slot(f"{name}.V", f"par[{par_count}]", "parameter", vq, V, source=V_src))
         slots.append(_Slot(f"{name}.method", f"par[{par_count + 1}]", "parameter", mq, float(method)))

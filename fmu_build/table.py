@@ -182,6 +182,7 @@ class ModelTable:
     default_step: tuple | None = None
     # The model implements model_directional_derivative (model.h): the circuits do.
     directional_derivative: bool = False
+    structure: object | None = None  # a circuit's topology (dependencies.CircuitStructure): its dependencies
 
     def __post_init__(self) -> None:
         check_table(self)

@@ -17,6 +17,8 @@ Checks (each problem is one line naming the file or symbol):
 - the binary exports all the FMI 2.0 functions of its interfaces; ours: only fmi2*
   symbols, needing only libc/libm (read from the ELF dynamic section here, no readelf
   needed), carrying the GUID of modelDescription.xml (built together);
+- ModelStructure dependencies name variables, an output's or a derivative's only inputs
+  and continuous states, with as many dependenciesKind of the standard's kinds;
 - sources/ holds every listed SourceFile; ours: some are listed, with every header they include;
 - ours: documentation/index.html exists;
 - ours: loading the binary: a wrong GUID is refused at fmi2Instantiate, the right
@@ -212,9 +214,59 @@ def _smoke_test(unzipdir: Path, model_description) -> list[str]:
     return problems
 
 
+DEPENDENCY_KINDS = {"dependent", "constant", "fixed", "tunable", "discrete"}
+
+
+def check_dependencies(xml: bytes) -> list[str]:
+    """ModelStructure dependencies (FMI 2.0 by 1-based index, FMI 3.0 by value reference): each
+    names a variable; an Output's or a derivative's only inputs and continuous states; no
+    repeats; dependenciesKind only beside dependencies, as long, with the standard's kinds."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(xml)
+    fmi3 = root.get("fmiVersion", "").startswith("3.")
+    if fmi3:
+        variables = {v.get("valueReference"): v for v in root.find("ModelVariables") or []}
+        states = {v.get("derivative") for v in variables.values() if v.get("derivative") is not None}
+        entries = [(e.tag, e) for e in root.find("ModelStructure") or []]
+        key = "valueReference"
+    else:
+        rows = list(root.find("ModelVariables") or [])
+        variables = {str(i + 1): v for i, v in enumerate(rows)}
+        states = {r.get("derivative") for v in rows for r in v if r.get("derivative") is not None}
+        entries = [(group.tag, e) for group in root.find("ModelStructure") or [] for e in group]
+        key = "index"
+    problems = []
+    for kind, e in entries:
+        where = f"ModelStructure/{kind} {key}={e.get(key)}"
+        deps, kinds = e.get("dependencies"), e.get("dependenciesKind")
+        if deps is None:
+            if kinds is not None:
+                problems.append(f"{where}: dependenciesKind without dependencies")
+            continue
+        refs = deps.split()
+        if len(set(refs)) != len(refs):
+            problems.append(f"{where}: a dependency is listed twice")
+        if kinds is not None and len(kinds.split()) != len(refs):
+            problems.append(f"{where}: {len(kinds.split())} dependenciesKind for {len(refs)} dependencies")
+        if kinds is not None and set(kinds.split()) - DEPENDENCY_KINDS:
+            problems.append(f"{where}: dependenciesKind {sorted(set(kinds.split()) - DEPENDENCY_KINDS)} unknown")
+        for ref in refs:
+            v = variables.get(ref)
+            if v is None:
+                problems.append(f"{where}: dependency {ref} names no variable")
+            elif (
+                kind not in ("InitialUnknowns", "InitialUnknown")
+                and v.get("causality") != "input"
+                and ref not in states
+            ):
+                problems.append(f"{where}: dependency {v.get('name')} is neither an input nor a continuous state")
+    return problems
+
+
 def _check_layout(model_description, files: dict[str, bytes], interfaces: dict, ours: bool) -> list[str]:
     """Structure, binaries and sources: the standard's rules, and ours for FMUs fmu-build made."""
-    problems = []
+    problems = check_dependencies(files["modelDescription.xml"]) if "modelDescription.xml" in files else []
     fmi3 = model_description.fmiVersion.startswith("3.")
     if fmi3:
         from .validate3 import PLATFORM3, check_binary3, check_structure3

@@ -11,9 +11,11 @@ rules followed (FMI 2.0.4 section 2.2, and what `fmpy validate` checks):
 - Outputs lists every output; Derivatives every derivative in table order (that
   order is the Model Exchange state vector, the same as model_state_offsets[]);
   InitialUnknowns the outputs, calculated parameters, states and derivatives
-  whose ``initial`` is approx or calculated. No ``dependencies`` attribute is
-  written: the table does not record them, and "depends on all knowns" is
-  what an absent attribute means and is always true;
+  whose ``initial`` is approx or calculated. Outputs and Derivatives carry
+  ``dependencies`` (with ``dependenciesKind`` "dependent") where the table knows
+  them: a circuit's, from its topology (fmu_build/dependencies.py); elsewhere, and
+  for the InitialUnknowns, none is written: "depends on all knowns" is what an
+  absent attribute means and is always true;
 - ``canInterpolateInputs`` is true exactly when some input has a
   ``derivative_field`` (fmi2SetRealInputDerivatives, order 1, accepted for those
   inputs); ``maxOutputDerivativeOrder`` is 0: no output derivatives are provided.
@@ -25,6 +27,7 @@ import datetime
 import html
 import xml.etree.ElementTree as ET
 
+from .dependencies import table_dependencies
 from .names import check_file_name, check_text, check_xml_attributes
 from .table import UNITS, ModelTable, Variable, check_table
 
@@ -191,18 +194,30 @@ def _model_variables(root: ET.Element, table: ModelTable, index: dict[str, int])
         ET.SubElement(scalar, v.type, typed)
 
 
+def _unknown(table: ModelTable, index: dict[str, int], name: str, deps: dict[str, set[str]] | None) -> dict[str, str]:
+    """An Unknown's attributes: its index and, when the table knows them, its dependencies
+    (1-based indices of the states and inputs it may depend on, ascending) and their kinds."""
+    attributes = {"index": str(index[name])}
+    if deps is not None and name in deps:
+        knowns = sorted(index[k] for k in deps[name] if k in index)
+        attributes["dependencies"] = " ".join(map(str, knowns))
+        attributes["dependenciesKind"] = " ".join("dependent" for _ in knowns)
+    return attributes
+
+
 def _model_structure(root: ET.Element, table: ModelTable, index: dict[str, int]) -> None:
     """ModelStructure: outputs, state derivatives and initial unknowns (by 1-based index)."""
     structure = ET.SubElement(root, "ModelStructure")
+    deps = table_dependencies(table)
     outputs = [v for v in table.variables if v.causality == "output"]
     if outputs:
         element = ET.SubElement(structure, "Outputs")
         for v in outputs:
-            ET.SubElement(element, "Unknown", {"index": str(index[v.name])})
+            ET.SubElement(element, "Unknown", _unknown(table, index, v.name, deps))
     if table.states:
         element = ET.SubElement(structure, "Derivatives")
         for _, derivative in table.states:
-            ET.SubElement(element, "Unknown", {"index": str(index[derivative.name])})
+            ET.SubElement(element, "Unknown", _unknown(table, index, derivative.name, deps))
     unknowns = set()
     for v in table.variables:
         if v.causality == "output" and initial_of(v) in ("approx", "calculated"):

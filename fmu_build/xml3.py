@@ -13,8 +13,10 @@ The same table as the FMI 2.0 description (fmu_build/xml.py), written the FMI 3.
 - ModelStructure: Output (every output), ContinuousStateDerivative (table order of
   the derivatives = the state vector of fmi3GetContinuousStates), InitialUnknown
   (outputs, calculated parameters, states and derivatives whose initial is approx or
-  calculated). No ``dependencies``: the table does not record them, and an absent
-  attribute means "depends on every known", which is always true;
+  calculated). Output and ContinuousStateDerivative carry ``dependencies`` (value
+  references, ``dependenciesKind`` "dependent") where the table knows them (a
+  circuit's topology, fmu_build/dependencies.py); elsewhere, and for InitialUnknown,
+  an absent attribute means "depends on every known", which is always true;
 - no event indicators, no clocks, no early return, no event mode in Co-Simulation,
   no intermediate update; FMU state get/set and serialization; directional and
   adjoint derivatives exactly when the model's C provides them.
@@ -25,6 +27,7 @@ from __future__ import annotations
 import datetime
 import xml.etree.ElementTree as ET
 
+from .dependencies import table_dependencies
 from .names import check_text
 from .table import UNITS, ModelTable, TableError, Variable
 from .xml import LOG_CATEGORIES, initial_of
@@ -159,11 +162,22 @@ def _variables(root: ET.Element, table: ModelTable) -> None:
 def _structure(root: ET.Element, table: ModelTable) -> None:
     structure = ET.SubElement(root, "ModelStructure")
     vr_of = {v.name: vr for vr, v in enumerate(table.variables)}
+    deps = table_dependencies(table)
+
+    def unknown(name: str) -> dict[str, str]:
+        # dependencies: the value references of the states and inputs it may depend on
+        attributes = {"valueReference": str(vr_of[name])}
+        if deps is not None and name in deps:
+            knowns = sorted(vr_of[k] for k in deps[name] if k in vr_of)
+            attributes["dependencies"] = " ".join(map(str, knowns))
+            attributes["dependenciesKind"] = " ".join("dependent" for _ in knowns)
+        return attributes
+
     for v in table.variables:
         if v.causality == "output":
-            ET.SubElement(structure, "Output", {"valueReference": str(vr_of[v.name])})
+            ET.SubElement(structure, "Output", unknown(v.name))
     for _, derivative in table.states:
-        ET.SubElement(structure, "ContinuousStateDerivative", {"valueReference": str(vr_of[derivative.name])})
+        ET.SubElement(structure, "ContinuousStateDerivative", unknown(derivative.name))
     unknowns = {
         v.name
         for v in table.variables

@@ -1,0 +1,122 @@
+"""ModelStructure dependencies of a circuit FMU, from its topology.
+
+Which knowns (continuous states and inputs, by public name) each output and each
+state derivative can depend on, read off the nodes, the components' ports and their
+states, inputs and outputs (the same tables the C runtime walks), so no list is kept
+by hand. With K(c) the knowns component c reads, P(n) those a node pressure is:
+
+- a lumped node's pressure is its state, P(n) = {n.p};
+- a node on singular perturbation is the root of its group's flow balance (groups:
+  neighbouring algebraic nodes, joined by a component): P(n) = the states and inputs of
+  the group's components, the lumped pressures on their ports, and the group's own
+  slots (a node built on singular perturbation may be switched to lumped at run time:
+  then its slot is its pressure);
+- K(c) = c's states and inputs and P of every port node (pilot ports included);
+- a component's outputs and state derivatives depend on K(c);
+- a lumped node's rate on its own pressure and on K(c) of every component on it (flows,
+  volumes, compliances);
+- an algebraic slot's rate, the root's time derivative S f (hydraulics_c/circuit.h), on
+  K(c) of its group's components and on what the rates f of the states they read depend
+  on (the lumped neighbours' rates, the components' state derivatives).
+
+The methods are those the FMU is built with (the start values of ``<node>.method``): a
+node built on singular perturbation may be switched to lumped at run time and the
+dependencies still hold; a node built lumped and switched to singular perturbation at
+run time couples its neighbours beyond them (build it with that method instead).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class CircuitStructure:
+    """The topology, by public name (None: not exposed). nodes: (pressure, method parameter,
+    the method's default); components: (port node indices, -1 the tank; states; inputs; outputs)."""
+
+    nodes: tuple[tuple[str | None, str | None, float], ...]
+    components: tuple[
+        tuple[tuple[int, ...], tuple[str | None, ...], tuple[str | None, ...], tuple[str | None, ...]], ...
+    ]
+
+
+def _groups(structure: CircuitStructure, algebraic: set[int]) -> dict[int, int]:
+    """Group id of every algebraic node (neighbours joined by a component share one)."""
+    group: dict[int, int] = {}
+    for seed in sorted(algebraic):
+        if seed in group:
+            continue
+        group[seed] = seed
+        todo = [seed]
+        while todo:
+            n = todo.pop()
+            for ports, *_ in structure.components:
+                if n in ports:
+                    for j in ports:
+                        if j in algebraic and j not in group:
+                            group[j] = seed
+                            todo.append(j)
+    return group
+
+
+def circuit_dependencies(structure: CircuitStructure, methods: dict[str, float]) -> dict[str, set[str]]:
+    """Known names by unknown name (outputs and der(state)), for the node methods given by
+    public method-parameter name (defaults for the ones not given)."""
+
+    def named(names) -> set[str]:
+        return {x for x in names if x is not None}
+
+    nodes, comps = structure.nodes, structure.components
+    algebraic = {n for n, (_, method, default) in enumerate(nodes) if methods.get(method or "", default) > 0.5}
+    group = _groups(structure, algebraic)
+    members: dict[int, list[int]] = {}
+    for n, g in group.items():
+        members.setdefault(g, []).append(n)
+    group_comps = {g: [c for c, (ports, *_) in enumerate(comps) if set(ports) & set(ns)] for g, ns in members.items()}
+    # P(n): what each node pressure is
+    P: dict[int, set[str]] = {n: named([nodes[n][0]]) for n in range(len(nodes)) if n not in algebraic}
+    for g, ns in members.items():
+        known = named(nodes[n][0] for n in ns)
+        for c in group_comps[g]:
+            ports, states, inputs, _ = comps[c]
+            known |= named(states) | named(inputs)
+            known |= set().union(*(P[j] for j in ports if j >= 0 and j not in algebraic))
+        for n in ns:
+            P[n] = known
+    K = [
+        named(states) | named(inputs) | set().union(*(P[j] for j in ports if j >= 0))
+        for ports, states, inputs, _ in comps
+    ]
+    deps: dict[str, set[str]] = {}
+    rate: dict[int, set[str]] = {}  # the node rates' knowns
+    for n in range(len(nodes)):
+        if n not in algebraic:
+            rate[n] = P[n] | set().union(*(K[c] for c, (ports, *_) in enumerate(comps) if n in ports))
+    for g, ns in members.items():
+        known: set[str] = set()
+        for c in group_comps[g]:
+            known |= K[c]
+            known |= set().union(*(rate[j] for j in comps[c][0] if j >= 0 and j not in algebraic))
+        for n in ns:
+            rate[n] = known | P[n]
+    for n, (pressure, _, _) in enumerate(nodes):
+        if pressure is not None:
+            deps[pressure] = P[n]
+            deps[f"der({pressure})"] = rate[n]
+    for c, (_, states, _, outputs) in enumerate(comps):
+        for name in named(outputs):
+            deps[name] = K[c]
+        for name in named(states):
+            deps[name] = {name}  # a state as output is itself
+            deps[f"der({name})"] = K[c]
+    return deps
+
+
+def table_dependencies(table) -> dict[str, set[str]] | None:
+    """The dependencies of a table's outputs and derivatives (None: not known, every known)."""
+    structure = table.structure
+    if not isinstance(structure, CircuitStructure):
+        return None
+    methods = {v.name: v.start for v in table.variables if v.start is not None and v.type == "Integer"}
+    return circuit_dependencies(structure, methods)
