@@ -116,6 +116,8 @@ def circuit_dependencies(structure: CircuitStructure, methods: dict[str, float])
 def table_dependencies(table) -> dict[str, set[str]] | None:
     """The dependencies of a table's outputs and derivatives (None: not known, every known)."""
     structure = table.structure
+    if isinstance(structure, dict):  # given whole by the table's builder (the mechanics FMU)
+        return {name: set(knowns) for name, knowns in structure.items()}
     if not isinstance(structure, CircuitStructure):
         return None
     methods = {v.name: v.start for v in table.variables if v.start is not None and v.type == "Integer"}

@@ -484,8 +484,42 @@ def mechanics_table(path: str | os.PathLike, identifier: str | None = None) -> M
         default_experiment=experiment,
         source_dir=LAYER_DIR,
         generated=generated,
+        structure=_dependencies(model),
     )
     return MechanicsBuild(table=table, model=model)
+
+
+def _dependencies(model) -> dict[str, frozenset[str]]:
+    """The ModelStructure dependencies of the variables _variables makes, from the formulation:
+    a coordinate's derivative is its rate; the accelerations depend on every coordinate, rate and
+    force (the mass matrix couples them); the actuators' lengths and strokes and the constraint
+    violation are kinematics of the coordinates, the stroke rates of the coordinates and rates."""
+    coordinates = [fmi_name("joint", j.name) for j in model.joints if j.type != "fixed"]
+    positions = frozenset(coordinates)
+    rates = frozenset(f"{n}.rate" for n in coordinates)
+    inputs = {
+        f"{fmi_name('joint', j.name)}.{'torque' if j.type == 'revolute' else 'force'}"
+        for j in model.joints
+        if j.type != "fixed"
+    }
+    inputs |= {f"{fmi_name('actuator', a.name)}.force" for a in model.actuators}
+    inputs |= {
+        f"{fmi_name('load', load.name)}.{part}.{axis}"
+        for load in model.loads
+        for part in ("force", "torque")
+        for axis in "xyz"
+    }
+    deps: dict[str, frozenset[str]] = {"mechanics.constraintViolation": positions}
+    for n in coordinates:
+        deps[n] = frozenset({n})
+        deps[f"{n}.rate"] = frozenset({f"{n}.rate"})
+        deps[f"der({n})"] = frozenset({f"{n}.rate"})
+        deps[f"der({n}.rate)"] = positions | rates | inputs
+    for a in model.actuators:
+        n = fmi_name("actuator", a.name)
+        deps[f"{n}.length"] = deps[f"{n}.stroke"] = positions
+        deps[f"{n}.strokeRate"] = positions | rates
+    return deps
 
 
 def build_mechanics_fmu(

@@ -182,7 +182,9 @@ class ModelTable:
     default_step: tuple | None = None
     # The model implements model_directional_derivative (model.h): the circuits do.
     directional_derivative: bool = False
-    structure: object | None = None  # a circuit's topology (dependencies.CircuitStructure): its dependencies
+    # what the ModelStructure dependencies come from: a circuit's topology (dependencies.CircuitStructure),
+    # or the dependencies themselves by unknown name (the mechanics FMU); None: every known
+    structure: object | None = None
 
     def __post_init__(self) -> None:
         check_table(self)

@@ -13,7 +13,8 @@ rules followed (FMI 2.0.4 section 2.2, and what `fmpy validate` checks):
   InitialUnknowns the outputs, calculated parameters, states and derivatives
   whose ``initial`` is approx or calculated. Outputs and Derivatives carry
   ``dependencies`` (with ``dependenciesKind`` "dependent") where the table knows
-  them: a circuit's, from its topology (fmu_build/dependencies.py); elsewhere, and
+  them: a circuit's, from its topology (fmu_build/dependencies.py), the mechanics
+  FMU's from its formulation (fmu_build/mechanics.py); elsewhere, and
   for the InitialUnknowns, none is written: "depends on all knowns" is what an
   absent attribute means and is always true;
 - ``canInterpolateInputs`` is true exactly when some input has a

@@ -15,7 +15,8 @@ The same table as the FMI 2.0 description (fmu_build/xml.py), written the FMI 3.
   (outputs, calculated parameters, states and derivatives whose initial is approx or
   calculated). Output and ContinuousStateDerivative carry ``dependencies`` (value
   references, ``dependenciesKind`` "dependent") where the table knows them (a
-  circuit's topology, fmu_build/dependencies.py); elsewhere, and for InitialUnknown,
+  circuit's topology, fmu_build/dependencies.py; the mechanics' formulation);
+  elsewhere, and for InitialUnknown,
   an absent attribute means "depends on every known", which is always true;
 - no event indicators, no clocks, no early return, no event mode in Co-Simulation,
   no intermediate update; FMU state get/set and serialization; directional and

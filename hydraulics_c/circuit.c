@@ -423,13 +423,30 @@ static void component_partials(const ModelData *m, int c, const double *pn, cons
 /* dp_root/dt of the algebraic nodes (circuit.h): R(p_s, y) = 0 along the trajectory gives
  * J_ss dp_s/dt = -(dR/dy) dy/dt, y the lumped pressures (their slope 0 on the cavitation
  * floor) and the component states with their rates dx (inputs are held between calls);
- * J_ss and dR/dy are the group components' analytic partials at the roots. */
+ * J_ss and dR/dy are the group components' analytic partials at the roots, taken a time
+ * tau ahead on the other states (tau: no state moves by 1e-9 of its scale), so that at a
+ * kink a state sits on (a spool at rest on U = 0, whose Jacobian gives the mean of the two
+ * one-sided slopes) the rate is the one-sided derivative along the trajectory, as an
+ * importer's integrator sees it just after, and not a value it never meets again. */
 static void algebraic_rates(const ModelData *m, const CircuitPlan *plan, const double *pn, const double *x,
                             const double *u, double *dx) {
     double dxs[CIRCUIT_N_X_STORAGE], ys[CIRCUIT_N_Y_STORAGE], w[CIRCUIT_N_NODES_STORAGE];
+    double xt[CIRCUIT_N_X_STORAGE], pt[CIRCUIT_N_NODES_STORAGE];
     double r[CIRCUIT_N_NODES_STORAGE], J[CIRCUIT_N_NODES_STORAGE * CIRCUIT_N_NODES_STORAGE];
     const double fl = m->g.oil.cavitation_pressure;
-    for (int n = 0; n < CIRCUIT_N_NODES; n++) w[n] = (!plan->algebraic[n] && x[n] > fl) ? dx[n] : 0.0;
+    double fastest = 0.0;
+    for (int i = 0; i < CIRCUIT_N_X; i++) {
+        if (i < CIRCUIT_N_NODES && plan->algebraic[i]) continue;
+        const double rate = fabs(dx[i]) / fmax(fabs(x[i]), i < CIRCUIT_N_NODES ? 1e5 : 1.0);
+        if (rate > fastest) fastest = rate;
+    }
+    const double tau = fastest > 0.0 ? 1e-9 / fastest : 0.0;
+    for (int i = 0; i < CIRCUIT_N_X; i++)
+        xt[i] = (i < CIRCUIT_N_NODES && plan->algebraic[i]) ? x[i] : x[i] + tau * dx[i];
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
+        w[n] = (!plan->algebraic[n] && x[n] > fl) ? dx[n] : 0.0;
+        pt[n] = plan->algebraic[n] ? pn[n] : floored(xt[n], fl);
+    }
     for (int gi = 0; gi < plan->n_groups; gi++) {
         Group g = group_of_plan(plan, gi);
         const int ng = g.n_nodes;
@@ -441,7 +458,7 @@ static void algebraic_rates(const ModelData *m, const CircuitPlan *plan, const d
             ComponentIO io;
             ComponentJacobian P;
             double p[CIRCUIT_MAX_PORTS];
-            component_partials(m, c, pn, x, u, dxs, ys, &io, &P, p);
+            component_partials(m, c, pt, xt, u, dxs, ys, &io, &P, p);
             for (int k = 0; k < cc->type->n_ports; k++) {
                 const int row = row_of(&g, cc->port_node[k]);
                 if (row < 0) continue;

@@ -11,6 +11,7 @@ derivatives must match central finite differences taken through the FMU itself.
 from __future__ import annotations
 
 import ctypes
+import re
 import shutil
 import subprocess
 import warnings
@@ -127,6 +128,15 @@ def test_fmi3_structure_and_capabilities_are_the_twins(twins, key):
         u.variable.derivative.name for u in md2.derivatives
     ]
     assert {u.variable.name for u in md3.initialUnknowns} >= {u.variable.name for u in md2.initialUnknowns}
+
+    # the same dependencies (by name), where declared: the circuits' and the mechanics'
+    def deps(md):
+        return [
+            None if u.dependencies is None else {v.name for v in u.dependencies} for u in md.outputs + md.derivatives
+        ]
+
+    assert deps(md3) == deps(md2)
+    assert (None in deps(md2)) == (key == "controller")
     # same variables with the same units and starts; FMI 3.0's one independent variable
     real3 = {v.name: v for v in md3.modelVariables if v.type == "Float64"}
     for v in md2.modelVariables:
@@ -352,8 +362,8 @@ def test_validate_refuses_broken_fmi3_fmus(twins, tmp_path):
 
     # a state derivative dropped from ModelStructure: the binary still has all its states
     def drop(data):
-        for tag in ("ContinuousStateDerivative", "InitialUnknown"):
-            data = data.replace(f'<{tag} valueReference="{first_derivative}" />'.encode(), b"", 1)
+        for tag in ("ContinuousStateDerivative", "InitialUnknown"):  # with its dependencies, if any
+            data = re.sub(rf'<{tag} valueReference="{first_derivative}"[^>]*/>'.encode(), b"", data, count=1)
         return data
 
     problems = validate_fmu(_tampered(fmu, tmp_path, "modelDescription.xml", drop))
@@ -517,6 +527,43 @@ def test_directional_and_adjoint_derivatives_match_central_differences(twins, ke
     finally:
         inst.freeInstance()
     np.testing.assert_array_equal(_fmi2_jacobian(twins[key][2], base, unknowns, knowns, nx), analytic)
+
+
+@pytest.mark.parametrize("key", ["circuit", "excavator", "mechanics"])
+def test_declared_dependencies_hold_in_model_exchange(twins, key):
+    """A known outside an unknown's declared dependencies changes nothing of it, bit for bit:
+    central steps of every state and input at a state mid-motion (the analytic derivatives'
+    pattern is held to the same by tests/test_fmu_dependencies.py)."""
+    inst, md = _me_instance(twins[key][3])
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    try:
+        nx = _moving_state(inst, md, vr, key)
+        states = [u.variable.derivative for u in md.derivatives]
+        inputs = [v for v in md.modelVariables if v.causality == "input"]
+        entries = md.derivatives + md.outputs
+        unknowns = [u.variable.valueReference for u in entries]
+        knowns = states + inputs
+        x = (ctypes.c_double * nx)()
+        inst.getContinuousStates(x, nx)
+        base = list(x) + inst.getFloat64([v.valueReference for v in inputs])
+        declared = np.array([[k in u.dependencies for k in knowns] for u in entries])
+        assert not declared.all(), "the declared pattern is not sparse"
+
+        def at(values):
+            inst.setContinuousStates((ctypes.c_double * nx)(*values[:nx]), nx)
+            inst.setFloat64([v.valueReference for v in inputs], list(values[nx:]))
+            return _evaluate(inst, unknowns, nx)
+
+        for j, known in enumerate(knowns):
+            plus, minus = list(base), list(base)
+            step = 1e-6 * max(abs(base[j]), float(known.nominal or 1.0))
+            plus[j] += step
+            minus[j] -= step
+            changed = at(plus) != at(minus)
+            outside = [entries[i].variable.name for i in np.nonzero(changed & ~declared[:, j])[0]]
+            assert not outside, f"{key}: {outside} change with {known.name}, which they do not declare"
+    finally:
+        inst.freeInstance()
 
 
 def _fmi2_jacobian(fmu, values, unknowns, knowns, nx):
