@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.errors import CosimError, StepDiscarded
+from cosim.fmi.feedthrough import declared_dependencies, feedthrough_groups
 
 FMI2_OK, FMI2_WARNING, FMI2_DISCARD, FMI2_ERROR, FMI2_FATAL, FMI2_PENDING = range(6)
 FMI2_LAST_SUCCESSFUL_TIME, FMI2_TERMINATED = 2, 3  # fmi2StatusKind
@@ -396,9 +397,10 @@ class FmuSlave:
         """The FMU answers fmi2GetDirectionalDerivative (providesDirectionalDerivative)."""
         return bool(getattr(getattr(self.model_description, self._interface), "providesDirectionalDerivative", False))
 
-    def bind_feedthrough(self, outputs: list[str], inputs: list[str]) -> None:
+    def bind_feedthrough(self, outputs: list[str], inputs: list[str], batched: bool = True) -> None:
         """Fix the pairs (output j, input j) whose partial derivative ``get_feedthrough`` reads:
-        ``feedthrough`` is the numpy view of their value buffer (zeros)."""
+        ``feedthrough`` is the numpy view of their value buffer (zeros). batched=False: one
+        call per pair even where the dependencies allow one per run (the same numbers)."""
         if not self.provides_directional_derivative:
             raise CosimError(
                 f"FMU {self.path.name} gives no directional derivatives (providesDirectionalDerivative=false)"
@@ -408,15 +410,22 @@ class FmuSlave:
         n = len(out_vars)
         self._ft_out_vr = (c_uint * n)(*[v.valueReference for v in out_vars])
         self._ft_in_vr = (c_uint * n)(*[v.valueReference for v in in_vars])
-        self._ft_seed = (c_double * 1)(1.0)
+        self._ft_seed = (c_double * max(n, 1))(*([1.0] * max(n, 1)))
         self._ft_buf = (c_double * n)()
         self.feedthrough = np.ctypeslib.as_array(self._ft_buf) if n else np.zeros(0)
         size_vr, size_real = ctypes.sizeof(c_uint), ctypes.sizeof(c_double)
         out0, in0, buf0 = (ctypes.addressof(a) for a in (self._ft_out_vr, self._ft_in_vr, self._ft_buf))
         seed = ctypes.addressof(self._ft_seed)
-        # one call per pair (a unit seed on input j, unknown output j): the diagonal of dF/dv
+        # the diagonal of dF/dv: one call (unit seeds on the inputs) per run of pairs whose
+        # forces do not depend on each other's rates (cosim/fmi/feedthrough.py), else per pair
+        sizes = (
+            feedthrough_groups(outputs, inputs, declared_dependencies(self.model_description)) if batched else [1] * n
+        )
+        self._ft_groups = (c_int * max(len(sizes), 1))(*sizes)
+        starts = [sum(sizes[:g]) for g in range(len(sizes))]
         self._args_ft = [
-            (self._component, out0 + j * size_vr, 1, in0 + j * size_vr, 1, seed, buf0 + j * size_real) for j in range(n)
+            (self._component, out0 + j * size_vr, m, in0 + j * size_vr, m, seed, buf0 + j * size_real)
+            for j, m in zip(starts, sizes, strict=True)
         ]
 
     def get_feedthrough(self) -> None:
@@ -574,6 +583,7 @@ class FmuSlave:
                 ft_out_vr=ctypes.addressof(self._ft_out_vr),
                 ft_in_vr=ctypes.addressof(self._ft_in_vr),
                 ft_seed=ctypes.addressof(self._ft_seed),
+                ft_groups=ctypes.addressof(self._ft_groups),
                 feedthrough=ctypes.addressof(self._ft_buf),
             )
         if self.input_derivative_names:

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.errors import CosimError, StepDiscarded
+from cosim.fmi.feedthrough import declared_dependencies, feedthrough_groups
 from cosim.fmi.slave import check_range, lookup_variable
 
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
@@ -472,7 +473,7 @@ class Fmu3Slave:
         """The FMU answers fmi3GetDirectionalDerivative (providesDirectionalDerivatives)."""
         return self._provides_derivatives
 
-    def bind_feedthrough(self, outputs: list[str], inputs: list[str]) -> None:
+    def bind_feedthrough(self, outputs: list[str], inputs: list[str], batched: bool = True) -> None:
         """FmuSlave.bind_feedthrough: the pairs (output j, input j) of ``get_feedthrough``, Float64."""
         pairs = [
             (self.variable(o, ("output",), "output"), self.variable(i, ("input",), "input"))
@@ -486,14 +487,20 @@ class Fmu3Slave:
         n = len(pairs)
         self._ft_out_vr = (c_uint32 * n)(*[o.valueReference for o, _ in pairs])
         self._ft_in_vr = (c_uint32 * n)(*[i.valueReference for _, i in pairs])
-        self._ft_seed = (c_double * 1)(1.0)
+        self._ft_seed = (c_double * max(n, 1))(*([1.0] * max(n, 1)))
         self._ft_buf = (c_double * n)()
         self.feedthrough = np.ctypeslib.as_array(self._ft_buf) if n else np.zeros(0)
         out0, in0, buf0 = (ctypes.addressof(a) for a in (self._ft_out_vr, self._ft_in_vr, self._ft_buf))
         seed, size_vr, size_real = ctypes.addressof(self._ft_seed), ctypes.sizeof(c_uint32), ctypes.sizeof(c_double)
+        # one call per run of pairs the dependencies keep apart (cosim/fmi/feedthrough.py)
+        sizes = (
+            feedthrough_groups(outputs, inputs, declared_dependencies(self.model_description)) if batched else [1] * n
+        )
+        self._ft_groups = (c_int * max(len(sizes), 1))(*sizes)
+        starts = [sum(sizes[:g]) for g in range(len(sizes))]
         self._args_ft = [
-            (self._component, out0 + j * size_vr, 1, in0 + j * size_vr, 1, seed, 1, buf0 + j * size_real, 1)
-            for j in range(n)
+            (self._component, out0 + j * size_vr, m, in0 + j * size_vr, m, seed, m, buf0 + j * size_real, m)
+            for j, m in zip(starts, sizes, strict=True)
         ]
 
     def get_feedthrough(self) -> None:
@@ -682,6 +689,7 @@ class Fmu3Slave:
                     "ft_out_vr": ctypes.addressof(self._ft_out_vr),
                     "ft_in_vr": ctypes.addressof(self._ft_in_vr),
                     "ft_seed": ctypes.addressof(self._ft_seed),
+                    "ft_groups": ctypes.addressof(self._ft_groups),
                     "feedthrough": ctypes.addressof(self._ft_buf),
                 }
                 if self.feedthrough.size

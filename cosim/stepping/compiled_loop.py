@@ -143,6 +143,7 @@ class CompiledLoop:
             L.ft_out_vr = ffi.cast("unsigned int *", fmu["ft_out_vr"])
             L.ft_in_vr = ffi.cast("unsigned int *", fmu["ft_in_vr"])
             L.ft_seed = ffi.cast("double *", fmu["ft_seed"])
+            L.ft_groups = ffi.cast("int *", fmu["ft_groups"])
             L.D = ffi.cast("double *", fmu["feedthrough"])
             for field in ("w_k", "w_km1", "dw", "D_min", "D_max", "mech_work"):
                 setattr(L, field, ptr(getattr(state, field)))

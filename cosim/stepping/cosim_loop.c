@@ -215,9 +215,11 @@ static int macro_step(hc_cosim_loop *L, mbs_data *d, const mbs_model *m, double 
     if (L->jacobian) {
         for (int j = 0; j < na; j++) L->w_km1[j] = L->w_k[j];
         fmu_rate(L, v_in, H, L->w_k);
-        for (int j = 0; j < na; j++)   /* D at t_k+1 */
-            FMU_CALL(HC_CALL_DIRECTIONAL, L->get_directional(L->component, L->ft_out_vr + j, 1, L->ft_in_vr + j, 1,
+        for (int g = 0, j = 0; j < na; j += L->ft_groups[g++]) {   /* D at t_k+1 */
+            const size_t m = (size_t)L->ft_groups[g];
+            FMU_CALL(HC_CALL_DIRECTIONAL, L->get_directional(L->component, L->ft_out_vr + j, m, L->ft_in_vr + j, m,
                                                              L->ft_seed, L->D + j));
+        }
         for (int j = 0; j < na; j++) {   /* within +- D_max (numpy's maximum, then minimum) */
             L->D[j] = L->D[j] > L->D_min[j] ? L->D[j] : L->D_min[j];
             L->D[j] = L->D[j] < L->D_max[j] ? L->D[j] : L->D_max[j];

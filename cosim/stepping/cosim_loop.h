@@ -98,12 +98,14 @@ typedef struct {
     int no_set_prior;               /* fmi2DoStep's noSetFMUStatePriorToCurrentPoint for a step no
                                        correction rolls back: 0 while a rollback point is kept */
     /* the interface Jacobian (schemes.py): D_j = dF_j/dv_j read after every step (one
-     * fmi2GetDirectionalDerivative per pair ft_out_vr[j], ft_in_vr[j], seed *ft_seed), the
-     * mechanics' drive dampers D_j about the rate w_k the FMU's forces belong to */
+     * fmi2GetDirectionalDerivative per run of ft_groups[g] consecutive pairs ft_out_vr[j..],
+     * ft_in_vr[j..], seeds ft_seed[] all 1: cosim/fmi/feedthrough.py), the mechanics' drive
+     * dampers D_j about the rate w_k the FMU's forces belong to */
     int jacobian;
     hc_fmi2_directional_fn get_directional;
     const unsigned int *ft_out_vr, *ft_in_vr;
     const double *ft_seed;
+    const int *ft_groups;
     double *D, *w_k, *w_km1, *dw;   /* [n_act] each */
     const double *D_min, *D_max;    /* [n_act] the limits of D (schemes.py, read_feedthrough) */
     double *mech_work;              /* [n_act] the work on the mechanics, summed (without corrections) */
