@@ -17,8 +17,9 @@ Checks (each problem is one line naming the file or symbol):
 - the binary exports all the FMI 2.0 functions of its interfaces; ours: only fmi2*
   symbols, needing only libc/libm (read from the ELF dynamic section here, no readelf
   needed), carrying the GUID of modelDescription.xml (built together);
-- ModelStructure dependencies name variables, an output's or a derivative's only inputs
-  and continuous states, with as many dependenciesKind of the standard's kinds;
+- ModelStructure dependencies name variables, an output's or a derivative's only inputs,
+  continuous states, the independent variable or tunable parameters, with as many
+  dependenciesKind of the standard's kinds;
 - sources/ holds every listed SourceFile; ours: some are listed, with every header they include;
 - ours: documentation/index.html exists;
 - ours: loading the binary: a wrong GUID is refused at fmi2Instantiate, the right
@@ -217,9 +218,19 @@ def _smoke_test(unzipdir: Path, model_description) -> list[str]:
 DEPENDENCY_KINDS = {"dependent", "constant", "fixed", "tunable", "discrete"}
 
 
+def _known(v, is_state: bool) -> bool:
+    """A known an output or a derivative may depend on (FMI 2.0.4 2.2.8, FMI 3.0 2.4.8)."""
+    causality = v.get("causality", "local")
+    return (
+        is_state
+        or causality in ("input", "independent")
+        or (causality == "parameter" and v.get("variability") == "tunable")
+    )
+
+
 def check_dependencies(xml: bytes) -> list[str]:
     """ModelStructure dependencies (FMI 2.0 by 1-based index, FMI 3.0 by value reference): each
-    names a variable; an Output's or a derivative's only inputs and continuous states; no
+    names a variable; an Output's or a derivative's only knowns (_known); no
     repeats; dependenciesKind only beside dependencies, as long, with the standard's kinds."""
     import xml.etree.ElementTree as ET
 
@@ -255,12 +266,11 @@ def check_dependencies(xml: bytes) -> list[str]:
             v = variables.get(ref)
             if v is None:
                 problems.append(f"{where}: dependency {ref} names no variable")
-            elif (
-                kind not in ("InitialUnknowns", "InitialUnknown")
-                and v.get("causality") != "input"
-                and ref not in states
-            ):
-                problems.append(f"{where}: dependency {v.get('name')} is neither an input nor a continuous state")
+            elif kind not in ("InitialUnknowns", "InitialUnknown") and not _known(v, ref in states):
+                problems.append(
+                    f"{where}: dependency {v.get('name')} is no input, continuous state, independent "
+                    "variable or tunable parameter"
+                )
     return problems
 
 

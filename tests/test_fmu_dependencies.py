@@ -151,7 +151,7 @@ def test_validate_refuses_wrong_dependencies(version):
         if 'causality="parameter"' in r
     )
     problems = check_dependencies(xml.replace(first.group(0), f'dependencies="{ref}', 1).encode())
-    assert any("neither an input nor a continuous state" in p for p in problems), problems
+    assert any("is no input, continuous state" in p for p in problems), problems
     problems = check_dependencies(xml.replace('dependenciesKind="dependent ', 'dependenciesKind="', 1).encode())
     assert any("dependenciesKind for" in p for p in problems), problems
 
