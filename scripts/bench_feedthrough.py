@@ -4,7 +4,8 @@ per actuator against one call per run of actuators the ModelStructure dependenci
 
 Both ways read the same numbers (checked bit for bit here at every step); the record is the
 time of one read each way (median over repeats, of many reads each, in the same process,
-interleaved) and their ratio.
+interleaved; CPU time of this process, so the other jobs of a shared machine count less) and
+their ratio.
 
     python scripts/bench_feedthrough.py        # writes scripts/results/bench_feedthrough.json
 """
@@ -18,7 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from bench_common import RESULTS, machine, median_time
+from bench_common import RESULTS, machine
 
 from cosim.fmi.slaves import make_slave
 from fmu_build.build import build_fmu
@@ -31,7 +32,7 @@ CIRCUITS = {
     ),
     "jib": ("jib-hydraulics", ["lift", "tilt"], {"lift.u": 5.0, "tilt.u": -3.0}),
 }
-READS, REPEATS = 200, 7
+READS, REPEATS = 300, 9
 
 
 def measure(fmu: Path, actuators: list[str], commands: dict[str, float]) -> dict:
@@ -56,13 +57,13 @@ def measure(fmu: Path, actuators: list[str], commands: dict[str, float]) -> dict
         assert np.array_equal(slaves[False].feedthrough, slaves[True].feedthrough), (fmu.name, k)
         assert np.all(slaves[False].feedthrough != 0.0)
 
-    def reads(s):
-        return lambda: [s.get_feedthrough() for _ in range(READS)]
-
-    times = {False: [], True: []}
+    times: dict[bool, list[float]] = {False: [], True: []}
     for _ in range(REPEATS):  # interleaved against the other jobs of the machine
         for b, s in slaves.items():
-            times[b].append(median_time(reads(s), 1) / READS)
+            t0 = time.process_time()
+            for _ in range(READS):
+                s.get_feedthrough()
+            times[b].append((time.process_time() - t0) / READS)
     per_pair, batched = (float(np.median(times[b])) for b in (False, True))
     for s in slaves.values():
         s.close()
@@ -84,7 +85,7 @@ def main() -> int:
                 fmu = build_fmu(model, Path(tmp) / f"{key}{version}", fmi_version=version)
                 rows[f"{key} FMI {version}.0"] = measure(fmu, actuators, commands)
     table = [
-        "| FMU | actuators | calls (per pair / batched) | per pair [us] | batched [us] | ratio |",
+        "| FMU | actuators | calls (per pair / batched) | per pair [us CPU] | batched [us CPU] | ratio |",
         "|---|---|---|---|---|---|",
     ] + [
         f"| {k} | {r['actuators']} | {r['calls_per_pair']} / {r['calls_batched']} | {r['per_pair_us']:.2f} | "
