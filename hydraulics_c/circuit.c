@@ -455,19 +455,32 @@ static void algebraic_rates(const ModelData *m, const CircuitPlan *plan, const d
         for (int i = 0; i < g.n_comps; i++) {
             const int c = g.comps[i];
             const CircuitComponent *cc = &circuit_components[c];
+            const int n_states = cc->type->n_states;
             ComponentIO io;
             ComponentJacobian P;
             double p[CIRCUIT_MAX_PORTS];
-            component_partials(m, c, pt, xt, u, dxs, ys, &io, &P, p);
+            int moving = 0; /* its states move: their flow partials are needed (its jacobian) */
+            for (int s = 0; s < n_states; s++) moving |= dx[cc->x + s] != 0.0;
+            evaluate_component(m, c, pt, xt, u, dxs, ys, &io, 1);
+            if (moving) { /* only dq_dx is read here: the one block its jacobian must find zeroed */
+                memset(P.dq_dx, 0, sizeof P.dq_dx);
+                for (int k = 0; k < cc->type->n_ports; k++) {
+                    const int n = cc->port_node[k];
+                    p[k] = n == CIRCUIT_TANK ? m->g.tank_pressure : pt[n];
+                }
+                io.p = p;
+                cc->type->jacobian(&io, &P);
+            }
             for (int k = 0; k < cc->type->n_ports; k++) {
                 const int row = row_of(&g, cc->port_node[k]);
                 if (row < 0) continue;
                 for (int l = 0; l < cc->type->n_ports; l++) {
                     const int j = cc->port_node[l], col = row_of(&g, j);
-                    if (col >= 0) J[row * ng + col] += P.dq_dp[k][l];
-                    else if (j >= 0) r[row] -= P.dq_dp[k][l] * w[j];
+                    if (col >= 0) J[row * ng + col] += io.dq_dp[k][l];
+                    else if (j >= 0) r[row] -= io.dq_dp[k][l] * w[j];
                 }
-                for (int s = 0; s < cc->type->n_states; s++) r[row] -= P.dq_dx[k][s] * dx[cc->x + s];
+                if (moving)
+                    for (int s = 0; s < n_states; s++) r[row] -= P.dq_dx[k][s] * dx[cc->x + s];
             }
         }
         const int ok = solve_linear(ng, J, r);
