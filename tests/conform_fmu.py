@@ -51,9 +51,11 @@ MODEL_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 """
 
 
-def build_hand_written_fmu(folder: Path, source: Path, description: str, name: str) -> Path:
+def build_hand_written_fmu(folder: Path, source: Path, description: str, name: str, fmi3: bool = False) -> Path:
     """An FMU of one hand-written C file: compiled for this platform with fmpy's FMI 2.0 headers
-    and tests/models_common (the shared boilerplate), zipped with its modelDescription and source."""
+    and tests/models_common (the shared boilerplate), zipped with its modelDescription and source.
+    With ``fmi3`` the source is FMI 3.0 C (fmpy's FMI 3.0 headers, the same folder) and the binary
+    goes in the folder of the FMI 3.0 platform tuple (x86_64-linux)."""
     import fmpy
 
     cc = shutil.which("cc") or shutil.which("gcc")
@@ -68,9 +70,11 @@ def build_hand_written_fmu(folder: Path, source: Path, description: str, name: s
     fmu = folder / name
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("modelDescription.xml", description)
-        z.write(library, f"binaries/{fmpy.platform}/{identifier}{fmpy.sharedLibraryExtension}")
+        platform = fmpy.platform_tuple if fmi3 else fmpy.platform
+        z.write(library, f"binaries/{platform}/{identifier}{fmpy.sharedLibraryExtension}")
         z.write(source, f"sources/{source.name}")
-        z.write(common / "test_fmu_common.h", "sources/test_fmu_common.h")
+        header = "test_fmu3_common.h" if fmi3 else "test_fmu_common.h"
+        z.write(common / header, f"sources/{header}")
     library.unlink()
     return fmu
 
@@ -195,3 +199,51 @@ def build_flag_spring_fmu(folder: Path, name: str = "flag_spring.fmu") -> Path:
     """flag_spring.fmu in ``folder``: the spring of flag_spring.c that counts the fmi2DoStep calls
     with noSetFMUStatePriorToCurrentPoint = fmi2True and fmi2False."""
     return build_hand_written_fmu(folder, HERE / "flag_spring.c", FLAG_SPRING_DESCRIPTION, name)
+
+
+GEAR3 = {"P": 1, "R": 2, "N": 3, "D": 4}  # conform3's declared type Gear (its fmi3SetInt64 takes these)
+I64_OFFSET = 2**32  # i64Out = i64 + I64_OFFSET
+
+CONFORM3_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="3.0" modelName="conform3" instantiationToken="{7d2e4b19-3c5a-4f81-9e06-conform30001}"
+  generationTool="a supplier's hand-written C" variableNamingConvention="flat">
+  <CoSimulation modelIdentifier="conform3" canHandleVariableCommunicationStepSize="true"
+    canGetAndSetFMUState="true" canSerializeFMUState="true"/>
+  <TypeDefinitions><EnumerationType name="Gear">{items}</EnumerationType></TypeDefinitions>
+  <DefaultExperiment startTime="0" stopTime="1" stepSize="0.01"/>
+  <ModelVariables>
+    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>
+    <Float64 name="k" valueReference="1" causality="parameter" variability="fixed" start="2"/>
+    <Float64 name="x" valueReference="2" causality="output" variability="continuous" initial="calculated"/>
+    <Float64 name="x0" valueReference="3" causality="parameter" variability="fixed" start="1"/>
+    <Int32 name="i32" valueReference="4" causality="input" variability="discrete" start="0"/>
+    <Int32 name="i32Out" valueReference="5" causality="output" variability="discrete" initial="calculated"/>
+    <Int64 name="i64" valueReference="6" causality="input" variability="discrete" start="0"/>
+    <Int64 name="i64Out" valueReference="7" causality="output" variability="discrete" initial="calculated"/>
+    <Boolean name="b" valueReference="8" causality="input" variability="discrete" start="false"/>
+    <Boolean name="bOut" valueReference="9" causality="output" variability="discrete" initial="calculated"/>
+    <String name="label" valueReference="10" causality="parameter" variability="fixed"><Start value="none"/></String>
+    <Int32 name="labelLength" valueReference="11" causality="output" variability="discrete" initial="calculated"/>
+    <Enumeration name="gear" valueReference="12" declaredType="Gear" causality="input" variability="discrete"
+      start="1"/>
+    <Enumeration name="gearOut" valueReference="13" declaredType="Gear" causality="output" variability="discrete"
+      initial="calculated"/>{extra}
+  </ModelVariables>
+  <ModelStructure>
+    <Output valueReference="2"/><Output valueReference="5" dependencies="4"/>
+    <Output valueReference="7" dependencies="6"/><Output valueReference="9" dependencies="8"/>
+    <Output valueReference="11" dependencies="10"/><Output valueReference="13" dependencies="12"/>
+    <InitialUnknown valueReference="2" dependencies="3"/><InitialUnknown valueReference="5" dependencies="4"/>
+    <InitialUnknown valueReference="7" dependencies="6"/><InitialUnknown valueReference="9" dependencies="8"/>
+    <InitialUnknown valueReference="11" dependencies="10"/><InitialUnknown valueReference="13" dependencies="12"/>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+
+
+def build_conform3_fmu(folder: Path, name: str = "conform3.fmu", extra: str = "") -> Path:
+    """conform3.fmu in ``folder``: the FMI 3.0 Co-Simulation FMU of conform3.c; ``extra``
+    (variable elements) is added to its ModelVariables as it is (the variants the master refuses)."""
+    items = "".join(f'<Item name="{n}" value="{v}"/>' for n, v in GEAR3.items())
+    description = CONFORM3_DESCRIPTION.replace("{items}", items).replace("{extra}", extra)
+    return build_hand_written_fmu(folder, HERE / "conform3.c", description, name, fmi3=True)

@@ -17,6 +17,13 @@ worked out by hand from the standard's text.
 The machine's step loops (compiled and Python) are checked on the stair spring of
 tests/models_status/ with a callback standing in for fmi2DoStep that records the flag, and on
 flag_spring.c (hand-written), which counts the flags it gets in outputs the run records.
+
+tests/models_conform/conform3.c is a hand-written FMI 3.0 Co-Simulation FMU with one variable of
+each FMI 3.0 type the master imports: a Float64 state x' = -k x stepped exactly (x = x0 e^(-k t)),
+Int32, Int64 (beyond 32 bits), Boolean and Enumeration feedthroughs with a known change, and a
+String parameter whose length is an Int32 output. It runs through the master's FMI 3.0 slave
+alone and in a package where FMI 2.0 conform.fmu instances feed its inputs, against the closed
+form and fmpy.simulate_fmu; variants with an array and a clock are refused by name.
 """
 
 from __future__ import annotations
@@ -30,7 +37,15 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
-from conform_fmu import P_DEFAULT, build_bounce_fmu, build_conform_fmu, build_flag_spring_fmu
+from conform_fmu import (
+    GEAR3,
+    I64_OFFSET,
+    P_DEFAULT,
+    build_bounce_fmu,
+    build_conform3_fmu,
+    build_conform_fmu,
+    build_flag_spring_fmu,
+)
 from test_ssp_import import write_ssp
 
 import cosim
@@ -940,6 +955,153 @@ def test_a_model_exchange_fmu_rolls_back_through_its_fmu_state(bounce_fmu):
         for k in range(60, 80):
             s.do_step(k * 0.01, 0.01)
         assert s.get_real(["v"])[0] > 0 and s.get_real(["h"])[0] > h_before
+
+
+# ---- FMI 3.0 Co-Simulation: every imported type, on a hand-written FMU --------------------
+
+K3, X03 = 3.0, 2.0  # the bound rate and initial value, not the FMU's defaults (2 and 1)
+
+
+@pytest.fixture(scope="module")
+def conform3_fmu(tmp_path_factory):
+    return build_conform3_fmu(tmp_path_factory.mktemp("conform3"))
+
+
+def test_an_fmi3_fmu_takes_and_gives_every_imported_type_through_the_slave(conform3_fmu):
+    """The master's FMI 3.0 slave alone: parameters and inputs of each type set by name, the typed
+    outputs read back through the FMI 2.0 named calls the rest of the master makes, the state
+    against the closed form x0 e^(-k t), and an FMU-state rollback repeating the steps exactly."""
+    from cosim.fmi.slave3 import Fmu3Slave
+
+    big = 2**40 + 5  # an Int64 no Int32 holds
+    with Fmu3Slave(conform3_fmu, "t") as s:
+        assert s.fmi3_types["i64"] == "Int64" and s.fmi3_types["gear"] == "Enumeration"
+        s.set_parameters(
+            {"k": K3, "x0": X03, "label": "pressure", "i32": -7, "i64": big, "b": True, "gear": GEAR3["D"]}
+        )
+        s.bind([], ["x"])
+        s.initialize(0.0, 1.0)
+        vr = {n: s.variable(n).valueReference for n in ("i32Out", "i64Out", "labelLength", "gearOut", "bOut")}
+        assert s.fmu.getInteger([vr["i32Out"], vr["labelLength"]]) == [-7 + 1, len("pressure")]
+        assert s.fmu.getInteger([vr["i64Out"]]) == [big + I64_OFFSET]  # 64 bits through
+        assert s.fmu.getInteger([vr["gearOut"]]) == [GEAR3["D"]] and s.fmu.getBoolean([vr["bOut"]]) == [False]
+        s.fmu.setInteger([s.variable("i64").valueReference], [-big])
+        s.fmu.setBoolean([s.variable("b").valueReference], [False])
+        assert s.fmu.getInteger([vr["i64Out"]]) == [I64_OFFSET - big] and s.fmu.getBoolean([vr["bOut"]]) == [True]
+        h, rows = 0.01, []
+        for n in range(10):
+            s.do_step(n * h, h)
+            s.get_outputs()
+            rows.append(s.outputs[0])
+            if n == 4:
+                s.save_state(0)
+        t = h * np.arange(1, 11)
+        np.testing.assert_allclose(rows, X03 * np.exp(-K3 * t), rtol=1e-13, atol=0)
+        s.restore_state(0)
+        s.release_state(0)
+        redo = []
+        for n in range(5, 10):
+            s.do_step(n * h, h)
+            s.get_outputs()
+            redo.append(s.outputs[0])
+        assert redo == rows[5:]  # bit for bit
+    with Fmu3Slave(conform3_fmu, "t") as s, pytest.raises(cosim.CosimError, match=r"refused gear = 9"):
+        s.set_parameters({"gear": 9})  # no item of Gear: the FMU's fmi3SetInt64 refuses it
+
+
+def mixed_system() -> str:
+    """conform3 (FMI 3.0) fed by FMI 2.0 conform instances: c.kOut = 7 into the Int32 and Int64
+    inputs, c.bOut = true into the Boolean, and g's Enumeration output (item R of GEAR_B, value 3)
+    into the Enumeration gear (R of conform3's Gear, value 2)."""
+    three = (
+        "i32 input Integer; i64 input Integer; b input Boolean; gear input Enumeration; x output Real; "
+        "i32Out output Integer; i64Out output Integer; bOut output Boolean; labelLength output Integer; "
+        "gearOut output Enumeration"
+    )
+    return (
+        '<ssd:System name="top"><ssd:Elements>'
+        + conform(
+            "c", "kOut output Integer; bOut output Boolean", values(("k", "Integer", 7), ("b", "Boolean", "true"))
+        )
+        + conform("g", "kOut output Enumeration", values(("k", "Enumeration", "R"))).replace(
+            "resources/conform.fmu", "resources/b.fmu"
+        )
+        + conform("t", three, values(("k", "Real", K3), ("x0", "Real", X03))).replace(
+            "resources/conform.fmu", "resources/conform3.fmu"
+        )
+        + "</ssd:Elements><ssd:Connections>"
+        + connection("c.kOut", "t.i32")
+        + connection("c.kOut", "t.i64")
+        + connection("c.bOut", "t.b")
+        + connection("g.kOut", "t.gear")
+        + "</ssd:Connections></ssd:System>"
+    )
+
+
+@pytest.mark.parametrize("isolate", ["never", "always"])
+def test_fmi2_integer_boolean_and_enumeration_outputs_feed_an_fmi3_fmu_as_fmpy_runs_it(
+    conform_fmu, conform3_fmu, gear_fmus, tmp_path, monkeypatch, isolate
+):
+    monkeypatch.setenv("HYDROCOSIM_ISOLATE", isolate)
+    fmus = {"resources/b.fmu": gear_fmus["resources/b.fmu"], "resources/conform3.fmu": conform3_fmu}
+    r = run_ssp(ssd_package(tmp_path, conform_fmu, mixed_system(), fmus=fmus), tmp_path / "out")
+    assert r.error is None
+    t = r.data["time"]
+    assert t[0] == 0.0 and math.isclose(t[-1], STOP)
+    np.testing.assert_allclose(r.data["t.x"], X03 * np.exp(-K3 * t), rtol=1e-13, atol=0)
+    # by hand: i32 = i64 = 7, b = true, gear = R (2 in Gear, where GEAR_B's R is 3)
+    expected = {"t.i32Out": 8, "t.i64Out": 7 + I64_OFFSET, "t.bOut": 0.0, "t.gearOut": GEAR3["R"], "t.labelLength": 4}
+    for column, value in expected.items():
+        assert np.all(r.data[column] == value), column
+    assert GEAR_B["R"] != GEAR3["R"] and np.all(r.data["g.kOut"] == GEAR_B["R"])  # by name, not by value
+    ref = fmpy.simulate_fmu(
+        str(conform3_fmu),
+        start_values={"k": K3, "x0": X03, "i32": 7, "i64": 7, "b": True, "gear": GEAR3["R"]},
+        output_interval=H,
+        stop_time=STOP,
+    )
+    np.testing.assert_allclose(ref["time"], t, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(r.data["t.x"], ref["x"], rtol=1e-14, atol=0)
+    for name in ("i32Out", "i64Out", "bOut", "gearOut", "labelLength"):
+        np.testing.assert_array_equal(r.data[f"t.{name}"], ref[name].astype(float), err_msg=name)
+
+
+REFUSED3 = {
+    "array": (
+        '\n    <Float64 name="gains" valueReference="20" causality="parameter" variability="fixed" start="1 2 3">'
+        '<Dimension start="3"/></Float64>',
+        "'gains' is an array variable",
+    ),
+    "clock": (
+        '\n    <Clock name="tick" valueReference="21" causality="input" intervalVariability="triggered"/>',
+        "'tick' is a clock",
+    ),
+    "clocked variable": (
+        '\n    <Int32 name="count" valueReference="22" causality="output" variability="discrete" clocks="21"/>'
+        '\n    <Clock name="tick" valueReference="21" causality="input" intervalVariability="triggered"/>',
+        "'count' is a clocked variable",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", REFUSED3)
+def test_an_fmi3_array_or_clock_is_refused_naming_the_variable(conform_fmu, tmp_path, capsys, case):
+    from cosim.fmi.worker import open_slave
+
+    extra, message = REFUSED3[case]
+    bad = build_conform3_fmu(tmp_path, extra=extra)
+    with pytest.raises(cosim.CosimError, match=message):
+        open_slave(bad)
+    system = (
+        '<ssd:System name="top"><ssd:Elements>'
+        + conform("t", "x output Real").replace("resources/conform.fmu", "resources/conform3.fmu")
+        + "</ssd:Elements></ssd:System>"
+    )
+    path = ssd_package(tmp_path, conform_fmu, system, fmus={"resources/conform3.fmu": bad})
+    code = cosim_main(["run", "--ssp", str(path), "--no-plots", "--no-progress", "-o", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and message in err and "Traceback" not in err, err
+    assert not (tmp_path / "out").exists()
 
 
 def test_the_conformance_table_lists_every_case():
