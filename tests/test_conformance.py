@@ -967,6 +967,32 @@ def conform3_fmu(tmp_path_factory):
     return build_conform3_fmu(tmp_path_factory.mktemp("conform3"))
 
 
+def test_the_fmi3_fmu_passes_the_fmi3_schema_and_the_validators(conform3_fmu, tmp_path):
+    from fmpy.validation import validate_fmu as fmpy_validate
+
+    from fmu_build.validate import validate_fmu
+
+    md = fmpy.read_model_description(str(conform3_fmu), validate=True)  # the FMI 3.0 XSD, then fmpy's checks
+    assert md.fmiVersion == "3.0" and {v.type for v in md.modelVariables} == {
+        "Float64",
+        "Int32",
+        "Int64",
+        "Boolean",
+        "String",
+        "Enumeration",
+    }
+    assert fmpy_validate(str(conform3_fmu)) == []
+    assert validate_fmu(conform3_fmu) == []  # with its smoke test: the binary instantiates and steps
+    # the checks can fail: an Enumeration without its declared type is no FMI 3.0
+    bad = build_conform3_fmu(
+        tmp_path,
+        extra='\n    <Enumeration name="loose" valueReference="30" causality="parameter" '
+        'variability="fixed" start="1"/>',
+    )
+    with pytest.raises(Exception, match="declaredType"):
+        fmpy.read_model_description(str(bad), validate=True)
+
+
 def test_an_fmi3_fmu_takes_and_gives_every_imported_type_through_the_slave(conform3_fmu):
     """The master's FMI 3.0 slave alone: parameters and inputs of each type set by name, the typed
     outputs read back through the FMI 2.0 named calls the rest of the master makes, the state
