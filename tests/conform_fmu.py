@@ -227,15 +227,18 @@ CONFORM3_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
     <Enumeration name="gear" valueReference="12" declaredType="Gear" causality="input" variability="discrete"
       start="1"/>
     <Enumeration name="gearOut" valueReference="13" declaredType="Gear" causality="output" variability="discrete"
-      initial="calculated"/>{extra}
+      initial="calculated"/>
+    <Int32 name="steps" valueReference="14" causality="output" variability="discrete" initial="calculated"/>{extra}
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="2"/><Output valueReference="5" dependencies="4"/>
     <Output valueReference="7" dependencies="6"/><Output valueReference="9" dependencies="8"/>
     <Output valueReference="11" dependencies="10"/><Output valueReference="13" dependencies="12"/>
+    <Output valueReference="14" dependencies=""/>
     <InitialUnknown valueReference="2" dependencies="3"/><InitialUnknown valueReference="5" dependencies="4"/>
     <InitialUnknown valueReference="7" dependencies="6"/><InitialUnknown valueReference="9" dependencies="8"/>
     <InitialUnknown valueReference="11" dependencies="10"/><InitialUnknown valueReference="13" dependencies="12"/>
+    <InitialUnknown valueReference="14" dependencies=""/>
   </ModelStructure>
 </fmiModelDescription>
 """

@@ -1031,6 +1031,7 @@ def test_an_fmi3_fmu_takes_and_gives_every_imported_type_through_the_slave(confo
             s.get_outputs()
             redo.append(s.outputs[0])
         assert redo == rows[5:]  # bit for bit
+        assert s.fmu.getInteger([s.variable("steps").valueReference]) == [10]  # restored with the state
     with Fmu3Slave(conform3_fmu, "t") as s, pytest.raises(cosim.CosimError, match=r"refused gear = 9"):
         s.set_parameters({"gear": 9})  # no item of Gear: the FMU's fmi3SetInt64 refuses it
 
@@ -1042,7 +1043,7 @@ def mixed_system() -> str:
     three = (
         "i32 input Integer; i64 input Integer; b input Boolean; gear input Enumeration; x output Real; "
         "i32Out output Integer; i64Out output Integer; bOut output Boolean; labelLength output Integer; "
-        "gearOut output Enumeration"
+        "gearOut output Enumeration; steps output Integer"
     )
     return (
         '<ssd:System name="top"><ssd:Elements>'
@@ -1088,8 +1089,35 @@ def test_fmi2_integer_boolean_and_enumeration_outputs_feed_an_fmi3_fmu_as_fmpy_r
     )
     np.testing.assert_allclose(ref["time"], t, rtol=0, atol=1e-15)
     np.testing.assert_allclose(r.data["t.x"], ref["x"], rtol=1e-14, atol=0)
-    for name in ("i32Out", "i64Out", "bOut", "gearOut", "labelLength"):
+    for name in ("i32Out", "i64Out", "bOut", "gearOut", "labelLength", "steps"):
         np.testing.assert_array_equal(r.data[f"t.{name}"], ref[name].astype(float), err_msg=name)
+
+
+@pytest.mark.parametrize("scheme", ["jacobi", "gauss-seidel"])
+def test_an_fmi3_counter_goes_to_fmi2_and_back_with_the_schemes_delays(conform_fmu, conform3_fmu, tmp_path, scheme):
+    # t.steps (FMI 3.0 Int32) = n at t_n -> c.k (FMI 2.0 Integer) -> c.kOut -> u.i64 (FMI 3.0 Int64),
+    # in document order t, c, u. By hand from docs/ssp.md: jacobi carries the sources' values at
+    # t_k into the step to t_k+1, one step per link (c.kOut = n - 1, u.i64 = n - 2, both from 0 up);
+    # gauss-seidel feeds each just before its step from the sources already at t_k+1 (both n).
+    three = "conform3.fmu"
+    system = (
+        '<ssd:System name="top"><ssd:Elements>'
+        + conform("t", "steps output Integer").replace("conform.fmu", three)
+        + conform("c", "k input Integer; kOut output Integer")
+        + conform("u", "i64 input Integer; i64Out output Integer").replace("conform.fmu", three)
+        + "</ssd:Elements><ssd:Connections>"
+        + connection("t.steps", "c.k")
+        + connection("c.kOut", "u.i64")
+        + "</ssd:Connections></ssd:System>"
+    )
+    path = ssd_package(tmp_path, conform_fmu, system, fmus={f"resources/{three}": conform3_fmu})
+    r = run_ssp(path, tmp_path / "out", scheme=scheme)
+    assert r.error is None
+    n = np.arange(len(r.data["time"]))
+    assert len(n) == round(STOP / H) + 1 and np.array_equal(r.data["t.steps"], n)
+    lag = 1 if scheme == "jacobi" else 0
+    assert np.array_equal(r.data["c.kOut"], np.maximum(n - lag, 0))
+    assert np.array_equal(r.data["u.i64Out"], np.maximum(n - 2 * lag, 0) + float(I64_OFFSET))
 
 
 REFUSED3 = {

@@ -5,8 +5,9 @@
  *   at every communication point (the exact solution, whatever the step);
  *   i32Out = i32 + 1 (Int32), i64Out = i64 + 2^32 (Int64: beyond 32 bits), bOut = !b (Boolean),
  *   gearOut = gear (Enumeration of the declared type Gear), feedthroughs of the inputs as last set;
- *   labelLength = strlen(label) (Int32), the String parameter's echo.
- * fmi3Get/SetFMUState save and restore x and the time; the serialized state is the same bytes.
+ *   labelLength = strlen(label) (Int32), the String parameter's echo;
+ *   steps (Int32) counts the fmi3DoStep calls since initialization: n at t0 + n h.
+ * fmi3Get/SetFMUState save and restore x, the time and steps; the serialized state is the same bytes.
  * The calls of what the description offers none of (Model Exchange, Scheduled Execution, clocks,
  * Binary) are tests/models_common/test_fmu3_common.h's, which refuse. */
 #include <math.h>
@@ -15,11 +16,12 @@
 #include "fmi3Functions.h"
 
 enum { VR_TIME, VR_K, VR_X, VR_X0, VR_I32, VR_I32_OUT, VR_I64, VR_I64_OUT, VR_B, VR_B_OUT, VR_LABEL, VR_LABEL_LENGTH,
-       VR_GEAR, VR_GEAR_OUT };
+       VR_GEAR, VR_GEAR_OUT, VR_STEPS };
 #define I64_OFFSET 4294967296LL
 
 typedef struct {
     double x, time;
+    fmi3Int32 steps;
 } State;
 
 typedef struct {
@@ -65,6 +67,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean tol_on, fmi3F
 fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
     Instance *inst = c;
     inst->s.x = inst->x0;
+    inst->s.steps = 0;
     return fmi3OK;
 }
 fmi3Status fmi3EnterEventMode(fmi3Instance c) { (void)c; return fmi3Error; }
@@ -114,6 +117,7 @@ fmi3Status fmi3GetInt32(ARGS(fmi3Int32)) {
         if (vr[i] == VR_I32) v[i] = inst->i32;
         else if (vr[i] == VR_I32_OUT) v[i] = inst->i32 + 1;
         else if (vr[i] == VR_LABEL_LENGTH) v[i] = (fmi3Int32)strlen(inst->label);
+        else if (vr[i] == VR_STEPS) v[i] = inst->s.steps;
         else return fmi3Error;
     }
     return fmi3OK;
@@ -190,6 +194,7 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
     (void)t; (void)no_set_prior;
     inst->s.x *= exp(-inst->k * h); /* the exact solution of x' = -k x over the step */
     inst->s.time += h;
+    inst->s.steps += 1;
     *event_needed = fmi3False;
     *terminate = fmi3False;
     *early = fmi3False;
