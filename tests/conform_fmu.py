@@ -1,5 +1,5 @@
-"""Build the hand-written conformance FMU of tests/models_conform/ (no fmu_build code: it
-stands for an FMU from another tool) with the system C compiler and fmpy's FMI 2.0 headers."""
+"""Build the hand-written conformance FMUs of tests/models_conform/ (no fmu_build code: they
+stand for FMUs from another tool) with the system C compiler and fmpy's FMI 2.0 or 3.0 headers."""
 
 from __future__ import annotations
 

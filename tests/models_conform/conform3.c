@@ -1,4 +1,4 @@
-/* A hand-written FMI 3.0 Co-Simulation FMU for the conformance tests (tests/test_conformance3.py):
+/* A hand-written FMI 3.0 Co-Simulation FMU for the conformance tests (tests/test_conformance.py):
  * no fmu_build code, it stands for an FMU from another tool, one variable of each FMI 3.0 type
  * the master imports.
  *   x' = -k x, x(t0) = x0: each fmi3DoStep multiplies x by exp(-k h), so x = x0 exp(-k (t - t0))
