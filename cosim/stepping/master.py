@@ -417,6 +417,7 @@ class CoSimulation:
         on_loop_end=None,
         loop: str = "auto",
         timing: bool = False,
+        adaptive=None,
     ) -> RunResult:
         """Run for ``duration`` s at macro step H. Every recorded row goes to ``writer``;
         in memory (the RunResult) stay all rows, or with ``memory_rows`` at most that many
@@ -427,7 +428,8 @@ class CoSimulation:
         ``loop``: "auto" (the compiled loop where the scheme has one, else Python), "compiled"
         (refused where it does not apply) or "python" (the reference steps). ``timing``: the
         compiled loop also clocks its FMU calls and mechanics steps; the summary then gives
-        their µs per macro step (``split_us``: the benchmark's split)."""
+        their µs per macro step (``split_us``: the benchmark's split). ``adaptive``: a
+        cosim.stepping.adaptive.StepControl, the error-controlled macro step from H on."""
         from cosim.machine.limits import check_run_length, step_count
 
         self._last_row_time = None  # time of the last row flushed (an interrupted run ends there)
@@ -439,6 +441,10 @@ class CoSimulation:
         scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
         strategy = scheme.strategy()
         strategy.check(self)
+        if adaptive is not None:
+            from cosim.stepping.adaptive import refuse
+
+            refuse(self, scheme, loop)
         if self.system is not None and scheme.corrections:
             raise CosimError(
                 f"scheme {scheme.name}: corrections roll the FMUs back, and a system with "
@@ -459,7 +465,12 @@ class CoSimulation:
         n_steps = step_count(duration, H)
         jacobian_off = self.prepare_interface_jacobian() if scheme.interface_jacobian else None
         self.stable_step = self.check_stable_step(H, scheme)
-        steps = MachineRun(
+        runner, extra = MachineRun, {}
+        if adaptive is not None:
+            from cosim.stepping.adaptive import AdaptiveRun
+
+            runner, extra = AdaptiveRun, {"control": adaptive.resolve(self, H, duration), "duration": duration}
+        steps = runner(
             self,
             commands,
             H,
@@ -477,6 +488,7 @@ class CoSimulation:
             timing=timing,
             chunk_steps=CHUNK_STEPS,
             block_time=BLOCK_TIME,
+            **extra,
         )
         try:
             result = steps.run(RunResult, on_loop_end, ignored)
@@ -641,8 +653,9 @@ class CoSimulation:
 def format_summary(summary: dict) -> str:
     lines = [
         f"simulated {summary['simulated_time_s']:.4g} s in {summary['wall_time_s']:.3g} s wall "
-        f"({summary['real_time_factor']:.0f}× real time, {summary['us_per_macro_step']:.1f} µs per macro step "
-        f"of {summary['macro_step_s'] * 1e3:g} ms, scheme {summary['scheme']})",
+        f"({summary['real_time_factor']:.0f}× real time, {summary['us_per_macro_step']:.1f} µs per "
+        + ("accepted macro step" if summary.get("adaptive") else f"macro step of {summary['macro_step_s'] * 1e3:g} ms")
+        + f", scheme {summary['scheme']})",
         f"input: {summary['input']}",
     ]
     if "peak_pressures_bar" in summary:
@@ -663,6 +676,10 @@ def format_summary(summary: dict) -> str:
     energy = format_energy(summary.get("energy"))
     if energy:
         lines.append(energy)
+    if summary.get("adaptive"):
+        from cosim.stepping.adaptive import format_adaptive
+
+        lines.append(format_adaptive(summary["adaptive"]))
     if summary.get("stable_step"):
         st = summary["stable_step"]
         lines.append(f"stable step (estimate): {st['limit_s']:.3g} s at actuator {st['actuator']}")

@@ -130,6 +130,7 @@ class LoopState:
         mass = np.asarray(getattr(cosim, "drive_mass", np.full(na, np.inf)), float)
         self.D_max = DAMPER_LIMIT * mass / self.H
         self.D_min = -self.D_max
+        self.half_ratio = 0.5  # the extrapolant's weight (mechanics_forces)
         self.z, self.zd = sim.z, sim.zd
         self.z_save = np.empty_like(np.asarray(sim.z))
         self.zd_save = np.empty_like(np.asarray(sim.zd))
@@ -244,7 +245,7 @@ class CouplingStrategy:
             np.subtract(s.w_k, s.w_km1, out=s.dw)
             np.multiply(s.dw, s.D, out=s.dw)
             np.subtract(s.dF, s.dw, out=s.dF)
-        s.dF *= 0.5
+        s.dF *= s.half_ratio  # ½, or ½ h_k+1/h_k for a step of another length (cosim/stepping/adaptive.py)
         if self.hold_at_reversal:
             # not across a rate reversal between t_k−1 (xd_k, still last step's) and t_k
             np.multiply(s.xd, s.xd_k, out=s.rate_product)
