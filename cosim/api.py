@@ -54,6 +54,7 @@ def run_cosim(
     record=(),
     interface_jacobian: bool | None = None,
     formats=("csv",),
+    adaptive=None,
 ) -> RunResult:
     """Co-simulate a machine with its hydraulics FMU.
 
@@ -79,6 +80,9 @@ def run_cosim(
         "parquet" (with pyarrow), one or several (a sequence or "csv,mat"): results.csv,
         results.mat, results.parquet, each written in blocks as the run goes
         (cosim/output/formats.py); read any back with cosim.output.read_results.
+    adaptive: a cosim.stepping.adaptive.StepControl (rtol, atol, step bounds): the
+        error-controlled macro step from macro_step on, rows at the accepted steps
+        (docs/adaptive.md); None: the fixed macro step.
     record: FMU outputs recorded besides the binding's ``record`` (e.g. ``pump.Q`` for a
         study's energy response); names that are no FMU output (commands, mechanics
         signals: recorded anyway) or that it records already are passed over.
@@ -93,6 +97,8 @@ def run_cosim(
     duration, macro_step = check_run_length(duration, macro_step)
     if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
         raise CosimError(f"record every {record_every!r} macro steps (--record-every): must be a whole number ≥ 1")
+    if adaptive is not None:
+        adaptive.check_run(duration)
     scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
     if interface_jacobian is not None:
         scheme = dataclasses.replace(scheme, interface_jacobian=interface_jacobian)
@@ -114,6 +120,7 @@ def run_cosim(
             fmu_values,
             log,
             loop,
+            adaptive,
         )
 
 
@@ -132,6 +139,7 @@ def _run(
     fmu_values,
     log,
     loop="auto",
+    adaptive=None,
 ) -> RunResult:
     """run_cosim after its checks, inside its open envelope (cosim/run/envelope.py): the
     folder is moved into place at the end (also when the run diverged or was interrupted).
@@ -162,6 +170,7 @@ def _run(
                 memory_rows=MEMORY_ROWS if writer is not None else None,
                 on_loop_end=envelope.hold,
                 loop=loop,
+                adaptive=adaptive,
             )
         except RunInterrupted as stop:  # Ctrl-C: write what was computed, then stop the caller
             result, interrupted = stop.result, stop

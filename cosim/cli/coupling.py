@@ -24,6 +24,47 @@ def add_run_options(run) -> None:
         help="monolithic integrator: fixed-step RK4 (default), implicit trapezoidal (ALi3), or "
         "the solve_ivp Radau reference",
     )
+    add_adaptive_options(run)
+
+
+def add_adaptive_options(run) -> None:
+    """``cosim run --rtol/--atol/--min-step/--max-step``: the error-controlled macro step."""
+    run.add_argument(
+        "--rtol",
+        type=float,
+        help="error-controlled macro step: relative tolerance in (0, 1) of the interface forces' step error, "
+        "from --macro-step on, rows at the accepted steps, Python loop (docs/adaptive.md); default: the fixed step",
+    )
+    run.add_argument(
+        "--atol",
+        type=float,
+        help="with --rtol: absolute force tolerance in N, ≥ 0 (default rtol × the largest start force)",
+    )
+    run.add_argument(
+        "--min-step", type=seconds, help="with --rtol: shortest macro step in s (default 1e-3 × --macro-step)"
+    )
+    run.add_argument(
+        "--max-step",
+        type=seconds,
+        help="with --rtol: longest macro step in s (default the estimated stable step, at most the duration)",
+    )
+
+
+def step_control(args):
+    """The StepControl of ``cosim run``'s --rtol options, None without --rtol (the fixed step);
+    a bound or atol without --rtol is refused (CosimError)."""
+    from cosim.errors import CosimError
+
+    if args.rtol is None:
+        for option, value in (("--atol", args.atol), ("--min-step", args.min_step), ("--max-step", args.max_step)):
+            if value is not None:
+                raise CosimError(
+                    f"{option} is an option of the adaptive macro step: it needs --rtol (a number in (0, 1))"
+                )
+        return None
+    from cosim.stepping.adaptive import StepControl
+
+    return StepControl(args.rtol, args.atol, args.min_step, args.max_step)
 
 
 def add_commands(sub) -> None:

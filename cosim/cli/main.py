@@ -59,6 +59,7 @@ RUN_OPTION_MODES = {
     "ssp": {"ssp"},
     "coupling": {"cosim", "monolithic"},
     "fmu_timeout": {"cosim", "ssp"},
+    **dict.fromkeys(("rtol", "atol", "min_step", "max_step"), {"cosim"}),
 }
 RUN_OPTION_HINTS = {
     "fmu": "the monolithic coupling compiles the model's C sources and uses no FMU; drop --fmu or use --coupling cosim",
@@ -68,6 +69,10 @@ RUN_OPTION_HINTS = {
     "record_every": "an SSP run writes every macro step; drop it",
     "format": "an SSP run writes results.csv; drop it",
     "fmu_timeout": "the monolithic coupling runs no FMU; drop --fmu-timeout",
+    **dict.fromkeys(
+        ("rtol", "atol", "min_step", "max_step"),
+        "the adaptive macro step is a co-simulation option (rolled back through the FMU's state); drop it",
+    ),
 }
 _SSP_OWN = "the package's own system runs: --model, --fmu, --oil, --input and --set do not apply to it"
 RUN_OPTION_HINTS.update({(dest, "ssp"): _SSP_OWN for dest in ("model", "fmu", "preset", "input", "set")})
@@ -280,8 +285,10 @@ def _run(args, parser, argv) -> int:
 
         return run_command(args)
     from cosim.api import run_cosim
+    from cosim.cli.coupling import step_control
     from cosim.stepping.master import DEFAULT_SCHEME
 
+    adaptive = step_control(args)  # checked before anything is written
     result = run_cosim(
         args.model,
         fmu=args.fmu,
@@ -298,6 +305,7 @@ def _run(args, parser, argv) -> int:
         record_every=args.record_every,
         log=lambda m: print(m, file=sys.stderr),
         formats=args.format,
+        adaptive=adaptive,
     )
     return report_run(result)
 

@@ -75,10 +75,15 @@ class StepControl:
                 f"--min-step {self.min_step:g} s is above --max-step {self.max_step:g} s: it must be ≤ --max-step"
             )
 
+    def check_run(self, duration: float) -> None:
+        """Refuse bounds the run's duration cannot hold (before anything is written)."""
+        for option, value in (("--min-step", self.min_step), ("--max-step", self.max_step)):
+            if value is not None and value > duration:
+                raise CosimError(f"{option} {value:g} s: must be ≤ the run's duration {duration:g} s")
+
     def resolve(self, cosim, H: float, duration: float) -> StepControl:
         """The bounds and atol filled in (the defaults of docs/adaptive.md), checked against the run."""
-        if self.max_step is not None and self.max_step > duration:
-            raise CosimError(f"--max-step {self.max_step:g} s: must be ≤ the run's duration {duration:g} s")
+        self.check_run(duration)
         limit = (getattr(cosim, "stable_step", None) or {}).get("limit_s")
         max_step = self.max_step
         if max_step is None:
@@ -120,23 +125,31 @@ def refuse(cosim, scheme, loop: str) -> None:
 
 class StepEnergy(InterfaceEnergy):
     """The interface energy of cosim/stepping/energy.py summed per accepted step (the steps
-    differ in length, which the row formulas there do not know)."""
+    differ in length, which the row formulas there do not know); in floats, per actuator."""
 
     def __init__(self, cosim, strategy, cols, H, state) -> None:
         super().__init__(cosim, strategy, cols, H, 1, state)
         self.reason = None
+        n = len(self.names)
+        self.sums = [[0.0] * n for _ in range(4)]  # FMU work, its scale, mechanics work, piston work
 
     def add(self, rows) -> None:  # the sums come from add_step
         return
 
     def add_step(self, seen, work, row_k, row_k1, d) -> None:
-        self.fmu += seen
-        self.scale += np.abs(seen)
-        self.mech += work
+        fmu, scale, mech, piston = self.sums
+        for j, (a, b) in enumerate(zip(seen, work, strict=True)):
+            fmu[j] += a
+            scale[j] += abs(a)
+            mech[j] += b
         for i, (ca, area_a, cb, area_b) in self.pistons.items():
             p_k = row_k[ca] * area_a - row_k[cb] * area_b
             p_k1 = row_k1[ca] * area_a - row_k1[cb] * area_b
-            self.piston[i] += 0.5 * (p_k + p_k1) * d[i]
+            piston[i] += float(0.5 * (p_k + p_k1) * d[i])
+
+    def summary(self) -> dict:
+        self.fmu, self.scale, self.mech, self.piston = (np.array(x) for x in self.sums)
+        return super().summary()
 
 
 class AdaptiveRun(MachineRun):
@@ -160,7 +173,8 @@ class AdaptiveRun(MachineRun):
         rows = (getattr(cosim, "stable_step", None) or {}).get("actuators") or []
         k = np.array([r["stiffness_N_per_m"] for r in rows], float) if len(rows) == s.n_act else np.zeros(s.n_act)
         self.stiffness = np.where(np.isfinite(k) & (k > 0), k, 0.0)
-        self.compliance = np.divide(1.0, self.stiffness, out=np.zeros(s.n_act), where=self.stiffness > 0)
+        self.stiffness_list = self.stiffness.tolist()
+        self.signals = [commands.signals.get(n) for n in self.names]  # the commands, sampled per step
         self.t_now, self.rejected, self.forced, self.eps_max = self.t0, 0, 0, 0.0
         cosim.loop_used = "python"
 
@@ -201,42 +215,49 @@ class AdaptiveRun(MachineRun):
             self.work0[:] = s.mech_work
         s.half_ratio = 0.5 * h / self.h_taken[-1] if self.h_taken else 0.5
         self.F_start[:] = s.F_k
-        cmd = self.commands.sample(self.names, np.array([t]))[0] if self.names else np.zeros(0)
-        self.fill_row(self.row_k)
+        t_arr = np.array([t])
+        cmd = [float(sig.sample(t_arr)[0]) if sig is not None else 0.0 for sig in self.signals]
+        if self.energy.pistons:
+            self.fill_row(self.row_k)
         self.strategy.step(s, t, cmd)
         return self.estimate(h)
 
     def estimate(self, h: float) -> float:
-        """ε of the step just made (module text), and its energy terms kept for ``accept``."""
+        """ε of the step just made (module text), and its energy terms kept for ``accept``: per
+        actuator in floats (a few actuators: cheaper than numpy's small-array calls)."""
         s, c = self.state, self.control
-        F0, F1 = self.F_start, s.F_k
-        dx = s.x - s.x_in
-        d = self.strategy.fmu_displacement(dx, s.xd_k, h)
-        F_bar = 0.5 * (F0 + F1)
+        rtol, atol = c.rtol, c.atol
+        F0, F1, dx = self.F_start.tolist(), s.F_k.tolist(), (s.x - s.x_in).tolist()
+        d = self.strategy.fmu_displacement(s.x - s.x_in, s.xd_k, h).tolist()
         if s.jacobian:  # the damper's force about its reference rate, as a step mean
             D, w = self.sim.drive_damping[s.index], self.sim.drive_rate_ref[s.index]
-            held = s.F_mech + D * (dx / h - w)
-            work = s.mech_work - self.work0
+            held = (s.F_mech + D * ((s.x - s.x_in) / h - w)).tolist()
+            work = (s.mech_work - self.work0).tolist()
         else:
-            held = np.array(s.F_mech)
-            work = held * dx
-        seen = F_bar * d
+            held = s.F_mech.tolist()
+            work = [f * x for f, x in zip(held, dx, strict=True)]
+        seen, eps = [], 0.0
+        for j, k in enumerate(self.stiffness_list):
+            F_bar = 0.5 * (F0[j] + F1[j])
+            seen.append(F_bar * d[j])
+            tol = atol + rtol * max(abs(F0[j]), abs(F1[j]))
+            e_F = abs(held[j] - F_bar) / tol  # (A1)
+            e_x = k * abs(d[j] - dx[j]) / tol  # (A2): the FMU's force error from its own motion
+            # (A3): the residual per unit motion against the force tolerance, or below the energy
+            # the hydraulic stiffness stores at the force tolerance, tol²/k
+            scale = tol * max(abs(d[j]), abs(dx[j])) + (tol * tol / k if k > 0 else 0.0)
+            e_E = abs(seen[j] - work[j]) / scale if scale > 0 else 0.0
+            eps = max(eps, e_F, e_x, e_E)
         self._energy = seen, work, d
-        tol = c.atol + c.rtol * np.maximum(np.abs(F0), np.abs(F1))
-        eps_F = np.abs(held - F_bar) / tol  # (A1)
-        eps_x = self.stiffness * np.abs(d - dx) / tol  # (A2): the FMU's force error from its own motion
-        # (A3): the residual per unit motion against the force tolerance, or below the energy the
-        # hydraulic stiffness stores at the force tolerance, tol²/k
-        scale_E = tol * np.maximum(np.abs(d), np.abs(dx)) + tol * tol * self.compliance
-        eps_E = np.divide(np.abs(seen - work), scale_E, out=np.zeros_like(scale_E), where=scale_E > 0)
-        return float(max(eps_F.max(initial=0.0), eps_x.max(initial=0.0), eps_E.max(initial=0.0)))
+        return eps
 
     def accept(self, h: float, t_new: float, eps: float, last: bool) -> None:
         self.h_taken.append(h)
         self.t_now = t_new
         self.k_done += 1
         self.eps_max = max(self.eps_max, eps)
-        self.fill_row(self.row_k1)
+        if self.energy.pistons:
+            self.fill_row(self.row_k1)
         seen, work, d = self._energy
         self.energy.add_step(seen, work, self.row_k, self.row_k1, d)
         self.record(last)
