@@ -65,6 +65,7 @@ nav:
       - Monolithic coupling and small volumes: tutorial_monolithic.md
   - User guide:
       - Co-simulation (cosim): cosim.md
+      - The adaptive macro step: adaptive.md
       - Results files (CSV, MAT, Parquet): results.md
       - The hydraulics FMU (fmu-build): hydraulics_fmu.md
       - The multibody engine: multibody.md

@@ -157,3 +157,29 @@ def test_machines_that_cannot_roll_back_are_refused(crane, monkeypatch):
         run(crane, 1e-3, StepControl(1e-4), scheme="gauss-seidel/extrapolate+1")
     with pytest.raises(CosimError, match="runs in the Python loop"):
         run(crane, 1e-3, StepControl(1e-4), loop="compiled")
+
+
+def test_with_the_interface_jacobian_the_error_falls_with_rtol(crane, reference):
+    """The damper the mechanics integrate is in the estimate (its step mean, and the FMU's forces
+    taken at the mechanics' rates through the same Jacobian)."""
+    from cosim.stepping.schemes import Scheme
+
+    ref, _ = reference
+    model, binding, fmu = crane
+    errors = []
+    for rtol in (1e-4, 1e-5):
+        with FmuSlave(fmu) as slave:
+            cs = CoSimulation(model, binding, slave)
+            cs.start()
+            assert cs.prepare_interface_jacobian() is None
+            r = cs.run(
+                as_commands(step_input("lift.u", 10.0, 0.1), binding),
+                WINDOW,
+                1e-3,
+                Scheme(interface_jacobian=True),
+                loop="python",
+                adaptive=StepControl(rtol),
+            )
+        assert r.summary["adaptive"]["accepted_at_min_step"] == 0
+        errors.append(pressure_error(r, ref))
+    assert 3.0 < errors[0] / errors[1] < 30.0, errors

@@ -163,7 +163,7 @@ class AdaptiveRun(MachineRun):
         s = self.state
         self.redo = StepRedo(cosim, s)
         self.energy = StepEnergy(cosim, strategy, self.cols, H, s)
-        self.block_t = np.zeros(self.block_steps)
+        self.block_t = np.full(self.block_steps, self.t0)  # the first row (the loop's) is at t0
         self.damper_limit = s.D_max * s.H  # DAMPER_LIMIT m: D_max = that / h (cosim/stepping/schemes.py)
         self.row_k, self.row_k1 = np.empty(self.nc), np.empty(self.nc)
         self.F_start, self.work0 = np.empty(s.n_act), np.empty(s.n_act)
@@ -229,24 +229,29 @@ class AdaptiveRun(MachineRun):
         rtol, atol = c.rtol, c.atol
         F0, F1, dx = self.F_start.tolist(), s.F_k.tolist(), (s.x - s.x_in).tolist()
         d = self.strategy.fmu_displacement(s.x - s.x_in, s.xd_k, h).tolist()
+        G0, G1 = F0, F1  # the FMU's forces the estimate compares with
         if s.jacobian:  # the damper's force about its reference rate, as a step mean
             D, w = self.sim.drive_damping[s.index], self.sim.drive_rate_ref[s.index]
             held = (s.F_mech + D * ((s.x - s.x_in) / h - w)).tolist()
             work = (s.mech_work - self.work0).tolist()
+            # the FMU's forces at the mechanics' rates through its Jacobian, F + D (ẋ − w): the rate
+            # the FMU saw differs from the mechanics' by the step before's error, not this one's
+            G0 = (self.F_start + D * (s.xd_k - w)).tolist()
+            G1 = (s.F_k + s.D * (s.xd - s.w_k)).tolist()
         else:
             held = s.F_mech.tolist()
             work = [f * x for f, x in zip(held, dx, strict=True)]
         seen, eps = [], 0.0
         for j, k in enumerate(self.stiffness_list):
-            F_bar = 0.5 * (F0[j] + F1[j])
-            seen.append(F_bar * d[j])
+            seen.append(0.5 * (F0[j] + F1[j]) * d[j])
+            G_bar = 0.5 * (G0[j] + G1[j])
             tol = atol + rtol * max(abs(F0[j]), abs(F1[j]))
-            e_F = abs(held[j] - F_bar) / tol  # (A1)
+            e_F = abs(held[j] - G_bar) / tol  # (A1)
             e_x = k * abs(d[j] - dx[j]) / tol  # (A2): the FMU's force error from its own motion
             # (A3): the residual per unit motion against the force tolerance, or below the energy
             # the hydraulic stiffness stores at the force tolerance, tol²/k
             scale = tol * max(abs(d[j]), abs(dx[j])) + (tol * tol / k if k > 0 else 0.0)
-            e_E = abs(seen[j] - work[j]) / scale if scale > 0 else 0.0
+            e_E = abs(G_bar * d[j] - work[j]) / scale if scale > 0 else 0.0
             eps = max(eps, e_F, e_x, e_E)
         self._energy = seen, work, d
         return eps
@@ -316,6 +321,8 @@ class AdaptiveRun(MachineRun):
                 self.rejected += 1
                 h, after_reject = max(c.min_step, SHRINK * h), True
                 continue
+            if not eps <= 1.0:
+                eps = math.inf if math.isnan(eps) else eps  # a non-finite step is rejected, never accepted
             if replay is None and eps > 1.0 and h > c.min_step:
                 self.redo.restore()  # rejected: from the rollback point, shorter
                 self.n_in_block = self.redo.n_rows
@@ -328,7 +335,7 @@ class AdaptiveRun(MachineRun):
             e = max(eps, 1e-10)
             fac = min(GROW, max(SHRINK, SAFETY * e ** (-PI_I / q) * eps_prev ** (PI_P / q)))
             h = min(c.max_step, max(c.min_step, h * (min(fac, 1.0) if after_reject else fac)))
-            eps_prev, after_reject = max(eps, 1e-4), False
+            eps_prev, after_reject = min(max(eps, 1e-4), 1e4), False
             if snaps and self.t_now >= snaps[0] - 1e-12 * abs(snaps[0]):
                 snaps.pop(0)
                 self.snapshots.append((self.t_now, self.sim.marker_positions(), self.sim.body_poses()))
