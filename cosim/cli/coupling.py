@@ -32,8 +32,8 @@ def add_adaptive_options(run) -> None:
     run.add_argument(
         "--rtol",
         type=float,
-        help="error-controlled macro step: relative tolerance in (0, 1) of the interface forces' step error, "
-        "from --macro-step on, rows at the accepted steps, Python loop (docs/adaptive.md); default: the fixed step",
+        help="error-controlled macro step: relative tolerance in (0, 1) of the interface forces' step error "
+        "(docs/adaptive.md); rows at the accepted steps, Python loop; default: the fixed step",
     )
     run.add_argument(
         "--atol",
@@ -41,7 +41,9 @@ def add_adaptive_options(run) -> None:
         help="with --rtol: absolute force tolerance in N, ≥ 0 (default rtol × the largest start force)",
     )
     run.add_argument(
-        "--min-step", type=seconds, help="with --rtol: shortest macro step in s (default 1e-3 × --macro-step)"
+        "--min-step",
+        type=seconds,
+        help="with --rtol: shortest macro step in s (default 1/1000 of the first step, the macro step)",
     )
     run.add_argument(
         "--max-step",
