@@ -120,34 +120,36 @@ def measure(case: str, repeat: int) -> dict:
     return {"window_s": cfg["window"], "runs": runs, "comparison": compare(runs)}
 
 
-def loglog(x: float, xs: list[float], ys: list[float]) -> float | None:
-    """y at x on the log–log line through the two neighbouring points (None outside their range)."""
-    pts = sorted(zip(xs, ys, strict=True))
-    for (x0, y0), (x1, y1) in zip(pts, pts[1:], strict=False):
-        if x0 <= x <= x1 and x0 > 0 and x1 > x0 and y0 > 0 and y1 > 0:
-            w = math.log(x / x0) / math.log(x1 / x0)
-            return math.exp((1 - w) * math.log(y0) + w * math.log(y1))
-    return None
+def power_law(costs: list[float], errs: list[float]) -> tuple[float, float]:
+    """(a, b) of the least-squares line log e = a + b log c through the fixed runs."""
+    b, a = np.polyfit(np.log(costs), np.log(errs), 1)
+    return float(a), float(b)
 
 
 def compare(runs: dict) -> dict:
-    """Per adaptive run and fixed-step loop: the fixed error at its cost, the fixed cost at its error."""
+    """Per adaptive run, against the fixed runs' error–cost power law (``power_law``): with cost the
+    macro steps tried (machine-independent; accepted + rejected for the adaptive run) and the wall
+    time of each fixed-step loop, the fixed error at the adaptive run's cost and the fixed cost at its
+    error, as a ratio to the adaptive run's."""
     out = {}
-    for label, a in runs.items():
+    fixed = {
+        loop: [r for k, r in runs.items() if k.startswith("fixed") and k.endswith(f"{loop} loop")]
+        for loop in ("compiled", "python")
+    }
+    for label, r in runs.items():
         if not label.startswith("adaptive"):
             continue
-        for loop in ("compiled", "python"):
-            fixed = [r for k, r in runs.items() if k.startswith("fixed") and k.endswith(f"{loop} loop")]
-            walls, errs = [r["wall_s"] for r in fixed], [r["pressure_bar"] for r in fixed]
-            e_at_cost = loglog(a["wall_s"], walls, errs)
-            cost_at_e = loglog(a["pressure_bar"], errs, walls)
-            out[f"{label} vs fixed, {loop} loop"] = {
-                "adaptive_error_bar": a["pressure_bar"],
-                "fixed_error_at_equal_cost_bar": e_at_cost,
-                "adaptive_wall_s": a["wall_s"],
-                "fixed_wall_at_equal_error_s": cost_at_e,
-                "cost_ratio_fixed_over_adaptive": cost_at_e / a["wall_s"] if cost_at_e else None,
-            }
+        row = {"error_bar": r["pressure_bar"], "steps": r["steps"] + r.get("rejected", 0), "wall_s": r["wall_s"]}
+        for key, loop, cost in (
+            ("steps", "compiled", "steps"),
+            ("compiled_wall", "compiled", "wall_s"),
+            ("python_wall", "python", "wall_s"),
+        ):
+            a, b = power_law([f[cost] for f in fixed[loop]], [f["pressure_bar"] for f in fixed[loop]])
+            c = row["steps"] if cost == "steps" else r["wall_s"]
+            row[f"fixed_error_at_equal_{key}_bar"] = math.exp(a + b * math.log(c))
+            row[f"fixed_over_adaptive_{key}_at_equal_error"] = math.exp((math.log(r["pressure_bar"]) - a) / b) / c
+        out[label] = row
     return out
 
 
@@ -172,18 +174,24 @@ def table(record: dict) -> str:
             )
         lines += [
             "",
-            "| adaptive run vs fixed steps | its error [bar] | fixed error at equal cost [bar] | its wall [s] "
-            "| fixed wall at equal error [s] | cost ratio fixed / adaptive |",
-            "|---|---|---|---|---|---|",
+            "Against the fixed steps' error–cost power law (least squares over the four fixed runs): the fixed "
+            "error at the adaptive run's cost, and the fixed cost at its error as a multiple of its cost "
+            "(above 1: the adaptive step is cheaper at that accuracy):",
+            "",
+            "| adaptive run | its error [bar] | steps tried | fixed error at equal steps [bar] | fixed steps / its steps "
+            "at equal error | fixed error at equal wall, compiled / Python loop [bar] "
+            "| fixed wall / its wall at equal error, compiled / Python loop |",
+            "|---|---|---|---|---|---|---|",
         ]
         for label, c in res["comparison"].items():
             lines.append(
-                f"| {label} | {c['adaptive_error_bar']:.3g} | {fmt(c['fixed_error_at_equal_cost_bar'])} "
-                f"| {c['adaptive_wall_s']:.3g} | {fmt(c['fixed_wall_at_equal_error_s'])} "
-                f"| {fmt(c['cost_ratio_fixed_over_adaptive'], '.2f')} |"
+                f"| {label} | {c['error_bar']:.3g} | {c['steps']} | {c['fixed_error_at_equal_steps_bar']:.3g} "
+                f"| {c['fixed_over_adaptive_steps_at_equal_error']:.2f} "
+                f"| {c['fixed_error_at_equal_compiled_wall_bar']:.3g} / {c['fixed_error_at_equal_python_wall_bar']:.3g} "
+                f"| {c['fixed_over_adaptive_compiled_wall_at_equal_error']:.2f} / "
+                f"{c['fixed_over_adaptive_python_wall_at_equal_error']:.2f} |"
             )
         lines.append("")
-    lines.append("– : outside the range of the fixed steps measured (no interpolation).")
     return "\n".join(lines)
 
 
@@ -192,7 +200,18 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--only", choices=tuple(CASES))
     ap.add_argument("-o", "--output", default=str(RESULTS / "bench_adaptive.json"))
+    ap.add_argument(
+        "--tables-only", action="store_true", help="recompute the comparison and table of the record (no runs)"
+    )
     args = ap.parse_args()
+    if args.tables_only:
+        record = json.loads(Path(args.output).read_text())
+        for res in record["cases"].values():
+            res["comparison"] = compare(res["runs"])
+        record["table"] = table(record)
+        Path(args.output).write_text(json.dumps(record, indent=2) + "\n")
+        print(record["table"])
+        return 0
     cases = [args.only] if args.only else list(CASES)
     record = {"machine": machine(), "repeat": args.repeat, "cases": {c: measure(c, args.repeat) for c in cases}}
     record["table"] = table(record)
