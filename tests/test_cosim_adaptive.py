@@ -183,3 +183,16 @@ def test_with_the_interface_jacobian_the_error_falls_with_rtol(crane, reference)
         assert r.summary["adaptive"]["accepted_at_min_step"] == 0
         errors.append(pressure_error(r, ref))
     assert 3.0 < errors[0] / errors[1] < 30.0, errors
+
+
+def test_cli_run_with_rtol_reports_its_steps(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "out"
+    code = main(["run", "--rtol", "1e-4", "--duration", "0.2", "-o", str(out), "--no-progress", "--no-plots"])
+    printed = capsys.readouterr().out
+    assert code == 0 and "adaptive macro step (rtol 0.0001" in printed and "Python loop" in printed
+    a = json.loads((out / "summary.json").read_text())["adaptive"]
+    assert a["accepted_steps"] >= 1 and a["smallest_step_s"] <= a["largest_step_s"] <= a["max_step_s"]
+    rows = np.loadtxt(out / "results.csv", delimiter=",", skiprows=1, usecols=0, ndmin=1)
+    assert rows.size == a["accepted_steps"] + 1 and rows[-1] == pytest.approx(0.2, abs=1e-12)
