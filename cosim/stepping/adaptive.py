@@ -182,6 +182,14 @@ class AdaptiveRun(MachineRun):
     def time_at(self, k) -> float:
         return self.t_now if k >= len(self.h_taken) else self.t0 + float(sum(self.h_taken[:k]))
 
+    def steps_in(self, simulated: float) -> int:
+        t, k = self.t0, 0
+        for h in self.h_taken:
+            if t + h > self.t0 + simulated * (1 + 1e-12):
+                break
+            t, k = t + h, k + 1
+        return k
+
     def finish(self, n: int) -> None:
         t_rows = self.block_t[:n]
         self.block[:n, 0] = t_rows

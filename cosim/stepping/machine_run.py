@@ -155,6 +155,10 @@ class MachineRun:
         """The time of macro step k, equal to (t0 + H * np.arange(...))[k]."""
         return float(self.t0 + self.H * np.float64(k))
 
+    def steps_in(self, simulated: float) -> int:
+        """The macro steps that make ``simulated`` seconds from t0."""
+        return int(round(simulated / self.H))
+
     def command_chunk(self, k):
         """The commands of the steps k … k + chunk_steps (one more than the loop uses,
         for the row recorded after the last step of the chunk)."""
@@ -469,7 +473,7 @@ class MachineRun:
         if interrupted and getattr(cosim, "_last_row_time", None) is not None:
             # Ctrl-C can land between a step and its row: the run is what its rows say
             simulated = min(simulated, cosim._last_row_time - self.t0)
-            self.k_done = int(round(simulated / H))
+            self.k_done = self.steps_in(simulated)
         summary = cosim.summarize(
             self.cols,
             data,
