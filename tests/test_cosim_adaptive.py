@@ -196,3 +196,23 @@ def test_cli_run_with_rtol_reports_its_steps(tmp_path, capsys):
     assert a["accepted_steps"] >= 1 and a["smallest_step_s"] <= a["largest_step_s"] <= a["max_step_s"]
     rows = np.loadtxt(out / "results.csv", delimiter=",", skiprows=1, usecols=0, ndmin=1)
     assert rows.size == a["accepted_steps"] + 1 and rows[-1] == pytest.approx(0.2, abs=1e-12)
+
+
+def test_a_fixed_step_run_reports_its_largest_step_error_at_the_scheme_order(crane):
+    """The same estimate read from a fixed-step run's rows: halving H divides it by about 4 for the
+    extrapolating rule (second order) and by about 2 for hold (first order)."""
+    ratios = {}
+    for scheme in ("gauss-seidel", "gauss-seidel/hold"):
+        e = [run(crane, H, scheme=scheme, loop="auto").summary["macro_step_error"] for H in (1e-3, 5e-4)]
+        assert all(x["available"] and x["actuator"] in ("lift", "tilt") for x in e)
+        ratios[scheme] = e[0]["largest_relative"] / e[1]["largest_relative"]
+    assert 2.8 < ratios["gauss-seidel"] < 6.0 and 1.5 < ratios["gauss-seidel/hold"] < 2.8, ratios
+    model, binding, fmu = crane
+    with FmuSlave(fmu) as slave:
+        cs = CoSimulation(model, binding, slave)
+        cs.start()
+        r = cs.run(as_commands(step_input("lift.u", 10.0, 0.1), binding), 0.05, 1e-3, record_every=2)
+    assert r.summary["macro_step_error"] == {
+        "available": False,
+        "reason": "needs every macro step recorded (record_every 1)",
+    }

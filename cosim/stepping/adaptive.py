@@ -37,13 +37,13 @@ from cosim.errors import CosimError, StepDiscarded
 from cosim.multibody import SimulationError
 from cosim.stepping.energy import InterfaceEnergy
 from cosim.stepping.machine_run import MachineRun, StepRedo, takes_shorter_steps
+from cosim.stepping.step_error import ATOL_FLOOR, interface_stiffness
 
 SAFETY = 0.9  # s: the controller aims at 0.9 of the tolerance
 GROW = 5.0  # the largest growth of the step from one step to the next
 SHRINK = 0.2  # the largest shrink (also after a rejection)
 MIN_STEP_SHARE = 1e-3  # default min_step: this share of the first step (--macro-step)
 MAX_STEP_SHARE = 100.0  # default max_step without a stable-step estimate: this many first steps
-ATOL_FLOOR = 1.0  # N: the default atol's floor (a machine whose start forces are all zero)
 PI_I, PI_P = 0.7, 0.4  # the PI controller's exponents times q (module text)
 
 
@@ -163,6 +163,7 @@ class AdaptiveRun(MachineRun):
         s = self.state
         self.redo = StepRedo(cosim, s)
         self.energy = StepEnergy(cosim, strategy, self.cols, H, s)
+        self.trace = None  # the estimate is this loop's own (the summary's adaptive section)
         self.block_t = np.full(self.block_steps, self.t0)  # the first row (the loop's) is at t0
         self.damper_limit = s.D_max * s.H  # DAMPER_LIMIT m: D_max = that / h (cosim/stepping/schemes.py)
         self.row_k, self.row_k1 = np.empty(self.nc), np.empty(self.nc)
@@ -170,9 +171,7 @@ class AdaptiveRun(MachineRun):
         self.h_taken = array("d")  # the accepted steps' lengths
         # k_j, the actuators' hydraulic stiffness from the stable-step estimate (cosim/stepping/stability.py);
         # without one, 0: the terms (A2) and the floor of (A3) are absent
-        rows = (getattr(cosim, "stable_step", None) or {}).get("actuators") or []
-        k = np.array([r["stiffness_N_per_m"] for r in rows], float) if len(rows) == s.n_act else np.zeros(s.n_act)
-        self.stiffness = np.where(np.isfinite(k) & (k > 0), k, 0.0)
+        self.stiffness = interface_stiffness(cosim)
         self.stiffness_list = self.stiffness.tolist()
         self.signals = [commands.signals.get(n) for n in self.names]  # the commands, sampled per step
         self.t_now, self.rejected, self.forced, self.eps_max = self.t0, 0, 0, 0.0

@@ -19,6 +19,7 @@ from cosim.multibody import SimulationError
 from cosim.output.results import RowKeeper
 from cosim.stepping.energy import InterfaceEnergy
 from cosim.stepping.schemes import LoopState
+from cosim.stepping.step_error import StepErrorTrace, interface_stiffness
 
 CHUNK_STEPS = 8192  # macro steps whose times and commands are sampled at once (chunk_steps)
 MAX_STEP_HALVINGS = 5  # a discarded macro step is redone in 2, 4, … 2**MAX_STEP_HALVINGS sub-steps
@@ -74,6 +75,7 @@ class MachineRun:
         self.kept = RowKeeper(self.nc, memory_rows) if keep_in_memory else None
         self.p_min, self.p_max = cosim.pressure_limits()
         self.energy = InterfaceEnergy(cosim, strategy, self.cols, H, record_every, state)
+        self.trace: StepErrorTrace | None = StepErrorTrace(self.energy, strategy, H, interface_stiffness(cosim))
         self.error: DivergenceError | None = None
         self.snapshots: list[tuple[float, dict, dict]] = []
         self.snap_steps = sorted({min(n_steps, max(0, int(round((s - self.t0) / H)))) for s in snapshot_times})
@@ -255,6 +257,8 @@ class MachineRun:
         if self.n_in_block:
             self.k_flushed = int(self.block_k[self.n_in_block - 1])
             self.energy.add(self.block[: self.n_in_block])
+            if self.trace is not None:
+                self.trace.add(self.block[: self.n_in_block])
         self.cosim._flush(self.block, self.n_in_block, self.writer, self.kept)
         self.n_in_block = 0
 
@@ -488,6 +492,8 @@ class MachineRun:
         )
         summary["loop"] = cosim.loop_used
         summary["energy"] = self.energy.summary()
+        if self.trace is not None:
+            summary["macro_step_error"] = self.trace.summary()
         self._summarize(summary, ignored)
         if kept is not None:
             summary["rows_recorded"] = kept.rows_seen

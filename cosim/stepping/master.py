@@ -676,6 +676,11 @@ def format_summary(summary: dict) -> str:
     energy = format_energy(summary.get("energy"))
     if energy:
         lines.append(energy)
+    from cosim.stepping.step_error import format_step_error
+
+    step_error = format_step_error(summary.get("macro_step_error"))
+    if step_error:
+        lines.append(step_error)
     if summary.get("adaptive"):
         from cosim.stepping.adaptive import format_adaptive
 
