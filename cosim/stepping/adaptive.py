@@ -3,17 +3,18 @@ macro step is tried from a rollback point (the FMU state, the mechanics' state a
 coupling's memory: ``StepRedo``), its local error is estimated on the interface signals,
 and the step is accepted (its row recorded) or rolled back and tried again shorter.
 
-The estimate, per actuator j over the step t_k → t_k + h (docs/adaptive.md, eqs. A1–A4):
+The estimate, per actuator j over the step t_k → t_k + h (docs/adaptive.md, eqs. A1–A4), with
+tol_j = atol + rtol max(|F_j,k|, |F_j,k+1|):
 
-* the force error e_j = F̂_j − ½ (F_j,k + F_j,k+1): the force the mechanics held over the
-  step (the scheme's extrapolant, its step mean with the interface Jacobian's damper) against
-  the trapezoidal mean of what the FMU returned at both ends — the predictor–corrector
-  difference of the force exchange, O(h²) for the extrapolating rule, O(h) for hold;
-* the step's interface energy residual r_j = ½ (F_j,k + F_j,k+1) d_j − W_j (d_j the FMU's own
-  motion, W_j the work the mechanics received; cosim/stepping/energy.py), which adds the
-  motion mismatch of the Jacobi coupling (d = h ẋ_k against the mechanics' Δx);
-* ε = max_j max(|e_j| / (atol + rtol max(|F_j,k|, |F_j,k+1|)),
-  |r_j| / (rtol |½ (F_j,k + F_j,k+1) d_j| + atol max(|d_j|, |Δx_j|))).
+* (A1) the force error e_j = F̂_j − ½ (F_j,k + F_j,k+1): the force the mechanics held over the
+  step (the scheme's extrapolant; its step mean with the interface Jacobian's damper, the FMU's
+  forces then taken at the mechanics' rates) against the trapezoidal mean of what the FMU
+  returned at both ends — the predictor–corrector difference, O(h²) extrapolating, O(h) hold;
+* (A2) the Jacobi motion mismatch as a force, k_j |d_j − Δx_j| (d_j = h ẋ_k the FMU's motion, Δx_j
+  the mechanics', k_j the hydraulic stiffness of the stable-step estimate);
+* (A3) the step's interface energy residual r_j = ½ (F_j,k + F_j,k+1) d_j − W_j (W_j the work the
+  mechanics received; cosim/stepping/energy.py), per unit motion, floored by tol_j²/k_j;
+* (A4) ε = max_j max(|e_j| / tol_j, k_j |d_j − Δx_j| / tol_j, |r_j| / (tol_j max(|d_j|, |Δx_j|) + tol_j²/k_j)).
 
 A step with ε ≤ 1 is accepted; the next one is h·s·ε^(−0.7/q)·ε_prev^(0.4/q) (the PI
 controller, q the estimate's order: 2, or 1 for the hold rule), its growth limited to
