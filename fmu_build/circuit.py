@@ -91,6 +91,26 @@ NODE_LOCALS = (
 )
 
 
+# The circuit's oil balance (circuit.h, CIRCUIT_Y_BALANCE): instantaneous rates written by every
+# evaluation, then the volumes the co-simulation doStep integrates from them (public, m3).
+BALANCE_RATES = ("inflow", "outflow", "leakage", "cavitation", "compression")
+BALANCE_VOLUMES = (
+    ("oil.inVolume", "oil delivered into the circuit by its sources (pumps, pressure sources) since initialization"),
+    ("oil.outVolume", "oil returned to the tank through the components' ports since initialization (leakage apart)"),
+    ("oil.leakVolume", "oil lost to the tank through leakage conductances since initialization"),
+    (
+        "oil.cavitationVolume",
+        "vapour volume the cavitation floor filled (outflow from a node held on the floor) since initialization",
+    ),
+    ("oil.compressionVolume", "oil taken in by compressing the oil of the lumped nodes, the integral of V/beta dp/dt"),
+    (
+        "oil.heldVolume",
+        "the volume the circuit holds at this instant: its nodes' volumes (lines and cylinder chambers) plus the oil in "
+        "its accumulators; its change plus oil.compressionVolume is the oil stored",
+    ),
+)
+
+
 class CircuitError(TableError):
     """A circuit file (or the component library) that cannot describe a circuit."""
 
@@ -139,6 +159,7 @@ class ComponentType:
     flow_source: bool = False
     storage: bool = False
     fixed_flow: bool = False
+    switches: int = 0
     path: Path | None = None
 
     @property
@@ -202,6 +223,7 @@ def _load_type(path: Path) -> ComponentType:
         flow_source=head.flow_source,
         storage=head.storage,
         fixed_flow=head.fixed_flow,
+        switches=head.switches,
         path=path,
         **kinds,
     )
@@ -349,6 +371,10 @@ def _state_slots(nodes: list, comps: list, slots: list) -> tuple[list, int, int]
         for q in t.outputs:
             slots.append(_Slot(f"{c['name']}.{q.name}", f"y[{y_count}]", q.causality, q))
             y_count += 1
+    y_count += len(BALANCE_RATES)  # rates only the runtime reads
+    for name, text in BALANCE_VOLUMES:
+        slots.append(_Slot(name, f"y[{y_count}]", "local", Quantity(name.split(".")[1], "m3", description=text)))
+        y_count += 1
     slots.extend(state_slots)
     # every state's derivative der(<state>): a variable the interface may place and rename
     for st in state_slots:
@@ -378,6 +404,7 @@ def _variable_order(where: str, slots: list, state_slots: list, renames: dict, e
     derivatives = [f"der({s.internal})" for s in state_slots]
     if expose == "listed":  # the interface in its order, then any state it left out (states are variables)
         order = list(renames) + [s.internal for s in state_slots if s.internal not in renames]
+        order += [name for name, _ in BALANCE_VOLUMES if name not in renames]
     else:
         order = [s.internal for s in slots if s.internal not in derivatives]
     # every state has its derivative row; unplaced ones go last, in the order of their states
@@ -854,6 +881,7 @@ def _generate(
 #define CIRCUIT_N_IN {n_in}
 #define CIRCUIT_N_X {n_x}
 #define CIRCUIT_N_Y {n_y}
+#define CIRCUIT_Y_BALANCE {n_y - len(BALANCE_RATES) - len(BALANCE_VOLUMES)}
 #define CIRCUIT_N_CONSTRAINTS {len(constraints)}
 #define CIRCUIT_N_NODES_STORAGE {_storage(len(nodes))}
 #define CIRCUIT_N_COMPONENTS_STORAGE {_storage(len(comps))}
@@ -906,6 +934,8 @@ def _component_types(types: dict[str, ComponentType], head: str) -> tuple[str, s
             )
         if t.source_pressure:
             decl.append(f"double {t.type}_source_pressure(const void *par);")
+        if t.switches:
+            decl.append(f"void {t.type}_switches(const ComponentIO *io, double *z);")
         decl.append(f"extern const ComponentType {t.type}_type;\n")
 
         def arr(name, values, ctype="double", t=t):
@@ -925,7 +955,8 @@ def _component_types(types: dict[str, ComponentType], head: str) -> tuple[str, s
             f"{t.type + '_check' if t.check else 'NULL'}, "
             f"{t.type + '_source_pressure' if t.source_pressure else 'NULL'}, {int(t.flow_source)}, "
             f"{int(t.storage)}, {t.type}_state_min, {t.type}_state_max, {t.type}_state_start, "
-            f"{t.type}_integral_of, {t.type}_jacobian }};\n"
+            f"{t.type}_integral_of, {t.type}_jacobian, {t.switches}, "
+            f"{t.type + '_switches' if t.switches else 'NULL'} }};\n"
         )
     types_h = head + (
         '#ifndef COMPONENT_TYPES_H\n#define COMPONENT_TYPES_H\n#include "circuit.h"\n\n'

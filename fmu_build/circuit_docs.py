@@ -175,6 +175,11 @@ TRAITS = (
     ("flow_source", "its flow does not fall with pressure (a pump): pair it with a relief valve"),
     ("storage", "stores oil (adds compliance to its node): its node must be lumped"),
     (
+        "switches",
+        "its law switches over narrow bands of its pressures: the FMU's RK4 sub-steps locate each band's edges as "
+        "events and cross the band in short steps (theory: switching laws as events)",
+    ),
+    (
         "fixed_flow",
         "its flows follow its motion or speed, not the pressures: it does not anchor an algebraic node group",
     ),

@@ -152,6 +152,9 @@ class LibraryHead(Table):
     flow_source: bool = doc("it imposes a flow", default=False)
     storage: bool = doc("it stores oil (an accumulator)", default=False)
     fixed_flow: bool = doc("its flow does not depend on pressure", default=False)
+    switches: int = doc(
+        "switching laws given by its <type>_switches function (band coordinates)", default=0, ge=0, le=2
+    )
 
 
 class LibraryType(Table):

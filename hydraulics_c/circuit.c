@@ -30,6 +30,8 @@ static void evaluate_component(const ModelData *m, int c, const double *pn, cons
         p[k] = n == CIRCUIT_TANK ? m->g.tank_pressure : pn[n];
         io->volume[k] = 0.0;   /* q and dq_dp: every component writes its whole block */
         io->compliance[k] = 0.0;
+        io->leak[k] = 0.0;
+        io->stored[k] = 0.0;
     }
     io->p = p;
     io->par = m->par + cc->par;
@@ -146,6 +148,7 @@ typedef struct {
     int valid, node;
     double p_node;
     double q[CIRCUIT_MAX_PORTS], volume[CIRCUIT_MAX_PORTS], compliance[CIRCUIT_MAX_PORTS];
+    double leak[CIRCUIT_MAX_PORTS], stored[CIRCUIT_MAX_PORTS];
 } ComponentMemo;
 
 typedef struct {
@@ -165,6 +168,8 @@ static void remember(ComponentMemo *memo, const ComponentIO *io, const double *p
     memcpy(memo->q, io->q, sizeof memo->q);
     memcpy(memo->volume, io->volume, sizeof memo->volume);
     memcpy(memo->compliance, io->compliance, sizeof memo->compliance);
+    memcpy(memo->leak, io->leak, sizeof memo->leak);
+    memcpy(memo->stored, io->stored, sizeof memo->stored);
 }
 
 static int recalled(const ComponentMemo *memo, const double *pn) {
@@ -358,35 +363,50 @@ static void assemble(const ModelData *m, const CircuitPlan *plan, const double *
     const OilParams *oil = &m->g.oil;
     const double fl = oil->cavitation_pressure;
     double Q[CIRCUIT_N_NODES_STORAGE], V[CIRCUIT_N_NODES_STORAGE], C[CIRCUIT_N_NODES_STORAGE];
+    double *bal = y + CIRCUIT_Y_BALANCE, held = 0.0;
     ComponentIO io;
     for (int n = 0; n < CIRCUIT_N_NODES; n++) {
         Q[n] = 0.0;
         V[n] = m->par[circuit_nodes[n].V];
         C[n] = 0.0;
     }
+    for (int i = BAL_RATE_IN; i <= BAL_RATE_COMPRESSION; i++) bal[i] = 0.0;
     for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
         const CircuitComponent *cc = &circuit_components[c];
-        const double *q = io.q, *vol = io.volume, *compl = io.compliance;
+        const double *q = io.q, *vol = io.volume, *compl = io.compliance, *leak = io.leak, *stored = io.stored;
         if (memo && recalled(&memo[c], pn)) {
             q = memo[c].q;
             vol = memo[c].volume;
             compl = memo[c].compliance;
+            leak = memo[c].leak;
+            stored = memo[c].stored;
         } else {
             evaluate_component(m, c, pn, x, u, dx, y, &io, 0);
         }
+        double net = 0.0, net_leak = 0.0, adds = 0.0;
         for (int k = 0; k < cc->type->n_ports; k++) {
             const int n = cc->port_node[k];
             if (n < 0) continue;
             Q[n] += q[k];
             V[n] += vol[k];
             C[n] += compl[k];
+            net += q[k];
+            net_leak += leak[k];
+            adds += vol[k];
+            held += stored[k];
         }
+        /* what the component gives the nodes in all: a source's delivery, a cylinder's chamber
+         * motion (its volume is held), else what it returns to the tank */
+        bal[BAL_RATE_LEAK] -= net_leak;
+        if (cc->type->flow_source || cc->type->source_pressure) bal[BAL_RATE_IN] += net - net_leak;
+        else if (!(adds > 0.0)) bal[BAL_RATE_OUT] -= net - net_leak;
     }
     for (int n = 0; n < CIRCUIT_N_NODES; n++) {
         const CircuitNode *node = &circuit_nodes[n];
         double *out = y + node->y;
         out[NODE_OUT_VOLUME] = V[n];
         out[NODE_OUT_ITERATIONS] = iterations[n];
+        held += V[n];
         if (plan->algebraic[n]) {
             dx[n] = 0.0;
             if (outputs) /* its modulus is only read by an importer */
@@ -399,9 +419,14 @@ static void assemble(const ModelData *m, const CircuitPlan *plan, const double *
         out[NODE_OUT_BETA] = beta;
         /* seed 001 eq. 11 with component compliances: (V/beta + C) dp/dt = sum Q */
         double rate = C[n] == 0.0 ? beta / V[n] * Q[n] : Q[n] / (V[n] / beta + C[n]);
-        if (x[n] <= fl && rate < 0.0) rate = 0.0; /* cavitating: the pressure stays on the floor */
+        if (x[n] <= fl && rate < 0.0) { /* cavitating: the pressure stays on the floor */
+            rate = 0.0;
+            bal[BAL_RATE_CAVITATION] -= Q[n];
+        }
         dx[n] = rate;
+        bal[BAL_RATE_COMPRESSION] += V[n] / beta * rate;
     }
+    bal[BAL_HELD] = held;
 }
 
 /* dp_root/dt of the algebraic nodes (circuit.h): -J^-1 dR/dt with dR/dt the
@@ -832,4 +857,25 @@ void circuit_state_jacobian(const ModelData *m, const CircuitLinearization *L, d
         row[n] -= L->rate[n] * (-L->V[n] * L->dbeta_dp[n] * col[n] / (b * b) + dC_dp[n]);
         for (int j = 0; j < N; j++) row[j] /= D;
     }
+}
+
+int circuit_switch_values(const ModelData *m, const double *x, double *z) {
+    const double fl = m->g.oil.cavitation_pressure;
+    int n = 0;
+    for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
+        const CircuitComponent *cc = &circuit_components[c];
+        if (!cc->type->switches) continue;
+        double p[CIRCUIT_MAX_PORTS];
+        for (int k = 0; k < cc->type->n_ports; k++) {
+            const int j = cc->port_node[k];
+            p[k] = j == CIRCUIT_TANK ? m->g.tank_pressure : floored(x[j], fl);
+        }
+        ComponentIO io;
+        io.p = p;
+        io.par = m->par + cc->par;
+        io.g = &m->g;
+        cc->type->switches(&io, z + n);
+        n += cc->type->n_switches;
+    }
+    return n;
 }

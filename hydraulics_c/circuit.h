@@ -49,6 +49,21 @@
 #define CIRCUIT_TANK (-1)       /* port connected to the tank (constant tank.p) */
 #define CIRCUIT_NONE (-1)
 
+/* The oil balance's slots at y + CIRCUIT_Y_BALANCE (fmu_build.circuit BALANCE_*). Every
+ * evaluation writes the rates [m3/s] of its point: the sources' delivery, the return to the
+ * tank, the leakage to the tank (each by the components' port flows into the nodes: a source's
+ * count as delivered, a component adding volume (a cylinder) moves its chambers, any other's
+ * net flow goes to the tank), the cavitation floor's filling (the outflow a node held on the
+ * floor does not give up) and the lumped nodes' compression sum V/beta dp/dt. The co-simulation
+ * doStep integrates them with its sub-steps' RK4 weights into the volumes, and holds the volume
+ * state function: nodes' volumes plus the storage components' oil. Then, exactly for the
+ * equations (V/beta + C) dp/dt = sum Q, held(t) - held(0) + compression = in - out - leak +
+ * cavitation; what is left is the integration's error at a switch of storage (docs/theory.md). */
+enum {
+    BAL_RATE_IN = 0, BAL_RATE_OUT, BAL_RATE_LEAK, BAL_RATE_CAVITATION, BAL_RATE_COMPRESSION,
+    BAL_IN, BAL_OUT, BAL_LEAK, BAL_CAVITATION, BAL_COMPRESSION, BAL_HELD, BAL_N
+};
+
 /* Node methods (the Integer parameter <node>.method). */
 enum { NODE_LUMPED = 0, NODE_SINGULAR_PERTURBATION = 1 };
 
@@ -86,6 +101,8 @@ typedef struct {
     double dq_dp[CIRCUIT_MAX_PORTS][CIRCUIT_MAX_PORTS]; /* d q[i] / d p[j] */
     double volume[CIRCUIT_MAX_PORTS];     /* volume it adds to each port's node [m3] */
     double compliance[CIRCUIT_MAX_PORTS]; /* dV_oil/dp it adds to each port's node [m3/Pa] */
+    double leak[CIRCUIT_MAX_PORTS];       /* the share of q[k] through leakage conductances (oil balance) */
+    double stored[CIRCUIT_MAX_PORTS];     /* oil it holds at port k [m3] (storage: the integral of compliance) */
 } ComponentIO;
 
 /* Upper bounds for the stiffness estimate: port_slope[k] >= |d q[k]/d p[k]| over
@@ -130,6 +147,12 @@ typedef int (*ComponentCheck)(const ComponentIO *io, const char *const *par_name
                               const char *const *in_names, char *msg, size_t msg_len);
 /* The highest pressure the component imposes (a pressure source's), else NULL. */
 typedef double (*ComponentSourcePressure)(const void *par);
+/* The band coordinates of a component's switching laws at its port pressures: z[i] = 0 and 1
+ * at the two edges of switch i's smoothed band (a law that is constant or smooth outside
+ * [0, 1] and changes over it, e.g. (dp - cracking) / opening). The RK4 sub-steps of doStep
+ * locate the edges as events and resolve the band (circuit_model.c, model_do_step). */
+typedef void (*ComponentSwitches)(const ComponentIO *io, double *z);
+#define CIRCUIT_MAX_SWITCHES 2  /* per component */
 
 /* One component type of the library (component_types.c, generated table). */
 typedef struct {
@@ -148,6 +171,8 @@ typedef struct {
      * moves with its own first derivative: u = u_k + du tau) */
     const int *integral_of;
     ComponentJacobianFn jacobian;           /* <type>_jacobian, beside <type>_evaluate */
+    int n_switches;                         /* its switching laws (<= CIRCUIT_MAX_SWITCHES) */
+    ComponentSwitches switches;             /* <type>_switches, or NULL */
 } ComponentType;
 
 /* One component of a circuit (generated circuit_data.c). */
@@ -324,6 +349,11 @@ int circuit_jacobian_matrix(ModelData *m, const unsigned int vr_unknown[], size_
  * solve of A z = b in place: the algebraic groups' J_ss and the Rosenbrock matrix. */
 int circuit_lu_factor(int n, double *A, int *piv);
 void circuit_lu_solve(int n, const double *A, const int *piv, double *b);
+
+/* The band coordinates of every switching law of the circuit at states x (node pressures
+ * floored; algebraic slots as they are), in circuit order; returns their number. */
+int circuit_switch_values(const ModelData *m, const double *x, double *z);
+#define CIRCUIT_N_SWITCHES_STORAGE (CIRCUIT_N_COMPONENTS_STORAGE * CIRCUIT_MAX_SWITCHES)
 
 /* Upper bound of |lambda| [1/s] over the circuit's modes (lumped nodes and
  * component states), and a text naming the mode that sets it. */

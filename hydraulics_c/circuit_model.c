@@ -152,6 +152,7 @@ int model_initialize(ModelData *m, double t, char *msg, size_t msg_len) {
         check_inputs(m, msg, msg_len))
         return 1;
     m->g.next_substep = 0.0; /* no Rosenbrock proposal yet */
+    for (int i = BAL_IN; i < BAL_HELD; i++) m->y[CIRCUIT_Y_BALANCE + i] = 0.0; /* the oil balance starts here */
     for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
         const CircuitComponent *cc = &circuit_components[c];
         for (int i = 0; i < cc->type->n_states; i++) m->x[cc->x + i] = cc->type->state_start[i];
@@ -261,6 +262,77 @@ static void stiffest_mode(ModelData *m, double h, int at_end, char *what, size_t
     memcpy(m->in, start_in, sizeof start_in);
 }
 
+/* ---- switching laws as events ---------------------------------------------------
+ * A component's switching law changes over a narrow band of its port pressures (a valve's
+ * opening, the accumulator's bladder closure), far narrower than a sub-step's pressure change
+ * can be. Its band coordinate z (circuit.h, ComponentSwitches) is 0 and 1 at the band's edges,
+ * where the law's curvature jumps. A sub-step that would end more than SWITCH_LANDING past an
+ * edge it crossed is cut at the secant estimate of the crossing (just past it), and one that
+ * starts in a band moves at most SWITCH_BAND_STEP across it: the RK4 stages then never straddle
+ * an edge by more than a sliver, and they resolve the law inside the band (docs/theory.md). */
+#define SWITCH_LANDING 0.005   /* band coordinates a sub-step may end past an edge it crossed */
+#define SWITCH_BAND_STEP 0.1 /* the longest move across a band in one sub-step */
+#define SWITCH_MAX_CUTS 40    /* tries to place one sub-step's end */
+#define SWITCH_BUDGET 4000    /* cut sub-steps one doStep may add: an importer never hangs */
+
+/* The fraction of a sub-step, from band coordinates z0 to z1, that the switching laws allow. */
+static double switch_fraction(int n, const double *z0, const double *z1) {
+    double theta = 1.0;
+    for (int i = 0; i < n; i++) {
+        const double a = z0[i], d = z1[i] - a, move = fabs(d);
+        if (!(move > 0.0)) continue; /* also NaN: the step's own check reports it */
+        for (int e = 0; e <= 1; e++) {
+            const double ahead = d > 0.0 ? e - a : a - e; /* the edge lies ahead of the start */
+            if (ahead > 0.0 && move - ahead > SWITCH_LANDING) {
+                const double f = (ahead + 0.5 * SWITCH_LANDING) / move;
+                if (f < theta) theta = f;
+            }
+        }
+        if (a > -SWITCH_LANDING && a < 1.0 + SWITCH_LANDING && move > SWITCH_BAND_STEP) {
+            const double f = SWITCH_BAND_STEP / move;
+            if (f < theta) theta = f;
+        }
+    }
+    return theta;
+}
+
+/* One classical RK4 sub-step from x over [tau, tau + dt] into out; nonzero if an algebraic
+ * solve failed. An algebraic node's slot carries the latest root into the next stage: it is
+ * only the solver's warm start (rate 0), and the root moves little from stage to stage. */
+static void balance_rates(const ModelData *m, double w, double *acc) {
+    const double *r = m->y + CIRCUIT_Y_BALANCE;
+    for (int i = 0; i < BAL_IN - BAL_RATE_IN; i++) acc[i] += w * r[BAL_RATE_IN + i];
+}
+
+static int rk4_substep(ModelData *m, const CircuitPlan *plan, const double *x, double tau, double dt, double *out,
+                       double *bal) {
+    double k1[CIRCUIT_N_X_STORAGE], k2[CIRCUIT_N_X_STORAGE], k3[CIRCUIT_N_X_STORAGE], k4[CIRCUIT_N_X_STORAGE],
+           tmp[CIRCUIT_N_X_STORAGE], warm[CIRCUIT_N_X_STORAGE], x0[CIRCUIT_N_X_STORAGE];
+    int failed = 0;
+    memcpy(x0, x, sizeof x0);
+    for (int i = 0; i < BAL_IN - BAL_RATE_IN; i++) bal[i] = 0.0;
+    failed |= stage(m, plan, tau, x0, k1, m->y, CIRCUIT_STAGE) != 0;
+    balance_rates(m, dt / 6.0, bal);
+    for (int i = 0; i < CIRCUIT_N_X; i++) tmp[i] = x0[i] + 0.5 * dt * k1[i];
+    carry_roots(plan, x0, tmp);
+    failed |= stage(m, plan, tau + 0.5 * dt, tmp, k2, m->y, CIRCUIT_STAGE) != 0;
+    balance_rates(m, dt / 3.0, bal);
+    carry_roots(plan, tmp, warm);
+    for (int i = 0; i < CIRCUIT_N_X; i++) tmp[i] = x0[i] + 0.5 * dt * k2[i];
+    carry_roots(plan, warm, tmp);
+    failed |= stage(m, plan, tau + 0.5 * dt, tmp, k3, m->y, CIRCUIT_STAGE) != 0;
+    balance_rates(m, dt / 3.0, bal);
+    carry_roots(plan, tmp, warm);
+    for (int i = 0; i < CIRCUIT_N_X; i++) tmp[i] = x0[i] + dt * k3[i];
+    carry_roots(plan, warm, tmp);
+    failed |= stage(m, plan, tau + dt, tmp, k4, m->y, CIRCUIT_STAGE) != 0;
+    balance_rates(m, dt / 6.0, bal);
+    carry_roots(plan, tmp, warm);
+    for (int i = 0; i < CIRCUIT_N_X; i++) out[i] = x0[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    carry_roots(plan, warm, out); /* the root at tau + dt: the next stage 1 solves from it */
+    return failed;
+}
+
 static int rosenbrock_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len);
 
 int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
@@ -290,43 +362,47 @@ int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
     if ((long)ceil(by_bound) > n_steps) n_steps = (long)ceil(by_bound);
     if (n_steps < 1) n_steps = 1;
 
-    double x[CIRCUIT_N_X_STORAGE], k1[CIRCUIT_N_X_STORAGE], k2[CIRCUIT_N_X_STORAGE], k3[CIRCUIT_N_X_STORAGE],
-           k4[CIRCUIT_N_X_STORAGE], tmp[CIRCUIT_N_X_STORAGE], warm[CIRCUIT_N_X_STORAGE];
+    double x[CIRCUIT_N_X_STORAGE], tmp[CIRCUIT_N_X_STORAGE];
+    double z0[CIRCUIT_N_SWITCHES_STORAGE], z1[CIRCUIT_N_SWITCHES_STORAGE];
+    double bal[BAL_IN - BAL_RATE_IN], *volumes = m->y + CIRCUIT_Y_BALANCE + BAL_IN; /* the oil balance's */
     CircuitPlan plan; /* the node methods do not change inside a step */
     int failed = 0;
+    long budget = SWITCH_BUDGET;
     circuit_plan(m, NULL, &plan);
     memcpy(x, m->x, sizeof x);
+    const int n_switches = circuit_switch_values(m, x, z0);
 
     for (long k = 0; k < n_steps; k++) {
-        const double t0 = h * (double)k / (double)n_steps;
+        double tau = h * (double)k / (double)n_steps;
         const double t1 = (k + 1 == n_steps) ? h : h * (double)(k + 1) / (double)n_steps;
-        const double dt = t1 - t0;
-        /* An algebraic node's slot carries the latest root into the next stage: it is only
-         * the solver's warm start (rate 0), and the root moves little from stage to stage. */
-        failed |= stage(m, &plan, t0, x, k1, m->y, CIRCUIT_STAGE) != 0;
-        for (int i = 0; i < CIRCUIT_N_X; i++) tmp[i] = x[i] + 0.5 * dt * k1[i];
-        carry_roots(&plan, x, tmp);
-        failed |= stage(m, &plan, t0 + 0.5 * dt, tmp, k2, m->y, CIRCUIT_STAGE) != 0;
-        carry_roots(&plan, tmp, warm);
-        for (int i = 0; i < CIRCUIT_N_X; i++) tmp[i] = x[i] + 0.5 * dt * k2[i];
-        carry_roots(&plan, warm, tmp);
-        failed |= stage(m, &plan, t0 + 0.5 * dt, tmp, k3, m->y, CIRCUIT_STAGE) != 0;
-        carry_roots(&plan, tmp, warm);
-        for (int i = 0; i < CIRCUIT_N_X; i++) tmp[i] = x[i] + dt * k3[i];
-        carry_roots(&plan, warm, tmp);
-        failed |= stage(m, &plan, t1, tmp, k4, m->y, CIRCUIT_STAGE) != 0;
-        carry_roots(&plan, tmp, warm);
-        for (int i = 0; i < CIRCUIT_N_X; i++)
-            tmp[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-        carry_roots(&plan, warm, tmp); /* the root at t1: the next stage 1 solves from it */
-        for (int i = 0; i < CIRCUIT_N_X; i++) {
-            if (!isfinite(tmp[i])) {
-                memcpy(m->x, x, sizeof x);
-                FAIL("a state (%s) became non-finite in the step from t = %g s (h = %g s)", state_name(i), t, h);
+        while (tau < t1) {
+            /* the sub-step to the grid point t1, cut where a switching law's band edge lies
+             * inside it (located as an event) or where it would cross a band too fast */
+            double dt = t1 - tau;
+            int sub_failed;
+            for (int tries = 0;; tries++) {
+                sub_failed = rk4_substep(m, &plan, x, tau, dt, tmp, bal);
+                if (n_switches == 0 || budget <= 0 || tries == SWITCH_MAX_CUTS) break;
+                circuit_switch_values(m, tmp, z1);
+                const double theta = switch_fraction(n_switches, z0, z1);
+                if (!(theta < 1.0)) break;
+                budget--;
+                dt *= theta;
             }
+            for (int i = 0; i < CIRCUIT_N_X; i++) {
+                if (!isfinite(tmp[i])) {
+                    memcpy(m->x, x, sizeof x);
+                    FAIL("a state (%s) became non-finite in the step from t = %g s (h = %g s)", state_name(i), t,
+                         h);
+                }
+            }
+            failed |= sub_failed;
+            for (int i = 0; i < BAL_IN - BAL_RATE_IN; i++) volumes[i] += bal[i];
+            clamp_states(m, tmp);
+            memcpy(x, tmp, sizeof x);
+            tau = (dt == t1 - tau) ? t1 : tau + dt;
+            if (n_switches) circuit_switch_values(m, x, z0);
         }
-        clamp_states(m, tmp);
-        memcpy(x, tmp, sizeof x);
     }
     /* rates and outputs at the end of the step (also the algebraic roots) */
     failed |= stage(m, &plan, h, x, m->dx, m->y, CIRCUIT_STAGE | CIRCUIT_OUTPUTS) != 0;

@@ -18,6 +18,7 @@ from cosim.machine.inputs import Commands
 from cosim.multibody import SimulationError
 from cosim.output.results import RowKeeper
 from cosim.stepping.energy import InterfaceEnergy
+from cosim.stepping.oil_balance import OilBalance
 from cosim.stepping.schemes import LoopState
 
 CHUNK_STEPS = 8192  # macro steps whose times and commands are sampled at once (chunk_steps)
@@ -74,6 +75,7 @@ class MachineRun:
         self.kept = RowKeeper(self.nc, memory_rows) if keep_in_memory else None
         self.p_min, self.p_max = cosim.pressure_limits()
         self.energy = InterfaceEnergy(cosim, strategy, self.cols, H, record_every, state)
+        self.oil = OilBalance(self.slave)
         self.error: DivergenceError | None = None
         self.snapshots: list[tuple[float, dict, dict]] = []
         self.snap_steps = sorted({min(n_steps, max(0, int(round((s - self.t0) / H)))) for s in snapshot_times})
@@ -484,6 +486,7 @@ class MachineRun:
         )
         summary["loop"] = cosim.loop_used
         summary["energy"] = self.energy.summary()
+        summary["oil"] = self.oil.summary()
         self._summarize(summary, ignored)
         if kept is not None:
             summary["rows_recorded"] = kept.rows_seen

@@ -659,10 +659,11 @@ def format_summary(summary: dict) -> str:
             + strokes_text(summary["final_strokes_m"], units)
         )
     from cosim.stepping.energy import format_energy
+    from cosim.stepping.oil_balance import format_oil
 
-    energy = format_energy(summary.get("energy"))
-    if energy:
-        lines.append(energy)
+    for line in (format_energy(summary.get("energy")), format_oil(summary.get("oil"))):
+        if line:
+            lines.append(line)
     if summary.get("stable_step"):
         st = summary["stable_step"]
         lines.append(f"stable step (estimate): {st['limit_s']:.3g} s at actuator {st['actuator']}")

@@ -41,3 +41,10 @@ void check_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
     b->port_slope[CHECK_VALVE_PORT_A] = slope;
     b->port_slope[CHECK_VALVE_PORT_B] = slope;
 }
+
+/* The opening band: z = 0 at the cracking pressure, 1 fully open. */
+void check_valve_switches(const ComponentIO *io, double *z) {
+    const CheckValveParams *c = (const CheckValveParams *)io->par;
+    const double dp = io->p[CHECK_VALVE_PORT_A] - io->p[CHECK_VALVE_PORT_B];
+    z[0] = (dp - c->crackingPressure) / c->openingPressure;
+}

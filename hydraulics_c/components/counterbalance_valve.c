@@ -62,3 +62,11 @@ void counterbalance_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
     b->port_slope[L] = slope;
     b->port_slope[V] = slope;
 }
+
+/* Its two bands: the free-flow check's opening and the pilot-driven metering opening. */
+void counterbalance_valve_switches(const ComponentIO *io, double *z) {
+    const CounterbalanceValveParams *c = (const CounterbalanceValveParams *)io->par;
+    const double p_load = io->p[L], p_valve = io->p[V], p_pilot = io->p[P];
+    z[0] = (p_valve - p_load - c->checkCracking) / c->checkOpening;
+    z[1] = ((p_load - p_valve) + c->pilotRatio * (p_pilot - p_valve) - c->setting) / c->openingPressure;
+}

@@ -12,6 +12,8 @@ void motor_evaluate(ComponentIO *io) {
     const double dp = io->p[MOTOR_PORT_A] - io->p[MOTOR_PORT_B];
     const double Q = m->displacement * w / TWO_PI + leak * dp;
     two_port_flow(io, MOTOR_PORT_A, MOTOR_PORT_B, Q, leak);
+    io->leak[MOTOR_PORT_A] = -leak * dp; /* the leakage A -> B, for the oil balance */
+    io->leak[MOTOR_PORT_B] = leak * dp;
     io->y[MOTOR_OUT_Q] = Q;
     io->y[MOTOR_OUT_T] = m->mechanicalEfficiency * m->displacement * dp / TWO_PI
                        - m->coulombTorque * tanh(w / m->frictionTanhSpeed) - m->viscousTorque * w;

@@ -11,6 +11,8 @@ void pump_evaluate(ComponentIO *io) {
     const double dp = io->p[PUMP_PORT_P] - io->p[PUMP_PORT_S];
     const double Q = p->displacement * io->u[PUMP_IN_SPEED] / TWO_PI - leak * dp;
     two_port_flow(io, PUMP_PORT_S, PUMP_PORT_P, Q, leak); /* dQ/d(p_S - p_P) = leakage */
+    io->leak[PUMP_PORT_S] = leak * dp; /* the leakage P -> S, for the oil balance */
+    io->leak[PUMP_PORT_P] = -leak * dp;
     io->y[PUMP_OUT_Q] = Q;
     io->y[PUMP_OUT_T] = p->displacement * dp / TWO_PI;
 }

@@ -33,3 +33,10 @@ void relief_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
     b->port_slope[RELIEF_VALVE_PORT_A] = r->conductance;
     b->port_slope[RELIEF_VALVE_PORT_B] = r->conductance;
 }
+
+/* The quadratic ramp: z = 0 and 1 at cracking -/+ cornerWidth/2. */
+void relief_valve_switches(const ComponentIO *io, double *z) {
+    const ReliefValveParams *r = (const ReliefValveParams *)io->par;
+    const double e = (io->p[RELIEF_VALVE_PORT_A] - io->p[RELIEF_VALVE_PORT_B]) - r->crackingPressure;
+    z[0] = e / r->cornerWidth + 0.5;
+}

@@ -69,6 +69,13 @@ void valve43_evaluate(ComponentIO *io) {
     io->q[VALVE43_PORT_A] = PA.Q - AT.Q;
     io->q[VALVE43_PORT_B] = PB.Q - BT.Q;
     io->q[VALVE43_PORT_T] = BT.Q + AT.Q;
+    /* the lands' leakage shares of those flows, for the oil balance */
+    const double lPA = G * (p[VALVE43_PORT_P] - p[VALVE43_PORT_A]), lPB = G * (p[VALVE43_PORT_P] - p[VALVE43_PORT_B]);
+    const double lAT = G * (p[VALVE43_PORT_A] - p[VALVE43_PORT_T]), lBT = G * (p[VALVE43_PORT_B] - p[VALVE43_PORT_T]);
+    io->leak[VALVE43_PORT_P] = -(lPA + lPB);
+    io->leak[VALVE43_PORT_A] = lPA - lAT;
+    io->leak[VALVE43_PORT_B] = lPB - lBT;
+    io->leak[VALVE43_PORT_T] = lAT + lBT;
     if (io->jacobian) metering_jacobian(io, PA, BT, PB, AT);
     const int centre = v->centre > 1.5 ? 2 : (v->centre > 0.5 ? 1 : 0); /* a checked whole number */
     if (centre != 0) {
