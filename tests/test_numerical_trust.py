@@ -123,8 +123,9 @@ def test_a_diverged_run_keeps_only_its_good_rows(tmp_path):
     assert float(rows[-1]["time"]) == pytest.approx(summary["simulated_time_s"])
     # the stop is the first row that left the bounds: one step after the last row kept
     assert summary["divergence"]["time_s"] == pytest.approx(summary["simulated_time_s"] + 2e-3)
-    assert summary["divergence"]["variable"] in ("a.p", "b.p")
-    assert "FMU" in summary["divergence"]["in"]
+    # a pressure out of bounds, or before it the interface's growing energy residual
+    assert summary["divergence"]["variable"] in ("a.p", "b.p", "cyl.energyResidual")
+    assert "FMU" in summary["divergence"]["in"] or "coupling" in summary["divergence"]["in"]
     assert max(summary["peak_pressures_bar"].values()) <= lim["relief_pressure"] / 1e5
 
 

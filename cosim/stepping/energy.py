@@ -14,11 +14,23 @@ k → k+1, with F the FMU's force output and x the stroke in the rows:
 
 It needs a row for every macro step (record_every 1) and a scheme without corrections
 (their final forces are not in the rows); otherwise the section says why it is absent.
+
+The residual also stops a run (``check``): at the first step after which an interface's
+|residual| exceeds STOP_FRACTION of the work it exchanged, Σ |F d| plus a floor of its largest
+force over FLOOR_STROKE (so that the first steps of a machine at rest, which exchange almost no
+work, cannot trip it). Half the exchanged work made by the coupling itself means the motion at
+that interface is the coupling's, not the machine's: converged runs stay below 1e-2 and an
+explicit coupling past its stable step passes 0.5 as its oscillation grows (docs/reliability.md).
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from cosim.errors import DivergenceError
+
+STOP_FRACTION = 0.5  # |residual| / exchanged work that stops a run
+FLOOR_STROKE = 1e-3  # m (rad for a rotary drive): the floor's displacement at the largest force
 
 
 class InterfaceEnergy:
@@ -48,28 +60,60 @@ class InterfaceEnergy:
                 A = [cosim.parameter_value(n, cosim.initial_parameters) for n in areas]
                 self.pistons[j] = (col[a.pressures[0]], A[0], col[a.pressures[1]], A[1])
         na = len(self.names)
-        self.fmu, self.mech, self.piston, self.scale = (np.zeros(na) for _ in range(4))
+        self.fmu, self.mech, self.piston, self.scale, self.f_max = (np.zeros(na) for _ in range(5))
         self.carry = None  # the last two rows of the previous block
 
-    def add(self, rows: np.ndarray) -> None:
-        if self.reason is not None or rows.shape[0] == 0:
-            return
+    def _steps(self, rows: np.ndarray):
+        """Per step of the block (with the carried rows before it): the FMU's work, the
+        mechanics' and the piston's, and the index of the block row each step ends at."""
         R = rows if self.carry is None else np.vstack((self.carry, rows))
         start = 0 if self.carry is None else self.carry.shape[0] - 1
-        self.carry = R[-2:].copy()
         j = np.arange(start, R.shape[0] - 1)
-        if j.size == 0:
-            return
         jm1 = np.maximum(j - 1, 0)  # the first step: F_k−1 = F_k (the loop starts so)
         F_k, F_k1, F_km1 = R[j][:, self.c_F], R[j + 1][:, self.c_F], R[jm1][:, self.c_F]
         xd_k, xd_km1 = R[j][:, self.c_v], R[jm1][:, self.c_v]
         dx = R[j + 1][:, self.c_x] - R[j][:, self.c_x]
         held = self.strategy.held_forces(F_k, F_km1, xd_k, xd_km1)
         d = self.strategy.fmu_displacement(dx, xd_k, self.H)
-        seen = 0.5 * (F_k + F_k1) * d
+        ends = j + 1 - (R.shape[0] - rows.shape[0])
+        return R, j, 0.5 * (F_k + F_k1) * d, held * dx, d, ends
+
+    def check(self, rows: np.ndarray, times: np.ndarray) -> DivergenceError | None:
+        """The first row of the block after which an interface's residual passes the stop bound
+        (module text), as a divergence at that row; None if none does. Nothing is summed."""
+        if self.reason is not None or self.loop_work is not None or rows.shape[0] == 0:
+            return None
+        _, j, seen, given, _, ends = self._steps(rows)
+        if j.size == 0:
+            return None
+        residual = self.fmu - self.mech + np.cumsum(seen - given, axis=0)
+        work = self.scale + np.cumsum(np.abs(seen), axis=0)
+        f_max = np.maximum.accumulate(np.maximum(np.abs(rows[:, self.c_F]), self.f_max), axis=0)
+        bound = STOP_FRACTION * (work + FLOOR_STROKE * f_max[np.maximum(ends, 0)])
+        bad = np.abs(residual) > bound
+        if not bad.any():
+            return None
+        k, i = np.unravel_index(np.argmax(bad), bad.shape)  # the first step, then the first interface
+        row, name = int(ends[k]), self.names[i]
+        msg = (
+            f"diverged at t = {times[row]:.6g} s: the energy residual of the coupling at {name} is "
+            f"{residual[k, i]:.4g} J, more than {STOP_FRACTION:g} of the {work[k, i]:.4g} J it exchanged"
+        )
+        e = DivergenceError(msg, float(times[row]), f"{name}.energyResidual", float(residual[k, i]), row)
+        e.interface = {"actuator": name, "residual_J": float(residual[k, i]), "work_J": float(work[k, i])}
+        return e
+
+    def add(self, rows: np.ndarray) -> None:
+        if self.reason is not None or rows.shape[0] == 0:
+            return
+        R, j, seen, given, d, _ = self._steps(rows)
+        self.carry = R[-2:].copy()
+        self.f_max = np.maximum(self.f_max, np.abs(rows[:, self.c_F]).max(axis=0))
+        if j.size == 0:
+            return
         self.fmu += seen.sum(axis=0)
         self.scale += np.abs(seen).sum(axis=0)
-        self.mech += (held * dx).sum(axis=0)
+        self.mech += given.sum(axis=0)
         for i, (ca, area_a, cb, area_b) in self.pistons.items():
             P = R[:, ca] * area_a - R[:, cb] * area_b
             self.piston[i] += float((0.5 * (P[j] + P[j + 1]) * d[:, i]).sum())
@@ -92,7 +136,7 @@ class InterfaceEnergy:
                 e["piston_work_J"] = float(self.piston[i])
                 e["friction_and_stops_J"] = float(self.piston[i] - self.fmu[i])
             out[n] = e
-        return {"available": True, "actuators": out}
+        return {"available": True, "actuators": out, "stop_fraction": STOP_FRACTION, "floor_stroke": FLOOR_STROKE}
 
 
 def format_energy(energy: dict) -> str | None:

@@ -191,7 +191,11 @@ class MachineRun:
 
     def check_block(self) -> DivergenceError | None:
         self.finish(self.n_in_block)
-        return self.cut(self.cosim.check_rows(self.block[: self.n_in_block], self.cols, self.p_min, self.p_max))
+        rows = self.block[: self.n_in_block]
+        e = self.cosim.check_rows(rows, self.cols, self.p_min, self.p_max)
+        # the interface energy over the rows before any bad one: the earlier stop wins
+        good = rows if e is None or e.row is None else rows[: e.row]
+        return self.cut(self.energy.check(good, good[:, 0]) or e)
 
     def cut(self, e: DivergenceError | None) -> DivergenceError | None:
         """The run ends at the last good row: the block keeps the rows before the first bad one
@@ -230,13 +234,16 @@ class MachineRun:
         ]
         if e.variable in self.names:
             where, cause = "the input", "a command that is not a finite number (check the input file or signal)"
-        elif too_long:
-            r = min(too_long, key=lambda r: r["stable_step_s"])
+        elif e.variable.endswith(".energyResidual"):
+            where = f"the coupling of actuator {owner}"
             cause = (
-                f"the macro step {self.H:g} s exceeds the estimated stable step {r['stable_step_s']:.3g} s "
-                f"of the explicit coupling at actuator {r['name']} (docs/reliability.md); "
-                f"use --macro-step {r['stable_step_s'] / 2:.2g} or shorter"
+                too_long_cause(self.H, too_long)
+                if too_long
+                else "the explicit coupling creates or destroys energy at this interface (a macro step too long "
+                "for its stiffness and damping); try a shorter macro step or --interface-jacobian on"
             )
+        elif too_long:
+            cause = too_long_cause(self.H, too_long)
         elif e.variable in self.cosim.pressure_names and e.value < self.p_min:
             cause = "a chamber emptied (cavitation): the load outran the pump, or the valve opened against it"
         elif e.variable in self.cosim.pressure_names:
@@ -247,6 +254,8 @@ class MachineRun:
             cause = "an unstable exchange or a mechanics step that failed; try a shorter macro step"
         out = DivergenceError(f"{e} in {where}; likely cause: {cause}", e.time, e.variable, e.value, e.row)
         out.details = {"time_s": e.time, "variable": e.variable, "value": e.value, "in": where, "cause": cause}
+        if getattr(e, "interface", None):
+            out.details["interface"] = e.interface
         return out
 
     def flush(self) -> None:
@@ -530,6 +539,16 @@ class MachineRun:
                 "fmu": 1e6 * self.compiled.L.fmu_seconds / self.k_done,
                 "mechanics": 1e6 * self.compiled.L.mechanics_seconds / self.k_done,
             }
+
+
+def too_long_cause(H: float, too_long: list) -> str:
+    """The cause of a divergence at a macro step above the stable-step estimate."""
+    r = min(too_long, key=lambda r: r["stable_step_s"])
+    return (
+        f"the macro step {H:g} s exceeds the estimated stable step {r['stable_step_s']:.3g} s "
+        f"of the explicit coupling at actuator {r['name']} (docs/reliability.md); "
+        f"use --macro-step {r['stable_step_s'] / 2:.2g} or shorter"
+    )
 
 
 def takes_shorter_steps(slave) -> bool:
