@@ -125,3 +125,17 @@ def test_the_machines_at_their_defaults_do_not_trip_it(crane):
     for r in (crane, excavator):
         for e in r.summary["energy"]["actuators"].values():
             assert abs(e["relative_residual"]) < 0.05  # ten times inside the stop's bound
+
+
+def test_the_step_error_estimate_falls_with_the_macro_step(crane):
+    """The largest force error of a step, |F_held - (F_k + F_k+1)/2|, is O(H^2) for the extrapolated
+    force: halving H divides it by about four (more than 2.5 here), and the summary prints it."""
+    from cosim.stepping.master import format_summary
+
+    half = run_cosim(None, duration=2.0, macro_step=5e-4, plots=False, progress=False)
+    coarse, fine = crane.summary["macro_step_error"], half.summary["macro_step_error"]
+    assert coarse["available"] and fine["available"]
+    ratio = coarse["actuators"]["lift"]["force_error_N"] / fine["actuators"]["lift"]["force_error_N"]
+    assert ratio > 2.5
+    assert 0.0 < coarse["actuators"]["lift"]["relative"] < 1e-2
+    assert "largest macro-step error estimate" in format_summary(crane.summary)

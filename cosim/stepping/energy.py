@@ -61,6 +61,7 @@ class InterfaceEnergy:
                 self.pistons[j] = (col[a.pressures[0]], A[0], col[a.pressures[1]], A[1])
         na = len(self.names)
         self.fmu, self.mech, self.piston, self.scale, self.f_max = (np.zeros(na) for _ in range(5))
+        self.err_max, self.err_force, self.err_time = np.zeros(na), np.zeros(na), np.full(na, np.nan)
         self.carry = None  # the last two rows of the previous block
 
     def _steps(self, rows: np.ndarray):
@@ -76,6 +77,7 @@ class InterfaceEnergy:
         held = self.strategy.held_forces(F_k, F_km1, xd_k, xd_km1)
         d = self.strategy.fmu_displacement(dx, xd_k, self.H)
         ends = j + 1 - (R.shape[0] - rows.shape[0])
+        self._force_error = (np.abs(held - 0.5 * (F_k + F_k1)), np.maximum(np.abs(F_k), np.abs(F_k1)), R[j + 1, 0])
         return R, j, 0.5 * (F_k + F_k1) * d, held * dx, d, ends
 
     def check(self, rows: np.ndarray, times: np.ndarray) -> DivergenceError | None:
@@ -111,12 +113,43 @@ class InterfaceEnergy:
         self.f_max = np.maximum(self.f_max, np.abs(rows[:, self.c_F]).max(axis=0))
         if j.size == 0:
             return
+        self._largest_force_error()
         self.fmu += seen.sum(axis=0)
         self.scale += np.abs(seen).sum(axis=0)
         self.mech += given.sum(axis=0)
         for i, (ca, area_a, cb, area_b) in self.pistons.items():
             P = R[:, ca] * area_a - R[:, cb] * area_b
             self.piston[i] += float((0.5 * (P[j] + P[j + 1]) * d[:, i]).sum())
+
+    def _largest_force_error(self) -> None:
+        """Keeps each interface's largest force error of a macro step: the force the mechanics
+        held over the step against the trapezoidal mean of the FMU's forces at its two ends,
+        |F_held - (F_k + F_k+1) / 2| (the predictor-corrector difference of the exchange)."""
+        err, size, t_end = self._force_error
+        k = np.argmax(err, axis=0)
+        cols = np.arange(err.shape[1])
+        better = err[k, cols] > self.err_max
+        self.err_max = np.where(better, err[k, cols], self.err_max)
+        self.err_force = np.where(better, size[k, cols], self.err_force)
+        self.err_time = np.where(better, t_end[k], self.err_time)
+
+    def step_error(self) -> dict:
+        """The summary's ``macro_step_error`` section: per interface the largest force error of
+        one macro step (``_largest_force_error``), when it ended, and relative to the force."""
+        if self.reason is not None:
+            return {"available": False, "reason": self.reason}
+        if self.loop_work is not None:
+            return {"available": False, "reason": "not with the interface Jacobian (its force changes inside a step)"}
+        out = {
+            n: {
+                "force_error_N": float(self.err_max[i]),
+                "time_s": float(self.err_time[i]),
+                "relative": float(self.err_max[i] / self.err_force[i]) if self.err_force[i] > 0 else 0.0,
+            }
+            for i, n in enumerate(self.names)
+        }
+        worst = max(out, key=lambda n: out[n]["relative"]) if out else None
+        return {"available": True, "largest": worst, "actuators": out}
 
     def summary(self) -> dict:
         """The summary's ``energy`` section."""
@@ -137,6 +170,18 @@ class InterfaceEnergy:
                 e["friction_and_stops_J"] = float(self.piston[i] - self.fmu[i])
             out[n] = e
         return {"available": True, "actuators": out, "stop_fraction": STOP_FRACTION, "floor_stroke": FLOOR_STROKE}
+
+
+def format_step_error(err: dict | None) -> str | None:
+    """One line of the printed summary: the interface with the largest relative step error."""
+    if not err or not err.get("available") or err.get("largest") is None:
+        return None
+    n = err["largest"]
+    e = err["actuators"][n]
+    return (
+        f"largest macro-step error estimate: {n} {e['force_error_N']:.3g} N "
+        f"({100 * e['relative']:.2g} % of its force) at t = {e['time_s']:.4g} s"
+    )
 
 
 def format_energy(energy: dict) -> str | None:

@@ -496,6 +496,7 @@ class MachineRun:
         summary["loop"] = cosim.loop_used
         summary["energy"] = self.energy.summary()
         summary["oil"] = self.oil.summary()
+        summary["macro_step_error"] = self.energy.step_error()
         self._summarize(summary, ignored)
         if kept is not None:
             summary["rows_recorded"] = kept.rows_seen

@@ -658,10 +658,14 @@ def format_summary(summary: dict) -> str:
             )
             + strokes_text(summary["final_strokes_m"], units)
         )
-    from cosim.stepping.energy import format_energy
+    from cosim.stepping.energy import format_energy, format_step_error
     from cosim.stepping.oil_balance import format_oil
 
-    for line in (format_energy(summary.get("energy")), format_oil(summary.get("oil"))):
+    for line in (
+        format_energy(summary.get("energy")),
+        format_step_error(summary.get("macro_step_error")),
+        format_oil(summary.get("oil")),
+    ):
         if line:
             lines.append(line)
     if summary.get("stable_step"):
