@@ -108,6 +108,7 @@ BALANCE_VOLUMES = (
         "the volume the circuit holds at this instant: its nodes' volumes (lines and cylinder chambers) plus the oil in "
         "its accumulators; its change plus oil.compressionVolume is the oil stored",
     ),
+    ("oil.balanceKept", "1 while every doStep since initialization kept these books (RK4 sub-steps), else 0"),
 )
 
 
@@ -373,7 +374,8 @@ def _state_slots(nodes: list, comps: list, slots: list) -> tuple[list, int, int]
             y_count += 1
     y_count += len(BALANCE_RATES)  # rates only the runtime reads
     for name, text in BALANCE_VOLUMES:
-        slots.append(_Slot(name, f"y[{y_count}]", "local", Quantity(name.split(".")[1], "m3", description=text)))
+        unit = "1" if name == "oil.balanceKept" else "m3"
+        slots.append(_Slot(name, f"y[{y_count}]", "local", Quantity(name.split(".")[1], unit, description=text)))
         y_count += 1
     slots.extend(state_slots)
     # every state's derivative der(<state>): a variable the interface may place and rename

@@ -153,6 +153,7 @@ int model_initialize(ModelData *m, double t, char *msg, size_t msg_len) {
         return 1;
     m->g.next_substep = 0.0; /* no Rosenbrock proposal yet */
     for (int i = BAL_IN; i < BAL_HELD; i++) m->y[CIRCUIT_Y_BALANCE + i] = 0.0; /* the oil balance starts here */
+    m->y[CIRCUIT_Y_BALANCE + BAL_KEPT] = 1.0;
     for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
         const CircuitComponent *cc = &circuit_components[c];
         for (int i = 0; i < cc->type->n_states; i++) m->x[cc->x + i] = cc->type->state_start[i];
@@ -724,6 +725,8 @@ static int rosenbrock_do_step(ModelData *m, double t, double h, char *msg, size_
     circuit_plan(m, NULL, &plan);
     rosenbrock_set(m, &plan, &S);
     memcpy(x, m->x, sizeof x);
+    /* its stages are no quadrature of the rates: the oil balance is RK4's, and says it was not kept */
+    m->y[CIRCUIT_Y_BALANCE + BAL_KEPT] = 0.0;
     const double cap = m->g.internal_step;
     double dt = m->g.next_substep > 0.0 ? m->g.next_substep : h, tau = 0.0, err = 0.0;
     int fresh = 0, rejected = 0, attempts = 0;

@@ -207,3 +207,11 @@ def test_the_fmu_books_balance_through_the_switch(charge):
     assert np.max(np.abs(stored - delivered)) < 1e-8  # 0.01 cm3
     # the held volume is the lines plus the accumulator's oil (its own output)
     assert np.allclose(books["heldVolume"], V_PUMP + V_ACC + fmu[:, 2], rtol=0, atol=1e-15)
+
+
+def test_a_rosenbrock_do_step_says_it_kept_no_books(charge_fmu):
+    inst = Instance(charge_fmu).initialize({}, integers={"solver.method": 1})
+    assert inst.get(["oil.balanceKept"])[0] == 1.0
+    inst.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
+    assert inst.get(["oil.balanceKept"])[0] == 0.0
+    inst.free()

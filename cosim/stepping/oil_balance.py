@@ -29,7 +29,7 @@ class OilBalance:
         self.slave = slave
         self.names = [f"oil.{n}" for n in NAMES]
         has = getattr(slave, "has", None)
-        if has is None or not all(has(n) for n in self.names):
+        if has is None or not all(has(n) for n in [*self.names, "oil.balanceKept"]):
             self.reason = "the FMU has no oil balance (oil.* variables: hydrocosim circuit FMUs give them)"
         elif getattr(slave, "model_exchange", False):
             self.reason = "the FMU runs as Model Exchange: its doStep, which integrates the balance, is not used"
@@ -46,6 +46,8 @@ class OilBalance:
         if self.reason is not None or self.start is None:
             return {"available": False, "reason": self.reason}
         end = self._read()
+        if self.slave.get_real(["oil.balanceKept"])[0] != 1.0:
+            return {"available": False, "reason": "the FMU's doStep (solver.method = rosenbrock) keeps no oil balance"}
         d = {n: end[n] - self.start[n] for n in NAMES}
         stored = d["heldVolume"] + d["compressionVolume"]
         net = d["inVolume"] - d["outVolume"] - d["leakVolume"] + d["cavitationVolume"]
