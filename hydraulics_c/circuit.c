@@ -859,17 +859,20 @@ void circuit_state_jacobian(const ModelData *m, const CircuitLinearization *L, d
     }
 }
 
-int circuit_switch_values(const ModelData *m, const double *x, double *z) {
+int circuit_switch_values(const ModelData *m, const CircuitPlan *plan, const double *x, double *z) {
     const double fl = m->g.oil.cavitation_pressure;
     int n = 0;
     for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
         const CircuitComponent *cc = &circuit_components[c];
         if (!cc->type->switches) continue;
         double p[CIRCUIT_MAX_PORTS];
+        int integrated = 0;
         for (int k = 0; k < cc->type->n_ports; k++) {
             const int j = cc->port_node[k];
             p[k] = j == CIRCUIT_TANK ? m->g.tank_pressure : floored(x[j], fl);
+            integrated |= j >= 0 && !plan->algebraic[j];
         }
+        if (!integrated) continue; /* between algebraic nodes: every stage's solve meets the law exactly */
         ComponentIO io;
         io.p = p;
         io.par = m->par + cc->par;

@@ -351,9 +351,10 @@ int circuit_jacobian_matrix(ModelData *m, const unsigned int vr_unknown[], size_
 int circuit_lu_factor(int n, double *A, int *piv);
 void circuit_lu_solve(int n, const double *A, const int *piv, double *b);
 
-/* The band coordinates of every switching law of the circuit at states x (node pressures
- * floored; algebraic slots as they are), in circuit order; returns their number. */
-int circuit_switch_values(const ModelData *m, const double *x, double *z);
+/* The band coordinates of the switching laws of the circuit at states x (node pressures
+ * floored; algebraic slots as they are), in circuit order, of every component with a port on
+ * an integrated (lumped) node of the plan; returns their number. */
+int circuit_switch_values(const ModelData *m, const CircuitPlan *plan, const double *x, double *z);
 #define CIRCUIT_N_SWITCHES_STORAGE (CIRCUIT_N_COMPONENTS_STORAGE * CIRCUIT_MAX_SWITCHES)
 
 /* Upper bound of |lambda| [1/s] over the circuit's modes (lumped nodes and

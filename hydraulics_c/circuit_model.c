@@ -271,7 +271,7 @@ static void stiffest_mode(ModelData *m, double h, int at_end, char *what, size_t
  * edge it crossed is cut at the secant estimate of the crossing (just past it), and one that
  * starts in a band moves at most SWITCH_BAND_STEP across it: the RK4 stages then never straddle
  * an edge by more than a sliver, and they resolve the law inside the band (docs/theory.md). */
-#define SWITCH_LANDING 0.005   /* band coordinates a sub-step may end past an edge it crossed */
+#define SWITCH_LANDING 0.005  /* band coordinates a sub-step may end past an edge it crossed */
 #define SWITCH_BAND_STEP 0.1 /* the longest move across a band in one sub-step */
 #define SWITCH_MAX_CUTS 40    /* tries to place one sub-step's end */
 #define SWITCH_BUDGET 4000    /* cut sub-steps one doStep may add: an importer never hangs */
@@ -290,7 +290,7 @@ static double switch_fraction(int n, const double *z0, const double *z1) {
             }
         }
         if (a > -SWITCH_LANDING && a < 1.0 + SWITCH_LANDING && move > SWITCH_BAND_STEP) {
-            const double f = SWITCH_BAND_STEP / move;
+            const double f = 0.8 * SWITCH_BAND_STEP / move; /* aimed inside the limit: one cut, not a creep */
             if (f < theta) theta = f;
         }
     }
@@ -371,7 +371,7 @@ int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
     long budget = SWITCH_BUDGET;
     circuit_plan(m, NULL, &plan);
     memcpy(x, m->x, sizeof x);
-    const int n_switches = circuit_switch_values(m, x, z0);
+    const int n_switches = circuit_switch_values(m, &plan, x, z0);
 
     for (long k = 0; k < n_steps; k++) {
         double tau = h * (double)k / (double)n_steps;
@@ -384,11 +384,11 @@ int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
             for (int tries = 0;; tries++) {
                 sub_failed = rk4_substep(m, &plan, x, tau, dt, tmp, bal);
                 if (n_switches == 0 || budget <= 0 || tries == SWITCH_MAX_CUTS) break;
-                circuit_switch_values(m, tmp, z1);
+                circuit_switch_values(m, &plan, tmp, z1);
                 const double theta = switch_fraction(n_switches, z0, z1);
                 if (!(theta < 1.0)) break;
                 budget--;
-                dt *= theta;
+                dt *= fmin(theta, 0.95); /* a curved z(t) must not make the cuts creep */
             }
             for (int i = 0; i < CIRCUIT_N_X; i++) {
                 if (!isfinite(tmp[i])) {
@@ -402,7 +402,7 @@ int model_do_step(ModelData *m, double t, double h, char *msg, size_t msg_len) {
             clamp_states(m, tmp);
             memcpy(x, tmp, sizeof x);
             tau = (dt == t1 - tau) ? t1 : tau + dt;
-            if (n_switches) circuit_switch_values(m, x, z0);
+            if (n_switches) circuit_switch_values(m, &plan, x, z0);
         }
     }
     /* rates and outputs at the end of the step (also the algebraic roots) */
