@@ -52,3 +52,9 @@ void pressure_compensator_bounds(const ComponentIO *io, ComponentBounds *b) {
     b->port_slope[O] = c->coefficient * laminar + leak;
     b->port_slope[L] = 0.0;
 }
+
+/* The opening band: z = 0 closed at p_inlet - p_LS = setting, 1 fully open. */
+void pressure_compensator_switches(const ComponentIO *io, double *z) {
+    const PressureCompensatorParams *c = (const PressureCompensatorParams *)io->par;
+    z[0] = (io->p[I] - io->p[L] - c->setting) / c->openingPressure;
+}

@@ -53,3 +53,9 @@ void shuttle_valve_bounds(const ComponentIO *io, ComponentBounds *b) {
     b->port_slope[B] = v->coefficient * (laminar + moving);
     b->port_slope[C] = v->coefficient * laminar;
 }
+
+/* The switching band: z = 0 and 1 at p_A - p_B = -/+ switchingPressure / 2. */
+void shuttle_valve_switches(const ComponentIO *io, double *z) {
+    const ShuttleValveParams *v = (const ShuttleValveParams *)io->par;
+    z[0] = (io->p[A] - io->p[B]) / v->switchingPressure + 0.5;
+}
