@@ -137,6 +137,9 @@ class StepEnergy(InterfaceEnergy):
     def add(self, rows) -> None:  # the sums come from add_step
         return
 
+    def check(self, rows, times):  # rows of unequal steps: the estimate's (A3) term watches the energy
+        return None
+
     def add_step(self, seen, work, row_k, row_k1, d) -> None:
         fmu, scale, mech, piston = self.sums
         for j, (a, b) in enumerate(zip(seen, work, strict=True)):

@@ -672,15 +672,16 @@ def format_summary(summary: dict) -> str:
             + strokes_text(summary["final_strokes_m"], units)
         )
     from cosim.stepping.energy import format_energy
-
-    energy = format_energy(summary.get("energy"))
-    if energy:
-        lines.append(energy)
+    from cosim.stepping.oil_balance import format_oil
     from cosim.stepping.step_error import format_step_error
 
-    step_error = format_step_error(summary.get("macro_step_error"))
-    if step_error:
-        lines.append(step_error)
+    for line in (
+        format_energy(summary.get("energy")),
+        format_step_error(summary.get("macro_step_error")),
+        format_oil(summary.get("oil")),
+    ):
+        if line:
+            lines.append(line)
     if summary.get("adaptive"):
         from cosim.stepping.adaptive import format_adaptive
 

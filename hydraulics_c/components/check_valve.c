@@ -57,3 +57,10 @@ void check_valve_flow_curvature(const ComponentIO *io, const ComponentDirection 
                                         + s * orifice_flow_second_derivative(1.0, dp, lam));
     two_port_curvature(q2, A, B, Q2 * (a->p[A] - a->p[B]) * (b->p[A] - b->p[B]));
 }
+
+/* The opening band: z = 0 at the cracking pressure, 1 fully open. */
+void check_valve_switches(const ComponentIO *io, double *z) {
+    const CheckValveParams *c = (const CheckValveParams *)io->par;
+    const double dp = io->p[CHECK_VALVE_PORT_A] - io->p[CHECK_VALVE_PORT_B];
+    z[0] = (dp - c->crackingPressure) / c->openingPressure;
+}

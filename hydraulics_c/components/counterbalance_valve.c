@@ -90,3 +90,11 @@ void counterbalance_valve_flow_curvature(const ComponentIO *io, const ComponentD
     q2[V] = -Q2;
     q2[P] = 0.0;
 }
+
+/* Its two bands: the free-flow check's opening and the pilot-driven metering opening. */
+void counterbalance_valve_switches(const ComponentIO *io, double *z) {
+    const CounterbalanceValveParams *c = (const CounterbalanceValveParams *)io->par;
+    const double p_load = io->p[L], p_valve = io->p[V], p_pilot = io->p[P];
+    z[0] = (p_valve - p_load - c->checkCracking) / c->checkOpening;
+    z[1] = ((p_load - p_valve) + c->pilotRatio * (p_pilot - p_valve) - c->setting) / c->openingPressure;
+}

@@ -43,3 +43,10 @@ void relief_valve_flow_curvature(const ComponentIO *io, const ComponentDirection
     const double c = (e > -0.5 * w && e < 0.5 * w) ? r->conductance / w : 0.0;
     two_port_curvature(q2, A, B, c * (a->p[A] - a->p[B]) * (b->p[A] - b->p[B]));
 }
+
+/* The quadratic ramp: z = 0 and 1 at cracking -/+ cornerWidth/2. */
+void relief_valve_switches(const ComponentIO *io, double *z) {
+    const ReliefValveParams *r = (const ReliefValveParams *)io->par;
+    const double e = (io->p[RELIEF_VALVE_PORT_A] - io->p[RELIEF_VALVE_PORT_B]) - r->crackingPressure;
+    z[0] = e / r->cornerWidth + 0.5;
+}

@@ -76,3 +76,9 @@ void shuttle_valve_flow_curvature(const ComponentIO *io, const ComponentDirectio
     q2[B] = -Qb2;
     q2[C] = Qa2 + Qb2;
 }
+
+/* The switching band: z = 0 and 1 at p_A - p_B = -/+ switchingPressure / 2. */
+void shuttle_valve_switches(const ComponentIO *io, double *z) {
+    const ShuttleValveParams *v = (const ShuttleValveParams *)io->par;
+    z[0] = (io->p[A] - io->p[B]) / v->switchingPressure + 0.5;
+}
