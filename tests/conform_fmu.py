@@ -233,7 +233,7 @@ CONFORM3_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
   <ModelStructure>
     <Output valueReference="2"/><Output valueReference="5" dependencies="4"/>
     <Output valueReference="7" dependencies="6"/><Output valueReference="9" dependencies="8"/>
-    <Output valueReference="11" dependencies="10"/><Output valueReference="13" dependencies="12"/>
+    <Output valueReference="11" dependencies=""/><Output valueReference="13" dependencies="12"/>
     <Output valueReference="14" dependencies=""/>
     <InitialUnknown valueReference="2" dependencies="3"/><InitialUnknown valueReference="5" dependencies="4"/>
     <InitialUnknown valueReference="7" dependencies="6"/><InitialUnknown valueReference="9" dependencies="8"/>

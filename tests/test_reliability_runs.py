@@ -77,7 +77,8 @@ def test_a_monolithic_run_replaces_the_folder_whole(ox):
         main(["run", "--coupling", "monolithic", "--duration", "0.2", "-o", str(ox), "--no-progress", "--no-plots"])
         == 0
     )
-    assert sorted(p.name for p in ox.iterdir()) == ["results.csv", "summary.json"]
+    # --no-plots leaves out the PNGs; the report stays (--no-report turns it off)
+    assert sorted(p.name for p in ox.iterdir()) == ["report.html", "results.csv", "summary.json"]
     assert json.loads((ox / "summary.json").read_text())["coupling"] == "monolithic"
 
 
