@@ -104,6 +104,8 @@ def run_cosim(
     if adaptive is not None:
         adaptive.check_run(duration)
     scheme = Scheme.parse(scheme) if isinstance(scheme, str) else scheme
+    if interface_jacobian is None and binding.interface_jacobian:
+        interface_jacobian = True  # the model file's default ([cosim] interface_jacobian)
     if interface_jacobian is not None:
         scheme = dataclasses.replace(scheme, interface_jacobian=interface_jacobian)
     # everything about the input is checked before the output folder is touched

@@ -24,7 +24,7 @@ EXCAVATOR = model_path("excavator")
 REST_RATE = 1e-6  # m/s: "at rest" (the chatter without the option is hundreds of times more)
 
 
-def at_rest(interface_jacobian: bool, macro_step: float = 1e-3, **kw):
+def at_rest(interface_jacobian: bool | None, macro_step: float = 1e-3, **kw):
     r = run_cosim(
         EXCAVATOR,
         inputs=Commands({}),
@@ -49,6 +49,10 @@ def stroke_rates(r) -> dict[str, float]:
 def test_the_excavator_at_rest_does_not_chatter_with_the_interface_jacobian():
     on = stroke_rates(at_rest(True))
     assert len(on) == 4 and all(v < REST_RATE for v in on.values()), on
+    # the shipped file turns it on ([cosim] interface_jacobian): its default run rests, bit for bit the same
+    default = at_rest(None)
+    assert default.summary["interface_jacobian"] == "on"
+    assert stroke_rates(default) == on
     # the case can fail: without the option the friction damper held over the step rings
     off = stroke_rates(at_rest(False))
     assert off["bucket.strokeRate"] > 10 * REST_RATE, off

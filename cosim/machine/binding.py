@@ -202,6 +202,7 @@ class Binding:
     record: tuple[str, ...] | None = None
     macro_step: float = 1e-3
     duration: float = 10.0
+    interface_jacobian: bool = False
     limits: Limits = Limits()
     studies: Studies = Studies()
     folder: Path | None = None
@@ -353,6 +354,7 @@ def parse_binding(
         record=tuple(record) if record is not None else None,
         macro_step=_number(where, table.get("macro_step", 1e-3), "macro_step", positive=True),
         duration=_number(where, table.get("duration", 10.0), "duration", positive=True),
+        interface_jacobian=table.get("interface_jacobian", False) is True,
         limits=limits,
         studies=studies,
         folder=folder,

@@ -121,6 +121,12 @@ class CosimTable(Table):
         "default macro step H", "s", "1e-3", default=1e-3
     )
     duration: Annotated[Number, Field(gt=0, le=MAX_DURATION)] = doc("default run length", "s", "10", default=10.0)
+    interface_jacobian: bool = doc(
+        "couple with the FMU's dF/dv (docs/theory.md, the interface Jacobian) by default: for a machine whose stiff "
+        "friction or valves chatter at its macro step; `--interface-jacobian on|off` overrides",
+        default_text="false",
+        default=False,
+    )
     actuators: list[ActuatorEntry] = doc(
         "`[[cosim.actuators]]`: the bound drives (a cylinder or a rotary drive)", min_length=1, max_length=1000
     )
