@@ -99,12 +99,12 @@ def test_the_stable_step_warning_names_the_option():
     bound); the warning says the option's estimate, and with the option there is none."""
     said: list[str] = []
     kw = dict(inputs=Commands({}), duration=0.01, plots=False, progress=False, log=said.append)
-    off = run_cosim(EXCAVATOR, **kw)
+    off = run_cosim(EXCAVATOR, **kw, interface_jacobian=False)
     est = off.summary["stable_step"]
     assert est["limit_s"] < 1e-3 < est["limit_with_interface_jacobian_s"]
     assert any("exceeds the estimated stable step" in m and "--interface-jacobian on" in m for m in said), said
     said.clear()
-    on = run_cosim(EXCAVATOR, **kw, interface_jacobian=True)
+    on = run_cosim(EXCAVATOR, **kw)  # the file's default: on
     assert (
         on.summary["stable_step"]["limit_s"] > 1e-3
         and "limit_with_interface_jacobian_s" not in on.summary["stable_step"]

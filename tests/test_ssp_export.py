@@ -433,7 +433,16 @@ def test_a_motor_on_a_joint_maps_angle_speed_and_torque(build_fmu_factory, tmp_p
     assert len(e.connections) == 12 and e.commands["slew_valve.u"] == 3.0
     names = ["slew_joint", "boom_joint", "arm_joint", "bucket_joint", "boom.stroke"]
     lc = Libcosim(e.path).run(300, {"mechanics": names, "hydraulics": ["slew.T", "boom.F"]})
-    master = run_cosim(EXCAVATOR, fmu=hyd, inputs=cmd, duration=0.3, scheme="jacobi/hold", plots=False, progress=False)
+    master = run_cosim(  # libcosim's plain Jacobi: without the excavator file's interface Jacobian
+        EXCAVATOR,
+        fmu=hyd,
+        inputs=cmd,
+        duration=0.3,
+        scheme="jacobi/hold",
+        interface_jacobian=False,
+        plots=False,
+        progress=False,
+    )
     # a motor's results columns: <joint> the angle, <joint>.force the torque (cosim/machine/binding.py)
     compare_with_master(lc, master, exact_steps(H, 300), {"slew.T": "slew_joint.force", "boom.F": "boom.force"})
     assert master["slew_joint"][-1] > 1e-3
