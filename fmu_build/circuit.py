@@ -527,6 +527,14 @@ def _structure(nodes: list[dict], comps: list[dict], public: dict, exposed: set)
             )
             for c in comps
         ),
+        node_parameters=tuple((name(f"{nd['name']}.V"), name(f"{nd['name']}.method")) for nd in nodes),
+        node_starts=tuple((nd.get("p0") is not None, name(f"{nd['name']}.p0")) for nd in nodes),
+        component_parameters=tuple(tuple(name(f"{c['name']}.{q.name}") for q in c["type"].parameters) for c in comps),
+        circuit_parameters=tuple(  # the solver's move no value at initialization
+            name(internal)
+            for internal in public
+            if internal.split(".")[0] in GLOBAL_GROUPS and internal.split(".")[0] != "solver"
+        ),
     )
 
 

@@ -20,9 +20,26 @@ by hand. With K(c) the knowns component c reads, P(n) those a node pressure is:
   on (the lumped neighbours' rates, the components' state derivatives).
 
 The methods are those the FMU is built with (the start values of ``<node>.method``): a
-node built on singular perturbation may be switched to lumped at run time and the
-dependencies still hold; a node built lumped and switched to singular perturbation at
-run time couples its neighbours beyond them (build it with that method instead).
+node built on singular perturbation may be switched to lumped before initialization and
+the dependencies still hold; a node built lumped and switched to singular perturbation
+couples its neighbours beyond them (build it with that method instead: declaring both
+methods for every node would join every group through the supply and make the pattern
+nearly dense).
+
+Initial unknowns (circuit_initial_dependencies): after initialization every state has its
+start value, so an initial unknown depends on the knowns of Initialization Mode (inputs,
+parameters, all initial="exact") through what it depends on at run time, with each state
+replaced by what its start reads: a component state nothing (its type's constant start);
+a node with an initial pressure that parameter ``p0``; a node without one the knowns of
+its starting flow balance (hydraulics_c/circuit_model.c, model_initialize: the nodes
+without ``p0`` joined by a component are solved together, with the other states at their
+starts): the inputs and parameters of the components on them and the ``p0`` of their
+other port nodes. Parameters enter where the run-time knowns of a component do, as if
+they were its inputs: its own, the circuit-wide ones (oil, hose, orifice laws, tank:
+every flow law, bulk modulus and the cavitation floor reads them) and the volume and
+method of its port nodes. That is a superset (a spool's rate reads no oil property) kept
+on the component's level so it follows the topology; the solver's parameters move no
+value at initialization and are left out.
 """
 
 from __future__ import annotations
@@ -39,6 +56,26 @@ class CircuitStructure:
     components: tuple[
         tuple[tuple[int, ...], tuple[str | None, ...], tuple[str | None, ...], tuple[str | None, ...]], ...
     ]
+    # for the initial unknowns: per node its volume and method parameters and whether it has an
+    # initial pressure with that parameter's name (False: it starts at its flow balance); per
+    # component its parameters; the circuit-wide parameters every component reads
+    node_parameters: tuple[tuple[str | None, ...], ...] = ()
+    node_starts: tuple[tuple[bool, str | None], ...] = ()
+    component_parameters: tuple[tuple[str | None, ...], ...] = ()
+    circuit_parameters: tuple[str | None, ...] = ()
+
+
+@dataclass(frozen=True)
+class GivenStructure:
+    """Dependencies given whole by a table's builder (the mechanics FMU), by public name: of the
+    outputs and derivatives, and of the initial unknowns (None: not known, every known)."""
+
+    runtime: dict[str, frozenset[str]]
+    initial: dict[str, frozenset[str]] | None = None
+
+
+def _named(names) -> set[str]:
+    return {x for x in names if x is not None}
 
 
 def _groups(structure: CircuitStructure, algebraic: set[int]) -> dict[int, int]:
@@ -113,12 +150,74 @@ def circuit_dependencies(structure: CircuitStructure, methods: dict[str, float])
     return deps
 
 
+def _start_knowns(structure: CircuitStructure, parameters: list[set[str]]) -> dict[str, set[str]]:
+    """What each node pressure's start value reads (component states start at constants)."""
+    nodes, comps = structure.nodes, structure.components
+    starts: dict[str, set[str]] = {}
+    balanced = {n for n, (given, _) in enumerate(structure.node_starts) if not given}
+    group = _groups(structure, balanced)
+    for n, (pressure, _, _) in enumerate(nodes):
+        if pressure is None:
+            continue
+        given, p0 = structure.node_starts[n]
+        if given:
+            starts[pressure] = _named([p0])
+            continue
+        known: set[str] = set()
+        for c, (ports, _, inputs, _) in enumerate(comps):
+            if any(j >= 0 and group.get(j) == group[n] for j in ports):
+                known |= _named(inputs) | parameters[c]
+                known |= set().union(*(_named([structure.node_starts[j][1]]) for j in ports if j >= 0))
+        starts[pressure] = known
+    return starts
+
+
+def circuit_initial_dependencies(structure: CircuitStructure, methods: dict[str, float]) -> dict[str, set[str]]:
+    """Known names of Initialization Mode (inputs, parameters) by initial unknown name (outputs,
+    states, der(state)): the run-time dependencies, for the methods given and with the
+    singular-perturbation nodes switched to lumped, with parameters entering as inputs of the
+    components that read them and every state replaced by what its start value reads."""
+    comps = structure.components
+    parameters = [
+        _named(structure.component_parameters[c])
+        | _named(structure.circuit_parameters)
+        | set().union(*(_named(structure.node_parameters[j]) for j in ports if j >= 0))
+        for c, (ports, *_) in enumerate(comps)
+    ]
+    widened = CircuitStructure(
+        nodes=structure.nodes,
+        components=tuple(
+            (ports, states, inputs + tuple(sorted(parameters[c])), outputs)
+            for c, (ports, states, inputs, outputs) in enumerate(comps)
+        ),
+    )
+    lumped = {**methods, **{m: 0.0 for _, m, _ in structure.nodes if m is not None}}
+    built, switched = circuit_dependencies(widened, methods), circuit_dependencies(widened, lumped)
+    starts = _start_knowns(structure, parameters)
+    for states in (states for _, states, _, _ in comps):
+        starts.update({name: set() for name in _named(states)})
+    return {name: set().union(*(starts.get(k, {k}) for k in built[name] | switched.get(name, set()))) for name in built}
+
+
+def _methods(table) -> dict[str, float]:
+    return {v.name: v.start for v in table.variables if v.start is not None and v.type == "Integer"}
+
+
 def table_dependencies(table) -> dict[str, set[str]] | None:
     """The dependencies of a table's outputs and derivatives (None: not known, every known)."""
     structure = table.structure
-    if isinstance(structure, dict):  # given whole by the table's builder (the mechanics FMU)
-        return {name: set(knowns) for name, knowns in structure.items()}
+    if isinstance(structure, GivenStructure):
+        return {name: set(knowns) for name, knowns in structure.runtime.items()}
     if not isinstance(structure, CircuitStructure):
         return None
-    methods = {v.name: v.start for v in table.variables if v.start is not None and v.type == "Integer"}
-    return circuit_dependencies(structure, methods)
+    return circuit_dependencies(structure, _methods(table))
+
+
+def table_initial_dependencies(table) -> dict[str, set[str]] | None:
+    """The dependencies of a table's initial unknowns (None: not known, every known)."""
+    structure = table.structure
+    if isinstance(structure, GivenStructure):
+        return None if structure.initial is None else {n: set(k) for n, k in structure.initial.items()}
+    if not isinstance(structure, CircuitStructure) or not structure.node_starts:
+        return None
+    return circuit_initial_dependencies(structure, _methods(table))

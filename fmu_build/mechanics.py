@@ -40,6 +40,7 @@ from pathlib import Path
 
 from .build import LAYER_DIR, StepWarning, build_table_fmu, parse_assignment
 from .compile import BuildError
+from .dependencies import GivenStructure
 from .names import IDENTIFIER_MAX, VARIABLE_NAME_MAX, UnsafeNameError, c_string_literal, check_variable_name
 from .table import ModelTable, TableError, Variable
 
@@ -489,7 +490,7 @@ def mechanics_table(path: str | os.PathLike, identifier: str | None = None) -> M
     return MechanicsBuild(table=table, model=model)
 
 
-def _dependencies(model) -> dict[str, frozenset[str]]:
+def _dependencies(model) -> GivenStructure:
     """The ModelStructure dependencies of the variables _variables makes, from the formulation:
     a coordinate's derivative is its rate; the accelerations depend on every coordinate, rate and
     force (the mass matrix couples them); the actuators' lengths and strokes and the constraint
@@ -519,7 +520,23 @@ def _dependencies(model) -> dict[str, frozenset[str]]:
         n = fmi_name("actuator", a.name)
         deps[f"{n}.length"] = deps[f"{n}.stroke"] = positions
         deps[f"{n}.strokeRate"] = positions | rates
-    return deps
+    return GivenStructure(runtime=deps, initial=_initial_dependencies(model, deps, coordinates))
+
+
+def _initial_dependencies(model, deps: dict[str, frozenset[str]], coordinates: list[str]) -> dict[str, frozenset[str]]:
+    """The initial unknowns' knowns: model_initialize starts each coordinate at ``.initial`` and
+    its rate at ``.initialRate`` (fmu_build/c/mechanics_model.c, no projection there), so each
+    run-time dependency on a state becomes one on that parameter; the accelerations read gravity
+    too; the calculated parameters (closed length, maximum stroke) are the model file's numbers."""
+    start = {n: f"{n}.initial" for n in coordinates} | {f"{n}.rate": f"{n}.initialRate" for n in coordinates}
+    gravity = frozenset(f"mechanics.gravity.{axis}" for axis in "xyz")
+    initial = {name: frozenset(start.get(k, k) for k in knowns) for name, knowns in deps.items()}
+    for n in coordinates:
+        initial[f"der({n}.rate)"] |= gravity
+    for a in model.actuators:
+        n = fmi_name("actuator", a.name)
+        initial[f"{n}.closedLength"] = initial[f"{n}.maxStroke"] = frozenset()
+    return initial
 
 
 def build_mechanics_fmu(

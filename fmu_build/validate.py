@@ -17,7 +17,8 @@ Checks (each problem is one line naming the file or symbol):
 - the binary exports all the FMI 2.0 functions of its interfaces; ours: only fmi2*
   symbols, needing only libc/libm (read from the ELF dynamic section here, no readelf
   needed), carrying the GUID of modelDescription.xml (built together);
-- ModelStructure dependencies name variables, an output's or a derivative's only inputs,
+- ModelStructure dependencies name variables, an initial unknown's only inputs and
+  variables with initial="exact", an output's or a derivative's only inputs,
   continuous states, the independent variable or tunable parameters, with as many
   dependenciesKind of the standard's kinds;
 - sources/ holds every listed SourceFile; ours: some are listed, with every header they include;
@@ -228,6 +229,15 @@ def _known(v, is_state: bool) -> bool:
     )
 
 
+def _known_initially(v) -> bool:
+    """A known an initial unknown may depend on: inputs, the independent variable and variables
+    with initial="exact" (FMI 2.0.4 2.2.8, FMI 3.0 2.4.8), the default of parameters and constants."""
+    causality, initial = v.get("causality", "local"), v.get("initial")
+    if causality in ("input", "independent") or initial == "exact":
+        return True
+    return initial is None and (causality == "parameter" or v.get("variability") == "constant")
+
+
 def check_dependencies(xml: bytes) -> list[str]:
     """ModelStructure dependencies (FMI 2.0 by 1-based index, FMI 3.0 by value reference): each
     names a variable; an Output's or a derivative's only knowns (_known); no
@@ -266,7 +276,13 @@ def check_dependencies(xml: bytes) -> list[str]:
             v = variables.get(ref)
             if v is None:
                 problems.append(f"{where}: dependency {ref} names no variable")
-            elif kind not in ("InitialUnknowns", "InitialUnknown") and not _known(v, ref in states):
+            elif kind in ("InitialUnknowns", "InitialUnknown"):
+                if not _known_initially(v):
+                    problems.append(
+                        f"{where}: dependency {v.get('name')} is no input, independent variable or "
+                        'variable with initial="exact"'
+                    )
+            elif not _known(v, ref in states):
                 problems.append(
                     f"{where}: dependency {v.get('name')} is no input, continuous state, independent "
                     "variable or tunable parameter"

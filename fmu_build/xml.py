@@ -14,9 +14,10 @@ rules followed (FMI 2.0.4 section 2.2, and what `fmpy validate` checks):
   whose ``initial`` is approx or calculated. Outputs and Derivatives carry
   ``dependencies`` (with ``dependenciesKind`` "dependent") where the table knows
   them: a circuit's, from its topology (fmu_build/dependencies.py), the mechanics
-  FMU's from its formulation (fmu_build/mechanics.py); elsewhere, and
-  for the InitialUnknowns, none is written: "depends on all knowns" is what an
-  absent attribute means and is always true;
+  FMU's from its formulation (fmu_build/mechanics.py); so do the InitialUnknowns,
+  on the knowns of Initialization Mode (inputs, parameters: initial="exact";
+  table_initial_dependencies); elsewhere none is written: "depends on all knowns"
+  is what an absent attribute means and is always true;
 - ``canInterpolateInputs`` is true exactly when some input has a
   ``derivative_field`` (fmi2SetRealInputDerivatives, order 1, accepted for those
   inputs); ``maxOutputDerivativeOrder`` is 0: no output derivatives are provided.
@@ -28,7 +29,7 @@ import datetime
 import html
 import xml.etree.ElementTree as ET
 
-from .dependencies import table_dependencies
+from .dependencies import table_dependencies, table_initial_dependencies
 from .names import check_file_name, check_text, check_xml_attributes
 from .table import UNITS, ModelTable, Variable, check_table
 
@@ -231,9 +232,10 @@ def _model_structure(root: ET.Element, table: ModelTable, index: dict[str, int])
                 unknowns.add(v.name)
     if unknowns:
         element = ET.SubElement(structure, "InitialUnknowns")
+        initial = table_initial_dependencies(table)
         for v in table.variables:  # in ModelVariables order, as the standard requires
             if v.name in unknowns:
-                ET.SubElement(element, "Unknown", {"index": str(index[v.name])})
+                ET.SubElement(element, "Unknown", _unknown(table, index, v.name, initial))
 
 
 def _value_text(x: float | None, v: Variable) -> str:

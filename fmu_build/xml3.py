@@ -15,9 +15,9 @@ The same table as the FMI 2.0 description (fmu_build/xml.py), written the FMI 3.
   (outputs, calculated parameters, states and derivatives whose initial is approx or
   calculated). Output and ContinuousStateDerivative carry ``dependencies`` (value
   references, ``dependenciesKind`` "dependent") where the table knows them (a
-  circuit's topology, fmu_build/dependencies.py; the mechanics' formulation);
-  elsewhere, and for InitialUnknown,
-  an absent attribute means "depends on every known", which is always true;
+  circuit's topology, fmu_build/dependencies.py; the mechanics' formulation), and
+  InitialUnknown on the knowns of Initialization Mode (inputs, parameters);
+  elsewhere an absent attribute means "depends on every known", which is always true;
 - no event indicators, no clocks, no early return, no event mode in Co-Simulation,
   no intermediate update; FMU state get/set and serialization; directional and
   adjoint derivatives exactly when the model's C provides them.
@@ -28,7 +28,7 @@ from __future__ import annotations
 import datetime
 import xml.etree.ElementTree as ET
 
-from .dependencies import table_dependencies
+from .dependencies import table_dependencies, table_initial_dependencies
 from .names import check_text
 from .table import UNITS, ModelTable, TableError, Variable
 from .xml import LOG_CATEGORIES, initial_of
@@ -163,10 +163,10 @@ def _variables(root: ET.Element, table: ModelTable) -> None:
 def _structure(root: ET.Element, table: ModelTable) -> None:
     structure = ET.SubElement(root, "ModelStructure")
     vr_of = {v.name: vr for vr, v in enumerate(table.variables)}
-    deps = table_dependencies(table)
+    runtime, initial = table_dependencies(table), table_initial_dependencies(table)
 
-    def unknown(name: str) -> dict[str, str]:
-        # dependencies: the value references of the states and inputs it may depend on
+    def unknown(name: str, deps: dict[str, set[str]] | None) -> dict[str, str]:
+        # dependencies: the value references of the knowns it may depend on
         attributes = {"valueReference": str(vr_of[name])}
         if deps is not None and name in deps:
             knowns = sorted(vr_of[k] for k in deps[name] if k in vr_of)
@@ -176,9 +176,9 @@ def _structure(root: ET.Element, table: ModelTable) -> None:
 
     for v in table.variables:
         if v.causality == "output":
-            ET.SubElement(structure, "Output", unknown(v.name))
+            ET.SubElement(structure, "Output", unknown(v.name, runtime))
     for _, derivative in table.states:
-        ET.SubElement(structure, "ContinuousStateDerivative", unknown(derivative.name))
+        ET.SubElement(structure, "ContinuousStateDerivative", unknown(derivative.name, runtime))
     unknowns = {
         v.name
         for v in table.variables
@@ -189,7 +189,7 @@ def _structure(root: ET.Element, table: ModelTable) -> None:
         unknowns |= {v.name for v in (state, derivative) if initial_of(v) in ("approx", "calculated")}
     for v in table.variables:
         if v.name in unknowns:
-            ET.SubElement(structure, "InitialUnknown", {"valueReference": str(vr_of[v.name])})
+            ET.SubElement(structure, "InitialUnknown", unknown(v.name, initial))
 
 
 def model_description_xml3(

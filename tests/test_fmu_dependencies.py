@@ -12,7 +12,12 @@ circuit topology, checked here against what the C computes.
 - The modelDescription.xml of FMI 2.0 and 3.0 carries them (indices, value references), passes
   fmpy's schema validation and our check (check_dependencies), which refuses a dependency that
   names no variable or a parameter, and a dependenciesKind of another length. A table without a
-  topology (a controller, the mechanics) writes none: "depends on every known".
+  topology (a controller) writes none: "depends on every known".
+- Initial unknowns: at a random point (every Real input and parameter moved inside its range),
+  a central difference of a known that an initial unknown does not declare leaves it unchanged
+  after initialization, bit for bit; the excavator's initial pattern is sparse (a chamber's
+  starting rate reads no other cylinder's stroke, rate or areas; a chamber's pressure only its
+  p0); the mechanics FMU's start at its initial coordinates and rates.
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ from fmpy import read_model_description
 
 from cosim.machine.hydraulics import CompiledModel
 from fmu_build.build import load_model_file
-from fmu_build.dependencies import table_dependencies
+from fmu_build.dependencies import table_dependencies, table_initial_dependencies
 from fmu_build.validate import check_dependencies
 from fmu_build.xml import model_description_xml
 from fmu_build.xml3 import model_description_xml3
@@ -137,6 +142,10 @@ def test_descriptions_carry_them_and_validate(models, key, version, tmp_path):
     for u in unknowns:
         assert {v.name for v in u.dependencies} == deps[u.variable.name], u.variable.name
         assert u.dependenciesKind == ["dependent"] * len(u.dependencies)
+    initial = table_initial_dependencies(m.table)
+    assert md.initialUnknowns and all(u.dependencies is not None for u in md.initialUnknowns)
+    for u in md.initialUnknowns:
+        assert {v.name for v in u.dependencies} == initial[u.variable.name], u.variable.name
 
 
 @pytest.mark.parametrize("version", [2, 3])
@@ -161,3 +170,97 @@ def test_tables_without_topology_declare_every_known(version):
     xml = _descriptions(ROOT / "models" / "controllers" / "lift_pi.toml")[version]
     assert b"dependencies=" not in xml
     assert check_dependencies(xml) == []
+
+
+# ---- initial unknowns: after initialization, on the knowns of Initialization Mode
+
+
+def initial_unknowns(m: CompiledModel, names: list[str]) -> np.ndarray:
+    m.initialize()
+    return m.get_many(names)
+
+
+def real_knowns(m: CompiledModel) -> list[str]:
+    """The knowns of Initialization Mode a central difference can move: Real inputs and parameters."""
+    return [v.name for v in m.table.variables if v.type == "Real" and v.causality in ("input", "parameter")]
+
+
+def jitter(m: CompiledModel, rng, names: list[str]) -> None:
+    """A random point: every Real known moved by up to 5 % inside its range (the start values
+    where the circuit's consistency checks refuse the point)."""
+    for name in names:
+        v = m.table.variable(name)
+        x = v.start * (1.0 + 0.05 * rng.uniform(-1.0, 1.0))
+        x = min(max(x, v.min if v.min is not None else -np.inf), v.max if v.max is not None else np.inf)
+        m.set(name, x)
+    try:
+        m.initialize()
+    except Exception:
+        m.reset()
+
+
+@pytest.mark.parametrize("key", CIRCUITS)
+def test_initial_unknowns_move_only_with_their_declared_knowns(models, key):
+    m = models[key]
+    declared = table_initial_dependencies(m.table)
+    assert declared is not None
+    unknowns = sorted(declared)
+    knowns = real_knowns(m)
+    m.reset()
+    jitter(m, np.random.default_rng(7), knowns)
+    try:
+        moved_somewhere = 0
+        for k in knowns:
+            v = m.table.variable(k)
+            x = m.get(k)
+            h = 1e-6 * abs(x) if x else 1e-9
+            lo, hi = x - h, x + h  # inside the range: one-sided at its ends
+            if v.max is not None and hi > v.max:
+                lo, hi = x - 2 * h, x
+            if v.min is not None and lo < v.min:
+                lo, hi = x, x + 2 * h
+            m.set(k, hi)
+            up = initial_unknowns(m, unknowns)
+            m.set(k, lo)
+            down = initial_unknowns(m, unknowns)
+            m.set(k, x)
+            moved = [u for u, d in zip(unknowns, up - down) if d != 0.0]
+            moved_somewhere += bool(moved)
+            outside = [u for u in moved if k not in declared[u]]
+            assert not outside, f"{key}: {k} moves {outside} at initialization, not declared"
+        assert moved_somewhere >= 5, "the differences move the initial unknowns at all"
+    finally:
+        m.reset()
+        m.initialize()
+
+
+def test_excavator_initial_pattern_is_sparse(models):
+    declared = table_initial_dependencies(models["excavator"].table)
+    assert declared is not None
+    assert declared["arm_A.p"] <= {"arm_A.p0", "arm.pA0"} and len(declared["arm_A.p"]) == 1, declared["arm_A.p"]
+    assert declared["arm_valve.spool"] == set()  # a state starts at its type's constant
+    for chamber in ("arm_A.p", "bucket_B.p"):
+        own = chamber.split("_")[0]
+        others = {f"{c}.{q}" for c in ("boom", "arm", "bucket") if c != own for q in ("x", "v", "areaA", "stroke")}
+        assert not declared[f"der({chamber})"] & others, declared[f"der({chamber})"] & others
+        assert {f"{own}.x", f"{own}.v"} <= declared[f"der({chamber})"]
+    assert not any(k.startswith("solver.") for d in declared.values() for k in d)
+
+
+def test_mechanics_initial_unknowns():
+    from fmu_build.mechanics import mechanics_table
+
+    table = mechanics_table(ROOT / "models" / "jib_crane.toml").table
+    declared = table_initial_dependencies(table)
+    assert declared is not None
+    assert declared["lift_joint"] == {"lift_joint.initial"}
+    assert declared["lift_joint.rate"] == {"lift_joint.initialRate"}
+    assert declared["lift.closedLength"] == set()
+    accelerations = declared["der(lift_joint.rate)"]
+    assert {"mechanics.gravity.z", "tilt_joint.initial", "lift_joint.torque"} <= accelerations
+    assert "mechanics.internalStep" not in accelerations
+    for version, xml in (
+        (2, model_description_xml(table, "{00000000-0000-4000-8000-000000000000}", ["x.c"])),
+        (3, model_description_xml3(table, "{00000000-0000-4000-8000-000000000000}", True)),
+    ):
+        assert check_dependencies(xml.encode()) == [], version
