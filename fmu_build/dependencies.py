@@ -67,10 +67,11 @@ class CircuitStructure:
 
 @dataclass(frozen=True)
 class GivenStructure:
-    """Dependencies given whole by a table's builder (the mechanics FMU), by public name: of the
-    outputs and derivatives, and of the initial unknowns (None: not known, every known)."""
+    """Dependencies given whole by a table's builder (the mechanics FMU, a variable table's
+    initial_dependencies), by public name: of the outputs and derivatives, and of the initial
+    unknowns (None: not known, every known)."""
 
-    runtime: dict[str, frozenset[str]]
+    runtime: dict[str, frozenset[str]] | None
     initial: dict[str, frozenset[str]] | None = None
 
 
@@ -207,7 +208,7 @@ def table_dependencies(table) -> dict[str, set[str]] | None:
     """The dependencies of a table's outputs and derivatives (None: not known, every known)."""
     structure = table.structure
     if isinstance(structure, GivenStructure):
-        return {name: set(knowns) for name, knowns in structure.runtime.items()}
+        return None if structure.runtime is None else {n: set(k) for n, k in structure.runtime.items()}
     if not isinstance(structure, CircuitStructure):
         return None
     return circuit_dependencies(structure, _methods(table))

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from . import schema
+from .dependencies import GivenStructure
 from .errors import InputError
 from .names import (
     VARIABLE_NAME_MAX,
@@ -344,9 +345,41 @@ def load_table(path: str | Path) -> ModelTable:
         presets=presets,
         version=str(model.get("version", "0.1")),
         default_step=default_step,
+        structure=_initial_dependencies(data, variables, where),
     )
     _check_references(table, where)
     return table
+
+
+def _initial_dependencies(data: dict, variables: list[Variable], where: str) -> GivenStructure | None:
+    """The rows' initial_dependencies: on an output, calculated parameter or local (a state or a
+    derivative), naming inputs, parameters or the independent variable (Initialization Mode's knowns)."""
+    by_name = {v.name: v for v in variables}
+    initial: dict[str, frozenset[str]] = {}
+    for k, row in enumerate(data.get("variables", [])):
+        if row.get("initial_dependencies") is None:
+            continue
+        v = by_name[row["name"]]
+        if v.causality not in ("output", "calculatedParameter", "local"):
+            schema.fail(
+                where,
+                f"variables[{k}].initial_dependencies",
+                f"a {v.causality} is known at initialization, not an initial unknown",
+                "on outputs, calculated parameters and locals",
+                error=TableError,
+            )
+        for name in row["initial_dependencies"]:
+            known = by_name.get(name)
+            if known is None or known.causality not in ("input", "parameter", "independent"):
+                schema.fail(
+                    where,
+                    f"variables[{k}].initial_dependencies",
+                    f"{name!r} is no input, parameter or independent variable of the table",
+                    ", ".join(x.name for x in variables if x.causality in ("input", "parameter", "independent")),
+                    error=TableError,
+                )
+        initial[v.name] = frozenset(row["initial_dependencies"])
+    return GivenStructure(runtime=None, initial=initial) if initial else None
 
 
 def _table_variables(data: dict, where: str) -> list[Variable]:

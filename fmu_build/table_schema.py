@@ -61,6 +61,12 @@ class TableVariable(Table):
     derivative_field: Designator | None = doc(
         "continuous Real inputs: where fmi2SetRealInputDerivatives stores the input's time-derivative", default=None
     )
+    initial_dependencies: list[PublicName] | None = doc(
+        "on initial unknowns (outputs, calculated parameters, states, derivatives): the inputs and "
+        "parameters their value after initialization reads (ModelStructure InitialUnknowns)",
+        default_text="every known",
+        default=None,
+    )
 
 
 class TablePreset(Table):

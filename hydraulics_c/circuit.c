@@ -564,10 +564,12 @@ double circuit_stiffest_eigenvalue(const ModelData *m, char *what, size_t what_l
         const double l = beta / vmin[n] * slope[n];
         if (l > lambda) {
             lambda = l;
+            /* the way out is a rebuild: the declared ModelStructure dependencies cover the methods
+             * the FMU is built with (fmu_build/dependencies.py), not a lumped node made algebraic */
             if (what) snprintf(what, what_len, "the lumped node %s, oil.bulkModulus / its smallest volume "
-                               "x the steepest flow slopes into it (it grows with the valve and orifice "
-                               "coefficients and shrinks with orifice.laminarPressureDrop and the node's "
-                               "volumes; or set %s = 1, singular perturbation, for a small volume)",
+                               "x the steepest flow slope into it (valve and orifice coefficients raise it, "
+                               "orifice.laminarPressureDrop and volumes lower it); for a small volume rebuild "
+                               "the FMU with %s = 1, singular perturbation",
                                circuit_nodes[n].pressure_name, circuit_nodes[n].method_name);
         }
     }

@@ -41,6 +41,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from test_jacobians import EXCAVATOR, EXCAVATOR_LS, JIB, REL_STEP, SERIES_SP, machine_point, scales  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+PI = ROOT / "models" / "controllers" / "lift_pi.toml"
 CIRCUITS = {"jib": JIB, "excavator": EXCAVATOR, "excavator_ls": EXCAVATOR_LS, "series_sp": SERIES_SP}
 
 
@@ -166,18 +167,28 @@ def test_validate_refuses_wrong_dependencies(version):
 
 
 @pytest.mark.parametrize("version", [2, 3])
-def test_tables_without_topology_declare_every_known(version):
-    xml = _descriptions(ROOT / "models" / "controllers" / "lift_pi.toml")[version]
-    assert b"dependencies=" not in xml
+def test_tables_without_topology_declare_every_known(version, tmp_path):
+    """The PI controller's outputs declare none (every known); its initial unknowns the ones its
+    table gives (initial_dependencies)."""
+    xml = _descriptions(PI)[version]
+    path = tmp_path / "modelDescription.xml"
+    path.write_bytes(xml)
+    md = read_model_description(str(path), validate=True)
+    assert all(u.dependencies is None for u in md.outputs)
+    assert {u.variable.name: {v.name for v in u.dependencies} for u in md.initialUnknowns} == {
+        "u": {"pi.setpoint", "pi.Kp", "pi.uMin", "pi.uMax", "angle"},
+        "error": {"pi.setpoint", "angle"},
+    }
     assert check_dependencies(xml) == []
+    text = xml.decode()  # an initial unknown's dependency on a calculated variable is refused
+    first = re.search(r'(<(?:InitialUnknowns>\s*<Unknown|InitialUnknown) [^>]*dependencies=")(\d+)', text)
+    assert first
+    other = re.search(r'(?:<Unknown index|<Output valueReference)="(\d+)"', text).group(1)
+    bad = text.replace(first.group(0), first.group(1) + other, 1).encode()
+    assert any("variable with initial=" in p for p in check_dependencies(bad)), check_dependencies(bad)
 
 
 # ---- initial unknowns: after initialization, on the knowns of Initialization Mode
-
-
-def initial_unknowns(m: CompiledModel, names: list[str]) -> np.ndarray:
-    m.initialize()
-    return m.get_many(names)
 
 
 def real_knowns(m: CompiledModel) -> list[str]:
@@ -204,31 +215,10 @@ def test_initial_unknowns_move_only_with_their_declared_knowns(models, key):
     m = models[key]
     declared = table_initial_dependencies(m.table)
     assert declared is not None
-    unknowns = sorted(declared)
-    knowns = real_knowns(m)
     m.reset()
-    jitter(m, np.random.default_rng(7), knowns)
+    jitter(m, np.random.default_rng(7), real_knowns(m))
     try:
-        moved_somewhere = 0
-        for k in knowns:
-            v = m.table.variable(k)
-            x = m.get(k)
-            h = 1e-6 * abs(x) if x else 1e-9
-            lo, hi = x - h, x + h  # inside the range: one-sided at its ends
-            if v.max is not None and hi > v.max:
-                lo, hi = x - 2 * h, x
-            if v.min is not None and lo < v.min:
-                lo, hi = x, x + 2 * h
-            m.set(k, hi)
-            up = initial_unknowns(m, unknowns)
-            m.set(k, lo)
-            down = initial_unknowns(m, unknowns)
-            m.set(k, x)
-            moved = [u for u, d in zip(unknowns, up - down) if d != 0.0]
-            moved_somewhere += bool(moved)
-            outside = [u for u in moved if k not in declared[u]]
-            assert not outside, f"{key}: {k} moves {outside} at initialization, not declared"
-        assert moved_somewhere >= 5, "the differences move the initial unknowns at all"
+        assert check_initial_differences(m, declared) >= 5, "the differences move the initial unknowns at all"
     finally:
         m.reset()
         m.initialize()
@@ -247,10 +237,57 @@ def test_excavator_initial_pattern_is_sparse(models):
     assert not any(k.startswith("solver.") for d in declared.values() for k in d)
 
 
+def check_initial_differences(m: CompiledModel, declared: dict[str, set[str]], evaluate: bool = False) -> int:
+    """Central differences of every Real known of Initialization Mode at m's point: a known an
+    initial unknown does not declare leaves it unchanged, bit for bit. The number that moved."""
+    unknowns = sorted(declared)
+    moved_somewhere = 0
+
+    def values() -> np.ndarray:
+        m.initialize()
+        if evaluate:
+            m.evaluate()
+        return m.get_many(unknowns)
+
+    for k in real_knowns(m):
+        v = m.table.variable(k)
+        x = m.get(k)
+        h = 1e-6 * abs(x) if x else 1e-9
+        lo, hi = x - h, x + h  # inside the range: one-sided at its ends
+        if v.max is not None and hi > v.max:
+            lo, hi = x - 2 * h, x
+        if v.min is not None and lo < v.min:
+            lo, hi = x, x + 2 * h
+        m.set(k, hi)
+        up = values()
+        m.set(k, lo)
+        down = values()
+        m.set(k, x)
+        moved = [u for u, d in zip(unknowns, up - down) if d != 0.0]
+        moved_somewhere += bool(moved)
+        outside = [u for u in moved if k not in declared[u]]
+        assert not outside, f"{k} moves {outside} at initialization, not declared"
+    return moved_somewhere
+
+
+def test_pi_initial_unknowns_by_differences():
+    m = CompiledModel(PI)
+    declared = table_initial_dependencies(m.table)
+    assert declared is not None
+    m.set("angle", m.get("pi.setpoint") - 0.03)  # u inside its limits: Kp moves it
+    assert check_initial_differences(m, declared) == 3  # setpoint, Kp, angle (uMin, uMax: not reached)
+
+
 def test_mechanics_initial_unknowns():
     from fmu_build.mechanics import mechanics_table
 
     table = mechanics_table(ROOT / "models" / "jib_crane.toml").table
+    m = CompiledModel(table)
+    rng = np.random.default_rng(3)
+    for name in real_knowns(m):
+        if name.endswith((".initial", ".initialRate", ".torque", ".force")):
+            m.set(name, m.get(name) + 0.1 * rng.uniform(-1.0, 1.0))
+    assert check_initial_differences(m, table_initial_dependencies(table), evaluate=True) >= 6
     declared = table_initial_dependencies(table)
     assert declared is not None
     assert declared["lift_joint"] == {"lift_joint.initial"}
@@ -264,3 +301,27 @@ def test_mechanics_initial_unknowns():
         (3, model_description_xml3(table, "{00000000-0000-4000-8000-000000000000}", True)),
     ):
         assert check_dependencies(xml.encode()) == [], version
+
+
+def test_a_lumped_node_made_algebraic_is_a_rebuild(models):
+    """A node built lumped and made algebraic couples more than its FMU declares: the jib's
+    supply switched to singular perturbation has Jacobian entries outside the pattern of the
+    FMU built with it lumped, inside the one built with it algebraic (fmu-build --set
+    supply.method=1); so the stiffness refusal of a lumped node advises that rebuild."""
+    m = models["jib"]
+    unknowns, knowns = m.default_jacobian_names()
+    pattern = {}
+    for method in (0, 1):
+        deps = table_dependencies(m.table.with_start_values({"supply.method": method}))
+        pattern[method] = np.array([[k in deps[u] for k in knowns] for u in unknowns])
+    assert (pattern[0] <= pattern[1]).all() and (pattern[1] & ~pattern[0]).any()
+    x, u = machine_point(m, np.random.default_rng(5))
+    J = m.jacobian(state=x, inputs=u)  # supply.method = 1, as built
+    assert not ((J != 0.0) & ~pattern[1]).any()
+    assert ((J != 0.0) & ~pattern[0]).any()
+    stiff = CompiledModel(JIB)
+    stiff.set("supply.method", 0)
+    stiff.set("supply.V", 1e-10)
+    stiff.initialize()
+    with pytest.raises(Exception, match="rebuild the FMU with supply.method = 1, singular perturbation"):
+        stiff.do_step(0.0, 1e-3)
