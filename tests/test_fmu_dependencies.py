@@ -33,7 +33,7 @@ from fmpy import read_model_description
 from cosim.machine.hydraulics import CompiledModel
 from fmu_build.build import load_model_file
 from fmu_build.dependencies import table_dependencies, table_initial_dependencies
-from fmu_build.validate import check_dependencies
+from fmu_build.validate import check_dependencies, validate_fmu
 from fmu_build.xml import model_description_xml
 from fmu_build.xml3 import model_description_xml3
 
@@ -325,3 +325,42 @@ def test_a_lumped_node_made_algebraic_is_a_rebuild(models):
     stiff.initialize()
     with pytest.raises(Exception, match="rebuild the FMU with supply.method = 1, singular perturbation"):
         stiff.do_step(0.0, 1e-3)
+
+
+def test_the_built_fmu_initializes_as_declared(jib_fmu):
+    """The jib FMU through fmpy: our validation (fmpy's schema and checks, check_dependencies)
+    passes, and after fmi2ExitInitializationMode at a random point a central difference of each
+    Real input and parameter leaves every initial unknown that does not declare it unchanged."""
+    from fmu_support import Instance, extract
+
+    assert validate_fmu(jib_fmu) == []
+    md = read_model_description(str(extract(jib_fmu) / "modelDescription.xml"), validate=True)
+    declared = {u.variable.name: {v.name for v in u.dependencies} for u in md.initialUnknowns}
+    unknowns = sorted(declared)
+    rows = [v for v in md.modelVariables if v.type == "Real" and v.causality in ("input", "parameter")]
+    rng = np.random.default_rng(11)
+    inst = Instance(jib_fmu)
+
+    def values(point: dict[str, float]) -> np.ndarray:
+        inst.fmu.reset()
+        inst.initialize(point)
+        return np.array(inst.get(unknowns))
+
+    point = {v.name: float(v.start) * (1.0 + 0.05 * rng.uniform(-1.0, 1.0)) for v in rows}
+    low = {v.name: -np.inf if v.min is None else float(v.min) for v in rows}
+    high = {v.name: np.inf if v.max is None else float(v.max) for v in rows}
+    point = {name: min(max(x, low[name]), high[name]) for name, x in point.items()}
+    try:
+        values(point)
+    except Exception:  # a consistency check refuses the point: the start values
+        point = {v.name: float(v.start) for v in rows}
+    moved_somewhere = 0
+    for v in rows:
+        x = point[v.name]
+        h = 1e-6 * abs(x) if x else 1e-9
+        lo, hi = (x - 2 * h, x) if x + h > high[v.name] else (x, x + 2 * h) if x - h < low[v.name] else (x - h, x + h)
+        moved = [u for u, d in zip(unknowns, values({**point, v.name: hi}) - values({**point, v.name: lo})) if d]
+        moved_somewhere += bool(moved)
+        assert all(v.name in declared[u] for u in moved), (v.name, moved)
+    inst.free()
+    assert moved_somewhere >= 5
