@@ -111,6 +111,7 @@ BALANCE_VOLUMES = (
     ),
     ("oil.balanceKept", "1 while every doStep since initialization kept these books (RK4 sub-steps), else 0"),
 )
+_BALANCE_NAMES = frozenset(name for name, _ in BALANCE_VOLUMES)
 
 
 class CircuitError(TableError):
@@ -559,10 +560,12 @@ def _structure(nodes: list[dict], comps: list[dict], public: dict, exposed: set)
         node_parameters=tuple((name(f"{nd['name']}.V"), name(f"{nd['name']}.method")) for nd in nodes),
         node_starts=tuple((nd.get("p0") is not None, name(f"{nd['name']}.p0")) for nd in nodes),
         component_parameters=tuple(tuple(name(f"{c['name']}.{q.name}") for q in c["type"].parameters) for c in comps),
-        circuit_parameters=tuple(  # the solver's move no value at initialization
+        circuit_parameters=tuple(  # the solver's move no value at initialization; the oil books are no parameters
             name(internal)
             for internal in public
-            if internal.split(".")[0] in GLOBAL_GROUPS and internal.split(".")[0] != "solver"
+            if internal.split(".")[0] in GLOBAL_GROUPS
+            and internal.split(".")[0] != "solver"
+            and internal not in _BALANCE_NAMES
         ),
     )
 
