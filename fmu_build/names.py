@@ -188,6 +188,12 @@ def check_text(value: object, what: str = "", max_length: int = TEXT_MAX) -> str
     return text
 
 
+# ModelStructure's generated lists (value references or indices, and their kinds): they grow with
+# the product of a circuit's outputs and knowns, far past a free text's length, and hold no text
+INDEX_LISTS = frozenset({"dependencies", "dependenciesKind"})
+INDEX_LIST_MAX = 16_000_000
+
+
 def check_xml_attributes(root: Any, what: str) -> None:
     """Every attribute value and text of an ElementTree ``root`` (and its children) as free
     text: the last guard before a generated XML file is written, whatever field a generator
@@ -195,7 +201,8 @@ def check_xml_attributes(root: Any, what: str) -> None:
     which makes the file unreadable)."""
     for element in root.iter():
         for key, value in element.attrib.items():
-            check_text(value, f"{what}: {element.tag} {key}")
+            limit = INDEX_LIST_MAX if key in INDEX_LISTS else TEXT_MAX
+            check_text(value, f"{what}: {element.tag} {key}", max_length=limit)
         for text in (element.text, element.tail):
             if text is not None:
                 check_text(text, f"{what}: text of {element.tag}")

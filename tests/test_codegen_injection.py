@@ -297,6 +297,23 @@ def test_generated_xml_refuses_text_xml_cannot_carry():
     assert exit_code_of(e.value) == 2
 
 
+def test_the_structure_lists_of_a_large_circuit_pass_the_guard_and_free_text_does_not():
+    """A 16-drive circuit's ModelStructure lists run to thousands of characters (they grow with
+    outputs x knowns): the guard lets its index lists through, still refusing a description as long."""
+    import xml.etree.ElementTree as ET
+
+    from fmu_build.names import TEXT_MAX, UnsafeNameError, check_xml_attributes
+
+    refs = " ".join(str(k) for k in range(1500))
+    root = ET.Element("ModelStructure")
+    ET.SubElement(root, "Output", {"valueReference": "1", "dependencies": refs, "dependenciesKind": refs})
+    assert len(refs) > TEXT_MAX
+    check_xml_attributes(root, "probe.xml")
+    ET.SubElement(root, "ModelVariable", {"description": "x" * (TEXT_MAX + 1)})
+    with pytest.raises(UnsafeNameError, match="ModelVariable description: has 4097 characters"):
+        check_xml_attributes(root, "probe.xml")
+
+
 # ---------------------------------------------------------------- property tests, short profile
 @needs_tools
 @settings(max_examples=4, deadline=None, derandomize=True, database=None)
