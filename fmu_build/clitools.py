@@ -64,8 +64,6 @@ def given_options(parser, argv: list[str]) -> set[str]:
     """The dests of the options argv gives explicitly, a default value too (what a mode
     check needs: ``--method rk4`` without the monolithic coupling is refused all the same).
     Parses argv once more with every default suppressed; set_defaults values are no options."""
-    import argparse
-
     saved = [(a, a.default) for a in parser._actions]
     try:
         for a, _ in saved:
