@@ -687,10 +687,12 @@ int circuit_lu_factor(int n, double *A, int *piv) {
 }
 
 void circuit_lu_solve(int n, const double *A, const int *piv, double *b) {
-    for (int col = 0; col < n; col++) {
+    /* the factor swapped whole rows (its multipliers too): P A = L U with P the swaps in
+     * order, so b takes every swap first, then the substitutions */
+    for (int col = 0; col < n; col++)
         if (piv[col] != col) { const double t = b[col]; b[col] = b[piv[col]]; b[piv[col]] = t; }
+    for (int col = 0; col < n; col++)
         for (int row = col + 1; row < n; row++) b[row] -= A[row * n + col] * b[col];
-    }
     for (int row = n - 1; row >= 0; row--) {
         double s = b[row];
         for (int k = row + 1; k < n; k++) s -= A[row * n + k] * b[k];
