@@ -209,6 +209,13 @@ EXCAVATOR_METHODS = {
     "RODAS3, rtol = atol = 1e-6 (the circuit file's)": {"solver.method": 1, "solver.rtol": 1e-6, "solver.atol": 1e-6},
     "RODAS3, rtol = atol = 1e-8": {"solver.method": 1, "solver.rtol": 1e-8, "solver.atol": 1e-8},
 }
+# the whole machine as one system by the compiled RODAS3 (run_monolithic method "rosenbrock"): no
+# coupling step; rows every 1 ms (one evaluation each) or every 10 ms (--record-every 10)
+EXCAVATOR_MONOLITHIC = {
+    "monolithic RODAS3, rtol 1e-3, rows every 1 ms": (1e-3, 1),
+    "monolithic RODAS3, rtol 1e-4, rows every 1 ms": (1e-4, 1),
+    "monolithic RODAS3, rtol 1e-3, rows every 10 ms": (1e-3, 10),
+}
 
 
 def excavator_commands():
@@ -273,6 +280,36 @@ def excavator(repeat: int) -> dict:
     for label in EXCAVATOR_METHODS:
         s = stats([1e6 * w / n for w in walls[label]])
         out[label] = {"us_per_step": s, "error": excavator_errors(runs[label], ref)}
+    return {**out, **excavator_monolithic(model, ref, repeat, n)}
+
+
+def excavator_monolithic(model, ref, repeat: int, n: int) -> dict:
+    """µs per 1 ms of the excavator as one system by the compiled RODAS3, medians of `repeat`
+    runs, with each one's error against the same Radau reference and its step counts."""
+    from cosim.stepping.monolithic import run_monolithic
+
+    def solve(rtol, every):
+        return run_monolithic(
+            model,
+            inputs=excavator_commands(),
+            duration=EXCAVATOR_WINDOW,
+            step=H,
+            method="rosenbrock",
+            rtol=rtol,
+            record_every=every,
+            plots=False,
+            progress=False,
+        )
+
+    out = {}
+    for label, (rtol, every) in EXCAVATOR_MONOLITHIC.items():
+        run = solve(rtol, every)  # warm, and the rows for the error
+        walls = [solve(rtol, every).summary["wall_time_s"] for _ in range(repeat)]
+        out[label] = {
+            "us_per_step": stats([1e6 * w / n for w in walls]),
+            "error": excavator_errors(run, ref),
+            "rosenbrock_stats": run.summary["rosenbrock_stats"],
+        }
     return out
 
 
@@ -283,7 +320,8 @@ def excavator_lines(exc: dict, exudyn_us: float | None) -> list[str]:
         f"{H * 1e3:g} ms macro step, compiled loop; error against the monolithic Radau reference (rtol 1e-9) of the "
         "same window:",
         "",
-        "| hydraulics doStep | µs / macro step | min – max | real time | ratio to Exudyn's crane step "
+        "| hydraulics doStep (co-simulation) or the monolithic integrator | µs / macro step (per 1 ms) | min – max "
+        "| real time | ratio to Exudyn's crane step "
         "| max pressure error [bar] | max angle error [deg] |",
         "|---|---|---|---|---|---|---|",
     ]
@@ -295,9 +333,16 @@ def excavator_lines(exc: dict, exudyn_us: float | None) -> list[str]:
             f"| {ratio} | {err['pressure_bar']:.4f} | {err['angle_deg']:.2e} |"
         )
     rk4, *implicit = list(exc)
-    for label in implicit:
+    for label in (k for k in implicit if k not in EXCAVATOR_MONOLITHIC):
         speedup = exc[rk4]["us_per_step"]["median"] / exc[label]["us_per_step"]["median"]
         lines += ["", f"{label} against RK4 on the excavator: **{speedup:.2f}×** faster per macro step."]
+    for label in (k for k in exc if k in EXCAVATOR_MONOLITHIC):
+        st = exc[label]["rosenbrock_stats"]
+        lines += [
+            "",
+            f"{label}: {st['accepted_steps']} steps ({st['rejected_steps']} rejected), {st['jacobians']} Jacobians "
+            f"and {st['evaluations']} evaluations in {EXCAVATOR_WINDOW:g} s.",
+        ]
     return lines
 
 

@@ -169,3 +169,25 @@ def test_compiled_rk4_loop_equals_the_python_loop():
         assert fast.columns == slow.columns and fast.data.shape == slow.data.shape
         scale = np.maximum(np.max(np.abs(slow.data), axis=0), 1e-3)
         assert np.max(np.abs(fast.data - slow.data) / scale) < 1e-12
+
+
+def test_rosenbrock_error_follows_its_tolerance(reference):
+    """The compiled RODAS3 of the whole machine: its error against the reference falls with rtol
+    (about in proportion: a tolerance-proportional controller), with fewer steps than rows at
+    the loose end, and its rows lie on the output grid."""
+    runs = {
+        rtol: run_monolithic(
+            method="rosenbrock", step=1e-3, duration=DURATION, inputs=STEP_INPUT, plots=False, progress=False, rtol=rtol
+        )
+        for rtol in (1e-3, 1e-4, 1e-5, 1e-6)
+    }
+    errs = {rtol: errors(r, reference) for rtol, r in runs.items()}
+    for loose, tight in ((1e-3, 1e-4), (1e-4, 1e-5), (1e-5, 1e-6)):
+        assert errs[tight][0] < errs[loose][0] / 4, errs  # pressure
+        assert errs[tight][1] < errs[loose][1] / 4, errs  # angle
+    assert errs[1e-6][0] < 1e3 and errs[1e-6][1] < 1e-6  # 0.01 bar, a micro-radian
+    steps = {rtol: r.summary["rosenbrock_stats"]["accepted_steps"] for rtol, r in runs.items()}
+    assert steps[1e-3] < steps[1e-6] and steps[1e-3] < DURATION / 1e-3 / 4, steps
+    # order 3: the steps grow as rtol^(-1/3), about 2.2x per decade (the steps scale with the span)
+    assert 1.3 < (steps[1e-6] / steps[1e-3]) ** (1 / 3) < 3.5, steps
+    assert np.allclose(runs[1e-4].time, np.arange(len(runs[1e-4].time)) * 1e-3, atol=1e-12)

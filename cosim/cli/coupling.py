@@ -19,10 +19,11 @@ def add_run_options(run) -> None:
     )
     run.add_argument(
         "--method",
-        choices=("rk4", "trapezoidal", "reference"),
+        choices=("rk4", "trapezoidal", "rosenbrock", "reference"),
         default="rk4",
-        help="monolithic integrator: fixed-step RK4 (default), implicit trapezoidal (ALi3), or "
-        "the solve_ivp Radau reference",
+        help="monolithic integrator: fixed-step RK4 (default), implicit trapezoidal (ALi3), "
+        "rosenbrock (the compiled L-stable RODAS3 with error-controlled steps, --rtol, rows every "
+        "--macro-step), or the solve_ivp Radau reference",
     )
     add_adaptive_options(run)
 
@@ -33,7 +34,9 @@ def add_adaptive_options(run) -> None:
         "--rtol",
         type=float,
         help="error-controlled macro step: relative tolerance in (0, 1) of the interface forces' step error "
-        "(docs/adaptive.md); rows at the accepted steps, Python loop; default: the fixed step",
+        "(docs/adaptive.md); rows at the accepted steps, Python loop; default: the fixed step. With "
+        "--coupling monolithic --method rosenbrock: the integrator's relative tolerance, 1e-10 ... 0.1 "
+        "(default 1e-4)",
     )
     run.add_argument(
         "--atol",

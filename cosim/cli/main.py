@@ -60,7 +60,8 @@ RUN_OPTION_MODES = {
     "ssp": {"ssp"},
     "coupling": {"cosim", "monolithic"},
     "fmu_timeout": {"cosim", "ssp"},
-    **dict.fromkeys(("rtol", "atol", "min_step", "max_step"), {"cosim"}),
+    "rtol": {"cosim", "monolithic"},
+    **dict.fromkeys(("atol", "min_step", "max_step"), {"cosim"}),
 }
 RUN_OPTION_HINTS = {
     "fmu": "the monolithic coupling compiles the model's C sources and uses no FMU; drop --fmu or use --coupling cosim",

@@ -92,6 +92,9 @@ int model_directional_derivative(ModelData *m, const unsigned int vr_unknown[], 
                                  const double seed[], double sensitivity[]);
 int circuit_jacobian_matrix(ModelData *m, const unsigned int vr_unknown[], size_t n_unknown,
                             const unsigned int vr_known[], size_t n_known, double J[]);
+int circuit_lu_factor(int n, double *A, int *piv);
+void circuit_lu_solve(int n, const double *A, const int *piv, double *b);
+void hc_held_states(const ModelData *m, int *held);
 """
 
 # Thin glue, generic over any table: copies vectors through the generated offset
@@ -160,6 +163,22 @@ int hc_node_index(const char *pressure_name) {
     return -1;
 }
 double hc_stiffest_eigenvalue(const ModelData *m) { return circuit_stiffest_eigenvalue(m, NULL, 0); }
+/* Per state: 1 if it is an algebraic node's slot (singular perturbation: its flow-balance
+ * root, rate 0 when held), 0 if it is integrated. */
+void hc_held_states(const ModelData *m, int *held) {
+    CircuitPlan plan;
+    circuit_plan(m, NULL, &plan);
+#if MODEL_N_STATES > 0
+    const size_t x0 = offsetof(ModelData, x);
+    for (size_t i = 0; i < MODEL_N_STATES; i++) {
+        const size_t off = model_state_offsets[i], node = (off - x0) / sizeof(double);
+        held[i] = off >= x0 && node < (size_t)CIRCUIT_N_NODES && plan.algebraic[node];
+    }
+#else
+    (void)plan;
+    (void)held;
+#endif
+}
 /* hc_derivatives through circuit_integrated_derivatives (algebraic slots held). */
 int hc_held_derivatives(ModelData *m, double t, const double *x, size_t n_inputs,
                         const size_t *input_offsets, const double *u, double *dx, char *msg, size_t msg_len) {

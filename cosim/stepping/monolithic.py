@@ -62,7 +62,7 @@ from cosim.stepping.compiled import multibody_handles as _multibody_handles
 from cosim.stepping.master import CoSimulation, RunResult
 from cosim.stepping.protocol import register, registered
 
-METHODS = ("rk4", "trapezoidal", "reference", "rk4-python")
+METHODS = ("rk4", "trapezoidal", "reference", "rosenbrock", "rk4-python")
 REFERENCE_RTOL = 1e-9
 # The reference's work budget per segment between command changes: right-hand-side evaluations
 # (its Jacobians' differences included) up to REFERENCE_EVALUATIONS_BASE plus
@@ -324,6 +324,7 @@ def _hydraulics_handles(hyd) -> dict:
     byte offsets in ModelData of the states, their derivatives and the named variables."""
     ffi, lib = hyd.ffi, hyd.lib
     n = len(hyd.state_names)
+    index = {v.name: i for i, v in enumerate(hyd.table.variables)}  # value references by name
     return {
         "model": int(ffi.cast("uintptr_t", hyd._m)),
         # a circuit's algebraic slots are held by the model (rate 0, root in ModelData):
@@ -336,7 +337,7 @@ def _hydraulics_handles(hyd) -> dict:
         ),
         "state_offsets": np.array([lib.hc_state_offset(i) for i in range(n)], np.uintp),
         "derivative_offsets": np.array([lib.hc_derivative_offset(i) for i in range(n)], np.uintp),
-        "offset": lambda name: lib.hc_variable_offset(hyd.table.index(name)),
+        "offset": lambda name: lib.hc_variable_offset(index[name] if name in index else hyd.table.index(name)),
     }
 
 
@@ -522,6 +523,27 @@ class _Recorder:
             return self.flush()
         return True
 
+    def add_rows(self, times, ys, strokes, rates, forces, commands, recorded) -> bool:
+        """Record rows whose outputs the caller has (a compiled loop's), in blocks; False if diverged."""
+        i, total = 0, len(times)
+        while i < total:
+            k = min(total - i, len(self.block) - self.n)
+            rows = self.block[self.n : self.n + k]
+            rows[:, 0] = times[i : i + k]
+            rows[:, self.c_z] = ys[i : i + k, : 2 * self.s.nd]
+            rows[:, self.c_x], rows[:, self.c_v], rows[:, self.c_F] = (
+                strokes[i : i + k],
+                rates[i : i + k],
+                forces[i : i + k],
+            )
+            rows[:, self.c_cmd] = commands[i : i + k]
+            rows[:, self.c_rec] = recorded[i : i + k]
+            self.n += k
+            i += k
+            if self.n == len(self.block) and not self.flush():
+                return False
+        return True
+
     def flush(self) -> bool:
         if self.n == 0:
             return self.error is None
@@ -649,6 +671,101 @@ def integrate_rk4(system, y, t0, h, n_steps, sample, recorder, record_every, pro
         if progress:
             progress.update(h * done, f"{h * done / max(time.perf_counter() - wall0, 1e-9):.1f}× real time")
     return y, done
+
+
+def _rosenbrock_stretches(t0: float, t_end: float, cuts: list[float], h: float, rows_per_call: int):
+    """[a, b] pieces of the run: split at the command jumps (the integrator restarts there, as
+    the reference does) and at most rows_per_call macro steps long (the progress bar moves, Ctrl-C
+    is seen between calls)."""
+    edges = [t0, *cuts, t_end]
+    out = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        n = max(1, math.ceil((b - a) / (h * rows_per_call) - 1e-9))
+        out += [(a + (b - a) * i / n, b if i == n - 1 else a + (b - a) * (i + 1) / n) for i in range(n)]
+    return out
+
+
+def _stretch_commands(sample, a: float, b: float, h: float):
+    """The command table of one stretch: on the macro-step grid, the right limit at a and the
+    left limit at b (a jump lies on a stretch's edge)."""
+    n = max(1, math.ceil((b - a) / h - 1e-9))
+    times = np.linspace(a, b, n + 1)
+    eps = 1e-9 * (b - a)
+    return times, sample(np.clip(times, a + eps, b - eps))
+
+
+@register("monolithic", "rosenbrock")
+def integrate_rosenbrock(
+    system, y, t0, h, n_steps, sample, recorder, record_every, progress, wall0, commands=None, rtol=None
+):
+    """RODAS3 with error-controlled steps over the whole machine in compiled code
+    (cosim/stepping/monolithic_rosenbrock.c); rows on the grid t0 + k·h·record_every, each at its
+    Hermite state with one evaluation there, written as the co-simulation's rows."""
+    from cosim.stepping.monolithic_rosenbrock import DEFAULT_RTOL, STATUS_TEXT, CompiledRosenbrock
+
+    record = list(system.cs.record)
+    compiled = CompiledRosenbrock(
+        system, _hydraulics_handles(system.hyd), record, DEFAULT_RTOL if rtol is None else rtol
+    )
+    t_end = t0 + h * n_steps
+    grid = t0 + h * np.arange(record_every, n_steps + 1, record_every)
+    if n_steps % record_every:
+        grid = np.append(grid, t_end)
+    cuts = _breakpoints(commands, t0, t_end) if commands is not None else []
+    y = np.array(y, float)
+    dt = np.array([min(h, 1e-4)])
+    done = 0
+    for a, b in _rosenbrock_stretches(t0, t_end, cuts, h, rows_per_call=2000):
+        eps = 1e-12 * max(1.0, abs(b))
+        row_times = grid[(grid > a + eps) & (grid <= b + eps)]
+        times, values = _stretch_commands(sample, a, b, h)
+        part = compiled.run(y, a, b, dt, times, values, row_times)
+        if not _record_rosenbrock_rows(system, recorder, row_times, part, sample, compiled):
+            return y, done
+        done = int(round((row_times[part.done - 1] - t0) / h)) if part.done else done
+        if part.status != 0:
+            text = STATUS_TEXT.get(part.status, "")
+            recorder.error = DivergenceError(
+                f"diverged at t = {part.t_reached:.6g} s: {text}{': ' + part.message if part.message else ''}",
+                part.t_reached,
+                "state",
+                math.nan,
+            )
+            return y, done
+        if progress:
+            progress.update(b - t0, f"{(b - t0) / max(time.perf_counter() - wall0, 1e-9):.1f}× real time")
+    stats = dict(zip(("accepted_steps", "rejected_steps", "jacobians", "evaluations"), map(int, compiled.stats)))
+    system.rosenbrock_stats = {**stats, "rtol": compiled.rtol}
+    system.evaluations += stats["evaluations"]
+    return y, n_steps
+
+
+def _record_rosenbrock_rows(system, recorder, row_times, part, sample, compiled) -> bool:
+    """The C loop's rows into the recorder, in blocks (a snapshot's row through the mechanics at
+    its state, as recorder.add draws it); False when the recorder stops the run."""
+    n, nb, done = system.n, system.n_act, part.done
+    if not done:
+        return True
+    times, rows, commands = row_times[:done], part.rows[:done], sample(row_times[:done])
+    i = 0
+    while i < done:
+        snap = recorder.snapshot_times[0] - 1e-12 if recorder.snapshot_times else math.inf
+        j = int(np.searchsorted(times, snap, side="left")) if snap <= times[-1] else done
+        j = max(j, i)
+        block = slice(i, j)
+        if not recorder.add_rows(
+            times[block], rows[block, :n], rows[block, n : n + nb], rows[block, n + nb : n + 2 * nb],
+            rows[block, n + 2 * nb : n + 3 * nb], commands[block], rows[block, n + 3 * nb : n + 3 * nb + compiled.n_record],
+        ):  # fmt: skip
+            return False
+        if j < done:  # the snapshot's row
+            y = rows[j, :n].copy()
+            system.outputs_at(float(times[j]), y, commands[j])
+            if not recorder.add(float(times[j]), y, commands[j]):
+                return False
+            j += 1
+        i = j
+    return True
 
 
 @register("monolithic", "rk4-python")
@@ -1036,7 +1153,7 @@ def run_monolithic(
     z0=None,
     equilibrium: bool = True,
     hydraulics_values: dict | None = None,
-    rtol: float = REFERENCE_RTOL,
+    rtol: float | None = None,
     reference_method: str = "Radau",
     mechanics: dict | None = None,
     log=None,
@@ -1057,8 +1174,7 @@ def run_monolithic(
         raise CosimError(f"monolithic method {method!r} unknown; allowed: {', '.join(METHODS)}")
     if reference_method not in ("Radau", "BDF"):
         raise CosimError(f"reference method {reference_method!r} unknown; allowed: Radau, BDF")
-    if not (0 < rtol <= 1e-8):
-        raise CosimError(f"reference rtol {rtol:g} out of range (allowed: 0 < rtol ≤ 1e-8)")
+    rtol = _method_rtol(method, rtol)
     system, model_file = monolithic_system(
         model, preset=preset, hydraulics_values=hydraulics_values, mechanics=mechanics
     )
@@ -1095,6 +1211,30 @@ def run_monolithic(
             rtol,
             reference_method,
         )
+
+
+def _method_rtol(method: str, rtol: float | None) -> float | None:
+    """The relative tolerance of an error-controlled method (its default for None), checked;
+    None for the fixed-step methods, which take none."""
+    from cosim.stepping.monolithic_rosenbrock import DEFAULT_RTOL, RTOL_RANGE
+
+    if method == "reference":
+        rtol = REFERENCE_RTOL if rtol is None else float(rtol)
+        if not (0 < rtol <= 1e-8):
+            raise CosimError(f"reference rtol {rtol:g} out of range (allowed: 0 < rtol ≤ 1e-8)")
+        return rtol
+    if method == "rosenbrock":
+        rtol = DEFAULT_RTOL if rtol is None else float(rtol)
+        lo, hi = RTOL_RANGE
+        if not (lo <= rtol <= hi):
+            raise CosimError(f"rosenbrock rtol {rtol:g} out of range (allowed: {lo:g} ≤ rtol ≤ {hi:g})")
+        return rtol
+    if rtol is not None:
+        raise CosimError(
+            f"rtol is a tolerance of the error-controlled methods (rosenbrock, reference); the {method} "
+            "method takes a fixed step (--macro-step): drop it"
+        )
+    return None
 
 
 def _run_monolithic(
@@ -1144,7 +1284,12 @@ def _run_monolithic(
     data = recorder.data()
     simulated = float(data[-1, 0] - t0) if data.shape[0] else 0.0
     done = int(round(simulated / h)) if interrupted else recorder.done
-    label = method if method != "reference" else f"reference ({reference_method}, rtol {rtol:g})"
+    if method == "reference":
+        label = f"reference ({reference_method}, rtol {rtol:g})"
+    elif method == "rosenbrock":
+        label = f"rosenbrock (RODAS3, rtol {rtol:g})"
+    else:
+        label = method
     summary = system.cs.summarize(
         recorder.cols, data, simulated, wall, max(done, 1), h, f"monolithic {label}", commands, recorder.error
     )
@@ -1173,6 +1318,8 @@ def _run_monolithic(
         summary["newton"] = system.newton
     if getattr(system, "reference_stats", None):
         summary["reference_stats"] = system.reference_stats
+    if getattr(system, "rosenbrock_stats", None):
+        summary["rosenbrock_stats"] = system.rosenbrock_stats
     result = RunResult(recorder.cols, data, summary, error=recorder.error, snapshots=recorder.snapshots)
     stop = envelope.complete(
         result,
@@ -1199,7 +1346,12 @@ def _integrate(system, y, t0, h, n_steps, sample, recorder, record_every, bar, w
     system.outputs_at(t0, y, c0)
     _adopt_state(system, y)
     recorder.add(t0, y, c0)
-    kwargs = reference if method == "reference" else {}
+    if method == "reference":
+        kwargs = reference
+    elif method == "rosenbrock":
+        kwargs = dict(commands=reference["commands"], rtol=reference["rtol"])
+    else:
+        kwargs = {}
     try:
         y, recorder.done = _INTEGRATORS[method](
             system, y, t0, h, n_steps, sample, recorder, record_every, bar, wall0, **kwargs

@@ -1215,6 +1215,11 @@ def _run_monolithic_command(args, progress) -> int:
         )
     if args.scheme:
         raise CosimError("--scheme is a co-simulation option; with --coupling monolithic choose --method")
+    if args.rtol is not None and args.method != "rosenbrock":
+        raise CosimError(
+            f"--rtol {args.rtol:g}: with --coupling monolithic it is the tolerance of --method rosenbrock; "
+            f"the {args.method} method takes the fixed step --macro-step"
+        )
     out = Path(args.output or "results/run-monolithic")
     result = run_monolithic(
         args.model,
@@ -1223,6 +1228,7 @@ def _run_monolithic_command(args, progress) -> int:
         inputs=parse_inputs(args.input),
         duration=args.duration,
         step=args.macro_step,
+        rtol=args.rtol if args.method == "rosenbrock" else None,
         parameters=parse_set(args.set),
         output_dir=out,
         plots=not args.no_plots,
