@@ -107,17 +107,24 @@ static int mechanics_at(const Coupled *c, const double *z, const double *zd, con
 static int jacobian_at(Rosenbrock *R, double t, const double *y) {
     const Coupled *c = &R->c;
     const int nd = c->nd, nh = c->nh, nb = c->nb, nc = c->nc, n = 2 * nd + nh;
-    const int nu = nh + nb, nk = nh + 2 * nb + nc;
     double force[MAX_N], zdd[MECH_MAX], s0[MECH_MAX], v0[MECH_MAX], s[MECH_MAX], v[MECH_MAX], yp[2 * MECH_MAX];
     double command[MAX_N], slope[MAX_N];
     /* per bound actuator j and mechanical entry col of y: ds, dv; per joint r: A (cols of y), AF (per j) */
     double ds[MECH_MAX * 2 * MECH_MAX], dv[MECH_MAX * 2 * MECH_MAX], A[MECH_MAX * 2 * MECH_MAX], AF[MECH_MAX * MECH_MAX];
+    commands_at(R, t, command, slope);
+    int ramps = 0; /* the commands' columns are needed only where a command moves (f_t) */
+    for (int k = 0; k < nc; k++) ramps |= slope[k] != 0.0;
+    const int nu = nh + nb, nk = nh + 2 * nb + (ramps ? nc : 0);
     const double *Jh = R->Jh;
     if (R->jacobian(c->hyd, R->vr_unknown, (size_t)nu, R->vr_known, (size_t)nk, R->Jh)) return ROS_REFUSED;
     for (int a = 0; a < c->n_actuators; a++) force[a] = 0.0;
-    for (int j = 0; j < nb; j++) force[c->act_index[j]] = *(const double *)(c->hyd + c->force_offsets[j]);
-    int bad = mechanics_at(c, y, y + nd, force, zdd, s0, v0); /* the base point (zdd = f0's) */
+    for (int j = 0; j < nb; j++) {
+        force[c->act_index[j]] = *(const double *)(c->hyd + c->force_offsets[j]);
+        s0[j] = c->act_length[c->act_index[j]] - c->closed_length[j]; /* the last evaluation's, at y */
+        v0[j] = c->act_rate[c->act_index[j]];
+    }
     const double *zdd0 = R->f0 + nd;
+    int bad = 0;
     memcpy(yp, y, 2 * nd * sizeof(double));
     for (int col = 0; col < 2 * nd && !bad; col++) {
         const double d = DIFFERENCE * fmax(fabs(y[col]), R->scale[col]);
@@ -130,15 +137,18 @@ static int jacobian_at(Rosenbrock *R, double t, const double *y) {
         }
         for (int r = 0; r < nd; r++) A[r * 2 * nd + col] = (zdd[r] - zdd0[r]) / d;
     }
+    /* the buffers back at y (the drives' geometry there), then d zdd/dF: the kernel at y */
+    memcpy(c->z_buffer, y, nd * sizeof(double));
+    memcpy(c->zd_buffer, y + nd, nd * sizeof(double));
+    c->update_elements(c->mb_model, c->mb_data);
     for (int j = 0; j < nb && !bad; j++) {
         const long a = c->act_index[j];
         const double keep = force[a], d = DIFFERENCE * fmax(fabs(keep), 1.0);
         force[a] = keep + d;
-        bad = mechanics_at(c, y, y + nd, force, zdd, s, v);
+        bad = c->accelerations(c->mb_model, c->mb_settings, c->mb_data, y, y + nd, force, zdd) ? ROS_MECHANICS : 0;
         force[a] = keep;
         for (int r = 0; r < nd; r++) AF[r * nb + j] = (zdd[r] - zdd0[r]) / d;
     }
-    if (!bad) bad = mechanics_at(c, y, y + nd, force, zdd, s, v); /* the buffers back at y */
     if (bad) return bad;
     R->stats[2]++;
     /* dF_j/dy and dg_i/dy, then the rows of J */
@@ -146,7 +156,6 @@ static int jacobian_at(Rosenbrock *R, double t, const double *y) {
     memset(J, 0, (size_t)n * n * sizeof(double));
     memset(R->ftau, 0, (size_t)n * sizeof(double));
     for (int r = 0; r < nd; r++) J[r * n + nd + r] = 1.0;
-    commands_at(R, t, command, slope);
     for (int u = 0; u < nu; u++) { /* u < nh: rate of hydraulic state u; else force of actuator u - nh */
         const double *row = Jh + (size_t)u * nk;
         double dy_row[2 * MAX_N + MAX_N * 2], rate_t = 0.0;
@@ -158,7 +167,7 @@ static int jacobian_at(Rosenbrock *R, double t, const double *y) {
             out[col] = sum;
         }
         for (int k = 0; k < nh; k++) out[2 * nd + k] = row[k];
-        for (int k = 0; k < nc; k++) rate_t += row[nh + 2 * nb + k] * slope[k];
+        for (int k = 0; ramps && k < nc; k++) rate_t += row[nh + 2 * nb + k] * slope[k];
         if (u < nh) {
             if (R->held[u]) continue; /* an algebraic slot: rate 0 at every y */
             memcpy(J + (size_t)(2 * nd + u) * n, out, (size_t)n * sizeof(double));
@@ -231,7 +240,8 @@ static int output_row(Rosenbrock *R, double t, double dt, const double *y, const
     const double th = (t_row - t) / dt, th2 = th * th, th3 = th2 * th;
     const double h00 = 2.0 * th3 - 3.0 * th2 + 1.0, h10 = th3 - 2.0 * th2 + th, h01 = 3.0 * th2 - 2.0 * th3, h11 = th3 - th2;
     for (int i = 0; i < n; i++) row[i] = h00 * y[i] + h10 * dt * f[i] + h01 * y1[i] + h11 * dt * f1[i];
-    for (int i = 0; i < c->nh; i++) if (R->held[i]) row[2 * c->nd + i] = y1[2 * c->nd + i]; /* the root's warm start */
+    for (int i = 2 * c->nd; i < n; i++) /* a root's warm start: between the step's two roots */
+        if (R->held[i - 2 * c->nd]) row[i] = y[i] + th * (y1[i] - y[i]);
     double command[MAX_N];
     commands_at(R, t_row, command, NULL);
     R->stats[3]++;
