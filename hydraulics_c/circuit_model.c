@@ -504,36 +504,6 @@ static int linearize_checked(ModelData *m, CircuitLinearization *L) {
     return circuit_linearize(m, L) != 0;
 }
 
-/* The last linearisation and the point it was made at. An importer asks for several directional
- * derivatives at one point (a Jacobian's columns one call each, the coupling's interface Jacobian
- * one call per group of actuators); circuit_linearize is a function of ModelData's fields up to
- * and including x alone (the parameters, inputs and states; not the rates and outputs it
- * computes), so a call whose point equals the last one, byte for byte, takes that linearisation:
- * the same numbers, without solving and differentiating the circuit again. Per thread, as an
- * instance may be called from any thread but not from two at once; the key is the whole point,
- * so two instances sharing a thread never take each other's. */
-#define LINEARIZATION_KEY_BYTES (offsetof(ModelData, x) + sizeof(((ModelData *)0)->x))
-#if defined(_MSC_VER)
-#define MEMO_THREAD_LOCAL __declspec(thread)
-#else
-#define MEMO_THREAD_LOCAL __thread
-#endif
-static MEMO_THREAD_LOCAL struct {
-    int valid;
-    unsigned char key[LINEARIZATION_KEY_BYTES];
-    CircuitLinearization L;
-} last_linearization;
-
-static const CircuitLinearization *linearization_of(ModelData *m) {
-    if (last_linearization.valid && memcmp(last_linearization.key, m, LINEARIZATION_KEY_BYTES) == 0)
-        return &last_linearization.L;
-    last_linearization.valid = 0;
-    if (linearize_checked(m, &last_linearization.L)) return NULL;
-    memcpy(last_linearization.key, m, LINEARIZATION_KEY_BYTES);
-    last_linearization.valid = 1;
-    return &last_linearization.L;
-}
-
 /* The linearisation at m (circuit_linearize) and J seed by circuit_linearization_apply,
  * one pass over the circuit for the whole seed. */
 int model_directional_derivative(ModelData *m, const unsigned int vr_unknown[], size_t n_unknown,
@@ -542,12 +512,12 @@ int model_directional_derivative(ModelData *m, const unsigned int vr_unknown[], 
     double sx[CIRCUIT_N_X_STORAGE], su[CIRCUIT_N_IN_STORAGE], d_dx[CIRCUIT_N_X_STORAGE], d_y[CIRCUIT_N_Y_STORAGE];
     const int bad = check_references(vr_unknown, n_unknown, vr_known, n_known);
     if (bad) return bad;
-    const CircuitLinearization *L = linearization_of(m);
-    if (!L) return 1;
+    CircuitLinearization L;
+    if (linearize_checked(m, &L)) return 1;
     memset(sx, 0, sizeof sx);
     memset(su, 0, sizeof su);
     for (size_t k = 0; k < n_known; k++) add_seed(vr_known[k], seed[k], sx, su);
-    circuit_linearization_apply(m, L, sx, su, d_dx, d_y);
+    circuit_linearization_apply(m, &L, sx, su, d_dx, d_y);
     return gather(vr_unknown, n_unknown, NULL, 0, sx, su, d_dx, d_y, sensitivity, 1);
 }
 
