@@ -90,5 +90,36 @@ def test_the_cli_runs_it_and_refuses_rtol_for_a_fixed_step(tmp_path, capsys):
     assert (out / "results.csv").is_file()
     refused = tmp_path / "refused"
     assert main(["run", "--coupling", "monolithic", "--rtol", "1e-4", "--no-progress", "-o", str(refused)]) == 2
-    assert "the rk4 method takes the fixed step --macro-step" in capsys.readouterr().err
+    assert "--rtol does nothing in --coupling monolithic with --method rk4" in capsys.readouterr().err
     assert not refused.exists()
+
+
+def test_a_state_out_of_range_stops_the_run_by_name_with_the_rows_before_it():
+    """Every valve held open drives the boom to its end stop, where its chamber passes relief +
+    margin (the co-simulation stops there too): the run stops at the first step that ends out of
+    range, names the state and its value, and keeps the rows before that step."""
+    from cosim.machine.inputs import Commands, Step
+
+    commands = Commands(
+        {
+            "boom_valve.u": Step(10.0, 0.05),
+            "arm_valve.u": Step(-6.0, 0.1),
+            "bucket_valve.u": Step(8.0, 0.1),
+            "slew_valve.u": Step(5.0, 0.05),
+        }
+    )
+    r = M.run_monolithic(
+        model_path("excavator"),
+        inputs=commands,
+        duration=5.0,
+        method="rosenbrock",
+        rtol=1e-4,
+        plots=False,
+        progress=False,
+    )
+    assert r.error is not None and r.error.variable == "boom_A.p"
+    assert r.error.value > 310e5
+    assert "boom_A.p = 3" in r.summary["stopped"] and "bar is outside [0, 310] bar" in r.summary["stopped"]
+    assert 3.0 < r.error.time < 5.0 and r.time[-1] <= r.error.time
+    assert np.all(r["boom_A.p"] <= 310e5)  # no row past the bound is kept
+    assert r.summary["rosenbrock_stats"]["accepted_steps"] > 0

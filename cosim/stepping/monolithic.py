@@ -724,20 +724,42 @@ def integrate_rosenbrock(
             return y, done
         done = int(round((row_times[part.done - 1] - t0) / h)) if part.done else done
         if part.status != 0:
-            text = STATUS_TEXT.get(part.status, "")
-            recorder.error = DivergenceError(
-                f"diverged at t = {part.t_reached:.6g} s: {text}{': ' + part.message if part.message else ''}",
-                part.t_reached,
-                "state",
-                math.nan,
-            )
-            return y, done
+            recorder.error = _rosenbrock_divergence(system, part, STATUS_TEXT)
+            break
         if progress:
             progress.update(b - t0, f"{(b - t0) / max(time.perf_counter() - wall0, 1e-9):.1f}× real time")
+    else:
+        done = n_steps
     stats = dict(zip(("accepted_steps", "rejected_steps", "jacobians", "evaluations"), map(int, compiled.stats)))
     system.rosenbrock_stats = {**stats, "rtol": compiled.rtol}
     system.evaluations += stats["evaluations"]
-    return y, n_steps
+    return y, done
+
+
+def _rosenbrock_divergence(system, part, status_text: dict) -> DivergenceError:
+    """Why a stretch of the Rosenbrock loop stopped, naming the state that left its range."""
+    t, i = part.t_reached, part.bad_entry
+    if part.status == 1 and i >= 0:
+        nd, names = system.nd, list(system.model.coordinate_names)
+        name = names[i] if i < nd else f"{names[i - nd]}.rate" if i < 2 * nd else system.hyd.state_names[i - 2 * nd]
+        value = part.bad_value
+        if i in set(system.pressure_states.tolist()) and math.isfinite(value):
+            text = (
+                f"{name} = {value / 1e5:.5g} bar is outside [0, {system.p_state_max / 1e5:g}] bar (absolute, relief "
+                "+ margin): a pressure above relief (a blocked motion such as an end stop or a closed valve, or "
+                "a load the circuit cannot hold)"
+            )
+        else:
+            text = f"{name} = {value:.6g} is not finite"
+        return DivergenceError(f"diverged at t = {t:.6g} s: {text}", t, name, value)
+    if part.status == 1:
+        return DivergenceError(
+            f"diverged at t = {t:.6g} s: the models refused the new state: {part.message}", t, "state", math.nan
+        )
+    text = status_text.get(part.status, "")
+    return DivergenceError(
+        f"stopped at t = {t:.6g} s: {text}{': ' + part.message if part.message else ''}", t, "state", math.nan
+    )
 
 
 def _record_rosenbrock_rows(system, recorder, row_times, part, sample, compiled) -> bool:
@@ -1310,9 +1332,13 @@ def _run_monolithic(
             "variable": e.variable,
             "value": e.value,
             "in": "the monolithic system",
-            "cause": f"the {method} step {h:g} s is too long for the system's stiffest mode, or "
-            f"a load the circuit cannot hold; try a shorter step or --method "
-            f"trapezoidal",
+            "cause": (
+                "a pressure beyond relief + margin (a blocked motion or a load the circuit cannot hold): the "
+                "steps are error-controlled, so a tighter --rtol moves the stop only where the physics does not"
+                if method == "rosenbrock"
+                else f"the {method} step {h:g} s is too long for the system's stiffest mode, or "
+                "a load the circuit cannot hold; try a shorter step or --method trapezoidal"
+            ),
         }
     if getattr(system, "newton", None):
         summary["newton"] = system.newton

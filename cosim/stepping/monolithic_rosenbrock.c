@@ -257,9 +257,10 @@ static int output_row(Rosenbrock *R, double t, double dt, const double *y, const
     return 0;
 }
 
-static int in_bounds(int n, const double *y, const double *lower, const double *upper) {
-    for (int i = 0; i < n; i++) if (!(y[i] >= lower[i] && y[i] <= upper[i])) return 0;
-    return 1;
+/* The first entry of y outside [lower, upper] (or not finite), -1 if none. */
+static int out_of_bounds(int n, const double *y, const double *lower, const double *upper) {
+    for (int i = 0; i < n; i++) if (!(y[i] >= lower[i] && y[i] <= upper[i])) return i;
+    return -1;
 }
 
 static void fail(const Rosenbrock *R, const char *text, double t, double dt) {
@@ -270,7 +271,8 @@ static void fail(const Rosenbrock *R, const char *text, double t, double dt) {
 /* Steps from (t, y) to t_end, rows at row_times (increasing, in (t, t_end]). */
 static int integrate(Rosenbrock *R, double t, double t_end, double *y, double *dt_io, double dt_max,
                      const double *lower, const double *upper, int n_rows, const double *row_times, int n_record,
-                     const size_t *record_offsets, double *rows, int *rows_done, double *t_reached) {
+                     const size_t *record_offsets, double *rows, int *rows_done, double *t_reached,
+                     int *bad_entry, double *bad_value) {
     const int n = 2 * R->c.nd + R->c.nh, row_len = n + 3 * R->c.nb + n_record;
     double y_new[2 * MAX_N + MAX_N], f1[2 * MAX_N + MAX_N], err = 0.0;
     const double span = t_end - t;
@@ -279,6 +281,7 @@ static int integrate(Rosenbrock *R, double t, double t_end, double *y, double *d
     long tries = 0;
     *rows_done = 0;
     *t_reached = t;
+    *bad_entry = -1;
     if ((status = evaluate(R, t, y, R->f0, 1))) return status;
     if ((status = jacobian_at(R, t, y))) return status;
     while (t < t_end) {
@@ -298,11 +301,13 @@ static int integrate(Rosenbrock *R, double t, double t_end, double *y, double *d
         }
         const double t_new = last ? t_end : t + step;
         if ((status = evaluate(R, t_new, y_new, f1, 1))) { /* the new point refused: diverged there */
-            fail(R, status == ROS_REFUSED ? "the hydraulics refused the new state" : "the mechanics failed", t_new, step);
-            return ROS_DIVERGED;
-        }
-        if (!in_bounds(n, y_new, lower, upper)) {
             *t_reached = t_new;
+            if (status == ROS_MECHANICS) fail(R, "the mechanics failed on the new state", t_new, step);
+            return ROS_DIVERGED; /* the hydraulics' own message names what it refused */
+        }
+        if ((*bad_entry = out_of_bounds(n, y_new, lower, upper)) >= 0) {
+            *t_reached = t_new;
+            *bad_value = y_new[*bad_entry];
             return ROS_DIVERGED;
         }
         R->stats[0]++;
@@ -337,7 +342,8 @@ static int integrate(Rosenbrock *R, double t, double t_end, double *y, double *d
 /* The RODAS3 run of one stretch [t0, t_end] with the commands of the table (tc, cv), rows at
  * row_times. stats: accepted, rejected, Jacobians, evaluations (added to). Returns ROS_OK, or
  * ROS_DIVERGED (a state left [lower, upper] or the models refused it: rows_done rows kept,
- * *t_reached where), ROS_REFUSED / ROS_MECHANICS (at the start), ROS_BAD_ARGUMENTS, ROS_STALLED.
+ * *t_reached where, *bad_entry the entry of y out of range and *bad_value its value, -1 where the
+ * models refused it), ROS_REFUSED / ROS_MECHANICS (at the start), ROS_BAD_ARGUMENTS, ROS_STALLED.
  * With jacobian_out (n x n, row-major) it only writes J at (t0, y) there. */
 int hc_monolithic_rosenbrock(const void *mb_model, const void *mb_settings, void *mb_data,
                              update_elements_function update_elements, accelerations_function accelerations,
@@ -352,7 +358,8 @@ int hc_monolithic_rosenbrock(const void *mb_model, const void *mb_settings, void
                              const double *cv, double t0, double t_end, double *y, double *dt, double dt_max,
                              const double *lower, const double *upper, int n_rows, const double *row_times,
                              int n_record, const size_t *record_offsets, double *rows, int *rows_done,
-                             double *t_reached, long *stats, double *jacobian_out, char *msg, size_t msg_len) {
+                             double *t_reached, int *bad_entry, double *bad_value, long *stats,
+                             double *jacobian_out, char *msg, size_t msg_len) {
     const int n = 2 * nd + nh, nk = nh + 2 * nb + nc, nu = nh + nb;
     if (n > 2 * MAX_N + MAX_N || nd > MECH_MAX || nb > MECH_MAX || nc > MAX_N || n_actuators > MAX_N || n_times < 1 ||
         !(rtol > 0.0) || !(t_end > t0) || !(*dt > 0.0) || !jacobian || !lu_factor || !lu_solve) {
@@ -386,7 +393,7 @@ int hc_monolithic_rosenbrock(const void *mb_model, const void *mb_settings, void
         if (!status) memcpy(jacobian_out, R.J, (size_t)n * n * sizeof(double));
     } else {
         status = integrate(&R, t0, t_end, y, dt, dt_max, lower, upper, n_rows, row_times, n_record, record_offsets,
-                           rows, rows_done, t_reached);
+                           rows, rows_done, t_reached, bad_entry, bad_value);
     }
     free(work);
     free(pivots);

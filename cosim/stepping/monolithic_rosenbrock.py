@@ -40,6 +40,8 @@ class Stretch:
     done: int
     t_reached: float
     message: str
+    bad_entry: int = -1  # the entry of y out of its range where status is 1 (-1: the models refused)
+    bad_value: float = float("nan")
 
 
 class CompiledRosenbrock:
@@ -121,6 +123,7 @@ class CompiledRosenbrock:
         row_times = np.ascontiguousarray(row_times, float)
         rows = np.full((max(len(row_times), 1), self.row_length), np.nan)
         done, reached = ctypes.c_int(0), ctypes.c_double(t0)
+        bad_entry, bad_value = ctypes.c_int(-1), ctypes.c_double(float("nan"))
         z_save, zd_save = self.z_buf.copy(), self.zd_buf.copy()
         status = self.f(
             *(ctypes.c_void_p(a) for a in self.mb),
@@ -131,10 +134,12 @@ class CompiledRosenbrock:
             *(ctypes.c_void_p(a) for a in self.linear), P(self.vr_unknown), P(self.vr_known), P(self.held),
             P(self.scale), D(self.rtol), I(len(times)), P(times), P(values), D(t0), D(t_end), P(y), P(dt),
             D(t_end - t0), P(self.lower), P(self.upper), I(len(row_times)), P(row_times), I(self.n_record),
-            P(self.record_offsets), P(rows), ctypes.byref(done), ctypes.byref(reached), P(self.stats),
+            P(self.record_offsets), P(rows), ctypes.byref(done), ctypes.byref(reached), ctypes.byref(bad_entry),
+            ctypes.byref(bad_value), P(self.stats),
             None if jacobian_out is None else P(jacobian_out), self.msg, ctypes.c_size_t(512),
         )  # fmt: skip
         self.z_buf[:], self.zd_buf[:] = z_save, zd_save
+        message = self.msg.value.decode(errors="replace")
         return Stretch(
-            int(status), rows, int(done.value), float(reached.value), self.msg.value.decode(errors="replace")
+            int(status), rows, int(done.value), float(reached.value), message, bad_entry.value, bad_value.value
         )

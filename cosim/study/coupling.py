@@ -1217,8 +1217,8 @@ def _run_monolithic_command(args, progress) -> int:
         raise CosimError("--scheme is a co-simulation option; with --coupling monolithic choose --method")
     if args.rtol is not None and args.method != "rosenbrock":
         raise CosimError(
-            f"--rtol {args.rtol:g}: with --coupling monolithic it is the tolerance of --method rosenbrock; "
-            f"the {args.method} method takes the fixed step --macro-step"
+            f"--rtol does nothing in --coupling monolithic with --method {args.method}: it is the tolerance of "
+            f"--method rosenbrock ({args.method} takes the fixed step --macro-step)"
         )
     out = Path(args.output or "results/run-monolithic")
     result = run_monolithic(
