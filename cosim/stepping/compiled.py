@@ -62,6 +62,30 @@ def library_path(source: Path) -> Path:
     return library
 
 
+def coupling_arrays(system, offset) -> dict:
+    """What both monolithic C loops (monolithic_rk4.c, monolithic_rosenbrock.c) take of a
+    MonolithicSystem's coupling: the bound actuators' drive indices and closed lengths, the byte
+    offsets in the hydraulics' ModelData of their strokes, rates and forces and of the commands
+    (``offset``: a variable name to its offset), and the bounds of every entry of y (the pressure
+    states in [0, relief + margin] Pa abs, the others unbounded)."""
+    import numpy as np
+
+    acts = system.binding.actuators
+    lower, upper = np.full(system.n, -np.inf), np.full(system.n, np.inf)
+    lower[system.pressure_states] = 0.0
+    upper[system.pressure_states] = system.p_state_max
+    return {
+        "act_index": np.array(system.act, np.int64),
+        "closed": np.ascontiguousarray(system.closed, float),
+        "stroke_offsets": np.array([offset(a.stroke) for a in acts], np.uintp),
+        "rate_offsets": np.array([offset(a.rate) for a in acts], np.uintp),
+        "force_offsets": np.array([offset(a.force) for a in acts], np.uintp),
+        "command_offsets": np.array([offset(c) for c in system.command_names] or [0], np.uintp),
+        "lower": lower,
+        "upper": upper,
+    }
+
+
 def multibody_handles(sim) -> dict:
     """Addresses of the Simulator's C model, settings and data, its kernel functions
     mbs_update_elements / mbs_accelerations / mbs_step_rk4, and its augmented-Lagrangian penalty alpha."""

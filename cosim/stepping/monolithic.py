@@ -57,7 +57,7 @@ from cosim.machine.limits import check_run_length, step_count
 from cosim.output.report import run_report
 from cosim.output.results import ResultsWriter
 from cosim.run.envelope import RunEnvelope, run_plots
-from cosim.stepping.compiled import compiled_library
+from cosim.stepping.compiled import compiled_library, coupling_arrays
 from cosim.stepping.compiled import multibody_handles as _multibody_handles
 from cosim.stepping.master import CoSimulation, RunResult
 from cosim.stepping.protocol import register, registered
@@ -406,19 +406,9 @@ class CompiledRK4:
         self.act_length, self.act_rate = sim.drive_positions, sim.drive_rates  # actuators, then joints
         hh = _hydraulics_handles(hyd)
         self.hyd = (hh["model"], hh["derivatives"])
-        self.state_offsets, self.derivative_offsets, off = hh["state_offsets"], hh["derivative_offsets"], hh["offset"]
-        acts = system.binding.actuators
-        self.act_index = np.array(system.act, np.int64)
-        self.closed = np.ascontiguousarray(system.closed, float)
-        self.stroke_offsets = np.array([off(a.stroke) for a in acts], np.uintp)
-        self.rate_offsets = np.array([off(a.rate) for a in acts], np.uintp)
-        self.force_offsets = np.array([off(a.force) for a in acts], np.uintp)
-        self.command_offsets = np.array([off(c) for c in system.command_names] or [0], np.uintp)
-        # bounds of every entry of y: the pressure states in [0, relief + margin] Pa abs
-        self.lower = np.full(system.n, -np.inf)
-        self.upper = np.full(system.n, np.inf)
-        self.lower[system.pressure_states] = 0.0
-        self.upper[system.pressure_states] = system.p_state_max
+        self.state_offsets, self.derivative_offsets = hh["state_offsets"], hh["derivative_offsets"]
+        for name, value in coupling_arrays(system, hh["offset"]).items():  # act_index ... lower, upper
+            setattr(self, name, value)
         self.msg = ctypes.create_string_buffer(512)
 
     def run(self, y, t0, h, n_steps, c0, ch, c1, record_every):

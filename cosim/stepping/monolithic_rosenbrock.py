@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.errors import CosimError
-from cosim.stepping.compiled import compiled_library, multibody_handles
+from cosim.stepping.compiled import compiled_library, coupling_arrays, multibody_handles
 
 DEFAULT_RTOL = 1e-4
 RTOL_RANGE = (1e-10, 0.1)
@@ -76,12 +76,8 @@ class CompiledRosenbrock:
         index = lambda name: vr[name] if name in vr else hyd.table.index(name)  # noqa: E731  (its error names the model)
         acts = system.binding.actuators
         self.state_offsets, self.derivative_offsets = hydraulics["state_offsets"], hydraulics["derivative_offsets"]
-        self.act_index = np.array(system.act, np.int64)
-        self.closed = np.ascontiguousarray(system.closed, float)
-        self.stroke_offsets = np.array([off(a.stroke) for a in acts], np.uintp)
-        self.rate_offsets = np.array([off(a.rate) for a in acts], np.uintp)
-        self.force_offsets = np.array([off(a.force) for a in acts], np.uintp)
-        self.command_offsets = np.array([off(c) for c in system.command_names] or [0], np.uintp)
+        for name, value in coupling_arrays(system, off).items():  # act_index ... lower, upper
+            setattr(self, name, value)
         states = hyd.table.states  # (state, derivative) variable pairs
         # the partials: of the state rates and the forces, by the states, strokes, rates and commands
         unknown = [index(d.name) for _, d in states] + [index(a.force) for a in acts]
@@ -92,10 +88,6 @@ class CompiledRosenbrock:
         self.held = np.zeros(max(system.nh, 1), np.intc)
         clib.hc_held_states(hyd._m, ffi.cast("int *", ffi.from_buffer(self.held)))
         self.scale = np.concatenate([np.ones(2 * system.nd), system.nominal])
-        self.lower = np.full(system.n, -np.inf)
-        self.upper = np.full(system.n, np.inf)
-        self.lower[system.pressure_states] = 0.0
-        self.upper[system.pressure_states] = system.p_state_max
         self.record_offsets = np.array([off(r) for r in record] or [0], np.uintp)
         self.n_record = len(record)
         self.row_length = system.n + 3 * len(acts) + len(record)
