@@ -49,7 +49,8 @@ def _moving_state(system):
 def test_the_assembled_jacobian_is_the_coupled_systems():
     system, _ = M.monolithic_system(model_path("excavator"))
     y, c = _moving_state(system)
-    J = CompiledRosenbrock(system, M._hydraulics_handles(system.hyd), [], 1e-4).jacobian(y, 0.0, c)
+    J, f_t = CompiledRosenbrock(system, M._hydraulics_handles(system.hyd), [], 1e-4).jacobian(y, 0.0, c)
+    np.testing.assert_array_equal(f_t, 0.0)  # held commands: f does not move with t
     # central differences of the coupled right-hand side, step by each state's scale
     scale = np.concatenate([np.ones(2 * system.nd), system.nominal])
     D = np.empty_like(J)
@@ -65,6 +66,20 @@ def test_the_assembled_jacobian_is_the_coupled_systems():
     np.testing.assert_array_equal(J[held], 0.0)
     assert np.max(np.abs(J - D) / row_scale) < 1e-4
     np.testing.assert_array_equal(J[: system.nd, system.nd : 2 * system.nd], np.eye(system.nd))
+
+
+def test_a_ramping_command_gives_the_time_derivative():
+    """f_t = df/dc · dc/dt where the commands ramp (the circuit's command partials through the
+    mechanics' d zdd/dF), against a central difference of the coupled right-hand side along the ramp."""
+    system, _ = M.monolithic_system(model_path("excavator"))
+    y, c = _moving_state(system)
+    c = 0.6 * c  # inside the valves' command range (a saturated command has no slope)
+    slope = np.array([40.0, -25.0, 30.0, 20.0])[: len(c)]  # V/s
+    _, f_t = CompiledRosenbrock(system, M._hydraulics_handles(system.hyd), [], 1e-4).jacobian(y, 0.0, c, slope)
+    d = 1e-4
+    D = (system.rhs(0.0, y.copy(), c + d * slope) - system.rhs(0.0, y.copy(), c - d * slope)) / (2 * d)
+    assert np.max(np.abs(D)) > 0  # the spools' rates move with their commands
+    np.testing.assert_allclose(f_t, D, rtol=1e-5, atol=1e-6 * np.max(np.abs(D)))
 
 
 @pytest.mark.parametrize("method, rtol, text", [

@@ -344,7 +344,7 @@ static int integrate(Rosenbrock *R, double t, double t_end, double *y, double *d
  * ROS_DIVERGED (a state left [lower, upper] or the models refused it: rows_done rows kept,
  * *t_reached where, *bad_entry the entry of y out of range and *bad_value its value, -1 where the
  * models refused it), ROS_REFUSED / ROS_MECHANICS (at the start), ROS_BAD_ARGUMENTS, ROS_STALLED.
- * With jacobian_out (n x n, row-major) it only writes J at (t0, y) there. */
+ * With jacobian_out (n x n + n) it only writes J at (t0, y) there (row-major), then f_t. */
 int hc_monolithic_rosenbrock(const void *mb_model, const void *mb_settings, void *mb_data,
                              update_elements_function update_elements, accelerations_function accelerations,
                              double *z_buffer, double *zd_buffer, const double *act_length, const double *act_rate,
@@ -391,6 +391,7 @@ int hc_monolithic_rosenbrock(const void *mb_model, const void *mb_settings, void
         status = evaluate(&R, t0, y, R.f0, 1);
         if (!status) status = jacobian_at(&R, t0, y);
         if (!status) memcpy(jacobian_out, R.J, (size_t)n * n * sizeof(double));
+        if (!status) memcpy(jacobian_out + (size_t)n * n, R.ftau, (size_t)n * sizeof(double));
     } else {
         status = integrate(&R, t0, t_end, y, dt, dt_max, lower, upper, n_rows, row_times, n_record, record_offsets,
                            rows, rows_done, t_reached, bad_entry, bad_value);

@@ -94,14 +94,17 @@ class CompiledRosenbrock:
         self.stats = np.zeros(4, np.int64)  # accepted, rejected, Jacobians, evaluations
         self.msg = ctypes.create_string_buffer(512)
 
-    def jacobian(self, y, t: float, command) -> np.ndarray:
-        """J = df/dy at (t, y) as the C loop assembles it (the commands held at `command`)."""
-        J = np.zeros((self.s.n, self.s.n))
-        values = np.array([command, command], float).reshape(2, -1)
-        part = self.run(np.array(y, float), t, t + 1.0, np.array([1e-3]), [t, t + 1.0], values, [], jacobian_out=J)
+    def jacobian(self, y, t: float, command, slope=None) -> tuple[np.ndarray, np.ndarray]:
+        """(J, f_t) at (t, y) as the C loop assembles them: J = df/dy, f_t = df/dt with the commands
+        at `command` moving at `slope` per s (None: held)."""
+        n = self.s.n
+        out = np.zeros(n * n + n)
+        c0 = np.asarray(command, float)
+        values = np.array([c0, c0 + (0.0 if slope is None else np.asarray(slope, float))]).reshape(2, -1)
+        part = self.run(np.array(y, float), t, t + 1.0, np.array([1e-3]), [t, t + 1.0], values, [], jacobian_out=out)
         if part.status != 0:
             raise CosimError(f"the Jacobian at t = {t:g} s: {STATUS_TEXT.get(part.status, part.message)}")
-        return J
+        return out[: n * n].reshape(n, n), out[n * n :]
 
     def run(self, y, t0: float, t_end: float, dt: np.ndarray, times, values, row_times, jacobian_out=None) -> Stretch:
         """Integrate y (in place) from t0 to t_end with the commands `values` at `times` (linear
