@@ -36,7 +36,7 @@ def add_adaptive_options(run) -> None:
         help="error-controlled macro step: relative tolerance in (0, 1) of the interface forces' step error "
         "(docs/adaptive.md); rows at the accepted steps, Python loop; default: the fixed step. With "
         "--coupling monolithic --method rosenbrock: the integrator's relative tolerance, 1e-10 ... 0.1 "
-        "(default 1e-4)",
+        "(default 1e-5)",
     )
     run.add_argument(
         "--atol",

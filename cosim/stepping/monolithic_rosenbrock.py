@@ -19,7 +19,9 @@ import numpy as np
 from cosim.errors import CosimError
 from cosim.stepping.compiled import compiled_library, coupling_arrays, multibody_handles
 
-DEFAULT_RTOL = 1e-4
+# at least as accurate as the co-simulation on the shipped machines' default runs, or within a tenth
+# of a bar of it (scripts/bench_machines.py: the forestry crane's 0.21 bar against 0.13)
+DEFAULT_RTOL = 1e-5
 RTOL_RANGE = (1e-10, 0.1)
 STATUS_TEXT = {
     1: "a state left its range (non-finite, a pressure outside [0, relief + margin] bar abs, or refused by the models)",
