@@ -23,6 +23,7 @@ from cosim.stepping.compiled import compiled_library, coupling_arrays, multibody
 # of a bar of it (scripts/bench_machines.py: the forestry crane's 0.21 bar against 0.13)
 DEFAULT_RTOL = 1e-5
 RTOL_RANGE = (1e-10, 0.1)
+MECHANICS_MAX, STATES_MAX = 32, 384  # monolithic_rosenbrock.c: MECH_MAX, 2 MAX_N + MAX_N
 STATUS_TEXT = {
     1: "a state left its range (non-finite, a pressure outside [0, relief + margin] bar abs, or refused by the models)",
     2: "the hydraulics refused the start of a stretch",
@@ -56,6 +57,12 @@ class CompiledRosenbrock:
             raise CosimError(
                 f"{hyd.table.source}: the monolithic Rosenbrock integrator needs a circuit's analytic "
                 "Jacobian; this hydraulics model is a variable table without one (use --method rk4)"
+            )
+        if system.nd > MECHANICS_MAX or system.n_act > MECHANICS_MAX or system.n > STATES_MAX:
+            raise CosimError(
+                f"the monolithic Rosenbrock integrator holds at most {MECHANICS_MAX} joint coordinates and "
+                f"{MECHANICS_MAX} bound drives and {STATES_MAX} states in all; this machine has {system.nd}, "
+                f"{system.n_act} and {system.n} (use --method rk4 or trapezoidal, or the co-simulation)"
             )
         lo, hi = RTOL_RANGE
         if not (lo <= rtol <= hi):
