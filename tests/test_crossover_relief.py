@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from binding_support import binding_factory
 from scipy.optimize import brentq
 
 from cosim.machine.hydraulics import CompiledModel
@@ -63,15 +64,7 @@ def makeup_flow(dp: float, crack=MAKEUP["crack"], opening=MAKEUP["opening"], K=M
 # ---------------------------------------------------------------- the binding
 @pytest.fixture(scope="module")
 def crossover():
-    CompiledModel(CIRCUIT)  # compile once
-
-    def make(**values) -> CompiledModel:
-        m = CompiledModel(CIRCUIT)
-        m.set_many(values)
-        m.initialize()
-        return m
-
-    return make
+    return binding_factory(CIRCUIT)
 
 
 def run(m: CompiledModel, t_end: float, h: float, record: tuple[str, ...], speeds=None) -> dict[str, np.ndarray]:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from binding_support import binding_factory
 from scipy.optimize import brentq
 
 from cosim.machine.hydraulics import CompiledModel
@@ -52,15 +53,7 @@ def command(p_P, p_LS, *, on=1.0, speed=SPEED, max_torque=1e6, max_power=1e9, p_
 
 @pytest.fixture(scope="module")
 def pump():
-    CompiledModel(CIRCUIT)  # compile once
-
-    def make(**values) -> CompiledModel:
-        m = CompiledModel(CIRCUIT)
-        m.set_many(values)
-        m.initialize()
-        return m
-
-    return make
+    return binding_factory(CIRCUIT)
 
 
 def run(m: CompiledModel, t_end: float, h: float = 1e-3, record=("pmp.swash",)) -> dict[str, np.ndarray]:

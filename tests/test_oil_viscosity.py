@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 
 import pytest
+from binding_support import binding_factory
 
 from cosim.machine.hydraulics import CompiledModel
 
@@ -30,16 +31,7 @@ def walther_viscosity(T: float, nu40: float = 46e-6, nu100: float = 6.8e-6) -> f
 
 @pytest.fixture(scope="module")
 def leakage():
-    CompiledModel(CIRCUIT)  # compile once
-
-    def make(**values) -> CompiledModel:
-        m = CompiledModel(CIRCUIT)
-        m.set_many(values)
-        m.initialize()
-        m.evaluate()
-        return m
-
-    return make
+    return binding_factory(CIRCUIT, evaluate=True)
 
 
 def leakage_flows(m: CompiledModel) -> dict[str, float]:

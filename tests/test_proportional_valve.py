@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import test_jacobians as tj
+from binding_support import binding_factory
 from fmpy import simulate_fmu
 
 from cosim.machine.hydraulics import CompiledModel, HydraulicsError
@@ -84,15 +85,7 @@ def port_flows(U: float, p: dict, leak: bool = True, dp_edge: float = DP_N) -> d
 
 @pytest.fixture(scope="module")
 def valve():
-    CompiledModel(CIRCUIT)  # compile once
-
-    def make(**values) -> CompiledModel:
-        m = CompiledModel(CIRCUIT)
-        m.set_many(values)
-        m.initialize()
-        return m
-
-    return make
+    return binding_factory(CIRCUIT)
 
 
 NO_LEAK = {f"v.leakage{e}": 0.0 for e in EDGES}
