@@ -734,11 +734,13 @@ def _rosenbrock_divergence(system, part, status_text: dict) -> DivergenceError:
         name = names[i] if i < nd else f"{names[i - nd]}.rate" if i < 2 * nd else system.hyd.state_names[i - 2 * nd]
         value = part.bad_value
         if i in set(system.pressure_states.tolist()) and math.isfinite(value):
-            text = (
-                f"{name} = {value / 1e5:.5g} bar is outside [0, {system.p_state_max / 1e5:g}] bar (absolute, relief "
-                "+ margin): a pressure above relief (a blocked motion such as an end stop or a closed valve, or "
-                "a load the circuit cannot hold)"
+            why = (
+                "a pressure above relief (a blocked motion such as an end stop or a closed valve, or a load the "
+                "circuit cannot hold)"
+                if value > 0.0
+                else "a pressure below vacuum, which no step of an accurate integration reaches (a tighter --rtol)"
             )
+            text = f"{name} = {value / 1e5:.5g} bar is outside [0, {system.p_state_max / 1e5:g}] bar (absolute, relief + margin): {why}"
         else:
             text = f"{name} = {value:.6g} is not finite"
         return DivergenceError(f"diverged at t = {t:.6g} s: {text}", t, name, value)
