@@ -977,6 +977,165 @@ void circuit_linearization_apply(const ModelData *m, const CircuitLinearization 
     }
 }
 
+/* ---- many seeds in one pass (circuit_linearization_block) -------------------- */
+
+/* Seeds of a block of columns, each a unit seed of one state or one input. */
+typedef struct {
+    int n_cols;
+    int col_of_x[CIRCUIT_N_X_STORAGE];  /* the column seeding state i, or -1 */
+    int col_of_u[CIRCUIT_N_IN_STORAGE]; /* the column seeding input j, or -1 */
+} BlockSeeds;
+
+/* acc[k] += the seed of component c's port flow q[port] in column k, with S[n][k] the node
+ * pressures' seeds (the flow's row of pressure_seeds and circuit_linearization_apply). */
+static void add_port_flow(const CircuitComponent *cc, const ComponentJacobian *J, int port, const BlockSeeds *B,
+                          double S[][CIRCUIT_BLOCK_COLUMNS], double *acc) {
+    const ComponentType *t = cc->type;
+    for (int l = 0; l < t->n_ports; l++) {
+        const int j = cc->port_node[l];
+        if (j < 0 || J->dq_dp[port][l] == 0.0) continue;
+        for (int k = 0; k < B->n_cols; k++) acc[k] += J->dq_dp[port][l] * S[j][k];
+    }
+    for (int i = 0; i < t->n_states; i++) {
+        const int k = B->col_of_x[cc->x + i];
+        if (k >= 0) acc[k] += J->dq_dx[port][i];
+    }
+    for (int i = 0; i < t->n_inputs; i++) {
+        const int k = B->col_of_u[cc->u + i];
+        if (k >= 0) acc[k] += J->dq_du[port][i];
+    }
+}
+
+/* out[k] = the seed of a law with partials d_dp (by port), d_dx, d_du of component c. */
+static void component_row(const CircuitComponent *cc, const double *d_dp, const double *d_dx, const double *d_du,
+                          const BlockSeeds *B, double S[][CIRCUIT_BLOCK_COLUMNS], double *out) {
+    const ComponentType *t = cc->type;
+    for (int k = 0; k < B->n_cols; k++) out[k] = 0.0;
+    for (int l = 0; l < t->n_ports; l++) {
+        const int j = cc->port_node[l];
+        if (j < 0 || d_dp[l] == 0.0) continue;
+        for (int k = 0; k < B->n_cols; k++) out[k] += d_dp[l] * S[j][k];
+    }
+    for (int i = 0; i < t->n_states; i++) {
+        const int k = B->col_of_x[cc->x + i];
+        if (k >= 0) out[k] += d_dx[i];
+    }
+    for (int i = 0; i < t->n_inputs; i++) {
+        const int k = B->col_of_u[cc->u + i];
+        if (k >= 0) out[k] += d_du[i];
+    }
+}
+
+/* S[n][k]: the node pressures' seeds, as pressure_seeds column by column: a lumped node's
+ * dpn_dx on its own column, each group's roots from the implicit function theorem in the
+ * plan's order (a later group sees the earlier groups' roots). */
+static void block_pressure_seeds(const CircuitLinearization *L, const BlockSeeds *B,
+                                 double S[][CIRCUIT_BLOCK_COLUMNS]) {
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
+        for (int k = 0; k < B->n_cols; k++) S[n][k] = 0.0;
+        if (B->col_of_x[n] >= 0) S[n][B->col_of_x[n]] = L->dpn_dx[n];
+    }
+    for (int gi = 0; gi < L->plan.n_groups; gi++) {
+        Group g = group_of_plan(&L->plan, gi);
+        double r[CIRCUIT_N_NODES_STORAGE][CIRCUIT_BLOCK_COLUMNS], column[CIRCUIT_N_NODES_STORAGE];
+        if (L->singular[gi]) continue; /* every path shut: its roots' seeds stay 0 */
+        for (int i = 0; i < g.n_nodes; i++)
+            for (int k = 0; k < B->n_cols; k++) r[i][k] = 0.0;
+        for (int i = 0; i < g.n_comps; i++) {
+            const CircuitComponent *cc = &circuit_components[g.comps[i]];
+            for (int port = 0; port < cc->type->n_ports; port++) {
+                const int row = row_of(&g, cc->port_node[port]);
+                if (row >= 0) add_port_flow(cc, &L->comp[g.comps[i]], port, B, S, r[row]);
+            }
+        }
+        for (int k = 0; k < B->n_cols; k++) {
+            for (int i = 0; i < g.n_nodes; i++) column[i] = r[i][k];
+            circuit_lu_solve(g.n_nodes, L->lu + L->lu_start[gi], L->pivot + L->plan.node_start[gi], column);
+            for (int i = 0; i < g.n_nodes; i++) S[g.nodes[i]][k] = -column[i];
+        }
+    }
+}
+
+/* circuit.h. The same sums as circuit_linearization_apply, with every seed of a block carried
+ * through each component's partials at once. */
+int circuit_linearization_block(const ModelData *m, const CircuitLinearization *L, int n_cols, const int *col_x,
+                                const int *col_u, int n_rows, const int *row_dx, const int *row_y, double *out,
+                                int stride) {
+    BlockSeeds B;
+    double S[CIRCUIT_N_NODES_STORAGE][CIRCUIT_BLOCK_COLUMNS], dQ[CIRCUIT_N_NODES_STORAGE][CIRCUIT_BLOCK_COLUMNS];
+    double dV[CIRCUIT_N_NODES_STORAGE][CIRCUIT_BLOCK_COLUMNS], dC[CIRCUIT_N_NODES_STORAGE][CIRCUIT_BLOCK_COLUMNS];
+    int owner_x[CIRCUIT_N_X_STORAGE], owner_y[CIRCUIT_N_Y_STORAGE]; /* a component, or -1 - node */
+    if (n_cols < 0 || n_cols > CIRCUIT_BLOCK_COLUMNS) return -1;
+    for (int r = 0; r < n_rows; r++)
+        if (row_dx[r] >= 0 && row_dx[r] < CIRCUIT_N_NODES && L->plan.algebraic[row_dx[r]]) return -1;
+    B.n_cols = n_cols;
+    for (int i = 0; i < CIRCUIT_N_X; i++) B.col_of_x[i] = -1;
+    for (int j = 0; j < CIRCUIT_N_IN; j++) B.col_of_u[j] = -1;
+    for (int k = 0; k < n_cols; k++) {
+        if (col_x[k] >= 0) {
+            if (B.col_of_x[col_x[k]] >= 0) return -1; /* a repeated seed */
+            B.col_of_x[col_x[k]] = k;
+        } else {
+            if (B.col_of_u[col_u[k]] >= 0) return -1;
+            B.col_of_u[col_u[k]] = k;
+        }
+    }
+    for (int n = 0; n < CIRCUIT_N_NODES; n++) {
+        owner_x[n] = -1 - n;
+        for (int o = 0; o < NODE_N_OUTPUTS; o++) owner_y[circuit_nodes[n].y + o] = -1 - n;
+    }
+    block_pressure_seeds(L, &B, S);
+    for (int n = 0; n < CIRCUIT_N_NODES; n++)
+        for (int k = 0; k < n_cols; k++) dQ[n][k] = dV[n][k] = dC[n][k] = 0.0;
+    for (int c = 0; c < CIRCUIT_N_COMPONENTS; c++) {
+        const CircuitComponent *cc = &circuit_components[c];
+        const ComponentType *t = cc->type;
+        const ComponentJacobian *J = &L->comp[c];
+        for (int i = 0; i < t->n_states; i++) owner_x[cc->x + i] = c;
+        for (int o = 0; o < t->n_outputs; o++) owner_y[cc->y + o] = c;
+        for (int port = 0; port < t->n_ports; port++) {
+            const int n = cc->port_node[port];
+            if (n < 0) continue;
+            add_port_flow(cc, J, port, &B, S, dQ[n]);
+            for (int i = 0; i < t->n_inputs; i++) {
+                const int k = B.col_of_u[cc->u + i];
+                if (k >= 0) dV[n][k] += J->dvolume_du[port][i];
+            }
+            if (J->dcompliance_dp[port] != 0.0)
+                for (int k = 0; k < n_cols; k++) dC[n][k] += J->dcompliance_dp[port] * S[n][k];
+        }
+    }
+    for (int r = 0; r < n_rows; r++) {
+        double *row = out + (size_t)r * stride;
+        const int index = row_dx[r] >= 0 ? row_dx[r] : row_y[r];
+        const int owner = row_dx[r] >= 0 ? owner_x[index] : owner_y[index];
+        if (owner >= 0) { /* a component's state rate or output */
+            const CircuitComponent *cc = &circuit_components[owner];
+            const ComponentJacobian *J = &L->comp[owner];
+            if (row_dx[r] >= 0) {
+                const int i = index - cc->x;
+                component_row(cc, J->ddx_dp[i], J->ddx_dx[i], J->ddx_du[i], &B, S, row);
+            } else {
+                const int o = index - cc->y;
+                component_row(cc, J->dy_dp[o], J->dy_dx[o], J->dy_du[o], &B, S, row);
+            }
+            continue;
+        }
+        /* a node's rate (lumped: node_seeds' d rate = (dQ - rate dD) / D) or local */
+        const int n = -1 - owner, local = row_dx[r] >= 0 ? -1 : index - circuit_nodes[n].y;
+        const double b = L->beta[n], D = L->V[n] / b + L->C[n];
+        for (int k = 0; k < n_cols; k++) {
+            const double db = L->dbeta_dp[n] * S[n][k] + L->dbeta_dV[n] * dV[n][k];
+            if (local == NODE_OUT_VOLUME) row[k] = dV[n][k];
+            else if (local == NODE_OUT_BETA) row[k] = db;
+            else if (local >= 0 || L->held[n]) row[k] = 0.0; /* the iterations; a held rate */
+            else row[k] = (dQ[n][k] - L->rate[n] * (dV[n][k] / b - L->V[n] * db / (b * b) + dC[n][k])) / D;
+        }
+    }
+    (void)m;
+    return 0;
+}
+
 /* circuit.h. A port pressure's partial goes to its node's column: 1 for a root, and for a
  * lumped pressure 0 on the floor (dpn_dx). A lumped row is d rate = (dQ - rate dD) / D,
  * D = V/beta + C (node_seeds with state seeds: dV = 0, dbeta = dbeta/dp dp,

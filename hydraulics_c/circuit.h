@@ -180,11 +180,30 @@ void circuit_state_jacobian(const ModelData *m, const CircuitLinearization *L, d
 void circuit_linearization_apply(const ModelData *m, const CircuitLinearization *L, const double *seed_x,
                                  const double *seed_u, double *d_dx, double *d_y);
 
+/* The seeds of up to CIRCUIT_BLOCK_COLUMNS unit seeds in one pass over the circuit: column k
+ * seeds state col_x[k] (an index into x) or, where col_x[k] < 0, input col_u[k]; each seed at
+ * most once. Row r is the rate of state row_dx[r] or, where row_dx[r] < 0, output row_y[r]
+ * (an index into y: a component's output or a node's local); out[r stride + k]. The same
+ * derivatives as circuit_linearization_apply with those seeds, for every column at once.
+ * Returns 0, or -1 for a repeated seed, too many columns, or an algebraic slot's rate among
+ * the rows (its root's rate needs the laws' second derivatives: use apply). */
+#define CIRCUIT_BLOCK_COLUMNS 16
+int circuit_linearization_block(const ModelData *m, const CircuitLinearization *L, int n_cols, const int *col_x,
+                                const int *col_u, int n_rows, const int *row_dx, const int *row_y, double *out,
+                                int stride);
+
 /* The dense Jacobian J[i n_known + k] = d unknown_i / d known_k by value references, as
  * model_directional_derivative (same return codes) with unit seeds: one linearisation
  * for all columns (circuit_model.c). */
 int circuit_jacobian_matrix(ModelData *m, const unsigned int vr_unknown[], size_t n_unknown,
                             const unsigned int vr_known[], size_t n_known, double J[]);
+
+/* circuit_jacobian_matrix by one pass over the circuit per CIRCUIT_BLOCK_COLUMNS knowns
+ * (circuit_linearization_block) instead of one per known: the same Jacobian to rounding, and
+ * the same return codes. An algebraic slot's rate among the unknowns (or a known repeated)
+ * takes circuit_jacobian_matrix's way. */
+int circuit_jacobian_assembled(ModelData *m, const unsigned int vr_unknown[], size_t n_unknown,
+                               const unsigned int vr_known[], size_t n_known, double J[]);
 
 /* Dense LU with partial pivoting in place (row-major n x n; 0 if singular) and its
  * solve of A z = b in place: the algebraic groups' J_ss and the Rosenbrock matrix. */

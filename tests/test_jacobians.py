@@ -419,6 +419,44 @@ def test_matrix_columns_equal_dense_directional_derivatives(all_model):
         set_methods(all_model, ALGEBRAIC, 0)
 
 
+def held_slots(m) -> set[str]:
+    """The derivative names of m's algebraic (singular-perturbation) slots."""
+    return {d.name for (s, d) in m.table.states if s.name.endswith(".p") and m.get(s.name[:-2] + ".method") > 0.5}
+
+
+@pytest.mark.parametrize("algebraic", [False, True], ids=["lumped", "singular_perturbation"])
+def test_assembled_jacobian_equals_one_pass_per_known(all_model, algebraic):
+    """circuit_jacobian_assembled (every seed of a block through each component's partials at
+    once) against circuit_jacobian_matrix (one circuit_linearization_apply per known): the same
+    Jacobian to rounding over every rate but the algebraic slots' and every output, locals
+    included, in every regime; more knowns than one block holds. With an algebraic slot's rate
+    among the unknowns it takes the per-known way, bit for bit."""
+    rng = np.random.default_rng(57)
+    unknowns, knowns = all_model.default_jacobian_names()
+    assert len(knowns) > 16  # circuit.h CIRCUIT_BLOCK_COLUMNS: at least two blocks
+    set_methods(all_model, ALGEBRAIC, 1 if algebraic else 0)
+    try:
+        rows = [u for u in unknowns if u not in held_slots(all_model)]
+        assert len(rows) < len(unknowns) if algebraic else len(rows) == len(unknowns)
+        knowns_shuffled = list(rng.permutation(knowns))  # columns in any order, states and inputs mixed
+        for regime in REGIMES:
+            x, u = all_point(rng, regime)
+            one = all_model.jacobian(rows, knowns_shuffled, state=x, inputs=u).copy()
+            block = all_model.jacobian(rows, knowns_shuffled, state=x, inputs=u, assembled=True).copy()
+            scale = np.abs(one).max(axis=1, keepdims=True) + 1e-300
+            assert np.all(np.abs(block - one) <= 1e-12 * scale), (
+                regime,
+                np.argwhere(np.abs(block - one) > 1e-12 * scale),
+            )
+            assert np.count_nonzero(one) > 2 * len(rows)  # not a comparison of zeros
+        if algebraic:
+            x, u = all_point(rng, "generic")
+            one = all_model.jacobian(unknowns, knowns, state=x, inputs=u).copy()
+            np.testing.assert_array_equal(all_model.jacobian(unknowns, knowns, state=x, inputs=u, assembled=True), one)
+    finally:
+        set_methods(all_model, ALGEBRAIC, 0)
+
+
 @pytest.mark.parametrize("oil_model", [0, 1, 2, 3], ids=["constant", "merritt", "polytropic_air", "air_dissolution"])
 def test_every_oil_model(all_model, oil_model):
     """d beta / dp of each oil model (and the hose share) in the node rates: across the

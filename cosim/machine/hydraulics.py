@@ -92,6 +92,8 @@ int model_directional_derivative(ModelData *m, const unsigned int vr_unknown[], 
                                  const double seed[], double sensitivity[]);
 int circuit_jacobian_matrix(ModelData *m, const unsigned int vr_unknown[], size_t n_unknown,
                             const unsigned int vr_known[], size_t n_known, double J[]);
+int circuit_jacobian_assembled(ModelData *m, const unsigned int vr_unknown[], size_t n_unknown,
+                               const unsigned int vr_known[], size_t n_known, double J[]);
 int circuit_lu_factor(int n, double *A, int *piv);
 void circuit_lu_solve(int n, const double *A, const int *piv, double *b);
 void hc_held_states(const ModelData *m, int *held);
@@ -497,13 +499,23 @@ class CompiledModel:
             self._values[self._input_idx] = inputs
 
     def jacobian(
-        self, unknowns=None, knowns=None, *, state=None, inputs=None, out: np.ndarray | None = None
+        self,
+        unknowns=None,
+        knowns=None,
+        *,
+        state=None,
+        inputs=None,
+        out: np.ndarray | None = None,
+        assembled: bool = False,
     ) -> np.ndarray:
         """d(unknowns)/d(knowns), dense (len(unknowns) x len(knowns)), analytic from the
         components' own laws, at the stored states and inputs (or those given, written
         into the model as derivatives() does). Default: default_jacobian_names(). One C
         call, one linearisation for all columns; with ``out`` (float64, C order) nothing
-        is allocated. An algebraic node's slot: see circuit_linearization_apply."""
+        is allocated. An algebraic node's slot: see circuit_linearization_apply. ``assembled``:
+        every column block in one pass over the circuit (circuit_jacobian_assembled, the
+        monolithic Rosenbrock's), else one pass per known (circuit_jacobian_matrix); the same
+        Jacobian to rounding."""
         lib = self._circuit("jacobian")
         if unknowns is None or knowns is None:
             du, dk = self.default_jacobian_names()
@@ -515,7 +527,8 @@ class CompiledModel:
         elif out.shape != (nu, nk) or out.dtype != np.float64 or not out.flags.c_contiguous:
             raise ValueError(f"jacobian: out must be a C-ordered float64 array of shape ({nu}, {nk})")
         self._load_point(state, inputs)
-        status = lib.circuit_jacobian_matrix(self._m, u, nu, k, nk, self.ffi.from_buffer("double[]", out))
+        matrix = lib.circuit_jacobian_assembled if assembled else lib.circuit_jacobian_matrix
+        status = matrix(self._m, u, nu, k, nk, self.ffi.from_buffer("double[]", out))
         if status != 0:
             raise HydraulicsError(f"jacobian: the circuit cannot be linearised at this state (code {status})")
         return out

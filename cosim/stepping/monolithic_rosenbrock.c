@@ -7,7 +7,7 @@
  * long as the error estimate allows: no coupling step, no coupling error.
  *
  * The Jacobian J = df/dy at each new step's start is assembled from its blocks:
- *   - the hydraulics' own analytic partials (circuit_jacobian_matrix through the binding):
+ *   - the hydraulics' own analytic partials (circuit_jacobian_assembled through the binding):
  *     of the state rates g and the drive forces F with respect to the hydraulic states, the
  *     strokes s, the stroke rates v and the valve commands c (an algebraic node's slot has
  *     rate 0 by construction: its row is 0, its root's dependence is inside the partials);
@@ -54,7 +54,7 @@ typedef struct {
     jacobian_function jacobian;
     lu_factor_function lu_factor;
     lu_solve_function lu_solve;
-    const unsigned int *vr_unknown;  /* nh state derivatives, then nb drive forces */
+    const unsigned int *vr_unknown;  /* the integrated (not held) states' derivatives, then nb drive forces */
     const unsigned int *vr_known;    /* nh states, nb strokes, nb stroke rates, nc commands */
     const int *held;                 /* per hydraulic state: 1 an algebraic slot (rate 0) */
     const double *scale;             /* per entry of y: its magnitude (tolerances, difference steps) */
@@ -69,8 +69,13 @@ typedef struct {
 /* The commands at t (linear in the table, held beyond its ends) and their slope there. */
 static void commands_at(const Rosenbrock *R, double t, double *c, double *slope) {
     const int nc = R->c.nc, m = R->n_times;
-    int k = 0;
-    while (k + 2 < m && t >= R->tc[k + 1]) k++;
+    int k = 0, above = m - 1; /* the last k <= m - 2 with tc[k] <= t (0 before the table), by bisection */
+    while (above - k > 1) {
+        const int mid = (k + above) / 2;
+        if (t >= R->tc[mid]) k = mid;
+        else above = mid;
+    }
+    if (k > m - 2) k = m > 1 ? m - 2 : 0;
     const double t0 = R->tc[k], t1 = m > 1 ? R->tc[k + 1] : t0;
     const double span = t1 - t0, theta = span > 0.0 ? fmin(1.0, fmax(0.0, (t - t0) / span)) : 0.0;
     const int inside = span > 0.0 && t >= t0 && t <= t1;
@@ -89,22 +94,22 @@ static int evaluate(Rosenbrock *R, double t, double *y, double *dy, int adopt) {
 }
 
 /* The mechanics at (z, zd) with the drive forces `force`: joint accelerations, and the bound
- * actuators' strokes and rates (the kinematics the hydraulics see). */
+ * actuators' strokes and rates (the kinematics the hydraulics see), which the kernel's
+ * accelerations write on its way (its drive forces act along them), as mbs_update_elements. */
 static int mechanics_at(const Coupled *c, const double *z, const double *zd, const double *force, double *zdd,
                         double *stroke, double *rate) {
-    memcpy(c->z_buffer, z, c->nd * sizeof(double));
-    memcpy(c->zd_buffer, zd, c->nd * sizeof(double));
-    c->update_elements(c->mb_model, c->mb_data);
+    if (c->accelerations(c->mb_model, c->mb_settings, c->mb_data, z, zd, force, zdd)) return ROS_MECHANICS;
     for (int j = 0; j < c->nb; j++) {
         stroke[j] = c->act_length[c->act_index[j]] - c->closed_length[j];
         rate[j] = c->act_rate[c->act_index[j]];
     }
-    return c->accelerations(c->mb_model, c->mb_settings, c->mb_data, z, zd, force, zdd) ? ROS_MECHANICS : 0;
+    return 0;
 }
 
-/* J and f_t at (t, y), where the last evaluation was f0 = f(t, y) (the hydraulics' ModelData is
- * at the point). The mechanics' differences leave the simulator's buffers at y. */
-static int jacobian_at(Rosenbrock *R, double t, const double *y) {
+/* J and f_t at (t, y), where the last evaluation was f = f(t, y) (the hydraulics' ModelData is
+ * at the point, the simulator's z, zd buffers too). The mechanics' differences pass their points
+ * to the kernel's accelerations directly and leave those buffers as they are. */
+static int jacobian_at(Rosenbrock *R, double t, const double *y, const double *f) {
     const Coupled *c = &R->c;
     const int nd = c->nd, nh = c->nh, nb = c->nb, nc = c->nc, n = 2 * nd + nh;
     double force[MAX_N], zdd[MECH_MAX], s0[MECH_MAX], v0[MECH_MAX], s[MECH_MAX], v[MECH_MAX], yp[2 * MECH_MAX];
@@ -114,7 +119,9 @@ static int jacobian_at(Rosenbrock *R, double t, const double *y) {
     commands_at(R, t, command, slope);
     int ramps = 0; /* the commands' columns are needed only where a command moves (f_t) */
     for (int k = 0; k < nc; k++) ramps |= slope[k] != 0.0;
-    const int nu = nh + nb, nk = nh + 2 * nb + (ramps ? nc : 0);
+    int n_rates = 0; /* the integrated states' rates: an algebraic slot's is 0, not asked */
+    for (int u = 0; u < nh; u++) n_rates += !R->held[u];
+    const int nu = n_rates + nb, nk = nh + 2 * nb + (ramps ? nc : 0);
     const double *Jh = R->Jh;
     if (R->jacobian(c->hyd, R->vr_unknown, (size_t)nu, R->vr_known, (size_t)nk, R->Jh)) return ROS_REFUSED;
     for (int a = 0; a < c->n_actuators; a++) force[a] = 0.0;
@@ -123,7 +130,7 @@ static int jacobian_at(Rosenbrock *R, double t, const double *y) {
         s0[j] = c->act_length[c->act_index[j]] - c->closed_length[j]; /* the last evaluation's, at y */
         v0[j] = c->act_rate[c->act_index[j]];
     }
-    const double *zdd0 = R->f0 + nd;
+    const double *zdd0 = f + nd;
     int bad = 0;
     memcpy(yp, y, 2 * nd * sizeof(double));
     for (int col = 0; col < 2 * nd && !bad; col++) {
@@ -137,10 +144,7 @@ static int jacobian_at(Rosenbrock *R, double t, const double *y) {
         }
         for (int r = 0; r < nd; r++) A[r * 2 * nd + col] = (zdd[r] - zdd0[r]) / d;
     }
-    /* the buffers back at y (the drives' geometry there), then d zdd/dF: the kernel at y */
-    memcpy(c->z_buffer, y, nd * sizeof(double));
-    memcpy(c->zd_buffer, y + nd, nd * sizeof(double));
-    c->update_elements(c->mb_model, c->mb_data);
+    /* d zdd/dF: the kernel at y (which also leaves the drives' geometry at y) */
     for (int j = 0; j < nb && !bad; j++) {
         const long a = c->act_index[j];
         const double keep = force[a], d = DIFFERENCE * fmax(fabs(keep), 1.0);
@@ -156,8 +160,10 @@ static int jacobian_at(Rosenbrock *R, double t, const double *y) {
     memset(J, 0, (size_t)n * n * sizeof(double));
     memset(R->ftau, 0, (size_t)n * sizeof(double));
     for (int r = 0; r < nd; r++) J[r * n + nd + r] = 1.0;
-    for (int u = 0; u < nu; u++) { /* u < nh: rate of hydraulic state u; else force of actuator u - nh */
-        const double *row = Jh + (size_t)u * nk;
+    int jh_row = 0; /* Jh's rows: the integrated states' rates, then the forces */
+    for (int u = 0; u < nh + nb; u++) { /* u < nh: rate of hydraulic state u; else force of actuator u - nh */
+        if (u < nh && R->held[u]) continue; /* an algebraic slot: rate 0 at every y */
+        const double *row = Jh + (size_t)(jh_row++) * nk;
         double dy_row[2 * MAX_N + MAX_N * 2], rate_t = 0.0;
         double *out = dy_row; /* d(unknown u)/dy over all n entries */
         for (int col = 0; col < n; col++) out[col] = 0.0;
@@ -169,7 +175,6 @@ static int jacobian_at(Rosenbrock *R, double t, const double *y) {
         for (int k = 0; k < nh; k++) out[2 * nd + k] = row[k];
         for (int k = 0; ramps && k < nc; k++) rate_t += row[nh + 2 * nb + k] * slope[k];
         if (u < nh) {
-            if (R->held[u]) continue; /* an algebraic slot: rate 0 at every y */
             memcpy(J + (size_t)(2 * nd + u) * n, out, (size_t)n * sizeof(double));
             R->ftau[2 * nd + u] = rate_t;
         } else {
@@ -283,7 +288,7 @@ static int integrate(Rosenbrock *R, double t, double t_end, double *y, double *d
     *t_reached = t;
     *bad_entry = -1;
     if ((status = evaluate(R, t, y, R->f0, 1))) return status;
-    if ((status = jacobian_at(R, t, y))) return status;
+    if ((status = jacobian_at(R, t, y, R->f0))) return status;
     while (t < t_end) {
         if (dt > dt_max) dt = dt_max;
         const int last = dt >= (t_end - t) * (1.0 - 1e-9);
@@ -311,7 +316,9 @@ static int integrate(Rosenbrock *R, double t, double t_end, double *y, double *d
             return ROS_DIVERGED;
         }
         R->stats[0]++;
-        const int rows_before = next_row;
+        /* the next step's J while the models are at the new point (its rows move them); a failure
+         * there is returned after this step's rows */
+        const int next_jacobian = t_new < t_end ? jacobian_at(R, t_new, y_new, f1) : 0;
         while (next_row < n_rows && row_times[next_row] <= t_new + 1e-12 * span) {
             if ((status = output_row(R, t, step, y, R->f0, y_new, f1, fmin(row_times[next_row], t_new), n_record,
                                      record_offsets, rows + (size_t)next_row * row_len)))
@@ -326,14 +333,8 @@ static int integrate(Rosenbrock *R, double t, double t_end, double *y, double *d
         memcpy(y, y_new, (size_t)n * sizeof(double));
         *t_reached = t;
         rejected = 0;
-        if (t < t_end) { /* the next step's point: evaluated again where its rows moved the models */
-            if (rows_before < next_row) {
-                if ((status = evaluate(R, t, y, R->f0, 1))) return status;
-            } else {
-                memcpy(R->f0, f1, (size_t)n * sizeof(double));
-            }
-            if ((status = jacobian_at(R, t, y))) return status;
-        }
+        memcpy(R->f0, f1, (size_t)n * sizeof(double));
+        if (next_jacobian) return next_jacobian;
     }
     *dt_io = dt;
     return ROS_OK;
@@ -389,7 +390,7 @@ int hc_monolithic_rosenbrock(const void *mb_model, const void *mb_settings, void
     int status;
     if (jacobian_out) { /* only J at (t0, y): the check of its assembly against differences */
         status = evaluate(&R, t0, y, R.f0, 1);
-        if (!status) status = jacobian_at(&R, t0, y);
+        if (!status) status = jacobian_at(&R, t0, y, R.f0);
         if (!status) memcpy(jacobian_out, R.J, (size_t)n * n * sizeof(double));
         if (!status) memcpy(jacobian_out + (size_t)n * n, R.ftau, (size_t)n * sizeof(double));
     } else {

@@ -4,7 +4,7 @@ method "rosenbrock", runs it).
 
 The C loop calls the multibody kernel and the hydraulics binding's own functions through their
 addresses (the same evaluations as the RK4 loop's), the circuit's analytic partials
-(circuit_jacobian_matrix) for the hydraulic blocks of the Jacobian and the circuit's LU
+(circuit_jacobian_assembled) for the hydraulic blocks of the Jacobian and the circuit's LU
 (circuit_lu_factor / circuit_lu_solve) for the linear solves: nothing of the physics is here.
 """
 
@@ -79,7 +79,7 @@ class CompiledRosenbrock:
         ffi, clib = hyd.ffi, hyd.lib
         address = lambda name: int(ffi.cast("uintptr_t", ffi.addressof(clib, name)))  # noqa: E731
         self.hyd = (hydraulics["model"], hydraulics["derivatives"])
-        self.linear = (address("circuit_jacobian_matrix"), address("circuit_lu_factor"), address("circuit_lu_solve"))
+        self.linear = (address("circuit_jacobian_assembled"), address("circuit_lu_factor"), address("circuit_lu_solve"))
         vr = {v.name: i for i, v in enumerate(hyd.table.variables)}
         off = hydraulics["offset"]
         index = lambda name: vr[name] if name in vr else hyd.table.index(name)  # noqa: E731  (its error names the model)
@@ -88,14 +88,16 @@ class CompiledRosenbrock:
         for name, value in coupling_arrays(system, off).items():  # act_index ... lower, upper
             setattr(self, name, value)
         states = hyd.table.states  # (state, derivative) variable pairs
-        # the partials: of the state rates and the forces, by the states, strokes, rates and commands
-        unknown = [index(d.name) for _, d in states] + [index(a.force) for a in acts]
+        self.held = np.zeros(max(system.nh, 1), np.intc)
+        clib.hc_held_states(hyd._m, ffi.cast("int *", ffi.from_buffer(self.held)))
+        # the partials: of the integrated states' rates (an algebraic slot's is 0) and the forces, by
+        # the states, strokes, rates and commands
+        unknown = [index(d.name) for i, (_, d) in enumerate(states) if not self.held[i]]
+        unknown += [index(a.force) for a in acts]
         known = [index(s.name) for s, _ in states] + [index(a.stroke) for a in acts]
         known += [index(a.rate) for a in acts] + [index(c) for c in system.command_names]
         self.vr_unknown = np.array(unknown, np.uint32)
         self.vr_known = np.array(known, np.uint32)
-        self.held = np.zeros(max(system.nh, 1), np.intc)
-        clib.hc_held_states(hyd._m, ffi.cast("int *", ffi.from_buffer(self.held)))
         self.scale = np.concatenate([np.ones(2 * system.nd), system.nominal])
         self.record_offsets = np.array([off(r) for r in record] or [0], np.uintp)
         self.n_record = len(record)
