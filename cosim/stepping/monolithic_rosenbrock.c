@@ -191,15 +191,42 @@ static int jacobian_at(Rosenbrock *R, double t, const double *y, const double *f
     return 0;
 }
 
+/* G = c I - J, c = 1/(gamma dt), by its first block: J's rows of z are [0, I, 0] (dz/dt = zd), so
+ * G k = r gives k_z = (r_z + k_zd) / c and, over the rest w = (zd, x_h),
+ *   (c I - J_ww - J_wz P / c) k_w = r_w + J_wz r_z / c   (P: the zd part of w),
+ * one LU of order nd + nh instead of 2 nd + nh. Factors it into R->G; 0 if singular. */
+static int factor_stage_matrix(Rosenbrock *R, double c) {
+    const int nd = R->c.nd, n = 2 * nd + R->c.nh, m = n - nd;
+    double *G = R->G;
+    for (int i = 0; i < m; i++) {
+        const double *Jr = R->J + (size_t)(nd + i) * n;
+        for (int j = 0; j < m; j++) G[i * m + j] = -Jr[nd + j] - (j < nd ? Jr[j] / c : 0.0);
+        G[i * m + i] += c;
+    }
+    return R->lu_factor(m, G, R->pivots);
+}
+
+/* k = G^-1 r in place (factor_stage_matrix's G at c). */
+static void solve_stage(const Rosenbrock *R, double c, double *k) {
+    const int nd = R->c.nd, n = 2 * nd + R->c.nh, m = n - nd;
+    double *w = k + nd;
+    for (int i = 0; i < m; i++) {
+        const double *Jr = R->J + (size_t)(nd + i) * n;
+        double v = 0.0;
+        for (int j = 0; j < nd; j++) v += Jr[j] * k[j];
+        w[i] += v / c;
+    }
+    R->lu_solve(m, R->G, R->pivots, w);
+    for (int j = 0; j < nd; j++) k[j] = (k[j] + w[j]) / c;
+}
+
 /* One RODAS3 step of dt from (t, y) into y_new, with *err its scaled error estimate; nonzero if
  * it cannot be made (G singular, a stage the models refuse, non-finite). */
 static int attempt(Rosenbrock *R, double t, double dt, const double *y, double *y_new, double *err) {
     const int n = 2 * R->c.nd + R->c.nh, nd = R->c.nd;
     double k[STAGES][2 * MAX_N + MAX_N], F[2 * MAX_N + MAX_N], Y[2 * MAX_N + MAX_N];
-    double *G = R->G;
-    for (int i = 0; i < n * n; i++) G[i] = -R->J[i];
-    for (int r = 0; r < n; r++) G[r * n + r] += 1.0 / (ros_gamma[0] * dt);
-    if (!R->lu_factor(n, G, R->pivots)) return 1;
+    const double c = 1.0 / (ros_gamma[0] * dt);
+    if (!factor_stage_matrix(R, c)) return 1;
     memcpy(F, R->f0, (size_t)n * sizeof(double));
     memcpy(Y, y, (size_t)n * sizeof(double));
     for (int s = 0; s < STAGES; s++) {
@@ -216,7 +243,7 @@ static int attempt(Rosenbrock *R, double t, double dt, const double *y, double *
             for (int j = 0; j < s; j++) v += ros_c[s][j] / dt * k[j][r];
             k[s][r] = v;
         }
-        R->lu_solve(n, G, R->pivots, k[s]);
+        solve_stage(R, c, k[s]);
     }
     double sum = 0.0;
     int counted = 0;
