@@ -10,6 +10,7 @@ accumulated inertias) is used by the reference.
 """
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -432,3 +433,32 @@ def test_trapezoidal_rule_converges_to_lagrange_at_second_order(tmp_path, builde
         errors.append(np.max(np.abs(sim.z - z_ref)))
     assert errors[1] < 1e-4, errors
     assert 3.6 < errors[0] / errors[1] < 4.4, errors
+
+
+def test_drive_response_is_the_accelerations_slope_in_every_drive_force():
+    """mbs_drive_response (M^-1 of each drive's generalized force of a unit push) against central
+    differences of the accelerations in each drive force, on the excavator's arm (three cylinders
+    between markers, a slew motor on its coordinate) at moving states, with drive damping set
+    (its term moves with the rate, not the force); refused with cut joints."""
+    from hydrocosim_models import model_path
+
+    sim = Simulator(load_model(model_path("excavator")))
+    nd, na = sim.model.n_dof, len(sim.model.actuators)
+    assert na >= 3 and nd >= 4
+    rng = np.random.default_rng(11)
+    sim.drive_damping[:] = rng.uniform(1e3, 1e4, na + nd)
+    for _ in range(3):
+        z, zd = rng.uniform(-0.3, 0.3, nd), rng.uniform(-0.5, 0.5, nd)
+        forces = rng.uniform(-5e4, 5e4, na + nd)
+        response = sim.drive_response(z, zd)
+        for k in range(na + nd):
+            d = 10.0 + 1e-3 * abs(forces[k])
+            up, down = forces.copy(), forces.copy()
+            up[k] += d
+            down[k] -= d
+            column = (sim.accelerations(z, zd, up) - sim.accelerations(z, zd, down)) / (2 * d)
+            np.testing.assert_allclose(response[:, k], column, rtol=1e-6, atol=1e-9 * np.abs(column).max())
+        assert np.abs(response[:, na:]).max() > 0 and np.abs(response[:, :na]).max() > 0
+    four_bar = Simulator(load_model(Path(__file__).parent / "models_mbs" / "four_bar.toml"))
+    with pytest.raises(ValueError, match="cut joints"):
+        four_bar.drive_response()

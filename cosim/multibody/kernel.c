@@ -937,6 +937,36 @@ void mbs_actuator_jacobian(const mbs_model *m, mbs_data *d, const double *z, dou
     }
 }
 
+/* kernel.h. A drive pushes with its force plus a damping term in its rate (damped_drive), so the
+ * accelerations are affine in the forces and d zdd / d force_k = M^-1 g_k, g_k the generalized
+ * force of a unit push: L_z^T for an element (its length gradient, by virtual power), the unit
+ * vector of its coordinate for a joint drive (joint_drives). */
+int mbs_drive_response(const mbs_model *m, mbs_data *d, const double *z, const double *zd, int n,
+                       const long *drives, double *out)
+{
+    int nd = m->n_dof, na = m->n_actuators;
+    if (m->n_cut_rows > 0) return MBS_ERR_NOT_APPLICABLE;
+    mbs_evaluate(m, d, z, zd, NULL, MBS_EVAL_MASS);
+    memcpy(d->A, d->M, nd * nd * sizeof(double));
+    if (cholesky(d->A, nd)) return MBS_ERR_NOT_POSITIVE_DEFINITE;
+    double *g = d->work; /* nd (length_gradient's scratch lies beyond 14 nd) */
+    for (int j = 0; j < n; j++) {
+        long k = drives[j];
+        if (k < 0 || k >= na + nd) return MBS_ERR_NOT_APPLICABLE;
+        if (k < na) {
+            int from = m->actuator_marker[2 * k], to = m->actuator_marker[2 * k + 1];
+            double e[3], rate;
+            element_geometry(d, from, to, e, &rate);
+            length_gradient(m, d, from, to, e, g);
+        } else {
+            for (int c = 0; c < nd; c++) g[c] = c == k - na ? 1.0 : 0.0;
+        }
+        cholesky_solve(d->A, nd, g);
+        for (int r = 0; r < nd; r++) out[r * n + j] = g[r];
+    }
+    return MBS_OK;
+}
+
 /* kinetic = 1/2 sum Z^T Mbar Z, potential = -sum m gravity.g + sum 1/2 k (L - L0)^2 at the state in d */
 void mbs_energy(const mbs_model *m, mbs_data *d, double *kinetic_potential)
 {

@@ -32,6 +32,7 @@
 #define MBS_ERR_PROJECTION 3
 #define MBS_ERR_NOT_FINITE 4
 #define MBS_ERR_STEP 5              /* the step h is not a positive finite number */
+#define MBS_ERR_NOT_APPLICABLE 6    /* mbs_drive_response: a model with cut joints, or no such drive */
 
 /* Constant model data (Pinocchio's Model): flat arrays, bodies in topological
  * order (parent index < own index, -1 = ground). */
@@ -138,6 +139,12 @@ int mbs_project(const mbs_model *m, const mbs_settings *s, mbs_data *d);
 void mbs_point_jacobian(const mbs_model *m, const mbs_data *d, int marker, double *J);
 void mbs_actuator_jacobian(const mbs_model *m, mbs_data *d, const double *z, double *Lz);
 void mbs_update_elements(const mbs_model *m, mbs_data *d);
+/* d zdd / d force of the drives drives[0..n) (indices into actuator_force: elements, then a
+ * joint drive per coordinate) at (z, zd), out[r n + j] (nd x n), exact: the accelerations are
+ * affine in the drive forces. An open tree only: MBS_ERR_NOT_APPLICABLE with cut joints (their
+ * penalized accelerations: take differences of mbs_accelerations) or a drive out of range. */
+int mbs_drive_response(const mbs_model *m, mbs_data *d, const double *z, const double *zd, int n,
+                       const long *drives, double *out);
 void mbs_energy(const mbs_model *m, mbs_data *d, double *kinetic_potential);
 
 #endif

@@ -407,6 +407,24 @@ class Simulator:
         self._refresh_live_views()
         return self._ws["M"][: nd * nd].reshape(nd, nd).copy()
 
+    def drive_response(self, z=None, zd=None) -> np.ndarray:
+        """d zdd / d drive_forces at (z, zd) (default: current), n_dof x (n_actuators + n_dof) in
+        drive_forces' layout: exact, as the accelerations are affine in the drive forces
+        (mbs_drive_response). Open trees only (ValueError for a model with cut joints)."""
+        nd, na = self.model.n_dof, len(self.model.actuators)
+        if self.model.n_cut_rows:
+            raise ValueError("drive_response: the model has cut joints; difference accelerations() instead")
+        z = self._vector(self.z if z is None else z, nd, "z")
+        zd = self._vector(self.zd if zd is None else zd, nd, "zd")
+        drives = self._ffi.new("long[]", list(range(na + nd)) or [0])
+        out = np.zeros(max(nd * (na + nd), 1))
+        code = self._lib.mbs_drive_response(
+            self._c_model, self._c_data, self._pointer(z), self._pointer(zd), na + nd, drives, self._pointer(out)
+        )
+        self._refresh_live_views()
+        self._check(code, "drive response")
+        return out[: nd * (na + nd)].reshape(nd, na + nd).copy()
+
     def generalized_forces(self, z=None, zd=None, forces=None) -> np.ndarray:
         """R^T (Q - C - M Rdot zd): gravity, elements, loads, drives and velocity terms in joint space.
         forces: as in accelerations (default: sim.drive_forces)."""

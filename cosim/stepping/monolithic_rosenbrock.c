@@ -31,6 +31,8 @@
 typedef int (*jacobian_function)(void *model, const unsigned int *vr_unknown, size_t n_unknown,
                                  const unsigned int *vr_known, size_t n_known, double *J);
 typedef int (*lu_factor_function)(int n, double *A, int *pivots);
+typedef int (*drive_response_function)(const void *mb_model, void *mb_data, const double *z, const double *zd,
+                                       int n, const long *drives, double *out);
 typedef void (*lu_solve_function)(int n, const double *A, const int *pivots, double *b);
 
 /* RODAS3 (circuit_model.c has the same table and its source) */
@@ -51,6 +53,7 @@ enum { ROS_OK = 0, ROS_DIVERGED = 1, ROS_REFUSED = 2, ROS_MECHANICS = 3, ROS_BAD
 
 typedef struct {
     Coupled c;
+    drive_response_function drive_response; /* the kernel's exact d zdd/dF (0 where it has none) */
     jacobian_function jacobian;
     lu_factor_function lu_factor;
     lu_solve_function lu_solve;
@@ -144,8 +147,10 @@ static int jacobian_at(Rosenbrock *R, double t, const double *y, const double *f
         }
         for (int r = 0; r < nd; r++) A[r * 2 * nd + col] = (zdd[r] - zdd0[r]) / d;
     }
-    /* d zdd/dF: the kernel at y (which also leaves the drives' geometry at y) */
-    for (int j = 0; j < nb && !bad; j++) {
+    /* d zdd/dF: the kernel's own (exact: zdd is affine in F), or by differences where it has none
+     * (cut joints) */
+    const int exact = !bad && nb > 0 && R->drive_response(c->mb_model, c->mb_data, y, y + nd, nb, c->act_index, AF) == 0;
+    for (int j = 0; j < nb && !bad && !exact; j++) {
         const long a = c->act_index[j];
         const double keep = force[a], d = DIFFERENCE * fmax(fabs(keep), 1.0);
         force[a] = keep + d;
@@ -375,7 +380,7 @@ static int integrate(Rosenbrock *R, double t, double t_end, double *y, double *d
  * With jacobian_out (n x n + n) it only writes J at (t0, y) there (row-major), then f_t. */
 int hc_monolithic_rosenbrock(const void *mb_model, const void *mb_settings, void *mb_data,
                              update_elements_function update_elements, accelerations_function accelerations,
-                             double *z_buffer, double *zd_buffer, const double *act_length, const double *act_rate,
+                             drive_response_function drive_response, double *z_buffer, double *zd_buffer, const double *act_length, const double *act_rate,
                              int nd, int n_actuators, void *hyd, model_function derivatives, int nh,
                              const size_t *state_offsets, const size_t *derivative_offsets, int nb,
                              const long *act_index, const double *closed_length, const size_t *stroke_offsets,
@@ -390,7 +395,7 @@ int hc_monolithic_rosenbrock(const void *mb_model, const void *mb_settings, void
                              double *jacobian_out, char *msg, size_t msg_len) {
     const int n = 2 * nd + nh, nk = nh + 2 * nb + nc, nu = nh + nb;
     if (n > 2 * MAX_N + MAX_N || nd > MECH_MAX || nb > MECH_MAX || nc > MAX_N || n_actuators > MAX_N || n_times < 1 ||
-        !(rtol > 0.0) || !(t_end > t0) || !(*dt > 0.0) || !jacobian || !lu_factor || !lu_solve) {
+        !(rtol > 0.0) || !(t_end > t0) || !(*dt > 0.0) || !jacobian || !lu_factor || !lu_solve || !drive_response) {
         if (msg_len) snprintf(msg, msg_len, "hc_monolithic_rosenbrock: bad arguments");
         return ROS_BAD_ARGUMENTS;
     }
@@ -398,7 +403,7 @@ int hc_monolithic_rosenbrock(const void *mb_model, const void *mb_settings, void
                        act_length, act_rate, nd, n_actuators, (char *)hyd, derivatives, nh, state_offsets,
                        derivative_offsets, nb, act_index, closed_length, stroke_offsets, rate_offsets,
                        force_offsets, nc, command_offsets, NULL, NULL, NULL, msg, msg_len },
-                     jacobian, lu_factor, lu_solve, vr_unknown, vr_known, held, scale, rtol, n_times, tc, cv,
+                     drive_response, jacobian, lu_factor, lu_solve, vr_unknown, vr_known, held, scale, rtol, n_times, tc, cv,
                      NULL, NULL, NULL, NULL, NULL, NULL, stats };
     double *work = calloc((size_t)nu * nk + 2 * (size_t)n * n + 2 * (size_t)n, sizeof(double));
     int *pivots = calloc((size_t)n, sizeof(int));
