@@ -45,6 +45,7 @@ import math
 import re
 import uuid
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 
 from . import schema
@@ -197,11 +198,19 @@ class ModelTable:
         """Where the model's C sources live (the table's folder, or the circuit library)."""
         return self.source_dir or self.path.parent
 
+    @cached_property
+    def _index_by_name(self) -> dict[str, int]:
+        """Value references by name (the first row of a name, as a scan in order finds it)."""
+        by_name: dict[str, int] = {}
+        for i, v in enumerate(self.variables):
+            by_name.setdefault(v.name, i)
+        return by_name
+
     def index(self, name: str) -> int:
         """Value reference (row index) of a variable, with a helpful error."""
-        for i, v in enumerate(self.variables):
-            if v.name == name:
-                return i
+        i = self._index_by_name.get(name)
+        if i is not None:
+            return i
         close = [v.name for v in self.variables if v.name.split(".")[0] == name.split(".")[0]]
         hint = f"; variables of '{name.split('.')[0]}': {', '.join(close)}" if close else ""
         raise TableError(f"unknown variable {name!r} in model {self.name}{hint}")
