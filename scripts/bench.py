@@ -210,11 +210,14 @@ EXCAVATOR_METHODS = {
     "RODAS3, rtol = atol = 1e-8": {"solver.method": 1, "solver.rtol": 1e-8, "solver.atol": 1e-8},
 }
 # the whole machine as one system by the compiled RODAS3 (run_monolithic method "rosenbrock"): no
-# coupling step; rows every 1 ms (one evaluation each) or every 10 ms (--record-every 10)
+# coupling step; rows every 1 ms (one evaluation each) or every 10 ms (--record-every 10). 8e-4: the
+# loosest of 1e-3, 8e-4, 5e-4 whose pressure and angle errors are both within the co-simulation's
 EXCAVATOR_MONOLITHIC = {
     "monolithic RODAS3, rtol 1e-3, rows every 1 ms": (1e-3, 1),
+    "monolithic RODAS3, rtol 8e-4, rows every 1 ms": (8e-4, 1),
     "monolithic RODAS3, rtol 1e-4, rows every 1 ms": (1e-4, 1),
     "monolithic RODAS3, rtol 1e-3, rows every 10 ms": (1e-3, 10),
+    "monolithic RODAS3, rtol 8e-4, rows every 10 ms": (8e-4, 10),
 }
 
 

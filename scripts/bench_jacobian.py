@@ -6,7 +6,10 @@ model_derivatives call and of one circuit_jacobian_matrix call for the full
 d(derivatives, outputs)/d(states, inputs), both straight through the cffi binding (one
 foreign call each, the same ~0.2 us call overhead on both), and their ratio. For
 scale: a central-difference Jacobian costs 2 n_known derivative evaluations, a
-forward one n_known + 1.
+forward one n_known + 1. Then the same Jacobian without the algebraic slots' rates (the
+singular-perturbation roots' rates need second derivatives, one pass per known) by both
+ways: circuit_jacobian_matrix (one pass over the circuit per known) and
+circuit_jacobian_assembled (one pass per block of 16 knowns, the monolithic Rosenbrock's).
 
 Best of repeated batches, the two timings interleaved (a shared machine: compare the ratios
 within one run).
@@ -77,13 +80,26 @@ def bench(path: Path, inputs: dict, number: int, repeat: int) -> dict:
     out = ffi.from_buffer("double[]", J)
     model = m._m
 
+    slots = {d.name for s, d in m.table.states if s.name.endswith(".p") and m.get(s.name[:-2] + ".method") > 0.5}
+    rates = [u for u in unknowns if u not in slots]  # every rate but the algebraic slots', the outputs
+    J2 = np.empty((len(rates), len(knowns)))
+    m.jacobian(rates, knowns, out=J2)
+    r_refs, _, nr, _ = m._jacobian_refs(rates, knowns)
+    out2 = ffi.from_buffer("double[]", J2)
+
     def derivatives():
         lib.model_derivatives(model, 0.0, msg, 256)
 
     def jacobian():
         lib.circuit_jacobian_matrix(model, u_refs, nu, k_refs, nk, out)
 
-    t_der, t_jac = best_per_call([derivatives, jacobian], number, repeat)
+    def per_known():
+        lib.circuit_jacobian_matrix(model, r_refs, nr, k_refs, nk, out2)
+
+    def assembled():
+        lib.circuit_jacobian_assembled(model, r_refs, nr, k_refs, nk, out2)
+
+    t_der, t_jac, t_per, t_asm = best_per_call([derivatives, jacobian, per_known, assembled], number, repeat)
     return {
         "states": len(m.state_names),
         "inputs": len(m.input_names),
@@ -94,6 +110,9 @@ def bench(path: Path, inputs: dict, number: int, repeat: int) -> dict:
         "jacobian_us": t_jac * 1e6,
         "ratio": t_jac / t_der,
         "central_difference_ratio": 2 * nk,
+        "without_slots_unknowns": nr,
+        "per_known_us": t_per * 1e6,
+        "assembled_us": t_asm * 1e6,
     }
 
 
@@ -106,14 +125,16 @@ def main() -> None:
     rows = {name: bench(path, inputs, args.number, args.repeat) for name, (path, inputs) in CIRCUITS.items()}
     head = (
         "| circuit | states + inputs | unknowns | nonzeros | derivatives [us] | full Jacobian [us] | ratio "
-        "| central differences (ratio) |"
+        "| central differences (ratio) | without the slots' rates: unknowns | one pass per known [us] "
+        "| assembled in blocks [us] |"
     )
-    lines = [head, "|---|---|---|---|---|---|---|---|"]
+    lines = [head, "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in rows.items():
         lines.append(
             f"| {name} | {r['states']} + {r['inputs']} | {r['unknowns']} | {r['nonzeros']} "
             f"| {r['derivatives_us']:.2f} | {r['jacobian_us']:.2f} | {r['ratio']:.1f} "
-            f"| {r['central_difference_ratio']} |"
+            f"| {r['central_difference_ratio']} | {r['without_slots_unknowns']} | {r['per_known_us']:.2f} "
+            f"| {r['assembled_us']:.2f} |"
         )
     print("\n".join(lines))
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -7,13 +7,14 @@
  * long as the error estimate allows: no coupling step, no coupling error.
  *
  * The Jacobian J = df/dy at each new step's start is assembled from its blocks:
- *   - the hydraulics' own analytic partials (circuit_jacobian_assembled through the binding):
- *     of the state rates g and the drive forces F with respect to the hydraulic states, the
- *     strokes s, the stroke rates v and the valve commands c (an algebraic node's slot has
- *     rate 0 by construction: its row is 0, its root's dependence is inside the partials);
- *   - the mechanics' by forward differences of the multibody kernel (cheap against the
- *     hydraulics): d zdd/dz and d zdd/dzd at fixed forces, d zdd/dF, and the drive kinematics
- *     ds/dz, dv/dz, dv/dzd;
+ *   - the hydraulics' own analytic partials (circuit_jacobian_assembled through the binding, a
+ *     block of knowns per pass over the circuit): of the state rates g and the drive forces F
+ *     with respect to the hydraulic states, the strokes s, the stroke rates v and the valve
+ *     commands c (an algebraic node's slot has rate 0 by construction: its row is 0, its
+ *     root's dependence is inside the partials);
+ *   - the mechanics': d zdd/dF exact from the kernel (mbs_drive_response; differences where it
+ *     has none, cut joints), and forward differences of the kernel's accelerations for
+ *     d zdd/dz and d zdd/dzd at fixed forces and the drive kinematics ds/dz, dv/dz, dv/dzd;
  *   - the chain rule between them: d zdd/dy = A_y + A_F (F_s s_y + F_v v_y + F_x),
  *     dg/dy = g_s s_y + g_v v_y + g_x; and f_t = [0, A_F F_c c', g_c c'] for commands that ramp.
  *
