@@ -1107,6 +1107,7 @@ int circuit_linearization_block(const ModelData *m, const CircuitLinearization *
     }
     for (int r = 0; r < n_rows; r++) {
         double *row = out + (size_t)r * stride;
+        if (row_dx[r] < 0 && row_y[r] < 0) continue; /* not a rate or output: the caller's */
         const int index = row_dx[r] >= 0 ? row_dx[r] : row_y[r];
         const int owner = row_dx[r] >= 0 ? owner_x[index] : owner_y[index];
         if (owner >= 0) { /* a component's state rate or output */

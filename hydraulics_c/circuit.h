@@ -183,11 +183,12 @@ void circuit_linearization_apply(const ModelData *m, const CircuitLinearization 
 /* The seeds of up to CIRCUIT_BLOCK_COLUMNS unit seeds in one pass over the circuit: column k
  * seeds state col_x[k] (an index into x) or, where col_x[k] < 0, input col_u[k]; each seed at
  * most once. Row r is the rate of state row_dx[r] or, where row_dx[r] < 0, output row_y[r]
- * (an index into y: a component's output or a node's local); out[r stride + k]. The same
+ * (an index into y: a component's output or a node's local), out[r stride + k]; a row with
+ * both < 0 is left as it is. The same
  * derivatives as circuit_linearization_apply with those seeds, for every column at once.
  * Returns 0, or -1 for a repeated seed, too many columns, or an algebraic slot's rate among
  * the rows (its root's rate needs the laws' second derivatives: use apply). */
-#define CIRCUIT_BLOCK_COLUMNS 16
+#define CIRCUIT_BLOCK_COLUMNS 32 /* a block's seeds; its sensitivities stay on the stack */
 int circuit_linearization_block(const ModelData *m, const CircuitLinearization *L, int n_cols, const int *col_x,
                                 const int *col_u, int n_rows, const int *row_dx, const int *row_y, double *out,
                                 int stride);

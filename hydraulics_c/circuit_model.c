@@ -545,20 +545,16 @@ int circuit_jacobian_matrix(ModelData *m, const unsigned int vr_unknown[], size_
     return 0;
 }
 
-/* The unknowns as rows of circuit_linearization_block (rates, outputs) or identities (a
- * state or input: its own seed; a parameter: 0); 1 where the block cannot give one (an
- * algebraic slot's rate). */
+/* The unknowns as rows of circuit_linearization_block: a rate or an output, else neither (a
+ * state or input: its own seed; a parameter: 0; written by the caller); 1 where the block
+ * cannot give one (an algebraic slot's rate). */
 static int block_rows(const CircuitLinearization *L, const unsigned int vr_unknown[], size_t n_unknown, int *row_dx,
-                      int *row_y, int *rows, int *n_rows) {
-    *n_rows = 0;
+                      int *row_y) {
     for (size_t r = 0; r < n_unknown; r++) {
         const Slot s = slot_of(vr_unknown[r]);
-        rows[r] = -1;
         if (s.kind == FIELD_DX && s.index < CIRCUIT_N_NODES && L->plan.algebraic[s.index]) return 1;
-        if (s.kind != FIELD_DX && s.kind != FIELD_Y) continue;
-        row_dx[*n_rows] = s.kind == FIELD_DX ? s.index : -1;
-        row_y[*n_rows] = s.kind == FIELD_Y ? s.index : -1;
-        rows[r] = (*n_rows)++;
+        row_dx[r] = s.kind == FIELD_DX ? s.index : -1;
+        row_y[r] = s.kind == FIELD_Y ? s.index : -1;
     }
     return 0;
 }
@@ -575,15 +571,14 @@ static int repeated_known(const unsigned int vr_known[], size_t n_known) {
  * unknowns or knowns than variables), circuit_jacobian_matrix. */
 int circuit_jacobian_assembled(ModelData *m, const unsigned int vr_unknown[], size_t n_unknown,
                                const unsigned int vr_known[], size_t n_known, double J[]) {
-    int row_dx[MODEL_N_VARIABLES], row_y[MODEL_N_VARIABLES], rows[MODEL_N_VARIABLES], n_rows;
-    double block[MODEL_N_VARIABLES * CIRCUIT_BLOCK_COLUMNS];
+    int row_dx[MODEL_N_VARIABLES], row_y[MODEL_N_VARIABLES];
     const int bad = check_references(vr_unknown, n_unknown, vr_known, n_known);
     if (bad) return bad;
     if (n_unknown > MODEL_N_VARIABLES || n_known > MODEL_N_VARIABLES || repeated_known(vr_known, n_known))
         return circuit_jacobian_matrix(m, vr_unknown, n_unknown, vr_known, n_known, J);
     CircuitLinearization L;
     if (linearize_checked(m, &L)) return 1;
-    if (block_rows(&L, vr_unknown, n_unknown, row_dx, row_y, rows, &n_rows))
+    if (block_rows(&L, vr_unknown, n_unknown, row_dx, row_y))
         return circuit_jacobian_matrix(m, vr_unknown, n_unknown, vr_known, n_known, J);
     for (size_t k0 = 0; k0 < n_known; k0 += CIRCUIT_BLOCK_COLUMNS) {
         const int n_cols = (int)(n_known - k0 < CIRCUIT_BLOCK_COLUMNS ? n_known - k0 : CIRCUIT_BLOCK_COLUMNS);
@@ -594,16 +589,14 @@ int circuit_jacobian_assembled(ModelData *m, const unsigned int vr_unknown[], si
             col_x[k] = kind == FIELD_X ? index : -1;
             col_u[k] = kind == FIELD_X ? -1 : index;
         }
-        if (circuit_linearization_block(m, &L, n_cols, col_x, col_u, n_rows, row_dx, row_y, block,
-                                        CIRCUIT_BLOCK_COLUMNS))
+        if (circuit_linearization_block(m, &L, n_cols, col_x, col_u, (int)n_unknown, row_dx, row_y, J + k0,
+                                        (int)n_known))
             return 1;
         for (size_t r = 0; r < n_unknown; r++) {
             double *out = J + r * n_known + k0;
-            if (rows[r] >= 0) {
-                for (int k = 0; k < n_cols; k++) {
-                    out[k] = block[rows[r] * CIRCUIT_BLOCK_COLUMNS + k];
+            if (row_dx[r] >= 0 || row_y[r] >= 0) {
+                for (int k = 0; k < n_cols; k++)
                     if (!isfinite(out[k])) return 1;
-                }
                 continue;
             }
             const Slot own = slot_of(vr_unknown[r]); /* a state's or input's own seed; a parameter's 0 */

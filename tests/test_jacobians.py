@@ -433,7 +433,6 @@ def test_assembled_jacobian_equals_one_pass_per_known(all_model, algebraic):
     among the unknowns it takes the per-known way, bit for bit."""
     rng = np.random.default_rng(57)
     unknowns, knowns = all_model.default_jacobian_names()
-    assert len(knowns) > 16  # circuit.h CIRCUIT_BLOCK_COLUMNS: at least two blocks
     set_methods(all_model, ALGEBRAIC, 1 if algebraic else 0)
     try:
         rows = [u for u in unknowns if u not in held_slots(all_model)]
@@ -455,6 +454,55 @@ def test_assembled_jacobian_equals_one_pass_per_known(all_model, algebraic):
             np.testing.assert_array_equal(all_model.jacobian(unknowns, knowns, state=x, inputs=u, assembled=True), one)
     finally:
         set_methods(all_model, ALGEBRAIC, 0)
+
+
+def bank_circuit(n: int) -> str:
+    """A pump and relief on a singular-perturbation gallery feeding n valve-cylinder drives."""
+    text = [
+        '[circuit]\nname = "bank"\nidentifier = "bank"\ndescription = "n drives on one gallery"\n',
+        '[[nodes]]\nname = "supply"\nV = 1e-6\nmethod = "singular_perturbation"\nhose = false\n',
+        '[[components]]\nname = "pump"\ntype = "pressure_source"\nports = { P = "supply" }\np = 2e7\n'
+        "throttleCoefficient = 1e-5\n",
+        '[[components]]\nname = "relief"\ntype = "relief_valve"\nports = { A = "supply", B = "tank" }\n'
+        "crackingPressure = 2.1e7\nconductance = 3.3e-10\n",
+    ]
+    for k in range(n):
+        text.append(f'[[nodes]]\nname = "a{k}"\nV = 1e-4\n\n[[nodes]]\nname = "b{k}"\nV = 1e-4\n')
+        text.append(
+            f'[[components]]\nname = "v{k}"\ntype = "valve43"\nports = {{ P = "supply", A = "a{k}", B = "b{k}", '
+            f'T = "tank" }}\nflowCoefficient = 2.5e-7\ntimeConstant = 0.05\n'
+        )
+        text.append(
+            f'[[components]]\nname = "c{k}"\ntype = "cylinder"\nports = {{ A = "a{k}", B = "b{k}" }}\n'
+            "areaA = 0.0123\nareaB = 0.0084\nstroke = 0.5\nx = 0.25\n"
+        )
+    return "\n".join(text)
+
+
+def test_assembled_jacobian_over_several_blocks_of_knowns(tmp_path):
+    """More knowns than one block of circuit_linearization_block (circuit.h CIRCUIT_BLOCK_COLUMNS):
+    a gallery (singular perturbation) feeding twelve drives, every later block seeing the
+    gallery's root through its own seeds; against one pass per known at moving states."""
+    n = 12
+    path = tmp_path / "bank.toml"
+    path.write_text(bank_circuit(n))
+    m = CompiledModel(path)
+    m.initialize()
+    unknowns, knowns = m.default_jacobian_names()
+    assert len(knowns) > 2 * 32  # three blocks
+    rows = [u for u in unknowns if u not in held_slots(m)]
+    assert len(rows) == len(unknowns) - 1
+    rng = np.random.default_rng(8)
+    for _ in range(4):
+        x = np.concatenate([[rng.uniform(150e5, 190e5)], rng.uniform(5e5, 150e5, 2 * n), rng.uniform(-0.9, 0.9, n)])
+        ranges = {"u": (-9.0, 9.0), "x": (0.05, 0.45), "v": (-0.1, 0.1)}  # spool command, stroke, rate
+        u = np.array([rng.uniform(*ranges[name.split(".")[1]]) for name in m.input_names])
+        assert m.state_names[0] == "supply.p" and len(x) == len(m.state_names)
+        one = m.jacobian(rows, knowns, state=x, inputs=u).copy()
+        block = m.jacobian(rows, knowns, state=x, inputs=u, assembled=True).copy()
+        scale = np.abs(one).max(axis=1, keepdims=True) + 1e-300
+        assert np.all(np.abs(block - one) <= 1e-12 * scale)
+        assert np.count_nonzero(one[:, 64:]) > 0  # the last block is not all zeros
 
 
 @pytest.mark.parametrize("oil_model", [0, 1, 2, 3], ids=["constant", "merritt", "polytropic_air", "air_dissolution"])
