@@ -238,11 +238,12 @@ static int attempt(Rosenbrock *R, double t, double dt, const double *y, double *
     for (int s = 0; s < STAGES; s++) {
         if (s > 0 && ros_new_f[s]) {
             for (int r = 0; r < n; r++) {
+                if (r >= 2 * nd && R->held[r - 2 * nd]) continue; /* a root's warm start: the last stage's */
                 double v = 0.0;
                 for (int j = 0; j < s; j++) v += ros_a[s][j] * k[j][r];
                 Y[r] = y[r] + v;
             }
-            if (evaluate(R, t + ros_alpha[s] * dt, Y, F, 0)) return 1;
+            if (evaluate(R, t + ros_alpha[s] * dt, Y, F, 1)) return 1;
         }
         for (int r = 0; r < n; r++) {
             double v = F[r] + dt * ros_gamma[s] * R->ftau[r];
@@ -258,7 +259,7 @@ static int attempt(Rosenbrock *R, double t, double dt, const double *y, double *
         for (int s = 0; s < STAGES; s++) v += ros_m[s] * k[s][r];
         const double e = k[STAGES - 1][r];
         if (!isfinite(v) || !isfinite(e)) return 1;
-        y_new[r] = v;
+        y_new[r] = r >= 2 * nd && R->held[r - 2 * nd] ? Y[r] : v; /* a root: the last stage's, near t + dt */
         if (r >= 2 * nd && R->held[r - 2 * nd]) continue;
         const double scale = R->rtol * (R->scale[r] + fmax(fabs(y[r]), fabs(v)));
         sum += (e / scale) * (e / scale);
