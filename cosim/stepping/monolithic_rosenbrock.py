@@ -105,6 +105,26 @@ class CompiledRosenbrock:
         self.row_length = system.n + 3 * len(acts) + len(record)
         self.stats = np.zeros(4, np.int64)  # accepted, rejected, Jacobians, evaluations
         self.msg = ctypes.create_string_buffer(512)
+        self._fixed_arguments()
+
+    def _fixed_arguments(self) -> None:
+        """The C loop's arguments that stay for every stretch (the models' handles, the coupling's
+        arrays, the tolerance), converted to ctypes once."""
+        s = self.s
+        P = lambda a: ctypes.c_void_p(a.ctypes.data)  # noqa: E731
+        I, D = ctypes.c_int, ctypes.c_double  # noqa: E741  (the C types' initials)
+        self._head = (
+            *(ctypes.c_void_p(a) for a in self.mb),
+            P(self.z_buf), P(self.zd_buf), P(self.act_length), P(self.act_rate), I(s.nd), I(s.n_drives),
+            *(ctypes.c_void_p(a) for a in self.hyd), I(s.nh), P(self.state_offsets), P(self.derivative_offsets),
+            I(s.n_act), P(self.act_index), P(self.closed), P(self.stroke_offsets), P(self.rate_offsets),
+            P(self.force_offsets), I(len(s.command_names)), P(self.command_offsets),
+            *(ctypes.c_void_p(a) for a in self.linear), P(self.vr_unknown), P(self.vr_known), P(self.held),
+            P(self.scale), D(self.rtol),
+        )  # fmt: skip
+        self._bounds = (P(self.lower), P(self.upper))
+        self._record = (I(self.n_record), P(self.record_offsets))
+        self._tail = (P(self.stats),)
 
     def jacobian(self, y, t: float, command, slope=None) -> tuple[np.ndarray, np.ndarray]:
         """(J, f_t) at (t, y) as the C loop assembles them: J = df/dy, f_t = df/dt with the commands
@@ -133,16 +153,9 @@ class CompiledRosenbrock:
         bad_entry, bad_value = ctypes.c_int(-1), ctypes.c_double(float("nan"))
         z_save, zd_save = self.z_buf.copy(), self.zd_buf.copy()
         status = self.f(
-            *(ctypes.c_void_p(a) for a in self.mb),
-            P(self.z_buf), P(self.zd_buf), P(self.act_length), P(self.act_rate), I(s.nd), I(s.n_drives),
-            *(ctypes.c_void_p(a) for a in self.hyd), I(s.nh), P(self.state_offsets), P(self.derivative_offsets),
-            I(s.n_act), P(self.act_index), P(self.closed), P(self.stroke_offsets), P(self.rate_offsets),
-            P(self.force_offsets), I(nc), P(self.command_offsets),
-            *(ctypes.c_void_p(a) for a in self.linear), P(self.vr_unknown), P(self.vr_known), P(self.held),
-            P(self.scale), D(self.rtol), I(len(times)), P(times), P(values), D(t0), D(t_end), P(y), P(dt),
-            D(t_end - t0), P(self.lower), P(self.upper), I(len(row_times)), P(row_times), I(self.n_record),
-            P(self.record_offsets), P(rows), ctypes.byref(done), ctypes.byref(reached), ctypes.byref(bad_entry),
-            ctypes.byref(bad_value), P(self.stats),
+            *self._head, I(len(times)), P(times), P(values), D(t0), D(t_end), P(y), P(dt), D(t_end - t0),
+            *self._bounds, I(len(row_times)), P(row_times), *self._record, P(rows), ctypes.byref(done),
+            ctypes.byref(reached), ctypes.byref(bad_entry), ctypes.byref(bad_value), *self._tail,
             None if jacobian_out is None else P(jacobian_out), self.msg, ctypes.c_size_t(512),
         )  # fmt: skip
         self.z_buf[:], self.zd_buf[:] = z_save, zd_save
