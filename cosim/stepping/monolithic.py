@@ -63,6 +63,7 @@ from cosim.stepping.master import CoSimulation, RunResult
 from cosim.stepping.protocol import register, registered
 
 METHODS = ("rk4", "trapezoidal", "reference", "rosenbrock", "rk4-python")
+RK4_SOURCE = Path(__file__).resolve().parent / "monolithic_rk4.c"  # resolved once (a filesystem walk)
 REFERENCE_RTOL = 1e-9
 # The reference's work budget per segment between command changes: right-hand-side evaluations
 # (its Jacobians' differences included) up to REFERENCE_EVALUATIONS_BASE plus
@@ -324,7 +325,6 @@ def _hydraulics_handles(hyd) -> dict:
     byte offsets in ModelData of the states, their derivatives and the named variables."""
     ffi, lib = hyd.ffi, hyd.lib
     n = len(hyd.state_names)
-    index = {v.name: i for i, v in enumerate(hyd.table.variables)}  # value references by name
     return {
         "model": int(ffi.cast("uintptr_t", hyd._m)),
         # a circuit's algebraic slots are held by the model (rate 0, root in ModelData):
@@ -337,7 +337,7 @@ def _hydraulics_handles(hyd) -> dict:
         ),
         "state_offsets": np.array([lib.hc_state_offset(i) for i in range(n)], np.uintp),
         "derivative_offsets": np.array([lib.hc_derivative_offset(i) for i in range(n)], np.uintp),
-        "offset": lambda name: lib.hc_variable_offset(index[name] if name in index else hyd.table.index(name)),
+        "offset": lambda name: lib.hc_variable_offset(hyd.table.index(name)),
     }
 
 
@@ -353,7 +353,7 @@ class CompiledRK4:
     def __init__(self, system: MonolithicSystem):
         import ctypes
 
-        lib = compiled_library(Path(__file__).resolve().parent / "monolithic_rk4.c")
+        lib = compiled_library(RK4_SOURCE)
         f = lib.hc_monolithic_rk4
         P, I, D, L = ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_long  # noqa: E741  (the C types' initials)
         f.argtypes = [
@@ -675,10 +675,12 @@ def _rosenbrock_stretches(t0: float, t_end: float, cuts: list[float], h: float, 
     return out
 
 
-def _stretch_commands(sample, a: float, b: float, h: float):
+def _stretch_commands(sample, a: float, b: float, h: float, steps_only: bool = False):
     """The command table of one stretch: on the macro-step grid, the right limit at a and the
-    left limit at b (a jump lies on a stretch's edge)."""
-    n = max(1, math.ceil((b - a) / h - 1e-9))
+    left limit at b (a jump lies on a stretch's edge). With steps_only (every command a step,
+    constant between the jumps that bound the stretches) its two ends: the same table, linear
+    between."""
+    n = 1 if steps_only else max(1, math.ceil((b - a) / h - 1e-9))
     times = np.linspace(a, b, n + 1)
     eps = 1e-9 * (b - a)
     return times, sample(np.clip(times, a + eps, b - eps))
@@ -702,13 +704,14 @@ def integrate_rosenbrock(
     if n_steps % record_every:
         grid = np.append(grid, t_end)
     cuts = _breakpoints(commands, t0, t_end) if commands is not None else []
+    steps_only = commands is not None and all(type(sig).__name__ == "Step" for sig in commands.signals.values())
     y = np.array(y, float)
     dt = np.array([min(h, 1e-4)])
     done = 0
     for a, b in _rosenbrock_stretches(t0, t_end, cuts, h, rows_per_call=2000):
         eps = 1e-12 * max(1.0, abs(b))
         row_times = grid[(grid > a + eps) & (grid <= b + eps)]
-        times, values = _stretch_commands(sample, a, b, h)
+        times, values = _stretch_commands(sample, a, b, h, steps_only)
         part = compiled.run(y, a, b, dt, times, values, row_times)
         if not _record_rosenbrock_rows(system, recorder, row_times, part, sample, compiled):
             return y, done

@@ -23,6 +23,7 @@ from cosim.stepping.compiled import compiled_library, coupling_arrays, multibody
 # of a bar of it (scripts/bench_machines.py: the forestry crane's 0.21 bar against 0.13)
 DEFAULT_RTOL = 1e-5
 RTOL_RANGE = (1e-10, 0.1)
+SOURCE = Path(__file__).resolve().parent / "monolithic_rosenbrock.c"  # resolved once (a filesystem walk)
 MECHANICS_MAX, STATES_MAX = 32, 384  # monolithic_rosenbrock.c: MECH_MAX, 2 MAX_N + MAX_N
 STATUS_TEXT = {
     1: "a state left its range (non-finite, a pressure outside [0, relief + margin] bar abs, or refused by the models)",
@@ -67,7 +68,7 @@ class CompiledRosenbrock:
         lo, hi = RTOL_RANGE
         if not (lo <= rtol <= hi):
             raise CosimError(f"rosenbrock rtol {rtol:g} out of range (allowed: {lo:g} ≤ rtol ≤ {hi:g})")
-        lib = compiled_library(Path(__file__).resolve().parent / "monolithic_rosenbrock.c")
+        lib = compiled_library(SOURCE)
         self.f = lib.hc_monolithic_rosenbrock
         self.f.restype = ctypes.c_int
         self.s, self.rtol = system, float(rtol)
@@ -81,9 +82,8 @@ class CompiledRosenbrock:
         address = lambda name: int(ffi.cast("uintptr_t", ffi.addressof(clib, name)))  # noqa: E731
         self.hyd = (hydraulics["model"], hydraulics["derivatives"])
         self.linear = (address("circuit_jacobian_assembled"), address("circuit_lu_factor"), address("circuit_lu_solve"))
-        vr = {v.name: i for i, v in enumerate(hyd.table.variables)}
         off = hydraulics["offset"]
-        index = lambda name: vr[name] if name in vr else hyd.table.index(name)  # noqa: E731  (its error names the model)
+        index = hyd.table.index  # a value reference by name (its error names the model)
         acts = system.binding.actuators
         self.state_offsets, self.derivative_offsets = hydraulics["state_offsets"], hydraulics["derivative_offsets"]
         for name, value in coupling_arrays(system, off).items():  # act_index ... lower, upper
