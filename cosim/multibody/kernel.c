@@ -524,16 +524,26 @@ int mbs_evaluate(const mbs_model *m, mbs_data *d, const double *z, const double 
  *                IA_parent += IA - U U^T / D,  pA_parent += pA + IA d + U u / D
  *   base to tip: zdd_k = (u - U^T Zdot_parent) / D,  Zdot_k = Zdot_parent + b zdd_k + d_k
  * It solves the same equations as R^T M R zdd = R^T (Q - C - M Rdot zd). */
+static int articulated_dynamics(const mbs_model *m, mbs_data *d, const double *z, const double *zd,
+                                const double *force, double *zdd);
+
 static int articulated_forward_dynamics(const mbs_model *m, mbs_data *d, const double *z, const double *zd,
                                         const double *force, double *zdd)
+{
+    kinematics_base_to_tip(m, d, z, zd);
+    force_marker_kinematics(m, d);
+    return articulated_dynamics(m, d, z, zd, force, zdd);
+}
+
+/* The recursion at the kinematics in d (of z, zd): body forces, tip to base, base to tip. */
+static int articulated_dynamics(const mbs_model *m, mbs_data *d, const double *z, const double *zd,
+                                const double *force, double *zdd)
 {
     static const double zero6[6] = {0, 0, 0, 0, 0, 0};
     int nb = m->n_bodies;
     unsigned char welded[nb > 0 ? nb : 1];   /* fixed to the ground: outside the recursion (topological order) */
     for (int k = 0; k < nb; k++)
         welded[k] = m->dof_of_body[k] < 0 && (m->parent[k] < 0 || welded[m->parent[k]]);
-    kinematics_base_to_tip(m, d, z, zd);
-    force_marker_kinematics(m, d);
     body_mass_and_forces(m, d, z, zd, force, 1, welded);
     double *IA = d->Msum, *pA = d->Psum;
     memcpy(IA, d->Mbar, 36 * nb * sizeof(double));
@@ -694,6 +704,17 @@ int mbs_accelerations(const mbs_model *m, const mbs_settings *s, mbs_data *d,
     for (int k = 0; k < nd; k++)
         if (!isfinite(zdd[k])) return MBS_ERR_NOT_FINITE;
     return MBS_OK;
+}
+
+/* kernel.h. mbs_update_elements computed the kinematics of d->z, d->zd and every marker (a
+ * superset of the force markers), so the articulated recursion starts from them; the
+ * mass-matrix and cut-joint paths evaluate afresh. */
+int mbs_accelerations_updated(const mbs_model *m, const mbs_settings *s, mbs_data *d, const double *force,
+                              double *zdd)
+{
+    if (m->n_cut_rows == 0 && s->forward_dynamics == MBS_FORWARD_ARTICULATED)
+        return articulated_dynamics(m, d, d->z, d->zd, force, zdd);
+    return mbs_accelerations(m, s, d, d->z, d->zd, force, zdd);
 }
 
 /* Mass-orthogonal projections after a step (docs/theory.md, "Closed loops"):

@@ -133,6 +133,10 @@ int mbs_evaluate(const mbs_model *m, mbs_data *d, const double *z, const double 
                  const double *force, int flags);
 int mbs_accelerations(const mbs_model *m, const mbs_settings *s, mbs_data *d,
                       const double *z, const double *zd, const double *force, double *zdd);
+/* mbs_accelerations at d->z, d->zd right after mbs_update_elements there (nothing moved d's
+ * state or kinematics since): the same accelerations, without computing the kinematics again. */
+int mbs_accelerations_updated(const mbs_model *m, const mbs_settings *s, mbs_data *d, const double *force,
+                              double *zdd);
 int mbs_step_rk4(const mbs_model *m, const mbs_settings *s, mbs_data *d, double h);
 int mbs_step_trapezoidal(const mbs_model *m, const mbs_settings *s, mbs_data *d, double h);
 int mbs_project(const mbs_model *m, const mbs_settings *s, mbs_data *d);

@@ -88,7 +88,7 @@ def coupling_arrays(system, offset) -> dict:
 
 def multibody_handles(sim) -> dict:
     """Addresses of the Simulator's C model, settings and data, its kernel functions
-    mbs_update_elements / mbs_accelerations / mbs_drive_response / mbs_step_rk4, and its augmented-Lagrangian penalty alpha."""
+    mbs_update_elements / mbs_accelerations (and _updated) / mbs_drive_response / mbs_step_rk4, and its augmented-Lagrangian penalty alpha."""
     ffi, lib = sim._ffi, sim._lib
     addr = lambda x: int(ffi.cast("uintptr_t", x))  # noqa: E731
     return {
@@ -97,6 +97,7 @@ def multibody_handles(sim) -> dict:
         "data": addr(sim._c_data),
         "update_elements": addr(ffi.addressof(lib, "mbs_update_elements")),
         "accelerations": addr(ffi.addressof(lib, "mbs_accelerations")),
+        "accelerations_updated": addr(ffi.addressof(lib, "mbs_accelerations_updated")),
         "drive_response": addr(ffi.addressof(lib, "mbs_drive_response")),
         "step_rk4": addr(ffi.addressof(lib, "mbs_step_rk4")),
         "alpha": float(sim._c_settings.alpha),

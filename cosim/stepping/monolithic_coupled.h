@@ -4,8 +4,8 @@
  * Nothing physical is written here. An evaluation calls
  *   - the multibody kernel (cosim/multibody/kernel.c) through function pointers:
  *     mbs_update_elements (actuator lengths and rates at the z, zd written into the
- *     simulator's own buffers) and mbs_accelerations (joint accelerations for given
- *     actuator forces);
+ *     simulator's own buffers) and mbs_accelerations_updated (joint accelerations for given
+ *     actuator forces, from the kinematics that update computed);
  *   - the hydraulics' model_derivatives (model.h, the same C as the FMU) through the
  *     cffi binding's function pointer, with inputs, states, rates and rod forces moved
  *     through the variable table's byte offsets.
@@ -24,6 +24,8 @@ typedef int (*model_function)(void *model, double t, char *msg, size_t msg_len);
 typedef void (*update_elements_function)(const void *mb_model, void *mb_data);
 typedef int (*accelerations_function)(const void *mb_model, const void *mb_settings, void *mb_data,
                                       const double *z, const double *zd, const double *force, double *zdd);
+typedef int (*accelerations_updated_function)(const void *mb_model, const void *mb_settings, void *mb_data,
+                                              const double *force, double *zdd);
 
 #define MAX_N 128
 
@@ -32,6 +34,7 @@ typedef struct {
     void *mb_data;
     update_elements_function update_elements;
     accelerations_function accelerations;
+    accelerations_updated_function accelerations_updated; /* at the state of the last update_elements */
     double *z_buffer, *zd_buffer;              /* the simulator's own z, zd (mbs_update_elements reads them) */
     const double *act_length, *act_rate;       /* the simulator's actuator lengths/rates */
     int nd, n_actuators;
@@ -82,7 +85,8 @@ static int coupled_rhs(const Coupled *c, double t, double *y, const double *comm
     for (int a = 0; a < c->n_actuators; a++) force[a] = 0.0;
     for (int j = 0; j < c->nb; j++) force[c->act_index[j]] = *(const double *)(c->hyd + c->force_offsets[j]);
     memcpy(dy, y + nd, nd * sizeof(double));
-    if (c->accelerations(c->mb_model, c->mb_settings, c->mb_data, y, y + nd, force, dy + nd)) return 3;
+    /* the kinematics of the hydraulic half's mbs_update_elements at (z, zd) serve the accelerations */
+    if (c->accelerations_updated(c->mb_model, c->mb_settings, c->mb_data, force, dy + nd)) return 3;
     return 0;
 }
 

@@ -382,6 +382,7 @@ static int integrate(Rosenbrock *R, double t, double t_end, double *y, double *d
  * With jacobian_out (n x n + n) it only writes J at (t0, y) there (row-major), then f_t. */
 int hc_monolithic_rosenbrock(const void *mb_model, const void *mb_settings, void *mb_data,
                              update_elements_function update_elements, accelerations_function accelerations,
+                             accelerations_updated_function accelerations_updated,
                              drive_response_function drive_response, double *z_buffer, double *zd_buffer, const double *act_length, const double *act_rate,
                              int nd, int n_actuators, void *hyd, model_function derivatives, int nh,
                              const size_t *state_offsets, const size_t *derivative_offsets, int nb,
@@ -401,7 +402,8 @@ int hc_monolithic_rosenbrock(const void *mb_model, const void *mb_settings, void
         if (msg_len) snprintf(msg, msg_len, "hc_monolithic_rosenbrock: bad arguments");
         return ROS_BAD_ARGUMENTS;
     }
-    Rosenbrock R = { { mb_model, mb_settings, mb_data, update_elements, accelerations, z_buffer, zd_buffer,
+    Rosenbrock R = { { mb_model, mb_settings, mb_data, update_elements, accelerations, accelerations_updated,
+                       z_buffer, zd_buffer,
                        act_length, act_rate, nd, n_actuators, (char *)hyd, derivatives, nh, state_offsets,
                        derivative_offsets, nb, act_index, closed_length, stroke_offsets, rate_offsets,
                        force_offsets, nc, command_offsets, NULL, NULL, NULL, msg, msg_len },

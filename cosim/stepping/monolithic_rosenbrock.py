@@ -75,7 +75,7 @@ class CompiledRosenbrock:
         sim = system.sim
         mb = multibody_handles(sim)
         self.mb = (mb["model"], mb["settings"], mb["data"], mb["update_elements"], mb["accelerations"])
-        self.mb += (mb["drive_response"],)
+        self.mb += (mb["accelerations_updated"], mb["drive_response"])
         self.z_buf, self.zd_buf = sim.z, sim.zd
         self.act_length, self.act_rate = sim.drive_positions, sim.drive_rates
         ffi, clib = hyd.ffi, hyd.lib
