@@ -462,3 +462,26 @@ def test_drive_response_is_the_accelerations_slope_in_every_drive_force():
     four_bar = Simulator(load_model(Path(__file__).parent / "models_mbs" / "four_bar.toml"))
     with pytest.raises(ValueError, match="cut joints"):
         four_bar.drive_response()
+
+
+@pytest.mark.parametrize("forward_dynamics", ["mass_matrix", "articulated"])
+def test_accelerations_after_an_update_are_the_accelerations_bit_for_bit(forward_dynamics):
+    """mbs_accelerations_updated (the monolithic loops' right-hand side: the kinematics of the
+    mbs_update_elements just made) gives exactly mbs_accelerations at that state."""
+    from hydrocosim_models import model_path
+
+    sim = Simulator(load_model(model_path("excavator")), forward_dynamics=forward_dynamics)
+    nd, na = sim.model.n_dof, len(sim.model.actuators)
+    lib, ffi = sim._lib, sim._ffi
+    rng = np.random.default_rng(12)
+    for _ in range(4):
+        z, zd, forces = rng.uniform(-0.3, 0.3, nd), rng.uniform(-0.5, 0.5, nd), rng.uniform(-5e4, 5e4, na + nd)
+        expected = sim.accelerations(z, zd, forces)
+        sim.set_state(z, zd)
+        lib.mbs_update_elements(sim._c_model, sim._c_data)
+        out = np.zeros(nd)
+        code = lib.mbs_accelerations_updated(
+            sim._c_model, sim._c_settings, sim._c_data, sim._pointer(forces), sim._pointer(out)
+        )
+        assert code == 0
+        np.testing.assert_array_equal(out, expected)
