@@ -680,6 +680,7 @@ int circuit_lu_factor(int n, double *A, int *piv) {
             }
         for (int row = col + 1; row < n; row++) {
             const double f = (A[row * n + col] /= A[col * n + col]);
+            if (f == 0.0) continue; /* a zero below the pivot (the matrices are sparse): nothing to eliminate */
             for (int k = col + 1; k < n; k++) A[row * n + k] -= f * A[col * n + k];
         }
     }
