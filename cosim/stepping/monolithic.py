@@ -682,9 +682,10 @@ def _stretch_commands(sample, a: float, b: float, h: float, steps_only: bool = F
     left limit at b (a jump lies on a stretch's edge). With steps_only (every command a step,
     constant between the jumps that bound the stretches) its two ends: the same table, linear
     between."""
-    n = 1 if steps_only else max(1, math.ceil((b - a) / h - 1e-9))
-    times = np.linspace(a, b, n + 1)
     eps = 1e-9 * (b - a)
+    if steps_only:
+        return np.array([a, b]), sample(np.array([a + eps, b - eps]))
+    times = np.linspace(a, b, max(1, math.ceil((b - a) / h - 1e-9)) + 1)
     return times, sample(np.clip(times, a + eps, b - eps))
 
 
