@@ -270,17 +270,23 @@ static int attempt(Rosenbrock *R, double t, double dt, const double *y, double *
 }
 
 /* The row of output at t_row in (t, t + dt]: the Hermite state, an evaluation there, and what
- * the recorder keeps of it: y, the strokes, stroke rates and forces, then the recorded values. */
+ * the recorder keeps of it: y, the strokes, stroke rates and forces, then the recorded values.
+ * before: the row this step wrote last (its roots solved at t_before), or NULL. */
 static int output_row(Rosenbrock *R, double t, double dt, const double *y, const double *f, const double *y1,
-                      const double *f1, double t_row, int n_record, const size_t *record_offsets, double *row) {
+                      const double *f1, double t_row, const double *before, double t_before, int n_record,
+                      const size_t *record_offsets, double *row) {
     const Coupled *c = &R->c;
     const int n = 2 * c->nd + c->nh, nb = c->nb;
     double dy[2 * MAX_N + MAX_N];
     const double th = (t_row - t) / dt, th2 = th * th, th3 = th2 * th;
     const double h00 = 2.0 * th3 - 3.0 * th2 + 1.0, h10 = th3 - 2.0 * th2 + th, h01 = 3.0 * th2 - 2.0 * th3, h11 = th3 - th2;
     for (int i = 0; i < n; i++) row[i] = h00 * y[i] + h10 * dt * f[i] + h01 * y1[i] + h11 * dt * f1[i];
-    for (int i = 2 * c->nd; i < n; i++) /* a root's warm start: between the step's two roots */
-        if (R->held[i - 2 * c->nd]) row[i] = y[i] + th * (y1[i] - y[i]);
+    /* a root's warm start: on the line from the last root solved in this step (the row before, else
+     * the step's start) to the step's end */
+    const double *from = before ? before : y, t_from = before ? t_before : t;
+    const double share = (t_row - t_from) / (t + dt - t_from);
+    for (int i = 2 * c->nd; i < n; i++)
+        if (R->held[i - 2 * c->nd]) row[i] = from[i] + share * (y1[i] - from[i]);
     double command[MAX_N];
     commands_at(R, t_row, command, NULL);
     R->stats[3]++;
@@ -353,9 +359,12 @@ static int integrate(Rosenbrock *R, double t, double t_end, double *y, double *d
         /* the next step's J while the models are at the new point (its rows move them); a failure
          * there is returned after this step's rows */
         const int next_jacobian = t_new < t_end ? jacobian_at(R, t_new, y_new, f1) : 0;
+        const int first_row = next_row;
         while (next_row < n_rows && row_times[next_row] <= t_new + 1e-12 * span) {
-            if ((status = output_row(R, t, step, y, R->f0, y_new, f1, fmin(row_times[next_row], t_new), n_record,
-                                     record_offsets, rows + (size_t)next_row * row_len)))
+            const double *before = next_row > first_row ? rows + (size_t)(next_row - 1) * row_len : NULL;
+            if ((status = output_row(R, t, step, y, R->f0, y_new, f1, fmin(row_times[next_row], t_new), before,
+                                     before ? row_times[next_row - 1] : t, n_record, record_offsets,
+                                     rows + (size_t)next_row * row_len)))
                 return status == ROS_REFUSED ? ROS_DIVERGED : status;
             *rows_done = ++next_row;
         }
