@@ -472,7 +472,7 @@ def test_accelerations_after_an_update_are_the_accelerations_bit_for_bit(forward
 
     sim = Simulator(load_model(model_path("excavator")), forward_dynamics=forward_dynamics)
     nd, na = sim.model.n_dof, len(sim.model.actuators)
-    lib, ffi = sim._lib, sim._ffi
+    lib = sim._lib
     rng = np.random.default_rng(12)
     for _ in range(4):
         z, zd, forces = rng.uniform(-0.3, 0.3, nd), rng.uniform(-0.5, 0.5, nd), rng.uniform(-5e4, 5e4, na + nd)
