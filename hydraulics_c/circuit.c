@@ -692,8 +692,11 @@ void circuit_lu_solve(int n, const double *A, const int *piv, double *b) {
      * order, so b takes every swap first, then the substitutions */
     for (int col = 0; col < n; col++)
         if (piv[col] != col) { const double t = b[col]; b[col] = b[piv[col]]; b[piv[col]] = t; }
-    for (int col = 0; col < n; col++)
-        for (int row = col + 1; row < n; row++) b[row] -= A[row * n + col] * b[col];
+    for (int row = 1; row < n; row++) { /* b[row] -= A[row][col] b[col] for col = 0, 1, ... in turn */
+        double s = b[row];
+        for (int col = 0; col < row; col++) s -= A[row * n + col] * b[col];
+        b[row] = s;
+    }
     for (int row = n - 1; row >= 0; row--) {
         double s = b[row];
         for (int k = row + 1; k < n; k++) s -= A[row * n + k] * b[k];
