@@ -983,6 +983,8 @@ void circuit_linearization_apply(const ModelData *m, const CircuitLinearization 
 
 /* ---- many seeds in one pass (circuit_linearization_block) -------------------- */
 
+#define NO_OWNER (-1 - CIRCUIT_N_NODES_STORAGE) /* a y entry of neither a component nor a node */
+
 /* Seeds of a block of columns, each a unit seed of one state or one input. */
 typedef struct {
     int n_cols;
@@ -1084,6 +1086,7 @@ int circuit_linearization_block(const ModelData *m, const CircuitLinearization *
             B.col_of_u[col_u[k]] = k;
         }
     }
+    for (int i = 0; i < CIRCUIT_N_Y; i++) owner_y[i] = NO_OWNER; /* the books' locals: no law here */
     for (int n = 0; n < CIRCUIT_N_NODES; n++) {
         owner_x[n] = -1 - n;
         for (int o = 0; o < NODE_N_OUTPUTS; o++) owner_y[circuit_nodes[n].y + o] = -1 - n;
@@ -1109,6 +1112,8 @@ int circuit_linearization_block(const ModelData *m, const CircuitLinearization *
                 for (int k = 0; k < n_cols; k++) dC[n][k] += J->dcompliance_dp[port] * S[n][k];
         }
     }
+    for (int r = 0; r < n_rows; r++)
+        if (row_dx[r] < 0 && row_y[r] >= 0 && owner_y[row_y[r]] == NO_OWNER) return -1;
     for (int r = 0; r < n_rows; r++) {
         double *row = out + (size_t)r * stride;
         if (row_dx[r] < 0 && row_y[r] < 0) continue; /* not a rate or output: the caller's */

@@ -186,8 +186,9 @@ void circuit_linearization_apply(const ModelData *m, const CircuitLinearization 
  * (an index into y: a component's output or a node's local), out[r stride + k]; a row with
  * both < 0 is left as it is. The same
  * derivatives as circuit_linearization_apply with those seeds, for every column at once.
- * Returns 0, or -1 for a repeated seed, too many columns, or an algebraic slot's rate among
- * the rows (its root's rate needs the laws' second derivatives: use apply). */
+ * Returns 0, or -1 for a repeated seed, too many columns, an algebraic slot's rate among the
+ * rows (its root's rate needs the laws' second derivatives: use apply) or a y entry that is
+ * neither a component's output nor a node's local (the books'). */
 #define CIRCUIT_BLOCK_COLUMNS 32 /* a block's seeds; its sensitivities stay on the stack */
 int circuit_linearization_block(const ModelData *m, const CircuitLinearization *L, int n_cols, const int *col_x,
                                 const int *col_u, int n_rows, const int *row_dx, const int *row_y, double *out,

@@ -516,6 +516,7 @@ int model_directional_derivative(ModelData *m, const unsigned int vr_unknown[], 
     if (linearize_checked(m, &L)) return 1;
     memset(sx, 0, sizeof sx);
     memset(su, 0, sizeof su);
+    memset(d_y, 0, sizeof d_y); /* the books' locals (oil balance, energy) have no partials here: 0 */
     for (size_t k = 0; k < n_known; k++) add_seed(vr_known[k], seed[k], sx, su);
     circuit_linearization_apply(m, &L, sx, su, d_dx, d_y);
     return gather(vr_unknown, n_unknown, NULL, 0, sx, su, d_dx, d_y, sensitivity, 1);
@@ -535,6 +536,7 @@ int circuit_jacobian_matrix(ModelData *m, const unsigned int vr_unknown[], size_
     for (size_t k = 0; k < n_slots; k++) slots[k] = slot_of(vr_unknown[k]);
     memset(sx, 0, sizeof sx);
     memset(su, 0, sizeof su);
+    memset(d_y, 0, sizeof d_y); /* the books' locals have no partials here: 0 (apply writes the rest) */
     for (size_t k = 0; k < n_known; k++) {
         add_seed(vr_known[k], 1.0, sx, su);
         circuit_linearization_apply(m, &L, sx, su, d_dx, d_y);
@@ -547,7 +549,7 @@ int circuit_jacobian_matrix(ModelData *m, const unsigned int vr_unknown[], size_
 
 /* The unknowns as rows of circuit_linearization_block: a rate or an output, else neither (a
  * state or input: its own seed; a parameter: 0; written by the caller); 1 where the block
- * cannot give one (an algebraic slot's rate). */
+ * cannot give one (an algebraic slot's rate; a books' local is refused by the block itself). */
 static int block_rows(const CircuitLinearization *L, const unsigned int vr_unknown[], size_t n_unknown, int *row_dx,
                       int *row_y) {
     for (size_t r = 0; r < n_unknown; r++) {
@@ -591,7 +593,7 @@ int circuit_jacobian_assembled(ModelData *m, const unsigned int vr_unknown[], si
         }
         if (circuit_linearization_block(m, &L, n_cols, col_x, col_u, (int)n_unknown, row_dx, row_y, J + k0,
                                         (int)n_known))
-            return 1;
+            return circuit_jacobian_matrix(m, vr_unknown, n_unknown, vr_known, n_known, J);
         for (size_t r = 0; r < n_unknown; r++) {
             double *out = J + r * n_known + k0;
             if (row_dx[r] >= 0 || row_y[r] >= 0) {

@@ -452,6 +452,15 @@ def test_assembled_jacobian_equals_one_pass_per_known(all_model, algebraic):
             x, u = all_point(rng, "generic")
             one = all_model.jacobian(unknowns, knowns, state=x, inputs=u).copy()
             np.testing.assert_array_equal(all_model.jacobian(unknowns, knowns, state=x, inputs=u, assembled=True), one)
+        # a books' local (accounting, no law of its own) takes the per-known way too: the same, defined 0s
+        books = [v.name for v in all_model.table.variables if v.name.startswith(("oil.inVolume", "energy.work"))]
+        assert len(books) == 2
+        x, u = all_point(rng, "generic")
+        one = all_model.jacobian(rows[:3] + books, knowns, state=x, inputs=u).copy()
+        np.testing.assert_array_equal(
+            all_model.jacobian(rows[:3] + books, knowns, state=x, inputs=u, assembled=True), one
+        )
+        np.testing.assert_array_equal(one[3:], 0.0)
     finally:
         set_methods(all_model, ALGEBRAIC, 0)
 
