@@ -312,24 +312,34 @@ static int solve_group(Balance *b) {
     /* Newton with backtracking on the largest residual, kept inside the bracket. Each trial
      * point's residual comes with its Jacobian, so the accepted one is the next iteration's. */
     group_residual(b, R, J);
+    double full_step_before = -1.0; /* the last Newton step's size if it was taken whole, else -1 */
     for (int it = 1; it <= SOLVE_MAX_ITERATIONS / 2; it++) {
         for (int i = 0; i < n; i++) d[i] = -R[i];
         if (!solve_linear(n, J, d)) break;
         const double r0 = max_abs(n, R);
         for (int i = 0; i < n; i++) p0[i] = b->pn[g->nodes[i]];
         /* converged: a step within the tolerance is taken whole (as small_volume_solve); the
-         * residuals there are rounding, and a line search on them would halve in vain */
-        const int converged = max_abs(n, d) <= tolerance;
+         * residuals there are rounding, and a line search on them would halve in vain. After a
+         * whole step the contraction theta = |d_k| / |d_k-1| bounds the error left after this
+         * step by theta / (1 - theta) |d_k| (Hairer & Wanner II, IV.8 eq. 8.10): within the
+         * tolerance, the step is the last and the residual after it is not evaluated. */
+        const double step = max_abs(n, d);
+        const double theta = full_step_before > 0.0 ? step / full_step_before : 1.0;
+        const int converged = step <= tolerance || (theta < 0.5 && theta / (1.0 - theta) * step <= tolerance);
         double scale = 1.0;
+        int clamped = 0;
         for (int halving = 0; halving < 20; halving++, scale *= 0.5) {
+            clamped = 0;
             for (int i = 0; i < n; i++) {
                 const double p = p0[i] + scale * d[i];
+                clamped |= p < g->p_low || p > g->p_high;
                 b->pn[g->nodes[i]] = p < g->p_low ? g->p_low : (p > g->p_high ? g->p_high : p);
             }
             if (converged) return it;
             group_residual(b, Rt, Jt);
             if (max_abs(n, Rt) < r0) break;
         }
+        full_step_before = (scale == 1.0 && !clamped) ? step : -1.0;
         double moved = 0.0;
         for (int i = 0; i < n; i++) {
             const double s = fabs(b->pn[g->nodes[i]] - p0[i]);

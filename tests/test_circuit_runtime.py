@@ -145,6 +145,36 @@ def test_excavator_two_node_group_flow_balance(excavator, spools, pressures):
     assert_balanced(boom_line, scale, "excavator boom_VA")
 
 
+def test_excavator_group_newton_stops_within_its_tolerance_of_the_next_iterate(excavator):
+    """The group's Newton stops where the contraction of its last two whole steps bounds the error
+    left (hydraulics_c/circuit.c solve_group): the next Newton iterate from the root taken moves it
+    by no more than the solver's tolerance (1e-12 of the bracket top), and a warm start a millibar off
+    the root is done in two iterations (quadratic convergence, no third residual to confirm it).
+    Its algebraic slots hold the values the test sets (evaluate leaves the state as it is): each
+    evaluation warm-starts from them."""
+    m = excavator()
+    m.initialize()
+    spools = {"boom_valve": 0.7, "arm_valve": -0.5}
+    set_state(m, **{f"{v}.spool": U for v, U in spools.items()}, boom_A=60e5, arm_A=80e5)
+    for v, U in spools.items():
+        m.set(f"{v}.u", 10 * U)
+    nodes = ("supply", "boom_VA")
+    tolerance = 1e-12 * 400e5 + 1e-9  # Pa: the bracket's top is at most the relief's 400 bar here
+    m.evaluate()  # from the bracket's middle
+    root = {n: m.node_pressure(f"{n}.p") for n in nodes}
+    set_state(m, **{n: root[n] + 100.0 for n in nodes})  # a warm start a millibar off
+    m.evaluate()
+    assert max(m.get(f"{n}.iterations") for n in nodes) <= 2
+    again = {n: m.node_pressure(f"{n}.p") for n in nodes}
+    for n in nodes:
+        assert again[n] == pytest.approx(root[n], abs=tolerance)
+    set_state(m, **again)
+    m.evaluate()  # the next iterate from the root taken
+    assert m.get("supply.iterations") == 1
+    for n in nodes:
+        assert abs(m.node_pressure(f"{n}.p") - again[n]) <= tolerance
+
+
 # ---------------------------------------------------------------- two adjacent singular-perturbation nodes
 @pytest.fixture(scope="module")
 def series():
