@@ -257,3 +257,44 @@ def test_the_monolithic_path_stops_at_its_first_bad_step_too():
         MODEL, method="rk4", step=0.5 * 2.785 / math.sqrt(k / m), duration=0.5, plots=False, progress=False
     )
     assert fine.error is None
+
+
+def _checker(pressure_names, record, commands=()):
+    """The row checks of the co-simulation master (CoSimulation.check_rows) on a stand-in that
+    holds only what they read: the names, the live outputs and the mechanics' constraint."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(
+        pressure_names=list(pressure_names),
+        pressure_index=list(range(len(pressure_names))),
+        record=list(record),
+        commands=list(commands),
+        slave=SimpleNamespace(outputs=np.full(len(pressure_names), 50e5)),
+        sim=SimpleNamespace(constraint_violation=lambda: 0.0),
+        binding=SimpleNamespace(limits=SimpleNamespace(constraint_tolerance=1e-6)),
+    )
+
+
+def test_the_row_checks_name_the_earliest_row_and_in_it_the_first_pressure():
+    from cosim.stepping.master import CoSimulation
+
+    cols = ["time", "x", "b.p", "u", "a.p", "c.p"]
+    names = ["a.p", "b.p", "c.p"]  # the checks' order, not the columns'
+    checker = _checker(names, ["b.p", "a.p", "c.p"], commands=["u"])
+    b = np.tile([0.0, 0.1, 60e5, 1.0, 70e5, 80e5], (6, 1))
+    b[:, 0] = np.arange(6) * 1e-3
+    p_min, p_max = 0.5e5, 300e5
+    assert CoSimulation.check_rows(checker, b, cols, p_min, p_max) is None
+    b[4, 5] = 301e5  # c.p above the relief margin at row 4
+    b[3, 2] = 0.1e5  # b.p below the floor at row 3, and a.p at row 3 too
+    b[3, 4] = 400e5
+    err = CoSimulation.check_rows(checker, b, cols, p_min, p_max)
+    assert (err.row, err.variable) == (3, "a.p") and err.time == pytest.approx(3e-3)
+    assert "a.p = 400 bar is outside [0.5, 300] bar" in str(err)
+    b[2, 1] = math.nan  # a non-finite value earlier still wins
+    err = CoSimulation.check_rows(checker, b, cols, p_min, p_max)
+    assert (err.row, err.variable) == (2, "x")
+    b[2, 1] = 0.1
+    b[3, 3] = math.inf  # a bad command in the same row: the row's state is kept
+    err = CoSimulation.check_rows(checker, b, cols, p_min, p_max)
+    assert (err.row, err.variable) == (4, "u")

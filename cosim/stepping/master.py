@@ -568,20 +568,22 @@ class CoSimulation:
         if bad.any():
             r, c = np.argwhere(bad)[0]
             first = (int(r), int(c), f"{cols[c]} is {b[r, c]}")
-        for name in self.pressure_names:
-            if name in self.record:
-                c = cols.index(name)
-                p = b[:, c]
-                # NaN fails neither comparison: the non-finite check above has it
-                out_of = np.nonzero((p < p_min * (1 - 1e-9)) | (p > p_max))[0]
-                if out_of.size and (first is None or out_of[0] < first[0]):
-                    r = int(out_of[0])
-                    first = (
-                        r,
-                        c,
-                        f"{name} = {b[r, c] / 1e5:.5g} bar is outside [{p_min / 1e5:g}, "
-                        f"{p_max / 1e5:g}] bar (cavitation floor, relief + margin)",
-                    )
+        position = {c: i for i, c in enumerate(cols)}
+        recorded = [(name, position[name]) for name in self.pressure_names if name in self.record]
+        if recorded:
+            p = b[:, [c for _, c in recorded]]  # in pressure_names order: a row's first offender wins
+            # NaN fails neither comparison: the non-finite check above has it
+            out_of = (p < p_min * (1 - 1e-9)) | (p > p_max)
+            rows = np.nonzero(out_of.any(axis=1))[0]
+            if rows.size and (first is None or rows[0] < first[0]):
+                r = int(rows[0])
+                name, c = recorded[int(np.argmax(out_of[r]))]
+                first = (
+                    r,
+                    c,
+                    f"{name} = {b[r, c] / 1e5:.5g} bar is outside [{p_min / 1e5:g}, "
+                    f"{p_max / 1e5:g}] bar (cavitation floor, relief + margin)",
+                )
         if first is not None:
             r, c, why = first
             # a bad command is the next step's input: the row's state is still good, so kept
