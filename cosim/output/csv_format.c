@@ -10,6 +10,7 @@
  * dtoa does). The text follows C99 7.19.6.1 for %g: fixed notation for -4 <= e < 10, else
  * d.ddde+XX, trailing zeros and a bare point removed. Python writes every NaN as "nan". */
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -30,18 +31,25 @@ static int format_g10(double x, char *out) {
     if (x == 0.0) return signbit(x) ? (int)(memcpy(out, "-0", 2), 2) : (int)(memcpy(out, "0", 1), 1);
     const double a = fabs(x);
     if (a < 1e-300) return exact(x, out);
-    int b2;
-    (void)frexp(a, &b2); /* a in [2^(b2-1), 2^b2): e is floor((b2-1) log10 2) or one more */
-    int e = (int)floor((b2 - 1) * 0.30102999566398120);
+    /* a in [2^(b2-1), 2^b2) (a normal number: its biased exponent field less 1022, as frexp
+     * gives it); e is floor((b2-1) log10 2) or one more: 78913 / 2^18 is log10 2 to within
+     * 2e-7, exact in the floor for |b2| <= 1650 (the integers' rounding, Ryu's table) */
+    uint64_t bits;
+    memcpy(&bits, &a, sizeof bits);
+    const int b2 = (int)((bits >> 52) & 0x7ff) - 1022;
+    const int t = (b2 - 1) * 78913;
+    int e = t >= 0 ? t >> 18 : -((-t + (1 << 18) - 1) >> 18);
     double m = scaled(a, 9 - e);
     if (m >= 0.0 && m < 1e9) m = scaled(a, 9 - --e);
     else if (m >= 1e10) m = scaled(a, 9 - ++e);
     /* after the adjustment m_exact lies in [1e9, 1e10): a computed m below 1e9 - 0.25 or at
      * 1e10 is a case for the exact conversion (rare: |x| within an ulp of a power of ten) */
     if (m < 1e9 - 0.25 || m >= 1e10) return exact(x, out);
-    const double frac = m - floor(m);
+    /* m in [1e9, 1e10): the truncation is the floor, and m + 0.5 is exact away from the ties */
+    const long long whole = (long long)m;
+    const double frac = m - (double)whole;
     if (fabs(frac - 0.5) < 1e-5) return exact(x, out);
-    long long D = llround(m);
+    long long D = frac < 0.5 ? whole : whole + 1;
     if (D >= 10000000000LL) {  /* 9.9999999995… rounds up to the next power of ten */
         D /= 10;
         e++;
