@@ -35,8 +35,9 @@ def _bits(a):
 def _hard_values(rng) -> np.ndarray:
     """Values where a shortcut to 10 significant digits goes wrong: exact decimal ties (half
     to even), the neighbours of powers of ten and of 9.9999999995·10^k (the carry into the
-    next decade), the edges of the fixed/exponent notation (1e-5, 1e10), tiny, huge,
-    subnormal, signed zero, inf and NaN, and random values over 60 decades."""
+    next decade), near-ties below 1e-13 (scaled in two roundings), the edges of the
+    fixed/exponent notation (1e-5, 1e10), tiny, huge, subnormal, signed zero, inf and NaN,
+    and random values over 60 decades."""
     vals = [0.0, -0.0, np.inf, -np.inf, np.nan, -np.nan, 5e-324, -5e-324, 2.2250738585072014e-308]
     vals += [1.7976931348623157e308, 1234567890.5, 1234567891.5, 12345678905.0, 12345678915.0, -12345678925.0]
     vals += [9.9999999995, 9.9999999995e-5, 0.0001, 1e-5, 9.99999999995e-5, 9999999999.5, 999999999.95, 0.1, 0.3]
@@ -46,6 +47,7 @@ def _hard_values(rng) -> np.ndarray:
             vals += [x, np.nextafter(x, 0), np.nextafter(x, np.inf), -x]
     ties = rng.integers(10**9, 10**10, 5000).astype(float) + 0.5  # exact: 11 digits ending in 5
     vals += list(ties) + list(ties * 1e-3) + list(ties * 1e3)
+    vals += list(ties * 1e-22) + list(ties * 1e-31)  # near-ties where the scaling takes two roundings
     vals += list(rng.standard_normal(20000) * 10.0 ** rng.integers(-30, 30, 20000))
     vals += list(rng.integers(-(10**12), 10**12, 5000).astype(float))
     v = np.array(vals)

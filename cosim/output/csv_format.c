@@ -4,10 +4,10 @@
  * A value is rounded to 10 significant digits D * 10^(e-9), 1e9 <= D < 1e10. The fast path
  * scales |x| by one exact power of ten (10^k is exact in binary64 for |k| <= 22), one correctly
  * rounded operation: the scaled m carries a relative error <= 2^-53, so |m - m_exact| < 2e-6
- * for m < 1e10. Rounding m to the nearest integer then gives the correctly rounded D unless m
- * is within that error of a half-integer; those values, and the ones whose k is outside
- * [-22, 22], take snprintf's exact conversion (glibc rounds exactly, half to even, as Python's
- * dtoa does). The text follows C99 7.19.6.1 for %g: fixed notation for -4 <= e < 10, else
+ * for m < 1e10 (two for 22 < k <= 44: < 5e-6). Rounding m to the nearest integer then gives
+ * the correctly rounded D unless m is within 1e-5 of a half-integer; those values, and the
+ * ones whose k is outside [-22, 44], take snprintf's exact conversion (glibc rounds exactly,
+ * half to even, as Python's dtoa does). The text follows C99 7.19.6.1 for %g: fixed notation for -4 <= e < 10, else
  * d.ddde+XX, trailing zeros and a bare point removed. Python writes every NaN as "nan". */
 #include <math.h>
 #include <stdint.h>
@@ -17,8 +17,11 @@
 static const double P10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
                                1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
 
-/* |x| * 10^k with one rounding, or -1 when 10^|k| is not exact */
+/* |x| * 10^k with one rounding, or two for 22 < k <= 44 (values below 1e-13, the rates and
+ * flows of a machine at rest: their relative error 2^-52 leaves |m - m_exact| < 5e-6, still
+ * inside the tie guard below), or -1 when 10^|k| is not exact */
 static double scaled(double a, int k) {
+    if (k > 22 && k <= 44) return a * P10[22] * P10[k - 22];
     if (k > 22 || k < -22) return -1.0;
     return k >= 0 ? a * P10[k] : a / P10[-k];
 }
