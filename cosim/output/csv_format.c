@@ -7,8 +7,8 @@
  * for m < 1e10 (two for 22 < k <= 44: < 5e-6). Rounding m to the nearest integer then gives
  * the correctly rounded D unless m is within 1e-5 of a half-integer; those values, and the
  * ones whose k is outside [-22, 44], take snprintf's exact conversion (glibc rounds exactly,
- * half to even, as Python's dtoa does). The text follows C99 7.19.6.1 for %g: fixed notation for -4 <= e < 10, else
- * d.ddde+XX, trailing zeros and a bare point removed. Python writes every NaN as "nan". */
+ * half to even, as Python's dtoa does). The text follows C99 7.19.6.1 for %g: fixed notation
+ * for -4 <= e < 10, else d.ddde+XX, trailing zeros and a bare point removed. Python writes every NaN as "nan". */
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
