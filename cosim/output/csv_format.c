@@ -8,7 +8,8 @@
  * the correctly rounded D unless m is within 1e-5 of a half-integer; those values, and the
  * ones whose k is outside [-22, 44], take snprintf's exact conversion (glibc rounds exactly,
  * half to even, as Python's dtoa does). The text follows C99 7.19.6.1 for %g: fixed notation
- * for -4 <= e < 10, else d.ddde+XX, trailing zeros and a bare point removed. Python writes every NaN as "nan". */
+ * for -4 <= e < 10, else d.ddde+XX, trailing zeros and a bare point removed. Python writes
+ * every NaN as "nan". */
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
