@@ -33,6 +33,16 @@ STOP_FRACTION = 0.5  # |residual| / exchanged work that stops a run
 FLOOR_STROKE = 1e-3  # m (rad for a rotary drive): the floor's displacement at the largest force
 
 
+def step_rows(R: np.ndarray, j: np.ndarray, jm1: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """R[j], R[j + 1] and R[jm1] for the steps j, a run of consecutive rows: as views of R
+    where they are slices (not copies of every column; the columns taken from them are the
+    same arrays, bit for bit), R[jm1] copied only where the first step repeats row 0."""
+    if j.size == 0:
+        return R[j], R[j + 1], R[jm1]
+    lo, hi = int(j[0]), int(j[-1]) + 1
+    return R[lo:hi], R[lo + 1 : hi + 1], R[lo - 1 : hi - 1] if lo >= 1 else R[jm1]
+
+
 class InterfaceEnergy:
     """Running sums of the module text over the blocks of rows of one run."""
 
@@ -70,9 +80,10 @@ class InterfaceEnergy:
         start = 0 if self.carry is None else self.carry.shape[0] - 1
         j = np.arange(start, R.shape[0] - 1)
         jm1 = np.maximum(j - 1, 0)  # the first step: F_k−1 = F_k (the loop starts so)
-        F_k, F_k1, F_km1 = R[j][:, self.c_F], R[j + 1][:, self.c_F], R[jm1][:, self.c_F]
-        xd_k, xd_km1 = R[j][:, self.c_v], R[jm1][:, self.c_v]
-        dx = R[j + 1][:, self.c_x] - R[j][:, self.c_x]
+        at_k, at_k1, at_km1 = step_rows(R, j, jm1)
+        F_k, F_k1, F_km1 = at_k[:, self.c_F], at_k1[:, self.c_F], at_km1[:, self.c_F]
+        xd_k, xd_km1 = at_k[:, self.c_v], at_km1[:, self.c_v]
+        dx = at_k1[:, self.c_x] - at_k[:, self.c_x]
         held = self.strategy.held_forces(F_k, F_km1, xd_k, xd_km1)
         d = self.strategy.fmu_displacement(dx, xd_k, self.H)
         ends = j + 1 - (R.shape[0] - rows.shape[0])

@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 
+from cosim.stepping.energy import step_rows
+
 ATOL_FLOOR = 1.0  # N: the force scale's floor (a drive whose forces are all near zero)
 
 
@@ -45,10 +47,11 @@ class StepErrorTrace:
         if j.size == 0:
             return
         jm1 = np.maximum(j - 1, 0)
-        F_k, F_k1, F_km1 = R[j][:, self.c_F], R[j + 1][:, self.c_F], R[jm1][:, self.c_F]
-        xd_k = R[j][:, self.c_v]
-        dx = R[j + 1][:, self.c_x] - R[j][:, self.c_x]
-        held = self.strategy.held_forces(F_k, F_km1, xd_k, R[jm1][:, self.c_v])
+        at_k, at_k1, at_km1 = step_rows(R, j, jm1)
+        F_k, F_k1, F_km1 = at_k[:, self.c_F], at_k1[:, self.c_F], at_km1[:, self.c_F]
+        xd_k = at_k[:, self.c_v]
+        dx = at_k1[:, self.c_x] - at_k[:, self.c_x]
+        held = self.strategy.held_forces(F_k, F_km1, xd_k, at_km1[:, self.c_v])
         d = self.strategy.fmu_displacement(dx, xd_k, self.H)
         e = np.abs(held - 0.5 * (F_k + F_k1)) + self.k * np.abs(d - dx)  # (A1) + (A2), N
         rel = e / np.maximum(np.maximum(np.abs(F_k), np.abs(F_k1)), ATOL_FLOOR)
