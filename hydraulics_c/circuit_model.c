@@ -28,6 +28,7 @@
 #include <stdio.h>
 #include <string.h>
 #include "model.h"
+#include "rodas3.h"
 
 #define FAIL(...) do { snprintf(msg, msg_len, __VA_ARGS__); return 1; } while (0)
 
@@ -613,15 +614,8 @@ int circuit_jacobian_assembled(ModelData *m, const unsigned int vr_unknown[], si
 
 /* ---- the Rosenbrock doStep (solver.method = rosenbrock) -------------------------
  *
- * RODAS3 of Sandu, Verwer, Blom, Spee, Carmichael and Potra, "Benchmarking stiff ODE
- * solvers for atmospheric chemistry problems II: Rosenbrock solvers", Atmospheric
- * Environment 31 (1997) 3459-3472: four stages, order 3, L-stable and stiffly accurate,
- * with an embedded order-2 solution. In the increment form of that paper, for a sub-step
- * dt from tau with J = df/dx at (tau, x) and f_tau = df/dtau there,
- *   G = I / (gamma dt) - J,
- *   G k_i = f(tau + alpha_i dt, x + sum_j a_ij k_j) + sum_j (c_ij / dt) k_j + dt gamma_i f_tau,
- *   x_new = x + sum_i m_i k_i,   error estimate e = sum_i e_i k_i (= k_4),
- * one LU of G per sub-step and three evaluations of f (stage 2 sits where stage 1 does).
+ * RODAS3 (rodas3.h: its table, source and increment form) over sub-steps dt from tau, J the
+ * Jacobian df/dx of the states at (tau, x) and f_tau = df/dtau there.
  * The states integrated are the lumped pressures and the component states; an algebraic
  * (singular-perturbation) node is solved at every stage by its Newton, as in RK4, warm
  * started from its linear prediction, and J is the reduced system's, the roots
@@ -630,15 +624,6 @@ int circuit_jacobian_assembled(ModelData *m, const unsigned int vr_unknown[], si
  * e_i / (atol nominal_i + rtol max(|x_i|, |x_new_i|)) must be <= 1; the next sub-step is
  * dt min(6, max(0.2, 0.9 err^(-1/3))) (no growth right after a rejection), at most
  * solver.internalStep, and the proposal is carried into the next doStep. */
-#define ROS_STAGES 4
-static const double ros_a[ROS_STAGES][ROS_STAGES] = { { 0 }, { 0 }, { 2.0, 0 }, { 2.0, 0, 1.0 } };
-static const double ros_c[ROS_STAGES][ROS_STAGES] = { { 0 }, { 4.0 }, { 1.0, -1.0 }, { 1.0, -1.0, -8.0 / 3.0 } };
-static const double ros_m[ROS_STAGES] = { 2.0, 0.0, 1.0, 1.0 };
-static const double ros_e[ROS_STAGES] = { 0.0, 0.0, 0.0, 1.0 };
-static const double ros_alpha[ROS_STAGES] = { 0.0, 0.0, 1.0, 1.0 };
-static const double ros_gamma[ROS_STAGES] = { 0.5, 1.5, 0.0, 0.0 };
-static const int ros_new_f[ROS_STAGES] = { 1, 0, 1, 1 };
-#define ROS_ERROR_EXPONENT (1.0 / 3.0) /* the estimate is of local order 3 */
 /* Sub-step attempts (accepted or rejected) one doStep may make before it is refused. */
 #define ROSENBROCK_MAX_SUBSTEPS 10000
 

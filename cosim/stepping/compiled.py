@@ -12,8 +12,10 @@ from __future__ import annotations
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-# the C headers a loop may include: its own (rk4_loop.h) and the kernel's (multibody/kernel.h)
+# the C headers a loop may include: its own (rk4_loop.h) and the kernel's (multibody/kernel.h),
+# and the hydraulics runtime's shared tables (hydraulics_c/rodas3.h, on the include path)
 C_HEADERS_ROOT = HERE.parent
+HYDRAULICS_HEADERS = HERE.parent.parent / "hydraulics_c"
 
 _LIBRARIES: dict = {}
 
@@ -39,10 +41,11 @@ def library_path(source: Path) -> Path:
     from fmu_build.compile import BuildError, cache_dir, find_compiler
 
     source = Path(source)
-    flags = ["-O2", "-std=c99", "-shared", "-fPIC"]
-    # the key covers the file, the headers of this package it may include (rk4_loop.h, the
-    # kernel's multibody/kernel.h) and the flags
-    headers = b"".join(h.read_bytes() for h in sorted(C_HEADERS_ROOT.rglob("*.h")))
+    flags = ["-O2", "-std=c99", "-shared", "-fPIC", f"-I{HYDRAULICS_HEADERS}"]
+    # the key covers the file, the headers it may include (rk4_loop.h, the kernel's
+    # multibody/kernel.h, hydraulics_c's) and the flags
+    found = sorted(C_HEADERS_ROOT.rglob("*.h")) + sorted(HYDRAULICS_HEADERS.glob("*.h"))
+    headers = b"".join(h.read_bytes() for h in found)
     key = hashlib.sha256(source.read_bytes() + headers + " ".join(flags).encode()).hexdigest()[:16]
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)

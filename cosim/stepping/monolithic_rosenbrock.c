@@ -28,6 +28,7 @@
 #include <string.h>
 
 #include "monolithic_coupled.h"
+#include "rodas3.h" /* hydraulics_c/: the FMU's Rosenbrock doStep steps by the same table */
 
 typedef int (*jacobian_function)(void *model, const unsigned int *vr_unknown, size_t n_unknown,
                                  const unsigned int *vr_known, size_t n_known, double *J);
@@ -36,15 +37,8 @@ typedef int (*drive_response_function)(const void *mb_model, void *mb_data, cons
                                        int n, const long *drives, double *out);
 typedef void (*lu_solve_function)(int n, const double *A, const int *pivots, double *b);
 
-/* RODAS3 (circuit_model.c has the same table and its source) */
-#define STAGES 4
-static const double ros_a[STAGES][STAGES] = { { 0 }, { 0 }, { 2.0, 0 }, { 2.0, 0, 1.0 } };
-static const double ros_c[STAGES][STAGES] = { { 0 }, { 4.0 }, { 1.0, -1.0 }, { 1.0, -1.0, -8.0 / 3.0 } };
-static const double ros_m[STAGES] = { 2.0, 0.0, 1.0, 1.0 };
-static const double ros_alpha[STAGES] = { 0.0, 0.0, 1.0, 1.0 };
-static const double ros_gamma[STAGES] = { 0.5, 1.5, 0.0, 0.0 };
-static const int ros_new_f[STAGES] = { 1, 0, 1, 1 };
-#define ERROR_EXPONENT (1.0 / 3.0)  /* the embedded estimate (k_4) is of local order 3 */
+#define STAGES ROS_STAGES
+#define ERROR_EXPONENT ROS_ERROR_EXPONENT
 #define MAX_GROWTH 6.0
 #define MIN_SHRINK 0.2
 #define MECH_MAX 32               /* joints and bound actuators the mechanics' partials hold */
@@ -257,7 +251,7 @@ static int attempt(Rosenbrock *R, double t, double dt, const double *y, double *
     for (int r = 0; r < n; r++) {
         double v = y[r];
         for (int s = 0; s < STAGES; s++) v += ros_m[s] * k[s][r];
-        const double e = k[STAGES - 1][r];
+        const double e = k[STAGES - 1][r]; /* sum_s ros_e[s] k_s: ros_e = (0, 0, 0, 1) */
         if (!isfinite(v) || !isfinite(e)) return 1;
         y_new[r] = r >= 2 * nd && R->held[r - 2 * nd] ? Y[r] : v; /* a root: the last stage's, near t + dt */
         if (r >= 2 * nd && R->held[r - 2 * nd]) continue;
