@@ -53,6 +53,7 @@ import numpy as np
 
 from cosim.errors import CosimError, DivergenceError, RunInterrupted
 from cosim.machine.bound import as_commands, load_machine
+from cosim.machine.inputs import Step
 from cosim.machine.limits import check_run_length, step_count
 from cosim.output.report import run_report
 from cosim.output.results import ResultsWriter
@@ -574,7 +575,7 @@ def _breakpoints(commands, t0: float, t1: float) -> list[float]:
     for sig in commands.signals.values():
         for attr in ("start_time", "end_time"):
             v = getattr(sig, attr, None)
-            if v is not None and t0 < v < t1 and type(sig).__name__ == "Step":
+            if v is not None and t0 < v < t1 and isinstance(sig, Step):
                 pts.add(float(v))
     return sorted(pts)
 
@@ -707,7 +708,7 @@ def integrate_rosenbrock(
     if n_steps % record_every:
         grid = np.append(grid, t_end)
     cuts = _breakpoints(commands, t0, t_end) if commands is not None else []
-    steps_only = commands is not None and all(type(sig).__name__ == "Step" for sig in commands.signals.values())
+    steps_only = commands is not None and all(isinstance(sig, Step) for sig in commands.signals.values())
     y = np.array(y, float)
     dt = np.array([min(h, 1e-4)])
     done = 0
