@@ -358,8 +358,7 @@ class CompiledRK4:
         f = lib.hc_monolithic_rk4
         P, I, D, L = ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_long  # noqa: E741  (the C types' initials)
         f.argtypes = [
-            P,  # the six handles: model, settings, data and three kernel functions
-            P,
+            P,  # the five handles: model, settings, data and two kernel functions
             P,
             P,
             P,
@@ -403,8 +402,7 @@ class CompiledRK4:
         self.s = system
         sim, hyd = system.sim, system.hyd
         mb = _multibody_handles(sim)
-        self.mb = (mb["model"], mb["settings"], mb["data"], mb["update_elements"], mb["accelerations"])
-        self.mb += (mb["accelerations_updated"],)
+        self.mb = (mb["model"], mb["settings"], mb["data"], mb["update_elements"], mb["accelerations_updated"])
         self.z_buf, self.zd_buf = sim.z, sim.zd
         self.act_length, self.act_rate = sim.drive_positions, sim.drive_rates  # actuators, then joints
         hh = _hydraulics_handles(hyd)

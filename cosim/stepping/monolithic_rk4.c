@@ -25,8 +25,8 @@ static int stage(void *ctx, long k, int which, double t, double *y, double *dy, 
  * Returns 0 (all steps), 1 (diverged: *steps_done steps kept), 2 (hydraulics refused
  * an evaluation: reason in msg), 3 (mechanics failed), 4 (bad arguments). */
 int hc_monolithic_rk4(const void *mb_model, const void *mb_settings, void *mb_data,
-                      update_elements_function update_elements, accelerations_function accelerations,
-                      accelerations_updated_function accelerations_updated, double *z_buffer, double *zd_buffer, const double *act_length, const double *act_rate,
+                      update_elements_function update_elements, accelerations_updated_function accelerations_updated,
+                      double *z_buffer, double *zd_buffer, const double *act_length, const double *act_rate,
                       int nd, int n_actuators,
                       void *hyd, model_function derivatives, int nh,
                       const size_t *state_offsets, const size_t *derivative_offsets,
@@ -42,8 +42,8 @@ int hc_monolithic_rk4(const void *mb_model, const void *mb_settings, void *mb_da
         if (msg_len) strncpy(msg, "hc_monolithic_rk4: bad arguments", msg_len - 1);
         return 4;
     }
-    Coupled c = { mb_model, mb_settings, mb_data, update_elements, accelerations, accelerations_updated,
-                  z_buffer, zd_buffer,
+    /* the full accelerations (from z, zd) are the Rosenbrock Jacobian's: RK4 needs none */
+    Coupled c = { mb_model, mb_settings, mb_data, update_elements, NULL, accelerations_updated, z_buffer, zd_buffer,
                   act_length, act_rate, nd, n_actuators, (char *)hyd, derivatives, nh, state_offsets,
                   derivative_offsets, nb, act_index, closed_length, stroke_offsets, rate_offsets,
                   force_offsets, nc, command_offsets, c0, ch, c1, msg, msg_len };
