@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from binding_support import binding_factory
 from scipy.integrate import solve_ivp
 
 from cosim.machine.hydraulics import CompiledModel, JibHydraulics
@@ -178,15 +179,7 @@ def test_excavator_group_newton_stops_within_its_tolerance_of_the_next_iterate(e
 # ---------------------------------------------------------------- two adjacent singular-perturbation nodes
 @pytest.fixture(scope="module")
 def series():
-    CompiledModel(CIRCUITS / "series_sp.toml")
-
-    def make(**values):
-        m = CompiledModel(CIRCUITS / "series_sp.toml")
-        m.set_many(values)
-        m.initialize()
-        return m
-
-    return make
+    return binding_factory(CIRCUITS / "series_sp.toml")
 
 
 A_S = 1e-7

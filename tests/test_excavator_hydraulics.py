@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from binding_support import binding_factory
 
 from cosim.machine.hydraulics import CompiledModel
 from hydrocosim_models import model_path
@@ -22,15 +23,7 @@ H = 1e-3
 
 @pytest.fixture(scope="module")
 def excavator():
-    CompiledModel(PATH)  # compile once
-
-    def make(**values) -> CompiledModel:
-        m = CompiledModel(PATH)
-        m.set_many(values)
-        m.initialize()
-        return m
-
-    return make
+    return binding_factory(PATH)
 
 
 def run(m: CompiledModel, t_end: float, record: tuple[str, ...], each=None) -> dict[str, np.ndarray]:
