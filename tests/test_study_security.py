@@ -70,7 +70,7 @@ class _HangOn:
 
         def simulate(spec):
             if spec["key"] == key:
-                time.sleep(3600)
+                time.sleep(120)  # far beyond the timeout: the case ends only by its worker's restart
             return real(spec)
 
         engine._simulate = simulate
@@ -80,9 +80,23 @@ class _HangOn:
 
 
 @pytest.mark.filterwarnings("ignore:Port .* is already in use")
-def test_a_hanging_case_is_a_timeout_row_and_the_study_goes_on(tmp_path):
+@pytest.mark.parametrize("hanging, client_lag", [(7e6, 0.0), (6e6, 0.5)], ids=["second-case", "first-case-slow-client"])
+def test_a_hanging_case_is_a_timeout_row_and_the_study_goes_on(tmp_path, monkeypatch, hanging, client_lag):
+    """The case that hangs is the second, or the first while the client lags after each submit
+    (a loaded machine): that case has started before the client is done submitting, and its
+    start must still be seen (else it never times out)."""
     import dask
     from dask.distributed import Client, LocalCluster, WorkerPlugin
+
+    if client_lag:
+        real_submit = Client.submit
+
+        def lagging_submit(self, *args, **kwargs):
+            future = real_submit(self, *args, **kwargs)
+            time.sleep(client_lag)
+            return future
+
+        monkeypatch.setattr(Client, "submit", lagging_submit)
 
     study = _file(
         tmp_path,
@@ -95,7 +109,7 @@ def test_a_hanging_case_is_a_timeout_row_and_the_study_goes_on(tmp_path):
         kind = "max"
         """,
     )
-    hang = case_key({"pump.p": 7e6})
+    hang = case_key({"pump.p": hanging})
     plugin = type("HangOn", (_HangOn, WorkerPlugin), {})(hang)
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
         with (
@@ -119,9 +133,9 @@ def test_a_hanging_case_is_a_timeout_row_and_the_study_goes_on(tmp_path):
             client.wait_for_workers(1, timeout=30)
     assert run.finished == 3 and run.counts == {"done": 2, "diverged": 0, "failed": 1}, run.counts
     rows = {r["pump.p"]: r for r in read_table(tmp_path / "out")}
-    assert rows[7e6]["status"] == "failed" and rows[7e6]["message"] == "timeout after 2 s"
-    assert rows[6e6]["status"] == "done" and rows[8e6]["status"] == "done"
-    assert rows[8e6]["max_supply.p"] > rows[6e6]["max_supply.p"]
+    assert rows[hanging]["status"] == "failed" and rows[hanging]["message"] == "timeout after 2 s"
+    assert all(rows[p]["status"] == "done" for p in (6e6, 7e6, 8e6) if p != hanging)
+    assert rows[8e6]["max_supply.p"] > rows[6e6 if hanging != 6e6 else 7e6]["max_supply.p"]
     assert wall < 60, wall
     print("WALL", wall)
 

@@ -985,8 +985,10 @@ def execute(
             counts[row["status"]] = counts.get(row["status"], 0) + 1
             bar.update(done + finished, row["status"], force=True)
 
+    starts = None
     try:
         shipper = _Shipper(client, log) if scheduler is not None else None
+        starts = _CaseStarts(client)  # before the first case is submitted
         while specs:
             try:
                 futures = [
@@ -1001,7 +1003,7 @@ def execute(
                     for s in specs
                 ]
                 submitted += specs
-                _gather(client, futures, specs, take, case_timeout, log)
+                _gather(client, futures, specs, take, case_timeout, log, starts)
                 specs = list(refine(rows)) if refine is not None else []
                 if specs:
                     bar.total += len(specs)
@@ -1015,6 +1017,8 @@ def execute(
         # the cases are over (done or cancelled): a Ctrl-C while the cluster stops waits for it
         with deferred_interrupt(force=False):
             try:
+                if starts is not None:
+                    starts.close()
                 client.close()
             finally:
                 if cluster is not None:
@@ -1046,54 +1050,63 @@ def _failed_row(spec: dict, message: str) -> dict:
     return row
 
 
-def _gather(client, futures, specs, take, timeout: float, log) -> None:
+class _CaseStarts:
+    """The start of each case attempt, from the event run_case logs on its worker: future key →
+    (monotonic time it started, worker address). Subscribed before any case is submitted: the
+    scheduler forwards only the events logged after it has the subscription (it comes first on
+    the client's one stream to it), and a case whose start was missed could never time out."""
+
+    def __init__(self, client):
+        self.client, self.started = client, {}
+        client.subscribe_topic(CASE_STARTED, self._on_start)
+
+    def _on_start(self, event) -> None:
+        msg = event[1]
+        # each attempt (a retry after a lost worker too) counts from its own start, on its own worker
+        self.started[f"case-{msg['key']}"] = (time.monotonic(), msg["worker"])
+
+    def close(self) -> None:
+        self.client.unsubscribe_topic(CASE_STARTED)
+
+
+def _gather(client, futures, specs, take, timeout: float, log, starts: _CaseStarts) -> None:
     """``take(row)`` for each case as it finishes. A case whose worker has been running it for
-    ``timeout`` s (from the event run_case logs as it starts) becomes a failed row at once, its
-    future is cancelled and its worker restarted by its nanny: a case stuck in an FMU's C code
-    cannot be stopped any other way, and it would hold the worker for ever."""
+    ``timeout`` s (from its start in ``starts``) becomes a failed row at once, its future is
+    cancelled and its worker restarted by its nanny: a case stuck in an FMU's C code cannot be
+    stopped any other way, and it would hold the worker for ever."""
     from dask.distributed import as_completed
 
     by_key = {f.key: (f, s) for f, s in zip(futures, specs)}
-    started: dict = {}  # future key → (monotonic time its worker started it, worker address)
+    started = starts.started
     taken: set = set()
-
-    def on_start(event) -> None:
-        msg = event[1]
-        # each attempt (a retry after a lost worker too) counts from its own start, on its own worker
-        started[f"case-{msg['key']}"] = (time.monotonic(), msg["worker"])
-
-    client.subscribe_topic(CASE_STARTED, on_start)
     # results fetched as each case ends (before a later death of that worker could lose them)
     pending = as_completed(futures, with_results=True, raise_errors=False)
-    try:
-        while len(taken) < len(by_key):
-            for fut, result in pending.next_batch(block=False) if pending.has_ready() else ():
-                if fut.key in taken:  # cancelled after its timeout: its row is in
-                    continue
-                if fut.status == "error":  # a lost worker (KilledWorker) or a task error
-                    typ, exc, _ = result
-                    result = _failed_row(by_key[fut.key][1], f"{typ.__name__}: {exc}")
-                elif not isinstance(result, dict):  # cancelled by someone else
-                    result = _failed_row(by_key[fut.key][1], f"{type(result).__name__}: {result}")
-                taken.add(fut.key)
-                take(result)
-            now = time.monotonic()
-            for key, (t0, worker) in list(started.items()):
-                if key in taken or key not in by_key or now - t0 < timeout:
-                    continue
-                fut, spec = by_key[key]
-                taken.add(key)
-                fut.cancel()
-                take(_failed_row(spec, f"timeout after {timeout:g} s"))
-                try:
-                    client.restart_workers([worker], raise_for_error=False)
-                except Exception as e:  # noqa: BLE001 — no nanny (it cannot restart): say so once
-                    if log:
-                        log(f"cosim study: could not restart worker {worker} after a timeout ({e})")
-            if not pending.has_ready():
-                time.sleep(0.05)
-    finally:
-        client.unsubscribe_topic(CASE_STARTED)
+    while len(taken) < len(by_key):
+        for fut, result in pending.next_batch(block=False) if pending.has_ready() else ():
+            if fut.key in taken:  # cancelled after its timeout: its row is in
+                continue
+            if fut.status == "error":  # a lost worker (KilledWorker) or a task error
+                typ, exc, _ = result
+                result = _failed_row(by_key[fut.key][1], f"{typ.__name__}: {exc}")
+            elif not isinstance(result, dict):  # cancelled by someone else
+                result = _failed_row(by_key[fut.key][1], f"{type(result).__name__}: {result}")
+            taken.add(fut.key)
+            take(result)
+        now = time.monotonic()
+        for key, (t0, worker) in list(started.items()):
+            if key in taken or key not in by_key or now - t0 < timeout:
+                continue
+            fut, spec = by_key[key]
+            taken.add(key)
+            fut.cancel()
+            take(_failed_row(spec, f"timeout after {timeout:g} s"))
+            try:
+                client.restart_workers([worker], raise_for_error=False)
+            except Exception as e:  # noqa: BLE001 — no nanny (it cannot restart): say so once
+                if log:
+                    log(f"cosim study: could not restart worker {worker} after a timeout ({e})")
+        if not pending.has_ready():
+            time.sleep(0.05)
 
 
 def _recover(specs, taken: set, take) -> None:
