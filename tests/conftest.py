@@ -17,6 +17,14 @@ import pytest
 
 MODELS = Path(__file__).parent / "models"
 MSD_TABLE = MODELS / "mass_spring_damper" / "mass_spring_damper.toml"
+SLOW_PROBE_TIMEOUT = 3600  # s: a sanitizer build or a long fuzz campaign (pyproject's is per test)
+
+
+def pytest_collection_modifyitems(config, items):
+    """The slow probes (-m slow) get an hour where they set no timeout of their own."""
+    for item in items:
+        if item.get_closest_marker("slow") and not item.get_closest_marker("timeout"):
+            item.add_marker(pytest.mark.timeout(SLOW_PROBE_TIMEOUT))
 
 
 @pytest.fixture(scope="session")

@@ -177,7 +177,7 @@ def interrupt_when(argv, ready, group: bool, timeout: float = 120.0):
     try:
         deadline = time.monotonic() + timeout
         while not ready():
-            assert proc.poll() is None, proc.communicate()
+            assert proc.poll() is None, proc.communicate(timeout=30)
             assert time.monotonic() < deadline, "never ready"
             time.sleep(0.05)
         if group:

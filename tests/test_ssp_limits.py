@@ -202,7 +202,7 @@ def test_sigterm_leaves_no_temporary_folder_and_no_worker(kind, fmus, tmp_path):
                 break
             time.sleep(0.05)
         time.sleep(0.5)  # in the stepping loop
-        assert proc.poll() is None, proc.communicate()
+        assert proc.poll() is None, proc.communicate(timeout=30)
         assert any(p.name.startswith("hydrocosim-ssp-import-") for p in tmp.iterdir())
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=30)
