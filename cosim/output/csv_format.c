@@ -15,6 +15,14 @@
 #include <stdio.h>
 #include <string.h>
 
+/* the bytes a value may take in the output (its text is at most 17, "-1.234567891e-100"; the
+ * formatter copies a whole HC_CSV_VALUE_MAX block, the text's tail being scratch) */
+#define HC_CSV_VALUE_MAX 32
+
+static const char PAIRS[201] = "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
+                               "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
+                               "8081828384858687888990919293949596979899";
+
 static const double P10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
                                1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
 
@@ -58,50 +66,53 @@ static int format_g10(double x, char *out) {
         D /= 10;
         e++;
     }
-    char dig[10];
-    unsigned hi = (unsigned)(D / 100000), lo = (unsigned)(D % 100000);
-    for (int i = 4; i >= 0; i--) {
-        dig[i] = (char)('0' + hi % 10);
-        dig[i + 5] = (char)('0' + lo % 10);
-        hi /= 10;
-        lo /= 10;
-    }
+    /* the ten digits of D in pairs; the text is built in buf with fixed-size copies (their
+     * bytes past the text are scratch) and leaves as one 32-byte copy (HC_CSV_VALUE_MAX) */
+    char dig[32] = {0}, buf[48];
+    const uint32_t top = (uint32_t)(D / 100000000), low = (uint32_t)(D - (long long)top * 100000000);
+    const uint32_t four = low / 10000, last = low % 10000;
+    memcpy(dig, PAIRS + 2 * top, 2);
+    memcpy(dig + 2, PAIRS + 2 * (four / 100), 2);
+    memcpy(dig + 4, PAIRS + 2 * (four % 100), 2);
+    memcpy(dig + 6, PAIRS + 2 * (last / 100), 2);
+    memcpy(dig + 8, PAIRS + 2 * (last % 100), 2);
     int nd = 10;
     while (nd > 1 && dig[nd - 1] == '0') nd--;
-    char *p = out;
-    if (x < 0) *p++ = '-';
-    if (e >= -4 && e < 10) {
-        if (e >= 0) {
-            for (int i = 0; i <= e; i++) *p++ = i < nd ? dig[i] : '0';
-            if (nd > e + 1) {
-                *p++ = '.';
-                for (int i = e + 1; i < nd; i++) *p++ = dig[i];
-            }
-        } else {
-            *p++ = '0';
-            *p++ = '.';
-            for (int i = 0; i < -e - 1; i++) *p++ = '0';
-            for (int i = 0; i < nd; i++) *p++ = dig[i];
+    char *q = buf;
+    if (x < 0) *q++ = '-';
+    if (e >= 0 && e < 10) { /* the integer part is e + 1 digits of D (its zeros included) */
+        memcpy(q, dig, 16);
+        q += e + 1;
+        if (nd > e + 1) {
+            *q = '.';
+            memcpy(q + 1, dig + e + 1, 16);
+            q += nd - e;
         }
+    } else if (e < 0 && e >= -4) { /* 0.000ddd: -e - 1 zeros after the point */
+        memcpy(q, "0.000000", 8);
+        q += 1 - e;
+        memcpy(q, dig, 16);
+        q += nd;
     } else {
-        *p++ = dig[0];
-        if (nd > 1) {
-            *p++ = '.';
-            for (int i = 1; i < nd; i++) *p++ = dig[i];
-        }
-        *p++ = 'e';
-        *p++ = e < 0 ? '-' : '+';
-        int ae = e < 0 ? -e : e;
-        if (ae >= 100) *p++ = (char)('0' + ae / 100);
-        *p++ = (char)('0' + (ae / 10) % 10);
-        *p++ = (char)('0' + ae % 10);
+        *q = dig[0];
+        q[1] = '.';
+        memcpy(q + 2, dig + 1, 8);
+        q[10] = dig[9];
+        q += nd > 1 ? nd + 1 : 1;
+        *q++ = 'e';
+        *q++ = e < 0 ? '-' : '+';
+        const int ae = e < 0 ? -e : e;
+        if (ae >= 100) *q++ = (char)('0' + ae / 100);
+        memcpy(q, PAIRS + 2 * (ae % 100), 2);
+        q += 2;
     }
-    return (int)(p - out);
+    memcpy(out, buf, HC_CSV_VALUE_MAX);
+    return (int)(q - buf);
 }
 
 /* n_rows rows of n_cols values (row-major) into out, which holds at least
- * n_rows * (n_cols * HC_CSV_VALUE_MAX + 1) bytes; the number of bytes written */
-#define HC_CSV_VALUE_MAX 32
+ * n_rows * (n_cols * HC_CSV_VALUE_MAX + 1) bytes; the number of bytes written. A value and its
+ * separator take at most 18 bytes, so the 32-byte copy of the last value ends inside out. */
 long hc_format_csv(const double *values, long n_rows, long n_cols, char *out) {
     char *p = out;
     for (long r = 0; r < n_rows; r++) {
