@@ -148,3 +148,36 @@ def test_the_step_error_estimate_falls_with_the_macro_step(crane):
     assert coarse["largest_N"] / fine["largest_N"] > 2.5
     assert 0.0 < coarse["largest_relative"] < 1e-2
     assert "largest macro-step force error" in format_summary(crane.summary)
+
+
+@pytest.mark.parametrize("loop", ["compiled", "python"])
+def test_the_energy_books_and_the_step_error_share_a_blocks_steps_bit_for_bit(monkeypatch, loop):
+    """A block's steps are computed once for its energy check, its energy books and its
+    step-error trace (cosim/stepping/energy.py, block_steps). With the sharing turned off
+    (each computes its own) the rows and both summary sections are the same, bit for bit;
+    the run spans several blocks, so the carried rows are shared too."""
+    import cosim
+    from cosim.stepping import energy
+
+    def run():
+        inputs = {"lift.u": cosim.Sine(8.0, 3.0), "tilt.u": cosim.Step(-5.0, 0.05, 0.2)}
+        return run_cosim(None, inputs=inputs, duration=2.5, plots=False, progress=False, loop=loop)
+
+    shared = run()
+    real_steps, real_add = energy.InterfaceEnergy._steps, energy.InterfaceEnergy.add
+
+    def own_steps(self, rows):
+        self._memo = None  # the check's arrays are not kept for the add
+        return real_steps(self, rows)
+
+    def add_alone(self, rows):
+        real_add(self, rows)
+        self.last_steps = None  # the trace computes its own
+
+    monkeypatch.setattr(energy.InterfaceEnergy, "_steps", own_steps)
+    monkeypatch.setattr(energy.InterfaceEnergy, "add", add_alone)
+    alone = run()
+    assert shared.summary["energy"]["available"] and shared.summary["macro_step_error"]["available"]
+    assert shared.summary["energy"] == alone.summary["energy"]
+    assert shared.summary["macro_step_error"] == alone.summary["macro_step_error"]
+    assert np.array_equal(shared.data, alone.data)

@@ -25,6 +25,8 @@ explicit coupling past its stable step passes 0.5 as its oscillation grows (docs
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from cosim.errors import DivergenceError
@@ -41,6 +43,41 @@ def step_rows(R: np.ndarray, j: np.ndarray, jm1: np.ndarray) -> tuple[np.ndarray
         return R[j], R[j + 1], R[jm1]
     lo, hi = int(j[0]), int(j[-1]) + 1
     return R[lo:hi], R[lo + 1 : hi + 1], R[lo - 1 : hi - 1] if lo >= 1 else R[jm1]
+
+
+class BlockSteps(NamedTuple):
+    """The macro steps of a block of rows (with the two rows carried from the block before):
+    R the rows they run over, j the row each starts at, the forces at its ends, the stroke
+    change dx, the force the mechanics held (``held_forces``) and the FMU's own motion d
+    (``fmu_displacement``), one column per actuator; ``ends`` the block row each step ends at."""
+
+    R: np.ndarray
+    j: np.ndarray
+    F_k: np.ndarray
+    F_k1: np.ndarray
+    F_km1: np.ndarray
+    xd_k: np.ndarray
+    dx: np.ndarray
+    held: np.ndarray
+    d: np.ndarray
+    ends: np.ndarray
+
+
+def block_steps(strategy, H: float, c_x, c_v, c_F, carry: np.ndarray | None, rows: np.ndarray) -> BlockSteps:
+    """The steps of ``rows`` after ``carry`` (None for the run's first block): what the energy
+    books and the step-error trace read from a block, computed once for both."""
+    R = rows if carry is None else np.vstack((carry, rows))
+    start = 0 if carry is None else carry.shape[0] - 1
+    j = np.arange(start, R.shape[0] - 1)
+    jm1 = np.maximum(j - 1, 0)  # the first step: F_k−1 = F_k (the loop starts so)
+    at_k, at_k1, at_km1 = step_rows(R, j, jm1)
+    F_k, F_k1, F_km1 = at_k[:, c_F], at_k1[:, c_F], at_km1[:, c_F]
+    xd_k, xd_km1 = at_k[:, c_v], at_km1[:, c_v]
+    dx = at_k1[:, c_x] - at_k[:, c_x]
+    held = strategy.held_forces(F_k, F_km1, xd_k, xd_km1)
+    d = strategy.fmu_displacement(dx, xd_k, H)
+    ends = j + 1 - (R.shape[0] - rows.shape[0])
+    return BlockSteps(R, j, F_k, F_k1, F_km1, xd_k, dx, held, d, ends)
 
 
 class InterfaceEnergy:
@@ -72,29 +109,29 @@ class InterfaceEnergy:
         na = len(self.names)
         self.fmu, self.mech, self.piston, self.scale, self.f_max = (np.zeros(na) for _ in range(5))
         self.carry = None  # the last two rows of the previous block
+        self._memo = None  # (key, _steps of the block last checked)
+        self.last_steps: BlockSteps | None = None  # the steps of the block last added
 
     def _steps(self, rows: np.ndarray):
-        """Per step of the block (with the carried rows before it): the FMU's work, the
-        mechanics' and the piston's, and the index of the block row each step ends at."""
-        R = rows if self.carry is None else np.vstack((self.carry, rows))
-        start = 0 if self.carry is None else self.carry.shape[0] - 1
-        j = np.arange(start, R.shape[0] - 1)
-        jm1 = np.maximum(j - 1, 0)  # the first step: F_k−1 = F_k (the loop starts so)
-        at_k, at_k1, at_km1 = step_rows(R, j, jm1)
-        F_k, F_k1, F_km1 = at_k[:, self.c_F], at_k1[:, self.c_F], at_km1[:, self.c_F]
-        xd_k, xd_km1 = at_k[:, self.c_v], at_km1[:, self.c_v]
-        dx = at_k1[:, self.c_x] - at_k[:, self.c_x]
-        held = self.strategy.held_forces(F_k, F_km1, xd_k, xd_km1)
-        d = self.strategy.fmu_displacement(dx, xd_k, self.H)
-        ends = j + 1 - (R.shape[0] - rows.shape[0])
-        return R, j, 0.5 * (F_k + F_k1) * d, held * dx, d, ends
+        """Per step of the block (with the carried rows before it): its BlockSteps, the work
+        the FMU sees and the work the mechanics receive. The check of a block and its add
+        read the same rows after the same carry: the second takes the first's arrays (the
+        memo is keyed by the rows' buffer, their shape and the carry, and ends at the add)."""
+        key = (rows.__array_interface__["data"][0], rows.shape, rows.strides, id(self.carry))
+        if self._memo is not None and self._memo[0] == key:
+            return self._memo[1]
+        st = block_steps(self.strategy, self.H, self.c_x, self.c_v, self.c_F, self.carry, rows)
+        out = (st, 0.5 * (st.F_k + st.F_k1) * st.d, st.held * st.dx)
+        self._memo = (key, out)
+        return out
 
     def check(self, rows: np.ndarray, times: np.ndarray) -> DivergenceError | None:
         """The first row of the block after which an interface's residual passes the stop bound
         (module text), as a divergence at that row; None if none does. Nothing is summed."""
         if self.reason is not None or self.loop_work is not None or rows.shape[0] == 0:
             return None
-        _, j, seen, given, _, ends = self._steps(rows)
+        st, seen, given = self._steps(rows)
+        j, ends = st.j, st.ends
         if j.size == 0:
             return None
         residual = self.fmu - self.mech + np.cumsum(seen - given, axis=0)
@@ -115,9 +152,12 @@ class InterfaceEnergy:
         return e
 
     def add(self, rows: np.ndarray) -> None:
+        self.last_steps = None
         if self.reason is not None or rows.shape[0] == 0:
             return
-        R, j, seen, given, d, _ = self._steps(rows)
+        st, seen, given = self._steps(rows)
+        self._memo, self.last_steps = None, st
+        R, j, d = st.R, st.j, st.d
         self.carry = R[-2:].copy()
         self.f_max = np.maximum(self.f_max, np.abs(rows[:, self.c_F]).max(axis=0))
         if j.size == 0:

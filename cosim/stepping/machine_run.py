@@ -271,8 +271,8 @@ class MachineRun:
         if self.n_in_block:
             self.k_flushed = int(self.block_k[self.n_in_block - 1])
             self.energy.add(self.block[: self.n_in_block])
-            if self.trace is not None:
-                self.trace.add(self.block[: self.n_in_block])
+            if self.trace is not None:  # the steps the energy books have just read, shared
+                self.trace.add(self.block[: self.n_in_block], self.energy.last_steps)
         self.cosim._flush(self.block, self.n_in_block, self.writer, self.kept)
         self.n_in_block = 0
 

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from cosim.stepping.energy import step_rows
+from cosim.stepping.energy import BlockSteps, block_steps
 
 ATOL_FLOOR = 1.0  # N: the force scale's floor (a drive whose forces are all near zero)
 
@@ -37,22 +37,21 @@ class StepErrorTrace:
         self.carry = None
         self.worst = (0.0, 0.0, math.nan, "")  # relative, N, time, actuator
 
-    def add(self, rows: np.ndarray) -> None:
+    def add(self, rows: np.ndarray, steps: BlockSteps | None = None) -> None:
+        """The block's steps: ``steps``, those the energy books have just read from the same
+        rows after the same carry (InterfaceEnergy.last_steps), or computed here."""
         if self.reason is not None or rows.shape[0] == 0:
             return
-        R = rows if self.carry is None else np.vstack((self.carry, rows))
-        start = 0 if self.carry is None else self.carry.shape[0] - 1
+        st = (
+            steps
+            if steps is not None
+            else block_steps(self.strategy, self.H, self.c_x, self.c_v, self.c_F, self.carry, rows)
+        )
+        R, j = st.R, st.j
         self.carry = R[-2:].copy()
-        j = np.arange(start, R.shape[0] - 1)
         if j.size == 0:
             return
-        jm1 = np.maximum(j - 1, 0)
-        at_k, at_k1, at_km1 = step_rows(R, j, jm1)
-        F_k, F_k1, F_km1 = at_k[:, self.c_F], at_k1[:, self.c_F], at_km1[:, self.c_F]
-        xd_k = at_k[:, self.c_v]
-        dx = at_k1[:, self.c_x] - at_k[:, self.c_x]
-        held = self.strategy.held_forces(F_k, F_km1, xd_k, at_km1[:, self.c_v])
-        d = self.strategy.fmu_displacement(dx, xd_k, self.H)
+        F_k, F_k1, held, d, dx = st.F_k, st.F_k1, st.held, st.d, st.dx
         e = np.abs(held - 0.5 * (F_k + F_k1)) + self.k * np.abs(d - dx)  # (A1) + (A2), N
         rel = e / np.maximum(np.maximum(np.abs(F_k), np.abs(F_k1)), ATOL_FLOOR)
         r, a = np.unravel_index(int(np.argmax(rel)), rel.shape)
