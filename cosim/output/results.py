@@ -50,16 +50,27 @@ def format_csv_rows_python(block: np.ndarray, row_format: str | None = None) -> 
     return ((row_format * block.shape[0]) % tuple(block.ravel().tolist())).encode("ascii")
 
 
-def format_csv_rows(block: np.ndarray, row_format: str | None = None) -> bytes:
+def format_csv_rows(
+    block: np.ndarray, row_format: str | None = None, scratch: list | None = None
+) -> bytes | memoryview:
     """The rows of a 2-D float block as CSV text, byte for byte ``format_csv_rows_python``'s,
-    formatted in C where it is built (csv_format.c says why the digits are the same)."""
+    formatted in C where it is built (csv_format.c says why the digits are the same).
+    ``scratch`` (a list the caller keeps): the C path formats into the buffer it holds, grown
+    as needed, and returns a view of it, valid until the next call with the same list (a
+    writer's blocks then reuse memory already mapped instead of a new buffer and a copy)."""
     fn = _csv_formatter()
     if fn is None or block.shape[1] == 0:
         return format_csv_rows_python(block, row_format)
     values = np.ascontiguousarray(block, dtype=np.float64)
-    out = np.empty(values.shape[0] * (values.shape[1] * CSV_VALUE_MAX + 1), dtype=np.uint8)
+    size = values.shape[0] * (values.shape[1] * CSV_VALUE_MAX + 1)
+    if scratch is None:
+        out = np.empty(size, dtype=np.uint8)
+    else:
+        if not scratch or scratch[0].size < size:
+            scratch[:] = [np.empty(size, dtype=np.uint8)]
+        out = scratch[0]
     n = fn(values.ctypes.data, values.shape[0], values.shape[1], out.ctypes.data)
-    return out[:n].tobytes()
+    return out[:n].tobytes() if scratch is None else memoryview(out)[:n]
 
 
 class ResultsWriter:
@@ -77,9 +88,10 @@ class ResultsWriter:
         self.rows_written = 0
         self._row_format = ",".join(["%.10g"] * len(self.columns)) + "\n"
         self._refused: NoRoomError | None = None
+        self._scratch: list = []  # the formatter's output buffer, kept across blocks
         self._write(",".join(f'"{c}"' for c in self.columns) + "\n")
 
-    def _write(self, text: str | bytes) -> None:
+    def _write(self, text: str | bytes | memoryview) -> None:
         data = memoryview(text.encode("ascii") if isinstance(text, str) else text)
         try:
             while data:  # os.write may take part of it (a limit reached mid-block)
@@ -100,7 +112,7 @@ class ResultsWriter:
             raise NoRoomError(str(self._refused))
         if self._fd is None:
             raise ValueError(f"{self.path}: the writer is closed")
-        self._write(format_csv_rows(block, self._row_format))
+        self._write(format_csv_rows(block, self._row_format, self._scratch))
         self.rows_written += block.shape[0]
 
     def close(self) -> None:
