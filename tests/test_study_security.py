@@ -333,3 +333,37 @@ def test_a_remote_cluster_with_tls_files_runs_the_study(tmp_path, capsys):
             err = capsys.readouterr().err
             assert err.count("\n") == 1 and "the TLS handshake failed" in err, err
             assert not (tmp_path / "out2").exists()
+
+
+def test_a_local_cluster_that_will_not_stop_does_not_hold_the_study(tmp_path, monkeypatch):
+    """Dask's LocalCluster.close has no limit of its own: the study bounds it, says so when it
+    runs out, and returns with its table complete."""
+    from distributed import LocalCluster
+
+    import cosim.study.engine as engine
+
+    study = _file(
+        tmp_path,
+        """
+        duration = 0.05
+        [factors]
+        "pump.p" = [6e6, 7e6]
+        [[responses]]
+        signal = "supply.p"
+        kind = "max"
+        """,
+    )
+    real_close, limits = LocalCluster.close, []
+
+    def stuck(self, timeout=None):
+        limits.append(timeout)
+        real_close(self)  # stopped after all, so that nothing is left behind by the test
+        raise TimeoutError
+
+    monkeypatch.setattr(LocalCluster, "close", stuck)
+    said: list[str] = []
+    run = run_study(study, tmp_path / "out", workers=1, progress=False, plots=False, log=said.append)
+    assert run.counts == {"done": 2, "diverged": 0, "failed": 0}, run.counts
+    assert len(read_table(tmp_path / "out")) == 2
+    assert limits == [engine.CLOSE_TIMEOUT]
+    assert any("did not stop within" in m for m in said), said

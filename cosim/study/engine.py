@@ -39,6 +39,7 @@ TABLE = "cases.csv"
 FIXED = "study.json"
 BASE_COLUMNS = ("case", "status", "stopped_at", "message", "wall_time_s", "worker")
 MAX_STEPS = 10**8  # macro steps per case (its time grid and rows are built in memory)
+CLOSE_TIMEOUT = 60.0  # s: the most a study waits for its Dask client and local cluster to stop
 CASE_STARTED = "cosim-case-started"  # the event a worker logs as it starts a case (run_case)
 
 
@@ -887,6 +888,17 @@ def _client(workers, scheduler, tls: dict | None = None):
     return client, cluster
 
 
+def _close_cluster(cluster, log) -> None:
+    """Stop this study's local cluster, bounded: its rows are written by now, and a worker that
+    will not stop (Dask's close has no limit of its own) must not hold the study's end for ever.
+    Whatever is left is killed at this process's exit."""
+    try:
+        cluster.close(timeout=CLOSE_TIMEOUT)
+    except TimeoutError:
+        if log:
+            log(f"cosim study: the local Dask cluster did not stop within {CLOSE_TIMEOUT:g} s; going on")
+
+
 def _quiet_on_ctrl_c():
     """A plugin making this machine's workers ignore SIGINT: Ctrl-C in the terminal reaches the
     whole process group, and the study (this process) stops them itself, without their tracebacks."""
@@ -1019,10 +1031,13 @@ def execute(
             try:
                 if starts is not None:
                     starts.close()
-                client.close()
+                client.close(timeout=CLOSE_TIMEOUT)
+            except TimeoutError:
+                if log:
+                    log(f"cosim study: the Dask client did not close within {CLOSE_TIMEOUT:g} s; going on")
             finally:
                 if cluster is not None:
-                    cluster.close()
+                    _close_cluster(cluster, log)
             if interrupted:
                 _recover(submitted, {r["case"] for r in rows}, take)
         bar.close()
