@@ -17,6 +17,8 @@ processes), each case repeated, medians with min–max:
    `python scripts/exudyn_crane.py`, per macro step and as a ratio to Exudyn's process;
    in process, the compiled-loop run with its results file written, per format, and with
    the CSV formatted by Python's %-format as the writer did before (the record's share).
+   Each ratio to Exudyn is also taken per round (every round runs each case once, back to
+   back), with its median and spread over the rounds: the two at the same state of the machine.
 4. Accuracy, so speed is compared at stated accuracy: each of our runs against the
    monolithic solve_ivp Radau reference of the same equations (rtol 1e-9; the
    constant-β run against a constant-β reference), on the 2 s window of
@@ -426,6 +428,18 @@ def main(argv=None) -> int:
             wall, r = fn()
             solves.setdefault(label, []).append(wall)
             runs[label] = r
+    # each round runs every case once, back to back: a case's ratio to Exudyn within one round
+    # compares the two at the same state of a shared machine (its spread is the run's noise)
+    peer_label = next((k for k in solves if k.startswith("Exudyn")), None)
+    round_ratios = (
+        {
+            label: stats([ours / peer for ours, peer in zip(walls, solves[peer_label])])
+            for label, walls in solves.items()
+            if label == "cosim, compiled loop" or "recorded" in label
+        }
+        if peer_label
+        else {}
+    )
     solves = {k: stats(v) for k, v in solves.items()}
     print("bench: the split of the compiled step", file=sys.stderr, flush=True)
     parts = split(args.repeat)
@@ -530,12 +544,17 @@ def main(argv=None) -> int:
     if exu:
         lines += [
             "",
-            "| recorded run (loop + results file, in process) | µs / step | × Exudyn's solve |",
-            "|---|---|---|",
+            "| run in process: the loop, and the loop with its results file | µs / step | × Exudyn's solve "
+            "| × Exudyn's, per round: median (min – max) |",
+            "|---|---|---|---|",
         ]
         for label, s in solves.items():
-            if "recorded" in label:
-                lines.append(f"| {label} | {1e6 * s['median'] / n:.2f} | {s['median'] / solves[exu]['median']:.3f}× |")
+            if label in round_ratios:
+                r = round_ratios[label]
+                lines.append(
+                    f"| {label} | {1e6 * s['median'] / n:.2f} | {s['median'] / solves[exu]['median']:.3f}× "
+                    f"| {r['median']:.3f}× ({r['min']:.3f} – {r['max']:.3f}) |"
+                )
     peer = whole.get("python scripts/exudyn_crane.py", {}).get("median")
     lines += [
         "",
@@ -588,6 +607,7 @@ def main(argv=None) -> int:
         "step_s": H,
         "repeat": args.repeat,
         "solves": solves,
+        "ratios_per_round": round_ratios,
         "split_us": parts,
         "whole_process": whole,
         "accuracy": acc,
