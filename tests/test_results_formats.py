@@ -82,6 +82,20 @@ def run_all(jib_fmu, tmp_path_factory):
     return r, out
 
 
+def test_the_csv_formatter_is_ready_when_the_writer_opens(tmp_path, monkeypatch):
+    """Its first build (a compiler run, on a user's first run) belongs to the run's set-up, not
+    to its timed loop, whose wall time the summary reports: the writer loads it when it opens,
+    before the first block."""
+    from cosim.output import results
+
+    monkeypatch.setattr(results, "_CSV_C", None)  # not yet loaded in this process
+    writer = results.ResultsWriter(tmp_path / "results.csv", ["a", "b"])
+    try:
+        assert results._CSV_C is not None  # the formatter, or False where no compiler builds it
+    finally:
+        writer.close()
+
+
 def test_a_runs_csv_is_the_text_the_old_writer_wrote(run_all):
     r, out = run_all
     assert r.summary["rows_in_memory"] == r.summary["rows_recorded"] == r.data.shape[0]  # every row in memory

@@ -89,6 +89,7 @@ class ResultsWriter:
         self._row_format = ",".join(["%.10g"] * len(self.columns)) + "\n"
         self._refused: NoRoomError | None = None
         self._scratch: list = []  # the formatter's output buffer, kept across blocks
+        _csv_formatter()  # built here (a first run compiles it), not in the first block of a timed loop
         self._write(",".join(f'"{c}"' for c in self.columns) + "\n")
 
     def _write(self, text: str | bytes | memoryview) -> None:
