@@ -138,3 +138,29 @@ def test_a_state_out_of_range_stops_the_run_by_name_with_the_rows_before_it():
     assert 3.0 < r.error.time < 5.0 and r.time[-1] <= r.error.time
     assert np.all(r["boom_A.p"] <= 310e5)  # no row past the bound is kept
     assert r.summary["rosenbrock_stats"]["accepted_steps"] > 0
+
+
+@pytest.mark.parametrize("method", ["rk4", "rosenbrock"])
+def test_the_compiled_loop_is_built_before_the_runs_clock_starts(monkeypatch, method):
+    """A first run compiles its C loop: that belongs to the set-up, not to the wall time and the
+    real-time factor its summary reports (the clock starts as the integration does)."""
+    from cosim.stepping import compiled
+    from cosim.stepping.monolithic_rosenbrock import SOURCE as ROSENBROCK_SOURCE
+
+    source = {"rk4": M.RK4_SOURCE, "rosenbrock": ROSENBROCK_SOURCE}[method]
+    events: list[str] = []
+    real_library, real_integrate = compiled.compiled_library, M._integrate
+
+    def library(path, *args, **kwargs):
+        if path == source:
+            events.append("built")
+        return real_library(path, *args, **kwargs)
+
+    def integrate(*args, **kwargs):
+        events.append("clock")
+        return real_integrate(*args, **kwargs)
+
+    monkeypatch.setattr(M, "compiled_library", library)
+    monkeypatch.setattr(M, "_integrate", integrate)
+    M.run_monolithic(duration=0.02, step=1e-3, method=method, plots=False, progress=False)
+    assert events and events[0] == "built", events

@@ -1280,6 +1280,7 @@ def _run_monolithic(
     writer = envelope.results_writer(system.cs.columns(), system.cs.column_info())
     recorder = _Recorder(system, writer, snapshot_times=envelope.snapshot_times(duration, t0))
     bar = envelope.progress_bar(duration, f"monolithic {method} ", progress)
+    _build_compiled_loop(method)  # a first run compiles it: set-up, not the timed run
     wall0 = time.perf_counter()
     try:
         interrupted = _integrate(
@@ -1354,6 +1355,21 @@ def _run_monolithic(
     if stop is not None:
         raise stop
     return result
+
+
+def _build_compiled_loop(method: str) -> None:
+    """Build (or load from the cache) the C loop of ``method`` before the run's clock starts, so
+    that the wall time and real-time factor of a first run are its integration's. A build that
+    fails is left to the integrator, which reports it as it always has."""
+    from cosim.stepping.monolithic_rosenbrock import SOURCE as ROSENBROCK_SOURCE
+
+    source = {"rk4": RK4_SOURCE, "rosenbrock": ROSENBROCK_SOURCE}.get(method)
+    if source is None:
+        return
+    try:
+        compiled_library(source)
+    except Exception:  # noqa: BLE001 — the integrator raises it again, in its place
+        pass
 
 
 def _integrate(system, y, t0, h, n_steps, sample, recorder, record_every, bar, wall0, method, reference) -> bool:
