@@ -231,6 +231,7 @@ class MonolithicSystem:
         self.command_names = list(self.cs.commands)
         self.command_pos = np.array([names.index(c) for c in self.command_names], int)
         self.force_names = [a.force for a in acts]
+        self.force_index = self.hyd.indices(self.force_names)  # their places in the binding's values
         self.act = self.cs.actuator_index  # positions in the mechanics' drive arrays
         self.closed = self.cs.closed_length  # 0 for a motor: its angle is the drive position
         self.n_act = len(acts)
@@ -290,9 +291,7 @@ class MonolithicSystem:
             u[self.command_pos] = command
         g = self.hyd.derivatives(xh, u, t, held_roots=True)
         self.evaluations += 1
-        get = self.hyd.get
-        F = np.array([get(n) for n in self.force_names])
-        return g, F
+        return g, self.hyd.get_many(indices=self.force_index)
 
     def rhs(self, t: float, y, command) -> np.ndarray:
         nd = self.nd
@@ -492,6 +491,7 @@ class _Recorder:
         self.c_F = np.array([col[f"{a}.force"] for a in acts], int)
         self.c_cmd = np.array([col[c] for c in system.command_names], int)
         self.c_rec = np.array([col[r] for r in cs.record], int)
+        self.i_rec = system.hyd.indices(cs.record)  # the recorded variables in the binding's values
 
     def add(self, t: float, y, command) -> bool:
         """Record the row at (t, y) (the system must have been evaluated at y); False if diverged."""
@@ -502,9 +502,9 @@ class _Recorder:
         row[self.c_z] = y[: 2 * s.nd]
         row[self.c_x] = s.u[s.stroke_pos]
         row[self.c_v] = s.u[s.rate_pos]
-        row[self.c_F] = [hyd.get(n) for n in s.force_names]
+        row[self.c_F] = hyd.get_many(indices=s.force_index)
         row[self.c_cmd] = command
-        row[self.c_rec] = [hyd.get(n) for n in s.cs.record]
+        row[self.c_rec] = hyd.get_many(indices=self.i_rec)
         if self.snapshot_times and t >= self.snapshot_times[0] - 1e-12:
             # the mechanics sit at y (the evaluation at y set them): draw the machine there
             self.snapshot_times.pop(0)
