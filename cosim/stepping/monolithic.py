@@ -392,6 +392,9 @@ class CompiledRK4:
             P,
             L,
             P,
+            I,  # the recorded variables: their count, offsets, and the rows of outputs
+            P,
+            P,
             P,
             P,
             ctypes.c_size_t,
@@ -409,10 +412,15 @@ class CompiledRK4:
         self.state_offsets, self.derivative_offsets = hh["state_offsets"], hh["derivative_offsets"]
         for name, value in coupling_arrays(system, hh["offset"]).items():  # act_index ... lower, upper
             setattr(self, name, value)
+        record = list(system.cs.record)
+        self.record_offsets = np.array([hh["offset"](r) for r in record] or [0], np.uintp)
+        self.n_record = len(record)
         self.msg = ctypes.create_string_buffer(512)
 
     def run(self, y, t0, h, n_steps, c0, ch, c1, record_every):
-        """(status, steps done, recorded states, message); y is updated in place."""
+        """(status, steps done, recorded rows, message); y is updated in place. A recorded row is
+        the state, then its strokes, rates, forces and recorded variables (the layout of the
+        Rosenbrock loop's rows), from the evaluation the loop made at that state."""
         import ctypes
 
         s = self.s
@@ -421,6 +429,7 @@ class CompiledRK4:
         c0, ch, c1 = (np.ascontiguousarray(c if nc else np.zeros((len(c), 1)), float) for c in (c0, ch, c1))
         n_rec = n_steps // record_every + 1
         record = np.full((n_rec, y.size), np.nan)
+        outputs = np.full((n_rec, 3 * s.n_act + self.n_record), np.nan)
         done = ctypes.c_long(0)
         z_save, zd_save = self.z_buf.copy(), self.zd_buf.copy()
         status = self.f(
@@ -454,12 +463,15 @@ class CompiledRK4:
             ptr(self.upper),
             int(record_every),
             ptr(record),
+            self.n_record,
+            ptr(self.record_offsets),
+            ptr(outputs),
             ctypes.byref(done),
             self.msg,
             512,
         )
         self.z_buf[:], self.zd_buf[:] = z_save, zd_save
-        return status, int(done.value), record, self.msg.value.decode(errors="replace")
+        return status, int(done.value), np.hstack((record, outputs)), self.msg.value.decode(errors="replace")
 
 
 # --------------------------------------------------------------------------- integrators
@@ -478,6 +490,7 @@ class _Recorder:
         self.writer = writer
         self.block = np.empty((block_steps, len(self.cols)))
         self.n = 0
+        self.taken = 0  # rows the last add_rows took
         self.kept: list[np.ndarray] = []
         self.p_min, self.p_max = cs.pressure_limits()
         self.error: DivergenceError | None = None
@@ -517,6 +530,7 @@ class _Recorder:
     def add_rows(self, times, ys, strokes, rates, forces, commands, recorded) -> bool:
         """Record rows whose outputs the caller has (a compiled loop's), in blocks; False if diverged."""
         i, total = 0, len(times)
+        self.taken = 0  # rows of this call taken (all, or up to the block whose checks stopped the run)
         while i < total:
             k = min(total - i, len(self.block) - self.n)
             rows = self.block[self.n : self.n + k]
@@ -531,6 +545,7 @@ class _Recorder:
             rows[:, self.c_rec] = recorded[i : i + k]
             self.n += k
             i += k
+            self.taken = i
             if self.n == len(self.block) and not self.flush():
                 return False
         return True
@@ -618,7 +633,8 @@ def _left(t_end: np.ndarray, h: float) -> np.ndarray:
 @register("monolithic", "rk4")
 def integrate_rk4(system, y, t0, h, n_steps, sample, recorder, record_every, progress, wall0):
     """RK4 in compiled code (cosim/stepping/monolithic_rk4.c), in chunks so the progress bar moves
-    and the rows are flushed as the run goes; the same arithmetic as integrate_rk4_python."""
+    and the rows are flushed as the run goes; the same steps as integrate_rk4_python. A row's
+    outputs come from the loop's own evaluation at its state (the next step's first stage)."""
     compiled = CompiledRK4(system)
     chunk = max(record_every, (20000 // record_every) * record_every)
     done = 0
@@ -631,13 +647,13 @@ def integrate_rk4(system, y, t0, h, n_steps, sample, recorder, record_every, pro
             y, t_start, h, n, sample(times), sample(times[:-1] + 0.5 * h), sample(_left(times[1:], h)), record_every
         )
         rows = k // record_every
-        for j in range(1, rows + 1):
-            t = t_start + h * record_every * j
-            yy = rec[j].copy()
-            c = sample(t)[0]
-            system.outputs_at(t, yy, c)
-            if not recorder.add(t, yy, c):
-                return yy, done + j * record_every
+        if rows:
+            row_times = t_start + h * record_every * np.arange(1, rows + 1)
+            taken = _record_compiled_rows(
+                system, recorder, row_times, rec[1 : rows + 1], sample(row_times), compiled.n_record
+            )
+            if taken < rows:
+                return rec[taken, : system.n].copy(), done + taken * record_every
         if status != 0:
             t_fail = t_start + h * (k + 1)
             text = {
@@ -715,7 +731,11 @@ def integrate_rosenbrock(
         row_times = grid[(grid > a + eps) & (grid <= b + eps)]
         times, values = _stretch_commands(sample, a, b, h, steps_only)
         part = compiled.run(y, a, b, dt, times, values, row_times)
-        if not _record_rosenbrock_rows(system, recorder, row_times, part, sample, compiled):
+        taken = row_times[: part.done]
+        if (
+            _record_compiled_rows(system, recorder, taken, part.rows[: part.done], sample(taken), compiled.n_record)
+            < part.done
+        ):
             return y, done
         done = int(round((row_times[part.done - 1] - t0) / h)) if part.done else done
         if part.status != 0:
@@ -759,13 +779,12 @@ def _rosenbrock_divergence(system, part, status_text: dict) -> DivergenceError:
     )
 
 
-def _record_rosenbrock_rows(system, recorder, row_times, part, sample, compiled) -> bool:
-    """The C loop's rows into the recorder, in blocks (a snapshot's row through the mechanics at
-    its state, as recorder.add draws it); False when the recorder stops the run."""
-    n, nb, done = system.n, system.n_act, part.done
-    if not done:
-        return True
-    times, rows, commands = row_times[:done], part.rows[:done], sample(row_times[:done])
+def _record_compiled_rows(system, recorder, times, rows, commands, n_record: int) -> int:
+    """A compiled loop's rows (the state, then strokes, rates, forces and recorded variables)
+    into the recorder, in blocks (a snapshot's row through the mechanics at its state, as
+    recorder.add draws it); the number of rows taken, fewer than given when the recorder
+    stops the run."""
+    n, nb, done = system.n, system.n_act, len(times)
     i = 0
     while i < done:
         snap = recorder.snapshot_times[0] - 1e-12 if recorder.snapshot_times else math.inf
@@ -774,17 +793,17 @@ def _record_rosenbrock_rows(system, recorder, row_times, part, sample, compiled)
         block = slice(i, j)
         if not recorder.add_rows(
             times[block], rows[block, :n], rows[block, n : n + nb], rows[block, n + nb : n + 2 * nb],
-            rows[block, n + 2 * nb : n + 3 * nb], commands[block], rows[block, n + 3 * nb : n + 3 * nb + compiled.n_record],
+            rows[block, n + 2 * nb : n + 3 * nb], commands[block], rows[block, n + 3 * nb : n + 3 * nb + n_record],
         ):  # fmt: skip
-            return False
+            return i + recorder.taken
         if j < done:  # the snapshot's row
             y = rows[j, :n].copy()
             system.outputs_at(float(times[j]), y, commands[j])
             if not recorder.add(float(times[j]), y, commands[j]):
-                return False
+                return j + 1
             j += 1
         i = j
-    return True
+    return done
 
 
 @register("monolithic", "rk4-python")

@@ -17,11 +17,34 @@ static int stage(void *ctx, long k, int which, double t, double *y, double *dy, 
     return coupled_rhs(c, t, y, command, dy, adopt);
 }
 
+/* The coupled system and where a row's outputs go (rk4_loop's on_row). */
+typedef struct {
+    Coupled c;
+    int n_record;
+    const size_t *record_offsets;
+    double *outputs; /* rows of 3 nb + n_record: strokes, rates, forces, recorded variables */
+} RowsCoupled;
+
+/* A row's outputs, from the evaluation the loop has just made at its state (the next step's
+ * first stage, commands at the row's time): what the hydraulics hold now, no evaluation more. */
+static void row_outputs(void *ctx, long row) {
+    const RowsCoupled *r = (const RowsCoupled *)ctx;
+    const Coupled *c = &r->c;
+    double *out = r->outputs + (size_t)row * (size_t)(3 * c->nb + r->n_record);
+    for (int j = 0; j < c->nb; j++) {
+        out[j] = *(const double *)(c->hyd + c->stroke_offsets[j]);
+        out[c->nb + j] = *(const double *)(c->hyd + c->rate_offsets[j]);
+        out[2 * c->nb + j] = *(const double *)(c->hyd + c->force_offsets[j]);
+    }
+    for (int i = 0; i < r->n_record; i++) out[3 * c->nb + i] = *(const double *)(c->hyd + r->record_offsets[i]);
+}
+
 /* n_steps RK4 steps of length h from (t0, y) (the loop: rk4_loop.h). Commands per step
  * k: c0[k] at t_k (right limit; n_steps + 1 rows), ch[k] at t_k + h/2, c1[k] at t_k+1
  * (left limit), each nc values. lower/upper: bounds of every entry of y (the pressure
  * states in [0, relief + margin], the others unbounded).
- * record (rows of n = 2 nd + nh): the state after every record_every steps.
+ * record (rows of n = 2 nd + nh): the state after every record_every steps; outputs (rows of
+ * 3 nb + n_record): that row's strokes, rates, forces and the variables at record_offsets.
  * Returns 0 (all steps), 1 (diverged: *steps_done steps kept), 2 (hydraulics refused
  * an evaluation: reason in msg), 3 (mechanics failed), 4 (bad arguments). */
 int hc_monolithic_rk4(const void *mb_model, const void *mb_settings, void *mb_data,
@@ -35,7 +58,8 @@ int hc_monolithic_rk4(const void *mb_model, const void *mb_settings, void *mb_da
                       int nc, const size_t *command_offsets,
                       const double *c0, const double *ch, const double *c1,
                       double t0, double h, long n_steps, double *y, const double *lower, const double *upper,
-                      long record_every, double *record, long *steps_done, char *msg, size_t msg_len) {
+                      long record_every, double *record, int n_record, const size_t *record_offsets,
+                      double *outputs, long *steps_done, char *msg, size_t msg_len) {
     const int n = 2 * nd + nh;
     *steps_done = 0;
     if (n > RK4_MAX || n_actuators > MAX_N || record_every < 1 || !(h > 0.0)) {
@@ -43,9 +67,10 @@ int hc_monolithic_rk4(const void *mb_model, const void *mb_settings, void *mb_da
         return 4;
     }
     /* the full accelerations (from z, zd) are the Rosenbrock Jacobian's: RK4 needs none */
-    Coupled c = { mb_model, mb_settings, mb_data, update_elements, NULL, accelerations_updated, z_buffer, zd_buffer,
-                  act_length, act_rate, nd, n_actuators, (char *)hyd, derivatives, nh, state_offsets,
-                  derivative_offsets, nb, act_index, closed_length, stroke_offsets, rate_offsets,
-                  force_offsets, nc, command_offsets, c0, ch, c1, msg, msg_len };
-    return rk4_loop(&c, stage, n, t0, h, n_steps, y, lower, upper, record_every, record, steps_done);
+    RowsCoupled r = { { mb_model, mb_settings, mb_data, update_elements, NULL, accelerations_updated, z_buffer,
+                        zd_buffer, act_length, act_rate, nd, n_actuators, (char *)hyd, derivatives, nh, state_offsets,
+                        derivative_offsets, nb, act_index, closed_length, stroke_offsets, rate_offsets,
+                        force_offsets, nc, command_offsets, c0, ch, c1, msg, msg_len },
+                      n_record, record_offsets, outputs };
+    return rk4_loop(&r, stage, n, t0, h, n_steps, y, lower, upper, record_every, record, steps_done, row_outputs);
 }

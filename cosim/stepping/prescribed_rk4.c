@@ -88,5 +88,5 @@ int hc_rk4_prescribed(void *model, model_function derivatives, int n_states, con
     }
     Prescribed p = { model, derivatives, n_states, state_offsets, derivative_offsets, n_inputs, input_offsets,
                      table, n_table, table_t0, table_dt, msg, msg_len };
-    return rk4_loop(&p, stage, n_states, t0, h, n_steps, y, lower, upper, record_every, record, steps_done);
+    return rk4_loop(&p, stage, n_states, t0, h, n_steps, y, lower, upper, record_every, record, steps_done, NULL);
 }

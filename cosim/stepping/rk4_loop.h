@@ -11,7 +11,8 @@
  * After every step the state is finite-checked, evaluated once more (the next step's
  * first stage, adopting the algebraic states; a refusal there is divergence), and
  * checked against [lower, upper]. record: the state after every record_every steps
- * (row 0 = the initial state).
+ * (row 0 = the initial state); after each row, on_row(ctx, row) (unless NULL) while the
+ * model is still at that row's evaluation (its outputs are the row's).
  * Returns 0 (all steps), RK4_DIVERGED (*steps_done steps kept, y the last good
  * state), RK4_REFUSED (the first evaluation was refused) or the stage's own code. */
 #ifndef HC_RK4_LOOP_H
@@ -26,16 +27,18 @@
 enum { RK4_START = 0, RK4_HALF = 1, RK4_END = 2 };
 
 typedef int (*rk4_stage)(void *ctx, long k, int which, double t, double *y, double *dy, int adopt);
+typedef void (*rk4_row_hook)(void *ctx, long row);
 
 static int rk4_loop(void *ctx, rk4_stage stage, int n, double t0, double h, long n_steps, double *y,
                     const double *lower, const double *upper, long record_every, double *record,
-                    long *steps_done) {
+                    long *steps_done, rk4_row_hook on_row) {
     double k1[RK4_MAX], k2[RK4_MAX], k3[RK4_MAX], k4[RK4_MAX], tmp[RK4_MAX], next[RK4_MAX];
     int err;
     *steps_done = 0;
     if ((err = stage(ctx, 0, RK4_START, t0, y, k1, 1))) return err;
     long n_rec = 0;
     memcpy(record, y, n * sizeof(double));
+    if (on_row) on_row(ctx, n_rec);
     n_rec++;
     for (long k = 0; k < n_steps; k++) {
         const double t = t0 + (double)k * h, t_half = t + 0.5 * h, t_end = t0 + (double)(k + 1) * h;
@@ -58,6 +61,7 @@ static int rk4_loop(void *ctx, rk4_stage stage, int n, double t0, double h, long
         *steps_done = k + 1;
         if ((k + 1) % record_every == 0) {
             memcpy(record + n_rec * n, y, n * sizeof(double));
+            if (on_row) on_row(ctx, n_rec); /* the model is at the next step's first stage: this row */
             n_rec++;
         }
     }
