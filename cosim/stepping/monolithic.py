@@ -68,11 +68,13 @@ RK4_SOURCE = Path(__file__).resolve().parent / "monolithic_rk4.c"  # resolved on
 REFERENCE_RTOL = 1e-9
 # The reference's work budget per segment between command changes: right-hand-side evaluations
 # (its Jacobians' differences included) up to REFERENCE_EVALUATIONS_BASE plus
-# REFERENCE_EVALUATIONS_PER_S per simulated second. A smooth run takes some thousands per second;
-# a step fallen to microseconds at a discontinuity it cannot pass (a node held on the cavitation
-# floor with constant-modulus oil) takes millions, and would grind on for hours without it.
+# REFERENCE_EVALUATIONS_PER_S per simulated second. A smooth open tree takes some thousands per
+# second, a stiff closed loop (the penalty and Baumgarte terms of a four-bar) up to about a
+# million in its fastest transient; a step fallen to microseconds at a discontinuity it cannot
+# pass (a node held on the cavitation floor with constant-modulus oil) takes tens of millions
+# per second, and would grind on for hours without it.
 REFERENCE_EVALUATIONS_BASE = 200_000
-REFERENCE_EVALUATIONS_PER_S = 100_000
+REFERENCE_EVALUATIONS_PER_S = 2_000_000
 
 
 class _ReferenceStalled(Exception):
