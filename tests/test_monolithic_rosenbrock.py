@@ -164,3 +164,11 @@ def test_the_compiled_loop_is_built_before_the_runs_clock_starts(monkeypatch, me
     monkeypatch.setattr(M, "_integrate", integrate)
     M.run_monolithic(duration=0.02, step=1e-3, method=method, plots=False, progress=False)
     assert events and events[0] == "built", events
+
+
+def test_monolithic_rk4_counts_the_evaluations_its_c_loop_makes():
+    """The summary's rhs_evaluations is the run's work: RK4's four per step (the fourth is the
+    next step's first stage, whose outputs are the row) and one at the start of the loop, plus
+    the start row's own; no second evaluation per recorded row."""
+    r = M.run_monolithic(duration=0.02, step=1e-3, method="rk4", plots=False, progress=False)
+    assert r.summary["rhs_evaluations"] == 1 + (1 + 4 * 20)

@@ -648,6 +648,9 @@ def integrate_rk4(system, y, t0, h, n_steps, sample, recorder, record_every, pro
         status, k, rec, msg = compiled.run(
             y, t_start, h, n, sample(times), sample(times[:-1] + 0.5 * h), sample(_left(times[1:], h)), record_every
         )
+        # the C loop's evaluations: the chunk's first stage, then four per step made (the last
+        # is the next step's first stage, whose outputs are a row's)
+        system.evaluations += 1 + 4 * k
         rows = k // record_every
         if rows:
             row_times = t_start + h * record_every * np.arange(1, rows + 1)
